@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Installs every Debian package gpsfarm needs to build, test and run. Idempotent: packages that are
+# already present are left alone, so running it twice costs one `dpkg-query`.
+set -euo pipefail
+
+PACKAGES=(
+  build-essential cmake pkg-config git
+  libeigen3-dev                      # numerics
+  libzmq3-dev cppzmq-dev             # farm transport
+  libprotobuf-dev protobuf-compiler  # configuration and wire messages
+  libsqlite3-dev sqlite3             # results store (+ the shell users query it with)
+  libspdlog-dev libfmt-dev           # logging
+  libgtest-dev libgmock-dev          # tests
+  libbenchmark-dev                   # benchmarks
+  libyaml-cpp-dev                    # sweep files (line/column-aware YAML parser)
+  libcli11-dev                       # command line
+  libsodium-dev                      # BLAKE2b job ids (libzmq already depends on it for CURVE)
+)
+
+missing=()
+for p in "${PACKAGES[@]}"; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+    missing+=("$p")
+  fi
+done
+
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "install-deps: all ${#PACKAGES[@]} packages present"
+  exit 0
+fi
+
+echo "install-deps: installing ${missing[*]}"
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -q
+$SUDO apt-get install -y -q --no-install-recommends "${missing[@]}"

@@ -1,0 +1,25 @@
+# Test suites mirror the library layout: tests/<lib>/<file>_test.cc.
+# Labels: "unit" (fast, in-process) and "farm" (several real processes on loopback), so that
+# `ctest -L unit` runs the quick ones alone; the README's test command runs everything.
+
+add_library(gps_testing INTERFACE)
+target_include_directories(gps_testing INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/testing/include)
+target_link_libraries(gps_testing INTERFACE Eigen3::Eigen GTest::gtest)
+add_library(gps::testing ALIAS gps_testing)
+
+# gps_add_test(NAME SOURCES ... LIBS ... [LABEL unit|farm])
+function(gps_add_test name)
+  cmake_parse_arguments(ARG "" "LABEL" "SOURCES;LIBS" ${ARGN})
+  if(NOT ARG_LABEL)
+    set(ARG_LABEL unit)
+  endif()
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS} gps::testing GTest::gtest_main gps::warnings)
+  gtest_discover_tests(${name} PROPERTIES LABELS ${ARG_LABEL} DISCOVERY_TIMEOUT 120)
+endfunction()
+
+foreach(dir IN ITEMS base sim control config traj dynamics policy worker coordinator cli bench)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
+    add_subdirectory(${dir})
+  endif()
+endforeach()

@@ -1,0 +1,1 @@
+gps_add_test(base_random_test SOURCES random_test.cc LIBS gps::base)
