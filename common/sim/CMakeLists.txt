@@ -1,0 +1,3 @@
+gps_add_library(sim
+  SOURCES src/quadcopter.cc
+  PUBLIC_DEPS gps::base Eigen3::Eigen)
