@@ -55,4 +55,20 @@ struct QuadraticCost {
   std::vector<Eigen::MatrixXd> Cm;   // T × ((dX + dU) × (dX + dU)), symmetric
 };
 
+/// N sampled trajectories of T steps. X[n] is T × dX (row t = x_t), U[n] is T × dU (row t = u_t,
+/// the action the policy commanded, before the plant's clamp).
+struct TrajectorySamples {
+  TrajectorySamples() = default;
+  TrajectorySamples(int N, int T, int dX, int dU)
+      : X(N, Eigen::MatrixXd::Zero(T, dX)), U(N, Eigen::MatrixXd::Zero(T, dU)) {}
+
+  int N() const { return static_cast<int>(X.size()); }
+  int T() const { return X.empty() ? 0 : static_cast<int>(X[0].rows()); }
+  int dX() const { return X.empty() ? 0 : static_cast<int>(X[0].cols()); }
+  int dU() const { return U.empty() ? 0 : static_cast<int>(U[0].cols()); }
+
+  std::vector<Eigen::MatrixXd> X;
+  std::vector<Eigen::MatrixXd> U;
+};
+
 }  // namespace gps::traj

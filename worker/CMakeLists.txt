@@ -1,0 +1,7 @@
+# The per-job runtime: the MD-GPS algorithm (mdgps/), the single-trajectory `fly` command (fly/),
+# and, later, the worker process that pulls jobs from a coordinator.
+foreach(lib IN ITEMS mdgps fly)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${lib}/CMakeLists.txt)
+    add_subdirectory(${lib})
+  endif()
+endforeach()
