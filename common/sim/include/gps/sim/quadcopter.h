@@ -61,7 +61,9 @@ class SimplifiedQuadcopter {
                            Eigen::Matrix<double, 13, 4>* B) const;
 
   /// One control period: clamp u, then `substeps` RK4 steps of dt/substeps with u held, the
-  /// quaternion renormalised after each RK4 step.
+  /// quaternion renormalised after each RK4 step. Explicit RK4 is accurate while |ω|·h ≪ 1
+  /// (h = dt/substeps); at |ω|·h ≈ 6 (≈ 200 rad/s at dt = 0.03) it diverges, so raise `substeps`
+  /// for plants that may spin that fast.
   State Step(const State& x, const Action& u) const;
 
  private:
