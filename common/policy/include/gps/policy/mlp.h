@@ -1,0 +1,115 @@
+#pragma once
+
+// A fully connected network with ELU hidden layers and a linear output layer: the mean μ_θ(x) of
+// the global policy (paper III.E: 13 → 200 → 100 → 4). The model (layer sizes + one contiguous
+// parameter vector θ) is separate from the per-batch scratch memory (MlpWorkspace), so one model
+// serves any number of workspaces and the training loop never allocates.
+//
+// Batches are column-major: a batch of B inputs is an (input_size × B) matrix, one sample per
+// column, so each layer is one matrix-matrix product  Z_l = W_l A_{l−1} + b_l 1ᵀ.
+//
+// Parameter layout in θ, layer by layer (l = 0 .. num_layers−1):
+//   W_l  (size_l+1 × size_l, column-major)  then  b_l  (size_l+1).
+
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "gps/base/random.h"
+
+namespace gps::policy {
+
+/// How the weights are drawn at initialisation (biases are always zero).
+enum class MlpInit {
+  /// W ~ N(0, 0.01²) for every layer: the reference code's scheme (reference notes §7.6).
+  kReferenceNormal,
+  /// W ~ N(0, 2/fan_in) for layers whose output goes through an ELU (He et al. 2015), and
+  /// N(0, 1/fan_in) for the linear output layer (LeCun). Keeps the activation variance ≈ constant
+  /// through depth, so the 200- and 100-unit layers start in ELU's non-linear range; with
+  /// std 0.01 the signal shrinks ≈ 0.01·√fan_in per layer (×0.04, ×0.14, ×0.1 here), the
+  /// network starts as a near-constant map and the first hundreds of Adam steps only grow weights.
+  kHeElu,
+};
+
+class MlpWorkspace;
+
+/// The network model: layer sizes and parameters. All evaluation methods are const.
+class Mlp {
+ public:
+  /// REQUIRES: layer_sizes has ≥ 2 entries (input, [hidden...], output), all ≥ 1.
+  /// Parameters start at zero; call Initialize().
+  explicit Mlp(std::vector<int> layer_sizes);
+
+  /// The default global-policy network 13 → 200 → 100 → 4.
+  static std::vector<int> DefaultLayerSizes() { return {13, 200, 100, 4}; }
+
+  /// Draws the weights from `stream` per `scheme`; biases zero. Same stream state → same bits.
+  void Initialize(MlpInit scheme, RandomStream& stream);
+
+  int input_size() const { return layer_sizes_.front(); }
+  int output_size() const { return layer_sizes_.back(); }
+  /// Number of affine layers (= hidden layers + 1).
+  int num_layers() const { return static_cast<int>(layer_sizes_.size()) - 1; }
+  const std::vector<int>& layer_sizes() const { return layer_sizes_; }
+  /// Total number of parameters Σ_l (size_l + 1) · size_{l+1}.
+  int num_parameters() const { return static_cast<int>(parameters_.size()); }
+
+  /// θ in the layout documented at the top of this file.
+  const Eigen::VectorXd& parameters() const { return parameters_; }
+  Eigen::VectorXd& mutable_parameters() { return parameters_; }
+
+  /// Offset of W_l (and of b_l = offset + rows·cols) in θ.
+  int weight_offset(int layer) const { return offsets_[layer]; }
+  int bias_offset(int layer) const {
+    return offsets_[layer] + layer_sizes_[layer + 1] * layer_sizes_[layer];
+  }
+
+  /// Scratch memory for batches of up to `max_batch` columns.
+  MlpWorkspace MakeWorkspace(int max_batch) const;
+
+  /// Forward pass for a batch of inputs (input_size × B, B ≤ workspace max_batch). The result is
+  /// `ws.output()` (output_size × B); the activations stay in `ws` for Backward(). No allocation.
+  void Forward(const Eigen::Ref<const Eigen::MatrixXd>& inputs, MlpWorkspace& ws) const;
+
+  /// Backward pass after Forward() on the same workspace: given G = dLoss/dOutput
+  /// (output_size × B, the B of the last Forward), writes dLoss/dθ into `gradient`
+  /// (size num_parameters(), overwritten). No allocation.
+  void Backward(const Eigen::Ref<const Eigen::MatrixXd>& output_gradient, MlpWorkspace& ws,
+                Eigen::Ref<Eigen::VectorXd> gradient) const;
+
+  /// As Backward(), and also writes dLoss/dInputs (input_size × B) into `input_gradient`.
+  void Backward(const Eigen::Ref<const Eigen::MatrixXd>& output_gradient, MlpWorkspace& ws,
+                Eigen::Ref<Eigen::VectorXd> gradient,
+                Eigen::Ref<Eigen::MatrixXd> input_gradient) const;
+
+ private:
+  void BackwardImpl(const Eigen::Ref<const Eigen::MatrixXd>& output_gradient, MlpWorkspace& ws,
+                    Eigen::Ref<Eigen::VectorXd> gradient) const;
+
+  std::vector<int> layer_sizes_;
+  std::vector<int> offsets_;  // offset of W_l in θ
+  Eigen::VectorXd parameters_;
+};
+
+/// Per-batch buffers for Mlp::Forward/Backward, sized once for `max_batch` columns.
+class MlpWorkspace {
+ public:
+  int max_batch() const { return max_batch_; }
+  /// Columns of the last Forward().
+  int batch() const { return batch_; }
+  /// Network output of the last Forward() (output_size × batch()).
+  Eigen::Block<const Eigen::MatrixXd, Eigen::Dynamic, Eigen::Dynamic, true> output() const {
+    return activations_.back().leftCols(batch_);
+  }
+
+ private:
+  friend class Mlp;
+  int max_batch_ = 0;
+  int batch_ = 0;
+  // activations_[0] = a copy of the inputs, activations_[l+1] = ELU(Z_l) for hidden layers and
+  // Z_{L−1} for the output; deltas_[l] = dLoss/dZ_l. Each is (rows × max_batch).
+  std::vector<Eigen::MatrixXd> activations_;
+  std::vector<Eigen::MatrixXd> deltas_;
+};
+
+}  // namespace gps::policy
