@@ -1,0 +1,2 @@
+gps_add_test(mdgps_cost_test SOURCES cost_test.cc LIBS gps::mdgps)
+gps_add_test(mdgps_sampler_test SOURCES sampler_test.cc LIBS gps::mdgps)

@@ -1,0 +1,147 @@
+#pragma once
+
+// Rollouts of the quadcopter under a sampling policy (spec mdgps.md "One iteration" step 1;
+// reference notes §1.1). Exploration noise is standard normal per step and action dimension, drawn
+// from a gps::RandomStream named after (purpose, iteration, condition, sample), optionally smoothed
+// in time with a Gaussian filter and renormalised; a sampling policy maps (t, x, ξ_t) to the commanded
+// action. Every rollout records the states, the commanded (unclamped) actions, the per-step cost to
+// the target, the target distance and whether it became unstable.
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
+
+#include "gps/base/random.h"
+#include "gps/sim/quadcopter.h"
+#include "gps/traj/linear_gaussian.h"
+
+namespace gps::mdgps {
+
+/// How exploration noise is shaped (reference notes §1.1, agent defaults).
+struct NoiseOptions {
+  /// Smooth each action dimension in time with a Gaussian filter (scipy gaussian_filter1d: 'reflect'
+  /// boundary, kernel truncated at 4 σ).
+  bool smooth = true;
+  /// Standard deviation of the filter, in time steps. REQUIRES > 0 when `smooth`.
+  double smooth_sigma_steps = 2.0;
+  /// After smoothing, divide each dimension by its population standard deviation over the T steps.
+  bool renormalize = true;
+};
+
+/// Generates T × dU noise matrices. Sized once; Generate() does not allocate.
+class NoiseGenerator {
+ public:
+  /// REQUIRES T ≥ 1, dU ≥ 1; options.smooth_sigma_steps > 0 if options.smooth.
+  NoiseGenerator(int T, int dU, const NoiseOptions& options);
+
+  /// Fills `noise` (T × dU) with standard normals from `stream` (row-major order: step t, then
+  /// dimension j) and shapes them as the options say.
+  void Generate(RandomStream* stream, Eigen::Ref<Eigen::MatrixXd> noise);
+
+  /// The normalised filter weights w_{−r..r}, r = ⌊4σ + ½⌋ (as scipy).
+  const Eigen::VectorXd& kernel() const { return kernel_; }
+
+ private:
+  int T_;
+  int dU_;
+  NoiseOptions options_;
+  Eigen::VectorXd kernel_;
+  Eigen::VectorXd column_;
+};
+
+/// One-dimensional Gaussian filter of every column of `data` in place: the result of
+/// scipy.ndimage.gaussian_filter1d(column, sigma, mode='reflect', truncate=4.0) (up to rounding) when
+/// `kernel` = GaussianKernel(sigma). `scratch` must have data.rows() entries.
+void GaussianFilterColumns(const Eigen::VectorXd& kernel, Eigen::Ref<Eigen::MatrixXd> data,
+                           Eigen::Ref<Eigen::VectorXd> scratch);
+
+/// The Gaussian filter weights for `sigma_steps` (normalised, length 2r + 1, r = ⌊4σ + ½⌋).
+Eigen::VectorXd GaussianKernel(double sigma_steps);
+
+/// The name of a noise stream: "<purpose>/<iteration>/<condition>/<sample>".
+std::string NoiseStreamName(std::string_view purpose, int iteration, int condition, int sample);
+
+/// A stochastic policy u_t = μ_t(x) + L_t ξ_t used to roll out trajectories.
+class SamplingPolicy {
+ public:
+  virtual ~SamplingPolicy() = default;
+  /// Writes the commanded action for step t, state x (dX) and standard-normal noise ξ (dU) into u.
+  virtual void Act(int t, const Eigen::Ref<const Eigen::VectorXd>& x,
+                   const Eigen::Ref<const Eigen::VectorXd>& noise,
+                   Eigen::Ref<Eigen::VectorXd> u) const = 0;
+};
+
+/// A TVLG sub-policy: u = K_t x + k_t + chol(C_t) ξ_t, chol the lower Cholesky factor.
+class LinearGaussianSampler final : public SamplingPolicy {
+ public:
+  /// Factors every C_t. Throws std::invalid_argument if some C_t is not positive definite.
+  explicit LinearGaussianSampler(const traj::LinearGaussianPolicy& policy);
+  void Act(int t, const Eigen::Ref<const Eigen::VectorXd>& x,
+           const Eigen::Ref<const Eigen::VectorXd>& noise,
+           Eigen::Ref<Eigen::VectorXd> u) const override;
+
+ private:
+  const traj::LinearGaussianPolicy& policy_;
+  std::vector<Eigen::MatrixXd> chol_;  // lower factors L_t, L_t L_tᵀ = C_t
+};
+
+/// The global policy: u = mean(x) + L ξ with a state-independent covariance L Lᵀ.
+class GlobalPolicySampler final : public SamplingPolicy {
+ public:
+  /// mean(x, out): writes μ_θ(x) (dU) into out. `chol_cov` is the lower Cholesky factor of the
+  /// policy covariance (dU × dU); pass zeros for a noise-free policy.
+  using MeanFunction = std::function<void(const Eigen::Ref<const Eigen::VectorXd>& x,
+                                          Eigen::Ref<Eigen::VectorXd> mean)>;
+  GlobalPolicySampler(MeanFunction mean, Eigen::MatrixXd chol_cov);
+  void Act(int t, const Eigen::Ref<const Eigen::VectorXd>& x,
+           const Eigen::Ref<const Eigen::VectorXd>& noise,
+           Eigen::Ref<Eigen::VectorXd> u) const override;
+
+ private:
+  MeanFunction mean_;
+  Eigen::MatrixXd chol_;
+};
+
+/// N rollouts from one initial state.
+struct SampleBatch {
+  traj::TrajectorySamples trajectories;  // X[n] T × dX, U[n] T × dU (commanded actions)
+  Eigen::MatrixXd cost;                  // N × T, ℓ_t = (1/3)‖p_t − p*‖² (to the target)
+  Eigen::MatrixXd distance;              // N × T, ‖p_t − p*‖ (m)
+  std::vector<bool> unstable;            // N, any distance > sim::kUnstableDistance_m
+
+  int N() const { return trajectories.N(); }
+  /// Reported trajectory cost of sample n: the mean of ℓ over the T steps (spec quadcopter.md §4).
+  double MeanCost(int n) const { return cost.row(n).mean(); }
+  /// Number of unstable samples.
+  int UnstableCount() const;
+};
+
+/// What a batch of rollouts needs besides the policy.
+struct RolloutSpec {
+  int T = 80;
+  Eigen::Vector3d target = Eigen::Vector3d::Zero();  // p* (m)
+  NoiseOptions noise;
+  bool noisy = true;  // false: ξ = 0 (noise-free evaluation)
+};
+
+/// Rolls out one trajectory from x0 with the given noise (T × dU) and writes row t of X, U.
+void Rollout(const sim::SimplifiedQuadcopter& plant, const SamplingPolicy& policy,
+             const sim::State& x0, const Eigen::Ref<const Eigen::MatrixXd>& noise,
+             Eigen::Ref<Eigen::MatrixXd> X, Eigen::Ref<Eigen::MatrixXd> U);
+
+/// N rollouts from x0. Sample n draws its noise from RandomStream(seed, NoiseStreamName(purpose,
+/// iteration, condition, n)), so the result depends only on those values and the policy.
+SampleBatch SampleCondition(const sim::SimplifiedQuadcopter& plant, const SamplingPolicy& policy,
+                            const sim::State& x0, int N, const RolloutSpec& spec,
+                            std::uint64_t seed, std::string_view purpose, int iteration,
+                            int condition);
+
+/// Fills cost, distance and unstable of `batch` from its trajectories.
+void ScoreBatch(const Eigen::Vector3d& target, SampleBatch* batch);
+
+}  // namespace gps::mdgps
