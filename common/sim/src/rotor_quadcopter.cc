@@ -1,0 +1,152 @@
+#include "gps/sim/rotor_quadcopter.h"
+
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+namespace gps::sim {
+namespace {
+
+using Eigen::Vector3d;
+
+// Signed square law shared by thrust (eq. D.10) and propeller drag (eq. D.16).
+MotorVector SignedSquare(const MotorVector& alpha) { return alpha.cwiseProduct(alpha.cwiseAbs()); }
+
+void RequirePositive(double value, const char* what) {
+  if (!(value > 0.0)) {
+    throw std::invalid_argument(std::string("rotor plant: ") + what + " must be > 0, got " +
+                                std::to_string(value));
+  }
+}
+
+}  // namespace
+
+Eigen::Matrix<double, kMotorCount, 2> RotorQuadcopter::MotorSigns() {
+  Eigen::Matrix<double, kMotorCount, 2> signs;
+  signs << -1, -1,  // motor 1
+      +1, -1,       // motor 2
+      +1, +1,       // motor 3
+      -1, +1;       // motor 4
+  return signs;
+}
+
+MotorVector RotorQuadcopter::SpinDirections() {
+  // s_i = sign(x_i)·sign(y_i): the diagonals share a direction, and {1, sgn x, sgn y, s} are
+  // mutually orthogonal, which decouples thrust, Mx, My and Mz in the mixing below.
+  return MotorVector(+1, -1, +1, -1);
+}
+
+RotorState RotorQuadcopter::Join(const State& body, const MotorVector& prop_rates) {
+  RotorState x;
+  x.head<kStateDim>() = body;
+  x.tail<kMotorCount>() = prop_rates;
+  return x;
+}
+
+RotorQuadcopter::RotorQuadcopter(const RotorParams& params, double dt_s, double internal_step_s)
+    : params_(params), body_(params.body, dt_s), dt_(dt_s), internal_steps_(0) {
+  RequirePositive(internal_step_s, "internal step");
+  RequirePositive(params.k_lift, "k_lift");
+  RequirePositive(params.k_prop_drag, "k_prop_drag");
+  RequirePositive(params.prop_inertia, "prop_inertia");
+  RequirePositive(params.max_motor_torque, "max_motor_torque");
+  RequirePositive(params.arm_x, "arm_x");
+  RequirePositive(params.arm_y, "arm_y");
+  RequirePositive(params.K_alpha, "K_alpha");
+  if (internal_step_s > dt_s) throw std::invalid_argument("rotor plant: internal step > dt");
+  const double ratio = dt_s / internal_step_s;
+  const double steps = std::round(ratio);
+  if (std::abs(ratio - steps) > 1e-9 * ratio || steps > 1e9) {
+    throw std::invalid_argument("rotor plant: dt must be an integer multiple of the internal step");
+  }
+  internal_steps_ = static_cast<int>(steps);
+}
+
+Action RotorQuadcopter::SimplifiedLimits() const {
+  // Thesis eq. D.36 with α_max from eq. D.35.
+  const double alpha_max_sq = params_.max_motor_torque / params_.k_prop_drag;
+  const double f_max = params_.k_lift * alpha_max_sq;  // one motor
+  return Action(4 * f_max, 4 * params_.arm_y * f_max, 4 * params_.arm_x * f_max,
+                4 * params_.max_motor_torque);
+}
+
+MotorVector RotorQuadcopter::ReferenceRates(const Action& u) const {
+  const Eigen::Matrix<double, kMotorCount, 2> signs = MotorSigns();
+  // M_th = Σ r_i × (0, 0, f_i) = Σ (y_i f_i, −x_i f_i, 0) (eq. D.14), so a differential thrust
+  // a·sgn(y_i) gives Mx = 4 r_y a and b·sgn(x_i) gives My = −4 r_x b (eq. D.32, re-derived).
+  MotorVector thrust = MotorVector::Constant(u(0) / 4.0);
+  thrust += (u(1) / (4.0 * params_.arm_y)) * signs.col(1);
+  thrust -= (u(2) / (4.0 * params_.arm_x)) * signs.col(0);
+  if (params_.yaw_allocation == YawAllocation::kDragDifferential) {
+    // Steady α: τ_i = τ_d,i = (k_pd/k_l) f_i, and the body yaw is −Σ s_i τ_i (eq. D.15), so a
+    // thrust pattern c·s_i gives Mz = −4 (k_pd/k_l) c.
+    thrust -= (params_.k_lift / params_.k_prop_drag * u(3) / 4.0) * SpinDirections();
+  }
+  // Eq. D.33: β = f/k_l, α_ref = sign(β) √|β|.
+  const MotorVector beta = thrust / params_.k_lift;
+  return beta.cwiseSign().cwiseProduct(beta.cwiseAbs().cwiseSqrt());
+}
+
+MotorVector RotorQuadcopter::MotorTorques(const RotorState& x, const Action& u) const {
+  const MotorVector alpha = x.tail<kMotorCount>();
+  // Eq. D.34: the τ_d term cancels the propeller drag so that α̇ = K_α (α_ref − α)/I_p.
+  MotorVector torque = params_.K_alpha * (ReferenceRates(u) - alpha) +
+                       params_.k_prop_drag * SignedSquare(alpha);
+  if (params_.yaw_allocation == YawAllocation::kThesisTorqueFeedforward) {
+    // Eq. D.31, with the sign that makes its reaction −Σ τ_z,i s_i equal +Mz under eq. D.15.
+    torque -= (u(3) / 4.0) * SpinDirections();
+  }
+  const double limit = params_.max_motor_torque;
+  return torque.cwiseMax(-limit).cwiseMin(limit);
+}
+
+Action RotorQuadcopter::BodyWrench(const RotorState& x, const MotorVector& torque) const {
+  const MotorVector alpha = x.tail<kMotorCount>();
+  const double limit = params_.max_motor_torque;
+  const MotorVector tau = torque.cwiseMax(-limit).cwiseMin(limit);
+  const MotorVector thrust = params_.k_lift * SignedSquare(alpha);  // eq. D.10
+  const Eigen::Matrix<double, kMotorCount, 2> signs = MotorSigns();
+  Action wrench;
+  wrench(0) = thrust.sum();                                 // eq. D.9
+  wrench(1) = params_.arm_y * signs.col(1).dot(thrust);     // Σ y_i f_i     (eq. D.14)
+  wrench(2) = -params_.arm_x * signs.col(0).dot(thrust);    // −Σ x_i f_i    (eq. D.14)
+  wrench(3) = -SpinDirections().dot(tau);                   // −Σ τ_i u_m,i  (eq. D.15)
+  return wrench;
+}
+
+RotorState RotorQuadcopter::Derivative(const RotorState& x, const MotorVector& torque) const {
+  const double limit = params_.max_motor_torque;
+  const MotorVector tau = torque.cwiseMax(-limit).cwiseMin(limit);
+  const MotorVector alpha = x.tail<kMotorCount>();
+  RotorState xdot;
+  xdot.head<kStateDim>() = body_.Derivative(Body(x), BodyWrench(x, tau));
+  // Eq. D.6 with the drag torque of eq. D.16.
+  xdot.tail<kMotorCount>() = (tau - params_.k_prop_drag * SignedSquare(alpha)) / params_.prop_inertia;
+  return xdot;
+}
+
+RotorState RotorQuadcopter::Step(const RotorState& x0, const Action& commanded) const {
+  const Action u = body_.Clamp(commanded);
+  const double h = internal_step();
+  RotorState x = x0;
+  for (int s = 0; s < internal_steps_; ++s) {
+    // The motor controller samples the state once per internal step (zero-order hold): at
+    // h = 1e-5 s the discrete rate loop contracts by 1 − h K_α/I_p ≈ 0.70 per step.
+    const MotorVector tau = MotorTorques(x, u);
+    const RotorState k1 = Derivative(x, tau);
+    const RotorState k2 = Derivative(x + 0.5 * h * k1, tau);
+    const RotorState k3 = Derivative(x + 0.5 * h * k2, tau);
+    const RotorState k4 = Derivative(x + h * k3, tau);
+    x += (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+    x.segment<4>(StateIndex::kQuaternion).normalize();
+  }
+  return x;
+}
+
+RotorState RotorQuadcopter::HoverAt(const Vector3d& position) const {
+  const QuadcopterParams& body = params_.body;
+  const Action hover(body.mass_kg * body.gravity_mps2, 0, 0, 0);
+  return Join(StateAtRest(position), ReferenceRates(hover));
+}
+
+}  // namespace gps::sim
