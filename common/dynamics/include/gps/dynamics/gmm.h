@@ -1,0 +1,167 @@
+#pragma once
+
+// Gaussian mixture model fitted by expectation-maximisation, the global prior behind the dynamics
+// and policy-linearisation fits (thesis section 5.2 step 2, fig. 5.2; reference notes §3).
+//
+// Objective. EM maximises the penalised log-likelihood
+//   J(θ) = Σ_n log Σ_k π_k N(y_n | μ_k, Σ_k) + Σ_k log p₀(μ_k, Σ_k),
+//   log p₀(μ, Σ) = −(a/2) log|Σ| − ½ tr(Ψ Σ⁻¹) − (a/2) (μ − m₀)ᵀ Σ⁻¹ (μ − m₀)   (+ const),
+// a weak normal-inverse-Wishart-type prior of a pseudo-points at the data's own mean m₀ and
+// covariance C (Ψ = a·C + ε·N̄·I, N̄ = N/K the average cluster size, ε = covariance_jitter).
+// Its exact M-step is
+//   μ_k = (Σ_n r_nk y_n + a m₀) / (N_k + a),
+//   Σ_k = (Σ_n r_nk (y_n − μ_k)(y_n − μ_k)ᵀ + a (μ_k − m₀)(μ_k − m₀)ᵀ + Ψ) / (N_k + a),
+// so every EM iteration provably does not decrease J. Why this rather than the reference:
+//  * The reference adds 1e-6·I to Σ_k after an ML M-step ("quick and dirty"), which is not the
+//    maximiser of any fixed objective, so its log-likelihood can go down. Here the jitter is the
+//    ε·N̄·I part of Ψ: ≈ ε for a cluster of average size, more for smaller clusters.
+//  * The reference "reboots" clusters with π_k < 1e-4/K by refitting them to all data with uniform
+//    weights, a move outside EM that can lower the likelihood. Here a cluster whose
+//    responsibilities vanish (N_k → 0) converges to (m₀, C + ε/f·I) by the M-step above — the
+//    reference's reboot target — so small clusters reboot smoothly and EM stays monotone
+//    (a = reboot_fraction·N̄, the reference's threshold mass). Empty clusters give no NaN.
+// For a cluster of typical size (N_k ≈ N̄ ≫ a) the estimates differ from the reference's ML
+// ones by a relative O(reboot_fraction) = 1e-4.
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
+
+#include "gps/base/random.h"
+
+namespace gps::dynamics {
+
+/// Settings of the EM fit. Defaults: reference `utility/gmm.py` (§3, table §10).
+struct GmmOptions {
+  /// Maximum number of EM iterations (M-steps) per Update().
+  int max_iterations = 100;
+  /// Converged when J_i − J_{i−1} ≤ relative_tolerance·|J_{i−1}|. The reference compares with
+  /// 1e-5·LL_prev (sign included), which can only fire for a positive log-likelihood.
+  double relative_tolerance = 1e-5;
+  /// ε: variance added to every cluster of average size (reference M-step jitter 1e-6).
+  double covariance_jitter = 1e-6;
+  /// f: prior mass in units of the average cluster size, a = f·N/K (reference reboot 1e-4/K).
+  double reboot_fraction = 1e-4;
+  /// Start EM from the previous parameters when K and the dimension are unchanged.
+  bool warm_start = true;
+
+  /// True if every field is in range; otherwise false and the reason in *why (if non-null).
+  bool IsValid(std::string* why) const;
+};
+
+/// What one Update() did.
+struct EmSummary {
+  bool reinitialised = false;  ///< random hard assignment (true) or warm start (false)
+  int iterations = 0;          ///< M-steps performed
+  bool converged = false;      ///< relative-tolerance test fired before max_iterations
+  /// J(θ_i) for i = 0 (start) .. iterations; non-decreasing up to round-off.
+  std::vector<double> objective;
+  /// Σ_n log p(y_n) at the final parameters (the penalty excluded).
+  double log_likelihood = 0.0;
+  /// Covariances that needed extra diagonal jitter to factorise (expected 0; see gmm.cc).
+  int cholesky_repairs = 0;
+};
+
+/// Normal-inverse-Wishart hyper-parameters of a D-dimensional Gaussian (reference §2.2):
+/// prior mean mu0, scatter Phi (D×D, SPD), mean strength m and degrees-of-freedom offset n0.
+struct NiwPrior {
+  Eigen::VectorXd mu0;
+  Eigen::MatrixXd Phi;
+  double m = 0.0;
+  double n0 = 0.0;
+};
+
+/// Scratch space for Gmm::Inference(); resized only when the point count or K grows.
+struct GmmInferenceWorkspace {
+  Eigen::MatrixXd centered;   // D × M
+  Eigen::MatrixXd log_resp;   // M × K
+  Eigen::VectorXd row_lse;    // M
+  Eigen::VectorXd weights;    // K
+  Eigen::VectorXd diff;       // D
+};
+
+/// log Σ_i exp(v_i), stable; −∞ for an empty or all −∞ vector (reference §3.4).
+double LogSumExp(const Eigen::Ref<const Eigen::VectorXd>& v);
+
+/// A K-component Gaussian mixture in R^D fitted by EM. Points are passed as D × N matrices, one
+/// point per column. Randomness (the initial assignment) comes only from the stream given at
+/// construction, so equal seeds and data give bit-identical fits.
+class Gmm {
+ public:
+  /// @throws std::invalid_argument if !options.IsValid().
+  Gmm(const GmmOptions& options, RandomStream rng);
+
+  /// Fits K clusters to `points` (D × N, N ≥ 1, finite). Re-initialises by random hard assignment
+  /// unless warm_start is on and the model already has K clusters of dimension D.
+  /// REQUIRES: K ≥ 1.
+  EmSummary Update(const Eigen::Ref<const Eigen::MatrixXd>& points, int K);
+
+  /// Prior for a set of M query points (D × M, M ≥ 1): per-point responsibilities (with log π)
+  /// averaged over the points, w_k; μ0 = Σ w_k μ_k; Φ = Σ w_k (Σ_k + (μ_k − μ0)(μ_k − μ0)ᵀ);
+  /// m = 1; n0 = max(0, (N_g − 2 − D)/N_g), N_g = the point count of the last Update (reference
+  /// §3.3; the reference keeps N_g from the last re-initialisation, stale under warm start).
+  /// Strength scaling is the caller's. REQUIRES: fitted().
+  void Inference(const Eigen::Ref<const Eigen::MatrixXd>& points, GmmInferenceWorkspace* ws,
+                 NiwPrior* prior) const;
+
+  /// log p(y) of each column of `points` under the mixture (D × M in, M out).
+  void LogDensity(const Eigen::Ref<const Eigen::MatrixXd>& points, GmmInferenceWorkspace* ws,
+                  Eigen::Ref<Eigen::VectorXd> log_density) const;
+
+  bool fitted() const { return K_ > 0; }
+  int num_clusters() const { return K_; }
+  int dim() const { return D_; }
+  int num_points() const { return N_; }
+  const Eigen::VectorXd& log_weights() const { return log_pi_; }  ///< K, log π_k
+  const Eigen::MatrixXd& means() const { return mu_; }            ///< D × K
+  const std::vector<Eigen::MatrixXd>& covariances() const { return sigma_; }  ///< K × (D × D)
+  const GmmOptions& options() const { return options_; }
+
+ private:
+  void Resize(int D, int N, int K);
+  void ComputeDataMoments(const Eigen::Ref<const Eigen::MatrixXd>& points);
+  void InitialiseByRandomAssignment(const Eigen::Ref<const Eigen::MatrixXd>& points);
+  // Factorises every Σ_k into chol_[k] (repairing with jitter if needed), returns repairs.
+  int FactoriseCovariances();
+  // E-step at the current parameters: fills log_resp_ with log responsibilities and returns J.
+  double EStep(const Eigen::Ref<const Eigen::MatrixXd>& points, double* log_likelihood);
+  // M-step of the penalised objective from the responsibilities exp(log_resp_).
+  void MStep(const Eigen::Ref<const Eigen::MatrixXd>& points);
+  // Cluster k's M-step with responsibilities `resp` (N).
+  void FitCluster(const Eigen::Ref<const Eigen::MatrixXd>& points,
+                  const Eigen::Ref<const Eigen::VectorXd>& resp, int k);
+  // Log component densities (without log π) of `points` into `out` (M × K).
+  void ComponentLogDensities(const Eigen::Ref<const Eigen::MatrixXd>& points,
+                             Eigen::MatrixXd* centered, Eigen::MatrixXd* out) const;
+
+  GmmOptions options_;
+  RandomStream rng_;
+  int D_ = 0, N_ = 0, K_ = 0;
+
+  // Parameters.
+  Eigen::VectorXd log_pi_;              // K
+  Eigen::MatrixXd mu_;                  // D × K
+  std::vector<Eigen::MatrixXd> sigma_;  // K × (D × D)
+  std::vector<Eigen::LLT<Eigen::MatrixXd>> chol_;  // factors of sigma_ (kept for Inference)
+  Eigen::VectorXd half_log_det_;        // K, Σ_i log L_ii
+
+  // Penalty of the current Update: pseudo-points a, centre m₀, Ψ and its Cholesky factor.
+  double prior_mass_ = 0.0;
+  Eigen::VectorXd prior_mean_;          // D
+  Eigen::MatrixXd prior_scatter_;       // D × D, Ψ
+  Eigen::MatrixXd prior_scatter_chol_;  // D × D, lower L_Ψ
+
+  // EM workspace, sized by Resize().
+  Eigen::MatrixXd centered_;   // D × N
+  Eigen::MatrixXd log_resp_;   // N × K
+  Eigen::VectorXd row_lse_;    // N
+  Eigen::VectorXd resp_;       // N
+  Eigen::VectorXd diff_;       // D
+  Eigen::MatrixXd trace_tmp_;  // D × D
+  std::vector<int> assignment_;  // N
+};
+
+}  // namespace gps::dynamics

@@ -1,0 +1,35 @@
+#pragma once
+
+// Settings shared by the two GMM priors (dynamics, reference §2.1; policy linearisation, §4):
+// a buffer of recent trajectories, a cluster-count rule and a prior strength.
+
+#include <string>
+
+#include "gps/dynamics/gmm.h"
+
+namespace gps::dynamics {
+
+/// Buffer and cluster settings of a GMM prior. Defaults: thesis table 4 / appendix C.4–C.5.
+struct GmmPriorOptions {
+  /// Trajectories kept in the buffer (newest last). Exactly this many: the reference's dynamics
+  /// prior keeps one fewer (its trim `max(0, N_buf − max_samples + 1)` is off by one).
+  int max_trajectories = 10;
+  /// Upper bound on K (thesis 1000, "never limiting"; reference default 50).
+  int max_clusters = 1000;
+  /// K = max(2, min(max_clusters, ⌊points / min_samples_per_cluster⌋)).
+  int min_samples_per_cluster = 20;
+  /// Prior strength s: m ← s·m, n0 ← s·n0, Φ ← s·Φ̂ (reference §2.2 step 4).
+  double strength = 1.0;
+  GmmOptions gmm;
+
+  bool IsValid(std::string* why) const;
+};
+
+/// The reference's cluster-count rule (§2.1): max(2, min(max_clusters, ⌊points/min_samples⌋)),
+/// but never more clusters than points. REQUIRES: num_points ≥ 1.
+int ClusterCount(int num_points, const GmmPriorOptions& options);
+
+/// Scales a GMM inference result by the prior strength (reference §2.2 step 4).
+void ApplyStrength(double strength, NiwPrior* prior);
+
+}  // namespace gps::dynamics
