@@ -1,0 +1,300 @@
+#pragma once
+
+// The farm's results store: one SQLite file, written only by the coordinator through one connection.
+// The schema (every table and column) is documented in docs/store-schema.md.
+//
+// Durability: WAL journal, synchronous=FULL, every mutating call is one BEGIN IMMEDIATE transaction
+// that is committed before the call returns, so the coordinator may acknowledge a worker's message
+// as soon as the call returned ok(). A crash (even SIGKILL or power loss on honest storage) leaves
+// every call either fully applied or not applied at all.
+//
+// Errors are values: every operation returns a `Status`; nothing throws. Times are milliseconds since
+// the Unix epoch (UTC) supplied by the caller; the store never reads a clock, so tests are exact.
+//
+// Not thread-safe: the coordinator uses it from its single store thread (farm-anchors.md §4.3).
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "gps/store/status.h"
+
+namespace gps::store {
+
+/// Milliseconds since the Unix epoch, UTC.
+using TimeMs = std::int64_t;
+
+/// The schema version this build writes and reads. A file with another version is refused.
+inline constexpr int kSchemaVersion = 1;
+
+/// Lifecycle of a job (column `jobs.state`).
+enum class JobState { kQueued, kRunning, kDone, kFailed, kCancelled };
+/// How one attempt of a job ended (column `attempts.outcome`).
+enum class AttemptOutcome { kRunning, kCompleted, kLost, kFailed, kHandedBack, kCancelled };
+/// Which trajectories a per-trajectory row describes (column `kind`).
+enum class TrajectoryKind { kSample, kPolicy, kTest };
+
+/// Database spelling of the enums ("queued", "handed_back", "sample", ...).
+const char* ToString(JobState state);
+const char* ToString(AttemptOutcome outcome);
+const char* ToString(TrajectoryKind kind);
+
+struct StoreOptions {
+  /// How long a statement waits for a lock held by an external reader (sqlite3 shell, backup).
+  int busy_timeout_ms = 5000;
+  /// Test seam for crash-safety tests: called inside every write transaction of AppendBatches just
+  /// before COMMIT. Production code leaves it empty.
+  std::function<void()> before_commit_for_testing;
+};
+
+// ---- Submission --------------------------------------------------------------------------------
+
+/// One (experiment, seed) job of a submitted sweep.
+struct JobSubmission {
+  std::string job_id;  ///< hexadecimal job identity, >= 12 digits (stored in lower case)
+  std::int64_t seed = 0;
+};
+
+/// One experiment of a submitted sweep, with its resolved configuration.
+struct ExperimentSubmission {
+  std::string name;         ///< report code, e.g. "RQ2-A"; unique within the sweep
+  std::string paper_code;   ///< the thesis's label, empty if none (stored as NULL)
+  std::string config_text;  ///< canonical resolved configuration text
+  std::string config_hash;  ///< hash of config_text (the loader's choice of hash)
+  std::vector<JobSubmission> jobs;
+};
+
+/// A whole sweep file as submitted.
+struct SweepSubmission {
+  std::string name;       ///< sweep name, unique in the store
+  std::string file_text;  ///< the submitted file, verbatim
+  std::string spec_hash;  ///< hash of the file (or of its canonical form)
+  int max_attempts = 3;   ///< attempt budget of every job this submission adds (>= 1)
+  std::vector<ExperimentSubmission> experiments;  ///< in file order (the queue order)
+};
+
+/// Where a job sits in the queue: sweep submission order, then experiment (file order), then seed.
+struct QueuePosition {
+  std::int64_t sweep_seq = 0;       ///< sweeps.sweep_id (grows with first submission)
+  std::int64_t experiment_seq = 0;  ///< experiments.experiment_id (grows in file order)
+  std::int64_t seed = 0;
+};
+
+/// A job the store added in AddSweep, for the scheduler's queue.
+struct AddedJob {
+  std::string job_id;
+  QueuePosition position;
+  int max_attempts = 0;
+};
+
+struct AddSweepResult {
+  std::int64_t sweep_id = 0;
+  int new_jobs = 0;       ///< jobs that did not exist anywhere in the store
+  int existing_jobs = 0;  ///< jobs already present (from an earlier submission of this or another sweep)
+  std::vector<AddedJob> added;  ///< the new jobs, in queue order
+};
+
+// ---- Iteration results -------------------------------------------------------------------------
+
+/// One trajectory's distance to the target at each stored time step.
+struct DistanceCurve {
+  TrajectoryKind kind = TrajectoryKind::kSample;
+  int index = 0;                     ///< same index as in the matching cost array
+  std::vector<double> distances_m;   ///< distance to the target [m] at t = 0, 1, ..., size-1
+};
+
+/// Everything one MD-GPS iteration reports (the keys of `gpsfarm train --jsonl`), plus distance
+/// curves. NaN costs and improvements are stored as NULL (SQLite has no NaN) and read back as NaN.
+struct IterationRecord {
+  int iteration = 0;         ///< 1-based
+  std::string sampler;       ///< "sub" or "global": which policy drew the samples
+  std::string anchor;        ///< "sub" or "global": which policy anchored the KL constraint
+  std::vector<double> sample_cost;   ///< M*N trajectory costs, index = condition*N + sample
+  int sample_unstable = 0;           ///< how many sampled trajectories left kUnstableDistance_m
+  std::vector<double> policy_cost;   ///< global policy, one per training condition
+  int policy_unstable = 0;
+  std::vector<double> test_cost;     ///< global policy, one per held-out condition
+  std::optional<int> test_unstable;  ///< absent if the worker does not report it
+  double step_mult = 0.0;
+  std::vector<double> epsilon;  ///< KL bound per condition
+  std::vector<double> eta;      ///< dual variable per condition
+  std::vector<double> kl;       ///< achieved KL per condition (same length as epsilon and eta)
+  double predicted_improvement = 0.0;  ///< NaN allowed (stored NULL)
+  double actual_improvement = 0.0;     ///< NaN allowed (stored NULL)
+  double seconds_total = 0.0;          ///< wall time of the iteration [s]
+  /// Per phase [s], in reporting order (kept); names unique.
+  std::vector<std::pair<std::string, double>> phase_seconds;
+  std::vector<DistanceCurve> distances;  ///< any subset of the trajectories; (kind, index) unique
+};
+
+/// Iterations of one attempt of one job, appended atomically.
+struct IterationBatch {
+  std::string job_id;
+  int attempt = 0;
+  std::vector<IterationRecord> records;
+};
+
+/// What happened to one batch of AppendBatches.
+struct BatchOutcome {
+  Status status;             ///< kFenced if the attempt is superseded or the job not running
+  int inserted = 0;          ///< iterations newly stored
+  int duplicates = 0;        ///< iterations already stored for that attempt (replays), ignored
+};
+
+// ---- Queries -----------------------------------------------------------------------------------
+
+/// A queued or running job as the scheduler needs it after a restart.
+struct ActiveJob {
+  std::string job_id;
+  QueuePosition position;
+  JobState state = JobState::kQueued;  ///< kQueued or kRunning
+  int current_attempt = 0;             ///< last granted attempt (0 if never granted)
+  int attempts_used = 0;               ///< attempts charged against max_attempts
+  int max_attempts = 0;
+  std::string worker;                  ///< holder of the running attempt, empty if queued
+};
+
+/// One job as `gpsfarm status --seeds` shows it.
+struct JobDetail {
+  std::string sweep;
+  std::string experiment;
+  std::int64_t seed = 0;
+  std::string job_id;
+  JobState state = JobState::kQueued;
+  int current_attempt = 0;
+  int attempts_used = 0;
+  int max_attempts = 0;
+  std::string worker;                   ///< empty unless running
+  int last_iteration = 0;               ///< highest iteration stored for the current attempt
+  std::optional<TimeMs> lease_expiry_ms;  ///< as last persisted (at grant)
+  std::optional<TimeMs> started_ms;
+  std::optional<TimeMs> finished_ms;
+  std::string error;                    ///< reasons, for failed and cancelled jobs
+};
+
+/// Per-experiment counts (`gpsfarm status`).
+struct ExperimentStatus {
+  std::string sweep;
+  std::string experiment;
+  std::string paper_code;
+  int done = 0, running = 0, queued = 0, failed = 0, cancelled = 0;
+  /// (seed, iteration reached by its current attempt) for each running job, by seed.
+  std::vector<std::pair<std::int64_t, int>> running_iterations;
+};
+
+/// One completed job's curve: the iterations of its completing attempt only.
+struct CompletedRun {
+  std::string sweep;
+  std::string experiment;
+  std::string paper_code;
+  std::int64_t seed = 0;
+  std::string job_id;
+  int attempt = 0;
+  std::vector<IterationRecord> iterations;  ///< by iteration
+};
+
+/// Running jobs touched by a cancellation, so the coordinator can tell their workers.
+struct CancelledAttempt {
+  std::string job_id;
+  int attempt = 0;
+  std::string worker;
+};
+
+/// The connection settings in force, read back from SQLite (for tests and `gpsfarm status`).
+struct ConnectionSettings {
+  std::string journal_mode;  ///< "wal"
+  int synchronous = 0;       ///< 2 = FULL
+  int busy_timeout_ms = 0;
+  bool foreign_keys = false;
+  int schema_version = 0;
+};
+
+/// The SQLite results store (pimpl over one write connection with reused prepared statements).
+class ResultsStore {
+ public:
+  /// Opens `path`, creating the schema if the file is new or empty. Refuses (and leaves the file
+  /// byte-for-byte untouched) a file that is not SQLite, a SQLite file of another application
+  /// (kNotAStore), or a store of another schema version (kSchemaMismatch). Reopening a store
+  /// resumes everything: all state lives in the file.
+  static Status Open(const std::string& path, const StoreOptions& options,
+                     std::unique_ptr<ResultsStore>* store);
+
+  ~ResultsStore();
+  ResultsStore(const ResultsStore&) = delete;
+  ResultsStore& operator=(const ResultsStore&) = delete;
+
+  /// Records a submission. Idempotent by job id: jobs already present are counted, not added;
+  /// new (experiment, seed) pairs become queued jobs. An experiment whose configuration hash differs
+  /// from the stored one for the same sweep and name is refused (kConflict) and nothing is written.
+  Status AddSweep(const SweepSubmission& sweep, TimeMs now_ms, AddSweepResult* result);
+
+  /// Registers a worker or refreshes its host, slots and last-seen time.
+  Status TouchWorker(const std::string& name, const std::string& host, int slots, TimeMs now_ms);
+
+  /// Hands `attempt` of a queued job to `worker`. REQUIRES attempt > current attempt (attempt numbers
+  /// only grow, the fencing token) and attempts_used < max_attempts. Charges one attempt.
+  Status Grant(const std::string& job_id, int attempt, const std::string& worker,
+               TimeMs lease_expiry_ms, TimeMs now_ms);
+
+  /// Stores iteration rows, every batch of the call in ONE transaction (group commit). Each batch is
+  /// checked separately: a batch whose attempt is not the job's current running attempt is refused
+  /// (kFenced) without affecting the others. Rows already stored for that (job, attempt, iteration)
+  /// are skipped (replays are idempotent). `outcomes` gets one entry per batch. The returned Status
+  /// is not ok only if the transaction as a whole failed (then nothing was stored).
+  Status AppendBatches(const std::vector<IterationBatch>& batches, TimeMs now_ms,
+                       std::vector<BatchOutcome>* outcomes);
+  /// One batch; a fenced batch is reported through the returned Status.
+  Status AppendIterations(const IterationBatch& batch, TimeMs now_ms, BatchOutcome* outcome = nullptr);
+
+  /// The running attempt finished: the job is done and its curve is this attempt's rows. Repeating
+  /// the call for the same attempt of a done job is ok (a replayed completion).
+  Status Complete(const std::string& job_id, int attempt, TimeMs now_ms);
+  /// The running attempt ended without result (`outcome` kLost or kHandedBack); the job is queued
+  /// again. A hand-back refunds the attempt it was charged.
+  Status Requeue(const std::string& job_id, int attempt, AttemptOutcome outcome,
+                 const std::string& reason, TimeMs now_ms);
+  /// The running attempt ended (`outcome` kLost or kFailed) and the job is given up: failed, with the
+  /// reasons of all its attempts in `jobs.error`.
+  Status Fail(const std::string& job_id, int attempt, AttemptOutcome outcome,
+              const std::string& reason, TimeMs now_ms);
+  /// Cancels every queued or running job of the sweep (`cancelled` counts them) or one job.
+  Status CancelSweep(const std::string& sweep, TimeMs now_ms, int* cancelled,
+                     std::vector<CancelledAttempt>* running);
+  Status CancelJob(const std::string& job_id, TimeMs now_ms, std::vector<CancelledAttempt>* running);
+
+  /// Queued and running jobs in queue order (the scheduler's restart input).
+  Status ActiveJobs(std::vector<ActiveJob>* jobs);
+  /// Counts per experiment of `sweep` (all sweeps if empty), in sweep then file order.
+  Status ExperimentStatuses(const std::string& sweep, std::vector<ExperimentStatus>* out);
+  /// Per-seed detail of `sweep` (all if empty), optionally one experiment.
+  Status JobDetails(const std::string& sweep, const std::string& experiment,
+                    std::vector<JobDetail>* out);
+  /// One job's detail.
+  Status FindJob(const std::string& job_id, JobDetail* out);
+  /// The curves of done jobs of `sweep` (optionally one experiment): completed attempts only.
+  /// Distance curves are read only if `with_distances` (they are the bulk of the file).
+  Status CompletedRuns(const std::string& sweep, const std::string& experiment, bool with_distances,
+                       std::vector<CompletedRun>* out);
+  /// All iterations stored for one attempt, complete or not (debugging lost attempts).
+  Status AttemptIterations(const std::string& job_id, int attempt, bool with_distances,
+                           std::vector<IterationRecord>* out);
+
+  /// PRAGMA values in force on the write connection.
+  Status Settings(ConnectionSettings* out);
+
+ private:
+  struct Impl;
+  explicit ResultsStore(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+/// Distance curves are stored as BLOBs of little-endian IEEE-754 binary64 values, 8 bytes each, in
+/// time order (docs/store-schema.md). These two functions are that encoding.
+std::string EncodeDistances(const std::vector<double>& distances_m);
+/// REQUIRES blob.size() % 8 == 0.
+std::vector<double> DecodeDistances(const void* data, int bytes);
+
+}  // namespace gps::store

@@ -1,0 +1,163 @@
+#pragma once
+
+// Schema version 1 of the results store. Every table and column is documented in
+// docs/store-schema.md; keep the two in step. Integer ids are internal; the job identity users see
+// is jobs.job_hex.
+
+namespace gps::store::internal {
+
+/// "GPSF" as the SQLite header's application_id: marks the file as ours before any table is read.
+inline constexpr int kApplicationId = 0x47505346;
+
+inline constexpr const char* kSchemaSql = R"sql(
+CREATE TABLE schema_info(
+  key   TEXT PRIMARY KEY,
+  value TEXT NOT NULL
+) STRICT;
+
+CREATE TABLE sweeps(
+  sweep_id   INTEGER PRIMARY KEY,
+  name       TEXT NOT NULL UNIQUE,
+  file_text  TEXT NOT NULL,
+  spec_hash  TEXT NOT NULL,
+  created_ms INTEGER NOT NULL,
+  updated_ms INTEGER NOT NULL
+) STRICT;
+
+CREATE TABLE submissions(
+  submission_id INTEGER PRIMARY KEY,
+  sweep_id      INTEGER NOT NULL REFERENCES sweeps(sweep_id),
+  submitted_ms  INTEGER NOT NULL,
+  spec_hash     TEXT NOT NULL,
+  file_text     TEXT NOT NULL,
+  new_jobs      INTEGER NOT NULL,
+  existing_jobs INTEGER NOT NULL
+) STRICT;
+
+CREATE TABLE experiments(
+  experiment_id INTEGER PRIMARY KEY,
+  sweep_id      INTEGER NOT NULL REFERENCES sweeps(sweep_id),
+  name          TEXT NOT NULL,
+  paper_code    TEXT,
+  config_text   TEXT NOT NULL,
+  config_hash   TEXT NOT NULL,
+  UNIQUE(sweep_id, name)
+) STRICT;
+
+CREATE TABLE jobs(
+  job_id          INTEGER PRIMARY KEY,
+  job_hex         TEXT NOT NULL UNIQUE,
+  experiment_id   INTEGER NOT NULL REFERENCES experiments(experiment_id),
+  seed            INTEGER NOT NULL,
+  state           TEXT NOT NULL CHECK(state IN ('queued','running','done','failed','cancelled')),
+  attempts_used   INTEGER NOT NULL DEFAULT 0 CHECK(attempts_used >= 0),
+  max_attempts    INTEGER NOT NULL CHECK(max_attempts >= 1),
+  current_attempt INTEGER NOT NULL DEFAULT 0 CHECK(current_attempt >= 0),
+  worker          TEXT,
+  lease_expiry_ms INTEGER,
+  queued_ms       INTEGER NOT NULL,
+  started_ms      INTEGER,
+  finished_ms     INTEGER,
+  error           TEXT
+) STRICT;
+CREATE INDEX jobs_by_state ON jobs(state);
+
+CREATE TABLE experiment_jobs(
+  experiment_id INTEGER NOT NULL REFERENCES experiments(experiment_id),
+  seed          INTEGER NOT NULL,
+  job_id        INTEGER NOT NULL REFERENCES jobs(job_id),
+  PRIMARY KEY(experiment_id, seed)
+) STRICT, WITHOUT ROWID;
+CREATE INDEX experiment_jobs_by_job ON experiment_jobs(job_id);
+
+CREATE TABLE workers(
+  worker_id     INTEGER PRIMARY KEY,
+  name          TEXT NOT NULL UNIQUE,
+  host          TEXT NOT NULL,
+  slots         INTEGER NOT NULL CHECK(slots >= 1),
+  first_seen_ms INTEGER NOT NULL,
+  last_seen_ms  INTEGER NOT NULL
+) STRICT;
+
+CREATE TABLE attempts(
+  job_id     INTEGER NOT NULL REFERENCES jobs(job_id),
+  attempt    INTEGER NOT NULL CHECK(attempt >= 1),
+  worker     TEXT NOT NULL,
+  host       TEXT,
+  started_ms INTEGER NOT NULL,
+  ended_ms   INTEGER,
+  outcome    TEXT NOT NULL
+             CHECK(outcome IN ('running','completed','lost','failed','handed_back','cancelled')),
+  error      TEXT,
+  PRIMARY KEY(job_id, attempt)
+) STRICT, WITHOUT ROWID;
+
+CREATE TABLE iterations(
+  job_id                INTEGER NOT NULL,
+  attempt               INTEGER NOT NULL,
+  iteration             INTEGER NOT NULL CHECK(iteration >= 1),
+  sampler               TEXT NOT NULL CHECK(sampler IN ('sub','global')),
+  anchor                TEXT NOT NULL CHECK(anchor IN ('sub','global')),
+  sample_count          INTEGER NOT NULL,
+  sample_unstable       INTEGER NOT NULL,
+  policy_unstable       INTEGER NOT NULL,
+  test_unstable         INTEGER,
+  step_mult             REAL NOT NULL,
+  predicted_improvement REAL,
+  actual_improvement    REAL,
+  seconds               REAL NOT NULL,
+  received_ms           INTEGER NOT NULL,
+  PRIMARY KEY(job_id, attempt, iteration),
+  FOREIGN KEY(job_id, attempt) REFERENCES attempts(job_id, attempt)
+) STRICT, WITHOUT ROWID;
+
+CREATE TABLE trajectory_costs(
+  job_id    INTEGER NOT NULL,
+  attempt   INTEGER NOT NULL,
+  iteration INTEGER NOT NULL,
+  kind      TEXT NOT NULL CHECK(kind IN ('sample','policy','test')),
+  idx       INTEGER NOT NULL CHECK(idx >= 0),
+  cost      REAL,
+  PRIMARY KEY(job_id, attempt, iteration, kind, idx),
+  FOREIGN KEY(job_id, attempt, iteration) REFERENCES iterations(job_id, attempt, iteration)
+) STRICT, WITHOUT ROWID;
+
+CREATE TABLE condition_stats(
+  job_id          INTEGER NOT NULL,
+  attempt         INTEGER NOT NULL,
+  iteration       INTEGER NOT NULL,
+  condition_index INTEGER NOT NULL CHECK(condition_index >= 0),
+  epsilon         REAL,
+  eta             REAL,
+  kl              REAL,
+  PRIMARY KEY(job_id, attempt, iteration, condition_index),
+  FOREIGN KEY(job_id, attempt, iteration) REFERENCES iterations(job_id, attempt, iteration)
+) STRICT, WITHOUT ROWID;
+
+CREATE TABLE phase_seconds(
+  job_id    INTEGER NOT NULL,
+  attempt   INTEGER NOT NULL,
+  iteration INTEGER NOT NULL,
+  phase     TEXT NOT NULL,
+  position  INTEGER NOT NULL,
+  seconds   REAL NOT NULL,
+  PRIMARY KEY(job_id, attempt, iteration, phase),
+  FOREIGN KEY(job_id, attempt, iteration) REFERENCES iterations(job_id, attempt, iteration)
+) STRICT, WITHOUT ROWID;
+
+CREATE TABLE trajectory_distances(
+  job_id           INTEGER NOT NULL,
+  attempt          INTEGER NOT NULL,
+  iteration        INTEGER NOT NULL,
+  kind             TEXT NOT NULL CHECK(kind IN ('sample','policy','test')),
+  idx              INTEGER NOT NULL CHECK(idx >= 0),
+  steps            INTEGER NOT NULL CHECK(steps >= 0),
+  final_distance_m REAL,
+  max_distance_m   REAL,
+  distances        BLOB NOT NULL CHECK(length(distances) = 8 * steps),
+  PRIMARY KEY(job_id, attempt, iteration, kind, idx),
+  FOREIGN KEY(job_id, attempt, iteration) REFERENCES iterations(job_id, attempt, iteration)
+) STRICT, WITHOUT ROWID;
+)sql";
+
+}  // namespace gps::store::internal
