@@ -1,0 +1,59 @@
+#pragma once
+
+// The experiment configuration (proto/experiment.proto): defaults, canonical text, job identity,
+// command-line overrides. Every ExperimentConfig this library returns is *resolved*: every field is
+// set, to the value the user gave or to the default the .proto file states.
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "proto/experiment.pb.h"
+
+namespace gps::config {
+
+/// Format-version tag hashed into every job id; bump it when CanonicalText's format changes.
+inline constexpr const char* kJobIdFormatVersion = "gpsfarm-job-v1";
+
+/// The configuration with every field set to its .proto default (`[default = ...]` or
+/// `(default_text)`). The spec's defaults: thesis table 4 and appendix C.
+const ExperimentConfig& DefaultExperimentConfig();
+
+/// `config` with every unset field filled in from the defaults (a set repeated field is kept whole).
+ExperimentConfig Resolved(const ExperimentConfig& config);
+
+/// Whether the 1-based `iteration` lies in `window`: first = 0 means never; last = 0 means through
+/// the final iteration; otherwise first ≤ iteration ≤ last.
+bool InWindow(const IterationWindow& window, int iteration);
+
+/// Every field of Resolved(config), one `dotted.path=value` line each, in .proto declaration order:
+/// doubles as %.17g, enums by lower-case name, bools true/false, repeated as [a,b]. Exact: equal
+/// text ⇔ equal configuration. Adding a field to the .proto changes the text of every config.
+std::string CanonicalText(const ExperimentConfig& config);
+
+/// BLAKE2b-128 (libsodium crypto_generichash) of kJobIdFormatVersion, CanonicalText(config) and the
+/// seed, as 32 lower-case hex digits. Equal ids ⇔ equal (resolved configuration, seed).
+std::string JobId(const ExperimentConfig& config, std::uint64_t seed);
+
+/// The full resolved configuration as YAML, nested like the .proto, one key per line with its
+/// `(help)` text as a comment; doubles in the shortest form that reads back exactly. Valid as the
+/// `defaults:`/`set:` block of a sweep file and reproduces `config` when read back.
+std::string ResolvedConfigText(const ExperimentConfig& config);
+
+/// Range, count and cross-field checks (windows in order, min ≤ max pairs, demonstration kinds that
+/// need a value) of a resolved configuration. Returns "key.path: message" strings; empty = valid.
+std::vector<std::string> CheckConfig(const ExperimentConfig& config);
+
+/// Applies one `key.path=value` assignment (`train --set`): the key is a dotted path of the .proto
+/// field names, the value a YAML scalar or flow list (`policy.network.hidden_sizes=[64, 64]`,
+/// `step.rule=classic`). The same validation as a sweep file; then the cross-field checks on the
+/// result. @throws SweepError with diagnostics "<source>:1:<column>: key.path: message"; `*config`
+/// is unchanged on error.
+void ApplyOverride(ExperimentConfig* config, const std::string& assignment,
+                   const std::string& source = "--set");
+
+/// Applies several assignments in order, collecting the errors of all before throwing.
+void ApplyOverrides(ExperimentConfig* config, const std::vector<std::string>& assignments,
+                    const std::string& source = "--set");
+
+}  // namespace gps::config

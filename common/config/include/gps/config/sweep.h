@@ -1,0 +1,104 @@
+#pragma once
+
+// Sweep files: a named set of experiments × seeds, and the figure groups drawn from them.
+// Format (docs in sweeps/README.md):
+//
+//   name: thesis                  # [A-Za-z0-9_.-]+
+//   seeds: 5                      # a count N (seeds 0..N-1) or a list [0, 3, 7]
+//   defaults: {...}               # partial configuration applied to every experiment
+//   experiments:                  # ordered as written
+//     RQ7:                        # name: [A-Za-z0-9_.-]+
+//       paper: E2                 # optional paper code(s): E<number>, or a list [E1, E8]
+//       label: "..."              # optional one-line label, description: optional text
+//       set: {...}                # partial configuration on top of defaults
+//       grid:                     # optional: one experiment per point of the product
+//         step.adaptation_factor: [1.15, 1.5]
+//   figures:
+//     fig2: {title: "...", kind: cost, experiments: [RQ-CTRL, RQ2-A], iterations: [1, 16, 50]}
+//
+// Configuration keys mirror proto/experiment.proto as nested maps; a key may also be a dotted path
+// (`step.adaptation_factor: 1.5`). A grid experiment `X` expands to experiments named
+// `X@key=value` (several keys: `X@k1=v1,k2=v2`, the last key varying fastest; values as
+// ResolvedConfigText writes them); a figure may list `X` for all its points.
+
+#include <cstdint>
+#include <iosfwd>
+#include <string>
+#include <vector>
+
+#include "gps/config/diagnostics.h"
+#include "gps/config/experiment.h"
+
+namespace gps::config {
+
+/// One experiment of a sweep (a grid expands into several).
+struct SweepExperiment {
+  std::string name;                      ///< unique in the sweep; `base@k=v` for grid points
+  std::string base_name;                 ///< the name in the file (== name without a grid)
+  std::vector<std::string> paper_codes;  ///< e.g. {"E1", "E8"}; empty when the thesis has none
+  std::string label;
+  std::string description;
+  /// Grid coordinates of this point as (dotted key, value text); empty without a grid.
+  std::vector<std::pair<std::string, std::string>> grid_point;
+  ExperimentConfig config;  ///< resolved: defaults, then `set`, then the grid point
+};
+
+enum class FigureKind {
+  kCost,      ///< cost against iteration
+  kDistance,  ///< target distance against time at chosen iterations
+  kUnstable,  ///< percentage of unstable sampled trajectories per iteration
+};
+
+/// "cost" | "distance" | "unstable".
+const char* FigureKindName(FigureKind kind);
+
+/// A named figure group.
+struct SweepFigure {
+  std::string name;
+  std::string title;
+  std::vector<FigureKind> kinds;         ///< default: all three
+  std::vector<std::string> experiments;  ///< expanded experiment names, in the order listed
+  /// 1-based iterations of the distance plots; default {1, (K+1)/2, K}, K = the fewest iterations
+  /// of the figure's experiments.
+  std::vector<int> iterations;
+};
+
+/// One (experiment, seed) run.
+struct Job {
+  int experiment_index = 0;  ///< into Sweep::experiments
+  std::string experiment;
+  std::uint64_t seed = 0;
+  std::string job_id;  ///< JobId(config, seed), 32 hex digits
+};
+
+struct Sweep {
+  std::string name;
+  std::vector<std::uint64_t> seeds;
+  std::vector<SweepExperiment> experiments;  ///< as ordered in the file
+  std::vector<SweepFigure> figures;          ///< as ordered in the file
+  std::string source_path;
+  std::string source_text;  ///< the file's bytes, to store next to results
+
+  /// experiments × seeds, experiment-major, in file order.
+  std::vector<Job> Jobs() const;
+  /// The experiment called `name`, or nullptr.
+  const SweepExperiment* FindExperiment(const std::string& name) const;
+};
+
+/// Reads and validates a sweep file. Strict: unknown keys (with a nearest-key suggestion), wrong
+/// types, out-of-range values, inconsistent windows, bad seeds, unknown figure experiments,
+/// experiments with identical resolved configurations and YAML syntax errors are all reported.
+/// @throws SweepError with every problem found.
+Sweep LoadSweepFile(const std::string& path);
+
+/// LoadSweepFile on text already in memory; `source_name` appears in the diagnostics.
+Sweep LoadSweepText(const std::string& text, const std::string& source_name);
+
+/// `gpsfarm sweep show`: without `experiment`, one line per job "<experiment> <seed> <job id>"
+/// (columns padded); with `experiment` (a name, or the base name of a grid) only its jobs, or with
+/// `resolved` its full resolved configuration (ResolvedConfigText, after a "# experiment" line).
+/// Returns 0; 2 after printing the errors on `err` for an invalid file or an unknown experiment.
+int RunSweepShow(const std::string& path, const std::string& experiment, bool resolved,
+                 std::ostream& out, std::ostream& err);
+
+}  // namespace gps::config

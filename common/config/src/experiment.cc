@@ -1,0 +1,280 @@
+#include "gps/config/experiment.h"
+
+#include <google/protobuf/text_format.h>
+#include <sodium.h>
+#include <yaml-cpp/yaml.h>
+
+#include <memory>
+
+#include "gps/base/check.h"
+#include "gps/config/diagnostics.h"
+#include "yaml_config.h"
+
+namespace gps::config {
+
+namespace pb = google::protobuf;
+
+std::string Diagnostic::ToString() const {
+  // Appended piecewise: GCC 12 flags `":" + std::to_string(...)` with a false -Wrestrict.
+  std::string out = source;
+  if (line > 0) {
+    out.append(":").append(std::to_string(line));
+    out.append(":").append(std::to_string(column));
+  }
+  out.append(": ");
+  if (!key_path.empty()) out.append(key_path).append(": ");
+  out.append(message);
+  return out;
+}
+
+namespace {
+
+std::string JoinDiagnostics(const std::vector<Diagnostic>& diagnostics) {
+  std::string out;
+  for (const Diagnostic& d : diagnostics) {
+    if (!out.empty()) out += '\n';
+    out += d.ToString();
+  }
+  return out;
+}
+
+// The `(default_text)` of `field` parsed as a value of its parent type (field set, rest unset), or
+// nullptr when the field has none. The option holds text that must parse; a typo there is a bug.
+std::unique_ptr<pb::Message> ParseFieldDefault(const pb::Message& parent,
+                                               const pb::FieldDescriptor* field) {
+  if (!field->options().HasExtension(default_text)) return nullptr;
+  const std::string& text = field->options().GetExtension(default_text);
+  const std::string wrapped = field->cpp_type() == pb::FieldDescriptor::CPPTYPE_MESSAGE
+                                  ? field->name() + " { " + text + " }"
+                                  : field->name() + ": [" + text + "]";
+  std::unique_ptr<pb::Message> holder(parent.New());
+  const bool parsed = pb::TextFormat::ParseFromString(wrapped, holder.get());
+  GPS_DEMAND(parsed);
+  return holder;
+}
+
+// Sets every unset field of `message`: from `hint` (a value of the same type whose set fields take
+// precedence over the .proto defaults) where it has the field, else from the .proto.
+void FillDefaults(pb::Message* message, const pb::Message* hint) {
+  const pb::Descriptor* d = message->GetDescriptor();
+  const pb::Reflection* r = message->GetReflection();
+  for (int i = 0; i < d->field_count(); ++i) {
+    const pb::FieldDescriptor* f = d->field(i);
+    std::unique_ptr<pb::Message> parsed;
+    const pb::Message* field_hint = nullptr;
+    if (hint != nullptr && (f->is_repeated() ? r->FieldSize(*hint, f) > 0 : r->HasField(*hint, f))) {
+      field_hint = hint;
+    } else if ((parsed = ParseFieldDefault(*message, f))) {
+      field_hint = parsed.get();
+    }
+    if (f->is_repeated()) {
+      if (r->FieldSize(*message, f) == 0 && field_hint != nullptr) {
+        for (int k = 0; k < r->FieldSize(*field_hint, f); ++k) {
+          switch (f->cpp_type()) {
+            case pb::FieldDescriptor::CPPTYPE_INT32:
+              r->AddInt32(message, f, r->GetRepeatedInt32(*field_hint, f, k));
+              break;
+            case pb::FieldDescriptor::CPPTYPE_DOUBLE:
+              r->AddDouble(message, f, r->GetRepeatedDouble(*field_hint, f, k));
+              break;
+            default:
+              GPS_DEMAND(false && "repeated field type without default support");
+          }
+        }
+      }
+      continue;
+    }
+    if (f->cpp_type() == pb::FieldDescriptor::CPPTYPE_MESSAGE) {
+      FillDefaults(r->MutableMessage(message, f),
+                   field_hint != nullptr ? &r->GetMessage(*field_hint, f) : nullptr);
+      continue;
+    }
+    if (r->HasField(*message, f)) continue;
+    const pb::Message& source = field_hint != nullptr ? *field_hint : *message;
+    switch (f->cpp_type()) {
+      case pb::FieldDescriptor::CPPTYPE_INT32:
+        r->SetInt32(message, f, r->GetInt32(source, f));
+        break;
+      case pb::FieldDescriptor::CPPTYPE_INT64:
+        r->SetInt64(message, f, r->GetInt64(source, f));
+        break;
+      case pb::FieldDescriptor::CPPTYPE_UINT32:
+        r->SetUInt32(message, f, r->GetUInt32(source, f));
+        break;
+      case pb::FieldDescriptor::CPPTYPE_UINT64:
+        r->SetUInt64(message, f, r->GetUInt64(source, f));
+        break;
+      case pb::FieldDescriptor::CPPTYPE_DOUBLE:
+        r->SetDouble(message, f, r->GetDouble(source, f));
+        break;
+      case pb::FieldDescriptor::CPPTYPE_FLOAT:
+        r->SetFloat(message, f, r->GetFloat(source, f));
+        break;
+      case pb::FieldDescriptor::CPPTYPE_BOOL:
+        r->SetBool(message, f, r->GetBool(source, f));
+        break;
+      case pb::FieldDescriptor::CPPTYPE_ENUM:
+        r->SetEnum(message, f, r->GetEnum(source, f));
+        break;
+      case pb::FieldDescriptor::CPPTYPE_STRING:
+        r->SetString(message, f, r->GetString(source, f));
+        break;
+      case pb::FieldDescriptor::CPPTYPE_MESSAGE:
+        break;
+    }
+  }
+}
+
+void AppendCanonical(const pb::Message& message, const std::string& prefix, std::string* out) {
+  const pb::Descriptor* d = message.GetDescriptor();
+  for (int i = 0; i < d->field_count(); ++i) {
+    const pb::FieldDescriptor* f = d->field(i);
+    const std::string path = prefix.empty() ? f->name() : prefix + "." + f->name();
+    if (f->cpp_type() == pb::FieldDescriptor::CPPTYPE_MESSAGE && !f->is_repeated()) {
+      AppendCanonical(message.GetReflection()->GetMessage(message, f), path, out);
+      continue;
+    }
+    *out += path + "=" + internal::FieldText(message, f, /*exact=*/true) + "\n";
+  }
+}
+
+void AppendResolved(const pb::Message& message, int indent, std::string* out) {
+  const pb::Descriptor* d = message.GetDescriptor();
+  const std::string pad(static_cast<std::size_t>(indent), ' ');
+  for (int i = 0; i < d->field_count(); ++i) {
+    const pb::FieldDescriptor* f = d->field(i);
+    const std::string help =
+        f->options().HasExtension(gps::config::help) ? f->options().GetExtension(gps::config::help) : "";
+    if (f->cpp_type() == pb::FieldDescriptor::CPPTYPE_MESSAGE && !f->is_repeated()) {
+      *out += pad + f->name() + ":" + (help.empty() ? "" : "  # " + help) + "\n";
+      AppendResolved(message.GetReflection()->GetMessage(message, f), indent + 2, out);
+      continue;
+    }
+    *out += pad + f->name() + ": " + internal::FieldText(message, f, /*exact=*/false) +
+            (help.empty() ? "" : "  # " + help) + "\n";
+  }
+}
+
+}  // namespace
+
+SweepError::SweepError(std::vector<Diagnostic> diagnostics)
+    : std::runtime_error(JoinDiagnostics(diagnostics)), diagnostics_(std::move(diagnostics)) {}
+
+const ExperimentConfig& DefaultExperimentConfig() {
+  static const ExperimentConfig* const kDefaults = [] {
+    auto* config = new ExperimentConfig;
+    FillDefaults(config, nullptr);
+    return config;
+  }();
+  return *kDefaults;
+}
+
+ExperimentConfig Resolved(const ExperimentConfig& config) {
+  ExperimentConfig resolved = config;
+  FillDefaults(&resolved, &DefaultExperimentConfig());
+  return resolved;
+}
+
+bool InWindow(const IterationWindow& window, int iteration) {
+  if (window.first() <= 0) return false;
+  return iteration >= window.first() && (window.last() == 0 || iteration <= window.last());
+}
+
+std::string CanonicalText(const ExperimentConfig& config) {
+  std::string out;
+  AppendCanonical(Resolved(config), "", &out);
+  return out;
+}
+
+std::string JobId(const ExperimentConfig& config, std::uint64_t seed) {
+  GPS_DEMAND(sodium_init() >= 0);
+  // Length-prefixed parts, so no (text, seed) pair can be confused with another.
+  const std::string text = CanonicalText(config);
+  const std::string message = std::string(kJobIdFormatVersion) + "\n" +
+                              std::to_string(text.size()) + "\n" + text + "seed=" +
+                              std::to_string(seed) + "\n";
+  unsigned char hash[16];
+  crypto_generichash(hash, sizeof hash, reinterpret_cast<const unsigned char*>(message.data()),
+                     message.size(), nullptr, 0);
+  char hex[2 * sizeof hash + 1];
+  sodium_bin2hex(hex, sizeof hex, hash, sizeof hash);
+  return hex;
+}
+
+std::string ResolvedConfigText(const ExperimentConfig& config) {
+  std::string out;
+  AppendResolved(Resolved(config), 0, &out);
+  return out;
+}
+
+std::vector<std::string> CheckConfig(const ExperimentConfig& config) {
+  std::vector<std::string> problems;
+  for (const auto& [paths, message] : internal::ConsistencyProblems(Resolved(config))) {
+    problems.push_back(paths.front() + ": " + message);
+  }
+  return problems;
+}
+
+namespace {
+
+// One `key=value` assignment onto `config`; `line` is the assignment's position in the list.
+// The assignment is read as the YAML map entry `key: value`, so a value may be anything YAML allows
+// in flow style; positions are mapped back to the assignment (the ": " is one column wider).
+void ApplyAssignment(ExperimentConfig* config, const std::string& assignment, int line,
+                     const std::string& source, internal::DiagnosticSink* sink,
+                     internal::Origins* origins) {
+  const std::size_t equals = assignment.find('=');
+  const std::size_t key_begin = assignment.find_first_not_of(' ');
+  if (equals == std::string::npos || key_begin >= equals) {
+    sink->Add(source, line, 1, "", "expected key.path=value, got '" + assignment + "'");
+    return;
+  }
+  const std::string text = assignment.substr(0, equals) + ": " + assignment.substr(equals + 1);
+  internal::SourceMap map{source, line, 0};
+  map.shift_from_column = static_cast<int>(equals) + 1;
+  map.shift_by = -1;
+  YAML::Node node;
+  try {
+    node = YAML::Load(text);
+  } catch (const YAML::ParserException& e) {
+    int l = 0;
+    int c = 0;
+    map.Position(e.mark, &l, &c);
+    sink->Add(source, l, c, "", "invalid value: " + e.msg);
+    return;
+  }
+  if (!node.IsMap() || node.size() != 1) {
+    sink->Add(source, line, 1, "", "expected key.path=value, got '" + assignment + "'");
+    return;
+  }
+  ExperimentConfig scratch = *config;
+  const std::size_t errors_before = sink->size();
+  internal::ConfigWriter writer(&map, sink, origins);
+  writer.ApplyMap(node, &scratch, "", "");
+  if (sink->size() == errors_before) *config = std::move(scratch);
+}
+
+}  // namespace
+
+void ApplyOverrides(ExperimentConfig* config, const std::vector<std::string>& assignments,
+                    const std::string& source) {
+  ExperimentConfig result = Resolved(*config);
+  internal::DiagnosticSink sink;
+  internal::Origins origins;
+  for (std::size_t i = 0; i < assignments.size(); ++i) {
+    ApplyAssignment(&result, assignments[i], static_cast<int>(i) + 1, source, &sink, &origins);
+  }
+  if (sink.empty()) {
+    internal::Origin fallback{source, 1, 1, "", 0};
+    internal::CheckConsistency(result, origins, fallback, &sink);
+  }
+  sink.ThrowIfAny();
+  *config = std::move(result);
+}
+
+void ApplyOverride(ExperimentConfig* config, const std::string& assignment,
+                   const std::string& source) {
+  ApplyOverrides(config, {assignment}, source);
+}
+
+}  // namespace gps::config
