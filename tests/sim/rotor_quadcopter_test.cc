@@ -98,29 +98,32 @@ TEST(RotorQuadcopterTest, MixingReproducesPrintedD32Signs) {
   // 1, 4 (−x side): (+, −, −, +) — the printed vectors of eq. D.32, its lost element being +1.
   const RotorQuadcopter plant;
   const Action hover(kParams.body.mass_kg * kParams.body.gravity_mps2, 0, 0, 0);
-  const MotorVector base = plant.ReferenceRates(hover);
-  const MotorVector dx = plant.ReferenceRates(hover + Action(0, 0.01, 0, 0)) - base;
-  const MotorVector dy = plant.ReferenceRates(hover + Action(0, 0, 0.01, 0)) - base;
+  const MotorVector base = plant.SteadyStateRates(hover);
+  const MotorVector dx = plant.SteadyStateRates(hover + Action(0, 0.01, 0, 0)) - base;
+  const MotorVector dy = plant.SteadyStateRates(hover + Action(0, 0, 0.01, 0)) - base;
   EXPECT_EQ(dx.cwiseSign(), MotorVector(-1, -1, 1, 1));
   EXPECT_EQ(dy.cwiseSign(), MotorVector(1, -1, -1, 1));
-  // Positive Mz spins up the s = −1 props (2, 4): their larger drag torque's reaction is +z.
-  const MotorVector dz = plant.ReferenceRates(hover + Action(0, 0, 0, 0.01)) - base;
+  // At steady state a positive Mz spins up the s = −1 props (2, 4): their larger drag torque's
+  // reaction is +z.
+  const MotorVector dz = plant.SteadyStateRates(hover + Action(0, 0, 0, 0.01)) - base;
   EXPECT_EQ(dz.cwiseSign(), MotorVector(-1, 1, -1, 1));
 }
 
 TEST(RotorQuadcopterTest, AtSteadyStateRealisedWrenchEqualsCommand) {
   // Hold a command long enough for the rate loop to settle, then the thrust and moments the rotors
-  // exert must equal the command. From hover the motors first slew at ≈ 2e4 rad/s² (torque-limited,
-  // see LargeRateStepIsTorqueLimited) by up to ~450 rad/s (≈ 25 ms), then converge by 0.70 per
-  // 1e-5 s step; 60 ms leaves rounding only: tolerance 1e-9 of the thrust.
+  // exert must equal the command: Mz at every instant (the torques' spin mode), F, Mx, My once the
+  // rate loop has converged. From hover the motors first slew at ≈ 2e4 rad/s² (torque-limited, see
+  // LargeRateStepIsTorqueLimited) by up to ~450 rad/s (≈ 25 ms); 60 ms is past that. The spin mode
+  // of α still drifts toward the drag equilibrium at ≤ |Mz + s·τ_d|/I_p ≈ 600 rad/s² (sum of four),
+  // a ramp the rate loop follows with lag I_p/K_α: α trails α_ref by ≲ 5e-3 rad/s, i.e.
+  // ≲ 2 k_l α_h · 5e-3 ≈ 2e-5 N of thrust per motor. Tolerance 3e-5 (measured ≤ 4e-6).
   const RotorQuadcopter plant(kParams, 0.06, 1e-5);
   RandomStream rng(2, "steady wrench");
   for (int trial = 0; trial < 30; ++trial) {
     const Action u = RandomFeasibleCommand(rng);
     const RotorState x = plant.Step(plant.HoverAt(Vector3d::Zero()), u);
-    EXPECT_LT((PropRates(x) - plant.ReferenceRates(u)).norm(), 1e-9 * HoverRate());
     const Action realised = plant.BodyWrench(x, plant.MotorTorques(x, u));
-    EXPECT_TRUE(testing::MatricesNear(realised, u, 1e-9 * u(0))) << "command " << u.transpose();
+    EXPECT_TRUE(testing::MatricesNear(realised, u, 3e-5)) << "command " << u.transpose();
   }
 }
 
@@ -135,12 +138,61 @@ TEST(RotorQuadcopterTest, AtSteadyStateBodyDerivativeEqualsSimplifiedModel) {
     State body;
     for (int i = 0; i < kStateDim; ++i) body(i) = rng.Uniform(-3, 3);
     body.segment<4>(I::kQuaternion).normalize();
-    const RotorState x = RotorQuadcopter::Join(body, rotor.ReferenceRates(u));
+    const RotorState x = RotorQuadcopter::Join(body, rotor.SteadyStateRates(u));
     const RotorState xdot = rotor.Derivative(x, rotor.MotorTorques(x, u));
     const State expected = simplified.Derivative(body, u);
     EXPECT_TRUE(testing::MatricesNear(xdot.head<kStateDim>(), expected, 1e-9 * expected.norm()));
     EXPECT_LT(xdot.tail<kMotorCount>().norm(), 1e-6);  // α̇ = 0: a steady state
   }
+}
+
+TEST(RotorQuadcopterTest, ReferenceRatesKeepTheSpinModeAndRealiseThrustAndTilt) {
+  // The rate loop's targets: thrust, Mx, My of k_l α_ref|α_ref| equal the command, and the spin
+  // mode Σ s_i α_ref,i equals the current one (so the loop leaves the yaw to the torques).
+  const RotorQuadcopter plant;
+  const MotorVector s = RotorQuadcopter::SpinDirections();
+  RandomStream rng(6, "reference rates");
+  for (int trial = 0; trial < 200; ++trial) {
+    const Action u = RandomFeasibleCommand(rng);
+    RotorState x = plant.HoverAt(Vector3d::Zero());
+    for (int i = 0; i < kMotorCount; ++i) x(kPropRateIndex + i) += rng.Uniform(-150, 150);
+    const MotorVector alpha_ref = plant.ReferenceRates(x, u);
+    EXPECT_NEAR(s.dot(alpha_ref), s.dot(PropRates(x)), 1e-9 * HoverRate());
+    const RotorState at_ref = RotorQuadcopter::Join(RotorQuadcopter::Body(x), alpha_ref);
+    const Action wrench = plant.BodyWrench(at_ref, MotorVector::Zero());
+    EXPECT_TRUE(testing::MatricesNear(wrench.head<3>(), u.head<3>(), 1e-9 * u(0)));
+  }
+}
+
+TEST(RotorQuadcopterTest, YawMomentIsRealisedAtOnce) {
+  // The spin mode of the motor torques realises Mz from the first internal step on, while thrust
+  // and tilt are still converging, as long as no motor torque clips at ±τ_max (a larger Mx/My
+  // step clips, and the per-motor clip then leaks into the yaw until the slew is over).
+  const RotorQuadcopter plant;
+  RotorState x = plant.HoverAt(Vector3d::Zero());
+  const Action u(kParams.body.mass_kg * kParams.body.gravity_mps2, 1e-3, -5e-4, 0.4);
+  const Action first = plant.BodyWrench(x, plant.MotorTorques(x, u));
+  EXPECT_NEAR(first(3), u(3), 1e-12);
+  EXPECT_GT(std::abs(first(1) - u(1)), 1e-4);  // Mx not yet there
+  const RotorQuadcopter one_step(kParams, 1e-5, 1e-5);
+  for (int k = 0; k < 5; ++k) {
+    x = one_step.Step(x, u);
+    // Newton leaves ~1e-12 of spin mode in the feedback: tolerance 1e-9 N·m.
+    EXPECT_NEAR(plant.BodyWrench(x, plant.MotorTorques(x, u))(3), u(3), 1e-9) << k;
+  }
+}
+
+TEST(RotorQuadcopterTest, PropellerSpinModeSettlesAtTheDragEquilibrium) {
+  // Held long enough (3 s ≈ 13 open-loop time constants I_p/(2 k_pd α_h) ≈ 0.24 s), the rates reach
+  // the true steady state SteadyStateRates(u), where the yaw is carried by the drag differential.
+  const RotorQuadcopter plant(kParams, 0.5, 1e-5);
+  const Action u(6.0, 0.1, -0.05, 0.01);
+  RotorState x = plant.HoverAt(Vector3d::Zero());
+  for (int t = 0; t < 6; ++t) x = plant.Step(x, u);
+  EXPECT_LT((PropRates(x) - plant.SteadyStateRates(u)).norm(), 1e-4);
+  // The yaw differential is a real one: the s = −1 pair spins faster than with Mz = 0.
+  const MotorVector without_yaw = plant.SteadyStateRates(Action(6.0, 0.1, -0.05, 0.0));
+  EXPECT_GT(PropRates(x)(1) - without_yaw(1), 1.0);
 }
 
 TEST(RotorQuadcopterTest, HoverStaysPut) {
@@ -218,7 +270,7 @@ TEST(RotorQuadcopterTest, ThesisYawFeedforwardRealisesAlmostNoSteadyYaw) {
   // differential that results gives Mz_realised = 2 k_pd α_h Mz/K_α (≈ 1.4e-4 Mz) — the reason
   // the default allocation puts the yaw into the reference rates instead.
   RotorParams params = kParams;
-  params.yaw_allocation = YawAllocation::kThesisTorqueFeedforward;
+  params.yaw_allocation = YawAllocation::kThesisAsPrinted;
   const RotorQuadcopter plant(params, 2e-3, 1e-5);  // small rate changes: settled after 2 ms
   const double mz = 0.1;
   const Action u(kParams.body.mass_kg * kParams.body.gravity_mps2, 0, 0, mz);

@@ -1,5 +1,6 @@
 #include "gps/sim/rotor_quadcopter.h"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -70,31 +71,74 @@ Action RotorQuadcopter::SimplifiedLimits() const {
                 4 * params_.max_motor_torque);
 }
 
-MotorVector RotorQuadcopter::ReferenceRates(const Action& u) const {
+MotorVector RotorQuadcopter::TiltThrust(const Action& u) const {
   const Eigen::Matrix<double, kMotorCount, 2> signs = MotorSigns();
   // M_th = Σ r_i × (0, 0, f_i) = Σ (y_i f_i, −x_i f_i, 0) (eq. D.14), so a differential thrust
   // a·sgn(y_i) gives Mx = 4 r_y a and b·sgn(x_i) gives My = −4 r_x b (eq. D.32, re-derived).
   MotorVector thrust = MotorVector::Constant(u(0) / 4.0);
   thrust += (u(1) / (4.0 * params_.arm_y)) * signs.col(1);
   thrust -= (u(2) / (4.0 * params_.arm_x)) * signs.col(0);
-  if (params_.yaw_allocation == YawAllocation::kDragDifferential) {
-    // Steady α: τ_i = τ_d,i = (k_pd/k_l) f_i, and the body yaw is −Σ s_i τ_i (eq. D.15), so a
-    // thrust pattern c·s_i gives Mz = −4 (k_pd/k_l) c.
-    thrust -= (params_.k_lift / params_.k_prop_drag * u(3) / 4.0) * SpinDirections();
-  }
-  // Eq. D.33: β = f/k_l, α_ref = sign(β) √|β|.
+  return thrust;
+}
+
+MotorVector RotorQuadcopter::RatesOf(const MotorVector& thrust) const {
+  // Eq. D.33: β = f/k_l, α = sign(β) √|β|.
   const MotorVector beta = thrust / params_.k_lift;
   return beta.cwiseSign().cwiseProduct(beta.cwiseAbs().cwiseSqrt());
 }
 
+MotorVector RotorQuadcopter::SteadyStateRates(const Action& u) const {
+  // Steady α: τ_i = τ_d,i = (k_pd/k_l) f_i and the body yaw is −Σ s_i τ_i (eq. D.15), so the
+  // thrust pattern c·s_i gives Mz = −4 (k_pd/k_l) c; it adds no thrust, Mx or My ({1, sgn x,
+  // sgn y, s} are orthogonal).
+  return RatesOf(TiltThrust(u) -
+                 (params_.k_lift / params_.k_prop_drag * u(3) / 4.0) * SpinDirections());
+}
+
+MotorVector RotorQuadcopter::ReferenceRates(const RotorState& x, const Action& u) const {
+  const MotorVector base = TiltThrust(u);
+  if (params_.yaw_allocation == YawAllocation::kThesisAsPrinted) return RatesOf(base);
+  // Find c with h(c) = Σ s_i α_i(base + c s) − Σ s_i α_i = 0. h is increasing in c (each
+  // s_i α_i(f_i) rises with c), so bracket the root and run Newton, bisecting when a Newton step
+  // leaves the bracket (α'(f) = 1/(2√(k_l|f|)) is unbounded at f = 0).
+  const MotorVector s = SpinDirections();
+  const double target = s.dot(x.tail<kMotorCount>());
+  const auto h = [&](double c) { return s.dot(RatesOf(base + c * s)) - target; };
+  const double scale = std::max(base.cwiseAbs().maxCoeff(), 1e-3);
+  double lo = -scale, hi = scale;
+  for (int i = 0; i < 64 && h(lo) > 0; ++i) lo *= 2;
+  for (int i = 0; i < 64 && h(hi) < 0; ++i) hi *= 2;
+  double c = 0.5 * (lo + hi);
+  for (int iteration = 0; iteration < 100; ++iteration) {
+    const MotorVector f = base + c * s;
+    const double value = s.dot(RatesOf(f)) - target;
+    if (value > 0) hi = c; else lo = c;
+    const double slope =
+        (0.5 / std::sqrt(params_.k_lift) * f.cwiseAbs().cwiseSqrt().cwiseInverse()).sum();
+    double next = c - value / slope;
+    if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
+    if (std::abs(next - c) <= 1e-15 * scale || hi - lo <= 1e-15 * scale) {
+      c = next;
+      break;
+    }
+    c = next;
+  }
+  return RatesOf(base + c * s);
+}
+
 MotorVector RotorQuadcopter::MotorTorques(const RotorState& x, const Action& u) const {
   const MotorVector alpha = x.tail<kMotorCount>();
+  const MotorVector s = SpinDirections();
+  const MotorVector drag = params_.k_prop_drag * SignedSquare(alpha);  // eq. D.16
   // Eq. D.34: the τ_d term cancels the propeller drag so that α̇ = K_α (α_ref − α)/I_p.
-  MotorVector torque = params_.K_alpha * (ReferenceRates(u) - alpha) +
-                       params_.k_prop_drag * SignedSquare(alpha);
-  if (params_.yaw_allocation == YawAllocation::kThesisTorqueFeedforward) {
+  MotorVector torque = params_.K_alpha * (ReferenceRates(x, u) - alpha) + drag;
+  if (params_.yaw_allocation == YawAllocation::kDirectTorque) {
+    // Set the spin mode: −Σ s_i τ_i = Mz exactly (eq. D.15). K_α (α_ref − α) has no spin mode
+    // (ReferenceRates keeps Σ s_i α_i), so this replaces the drag's spin mode by −Mz.
+    torque -= ((u(3) + s.dot(drag)) / 4.0) * s;
+  } else {
     // Eq. D.31, with the sign that makes its reaction −Σ τ_z,i s_i equal +Mz under eq. D.15.
-    torque -= (u(3) / 4.0) * SpinDirections();
+    torque -= (u(3) / 4.0) * s;
   }
   const double limit = params_.max_motor_torque;
   return torque.cwiseMax(-limit).cwiseMin(limit);
@@ -146,7 +190,7 @@ RotorState RotorQuadcopter::Step(const RotorState& x0, const Action& commanded) 
 RotorState RotorQuadcopter::HoverAt(const Vector3d& position) const {
   const QuadcopterParams& body = params_.body;
   const Action hover(body.mass_kg * body.gravity_mps2, 0, 0, 0);
-  return Join(StateAtRest(position), ReferenceRates(hover));
+  return Join(StateAtRest(position), SteadyStateRates(hover));
 }
 
 }  // namespace gps::sim

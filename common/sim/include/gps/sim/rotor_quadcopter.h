@@ -35,17 +35,23 @@ using MotorVector = Eigen::Matrix<double, kMotorCount, 1>;
 inline constexpr int kPropRateIndex = kStateDim;
 
 /// How the motor controller realises the commanded yaw moment Mz.
+///
+/// The body feels the motor torques' reaction −Σ τ_i u_m,i (eq. D.15) at once, whereas a yaw from
+/// the propeller drag differential builds up with the propellers' open-loop time constant
+/// I_p/(2 k_pd ᾱ) ≈ 0.24 s and swaps ~I_p Σ|Δα| of angular momentum with the body on the way (eight
+/// times Mz·dt at dt = 0.03 for a drag-differential step: enough to destabilise the demonstrator's
+/// yaw loop). So yaw goes through the motor torques directly, as eq. D.31 intends.
 enum class YawAllocation {
-  /// Default. The body feels the reaction −Σ τ_i u_m,i (eq. D.15), which at constant propeller rate
-  /// equals the propeller drag torques, so a steady Mz needs a drag differential between the two
-  /// spin directions: the reference rates include the thrust pattern −s_i (k_l/k_pd) Mz/4 (zero net
-  /// thrust, zero Mx/My). At steady state thrust and all three moments equal the command.
-  kDragDifferential,
-  /// Eq. D.31 as printed (sign corrected so that its reaction is +Mz under eq. D.15): a feed-forward
-  /// motor torque τ_z,ref = −s Mz/4 and no yaw term in the reference rates. It only acts during the
-  /// ~I_p/K_α transient; at steady state it shifts α by τ_z,ref/K_α and realises just
-  /// ≈ 2 k_pd ᾱ/K_α ≈ 1.4e-4 of Mz. Kept to document why the default differs from the thesis.
-  kThesisTorqueFeedforward,
+  /// Default. The spin-direction mode of the torques is set to realise Mz exactly at every instant,
+  /// τ_z = −s (Mz + s·τ_d)/4, and the rate loop acts only on the other three modes (thrust, Mx, My):
+  /// its target rates keep the current spin-mode Σ s_i α_i, which then drifts (≈ 0.24 s) toward the
+  /// drag-differential equilibrium Σ s_i τ_d,i = −Mz. Thrust, Mx, My follow the command after the
+  /// rate loop's lag; Mz follows it exactly while no motor torque saturates.
+  kDirectTorque,
+  /// Eqs. D.31–D.34 as printed (D.31's sign corrected so its reaction is +Mz under eq. D.15): the
+  /// rate loop also acts on the spin mode and undoes the feed-forward within ~I_p/K_α; at steady
+  /// state it realises only ≈ 2 k_pd ᾱ/K_α ≈ 1.4e-4 of Mz. Kept to show why the default differs.
+  kThesisAsPrinted,
 };
 
 /// Rotor-model parameters (thesis table D.1, table D.2 for K_α). MKS units.
@@ -58,7 +64,7 @@ struct RotorParams {
   double arm_x = 0.225;              ///< m: motors at (±r_x, ±r_y, 0)
   double arm_y = 0.225;              ///< m
   double K_alpha = 1.0;              ///< N·m·s: motor-rate feedback gain (eq. D.34)
-  YawAllocation yaw_allocation = YawAllocation::kDragDifferential;
+  YawAllocation yaw_allocation = YawAllocation::kDirectTorque;
 };
 
 /// The rotor plant with its motor controller. Immutable after construction (thread-safe const use).
@@ -82,12 +88,17 @@ class RotorQuadcopter {
   /// with α_max = √(τ_max / k_pd) (the rate at which drag uses the whole motor torque).
   Action SimplifiedLimits() const;
 
-  /// Steady-state propeller rates that realise the body input u = [F, Mx, My, Mz] (eqs. D.32–D.33,
-  /// yaw per yaw_allocation): per-motor thrust f = F/4 + Δf, α_ref = sign(β)√|β|, β = f/k_l.
-  MotorVector ReferenceRates(const Action& u) const;
+  /// The propeller rates of the steady state (α̇ = 0, τ = τ_d) at which the rotors exert exactly
+  /// u = [F, Mx, My, Mz]: per-motor thrust f = F/4 + Δf (eq. D.32, re-derived) plus the yaw pattern
+  /// −s (k_l/k_pd) Mz/4 of the drag differential, α = sign(β)√|β|, β = f/k_l (eq. D.33).
+  MotorVector SteadyStateRates(const Action& u) const;
 
-  /// Motor controller (eq. D.34): τ = K_α (α_ref − α) + τ_z,ref + τ_d(α), clamped to ±τ_max.
-  /// `u` is used as given (Step() clamps it first).
+  /// Target rates of the rate loop at state x: thrust f = F/4 + Δf + c s with c such that
+  /// Σ s_i α_ref,i = Σ s_i α_i (kDirectTorque; safeguarded Newton on c), or c = 0 (kThesisAsPrinted).
+  MotorVector ReferenceRates(const RotorState& x, const Action& u) const;
+
+  /// Motor controller (eq. D.34): τ = K_α (α_ref − α) + τ_z + τ_d(α), clamped to ±τ_max, with τ_z
+  /// per yaw_allocation. `u` is used as given (Step() clamps it first).
   MotorVector MotorTorques(const RotorState& x, const Action& u) const;
 
   /// The thrust and moments the rotors exert on the body for motor torques τ (clamped):
@@ -117,6 +128,9 @@ class RotorQuadcopter {
   static MotorVector SpinDirections();                        // s_i = (+1, −1, +1, −1)
 
  private:
+  MotorVector TiltThrust(const Action& u) const;        // F/4 + Δf (thrust, Mx, My)
+  MotorVector RatesOf(const MotorVector& thrust) const;  // eq. D.33
+
   RotorParams params_;
   SimplifiedQuadcopter body_;  // body equations of motion (its clamp is not used here)
   double dt_;
