@@ -1,0 +1,306 @@
+#include "gps/control/demonstration.h"
+
+#include <cmath>
+#include <memory>
+#include <stdexcept>
+
+#include <Eigen/Cholesky>
+
+#include "gps/base/check.h"
+
+namespace gps::control {
+
+using Eigen::MatrixXd;
+using Eigen::Vector3d;
+using Eigen::VectorXd;
+using sim::kActionDim;
+using sim::kStateDim;
+
+namespace {
+
+double SquaredDistance(const Eigen::Ref<const MatrixXd>& states, int row, const Vector3d& target) {
+  return (states.row(row).segment<3>(sim::StateIndex::kPosition).transpose() - target).squaredNorm();
+}
+
+}  // namespace
+
+// ---- rollouts -----------------------------------------------------------------------------------
+
+double Rollout::Cost() const { return TrajectoryCost(X.topRows(T()), target); }
+
+bool Rollout::Unstable() const { return IsUnstable(X.topRows(T()), target); }
+
+MatrixXd DrawInputNoise(int T, double variance, RandomStream& stream) {
+  GPS_DEMAND(T >= 0 && variance >= 0.0);
+  MatrixXd noise(T, kActionDim);
+  const double sd = std::sqrt(variance);
+  // Row by row, so that the noise of step t does not depend on T.
+  for (int t = 0; t < T; ++t) {
+    for (int i = 0; i < kActionDim; ++i) noise(t, i) = sd * stream.Normal();
+  }
+  return noise;
+}
+
+Rollout RunRollout(const sim::SimplifiedQuadcopter& plant, const PolicyFunction& policy,
+                   const sim::State& x0, int T, const Vector3d& target,
+                   const Eigen::Ref<const MatrixXd>& input_noise) {
+  GPS_DEMAND(T >= 1);
+  const bool noisy = input_noise.size() > 0;
+  GPS_DEMAND(!noisy || (input_noise.rows() == T && input_noise.cols() == kActionDim));
+  Rollout r;
+  r.X.resize(T + 1, kStateDim);
+  r.U.resize(T, kActionDim);
+  r.U_policy.resize(T, kActionDim);
+  r.target_distance.resize(T + 1);
+  r.target = target;
+
+  sim::State x = x0;
+  for (int t = 0; t < T; ++t) {
+    r.X.row(t) = x.transpose();
+    r.target_distance(t) = (x.segment<3>(sim::StateIndex::kPosition) - target).norm();
+    const sim::Action u_policy = policy(x, t);
+    sim::Action u = u_policy;
+    if (noisy) u += input_noise.row(t).transpose();
+    r.U_policy.row(t) = u_policy.transpose();
+    r.U.row(t) = u.transpose();
+    x = plant.Step(x, u);  // the plant clamps u
+  }
+  r.X.row(T) = x.transpose();
+  r.target_distance(T) = (x.segment<3>(sim::StateIndex::kPosition) - target).norm();
+  return r;
+}
+
+double StepCost(const sim::State& x, const Vector3d& target) {
+  // Spec §4: mean over the three axes of the squared position error.
+  return (x.segment<3>(sim::StateIndex::kPosition) - target).squaredNorm() / 3.0;
+}
+
+double TrajectoryCost(const Eigen::Ref<const MatrixXd>& states, const Vector3d& target) {
+  GPS_DEMAND(states.cols() == kStateDim && states.rows() > 0);
+  double sum = 0.0;
+  for (int t = 0; t < states.rows(); ++t) sum += SquaredDistance(states, t, target) / 3.0;
+  return sum / static_cast<double>(states.rows());
+}
+
+bool IsUnstable(const Eigen::Ref<const MatrixXd>& states, const Vector3d& target) {
+  GPS_DEMAND(states.cols() == kStateDim);
+  const double limit_sq = sim::kUnstableDistance_m * sim::kUnstableDistance_m;
+  for (int t = 0; t < states.rows(); ++t) {
+    if (SquaredDistance(states, t, target) > limit_sq) return true;
+  }
+  return false;
+}
+
+traj::TrajectorySamples ToSamples(const std::vector<Rollout>& rollouts) {
+  GPS_DEMAND(!rollouts.empty());
+  const int T = rollouts.front().T();
+  GPS_DEMAND(T >= 1);
+  traj::TrajectorySamples samples(static_cast<int>(rollouts.size()), T, kStateDim, kActionDim);
+  for (int n = 0; n < samples.N(); ++n) {
+    GPS_DEMAND(rollouts[n].T() == T);
+    samples.X[n] = rollouts[n].X.topRows(T);
+    samples.U[n] = rollouts[n].U;
+  }
+  return samples;
+}
+
+// ---- policies -----------------------------------------------------------------------------------
+
+PolicyFunction ControllerPolicy(const TiltPrioritizedController& controller, const Vector3d& p_ref) {
+  return [controller, p_ref](const sim::State& x, int) { return controller.Compute(x, p_ref); };
+}
+
+PolicyFunction HoverPolicy(const sim::QuadcopterParams& params) {
+  const sim::Action hover(params.mass_kg * params.gravity_mps2, 0.0, 0.0, 0.0);
+  return [hover](const sim::State&, int) { return hover; };
+}
+
+PolicyFunction ZeroPolicy() {
+  return [](const sim::State&, int) { return sim::Action::Zero().eval(); };
+}
+
+PolicyFunction LinearGaussianMeanPolicy(const traj::LinearGaussianPolicy& policy) {
+  GPS_DEMAND(policy.dX() == kStateDim && policy.dU() == kActionDim);
+  // Shared so that copies of the std::function do not copy the T gain matrices.
+  auto shared = std::make_shared<const traj::LinearGaussianPolicy>(policy);
+  return [shared](const sim::State& x, int t) {
+    GPS_DEMAND(t >= 0 && t < shared->T());
+    sim::Action u;
+    u.noalias() = shared->K[t] * x;  // into fixed-size storage: no temporary
+    u += shared->k[t];
+    return u;
+  };
+}
+
+// ---- initial conditions -------------------------------------------------------------------------
+
+std::vector<Vector3d> InitialPositions(std::uint64_t seed, int count, std::string_view stream) {
+  GPS_DEMAND(count >= 0);
+  RandomStream rng(seed, stream);
+  std::vector<Vector3d> positions(count);
+  for (Vector3d& p : positions) {
+    const double x = rng.Uniform(-2.0, 2.0);
+    const double y = rng.Uniform(-2.0, 2.0);
+    const double z = rng.Uniform(-2.0, 2.0);
+    p = Vector3d(x, y, z);
+  }
+  return positions;
+}
+
+std::string DemoStreamName(std::string_view purpose, int condition, int rollout) {
+  // Appends rather than operator+ on temporaries, which trips GCC 12's -Wrestrict false positive.
+  std::string name = "demo/";
+  name.append(purpose).append(1, '/').append(std::to_string(condition));
+  if (rollout >= 0) name.append(1, '/').append(std::to_string(rollout));
+  return name;
+}
+
+// ---- demonstrations -----------------------------------------------------------------------------
+
+bool DemoSpec::IsValid(std::string* why) const {
+  auto fail = [why](const char* reason) {
+    if (why != nullptr) *why = reason;
+    return false;
+  };
+  if (!std::isfinite(target_offset_m) || target_offset_m < 0.0)
+    return fail("demonstration target offset must be finite and >= 0");
+  if (!std::isfinite(noise_variance) || noise_variance < 0.0)
+    return fail("demonstration noise variance must be finite and >= 0");
+  return true;
+}
+
+Vector3d ControllerTarget(const DemoSpec& spec, const Vector3d& target) {
+  if (spec.kind == DemoKind::kTargetOffset) return target + spec.target_offset_m * Vector3d::Ones();
+  return target;
+}
+
+Demonstration MakeDemonstration(const DemoSpec& spec, const sim::SimplifiedQuadcopter& plant,
+                                const sim::State& x0, int T, const Vector3d& target,
+                                std::uint64_t seed, int condition) {
+  std::string why;
+  if (!spec.IsValid(&why)) throw std::invalid_argument(why);
+  if (spec.kind == DemoKind::kRandom)
+    throw std::invalid_argument("the random sub-policy is not a demonstration");
+  if (T < 1) throw std::invalid_argument("demonstration horizon must be >= 1");
+
+  Demonstration demo;
+  demo.spec = spec;
+  demo.controller_target = ControllerTarget(spec, target);
+  if (spec.kind == DemoKind::kSquiggly) {
+    RandomStream noise(seed, DemoStreamName("squiggly", condition));
+    demo.nominal_noise = DrawInputNoise(T, spec.noise_variance, noise);
+  } else {
+    demo.nominal_noise = MatrixXd::Zero(T, kActionDim);
+  }
+  const TiltPrioritizedController controller(spec.gains, plant.params());
+  demo.nominal = RunRollout(plant, ControllerPolicy(controller, demo.controller_target), x0, T,
+                            target, demo.nominal_noise);
+  return demo;
+}
+
+bool SubPolicyOptions::IsValid(std::string* why) const {
+  auto fail = [why](const char* reason) {
+    if (why != nullptr) *why = reason;
+    return false;
+  };
+  if (regression_rollouts < 2) return fail("regression_rollouts must be >= 2");
+  if (!(regression_noise_variance > 0.0)) return fail("regression_noise_variance must be > 0");
+  if (!(ridge_lambda > 0.0)) return fail("ridge_lambda must be > 0");
+  if (!(initial_variance > 0.0)) return fail("initial_variance must be > 0");
+  if (!(variance_discount >= 0.0) || !std::isfinite(variance_discount))
+    return fail("variance_discount must be finite and >= 0");
+  return true;
+}
+
+std::vector<double> VarianceSchedule(int T, double variance, double discount,
+                                     VarianceScheduleDirection direction) {
+  GPS_DEMAND(T >= 1);
+  // Thesis eq. 20 with k = t + 1, K = T: σ_t² = σ² / exp((T − 1 − t) δ), δ = d_σ / (T − 1).
+  const double delta = T > 1 ? discount / (T - 1) : 0.0;
+  std::vector<double> schedule(T);
+  for (int t = 0; t < T; ++t) {
+    const int steps = direction == VarianceScheduleDirection::kAsPrinted ? T - 1 - t : t;
+    schedule[t] = variance / std::exp(steps * delta);
+  }
+  return schedule;
+}
+
+traj::LinearGaussianPolicy LinearizeDemonstration(const Demonstration& demo,
+                                                  const sim::SimplifiedQuadcopter& plant,
+                                                  const SubPolicyOptions& options,
+                                                  std::uint64_t seed, int condition) {
+  std::string why;
+  if (!options.IsValid(&why)) throw std::invalid_argument(why);
+  const Rollout& nominal = demo.nominal;
+  const int T = nominal.T();
+  const int N = options.regression_rollouts;
+  const TiltPrioritizedController controller(demo.spec.gains, plant.params());
+  const PolicyFunction policy = ControllerPolicy(controller, demo.controller_target);
+  const sim::State x0 = nominal.X.row(0).transpose();
+
+  // Thesis III.C: rollouts near the nominal, input noise in the loop, the controller's unmodified
+  // outputs stored with the visited states. A squiggly nominal keeps its own noise underneath.
+  std::vector<Rollout> rollouts;
+  rollouts.reserve(N);
+  for (int n = 0; n < N; ++n) {
+    RandomStream stream(seed, DemoStreamName("regression", condition, n));
+    const MatrixXd noise =
+        demo.nominal_noise + DrawInputNoise(T, options.regression_noise_variance, stream);
+    rollouts.push_back(RunRollout(plant, policy, x0, T, nominal.target, noise));
+  }
+
+  traj::LinearGaussianPolicy result(T, kStateDim, kActionDim);
+  const std::vector<double> variance = VarianceSchedule(T, options.initial_variance,
+                                                        options.variance_discount, options.direction);
+  MatrixXd Xc(N, kStateDim), Yc(N, kActionDim);
+  MatrixXd gram(kStateDim, kStateDim), cross(kStateDim, kActionDim);
+  Eigen::LLT<MatrixXd> llt(kStateDim);
+  for (int t = 0; t < T; ++t) {
+    for (int n = 0; n < N; ++n) {
+      Xc.row(n) = rollouts[n].X.row(t);
+      Yc.row(n) = rollouts[n].U_policy.row(t);
+    }
+    // Centre, so the unpenalised intercept drops out of the ridge problem.
+    const VectorXd x_mean = Xc.colwise().mean().transpose();
+    const VectorXd y_mean = Yc.colwise().mean().transpose();
+    Xc.rowwise() -= x_mean.transpose();
+    Yc.rowwise() -= y_mean.transpose();
+    gram.noalias() = Xc.transpose() * Xc;
+    gram.diagonal().array() += options.ridge_lambda;  // Tikhonov λ (thesis III.C)
+    cross.noalias() = Xc.transpose() * Yc;
+    llt.compute(gram);
+    GPS_DEMAND(llt.info() == Eigen::Success);  // SPD by construction (λ > 0)
+    llt.solveInPlace(cross);                   // cross = K_tᵀ
+    result.K[t] = cross.transpose();
+    // Thesis eqs. 18–19: mean ū_t + K_t (x − x̄_t) = K_t x + k_t.
+    const sim::State x_bar = nominal.X.row(t).transpose();
+    result.k[t] = nominal.U.row(t).transpose() - result.K[t] * x_bar;
+    result.cov[t] = variance[t] * MatrixXd::Identity(kActionDim, kActionDim);  // eq. 20
+  }
+  return result;
+}
+
+traj::LinearGaussianPolicy RandomSubPolicy(int T, double initial_variance, std::uint64_t seed,
+                                           int condition) {
+  if (T < 1) throw std::invalid_argument("random sub-policy horizon must be >= 1");
+  if (!(initial_variance > 0.0)) throw std::invalid_argument("random sub-policy variance must be > 0");
+  traj::LinearGaussianPolicy result(T, kStateDim, kActionDim, initial_variance);
+  RandomStream stream(seed, DemoStreamName("random_subpolicy", condition));
+  const double sd = std::sqrt(initial_variance);
+  for (int t = 0; t < T; ++t) {
+    for (int i = 0; i < kActionDim; ++i) result.k[t](i) = sd * stream.Normal();
+  }
+  return result;
+}
+
+traj::LinearGaussianPolicy MakeSubPolicy(const DemoSpec& spec, const SubPolicyOptions& options,
+                                         const sim::SimplifiedQuadcopter& plant,
+                                         const sim::State& x0, int T, const Vector3d& target,
+                                         std::uint64_t seed, int condition) {
+  if (spec.kind == DemoKind::kRandom)
+    return RandomSubPolicy(T, options.initial_variance, seed, condition);
+  return LinearizeDemonstration(MakeDemonstration(spec, plant, x0, T, target, seed, condition),
+                                plant, options, seed, condition);
+}
+
+}  // namespace gps::control
