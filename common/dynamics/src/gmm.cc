@@ -45,7 +45,7 @@ bool GmmOptions::IsValid(std::string* why) const {
     return false;
   };
   if (max_iterations < 0) return fail("max_iterations must be >= 0");
-  if (!(relative_tolerance >= 0.0)) return fail("relative_tolerance must be >= 0");
+  if (!(tolerance >= 0.0)) return fail("tolerance must be >= 0");
   if (!(covariance_jitter > 0.0)) return fail("covariance_jitter must be > 0 (keeps Σ_k SPD)");
   // f > 0 keeps the M-step defined for a cluster with no responsibility (N_k = 0).
   if (!(reboot_fraction > 0.0)) return fail("reboot_fraction must be > 0");
@@ -222,9 +222,9 @@ EmSummary Gmm::Update(const Eigen::Ref<const Eigen::MatrixXd>& points, int K) {
     const double next = EStep(points, &summary.log_likelihood);
     summary.objective.push_back(next);
     summary.iterations = it;
-    // |J_prev| fixes the reference's sign defect; a negative change can only be round-off
-    // because each M-step maximises J exactly, so it also counts as converged.
-    const bool converged = next - objective <= options_.relative_tolerance * std::abs(objective);
+    // Gain per point below tolerance (see GmmOptions::tolerance). A negative change can only be
+    // round-off because each M-step maximises J exactly, so it also counts as converged.
+    const bool converged = next - objective <= options_.tolerance * N_;
     objective = next;
     if (converged) {
       summary.converged = true;

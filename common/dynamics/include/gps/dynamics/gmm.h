@@ -38,9 +38,14 @@ namespace gps::dynamics {
 struct GmmOptions {
   /// Maximum number of EM iterations (M-steps) per Update().
   int max_iterations = 100;
-  /// Converged when J_i − J_{i−1} ≤ relative_tolerance·|J_{i−1}|. The reference compares with
-  /// 1e-5·LL_prev (sign included), which can only fire for a positive log-likelihood.
-  double relative_tolerance = 1e-5;
+  /// Converged when J_i − J_{i−1} ≤ tolerance·N: the mean gain per point, in nats, is below
+  /// `tolerance`. The reference compares with 1e-5·LL_prev, sign included, so it can only fire
+  /// for a positive log-likelihood; and any test relative to |J| depends on the data's units (a
+  /// change of units shifts J by a constant), while the gain per point does not. An absolute gain
+  /// also does not stop on the slow plateau that follows a random hard assignment, where all
+  /// clusters start as near-copies of the data's Gaussian (observed: ~70 iterations of relative
+  /// gains ≈ 1e-5 before two well-separated blobs split).
+  double tolerance = 1e-6;
   /// ε: variance added to every cluster of average size (reference M-step jitter 1e-6).
   double covariance_jitter = 1e-6;
   /// f: prior mass in units of the average cluster size, a = f·N/K (reference reboot 1e-4/K).
@@ -56,7 +61,7 @@ struct GmmOptions {
 struct EmSummary {
   bool reinitialised = false;  ///< random hard assignment (true) or warm start (false)
   int iterations = 0;          ///< M-steps performed
-  bool converged = false;      ///< relative-tolerance test fired before max_iterations
+  bool converged = false;      ///< tolerance test fired before max_iterations
   /// J(θ_i) for i = 0 (start) .. iterations; non-decreasing up to round-off.
   std::vector<double> objective;
   /// Σ_n log p(y_n) at the final parameters (the penalty excluded).
