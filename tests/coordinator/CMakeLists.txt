@@ -8,3 +8,7 @@ endif()
 if(TARGET gps::scheduler)
   gps_add_test(job_scheduler_test SOURCES job_scheduler_test.cc LIBS gps::scheduler LABEL unit)
 endif()
+if(TARGET gps::store AND TARGET gps::scheduler)
+  gps_add_test(store_scheduler_test SOURCES store_scheduler_test.cc
+               LIBS gps::store gps::scheduler SQLite::SQLite3 LABEL unit)
+endif()

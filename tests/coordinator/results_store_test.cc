@@ -398,20 +398,25 @@ TEST_F(ResultsStoreTest, CancelSweepStopsQueuedAndRunningJobs) {
   AppendOk(JobHex(0, 0), 1, MakeRecords(1, 1), 1);
   GrantOk(JobHex(0, 1), 1);
   ASSERT_TRUE(store_->Complete(JobHex(0, 1), 1, kT0).ok());
-  int cancelled = 0;
-  std::vector<CancelledAttempt> running;
-  ASSERT_TRUE(store_->CancelSweep("s", kT0, &cancelled, &running).ok());
-  EXPECT_EQ(cancelled, 2);
-  ASSERT_EQ(running.size(), 1u);
-  EXPECT_EQ(running[0].job_id, JobHex(0, 0));
-  EXPECT_EQ(running[0].attempt, 1);
-  EXPECT_EQ(running[0].worker, "w9");
+  std::vector<CancelledJob> cancelled;
+  ASSERT_TRUE(store_->CancelSweep("s", kT0, &cancelled).ok());
+  ASSERT_EQ(cancelled.size(), 2u);
+  EXPECT_EQ(cancelled[0].job_id, JobHex(0, 0));
+  EXPECT_TRUE(cancelled[0].was_running());
+  EXPECT_EQ(cancelled[0].attempt, 1);
+  EXPECT_EQ(cancelled[0].worker, "w9");
+  EXPECT_EQ(cancelled[1].job_id, JobHex(0, 2));
+  EXPECT_FALSE(cancelled[1].was_running());
+  EXPECT_EQ(QueryText(path_, "SELECT outcome FROM attempts WHERE attempt = 1 AND job_id = "
+                             "(SELECT job_id FROM jobs WHERE job_hex = '" + JobHex(0, 0) + "')"),
+            "cancelled");
   EXPECT_EQ(store_->AppendIterations({JobHex(0, 0), 1, MakeRecords(2, 2)}, kT0).code(), Code::kFenced);
   std::vector<ActiveJob> active;
   ASSERT_TRUE(store_->ActiveJobs(&active).ok());
   EXPECT_TRUE(active.empty());
-  EXPECT_EQ(store_->CancelJob(JobHex(0, 1), kT0, &running).code(), Code::kWrongState);
-  EXPECT_EQ(store_->CancelSweep("nope", kT0, &cancelled, &running).code(), Code::kNotFound);
+  CancelledJob one;
+  EXPECT_EQ(store_->CancelJob(JobHex(0, 1), kT0, &one).code(), Code::kWrongState);
+  EXPECT_EQ(store_->CancelSweep("nope", kT0, &cancelled).code(), Code::kNotFound);
 }
 
 // ---- Refusals: the file must be left byte-for-byte as it was -----------------------------------

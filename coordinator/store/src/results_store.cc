@@ -719,13 +719,15 @@ struct ResultsStore::Impl {
   }
 
   Status CancelRows(const std::vector<std::tuple<std::int64_t, std::string, JobState, int, std::string>>& rows,
-                    TimeMs now_ms, std::vector<CancelledAttempt>* running) {
+                    TimeMs now_ms, std::vector<CancelledJob>* cancelled) {
     for (const auto& [rowid, hex, state, attempt, worker] : rows) {
       Status s;
       if (state == JobState::kRunning) {
         s = EndAttempt(rowid, attempt, AttemptOutcome::kCancelled, "cancelled by request", now_ms);
         if (!s.ok()) return s;
-        if (running != nullptr) running->push_back({hex, attempt, worker});
+        cancelled->push_back({hex, attempt, worker});
+      } else {
+        cancelled->push_back({hex, 0, ""});
       }
       s = FinishJob(rowid, JobState::kCancelled, now_ms, "cancelled by request");
       if (!s.ok()) return s;
@@ -1053,8 +1055,9 @@ Status ResultsStore::Complete(const std::string& job_id, int attempt, TimeMs now
 
 Status ResultsStore::Requeue(const std::string& job_id, int attempt, AttemptOutcome outcome,
                              const std::string& reason, TimeMs now_ms) {
-  if (outcome != AttemptOutcome::kLost && outcome != AttemptOutcome::kHandedBack) {
-    return Status::Error(Code::kInvalidArgument, "Requeue takes outcome lost or handed_back");
+  if (outcome != AttemptOutcome::kLost && outcome != AttemptOutcome::kFailed &&
+      outcome != AttemptOutcome::kHandedBack) {
+    return Status::Error(Code::kInvalidArgument, "Requeue takes outcome lost, failed or handed_back");
   }
   Impl& im = *impl_;
   return im.Transaction([&]() -> Status {
@@ -1086,11 +1089,10 @@ Status ResultsStore::Fail(const std::string& job_id, int attempt, AttemptOutcome
   });
 }
 
-Status ResultsStore::CancelSweep(const std::string& sweep, TimeMs now_ms, int* cancelled,
-                                 std::vector<CancelledAttempt>* running) {
+Status ResultsStore::CancelSweep(const std::string& sweep, TimeMs now_ms,
+                                 std::vector<CancelledJob>* cancelled) {
   Impl& im = *impl_;
-  if (running != nullptr) running->clear();
-  *cancelled = 0;
+  cancelled->clear();
   return im.Transaction([&]() -> Status {
     {
       ScopedReset reset(im.find_sweep);
@@ -1109,15 +1111,13 @@ Status ResultsStore::CancelSweep(const std::string& sweep, TimeMs now_ms, int* c
       }
       if (rc != SQLITE_DONE) return im.SqliteError("reading jobs to cancel");
     }
-    *cancelled = static_cast<int>(rows.size());
-    return im.CancelRows(rows, now_ms, running);
+    return im.CancelRows(rows, now_ms, cancelled);
   });
 }
 
-Status ResultsStore::CancelJob(const std::string& job_id, TimeMs now_ms,
-                               std::vector<CancelledAttempt>* running) {
+Status ResultsStore::CancelJob(const std::string& job_id, TimeMs now_ms, CancelledJob* cancelled) {
   Impl& im = *impl_;
-  if (running != nullptr) running->clear();
+  *cancelled = CancelledJob();
   return im.Transaction([&]() -> Status {
     JobRow row;
     Status s = im.LoadJob(job_id, &row);
@@ -1130,7 +1130,10 @@ Status ResultsStore::CancelJob(const std::string& job_id, TimeMs now_ms,
     NormalizeJobHex(job_id, &hex);
     if (s = im.Details("", "", hex, &details, nullptr, nullptr); !s.ok()) return s;
     const std::string worker = details.empty() ? std::string() : details.front().worker;
-    return im.CancelRows({{row.rowid, hex, row.state, row.current_attempt, worker}}, now_ms, running);
+    std::vector<CancelledJob> one;
+    s = im.CancelRows({{row.rowid, hex, row.state, row.current_attempt, worker}}, now_ms, &one);
+    if (s.ok() && !one.empty()) *cancelled = one.front();
+    return s;
   });
 }
 

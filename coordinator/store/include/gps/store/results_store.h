@@ -196,11 +196,13 @@ struct CompletedRun {
   std::vector<IterationRecord> iterations;  ///< by iteration
 };
 
-/// Running jobs touched by a cancellation, so the coordinator can tell their workers.
-struct CancelledAttempt {
+/// A job a cancellation stopped. If it was running, `attempt` and `worker` name the run to stop
+/// (the coordinator tells that worker); for a queued job they are 0 and empty.
+struct CancelledJob {
   std::string job_id;
   int attempt = 0;
   std::string worker;
+  bool was_running() const { return attempt != 0; }
 };
 
 /// The connection settings in force, read back from SQLite (for tests and `gpsfarm status`).
@@ -252,18 +254,19 @@ class ResultsStore {
   /// The running attempt finished: the job is done and its curve is this attempt's rows. Repeating
   /// the call for the same attempt of a done job is ok (a replayed completion).
   Status Complete(const std::string& job_id, int attempt, TimeMs now_ms);
-  /// The running attempt ended without result (`outcome` kLost or kHandedBack); the job is queued
-  /// again. A hand-back refunds the attempt it was charged.
+  /// The running attempt ended without result (`outcome` kLost, kFailed for a transient failure, or
+  /// kHandedBack); the job is queued again. A hand-back refunds the attempt it was charged.
   Status Requeue(const std::string& job_id, int attempt, AttemptOutcome outcome,
                  const std::string& reason, TimeMs now_ms);
   /// The running attempt ended (`outcome` kLost or kFailed) and the job is given up: failed, with the
   /// reasons of all its attempts in `jobs.error`.
   Status Fail(const std::string& job_id, int attempt, AttemptOutcome outcome,
               const std::string& reason, TimeMs now_ms);
-  /// Cancels every queued or running job of the sweep (`cancelled` counts them) or one job.
-  Status CancelSweep(const std::string& sweep, TimeMs now_ms, int* cancelled,
-                     std::vector<CancelledAttempt>* running);
-  Status CancelJob(const std::string& job_id, TimeMs now_ms, std::vector<CancelledAttempt>* running);
+  /// Cancels every queued or running job of the sweep; `cancelled` lists them (by job id) so the
+  /// coordinator can drop them from the scheduler and stop the running ones.
+  Status CancelSweep(const std::string& sweep, TimeMs now_ms, std::vector<CancelledJob>* cancelled);
+  /// Cancels one queued or running job (kWrongState if it already ended).
+  Status CancelJob(const std::string& job_id, TimeMs now_ms, CancelledJob* cancelled);
 
   /// Queued and running jobs in queue order (the scheduler's restart input).
   Status ActiveJobs(std::vector<ActiveJob>* jobs);
