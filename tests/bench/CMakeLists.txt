@@ -10,3 +10,4 @@ function(gps_add_bench name)
 endfunction()
 
 # One line per benchmark program: gps_add_bench(<file stem> LIBS <targets>)
+gps_add_bench(sim_bench LIBS gps::sim gps::control)

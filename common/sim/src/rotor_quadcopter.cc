@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <string>
 
@@ -99,28 +100,32 @@ MotorVector RotorQuadcopter::ReferenceRates(const RotorState& x, const Action& u
   const MotorVector base = TiltThrust(u);
   if (params_.yaw_allocation == YawAllocation::kThesisAsPrinted) return RatesOf(base);
   // Find c with h(c) = Σ s_i α_i(base + c s) − Σ s_i α_i = 0. h is increasing in c (each
-  // s_i α_i(f_i) rises with c), so bracket the root and run Newton, bisecting when a Newton step
-  // leaves the bracket (α'(f) = 1/(2√(k_l|f|)) is unbounded at f = 0).
+  // s_i α_i(f_i) rises with c): Newton from c = 0, keeping a bracket [lo, hi] from the signs seen
+  // and bisecting (or doubling outward) when a Newton step leaves it, since α'(f) = 1/(2√(k_l|f|))
+  // is unbounded at f = 0. Usually 2–3 iterations.
   const MotorVector s = SpinDirections();
   const double target = s.dot(x.tail<kMotorCount>());
-  const auto h = [&](double c) { return s.dot(RatesOf(base + c * s)) - target; };
+  const double tolerance = 1e-12 * (1.0 + std::abs(target));
   const double scale = std::max(base.cwiseAbs().maxCoeff(), 1e-3);
-  double lo = -scale, hi = scale;
-  for (int i = 0; i < 64 && h(lo) > 0; ++i) lo *= 2;
-  for (int i = 0; i < 64 && h(hi) < 0; ++i) hi *= 2;
-  double c = 0.5 * (lo + hi);
-  for (int iteration = 0; iteration < 100; ++iteration) {
+  const double inv_two_sqrt_k = 0.5 / std::sqrt(params_.k_lift);
+  double lo = -std::numeric_limits<double>::infinity();
+  double hi = std::numeric_limits<double>::infinity();
+  double c = 0.0;
+  for (int iteration = 0; iteration < 200; ++iteration) {
     const MotorVector f = base + c * s;
     const double value = s.dot(RatesOf(f)) - target;
+    if (std::abs(value) <= tolerance) break;
     if (value > 0) hi = c; else lo = c;
-    const double slope =
-        (0.5 / std::sqrt(params_.k_lift) * f.cwiseAbs().cwiseSqrt().cwiseInverse()).sum();
+    const double slope = inv_two_sqrt_k * f.cwiseAbs().cwiseSqrt().cwiseInverse().sum();
     double next = c - value / slope;
-    if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
-    if (std::abs(next - c) <= 1e-15 * scale || hi - lo <= 1e-15 * scale) {
-      c = next;
-      break;
+    if (!(next > lo && next < hi)) {
+      if (std::isfinite(lo) && std::isfinite(hi)) {
+        next = 0.5 * (lo + hi);
+      } else {
+        next = value > 0 ? c - 2 * std::max(std::abs(c), scale) : c + 2 * std::max(std::abs(c), scale);
+      }
     }
+    if (std::isfinite(lo) && std::isfinite(hi) && hi - lo <= 1e-15 * scale) break;
     c = next;
   }
   return RatesOf(base + c * s);
