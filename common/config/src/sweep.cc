@@ -312,6 +312,7 @@ void SweepReader::ReadFigure(const YAML::Node& key, const YAML::Node& value, con
   }
   YAML::Node iterations;
   bool has_iterations = false;
+  bool has_kind = false;
   bool has_experiments = false;
   for (const auto& [k, v] : Entries(value, path, &kAllowed)) {
     const std::string field = k.Scalar();
@@ -319,6 +320,7 @@ void SweepReader::ReadFigure(const YAML::Node& key, const YAML::Node& value, con
     if (field == "title") {
       ReadString(v, field_path, &figure->title);
     } else if (field == "kind") {
+      has_kind = true;
       std::vector<YAML::Node> kinds;
       if (v.IsSequence()) {
         for (std::size_t i = 0; i < v.size(); ++i) kinds.push_back(v[i]);
@@ -378,7 +380,7 @@ void SweepReader::ReadFigure(const YAML::Node& key, const YAML::Node& value, con
     }
   }
   if (!has_experiments) Error(key.Mark(), path, "missing key 'experiments'");
-  if (figure->kinds.empty()) {
+  if (!has_kind) {
     figure->kinds = {FigureKind::kCost, FigureKind::kDistance, FigureKind::kUnstable};
   }
   int fewest = 0;
