@@ -124,8 +124,8 @@ TEST(RolloutTest, ToSamplesKeepsTheTStatesAndCommandedActions) {
   std::vector<Rollout> rollouts;
   for (int n = 0; n < 3; ++n) {
     const MatrixXd noise = DrawInputNoise(12, 1.0, stream);
-    rollouts.push_back(RunRollout(plant, HoverPolicy(plant.params()), sim::StateAtRest(Vector3d(n, 0, 0)),
-                                  12, kTarget, noise));
+    rollouts.push_back(RunRollout(plant, HoverPolicy(plant.params()),
+                                  sim::StateAtRest(Vector3d(n, 0, 0)), 12, kTarget, noise));
   }
   const traj::TrajectorySamples samples = ToSamples(rollouts);
   ASSERT_EQ(samples.N(), 3);
@@ -269,8 +269,8 @@ TEST(DemonstrationTest, DemonstratorCostFromSeededConditionsIsAboutOneThird) {
     for (std::uint64_t seed = 1; seed <= 20; ++seed) {
       const std::vector<Vector3d> positions = InitialPositions(seed, 4, "conditions");
       for (int c = 0; c < 4; ++c) {
-        const Demonstration demo = MakeDemonstration(HighQuality(gains), plant,
-                                                     sim::StateAtRest(positions[c]), T, kTarget, seed, c);
+        const Demonstration demo = MakeDemonstration(
+            HighQuality(gains), plant, sim::StateAtRest(positions[c]), T, kTarget, seed, c);
         EXPECT_FALSE(demo.nominal.Unstable());
         EXPECT_TRUE(demo.nominal_noise.isZero(0.0));
         EXPECT_EQ(demo.nominal.U, demo.nominal.U_policy);
@@ -333,7 +333,9 @@ Residuals MeasureResiduals(const DemoSpec& spec, const SubPolicyOptions& options
     std::vector<MatrixXd> J(T);
     for (int t = 0; t < T; ++t) {
       J[t] = gps::testing::NumericalJacobian(
-          [&](const VectorXd& x) -> VectorXd { return controller.Compute(x, demo.controller_target); },
+          [&](const VectorXd& x) -> VectorXd {
+            return controller.Compute(x, demo.controller_target);
+          },
           demo.nominal.X.row(t).transpose());
     }
     for (int m = 0; m < 20; ++m) {
@@ -438,8 +440,8 @@ TEST(DemonstrationTest, TargetOffsetSettlesAtOffsetDistanceAndIsReproduced) {
   const sim::SimplifiedQuadcopter plant;
   const std::vector<Vector3d> positions = InitialPositions(kSeed, 4, "conditions");
   const Demonstration high_quality =
-      MakeDemonstration(HighQuality(ControllerGains::Thesis()), plant, sim::StateAtRest(positions[0]),
-                        T, kTarget, kSeed, 0);
+      MakeDemonstration(HighQuality(ControllerGains::Thesis()), plant,
+                        sim::StateAtRest(positions[0]), T, kTarget, kSeed, 0);
   for (const double d : {0.25, 1.0}) {
     SCOPED_TRACE(d);
     DemoSpec spec;
@@ -462,9 +464,10 @@ TEST(DemonstrationTest, TargetOffsetSettlesAtOffsetDistanceAndIsReproduced) {
     const Demonstration smooth =
         MakeDemonstration(spec, plant, sim::StateAtRest(positions[0]), T, kTarget, kSeed, 0);
     const traj::LinearGaussianPolicy tvlg = LinearizeDemonstration(smooth, plant, {}, kSeed, 0);
-    const Rollout mean =
-        RunRollout(plant, LinearGaussianMeanPolicy(tvlg), sim::StateAtRest(positions[0]), T, kTarget);
-    EXPECT_LT((mean.X.leftCols(3) - smooth.nominal.X.leftCols(3)).rowwise().norm().maxCoeff(), 0.01);
+    const Rollout mean = RunRollout(plant, LinearGaussianMeanPolicy(tvlg),
+                                    sim::StateAtRest(positions[0]), T, kTarget);
+    EXPECT_LT((mean.X.leftCols(3) - smooth.nominal.X.leftCols(3)).rowwise().norm().maxCoeff(),
+              0.01);
   }
 }
 
@@ -491,8 +494,8 @@ TEST(DemonstrationTest, SquigglyNominalIsOneNoisyRollout) {
       sum_sq += demo.nominal_noise.squaredNorm();
       n += static_cast<int>(demo.nominal_noise.size());
       squiggly_cost += demo.nominal.Cost();
-      high_quality_cost += MakeDemonstration(HighQuality(spec.gains), plant, x0, T, kTarget, seed, c)
-                               .nominal.Cost();
+      high_quality_cost +=
+          MakeDemonstration(HighQuality(spec.gains), plant, x0, T, kTarget, seed, c).nominal.Cost();
     }
   }
   EXPECT_NEAR(sum / n, 0.0, 5.0 * std::sqrt(s / n));
@@ -511,7 +514,8 @@ TEST(DemonstrationTest, LinearizedSquigglyDemonstrationReproducesItsNominal) {
     spec.gains = ControllerGains::Smooth();
     const State x0 = sim::StateAtRest(positions[1]);
     const Demonstration demo = MakeDemonstration(spec, plant, x0, T, kTarget, kSeed, 1);
-    const Demonstration clean = MakeDemonstration(HighQuality(spec.gains), plant, x0, T, kTarget, kSeed, 1);
+    const Demonstration clean =
+        MakeDemonstration(HighQuality(spec.gains), plant, x0, T, kTarget, kSeed, 1);
     EXPECT_GT((demo.nominal.X - clean.nominal.X).norm(), 1e-3);  // it is squiggly
     const traj::LinearGaussianPolicy tvlg = LinearizeDemonstration(demo, plant, {}, kSeed, 1);
     const Rollout mean = RunRollout(plant, LinearGaussianMeanPolicy(tvlg), x0, T, kTarget);

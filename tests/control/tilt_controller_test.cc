@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <new>
 #include <numbers>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -142,14 +143,18 @@ TEST(FindQuaternionTest, OppositeVectorsGiveAHalfTurnAboutANormalAxis) {
     EXPECT_LT((q * u + u).norm(), 1e-12 * u.norm());
   }
   // The documented axis choice: e_x → −e_x turns about z, e_z → −e_z about an axis in the xy-plane.
-  EXPECT_LT((FindQuaternion(Vector3d::UnitX(), -Vector3d::UnitX()).vec().cwiseAbs() -
-             Vector3d::UnitZ()).norm(), 1e-15);
+  EXPECT_LT(
+      (FindQuaternion(Vector3d::UnitX(), -Vector3d::UnitX()).vec().cwiseAbs() - Vector3d::UnitZ())
+          .norm(),
+      1e-15);
   EXPECT_NEAR(FindQuaternion(Vector3d::UnitZ(), -Vector3d::UnitZ()).vec().z(), 0.0, 1e-15);
 }
 
 TEST(FindQuaternionTest, ZeroVectorGivesIdentity) {
-  EXPECT_TRUE(FindQuaternion(Vector3d::Zero(), Vector3d::UnitX()).isApprox(Quaterniond::Identity()));
-  EXPECT_TRUE(FindQuaternion(Vector3d::UnitX(), Vector3d::Zero()).isApprox(Quaterniond::Identity()));
+  EXPECT_TRUE(
+      FindQuaternion(Vector3d::Zero(), Vector3d::UnitX()).isApprox(Quaterniond::Identity()));
+  EXPECT_TRUE(
+      FindQuaternion(Vector3d::UnitX(), Vector3d::Zero()).isApprox(Quaterniond::Identity()));
 }
 
 TEST(AxisAngleTest, RecoversAxisAndAngle) {
@@ -164,6 +169,25 @@ TEST(AxisAngleTest, RecoversAxisAndAngle) {
   const AxisAngle zero = AxisAngleOf(Quaterniond::Identity());
   EXPECT_EQ(zero.angle_rad, 0.0);
   EXPECT_EQ(zero.axis, Vector3d::Zero());
+}
+
+TEST(ControllerGainsTest, NamedSetsDifferOnlyInTheYawLoop) {
+  const ControllerGains thesis = GainsNamed("thesis");
+  const ControllerGains smooth = GainsNamed("smooth");
+  EXPECT_EQ(thesis.K_omega, Vector3d(17.5, 17.5, 4900));
+  EXPECT_EQ(thesis.K_z, Vector3d(0, 0, 7000));
+  EXPECT_EQ(thesis.K_p, smooth.K_p);
+  EXPECT_EQ(thesis.K_v, smooth.K_v);
+  EXPECT_EQ(thesis.K_xy, smooth.K_xy);
+  EXPECT_EQ(smooth.K_omega, Vector3d(17.5, 17.5, 20));
+  EXPECT_EQ(smooth.K_z, Vector3d(0, 0, 28));
+  // Both yaw loops have the slow root of s² + K_ω,z s + K_z,z/π within 1 % of each other.
+  auto slow_root = [](const ControllerGains& g) {
+    const double b = g.K_omega.z(), c = g.K_z.z() / std::numbers::pi;
+    return (b - std::sqrt(b * b - 4 * c)) / 2;
+  };
+  EXPECT_NEAR(slow_root(smooth) / slow_root(thesis), 1.0, 0.01);
+  EXPECT_THROW(GainsNamed("fast"), std::invalid_argument);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -189,8 +213,8 @@ TEST(TiltControllerTest, MomentIsInverseRigidBodyDynamicsWithOneInertia) {
   const Vector3d omega(1.5, -2.0, 0.7);
   x.segment<3>(StateIndex::kRate) = omega;
   const Vector3d& I = params.inertia_kgm2;
-  const Vector3d expected = I.cwiseProduct(-gains.K_omega.cwiseProduct(omega)) +
-                            omega.cross(I.cwiseProduct(omega));
+  const Vector3d expected =
+      I.cwiseProduct(-gains.K_omega.cwiseProduct(omega)) + omega.cross(I.cwiseProduct(omega));
   EXPECT_LT((controller.Compute(x, Vector3d::Zero()).tail<3>() - expected).norm(), 1e-12);
 }
 
@@ -211,7 +235,8 @@ TEST(TiltControllerTest, AttitudeTermsDriveTowardTheDesiredAttitude) {
   EXPECT_NEAR(u_yaw(3), -params.inertia_kgm2.z() * 7000.0 * angle / std::numbers::pi, 1e-12);
   EXPECT_LT(u_yaw.segment<2>(1).norm(), 1e-12);
   // A position error along +x asks for a tilt toward +x: positive rotation about body y.
-  const sim::Action u_pos = controller.Compute(sim::StateAtRest(Vector3d(-1, 0, 0)), Vector3d::Zero());
+  const sim::Action u_pos =
+      controller.Compute(sim::StateAtRest(Vector3d(-1, 0, 0)), Vector3d::Zero());
   EXPECT_GT(u_pos(2), 0.0);
   EXPECT_NEAR(u_pos(1), 0.0, 1e-12);
 }
@@ -259,8 +284,8 @@ TEST(TiltControllerTest, TiltConvergesFromRandomAttitudes) {
     double worst_at_0_6 = 0.0;
     for (int trial = 0; trial < 100; ++trial) {
       const Quaterniond q0 = RandomUnitQuaternion(rng);
-      const ClosedLoop loop =
-          Fly(controller, WithAttitude(sim::StateAtRest(Vector3d::Zero()), q0), Vector3d::Zero(), 40);
+      const ClosedLoop loop = Fly(controller, WithAttitude(sim::StateAtRest(Vector3d::Zero()), q0),
+                                  Vector3d::Zero(), 40);
       for (int t = 20; t <= 40; ++t) {  // from 0.6 s on
         ASSERT_LT(Tilt(loop.x[t]), 0.05) << "trial " << trial << " t " << t;
       }
@@ -280,8 +305,8 @@ TEST(TiltControllerTest, ThesisGainsChatterInYawSmoothGainsDoNot) {
   constexpr int kFrom = 40;  // judge the last 1.2 s
 
   {
-    const ClosedLoop loop =
-        Fly(TiltPrioritizedController(ControllerGains::Thesis(), params), x0, Vector3d::Zero(), kHorizon);
+    const ClosedLoop loop = Fly(TiltPrioritizedController(ControllerGains::Thesis(), params), x0,
+                                Vector3d::Zero(), kHorizon);
     int saturated = 0, sign_flips = 0;
     double rate_sq = 0.0;
     for (int t = kFrom; t < kHorizon; ++t) {
@@ -290,15 +315,15 @@ TEST(TiltControllerTest, ThesisGainsChatterInYawSmoothGainsDoNot) {
       rate_sq += loop.x[t](StateIndex::kRate + 2) * loop.x[t](StateIndex::kRate + 2);
     }
     const int n = kHorizon - kFrom;
-    EXPECT_EQ(saturated, n);           // Mz asks for more than the clamp at every step
-    EXPECT_GE(sign_flips, n - 2);      // and switches between the limits
+    EXPECT_EQ(saturated, n);                 // Mz asks for more than the clamp at every step
+    EXPECT_GE(sign_flips, n - 2);            // and switches between the limits
     EXPECT_GT(std::sqrt(rate_sq / n), 3.0);  // a yaw-rate chatter of several rad/s
     EXPECT_LT(loop.x.back().head<3>().norm(), 0.15);
     EXPECT_LT(Tilt(loop.x.back()), 0.05);
   }
   {
-    const ClosedLoop loop =
-        Fly(TiltPrioritizedController(ControllerGains::Smooth(), params), x0, Vector3d::Zero(), kHorizon);
+    const ClosedLoop loop = Fly(TiltPrioritizedController(ControllerGains::Smooth(), params), x0,
+                                Vector3d::Zero(), kHorizon);
     for (int t = 0; t < kHorizon; ++t) EXPECT_LE(std::abs(loop.u[t](3)), Mz_limit);
     for (int t = kFrom; t <= kHorizon; ++t) {
       EXPECT_LT(std::abs(loop.x[t](StateIndex::kRate + 2)), 0.2);
@@ -322,8 +347,8 @@ TEST(TiltControllerTest, TargetOffsetSettlesAtOffsetDistance) {
     for (const double d : {0.25, 1.0}) {
       SCOPED_TRACE(set.name + " d=" + std::to_string(d));
       const TiltPrioritizedController controller(set.gains, sim::QuadcopterParams{});
-      const ClosedLoop loop = Fly(controller, sim::StateAtRest(Vector3d(1.5, -1, 0.5)),
-                                  d * Vector3d::Ones(), 200);
+      const ClosedLoop loop =
+          Fly(controller, sim::StateAtRest(Vector3d(1.5, -1, 0.5)), d * Vector3d::Ones(), 200);
       for (int t = 134; t <= 200; ++t) {
         EXPECT_NEAR(loop.x[t].head<3>().norm(), d * std::sqrt(3.0), 0.02 * d * std::sqrt(3.0));
       }

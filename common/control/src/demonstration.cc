@@ -19,7 +19,8 @@ using sim::kStateDim;
 namespace {
 
 double SquaredDistance(const Eigen::Ref<const MatrixXd>& states, int row, const Vector3d& target) {
-  return (states.row(row).segment<3>(sim::StateIndex::kPosition).transpose() - target).squaredNorm();
+  return (states.row(row).segment<3>(sim::StateIndex::kPosition).transpose() - target)
+      .squaredNorm();
 }
 
 }  // namespace
@@ -106,7 +107,8 @@ traj::TrajectorySamples ToSamples(const std::vector<Rollout>& rollouts) {
 
 // ---- policies -----------------------------------------------------------------------------------
 
-PolicyFunction ControllerPolicy(const TiltPrioritizedController& controller, const Vector3d& p_ref) {
+PolicyFunction ControllerPolicy(const TiltPrioritizedController& controller,
+                                const Vector3d& p_ref) {
   return [controller, p_ref](const sim::State& x, int) { return controller.Compute(x, p_ref); };
 }
 
@@ -250,8 +252,8 @@ traj::LinearGaussianPolicy LinearizeDemonstration(const Demonstration& demo,
   }
 
   traj::LinearGaussianPolicy result(T, kStateDim, kActionDim);
-  const std::vector<double> variance = VarianceSchedule(T, options.initial_variance,
-                                                        options.variance_discount, options.direction);
+  const std::vector<double> variance =
+      VarianceSchedule(T, options.initial_variance, options.variance_discount, options.direction);
   MatrixXd Xc(N, kStateDim), Yc(N, kActionDim);
   MatrixXd gram(kStateDim, kStateDim), cross(kStateDim, kActionDim);
   Eigen::LLT<MatrixXd> llt(kStateDim);
@@ -283,7 +285,8 @@ traj::LinearGaussianPolicy LinearizeDemonstration(const Demonstration& demo,
 traj::LinearGaussianPolicy RandomSubPolicy(int T, double initial_variance, std::uint64_t seed,
                                            int condition) {
   if (T < 1) throw std::invalid_argument("random sub-policy horizon must be >= 1");
-  if (!(initial_variance > 0.0)) throw std::invalid_argument("random sub-policy variance must be > 0");
+  if (!(initial_variance > 0.0))
+    throw std::invalid_argument("random sub-policy variance must be > 0");
   traj::LinearGaussianPolicy result(T, kStateDim, kActionDim, initial_variance);
   RandomStream stream(seed, DemoStreamName("random_subpolicy", condition));
   const double sd = std::sqrt(initial_variance);

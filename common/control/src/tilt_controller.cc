@@ -2,6 +2,8 @@
 
 #include <cmath>
 #include <numbers>
+#include <stdexcept>
+#include <string>
 
 namespace gps::control {
 
@@ -29,6 +31,13 @@ ControllerGains ControllerGains::Smooth() {
   g.K_omega.z() = 20.0;
   g.K_z.z() = 28.0;
   return g;
+}
+
+ControllerGains GainsNamed(std::string_view name) {
+  if (name == "thesis") return ControllerGains::Thesis();
+  if (name == "smooth") return ControllerGains::Smooth();
+  throw std::invalid_argument("unknown controller gain set '" + std::string(name) +
+                              "' (expected thesis or smooth)");
 }
 
 Quaterniond FindQuaternion(const Vector3d& u, const Vector3d& v) {
@@ -79,8 +88,8 @@ sim::Action TiltPrioritizedController::Compute(const sim::State& x,
   // 3–4. Tilt: shortest arc from body z to F_b (eqs. D.20, D.26), ρ_xy = ρ/π.
   const AxisAngle tilt = AxisAngleOf(FindQuaternion(Vector3d::UnitZ(), F_b));
   const Vector3d tilt_error = (tilt.angle_rad / kPi) * tilt.axis;
-  // 5. z-angle: reference x-axis in body coordinates projected on the body xy-plane (eqs. D.22–D.24),
-  // magnitude scaled by the projection's length (eq. D.28).
+  // 5. z-angle: reference x-axis in body coordinates projected on the body xy-plane (eqs.
+  // D.22–D.24), magnitude scaled by the projection's length (eq. D.28).
   const Vector3d e_b = R.transpose() * Vector3d::UnitX();
   const Vector3d e_proj(e_b.x(), e_b.y(), 0.0);
   const AxisAngle z_angle = AxisAngleOf(FindQuaternion(Vector3d::UnitX(), e_proj));

@@ -67,7 +67,8 @@ Rollout RunRollout(const sim::SimplifiedQuadcopter& plant, const PolicyFunction&
 /// Per-step cost ℓ(x) = (1/3)‖p − p*‖² (spec §4).
 double StepCost(const sim::State& x, const Eigen::Vector3d& target);
 /// Mean of ℓ over the rows of `states` (N × 13, one state per row), e.g. TrajectorySamples::X[n].
-double TrajectoryCost(const Eigen::Ref<const Eigen::MatrixXd>& states, const Eigen::Vector3d& target);
+double TrajectoryCost(const Eigen::Ref<const Eigen::MatrixXd>& states,
+                      const Eigen::Vector3d& target);
 /// True if any row of `states` is farther than sim::kUnstableDistance_m from the target.
 bool IsUnstable(const Eigen::Ref<const Eigen::MatrixXd>& states, const Eigen::Vector3d& target);
 
@@ -93,11 +94,13 @@ PolicyFunction LinearGaussianMeanPolicy(const traj::LinearGaussianPolicy& policy
 /// `count` positions uniform in [−2, 2]³ from RandomStream(seed, stream), x, y, z per position in
 /// order. Streams: "conditions" for the 4 training conditions, "test_conditions" for the 8 held-out
 /// ones. The conditions start at rest, level, at these positions (sim::StateAtRest).
-std::vector<Eigen::Vector3d> InitialPositions(std::uint64_t seed, int count, std::string_view stream);
+std::vector<Eigen::Vector3d> InitialPositions(std::uint64_t seed, int count,
+                                              std::string_view stream);
 
-/// Stream name "demo/<purpose>/<condition>" (rollout < 0) or "demo/<purpose>/<condition>/<rollout>".
-/// Purposes used here: "squiggly" (noise of a squiggly nominal), "regression" (the linearisation
-/// rollouts), "random_subpolicy" (feed-forward of the random sub-policy).
+/// Stream name "demo/<purpose>/<condition>" (rollout < 0) or
+/// "demo/<purpose>/<condition>/<rollout>". Purposes used here: "squiggly" (noise of a squiggly
+/// nominal), "regression" (the linearisation rollouts), "random_subpolicy" (feed-forward of the
+/// random sub-policy).
 std::string DemoStreamName(std::string_view purpose, int condition, int rollout = -1);
 
 // ---- demonstrations (spec §5) ---------------------------------------------------------------
@@ -120,7 +123,8 @@ struct DemoSpec {
   bool IsValid(std::string* why = nullptr) const;
 };
 
-/// The controller's p_ref for this demonstration: target + d·(1, 1, 1) for kTargetOffset, else target.
+/// The controller's p_ref for this demonstration: target + d·(1, 1, 1) for kTargetOffset, else
+/// target.
 Eigen::Vector3d ControllerTarget(const DemoSpec& spec, const Eigen::Vector3d& target);
 
 /// A demonstration from one condition: its nominal trajectory (x̄_t, ū_t) and how it was made.
@@ -144,16 +148,16 @@ Demonstration MakeDemonstration(const DemoSpec& spec, const sim::SimplifiedQuadc
 /// Direction of the eq. 20 exploration-variance schedule.
 enum class VarianceScheduleDirection {
   kAsPrinted,  ///< σ_t² = σ² / exp((T−1−t) δ): grows by e^{d_σ} from t = 0 to T−1 (the default)
-  kReversed,   ///< σ_t² = σ² / exp(t δ): shrinks by e^{d_σ} (the text's stated purpose)
+  kReversed,  ///< σ_t² = σ² / exp(t δ): shrinks by e^{d_σ} (the text's stated purpose)
 };
 
 /// Settings of the demonstration-based and random sub-policies (spec §5, thesis C.2).
 struct SubPolicyOptions {
-  int regression_rollouts = 40;            ///< noisy rollouts per condition for the regression
-  double regression_noise_variance = 1e-2; ///< input-noise variance of those rollouts
-  double ridge_lambda = 1e-6;              ///< Tikhonov λ
-  double initial_variance = 1e-2;          ///< σ² of eq. 20; also σ²_init of the random sub-policy
-  double variance_discount = 1.0;          ///< d_σ of eq. 20 ("initial variance discount")
+  int regression_rollouts = 40;             ///< noisy rollouts per condition for the regression
+  double regression_noise_variance = 1e-2;  ///< input-noise variance of those rollouts
+  double ridge_lambda = 1e-6;               ///< Tikhonov λ
+  double initial_variance = 1e-2;  ///< σ² of eq. 20; also σ²_init of the random sub-policy
+  double variance_discount = 1.0;  ///< d_σ of eq. 20 ("initial variance discount")
   VarianceScheduleDirection direction = VarianceScheduleDirection::kAsPrinted;
 
   /// False (with the reason in *why) unless rollouts ≥ 2, variances > 0, λ > 0, d_σ ≥ 0.

@@ -5,6 +5,8 @@
 // maps (state, target position) to [‖F_ref‖, M_ref] for the simplified body model; the plant, not
 // the controller, clamps the input. Everything here is fixed-size Eigen and does not allocate.
 
+#include <string_view>
+
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
@@ -28,10 +30,15 @@ struct ControllerGains {
   static ControllerGains Smooth();
 };
 
+/// The named gain set: "thesis" or "smooth" (CLI and configuration spelling).
+/// @throws std::invalid_argument for any other name.
+ControllerGains GainsNamed(std::string_view name);
+
 /// The shortest-arc unit quaternion q with R(q) u ∥ v, same direction: the normalised
 /// (‖u‖‖v‖ + u·v, u × v) (spec §3 step 3; the thesis's Function 1 lost the vector part). For
 /// opposite vectors it is a half turn about an axis normal to u (u × e_k, e_k the basis vector
-/// least aligned with u, lowest index on ties, so u = e_x gives the z axis). Identity if u or v is 0.
+/// least aligned with u, lowest index on ties, so u = e_x gives the z axis). Identity if u or v is
+/// 0.
 Eigen::Quaterniond FindQuaternion(const Eigen::Vector3d& u, const Eigen::Vector3d& v);
 
 /// Axis–angle form of a unit quaternion (spec §3 step 4): angle = 2 acos(w) in [0, 2π] (computed
