@@ -1,2 +1,3 @@
 gps_add_test(mdgps_cost_test SOURCES cost_test.cc LIBS gps::mdgps)
 gps_add_test(mdgps_sampler_test SOURCES sampler_test.cc LIBS gps::mdgps)
+gps_add_test(mdgps_test SOURCES mdgps_test.cc LIBS gps::mdgps gps::proto)

@@ -7,10 +7,10 @@
 
 namespace gps::mdgps {
 
-Eigen::VectorXd GaussianKernel(double sigma_steps) {
-  GPS_DEMAND(sigma_steps > 0.0);
-  // scipy.ndimage.gaussian_filter1d: radius = int(truncate · σ + 0.5), truncate = 4.
-  const int radius = static_cast<int>(4.0 * sigma_steps + 0.5);
+Eigen::VectorXd GaussianKernel(double sigma_steps, double truncate_sigmas) {
+  GPS_DEMAND(sigma_steps > 0.0 && truncate_sigmas > 0.0);
+  // scipy.ndimage.gaussian_filter1d: radius = int(truncate · σ + 0.5), truncate = 4 by default.
+  const int radius = static_cast<int>(truncate_sigmas * sigma_steps + 0.5);
   Eigen::VectorXd w(2 * radius + 1);
   for (int j = -radius; j <= radius; ++j) {
     w(j + radius) = std::exp(-0.5 * j * j / (sigma_steps * sigma_steps));
@@ -50,10 +50,10 @@ NoiseGenerator::NoiseGenerator(int T, int dU, const NoiseOptions& options)
     : T_(T), dU_(dU), options_(options), column_(T) {
   GPS_DEMAND(T >= 1 && dU >= 1);
   if (options_.smooth) {
-    if (!(options_.smooth_sigma_steps > 0.0)) {
-      throw std::invalid_argument("noise.smooth_sigma_steps must be > 0");
+    if (!(options_.smooth_sigma_steps > 0.0) || !(options_.truncate_sigmas > 0.0)) {
+      throw std::invalid_argument("noise: smooth_sigma_steps and truncate_sigmas must be > 0");
     }
-    kernel_ = GaussianKernel(options_.smooth_sigma_steps);
+    kernel_ = GaussianKernel(options_.smooth_sigma_steps, options_.truncate_sigmas);
   }
 }
 
@@ -144,7 +144,7 @@ void Rollout(const sim::SimplifiedQuadcopter& plant, const SamplingPolicy& polic
   }
 }
 
-void ScoreBatch(const Eigen::Vector3d& target, SampleBatch* batch) {
+void ScoreBatch(const Eigen::Vector3d& target, double unstable_distance_m, SampleBatch* batch) {
   const int N = batch->N();
   const int T = batch->trajectories.T();
   batch->cost.resize(N, T);
@@ -158,7 +158,7 @@ void ScoreBatch(const Eigen::Vector3d& target, SampleBatch* batch) {
       batch->cost(n, t) = squared / 3.0;  // spec quadcopter.md §4
       batch->distance(n, t) = std::sqrt(squared);
       // NaN distances count as unstable too (a diverged simulation).
-      if (!(batch->distance(n, t) <= sim::kUnstableDistance_m)) batch->unstable[n] = true;
+      if (!(batch->distance(n, t) <= unstable_distance_m)) batch->unstable[n] = true;
     }
   }
 }
@@ -179,7 +179,7 @@ SampleBatch SampleCondition(const sim::SimplifiedQuadcopter& plant, const Sampli
     }
     Rollout(plant, policy, x0, noise, batch.trajectories.X[n], batch.trajectories.U[n]);
   }
-  ScoreBatch(spec.target, &batch);
+  ScoreBatch(spec.target, spec.unstable_distance_m, &batch);
   return batch;
 }
 

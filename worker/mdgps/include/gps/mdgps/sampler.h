@@ -31,6 +31,8 @@ struct NoiseOptions {
   double smooth_sigma_steps = 2.0;
   /// After smoothing, divide each dimension by its population standard deviation over the T steps.
   bool renormalize = true;
+  /// Kernel half-width in standard deviations (scipy's `truncate`). REQUIRES > 0.
+  double truncate_sigmas = 4.0;
 };
 
 /// Generates T × dU noise matrices. Sized once; Generate() does not allocate.
@@ -43,7 +45,7 @@ class NoiseGenerator {
   /// dimension j) and shapes them as the options say.
   void Generate(RandomStream* stream, Eigen::Ref<Eigen::MatrixXd> noise);
 
-  /// The normalised filter weights w_{−r..r}, r = ⌊4σ + ½⌋ (as scipy).
+  /// The normalised filter weights w_{−r..r}, r = ⌊truncate·σ + ½⌋ (as scipy).
   const Eigen::VectorXd& kernel() const { return kernel_; }
 
  private:
@@ -60,8 +62,9 @@ class NoiseGenerator {
 void GaussianFilterColumns(const Eigen::VectorXd& kernel, Eigen::Ref<Eigen::MatrixXd> data,
                            Eigen::Ref<Eigen::VectorXd> scratch);
 
-/// The Gaussian filter weights for `sigma_steps` (normalised, length 2r + 1, r = ⌊4σ + ½⌋).
-Eigen::VectorXd GaussianKernel(double sigma_steps);
+/// The Gaussian filter weights for `sigma_steps` (normalised, length 2r + 1,
+/// r = ⌊truncate_sigmas·σ + ½⌋, as scipy.ndimage). REQUIRES sigma_steps > 0, truncate_sigmas > 0.
+Eigen::VectorXd GaussianKernel(double sigma_steps, double truncate_sigmas = 4.0);
 
 /// The name of a noise stream: "<purpose>/<iteration>/<condition>/<sample>".
 std::string NoiseStreamName(std::string_view purpose, int iteration, int condition, int sample);
@@ -112,7 +115,7 @@ struct SampleBatch {
   traj::TrajectorySamples trajectories;  // X[n] T × dX, U[n] T × dU (commanded actions)
   Eigen::MatrixXd cost;                  // N × T, ℓ_t = (1/3)‖p_t − p*‖² (to the target)
   Eigen::MatrixXd distance;              // N × T, ‖p_t − p*‖ (m)
-  std::vector<bool> unstable;            // N, any distance > sim::kUnstableDistance_m
+  std::vector<bool> unstable;            // N, any distance > the unstable distance (or not finite)
 
   int N() const { return trajectories.N(); }
   /// Reported trajectory cost of sample n: the mean of ℓ over the T steps (spec quadcopter.md §4).
@@ -127,6 +130,7 @@ struct RolloutSpec {
   Eigen::Vector3d target = Eigen::Vector3d::Zero();  // p* (m)
   NoiseOptions noise;
   bool noisy = true;  // false: ξ = 0 (noise-free evaluation)
+  double unstable_distance_m = sim::kUnstableDistance_m;  // thesis fig. 3
 };
 
 /// Rolls out one trajectory from x0 with the given noise (T × dU) and writes row t of X, U.
@@ -141,7 +145,8 @@ SampleBatch SampleCondition(const sim::SimplifiedQuadcopter& plant, const Sampli
                             std::uint64_t seed, std::string_view purpose, int iteration,
                             int condition);
 
-/// Fills cost, distance and unstable of `batch` from its trajectories.
-void ScoreBatch(const Eigen::Vector3d& target, SampleBatch* batch);
+/// Fills cost, distance and unstable of `batch` from its trajectories. A trajectory is unstable if
+/// some distance exceeds `unstable_distance_m` or is not finite (a diverged simulation).
+void ScoreBatch(const Eigen::Vector3d& target, double unstable_distance_m, SampleBatch* batch);
 
 }  // namespace gps::mdgps

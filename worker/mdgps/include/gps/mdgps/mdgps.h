@@ -1,0 +1,254 @@
+#pragma once
+
+// One MD-GPS training run of one seed (spec mdgps.md, experiments.md, quadcopter.md §4–§5; thesis
+// algorithm 1; reference notes §1). Iterations are counted from 1. Each iteration runs, in the
+// reference's order (reference §1.2, §12 item 1):
+//   1. sample N trajectories per condition (sub-policies p_i or π_θ, "Training structure"),
+//   2. evaluate their cost and the averaged quadratic expansion (normal or demonstration-based cost),
+//   3. fit the dynamics (prior buffer + GMM refit, then the per-step NIW fit and x0),
+//   4. linearise π_θ around the current samples (policy prior buffer + GMM, per-step fit) → π̄_i,
+//   5. from iteration 2 on, adapt the step multiplier (rule global | classic | laplace),
+//   6. C-step per condition: KL(p ‖ anchor) ≤ ε = kl_step·step_mult·T, η carried over,
+//   7. S-step (if the iteration is in the supervised window),
+//   8. shift current → previous (the new sub-policy becomes the next sampling/anchor sub-policy),
+// then a noise-free evaluation of π_θ from the training and held-out conditions.
+// Before iteration 1: the initial sub-policies (demonstration or random), and optionally the
+// pre-training of the dynamics prior and of π_θ on rollouts of a generating policy.
+//
+// Results are values: each completed iteration is passed to a callback as an IterationReport; the
+// numerics never log. A numerical failure ends the run with a RunStatus naming iteration, condition
+// and phase. Every random draw comes from a gps::RandomStream named after its purpose, so a run
+// depends only on (options, seed): two runs give bit-identical reports (apart from wall times).
+
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "gps/control/demonstration.h"
+#include "gps/dynamics/dynamics_fit.h"
+#include "gps/dynamics/gmm_prior.h"
+#include "gps/dynamics/policy_fit.h"
+#include "gps/mdgps/sampler.h"
+#include "gps/policy/global_policy.h"
+#include "gps/sim/quadcopter.h"
+#include "gps/traj/c_step.h"
+#include "gps/traj/step_size.h"
+
+namespace gps::config {
+class ExperimentConfig;  // proto/experiment.proto; only from_config.cc includes the generated code
+}  // namespace gps::config
+
+namespace gps::mdgps {
+
+/// Iterations first..last (1-based, inclusive). first = 0: never; last = 0: through the end
+/// (same convention as config.IterationWindow).
+struct IterationWindow {
+  int first = 1;
+  int last = 0;
+  bool Contains(int iteration) const {
+    return first > 0 && iteration >= first && (last == 0 || iteration <= last);
+  }
+};
+
+/// A demonstration or the random initialisation (spec quadcopter.md §5).
+struct DemonstrationSource {
+  control::DemoSpec spec;         ///< kind, target offset d, squiggly variance s, controller gains
+  double random_variance = 1e-2;  ///< σ²_init of the random sub-policy (kind == kRandom)
+};
+
+/// The step-size rule (spec mdgps.md "Step-size adaptation").
+enum class StepRule {
+  kGlobal,   ///< paper eq. 17, per condition; actual from the new global-policy linearisation
+  kClassic,  ///< eq. 5.20, per condition; actual from the previous sub-policy
+  kLaplace,  ///< reference HEAD: one multiplier from condition-averaged estimates
+};
+
+/// Everything one run needs besides the seed. Defaults = the spec's defaults (thesis table 4,
+/// appendix C); FromConfig() maps an ExperimentConfig onto it.
+struct MdgpsOptions {
+  // Plant, horizon, conditions (quadcopter.md §1, §4).
+  sim::QuadcopterParams plant;
+  double dt_s = 0.03;
+  int substeps = 1;
+  int T = 80;
+  int conditions = 4;                   ///< M, training conditions
+  int held_out_conditions = 8;          ///< for the noise-free evaluation of π_θ
+  double position_half_range_m = 2.0;   ///< initial positions uniform in [−r, r]³
+  int samples_per_condition = 5;        ///< N ≥ 2
+  int iterations = 50;                  ///< K
+  Eigen::Vector3d target = Eigen::Vector3d::Zero();  ///< p* (m)
+  double unstable_distance_m = sim::kUnstableDistance_m;
+
+  // Initial sub-policies (quadcopter.md §5).
+  DemonstrationSource sub_policy_source;
+  control::SubPolicyOptions sub_policy;
+
+  // Cost: the demonstration-based cost in iterations 1..n (0 = off; mdgps.md RQ6).
+  int demonstration_cost_iterations = 0;
+
+  NoiseOptions noise;
+
+  // Dynamics (step 3) and policy linearisation (step 4).
+  dynamics::GmmPriorOptions dynamics_prior;
+  dynamics::DynamicsFitOptions dynamics_fit;
+  dynamics::GmmPriorOptions policy_prior;
+  dynamics::PolicySampleMode policy_sample_mode = dynamics::PolicySampleMode::kAdd;
+  dynamics::PolicyFitOptions policy_fit;
+
+  // C-step and step size (step 5–6).
+  traj::CStepOptions c_step;
+  double initial_eta = 1.0;
+  StepRule step_rule = StepRule::kGlobal;
+  traj::StepSizeOptions step;       ///< adaptation factor, step_mult bounds, floor, kl_step
+  double initial_step_mult = 1.0;
+
+  // S-step (step 7).
+  policy::GlobalPolicyOptions policy;
+
+  // Training structure (mdgps.md; appendix C.1).
+  IterationWindow supervised{1, 0};
+  IterationWindow anchor_sub_policy{1, 4};
+  IterationWindow sample_sub_policy{1, 9};
+
+  // Pre-training (paper III.D; appendix C.4, C.5).
+  bool pretrain_policy = true;
+  int pretrain_policy_rollouts = 30;
+  bool pretrain_dynamics = true;
+  int pretrain_dynamics_rollouts = 30;
+  DemonstrationSource generating;  ///< rolled out with input noise for the pre-training data
+  DemonstrationSource imitation;   ///< queried at the visited states for π_θ's targets
+  double pretrain_noise_variance = 1e-2;
+
+  /// True if the options describe a runnable experiment; otherwise false and the reason in `why`.
+  bool IsValid(std::string* why) const;
+};
+
+/// Maps a (resolved) ExperimentConfig onto MdgpsOptions. @throws std::invalid_argument for a
+/// setting this library cannot run (the rotor plant) or an invalid result.
+MdgpsOptions FromConfig(const config::ExperimentConfig& config);
+
+/// Which policy generated an iteration's samples.
+enum class SamplerKind { kSubPolicy, kGlobalPolicy };
+/// What the C-step's KL was measured against.
+enum class AnchorKind { kPreviousSubPolicy, kGlobalPolicy };
+const char* SamplerKindName(SamplerKind kind);  ///< "sub_policy" | "global_policy"
+const char* AnchorKindName(AnchorKind kind);    ///< "previous_sub_policy" | "global_policy"
+
+/// The phases of an iteration, in order, for timings and failure reports.
+enum class Phase {
+  kSetup,      ///< initial sub-policies and pre-training (before iteration 1)
+  kSample,
+  kCost,
+  kDynamics,
+  kPolicyFit,  ///< linearisation of π_θ
+  kStepSize,
+  kCStep,
+  kSStep,
+  kEvaluate,   ///< noise-free rollouts of π_θ
+};
+inline constexpr int kNumPhases = 9;
+const char* PhaseName(Phase phase);  ///< "setup", "sample", "cost", ...
+
+/// A noise-free rollout of π_θ.
+struct PolicyEvaluation {
+  double cost = 0.0;         ///< mean of ℓ over the T steps (to the target)
+  bool unstable = false;
+  Eigen::VectorXd distance;  ///< T, ‖p_t − p*‖ (m)
+};
+
+/// Per condition of one iteration.
+struct ConditionReport {
+  std::vector<double> sample_costs;  ///< N, reported trajectory cost (mean ℓ to the target)
+  std::vector<bool> sample_unstable;  ///< N
+  Eigen::MatrixXd sample_distances;   ///< N × T, ‖p_t − p*‖ of every sample (m)
+  double step_mult = 1.0;             ///< the multiplier this iteration's C-step used
+  double epsilon = 0.0;               ///< ε = kl_step·step_mult·T (nats)
+  double eta = 0.0;                   ///< final η of the dual search
+  double kl = 0.0;                    ///< achieved KL(p ‖ anchor) (nats)
+  /// Step-rule quantities used to set step_mult (cost units, summed over T); NaN in iteration 1.
+  double predicted_improvement = 0.0;
+  double actual_improvement = 0.0;
+  double predicted_cost = 0.0;        ///< C-step's E[Σ ℓ] of the new sub-policy (active cost)
+  bool dual_converged = false;        ///< |KL − ε| within tolerance, or constraint inactive
+  std::string c_step_status;          ///< traj::CStepStatusName of the result
+  int dual_iterations = 0;
+  int pd_fixes = 0;                   ///< η increases caused by a non-PD Q_uu
+  int dynamics_repairs = 0;           ///< jitter retries of the dynamics fit (expected 0)
+  PolicyEvaluation policy;            ///< noise-free π_θ (after this iteration's S-step)
+};
+
+/// Everything one iteration produced. Units: costs as reported (mean ℓ per step, m²) unless
+/// stated; seconds of wall time per phase (the only field that differs between identical runs).
+struct IterationReport {
+  int iteration = 0;                 ///< 1-based
+  SamplerKind sampler = SamplerKind::kSubPolicy;
+  AnchorKind anchor = AnchorKind::kPreviousSubPolicy;
+  bool demonstration_cost = false;   ///< the optimiser used the demonstration-based cost
+  std::vector<ConditionReport> conditions;  ///< M
+  int unstable_count = 0;            ///< unstable samples over all M·N
+  bool s_step = false;               ///< an S-step ran this iteration
+  double s_step_loss_before = 0.0;   ///< total S-step loss (data + weight decay), NaN if no S-step
+  double s_step_loss_after = 0.0;
+  std::vector<PolicyEvaluation> test;  ///< held-out conditions, noise-free π_θ
+  std::array<double, kNumPhases> seconds{};  ///< wall time per Phase (index = enum value)
+
+  /// The M·N sample costs, condition-major (condition m, sample n at m·N + n).
+  std::vector<double> SampleCosts() const;
+  /// Median of SampleCosts().
+  double MedianSampleCost() const;
+};
+
+/// How a run ended.
+struct RunStatus {
+  bool ok = true;
+  int iteration = 0;     ///< iteration of the failure (0 = setup), or the last completed one
+  int condition = -1;    ///< condition of the failure, −1 if none / not condition-specific
+  Phase phase = Phase::kSetup;
+  std::string message;   ///< "" when ok
+
+  /// "ok after N iterations" or "iteration i, condition m, phase p: message".
+  std::string ToString() const;
+};
+
+/// One MD-GPS run (one seed). Not thread-safe; owns all per-condition state.
+class MdgpsRun {
+ public:
+  using Callback = std::function<void(const IterationReport&)>;
+
+  /// Validates the options (@throws std::invalid_argument) and draws the conditions; the initial
+  /// sub-policies and pre-training happen in Run() (their failures are statuses).
+  MdgpsRun(const MdgpsOptions& options, std::uint64_t seed);
+  ~MdgpsRun();
+  MdgpsRun(const MdgpsRun&) = delete;
+  MdgpsRun& operator=(const MdgpsRun&) = delete;
+
+  /// Runs setup and options().iterations iterations (or `max_iterations` if > 0 and smaller),
+  /// calling `on_iteration` after each completed one. Returns the first failure or ok.
+  RunStatus Run(const Callback& on_iteration, int max_iterations = 0);
+
+  const MdgpsOptions& options() const { return options_; }
+  std::uint64_t seed() const { return seed_; }
+  /// Initial positions of the training and held-out conditions (m).
+  const std::vector<Eigen::Vector3d>& training_positions() const { return training_positions_; }
+  const std::vector<Eigen::Vector3d>& held_out_positions() const { return held_out_positions_; }
+  /// The current sub-policy of condition m (after Run: the last C-step's result).
+  const traj::LinearGaussianPolicy& sub_policy(int m) const;
+  /// π_θ. REQUIRES: Run() has at least completed setup.
+  const policy::GlobalPolicy& global_policy() const;
+
+ private:
+  struct Condition;
+  struct Impl;
+  MdgpsOptions options_;
+  std::uint64_t seed_;
+  std::vector<Eigen::Vector3d> training_positions_;
+  std::vector<Eigen::Vector3d> held_out_positions_;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace gps::mdgps

@@ -1,0 +1,193 @@
+// ExperimentConfig → MdgpsOptions: the only translation unit of gps::mdgps that sees protobuf.
+
+#include <stdexcept>
+#include <string>
+
+#include "gps/mdgps/mdgps.h"
+#include "proto/experiment.pb.h"
+
+namespace gps::mdgps {
+
+namespace {
+
+Eigen::Vector3d ToVector(const config::Vector3& v) { return Eigen::Vector3d(v.x(), v.y(), v.z()); }
+
+IterationWindow ToWindow(const config::IterationWindow& w) {
+  return IterationWindow{w.first(), w.last()};
+}
+
+DemonstrationSource ToSource(const config::DemonstrationSource& source,
+                             const control::ControllerGains& gains) {
+  DemonstrationSource out;
+  switch (source.kind()) {
+    case config::DemonstrationSource::HIGH_QUALITY:
+      out.spec.kind = control::DemoKind::kHighQuality;
+      break;
+    case config::DemonstrationSource::TARGET_OFFSET:
+      out.spec.kind = control::DemoKind::kTargetOffset;
+      break;
+    case config::DemonstrationSource::SQUIGGLY:
+      out.spec.kind = control::DemoKind::kSquiggly;
+      break;
+    case config::DemonstrationSource::RANDOM:
+      out.spec.kind = control::DemoKind::kRandom;
+      break;
+  }
+  out.spec.target_offset_m = source.target_offset_m();
+  out.spec.noise_variance = source.squiggly_variance();
+  out.spec.gains = gains;
+  out.random_variance = source.random_variance();
+  return out;
+}
+
+dynamics::GmmPriorOptions ToPrior(const config::GmmPriorConfig& c, int samples_per_condition) {
+  dynamics::GmmPriorOptions out;
+  out.max_trajectories = c.max_trajectories();
+  // The dynamics prior buffer has no replace mode; replacing the buffer by the N new samples is
+  // keeping exactly the newest N trajectories, since every iteration adds N.
+  if (c.buffer_mode() == config::GmmPriorConfig::REPLACE) out.max_trajectories = samples_per_condition;
+  out.max_clusters = c.max_clusters();
+  out.min_samples_per_cluster = c.min_samples_per_cluster();
+  out.strength = c.strength();
+  out.gmm.max_iterations = c.em_max_iterations();
+  // The GMM's stopping test is a gain per point (nats), not the reference's relative test the
+  // configuration's help text describes; the configured value is used as that gain.
+  out.gmm.tolerance = c.em_tolerance();
+  out.gmm.covariance_jitter = c.em_jitter();
+  out.gmm.reboot_fraction = c.em_reboot_mass();
+  out.gmm.warm_start = c.warm_start();
+  return out;
+}
+
+}  // namespace
+
+MdgpsOptions FromConfig(const config::ExperimentConfig& config) {
+  MdgpsOptions o;
+  const config::PlantConfig& plant = config.plant();
+  if (plant.kind() != config::PlantConfig::SIMPLE) {
+    throw std::invalid_argument("plant.kind: MD-GPS runs on the simplified plant only");
+  }
+  o.plant.mass_kg = plant.mass_kg();
+  o.plant.gravity_mps2 = plant.gravity_mps2();
+  o.plant.inertia_kgm2 = plant.has_inertia_kgm2() ? ToVector(plant.inertia_kgm2())
+                                                  : o.plant.inertia_kgm2;
+  o.plant.drag_Ns2pm2 = plant.has_drag() ? ToVector(plant.drag()) : o.plant.drag_Ns2pm2;
+  o.plant.action_limit << plant.limits().thrust_n(), plant.limits().moment_x_nm(),
+      plant.limits().moment_y_nm(), plant.limits().moment_z_nm();
+  o.dt_s = plant.dt_s();
+  o.substeps = plant.substeps();
+  o.T = plant.horizon_steps();
+
+  o.conditions = config.conditions().training();
+  o.held_out_conditions = config.conditions().held_out();
+  o.position_half_range_m = config.conditions().position_half_range_m();
+  o.samples_per_condition = config.samples_per_condition();
+  o.iterations = config.iterations();
+  o.target = ToVector(config.cost().target());
+  o.unstable_distance_m = config.cost().unstable_distance_m();
+  o.demonstration_cost_iterations = config.cost().demonstration_cost_iterations();
+
+  const control::ControllerGains gains =
+      config.demonstrator().gains() == config::DemonstratorConfig::SMOOTH
+          ? control::ControllerGains::Smooth()
+          : control::ControllerGains::Thesis();
+  const config::DemonstrationsConfig& demos = config.demonstrations();
+  o.sub_policy_source = ToSource(demos.sub_policy(), gains);
+  o.sub_policy.regression_rollouts = demos.regression_rollouts();
+  o.sub_policy.regression_noise_variance = demos.regression_noise_variance();
+  o.sub_policy.ridge_lambda = demos.ridge_lambda();
+  o.sub_policy.initial_variance = demos.sub_policy_variance();
+  o.sub_policy.variance_discount = demos.variance_discount();
+  o.sub_policy.direction = demos.schedule_direction() == config::DemonstrationsConfig::REVERSED
+                               ? control::VarianceScheduleDirection::kReversed
+                               : control::VarianceScheduleDirection::kAsPrinted;
+
+  o.noise.smooth = config.noise().smooth();
+  o.noise.smooth_sigma_steps = config.noise().smooth_sigma_steps();
+  o.noise.renormalize = config.noise().renormalise();
+  o.noise.truncate_sigmas = config.noise().truncate_sigmas();
+
+  o.dynamics_prior = ToPrior(config.dynamics().prior(), o.samples_per_condition);
+  o.dynamics_fit.regularization = config.dynamics().regularization();
+  o.dynamics_fit.initial_state_var = config.dynamics().initial_state_variance();
+  const config::GmmPriorConfig& policy_prior = config.policy_linearization().prior();
+  o.policy_prior = ToPrior(policy_prior, o.samples_per_condition);
+  o.policy_prior.max_trajectories = policy_prior.max_trajectories();  // the buffer has its own mode
+  o.policy_sample_mode = policy_prior.buffer_mode() == config::GmmPriorConfig::REPLACE
+                             ? dynamics::PolicySampleMode::kReplace
+                             : dynamics::PolicySampleMode::kAdd;
+  o.policy_fit.state_regularization = config.policy_linearization().regularization_t0();
+
+  const config::CStepConfig& c_step = config.c_step();
+  o.c_step.dual_search = c_step.dual_search() == config::CStepConfig::QUADRATIC
+                             ? traj::DualSearchMethod::kQuadraticFit
+                             : traj::DualSearchMethod::kLogBisection;
+  o.c_step.kl_form = c_step.kl_form() == config::CStepConfig::PREVIOUS_MARGINALS
+                         ? traj::CStepKlForm::kAnchorMarginals
+                         : traj::CStepKlForm::kNewMarginals;
+  o.c_step.min_eta = c_step.eta_min();
+  o.c_step.max_eta = c_step.eta_max();
+  o.c_step.max_iterations = c_step.max_iterations();
+  o.c_step.kl_tolerance = c_step.kl_tolerance();
+  o.c_step.max_step_factor = c_step.bisection_step_cap();
+  o.c_step.pd_initial_increment = c_step.pd_fix_initial();
+  o.c_step.max_entropy_weight = c_step.max_entropy_weight();
+  o.initial_eta = c_step.eta_initial();
+
+  const config::StepConfig& step = config.step();
+  switch (step.rule()) {
+    case config::StepConfig::GLOBAL: o.step_rule = StepRule::kGlobal; break;
+    case config::StepConfig::CLASSIC: o.step_rule = StepRule::kClassic; break;
+    case config::StepConfig::LAPLACE: o.step_rule = StepRule::kLaplace; break;
+  }
+  o.step.adaptation_factor = step.adaptation_factor();
+  o.step.min_step_mult = step.min_step_mult();
+  o.step.max_step_mult = step.max_step_mult();
+  o.step.improvement_floor = step.min_improvement_gap();
+  o.step.kl_step = c_step.kl_step();
+  o.initial_step_mult = step.initial_step_mult();
+
+  const config::PolicyConfig& policy = config.policy();
+  o.policy.hidden_sizes.clear();
+  if (policy.network().hidden_sizes_size() == 0) {
+    o.policy.hidden_sizes = {200, 100};  // the (default_text) of an unresolved configuration
+  } else {
+    for (int width : policy.network().hidden_sizes()) o.policy.hidden_sizes.push_back(width);
+  }
+  if (policy.network().activation() != config::NetworkConfig::ELU) {
+    throw std::invalid_argument("policy.network.activation: only elu is implemented by the policy");
+  }
+  o.policy.learning_rate = policy.optimizer().learning_rate();
+  o.policy.beta1 = policy.optimizer().beta1();
+  o.policy.beta2 = policy.optimizer().beta2();
+  o.policy.adam_epsilon = policy.optimizer().epsilon();
+  o.policy.weight_decay = policy.optimizer().weight_decay();
+  o.policy.batch_size = policy.batch_size();
+  o.policy.iterations = policy.iterations();
+  o.policy.covariance = policy.covariance() == config::PolicyConfig::DIAGONAL
+                            ? policy::CovarianceMode::kDiagonal
+                            : policy::CovarianceMode::kFull;
+  o.policy.std_floor = policy.observation_std_floor();
+  o.policy.initial_variance = policy.initial_variance();
+
+  const config::StructureConfig& structure = config.structure();
+  // Unset windows of an unresolved configuration keep the spec defaults of MdgpsOptions.
+  if (structure.has_supervised()) o.supervised = ToWindow(structure.supervised());
+  if (structure.has_anchor_sub_policy()) o.anchor_sub_policy = ToWindow(structure.anchor_sub_policy());
+  if (structure.has_sample_sub_policy()) o.sample_sub_policy = ToWindow(structure.sample_sub_policy());
+
+  const config::PretrainingConfig& pre = config.pretraining();
+  o.pretrain_policy = pre.global_policy().enabled();
+  o.pretrain_policy_rollouts = pre.global_policy().rollouts();
+  o.pretrain_dynamics = pre.dynamics().enabled();
+  o.pretrain_dynamics_rollouts = pre.dynamics().rollouts();
+  o.generating = ToSource(pre.generating(), gains);
+  o.imitation = ToSource(pre.imitation(), gains);
+  o.pretrain_noise_variance = pre.rollout_noise_variance();
+
+  std::string why;
+  if (!o.IsValid(&why)) throw std::invalid_argument("configuration: " + why);
+  return o;
+}
+
+}  // namespace gps::mdgps

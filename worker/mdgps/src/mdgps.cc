@@ -1,0 +1,609 @@
+#include "gps/mdgps/mdgps.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <utility>
+
+#include "gps/base/check.h"
+#include "gps/mdgps/cost.h"
+#include "gps/traj/marginals.h"
+
+namespace gps::mdgps {
+
+namespace {
+
+constexpr int kDX = sim::kStateDim;
+constexpr int kDU = sim::kActionDim;
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+bool AllFinite(const traj::TrajectorySamples& samples) {
+  for (int n = 0; n < samples.N(); ++n) {
+    if (!samples.X[n].allFinite() || !samples.U[n].allFinite()) return false;
+  }
+  return true;
+}
+
+bool AllFinite(const traj::LinearGaussianDynamics& dyn) {
+  for (int t = 0; t < dyn.T(); ++t) {
+    if (!dyn.F[t].allFinite() || !dyn.f[t].allFinite() || !dyn.cov[t].allFinite()) return false;
+  }
+  return dyn.x0_mean.allFinite() && dyn.x0_cov.allFinite();
+}
+
+bool AllFinite(const traj::LinearGaussianPolicy& policy) {
+  for (int t = 0; t < policy.T(); ++t) {
+    if (!policy.K[t].allFinite() || !policy.k[t].allFinite() || !policy.cov[t].allFinite()) {
+      return false;
+    }
+  }
+  return true;
+}
+
+// C_t⁻¹ of every step (the S-step weights, thesis eq. 15), via Cholesky solves.
+std::vector<Eigen::MatrixXd> Precisions(const traj::LinearGaussianPolicy& policy) {
+  std::vector<Eigen::MatrixXd> out(policy.T());
+  for (int t = 0; t < policy.T(); ++t) {
+    Eigen::LLT<Eigen::MatrixXd> llt(0.5 * (policy.cov[t] + policy.cov[t].transpose()));
+    out[t] = llt.solve(Eigen::MatrixXd::Identity(policy.dU(), policy.dU()));
+    out[t] = (0.5 * (out[t] + out[t].transpose())).eval();
+  }
+  return out;
+}
+
+double Seconds(std::chrono::steady_clock::time_point since) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
+}
+
+}  // namespace
+
+const char* SamplerKindName(SamplerKind kind) {
+  return kind == SamplerKind::kSubPolicy ? "sub_policy" : "global_policy";
+}
+
+const char* AnchorKindName(AnchorKind kind) {
+  return kind == AnchorKind::kPreviousSubPolicy ? "previous_sub_policy" : "global_policy";
+}
+
+const char* PhaseName(Phase phase) {
+  switch (phase) {
+    case Phase::kSetup: return "setup";
+    case Phase::kSample: return "sample";
+    case Phase::kCost: return "cost";
+    case Phase::kDynamics: return "dynamics";
+    case Phase::kPolicyFit: return "policy_fit";
+    case Phase::kStepSize: return "step_size";
+    case Phase::kCStep: return "c_step";
+    case Phase::kSStep: return "s_step";
+    case Phase::kEvaluate: return "evaluate";
+  }
+  return "unknown";
+}
+
+std::vector<double> IterationReport::SampleCosts() const {
+  std::vector<double> costs;
+  for (const ConditionReport& c : conditions) {
+    costs.insert(costs.end(), c.sample_costs.begin(), c.sample_costs.end());
+  }
+  return costs;
+}
+
+double IterationReport::MedianSampleCost() const {
+  std::vector<double> costs = SampleCosts();
+  GPS_DEMAND(!costs.empty());
+  std::sort(costs.begin(), costs.end());
+  const size_t n = costs.size();
+  return n % 2 == 1 ? costs[n / 2] : 0.5 * (costs[n / 2 - 1] + costs[n / 2]);
+}
+
+std::string RunStatus::ToString() const {
+  if (ok) return "ok after " + std::to_string(iteration) + " iterations";
+  std::string s = "iteration " + std::to_string(iteration);
+  if (condition >= 0) s += ", condition " + std::to_string(condition);
+  s += ", phase ";
+  s += PhaseName(phase);
+  s += ": " + message;
+  return s;
+}
+
+bool MdgpsOptions::IsValid(std::string* why) const {
+  const auto fail = [why](const std::string& reason) {
+    if (why != nullptr) *why = reason;
+    return false;
+  };
+  if (!(dt_s > 0.0) || substeps < 1) return fail("plant: dt_s > 0 and substeps >= 1 required");
+  if (T < 2) return fail("T must be >= 2");
+  if (conditions < 1 || held_out_conditions < 0) return fail("conditions: M >= 1, held_out >= 0");
+  if (!(position_half_range_m > 0.0)) return fail("position_half_range_m must be > 0");
+  if (samples_per_condition < 2) return fail("samples_per_condition must be >= 2 (Gaussian fits)");
+  if (iterations < 1) return fail("iterations must be >= 1");
+  if (demonstration_cost_iterations < 0) return fail("demonstration_cost_iterations must be >= 0");
+  if (!(unstable_distance_m > 0.0)) return fail("unstable_distance_m must be > 0");
+  if (noise.smooth && (!(noise.smooth_sigma_steps > 0.0) || !(noise.truncate_sigmas > 0.0))) {
+    return fail("noise: smooth_sigma_steps and truncate_sigmas must be > 0");
+  }
+  std::string reason;
+  if (!sub_policy.IsValid(&reason)) return fail("sub_policy: " + reason);
+  for (const DemonstrationSource* source : {&sub_policy_source, &generating, &imitation}) {
+    if (!source->spec.IsValid(&reason)) return fail("demonstration: " + reason);
+    if (!(source->random_variance > 0.0)) return fail("demonstration: random_variance must be > 0");
+  }
+  if (!dynamics_prior.IsValid(&reason)) return fail("dynamics prior: " + reason);
+  if (!dynamics_fit.IsValid(&reason)) return fail("dynamics fit: " + reason);
+  if (!policy_prior.IsValid(&reason)) return fail("policy prior: " + reason);
+  if (!policy_fit.IsValid(&reason)) return fail("policy fit: " + reason);
+  if (!c_step.IsValid(&reason)) return fail("c_step: " + reason);
+  if (!step.IsValid(&reason)) return fail("step: " + reason);
+  if (!policy.IsValid(&reason)) return fail("policy: " + reason);
+  if (!(initial_eta > 0.0)) return fail("initial_eta must be > 0");
+  if (!(initial_step_mult > 0.0)) return fail("initial_step_mult must be > 0");
+  if (pretrain_policy_rollouts < 1 || pretrain_dynamics_rollouts < 1) {
+    return fail("pre-training rollouts must be >= 1");
+  }
+  if (!(pretrain_noise_variance >= 0.0)) return fail("pretrain_noise_variance must be >= 0");
+  return true;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Per-condition state: the `cur` / `prev` IterationData of reference §1.3.
+
+struct MdgpsRun::Condition {
+  Condition(const MdgpsOptions& o, std::uint64_t seed, int m)
+      : dynamics_prior(kDX, kDU, o.dynamics_prior,
+                       RandomStream(seed, "dynamics_prior/" + std::to_string(m))),
+        policy_prior(kDX, kDU, o.policy_prior, o.policy_sample_mode,
+                     RandomStream(seed, "policy_prior/" + std::to_string(m))),
+        dynamics(o.T, kDX, kDU),
+        prev_dynamics(o.T, kDX, kDU),
+        cost(o.T, kDX, kDU),
+        prev_cost(o.T, kDX, kDU),
+        policy_linearization(o.T, kDX, kDU),
+        prev_policy_linearization(o.T, kDX, kDU),
+        new_policy(o.T, kDX, kDU),
+        eta(o.initial_eta),
+        step_mult(o.initial_step_mult) {}
+
+  sim::State x0;
+  std::optional<Eigen::MatrixXd> demonstration_states;  // T × dX nominal, none for random init
+
+  traj::LinearGaussianPolicy sub_policy;  // p_i: samples (if so scheduled) and anchors this iteration
+  traj::LinearGaussianPolicy prev_anchor;  // the anchor of the previous C-step
+  bool has_previous = false;
+
+  dynamics::DynamicsPriorGmm dynamics_prior;
+  dynamics::PolicyPriorGmm policy_prior;
+  SampleBatch samples;
+  traj::LinearGaussianDynamics dynamics, prev_dynamics;
+  traj::QuadraticCost cost, prev_cost;
+  traj::LinearGaussianPolicy policy_linearization, prev_policy_linearization;  // π̄_i, π̄_{i−1}
+  traj::LinearGaussianPolicy new_policy;  // C-step result
+  double eta;
+  double step_mult;
+};
+
+struct MdgpsRun::Impl {
+  Impl(const MdgpsOptions& o, std::uint64_t seed)
+      : plant(o.plant, o.dt_s, o.substeps),
+        dynamics_fitter(o.T, kDX, kDU, o.dynamics_fit),
+        policy_fitter(o.T, kDX, kDU, o.policy_fit),
+        c_step(o.T, kDX, kDU, o.c_step) {
+    for (int m = 0; m < o.conditions; ++m) conditions.emplace_back(o, seed, m);
+  }
+
+  sim::SimplifiedQuadcopter plant;
+  std::vector<Condition> conditions;
+  dynamics::DynamicsFitter dynamics_fitter;
+  dynamics::PolicyFitter policy_fitter;
+  traj::CStepSolver c_step;
+  std::unique_ptr<policy::GlobalPolicy> global_policy;
+  policy::PolicyWorkspace policy_ws;
+  bool setup_done = false;
+};
+
+MdgpsRun::MdgpsRun(const MdgpsOptions& options, std::uint64_t seed)
+    : options_(options), seed_(seed) {
+  std::string why;
+  if (!options_.IsValid(&why)) throw std::invalid_argument("MdgpsOptions: " + why);
+  // InitialPositions draws from [−2, 2]³ (spec §4); other ranges scale the same draws.
+  const double scale = options_.position_half_range_m / 2.0;
+  training_positions_ = control::InitialPositions(seed, options_.conditions, "conditions");
+  held_out_positions_ =
+      control::InitialPositions(seed, options_.held_out_conditions, "test_conditions");
+  for (auto& p : training_positions_) p *= scale;
+  for (auto& p : held_out_positions_) p *= scale;
+  impl_ = std::make_unique<Impl>(options_, seed);
+  for (int m = 0; m < options_.conditions; ++m) {
+    impl_->conditions[m].x0 = sim::StateAtRest(training_positions_[m]);
+  }
+}
+
+MdgpsRun::~MdgpsRun() = default;
+
+const traj::LinearGaussianPolicy& MdgpsRun::sub_policy(int m) const {
+  GPS_DEMAND(m >= 0 && m < options_.conditions);
+  return impl_->conditions[m].sub_policy;
+}
+
+const policy::GlobalPolicy& MdgpsRun::global_policy() const {
+  GPS_DEMAND(impl_->global_policy != nullptr);
+  return *impl_->global_policy;
+}
+
+namespace {
+
+// A demonstration source as a time-indexed policy for condition m (pre-training, spec §5 last
+// paragraph). Squiggly sources replay the noise of their nominal demonstration, so the policy is
+// the demonstration itself: controller output plus the nominal's input noise at step t.
+control::PolicyFunction SourcePolicy(const DemonstrationSource& source,
+                                     const sim::SimplifiedQuadcopter& plant, const sim::State& x0,
+                                     int T, const Eigen::Vector3d& target, std::uint64_t seed,
+                                     int m) {
+  if (source.spec.kind == control::DemoKind::kRandom) {
+    return control::LinearGaussianMeanPolicy(
+        control::RandomSubPolicy(T, source.random_variance, seed, m));
+  }
+  const control::TiltPrioritizedController controller(source.spec.gains, plant.params());
+  const Eigen::Vector3d p_ref = control::ControllerTarget(source.spec, target);
+  if (source.spec.kind != control::DemoKind::kSquiggly) {
+    return control::ControllerPolicy(controller, p_ref);
+  }
+  const control::Demonstration demo =
+      control::MakeDemonstration(source.spec, plant, x0, T, target, seed, m);
+  return [controller, p_ref, noise = demo.nominal_noise](const sim::State& x, int t) {
+    return sim::Action(controller.Compute(x, p_ref) + noise.row(t).transpose());
+  };
+}
+
+// `count` rollouts of `policy` from x0 with N(0, variance I) input noise from streams
+// "<purpose>/<m>/<r>".
+traj::TrajectorySamples NoisyRollouts(const sim::SimplifiedQuadcopter& plant,
+                                      const control::PolicyFunction& policy, const sim::State& x0,
+                                      int T, const Eigen::Vector3d& target, double variance,
+                                      int count, std::uint64_t seed, const std::string& purpose,
+                                      int m) {
+  std::vector<control::Rollout> rollouts;
+  rollouts.reserve(count);
+  for (int r = 0; r < count; ++r) {
+    RandomStream stream(seed, purpose + "/" + std::to_string(m) + "/" + std::to_string(r));
+    const Eigen::MatrixXd noise = control::DrawInputNoise(T, variance, stream);
+    rollouts.push_back(control::RunRollout(plant, policy, x0, T, target, noise));
+  }
+  return control::ToSamples(rollouts);
+}
+
+}  // namespace
+
+RunStatus MdgpsRun::Run(const Callback& on_iteration, int max_iterations) {
+  const MdgpsOptions& o = options_;
+  Impl& s = *impl_;
+  const int M = o.conditions;
+  const int N = o.samples_per_condition;
+  const int T = o.T;
+  const int last_iteration =
+      max_iterations > 0 ? std::min(max_iterations, o.iterations) : o.iterations;
+  using Clock = std::chrono::steady_clock;
+
+  const auto failure = [](int iteration, int condition, Phase phase, std::string message) {
+    RunStatus status;
+    status.ok = false;
+    status.iteration = iteration;
+    status.condition = condition;
+    status.phase = phase;
+    status.message = std::move(message);
+    return status;
+  };
+
+  // ---- setup: initial sub-policies, π_θ, pre-training -------------------------------------
+  double setup_seconds = 0.0;
+  if (!s.setup_done) {
+    const auto start = Clock::now();
+    for (int m = 0; m < M; ++m) {
+      Condition& c = s.conditions[m];
+      const DemonstrationSource& source = o.sub_policy_source;
+      if (source.spec.kind == control::DemoKind::kRandom) {
+        c.sub_policy = control::RandomSubPolicy(T, source.random_variance, seed_, m);
+      } else {
+        const control::Demonstration demo =
+            control::MakeDemonstration(source.spec, s.plant, c.x0, T, o.target, seed_, m);
+        c.sub_policy = control::LinearizeDemonstration(demo, s.plant, o.sub_policy, seed_, m);
+        c.demonstration_states = demo.nominal.X.topRows(T);
+      }
+      if (!AllFinite(c.sub_policy)) {
+        return failure(0, m, Phase::kSetup, "initial sub-policy is not finite");
+      }
+    }
+    RandomStream init_stream(seed_, "policy_init");
+    s.global_policy = std::make_unique<policy::GlobalPolicy>(kDX, kDU, o.policy, init_stream);
+    s.policy_ws = s.global_policy->MakeWorkspace(T);
+
+    if (o.pretrain_dynamics) {
+      // Pre-training data fill the dynamics prior's buffer and GMM (paper III.D, thesis C.4).
+      for (int m = 0; m < M; ++m) {
+        Condition& c = s.conditions[m];
+        const control::PolicyFunction generating =
+            SourcePolicy(o.generating, s.plant, c.x0, T, o.target, seed_, m);
+        const traj::TrajectorySamples data =
+            NoisyRollouts(s.plant, generating, c.x0, T, o.target, o.pretrain_noise_variance,
+                          o.pretrain_dynamics_rollouts, seed_, "pretrain_dynamics", m);
+        if (!AllFinite(data)) return failure(0, m, Phase::kSetup, "pre-training rollout diverged");
+        c.dynamics_prior.Update(data);
+      }
+    }
+    if (o.pretrain_policy) {
+      // π_θ imitates the imitation policy at the states the generating policy visits (thesis C.5),
+      // each row weighted by the initial sub-policy's precision at that step.
+      const int rows = M * o.pretrain_policy_rollouts * T;
+      policy::PolicyTrainingSet data(kDX, kDU, rows);
+      int row = 0;
+      for (int m = 0; m < M; ++m) {
+        Condition& c = s.conditions[m];
+        const control::PolicyFunction generating =
+            SourcePolicy(o.generating, s.plant, c.x0, T, o.target, seed_, m);
+        const control::PolicyFunction imitation =
+            SourcePolicy(o.imitation, s.plant, c.x0, T, o.target, seed_, m);
+        const traj::TrajectorySamples visited =
+            NoisyRollouts(s.plant, generating, c.x0, T, o.target, o.pretrain_noise_variance,
+                          o.pretrain_policy_rollouts, seed_, "pretrain_policy", m);
+        if (!AllFinite(visited)) return failure(0, m, Phase::kSetup, "pre-training rollout diverged");
+        const std::vector<Eigen::MatrixXd> precision = Precisions(c.sub_policy);
+        for (int r = 0; r < visited.N(); ++r) {
+          for (int t = 0; t < T; ++t, ++row) {
+            const sim::State x = visited.X[r].row(t).transpose();
+            data.states.col(row) = x;
+            data.target_means.col(row) = imitation(x, t);
+            data.precision(row) = precision[t];
+          }
+        }
+      }
+      RandomStream shuffle(seed_, "pretrain_policy/s_step");
+      const policy::SStepSummary summary = s.global_policy->Fit(data, shuffle);
+      if (!std::isfinite(summary.loss_after)) {
+        return failure(0, -1, Phase::kSetup, "global-policy pre-training loss is not finite");
+      }
+    }
+    s.setup_done = true;
+    setup_seconds = Seconds(start);
+  }
+
+  policy::GlobalPolicy& pi = *s.global_policy;
+  // μ_θ on T × dX state blocks (row = state), for the policy prior and linearisation.
+  Eigen::MatrixXd states_t(kDX, T), means_t(kDU, T);
+  const dynamics::PolicyMeanFunction policy_mean =
+      [&](const Eigen::Ref<const Eigen::MatrixXd>& states, Eigen::Ref<Eigen::MatrixXd> means) {
+        states_t = states.transpose();
+        pi.Means(states_t, means_t, s.policy_ws);
+        means = means_t.transpose();
+      };
+  const Eigen::VectorXd zero_noise = Eigen::VectorXd::Zero(kDU);
+  const auto make_global_sampler = [&](bool noisy) {
+    return GlobalPolicySampler(
+        [&](const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::Ref<Eigen::VectorXd> u) {
+          pi.Act(x, zero_noise, u, s.policy_ws);
+        },
+        noisy ? pi.covariance_cholesky() : Eigen::MatrixXd::Zero(kDU, kDU));
+  };
+
+  RolloutSpec rollout_spec;
+  rollout_spec.T = T;
+  rollout_spec.target = o.target;
+  rollout_spec.noise = o.noise;
+  rollout_spec.unstable_distance_m = o.unstable_distance_m;
+  RolloutSpec evaluation_spec = rollout_spec;
+  evaluation_spec.noisy = false;
+  const PositionCost target_cost = PositionCost::ToTarget(T, kDX, kDU, o.target);
+
+  int completed = 0;
+  for (int i = 1; i <= last_iteration; ++i) {
+    IterationReport report;
+    report.iteration = i;
+    report.seconds[static_cast<int>(Phase::kSetup)] = i == 1 ? setup_seconds : 0.0;
+    report.conditions.resize(M);
+    report.sampler = o.sample_sub_policy.Contains(i) ? SamplerKind::kSubPolicy
+                                                     : SamplerKind::kGlobalPolicy;
+    report.anchor = o.anchor_sub_policy.Contains(i) ? AnchorKind::kPreviousSubPolicy
+                                                    : AnchorKind::kGlobalPolicy;
+    report.demonstration_cost = i <= o.demonstration_cost_iterations;
+    auto tick = Clock::now();
+    const auto phase_done = [&](Phase phase) {
+      report.seconds[static_cast<int>(phase)] += Seconds(tick);
+      tick = Clock::now();
+    };
+
+    // 1. Sample.
+    for (int m = 0; m < M; ++m) {
+      Condition& c = s.conditions[m];
+      if (report.sampler == SamplerKind::kSubPolicy) {
+        const LinearGaussianSampler sampler(c.sub_policy);
+        c.samples = SampleCondition(s.plant, sampler, c.x0, N, rollout_spec, seed_, "sample", i, m);
+      } else {
+        const GlobalPolicySampler sampler = make_global_sampler(true);
+        c.samples = SampleCondition(s.plant, sampler, c.x0, N, rollout_spec, seed_, "sample", i, m);
+      }
+      if (!AllFinite(c.samples.trajectories)) {
+        return failure(i, m, Phase::kSample, "a sampled trajectory is not finite (diverged simulation)");
+      }
+      ConditionReport& r = report.conditions[m];
+      for (int n = 0; n < N; ++n) {
+        r.sample_costs.push_back(c.samples.MeanCost(n));
+        r.sample_unstable.push_back(c.samples.unstable[n]);
+      }
+      r.sample_distances = c.samples.distance;
+      report.unstable_count += c.samples.UnstableCount();
+    }
+    phase_done(Phase::kSample);
+
+    // 2. Cost expansion. The demonstration-based cost needs a nominal demonstration; with random
+    // initialisation there is none and the normal cost is used.
+    for (int m = 0; m < M; ++m) {
+      Condition& c = s.conditions[m];
+      if (report.demonstration_cost && c.demonstration_states.has_value()) {
+        ExpandCost(PositionCost::ToDemonstration(*c.demonstration_states, kDU),
+                   c.samples.trajectories, &c.cost);
+      } else {
+        ExpandCost(target_cost, c.samples.trajectories, &c.cost);
+      }
+    }
+    phase_done(Phase::kCost);
+
+    // 3. Dynamics: prior buffer and GMM first, then the per-step fit on the current samples.
+    for (int m = 0; m < M; ++m) {
+      Condition& c = s.conditions[m];
+      c.dynamics_prior.Update(c.samples.trajectories);
+      const dynamics::FitSummary fit =
+          s.dynamics_fitter.Fit(c.samples.trajectories, &c.dynamics_prior, &c.dynamics);
+      report.conditions[m].dynamics_repairs = fit.covariance_repairs;
+      if (!AllFinite(c.dynamics)) return failure(i, m, Phase::kDynamics, "fitted dynamics are not finite");
+    }
+    phase_done(Phase::kDynamics);
+
+    // 4. Linearise π_θ (the network of the previous S-step) around the current samples → π̄_i.
+    for (int m = 0; m < M; ++m) {
+      Condition& c = s.conditions[m];
+      c.policy_prior.Update(c.samples.trajectories.X, policy_mean);
+      traj::TrajectorySamples states_and_means = c.samples.trajectories;
+      for (int n = 0; n < N; ++n) policy_mean(states_and_means.X[n], states_and_means.U[n]);
+      s.policy_fitter.Fit(states_and_means, pi.covariance(), &c.policy_prior,
+                          &c.policy_linearization);
+      if (!AllFinite(c.policy_linearization)) {
+        return failure(i, m, Phase::kPolicyFit, "policy linearisation is not finite");
+      }
+    }
+    phase_done(Phase::kPolicyFit);
+
+    // 5. Step size (thesis eqs. 16–17, 5.19–5.21; reference §6), from the second iteration on.
+    if (i >= 2) {
+      std::vector<double> previous(M), predicted_new(M), actual_new(M);
+      for (int m = 0; m < M; ++m) {
+        Condition& c = s.conditions[m];
+        GPS_DEMAND(c.has_previous);
+        // c.sub_policy is the previous C-step's result p_i.
+        const traj::LinearGaussianPolicy& previous_policy =
+            o.step_rule == StepRule::kLaplace ? c.prev_policy_linearization : c.prev_anchor;
+        previous[m] = traj::EstimateCost(previous_policy, c.prev_dynamics, c.prev_cost);
+        predicted_new[m] = traj::EstimateCost(c.sub_policy, c.prev_dynamics, c.prev_cost);
+        actual_new[m] = o.step_rule == StepRule::kClassic
+                            ? traj::EstimateCost(c.sub_policy, c.dynamics, c.cost)
+                            : traj::EstimateCost(c.policy_linearization, c.dynamics, c.cost);
+      }
+      if (o.step_rule == StepRule::kLaplace) {
+        double mean_previous = 0.0, mean_predicted = 0.0, mean_actual = 0.0;
+        for (int m = 0; m < M; ++m) {
+          mean_previous += previous[m] / M;
+          mean_predicted += predicted_new[m] / M;
+          mean_actual += actual_new[m] / M;
+        }
+        for (int m = 0; m < M; ++m) {
+          previous[m] = mean_previous;
+          predicted_new[m] = mean_predicted;
+          actual_new[m] = mean_actual;
+        }
+      }
+      for (int m = 0; m < M; ++m) {
+        Condition& c = s.conditions[m];
+        const double predicted = previous[m] - predicted_new[m];
+        const double actual = previous[m] - actual_new[m];
+        c.step_mult = traj::UpdateStepMultiplier(c.step_mult, predicted, actual, o.step);
+        report.conditions[m].predicted_improvement = predicted;
+        report.conditions[m].actual_improvement = actual;
+      }
+    } else {
+      for (ConditionReport& r : report.conditions) {
+        r.predicted_improvement = kNaN;
+        r.actual_improvement = kNaN;
+      }
+    }
+    phase_done(Phase::kStepSize);
+
+    // 6. C-step per condition.
+    for (int m = 0; m < M; ++m) {
+      Condition& c = s.conditions[m];
+      ConditionReport& r = report.conditions[m];
+      const traj::LinearGaussianPolicy& anchor =
+          report.anchor == AnchorKind::kPreviousSubPolicy ? c.sub_policy : c.policy_linearization;
+      const double epsilon = traj::KlConstraint(c.step_mult, T, o.step);
+      const traj::CStepSummary summary =
+          s.c_step.Solve(c.dynamics, c.cost, anchor, epsilon, c.eta, &c.new_policy);
+      r.step_mult = c.step_mult;
+      r.epsilon = epsilon;
+      r.eta = summary.eta;
+      r.kl = summary.kl;
+      r.predicted_cost = summary.predicted_cost;
+      r.dual_converged = summary.converged;
+      r.c_step_status = traj::CStepStatusName(summary.status);
+      r.dual_iterations = summary.iterations;
+      r.pd_fixes = summary.pd_fixes;
+      if (!summary.IsSolutionUsable() || !AllFinite(c.new_policy)) {
+        return failure(i, m, Phase::kCStep, summary.message.empty() ? r.c_step_status : summary.message);
+      }
+      c.eta = summary.eta;  // carried over (reference §5.6)
+      c.prev_anchor = anchor;
+    }
+    phase_done(Phase::kCStep);
+
+    // 7. S-step: all conditions, samples and steps pooled; target K_t x + k_t of the new
+    // sub-policy at the sampled state, weight its precision C_t⁻¹ (thesis eq. 15).
+    report.s_step = o.supervised.Contains(i);
+    report.s_step_loss_before = kNaN;
+    report.s_step_loss_after = kNaN;
+    if (report.s_step) {
+      policy::PolicyTrainingSet data(kDX, kDU, M * N * T);
+      int row = 0;
+      for (int m = 0; m < M; ++m) {
+        const Condition& c = s.conditions[m];
+        const std::vector<Eigen::MatrixXd> precision = Precisions(c.new_policy);
+        for (int n = 0; n < N; ++n) {
+          for (int t = 0; t < T; ++t, ++row) {
+            const Eigen::VectorXd x = c.samples.trajectories.X[n].row(t).transpose();
+            data.states.col(row) = x;
+            data.target_means.col(row) = c.new_policy.K[t] * x + c.new_policy.k[t];
+            data.precision(row) = precision[t];
+          }
+        }
+      }
+      RandomStream shuffle(seed_, "s_step/" + std::to_string(i));
+      const policy::SStepSummary summary = pi.Fit(data, shuffle);
+      report.s_step_loss_before = summary.loss_before;
+      report.s_step_loss_after = summary.loss_after;
+      if (!std::isfinite(summary.loss_after)) return failure(i, -1, Phase::kSStep, "S-step loss is not finite");
+    }
+    phase_done(Phase::kSStep);
+
+    // 8. Shift current → previous (reference §1.3): the new sub-policy samples and anchors next.
+    for (Condition& c : s.conditions) {
+      std::swap(c.prev_dynamics, c.dynamics);
+      std::swap(c.prev_cost, c.cost);
+      std::swap(c.prev_policy_linearization, c.policy_linearization);
+      std::swap(c.sub_policy, c.new_policy);
+      c.has_previous = true;
+    }
+
+    // Noise-free evaluation of π_θ (not used by the algorithm).
+    const GlobalPolicySampler noise_free = make_global_sampler(false);
+    const auto evaluate = [&](const Eigen::Vector3d& position, int index, const char* purpose) {
+      const SampleBatch b = SampleCondition(s.plant, noise_free, sim::StateAtRest(position), 1,
+                                            evaluation_spec, seed_, purpose, i, index);
+      PolicyEvaluation e;
+      e.cost = b.MeanCost(0);
+      e.unstable = b.unstable[0];
+      e.distance = b.distance.row(0).transpose();
+      return e;
+    };
+    for (int m = 0; m < M; ++m) report.conditions[m].policy = evaluate(training_positions_[m], m, "eval");
+    for (int h = 0; h < o.held_out_conditions; ++h) {
+      report.test.push_back(evaluate(held_out_positions_[h], h, "test"));
+    }
+    phase_done(Phase::kEvaluate);
+
+    completed = i;
+    if (on_iteration) on_iteration(report);
+  }
+  RunStatus ok;
+  ok.iteration = completed;
+  return ok;
+}
+
+}  // namespace gps::mdgps
