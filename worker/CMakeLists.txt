@@ -1,6 +1,6 @@
-# The per-job runtime: the MD-GPS algorithm (mdgps/), the single-trajectory `fly` command (fly/),
+# The per-job runtime: the MD-GPS algorithm (mdgps/), the single-trajectory `fly` command (fly/), the `train` command (train/),
 # and, later, the worker process that pulls jobs from a coordinator.
-foreach(lib IN ITEMS mdgps fly)
+foreach(lib IN ITEMS mdgps fly train)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${lib}/CMakeLists.txt)
     add_subdirectory(${lib})
   endif()
