@@ -287,21 +287,28 @@ TEST(DemonstrationTest, DemonstratorCostFromSeededConditionsIsAboutOneThird) {
 }
 
 TEST(DemonstrationTest, LinearizedHighQualityDemonstrationReproducesItsNominal) {
+  // Both gain sets: with the thesis's the nominal Mz sits far beyond the clamp (yaw chatter), so
+  // rounding-level deviations do not grow through the unstable discrete yaw loop either.
   const sim::SimplifiedQuadcopter plant;
   const std::vector<Vector3d> positions = InitialPositions(kSeed, 4, "conditions");
-  for (int c = 0; c < 4; ++c) {
-    const State x0 = sim::StateAtRest(positions[c]);
-    const Demonstration demo =
-        MakeDemonstration(HighQuality(ControllerGains::Smooth()), plant, x0, T, kTarget, kSeed, c);
-    const traj::LinearGaussianPolicy tvlg = LinearizeDemonstration(demo, plant, {}, kSeed, c);
-    // Eq. 18–19: the mean at x̄_t is ū_t.
-    for (int t = 0; t < T; ++t) {
-      const VectorXd at_nominal = tvlg.K[t] * demo.nominal.X.row(t).transpose() + tvlg.k[t];
-      EXPECT_LT((at_nominal - demo.nominal.U.row(t).transpose()).norm(), 1e-9);
-    }
-    const Rollout mean = RunRollout(plant, LinearGaussianMeanPolicy(tvlg), x0, T, kTarget);
-    for (int t = 0; t <= T; ++t) {
-      EXPECT_LT((mean.X.row(t).head<3>() - demo.nominal.X.row(t).head<3>()).norm(), 0.01) << t;
+  for (const ControllerGains& gains : {ControllerGains::Smooth(), ControllerGains::Thesis()}) {
+    for (int c = 0; c < 4; ++c) {
+      SCOPED_TRACE(c);
+      const State x0 = sim::StateAtRest(positions[c]);
+      const Demonstration demo =
+          MakeDemonstration(HighQuality(gains), plant, x0, T, kTarget, kSeed, c);
+      const traj::LinearGaussianPolicy tvlg = LinearizeDemonstration(demo, plant, {}, kSeed, c);
+      // Eq. 18–19: the mean at x̄_t is ū_t.
+      for (int t = 0; t < T; ++t) {
+        const VectorXd at_nominal = tvlg.K[t] * demo.nominal.X.row(t).transpose() + tvlg.k[t];
+        EXPECT_LT((at_nominal - demo.nominal.U.row(t).transpose()).norm(),
+                  1e-12 * (1.0 + demo.nominal.U.row(t).norm() +
+                           tvlg.K[t].norm() * demo.nominal.X.row(t).norm()));
+      }
+      const Rollout mean = RunRollout(plant, LinearGaussianMeanPolicy(tvlg), x0, T, kTarget);
+      for (int t = 0; t <= T; ++t) {
+        EXPECT_LT((mean.X.row(t).head<3>() - demo.nominal.X.row(t).head<3>()).norm(), 0.01) << t;
+      }
     }
   }
 }
