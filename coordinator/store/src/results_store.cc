@@ -797,6 +797,7 @@ Status ResultsStore::Open(const std::string& path, const StoreOptions& options,
   Status s = impl->Exec("PRAGMA journal_mode = WAL");
   if (s.ok()) s = impl->Exec("PRAGMA synchronous = FULL");
   if (s.ok()) s = impl->Exec("PRAGMA foreign_keys = ON");
+  if (s.ok()) s = impl->Exec("PRAGMA cache_size = -16000");
   if (!s.ok()) return s;
   if (fresh) {
     const std::string create =

@@ -157,7 +157,7 @@ CREATE TABLE trajectory_distances(
   distances        BLOB NOT NULL CHECK(length(distances) = 8 * steps),
   PRIMARY KEY(job_id, attempt, iteration, kind, idx),
   FOREIGN KEY(job_id, attempt, iteration) REFERENCES iterations(job_id, attempt, iteration)
-) STRICT, WITHOUT ROWID;
+) STRICT;
 )sql";
 
 }  // namespace gps::store::internal
