@@ -149,8 +149,8 @@ LossWorkspace MakeLossWorkspace(const Mlp& mlp, int max_batch) {
 
 double PrecisionWeightedLoss(const Mlp& mlp, const Eigen::Ref<const Eigen::MatrixXd>& inputs,
                              const Eigen::Ref<const Eigen::MatrixXd>& targets,
-                             const Eigen::Ref<const Eigen::MatrixXd>& precisions,
-                             double normalizer, double weight_decay, LossWorkspace& ws,
+                             const Eigen::Ref<const Eigen::MatrixXd>& precisions, double normalizer,
+                             double weight_decay, LossWorkspace& ws,
                              Eigen::Ref<Eigen::VectorXd> gradient) {
   const Eigen::Index batch = inputs.cols(), dU = mlp.output_size();
   GPS_DEMAND(targets.rows() == dU && targets.cols() == batch);
@@ -227,16 +227,16 @@ void GlobalPolicy::Means(const Eigen::Ref<const Eigen::MatrixXd>& states,
   for (Eigen::Index start = 0; start < total; start += chunk) {
     const Eigen::Index n = std::min(chunk, total - start);
     auto normalized = ws.normalized.leftCols(n);
-    normalized = (states.middleCols(start, n).array().colwise() * scale_.array()).colwise() +
-                 bias_.array();
+    normalized =
+        (states.middleCols(start, n).array().colwise() * scale_.array()).colwise() + bias_.array();
     network_.Forward(normalized, ws.mlp);
     means.middleCols(start, n) = ws.mlp.output();
   }
 }
 
 void GlobalPolicy::Act(const Eigen::Ref<const Eigen::VectorXd>& x,
-                       const Eigen::Ref<const Eigen::VectorXd>& noise, Eigen::Ref<Eigen::VectorXd> u,
-                       PolicyWorkspace& ws) const {
+                       const Eigen::Ref<const Eigen::VectorXd>& noise,
+                       Eigen::Ref<Eigen::VectorXd> u, PolicyWorkspace& ws) const {
   GPS_DEMAND(x.size() == dX_ && noise.size() == dU_ && u.size() == dU_);
   auto mean = ws.means.col(0);
   Means(x, mean, ws);
@@ -314,10 +314,18 @@ void GlobalPolicy::AdamStep() {
   const double t = static_cast<double>(adam_steps_);
   const double step =
       options_.learning_rate * std::sqrt(1.0 - std::pow(b2, t)) / (1.0 - std::pow(b1, t));
-  adam_m_ = b1 * adam_m_ + (1.0 - b1) * gradient_;
-  adam_v_ = b2 * adam_v_ + (1.0 - b2) * gradient_.cwiseAbs2();
-  network_.mutable_parameters().array() -=
-      step * adam_m_.array() / (adam_v_.array().sqrt() + options_.adam_epsilon);
+  // One fused pass over θ, m, v (three Eigen statements would stream the vectors three times).
+  double* theta = network_.mutable_parameters().data();
+  double* m = adam_m_.data();
+  double* v = adam_v_.data();
+  const double* g = gradient_.data();
+  const double epsilon = options_.adam_epsilon;
+  const Eigen::Index n = adam_m_.size();
+  for (Eigen::Index i = 0; i < n; ++i) {
+    m[i] = b1 * m[i] + (1.0 - b1) * g[i];
+    v[i] = b2 * v[i] + (1.0 - b2) * g[i] * g[i];
+    theta[i] -= step * m[i] / (std::sqrt(v[i]) + epsilon);
+  }
 }
 
 SStepSummary GlobalPolicy::Fit(const PolicyTrainingSet& data, RandomStream& shuffle_stream) {
@@ -335,8 +343,7 @@ SStepSummary GlobalPolicy::Fit(const PolicyTrainingSet& data, RandomStream& shuf
 
   const int rows = data.rows(), B = options_.batch_size;
   normalized_states_.resize(dX_, rows);  // no-op when the row count is unchanged
-  normalized_states_ =
-      (data.states.array().colwise() * scale_.array()).colwise() + bias_.array();
+  normalized_states_ = (data.states.array().colwise() * scale_.array()).colwise() + bias_.array();
   order_.resize(rows);
   for (int i = 0; i < rows; ++i) order_[i] = i;
   Shuffle(shuffle_stream);
@@ -353,8 +360,8 @@ SStepSummary GlobalPolicy::Fit(const PolicyTrainingSet& data, RandomStream& shuf
   }
 
   // Thesis eq. 5.25 from the sub-policies' precisions at the training rows.
-  ClosedFormCovarianceInto(data.precisions, options_.covariance, mean_precision_,
-                           covariance_llt_, new_covariance_);
+  ClosedFormCovarianceInto(data.precisions, options_.covariance, mean_precision_, covariance_llt_,
+                           new_covariance_);
   SetCovariance(new_covariance_);
 
   summary.data_loss_after = DataLoss(data, eval_ws_);

@@ -1,5 +1,6 @@
 #include "gps/policy/mlp.h"
 
+#include <algorithm>
 #include <cmath>
 #include <utility>
 
@@ -12,6 +13,25 @@ using ConstMatrixMap = Eigen::Map<const Eigen::MatrixXd>;
 using MatrixMap = Eigen::Map<Eigen::MatrixXd>;
 using ConstVectorMap = Eigen::Map<const Eigen::VectorXd>;
 using VectorMap = Eigen::Map<Eigen::VectorXd>;
+
+// dst = lhs · rhs (noalias) without heap allocation. Eigen's blocked GEMM packs an (mc × kc) panel
+// of lhs and a (kc × nc) panel of rhs, with mc ≤ m, kc ≤ k, nc ≤ n; panels above
+// EIGEN_STACK_ALLOCATION_LIMIT bytes go to the heap (e.g. 100 × 200 doubles = 160 KB). Tiling the
+// product so that m_tile·k and k·n_tile stay at or below half that limit keeps both panels on the
+// stack on every machine, whatever cache sizes Eigen's blocking heuristic sees.
+template <typename Dst, typename Lhs, typename Rhs>
+void ProductWithoutHeap(Dst&& dst, const Lhs& lhs, const Rhs& rhs) {
+  constexpr Eigen::Index kMaxPanel = EIGEN_STACK_ALLOCATION_LIMIT / sizeof(double) / 2;
+  const Eigen::Index m = lhs.rows(), k = lhs.cols(), n = rhs.cols();
+  const Eigen::Index tile = std::max<Eigen::Index>(1, kMaxPanel / std::max<Eigen::Index>(k, 1));
+  for (Eigen::Index j = 0; j < n; j += tile) {
+    const Eigen::Index cols = std::min(tile, n - j);
+    for (Eigen::Index i = 0; i < m; i += tile) {
+      const Eigen::Index rows = std::min(tile, m - i);
+      dst.block(i, j, rows, cols).noalias() = lhs.middleRows(i, rows) * rhs.middleCols(j, cols);
+    }
+  }
+}
 
 }  // namespace
 
@@ -62,17 +82,19 @@ void Mlp::Forward(const Eigen::Ref<const Eigen::MatrixXd>& inputs, MlpWorkspace&
     const ConstMatrixMap W(parameters_.data() + weight_offset(l), rows, cols);
     const ConstVectorMap b(parameters_.data() + bias_offset(l), rows);
     auto Z = ws.activations_[l + 1].leftCols(batch);
-    Z.noalias() = W * ws.activations_[l].leftCols(batch);
+    ProductWithoutHeap(Z, W, ws.activations_[l].leftCols(batch));
     Z.colwise() += b;
     if (l + 1 < num_layers()) {
-      // ELU(z) = z for z > 0, e^z − 1 otherwise; branch-free and exact at 0 via expm1.
-      Z.array() = Z.array().max(0.0) + Z.array().min(0.0).expm1();
+      // ELU(z) = z for z > 0, e^z − 1 otherwise, branch-free. exp (vectorised by Eigen) rather
+      // than expm1 (scalar libm, ~40% of a training step): the absolute error of e^z − 1 near
+      // z = 0 is ~1 ulp of 1, which is all that matters in a sum with other O(1) terms.
+      Z.array() = Z.array().max(0.0) + (Z.array().min(0.0).exp() - 1.0);
     }
   }
 }
 
-void Mlp::BackwardImpl(const Eigen::Ref<const Eigen::MatrixXd>& output_gradient,
-                       MlpWorkspace& ws, Eigen::Ref<Eigen::VectorXd> gradient) const {
+void Mlp::BackwardImpl(const Eigen::Ref<const Eigen::MatrixXd>& output_gradient, MlpWorkspace& ws,
+                       Eigen::Ref<Eigen::VectorXd> gradient) const {
   const int batch = ws.batch_;
   GPS_DEMAND(output_gradient.rows() == output_size() && output_gradient.cols() == batch);
   GPS_DEMAND(gradient.size() == num_parameters());
@@ -83,12 +105,12 @@ void Mlp::BackwardImpl(const Eigen::Ref<const Eigen::MatrixXd>& output_gradient,
     const auto input = ws.activations_[l].leftCols(batch);
     MatrixMap dW(gradient.data() + weight_offset(l), rows, cols);
     VectorMap db(gradient.data() + bias_offset(l), rows);
-    dW.noalias() = delta * input.transpose();
+    ProductWithoutHeap(dW, delta, input.transpose());
     db.noalias() = delta.rowwise().sum();
     if (l > 0) {
       const ConstMatrixMap W(parameters_.data() + weight_offset(l), rows, cols);
       auto previous = ws.deltas_[l - 1].leftCols(batch);
-      previous.noalias() = W.transpose() * delta;
+      ProductWithoutHeap(previous, W.transpose(), delta);
       // ELU'(z) = 1 for z > 0 and e^z = ELU(z) + 1 otherwise, i.e. 1 + min(ELU(z), 0).
       previous.array() *= input.array().min(0.0) + 1.0;
     }
@@ -106,7 +128,7 @@ void Mlp::Backward(const Eigen::Ref<const Eigen::MatrixXd>& output_gradient, Mlp
   BackwardImpl(output_gradient, ws, gradient);
   GPS_DEMAND(input_gradient.rows() == input_size() && input_gradient.cols() == ws.batch_);
   const ConstMatrixMap W0(parameters_.data(), layer_sizes_[1], layer_sizes_[0]);
-  input_gradient.noalias() = W0.transpose() * ws.deltas_[0].leftCols(ws.batch_);
+  ProductWithoutHeap(input_gradient, W0.transpose(), ws.deltas_[0].leftCols(ws.batch_));
 }
 
 }  // namespace gps::policy

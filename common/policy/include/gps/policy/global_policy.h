@@ -14,13 +14,12 @@
 // The network and the Adam moments are warm-started across Fit() calls, never re-initialised
 // (as in the reference, whose TF solver keeps its Adam slots across S-steps).
 
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
 #include <cstdint>
 #include <string>
 #include <string_view>
 #include <vector>
-
-#include <Eigen/Cholesky>
-#include <Eigen/Core>
 
 #include "gps/base/random.h"
 #include "gps/policy/mlp.h"
@@ -50,19 +49,26 @@ enum class ShuffleMode {
 /// Options of the global policy and its S-step. Defaults: spec mdgps.md step 7 / reference §7.
 struct GlobalPolicyOptions {
   std::vector<int> hidden_sizes = {200, 100};  ///< hidden layer widths (paper III.E), may be empty
-  MlpInit init = MlpInit::kHeElu;              ///< weight initialisation (see MlpInit)
-  double learning_rate = 1e-3;                 ///< Adam step size α
-  double beta1 = 0.9;                          ///< Adam first-moment decay
-  double beta2 = 0.999;                        ///< Adam second-moment decay
-  double adam_epsilon = 1e-8;                  ///< Adam ε (added to √v̂, TF convention)
-  double weight_decay = 5e-3;                  ///< coefficient of ½‖θ‖² in the loss
-  int batch_size = 25;                         ///< B, also the 1/(2B) normaliser
-  int iterations = 1000;                       ///< minibatch steps per Fit()
+  /// Weight initialisation. The reference's N(0, 0.01²) is the default because it trained better
+  /// here (tests/policy/policy_bench.cc, 1600 rows, default sizes): after the first S-step the
+  /// data loss was 0.0030 vs 0.026 with He init on a linear target, total loss lower at every one
+  /// of 5 S-steps on linear and nonlinear targets. Reason: weight decay 5e-3 over all ≈23k weights
+  /// makes He-scale weights cost ½·wd·‖θ‖² ≈ 1, far above the data term, so Adam first spends
+  /// steps shrinking them; Adam's per-parameter step normalisation removes the vanishing-signal
+  /// problem that motivates He init for SGD.
+  MlpInit init = MlpInit::kReferenceNormal;
+  double learning_rate = 1e-3;  ///< Adam step size α
+  double beta1 = 0.9;           ///< Adam first-moment decay
+  double beta2 = 0.999;         ///< Adam second-moment decay
+  double adam_epsilon = 1e-8;   ///< Adam ε (added to √v̂, TF convention)
+  double weight_decay = 5e-3;   ///< coefficient of ½‖θ‖² in the loss
+  int batch_size = 25;          ///< B, also the 1/(2B) normaliser
+  int iterations = 1000;        ///< minibatch steps per Fit()
   CovarianceMode covariance = CovarianceMode::kFull;
   ShuffleMode shuffle = ShuffleMode::kEveryEpoch;
-  double std_floor = 1e-3;          ///< normalisation scale = 1 / max(std, std_floor)
-  double initial_variance = 0.1;    ///< Σ_π = initial_variance · I before the first Fit()
-  int evaluation_chunk = 400;       ///< columns per forward pass when evaluating many states
+  double std_floor = 1e-3;        ///< normalisation scale = 1 / max(std, std_floor)
+  double initial_variance = 0.1;  ///< Σ_π = initial_variance · I before the first Fit()
+  int evaluation_chunk = 400;     ///< columns per forward pass when evaluating many states
 
   /// True if every field is in range; otherwise false and, if `why` is non-null, a reason.
   bool IsValid(std::string* why) const;
@@ -81,9 +87,10 @@ struct PolicyTrainingSet {
   int dX() const { return static_cast<int>(states.rows()); }
   int dU() const { return static_cast<int>(target_means.rows()); }
   /// P_i, the precision of row i (dU × dU, symmetric positive definite).
-  Eigen::Block<Eigen::MatrixXd, Eigen::Dynamic, Eigen::Dynamic, true> precision(int i) { return precisions.middleCols(i * dU(), dU()); }
-  Eigen::Block<const Eigen::MatrixXd, Eigen::Dynamic, Eigen::Dynamic, true> precision(
-      int i) const {
+  Eigen::Block<Eigen::MatrixXd, Eigen::Dynamic, Eigen::Dynamic, true> precision(int i) {
+    return precisions.middleCols(i * dU(), dU());
+  }
+  Eigen::Block<const Eigen::MatrixXd, Eigen::Dynamic, Eigen::Dynamic, true> precision(int i) const {
     return precisions.middleCols(i * dU(), dU());
   }
 
@@ -123,7 +130,8 @@ struct LossWorkspace {
 LossWorkspace MakeLossWorkspace(const Mlp& mlp, int max_batch);
 
 /// Precision-weighted loss of one minibatch and its gradient (the S-step's hot path):
-///   L = (1/(2·normalizer)) Σ_j r_jᵀ P_j r_j + weight_decay · ½‖θ‖²,  r_j = target_j − μ_θ(input_j).
+///   L = (1/(2·normalizer)) Σ_j r_jᵀ P_j r_j + weight_decay · ½‖θ‖²,  r_j = target_j −
+///   μ_θ(input_j).
 /// [in]  inputs      normalised inputs, mlp.input_size() × b (1 ≤ b ≤ ws max batch)
 /// [in]  targets     mlp.output_size() × b
 /// [in]  precisions  dU × (dU·b), block j = P_j (symmetric)
@@ -133,8 +141,8 @@ LossWorkspace MakeLossWorkspace(const Mlp& mlp, int max_batch);
 /// Returns L. No allocation.
 double PrecisionWeightedLoss(const Mlp& mlp, const Eigen::Ref<const Eigen::MatrixXd>& inputs,
                              const Eigen::Ref<const Eigen::MatrixXd>& targets,
-                             const Eigen::Ref<const Eigen::MatrixXd>& precisions,
-                             double normalizer, double weight_decay, LossWorkspace& ws,
+                             const Eigen::Ref<const Eigen::MatrixXd>& precisions, double normalizer,
+                             double weight_decay, LossWorkspace& ws,
                              Eigen::Ref<Eigen::VectorXd> gradient);
 
 /// Closed-form state-independent covariance (thesis eq. 5.25): Σ_π = [(1/R) Σ_i P_i]⁻¹ for
@@ -172,8 +180,9 @@ class GlobalPolicy {
 
   /// Samples u = μ_θ(x) + L ξ with L the lower Cholesky factor of Σ_π, given ξ (dU) ~ N(0, I).
   /// Pass ξ = 0 for the noise-free mean. No allocation.
-  void Act(const Eigen::Ref<const Eigen::VectorXd>& x, const Eigen::Ref<const Eigen::VectorXd>& noise,
-           Eigen::Ref<Eigen::VectorXd> u, PolicyWorkspace& ws) const;
+  void Act(const Eigen::Ref<const Eigen::VectorXd>& x,
+           const Eigen::Ref<const Eigen::VectorXd>& noise, Eigen::Ref<Eigen::VectorXd> u,
+           PolicyWorkspace& ws) const;
 
   /// The data term (1/(2R)) Σ_i r_iᵀ P_i r_i over a whole training set (no weight decay).
   double DataLoss(const PolicyTrainingSet& data, PolicyWorkspace& ws) const;

@@ -11,9 +11,8 @@
 // Parameter layout in θ, layer by layer (l = 0 .. num_layers−1):
 //   W_l  (size_l+1 × size_l, column-major)  then  b_l  (size_l+1).
 
-#include <vector>
-
 #include <Eigen/Core>
+#include <vector>
 
 #include "gps/base/random.h"
 
@@ -21,13 +20,12 @@ namespace gps::policy {
 
 /// How the weights are drawn at initialisation (biases are always zero).
 enum class MlpInit {
-  /// W ~ N(0, 0.01²) for every layer: the reference code's scheme (reference notes §7.6).
+  /// W ~ N(0, 0.01²) for every layer: the reference code's scheme (reference notes §7.6), and the
+  /// GlobalPolicyOptions default (see there for the measurement behind that choice).
   kReferenceNormal,
   /// W ~ N(0, 2/fan_in) for layers whose output goes through an ELU (He et al. 2015), and
-  /// N(0, 1/fan_in) for the linear output layer (LeCun). Keeps the activation variance ≈ constant
-  /// through depth, so the 200- and 100-unit layers start in ELU's non-linear range; with
-  /// std 0.01 the signal shrinks ≈ 0.01·√fan_in per layer (×0.04, ×0.14, ×0.1 here), the
-  /// network starts as a near-constant map and the first hundreds of Adam steps only grow weights.
+  /// N(0, 1/fan_in) for the linear output layer (LeCun): keeps the activation variance ≈ constant
+  /// through depth, the usual choice for plain SGD on (E)LU networks.
   kHeElu,
 };
 
