@@ -13,7 +13,7 @@ namespace {
 // The spec defaults: an ExperimentConfig with nothing set (proto2 defaults) through FromConfig.
 MdgpsOptions Defaults() { return FromConfig(config::ExperimentConfig()); }
 
-[[maybe_unused]] std::vector<IterationReport> RunAll(const MdgpsOptions& options, std::uint64_t seed,
+std::vector<IterationReport> RunAll(const MdgpsOptions& options, std::uint64_t seed,
                                     RunStatus* status) {
   std::vector<IterationReport> reports;
   MdgpsRun run(options, seed);
@@ -78,6 +78,162 @@ TEST(FromConfigTest, MapsExperimentOverrides) {
   config::ExperimentConfig rotor;
   rotor.mutable_plant()->set_kind(config::PlantConfig::ROTOR);
   EXPECT_THROW(FromConfig(rotor), std::invalid_argument);
+}
+
+bool Same(double a, double b) { return std::memcmp(&a, &b, sizeof(double)) == 0; }
+bool Same(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
+  return a.rows() == b.rows() && a.cols() == b.cols() &&
+         std::memcmp(a.data(), b.data(), sizeof(double) * a.size()) == 0;
+}
+bool Same(const PolicyEvaluation& a, const PolicyEvaluation& b) {
+  return Same(a.cost, b.cost) && a.unstable == b.unstable && Same(a.distance, b.distance);
+}
+
+// Every field but the wall times, bit for bit.
+void ExpectIdentical(const IterationReport& a, const IterationReport& b) {
+  SCOPED_TRACE("iteration " + std::to_string(a.iteration));
+  EXPECT_EQ(a.iteration, b.iteration);
+  EXPECT_EQ(a.sampler, b.sampler);
+  EXPECT_EQ(a.anchor, b.anchor);
+  EXPECT_EQ(a.demonstration_cost, b.demonstration_cost);
+  EXPECT_EQ(a.unstable_count, b.unstable_count);
+  EXPECT_EQ(a.s_step, b.s_step);
+  EXPECT_TRUE(Same(a.s_step_loss_before, b.s_step_loss_before));
+  EXPECT_TRUE(Same(a.s_step_loss_after, b.s_step_loss_after));
+  ASSERT_EQ(a.conditions.size(), b.conditions.size());
+  for (size_t m = 0; m < a.conditions.size(); ++m) {
+    const ConditionReport& x = a.conditions[m];
+    const ConditionReport& y = b.conditions[m];
+    ASSERT_EQ(x.sample_costs.size(), y.sample_costs.size());
+    for (size_t n = 0; n < x.sample_costs.size(); ++n) EXPECT_TRUE(Same(x.sample_costs[n], y.sample_costs[n]));
+    EXPECT_EQ(x.sample_unstable, y.sample_unstable);
+    EXPECT_TRUE(Same(x.sample_distances, y.sample_distances));
+    EXPECT_TRUE(Same(x.step_mult, y.step_mult));
+    EXPECT_TRUE(Same(x.epsilon, y.epsilon));
+    EXPECT_TRUE(Same(x.eta, y.eta));
+    EXPECT_TRUE(Same(x.kl, y.kl));
+    EXPECT_TRUE(Same(x.predicted_improvement, y.predicted_improvement));
+    EXPECT_TRUE(Same(x.actual_improvement, y.actual_improvement));
+    EXPECT_TRUE(Same(x.predicted_cost, y.predicted_cost));
+    EXPECT_EQ(x.dual_converged, y.dual_converged);
+    EXPECT_EQ(x.c_step_status, y.c_step_status);
+    EXPECT_EQ(x.dual_iterations, y.dual_iterations);
+    EXPECT_EQ(x.pd_fixes, y.pd_fixes);
+    EXPECT_TRUE(Same(x.policy, y.policy));
+  }
+  ASSERT_EQ(a.test.size(), b.test.size());
+  for (size_t h = 0; h < a.test.size(); ++h) EXPECT_TRUE(Same(a.test[h], b.test[h]));
+}
+
+void ExpectReportShape(const IterationReport& r, const MdgpsOptions& o) {
+  ASSERT_EQ(static_cast<int>(r.conditions.size()), o.conditions);
+  EXPECT_EQ(static_cast<int>(r.SampleCosts().size()), o.conditions * o.samples_per_condition);
+  EXPECT_EQ(static_cast<int>(r.test.size()), o.held_out_conditions);
+  for (const ConditionReport& c : r.conditions) {
+    EXPECT_EQ(c.sample_distances.rows(), o.samples_per_condition);
+    EXPECT_EQ(c.sample_distances.cols(), o.T);
+    EXPECT_EQ(c.policy.distance.size(), o.T);
+    // ε = kl_step · step_mult · T (spec step 6).
+    EXPECT_DOUBLE_EQ(c.epsilon, o.step.kl_step * c.step_mult * o.T);
+    EXPECT_GT(c.eta, 0.0);
+  }
+}
+
+// RQ-CTRL (the defaults) except the demonstrator's gain set: with the thesis gains the plant
+// currently diverges to NaN on some noisy samples (see the report: RotationOf is evaluated on the
+// non-unit RK4 stage quaternions), which ends the run at iteration 1 by design.
+MdgpsOptions RqCtrlSmooth() {
+  config::ExperimentConfig c;
+  c.mutable_demonstrator()->set_gains(config::DemonstratorConfig::SMOOTH);
+  MdgpsOptions o = FromConfig(c);
+  return o;
+}
+
+TEST(MdgpsRunTest, RqCtrlFiveIterationsStaysStableAndLowersMedianCost) {
+  MdgpsOptions o = RqCtrlSmooth();
+  o.iterations = 5;
+  RunStatus status;
+  const std::vector<IterationReport> reports = RunAll(o, 1, &status);
+  ASSERT_TRUE(status.ok) << status.ToString();
+  ASSERT_EQ(reports.size(), 5u);
+  for (const IterationReport& r : reports) {
+    ExpectReportShape(r, o);
+    EXPECT_EQ(r.unstable_count, 0) << "iteration " << r.iteration;
+    EXPECT_EQ(r.sampler, SamplerKind::kSubPolicy);
+    EXPECT_EQ(r.anchor, r.iteration <= 4 ? AnchorKind::kPreviousSubPolicy : AnchorKind::kGlobalPolicy);
+    EXPECT_TRUE(r.s_step);
+    EXPECT_LT(r.s_step_loss_after, r.s_step_loss_before);
+    for (const ConditionReport& c : r.conditions) {
+      EXPECT_TRUE(c.dual_converged) << c.c_step_status;
+      EXPECT_EQ(std::isnan(c.predicted_improvement), r.iteration == 1);
+    }
+  }
+  EXPECT_LT(reports.back().MedianSampleCost(), reports.front().MedianSampleCost());
+}
+
+TEST(MdgpsRunTest, RandomInitialisationStartsMostlyUnstable) {
+  MdgpsOptions o = RqCtrlSmooth();
+  o.sub_policy_source.spec.kind = control::DemoKind::kRandom;  // RQ2-A
+  o.iterations = 3;
+  RunStatus status;
+  const std::vector<IterationReport> reports = RunAll(o, 1, &status);
+  ASSERT_TRUE(status.ok) << status.ToString();
+  ASSERT_EQ(reports.size(), 3u);
+  const int samples = o.conditions * o.samples_per_condition;
+  EXPECT_GT(2 * reports[0].unstable_count, samples);
+}
+
+TEST(MdgpsRunTest, SameSeedGivesBitIdenticalReports) {
+  // Reduced S-step length (200 instead of 1000 Adam steps) for test time. The structure is
+  // shortened so iteration 2 samples π_θ and anchors the C-step on its linearisation, and the
+  // laplace rule and demonstration cost are on, so every path of the iteration is compared.
+  MdgpsOptions o = RqCtrlSmooth();
+  o.iterations = 2;
+  o.policy.iterations = 200;
+  o.sample_sub_policy = {1, 1};
+  o.anchor_sub_policy = {1, 1};
+  o.demonstration_cost_iterations = 1;
+  RunStatus first_status, second_status;
+  const std::vector<IterationReport> first = RunAll(o, 7, &first_status);
+  const std::vector<IterationReport> second = RunAll(o, 7, &second_status);
+  ASSERT_TRUE(first_status.ok) << first_status.ToString();
+  ASSERT_TRUE(second_status.ok) << second_status.ToString();
+  ASSERT_EQ(first.size(), 2u);
+  ASSERT_EQ(second.size(), 2u);
+  EXPECT_EQ(first[1].sampler, SamplerKind::kGlobalPolicy);
+  EXPECT_EQ(first[1].anchor, AnchorKind::kGlobalPolicy);
+  EXPECT_TRUE(first[0].demonstration_cost);
+  EXPECT_FALSE(first[1].demonstration_cost);
+  for (int i = 0; i < 2; ++i) ExpectIdentical(first[i], second[i]);
+  // A different seed gives different conditions and samples.
+  RunStatus other_status;
+  MdgpsOptions one = o;
+  one.iterations = 1;
+  const std::vector<IterationReport> other = RunAll(one, 8, &other_status);
+  ASSERT_EQ(other.size(), 1u);
+  EXPECT_FALSE(Same(other[0].conditions[0].sample_distances, first[0].conditions[0].sample_distances));
+}
+
+TEST(RunStatusTest, FailureNamesIterationConditionAndPhase) {
+  RunStatus failed;
+  failed.ok = false;
+  failed.iteration = 3;
+  failed.condition = 2;
+  failed.phase = Phase::kCStep;
+  failed.message = "non-PD";
+  EXPECT_EQ(failed.ToString(), "iteration 3, condition 2, phase c_step: non-PD");
+  RunStatus ok;
+  ok.iteration = 5;
+  EXPECT_EQ(ok.ToString(), "ok after 5 iterations");
+}
+
+TEST(MdgpsOptionsTest, RejectsTooFewSamples) {
+  MdgpsOptions o;
+  o.samples_per_condition = 1;
+  std::string why;
+  EXPECT_FALSE(o.IsValid(&why));
+  EXPECT_NE(why.find("samples_per_condition"), std::string::npos);
+  EXPECT_THROW(MdgpsRun(o, 1), std::invalid_argument);
 }
 
 }  // namespace
