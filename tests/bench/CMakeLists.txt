@@ -11,3 +11,4 @@ endfunction()
 
 # One line per benchmark program: gps_add_bench(<file stem> LIBS <targets>)
 gps_add_bench(sim_bench LIBS gps::sim gps::control)
+gps_add_bench(mdgps_bench LIBS gps::mdgps gps::proto)
