@@ -116,11 +116,16 @@ void Gmm::FitCluster(const Eigen::Ref<const Eigen::MatrixXd>& points,
   // Σ_k = (Σ_n r_nk (y_n − μ_k)(y_n − μ_k)ᵀ + a (μ_k − m₀)(μ_k − m₀)ᵀ + Ψ) / (N_k + a).
   // Centred points scaled by √r_nk, then one symmetric rank-N update (1/|cluster| scaling; the
   // reference's initial covariance uses 1/K instead).
-  centered_.noalias() = points.colwise() - mu_.col(k);
-  for (Eigen::Index n = 0; n < centered_.cols(); ++n) centered_.col(n) *= std::sqrt(resp(n));
+  // Points with exactly zero responsibility (exp underflow; the common case once clusters are
+  // tight) contribute nothing and are skipped, so the update costs D² per owned point.
+  Eigen::Index owned = 0;
+  for (Eigen::Index n = 0; n < points.cols(); ++n) {
+    if (resp(n) == 0.0) continue;
+    centered_.col(owned++) = std::sqrt(resp(n)) * (points.col(n) - mu_.col(k));
+  }
   Eigen::MatrixXd& sigma = sigma_[k];
   sigma = prior_scatter_;
-  sigma.selfadjointView<Eigen::Lower>().rankUpdate(centered_);
+  sigma.selfadjointView<Eigen::Lower>().rankUpdate(centered_.leftCols(owned));
   diff_ = mu_.col(k) - prior_mean_;
   sigma.selfadjointView<Eigen::Lower>().rankUpdate(diff_, a);
   sigma /= (Nk + a);

@@ -1,0 +1,90 @@
+// Timing of the dynamics library at the thesis sizes (dX = 13, dU = 4, T = 80, N = 5, M = 4
+// conditions, buffers of 10 trajectories): GMM refits, dynamics fits and policy fits.
+// Prints a table; not run by ctest.
+
+#include <chrono>
+#include <cstdio>
+#include <vector>
+
+#include "gps/dynamics/dynamics_fit.h"
+#include "gps/dynamics/policy_fit.h"
+#include "test_systems.h"
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Ms(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+}  // namespace
+
+int main() {
+  using namespace gps;
+  using namespace gps::dynamics;
+  namespace dtest = gps::dynamics::testing;
+  const int dX = 13, dU = 4, T = 80, N = 5, M = 4, iterations = 5;
+  RandomStream system_rng(1, "bench system");
+  const auto sys = dtest::MakeSystem(dX, dU, 0.01, &system_rng);
+  RandomStream rng(1, "bench samples");
+  const Eigen::MatrixXd K_policy = 0.3 * dtest::NormalMatrix(&rng, dU, dX);
+  const PolicyMeanFunction policy = [&](const Eigen::Ref<const Eigen::MatrixXd>& x,
+                                        Eigen::Ref<Eigen::MatrixXd> u) {
+    u = x * K_policy.transpose();
+  };
+  const Eigen::MatrixXd network_cov = 0.1 * Eigen::MatrixXd::Identity(dU, dU);
+
+  std::vector<DynamicsPriorGmm> dyn_priors;
+  std::vector<PolicyPriorGmm> pol_priors;
+  for (int m = 0; m < M; ++m) {
+    dyn_priors.emplace_back(dX, dU, GmmPriorOptions{}, RandomStream(m, "dynamics prior"));
+    pol_priors.emplace_back(dX, dU, GmmPriorOptions{}, PolicySampleMode::kAdd,
+                            RandomStream(m, "policy prior"));
+    dyn_priors[m].Update(dtest::Simulate(sys, 10, T, &rng));  // pre-training: buffer full
+    pol_priors[m].Update(dtest::Simulate(sys, 10, T, &rng).X, policy);
+  }
+  DynamicsFitter dyn_fitter(T, dX, dU, DynamicsFitOptions{});
+  PolicyFitter pol_fitter(T, dX, dU, PolicyFitOptions{});
+  traj::LinearGaussianDynamics dyn(T, dX, dU);
+  traj::LinearGaussianPolicy pol(T, dX, dU);
+
+  double dyn_gmm = 0, dyn_fit = 0, pol_gmm = 0, pol_fit = 0;
+  int dyn_em_iterations = 0, pol_em_iterations = 0;
+  for (int it = 0; it < iterations; ++it) {
+    for (int m = 0; m < M; ++m) {
+      const traj::TrajectorySamples samples = dtest::Simulate(sys, N, T, &rng);
+      auto t0 = Clock::now();
+      dyn_em_iterations += dyn_priors[m].Update(samples).iterations;
+      auto t1 = Clock::now();
+      dyn_fitter.Fit(samples, &dyn_priors[m], &dyn);
+      auto t2 = Clock::now();
+      traj::TrajectorySamples means = samples;
+      for (int n = 0; n < N; ++n) policy(samples.X[n], means.U[n]);
+      auto t3 = Clock::now();
+      pol_em_iterations += pol_priors[m].Update(samples.X, policy).iterations;
+      auto t4 = Clock::now();
+      pol_fitter.Fit(means, network_cov, &pol_priors[m], &pol);
+      auto t5 = Clock::now();
+      dyn_gmm += Ms(t0, t1);
+      dyn_fit += Ms(t1, t2);
+      pol_gmm += Ms(t3, t4);
+      pol_fit += Ms(t4, t5);
+    }
+  }
+  const double per = 1.0 / (iterations * M);
+  std::printf("sizes: dX %d dU %d T %d N %d, buffer 10, dynamics GMM K %d (D %d, %d points),\n"
+              "       policy GMM K %d (D %d, %d points)\n",
+              dX, dU, T, N, dyn_priors[0].gmm().num_clusters(), 2 * dX + dU,
+              dyn_priors[0].gmm().num_points(), pol_priors[0].gmm().num_clusters(), dX + dU,
+              pol_priors[0].gmm().num_points());
+  std::printf("%-36s %12s\n", "step (per condition)", "time [ms]");
+  std::printf("%-36s %12.2f  (EM iterations %.1f)\n", "dynamics prior GMM refit", dyn_gmm * per,
+              dyn_em_iterations * per);
+  std::printf("%-36s %12.2f\n", "dynamics fit (T-1 steps, prior)", dyn_fit * per);
+  std::printf("%-36s %12.2f  (EM iterations %.1f)\n", "policy prior GMM refit", pol_gmm * per,
+              pol_em_iterations * per);
+  std::printf("%-36s %12.2f\n", "policy fit (T steps, prior)", pol_fit * per);
+  std::printf("%-36s %12.2f\n", "all 4 conditions, one iteration",
+              (dyn_gmm + dyn_fit + pol_gmm + pol_fit) / iterations);
+  return 0;
+}
