@@ -1,0 +1,51 @@
+#pragma once
+
+// Private: gnuplot scripts and data files for the three figure kinds, and running gnuplot.
+
+#include <string>
+#include <vector>
+
+#include "gps/report/aggregate.h"
+
+namespace gps::report::internal {
+
+/// One experiment's line set in a figure.
+struct PlotSeries {
+  std::string title;                    ///< legend text
+  const ExperimentSummary* summary = nullptr;  ///< never null
+  double dt_s = 0.0;                    ///< control period; 0 = plot time in steps
+};
+
+/// A horizontal reference line on cost figures.
+struct PlotLevel {
+  std::string name;
+  double value = 0.0;
+};
+
+/// The text of a figure's data file and of the gnuplot script that reads it. The script writes
+/// `<stem>.svg` and `<stem>.png` into its working directory and reads `data/<stem>.dat`.
+struct PlotFiles {
+  std::string data;
+  std::string script;
+};
+
+/// Median line + shaded 68.27 % band of the sample cost per iteration, log y.
+PlotFiles CostPlot(const std::string& stem, const std::string& title,
+                   const std::vector<PlotSeries>& series, const std::vector<PlotLevel>& levels);
+/// One panel per iteration: median + band of the distance against time, log y, shared y range.
+PlotFiles DistancePlot(const std::string& stem, const std::string& title,
+                       const std::vector<PlotSeries>& series, const std::vector<int>& iterations);
+/// Bars of the unstable-sample percentage per iteration, one bar per experiment.
+PlotFiles UnstablePlot(const std::string& stem, const std::string& title,
+                       const std::vector<PlotSeries>& series);
+
+/// The executable `program` resolves to (a path is checked as is, a bare name on PATH), or "".
+std::string FindProgram(const std::string& program);
+
+/// Runs `program_path script_name` with working directory `dir`, stdout discarded and stderr
+/// kept in `<dir>/<script_name>.log` (removed on success). Returns true if it exited with 0;
+/// otherwise `error` holds the reason and gnuplot's messages.
+bool RunGnuplot(const std::string& program_path, const std::string& dir,
+                const std::string& script_name, std::string* error);
+
+}  // namespace gps::report::internal

@@ -1,0 +1,566 @@
+#include "gps/report/report.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <ostream>
+#include <set>
+#include <sstream>
+#include <stdexcept>
+
+#include "gnuplot.h"
+
+namespace gps::report {
+namespace {
+
+namespace fs = std::filesystem;
+using config::FigureKind;
+
+// ---- formatting ---------------------------------------------------------------------------------
+
+std::string Number(double value) {
+  if (std::isnan(value)) return "";
+  if (std::isinf(value)) return value > 0 ? "inf" : "-inf";
+  char buffer[32];
+  std::snprintf(buffer, sizeof(buffer), "%.10g", value);
+  return buffer;
+}
+
+// Short form for the HTML tables.
+std::string Short(double value) {
+  if (std::isnan(value)) return "–";
+  char buffer[32];
+  std::snprintf(buffer, sizeof(buffer), "%.3g", value);
+  return buffer;
+}
+
+std::string CsvField(const std::string& text) {
+  if (text.find_first_of(",\"\n\r") == std::string::npos) return text;
+  std::string out = "\"";
+  for (char c : text) {
+    if (c == '"') out += '"';
+    out += c;
+  }
+  return out + "\"";
+}
+
+void CsvRow(std::ostream& out, const std::vector<std::string>& fields) {
+  for (std::size_t i = 0; i < fields.size(); ++i) out << (i ? "," : "") << CsvField(fields[i]);
+  out << "\n";
+}
+
+std::string Html(const std::string& text) {
+  std::string out;
+  for (char c : text) {
+    switch (c) {
+      case '&': out += "&amp;"; break;
+      case '<': out += "&lt;"; break;
+      case '>': out += "&gt;"; break;
+      case '"': out += "&quot;"; break;
+      default: out += c;
+    }
+  }
+  return out;
+}
+
+// File names from figure names: keep [A-Za-z0-9_.-], replace the rest.
+std::string FileStem(const std::string& name) {
+  std::string out;
+  for (char c : name) {
+    const bool keep = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+                      c == '_' || c == '.' || c == '-';
+    out += keep ? c : '_';
+  }
+  return out.empty() || out[0] == '.' ? "_" + out : out;
+}
+
+// ---- the report's model --------------------------------------------------------------------------
+
+struct Experiment {
+  std::string name;
+  std::string paper;  // codes joined by "/"
+  std::string label;
+  double dt_s = 0.0;  // 0 if the sweep does not know the experiment
+  const ExperimentData* data = nullptr;  // null: no data
+  ExperimentSummary summary;
+  bool has_data() const { return !summary.iterations.empty(); }
+};
+
+struct Level {
+  std::string name;
+  double value = 0.0;
+};
+
+struct Figure {
+  std::string group;
+  std::string title;
+  FigureKind kind = FigureKind::kCost;
+  std::string stem;  // file stem in figures/
+  std::vector<const Experiment*> experiments;  // as the group lists them (with data or not)
+  std::vector<int> iterations;                 // distance panels
+};
+
+std::string Legend(const Experiment& e) {
+  return e.paper.empty() ? e.name : e.name + " (" + e.paper + ")";
+}
+
+// First, middle and last iteration of a summary that have sample costs.
+std::vector<const IterationSummary*> Milestones(const ExperimentSummary& summary) {
+  std::vector<const IterationSummary*> with_data;
+  for (const IterationSummary& s : summary.iterations) {
+    if (s.sample_cost.count > 0) with_data.push_back(&s);
+  }
+  if (with_data.empty()) return {};
+  // Always three entries (repeated when fewer iterations exist); each table cell names its iteration.
+  return {with_data.front(), with_data[(with_data.size() - 1) / 2], with_data.back()};
+}
+
+double FinalMedian(const ExperimentSummary& summary) {
+  const auto milestones = Milestones(summary);
+  return milestones.empty() ? std::nan("") : milestones.back()->sample_cost.median;
+}
+
+// ---- CSV ------------------------------------------------------------------------------------------
+
+std::string IterationsCsv(const std::vector<Experiment>& experiments) {
+  std::ostringstream out;
+  CsvRow(out, {"experiment", "paper", "iteration", "seeds", "samples", "cost_median", "cost_lower",
+               "cost_upper", "cost_nan", "unstable", "unstable_percent", "seed_median",
+               "seed_median_ci_lower", "seed_median_ci_upper", "policy_evaluations",
+               "policy_cost_median", "policy_cost_lower", "policy_cost_upper",
+               "policy_unstable_percent", "test_evaluations", "test_cost_median", "test_cost_lower",
+               "test_cost_upper", "test_unstable_percent", "env_samples_per_run"});
+  for (const Experiment& e : experiments) {
+    for (const IterationSummary& s : e.summary.iterations) {
+      const bool seed = s.seed_median.has_value();
+      CsvRow(out, {e.name, e.paper, std::to_string(s.iteration), std::to_string(s.seeds),
+                   std::to_string(s.samples), Number(s.sample_cost.median),
+                   Number(s.sample_cost.lower), Number(s.sample_cost.upper),
+                   std::to_string(s.sample_cost.dropped), std::to_string(s.sample_unstable),
+                   s.samples > 0 ? Number(s.sample_unstable_percent) : "",
+                   seed ? Number(s.seed_median->median) : "",
+                   seed ? Number(s.seed_median->lower) : "",
+                   seed ? Number(s.seed_median->upper) : "", std::to_string(s.policy_evaluations),
+                   Number(s.policy_cost.median), Number(s.policy_cost.lower),
+                   Number(s.policy_cost.upper),
+                   s.policy_evaluations > 0 ? Number(s.policy_unstable_percent) : "",
+                   std::to_string(s.test_evaluations), Number(s.test_cost.median),
+                   Number(s.test_cost.lower), Number(s.test_cost.upper),
+                   s.test_evaluations > 0 && s.test_unstable >= 0 ? Number(s.test_unstable_percent)
+                                                                  : "",
+                   Number(s.env_samples_per_run)});
+    }
+  }
+  return out.str();
+}
+
+std::string DistancesCsv(const std::vector<Experiment>& experiments) {
+  std::ostringstream out;
+  CsvRow(out, {"experiment", "paper", "iteration", "time_step", "time_s", "trajectories",
+               "distance_median", "distance_lower", "distance_upper"});
+  for (const Experiment& e : experiments) {
+    for (const DistanceSummary& d : e.summary.distances) {
+      for (std::size_t t = 0; t < d.per_step.size(); ++t) {
+        const Band& b = d.per_step[t];
+        CsvRow(out, {e.name, e.paper, std::to_string(d.iteration), std::to_string(t),
+                     e.dt_s > 0 ? Number(e.dt_s * static_cast<double>(t)) : "",
+                     std::to_string(b.count), Number(b.median), Number(b.lower), Number(b.upper)});
+      }
+    }
+  }
+  return out.str();
+}
+
+std::string LevelsCsv(const std::vector<Experiment>& experiments, const std::vector<Level>& levels) {
+  std::ostringstream out;
+  CsvRow(out, {"level_name", "level", "experiment", "paper", "first_iteration", "median_at_first",
+               "env_samples_per_run"});
+  for (const Level& level : levels) {
+    for (const Experiment& e : experiments) {
+      if (!e.has_data()) continue;
+      const std::optional<int> first = FirstIterationAtLevel(e.summary, level.value);
+      const IterationSummary* s = first ? FindIteration(e.summary, *first) : nullptr;
+      CsvRow(out, {level.name, Number(level.value), e.name, e.paper,
+                   first ? std::to_string(*first) : "", s ? Number(s->sample_cost.median) : "",
+                   s ? Number(s->env_samples_per_run) : ""});
+    }
+  }
+  return out.str();
+}
+
+// ---- HTML -----------------------------------------------------------------------------------------
+
+// "median [lower, upper]" for a table cell.
+std::string BandText(const Band& band) {
+  if (band.count == 0) return "–";
+  return Short(band.median) + " <span class=band>[" + Short(band.lower) + ", " +
+         Short(band.upper) + "]</span>";
+}
+
+std::string BandCell(const Band& band) { return "<td>" + BandText(band) + "</td>"; }
+
+std::string FigureTable(const Figure& figure) {
+  std::ostringstream t;
+  t << "<table>\n";
+  if (figure.kind == FigureKind::kDistance) {
+    t << "<tr><th>experiment</th>";
+    for (int k : figure.iterations) t << "<th>it. " << k << ", final step</th>";
+    t << "</tr>\n";
+    for (const Experiment* e : figure.experiments) {
+      t << "<tr><td>" << Html(Legend(*e)) << "</td>";
+      for (int k : figure.iterations) {
+        const DistanceSummary* found = nullptr;
+        for (const DistanceSummary& d : e->summary.distances) {
+          if (d.iteration == k) found = &d;
+        }
+        if (found == nullptr || found->per_step.empty()) {
+          t << "<td>–</td>";
+        } else {
+          t << BandCell(found->per_step.back());
+        }
+      }
+      t << "</tr>\n";
+    }
+    t << "</table>\n<p class=note>Distance to the target [m] at the last time step: median "
+         "[68.27 % band] over all sampled trajectories of all seeds.</p>\n";
+    return t.str();
+  }
+  const bool cost = figure.kind == FigureKind::kCost;
+  t << "<tr><th>experiment</th><th>seeds</th><th>first</th><th>middle</th><th>last</th></tr>\n";
+  for (const Experiment* e : figure.experiments) {
+    const auto milestones = Milestones(e->summary);
+    t << "<tr><td>" << Html(Legend(*e)) << "</td>";
+    if (milestones.empty()) {
+      t << "<td colspan=4>no data</td></tr>\n";
+      continue;
+    }
+    t << "<td>" << milestones.back()->seeds << "</td>";
+    for (const IterationSummary* s : milestones) {
+      t << "<td>it. " << s->iteration << ": "
+        << (cost ? BandText(s->sample_cost) : Short(s->sample_unstable_percent) + " %") << "</td>";
+    }
+    t << "</tr>\n";
+  }
+  t << "</table>\n<p class=note>"
+    << (cost ? "Sample cost at the first, middle and last iteration: median [68.27 % band] over "
+               "all sampled trajectories of all seeds."
+             : "Unstable sampled trajectories [%] at the first, middle and last iteration.")
+    << "</p>\n";
+  return t.str();
+}
+
+std::string IndexHtml(const config::Sweep& sweep, const std::vector<Experiment>& experiments,
+                      const std::vector<Figure>& figures, const std::vector<Level>& levels,
+                      const ReportOptions& options, const std::vector<std::string>& failed_stems) {
+  std::ostringstream h;
+  const std::string name = sweep.name.empty() ? "(unnamed sweep)" : sweep.name;
+  h << "<!DOCTYPE html>\n<html lang=en>\n<head>\n<meta charset=utf-8>\n<title>gpsfarm report: "
+    << Html(name) << "</title>\n<style>\n"
+    << "body{font-family:'DejaVu Sans',Helvetica,Arial,sans-serif;margin:1.5em auto;"
+       "max-width:1700px;padding:0 1em;color:#222}\n"
+    << "h1{font-size:1.5em}h2{font-size:1.2em;border-bottom:1px solid #ccc;padding-bottom:.2em;"
+       "margin-top:2em}\n"
+    << ".figure{display:flex;flex-wrap:wrap;gap:1.5em;align-items:flex-start;margin:1em 0}\n"
+    << ".figure img{max-width:1000px;width:100%;border:1px solid #eee}\n"
+    << "table{border-collapse:collapse;font-size:.9em}\n"
+    << "th,td{border:1px solid #ccc;padding:.25em .6em;text-align:left;white-space:nowrap}\n"
+    << "th{background:#f3f3f3}.band{color:#666}.note{color:#555;font-size:.85em;max-width:40em}\n"
+    << ".error{color:#b00}\nnav a{margin-right:.8em}\n"
+    << "</style>\n</head>\n<body>\n<h1>gpsfarm report: sweep " << Html(name) << "</h1>\n";
+  h << "<p class=note>Every curve: the median of the sample-trajectory costs (or distances) over "
+       "all M&middot;N sampled trajectories of all seeds, and the central 68.27 % interval "
+       "(quantiles 0.158655 and 0.841345, Hyndman&ndash;Fan type 7, i.e. linear interpolation), "
+       "as the thesis plots them. Data: <a href=\"iterations.csv\">iterations.csv</a>, "
+       "<a href=\"distances.csv\">distances.csv</a>, <a href=\"levels.csv\">levels.csv</a>.";
+  if (options.seed_median_bootstrap) {
+    char text[160];
+    std::snprintf(text, sizeof(text),
+                  " iterations.csv also holds the median over seeds with a %.4g %% percentile "
+                  "bootstrap interval (B = %d, seed %llu).",
+                  100.0 * options.bootstrap.confidence, options.bootstrap.resamples,
+                  static_cast<unsigned long long>(options.bootstrap.seed));
+    h << text;
+  }
+  h << "</p>\n";
+
+  std::vector<std::string> missing;
+  for (const Experiment& e : experiments) {
+    if (!e.has_data()) missing.push_back(e.name);
+  }
+  if (!missing.empty()) {
+    h << "<p class=error>No completed runs yet for: ";
+    for (std::size_t i = 0; i < missing.size(); ++i) h << (i ? ", " : "") << Html(missing[i]);
+    h << ".</p>\n";
+  }
+
+  if (!figures.empty()) {
+    h << "<nav>";
+    std::string previous;
+    for (const Figure& f : figures) {
+      if (f.group == previous) continue;
+      previous = f.group;
+      h << "<a href=\"#" << Html(FileStem(f.group)) << "\">" << Html(f.group) << "</a>";
+    }
+    h << "</nav>\n";
+  }
+
+  std::string group;
+  for (const Figure& f : figures) {
+    if (f.group != group) {
+      group = f.group;
+      h << "<h2 id=\"" << Html(FileStem(f.group)) << "\">" << Html(f.group)
+        << (f.title.empty() ? "" : ": " + Html(f.title)) << "</h2>\n";
+    }
+    h << "<div class=figure>\n";
+    if (options.figures) {
+      const bool failed =
+          std::find(failed_stems.begin(), failed_stems.end(), f.stem) != failed_stems.end();
+      if (failed) {
+        h << "<p class=error>" << Html(f.stem) << ": gnuplot failed (see figures/" << Html(f.stem)
+          << ".gp)</p>\n";
+      } else {
+        h << "<a href=\"figures/" << Html(f.stem) << ".png\"><img src=\"figures/" << Html(f.stem)
+          << ".svg\" alt=\"" << Html(f.group + " " + config::FigureKindName(f.kind)) << "\"></a>\n";
+      }
+    }
+    h << "<div><h3>" << config::FigureKindName(f.kind) << "</h3>\n" << FigureTable(f);
+    if (options.figures) {
+      h << "<p class=note><a href=\"figures/" << Html(f.stem) << ".svg\">SVG</a> &middot; <a href=\"figures/"
+        << Html(f.stem) << ".png\">PNG</a> &middot; <a href=\"figures/" << Html(f.stem)
+        << ".gp\">gnuplot script</a> &middot; <a href=\"figures/data/" << Html(f.stem)
+        << ".dat\">data</a></p>\n";
+    }
+    h << "</div>\n</div>\n";
+  }
+
+  if (!levels.empty()) {
+    h << "<h2 id=levels>Cost levels</h2>\n<table>\n<tr><th>level</th><th>value</th>";
+    for (const Experiment& e : experiments) {
+      if (e.has_data()) h << "<th>" << Html(Legend(e)) << "</th>";
+    }
+    h << "</tr>\n";
+    for (const Level& level : levels) {
+      h << "<tr><td>" << Html(level.name) << "</td><td>" << Short(level.value) << "</td>";
+      for (const Experiment& e : experiments) {
+        if (!e.has_data()) continue;
+        const std::optional<int> first = FirstIterationAtLevel(e.summary, level.value);
+        if (!first) {
+          h << "<td>never</td>";
+        } else {
+          char text[96];
+          std::snprintf(text, sizeof(text), "it. %d (%.0f samples/run)", *first,
+                        FindIteration(e.summary, *first)->env_samples_per_run);
+          h << "<td>" << text << "</td>";
+        }
+      }
+      h << "</tr>\n";
+    }
+    h << "</table>\n<p class=note>First iteration at which the median sample cost is at or below "
+         "the level, and the environment rollouts one run had used by then (pre-training "
+         "included).</p>\n";
+  }
+
+  h << "<h2 id=experiments>All experiments (last iteration)</h2>\n<table>\n<tr><th>experiment</th>"
+       "<th>label</th><th>seeds</th><th>iteration</th><th>sample cost</th><th>unstable %</th>"
+       "<th>global policy cost</th><th>held-out cost</th><th>samples/run</th></tr>\n";
+  for (const Experiment& e : experiments) {
+    h << "<tr><td>" << Html(Legend(e)) << "</td><td>" << Html(e.label) << "</td>";
+    if (!e.has_data()) {
+      h << "<td colspan=7>no data</td></tr>\n";
+      continue;
+    }
+    const IterationSummary& s = e.summary.iterations.back();
+    h << "<td>" << s.seeds << "</td><td>" << s.iteration << "</td>" << BandCell(s.sample_cost)
+      << "<td>" << Short(s.sample_unstable_percent) << "</td>" << BandCell(s.policy_cost)
+      << BandCell(s.test_cost) << "<td>" << Short(s.env_samples_per_run) << "</td></tr>\n";
+  }
+  h << "</table>\n</body>\n</html>\n";
+  return h.str();
+}
+
+bool WriteFile(const fs::path& path, const std::string& text, std::ostream& err) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out << text;
+  out.close();
+  if (!out) {
+    err << "report: cannot write " << path.string() << "\n";
+    return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+int WriteReport(const ReportInput& input, const std::string& out_dir, std::ostream& err) {
+  const ReportOptions& options = input.options;
+  if (options.seed_median_bootstrap) {
+    std::string why;
+    if (!options.bootstrap.IsValid(&why)) {
+      err << "report: " << why << "\n";
+      return 1;
+    }
+  }
+  std::string gnuplot;
+  if (options.figures) {
+    gnuplot = internal::FindProgram(options.gnuplot);
+    if (gnuplot.empty()) {
+      err << "report: gnuplot not found (looked for '" << options.gnuplot
+          << "'); install it (Debian/Ubuntu: apt-get install gnuplot-nox) or write the report "
+             "without figures\n";
+      return 1;
+    }
+  }
+
+  // Experiments: the sweep's in file order, then data the sweep does not name.
+  std::map<std::string, const ExperimentData*> data_by_name;
+  for (const ExperimentData& data : input.experiments) {
+    if (!data_by_name.emplace(data.name, &data).second) {
+      err << "report: experiment " << data.name << " is given twice\n";
+      return 1;
+    }
+  }
+  std::vector<Experiment> experiments;
+  for (const config::SweepExperiment& se : input.sweep.experiments) {
+    Experiment e;
+    e.name = se.name;
+    for (std::size_t i = 0; i < se.paper_codes.size(); ++i) {
+      e.paper += (i ? "/" : "") + se.paper_codes[i];
+    }
+    e.label = se.label;
+    e.dt_s = se.config.plant().dt_s();
+    const auto found = data_by_name.find(se.name);
+    if (found != data_by_name.end()) e.data = found->second;
+    experiments.push_back(std::move(e));
+  }
+  for (const ExperimentData& data : input.experiments) {
+    if (input.sweep.FindExperiment(data.name) != nullptr) continue;
+    Experiment e;
+    e.name = data.name;
+    e.data = &data;
+    experiments.push_back(std::move(e));
+  }
+
+  // Distance iterations: those of every distance figure that lists the experiment, else the
+  // loader's default {1, (K+1)/2, K} on the iterations present.
+  std::map<std::string, std::set<int>> distance_iterations;
+  for (const config::SweepFigure& figure : input.sweep.figures) {
+    if (std::find(figure.kinds.begin(), figure.kinds.end(), FigureKind::kDistance) ==
+        figure.kinds.end()) {
+      continue;
+    }
+    for (const std::string& name : figure.experiments) {
+      distance_iterations[name].insert(figure.iterations.begin(), figure.iterations.end());
+    }
+  }
+  try {
+    for (Experiment& e : experiments) {
+      e.summary.name = e.name;
+      if (e.data == nullptr) continue;
+      AggregateOptions aggregate;
+      aggregate.seed_median_bootstrap = options.seed_median_bootstrap;
+      aggregate.bootstrap = options.bootstrap;
+      const auto chosen = distance_iterations.find(e.name);
+      if (chosen != distance_iterations.end()) {
+        aggregate.distance_iterations.assign(chosen->second.begin(), chosen->second.end());
+      } else {
+        int last = 0;
+        for (const SeedRun& run : e.data->seeds) {
+          for (const IterationData& it : run.iterations) last = std::max(last, it.iteration);
+        }
+        if (last > 0) aggregate.distance_iterations = {1, (last + 1) / 2, last};
+      }
+      e.summary = AggregateExperiment(*e.data, aggregate);
+    }
+  } catch (const std::invalid_argument& error) {
+    err << "report: " << error.what() << "\n";
+    return 1;
+  }
+
+  std::vector<Level> levels;
+  for (double value : options.cost_levels) levels.push_back({"level", value});
+  for (const std::string& name : options.level_experiments) {
+    const auto found = std::find_if(experiments.begin(), experiments.end(),
+                                    [&](const Experiment& e) { return e.name == name; });
+    if (found == experiments.end() || !found->has_data()) {
+      err << "report: level experiment " << name << " has no data; level skipped\n";
+      continue;
+    }
+    levels.push_back({"final:" + name, FinalMedian(found->summary)});
+  }
+
+  std::vector<Figure> figures;
+  for (const config::SweepFigure& group : input.sweep.figures) {
+    for (FigureKind kind : group.kinds) {
+      Figure f;
+      f.group = group.name;
+      f.title = group.title.empty() ? group.name : group.title;
+      f.kind = kind;
+      f.stem = FileStem(group.name) + "-" + config::FigureKindName(kind);
+      f.iterations = group.iterations;
+      for (const std::string& name : group.experiments) {
+        for (const Experiment& e : experiments) {
+          if (e.name == name) f.experiments.push_back(&e);
+        }
+      }
+      figures.push_back(std::move(f));
+    }
+  }
+
+  const fs::path out(out_dir);
+  const fs::path figures_dir = out / "figures";
+  std::error_code ec;
+  fs::create_directories(options.figures ? figures_dir / "data" : out, ec);
+  if (ec) {
+    err << "report: cannot create " << out.string() << ": " << ec.message() << "\n";
+    return 1;
+  }
+  if (!WriteFile(out / "iterations.csv", IterationsCsv(experiments), err) ||
+      !WriteFile(out / "distances.csv", DistancesCsv(experiments), err) ||
+      !WriteFile(out / "levels.csv", LevelsCsv(experiments, levels), err)) {
+    return 1;
+  }
+
+  std::vector<std::string> failed;
+  if (options.figures) {
+    std::vector<internal::PlotLevel> plot_levels;
+    for (const Level& level : levels) plot_levels.push_back({level.name, level.value});
+    for (const Figure& f : figures) {
+      std::vector<internal::PlotSeries> series;
+      for (const Experiment* e : f.experiments) {
+        if (e->has_data()) series.push_back({Legend(*e), &e->summary, e->dt_s});
+      }
+      internal::PlotFiles files;
+      switch (f.kind) {
+        case FigureKind::kCost: files = internal::CostPlot(f.stem, f.title, series, plot_levels); break;
+        case FigureKind::kDistance:
+          files = internal::DistancePlot(f.stem, f.title, series, f.iterations);
+          break;
+        case FigureKind::kUnstable: files = internal::UnstablePlot(f.stem, f.title, series); break;
+      }
+      if (!WriteFile(figures_dir / "data" / (f.stem + ".dat"), files.data, err) ||
+          !WriteFile(figures_dir / (f.stem + ".gp"), files.script, err)) {
+        return 1;
+      }
+      std::string error;
+      if (!internal::RunGnuplot(gnuplot, figures_dir.string(), f.stem + ".gp", &error)) {
+        err << "report: " << error << "\n";
+        failed.push_back(f.stem);
+      }
+    }
+  }
+  if (!WriteFile(out / "index.html",
+                 IndexHtml(input.sweep, experiments, figures, levels, options, failed), err)) {
+    return 1;
+  }
+  if (!failed.empty()) {
+    err << "report: " << failed.size() << " of " << figures.size()
+        << " figures failed; the CSV files and index.html are written\n";
+    return 1;
+  }
+  return 0;
+}
+
+}  // namespace gps::report
