@@ -37,6 +37,8 @@ bool KlToleranceReached(double kl, double epsilon, double tolerance) {
   return std::abs(kl - epsilon) < tolerance * epsilon;
 }
 bool KlTooLarge(double kl, double epsilon) { return !(kl <= epsilon); }  // NaN counts as too large
+// η at the lower bracket end, up to the rounding of the geometric steps that led there.
+bool AtLowerEtaBound(double eta, double min_eta) { return eta <= min_eta * (1.0 + 1e-9); }
 
 // Reference HEAD (notes §5.6): geometric bisection of [η_lo, η_hi], each step capped at ×factor.
 class LogBisection {
@@ -334,7 +336,7 @@ CStepSummary CStepSolver::Solve(const LinearGaussianDynamics& dynamics, const Qu
       summary.status = CStepStatus::kConverged;
       break;
     }
-    if (!KlTooLarge(evaluation.kl, epsilon) && evaluation.eta <= options_.min_eta) {
+    if (!KlTooLarge(evaluation.kl, epsilon) && AtLowerEtaBound(evaluation.eta, options_.min_eta)) {
       summary.status = CStepStatus::kConstraintInactive;
       break;
     }
