@@ -314,17 +314,21 @@ void GlobalPolicy::AdamStep() {
   const double t = static_cast<double>(adam_steps_);
   const double step =
       options_.learning_rate * std::sqrt(1.0 - std::pow(b2, t)) / (1.0 - std::pow(b1, t));
-  // One fused pass over θ, m, v (three Eigen statements would stream the vectors three times).
-  double* theta = network_.mutable_parameters().data();
-  double* m = adam_m_.data();
-  double* v = adam_v_.data();
-  const double* g = gradient_.data();
+  // In L1-sized chunks: Eigen's array ops vectorise sqrt and the division (a plain loop calling
+  // std::sqrt does not, because of errno), and the chunking keeps m, v, g and θ in cache between
+  // the three statements instead of streaming the 23k-element vectors three times.
+  constexpr Eigen::Index kChunk = 512;
   const double epsilon = options_.adam_epsilon;
-  const Eigen::Index n = adam_m_.size();
-  for (Eigen::Index i = 0; i < n; ++i) {
-    m[i] = b1 * m[i] + (1.0 - b1) * g[i];
-    v[i] = b2 * v[i] + (1.0 - b2) * g[i] * g[i];
-    theta[i] -= step * m[i] / (std::sqrt(v[i]) + epsilon);
+  Eigen::VectorXd& theta = network_.mutable_parameters();
+  const Eigen::Index n = theta.size();
+  for (Eigen::Index start = 0; start < n; start += kChunk) {
+    const Eigen::Index len = std::min(kChunk, n - start);
+    auto m = adam_m_.segment(start, len).array();
+    auto v = adam_v_.segment(start, len).array();
+    const auto g = gradient_.segment(start, len).array();
+    m = b1 * m + (1.0 - b1) * g;
+    v = b2 * v + (1.0 - b2) * g.square();
+    theta.segment(start, len).array() -= step * m / (v.sqrt() + epsilon);
   }
 }
 
