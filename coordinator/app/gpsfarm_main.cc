@@ -9,9 +9,11 @@
 #include <iostream>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "gps/config/sweep.h"
 #include "gps/fly/fly.h"
+#include "gps/train/train.h"
 
 namespace {
 
@@ -91,6 +93,36 @@ void AddSweep(CLI::App& app, SweepArgs& args, int& exit_code) {
   });
 }
 
+struct TrainArgs {
+  std::string file, experiment, seed = "0", iterations = "0", jsonl;
+  std::vector<std::string> sets;
+  bool quiet = false;
+};
+
+void AddTrain(CLI::App& app, TrainArgs& args, int& exit_code) {
+  CLI::App* train = app.add_subcommand("train", "Run one (experiment, seed) MD-GPS job in the foreground");
+  train->add_option("file", args.file, "Sweep file (YAML)")->required();
+  train->add_option("--experiment", args.experiment, "Experiment of the sweep")->required();
+  train->add_option("--seed", args.seed, "Seed")->capture_default_str();
+  train->add_option("--iterations", args.iterations, "Override the number of iterations (0: keep)")
+      ->capture_default_str();
+  train->add_option("--set", args.sets, "key.path=value override (repeatable), as in sweep files");
+  train->add_option("--jsonl", args.jsonl, "Write one JSON object per iteration to this file");
+  train->add_flag("--quiet", args.quiet, "No table on stdout");
+  train->callback([&args, &exit_code] {
+    gps::train::TrainOptions options;
+    options.sweep_path = args.file;
+    options.experiment = args.experiment;
+    options.seed = static_cast<std::uint64_t>(gps::fly::ParseCount(args.seed, "--seed", true));
+    options.iterations =
+        static_cast<int>(gps::fly::ParseCount(args.iterations, "--iterations", true));
+    options.sets = args.sets;
+    options.jsonl_path = args.jsonl;
+    options.quiet = args.quiet;
+    exit_code = gps::train::RunTrain(options, std::cout, std::cerr);
+  });
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -101,6 +133,8 @@ int main(int argc, char** argv) {
   SweepArgs sweep_args;
   AddFly(app, fly_args, exit_code);
   AddSweep(app, sweep_args, exit_code);
+  TrainArgs train_args;
+  AddTrain(app, train_args, exit_code);
 
   try {
     app.parse(argc, argv);
