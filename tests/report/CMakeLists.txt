@@ -1,0 +1,1 @@
+gps_add_test(report_aggregate_test SOURCES aggregate_test.cc LIBS gps::report)
