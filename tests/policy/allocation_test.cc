@@ -3,11 +3,11 @@
 // the default operator new calls malloc too, so counting malloc/calloc/realloc/memalign catches
 // every heap allocation of the process. Kept in its own binary so no other test is affected.
 
-#include <gtest/gtest.h>
-
-#include <Eigen/Core>
 #include <cstddef>
 #include <cstdint>
+
+#include <Eigen/Core>
+#include <gtest/gtest.h>
 
 #include "gps/base/random.h"
 #include "gps/policy/global_policy.h"

@@ -5,8 +5,9 @@
 // every bias, every weight of the output layer and every `stride`-th weight of the other layers
 // (stride 1 = all parameters, used for the small networks).
 
-#include <Eigen/Core>
 #include <vector>
+
+#include <Eigen/Core>
 
 #include "gps/policy/mlp.h"
 

@@ -1,13 +1,13 @@
 #include "gps/policy/global_policy.h"
 
-#include <gtest/gtest.h>
+#include <cmath>
+#include <stdexcept>
+#include <string>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
 #include <Eigen/LU>
-#include <cmath>
-#include <stdexcept>
-#include <string>
+#include <gtest/gtest.h>
 
 #include "coordinates.h"
 #include "gps/base/random.h"

@@ -1,10 +1,10 @@
 #include "gps/policy/mlp.h"
 
-#include <gtest/gtest.h>
-
-#include <Eigen/Core>
 #include <cmath>
 #include <vector>
+
+#include <Eigen/Core>
+#include <gtest/gtest.h>
 
 #include "coordinates.h"
 #include "gps/base/random.h"

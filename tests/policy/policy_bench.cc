@@ -2,11 +2,11 @@
 // batch 25, 4 conditions · 5 samples · 80 steps = 1600 rows), and a comparison of the two weight
 // initialisations on a linear target. Prints a table; not run by ctest.
 
+#include <cmath>
+#include <cstdio>
 #include <time.h>
 
 #include <Eigen/Core>
-#include <cmath>
-#include <cstdio>
 
 #include "gps/base/random.h"
 #include "gps/policy/global_policy.h"

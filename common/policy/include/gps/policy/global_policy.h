@@ -14,12 +14,13 @@
 // The network and the Adam moments are warm-started across Fit() calls, never re-initialised
 // (as in the reference, whose TF solver keeps its Adam slots across S-steps).
 
-#include <Eigen/Cholesky>
-#include <Eigen/Core>
 #include <cstdint>
 #include <string>
 #include <string_view>
 #include <vector>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
 
 #include "gps/base/random.h"
 #include "gps/policy/mlp.h"

@@ -11,8 +11,9 @@
 // Parameter layout in θ, layer by layer (l = 0 .. num_layers−1):
 //   W_l  (size_l+1 × size_l, column-major)  then  b_l  (size_l+1).
 
-#include <Eigen/Core>
 #include <vector>
+
+#include <Eigen/Core>
 
 #include "gps/base/random.h"
 
