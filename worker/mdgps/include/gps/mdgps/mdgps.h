@@ -88,7 +88,9 @@ struct MdgpsOptions {
   DemonstrationSource sub_policy_source;
   control::SubPolicyOptions sub_policy;
 
-  // Cost: the demonstration-based cost in iterations 1..n (0 = off; mdgps.md RQ6).
+  // Cost: the demonstration-based cost in iterations 1..n (0 = off; mdgps.md RQ6). With random
+  // initialisation there is no demonstration and the normal cost is used throughout. Reported
+  // sample costs always measure the normal cost (to the target).
   int demonstration_cost_iterations = 0;
 
   NoiseOptions noise;
@@ -120,8 +122,12 @@ struct MdgpsOptions {
   int pretrain_policy_rollouts = 30;
   bool pretrain_dynamics = true;
   int pretrain_dynamics_rollouts = 30;
-  DemonstrationSource generating;  ///< rolled out with input noise for the pre-training data
-  DemonstrationSource imitation;   ///< queried at the visited states for π_θ's targets
+  /// Rolled out with N(0, pretrain_noise_variance I) input noise for the pre-training data. A
+  /// squiggly source acts as its nominal demonstration: controller output plus the nominal's noise.
+  DemonstrationSource generating;
+  /// Queried at the visited states for π_θ's targets (rows weighted by the initial sub-policy's
+  /// precision C_t⁻¹ at that step).
+  DemonstrationSource imitation;
   double pretrain_noise_variance = 1e-2;
 
   /// True if the options describe a runnable experiment; otherwise false and the reason in `why`.
