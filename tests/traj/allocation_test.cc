@@ -3,9 +3,9 @@
 // standard operator new ends in malloc too, so this binary interposes malloc/calloc/realloc and
 // counts calls while a guard is active (glibc: the real functions are __libc_*).
 
-#include <cstddef>
-
 #include <gtest/gtest.h>
+
+#include <cstddef>
 
 #include "gps/traj/c_step.h"
 #include "gps/traj/lqr.h"
@@ -115,8 +115,8 @@ TEST(AllocationTest, CStepAllocationsDoNotGrowWithIterations) {
   };
   CStepSummary converged, far_start;
   const long reference = count_solve(1.0, &converged);
-  const long one_step = count_solve(converged.eta, &converged);       // warm η: 1 iteration
-  const long many_steps = count_solve(1e6, &far_start);               // far start: many iterations
+  const long one_step = count_solve(converged.eta, &converged);  // warm η: 1 iteration
+  const long many_steps = count_solve(1e6, &far_start);          // far start: many iterations
   ASSERT_EQ(converged.iterations, 1);
   ASSERT_GE(far_start.iterations, 5);
   EXPECT_EQ(one_step, many_steps);

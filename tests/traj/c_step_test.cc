@@ -1,12 +1,12 @@
 #include "gps/traj/c_step.h"
 
-#include <cmath>
-#include <limits>
-#include <stdexcept>
+#include <gtest/gtest.h>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
-#include <gtest/gtest.h>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
 
 #include "gps/testing/numdiff.h"
 #include "gps/traj/step_size.h"
@@ -157,8 +157,8 @@ TEST(CStepTest, AnchorMarginalsFormSatisfiesItsConstraint) {
   const double epsilon = 2.0;
   const CStepSummary s = solver.Solve(p.dynamics, p.cost, p.anchor, epsilon, 1.0, &policy);
   ASSERT_EQ(s.status, CStepStatus::kConverged) << s.message;
-  const double kl = PolicyKlDivergenceConditional(policy, p.anchor,
-                                                  PropagateMarginals(p.anchor, p.dynamics));
+  const double kl =
+      PolicyKlDivergenceConditional(policy, p.anchor, PropagateMarginals(p.anchor, p.dynamics));
   EXPECT_NEAR(kl, s.kl, 1e-9 * kl);
   EXPECT_LE(std::abs(kl - epsilon), 0.1 * epsilon);
 }

@@ -11,8 +11,8 @@
 int main() {
   using namespace gps::traj;
   constexpr int kT = 80, kDx = 13, kDu = 4, kRepeats = 20;
-  std::printf("%-14s %4s %8s %10s %8s %12s %14s\n", "search", "seed", "eps", "iterations",
-              "pd_fix", "ms/C-step", "ms/iteration");
+  std::printf("%-14s %4s %8s %10s %8s %12s %14s\n", "search", "seed", "eps", "iterations", "pd_fix",
+              "ms/C-step", "ms/iteration");
   for (const DualSearchMethod method :
        {DualSearchMethod::kLogBisection, DualSearchMethod::kQuadraticFit}) {
     for (std::uint64_t seed = 1; seed <= 3; ++seed) {
@@ -25,13 +25,16 @@ int main() {
       CStepSolver solver(kT, kDx, kDu, options);
       LinearGaussianPolicy policy(kT, kDx, kDu);
       const double epsilon = KlConstraint(1.0, kT, StepSizeOptions{});
-      CStepSummary summary = solver.Solve(dynamics, cost, anchor, epsilon, 1.0, &policy);  // warm-up
+      CStepSummary summary =
+          solver.Solve(dynamics, cost, anchor, epsilon, 1.0, &policy);  // warm-up
       const auto start = std::chrono::steady_clock::now();
       for (int r = 0; r < kRepeats; ++r) {
         summary = solver.Solve(dynamics, cost, anchor, epsilon, 1.0, &policy);
       }
-      const double ms = std::chrono::duration<double, std::milli>(
-                            std::chrono::steady_clock::now() - start).count() / kRepeats;
+      const double ms =
+          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
+              .count() /
+          kRepeats;
       std::printf("%-14s %4llu %8.2f %10d %8d %12.3f %14.4f   %s\n",
                   method == DualSearchMethod::kLogBisection ? "log_bisection" : "quadratic_fit",
                   static_cast<unsigned long long>(seed), epsilon, summary.iterations,

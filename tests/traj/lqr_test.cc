@@ -1,9 +1,10 @@
 #include "gps/traj/lqr.h"
 
+#include <gtest/gtest.h>
+
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
-#include <gtest/gtest.h>
 
 #include "gps/testing/numdiff.h"
 #include "traj_test_problems.h"
@@ -22,15 +23,15 @@ using testing::RandomVector;
 // every y_t = [x_t; u_t] = E_t x0 + G_t u + g_t, so J(u) = Σ_t ½ y_tᵀ H_t y_t + h_tᵀ y_t is
 // ½ uᵀ A u + (B x0 + b)ᵀ u + …, solved here without any Riccati recursion.
 struct DenseLq {
-  Eigen::MatrixXd A, B;       // A: (T dU)², B: (T dU) × dX
-  Eigen::VectorXd b;          // T dU
-  Eigen::MatrixXd value_xx;   // ∂²J*/∂x0²
-  Eigen::VectorXd value_x;    // ∂J*/∂x0 at x0 = 0
+  Eigen::MatrixXd A, B;      // A: (T dU)², B: (T dU) × dX
+  Eigen::VectorXd b;         // T dU
+  Eigen::MatrixXd value_xx;  // ∂²J*/∂x0²
+  Eigen::VectorXd value_x;   // ∂J*/∂x0 at x0 = 0
 };
 
 DenseLq SolveDense(const LinearGaussianDynamics& dynamics, const QuadraticCost& cost) {
   const int T = dynamics.T(), dX = dynamics.dX(), dU = dynamics.dU(), n = dX + dU;
-  Eigen::MatrixXd Phi = Eigen::MatrixXd::Identity(dX, dX);   // ∂x_t/∂x0
+  Eigen::MatrixXd Phi = Eigen::MatrixXd::Identity(dX, dX);    // ∂x_t/∂x0
   Eigen::MatrixXd Gamma = Eigen::MatrixXd::Zero(dX, T * dU);  // ∂x_t/∂u
   Eigen::VectorXd phi = Eigen::VectorXd::Zero(dX);            // offset of x_t
   DenseLq out;
@@ -148,15 +149,14 @@ TEST(LqrBackwardPassTest, LongHorizonGainMatchesDare) {
   for (int i = 0; i < 100000; ++i) {
     const Eigen::MatrixXd S = R + B.transpose() * P * B;
     const Eigen::MatrixXd next =
-        Q + A.transpose() * P * A -
-        A.transpose() * P * B * S.ldlt().solve(B.transpose() * P * A);
+        Q + A.transpose() * P * A - A.transpose() * P * B * S.ldlt().solve(B.transpose() * P * A);
     const double change = (next - P).norm();
     P = 0.5 * (next + next.transpose());
     if (change < 1e-14 * P.norm()) break;
   }
   const Eigen::MatrixXd S = R + B.transpose() * P * B;
-  const Eigen::MatrixXd residual = Q + A.transpose() * P * A -
-                                   A.transpose() * P * B * S.ldlt().solve(B.transpose() * P * A) - P;
+  const Eigen::MatrixXd residual =
+      Q + A.transpose() * P * A - A.transpose() * P * B * S.ldlt().solve(B.transpose() * P * A) - P;
   ASSERT_LT(residual.norm(), 1e-10 * P.norm());  // the test's own DARE solution is a fixed point
   const Eigen::MatrixXd K_dare = -S.ldlt().solve(B.transpose() * P * A);
 

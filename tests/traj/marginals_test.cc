@@ -1,9 +1,9 @@
 #include "gps/traj/marginals.h"
 
-#include <cmath>
+#include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
-#include <gtest/gtest.h>
+#include <cmath>
 
 #include "gps/testing/numdiff.h"
 #include "traj_test_problems.h"
@@ -40,8 +40,8 @@ TEST(PropagateMarginalsTest, AgreesWithMonteCarlo) {
       EXPECT_NEAR(mean(i), marginals.mean[t](i), 5.0 * std::sqrt(sigma(i, i) / kSamples))
           << "t " << t << " i " << i;
       for (int j = 0; j < kDx + kDu; ++j) {
-        const double se = std::sqrt((sigma(i, i) * sigma(j, j) + sigma(i, j) * sigma(i, j)) /
-                                    kSamples);
+        const double se =
+            std::sqrt((sigma(i, i) * sigma(j, j) + sigma(i, j) * sigma(i, j)) / kSamples);
         EXPECT_NEAR(cov(i, j), sigma(i, j), 5.0 * se) << "t " << t << " (" << i << "," << j << ")";
       }
     }
@@ -73,12 +73,12 @@ TEST(PropagateMarginalsTest, FirstStepMatchesClosedForm) {
   EXPECT_TRUE(MatricesNear(m.mean[0].tail(kDu), K * dynamics.x0_mean + policy.k[0], 1e-14));
   EXPECT_TRUE(MatricesNear(m.cov[0].bottomRightCorner(kDu, kDu),
                            K * dynamics.x0_cov * K.transpose() + policy.cov[0], 1e-13));
-  EXPECT_TRUE(MatricesNear(m.cov[0].topRightCorner(kDx, kDu), dynamics.x0_cov * K.transpose(),
-                           1e-14));
+  EXPECT_TRUE(
+      MatricesNear(m.cov[0].topRightCorner(kDx, kDu), dynamics.x0_cov * K.transpose(), 1e-14));
 }
 
-// Monte-Carlo check of thesis eq. 16: N = 20000 trajectories, the sample mean of the total cost must
-// be within 5 standard errors (sample std / √N) of the analytic expectation.
+// Monte-Carlo check of thesis eq. 16: N = 20000 trajectories, the sample mean of the total cost
+// must be within 5 standard errors (sample std / √N) of the analytic expectation.
 TEST(ExpectedCostTest, AgreesWithMonteCarlo) {
   RandomStream rng(14, "expected_cost/problem");
   const LinearGaussianDynamics dynamics = RandomDynamics(rng, kT, kDx, kDu);

@@ -1,9 +1,9 @@
 #include "gps/traj/policy_kl.h"
 
-#include <cmath>
+#include <gtest/gtest.h>
 
 #include <Eigen/Cholesky>
-#include <gtest/gtest.h>
+#include <cmath>
 
 #include "traj_test_problems.h"
 
@@ -50,14 +50,13 @@ TEST(PolicyKlTest, NonNegativeOverManyRandomPairs) {
     ASSERT_LT(ComputePolicyPrecision(p.new_policy, &new_precision, &scratch), 0);
     ASSERT_LT(ComputePolicyPrecision(p.prev_policy, &prev_precision, &scratch), 0);
     Eigen::VectorXd per_step(kT);
-    const double kl = PolicyKlDivergence(p.new_policy, new_precision, p.prev_policy,
-                                         prev_precision, m_new, &scratch, &per_step);
+    const double kl = PolicyKlDivergence(p.new_policy, new_precision, p.prev_policy, prev_precision,
+                                         m_new, &scratch, &per_step);
     EXPECT_GT(kl, 0.0);
     EXPECT_GE(per_step.minCoeff(), 0.0);
     EXPECT_NEAR(per_step.sum(), kl, 1e-12 * kl);
-    const double kl_alt = PolicyKlDivergenceConditional(p.new_policy, new_precision, p.prev_policy,
-                                                        prev_precision, m_prev, &scratch,
-                                                        &per_step);
+    const double kl_alt = PolicyKlDivergenceConditional(
+        p.new_policy, new_precision, p.prev_policy, prev_precision, m_prev, &scratch, &per_step);
     EXPECT_GT(kl_alt, 0.0);
     EXPECT_GE(per_step.minCoeff(), 0.0);
   }
@@ -75,8 +74,8 @@ TEST(PolicyKlTest, BothFormsAgreeUnderTheSameMarginals) {
   }
 }
 
-// A one-dimensional case by hand: dX = dU = 1, T = 1, x ~ N(0, s²), p_new = N(a x, c), p_prev = N(0, 1):
-// KL = ½(c + a² s² − 1 − log c).
+// A one-dimensional case by hand: dX = dU = 1, T = 1, x ~ N(0, s²), p_new = N(a x, c), p_prev =
+// N(0, 1): KL = ½(c + a² s² − 1 − log c).
 TEST(PolicyKlTest, ScalarClosedForm) {
   LinearGaussianDynamics dynamics(1, 1, 1);
   dynamics.x0_mean << 0.0;
@@ -97,7 +96,8 @@ TEST(PolicyKlTest, DefaultFormAgreesWithMonteCarlo) {
   const double kl = PolicyKlDivergence(p.new_policy, p.prev_policy, m_new);
   constexpr int kSamples = 20000;
   RandomStream rng(50, "policy_kl/samples");
-  const std::vector<Eigen::MatrixXd> Y = SampleStateActions(p.new_policy, p.dynamics, kSamples, rng);
+  const std::vector<Eigen::MatrixXd> Y =
+      SampleStateActions(p.new_policy, p.dynamics, kSamples, rng);
   Eigen::VectorXd log_ratio = Eigen::VectorXd::Zero(kSamples);
   for (int n = 0; n < kSamples; ++n) {
     for (int t = 0; t < kT; ++t) {
@@ -111,16 +111,17 @@ TEST(PolicyKlTest, DefaultFormAgreesWithMonteCarlo) {
   EXPECT_NEAR(mean, kl, 5.0 * std_dev / std::sqrt(kSamples));
 }
 
-// Monte-Carlo check of the conditional form: x_t from N = 20000 trajectories of the PREVIOUS policy,
-// u ~ p_new(·|x_t) drawn afresh, the mean log-ratio within 5 standard errors of the analytic value.
+// Monte-Carlo check of the conditional form: x_t from N = 20000 trajectories of the PREVIOUS
+// policy, u ~ p_new(·|x_t) drawn afresh, the mean log-ratio within 5 standard errors of the
+// analytic value.
 TEST(PolicyKlTest, ConditionalFormAgreesWithMonteCarlo) {
   const KlProblem p = MakeProblem(60);
   const StateActionMarginals m_prev = PropagateMarginals(p.prev_policy, p.dynamics);
   const double kl = PolicyKlDivergenceConditional(p.new_policy, p.prev_policy, m_prev);
   constexpr int kSamples = 20000;
   RandomStream rng(60, "policy_kl/samples");
-  const std::vector<Eigen::MatrixXd> Y = SampleStateActions(p.prev_policy, p.dynamics, kSamples,
-                                                            rng);
+  const std::vector<Eigen::MatrixXd> Y =
+      SampleStateActions(p.prev_policy, p.dynamics, kSamples, rng);
   std::vector<Eigen::MatrixXd> L_new(kT);
   for (int t = 0; t < kT; ++t) L_new[t] = p.new_policy.cov[t].llt().matrixL();
   Eigen::VectorXd log_ratio = Eigen::VectorXd::Zero(kSamples);

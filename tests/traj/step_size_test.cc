@@ -1,9 +1,9 @@
 #include "gps/traj/step_size.h"
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <limits>
-
-#include <gtest/gtest.h>
 
 namespace gps::traj {
 namespace {
@@ -58,7 +58,7 @@ TEST(StepSizeTest, NonFiniteInputsShrink) {
 }
 
 TEST(StepSizeTest, AccumulatedMultiplierIsClippedToItsBounds) {
-  const StepSizeOptions options;  // [0.01, 10]
+  const StepSizeOptions options;                                            // [0.01, 10]
   EXPECT_DOUBLE_EQ(UpdateStepMultiplier(9.0, 10.0, 10.0, options), 10.0);   // 9·1.33 > 10
   EXPECT_DOUBLE_EQ(UpdateStepMultiplier(0.012, -1.0, 0.0, options), 0.01);  // 0.012/1.33 < 0.01
   double step_mult = 1.0;

@@ -2,12 +2,11 @@
 
 // Seeded random TVLG problems and a Monte-Carlo sampler for the traj tests.
 
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
 #include <cmath>
 #include <numbers>
 #include <vector>
-
-#include <Eigen/Cholesky>
-#include <Eigen/Core>
 
 #include "gps/base/random.h"
 #include "gps/traj/linear_gaussian.h"
@@ -35,8 +34,8 @@ inline Eigen::MatrixXd RandomSpd(RandomStream& rng, int n, double min_eigenvalue
 /// Stable-ish time-varying dynamics: A_t = 0.95 I + 0.1/√dX · N(0,1), B_t ~ 0.3/√dU · N(0,1).
 inline LinearGaussianDynamics RandomDynamics(RandomStream& rng, int T, int dX, int dU) {
   LinearGaussianDynamics d(T, dX, dU);
-  const Eigen::MatrixXd A0 = 0.95 * Eigen::MatrixXd::Identity(dX, dX) +
-                             RandomMatrix(rng, dX, dX, 0.1 / std::sqrt(dX));
+  const Eigen::MatrixXd A0 =
+      0.95 * Eigen::MatrixXd::Identity(dX, dX) + RandomMatrix(rng, dX, dX, 0.1 / std::sqrt(dX));
   const Eigen::MatrixXd B0 = RandomMatrix(rng, dX, dU, 0.3 / std::sqrt(dU));
   for (int t = 0; t + 1 < T; ++t) {
     d.F[t].leftCols(dX) = A0 + RandomMatrix(rng, dX, dX, 0.01);

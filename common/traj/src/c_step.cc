@@ -62,13 +62,15 @@ class LogBisection {
 // Thesis algorithm 2 line 10, a bracketed quadratic-fit search (notes §5.7), rebuilt robustly. The
 // dual g(η) is convex with g'(η) = ε − KL(η); a quadratic model of g in s = log η fitted to two
 // derivative values has its stationary point at the secant root of the residual, and with three
-// points we use inverse quadratic interpolation. The residual is r(s) = log(KL/ε), which is close to
-// linear in s (KL ∝ η⁻² for large η). Safeguards: stay strictly inside the bracket, bisect when the
-// bracket did not halve in two steps, and cap extrapolation at ×factor until a bracket exists.
+// points we use inverse quadratic interpolation. The residual is r(s) = log(KL/ε): smooth,
+// decreasing and far closer to linear in s than KL itself (KL ∝ η⁻² asymptotically). Safeguards:
+// stay strictly inside the bracket, bisect when the bracket did not halve in two steps, and cap
+// extrapolation at ×factor until a bracket exists.
 class LogQuadraticFit {
  public:
   explicit LogQuadraticFit(const CStepOptions& o)
-      : s_min_(std::log(o.min_eta)), s_max_(std::log(o.max_eta)),
+      : s_min_(std::log(o.min_eta)),
+        s_max_(std::log(o.max_eta)),
         max_log_step_(std::log(o.max_step_factor)) {}
 
   double Next(double eta, double kl, double epsilon) {
@@ -84,8 +86,8 @@ class LogQuadraticFit {
       hi_ = {s, r, usable};
     }
     if (usable) Remember({s, r, true});
-    const double next = (has_lo_ && has_hi_) ? BracketedStep() : ExtrapolatedStep(s, r, too_large,
-                                                                                  usable);
+    const double next =
+        (has_lo_ && has_hi_) ? BracketedStep() : ExtrapolatedStep(s, r, too_large, usable);
     return std::exp(std::clamp(next, s_min_, s_max_));
   }
 
@@ -115,11 +117,12 @@ class LogQuadraticFit {
   double BracketedStep() {
     const double width = hi_.s - lo_.s;
     const double midpoint = 0.5 * (lo_.s + hi_.s);
+    widths_[2] = widths_[1];
     widths_[1] = widths_[0];
     widths_[0] = width;
     ++bracketed_steps_;
     if (!lo_.usable || !hi_.usable) return midpoint;
-    if (bracketed_steps_ >= 3 && width > 0.5 * widths_[1]) return midpoint;  // slow shrink
+    if (bracketed_steps_ >= 3 && width > 0.5 * widths_[2]) return midpoint;  // slow shrink
     double candidate = lo_.s - lo_.r * width / (hi_.r - lo_.r);  // secant on the bracket
     if (history_size_ == 3) {
       const Point& a = history_[0];
@@ -141,7 +144,7 @@ class LogQuadraticFit {
   Point lo_, hi_;  // largest s with KL > ε, smallest s with KL ≤ ε
   std::array<Point, 3> history_{};
   int history_size_ = 0;
-  std::array<double, 2> widths_{};
+  std::array<double, 3> widths_{};  // bracket widths, newest first
   int bracketed_steps_ = 0;
 };
 
@@ -180,12 +183,18 @@ bool CStepOptions::IsValid(std::string* why) const {
 
 const char* CStepStatusName(CStepStatus status) {
   switch (status) {
-    case CStepStatus::kConverged: return "converged";
-    case CStepStatus::kConstraintInactive: return "constraint_inactive";
-    case CStepStatus::kMaxIterations: return "max_iterations";
-    case CStepStatus::kNonPositiveDefinite: return "non_positive_definite";
-    case CStepStatus::kNanDynamics: return "nan_dynamics";
-    case CStepStatus::kInvalidInput: return "invalid_input";
+    case CStepStatus::kConverged:
+      return "converged";
+    case CStepStatus::kConstraintInactive:
+      return "constraint_inactive";
+    case CStepStatus::kMaxIterations:
+      return "max_iterations";
+    case CStepStatus::kNonPositiveDefinite:
+      return "non_positive_definite";
+    case CStepStatus::kNanDynamics:
+      return "nan_dynamics";
+    case CStepStatus::kInvalidInput:
+      return "invalid_input";
   }
   return "unknown";
 }
@@ -204,23 +213,32 @@ std::string CStepSummary::BriefReport() const {
   return buffer;
 }
 
-CStepSolver::CStepSolver(int T, int dX, int dU, const CStepOptions& options)
-    : T_(T), dX_(dX), dU_(dU), options_(options) {
+namespace {
+
+const CStepOptions& ValidatedOptions(const CStepOptions& options, int T, int dX, int dU) {
   std::string why;
   if (!options.IsValid(&why)) throw std::invalid_argument("CStepOptions: " + why);
   if (T <= 0 || dX <= 0 || dU <= 0) throw std::invalid_argument("CStepSolver: sizes must be > 0");
-  const int n = dX + dU;
-  lqr_ = LqrWorkspace(T, dX, dU);
-  scratch_ = GaussianScratch(dX, dU);
-  marginals_ = StateActionMarginals(T, dX, dU);
-  anchor_marginals_ = StateActionMarginals(T, dX, dU);
-  anchor_precision_ = PolicyPrecision(T, dU);
-  new_precision_ = PolicyPrecision(T, dU);
-  anchor_hessian_.assign(T, Eigen::MatrixXd::Zero(n, n));
-  anchor_gradient_.assign(T, Eigen::VectorXd::Zero(n));
-  surrogate_hessian_.assign(T, Eigen::MatrixXd::Zero(n, n));
-  surrogate_gradient_.assign(T, Eigen::VectorXd::Zero(n));
+  return options;
 }
+
+}  // namespace
+
+CStepSolver::CStepSolver(int T, int dX, int dU, const CStepOptions& options)
+    : T_(T),
+      dX_(dX),
+      dU_(dU),
+      options_(ValidatedOptions(options, T, dX, dU)),
+      lqr_(T, dX, dU),
+      scratch_(dX, dU),
+      marginals_(T, dX, dU),
+      anchor_marginals_(T, dX, dU),
+      anchor_precision_(T, dU),
+      new_precision_(T, dU),
+      anchor_hessian_(T, Eigen::MatrixXd::Zero(dX + dU, dX + dU)),
+      anchor_gradient_(T, Eigen::VectorXd::Zero(dX + dU)),
+      surrogate_hessian_(T, Eigen::MatrixXd::Zero(dX + dU, dX + dU)),
+      surrogate_gradient_(T, Eigen::VectorXd::Zero(dX + dU)) {}
 
 void CStepSolver::PrepareAnchor(const LinearGaussianPolicy& anchor) {
   // −log π̄(u|x) = ½ (u − K̄x − k̄)ᵀ P (u − K̄x − k̄) + const, P = C̄⁻¹ (reference §5.2):
@@ -261,9 +279,11 @@ CStepSolver::Evaluation CStepSolver::Evaluate(const LinearGaussianDynamics& dyna
   double increment = options_.pd_initial_increment;
   for (;;) {
     BuildSurrogateCost(cost, eta);
-    const LqrBackwardResult backward = LqrBackwardPass(
-        dynamics, surrogate_hessian_, surrogate_gradient_, options_.relative_cov_jitter, &lqr_,
-        new_policy);
+    const LqrBackwardResult backward =
+        LqrBackwardPass(dynamics, surrogate_hessian_, surrogate_gradient_,
+                        options_.relative_cov_jitter, &lqr_, new_policy);
+    // A C_t whose Cholesky fails despite the jitter means Q_uu is numerically singular: same
+    // remedy.
     if (backward.success && ComputePolicyPrecision(*new_policy, &new_precision_, &scratch_) < 0) {
       break;
     }
@@ -322,8 +342,8 @@ CStepSummary CStepSolver::Solve(const LinearGaussianDynamics& dynamics, const Qu
   double eta = std::clamp(initial_eta, options_.min_eta, options_.max_eta);
   summary.status = CStepStatus::kMaxIterations;
   for (int iteration = 1; iteration <= options_.max_iterations; ++iteration) {
-    const Evaluation evaluation = Evaluate(dynamics, cost, anchor, eta, new_policy,
-                                           &summary.pd_fixes);
+    const Evaluation evaluation =
+        Evaluate(dynamics, cost, anchor, eta, new_policy, &summary.pd_fixes);
     summary.iterations = iteration;
     summary.eta = evaluation.eta;
     if (!evaluation.ok) {
@@ -349,18 +369,19 @@ CStepSummary CStepSolver::Solve(const LinearGaussianDynamics& dynamics, const Qu
   summary.predicted_cost = ExpectedCost(marginals_, cost);
   switch (summary.status) {
     case CStepStatus::kConverged:
-      summary.message = Format("KL %.4g within %.2g of eps %.4g", summary.kl,
-                               options_.kl_tolerance, epsilon);
+      summary.message =
+          Format("KL %.4g within %.2g of eps %.4g", summary.kl, options_.kl_tolerance, epsilon);
       break;
     case CStepStatus::kConstraintInactive:
-      summary.message = Format("KL %.4g below eps %.4g at min_eta %.3g", summary.kl, epsilon,
-                               options_.min_eta);
+      summary.message =
+          Format("KL %.4g below eps %.4g at min_eta %.3g", summary.kl, epsilon, options_.min_eta);
       break;
     default:
-      summary.message = Format(KlTooLarge(summary.kl, epsilon)
-                                   ? "final KL %.4g after dual search is too high (eps %.4g, eta %.3g)"
-                                   : "final KL %.4g below eps %.4g but not within tolerance (eta %.3g)",
-                               summary.kl, epsilon, summary.eta);
+      summary.message =
+          Format(KlTooLarge(summary.kl, epsilon)
+                     ? "final KL %.4g after dual search is too high (eps %.4g, eta %.3g)"
+                     : "final KL %.4g below eps %.4g but not within tolerance (eta %.3g)",
+                 summary.kl, epsilon, summary.eta);
       break;
   }
   return summary;

@@ -30,7 +30,8 @@ void PropagateMarginals(const LinearGaussianPolicy& policy, const LinearGaussian
   const int T = policy.T(), dX = policy.dX(), dU = policy.dU();
   GPS_DEMAND(dynamics.T() == T && dynamics.dX() == dX && dynamics.dU() == dU);
   GPS_DEMAND(marginals != nullptr && marginals->T() == T && marginals->mean[0].size() == dX + dU);
-  GPS_DEMAND(scratch != nullptr && scratch->x_by_xu.rows() == dX && scratch->x_by_xu.cols() == dX + dU);
+  GPS_DEMAND(scratch != nullptr && scratch->x_by_xu.rows() == dX &&
+             scratch->x_by_xu.cols() == dX + dU);
 
   marginals->mean[0].head(dX) = dynamics.x0_mean;
   marginals->cov[0].topLeftCorner(dX, dX) = dynamics.x0_cov;

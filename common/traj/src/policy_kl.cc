@@ -81,8 +81,8 @@ double PolicyKlDivergence(const LinearGaussianPolicy& new_policy,
         prev_policy.K[t], prev_policy.k[t], prev_precision.precision[t],
         prev_precision.log_det_cov[t], marginals.mean[t], marginals.cov[t], scratch);
     const double neg_log_new = ExpectedNegLogDensity(
-        new_policy.K[t], new_policy.k[t], new_precision.precision[t],
-        new_precision.log_det_cov[t], marginals.mean[t], marginals.cov[t], scratch);
+        new_policy.K[t], new_policy.k[t], new_precision.precision[t], new_precision.log_det_cov[t],
+        marginals.mean[t], marginals.cov[t], scratch);
     const double kl_t = std::max(0.0, neg_log_prev - neg_log_new);
     StorePerStep(per_step, t, kl_t);
     total += kl_t;

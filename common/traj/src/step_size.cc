@@ -30,9 +30,9 @@ double StepMultiplierFactor(double predicted_improvement, double actual_improvem
   const double f = options.adaptation_factor;
   // No evidence of gain: shrink. Checked up front because std::max drops a NaN argument.
   if (!std::isfinite(predicted_improvement) || !std::isfinite(actual_improvement)) return 1.0 / f;
-  const double r = predicted_improvement /
-                   (2.0 * std::max(options.improvement_floor,
-                                   predicted_improvement - actual_improvement));
+  const double r =
+      predicted_improvement /
+      (2.0 * std::max(options.improvement_floor, predicted_improvement - actual_improvement));
   return std::clamp(r, 1.0 / f, f);
 }
 

@@ -1,8 +1,8 @@
 #pragma once
 
-// The MD-GPS C-step (spec mdgps.md step 6; thesis paper II.B eqs. 9–12, algorithm 2; reference notes
-// §5): for one condition, find the TVLG policy p minimising E_p[Σ_t ℓ_t] subject to
-// KL(p ‖ anchor) ≤ ε, by dual search on the Lagrange multiplier η. For a fixed η the Lagrangian is
+// The MD-GPS C-step (spec mdgps.md step 6; thesis paper II.B eqs. 9–12, algorithm 2; reference
+// notes §5): for one condition, find the TVLG policy p minimising E_p[Σ_t ℓ_t] subject to KL(p ‖
+// anchor) ≤ ε, by dual search on the Lagrange multiplier η. For a fixed η the Lagrangian is
 // minimised exactly by a maximum-entropy LQR on the surrogate cost ℓ/η − log anchor(u|x)
 // (thesis eq. 10); the dual search adjusts η until the KL of that policy is within
 // `kl_tolerance`·ε of ε.
@@ -12,10 +12,9 @@
 //   CStepSummary s = solver.Solve(dynamics, cost, anchor, epsilon, eta, &new_policy);
 //   if (s.IsSolutionUsable()) eta = s.eta;          // η carries over to the next iteration
 
+#include <Eigen/Core>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "gps/traj/linear_gaussian.h"
 #include "gps/traj/lqr.h"
@@ -47,11 +46,11 @@ enum class CStepKlForm {
 struct CStepOptions {
   DualSearchMethod dual_search = DualSearchMethod::kLogBisection;
   CStepKlForm kl_form = CStepKlForm::kNewMarginals;
-  double min_eta = 1e-8;   ///< lower end of the η bracket (reference traj_opt min_eta)
-  double max_eta = 1e16;   ///< upper end; the PD repair fails once η reaches it
-  int max_iterations = 50;  ///< dual iterations, each one backward + forward pass (DGD_MAX_ITER)
+  double min_eta = 1e-8;      ///< lower end of the η bracket (reference traj_opt min_eta)
+  double max_eta = 1e16;      ///< upper end; the PD repair fails once η reaches it
+  int max_iterations = 50;    ///< dual iterations, each one backward + forward pass (DGD_MAX_ITER)
   double kl_tolerance = 0.1;  ///< converged when |KL − ε| < kl_tolerance·ε
-  double max_step_factor = 10.0;  ///< cap on one η step before the root is bracketed
+  double max_step_factor = 10.0;       ///< cap on one η step before the root is bracketed
   double pd_initial_increment = 1e-4;  ///< first η increase on a non-PD Q_uu, doubled each retry
   double max_entropy_weight = 0.0;  ///< ν of reference §5.2: surrogate (ℓ + η·(−log π̄))/(η + ν)
   double relative_cov_jitter = 1e-10;  ///< added to C_t as a fraction of tr(C_t)/dU, see lqr.h
@@ -76,13 +75,13 @@ const char* CStepStatusName(CStepStatus status);
 /// Result of one C-step (Ceres Summary style).
 struct CStepSummary {
   CStepStatus status = CStepStatus::kInvalidInput;
-  std::string message;      ///< human-readable detail of the termination
-  bool converged = false;   ///< dual problem solved: kConverged or kConstraintInactive
-  double eta = 0.0;         ///< final η (input for the next iteration)
-  double kl = 0.0;          ///< KL of the returned policy against the anchor (nats)
-  double epsilon = 0.0;     ///< the bound ε (nats)
-  int iterations = 0;       ///< dual iterations (backward + forward + KL evaluations)
-  int pd_fixes = 0;         ///< η increases caused by a non-PD Q_uu
+  std::string message;          ///< human-readable detail of the termination
+  bool converged = false;       ///< dual problem solved: kConverged or kConstraintInactive
+  double eta = 0.0;             ///< final η (input for the next iteration)
+  double kl = 0.0;              ///< KL of the returned policy against the anchor (nats)
+  double epsilon = 0.0;         ///< the bound ε (nats)
+  int iterations = 0;           ///< dual iterations (backward + forward + KL evaluations)
+  int pd_fixes = 0;             ///< η increases caused by a non-PD Q_uu
   double predicted_cost = 0.0;  ///< E[Σ_t ℓ_t] of the returned policy under the given dynamics
 
   /// True when `new_policy` holds a valid policy (converged, inactive or out of iterations).

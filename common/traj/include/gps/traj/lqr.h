@@ -8,10 +8,9 @@
 // (QuadraticCost's Cm, cv) this is the textbook finite-horizon LQR; the C-step calls it with the
 // surrogate cost of thesis eq. 10.
 
-#include <vector>
-
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
+#include <vector>
 
 #include "gps/traj/linear_gaussian.h"
 
@@ -25,16 +24,16 @@ struct LqrWorkspace {
 
   int T() const { return static_cast<int>(V_xx.size()); }
 
-  std::vector<Eigen::MatrixXd> V_xx;  // T × (dX × dX), symmetric
-  std::vector<Eigen::VectorXd> V_x;   // T × dX
-  std::vector<Eigen::MatrixXd> Q_uu;  // T × (dU × dU), symmetric
+  std::vector<Eigen::MatrixXd> V_xx;                  // T × (dX × dX), symmetric
+  std::vector<Eigen::VectorXd> V_x;                   // T × dX
+  std::vector<Eigen::MatrixXd> Q_uu;                  // T × (dU × dU), symmetric
   std::vector<Eigen::LLT<Eigen::MatrixXd>> Q_uu_llt;  // T Cholesky factors of Q_uu
 
   // Scratch for one step.
-  Eigen::MatrixXd Q;        // (dX + dU)²
-  Eigen::VectorXd q;        // dX + dU
-  Eigen::MatrixXd Ft_V;     // (dX + dU) × dX
-  Eigen::VectorXd V_f_v;    // dX
+  Eigen::MatrixXd Q;      // (dX + dU)²
+  Eigen::VectorXd q;      // dX + dU
+  Eigen::MatrixXd Ft_V;   // (dX + dU) × dX
+  Eigen::VectorXd V_f_v;  // dX
 };
 
 /// Outcome of one backward sweep: success, or the step whose Q_uu was not positive definite (the
@@ -47,9 +46,9 @@ struct LqrBackwardResult {
 /// One backward sweep for cost Hessians `cost_hessian[t]` ((dX+dU)², symmetric) and gradients
 /// `cost_gradient[t]` (dX+dU) of ℓ_t(y) = ½ yᵀ H_t y + h_tᵀ y + const. Writes K, k and cov of
 /// `policy` (pre-sized). The covariance is C_t = sym(Q_uu⁻¹) + jitter·(tr C_t / dU)·I with
-/// jitter = `relative_cov_jitter` (≥ 0), so that the Cholesky factor of C_t that samplers and the KL
-/// take exists even when rounding leaves Q_uu⁻¹ barely indefinite (reference issue #116).
-/// Does not allocate. REQUIRES: all shapes consistent; finite inputs (NaN is not detected here).
+/// jitter = `relative_cov_jitter` (≥ 0), so that the Cholesky factor of C_t that samplers and the
+/// KL take exists even when rounding leaves Q_uu⁻¹ barely indefinite (reference issue #116). Does
+/// not allocate. REQUIRES: all shapes consistent; finite inputs (NaN is not detected here).
 LqrBackwardResult LqrBackwardPass(const LinearGaussianDynamics& dynamics,
                                   const std::vector<Eigen::MatrixXd>& cost_hessian,
                                   const std::vector<Eigen::VectorXd>& cost_gradient,

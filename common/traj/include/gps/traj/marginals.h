@@ -4,31 +4,30 @@
 // (thesis paper eq. 16 / eq. 5.19; reference notes §5.4 forward pass, §5.8 estimate_cost).
 //
 // Everything here is exact for linear-Gaussian models: p(x_0) = N(x0_mean, x0_cov),
-// p(u_t|x_t) = N(K_t x_t + k_t, C_t), p(x_{t+1}|x_t,u_t) = N(F_t [x_t; u_t] + f_t, Σ_t), so the joint
-// of y_t = [x_t; u_t] is Gaussian at every t. The functions write into caller-owned containers and a
-// GaussianScratch sized once, and do not allocate.
-
-#include <vector>
+// p(u_t|x_t) = N(K_t x_t + k_t, C_t), p(x_{t+1}|x_t,u_t) = N(F_t [x_t; u_t] + f_t, Σ_t), so the
+// joint of y_t = [x_t; u_t] is Gaussian at every t. The functions write into caller-owned
+// containers and a GaussianScratch sized once, and do not allocate.
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
+#include <vector>
 
 #include "gps/traj/linear_gaussian.h"
 
 namespace gps::traj {
 
-/// Scratch storage for the allocation-free TVLG computations of this library, sized once for (dX, dU).
-/// Contents between calls are unspecified; one scratch per thread.
+/// Scratch storage for the allocation-free TVLG computations of this library, sized once for (dX,
+/// dU). Contents between calls are unspecified; one scratch per thread.
 struct GaussianScratch {
   GaussianScratch() = default;
   GaussianScratch(int dX, int dU);
 
-  Eigen::MatrixXd x_by_xu;   // dX × (dX + dU)
-  Eigen::MatrixXd u_by_x_a;  // dU × dX
-  Eigen::MatrixXd u_by_x_b;  // dU × dX
-  Eigen::MatrixXd u_by_u_a;  // dU × dU
-  Eigen::MatrixXd u_by_u_b;  // dU × dU
-  Eigen::VectorXd u_vec;     // dU
+  Eigen::MatrixXd x_by_xu;            // dX × (dX + dU)
+  Eigen::MatrixXd u_by_x_a;           // dU × dX
+  Eigen::MatrixXd u_by_x_b;           // dU × dX
+  Eigen::MatrixXd u_by_u_a;           // dU × dU
+  Eigen::MatrixXd u_by_u_b;           // dU × dU
+  Eigen::VectorXd u_vec;              // dU
   Eigen::LLT<Eigen::MatrixXd> u_llt;  // factor of a dU × dU matrix
 };
 
@@ -43,8 +42,8 @@ struct StateActionMarginals {
   std::vector<Eigen::MatrixXd> cov;   // T × ((dX + dU) × (dX + dU)), symmetric PSD
 };
 
-/// Forward propagation of the state–action marginals of `policy` through `dynamics` (reference §5.4;
-/// Levine & Abbeel 2014 app. B.3, cited by thesis §5 for eq. 5.19):
+/// Forward propagation of the state–action marginals of `policy` through `dynamics` (reference
+/// §5.4; Levine & Abbeel 2014 app. B.3, cited by thesis §5 for eq. 5.19):
 ///   Σ_t = [[Σ_xx, Σ_xx K_tᵀ], [K_t Σ_xx, K_t Σ_xx K_tᵀ + C_t]],  μ_t = [μ_x; K_t μ_x + k_t],
 ///   Σ_{t+1,xx} = F_t Σ_t F_tᵀ + Σ^dyn_t,  μ_{t+1,x} = F_t μ_t + f_t.
 /// Every covariance block is re-symmetrised. REQUIRES: matching T, dX, dU of all arguments;
@@ -52,7 +51,8 @@ struct StateActionMarginals {
 void PropagateMarginals(const LinearGaussianPolicy& policy, const LinearGaussianDynamics& dynamics,
                         StateActionMarginals* marginals, GaussianScratch* scratch);
 
-/// Convenience form that sizes its own marginals and scratch (allocates; for callers off hot paths).
+/// Convenience form that sizes its own marginals and scratch (allocates; for callers off hot
+/// paths).
 StateActionMarginals PropagateMarginals(const LinearGaussianPolicy& policy,
                                         const LinearGaussianDynamics& dynamics);
 

@@ -1,8 +1,8 @@
 #pragma once
 
 // KL divergence between two TVLG policies p_new(u|x) and p_prev(u|x) under given state–action
-// marginals, in the two forms of the reference (notes §5.5). Both are sums over t of per-step values
-// clipped at 0 (the reference does the same), in nats.
+// marginals, in the two forms of the reference (notes §5.5). Both are sums over t of per-step
+// values clipped at 0 (the reference does the same), in nats.
 //
 // Default form (reference traj_distr_kl), evaluated under the NEW policy's marginals N(μ_t, Σ_t):
 //   KL_t = E_{(x,u)~N(μ_t,Σ_t)}[log p_new(u|x) − log p_prev(u|x)].
@@ -12,12 +12,12 @@
 // marginals N(μ_x,t, Σ_xx,t): the closed-form expected conditional KL
 //   KL_t = E_{x~N(μ_x,Σ_xx)}[KL(p_new(·|x) ‖ p_prev(·|x))]
 //        = ½[log|C_prev| − log|C_new| − dU + tr(C_prev⁻¹ C_new)
-//            + (ΔK μ_x + Δk)ᵀ C_prev⁻¹ (ΔK μ_x + Δk) + tr(ΔKᵀ C_prev⁻¹ ΔK Σ_xx)],  ΔK = K_new − K_prev.
+//            + (ΔK μ_x + Δk)ᵀ C_prev⁻¹ (ΔK μ_x + Δk) + tr(ΔKᵀ C_prev⁻¹ ΔK Σ_xx)],  ΔK = K_new −
+//            K_prev.
 // The two agree when both are given the same marginals of p_new.
 
-#include <vector>
-
 #include <Eigen/Core>
+#include <vector>
 
 #include "gps/traj/linear_gaussian.h"
 #include "gps/traj/marginals.h"
@@ -37,13 +37,14 @@ struct PolicyPrecision {
 
 /// Fills `out` from the Cholesky factor of every policy.cov[t]. Returns −1 on success, or the first
 /// step whose covariance is not numerically positive definite (then `out` is partly written).
-/// Does not allocate. REQUIRES: `out` sized (policy.T(), policy.dU()); `scratch` sized for the policy.
+/// Does not allocate. REQUIRES: `out` sized (policy.T(), policy.dU()); `scratch` sized for the
+/// policy.
 int ComputePolicyPrecision(const LinearGaussianPolicy& policy, PolicyPrecision* out,
                            GaussianScratch* scratch);
 
 /// Default-form KL (see file comment) of `new_policy` against `prev_policy` under `marginals`
-/// (normally those of `new_policy`). Returns Σ_t KL_t; if `per_step` is non-null (size T) it receives
-/// the clipped per-step values. Does not allocate.
+/// (normally those of `new_policy`). Returns Σ_t KL_t; if `per_step` is non-null (size T) it
+/// receives the clipped per-step values. Does not allocate.
 double PolicyKlDivergence(const LinearGaussianPolicy& new_policy,
                           const PolicyPrecision& new_precision,
                           const LinearGaussianPolicy& prev_policy,

@@ -6,11 +6,11 @@
 // the arithmetic, so every rule shares it.
 //
 // Model the cost improvement as I(KL) = a·KL + b·KL² through (0, 0) with slope a = predicted/KL and
-// curvature b = (actual − predicted)/KL²; its maximiser is at KL·predicted / (2 (predicted − actual)),
-// hence the multiplier r = predicted / (2 · max(floor, predicted − actual)). Edge cases:
-//   actual ≥ predicted (better than predicted): r = predicted/(2·floor) → clipped to f if predicted > 0;
-//   predicted ≤ 0 (the C-step predicted no gain): r ≤ 0 → clipped to 1/f;
-//   non-finite inputs: treated as no information of gain → 1/f (shrink the step).
+// curvature b = (actual − predicted)/KL²; its maximiser is at KL·predicted / (2 (predicted −
+// actual)), hence the multiplier r = predicted / (2 · max(floor, predicted − actual)). Edge cases:
+//   actual ≥ predicted (better than predicted): r = predicted/(2·floor) → clipped to f if predicted
+//   > 0; predicted ≤ 0 (the C-step predicted no gain): r ≤ 0 → clipped to 1/f; non-finite inputs:
+//   treated as no information of gain → 1/f (shrink the step).
 
 #include <string>
 
