@@ -81,10 +81,10 @@ TEST(BandTest, MatchesSortBasedReferenceOnRandomData) {
     EXPECT_LE(band.lower, band.median);
     EXPECT_LE(band.median, band.upper);
     // Order-statistic property of the median: at least half the values on each side.
-    const auto below = std::count_if(values.begin(), values.end(),
-                                     [&](double v) { return v <= band.median; });
-    const auto above = std::count_if(values.begin(), values.end(),
-                                     [&](double v) { return v >= band.median; });
+    const auto below =
+        std::count_if(values.begin(), values.end(), [&](double v) { return v <= band.median; });
+    const auto above =
+        std::count_if(values.begin(), values.end(), [&](double v) { return v >= band.median; });
     EXPECT_GE(2 * below, n);
     EXPECT_GE(2 * above, n);
   }
@@ -173,7 +173,8 @@ TEST(AggregateTest, PooledBandEqualsDirectComputationOnRandomRuns) {
     for (int i = 1; i <= iterations; ++i) {
       std::vector<double> costs(samples);
       for (double& c : costs) c = std::exp(stream.Normal() - 0.3 * i);
-      run.iterations.push_back(Iteration(i, costs, static_cast<int>(stream.UniformInt(samples + 1))));
+      run.iterations.push_back(
+          Iteration(i, costs, static_cast<int>(stream.UniformInt(samples + 1))));
     }
     data.seeds.push_back(run);
   }
@@ -218,7 +219,7 @@ TEST(AggregateTest, DistanceBandsPerTimeStepOverCurvesOfAnyLength) {
   EXPECT_DOUBLE_EQ(d.per_step[0].median, 5.0);  // {4, 5, 6}
   EXPECT_DOUBLE_EQ(d.per_step[0].lower, 4.0 + 2 * 0.158655);
   EXPECT_DOUBLE_EQ(d.per_step[1].median, 3.0);  // {2, 3, 4}
-  EXPECT_EQ(d.per_step[2].count, 2);           // only two curves are that long
+  EXPECT_EQ(d.per_step[2].count, 2);            // only two curves are that long
   EXPECT_DOUBLE_EQ(d.per_step[2].median, 2.0);  // {1, 3}
   EXPECT_EQ(s.distances[1].iteration, 2);
   EXPECT_DOUBLE_EQ(s.distances[1].per_step[0].median, 9.0);
@@ -284,7 +285,8 @@ TEST(BootstrapTest, DeterministicPerSeedAndStream) {
     BootstrapOptions other = options;
     other.seed = static_cast<std::uint64_t>(k);
     const SeedMedianInterval c = BootstrapSeedMedian(values, other, "bootstrap/X/1");
-    const SeedMedianInterval d = BootstrapSeedMedian(values, options, "bootstrap/X/" + std::to_string(k + 1));
+    const SeedMedianInterval d =
+        BootstrapSeedMedian(values, options, "bootstrap/X/" + std::to_string(k + 1));
     differs = c.lower != a.lower || c.upper != a.upper || d.lower != a.lower || d.upper != a.upper;
   }
   EXPECT_TRUE(differs);

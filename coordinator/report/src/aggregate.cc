@@ -134,17 +134,17 @@ ExperimentSummary AggregateExperiment(const ExperimentData& data, const Aggregat
   for (const SeedRun& run : data.seeds) {
     std::map<int, bool> seen;
     for (const IterationData& it : run.iterations) {
-      const std::string where =
-          data.name + " seed " + std::to_string(run.seed) + " iteration " + std::to_string(it.iteration);
+      const std::string where = data.name + " seed " + std::to_string(run.seed) + " iteration " +
+                                std::to_string(it.iteration);
       Require(it.iteration >= 1, where + ": iteration numbers start at 1");
       Require(!seen[it.iteration], where + ": iteration listed twice");
       seen[it.iteration] = true;
-      Require(it.sample_unstable >= 0 &&
-                  it.sample_unstable <= static_cast<int>(it.sample_costs.size()),
-              where + ": sample_unstable outside [0, number of sample costs]");
-      Require(it.policy_unstable >= 0 &&
-                  it.policy_unstable <= static_cast<int>(it.policy_costs.size()),
-              where + ": policy_unstable outside [0, number of policy costs]");
+      Require(
+          it.sample_unstable >= 0 && it.sample_unstable <= static_cast<int>(it.sample_costs.size()),
+          where + ": sample_unstable outside [0, number of sample costs]");
+      Require(
+          it.policy_unstable >= 0 && it.policy_unstable <= static_cast<int>(it.policy_costs.size()),
+          where + ": policy_unstable outside [0, number of policy costs]");
       Require(it.test_unstable >= -1 && it.test_unstable <= static_cast<int>(it.test_costs.size()),
               where + ": test_unstable outside [-1, number of test costs]");
       by_iteration[it.iteration].push_back(&it);
@@ -181,9 +181,9 @@ ExperimentSummary AggregateExperiment(const ExperimentData& data, const Aggregat
         if (seed_band.count > 0) seed_medians.push_back(seed_band.median);
       }
       if (!seed_medians.empty()) {
-        s.seed_median = BootstrapSeedMedian(
-            seed_medians, options.bootstrap,
-            "bootstrap/" + data.name + "/" + std::to_string(iteration));
+        s.seed_median =
+            BootstrapSeedMedian(seed_medians, options.bootstrap,
+                                "bootstrap/" + data.name + "/" + std::to_string(iteration));
       }
     }
 

@@ -48,8 +48,7 @@ std::string Number(double value) {
 }
 
 // The script draws the same body once per terminal; `noenhanced` keeps _ ^ @ { } literal.
-std::string BothTerminals(const std::string& stem, const std::string& body, int width,
-                          int height) {
+std::string BothTerminals(const std::string& stem, const std::string& body, int width, int height) {
   std::ostringstream s;
   s << "# gpsfarm report: " << stem << " (run in this directory: gnuplot " << stem << ".gp)\n"
     << "set datafile missing 'NaN'\n"
@@ -101,7 +100,7 @@ PlotFiles CostPlot(const std::string& stem, const std::string& title,
   const std::string file = Quote("data/" + stem + ".dat");
   Range x;
   int block = 0;
-  std::vector<std::string> clauses;
+  std::vector<std::string> bands, clauses;
   for (std::size_t e = 0; e < series.size(); ++e) {
     std::ostringstream rows;
     int count = 0;
@@ -115,13 +114,15 @@ PlotFiles CostPlot(const std::string& stem, const std::string& title,
     if (count == 0) continue;
     data << "# " << series[e].title << ": iteration median lower upper\n" << rows.str() << "\n\n";
     const std::string colour = Quote(Colour(static_cast<int>(e)));
+    bands.push_back(file + " index " + std::to_string(block) +
+                    " using 1:3:4 with filledcurves lc rgb " + colour + " notitle");
     clauses.push_back(file + " index " + std::to_string(block) +
-                      " using 1:3:4 with filledcurves lc rgb " + colour + " notitle");
-    clauses.push_back(file + " index " + std::to_string(block) +
-                      " using 1:2 with linespoints lw 2 pt 7 ps 0.5 lc rgb " + colour +
-                      " title " + Quote(series[e].title));
+                      " using 1:2 with linespoints lw 2 pt 7 ps 0.5 lc rgb " + colour + " title " +
+                      Quote(series[e].title));
     ++block;
   }
+  // Every band under every median line, so no band veils another experiment's line.
+  clauses.insert(clauses.begin(), bands.begin(), bands.end());
   for (const PlotLevel& level : levels) {
     if (!(level.value > 0)) continue;  // not drawable on a log axis
     char text[64];
@@ -157,6 +158,7 @@ PlotFiles DistancePlot(const std::string& stem, const std::string& title,
   const std::string file = Quote("data/" + stem + ".dat");
   // clauses[p]: the plot clauses of panel p (iteration iterations[p]).
   std::vector<std::vector<std::string>> clauses(iterations.size());
+  std::vector<int> bands_in_panel(iterations.size(), 0);
   Range x, y;
   bool all_seconds = true;
   int block = 0;
@@ -190,8 +192,10 @@ PlotFiles DistancePlot(const std::string& stem, const std::string& title,
       const std::string colour = Quote(Colour(static_cast<int>(e)));
       // The legend is drawn once, in the first panel.
       const std::string key = p == 0 ? " title " + Quote(series[e].title) : " notitle";
-      clauses[p].push_back(file + " index " + std::to_string(block) +
-                           " using 1:3:4 with filledcurves lc rgb " + colour + " notitle");
+      // Bands go before every line of the panel (see CostPlot).
+      clauses[p].insert(clauses[p].begin() + bands_in_panel[p]++,
+                        file + " index " + std::to_string(block) +
+                            " using 1:3:4 with filledcurves lc rgb " + colour + " notitle");
       clauses[p].push_back(file + " index " + std::to_string(block) +
                            " using 1:2 with lines lw 2 lc rgb " + colour + key);
       ++block;
@@ -203,11 +207,13 @@ PlotFiles DistancePlot(const std::string& stem, const std::string& title,
        << "set xlabel " << (all_seconds ? "'time [s]'" : "'time step'") << "\n"
        << "set ylabel 'distance to target [m] (median, 68.27 % band)'\n"
        << "set grid xtics ytics mytics lc rgb '#dddddd'\n"
-       << "set key top right box opaque\n"
+       // Distances start high at t = 0 and fall: the lower left corner is usually free.
+       << "set key bottom left box opaque\n"
        << "set style fill transparent solid 0.2 noborder\n";
   if (!x.empty()) plot << "set xrange [" << Number(x.lo) << ":" << Number(x.hi) << "]\n";
   for (std::size_t p = 0; p < iterations.size(); ++p) {
     plot << "set title " << Quote("iteration " + std::to_string(iterations[p])) << "\n";
+    if (p == 1) plot << "unset key\n";  // the legend is the first panel's
     if (clauses[p].empty()) {
       plot << NoDataPlot();
       continue;
@@ -277,7 +283,10 @@ PlotFiles UnstablePlot(const std::string& stem, const std::string& title,
     plot << "\n";
   }
   files.data = data.str();
-  files.script = BothTerminals(stem, plot.str(), 1000, 520);
+  // Wider for many bars (e.g. 6 experiments × 50 iterations), so each stays a few pixels wide.
+  const int bars = num_series * (x.empty() ? 1 : static_cast<int>(x.hi - x.lo + 1));
+  const int figure_width = std::clamp(300 + 4 * bars, 1000, 1800);
+  files.script = BothTerminals(stem, plot.str(), figure_width, 520);
   return files;
 }
 

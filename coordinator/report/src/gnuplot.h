@@ -11,9 +11,9 @@ namespace gps::report::internal {
 
 /// One experiment's line set in a figure.
 struct PlotSeries {
-  std::string title;                    ///< legend text
+  std::string title;                           ///< legend text
   const ExperimentSummary* summary = nullptr;  ///< never null
-  double dt_s = 0.0;                    ///< control period; 0 = plot time in steps
+  double dt_s = 0.0;                           ///< control period; 0 = plot time in steps
 };
 
 /// A horizontal reference line on cost figures.

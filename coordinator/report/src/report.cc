@@ -56,11 +56,20 @@ std::string Html(const std::string& text) {
   std::string out;
   for (char c : text) {
     switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      default: out += c;
+      case '&':
+        out += "&amp;";
+        break;
+      case '<':
+        out += "&lt;";
+        break;
+      case '>':
+        out += "&gt;";
+        break;
+      case '"':
+        out += "&quot;";
+        break;
+      default:
+        out += c;
     }
   }
   return out;
@@ -77,13 +86,14 @@ std::string FileStem(const std::string& name) {
   return out.empty() || out[0] == '.' ? "_" + out : out;
 }
 
-// ---- the report's model --------------------------------------------------------------------------
+// ---- the report's model
+// --------------------------------------------------------------------------
 
 struct Experiment {
   std::string name;
   std::string paper;  // codes joined by "/"
   std::string label;
-  double dt_s = 0.0;  // 0 if the sweep does not know the experiment
+  double dt_s = 0.0;                     // 0 if the sweep does not know the experiment
   const ExperimentData* data = nullptr;  // null: no data
   ExperimentSummary summary;
   bool has_data() const { return !summary.iterations.empty(); }
@@ -98,7 +108,7 @@ struct Figure {
   std::string group;
   std::string title;
   FigureKind kind = FigureKind::kCost;
-  std::string stem;  // file stem in figures/
+  std::string stem;                            // file stem in figures/
   std::vector<const Experiment*> experiments;  // as the group lists them (with data or not)
   std::vector<int> iterations;                 // distance panels
 };
@@ -114,7 +124,8 @@ std::vector<const IterationSummary*> Milestones(const ExperimentSummary& summary
     if (s.sample_cost.count > 0) with_data.push_back(&s);
   }
   if (with_data.empty()) return {};
-  // Always three entries (repeated when fewer iterations exist); each table cell names its iteration.
+  // Always three entries (repeated when fewer iterations exist); each table cell names its
+  // iteration.
   return {with_data.front(), with_data[(with_data.size() - 1) / 2], with_data.back()};
 }
 
@@ -123,35 +134,65 @@ double FinalMedian(const ExperimentSummary& summary) {
   return milestones.empty() ? std::nan("") : milestones.back()->sample_cost.median;
 }
 
-// ---- CSV ------------------------------------------------------------------------------------------
+// ---- CSV
+// ------------------------------------------------------------------------------------------
 
 std::string IterationsCsv(const std::vector<Experiment>& experiments) {
   std::ostringstream out;
-  CsvRow(out, {"experiment", "paper", "iteration", "seeds", "samples", "cost_median", "cost_lower",
-               "cost_upper", "cost_nan", "unstable", "unstable_percent", "seed_median",
-               "seed_median_ci_lower", "seed_median_ci_upper", "policy_evaluations",
-               "policy_cost_median", "policy_cost_lower", "policy_cost_upper",
-               "policy_unstable_percent", "test_evaluations", "test_cost_median", "test_cost_lower",
-               "test_cost_upper", "test_unstable_percent", "env_samples_per_run"});
+  CsvRow(out, {"experiment",
+               "paper",
+               "iteration",
+               "seeds",
+               "samples",
+               "cost_median",
+               "cost_lower",
+               "cost_upper",
+               "cost_nan",
+               "unstable",
+               "unstable_percent",
+               "seed_median",
+               "seed_median_ci_lower",
+               "seed_median_ci_upper",
+               "policy_evaluations",
+               "policy_cost_median",
+               "policy_cost_lower",
+               "policy_cost_upper",
+               "policy_unstable_percent",
+               "test_evaluations",
+               "test_cost_median",
+               "test_cost_lower",
+               "test_cost_upper",
+               "test_unstable_percent",
+               "env_samples_per_run"});
   for (const Experiment& e : experiments) {
     for (const IterationSummary& s : e.summary.iterations) {
       const bool seed = s.seed_median.has_value();
-      CsvRow(out, {e.name, e.paper, std::to_string(s.iteration), std::to_string(s.seeds),
-                   std::to_string(s.samples), Number(s.sample_cost.median),
-                   Number(s.sample_cost.lower), Number(s.sample_cost.upper),
-                   std::to_string(s.sample_cost.dropped), std::to_string(s.sample_unstable),
-                   s.samples > 0 ? Number(s.sample_unstable_percent) : "",
-                   seed ? Number(s.seed_median->median) : "",
-                   seed ? Number(s.seed_median->lower) : "",
-                   seed ? Number(s.seed_median->upper) : "", std::to_string(s.policy_evaluations),
-                   Number(s.policy_cost.median), Number(s.policy_cost.lower),
-                   Number(s.policy_cost.upper),
-                   s.policy_evaluations > 0 ? Number(s.policy_unstable_percent) : "",
-                   std::to_string(s.test_evaluations), Number(s.test_cost.median),
-                   Number(s.test_cost.lower), Number(s.test_cost.upper),
-                   s.test_evaluations > 0 && s.test_unstable >= 0 ? Number(s.test_unstable_percent)
-                                                                  : "",
-                   Number(s.env_samples_per_run)});
+      CsvRow(out,
+             {e.name,
+              e.paper,
+              std::to_string(s.iteration),
+              std::to_string(s.seeds),
+              std::to_string(s.samples),
+              Number(s.sample_cost.median),
+              Number(s.sample_cost.lower),
+              Number(s.sample_cost.upper),
+              std::to_string(s.sample_cost.dropped),
+              std::to_string(s.sample_unstable),
+              s.samples > 0 ? Number(s.sample_unstable_percent) : "",
+              seed ? Number(s.seed_median->median) : "",
+              seed ? Number(s.seed_median->lower) : "",
+              seed ? Number(s.seed_median->upper) : "",
+              std::to_string(s.policy_evaluations),
+              Number(s.policy_cost.median),
+              Number(s.policy_cost.lower),
+              Number(s.policy_cost.upper),
+              s.policy_evaluations > 0 ? Number(s.policy_unstable_percent) : "",
+              std::to_string(s.test_evaluations),
+              Number(s.test_cost.median),
+              Number(s.test_cost.lower),
+              Number(s.test_cost.upper),
+              s.test_evaluations > 0 && s.test_unstable >= 0 ? Number(s.test_unstable_percent) : "",
+              Number(s.env_samples_per_run)});
     }
   }
   return out.str();
@@ -174,7 +215,8 @@ std::string DistancesCsv(const std::vector<Experiment>& experiments) {
   return out.str();
 }
 
-std::string LevelsCsv(const std::vector<Experiment>& experiments, const std::vector<Level>& levels) {
+std::string LevelsCsv(const std::vector<Experiment>& experiments,
+                      const std::vector<Level>& levels) {
   std::ostringstream out;
   CsvRow(out, {"level_name", "level", "experiment", "paper", "first_iteration", "median_at_first",
                "env_samples_per_run"});
@@ -183,21 +225,22 @@ std::string LevelsCsv(const std::vector<Experiment>& experiments, const std::vec
       if (!e.has_data()) continue;
       const std::optional<int> first = FirstIterationAtLevel(e.summary, level.value);
       const IterationSummary* s = first ? FindIteration(e.summary, *first) : nullptr;
-      CsvRow(out, {level.name, Number(level.value), e.name, e.paper,
-                   first ? std::to_string(*first) : "", s ? Number(s->sample_cost.median) : "",
-                   s ? Number(s->env_samples_per_run) : ""});
+      CsvRow(out,
+             {level.name, Number(level.value), e.name, e.paper, first ? std::to_string(*first) : "",
+              s ? Number(s->sample_cost.median) : "", s ? Number(s->env_samples_per_run) : ""});
     }
   }
   return out.str();
 }
 
-// ---- HTML -----------------------------------------------------------------------------------------
+// ---- HTML
+// -----------------------------------------------------------------------------------------
 
 // "median [lower, upper]" for a table cell.
 std::string BandText(const Band& band) {
   if (band.count == 0) return "–";
-  return Short(band.median) + " <span class=band>[" + Short(band.lower) + ", " +
-         Short(band.upper) + "]</span>";
+  return Short(band.median) + " <span class=band>[" + Short(band.lower) + ", " + Short(band.upper) +
+         "]</span>";
 }
 
 std::string BandCell(const Band& band) { return "<td>" + BandText(band) + "</td>"; }
@@ -328,8 +371,9 @@ std::string IndexHtml(const config::Sweep& sweep, const std::vector<Experiment>&
     }
     h << "<div><h3>" << config::FigureKindName(f.kind) << "</h3>\n" << FigureTable(f);
     if (options.figures) {
-      h << "<p class=note><a href=\"figures/" << Html(f.stem) << ".svg\">SVG</a> &middot; <a href=\"figures/"
-        << Html(f.stem) << ".png\">PNG</a> &middot; <a href=\"figures/" << Html(f.stem)
+      h << "<p class=note><a href=\"figures/" << Html(f.stem)
+        << ".svg\">SVG</a> &middot; <a href=\"figures/" << Html(f.stem)
+        << ".png\">PNG</a> &middot; <a href=\"figures/" << Html(f.stem)
         << ".gp\">gnuplot script</a> &middot; <a href=\"figures/data/" << Html(f.stem)
         << ".dat\">data</a></p>\n";
     }
@@ -534,11 +578,15 @@ int WriteReport(const ReportInput& input, const std::string& out_dir, std::ostre
       }
       internal::PlotFiles files;
       switch (f.kind) {
-        case FigureKind::kCost: files = internal::CostPlot(f.stem, f.title, series, plot_levels); break;
+        case FigureKind::kCost:
+          files = internal::CostPlot(f.stem, f.title, series, plot_levels);
+          break;
         case FigureKind::kDistance:
           files = internal::DistancePlot(f.stem, f.title, series, f.iterations);
           break;
-        case FigureKind::kUnstable: files = internal::UnstablePlot(f.stem, f.title, series); break;
+        case FigureKind::kUnstable:
+          files = internal::UnstablePlot(f.stem, f.title, series);
+          break;
       }
       if (!WriteFile(figures_dir / "data" / (f.stem + ".dat"), files.data, err) ||
           !WriteFile(figures_dir / (f.stem + ".gp"), files.script, err)) {

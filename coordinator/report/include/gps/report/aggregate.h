@@ -75,7 +75,7 @@ SeedMedianInterval BootstrapSeedMedian(const std::vector<double>& seed_medians,
 
 /// One MD-GPS iteration of one seed (what the store keeps for the completing attempt).
 struct IterationData {
-  int iteration = 0;                ///< 1-based
+  int iteration = 0;                 ///< 1-based
   std::vector<double> sample_costs;  ///< M·N trajectory costs of the samples, condition-major
   int sample_unstable = 0;           ///< how many of those trajectories were unstable
   /// Target distance [m] of sampled trajectories against time step t = 0..T−1 (any subset of the
@@ -107,17 +107,17 @@ struct ExperimentData {
 /// Statistics of one iteration, pooled over the seeds that reached it.
 struct IterationSummary {
   int iteration = 0;
-  int seeds = 0;  ///< seeds with data for this iteration
+  int seeds = 0;     ///< seeds with data for this iteration
   Band sample_cost;  ///< over all M·N·seeds sample costs (the thesis's curves)
   int samples = 0;   ///< sample trajectories counted for the unstable percentage
   int sample_unstable = 0;
-  double sample_unstable_percent = 0.0;  ///< 100 · sample_unstable / samples
+  double sample_unstable_percent = 0.0;           ///< 100 · sample_unstable / samples
   std::optional<SeedMedianInterval> seed_median;  ///< only when requested (bootstrap)
   Band policy_cost;  ///< global policy on the training conditions, all seeds pooled
   int policy_evaluations = 0;
   int policy_unstable = 0;
   double policy_unstable_percent = 0.0;  ///< 0 if policy_evaluations == 0
-  Band test_cost;  ///< global policy on held-out conditions, all seeds pooled
+  Band test_cost;                        ///< global policy on held-out conditions, all seeds pooled
   int test_evaluations = 0;
   int test_unstable = -1;  ///< −1 when any seed did not report it
   double test_unstable_percent = 0.0;

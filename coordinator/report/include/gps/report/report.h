@@ -5,51 +5,54 @@
 // numbers. The statistics are gps/report/aggregate.h; this header is the file-writing front end.
 //
 // Output directory layout (paths relative, so the directory can be moved or served as is):
-//   index.html                 every figure with a table of its numbers; links to everything below
-//   iterations.csv             one row per (experiment, iteration)
-//   distances.csv              one row per (experiment, iteration, time step), chosen iterations only
-//   levels.csv                 one row per (cost level, experiment): first iteration at the level
-//   figures/<group>-<kind>.svg, .png   one per figure group and kind (cost | distance | unstable)
-//   figures/<group>-<kind>.gp  the gnuplot script that drew them (rerun: cd figures && gnuplot X.gp)
-//   figures/data/<group>-<kind>.dat    the numbers that script plots
+//   index.html       every figure with a table of its numbers; links to everything below
+//   iterations.csv   one row per (experiment, iteration)
+//   distances.csv    one row per (experiment, iteration, time step), chosen iterations only
+//   levels.csv       one row per (cost level, experiment): first iteration at the level
+//   figures/<group>-<kind>.svg and .png   one per figure group and kind (cost|distance|unstable)
+//   figures/<group>-<kind>.gp   the gnuplot script that drew them (cd figures && gnuplot X.gp)
+//   figures/data/<group>-<kind>.dat   the numbers that script plots
 //
 // CSV: RFC 4180 (comma separated, fields with a comma or quote are quoted, "" inside quotes), a
 // header row, numbers as %.10g, an empty cell where a value is not available (no data, all NaN,
 // option off). Experiments in sweep order, then any experiment with data that the sweep lacks.
 //
 // iterations.csv columns:
-//   experiment, paper            sweep name; paper codes joined by "/" (e.g. "E1/E8"), may be empty
-//   iteration                    1-based
-//   seeds                        seeds with data for this iteration
-//   samples                      sampled trajectories pooled (M·N·seeds)
+//   experiment, paper      sweep name; paper codes joined by "/" (e.g. "E1/E8"), may be empty
+//   iteration              1-based
+//   seeds                  seeds with data for this iteration
+//   samples                sampled trajectories pooled (M·N·seeds)
 //   cost_median, cost_lower, cost_upper
-//                                median and central 68.27 % band (type-7 quantiles 0.158655 and
-//                                0.841345) of the pooled sample costs: the thesis's curves
-//   cost_nan                     sample costs that were NaN and left out
-//   unstable, unstable_percent   unstable sampled trajectories: count, 100·count/samples
+//                          median and central 68.27 % band (type-7 quantiles 0.158655 and
+//                          0.841345) of the pooled sample costs: the thesis's curves
+//   cost_nan               sample costs that were NaN and left out
+//   unstable, unstable_percent
+//                          unstable sampled trajectories: count, 100·count/samples
 //   seed_median, seed_median_ci_lower, seed_median_ci_upper
-//                                median over seeds of each seed's median sample cost, with its
-//                                percentile-bootstrap interval (only with seed_median_bootstrap)
+//                          median over seeds of each seed's median sample cost, with its
+//                          percentile-bootstrap interval (only with seed_median_bootstrap)
 //   policy_evaluations, policy_cost_median, policy_cost_lower, policy_cost_upper,
-//   policy_unstable_percent      the global policy on the training conditions, seeds pooled
+//   policy_unstable_percent
+//                          the global policy on the training conditions, seeds pooled
 //   test_evaluations, test_cost_median, test_cost_lower, test_cost_upper, test_unstable_percent
-//                                the global policy on the held-out conditions, seeds pooled
-//   env_samples_per_run          environment rollouts one run used through this iteration:
-//                                pre-training rollouts + Σ M·N (mean over seeds)
+//                          the global policy on the held-out conditions, seeds pooled
+//   env_samples_per_run    environment rollouts one run used through this iteration:
+//                          pre-training rollouts + Σ M·N (mean over seeds)
 // distances.csv columns:
 //   experiment, paper, iteration
-//   time_step                    t = 0 .. T−1
-//   time_s                       t·dt with the experiment's plant.dt_s (empty if not in the sweep)
-//   trajectories                 sampled trajectories pooled at this step (all seeds)
-//   distance_median, distance_lower, distance_upper   [m], median and 68.27 % band
+//   time_step              t = 0 .. T−1
+//   time_s                 t·dt with the experiment's plant.dt_s (empty if not in the sweep)
+//   trajectories           sampled trajectories pooled at this step (all seeds)
+//   distance_median, distance_lower, distance_upper
+//                          [m], median and 68.27 % band
 // levels.csv columns:
-//   level_name                   "level" for ReportOptions::cost_levels, "final:<experiment>" for
-//                                ReportOptions::level_experiments (that experiment's last median)
-//   level                        the cost level
+//   level_name             "level" for ReportOptions::cost_levels, "final:<experiment>" for
+//                          ReportOptions::level_experiments (that experiment's last median)
+//   level                  the cost level
 //   experiment, paper
-//   first_iteration              first iteration whose pooled median cost is <= level (empty: never)
-//   median_at_first              the median there
-//   env_samples_per_run          environment rollouts one run used through that iteration
+//   first_iteration        first iteration whose pooled median cost is <= level (empty: never)
+//   median_at_first        the median there
+//   env_samples_per_run    environment rollouts one run used through that iteration
 
 #include <cstdint>
 #include <iosfwd>

@@ -1,0 +1,344 @@
+#include "gps/report/report.h"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "gnuplot.h"  // private header of gps::report (FindProgram)
+#include "gps/base/random.h"
+#include "gps/config/sweep.h"
+
+namespace gps::report {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr int kIterations = 6;
+constexpr int kSeeds = 3;
+constexpr int kSamples = 8;  // M·N
+constexpr int kSteps = 10;   // T
+
+const char* kSweepText = R"(name: mini
+seeds: 3
+defaults:
+  iterations: 6
+experiments:
+  CTRL:
+    paper: [E1, E8]
+    label: "control"
+  RAND:
+    paper: E2
+    set:
+      demonstrations.sub_policy.kind: random
+  EMPTY:
+    set: {step: {adaptation_factor: 2.0}}
+figures:
+  f1:
+    title: "Cost 'quoted' & <b>escaped</b>"
+    kind: cost
+    experiments: [CTRL, RAND, EMPTY]
+  f2:
+    kind: [distance, unstable]
+    experiments: [CTRL, RAND]
+    iterations: [1, 3, 6]
+  f3:
+    experiments: [RAND]
+)";
+
+std::string ReadFile(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream out;
+  out << in.rdbuf();
+  return out.str();
+}
+
+// RFC 4180 reader for the report's files (quoted fields, "" escapes; no newlines inside fields).
+std::vector<std::vector<std::string>> ReadCsv(const fs::path& path) {
+  std::vector<std::vector<std::string>> rows;
+  std::istringstream in(ReadFile(path));
+  std::string line;
+  while (std::getline(in, line)) {
+    std::vector<std::string> row(1);
+    bool quoted = false;
+    for (std::size_t i = 0; i < line.size(); ++i) {
+      const char c = line[i];
+      if (quoted) {
+        if (c == '"' && i + 1 < line.size() && line[i + 1] == '"') {
+          row.back() += '"';
+          ++i;
+        } else if (c == '"') {
+          quoted = false;
+        } else {
+          row.back() += c;
+        }
+      } else if (c == '"') {
+        quoted = true;
+      } else if (c == ',') {
+        row.emplace_back();
+      } else {
+        row.back() += c;
+      }
+    }
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+std::string Number(double value) {
+  char buffer[32];
+  std::snprintf(buffer, sizeof(buffer), "%.10g", value);
+  return buffer;
+}
+
+ExperimentData Synthetic(const std::string& name, double scale, int iterations,
+                         double unstable_rate, std::uint64_t seed) {
+  RandomStream stream(seed, "synthetic/" + name);
+  ExperimentData data;
+  data.name = name;
+  data.pretraining_rollouts = 120;
+  for (int k = 0; k < kSeeds; ++k) {
+    SeedRun run;
+    run.seed = static_cast<std::uint64_t>(k);
+    for (int i = 1; i <= iterations; ++i) {
+      IterationData it;
+      it.iteration = i;
+      for (int j = 0; j < kSamples; ++j) {
+        it.sample_costs.push_back(scale * std::exp(0.5 * stream.Normal() - 0.4 * i));
+        if (stream.Uniform() < unstable_rate) ++it.sample_unstable;
+      }
+      for (int j = 0; j < 3; ++j) {
+        std::vector<double> curve(kSteps);
+        for (int t = 0; t < kSteps; ++t) {
+          curve[t] = std::exp(0.3 * stream.Normal()) * (2.0 * std::exp(-0.3 * t) + 0.1 / i);
+        }
+        it.sample_distances_m.push_back(curve);
+      }
+      it.policy_costs = {scale * 0.5 * std::exp(-0.3 * i), scale * 0.7 * std::exp(-0.3 * i)};
+      it.test_costs = {scale * std::exp(-0.2 * i)};
+      it.test_unstable = 0;
+      run.iterations.push_back(it);
+    }
+    data.seeds.push_back(run);
+  }
+  return data;
+}
+
+ReportInput MakeInput() {
+  ReportInput input;
+  input.sweep = config::LoadSweepText(kSweepText, "mini.yaml");
+  input.experiments.push_back(Synthetic("RAND", 100.0, kIterations, 0.6, 2));
+  input.experiments.push_back(Synthetic("CTRL", 1.0, kIterations, 0.0, 1));
+  // Not in the sweep, with a comma in its name (as grid names have): quoted, listed last.
+  input.experiments.push_back(Synthetic("X@a=1,b=2", 10.0, 4, 0.1, 3));
+  input.options.cost_levels = {0.5};
+  input.options.level_experiments = {"CTRL"};
+  return input;
+}
+
+class ReportTest : public ::testing::Test {
+ protected:
+  fs::path Dir(const std::string& name) {
+    const fs::path dir =
+        fs::temp_directory_path() / ("gps_report_test_" + std::to_string(::getpid())) / name;
+    fs::remove_all(dir);
+    return dir;
+  }
+  void TearDown() override {
+    fs::remove_all(fs::temp_directory_path() / ("gps_report_test_" + std::to_string(::getpid())));
+  }
+  static bool HaveGnuplot() { return !internal::FindProgram("gnuplot").empty(); }
+};
+
+TEST_F(ReportTest, CsvColumnsRowCountsAndValues) {
+  ReportInput input = MakeInput();
+  input.options.figures = false;
+  input.options.seed_median_bootstrap = true;
+  const fs::path dir = Dir("csv");
+  std::ostringstream err;
+  ASSERT_EQ(WriteReport(input, dir.string(), err), 0) << err.str();
+
+  const auto iterations = ReadCsv(dir / "iterations.csv");
+  const std::vector<std::string> header = {"experiment",
+                                           "paper",
+                                           "iteration",
+                                           "seeds",
+                                           "samples",
+                                           "cost_median",
+                                           "cost_lower",
+                                           "cost_upper",
+                                           "cost_nan",
+                                           "unstable",
+                                           "unstable_percent",
+                                           "seed_median",
+                                           "seed_median_ci_lower",
+                                           "seed_median_ci_upper",
+                                           "policy_evaluations",
+                                           "policy_cost_median",
+                                           "policy_cost_lower",
+                                           "policy_cost_upper",
+                                           "policy_unstable_percent",
+                                           "test_evaluations",
+                                           "test_cost_median",
+                                           "test_cost_lower",
+                                           "test_cost_upper",
+                                           "test_unstable_percent",
+                                           "env_samples_per_run"};
+  ASSERT_FALSE(iterations.empty());
+  EXPECT_EQ(iterations[0], header);
+  // CTRL and RAND with 6 iterations each (sweep order), EMPTY none, then X with 4.
+  ASSERT_EQ(iterations.size(), 1u + 6 + 6 + 4);
+  for (const auto& row : iterations) ASSERT_EQ(row.size(), header.size());
+  EXPECT_EQ(iterations[1][0], "CTRL");
+  EXPECT_EQ(iterations[1][1], "E1/E8");
+  EXPECT_EQ(iterations[7][0], "RAND");
+  EXPECT_EQ(iterations[13][0], "X@a=1,b=2");
+  EXPECT_NE(ReadFile(dir / "iterations.csv").find("\"X@a=1,b=2\""), std::string::npos);
+
+  // The numbers are the aggregation's, row by row.
+  AggregateOptions options;
+  options.seed_median_bootstrap = true;
+  const ExperimentSummary rand = AggregateExperiment(input.experiments[0], options);
+  for (int i = 0; i < kIterations; ++i) {
+    const auto& row = iterations[7 + i];
+    const IterationSummary& s = rand.iterations[i];
+    EXPECT_EQ(row[2], std::to_string(i + 1));
+    EXPECT_EQ(row[3], "3");
+    EXPECT_EQ(row[4], std::to_string(kSeeds * kSamples));
+    EXPECT_EQ(row[5], Number(s.sample_cost.median));
+    EXPECT_EQ(row[6], Number(s.sample_cost.lower));
+    EXPECT_EQ(row[7], Number(s.sample_cost.upper));
+    EXPECT_EQ(row[10], Number(s.sample_unstable_percent));
+    EXPECT_EQ(row[11], Number(s.seed_median->median));
+    EXPECT_EQ(row[12], Number(s.seed_median->lower));
+    EXPECT_EQ(row[14], "6");
+    EXPECT_EQ(row[24], Number(120.0 + kSamples * (i + 1)));
+  }
+
+  const auto distances = ReadCsv(dir / "distances.csv");
+  ASSERT_FALSE(distances.empty());
+  EXPECT_EQ(distances[0], (std::vector<std::string>{"experiment", "paper", "iteration", "time_step",
+                                                    "time_s", "trajectories", "distance_median",
+                                                    "distance_lower", "distance_upper"}));
+  // CTRL, RAND at {1, 3, 6} (figures f2, f3); X (in no figure) at the default {1, 2, 4}.
+  ASSERT_EQ(distances.size(), 1u + 3 * 3 * kSteps);
+  std::map<std::string, std::vector<std::string>> iterations_of;
+  for (std::size_t r = 1; r < distances.size(); ++r) {
+    if (distances[r][3] == "0") iterations_of[distances[r][0]].push_back(distances[r][2]);
+    EXPECT_EQ(distances[r][5], std::to_string(kSeeds * 3));
+  }
+  EXPECT_EQ(iterations_of["CTRL"], (std::vector<std::string>{"1", "3", "6"}));
+  EXPECT_EQ(iterations_of["X@a=1,b=2"], (std::vector<std::string>{"1", "2", "4"}));
+  // time_s = t · dt with the default plant.dt_s = 0.03; empty for X (not in the sweep).
+  EXPECT_EQ(distances[2][4], Number(0.03));
+  EXPECT_EQ(distances.back()[4], "");
+
+  const auto levels = ReadCsv(dir / "levels.csv");
+  ASSERT_EQ(levels.size(), 1u + 2 * 3);  // 2 levels × 3 experiments with data
+  EXPECT_EQ(levels[0], (std::vector<std::string>{"level_name", "level", "experiment", "paper",
+                                                 "first_iteration", "median_at_first",
+                                                 "env_samples_per_run"}));
+  const ExperimentSummary ctrl = AggregateExperiment(input.experiments[1], {});
+  const double final_ctrl = ctrl.iterations.back().sample_cost.median;
+  EXPECT_EQ(levels[4][0], "final:CTRL");
+  EXPECT_EQ(levels[4][1], Number(final_ctrl));
+  EXPECT_EQ(levels[4][2], "CTRL");
+  EXPECT_EQ(levels[4][4], std::to_string(*FirstIterationAtLevel(ctrl, final_ctrl)));
+  // RAND is 100 times costlier: never reaches the control's final cost.
+  EXPECT_EQ(levels[5][2], "RAND");
+  EXPECT_EQ(levels[5][4], "");
+
+  const std::string html = ReadFile(dir / "index.html");
+  EXPECT_EQ(html.find("<img"), std::string::npos);
+  EXPECT_NE(html.find("No completed runs yet for: EMPTY"), std::string::npos);
+  EXPECT_NE(html.find("&lt;b&gt;escaped&lt;/b&gt;"), std::string::npos);
+}
+
+TEST_F(ReportTest, FiguresAndIndexReferenceEveryFigure) {
+  if (!HaveGnuplot()) {
+    GTEST_SKIP() << "gnuplot is not installed (Debian: apt-get install gnuplot-nox)";
+  }
+  const ReportInput input = MakeInput();
+  const fs::path dir = Dir("figures");
+  std::ostringstream err;
+  ASSERT_EQ(WriteReport(input, dir.string(), err), 0) << err.str();
+  const std::vector<std::string> stems = {"f1-cost", "f2-distance", "f2-unstable",
+                                          "f3-cost", "f3-distance", "f3-unstable"};
+  const std::string html = ReadFile(dir / "index.html");
+  for (const std::string& stem : stems) {
+    const std::string svg = ReadFile(dir / "figures" / (stem + ".svg"));
+    const std::string png = ReadFile(dir / "figures" / (stem + ".png"));
+    EXPECT_NE(svg.find("<svg"), std::string::npos) << stem;
+    EXPECT_GT(svg.size(), 1000u) << stem;
+    ASSERT_GT(png.size(), 1000u) << stem;
+    EXPECT_EQ(png.substr(0, 4), "\x89PNG") << stem;
+    EXPECT_FALSE(fs::exists(dir / "figures" / (stem + ".gp.log"))) << stem;
+    EXPECT_NE(html.find("src=\"figures/" + stem + ".svg\""), std::string::npos) << stem;
+    EXPECT_NE(html.find("href=\"figures/" + stem + ".png\""), std::string::npos) << stem;
+  }
+  // The legend names the experiments with their paper codes.
+  EXPECT_NE(ReadFile(dir / "figures" / "f1-cost.svg").find("CTRL (E1/E8)"), std::string::npos);
+  for (const char* csv : {"iterations.csv", "distances.csv", "levels.csv"}) {
+    EXPECT_NE(html.find(std::string("href=\"") + csv + "\""), std::string::npos) << csv;
+  }
+  // Self-contained: no absolute or remote references.
+  EXPECT_EQ(html.find("src=\"/"), std::string::npos);
+  EXPECT_EQ(html.find("href=\"/"), std::string::npos);
+  EXPECT_EQ(html.find("http"), std::string::npos);
+
+  // Same input → same bytes (CSV and figures).
+  const fs::path again = Dir("figures-again");
+  ASSERT_EQ(WriteReport(input, again.string(), err), 0) << err.str();
+  for (const std::string& file :
+       {std::string("iterations.csv"), std::string("index.html"),
+        std::string("figures/f1-cost.svg"), std::string("figures/f2-distance.png")}) {
+    EXPECT_EQ(ReadFile(dir / file), ReadFile(again / file)) << file;
+  }
+}
+
+TEST_F(ReportTest, MissingGnuplotFailsClearlyBeforeWriting) {
+  ReportInput input = MakeInput();
+  input.options.gnuplot = "/nonexistent/bin/gnuplot";
+  const fs::path dir = Dir("missing");
+  std::ostringstream err;
+  EXPECT_EQ(WriteReport(input, dir.string(), err), 1);
+  EXPECT_NE(err.str().find("gnuplot not found"), std::string::npos) << err.str();
+  EXPECT_NE(err.str().find("apt-get install gnuplot-nox"), std::string::npos) << err.str();
+  EXPECT_FALSE(fs::exists(dir));
+  EXPECT_EQ(internal::FindProgram("/nonexistent/bin/gnuplot"), "");
+  EXPECT_EQ(internal::FindProgram("surely-not-a-program-gpsfarm"), "");
+}
+
+TEST_F(ReportTest, InvalidInputIsReported) {
+  ReportInput input = MakeInput();
+  input.options.figures = false;
+  input.experiments.push_back(input.experiments[0]);
+  std::ostringstream err;
+  EXPECT_EQ(WriteReport(input, Dir("dup").string(), err), 1);
+  EXPECT_NE(err.str().find("RAND is given twice"), std::string::npos) << err.str();
+
+  ReportInput bad = MakeInput();
+  bad.options.figures = false;
+  bad.experiments[0].seeds[0].iterations[0].sample_unstable = 99;
+  std::ostringstream err2;
+  EXPECT_EQ(WriteReport(bad, Dir("bad").string(), err2), 1);
+  EXPECT_NE(err2.str().find("sample_unstable"), std::string::npos) << err2.str();
+
+  ReportInput options = MakeInput();
+  options.options.figures = false;
+  options.options.seed_median_bootstrap = true;
+  options.options.bootstrap.confidence = 1.5;
+  std::ostringstream err3;
+  EXPECT_EQ(WriteReport(options, Dir("opt").string(), err3), 1);
+  EXPECT_NE(err3.str().find("confidence"), std::string::npos) << err3.str();
+}
+
+}  // namespace
+}  // namespace gps::report
