@@ -265,12 +265,20 @@ TEST_F(ReportTest, FiguresAndIndexReferenceEveryFigure) {
   if (!HaveGnuplot()) {
     GTEST_SKIP() << "gnuplot is not installed (Debian: apt-get install gnuplot-nox)";
   }
-  const ReportInput input = MakeInput();
+  ReportInput input = MakeInput();
+  input.options.policy_figures = true;
   const fs::path dir = Dir("figures");
   std::ostringstream err;
   ASSERT_EQ(WriteReport(input, dir.string(), err), 0) << err.str();
-  const std::vector<std::string> stems = {"f1-cost", "f2-distance", "f2-unstable",
-                                          "f3-cost", "f3-distance", "f3-unstable"};
+  const std::vector<std::string> stems = {
+      "f1-cost", "f1-policy-cost", "f2-distance", "f2-unstable", "f2-policy-unstable",
+      "f3-cost", "f3-policy-cost", "f3-distance", "f3-unstable", "f3-policy-unstable"};
+  // Exactly these figures: one per group and kind, plus the policy figures asked for.
+  int svg_files = 0;
+  for (const auto& entry : fs::directory_iterator(dir / "figures")) {
+    if (entry.path().extension() == ".svg") ++svg_files;
+  }
+  EXPECT_EQ(svg_files, static_cast<int>(stems.size()));
   const std::string html = ReadFile(dir / "index.html");
   for (const std::string& stem : stems) {
     const std::string svg = ReadFile(dir / "figures" / (stem + ".svg"));
@@ -285,6 +293,14 @@ TEST_F(ReportTest, FiguresAndIndexReferenceEveryFigure) {
   }
   // The legend names the experiments with their paper codes.
   EXPECT_NE(ReadFile(dir / "figures" / "f1-cost.svg").find("CTRL (E1/E8)"), std::string::npos);
+  EXPECT_NE(ReadFile(dir / "figures" / "f1-policy-cost.svg").find("CTRL (E1/E8) held-out"),
+            std::string::npos);
+  // The cost figures draw the levels; the data file holds the plotted medians.
+  EXPECT_NE(ReadFile(dir / "figures" / "f1-cost.svg").find("final:CTRL"), std::string::npos);
+  const ExperimentSummary ctrl = AggregateExperiment(input.experiments[1], {});
+  EXPECT_NE(ReadFile(dir / "figures" / "data" / "f1-cost.dat")
+                .find("\n3 " + Number(ctrl.iterations[2].sample_cost.median) + " "),
+            std::string::npos);
   for (const char* csv : {"iterations.csv", "distances.csv", "levels.csv"}) {
     EXPECT_NE(html.find(std::string("href=\"") + csv + "\""), std::string::npos) << csv;
   }

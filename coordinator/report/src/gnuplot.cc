@@ -93,8 +93,9 @@ std::string XRange(const Range& x) {
 
 }  // namespace
 
-PlotFiles CostPlot(const std::string& stem, const std::string& title,
-                   const std::vector<PlotSeries>& series, const std::vector<PlotLevel>& levels) {
+PlotFiles CostPlot(const std::string& stem, const std::string& title, const std::string& ylabel,
+                   const std::vector<PlotSeries>& series, const std::vector<CostCurve>& curves,
+                   const std::vector<PlotLevel>& levels) {
   PlotFiles files;
   std::ostringstream data, plot;
   const std::string file = Quote("data/" + stem + ".dat");
@@ -102,24 +103,30 @@ PlotFiles CostPlot(const std::string& stem, const std::string& title,
   int block = 0;
   std::vector<std::string> bands, clauses;
   for (std::size_t e = 0; e < series.size(); ++e) {
-    std::ostringstream rows;
-    int count = 0;
-    for (const IterationSummary& s : series[e].summary->iterations) {
-      if (s.sample_cost.count == 0) continue;
-      rows << s.iteration << ' ' << Number(s.sample_cost.median) << ' '
-           << Number(s.sample_cost.lower) << ' ' << Number(s.sample_cost.upper) << '\n';
-      x.Add(s.iteration);
-      ++count;
+    for (const CostCurve& curve : curves) {
+      std::ostringstream rows;
+      int count = 0;
+      for (const IterationSummary& s : series[e].summary->iterations) {
+        const Band& band = s.*curve.band;
+        if (band.count == 0) continue;
+        rows << s.iteration << ' ' << Number(band.median) << ' ' << Number(band.lower) << ' '
+             << Number(band.upper) << '\n';
+        x.Add(s.iteration);
+        ++count;
+      }
+      if (count == 0) continue;
+      const std::string legend = series[e].title + curve.suffix;
+      data << "# " << legend << ": iteration median lower upper\n" << rows.str() << "\n\n";
+      const std::string colour = Quote(Colour(static_cast<int>(e)));
+      if (curve.shaded) {
+        bands.push_back(file + " index " + std::to_string(block) +
+                        " using 1:3:4 with filledcurves lc rgb " + colour + " notitle");
+      }
+      clauses.push_back(file + " index " + std::to_string(block) + " using 1:2 with linespoints" +
+                        (curve.dashed ? " dt 2" : "") + " lw 2 pt 7 ps 0.5 lc rgb " + colour +
+                        " title " + Quote(legend));
+      ++block;
     }
-    if (count == 0) continue;
-    data << "# " << series[e].title << ": iteration median lower upper\n" << rows.str() << "\n\n";
-    const std::string colour = Quote(Colour(static_cast<int>(e)));
-    bands.push_back(file + " index " + std::to_string(block) +
-                    " using 1:3:4 with filledcurves lc rgb " + colour + " notitle");
-    clauses.push_back(file + " index " + std::to_string(block) +
-                      " using 1:2 with linespoints lw 2 pt 7 ps 0.5 lc rgb " + colour + " title " +
-                      Quote(series[e].title));
-    ++block;
   }
   // Every band under every median line, so no band veils another experiment's line.
   clauses.insert(clauses.begin(), bands.begin(), bands.end());
@@ -132,7 +139,7 @@ PlotFiles CostPlot(const std::string& stem, const std::string& title,
   }
   plot << "set title " << Quote(title) << "\n"
        << "set xlabel 'iteration'\n"
-       << "set ylabel 'sample trajectory cost (line: median, band: central 68.27 %)'\n"
+       << "set ylabel " << Quote(ylabel) << "\n"
        << "set grid xtics ytics mytics lc rgb '#dddddd'\n"
        << "set key outside right top\n"
        << "set style fill transparent solid 0.2 noborder\n"
@@ -233,8 +240,9 @@ PlotFiles DistancePlot(const std::string& stem, const std::string& title,
   return files;
 }
 
-PlotFiles UnstablePlot(const std::string& stem, const std::string& title,
-                       const std::vector<PlotSeries>& series) {
+PlotFiles UnstablePlot(const std::string& stem, const std::string& title, const std::string& ylabel,
+                       const std::vector<PlotSeries>& series, double IterationSummary::*percent,
+                       int IterationSummary::*denominator) {
   PlotFiles files;
   std::ostringstream data;
   const std::string file = Quote("data/" + stem + ".dat");
@@ -248,10 +256,10 @@ PlotFiles UnstablePlot(const std::string& stem, const std::string& title,
     std::ostringstream rows;
     int count = 0;
     for (const IterationSummary& s : series[e].summary->iterations) {
-      if (s.samples == 0) continue;
-      rows << s.iteration << ' ' << Number(s.sample_unstable_percent) << '\n';
+      if (s.*denominator == 0) continue;
+      rows << s.iteration << ' ' << Number(s.*percent) << '\n';
       x.Add(s.iteration);
-      highest = std::max(highest, s.sample_unstable_percent);
+      highest = std::max(highest, s.*percent);
       ++count;
     }
     if (count == 0) continue;
@@ -268,7 +276,7 @@ PlotFiles UnstablePlot(const std::string& stem, const std::string& title,
   std::ostringstream plot;
   plot << "set title " << Quote(title) << "\n"
        << "set xlabel 'iteration'\n"
-       << "set ylabel 'unstable sampled trajectories [%]'\n"
+       << "set ylabel " << Quote(ylabel) << "\n"
        << "set grid ytics lc rgb '#dddddd'\n"
        << "set key outside right top\n"
        << "set boxwidth " << Number(width) << " absolute\n"

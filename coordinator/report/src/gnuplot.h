@@ -29,15 +29,28 @@ struct PlotFiles {
   std::string script;
 };
 
-/// Median line + shaded 68.27 % band of the sample cost per iteration, log y.
-PlotFiles CostPlot(const std::string& stem, const std::string& title,
-                   const std::vector<PlotSeries>& series, const std::vector<PlotLevel>& levels);
+/// Which statistic of IterationSummary a cost figure draws, and how.
+struct CostCurve {
+  Band IterationSummary::*band = &IterationSummary::sample_cost;
+  std::string suffix;  ///< appended to the series title in the legend ("" for one curve)
+  bool dashed = false;
+  bool shaded = true;  ///< draw the 68.27 % band
+};
+
+/// Median line (+ shaded 68.27 % band) per iteration of each curve of each series, log y.
+PlotFiles CostPlot(const std::string& stem, const std::string& title, const std::string& ylabel,
+                   const std::vector<PlotSeries>& series, const std::vector<CostCurve>& curves,
+                   const std::vector<PlotLevel>& levels);
 /// One panel per iteration: median + band of the distance against time, log y, shared y range.
 PlotFiles DistancePlot(const std::string& stem, const std::string& title,
                        const std::vector<PlotSeries>& series, const std::vector<int>& iterations);
-/// Bars of the unstable-sample percentage per iteration, one bar per experiment.
-PlotFiles UnstablePlot(const std::string& stem, const std::string& title,
-                       const std::vector<PlotSeries>& series);
+/// Bars of an unstable percentage per iteration, one bar per experiment: `percent` over
+/// `denominator` trajectories (iterations with denominator 0 have no bar).
+PlotFiles UnstablePlot(
+    const std::string& stem, const std::string& title, const std::string& ylabel,
+    const std::vector<PlotSeries>& series,
+    double IterationSummary::*percent = &IterationSummary::sample_unstable_percent,
+    int IterationSummary::*denominator = &IterationSummary::samples);
 
 /// The executable `program` resolves to (a path is checked as is, a bare name on PATH), or "".
 std::string FindProgram(const std::string& program);

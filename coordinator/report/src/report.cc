@@ -111,7 +111,13 @@ struct Figure {
   std::string stem;                            // file stem in figures/
   std::vector<const Experiment*> experiments;  // as the group lists them (with data or not)
   std::vector<int> iterations;                 // distance panels
+  bool policy = false;  // the global policy's figure (cost or unstable), not the samples'
 };
+
+// "cost", "policy-cost", ...: the kind as the file stem and the HTML heading name it.
+std::string KindName(const Figure& f) {
+  return std::string(f.policy ? "policy-" : "") + config::FigureKindName(f.kind);
+}
 
 std::string Legend(const Experiment& e) {
   return e.paper.empty() ? e.name : e.name + " (" + e.paper + ")";
@@ -282,15 +288,27 @@ std::string FigureTable(const Figure& figure) {
     }
     t << "<td>" << milestones.back()->seeds << "</td>";
     for (const IterationSummary* s : milestones) {
-      t << "<td>it. " << s->iteration << ": "
-        << (cost ? BandText(s->sample_cost) : Short(s->sample_unstable_percent) + " %") << "</td>";
+      t << "<td>it. " << s->iteration << ": ";
+      if (figure.policy && cost) {
+        t << BandText(s->policy_cost) << "<br>held-out: " << BandText(s->test_cost);
+      } else if (figure.policy) {
+        t << Short(s->policy_unstable_percent) << " %";
+      } else {
+        t << (cost ? BandText(s->sample_cost) : Short(s->sample_unstable_percent) + " %");
+      }
+      t << "</td>";
     }
     t << "</tr>\n";
   }
   t << "</table>\n<p class=note>"
-    << (cost ? "Sample cost at the first, middle and last iteration: median [68.27 % band] over "
-               "all sampled trajectories of all seeds."
-             : "Unstable sampled trajectories [%] at the first, middle and last iteration.")
+    << (figure.policy
+            ? (cost ? "Global-policy cost (noise-free, one rollout per condition) at the first, "
+                      "middle and last iteration: median [68.27 % band] over the training "
+                      "conditions of all seeds, then over the held-out conditions."
+                    : "Unstable global-policy rollouts on the training conditions [%].")
+        : cost ? "Sample cost at the first, middle and last iteration: median [68.27 % band] over "
+                 "all sampled trajectories of all seeds."
+               : "Unstable sampled trajectories [%] at the first, middle and last iteration.")
     << "</p>\n";
   return t.str();
 }
@@ -366,10 +384,10 @@ std::string IndexHtml(const config::Sweep& sweep, const std::vector<Experiment>&
           << ".gp)</p>\n";
       } else {
         h << "<a href=\"figures/" << Html(f.stem) << ".png\"><img src=\"figures/" << Html(f.stem)
-          << ".svg\" alt=\"" << Html(f.group + " " + config::FigureKindName(f.kind)) << "\"></a>\n";
+          << ".svg\" alt=\"" << Html(f.group + " " + KindName(f)) << "\"></a>\n";
       }
     }
-    h << "<div><h3>" << config::FigureKindName(f.kind) << "</h3>\n" << FigureTable(f);
+    h << "<div><h3>" << KindName(f) << "</h3>\n" << FigureTable(f);
     if (options.figures) {
       h << "<p class=note><a href=\"figures/" << Html(f.stem)
         << ".svg\">SVG</a> &middot; <a href=\"figures/" << Html(f.stem)
@@ -549,7 +567,17 @@ int WriteReport(const ReportInput& input, const std::string& out_dir, std::ostre
           if (e.name == name) f.experiments.push_back(&e);
         }
       }
-      figures.push_back(std::move(f));
+      // The global policy beside the samples (issue 5: the thesis plots only training samples).
+      if (options.policy_figures && kind != FigureKind::kDistance) {
+        Figure policy = f;
+        policy.policy = true;
+        policy.title = f.title + " (global policy)";
+        policy.stem = FileStem(group.name) + "-" + KindName(policy);
+        figures.push_back(std::move(f));
+        figures.push_back(std::move(policy));
+      } else {
+        figures.push_back(std::move(f));
+      }
     }
   }
 
@@ -579,13 +607,28 @@ int WriteReport(const ReportInput& input, const std::string& out_dir, std::ostre
       internal::PlotFiles files;
       switch (f.kind) {
         case FigureKind::kCost:
-          files = internal::CostPlot(f.stem, f.title, series, plot_levels);
+          if (f.policy) {
+            files = internal::CostPlot(
+                f.stem, f.title, "global-policy cost (line: median, band: central 68.27 %)", series,
+                {{&IterationSummary::policy_cost, " training", false, true},
+                 {&IterationSummary::test_cost, " held-out", true, false}},
+                plot_levels);
+          } else {
+            files = internal::CostPlot(
+                f.stem, f.title, "sample trajectory cost (line: median, band: central 68.27 %)",
+                series, {{}}, plot_levels);
+          }
           break;
         case FigureKind::kDistance:
           files = internal::DistancePlot(f.stem, f.title, series, f.iterations);
           break;
         case FigureKind::kUnstable:
-          files = internal::UnstablePlot(f.stem, f.title, series);
+          files = f.policy ? internal::UnstablePlot(f.stem, f.title,
+                                                    "unstable global-policy rollouts [%]", series,
+                                                    &IterationSummary::policy_unstable_percent,
+                                                    &IterationSummary::policy_evaluations)
+                           : internal::UnstablePlot(f.stem, f.title,
+                                                    "unstable sampled trajectories [%]", series);
           break;
       }
       if (!WriteFile(figures_dir / "data" / (f.stem + ".dat"), files.data, err) ||

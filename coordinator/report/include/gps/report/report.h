@@ -9,7 +9,8 @@
 //   iterations.csv   one row per (experiment, iteration)
 //   distances.csv    one row per (experiment, iteration, time step), chosen iterations only
 //   levels.csv       one row per (cost level, experiment): first iteration at the level
-//   figures/<group>-<kind>.svg and .png   one per figure group and kind (cost|distance|unstable)
+//   figures/<group>-<kind>.svg and .png   one per figure group and kind (cost|distance|unstable;
+//                    with policy_figures also policy-cost and policy-unstable)
 //   figures/<group>-<kind>.gp   the gnuplot script that drew them (cd figures && gnuplot X.gp)
 //   figures/data/<group>-<kind>.dat   the numbers that script plots
 //
@@ -76,6 +77,10 @@ struct ReportOptions {
   /// Experiments whose final-iteration median cost becomes a level too (issue 5: "the number of
   /// environment samples each experiment used to reach the control's final cost").
   std::vector<std::string> level_experiments;
+  /// Also draw the global policy's cost (training conditions, band; held-out conditions, dashed)
+  /// beside every cost figure and its unstable percentage beside every unstable figure, as
+  /// `<group>-policy-cost` and `<group>-policy-unstable`.
+  bool policy_figures = false;
   /// Draw the figures (needs gnuplot); without, the CSV files and index.html (tables) only.
   bool figures = true;
   /// The gnuplot program: a name looked up on PATH, or a path.
