@@ -368,3 +368,51 @@ TEST(SimplifiedQuadcopterTest, BadConstructionThrows) {
 
 }  // namespace
 }  // namespace gps::sim
+
+namespace gps::sim {
+namespace {
+
+// Regression for the NaN samples of noisy sub-policies: a body spinning at hundreds of rad/s with
+// thrust must stay finite (plain RK4 at dt = 0.03 diverges there, and the unit-quaternion rotation
+// formula applied to non-unit RK4 stages inflated the thrust). The guard's pieces have |ω|·h ≤ 1,
+// where RK4 loses about (ωh)⁶/144 ≈ 0.7 % of the rotational amplitude per piece: the tumble stays
+// bounded and roughly right (3200 pieces here lose ~10 % of |Iω|), which is all an already
+// unstable trajectory needs; accurate tumbling would take substeps.
+TEST(SimplifiedQuadcopterStabilityGuard, FastTumbleStaysFiniteAndConservesMomentum) {
+  QuadcopterParams params;
+  params.drag_Ns2pm2.setZero();
+  const SimplifiedQuadcopter plant(params, 0.03, 1);
+  State x = StateAtRest(Eigen::Vector3d::Zero());
+  x.segment<3>(StateIndex::kRate) << 300.0, -150.0, 400.0;
+  const Eigen::Vector3d inertia = params.inertia_kgm2;
+  const double momentum0 = inertia.cwiseProduct(x.segment<3>(StateIndex::kRate)).norm();
+  Action u;
+  u << 40.0, 0.0, 0.0, 0.0;  // thrust, no moments: torque-free rotation
+  for (int t = 0; t < 200; ++t) {
+    x = plant.Step(x, u);
+    ASSERT_TRUE(x.allFinite()) << "step " << t;
+  }
+  const double momentum = inertia.cwiseProduct(x.segment<3>(StateIndex::kRate)).norm();
+  EXPECT_LE(momentum, momentum0 * (1 + 1e-9));  // RK4 only damps here, never amplifies
+  EXPECT_GT(momentum, 0.8 * momentum0);
+  EXPECT_NEAR(x.segment<4>(StateIndex::kQuaternion).norm(), 1.0, 1e-12);
+  // Thrust averages out over a fast tumble: the speed is bounded by ‖F‖/m · t = 17 m/s.
+  EXPECT_LT(x.segment<3>(StateIndex::kVelocity).norm(), 40.0 / params.mass_kg * 6.0);
+}
+
+TEST(SimplifiedQuadcopterStabilityGuard, SlowFlightIsPlainRk4) {
+  // Below the guard's threshold a step equals one RK4 step of dt with the quaternion renormalised.
+  const SimplifiedQuadcopter plant({}, 0.03, 1);
+  const SimplifiedQuadcopter fine({}, 0.03, 1);
+  State x = StateAtRest(Eigen::Vector3d(1, 2, 3));
+  x.segment<3>(StateIndex::kRate) << 10.0, -5.0, 20.0;  // |ω| h = 0.69 < 1
+  Action u;
+  u << 5.0, 0.01, -0.02, 0.003;
+  const State once = plant.Step(x, u);
+  const SimplifiedQuadcopter two_substeps({}, 0.03, 2);
+  EXPECT_FALSE(once.isApprox(two_substeps.Step(x, u), 1e-14));  // a split would have changed it
+  EXPECT_EQ(once, fine.Step(x, u));
+}
+
+}  // namespace
+}  // namespace gps::sim

@@ -1,5 +1,7 @@
 #include "gps/sim/quadcopter.h"
 
+#include <algorithm>
+#include <cmath>
 #include <stdexcept>
 #include <string>
 
@@ -37,6 +39,10 @@ void RotationPartials(const Vector4d& q, Matrix3d dR[4]) {
   for (int i = 0; i < 4; ++i) dR[i] *= 2.0;
 }
 
+// Largest |ω|·h of one RK4 step before the step is split, and the most pieces a step is split into.
+constexpr double kMaxRateStep = 1.0;
+constexpr int kMaxPieces = 4096;
+
 }  // namespace
 
 State StateAtRest(const Eigen::Vector3d& position) {
@@ -69,7 +75,10 @@ State SimplifiedQuadcopter::Derivative(const State& x, const Action& u) const {
   const Vector3d v = x.segment<3>(StateIndex::kVelocity);
   const Vector4d q = x.segment<4>(StateIndex::kQuaternion);
   const Vector3d w = x.segment<3>(StateIndex::kRate);
-  const Matrix3d R = RotationOf(q);
+  // The rotation of the *normalised* quaternion: inside an RK4 step the stage quaternions are not
+  // unit, and at high body rates the unit-quaternion formula would scale the thrust by about ‖q‖²
+  // and feed a runaway (seen as NaN samples of noisy sub-policies).
+  const Matrix3d R = RotationOf(q / q.norm());
   const Vector3d& inertia = params_.inertia_kgm2;
 
   // Body drag F_d = −k_d ⊙ v_b ⊙ |v_b|, v_b = Rᵀ v (thesis eq. D.11).
@@ -96,9 +105,19 @@ void SimplifiedQuadcopter::DerivativeJacobians(const State& x, const Action& u,
   const Vector3d v = x.segment<3>(StateIndex::kVelocity);
   const Vector4d q = x.segment<4>(StateIndex::kQuaternion);
   const Vector3d w = x.segment<3>(StateIndex::kRate);
-  const Matrix3d R = RotationOf(q);
+  // R(q/‖q‖): ∂R/∂q = Σ_i ∂R/∂q̂_i · ∂q̂_i/∂q with ∂q̂/∂q = (I − q̂ q̂ᵀ)/‖q‖.
+  const double q_norm = q.norm();
+  const Vector4d q_unit = q / q_norm;
+  const Matrix3d R = RotationOf(q_unit);
+  Matrix3d dR_unit[4];
+  RotationPartials(q_unit, dR_unit);
+  const Eigen::Matrix4d projection =
+      (Eigen::Matrix4d::Identity() - q_unit * q_unit.transpose()) / q_norm;
   Matrix3d dR[4];
-  RotationPartials(q, dR);
+  for (int j = 0; j < 4; ++j) {
+    dR[j].setZero();
+    for (int i = 0; i < 4; ++i) dR[j] += dR_unit[i] * projection(i, j);
+  }
   const Vector3d& inertia = params_.inertia_kgm2;
   const double m = params_.mass_kg;
   constexpr int P = StateIndex::kPosition, V = StateIndex::kVelocity, Q = StateIndex::kQuaternion,
@@ -147,7 +166,19 @@ State SimplifiedQuadcopter::Step(const State& x, const Action& u) const {
   const Action clamped = Clamp(u);
   const double h = dt_ / substeps_;
   State next = x;
-  for (int s = 0; s < substeps_; ++s) next = Rk4(next, clamped, h);
+  for (int s = 0; s < substeps_; ++s) {
+    // Stability guard: explicit RK4 on the rotational dynamics diverges once |ω|·h is a few units
+    // (an unstable trajectory can spin up to hundreds of rad/s against dt = 0.03). Such a step is
+    // split so that |ω|·h ≤ kMaxRateStep; below that (|ω| < 33 rad/s at the defaults, i.e. every
+    // flight that is not tumbling) the integration is exactly the spec's.
+    const double rate = next.segment<3>(StateIndex::kRate).norm();
+    int pieces = 1;
+    if (rate * h > kMaxRateStep) {
+      pieces = static_cast<int>(std::min(std::ceil(rate * h / kMaxRateStep), double{kMaxPieces}));
+    }
+    const double h_piece = h / pieces;
+    for (int p = 0; p < pieces; ++p) next = Rk4(next, clamped, h_piece);
+  }
   return next;
 }
 

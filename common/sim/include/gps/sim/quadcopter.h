@@ -61,9 +61,10 @@ class SimplifiedQuadcopter {
                            Eigen::Matrix<double, 13, 4>* B) const;
 
   /// One control period: clamp u, then `substeps` RK4 steps of dt/substeps with u held, the
-  /// quaternion renormalised after each RK4 step. Explicit RK4 is accurate while |ω|·h ≪ 1
-  /// (h = dt/substeps); at |ω|·h ≈ 6 (≈ 200 rad/s at dt = 0.03) it diverges, so raise `substeps`
-  /// for plants that may spin that fast.
+  /// quaternion renormalised after each RK4 step. A step whose body rate makes |ω|·h > 1 (a
+  /// tumbling, already unstable trajectory) is split into equal RK4 pieces with |ω|·h ≤ 1, so that
+  /// the integration stays bounded instead of diverging (plain RK4 diverges near |ω|·h ≈ 6, about
+  /// 200 rad/s at dt = 0.03); ordinary flight (|ω| < 33 rad/s at the defaults) is unaffected.
   State Step(const State& x, const Action& u) const;
 
  private:
