@@ -319,6 +319,26 @@ TEST_F(ReportTest, FiguresAndIndexReferenceEveryFigure) {
   }
 }
 
+TEST_F(ReportTest, QuickstartSweepFileGivesItsTwoFigures) {
+  if (!HaveGnuplot()) {
+    GTEST_SKIP() << "gnuplot is not installed (Debian: apt-get install gnuplot-nox)";
+  }
+  ReportInput input;
+  input.sweep = config::LoadSweepFile(std::string(GPS_SOURCE_DIR) + "/sweeps/quickstart.yaml");
+  input.experiments.push_back(Synthetic("RQ-CTRL", 1.0, 10, 0.0, 4));
+  input.experiments.push_back(Synthetic("RQ2-A", 100.0, 10, 0.8, 5));
+  const fs::path dir = Dir("quickstart");
+  std::ostringstream err;
+  ASSERT_EQ(WriteReport(input, dir.string(), err), 0) << err.str();
+  const std::string html = ReadFile(dir / "index.html");
+  for (const std::string stem : {"cost-cost", "unstable-unstable"}) {
+    EXPECT_GT(fs::file_size(dir / "figures" / (stem + ".png")), 1000u) << stem;
+    EXPECT_NE(html.find("src=\"figures/" + stem + ".svg\""), std::string::npos) << stem;
+  }
+  EXPECT_EQ(ReadCsv(dir / "iterations.csv").size(), 1u + 2 * 10);
+  EXPECT_EQ(html.find("No completed runs"), std::string::npos);
+}
+
 TEST_F(ReportTest, MissingGnuplotFailsClearlyBeforeWriting) {
   ReportInput input = MakeInput();
   input.options.gnuplot = "/nonexistent/bin/gnuplot";

@@ -88,7 +88,9 @@ struct Range {
 std::string XRange(const Range& x) {
   double lo = x.lo - 0.5, hi = x.hi + 0.5;
   if (x.empty()) lo = 0, hi = 1;
-  return "set xrange [" + Number(lo) + ":" + Number(hi) + "]\n";
+  // Up to 20 iterations: a tic on every one.
+  const std::string tics = !x.empty() && x.hi - x.lo <= 20 ? "set xtics 1\n" : "";
+  return "set xrange [" + Number(lo) + ":" + Number(hi) + "]\n" + tics;
 }
 
 }  // namespace
