@@ -14,6 +14,7 @@ PACKAGES=(
   libbenchmark-dev                   # benchmarks
   libyaml-cpp-dev                    # sweep files (line/column-aware YAML parser)
   libcli11-dev                       # command line
+  gnuplot-nox                        # report figures (SVG, PNG)
   libsodium-dev                      # BLAKE2b job ids (libzmq already depends on it for CURVE)
 )
 
