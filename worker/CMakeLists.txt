@@ -5,3 +5,8 @@ foreach(lib IN ITEMS mdgps fly train)
     add_subdirectory(${lib})
   endif()
 endforeach()
+
+# The farm worker process (issue 4): pulls jobs from a coordinator and runs them with mdgps.
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/farm_worker/CMakeLists.txt)
+  add_subdirectory(farm_worker)
+endif()

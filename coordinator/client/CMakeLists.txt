@@ -1,0 +1,7 @@
+# gps::client: the farm protocol's framing (wire.h, shared by coordinator, workers and clients) and
+# the submit / status / cancel commands. ZeroMQ stays in the .cc files.
+find_package(cppzmq REQUIRED)
+gps_add_library(client
+  SOURCES src/wire.cc src/client.cc
+  PUBLIC_DEPS gps::proto
+  PRIVATE_DEPS cppzmq CLI11::CLI11)

@@ -1,0 +1,234 @@
+#include "gps/client/client.h"
+
+#include <CLI/CLI.hpp>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <iostream>
+#include <random>
+#include <sstream>
+#include <zmq.hpp>
+
+namespace gps::client {
+
+std::optional<farm::Envelope> Request(const std::string& endpoint, const farm::Envelope& request,
+                                      int timeout_ms, std::string* why) {
+  zmq::context_t context(1);
+  zmq::socket_t socket(context, zmq::socket_type::dealer);
+  socket.set(zmq::sockopt::linger, 0);
+  try {
+    socket.connect(endpoint);
+  } catch (const zmq::error_t& e) {
+    *why = "cannot connect to '" + endpoint + "': " + e.what();
+    return std::nullopt;
+  }
+  const std::string bytes = Encode(request);
+  if (!socket.send(zmq::buffer(bytes), zmq::send_flags::dontwait)) {
+    // DEALER queues while connecting; EAGAIN here means the HWM is full, which cannot happen for
+    // one message, so retry blocking with the same bound through the poll below.
+    socket.send(zmq::buffer(bytes), zmq::send_flags::none);
+  }
+  std::vector<zmq::pollitem_t> items = {{socket.handle(), 0, ZMQ_POLLIN, 0}};
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+  while (true) {
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+        deadline - std::chrono::steady_clock::now());
+    if (left.count() <= 0) {
+      *why = "no reply from the coordinator at " + endpoint + " within " +
+             std::to_string(timeout_ms) + " ms";
+      return std::nullopt;
+    }
+    zmq::poll(items, left);
+    if (!(items[0].revents & ZMQ_POLLIN)) continue;
+    zmq::message_t message;
+    if (!socket.recv(message, zmq::recv_flags::dontwait)) continue;
+    farm::Envelope reply;
+    const DecodeResult decoded = Decode(message.data(), message.size(), &reply);
+    if (!decoded.ok) {
+      *why = "coordinator reply refused: " + decoded.message;
+      return std::nullopt;
+    }
+    if (reply.has_error()) {
+      *why = "coordinator refused the request: " + reply.error().message();
+      return std::nullopt;
+    }
+    return reply;
+  }
+}
+
+int RunSubmit(const ClientOptions& options, const std::string& sweep_path, int max_attempts,
+              std::ostream& out, std::ostream& err) {
+  std::ifstream file(sweep_path, std::ios::binary);
+  if (!file) {
+    err << "gpsfarm submit: cannot read '" << sweep_path << "'\n";
+    return kExitUsage;
+  }
+  std::ostringstream text;
+  text << file.rdbuf();
+  farm::Envelope request;
+  request.mutable_submit()->set_sweep_text(text.str());
+  request.mutable_submit()->set_source_name(sweep_path);
+  request.mutable_submit()->set_max_attempts(max_attempts);
+  std::string why;
+  const auto reply = Request(options.coordinator, request, options.timeout_ms, &why);
+  if (!reply) {
+    err << "gpsfarm submit: " << why << '\n';
+    return kExitUnreachable;
+  }
+  if (!reply->has_submit_reply()) {
+    err << "gpsfarm submit: unexpected reply '" << BodyName(*reply) << "'\n";
+    return kExitUnreachable;
+  }
+  const farm::SubmitReply& r = reply->submit_reply();
+  if (!r.ok()) {
+    err << r.error();
+    if (!r.error().empty() && r.error().back() != '\n') err << '\n';
+    return kExitUsage;
+  }
+  out << r.sweep() << ": " << r.new_jobs() << " new jobs, " << r.existing_jobs()
+      << " already exist (" << r.total_jobs() << " in the sweep file)\n";
+  return kExitOk;
+}
+
+namespace {
+
+std::string FormatDuration(double seconds) {
+  if (!(seconds >= 0) || !std::isfinite(seconds)) return "unknown";
+  const long s = std::lround(seconds);
+  char text[64];
+  if (s >= 3600) std::snprintf(text, sizeof text, "%ldh%02ldm", s / 3600, (s % 3600) / 60);
+  else if (s >= 60) std::snprintf(text, sizeof text, "%ldm%02lds", s / 60, s % 60);
+  else std::snprintf(text, sizeof text, "%lds", s);
+  return text;
+}
+
+}  // namespace
+
+std::string FormatStatus(const farm::StatusReply& reply, bool seeds) {
+  std::ostringstream out;
+  char line[512];
+  std::snprintf(line, sizeof line, "%-14s %-24s %-8s %5s %8s %7s %7s %9s  %s\n", "sweep",
+                "experiment", "paper", "done", "running", "queued", "failed", "cancelled",
+                "running seeds (iteration/total)");
+  out << line;
+  for (const farm::ExperimentStatus& e : reply.experiments()) {
+    std::string running;
+    for (const farm::SeedIteration& p : e.running_seeds()) {
+      if (!running.empty()) running += ' ';
+      running += "seed " + std::to_string(p.seed()) + ":" + std::to_string(p.iteration()) + "/" +
+                 std::to_string(e.iterations_per_job());
+    }
+    std::snprintf(line, sizeof line, "%-14s %-24s %-8s %5d %8d %7d %7d %9d  %s\n",
+                  e.sweep().c_str(), e.experiment().c_str(),
+                  e.paper_code().empty() ? "-" : e.paper_code().c_str(), e.done(), e.running(),
+                  e.queued(), e.failed(), e.cancelled(), running.c_str());
+    out << line;
+  }
+  if (seeds) {
+    out << '\n';
+    std::snprintf(line, sizeof line, "%-14s %-24s %6s %-12s %-9s %7s %9s  %-20s %s\n", "sweep",
+                  "experiment", "seed", "job", "state", "attempt", "iteration", "worker", "error");
+    out << line;
+    for (const farm::SeedStatus& s : reply.seeds()) {
+      const std::string attempt =
+          std::to_string(s.attempts_used()) + "/" + std::to_string(s.max_attempts());
+      std::snprintf(line, sizeof line, "%-14s %-24s %6llu %-12s %-9s %7s %9d  %-20s %s\n",
+                    s.sweep().c_str(), s.experiment().c_str(),
+                    static_cast<unsigned long long>(s.seed()), s.job_id().substr(0, 12).c_str(),
+                    s.state().c_str(), attempt.c_str(), s.iteration(),
+                    s.worker().empty() ? "-" : s.worker().c_str(), s.error().c_str());
+      out << line;
+    }
+  }
+  std::snprintf(line, sizeof line,
+                "\nworkers connected: %d; throughput: %.3f iterations/s; remaining iterations: "
+                "%lld; ETA: %s\n",
+                reply.workers(), reply.iterations_per_second(),
+                static_cast<long long>(reply.remaining_iterations()),
+                FormatDuration(reply.eta_seconds()).c_str());
+  out << line;
+  return out.str();
+}
+
+int RunStatus(const ClientOptions& options, const std::string& sweep, bool seeds, std::ostream& out,
+              std::ostream& err) {
+  farm::Envelope request;
+  request.mutable_status()->set_sweep(sweep);
+  request.mutable_status()->set_seeds(seeds);
+  std::string why;
+  const auto reply = Request(options.coordinator, request, options.timeout_ms, &why);
+  if (!reply || !reply->has_status_reply()) {
+    err << "gpsfarm status: " << (reply ? "unexpected reply '" + BodyName(*reply) + "'" : why)
+        << '\n';
+    return kExitUnreachable;
+  }
+  if (!reply->status_reply().ok()) {
+    err << "gpsfarm status: " << reply->status_reply().error() << '\n';
+    return kExitUsage;
+  }
+  out << FormatStatus(reply->status_reply(), seeds);
+  return kExitOk;
+}
+
+int RunCancel(const ClientOptions& options, const std::string& sweep, const std::string& job_id,
+              std::ostream& out, std::ostream& err) {
+  if (sweep.empty() == job_id.empty()) {
+    err << "gpsfarm cancel: give exactly one of --sweep NAME and --job ID\n";
+    return kExitUsage;
+  }
+  farm::Envelope request;
+  request.mutable_cancel_request()->set_sweep(sweep);
+  request.mutable_cancel_request()->set_job_id(job_id);
+  std::string why;
+  const auto reply = Request(options.coordinator, request, options.timeout_ms, &why);
+  if (!reply || !reply->has_cancel_reply()) {
+    err << "gpsfarm cancel: " << (reply ? "unexpected reply '" + BodyName(*reply) + "'" : why)
+        << '\n';
+    return kExitUnreachable;
+  }
+  if (!reply->cancel_reply().ok()) {
+    err << "gpsfarm cancel: " << reply->cancel_reply().error() << '\n';
+    return kExitUsage;
+  }
+  out << "cancelled " << reply->cancel_reply().cancelled() << " jobs\n";
+  return kExitOk;
+}
+
+void AddClientCommands(CLI::App& app, int* exit_code) {
+  static ClientOptions submit_options, status_options, cancel_options;
+  static std::string sweep_path, status_sweep, cancel_sweep, cancel_job;
+  static int max_attempts = 0;
+  static bool seeds = false;
+
+  CLI::App* submit = app.add_subcommand("submit", "Submit a sweep file to a running coordinator");
+  submit->add_option("sweep", sweep_path, "Sweep file (YAML)")->required();
+  submit->add_option("--coordinator", submit_options.coordinator, "Coordinator endpoint")
+      ->capture_default_str();
+  submit->add_option("--max-attempts", max_attempts,
+                     "Attempt budget of the new jobs (0: the coordinator's default)");
+  submit->callback([exit_code] {
+    *exit_code = RunSubmit(submit_options, sweep_path, max_attempts, std::cout, std::cerr);
+  });
+
+  CLI::App* status = app.add_subcommand("status", "Progress of the sweeps a coordinator runs");
+  status->add_option("--sweep", status_sweep, "Only this sweep");
+  status->add_flag("--seeds", seeds, "One line per (experiment, seed) job");
+  status->add_option("--coordinator", status_options.coordinator, "Coordinator endpoint")
+      ->capture_default_str();
+  status->callback([exit_code] {
+    *exit_code = RunStatus(status_options, status_sweep, seeds, std::cout, std::cerr);
+  });
+
+  CLI::App* cancel = app.add_subcommand("cancel", "Cancel a sweep's queued and running jobs");
+  cancel->add_option("--sweep", cancel_sweep, "Cancel every unfinished job of this sweep");
+  cancel->add_option("--job", cancel_job, "Cancel this one job (hex id)");
+  cancel->add_option("--coordinator", cancel_options.coordinator, "Coordinator endpoint")
+      ->capture_default_str();
+  cancel->callback([exit_code] {
+    *exit_code = RunCancel(cancel_options, cancel_sweep, cancel_job, std::cout, std::cerr);
+  });
+}
+
+}  // namespace gps::client

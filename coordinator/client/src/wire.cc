@@ -1,0 +1,78 @@
+#include "gps/client/wire.h"
+
+#include <google/protobuf/descriptor.h>
+
+namespace gps::client {
+
+std::string Encode(farm::Envelope envelope) {
+  envelope.set_protocol_version(kProtocolVersion);
+  return envelope.SerializeAsString();
+}
+
+DecodeResult Decode(const void* data, std::size_t size, farm::Envelope* out) {
+  DecodeResult result;
+  out->Clear();
+  if (size > static_cast<std::size_t>(INT32_MAX) ||
+      !out->ParseFromArray(data, static_cast<int>(size))) {
+    result.ok = false;
+    result.code = farm::Error::MALFORMED;
+    result.message = "malformed message (" + std::to_string(size) + " bytes): not a farm envelope";
+    return result;
+  }
+  // Checked before the body: a peer of another version may use bodies this build does not know.
+  if (out->protocol_version() != kProtocolVersion) {
+    result.ok = false;
+    result.code = farm::Error::VERSION_MISMATCH;
+    result.message = "protocol version " + std::to_string(out->protocol_version()) +
+                     " refused: this build speaks version " + std::to_string(kProtocolVersion);
+    return result;
+  }
+  if (out->body_case() == farm::Envelope::BODY_NOT_SET) {
+    result.ok = false;
+    result.code = farm::Error::MALFORMED;
+    result.message = "malformed message: envelope without a body";
+  }
+  return result;
+}
+
+std::string EncodeError(farm::Error::Code code, const std::string& message) {
+  farm::Envelope envelope;
+  farm::Error* error = envelope.mutable_error();
+  error->set_code(code);
+  error->set_message(message);
+  error->set_supported_version(kProtocolVersion);
+  return Encode(std::move(envelope));
+}
+
+bool IsLoopbackEndpoint(const std::string& endpoint) {
+  if (endpoint.rfind("ipc://", 0) == 0 || endpoint.rfind("inproc://", 0) == 0) return true;
+  if (endpoint.rfind("tcp://", 0) != 0) return false;
+  std::string host = endpoint.substr(6);
+  // tcp://host:port, tcp://[v6]:port; a "source;destination" form is not a bind address.
+  if (host.find(';') != std::string::npos) return false;
+  if (!host.empty() && host.front() == '[') {
+    const std::size_t close = host.find(']');
+    if (close == std::string::npos) return false;
+    host = host.substr(1, close - 1);
+  } else {
+    const std::size_t colon = host.rfind(':');
+    if (colon == std::string::npos) return false;
+    host = host.substr(0, colon);
+  }
+  if (host == "localhost" || host == "::1") return true;
+  // 127.0.0.0/8: four dotted decimal octets starting with 127.
+  if (host.rfind("127.", 0) != 0) return false;
+  int dots = 0;
+  for (char c : host) {
+    if (c == '.') ++dots;
+    else if (c < '0' || c > '9') return false;
+  }
+  return dots == 3;
+}
+
+std::string BodyName(const farm::Envelope& envelope) {
+  const auto* field = farm::Envelope::descriptor()->FindFieldByNumber(envelope.body_case());
+  return field == nullptr ? "none" : field->name();
+}
+
+}  // namespace gps::client

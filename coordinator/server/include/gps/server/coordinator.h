@@ -1,0 +1,60 @@
+#pragma once
+
+// `gpsfarm coordinator --db PATH --bind ADDR`: the farm's coordinator process (issue 4, item 2).
+//
+// One thread owns everything: a ROUTER socket polled with zmq::poll (Debian's libzmq has no draft
+// poller), the job state machine (gps::scheduler) and the results store (gps::store, the only
+// writer). Each wake-up drains every waiting message, stores all iteration results of that pass in
+// one transaction (group commit) and only then sends their acknowledgements. Leases: a running
+// attempt that gets no progress for lease_ms is taken away; the job is queued for its next attempt
+// or failed once max_attempts are spent. Messages of superseded attempts are answered with Cancel.
+// Malformed, truncated and wrong-version messages are refused with an Error reply and a log line.
+// A restarted coordinator rebuilds its state from the store alone (running jobs keep their worker
+// for one lease so that it can reconnect and continue).
+
+#include <cstdint>
+#include <iosfwd>
+#include <string>
+
+#include "proto/experiment.pb.h"
+
+namespace CLI {
+class App;
+}  // namespace CLI
+
+namespace gps::server {
+
+inline constexpr int kExitOk = 0;
+inline constexpr int kExitUsage = 2;  ///< bad options, a refused bind, a store that cannot be opened
+
+struct CoordinatorOptions {
+  std::string db_path;
+  std::string bind = "tcp://127.0.0.1:5555";  ///< "tcp://127.0.0.1:*" picks a free port
+  /// Allow a non-loopback bind without CURVE keys (warns). CURVE is not implemented yet, so a
+  /// non-loopback bind needs this flag.
+  bool insecure = false;
+  std::int64_t lease_ms = 60'000;     ///< job lease without progress
+  std::int64_t heartbeat_ms = 1'000;  ///< expected worker heartbeat period
+  int max_attempts = 3;               ///< default attempt budget of submitted jobs
+  /// Written (atomically) with the bound endpoint once listening, e.g. for tests using port "*".
+  std::string endpoint_file;
+
+  /// True if usable; otherwise `why` says what is wrong.
+  bool IsValid(std::string* why) const;
+};
+
+/// Runs the coordinator until SIGINT or SIGTERM. Log lines go to stderr. Returns an exit status.
+int RunCoordinator(const CoordinatorOptions& options);
+
+/// The text stored as experiments.config_text: config::ResolvedConfigText (YAML, readable in the
+/// sqlite3 shell, and exact when read back).
+std::string StoredConfigText(const config::ExperimentConfig& config);
+/// Reads StoredConfigText back. @throws config::SweepError if the text is not such a text.
+config::ExperimentConfig ParseStoredConfigText(const std::string& text);
+/// BLAKE2b-128 of config::CanonicalText(config), 32 lower-case hex digits (experiments.config_hash).
+std::string ConfigHash(const config::ExperimentConfig& config);
+
+/// Registers `coordinator` on `app`; the exit status goes to `*exit_code`.
+void AddCoordinatorCommand(CLI::App& app, int* exit_code);
+
+}  // namespace gps::server

@@ -1,0 +1,523 @@
+// Farm tests with real processes (issue 4): a coordinator and workers of the farm_node binary (the
+// same command functions gpsfarm registers) on loopback with ephemeral ports, running real MD-GPS
+// jobs of a tiny sweep. The store is inspected read-only with the sqlite3 C API. Every wait is
+// bounded; nothing asserts on wall-clock durations.
+
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sqlite3.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+#include <zmq.hpp>
+
+#include "gps/client/wire.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using std::chrono::milliseconds;
+
+// A child process of farm_node with stdout and stderr in files.
+class Process {
+ public:
+  Process(const std::vector<std::string>& args, const fs::path& log) : log_(log) {
+    pid_ = fork();
+    if (pid_ == 0) {
+      const int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+      dup2(fd, 1);
+      dup2(fd, 2);
+      std::vector<char*> argv;
+      static std::string node = FARM_NODE;
+      argv.push_back(node.data());
+      for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+      argv.push_back(nullptr);
+      execv(node.c_str(), argv.data());
+      _exit(127);
+    }
+  }
+  ~Process() {
+    if (running()) {
+      Signal(SIGKILL);
+      Wait(5000);
+    }
+  }
+  Process(const Process&) = delete;
+  Process& operator=(const Process&) = delete;
+
+  void Signal(int signal) const { kill(pid_, signal); }
+  bool running() const { return pid_ > 0 && !exited_; }
+  // Exit status, or -1 if still running after `timeout_ms`.
+  int Wait(int timeout_ms) {
+    const auto deadline = std::chrono::steady_clock::now() + milliseconds(timeout_ms);
+    while (!exited_) {
+      int status = 0;
+      if (waitpid(pid_, &status, WNOHANG) == pid_) {
+        exited_ = true;
+        status_ = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+        break;
+      }
+      if (std::chrono::steady_clock::now() > deadline) return -1;
+      std::this_thread::sleep_for(milliseconds(20));
+    }
+    return status_;
+  }
+  std::string Log() const {
+    std::ifstream f(log_);
+    std::ostringstream s;
+    s << f.rdbuf();
+    return s.str();
+  }
+
+ private:
+  fs::path log_;
+  pid_t pid_ = -1;
+  bool exited_ = false;
+  int status_ = -1;
+};
+
+// Polls `done` every 50 ms for at most `timeout_ms`.
+bool WaitFor(const std::function<bool()>& done, int timeout_ms) {
+  const auto deadline = std::chrono::steady_clock::now() + milliseconds(timeout_ms);
+  while (std::chrono::steady_clock::now() < deadline) {
+    if (done()) return true;
+    std::this_thread::sleep_for(milliseconds(50));
+  }
+  return done();
+}
+
+// Runs one SQL query on a read-only connection; each row as its columns' exact text (REALs as hex
+// floats, BLOBs as hex), joined by '|'.
+std::vector<std::string> Query(const fs::path& db_path, const std::string& sql) {
+  std::vector<std::string> rows;
+  sqlite3* db = nullptr;
+  const std::string uri = "file:" + db_path.string() + "?mode=ro";
+  if (sqlite3_open_v2(uri.c_str(), &db, SQLITE_OPEN_READONLY | SQLITE_OPEN_URI, nullptr) !=
+      SQLITE_OK) {
+    sqlite3_close(db);
+    return rows;
+  }
+  sqlite3_busy_timeout(db, 5000);
+  sqlite3_stmt* statement = nullptr;
+  if (sqlite3_prepare_v2(db, sql.c_str(), -1, &statement, nullptr) != SQLITE_OK) {
+    ADD_FAILURE() << sqlite3_errmsg(db) << " in " << sql;
+    sqlite3_close(db);
+    return rows;
+  }
+  while (sqlite3_step(statement) == SQLITE_ROW) {
+    std::string row;
+    for (int c = 0; c < sqlite3_column_count(statement); ++c) {
+      if (c > 0) row += '|';
+      char text[64];
+      switch (sqlite3_column_type(statement, c)) {
+        case SQLITE_INTEGER: row += std::to_string(sqlite3_column_int64(statement, c)); break;
+        case SQLITE_FLOAT:
+          std::snprintf(text, sizeof text, "%a", sqlite3_column_double(statement, c));
+          row += text;
+          break;
+        case SQLITE_NULL: row += "NULL"; break;
+        case SQLITE_BLOB: {
+          const auto* bytes = static_cast<const unsigned char*>(sqlite3_column_blob(statement, c));
+          for (int i = 0; i < sqlite3_column_bytes(statement, c); ++i) {
+            std::snprintf(text, sizeof text, "%02x", bytes[i]);
+            row += text;
+          }
+          break;
+        }
+        default: row += reinterpret_cast<const char*>(sqlite3_column_text(statement, c));
+      }
+    }
+    rows.push_back(row);
+  }
+  sqlite3_finalize(statement);
+  sqlite3_close(db);
+  return rows;
+}
+
+int QueryInt(const fs::path& db, const std::string& sql) {
+  const auto rows = Query(db, sql);
+  return rows.empty() ? -1 : std::stoi(rows[0]);
+}
+
+// Everything deterministic the store holds for the completing attempts of done jobs, by job id
+// (attempt numbers and wall times excluded): this is what must not depend on crashes.
+std::vector<std::string> FinalRows(const fs::path& db) {
+  std::vector<std::string> all;
+  const std::string done =
+      "FROM jobs j JOIN iterations i ON i.job_id = j.job_id AND i.attempt = j.current_attempt "
+      "WHERE j.state = 'done' ";
+  for (const std::string& sql : {
+           "SELECT j.job_hex, i.iteration, i.sampler, i.anchor, i.sample_count, i.sample_unstable, "
+           "i.policy_unstable, i.test_unstable, i.step_mult, i.predicted_improvement, "
+           "i.actual_improvement " + done + "ORDER BY 1, 2",
+           std::string("SELECT j.job_hex, c.iteration, c.kind, c.idx, c.cost FROM jobs j JOIN "
+                       "trajectory_costs c ON c.job_id = j.job_id AND c.attempt = "
+                       "j.current_attempt WHERE j.state = 'done' ORDER BY 1, 2, 3, 4"),
+           std::string("SELECT j.job_hex, s.iteration, s.condition_index, s.epsilon, s.eta, s.kl "
+                       "FROM jobs j JOIN condition_stats s ON s.job_id = j.job_id AND s.attempt = "
+                       "j.current_attempt WHERE j.state = 'done' ORDER BY 1, 2, 3"),
+           std::string("SELECT j.job_hex, d.iteration, d.kind, d.idx, d.distances FROM jobs j "
+                       "JOIN trajectory_distances d ON d.job_id = j.job_id AND d.attempt = "
+                       "j.current_attempt WHERE j.state = 'done' ORDER BY 1, 2, 3, 4")}) {
+    for (std::string& row : Query(db, sql)) all.push_back(std::move(row));
+  }
+  return all;
+}
+
+// Small real MD-GPS jobs: 2 experiments x `seeds` seeds x 3 iterations, a few seconds each.
+std::string SweepText(int seeds) {
+  return "name: farmtest\n"
+         "seeds: " + std::to_string(seeds) + "\n"
+         "defaults:\n"
+         "  iterations: 3\n"
+         "  policy.iterations: 50\n"
+         "  conditions.training: 2\n"
+         "  conditions.held_out: 2\n"
+         "  samples_per_condition: 3\n"
+         "  plant.horizon_steps: 40\n"
+         "  pretraining.global_policy.rollouts: 5\n"
+         "  pretraining.dynamics.rollouts: 5\n"
+         "experiments:\n"
+         "  CTRL: {}\n"
+         "  RANDOM:\n"
+         "    set:\n"
+         "      demonstrations.sub_policy.kind: random\n";
+}
+
+constexpr int kIterations = 3;
+constexpr int kExperiments = 2;
+
+class Farm : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("farm_test_" + std::to_string(getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override {
+    if (!HasFailure()) fs::remove_all(dir_);
+  }
+
+  fs::path WriteSweep(const std::string& name, int seeds) {
+    const fs::path path = dir_ / name;
+    std::ofstream(path) << SweepText(seeds);
+    return path;
+  }
+
+  // Starts a coordinator on `db`; `port` "*" picks one. Returns the endpoint it listens on.
+  std::unique_ptr<Process> StartCoordinator(const fs::path& db, const std::string& port,
+                                            std::string* endpoint, const std::string& tag,
+                                            const std::string& lease_ms = "3000") {
+    const fs::path endpoint_file = dir_ / ("endpoint-" + tag);
+    fs::remove(endpoint_file);
+    auto p = std::make_unique<Process>(
+        std::vector<std::string>{"coordinator", "--db", db.string(), "--bind",
+                                 "tcp://127.0.0.1:" + port, "--lease-ms", lease_ms,
+                                 "--heartbeat-ms", "200", "--endpoint-file",
+                                 endpoint_file.string()},
+        dir_ / ("coordinator-" + tag + ".log"));
+    EXPECT_TRUE(WaitFor([&] { return fs::exists(endpoint_file); }, 20'000)) << p->Log();
+    std::ifstream(endpoint_file) >> *endpoint;
+    return p;
+  }
+
+  std::unique_ptr<Process> StartWorker(const std::string& endpoint, const std::string& name,
+                                       int slots) {
+    return std::make_unique<Process>(
+        std::vector<std::string>{"worker", "--connect", endpoint, "--slots", std::to_string(slots),
+                                 "--name", name, "--heartbeat-ms", "200",
+                                 "--coordinator-timeout-ms", "1500"},
+        dir_ / ("worker-" + name + ".log"));
+  }
+
+  // Runs a client command to completion; returns its output.
+  std::string Client(const std::vector<std::string>& args, int* status, const std::string& tag) {
+    Process p(args, dir_ / ("client-" + tag + ".log"));
+    *status = p.Wait(30'000);
+    return p.Log();
+  }
+
+  std::string Submit(const std::string& endpoint, const fs::path& sweep, const std::string& tag) {
+    int status = -1;
+    const std::string out =
+        Client({"submit", sweep.string(), "--coordinator", endpoint}, &status, tag);
+    EXPECT_EQ(status, 0) << out;
+    return out;
+  }
+
+  static int DoneJobs(const fs::path& db) {
+    return QueryInt(db, "SELECT count(*) FROM jobs WHERE state = 'done'");
+  }
+
+  // An undisturbed run of the sweep with `seeds` seeds on a fresh store; returns its final rows.
+  std::vector<std::string> ReferenceRun(int seeds) {
+    const fs::path db = dir_ / "reference.db";
+    std::string endpoint;
+    auto coordinator = StartCoordinator(db, "*", &endpoint, "reference");
+    Submit(endpoint, WriteSweep("reference.yaml", seeds), "reference");
+    auto w1 = StartWorker(endpoint, "ref1", 1);
+    auto w2 = StartWorker(endpoint, "ref2", 1);
+    EXPECT_TRUE(WaitFor([&] { return DoneJobs(db) == kExperiments * seeds; }, 120'000))
+        << coordinator->Log();
+    return FinalRows(db);
+  }
+
+  fs::path dir_;
+};
+
+// Issue 4: a coordinator and two workers complete a small real sweep; the store holds exactly the
+// expected rows.
+TEST_F(Farm, TwoWorkersCompleteASweepWithExactlyTheExpectedRows) {
+  const fs::path db = dir_ / "farm.db";
+  std::string endpoint;
+  auto coordinator = StartCoordinator(db, "*", &endpoint, "main");
+  EXPECT_NE(Submit(endpoint, WriteSweep("sweep.yaml", 2), "submit").find("4 new jobs, 0 already exist"),
+            std::string::npos);
+  auto w1 = StartWorker(endpoint, "w1", 1);
+  auto w2 = StartWorker(endpoint, "w2", 1);
+  ASSERT_TRUE(WaitFor([&] { return DoneJobs(db) == 4; }, 120'000)) << coordinator->Log();
+
+  // Both workers took part; one attempt per job; 3 iterations per job, every one once.
+  EXPECT_EQ(QueryInt(db, "SELECT count(DISTINCT worker) FROM attempts"), 2);
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts WHERE outcome = 'completed'"), 4);
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts"), 4);
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM iterations"), 4 * kIterations);
+  EXPECT_EQ(Query(db, "SELECT job_id, group_concat(iteration) FROM (SELECT job_id, iteration FROM "
+                      "iterations ORDER BY 1, 2) GROUP BY job_id HAVING group_concat(iteration) "
+                      "<> '1,2,3'")
+                .size(),
+            0u);
+  // Per iteration: M*N = 6 sample, M = 2 policy and 2 test costs; 2 condition rows; one distance
+  // curve per trajectory, T = 40 steps each.
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM trajectory_costs"), 12 * (6 + 2 + 2));
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM trajectory_costs WHERE kind = 'sample'"), 12 * 6);
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM condition_stats"), 12 * 2);
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM trajectory_distances"), 12 * (6 + 2 + 2));
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM trajectory_distances WHERE steps <> 40"), 0);
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM phase_seconds"), 12 * 9);
+  EXPECT_EQ(QueryInt(db, "SELECT count(DISTINCT seed) FROM jobs"), 2);
+
+  // status reports the finished sweep.
+  int status = -1;
+  const std::string text = Client({"status", "--seeds", "--coordinator", endpoint}, &status, "status");
+  EXPECT_EQ(status, 0) << text;
+  EXPECT_NE(text.find("CTRL"), std::string::npos) << text;
+  EXPECT_NE(text.find("remaining iterations: 0"), std::string::npos) << text;
+
+  // Workers drain on SIGTERM and exit cleanly; the coordinator stops on SIGTERM.
+  w1->Signal(SIGTERM);
+  w2->Signal(SIGTERM);
+  EXPECT_EQ(w1->Wait(20'000), 0) << w1->Log();
+  EXPECT_EQ(w2->Wait(20'000), 0) << w2->Log();
+  coordinator->Signal(SIGTERM);
+  EXPECT_EQ(coordinator->Wait(20'000), 0) << coordinator->Log();
+}
+
+// Issue 4: a worker SIGKILLed mid-job: the job is re-leased and completes; no iteration of the
+// dead attempt counts; no row is duplicated; the numbers equal an undisturbed run's.
+TEST_F(Farm, KilledWorkersJobIsReleasedAndCompletesWithTheSameRows) {
+  const std::vector<std::string> reference = ReferenceRun(2);
+  ASSERT_FALSE(reference.empty());
+
+  const fs::path db = dir_ / "farm.db";
+  std::string endpoint;
+  auto coordinator = StartCoordinator(db, "*", &endpoint, "main", "1500");
+  Submit(endpoint, WriteSweep("sweep.yaml", 2), "submit");
+  auto victim = StartWorker(endpoint, "victim", 2);
+  // Mid-job: at least one iteration stored, no job finished yet.
+  ASSERT_TRUE(WaitFor([&] { return QueryInt(db, "SELECT count(*) FROM iterations") >= 1; }, 60'000))
+      << coordinator->Log();
+  victim->Signal(SIGKILL);
+  victim->Wait(5000);
+  const int running_at_kill =
+      QueryInt(db, "SELECT count(*) FROM attempts WHERE outcome = 'running' AND worker = 'victim'");
+  auto rescuer = StartWorker(endpoint, "rescuer", 2);
+  ASSERT_TRUE(WaitFor([&] { return DoneJobs(db) == 4; }, 120'000)) << coordinator->Log();
+
+  EXPECT_GE(running_at_kill, 1);
+  // Every attempt the victim held at its death was lost and re-leased to the rescuer.
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts WHERE worker = 'victim' AND outcome = 'lost'"),
+            running_at_kill);
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts WHERE outcome = 'running'"), 0);
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs j JOIN attempts a ON a.job_id = j.job_id AND "
+                         "a.attempt = j.current_attempt WHERE a.outcome <> 'completed'"),
+            0);
+  // Completed attempts: exactly 3 iterations per job; the dead attempts' partial rows stay
+  // separate (kept for debugging) and are not what the job's curve is made of.
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs j JOIN iterations i ON i.job_id = j.job_id AND "
+                         "i.attempt = j.current_attempt"),
+            4 * kIterations);
+  EXPECT_EQ(FinalRows(db), reference);
+}
+
+// Issue 4: the coordinator SIGKILLed mid-sweep and restarted on the same store: the sweep completes
+// with the same final rows as an undisturbed run.
+TEST_F(Farm, CoordinatorKilledAndRestartedCompletesWithTheSameRows) {
+  const std::vector<std::string> reference = ReferenceRun(2);
+  ASSERT_FALSE(reference.empty());
+
+  const fs::path db = dir_ / "farm.db";
+  std::string endpoint;
+  auto coordinator = StartCoordinator(db, "*", &endpoint, "first");
+  const std::string port = endpoint.substr(endpoint.rfind(':') + 1);
+  Submit(endpoint, WriteSweep("sweep.yaml", 2), "submit");
+  auto w1 = StartWorker(endpoint, "w1", 1);
+  auto w2 = StartWorker(endpoint, "w2", 1);
+  ASSERT_TRUE(WaitFor([&] { return QueryInt(db, "SELECT count(*) FROM iterations") >= 1; }, 60'000))
+      << coordinator->Log();
+  coordinator->Signal(SIGKILL);
+  coordinator->Wait(5000);
+  ASSERT_LT(DoneJobs(db), 4) << "the sweep finished before the kill; make the jobs longer";
+  // The workers keep training and spool their results while no coordinator answers.
+  std::this_thread::sleep_for(milliseconds(500));
+  std::string again;
+  auto restarted = StartCoordinator(db, port, &again, "second");
+  EXPECT_EQ(again, endpoint);
+  ASSERT_TRUE(WaitFor([&] { return DoneJobs(db) == 4; }, 120'000)) << restarted->Log();
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs j JOIN iterations i ON i.job_id = j.job_id AND "
+                         "i.attempt = j.current_attempt"),
+            4 * kIterations);
+  EXPECT_EQ(FinalRows(db), reference);
+  EXPECT_NE(restarted->Log().find("restored"), std::string::npos);
+}
+
+// Issue 4: submitting the same sweep twice adds no job; adding a seed adds exactly its jobs.
+TEST_F(Farm, ResubmittingAddsNothingAndANewSeedAddsExactlyItsJobs) {
+  const fs::path db = dir_ / "farm.db";
+  std::string endpoint;
+  auto coordinator = StartCoordinator(db, "*", &endpoint, "main");
+  const fs::path two = WriteSweep("two.yaml", 2);
+  EXPECT_NE(Submit(endpoint, two, "1").find("farmtest: 4 new jobs, 0 already exist"), std::string::npos);
+  EXPECT_NE(Submit(endpoint, two, "2").find("farmtest: 0 new jobs, 4 already exist"), std::string::npos);
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs"), 4);
+  const std::string three = Submit(endpoint, WriteSweep("three.yaml", 3), "3");
+  EXPECT_NE(three.find("farmtest: 2 new jobs, 4 already exist"), std::string::npos) << three;
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs"), 6);
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs WHERE seed = 2"), 2);
+  // A file with an error is refused with the loader's diagnostics and adds nothing.
+  const fs::path bad = dir_ / "bad.yaml";
+  std::ofstream(bad) << "name: farmtest\nseeds: 2\nexperiments:\n  X:\n    set:\n      itrations: 3\n";
+  int status = -1;
+  const std::string out = Client({"submit", bad.string(), "--coordinator", endpoint}, &status, "bad");
+  EXPECT_EQ(status, 2) << out;
+  EXPECT_NE(out.find("itrations"), std::string::npos) << out;
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs"), 6);
+  // status shows the queued jobs per experiment; cancel takes them all.
+  const std::string text = Client({"status", "--coordinator", endpoint}, &status, "status");
+  EXPECT_EQ(status, 0);
+  EXPECT_NE(text.find("remaining iterations: 18"), std::string::npos) << text;
+  const std::string cancelled =
+      Client({"cancel", "--sweep", "farmtest", "--coordinator", endpoint}, &status, "cancel");
+  EXPECT_EQ(status, 0) << cancelled;
+  EXPECT_NE(cancelled.find("cancelled 6 jobs"), std::string::npos) << cancelled;
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs WHERE state = 'cancelled'"), 6);
+}
+
+// Issue 4: malformed, truncated and wrong-version messages are refused and logged; the coordinator
+// keeps serving.
+TEST_F(Farm, BadMessagesAreRefusedAndLoggedAndTheCoordinatorKeepsServing) {
+  const fs::path db = dir_ / "farm.db";
+  std::string endpoint;
+  auto coordinator = StartCoordinator(db, "*", &endpoint, "main");
+
+  zmq::context_t context(1);
+  zmq::socket_t socket(context, zmq::socket_type::dealer);
+  socket.set(zmq::sockopt::linger, 0);
+  socket.connect(endpoint);
+  auto reply = [&socket]() -> std::optional<gps::farm::Envelope> {
+    std::vector<zmq::pollitem_t> items = {{socket.handle(), 0, ZMQ_POLLIN, 0}};
+    zmq::poll(items, milliseconds(10'000));
+    zmq::message_t message;
+    if (!socket.recv(message, zmq::recv_flags::dontwait)) return std::nullopt;
+    gps::farm::Envelope e;
+    if (!gps::client::Decode(message.data(), message.size(), &e).ok) return std::nullopt;
+    return e;
+  };
+  auto expect_error = [&](gps::farm::Error::Code code, const std::string& what) {
+    const auto e = reply();
+    ASSERT_TRUE(e.has_value()) << what;
+    ASSERT_TRUE(e->has_error()) << what;
+    EXPECT_EQ(e->error().code(), code) << what << ": " << e->error().message();
+    EXPECT_EQ(e->error().supported_version(), gps::client::kProtocolVersion);
+  };
+
+  socket.send(zmq::str_buffer("\xff\xfe garbage that is no envelope"), zmq::send_flags::none);
+  expect_error(gps::farm::Error::MALFORMED, "garbage");
+
+  gps::farm::Envelope submit;
+  submit.mutable_submit()->set_sweep_text(SweepText(2));
+  const std::string bytes = gps::client::Encode(submit);
+  socket.send(zmq::buffer(bytes.substr(0, bytes.size() / 2)), zmq::send_flags::none);
+  expect_error(gps::farm::Error::MALFORMED, "truncated");
+
+  gps::farm::Envelope future = submit;
+  future.set_protocol_version(gps::client::kProtocolVersion + 1);
+  const std::string future_bytes = future.SerializeAsString();
+  socket.send(zmq::buffer(future_bytes), zmq::send_flags::none);
+  expect_error(gps::farm::Error::VERSION_MISMATCH, "wrong version");
+
+  socket.send(zmq::buffer(bytes), zmq::send_flags::sndmore);
+  socket.send(zmq::buffer(bytes), zmq::send_flags::none);
+  expect_error(gps::farm::Error::MALFORMED, "two frames");
+
+  gps::farm::Envelope results;  // results from a worker that never said hello
+  results.mutable_results()->set_job_id("0123456789abcdef");
+  socket.send(zmq::buffer(gps::client::Encode(results)), zmq::send_flags::none);
+  expect_error(gps::farm::Error::UNEXPECTED, "results before hello");
+
+  // Still serving: a valid request gets its reply, and nothing was stored from the bad ones.
+  gps::farm::Envelope status;
+  status.mutable_status();
+  socket.send(zmq::buffer(gps::client::Encode(status)), zmq::send_flags::none);
+  const auto answer = reply();
+  ASSERT_TRUE(answer.has_value());
+  EXPECT_TRUE(answer->has_status_reply());
+  EXPECT_TRUE(answer->status_reply().ok());
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs"), 0);
+  EXPECT_TRUE(coordinator->running());
+
+  const std::string log = coordinator->Log();
+  EXPECT_NE(log.find("malformed message (") , std::string::npos) << log;
+  EXPECT_NE(log.find("protocol version 2 refused: this build speaks version 1"), std::string::npos)
+      << log;
+  EXPECT_NE(log.find("expected 1 frame, got 2"), std::string::npos) << log;
+  int refused = 0;
+  for (std::size_t at = log.find("refused message"); at != std::string::npos;
+       at = log.find("refused message", at + 1)) {
+    ++refused;
+  }
+  EXPECT_EQ(refused, 5) << log;
+}
+
+// Security by default: a non-loopback bind is refused without --insecure, and warns with it.
+TEST_F(Farm, NonLoopbackBindNeedsInsecure) {
+  Process refused({"coordinator", "--db", (dir_ / "a.db").string(), "--bind", "tcp://0.0.0.0:*"},
+                  dir_ / "refused.log");
+  EXPECT_EQ(refused.Wait(20'000), 2);
+  EXPECT_NE(refused.Log().find("refusing to bind tcp://0.0.0.0:*"), std::string::npos)
+      << refused.Log();
+  const fs::path endpoint_file = dir_ / "endpoint";
+  Process insecure({"coordinator", "--db", (dir_ / "b.db").string(), "--bind", "tcp://0.0.0.0:*",
+                    "--insecure", "--endpoint-file", endpoint_file.string()},
+                   dir_ / "insecure.log");
+  EXPECT_TRUE(WaitFor([&] { return fs::exists(endpoint_file); }, 20'000)) << insecure.Log();
+  EXPECT_NE(insecure.Log().find("WITHOUT authentication"), std::string::npos) << insecure.Log();
+  insecure.Signal(SIGTERM);
+  EXPECT_EQ(insecure.Wait(20'000), 0);
+}
+
+}  // namespace

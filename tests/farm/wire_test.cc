@@ -1,0 +1,131 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "gps/client/wire.h"
+#include "gps/config/experiment.h"
+#include "gps/config/sweep.h"
+#include "gps/farm_worker/job_runner.h"
+#include "gps/server/coordinator.h"
+
+namespace gps {
+namespace {
+
+TEST(Wire, RoundTripCarriesTheVersion) {
+  farm::Envelope e;
+  e.mutable_status()->set_sweep("s");
+  const std::string bytes = client::Encode(e);
+  farm::Envelope back;
+  ASSERT_TRUE(client::Decode(bytes.data(), bytes.size(), &back).ok);
+  EXPECT_EQ(back.protocol_version(), client::kProtocolVersion);
+  EXPECT_EQ(back.status().sweep(), "s");
+  EXPECT_EQ(client::BodyName(back), "status");
+}
+
+TEST(Wire, RefusesOtherVersionsGarbageTruncationAndEmptyBodies) {
+  farm::Envelope e;
+  e.mutable_submit()->set_sweep_text(std::string(200, 'x'));
+  e.set_protocol_version(7);
+  std::string bytes = e.SerializeAsString();
+  farm::Envelope out;
+  client::DecodeResult r = client::Decode(bytes.data(), bytes.size(), &out);
+  EXPECT_FALSE(r.ok);
+  EXPECT_EQ(r.code, farm::Error::VERSION_MISMATCH);
+  EXPECT_NE(r.message.find("version 7"), std::string::npos) << r.message;
+
+  bytes = client::Encode(e);
+  const std::string truncated = bytes.substr(0, bytes.size() / 2);
+  r = client::Decode(truncated.data(), truncated.size(), &out);
+  EXPECT_FALSE(r.ok);
+  EXPECT_EQ(r.code, farm::Error::MALFORMED);
+
+  const std::string garbage = "\xff\xff\xff\xff\xff garbage";
+  r = client::Decode(garbage.data(), garbage.size(), &out);
+  EXPECT_EQ(r.code, farm::Error::MALFORMED);
+
+  const std::string empty = client::Encode(farm::Envelope());
+  r = client::Decode(empty.data(), empty.size(), &out);
+  EXPECT_FALSE(r.ok);
+  EXPECT_EQ(r.code, farm::Error::MALFORMED);
+}
+
+TEST(Wire, LoopbackEndpoints) {
+  EXPECT_TRUE(client::IsLoopbackEndpoint("tcp://127.0.0.1:5555"));
+  EXPECT_TRUE(client::IsLoopbackEndpoint("tcp://127.0.0.1:*"));
+  EXPECT_TRUE(client::IsLoopbackEndpoint("tcp://127.1.2.3:1"));
+  EXPECT_TRUE(client::IsLoopbackEndpoint("tcp://localhost:5555"));
+  EXPECT_TRUE(client::IsLoopbackEndpoint("tcp://[::1]:5555"));
+  EXPECT_TRUE(client::IsLoopbackEndpoint("ipc:///tmp/farm"));
+  EXPECT_FALSE(client::IsLoopbackEndpoint("tcp://0.0.0.0:5555"));
+  EXPECT_FALSE(client::IsLoopbackEndpoint("tcp://*:5555"));
+  EXPECT_FALSE(client::IsLoopbackEndpoint("tcp://eth0:5555"));
+  EXPECT_FALSE(client::IsLoopbackEndpoint("tcp://192.168.1.4:5555"));
+  EXPECT_FALSE(client::IsLoopbackEndpoint("tcp://127.0.0.1.evil.com:5555"));
+  EXPECT_FALSE(client::IsLoopbackEndpoint("tcp://127.0.0.1:1;10.0.0.1:2"));
+}
+
+TEST(StoredConfig, ResolvedTextReadsBackToTheSameConfiguration) {
+  const config::Sweep sweep = config::LoadSweepText(
+      "name: t\nseeds: 1\ndefaults:\n  iterations: 3\n  policy.network.hidden_sizes: [8, 4]\n"
+      "experiments:\n  A:\n    set:\n      demonstrations.sub_policy.kind: random\n"
+      "      step.adaptation_factor: 1.2345678901234567\n",
+      "test");
+  const config::ExperimentConfig& original = sweep.experiments[0].config;
+  const config::ExperimentConfig back =
+      server::ParseStoredConfigText(server::StoredConfigText(original));
+  EXPECT_EQ(config::CanonicalText(back), config::CanonicalText(original));
+  EXPECT_EQ(config::JobId(back, 4), config::JobId(original, 4));
+  EXPECT_EQ(server::ConfigHash(back), server::ConfigHash(original));
+  EXPECT_EQ(server::ConfigHash(original).size(), 32u);
+  const config::ExperimentConfig other = config::DefaultExperimentConfig();
+  EXPECT_NE(server::ConfigHash(other), server::ConfigHash(original));
+}
+
+// The wire message carries what IterationJson carries, with the right shapes.
+TEST(IterationResult, MirrorsTheReport) {
+  mdgps::IterationReport report;
+  report.iteration = 2;
+  report.sampler = mdgps::SamplerKind::kGlobalPolicy;
+  report.unstable_count = 1;
+  report.conditions.resize(2);
+  for (int m = 0; m < 2; ++m) {
+    mdgps::ConditionReport& c = report.conditions[m];
+    c.sample_costs = {1.0 + m, 2.0 + m, 3.0 + m};
+    c.sample_unstable = {false, m == 1, false};
+    c.sample_distances = Eigen::MatrixXd::Constant(3, 4, 0.5 * m);
+    c.step_mult = 1.5;
+    c.epsilon = 0.1 * m;
+    c.kl = 0.05;
+    c.predicted_improvement = std::nan("");
+    c.policy.cost = 7.0;
+    c.policy.unstable = m == 0;
+    c.policy.distance = Eigen::VectorXd::Constant(4, 2.0);
+  }
+  report.test.resize(3);
+  report.test[2].unstable = true;
+  report.test[2].distance = Eigen::VectorXd::Constant(4, 9.0);
+  report.seconds[static_cast<int>(mdgps::Phase::kCStep)] = 0.25;
+  const farm::IterationResult r = farm_worker::ToIterationResult(report);
+  EXPECT_EQ(r.iteration(), 2);
+  EXPECT_EQ(r.sampler(), "global");
+  EXPECT_EQ(r.anchor(), "sub");
+  ASSERT_EQ(r.sample_cost_size(), 6);
+  EXPECT_EQ(r.sample_cost(3), 2.0);  // condition-major: m = 1, n = 0
+  EXPECT_EQ(r.sample_unstable(), 1);
+  ASSERT_EQ(r.sample_distance_size(), 6);
+  EXPECT_EQ(r.sample_distance(5).distance_m_size(), 4);
+  EXPECT_EQ(r.sample_distance(5).distance_m(0), 0.5);
+  EXPECT_EQ(r.policy_unstable(), 1);
+  EXPECT_EQ(r.test_cost_size(), 3);
+  EXPECT_EQ(r.test_unstable(), 1);
+  EXPECT_EQ(r.test_distance(2).distance_m(3), 9.0);
+  EXPECT_TRUE(std::isnan(r.predicted_improvement(0)));
+  EXPECT_EQ(r.epsilon(1), 0.1);
+  EXPECT_FALSE(r.has_s_step_loss_before());
+  ASSERT_EQ(r.seconds_size(), mdgps::kNumPhases);
+  EXPECT_EQ(r.seconds(static_cast<int>(mdgps::Phase::kCStep)).phase(), "c_step");
+  EXPECT_EQ(r.seconds(static_cast<int>(mdgps::Phase::kCStep)).seconds(), 0.25);
+}
+
+}  // namespace
+}  // namespace gps

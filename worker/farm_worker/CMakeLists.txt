@@ -1,0 +1,6 @@
+# gps::farm_worker: the worker process (job threads + DEALER loop) and the MD-GPS job runner.
+find_package(cppzmq REQUIRED)
+gps_add_library(farm_worker
+  SOURCES src/job_runner.cc src/worker.cc
+  PUBLIC_DEPS gps::mdgps gps::proto
+  PRIVATE_DEPS gps::client cppzmq spdlog::spdlog CLI11::CLI11 Threads::Threads)

@@ -1,0 +1,49 @@
+#pragma once
+
+// `gpsfarm worker --connect ADDR [--slots N]`: a farm worker process (issue 4, item 3).
+//
+// The main thread owns the DEALER socket (ZeroMQ sockets are not thread-safe); each job runs on its
+// own thread and hands iteration results to the main thread through a mutex-guarded queue. Results
+// stay in an in-memory spool until the coordinator acknowledges them (after its commit), so they
+// survive a coordinator restart. Liveness: a Heartbeat every heartbeat_ms lists only jobs whose
+// training thread is alive and has made progress within stall_ms; if no reply arrives for
+// coordinator_timeout_ms the worker reconnects on a new socket with exponential back-off, says
+// Hello with the jobs it still runs, and replays the unacknowledged spool if the coordinator lets it
+// keep them. SIGTERM/SIGINT: drain (no new jobs; running ones finish); a second signal hands every
+// running job back at once and exits.
+
+#include <cstdint>
+#include <string>
+
+#include "gps/farm_worker/job_runner.h"
+
+namespace CLI {
+class App;
+}  // namespace CLI
+
+namespace gps::farm_worker {
+
+inline constexpr int kExitOk = 0;
+inline constexpr int kExitUsage = 2;     ///< bad options
+inline constexpr int kExitRefused = 5;   ///< the coordinator speaks another protocol version
+
+struct WorkerOptions {
+  std::string connect = "tcp://127.0.0.1:5555";
+  int slots = 0;     ///< jobs at once; 0 = the number of hardware threads
+  std::string name;  ///< durable worker name; empty = "<hostname>:<pid>"
+  std::int64_t heartbeat_ms = 1'000;
+  std::int64_t coordinator_timeout_ms = 5'000;  ///< silence after which the worker reconnects
+  std::int64_t max_backoff_ms = 8'000;          ///< reconnect back-off cap (starts at 250 ms)
+  std::int64_t resend_ms = 3'000;               ///< re-send unacknowledged messages after this
+  std::int64_t stall_ms = 600'000;  ///< a job without progress this long stops renewing its lease
+
+  bool IsValid(std::string* why) const;
+};
+
+/// Runs the worker until drained (after a signal). Logs to stderr. Returns an exit status.
+int RunWorker(const WorkerOptions& options, JobRunner& runner);
+
+/// Registers `worker` on `app` (runs MdgpsJobRunner); the exit status goes to `*exit_code`.
+void AddWorkerCommand(CLI::App& app, int* exit_code);
+
+}  // namespace gps::farm_worker

@@ -1,0 +1,517 @@
+#include "gps/farm_worker/worker.h"
+
+#include <CLI/CLI.hpp>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <csignal>
+#include <cstdlib>
+#include <deque>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <random>
+#include <thread>
+#include <vector>
+#include <zmq.hpp>
+
+#include "gps/client/wire.h"
+
+namespace gps::farm_worker {
+
+namespace {
+
+using TimeMs = std::int64_t;
+
+std::atomic<int> g_signals{0};
+extern "C" void OnSignal(int) { g_signals.fetch_add(1); }
+
+TimeMs NowMs() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(
+             std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
+std::shared_ptr<spdlog::logger> Log() {
+  static std::shared_ptr<spdlog::logger> logger = [] {
+    auto l = spdlog::stderr_color_mt("worker");
+    l->set_pattern("%Y-%m-%dT%H:%M:%S.%e [%n] %l: %v");
+    l->flush_on(spdlog::level::info);
+    return l;
+  }();
+  return logger;
+}
+
+// At most this many iterations per Results message (keeps messages well under a MiB).
+constexpr int kMaxIterationsPerMessage = 16;
+
+// One assigned attempt. The training thread writes only the fields under `mutex`.
+struct Job {
+  farm::Assign assign;
+  std::thread thread;
+  std::atomic<bool> stop{false};
+
+  std::mutex mutex;
+  std::deque<farm::IterationResult> produced;  // not yet moved to the spool
+  int iterations_done = 0;
+  TimeMs last_progress_ms = 0;
+  bool ended = false;
+  JobOutcome outcome;
+
+  // Main thread only.
+  std::map<int, farm::IterationResult> spool;  // sent or not, waiting for the coordinator's ack
+  int last_acked = 0;
+  TimeMs last_sent_ms = 0;      // last Results / Finished / Failed / HandBack send
+  bool cancelled = false;       // the coordinator took it away: drop it without reporting
+  bool hand_back = false;       // we give it back (second signal): report HandBack
+  bool closing_sent = false;    // Finished / Failed / HandBack sent at least once
+  std::string key() const { return assign.job_id() + "#" + std::to_string(assign.attempt()); }
+};
+
+class Worker {
+ public:
+  Worker(const WorkerOptions& options, JobRunner& runner) : options_(options), runner_(runner) {
+    if (options_.slots <= 0) options_.slots = std::max(1u, std::thread::hardware_concurrency());
+    if (options_.name.empty()) {
+      char host[256] = {};
+      gethostname(host, sizeof host - 1);
+      host_ = host;
+      options_.name = host_ + ":" + std::to_string(getpid());
+    } else {
+      char host[256] = {};
+      gethostname(host, sizeof host - 1);
+      host_ = host;
+    }
+  }
+
+  int Run() {
+    Log()->info("worker {} with {} slots, coordinator {}", options_.name, options_.slots,
+                options_.connect);
+    Connect();
+    int handled_signals = 0;
+    while (true) {
+      const int signals = g_signals.load();
+      if (signals > handled_signals) {
+        handled_signals = signals;
+        if (signals == 1) {
+          draining_ = true;
+          Log()->info("signal: draining (no new jobs; {} running finish; a second signal hands "
+                      "them back)", jobs_.size());
+          SendHeartbeat();
+        } else {
+          return HandBackAllAndExit();
+        }
+      }
+      if (draining_ && jobs_.empty()) {
+        Log()->info("drained: exiting");
+        return exit_code_;
+      }
+      if (exit_code_ != kExitOk) return exit_code_;
+
+      const TimeMs now = NowMs();
+      if (socket_ == nullptr) {
+        if (now >= reconnect_at_ms_) Connect();
+      } else if (now - last_heard_ms_ > options_.coordinator_timeout_ms) {
+        Log()->warn("no reply from the coordinator for {} ms: reconnecting in {} ms",
+                    now - last_heard_ms_, backoff_ms_);
+        Disconnect();
+        continue;
+      }
+      if (socket_ != nullptr) {
+        std::vector<zmq::pollitem_t> items = {{socket_->handle(), 0, ZMQ_POLLIN, 0}};
+        zmq::poll(items, std::chrono::milliseconds(50));
+        if (items[0].revents & ZMQ_POLLIN) DrainSocket();
+      } else {
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      }
+      ServiceJobs();
+      if (socket_ != nullptr && NowMs() - last_heartbeat_ms_ >= options_.heartbeat_ms) {
+        SendHeartbeat();
+      }
+    }
+  }
+
+ private:
+  // ---- connection ---------------------------------------------------------------------------
+
+  void Connect() {
+    socket_ = std::make_unique<zmq::socket_t>(context_, zmq::socket_type::dealer);
+    socket_->set(zmq::sockopt::linger, 0);
+    socket_->set(zmq::sockopt::reconnect_ivl, 250);
+    socket_->connect(options_.connect);
+    last_heard_ms_ = NowMs();  // the timeout counts from the attempt
+    welcomed_ = false;
+    SendHello();
+  }
+
+  void Disconnect() {
+    socket_.reset();
+    welcomed_ = false;
+    // Exponential back-off with jitter (zguide Paranoid Pirate: 1 s .. 32 s; shorter here).
+    std::uniform_int_distribution<TimeMs> jitter(0, backoff_ms_ / 4);
+    reconnect_at_ms_ = NowMs() + backoff_ms_ + jitter(jitter_rng_);
+    backoff_ms_ = std::min(backoff_ms_ * 2, options_.max_backoff_ms);
+  }
+
+  void Send(farm::Envelope envelope) {
+    if (socket_ == nullptr) return;
+    const std::string bytes = client::Encode(std::move(envelope));
+    // A DEALER blocks only at its HWM; dontwait turns that into a dropped message, which the
+    // resend timers cover.
+    if (!socket_->send(zmq::buffer(bytes), zmq::send_flags::dontwait)) {
+      Log()->warn("send would block; will retry");
+    }
+  }
+
+  void SendHello() {
+    farm::Envelope e;
+    farm::Hello* hello = e.mutable_hello();
+    hello->set_worker(options_.name);
+    hello->set_host(host_);
+    hello->set_slots(options_.slots);
+    hello->set_draining(draining_);
+    for (auto& [key, job] : jobs_) {
+      if (job->cancelled) continue;
+      farm::RunningJob* running = hello->add_running();
+      running->set_job_id(job->assign.job_id());
+      running->set_attempt(job->assign.attempt());
+      running->set_last_acked_iteration(job->last_acked);
+      std::lock_guard lock(job->mutex);
+      running->set_iterations_done(job->iterations_done);
+    }
+    Send(std::move(e));
+  }
+
+  void SendHeartbeat() {
+    last_heartbeat_ms_ = NowMs();
+    farm::Envelope e;
+    farm::Heartbeat* hb = e.mutable_heartbeat();
+    hb->set_draining(draining_);
+    hb->set_free_slots(draining_ ? 0 : options_.slots - static_cast<int>(jobs_.size()));
+    const TimeMs now = NowMs();
+    for (auto& [key, job] : jobs_) {
+      if (job->cancelled) continue;
+      std::lock_guard lock(job->mutex);
+      // Application-level liveness: a job whose thread stopped advancing no longer renews its lease.
+      if (job->ended || now - job->last_progress_ms > options_.stall_ms) continue;
+      farm::JobProgress* p = hb->add_progress();
+      p->set_job_id(job->assign.job_id());
+      p->set_attempt(job->assign.attempt());
+      p->set_iteration(job->iterations_done);
+    }
+    Send(std::move(e));
+  }
+
+  // ---- incoming -----------------------------------------------------------------------------
+
+  void DrainSocket() {
+    while (socket_ != nullptr) {
+      zmq::message_t message;
+      if (!socket_->recv(message, zmq::recv_flags::dontwait)) return;
+      last_heard_ms_ = NowMs();
+      if (message.more()) {
+        Log()->warn("multi-frame message from the coordinator ignored");
+        while (message.more() && socket_->recv(message, zmq::recv_flags::dontwait)) {
+        }
+        continue;
+      }
+      farm::Envelope envelope;
+      const client::DecodeResult decoded = client::Decode(message.data(), message.size(), &envelope);
+      if (!decoded.ok) {
+        Log()->error("refused message from the coordinator: {}", decoded.message);
+        if (decoded.code == farm::Error::VERSION_MISMATCH) exit_code_ = kExitRefused;
+        continue;
+      }
+      Handle(envelope);
+    }
+  }
+
+  Job* FindJob(const std::string& job_id, int attempt) {
+    auto it = jobs_.find(job_id + "#" + std::to_string(attempt));
+    return it == jobs_.end() ? nullptr : it->second.get();
+  }
+
+  void Handle(const farm::Envelope& envelope) {
+    switch (envelope.body_case()) {
+      case farm::Envelope::kWelcome:
+        welcomed_ = true;
+        backoff_ms_ = 250;
+        // Replay everything unacknowledged on the new connection.
+        for (auto& [key, job] : jobs_) job->last_sent_ms = 0;
+        break;
+      case farm::Envelope::kHeartbeatAck: break;
+      case farm::Envelope::kAssign: OnAssign(envelope.assign()); break;
+      case farm::Envelope::kAck: OnAck(envelope.ack()); break;
+      case farm::Envelope::kCancel: {
+        const farm::Cancel& c = envelope.cancel();
+        if (Job* job = FindJob(c.job_id(), c.attempt())) {
+          Log()->warn("job {} attempt {} taken away: {}", c.job_id(), c.attempt(), c.reason());
+          job->cancelled = true;
+          job->stop = true;
+        }
+        break;
+      }
+      case farm::Envelope::kError: {
+        const farm::Error& error = envelope.error();
+        if (error.code() == farm::Error::UNEXPECTED && !hello_pending_) {
+          // A restarted coordinator does not know this connection: introduce ourselves again.
+          Log()->info("coordinator does not know this worker ({}): sending hello", error.message());
+          SendHello();
+          hello_pending_ = true;
+        } else if (error.code() == farm::Error::VERSION_MISMATCH) {
+          Log()->error("coordinator refused us: {}", error.message());
+          exit_code_ = kExitRefused;
+        } else if (error.code() != farm::Error::UNEXPECTED) {
+          Log()->error("coordinator error: {}", error.message());
+        }
+        break;
+      }
+      default:
+        Log()->warn("unexpected message '{}' from the coordinator ignored", client::BodyName(envelope));
+    }
+    if (envelope.body_case() == farm::Envelope::kWelcome) hello_pending_ = false;
+  }
+
+  void OnAssign(const farm::Assign& assign) {
+    const bool full = static_cast<int>(jobs_.size()) >= options_.slots;
+    if (draining_ || full || FindJob(assign.job_id(), assign.attempt()) != nullptr) {
+      farm::Envelope e;
+      e.mutable_hand_back()->set_job_id(assign.job_id());
+      e.mutable_hand_back()->set_attempt(assign.attempt());
+      e.mutable_hand_back()->set_reason(draining_ ? "worker draining" : "no free slot");
+      Send(std::move(e));
+      return;
+    }
+    auto job = std::make_unique<Job>();
+    job->assign = assign;
+    job->last_progress_ms = NowMs();
+    Job* raw = job.get();
+    Log()->info("job {} ({} seed {}) attempt {}: starting", assign.job_id(), assign.experiment(),
+                assign.seed(), assign.attempt());
+    raw->thread = std::thread([raw, this] {
+      JobOutcome outcome = runner_.Run(
+          raw->assign,
+          [raw](farm::IterationResult result) {
+            std::lock_guard lock(raw->mutex);
+            raw->iterations_done = result.iteration();
+            raw->last_progress_ms = NowMs();
+            raw->produced.push_back(std::move(result));
+          },
+          [raw] { return raw->stop.load(); });
+      std::lock_guard lock(raw->mutex);
+      raw->outcome = std::move(outcome);
+      raw->ended = true;
+    });
+    jobs_.emplace(raw->key(), std::move(job));
+  }
+
+  void OnAck(const farm::Ack& ack) {
+    Job* job = FindJob(ack.job_id(), ack.attempt());
+    if (job == nullptr) return;
+    for (int iteration : ack.iterations()) {
+      job->spool.erase(iteration);
+      job->last_acked = std::max(job->last_acked, iteration);
+    }
+    if (ack.closed()) {
+      Log()->info("job {} attempt {}: {} acknowledged", ack.job_id(), ack.attempt(),
+                  ack.finished() ? "finished" : "closed");
+      Remove(job);
+    }
+  }
+
+  void Remove(Job* job) {
+    job->stop = true;
+    if (job->thread.joinable()) job->thread.join();
+    jobs_.erase(job->key());
+  }
+
+  // ---- jobs ---------------------------------------------------------------------------------
+
+  void ServiceJobs() {
+    const TimeMs now = NowMs();
+    std::vector<Job*> finished_locally;
+    for (auto& [key, job_ptr] : jobs_) {
+      Job& job = *job_ptr;
+      bool ended = false;
+      JobOutcome outcome;
+      {
+        std::lock_guard lock(job.mutex);
+        while (!job.produced.empty()) {
+          farm::IterationResult r = std::move(job.produced.front());
+          job.produced.pop_front();
+          const int iteration = r.iteration();
+          job.spool.emplace(iteration, std::move(r));
+          job.last_sent_ms = 0;  // new results go out now
+        }
+        ended = job.ended;
+        outcome = job.outcome;
+      }
+      if (job.cancelled) {
+        if (ended) finished_locally.push_back(&job);
+        continue;
+      }
+      if (!welcomed_) continue;  // the spool waits for a connection
+      const bool due = now - job.last_sent_ms >= options_.resend_ms;
+      if (!job.spool.empty() && due) {
+        SendResults(job);
+        job.last_sent_ms = now;
+        continue;
+      }
+      if (!job.spool.empty()) continue;
+      // Everything acknowledged: report the end (after the results, so the store has every row).
+      if (job.hand_back || (ended && outcome.kind == JobOutcome::Kind::kStopped)) {
+        if (due) {
+          farm::Envelope e;
+          e.mutable_hand_back()->set_job_id(job.assign.job_id());
+          e.mutable_hand_back()->set_attempt(job.assign.attempt());
+          e.mutable_hand_back()->set_reason("worker shutting down");
+          Send(std::move(e));
+          job.last_sent_ms = now;
+        }
+      } else if (ended && due) {
+        farm::Envelope e;
+        if (outcome.kind == JobOutcome::Kind::kCompleted) {
+          e.mutable_finished()->set_job_id(job.assign.job_id());
+          e.mutable_finished()->set_attempt(job.assign.attempt());
+          std::lock_guard lock(job.mutex);
+          e.mutable_finished()->set_iterations(job.iterations_done);
+        } else {
+          e.mutable_failed()->set_job_id(job.assign.job_id());
+          e.mutable_failed()->set_attempt(job.assign.attempt());
+          e.mutable_failed()->set_reason(outcome.message);
+          e.mutable_failed()->set_deterministic(outcome.deterministic);
+          if (!job.closing_sent) {
+            Log()->warn("job {} attempt {} failed: {}", job.assign.job_id(), job.assign.attempt(),
+                        outcome.message);
+          }
+        }
+        job.closing_sent = true;
+        Send(std::move(e));
+        job.last_sent_ms = now;
+      }
+    }
+    for (Job* job : finished_locally) Remove(job);
+  }
+
+  void SendResults(Job& job) {
+    auto it = job.spool.begin();
+    while (it != job.spool.end()) {
+      farm::Envelope e;
+      farm::Results* results = e.mutable_results();
+      results->set_job_id(job.assign.job_id());
+      results->set_attempt(job.assign.attempt());
+      for (int n = 0; n < kMaxIterationsPerMessage && it != job.spool.end(); ++n, ++it) {
+        *results->add_iterations() = it->second;
+      }
+      Send(std::move(e));
+    }
+  }
+
+  int HandBackAllAndExit() {
+    Log()->warn("second signal: handing back {} running jobs now", jobs_.size());
+    for (auto& [key, job] : jobs_) {
+      job->stop = true;
+      job->hand_back = true;
+      job->last_sent_ms = 0;
+    }
+    // Hand-backs go out once the acknowledged spool allows it; wait a bounded time for the acks.
+    const TimeMs deadline = NowMs() + 3'000;
+    while (!jobs_.empty() && NowMs() < deadline && socket_ != nullptr) {
+      std::vector<zmq::pollitem_t> items = {{socket_->handle(), 0, ZMQ_POLLIN, 0}};
+      zmq::poll(items, std::chrono::milliseconds(50));
+      if (items[0].revents & ZMQ_POLLIN) DrainSocket();
+      ServiceJobsForHandBack();
+    }
+    Log()->info("exiting with {} jobs not acknowledged (their leases expire)", jobs_.size());
+    spdlog::shutdown();
+    // Training threads may be inside an iteration; they hold no external resources, so the
+    // process ends without waiting for them.
+    std::_Exit(kExitOk);
+  }
+
+  void ServiceJobsForHandBack() {
+    // Same as ServiceJobs, but jobs are removed on the HandBack ack instead of being joined when
+    // their thread ends (OnAck joins; a thread mid-iteration is left to _Exit).
+    const TimeMs now = NowMs();
+    for (auto& [key, job] : jobs_) {
+      if (!welcomed_ || now - job->last_sent_ms < options_.resend_ms) continue;
+      farm::Envelope e;
+      e.mutable_hand_back()->set_job_id(job->assign.job_id());
+      e.mutable_hand_back()->set_attempt(job->assign.attempt());
+      e.mutable_hand_back()->set_reason("worker stopped by a second signal");
+      Send(std::move(e));
+      job->last_sent_ms = now;
+    }
+    for (auto it = jobs_.begin(); it != jobs_.end();) {
+      if (it->second->cancelled) {
+        it->second->thread.detach();
+        it = jobs_.erase(it);
+      } else {
+        ++it;
+      }
+    }
+  }
+
+  WorkerOptions options_;
+  JobRunner& runner_;
+  std::string host_;
+  zmq::context_t context_{1};
+  std::unique_ptr<zmq::socket_t> socket_;
+  std::map<std::string, std::unique_ptr<Job>> jobs_;  // by "job#attempt"
+  bool welcomed_ = false;
+  bool hello_pending_ = false;
+  bool draining_ = false;
+  int exit_code_ = kExitOk;
+  TimeMs last_heard_ms_ = 0;
+  TimeMs last_heartbeat_ms_ = 0;
+  TimeMs reconnect_at_ms_ = 0;
+  TimeMs backoff_ms_ = 250;
+  std::minstd_rand jitter_rng_{static_cast<unsigned>(getpid())};  // timing only, not results
+};
+
+}  // namespace
+
+bool WorkerOptions::IsValid(std::string* why) const {
+  if (connect.empty()) *why = "--connect: an endpoint is required";
+  else if (slots < 0) *why = "--slots: must be >= 1 (or 0 for the number of cores)";
+  else if (heartbeat_ms < 10) *why = "--heartbeat-ms: must be >= 10";
+  else if (coordinator_timeout_ms < 2 * heartbeat_ms)
+    *why = "--coordinator-timeout-ms: must be at least two heartbeats";
+  else return true;
+  return false;
+}
+
+int RunWorker(const WorkerOptions& options, JobRunner& runner) {
+  std::string why;
+  if (!options.IsValid(&why)) {
+    Log()->error("{}", why);
+    return kExitUsage;
+  }
+  g_signals.store(0);
+  std::signal(SIGTERM, OnSignal);
+  std::signal(SIGINT, OnSignal);
+  Worker worker(options, runner);
+  return worker.Run();
+}
+
+void AddWorkerCommand(CLI::App& app, int* exit_code) {
+  static WorkerOptions options;
+  CLI::App* command = app.add_subcommand("worker", "Run jobs for a coordinator");
+  command->add_option("--connect", options.connect, "Coordinator endpoint")->capture_default_str();
+  command->add_option("--slots", options.slots, "Jobs at once (default: number of cores)");
+  command->add_option("--name", options.name, "Worker name (default: host:pid)");
+  command->add_option("--heartbeat-ms", options.heartbeat_ms, "Heartbeat period [ms]")
+      ->capture_default_str();
+  command->add_option("--coordinator-timeout-ms", options.coordinator_timeout_ms,
+                      "Reconnect after this long without a reply [ms]")
+      ->capture_default_str();
+  command->callback([exit_code] {
+    MdgpsJobRunner runner;
+    *exit_code = RunWorker(options, runner);
+  });
+}
+
+}  // namespace gps::farm_worker
