@@ -14,6 +14,7 @@
 #include "gps/config/sweep.h"
 #include "gps/fly/fly.h"
 #include "gps/train/train.h"
+#include "report_command.h"
 
 namespace {
 
@@ -123,6 +124,25 @@ void AddTrain(CLI::App& app, TrainArgs& args, int& exit_code) {
   });
 }
 
+void AddReport(CLI::App& app, gps::app::ReportCommandOptions& options,
+               std::vector<std::string>& levels, int& exit_code) {
+  CLI::App* report = app.add_subcommand("report", "Write CSV, figures and index.html from a store");
+  report->add_option("--db", options.db_path, "Results store (SQLite)")->required();
+  report->add_option("--sweep", options.sweep, "Only this sweep (default: every sweep in the store)");
+  report->add_option("--out", options.out_dir, "Output directory")->required();
+  report->add_flag("--bootstrap", options.bootstrap,
+                   "Also the median over seeds with a bootstrap confidence interval");
+  report->add_option("--level", levels, "Mark the first iteration reaching this cost (repeatable)");
+  report->add_option("--level-of", options.level_experiments,
+                     "Use this experiment's final median cost as a level (repeatable)");
+  report->add_flag("--policy-figures", options.policy_figures, "Also draw the global policy's cost");
+  report->add_flag("--no-figures{false}", options.figures, "CSV and index.html only (no gnuplot)");
+  report->callback([&options, &levels, &exit_code] {
+    for (const auto& level : levels) options.levels.push_back(gps::fly::ParseNumber(level, "--level"));
+    exit_code = gps::app::RunReportCommand(options, std::cerr);
+  });
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -135,6 +155,9 @@ int main(int argc, char** argv) {
   AddSweep(app, sweep_args, exit_code);
   TrainArgs train_args;
   AddTrain(app, train_args, exit_code);
+  gps::app::ReportCommandOptions report_options;
+  std::vector<std::string> report_levels;
+  AddReport(app, report_options, report_levels, exit_code);
 
   try {
     app.parse(argc, argv);

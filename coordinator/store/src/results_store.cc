@@ -1231,6 +1231,23 @@ Status ResultsStore::AttemptIterations(const std::string& job_id, int attempt, b
   return impl_->ReadAttempt(row.rowid, attempt, with_distances, out);
 }
 
+Status ResultsStore::SweepTexts(const std::string& sweep,
+                                std::vector<std::pair<std::string, std::string>>* out) {
+  out->clear();
+  Statement q;
+  if (q.Prepare(impl_->db,
+                "SELECT name, file_text FROM sweeps WHERE ?1 = '' OR name = ?1 ORDER BY sweep_id") !=
+      SQLITE_OK) {
+    return impl_->SqliteError("reading sweeps");
+  }
+  q.Bind(1, sweep);
+  int rc;
+  while ((rc = q.Step()) == SQLITE_ROW) out->emplace_back(q.Text(0), q.Text(1));
+  if (rc != SQLITE_DONE) return impl_->SqliteError("reading sweeps");
+  if (!sweep.empty() && out->empty()) return Status::Error(Status::Code::kNotFound, "no sweep named '" + sweep + "'");
+  return Status::Ok();
+}
+
 Status ResultsStore::Settings(ConnectionSettings* out) {
   // Plain PRAGMA statements: not every pragma is available as a table-valued function.
   auto read = [&](const char* sql, std::string* text) -> Status {

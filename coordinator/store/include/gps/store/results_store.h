@@ -285,6 +285,11 @@ class ResultsStore {
   Status AttemptIterations(const std::string& job_id, int attempt, bool with_distances,
                            std::vector<IterationRecord>* out);
 
+  /// (name, submitted file text) of `sweep`, or of every sweep if empty, in creation order: the
+  /// report rebuilds each sweep's figure groups from the text exactly as it was submitted.
+  Status SweepTexts(const std::string& sweep,
+                    std::vector<std::pair<std::string, std::string>>* out);
+
   /// PRAGMA values in force on the write connection.
   Status Settings(ConnectionSettings* out);
 

@@ -1,0 +1,97 @@
+#include "report_command.h"
+
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <ostream>
+
+#include "gps/config/sweep.h"
+#include "gps/report/report.h"
+#include "gps/store/results_store.h"
+
+namespace gps::app {
+namespace {
+
+report::IterationData ToIterationData(const store::IterationRecord& record) {
+  report::IterationData data;
+  data.iteration = record.iteration;
+  data.sample_costs = record.sample_cost;
+  data.sample_unstable = record.sample_unstable;
+  data.policy_costs = record.policy_cost;
+  data.policy_unstable = record.policy_unstable;
+  data.test_costs = record.test_cost;
+  data.test_unstable = record.test_unstable.value_or(-1);
+  for (const auto& curve : record.distances) {
+    if (curve.kind == store::TrajectoryKind::kSample) data.sample_distances_m.push_back(curve.distances_m);
+  }
+  return data;
+}
+
+int WriteOneSweep(store::ResultsStore& results, const std::string& name, const std::string& text,
+                  const ReportCommandOptions& options, const std::string& out_dir,
+                  std::ostream& err) {
+  report::ReportInput input;
+  try {
+    input.sweep = config::LoadSweepText(text, name + " (as submitted)");
+  } catch (const config::SweepError& e) {
+    err << "gpsfarm report: the stored text of sweep '" << name << "' no longer loads:\n" << e.what();
+    return 2;
+  }
+  std::vector<store::CompletedRun> runs;
+  const store::Status status = results.CompletedRuns(name, "", /*with_distances=*/true, &runs);
+  if (!status.ok()) {
+    err << "gpsfarm report: " << status.ToString() << "\n";
+    return 2;
+  }
+  std::map<std::string, report::ExperimentData> by_experiment;
+  for (const auto& experiment : input.sweep.experiments) by_experiment[experiment.name].name = experiment.name;
+  for (const auto& run : runs) {
+    report::SeedRun seed_run;
+    seed_run.seed = static_cast<std::uint64_t>(run.seed);
+    for (const auto& record : run.iterations) seed_run.iterations.push_back(ToIterationData(record));
+    by_experiment[run.experiment].name = run.experiment;
+    by_experiment[run.experiment].seeds.push_back(std::move(seed_run));
+  }
+  for (const auto& experiment : input.sweep.experiments) {
+    input.experiments.push_back(std::move(by_experiment[experiment.name]));
+  }
+  input.options.seed_median_bootstrap = options.bootstrap;
+  input.options.cost_levels = options.levels;
+  input.options.level_experiments = options.level_experiments;
+  input.options.policy_figures = options.policy_figures;
+  input.options.figures = options.figures;
+  return report::WriteReport(input, out_dir, err) == 0 ? 0 : 1;
+}
+
+}  // namespace
+
+int RunReportCommand(const ReportCommandOptions& options, std::ostream& err) {
+  if (!std::filesystem::exists(options.db_path)) {
+    err << "gpsfarm report: --db: no store at '" << options.db_path << "'\n";
+    return 2;
+  }
+  std::unique_ptr<store::ResultsStore> results;
+  store::Status status = store::ResultsStore::Open(options.db_path, {}, &results);
+  if (!status.ok()) {
+    err << "gpsfarm report: " << options.db_path << ": " << status.ToString() << "\n";
+    return 2;
+  }
+  std::vector<std::pair<std::string, std::string>> sweeps;
+  status = results->SweepTexts(options.sweep, &sweeps);
+  if (!status.ok()) {
+    err << "gpsfarm report: " << status.ToString() << "\n";
+    return 2;
+  }
+  if (sweeps.empty()) {
+    err << "gpsfarm report: the store holds no sweep yet\n";
+    return 2;
+  }
+  for (const auto& [name, text] : sweeps) {
+    const std::string out = sweeps.size() == 1 ? options.out_dir : options.out_dir + "/" + name;
+    const int rc = WriteOneSweep(*results, name, text, options, out, err);
+    if (rc != 0) return rc;
+  }
+  return 0;
+}
+
+}  // namespace gps::app

@@ -1,0 +1,26 @@
+#pragma once
+
+// `gpsfarm report --db PATH [--sweep NAME] --out DIR`: reads the completed runs of a store and
+// writes the report (CSV, figures, index.html) through gps::report.
+
+#include <iosfwd>
+#include <string>
+#include <vector>
+
+namespace gps::app {
+
+struct ReportCommandOptions {
+  std::string db_path;
+  std::string sweep;    ///< empty: every sweep of the store (one report subfolder each if several)
+  std::string out_dir;
+  bool bootstrap = false;
+  std::vector<double> levels;
+  std::vector<std::string> level_experiments;
+  bool policy_figures = false;
+  bool figures = true;
+};
+
+/// Returns 0, or 2 (with a message on `err`) for a missing store or sweep, 1 if writing failed.
+int RunReportCommand(const ReportCommandOptions& options, std::ostream& err);
+
+}  // namespace gps::app
