@@ -2,6 +2,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -12,6 +13,21 @@
 #include <zmq.hpp>
 
 namespace gps::client {
+
+namespace {
+
+// zmq::poll, with a signal's EINTR treated as a wake-up without events (the loop checks its
+// signal flags next).
+void PollIgnoringSignals(std::vector<zmq::pollitem_t>& items, std::chrono::milliseconds timeout) {
+  try {
+    zmq::poll(items, timeout);
+  } catch (const zmq::error_t& e) {
+    if (e.num() != EINTR) throw;
+    for (zmq::pollitem_t& item : items) item.revents = 0;
+  }
+}
+
+}  // namespace
 
 std::optional<farm::Envelope> Request(const std::string& endpoint, const farm::Envelope& request,
                                       int timeout_ms, std::string* why) {
@@ -40,7 +56,7 @@ std::optional<farm::Envelope> Request(const std::string& endpoint, const farm::E
              std::to_string(timeout_ms) + " ms";
       return std::nullopt;
     }
-    zmq::poll(items, left);
+    PollIgnoringSignals(items, left);
     if (!(items[0].revents & ZMQ_POLLIN)) continue;
     zmq::message_t message;
     if (!socket.recv(message, zmq::recv_flags::dontwait)) continue;

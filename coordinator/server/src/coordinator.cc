@@ -7,8 +7,10 @@
 #include <sqlite3.h>
 
 #include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <csignal>
+#include <cstdlib>
 #include <cstdio>
 #include <deque>
 #include <fstream>
@@ -30,6 +32,17 @@ namespace gps::server {
 
 namespace {
 
+// zmq::poll, with a signal's EINTR treated as a wake-up without events (the loop checks its
+// signal flags next).
+void PollIgnoringSignals(std::vector<zmq::pollitem_t>& items, std::chrono::milliseconds timeout) {
+  try {
+    zmq::poll(items, timeout);
+  } catch (const zmq::error_t& e) {
+    if (e.num() != EINTR) throw;
+    for (zmq::pollitem_t& item : items) item.revents = 0;
+  }
+}
+
 using scheduler::TimeMs;
 
 std::atomic<int> g_stop_signal{0};
@@ -40,6 +53,7 @@ std::shared_ptr<spdlog::logger> Log() {
     auto l = spdlog::stderr_color_mt("coord");
     l->set_pattern("%Y-%m-%dT%H:%M:%S.%e [%n] %l: %v");
     l->flush_on(spdlog::level::info);
+    if (const char* level = std::getenv("GPSFARM_LOG")) l->set_level(spdlog::level::from_str(level));
     return l;
   }();
   return logger;
@@ -233,7 +247,7 @@ class Coordinator {
 
     std::vector<zmq::pollitem_t> items = {{socket_.handle(), 0, ZMQ_POLLIN, 0}};
     while (g_stop_signal.load() == 0) {
-      zmq::poll(items, std::chrono::milliseconds(PollTimeoutMs()));
+      PollIgnoringSignals(items, std::chrono::milliseconds(PollTimeoutMs()));
       const TimeMs now = clock_.NowMs();
       ExpireLeases(now);
       DropSilentPeers(now);
@@ -448,6 +462,7 @@ class Coordinator {
   }
 
   void OnHeartbeat(Peer& peer, const farm::Heartbeat& heartbeat) {
+    Log()->debug("heartbeat from {}: {} jobs", peer.name, heartbeat.progress_size());
     peer.draining = heartbeat.draining();
     for (const farm::JobProgress& p : heartbeat.progress()) {
       const scheduler::Decision d = scheduler_.Heartbeat(p.job_id(), p.attempt());

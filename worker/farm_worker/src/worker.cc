@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <csignal>
 #include <cstdlib>
@@ -23,6 +24,17 @@
 namespace gps::farm_worker {
 
 namespace {
+
+// zmq::poll, with a signal's EINTR treated as a wake-up without events (the loop checks its
+// signal flags next).
+void PollIgnoringSignals(std::vector<zmq::pollitem_t>& items, std::chrono::milliseconds timeout) {
+  try {
+    zmq::poll(items, timeout);
+  } catch (const zmq::error_t& e) {
+    if (e.num() != EINTR) throw;
+    for (zmq::pollitem_t& item : items) item.revents = 0;
+  }
+}
 
 using TimeMs = std::int64_t;
 
@@ -122,7 +134,7 @@ class Worker {
       }
       if (socket_ != nullptr) {
         std::vector<zmq::pollitem_t> items = {{socket_->handle(), 0, ZMQ_POLLIN, 0}};
-        zmq::poll(items, std::chrono::milliseconds(50));
+        PollIgnoringSignals(items, std::chrono::milliseconds(50));
         if (items[0].revents & ZMQ_POLLIN) DrainSocket();
       } else {
         std::this_thread::sleep_for(std::chrono::milliseconds(50));
@@ -195,8 +207,9 @@ class Worker {
     for (auto& [key, job] : jobs_) {
       if (job->cancelled) continue;
       std::lock_guard lock(job->mutex);
-      // Application-level liveness: a job whose thread stopped advancing no longer renews its lease.
-      if (job->ended || now - job->last_progress_ms > options_.stall_ms) continue;
+      // Application-level liveness: a job whose training thread stopped advancing no longer renews
+      // its lease. An ended job still does while its end is being reported.
+      if (!job->ended && now - job->last_progress_ms > options_.stall_ms) continue;
       farm::JobProgress* p = hb->add_progress();
       p->set_job_id(job->assign.job_id());
       p->set_attempt(job->assign.attempt());
@@ -315,6 +328,7 @@ class Worker {
       job->spool.erase(iteration);
       job->last_acked = std::max(job->last_acked, iteration);
     }
+    if (job->spool.empty()) job->last_sent_ms = 0;  // what comes next (Finished) goes out now
     if (ack.closed()) {
       Log()->info("job {} attempt {}: {} acknowledged", ack.job_id(), ack.attempt(),
                   ack.finished() ? "finished" : "closed");
@@ -421,7 +435,7 @@ class Worker {
     const TimeMs deadline = NowMs() + 3'000;
     while (!jobs_.empty() && NowMs() < deadline && socket_ != nullptr) {
       std::vector<zmq::pollitem_t> items = {{socket_->handle(), 0, ZMQ_POLLIN, 0}};
-      zmq::poll(items, std::chrono::milliseconds(50));
+      PollIgnoringSignals(items, std::chrono::milliseconds(50));
       if (items[0].revents & ZMQ_POLLIN) DrainSocket();
       ServiceJobsForHandBack();
     }
