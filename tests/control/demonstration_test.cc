@@ -1,5 +1,6 @@
 #include "gps/control/demonstration.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <cstdlib>
@@ -540,6 +541,165 @@ TEST(DemonstrationTest, LinearizedSquigglyDemonstrationReproducesItsNominal) {
   EXPECT_LT(r.pooled, 0.05);
 }
 
+// ---- the regression itself, on synthetic data with a known answer --------------------------
+
+// N rollouts of T steps whose states are standard normal and whose "controller outputs" are exactly
+// A x + b_t (one gain for every step, a different intercept per step).
+std::vector<Rollout> LinearData(int N, int steps, const MatrixXd& A, RandomStream& rng) {
+  std::vector<Rollout> rollouts(N);
+  for (Rollout& r : rollouts) {
+    r.X.resize(steps + 1, 13);
+    rng.FillNormal(r.X);
+    r.U_policy.resize(steps, 4);
+    r.U = r.U_policy;
+    for (int t = 0; t < steps; ++t) {
+      r.U_policy.row(t) = (A * r.X.row(t).transpose()).transpose();
+      r.U_policy.row(t).array() += 10.0 * t;  // per-step intercept b_t
+    }
+  }
+  return rollouts;
+}
+
+TEST(RegressFeedbackGainsTest, RecoversExactLinearGainsWithAndWithoutPooling) {
+  RandomStream rng(5, "linear_data");
+  MatrixXd A(4, 13);
+  rng.FillNormal(A);
+  const std::vector<Rollout> rollouts = LinearData(20, 12, A, rng);
+  for (const int w : {0, 1, 3}) {
+    SCOPED_TRACE(w);
+    SubPolicyOptions options;
+    options.pooling_half_width = w;
+    options.ridge_lambda = 1e-12;
+    const std::vector<MatrixXd> K = RegressFeedbackGains(rollouts, options);
+    ASSERT_EQ(K.size(), 12u);
+    // 20 points in 13 dimensions (more with pooling): exact up to the λ bias (~1e-12/20).
+    // Pooling without per-step centring would mix the intercepts 10 t into the gains.
+    for (const MatrixXd& K_t : K) EXPECT_TRUE(gps::testing::MatricesNear(K_t, A, 1e-9));
+  }
+}
+
+TEST(RegressFeedbackGainsTest, PoolingWindowIsClippedAndZeroWidthIsPerStep) {
+  // Gains that change with t: pooling w = 0 must recover each step's own gain, and w ≥ 1 the
+  // least-squares gain of the clipped window (at t = 0 the window is steps 0..w only).
+  RandomStream rng(6, "switching_data");
+  MatrixXd A0(4, 13), A1(4, 13);
+  rng.FillNormal(A0);
+  rng.FillNormal(A1);
+  std::vector<Rollout> rollouts = LinearData(30, 6, A0, rng);
+  for (Rollout& r : rollouts) {
+    for (int t = 3; t < 6; ++t) r.U_policy.row(t) = (A1 * r.X.row(t).transpose()).transpose();
+  }
+  SubPolicyOptions options;
+  options.ridge_lambda = 1e-12;
+  const std::vector<MatrixXd> per_step = RegressFeedbackGains(rollouts, options);
+  for (int t = 0; t < 6; ++t) {
+    EXPECT_TRUE(gps::testing::MatricesNear(per_step[t], t < 3 ? A0 : A1, 1e-9)) << t;
+  }
+  options.pooling_half_width = 2;
+  const std::vector<MatrixXd> pooled = RegressFeedbackGains(rollouts, options);
+  EXPECT_TRUE(gps::testing::MatricesNear(pooled[0], A0, 1e-9));  // window 0..2
+  EXPECT_TRUE(gps::testing::MatricesNear(pooled[5], A1, 1e-9));  // window 3..5
+  EXPECT_FALSE(gps::testing::MatricesNear(pooled[2], A0, 1e-3));  // window 0..4 mixes the two
+}
+
+TEST(RegressFeedbackGainsTest, RelativeRidgeShrinksBy1PlusLambdaAndIsScaleInvariant) {
+  RandomStream rng(7, "ridge_data");
+  MatrixXd A = MatrixXd::Zero(4, 13);
+  A.col(4) << 1.0, -2.0, 3.0, 0.5;
+  std::vector<Rollout> rollouts = LinearData(25, 3, A, rng);
+  // Only state 4 varies: one regressor, so K = K_ols / (1 + λ_rel) exactly (absolute λ ≈ 0).
+  for (Rollout& r : rollouts) {
+    for (int j = 0; j < 13; ++j) {
+      if (j != 4) r.X.col(j).setConstant(0.5);
+    }
+  }
+  SubPolicyOptions options;
+  options.ridge_lambda = 1e-300;
+  options.ridge_lambda_relative = 0.25;
+  const std::vector<MatrixXd> K = RegressFeedbackGains(rollouts, options);
+  for (const MatrixXd& K_t : K) EXPECT_TRUE(gps::testing::MatricesNear(K_t, A / 1.25, 1e-12));
+  // Scaling a state by c scales its gain column by 1/c: the relative ridge sees standardised
+  // states. (An absolute λ would not: it shrinks small-scale states more.)
+  std::vector<Rollout> scaled = LinearData(25, 3, MatrixXd::Zero(4, 13), rng);
+  std::vector<Rollout> original = scaled;
+  MatrixXd B(4, 13);
+  rng.FillNormal(B);
+  for (int n = 0; n < 25; ++n) {
+    for (int t = 0; t < 3; ++t) {
+      original[n].U_policy.row(t) = (B * original[n].X.row(t).transpose()).transpose();
+      original[n].U_policy(t, 0) += 0.3 * rng.Normal();  // noise, so that the ridge matters
+    }
+    scaled[n].U_policy = original[n].U_policy;
+    scaled[n].X.col(2) *= 1e-3;
+  }
+  options.ridge_lambda_relative = 0.1;
+  const std::vector<MatrixXd> K_original = RegressFeedbackGains(original, options);
+  const std::vector<MatrixXd> K_scaled = RegressFeedbackGains(scaled, options);
+  for (int t = 0; t < 3; ++t) {
+    MatrixXd expected = K_original[t];
+    expected.col(2) *= 1e3;
+    EXPECT_TRUE(gps::testing::MatricesNear(K_scaled[t], expected, 1e-8 * expected.norm()));
+  }
+}
+
+TEST(RegressFeedbackGainsTest, LinearizeDemonstrationIsRolloutsThenRegression) {
+  const sim::SimplifiedQuadcopter plant;
+  const State x0 = sim::StateAtRest(Vector3d(1, -0.5, 0.5));
+  const Demonstration demo =
+      MakeDemonstration(HighQuality(ControllerGains::Smooth()), plant, x0, T, kTarget, kSeed, 1);
+  SubPolicyOptions options;
+  options.regression_rollouts = 12;
+  options.pooling_half_width = 1;
+  options.ridge_lambda_relative = 1e-2;
+  const std::vector<Rollout> rollouts = RegressionRollouts(demo, plant, options, kSeed, 1);
+  ASSERT_EQ(rollouts.size(), 12u);
+  const TiltPrioritizedController controller(ControllerGains::Smooth(), plant.params());
+  RandomStream stream(kSeed, DemoStreamName("regression", 1, 7));
+  const Rollout expected = RunRollout(plant, ControllerPolicy(controller, kTarget), x0, T, kTarget,
+                                      DrawInputNoise(T, options.regression_noise_variance, stream));
+  EXPECT_EQ(rollouts[7].X, expected.X);
+  EXPECT_EQ(rollouts[7].U_policy, expected.U_policy);
+  const std::vector<MatrixXd> K = RegressFeedbackGains(rollouts, options);
+  const traj::LinearGaussianPolicy tvlg = LinearizeDemonstration(demo, plant, options, kSeed, 1);
+  for (int t = 0; t < T; ++t) EXPECT_EQ(tvlg.K[t], K[t]) << t;
+}
+
+// The cause of the thesis-gain first-iteration instability (see the study program
+// control_subpolicy_study): with K_ω,z·dt ≈ 147 the yaw-rate loop is a bang-bang switch between the
+// |Mz| limits whose period-2 limit cycles (ω_z alternating between a and a + 10.9 rad/s) are
+// neutrally stable for a whole interval of a, i.e. of the mean yaw rate, so a 0.1 N·m perturbation
+// picks a different yaw drift. The 40 regression rollouts therefore spread over the whole yaw
+// circle (median attitude distance to the nominal > 1 rad after 0.6 s, measured 1.1–2.2), where
+// no linear model in the 13 states can follow the body-frame controller; the smooth gains stay
+// within ~0.1 rad. This pins that property, so that a change in the controller or the plant that
+// removes (or worsens) it is noticed.
+TEST(DemonstrationTest, ThesisGainsYawIsNotReproducibleAcrossRegressionRollouts) {
+  const sim::SimplifiedQuadcopter plant;
+  const std::vector<Vector3d> positions = InitialPositions(0, 4, "conditions");
+  for (const ControllerGains& gains : {ControllerGains::Thesis(), ControllerGains::Smooth()}) {
+    const bool thesis = gains.K_omega.z() > 100.0;
+    for (int c = 0; c < 4; ++c) {
+      SCOPED_TRACE(c);
+      const Demonstration demo = MakeDemonstration(HighQuality(gains), plant,
+                                                   sim::StateAtRest(positions[c]), T, kTarget, 0, c);
+      const std::vector<Rollout> rollouts = RegressionRollouts(demo, plant, {}, 0, c);
+      for (const int t : {20, 40, 79}) {
+        std::vector<double> distance;
+        const Eigen::Quaterniond q_bar = sim::AttitudeOf(demo.nominal.X.row(t).transpose());
+        for (const Rollout& r : rollouts) {
+          distance.push_back(q_bar.angularDistance(sim::AttitudeOf(r.X.row(t).transpose())));
+        }
+        std::nth_element(distance.begin(), distance.begin() + 20, distance.end());
+        if (thesis) {
+          EXPECT_GT(distance[20], 0.8) << t;
+        } else {
+          EXPECT_LT(distance[20], 0.2) << t;
+        }
+      }
+    }
+  }
+}
+
 TEST(DemonstrationTest, InvalidSettingsThrow) {
   const sim::SimplifiedQuadcopter plant;
   const State x0 = sim::StateAtRest(Vector3d(1, 1, 1));
@@ -557,6 +717,16 @@ TEST(DemonstrationTest, InvalidSettingsThrow) {
   options.regression_rollouts = 1;
   EXPECT_FALSE(options.IsValid());
   EXPECT_THROW(LinearizeDemonstration(demo, plant, options, 1, 0), std::invalid_argument);
+  options = SubPolicyOptions{};
+  options.pooling_half_width = -1;
+  EXPECT_FALSE(options.IsValid());
+  EXPECT_THROW(RegressionRollouts(demo, plant, options, 1, 0), std::invalid_argument);
+  options = SubPolicyOptions{};
+  options.ridge_lambda_relative = -1e-3;
+  EXPECT_FALSE(options.IsValid(&why));
+  EXPECT_NE(why.find("relative"), std::string::npos);
+  EXPECT_THROW(RegressFeedbackGains(RegressionRollouts(demo, plant, {}, 1, 0), options),
+               std::invalid_argument);
 }
 
 }  // namespace

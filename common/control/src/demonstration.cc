@@ -1,7 +1,9 @@
 #include "gps/control/demonstration.h"
 
+#include <algorithm>
 #include <cmath>
 #include <memory>
+#include <utility>
 #include <stdexcept>
 
 #include <Eigen/Cholesky>
@@ -208,6 +210,9 @@ bool SubPolicyOptions::IsValid(std::string* why) const {
   if (regression_rollouts < 2) return fail("regression_rollouts must be >= 2");
   if (!(regression_noise_variance > 0.0)) return fail("regression_noise_variance must be > 0");
   if (!(ridge_lambda > 0.0)) return fail("ridge_lambda must be > 0");
+  if (!(ridge_lambda_relative >= 0.0) || !std::isfinite(ridge_lambda_relative))
+    return fail("ridge_lambda_relative must be finite and >= 0");
+  if (pooling_half_width < 0) return fail("pooling_half_width must be >= 0");
   if (!(initial_variance > 0.0)) return fail("initial_variance must be > 0");
   if (!(variance_discount >= 0.0) || !std::isfinite(variance_discount))
     return fail("variance_discount must be finite and >= 0");
@@ -227,53 +232,86 @@ std::vector<double> VarianceSchedule(int T, double variance, double discount,
   return schedule;
 }
 
-traj::LinearGaussianPolicy LinearizeDemonstration(const Demonstration& demo,
-                                                  const sim::SimplifiedQuadcopter& plant,
-                                                  const SubPolicyOptions& options,
-                                                  std::uint64_t seed, int condition) {
+std::vector<Rollout> RegressionRollouts(const Demonstration& demo,
+                                        const sim::SimplifiedQuadcopter& plant,
+                                        const SubPolicyOptions& options, std::uint64_t seed,
+                                        int condition) {
   std::string why;
   if (!options.IsValid(&why)) throw std::invalid_argument(why);
   const Rollout& nominal = demo.nominal;
   const int T = nominal.T();
-  const int N = options.regression_rollouts;
   const TiltPrioritizedController controller(demo.spec.gains, plant.params());
   const PolicyFunction policy = ControllerPolicy(controller, demo.controller_target);
   const sim::State x0 = nominal.X.row(0).transpose();
-
   // Thesis III.C: rollouts near the nominal, input noise in the loop, the controller's unmodified
   // outputs stored with the visited states. A squiggly nominal keeps its own noise underneath.
   std::vector<Rollout> rollouts;
-  rollouts.reserve(N);
-  for (int n = 0; n < N; ++n) {
+  rollouts.reserve(options.regression_rollouts);
+  for (int n = 0; n < options.regression_rollouts; ++n) {
     RandomStream stream(seed, DemoStreamName("regression", condition, n));
     const MatrixXd noise =
         demo.nominal_noise + DrawInputNoise(T, options.regression_noise_variance, stream);
     rollouts.push_back(RunRollout(plant, policy, x0, T, nominal.target, noise));
   }
+  return rollouts;
+}
 
-  traj::LinearGaussianPolicy result(T, kStateDim, kActionDim);
-  const std::vector<double> variance =
-      VarianceSchedule(T, options.initial_variance, options.variance_discount, options.direction);
+std::vector<MatrixXd> RegressFeedbackGains(const std::vector<Rollout>& rollouts,
+                                           const SubPolicyOptions& options) {
+  std::string why;
+  if (!options.IsValid(&why)) throw std::invalid_argument(why);
+  const int N = static_cast<int>(rollouts.size());
+  GPS_DEMAND(N >= 2);
+  const int T = rollouts.front().T();
+  GPS_DEMAND(T >= 1);
+  for (const Rollout& r : rollouts) GPS_DEMAND(r.T() == T);
+  const int w = options.pooling_half_width;
+
+  std::vector<MatrixXd> K(T);
   MatrixXd Xc(N, kStateDim), Yc(N, kActionDim);
   MatrixXd gram(kStateDim, kStateDim), cross(kStateDim, kActionDim);
   Eigen::LLT<MatrixXd> llt(kStateDim);
   for (int t = 0; t < T; ++t) {
-    for (int n = 0; n < N; ++n) {
-      Xc.row(n) = rollouts[n].X.row(t);
-      Yc.row(n) = rollouts[n].U_policy.row(t);
+    gram.setZero();
+    cross.setZero();
+    for (int s = std::max(0, t - w); s <= std::min(T - 1, t + w); ++s) {
+      for (int n = 0; n < N; ++n) {
+        Xc.row(n) = rollouts[n].X.row(s);
+        Yc.row(n) = rollouts[n].U_policy.row(s);
+      }
+      // Centre each step at its own mean, so the unpenalised per-step intercept drops out of the
+      // ridge problem.
+      const VectorXd x_mean = Xc.colwise().mean().transpose();
+      const VectorXd y_mean = Yc.colwise().mean().transpose();
+      Xc.rowwise() -= x_mean.transpose();
+      Yc.rowwise() -= y_mean.transpose();
+      gram.noalias() += Xc.transpose() * Xc;
+      cross.noalias() += Xc.transpose() * Yc;
     }
-    // Centre, so the unpenalised intercept drops out of the ridge problem.
-    const VectorXd x_mean = Xc.colwise().mean().transpose();
-    const VectorXd y_mean = Yc.colwise().mean().transpose();
-    Xc.rowwise() -= x_mean.transpose();
-    Yc.rowwise() -= y_mean.transpose();
-    gram.noalias() = Xc.transpose() * Xc;
-    gram.diagonal().array() += options.ridge_lambda;  // Tikhonov λ (thesis III.C)
-    cross.noalias() = Xc.transpose() * Yc;
+    // Tikhonov λ (thesis III.C), optionally plus a part relative to each state's spread.
+    const VectorXd ridge = options.ridge_lambda_relative * gram.diagonal();
+    gram.diagonal().array() += options.ridge_lambda + ridge.array();
     llt.compute(gram);
     GPS_DEMAND(llt.info() == Eigen::Success);  // SPD by construction (λ > 0)
-    llt.solveInPlace(cross);                   // cross = K_tᵀ
-    result.K[t] = cross.transpose();
+    llt.solveInPlace(cross);                   // cross = K_tᵀ = (X̃ᵀX̃ + Λ)⁻¹ X̃ᵀỸ
+    K[t] = cross.transpose();
+  }
+  return K;
+}
+
+traj::LinearGaussianPolicy LinearizeDemonstration(const Demonstration& demo,
+                                                  const sim::SimplifiedQuadcopter& plant,
+                                                  const SubPolicyOptions& options,
+                                                  std::uint64_t seed, int condition) {
+  const std::vector<Rollout> rollouts = RegressionRollouts(demo, plant, options, seed, condition);
+  std::vector<MatrixXd> K = RegressFeedbackGains(rollouts, options);
+  const Rollout& nominal = demo.nominal;
+  const int T = nominal.T();
+  traj::LinearGaussianPolicy result(T, kStateDim, kActionDim);
+  const std::vector<double> variance =
+      VarianceSchedule(T, options.initial_variance, options.variance_discount, options.direction);
+  for (int t = 0; t < T; ++t) {
+    result.K[t] = std::move(K[t]);
     // Thesis eqs. 18–19: mean ū_t + K_t (x − x̄_t) = K_t x + k_t.
     const sim::State x_bar = nominal.X.row(t).transpose();
     result.k[t] = nominal.U.row(t).transpose() - result.K[t] * x_bar;

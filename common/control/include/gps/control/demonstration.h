@@ -155,12 +155,20 @@ enum class VarianceScheduleDirection {
 struct SubPolicyOptions {
   int regression_rollouts = 40;             ///< noisy rollouts per condition for the regression
   double regression_noise_variance = 1e-2;  ///< input-noise variance of those rollouts
-  double ridge_lambda = 1e-6;               ///< Tikhonov λ
+  double ridge_lambda = 1e-6;               ///< Tikhonov λ (absolute, added to every state)
+  /// Optional scale-relative Tikhonov term (not in the thesis; 0 = off, the default): state j's
+  /// diagonal gets λ + ridge_lambda_relative·(X̃ᵀX̃)_jj, i.e. a ridge on standardised states.
+  double ridge_lambda_relative = 0.0;
+  /// Optional pooling (not in the thesis; 0 = off, the default): the gains of step t are fitted on
+  /// steps max(0, t−w)..min(T−1, t+w), each centred at its own step mean (one K_t, per-step
+  /// intercepts). Sums over the pooled steps, so λ weighs relatively less when w > 0.
+  int pooling_half_width = 0;
   double initial_variance = 1e-2;  ///< σ² of eq. 20; also σ²_init of the random sub-policy
   double variance_discount = 1.0;  ///< d_σ of eq. 20 ("initial variance discount")
   VarianceScheduleDirection direction = VarianceScheduleDirection::kAsPrinted;
 
-  /// False (with the reason in *why) unless rollouts ≥ 2, variances > 0, λ > 0, d_σ ≥ 0.
+  /// False (with the reason in *why) unless rollouts ≥ 2, variances > 0, λ > 0, relative λ ≥ 0,
+  /// pooling width ≥ 0, d_σ ≥ 0.
   bool IsValid(std::string* why = nullptr) const;
 };
 
@@ -168,6 +176,22 @@ struct SubPolicyOptions {
 /// T = 1), or σ² / exp(t δ) reversed. REQUIRES: T ≥ 1.
 std::vector<double> VarianceSchedule(int T, double variance, double discount,
                                      VarianceScheduleDirection direction);
+
+/// The `regression_rollouts` closed-loop rollouts of the demonstration's controller from x̄_0 that
+/// LinearizeDemonstration regresses on: rollout n's input noise is the nominal's plus fresh
+/// N(0, regression_noise_variance I₄) from DemoStreamName("regression", condition, n).
+/// REQUIRES: options.IsValid(); throws std::invalid_argument otherwise.
+std::vector<Rollout> RegressionRollouts(const Demonstration& demo,
+                                        const sim::SimplifiedQuadcopter& plant,
+                                        const SubPolicyOptions& options, std::uint64_t seed,
+                                        int condition);
+
+/// The feedback gains K_t (4 × 13, t = 0..T−1) of the ridge regression of rollouts[n].U_policy row
+/// t on rollouts[n].X row t (options: ridge_lambda, ridge_lambda_relative, pooling_half_width; see
+/// LinearizeDemonstration). REQUIRES: options.IsValid() (throws std::invalid_argument otherwise),
+/// ≥ 2 rollouts of equal T ≥ 1.
+std::vector<Eigen::MatrixXd> RegressFeedbackGains(const std::vector<Rollout>& rollouts,
+                                                  const SubPolicyOptions& options);
 
 /// The TVLG sub-policy p(u|x) = N(ū_t + K_t (x − x̄_t), σ_t² I) of a demonstration (thesis eqs.
 /// 18–20), stored as K_t x + k_t with k_t = ū_t − K_t x̄_t. K_t is the ridge regression, per t, of
