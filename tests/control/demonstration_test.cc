@@ -597,8 +597,8 @@ TEST(RegressFeedbackGainsTest, PoolingWindowIsClippedAndZeroWidthIsPerStep) {
   }
   options.pooling_half_width = 2;
   const std::vector<MatrixXd> pooled = RegressFeedbackGains(rollouts, options);
-  EXPECT_TRUE(gps::testing::MatricesNear(pooled[0], A0, 1e-9));  // window 0..2
-  EXPECT_TRUE(gps::testing::MatricesNear(pooled[5], A1, 1e-9));  // window 3..5
+  EXPECT_TRUE(gps::testing::MatricesNear(pooled[0], A0, 1e-9));   // window 0..2
+  EXPECT_TRUE(gps::testing::MatricesNear(pooled[5], A1, 1e-9));   // window 3..5
   EXPECT_FALSE(gps::testing::MatricesNear(pooled[2], A0, 1e-3));  // window 0..4 mixes the two
 }
 
@@ -680,8 +680,8 @@ TEST(DemonstrationTest, ThesisGainsYawIsNotReproducibleAcrossRegressionRollouts)
     const bool thesis = gains.K_omega.z() > 100.0;
     for (int c = 0; c < 4; ++c) {
       SCOPED_TRACE(c);
-      const Demonstration demo = MakeDemonstration(HighQuality(gains), plant,
-                                                   sim::StateAtRest(positions[c]), T, kTarget, 0, c);
+      const Demonstration demo = MakeDemonstration(
+          HighQuality(gains), plant, sim::StateAtRest(positions[c]), T, kTarget, 0, c);
       const std::vector<Rollout> rollouts = RegressionRollouts(demo, plant, {}, 0, c);
       for (const int t : {20, 40, 79}) {
         std::vector<double> distance;
