@@ -1,8 +1,9 @@
 // Timing of the dynamics library at the thesis sizes (dX = 13, dU = 4, T = 80, N = 5, M = 4
 // conditions, buffers of 10 trajectories): GMM refits, dynamics fits and policy fits.
-// Prints a table; not run by ctest.
+// Prints a table of CPU time (this process, so other load on the machine inflates it less than
+// wall time); not run by ctest.
 
-#include <chrono>
+#include <ctime>
 #include <cstdio>
 #include <vector>
 
@@ -12,9 +13,11 @@
 
 namespace {
 
-using Clock = std::chrono::steady_clock;
-double Ms(Clock::time_point a, Clock::time_point b) {
-  return std::chrono::duration<double, std::milli>(b - a).count();
+// Process CPU time in milliseconds.
+double CpuMs() {
+  timespec ts;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return 1e3 * static_cast<double>(ts.tv_sec) + 1e-6 * static_cast<double>(ts.tv_nsec);
 }
 
 }  // namespace
@@ -53,22 +56,22 @@ int main() {
   for (int it = 0; it < iterations; ++it) {
     for (int m = 0; m < M; ++m) {
       const traj::TrajectorySamples samples = dtest::Simulate(sys, N, T, &rng);
-      auto t0 = Clock::now();
+      const double t0 = CpuMs();
       dyn_em_iterations += dyn_priors[m].Update(samples).iterations;
-      auto t1 = Clock::now();
+      const double t1 = CpuMs();
       dyn_fitter.Fit(samples, &dyn_priors[m], &dyn);
-      auto t2 = Clock::now();
+      const double t2 = CpuMs();
       traj::TrajectorySamples means = samples;
       for (int n = 0; n < N; ++n) policy(samples.X[n], means.U[n]);
-      auto t3 = Clock::now();
+      const double t3 = CpuMs();
       pol_em_iterations += pol_priors[m].Update(samples.X, policy).iterations;
-      auto t4 = Clock::now();
+      const double t4 = CpuMs();
       pol_fitter.Fit(means, network_cov, &pol_priors[m], &pol);
-      auto t5 = Clock::now();
-      dyn_gmm += Ms(t0, t1);
-      dyn_fit += Ms(t1, t2);
-      pol_gmm += Ms(t3, t4);
-      pol_fit += Ms(t4, t5);
+      const double t5 = CpuMs();
+      dyn_gmm += t1 - t0;
+      dyn_fit += t2 - t1;
+      pol_gmm += t4 - t3;
+      pol_fit += t5 - t4;
     }
   }
   const double per = 1.0 / (iterations * M);
@@ -77,7 +80,7 @@ int main() {
               dX, dU, T, N, dyn_priors[0].gmm().num_clusters(), 2 * dX + dU,
               dyn_priors[0].gmm().num_points(), pol_priors[0].gmm().num_clusters(), dX + dU,
               pol_priors[0].gmm().num_points());
-  std::printf("%-36s %12s\n", "step (per condition)", "time [ms]");
+  std::printf("%-36s %12s\n", "step (per condition)", "CPU [ms]");
   std::printf("%-36s %12.2f  (EM iterations %.1f)\n", "dynamics prior GMM refit", dyn_gmm * per,
               dyn_em_iterations * per);
   std::printf("%-36s %12.2f\n", "dynamics fit (T-1 steps, prior)", dyn_fit * per);

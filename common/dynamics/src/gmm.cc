@@ -1,5 +1,6 @@
 #include "gps/dynamics/gmm.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <numbers>
@@ -11,29 +12,57 @@ namespace gps::dynamics {
 namespace {
 
 constexpr double kNegInf = -std::numeric_limits<double>::infinity();
+constexpr double kEpsilon = std::numeric_limits<double>::epsilon();
 
-// out(n) = log Σ_k exp(A(n, k)), column-major traversal; `row_max` is scratch of size rows.
-// A row whose entries are all −∞ gives −∞, not NaN (reference §3.4).
-void RowLogSumExp(const Eigen::MatrixXd& A, Eigen::VectorXd* row_max, Eigen::VectorXd* out) {
-  const Eigen::Index rows = A.rows();
-  row_max->head(rows) = A.rowwise().maxCoeff();
-  out->head(rows).setZero();
-  for (Eigen::Index k = 0; k < A.cols(); ++k) {
-    for (Eigen::Index n = 0; n < rows; ++n) {
-      const double m = (*row_max)(n);
-      if (m != kNegInf) (*out)(n) += std::exp(A(n, k) - m);
-    }
+// Columns per triangular solve / rank update. Eigen packs its operands into buffers that live on
+// the stack below EIGEN_STACK_ALLOCATION_LIMIT (128 KiB) and on the heap above it; blocks of 256
+// columns keep D ≤ 60 on the stack, so the EM loop never allocates. Costs nothing measurable
+// (the kernels block internally anyway).
+constexpr Eigen::Index kColumnBlock = 256;
+
+// B ← L⁻¹ B for the lower factor stored in `llt_matrix` (LLT::matrixLLT()), in column blocks.
+void SolveLowerInPlace(const Eigen::MatrixXd& llt_matrix, Eigen::Ref<Eigen::MatrixXd> B) {
+  for (Eigen::Index c = 0; c < B.cols(); c += kColumnBlock) {
+    auto block = B.middleCols(c, std::min(kColumnBlock, B.cols() - c));
+    llt_matrix.triangularView<Eigen::Lower>().solveInPlace(block);
   }
-  for (Eigen::Index n = 0; n < rows; ++n) {
-    const double m = (*row_max)(n);
-    (*out)(n) = (m == kNegInf) ? kNegInf : m + std::log((*out)(n));
+}
+
+// Lower triangle of S += alpha·X Xᵀ, in column blocks of X (a reassociation of the sum).
+void RankUpdateLower(const Eigen::Ref<const Eigen::MatrixXd>& X, double alpha, Eigen::MatrixXd* S) {
+  for (Eigen::Index c = 0; c < X.cols(); c += kColumnBlock) {
+    S->selfadjointView<Eigen::Lower>().rankUpdate(
+        X.middleCols(c, std::min(kColumnBlock, X.cols() - c)), alpha);
   }
 }
 
 // Mirrors the lower triangle of a square matrix into its upper triangle.
-void CopyLowerToUpper(Eigen::MatrixXd* A) {
-  for (Eigen::Index j = 0; j < A->cols(); ++j) {
-    for (Eigen::Index i = 0; i < j; ++i) (*A)(i, j) = (*A)(j, i);
+void CopyLowerToUpper(Eigen::Ref<Eigen::MatrixXd> A) {
+  for (Eigen::Index j = 0; j < A.cols(); ++j) {
+    for (Eigen::Index i = 0; i < j; ++i) A(i, j) = A(j, i);
+  }
+}
+
+// Row-wise log-sum-exp of A (M × K), vectorised down each column: row_max, shifted =
+// exp(A − row max) and row_sum = Σ_k shifted, so that log Σ_k exp(A(m, k)) = row_max + log row_sum
+// (see RowLse). An all −∞ row is shifted by 0 instead of −∞ (no NaN).
+void RowSumExp(const Eigen::MatrixXd& A, Eigen::VectorXd* row_max, Eigen::MatrixXd* shifted,
+               Eigen::VectorXd* row_sum) {
+  *row_max = A.rowwise().maxCoeff();
+  for (Eigen::Index m = 0; m < A.rows(); ++m) {
+    if ((*row_max)(m) == kNegInf) (*row_max)(m) = 0.0;
+  }
+  for (Eigen::Index k = 0; k < A.cols(); ++k) {
+    shifted->col(k).array() = (A.col(k) - *row_max).array().exp();
+  }
+  *row_sum = shifted->rowwise().sum();
+}
+
+// lse(m) = log Σ_k exp(A(m, k)) from RowSumExp's output; −∞ for an all −∞ row (reference §3.4).
+void RowLse(const Eigen::MatrixXd& A, const Eigen::VectorXd& row_max,
+            const Eigen::VectorXd& row_sum, Eigen::Ref<Eigen::VectorXd> lse) {
+  for (Eigen::Index m = 0; m < A.rows(); ++m) {
+    lse(m) = A.row(m).maxCoeff() == kNegInf ? kNegInf : row_max(m) + std::log(row_sum(m));
   }
 }
 
@@ -73,16 +102,17 @@ void Gmm::Resize(int D, int N, int K) {
     half_log_det_.resize(K);
     prior_mean_.resize(D);
     prior_scatter_.resize(D, D);
+    prior_scatter_llt_ = Eigen::LLT<Eigen::MatrixXd>(D);
     prior_scatter_chol_.resize(D, D);
     diff_.resize(D);
-    trace_tmp_.resize(D, D);
   }
   // Eigen's resize() keeps the buffer when the size is unchanged: a full prior buffer (constant
   // N) reuses the same workspace every refit.
-  centered_.resize(D, N);
-  log_resp_.resize(N, K);
-  row_lse_.resize(N);
-  resp_.resize(N);
+  centered_.resize(D, N + D + 1);
+  resp_.resize(N, K);
+  row_max_.resize(N);
+  row_sum_.resize(N);
+  owned_.resize(N);
   assignment_.resize(N);
   D_ = D;
   K_ = K;
@@ -94,54 +124,72 @@ void Gmm::ComputeDataMoments(const Eigen::Ref<const Eigen::MatrixXd>& points) {
   const double mean_cluster_size = N / K_;
   prior_mass_ = options_.reboot_fraction * mean_cluster_size;
   prior_mean_.noalias() = points.rowwise().sum() / N;
-  centered_.noalias() = points.colwise() - prior_mean_;
+  centered_.leftCols(N_).noalias() = points.colwise() - prior_mean_;
   // Ψ = a·C + ε·N̄·I with C the (biased) data covariance.
   prior_scatter_.setZero();
-  prior_scatter_.selfadjointView<Eigen::Lower>().rankUpdate(centered_, prior_mass_ / N);
+  RankUpdateLower(centered_.leftCols(N_), prior_mass_ / N, &prior_scatter_);
   prior_scatter_.diagonal().array() += options_.covariance_jitter * mean_cluster_size;
-  CopyLowerToUpper(&prior_scatter_);
-  Eigen::LLT<Eigen::MatrixXd> llt(prior_scatter_);
-  GPS_DEMAND(llt.info() == Eigen::Success);  // Ψ ⪰ ε·N̄·I by construction
-  prior_scatter_chol_ = llt.matrixL();
+  CopyLowerToUpper(prior_scatter_);
+  prior_scatter_llt_.compute(prior_scatter_);
+  GPS_DEMAND(prior_scatter_llt_.info() == Eigen::Success);  // Ψ ⪰ ε·N̄·I by construction
+  prior_scatter_chol_ = prior_scatter_llt_.matrixL();
+
+  // Negligible responsibilities. Any y_n − μ_k (μ_k a convex combination of points and m₀) has
+  // C-Mahalanobis length² ≤ 4N (each point's is ≤ N for the biased C), so its outer product is
+  // ⪯ 4N·C ⪯ (4N/a)·Ψ. The responsibilities below ρ = 10⁻³·eps·a/(4N²) of up to N points thus add
+  // ⪯ 10⁻³·eps·Ψ to a scatter that contains Ψ, and less than 10⁻³·eps·a to N_k + a ≥ a: zeroing
+  // them changes Σ_k, μ_k and N_k + a by a thousandth of one rounding, while their points drop
+  // out of the M-step's rank update (in D = 30 with ~20 points per cluster nearly all of them).
+  negligible_responsibility_ = 1e-3 * kEpsilon * prior_mass_ / (4.0 * N * N);
+  // Inference weights: every Σ_j ⪰ Ψ/(N_j + a) ⪰ a·C/(N + a), so Φ ⪰ a·C/(N + a), while a term
+  // w_k (Σ_k + (μ_k − μ0)(μ_k − μ0)ᵀ) is ⪯ w_k·9N·C (Σ_k ⪯ (4N + 1)·C up to the jitter). K terms
+  // below this weight add ⪯ 10⁻³·eps·Φ.
+  negligible_weight_ = 1e-3 * kEpsilon * prior_mass_ / (9.0 * K_ * N * (N + prior_mass_));
 }
 
-void Gmm::FitCluster(const Eigen::Ref<const Eigen::MatrixXd>& points,
-                     const Eigen::Ref<const Eigen::VectorXd>& resp, int k) {
+double Gmm::FitCluster(const Eigen::Ref<const Eigen::MatrixXd>& points, int k) {
   const double a = prior_mass_;
-  const double Nk = resp.sum();
+  // Only the points with r_nk > 0 (after zeroing negligible ones in the E-step) contribute.
+  int owned = 0;
+  double Nk = 0.0;
+  auto mean = mu_.col(k);
+  mean.setZero();
+  for (int n = 0; n < N_; ++n) {
+    const double r = resp_(n, k);
+    if (r == 0.0) continue;
+    owned_[owned++] = n;
+    Nk += r;
+    mean.noalias() += r * points.col(n);
+  }
   // μ_k = (Σ_n r_nk y_n + a m₀) / (N_k + a): defined (= m₀) even for an empty cluster.
-  mu_.col(k).noalias() = points * resp;
-  mu_.col(k) += a * prior_mean_;
-  mu_.col(k) /= (Nk + a);
+  mean += a * prior_mean_;
+  mean /= (Nk + a);
   // Σ_k = (Σ_n r_nk (y_n − μ_k)(y_n − μ_k)ᵀ + a (μ_k − m₀)(μ_k − m₀)ᵀ + Ψ) / (N_k + a).
-  // Centred points scaled by √r_nk, then one symmetric rank-N update (1/|cluster| scaling; the
-  // reference's initial covariance uses 1/K instead).
-  // Points with exactly zero responsibility (exp underflow; the common case once clusters are
-  // tight) contribute nothing and are skipped, so the update costs D² per owned point.
-  Eigen::Index owned = 0;
-  for (Eigen::Index n = 0; n < points.cols(); ++n) {
-    if (resp(n) == 0.0) continue;
-    centered_.col(owned++) = std::sqrt(resp(n)) * (points.col(n) - mu_.col(k));
+  // Centred owned points scaled by √r_nk, then one symmetric rank-`owned` update (1/|cluster|
+  // scaling; the reference's initial covariance uses 1/K instead).
+  for (int j = 0; j < owned; ++j) {
+    const int n = owned_[j];
+    centered_.col(j).noalias() = std::sqrt(resp_(n, k)) * (points.col(n) - mean);
   }
   Eigen::MatrixXd& sigma = sigma_[k];
   sigma = prior_scatter_;
-  sigma.selfadjointView<Eigen::Lower>().rankUpdate(centered_.leftCols(owned));
-  diff_ = mu_.col(k) - prior_mean_;
+  RankUpdateLower(centered_.leftCols(owned), 1.0, &sigma);
+  diff_ = mean - prior_mean_;
   sigma.selfadjointView<Eigen::Lower>().rankUpdate(diff_, a);
   sigma /= (Nk + a);
-  CopyLowerToUpper(&sigma);
+  CopyLowerToUpper(sigma);
+  return Nk;
 }
 
 void Gmm::InitialiseByRandomAssignment(const Eigen::Ref<const Eigen::MatrixXd>& points) {
   // Reference §3.1: each point to a uniformly drawn cluster (no k-means). An empty cluster gets
   // (m₀, Ψ/a) from the prior instead of the reference's NaN mean.
+  resp_.setZero();
   for (int n = 0; n < N_; ++n) {
     assignment_[n] = static_cast<int>(rng_.UniformInt(static_cast<std::uint64_t>(K_)));
+    resp_(n, assignment_[n]) = 1.0;
   }
-  for (int k = 0; k < K_; ++k) {
-    for (int n = 0; n < N_; ++n) resp_(n) = (assignment_[n] == k) ? 1.0 : 0.0;
-    FitCluster(points, resp_, k);
-  }
+  for (int k = 0; k < K_; ++k) FitCluster(points, k);
   log_pi_.setConstant(-std::log(static_cast<double>(K_)));
 }
 
@@ -167,30 +215,53 @@ int Gmm::FactoriseCovariances() {
 void Gmm::ComponentLogDensities(const Eigen::Ref<const Eigen::MatrixXd>& points,
                                 Eigen::MatrixXd* centered, Eigen::MatrixXd* out) const {
   const double log_norm = 0.5 * D_ * std::log(2.0 * std::numbers::pi);
+  const Eigen::Index M = points.cols();
   for (int k = 0; k < K_; ++k) {
     // ℓ_nk = −(D/2) log 2π − Σ_i log L_ii − ½ ‖L⁻¹ (y_n − μ_k)‖²   (reference §3.2)
-    centered->noalias() = points.colwise() - mu_.col(k);
-    chol_[k].matrixL().solveInPlace(*centered);
-    out->col(k).noalias() = -0.5 * centered->colwise().squaredNorm().transpose();
+    centered->leftCols(M).noalias() = points.colwise() - mu_.col(k);
+    SolveLowerInPlace(chol_[k].matrixLLT(), centered->leftCols(M));
+    out->col(k).noalias() = -0.5 * centered->leftCols(M).colwise().squaredNorm().transpose();
     out->col(k).array() -= half_log_det_(k) + log_norm;
   }
 }
 
 double Gmm::EStep(const Eigen::Ref<const Eigen::MatrixXd>& points, double* log_likelihood) {
-  ComponentLogDensities(points, &centered_, &log_resp_);
-  log_resp_.rowwise() += log_pi_.transpose();
-  RowLogSumExp(log_resp_, &resp_, &row_lse_);
-  *log_likelihood = row_lse_.sum();
-  log_resp_.colwise() -= row_lse_;
+  const int N = N_, D = D_;
+  const double a = prior_mass_;
+  const double log_norm = 0.5 * D * std::log(2.0 * std::numbers::pi);
+  // Per cluster one blocked triangular solve of [Y − μ_k 1ᵀ, L_Ψ, μ_k − m₀] (D × (N + D + 1)):
+  // the Mahalanobis terms of all points and both penalty terms at once.
   // Penalty Σ_k log p₀(μ_k, Σ_k): −a Σ log L_ii − ½ ‖L⁻¹ L_Ψ‖²_F − (a/2) ‖L⁻¹ (μ_k − m₀)‖².
   double penalty = 0.0;
   for (int k = 0; k < K_; ++k) {
-    trace_tmp_ = prior_scatter_chol_;
-    chol_[k].matrixL().solveInPlace(trace_tmp_);
-    diff_ = mu_.col(k) - prior_mean_;
-    chol_[k].matrixL().solveInPlace(diff_);
-    penalty -= prior_mass_ * half_log_det_(k) + 0.5 * trace_tmp_.squaredNorm() +
-               0.5 * prior_mass_ * diff_.squaredNorm();
+    centered_.leftCols(N).noalias() = points.colwise() - mu_.col(k);
+    centered_.middleCols(N, D) = prior_scatter_chol_;
+    centered_.col(N + D) = mu_.col(k) - prior_mean_;
+    SolveLowerInPlace(chol_[k].matrixLLT(), centered_);
+    // ℓ_nk + log π_k = log π_k − (D/2) log 2π − Σ_i log L_ii − ½ ‖L⁻¹ (y_n − μ_k)‖²
+    resp_.col(k).noalias() = -0.5 * centered_.leftCols(N).colwise().squaredNorm().transpose();
+    resp_.col(k).array() += log_pi_(k) - (half_log_det_(k) + log_norm);
+    penalty -= a * half_log_det_(k) + 0.5 * centered_.middleCols(N, D).squaredNorm() +
+               0.5 * a * centered_.col(N + D).squaredNorm();
+  }
+  // Log-sum-exp over clusters, vectorised down each column of the N × K matrix. Entries whose
+  // responsibility is below ρ cannot reach it after normalisation (the row sum is ≥ 1), so they
+  // are zeroed before the sum: no subnormal arithmetic, and the M-step skips them.
+  const double log_negligible = std::log(negligible_responsibility_);
+  row_max_ = resp_.rowwise().maxCoeff();  // finite: some π_k > 0 and every ℓ_nk is finite
+  for (int k = 0; k < K_; ++k) {
+    auto shifted = resp_.col(k).array();
+    shifted -= row_max_.array();
+    shifted = (shifted >= log_negligible).select(shifted.exp(), 0.0);
+  }
+  row_sum_ = resp_.rowwise().sum();
+  *log_likelihood = row_max_.sum() + row_sum_.array().log().sum();
+  // r_nk = exp(ℓ_nk + log π_k − log-sum-exp_n); those below ρ are exactly zero (see
+  // ComputeDataMoments for why that is below round-off).
+  const double rho = negligible_responsibility_;
+  for (int k = 0; k < K_; ++k) {
+    auto r = resp_.col(k).array();
+    r = (r >= rho * row_sum_.array()).select(r / row_sum_.array(), 0.0);
   }
   return *log_likelihood + penalty;
 }
@@ -198,10 +269,8 @@ double Gmm::EStep(const Eigen::Ref<const Eigen::MatrixXd>& points, double* log_l
 void Gmm::MStep(const Eigen::Ref<const Eigen::MatrixXd>& points) {
   const double log_N = std::log(static_cast<double>(N_));
   for (int k = 0; k < K_; ++k) {
-    resp_ = log_resp_.col(k).array().exp();
-    const double Nk = resp_.sum();
+    const double Nk = FitCluster(points, k);
     log_pi_(k) = std::log(Nk) - log_N;  // π_k = N_k / N (−∞ for a dead cluster: no NaN)
-    FitCluster(points, resp_, k);
   }
 }
 
@@ -246,12 +315,13 @@ void Gmm::LogDensity(const Eigen::Ref<const Eigen::MatrixXd>& points, GmmInferen
   const Eigen::Index M = points.cols();
   ws->centered.resize(D_, M);
   ws->log_resp.resize(M, K_);
-  ws->row_lse.resize(M);
-  ws->diff.resize(std::max<Eigen::Index>(M, D_));
+  ws->shifted.resize(M, K_);
+  ws->row_max.resize(M);
+  ws->row_sum.resize(M);
   ComponentLogDensities(points, &ws->centered, &ws->log_resp);
   ws->log_resp.rowwise() += log_pi_.transpose();
-  RowLogSumExp(ws->log_resp, &ws->diff, &ws->row_lse);
-  log_density = ws->row_lse;
+  RowSumExp(ws->log_resp, &ws->row_max, &ws->shifted, &ws->row_sum);
+  RowLse(ws->log_resp, ws->row_max, ws->row_sum, log_density);
 }
 
 void Gmm::Inference(const Eigen::Ref<const Eigen::MatrixXd>& points, GmmInferenceWorkspace* ws,
@@ -260,36 +330,36 @@ void Gmm::Inference(const Eigen::Ref<const Eigen::MatrixXd>& points, GmmInferenc
   const Eigen::Index M = points.cols();
   ws->centered.resize(D_, M);
   ws->log_resp.resize(M, K_);
-  ws->row_lse.resize(M);
-  ws->diff.resize(std::max<Eigen::Index>(M, D_));
+  ws->shifted.resize(M, K_);
+  ws->row_max.resize(M);
+  ws->row_sum.resize(M);
   ws->weights.resize(K_);
-  // Responsibilities of each query point (log π included), then averaged over the points in log
-  // space: log w_k = logsumexp_m log r_mk − log M (reference §2.2 step 1).
+  ws->diff.resize(D_);
+  // Responsibilities of each query point (log π included), averaged over the points:
+  // w_k = (1/M) Σ_m exp(ℓ_mk + log π_k − lse_m) (reference §2.2 step 1).
   ComponentLogDensities(points, &ws->centered, &ws->log_resp);
   ws->log_resp.rowwise() += log_pi_.transpose();
-  RowLogSumExp(ws->log_resp, &ws->diff, &ws->row_lse);
-  ws->log_resp.colwise() -= ws->row_lse;
-  for (int k = 0; k < K_; ++k) ws->weights(k) = LogSumExp(ws->log_resp.col(k));
-  ws->weights.array() -= std::log(static_cast<double>(M));
-  ws->weights = ws->weights.array().exp();
+  RowSumExp(ws->log_resp, &ws->row_max, &ws->shifted, &ws->row_sum);
+  // r_mk = exp(ℓ_mk + log π_k − lse_m) = shifted_mk / row_sum_m.
+  ws->row_sum = ws->row_sum.cwiseInverse();
+  ws->weights.noalias() = ws->shifted.transpose() * ws->row_sum;
   ws->weights /= ws->weights.sum();
 
   // Moments of the weighted mixture (reference §2.2 step 2, the symmetric form of PR #73).
+  // Clusters of negligible weight (see ComputeDataMoments) are skipped: below round-off.
   prior->mu0.resize(D_);
   prior->Phi.resize(D_, D_);
   prior->mu0.noalias() = mu_ * ws->weights;
   prior->Phi.setZero();
   for (int k = 0; k < K_; ++k) {
     const double w = ws->weights(k);
-    if (w == 0.0) continue;
-    prior->Phi += w * sigma_[k];
-    ws->diff.head(D_) = mu_.col(k) - prior->mu0;
-    prior->Phi.selfadjointView<Eigen::Lower>().rankUpdate(ws->diff.head(D_), w);
+    if (w < negligible_weight_) continue;
+    prior->Phi.triangularView<Eigen::Lower>() += w * sigma_[k];
+    ws->diff = mu_.col(k) - prior->mu0;
+    prior->Phi.selfadjointView<Eigen::Lower>().rankUpdate(ws->diff, w);
   }
-  // Only the lower triangle holds the rank updates; Σ_k are symmetric, so mirror the lower part.
-  for (Eigen::Index j = 0; j < D_; ++j) {
-    for (Eigen::Index i = 0; i < j; ++i) prior->Phi(i, j) = prior->Phi(j, i);
-  }
+  // Only the lower triangle holds the sums; Σ_k are symmetric, so mirror the lower part.
+  CopyLowerToUpper(prior->Phi);
   const double Ng = static_cast<double>(N_);
   prior->m = 1.0;
   // Clamped at 0 so that N + n0 > 0 for any N ≥ 1 even when the GMM saw fewer than D + 2 points.

@@ -79,11 +79,14 @@ struct NiwPrior {
   double n0 = 0.0;
 };
 
-/// Scratch space for Gmm::Inference(); resized only when the point count or K grows.
+/// Scratch space for Gmm::Inference() and Gmm::LogDensity(); resized only when the point count,
+/// K or D changes, so repeated calls with the same sizes do not allocate.
 struct GmmInferenceWorkspace {
   Eigen::MatrixXd centered;   // D × M
   Eigen::MatrixXd log_resp;   // M × K
-  Eigen::VectorXd row_lse;    // M
+  Eigen::MatrixXd shifted;    // M × K, exp(log_resp − row max)
+  Eigen::VectorXd row_max;    // M
+  Eigen::VectorXd row_sum;    // M
   Eigen::VectorXd weights;    // K
   Eigen::VectorXd diff;       // D
 };
@@ -131,14 +134,15 @@ class Gmm {
   void InitialiseByRandomAssignment(const Eigen::Ref<const Eigen::MatrixXd>& points);
   // Factorises every Σ_k into chol_[k] (repairing with jitter if needed), returns repairs.
   int FactoriseCovariances();
-  // E-step at the current parameters: fills log_resp_ with log responsibilities and returns J.
+  // E-step at the current parameters: fills resp_ with the responsibilities (negligible ones
+  // exactly 0, see gmm.cc) and returns J.
   double EStep(const Eigen::Ref<const Eigen::MatrixXd>& points, double* log_likelihood);
-  // M-step of the penalised objective from the responsibilities exp(log_resp_).
+  // M-step of the penalised objective from the responsibilities in resp_.
   void MStep(const Eigen::Ref<const Eigen::MatrixXd>& points);
-  // Cluster k's M-step with responsibilities `resp` (N).
-  void FitCluster(const Eigen::Ref<const Eigen::MatrixXd>& points,
-                  const Eigen::Ref<const Eigen::VectorXd>& resp, int k);
-  // Log component densities (without log π) of `points` into `out` (M × K).
+  // Cluster k's M-step from the responsibilities resp_.col(k); returns N_k.
+  double FitCluster(const Eigen::Ref<const Eigen::MatrixXd>& points, int k);
+  // Log component densities (without log π) of `points` into `out` (M × K); `centered` is D × ≥M
+  // scratch.
   void ComponentLogDensities(const Eigen::Ref<const Eigen::MatrixXd>& points,
                              Eigen::MatrixXd* centered, Eigen::MatrixXd* out) const;
 
@@ -157,15 +161,19 @@ class Gmm {
   double prior_mass_ = 0.0;
   Eigen::VectorXd prior_mean_;          // D
   Eigen::MatrixXd prior_scatter_;       // D × D, Ψ
-  Eigen::MatrixXd prior_scatter_chol_;  // D × D, lower L_Ψ
+  Eigen::LLT<Eigen::MatrixXd> prior_scatter_llt_;  // D, factorises Ψ
+  Eigen::MatrixXd prior_scatter_chol_;  // D × D, lower L_Ψ (upper part zero)
+  // Responsibilities / inference weights below these are exactly 0 (see gmm.cc); set per Update.
+  double negligible_responsibility_ = 0.0;
+  double negligible_weight_ = 0.0;
 
-  // EM workspace, sized by Resize().
-  Eigen::MatrixXd centered_;   // D × N
-  Eigen::MatrixXd log_resp_;   // N × K
-  Eigen::VectorXd row_lse_;    // N
-  Eigen::VectorXd resp_;       // N
+  // EM workspace, sized by Resize(): nothing in the EM loop allocates once these are sized.
+  Eigen::MatrixXd centered_;   // D × (N + D + 1): points − μ_k, then L_Ψ, then μ_k − m₀
+  Eigen::MatrixXd resp_;       // N × K: log densities, then responsibilities
+  Eigen::VectorXd row_max_;    // N
+  Eigen::VectorXd row_sum_;    // N
   Eigen::VectorXd diff_;       // D
-  Eigen::MatrixXd trace_tmp_;  // D × D
+  std::vector<int> owned_;     // N: indices of the points with r_nk > 0
   std::vector<int> assignment_;  // N
 };
 
