@@ -1,0 +1,5 @@
+# gps::embedded: `gpsfarm run`, the farm on one machine (a coordinator and N worker child processes
+# of the gpsfarm binary over loopback), with a progress line, a summary table and the report.
+gps_add_library(embedded
+  SOURCES src/run.cc src/summary.cc
+  PRIVATE_DEPS gps::client gps::config gps::store gps::report CLI11::CLI11)

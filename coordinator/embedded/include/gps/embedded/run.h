@@ -1,0 +1,53 @@
+#pragma once
+
+// `gpsfarm run SWEEP [--workers N] [--db PATH] [--out DIR]`: the farm on one machine (issue 4,
+// item 5). Starts a coordinator child process on loopback (tcp://127.0.0.1:*), submits the sweep,
+// starts N worker child processes of the same binary (one slot each), shows a progress line on
+// stderr until every job of the sweep has ended, stops the children, prints a summary table on
+// stdout and writes the report (`gpsfarm report`, also a child process).
+//
+// Children are separate processes so that a crashing job cannot take the coordinator (and the
+// store) down with it, exactly as on a real farm. They run in their own process groups, so a
+// terminal's Ctrl-C reaches only this process, which then stops them in order: workers first
+// (their running jobs are handed back and requeued), then the coordinator (the store is closed
+// cleanly). Running the same command again resumes: the coordinator rebuilds its queue from the
+// store, done jobs are kept, and the submission adds nothing new. If this process dies without
+// that shutdown, the children get SIGKILL (workers) and SIGTERM (coordinator) from the kernel
+// (PR_SET_PDEATHSIG); jobs they held return to the queue one lease (10 s) later.
+//
+// Files (beside the store): `<db stem>-run.log` collects the children's log lines (appended; also
+// the lock that keeps two `gpsfarm run` off the same store).
+
+#include <iosfwd>
+#include <string>
+
+namespace CLI {
+class App;
+}  // namespace CLI
+
+namespace gps::embedded {
+
+inline constexpr int kExitOk = 0;          ///< every job of the sweep completed, report written
+inline constexpr int kExitIncomplete = 1;  ///< some job failed or was cancelled, or the farm broke
+inline constexpr int kExitUsage = 2;       ///< bad options, a sweep that does not load, store busy
+inline constexpr int kExitInterrupted = 130;  ///< SIGINT or SIGTERM; the run can be continued
+
+struct RunOptions {
+  std::string sweep_path;
+  int workers = 0;       ///< local worker processes; 0 = the number of hardware threads
+  std::string db_path;   ///< empty: "<sweep name>.db" in the current directory
+  std::string out_dir;   ///< empty: "<sweep name>-report" in the current directory
+  /// Path of the gpsfarm binary that provides `coordinator`, `worker` and `report`.
+  std::string self_exe = "/proc/self/exe";
+  /// Redraw one progress line with '\r' (stderr is a terminal); otherwise a line every 5 s.
+  bool tty_progress = false;
+};
+
+/// Runs the whole sweep as described above. Progress and messages go to `err`, the summary table
+/// to `out`. Returns one of the exit statuses above.
+int RunEmbedded(const RunOptions& options, std::ostream& out, std::ostream& err);
+
+/// Registers `run` on `app`; the exit status goes to `*exit_code`.
+void AddRunCommand(CLI::App& app, int* exit_code);
+
+}  // namespace gps::embedded
