@@ -139,9 +139,12 @@ void ExpectReportShape(const IterationReport& r, const MdgpsOptions& o) {
   }
 }
 
-// RQ-CTRL (the defaults) except the demonstrator's gain set: with the thesis gains the plant
-// currently diverges to NaN on some noisy samples (see the report: RotationOf is evaluated on the
-// non-unit RK4 stage quaternions), which ends the run at iteration 1 by design.
+// RQ-CTRL (the defaults) except the demonstrator's gain set. With the thesis gains the demonstrator's
+// body-z rate loop is unstable at dt = 0.03 (quadcopter.md §3): its yaw chatter has a random phase, the
+// regression rollouts spread over the whole yaw circle, and no TVLG in the 13 raw states fits the
+// tilt moments there, so about half of the first samples leave the 6 m ball (measured over seeds
+// 0-4: 48 of 100, against 0 of 100 with the smooth set; tests/control/demonstration_test.cc pins the
+// cause). These tests check the algorithm, so they use the demonstrator that can be linearised.
 MdgpsOptions RqCtrlSmooth() {
   config::ExperimentConfig c;
   c.mutable_demonstrator()->set_gains(config::DemonstratorConfig::SMOOTH);
