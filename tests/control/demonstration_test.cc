@@ -12,25 +12,8 @@
 #include <gtest/gtest.h>
 
 #include "gps/base/random.h"
+#include "gps/testing/allocation_counter.h"
 #include "gps/testing/numdiff.h"
-
-// Allocation counter (see RolloutAllocationsDoNotGrowWithTheHorizon).
-namespace {
-std::size_t g_allocations = 0;
-}  // namespace
-
-void* operator new(std::size_t size) {
-  ++g_allocations;
-  if (void* p = std::malloc(size == 0 ? 1 : size)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t size) { return operator new(size); }
-// Out of line, so that GCC does not see free() meet a pointer from operator new after inlining
-// (-Wmismatched-new-delete false positive).
-[[gnu::noinline]] void operator delete(void* p) noexcept { std::free(p); }
-[[gnu::noinline]] void operator delete[](void* p) noexcept { std::free(p); }
-[[gnu::noinline]] void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-[[gnu::noinline]] void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
 
 namespace gps::control {
 namespace {
@@ -111,10 +94,11 @@ TEST(RolloutTest, AllocationsDoNotGrowWithTheHorizon) {
   const State x0 = sim::StateAtRest(Vector3d(1, 1, 1));
   auto count = [&](int horizon) {
     const MatrixXd noise = MatrixXd::Zero(horizon, 4);
-    const std::size_t before = g_allocations;
-    const Rollout r = RunRollout(plant, policy, x0, horizon, kTarget, noise);
+    Rollout r;
+    const std::int64_t allocations = testing::AllocationsDuring(
+        [&] { r = RunRollout(plant, policy, x0, horizon, kTarget, noise); });
     EXPECT_EQ(r.T(), horizon);
-    return g_allocations - before;
+    return allocations;
   };
   EXPECT_EQ(count(10), count(400));
 }

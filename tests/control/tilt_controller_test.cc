@@ -14,25 +14,7 @@
 
 #include "gps/base/random.h"
 #include "gps/sim/quadcopter.h"
-
-// Allocation counter for the no-allocation test: every global operator new of this binary goes
-// through here; the test compares the count before and after a burst of Compute() calls.
-namespace {
-std::size_t g_allocations = 0;
-}  // namespace
-
-void* operator new(std::size_t size) {
-  ++g_allocations;
-  if (void* p = std::malloc(size == 0 ? 1 : size)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t size) { return operator new(size); }
-// Out of line, so that GCC does not see free() meet a pointer from operator new after inlining
-// (-Wmismatched-new-delete false positive).
-[[gnu::noinline]] void operator delete(void* p) noexcept { std::free(p); }
-[[gnu::noinline]] void operator delete[](void* p) noexcept { std::free(p); }
-[[gnu::noinline]] void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-[[gnu::noinline]] void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+#include "gps/testing/allocation_counter.h"
 
 namespace gps::control {
 namespace {
@@ -247,12 +229,13 @@ TEST(TiltControllerTest, ComputeDoesNotAllocate) {
   State x = WithAttitude(sim::StateAtRest(Vector3d(1, 2, 3)), RandomUnitQuaternion(rng));
   x.segment<3>(StateIndex::kRate) = RandomVector(rng);
   double sink = 0.0;
-  const std::size_t before = g_allocations;
-  for (int i = 0; i < 1000; ++i) {
-    x(0) += 1e-3;
-    sink += controller.Compute(x, Vector3d::Zero()).sum();
-  }
-  EXPECT_EQ(g_allocations, before);
+  const std::int64_t allocations = testing::AllocationsDuring([&] {
+    for (int i = 0; i < 1000; ++i) {
+      x(0) += 1e-3;
+      sink += controller.Compute(x, Vector3d::Zero()).sum();
+    }
+  });
+  EXPECT_EQ(allocations, 0);
   EXPECT_TRUE(std::isfinite(sink));
 }
 

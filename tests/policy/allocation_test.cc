@@ -11,63 +11,16 @@
 
 #include "gps/base/random.h"
 #include "gps/policy/global_policy.h"
-
-extern "C" {
-void* __libc_malloc(std::size_t size);
-void* __libc_calloc(std::size_t count, std::size_t size);
-void* __libc_realloc(void* pointer, std::size_t size);
-void* __libc_memalign(std::size_t alignment, std::size_t size);
-}
+#include "gps/testing/allocation_counter.h"
 
 namespace {
-bool g_counting = false;
-std::int64_t g_allocations = 0;
 std::int64_t* volatile g_sink = nullptr;  // keeps the compiler from eliding new/delete
-void Count() {
-  if (g_counting) ++g_allocations;
-}
 }  // namespace
-
-extern "C" {
-void* malloc(std::size_t size) {
-  Count();
-  return __libc_malloc(size);
-}
-void* calloc(std::size_t count, std::size_t size) {
-  Count();
-  return __libc_calloc(count, size);
-}
-void* realloc(void* pointer, std::size_t size) {
-  Count();
-  return __libc_realloc(pointer, size);
-}
-void* memalign(std::size_t alignment, std::size_t size) {
-  Count();
-  return __libc_memalign(alignment, size);
-}
-void* aligned_alloc(std::size_t alignment, std::size_t size) {
-  Count();
-  return __libc_memalign(alignment, size);
-}
-int posix_memalign(void** out, std::size_t alignment, std::size_t size) {
-  Count();
-  *out = __libc_memalign(alignment, size);
-  return *out == nullptr ? 12 /* ENOMEM */ : 0;
-}
-}
 
 namespace gps::policy {
 namespace {
 
-// Counts heap allocations made while `f` runs.
-template <typename F>
-std::int64_t AllocationsDuring(F&& f) {
-  g_allocations = 0;
-  g_counting = true;
-  f();
-  g_counting = false;
-  return g_allocations;
-}
+using gps::testing::AllocationsDuring;
 
 PolicyTrainingSet MakeData(int rows, RandomStream& stream) {
   PolicyTrainingSet data(13, 4, rows);
@@ -88,7 +41,7 @@ TEST(Allocation, CounterSeesEigenAndNewAllocations) {
             }),
             1);
   EXPECT_GE(AllocationsDuring([] {
-              g_sink = new std::int64_t[static_cast<std::size_t>(g_allocations) + 4];
+              g_sink = new std::int64_t[static_cast<std::size_t>(gps::testing::internal::g_allocations) + 4];
               delete[] g_sink;
             }),
             1);

@@ -11,47 +11,13 @@
 #include "gps/traj/lqr.h"
 #include "gps/traj/marginals.h"
 #include "gps/traj/policy_kl.h"
+#include "gps/testing/allocation_counter.h"
 #include "traj_test_problems.h"
-
-extern "C" {
-void* __libc_malloc(std::size_t size);
-void* __libc_calloc(std::size_t count, std::size_t size);
-void* __libc_realloc(void* pointer, std::size_t size);
-}
-
-namespace {
-bool g_counting = false;
-long g_allocations = 0;
-}  // namespace
-
-extern "C" {
-void* malloc(std::size_t size) {
-  if (g_counting) ++g_allocations;
-  return __libc_malloc(size);
-}
-void* calloc(std::size_t count, std::size_t size) {
-  if (g_counting) ++g_allocations;
-  return __libc_calloc(count, size);
-}
-void* realloc(void* pointer, std::size_t size) {
-  if (g_counting) ++g_allocations;
-  return __libc_realloc(pointer, size);
-}
-}
 
 namespace gps::traj {
 namespace {
 
-// Counts the allocations made during its lifetime.
-class AllocationCounter {
- public:
-  AllocationCounter() {
-    g_allocations = 0;
-    g_counting = true;
-  }
-  ~AllocationCounter() { g_counting = false; }
-  long count() const { return g_allocations; }
-};
+using gps::testing::AllocationCounter;
 
 TEST(AllocationTest, CounterSeesEigenAllocations) {  // the probe itself works
   long seen = 0;
