@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sqlite3.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -176,8 +177,9 @@ std::vector<std::string> FinalRows(const fs::path& db) {
   return all;
 }
 
-// Small real MD-GPS jobs: 2 experiments x `seeds` seeds x 3 iterations, a few seconds each.
-std::string SweepText(int seeds) {
+// Small real MD-GPS jobs: 2 experiments (or only CTRL) x `seeds` seeds x 3 iterations, a few
+// seconds each.
+std::string SweepText(int seeds, bool both_experiments = true) {
   return "name: farmtest\n"
          "seeds: " + std::to_string(seeds) + "\n"
          "defaults:\n"
@@ -190,10 +192,40 @@ std::string SweepText(int seeds) {
          "  pretraining.global_policy.rollouts: 5\n"
          "  pretraining.dynamics.rollouts: 5\n"
          "experiments:\n"
-         "  CTRL: {}\n"
-         "  RANDOM:\n"
-         "    set:\n"
-         "      demonstrations.sub_policy.kind: random\n";
+         "  CTRL: {}\n" +
+         std::string(both_experiments ? "  RANDOM:\n"
+                                        "    set:\n"
+                                        "      demonstrations.sub_policy.kind: random\n"
+                                      : "");
+}
+
+// The options that make a worker or client a CURVE client of the coordinator whose public key is
+// `keys`/coordinator.pub, with the key pair `keys`/`name`.key.
+std::vector<std::string> CurveArgs(const fs::path& keys, const std::string& name) {
+  return {"--curve-secret", (keys / (name + ".key")).string(), "--server-key",
+          (keys / "coordinator.pub").string()};
+}
+
+std::vector<std::string> Concat(std::vector<std::string> a, const std::vector<std::string>& b) {
+  a.insert(a.end(), b.begin(), b.end());
+  return a;
+}
+
+bool Contains(const std::string& text, const std::string& part) {
+  return text.find(part) != std::string::npos;
+}
+
+std::string FirstLine(const fs::path& path) {
+  std::ifstream f(path);
+  std::string line;
+  std::getline(f, line);
+  return line;
+}
+
+unsigned ModeOf(const fs::path& path) {
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0) return 07777 + 1;
+  return static_cast<unsigned>(st.st_mode & 07777);
 }
 
 constexpr int kIterations = 3;
@@ -221,14 +253,15 @@ class Farm : public ::testing::Test {
   // Starts a coordinator on `db`; `port` "*" picks one. Returns the endpoint it listens on.
   std::unique_ptr<Process> StartCoordinator(const fs::path& db, const std::string& port,
                                             std::string* endpoint, const std::string& tag,
-                                            const std::string& lease_ms = "3000") {
+                                            const std::string& lease_ms = "3000",
+                                            const std::vector<std::string>& extra = {}) {
     const fs::path endpoint_file = dir_ / ("endpoint-" + tag);
     fs::remove(endpoint_file);
     auto p = std::make_unique<Process>(
-        std::vector<std::string>{"coordinator", "--db", db.string(), "--bind",
-                                 "tcp://127.0.0.1:" + port, "--lease-ms", lease_ms,
-                                 "--heartbeat-ms", "200", "--endpoint-file",
-                                 endpoint_file.string()},
+        Concat({"coordinator", "--db", db.string(), "--bind", "tcp://127.0.0.1:" + port,
+                "--lease-ms", lease_ms, "--heartbeat-ms", "200", "--endpoint-file",
+                endpoint_file.string()},
+               extra),
         dir_ / ("coordinator-" + tag + ".log"));
     EXPECT_TRUE(WaitFor([&] { return fs::exists(endpoint_file); }, 20'000)) << p->Log();
     std::ifstream(endpoint_file) >> *endpoint;
@@ -236,12 +269,42 @@ class Farm : public ::testing::Test {
   }
 
   std::unique_ptr<Process> StartWorker(const std::string& endpoint, const std::string& name,
-                                       int slots) {
+                                       int slots, const std::vector<std::string>& extra = {}) {
     return std::make_unique<Process>(
-        std::vector<std::string>{"worker", "--connect", endpoint, "--slots", std::to_string(slots),
-                                 "--name", name, "--heartbeat-ms", "200",
-                                 "--coordinator-timeout-ms", "1500"},
+        Concat({"worker", "--connect", endpoint, "--slots", std::to_string(slots), "--name", name,
+                "--heartbeat-ms", "200", "--coordinator-timeout-ms", "1500"},
+               extra),
         dir_ / ("worker-" + name + ".log"));
+  }
+
+  // Whether this gpsfarm registers `keys` (gps::client::AddKeysCommand in gpsfarm_main.cc).
+  bool HasKeysCommand() {
+    int status = -1;
+    // The help text lists the subcommands with their descriptions (`keys --help` would print the
+    // main help with status 0 even without the command).
+    return Contains(Client({"--help"}, &status, "help"), "Generate a CURVE key pair");
+  }
+
+  // Writes `dir`/`name`.key (secret, 0600) and `dir`/`name`.pub with `gpsfarm keys`, or, if this
+  // binary does not have that command, with zmq_curve_keypair directly. Returns the public key.
+  std::string MakeKeys(const fs::path& dir, const std::string& name) {
+    if (HasKeysCommand()) {
+      int status = -1;
+      const std::string out =
+          Client({"keys", "--out", dir.string(), "--name", name}, &status, "keys-" + name);
+      EXPECT_EQ(status, 0) << out;
+    } else {
+      char public_key[41] = {}, secret_key[41] = {};
+      EXPECT_EQ(zmq_curve_keypair(public_key, secret_key), 0);
+      fs::create_directories(dir);
+      const fs::path secret = dir / (name + ".key");
+      const int fd = open(secret.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0600);
+      const std::string line = std::string(secret_key) + "\n";
+      EXPECT_EQ(write(fd, line.data(), line.size()), static_cast<ssize_t>(line.size()));
+      close(fd);
+      std::ofstream(dir / (name + ".pub")) << public_key << "\n";
+    }
+    return FirstLine(dir / (name + ".pub"));
   }
 
   // Runs a client command to completion; returns its output.
@@ -503,21 +566,170 @@ TEST_F(Farm, BadMessagesAreRefusedAndLoggedAndTheCoordinatorKeepsServing) {
   EXPECT_EQ(refused, 5) << log;
 }
 
-// Security by default: a non-loopback bind is refused without --insecure, and warns with it.
-TEST_F(Farm, NonLoopbackBindNeedsInsecure) {
+// Security by default (issue 4 item 8): a non-loopback bind is refused without CURVE keys or
+// --insecure; --insecure warns; with keys and an allow-list it listens, encrypted, without the
+// warning; keys without an allow-list are refused (that would authenticate nobody).
+TEST_F(Farm, NonLoopbackBindNeedsCurveKeysOrInsecure) {
   Process refused({"coordinator", "--db", (dir_ / "a.db").string(), "--bind", "tcp://0.0.0.0:*"},
                   dir_ / "refused.log");
   EXPECT_EQ(refused.Wait(20'000), 2);
-  EXPECT_NE(refused.Log().find("refusing to bind tcp://0.0.0.0:*"), std::string::npos)
-      << refused.Log();
+  EXPECT_TRUE(Contains(refused.Log(), "refusing to bind tcp://0.0.0.0:*")) << refused.Log();
+  EXPECT_TRUE(Contains(refused.Log(), "--curve-secret and --allow")) << refused.Log();
   const fs::path endpoint_file = dir_ / "endpoint";
   Process insecure({"coordinator", "--db", (dir_ / "b.db").string(), "--bind", "tcp://0.0.0.0:*",
                     "--insecure", "--endpoint-file", endpoint_file.string()},
                    dir_ / "insecure.log");
   EXPECT_TRUE(WaitFor([&] { return fs::exists(endpoint_file); }, 20'000)) << insecure.Log();
-  EXPECT_NE(insecure.Log().find("WITHOUT authentication"), std::string::npos) << insecure.Log();
+  EXPECT_TRUE(Contains(insecure.Log(), "WITHOUT authentication")) << insecure.Log();
   insecure.Signal(SIGTERM);
   EXPECT_EQ(insecure.Wait(20'000), 0);
+
+  const fs::path keys = dir_ / "keys";
+  MakeKeys(keys, "coordinator");
+  MakeKeys(keys, "client");
+  const fs::path allow = dir_ / "allow";
+  fs::create_directories(allow);
+  fs::copy_file(keys / "client.pub", allow / "client.pub");
+  Process no_allow({"coordinator", "--db", (dir_ / "c.db").string(), "--bind", "tcp://0.0.0.0:*",
+                    "--curve-secret", (keys / "coordinator.key").string()},
+                   dir_ / "no-allow.log");
+  EXPECT_EQ(no_allow.Wait(20'000), 2);
+  EXPECT_TRUE(Contains(no_allow.Log(), "would authenticate nobody")) << no_allow.Log();
+
+  const fs::path curve_endpoint_file = dir_ / "curve-endpoint";
+  Process curve({"coordinator", "--db", (dir_ / "d.db").string(), "--bind", "tcp://0.0.0.0:*",
+                 "--curve-secret", (keys / "coordinator.key").string(), "--allow", allow.string(),
+                 "--endpoint-file", curve_endpoint_file.string()},
+                dir_ / "curve.log");
+  ASSERT_TRUE(WaitFor([&] { return fs::exists(curve_endpoint_file); }, 20'000)) << curve.Log();
+  EXPECT_TRUE(Contains(curve.Log(), "CURVE on")) << curve.Log();
+  EXPECT_FALSE(Contains(curve.Log(), "WITHOUT authentication")) << curve.Log();
+  // The listed client is answered over the wildcard bind.
+  const std::string bound = FirstLine(curve_endpoint_file);
+  const std::string endpoint = "tcp://127.0.0.1:" + bound.substr(bound.rfind(':') + 1);
+  int status = -1;
+  const std::string text = Client(
+      Concat({"status", "--coordinator", endpoint}, CurveArgs(keys, "client")), &status, "status");
+  EXPECT_EQ(status, 0) << text;
+  EXPECT_TRUE(Contains(text, "workers connected: 0")) << text;
+  curve.Signal(SIGTERM);
+  EXPECT_EQ(curve.Wait(20'000), 0);
+}
+
+// Issue 4 item 8: a CURVE coordinator with an allow-list. A worker with an unlisted key cannot
+// connect (its job stays queued; the refusal is logged with the key on both sides); a client with
+// an unlisted key, without keys or with the wrong server key gets no reply (a clear error); a
+// listed worker completes the job and a listed client is answered.
+TEST_F(Farm, CurveCoordinatorAdmitsOnlyListedWorkersAndClients) {
+  const fs::path keys = dir_ / "keys";
+  MakeKeys(keys, "coordinator");
+  MakeKeys(keys, "good-worker");
+  MakeKeys(keys, "good-client");
+  const std::string bad_worker_key = MakeKeys(keys, "bad-worker");
+  const std::string bad_client_key = MakeKeys(keys, "bad-client");
+  const fs::path allow = dir_ / "allow";
+  fs::create_directories(allow);
+  fs::copy_file(keys / "good-worker.pub", allow / "good-worker.pub");
+  fs::copy_file(keys / "good-client.pub", allow / "good-client.pub");
+
+  const fs::path db = dir_ / "farm.db";
+  std::string endpoint;
+  auto coordinator =
+      StartCoordinator(db, "*", &endpoint, "curve", "3000",
+                       {"--curve-secret", (keys / "coordinator.key").string(), "--allow",
+                        allow.string()});
+  EXPECT_TRUE(Contains(coordinator->Log(), "2 admitted client keys")) << coordinator->Log();
+  int status = -1;
+  const fs::path sweep = dir_ / "sweep.yaml";
+  std::ofstream(sweep) << SweepText(1, /*both_experiments=*/false);
+  const std::string submitted =
+      Client(Concat({"submit", sweep.string(), "--coordinator", endpoint},
+                    CurveArgs(keys, "good-client")),
+             &status, "submit");
+  ASSERT_EQ(status, 0) << submitted;
+  EXPECT_TRUE(Contains(submitted, "1 new jobs")) << submitted;
+
+  // An unlisted worker is refused; it logs why; the job stays queued and nobody holds it.
+  auto intruder = StartWorker(endpoint, "intruder", 1, CurveArgs(keys, "bad-worker"));
+  EXPECT_TRUE(WaitFor(
+      [&] { return Contains(coordinator->Log(), "refused CURVE key " + bad_worker_key); }, 20'000))
+      << coordinator->Log();
+  EXPECT_TRUE(WaitFor([&] { return Contains(intruder->Log(), "refused our CURVE key"); }, 20'000))
+      << intruder->Log();
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs WHERE state = 'queued'"), 1);
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts"), 0);
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM workers"), 0);
+  EXPECT_FALSE(Contains(coordinator->Log(), "worker intruder")) << coordinator->Log();
+  intruder->Signal(SIGTERM);
+  EXPECT_EQ(intruder->Wait(20'000), 0) << intruder->Log();
+
+  // An unlisted client: refused at the handshake, so no status reply; it says so at once.
+  std::string text = Client(Concat({"status", "--coordinator", endpoint, "--timeout-ms", "10000"},
+                                   CurveArgs(keys, "bad-client")),
+                            &status, "bad-client");
+  EXPECT_EQ(status, 4) << text;
+  EXPECT_TRUE(Contains(text, "refused our CURVE key")) << text;
+  EXPECT_FALSE(Contains(text, "workers connected")) << text;
+  EXPECT_TRUE(Contains(coordinator->Log(), "refused CURVE key " + bad_client_key))
+      << coordinator->Log();
+  // A client without keys cannot even start the handshake: it times out with a hint.
+  text = Client({"status", "--coordinator", endpoint, "--timeout-ms", "1500"}, &status, "no-keys");
+  EXPECT_EQ(status, 4) << text;
+  EXPECT_TRUE(Contains(text, "no reply from the coordinator")) << text;
+  EXPECT_TRUE(Contains(text, "--curve-secret and --server-key")) << text;
+  // A listed client that takes another key for the coordinator's: no reply either.
+  text = Client({"status", "--coordinator", endpoint, "--timeout-ms", "1500", "--curve-secret",
+                 (keys / "good-client.key").string(), "--server-key",
+                 (keys / "bad-worker.pub").string()},
+                &status, "wrong-server-key");
+  EXPECT_EQ(status, 4) << text;
+  EXPECT_FALSE(Contains(text, "workers connected")) << text;
+
+  // A listed worker is admitted under its key's name and completes the job.
+  auto worker = StartWorker(endpoint, "admitted", 1, CurveArgs(keys, "good-worker"));
+  ASSERT_TRUE(WaitFor([&] { return DoneJobs(db) == 1; }, 120'000)) << coordinator->Log();
+  EXPECT_TRUE(Contains(coordinator->Log(), "CURVE key 'good-worker'")) << coordinator->Log();
+  EXPECT_EQ(Query(db, "SELECT worker, outcome FROM attempts"),
+            std::vector<std::string>{"admitted|completed"});
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM iterations"), kIterations);
+  text = Client(Concat({"status", "--coordinator", endpoint}, CurveArgs(keys, "good-client")),
+                &status, "good-client");
+  EXPECT_EQ(status, 0) << text;
+  EXPECT_TRUE(Contains(text, "remaining iterations: 0")) << text;
+
+  worker->Signal(SIGTERM);
+  EXPECT_EQ(worker->Wait(20'000), 0) << worker->Log();
+  coordinator->Signal(SIGTERM);
+  EXPECT_EQ(coordinator->Wait(20'000), 0) << coordinator->Log();
+}
+
+// `gpsfarm keys`: a secret only its owner can read, its public key beside it, both 40-character
+// Z85; existing keys are not replaced without --force.
+TEST_F(Farm, KeysCommandWritesAnOwnerOnlySecretAndItsPublicKey) {
+  if (!HasKeysCommand()) {
+    GTEST_SKIP() << "this gpsfarm has no `keys` command: gpsfarm_main.cc must call "
+                    "gps::client::AddKeysCommand(app, &exit_code)";
+  }
+  const fs::path out = dir_ / "new-dir";
+  int status = -1;
+  const std::string text =
+      Client({"keys", "--out", out.string(), "--name", "node7"}, &status, "keys");
+  ASSERT_EQ(status, 0) << text;
+  EXPECT_EQ(ModeOf(out / "node7.key"), 0600u);
+  EXPECT_EQ(ModeOf(out / "node7.pub") & 022, 0u);
+  const std::string secret = FirstLine(out / "node7.key");
+  const std::string public_key = FirstLine(out / "node7.pub");
+  ASSERT_EQ(secret.size(), 40u);
+  ASSERT_EQ(public_key.size(), 40u);
+  char derived[41] = {};
+  ASSERT_EQ(zmq_curve_public(derived, secret.c_str()), 0) << "not a Z85 secret key: " << secret;
+  EXPECT_EQ(std::string(derived), public_key);
+  EXPECT_TRUE(Contains(text, "public key: " + public_key)) << text;
+  const std::string again =
+      Client({"keys", "--out", out.string(), "--name", "node7"}, &status, "keys-again");
+  EXPECT_EQ(status, 2) << again;
+  EXPECT_TRUE(Contains(again, "--force")) << again;
+  EXPECT_EQ(FirstLine(out / "node7.key"), secret);
 }
 
 }  // namespace

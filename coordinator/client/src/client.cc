@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <optional>
 #include <random>
 #include <sstream>
 #include <zmq.hpp>
@@ -30,13 +31,18 @@ void PollIgnoringSignals(std::vector<zmq::pollitem_t>& items, std::chrono::milli
 }  // namespace
 
 std::optional<farm::Envelope> Request(const std::string& endpoint, const farm::Envelope& request,
-                                      int timeout_ms, std::string* why) {
+                                      int timeout_ms, std::string* why,
+                                      const CurveClientKeys& curve) {
   zmq::context_t context(1);
   zmq::socket_t socket(context, zmq::socket_type::dealer);
   socket.set(zmq::sockopt::linger, 0);
+  // Declared after the socket, so destroyed before it (and before the context).
+  std::optional<HandshakeWatch> watch;
   try {
+    ApplyCurveClient(socket.handle(), curve);
+    if (curve.enabled()) watch.emplace(context.handle(), socket.handle());
     socket.connect(endpoint);
-  } catch (const zmq::error_t& e) {
+  } catch (const std::exception& e) {
     *why = "cannot connect to '" + endpoint + "': " + e.what();
     return std::nullopt;
   }
@@ -47,16 +53,28 @@ std::optional<farm::Envelope> Request(const std::string& endpoint, const farm::E
     socket.send(zmq::buffer(bytes), zmq::send_flags::none);
   }
   std::vector<zmq::pollitem_t> items = {{socket.handle(), 0, ZMQ_POLLIN, 0}};
+  if (watch) items.push_back({watch->handle(), 0, ZMQ_POLLIN, 0});
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
   while (true) {
     const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
         deadline - std::chrono::steady_clock::now());
     if (left.count() <= 0) {
       *why = "no reply from the coordinator at " + endpoint + " within " +
-             std::to_string(timeout_ms) + " ms";
+             std::to_string(timeout_ms) + " ms" +
+             (curve.enabled()
+                  ? " (CURVE: is --server-key the coordinator's public key?)"
+                  : " (is it running? a coordinator with CURVE keys answers only clients given "
+                    "--curve-secret and --server-key)");
       return std::nullopt;
     }
     PollIgnoringSignals(items, left);
+    if (watch && (items[1].revents & ZMQ_POLLIN)) {
+      // Nothing will come after a refused handshake: say why now instead of timing out.
+      if (std::string failure = watch->TakeFailure(); !failure.empty()) {
+        *why = failure;
+        return std::nullopt;
+      }
+    }
     if (!(items[0].revents & ZMQ_POLLIN)) continue;
     zmq::message_t message;
     if (!socket.recv(message, zmq::recv_flags::dontwait)) continue;
@@ -74,6 +92,21 @@ std::optional<farm::Envelope> Request(const std::string& endpoint, const farm::E
   }
 }
 
+namespace {
+
+// The CURVE keys of a client command's options; false (with one line on `err`) if unusable.
+bool LoadKeys(const ClientOptions& options, const char* command, CurveClientKeys* keys,
+              std::ostream& err) {
+  std::string why;
+  if (LoadCurveClientKeys(options.curve_secret_file, options.server_key_file, keys, &why)) {
+    return true;
+  }
+  err << "gpsfarm " << command << ": " << why << '\n';
+  return false;
+}
+
+}  // namespace
+
 int RunSubmit(const ClientOptions& options, const std::string& sweep_path, int max_attempts,
               std::ostream& out, std::ostream& err) {
   std::ifstream file(sweep_path, std::ios::binary);
@@ -87,8 +120,10 @@ int RunSubmit(const ClientOptions& options, const std::string& sweep_path, int m
   request.mutable_submit()->set_sweep_text(text.str());
   request.mutable_submit()->set_source_name(sweep_path);
   request.mutable_submit()->set_max_attempts(max_attempts);
+  CurveClientKeys keys;
+  if (!LoadKeys(options, "submit", &keys, err)) return kExitUsage;
   std::string why;
-  const auto reply = Request(options.coordinator, request, options.timeout_ms, &why);
+  const auto reply = Request(options.coordinator, request, options.timeout_ms, &why, keys);
   if (!reply) {
     err << "gpsfarm submit: " << why << '\n';
     return kExitUnreachable;
@@ -173,8 +208,10 @@ int RunStatus(const ClientOptions& options, const std::string& sweep, bool seeds
   farm::Envelope request;
   request.mutable_status()->set_sweep(sweep);
   request.mutable_status()->set_seeds(seeds);
+  CurveClientKeys keys;
+  if (!LoadKeys(options, "status", &keys, err)) return kExitUsage;
   std::string why;
-  const auto reply = Request(options.coordinator, request, options.timeout_ms, &why);
+  const auto reply = Request(options.coordinator, request, options.timeout_ms, &why, keys);
   if (!reply || !reply->has_status_reply()) {
     err << "gpsfarm status: " << (reply ? "unexpected reply '" + BodyName(*reply) + "'" : why)
         << '\n';
@@ -197,8 +234,10 @@ int RunCancel(const ClientOptions& options, const std::string& sweep, const std:
   farm::Envelope request;
   request.mutable_cancel_request()->set_sweep(sweep);
   request.mutable_cancel_request()->set_job_id(job_id);
+  CurveClientKeys keys;
+  if (!LoadKeys(options, "cancel", &keys, err)) return kExitUsage;
   std::string why;
-  const auto reply = Request(options.coordinator, request, options.timeout_ms, &why);
+  const auto reply = Request(options.coordinator, request, options.timeout_ms, &why, keys);
   if (!reply || !reply->has_cancel_reply()) {
     err << "gpsfarm cancel: " << (reply ? "unexpected reply '" + BodyName(*reply) + "'" : why)
         << '\n';
@@ -217,11 +256,22 @@ void AddClientCommands(CLI::App& app, int* exit_code) {
   static std::string sweep_path, status_sweep, cancel_sweep, cancel_job;
   static int max_attempts = 0;
   static bool seeds = false;
+  const auto add_connection_options = [](CLI::App* command, ClientOptions& options) {
+    command->add_option("--coordinator", options.coordinator, "Coordinator endpoint")
+        ->capture_default_str();
+    command->add_option("--curve-secret", options.curve_secret_file,
+                        "Own CURVE secret key file (gpsfarm keys), for a CURVE coordinator");
+    command->add_option("--server-key", options.server_key_file,
+                        "The coordinator's CURVE public key file (its .pub)");
+    command
+        ->add_option("--timeout-ms", options.timeout_ms,
+                     "Give up after this long without a reply [ms]")
+        ->capture_default_str();
+  };
 
   CLI::App* submit = app.add_subcommand("submit", "Submit a sweep file to a running coordinator");
   submit->add_option("sweep", sweep_path, "Sweep file (YAML)")->required();
-  submit->add_option("--coordinator", submit_options.coordinator, "Coordinator endpoint")
-      ->capture_default_str();
+  add_connection_options(submit, submit_options);
   submit->add_option("--max-attempts", max_attempts,
                      "Attempt budget of the new jobs (0: the coordinator's default)");
   submit->callback([exit_code] {
@@ -231,8 +281,7 @@ void AddClientCommands(CLI::App& app, int* exit_code) {
   CLI::App* status = app.add_subcommand("status", "Progress of the sweeps a coordinator runs");
   status->add_option("--sweep", status_sweep, "Only this sweep");
   status->add_flag("--seeds", seeds, "One line per (experiment, seed) job");
-  status->add_option("--coordinator", status_options.coordinator, "Coordinator endpoint")
-      ->capture_default_str();
+  add_connection_options(status, status_options);
   status->callback([exit_code] {
     *exit_code = RunStatus(status_options, status_sweep, seeds, std::cout, std::cerr);
   });
@@ -240,8 +289,7 @@ void AddClientCommands(CLI::App& app, int* exit_code) {
   CLI::App* cancel = app.add_subcommand("cancel", "Cancel a sweep's queued and running jobs");
   cancel->add_option("--sweep", cancel_sweep, "Cancel every unfinished job of this sweep");
   cancel->add_option("--job", cancel_job, "Cancel this one job (hex id)");
-  cancel->add_option("--coordinator", cancel_options.coordinator, "Coordinator endpoint")
-      ->capture_default_str();
+  add_connection_options(cancel, cancel_options);
   cancel->callback([exit_code] {
     *exit_code = RunCancel(cancel_options, cancel_sweep, cancel_job, std::cout, std::cerr);
   });

@@ -22,6 +22,7 @@
 #include <vector>
 #include <zmq.hpp>
 
+#include "gps/client/curve.h"
 #include "gps/client/wire.h"
 #include "gps/config/experiment.h"
 #include "gps/config/sweep.h"
@@ -46,7 +47,8 @@ void PollIgnoringSignals(std::vector<zmq::pollitem_t>& items, std::chrono::milli
 using scheduler::TimeMs;
 
 std::atomic<int> g_stop_signal{0};
-extern "C" void OnStopSignal(int signal) { g_stop_signal.store(signal); }
+// C linkage puts the name in the global symbol table despite the unnamed namespace: keep it unique.
+extern "C" void GpsServerOnStopSignal(int signal) { g_stop_signal.store(signal); }
 
 std::shared_ptr<spdlog::logger> Log() {
   static std::shared_ptr<spdlog::logger> logger = [] {
@@ -117,11 +119,121 @@ store::IterationRecord ToRecord(const farm::IterationResult& r) {
   return record;
 }
 
+// The coordinator's CURVE configuration: its own key pair and the admitted public keys.
+struct CurveServerKeys {
+  client::CurveKeyPair own;
+  std::vector<client::AllowedKey> allowed;
+  bool enabled() const { return !own.secret_key.empty(); }
+};
+
+// The ZAP handler (ZeroMQ RFC 27) of a CURVE ROUTER: answers libzmq's authentication requests on
+// inproc://zeromq.zap.01, admitting only allow-listed client keys. Without a handler libzmq would
+// accept every client that knows the server's public key, i.e. authenticate nobody. Polled by the
+// coordinator's loop (no thread of its own); refusals are logged with the key, rate-limited per
+// key because a refused peer keeps retrying.
+class ZapHandler {
+ public:
+  static constexpr const char* kEndpoint = "inproc://zeromq.zap.01";
+
+  ZapHandler(zmq::context_t& context, const std::vector<client::AllowedKey>& allowed)
+      : socket_(context, zmq::socket_type::rep) {
+    for (const client::AllowedKey& key : allowed) {
+      std::string binary(32, '\0');
+      zmq_z85_decode(reinterpret_cast<std::uint8_t*>(binary.data()), key.public_key.c_str());
+      names_.emplace(std::move(binary), key.name);
+    }
+    socket_.set(zmq::sockopt::linger, 0);
+    socket_.bind(kEndpoint);  // before any CURVE server socket binds (RFC 27)
+  }
+
+  zmq::socket_t& socket() { return socket_; }
+  std::size_t admitted_count() const { return names_.size(); }
+
+  // Answers every waiting request.
+  void Serve(TimeMs now) {
+    while (true) {
+      std::vector<zmq::message_t> frames;
+      zmq::message_t frame;
+      if (!socket_.recv(frame, zmq::recv_flags::dontwait)) return;
+      frames.push_back(std::move(frame));
+      while (frames.back().more()) {
+        zmq::message_t part;
+        if (!socket_.recv(part, zmq::recv_flags::none)) break;
+        frames.push_back(std::move(part));
+      }
+      Answer(frames, now);
+    }
+  }
+
+ private:
+  // Request: version, request id, domain, address, routing id, mechanism, credentials...
+  // Reply: version, request id, status code, status text, user id, metadata.
+  void Answer(const std::vector<zmq::message_t>& frames, TimeMs now) {
+    const std::string request_id = frames.size() > 1 ? frames[1].to_string() : std::string();
+    if (frames.size() < 6 || frames[0].to_string() != "1.0") {
+      Log()->error("ZAP: malformed authentication request ({} frames) refused", frames.size());
+      Reply(request_id, "500", "malformed ZAP request", "");
+      return;
+    }
+    const std::string address = frames[3].to_string();
+    const std::string mechanism = frames[5].to_string();
+    if (mechanism != "CURVE" || frames.size() < 7 || frames[6].size() != 32) {
+      Log()->warn("refused a {} connection from {}: this coordinator admits CURVE clients only",
+                  mechanism, address);
+      Reply(request_id, "400", "CURVE required", "");
+      return;
+    }
+    const std::string key = frames[6].to_string();
+    auto it = names_.find(key);
+    if (it != names_.end()) {
+      Log()->debug("ZAP: admitted key '{}' from {}", it->second, address);
+      Reply(request_id, "200", "OK", it->second);
+      return;
+    }
+    char z85[client::kZ85KeyLength + 1] = {};
+    zmq_z85_encode(z85, reinterpret_cast<const std::uint8_t*>(key.data()), key.size());
+    Refusals& r = refusals_[z85];
+    if (r.logged_ms == 0 || now - r.logged_ms >= kRefusalLogPeriodMs) {
+      const std::string since =
+          r.unlogged == 0
+              ? std::string()
+              : " (" + std::to_string(r.unlogged) + " more attempts since the last log line)";
+      Log()->warn("refused CURVE key {} from {}: not on the --allow list{}", z85, address, since);
+      r.logged_ms = now;
+      r.unlogged = 0;
+    } else {
+      ++r.unlogged;
+    }
+    Reply(request_id, "400", "public key not on the allow-list", "");
+  }
+
+  void Reply(const std::string& request_id, const char* code, const char* text,
+             const std::string& user_id) {
+    socket_.send(zmq::str_buffer("1.0"), zmq::send_flags::sndmore);
+    socket_.send(zmq::buffer(request_id), zmq::send_flags::sndmore);
+    socket_.send(zmq::buffer(std::string_view(code)), zmq::send_flags::sndmore);
+    socket_.send(zmq::buffer(std::string_view(text)), zmq::send_flags::sndmore);
+    socket_.send(zmq::buffer(user_id), zmq::send_flags::sndmore);
+    socket_.send(zmq::str_buffer(""), zmq::send_flags::none);
+  }
+
+  static constexpr TimeMs kRefusalLogPeriodMs = 10'000;
+  struct Refusals {
+    TimeMs logged_ms = 0;
+    long unlogged = 0;
+  };
+
+  zmq::socket_t socket_;
+  std::unordered_map<std::string, std::string> names_;  // 32-byte public key -> name
+  std::unordered_map<std::string, Refusals> refusals_;  // by Z85 key
+};
+
 // A connected worker (keyed by the ROUTER routing id of its current connection).
 struct Peer {
   std::string routing_id;
   std::string name;
   std::string host;
+  std::string key_name;  // the ZAP User-Id of its connection (CURVE), else empty
   int slots = 0;
   bool draining = false;
   TimeMs last_seen_ms = 0;
@@ -192,8 +304,10 @@ class ConfigLookup {
 
 class Coordinator {
  public:
-  Coordinator(const CoordinatorOptions& options, std::unique_ptr<store::ResultsStore> results)
+  Coordinator(const CoordinatorOptions& options, std::unique_ptr<store::ResultsStore> results,
+              CurveServerKeys curve)
       : options_(options),
+        curve_(std::move(curve)),
         store_(std::move(results)),
         scheduler_(clock_, SchedulerOptionsFrom(options)),
         configs_(options.db_path),
@@ -228,6 +342,12 @@ class Coordinator {
     socket_.set(zmq::sockopt::rcvhwm, 10'000);
     socket_.set(zmq::sockopt::maxmsgsize, int64_t{64} << 20);
     try {
+      if (curve_.enabled()) {
+        zap_ = std::make_unique<ZapHandler>(context_, curve_.allowed);  // before the ROUTER binds
+        socket_.set(zmq::sockopt::curve_server, 1);
+        socket_.set(zmq::sockopt::curve_secretkey, curve_.own.secret_key);
+        socket_.set(zmq::sockopt::zap_domain, "gpsfarm");
+      }
       socket_.bind(options_.bind);
     } catch (const zmq::error_t& e) {
       Log()->error("cannot bind {}: {}", options_.bind, e.what());
@@ -236,6 +356,10 @@ class Coordinator {
     const std::string endpoint = socket_.get(zmq::sockopt::last_endpoint);
     Log()->info("coordinator listening on {} (protocol version {}, lease {} ms)", endpoint,
                 client::kProtocolVersion, options_.lease_ms);
+    if (curve_.enabled()) {
+      Log()->info("CURVE on: server public key {}; {} admitted client keys from {}",
+                  curve_.own.public_key, zap_->admitted_count(), options_.allow_path);
+    }
     if (!options_.endpoint_file.empty()) {
       const std::string tmp = options_.endpoint_file + ".tmp";
       {
@@ -246,9 +370,11 @@ class Coordinator {
     }
 
     std::vector<zmq::pollitem_t> items = {{socket_.handle(), 0, ZMQ_POLLIN, 0}};
+    if (zap_) items.push_back({zap_->socket().handle(), 0, ZMQ_POLLIN, 0});
     while (g_stop_signal.load() == 0) {
       PollIgnoringSignals(items, std::chrono::milliseconds(PollTimeoutMs()));
       const TimeMs now = clock_.NowMs();
+      if (zap_ && (items[1].revents & ZMQ_POLLIN)) zap_->Serve(now);
       ExpireLeases(now);
       DropSilentPeers(now);
       if (items[0].revents & ZMQ_POLLIN) DrainSocket();
@@ -375,6 +501,8 @@ class Coordinator {
         Refuse(routing_id, decoded.code, decoded.message);
         continue;
       }
+      // With CURVE every message carries the name its key was admitted under (ZAP User-Id).
+      user_id_ = curve_.enabled() ? std::string(frames[1].gets("User-Id")) : std::string();
       try {
         Handle(routing_id, envelope);
       } catch (const std::exception& e) {
@@ -430,12 +558,14 @@ class Coordinator {
     peer.slots = hello.slots();
     peer.draining = hello.draining();
     peer.last_seen_ms = now;
+    peer.key_name = user_id_;
     by_name_[peer.name] = routing_id;
     if (const store::Status s = store_->TouchWorker(peer.name, peer.host, peer.slots, now); !s.ok()) {
       Log()->warn("worker {}: {}", peer.name, s.ToString());
     }
-    Log()->info("worker {} ({}) connected: {} slots, {} running jobs{}", peer.name, peer.host,
-                peer.slots, hello.running_size(), peer.draining ? ", draining" : "");
+    Log()->info("worker {} ({}) connected: {} slots, {} running jobs{}{}", peer.name, peer.host,
+                peer.slots, hello.running_size(), peer.draining ? ", draining" : "",
+                peer.key_name.empty() ? "" : ", CURVE key '" + peer.key_name + "'");
     farm::Envelope welcome;
     welcome.mutable_welcome()->set_lease_ms(options_.lease_ms);
     welcome.mutable_welcome()->set_heartbeat_ms(options_.heartbeat_ms);
@@ -869,12 +999,15 @@ class Coordinator {
   };
 
   CoordinatorOptions options_;
+  CurveServerKeys curve_;
   scheduler::SystemClock clock_;
   std::unique_ptr<store::ResultsStore> store_;
   scheduler::JobScheduler scheduler_;
   ConfigLookup configs_;
   zmq::context_t context_{1};
   zmq::socket_t socket_;
+  std::unique_ptr<ZapHandler> zap_;  // CURVE only; closed before the context
+  std::string user_id_;              // ZAP User-Id of the message being handled
   std::unordered_map<std::string, Peer> peers_;         // by routing id
   std::unordered_map<std::string, std::string> by_name_;  // worker name -> routing id
   std::vector<PendingBatch> pending_;
@@ -892,6 +1025,9 @@ bool CoordinatorOptions::IsValid(std::string* why) const {
   else if (heartbeat_ms < 10 || heartbeat_ms * 3 > lease_ms)
     *why = "--heartbeat-ms: must be >= 10 and at most a third of the lease";
   else if (max_attempts < 1) *why = "--max-attempts: must be >= 1";
+  else if (curve_secret_file.empty() != allow_path.empty())
+    *why = "CURVE needs both --curve-secret (the coordinator's key pair) and --allow (the admitted "
+           "public keys): a CURVE server without an allow-list would authenticate nobody";
   else return true;
   return false;
 }
@@ -931,11 +1067,20 @@ int RunCoordinator(const CoordinatorOptions& options) {
     Log()->error("{}", why);
     return kExitUsage;
   }
-  if (!client::IsLoopbackEndpoint(options.bind)) {
+  CurveServerKeys curve;
+  if (!options.curve_secret_file.empty()) {
+    if (!client::LoadSecretKeyFile(options.curve_secret_file, &curve.own, &why) ||
+        !client::LoadAllowList(options.allow_path, &curve.allowed, &why)) {
+      Log()->error("{}", why);
+      return kExitUsage;
+    }
+    if (options.insecure) Log()->info("--insecure has no effect: CURVE keys are configured");
+  } else if (!client::IsLoopbackEndpoint(options.bind)) {
     if (!options.insecure) {
       Log()->error(
-          "refusing to bind {}: it is reachable from other hosts and CURVE keys are not "
-          "configured (CURVE is not implemented yet); bind a loopback address or pass --insecure",
+          "refusing to bind {}: it is reachable from other hosts and no CURVE keys are "
+          "configured; give --curve-secret and --allow (`gpsfarm keys` makes key pairs), bind a "
+          "loopback address, or pass --insecure",
           options.bind);
       return kExitUsage;
     }
@@ -953,9 +1098,9 @@ int RunCoordinator(const CoordinatorOptions& options) {
     return kExitUsage;
   }
   g_stop_signal.store(0);
-  std::signal(SIGINT, OnStopSignal);
-  std::signal(SIGTERM, OnStopSignal);
-  Coordinator coordinator(options, std::move(results));
+  std::signal(SIGINT, GpsServerOnStopSignal);
+  std::signal(SIGTERM, GpsServerOnStopSignal);
+  Coordinator coordinator(options, std::move(results), std::move(curve));
   return coordinator.Run();
 }
 
@@ -965,6 +1110,11 @@ void AddCoordinatorCommand(CLI::App& app, int* exit_code) {
   command->add_option("--db", options.db_path, "Results store (SQLite file, created if new)")->required();
   command->add_option("--bind", options.bind, "ZeroMQ endpoint to bind; tcp://127.0.0.1:* picks a port")
       ->capture_default_str();
+  command->add_option("--curve-secret", options.curve_secret_file,
+                      "CURVE secret key file of the coordinator (gpsfarm keys); needs --allow");
+  command->add_option("--allow", options.allow_path,
+                      "Admitted public keys: a directory of *.pub files or a file with one key "
+                      "per line");
   command->add_flag("--insecure", options.insecure,
                     "Allow a non-loopback bind without CURVE authentication (warns)");
   command->add_option("--lease-ms", options.lease_ms, "Job lease without progress [ms]")

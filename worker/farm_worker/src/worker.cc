@@ -19,6 +19,7 @@
 #include <vector>
 #include <zmq.hpp>
 
+#include "gps/client/curve.h"
 #include "gps/client/wire.h"
 
 namespace gps::farm_worker {
@@ -39,7 +40,8 @@ void PollIgnoringSignals(std::vector<zmq::pollitem_t>& items, std::chrono::milli
 using TimeMs = std::int64_t;
 
 std::atomic<int> g_signals{0};
-extern "C" void OnSignal(int) { g_signals.fetch_add(1); }
+// C linkage puts the name in the global symbol table despite the unnamed namespace: keep it unique.
+extern "C" void GpsFarmWorkerOnSignal(int) { g_signals.fetch_add(1); }
 
 TimeMs NowMs() {
   return std::chrono::duration_cast<std::chrono::milliseconds>(
@@ -85,7 +87,8 @@ struct Job {
 
 class Worker {
  public:
-  Worker(const WorkerOptions& options, JobRunner& runner) : options_(options), runner_(runner) {
+  Worker(const WorkerOptions& options, client::CurveClientKeys curve, JobRunner& runner)
+      : options_(options), curve_(std::move(curve)), runner_(runner) {
     if (options_.slots <= 0) options_.slots = std::max(1u, std::thread::hardware_concurrency());
     if (options_.name.empty()) {
       char host[256] = {};
@@ -100,8 +103,15 @@ class Worker {
   }
 
   int Run() {
-    Log()->info("worker {} with {} slots, coordinator {}", options_.name, options_.slots,
-                options_.connect);
+    const std::string security =
+        curve_.enabled() ? " (CURVE, public key " + curve_.public_key + ")" : std::string();
+    Log()->info("worker {} with {} slots, coordinator {}{}", options_.name, options_.slots,
+                options_.connect, security);
+    if (!curve_.enabled() && !client::IsLoopbackEndpoint(options_.connect)) {
+      Log()->warn("connecting to {} without CURVE keys: traffic is neither encrypted nor "
+                  "authenticated (give --curve-secret and --server-key)",
+                  options_.connect);
+    }
     Connect();
     int handled_signals = 0;
     while (true) {
@@ -134,7 +144,9 @@ class Worker {
       }
       if (socket_ != nullptr) {
         std::vector<zmq::pollitem_t> items = {{socket_->handle(), 0, ZMQ_POLLIN, 0}};
+        if (watch_) items.push_back({watch_->handle(), 0, ZMQ_POLLIN, 0});
         PollIgnoringSignals(items, std::chrono::milliseconds(50));
+        if (watch_ && (items[1].revents & ZMQ_POLLIN)) CheckHandshake();
         if (items[0].revents & ZMQ_POLLIN) DrainSocket();
       } else {
         std::this_thread::sleep_for(std::chrono::milliseconds(50));
@@ -153,13 +165,27 @@ class Worker {
     socket_ = std::make_unique<zmq::socket_t>(context_, zmq::socket_type::dealer);
     socket_->set(zmq::sockopt::linger, 0);
     socket_->set(zmq::sockopt::reconnect_ivl, 250);
+    client::ApplyCurveClient(socket_->handle(), curve_);
+    if (curve_.enabled()) {
+      watch_ = std::make_unique<client::HandshakeWatch>(context_.handle(), socket_->handle());
+      handshake_failure_logged_ = false;
+    }
     socket_->connect(options_.connect);
     last_heard_ms_ = NowMs();  // the timeout counts from the attempt
     welcomed_ = false;
     SendHello();
   }
 
+  // Logs a refused CURVE handshake once per socket (libzmq retries it; so do our reconnects).
+  void CheckHandshake() {
+    const std::string failure = watch_->TakeFailure();
+    if (failure.empty() || handshake_failure_logged_) return;
+    handshake_failure_logged_ = true;
+    Log()->error("{}; our public key is {}", failure, curve_.public_key);
+  }
+
   void Disconnect() {
+    watch_.reset();
     socket_.reset();
     welcomed_ = false;
     // Exponential back-off with jitter (zguide Paranoid Pirate: 1 s .. 32 s; shorter here).
@@ -470,10 +496,13 @@ class Worker {
   }
 
   WorkerOptions options_;
+  client::CurveClientKeys curve_;
   JobRunner& runner_;
   std::string host_;
   zmq::context_t context_{1};
   std::unique_ptr<zmq::socket_t> socket_;
+  std::unique_ptr<client::HandshakeWatch> watch_;  // CURVE only: the current socket's handshakes
+  bool handshake_failure_logged_ = false;
   std::map<std::string, std::unique_ptr<Job>> jobs_;  // by "job#attempt"
   bool welcomed_ = false;
   bool hello_pending_ = false;
@@ -504,10 +533,16 @@ int RunWorker(const WorkerOptions& options, JobRunner& runner) {
     Log()->error("{}", why);
     return kExitUsage;
   }
+  client::CurveClientKeys curve;
+  if (!client::LoadCurveClientKeys(options.curve_secret_file, options.server_key_file, &curve,
+                                   &why)) {
+    Log()->error("{}", why);
+    return kExitUsage;
+  }
   g_signals.store(0);
-  std::signal(SIGTERM, OnSignal);
-  std::signal(SIGINT, OnSignal);
-  Worker worker(options, runner);
+  std::signal(SIGTERM, GpsFarmWorkerOnSignal);
+  std::signal(SIGINT, GpsFarmWorkerOnSignal);
+  Worker worker(options, std::move(curve), runner);
   return worker.Run();
 }
 
@@ -522,6 +557,10 @@ void AddWorkerCommand(CLI::App& app, int* exit_code) {
   command->add_option("--coordinator-timeout-ms", options.coordinator_timeout_ms,
                       "Reconnect after this long without a reply [ms]")
       ->capture_default_str();
+  command->add_option("--curve-secret", options.curve_secret_file,
+                      "Own CURVE secret key file (gpsfarm keys), for a CURVE coordinator");
+  command->add_option("--server-key", options.server_key_file,
+                      "The coordinator's CURVE public key file (its .pub)");
   command->callback([exit_code] {
     MdgpsJobRunner runner;
     *exit_code = RunWorker(options, runner);

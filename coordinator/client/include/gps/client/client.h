@@ -4,12 +4,14 @@
 //   gpsfarm submit SWEEP [--coordinator ADDR] [--max-attempts N]
 //   gpsfarm status [--sweep NAME] [--seeds] [--coordinator ADDR]
 //   gpsfarm cancel (--sweep NAME | --job ID) [--coordinator ADDR]
+// each with [--curve-secret FILE --server-key FILE] for a CURVE coordinator (curve.h).
 // Each sends one request over a DEALER socket and waits (bounded) for the reply.
 
 #include <iosfwd>
 #include <optional>
 #include <string>
 
+#include "gps/client/curve.h"
 #include "gps/client/wire.h"
 
 namespace CLI {
@@ -25,12 +27,17 @@ inline constexpr int kExitUnreachable = 4;  ///< no reply from the coordinator w
 
 /// Sends `request` to the coordinator at `endpoint` and returns its reply, or nullopt (with the
 /// reason in `*why`) when nothing valid arrived within `timeout_ms` or the reply was an Error.
+/// With enabled `curve` keys the socket is a CURVE client; a coordinator refusing our key ends the
+/// wait at once with that reason.
 std::optional<farm::Envelope> Request(const std::string& endpoint, const farm::Envelope& request,
-                                      int timeout_ms, std::string* why);
+                                      int timeout_ms, std::string* why,
+                                      const CurveClientKeys& curve = {});
 
 struct ClientOptions {
   std::string coordinator = kDefaultEndpoint;
   int timeout_ms = 10'000;
+  std::string curve_secret_file;  ///< own secret key (NAME.key); empty: no CURVE
+  std::string server_key_file;    ///< the coordinator's public key (NAME.pub)
 };
 
 /// `gpsfarm submit`: reads the file, sends it, prints "<sweep>: N new jobs, M already exist".

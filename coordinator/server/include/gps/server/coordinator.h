@@ -9,6 +9,8 @@
 // attempt that gets no progress for lease_ms is taken away; the job is queued for its next attempt
 // or failed once max_attempts are spent. Messages of superseded attempts are answered with Cancel.
 // Malformed, truncated and wrong-version messages are refused with an Error reply and a log line.
+// Security (item 8): loopback binds need no keys; any other bind needs CURVE keys and an allow-list
+// (or an explicit --insecure, which warns).
 // A restarted coordinator rebuilds its state from the store alone (running jobs keep their worker
 // for one lease so that it can reconnect and continue).
 
@@ -30,8 +32,15 @@ inline constexpr int kExitUsage = 2;  ///< bad options, a refused bind, a store 
 struct CoordinatorOptions {
   std::string db_path;
   std::string bind = "tcp://127.0.0.1:5555";  ///< "tcp://127.0.0.1:*" picks a free port
-  /// Allow a non-loopback bind without CURVE keys (warns). CURVE is not implemented yet, so a
-  /// non-loopback bind needs this flag.
+  /// The coordinator's CURVE secret key file (`gpsfarm keys` NAME.key; a NAME.pub beside it must
+  /// match). Given together with `allow`, the ROUTER is a CURVE server and an in-process ZAP
+  /// handler admits only the listed public keys (refusals are logged with the key).
+  std::string curve_secret_file;
+  /// Admitted workers' and clients' public keys: a directory of `*.pub` files or a list file with
+  /// one Z85 key (and optionally a name) per line (gps::client::LoadAllowList).
+  std::string allow_path;
+  /// Allow a non-loopback bind without CURVE keys (warns). Without this flag a non-loopback bind
+  /// needs `curve_secret_file` and `allow_path`; loopback binds need neither.
   bool insecure = false;
   std::int64_t lease_ms = 60'000;     ///< job lease without progress
   std::int64_t heartbeat_ms = 1'000;  ///< expected worker heartbeat period

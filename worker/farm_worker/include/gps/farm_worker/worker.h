@@ -10,7 +10,9 @@
 // coordinator_timeout_ms the worker reconnects on a new socket with exponential back-off, says
 // Hello with the jobs it still runs, and replays the unacknowledged spool if the coordinator lets it
 // keep them. SIGTERM/SIGINT: drain (no new jobs; running ones finish); a second signal hands every
-// running job back at once and exits.
+// running job back at once and exits. CURVE (issue 4, item 8): with --curve-secret and --server-key
+// every socket, including each reconnect's new one, is a CURVE client; a coordinator refusing the
+// key is logged as such (the worker keeps retrying, so adding its key to the allow-list suffices).
 
 #include <cstdint>
 #include <string>
@@ -36,6 +38,8 @@ struct WorkerOptions {
   std::int64_t max_backoff_ms = 8'000;          ///< reconnect back-off cap (starts at 250 ms)
   std::int64_t resend_ms = 3'000;               ///< re-send unacknowledged messages after this
   std::int64_t stall_ms = 600'000;  ///< a job without progress this long stops renewing its lease
+  std::string curve_secret_file;    ///< own CURVE secret key (gpsfarm keys NAME.key); empty: none
+  std::string server_key_file;      ///< the coordinator's CURVE public key (its NAME.pub)
 
   bool IsValid(std::string* why) const;
 };

@@ -1,0 +1,107 @@
+#pragma once
+
+// CURVE keys of the farm (issue 4, item 8: security by default), shared by the coordinator, the
+// workers and the command-line clients. ZeroMQ stays in the .cc file: sockets are passed as the raw
+// handles of zmq::socket_t::handle() / zmq::context_t::handle().
+//
+// Key files are Z85 text (ZeroMQ RFC 32), one key on its first line that is neither blank nor a
+// '#' comment (a line whose first word is a valid key is a key, though '#' is a Z85 digit):
+//   NAME.key  the secret key (mode 0600; loading refuses a file that group or others can read)
+//   NAME.pub  the public key (one line, so `cat *.pub > allowed.txt` makes an allow-list file)
+// An allow-list (`--allow`) is a directory (every `*.pub` in it; the key's name is the file stem)
+// or a file with one key per line, optionally followed by a name ("KEY worker-3").
+
+#include <string>
+#include <vector>
+
+namespace CLI {
+class App;
+}  // namespace CLI
+
+namespace gps::client {
+
+/// Length of a Z85-encoded 32-byte CURVE key.
+inline constexpr int kZ85KeyLength = 40;
+
+/// A CURVE key pair as Z85 text (kZ85KeyLength characters each).
+struct CurveKeyPair {
+  std::string public_key;
+  std::string secret_key;
+};
+
+/// A fresh key pair (zmq_curve_keypair, libsodium's random generator).
+/// @throws std::runtime_error if libzmq was built without CURVE.
+CurveKeyPair GenerateCurveKeyPair();
+
+/// True if `key` is kZ85KeyLength characters of valid Z85.
+bool IsZ85Key(const std::string& key);
+
+/// Writes `dir`/`name`.key (the secret, mode 0600) and `dir`/`name`.pub (the public key, 0644),
+/// creating `dir` if needed. Refuses to replace existing files unless `overwrite`.
+/// Returns false with the reason in `*why`.
+bool WriteKeyPair(const std::string& dir, const std::string& name, const CurveKeyPair& keys,
+                  bool overwrite, std::string* why);
+
+/// Reads a secret key file and derives its public key (zmq_curve_public). If a `.pub` file with
+/// the same stem lies beside it, it must hold that public key. Refuses files readable by group or
+/// others. Returns false with the reason in `*why`.
+bool LoadSecretKeyFile(const std::string& path, CurveKeyPair* out, std::string* why);
+
+/// Reads a public key file (the first key line). Returns false with the reason in `*why`.
+bool LoadPublicKeyFile(const std::string& path, std::string* key, std::string* why);
+
+/// One admitted peer: its public key and the name it is known by (the ZAP User-Id).
+struct AllowedKey {
+  std::string public_key;  ///< Z85
+  std::string name;
+};
+
+/// Reads an allow-list: every `*.pub` in directory `path`, or the keys of list file `path`. A
+/// list line without a name is named by its key. Refuses invalid keys and an empty list (a CURVE
+/// server that admits nobody is a configuration error). Returns false with the reason in `*why`.
+bool LoadAllowList(const std::string& path, std::vector<AllowedKey>* out, std::string* why);
+
+/// CURVE keys of a connecting peer (worker or client), Z85 text; all empty means plain TCP.
+struct CurveClientKeys {
+  std::string public_key;  ///< own public key
+  std::string secret_key;  ///< own secret key
+  std::string server_key;  ///< the coordinator's public key
+  bool enabled() const { return !secret_key.empty(); }
+};
+
+/// Loads `--curve-secret` and `--server-key`: both or neither (neither gives disabled keys).
+/// Returns false with the reason in `*why`.
+bool LoadCurveClientKeys(const std::string& secret_file, const std::string& server_key_file,
+                         CurveClientKeys* out, std::string* why);
+
+/// Makes `socket` (a zmq socket handle, before connect) a CURVE client with `keys`; nothing if
+/// they are disabled. @throws std::runtime_error if libzmq refuses an option.
+void ApplyCurveClient(void* socket, const CurveClientKeys& keys);
+
+/// Watches one socket's handshakes through zmq_socket_monitor (an inproc PAIR socket), so that a
+/// connecting peer can tell "the coordinator refused our key" from plain silence. Create it before
+/// the socket connects; destroy it before the socket's context. Not thread-safe (like sockets).
+class HandshakeWatch {
+ public:
+  /// `context` and `socket` are raw zmq handles; the watch does not own them.
+  HandshakeWatch(void* context, void* socket);
+  ~HandshakeWatch();
+  HandshakeWatch(const HandshakeWatch&) = delete;
+  HandshakeWatch& operator=(const HandshakeWatch&) = delete;
+
+  /// The monitor socket, to poll for ZMQ_POLLIN next to the watched socket.
+  void* handle() const { return monitor_; }
+  /// Reads every pending event without blocking; returns a one-line description of the first
+  /// handshake failure among them (e.g. the coordinator's ZAP refusal, status 400), or "".
+  std::string TakeFailure();
+
+ private:
+  void* monitor_ = nullptr;
+};
+
+/// `gpsfarm keys --out DIR [--name NAME] [--force]`: writes a fresh key pair (WriteKeyPair) and
+/// prints the file names and the public key. NAME defaults to the host name. Registers the
+/// command on `app`; its exit status goes to `*exit_code`.
+void AddKeysCommand(CLI::App& app, int* exit_code);
+
+}  // namespace gps::client

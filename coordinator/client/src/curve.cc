@@ -1,0 +1,390 @@
+#include "gps/client/curve.h"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <zmq.h>
+
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <atomic>
+#include <cerrno>
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+#include <stdexcept>
+
+#include "gps/client/client.h"
+
+namespace gps::client {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+// Splits a key file's text into its key lines' whitespace-separated words (blank and '#' comment
+// lines skipped), each with its 1-based line number.
+struct KeyLine {
+  int line = 0;
+  std::vector<std::string> words;
+};
+std::vector<KeyLine> KeyLines(const std::string& text) {
+  std::vector<KeyLine> out;
+  std::istringstream lines(text);
+  int number = 0;
+  for (std::string line; std::getline(lines, line);) {
+    ++number;
+    std::istringstream words(line);
+    KeyLine key_line{number, {}};
+    for (std::string word; words >> word;) key_line.words.push_back(word);
+    if (key_line.words.empty()) continue;
+    // '#' is also a Z85 digit: a line is a comment only if its first word is not a key.
+    if (key_line.words.front().front() == '#' && !IsZ85Key(key_line.words.front())) continue;
+    out.push_back(std::move(key_line));
+  }
+  return out;
+}
+
+bool ReadText(const std::string& path, std::string* text, std::string* why) {
+  std::ifstream file(path, std::ios::binary);
+  if (!file) {
+    *why = "cannot read '" + path + "'";
+    return false;
+  }
+  std::ostringstream s;
+  s << file.rdbuf();
+  *text = s.str();
+  return true;
+}
+
+// The first key of a key file, validated.
+bool ReadFirstKey(const std::string& path, std::string* key, std::string* why) {
+  std::string text;
+  if (!ReadText(path, &text, why)) return false;
+  const std::vector<KeyLine> lines = KeyLines(text);
+  if (lines.empty()) {
+    *why = "'" + path + "' holds no key";
+    return false;
+  }
+  if (!IsZ85Key(lines.front().words.front())) {
+    *why = "'" + path + "' line " + std::to_string(lines.front().line) + ": not a " +
+           std::to_string(kZ85KeyLength) + "-character Z85 CURVE key";
+    return false;
+  }
+  *key = lines.front().words.front();
+  return true;
+}
+
+// Writes `text` to `path` through a temporary file created with `mode` (so the secret is never
+// readable by others, whatever the umask), then renames it into place.
+bool WriteFileWithMode(const fs::path& path, const std::string& text, mode_t mode,
+                       std::string* why) {
+  const fs::path tmp = path.string() + ".tmp";
+  ::unlink(tmp.c_str());
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, mode);
+  if (fd < 0) {
+    *why = "cannot create '" + tmp.string() + "': " + std::strerror(errno);
+    return false;
+  }
+  bool ok = ::fchmod(fd, mode) == 0;
+  std::size_t written = 0;
+  while (ok && written < text.size()) {
+    const ssize_t n = ::write(fd, text.data() + written, text.size() - written);
+    if (n < 0 && errno == EINTR) continue;
+    ok = n > 0;
+    if (ok) written += static_cast<std::size_t>(n);
+  }
+  ok = ok && ::fsync(fd) == 0;
+  const int saved_errno = errno;
+  ok = ::close(fd) == 0 && ok;
+  if (!ok || ::rename(tmp.c_str(), path.c_str()) != 0) {
+    *why = "cannot write '" + path.string() + "': " + std::strerror(ok ? errno : saved_errno);
+    ::unlink(tmp.c_str());
+    return false;
+  }
+  return true;
+}
+
+// The name a `*.pub` file gives its keys: the file name without ".pub".
+std::string StemOf(const fs::path& path) { return path.stem().string(); }
+
+bool AddListFile(const fs::path& path, bool named_by_file, std::vector<AllowedKey>* out,
+                 std::string* why) {
+  std::string text;
+  if (!ReadText(path.string(), &text, why)) return false;
+  for (const KeyLine& line : KeyLines(text)) {
+    const std::string& key = line.words.front();
+    if (!IsZ85Key(key)) {
+      *why = "allow-list '" + path.string() + "' line " + std::to_string(line.line) + ": '" + key +
+             "' is not a " + std::to_string(kZ85KeyLength) + "-character Z85 CURVE key";
+      return false;
+    }
+    std::string name = line.words.size() > 1 ? line.words[1] : named_by_file ? StemOf(path) : key;
+    out->push_back({key, std::move(name)});
+  }
+  return true;
+}
+
+std::string HostName() {
+  char host[256] = {};
+  if (::gethostname(host, sizeof host - 1) != 0 || host[0] == '\0') return "gpsfarm";
+  return host;
+}
+
+}  // namespace
+
+CurveKeyPair GenerateCurveKeyPair() {
+  char public_key[kZ85KeyLength + 1] = {};
+  char secret_key[kZ85KeyLength + 1] = {};
+  if (zmq_curve_keypair(public_key, secret_key) != 0) {
+    throw std::runtime_error(std::string("zmq_curve_keypair failed (libzmq without CURVE?): ") +
+                             zmq_strerror(zmq_errno()));
+  }
+  return {public_key, secret_key};
+}
+
+bool IsZ85Key(const std::string& key) {
+  if (static_cast<int>(key.size()) != kZ85KeyLength) return false;
+  std::uint8_t decoded[32];
+  return zmq_z85_decode(decoded, key.c_str()) != nullptr;
+}
+
+bool WriteKeyPair(const std::string& dir, const std::string& name, const CurveKeyPair& keys,
+                  bool overwrite, std::string* why) {
+  if (name.empty() || name.front() == '.' || name.find('/') != std::string::npos) {
+    *why = "key name '" + name + "': must be non-empty, without '/', not starting with '.'";
+    return false;
+  }
+  if (!IsZ85Key(keys.public_key) || !IsZ85Key(keys.secret_key)) {
+    *why = "not a Z85 key pair";
+    return false;
+  }
+  std::error_code error;
+  fs::create_directories(dir, error);
+  if (error) {
+    *why = "cannot create directory '" + dir + "': " + error.message();
+    return false;
+  }
+  const fs::path secret_path = fs::path(dir) / (name + ".key");
+  const fs::path public_path = fs::path(dir) / (name + ".pub");
+  if (!overwrite) {
+    for (const fs::path& p : {secret_path, public_path}) {
+      if (fs::exists(p)) {
+        *why = "'" + p.string() +
+               "' exists; pass --force to replace it (peers holding the old "
+               "public key will be refused)";
+        return false;
+      }
+    }
+  }
+  return WriteFileWithMode(secret_path, keys.secret_key + "\n", 0600, why) &&
+         WriteFileWithMode(public_path, keys.public_key + "\n", 0644, why);
+}
+
+bool LoadSecretKeyFile(const std::string& path, CurveKeyPair* out, std::string* why) {
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0) {
+    *why = "cannot read secret key file '" + path + "': " + std::strerror(errno);
+    return false;
+  }
+  if ((st.st_mode & 077) != 0) {
+    char mode[8];
+    std::snprintf(mode, sizeof mode, "%04o", static_cast<unsigned>(st.st_mode & 07777));
+    *why = "secret key file '" + path + "' is accessible by group or others (mode " + mode +
+           "): run chmod 600 '" + path + "'";
+    return false;
+  }
+  CurveKeyPair keys;
+  if (!ReadFirstKey(path, &keys.secret_key, why)) return false;
+  char public_key[kZ85KeyLength + 1] = {};
+  if (zmq_curve_public(public_key, keys.secret_key.c_str()) != 0) {
+    *why = std::string("zmq_curve_public failed (libzmq without CURVE?): ") +
+           zmq_strerror(zmq_errno());
+    return false;
+  }
+  keys.public_key = public_key;
+  fs::path beside(path);
+  if (beside.extension() == ".key") {
+    beside.replace_extension(".pub");
+    std::string stored;
+    if (fs::exists(beside)) {
+      if (!ReadFirstKey(beside.string(), &stored, why)) return false;
+      if (stored != keys.public_key) {
+        *why = "'" + beside.string() + "' is not the public key of '" + path + "'";
+        return false;
+      }
+    }
+  }
+  *out = std::move(keys);
+  return true;
+}
+
+bool LoadPublicKeyFile(const std::string& path, std::string* key, std::string* why) {
+  return ReadFirstKey(path, key, why);
+}
+
+bool LoadAllowList(const std::string& path, std::vector<AllowedKey>* out, std::string* why) {
+  std::vector<AllowedKey> keys;
+  std::error_code error;
+  if (fs::is_directory(path, error)) {
+    std::vector<fs::path> files;
+    for (const fs::directory_entry& entry : fs::directory_iterator(path, error)) {
+      if (entry.path().extension() == ".pub" && entry.is_regular_file())
+        files.push_back(entry.path());
+    }
+    if (error) {
+      *why = "cannot list allow-list directory '" + path + "': " + error.message();
+      return false;
+    }
+    std::sort(files.begin(), files.end());  // a stable order for the log
+    for (const fs::path& file : files) {
+      if (!AddListFile(file, /*named_by_file=*/true, &keys, why)) return false;
+    }
+  } else if (!AddListFile(path, /*named_by_file=*/false, &keys, why)) {
+    return false;
+  }
+  if (keys.empty()) {
+    *why = "allow-list '" + path + "' holds no public key: it would admit nobody";
+    return false;
+  }
+  *out = std::move(keys);
+  return true;
+}
+
+bool LoadCurveClientKeys(const std::string& secret_file, const std::string& server_key_file,
+                         CurveClientKeys* out, std::string* why) {
+  *out = CurveClientKeys{};
+  if (secret_file.empty() && server_key_file.empty()) return true;
+  if (secret_file.empty() || server_key_file.empty()) {
+    *why =
+        "CURVE needs both --curve-secret (own key pair) and --server-key (the coordinator's "
+        "public key)";
+    return false;
+  }
+  CurveKeyPair own;
+  if (!LoadSecretKeyFile(secret_file, &own, why)) return false;
+  std::string server;
+  if (!LoadPublicKeyFile(server_key_file, &server, why)) return false;
+  out->public_key = own.public_key;
+  out->secret_key = own.secret_key;
+  out->server_key = server;
+  return true;
+}
+
+void ApplyCurveClient(void* socket, const CurveClientKeys& keys) {
+  if (!keys.enabled()) return;
+  const auto set = [socket](int option, const std::string& value, const char* what) {
+    if (zmq_setsockopt(socket, option, value.c_str(), value.size()) != 0) {
+      throw std::runtime_error(std::string("cannot set ") + what + ": " +
+                               zmq_strerror(zmq_errno()));
+    }
+  };
+  set(ZMQ_CURVE_SERVERKEY, keys.server_key, "ZMQ_CURVE_SERVERKEY");
+  set(ZMQ_CURVE_PUBLICKEY, keys.public_key, "ZMQ_CURVE_PUBLICKEY");
+  set(ZMQ_CURVE_SECRETKEY, keys.secret_key, "ZMQ_CURVE_SECRETKEY");
+}
+
+HandshakeWatch::HandshakeWatch(void* context, void* socket) {
+  static std::atomic<int> counter{0};
+  const std::string address = "inproc://gpsfarm-handshake-watch-" + std::to_string(counter++);
+  if (zmq_socket_monitor(socket, address.c_str(),
+                         ZMQ_EVENT_HANDSHAKE_FAILED_NO_DETAIL |
+                             ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL |
+                             ZMQ_EVENT_HANDSHAKE_FAILED_AUTH) != 0) {
+    throw std::runtime_error(std::string("zmq_socket_monitor: ") + zmq_strerror(zmq_errno()));
+  }
+  monitor_ = zmq_socket(context, ZMQ_PAIR);
+  const int linger = 0;
+  if (monitor_ == nullptr || zmq_setsockopt(monitor_, ZMQ_LINGER, &linger, sizeof linger) != 0 ||
+      zmq_connect(monitor_, address.c_str()) != 0) {
+    const std::string error = zmq_strerror(zmq_errno());
+    if (monitor_ != nullptr) zmq_close(monitor_);
+    throw std::runtime_error("handshake monitor: " + error);
+  }
+}
+
+HandshakeWatch::~HandshakeWatch() { zmq_close(monitor_); }
+
+std::string HandshakeWatch::TakeFailure() {
+  std::string failure;
+  while (true) {
+    // An event is two frames: 16-bit event id + 32-bit value, then the endpoint.
+    zmq_msg_t header;
+    zmq_msg_init(&header);
+    if (zmq_msg_recv(&header, monitor_, ZMQ_DONTWAIT) < 0) {
+      zmq_msg_close(&header);
+      return failure;
+    }
+    std::uint16_t event = 0;
+    std::uint32_t value = 0;
+    if (zmq_msg_size(&header) >= 6) {
+      std::memcpy(&event, zmq_msg_data(&header), 2);
+      std::memcpy(&value, static_cast<const char*>(zmq_msg_data(&header)) + 2, 4);
+    }
+    zmq_msg_close(&header);
+    std::string endpoint;
+    zmq_msg_t address;
+    zmq_msg_init(&address);
+    if (zmq_msg_recv(&address, monitor_, ZMQ_DONTWAIT) >= 0) {
+      endpoint.assign(static_cast<const char*>(zmq_msg_data(&address)), zmq_msg_size(&address));
+    }
+    zmq_msg_close(&address);
+    if (!failure.empty()) continue;
+    if (event == ZMQ_EVENT_HANDSHAKE_FAILED_AUTH) {
+      failure = "the coordinator at " + endpoint + " refused our CURVE key (ZAP status " +
+                std::to_string(value) + "): our public key is not on its --allow list";
+    } else if (event == ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL) {
+      failure = "security handshake with " + endpoint + " failed (ZMTP protocol error " +
+                std::to_string(value) +
+                "): do both sides use CURVE, and is --server-key the "
+                "coordinator's public key?";
+    } else if (event == ZMQ_EVENT_HANDSHAKE_FAILED_NO_DETAIL) {
+      failure = "security handshake with " + endpoint + " failed (" +
+                zmq_strerror(static_cast<int>(value)) +
+                "): do both sides use CURVE, and is --server-key the coordinator's public key?";
+    }
+  }
+}
+
+void AddKeysCommand(CLI::App& app, int* exit_code) {
+  static std::string out_dir, name;
+  static bool force = false;
+  out_dir.clear();  // the storage outlives one registration (tests register it more than once)
+  name.clear();
+  force = false;
+  CLI::App* command =
+      app.add_subcommand("keys", "Generate a CURVE key pair (NAME.key secret, NAME.pub public)");
+  command->add_option("--out", out_dir, "Directory for the key files (created if needed)")
+      ->required();
+  command->add_option("--name", name, "File stem of the key pair (default: the host name)");
+  command->add_flag("--force", force, "Replace existing key files");
+  command->callback([exit_code] {
+    const std::string stem = name.empty() ? HostName() : name;
+    std::string why;
+    CurveKeyPair keys;
+    try {
+      keys = GenerateCurveKeyPair();
+    } catch (const std::exception& e) {
+      std::cerr << "gpsfarm keys: " << e.what() << '\n';
+      *exit_code = kExitUsage;
+      return;
+    }
+    if (!WriteKeyPair(out_dir, stem, keys, force, &why)) {
+      std::cerr << "gpsfarm keys: " << why << '\n';
+      *exit_code = kExitUsage;
+      return;
+    }
+    const fs::path base = fs::path(out_dir) / stem;
+    std::cout << "wrote " << base.string() << ".key (secret key, mode 0600: keep it private) and "
+              << base.string() << ".pub (public key: give it to the coordinator's --allow list, "
+              << "or to workers and clients as --server-key)\npublic key: " << keys.public_key
+              << '\n';
+    *exit_code = kExitOk;
+  });
+}
+
+}  // namespace gps::client
