@@ -1,6 +1,5 @@
 #include "gps/sim/rotor_quadcopter.h"
 
-#include <atomic>
 #include <cmath>
 #include <cstdlib>
 #include <new>
@@ -12,21 +11,12 @@
 
 #include "gps/base/random.h"
 #include "gps/sim/quadcopter.h"
+#include "gps/testing/allocation_counter.h"
 #include "gps/testing/numdiff.h"
 
-// Counting global allocator: the no-allocation test reads the counter around the hot calls.
 namespace {
-std::atomic<long> g_allocation_count{0};
 void* volatile g_probe_sink = nullptr;
 }  // namespace
-
-void* operator new(std::size_t size) {
-  g_allocation_count.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(size == 0 ? 1 : size)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 
 namespace gps::sim {
 namespace {
@@ -313,18 +303,19 @@ TEST(RotorQuadcopterTest, StepsDoNotAllocate) {
   State y = StateAtRest(Vector3d::Zero());
   x = rotor.Step(x, u);  // warm-up
   y = simplified.Step(y, u);
-  const long before = g_allocation_count.load();
-  for (int t = 0; t < 10; ++t) {
-    x = rotor.Step(x, u);
-    y = simplified.Step(y, u);
-  }
-  const long after = g_allocation_count.load();
-  EXPECT_EQ(after - before, 0);
+  EXPECT_EQ(gps::testing::AllocationsDuring([&] {
+              for (int t = 0; t < 10; ++t) {
+                x = rotor.Step(x, u);
+                y = simplified.Step(y, u);
+              }
+            }),
+            0);
   // The counter does count (guards against the replacement not being linked in).
-  const long probe_before = g_allocation_count.load();
-  g_probe_sink = ::operator new(16);  // a direct call: not subject to new-expression elision
-  ::operator delete(g_probe_sink);
-  EXPECT_EQ(g_allocation_count.load() - probe_before, 1);
+  EXPECT_EQ(gps::testing::AllocationsDuring([] {
+              g_probe_sink = ::operator new(16);  // a direct call: not subject to elision
+              ::operator delete(g_probe_sink);
+            }),
+            1);
   EXPECT_TRUE(x.allFinite() && y.allFinite());
 }
 
