@@ -53,18 +53,23 @@ int main() {
 
   double dyn_gmm = 0, dyn_fit = 0, pol_gmm = 0, pol_fit = 0;
   int dyn_em_iterations = 0, pol_em_iterations = 0;
+  double dyn_evaluated = 0, pol_evaluated = 0;  // share of full Mahalanobis evaluations
   for (int it = 0; it < iterations; ++it) {
     for (int m = 0; m < M; ++m) {
       const traj::TrajectorySamples samples = dtest::Simulate(sys, N, T, &rng);
       const double t0 = CpuMs();
-      dyn_em_iterations += dyn_priors[m].Update(samples).iterations;
+      const EmSummary dyn_summary = dyn_priors[m].Update(samples);
+      dyn_em_iterations += dyn_summary.iterations;
+      dyn_evaluated += dyn_summary.evaluated_fraction;
       const double t1 = CpuMs();
       dyn_fitter.Fit(samples, &dyn_priors[m], &dyn);
       const double t2 = CpuMs();
       traj::TrajectorySamples means = samples;
       for (int n = 0; n < N; ++n) policy(samples.X[n], means.U[n]);
       const double t3 = CpuMs();
-      pol_em_iterations += pol_priors[m].Update(samples.X, policy).iterations;
+      const EmSummary pol_summary = pol_priors[m].Update(samples.X, policy);
+      pol_em_iterations += pol_summary.iterations;
+      pol_evaluated += pol_summary.evaluated_fraction;
       const double t4 = CpuMs();
       pol_fitter.Fit(means, network_cov, &pol_priors[m], &pol);
       const double t5 = CpuMs();
@@ -81,11 +86,13 @@ int main() {
               dyn_priors[0].gmm().num_points(), pol_priors[0].gmm().num_clusters(), dX + dU,
               pol_priors[0].gmm().num_points());
   std::printf("%-36s %12s\n", "step (per condition)", "CPU [ms]");
-  std::printf("%-36s %12.2f  (EM iterations %.1f)\n", "dynamics prior GMM refit", dyn_gmm * per,
-              dyn_em_iterations * per);
+  std::printf("%-36s %12.2f  (EM iterations %.1f, pairs evaluated %.3f)\n",
+              "dynamics prior GMM refit", dyn_gmm * per, dyn_em_iterations * per,
+              dyn_evaluated * per);
   std::printf("%-36s %12.2f\n", "dynamics fit (T-1 steps, prior)", dyn_fit * per);
-  std::printf("%-36s %12.2f  (EM iterations %.1f)\n", "policy prior GMM refit", pol_gmm * per,
-              pol_em_iterations * per);
+  std::printf("%-36s %12.2f  (EM iterations %.1f, pairs evaluated %.3f)\n",
+              "policy prior GMM refit", pol_gmm * per, pol_em_iterations * per,
+              pol_evaluated * per);
   std::printf("%-36s %12.2f\n", "policy fit (T steps, prior)", pol_fit * per);
   std::printf("%-36s %12.2f\n", "all 4 conditions, one iteration",
               (dyn_gmm + dyn_fit + pol_gmm + pol_fit) / iterations);

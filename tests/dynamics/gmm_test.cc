@@ -311,3 +311,127 @@ TEST(GmmTest, InferenceMatchesIndependentMixtureMoments) {
 
 }  // namespace
 }  // namespace gps::dynamics
+
+namespace gps::dynamics {
+namespace {
+
+// Dense textbook EM for the penalised objective documented in gmm.h, with every responsibility
+// kept (nothing pruned or zeroed), started from given parameters as a warm-started Gmm::Update
+// is: E-step, then `iterations` × (M-step, E-step). Returns the final parameters and J.
+struct ReferenceGmm {
+  Eigen::MatrixXd mu;
+  std::vector<Eigen::MatrixXd> sigma;
+  Eigen::VectorXd pi;
+  double objective = 0.0;
+};
+
+ReferenceGmm DenseReferenceEm(const Eigen::MatrixXd& Y, ReferenceGmm g, int iterations,
+                              const GmmOptions& options) {
+  const int D = static_cast<int>(Y.rows()), N = static_cast<int>(Y.cols());
+  const int K = static_cast<int>(g.mu.cols());
+  const double mean_size = static_cast<double>(N) / K;
+  const double a = options.reboot_fraction * mean_size;
+  const Eigen::VectorXd m0 = Y.rowwise().mean();
+  const Eigen::MatrixXd centered = Y.colwise() - m0;
+  const Eigen::MatrixXd Psi = a * centered * centered.transpose() / N +
+                              options.covariance_jitter * mean_size *
+                                  Eigen::MatrixXd::Identity(D, D);
+  Eigen::MatrixXd R(N, K);
+  auto e_step = [&] {  // fills R, returns J
+    Eigen::MatrixXd logp(N, K);
+    double penalty = 0.0;
+    for (int k = 0; k < K; ++k) {
+      const Eigen::MatrixXd inv = g.sigma[k].inverse();
+      const double log_det = std::log(g.sigma[k].determinant());
+      for (int n = 0; n < N; ++n) {
+        const Eigen::VectorXd d = Y.col(n) - g.mu.col(k);
+        logp(n, k) = std::log(g.pi(k)) - 0.5 * (D * std::log(2.0 * std::numbers::pi) + log_det +
+                                                d.dot(inv * d));
+      }
+      const Eigen::VectorXd dm = g.mu.col(k) - m0;
+      penalty += -0.5 * a * log_det - 0.5 * (Psi * inv).trace() - 0.5 * a * dm.dot(inv * dm);
+    }
+    double ll = 0.0;
+    for (int n = 0; n < N; ++n) {
+      const double lse = LogSumExp(logp.row(n).transpose());
+      ll += lse;
+      R.row(n) = (logp.row(n).array() - lse).exp();
+    }
+    return ll + penalty;
+  };
+  g.objective = e_step();
+  for (int it = 0; it < iterations; ++it) {
+    for (int k = 0; k < K; ++k) {
+      const double Nk = R.col(k).sum();
+      g.mu.col(k) = (Y * R.col(k) + a * m0) / (Nk + a);
+      Eigen::MatrixXd S = Psi;
+      for (int n = 0; n < N; ++n) {
+        const Eigen::VectorXd d = Y.col(n) - g.mu.col(k);
+        S += R(n, k) * d * d.transpose();
+      }
+      const Eigen::VectorXd dm = g.mu.col(k) - m0;
+      g.sigma[k] = (S + a * dm * dm.transpose()) / (Nk + a);
+      g.pi(k) = Nk / N;
+    }
+    g.objective = e_step();
+  }
+  return g;
+}
+
+// The fast EM (pruned E-step for D ≥ 12, negligible responsibilities zeroed, column-blocked
+// solves) computes what the dense formulas compute, up to round-off. A GMM fitted to one data set
+// is warm-started on a second; the dense reference runs as many EM iterations from the same
+// parameters. Transitions [x_t; u_t; x_{t+1}] of a random linear system (D = 30, as the dynamics
+// prior sees them): the bound prunes most pairs. Overlapping blobs in R^6: every pair evaluated.
+TEST(GmmTest, MatchesDenseReferenceEm) {
+  RandomStream rng(41, "reference data");
+  const testing::LinearSystem sys = testing::MakeSystem(13, 4, 0.01, &rng);
+  auto transitions = [&](int trajectories, int T) {
+    const traj::TrajectorySamples s = testing::Simulate(sys, trajectories, T, &rng);
+    Eigen::MatrixXd points(30, trajectories * (T - 1));
+    for (int i = 0; i < trajectories; ++i) {
+      for (int t = 0; t + 1 < T; ++t) {
+        points.col(i * (T - 1) + t) << s.X[i].row(t).transpose(), s.U[i].row(t).transpose(),
+            s.X[i].row(t + 1).transpose();
+      }
+    }
+    return points;
+  };
+  const Eigen::MatrixXd blob_means = 2.5 * testing::NormalMatrix(&rng, 6, 4);
+  struct Case {
+    Eigen::MatrixXd first, second;
+    int K;
+  };
+  const std::vector<Case> cases = {
+      {transitions(8, 40), transitions(8, 40), 15},
+      {SampleMixture(blob_means, {50, 50, 50, 50}, 1.0, &rng),
+       SampleMixture(blob_means, {50, 50, 50, 50}, 1.0, &rng), 4}};
+  for (const Case& c : cases) {
+    const int D = static_cast<int>(c.first.rows());
+    SCOPED_TRACE(::testing::Message() << "D " << D);
+    GmmOptions options;
+    Gmm gmm(options, RandomStream(42, "gmm"));
+    gmm.Update(c.first, c.K);
+    ReferenceGmm start{gmm.means(), gmm.covariances(), gmm.log_weights().array().exp(), 0.0};
+    const EmSummary summary = gmm.Update(c.second, c.K);
+    ASSERT_FALSE(summary.reinitialised);
+    ASSERT_GE(summary.iterations, 2);
+    const ReferenceGmm ref = DenseReferenceEm(c.second, start, summary.iterations, options);
+    if (D >= 12) {
+      EXPECT_LT(summary.evaluated_fraction, 0.5);
+    } else {
+      EXPECT_EQ(summary.evaluated_fraction, 1.0);
+    }
+    EXPECT_NEAR(summary.objective.back(), ref.objective, 1e-9 * std::abs(ref.objective));
+    EXPECT_TRUE(gps::testing::MatricesNear(gmm.means(), ref.mu, 1e-9 * ref.mu.norm()));
+    for (int k = 0; k < c.K; ++k) {
+      EXPECT_TRUE(gps::testing::MatricesNear(gmm.covariances()[k], ref.sigma[k],
+                                             1e-9 * ref.sigma[k].norm()))
+          << "cluster " << k;
+      EXPECT_NEAR(std::exp(gmm.log_weights()(k)), ref.pi(k), 1e-12) << "cluster " << k;
+    }
+  }
+}
+
+}  // namespace
+}  // namespace gps::dynamics

@@ -20,11 +20,11 @@ constexpr double kEpsilon = std::numeric_limits<double>::epsilon();
 // (the kernels block internally anyway).
 constexpr Eigen::Index kColumnBlock = 256;
 
-// B ← L⁻¹ B for the lower factor stored in `llt_matrix` (LLT::matrixLLT()), in column blocks.
-void SolveLowerInPlace(const Eigen::MatrixXd& llt_matrix, Eigen::Ref<Eigen::MatrixXd> B) {
+// B ← L⁻¹ B for the lower triangle of `lower` (e.g. LLT::matrixLLT()), in column blocks.
+void SolveLowerInPlace(const Eigen::Ref<const Eigen::MatrixXd>& lower, Eigen::Ref<Eigen::MatrixXd> B) {
   for (Eigen::Index c = 0; c < B.cols(); c += kColumnBlock) {
     auto block = B.middleCols(c, std::min(kColumnBlock, B.cols() - c));
-    llt_matrix.triangularView<Eigen::Lower>().solveInPlace(block);
+    lower.triangularView<Eigen::Lower>().solveInPlace(block);
   }
 }
 
@@ -110,6 +110,9 @@ void Gmm::Resize(int D, int N, int K) {
   // N) reuses the same workspace every refit.
   centered_.resize(D, N + D + 1);
   resp_.resize(N, K);
+  bound_.resize(N, K);
+  offset_.resize(K);
+  best_.resize(N);
   row_max_.resize(N);
   row_sum_.resize(N);
   owned_.resize(N);
@@ -117,6 +120,9 @@ void Gmm::Resize(int D, int N, int K) {
   D_ = D;
   K_ = K;
   N_ = N;
+  // Prefix length of the pruning bound (see EStep): a third of the coordinates costs a ninth of
+  // a full solve; below 12 dimensions every pair is evaluated in full.
+  prefix_dim_ = D >= 12 ? D / 3 : D;
 }
 
 void Gmm::ComputeDataMoments(const Eigen::Ref<const Eigen::MatrixXd>& points) {
@@ -226,29 +232,83 @@ void Gmm::ComponentLogDensities(const Eigen::Ref<const Eigen::MatrixXd>& points,
 }
 
 double Gmm::EStep(const Eigen::Ref<const Eigen::MatrixXd>& points, double* log_likelihood) {
-  const int N = N_, D = D_;
+  const int N = N_, D = D_, j = prefix_dim_;
   const double a = prior_mass_;
   const double log_norm = 0.5 * D * std::log(2.0 * std::numbers::pi);
-  // Per cluster one blocked triangular solve of [Y − μ_k 1ᵀ, L_Ψ, μ_k − m₀] (D × (N + D + 1)):
-  // the Mahalanobis terms of all points and both penalty terms at once.
-  // Penalty Σ_k log p₀(μ_k, Σ_k): −a Σ log L_ii − ½ ‖L⁻¹ L_Ψ‖²_F − (a/2) ‖L⁻¹ (μ_k − m₀)‖².
+  const double log_negligible = std::log(negligible_responsibility_);
+  // Penalty Σ_k log p₀(μ_k, Σ_k): −a Σ log L_ii − ½ ‖L⁻¹ L_Ψ‖²_F − (a/2) ‖L⁻¹ (μ_k − m₀)‖², one
+  // solve of [L_Ψ, μ_k − m₀] per cluster.
   double penalty = 0.0;
   for (int k = 0; k < K_; ++k) {
-    centered_.leftCols(N).noalias() = points.colwise() - mu_.col(k);
-    centered_.middleCols(N, D) = prior_scatter_chol_;
-    centered_.col(N + D) = mu_.col(k) - prior_mean_;
-    SolveLowerInPlace(chol_[k].matrixLLT(), centered_);
-    // ℓ_nk + log π_k = log π_k − (D/2) log 2π − Σ_i log L_ii − ½ ‖L⁻¹ (y_n − μ_k)‖²
-    resp_.col(k).noalias() = -0.5 * centered_.leftCols(N).colwise().squaredNorm().transpose();
-    resp_.col(k).array() += log_pi_(k) - (half_log_det_(k) + log_norm);
-    penalty -= a * half_log_det_(k) + 0.5 * centered_.middleCols(N, D).squaredNorm() +
-               0.5 * a * centered_.col(N + D).squaredNorm();
+    auto block = centered_.leftCols(D + 1);
+    block.leftCols(D) = prior_scatter_chol_;
+    block.col(D) = mu_.col(k) - prior_mean_;
+    SolveLowerInPlace(chol_[k].matrixLLT(), block);
+    penalty -= a * half_log_det_(k) + 0.5 * block.leftCols(D).squaredNorm() +
+               0.5 * a * block.col(D).squaredNorm();
   }
+  // log π_k − (D/2) log 2π − Σ_i log L_ii, so that ℓ_nk + log π_k = offset_k − ½ ‖L⁻¹ (y_n − μ_k)‖².
+  for (int k = 0; k < K_; ++k) offset_(k) = log_pi_(k) - (half_log_det_(k) + log_norm);
+  // ℓ_nk + log π_k of the points `owned_[0..count)` under cluster k into resp_, by one blocked
+  // triangular solve of their centred columns.
+  auto evaluate = [&](int k, int count) {
+    for (int i = 0; i < count; ++i) centered_.col(i) = points.col(owned_[i]) - mu_.col(k);
+    SolveLowerInPlace(chol_[k].matrixLLT(), centered_.leftCols(count));
+    for (int i = 0; i < count; ++i) {
+      resp_(owned_[i], k) = offset_(k) - 0.5 * centered_.col(i).squaredNorm();
+    }
+  };
+  long evaluated = 0;
+  if (j >= D) {
+    for (int k = 0; k < K_; ++k) {
+      centered_.leftCols(N).noalias() = points.colwise() - mu_.col(k);
+      SolveLowerInPlace(chol_[k].matrixLLT(), centered_.leftCols(N));
+      resp_.col(k).noalias() = -0.5 * centered_.leftCols(N).colwise().squaredNorm().transpose();
+      resp_.col(k).array() += offset_(k);
+    }
+    evaluated = static_cast<long>(N) * K_;
+  } else {
+    // Pruning that changes nothing. The first j entries of L⁻¹ d depend only on the first j
+    // entries of d (forward substitution), so the leading j × j factor gives the upper bound
+    // b_nk = offset_k − ½ ‖L₁₁⁻¹ (y_n − μ_k)₁‖² ≥ ℓ_nk + log π_k at (j/D)² of the cost. Any exact
+    // value ℓ_nc + log π_c is a lower bound on the row maximum, and r_nk ≤ exp(ℓ_nk + log π_k −
+    // max), so a pair with b_nk < ℓ_nc + log π_c + log ρ has r_nk < ρ and would be zeroed below
+    // anyway: only the other pairs get the full solve (1 nat of margin covers round-off in b).
+    for (int k = 0; k < K_; ++k) {
+      auto head = centered_.topLeftCorner(j, N);
+      head.noalias() = points.topRows(j).colwise() - mu_.col(k).head(j);
+      SolveLowerInPlace(chol_[k].matrixLLT().topLeftCorner(j, j), head);
+      bound_.col(k).noalias() = -0.5 * head.colwise().squaredNorm().transpose();
+      bound_.col(k).array() += offset_(k);
+    }
+    resp_.setConstant(kNegInf);
+    // c = the cluster of the largest bound, evaluated exactly first.
+    for (int n = 0; n < N; ++n) bound_.row(n).maxCoeff(&best_[n]);
+    for (int k = 0; k < K_; ++k) {
+      int count = 0;
+      for (int n = 0; n < N; ++n) {
+        if (best_[n] == k) owned_[count++] = n;
+      }
+      evaluate(k, count);
+      evaluated += count;
+    }
+    for (int n = 0; n < N; ++n) row_max_(n) = resp_(n, best_[n]) + log_negligible - 1.0;
+    for (int k = 0; k < K_; ++k) {
+      int count = 0;
+      for (int n = 0; n < N; ++n) {
+        if (best_[n] != k && bound_(n, k) >= row_max_(n)) owned_[count++] = n;
+      }
+      evaluate(k, count);
+      evaluated += count;
+    }
+  }
+  evaluated_fraction_ = static_cast<double>(evaluated) / (static_cast<double>(N) * K_);
+
   // Log-sum-exp over clusters, vectorised down each column of the N × K matrix. Entries whose
   // responsibility is below ρ cannot reach it after normalisation (the row sum is ≥ 1), so they
-  // are zeroed before the sum: no subnormal arithmetic, and the M-step skips them.
-  const double log_negligible = std::log(negligible_responsibility_);
-  row_max_ = resp_.rowwise().maxCoeff();  // finite: some π_k > 0 and every ℓ_nk is finite
+  // are zeroed before the sum: no subnormal arithmetic, and the M-step skips them. Pruned pairs
+  // hold −∞ and become 0 the same way.
+  row_max_ = resp_.rowwise().maxCoeff();  // finite: each row has an evaluated π_k > 0 entry
   for (int k = 0; k < K_; ++k) {
     auto shifted = resp_.col(k).array();
     shifted -= row_max_.array();
@@ -290,12 +350,14 @@ EmSummary Gmm::Update(const Eigen::Ref<const Eigen::MatrixXd>& points, int K) {
   summary.cholesky_repairs += FactoriseCovariances();
   double objective = EStep(points, &summary.log_likelihood);
   summary.objective.push_back(objective);
+  summary.evaluated_fraction = evaluated_fraction_;
   for (int it = 1; it <= options_.max_iterations; ++it) {
     MStep(points);
     summary.cholesky_repairs += FactoriseCovariances();
     const double next = EStep(points, &summary.log_likelihood);
     summary.objective.push_back(next);
     summary.iterations = it;
+    summary.evaluated_fraction = evaluated_fraction_;
     // Gain per point below tolerance (see GmmOptions::tolerance). A negative change can only be
     // round-off because each M-step maximises J exactly, so it also counts as converged.
     const bool converged = next - objective <= options_.tolerance * N_;

@@ -68,6 +68,9 @@ struct EmSummary {
   double log_likelihood = 0.0;
   /// Covariances that needed extra diagonal jitter to factorise (expected 0; see gmm.cc).
   int cholesky_repairs = 0;
+  /// Share of (point, cluster) pairs whose full Mahalanobis term the last E-step computed; the
+  /// others were pruned by a bound that proves their responsibility negligible (see gmm.cc).
+  double evaluated_fraction = 1.0;
 };
 
 /// Normal-inverse-Wishart hyper-parameters of a D-dimensional Gaussian (reference §2.2):
@@ -170,6 +173,11 @@ class Gmm {
   // EM workspace, sized by Resize(): nothing in the EM loop allocates once these are sized.
   Eigen::MatrixXd centered_;   // D × (N + D + 1): points − μ_k, then L_Ψ, then μ_k − m₀
   Eigen::MatrixXd resp_;       // N × K: log densities, then responsibilities
+  Eigen::MatrixXd bound_;      // N × K: upper bounds on ℓ_nk + log π_k (pruning)
+  Eigen::VectorXd offset_;     // K: log π_k − (D/2) log 2π − Σ_i log L_ii
+  std::vector<Eigen::Index> best_;  // N: cluster of the largest bound
+  int prefix_dim_ = 0;         // leading coordinates used by the bound
+  double evaluated_fraction_ = 1.0;
   Eigen::VectorXd row_max_;    // N
   Eigen::VectorXd row_sum_;    // N
   Eigen::VectorXd diff_;       // D
