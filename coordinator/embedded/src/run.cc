@@ -426,7 +426,8 @@ class EmbeddedRun {
   void StopWorkers(bool hand_back) {
     for (auto& worker : workers_running_) worker->Signal(SIGTERM);
     if (hand_back) {
-      std::this_thread::sleep_for(milliseconds(300));  // two signals must not coalesce into one
+      // Apart, so that the kernel does not merge them into one pending signal.
+      std::this_thread::sleep_for(milliseconds(100));
       for (auto& worker : workers_running_) worker->Signal(SIGTERM);
     }
     for (auto& worker : workers_running_) {

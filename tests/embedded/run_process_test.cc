@@ -1,0 +1,389 @@
+// `gpsfarm run` (issue 4, item 5) as a user runs it: the real binary as a child process, on tiny real
+// MD-GPS sweeps, the store inspected read-only with the sqlite3 C API. Every wait is bounded;
+// nothing asserts on wall-clock durations.
+
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sqlite3.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <memory>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace {
+
+namespace fs = std::filesystem;
+using std::chrono::milliseconds;
+
+// A child process of gpsfarm started in `cwd`, with stdout and stderr in one file.
+class Process {
+ public:
+  Process(const std::vector<std::string>& args, const fs::path& cwd, const fs::path& log)
+      : log_(log) {
+    std::vector<std::string> storage = {GPSFARM_BINARY};
+    storage.insert(storage.end(), args.begin(), args.end());
+    std::vector<char*> argv;
+    for (std::string& a : storage) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    pid_ = fork();
+    if (pid_ == 0) {
+      if (chdir(cwd.c_str()) != 0) _exit(126);
+      const int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+      dup2(fd, 1);
+      dup2(fd, 2);
+      execv(argv[0], argv.data());
+      _exit(127);
+    }
+  }
+  ~Process() {
+    if (!exited_) {
+      Signal(SIGKILL);
+      Wait(5000);
+    }
+  }
+  Process(const Process&) = delete;
+  Process& operator=(const Process&) = delete;
+
+  void Signal(int signal) const { kill(pid_, signal); }
+  // Exit status (128 + signal if killed), or -1 if still running after `timeout_ms`.
+  int Wait(int timeout_ms) {
+    const auto deadline = std::chrono::steady_clock::now() + milliseconds(timeout_ms);
+    while (!exited_) {
+      int status = 0;
+      if (waitpid(pid_, &status, WNOHANG) == pid_) {
+        exited_ = true;
+        status_ = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+        break;
+      }
+      if (std::chrono::steady_clock::now() > deadline) return -1;
+      std::this_thread::sleep_for(milliseconds(20));
+    }
+    return status_;
+  }
+  std::string Log() const {
+    std::ifstream f(log_);
+    std::ostringstream s;
+    s << f.rdbuf();
+    return s.str();
+  }
+
+ private:
+  fs::path log_;
+  pid_t pid_ = -1;
+  bool exited_ = false;
+  int status_ = -1;
+};
+
+bool WaitFor(const std::function<bool()>& done, int timeout_ms) {
+  const auto deadline = std::chrono::steady_clock::now() + milliseconds(timeout_ms);
+  while (std::chrono::steady_clock::now() < deadline) {
+    if (done()) return true;
+    std::this_thread::sleep_for(milliseconds(20));
+  }
+  return done();
+}
+
+// One SQL query on a read-only connection; each row as its columns' exact text (REALs as hex
+// floats, BLOBs as hex), joined by '|'. No rows if the store does not exist yet.
+std::vector<std::string> Query(const fs::path& db_path, const std::string& sql) {
+  std::vector<std::string> rows;
+  if (!fs::exists(db_path)) return rows;
+  sqlite3* db = nullptr;
+  const std::string uri = "file:" + db_path.string() + "?mode=ro";
+  if (sqlite3_open_v2(uri.c_str(), &db, SQLITE_OPEN_READONLY | SQLITE_OPEN_URI, nullptr) !=
+      SQLITE_OK) {
+    sqlite3_close(db);
+    return rows;
+  }
+  sqlite3_busy_timeout(db, 5000);
+  sqlite3_stmt* statement = nullptr;
+  if (sqlite3_prepare_v2(db, sql.c_str(), -1, &statement, nullptr) != SQLITE_OK) {
+    // A store the coordinator has not finished creating has no tables yet.
+    sqlite3_close(db);
+    return rows;
+  }
+  while (sqlite3_step(statement) == SQLITE_ROW) {
+    std::string row;
+    for (int c = 0; c < sqlite3_column_count(statement); ++c) {
+      if (c > 0) row += '|';
+      char text[64];
+      switch (sqlite3_column_type(statement, c)) {
+        case SQLITE_INTEGER: row += std::to_string(sqlite3_column_int64(statement, c)); break;
+        case SQLITE_FLOAT:
+          std::snprintf(text, sizeof text, "%a", sqlite3_column_double(statement, c));
+          row += text;
+          break;
+        case SQLITE_NULL: row += "NULL"; break;
+        case SQLITE_BLOB: {
+          const auto* bytes = static_cast<const unsigned char*>(sqlite3_column_blob(statement, c));
+          for (int i = 0; i < sqlite3_column_bytes(statement, c); ++i) {
+            std::snprintf(text, sizeof text, "%02x", bytes[i]);
+            row += text;
+          }
+          break;
+        }
+        default: row += reinterpret_cast<const char*>(sqlite3_column_text(statement, c));
+      }
+    }
+    rows.push_back(row);
+  }
+  sqlite3_finalize(statement);
+  sqlite3_close(db);
+  return rows;
+}
+
+int QueryInt(const fs::path& db, const std::string& sql) {
+  const auto rows = Query(db, sql);
+  return rows.empty() ? -1 : std::stoi(rows[0]);
+}
+
+// Everything deterministic the store holds for the completing attempts of done jobs, by job id
+// (attempt numbers, worker names and wall times excluded): what must not depend on interruptions
+// or on how the farm was started.
+std::vector<std::string> FinalRows(const fs::path& db) {
+  std::vector<std::string> all;
+  for (const std::string& sql : {
+           std::string("SELECT j.job_hex, i.iteration, i.sampler, i.anchor, i.sample_count, "
+                       "i.sample_unstable, i.policy_unstable, i.test_unstable, i.step_mult, "
+                       "i.predicted_improvement, i.actual_improvement FROM jobs j JOIN iterations i "
+                       "ON i.job_id = j.job_id AND i.attempt = j.current_attempt WHERE j.state = "
+                       "'done' ORDER BY 1, 2"),
+           std::string("SELECT j.job_hex, c.iteration, c.kind, c.idx, c.cost FROM jobs j JOIN "
+                       "trajectory_costs c ON c.job_id = j.job_id AND c.attempt = "
+                       "j.current_attempt WHERE j.state = 'done' ORDER BY 1, 2, 3, 4"),
+           std::string("SELECT j.job_hex, s.iteration, s.condition_index, s.epsilon, s.eta, s.kl "
+                       "FROM jobs j JOIN condition_stats s ON s.job_id = j.job_id AND s.attempt = "
+                       "j.current_attempt WHERE j.state = 'done' ORDER BY 1, 2, 3"),
+           std::string("SELECT j.job_hex, d.iteration, d.kind, d.idx, d.distances FROM jobs j "
+                       "JOIN trajectory_distances d ON d.job_id = j.job_id AND d.attempt = "
+                       "j.current_attempt WHERE j.state = 'done' ORDER BY 1, 2, 3, 4")}) {
+    for (std::string& row : Query(db, sql)) all.push_back(std::move(row));
+  }
+  return all;
+}
+
+// Tiny real MD-GPS jobs: 2 experiments x 2 seeds x `iterations` iterations, well under a second each.
+std::string SweepText(int iterations) {
+  return "name: tiny\n"
+         "seeds: 2\n"
+         "defaults:\n"
+         "  iterations: " + std::to_string(iterations) + "\n"
+         "  policy.iterations: 50\n"
+         "  conditions.training: 2\n"
+         "  conditions.held_out: 2\n"
+         "  samples_per_condition: 3\n"
+         "  plant.horizon_steps: 40\n"
+         "  pretraining.global_policy.rollouts: 5\n"
+         "  pretraining.dynamics.rollouts: 5\n"
+         "experiments:\n"
+         "  CTRL: {}\n"
+         "  RANDOM:\n"
+         "    set:\n"
+         "      demonstrations.sub_policy.kind: random\n";
+}
+
+constexpr int kJobs = 4;
+constexpr int kTimeoutMs = 180'000;
+
+class Run : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("embedded_test_" + std::to_string(getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override {
+    if (!HasFailure()) fs::remove_all(dir_);
+  }
+
+  // A fresh directory `name` under the test directory holding the sweep file tiny.yaml.
+  fs::path Workspace(const std::string& name, int iterations) {
+    const fs::path path = dir_ / name;
+    fs::create_directories(path);
+    std::ofstream(path / "tiny.yaml") << SweepText(iterations);
+    return path;
+  }
+
+  // Runs `gpsfarm ARGS` in `cwd` to completion; returns its exit status, output in `*log`.
+  int Gpsfarm(const std::vector<std::string>& args, const fs::path& cwd, const std::string& tag,
+              std::string* log) {
+    Process p(args, cwd, dir_ / (tag + ".log"));
+    const int status = p.Wait(kTimeoutMs);
+    *log = p.Log();
+    return status;
+  }
+
+  static int DoneJobs(const fs::path& db) {
+    return QueryInt(db, "SELECT count(*) FROM jobs WHERE state = 'done'");
+  }
+
+  fs::path dir_;
+};
+
+// Issue 4, item 5: `gpsfarm run SWEEP --workers 2` completes a tiny sweep, writes the store and the
+// report under the default names in the current directory, prints the summary, exits 0.
+TEST_F(Run, CompletesATinySweepAndWritesTheStoreAndTheReport) {
+  const fs::path work = Workspace("work", 2);
+  std::string log;
+  ASSERT_EQ(Gpsfarm({"run", "tiny.yaml", "--workers", "2"}, work, "run", &log), 0) << log;
+
+  const fs::path db = work / "tiny.db";
+  ASSERT_TRUE(fs::exists(db)) << log;
+  EXPECT_EQ(DoneJobs(db), kJobs);
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts"), kJobs);
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts WHERE outcome = 'completed'"), kJobs);
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM iterations"), kJobs * 2);
+  // Two local workers took part, under the durable names gpsfarm run gives them.
+  EXPECT_EQ(Query(db, "SELECT DISTINCT worker FROM attempts ORDER BY 1"),
+            (std::vector<std::string>{"run-1", "run-2"}));
+
+  const fs::path report = work / "tiny-report";
+  EXPECT_TRUE(fs::exists(report / "index.html")) << log;
+  std::ifstream csv(report / "iterations.csv");
+  std::vector<std::string> lines;
+  for (std::string line; std::getline(csv, line);) lines.push_back(line);
+  ASSERT_EQ(lines.size(), 1u + 2 * 2) << "header + (2 experiments x 2 iterations)";
+  EXPECT_EQ(lines[0].rfind("experiment,paper,iteration,seeds,samples,cost_median", 0), 0u)
+      << lines[0];
+  EXPECT_EQ(lines[1].rfind("CTRL,,1,2,12,", 0), 0u) << lines[1];
+  EXPECT_EQ(lines[4].rfind("RANDOM,,2,2,12,", 0), 0u) << lines[4];
+
+  // The summary: one row per experiment with both jobs done at the final iteration; the progress
+  // line (not a TTY: plain lines) reached the end.
+  EXPECT_NE(log.find("CTRL                     -              2/2     2 "), std::string::npos) << log;
+  EXPECT_NE(log.find("RANDOM                   -              2/2     2 "), std::string::npos) << log;
+  EXPECT_NE(log.find("jobs 4/4 done (0 running) | iterations 8/8"), std::string::npos) << log;
+  EXPECT_NE(log.find("report written to tiny-report/index.html"), std::string::npos) << log;
+  EXPECT_TRUE(fs::exists(work / "tiny-run.log"));
+
+  // Running it again: nothing new, nothing rerun, the same rows, exit 0.
+  const std::vector<std::string> before = FinalRows(db);
+  ASSERT_EQ(Gpsfarm({"run", "tiny.yaml", "--workers", "2"}, work, "again", &log), 0) << log;
+  EXPECT_NE(log.find("4 jobs (0 new, 4 already done, 0 to run); 0 local workers"), std::string::npos)
+      << log;
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts"), kJobs);
+  EXPECT_EQ(FinalRows(db), before);
+}
+
+// Issue 4, item 5: SIGINT mid-run stops the workers (jobs handed back) and the coordinator, leaves
+// the store consistent and exits non-zero saying how to continue; the same command then completes
+// the sweep without rerunning done jobs, with the same final rows as an undisturbed run.
+TEST_F(Run, InterruptedRunContinuesAndEndsWithTheSameRowsAsAnUndisturbedRun) {
+  // Four iterations per job so that the signal surely lands before the last job ends.
+  constexpr int kIterations = 4;
+  const fs::path reference_dir = Workspace("reference", kIterations);
+  std::string log;
+  ASSERT_EQ(Gpsfarm({"run", "tiny.yaml", "--workers", "2"}, reference_dir, "reference", &log), 0)
+      << log;
+  const std::vector<std::string> reference = FinalRows(reference_dir / "tiny.db");
+  ASSERT_FALSE(reference.empty());
+
+  const fs::path work = Workspace("work", kIterations);
+  const fs::path db = work / "store.db";
+  const std::vector<std::string> args = {"run", "tiny.yaml", "--workers", "2", "--db", "store.db",
+                                         "--out", "out"};
+  {
+    Process run(args, work, dir_ / "interrupted.log");
+    ASSERT_TRUE(WaitFor([&] { return QueryInt(db, "SELECT count(*) FROM iterations") >= 1; },
+                        kTimeoutMs))
+        << run.Log();
+    run.Signal(SIGINT);
+    EXPECT_EQ(run.Wait(kTimeoutMs), 130) << run.Log();
+    log = run.Log();
+  }
+  EXPECT_NE(log.find("run again:\n  gpsfarm run tiny.yaml --workers 2 --db store.db --out out"),
+            std::string::npos)
+      << log;
+  const int done_at_interrupt = DoneJobs(db);
+  ASSERT_LT(done_at_interrupt, kJobs) << "the sweep ended before the signal; make the jobs longer";
+  // Consistent: every attempt ended as completed or handed back (none left running or lost: the
+  // workers gave theirs back before the coordinator stopped), and no job failed.
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts WHERE outcome NOT IN ('completed', "
+                         "'handed_back')"),
+            0);
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs WHERE state NOT IN ('done', 'queued')"), 0);
+  EXPECT_FALSE(fs::exists(work / "out")) << "no report for an interrupted run";
+  const std::vector<std::string> done_jobs = Query(
+      db, "SELECT j.job_hex, count(a.attempt) FROM jobs j JOIN attempts a ON a.job_id = j.job_id "
+          "WHERE j.state = 'done' GROUP BY j.job_hex ORDER BY 1");
+  EXPECT_EQ(static_cast<int>(done_jobs.size()), done_at_interrupt);
+
+  ASSERT_EQ(Gpsfarm(args, work, "continued", &log), 0) << log;
+  EXPECT_NE(log.find("4 jobs (0 new, " + std::to_string(done_at_interrupt) + " already done"),
+            std::string::npos)
+      << log;
+  EXPECT_EQ(DoneJobs(db), kJobs);
+  EXPECT_EQ(FinalRows(db), reference);
+  // Jobs done before the interruption kept their attempts: none was rerun.
+  const std::vector<std::string> after = Query(
+      db, "SELECT j.job_hex, count(a.attempt) FROM jobs j JOIN attempts a ON a.job_id = j.job_id "
+          "GROUP BY j.job_hex ORDER BY 1");
+  for (const std::string& row : done_jobs) {
+    EXPECT_NE(std::find(after.begin(), after.end(), row), after.end()) << row;
+  }
+  EXPECT_TRUE(fs::exists(work / "out" / "index.html"));
+}
+
+// Issue 4, "done when": the same sweep run by `gpsfarm run` and by a coordinator plus two
+// `gpsfarm worker` processes gives identical numbers (same seeds → same numbers).
+TEST_F(Run, RunAndACoordinatorWithTwoWorkersGiveIdenticalRows) {
+  const fs::path work = Workspace("work", 2);
+  std::string log;
+  ASSERT_EQ(Gpsfarm({"run", "tiny.yaml", "--workers", "2", "--db", "run.db"}, work, "run", &log), 0)
+      << log;
+  const std::vector<std::string> by_run = FinalRows(work / "run.db");
+  ASSERT_FALSE(by_run.empty());
+
+  const fs::path farm_db = work / "farm.db";
+  const fs::path endpoint_file = work / "endpoint";
+  Process coordinator({"coordinator", "--db", farm_db.string(), "--bind", "tcp://127.0.0.1:*",
+                       "--endpoint-file", endpoint_file.string()},
+                      work, dir_ / "coordinator.log");
+  ASSERT_TRUE(WaitFor([&] { return fs::exists(endpoint_file); }, 30'000)) << coordinator.Log();
+  std::string endpoint;
+  std::ifstream(endpoint_file) >> endpoint;
+  ASSERT_EQ(Gpsfarm({"submit", "tiny.yaml", "--coordinator", endpoint}, work, "submit", &log), 0)
+      << log;
+  Process w1({"worker", "--connect", endpoint, "--slots", "1", "--name", "w1"}, work,
+             dir_ / "w1.log");
+  Process w2({"worker", "--connect", endpoint, "--slots", "1", "--name", "w2"}, work,
+             dir_ / "w2.log");
+  ASSERT_TRUE(WaitFor([&] { return DoneJobs(farm_db) == kJobs; }, kTimeoutMs)) << coordinator.Log();
+  for (Process* p : {&w1, &w2, &coordinator}) {
+    p->Signal(SIGTERM);
+    EXPECT_EQ(p->Wait(30'000), 0);
+  }
+  EXPECT_EQ(FinalRows(farm_db), by_run);
+}
+
+// Bad input is refused before anything starts, and one store takes one `gpsfarm run` at a time.
+TEST_F(Run, RefusesBadInputAndASecondRunOnTheSameStore) {
+  const fs::path work = Workspace("work", 2);
+  std::string log;
+  EXPECT_EQ(Gpsfarm({"run", "missing.yaml"}, work, "missing", &log), 2) << log;
+  EXPECT_EQ(Gpsfarm({"run", "tiny.yaml", "--workers", "two"}, work, "workers", &log), 2) << log;
+  EXPECT_NE(log.find("--workers: expected a count >= 1, got 'two'"), std::string::npos) << log;
+  EXPECT_FALSE(fs::exists(work / "tiny.db"));
+
+  Process first({"run", "tiny.yaml", "--workers", "1"}, work, dir_ / "first.log");
+  ASSERT_TRUE(WaitFor([&] { return fs::exists(work / "tiny.db"); }, 30'000)) << first.Log();
+  EXPECT_EQ(Gpsfarm({"run", "tiny.yaml", "--workers", "1"}, work, "second", &log), 2) << log;
+  EXPECT_NE(log.find("another `gpsfarm run` is using the store tiny.db"), std::string::npos) << log;
+  EXPECT_EQ(first.Wait(kTimeoutMs), 0) << first.Log();
+  EXPECT_EQ(DoneJobs(work / "tiny.db"), kJobs);
+}
+
+}  // namespace
