@@ -618,8 +618,8 @@ TEST_F(Farm, NonLoopbackBindNeedsCurveKeysOrInsecure) {
 
 // Issue 4 item 8: a CURVE coordinator with an allow-list. A worker with an unlisted key cannot
 // connect (its job stays queued; the refusal is logged with the key on both sides); a client with
-// an unlisted key, without keys or with the wrong server key gets no reply (a clear error); a
-// listed worker completes the job and a listed client is answered.
+// an unlisted key, without keys or with the wrong server key gets no reply (a clear error, and a
+// log line on the coordinator); a listed worker completes the job and a listed client is answered.
 TEST_F(Farm, CurveCoordinatorAdmitsOnlyListedWorkersAndClients) {
   const fs::path keys = dir_ / "keys";
   MakeKeys(keys, "coordinator");
@@ -672,18 +672,34 @@ TEST_F(Farm, CurveCoordinatorAdmitsOnlyListedWorkersAndClients) {
   EXPECT_FALSE(Contains(text, "workers connected")) << text;
   EXPECT_TRUE(Contains(coordinator->Log(), "refused CURVE key " + bad_client_key))
       << coordinator->Log();
-  // A client without keys cannot even start the handshake: it times out with a hint.
-  text = Client({"status", "--coordinator", endpoint, "--timeout-ms", "1500"}, &status, "no-keys");
-  EXPECT_EQ(status, 4) << text;
-  EXPECT_TRUE(Contains(text, "no reply from the coordinator")) << text;
-  EXPECT_TRUE(Contains(text, "--curve-secret and --server-key")) << text;
-  // A listed client that takes another key for the coordinator's: no reply either.
-  text = Client({"status", "--coordinator", endpoint, "--timeout-ms", "1500", "--curve-secret",
-                 (keys / "good-client.key").string(), "--server-key",
-                 (keys / "bad-worker.pub").string()},
-                &status, "wrong-server-key");
-  EXPECT_EQ(status, 4) << text;
-  EXPECT_FALSE(Contains(text, "workers connected")) << text;
+  // A client without keys, and a listed client that takes another key for the coordinator's, fail
+  // the handshake: no reply; they report the failed handshake (libzmq names it as a mechanism
+  // mismatch or a broken pipe, whichever it sees first) or, had no event come, the timeout, with
+  // what to check either way. The coordinator logs both failures.
+  for (const auto& [tag, args] :
+       std::vector<std::pair<std::string, std::vector<std::string>>>{
+           {"no-keys", {}},
+           {"wrong-server-key",
+            {"--curve-secret", (keys / "good-client.key").string(), "--server-key",
+             (keys / "bad-worker.pub").string()}}}) {
+    text = Client(Concat({"status", "--coordinator", endpoint, "--timeout-ms", "3000"}, args),
+                  &status, tag);
+    EXPECT_EQ(status, 4) << tag << ": " << text;
+    EXPECT_FALSE(Contains(text, "workers connected")) << tag << ": " << text;
+    EXPECT_TRUE(Contains(text, "security handshake with " + endpoint + " failed") ||
+                Contains(text, "no reply from the coordinator"))
+        << tag << ": " << text;
+    EXPECT_TRUE(Contains(text, "--curve-secret") || Contains(text, "--server-key"))
+        << tag << ": " << text;
+  }
+  // (The keyless client's failure reaches the coordinator as a mechanism mismatch or, if the
+  // client hung up first, as a broken pipe; a wrong server key is always a cryptographic error.)
+  EXPECT_TRUE(WaitFor(
+      [&] { return Contains(coordinator->Log(), "a peer failed the CURVE handshake on " + endpoint); },
+      10'000))
+      << coordinator->Log();
+  EXPECT_TRUE(WaitFor([&] { return Contains(coordinator->Log(), "(cryptographic error)"); }, 10'000))
+      << coordinator->Log();
 
   // A listed worker is admitted under its key's name and completes the job.
   auto worker = StartWorker(endpoint, "admitted", 1, CurveArgs(keys, "good-worker"));

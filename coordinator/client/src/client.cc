@@ -40,7 +40,7 @@ std::optional<farm::Envelope> Request(const std::string& endpoint, const farm::E
   std::optional<HandshakeWatch> watch;
   try {
     ApplyCurveClient(socket.handle(), curve);
-    if (curve.enabled()) watch.emplace(context.handle(), socket.handle());
+    watch.emplace(context.handle(), socket.handle());
     socket.connect(endpoint);
   } catch (const std::exception& e) {
     *why = "cannot connect to '" + endpoint + "': " + e.what();
@@ -53,7 +53,7 @@ std::optional<farm::Envelope> Request(const std::string& endpoint, const farm::E
     socket.send(zmq::buffer(bytes), zmq::send_flags::none);
   }
   std::vector<zmq::pollitem_t> items = {{socket.handle(), 0, ZMQ_POLLIN, 0}};
-  if (watch) items.push_back({watch->handle(), 0, ZMQ_POLLIN, 0});
+  items.push_back({watch->handle(), 0, ZMQ_POLLIN, 0});
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
   while (true) {
     const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
@@ -68,7 +68,7 @@ std::optional<farm::Envelope> Request(const std::string& endpoint, const farm::E
       return std::nullopt;
     }
     PollIgnoringSignals(items, left);
-    if (watch && (items[1].revents & ZMQ_POLLIN)) {
+    if (items[1].revents & ZMQ_POLLIN) {
       // Nothing will come after a refused handshake: say why now instead of timing out.
       if (std::string failure = watch->TakeFailure(); !failure.empty()) {
         *why = failure;

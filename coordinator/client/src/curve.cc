@@ -309,15 +309,34 @@ HandshakeWatch::HandshakeWatch(void* context, void* socket) {
 
 HandshakeWatch::~HandshakeWatch() { zmq_close(monitor_); }
 
-std::string HandshakeWatch::TakeFailure() {
-  std::string failure;
+bool HandshakeWatch::Failure::refused_by_zap() const {
+  return event == ZMQ_EVENT_HANDSHAKE_FAILED_AUTH;
+}
+
+std::string HandshakeWatch::Failure::Detail() const {
+  char hex[16];
+  std::snprintf(hex, sizeof hex, "0x%08x", static_cast<unsigned>(value));
+  switch (event) {
+    case ZMQ_EVENT_HANDSHAKE_FAILED_AUTH:
+      return "ZAP status " + std::to_string(value);
+    case ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL:
+      if (value == ZMQ_PROTOCOL_ERROR_ZMTP_MECHANISM_MISMATCH) return "security mechanism mismatch";
+      if (value == ZMQ_PROTOCOL_ERROR_ZMTP_CRYPTOGRAPHIC) return "cryptographic error";
+      return std::string("ZMTP protocol error ") + hex;
+    default:
+      return zmq_strerror(value);
+  }
+}
+
+std::vector<HandshakeWatch::Failure> HandshakeWatch::TakeFailures() {
+  std::vector<Failure> failures;
   while (true) {
     // An event is two frames: 16-bit event id + 32-bit value, then the endpoint.
     zmq_msg_t header;
     zmq_msg_init(&header);
     if (zmq_msg_recv(&header, monitor_, ZMQ_DONTWAIT) < 0) {
       zmq_msg_close(&header);
-      return failure;
+      return failures;
     }
     std::uint16_t event = 0;
     std::uint32_t value = 0;
@@ -326,28 +345,35 @@ std::string HandshakeWatch::TakeFailure() {
       std::memcpy(&value, static_cast<const char*>(zmq_msg_data(&header)) + 2, 4);
     }
     zmq_msg_close(&header);
-    std::string endpoint;
+    Failure failure;
+    failure.event = event;
+    failure.value = static_cast<int>(value);
     zmq_msg_t address;
     zmq_msg_init(&address);
     if (zmq_msg_recv(&address, monitor_, ZMQ_DONTWAIT) >= 0) {
-      endpoint.assign(static_cast<const char*>(zmq_msg_data(&address)), zmq_msg_size(&address));
+      failure.endpoint.assign(static_cast<const char*>(zmq_msg_data(&address)),
+                              zmq_msg_size(&address));
     }
     zmq_msg_close(&address);
-    if (!failure.empty()) continue;
-    if (event == ZMQ_EVENT_HANDSHAKE_FAILED_AUTH) {
-      failure = "the coordinator at " + endpoint + " refused our CURVE key (ZAP status " +
-                std::to_string(value) + "): our public key is not on its --allow list";
-    } else if (event == ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL) {
-      failure = "security handshake with " + endpoint + " failed (ZMTP protocol error " +
-                std::to_string(value) +
-                "): do both sides use CURVE, and is --server-key the "
-                "coordinator's public key?";
-    } else if (event == ZMQ_EVENT_HANDSHAKE_FAILED_NO_DETAIL) {
-      failure = "security handshake with " + endpoint + " failed (" +
-                zmq_strerror(static_cast<int>(value)) +
-                "): do both sides use CURVE, and is --server-key the coordinator's public key?";
-    }
+    failures.push_back(std::move(failure));
   }
+}
+
+std::string HandshakeWatch::TakeFailure() {
+  const std::vector<Failure> failures = TakeFailures();
+  if (failures.empty()) return "";
+  const Failure& f = failures.front();
+  if (f.refused_by_zap()) {
+    return "the coordinator at " + f.endpoint + " refused our CURVE key (" + f.Detail() +
+           "): our public key is not on its --allow list";
+  }
+  if (f.event == ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL &&
+      f.value == ZMQ_PROTOCOL_ERROR_ZMTP_MECHANISM_MISMATCH) {
+    return "security handshake with " + f.endpoint + " failed (" + f.Detail() +
+           "): a CURVE coordinator needs --curve-secret and --server-key, a plain one neither";
+  }
+  return "security handshake with " + f.endpoint + " failed (" + f.Detail() +
+         "): do both sides use CURVE, and is --server-key the coordinator's public key?";
 }
 
 void AddKeysCommand(CLI::App& app, int* exit_code) {

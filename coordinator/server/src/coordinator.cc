@@ -344,6 +344,7 @@ class Coordinator {
     try {
       if (curve_.enabled()) {
         zap_ = std::make_unique<ZapHandler>(context_, curve_.allowed);  // before the ROUTER binds
+        handshakes_ = std::make_unique<client::HandshakeWatch>(context_.handle(), socket_.handle());
         socket_.set(zmq::sockopt::curve_server, 1);
         socket_.set(zmq::sockopt::curve_secretkey, curve_.own.secret_key);
         socket_.set(zmq::sockopt::zap_domain, "gpsfarm");
@@ -370,11 +371,15 @@ class Coordinator {
     }
 
     std::vector<zmq::pollitem_t> items = {{socket_.handle(), 0, ZMQ_POLLIN, 0}};
-    if (zap_) items.push_back({zap_->socket().handle(), 0, ZMQ_POLLIN, 0});
+    if (zap_) {
+      items.push_back({zap_->socket().handle(), 0, ZMQ_POLLIN, 0});
+      items.push_back({handshakes_->handle(), 0, ZMQ_POLLIN, 0});
+    }
     while (g_stop_signal.load() == 0) {
       PollIgnoringSignals(items, std::chrono::milliseconds(PollTimeoutMs()));
       const TimeMs now = clock_.NowMs();
       if (zap_ && (items[1].revents & ZMQ_POLLIN)) zap_->Serve(now);
+      if (zap_ && (items[2].revents & ZMQ_POLLIN)) LogFailedHandshakes(now);
       ExpireLeases(now);
       DropSilentPeers(now);
       if (items[0].revents & ZMQ_POLLIN) DrainSocket();
@@ -448,6 +453,30 @@ class Coordinator {
       out += digits[c & 15];
     }
     return out;
+  }
+
+  // Handshakes that failed before ZAP was asked (ZAP refusals are logged by the handler): a peer
+  // without CURVE, or one holding another server key. Rate-limited per kind of failure: such a
+  // peer keeps retrying.
+  void LogFailedHandshakes(TimeMs now) {
+    for (const client::HandshakeWatch::Failure& f : handshakes_->TakeFailures()) {
+      if (f.refused_by_zap()) continue;
+      const std::string detail = f.Detail();
+      RateLimit& limit = handshake_failures_[detail];
+      if (limit.logged_ms != 0 && now - limit.logged_ms < 10'000) {
+        ++limit.unlogged;
+        continue;
+      }
+      const std::string since =
+          limit.unlogged == 0
+              ? std::string()
+              : " (" + std::to_string(limit.unlogged) + " more since the last log line)";
+      Log()->warn("a peer failed the CURVE handshake on {} ({}): it does not use CURVE, or its "
+                  "--server-key is not this coordinator's public key {}{}",
+                  f.endpoint, detail, curve_.own.public_key, since);
+      limit.logged_ms = now;
+      limit.unlogged = 0;
+    }
   }
 
   // ---- peers --------------------------------------------------------------------------------
@@ -1007,6 +1036,12 @@ class Coordinator {
   zmq::context_t context_{1};
   zmq::socket_t socket_;
   std::unique_ptr<ZapHandler> zap_;  // CURVE only; closed before the context
+  std::unique_ptr<client::HandshakeWatch> handshakes_;  // CURVE only: the ROUTER's failures
+  struct RateLimit {
+    TimeMs logged_ms = 0;
+    long unlogged = 0;
+  };
+  std::map<std::string, RateLimit> handshake_failures_;  // by Failure::Detail()
   std::string user_id_;              // ZAP User-Id of the message being handled
   std::unordered_map<std::string, Peer> peers_;         // by routing id
   std::unordered_map<std::string, std::string> by_name_;  // worker name -> routing id

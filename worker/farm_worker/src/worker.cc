@@ -166,22 +166,24 @@ class Worker {
     socket_->set(zmq::sockopt::linger, 0);
     socket_->set(zmq::sockopt::reconnect_ivl, 250);
     client::ApplyCurveClient(socket_->handle(), curve_);
-    if (curve_.enabled()) {
-      watch_ = std::make_unique<client::HandshakeWatch>(context_.handle(), socket_->handle());
-      handshake_failure_logged_ = false;
-    }
+    watch_ = std::make_unique<client::HandshakeWatch>(context_.handle(), socket_->handle());
+    handshake_failure_logged_ = false;
     socket_->connect(options_.connect);
     last_heard_ms_ = NowMs();  // the timeout counts from the attempt
     welcomed_ = false;
     SendHello();
   }
 
-  // Logs a refused CURVE handshake once per socket (libzmq retries it; so do our reconnects).
+  // Logs a failed security handshake once per socket (libzmq retries it; so do our reconnects).
   void CheckHandshake() {
     const std::string failure = watch_->TakeFailure();
     if (failure.empty() || handshake_failure_logged_) return;
     handshake_failure_logged_ = true;
-    Log()->error("{}; our public key is {}", failure, curve_.public_key);
+    if (curve_.enabled()) {
+      Log()->error("{}; our public key is {}", failure, curve_.public_key);
+    } else {
+      Log()->error("{}", failure);
+    }
   }
 
   void Disconnect() {
@@ -501,7 +503,7 @@ class Worker {
   std::string host_;
   zmq::context_t context_{1};
   std::unique_ptr<zmq::socket_t> socket_;
-  std::unique_ptr<client::HandshakeWatch> watch_;  // CURVE only: the current socket's handshakes
+  std::unique_ptr<client::HandshakeWatch> watch_;  // the current socket's failed handshakes
   bool handshake_failure_logged_ = false;
   std::map<std::string, std::unique_ptr<Job>> jobs_;  // by "job#attempt"
   bool welcomed_ = false;

@@ -27,8 +27,8 @@ inline constexpr int kExitUnreachable = 4;  ///< no reply from the coordinator w
 
 /// Sends `request` to the coordinator at `endpoint` and returns its reply, or nullopt (with the
 /// reason in `*why`) when nothing valid arrived within `timeout_ms` or the reply was an Error.
-/// With enabled `curve` keys the socket is a CURVE client; a coordinator refusing our key ends the
-/// wait at once with that reason.
+/// With enabled `curve` keys the socket is a CURVE client. A failed security handshake (our key
+/// refused, CURVE on one side only) ends the wait at once with that reason.
 std::optional<farm::Envelope> Request(const std::string& endpoint, const farm::Envelope& request,
                                       int timeout_ms, std::string* why,
                                       const CurveClientKeys& curve = {});

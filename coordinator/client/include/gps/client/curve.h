@@ -79,8 +79,9 @@ bool LoadCurveClientKeys(const std::string& secret_file, const std::string& serv
 void ApplyCurveClient(void* socket, const CurveClientKeys& keys);
 
 /// Watches one socket's handshakes through zmq_socket_monitor (an inproc PAIR socket), so that a
-/// connecting peer can tell "the coordinator refused our key" from plain silence. Create it before
-/// the socket connects; destroy it before the socket's context. Not thread-safe (like sockets).
+/// connecting peer can tell "the coordinator refused our key" (or "it uses CURVE and we do not")
+/// from plain silence. Create it before the socket connects or binds; destroy it before the
+/// socket's context. Not thread-safe (like sockets).
 class HandshakeWatch {
  public:
   /// `context` and `socket` are raw zmq handles; the watch does not own them.
@@ -91,8 +92,19 @@ class HandshakeWatch {
 
   /// The monitor socket, to poll for ZMQ_POLLIN next to the watched socket.
   void* handle() const { return monitor_; }
-  /// Reads every pending event without blocking; returns a one-line description of the first
-  /// handshake failure among them (e.g. the coordinator's ZAP refusal, status 400), or "".
+  /// One failed handshake as libzmq reports it.
+  struct Failure {
+    int event = 0;         ///< ZMQ_EVENT_HANDSHAKE_FAILED_{NO_DETAIL,PROTOCOL,AUTH}
+    int value = 0;         ///< errno, ZMQ_PROTOCOL_ERROR_* or the ZAP status code
+    std::string endpoint;  ///< the socket's endpoint (the bound one on a server)
+    bool refused_by_zap() const;
+    /// What went wrong in words, without advice ("ZAP status 400", "ZMTP protocol error ...").
+    std::string Detail() const;
+  };
+  /// Reads every pending event without blocking.
+  std::vector<Failure> TakeFailures();
+  /// TakeFailures, phrased for a connecting worker or client: a one-line description of the first
+  /// failure (e.g. the coordinator's ZAP refusal, status 400) with what to check, or "".
   std::string TakeFailure();
 
  private:
