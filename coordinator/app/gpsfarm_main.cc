@@ -11,8 +11,13 @@
 #include <string>
 #include <vector>
 
+#include "gps/client/client.h"
+#include "gps/client/curve.h"
 #include "gps/config/sweep.h"
+#include "gps/embedded/run.h"
+#include "gps/farm_worker/worker.h"
 #include "gps/fly/fly.h"
+#include "gps/server/coordinator.h"
 #include "gps/train/train.h"
 #include "report_command.h"
 
@@ -158,6 +163,11 @@ int main(int argc, char** argv) {
   gps::app::ReportCommandOptions report_options;
   std::vector<std::string> report_levels;
   AddReport(app, report_options, report_levels, exit_code);
+  gps::server::AddCoordinatorCommand(app, &exit_code);
+  gps::farm_worker::AddWorkerCommand(app, &exit_code);
+  gps::client::AddClientCommands(app, &exit_code);
+  gps::client::AddKeysCommand(app, &exit_code);
+  gps::embedded::AddRunCommand(app, &exit_code);
 
   try {
     app.parse(argc, argv);
