@@ -694,11 +694,11 @@ TEST_F(Farm, CurveCoordinatorAdmitsOnlyListedWorkersAndClients) {
   }
   // (The keyless client's failure reaches the coordinator as a mechanism mismatch or, if the
   // client hung up first, as a broken pipe; a wrong server key is always a cryptographic error.)
-  EXPECT_TRUE(WaitFor(
-      [&] { return Contains(coordinator->Log(), "a peer failed the CURVE handshake on " + endpoint); },
-      10'000))
+  const std::string failed = "a peer failed the CURVE handshake on " + endpoint;
+  EXPECT_TRUE(WaitFor([&] { return Contains(coordinator->Log(), failed); }, 10'000))
       << coordinator->Log();
-  EXPECT_TRUE(WaitFor([&] { return Contains(coordinator->Log(), "(cryptographic error)"); }, 10'000))
+  EXPECT_TRUE(
+      WaitFor([&] { return Contains(coordinator->Log(), "(cryptographic error)"); }, 10'000))
       << coordinator->Log();
 
   // A listed worker is admitted under its key's name and completes the job.
@@ -717,6 +717,54 @@ TEST_F(Farm, CurveCoordinatorAdmitsOnlyListedWorkersAndClients) {
   EXPECT_EQ(worker->Wait(20'000), 0) << worker->Log();
   coordinator->Signal(SIGTERM);
   EXPECT_EQ(coordinator->Wait(20'000), 0) << coordinator->Log();
+}
+
+// Issue 4 item 8 with item 3: every socket a worker opens is a CURVE client, including the new
+// one of each reconnect. The coordinator (CURVE) is SIGKILLed mid-sweep and restarted on the same
+// port, keys and store; the worker reconnects, is admitted again and the sweep completes with
+// exactly the expected rows.
+TEST_F(Farm, CurveWorkerReconnectsToARestartedCoordinator) {
+  const fs::path keys = dir_ / "keys";
+  MakeKeys(keys, "coordinator");
+  MakeKeys(keys, "good-worker");
+  MakeKeys(keys, "good-client");
+  const fs::path allow = dir_ / "allowed.txt";  // the list-file form of --allow
+  std::ofstream(allow) << FirstLine(keys / "good-worker.pub") << " worker-key\n"
+                       << FirstLine(keys / "good-client.pub") << " client-key\n";
+  const std::vector<std::string> curve = {"--curve-secret", (keys / "coordinator.key").string(),
+                                          "--allow", allow.string()};
+  const fs::path db = dir_ / "farm.db";
+  std::string endpoint;
+  auto coordinator = StartCoordinator(db, "*", &endpoint, "first", "3000", curve);
+  const std::string port = endpoint.substr(endpoint.rfind(':') + 1);
+  int status = -1;
+  const std::string submitted = Client(
+      Concat({"submit", WriteSweep("sweep.yaml", 2).string(), "--coordinator", endpoint},
+             CurveArgs(keys, "good-client")),
+      &status, "submit");
+  ASSERT_EQ(status, 0) << submitted;
+  auto worker = StartWorker(endpoint, "w", 1, CurveArgs(keys, "good-worker"));
+  ASSERT_TRUE(WaitFor([&] { return QueryInt(db, "SELECT count(*) FROM iterations") >= 1; }, 60'000))
+      << coordinator->Log();
+  coordinator->Signal(SIGKILL);
+  coordinator->Wait(5000);
+  ASSERT_LT(DoneJobs(db), 4) << "the sweep finished before the kill; make the jobs longer";
+  // Down for longer than the worker's coordinator timeout, so that it gives up its socket and
+  // opens a new one (a short outage is bridged by libzmq's reconnect on the same socket).
+  ASSERT_TRUE(WaitFor([&] { return Contains(worker->Log(), "reconnecting"); }, 20'000))
+      << worker->Log();
+  std::string again;
+  auto restarted = StartCoordinator(db, port, &again, "second", "3000", curve);
+  EXPECT_EQ(again, endpoint);
+  ASSERT_TRUE(WaitFor([&] { return DoneJobs(db) == 4; }, 120'000)) << restarted->Log();
+  EXPECT_TRUE(Contains(restarted->Log(), "worker w (")) << restarted->Log();
+  EXPECT_TRUE(Contains(restarted->Log(), "CURVE key 'worker-key'")) << restarted->Log();
+  EXPECT_FALSE(Contains(restarted->Log(), "failed the CURVE handshake")) << restarted->Log();
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs j JOIN iterations i ON i.job_id = j.job_id AND "
+                         "i.attempt = j.current_attempt"),
+            4 * kIterations);
+  worker->Signal(SIGTERM);
+  EXPECT_EQ(worker->Wait(20'000), 0) << worker->Log();
 }
 
 // `gpsfarm keys`: a secret only its owner can read, its public key beside it, both 40-character
