@@ -369,6 +369,34 @@ TEST_F(Run, RunAndACoordinatorWithTwoWorkersGiveIdenticalRows) {
   EXPECT_EQ(FinalRows(farm_db), by_run);
 }
 
+// A job that fails is listed in the summary with its reason, the others complete and are reported,
+// and the exit status says that not every job completed. The failure used is a configuration the
+// sweep loader accepts but MD-GPS refuses (a deterministic failure: one attempt, no retry).
+TEST_F(Run, FailedJobsAreListedWithTheirReasonAndTheExitStatusIsNotZero) {
+  const fs::path work = dir_ / "work";
+  fs::create_directories(work);
+  std::string text = SweepText(2);
+  text += "  BROKEN:\n"
+          "    set:\n"
+          "      policy.network.activation: tanh\n";
+  std::ofstream(work / "tiny.yaml") << text;
+  std::string log;
+  ASSERT_EQ(Gpsfarm({"run", "tiny.yaml", "--workers", "2"}, work, "run", &log), 1) << log;
+
+  const fs::path db = work / "tiny.db";
+  EXPECT_EQ(DoneJobs(db), kJobs);
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs WHERE state = 'failed'"), 2);
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts WHERE outcome = 'failed'"), 2);
+  EXPECT_NE(log.find("BROKEN                   -              0/2     - "), std::string::npos) << log;
+  EXPECT_NE(log.find("FAILED    BROKEN seed 0 (job "), std::string::npos) << log;
+  EXPECT_NE(log.find("FAILED    BROKEN seed 1 (job "), std::string::npos) << log;
+  EXPECT_NE(log.find("invalid configuration: policy.network.activation"), std::string::npos) << log;
+  EXPECT_NE(log.find("2 of 6 jobs did not complete"), std::string::npos) << log;
+  // The completed experiments are still summarised and reported.
+  EXPECT_NE(log.find("CTRL                     -              2/2     2 "), std::string::npos) << log;
+  EXPECT_TRUE(fs::exists(work / "tiny-report" / "index.html")) << log;
+}
+
 // Bad input is refused before anything starts, and one store takes one `gpsfarm run` at a time.
 TEST_F(Run, RefusesBadInputAndASecondRunOnTheSameStore) {
   const fs::path work = Workspace("work", 2);
