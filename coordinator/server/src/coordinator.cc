@@ -531,7 +531,14 @@ class Coordinator {
         continue;
       }
       // With CURVE every message carries the name its key was admitted under (ZAP User-Id).
-      user_id_ = curve_.enabled() ? std::string(frames[1].gets("User-Id")) : std::string();
+      user_id_.clear();
+      if (curve_.enabled()) {
+        try {
+          user_id_ = frames[1].gets("User-Id");
+        } catch (const zmq::error_t&) {
+          // libzmq sets no property for an empty user id; our ZAP handler never gives one.
+        }
+      }
       try {
         Handle(routing_id, envelope);
       } catch (const std::exception& e) {
