@@ -11,8 +11,9 @@
 // Hello with the jobs it still runs, and replays the unacknowledged spool if the coordinator lets it
 // keep them. SIGTERM/SIGINT: drain (no new jobs; running ones finish); a second signal hands every
 // running job back at once and exits. CURVE (issue 4, item 8): with --curve-secret and --server-key
-// every socket, including each reconnect's new one, is a CURVE client; a coordinator refusing the
-// key is logged as such (the worker keeps retrying, so adding its key to the allow-list suffices).
+// every socket, including each reconnect's new one, is a CURVE client; a failed handshake (key
+// refused, CURVE on one side only) is logged as such. The worker keeps retrying, so it joins once
+// its key is listed and the coordinator restarted (the allow-list is read at start).
 
 #include <cstdint>
 #include <string>
