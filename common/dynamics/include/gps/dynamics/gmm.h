@@ -22,6 +22,14 @@
 //    (a = reboot_fraction·N̄, the reference's threshold mass). Empty clusters give no NaN.
 // For a cluster of typical size (N_k ≈ N̄ ≫ a) the estimates differ from the reference's ML
 // ones by a relative O(reboot_fraction) = 1e-4.
+//
+// Cost. Responsibilities below ρ = 10⁻³·eps·a/(4N²) are set to exactly 0: provably (gmm.cc) this
+// moves Σ_k, μ_k and N_k by a thousandth of one rounding. The M-step then only touches the
+// points a cluster owns, and the E-step skips the full Mahalanobis solve of every pair whose
+// responsibility a bound from the leading third of the coordinates already proves below ρ
+// (D ≥ 12). In MD-GPS refits at thesis sizes 3–6 % of the pairs are evaluated once the clusters
+// have settled, ~98 % right after a random initialisation. After the first Update with given
+// (D, N, K) the EM loop allocates nothing.
 
 #include <cstdint>
 #include <string>
@@ -45,6 +53,10 @@ struct GmmOptions {
   /// also does not stop on the slow plateau that follows a random hard assignment, where all
   /// clusters start as near-copies of the data's Gaussian (observed: ~70 iterations of relative
   /// gains ≈ 1e-5 before two well-separated blobs split).
+  /// Measured in a 5-iteration MD-GPS run (thesis gains, 40 refits): warm refits mostly end at an
+  /// exact fixed point, so 1e-5 stopped every refit at the same iteration (identical fits) and
+  /// saved nothing; 1e-4 saved ~20 % of the dynamics EM iterations but changed the fitted F_t by
+  /// 1 % on average and up to 66 % at single steps. Hence 1e-6 stays.
   double tolerance = 1e-6;
   /// ε: variance added to every cluster of average size (reference M-step jitter 1e-6).
   double covariance_jitter = 1e-6;
