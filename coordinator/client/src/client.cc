@@ -9,24 +9,15 @@
 #include <fstream>
 #include <iostream>
 #include <optional>
-#include <random>
 #include <sstream>
 #include <zmq.hpp>
+
+#include "gps/client/poll.h"
 
 namespace gps::client {
 
 namespace {
 
-// zmq::poll, with a signal's EINTR treated as a wake-up without events (the loop checks its
-// signal flags next).
-void PollIgnoringSignals(std::vector<zmq::pollitem_t>& items, std::chrono::milliseconds timeout) {
-  try {
-    zmq::poll(items, timeout);
-  } catch (const zmq::error_t& e) {
-    if (e.num() != EINTR) throw;
-    for (zmq::pollitem_t& item : items) item.revents = 0;
-  }
-}
 
 }  // namespace
 

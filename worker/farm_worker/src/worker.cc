@@ -20,22 +20,14 @@
 #include <zmq.hpp>
 
 #include "gps/client/curve.h"
+#include "gps/client/poll.h"
 #include "gps/client/wire.h"
 
 namespace gps::farm_worker {
 
 namespace {
 
-// zmq::poll, with a signal's EINTR treated as a wake-up without events (the loop checks its
-// signal flags next).
-void PollIgnoringSignals(std::vector<zmq::pollitem_t>& items, std::chrono::milliseconds timeout) {
-  try {
-    zmq::poll(items, timeout);
-  } catch (const zmq::error_t& e) {
-    if (e.num() != EINTR) throw;
-    for (zmq::pollitem_t& item : items) item.revents = 0;
-  }
-}
+using client::PollIgnoringSignals;
 
 using TimeMs = std::int64_t;
 
