@@ -44,7 +44,8 @@ constexpr const char* kLeaseMs = "10000";
 constexpr int kStatusTimeoutMs = 3'000;
 constexpr int kStartTimeoutMs = 30'000;
 constexpr auto kTick = milliseconds(100);
-constexpr auto kStatusPeriod = milliseconds(1'000);
+// The end of the sweep is noticed on a status poll; the poll is one cheap store query.
+constexpr auto kStatusPeriod = milliseconds(250);
 constexpr auto kPlainProgressPeriod = milliseconds(5'000);  // progress lines when not on a TTY
 
 std::atomic<int> g_stop_signal{0};
