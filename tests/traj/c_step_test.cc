@@ -9,6 +9,7 @@
 #include <stdexcept>
 
 #include "gps/testing/numdiff.h"
+#include "gps/traj/marginals.h"
 #include "gps/traj/step_size.h"
 #include "traj_test_problems.h"
 
@@ -210,7 +211,9 @@ TEST(CStepTest, HopelesslyIndefiniteCostFails) {
   constexpr int kT = 5, kDx = 2, kDu = 1;
   Problem p = MakeProblem(8, kT, kDx, kDu);
   p.cost.Cm[kT - 1](kDx, kDx) = -1e20;  // needs η > 1e20 to be PD
-  CStepSolver solver(kT, kDx, kDu);
+  CStepOptions reference_behaviour;
+  reference_behaviour.anchor_fallback = false;
+  CStepSolver solver(kT, kDx, kDu, reference_behaviour);
   LinearGaussianPolicy policy(kT, kDx, kDu);
   const CStepSummary s = solver.Solve(p.dynamics, p.cost, p.anchor, 1.0, 1.0, &policy);
   EXPECT_EQ(s.status, CStepStatus::kNonPositiveDefinite);
@@ -218,6 +221,27 @@ TEST(CStepTest, HopelesslyIndefiniteCostFails) {
   EXPECT_FALSE(s.converged);
   EXPECT_GE(s.eta, solver.options().max_eta);
   EXPECT_FALSE(s.message.empty());
+}
+
+// The default: the η → ∞ limit of the C-step, the anchor itself, is returned (KL 0, feasible).
+TEST(CStepTest, HopelesslyIndefiniteCostFallsBackToTheAnchor) {
+  constexpr int kT = 5, kDx = 2, kDu = 1;
+  Problem p = MakeProblem(8, kT, kDx, kDu);
+  p.cost.Cm[kT - 1](kDx, kDx) = -1e20;
+  CStepSolver solver(kT, kDx, kDu);
+  LinearGaussianPolicy policy(kT, kDx, kDu);
+  const CStepSummary s = solver.Solve(p.dynamics, p.cost, p.anchor, 1.0, 1.0, &policy);
+  EXPECT_EQ(s.status, CStepStatus::kAnchorFallback);
+  EXPECT_TRUE(s.IsSolutionUsable());
+  EXPECT_FALSE(s.converged);
+  EXPECT_EQ(s.kl, 0.0);
+  EXPECT_GE(s.eta, solver.options().max_eta);
+  for (int t = 0; t < kT; ++t) {
+    EXPECT_EQ(policy.K[t], p.anchor.K[t]);
+    EXPECT_EQ(policy.k[t], p.anchor.k[t]);
+    EXPECT_EQ(policy.cov[t], p.anchor.cov[t]);
+  }
+  EXPECT_DOUBLE_EQ(s.predicted_cost, EstimateCost(p.anchor, p.dynamics, p.cost));
 }
 
 TEST(CStepTest, NanDynamicsHasItsOwnStatus) {

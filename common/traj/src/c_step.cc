@@ -191,6 +191,8 @@ const char* CStepStatusName(CStepStatus status) {
       return "max_iterations";
     case CStepStatus::kNonPositiveDefinite:
       return "non_positive_definite";
+    case CStepStatus::kAnchorFallback:
+      return "anchor_fallback";
     case CStepStatus::kNanDynamics:
       return "nan_dynamics";
     case CStepStatus::kInvalidInput:
@@ -201,7 +203,7 @@ const char* CStepStatusName(CStepStatus status) {
 
 bool CStepSummary::IsSolutionUsable() const {
   return status == CStepStatus::kConverged || status == CStepStatus::kConstraintInactive ||
-         status == CStepStatus::kMaxIterations;
+         status == CStepStatus::kMaxIterations || status == CStepStatus::kAnchorFallback;
 }
 
 std::string CStepSummary::BriefReport() const {
@@ -347,8 +349,23 @@ CStepSummary CStepSolver::Solve(const LinearGaussianDynamics& dynamics, const Qu
     summary.iterations = iteration;
     summary.eta = evaluation.eta;
     if (!evaluation.ok) {
-      summary.status = CStepStatus::kNonPositiveDefinite;
-      summary.message = "failed to find a PD solution even for very large eta";
+      if (!options_.anchor_fallback) {
+        summary.status = CStepStatus::kNonPositiveDefinite;
+        summary.message = "failed to find a PD solution even for very large eta";
+        return summary;
+      }
+      // As η → ∞ the surrogate ℓ/η − log π̄ is minimised by π̄ itself: the anchor is the limit of
+      // the C-step, feasible with KL 0. Indefiniteness that survives η = max_eta comes from rounding
+      // in the anchor's own quadratic form (large gains times large precisions cancel in V_t).
+      *new_policy = anchor;
+      PropagateMarginals(*new_policy, dynamics, &marginals_, &scratch_);
+      summary.status = CStepStatus::kAnchorFallback;
+      summary.eta = options_.max_eta;
+      summary.kl = 0.0;
+      summary.converged = false;
+      summary.predicted_cost = ExpectedCost(marginals_, cost);
+      summary.message = Format("Q_uu indefinite up to eta %.3g: returned the anchor (KL %.1g <= eps %.4g)",
+                               options_.max_eta, 0.0, epsilon);
       return summary;
     }
     summary.kl = evaluation.kl;

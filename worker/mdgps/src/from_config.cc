@@ -132,6 +132,7 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& config) {
   o.c_step.max_step_factor = c_step.bisection_step_cap();
   o.c_step.pd_initial_increment = c_step.pd_fix_initial();
   o.c_step.max_entropy_weight = c_step.max_entropy_weight();
+  o.c_step.anchor_fallback = c_step.anchor_fallback();
   o.initial_eta = c_step.eta_initial();
 
   const config::StepConfig& step = config.step();

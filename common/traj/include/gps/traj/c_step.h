@@ -54,6 +54,10 @@ struct CStepOptions {
   double pd_initial_increment = 1e-4;  ///< first η increase on a non-PD Q_uu, doubled each retry
   double max_entropy_weight = 0.0;  ///< ν of reference §5.2: surrogate (ℓ + η·(−log π̄))/(η + ν)
   double relative_cov_jitter = 1e-10;  ///< added to C_t as a fraction of tr(C_t)/dU, see lqr.h
+  /// When Q_uu stays indefinite up to max_eta, return the η → ∞ limit of the C-step — the anchor
+  /// itself, KL 0, always feasible — with status kAnchorFallback, instead of kNonPositiveDefinite
+  /// and no policy (the reference's behaviour, kept with false).
+  bool anchor_fallback = true;
 
   /// True if every field is in range; otherwise false with the reason in `why` (if non-null).
   bool IsValid(std::string* why) const;
@@ -65,6 +69,7 @@ enum class CStepStatus {
   kConstraintInactive,   ///< KL < ε already at η = min_eta: the constraint does not bind
   kMaxIterations,        ///< dual search ran out of iterations; the last policy is returned
   kNonPositiveDefinite,  ///< Q_uu stayed indefinite up to η = max_eta; no policy
+  kAnchorFallback,       ///< the same, with anchor_fallback: the anchor is returned (KL 0)
   kNanDynamics,          ///< the dynamics contain NaN/inf; no policy
   kInvalidInput,         ///< non-finite cost/anchor or a non-SPD anchor covariance; no policy
 };
