@@ -6,26 +6,12 @@
 #include <ostream>
 
 #include "gps/config/sweep.h"
+#include "gps/report/from_store.h"
 #include "gps/report/report.h"
 #include "gps/store/results_store.h"
 
 namespace gps::app {
 namespace {
-
-report::IterationData ToIterationData(const store::IterationRecord& record) {
-  report::IterationData data;
-  data.iteration = record.iteration;
-  data.sample_costs = record.sample_cost;
-  data.sample_unstable = record.sample_unstable;
-  data.policy_costs = record.policy_cost;
-  data.policy_unstable = record.policy_unstable;
-  data.test_costs = record.test_cost;
-  data.test_unstable = record.test_unstable.value_or(-1);
-  for (const auto& curve : record.distances) {
-    if (curve.kind == store::TrajectoryKind::kSample) data.sample_distances_m.push_back(curve.distances_m);
-  }
-  return data;
-}
 
 int WriteOneSweep(store::ResultsStore& results, const std::string& name, const std::string& text,
                   const ReportCommandOptions& options, const std::string& out_dir,
@@ -48,7 +34,7 @@ int WriteOneSweep(store::ResultsStore& results, const std::string& name, const s
   for (const auto& run : runs) {
     report::SeedRun seed_run;
     seed_run.seed = static_cast<std::uint64_t>(run.seed);
-    for (const auto& record : run.iterations) seed_run.iterations.push_back(ToIterationData(record));
+    for (const auto& record : run.iterations) seed_run.iterations.push_back(report::FromStoreRecord(record));
     by_experiment[run.experiment].name = run.experiment;
     by_experiment[run.experiment].seeds.push_back(std::move(seed_run));
   }

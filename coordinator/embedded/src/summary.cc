@@ -8,22 +8,11 @@
 #include <vector>
 
 #include "gps/report/aggregate.h"
+#include "gps/report/from_store.h"
 #include "gps/store/results_store.h"
 
 namespace gps::embedded {
 namespace {
-
-report::IterationData ToIterationData(const store::IterationRecord& record) {
-  report::IterationData data;
-  data.iteration = record.iteration;
-  data.sample_costs = record.sample_cost;
-  data.sample_unstable = record.sample_unstable;
-  data.policy_costs = record.policy_cost;
-  data.policy_unstable = record.policy_unstable;
-  data.test_costs = record.test_cost;
-  data.test_unstable = record.test_unstable.value_or(-1);
-  return data;
-}
 
 std::string Number(double value) {
   if (std::isnan(value)) return "nan";
@@ -72,7 +61,7 @@ bool WriteSummary(const std::string& db_path, const config::Sweep& sweep, std::o
   for (const store::CompletedRun& run : runs) {
     report::SeedRun seed_run;
     seed_run.seed = static_cast<std::uint64_t>(run.seed);
-    for (const auto& record : run.iterations) seed_run.iterations.push_back(ToIterationData(record));
+    for (const auto& record : run.iterations) seed_run.iterations.push_back(report::FromStoreRecord(record));
     data[run.experiment].name = run.experiment;
     data[run.experiment].seeds.push_back(std::move(seed_run));
   }
