@@ -21,126 +21,25 @@
 #include <thread>
 #include <vector>
 
+#include "gps/testing/farm_process.h"
+
 namespace {
 
 namespace fs = std::filesystem;
 using std::chrono::milliseconds;
 
 // A child process of gpsfarm started in `cwd`, with stdout and stderr in one file.
-class Process {
+class Process : public gps::testing::ChildProcess {
  public:
   Process(const std::vector<std::string>& args, const fs::path& cwd, const fs::path& log)
-      : log_(log) {
-    std::vector<std::string> storage = {GPSFARM_BINARY};
-    storage.insert(storage.end(), args.begin(), args.end());
-    std::vector<char*> argv;
-    for (std::string& a : storage) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    pid_ = fork();
-    if (pid_ == 0) {
-      if (chdir(cwd.c_str()) != 0) _exit(126);
-      const int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-      dup2(fd, 1);
-      dup2(fd, 2);
-      execv(argv[0], argv.data());
-      _exit(127);
-    }
-  }
-  ~Process() {
-    if (!exited_) {
-      Signal(SIGKILL);
-      Wait(5000);
-    }
-  }
-  Process(const Process&) = delete;
-  Process& operator=(const Process&) = delete;
-
-  void Signal(int signal) const { kill(pid_, signal); }
-  // Exit status (128 + signal if killed), or -1 if still running after `timeout_ms`.
-  int Wait(int timeout_ms) {
-    const auto deadline = std::chrono::steady_clock::now() + milliseconds(timeout_ms);
-    while (!exited_) {
-      int status = 0;
-      if (waitpid(pid_, &status, WNOHANG) == pid_) {
-        exited_ = true;
-        status_ = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-        break;
-      }
-      if (std::chrono::steady_clock::now() > deadline) return -1;
-      std::this_thread::sleep_for(milliseconds(20));
-    }
-    return status_;
-  }
-  std::string Log() const {
-    std::ifstream f(log_);
-    std::ostringstream s;
-    s << f.rdbuf();
-    return s.str();
-  }
-
- private:
-  fs::path log_;
-  pid_t pid_ = -1;
-  bool exited_ = false;
-  int status_ = -1;
+      : ChildProcess(GPSFARM_BINARY, args, log, cwd) {}
 };
 
-bool WaitFor(const std::function<bool()>& done, int timeout_ms) {
-  const auto deadline = std::chrono::steady_clock::now() + milliseconds(timeout_ms);
-  while (std::chrono::steady_clock::now() < deadline) {
-    if (done()) return true;
-    std::this_thread::sleep_for(milliseconds(20));
-  }
-  return done();
-}
+using gps::testing::WaitFor;
 
-// One SQL query on a read-only connection; each row as its columns' exact text (REALs as hex
-// floats, BLOBs as hex), joined by '|'. No rows if the store does not exist yet.
-std::vector<std::string> Query(const fs::path& db_path, const std::string& sql) {
-  std::vector<std::string> rows;
-  if (!fs::exists(db_path)) return rows;
-  sqlite3* db = nullptr;
-  const std::string uri = "file:" + db_path.string() + "?mode=ro";
-  if (sqlite3_open_v2(uri.c_str(), &db, SQLITE_OPEN_READONLY | SQLITE_OPEN_URI, nullptr) !=
-      SQLITE_OK) {
-    sqlite3_close(db);
-    return rows;
-  }
-  sqlite3_busy_timeout(db, 5000);
-  sqlite3_stmt* statement = nullptr;
-  if (sqlite3_prepare_v2(db, sql.c_str(), -1, &statement, nullptr) != SQLITE_OK) {
-    // A store the coordinator has not finished creating has no tables yet.
-    sqlite3_close(db);
-    return rows;
-  }
-  while (sqlite3_step(statement) == SQLITE_ROW) {
-    std::string row;
-    for (int c = 0; c < sqlite3_column_count(statement); ++c) {
-      if (c > 0) row += '|';
-      char text[64];
-      switch (sqlite3_column_type(statement, c)) {
-        case SQLITE_INTEGER: row += std::to_string(sqlite3_column_int64(statement, c)); break;
-        case SQLITE_FLOAT:
-          std::snprintf(text, sizeof text, "%a", sqlite3_column_double(statement, c));
-          row += text;
-          break;
-        case SQLITE_NULL: row += "NULL"; break;
-        case SQLITE_BLOB: {
-          const auto* bytes = static_cast<const unsigned char*>(sqlite3_column_blob(statement, c));
-          for (int i = 0; i < sqlite3_column_bytes(statement, c); ++i) {
-            std::snprintf(text, sizeof text, "%02x", bytes[i]);
-            row += text;
-          }
-          break;
-        }
-        default: row += reinterpret_cast<const char*>(sqlite3_column_text(statement, c));
-      }
-    }
-    rows.push_back(row);
-  }
-  sqlite3_finalize(statement);
-  sqlite3_close(db);
-  return rows;
+// No rows while the store does not exist or its coordinator has not created the tables yet.
+std::vector<std::string> Query(const fs::path& db, const std::string& sql) {
+  return gps::testing::QueryStore(db, sql, gps::testing::MissingStore::kNoRows);
 }
 
 int QueryInt(const fs::path& db, const std::string& sql) {
@@ -148,29 +47,8 @@ int QueryInt(const fs::path& db, const std::string& sql) {
   return rows.empty() ? -1 : std::stoi(rows[0]);
 }
 
-// Everything deterministic the store holds for the completing attempts of done jobs, by job id
-// (attempt numbers, worker names and wall times excluded): what must not depend on interruptions
-// or on how the farm was started.
 std::vector<std::string> FinalRows(const fs::path& db) {
-  std::vector<std::string> all;
-  for (const std::string& sql : {
-           std::string("SELECT j.job_hex, i.iteration, i.sampler, i.anchor, i.sample_count, "
-                       "i.sample_unstable, i.policy_unstable, i.test_unstable, i.step_mult, "
-                       "i.predicted_improvement, i.actual_improvement FROM jobs j JOIN iterations i "
-                       "ON i.job_id = j.job_id AND i.attempt = j.current_attempt WHERE j.state = "
-                       "'done' ORDER BY 1, 2"),
-           std::string("SELECT j.job_hex, c.iteration, c.kind, c.idx, c.cost FROM jobs j JOIN "
-                       "trajectory_costs c ON c.job_id = j.job_id AND c.attempt = "
-                       "j.current_attempt WHERE j.state = 'done' ORDER BY 1, 2, 3, 4"),
-           std::string("SELECT j.job_hex, s.iteration, s.condition_index, s.epsilon, s.eta, s.kl "
-                       "FROM jobs j JOIN condition_stats s ON s.job_id = j.job_id AND s.attempt = "
-                       "j.current_attempt WHERE j.state = 'done' ORDER BY 1, 2, 3"),
-           std::string("SELECT j.job_hex, d.iteration, d.kind, d.idx, d.distances FROM jobs j "
-                       "JOIN trajectory_distances d ON d.job_id = j.job_id AND d.attempt = "
-                       "j.current_attempt WHERE j.state = 'done' ORDER BY 1, 2, 3, 4")}) {
-    for (std::string& row : Query(db, sql)) all.push_back(std::move(row));
-  }
-  return all;
+  return gps::testing::FinalStoreRows(db, gps::testing::MissingStore::kNoRows);
 }
 
 // Tiny real MD-GPS jobs: 2 experiments x 2 seeds x `iterations` iterations, well under a second each.

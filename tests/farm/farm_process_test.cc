@@ -25,126 +25,24 @@
 #include <zmq.hpp>
 
 #include "gps/client/wire.h"
+#include "gps/testing/farm_process.h"
 
 namespace {
 
 namespace fs = std::filesystem;
 using std::chrono::milliseconds;
 
-// A child process of farm_node with stdout and stderr in files.
-class Process {
+// A child process of the gpsfarm binary with stdout and stderr in a log file.
+class Process : public gps::testing::ChildProcess {
  public:
-  Process(const std::vector<std::string>& args, const fs::path& log) : log_(log) {
-    pid_ = fork();
-    if (pid_ == 0) {
-      const int fd = open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-      dup2(fd, 1);
-      dup2(fd, 2);
-      std::vector<char*> argv;
-      static std::string node = FARM_NODE;
-      argv.push_back(node.data());
-      for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-      argv.push_back(nullptr);
-      execv(node.c_str(), argv.data());
-      _exit(127);
-    }
-  }
-  ~Process() {
-    if (running()) {
-      Signal(SIGKILL);
-      Wait(5000);
-    }
-  }
-  Process(const Process&) = delete;
-  Process& operator=(const Process&) = delete;
-
-  void Signal(int signal) const { kill(pid_, signal); }
-  bool running() const { return pid_ > 0 && !exited_; }
-  // Exit status, or -1 if still running after `timeout_ms`.
-  int Wait(int timeout_ms) {
-    const auto deadline = std::chrono::steady_clock::now() + milliseconds(timeout_ms);
-    while (!exited_) {
-      int status = 0;
-      if (waitpid(pid_, &status, WNOHANG) == pid_) {
-        exited_ = true;
-        status_ = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-        break;
-      }
-      if (std::chrono::steady_clock::now() > deadline) return -1;
-      std::this_thread::sleep_for(milliseconds(20));
-    }
-    return status_;
-  }
-  std::string Log() const {
-    std::ifstream f(log_);
-    std::ostringstream s;
-    s << f.rdbuf();
-    return s.str();
-  }
-
- private:
-  fs::path log_;
-  pid_t pid_ = -1;
-  bool exited_ = false;
-  int status_ = -1;
+  Process(const std::vector<std::string>& args, const fs::path& log)
+      : ChildProcess(FARM_NODE, args, log) {}
 };
 
-// Polls `done` every 50 ms for at most `timeout_ms`.
-bool WaitFor(const std::function<bool()>& done, int timeout_ms) {
-  const auto deadline = std::chrono::steady_clock::now() + milliseconds(timeout_ms);
-  while (std::chrono::steady_clock::now() < deadline) {
-    if (done()) return true;
-    std::this_thread::sleep_for(milliseconds(50));
-  }
-  return done();
-}
+using gps::testing::WaitFor;
 
-// Runs one SQL query on a read-only connection; each row as its columns' exact text (REALs as hex
-// floats, BLOBs as hex), joined by '|'.
-std::vector<std::string> Query(const fs::path& db_path, const std::string& sql) {
-  std::vector<std::string> rows;
-  sqlite3* db = nullptr;
-  const std::string uri = "file:" + db_path.string() + "?mode=ro";
-  if (sqlite3_open_v2(uri.c_str(), &db, SQLITE_OPEN_READONLY | SQLITE_OPEN_URI, nullptr) !=
-      SQLITE_OK) {
-    sqlite3_close(db);
-    return rows;
-  }
-  sqlite3_busy_timeout(db, 5000);
-  sqlite3_stmt* statement = nullptr;
-  if (sqlite3_prepare_v2(db, sql.c_str(), -1, &statement, nullptr) != SQLITE_OK) {
-    ADD_FAILURE() << sqlite3_errmsg(db) << " in " << sql;
-    sqlite3_close(db);
-    return rows;
-  }
-  while (sqlite3_step(statement) == SQLITE_ROW) {
-    std::string row;
-    for (int c = 0; c < sqlite3_column_count(statement); ++c) {
-      if (c > 0) row += '|';
-      char text[64];
-      switch (sqlite3_column_type(statement, c)) {
-        case SQLITE_INTEGER: row += std::to_string(sqlite3_column_int64(statement, c)); break;
-        case SQLITE_FLOAT:
-          std::snprintf(text, sizeof text, "%a", sqlite3_column_double(statement, c));
-          row += text;
-          break;
-        case SQLITE_NULL: row += "NULL"; break;
-        case SQLITE_BLOB: {
-          const auto* bytes = static_cast<const unsigned char*>(sqlite3_column_blob(statement, c));
-          for (int i = 0; i < sqlite3_column_bytes(statement, c); ++i) {
-            std::snprintf(text, sizeof text, "%02x", bytes[i]);
-            row += text;
-          }
-          break;
-        }
-        default: row += reinterpret_cast<const char*>(sqlite3_column_text(statement, c));
-      }
-    }
-    rows.push_back(row);
-  }
-  sqlite3_finalize(statement);
-  sqlite3_close(db);
-  return rows;
+std::vector<std::string> Query(const fs::path& db, const std::string& sql) {
+  return gps::testing::QueryStore(db, sql);
 }
 
 int QueryInt(const fs::path& db, const std::string& sql) {
@@ -152,30 +50,7 @@ int QueryInt(const fs::path& db, const std::string& sql) {
   return rows.empty() ? -1 : std::stoi(rows[0]);
 }
 
-// Everything deterministic the store holds for the completing attempts of done jobs, by job id
-// (attempt numbers and wall times excluded): this is what must not depend on crashes.
-std::vector<std::string> FinalRows(const fs::path& db) {
-  std::vector<std::string> all;
-  const std::string done =
-      "FROM jobs j JOIN iterations i ON i.job_id = j.job_id AND i.attempt = j.current_attempt "
-      "WHERE j.state = 'done' ";
-  for (const std::string& sql : {
-           "SELECT j.job_hex, i.iteration, i.sampler, i.anchor, i.sample_count, i.sample_unstable, "
-           "i.policy_unstable, i.test_unstable, i.step_mult, i.predicted_improvement, "
-           "i.actual_improvement " + done + "ORDER BY 1, 2",
-           std::string("SELECT j.job_hex, c.iteration, c.kind, c.idx, c.cost FROM jobs j JOIN "
-                       "trajectory_costs c ON c.job_id = j.job_id AND c.attempt = "
-                       "j.current_attempt WHERE j.state = 'done' ORDER BY 1, 2, 3, 4"),
-           std::string("SELECT j.job_hex, s.iteration, s.condition_index, s.epsilon, s.eta, s.kl "
-                       "FROM jobs j JOIN condition_stats s ON s.job_id = j.job_id AND s.attempt = "
-                       "j.current_attempt WHERE j.state = 'done' ORDER BY 1, 2, 3"),
-           std::string("SELECT j.job_hex, d.iteration, d.kind, d.idx, d.distances FROM jobs j "
-                       "JOIN trajectory_distances d ON d.job_id = j.job_id AND d.attempt = "
-                       "j.current_attempt WHERE j.state = 'done' ORDER BY 1, 2, 3, 4")}) {
-    for (std::string& row : Query(db, sql)) all.push_back(std::move(row));
-  }
-  return all;
-}
+std::vector<std::string> FinalRows(const fs::path& db) { return gps::testing::FinalStoreRows(db); }
 
 // Small real MD-GPS jobs: 2 experiments (or only CTRL) x `seeds` seeds x 3 iterations, a few
 // seconds each.
