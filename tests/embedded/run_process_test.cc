@@ -43,8 +43,7 @@ std::vector<std::string> Query(const fs::path& db, const std::string& sql) {
 }
 
 int QueryInt(const fs::path& db, const std::string& sql) {
-  const auto rows = Query(db, sql);
-  return rows.empty() ? -1 : std::stoi(rows[0]);
+  return gps::testing::QueryStoreInt(db, sql, gps::testing::MissingStore::kNoRows);
 }
 
 std::vector<std::string> FinalRows(const fs::path& db) {

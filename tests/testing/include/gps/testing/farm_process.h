@@ -151,6 +151,13 @@ inline std::vector<std::string> QueryStore(const std::filesystem::path& db_path,
   return rows;
 }
 
+/// The first column of the first row as an integer, −1 if there is no row.
+inline int QueryStoreInt(const std::filesystem::path& db, const std::string& sql,
+                         MissingStore missing = MissingStore::kFails) {
+  const auto rows = QueryStore(db, sql, missing);
+  return rows.empty() ? -1 : std::stoi(rows[0]);
+}
+
 /// Everything deterministic the store holds for the completing attempts of done jobs, by job id
 /// (attempt numbers, worker names and wall times excluded): what must not depend on crashes,
 /// interruptions or on how the farm was started.
