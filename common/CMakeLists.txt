@@ -8,7 +8,5 @@
 #   dynamics  GMM, NIW-prior dynamics fit
 #   policy    neural-network global policy (S-step)
 foreach(lib IN ITEMS base sim traj control config dynamics policy)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${lib}/CMakeLists.txt)
-    add_subdirectory(${lib})
-  endif()
+  add_subdirectory(${lib})
 endforeach()

@@ -1,16 +1,8 @@
-# The farm side: the results store (store/), the job state machine (scheduler/), and the `gpsfarm`
-# binary (app/), which also hosts the per-job commands of worker/.
-foreach(lib IN ITEMS store scheduler report)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${lib}/CMakeLists.txt)
-    add_subdirectory(${lib})
-  endif()
-endforeach()
-
-# The farm processes (issue 4): protocol framing and clients (client/), the coordinator (server/).
-foreach(lib IN ITEMS client server embedded)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${lib}/CMakeLists.txt)
-    add_subdirectory(${lib})
-  endif()
+# The farm side, one library each: the results store (store/), the job state machine (scheduler/),
+# the report (report/), wire framing and clients (client/), the coordinator process (server/), the
+# embedded `run` (embedded/); and the `gpsfarm` binary (app/), which also hosts worker/'s commands.
+foreach(lib IN ITEMS store scheduler report client server embedded)
+  add_subdirectory(${lib})
 endforeach()
 
 add_executable(gpsfarm app/gpsfarm_main.cc app/report_command.cc)

@@ -18,8 +18,7 @@ function(gps_add_test name)
   gtest_discover_tests(${name} PROPERTIES LABELS ${ARG_LABEL} DISCOVERY_TIMEOUT 120)
 endfunction()
 
-foreach(dir IN ITEMS base sim control config traj dynamics policy worker coordinator cli bench report farm embedded)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
-    add_subdirectory(${dir})
-  endif()
+foreach(dir IN ITEMS base sim control config traj dynamics policy worker coordinator report cli
+                    farm embedded bench)
+  add_subdirectory(${dir})
 endforeach()
