@@ -16,10 +16,6 @@
 
 namespace gps::client {
 
-namespace {
-
-
-}  // namespace
 
 std::optional<farm::Envelope> Request(const std::string& endpoint, const farm::Envelope& request,
                                       int timeout_ms, std::string* why,
@@ -134,10 +130,8 @@ int RunSubmit(const ClientOptions& options, const std::string& sweep_path, int m
   return kExitOk;
 }
 
-namespace {
-
-std::string FormatDuration(double seconds) {
-  if (!(seconds >= 0) || !std::isfinite(seconds)) return "unknown";
+std::string FormatDuration(double seconds, const char* unknown) {
+  if (!(seconds >= 0) || !std::isfinite(seconds)) return unknown;
   const long s = std::lround(seconds);
   char text[64];
   if (s >= 3600) std::snprintf(text, sizeof text, "%ldh%02ldm", s / 3600, (s % 3600) / 60);
@@ -145,6 +139,9 @@ std::string FormatDuration(double seconds) {
   else std::snprintf(text, sizeof text, "%lds", s);
   return text;
 }
+
+namespace {
+
 
 }  // namespace
 

@@ -170,16 +170,6 @@ Progress ProgressOf(const farm::StatusReply& reply) {
   return p;
 }
 
-std::string Duration(double seconds) {
-  if (!(seconds >= 0) || !std::isfinite(seconds)) return "--";
-  const long s = std::lround(seconds);
-  char text[64];
-  if (s >= 3600) std::snprintf(text, sizeof text, "%ldh%02ldm", s / 3600, (s % 3600) / 60);
-  else if (s >= 60) std::snprintf(text, sizeof text, "%ldm%02lds", s / 60, s % 60);
-  else std::snprintf(text, sizeof text, "%lds", s);
-  return text;
-}
-
 // "jobs 1/4 done (2 running) | iterations 7/40 | 0.42 it/s | ETA 1m05s | 12s". The rate is the
 // iterations this run completed over the time since its first status (resumed work excluded).
 std::string ProgressLine(const Progress& now, const Progress& first, double elapsed_s) {
@@ -196,7 +186,7 @@ std::string ProgressLine(const Progress& now, const Progress& first, double elap
   if (now.jobs_cancelled > 0) line << ", " << now.jobs_cancelled << " cancelled";
   std::snprintf(text, sizeof text, "%.2f", rate);
   line << ") | iterations " << now.iterations_done << "/" << now.iterations_total << " | " << text
-       << " it/s | ETA " << Duration(eta) << " | " << Duration(elapsed_s);
+       << " it/s | ETA " << client::FormatDuration(eta, "--") << " | " << client::FormatDuration(elapsed_s, "--");
   return line.str();
 }
 

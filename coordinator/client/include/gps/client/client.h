@@ -58,4 +58,7 @@ std::string FormatStatus(const farm::StatusReply& reply, bool seeds);
 /// to `*exit_code`. The option storage lives as long as the process (static).
 void AddClientCommands(CLI::App& app, int* exit_code);
 
+/// A duration as "1h02m", "3m05s" or "42s"; `unknown` for a negative or non-finite value.
+std::string FormatDuration(double seconds, const char* unknown = "unknown");
+
 }  // namespace gps::client
