@@ -65,7 +65,9 @@ std::string MakeStore(const std::string& dir) {
       for (int k = 1; k <= 4; ++k) r.sample_cost.push_back((job.seed + 1.0) * it * k);
       r.policy_cost = {1.0};
       r.test_cost = {1.0};
-      r.epsilon = r.eta = r.kl = {1.0};
+      store::ConditionRecord condition;
+      condition.epsilon = condition.eta = condition.kl = 1.0;
+      r.conditions = {condition};
       batch.records.push_back(r);
     }
     EXPECT_TRUE(results->AppendIterations(batch, 3).ok());

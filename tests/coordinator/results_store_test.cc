@@ -259,12 +259,57 @@ TEST_F(ResultsStoreTest, AnInvalidBatchLeavesNoRowsAndDoesNotBlockOthers) {
   const std::string job = JobHex(0, 0);
   GrantOk(job, 1);
   std::vector<IterationRecord> bad = MakeRecords(1, 2);
-  bad[1].kl.pop_back();  // not one entry per condition
+  bad[1].conditions[0].pd_fixes = -1;  // a count cannot be negative
   std::vector<BatchOutcome> outcomes;
   ASSERT_TRUE(store_->AppendBatches({{job, 1, bad}, {job, 1, MakeRecords(3, 3)}}, kT0, &outcomes).ok());
   EXPECT_EQ(outcomes[0].status.code(), Code::kInvalidArgument);
   EXPECT_TRUE(outcomes[1].status.ok());
   EXPECT_EQ(QueryInt(path_, "SELECT group_concat(iteration) FROM iterations"), 3);
+}
+
+// A store written by schema version 1 (no per-condition step statistics, no S-step columns) is
+// upgraded in place on open: its rows stay, the new fields read back unknown, new rows carry them.
+TEST_F(ResultsStoreTest, VersionOneStoreIsUpgradedKeepingItsRows) {
+  Submit(MakeSweep("s", 1, 1), 1, 0);
+  const std::string job = JobHex(0, 0);
+  GrantOk(job, 1);
+  AppendOk(job, 1, MakeRecords(1, 2), 2);
+  store_.reset();
+  // Turn the file back into version 1: drop exactly the columns version 2 added.
+  std::string downgrade;
+  for (const char* column : {"demonstration_cost", "s_step", "s_step_loss_before", "s_step_loss_after"}) {
+    downgrade += std::string("ALTER TABLE iterations DROP COLUMN ") + column + ";";
+  }
+  for (const char* column : {"step_mult", "predicted_improvement", "actual_improvement",
+                             "predicted_cost", "dual_converged", "dual_iterations", "pd_fixes",
+                             "dynamics_repairs", "c_step_status"}) {
+    downgrade += std::string("ALTER TABLE condition_stats DROP COLUMN ") + column + ";";
+  }
+  ExecRaw(path_, downgrade + "UPDATE schema_info SET value = '1' WHERE key = 'schema_version';"
+                             "PRAGMA user_version = 1;");
+  ASSERT_EQ(QueryInt(path_, "SELECT count(*) FROM pragma_table_info('condition_stats')"), 7);
+
+  store_ = OpenOrDie(path_);
+  ASSERT_NE(store_, nullptr);
+  EXPECT_EQ(QueryText(path_, "SELECT value FROM schema_info WHERE key = 'schema_version'"), "2");
+  EXPECT_EQ(QueryInt(path_, "PRAGMA user_version"), 2);
+  EXPECT_EQ(Count("iterations"), 2);
+  AppendOk(job, 1, MakeRecords(3, 3), 1);
+  ASSERT_TRUE(store_->Complete(job, 1, kT0).ok());
+  std::vector<CompletedRun> runs;
+  ASSERT_TRUE(store_->CompletedRuns("s", "E0", false, &runs).ok());
+  ASSERT_EQ(runs.size(), 1u);
+  ASSERT_EQ(runs[0].iterations.size(), 3u);
+  const ConditionRecord& old_row = runs[0].iterations[0].conditions[1];
+  EXPECT_EQ(old_row.epsilon, 0.2);  // version-1 fields intact
+  EXPECT_TRUE(std::isnan(old_row.step_mult));
+  EXPECT_FALSE(old_row.pd_fixes.has_value());
+  EXPECT_TRUE(old_row.c_step_status.empty());
+  EXPECT_TRUE(std::isnan(runs[0].iterations[0].s_step_loss_after));
+  const ConditionRecord& new_row = runs[0].iterations[2].conditions[1];
+  EXPECT_EQ(new_row.pd_fixes, 2);
+  EXPECT_EQ(new_row.c_step_status, "converged");
+  EXPECT_EQ(runs[0].iterations[2].s_step_loss_after, 1.0 / 3);
 }
 
 TEST_F(ResultsStoreTest, ValuesRoundTripIncludingNanInfinityAndDistanceBlobs) {
@@ -275,6 +320,9 @@ TEST_F(ResultsStoreTest, ValuesRoundTripIncludingNanInfinityAndDistanceBlobs) {
   r.sample_cost[3] = std::numeric_limits<double>::infinity();
   r.sample_cost[4] = std::numeric_limits<double>::quiet_NaN();
   r.actual_improvement = std::numeric_limits<double>::quiet_NaN();
+  r.conditions[1].actual_improvement = std::numeric_limits<double>::quiet_NaN();
+  r.conditions[3].dual_iterations.reset();
+  r.conditions[3].c_step_status.clear();
   r.test_unstable.reset();
   r.distances[0].distances_m = {1.0, 2.5, 0.75};
   AppendOk(job, 1, {r}, 1);
@@ -301,9 +349,31 @@ TEST_F(ResultsStoreTest, ValuesRoundTripIncludingNanInfinityAndDistanceBlobs) {
   EXPECT_EQ(back.policy_unstable, r.policy_unstable);
   EXPECT_FALSE(back.test_unstable.has_value());
   EXPECT_EQ(back.step_mult, r.step_mult);
-  EXPECT_EQ(back.epsilon, r.epsilon);
-  EXPECT_EQ(back.eta, r.eta);
-  EXPECT_EQ(back.kl, r.kl);
+  ASSERT_EQ(back.conditions.size(), r.conditions.size());
+  for (size_t c = 0; c < r.conditions.size(); ++c) {
+    const ConditionRecord& want = r.conditions[c];
+    const ConditionRecord& got = back.conditions[c];
+    EXPECT_EQ(got.epsilon, want.epsilon) << c;
+    EXPECT_EQ(got.eta, want.eta) << c;
+    EXPECT_EQ(got.kl, want.kl) << c;
+    EXPECT_EQ(got.step_mult, want.step_mult) << c;
+    EXPECT_EQ(got.predicted_improvement, want.predicted_improvement) << c;
+    if (std::isnan(want.actual_improvement)) {
+      EXPECT_TRUE(std::isnan(got.actual_improvement)) << c;
+    } else {
+      EXPECT_EQ(got.actual_improvement, want.actual_improvement) << c;
+    }
+    EXPECT_EQ(got.predicted_cost, want.predicted_cost) << c;
+    EXPECT_EQ(got.dual_converged, want.dual_converged) << c;
+    EXPECT_EQ(got.dual_iterations, want.dual_iterations) << c;
+    EXPECT_EQ(got.pd_fixes, want.pd_fixes) << c;
+    EXPECT_EQ(got.dynamics_repairs, want.dynamics_repairs) << c;
+    EXPECT_EQ(got.c_step_status, want.c_step_status) << c;
+  }
+  EXPECT_EQ(back.demonstration_cost, r.demonstration_cost);
+  EXPECT_EQ(back.s_step, r.s_step);
+  EXPECT_EQ(back.s_step_loss_before, r.s_step_loss_before);
+  EXPECT_EQ(back.s_step_loss_after, r.s_step_loss_after);
   EXPECT_EQ(back.predicted_improvement, r.predicted_improvement);
   EXPECT_TRUE(std::isnan(back.actual_improvement));
   EXPECT_EQ(back.seconds_total, r.seconds_total);
@@ -455,7 +525,8 @@ TEST(ResultsStoreRefusalTest, NewerSchemaVersionIsRefusedUntouched) {
   TempDir dir;
   const std::string path = dir.File("farm.db");
   OpenOrDie(path).reset();
-  ExecRaw(path, "UPDATE schema_info SET value = '2' WHERE key = 'schema_version'");
+  ExecRaw(path, "UPDATE schema_info SET value = '" + std::to_string(kSchemaVersion + 1) +
+                    "' WHERE key = 'schema_version'");
   const std::string before = ReadBytes(path);
   std::unique_ptr<ResultsStore> store;
   Status s = ResultsStore::Open(path, StoreOptions(), &store);

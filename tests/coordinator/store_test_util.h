@@ -58,10 +58,25 @@ inline IterationRecord MakeRecord(int iteration, int salt = 0, int trajectories 
   r.test_unstable = 0;
   r.step_mult = 1.0 + 0.5 * iteration;
   for (int c = 0; c < 4; ++c) {
-    r.epsilon.push_back(0.1 * (c + 1));
-    r.eta.push_back(iteration + c);
-    r.kl.push_back(0.09 * (c + 1));
+    ConditionRecord cr;
+    cr.epsilon = 0.1 * (c + 1);
+    cr.eta = iteration + c;
+    cr.kl = 0.09 * (c + 1);
+    cr.step_mult = 1.0 + 0.5 * iteration + 0.125 * c;
+    cr.predicted_improvement = 3.5 * iteration + c;
+    cr.actual_improvement = 3.0 * iteration - c;
+    cr.predicted_cost = 7.0 * iteration + c;
+    cr.dual_converged = c != 2;
+    cr.dual_iterations = 3 + c;
+    cr.pd_fixes = c == 1 ? 2 : 0;
+    cr.dynamics_repairs = 0;
+    cr.c_step_status = c == 2 ? "anchor_fallback" : "converged";
+    r.conditions.push_back(cr);
   }
+  r.demonstration_cost = iteration <= 2;
+  r.s_step = true;
+  r.s_step_loss_before = 2.0 / iteration;
+  r.s_step_loss_after = 1.0 / iteration;
   r.predicted_improvement = 3.5 * iteration;
   r.actual_improvement = 3.0 * iteration;
   r.seconds_total = 0.5 + iteration;

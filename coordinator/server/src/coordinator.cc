@@ -83,12 +83,37 @@ store::IterationRecord ToRecord(const farm::IterationResult& r) {
   record.policy_unstable = r.policy_unstable();
   record.test_cost = ToVector(r.test_cost());
   record.test_unstable = r.test_unstable();
+  record.demonstration_cost = r.demonstration_cost();
   record.step_mult = MeanOf(r.step_mult());
-  record.epsilon = ToVector(r.epsilon());
-  record.eta = ToVector(r.eta());
-  record.kl = ToVector(r.kl());
   record.predicted_improvement = MeanOf(r.predicted_improvement());
   record.actual_improvement = MeanOf(r.actual_improvement());
+  // One row per condition; a shorter optional array (an older worker) leaves the field unknown.
+  record.conditions.resize(static_cast<size_t>(r.epsilon_size()));
+  for (int c = 0; c < r.epsilon_size(); ++c) {
+    store::ConditionRecord& cr = record.conditions[static_cast<size_t>(c)];
+    auto real = [c](const google::protobuf::RepeatedField<double>& v) {
+      return c < v.size() ? v[c] : std::nan("");
+    };
+    auto count = [c](const google::protobuf::RepeatedField<std::int32_t>& v) -> std::optional<int> {
+      if (c < v.size()) return v[c];
+      return std::nullopt;
+    };
+    cr.epsilon = r.epsilon(c);
+    cr.eta = real(r.eta());
+    cr.kl = real(r.kl());
+    cr.step_mult = real(r.step_mult());
+    cr.predicted_improvement = real(r.predicted_improvement());
+    cr.actual_improvement = real(r.actual_improvement());
+    cr.predicted_cost = real(r.predicted_cost());
+    if (c < r.dual_converged_size()) cr.dual_converged = r.dual_converged(c);
+    cr.dual_iterations = count(r.dual_iterations());
+    cr.pd_fixes = count(r.pd_fixes());
+    cr.dynamics_repairs = count(r.dynamics_repairs());
+    if (c < r.c_step_status_size()) cr.c_step_status = r.c_step_status(c);
+  }
+  record.s_step = r.s_step();
+  if (r.has_s_step_loss_before()) record.s_step_loss_before = r.s_step_loss_before();
+  if (r.has_s_step_loss_after()) record.s_step_loss_after = r.s_step_loss_after();
   double total = 0;
   for (const farm::PhaseSeconds& p : r.seconds()) {
     record.phase_seconds.emplace_back(p.phase(), p.seconds());

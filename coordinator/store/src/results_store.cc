@@ -136,6 +136,13 @@ class Statement {
     }
   }
   void BindNull(int i) { sqlite3_bind_null(stmt_, i); }
+  void BindOptional(int i, std::optional<int> v) {
+    if (v) {
+      Bind(i, *v);
+    } else {
+      BindNull(i);
+    }
+  }
   void BindBlob(int i, const std::string& bytes) {
     sqlite3_bind_blob(stmt_, i, bytes.data(), static_cast<int>(bytes.size()), SQLITE_TRANSIENT);
   }
@@ -226,14 +233,18 @@ constexpr const char* kAttemptHistorySql =
 constexpr const char* kInsertIterationSql =
     "INSERT INTO iterations(job_id, attempt, iteration, sampler, anchor, sample_count, "
     "sample_unstable, policy_unstable, test_unstable, step_mult, predicted_improvement, "
-    "actual_improvement, seconds, received_ms) "
-    "VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14) ON CONFLICT DO NOTHING";
+    "actual_improvement, seconds, received_ms, demonstration_cost, s_step, s_step_loss_before, "
+    "s_step_loss_after) "
+    "VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18) "
+    "ON CONFLICT DO NOTHING";
 constexpr const char* kInsertCostSql =
     "INSERT INTO trajectory_costs(job_id, attempt, iteration, kind, idx, cost) "
     "VALUES(?1, ?2, ?3, ?4, ?5, ?6)";
 constexpr const char* kInsertConditionSql =
-    "INSERT INTO condition_stats(job_id, attempt, iteration, condition_index, epsilon, eta, kl) "
-    "VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7)";
+    "INSERT INTO condition_stats(job_id, attempt, iteration, condition_index, epsilon, eta, kl, "
+    "step_mult, predicted_improvement, actual_improvement, predicted_cost, dual_converged, "
+    "dual_iterations, pd_fixes, dynamics_repairs, c_step_status) "
+    "VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16)";
 constexpr const char* kInsertPhaseSql =
     "INSERT INTO phase_seconds(job_id, attempt, iteration, phase, position, seconds) "
     "VALUES(?1, ?2, ?3, ?4, ?5, ?6)";
@@ -262,12 +273,15 @@ constexpr const char* kCancelCandidatesSql =
     "WHERE s.name = ?1 AND j.state IN ('queued', 'running') ORDER BY j.job_id";
 constexpr const char* kReadIterationsSql =
     "SELECT iteration, sampler, anchor, sample_unstable, policy_unstable, test_unstable, step_mult, "
-    "predicted_improvement, actual_improvement, seconds FROM iterations "
+    "predicted_improvement, actual_improvement, seconds, demonstration_cost, s_step, "
+    "s_step_loss_before, s_step_loss_after FROM iterations "
     "WHERE job_id = ?1 AND attempt = ?2 ORDER BY iteration";
 constexpr const char* kReadCostsSql =
     "SELECT iteration, kind, idx, cost FROM trajectory_costs WHERE job_id = ?1 AND attempt = ?2";
 constexpr const char* kReadConditionsSql =
-    "SELECT iteration, condition_index, epsilon, eta, kl FROM condition_stats "
+    "SELECT iteration, condition_index, epsilon, eta, kl, step_mult, predicted_improvement, "
+    "actual_improvement, predicted_cost, dual_converged, dual_iterations, pd_fixes, "
+    "dynamics_repairs, c_step_status FROM condition_stats "
     "WHERE job_id = ?1 AND attempt = ?2";
 constexpr const char* kReadPhasesSql =
     "SELECT iteration, phase, seconds FROM phase_seconds WHERE job_id = ?1 AND attempt = ?2 "
@@ -302,8 +316,10 @@ Status ValidateRecord(const IterationRecord& r) {
   if (r.test_unstable && (*r.test_unstable < 0 || *r.test_unstable > static_cast<int>(r.test_cost.size()))) {
     return bad("test_unstable outside [0, number of test costs]");
   }
-  if (r.epsilon.size() != r.eta.size() || r.epsilon.size() != r.kl.size()) {
-    return bad("epsilon, eta and kl must have one entry per condition each");
+  for (const ConditionRecord& c : r.conditions) {
+    for (const std::optional<int>* count : {&c.dual_iterations, &c.pd_fixes, &c.dynamics_repairs}) {
+      if (*count && **count < 0) return bad("dual_iterations, pd_fixes and dynamics_repairs must be >= 0");
+    }
   }
   if (std::isnan(r.step_mult) || std::isnan(r.seconds_total)) return bad("step_mult or seconds is NaN");
   std::set<std::string> phases;
@@ -522,6 +538,10 @@ struct ResultsStore::Impl {
     it.Bind(12, r.actual_improvement);
     it.Bind(13, r.seconds_total);
     it.Bind(14, now_ms);
+    it.Bind(15, r.demonstration_cost ? 1 : 0);
+    it.Bind(16, r.s_step ? 1 : 0);
+    it.Bind(17, r.s_step_loss_before);
+    it.Bind(18, r.s_step_loss_after);
     Status s = Run(it, "inserting iteration");
     if (!s.ok()) return s;
     // ON CONFLICT DO NOTHING changed no row: this iteration of this attempt is already stored, with
@@ -547,13 +567,25 @@ struct ResultsStore::Impl {
         if (s = Run(insert_cost, "inserting trajectory cost"); !s.ok()) return s;
       }
     }
-    for (size_t c = 0; c < r.epsilon.size(); ++c) {
-      bind_key(insert_condition);
-      insert_condition.Bind(4, static_cast<int>(c));
-      insert_condition.Bind(5, r.epsilon[c]);
-      insert_condition.Bind(6, r.eta[c]);
-      insert_condition.Bind(7, r.kl[c]);
-      if (s = Run(insert_condition, "inserting condition stats"); !s.ok()) return s;
+    for (size_t c = 0; c < r.conditions.size(); ++c) {
+      const ConditionRecord& cr = r.conditions[c];
+      Statement& st = insert_condition;
+      bind_key(st);
+      st.Bind(4, static_cast<int>(c));
+      st.Bind(5, cr.epsilon);
+      st.Bind(6, cr.eta);
+      st.Bind(7, cr.kl);
+      st.Bind(8, cr.step_mult);
+      st.Bind(9, cr.predicted_improvement);
+      st.Bind(10, cr.actual_improvement);
+      st.Bind(11, cr.predicted_cost);
+      st.BindOptional(12, cr.dual_converged ? std::optional<int>(*cr.dual_converged ? 1 : 0)
+                                            : std::nullopt);
+      st.BindOptional(13, cr.dual_iterations);
+      st.BindOptional(14, cr.pd_fixes);
+      st.BindOptional(15, cr.dynamics_repairs);
+      st.BindOptionalText(16, cr.c_step_status);
+      if (s = Run(st, "inserting condition stats"); !s.ok()) return s;
     }
     for (size_t p = 0; p < r.phase_seconds.size(); ++p) {
       bind_key(insert_phase);
@@ -607,6 +639,10 @@ struct ResultsStore::Impl {
         r.predicted_improvement = read_iterations.Real(7);
         r.actual_improvement = read_iterations.Real(8);
         r.seconds_total = read_iterations.Real(9);
+        r.demonstration_cost = read_iterations.OptInt(10).value_or(0) != 0;
+        r.s_step = read_iterations.OptInt(11).value_or(0) != 0;
+        r.s_step_loss_before = read_iterations.Real(12);
+        r.s_step_loss_after = read_iterations.Real(13);
         out->push_back(std::move(r));
       }
       if (rc != SQLITE_DONE) return SqliteError("reading iterations");
@@ -646,10 +682,26 @@ struct ResultsStore::Impl {
       while ((rc = read_conditions.Step()) == SQLITE_ROW) {
         IterationRecord* r = find(read_conditions.Int(0));
         if (r == nullptr) continue;
-        std::int64_t c = read_conditions.Int(1);
-        put(&r->epsilon, c, read_conditions.Real(2));
-        put(&r->eta, c, read_conditions.Real(3));
-        put(&r->kl, c, read_conditions.Real(4));
+        const Statement& q = read_conditions;
+        const auto c = static_cast<size_t>(q.Int(1));
+        if (r->conditions.size() <= c) r->conditions.resize(c + 1);
+        ConditionRecord& cr = r->conditions[c];
+        cr.epsilon = q.Real(2);
+        cr.eta = q.Real(3);
+        cr.kl = q.Real(4);
+        cr.step_mult = q.Real(5);
+        cr.predicted_improvement = q.Real(6);
+        cr.actual_improvement = q.Real(7);
+        cr.predicted_cost = q.Real(8);
+        if (auto v = q.OptInt(9)) cr.dual_converged = *v != 0;
+        auto opt_int = [&q](int col) -> std::optional<int> {
+          if (auto v = q.OptInt(col)) return static_cast<int>(*v);
+          return std::nullopt;
+        };
+        cr.dual_iterations = opt_int(10);
+        cr.pd_fixes = opt_int(11);
+        cr.dynamics_repairs = opt_int(12);
+        cr.c_step_status = q.Text(13);
       }
       if (rc != SQLITE_DONE) return SqliteError("reading condition stats");
     }
@@ -784,7 +836,18 @@ Status ResultsStore::Open(const std::string& path, const StoreOptions& options,
                                                     "version (damaged?): " + sqlite3_errmsg(impl->db));
     }
     const std::string text = version.Text(0);
-    if (text != std::to_string(kSchemaVersion)) {
+    version.Reset();
+    if (text == "1") {
+      // Version 2 only adds nullable columns: upgrade in one transaction (all or nothing).
+      Status up = impl->Exec((std::string("BEGIN IMMEDIATE;") + internal::kUpgradeV1ToV2Sql +
+                              "COMMIT;").c_str());
+      if (!up.ok()) {
+        impl->Exec("ROLLBACK");
+        return Status::Error(Code::kSchemaMismatch,
+                             path + ": upgrading store schema 1 to 2 failed (file unchanged): " +
+                                 up.message());
+      }
+    } else if (text != std::to_string(kSchemaVersion)) {
       return Status::Error(Code::kSchemaMismatch,
                            path + ": store schema version " + text + " is not the version " +
                                std::to_string(kSchemaVersion) + " this gpsfarm understands" +

@@ -107,6 +107,11 @@ CREATE TABLE iterations(
   actual_improvement    REAL,
   seconds               REAL NOT NULL,
   received_ms           INTEGER NOT NULL,
+  -- schema version 2 (appended, so an upgraded version-1 file has the same column order)
+  demonstration_cost    INTEGER CHECK(demonstration_cost IN (0, 1)),
+  s_step                INTEGER CHECK(s_step IN (0, 1)),
+  s_step_loss_before    REAL,
+  s_step_loss_after     REAL,
   PRIMARY KEY(job_id, attempt, iteration),
   FOREIGN KEY(job_id, attempt) REFERENCES attempts(job_id, attempt)
 ) STRICT, WITHOUT ROWID;
@@ -130,6 +135,16 @@ CREATE TABLE condition_stats(
   epsilon         REAL,
   eta             REAL,
   kl              REAL,
+  -- schema version 2
+  step_mult             REAL,
+  predicted_improvement REAL,
+  actual_improvement    REAL,
+  predicted_cost        REAL,
+  dual_converged        INTEGER CHECK(dual_converged IN (0, 1)),
+  dual_iterations       INTEGER,
+  pd_fixes              INTEGER,
+  dynamics_repairs      INTEGER,
+  c_step_status         TEXT,
   PRIMARY KEY(job_id, attempt, iteration, condition_index),
   FOREIGN KEY(job_id, attempt, iteration) REFERENCES iterations(job_id, attempt, iteration)
 ) STRICT, WITHOUT ROWID;
@@ -158,6 +173,26 @@ CREATE TABLE trajectory_distances(
   PRIMARY KEY(job_id, attempt, iteration, kind, idx),
   FOREIGN KEY(job_id, attempt, iteration) REFERENCES iterations(job_id, attempt, iteration)
 ) STRICT;
+)sql";
+
+// Upgrade of a version-1 file to version 2: the nullable columns above, nothing else. Rows stored
+// by version 1 read back with those fields unknown (NULL).
+inline constexpr const char* kUpgradeV1ToV2Sql = R"sql(
+ALTER TABLE iterations ADD COLUMN demonstration_cost INTEGER CHECK(demonstration_cost IN (0, 1));
+ALTER TABLE iterations ADD COLUMN s_step INTEGER CHECK(s_step IN (0, 1));
+ALTER TABLE iterations ADD COLUMN s_step_loss_before REAL;
+ALTER TABLE iterations ADD COLUMN s_step_loss_after REAL;
+ALTER TABLE condition_stats ADD COLUMN step_mult REAL;
+ALTER TABLE condition_stats ADD COLUMN predicted_improvement REAL;
+ALTER TABLE condition_stats ADD COLUMN actual_improvement REAL;
+ALTER TABLE condition_stats ADD COLUMN predicted_cost REAL;
+ALTER TABLE condition_stats ADD COLUMN dual_converged INTEGER CHECK(dual_converged IN (0, 1));
+ALTER TABLE condition_stats ADD COLUMN dual_iterations INTEGER;
+ALTER TABLE condition_stats ADD COLUMN pd_fixes INTEGER;
+ALTER TABLE condition_stats ADD COLUMN dynamics_repairs INTEGER;
+ALTER TABLE condition_stats ADD COLUMN c_step_status TEXT;
+UPDATE schema_info SET value = '2' WHERE key = 'schema_version';
+PRAGMA user_version = 2;
 )sql";
 
 }  // namespace gps::store::internal

@@ -44,6 +44,8 @@ farm::IterationResult ToIterationResult(const mdgps::IterationReport& report) {
     r.add_dual_converged(c.dual_converged);
     r.add_dual_iterations(c.dual_iterations);
     r.add_pd_fixes(c.pd_fixes);
+    r.add_dynamics_repairs(c.dynamics_repairs);
+    r.add_c_step_status(c.c_step_status);
   }
   r.set_policy_unstable(policy_unstable);
   int test_unstable = 0;

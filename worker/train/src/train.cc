@@ -105,6 +105,12 @@ std::string IterationJson(const mdgps::IterationReport& report) {
   json.Key("pd_fixes").BeginArray();
   for (const auto& c : report.conditions) json.Int(c.pd_fixes);
   json.EndArray();
+  json.Key("dynamics_repairs").BeginArray();
+  for (const auto& c : report.conditions) json.Int(c.dynamics_repairs);
+  json.EndArray();
+  json.Key("c_step_status").BeginArray();
+  for (const auto& c : report.conditions) json.String(c.c_step_status);
+  json.EndArray();
 
   json.Key("s_step").Bool(report.s_step);
   json.Key("s_step_loss_before").Number(report.s_step ? report.s_step_loss_before : std::nan(""));

@@ -13,6 +13,7 @@
 //
 // Not thread-safe: the coordinator uses it from its single store thread (farm-anchors.md §4.3).
 
+#include <cmath>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -27,8 +28,9 @@ namespace gps::store {
 /// Milliseconds since the Unix epoch, UTC.
 using TimeMs = std::int64_t;
 
-/// The schema version this build writes and reads. A file with another version is refused.
-inline constexpr int kSchemaVersion = 1;
+/// The schema version this build writes and reads. A version-1 file is upgraded in place when
+/// opened (version 2 only adds nullable columns); any other version is refused untouched.
+inline constexpr int kSchemaVersion = 2;
 
 /// Lifecycle of a job (column `jobs.state`).
 enum class JobState { kQueued, kRunning, kDone, kFailed, kCancelled };
@@ -106,6 +108,23 @@ struct DistanceCurve {
   std::vector<double> distances_m;   ///< distance to the target [m] at t = 0, 1, ..., size-1
 };
 
+/// One training condition's KL step in one iteration (spec mdgps.md "What every iteration
+/// reports"). NaN doubles and absent optionals are stored as NULL and read back the same way.
+struct ConditionRecord {
+  double epsilon = 0.0;                 ///< KL bound ε (nats)
+  double eta = 0.0;                     ///< final dual variable η
+  double kl = 0.0;                      ///< achieved KL (nats)
+  double step_mult = std::nan("");      ///< the multiplier this condition's C-step used
+  double predicted_improvement = std::nan("");  ///< step rule, summed cost units; NaN at iteration 1
+  double actual_improvement = std::nan("");
+  double predicted_cost = std::nan("");  ///< the C-step's E[Σ ℓ] of the new sub-policy
+  std::optional<bool> dual_converged;
+  std::optional<int> dual_iterations;
+  std::optional<int> pd_fixes;           ///< η increases forced by a non-PD Q_uu
+  std::optional<int> dynamics_repairs;   ///< jitter retries of the dynamics fit
+  std::string c_step_status;             ///< e.g. "converged", "anchor_fallback"; empty = unknown
+};
+
 /// Everything one MD-GPS iteration reports (the keys of `gpsfarm train --jsonl`), plus distance
 /// curves. NaN costs and improvements are stored as NULL (SQLite has no NaN) and read back as NaN.
 struct IterationRecord {
@@ -118,12 +137,15 @@ struct IterationRecord {
   int policy_unstable = 0;
   std::vector<double> test_cost;     ///< global policy, one per held-out condition
   std::optional<int> test_unstable;  ///< absent if the worker does not report it
+  bool demonstration_cost = false;  ///< the optimiser used the demonstration-based cost
+  /// Means over conditions of the per-condition values (kept as columns for one-line queries).
   double step_mult = 0.0;
-  std::vector<double> epsilon;  ///< KL bound per condition
-  std::vector<double> eta;      ///< dual variable per condition
-  std::vector<double> kl;       ///< achieved KL per condition (same length as epsilon and eta)
   double predicted_improvement = 0.0;  ///< NaN allowed (stored NULL)
   double actual_improvement = 0.0;     ///< NaN allowed (stored NULL)
+  std::vector<ConditionRecord> conditions;  ///< one per training condition
+  bool s_step = false;                     ///< an S-step ran
+  double s_step_loss_before = std::nan("");  ///< NaN when no S-step ran
+  double s_step_loss_after = std::nan("");
   double seconds_total = 0.0;          ///< wall time of the iteration [s]
   /// Per phase [s], in reporting order (kept); names unique.
   std::vector<std::pair<std::string, double>> phase_seconds;
