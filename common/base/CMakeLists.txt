@@ -1,3 +1,14 @@
+# The version source is regenerated at every build (write_version.cmake rewrites it only when
+# `git describe` changes), so a commit never leaves a stale version in the binary.
+set(GPS_VERSION_SOURCE ${CMAKE_CURRENT_BINARY_DIR}/version.cc)
+add_custom_target(gps_version_source
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DOUT=${GPS_VERSION_SOURCE}
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/write_version.cmake
+  BYPRODUCTS ${GPS_VERSION_SOURCE}
+  COMMENT "Checking the source version"
+  VERBATIM)
+
 gps_add_library(base
-  SOURCES src/random.cc
+  SOURCES src/random.cc ${GPS_VERSION_SOURCE}
   PUBLIC_DEPS Eigen3::Eigen)
+add_dependencies(gps_base gps_version_source)

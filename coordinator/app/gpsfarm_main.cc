@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "gps/base/version.h"
 #include "gps/client/client.h"
 #include "gps/client/curve.h"
 #include "gps/config/sweep.h"
@@ -153,6 +154,7 @@ void AddReport(CLI::App& app, gps::app::ReportCommandOptions& options,
 int main(int argc, char** argv) {
   CLI::App app{"gpsfarm: MD-GPS with demonstrations for quadcopter control, run as sweeps"};
   app.require_subcommand(1);
+  app.set_version_flag("--version", std::string("gpsfarm ") + gps::SoftwareVersion());
   int exit_code = 0;
   FlyArgs fly_args;
   SweepArgs sweep_args;
@@ -174,6 +176,8 @@ int main(int argc, char** argv) {
   } catch (const CLI::CallForHelp& e) {
     return app.exit(e);
   } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
     std::cerr << "gpsfarm: " << e.what() << "\n";

@@ -96,10 +96,12 @@ TEST_F(ResultsStoreTest, SchemaCreatedAndReopenedResumesEverything) {
                             "name != 'schema_info' AND sql NOT LIKE '%STRICT%'"),
             0);
   Submit(MakeSweep("s", 1, 2), 2, 0);
-  ASSERT_TRUE(store_->TouchWorker("w1", "hostA", 2, kT0).ok());
+  ASSERT_TRUE(store_->TouchWorker("w1", "hostA", 2, kT0, "v1.2-3-gabc").ok());
   GrantOk(JobHex(0, 0), 1);
   AppendOk(JobHex(0, 0), 1, MakeRecords(1, 3), 3);
   ASSERT_TRUE(store_->Complete(JobHex(0, 0), 1, kT0 + 5).ok());
+  // The attempt names the build that ran it.
+  EXPECT_EQ(QueryText(path_, "SELECT software_version FROM attempts"), "v1.2-3-gabc");
   GrantOk(JobHex(0, 1), 1);
   AppendOk(JobHex(0, 1), 1, MakeRecords(1, 2), 2);
   store_.reset();
@@ -277,6 +279,8 @@ TEST_F(ResultsStoreTest, VersionOneStoreIsUpgradedKeepingItsRows) {
   store_.reset();
   // Turn the file back into version 1: drop exactly the columns version 2 added.
   std::string downgrade;
+  downgrade += "ALTER TABLE workers DROP COLUMN software_version;"
+               "ALTER TABLE attempts DROP COLUMN software_version;";
   for (const char* column : {"demonstration_cost", "s_step", "s_step_loss_before", "s_step_loss_after"}) {
     downgrade += std::string("ALTER TABLE iterations DROP COLUMN ") + column + ";";
   }

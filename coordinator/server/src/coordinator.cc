@@ -613,7 +613,8 @@ class Coordinator {
     peer.last_seen_ms = now;
     peer.key_name = user_id_;
     by_name_[peer.name] = routing_id;
-    if (const store::Status s = store_->TouchWorker(peer.name, peer.host, peer.slots, now); !s.ok()) {
+    if (const store::Status s = store_->TouchWorker(peer.name, peer.host, peer.slots, now,
+                                                          hello.software_version()); !s.ok()) {
       Log()->warn("worker {}: {}", peer.name, s.ToString());
     }
     Log()->info("worker {} ({}) connected: {} slots, {} running jobs{}{}", peer.name, peer.host,

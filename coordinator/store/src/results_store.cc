@@ -211,15 +211,17 @@ constexpr const char* kFindMembershipSql =
 constexpr const char* kInsertMembershipSql =
     "INSERT INTO experiment_jobs(experiment_id, seed, job_id) VALUES(?1, ?2, ?3)";
 constexpr const char* kUpsertWorkerSql =
-    "INSERT INTO workers(name, host, slots, first_seen_ms, last_seen_ms) VALUES(?1, ?2, ?3, ?4, ?4) "
+    "INSERT INTO workers(name, host, slots, first_seen_ms, last_seen_ms, software_version) "
+    "VALUES(?1, ?2, ?3, ?4, ?4, ?5) "
     "ON CONFLICT(name) DO UPDATE SET host = excluded.host, slots = excluded.slots, "
-    "last_seen_ms = excluded.last_seen_ms";
+    "last_seen_ms = excluded.last_seen_ms, software_version = excluded.software_version";
 constexpr const char* kGrantJobSql =
     "UPDATE jobs SET state = 'running', current_attempt = ?2, attempts_used = attempts_used + 1, "
     "worker = ?3, lease_expiry_ms = ?4, started_ms = COALESCE(started_ms, ?5) WHERE job_id = ?1";
 constexpr const char* kInsertAttemptSql =
-    "INSERT INTO attempts(job_id, attempt, worker, host, started_ms, outcome) "
-    "VALUES(?1, ?2, ?3, (SELECT host FROM workers WHERE name = ?3), ?4, 'running')";
+    "INSERT INTO attempts(job_id, attempt, worker, host, started_ms, outcome, software_version) "
+    "VALUES(?1, ?2, ?3, (SELECT host FROM workers WHERE name = ?3), ?4, 'running', "
+    "(SELECT software_version FROM workers WHERE name = ?3))";
 constexpr const char* kEndAttemptSql =
     "UPDATE attempts SET outcome = ?3, error = ?4, ended_ms = ?5 WHERE job_id = ?1 AND attempt = ?2";
 constexpr const char* kFinishJobSql =
@@ -1009,7 +1011,7 @@ Status ResultsStore::AddSweep(const SweepSubmission& sweep, TimeMs now_ms, AddSw
 }
 
 Status ResultsStore::TouchWorker(const std::string& name, const std::string& host, int slots,
-                                 TimeMs now_ms) {
+                                 TimeMs now_ms, const std::string& software_version) {
   if (name.empty() || slots < 1) {
     return Status::Error(Code::kInvalidArgument, "a worker needs a name and at least one slot");
   }
@@ -1019,6 +1021,7 @@ Status ResultsStore::TouchWorker(const std::string& name, const std::string& hos
     im.upsert_worker.Bind(2, host);
     im.upsert_worker.Bind(3, slots);
     im.upsert_worker.Bind(4, now_ms);
+    im.upsert_worker.BindOptionalText(5, software_version);
     return im.Run(im.upsert_worker, "recording worker");
   });
 }

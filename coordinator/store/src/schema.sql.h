@@ -76,7 +76,8 @@ CREATE TABLE workers(
   host          TEXT NOT NULL,
   slots         INTEGER NOT NULL CHECK(slots >= 1),
   first_seen_ms INTEGER NOT NULL,
-  last_seen_ms  INTEGER NOT NULL
+  last_seen_ms  INTEGER NOT NULL,
+  software_version TEXT  -- schema version 2: the worker's gpsfarm build (git describe)
 ) STRICT;
 
 CREATE TABLE attempts(
@@ -89,6 +90,7 @@ CREATE TABLE attempts(
   outcome    TEXT NOT NULL
              CHECK(outcome IN ('running','completed','lost','failed','handed_back','cancelled')),
   error      TEXT,
+  software_version TEXT,  -- schema version 2: the build that ran this attempt (from workers)
   PRIMARY KEY(job_id, attempt)
 ) STRICT, WITHOUT ROWID;
 
@@ -178,6 +180,8 @@ CREATE TABLE trajectory_distances(
 // Upgrade of a version-1 file to version 2: the nullable columns above, nothing else. Rows stored
 // by version 1 read back with those fields unknown (NULL).
 inline constexpr const char* kUpgradeV1ToV2Sql = R"sql(
+ALTER TABLE workers ADD COLUMN software_version TEXT;
+ALTER TABLE attempts ADD COLUMN software_version TEXT;
 ALTER TABLE iterations ADD COLUMN demonstration_cost INTEGER CHECK(demonstration_cost IN (0, 1));
 ALTER TABLE iterations ADD COLUMN s_step INTEGER CHECK(s_step IN (0, 1));
 ALTER TABLE iterations ADD COLUMN s_step_loss_before REAL;

@@ -19,6 +19,7 @@
 #include <vector>
 #include <zmq.hpp>
 
+#include "gps/base/version.h"
 #include "gps/client/curve.h"
 #include "gps/client/poll.h"
 #include "gps/client/wire.h"
@@ -203,6 +204,7 @@ class Worker {
     farm::Hello* hello = e.mutable_hello();
     hello->set_worker(options_.name);
     hello->set_host(host_);
+    hello->set_software_version(SoftwareVersion());
     hello->set_slots(options_.slots);
     hello->set_draining(draining_);
     for (auto& [key, job] : jobs_) {

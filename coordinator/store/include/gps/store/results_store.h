@@ -256,7 +256,8 @@ class ResultsStore {
   Status AddSweep(const SweepSubmission& sweep, TimeMs now_ms, AddSweepResult* result);
 
   /// Registers a worker or refreshes its host, slots and last-seen time.
-  Status TouchWorker(const std::string& name, const std::string& host, int slots, TimeMs now_ms);
+  Status TouchWorker(const std::string& name, const std::string& host, int slots, TimeMs now_ms,
+                     const std::string& software_version = "");
 
   /// Hands `attempt` of a queued job to `worker`. REQUIRES attempt > current attempt (attempt numbers
   /// only grow, the fencing token) and attempts_used < max_attempts. Charges one attempt.
