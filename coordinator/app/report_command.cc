@@ -29,18 +29,7 @@ int WriteOneSweep(store::ResultsStore& results, const std::string& name, const s
     err << "gpsfarm report: " << status.ToString() << "\n";
     return 2;
   }
-  std::map<std::string, report::ExperimentData> by_experiment;
-  for (const auto& experiment : input.sweep.experiments) by_experiment[experiment.name].name = experiment.name;
-  for (const auto& run : runs) {
-    report::SeedRun seed_run;
-    seed_run.seed = static_cast<std::uint64_t>(run.seed);
-    for (const auto& record : run.iterations) seed_run.iterations.push_back(report::FromStoreRecord(record));
-    by_experiment[run.experiment].name = run.experiment;
-    by_experiment[run.experiment].seeds.push_back(std::move(seed_run));
-  }
-  for (const auto& experiment : input.sweep.experiments) {
-    input.experiments.push_back(std::move(by_experiment[experiment.name]));
-  }
+  input.experiments = report::FromStoreRuns(input.sweep, runs);
   input.options.seed_median_bootstrap = options.bootstrap;
   input.options.cost_levels = options.levels;
   input.options.level_experiments = options.level_experiments;

@@ -4,5 +4,5 @@
 find_package(cppzmq REQUIRED)
 gps_add_library(client
   SOURCES src/wire.cc src/client.cc src/curve.cc
-  PUBLIC_DEPS gps::proto
+  PUBLIC_DEPS gps::proto gps::config
   PRIVATE_DEPS cppzmq CLI11::CLI11)

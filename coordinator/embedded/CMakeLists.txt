@@ -2,4 +2,5 @@
 # of the gpsfarm binary over loopback), with a progress line, a summary table and the report.
 gps_add_library(embedded
   SOURCES src/run.cc src/summary.cc
-  PRIVATE_DEPS gps::client gps::config gps::store gps::report CLI11::CLI11)
+  PUBLIC_DEPS gps::config
+  PRIVATE_DEPS gps::client gps::store gps::report CLI11::CLI11)

@@ -271,6 +271,22 @@ TEST(ApplyOverride, RejectsBadKeysAndValuesWithColumns) {
   EXPECT_EQ(CanonicalText(c), CanonicalText(before));
 }
 
+TEST(CountRolloutsBeforeIteration1, FollowsTheDemonstrationAndPretrainingSettings) {
+  // Defaults (RQ-CTRL): 4 conditions x (1 nominal + 40 regression + 30 dynamics + 30 policy).
+  const RolloutsBeforeIteration1 defaults = CountRolloutsBeforeIteration1(DefaultExperimentConfig());
+  EXPECT_EQ(defaults.demonstration, 4 * 41);
+  EXPECT_EQ(defaults.dynamics, 4 * 30);
+  EXPECT_EQ(defaults.policy, 4 * 30);
+  EXPECT_EQ(defaults.total(), 404);
+  ExperimentConfig random = DefaultExperimentConfig();  // RQ2-A: nothing to regress
+  ApplyOverrides(&random, {"demonstrations.sub_policy.kind=random", "conditions.training=2",
+                           "pretraining.dynamics.rollouts=5", "pretraining.global_policy.enabled=false"});
+  const RolloutsBeforeIteration1 n = CountRolloutsBeforeIteration1(random);
+  EXPECT_EQ(n.demonstration, 0);
+  EXPECT_EQ(n.dynamics, 10);
+  EXPECT_EQ(n.policy, 0);
+}
+
 TEST(CheckConfig, ReportsCrossFieldProblems) {
   ExperimentConfig c = DefaultExperimentConfig();
   c.mutable_step()->set_min_step_mult(20);

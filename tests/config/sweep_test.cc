@@ -328,6 +328,105 @@ experiments:
                                       "must be at least 1, got 0.5"}));
 }
 
+TEST(Overrides, ApplyAfterEverySetAndGridValue) {
+  const Sweep sweep = LoadSweepText(R"(name: o
+seeds: 1
+defaults: {iterations: 20}
+overrides:
+  demonstrator.gains: smooth
+  iterations: 7
+experiments:
+  plain: {}
+  own: {set: {iterations: 30, step.rule: classic}}
+  rq7:
+    grid: {step.adaptation_factor: [1.5, 2.0], iterations: [40]}
+)",
+                                    "o.yaml");
+  ASSERT_EQ(sweep.experiments.size(), 4u);
+  for (const SweepExperiment& e : sweep.experiments) {
+    EXPECT_EQ(e.config.demonstrator().gains(), DemonstratorConfig::SMOOTH) << e.name;
+    EXPECT_EQ(e.config.iterations(), 7) << e.name;  // over defaults, set and grid alike
+  }
+  EXPECT_EQ(sweep.experiments[1].config.step().rule(), StepConfig::CLASSIC);  // the rest of `set`
+  EXPECT_EQ(sweep.experiments[3].config.step().adaptation_factor(), 2.0);
+}
+
+TEST(Overrides, ThatMakeTwoExperimentsIdenticalAreRefused) {
+  const std::vector<std::string> errors = ErrorsOf(R"(name: o
+seeds: 1
+overrides: {iterations: 7}
+experiments:
+  a: {set: {iterations: 30}}
+  b: {set: {iterations: 40}}
+)");
+  ASSERT_EQ(errors.size(), 1u);
+  EXPECT_NE(errors[0].find("'b' has the same resolved configuration as 'a'"), std::string::npos)
+      << errors[0];
+}
+
+TEST(Overrides, ABadKeyIsReportedOnceWithItsLine) {
+  EXPECT_EQ(ErrorsOf(R"(name: o
+seeds: 1
+overrides: {step.adaptation_factr: 2}
+experiments:
+  a: {}
+  b: {set: {iterations: 3}}
+)"),
+            (std::vector<std::string>{"t.yaml:3:18: overrides.step.adaptation_factr: unknown key "
+                                      "'adaptation_factr'; did you mean 'adaptation_factor'?"}));
+}
+
+TEST(DeriveSweepText, RenamesAndAppendsOverridesKeepingTheFileByteForByte) {
+  const std::string text = ReadFile(kThesis);
+  const std::string derived =
+      DeriveSweepText(text, kThesis, SweepDerivation{"thesis-smooth", {"demonstrator.gains=smooth"}});
+  // Everything but the name line is the file itself (comments included), then the block.
+  const std::size_t name_line = text.find("name: thesis\n");
+  ASSERT_NE(name_line, std::string::npos);
+  EXPECT_EQ(derived.substr(0, name_line), text.substr(0, name_line));
+  EXPECT_NE(derived.find("name: thesis-smooth  # derived from sweep 'thesis' (--name)\n"),
+            std::string::npos);
+  EXPECT_TRUE(derived.ends_with("overrides:\n  demonstrator.gains: smooth\n")) << derived;
+
+  const Sweep original = LoadSweepText(text, kThesis);
+  const Sweep variant = LoadSweepText(derived, "derived");
+  EXPECT_EQ(variant.name, "thesis-smooth");
+  ASSERT_EQ(variant.experiments.size(), original.experiments.size());
+  for (std::size_t i = 0; i < original.experiments.size(); ++i) {
+    // Each experiment differs from its original in the gains and nothing else.
+    EXPECT_EQ(ChangedLines(original.experiments[i].config, variant.experiments[i].config),
+              (std::set<std::string>{"demonstrator.gains=smooth"}))
+        << original.experiments[i].name;
+  }
+  EXPECT_EQ(variant.figures.size(), original.figures.size());
+  // Deriving is deterministic, and a rename alone changes no job id.
+  EXPECT_EQ(derived, DeriveSweepText(text, kThesis,
+                                     SweepDerivation{"thesis-smooth", {"demonstrator.gains=smooth"}}));
+  EXPECT_EQ(IdsOf(LoadSweepText(DeriveSweepText(text, kThesis, SweepDerivation{"renamed", {}}), "r")),
+            IdsOf(original));
+}
+
+TEST(DeriveSweepText, RefusesBadOverridesNamesAndAnExistingBlock) {
+  const std::string text = "name: s\nseeds: 1\nexperiments:\n  a: {}\n";
+  auto error_of = [&](const std::string& t, const SweepDerivation& d) -> std::string {
+    try {
+      DeriveSweepText(t, "s.yaml", d);
+    } catch (const SweepError& e) {
+      return e.what();
+    }
+    return "no error";
+  };
+  EXPECT_NE(error_of(text, {"", {"step.adaptation_factor=0.5"}}).find("--set:1:"), std::string::npos);
+  EXPECT_NE(error_of(text, {"", {"no_such_key=1"}}).find("unknown key"), std::string::npos);
+  EXPECT_NE(error_of(text, {"bad name!", {}}).find("--name 'bad name!'"), std::string::npos);
+  EXPECT_NE(error_of(text + "overrides: {iterations: 3}\n", {"", {"iterations=4"}})
+                .find("already has an 'overrides' block"),
+            std::string::npos);
+  EXPECT_NE(error_of("{name: s, seeds: 1, experiments: {a: {}}}", {"t", {}}).find("on one line"),
+            std::string::npos);
+  EXPECT_EQ(DeriveSweepText(text, "s.yaml", {}), text);  // nothing asked, nothing changed
+}
+
 TEST(SweepErrors, UnknownKeyWithSuggestion) {
   EXPECT_EQ(ErrorsOf(R"(name: t
 seeds: 2

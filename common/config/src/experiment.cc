@@ -207,6 +207,22 @@ std::string ResolvedConfigText(const ExperimentConfig& config) {
   return out;
 }
 
+RolloutsBeforeIteration1 CountRolloutsBeforeIteration1(const ExperimentConfig& config) {
+  const ExperimentConfig c = Resolved(config);
+  const std::int64_t M = c.conditions().training();
+  RolloutsBeforeIteration1 n;
+  // A random initialisation flies nothing; a demonstration flies its nominal trajectory and the
+  // noisy rollouts its feedback gains are regressed on.
+  if (c.demonstrations().sub_policy().kind() != DemonstrationSource::RANDOM) {
+    n.demonstration = M * (1 + c.demonstrations().regression_rollouts());
+  }
+  if (c.pretraining().dynamics().enabled()) n.dynamics = M * c.pretraining().dynamics().rollouts();
+  if (c.pretraining().global_policy().enabled()) {
+    n.policy = M * c.pretraining().global_policy().rollouts();
+  }
+  return n;
+}
+
 std::vector<std::string> CheckConfig(const ExperimentConfig& config) {
   std::vector<std::string> problems;
   for (const auto& [paths, message] : internal::ConsistencyProblems(Resolved(config))) {

@@ -73,9 +73,18 @@ class SweepReader {
   void ReadFigure(const YAML::Node& key, const YAML::Node& value, const Sweep& sweep,
                   SweepFigure* figure);
 
+  // Applies the top-level `overrides` (if valid) on top of an experiment's own settings.
+  void ApplyOverridesBlock(ExperimentConfig* config, Origins* origins) {
+    if (!overrides_valid_) return;
+    internal::ConfigWriter writer(&map_, sink_, origins);
+    writer.ApplyMap(overrides_, config, "overrides", "");
+  }
+
   SourceMap map_;
   DiagnosticSink* sink_;
   std::map<std::string, std::string> paper_owner_;  // paper code → experiment
+  YAML::Node overrides_;           // the top-level `overrides` map, if any
+  bool overrides_valid_ = false;   // it applied without errors to the defaults (checked once)
 };
 
 std::vector<std::pair<YAML::Node, YAML::Node>> SweepReader::Entries(
@@ -221,6 +230,7 @@ void SweepReader::ReadExperiment(const YAML::Node& key, const YAML::Node& value,
 
   const Origin fallback = OriginAt(key.Mark(), path);
   if (!has_grid) {
+    ApplyOverridesBlock(&config, &origins);
     internal::CheckConsistency(config, origins, fallback, sink_);
     experiment.config = std::move(config);
     out->push_back(std::move(experiment));
@@ -281,6 +291,7 @@ void SweepReader::ReadExperiment(const YAML::Node& key, const YAML::Node& value,
     }
     if (ok) {
       point.name = name + "@" + suffix;
+      ApplyOverridesBlock(&point_config, &point_origins);
       internal::CheckConsistency(point_config, point_origins, fallback, sink_);
       point.config = std::move(point_config);
       out->push_back(std::move(point));
@@ -419,8 +430,9 @@ void SweepReader::ReadFigure(const YAML::Node& key, const YAML::Node& value, con
 }
 
 Sweep SweepReader::Read(const YAML::Node& root) {
-  static const std::vector<std::string> kAllowed = {"name",        "seeds",       "defaults",
-                                                    "experiments", "figures",     "description"};
+  static const std::vector<std::string> kAllowed = {"name",    "seeds",       "defaults",
+                                                    "overrides", "experiments", "figures",
+                                                    "description"};
   Sweep sweep;
   if (!root.IsMap()) {
     Error(root.Mark(), "", "a sweep file is a map (name, seeds, defaults, experiments, figures), got " +
@@ -446,6 +458,16 @@ Sweep SweepReader::Read(const YAML::Node& root) {
   if (top.count("defaults")) {
     internal::ConfigWriter writer(&map_, sink_, &base_origins);
     writer.ApplyMap(top["defaults"].second, &base, "defaults", "");
+  }
+  if (top.count("overrides")) {
+    // Checked once against the defaults, so a bad key is reported once, not per experiment.
+    overrides_ = top["overrides"].second;
+    ExperimentConfig scratch = base;
+    Origins scratch_origins = base_origins;
+    const std::size_t before = sink_->size();
+    internal::ConfigWriter writer(&map_, sink_, &scratch_origins);
+    writer.ApplyMap(overrides_, &scratch, "overrides", "");
+    overrides_valid_ = sink_->size() == before;
   }
 
   std::vector<YAML::Mark> marks;
@@ -548,14 +570,81 @@ Sweep LoadSweepText(const std::string& text, const std::string& source_name) {
   return sweep;
 }
 
-Sweep LoadSweepFile(const std::string& path) {
+namespace {
+
+std::string ReadSweepFile(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) {
     throw SweepError({Diagnostic{path, 0, 0, "", "cannot open the sweep file"}});
   }
   std::ostringstream buffer;
   buffer << in.rdbuf();
-  return LoadSweepText(buffer.str(), path);
+  return buffer.str();
+}
+
+}  // namespace
+
+Sweep LoadSweepFile(const std::string& path) { return LoadSweepText(ReadSweepFile(path), path); }
+
+Sweep LoadSweepFile(const std::string& path, const SweepDerivation& derivation) {
+  const std::string text = ReadSweepFile(path);
+  if (derivation.empty()) return LoadSweepText(text, path);
+  return LoadSweepText(DeriveSweepText(text, path, derivation), path + " (with --name/--set)");
+}
+
+std::string DeriveSweepText(const std::string& text, const std::string& source_name,
+                            const SweepDerivation& derivation) {
+  if (derivation.empty()) return text;
+  auto refuse = [&source_name](const std::string& key, const std::string& message) {
+    throw SweepError({Diagnostic{source_name, 0, 0, key, message}});
+  };
+  const Sweep original = LoadSweepText(text, source_name);  // the file itself must be valid
+  // Each override as `train --set` checks it (same keys, same messages).
+  ExperimentConfig probe = DefaultExperimentConfig();
+  ApplyOverrides(&probe, derivation.overrides);
+
+  const YAML::Node root = YAML::Load(text);
+  if (root["overrides"]) {
+    refuse("overrides", "the file already has an 'overrides' block; add the settings there "
+                        "instead of using --set");
+  }
+  std::vector<std::string> lines;
+  for (std::size_t start = 0; start <= text.size();) {
+    const std::size_t end = text.find('\n', start);
+    lines.push_back(text.substr(start, end == std::string::npos ? std::string::npos : end - start));
+    if (end == std::string::npos) break;
+    start = end + 1;
+  }
+  if (!lines.empty() && lines.back().empty()) lines.pop_back();  // the final newline
+
+  if (!derivation.name.empty()) {
+    if (!IsValidName(derivation.name)) {
+      refuse("name", "--name '" + derivation.name +
+                         "': sweep names use only letters, digits, '_', '-' and '.'");
+    }
+    for (auto it = root.begin(); it != root.end(); ++it) {
+      if (it->first.Scalar() != "name") continue;
+      const YAML::Mark key = it->first.Mark();
+      if (it->second.Mark().line != key.line || key.column != 0 ||
+          key.line >= static_cast<int>(lines.size())) {
+        refuse("name", "--name needs the sweep's 'name: ...' on one line of its own");
+      }
+      lines[static_cast<std::size_t>(key.line)] =
+          "name: " + derivation.name + "  # derived from sweep '" + original.name + "' (--name)";
+    }
+  }
+  std::string derived;
+  for (const std::string& line : lines) derived += line + "\n";
+  if (!derivation.overrides.empty()) {
+    derived += "\n# Added on the command line (--set): applied after every experiment's own "
+               "settings.\noverrides:\n";
+    for (const std::string& assignment : derivation.overrides) {
+      const std::size_t eq = assignment.find('=');  // ApplyOverrides checked the form
+      derived += "  " + assignment.substr(0, eq) + ": " + assignment.substr(eq + 1) + "\n";
+    }
+  }
+  LoadSweepText(derived, source_name + " (with --name/--set)");  // throws if the result is bad
+  return derived;
 }
 
 }  // namespace gps::config

@@ -94,17 +94,34 @@ bool LoadKeys(const ClientOptions& options, const char* command, CurveClientKeys
 
 }  // namespace
 
+void AddDerivationOptions(CLI::App* command, config::SweepDerivation* derivation) {
+  command->add_option("--name", derivation->name,
+                      "Run the file's experiments as a sweep of this name (with --set: a variant)");
+  command->add_option("--set", derivation->overrides,
+                      "key.path=value applied to every experiment after its own settings "
+                      "(repeatable; the sweep keeps them as an 'overrides' block)");
+}
+
 int RunSubmit(const ClientOptions& options, const std::string& sweep_path, int max_attempts,
-              std::ostream& out, std::ostream& err) {
+              std::ostream& out, std::ostream& err, const config::SweepDerivation& derivation) {
   std::ifstream file(sweep_path, std::ios::binary);
   if (!file) {
     err << "gpsfarm submit: cannot read '" << sweep_path << "'\n";
     return kExitUsage;
   }
-  std::ostringstream text;
-  text << file.rdbuf();
+  std::ostringstream buffer;
+  buffer << file.rdbuf();
+  std::string text = buffer.str();
+  if (!derivation.empty()) {
+    try {
+      text = config::DeriveSweepText(text, sweep_path, derivation);
+    } catch (const config::SweepError& e) {
+      err << e.what() << (std::string(e.what()).ends_with('\n') ? "" : "\n");
+      return kExitUsage;
+    }
+  }
   farm::Envelope request;
-  request.mutable_submit()->set_sweep_text(text.str());
+  request.mutable_submit()->set_sweep_text(text);
   request.mutable_submit()->set_source_name(sweep_path);
   request.mutable_submit()->set_max_attempts(max_attempts);
   CurveClientKeys keys;
@@ -262,8 +279,11 @@ void AddClientCommands(CLI::App& app, int* exit_code) {
   add_connection_options(submit, submit_options);
   submit->add_option("--max-attempts", max_attempts,
                      "Attempt budget of the new jobs (0: the coordinator's default)");
+  static config::SweepDerivation derivation;
+  AddDerivationOptions(submit, &derivation);
   submit->callback([exit_code] {
-    *exit_code = RunSubmit(submit_options, sweep_path, max_attempts, std::cout, std::cerr);
+    *exit_code =
+        RunSubmit(submit_options, sweep_path, max_attempts, std::cout, std::cerr, derivation);
   });
 
   CLI::App* status = app.add_subcommand("status", "Progress of the sweeps a coordinator runs");

@@ -224,7 +224,7 @@ class EmbeddedRun {
 
   int Run() {
     try {
-      sweep_ = config::LoadSweepFile(options_.sweep_path);
+      sweep_ = config::LoadSweepFile(options_.sweep_path, options_.derivation);
     } catch (const config::SweepError& e) {
       err_ << e.what();
       if (std::strlen(e.what()) > 0 && e.what()[std::strlen(e.what()) - 1] != '\n') err_ << "\n";
@@ -552,6 +552,7 @@ void AddRunCommand(CLI::App& app, int* exit_code) {
   command->add_option("--workers", workers, "Local worker processes (default: number of cores)");
   command->add_option("--db", options.db_path, "Results store (default: <sweep name>.db)");
   command->add_option("--out", options.out_dir, "Report directory (default: <sweep name>-report)");
+  client::AddDerivationOptions(command, &options.derivation);
   command->callback([exit_code] {
     int count = 0;
     try {

@@ -58,12 +58,8 @@ bool WriteSummary(const std::string& db_path, const config::Sweep& sweep, std::o
     }
   }
   std::map<std::string, report::ExperimentData> data;
-  for (const store::CompletedRun& run : runs) {
-    report::SeedRun seed_run;
-    seed_run.seed = static_cast<std::uint64_t>(run.seed);
-    for (const auto& record : run.iterations) seed_run.iterations.push_back(report::FromStoreRecord(record));
-    data[run.experiment].name = run.experiment;
-    data[run.experiment].seeds.push_back(std::move(seed_run));
+  for (report::ExperimentData& experiment : report::FromStoreRuns(sweep, runs)) {
+    if (!experiment.seeds.empty()) data.emplace(experiment.name, std::move(experiment));
   }
 
   char line[512];

@@ -40,6 +40,16 @@ std::string JobId(const ExperimentConfig& config, std::uint64_t seed);
 /// `defaults:`/`set:` block of a sweep file and reproduces `config` when read back.
 std::string ResolvedConfigText(const ExperimentConfig& config);
 
+/// Environment rollouts one run of `config` flies before its first iteration, per kind, summed over
+/// the M training conditions: the sample-efficiency figure counts these too (issue 5).
+struct RolloutsBeforeIteration1 {
+  std::int64_t demonstration = 0;  ///< the nominal demonstration + its regression rollouts (quadcopter.md §5)
+  std::int64_t dynamics = 0;       ///< dynamics pre-training (paper III.D, thesis C.4)
+  std::int64_t policy = 0;         ///< global-policy pre-training (thesis C.5)
+  std::int64_t total() const { return demonstration + dynamics + policy; }
+};
+RolloutsBeforeIteration1 CountRolloutsBeforeIteration1(const ExperimentConfig& config);
+
 /// Range, count and cross-field checks (windows in order, min ≤ max pairs, demonstration kinds that
 /// need a value) of a resolved configuration. Returns "key.path: message" strings; empty = valid.
 std::vector<std::string> CheckConfig(const ExperimentConfig& config);

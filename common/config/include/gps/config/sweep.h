@@ -6,6 +6,7 @@
 //   name: thesis                  # [A-Za-z0-9_.-]+
 //   seeds: 5                      # a count N (seeds 0..N-1) or a list [0, 3, 7]
 //   defaults: {...}               # partial configuration applied to every experiment
+//   overrides: {...}              # optional: applied after every experiment's set and grid
 //   experiments:                  # ordered as written
 //     RQ7:                        # name: [A-Za-z0-9_.-]+
 //       paper: E2                 # optional paper code(s): E<number>, or a list [E1, E8]
@@ -93,6 +94,25 @@ Sweep LoadSweepFile(const std::string& path);
 
 /// LoadSweepFile on text already in memory; `source_name` appears in the diagnostics.
 Sweep LoadSweepText(const std::string& text, const std::string& source_name);
+
+/// A sweep derived from a file on the command line (`gpsfarm run/submit --name N --set k=v`).
+struct SweepDerivation {
+  std::string name;                    ///< new sweep name; empty keeps the file's
+  std::vector<std::string> overrides;  ///< "key.path=value", applied to every experiment last
+  bool empty() const { return name.empty() && overrides.empty(); }
+};
+
+/// The text of `derivation` applied to a sweep file's `text`: the file byte for byte (comments
+/// kept) with its top-level `name:` line replaced and an `overrides:` block appended, so the
+/// derived sweep is itself a complete sweep file that the store keeps verbatim. Each override is
+/// validated as `train --set` does ("--set:1:<column>: key.path: message"). @throws SweepError
+/// for a bad override, a bad name, a file that already has `overrides`, or a derived text that
+/// does not load.
+std::string DeriveSweepText(const std::string& text, const std::string& source_name,
+                            const SweepDerivation& derivation);
+
+/// LoadSweepFile, then DeriveSweepText when `derivation` is not empty.
+Sweep LoadSweepFile(const std::string& path, const SweepDerivation& derivation);
 
 /// `gpsfarm sweep show`: without `experiment`, one line per job "<experiment> <seed> <job id>"
 /// (columns padded); with `experiment` (a name, or the base name of a grid) only its jobs, or with

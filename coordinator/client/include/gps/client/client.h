@@ -13,6 +13,7 @@
 
 #include "gps/client/curve.h"
 #include "gps/client/wire.h"
+#include "gps/config/sweep.h"
 
 namespace CLI {
 class App;
@@ -40,9 +41,15 @@ struct ClientOptions {
   std::string server_key_file;    ///< the coordinator's public key (NAME.pub)
 };
 
+/// Adds `--name NAME` and repeatable `--set key=value` (a sweep derived from the file) to a
+/// command (submit, run).
+void AddDerivationOptions(CLI::App* command, config::SweepDerivation* derivation);
+
 /// `gpsfarm submit`: reads the file, sends it, prints "<sweep>: N new jobs, M already exist".
+/// A non-empty `derivation` (--name/--set) sends the derived text (config::DeriveSweepText).
 int RunSubmit(const ClientOptions& options, const std::string& sweep_path, int max_attempts,
-              std::ostream& out, std::ostream& err);
+              std::ostream& out, std::ostream& err,
+              const config::SweepDerivation& derivation = {});
 /// `gpsfarm status`: per experiment done / running (with iterations) / queued / failed, optional
 /// per-seed lines, throughput and ETA.
 int RunStatus(const ClientOptions& options, const std::string& sweep, bool seeds, std::ostream& out,

@@ -21,6 +21,8 @@
 #include <iosfwd>
 #include <string>
 
+#include "gps/config/sweep.h"
+
 namespace CLI {
 class App;
 }  // namespace CLI
@@ -34,6 +36,7 @@ inline constexpr int kExitInterrupted = 130;  ///< SIGINT or SIGTERM; the run ca
 
 struct RunOptions {
   std::string sweep_path;
+  config::SweepDerivation derivation;  ///< --name / --set: a variant of the file (see sweep.h)
   int workers = 0;       ///< local worker processes; 0 = the number of hardware threads
   std::string db_path;   ///< empty: "<sweep name>.db" in the current directory
   std::string out_dir;   ///< empty: "<sweep name>-report" in the current directory

@@ -4,6 +4,12 @@
 // gps::report itself does not depend on the store; the programs that read a store (the `report`
 // and `run` commands) include this and link both.
 
+#include <map>
+#include <string>
+#include <vector>
+
+#include "gps/config/experiment.h"
+#include "gps/config/sweep.h"
 #include "gps/report/aggregate.h"
 #include "gps/store/results_store.h"
 
@@ -24,6 +30,29 @@ inline IterationData FromStoreRecord(const store::IterationRecord& record) {
     if (curve.kind == store::TrajectoryKind::kSample) data.sample_distances_m.push_back(curve.distances_m);
   }
   return data;
+}
+
+/// The report's input from a sweep and its completed runs: one entry per experiment of the sweep in
+/// its order (empty `seeds` if none completed), then experiments with runs the sweep lacks. Each
+/// entry counts the rollouts its configuration flies before iteration 1 (sample efficiency).
+inline std::vector<ExperimentData> FromStoreRuns(const config::Sweep& sweep,
+                                                 const std::vector<store::CompletedRun>& runs) {
+  std::vector<ExperimentData> out;
+  std::map<std::string, std::size_t> index;
+  for (const config::SweepExperiment& experiment : sweep.experiments) {
+    index[experiment.name] = out.size();
+    ExperimentData& data = out.emplace_back();
+    data.name = experiment.name;
+    data.pretraining_rollouts = config::CountRolloutsBeforeIteration1(experiment.config).total();
+  }
+  for (const store::CompletedRun& run : runs) {
+    auto [it, added] = index.emplace(run.experiment, out.size());
+    if (added) out.emplace_back().name = run.experiment;
+    SeedRun& seed_run = out[it->second].seeds.emplace_back();
+    seed_run.seed = static_cast<std::uint64_t>(run.seed);
+    for (const auto& record : run.iterations) seed_run.iterations.push_back(FromStoreRecord(record));
+  }
+  return out;
 }
 
 }  // namespace gps::report
