@@ -142,6 +142,10 @@ void AddReport(CLI::App& app, gps::app::ReportCommandOptions& options,
   report->add_option("--level-of", options.level_experiments,
                      "Use this experiment's final median cost as a level (repeatable)");
   report->add_flag("--policy-figures", options.policy_figures, "Also draw the global policy's cost");
+  report->add_option("--at", options.snapshot_iterations,
+                     "Iteration of snapshot.csv and tables.md (repeatable; default first, middle, "
+                     "last)")
+      ->check(CLI::PositiveNumber);
   report->add_flag("--no-figures{false}", options.figures, "CSV and index.html only (no gnuplot)");
   report->callback([&options, &levels, &exit_code] {
     for (const auto& level : levels) options.levels.push_back(gps::fly::ParseNumber(level, "--level"));

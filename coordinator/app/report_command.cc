@@ -34,6 +34,7 @@ int WriteOneSweep(store::ResultsStore& results, const std::string& name, const s
   input.options.cost_levels = options.levels;
   input.options.level_experiments = options.level_experiments;
   input.options.policy_figures = options.policy_figures;
+  input.options.snapshot_iterations = options.snapshot_iterations;
   input.options.figures = options.figures;
   return report::WriteReport(input, out_dir, err) == 0 ? 0 : 1;
 }

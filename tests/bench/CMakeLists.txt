@@ -9,6 +9,14 @@ function(gps_add_bench name)
   target_link_libraries(${name} PRIVATE gps::warnings ${ARG_LIBS})
 endfunction()
 
+find_package(cppzmq REQUIRED)
+find_package(SQLite3 REQUIRED)
+
 # One line per benchmark program: gps_add_bench(<file stem> LIBS <targets>)
 gps_add_bench(sim_bench LIBS gps::sim gps::control)
 gps_add_bench(mdgps_bench LIBS gps::mdgps gps::proto)
+gps_add_bench(farm_bench LIBS gps::client gps::proto cppzmq SQLite::SQLite3 CLI11::CLI11)
+
+# farm_bench runs the real `gpsfarm` binary as its coordinator (default path compiled in).
+target_compile_definitions(farm_bench PRIVATE GPS_GPSFARM_BINARY="$<TARGET_FILE:gpsfarm>")
+add_dependencies(farm_bench gpsfarm)

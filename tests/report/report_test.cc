@@ -255,6 +255,34 @@ TEST_F(ReportTest, CsvColumnsRowCountsAndValues) {
   EXPECT_EQ(levels[5][2], "RAND");
   EXPECT_EQ(levels[5][4], "");
 
+  // Default snapshot: first, middle and last iteration of each experiment with data.
+  const auto snapshot = ReadCsv(dir / "snapshot.csv");
+  ASSERT_EQ(snapshot.size(), 1u + 3 * 3);
+  EXPECT_EQ(snapshot[0][2], "iteration");
+  std::vector<std::vector<std::string>> ctrl_rows;
+  for (const auto& row : snapshot) {
+    if (row[0] == "CTRL") ctrl_rows.push_back(row);
+  }
+  ASSERT_EQ(ctrl_rows.size(), 3u);
+  EXPECT_EQ(ctrl_rows[0][2], "1");
+  EXPECT_EQ(ctrl_rows[1][2], "3");  // middle of 6 iterations: the (6 − 1)/2-th of 0..5
+  EXPECT_EQ(ctrl_rows[2][2], "6");
+  EXPECT_EQ(ctrl_rows[2][4], Number(ctrl.iterations.back().sample_cost.median));
+  const std::string tables = ReadFile(dir / "tables.md");
+  EXPECT_NE(tables.find("| CTRL | E1/E8 | 6 | "), std::string::npos) << tables;
+  EXPECT_NE(tables.find("| final:CTRL |"), std::string::npos) << tables;
+
+  // Chosen iterations; one past the end is the last, named as such, and never repeated.
+  input.options.snapshot_iterations = {2, 5, 99, 6};
+  const fs::path chosen = Dir("csv-at");
+  ASSERT_EQ(WriteReport(input, chosen.string(), err), 0) << err.str();
+  const auto at = ReadCsv(chosen / "snapshot.csv");
+  std::vector<std::string> ctrl_iterations;
+  for (const auto& row : at) {
+    if (row[0] == "CTRL") ctrl_iterations.push_back(row[2]);
+  }
+  EXPECT_EQ(ctrl_iterations, (std::vector<std::string>{"2", "5", "6"}));
+
   const std::string html = ReadFile(dir / "index.html");
   EXPECT_EQ(html.find("<img"), std::string::npos);
   EXPECT_NE(html.find("No completed runs yet for: EMPTY"), std::string::npos);
@@ -301,7 +329,7 @@ TEST_F(ReportTest, FiguresAndIndexReferenceEveryFigure) {
   EXPECT_NE(ReadFile(dir / "figures" / "data" / "f1-cost.dat")
                 .find("\n3 " + Number(ctrl.iterations[2].sample_cost.median) + " "),
             std::string::npos);
-  for (const char* csv : {"iterations.csv", "distances.csv", "levels.csv"}) {
+  for (const char* csv : {"iterations.csv", "distances.csv", "levels.csv", "snapshot.csv", "tables.md"}) {
     EXPECT_NE(html.find(std::string("href=\"") + csv + "\""), std::string::npos) << csv;
   }
   // Self-contained: no absolute or remote references.

@@ -239,6 +239,111 @@ std::string LevelsCsv(const std::vector<Experiment>& experiments,
   return out.str();
 }
 
+// The summaries of `e` at the requested iterations (an iteration past the last → the last; without
+// requests the first, middle and last), in request order, without repeats.
+std::vector<const IterationSummary*> SnapshotRows(const Experiment& e, const std::vector<int>& wanted) {
+  if (wanted.empty()) {
+    std::vector<const IterationSummary*> rows = Milestones(e.summary);
+    rows.erase(std::unique(rows.begin(), rows.end()), rows.end());
+    return rows;
+  }
+  std::vector<const IterationSummary*> rows;
+  for (int iteration : wanted) {
+    const IterationSummary* s = FindIteration(e.summary, iteration);
+    if (s == nullptr && !e.summary.iterations.empty() &&
+        iteration > e.summary.iterations.back().iteration) {
+      s = &e.summary.iterations.back();
+    }
+    if (s != nullptr && std::find(rows.begin(), rows.end(), s) == rows.end()) rows.push_back(s);
+  }
+  return rows;
+}
+
+std::string SnapshotCsv(const std::vector<Experiment>& experiments, const std::vector<int>& wanted) {
+  std::ostringstream out;
+  CsvRow(out, {"experiment", "paper", "iteration", "seeds", "cost_median", "cost_lower",
+               "cost_upper", "unstable_percent", "policy_cost_median", "policy_unstable_percent",
+               "test_cost_median", "test_unstable_percent", "env_samples_per_run"});
+  for (const Experiment& e : experiments) {
+    if (!e.has_data()) continue;
+    for (const IterationSummary* s : SnapshotRows(e, wanted)) {
+      const bool policy = s->policy_evaluations > 0;
+      const bool test = s->test_evaluations > 0 && s->test_unstable >= 0;
+      CsvRow(out, {e.name, e.paper, std::to_string(s->iteration), std::to_string(s->seeds),
+                   Number(s->sample_cost.median), Number(s->sample_cost.lower),
+                   Number(s->sample_cost.upper), Number(s->sample_unstable_percent),
+                   policy ? Number(s->policy_cost.median) : "",
+                   policy ? Number(s->policy_unstable_percent) : "",
+                   s->test_evaluations > 0 ? Number(s->test_cost.median) : "",
+                   test ? Number(s->test_unstable_percent) : "", Number(s->env_samples_per_run)});
+    }
+  }
+  return out.str();
+}
+
+// "0.367 [0.301, 0.419]" with three significant digits, for the Markdown tables.
+std::string BandMarkdown(const Band& band) {
+  if (band.count == 0) return "–";
+  return Short(band.median) + " [" + Short(band.lower) + ", " + Short(band.upper) + "]";
+}
+
+// Rollouts are whole flights (a mean over seeds only when seeds ran different lengths).
+std::string Rollouts(double value) {
+  char buffer[32];
+  std::snprintf(buffer, sizeof(buffer), "%.0f", value);
+  return buffer;
+}
+
+std::string Percent(double value) {
+  char buffer[32];
+  std::snprintf(buffer, sizeof(buffer), "%.0f %%", value);
+  return buffer;
+}
+
+std::string TablesMarkdown(const config::Sweep& sweep, const std::vector<Experiment>& experiments,
+                           const std::vector<int>& wanted, const std::vector<Level>& levels) {
+  std::ostringstream md;
+  md << "# Numbers of sweep `" << sweep.name << "`\n\n"
+     << "Written by `gpsfarm report` (tables.md). Costs: median and central 68.27 % band of the "
+        "pooled sample costs of all seeds; π_θ: the global policy, noise-free, from the training "
+        "conditions and from the held-out conditions; rollouts: environment rollouts one run has "
+        "flown through that iteration, pre-training and demonstrations included.\n\n"
+     << "| experiment | paper | iteration | sample cost | unstable | π_θ cost (training) | "
+        "π_θ unstable | π_θ cost (held-out) | π_θ unstable (held-out) | rollouts |\n"
+     << "|---|---|---:|---|---:|---|---:|---|---:|---:|\n";
+  for (const Experiment& e : experiments) {
+    if (!e.has_data()) continue;
+    for (const IterationSummary* s : SnapshotRows(e, wanted)) {
+      const bool policy = s->policy_evaluations > 0;
+      const bool test = s->test_evaluations > 0;
+      md << "| " << e.name << " | " << e.paper << " | " << s->iteration << " | "
+         << BandMarkdown(s->sample_cost) << " | " << Percent(s->sample_unstable_percent) << " | "
+         << (policy ? BandMarkdown(s->policy_cost) : "–") << " | "
+         << (policy ? Percent(s->policy_unstable_percent) : "–") << " | "
+         << (test ? BandMarkdown(s->test_cost) : "–") << " | "
+         << (test && s->test_unstable >= 0 ? Percent(s->test_unstable_percent) : "–") << " | "
+         << Rollouts(s->env_samples_per_run) << " |\n";
+    }
+  }
+  if (!levels.empty()) {
+    md << "\n## First iteration at a cost level\n\n"
+       << "| level | value | experiment | paper | first iteration | median there | rollouts |\n"
+       << "|---|---:|---|---|---:|---:|---:|\n";
+    for (const Level& level : levels) {
+      for (const Experiment& e : experiments) {
+        if (!e.has_data()) continue;
+        const std::optional<int> first = FirstIterationAtLevel(e.summary, level.value);
+        const IterationSummary* s = first ? FindIteration(e.summary, *first) : nullptr;
+        md << "| " << level.name << " | " << Short(level.value) << " | " << e.name << " | "
+           << e.paper << " | " << (first ? std::to_string(*first) : "never") << " | "
+           << (s ? Short(s->sample_cost.median) : "–") << " | "
+           << (s ? Rollouts(s->env_samples_per_run) : "–") << " |\n";
+      }
+    }
+  }
+  return md.str();
+}
+
 // ---- HTML
 // -----------------------------------------------------------------------------------------
 
@@ -335,7 +440,8 @@ std::string IndexHtml(const config::Sweep& sweep, const std::vector<Experiment>&
        "all M&middot;N sampled trajectories of all seeds, and the central 68.27 % interval "
        "(quantiles 0.158655 and 0.841345, Hyndman&ndash;Fan type 7, i.e. linear interpolation), "
        "as the thesis plots them. Data: <a href=\"iterations.csv\">iterations.csv</a>, "
-       "<a href=\"distances.csv\">distances.csv</a>, <a href=\"levels.csv\">levels.csv</a>.";
+       "<a href=\"distances.csv\">distances.csv</a>, <a href=\"levels.csv\">levels.csv</a>, "
+       "<a href=\"snapshot.csv\">snapshot.csv</a>, <a href=\"tables.md\">tables.md</a>.";
   if (options.seed_median_bootstrap) {
     char text[160];
     std::snprintf(text, sizeof(text),
@@ -591,7 +697,11 @@ int WriteReport(const ReportInput& input, const std::string& out_dir, std::ostre
   }
   if (!WriteFile(out / "iterations.csv", IterationsCsv(experiments), err) ||
       !WriteFile(out / "distances.csv", DistancesCsv(experiments), err) ||
-      !WriteFile(out / "levels.csv", LevelsCsv(experiments, levels), err)) {
+      !WriteFile(out / "levels.csv", LevelsCsv(experiments, levels), err) ||
+      !WriteFile(out / "snapshot.csv", SnapshotCsv(experiments, options.snapshot_iterations), err) ||
+      !WriteFile(out / "tables.md",
+                 TablesMarkdown(input.sweep, experiments, options.snapshot_iterations, levels),
+                 err)) {
     return 1;
   }
 

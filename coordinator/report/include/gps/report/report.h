@@ -9,6 +9,8 @@
 //   iterations.csv   one row per (experiment, iteration)
 //   distances.csv    one row per (experiment, iteration, time step), chosen iterations only
 //   levels.csv       one row per (cost level, experiment): first iteration at the level
+//   snapshot.csv     one row per (experiment, iteration of ReportOptions::snapshot_iterations)
+//   tables.md        the snapshot and the levels as Markdown tables, for documents
 //   figures/<group>-<kind>.svg and .png   one per figure group and kind (cost|distance|unstable;
 //                    with policy_figures also policy-cost and policy-unstable)
 //   figures/<group>-<kind>.gp   the gnuplot script that drew them (cd figures && gnuplot X.gp)
@@ -54,6 +56,10 @@
 //   first_iteration        first iteration whose pooled median cost is <= level (empty: never)
 //   median_at_first        the median there
 //   env_samples_per_run    environment rollouts one run used through that iteration
+// snapshot.csv columns (an iteration beyond an experiment's last is its last; the row says which):
+//   experiment, paper, iteration, seeds, cost_median, cost_lower, cost_upper, unstable_percent,
+//   policy_cost_median, policy_unstable_percent, test_cost_median, test_unstable_percent,
+//   env_samples_per_run    as in iterations.csv
 
 #include <cstdint>
 #include <iosfwd>
@@ -81,6 +87,8 @@ struct ReportOptions {
   /// beside every cost figure and its unstable percentage beside every unstable figure, as
   /// `<group>-policy-cost` and `<group>-policy-unstable`.
   bool policy_figures = false;
+  /// Iterations (1-based) of snapshot.csv and tables.md; empty: the first, middle and last.
+  std::vector<int> snapshot_iterations;
   /// Draw the figures (needs gnuplot); without, the CSV files and index.html (tables) only.
   bool figures = true;
   /// The gnuplot program: a name looked up on PATH, or a path.

@@ -1,0 +1,782 @@
+// Farm coordinator benchmark: job dispatch rate and result ingestion rate (store rows/s) with many
+// workers.
+//
+// Every measurement starts a real coordinator (`gpsfarm coordinator`) on a fresh store in a
+// temporary directory, connects W simulated workers to it and submits a synthetic sweep with
+// `gpsfarm submit`. The workers live in this process: one DEALER socket with one slot each, all
+// driven by one zmq::poll loop, speaking proto/farm.proto as worker/farm_worker does (Hello ->
+// Welcome; Heartbeat every heartbeat_ms; on Assign the job's iterations as Results, at most 16 per
+// message; Finished once every iteration is acked; free again on the Ack of Finished). They do no
+// training: an iteration is a realistic IterationResult (M=4 conditions x N=5 samples, 8 held-out
+// conditions, distance curves of 80 steps, 9 phases) sent the moment the job is assigned, so the
+// coordinator and its store are the only thing measured. Wall time runs from the first Assign to
+// the last acknowledged Finished.
+//   dispatch:  many 1-iteration jobs   -> jobs/s the coordinator hands out and closes
+//   ingestion: fewer 50-iteration jobs -> iterations/s and rows/s it stores
+// each with W = 1, 8 and 32 workers. Afterwards the store is opened read-only and its rows are
+// counted; a count that differs from what the workers sent is an error (exit status 1), so the
+// benchmark doubles as a consistency check.
+//
+// Run (Release build, GPS_BUILD_BENCHMARKS=ON):
+//   ./build/tests/bench/farm_bench [--gpsfarm PATH] [--workers 1,8,32] [--help]
+// Extra columns: CPU seconds of the coordinator process and of this process in the timed window
+// (coordinator CPU well below wall time means it waits, e.g. on fsync: the store commits with
+// synchronous=FULL).
+
+#include <fcntl.h>
+#include <sqlite3.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <CLI/CLI.hpp>
+#include <zmq.hpp>
+
+#include <algorithm>
+#include <array>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <cstdint>
+#include <cstdio>
+#include <ctime>
+#include <filesystem>
+#include <fstream>
+#include <optional>
+#include <random>
+#include <set>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "gps/client/poll.h"
+#include "gps/client/wire.h"
+#include "proto/farm.pb.h"
+
+#ifndef GPS_GPSFARM_BINARY
+#define GPS_GPSFARM_BINARY "gpsfarm"
+#endif
+
+namespace {
+
+namespace fs = std::filesystem;
+namespace farm = gps::farm;
+using Clock = std::chrono::steady_clock;
+using std::chrono::milliseconds;
+
+// ---- interruption ------------------------------------------------------------------------------
+
+// The only global mutable state: set by SIGINT / SIGTERM so that every wait loop ends, and the
+// destructors stop the coordinator and remove the temporary directory.
+std::atomic<bool> g_interrupted{false};
+extern "C" void FarmBenchOnSignal(int) { g_interrupted.store(true); }
+
+void ThrowIfInterrupted() {
+  if (g_interrupted.load()) throw std::runtime_error("interrupted");
+}
+
+double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
+
+std::string ReadFile(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+std::string LastLines(const std::string& text, std::size_t count) {
+  std::vector<std::string> lines;
+  std::istringstream in(text);
+  for (std::string line; std::getline(in, line);) lines.push_back(line);
+  std::string out;
+  for (std::size_t i = lines.size() > count ? lines.size() - count : 0; i < lines.size(); ++i) {
+    out += lines[i] + '\n';
+  }
+  return out;
+}
+
+// ---- child processes and the temporary directory -----------------------------------------------
+
+// `argv[0] argv[1..]` as a child process, stdin from /dev/null, stdout and stderr appended to
+// `log`. A child still running when the object dies is stopped (SIGTERM, then SIGKILL).
+class ChildProcess {
+ public:
+  ChildProcess(std::vector<std::string> argv, const fs::path& log) : argv_(std::move(argv)) {
+    std::vector<char*> args;
+    for (std::string& a : argv_) args.push_back(a.data());
+    args.push_back(nullptr);
+    const std::string log_path = log.string();  // nothing but async-signal-safe calls after fork
+    pid_ = fork();
+    if (pid_ < 0) throw std::runtime_error("fork failed");
+    if (pid_ == 0) {
+      const int in = open("/dev/null", O_RDONLY);
+      const int out = open(log_path.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+      if (in >= 0) dup2(in, 0);
+      if (out >= 0) {
+        dup2(out, 1);
+        dup2(out, 2);
+      }
+      execv(args[0], args.data());
+      _exit(127);
+    }
+  }
+  ~ChildProcess() { Stop(milliseconds(5'000)); }
+  ChildProcess(const ChildProcess&) = delete;
+  ChildProcess& operator=(const ChildProcess&) = delete;
+
+  pid_t pid() const { return pid_; }
+
+  // The exit status (128 + signal if killed) once the child has ended.
+  std::optional<int> Poll() {
+    int status = 0;
+    if (!exit_status_ && waitpid(pid_, &status, WNOHANG) == pid_) {
+      exit_status_ = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    }
+    return exit_status_;
+  }
+
+  // Waits at most `timeout` for the child to end.
+  std::optional<int> Wait(milliseconds timeout) {
+    const Clock::time_point deadline = Clock::now() + timeout;
+    while (!Poll() && Clock::now() < deadline) std::this_thread::sleep_for(milliseconds(5));
+    return Poll();
+  }
+
+  // SIGTERM, then SIGKILL if the child has not ended after `grace`. Returns the exit status.
+  int Stop(milliseconds grace) {
+    if (const auto status = Poll()) return *status;
+    kill(pid_, SIGTERM);
+    if (const auto status = Wait(grace)) return *status;
+    kill(pid_, SIGKILL);
+    return Wait(milliseconds(60'000)).value_or(-1);
+  }
+
+  // User plus system CPU seconds so far (Linux /proc/PID/stat, fields 14 and 15).
+  double CpuSeconds() const {
+    const std::string stat = ReadFile("/proc/" + std::to_string(pid_) + "/stat");
+    const std::size_t name_end = stat.rfind(')');
+    if (name_end == std::string::npos) return std::nan("");
+    std::istringstream fields(stat.substr(name_end + 2));  // from field 3, the state
+    std::string skipped;
+    for (int field = 3; field <= 13; ++field) fields >> skipped;
+    long long user_ticks = 0, system_ticks = 0;
+    fields >> user_ticks >> system_ticks;
+    const double ticks_per_second = static_cast<double>(sysconf(_SC_CLK_TCK));
+    return static_cast<double>(user_ticks + system_ticks) / ticks_per_second;
+  }
+
+ private:
+  std::vector<std::string> argv_;
+  pid_t pid_ = -1;
+  std::optional<int> exit_status_;
+};
+
+// A fresh directory under `parent`, removed with everything in it unless `keep`.
+class TempDir {
+ public:
+  TempDir(const fs::path& parent, bool keep) : keep_(keep) {
+    std::string pattern = (parent / "farm_bench.XXXXXX").string();
+    if (mkdtemp(pattern.data()) == nullptr) {
+      throw std::runtime_error("cannot create a temporary directory in " + parent.string());
+    }
+    path_ = pattern;
+  }
+  ~TempDir() {
+    if (keep_) {
+      std::fprintf(stderr, "farm_bench: kept %s\n", path_.c_str());
+      return;
+    }
+    std::error_code ignored;
+    fs::remove_all(path_, ignored);
+  }
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+
+  const fs::path& path() const { return path_; }
+
+ private:
+  fs::path path_;
+  bool keep_;
+};
+
+// ---- the coordinator ----------------------------------------------------------------------------
+
+// A real `gpsfarm coordinator` on the store `dir`/bench.db, bound to a free loopback port.
+class Coordinator {
+ public:
+  Coordinator(const std::string& gpsfarm, const fs::path& dir)
+      : db_(dir / "bench.db"),
+        log_(dir / "coordinator.log"),
+        process_({gpsfarm, "coordinator", "--db", db_.string(), "--bind", "tcp://127.0.0.1:*",
+                  "--endpoint-file", (dir / "endpoint").string()},
+                 log_) {
+    endpoint_ = WaitForEndpoint(dir / "endpoint");
+  }
+
+  const std::string& endpoint() const { return endpoint_; }
+  const fs::path& db() const { return db_; }
+  double CpuSeconds() const { return process_.CpuSeconds(); }
+  std::string LogTail() const { return LastLines(ReadFile(log_), 12); }
+
+  // SIGTERM and wait; an exit status other than 0 is an error.
+  void Stop() {
+    if (const int status = process_.Stop(milliseconds(10'000)); status != 0) {
+      throw std::runtime_error("the coordinator exited with status " + std::to_string(status));
+    }
+  }
+
+ private:
+  std::string WaitForEndpoint(const fs::path& file) {
+    const Clock::time_point deadline = Clock::now() + std::chrono::seconds(20);
+    while (Clock::now() < deadline) {
+      ThrowIfInterrupted();
+      std::string line;
+      if (std::ifstream in(file); in && std::getline(in, line) && !line.empty()) return line;
+      if (const auto status = process_.Poll()) {
+        throw std::runtime_error("the coordinator exited with status " + std::to_string(*status) +
+                                 " before listening:\n" + LogTail());
+      }
+      std::this_thread::sleep_for(milliseconds(10));
+    }
+    throw std::runtime_error("the coordinator wrote no endpoint file within 20 s:\n" + LogTail());
+  }
+
+  fs::path db_;
+  fs::path log_;
+  ChildProcess process_;
+  std::string endpoint_;
+};
+
+// ---- the synthetic sweep and its results --------------------------------------------------------
+
+// The shape of one iteration: the defaults of proto/experiment.proto.
+constexpr int kConditions = 4;            // M
+constexpr int kSamplesPerCondition = 5;   // N
+constexpr int kHeldOut = 8;               // held-out test conditions
+constexpr int kSteps = 80;                // T, values per distance curve
+constexpr std::array<const char*, 9> kPhases = {"setup",     "sample",    "cost",
+                                                "dynamics",  "policy_fit", "step_size",
+                                                "c_step",    "s_step",    "evaluate"};
+constexpr int kTrajectories = kConditions * kSamplesPerCondition + kConditions + kHeldOut;
+// Iterations per Results message, as the real worker sends them (worker.cc).
+constexpr int kIterationsPerMessage = 16;
+
+// The store's per-iteration tables and how many rows one iteration adds to each
+// (docs/store-schema.md).
+constexpr std::array<const char*, 5> kResultTables = {
+    "iterations", "trajectory_costs", "condition_stats", "phase_seconds", "trajectory_distances"};
+constexpr std::array<std::int64_t, 5> kRowsPerIteration = {
+    1, kTrajectories, kConditions, static_cast<std::int64_t>(kPhases.size()), kTrajectories};
+
+std::int64_t RowsPerIteration() {
+  std::int64_t rows = 0;
+  for (std::int64_t n : kRowsPerIteration) rows += n;
+  return rows;
+}
+
+// The most seeds (at most 10) that divide `jobs` evenly; the rest are experiments.
+int SeedsFor(int jobs) {
+  for (int seeds = std::min(jobs, 10); seeds > 1; --seeds) {
+    if (jobs % seeds == 0) return seeds;
+  }
+  return 1;
+}
+
+// A sweep of exactly `jobs` jobs of `iterations` iterations (format: sweeps/README.md). Each
+// experiment differs in policy.iterations, so all resolved configurations (and job ids) differ.
+std::string SweepText(int jobs, int iterations) {
+  const int seeds = SeedsFor(jobs);
+  std::string text = "name: bench\nseeds: " + std::to_string(seeds) +
+                     "\ndefaults:\n  iterations: " + std::to_string(iterations) +
+                     "\nexperiments:\n";
+  for (int e = 0; e < jobs / seeds; ++e) {
+    text += "  E" + std::to_string(e) + ":\n    set: {policy.iterations: " + std::to_string(e + 1) +
+            "}\n";
+  }
+  return text;
+}
+
+farm::DistanceCurve SyntheticCurve(std::mt19937& rng) {
+  std::uniform_real_distribution<double> start(0.5, 3.5);
+  std::normal_distribution<double> noise(0.0, 0.01);
+  const double d0 = start(rng);
+  farm::DistanceCurve curve;
+  curve.mutable_distance_m()->Reserve(kSteps);
+  for (int t = 0; t < kSteps; ++t) {
+    curve.add_distance_m(std::abs(d0 * std::exp(-t / 15.0) + noise(rng)));
+  }
+  return curve;
+}
+
+// One iteration as a worker reports it, with plausible values; `iteration` is set per use.
+farm::IterationResult SyntheticIteration(std::mt19937& rng) {
+  std::lognormal_distribution<double> cost(6.0, 0.5);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  farm::IterationResult r;
+  r.set_sampler("sub");
+  r.set_anchor("sub");
+  for (int i = 0; i < kConditions * kSamplesPerCondition; ++i) {
+    r.add_sample_cost(cost(rng));
+    *r.add_sample_distance() = SyntheticCurve(rng);
+  }
+  for (int c = 0; c < kConditions; ++c) {
+    r.add_policy_cost(cost(rng));
+    *r.add_policy_distance() = SyntheticCurve(rng);
+  }
+  for (int h = 0; h < kHeldOut; ++h) {
+    r.add_test_cost(cost(rng));
+    *r.add_test_distance() = SyntheticCurve(rng);
+  }
+  for (int c = 0; c < kConditions; ++c) {
+    const double step_mult = 0.5 + unit(rng);
+    r.add_step_mult(step_mult);
+    r.add_epsilon(0.1 * kSteps * step_mult);
+    r.add_eta(10.0 * unit(rng));
+    r.add_kl(0.1 * kSteps * step_mult * (0.9 + 0.2 * unit(rng)));
+    r.add_predicted_improvement(100.0 * unit(rng));
+    r.add_actual_improvement(100.0 * unit(rng));
+    r.add_predicted_cost(cost(rng));
+    r.add_dual_converged(true);
+    r.add_dual_iterations(static_cast<int>(5 + 10 * unit(rng)));
+    r.add_pd_fixes(0);
+    r.add_dynamics_repairs(0);
+    r.add_c_step_status("converged");
+  }
+  r.set_s_step(true);
+  r.set_s_step_loss_before(50.0 * unit(rng));
+  r.set_s_step_loss_after(r.s_step_loss_before() * 0.8);
+  for (const char* phase : kPhases) {
+    farm::PhaseSeconds* seconds = r.add_seconds();
+    seconds->set_phase(phase);
+    seconds->set_seconds(unit(rng));
+  }
+  return r;
+}
+
+// ---- the simulated workers ----------------------------------------------------------------------
+
+// The attempt a simulated worker runs.
+struct Job {
+  std::string id;
+  int attempt = 0;
+  int iterations = 0;
+  std::set<int> unacked;  // iterations sent but not yet acknowledged
+  bool finished_sent = false;
+};
+
+// One simulated worker: a DEALER socket and one slot.
+struct Worker {
+  Worker(zmq::context_t& context, std::string worker_name)
+      : name(std::move(worker_name)), socket(context, zmq::socket_type::dealer) {}
+
+  std::string name;
+  zmq::socket_t socket;
+  bool welcomed = false;
+  Clock::time_point last_heartbeat;
+  std::optional<Job> job;
+};
+
+// W workers driven by one poll loop. Anything a correct coordinator would not send (a Cancel, an
+// Error, an Assign to a busy worker, an Ack of an unknown job) ends the run with an exception.
+class SimulatedFarm {
+ public:
+  SimulatedFarm(const std::string& endpoint, int workers, int iterations_per_job)
+      : iterations_per_job_(iterations_per_job) {
+    std::mt19937 rng(20240601);
+    template_ = SyntheticIteration(rng);
+    char host[256] = {};
+    gethostname(host, sizeof host - 1);
+    workers_.reserve(static_cast<std::size_t>(workers));
+    for (int w = 0; w < workers; ++w) {
+      Worker& worker = workers_.emplace_back(context_, "bench-" + std::to_string(w));
+      worker.socket.set(zmq::sockopt::linger, 0);
+      worker.socket.connect(endpoint);
+      items_.push_back({worker.socket.handle(), 0, ZMQ_POLLIN, 0});
+      farm::Envelope e;
+      farm::Hello* hello = e.mutable_hello();
+      hello->set_worker(worker.name);
+      hello->set_host(host);
+      hello->set_slots(1);
+      hello->set_software_version("farm_bench");
+      Send(worker, std::move(e));
+    }
+  }
+
+  // Polls until every worker has its Welcome.
+  void WaitUntilWelcomed(milliseconds timeout) {
+    const Clock::time_point deadline = Clock::now() + timeout;
+    auto welcomed = [this] {
+      return std::all_of(workers_.begin(), workers_.end(),
+                         [](const Worker& w) { return w.welcomed; });
+    };
+    while (!welcomed()) {
+      ThrowIfInterrupted();
+      if (Clock::now() > deadline) throw std::runtime_error("not every worker was welcomed");
+      PollOnce(milliseconds(20));
+    }
+  }
+
+  // One poll of every socket (at most `timeout`), the messages that arrived, and due heartbeats.
+  void PollOnce(milliseconds timeout) {
+    gps::client::PollIgnoringSignals(items_, timeout);
+    for (std::size_t w = 0; w < workers_.size(); ++w) {
+      if (items_[w].revents & ZMQ_POLLIN) Drain(workers_[w]);
+    }
+    SendDueHeartbeats();
+  }
+
+  int finished_jobs() const { return finished_jobs_; }
+  std::int64_t iterations_sent() const { return iterations_sent_; }
+  const std::optional<Clock::time_point>& first_assign() const { return first_assign_; }
+  const std::optional<Clock::time_point>& last_finished() const { return last_finished_; }
+
+ private:
+  void Send(Worker& worker, farm::Envelope envelope) {
+    const std::string bytes = gps::client::Encode(std::move(envelope));
+    if (!worker.socket.send(zmq::buffer(bytes), zmq::send_flags::dontwait)) {
+      throw std::runtime_error(worker.name + ": send would block (the coordinator does not read)");
+    }
+  }
+
+  void Drain(Worker& worker) {
+    zmq::message_t message;
+    while (worker.socket.recv(message, zmq::recv_flags::dontwait)) {
+      farm::Envelope envelope;
+      const gps::client::DecodeResult decoded =
+          gps::client::Decode(message.data(), message.size(), &envelope);
+      if (!decoded.ok) throw std::runtime_error(worker.name + ": " + decoded.message);
+      Handle(worker, envelope);
+    }
+  }
+
+  void Handle(Worker& worker, const farm::Envelope& envelope) {
+    switch (envelope.body_case()) {
+      case farm::Envelope::kWelcome:
+        worker.welcomed = true;
+        worker.last_heartbeat = Clock::now();
+        heartbeat_period_ = milliseconds(envelope.welcome().heartbeat_ms());
+        return;
+      case farm::Envelope::kHeartbeatAck: return;
+      case farm::Envelope::kAssign: return OnAssign(worker, envelope.assign());
+      case farm::Envelope::kAck: return OnAck(worker, envelope.ack());
+      case farm::Envelope::kCancel:
+        throw std::runtime_error(worker.name + ": job " + envelope.cancel().job_id() +
+                                 " cancelled: " + envelope.cancel().reason());
+      case farm::Envelope::kError:
+        throw std::runtime_error(worker.name + ": coordinator error: " +
+                                 envelope.error().message());
+      default:
+        throw std::runtime_error(worker.name + ": unexpected message " +
+                                 gps::client::BodyName(envelope));
+    }
+  }
+
+  // Streams every iteration of the job at once, in Results of at most kIterationsPerMessage.
+  void OnAssign(Worker& worker, const farm::Assign& assign) {
+    if (!first_assign_) first_assign_ = Clock::now();
+    if (worker.job) throw std::runtime_error(worker.name + ": assigned a job while busy");
+    const int iterations = assign.config().iterations();
+    if (iterations != iterations_per_job_) {
+      throw std::runtime_error(worker.name + ": job " + assign.job_id() + " has " +
+                               std::to_string(iterations) + " iterations, the sweep " +
+                               std::to_string(iterations_per_job_));
+    }
+    Job& job = worker.job.emplace(Job{assign.job_id(), assign.attempt(), iterations, {}, false});
+    for (int first = 1; first <= iterations; first += kIterationsPerMessage) {
+      farm::Envelope e;
+      farm::Results* results = e.mutable_results();
+      results->set_job_id(job.id);
+      results->set_attempt(job.attempt);
+      for (int i = first; i < first + kIterationsPerMessage && i <= iterations; ++i) {
+        farm::IterationResult* r = results->add_iterations();
+        *r = template_;
+        r->set_iteration(i);
+        job.unacked.insert(i);
+      }
+      Send(worker, std::move(e));
+    }
+    iterations_sent_ += iterations;
+  }
+
+  // Results acked: Finished once nothing is unacked. Finished acked: the slot is free.
+  void OnAck(Worker& worker, const farm::Ack& ack) {
+    if (!worker.job || worker.job->id != ack.job_id() || worker.job->attempt != ack.attempt()) {
+      throw std::runtime_error(worker.name + ": ack of a job it does not run: " + ack.job_id());
+    }
+    Job& job = *worker.job;
+    if (ack.closed()) {
+      if (!ack.finished()) throw std::runtime_error(worker.name + ": job closed unfinished");
+      worker.job.reset();
+      ++finished_jobs_;
+      last_finished_ = Clock::now();
+      return;
+    }
+    for (int iteration : ack.iterations()) job.unacked.erase(iteration);
+    if (job.unacked.empty() && !job.finished_sent) {
+      farm::Envelope e;
+      e.mutable_finished()->set_job_id(job.id);
+      e.mutable_finished()->set_attempt(job.attempt);
+      e.mutable_finished()->set_iterations(job.iterations);
+      Send(worker, std::move(e));
+      job.finished_sent = true;
+    }
+  }
+
+  // As the real worker: free slots, and the progress of the running job (all iterations done).
+  void SendDueHeartbeats() {
+    const Clock::time_point now = Clock::now();
+    for (Worker& worker : workers_) {
+      if (!worker.welcomed || now - worker.last_heartbeat < heartbeat_period_) continue;
+      worker.last_heartbeat = now;
+      farm::Envelope e;
+      farm::Heartbeat* heartbeat = e.mutable_heartbeat();
+      heartbeat->set_free_slots(worker.job ? 0 : 1);
+      if (worker.job) {
+        farm::JobProgress* progress = heartbeat->add_progress();
+        progress->set_job_id(worker.job->id);
+        progress->set_attempt(worker.job->attempt);
+        progress->set_iteration(worker.job->iterations);
+      }
+      Send(worker, std::move(e));
+    }
+  }
+
+  int iterations_per_job_;
+  farm::IterationResult template_;
+  zmq::context_t context_{1};  // before the sockets: destroyed after them
+  std::vector<Worker> workers_;
+  std::vector<zmq::pollitem_t> items_;  // items_[w] polls workers_[w]
+  milliseconds heartbeat_period_{1'000};
+  int finished_jobs_ = 0;
+  std::int64_t iterations_sent_ = 0;
+  std::optional<Clock::time_point> first_assign_;
+  std::optional<Clock::time_point> last_finished_;
+};
+
+// ---- the store, read-only -----------------------------------------------------------------------
+
+// Row counts of a results store, read through a read-only connection.
+class StoreCounter {
+ public:
+  explicit StoreCounter(const fs::path& db) {
+    const std::string uri = "file:" + db.string() + "?mode=ro";
+    if (sqlite3_open_v2(uri.c_str(), &db_, SQLITE_OPEN_READONLY | SQLITE_OPEN_URI, nullptr) !=
+        SQLITE_OK) {
+      const std::string why = db_ != nullptr ? sqlite3_errmsg(db_) : "out of memory";
+      sqlite3_close(db_);
+      throw std::runtime_error("cannot open " + uri + ": " + why);
+    }
+    sqlite3_busy_timeout(db_, 5'000);
+  }
+  ~StoreCounter() { sqlite3_close(db_); }
+  StoreCounter(const StoreCounter&) = delete;
+  StoreCounter& operator=(const StoreCounter&) = delete;
+
+  std::int64_t Count(const std::string& table, const std::string& where = "") {
+    const std::string sql =
+        "SELECT count(*) FROM " + table + (where.empty() ? "" : " WHERE " + where);
+    sqlite3_stmt* statement = nullptr;
+    std::int64_t count = -1;
+    if (sqlite3_prepare_v2(db_, sql.c_str(), -1, &statement, nullptr) == SQLITE_OK &&
+        sqlite3_step(statement) == SQLITE_ROW) {
+      count = sqlite3_column_int64(statement, 0);
+    }
+    sqlite3_finalize(statement);
+    if (count < 0) throw std::runtime_error(sql + ": " + sqlite3_errmsg(db_));
+    return count;
+  }
+
+ private:
+  sqlite3* db_ = nullptr;
+};
+
+// Checks that the store holds exactly what the workers sent; returns the result rows it holds.
+std::int64_t CheckStore(const fs::path& db, int jobs, std::int64_t iterations) {
+  StoreCounter store(db);
+  std::string errors;
+  const std::int64_t done = store.Count("jobs", "state = 'done'");
+  if (done != jobs) {
+    errors += "\n  jobs done: " + std::to_string(done) + ", expected " + std::to_string(jobs);
+  }
+  std::int64_t rows = 0;
+  for (std::size_t t = 0; t < kResultTables.size(); ++t) {
+    const std::int64_t count = store.Count(kResultTables[t]);
+    const std::int64_t expected = iterations * kRowsPerIteration[t];
+    if (count != expected) {
+      errors += "\n  " + std::string(kResultTables[t]) + ": " + std::to_string(count) +
+                " rows, expected " + std::to_string(expected);
+    }
+    rows += count;
+  }
+  if (!errors.empty()) throw std::runtime_error("the store does not hold what was sent:" + errors);
+  return rows;
+}
+
+// ---- measurements -------------------------------------------------------------------------------
+
+struct Options {
+  std::string gpsfarm = GPS_GPSFARM_BINARY;
+  std::vector<int> workers = {1, 8, 32};
+  int dispatch_jobs = 400;
+  int dispatch_iterations = 1;
+  int ingest_jobs = 40;
+  int ingest_iterations = 50;
+  std::string tmpdir = fs::temp_directory_path().string();
+  int timeout_s = 60;
+  bool keep = false;
+};
+
+struct Scenario {
+  const char* name;
+  int jobs;
+  int iterations;
+};
+
+struct Measurement {
+  double wall_s = 0;
+  std::int64_t rows = 0;
+  double coordinator_cpu_s = 0;
+  double bench_cpu_s = 0;
+};
+
+double ProcessCpuSeconds() {
+  timespec t{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
+
+// Runs the farm until every job of the sweep is finished; `submit` is the `gpsfarm submit` child.
+Measurement RunFarm(const Options& options, const Scenario& scenario, Coordinator& coordinator,
+                    SimulatedFarm& farm, ChildProcess& submit) {
+  Measurement m;
+  std::optional<double> coordinator_cpu_start, bench_cpu_start;
+  int finished = 0;
+  Clock::time_point stall_deadline = Clock::now() + std::chrono::seconds(options.timeout_s);
+  while (farm.finished_jobs() < scenario.jobs) {
+    ThrowIfInterrupted();
+    farm.PollOnce(milliseconds(20));
+    if (farm.first_assign() && !coordinator_cpu_start) {
+      coordinator_cpu_start = coordinator.CpuSeconds();
+      bench_cpu_start = ProcessCpuSeconds();
+    }
+    if (const auto status = submit.Poll(); status && *status != 0) {
+      throw std::runtime_error("gpsfarm submit exited with status " + std::to_string(*status));
+    }
+    if (farm.finished_jobs() != finished) {
+      finished = farm.finished_jobs();
+      stall_deadline = Clock::now() + std::chrono::seconds(options.timeout_s);
+    } else if (Clock::now() > stall_deadline) {
+      throw std::runtime_error("no job finished for " + std::to_string(options.timeout_s) +
+                               " s (" + std::to_string(finished) + " of " +
+                               std::to_string(scenario.jobs) + " done)");
+    }
+  }
+  m.coordinator_cpu_s = coordinator.CpuSeconds() - coordinator_cpu_start.value_or(0.0);
+  m.bench_cpu_s = ProcessCpuSeconds() - bench_cpu_start.value_or(0.0);
+  m.wall_s = Seconds(*farm.last_finished() - *farm.first_assign());
+  if (const auto status = submit.Wait(milliseconds(10'000)); status != 0) {
+    throw std::runtime_error("gpsfarm submit did not exit with status 0");
+  }
+  return m;
+}
+
+// One measurement: a fresh coordinator and store, `workers` simulated workers, one sweep.
+Measurement MeasureOnce(const Options& options, const Scenario& scenario, int workers) {
+  TempDir dir(options.tmpdir, options.keep);
+  Coordinator coordinator(options.gpsfarm, dir.path());
+  try {
+    SimulatedFarm farm(coordinator.endpoint(), workers, scenario.iterations);
+    farm.WaitUntilWelcomed(milliseconds(10'000));
+    const fs::path sweep = dir.path() / "bench.yaml";
+    std::ofstream(sweep) << SweepText(scenario.jobs, scenario.iterations);
+    ChildProcess submit({options.gpsfarm, "submit", sweep.string(), "--coordinator",
+                         coordinator.endpoint()},
+                        dir.path() / "submit.log");
+    Measurement m = RunFarm(options, scenario, coordinator, farm, submit);
+    if (farm.iterations_sent() != std::int64_t{scenario.jobs} * scenario.iterations) {
+      throw std::runtime_error("the workers ran " + std::to_string(farm.iterations_sent()) +
+                               " iterations, the sweep has " +
+                               std::to_string(std::int64_t{scenario.jobs} * scenario.iterations));
+    }
+    m.rows = CheckStore(coordinator.db(), scenario.jobs, farm.iterations_sent());
+    coordinator.Stop();
+    return m;
+  } catch (const std::exception& e) {
+    throw std::runtime_error(std::string(e.what()) + "\ncoordinator log (last lines):\n" +
+                             coordinator.LogTail());
+  }
+}
+
+void PrintHeader() {
+  std::printf("%-10s %7s %6s %8s %8s %10s %10s %11s %11s %11s\n", "scenario", "workers", "jobs",
+              "iter/job", "wall_s", "jobs/s", "iter/s", "rows/s", "coord_cpu_s", "bench_cpu_s");
+}
+
+void PrintRow(const Scenario& s, int workers, const Measurement& m) {
+  const double iterations = static_cast<double>(s.jobs) * s.iterations;
+  std::printf("%-10s %7d %6d %8d %8.2f %10.1f %10.1f %11.0f %11.2f %11.2f\n", s.name, workers,
+              s.jobs, s.iterations, m.wall_s, s.jobs / m.wall_s, iterations / m.wall_s,
+              static_cast<double>(m.rows) / m.wall_s, m.coordinator_cpu_s, m.bench_cpu_s);
+  std::fflush(stdout);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Options options;
+  CLI::App app{"Coordinator dispatch and ingestion rates with simulated workers (prints a table)"};
+  app.add_option("--gpsfarm", options.gpsfarm, "The gpsfarm binary")->capture_default_str();
+  app.add_option("--workers", options.workers, "Simulated worker counts, one run each")
+      ->delimiter(',')
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  app.add_option("--dispatch-jobs", options.dispatch_jobs, "Jobs of the dispatch scenario")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  app.add_option("--dispatch-iterations", options.dispatch_iterations,
+                 "Iterations per job of the dispatch scenario")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  app.add_option("--ingest-jobs", options.ingest_jobs, "Jobs of the ingestion scenario")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  app.add_option("--ingest-iterations", options.ingest_iterations,
+                 "Iterations per job of the ingestion scenario")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  app.add_option("--tmpdir", options.tmpdir, "Where the stores and logs go (local disk)")
+      ->capture_default_str();
+  app.add_option("--timeout-s", options.timeout_s, "Give up when no job finishes for this long")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  app.add_flag("--keep", options.keep, "Keep each run's directory (store, coordinator log)");
+  CLI11_PARSE(app, argc, argv);
+  if (access(options.gpsfarm.c_str(), X_OK) != 0) {
+    std::fprintf(stderr, "farm_bench: %s is not an executable (give --gpsfarm PATH)\n",
+                 options.gpsfarm.c_str());
+    return 1;
+  }
+
+  std::signal(SIGINT, FarmBenchOnSignal);
+  std::signal(SIGTERM, FarmBenchOnSignal);
+  const Scenario scenarios[] = {
+      {"dispatch", options.dispatch_jobs, options.dispatch_iterations},
+      {"ingestion", options.ingest_jobs, options.ingest_iterations}};
+  std::printf("farm_bench: coordinator %s, stores in %s; %lld store rows per iteration\n",
+              options.gpsfarm.c_str(), options.tmpdir.c_str(),
+              static_cast<long long>(RowsPerIteration()));
+  PrintHeader();
+  try {
+    for (const Scenario& scenario : scenarios) {
+      for (int workers : options.workers) {
+        PrintRow(scenario, workers, MeasureOnce(options, scenario, workers));
+      }
+    }
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "farm_bench: error: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}
