@@ -49,6 +49,11 @@ int QueryInt(const fs::path& db, const std::string& sql) {
   return gps::testing::QueryStoreInt(db, sql);
 }
 
+std::string QueryText(const fs::path& db, const std::string& sql) {
+  const std::vector<std::string> rows = Query(db, sql);
+  return rows.empty() ? std::string() : rows.front();
+}
+
 std::vector<std::string> FinalRows(const fs::path& db) { return gps::testing::FinalStoreRows(db); }
 
 // Small real MD-GPS jobs: 2 experiments (or only CTRL) x `seeds` seeds x 3 iterations, a few
@@ -438,6 +443,75 @@ TEST_F(Farm, BadMessagesAreRefusedAndLoggedAndTheCoordinatorKeepsServing) {
     ++refused;
   }
   EXPECT_EQ(refused, 5) << log;
+}
+
+// A worker whose results the store refuses (here: two phases of the same name) must not keep the
+// job forever by re-sending them: the attempt fails with the store's reason and the worker gets a
+// Cancel; with a budget of one attempt the job is failed, with that reason on record.
+TEST_F(Farm, ResultsTheStoreRefusesFailTheAttemptInsteadOfLoopingForever) {
+  const fs::path db = dir_ / "farm.db";
+  std::string endpoint;
+  auto coordinator = StartCoordinator(db, "*", &endpoint, "main");
+  zmq::context_t context(1);
+  auto connect = [&](zmq::socket_t& socket) {
+    socket.set(zmq::sockopt::linger, 0);
+    socket.connect(endpoint);
+  };
+  auto receive = [](zmq::socket_t& socket) -> std::optional<gps::farm::Envelope> {
+    std::vector<zmq::pollitem_t> items = {{socket.handle(), 0, ZMQ_POLLIN, 0}};
+    zmq::poll(items, milliseconds(10'000));
+    zmq::message_t message;
+    if (!socket.recv(message, zmq::recv_flags::dontwait)) return std::nullopt;
+    gps::farm::Envelope e;
+    if (!gps::client::Decode(message.data(), message.size(), &e).ok) return std::nullopt;
+    return e;
+  };
+  zmq::socket_t client(context, zmq::socket_type::dealer);
+  connect(client);
+  gps::farm::Envelope submit;
+  submit.mutable_submit()->set_sweep_text(SweepText(1, /*both_experiments=*/false));
+  submit.mutable_submit()->set_max_attempts(1);
+  client.send(zmq::buffer(gps::client::Encode(submit)), zmq::send_flags::none);
+  const auto submitted = receive(client);
+  ASSERT_TRUE(submitted.has_value() && submitted->has_submit_reply());
+  ASSERT_EQ(submitted->submit_reply().new_jobs(), 1) << submitted->submit_reply().error();
+
+  zmq::socket_t worker(context, zmq::socket_type::dealer);
+  connect(worker);
+  gps::farm::Envelope hello;
+  hello.mutable_hello()->set_worker("bad-worker");
+  hello.mutable_hello()->set_host("test");
+  hello.mutable_hello()->set_slots(1);
+  worker.send(zmq::buffer(gps::client::Encode(hello)), zmq::send_flags::none);
+  std::optional<gps::farm::Envelope> assign;
+  for (int i = 0; i < 5 && !(assign && assign->has_assign()); ++i) assign = receive(worker);
+  ASSERT_TRUE(assign.has_value() && assign->has_assign());
+
+  gps::farm::Envelope results;
+  results.mutable_results()->set_job_id(assign->assign().job_id());
+  results.mutable_results()->set_attempt(assign->assign().attempt());
+  gps::farm::IterationResult* r = results.mutable_results()->add_iterations();
+  r->set_iteration(1);
+  r->set_sampler("sub");
+  r->set_anchor("sub");
+  r->add_step_mult(1.0);
+  for (int k = 0; k < 2; ++k) {
+    gps::farm::PhaseSeconds* phase = r->add_seconds();
+    phase->set_phase("sample");  // twice: the store refuses the record
+    phase->set_seconds(0.1);
+  }
+  worker.send(zmq::buffer(gps::client::Encode(results)), zmq::send_flags::none);
+  std::optional<gps::farm::Envelope> cancel;
+  for (int i = 0; i < 5 && !(cancel && cancel->has_cancel()); ++i) cancel = receive(worker);
+  ASSERT_TRUE(cancel.has_value() && cancel->has_cancel());
+  EXPECT_NE(cancel->cancel().reason().find("results refused by the store"), std::string::npos)
+      << cancel->cancel().reason();
+  EXPECT_EQ(QueryText(db, "SELECT state FROM jobs"), "failed");
+  EXPECT_EQ(QueryText(db, "SELECT outcome FROM attempts"), "failed");
+  EXPECT_NE(QueryText(db, "SELECT error FROM jobs").find("phase names must be unique"),
+            std::string::npos);
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM iterations"), 0);
+  EXPECT_TRUE(coordinator->running());
 }
 
 // Security by default (issue 4 item 8): a non-loopback bind is refused without CURVE keys or

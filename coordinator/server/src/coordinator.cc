@@ -711,8 +711,20 @@ class Coordinator {
       } else if (outcome.status.code() == store::Status::Code::kFenced) {
         SendCancel(p.routing_id, p.batch.job_id, p.batch.attempt, outcome.status.message());
       } else {
-        Log()->error("results of job {} attempt {} refused by the store: {}", p.batch.job_id,
-                     p.batch.attempt, outcome.status.ToString());
+        // Invalid rows (the store validates every record): re-sending them would be refused again
+        // forever while the heartbeats keep the lease alive, so the attempt ends here as failed
+        // (transient: another worker, perhaps of another build, may send valid rows) and the
+        // worker is told to stop.
+        const std::string reason = "attempt " + std::to_string(p.batch.attempt) +
+                                   ": results refused by the store: " + outcome.status.message();
+        Log()->error("job {} {}", p.batch.job_id, reason);
+        const scheduler::Decision d = scheduler_.Failed(p.batch.job_id, p.batch.attempt, reason,
+                                                        scheduler::FailureKind::kTransient);
+        if (d.accepted()) {
+          PersistEnd(p.batch.job_id, p.batch.attempt, d.phase, store::AttemptOutcome::kFailed,
+                     reason, now);
+        }
+        SendCancel(p.routing_id, p.batch.job_id, p.batch.attempt, reason);
       }
     }
     pending_.clear();

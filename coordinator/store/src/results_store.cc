@@ -257,17 +257,25 @@ constexpr const char* kActiveJobsSql =
     "SELECT j.job_hex, e.sweep_id, j.experiment_id, j.seed, j.state, j.current_attempt, "
     "j.attempts_used, j.max_attempts, j.worker FROM jobs j JOIN experiments e USING(experiment_id) "
     "WHERE j.state IN ('queued', 'running') ORDER BY e.sweep_id, j.experiment_id, j.seed";
-// Filters: ?1 sweep name, ?2 experiment name, ?3 job hex; '' means any.
+#define GPS_JOB_DETAILS_SELECT                                                              \
+  "SELECT s.name, e.name, e.paper_code, ej.seed, j.job_hex, j.state, j.current_attempt, "   \
+  "j.attempts_used, j.max_attempts, j.worker, "                                             \
+  "COALESCE((SELECT max(i.iteration) FROM iterations i "                                    \
+  "          WHERE i.job_id = j.job_id AND i.attempt = j.current_attempt), 0), "            \
+  "j.lease_expiry_ms, j.started_ms, j.finished_ms, j.error, j.job_id "                      \
+  "FROM experiment_jobs ej JOIN experiments e ON e.experiment_id = ej.experiment_id "       \
+  "JOIN sweeps s ON s.sweep_id = e.sweep_id JOIN jobs j ON j.job_id = ej.job_id "
+// Filters: ?1 sweep name, ?2 experiment name; '' means any.
 constexpr const char* kJobDetailsSql =
-    "SELECT s.name, e.name, e.paper_code, ej.seed, j.job_hex, j.state, j.current_attempt, "
-    "j.attempts_used, j.max_attempts, j.worker, "
-    "COALESCE((SELECT max(i.iteration) FROM iterations i "
-    "          WHERE i.job_id = j.job_id AND i.attempt = j.current_attempt), 0), "
-    "j.lease_expiry_ms, j.started_ms, j.finished_ms, j.error, j.job_id "
-    "FROM experiment_jobs ej JOIN experiments e ON e.experiment_id = ej.experiment_id "
-    "JOIN sweeps s ON s.sweep_id = e.sweep_id JOIN jobs j ON j.job_id = ej.job_id "
-    "WHERE (?1 = '' OR s.name = ?1) AND (?2 = '' OR e.name = ?2) AND (?3 = '' OR j.job_hex = ?3) "
+    GPS_JOB_DETAILS_SELECT
+    "WHERE (?1 = '' OR s.name = ?1) AND (?2 = '' OR e.name = ?2) "
     "ORDER BY s.sweep_id, e.experiment_id, ej.seed";
+// One job by ?1 = job hex. A separate statement so that SQLite can use the job_hex index (an
+// "?x = '' OR" filter defeats it and scanned every job of the store on each grant and finish).
+constexpr const char* kJobDetailsByHexSql =
+    GPS_JOB_DETAILS_SELECT
+    "WHERE j.job_hex = ?1 ORDER BY s.sweep_id, e.experiment_id, ej.seed";
+#undef GPS_JOB_DETAILS_SELECT
 constexpr const char* kCancelCandidatesSql =
     "SELECT DISTINCT j.job_id, j.job_hex, j.state, j.current_attempt, j.worker "
     "FROM experiment_jobs ej JOIN experiments e ON e.experiment_id = ej.experiment_id "
@@ -368,7 +376,7 @@ struct ResultsStore::Impl {
   Statement find_job, find_sweep, insert_sweep, update_sweep, insert_submission, find_experiment,
       insert_experiment, insert_job, find_membership, insert_membership, upsert_worker, grant_job,
       insert_attempt, end_attempt, finish_job, requeue_job, attempt_history, insert_iteration,
-      insert_cost, insert_condition, insert_phase, insert_distance, active_jobs, job_details,
+      insert_cost, insert_condition, insert_phase, insert_distance, active_jobs, job_details, job_details_by_hex,
       cancel_candidates, read_iterations, read_costs, read_conditions, read_phases, read_distances;
 
   ~Impl() {
@@ -426,6 +434,7 @@ struct ResultsStore::Impl {
         {&insert_distance, kInsertDistanceSql},
         {&active_jobs, kActiveJobsSql},
         {&job_details, kJobDetailsSql},
+        {&job_details_by_hex, kJobDetailsByHexSql},
         {&cancel_candidates, kCancelCandidatesSql},
         {&read_iterations, kReadIterationsSql},
         {&read_costs, kReadCostsSql},
@@ -743,29 +752,38 @@ struct ResultsStore::Impl {
                  std::vector<JobDetail>* out, std::vector<std::int64_t>* rowids,
                  std::vector<std::string>* paper_codes) {
     out->clear();
-    ScopedReset reset(job_details);
-    job_details.Bind(1, sweep);
-    job_details.Bind(2, experiment);
-    job_details.Bind(3, job_hex);
+    // A job id, when given, is the whole filter (a job id names one job in every sweep).
+    Statement& q = job_hex.empty() ? job_details : job_details_by_hex;
+    ScopedReset reset(q);
+    if (job_hex.empty()) {
+      q.Bind(1, sweep);
+      q.Bind(2, experiment);
+    } else {
+      q.Bind(1, job_hex);
+    }
     int rc;
-    while ((rc = job_details.Step()) == SQLITE_ROW) {
+    while ((rc = q.Step()) == SQLITE_ROW) {
+      if (!job_hex.empty() && ((!sweep.empty() && q.Text(0) != sweep) ||
+                               (!experiment.empty() && q.Text(1) != experiment))) {
+        continue;
+      }
       JobDetail d;
-      d.sweep = job_details.Text(0);
-      d.experiment = job_details.Text(1);
-      if (paper_codes != nullptr) paper_codes->push_back(job_details.Text(2));
-      d.seed = job_details.Int(3);
-      d.job_id = job_details.Text(4);
-      d.state = ParseJobState(job_details.Text(5)).value_or(JobState::kFailed);
-      d.current_attempt = static_cast<int>(job_details.Int(6));
-      d.attempts_used = static_cast<int>(job_details.Int(7));
-      d.max_attempts = static_cast<int>(job_details.Int(8));
-      d.worker = job_details.Text(9);
-      d.last_iteration = static_cast<int>(job_details.Int(10));
-      d.lease_expiry_ms = job_details.OptInt(11);
-      d.started_ms = job_details.OptInt(12);
-      d.finished_ms = job_details.OptInt(13);
-      d.error = job_details.Text(14);
-      if (rowids != nullptr) rowids->push_back(job_details.Int(15));
+      d.sweep = q.Text(0);
+      d.experiment = q.Text(1);
+      if (paper_codes != nullptr) paper_codes->push_back(q.Text(2));
+      d.seed = q.Int(3);
+      d.job_id = q.Text(4);
+      d.state = ParseJobState(q.Text(5)).value_or(JobState::kFailed);
+      d.current_attempt = static_cast<int>(q.Int(6));
+      d.attempts_used = static_cast<int>(q.Int(7));
+      d.max_attempts = static_cast<int>(q.Int(8));
+      d.worker = q.Text(9);
+      d.last_iteration = static_cast<int>(q.Int(10));
+      d.lease_expiry_ms = q.OptInt(11);
+      d.started_ms = q.OptInt(12);
+      d.finished_ms = q.OptInt(13);
+      d.error = q.Text(14);
+      if (rowids != nullptr) rowids->push_back(q.Int(15));
       out->push_back(std::move(d));
     }
     if (rc != SQLITE_DONE) return SqliteError("reading jobs");
