@@ -49,6 +49,17 @@ int QueryInt(const fs::path& db, const std::string& sql) {
   return gps::testing::QueryStoreInt(db, sql);
 }
 
+// The next envelope on a raw DEALER socket within 10 s; nullopt if none came or it did not decode.
+std::optional<gps::farm::Envelope> ReceiveEnvelope(zmq::socket_t& socket) {
+  std::vector<zmq::pollitem_t> items = {{socket.handle(), 0, ZMQ_POLLIN, 0}};
+  zmq::poll(items, milliseconds(10'000));
+  zmq::message_t message;
+  if (!socket.recv(message, zmq::recv_flags::dontwait)) return std::nullopt;
+  gps::farm::Envelope e;
+  if (!gps::client::Decode(message.data(), message.size(), &e).ok) return std::nullopt;
+  return e;
+}
+
 std::string QueryText(const fs::path& db, const std::string& sql) {
   const std::vector<std::string> rows = Query(db, sql);
   return rows.empty() ? std::string() : rows.front();
@@ -380,15 +391,7 @@ TEST_F(Farm, BadMessagesAreRefusedAndLoggedAndTheCoordinatorKeepsServing) {
   zmq::socket_t socket(context, zmq::socket_type::dealer);
   socket.set(zmq::sockopt::linger, 0);
   socket.connect(endpoint);
-  auto reply = [&socket]() -> std::optional<gps::farm::Envelope> {
-    std::vector<zmq::pollitem_t> items = {{socket.handle(), 0, ZMQ_POLLIN, 0}};
-    zmq::poll(items, milliseconds(10'000));
-    zmq::message_t message;
-    if (!socket.recv(message, zmq::recv_flags::dontwait)) return std::nullopt;
-    gps::farm::Envelope e;
-    if (!gps::client::Decode(message.data(), message.size(), &e).ok) return std::nullopt;
-    return e;
-  };
+  auto reply = [&socket] { return ReceiveEnvelope(socket); };
   auto expect_error = [&](gps::farm::Error::Code code, const std::string& what) {
     const auto e = reply();
     ASSERT_TRUE(e.has_value()) << what;
@@ -457,22 +460,13 @@ TEST_F(Farm, ResultsTheStoreRefusesFailTheAttemptInsteadOfLoopingForever) {
     socket.set(zmq::sockopt::linger, 0);
     socket.connect(endpoint);
   };
-  auto receive = [](zmq::socket_t& socket) -> std::optional<gps::farm::Envelope> {
-    std::vector<zmq::pollitem_t> items = {{socket.handle(), 0, ZMQ_POLLIN, 0}};
-    zmq::poll(items, milliseconds(10'000));
-    zmq::message_t message;
-    if (!socket.recv(message, zmq::recv_flags::dontwait)) return std::nullopt;
-    gps::farm::Envelope e;
-    if (!gps::client::Decode(message.data(), message.size(), &e).ok) return std::nullopt;
-    return e;
-  };
   zmq::socket_t client(context, zmq::socket_type::dealer);
   connect(client);
   gps::farm::Envelope submit;
   submit.mutable_submit()->set_sweep_text(SweepText(1, /*both_experiments=*/false));
   submit.mutable_submit()->set_max_attempts(1);
   client.send(zmq::buffer(gps::client::Encode(submit)), zmq::send_flags::none);
-  const auto submitted = receive(client);
+  const auto submitted = ReceiveEnvelope(client);
   ASSERT_TRUE(submitted.has_value() && submitted->has_submit_reply());
   ASSERT_EQ(submitted->submit_reply().new_jobs(), 1) << submitted->submit_reply().error();
 
@@ -484,7 +478,7 @@ TEST_F(Farm, ResultsTheStoreRefusesFailTheAttemptInsteadOfLoopingForever) {
   hello.mutable_hello()->set_slots(1);
   worker.send(zmq::buffer(gps::client::Encode(hello)), zmq::send_flags::none);
   std::optional<gps::farm::Envelope> assign;
-  for (int i = 0; i < 5 && !(assign && assign->has_assign()); ++i) assign = receive(worker);
+  for (int i = 0; i < 5 && !(assign && assign->has_assign()); ++i) assign = ReceiveEnvelope(worker);
   ASSERT_TRUE(assign.has_value() && assign->has_assign());
 
   gps::farm::Envelope results;
@@ -502,7 +496,7 @@ TEST_F(Farm, ResultsTheStoreRefusesFailTheAttemptInsteadOfLoopingForever) {
   }
   worker.send(zmq::buffer(gps::client::Encode(results)), zmq::send_flags::none);
   std::optional<gps::farm::Envelope> cancel;
-  for (int i = 0; i < 5 && !(cancel && cancel->has_cancel()); ++i) cancel = receive(worker);
+  for (int i = 0; i < 5 && !(cancel && cancel->has_cancel()); ++i) cancel = ReceiveEnvelope(worker);
   ASSERT_TRUE(cancel.has_value() && cancel->has_cancel());
   EXPECT_NE(cancel->cancel().reason().find("results refused by the store"), std::string::npos)
       << cancel->cancel().reason();
