@@ -558,6 +558,55 @@ TEST_F(Farm, NonLoopbackBindNeedsCurveKeysOrInsecure) {
   EXPECT_EQ(curve.Wait(20'000), 0);
 }
 
+// SIGHUP makes a CURVE coordinator re-read its allow-list: a worker refused before is admitted once
+// its key is listed, without a restart, and runs the queued job; a list that no longer loads keeps
+// the old one (and says so).
+TEST_F(Farm, AllowListIsReloadedOnSighup) {
+  const fs::path keys = dir_ / "keys";
+  MakeKeys(keys, "coordinator");
+  MakeKeys(keys, "client");
+  const std::string late_key = MakeKeys(keys, "late-worker");
+  const fs::path allow = dir_ / "allow";
+  fs::create_directories(allow);
+  fs::copy_file(keys / "client.pub", allow / "client.pub");
+  const fs::path db = dir_ / "farm.db";
+  std::string endpoint;
+  auto coordinator = StartCoordinator(db, "*", &endpoint, "curve", "3000",
+                                      {"--curve-secret", (keys / "coordinator.key").string(),
+                                       "--allow", allow.string()});
+  const fs::path sweep = dir_ / "sweep.yaml";
+  std::ofstream(sweep) << SweepText(1, /*both_experiments=*/false);
+  int status = -1;
+  const std::string submitted = Client(
+      Concat({"submit", sweep.string(), "--coordinator", endpoint}, CurveArgs(keys, "client")),
+      &status, "submit");
+  ASSERT_EQ(status, 0) << submitted;
+
+  auto worker = StartWorker(endpoint, "late", 1, CurveArgs(keys, "late-worker"));
+  ASSERT_TRUE(WaitFor(
+      [&] { return Contains(coordinator->Log(), "refused CURVE key " + late_key); }, 20'000))
+      << coordinator->Log();
+  fs::copy_file(keys / "late-worker.pub", allow / "late-worker.pub");
+  coordinator->Signal(SIGHUP);
+  EXPECT_TRUE(WaitFor([&] { return Contains(coordinator->Log(), "2 admitted client keys (were 1)"); },
+                      10'000))
+      << coordinator->Log();
+  EXPECT_TRUE(WaitFor([&] { return QueryInt(db, "SELECT count(*) FROM jobs WHERE state = 'done'") == 1; },
+                      120'000))
+      << coordinator->Log() << worker->Log();
+
+  // A broken list is not applied: the admitted keys stay.
+  std::ofstream(allow / "broken.pub") << "not a key\n";
+  coordinator->Signal(SIGHUP);
+  EXPECT_TRUE(WaitFor([&] { return Contains(coordinator->Log(), "not reloaded, keeping the 2"); },
+                      10'000))
+      << coordinator->Log();
+  worker->Signal(SIGTERM);
+  EXPECT_EQ(worker->Wait(20'000), 0) << worker->Log();
+  coordinator->Signal(SIGTERM);
+  EXPECT_EQ(coordinator->Wait(20'000), 0) << coordinator->Log();
+}
+
 // Issue 4 item 8: a CURVE coordinator with an allow-list. A worker with an unlisted key cannot
 // connect (its job stays queued; the refusal is logged with the key on both sides); a client with
 // an unlisted key, without keys or with the wrong server key gets no reply (a clear error, and a

@@ -39,8 +39,10 @@ using client::PollIgnoringSignals;
 using scheduler::TimeMs;
 
 std::atomic<int> g_stop_signal{0};
+std::atomic<bool> g_reload_signal{false};  // SIGHUP: re-read the CURVE allow-list
 // C linkage puts the name in the global symbol table despite the unnamed namespace: keep it unique.
 extern "C" void GpsServerOnStopSignal(int signal) { g_stop_signal.store(signal); }
+extern "C" void GpsServerOnReloadSignal(int) { g_reload_signal.store(true); }
 
 std::shared_ptr<spdlog::logger> Log() {
   static std::shared_ptr<spdlog::logger> logger = [] {
@@ -154,13 +156,20 @@ class ZapHandler {
 
   ZapHandler(zmq::context_t& context, const std::vector<client::AllowedKey>& allowed)
       : socket_(context, zmq::socket_type::rep) {
+    Admit(allowed);
+    socket_.set(zmq::sockopt::linger, 0);
+    socket_.bind(kEndpoint);  // before any CURVE server socket binds (RFC 27)
+  }
+
+  // Replaces the admitted keys (SIGHUP). Only handshakes after this see the new list: a peer
+  // already connected keeps its connection until it reconnects.
+  void Admit(const std::vector<client::AllowedKey>& allowed) {
+    names_.clear();
     for (const client::AllowedKey& key : allowed) {
       std::string binary(32, '\0');
       zmq_z85_decode(reinterpret_cast<std::uint8_t*>(binary.data()), key.public_key.c_str());
       names_.emplace(std::move(binary), key.name);
     }
-    socket_.set(zmq::sockopt::linger, 0);
-    socket_.bind(kEndpoint);  // before any CURVE server socket binds (RFC 27)
   }
 
   zmq::socket_t& socket() { return socket_; }
@@ -394,6 +403,7 @@ class Coordinator {
     }
     while (g_stop_signal.load() == 0) {
       PollIgnoringSignals(items, std::chrono::milliseconds(PollTimeoutMs()));
+      if (g_reload_signal.exchange(false)) ReloadAllowList();
       const TimeMs now = clock_.NowMs();
       if (zap_ && (items[1].revents & ZMQ_POLLIN)) zap_->Serve(now);
       if (zap_ && (items[2].revents & ZMQ_POLLIN)) LogFailedHandshakes(now);
@@ -1073,6 +1083,27 @@ class Coordinator {
   zmq::context_t context_{1};
   zmq::socket_t socket_;
   std::unique_ptr<ZapHandler> zap_;  // CURVE only; closed before the context
+
+  // SIGHUP: the allow-list is read again, so a new worker's key can be admitted (or a key
+  // withdrawn) without restarting the coordinator. A list that does not load keeps the old one.
+  void ReloadAllowList() {
+    if (!zap_) {
+      Log()->info("SIGHUP: no CURVE allow-list to reload (CURVE is off)");
+      return;
+    }
+    std::vector<client::AllowedKey> allowed;
+    std::string why;
+    if (!client::LoadAllowList(options_.allow_path, &allowed, &why)) {
+      Log()->error("SIGHUP: allow-list {} not reloaded, keeping the {} admitted keys: {}",
+                   options_.allow_path, zap_->admitted_count(), why);
+      return;
+    }
+    const std::size_t before = zap_->admitted_count();
+    zap_->Admit(allowed);
+    Log()->info("SIGHUP: allow-list {} reloaded: {} admitted client keys (were {}); connected "
+                "peers keep their connections",
+                options_.allow_path, zap_->admitted_count(), before);
+  }
   std::unique_ptr<client::HandshakeWatch> handshakes_;  // CURVE only: the ROUTER's failures
   struct RateLimit {
     TimeMs logged_ms = 0;
@@ -1172,6 +1203,8 @@ int RunCoordinator(const CoordinatorOptions& options) {
   g_stop_signal.store(0);
   std::signal(SIGINT, GpsServerOnStopSignal);
   std::signal(SIGTERM, GpsServerOnStopSignal);
+  g_reload_signal.store(false);
+  std::signal(SIGHUP, GpsServerOnReloadSignal);
   Coordinator coordinator(options, std::move(results), std::move(curve));
   return coordinator.Run();
 }

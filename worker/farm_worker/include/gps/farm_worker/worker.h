@@ -13,7 +13,7 @@
 // running job back at once and exits. CURVE (issue 4, item 8): with --curve-secret and --server-key
 // every socket, including each reconnect's new one, is a CURVE client; a failed handshake (key
 // refused, CURVE on one side only) is logged as such. The worker keeps retrying, so it joins once
-// its key is listed and the coordinator restarted (the allow-list is read at start).
+// its key is listed (the coordinator re-reads its allow-list on SIGHUP, or at a restart).
 
 #include <cstdint>
 #include <string>
