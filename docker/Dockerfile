@@ -3,7 +3,9 @@
 #
 # Build from the repository root (the build context must be the root; docker/Dockerfile.dockerignore
 # keeps local build directories out of it):
-#   docker build -f docker/Dockerfile -t gpsfarm .
+#   docker build -f docker/Dockerfile --build-arg GPS_VERSION="$(git describe --always --dirty)" -t gpsfarm .
+# (.git stays out of the build context, so the version `gpsfarm --version` reports and the store
+# records per attempt comes from that argument; without it, "unknown".)
 # Run:
 #   docker run --rm gpsfarm --help
 #   docker run --rm -v "$PWD/sweeps:/sweeps:ro" -v gpsfarm-data:/data gpsfarm run /sweeps/quickstart.yaml
@@ -17,7 +19,9 @@ COPY scripts/install-deps.sh /src/scripts/install-deps.sh
 RUN bash /src/scripts/install-deps.sh && rm -rf /var/lib/apt/lists/*
 
 COPY . /src
+ARG GPS_VERSION=unknown
 RUN cmake -S /src -B /src/build -DCMAKE_BUILD_TYPE=Release -DGPS_BUILD_TESTS=OFF \
+          -DGPS_VERSION="${GPS_VERSION}" \
           -DGPS_BUILD_BENCHMARKS=OFF \
  && cmake --build /src/build -j"$(nproc)" --target gpsfarm \
  && install -m 0755 /src/build/gpsfarm /usr/local/bin/gpsfarm \

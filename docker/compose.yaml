@@ -21,6 +21,9 @@ x-image: &image
   build:
     context: ..
     dockerfile: docker/Dockerfile
+    args:
+      # GPS_VERSION="$(git describe --always --dirty)" docker compose build
+      GPS_VERSION: ${GPS_VERSION:-unknown}
   init: true  # a minimal init as PID 1 forwards signals and reaps children
 
 services:

@@ -1,8 +1,10 @@
 # The version source is regenerated at every build (write_version.cmake rewrites it only when
 # `git describe` changes), so a commit never leaves a stale version in the binary.
+set(GPS_VERSION "" CACHE STRING "Source version to report instead of `git describe` (builds without .git)")
 set(GPS_VERSION_SOURCE ${CMAKE_CURRENT_BINARY_DIR}/version.cc)
 add_custom_target(gps_version_source
   COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DOUT=${GPS_VERSION_SOURCE}
+          -DVERSION_OVERRIDE=${GPS_VERSION}
           -P ${CMAKE_CURRENT_SOURCE_DIR}/write_version.cmake
   BYPRODUCTS ${GPS_VERSION_SOURCE}
   COMMENT "Checking the source version"

@@ -1,9 +1,13 @@
 # Writes OUT (a C++ source defining gps::SoftwareVersion()) from `git describe` of SOURCE_DIR.
 # Run at every build (see CMakeLists.txt); the file is rewritten only when the text changes, so an
 # unchanged version recompiles nothing. Without git (a source tarball) the version is "unknown".
+# VERSION_OVERRIDE (from -DGPS_VERSION=...) wins: a build without the .git directory, such as
+# docker/Dockerfile's, passes the version it was given.
 find_package(Git QUIET)
 set(version "unknown")
-if(GIT_FOUND)
+if(NOT VERSION_OVERRIDE STREQUAL "")
+  set(version "${VERSION_OVERRIDE}")
+elseif(GIT_FOUND)
   execute_process(COMMAND ${GIT_EXECUTABLE} -C ${SOURCE_DIR} describe --always --dirty --abbrev=12
                   OUTPUT_VARIABLE described RESULT_VARIABLE rc ERROR_QUIET
                   OUTPUT_STRIP_TRAILING_WHITESPACE)
