@@ -1,5 +1,5 @@
 // `gpsfarm train` as a user runs it: the JSON-lines contract, determinism across processes, and the
-// exit statuses for bad arguments.
+// exit statuses for bad arguments and for a numerical failure.
 
 #include <fstream>
 #include <sstream>
@@ -16,6 +16,7 @@ namespace {
 using testing::RunProcess;
 
 const std::string kQuickstart = std::string(GPS_SOURCE_DIR) + "/sweeps/quickstart.yaml";
+const std::string kThesis = std::string(GPS_SOURCE_DIR) + "/sweeps/thesis.yaml";
 
 std::vector<std::string> Lines(const std::string& text) {
   std::vector<std::string> lines;
@@ -99,6 +100,27 @@ TEST(TrainCommand, BadArgumentsExitTwoWithAMessage) {
                                      "--jsonl", "/nonexistent-dir/x.jsonl"});
   EXPECT_EQ(bad_jsonl.exit_code, 2);
   EXPECT_NE(bad_jsonl.err.find("--jsonl"), std::string::npos) << bad_jsonl.err;
+}
+
+// Exit status 3 (issue 3 item 9). A deterministic numerical failure: with the C-step's anchor
+// fallback switched off (the reference's behaviour), random initialisation seed 3 meets a condition
+// for which no η gives a positive-definite solution in iteration 5. The run must stop there, name
+// iteration, condition and phase, and still have written the 4 iterations that completed.
+TEST(TrainCommand, NumericalFailureExitsThreeNamingWhereAfterWritingCompletedIterations) {
+  const std::string jsonl = ::testing::TempDir() + "train_failure.jsonl";
+  const auto r = RunProcess({GPSFARM_BINARY, "train", kThesis, "--experiment", "RQ2-A", "--seed", "3",
+                             "--set", "c_step.anchor_fallback=false", "--iterations", "8", "--quiet",
+                             "--jsonl", jsonl});
+  EXPECT_EQ(r.exit_code, 3) << r.err;
+  EXPECT_NE(r.err.find("iteration 5, condition 3, phase c_step: failed to find a PD solution"),
+            std::string::npos)
+      << r.err;
+  std::ifstream in(jsonl);
+  std::stringstream text;
+  text << in.rdbuf();
+  const std::vector<std::string> lines = Lines(text.str());
+  ASSERT_EQ(lines.size(), 4u);
+  EXPECT_EQ(lines.back().rfind("{\"iteration\":4,", 0), 0u) << lines.back().substr(0, 40);
 }
 
 }  // namespace
