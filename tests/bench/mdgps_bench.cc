@@ -28,7 +28,10 @@ int main(int argc, char** argv) {
   for (int p = 0; p < gps::mdgps::kNumPhases; ++p) {
     std::printf(" %10s", gps::mdgps::PhaseName(static_cast<Phase>(p)));
   }
-  std::printf(" %10s %12s %8s\n", "total_s", "median_cost", "unstable");
+  // pi_var: mean variance of π_θ's closed-form covariance (trace / dU, eq. 5.25), which scales the
+  // exploration noise of its samples; sub_var: the same for the sub-policies' C_t, averaged over
+  // conditions and steps. Printed to watch the exploration noise, not for the timing.
+  std::printf(" %10s %12s %8s %10s %10s\n", "total_s", "median_cost", "unstable", "pi_var", "sub_var");
   double phase_total[gps::mdgps::kNumPhases] = {};
   const auto start = std::chrono::steady_clock::now();
   gps::mdgps::MdgpsRun run(options, seed);
@@ -40,7 +43,18 @@ int main(int argc, char** argv) {
       phase_total[p] += r.seconds[p];
       total += r.seconds[p];
     }
-    std::printf(" %10.3f %12.4g %8d\n", total, r.MedianSampleCost(), r.unstable_count);
+    const double dU = static_cast<double>(run.global_policy().covariance().rows());
+    const double pi_var = run.global_policy().covariance().trace() / dU;
+    double sub_var = 0.0;
+    int terms = 0;
+    for (int m = 0; m < options.conditions; ++m) {
+      for (const Eigen::MatrixXd& c : run.sub_policy(m).cov) {
+        sub_var += c.trace() / dU;
+        ++terms;
+      }
+    }
+    std::printf(" %10.3f %12.4g %8d %10.3g %10.3g\n", total, r.MedianSampleCost(), r.unstable_count,
+                pi_var, sub_var / terms);
     std::fflush(stdout);
   });
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
