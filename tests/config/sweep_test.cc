@@ -425,6 +425,12 @@ TEST(DeriveSweepText, RefusesBadOverridesNamesAndAnExistingBlock) {
   EXPECT_NE(error_of("{name: s, seeds: 1, experiments: {a: {}}}", {"t", {}}).find("on one line"),
             std::string::npos);
   EXPECT_EQ(DeriveSweepText(text, "s.yaml", {}), text);  // nothing asked, nothing changed
+  // A rename alone is fine with an existing block.
+  EXPECT_EQ(LoadSweepText(DeriveSweepText(text + "overrides: {iterations: 3}\n", "s.yaml", {"t", {}}),
+                          "t.yaml")
+                .experiments[0]
+                .config.iterations(),
+            3);
 }
 
 TEST(SweepErrors, UnknownKeyWithSuggestion) {

@@ -604,7 +604,7 @@ std::string DeriveSweepText(const std::string& text, const std::string& source_n
   ApplyOverrides(&probe, derivation.overrides);
 
   const YAML::Node root = YAML::Load(text);
-  if (root["overrides"]) {
+  if (!derivation.overrides.empty() && root["overrides"]) {
     refuse("overrides", "the file already has an 'overrides' block; add the settings there "
                         "instead of using --set");
   }
