@@ -4,6 +4,8 @@
 #   runs/thesis-smooth.db           the same file, --set demonstrator.gains=smooth
 #   runs/thesis-smooth-diagonal.db  and --set policy.covariance=diagonal (the reference's π_θ
 #                                   covariance, which the thesis's code used)
+#   runs/squiggly-scaled.db         sweeps/squiggly-scaled.yaml (squiggly demonstrations at a tenth
+#                                   of the thesis's input-noise variances, smooth gains)
 # A store that does not exist yet is produced first with `gpsfarm run` (about 20 min each with 2
 # workers on a 2-core machine); an existing one is reused as it is (a finished sweep adds nothing).
 # Then `gpsfarm report` writes each report into runs/<sweep>-report/ and the files the document
@@ -22,11 +24,12 @@ mkdir -p runs
 report_options=(--at 1 --at 5 --at 6 --at 10 --at 15 --at 20 --at 30 --at 50
                 --level 0.358 --level-of RQ4-A --level-of RQ-CTRL --policy-figures)
 
+# regenerate STORE SWEEP_FILE [run options...]
 regenerate() {
-  local name="$1"
-  shift
+  local name="$1" sweep="$2"
+  shift 2
   if [[ ! -f "runs/$name.db" ]]; then
-    (cd runs && "$gpsfarm" run ../sweeps/thesis.yaml "$@" --db "$name.db" --out "$name-report")
+    (cd runs && "$gpsfarm" run "../$sweep" "$@" --db "$name.db" --out "$name-report")
   fi
   rm -rf "runs/$name-report"
   "$gpsfarm" report --db "runs/$name.db" --out "runs/$name-report" "${report_options[@]}"
@@ -37,8 +40,9 @@ regenerate() {
   cp "runs/$name-report/figures/"*.svg "$docs/figures/"
 }
 
-regenerate thesis
-regenerate thesis-smooth --name thesis-smooth --set demonstrator.gains=smooth
-regenerate thesis-smooth-diagonal --name thesis-smooth-diagonal --set demonstrator.gains=smooth \
-  --set policy.covariance=diagonal
-echo "docs/reproduction/ regenerated from runs/thesis.db, runs/thesis-smooth.db and runs/thesis-smooth-diagonal.db"
+regenerate thesis sweeps/thesis.yaml
+regenerate thesis-smooth sweeps/thesis.yaml --name thesis-smooth --set demonstrator.gains=smooth
+regenerate thesis-smooth-diagonal sweeps/thesis.yaml --name thesis-smooth-diagonal \
+  --set demonstrator.gains=smooth --set policy.covariance=diagonal
+regenerate squiggly-scaled sweeps/squiggly-scaled.yaml
+echo "docs/reproduction/ regenerated from the stores in runs/"
