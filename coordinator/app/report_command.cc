@@ -1,7 +1,6 @@
 #include "report_command.h"
 
 #include <filesystem>
-#include <map>
 #include <memory>
 #include <ostream>
 
