@@ -1,9 +1,8 @@
-# docs/reproduction.md, finding 2: the squiggly demonstrations at a tenth of the thesis's input-noise
-# variances. As specified (7.5 and 15.0 per step on F and the moments, quadcopter.md §5) most
-# nominal squiggly demonstrations leave the 6 m ball, which the thesis does not report for E5; the
-# thesis does not say how the noise is scaled against the inputs' ranges (|Mz| <= 3.2), so this
-# shows the effect of a smaller, plausible reading. Demonstrator: the smooth gain set, as in the
-# `thesis-smooth` variant of sweeps/thesis.yaml (RQ-CTRL here is that variant's control, same job).
+# docs/reproduction.md, finding 2: the white-noise reading of the squiggly demonstrations
+# (demonstrator.squiggly.noise: white) at a tenth of the thesis's input-noise variances. At 7.5
+# and 15.0 per step on F and the moments (sweeps/squiggly-white.yaml) most nominal squiggly
+# demonstrations leave the 6 m ball, which the thesis does not report for E5; this shows a smaller
+# white reading. RQ-CTRL here is the control of sweeps/thesis.yaml, the same job.
 name: squiggly-scaled
 seeds: 5
 
@@ -11,22 +10,23 @@ defaults:
   iterations: 50
   samples_per_condition: 5
   conditions: {training: 4}
-  demonstrator: {gains: smooth}
 
 experiments:
   RQ-CTRL:
     paper: [E1, E8]
-    label: "control: high-quality demonstrations (smooth gains)"
+    label: "control: high-quality demonstrations"
   RQ3-D-tenth:
-    label: "squiggly demonstrations, variance 0.75 (a tenth of E5's)"
+    label: "squiggly demonstrations, white noise of variance 0.75 (a tenth of E5's)"
     set:
+      demonstrator.squiggly.noise: white
       demonstrations:
         sub_policy: {kind: squiggly, squiggly_variance: 0.75}
       pretraining:
         imitation: {kind: squiggly, squiggly_variance: 0.75}
   RQ3-E-tenth:
-    label: "squiggly demonstrations, variance 1.5 (a tenth of E6's)"
+    label: "squiggly demonstrations, white noise of variance 1.5 (a tenth of E6's)"
     set:
+      demonstrator.squiggly.noise: white
       demonstrations:
         sub_policy: {kind: squiggly, squiggly_variance: 1.5}
       pretraining:

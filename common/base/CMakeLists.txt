@@ -11,6 +11,6 @@ add_custom_target(gps_version_source
   VERBATIM)
 
 gps_add_library(base
-  SOURCES src/random.cc ${GPS_VERSION_SOURCE}
+  SOURCES src/random.cc src/smoothed_noise.cc ${GPS_VERSION_SOURCE}
   PUBLIC_DEPS Eigen3::Eigen)
 add_dependencies(gps_base gps_version_source)

@@ -30,7 +30,7 @@ constexpr int kExitUsage = 2;
 // gives one precise line (CLI11's own conversion messages are multi-line).
 struct FlyArgs {
   std::string x0 = "0,0,0", steps = "80", dt = "0.03", substeps = "1", policy = "controller",
-              gains = "thesis", target_offset = "0", noise_var = "0", seed = "0", plant = "simple";
+              gains = "smooth", target_offset = "0", noise_var = "0", seed = "0", plant = "simple";
 };
 
 void AddFly(CLI::App& app, FlyArgs& args, int& exit_code) {
@@ -42,7 +42,7 @@ void AddFly(CLI::App& app, FlyArgs& args, int& exit_code) {
   fly->add_option("--substeps", args.substeps, "RK4 steps per control period")
       ->capture_default_str();
   fly->add_option("--policy", args.policy, "controller | hover | zero")->capture_default_str();
-  fly->add_option("--gains", args.gains, "Demonstrator gain set: thesis | smooth")
+  fly->add_option("--gains", args.gains, "Demonstrator gain set: smooth | thesis")
       ->capture_default_str();
   fly->add_option("--target-offset", args.target_offset,
                   "Controller reference p_ref = D*(1,1,1) [m]")

@@ -18,7 +18,7 @@ int main(int argc, char** argv) {
   const std::uint64_t seed = argc > 3 ? std::strtoull(argv[3], nullptr, 10) : 1;
   gps::config::ExperimentConfig config;
   config.set_iterations(iterations);
-  if (gains == "smooth") config.mutable_demonstrator()->set_gains(gps::config::DemonstratorConfig::SMOOTH);
+  if (gains == "thesis") config.mutable_demonstrator()->set_gains(gps::config::DemonstratorConfig::THESIS);
   const gps::mdgps::MdgpsOptions options = gps::mdgps::FromConfig(config);
 
   std::printf("MD-GPS RQ-CTRL, %s gains, seed %llu, %d iterations (M=%d, N=%d, T=%d, S-step %d)\n",

@@ -333,7 +333,7 @@ TEST(Overrides, ApplyAfterEverySetAndGridValue) {
 seeds: 1
 defaults: {iterations: 20}
 overrides:
-  demonstrator.gains: smooth
+  demonstrator.gains: thesis
   iterations: 7
 experiments:
   plain: {}
@@ -344,7 +344,7 @@ experiments:
                                     "o.yaml");
   ASSERT_EQ(sweep.experiments.size(), 4u);
   for (const SweepExperiment& e : sweep.experiments) {
-    EXPECT_EQ(e.config.demonstrator().gains(), DemonstratorConfig::SMOOTH) << e.name;
+    EXPECT_EQ(e.config.demonstrator().gains(), DemonstratorConfig::THESIS) << e.name;
     EXPECT_EQ(e.config.iterations(), 7) << e.name;  // over defaults, set and grid alike
   }
   EXPECT_EQ(sweep.experiments[1].config.step().rule(), StepConfig::CLASSIC);  // the rest of `set`
@@ -379,29 +379,29 @@ experiments:
 TEST(DeriveSweepText, RenamesAndAppendsOverridesKeepingTheFileByteForByte) {
   const std::string text = ReadFile(kThesis);
   const std::string derived =
-      DeriveSweepText(text, kThesis, SweepDerivation{"thesis-smooth", {"demonstrator.gains=smooth"}});
+      DeriveSweepText(text, kThesis, SweepDerivation{"thesis-gains", {"demonstrator.gains=thesis"}});
   // Everything but the name line is the file itself (comments included), then the block.
   const std::size_t name_line = text.find("name: thesis\n");
   ASSERT_NE(name_line, std::string::npos);
   EXPECT_EQ(derived.substr(0, name_line), text.substr(0, name_line));
-  EXPECT_NE(derived.find("name: thesis-smooth  # derived from sweep 'thesis' (--name)\n"),
+  EXPECT_NE(derived.find("name: thesis-gains  # derived from sweep 'thesis' (--name)\n"),
             std::string::npos);
-  EXPECT_TRUE(derived.ends_with("overrides:\n  demonstrator.gains: smooth\n")) << derived;
+  EXPECT_TRUE(derived.ends_with("overrides:\n  demonstrator.gains: thesis\n")) << derived;
 
   const Sweep original = LoadSweepText(text, kThesis);
   const Sweep variant = LoadSweepText(derived, "derived");
-  EXPECT_EQ(variant.name, "thesis-smooth");
+  EXPECT_EQ(variant.name, "thesis-gains");
   ASSERT_EQ(variant.experiments.size(), original.experiments.size());
   for (std::size_t i = 0; i < original.experiments.size(); ++i) {
     // Each experiment differs from its original in the gains and nothing else.
     EXPECT_EQ(ChangedLines(original.experiments[i].config, variant.experiments[i].config),
-              (std::set<std::string>{"demonstrator.gains=smooth"}))
+              (std::set<std::string>{"demonstrator.gains=thesis"}))
         << original.experiments[i].name;
   }
   EXPECT_EQ(variant.figures.size(), original.figures.size());
   // Deriving is deterministic, and a rename alone changes no job id.
   EXPECT_EQ(derived, DeriveSweepText(text, kThesis,
-                                     SweepDerivation{"thesis-smooth", {"demonstrator.gains=smooth"}}));
+                                     SweepDerivation{"thesis-gains", {"demonstrator.gains=thesis"}}));
   EXPECT_EQ(IdsOf(LoadSweepText(DeriveSweepText(text, kThesis, SweepDerivation{"renamed", {}}), "r")),
             IdsOf(original));
 }

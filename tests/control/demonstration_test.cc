@@ -12,6 +12,7 @@
 #include <gtest/gtest.h>
 
 #include "gps/base/random.h"
+#include "gps/base/smoothed_noise.h"
 #include "gps/testing/allocation_counter.h"
 #include "gps/testing/numdiff.h"
 
@@ -463,11 +464,12 @@ TEST(DemonstrationTest, TargetOffsetSettlesAtOffsetDistanceAndIsReproduced) {
   }
 }
 
-TEST(DemonstrationTest, SquigglyNominalIsOneNoisyRollout) {
+TEST(DemonstrationTest, WhiteSquigglyNominalIsOneNoisyRollout) {
   const sim::SimplifiedQuadcopter plant;
   const double s = 7.5;
   DemoSpec spec;
   spec.kind = DemoKind::kSquiggly;
+  spec.squiggly = SquigglyNoise::kWhite;
   spec.noise_variance = s;
   // The injected noise is N(0, s·I₄) from the "squiggly" stream of each condition, and the recorded
   // action is controller output + noise. 20 seeds × 4 conditions × 80 × 4 = 25600 draws: variance
@@ -493,6 +495,61 @@ TEST(DemonstrationTest, SquigglyNominalIsOneNoisyRollout) {
   EXPECT_NEAR(sum / n, 0.0, 5.0 * std::sqrt(s / n));
   EXPECT_NEAR(sum_sq / n / s, 1.0, 0.04);
   EXPECT_GT(squiggly_cost, high_quality_cost);
+}
+
+TEST(DemonstrationTest, SmoothedSquigglyNoiseIsTheReferenceGeneratorScaledAndStaysInTheBall) {
+  // The smoothed reading: s is the σ (steps) of the reference's noise filter, unit variance per
+  // input after renormalisation, times squiggly_std.
+  const sim::SimplifiedQuadcopter plant;
+  DemoSpec spec;
+  spec.kind = DemoKind::kSquiggly;
+  ASSERT_EQ(spec.squiggly, SquigglyNoise::kSmoothed);  // the default reading
+  for (const double s : {7.5, 15.0}) {
+    SCOPED_TRACE(s);
+    spec.noise_variance = s;
+    int unstable = 0;
+    double lag1 = 0.0, cost = 0.0, high_quality_cost = 0.0;
+    int columns = 0;
+    for (std::uint64_t seed = 1; seed <= 20; ++seed) {
+      const std::vector<Vector3d> positions = InitialPositions(seed, 4, "conditions");
+      for (int c = 0; c < 4; ++c) {
+        const State x0 = sim::StateAtRest(positions[c]);
+        const Demonstration demo = MakeDemonstration(spec, plant, x0, T, kTarget, seed, c);
+        RandomStream stream(seed, DemoStreamName("squiggly", c));
+        NoiseOptions shape;
+        shape.smooth_sigma_steps = s;
+        NoiseGenerator generator(T, 4, shape);
+        MatrixXd expected(T, 4);
+        generator.Generate(&stream, expected);
+        ASSERT_EQ(demo.nominal_noise, spec.squiggly_std * expected);
+        ASSERT_EQ(demo.nominal.U, demo.nominal.U_policy + demo.nominal_noise);
+        for (int j = 0; j < 4; ++j) {
+          const Eigen::VectorXd col = demo.nominal_noise.col(j);
+          const double mean = col.mean();
+          // Population variance std² exactly (renormalised), up to rounding.
+          EXPECT_NEAR((col.array() - mean).square().mean(), spec.squiggly_std * spec.squiggly_std,
+                      1e-12);
+          const Eigen::VectorXd d = col.array() - mean;
+          lag1 += d.head(T - 1).dot(d.tail(T - 1)) / d.squaredNorm();
+          ++columns;
+        }
+        unstable += demo.nominal.Unstable() ? 1 : 0;
+        cost += demo.nominal.Cost();
+        high_quality_cost +=
+            MakeDemonstration(HighQuality(spec.gains), plant, x0, T, kTarget, seed, c).nominal.Cost();
+      }
+    }
+    // Slow, wandering noise: neighbouring steps almost equal (white noise would give ≈ 0).
+    EXPECT_GT(lag1 / columns, 0.9);
+    // The thesis reports no unstable E5 trajectory; the demonstrations themselves stay in the ball
+    // (the white reading leaves it in most conditions at these s) and are worse than the clean one.
+    EXPECT_EQ(unstable, 0);
+    EXPECT_GT(cost, high_quality_cost);
+    RecordProperty("smoothed_squiggly_cost_ratio_s" + std::to_string(static_cast<int>(s)),
+                   std::to_string(cost / high_quality_cost));
+  }
+  spec.noise_variance = 0.0;
+  EXPECT_FALSE(spec.IsValid());  // a filter needs σ > 0
 }
 
 TEST(DemonstrationTest, LinearizedSquigglyDemonstrationReproducesItsNominal) {

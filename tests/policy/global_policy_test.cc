@@ -196,6 +196,36 @@ TEST(GlobalPolicy, FitSetsClosedFormCovarianceAndCholesky) {
   }
 }
 
+TEST(GlobalPolicy, ConstantCovarianceIsNeverRefittedAndFrozenHoldsWhenAsked) {
+  RandomStream stream(13, "problem");
+  const LinearProblem p = MakeLinearProblem(2, 3, 10, false, stream);
+  const LinearProblem q = MakeLinearProblem(2, 3, 10, false, stream);  // other precisions
+  GlobalPolicyOptions options;
+  options.iterations = 5;
+  options.covariance = CovarianceMode::kConstant;
+  options.constant_variance = 0.02;
+  GlobalPolicy constant = MakePolicy(options);
+  const Eigen::MatrixXd fixed = 0.02 * Eigen::MatrixXd::Identity(kDU, kDU);
+  EXPECT_TRUE(MatricesNear(constant.covariance(), fixed, 0.0));  // not initial_variance
+  RandomStream shuffle(1, "shuffle");
+  constant.Fit(p.data, shuffle);
+  constant.Fit(q.data, shuffle, /*refit_covariance=*/true);
+  EXPECT_TRUE(MatricesNear(constant.covariance(), fixed, 0.0));
+
+  // kFrozen: the diagonal closed form while refitting, the previous value when told to hold.
+  options.covariance = CovarianceMode::kFrozen;
+  GlobalPolicy frozen = MakePolicy(options);
+  frozen.Fit(p.data, shuffle);
+  const Eigen::MatrixXd diagonal_p = ClosedFormCovariance(p.data.precisions, CovarianceMode::kDiagonal);
+  EXPECT_TRUE(MatricesNear(frozen.covariance(), diagonal_p, 0.0));
+  frozen.Fit(q.data, shuffle, /*refit_covariance=*/false);
+  EXPECT_TRUE(MatricesNear(frozen.covariance(), diagonal_p, 0.0));
+  frozen.Fit(q.data, shuffle, /*refit_covariance=*/true);
+  const Eigen::MatrixXd diagonal_q = ClosedFormCovariance(q.data.precisions, CovarianceMode::kDiagonal);
+  EXPECT_FALSE(MatricesNear(diagonal_p, diagonal_q, 1e-9));  // the hold above was observable
+  EXPECT_TRUE(MatricesNear(frozen.covariance(), diagonal_q, 0.0));
+}
+
 // ---------------------------------------------------------------------------------------------
 // Training
 
@@ -446,7 +476,7 @@ TEST(GlobalPolicyOptions, ValidationAndConstructorThrows) {
   EXPECT_EQ(options.iterations, 1000);
   EXPECT_DOUBLE_EQ(options.weight_decay, 5e-3);
   EXPECT_DOUBLE_EQ(options.learning_rate, 1e-3);
-  EXPECT_EQ(options.covariance, CovarianceMode::kFull);
+  EXPECT_EQ(options.covariance, CovarianceMode::kDiagonal);
 
   auto invalid = [&](auto mutate) {
     GlobalPolicyOptions o;

@@ -56,6 +56,13 @@ TEST(FromConfigTest, DefaultConfigGivesSpecDefaults) {
   EXPECT_EQ(o.dynamics_prior.max_trajectories, 10);
   EXPECT_DOUBLE_EQ(o.noise.smooth_sigma_steps, 2.0);
   EXPECT_EQ(o.demonstration_cost_iterations, 0);
+  // The settled readings (docs/reproduction.md): smooth demonstrator gains, smoothed squiggly
+  // noise, the reference's diagonal covariance, the reference's start of a vanilla run.
+  EXPECT_EQ(o.sub_policy_source.spec.gains.K_omega.z(), control::ControllerGains::Smooth().K_omega.z());
+  EXPECT_EQ(o.sub_policy_source.spec.squiggly, control::SquigglyNoise::kSmoothed);
+  EXPECT_DOUBLE_EQ(o.sub_policy_source.spec.squiggly_std, 0.1);
+  EXPECT_EQ(o.policy.covariance, policy::CovarianceMode::kDiagonal);
+  EXPECT_EQ(o.first_iteration, FirstIteration::kSubPoliciesThenCatchUp);
 }
 
 TEST(FromConfigTest, MapsExperimentOverrides) {
@@ -139,15 +146,11 @@ void ExpectReportShape(const IterationReport& r, const MdgpsOptions& o) {
   }
 }
 
-// RQ-CTRL (the defaults) except the demonstrator's gain set. With the thesis gains the demonstrator's
-// body-z rate loop is unstable at dt = 0.03 (quadcopter.md §3): its yaw chatter has a random phase, the
-// regression rollouts spread over the whole yaw circle, and no TVLG in the 13 raw states fits the
-// tilt moments there, so about half of the first samples leave the 6 m ball (measured over seeds
-// 0-4: 48 of 100, against 0 of 100 with the smooth set; tests/control/demonstration_test.cc pins the
-// cause). These tests check the algorithm, so they use the demonstrator that can be linearised.
+// RQ-CTRL: the defaults, whose demonstrator gain set is `smooth`. (With the printed `thesis` gains
+// the demonstrator's body-z rate loop is unstable at dt = 0.03: about half of the first samples
+// leave the 6 m ball, measured over seeds 0-4; tests/control/demonstration_test.cc pins the cause.)
 MdgpsOptions RqCtrlSmooth() {
-  config::ExperimentConfig c;
-  c.mutable_demonstrator()->set_gains(config::DemonstratorConfig::SMOOTH);
+  const config::ExperimentConfig c;
   MdgpsOptions o = FromConfig(c);
   return o;
 }
@@ -219,6 +222,71 @@ TEST(MdgpsRunTest, SameSeedGivesBitIdenticalReports) {
   const std::vector<IterationReport> other = RunAll(one, 8, &other_status);
   ASSERT_EQ(other.size(), 1u);
   EXPECT_FALSE(Same(other[0].conditions[0].sample_distances, first[0].conditions[0].sample_distances));
+}
+
+// A short, cheap run: 2 conditions, 20 S-step iterations.
+MdgpsOptions Small(MdgpsOptions o, int iterations) {
+  o.iterations = iterations;
+  o.conditions = 2;
+  o.held_out_conditions = 1;
+  o.policy.iterations = 20;
+  o.pretrain_policy_rollouts = 3;
+  o.pretrain_dynamics_rollouts = 3;
+  return o;
+}
+
+TEST(MdgpsRunTest, VanillaRunStartsWithTheSubPoliciesAndACatchUpSStep) {
+  MdgpsOptions o = Small(Defaults(), 2);
+  o.pretrain_policy = false;
+  o.anchor_sub_policy = {0, 0};
+  o.sample_sub_policy = {0, 0};
+  RunStatus status;
+  const std::vector<IterationReport> catch_up = RunAll(o, 3, &status);
+  ASSERT_TRUE(status.ok) << status.ToString();
+  ASSERT_EQ(catch_up.size(), 2u);
+  EXPECT_TRUE(catch_up[0].catch_up_s_step);
+  EXPECT_EQ(catch_up[0].sampler, SamplerKind::kSubPolicy);
+  EXPECT_EQ(catch_up[0].anchor, AnchorKind::kGlobalPolicy);  // the windows still set the anchor
+  EXPECT_FALSE(catch_up[1].catch_up_s_step);
+  EXPECT_EQ(catch_up[1].sampler, SamplerKind::kGlobalPolicy);
+
+  o.first_iteration = FirstIteration::kAsConfigured;
+  const std::vector<IterationReport> literal = RunAll(o, 3, &status);
+  ASSERT_TRUE(status.ok) << status.ToString();
+  EXPECT_FALSE(literal[0].catch_up_s_step);
+  EXPECT_EQ(literal[0].sampler, SamplerKind::kGlobalPolicy);
+  // Different first samples: the untrained network flew in the literal reading.
+  EXPECT_NE(literal[0].SampleCosts(), catch_up[0].SampleCosts());
+
+  // The default structure samples and anchors on the sub-policies in iteration 1: no catch-up.
+  const std::vector<IterationReport> standard = RunAll(Small(Defaults(), 1), 3, &status);
+  ASSERT_TRUE(status.ok) << status.ToString();
+  EXPECT_FALSE(standard[0].catch_up_s_step);
+}
+
+TEST(MdgpsRunTest, CovarianceModesRefitHoldOrKeepPiThetaVariance) {
+  RunStatus status;
+  MdgpsOptions o = Small(Defaults(), 3);
+  o.policy.covariance = policy::CovarianceMode::kFrozen;
+  o.policy.freeze_covariance_at = 3;
+  const std::vector<IterationReport> frozen = RunAll(o, 5, &status);
+  ASSERT_TRUE(status.ok) << status.ToString();
+  ASSERT_EQ(frozen.size(), 3u);
+  EXPECT_NE(frozen[1].policy_variance, frozen[0].policy_variance);  // refitted before iteration 3
+  EXPECT_EQ(frozen[2].policy_variance, frozen[1].policy_variance);  // held from iteration 3 on
+
+  o.policy.covariance = policy::CovarianceMode::kDiagonal;
+  const std::vector<IterationReport> diagonal = RunAll(o, 5, &status);
+  ASSERT_TRUE(status.ok) << status.ToString();
+  EXPECT_EQ(diagonal[1].policy_variance, frozen[1].policy_variance);  // same run until then
+  EXPECT_NE(diagonal[2].policy_variance, diagonal[1].policy_variance);
+
+  o.policy.covariance = policy::CovarianceMode::kConstant;
+  const std::vector<IterationReport> constant = RunAll(o, 5, &status);
+  ASSERT_TRUE(status.ok) << status.ToString();
+  for (const IterationReport& r : constant) {
+    EXPECT_EQ(r.policy_variance, Eigen::VectorXd::Constant(4, o.policy.constant_variance));
+  }
 }
 
 TEST(RunStatusTest, FailureNamesIterationConditionAndPhase) {

@@ -9,6 +9,7 @@
 #include <Eigen/Cholesky>
 
 #include "gps/base/check.h"
+#include "gps/base/smoothed_noise.h"
 
 namespace gps::control {
 
@@ -170,12 +171,30 @@ bool DemoSpec::IsValid(std::string* why) const {
     return fail("demonstration target offset must be finite and >= 0");
   if (!std::isfinite(noise_variance) || noise_variance < 0.0)
     return fail("demonstration noise variance must be finite and >= 0");
+  if (!std::isfinite(squiggly_std) || squiggly_std < 0.0)
+    return fail("squiggly noise std must be finite and >= 0");
+  if (kind == DemoKind::kSquiggly && squiggly == SquigglyNoise::kSmoothed && !(noise_variance > 0.0))
+    return fail("smoothed squiggly noise needs a smoothing parameter s > 0");
   return true;
 }
 
 Vector3d ControllerTarget(const DemoSpec& spec, const Vector3d& target) {
   if (spec.kind == DemoKind::kTargetOffset) return target + spec.target_offset_m * Vector3d::Ones();
   return target;
+}
+
+MatrixXd SquigglyInputNoise(const DemoSpec& spec, int T, RandomStream& stream) {
+  std::string why;
+  if (!spec.IsValid(&why)) throw std::invalid_argument(why);
+  if (spec.squiggly == SquigglyNoise::kWhite) return DrawInputNoise(T, spec.noise_variance, stream);
+  // The reference's generate_noise with smooth_noise_var = s: filter σ = s steps, 4σ truncation,
+  // 'reflect' boundary, unit variance per input afterwards; then the per-input scale.
+  NoiseOptions shape;
+  shape.smooth_sigma_steps = spec.noise_variance;
+  NoiseGenerator generator(T, kActionDim, shape);
+  MatrixXd noise(T, kActionDim);
+  generator.Generate(&stream, noise);
+  return spec.squiggly_std * noise;
 }
 
 Demonstration MakeDemonstration(const DemoSpec& spec, const sim::SimplifiedQuadcopter& plant,
@@ -192,7 +211,7 @@ Demonstration MakeDemonstration(const DemoSpec& spec, const sim::SimplifiedQuadc
   demo.controller_target = ControllerTarget(spec, target);
   if (spec.kind == DemoKind::kSquiggly) {
     RandomStream noise(seed, DemoStreamName("squiggly", condition));
-    demo.nominal_noise = DrawInputNoise(T, spec.noise_variance, noise);
+    demo.nominal_noise = SquigglyInputNoise(spec, T, noise);
   } else {
     demo.nominal_noise = MatrixXd::Zero(T, kActionDim);
   }

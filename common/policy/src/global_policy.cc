@@ -37,7 +37,7 @@ void ClosedFormCovarianceInto(const Eigen::Ref<const Eigen::MatrixXd>& precision
   for (Eigen::Index i = 0; i < rows; ++i) mean_precision += precisions.middleCols(i * dU, dU);
   mean_precision /= static_cast<double>(rows);
   covariance.setZero(dU, dU);
-  if (mode == CovarianceMode::kDiagonal) {
+  if (mode != CovarianceMode::kFull) {
     for (Eigen::Index j = 0; j < dU; ++j) {
       GPS_DEMAND(mean_precision(j, j) > 0.0);
       covariance(j, j) = 1.0 / mean_precision(j, j);
@@ -135,6 +135,8 @@ bool GlobalPolicyOptions::IsValid(std::string* why) const {
   if (iterations < 0) return Fail(why, "iterations must be >= 0");
   if (!(std_floor > 0.0)) return Fail(why, "std_floor must be > 0");
   if (!(initial_variance > 0.0)) return Fail(why, "initial_variance must be > 0");
+  if (!(constant_variance > 0.0)) return Fail(why, "constant_variance must be > 0");
+  if (freeze_covariance_at < 1) return Fail(why, "freeze_covariance_at must be >= 1");
   if (evaluation_chunk < 1) return Fail(why, "evaluation_chunk must be >= 1");
   return true;
 }
@@ -198,7 +200,10 @@ GlobalPolicy::GlobalPolicy(int dX, int dU, const GlobalPolicyOptions& options,
   covariance_llt_ = Eigen::LLT<Eigen::MatrixXd>(dU);
   mean_precision_ = Eigen::MatrixXd::Zero(dU, dU);
   new_covariance_ = Eigen::MatrixXd::Zero(dU, dU);
-  SetCovariance(options_.initial_variance * Eigen::MatrixXd::Identity(dU, dU));
+  const double initial_variance = options_.covariance == CovarianceMode::kConstant
+                                      ? options_.constant_variance
+                                      : options_.initial_variance;
+  SetCovariance(initial_variance * Eigen::MatrixXd::Identity(dU, dU));
 
   const int B = options_.batch_size, n = network_.num_parameters();
   adam_m_ = Eigen::VectorXd::Zero(n);
@@ -332,7 +337,8 @@ void GlobalPolicy::AdamStep() {
   }
 }
 
-SStepSummary GlobalPolicy::Fit(const PolicyTrainingSet& data, RandomStream& shuffle_stream) {
+SStepSummary GlobalPolicy::Fit(const PolicyTrainingSet& data, RandomStream& shuffle_stream,
+                               bool refit_covariance) {
   GPS_DEMAND(data.dX() == dX_ && data.dU() == dU_ && data.rows() >= 1);
   GPS_DEMAND(data.precisions.cols() == static_cast<Eigen::Index>(dU_) * data.rows());
   SStepSummary summary;
@@ -364,9 +370,11 @@ SStepSummary GlobalPolicy::Fit(const PolicyTrainingSet& data, RandomStream& shuf
   }
 
   // Thesis eq. 5.25 from the sub-policies' precisions at the training rows.
-  ClosedFormCovarianceInto(data.precisions, options_.covariance, mean_precision_, covariance_llt_,
-                           new_covariance_);
-  SetCovariance(new_covariance_);
+  if (refit_covariance && options_.covariance != CovarianceMode::kConstant) {
+    ClosedFormCovarianceInto(data.precisions, options_.covariance, mean_precision_,
+                             covariance_llt_, new_covariance_);
+    SetCovariance(new_covariance_);
+  }
 
   summary.data_loss_after = DataLoss(data, eval_ws_);
   summary.loss_after = summary.data_loss_after + WeightDecayLoss();

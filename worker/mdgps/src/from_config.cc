@@ -17,7 +17,8 @@ IterationWindow ToWindow(const config::IterationWindow& w) {
 }
 
 DemonstrationSource ToSource(const config::DemonstrationSource& source,
-                             const control::ControllerGains& gains) {
+                             const control::ControllerGains& gains,
+                             const config::SquigglyConfig& squiggly) {
   DemonstrationSource out;
   switch (source.kind()) {
     case config::DemonstrationSource::HIGH_QUALITY:
@@ -35,6 +36,10 @@ DemonstrationSource ToSource(const config::DemonstrationSource& source,
   }
   out.spec.target_offset_m = source.target_offset_m();
   out.spec.noise_variance = source.squiggly_variance();
+  out.spec.squiggly = squiggly.noise() == config::SquigglyConfig::WHITE
+                          ? control::SquigglyNoise::kWhite
+                          : control::SquigglyNoise::kSmoothed;
+  out.spec.squiggly_std = squiggly.std();
   out.spec.gains = gains;
   out.random_variance = source.random_variance();
   return out;
@@ -88,11 +93,12 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& config) {
   o.demonstration_cost_iterations = config.cost().demonstration_cost_iterations();
 
   const control::ControllerGains gains =
-      config.demonstrator().gains() == config::DemonstratorConfig::SMOOTH
-          ? control::ControllerGains::Smooth()
-          : control::ControllerGains::Thesis();
+      config.demonstrator().gains() == config::DemonstratorConfig::THESIS
+          ? control::ControllerGains::Thesis()
+          : control::ControllerGains::Smooth();
+  const config::SquigglyConfig& squiggly = config.demonstrator().squiggly();
   const config::DemonstrationsConfig& demos = config.demonstrations();
-  o.sub_policy_source = ToSource(demos.sub_policy(), gains);
+  o.sub_policy_source = ToSource(demos.sub_policy(), gains, squiggly);
   o.sub_policy.regression_rollouts = demos.regression_rollouts();
   o.sub_policy.regression_noise_variance = demos.regression_noise_variance();
   o.sub_policy.ridge_lambda = demos.ridge_lambda();
@@ -165,9 +171,14 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& config) {
   o.policy.weight_decay = policy.optimizer().weight_decay();
   o.policy.batch_size = policy.batch_size();
   o.policy.iterations = policy.iterations();
-  o.policy.covariance = policy.covariance() == config::PolicyConfig::DIAGONAL
-                            ? policy::CovarianceMode::kDiagonal
-                            : policy::CovarianceMode::kFull;
+  switch (policy.covariance()) {
+    case config::PolicyConfig::DIAGONAL: o.policy.covariance = policy::CovarianceMode::kDiagonal; break;
+    case config::PolicyConfig::FULL: o.policy.covariance = policy::CovarianceMode::kFull; break;
+    case config::PolicyConfig::CONSTANT: o.policy.covariance = policy::CovarianceMode::kConstant; break;
+    case config::PolicyConfig::FROZEN: o.policy.covariance = policy::CovarianceMode::kFrozen; break;
+  }
+  o.policy.constant_variance = policy.constant_variance();
+  o.policy.freeze_covariance_at = policy.freeze_covariance_at();
   o.policy.std_floor = policy.observation_std_floor();
   o.policy.initial_variance = policy.initial_variance();
 
@@ -176,14 +187,17 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& config) {
   if (structure.has_supervised()) o.supervised = ToWindow(structure.supervised());
   if (structure.has_anchor_sub_policy()) o.anchor_sub_policy = ToWindow(structure.anchor_sub_policy());
   if (structure.has_sample_sub_policy()) o.sample_sub_policy = ToWindow(structure.sample_sub_policy());
+  o.first_iteration = structure.first_iteration() == config::StructureConfig::AS_CONFIGURED
+                          ? FirstIteration::kAsConfigured
+                          : FirstIteration::kSubPoliciesThenCatchUp;
 
   const config::PretrainingConfig& pre = config.pretraining();
   o.pretrain_policy = pre.global_policy().enabled();
   o.pretrain_policy_rollouts = pre.global_policy().rollouts();
   o.pretrain_dynamics = pre.dynamics().enabled();
   o.pretrain_dynamics_rollouts = pre.dynamics().rollouts();
-  o.generating = ToSource(pre.generating(), gains);
-  o.imitation = ToSource(pre.imitation(), gains);
+  o.generating = ToSource(pre.generating(), gains, squiggly);
+  o.imitation = ToSource(pre.imitation(), gains, squiggly);
   o.pretrain_noise_variance = pre.rollout_noise_variance();
 
   std::string why;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <optional>
 #include <stdexcept>
@@ -396,6 +397,28 @@ RunStatus MdgpsRun::Run(const Callback& on_iteration, int max_iterations) {
   evaluation_spec.noisy = false;
   const PositionCost target_cost = PositionCost::ToTarget(T, kDX, kDU, o.target);
 
+  // The pooled S-step rows (all conditions, samples and steps; thesis eq. 15): target
+  // K_t x + k_t of the chosen TVLG policy at each sampled state x, weight its precision C_t⁻¹.
+  const auto s_step_training_set =
+      [&](const std::function<const traj::LinearGaussianPolicy&(const Condition&)>& target) {
+        policy::PolicyTrainingSet data(kDX, kDU, M * N * T);
+        int row = 0;
+        for (int m = 0; m < M; ++m) {
+          const Condition& c = s.conditions[m];
+          const traj::LinearGaussianPolicy& p = target(c);
+          const std::vector<Eigen::MatrixXd> precision = Precisions(p);
+          for (int n = 0; n < N; ++n) {
+            for (int t = 0; t < T; ++t, ++row) {
+              const Eigen::VectorXd x = c.samples.trajectories.X[n].row(t).transpose();
+              data.states.col(row) = x;
+              data.target_means.col(row) = p.K[t] * x + p.k[t];
+              data.precision(row) = precision[t];
+            }
+          }
+        }
+        return data;
+      };
+
   int completed = 0;
   for (int i = 1; i <= last_iteration; ++i) {
     IterationReport report;
@@ -406,6 +429,16 @@ RunStatus MdgpsRun::Run(const Callback& on_iteration, int max_iterations) {
                                                      : SamplerKind::kGlobalPolicy;
     report.anchor = o.anchor_sub_policy.Contains(i) ? AnchorKind::kPreviousSubPolicy
                                                     : AnchorKind::kGlobalPolicy;
+    // The reference's start of a vanilla run: sample the initial sub-policies and catch π_θ up
+    // to them before its first linearisation (FirstIteration::kSubPoliciesThenCatchUp).
+    report.catch_up_s_step = i == 1 &&
+                             o.first_iteration == FirstIteration::kSubPoliciesThenCatchUp &&
+                             (report.sampler == SamplerKind::kGlobalPolicy ||
+                              report.anchor == AnchorKind::kGlobalPolicy);
+    if (report.catch_up_s_step) report.sampler = SamplerKind::kSubPolicy;
+    // kFrozen: S-steps from iteration freeze_covariance_at on keep Σ_π.
+    const bool refit_covariance = !(o.policy.covariance == policy::CovarianceMode::kFrozen &&
+                                    i >= o.policy.freeze_covariance_at);
     report.demonstration_cost = i <= o.demonstration_cost_iterations;
     auto tick = Clock::now();
     const auto phase_done = [&](Phase phase) {
@@ -459,6 +492,19 @@ RunStatus MdgpsRun::Run(const Callback& on_iteration, int max_iterations) {
       if (!AllFinite(c.dynamics)) return failure(i, m, Phase::kDynamics, "fitted dynamics are not finite");
     }
     phase_done(Phase::kDynamics);
+
+    // 3b. Catch-up S-step (reference AlgorithmMDGPS, first iteration): π_θ imitates the initial
+    // sub-policies at the samples they just produced, so its first linearisation is not that of
+    // an untrained network.
+    if (report.catch_up_s_step) {
+      const policy::PolicyTrainingSet data = s_step_training_set(
+          [](const Condition& c) -> const traj::LinearGaussianPolicy& { return c.sub_policy; });
+      RandomStream shuffle(seed_, "s_step/catch_up");
+      const policy::SStepSummary summary = pi.Fit(data, shuffle, refit_covariance);
+      if (!std::isfinite(summary.loss_after)) {
+        return failure(i, -1, Phase::kSStep, "catch-up S-step loss is not finite");
+      }
+    }
 
     // 4. Linearise π_θ (the network of the previous S-step) around the current samples → π̄_i.
     for (int m = 0; m < M; ++m) {
@@ -550,27 +596,17 @@ RunStatus MdgpsRun::Run(const Callback& on_iteration, int max_iterations) {
     report.s_step_loss_before = kNaN;
     report.s_step_loss_after = kNaN;
     if (report.s_step) {
-      policy::PolicyTrainingSet data(kDX, kDU, M * N * T);
-      int row = 0;
-      for (int m = 0; m < M; ++m) {
-        const Condition& c = s.conditions[m];
-        const std::vector<Eigen::MatrixXd> precision = Precisions(c.new_policy);
-        for (int n = 0; n < N; ++n) {
-          for (int t = 0; t < T; ++t, ++row) {
-            const Eigen::VectorXd x = c.samples.trajectories.X[n].row(t).transpose();
-            data.states.col(row) = x;
-            data.target_means.col(row) = c.new_policy.K[t] * x + c.new_policy.k[t];
-            data.precision(row) = precision[t];
-          }
-        }
-      }
+      const policy::PolicyTrainingSet data = s_step_training_set(
+          [](const Condition& c) -> const traj::LinearGaussianPolicy& { return c.new_policy; });
       RandomStream shuffle(seed_, "s_step/" + std::to_string(i));
-      const policy::SStepSummary summary = pi.Fit(data, shuffle);
+      const policy::SStepSummary summary = pi.Fit(data, shuffle, refit_covariance);
       report.s_step_loss_before = summary.loss_before;
       report.s_step_loss_after = summary.loss_after;
       if (!std::isfinite(summary.loss_after)) return failure(i, -1, Phase::kSStep, "S-step loss is not finite");
     }
     phase_done(Phase::kSStep);
+
+    report.policy_variance = pi.covariance().diagonal();
 
     // 8. Shift current → previous (reference §1.3): the new sub-policy samples and anchors next.
     for (Condition& c : s.conditions) {

@@ -113,6 +113,10 @@ std::string IterationJson(const mdgps::IterationReport& report) {
   json.EndArray();
 
   json.Key("s_step").Bool(report.s_step);
+  json.Key("catch_up_s_step").Bool(report.catch_up_s_step);
+  json.Key("policy_variance").BeginArray();
+  for (Eigen::Index j = 0; j < report.policy_variance.size(); ++j) json.Number(report.policy_variance(j));
+  json.EndArray();
   json.Key("s_step_loss_before").Number(report.s_step ? report.s_step_loss_before : std::nan(""));
   json.Key("s_step_loss_after").Number(report.s_step ? report.s_step_loss_after : std::nan(""));
   json.Key("seconds").BeginObject();

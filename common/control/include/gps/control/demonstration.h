@@ -108,18 +108,35 @@ std::string DemoStreamName(std::string_view purpose, int condition, int rollout 
 enum class DemoKind {
   kHighQuality,   ///< the controller in closed loop with the plant
   kTargetOffset,  ///< the controller given p_ref = p* + d·(1, 1, 1)
-  kSquiggly,      ///< the controller with N(0, s·I₄) input noise inside the loop
+  kSquiggly,      ///< the controller with input noise inside the loop (SquigglyNoise)
   kRandom,        ///< not a demonstration: zero gains, feed-forward ~ N(0, σ²_init I₄) per step
+};
+
+/// The two readings of the thesis's squiggly "input-noise variance" s (paper III.F; 7.5 and 15.0).
+enum class SquigglyNoise {
+  /// s is the smoothing parameter of the reference implementation's noise generator (its agent
+  /// setting `smooth_noise_var`, passed to the Gaussian filter as σ in time steps): white N(0, 1)
+  /// per step and input, filtered in time with σ = s steps, renormalised to unit variance per
+  /// input, scaled by `squiggly_std`. Slow, wandering deviations around the nominal path.
+  kSmoothed,
+  /// The literal reading: N(0, s·I₄) per step.
+  kWhite,
 };
 
 /// Which demonstration initialises the sub-policies (and, elsewhere, generates pre-training data).
 struct DemoSpec {
   DemoKind kind = DemoKind::kHighQuality;
   double target_offset_m = 0.0;  ///< d (kTargetOffset; 0.25 and 1.0 in the thesis)
-  double noise_variance = 0.0;   ///< s (kSquiggly; 7.5 and 15.0 in the thesis)
-  ControllerGains gains = ControllerGains::Thesis();
+  double noise_variance = 0.0;   ///< s (kSquiggly; 7.5 and 15.0 in the thesis), read per `squiggly`
+  SquigglyNoise squiggly = SquigglyNoise::kSmoothed;
+  /// Standard deviation per input of the smoothed squiggly noise (kSmoothed): the square root of
+  /// the thesis's initial sub-policy variance 1e-2 (appendix C.2).
+  double squiggly_std = 0.1;
+  /// The demonstrator's gains; `smooth` is the default (docs/reproduction.md says why).
+  ControllerGains gains = ControllerGains::Smooth();
 
-  /// False (with the reason in *why if non-null) if d or s is negative or not finite.
+  /// False (with the reason in *why if non-null) if d, s or squiggly_std is negative or not finite,
+  /// or a smoothed squiggly spec has s = 0 (a filter needs σ > 0).
   bool IsValid(std::string* why = nullptr) const;
 };
 
@@ -129,8 +146,8 @@ Eigen::Vector3d ControllerTarget(const DemoSpec& spec, const Eigen::Vector3d& ta
 
 /// A demonstration from one condition: its nominal trajectory (x̄_t, ū_t) and how it was made.
 /// The nominal of kHighQuality and kTargetOffset is the noise-free closed loop. The nominal of
-/// kSquiggly is ONE noisy rollout (spec §5): its noise, drawn from DemoStreamName("squiggly",
-/// condition), is kept in `nominal_noise`, and ū_t = nominal.U is the noisy action the plant
+/// kSquiggly is ONE noisy rollout (paper III.F): its noise, drawn from DemoStreamName("squiggly",
+/// condition) (SquigglyInputNoise), is kept in `nominal_noise`, and ū_t = nominal.U is the noisy action the plant
 /// received (before the clamp), so following ū_t from x_0 open loop reproduces x̄ exactly.
 struct Demonstration {
   DemoSpec spec;
@@ -138,6 +155,10 @@ struct Demonstration {
   Eigen::MatrixXd nominal_noise;  ///< T × 4 input noise of the nominal (zero unless kSquiggly)
   Rollout nominal;                ///< x̄_t = nominal.X row t, ū_t = nominal.U row t
 };
+
+/// The T × 4 input noise of a squiggly nominal, drawn from `stream`: white N(0, s) per step
+/// (kWhite), or SquigglyNoise::kSmoothed's filtered noise. REQUIRES: spec.IsValid(), T ≥ 1.
+Eigen::MatrixXd SquigglyInputNoise(const DemoSpec& spec, int T, RandomStream& stream);
 
 /// Runs the demonstration of `spec` from x0 for T steps toward `target`.
 /// REQUIRES: spec.kind != kRandom, spec.IsValid(), T ≥ 1. Throws std::invalid_argument otherwise.

@@ -27,12 +27,19 @@
 
 namespace gps::policy {
 
-/// Shape of Σ_π.
+/// How Σ_π is set after each S-step (docs/reproduction.md, "the global policy's covariance").
 enum class CovarianceMode {
-  /// Σ_π = (mean_i P_i)⁻¹, the full matrix of thesis eq. 5.25 (spec default).
-  kFull,
-  /// Σ_π = diag(1 / mean_i [P_i]_jj), the reference code's simplification (reference §7.5).
+  /// Σ_π = diag(1 / mean_i [P_i]_jj): thesis eq. 5.25 as the reference code the thesis used
+  /// computes it (the default).
   kDiagonal,
+  /// Σ_π = (mean_i P_i)⁻¹, the full matrix of thesis eq. 5.25.
+  kFull,
+  /// Σ_π = constant_variance · I from construction on, never refitted (thesis, text before eq.
+  /// 5.25: "set to a constant value in many GPS applications").
+  kConstant,
+  /// As kDiagonal while Fit() is asked to refit; held where the caller says (MdgpsRun: from
+  /// iteration freeze_covariance_at on).
+  kFrozen,
 };
 
 /// How minibatches are drawn from the R pooled rows.
@@ -65,10 +72,12 @@ struct GlobalPolicyOptions {
   double weight_decay = 5e-3;   ///< coefficient of ½‖θ‖² in the loss
   int batch_size = 25;          ///< B, also the 1/(2B) normaliser
   int iterations = 1000;        ///< minibatch steps per Fit()
-  CovarianceMode covariance = CovarianceMode::kFull;
+  CovarianceMode covariance = CovarianceMode::kDiagonal;
+  double constant_variance = 1e-2;  ///< σ² of kConstant (the thesis's initial sub-policy variance)
+  int freeze_covariance_at = 10;    ///< kFrozen: the first iteration whose S-step holds Σ_π
   ShuffleMode shuffle = ShuffleMode::kEveryEpoch;
   double std_floor = 1e-3;        ///< normalisation scale = 1 / max(std, std_floor)
-  double initial_variance = 0.1;  ///< Σ_π = initial_variance · I before the first Fit()
+  double initial_variance = 0.1;  ///< Σ_π = initial_variance · I before the first Fit() (not kConstant)
   int evaluation_chunk = 400;     ///< columns per forward pass when evaluating many states
 
   /// True if every field is in range; otherwise false and, if `why` is non-null, a reason.
@@ -147,7 +156,7 @@ double PrecisionWeightedLoss(const Mlp& mlp, const Eigen::Ref<const Eigen::Matri
                              Eigen::Ref<Eigen::VectorXd> gradient);
 
 /// Closed-form state-independent covariance (thesis eq. 5.25): Σ_π = [(1/R) Σ_i P_i]⁻¹ for
-/// kFull, diag(1 / (1/R) Σ_i [P_i]_jj) for kDiagonal. `precisions` is dU × (dU·R), R ≥ 1, each
+/// kFull, diag(1 / (1/R) Σ_i [P_i]_jj) for every other mode. `precisions` is dU × (dU·R), R ≥ 1, each
 /// block symmetric positive definite. The result is symmetric positive definite.
 Eigen::MatrixXd ClosedFormCovariance(const Eigen::Ref<const Eigen::MatrixXd>& precisions,
                                      CovarianceMode mode);
@@ -156,7 +165,8 @@ Eigen::MatrixXd ClosedFormCovariance(const Eigen::Ref<const Eigen::MatrixXd>& pr
 /// Fit() mutates the policy and uses internal buffers (sized once per training-set size).
 class GlobalPolicy {
  public:
-  /// A fresh network initialised from `init_stream`, identity normalisation, Σ_π = v₀·I.
+  /// A fresh network initialised from `init_stream`, identity normalisation, Σ_π = v₀·I (v₀ =
+  /// constant_variance for kConstant, initial_variance otherwise).
   /// @throws std::invalid_argument if `options` is invalid or dX, dU < 1.
   GlobalPolicy(int dX, int dU, const GlobalPolicyOptions& options, RandomStream& init_stream);
 
@@ -166,10 +176,12 @@ class GlobalPolicy {
 
   /// One S-step on `data` (dX, dU must match; rows ≥ 1): on the first call computes and freezes
   /// the normalisation, then `options().iterations` Adam steps on minibatches drawn with
-  /// `shuffle_stream`, then sets Σ_π in closed form (thesis eq. 5.25) from data.precisions.
+  /// `shuffle_stream`, then, if `refit_covariance` and the mode is not kConstant, sets Σ_π in
+  /// closed form (thesis eq. 5.25) from data.precisions; otherwise Σ_π is kept.
   /// Same policy state, data and stream → bit-identical result. After the first call with a
   /// given row count, further calls with the same row count allocate nothing.
-  SStepSummary Fit(const PolicyTrainingSet& data, RandomStream& shuffle_stream);
+  SStepSummary Fit(const PolicyTrainingSet& data, RandomStream& shuffle_stream,
+                   bool refit_covariance = true);
 
   /// Workspace for Means/Act/Loss with up to `max_batch` columns per forward pass.
   PolicyWorkspace MakeWorkspace(int max_batch) const;

@@ -28,7 +28,7 @@ struct FlyOptions {
   double dt_s = 0.03;
   int substeps = 1;
   FlyPolicy policy = FlyPolicy::kController;
-  std::string gains = "thesis";  // "thesis" | "smooth"
+  std::string gains = "smooth";  // "smooth" (default) | "thesis" (docs/reproduction.md)
   double target_offset_m = 0.0;  // p_ref = d·(1, 1, 1)
   double noise_variance = 0.0;   // squiggly: N(0, V·I4) added to the controller output
   std::uint64_t seed = 0;

@@ -68,6 +68,18 @@ enum class StepRule {
   kLaplace,  ///< reference HEAD: one multiplier from condition-averaged estimates
 };
 
+/// How a run whose windows sample or anchor on π_θ in iteration 1 (vanilla MD-GPS) starts.
+enum class FirstIteration {
+  /// The reference implementation's start (its gps_main samples π_θ only after the first
+  /// iteration; AlgorithmMDGPS trains π_θ on the initial sub-policies before its first
+  /// linearisation): iteration 1 samples the sub-policies and runs a catch-up S-step on them —
+  /// targets and precisions of the initial sub-policies at the sampled states — before π_θ is
+  /// linearised; the anchor of iteration 1 stays as configured.
+  kSubPoliciesThenCatchUp,
+  /// The windows as written, in iteration 1 too (an untrained π_θ may fly first).
+  kAsConfigured,
+};
+
 /// Everything one run needs besides the seed. Defaults = the spec's defaults (thesis table 4,
 /// appendix C); FromConfig() maps an ExperimentConfig onto it.
 struct MdgpsOptions {
@@ -116,6 +128,7 @@ struct MdgpsOptions {
   IterationWindow supervised{1, 0};
   IterationWindow anchor_sub_policy{1, 4};
   IterationWindow sample_sub_policy{1, 9};
+  FirstIteration first_iteration = FirstIteration::kSubPoliciesThenCatchUp;
 
   // Pre-training (paper III.D; appendix C.4, C.5).
   bool pretrain_policy = true;
@@ -198,9 +211,14 @@ struct IterationReport {
   std::vector<ConditionReport> conditions;  ///< M
   int unstable_count = 0;            ///< unstable samples over all M·N
   bool s_step = false;               ///< an S-step ran this iteration
+  /// A catch-up S-step on the initial sub-policies ran before the linearisation
+  /// (FirstIteration::kSubPoliciesThenCatchUp); the S-step losses are those of the main S-step.
+  bool catch_up_s_step = false;
   double s_step_loss_before = 0.0;   ///< total S-step loss (data + weight decay), NaN if no S-step
   double s_step_loss_after = 0.0;
   std::vector<PolicyEvaluation> test;  ///< held-out conditions, noise-free π_θ
+  /// diag Σ_π after this iteration's S-step: π_θ's exploration variance per action (dU).
+  Eigen::VectorXd policy_variance;
   std::array<double, kNumPhases> seconds{};  ///< wall time per Phase (index = enum value)
 
   /// The M·N sample costs, condition-major (condition m, sample n at m·N + n).
