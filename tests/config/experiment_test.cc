@@ -87,7 +87,7 @@ TEST(DefaultExperimentConfig, HoldsTheSpecDefaults) {
   EXPECT_EQ(c.c_step().kl_step(), 0.1);
   EXPECT_EQ(c.c_step().eta_max(), 1e16);
   EXPECT_EQ(c.c_step().max_iterations(), 50);
-  EXPECT_EQ(c.step().rule(), StepConfig::GLOBAL);
+  EXPECT_EQ(c.step().rule(), StepConfig::LAPLACE);
   EXPECT_EQ(c.step().adaptation_factor(), 1.33);
   EXPECT_EQ(c.step().min_step_mult(), 0.01);
   EXPECT_EQ(c.step().max_step_mult(), 10.0);
@@ -200,7 +200,7 @@ TEST(JobId, IsBlake2bOfVersionCanonicalTextAndSeed) {
 TEST(ResolvedConfigText, ReadsBackToTheSameConfiguration) {
   ExperimentConfig c = DefaultExperimentConfig();
   c.mutable_step()->set_adaptation_factor(1.15);
-  c.mutable_step()->set_rule(StepConfig::LAPLACE);
+  c.mutable_step()->set_rule(StepConfig::CLASSIC);
   c.mutable_policy()->mutable_network()->clear_hidden_sizes();
   c.mutable_policy()->mutable_network()->add_hidden_sizes(64);
   c.mutable_policy()->mutable_network()->add_hidden_sizes(32);

@@ -44,7 +44,7 @@ TEST(FromConfigTest, DefaultConfigGivesSpecDefaults) {
   EXPECT_EQ(o.policy.iterations, 1000);
   EXPECT_DOUBLE_EQ(o.step.kl_step, 0.1);
   EXPECT_DOUBLE_EQ(o.step.adaptation_factor, 1.33);
-  EXPECT_EQ(o.step_rule, StepRule::kGlobal);
+  EXPECT_EQ(o.step_rule, StepRule::kLaplace);
   EXPECT_EQ(o.anchor_sub_policy.first, 1);
   EXPECT_EQ(o.anchor_sub_policy.last, 4);
   EXPECT_EQ(o.sample_sub_policy.last, 9);
@@ -57,7 +57,7 @@ TEST(FromConfigTest, DefaultConfigGivesSpecDefaults) {
   EXPECT_DOUBLE_EQ(o.noise.smooth_sigma_steps, 2.0);
   EXPECT_EQ(o.demonstration_cost_iterations, 0);
   // The settled readings (docs/reproduction.md): smooth demonstrator gains, smoothed squiggly
-  // noise, the reference's diagonal covariance, the reference's start of a vanilla run.
+  // noise, the reference's diagonal covariance and step rule, the reference's start of a vanilla run.
   EXPECT_EQ(o.sub_policy_source.spec.gains.K_omega.z(), control::ControllerGains::Smooth().K_omega.z());
   EXPECT_EQ(o.sub_policy_source.spec.squiggly, control::SquigglyNoise::kSmoothed);
   EXPECT_DOUBLE_EQ(o.sub_policy_source.spec.squiggly_std, 0.1);
@@ -68,7 +68,7 @@ TEST(FromConfigTest, DefaultConfigGivesSpecDefaults) {
 TEST(FromConfigTest, MapsExperimentOverrides) {
   config::ExperimentConfig c;
   c.mutable_demonstrations()->mutable_sub_policy()->set_kind(config::DemonstrationSource::RANDOM);
-  c.mutable_step()->set_rule(config::StepConfig::LAPLACE);
+  c.mutable_step()->set_rule(config::StepConfig::GLOBAL);
   c.mutable_step()->set_adaptation_factor(4.0);
   c.mutable_structure()->mutable_anchor_sub_policy()->set_first(0);
   c.mutable_structure()->mutable_anchor_sub_policy()->set_last(0);
@@ -76,7 +76,7 @@ TEST(FromConfigTest, MapsExperimentOverrides) {
   c.mutable_cost()->set_demonstration_cost_iterations(5);
   const MdgpsOptions o = FromConfig(c);
   EXPECT_EQ(o.sub_policy_source.spec.kind, control::DemoKind::kRandom);
-  EXPECT_EQ(o.step_rule, StepRule::kLaplace);
+  EXPECT_EQ(o.step_rule, StepRule::kGlobal);
   EXPECT_DOUBLE_EQ(o.step.adaptation_factor, 4.0);
   EXPECT_FALSE(o.anchor_sub_policy.Contains(1));
   EXPECT_FALSE(o.pretrain_policy);

@@ -65,7 +65,7 @@ struct DemonstrationSource {
 enum class StepRule {
   kGlobal,   ///< paper eq. 17, per condition; actual from the new global-policy linearisation
   kClassic,  ///< eq. 5.20, per condition; actual from the previous sub-policy
-  kLaplace,  ///< reference HEAD: one multiplier from condition-averaged estimates
+  kLaplace,  ///< the code the thesis ran: one multiplier from condition-averaged estimates (default)
 };
 
 /// How a run whose windows sample or anchor on π_θ in iteration 1 (vanilla MD-GPS) starts.
@@ -117,7 +117,7 @@ struct MdgpsOptions {
   // C-step and step size (step 5–6).
   traj::CStepOptions c_step;
   double initial_eta = 1.0;
-  StepRule step_rule = StepRule::kGlobal;
+  StepRule step_rule = StepRule::kLaplace;
   traj::StepSizeOptions step;       ///< adaptation factor, step_mult bounds, floor, kl_step
   double initial_step_mult = 1.0;
 
