@@ -46,6 +46,7 @@ endfunction()
 if(GPS_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
+  find_package(nlohmann_json REQUIRED)  # reference test data (tests/data/reference)
   include(GoogleTest)
 endif()
 

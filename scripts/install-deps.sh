@@ -11,6 +11,7 @@ PACKAGES=(
   libsqlite3-dev sqlite3             # results store (+ the shell users query it with)
   libspdlog-dev libfmt-dev           # logging
   libgtest-dev libgmock-dev          # tests
+  nlohmann-json3-dev                 # reference test data (JSON)
   libbenchmark-dev                   # benchmarks
   libyaml-cpp-dev                    # sweep files (line/column-aware YAML parser)
   libcli11-dev                       # command line

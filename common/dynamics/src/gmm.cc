@@ -371,6 +371,36 @@ EmSummary Gmm::Update(const Eigen::Ref<const Eigen::MatrixXd>& points, int K) {
   return summary;
 }
 
+void Gmm::SetParameters(const Eigen::Ref<const Eigen::VectorXd>& log_weights,
+                        const Eigen::Ref<const Eigen::MatrixXd>& means,
+                        const std::vector<Eigen::MatrixXd>& covariances, int num_points) {
+  const int K = static_cast<int>(log_weights.size());
+  const int D = static_cast<int>(means.rows());
+  GPS_DEMAND(K >= 1 && D >= 1 && num_points >= 1);
+  GPS_DEMAND(means.cols() == K && static_cast<int>(covariances.size()) == K);
+  GPS_DEMAND(log_weights.allFinite() && means.allFinite());
+  for (const Eigen::MatrixXd& sigma : covariances) {
+    GPS_DEMAND(sigma.rows() == D && sigma.cols() == D && sigma.allFinite());
+  }
+  Resize(D, num_points, K);
+  log_pi_ = log_weights;
+  mu_ = means;
+  for (int k = 0; k < K; ++k) {
+    sigma_[k] = covariances[k];
+    chol_[k].compute(sigma_[k]);
+    if (chol_[k].info() != Eigen::Success) {
+      throw std::invalid_argument("Gmm::SetParameters: covariance " + std::to_string(k) +
+                                  " is not positive definite");
+    }
+    half_log_det_(k) = chol_[k].matrixLLT().diagonal().array().log().sum();
+  }
+  // The thresholds Update() would use for this N and K (ComputeDataMoments).
+  const double N = static_cast<double>(num_points);
+  prior_mass_ = options_.reboot_fraction * N / K;
+  negligible_responsibility_ = 1e-3 * kEpsilon * prior_mass_ / (4.0 * N * N);
+  negligible_weight_ = 1e-3 * kEpsilon * prior_mass_ / (9.0 * K * N * (N + prior_mass_));
+}
+
 void Gmm::LogDensity(const Eigen::Ref<const Eigen::MatrixXd>& points, GmmInferenceWorkspace* ws,
                      Eigen::Ref<Eigen::VectorXd> log_density) const {
   GPS_DEMAND(fitted() && points.rows() == D_ && log_density.size() == points.cols());

@@ -46,6 +46,8 @@ class DynamicsPriorGmm {
   int dU() const { return dU_; }
   const GmmPriorOptions& options() const { return options_; }
   const Gmm& gmm() const { return gmm_; }
+  /// For tests and tools (Gmm::SetParameters); the buffer is left as it is.
+  Gmm& mutable_gmm() { return gmm_; }
 
  private:
   int dX_, dU_;

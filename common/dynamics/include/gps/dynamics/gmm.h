@@ -20,8 +20,11 @@
 //    responsibilities vanish (N_k → 0) converges to (m₀, C + ε/f·I) by the M-step above — the
 //    reference's reboot target — so small clusters reboot smoothly and EM stays monotone
 //    (a = reboot_fraction·N̄, the reference's threshold mass). Empty clusters give no NaN.
-// For a cluster of typical size (N_k ≈ N̄ ≫ a) the estimates differ from the reference's ML
-// ones by a relative O(reboot_fraction) = 1e-4.
+// For a cluster of typical size (N_k ≈ N̄ ≫ a) the means differ from the reference's ML ones by
+// a relative O(reboot_fraction) = 1e-4, but the covariances by a·(C + (μ_k − m₀)(μ_k − m₀)ᵀ)/N_k,
+// i.e. relative O(reboot_fraction · ‖C‖/‖Σ_k‖): clusters much tighter than the whole data set
+// are widened noticeably (measured 4–11 % for blobs ~200× tighter than the data,
+// tests/reference/dynamics_test.cc).
 //
 // Cost. Responsibilities below ρ = 10⁻³·eps·a/(4N²) are set to exactly 0: provably (gmm.cc) this
 // moves Σ_k, μ_k and N_k by a thousandth of one rounding. The M-step then only touches the
@@ -129,6 +132,16 @@ class Gmm {
   /// Strength scaling is the caller's. REQUIRES: fitted().
   void Inference(const Eigen::Ref<const Eigen::MatrixXd>& points, GmmInferenceWorkspace* ws,
                  NiwPrior* prior) const;
+
+  /// Replaces the model by the given parameters, as if an Update() on `num_points` points had
+  /// ended there: K log-weights, D × K means, K covariances (D × D, symmetric positive definite).
+  /// For tests that hold Inference() to another implementation on identical parameters, and for
+  /// tools that load a saved model. A later Update() with the same K and D warm-starts from them.
+  /// REQUIRES: K ≥ 1, D ≥ 1, num_points ≥ 1, matching sizes, finite values.
+  /// @throws std::invalid_argument if a covariance is not positive definite.
+  void SetParameters(const Eigen::Ref<const Eigen::VectorXd>& log_weights,
+                     const Eigen::Ref<const Eigen::MatrixXd>& means,
+                     const std::vector<Eigen::MatrixXd>& covariances, int num_points);
 
   /// log p(y) of each column of `points` under the mixture (D × M in, M out).
   void LogDensity(const Eigen::Ref<const Eigen::MatrixXd>& points, GmmInferenceWorkspace* ws,

@@ -55,6 +55,8 @@ class PolicyPriorGmm {
   int dX() const { return dX_; }
   int dU() const { return dU_; }
   const Gmm& gmm() const { return gmm_; }
+  /// For tests and tools (Gmm::SetParameters); the buffer is left as it is.
+  Gmm& mutable_gmm() { return gmm_; }
 
  private:
   int dX_, dU_;
