@@ -83,7 +83,7 @@ TEST(ReferenceDynamicsTest, HarnessReproducesTheInitialAssignment) {
 
 TEST(ReferenceDynamicsTest, InferenceMatchesReference) {
   // Reference GMM.inference: responsibilities averaged over the step's points, mixture moments,
-  // m = 1, n0 = (N_g − 2 − D)/N_g (reference notes §3.3).
+  // m = 1, n0 = (N_g − 2 − D)/N_g.
   const Data d;
   Gmm gmm(GmmOptions{}, RandomStream(1));
   SetReferenceParameters(d.j["gmm"], &gmm);
@@ -134,7 +134,7 @@ FitResult FitWithReferencePrior(const Data& d, double regularization) {
 }
 
 TEST(ReferenceDynamicsTest, PerStepFitMatchesReference) {
-  // gauss_fit_joint_prior + conditioning (reference notes §2.3). Regularisation 0 on both sides:
+  // Reference gauss_fit_joint_prior and its conditioning. Regularisation 0 on both sides:
   // gpsfarm adds reg·I to the xu block, the reference reg·11ᵀ (a deliberate difference, next test).
   const Data d;
   const FitResult r = FitWithReferencePrior(d, 0.0);
@@ -153,7 +153,7 @@ TEST(ReferenceDynamicsTest, PerStepFitMatchesReference) {
 }
 
 TEST(ReferenceDynamicsTest, InitialStateMatchesReference) {
-  // x0mu = mean, x0sigma = diag(max(var, 1e-6)) + Φ0 + outer term / (N + n0) (reference §2.4).
+  // x0mu = mean, x0sigma = diag(max(var, 1e-6)) + Φ0 + outer term / (N + n0) (reference Algorithm._update_dynamics).
   const Data d;
   const FitResult r = FitWithReferencePrior(d, 0.0);
   EXPECT_TRUE(MatricesNear(r.dynamics.x0_mean, Vec(d.j["x0mu"]), kSameArithmetic));
