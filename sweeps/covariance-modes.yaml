@@ -1,13 +1,14 @@
 # The stabilisation sweep (docs/reproduction.md, "the global policy's covariance" and "the
-# step-size rule"): the three experiments for which the thesis reports no unstable trajectory at all
-# (E1 = RQ-CTRL, E3 = RQ3-B, E5 = RQ3-D), 5 seeds, 50 iterations, under every covariance mode of
-# pi_theta (policy.covariance: diagonal, the default, frozen, constant, full), and with the
-# per-condition `global` step rule (paper eq. 17) in place of the default `laplace` (with the
-# default covariance). The defaults
-# were chosen from it by one rule for all experiments: the reference implementation's choice unless
-# its runs contradict what the thesis observed. Generated from sweeps/thesis.yaml (same settings
-# for these experiments); keep the two in step. The diagonal points are the jobs of
-# sweeps/thesis.yaml (same configuration, same job ids).
+# step-size rule"), for the experiments the thesis reports no unstable trajectory for, 5 seeds, 50
+# iterations: E1 (RQ-CTRL) under every covariance mode of pi_theta (policy.covariance: diagonal,
+# the reference's; frozen, the default; constant; full) and with the per-condition `global` step
+# rule (paper eq. 17) in place of the default `laplace`; E3 (RQ3-B) and E5 (RQ3-D) under diagonal
+# and frozen. The defaults were chosen from it by one rule for all experiments: the reference
+# implementation's choice unless its runs contradict what the thesis observed, then the least
+# invasive alternative that agrees. (The other experiments run under the defaults only, in
+# sweeps/thesis.yaml: a 2-core machine runs about 65 jobs an hour.) Generated from
+# sweeps/thesis.yaml (same settings for these experiments); keep the two in step. The frozen
+# points are jobs of sweeps/thesis.yaml (same configuration, same job ids).
 name: covariance-modes
 seeds: 5
 
@@ -35,19 +36,7 @@ experiments:
         imitation:
           kind: target_offset
           target_offset_m: 0.25
-    grid: {policy.covariance: [diagonal, frozen, constant, full]}
-  RQ3-B-global-rule:
-    label: "0.25 m target-offset demonstrations, per-condition global step rule (paper eq. 17)"
-    set:
-      demonstrations:
-        sub_policy:
-          kind: target_offset
-          target_offset_m: 0.25
-      pretraining:
-        imitation:
-          kind: target_offset
-          target_offset_m: 0.25
-      step.rule: global
+    grid: {policy.covariance: [diagonal, frozen]}
   RQ3-D:
     label: "squiggly demonstrations, variance 7.5"
     set:
@@ -59,19 +48,7 @@ experiments:
         imitation:
           kind: squiggly
           squiggly_variance: 7.5
-    grid: {policy.covariance: [diagonal, frozen, constant, full]}
-  RQ3-D-global-rule:
-    label: "squiggly demonstrations, variance 7.5, per-condition global step rule (paper eq. 17)"
-    set:
-      demonstrations:
-        sub_policy:
-          kind: squiggly
-          squiggly_variance: 7.5
-      pretraining:
-        imitation:
-          kind: squiggly
-          squiggly_variance: 7.5
-      step.rule: global
+    grid: {policy.covariance: [diagonal, frozen]}
 
 figures:
   RQ-CTRL:
@@ -81,8 +58,8 @@ figures:
   RQ3-B:
     title: "RQ3-B by covariance mode of pi_theta"
     kind: [cost, unstable]
-    experiments: [RQ3-B, RQ3-B-global-rule]
+    experiments: [RQ3-B]
   RQ3-D:
     title: "RQ3-D by covariance mode of pi_theta"
     kind: [cost, unstable]
-    experiments: [RQ3-D, RQ3-D-global-rule]
+    experiments: [RQ3-D]

@@ -1,4 +1,4 @@
-# The squiggly demonstrations of sweeps/thesis.yaml (E5, E6 and the chapter-2 table's RQ3-E) under
+# The squiggly demonstrations of sweeps/thesis.yaml (E5 and E6, paper text) under
 # the literal reading of their parameter s: white N(0, s I4) input noise per step
 # (demonstrator.squiggly.noise: white). The default reading, `smoothed`, is in sweeps/thesis.yaml;
 # docs/reproduction.md compares the two. RQ-CTRL is the same job as in sweeps/thesis.yaml.
@@ -28,14 +28,6 @@ experiments:
       demonstrator.squiggly.noise: white
       demonstrations:
         sub_policy: {kind: squiggly, squiggly_variance: 15.0}
-      pretraining:
-        imitation: {kind: squiggly, squiggly_variance: 15.0}
-  RQ3-E-table-white:
-    label: "squiggly, white noise: 7.5 sub-policies, 15.0 pre-training targets (chapter-2 table)"
-    set:
-      demonstrator.squiggly.noise: white
-      demonstrations:
-        sub_policy: {kind: squiggly, squiggly_variance: 7.5}
       pretraining:
         imitation: {kind: squiggly, squiggly_variance: 15.0}
 

@@ -476,7 +476,7 @@ TEST(GlobalPolicyOptions, ValidationAndConstructorThrows) {
   EXPECT_EQ(options.iterations, 1000);
   EXPECT_DOUBLE_EQ(options.weight_decay, 5e-3);
   EXPECT_DOUBLE_EQ(options.learning_rate, 1e-3);
-  EXPECT_EQ(options.covariance, CovarianceMode::kDiagonal);
+  EXPECT_EQ(options.covariance, CovarianceMode::kFrozen);
 
   auto invalid = [&](auto mutate) {
     GlobalPolicyOptions o;

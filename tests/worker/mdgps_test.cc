@@ -57,11 +57,13 @@ TEST(FromConfigTest, DefaultConfigGivesSpecDefaults) {
   EXPECT_DOUBLE_EQ(o.noise.smooth_sigma_steps, 2.0);
   EXPECT_EQ(o.demonstration_cost_iterations, 0);
   // The settled readings (docs/reproduction.md): smooth demonstrator gains, smoothed squiggly
-  // noise, the reference's diagonal covariance and step rule, the reference's start of a vanilla run.
+  // noise, pi_theta's covariance held from iteration 10, the reference's step rule and its start
+  // of a vanilla run.
   EXPECT_EQ(o.sub_policy_source.spec.gains.K_omega.z(), control::ControllerGains::Smooth().K_omega.z());
   EXPECT_EQ(o.sub_policy_source.spec.squiggly, control::SquigglyNoise::kSmoothed);
   EXPECT_DOUBLE_EQ(o.sub_policy_source.spec.squiggly_std, 0.1);
-  EXPECT_EQ(o.policy.covariance, policy::CovarianceMode::kDiagonal);
+  EXPECT_EQ(o.policy.covariance, policy::CovarianceMode::kFrozen);
+  EXPECT_EQ(o.policy.freeze_covariance_at, 10);
   EXPECT_EQ(o.first_iteration, FirstIteration::kSubPoliciesThenCatchUp);
 }
 

@@ -30,7 +30,7 @@ namespace gps::policy {
 /// How Σ_π is set after each S-step (docs/reproduction.md, "the global policy's covariance").
 enum class CovarianceMode {
   /// Σ_π = diag(1 / mean_i [P_i]_jj): thesis eq. 5.25 as the reference code the thesis used
-  /// computes it (the default).
+  /// computes it.
   kDiagonal,
   /// Σ_π = (mean_i P_i)⁻¹, the full matrix of thesis eq. 5.25.
   kFull,
@@ -38,7 +38,8 @@ enum class CovarianceMode {
   /// 5.25: "set to a constant value in many GPS applications").
   kConstant,
   /// As kDiagonal while Fit() is asked to refit; held where the caller says (MdgpsRun: from
-  /// iteration freeze_covariance_at on).
+  /// iteration freeze_covariance_at on). The default: with kDiagonal the variance grows without
+  /// bound once π_θ anchors the C-step (docs/reproduction.md).
   kFrozen,
 };
 
@@ -72,7 +73,7 @@ struct GlobalPolicyOptions {
   double weight_decay = 5e-3;   ///< coefficient of ½‖θ‖² in the loss
   int batch_size = 25;          ///< B, also the 1/(2B) normaliser
   int iterations = 1000;        ///< minibatch steps per Fit()
-  CovarianceMode covariance = CovarianceMode::kDiagonal;
+  CovarianceMode covariance = CovarianceMode::kFrozen;
   double constant_variance = 1e-2;  ///< σ² of kConstant (the thesis's initial sub-policy variance)
   int freeze_covariance_at = 10;    ///< kFrozen: the first iteration whose S-step holds Σ_π
   ShuffleMode shuffle = ShuffleMode::kEveryEpoch;
