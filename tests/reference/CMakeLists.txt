@@ -14,3 +14,10 @@ gps_add_reference_test(reference_policy_fit_test SOURCES policy_fit_test.cc LIBS
 gps_add_reference_test(reference_c_step_test SOURCES c_step_test.cc LIBS gps::traj)
 gps_add_reference_test(reference_step_size_test SOURCES step_size_test.cc LIBS gps::traj)
 gps_add_reference_test(reference_s_step_test SOURCES s_step_test.cc LIBS gps::policy gps::traj)
+
+# A tool that exports a run's inputs (conditions, initial sub-policies, pre-training data, noise,
+# networks) as .npy files, to drive another implementation from the same start. Built, never run
+# by ctest.
+add_executable(export_run_inputs export_run_inputs.cc)
+target_link_libraries(export_run_inputs PRIVATE gps::warnings gps::mdgps gps::config gps::policy
+                                                gps::control gps::proto)
