@@ -3,9 +3,10 @@
 # iterations: E1 (RQ-CTRL) under every covariance mode of pi_theta (policy.covariance: diagonal,
 # the reference's; frozen, the default; constant; full) and with the per-condition `global` step
 # rule (paper eq. 17) in place of the default `laplace`; E3 (RQ3-B) and E5 (RQ3-D) under diagonal
-# and frozen. The defaults were chosen from it by one rule for all experiments: the reference
-# implementation's choice unless its runs contradict what the thesis observed, then the least
-# invasive alternative that agrees. (The other experiments run under the defaults only, in
+# and frozen; all three with the step multiplier capped at 3 instead of 10 (step.max_step_mult, a
+# diagnostic of the mechanism, not a default). The defaults were chosen from it by one rule for
+# all experiments: the reference implementation's choice unless its runs contradict what the
+# thesis observed, then the least invasive alternative that agrees. (The other experiments run under the defaults only, in
 # sweeps/thesis.yaml: a 2-core machine runs about 65 jobs an hour.) Generated from
 # sweeps/thesis.yaml (same settings for these experiments); keep the two in step. The frozen
 # points are jobs of sweeps/thesis.yaml (same configuration, same job ids).
@@ -25,6 +26,10 @@ experiments:
     label: "control: high-quality demonstrations, pre-training, default structure, per-condition global step rule (paper eq. 17)"
     set:
       step.rule: global
+  RQ-CTRL-max-step-3:
+    label: "control: high-quality demonstrations, pre-training, default structure, step multiplier at most 3 (diagnostic)"
+    set:
+      step.max_step_mult: 3
   RQ3-B:
     label: "0.25 m target-offset demonstrations"
     set:
@@ -37,6 +42,18 @@ experiments:
           kind: target_offset
           target_offset_m: 0.25
     grid: {policy.covariance: [diagonal, frozen]}
+  RQ3-B-max-step-3:
+    label: "0.25 m target-offset demonstrations, step multiplier at most 3 (diagnostic)"
+    set:
+      demonstrations:
+        sub_policy:
+          kind: target_offset
+          target_offset_m: 0.25
+      pretraining:
+        imitation:
+          kind: target_offset
+          target_offset_m: 0.25
+      step.max_step_mult: 3
   RQ3-D:
     label: "squiggly demonstrations, variance 7.5"
     set:
@@ -49,17 +66,29 @@ experiments:
           kind: squiggly
           squiggly_variance: 7.5
     grid: {policy.covariance: [diagonal, frozen]}
+  RQ3-D-max-step-3:
+    label: "squiggly demonstrations, variance 7.5, step multiplier at most 3 (diagnostic)"
+    set:
+      demonstrations:
+        sub_policy:
+          kind: squiggly
+          squiggly_variance: 7.5
+      pretraining:
+        imitation:
+          kind: squiggly
+          squiggly_variance: 7.5
+      step.max_step_mult: 3
 
 figures:
   RQ-CTRL:
     title: "RQ-CTRL by covariance mode of pi_theta"
     kind: [cost, unstable]
-    experiments: [RQ-CTRL, RQ-CTRL-global-rule]
+    experiments: [RQ-CTRL, RQ-CTRL-global-rule, RQ-CTRL-max-step-3]
   RQ3-B:
     title: "RQ3-B by covariance mode of pi_theta"
     kind: [cost, unstable]
-    experiments: [RQ3-B]
+    experiments: [RQ3-B, RQ3-B-max-step-3]
   RQ3-D:
     title: "RQ3-D by covariance mode of pi_theta"
     kind: [cost, unstable]
-    experiments: [RQ3-D]
+    experiments: [RQ3-D, RQ3-D-max-step-3]
