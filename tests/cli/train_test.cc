@@ -108,9 +108,13 @@ TEST(TrainCommand, BadArgumentsExitTwoWithAMessage) {
 // iteration, condition and phase, and still have written the 4 iterations that completed.
 TEST(TrainCommand, NumericalFailureExitsThreeNamingWhereAfterWritingCompletedIterations) {
   const std::string jsonl = ::testing::TempDir() + "train_failure.jsonl";
+  // A deterministic indefinite Q_uu: RQ2-A seed 3 under the settings that were the defaults before
+  // the reproduction settled them (printed demonstrator gains, per-condition global step rule, full
+  // π_θ covariance), with the reference's failure instead of the anchor fallback.
   const auto r = RunProcess({GPSFARM_BINARY, "train", kThesis, "--experiment", "RQ2-A", "--seed", "3",
-                             "--set", "c_step.anchor_fallback=false", "--iterations", "8", "--quiet",
-                             "--jsonl", jsonl});
+                             "--set", "c_step.anchor_fallback=false", "--set", "demonstrator.gains=thesis",
+                             "--set", "step.rule=global", "--set", "policy.covariance=full",
+                             "--iterations", "8", "--quiet", "--jsonl", jsonl});
   EXPECT_EQ(r.exit_code, 3) << r.err;
   EXPECT_NE(r.err.find("iteration 5, condition 3, phase c_step: failed to find a PD solution"),
             std::string::npos)

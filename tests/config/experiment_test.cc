@@ -97,7 +97,11 @@ TEST(DefaultExperimentConfig, HoldsTheSpecDefaults) {
   EXPECT_EQ(c.policy().optimizer().weight_decay(), 5e-3);
   EXPECT_EQ(c.policy().batch_size(), 25);
   EXPECT_EQ(c.policy().iterations(), 1000);
-  EXPECT_EQ(c.policy().covariance(), PolicyConfig::FULL);
+  EXPECT_EQ(c.policy().covariance(), PolicyConfig::FROZEN);
+  EXPECT_EQ(c.policy().freeze_covariance_at(), 10);
+  EXPECT_EQ(c.demonstrator().gains(), DemonstratorConfig::SMOOTH);
+  EXPECT_EQ(c.demonstrator().squiggly().noise(), SquigglyConfig::SMOOTHED);
+  EXPECT_EQ(c.structure().first_iteration(), StructureConfig::SUB_POLICIES_THEN_CATCH_UP);
   // Training structure, thesis C.1.
   EXPECT_EQ(c.structure().supervised().first(), 1);
   EXPECT_EQ(c.structure().supervised().last(), 0);

@@ -497,7 +497,7 @@ TEST(DemonstrationTest, WhiteSquigglyNominalIsOneNoisyRollout) {
   EXPECT_GT(squiggly_cost, high_quality_cost);
 }
 
-TEST(DemonstrationTest, SmoothedSquigglyNoiseIsTheReferenceGeneratorScaledAndStaysInTheBall) {
+TEST(DemonstrationTest, SmoothedSquigglyNoiseIsTheReferenceGeneratorScaledAndMostlyStaysInTheBall) {
   // The smoothed reading: s is the σ (steps) of the reference's noise filter, unit variance per
   // input after renormalisation, times squiggly_std.
   const sim::SimplifiedQuadcopter plant;
@@ -507,7 +507,7 @@ TEST(DemonstrationTest, SmoothedSquigglyNoiseIsTheReferenceGeneratorScaledAndSta
   for (const double s : {7.5, 15.0}) {
     SCOPED_TRACE(s);
     spec.noise_variance = s;
-    int unstable = 0;
+    int unstable = 0, white_unstable = 0;
     double lag1 = 0.0, cost = 0.0, high_quality_cost = 0.0;
     int columns = 0;
     for (std::uint64_t seed = 1; seed <= 20; ++seed) {
@@ -534,6 +534,9 @@ TEST(DemonstrationTest, SmoothedSquigglyNoiseIsTheReferenceGeneratorScaledAndSta
           ++columns;
         }
         unstable += demo.nominal.Unstable() ? 1 : 0;
+        DemoSpec white = spec;
+        white.squiggly = SquigglyNoise::kWhite;
+        white_unstable += MakeDemonstration(white, plant, x0, T, kTarget, seed, c).nominal.Unstable();
         cost += demo.nominal.Cost();
         high_quality_cost +=
             MakeDemonstration(HighQuality(spec.gains), plant, x0, T, kTarget, seed, c).nominal.Cost();
@@ -541,12 +544,17 @@ TEST(DemonstrationTest, SmoothedSquigglyNoiseIsTheReferenceGeneratorScaledAndSta
     }
     // Slow, wandering noise: neighbouring steps almost equal (white noise would give ≈ 0).
     EXPECT_GT(lag1 / columns, 0.9);
-    // The thesis reports no unstable E5 trajectory; the demonstrations themselves stay in the ball
-    // (the white reading leaves it in most conditions at these s) and are worse than the clean one.
-    EXPECT_EQ(unstable, 0);
+    // The thesis reports no unstable E5 (s = 7.5) trajectory and some for E6 (s = 15, fig. 8). The
+    // smoothed demonstrations stay in the ball (none of 80 at 7.5, 2 of 80 at 15, measured); the
+    // white reading of the same s leaves it in most of the same 80. Both are worse than the clean
+    // demonstrations.
+    EXPECT_LE(unstable, s < 10.0 ? 0 : 4);  // at most 5 % at s = 15
+    EXPECT_GT(white_unstable, 40);
     EXPECT_GT(cost, high_quality_cost);
     RecordProperty("smoothed_squiggly_cost_ratio_s" + std::to_string(static_cast<int>(s)),
                    std::to_string(cost / high_quality_cost));
+    RecordProperty("smoothed_squiggly_unstable_s" + std::to_string(static_cast<int>(s)), unstable);
+    RecordProperty("white_squiggly_unstable_s" + std::to_string(static_cast<int>(s)), white_unstable);
   }
   spec.noise_variance = 0.0;
   EXPECT_FALSE(spec.IsValid());  // a filter needs σ > 0
