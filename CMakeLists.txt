@@ -54,6 +54,7 @@ add_subdirectory(proto)
 add_subdirectory(common)
 add_subdirectory(worker)
 add_subdirectory(coordinator)
+add_subdirectory(app)
 
 if(GPS_BUILD_TESTS)
   add_subdirectory(tests)

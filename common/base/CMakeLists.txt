@@ -11,6 +11,8 @@ add_custom_target(gps_version_source
   VERBATIM)
 
 gps_add_library(base
-  SOURCES src/random.cc src/smoothed_noise.cc ${GPS_VERSION_SOURCE}
-  PUBLIC_DEPS Eigen3::Eigen)
+  SOURCES src/random.cc src/smoothed_noise.cc src/status.cc src/hash.cc src/log.cc
+          ${GPS_VERSION_SOURCE}
+  PUBLIC_DEPS Eigen3::Eigen
+  PRIVATE_DEPS PkgConfig::SODIUM spdlog::spdlog)
 add_dependencies(gps_base gps_version_source)

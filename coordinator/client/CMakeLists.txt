@@ -1,8 +1,7 @@
-# gps::client: the farm protocol's framing (wire.h, shared by coordinator, workers and clients) and
-# the submit / status / cancel commands, and CURVE key files (curve.h, `gpsfarm keys`). ZeroMQ
-# stays in the .cc files.
+# gps::client: the command-line clients of a running coordinator (submit / status / cancel) and
+# their request helper, over gps::farm's transport. ZeroMQ stays in the .cc file.
 find_package(cppzmq REQUIRED)
 gps_add_library(client
-  SOURCES src/wire.cc src/client.cc src/curve.cc
-  PUBLIC_DEPS gps::proto gps::config
+  SOURCES src/client.cc
+  PUBLIC_DEPS gps::farm gps::config gps::base
   PRIVATE_DEPS cppzmq CLI11::CLI11)

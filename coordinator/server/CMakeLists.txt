@@ -1,9 +1,11 @@
-# gps::server: the coordinator process (ROUTER loop, scheduler + store). ZeroMQ, SQLite, spdlog and
-# protobuf stay in the .cc file.
+# gps::server: the coordinator process (ROUTER loop, scheduler + store), by concern: the process
+# and its loop (coordinator.cc), ZAP/CURVE admission (admission.cc), the message handlers
+# (handlers.cc), a job attempt's lifecycle (job_lifecycle.cc) and the wire-to-store conversion
+# (to_record.cc). ZeroMQ, spdlog and protobuf stay in the .cc files.
 find_package(cppzmq REQUIRED)
-find_package(SQLite3 REQUIRED)
 gps_add_library(server
-  SOURCES src/coordinator.cc
+  SOURCES src/coordinator.cc src/admission.cc src/handlers.cc src/job_lifecycle.cc
+          src/to_record.cc
   PUBLIC_DEPS gps::proto
-  PRIVATE_DEPS gps::client gps::config gps::scheduler gps::store cppzmq SQLite::SQLite3
-               PkgConfig::SODIUM spdlog::spdlog CLI11::CLI11)
+  PRIVATE_DEPS gps::farm gps::base gps::config gps::scheduler gps::store cppzmq spdlog::spdlog
+               CLI11::CLI11)

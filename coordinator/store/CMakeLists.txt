@@ -3,4 +3,5 @@
 find_package(SQLite3 REQUIRED)
 gps_add_library(store
   SOURCES src/results_store.cc
+  PUBLIC_DEPS gps::base
   PRIVATE_DEPS SQLite::SQLite3)

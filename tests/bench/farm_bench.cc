@@ -51,8 +51,8 @@
 #include <thread>
 #include <vector>
 
-#include "gps/client/poll.h"
-#include "gps/client/wire.h"
+#include "gps/farm/poll.h"
+#include "gps/farm/wire.h"
 #include "proto/farm.pb.h"
 
 #ifndef GPS_GPSFARM_BINARY
@@ -420,7 +420,7 @@ class SimulatedFarm {
 
   // One poll of every socket (at most `timeout`), the messages that arrived, and due heartbeats.
   void PollOnce(milliseconds timeout) {
-    gps::client::PollIgnoringSignals(items_, timeout);
+    gps::farm::PollIgnoringSignals(items_, timeout);
     for (std::size_t w = 0; w < workers_.size(); ++w) {
       if (items_[w].revents & ZMQ_POLLIN) Drain(workers_[w]);
     }
@@ -434,7 +434,7 @@ class SimulatedFarm {
 
  private:
   void Send(Worker& worker, farm::Envelope envelope) {
-    const std::string bytes = gps::client::Encode(std::move(envelope));
+    const std::string bytes = gps::farm::Encode(std::move(envelope));
     if (!worker.socket.send(zmq::buffer(bytes), zmq::send_flags::dontwait)) {
       throw std::runtime_error(worker.name + ": send would block (the coordinator does not read)");
     }
@@ -444,8 +444,8 @@ class SimulatedFarm {
     zmq::message_t message;
     while (worker.socket.recv(message, zmq::recv_flags::dontwait)) {
       farm::Envelope envelope;
-      const gps::client::DecodeResult decoded =
-          gps::client::Decode(message.data(), message.size(), &envelope);
+      const gps::farm::DecodeResult decoded =
+          gps::farm::Decode(message.data(), message.size(), &envelope);
       if (!decoded.ok) throw std::runtime_error(worker.name + ": " + decoded.message);
       Handle(worker, envelope);
     }
@@ -469,7 +469,7 @@ class SimulatedFarm {
                                  envelope.error().message());
       default:
         throw std::runtime_error(worker.name + ": unexpected message " +
-                                 gps::client::BodyName(envelope));
+                                 gps::farm::BodyName(envelope));
     }
   }
 

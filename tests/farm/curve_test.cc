@@ -1,8 +1,8 @@
-// CURVE key files (gps/client/curve.h, issue 4 item 8), in-process: `gpsfarm keys` as registered
+// CURVE key files (gps/farm/curve.h, issue 4 item 8), in-process: `gpsfarm keys` as registered
 // by AddKeysCommand, key loading and its refusals, allow-lists. The handshakes themselves are
 // tested with real processes in farm_process_test.cc.
 
-#include "gps/client/curve.h"
+#include "gps/farm/curve.h"
 
 #include <gtest/gtest.h>
 #include <sys/stat.h>
@@ -17,7 +17,7 @@
 #include <string>
 #include <vector>
 
-namespace gps::client {
+namespace gps::farm {
 namespace {
 
 namespace fs = std::filesystem;
@@ -197,4 +197,4 @@ TEST_F(CurveKeys, ClientKeysNeedBothFilesOrNeither) {
 }
 
 }  // namespace
-}  // namespace gps::client
+}  // namespace gps::farm

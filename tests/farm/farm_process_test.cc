@@ -24,7 +24,7 @@
 #include <vector>
 #include <zmq.hpp>
 
-#include "gps/client/wire.h"
+#include "gps/farm/wire.h"
 #include "gps/testing/farm_process.h"
 
 namespace {
@@ -56,7 +56,7 @@ std::optional<gps::farm::Envelope> ReceiveEnvelope(zmq::socket_t& socket) {
   zmq::message_t message;
   if (!socket.recv(message, zmq::recv_flags::dontwait)) return std::nullopt;
   gps::farm::Envelope e;
-  if (!gps::client::Decode(message.data(), message.size(), &e).ok) return std::nullopt;
+  if (!gps::farm::Decode(message.data(), message.size(), &e).ok) return std::nullopt;
   return e;
 }
 
@@ -167,7 +167,7 @@ class Farm : public ::testing::Test {
         dir_ / ("worker-" + name + ".log"));
   }
 
-  // Whether this gpsfarm registers `keys` (gps::client::AddKeysCommand in gpsfarm_main.cc).
+  // Whether this gpsfarm registers `keys` (gps::farm::AddKeysCommand, via app/src/commands.cc).
   bool HasKeysCommand() {
     int status = -1;
     // The help text lists the subcommands with their descriptions (`keys --help` would print the
@@ -397,7 +397,7 @@ TEST_F(Farm, BadMessagesAreRefusedAndLoggedAndTheCoordinatorKeepsServing) {
     ASSERT_TRUE(e.has_value()) << what;
     ASSERT_TRUE(e->has_error()) << what;
     EXPECT_EQ(e->error().code(), code) << what << ": " << e->error().message();
-    EXPECT_EQ(e->error().supported_version(), gps::client::kProtocolVersion);
+    EXPECT_EQ(e->error().supported_version(), gps::farm::kProtocolVersion);
   };
 
   socket.send(zmq::str_buffer("\xff\xfe garbage that is no envelope"), zmq::send_flags::none);
@@ -405,12 +405,12 @@ TEST_F(Farm, BadMessagesAreRefusedAndLoggedAndTheCoordinatorKeepsServing) {
 
   gps::farm::Envelope submit;
   submit.mutable_submit()->set_sweep_text(SweepText(2));
-  const std::string bytes = gps::client::Encode(submit);
+  const std::string bytes = gps::farm::Encode(submit);
   socket.send(zmq::buffer(bytes.substr(0, bytes.size() / 2)), zmq::send_flags::none);
   expect_error(gps::farm::Error::MALFORMED, "truncated");
 
   gps::farm::Envelope future = submit;
-  future.set_protocol_version(gps::client::kProtocolVersion + 1);
+  future.set_protocol_version(gps::farm::kProtocolVersion + 1);
   const std::string future_bytes = future.SerializeAsString();
   socket.send(zmq::buffer(future_bytes), zmq::send_flags::none);
   expect_error(gps::farm::Error::VERSION_MISMATCH, "wrong version");
@@ -421,13 +421,13 @@ TEST_F(Farm, BadMessagesAreRefusedAndLoggedAndTheCoordinatorKeepsServing) {
 
   gps::farm::Envelope results;  // results from a worker that never said hello
   results.mutable_results()->set_job_id("0123456789abcdef");
-  socket.send(zmq::buffer(gps::client::Encode(results)), zmq::send_flags::none);
+  socket.send(zmq::buffer(gps::farm::Encode(results)), zmq::send_flags::none);
   expect_error(gps::farm::Error::UNEXPECTED, "results before hello");
 
   // Still serving: a valid request gets its reply, and nothing was stored from the bad ones.
   gps::farm::Envelope status;
   status.mutable_status();
-  socket.send(zmq::buffer(gps::client::Encode(status)), zmq::send_flags::none);
+  socket.send(zmq::buffer(gps::farm::Encode(status)), zmq::send_flags::none);
   const auto answer = reply();
   ASSERT_TRUE(answer.has_value());
   EXPECT_TRUE(answer->has_status_reply());
@@ -465,7 +465,7 @@ TEST_F(Farm, ResultsTheStoreRefusesFailTheAttemptInsteadOfLoopingForever) {
   gps::farm::Envelope submit;
   submit.mutable_submit()->set_sweep_text(SweepText(1, /*both_experiments=*/false));
   submit.mutable_submit()->set_max_attempts(1);
-  client.send(zmq::buffer(gps::client::Encode(submit)), zmq::send_flags::none);
+  client.send(zmq::buffer(gps::farm::Encode(submit)), zmq::send_flags::none);
   const auto submitted = ReceiveEnvelope(client);
   ASSERT_TRUE(submitted.has_value() && submitted->has_submit_reply());
   ASSERT_EQ(submitted->submit_reply().new_jobs(), 1) << submitted->submit_reply().error();
@@ -476,7 +476,7 @@ TEST_F(Farm, ResultsTheStoreRefusesFailTheAttemptInsteadOfLoopingForever) {
   hello.mutable_hello()->set_worker("bad-worker");
   hello.mutable_hello()->set_host("test");
   hello.mutable_hello()->set_slots(1);
-  worker.send(zmq::buffer(gps::client::Encode(hello)), zmq::send_flags::none);
+  worker.send(zmq::buffer(gps::farm::Encode(hello)), zmq::send_flags::none);
   std::optional<gps::farm::Envelope> assign;
   for (int i = 0; i < 5 && !(assign && assign->has_assign()); ++i) assign = ReceiveEnvelope(worker);
   ASSERT_TRUE(assign.has_value() && assign->has_assign());
@@ -494,7 +494,7 @@ TEST_F(Farm, ResultsTheStoreRefusesFailTheAttemptInsteadOfLoopingForever) {
     phase->set_phase("sample");  // twice: the store refuses the record
     phase->set_seconds(0.1);
   }
-  worker.send(zmq::buffer(gps::client::Encode(results)), zmq::send_flags::none);
+  worker.send(zmq::buffer(gps::farm::Encode(results)), zmq::send_flags::none);
   std::optional<gps::farm::Envelope> cancel;
   for (int i = 0; i < 5 && !(cancel && cancel->has_cancel()); ++i) cancel = ReceiveEnvelope(worker);
   ASSERT_TRUE(cancel.has_value() && cancel->has_cancel());
@@ -762,8 +762,8 @@ TEST_F(Farm, CurveWorkerReconnectsToARestartedCoordinator) {
 // Z85; existing keys are not replaced without --force.
 TEST_F(Farm, KeysCommandWritesAnOwnerOnlySecretAndItsPublicKey) {
   if (!HasKeysCommand()) {
-    GTEST_SKIP() << "this gpsfarm has no `keys` command: gpsfarm_main.cc must call "
-                    "gps::client::AddKeysCommand(app, &exit_code)";
+    GTEST_SKIP() << "this gpsfarm has no `keys` command: app/src/commands.cc must call "
+                    "gps::farm::AddKeysCommand(app, exit_code)";
   }
   const fs::path out = dir_ / "new-dir";
   int status = -1;

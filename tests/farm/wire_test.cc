@@ -2,7 +2,7 @@
 
 #include <cmath>
 
-#include "gps/client/wire.h"
+#include "gps/farm/wire.h"
 #include "gps/config/experiment.h"
 #include "gps/config/sweep.h"
 #include "gps/farm_worker/job_runner.h"
@@ -14,12 +14,12 @@ namespace {
 TEST(Wire, RoundTripCarriesTheVersion) {
   farm::Envelope e;
   e.mutable_status()->set_sweep("s");
-  const std::string bytes = client::Encode(e);
+  const std::string bytes = farm::Encode(e);
   farm::Envelope back;
-  ASSERT_TRUE(client::Decode(bytes.data(), bytes.size(), &back).ok);
-  EXPECT_EQ(back.protocol_version(), client::kProtocolVersion);
+  ASSERT_TRUE(farm::Decode(bytes.data(), bytes.size(), &back).ok);
+  EXPECT_EQ(back.protocol_version(), farm::kProtocolVersion);
   EXPECT_EQ(back.status().sweep(), "s");
-  EXPECT_EQ(client::BodyName(back), "status");
+  EXPECT_EQ(farm::BodyName(back), "status");
 }
 
 TEST(Wire, RefusesOtherVersionsGarbageTruncationAndEmptyBodies) {
@@ -28,40 +28,40 @@ TEST(Wire, RefusesOtherVersionsGarbageTruncationAndEmptyBodies) {
   e.set_protocol_version(7);
   std::string bytes = e.SerializeAsString();
   farm::Envelope out;
-  client::DecodeResult r = client::Decode(bytes.data(), bytes.size(), &out);
+  farm::DecodeResult r = farm::Decode(bytes.data(), bytes.size(), &out);
   EXPECT_FALSE(r.ok);
   EXPECT_EQ(r.code, farm::Error::VERSION_MISMATCH);
   EXPECT_NE(r.message.find("version 7"), std::string::npos) << r.message;
 
-  bytes = client::Encode(e);
+  bytes = farm::Encode(e);
   const std::string truncated = bytes.substr(0, bytes.size() / 2);
-  r = client::Decode(truncated.data(), truncated.size(), &out);
+  r = farm::Decode(truncated.data(), truncated.size(), &out);
   EXPECT_FALSE(r.ok);
   EXPECT_EQ(r.code, farm::Error::MALFORMED);
 
   const std::string garbage = "\xff\xff\xff\xff\xff garbage";
-  r = client::Decode(garbage.data(), garbage.size(), &out);
+  r = farm::Decode(garbage.data(), garbage.size(), &out);
   EXPECT_EQ(r.code, farm::Error::MALFORMED);
 
-  const std::string empty = client::Encode(farm::Envelope());
-  r = client::Decode(empty.data(), empty.size(), &out);
+  const std::string empty = farm::Encode(farm::Envelope());
+  r = farm::Decode(empty.data(), empty.size(), &out);
   EXPECT_FALSE(r.ok);
   EXPECT_EQ(r.code, farm::Error::MALFORMED);
 }
 
 TEST(Wire, LoopbackEndpoints) {
-  EXPECT_TRUE(client::IsLoopbackEndpoint("tcp://127.0.0.1:5555"));
-  EXPECT_TRUE(client::IsLoopbackEndpoint("tcp://127.0.0.1:*"));
-  EXPECT_TRUE(client::IsLoopbackEndpoint("tcp://127.1.2.3:1"));
-  EXPECT_TRUE(client::IsLoopbackEndpoint("tcp://localhost:5555"));
-  EXPECT_TRUE(client::IsLoopbackEndpoint("tcp://[::1]:5555"));
-  EXPECT_TRUE(client::IsLoopbackEndpoint("ipc:///tmp/farm"));
-  EXPECT_FALSE(client::IsLoopbackEndpoint("tcp://0.0.0.0:5555"));
-  EXPECT_FALSE(client::IsLoopbackEndpoint("tcp://*:5555"));
-  EXPECT_FALSE(client::IsLoopbackEndpoint("tcp://eth0:5555"));
-  EXPECT_FALSE(client::IsLoopbackEndpoint("tcp://192.168.1.4:5555"));
-  EXPECT_FALSE(client::IsLoopbackEndpoint("tcp://127.0.0.1.evil.com:5555"));
-  EXPECT_FALSE(client::IsLoopbackEndpoint("tcp://127.0.0.1:1;10.0.0.1:2"));
+  EXPECT_TRUE(farm::IsLoopbackEndpoint("tcp://127.0.0.1:5555"));
+  EXPECT_TRUE(farm::IsLoopbackEndpoint("tcp://127.0.0.1:*"));
+  EXPECT_TRUE(farm::IsLoopbackEndpoint("tcp://127.1.2.3:1"));
+  EXPECT_TRUE(farm::IsLoopbackEndpoint("tcp://localhost:5555"));
+  EXPECT_TRUE(farm::IsLoopbackEndpoint("tcp://[::1]:5555"));
+  EXPECT_TRUE(farm::IsLoopbackEndpoint("ipc:///tmp/farm"));
+  EXPECT_FALSE(farm::IsLoopbackEndpoint("tcp://0.0.0.0:5555"));
+  EXPECT_FALSE(farm::IsLoopbackEndpoint("tcp://*:5555"));
+  EXPECT_FALSE(farm::IsLoopbackEndpoint("tcp://eth0:5555"));
+  EXPECT_FALSE(farm::IsLoopbackEndpoint("tcp://192.168.1.4:5555"));
+  EXPECT_FALSE(farm::IsLoopbackEndpoint("tcp://127.0.0.1.evil.com:5555"));
+  EXPECT_FALSE(farm::IsLoopbackEndpoint("tcp://127.0.0.1:1;10.0.0.1:2"));
 }
 
 TEST(StoredConfig, ResolvedTextReadsBackToTheSameConfiguration) {

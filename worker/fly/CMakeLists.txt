@@ -1,4 +1,4 @@
 gps_add_library(fly
   SOURCES src/fly.cc
-  PUBLIC_DEPS gps::sim
-  PRIVATE_DEPS gps::control gps::base)
+  PUBLIC_DEPS gps::sim gps::base
+  PRIVATE_DEPS gps::control)

@@ -1,12 +1,12 @@
 #include "gps/config/experiment.h"
 
 #include <google/protobuf/text_format.h>
-#include <sodium.h>
 #include <yaml-cpp/yaml.h>
 
 #include <memory>
 
 #include "gps/base/check.h"
+#include "gps/base/hash.h"
 #include "gps/config/diagnostics.h"
 #include "yaml_config.h"
 
@@ -187,18 +187,12 @@ std::string CanonicalText(const ExperimentConfig& config) {
 }
 
 std::string JobId(const ExperimentConfig& config, std::uint64_t seed) {
-  GPS_DEMAND(sodium_init() >= 0);
   // Length-prefixed parts, so no (text, seed) pair can be confused with another.
   const std::string text = CanonicalText(config);
   const std::string message = std::string(kJobIdFormatVersion) + "\n" +
                               std::to_string(text.size()) + "\n" + text + "seed=" +
                               std::to_string(seed) + "\n";
-  unsigned char hash[16];
-  crypto_generichash(hash, sizeof hash, reinterpret_cast<const unsigned char*>(message.data()),
-                     message.size(), nullptr, 0);
-  char hex[2 * sizeof hash + 1];
-  sodium_bin2hex(hex, sizeof hex, hash, sizeof hash);
-  return hex;
+  return Blake2b128Hex(message);
 }
 
 std::string ResolvedConfigText(const ExperimentConfig& config) {

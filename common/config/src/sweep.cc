@@ -592,6 +592,30 @@ Sweep LoadSweepFile(const std::string& path, const SweepDerivation& derivation) 
   return LoadSweepText(DeriveSweepText(text, path, derivation), path + " (with --name/--set)");
 }
 
+Status LoadSweep(const std::string& path, const SweepDerivation& derivation, Sweep* out) {
+  try {
+    *out = LoadSweepFile(path, derivation);
+  } catch (const SweepError& e) {
+    return Status::InvalidArgument(e.what());
+  }
+  return Status::Ok();
+}
+
+Status SelectExperiments(const Sweep& sweep, const std::string& name,
+                         std::vector<const SweepExperiment*>* out) {
+  out->clear();
+  for (const SweepExperiment& e : sweep.experiments) {
+    if (name.empty() || e.name == name || e.base_name == name) out->push_back(&e);
+  }
+  if (!out->empty()) return Status::Ok();
+  std::vector<std::string> names;
+  for (const SweepExperiment& e : sweep.experiments) {
+    if (names.empty() || names.back() != e.base_name) names.push_back(e.base_name);
+    if (e.name != e.base_name) names.push_back(e.name);
+  }
+  return Status::NotFound(internal::UnknownKeyMessage("experiment", name, names));
+}
+
 std::string DeriveSweepText(const std::string& text, const std::string& source_name,
                             const SweepDerivation& derivation) {
   if (derivation.empty()) return text;

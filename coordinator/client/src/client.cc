@@ -12,28 +12,26 @@
 #include <sstream>
 #include <zmq.hpp>
 
-#include "gps/client/poll.h"
+#include "gps/farm/poll.h"
 
 namespace gps::client {
 
 
-std::optional<farm::Envelope> Request(const std::string& endpoint, const farm::Envelope& request,
-                                      int timeout_ms, std::string* why,
-                                      const CurveClientKeys& curve) {
+Status Request(const std::string& endpoint, const farm::Envelope& request, int timeout_ms,
+               farm::Envelope* reply, const farm::CurveClientKeys& curve) {
   zmq::context_t context(1);
   zmq::socket_t socket(context, zmq::socket_type::dealer);
   socket.set(zmq::sockopt::linger, 0);
   // Declared after the socket, so destroyed before it (and before the context).
-  std::optional<HandshakeWatch> watch;
+  std::optional<farm::HandshakeWatch> watch;
   try {
-    ApplyCurveClient(socket.handle(), curve);
+    farm::ApplyCurveClient(socket.handle(), curve);
     watch.emplace(context.handle(), socket.handle());
     socket.connect(endpoint);
   } catch (const std::exception& e) {
-    *why = "cannot connect to '" + endpoint + "': " + e.what();
-    return std::nullopt;
+    return Status::Unavailable("cannot connect to '" + endpoint + "': " + e.what());
   }
-  const std::string bytes = Encode(request);
+  const std::string bytes = farm::Encode(request);
   if (!socket.send(zmq::buffer(bytes), zmq::send_flags::dontwait)) {
     // DEALER queues while connecting; EAGAIN here means the HWM is full, which cannot happen for
     // one message, so retry blocking with the same bound through the poll below.
@@ -46,46 +44,43 @@ std::optional<farm::Envelope> Request(const std::string& endpoint, const farm::E
     const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
         deadline - std::chrono::steady_clock::now());
     if (left.count() <= 0) {
-      *why = "no reply from the coordinator at " + endpoint + " within " +
-             std::to_string(timeout_ms) + " ms" +
-             (curve.enabled()
-                  ? " (CURVE: is --server-key the coordinator's public key?)"
-                  : " (is it running? a coordinator with CURVE keys answers only clients given "
-                    "--curve-secret and --server-key)");
-      return std::nullopt;
+      return Status::Unavailable(
+          "no reply from the coordinator at " + endpoint + " within " +
+          std::to_string(timeout_ms) + " ms" +
+          (curve.enabled()
+               ? " (CURVE: is --server-key the coordinator's public key?)"
+               : " (is it running? a coordinator with CURVE keys answers only clients given "
+                 "--curve-secret and --server-key)"));
     }
-    PollIgnoringSignals(items, left);
+    farm::PollIgnoringSignals(items, left);
     if (items[1].revents & ZMQ_POLLIN) {
       // Nothing will come after a refused handshake: say why now instead of timing out.
       if (std::string failure = watch->TakeFailure(); !failure.empty()) {
-        *why = failure;
-        return std::nullopt;
+        return Status::Unavailable(std::move(failure));
       }
     }
     if (!(items[0].revents & ZMQ_POLLIN)) continue;
     zmq::message_t message;
     if (!socket.recv(message, zmq::recv_flags::dontwait)) continue;
-    farm::Envelope reply;
-    const DecodeResult decoded = Decode(message.data(), message.size(), &reply);
+    const farm::DecodeResult decoded = farm::Decode(message.data(), message.size(), reply);
     if (!decoded.ok) {
-      *why = "coordinator reply refused: " + decoded.message;
-      return std::nullopt;
+      return Status::InvalidArgument("coordinator reply refused: " + decoded.message);
     }
-    if (reply.has_error()) {
-      *why = "coordinator refused the request: " + reply.error().message();
-      return std::nullopt;
+    if (reply->has_error()) {
+      return Status::InvalidArgument("coordinator refused the request: " +
+                                     reply->error().message());
     }
-    return reply;
+    return Status::Ok();
   }
 }
 
 namespace {
 
 // The CURVE keys of a client command's options; false (with one line on `err`) if unusable.
-bool LoadKeys(const ClientOptions& options, const char* command, CurveClientKeys* keys,
+bool LoadKeys(const ClientOptions& options, const char* command, farm::CurveClientKeys* keys,
               std::ostream& err) {
   std::string why;
-  if (LoadCurveClientKeys(options.curve_secret_file, options.server_key_file, keys, &why)) {
+  if (farm::LoadCurveClientKeys(options.curve_secret_file, options.server_key_file, keys, &why)) {
     return true;
   }
   err << "gpsfarm " << command << ": " << why << '\n';
@@ -124,19 +119,19 @@ int RunSubmit(const ClientOptions& options, const std::string& sweep_path, int m
   request.mutable_submit()->set_sweep_text(text);
   request.mutable_submit()->set_source_name(sweep_path);
   request.mutable_submit()->set_max_attempts(max_attempts);
-  CurveClientKeys keys;
+  farm::CurveClientKeys keys;
   if (!LoadKeys(options, "submit", &keys, err)) return kExitUsage;
-  std::string why;
-  const auto reply = Request(options.coordinator, request, options.timeout_ms, &why, keys);
-  if (!reply) {
-    err << "gpsfarm submit: " << why << '\n';
+  farm::Envelope reply;
+  if (const Status s = Request(options.coordinator, request, options.timeout_ms, &reply, keys);
+      !s.ok()) {
+    err << "gpsfarm submit: " << s.message() << '\n';
     return kExitUnreachable;
   }
-  if (!reply->has_submit_reply()) {
-    err << "gpsfarm submit: unexpected reply '" << BodyName(*reply) << "'\n";
+  if (!reply.has_submit_reply()) {
+    err << "gpsfarm submit: unexpected reply '" << farm::BodyName(reply) << "'\n";
     return kExitUnreachable;
   }
-  const farm::SubmitReply& r = reply->submit_reply();
+  const farm::SubmitReply& r = reply.submit_reply();
   if (!r.ok()) {
     err << r.error();
     if (!r.error().empty() && r.error().back() != '\n') err << '\n';
@@ -156,11 +151,6 @@ std::string FormatDuration(double seconds, const char* unknown) {
   else std::snprintf(text, sizeof text, "%lds", s);
   return text;
 }
-
-namespace {
-
-
-}  // namespace
 
 std::string FormatStatus(const farm::StatusReply& reply, bool seeds) {
   std::ostringstream out;
@@ -213,20 +203,20 @@ int RunStatus(const ClientOptions& options, const std::string& sweep, bool seeds
   farm::Envelope request;
   request.mutable_status()->set_sweep(sweep);
   request.mutable_status()->set_seeds(seeds);
-  CurveClientKeys keys;
+  farm::CurveClientKeys keys;
   if (!LoadKeys(options, "status", &keys, err)) return kExitUsage;
-  std::string why;
-  const auto reply = Request(options.coordinator, request, options.timeout_ms, &why, keys);
-  if (!reply || !reply->has_status_reply()) {
-    err << "gpsfarm status: " << (reply ? "unexpected reply '" + BodyName(*reply) + "'" : why)
-        << '\n';
+  farm::Envelope reply;
+  const Status s = Request(options.coordinator, request, options.timeout_ms, &reply, keys);
+  if (!s.ok() || !reply.has_status_reply()) {
+    err << "gpsfarm status: "
+        << (s.ok() ? "unexpected reply '" + farm::BodyName(reply) + "'" : s.message()) << '\n';
     return kExitUnreachable;
   }
-  if (!reply->status_reply().ok()) {
-    err << "gpsfarm status: " << reply->status_reply().error() << '\n';
+  if (!reply.status_reply().ok()) {
+    err << "gpsfarm status: " << reply.status_reply().error() << '\n';
     return kExitUsage;
   }
-  out << FormatStatus(reply->status_reply(), seeds);
+  out << FormatStatus(reply.status_reply(), seeds);
   return kExitOk;
 }
 
@@ -239,20 +229,20 @@ int RunCancel(const ClientOptions& options, const std::string& sweep, const std:
   farm::Envelope request;
   request.mutable_cancel_request()->set_sweep(sweep);
   request.mutable_cancel_request()->set_job_id(job_id);
-  CurveClientKeys keys;
+  farm::CurveClientKeys keys;
   if (!LoadKeys(options, "cancel", &keys, err)) return kExitUsage;
-  std::string why;
-  const auto reply = Request(options.coordinator, request, options.timeout_ms, &why, keys);
-  if (!reply || !reply->has_cancel_reply()) {
-    err << "gpsfarm cancel: " << (reply ? "unexpected reply '" + BodyName(*reply) + "'" : why)
-        << '\n';
+  farm::Envelope reply;
+  const Status s = Request(options.coordinator, request, options.timeout_ms, &reply, keys);
+  if (!s.ok() || !reply.has_cancel_reply()) {
+    err << "gpsfarm cancel: "
+        << (s.ok() ? "unexpected reply '" + farm::BodyName(reply) + "'" : s.message()) << '\n';
     return kExitUnreachable;
   }
-  if (!reply->cancel_reply().ok()) {
-    err << "gpsfarm cancel: " << reply->cancel_reply().error() << '\n';
+  if (!reply.cancel_reply().ok()) {
+    err << "gpsfarm cancel: " << reply.cancel_reply().error() << '\n';
     return kExitUsage;
   }
-  out << "cancelled " << reply->cancel_reply().cancelled() << " jobs\n";
+  out << "cancelled " << reply.cancel_reply().cancelled() << " jobs\n";
   return kExitOk;
 }
 

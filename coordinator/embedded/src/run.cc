@@ -203,18 +203,18 @@ std::string Tail(const fs::path& path, int count) {
   return tail;
 }
 
-std::optional<farm::StatusReply> QueryStatus(const std::string& endpoint, const std::string& sweep,
-                                             std::string* why) {
+Status QueryStatus(const std::string& endpoint, const std::string& sweep,
+                   farm::StatusReply* out) {
   farm::Envelope request;
   request.mutable_status()->set_sweep(sweep);
-  const auto reply = client::Request(endpoint, request, kStatusTimeoutMs, why);
-  if (!reply) return std::nullopt;
-  if (!reply->has_status_reply() || !reply->status_reply().ok()) {
-    *why = reply->has_status_reply() ? reply->status_reply().error()
-                                     : "unexpected reply '" + client::BodyName(*reply) + "'";
-    return std::nullopt;
+  farm::Envelope reply;
+  if (Status s = client::Request(endpoint, request, kStatusTimeoutMs, &reply); !s.ok()) return s;
+  if (!reply.has_status_reply()) {
+    return Status::InvalidArgument("unexpected reply '" + farm::BodyName(reply) + "'");
   }
-  return reply->status_reply();
+  if (!reply.status_reply().ok()) return Status::InvalidArgument(reply.status_reply().error());
+  *out = reply.status_reply();
+  return Status::Ok();
 }
 
 class EmbeddedRun {
@@ -223,11 +223,10 @@ class EmbeddedRun {
       : options_(options), out_(out), err_(err) {}
 
   int Run() {
-    try {
-      sweep_ = config::LoadSweepFile(options_.sweep_path, options_.derivation);
-    } catch (const config::SweepError& e) {
-      err_ << e.what();
-      if (std::strlen(e.what()) > 0 && e.what()[std::strlen(e.what()) - 1] != '\n') err_ << "\n";
+    if (const Status s = config::LoadSweep(options_.sweep_path, options_.derivation, &sweep_);
+        !s.ok()) {
+      err_ << s.message();
+      if (!s.message().empty() && s.message().back() != '\n') err_ << "\n";
       return kExitUsage;
     }
     if (options_.workers < 0) return Usage("--workers: must be >= 1 (or 0 for the number of cores)");
@@ -266,26 +265,27 @@ class EmbeddedRun {
     farm::Envelope submit;
     submit.mutable_submit()->set_sweep_text(sweep_.source_text);
     submit.mutable_submit()->set_source_name(options_.sweep_path);
-    std::string why;
-    const auto reply = client::Request(endpoint_, submit, 30'000, &why);
-    if (!reply || !reply->has_submit_reply()) {
+    farm::Envelope reply;
+    const Status sent = client::Request(endpoint_, submit, 30'000, &reply);
+    if (!sent.ok() || !reply.has_submit_reply()) {
       err_ << "gpsfarm run: submitting the sweep failed: "
-           << (reply ? "unexpected reply '" + client::BodyName(*reply) + "'" : why) << "\n";
+           << (sent.ok() ? "unexpected reply '" + farm::BodyName(reply) + "'" : sent.message())
+           << "\n";
       return Shutdown(kExitIncomplete);
     }
-    const farm::SubmitReply& submitted = reply->submit_reply();
+    const farm::SubmitReply& submitted = reply.submit_reply();
     if (!submitted.ok()) {
       err_ << "gpsfarm run: the coordinator refused the sweep: " << submitted.error();
       if (submitted.error().empty() || submitted.error().back() != '\n') err_ << "\n";
       Shutdown(kExitUsage);
       return kExitUsage;
     }
-    const auto first = QueryStatus(endpoint_, sweep_.name, &why);
-    if (!first) {
-      err_ << "gpsfarm run: status: " << why << "\n";
+    farm::StatusReply first;
+    if (const Status s = QueryStatus(endpoint_, sweep_.name, &first); !s.ok()) {
+      err_ << "gpsfarm run: status: " << s.message() << "\n";
       return Shutdown(kExitIncomplete);
     }
-    const Progress start = ProgressOf(*first);
+    const Progress start = ProgressOf(first);
     const int unfinished = start.jobs_running + start.jobs_queued;
     const int workers = std::min(workers_, unfinished);
     err_ << "gpsfarm run: sweep " << sweep_.name << ": " << start.jobs_total << " jobs ("
@@ -393,9 +393,9 @@ class EmbeddedRun {
       }
       if (Clock::now() - last_status >= kStatusPeriod) {
         last_status = Clock::now();
-        std::string why;
-        if (const auto reply = QueryStatus(endpoint_, sweep_.name, &why)) {
-          now = ProgressOf(*reply);
+        farm::StatusReply reply;
+        if (const Status s = QueryStatus(endpoint_, sweep_.name, &reply); s.ok()) {
+          now = ProgressOf(reply);
           if (now.finished()) {
             draw(/*force_plain=*/true);
             end_line();
@@ -405,7 +405,7 @@ class EmbeddedRun {
         } else if (!Stopping()) {
           end_line();
           drawn = 0;
-          err_ << "gpsfarm run: status: " << why << "\n";
+          err_ << "gpsfarm run: status: " << s.message() << "\n";
         }
       }
       std::this_thread::sleep_for(kTick);
@@ -465,9 +465,8 @@ class EmbeddedRun {
          << ": stopping the workers (running jobs are handed back) and the coordinator\n";
     Shutdown(kExitInterrupted);
     SummaryCounts counts;
-    std::string why;
     std::ostringstream ignored;
-    if (fs::exists(db_path_) && WriteSummary(db_path_, sweep_, ignored, &counts, &why)) {
+    if (fs::exists(db_path_) && WriteSummary(db_path_, sweep_, ignored, &counts).ok()) {
       err_ << "gpsfarm run: " << counts.done << " of " << counts.total << " jobs done and stored in "
            << db_path_ << ".\n";
     }
@@ -489,10 +488,9 @@ class EmbeddedRun {
     }
 
     SummaryCounts counts;
-    std::string why;
     try {
-      if (!WriteSummary(db_path_, sweep_, out_, &counts, &why)) {
-        err_ << "gpsfarm run: summary: " << why << "\n";
+      if (const Status s = WriteSummary(db_path_, sweep_, out_, &counts); !s.ok()) {
+        err_ << "gpsfarm run: summary: " << s.message() << "\n";
         return kExitIncomplete;
       }
     } catch (const std::exception& e) {

@@ -32,18 +32,15 @@ std::string PaperCodes(const config::SweepExperiment& experiment) {
 
 }  // namespace
 
-bool WriteSummary(const std::string& db_path, const config::Sweep& sweep, std::ostream& out,
-                  SummaryCounts* counts, std::string* why) {
+Status WriteSummary(const std::string& db_path, const config::Sweep& sweep, std::ostream& out,
+                    SummaryCounts* counts) {
   std::unique_ptr<store::ResultsStore> results;
-  store::Status status = store::ResultsStore::Open(db_path, {}, &results);
+  Status status = store::ResultsStore::Open(db_path, {}, &results);
   std::vector<store::CompletedRun> runs;
   std::vector<store::JobDetail> jobs;
   if (status.ok()) status = results->CompletedRuns(sweep.name, "", /*with_distances=*/false, &runs);
   if (status.ok()) status = results->JobDetails(sweep.name, "", &jobs);
-  if (!status.ok()) {
-    *why = db_path + ": " + status.ToString();
-    return false;
-  }
+  if (!status.ok()) return Status::Error(status.code(), db_path + ": " + status.ToString());
 
   *counts = SummaryCounts{};
   std::map<std::string, int> total_by_experiment;
@@ -108,7 +105,7 @@ bool WriteSummary(const std::string& db_path, const config::Sweep& sweep, std::o
         << " seed " << job.seed << " (job " << job.job_id << ", " << job.attempts_used
         << " attempts): " << (job.error.empty() ? "no reason recorded" : job.error) << "\n";
   }
-  return true;
+  return Status::Ok();
 }
 
 }  // namespace gps::embedded

@@ -6,6 +6,7 @@
 #include <iosfwd>
 #include <string>
 
+#include "gps/base/status.h"
 #include "gps/config/sweep.h"
 
 namespace gps::embedded {
@@ -23,8 +24,8 @@ struct SummaryCounts {
 /// the median and central 68.27 % band of the pooled sample costs there, the unstable percentage of
 /// those samples, and the median cost of the global policy on the training conditions; then one
 /// line per failed or cancelled job with its reason. Opens the store at `db_path` (no coordinator
-/// may be running on it). Returns false (reason in `*why`) if the store cannot be read.
-bool WriteSummary(const std::string& db_path, const config::Sweep& sweep, std::ostream& out,
-                  SummaryCounts* counts, std::string* why);
+/// may be running on it). Fails (the message names the store) if the store cannot be read.
+Status WriteSummary(const std::string& db_path, const config::Sweep& sweep, std::ostream& out,
+                    SummaryCounts* counts);
 
 }  // namespace gps::embedded

@@ -18,26 +18,6 @@
 
 namespace gps::store {
 
-std::string Status::ToString() const {
-  if (ok()) return "OK";
-  return std::string(CodeName(code_)) + ": " + message_;
-}
-
-const char* CodeName(Status::Code code) {
-  switch (code) {
-    case Status::Code::kOk: return "ok";
-    case Status::Code::kInvalidArgument: return "invalid argument";
-    case Status::Code::kNotFound: return "not found";
-    case Status::Code::kFenced: return "fenced";
-    case Status::Code::kWrongState: return "wrong state";
-    case Status::Code::kConflict: return "conflict";
-    case Status::Code::kNotAStore: return "not a store";
-    case Status::Code::kSchemaMismatch: return "schema mismatch";
-    case Status::Code::kIoError: return "I/O error";
-  }
-  return "unknown";
-}
-
 const char* ToString(JobState state) {
   switch (state) {
     case JobState::kQueued: return "queued";
@@ -272,6 +252,9 @@ constexpr const char* kJobDetailsSql =
     "ORDER BY s.sweep_id, e.experiment_id, ej.seed";
 // One job by ?1 = job hex. A separate statement so that SQLite can use the job_hex index (an
 // "?x = '' OR" filter defeats it and scanned every job of the store on each grant and finish).
+constexpr const char* kJobConfigTextSql =
+    "SELECT e.config_text FROM jobs j JOIN experiments e ON e.experiment_id = j.experiment_id "
+    "WHERE j.job_hex = ?1";
 constexpr const char* kJobDetailsByHexSql =
     GPS_JOB_DETAILS_SELECT
     "WHERE j.job_hex = ?1 ORDER BY s.sweep_id, e.experiment_id, ej.seed";
@@ -377,7 +360,8 @@ struct ResultsStore::Impl {
       insert_experiment, insert_job, find_membership, insert_membership, upsert_worker, grant_job,
       insert_attempt, end_attempt, finish_job, requeue_job, attempt_history, insert_iteration,
       insert_cost, insert_condition, insert_phase, insert_distance, active_jobs, job_details, job_details_by_hex,
-      cancel_candidates, read_iterations, read_costs, read_conditions, read_phases, read_distances;
+      cancel_candidates, read_iterations, read_costs, read_conditions, read_phases, read_distances,
+      job_config_text;
 
   ~Impl() {
     // Statements must be finalized before the connection closes; the members' destructors run after
@@ -435,6 +419,7 @@ struct ResultsStore::Impl {
         {&active_jobs, kActiveJobsSql},
         {&job_details, kJobDetailsSql},
         {&job_details_by_hex, kJobDetailsByHexSql},
+        {&job_config_text, kJobConfigTextSql},
         {&cancel_candidates, kCancelCandidatesSql},
         {&read_iterations, kReadIterationsSql},
         {&read_costs, kReadCostsSql},
@@ -1329,6 +1314,21 @@ Status ResultsStore::SweepTexts(const std::string& sweep,
   while ((rc = q.Step()) == SQLITE_ROW) out->emplace_back(q.Text(0), q.Text(1));
   if (rc != SQLITE_DONE) return impl_->SqliteError("reading sweeps");
   if (!sweep.empty() && out->empty()) return Status::Error(Status::Code::kNotFound, "no sweep named '" + sweep + "'");
+  return Status::Ok();
+}
+
+Status ResultsStore::JobConfigText(const std::string& job_id, std::string* text) {
+  std::string hex;
+  if (!NormalizeJobHex(job_id, &hex)) {
+    return Status::Error(Code::kInvalidArgument, "'" + job_id + "' is not a hexadecimal job id");
+  }
+  Statement& q = impl_->job_config_text;
+  ScopedReset reset(q);
+  q.Bind(1, hex);
+  const int rc = q.Step();
+  if (rc == SQLITE_DONE) return Status::Error(Code::kNotFound, "no job " + hex);
+  if (rc != SQLITE_ROW) return impl_->SqliteError("reading the configuration of job " + hex);
+  *text = q.Text(0);
   return Status::Ok();
 }
 

@@ -1,7 +1,6 @@
 #include "gps/farm_worker/worker.h"
 
 #include <CLI/CLI.hpp>
-#include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
@@ -19,16 +18,18 @@
 #include <vector>
 #include <zmq.hpp>
 
+#include "gps/base/exit_codes.h"
+#include "gps/base/log.h"
 #include "gps/base/version.h"
-#include "gps/client/curve.h"
-#include "gps/client/poll.h"
-#include "gps/client/wire.h"
+#include "gps/farm/curve.h"
+#include "gps/farm/poll.h"
+#include "gps/farm/wire.h"
 
 namespace gps::farm_worker {
 
 namespace {
 
-using client::PollIgnoringSignals;
+using farm::PollIgnoringSignals;
 
 using TimeMs = std::int64_t;
 
@@ -43,12 +44,7 @@ TimeMs NowMs() {
 }
 
 std::shared_ptr<spdlog::logger> Log() {
-  static std::shared_ptr<spdlog::logger> logger = [] {
-    auto l = spdlog::stderr_color_mt("worker");
-    l->set_pattern("%Y-%m-%dT%H:%M:%S.%e [%n] %l: %v");
-    l->flush_on(spdlog::level::info);
-    return l;
-  }();
+  static const std::shared_ptr<spdlog::logger> logger = ProcessLogger("worker");
   return logger;
 }
 
@@ -80,7 +76,7 @@ struct Job {
 
 class Worker {
  public:
-  Worker(const WorkerOptions& options, client::CurveClientKeys curve, JobRunner& runner)
+  Worker(const WorkerOptions& options, farm::CurveClientKeys curve, JobRunner& runner)
       : options_(options), curve_(std::move(curve)), runner_(runner) {
     if (options_.slots <= 0) options_.slots = std::max(1u, std::thread::hardware_concurrency());
     if (options_.name.empty()) {
@@ -100,7 +96,7 @@ class Worker {
         curve_.enabled() ? " (CURVE, public key " + curve_.public_key + ")" : std::string();
     Log()->info("worker {} with {} slots, coordinator {}{}", options_.name, options_.slots,
                 options_.connect, security);
-    if (!curve_.enabled() && !client::IsLoopbackEndpoint(options_.connect)) {
+    if (!curve_.enabled() && !farm::IsLoopbackEndpoint(options_.connect)) {
       Log()->warn("connecting to {} without CURVE keys: traffic is neither encrypted nor "
                   "authenticated (give --curve-secret and --server-key)",
                   options_.connect);
@@ -158,8 +154,8 @@ class Worker {
     socket_ = std::make_unique<zmq::socket_t>(context_, zmq::socket_type::dealer);
     socket_->set(zmq::sockopt::linger, 0);
     socket_->set(zmq::sockopt::reconnect_ivl, 250);
-    client::ApplyCurveClient(socket_->handle(), curve_);
-    watch_ = std::make_unique<client::HandshakeWatch>(context_.handle(), socket_->handle());
+    farm::ApplyCurveClient(socket_->handle(), curve_);
+    watch_ = std::make_unique<farm::HandshakeWatch>(context_.handle(), socket_->handle());
     handshake_failure_logged_ = false;
     socket_->connect(options_.connect);
     last_heard_ms_ = NowMs();  // the timeout counts from the attempt
@@ -191,7 +187,7 @@ class Worker {
 
   void Send(farm::Envelope envelope) {
     if (socket_ == nullptr) return;
-    const std::string bytes = client::Encode(std::move(envelope));
+    const std::string bytes = farm::Encode(std::move(envelope));
     // A DEALER blocks only at its HWM; dontwait turns that into a dropped message, which the
     // resend timers cover.
     if (!socket_->send(zmq::buffer(bytes), zmq::send_flags::dontwait)) {
@@ -254,7 +250,7 @@ class Worker {
         continue;
       }
       farm::Envelope envelope;
-      const client::DecodeResult decoded = client::Decode(message.data(), message.size(), &envelope);
+      const farm::DecodeResult decoded = farm::Decode(message.data(), message.size(), &envelope);
       if (!decoded.ok) {
         Log()->error("refused message from the coordinator: {}", decoded.message);
         if (decoded.code == farm::Error::VERSION_MISMATCH) exit_code_ = kExitRefused;
@@ -305,7 +301,7 @@ class Worker {
         break;
       }
       default:
-        Log()->warn("unexpected message '{}' from the coordinator ignored", client::BodyName(envelope));
+        Log()->warn("unexpected message '{}' from the coordinator ignored", farm::BodyName(envelope));
     }
     if (envelope.body_case() == farm::Envelope::kWelcome) hello_pending_ = false;
   }
@@ -492,12 +488,12 @@ class Worker {
   }
 
   WorkerOptions options_;
-  client::CurveClientKeys curve_;
+  farm::CurveClientKeys curve_;
   JobRunner& runner_;
   std::string host_;
   zmq::context_t context_{1};
   std::unique_ptr<zmq::socket_t> socket_;
-  std::unique_ptr<client::HandshakeWatch> watch_;  // the current socket's failed handshakes
+  std::unique_ptr<farm::HandshakeWatch> watch_;  // the current socket's failed handshakes
   bool handshake_failure_logged_ = false;
   std::map<std::string, std::unique_ptr<Job>> jobs_;  // by "job#attempt"
   bool welcomed_ = false;
@@ -529,8 +525,8 @@ int RunWorker(const WorkerOptions& options, JobRunner& runner) {
     Log()->error("{}", why);
     return kExitUsage;
   }
-  client::CurveClientKeys curve;
-  if (!client::LoadCurveClientKeys(options.curve_secret_file, options.server_key_file, &curve,
+  farm::CurveClientKeys curve;
+  if (!farm::LoadCurveClientKeys(options.curve_secret_file, options.server_key_file, &curve,
                                    &why)) {
     Log()->error("{}", why);
     return kExitUsage;

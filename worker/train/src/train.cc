@@ -160,9 +160,13 @@ std::string TableRow(const mdgps::IterationReport& report) {
 
 int RunTrain(const TrainOptions& options, std::ostream& out, std::ostream& err) {
   config::Sweep sweep;
+  if (const Status s = config::LoadSweep(options.sweep_path, {}, &sweep); !s.ok()) {
+    err << s.message();
+    if (s.message().empty() || s.message().back() != '\n') err << '\n';
+    return kExitUsage;
+  }
   mdgps::MdgpsOptions run_options;
   try {
-    sweep = config::LoadSweepFile(options.sweep_path);
     const config::SweepExperiment* experiment = sweep.FindExperiment(options.experiment);
     if (experiment == nullptr) {
       err << "gpsfarm train: " << options.sweep_path << ": no experiment '" << options.experiment

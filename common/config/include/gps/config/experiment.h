@@ -31,8 +31,8 @@ bool InWindow(const IterationWindow& window, int iteration);
 /// text ⇔ equal configuration. Adding a field to the .proto changes the text of every config.
 std::string CanonicalText(const ExperimentConfig& config);
 
-/// BLAKE2b-128 (libsodium crypto_generichash) of kJobIdFormatVersion, CanonicalText(config) and the
-/// seed, as 32 lower-case hex digits. Equal ids ⇔ equal (resolved configuration, seed).
+/// BLAKE2b-128 (gps::Blake2b128Hex, gps/base/hash.h) of kJobIdFormatVersion, CanonicalText(config)
+/// and the seed, as 32 lower-case hex digits. Equal ids ⇔ equal (resolved configuration, seed).
 std::string JobId(const ExperimentConfig& config, std::uint64_t seed);
 
 /// The full resolved configuration as YAML, nested like the .proto, one key per line with its

@@ -27,6 +27,7 @@
 #include <string>
 #include <vector>
 
+#include "gps/base/status.h"
 #include "gps/config/diagnostics.h"
 #include "gps/config/experiment.h"
 
@@ -114,11 +115,14 @@ std::string DeriveSweepText(const std::string& text, const std::string& source_n
 /// LoadSweepFile, then DeriveSweepText when `derivation` is not empty.
 Sweep LoadSweepFile(const std::string& path, const SweepDerivation& derivation);
 
-/// `gpsfarm sweep show`: without `experiment`, one line per job "<experiment> <seed> <job id>"
-/// (columns padded); with `experiment` (a name, or the base name of a grid) only its jobs, or with
-/// `resolved` its full resolved configuration (ResolvedConfigText, after a "# experiment" line).
-/// Returns 0; 2 after printing the errors on `err` for an invalid file or an unknown experiment.
-int RunSweepShow(const std::string& path, const std::string& experiment, bool resolved,
-                 std::ostream& out, std::ostream& err);
+/// LoadSweepFile(path, derivation) for the commands: ok, or kInvalidArgument whose message is the
+/// SweepError's text (every diagnostic, one per line).
+Status LoadSweep(const std::string& path, const SweepDerivation& derivation, Sweep* out);
+
+/// The experiments of `sweep` called `name`, or whose base name (a grid's name in the file) is
+/// `name`; every experiment for an empty `name`. kNotFound when none matches, with an "unknown
+/// experiment 'X'" message that suggests the nearest name.
+Status SelectExperiments(const Sweep& sweep, const std::string& name,
+                         std::vector<const SweepExperiment*>* out);
 
 }  // namespace gps::config

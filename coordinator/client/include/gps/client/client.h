@@ -4,16 +4,18 @@
 //   gpsfarm submit SWEEP [--coordinator ADDR] [--max-attempts N]
 //   gpsfarm status [--sweep NAME] [--seeds] [--coordinator ADDR]
 //   gpsfarm cancel (--sweep NAME | --job ID) [--coordinator ADDR]
-// each with [--curve-secret FILE --server-key FILE] for a CURVE coordinator (curve.h).
-// Each sends one request over a DEALER socket and waits (bounded) for the reply.
+// each with [--curve-secret FILE --server-key FILE] for a CURVE coordinator (gps/farm/curve.h).
+// Each sends one request over a DEALER socket and waits (bounded) for the reply. The transport
+// (framing, keys, polling) is gps::farm's, shared with the coordinator and the workers.
 
 #include <iosfwd>
-#include <optional>
 #include <string>
 
-#include "gps/client/curve.h"
-#include "gps/client/wire.h"
+#include "gps/base/exit_codes.h"
+#include "gps/base/status.h"
 #include "gps/config/sweep.h"
+#include "gps/farm/curve.h"
+#include "gps/farm/wire.h"
 
 namespace CLI {
 class App;
@@ -21,21 +23,19 @@ class App;
 
 namespace gps::client {
 
-/// Exit statuses of the client commands.
-inline constexpr int kExitOk = 0;
-inline constexpr int kExitUsage = 2;        ///< bad arguments or a sweep the coordinator refused
-inline constexpr int kExitUnreachable = 4;  ///< no reply from the coordinator within the timeout
+// Exit statuses of the client commands (gps/base/exit_codes.h): kExitOk, kExitUsage (bad
+// arguments or a sweep the coordinator refused), kExitUnreachable (no reply within the timeout).
 
-/// Sends `request` to the coordinator at `endpoint` and returns its reply, or nullopt (with the
-/// reason in `*why`) when nothing valid arrived within `timeout_ms` or the reply was an Error.
-/// With enabled `curve` keys the socket is a CURVE client. A failed security handshake (our key
+/// Sends `request` to the coordinator at `endpoint` and stores its reply in `*reply`. Fails with
+/// kUnavailable when nothing valid arrived within `timeout_ms` (or the connection could not be
+/// made), and with kInvalidArgument when the reply was an Error or not a farm envelope. With
+/// enabled `curve` keys the socket is a CURVE client. A failed security handshake (our key
 /// refused, CURVE on one side only) ends the wait at once with that reason.
-std::optional<farm::Envelope> Request(const std::string& endpoint, const farm::Envelope& request,
-                                      int timeout_ms, std::string* why,
-                                      const CurveClientKeys& curve = {});
+Status Request(const std::string& endpoint, const farm::Envelope& request, int timeout_ms,
+               farm::Envelope* reply, const farm::CurveClientKeys& curve = {});
 
 struct ClientOptions {
-  std::string coordinator = kDefaultEndpoint;
+  std::string coordinator = farm::kDefaultEndpoint;
   int timeout_ms = 10'000;
   std::string curve_secret_file;  ///< own secret key (NAME.key); empty: no CURVE
   std::string server_key_file;    ///< the coordinator's public key (NAME.pub)

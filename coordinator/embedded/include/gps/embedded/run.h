@@ -21,6 +21,7 @@
 #include <iosfwd>
 #include <string>
 
+#include "gps/base/exit_codes.h"
 #include "gps/config/sweep.h"
 
 namespace CLI {
@@ -29,10 +30,10 @@ class App;
 
 namespace gps::embedded {
 
-inline constexpr int kExitOk = 0;          ///< every job of the sweep completed, report written
-inline constexpr int kExitIncomplete = 1;  ///< some job failed or was cancelled, or the farm broke
-inline constexpr int kExitUsage = 2;       ///< bad options, a sweep that does not load, store busy
-inline constexpr int kExitInterrupted = 130;  ///< SIGINT or SIGTERM; the run can be continued
+// Exit statuses (gps/base/exit_codes.h): kExitOk (every job of the sweep completed, report
+// written), kExitIncomplete (some job failed or was cancelled, or the farm broke), kExitUsage (bad
+// options, a sweep that does not load, store busy), kExitInterrupted (SIGINT or SIGTERM; the run
+// can be continued).
 
 struct RunOptions {
   std::string sweep_path;

@@ -26,9 +26,6 @@ class App;
 
 namespace gps::server {
 
-inline constexpr int kExitOk = 0;
-inline constexpr int kExitUsage = 2;  ///< bad options, a refused bind, a store that cannot be opened
-
 struct CoordinatorOptions {
   std::string db_path;
   std::string bind = "tcp://127.0.0.1:5555";  ///< "tcp://127.0.0.1:*" picks a free port
@@ -37,7 +34,7 @@ struct CoordinatorOptions {
   /// handler admits only the listed public keys (refusals are logged with the key).
   std::string curve_secret_file;
   /// Admitted workers' and clients' public keys: a directory of `*.pub` files or a list file with
-  /// one Z85 key (and optionally a name) per line (gps::client::LoadAllowList).
+  /// one Z85 key (and optionally a name) per line (gps::farm::LoadAllowList).
   std::string allow_path;
   /// Allow a non-loopback bind without CURVE keys (warns). Without this flag a non-loopback bind
   /// needs `curve_secret_file` and `allow_path`; loopback binds need neither.
@@ -52,7 +49,9 @@ struct CoordinatorOptions {
   bool IsValid(std::string* why) const;
 };
 
-/// Runs the coordinator until SIGINT or SIGTERM. Log lines go to stderr. Returns an exit status.
+/// Runs the coordinator until SIGINT or SIGTERM. Log lines go to stderr (gps::ProcessLogger).
+/// Returns kExitOk, or kExitUsage for bad options, a refused bind or a store that cannot be opened
+/// (gps/base/exit_codes.h).
 int RunCoordinator(const CoordinatorOptions& options);
 
 /// The text stored as experiments.config_text: config::ResolvedConfigText (YAML, readable in the

@@ -21,9 +21,12 @@
 #include <string>
 #include <vector>
 
-#include "gps/store/status.h"
+#include "gps/base/status.h"
 
 namespace gps::store {
+
+/// The store's operations return the project's one Status (gps/base/status.h).
+using Status = ::gps::Status;
 
 /// Milliseconds since the Unix epoch, UTC.
 using TimeMs = std::int64_t;
@@ -312,6 +315,10 @@ class ResultsStore {
   /// report rebuilds each sweep's figure groups from the text exactly as it was submitted.
   Status SweepTexts(const std::string& sweep,
                     std::vector<std::pair<std::string, std::string>>* out);
+
+  /// The stored configuration text (experiments.config_text) of the experiment job `job_id`
+  /// belongs to; kNotFound if there is no such job.
+  Status JobConfigText(const std::string& job_id, std::string* text);
 
   /// PRAGMA values in force on the write connection.
   Status Settings(ConnectionSettings* out);

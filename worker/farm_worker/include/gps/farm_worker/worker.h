@@ -26,9 +26,8 @@ class App;
 
 namespace gps::farm_worker {
 
-inline constexpr int kExitOk = 0;
-inline constexpr int kExitUsage = 2;     ///< bad options
-inline constexpr int kExitRefused = 5;   ///< the coordinator speaks another protocol version
+// Exit statuses (gps/base/exit_codes.h): kExitOk, kExitUsage (bad options), kExitRefused (the
+// coordinator speaks another protocol version).
 
 struct WorkerOptions {
   std::string connect = "tcp://127.0.0.1:5555";

@@ -1,23 +1,17 @@
 #pragma once
 
 // `gpsfarm fly`: fly one trajectory of the quadcopter and write it as CSV (issue 2, item 5).
-// The command-line front end parses strings into FlyOptions with the Parse* functions below, which
-// throw UsageError with a one-line message; RunFly then writes the CSV.
+// The command line (app/fly_command.cc) parses its strings into FlyOptions; RunFly checks the
+// combination and writes the CSV.
 
 #include <cstdint>
 #include <iosfwd>
-#include <stdexcept>
 #include <string>
 
+#include "gps/base/status.h"
 #include "gps/sim/quadcopter.h"
 
 namespace gps::fly {
-
-/// Bad user input on the command line; what() is one line saying what is wrong.
-class UsageError : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
 
 enum class FlyPolicy { kController, kHover, kZero };
 enum class PlantKind { kSimple, kRotor };
@@ -35,21 +29,14 @@ struct FlyOptions {
   PlantKind plant = PlantKind::kSimple;
 };
 
-/// `px,py,pz[,vx,vy,vz[,qw,qx,qy,qz[,wx,wy,wz]]]` → state; omitted parts: zero velocity, identity
-/// attitude, zero rates. Throws UsageError for a wrong count, a non-number or a non-unit quaternion.
-sim::State ParseInitialState(const std::string& text);
-/// A finite double; `what` names the option in the message.
-double ParseNumber(const std::string& text, const std::string& what);
-/// A non-negative integer (`allow_zero` false: positive).
-std::int64_t ParseCount(const std::string& text, const std::string& what, bool allow_zero);
-
-/// Checks the option combination (positive dt, non-negative variance, known gain set, ...).
-/// Throws UsageError.
-void ValidateFlyOptions(const FlyOptions& options);
+/// Checks the option combination (positive dt, non-negative variance, known gain set, ...):
+/// kInvalidArgument with a one-line message naming the option.
+Status ValidateFlyOptions(const FlyOptions& options);
 
 /// Writes the CSV: header `t,px,py,pz,vx,vy,vz,qw,qx,qy,qz,wx,wy,wz,F,Mx,My,Mz,dist`, one row per
 /// step with the state at t and the action the policy commanded at t (before the plant's clamp),
 /// and a last row with the final state and empty action cells. dist = ‖p − p*‖ (target p* = 0).
-void RunFly(const FlyOptions& options, std::ostream& out);
+/// Writes nothing for options ValidateFlyOptions refuses, and returns its Status.
+Status RunFly(const FlyOptions& options, std::ostream& out);
 
 }  // namespace gps::fly

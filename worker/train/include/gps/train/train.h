@@ -9,14 +9,13 @@
 #include <string>
 #include <vector>
 
+#include "gps/base/exit_codes.h"
 #include "gps/mdgps/mdgps.h"
 
 namespace gps::train {
 
-/// Exit statuses of the command.
-inline constexpr int kExitOk = 0;
-inline constexpr int kExitUsage = 2;       ///< bad arguments, invalid sweep file or override
-inline constexpr int kExitNumerical = 3;   ///< NaN, or a dual search without a PD solution
+// Exit statuses (gps/base/exit_codes.h): kExitOk, kExitUsage (bad arguments, invalid sweep file
+// or override), kExitNumerical (NaN, or a dual search without a PD solution).
 
 struct TrainOptions {
   std::string sweep_path;
@@ -44,7 +43,7 @@ std::string IterationJson(const mdgps::IterationReport& report);
 std::string TableHeader();
 std::string TableRow(const mdgps::IterationReport& report);
 
-/// Runs the command; messages for the user go to `err`. Returns one of the exit statuses above.
+/// Runs the command; messages for the user go to `err`. Returns kExitOk, kExitUsage or kExitNumerical.
 int RunTrain(const TrainOptions& options, std::ostream& out, std::ostream& err);
 
 }  // namespace gps::train

@@ -18,7 +18,7 @@ namespace CLI {
 class App;
 }  // namespace CLI
 
-namespace gps::client {
+namespace gps::farm {
 
 /// Length of a Z85-encoded 32-byte CURVE key.
 inline constexpr int kZ85KeyLength = 40;
@@ -113,7 +113,8 @@ class HandshakeWatch {
 
 /// `gpsfarm keys --out DIR [--name NAME] [--force]`: writes a fresh key pair (WriteKeyPair) and
 /// prints the file names and the public key. NAME defaults to the host name. Registers the
-/// command on `app`; its exit status goes to `*exit_code`.
+/// command on `app` (src/keys_command.cc); its exit status goes to `*exit_code` (kExitOk or
+/// kExitUsage).
 void AddKeysCommand(CLI::App& app, int* exit_code);
 
-}  // namespace gps::client
+}  // namespace gps::farm

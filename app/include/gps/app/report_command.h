@@ -21,7 +21,8 @@ struct ReportCommandOptions {
   bool figures = true;
 };
 
-/// Returns 0, or 2 (with a message on `err`) for a missing store or sweep, 1 if writing failed.
+/// Returns kExitOk, or kExitUsage (with a message on `err`) for a missing store or sweep,
+/// kExitIncomplete if writing failed (gps/base/exit_codes.h).
 int RunReportCommand(const ReportCommandOptions& options, std::ostream& err);
 
 }  // namespace gps::app

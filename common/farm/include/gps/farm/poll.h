@@ -9,7 +9,7 @@
 
 #include <zmq.hpp>
 
-namespace gps::client {
+namespace gps::farm {
 
 /// zmq::poll, with a signal's EINTR treated as a wake-up without events (the caller's loop checks
 /// its signal flags next).
@@ -23,4 +23,4 @@ inline void PollIgnoringSignals(std::vector<zmq::pollitem_t>& items,
   }
 }
 
-}  // namespace gps::client
+}  // namespace gps::farm

@@ -1,14 +1,17 @@
 #pragma once
 
-// Outcome of a store operation (LevelDB-style): expected failures (a stale attempt, a foreign file, a
-// job in the wrong state) are values the coordinator inspects, never exceptions.
+// The outcome of an operation that can fail in an expected way (LevelDB / absl style): a code and a
+// one-line message. Expected failures (a stale attempt, a foreign file, a sweep file that does not
+// load, a coordinator that does not answer) are values the caller inspects, never exceptions.
+// Used by the results store, the farm clients, the sweep loader's non-throwing entry points and the
+// subcommands; programmer errors stay GPS_DEMAND (gps/base/check.h).
 
 #include <string>
 #include <utility>
 
-namespace gps::store {
+namespace gps {
 
-/// Result of a `ResultsStore` operation: `ok()` or a code with a human-readable message.
+/// `ok()`, or a code with a human-readable message.
 class Status {
  public:
   enum class Code {
@@ -20,12 +23,22 @@ class Status {
     kConflict,         ///< the submission contradicts what is stored (changed experiment configuration)
     kNotAStore,        ///< the file is not a gpsfarm results store (foreign or corrupt); left untouched
     kSchemaMismatch,   ///< the store's schema version is not the one this build understands
-    kIoError,          ///< SQLite reported an error (disk full, I/O, locked beyond busy_timeout)
+    kIoError,          ///< SQLite reported an error (disk full, I/O, locked beyond busy_timeout), or
+                       ///< a file could not be read or written
+    kUnavailable,      ///< a peer (the coordinator) did not answer, or refused the connection
   };
 
   Status() = default;
   static Status Ok() { return Status(); }
   static Status Error(Code code, std::string message) { return Status(code, std::move(message)); }
+  static Status InvalidArgument(std::string message) {
+    return Status(Code::kInvalidArgument, std::move(message));
+  }
+  static Status NotFound(std::string message) { return Status(Code::kNotFound, std::move(message)); }
+  static Status IoError(std::string message) { return Status(Code::kIoError, std::move(message)); }
+  static Status Unavailable(std::string message) {
+    return Status(Code::kUnavailable, std::move(message));
+  }
 
   bool ok() const { return code_ == Code::kOk; }
   Code code() const { return code_; }
@@ -43,4 +56,4 @@ class Status {
 /// Name of a code ("fenced", "not a store", ...).
 const char* CodeName(Status::Code code);
 
-}  // namespace gps::store
+}  // namespace gps

@@ -1,43 +1,43 @@
-#include "gps/client/wire.h"
+#include "gps/farm/wire.h"
 
 #include <google/protobuf/descriptor.h>
 
-namespace gps::client {
+namespace gps::farm {
 
-std::string Encode(farm::Envelope envelope) {
+std::string Encode(Envelope envelope) {
   envelope.set_protocol_version(kProtocolVersion);
   return envelope.SerializeAsString();
 }
 
-DecodeResult Decode(const void* data, std::size_t size, farm::Envelope* out) {
+DecodeResult Decode(const void* data, std::size_t size, Envelope* out) {
   DecodeResult result;
   out->Clear();
   if (size > static_cast<std::size_t>(INT32_MAX) ||
       !out->ParseFromArray(data, static_cast<int>(size))) {
     result.ok = false;
-    result.code = farm::Error::MALFORMED;
+    result.code = Error::MALFORMED;
     result.message = "malformed message (" + std::to_string(size) + " bytes): not a farm envelope";
     return result;
   }
   // Checked before the body: a peer of another version may use bodies this build does not know.
   if (out->protocol_version() != kProtocolVersion) {
     result.ok = false;
-    result.code = farm::Error::VERSION_MISMATCH;
+    result.code = Error::VERSION_MISMATCH;
     result.message = "protocol version " + std::to_string(out->protocol_version()) +
                      " refused: this build speaks version " + std::to_string(kProtocolVersion);
     return result;
   }
-  if (out->body_case() == farm::Envelope::BODY_NOT_SET) {
+  if (out->body_case() == Envelope::BODY_NOT_SET) {
     result.ok = false;
-    result.code = farm::Error::MALFORMED;
+    result.code = Error::MALFORMED;
     result.message = "malformed message: envelope without a body";
   }
   return result;
 }
 
-std::string EncodeError(farm::Error::Code code, const std::string& message) {
-  farm::Envelope envelope;
-  farm::Error* error = envelope.mutable_error();
+std::string EncodeError(Error::Code code, const std::string& message) {
+  Envelope envelope;
+  Error* error = envelope.mutable_error();
   error->set_code(code);
   error->set_message(message);
   error->set_supported_version(kProtocolVersion);
@@ -70,9 +70,9 @@ bool IsLoopbackEndpoint(const std::string& endpoint) {
   return dots == 3;
 }
 
-std::string BodyName(const farm::Envelope& envelope) {
-  const auto* field = farm::Envelope::descriptor()->FindFieldByNumber(envelope.body_case());
+std::string BodyName(const Envelope& envelope) {
+  const auto* field = Envelope::descriptor()->FindFieldByNumber(envelope.body_case());
   return field == nullptr ? "none" : field->name();
 }
 
-}  // namespace gps::client
+}  // namespace gps::farm

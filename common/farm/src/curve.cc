@@ -1,11 +1,10 @@
-#include "gps/client/curve.h"
+#include "gps/farm/curve.h"
 
 #include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
 #include <zmq.h>
 
-#include <CLI/CLI.hpp>
 #include <algorithm>
 #include <atomic>
 #include <cerrno>
@@ -14,13 +13,10 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
-#include <iostream>
 #include <sstream>
 #include <stdexcept>
 
-#include "gps/client/client.h"
-
-namespace gps::client {
+namespace gps::farm {
 
 namespace {
 
@@ -127,12 +123,6 @@ bool AddListFile(const fs::path& path, bool named_by_file, std::vector<AllowedKe
     out->push_back({key, std::move(name)});
   }
   return true;
-}
-
-std::string HostName() {
-  char host[256] = {};
-  if (::gethostname(host, sizeof host - 1) != 0 || host[0] == '\0') return "gpsfarm";
-  return host;
 }
 
 }  // namespace
@@ -376,41 +366,4 @@ std::string HandshakeWatch::TakeFailure() {
          "): do both sides use CURVE, and is --server-key the coordinator's public key?";
 }
 
-void AddKeysCommand(CLI::App& app, int* exit_code) {
-  static std::string out_dir, name;
-  static bool force = false;
-  out_dir.clear();  // the storage outlives one registration (tests register it more than once)
-  name.clear();
-  force = false;
-  CLI::App* command =
-      app.add_subcommand("keys", "Generate a CURVE key pair (NAME.key secret, NAME.pub public)");
-  command->add_option("--out", out_dir, "Directory for the key files (created if needed)")
-      ->required();
-  command->add_option("--name", name, "File stem of the key pair (default: the host name)");
-  command->add_flag("--force", force, "Replace existing key files");
-  command->callback([exit_code] {
-    const std::string stem = name.empty() ? HostName() : name;
-    std::string why;
-    CurveKeyPair keys;
-    try {
-      keys = GenerateCurveKeyPair();
-    } catch (const std::exception& e) {
-      std::cerr << "gpsfarm keys: " << e.what() << '\n';
-      *exit_code = kExitUsage;
-      return;
-    }
-    if (!WriteKeyPair(out_dir, stem, keys, force, &why)) {
-      std::cerr << "gpsfarm keys: " << why << '\n';
-      *exit_code = kExitUsage;
-      return;
-    }
-    const fs::path base = fs::path(out_dir) / stem;
-    std::cout << "wrote " << base.string() << ".key (secret key, mode 0600: keep it private) and "
-              << base.string() << ".pub (public key: give it to the coordinator's --allow list, "
-              << "or to workers and clients as --server-key)\npublic key: " << keys.public_key
-              << '\n';
-    *exit_code = kExitOk;
-  });
-}
-
-}  // namespace gps::client
+}  // namespace gps::farm

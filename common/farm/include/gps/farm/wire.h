@@ -1,44 +1,45 @@
 #pragma once
 
 // Framing of the farm protocol (proto/farm.proto), shared by the coordinator, the workers and the
-// command-line clients: one ZeroMQ frame = one serialised gps::farm::Envelope carrying the protocol
-// version. This is the adapter that keeps protobuf and ZeroMQ details out of the other headers.
+// command-line clients: one ZeroMQ frame = one serialised gps::Envelope carrying the protocol
+// version. The messages themselves are generated into the same namespace (proto/farm.proto,
+// package gps.farm).
 
 #include <cstddef>
 #include <string>
 
 #include "proto/farm.pb.h"
 
-namespace gps::client {
+namespace gps::farm {
 
 /// The version every envelope this build sends carries.
-inline constexpr std::uint32_t kProtocolVersion = farm::PROTOCOL_VERSION_CURRENT;
+inline constexpr std::uint32_t kProtocolVersion = PROTOCOL_VERSION_CURRENT;
 
 /// Default coordinator endpoint (loopback only).
 inline constexpr const char* kDefaultEndpoint = "tcp://127.0.0.1:5555";
 
 /// `envelope` serialised with protocol_version set to kProtocolVersion.
-std::string Encode(farm::Envelope envelope);
+std::string Encode(Envelope envelope);
 
 /// Why an incoming frame was refused.
 struct DecodeResult {
   bool ok = true;
-  farm::Error::Code code = farm::Error::UNSPECIFIED;  ///< MALFORMED or VERSION_MISMATCH when !ok
+  Error::Code code = Error::UNSPECIFIED;  ///< MALFORMED or VERSION_MISMATCH when !ok
   std::string message;                                 ///< one line for the log and the Error reply
 };
 
 /// Parses one frame. Refuses bytes that are not an Envelope, an Envelope without a body, and an
 /// Envelope of another protocol version (the message names both versions).
-DecodeResult Decode(const void* data, std::size_t size, farm::Envelope* out);
+DecodeResult Decode(const void* data, std::size_t size, Envelope* out);
 
 /// An Error envelope (already encoded) for a refused message.
-std::string EncodeError(farm::Error::Code code, const std::string& message);
+std::string EncodeError(Error::Code code, const std::string& message);
 
 /// True for endpoints that only the local host can reach: tcp:// on 127.0.0.0/8, localhost or ::1,
 /// and ipc:// / inproc://. Anything else (0.0.0.0, *, an interface name, another address) is not.
 bool IsLoopbackEndpoint(const std::string& endpoint);
 
 /// Name of the body case, for logs ("results", "hello", ...).
-std::string BodyName(const farm::Envelope& envelope);
+std::string BodyName(const Envelope& envelope);
 
-}  // namespace gps::client
+}  // namespace gps::farm

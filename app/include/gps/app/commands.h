@@ -1,0 +1,38 @@
+#pragma once
+
+// The subcommands of `gpsfarm`. Each is registered by one Add…Command function, either here (the
+// commands whose work is a library call: fly, sweep show, train, report) or in the library that
+// implements it (coordinator, worker, submit/status/cancel, keys, run). AddAllCommands registers
+// every one of them, in the order `gpsfarm --help` lists them. Exit statuses:
+// gps/base/exit_codes.h.
+
+#include <iosfwd>
+#include <string>
+
+namespace CLI {
+class App;
+}  // namespace CLI
+
+namespace gps::app {
+
+/// `gpsfarm fly`: one trajectory as CSV (gps::fly).
+void AddFlyCommand(CLI::App& app, int* exit_code);
+/// `gpsfarm sweep show`.
+void AddSweepCommand(CLI::App& app, int* exit_code);
+/// `gpsfarm train` (gps::train).
+void AddTrainCommand(CLI::App& app, int* exit_code);
+/// `gpsfarm report` (report_command.h).
+void AddReportCommand(CLI::App& app, int* exit_code);
+
+/// Every subcommand of the binary; the chosen one's exit status goes to `*exit_code`.
+void AddAllCommands(CLI::App& app, int* exit_code);
+
+/// `gpsfarm sweep show`: without `experiment`, one line per job "<experiment> <seed> <job id>"
+/// (columns padded); with `experiment` (a name, or the base name of a grid) only its jobs, or with
+/// `resolved` its full resolved configuration (ResolvedConfigText, after a "# experiment" line).
+/// Returns kExitOk; kExitUsage after printing the errors on `err` for an invalid file or an
+/// unknown experiment.
+int RunSweepShow(const std::string& path, const std::string& experiment, bool resolved,
+                 std::ostream& out, std::ostream& err);
+
+}  // namespace gps::app

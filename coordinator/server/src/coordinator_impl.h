@@ -1,0 +1,158 @@
+#pragma once
+
+// The coordinator process's internals (private to gps::server), split by concern:
+//   coordinator.cc    the process: options, signals, the poll loop, sending, peers, the command
+//   admission.h/.cc   ZAP/CURVE admission: the server keys, the ZAP handler, failed handshakes,
+//                     the allow-list reload on SIGHUP
+//   handlers.cc       the message handlers (hello, heartbeat, results; submit, status, cancel)
+//   job_lifecycle.cc  a job attempt's lifecycle: grant, store results, finish, fail, hand back,
+//                     lease expiry
+//   to_record.h/.cc   the wire's IterationResult as the store's row
+// One thread owns everything (see gps/server/coordinator.h).
+
+#include <deque>
+#include <map>
+#include <memory>
+#include <string>
+#include <unordered_map>
+#include <vector>
+#include <zmq.hpp>
+
+#include "admission.h"
+#include "log.h"
+#include "gps/base/status.h"
+#include "gps/config/experiment.h"
+#include "gps/farm/curve.h"
+#include "gps/farm/wire.h"
+#include "gps/scheduler/job_scheduler.h"
+#include "gps/server/coordinator.h"
+#include "gps/store/results_store.h"
+
+namespace gps::server::internal {
+
+using scheduler::TimeMs;
+
+// A connected worker (keyed by the ROUTER routing id of its current connection).
+struct Peer {
+  std::string routing_id;
+  std::string name;
+  std::string host;
+  std::string key_name;  // the ZAP User-Id of its connection (CURVE), else empty
+  int slots = 0;
+  bool draining = false;
+  TimeMs last_seen_ms = 0;
+};
+
+class Coordinator {
+ public:
+  Coordinator(const CoordinatorOptions& options, std::unique_ptr<store::ResultsStore> results,
+              CurveServerKeys curve)
+      : options_(options),
+        curve_(std::move(curve)),
+        store_(std::move(results)),
+        scheduler_(clock_, SchedulerOptionsFrom(options)),
+        socket_(context_, zmq::socket_type::router) {}
+
+  // Restores the scheduler from the store, binds, and serves until a stop signal.
+  int Run();
+
+ private:
+  // ---- the loop (coordinator.cc) ------------------------------------------------------------
+
+  static scheduler::SchedulerOptions SchedulerOptionsFrom(const CoordinatorOptions& o);
+  int PollTimeoutMs() const;
+  void DrainSocket();
+
+  // ---- sending (coordinator.cc) -------------------------------------------------------------
+
+  bool SendRaw(const std::string& routing_id, const std::string& bytes);
+  bool Send(const std::string& routing_id, farm::Envelope envelope);
+  void SendCancel(const std::string& routing_id, const std::string& job_id, int attempt,
+                  const std::string& reason);
+  void SendCancelToWorker(const std::string& worker, const std::string& job_id, int attempt,
+                          const std::string& reason);
+  void Refuse(const std::string& routing_id, farm::Error::Code code, const std::string& message);
+  static std::string Hex(const std::string& bytes);
+
+  // ---- peers (coordinator.cc) ---------------------------------------------------------------
+
+  Peer* FindPeer(const std::string& routing_id);
+  void ForgetPeer(const std::string& routing_id);
+  void DropSilentPeers(TimeMs now);
+
+  // ---- admission (admission.cc) -------------------------------------------------------------
+
+  // Handshakes that failed before ZAP was asked (ZAP refusals are logged by the handler): a peer
+  // without CURVE, or one holding another server key. Rate-limited per kind of failure: such a
+  // peer keeps retrying.
+  void LogFailedHandshakes(TimeMs now);
+  // SIGHUP: the allow-list is read again, so a new worker's key can be admitted (or a key
+  // withdrawn) without restarting the coordinator. A list that does not load keeps the old one.
+  void ReloadAllowList();
+
+  // ---- message handlers (handlers.cc) -------------------------------------------------------
+
+  void Handle(const std::string& routing_id, const farm::Envelope& envelope);
+  void OnHello(const std::string& routing_id, const farm::Hello& hello, TimeMs now);
+  void OnHeartbeat(Peer& peer, const farm::Heartbeat& heartbeat);
+  void OnResults(Peer& peer, const farm::Results& results);
+  void OnSubmit(const std::string& routing_id, const farm::SubmitRequest& request, TimeMs now);
+  // Iterations per job of an experiment (from the stored configuration; cached by name).
+  int IterationsOf(const std::string& sweep, const std::string& experiment,
+                   const std::string& job_id);
+  void OnStatus(const std::string& routing_id, const farm::StatusRequest& request, TimeMs now);
+  void OnCancel(const std::string& routing_id, const farm::CancelRequest& request, TimeMs now);
+
+  // ---- job lifecycle (job_lifecycle.cc) -----------------------------------------------------
+
+  // The resolved configuration of a job, read from the store (ResultsStore::JobConfigText) and
+  // parsed once per distinct text.
+  Status ConfigOfJob(const std::string& job_id, config::ExperimentConfig* out);
+  // Whether a done job's completing attempt is `attempt` (a replay after a lost acknowledgement).
+  bool AlreadyFinished(const std::string& job_id, int attempt);
+  // Commits every pending batch in one transaction, then acknowledges (never before the commit).
+  void FlushResults();
+  void AckClosed(const std::string& routing_id, const std::string& job_id, int attempt,
+                 bool finished);
+  void OnFinished(Peer& peer, const farm::Finished& finished, TimeMs now);
+  // A lease lost, failure or hand-back the scheduler decided: persist it.
+  void PersistEnd(const std::string& job_id, int attempt, scheduler::JobPhase phase,
+                  store::AttemptOutcome outcome, const std::string& reason, TimeMs now);
+  void OnFailed(Peer& peer, const farm::Failed& failed, TimeMs now);
+  void OnHandBack(Peer& peer, const farm::HandBack& hand_back, TimeMs now);
+  void ExpireLeases(TimeMs now);
+  void GrantAll();
+  void Grant(Peer& peer);
+
+  struct PendingBatch {
+    std::string routing_id;
+    store::IterationBatch batch;
+    std::vector<int> iterations;
+  };
+  struct RateLimit {
+    TimeMs logged_ms = 0;
+    long unlogged = 0;
+  };
+
+  CoordinatorOptions options_;
+  CurveServerKeys curve_;
+  scheduler::SystemClock clock_;
+  std::unique_ptr<store::ResultsStore> store_;
+  scheduler::JobScheduler scheduler_;
+  std::map<std::string, config::ExperimentConfig> configs_by_text_;  // ConfigOfJob's cache
+  zmq::context_t context_{1};
+  zmq::socket_t socket_;
+  std::unique_ptr<ZapHandler> zap_;  // CURVE only; closed before the context
+  std::unique_ptr<farm::HandshakeWatch> handshakes_;  // CURVE only: the ROUTER's failures
+  std::map<std::string, RateLimit> handshake_failures_;  // by Failure::Detail()
+  std::string user_id_;              // ZAP User-Id of the message being handled
+  std::unordered_map<std::string, Peer> peers_;         // by routing id
+  std::unordered_map<std::string, std::string> by_name_;  // worker name -> routing id
+  std::vector<PendingBatch> pending_;
+  std::unordered_map<std::string, int> progress_;  // job id -> iteration reported
+  std::deque<std::pair<TimeMs, int>> ingested_;    // (commit time, iterations stored)
+  std::map<std::string, int> iterations_per_job_;
+  TimeMs started_ms_ = scheduler::SystemClock().NowMs();
+};
+
+}  // namespace gps::server::internal

@@ -1,0 +1,296 @@
+// The coordinator's message handlers: workers' hello, heartbeat and results; clients' submit,
+// status and cancel. A job attempt's end (finished, failed, handed back) is in job_lifecycle.cc.
+
+#include <algorithm>
+#include <cstdint>
+#include <map>
+
+#include "coordinator_impl.h"
+#include "gps/base/hash.h"
+#include "gps/config/sweep.h"
+#include "to_record.h"
+
+namespace gps::server::internal {
+
+void Coordinator::Handle(const std::string& routing_id, const farm::Envelope& envelope) {
+  const TimeMs now = clock_.NowMs();
+  if (Peer* peer = FindPeer(routing_id)) peer->last_seen_ms = now;
+  switch (envelope.body_case()) {
+    case farm::Envelope::kHello: return OnHello(routing_id, envelope.hello(), now);
+    case farm::Envelope::kSubmit: return OnSubmit(routing_id, envelope.submit(), now);
+    case farm::Envelope::kStatus: return OnStatus(routing_id, envelope.status(), now);
+    case farm::Envelope::kCancelRequest: return OnCancel(routing_id, envelope.cancel_request(), now);
+    default: break;
+  }
+  Peer* peer = FindPeer(routing_id);
+  if (peer == nullptr) {
+    // A worker that was connected to a previous coordinator process: it re-sends Hello on this.
+    Refuse(routing_id, farm::Error::UNEXPECTED,
+           farm::BodyName(envelope) + " from an unknown worker: send hello first");
+    return;
+  }
+  switch (envelope.body_case()) {
+    case farm::Envelope::kHeartbeat: return OnHeartbeat(*peer, envelope.heartbeat());
+    case farm::Envelope::kResults: return OnResults(*peer, envelope.results());
+    case farm::Envelope::kFinished: return OnFinished(*peer, envelope.finished(), now);
+    case farm::Envelope::kFailed: return OnFailed(*peer, envelope.failed(), now);
+    case farm::Envelope::kHandBack: return OnHandBack(*peer, envelope.hand_back(), now);
+    default:
+      Refuse(routing_id, farm::Error::UNEXPECTED,
+             "unexpected message '" + farm::BodyName(envelope) + "' for a coordinator");
+  }
+}
+
+void Coordinator::OnHello(const std::string& routing_id, const farm::Hello& hello, TimeMs now) {
+  if (hello.worker().empty() || hello.slots() < 1) {
+    Refuse(routing_id, farm::Error::MALFORMED, "hello needs a worker name and slots >= 1");
+    return;
+  }
+  if (auto old = by_name_.find(hello.worker()); old != by_name_.end() && old->second != routing_id) {
+    ForgetPeer(old->second);  // the worker reconnected on a new socket
+  }
+  Peer& peer = peers_[routing_id];
+  peer.routing_id = routing_id;
+  peer.name = hello.worker();
+  peer.host = hello.host();
+  peer.slots = hello.slots();
+  peer.draining = hello.draining();
+  peer.last_seen_ms = now;
+  peer.key_name = user_id_;
+  by_name_[peer.name] = routing_id;
+  if (const Status s = store_->TouchWorker(peer.name, peer.host, peer.slots, now,
+                                                        hello.software_version()); !s.ok()) {
+    Log()->warn("worker {}: {}", peer.name, s.ToString());
+  }
+  Log()->info("worker {} ({}) connected: {} slots, {} running jobs{}{}", peer.name, peer.host,
+              peer.slots, hello.running_size(), peer.draining ? ", draining" : "",
+              peer.key_name.empty() ? "" : ", CURVE key '" + peer.key_name + "'");
+  farm::Envelope welcome;
+  welcome.mutable_welcome()->set_lease_ms(options_.lease_ms);
+  welcome.mutable_welcome()->set_heartbeat_ms(options_.heartbeat_ms);
+  Send(routing_id, std::move(welcome));
+  // Re-adopt the attempts the worker still runs if their lease stands; stop the others.
+  for (const farm::RunningJob& job : hello.running()) {
+    const auto view = scheduler_.Find(job.job_id());
+    if (view && view->phase == scheduler::JobPhase::kRunning &&
+        view->current_attempt == job.attempt() && view->worker == peer.name &&
+        scheduler_.Heartbeat(job.job_id(), job.attempt()).accepted()) {
+      Log()->info("worker {} resumes job {} attempt {} at iteration {}", peer.name, job.job_id(),
+                  job.attempt(), job.iterations_done());
+    } else if (!AlreadyFinished(job.job_id(), job.attempt())) {
+      SendCancel(routing_id, job.job_id(), job.attempt(), "lease lost: the job was re-leased");
+    }
+  }
+}
+
+void Coordinator::OnHeartbeat(Peer& peer, const farm::Heartbeat& heartbeat) {
+  Log()->debug("heartbeat from {}: {} jobs", peer.name, heartbeat.progress_size());
+  peer.draining = heartbeat.draining();
+  for (const farm::JobProgress& p : heartbeat.progress()) {
+    const scheduler::Decision d = scheduler_.Heartbeat(p.job_id(), p.attempt());
+    if (d.accepted()) {
+      progress_[p.job_id()] = p.iteration();
+    } else if (!AlreadyFinished(p.job_id(), p.attempt())) {
+      SendCancel(peer.routing_id, p.job_id(), p.attempt(), "attempt superseded or no longer leased");
+    }
+  }
+  farm::Envelope ack;
+  ack.mutable_heartbeat_ack();
+  Send(peer.routing_id, std::move(ack));
+}
+
+void Coordinator::OnResults(Peer& peer, const farm::Results& results) {
+  // Progress of the attempt (renews its lease) and fencing before anything is queued for the store.
+  if (!scheduler_.Heartbeat(results.job_id(), results.attempt()).accepted()) {
+    Log()->warn("refused results of job {} attempt {} from {}: attempt not current",
+                results.job_id(), results.attempt(), peer.name);
+    SendCancel(peer.routing_id, results.job_id(), results.attempt(),
+               "attempt superseded or no longer leased");
+    return;
+  }
+  PendingBatch pending;
+  pending.routing_id = peer.routing_id;
+  pending.batch.job_id = results.job_id();
+  pending.batch.attempt = results.attempt();
+  int last = 0;
+  for (const farm::IterationResult& r : results.iterations()) {
+    pending.batch.records.push_back(ToRecord(r));
+    pending.iterations.push_back(r.iteration());
+    last = std::max(last, r.iteration());
+  }
+  progress_[results.job_id()] = std::max(progress_[results.job_id()], last);
+  pending_.push_back(std::move(pending));
+}
+
+void Coordinator::OnSubmit(const std::string& routing_id, const farm::SubmitRequest& request, TimeMs now) {
+  farm::Envelope reply;
+  farm::SubmitReply* r = reply.mutable_submit_reply();
+  config::Sweep sweep;
+  try {
+    sweep = config::LoadSweepText(request.sweep_text(), request.source_name().empty()
+                                                            ? "<submitted>"
+                                                            : request.source_name());
+  } catch (const std::exception& e) {
+    r->set_ok(false);
+    r->set_error(e.what());
+    Send(routing_id, std::move(reply));
+    return;
+  }
+  store::SweepSubmission submission;
+  submission.name = sweep.name;
+  submission.file_text = request.sweep_text();
+  submission.spec_hash = Blake2b128Hex(request.sweep_text());
+  submission.max_attempts =
+      request.max_attempts() > 0 ? request.max_attempts() : options_.max_attempts;
+  for (const config::SweepExperiment& experiment : sweep.experiments) {
+    store::ExperimentSubmission e;
+    e.name = experiment.name;
+    for (const std::string& code : experiment.paper_codes) {
+      if (!e.paper_code.empty()) e.paper_code += ',';
+      e.paper_code += code;
+    }
+    e.config_text = StoredConfigText(experiment.config);
+    e.config_hash = ConfigHash(experiment.config);
+    submission.experiments.push_back(std::move(e));
+  }
+  const std::vector<config::Job> jobs = sweep.Jobs();
+  for (const config::Job& job : jobs) {
+    submission.experiments[job.experiment_index].jobs.push_back(
+        {job.job_id, static_cast<std::int64_t>(job.seed)});
+  }
+  store::AddSweepResult added;
+  if (const Status s = store_->AddSweep(submission, now, &added); !s.ok()) {
+    r->set_ok(false);
+    r->set_error("sweep '" + sweep.name + "' refused: " + s.ToString());
+    Send(routing_id, std::move(reply));
+    return;
+  }
+  for (const store::AddedJob& job : added.added) {
+    scheduler_.Enqueue({job.job_id,
+                        {job.position.sweep_seq, job.position.experiment_seq, job.position.seed},
+                        job.max_attempts});
+  }
+  Log()->info("sweep {} submitted: {} new jobs, {} already exist", sweep.name, added.new_jobs,
+              added.existing_jobs);
+  r->set_ok(true);
+  r->set_sweep(sweep.name);
+  r->set_new_jobs(added.new_jobs);
+  r->set_existing_jobs(added.existing_jobs);
+  r->set_total_jobs(static_cast<int>(jobs.size()));
+  Send(routing_id, std::move(reply));
+}
+
+int Coordinator::IterationsOf(const std::string& sweep, const std::string& experiment,
+                            const std::string& job_id) {
+  const std::string key = sweep + '\n' + experiment;
+  auto it = iterations_per_job_.find(key);
+  if (it != iterations_per_job_.end()) return it->second;
+  config::ExperimentConfig config;
+  const int iterations =
+      ConfigOfJob(job_id, &config).ok() ? config::Resolved(config).iterations() : 0;
+  iterations_per_job_[key] = iterations;
+  return iterations;
+}
+
+void Coordinator::OnStatus(const std::string& routing_id, const farm::StatusRequest& request, TimeMs now) {
+  farm::Envelope reply;
+  farm::StatusReply* r = reply.mutable_status_reply();
+  std::vector<store::ExperimentStatus> experiments;
+  std::vector<store::JobDetail> jobs;
+  Status s = store_->ExperimentStatuses(request.sweep(), &experiments);
+  if (s.ok()) s = store_->JobDetails(request.sweep(), "", &jobs);
+  if (!s.ok()) {
+    r->set_ok(false);
+    r->set_error(s.ToString());
+    Send(routing_id, std::move(reply));
+    return;
+  }
+  std::map<std::string, int> iterations;  // per experiment key
+  std::int64_t remaining = 0;
+  for (const store::JobDetail& job : jobs) {
+    const int k = IterationsOf(job.sweep, job.experiment, job.job_id);
+    iterations[job.sweep + '\n' + job.experiment] = k;
+    if (job.state == store::JobState::kQueued || job.state == store::JobState::kRunning) {
+      remaining += std::max(0, k - job.last_iteration);
+    }
+    if (request.seeds()) {
+      farm::SeedStatus* seed = r->add_seeds();
+      seed->set_sweep(job.sweep);
+      seed->set_experiment(job.experiment);
+      seed->set_seed(static_cast<std::uint64_t>(job.seed));
+      seed->set_job_id(job.job_id);
+      seed->set_state(store::ToString(job.state));
+      seed->set_attempt(job.current_attempt);
+      seed->set_attempts_used(job.attempts_used);
+      seed->set_max_attempts(job.max_attempts);
+      seed->set_worker(job.worker);
+      seed->set_iteration(job.last_iteration);
+      seed->set_error(job.error);
+    }
+  }
+  for (const store::ExperimentStatus& e : experiments) {
+    farm::ExperimentStatus* out = r->add_experiments();
+    out->set_sweep(e.sweep);
+    out->set_experiment(e.experiment);
+    out->set_paper_code(e.paper_code);
+    out->set_done(e.done);
+    out->set_running(e.running);
+    out->set_queued(e.queued);
+    out->set_failed(e.failed);
+    out->set_cancelled(e.cancelled);
+    out->set_iterations_per_job(iterations[e.sweep + '\n' + e.experiment]);
+    for (const auto& [seed, iteration] : e.running_iterations) {
+      farm::SeedIteration* si = out->add_running_seeds();
+      si->set_seed(static_cast<std::uint64_t>(seed));
+      si->set_iteration(iteration);
+    }
+  }
+  // Throughput over the last two minutes of ingested iterations.
+  constexpr TimeMs kWindowMs = 120'000;
+  while (!ingested_.empty() && ingested_.front().first < now - kWindowMs) ingested_.pop_front();
+  std::int64_t count = 0;
+  for (const auto& [t, n] : ingested_) count += n;
+  const double span_s = static_cast<double>(std::min(kWindowMs, now - started_ms_)) / 1000.0;
+  const double rate = span_s > 0 ? static_cast<double>(count) / span_s : 0.0;
+  r->set_ok(true);
+  r->set_workers(static_cast<int>(peers_.size()));
+  r->set_iterations_per_second(rate);
+  r->set_remaining_iterations(remaining);
+  r->set_eta_seconds(remaining == 0 ? 0.0 : rate > 0 ? static_cast<double>(remaining) / rate : -1.0);
+  Send(routing_id, std::move(reply));
+}
+
+void Coordinator::OnCancel(const std::string& routing_id, const farm::CancelRequest& request, TimeMs now) {
+  FlushResults();
+  farm::Envelope reply;
+  farm::CancelReply* r = reply.mutable_cancel_reply();
+  std::vector<store::CancelledJob> cancelled;
+  Status s;
+  if (!request.job_id().empty()) {
+    store::CancelledJob one;
+    s = store_->CancelJob(request.job_id(), now, &one);
+    if (s.ok()) cancelled.push_back(one);
+  } else {
+    s = store_->CancelSweep(request.sweep(), now, &cancelled);
+  }
+  if (!s.ok()) {
+    r->set_ok(false);
+    r->set_error(s.ToString());
+    Send(routing_id, std::move(reply));
+    return;
+  }
+  for (const store::CancelledJob& job : cancelled) {
+    const scheduler::Decision d = scheduler_.Cancel(job.job_id);
+    progress_.erase(job.job_id);
+    if (job.was_running()) SendCancelToWorker(job.worker, job.job_id, job.attempt, "cancelled");
+    else if (d.accepted() && !d.worker.empty())
+      SendCancelToWorker(d.worker, job.job_id, d.attempt, "cancelled");
+  }
+  Log()->info("cancelled {} jobs ({})", cancelled.size(),
+              request.job_id().empty() ? "sweep " + request.sweep() : "job " + request.job_id());
+  r->set_ok(true);
+  r->set_cancelled(static_cast<int>(cancelled.size()));
+  Send(routing_id, std::move(reply));
+}
+
+}  // namespace gps::server::internal

@@ -1,0 +1,229 @@
+// A job attempt's lifecycle in the coordinator: granted to a worker (with its stored
+// configuration), its results stored in group commits and acknowledged, and its end: finished,
+// failed, handed back or its lease expired. Every step is persisted before it is acknowledged.
+
+#include <algorithm>
+#include <exception>
+#include <string>
+
+#include "coordinator_impl.h"
+
+namespace gps::server::internal {
+
+Status Coordinator::ConfigOfJob(const std::string& job_id, config::ExperimentConfig* out) {
+  std::string text;
+  if (const Status s = store_->JobConfigText(job_id, &text); !s.ok()) {
+    return s.code() == Status::Code::kNotFound ? Status::NotFound("job not in the store") : s;
+  }
+  auto cached = configs_by_text_.find(text);
+  if (cached == configs_by_text_.end()) {
+    try {
+      cached = configs_by_text_.emplace(text, ParseStoredConfigText(text)).first;
+    } catch (const std::exception& e) {
+      return Status::InvalidArgument(std::string("stored configuration does not parse: ") +
+                                     e.what());
+    }
+  }
+  *out = cached->second;
+  return Status::Ok();
+}
+
+bool Coordinator::AlreadyFinished(const std::string& job_id, int attempt) {
+  store::JobDetail detail;
+  return store_->FindJob(job_id, &detail).ok() && detail.state == store::JobState::kDone &&
+         detail.current_attempt == attempt;
+}
+
+void Coordinator::FlushResults() {
+  if (pending_.empty()) return;
+  std::vector<store::IterationBatch> batches;
+  for (const PendingBatch& p : pending_) batches.push_back(p.batch);
+  std::vector<store::BatchOutcome> outcomes;
+  const TimeMs now = clock_.NowMs();
+  const Status s = store_->AppendBatches(batches, now, &outcomes);
+  if (!s.ok()) {
+    // Nothing was stored: no ack, the workers re-send after their ack timeout.
+    Log()->error("storing {} result batches failed: {}", batches.size(), s.ToString());
+    pending_.clear();
+    return;
+  }
+  for (std::size_t i = 0; i < pending_.size(); ++i) {
+    const PendingBatch& p = pending_[i];
+    const store::BatchOutcome& outcome = outcomes[i];
+    if (outcome.status.ok()) {
+      farm::Envelope ack;
+      ack.mutable_ack()->set_job_id(p.batch.job_id);
+      ack.mutable_ack()->set_attempt(p.batch.attempt);
+      for (int it : p.iterations) ack.mutable_ack()->add_iterations(it);
+      Send(p.routing_id, std::move(ack));
+      ingested_.push_back({now, outcome.inserted});
+    } else if (outcome.status.code() == Status::Code::kFenced) {
+      SendCancel(p.routing_id, p.batch.job_id, p.batch.attempt, outcome.status.message());
+    } else {
+      // Invalid rows (the store validates every record): re-sending them would be refused again
+      // forever while the heartbeats keep the lease alive, so the attempt ends here as failed
+      // (transient: another worker, perhaps of another build, may send valid rows) and the
+      // worker is told to stop.
+      const std::string reason = "attempt " + std::to_string(p.batch.attempt) +
+                                 ": results refused by the store: " + outcome.status.message();
+      Log()->error("job {} {}", p.batch.job_id, reason);
+      const scheduler::Decision d = scheduler_.Failed(p.batch.job_id, p.batch.attempt, reason,
+                                                      scheduler::FailureKind::kTransient);
+      if (d.accepted()) {
+        PersistEnd(p.batch.job_id, p.batch.attempt, d.phase, store::AttemptOutcome::kFailed,
+                   reason, now);
+      }
+      SendCancel(p.routing_id, p.batch.job_id, p.batch.attempt, reason);
+    }
+  }
+  pending_.clear();
+}
+
+void Coordinator::AckClosed(const std::string& routing_id, const std::string& job_id, int attempt,
+                          bool finished) {
+  farm::Envelope ack;
+  ack.mutable_ack()->set_job_id(job_id);
+  ack.mutable_ack()->set_attempt(attempt);
+  ack.mutable_ack()->set_finished(finished);
+  ack.mutable_ack()->set_closed(true);
+  Send(routing_id, std::move(ack));
+}
+
+void Coordinator::OnFinished(Peer& peer, const farm::Finished& finished, TimeMs now) {
+  FlushResults();  // rows before completion
+  const auto view = scheduler_.Find(finished.job_id());
+  if (view && view->phase == scheduler::JobPhase::kRunning &&
+      view->current_attempt == finished.attempt()) {
+    store::JobDetail detail;
+    if (store_->FindJob(finished.job_id(), &detail).ok() &&
+        detail.last_iteration < finished.iterations()) {
+      Log()->warn("job {} attempt {}: finished with {} iterations but {} stored; waiting for results",
+                  finished.job_id(), finished.attempt(), finished.iterations(),
+                  detail.last_iteration);
+      return;  // the worker re-sends its unacked results and then Finished
+    }
+    if (const Status s = store_->Complete(finished.job_id(), finished.attempt(), now);
+        !s.ok()) {
+      Log()->error("completing job {} attempt {}: {}", finished.job_id(), finished.attempt(),
+                   s.ToString());
+      return;
+    }
+    scheduler_.Finished(finished.job_id(), finished.attempt());
+    progress_.erase(finished.job_id());
+    Log()->info("job {} done (attempt {} on {})", finished.job_id(), finished.attempt(), peer.name);
+    AckClosed(peer.routing_id, finished.job_id(), finished.attempt(), true);
+  } else if (AlreadyFinished(finished.job_id(), finished.attempt())) {
+    AckClosed(peer.routing_id, finished.job_id(), finished.attempt(), true);
+  } else {
+    SendCancel(peer.routing_id, finished.job_id(), finished.attempt(),
+               "attempt superseded or no longer leased");
+  }
+}
+
+void Coordinator::PersistEnd(const std::string& job_id, int attempt, scheduler::JobPhase phase,
+                           store::AttemptOutcome outcome, const std::string& reason, TimeMs now) {
+  const Status s = phase == scheduler::JobPhase::kFailed
+                              ? store_->Fail(job_id, attempt, outcome, reason, now)
+                              : store_->Requeue(job_id, attempt, outcome, reason, now);
+  if (!s.ok()) {
+    Log()->error("persisting the end of job {} attempt {}: {}", job_id, attempt, s.ToString());
+  }
+  progress_.erase(job_id);
+}
+
+void Coordinator::OnFailed(Peer& peer, const farm::Failed& failed, TimeMs now) {
+  FlushResults();
+  const std::string reason = "attempt " + std::to_string(failed.attempt()) + " on " + peer.name +
+                             ": " + failed.reason();
+  const scheduler::Decision d = scheduler_.Failed(
+      failed.job_id(), failed.attempt(), reason,
+      failed.deterministic() ? scheduler::FailureKind::kDeterministic
+                             : scheduler::FailureKind::kTransient);
+  if (!d.accepted()) {
+    SendCancel(peer.routing_id, failed.job_id(), failed.attempt(), "attempt not current");
+    return;
+  }
+  Log()->warn("job {} attempt {} failed on {}: {} -> {}", failed.job_id(), failed.attempt(),
+              peer.name, failed.reason(), scheduler::ToString(d.phase));
+  PersistEnd(failed.job_id(), failed.attempt(), d.phase, store::AttemptOutcome::kFailed, reason,
+             now);
+  AckClosed(peer.routing_id, failed.job_id(), failed.attempt(), false);
+}
+
+void Coordinator::OnHandBack(Peer& peer, const farm::HandBack& hand_back, TimeMs now) {
+  FlushResults();
+  const scheduler::Decision d =
+      scheduler_.HandBack(hand_back.job_id(), hand_back.attempt(), hand_back.reason());
+  if (!d.accepted()) {
+    AckClosed(peer.routing_id, hand_back.job_id(), hand_back.attempt(), false);
+    return;
+  }
+  Log()->info("job {} attempt {} handed back by {}: {}", hand_back.job_id(), hand_back.attempt(),
+              peer.name, hand_back.reason());
+  PersistEnd(hand_back.job_id(), hand_back.attempt(), scheduler::JobPhase::kQueued,
+             store::AttemptOutcome::kHandedBack, hand_back.reason(), now);
+  AckClosed(peer.routing_id, hand_back.job_id(), hand_back.attempt(), false);
+}
+
+void Coordinator::ExpireLeases(TimeMs now) {
+  for (const scheduler::LostLease& lost : scheduler_.Expire(now)) {
+    Log()->warn("job {} attempt {} on {}: {} -> {}", lost.job_id, lost.attempt, lost.worker,
+                lost.reason, scheduler::ToString(lost.phase));
+    PersistEnd(lost.job_id, lost.attempt, lost.phase, store::AttemptOutcome::kLost, lost.reason,
+               now);
+    SendCancelToWorker(lost.worker, lost.job_id, lost.attempt, "lease expired");
+  }
+}
+
+void Coordinator::GrantAll() {
+  if (scheduler_.queued_count() == 0) return;
+  std::vector<std::string> ids;
+  for (const auto& [id, peer] : peers_) ids.push_back(id);
+  for (const std::string& id : ids) {
+    if (Peer* peer = FindPeer(id)) Grant(*peer);
+    if (scheduler_.queued_count() == 0) return;
+  }
+}
+
+void Coordinator::Grant(Peer& peer) {
+  if (peer.draining) return;
+  const int free = peer.slots - static_cast<int>(scheduler_.RunningOn(peer.name).size());
+  if (free <= 0) return;
+  const TimeMs now = clock_.NowMs();
+  for (const scheduler::Grant& grant : scheduler_.Lease(peer.name, free)) {
+    if (const Status s = store_->Grant(grant.job_id, grant.attempt, grant.worker,
+                                       grant.lease_deadline_ms, now);
+        !s.ok()) {
+      Log()->error("granting job {} attempt {}: {}", grant.job_id, grant.attempt, s.ToString());
+      scheduler_.HandBack(grant.job_id, grant.attempt, "store refused the grant");
+      continue;
+    }
+    config::ExperimentConfig config;
+    const Status configured = ConfigOfJob(grant.job_id, &config);
+    store::JobDetail detail;
+    const Status found = store_->FindJob(grant.job_id, &detail);
+    if (!configured.ok() || !found.ok()) {
+      const std::string reason = "no runnable configuration: " +
+                                 (configured.ok() ? found.ToString() : configured.message());
+      const scheduler::Decision d = scheduler_.Failed(grant.job_id, grant.attempt, reason,
+                                                      scheduler::FailureKind::kDeterministic);
+      PersistEnd(grant.job_id, grant.attempt, d.phase, store::AttemptOutcome::kFailed, reason, now);
+      continue;
+    }
+    farm::Envelope e;
+    farm::Assign* assign = e.mutable_assign();
+    assign->set_job_id(grant.job_id);
+    assign->set_attempt(grant.attempt);
+    assign->set_lease_ms(options_.lease_ms);
+    assign->set_sweep(detail.sweep);
+    assign->set_experiment(detail.experiment);
+    assign->set_seed(static_cast<std::uint64_t>(detail.seed));
+    *assign->mutable_config() = config;
+    Log()->info("job {} ({} seed {}) attempt {} -> {}", grant.job_id, detail.experiment,
+                detail.seed, grant.attempt, peer.name);
+    progress_[grant.job_id] = 0;
+    if (!Send(peer.routing_id, std::move(e))) return;  // the lease will expire and requeue it
+  }
+}
+
+}  // namespace gps::server::internal
