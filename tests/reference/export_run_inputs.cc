@@ -34,6 +34,7 @@
 #include "gps/config/sweep.h"
 #include "gps/control/demonstration.h"
 #include "gps/mdgps/mdgps.h"
+#include "gps/mdgps/pretraining.h"
 #include "gps/mdgps/sampler.h"
 #include "gps/policy/global_policy.h"
 
@@ -76,52 +77,6 @@ void AppendRowMajor(const Eigen::MatrixXd& m, std::vector<double>* out) {
   for (Eigen::Index r = 0; r < m.rows(); ++r) {
     for (Eigen::Index c = 0; c < m.cols(); ++c) out->push_back(m(r, c));
   }
-}
-
-// As the anonymous helpers of mdgps.cc.
-control::PolicyFunction SourcePolicy(const mdgps::DemonstrationSource& source,
-                                     const gps::sim::SimplifiedQuadcopter& plant,
-                                     const gps::sim::State& x0, int T,
-                                     const Eigen::Vector3d& target, std::uint64_t seed, int m) {
-  if (source.spec.kind == control::DemoKind::kRandom) {
-    return control::LinearGaussianMeanPolicy(
-        control::RandomSubPolicy(T, source.random_variance, seed, m));
-  }
-  const control::TiltPrioritizedController controller(source.spec.gains, plant.params());
-  const Eigen::Vector3d p_ref = control::ControllerTarget(source.spec, target);
-  if (source.spec.kind != control::DemoKind::kSquiggly) {
-    return control::ControllerPolicy(controller, p_ref);
-  }
-  const control::Demonstration demo =
-      control::MakeDemonstration(source.spec, plant, x0, T, target, seed, m);
-  return [controller, p_ref, noise = demo.nominal_noise](const gps::sim::State& x, int t) {
-    return gps::sim::Action(controller.Compute(x, p_ref) + noise.row(t).transpose());
-  };
-}
-
-gps::traj::TrajectorySamples NoisyRollouts(const gps::sim::SimplifiedQuadcopter& plant,
-                                           const control::PolicyFunction& policy,
-                                           const gps::sim::State& x0, int T,
-                                           const Eigen::Vector3d& target, double variance,
-                                           int count, std::uint64_t seed,
-                                           const std::string& purpose, int m) {
-  std::vector<control::Rollout> rollouts;
-  for (int r = 0; r < count; ++r) {
-    RandomStream stream(seed, purpose + "/" + std::to_string(m) + "/" + std::to_string(r));
-    const Eigen::MatrixXd noise = control::DrawInputNoise(T, variance, stream);
-    rollouts.push_back(control::RunRollout(plant, policy, x0, T, target, noise));
-  }
-  return control::ToSamples(rollouts);
-}
-
-std::vector<Eigen::MatrixXd> Precisions(const gps::traj::LinearGaussianPolicy& policy) {
-  std::vector<Eigen::MatrixXd> out(policy.T());
-  for (int t = 0; t < policy.T(); ++t) {
-    Eigen::LLT<Eigen::MatrixXd> llt(0.5 * (policy.cov[t] + policy.cov[t].transpose()));
-    out[t] = llt.solve(Eigen::MatrixXd::Identity(policy.dU(), policy.dU()));
-    out[t] = (0.5 * (out[t] + out[t].transpose())).eval();
-  }
-  return out;
 }
 
 std::vector<double> Vec(const Eigen::VectorXd& v) { return {v.data(), v.data() + v.size()}; }
@@ -205,10 +160,10 @@ int main(int argc, char** argv) {
     const int R = o.pretrain_dynamics_rollouts;
     for (int m = 0; m < M; ++m) {
       const control::PolicyFunction generating =
-          SourcePolicy(o.generating, plant, x0[m], T, o.target, seed, m);
+          mdgps::SourcePolicy(o.generating, plant, x0[m], T, o.target, seed, m);
       const gps::traj::TrajectorySamples data =
-          NoisyRollouts(plant, generating, x0[m], T, o.target, o.pretrain_noise_variance, R, seed,
-                        "pretrain_dynamics", m);
+          mdgps::NoisyRollouts(plant, generating, x0[m], T, o.target, o.pretrain_noise_variance,
+                               R, seed, "pretrain_dynamics", m);
       for (int r = 0; r < R; ++r) {
         AppendRowMajor(data.X[r], &Xd);
         AppendRowMajor(data.U[r], &Ud);
@@ -225,13 +180,13 @@ int main(int argc, char** argv) {
     int row = 0;
     for (int m = 0; m < M; ++m) {
       const control::PolicyFunction generating =
-          SourcePolicy(o.generating, plant, x0[m], T, o.target, seed, m);
+          mdgps::SourcePolicy(o.generating, plant, x0[m], T, o.target, seed, m);
       const control::PolicyFunction imitation =
-          SourcePolicy(o.imitation, plant, x0[m], T, o.target, seed, m);
+          mdgps::SourcePolicy(o.imitation, plant, x0[m], T, o.target, seed, m);
       const gps::traj::TrajectorySamples visited =
-          NoisyRollouts(plant, generating, x0[m], T, o.target, o.pretrain_noise_variance,
-                        o.pretrain_policy_rollouts, seed, "pretrain_policy", m);
-      const std::vector<Eigen::MatrixXd> precision = Precisions(sub[m]);
+          mdgps::NoisyRollouts(plant, generating, x0[m], T, o.target, o.pretrain_noise_variance,
+                               o.pretrain_policy_rollouts, seed, "pretrain_policy", m);
+      const std::vector<Eigen::MatrixXd> precision = mdgps::SubPolicyPrecisions(sub[m]);
       for (int r = 0; r < visited.N(); ++r) {
         for (int t = 0; t < T; ++t, ++row) {
           const gps::sim::State x = visited.X[r].row(t).transpose();

@@ -5,6 +5,7 @@
 #include <cstdint>
 
 #include "coordinator_impl.h"
+#include "gps/farm/poll.h"
 #include "gps/farm/wire.h"
 #include "log.h"
 
@@ -53,18 +54,8 @@ void ZapHandler::Admit(const std::vector<farm::AllowedKey>& allowed) {
 }
 
 void ZapHandler::Serve(TimeMs now) {
-  while (true) {
-    std::vector<zmq::message_t> frames;
-    zmq::message_t frame;
-    if (!socket_.recv(frame, zmq::recv_flags::dontwait)) return;
-    frames.push_back(std::move(frame));
-    while (frames.back().more()) {
-      zmq::message_t part;
-      if (!socket_.recv(part, zmq::recv_flags::none)) break;
-      frames.push_back(std::move(part));
-    }
-    Answer(frames, now);
-  }
+  std::vector<zmq::message_t> frames;
+  while (farm::ReceiveMultipart(socket_, frames)) Answer(frames, now);
 }
 
 // Request: version, request id, domain, address, routing id, mechanism, credentials...

@@ -211,14 +211,7 @@ void Coordinator::DropSilentPeers(TimeMs now) {
 void Coordinator::DrainSocket() {
   for (int handled = 0; handled < 10'000; ++handled) {
     std::vector<zmq::message_t> frames;
-    zmq::message_t frame;
-    if (!socket_.recv(frame, zmq::recv_flags::dontwait)) return;
-    frames.push_back(std::move(frame));
-    while (frames.back().more()) {
-      zmq::message_t part;
-      if (!socket_.recv(part, zmq::recv_flags::dontwait)) break;
-      frames.push_back(std::move(part));
-    }
+    if (!farm::ReceiveMultipart(socket_, frames)) return;
     const std::string routing_id = frames[0].to_string();
     if (frames.size() != 2) {
       Refuse(routing_id, farm::Error::MALFORMED,

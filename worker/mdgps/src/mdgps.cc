@@ -12,6 +12,7 @@
 
 #include "gps/base/check.h"
 #include "gps/mdgps/cost.h"
+#include "gps/mdgps/pretraining.h"
 #include "gps/traj/marginals.h"
 
 namespace gps::mdgps {
@@ -43,17 +44,6 @@ bool AllFinite(const traj::LinearGaussianPolicy& policy) {
     }
   }
   return true;
-}
-
-// C_t⁻¹ of every step (the S-step weights, thesis eq. 15), via Cholesky solves.
-std::vector<Eigen::MatrixXd> Precisions(const traj::LinearGaussianPolicy& policy) {
-  std::vector<Eigen::MatrixXd> out(policy.T());
-  for (int t = 0; t < policy.T(); ++t) {
-    Eigen::LLT<Eigen::MatrixXd> llt(0.5 * (policy.cov[t] + policy.cov[t].transpose()));
-    out[t] = llt.solve(Eigen::MatrixXd::Identity(policy.dU(), policy.dU()));
-    out[t] = (0.5 * (out[t] + out[t].transpose())).eval();
-  }
-  return out;
 }
 
 double Seconds(std::chrono::steady_clock::time_point since) {
@@ -234,50 +224,6 @@ const policy::GlobalPolicy& MdgpsRun::global_policy() const {
   return *impl_->global_policy;
 }
 
-namespace {
-
-// A demonstration source as a time-indexed policy for condition m (pre-training, spec §5 last
-// paragraph). Squiggly sources replay the noise of their nominal demonstration, so the policy is
-// the demonstration itself: controller output plus the nominal's input noise at step t.
-control::PolicyFunction SourcePolicy(const DemonstrationSource& source,
-                                     const sim::SimplifiedQuadcopter& plant, const sim::State& x0,
-                                     int T, const Eigen::Vector3d& target, std::uint64_t seed,
-                                     int m) {
-  if (source.spec.kind == control::DemoKind::kRandom) {
-    return control::LinearGaussianMeanPolicy(
-        control::RandomSubPolicy(T, source.random_variance, seed, m));
-  }
-  const control::TiltPrioritizedController controller(source.spec.gains, plant.params());
-  const Eigen::Vector3d p_ref = control::ControllerTarget(source.spec, target);
-  if (source.spec.kind != control::DemoKind::kSquiggly) {
-    return control::ControllerPolicy(controller, p_ref);
-  }
-  const control::Demonstration demo =
-      control::MakeDemonstration(source.spec, plant, x0, T, target, seed, m);
-  return [controller, p_ref, noise = demo.nominal_noise](const sim::State& x, int t) {
-    return sim::Action(controller.Compute(x, p_ref) + noise.row(t).transpose());
-  };
-}
-
-// `count` rollouts of `policy` from x0 with N(0, variance I) input noise from streams
-// "<purpose>/<m>/<r>".
-traj::TrajectorySamples NoisyRollouts(const sim::SimplifiedQuadcopter& plant,
-                                      const control::PolicyFunction& policy, const sim::State& x0,
-                                      int T, const Eigen::Vector3d& target, double variance,
-                                      int count, std::uint64_t seed, const std::string& purpose,
-                                      int m) {
-  std::vector<control::Rollout> rollouts;
-  rollouts.reserve(count);
-  for (int r = 0; r < count; ++r) {
-    RandomStream stream(seed, purpose + "/" + std::to_string(m) + "/" + std::to_string(r));
-    const Eigen::MatrixXd noise = control::DrawInputNoise(T, variance, stream);
-    rollouts.push_back(control::RunRollout(plant, policy, x0, T, target, noise));
-  }
-  return control::ToSamples(rollouts);
-}
-
-}  // namespace
-
 RunStatus MdgpsRun::Run(const Callback& on_iteration, int max_iterations) {
   const MdgpsOptions& o = options_;
   Impl& s = *impl_;
@@ -350,7 +296,7 @@ RunStatus MdgpsRun::Run(const Callback& on_iteration, int max_iterations) {
             NoisyRollouts(s.plant, generating, c.x0, T, o.target, o.pretrain_noise_variance,
                           o.pretrain_policy_rollouts, seed_, "pretrain_policy", m);
         if (!AllFinite(visited)) return failure(0, m, Phase::kSetup, "pre-training rollout diverged");
-        const std::vector<Eigen::MatrixXd> precision = Precisions(c.sub_policy);
+        const std::vector<Eigen::MatrixXd> precision = SubPolicyPrecisions(c.sub_policy);
         for (int r = 0; r < visited.N(); ++r) {
           for (int t = 0; t < T; ++t, ++row) {
             const sim::State x = visited.X[r].row(t).transpose();
@@ -406,7 +352,7 @@ RunStatus MdgpsRun::Run(const Callback& on_iteration, int max_iterations) {
         for (int m = 0; m < M; ++m) {
           const Condition& c = s.conditions[m];
           const traj::LinearGaussianPolicy& p = target(c);
-          const std::vector<Eigen::MatrixXd> precision = Precisions(p);
+          const std::vector<Eigen::MatrixXd> precision = SubPolicyPrecisions(p);
           for (int n = 0; n < N; ++n) {
             for (int t = 0; t < T; ++t, ++row) {
               const Eigen::VectorXd x = c.samples.trajectories.X[n].row(t).transpose();
