@@ -1,15 +1,16 @@
 # The stabilisation sweep (docs/reproduction.md, "the global policy's covariance" and "the
 # step-size rule"), for the experiments the thesis reports no unstable trajectory for, 5 seeds, 50
-# iterations: E1 (RQ-CTRL) under every covariance mode of pi_theta (policy.covariance: diagonal,
-# the reference's; frozen, the default; constant; full) and with the per-condition `global` step
-# rule (paper eq. 17) in place of the default `laplace`; E3 (RQ3-B) and E5 (RQ3-D) under diagonal
-# and frozen; all three with the step multiplier capped at 3 instead of 10 (step.max_step_mult, a
-# diagnostic of the mechanism, not a default). The defaults were chosen from it by one rule for
-# all experiments: the reference implementation's choice unless its runs contradict what the
-# thesis observed, then the least invasive alternative that agrees. (The other experiments run under the defaults only, in
+# iterations, with the step multiplier capped at the reference implementation's generic default of
+# 10 (step.max_step_mult, pinned below): E1 (RQ-CTRL) under every covariance mode of pi_theta
+# (policy.covariance: diagonal, the reference's; frozen, the default; constant; full) and with the
+# per-condition `global` step rule (paper eq. 17) in place of the default `laplace`; E3 (RQ3-B) and
+# E5 (RQ3-D) under diagonal and frozen; and all three with the cap of 3 that every MD-GPS example of
+# the reference uses (the `-max-step-3` experiments: the defaults, the same jobs as
+# sweeps/thesis.yaml). The defaults were chosen from it by one rule for all experiments: the
+# reference implementation's choice unless its runs contradict what the thesis observed, then the
+# least invasive alternative that agrees. (The other experiments run under the defaults only, in
 # sweeps/thesis.yaml: a 2-core machine runs about 65 jobs an hour.) Generated from
-# sweeps/thesis.yaml (same settings for these experiments); keep the two in step. The frozen
-# points are jobs of sweeps/thesis.yaml (same configuration, same job ids).
+# sweeps/thesis.yaml (same settings for these experiments); keep the two in step.
 name: covariance-modes
 seeds: 5
 
@@ -17,6 +18,7 @@ defaults:
   iterations: 50
   samples_per_condition: 5
   conditions: {training: 4}
+  step: {max_step_mult: 10}
 
 experiments:
   RQ-CTRL:
@@ -27,7 +29,7 @@ experiments:
     set:
       step.rule: global
   RQ-CTRL-max-step-3:
-    label: "control: high-quality demonstrations, pre-training, default structure, step multiplier at most 3 (diagnostic)"
+    label: "control: high-quality demonstrations, pre-training, default structure, step multiplier at most 3 (the defaults)"
     set:
       step.max_step_mult: 3
   RQ3-B:
@@ -43,7 +45,7 @@ experiments:
           target_offset_m: 0.25
     grid: {policy.covariance: [diagonal, frozen]}
   RQ3-B-max-step-3:
-    label: "0.25 m target-offset demonstrations, step multiplier at most 3 (diagnostic)"
+    label: "0.25 m target-offset demonstrations, step multiplier at most 3 (the defaults)"
     set:
       demonstrations:
         sub_policy:
@@ -67,7 +69,7 @@ experiments:
           squiggly_variance: 7.5
     grid: {policy.covariance: [diagonal, frozen]}
   RQ3-D-max-step-3:
-    label: "squiggly demonstrations, variance 7.5, step multiplier at most 3 (diagnostic)"
+    label: "squiggly demonstrations, variance 7.5, step multiplier at most 3 (the defaults)"
     set:
       demonstrations:
         sub_policy:

@@ -90,7 +90,7 @@ TEST(DefaultExperimentConfig, HoldsTheSpecDefaults) {
   EXPECT_EQ(c.step().rule(), StepConfig::LAPLACE);
   EXPECT_EQ(c.step().adaptation_factor(), 1.33);
   EXPECT_EQ(c.step().min_step_mult(), 0.01);
-  EXPECT_EQ(c.step().max_step_mult(), 10.0);
+  EXPECT_EQ(c.step().max_step_mult(), 3.0);
   ASSERT_EQ(c.policy().network().hidden_sizes_size(), 2);
   EXPECT_EQ(c.policy().network().hidden_sizes(0), 200);
   EXPECT_EQ(c.policy().network().hidden_sizes(1), 100);
@@ -298,7 +298,7 @@ TEST(CheckConfig, ReportsCrossFieldProblems) {
   const std::vector<std::string> problems = CheckConfig(c);
   ASSERT_EQ(problems.size(), 3u);
   EXPECT_EQ(problems[0], "step.min_step_mult: step.min_step_mult (20) must be at most "
-                         "step.max_step_mult (10)");
+                         "step.max_step_mult (3)");
   EXPECT_EQ(problems[1], "step.min_step_mult: step.min_step_mult (20) must be at most "
                          "step.initial_step_mult (1)");
   EXPECT_EQ(problems[2], "demonstrations.sub_policy.squiggly_variance: kind squiggly needs a "
