@@ -1,13 +1,15 @@
 #!/usr/bin/env bash
-# Regenerates docs/reproduction/ from one results store, runs/reproduction.db, holding four sweeps:
+# Regenerates docs/reproduction/ from one results store, runs/reproduction.db, holding five sweeps:
 #   thesis            sweeps/thesis.yaml: the 19 experiments x 5 seeds under the defaults
 #   covariance-modes  sweeps/covariance-modes.yaml: E1, E3, E5 under every covariance mode of
-#                     pi_theta and with the per-condition global step rule (the stabilisation sweep)
+#                     pi_theta, the per-condition global step rule and both step-multiplier caps
+#                     (the stabilisation sweep)
 #   squiggly-white    sweeps/squiggly-white.yaml: the squiggly experiments, white-noise reading
-#   thesis-gains      sweeps/thesis-gains.yaml: E1 vs E2 with the demonstrator's printed gains
-# Sweeps share jobs with equal configurations (the covariance-modes sweep's diagonal points are
-# the thesis sweep's jobs), so each job runs once. A sweep that is not finished in the store is run
-# (or continued) with `gpsfarm run` first: about 180 jobs, 1.5-2 h with 2 workers on 2 cores; a
+#   thesis-gains      sweeps/thesis-gains.yaml: E1 with the demonstrator's printed gains
+#   thesis-cap10      sweeps/thesis.yaml with the step-multiplier cap of 10 (--name/--set variant)
+# Sweeps share jobs with equal configurations (the stabilisation sweep's -max-step-3 points are
+# jobs of the thesis sweep, its frozen points jobs of thesis-cap10), so each job runs once. A sweep that is not finished in the store is run
+# (or continued) with `gpsfarm run` first: 220 jobs, about 1.5 h with 2 workers on 2 cores; a
 # finished one adds nothing. Then `gpsfarm report --sweep` writes each report into
 # runs/<sweep>-report/ and the files the document shows (SVG figures, CSV, tables.md, index.html)
 # are copied to docs/reproduction/<sweep>/; PNGs, gnuplot scripts and plot data stay in runs/.
@@ -25,26 +27,36 @@ mkdir -p runs
 report_options=(--at 1 --at 5 --at 6 --at 10 --at 15 --at 20 --at 30 --at 41 --at 50
                 --level 0.358 --policy-figures)
 
-# regenerate SWEEP [extra report options...]
+# regenerate NAME FILE [run options...] -- [report options...]
+# NAME is the sweep's name in the store: the file's own, or the --name of a variant.
 regenerate() {
-  local sweep="$1"
-  shift
-  (cd runs && "$gpsfarm" run "../sweeps/$sweep.yaml" --db reproduction.db --out "$sweep-report")
-  rm -rf "runs/$sweep-report"
-  "$gpsfarm" report --db "$store" --sweep "$sweep" --out "runs/$sweep-report" \
-    "${report_options[@]}" "$@"
-  local docs="docs/reproduction/$sweep"
+  local name="$1" file="$2"
+  shift 2
+  local run_options=() report_extra=()
+  while [[ $# -gt 0 && "$1" != "--" ]]; do run_options+=("$1"); shift; done
+  [[ $# -gt 0 ]] && shift
+  report_extra=("$@")
+  (cd runs && "$gpsfarm" run "../sweeps/$file.yaml" "${run_options[@]}" --db reproduction.db \
+     --out "$name-report")
+  rm -rf "runs/$name-report"
+  "$gpsfarm" report --db "$store" --sweep "$name" --out "runs/$name-report" \
+    "${report_options[@]}" "${report_extra[@]}"
+  local docs="docs/reproduction/$name"
   rm -rf "$docs"
   mkdir -p "$docs/figures"
-  cp "runs/$sweep-report/"{index.html,tables.md,iterations.csv,distances.csv,snapshot.csv,levels.csv} "$docs/"
-  cp "runs/$sweep-report/figures/"*.svg "$docs/figures/"
+  cp "runs/$name-report/"{index.html,tables.md,iterations.csv,distances.csv,snapshot.csv,levels.csv} "$docs/"
+  cp "runs/$name-report/figures/"*.svg "$docs/figures/"
   # Unstable sampled trajectories per experiment, over all iterations and in the last ten.
-  sqlite3 -header -markdown "$store" ".param set :sweep $sweep" ".read scripts/stability.sql" \
+  sqlite3 -header -markdown "$store" ".param set :sweep $name" ".read scripts/stability.sql" \
     > "$docs/stability.md"
 }
 
-regenerate thesis --level-of RQ4-A --level-of RQ-CTRL
-regenerate covariance-modes
-regenerate squiggly-white
-regenerate thesis-gains
+regenerate thesis thesis -- --level-of RQ4-A --level-of RQ-CTRL
+regenerate covariance-modes covariance-modes
+regenerate squiggly-white squiggly-white
+regenerate thesis-gains thesis-gains
+# The thesis sweep under the step-multiplier cap of 10 that was the default before (same jobs as
+# the stabilisation sweep's points for E1, E3, E5): the "before the cap" column of the document.
+regenerate thesis-cap10 thesis --name thesis-cap10 --set step.max_step_mult=10 -- \
+  --level-of RQ4-A --level-of RQ-CTRL
 echo "docs/reproduction/ regenerated from $store"
