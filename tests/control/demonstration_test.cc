@@ -464,6 +464,16 @@ TEST(DemonstrationTest, TargetOffsetSettlesAtOffsetDistanceAndIsReproduced) {
   }
 }
 
+// Calls f(seed, condition, x0) for the 80 seeded conditions (seeds 1..20 × 4, at rest) that the
+// squiggly tests measure over.
+template <typename F>
+void ForEachSeededCondition(F&& f) {
+  for (std::uint64_t seed = 1; seed <= 20; ++seed) {
+    const std::vector<Vector3d> positions = InitialPositions(seed, 4, "conditions");
+    for (int c = 0; c < 4; ++c) f(seed, c, sim::StateAtRest(positions[c]));
+  }
+}
+
 TEST(DemonstrationTest, WhiteSquigglyNominalIsOneNoisyRollout) {
   const sim::SimplifiedQuadcopter plant;
   const double s = 7.5;
@@ -476,22 +486,18 @@ TEST(DemonstrationTest, WhiteSquigglyNominalIsOneNoisyRollout) {
   // within 4 % (sd of the estimate ≈ 0.9 %), mean within 5 sd.
   double sum = 0.0, sum_sq = 0.0, squiggly_cost = 0.0, high_quality_cost = 0.0;
   int n = 0;
-  for (std::uint64_t seed = 1; seed <= 20; ++seed) {
-    const std::vector<Vector3d> positions = InitialPositions(seed, 4, "conditions");
-    for (int c = 0; c < 4; ++c) {
-      const State x0 = sim::StateAtRest(positions[c]);
-      const Demonstration demo = MakeDemonstration(spec, plant, x0, T, kTarget, seed, c);
-      RandomStream stream(seed, DemoStreamName("squiggly", c));
-      ASSERT_EQ(demo.nominal_noise, DrawInputNoise(T, s, stream));
-      ASSERT_EQ(demo.nominal.U, demo.nominal.U_policy + demo.nominal_noise);
-      sum += demo.nominal_noise.sum();
-      sum_sq += demo.nominal_noise.squaredNorm();
-      n += static_cast<int>(demo.nominal_noise.size());
-      squiggly_cost += demo.nominal.Cost();
-      high_quality_cost +=
-          MakeDemonstration(HighQuality(spec.gains), plant, x0, T, kTarget, seed, c).nominal.Cost();
-    }
-  }
+  ForEachSeededCondition([&](std::uint64_t seed, int c, const State& x0) {
+    const Demonstration demo = MakeDemonstration(spec, plant, x0, T, kTarget, seed, c);
+    RandomStream stream(seed, DemoStreamName("squiggly", c));
+    ASSERT_EQ(demo.nominal_noise, DrawInputNoise(T, s, stream));
+    ASSERT_EQ(demo.nominal.U, demo.nominal.U_policy + demo.nominal_noise);
+    sum += demo.nominal_noise.sum();
+    sum_sq += demo.nominal_noise.squaredNorm();
+    n += static_cast<int>(demo.nominal_noise.size());
+    squiggly_cost += demo.nominal.Cost();
+    high_quality_cost +=
+        MakeDemonstration(HighQuality(spec.gains), plant, x0, T, kTarget, seed, c).nominal.Cost();
+  });
   EXPECT_NEAR(sum / n, 0.0, 5.0 * std::sqrt(s / n));
   EXPECT_NEAR(sum_sq / n / s, 1.0, 0.04);
   EXPECT_GT(squiggly_cost, high_quality_cost);
@@ -510,38 +516,34 @@ TEST(DemonstrationTest, SmoothedSquigglyNoiseIsTheReferenceGeneratorScaledAndMos
     int unstable = 0, white_unstable = 0;
     double lag1 = 0.0, cost = 0.0, high_quality_cost = 0.0;
     int columns = 0;
-    for (std::uint64_t seed = 1; seed <= 20; ++seed) {
-      const std::vector<Vector3d> positions = InitialPositions(seed, 4, "conditions");
-      for (int c = 0; c < 4; ++c) {
-        const State x0 = sim::StateAtRest(positions[c]);
-        const Demonstration demo = MakeDemonstration(spec, plant, x0, T, kTarget, seed, c);
-        RandomStream stream(seed, DemoStreamName("squiggly", c));
-        NoiseOptions shape;
-        shape.smooth_sigma_steps = s;
-        NoiseGenerator generator(T, 4, shape);
-        MatrixXd expected(T, 4);
-        generator.Generate(&stream, expected);
-        ASSERT_EQ(demo.nominal_noise, spec.squiggly_std * expected);
-        ASSERT_EQ(demo.nominal.U, demo.nominal.U_policy + demo.nominal_noise);
-        for (int j = 0; j < 4; ++j) {
-          const Eigen::VectorXd col = demo.nominal_noise.col(j);
-          const double mean = col.mean();
-          // Population variance std² exactly (renormalised), up to rounding.
-          EXPECT_NEAR((col.array() - mean).square().mean(), spec.squiggly_std * spec.squiggly_std,
-                      1e-12);
-          const Eigen::VectorXd d = col.array() - mean;
-          lag1 += d.head(T - 1).dot(d.tail(T - 1)) / d.squaredNorm();
-          ++columns;
-        }
-        unstable += demo.nominal.Unstable() ? 1 : 0;
-        DemoSpec white = spec;
-        white.squiggly = SquigglyNoise::kWhite;
-        white_unstable += MakeDemonstration(white, plant, x0, T, kTarget, seed, c).nominal.Unstable();
-        cost += demo.nominal.Cost();
-        high_quality_cost +=
-            MakeDemonstration(HighQuality(spec.gains), plant, x0, T, kTarget, seed, c).nominal.Cost();
+    ForEachSeededCondition([&](std::uint64_t seed, int c, const State& x0) {
+      const Demonstration demo = MakeDemonstration(spec, plant, x0, T, kTarget, seed, c);
+      RandomStream stream(seed, DemoStreamName("squiggly", c));
+      NoiseOptions shape;
+      shape.smooth_sigma_steps = s;
+      NoiseGenerator generator(T, 4, shape);
+      MatrixXd expected(T, 4);
+      generator.Generate(&stream, expected);
+      ASSERT_EQ(demo.nominal_noise, spec.squiggly_std * expected);
+      ASSERT_EQ(demo.nominal.U, demo.nominal.U_policy + demo.nominal_noise);
+      for (int j = 0; j < 4; ++j) {
+        const Eigen::VectorXd col = demo.nominal_noise.col(j);
+        const double mean = col.mean();
+        // Population variance std² exactly (renormalised), up to rounding.
+        EXPECT_NEAR((col.array() - mean).square().mean(), spec.squiggly_std * spec.squiggly_std,
+                    1e-12);
+        const Eigen::VectorXd d = col.array() - mean;
+        lag1 += d.head(T - 1).dot(d.tail(T - 1)) / d.squaredNorm();
+        ++columns;
       }
-    }
+      unstable += demo.nominal.Unstable() ? 1 : 0;
+      DemoSpec white = spec;
+      white.squiggly = SquigglyNoise::kWhite;
+      white_unstable += MakeDemonstration(white, plant, x0, T, kTarget, seed, c).nominal.Unstable();
+      cost += demo.nominal.Cost();
+      high_quality_cost +=
+          MakeDemonstration(HighQuality(spec.gains), plant, x0, T, kTarget, seed, c).nominal.Cost();
+    });
     // Slow, wandering noise: neighbouring steps almost equal (white noise would give ≈ 0).
     EXPECT_GT(lag1 / columns, 0.9);
     // The thesis reports no unstable E5 (s = 7.5) trajectory and some for E6 (s = 15, fig. 8). The
