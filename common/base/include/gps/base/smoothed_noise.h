@@ -12,7 +12,7 @@
 
 namespace gps {
 
-/// How exploration noise is shaped (reference notes §1.1, agent defaults).
+/// How exploration noise is shaped (the defaults of the reference implementation's agent).
 struct NoiseOptions {
   /// Smooth each action dimension in time with a Gaussian filter (scipy gaussian_filter1d: 'reflect'
   /// boundary, kernel truncated at 4 σ).
