@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -619,6 +620,185 @@ TEST(SweepErrors, WhatListsEveryMessageOnItsOwnLine) {
   } catch (const SweepError& e) {
     EXPECT_STREQ(e.what(), "/nonexistent/sweep.yaml: cannot open the sweep file");
   }
+}
+
+// ---- Issue 11: text validated at the edge, one schema, limits counted before the work ----------
+
+// The message of the SweepError `text` throws (empty if it loads).
+std::string LoadError(const std::string& text, const SweepLimits& limits = {}) {
+  try {
+    LoadSweepText(text, "t.yaml", limits);
+  } catch (const SweepError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+std::string GridSweep(int axes, int values) {
+  static const char* const kKeys[] = {"step.adaptation_factor", "iterations",
+                                      "samples_per_condition", "conditions.training",
+                                      "conditions.held_out",    "policy.iterations"};
+  std::string text = "name: t\nseeds: 1\nexperiments:\n  A:\n    grid:\n";
+  for (int a = 0; a < axes; ++a) {
+    text += std::string("      ") + kKeys[a] + ": [";
+    for (int v = 0; v < values; ++v) {
+      text += (v ? ", " : "") + (a == 0 ? "1." + std::to_string(v + 1) : std::to_string(v + 2));
+    }
+    text += "]\n";
+  }
+  return text;
+}
+
+TEST(SweepLimits, AGridIsCountedBeforeItIsExpandedAndTheMessageNamesFileGridAndCount) {
+  // The issue's file: six settings of 50 values, 1.6e10 points in 1.5 kB.
+  const std::string text = GridSweep(6, 50);
+  EXPECT_LT(text.size(), 2000u);
+  const std::string error = LoadError(text);
+  EXPECT_NE(error.find("t.yaml:6:7: experiments.A.grid: the grid has 50 x 50 x 50 x 50 x 50 x 50 "
+                       "= 15625000000 points, more than the limit of 100000 (raise it with "
+                       "--max-grid-points N)"),
+            std::string::npos)
+      << error;
+  EXPECT_NE(error.find("t.yaml:3:1: experiments: the sweep expands to 15625000000 experiments x "
+                       "1 seed = 15625000000 jobs, more than the limit of 100000"),
+            std::string::npos)
+      << error;
+  // A grid within its limit expands as before; one point more is refused.
+  SweepLimits limits;
+  limits.grid_points = 9;
+  EXPECT_EQ(LoadError(GridSweep(2, 3), limits), "");
+  EXPECT_EQ(LoadSweepText(GridSweep(2, 3), "t.yaml", limits).experiments.size(), 9u);
+  limits.grid_points = 8;
+  EXPECT_NE(LoadError(GridSweep(2, 3), limits).find("the grid has 3 x 3 = 9 points, more than the "
+                                                     "limit of 8"),
+            std::string::npos);
+}
+
+TEST(SweepLimits, JobsAreExperimentsTimesSeedsCountedBeforeExpansion) {
+  const std::string text =
+      "name: t\nseeds: 4\nexperiments:\n  A: {}\n  B:\n    grid: {iterations: [3, 4]}\n";
+  SweepLimits limits;
+  limits.jobs = 12;
+  EXPECT_EQ(LoadSweepText(text, "t.yaml", limits).Jobs().size(), 12u);
+  limits.jobs = 11;
+  EXPECT_EQ(LoadError(text, limits),
+            "t.yaml:3:1: experiments: the sweep expands to 3 experiments x 4 seeds = 12 jobs, "
+            "more than the limit of 11 (raise it with --max-jobs N)");
+  limits = {};
+  limits.experiments = 1;
+  EXPECT_EQ(LoadError(text, limits),
+            "t.yaml:3:1: experiments: 2 experiments, more than the limit of 1 (raise it with "
+            "--max-experiments N)");
+}
+
+TEST(SweepLimits, AFileIsMeasuredBeforeItIsReadWhole) {
+  const std::string text = "name: t\nseeds: 1\nexperiments:\n  A: {}\n";
+  SweepLimits limits;
+  limits.file_bytes = static_cast<std::int64_t>(text.size());
+  EXPECT_EQ(LoadError(text, limits), "");
+  limits.file_bytes -= 1;
+  EXPECT_EQ(LoadError(text, limits), "t.yaml: the file has 38 bytes, more than the limit of 37 "
+                                     "(raise it with --max-sweep-bytes N)");
+  // An endless file costs one read of the limit.
+  try {
+    LoadSweepFile("/dev/zero");
+    FAIL() << "no error";
+  } catch (const SweepError& e) {
+    EXPECT_STREQ(e.what(), "/dev/zero: the file is larger than the limit of 1048576 bytes (raise "
+                           "it with --max-sweep-bytes N)");
+  }
+}
+
+TEST(SweepLimits, DeepNestingAndAliasBombsAreRefusedBeforeTheReaderWalksThem) {
+  const auto nested = [](int depth) {
+    return "name: t\nseeds: 1\nexperiments:\n  A: {}\nfigures: " + std::string(depth, '[') +
+           std::string(depth, ']') + "\n";
+  };
+  // The root map is level 1, `figures` adds the lists.
+  EXPECT_EQ(LoadError(nested(31)).find("nested"), std::string::npos);
+  EXPECT_EQ(LoadError(nested(32)), "t.yaml:5:41: maps and lists nested more than 32 deep (raise it "
+                                   "with --max-yaml-depth N)");
+  SweepLimits limits;
+  limits.yaml_depth = 40;
+  EXPECT_EQ(LoadError(nested(32), limits).find("nested"), std::string::npos);
+
+  // Nine levels of ten aliases each: 1e9 nodes for the reader to visit, in 300 bytes.
+  std::string bomb = "name: t\nseeds: 1\nexperiments:\n  A: {}\nx0: &x0 [1,1,1,1,1,1,1,1,1,1]\n";
+  for (int i = 1; i < 9; ++i) {
+    // Appended piecewise: GCC 12 flags `"x" + std::to_string(...)` with a false -Wrestrict.
+    const std::string name = std::to_string(i);
+    bomb.append("x").append(name).append(": &x").append(name).append(" [");
+    for (int k = 0; k < 10; ++k) bomb.append(k ? ",*x" : "*x").append(std::to_string(i - 1));
+    bomb.append("]\n");
+  }
+  EXPECT_NE(LoadError(bomb).find("the file has more than 1000000 YAML nodes (an alias counts once "
+                                 "per use)"),
+            std::string::npos)
+      << LoadError(bomb);
+}
+
+TEST(SweepText, TextThatIsNotUtf8IsRefusedFirstWithItsByteAndLine) {
+  // A Latin-1 é in a label, an invalid UTF-8 sequence, a BOM-less UTF-16 file.
+  EXPECT_EQ(LoadError("name: t\nseeds: 1\nexperiments:\n  A:\n    label: \"caf\xE9\"\n"),
+            "t.yaml: not UTF-8 at byte 51 (line 5): byte 0xe9 is not part of a valid UTF-8 "
+            "sequence");
+  EXPECT_EQ(LoadError("name: t\nseeds: 1\nexperiments:\n  A: {label: \"\xE2\x82\"}\n"),
+            "t.yaml: not UTF-8 at byte 45 (line 4): byte 0xe2 is not part of a valid UTF-8 "
+            "sequence");
+  std::string utf16;
+  for (char c : std::string("name: t\nseeds: 1\n")) utf16 += std::string{c, '\0'};
+  EXPECT_EQ(LoadError(utf16), "t.yaml: not UTF-8 at byte 2 (line 1): a NUL byte (UTF-16 text? "
+                              "save the file as UTF-8)");
+}
+
+TEST(SweepText, MessagesQuoteInputOnlyAsShortEscapedExcerpts) {
+  // Printable garbage that parses as one long YAML scalar, and a key of 10,000 characters.
+  std::string garbage;
+  for (int i = 0; i < 4200; ++i) garbage += static_cast<char>('!' + (i * 7919) % 90);
+  garbage.erase(std::remove_if(garbage.begin(), garbage.end(),
+                               [](char c) { return std::string("#:,[]{}&*!|>'\"%@`-?").find(c) !=
+                                                   std::string::npos; }),
+                garbage.end());
+  const std::string long_key = "name: t\nseeds: 1\nexperiments:\n  A: {set: {" +
+                               std::string(10'000, 'k') + ": 1}}\n" + std::string(1, '\x01');
+  for (const std::string& text :
+       {garbage, long_key.substr(0, long_key.size() - 1),
+        "name: t\nseeds: 1\nexperiments:\n  A: {set: {iterations: \"\\x01" +
+            std::string(5000, 'x') + "\"}}\n"}) {
+    const std::string error = LoadError(text);
+    ASSERT_FALSE(error.empty());
+    std::istringstream lines(error);
+    for (std::string line; std::getline(lines, line);) {
+      EXPECT_LE(line.size(), 300u) << line.substr(0, 300);
+    }
+  }
+  EXPECT_NE(LoadError(garbage).find("a sweep file is a map"), std::string::npos);
+}
+
+TEST(SweepText, LoadingStopsAtAScreenfulOfProblems) {
+  std::string text = "name: t\nseeds: 1\nexperiments:\n  A:\n    set:\n";
+  for (int i = 0; i < 500; ++i) text += "      unknown" + std::to_string(i) + ": 1\n";
+  try {
+    LoadSweepText(text, "t.yaml");
+    FAIL() << "no error";
+  } catch (const SweepError& e) {
+    EXPECT_EQ(e.diagnostics().size(), kMaxDiagnostics);
+    EXPECT_NE(std::string(e.what()).find("(stopped after 100 problems; fix these and load again "
+                                         "for the rest)"),
+              std::string::npos);
+  }
+}
+
+TEST(SweepSchema, TheTopLevelDescriptionIsCheckedLikeAnExperimentsOne) {
+  EXPECT_EQ(LoadError("name: t\nseeds: 1\ndescription: {a: [1, 2]}\nexperiments:\n  A: {}\n"),
+            "t.yaml:3:14: description: expected a string, got a map");
+  EXPECT_EQ(LoadError("name: t\nseeds: 1\nexperiments:\n  A:\n    description: {a: [1, 2]}\n"),
+            "t.yaml:5:18: experiments.A.description: expected a string, got a map");
+  EXPECT_EQ(LoadError("name: t\nseeds: 1\ndescription: [1]\nexperiments:\n  A: {}\n"),
+            "t.yaml:3:14: description: expected a string, got a list");
+  const Sweep sweep = LoadSweepText(
+      "name: t\nseeds: 1\ndescription: what this sweep is for\nexperiments:\n  A: {}\n", "t.yaml");
+  EXPECT_EQ(sweep.description, "what this sweep is for");
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 
 #include "gps/base/check.h"
 #include "gps/base/hash.h"
+#include "gps/base/text.h"
 #include "gps/config/diagnostics.h"
 #include "yaml_config.h"
 
@@ -29,11 +30,15 @@ std::string Diagnostic::ToString() const {
 
 namespace {
 
-std::string JoinDiagnostics(const std::vector<Diagnostic>& diagnostics) {
+std::string JoinDiagnostics(const std::vector<Diagnostic>& diagnostics, bool truncated) {
   std::string out;
   for (const Diagnostic& d : diagnostics) {
     if (!out.empty()) out += '\n';
     out += d.ToString();
+  }
+  if (truncated) {
+    out += "\n(stopped after " + std::to_string(diagnostics.size()) +
+           " problems; fix these and load again for the rest)";
   }
   return out;
 }
@@ -157,8 +162,9 @@ void AppendResolved(const pb::Message& message, int indent, std::string* out) {
 
 }  // namespace
 
-SweepError::SweepError(std::vector<Diagnostic> diagnostics)
-    : std::runtime_error(JoinDiagnostics(diagnostics)), diagnostics_(std::move(diagnostics)) {}
+SweepError::SweepError(std::vector<Diagnostic> diagnostics, bool truncated)
+    : std::runtime_error(JoinDiagnostics(diagnostics, truncated)),
+      diagnostics_(std::move(diagnostics)) {}
 
 const ExperimentConfig& DefaultExperimentConfig() {
   static const ExperimentConfig* const kDefaults = [] {
@@ -187,8 +193,11 @@ std::string CanonicalText(const ExperimentConfig& config) {
 }
 
 std::string JobId(const ExperimentConfig& config, std::uint64_t seed) {
+  return JobIdOfCanonicalText(CanonicalText(config), seed);
+}
+
+std::string JobIdOfCanonicalText(const std::string& text, std::uint64_t seed) {
   // Length-prefixed parts, so no (text, seed) pair can be confused with another.
-  const std::string text = CanonicalText(config);
   const std::string message = std::string(kJobIdFormatVersion) + "\n" +
                               std::to_string(text.size()) + "\n" + text + "seed=" +
                               std::to_string(seed) + "\n";
@@ -236,7 +245,7 @@ void ApplyAssignment(ExperimentConfig* config, const std::string& assignment, in
   const std::size_t equals = assignment.find('=');
   const std::size_t key_begin = assignment.find_first_not_of(' ');
   if (equals == std::string::npos || key_begin >= equals) {
-    sink->Add(source, line, 1, "", "expected key.path=value, got '" + assignment + "'");
+    sink->Add(source, line, 1, "", "expected key.path=value, got '" + Excerpt(assignment) + "'");
     return;
   }
   const std::string text = assignment.substr(0, equals) + ": " + assignment.substr(equals + 1);
@@ -250,11 +259,11 @@ void ApplyAssignment(ExperimentConfig* config, const std::string& assignment, in
     int l = 0;
     int c = 0;
     map.Position(e.mark, &l, &c);
-    sink->Add(source, l, c, "", "invalid value: " + e.msg);
+    sink->Add(source, l, c, "", "invalid value: " + Excerpt(e.msg, 120));
     return;
   }
   if (!node.IsMap() || node.size() != 1) {
-    sink->Add(source, line, 1, "", "expected key.path=value, got '" + assignment + "'");
+    sink->Add(source, line, 1, "", "expected key.path=value, got '" + Excerpt(assignment) + "'");
     return;
   }
   ExperimentConfig scratch = *config;

@@ -4,10 +4,14 @@
 
 #include <algorithm>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <set>
 #include <sstream>
+#include <unordered_map>
 
+#include "gps/base/hash.h"
+#include "gps/base/text.h"
 #include "yaml_config.h"
 
 namespace gps::config {
@@ -36,14 +40,104 @@ std::string Describe(const YAML::Node& node) {
   if (!node.IsDefined() || node.IsNull()) return "nothing";
   if (node.IsMap()) return "a map";
   if (node.IsSequence()) return "a list";
-  return "'" + node.Scalar() + "'";
+  return "'" + Excerpt(node.Scalar()) + "'";
+}
+
+constexpr std::int64_t kUnbounded = std::numeric_limits<std::int64_t>::max();
+
+// a * b, or kUnbounded if that overflows (counts of points and jobs, which may be absurd).
+std::int64_t SaturatingProduct(std::int64_t a, std::int64_t b) {
+  return b != 0 && a > kUnbounded / b ? kUnbounded : a * b;
+}
+
+std::string CountText(std::int64_t n) {
+  return n == kUnbounded ? "more than 9.2e18" : std::to_string(n);
+}
+
+// " (raise it with --max-jobs N)": how a limit that refused an input is raised.
+std::string RaiseWith(const char* option) {
+  return std::string(" (raise it with ") + option + " N)";
+}
+
+// Walks the YAML tree without recursion, counting every node (an alias once per use: that is how
+// often the reader visits it) and the nesting of maps and lists. Stops at the first limit
+// exceeded and reports it there; returns false then.
+bool CheckTreeSize(const YAML::Node& root, const SweepLimits& limits, const SourceMap& map,
+                   DiagnosticSink* sink) {
+  std::vector<std::pair<YAML::Node, int>> pending = {{root, root.IsMap() || root.IsSequence()}};
+  std::int64_t nodes = 0;
+  while (!pending.empty()) {
+    const auto [node, depth] = pending.back();
+    pending.pop_back();
+    auto refuse = [&](const std::string& message) {
+      int line = 0;
+      int column = 0;
+      map.Position(node.Mark(), &line, &column);
+      sink->Add(map.source, line, column, "", message);
+      return false;
+    };
+    if (++nodes > limits.yaml_nodes) {
+      return refuse("the file has more than " + std::to_string(limits.yaml_nodes) +
+                    " YAML nodes (an alias counts once per use)" + RaiseWith("--max-yaml-nodes"));
+    }
+    if (depth > limits.yaml_depth) {
+      return refuse("maps and lists nested more than " + std::to_string(limits.yaml_depth) +
+                    " deep" + RaiseWith("--max-yaml-depth"));
+    }
+    auto push = [&](const YAML::Node& child) {
+      pending.emplace_back(child, child.IsMap() || child.IsSequence() ? depth + 1 : depth);
+    };
+    if (node.IsMap()) {
+      for (auto it = node.begin(); it != node.end(); ++it) {
+        push(it->first);
+        push(it->second);
+      }
+    } else if (node.IsSequence()) {
+      for (auto it = node.begin(); it != node.end(); ++it) push(*it);
+    }
+  }
+  return true;
+}
+
+// The points an experiment entry of a sweep file expands to, counted without expanding: the
+// product of its grid's list lengths (1 without a grid). A malformed grid counts as 1 point; the
+// reader reports it.
+struct GridSize {
+  bool has_grid = false;
+  YAML::Mark mark;
+  std::int64_t points = 1;
+  std::string factors;  // "50 x 50 x 50"
+};
+
+GridSize CountGrid(const YAML::Node& experiment) {
+  GridSize size;
+  if (!experiment.IsMap()) return size;
+  YAML::Node grid;
+  for (auto it = experiment.begin(); it != experiment.end(); ++it) {
+    if (it->first.IsScalar() && it->first.Scalar() == "grid") {
+      grid = it->second;
+      break;
+    }
+  }
+  if (!grid.IsDefined() || !grid.IsMap()) return size;
+  size.has_grid = true;
+  size.mark = grid.Mark();
+  std::size_t axes = 0;
+  for (auto it = grid.begin(); it != grid.end(); ++it, ++axes) {
+    const std::int64_t values =
+        it->second.IsSequence() && it->second.size() > 0 ? static_cast<std::int64_t>(it->second.size()) : 1;
+    size.points = SaturatingProduct(size.points, values);
+    if (axes < 8) size.factors += (axes ? " x " : "") + std::to_string(values);
+  }
+  if (axes > 8) size.factors += " x ... (" + std::to_string(axes) + " settings)";
+  return size;
 }
 
 // Reads one sweep file, collecting diagnostics.
 class SweepReader {
  public:
-  SweepReader(const std::string& source, DiagnosticSink* sink)
-      : map_{source, 1, 0}, sink_(sink) {}
+  SweepReader(const std::string& source, const SweepLimits& limits, DiagnosticSink* sink)
+      : map_{source, 1, 0}, limits_(limits), sink_(sink) {}
 
   Sweep Read(const YAML::Node& root);
 
@@ -70,6 +164,10 @@ class SweepReader {
   void ReadExperiment(const YAML::Node& key, const YAML::Node& value, const ExperimentConfig& base,
                       const Origins& base_origins, std::vector<SweepExperiment>* out,
                       std::vector<YAML::Mark>* marks);
+  // Whether the experiments (grids expanded) and their jobs stay within the limits, counted
+  // before anything is expanded; reports each limit exceeded.
+  bool WithinLimits(const YAML::Node& experiments_key, const YAML::Node& experiments,
+                    std::size_t seeds);
   void ReadFigure(const YAML::Node& key, const YAML::Node& value, const Sweep& sweep,
                   SweepFigure* figure);
 
@@ -81,8 +179,12 @@ class SweepReader {
   }
 
   SourceMap map_;
+  SweepLimits limits_;
   DiagnosticSink* sink_;
   std::map<std::string, std::string> paper_owner_;  // paper code → experiment
+  // For the figures: experiment indices by name, and a grid's points by its base name, in order.
+  std::unordered_map<std::string, std::vector<std::size_t>> experiments_by_name_;
+  std::vector<std::string> base_names_;
   YAML::Node overrides_;           // the top-level `overrides` map, if any
   bool overrides_valid_ = false;   // it applied without errors to the defaults (checked once)
 };
@@ -91,7 +193,7 @@ std::vector<std::pair<YAML::Node, YAML::Node>> SweepReader::Entries(
     const YAML::Node& map, const std::string& path, const std::vector<std::string>* allowed) {
   std::vector<std::pair<YAML::Node, YAML::Node>> entries;
   std::map<std::string, YAML::Mark> seen;
-  for (auto it = map.begin(); it != map.end(); ++it) {
+  for (auto it = map.begin(); it != map.end() && !sink_->full(); ++it) {
     const YAML::Node key = it->first;
     const std::string key_path = path.empty() ? key.Scalar() : path + "." + key.Scalar();
     if (!key.IsScalar()) {
@@ -135,7 +237,8 @@ void SweepReader::ReadSeeds(const YAML::Node& node, Sweep* sweep) {
     if (!parse(node, &v)) {
       Error(node.Mark(), "seeds", "expected a seed count or a list of seeds, got " + Describe(node));
     } else if (v < 1 || v > 1000000) {
-      Error(node.Mark(), "seeds", "seed count must be between 1 and 1000000, got " + node.Scalar());
+      Error(node.Mark(), "seeds",
+            "seed count must be between 1 and 1000000, got " + Excerpt(node.Scalar()));
     } else {
       for (long long s = 0; s < v; ++s) sweep->seeds.push_back(static_cast<std::uint64_t>(s));
     }
@@ -150,14 +253,14 @@ void SweepReader::ReadSeeds(const YAML::Node& node, Sweep* sweep) {
     return;
   }
   std::map<long long, int> seen;
-  for (std::size_t i = 0; i < node.size(); ++i) {
+  for (std::size_t i = 0; i < node.size() && !sink_->full(); ++i) {
     const std::string path = "seeds[" + std::to_string(i) + "]";
     if (!parse(node[i], &v)) {
       Error(node[i].Mark(), path, "expected a non-negative integer seed, got " + Describe(node[i]));
     } else if (v < 0) {
-      Error(node[i].Mark(), path, "seed must be non-negative, got " + node[i].Scalar());
+      Error(node[i].Mark(), path, "seed must be non-negative, got " + Excerpt(node[i].Scalar()));
     } else if (!seen.emplace(v, node[i].Mark().line + 1).second) {
-      Error(node[i].Mark(), path, "seed " + node[i].Scalar() + " is listed twice");
+      Error(node[i].Mark(), path, "seed " + Excerpt(node[i].Scalar()) + " is listed twice");
     } else {
       sweep->seeds.push_back(static_cast<std::uint64_t>(v));
     }
@@ -207,7 +310,7 @@ void SweepReader::ReadExperiment(const YAML::Node& key, const YAML::Node& value,
           const auto [owner, inserted] = paper_owner_.emplace(c.Scalar(), name);
           if (!inserted) {
             Error(c.Mark(), field_path,
-                  "paper code " + c.Scalar() + " already belongs to experiment '" + owner->second +
+                  "paper code " + Excerpt(c.Scalar()) + " already belongs to experiment '" + owner->second +
                       "'");
             continue;
           }
@@ -307,6 +410,43 @@ void SweepReader::ReadExperiment(const YAML::Node& key, const YAML::Node& value,
   }
 }
 
+bool SweepReader::WithinLimits(const YAML::Node& experiments_key, const YAML::Node& experiments,
+                               std::size_t seeds) {
+  const auto entries = static_cast<std::int64_t>(experiments.size());
+  if (entries > limits_.experiments) {
+    Error(experiments_key.Mark(), "experiments",
+          std::to_string(entries) + " experiments, more than the limit of " +
+              std::to_string(limits_.experiments) + RaiseWith("--max-experiments"));
+    return false;
+  }
+  bool within = true;
+  std::int64_t points = 0;
+  for (auto it = experiments.begin(); it != experiments.end(); ++it) {
+    const GridSize grid = CountGrid(it->second);
+    if (grid.has_grid && grid.points > limits_.grid_points) {
+      Error(grid.mark, "experiments." + it->first.Scalar() + ".grid",
+            "the grid has " + grid.factors + " = " + CountText(grid.points) +
+                " points, more than the limit of " + std::to_string(limits_.grid_points) +
+                RaiseWith("--max-grid-points"));
+      within = false;
+    }
+    points = grid.points > kUnbounded - points ? kUnbounded : points + grid.points;
+  }
+  // A seed list that did not load counts as one seed (its own error is reported).
+  const auto seed_count = static_cast<std::int64_t>(std::max<std::size_t>(seeds, 1));
+  const std::int64_t jobs = SaturatingProduct(points, seed_count);
+  if (jobs > limits_.jobs) {
+    Error(experiments_key.Mark(), "experiments",
+          "the sweep expands to " + CountText(points) + " experiments x " +
+              std::to_string(seed_count) + (seed_count == 1 ? " seed = " : " seeds = ") +
+              CountText(jobs) +
+              " jobs, more than the limit of " + std::to_string(limits_.jobs) +
+              RaiseWith("--max-jobs"));
+    within = false;
+  }
+  return within;
+}
+
 void SweepReader::ReadFigure(const YAML::Node& key, const YAML::Node& value, const Sweep& sweep,
                              SweepFigure* figure) {
   static const std::vector<std::string> kAllowed = {"title", "kind", "experiments", "iterations"};
@@ -356,29 +496,22 @@ void SweepReader::ReadFigure(const YAML::Node& key, const YAML::Node& value, con
               "expected a non-empty list of experiment names, got " + Describe(v));
         continue;
       }
-      std::vector<std::string> names;
-      for (const SweepExperiment& e : sweep.experiments) names.push_back(e.name);
-      std::vector<std::string> bases;
-      for (const SweepExperiment& e : sweep.experiments) {
-        if (bases.empty() || bases.back() != e.base_name) bases.push_back(e.base_name);
-      }
-      for (std::size_t i = 0; i < v.size(); ++i) {
+      for (std::size_t i = 0; i < v.size() && !sink_->full(); ++i) {
         const YAML::Node n = v[i];
         const std::string element_path = field_path + "[" + std::to_string(i) + "]";
         if (!n.IsScalar()) {
           Error(n.Mark(), element_path, "expected an experiment name, got " + Describe(n));
           continue;
         }
-        const std::string wanted = n.Scalar();
-        bool found = false;
-        for (const SweepExperiment& e : sweep.experiments) {
-          if (e.name == wanted || (e.base_name == wanted && e.name != e.base_name)) {
-            figure->experiments.push_back(e.name);
-            found = true;
-          }
+        // An experiment by its name, or every point of a grid by the grid's name.
+        const auto found = experiments_by_name_.find(n.Scalar());
+        if (found == experiments_by_name_.end()) {
+          Error(n.Mark(), element_path,
+                internal::UnknownKeyMessage("experiment", n.Scalar(), base_names_));
+          continue;
         }
-        if (!found) {
-          Error(n.Mark(), element_path, internal::UnknownKeyMessage("experiment", wanted, bases));
+        for (std::size_t index : found->second) {
+          figure->experiments.push_back(sweep.experiments[index].name);
         }
       }
     } else if (field == "iterations") {
@@ -396,7 +529,7 @@ void SweepReader::ReadFigure(const YAML::Node& key, const YAML::Node& value, con
   }
   int fewest = 0;
   for (const std::string& name : figure->experiments) {
-    const int k = sweep.FindExperiment(name)->config.iterations();
+    const int k = sweep.experiments[experiments_by_name_.at(name).front()].config.iterations();
     fewest = fewest == 0 ? k : std::min(fewest, k);
   }
   if (has_iterations) {
@@ -404,7 +537,7 @@ void SweepReader::ReadFigure(const YAML::Node& key, const YAML::Node& value, con
         figure->kinds.end()) {
       Error(iterations.Mark(), path + ".iterations", "iterations apply to distance figures only");
     }
-    for (std::size_t i = 0; i < iterations.size(); ++i) {
+    for (std::size_t i = 0; i < iterations.size() && !sink_->full(); ++i) {
       const YAML::Node n = iterations[i];
       const std::string element_path = path + ".iterations[" + std::to_string(i) + "]";
       int it = 0;
@@ -413,10 +546,10 @@ void SweepReader::ReadFigure(const YAML::Node& key, const YAML::Node& value, con
       if (!n.IsScalar() || n.Tag() == "!" || in.fail() || !in.eof()) {
         Error(n.Mark(), element_path, "expected an iteration number, got " + Describe(n));
       } else if (it < 1) {
-        Error(n.Mark(), element_path, "iterations count from 1, got " + n.Scalar());
+        Error(n.Mark(), element_path, "iterations count from 1, got " + Excerpt(n.Scalar()));
       } else if (fewest > 0 && it > fewest) {
         Error(n.Mark(), element_path,
-              "iteration " + n.Scalar() + " is beyond the " + std::to_string(fewest) +
+              "iteration " + Excerpt(n.Scalar()) + " is beyond the " + std::to_string(fewest) +
                   " iterations of the figure's shortest experiment");
       } else {
         figure->iterations.push_back(it);
@@ -452,6 +585,10 @@ Sweep SweepReader::Read(const YAML::Node& root) {
     }
   }
   if (top.count("seeds")) ReadSeeds(top["seeds"].second, &sweep);
+  // The same rule as an experiment's description: one schema for every key.
+  if (top.count("description")) {
+    ReadString(top["description"].second, "description", &sweep.description);
+  }
 
   ExperimentConfig base = DefaultExperimentConfig();
   Origins base_origins;
@@ -476,23 +613,30 @@ Sweep SweepReader::Read(const YAML::Node& root) {
     if (!experiments.IsMap() || experiments.size() == 0) {
       Error(experiments.Mark().is_null() ? top["experiments"].first.Mark() : experiments.Mark(),
             "experiments", "expected a non-empty map of experiments, got " + Describe(experiments));
+    } else if (!WithinLimits(top["experiments"].first, experiments, sweep.seeds.size())) {
+      return sweep;  // refused before any expansion; nothing else is worth reading
     } else {
       for (const auto& [k, v] : Entries(experiments, "experiments", nullptr)) {
         ReadExperiment(k, v, base, base_origins, &sweep.experiments, &marks);
       }
     }
   }
-  // Names unique after grid expansion; identical configurations would share job ids.
-  std::map<std::string, std::string> by_name;
-  std::map<std::string, std::string> by_text;
+  // Names unique after grid expansion; identical configurations would share job ids (compared by
+  // the hash of their canonical text, as the job ids are: a grid of 100,000 points keeps 100,000
+  // short hashes, not 100,000 texts).
+  std::map<std::string, std::string> by_hash;
   for (std::size_t i = 0; i < sweep.experiments.size(); ++i) {
     const SweepExperiment& e = sweep.experiments[i];
     const std::string path = "experiments." + e.base_name;
-    if (!by_name.emplace(e.name, e.name).second) {
+    auto& indices = experiments_by_name_[e.name];
+    if (!indices.empty()) {
       Error(marks[i], path, "experiment name '" + e.name + "' is used twice");
       continue;
     }
-    const auto [other, inserted] = by_text.emplace(CanonicalText(e.config), e.name);
+    indices.push_back(i);
+    if (e.name != e.base_name) experiments_by_name_[e.base_name].push_back(i);
+    if (base_names_.empty() || base_names_.back() != e.base_name) base_names_.push_back(e.base_name);
+    const auto [other, inserted] = by_hash.emplace(Blake2b128Hex(CanonicalText(e.config)), e.name);
     if (!inserted) {
       Error(marks[i], path,
             "'" + e.name + "' has the same resolved configuration as '" + other->second +
@@ -534,9 +678,10 @@ std::vector<Job> Sweep::Jobs() const {
   std::vector<Job> jobs;
   jobs.reserve(experiments.size() * seeds.size());
   for (std::size_t e = 0; e < experiments.size(); ++e) {
+    const std::string text = CanonicalText(experiments[e].config);
     for (std::uint64_t seed : seeds) {
-      jobs.push_back(Job{static_cast<int>(e), experiments[e].name, seed,
-                         JobId(experiments[e].config, seed)});
+      jobs.push_back(
+          Job{static_cast<int>(e), experiments[e].name, seed, JobIdOfCanonicalText(text, seed)});
     }
   }
   return jobs;
@@ -549,20 +694,48 @@ const SweepExperiment* Sweep::FindExperiment(const std::string& wanted) const {
   return nullptr;
 }
 
-Sweep LoadSweepText(const std::string& text, const std::string& source_name) {
+SweepLimits SweepLimits::Unbounded() {
+  SweepLimits limits;
+  limits.file_bytes = kUnbounded;
+  limits.yaml_depth = std::numeric_limits<int>::max();
+  limits.yaml_nodes = kUnbounded;
+  limits.experiments = kUnbounded;
+  limits.grid_points = kUnbounded;
+  limits.jobs = kUnbounded;
+  return limits;
+}
+
+Sweep LoadSweepText(const std::string& text, const std::string& source_name,
+                    const SweepLimits& limits) {
   DiagnosticSink sink;
+  const auto refuse = [&](const std::string& message) {
+    sink.Add(source_name, 0, 0, "", message);
+    sink.ThrowIfAny();
+  };
+  if (static_cast<std::int64_t>(text.size()) > limits.file_bytes) {
+    refuse("the file has " + std::to_string(text.size()) + " bytes, more than the limit of " +
+           std::to_string(limits.file_bytes) + RaiseWith("--max-sweep-bytes"));
+  }
+  // Validated once, here, where the text enters: everything after (YAML, protobuf strings, the
+  // store, the terminal) may take it as UTF-8.
+  if (const TextFault fault = FindTextFault(text); !fault.ok()) {
+    refuse("not UTF-8 at byte " + std::to_string(fault.byte) + " (line " +
+           std::to_string(fault.line) + "): " + fault.why);
+  }
+  const SourceMap map{source_name, 1, 0};
   YAML::Node root;
   try {
     root = YAML::Load(text);
   } catch (const YAML::ParserException& e) {
-    SourceMap map{source_name, 1, 0};
     int line = 0;
     int column = 0;
     map.Position(e.mark, &line, &column);
-    sink.Add(source_name, line, column, "", "invalid YAML: " + e.msg);
+    // yaml-cpp's messages may quote the offending character: escaped, like all input.
+    sink.Add(source_name, line, column, "", "invalid YAML: " + Excerpt(e.msg, 120));
     sink.ThrowIfAny();
   }
-  SweepReader reader(source_name, &sink);
+  if (!CheckTreeSize(root, limits, map, &sink)) sink.ThrowIfAny();
+  SweepReader reader(source_name, limits, &sink);
   Sweep sweep = reader.Read(root);
   sink.ThrowIfAny();
   sweep.source_path = source_name;
@@ -572,29 +745,50 @@ Sweep LoadSweepText(const std::string& text, const std::string& source_name) {
 
 namespace {
 
-std::string ReadSweepFile(const std::string& path) {
+// The file's bytes; at most one byte more than the limit is read (LoadSweepText refuses the rest),
+// so a huge file (or /dev/zero) costs no more than the limit.
+std::string ReadSweepFile(const std::string& path, const SweepLimits& limits) {
   std::ifstream in(path, std::ios::binary);
   if (!in) {
     throw SweepError({Diagnostic{path, 0, 0, "", "cannot open the sweep file"}});
   }
-  std::ostringstream buffer;
-  buffer << in.rdbuf();
-  return buffer.str();
+  const std::int64_t most = limits.file_bytes == kUnbounded ? kUnbounded : limits.file_bytes + 1;
+  std::string text;
+  char buffer[64 * 1024];
+  while (in && static_cast<std::int64_t>(text.size()) < most) {
+    const std::int64_t want =
+        std::min<std::int64_t>(sizeof buffer, most - static_cast<std::int64_t>(text.size()));
+    in.read(buffer, want);
+    text.append(buffer, static_cast<std::size_t>(in.gcount()));
+  }
+  if (in.bad()) throw SweepError({Diagnostic{path, 0, 0, "", "cannot read the sweep file"}});
+  if (static_cast<std::int64_t>(text.size()) > limits.file_bytes) {
+    throw SweepError({Diagnostic{path, 0, 0, "",
+                                 "the file is larger than the limit of " +
+                                     std::to_string(limits.file_bytes) + " bytes" +
+                                     RaiseWith("--max-sweep-bytes")}});
+  }
+  return text;
 }
 
 }  // namespace
 
-Sweep LoadSweepFile(const std::string& path) { return LoadSweepText(ReadSweepFile(path), path); }
-
-Sweep LoadSweepFile(const std::string& path, const SweepDerivation& derivation) {
-  const std::string text = ReadSweepFile(path);
-  if (derivation.empty()) return LoadSweepText(text, path);
-  return LoadSweepText(DeriveSweepText(text, path, derivation), path + " (with --name/--set)");
+Sweep LoadSweepFile(const std::string& path, const SweepLimits& limits) {
+  return LoadSweepText(ReadSweepFile(path, limits), path, limits);
 }
 
-Status LoadSweep(const std::string& path, const SweepDerivation& derivation, Sweep* out) {
+Sweep LoadSweepFile(const std::string& path, const SweepDerivation& derivation,
+                    const SweepLimits& limits) {
+  const std::string text = ReadSweepFile(path, limits);
+  if (derivation.empty()) return LoadSweepText(text, path, limits);
+  return LoadSweepText(DeriveSweepText(text, path, derivation, limits),
+                       path + " (with --name/--set)", limits);
+}
+
+Status LoadSweep(const std::string& path, const SweepDerivation& derivation, Sweep* out,
+                 const SweepLimits& limits) {
   try {
-    *out = LoadSweepFile(path, derivation);
+    *out = LoadSweepFile(path, derivation, limits);
   } catch (const SweepError& e) {
     return Status::InvalidArgument(e.what());
   }
@@ -617,12 +811,12 @@ Status SelectExperiments(const Sweep& sweep, const std::string& name,
 }
 
 std::string DeriveSweepText(const std::string& text, const std::string& source_name,
-                            const SweepDerivation& derivation) {
+                            const SweepDerivation& derivation, const SweepLimits& limits) {
   if (derivation.empty()) return text;
   auto refuse = [&source_name](const std::string& key, const std::string& message) {
     throw SweepError({Diagnostic{source_name, 0, 0, key, message}});
   };
-  const Sweep original = LoadSweepText(text, source_name);  // the file itself must be valid
+  const Sweep original = LoadSweepText(text, source_name, limits);  // the file itself must be valid
   // Each override as `train --set` checks it (same keys, same messages).
   ExperimentConfig probe = DefaultExperimentConfig();
   ApplyOverrides(&probe, derivation.overrides);
@@ -643,7 +837,7 @@ std::string DeriveSweepText(const std::string& text, const std::string& source_n
 
   if (!derivation.name.empty()) {
     if (!IsValidName(derivation.name)) {
-      refuse("name", "--name '" + derivation.name +
+      refuse("name", "--name '" + Excerpt(derivation.name) +
                          "': sweep names use only letters, digits, '_', '-' and '.'");
     }
     for (auto it = root.begin(); it != root.end(); ++it) {
@@ -667,7 +861,8 @@ std::string DeriveSweepText(const std::string& text, const std::string& source_n
       derived += "  " + assignment.substr(0, eq) + ": " + assignment.substr(eq + 1) + "\n";
     }
   }
-  LoadSweepText(derived, source_name + " (with --name/--set)");  // throws if the result is bad
+  // Throws if the result is bad (a --set value that is not UTF-8, a derived sweep over a limit).
+  LoadSweepText(derived, source_name + " (with --name/--set)", limits);
   return derived;
 }
 

@@ -9,6 +9,7 @@
 #include <limits>
 #include <tuple>
 
+#include "gps/base/text.h"
 #include "proto/experiment.pb.h"
 
 namespace gps::config::internal {
@@ -18,9 +19,22 @@ namespace pb = google::protobuf;
 // ---------------------------------------------------------------------------------------------
 // Diagnostics
 
+namespace {
+
+// Input text kept as is when it is short printable UTF-8, else as an escaped excerpt.
+std::string Presentable(const std::string& text, std::size_t max_chars) {
+  return text.size() <= max_chars && FindTextFault(text).ok() ? text : Excerpt(text, max_chars);
+}
+
+}  // namespace
+
 void DiagnosticSink::Add(const std::string& source, int line, int column,
                          const std::string& key_path, const std::string& message) {
-  Diagnostic d{source, line, column, key_path, message};
+  if (full()) {
+    ++dropped_;
+    return;
+  }
+  Diagnostic d{Presentable(source, 200), line, column, Presentable(key_path, 120), message};
   if (seen_.insert(d.ToString()).second) diagnostics_.push_back(std::move(d));
 }
 
@@ -40,7 +54,7 @@ void DiagnosticSink::ThrowIfAny() const {
   std::stable_sort(sorted.begin(), sorted.end(), [&](const Diagnostic& a, const Diagnostic& b) {
     return std::make_tuple(rank(a), a.line, a.column) < std::make_tuple(rank(b), b.line, b.column);
   });
-  throw SweepError(std::move(sorted));
+  throw SweepError(std::move(sorted), full());
 }
 
 void SourceMap::Position(const YAML::Mark& mark, int* line_out, int* column_out) const {
@@ -76,6 +90,7 @@ int EditDistance(std::string_view a, std::string_view b) {
 }
 
 std::string NearestWord(std::string_view word, const std::vector<std::string>& candidates) {
+  if (word.size() > kMaxSuggestedWord || candidates.size() > kMaxSuggestionCandidates) return "";
   std::string best;
   int best_distance = std::numeric_limits<int>::max();
   for (const std::string& c : candidates) {
@@ -92,13 +107,17 @@ std::string NearestWord(std::string_view word, const std::vector<std::string>& c
 
 std::string UnknownKeyMessage(std::string_view what, std::string_view word,
                               const std::vector<std::string>& candidates) {
-  std::string message = "unknown " + std::string(what) + " '" + std::string(word) + "'";
+  std::string message = "unknown " + std::string(what) + " '" + Excerpt(word) + "'";
   const std::string nearest = NearestWord(word, candidates);
   if (!nearest.empty()) return message + "; did you mean '" + nearest + "'?";
   if (candidates.empty()) return message;
+  constexpr std::size_t kListed = 20;
   message += "; valid: ";
-  for (std::size_t i = 0; i < candidates.size(); ++i) {
+  for (std::size_t i = 0; i < candidates.size() && i < kListed; ++i) {
     message += (i ? ", " : "") + candidates[i];
+  }
+  if (candidates.size() > kListed) {
+    message += ", ... (" + std::to_string(candidates.size()) + " in all)";
   }
   return message;
 }
@@ -224,9 +243,7 @@ std::string Describe(const YAML::Node& node) {
   if (!node.IsDefined() || node.IsNull()) return "nothing";
   if (node.IsMap()) return "a map";
   if (node.IsSequence()) return "a list";
-  std::string text = node.Scalar();
-  if (text.size() > 40) text = text.substr(0, 37) + "...";
-  return (node.Tag() == "!" ? "the quoted string '" : "'") + text + "'";
+  return (node.Tag() == "!" ? "the quoted string '" : "'") + Excerpt(node.Scalar()) + "'";
 }
 
 bool IsPlain(const YAML::Node& node) { return node.IsScalar() && node.Tag() != "!"; }
@@ -293,7 +310,7 @@ void ConfigWriter::ApplyMap(const YAML::Node& node, pb::Message* message,
     return;
   }
   std::map<std::string, YAML::Mark> seen;
-  for (auto it = node.begin(); it != node.end(); ++it) {
+  for (auto it = node.begin(); it != node.end() && !sink_->full(); ++it) {
     const YAML::Node key = it->first;
     if (!key.IsScalar()) {
       Error(key.Mark(), yaml_prefix, "a key must be a plain name, got " + Describe(key));
@@ -330,7 +347,7 @@ bool ConfigWriter::ApplyKey(const std::string& key, const YAML::Mark& key_mark,
     const std::string& segment = segments[i];
     const std::string here = Join(yaml_path, segment);
     if (segment.empty()) {
-      Error(mark, here, "malformed key '" + key + "' (empty part between dots)");
+      Error(mark, here, "malformed key '" + Excerpt(key) + "' (empty part between dots)");
       return false;
     }
     const pb::FieldDescriptor* field = target->GetDescriptor()->FindFieldByName(segment);
@@ -342,7 +359,7 @@ bool ConfigWriter::ApplyKey(const std::string& key, const YAML::Mark& key_mark,
                           !field->is_repeated();
     if (i + 1 < segments.size()) {
       if (!is_group) {
-        Error(mark, here, "'" + segment + "' is a single setting, not a group of settings");
+        Error(mark, here, "'" + Excerpt(segment) + "' is a single setting, not a group of settings");
         return false;
       }
       target = target->GetReflection()->MutableMessage(target, field);
@@ -401,7 +418,7 @@ bool ConfigWriter::ApplyField(const YAML::Node& value, const pb::FieldDescriptor
     }
     message->GetReflection()->ClearField(message, field);
     bool ok = true;
-    for (std::size_t i = 0; i < value.size(); ++i) {
+    for (std::size_t i = 0; i < value.size() && !sink_->full(); ++i) {
       ok = SetScalar(value[i], field, message, true, yaml_path + "[" + std::to_string(i) + "]",
                      value_mark) &&
            ok;
@@ -469,10 +486,10 @@ bool ConfigWriter::SetScalar(const YAML::Node& value, const pb::FieldDescriptor*
       if ((is32 && (v > std::numeric_limits<std::int32_t>::max() ||
                     v < std::numeric_limits<std::int32_t>::min())) ||
           (is_unsigned && v < 0)) {
-        Error(mark, yaml_path, "integer " + value.Scalar() + " is out of range");
+        Error(mark, yaml_path, "integer " + Excerpt(value.Scalar()) + " is out of range");
         return false;
       }
-      if (!check_range(static_cast<double>(v), value.Scalar())) return false;
+      if (!check_range(static_cast<double>(v), Excerpt(value.Scalar()))) return false;
       switch (field->cpp_type()) {
         case pb::FieldDescriptor::CPPTYPE_INT32:
           repeated ? r->AddInt32(message, field, static_cast<std::int32_t>(v))
@@ -499,7 +516,7 @@ bool ConfigWriter::SetScalar(const YAML::Node& value, const pb::FieldDescriptor*
         Error(mark, yaml_path, "expected a number, got " + Describe(value));
         return false;
       }
-      if (!check_range(v, value.Scalar())) return false;
+      if (!check_range(v, Excerpt(value.Scalar()))) return false;
       if (field->cpp_type() == pb::FieldDescriptor::CPPTYPE_DOUBLE) {
         repeated ? r->AddDouble(message, field, v) : r->SetDouble(message, field, v);
       } else {

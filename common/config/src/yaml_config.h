@@ -19,19 +19,27 @@
 
 namespace gps::config::internal {
 
-/// Collects diagnostics, dropping exact duplicates (a bad `defaults:` entry shows once).
+/// Collects diagnostics, dropping exact duplicates (a bad `defaults:` entry shows once), up to
+/// kMaxDiagnostics. A source name or key path that is not short printable text (it comes from the
+/// input) is kept as an Excerpt; messages quote input through Excerpt where they are built.
 class DiagnosticSink {
  public:
   void Add(const std::string& source, int line, int column, const std::string& key_path,
            const std::string& message);
   bool empty() const { return diagnostics_.empty(); }
-  std::size_t size() const { return diagnostics_.size(); }
+  /// Diagnostics added so far, those beyond kMaxDiagnostics included (callers compare sizes to
+  /// tell whether a step failed).
+  std::size_t size() const { return diagnostics_.size() + dropped_; }
+  /// kMaxDiagnostics were collected: loops over the input stop, so that garbage costs no more
+  /// than a bounded number of messages.
+  bool full() const { return diagnostics_.size() >= kMaxDiagnostics; }
   /// Throws SweepError with everything collected, if anything was.
   void ThrowIfAny() const;
 
  private:
   std::vector<Diagnostic> diagnostics_;
   std::set<std::string> seen_;
+  std::size_t dropped_ = 0;
 };
 
 /// Maps a yaml-cpp mark (0-based) to a source position (1-based). `column_offset` shifts marks on
@@ -60,10 +68,16 @@ using Origins = std::map<std::string, Origin>;
 /// Levenshtein edit distance.
 int EditDistance(std::string_view a, std::string_view b);
 
-/// The candidate nearest to `word` if it is close enough to be a plausible typo, else "".
+/// The candidate nearest to `word` if it is close enough to be a plausible typo, else "". No
+/// suggestion for a word longer than kMaxSuggestedWord or among more than kMaxSuggestionCandidates
+/// candidates: the search is quadratic in the word and linear in the candidates, and its input may
+/// be hostile.
 std::string NearestWord(std::string_view word, const std::vector<std::string>& candidates);
+inline constexpr std::size_t kMaxSuggestedWord = 64;
+inline constexpr std::size_t kMaxSuggestionCandidates = 500;
 
-/// "unknown key 'x'; did you mean 'y'?" or "unknown key 'x'; valid keys: a, b, c".
+/// "unknown key 'x'; did you mean 'y'?" or "unknown key 'x'; valid: a, b, c" (the first 20
+/// candidates, then how many there are); `word` is quoted as an Excerpt.
 std::string UnknownKeyMessage(std::string_view what, std::string_view word,
                               const std::vector<std::string>& candidates);
 

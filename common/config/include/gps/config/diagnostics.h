@@ -1,13 +1,19 @@
 #pragma once
 
 // Errors in user-written configuration (sweep files, `--set` overrides), each pinned to the place
-// in its source where it was found. Loading collects every error before it throws.
+// in its source where it was found. Loading collects every error (up to kMaxDiagnostics) before it
+// throws.
 
+#include <cstddef>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
 namespace gps::config {
+
+/// At most this many diagnostics are collected: a file of garbage can hold a problem per byte, and
+/// a screenful says what is wrong as well as a million lines.
+inline constexpr std::size_t kMaxDiagnostics = 100;
 
 /// One problem in a configuration source.
 struct Diagnostic {
@@ -22,10 +28,11 @@ struct Diagnostic {
 };
 
 /// Thrown by the loaders when a source has one or more errors. what() is every diagnostic's
-/// ToString(), one per line, sorted by position.
+/// ToString(), one per line, sorted by position; `truncated` adds a last line saying that loading
+/// stopped at kMaxDiagnostics.
 class SweepError : public std::runtime_error {
  public:
-  explicit SweepError(std::vector<Diagnostic> diagnostics);
+  explicit SweepError(std::vector<Diagnostic> diagnostics, bool truncated = false);
   const std::vector<Diagnostic>& diagnostics() const { return diagnostics_; }
 
  private:

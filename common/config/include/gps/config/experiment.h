@@ -34,6 +34,9 @@ std::string CanonicalText(const ExperimentConfig& config);
 /// BLAKE2b-128 (gps::Blake2b128Hex, gps/base/hash.h) of kJobIdFormatVersion, CanonicalText(config)
 /// and the seed, as 32 lower-case hex digits. Equal ids ⇔ equal (resolved configuration, seed).
 std::string JobId(const ExperimentConfig& config, std::uint64_t seed);
+/// JobId for the CanonicalText of a configuration, so that the seeds of one experiment share
+/// one text (writing it is most of the cost of a job id).
+std::string JobIdOfCanonicalText(const std::string& canonical_text, std::uint64_t seed);
 
 /// The full resolved configuration as YAML, nested like the .proto, one key per line with its
 /// `(help)` text as a comment; doubles in the shortest form that reads back exactly. Valid as the

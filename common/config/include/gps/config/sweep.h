@@ -31,7 +31,31 @@
 #include "gps/config/diagnostics.h"
 #include "gps/config/experiment.h"
 
+namespace CLI {
+class App;
+}  // namespace CLI
+
 namespace gps::config {
+
+/// Bounds on a sweep file, each checked before the work or memory it implies is spent: the file
+/// is measured before it is read, its YAML tree before it is walked, a grid's points and the
+/// sweep's jobs are counted before anything is expanded. Every command that reads sweep files and
+/// the coordinator (which reads submitted ones) take them as options (AddSweepLimitOptions); the
+/// defaults are generous for real studies (the thesis sweep is 10 kB, 19 experiments, 95 jobs).
+/// docs/farm-guide.md "Limits" lists them with every other limit of the farm.
+struct SweepLimits {
+  std::int64_t file_bytes = 1 << 20;     ///< --max-sweep-bytes: size of the file
+  int yaml_depth = 32;                   ///< --max-yaml-depth: nesting of maps and lists
+  std::int64_t yaml_nodes = 1'000'000;   ///< --max-yaml-nodes: nodes, an alias counted per use
+  std::int64_t experiments = 10'000;     ///< --max-experiments: entries under `experiments:`
+  std::int64_t grid_points = 100'000;    ///< --max-grid-points: points of one grid (the product)
+  std::int64_t jobs = 100'000;           ///< --max-jobs: expanded experiments × seeds
+  /// No bound (for texts a coordinator already accepted, e.g. the report's stored sweeps).
+  static SweepLimits Unbounded();
+};
+
+/// Adds the `--max-...` options of `limits` (in a "Limits" group of the help) to a command.
+void AddSweepLimitOptions(CLI::App* command, SweepLimits* limits);
 
 /// One experiment of a sweep (a grid expands into several).
 struct SweepExperiment {
@@ -75,6 +99,7 @@ struct Job {
 
 struct Sweep {
   std::string name;
+  std::string description;  ///< the file's top-level `description`, may be empty
   std::vector<std::uint64_t> seeds;
   std::vector<SweepExperiment> experiments;  ///< as ordered in the file
   std::vector<SweepFigure> figures;          ///< as ordered in the file
@@ -90,11 +115,15 @@ struct Sweep {
 /// Reads and validates a sweep file. Strict: unknown keys (with a nearest-key suggestion), wrong
 /// types, out-of-range values, inconsistent windows, bad seeds, unknown figure experiments,
 /// experiments with identical resolved configurations and YAML syntax errors are all reported.
-/// @throws SweepError with every problem found.
-Sweep LoadSweepFile(const std::string& path);
+/// Text that is not UTF-8 is refused first ("FILE: not UTF-8 at byte N (line L): ..."), and an
+/// input beyond `limits` before the work it implies. Messages quote the input only as short,
+/// escaped excerpts (gps::Excerpt).
+/// @throws SweepError with every problem found (at most kMaxDiagnostics are kept).
+Sweep LoadSweepFile(const std::string& path, const SweepLimits& limits = {});
 
 /// LoadSweepFile on text already in memory; `source_name` appears in the diagnostics.
-Sweep LoadSweepText(const std::string& text, const std::string& source_name);
+Sweep LoadSweepText(const std::string& text, const std::string& source_name,
+                    const SweepLimits& limits = {});
 
 /// A sweep derived from a file on the command line (`gpsfarm run/submit --name N --set k=v`).
 struct SweepDerivation {
@@ -110,14 +139,16 @@ struct SweepDerivation {
 /// for a bad override, a bad name, a file that already has `overrides`, or a derived text that
 /// does not load.
 std::string DeriveSweepText(const std::string& text, const std::string& source_name,
-                            const SweepDerivation& derivation);
+                            const SweepDerivation& derivation, const SweepLimits& limits = {});
 
 /// LoadSweepFile, then DeriveSweepText when `derivation` is not empty.
-Sweep LoadSweepFile(const std::string& path, const SweepDerivation& derivation);
+Sweep LoadSweepFile(const std::string& path, const SweepDerivation& derivation,
+                    const SweepLimits& limits = {});
 
 /// LoadSweepFile(path, derivation) for the commands: ok, or kInvalidArgument whose message is the
 /// SweepError's text (every diagnostic, one per line).
-Status LoadSweep(const std::string& path, const SweepDerivation& derivation, Sweep* out);
+Status LoadSweep(const std::string& path, const SweepDerivation& derivation, Sweep* out,
+                 const SweepLimits& limits = {});
 
 /// The experiments of `sweep` called `name`, or whose base name (a grid's name in the file) is
 /// `name`; every experiment for an empty `name`. kNotFound when none matches, with an "unknown
