@@ -5,8 +5,8 @@
 gps_add_library(app
   SOURCES src/args.cc src/commands.cc src/fly_command.cc src/sweep_command.cc
           src/train_command.cc src/report_command.cc
-  PUBLIC_DEPS gps::base
-  PRIVATE_DEPS gps::fly gps::train gps::config gps::report gps::store gps::server
+  PUBLIC_DEPS gps::base gps::config
+  PRIVATE_DEPS gps::fly gps::train gps::report gps::store gps::server
                gps::farm_worker gps::client gps::farm gps::embedded CLI11::CLI11)
 
 add_executable(gpsfarm gpsfarm_main.cc)

@@ -23,7 +23,9 @@ int WriteOneSweep(store::ResultsStore& results, const std::string& name, const s
                   std::ostream& err) {
   report::ReportInput input;
   try {
-    input.sweep = config::LoadSweepText(text, name + " (as submitted)");
+    // The coordinator accepted this text under its own limits, which may be higher than ours.
+    input.sweep = config::LoadSweepText(text, name + " (as submitted)",
+                                        config::SweepLimits::Unbounded());
   } catch (const config::SweepError& e) {
     err << "gpsfarm report: the stored text of sweep '" << name << "' no longer loads:\n" << e.what();
     return kExitUsage;

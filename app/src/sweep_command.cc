@@ -16,9 +16,9 @@
 namespace gps::app {
 
 int RunSweepShow(const std::string& path, const std::string& experiment, bool resolved,
-                 std::ostream& out, std::ostream& err) {
+                 std::ostream& out, std::ostream& err, const config::SweepLimits& limits) {
   config::Sweep sweep;
-  if (const Status s = config::LoadSweep(path, {}, &sweep); !s.ok()) {
+  if (const Status s = config::LoadSweep(path, {}, &sweep, limits); !s.ok()) {
     err << s.message() << '\n';
     return kExitUsage;
   }
@@ -42,12 +42,13 @@ int RunSweepShow(const std::string& path, const std::string& experiment, bool re
   std::size_t seed_width = 1;
   for (std::uint64_t s : sweep.seeds) seed_width = std::max(seed_width, std::to_string(s).size());
   for (const config::SweepExperiment* e : selected) {
+    const std::string text = config::CanonicalText(e->config);
     for (std::uint64_t seed : sweep.seeds) {
       std::string name = e->name;
       name.resize(width, ' ');
       std::string seed_text = std::to_string(seed);
       seed_text.insert(0, seed_width - seed_text.size(), ' ');
-      out << name << "  " << seed_text << "  " << config::JobId(e->config, seed) << '\n';
+      out << name << "  " << seed_text << "  " << config::JobIdOfCanonicalText(text, seed) << '\n';
     }
   }
   return kExitOk;
@@ -56,18 +57,21 @@ int RunSweepShow(const std::string& path, const std::string& experiment, bool re
 void AddSweepCommand(CLI::App& app, int* exit_code) {
   static std::string file, experiment;
   static bool resolved = false;
+  static config::SweepLimits limits;
   file.clear();
   experiment.clear();
   resolved = false;
+  limits = {};
   CLI::App* sweep = app.add_subcommand("sweep", "Inspect sweep files");
   sweep->require_subcommand(1);
   CLI::App* show = sweep->add_subcommand("show", "List a sweep's jobs, or one experiment's configuration");
   show->add_option("file", file, "Sweep file (YAML)")->required();
   show->add_option("--experiment", experiment, "Only this experiment");
   show->add_flag("--resolved", resolved, "Print the experiment's full resolved configuration");
+  config::AddSweepLimitOptions(show, &limits);
   show->callback([exit_code] {
     if (resolved && experiment.empty()) throw UsageError("--resolved needs --experiment NAME");
-    *exit_code = RunSweepShow(file, experiment, resolved, std::cout, std::cerr);
+    *exit_code = RunSweepShow(file, experiment, resolved, std::cout, std::cerr, limits);
   });
 }
 

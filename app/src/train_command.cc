@@ -18,6 +18,7 @@ void AddTrainCommand(CLI::App& app, int* exit_code) {
     std::string file, experiment, seed = "0", iterations = "0", jsonl;
     std::vector<std::string> sets;
     bool quiet = false;
+    config::SweepLimits limits;
   };
   static TrainArgs args;
   args = TrainArgs{};
@@ -30,6 +31,7 @@ void AddTrainCommand(CLI::App& app, int* exit_code) {
   train->add_option("--set", args.sets, "key.path=value override (repeatable), as in sweep files");
   train->add_option("--jsonl", args.jsonl, "Write one JSON object per iteration to this file");
   train->add_flag("--quiet", args.quiet, "No table on stdout");
+  config::AddSweepLimitOptions(train, &args.limits);
   train->callback([exit_code] {
     train::TrainOptions options;
     options.sweep_path = args.file;
@@ -39,6 +41,7 @@ void AddTrainCommand(CLI::App& app, int* exit_code) {
     options.sets = args.sets;
     options.jsonl_path = args.jsonl;
     options.quiet = args.quiet;
+    options.limits = args.limits;
     *exit_code = train::RunTrain(options, std::cout, std::cerr);
   });
 }

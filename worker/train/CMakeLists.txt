@@ -1,4 +1,3 @@
 gps_add_library(train
   SOURCES src/train.cc
-  PUBLIC_DEPS gps::mdgps
-  PRIVATE_DEPS gps::config)
+  PUBLIC_DEPS gps::mdgps gps::config)

@@ -12,6 +12,7 @@
 #include <sstream>
 #include <zmq.hpp>
 
+#include "gps/base/text.h"
 #include "gps/farm/poll.h"
 
 namespace gps::client {
@@ -98,26 +99,20 @@ void AddDerivationOptions(CLI::App* command, config::SweepDerivation* derivation
 }
 
 int RunSubmit(const ClientOptions& options, const std::string& sweep_path, int max_attempts,
-              std::ostream& out, std::ostream& err, const config::SweepDerivation& derivation) {
-  std::ifstream file(sweep_path, std::ios::binary);
-  if (!file) {
-    err << "gpsfarm submit: cannot read '" << sweep_path << "'\n";
+              std::ostream& out, std::ostream& err, const config::SweepDerivation& derivation,
+              const config::SweepLimits& limits) {
+  // The file is loaded here as the coordinator will load it, so that a file it would refuse (not
+  // UTF-8, beyond a limit, any mistake) is refused before anything is sent.
+  config::Sweep sweep;
+  if (const Status s = config::LoadSweep(sweep_path, derivation, &sweep, limits); !s.ok()) {
+    err << s.message() << (s.message().ends_with('\n') ? "" : "\n");
     return kExitUsage;
   }
-  std::ostringstream buffer;
-  buffer << file.rdbuf();
-  std::string text = buffer.str();
-  if (!derivation.empty()) {
-    try {
-      text = config::DeriveSweepText(text, sweep_path, derivation);
-    } catch (const config::SweepError& e) {
-      err << e.what() << (std::string(e.what()).ends_with('\n') ? "" : "\n");
-      return kExitUsage;
-    }
-  }
   farm::Envelope request;
-  request.mutable_submit()->set_sweep_text(text);
-  request.mutable_submit()->set_source_name(sweep_path);
+  request.mutable_submit()->set_sweep_text(sweep.source_text);
+  // A protobuf string must be UTF-8; a path need not be.
+  request.mutable_submit()->set_source_name(IsUtf8(sweep_path) ? sweep_path
+                                                               : Excerpt(sweep_path, 200));
   request.mutable_submit()->set_max_attempts(max_attempts);
   farm::CurveClientKeys keys;
   if (!LoadKeys(options, "submit", &keys, err)) return kExitUsage;
@@ -271,9 +266,11 @@ void AddClientCommands(CLI::App& app, int* exit_code) {
                      "Attempt budget of the new jobs (0: the coordinator's default)");
   static config::SweepDerivation derivation;
   AddDerivationOptions(submit, &derivation);
+  static config::SweepLimits limits;
+  config::AddSweepLimitOptions(submit, &limits);
   submit->callback([exit_code] {
-    *exit_code =
-        RunSubmit(submit_options, sweep_path, max_attempts, std::cout, std::cerr, derivation);
+    *exit_code = RunSubmit(submit_options, sweep_path, max_attempts, std::cout, std::cerr,
+                           derivation, limits);
   });
 
   CLI::App* status = app.add_subcommand("status", "Progress of the sweeps a coordinator runs");

@@ -24,6 +24,7 @@
 #include <sstream>
 #include <string>
 #include <thread>
+#include <tuple>
 #include <vector>
 
 #include "gps/client/client.h"
@@ -223,7 +224,8 @@ class EmbeddedRun {
       : options_(options), out_(out), err_(err) {}
 
   int Run() {
-    if (const Status s = config::LoadSweep(options_.sweep_path, options_.derivation, &sweep_);
+    if (const Status s =
+            config::LoadSweep(options_.sweep_path, options_.derivation, &sweep_, options_.limits);
         !s.ok()) {
       err_ << s.message();
       if (!s.message().empty() && s.message().back() != '\n') err_ << "\n";
@@ -306,10 +308,18 @@ class EmbeddedRun {
       return false;
     }
     const fs::path endpoint_file = fs::path(dir_template) / "endpoint";
+    const config::SweepLimits& limits = options_.limits;
     coordinator_ = std::make_unique<Child>(
         "coordinator", options_.self_exe,
         std::vector<std::string>{"coordinator", "--db", db_path_, "--bind", "tcp://127.0.0.1:*",
-                                 "--lease-ms", kLeaseMs, "--endpoint-file", endpoint_file.string()},
+                                 "--lease-ms", kLeaseMs, "--endpoint-file", endpoint_file.string(),
+                                 // The same limits as the file was loaded with here.
+                                 "--max-sweep-bytes", std::to_string(limits.file_bytes),
+                                 "--max-yaml-depth", std::to_string(limits.yaml_depth),
+                                 "--max-yaml-nodes", std::to_string(limits.yaml_nodes),
+                                 "--max-experiments", std::to_string(limits.experiments),
+                                 "--max-grid-points", std::to_string(limits.grid_points),
+                                 "--max-jobs", std::to_string(limits.jobs)},
         log_fd_, SIGTERM);
     const auto deadline = Clock::now() + milliseconds(kStartTimeoutMs);
     bool listening = false;
@@ -456,6 +466,18 @@ class EmbeddedRun {
     if (options_.workers > 0) command += " --workers " + std::to_string(options_.workers);
     if (!options_.db_path.empty()) command += " --db " + options_.db_path;
     if (!options_.out_dir.empty()) command += " --out " + options_.out_dir;
+    const config::SweepLimits defaults;
+    const config::SweepLimits& limits = options_.limits;
+    for (const auto& [option, value, default_value] :
+         {std::tuple{"--max-sweep-bytes", limits.file_bytes, defaults.file_bytes},
+          std::tuple{"--max-yaml-depth", std::int64_t{limits.yaml_depth},
+                     std::int64_t{defaults.yaml_depth}},
+          std::tuple{"--max-yaml-nodes", limits.yaml_nodes, defaults.yaml_nodes},
+          std::tuple{"--max-experiments", limits.experiments, defaults.experiments},
+          std::tuple{"--max-grid-points", limits.grid_points, defaults.grid_points},
+          std::tuple{"--max-jobs", limits.jobs, defaults.jobs}}) {
+      if (value != default_value) command += std::string(" ") + option + " " + std::to_string(value);
+    }
     return command;
   }
 
@@ -551,6 +573,7 @@ void AddRunCommand(CLI::App& app, int* exit_code) {
   command->add_option("--db", options.db_path, "Results store (default: <sweep name>.db)");
   command->add_option("--out", options.out_dir, "Report directory (default: <sweep name>-report)");
   client::AddDerivationOptions(command, &options.derivation);
+  config::AddSweepLimitOptions(command, &options.limits);
   command->callback([exit_code] {
     int count = 0;
     try {

@@ -160,7 +160,7 @@ std::string TableRow(const mdgps::IterationReport& report) {
 
 int RunTrain(const TrainOptions& options, std::ostream& out, std::ostream& err) {
   config::Sweep sweep;
-  if (const Status s = config::LoadSweep(options.sweep_path, {}, &sweep); !s.ok()) {
+  if (const Status s = config::LoadSweep(options.sweep_path, {}, &sweep, options.limits); !s.ok()) {
     err << s.message();
     if (s.message().empty() || s.message().back() != '\n') err << '\n';
     return kExitUsage;

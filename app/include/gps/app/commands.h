@@ -9,6 +9,8 @@
 #include <iosfwd>
 #include <string>
 
+#include "gps/config/sweep.h"
+
 namespace CLI {
 class App;
 }  // namespace CLI
@@ -33,6 +35,6 @@ void AddAllCommands(CLI::App& app, int* exit_code);
 /// Returns kExitOk; kExitUsage after printing the errors on `err` for an invalid file or an
 /// unknown experiment.
 int RunSweepShow(const std::string& path, const std::string& experiment, bool resolved,
-                 std::ostream& out, std::ostream& err);
+                 std::ostream& out, std::ostream& err, const config::SweepLimits& limits = {});
 
 }  // namespace gps::app

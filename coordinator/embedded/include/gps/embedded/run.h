@@ -38,6 +38,8 @@ namespace gps::embedded {
 struct RunOptions {
   std::string sweep_path;
   config::SweepDerivation derivation;  ///< --name / --set: a variant of the file (see sweep.h)
+  /// Bounds on the sweep file (--max-...), for this process and the coordinator it starts.
+  config::SweepLimits limits;
   int workers = 0;       ///< local worker processes; 0 = the number of hardware threads
   std::string db_path;   ///< empty: "<sweep name>.db" in the current directory
   std::string out_dir;   ///< empty: "<sweep name>-report" in the current directory

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "gps/base/exit_codes.h"
+#include "gps/config/sweep.h"
 #include "gps/mdgps/mdgps.h"
 
 namespace gps::train {
@@ -25,6 +26,7 @@ struct TrainOptions {
   std::vector<std::string> sets;     ///< `key.path=value` overrides, applied in order
   std::string jsonl_path;            ///< empty: no JSON lines
   bool quiet = false;                ///< no table
+  config::SweepLimits limits;        ///< bounds on the sweep file (--max-...)
 };
 
 /// One iteration as a single-line JSON object with the keys: iteration (1-based), sampler and
