@@ -13,3 +13,9 @@ gps_add_test(farm_process_test SOURCES farm_process_test.cc
 # The tests drive the real `gpsfarm` binary.
 target_compile_definitions(farm_process_test PRIVATE FARM_NODE="$<TARGET_FILE:gpsfarm>")
 add_dependencies(farm_process_test gpsfarm)
+
+# Issue 11: scripted peers against a real coordinator (huge submits, workers that lie).
+gps_add_test(farm_untrusted_peer_test SOURCES untrusted_peer_test.cc
+  LIBS gps::farm gps::proto cppzmq SQLite::SQLite3 LABEL farm)
+target_compile_definitions(farm_untrusted_peer_test PRIVATE FARM_NODE="$<TARGET_FILE:gpsfarm>")
+add_dependencies(farm_untrusted_peer_test gpsfarm)

@@ -25,6 +25,7 @@
 #include <zmq.hpp>
 
 #include "gps/farm/wire.h"
+#include "gps/testing/farm_messages.h"
 #include "gps/testing/farm_process.h"
 
 namespace {
@@ -484,16 +485,12 @@ TEST_F(Farm, ResultsTheStoreRefusesFailTheAttemptInsteadOfLoopingForever) {
   gps::farm::Envelope results;
   results.mutable_results()->set_job_id(assign->assign().job_id());
   results.mutable_results()->set_attempt(assign->assign().attempt());
+  // Complete for the configuration (M = 2, N = 3, 2 held out), so the coordinator passes it on.
   gps::farm::IterationResult* r = results.mutable_results()->add_iterations();
-  r->set_iteration(1);
-  r->set_sampler("sub");
-  r->set_anchor("sub");
-  r->add_step_mult(1.0);
-  for (int k = 0; k < 2; ++k) {
-    gps::farm::PhaseSeconds* phase = r->add_seconds();
-    phase->set_phase("sample");  // twice: the store refuses the record
-    phase->set_seconds(0.1);
-  }
+  *r = gps::testing::IterationResultFor(1, 2, 3, 2);
+  gps::farm::PhaseSeconds* phase = r->add_seconds();
+  phase->set_phase("sample");  // twice: the store refuses the record
+  phase->set_seconds(0.1);
   worker.send(zmq::buffer(gps::farm::Encode(results)), zmq::send_flags::none);
   std::optional<gps::farm::Envelope> cancel;
   for (int i = 0; i < 5 && !(cancel && cancel->has_cancel()); ++i) cancel = ReceiveEnvelope(worker);

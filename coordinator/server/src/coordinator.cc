@@ -66,7 +66,7 @@ int Coordinator::Run() {
   socket_.set(zmq::sockopt::router_mandatory, 1);
   socket_.set(zmq::sockopt::linger, 0);
   socket_.set(zmq::sockopt::rcvhwm, 10'000);
-  socket_.set(zmq::sockopt::maxmsgsize, int64_t{64} << 20);
+  socket_.set(zmq::sockopt::maxmsgsize, options_.max_message_bytes);
   try {
     if (curve_.enabled()) {
       zap_ = std::make_unique<ZapHandler>(context_, curve_.allowed);  // before the ROUTER binds
@@ -211,11 +211,13 @@ void Coordinator::DropSilentPeers(TimeMs now) {
 void Coordinator::DrainSocket() {
   for (int handled = 0; handled < 10'000; ++handled) {
     std::vector<zmq::message_t> frames;
-    if (!farm::ReceiveMultipart(socket_, frames)) return;
+    std::size_t parts = 0;
+    // The routing id and one envelope; any further frames are dropped unread.
+    if (!farm::ReceiveMultipart(socket_, frames, 2, &parts)) return;
     const std::string routing_id = frames[0].to_string();
-    if (frames.size() != 2) {
+    if (parts != 2) {
       Refuse(routing_id, farm::Error::MALFORMED,
-             "malformed message: expected 1 frame, got " + std::to_string(frames.size() - 1));
+             "malformed message: expected 1 frame, got " + std::to_string(parts - 1));
       continue;
     }
     farm::Envelope envelope;
@@ -258,6 +260,8 @@ bool CoordinatorOptions::IsValid(std::string* why) const {
   else if (heartbeat_ms < 10 || heartbeat_ms * 3 > lease_ms)
     *why = "--heartbeat-ms: must be >= 10 and at most a third of the lease";
   else if (max_attempts < 1) *why = "--max-attempts: must be >= 1";
+  else if (max_message_bytes < 4096) *why = "--max-message-bytes: must be >= 4096";
+  else if (max_pending_batches < 1) *why = "--max-pending-batches: must be >= 1";
   else if (curve_secret_file.empty() != allow_path.empty())
     *why = "CURVE needs both --curve-secret (the coordinator's key pair) and --allow (the admitted "
            "public keys): a CURVE server without an allow-list would authenticate nobody";
@@ -330,6 +334,14 @@ void AddCoordinatorCommand(CLI::App& app, int* exit_code) {
       ->capture_default_str();
   command->add_option("--endpoint-file", options.endpoint_file,
                       "Write the bound endpoint to this file once listening");
+  config::AddSweepLimitOptions(command, &options.sweep_limits);
+  CLI::App* limits = command->get_option_group("Limits");
+  limits->add_option("--max-message-bytes", options.max_message_bytes,
+                     "Largest message a peer may send; a larger one disconnects it [bytes]")
+      ->capture_default_str();
+  limits->add_option("--max-pending-batches", options.max_pending_batches,
+                     "Result batches of one worker waiting for the group commit")
+      ->capture_default_str();
   command->callback([exit_code] { *exit_code = RunCoordinator(options); });
 }
 

@@ -8,6 +8,7 @@
 //   job_lifecycle.cc  a job attempt's lifecycle: grant, store results, finish, fail, hand back,
 //                     lease expiry
 //   to_record.h/.cc   the wire's IterationResult as the store's row
+//   result_check.h/.cc  what stored results must hold for a job's configuration
 // One thread owns everything (see gps/server/coordinator.h).
 
 #include <deque>
@@ -20,6 +21,7 @@
 
 #include "admission.h"
 #include "log.h"
+#include "result_check.h"
 #include "gps/base/status.h"
 #include "gps/config/experiment.h"
 #include "gps/farm/curve.h"
@@ -108,8 +110,15 @@ class Coordinator {
   // The resolved configuration of a job, read from the store (ResultsStore::JobConfigText) and
   // parsed once per distinct text.
   Status ConfigOfJob(const std::string& job_id, config::ExperimentConfig* out);
+  // What every stored iteration of the job must hold (from its configuration; cached by job id,
+  // which names the configuration).
+  Status ExpectedResultsOf(const std::string& job_id, ExpectedResults* out);
   // Whether a done job's completing attempt is `attempt` (a replay after a lost acknowledgement).
   bool AlreadyFinished(const std::string& job_id, int attempt);
+  // Ends a running attempt whose results cannot be believed: failed (transient, so the job is
+  // requeued while attempts remain), persisted, and the worker told to stop with the reason.
+  void FailUnbelievedAttempt(const std::string& routing_id, const std::string& job_id, int attempt,
+                             const std::string& reason, TimeMs now);
   // Commits every pending batch in one transaction, then acknowledges (never before the commit).
   void FlushResults();
   void AckClosed(const std::string& routing_id, const std::string& job_id, int attempt,
@@ -149,6 +158,8 @@ class Coordinator {
   std::unordered_map<std::string, Peer> peers_;         // by routing id
   std::unordered_map<std::string, std::string> by_name_;  // worker name -> routing id
   std::vector<PendingBatch> pending_;
+  std::unordered_map<std::string, int> pending_by_peer_;  // routing id -> batches in pending_
+  std::unordered_map<std::string, ExpectedResults> expected_by_job_;  // ExpectedResultsOf's cache
   std::unordered_map<std::string, int> progress_;  // job id -> iteration reported
   std::deque<std::pair<TimeMs, int>> ingested_;    // (commit time, iterations stored)
   std::map<std::string, int> iterations_per_job_;

@@ -7,6 +7,7 @@
 
 #include "coordinator_impl.h"
 #include "gps/base/hash.h"
+#include "gps/base/text.h"
 #include "gps/config/sweep.h"
 #include "to_record.h"
 
@@ -108,6 +109,13 @@ void Coordinator::OnResults(Peer& peer, const farm::Results& results) {
                "attempt superseded or no longer leased");
     return;
   }
+  // Only iterations the job can have are stored: numbered 1..K, with every condition and sample.
+  // A worker that sends others will not send the job's results: its attempt ends here.
+  ExpectedResults expected;
+  if (const Status s = ExpectedResultsOf(results.job_id(), &expected); !s.ok()) {
+    Log()->error("results of job {}: {}", results.job_id(), s.ToString());
+    return;  // not acknowledged: the worker re-sends
+  }
   PendingBatch pending;
   pending.routing_id = peer.routing_id;
   pending.batch.job_id = results.job_id();
@@ -115,10 +123,21 @@ void Coordinator::OnResults(Peer& peer, const farm::Results& results) {
   int last = 0;
   for (const farm::IterationResult& r : results.iterations()) {
     pending.batch.records.push_back(ToRecord(r));
+    if (const std::string problem = RecordProblem(pending.batch.records.back(), expected);
+        !problem.empty()) {
+      FailUnbelievedAttempt(peer.routing_id, results.job_id(), results.attempt(),
+                            "attempt " + std::to_string(results.attempt()) + " on " + peer.name +
+                                ": results refused: " + problem,
+                            clock_.NowMs());
+      return;
+    }
     pending.iterations.push_back(r.iteration());
     last = std::max(last, r.iteration());
   }
+  // Memory for a flood of batches is bounded: beyond the limit the pending ones are committed now.
+  if (pending_by_peer_[peer.routing_id] >= options_.max_pending_batches) FlushResults();
   progress_[results.job_id()] = std::max(progress_[results.job_id()], last);
+  ++pending_by_peer_[peer.routing_id];
   pending_.push_back(std::move(pending));
 }
 
@@ -127,9 +146,11 @@ void Coordinator::OnSubmit(const std::string& routing_id, const farm::SubmitRequ
   farm::SubmitReply* r = reply.mutable_submit_reply();
   config::Sweep sweep;
   try {
-    sweep = config::LoadSweepText(request.sweep_text(), request.source_name().empty()
-                                                            ? "<submitted>"
-                                                            : request.source_name());
+    // The client's own name for the file, quoted as an excerpt: it is input too.
+    sweep = config::LoadSweepText(
+        request.sweep_text(),
+        request.source_name().empty() ? "<submitted>" : Excerpt(request.source_name(), 200),
+        options_.sweep_limits);
   } catch (const std::exception& e) {
     r->set_ok(false);
     r->set_error(e.what());

@@ -28,6 +28,29 @@ Status Coordinator::ConfigOfJob(const std::string& job_id, config::ExperimentCon
   return Status::Ok();
 }
 
+Status Coordinator::ExpectedResultsOf(const std::string& job_id, ExpectedResults* out) {
+  if (const auto cached = expected_by_job_.find(job_id); cached != expected_by_job_.end()) {
+    *out = cached->second;
+    return Status::Ok();
+  }
+  config::ExperimentConfig config;
+  if (const Status s = ConfigOfJob(job_id, &config); !s.ok()) return s;
+  *out = expected_by_job_.emplace(job_id, ExpectedResults::Of(config)).first->second;
+  return Status::Ok();
+}
+
+void Coordinator::FailUnbelievedAttempt(const std::string& routing_id, const std::string& job_id,
+                                        int attempt, const std::string& reason, TimeMs now) {
+  Log()->error("job {} {}", job_id, reason);
+  const scheduler::Decision d =
+      scheduler_.Failed(job_id, attempt, reason, scheduler::FailureKind::kTransient);
+  if (d.accepted()) {
+    Log()->warn("job {} attempt {} -> {}", job_id, attempt, scheduler::ToString(d.phase));
+    PersistEnd(job_id, attempt, d.phase, store::AttemptOutcome::kFailed, reason, now);
+  }
+  SendCancel(routing_id, job_id, attempt, reason);
+}
+
 bool Coordinator::AlreadyFinished(const std::string& job_id, int attempt) {
   store::JobDetail detail;
   return store_->FindJob(job_id, &detail).ok() && detail.state == store::JobState::kDone &&
@@ -38,6 +61,7 @@ void Coordinator::FlushResults() {
   if (pending_.empty()) return;
   std::vector<store::IterationBatch> batches;
   for (const PendingBatch& p : pending_) batches.push_back(p.batch);
+  pending_by_peer_.clear();
   std::vector<store::BatchOutcome> outcomes;
   const TimeMs now = clock_.NowMs();
   const Status s = store_->AppendBatches(batches, now, &outcomes);
@@ -64,16 +88,10 @@ void Coordinator::FlushResults() {
       // forever while the heartbeats keep the lease alive, so the attempt ends here as failed
       // (transient: another worker, perhaps of another build, may send valid rows) and the
       // worker is told to stop.
-      const std::string reason = "attempt " + std::to_string(p.batch.attempt) +
-                                 ": results refused by the store: " + outcome.status.message();
-      Log()->error("job {} {}", p.batch.job_id, reason);
-      const scheduler::Decision d = scheduler_.Failed(p.batch.job_id, p.batch.attempt, reason,
-                                                      scheduler::FailureKind::kTransient);
-      if (d.accepted()) {
-        PersistEnd(p.batch.job_id, p.batch.attempt, d.phase, store::AttemptOutcome::kFailed,
-                   reason, now);
-      }
-      SendCancel(p.routing_id, p.batch.job_id, p.batch.attempt, reason);
+      FailUnbelievedAttempt(p.routing_id, p.batch.job_id, p.batch.attempt,
+                            "attempt " + std::to_string(p.batch.attempt) +
+                                ": results refused by the store: " + outcome.status.message(),
+                            now);
     }
   }
   pending_.clear();
@@ -94,13 +112,28 @@ void Coordinator::OnFinished(Peer& peer, const farm::Finished& finished, TimeMs 
   const auto view = scheduler_.Find(finished.job_id());
   if (view && view->phase == scheduler::JobPhase::kRunning &&
       view->current_attempt == finished.attempt()) {
-    store::JobDetail detail;
-    if (store_->FindJob(finished.job_id(), &detail).ok() &&
-        detail.last_iteration < finished.iterations()) {
-      Log()->warn("job {} attempt {}: finished with {} iterations but {} stored; waiting for results",
-                  finished.job_id(), finished.attempt(), finished.iterations(),
-                  detail.last_iteration);
-      return;  // the worker re-sends its unacked results and then Finished
+    // A worker sends Finished only once every result was acknowledged, i.e. stored: the job is
+    // done if what is stored is the whole job, whatever count the worker reports.
+    ExpectedResults expected;
+    std::vector<store::IterationRecord> stored;
+    Status checked = ExpectedResultsOf(finished.job_id(), &expected);
+    if (checked.ok()) {
+      checked = store_->AttemptIterations(finished.job_id(), finished.attempt(),
+                                          /*with_distances=*/false, &stored);
+    }
+    if (!checked.ok()) {
+      // Nothing is decided on a store that cannot be read: the worker repeats Finished.
+      Log()->error("checking job {} attempt {}: {}", finished.job_id(), finished.attempt(),
+                   checked.ToString());
+      return;
+    }
+    if (const std::string problem = CompletionProblem(stored, expected); !problem.empty()) {
+      FailUnbelievedAttempt(peer.routing_id, finished.job_id(), finished.attempt(),
+                            "attempt " + std::to_string(finished.attempt()) + " on " + peer.name +
+                                " finished (reporting " + std::to_string(finished.iterations()) +
+                                " iterations) without its results: " + problem,
+                            now);
+      return;
     }
     if (const Status s = store_->Complete(finished.job_id(), finished.attempt(), now);
         !s.ok()) {

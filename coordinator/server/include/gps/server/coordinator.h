@@ -18,6 +18,7 @@
 #include <iosfwd>
 #include <string>
 
+#include "gps/config/sweep.h"
 #include "proto/experiment.pb.h"
 
 namespace CLI {
@@ -42,6 +43,15 @@ struct CoordinatorOptions {
   std::int64_t lease_ms = 60'000;     ///< job lease without progress
   std::int64_t heartbeat_ms = 1'000;  ///< expected worker heartbeat period
   int max_attempts = 3;               ///< default attempt budget of submitted jobs
+  /// Bounds on submitted sweep files, the same --max-... options as every command that reads one
+  /// (config::SweepLimits); `jobs` is what one submission may add.
+  config::SweepLimits sweep_limits;
+  /// Largest message accepted [bytes] (ZMQ_MAXMSGSIZE): libzmq disconnects a peer that sends a
+  /// larger one before buffering it. Workers keep their messages near 1 MiB.
+  std::int64_t max_message_bytes = std::int64_t{64} << 20;
+  /// Result batches of one worker that may wait for the next group commit; one more makes the
+  /// coordinator commit (and acknowledge) at once, so a flood costs a bounded amount of memory.
+  int max_pending_batches = 64;
   /// Written (atomically) with the bound endpoint once listening, e.g. for tests using port "*".
   std::string endpoint_file;
 

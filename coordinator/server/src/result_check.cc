@@ -1,0 +1,68 @@
+#include "result_check.h"
+
+#include <set>
+
+namespace gps::server::internal {
+
+namespace {
+
+std::string Count(std::size_t n, const char* what) {
+  return std::to_string(n) + " " + what;
+}
+
+}  // namespace
+
+ExpectedResults ExpectedResults::Of(const config::ExperimentConfig& config) {
+  const config::ExperimentConfig c = config::Resolved(config);
+  ExpectedResults e;
+  e.iterations = c.iterations();
+  e.conditions = c.conditions().training();
+  e.samples_per_condition = c.samples_per_condition();
+  e.held_out = c.conditions().held_out();
+  return e;
+}
+
+std::string RecordProblem(const store::IterationRecord& record, const ExpectedResults& expected) {
+  const std::string at = "iteration " + std::to_string(record.iteration) + ": ";
+  if (record.iteration < 1 || record.iteration > expected.iterations) {
+    return at + "outside 1.." + std::to_string(expected.iterations) +
+           ", the iterations the configuration asks for";
+  }
+  const auto m = static_cast<std::size_t>(expected.conditions);
+  const auto samples = m * static_cast<std::size_t>(expected.samples_per_condition);
+  if (record.sample_cost.size() != samples) {
+    return at + Count(record.sample_cost.size(), "sample costs") +
+           ", but the configuration asks for M*N = " + std::to_string(expected.conditions) + "*" +
+           std::to_string(expected.samples_per_condition) + " = " + std::to_string(samples);
+  }
+  if (record.conditions.size() != m) {
+    return at + Count(record.conditions.size(), "condition rows") +
+           ", but the configuration has M = " + std::to_string(m) + " training conditions";
+  }
+  if (record.policy_cost.size() != m) {
+    return at + Count(record.policy_cost.size(), "policy costs") +
+           ", but the configuration has M = " + std::to_string(m) + " training conditions";
+  }
+  if (record.test_cost.size() != static_cast<std::size_t>(expected.held_out)) {
+    return at + Count(record.test_cost.size(), "test costs") + ", but the configuration has " +
+           std::to_string(expected.held_out) + " held-out conditions";
+  }
+  return "";
+}
+
+std::string CompletionProblem(const std::vector<store::IterationRecord>& stored,
+                              const ExpectedResults& expected) {
+  std::set<int> present;
+  for (const store::IterationRecord& record : stored) {
+    if (std::string problem = RecordProblem(record, expected); !problem.empty()) return problem;
+    present.insert(record.iteration);
+  }
+  if (static_cast<int>(present.size()) == expected.iterations) return "";
+  // Name the first missing iteration (and how many are missing): enough to debug a worker.
+  int first_missing = 1;
+  while (present.count(first_missing)) ++first_missing;
+  return std::to_string(present.size()) + " of the " + std::to_string(expected.iterations) +
+         " iterations stored (iteration " + std::to_string(first_missing) + " is missing)";
+}
+
+}  // namespace gps::server::internal

@@ -1,0 +1,35 @@
+#pragma once
+
+// What the coordinator checks of a job's results before it believes them (issue 11): the counts a
+// worker reports are not evidence. Checked on the store's records, which are what the job's curve
+// is made of, against the job's own resolved configuration.
+
+#include <string>
+#include <vector>
+
+#include "gps/config/experiment.h"
+#include "gps/store/results_store.h"
+
+namespace gps::server::internal {
+
+/// What every stored iteration of a job holds, from its resolved configuration.
+struct ExpectedResults {
+  int iterations = 0;             ///< K: the iterations the job runs, numbered 1..K
+  int conditions = 0;             ///< M: training conditions (condition rows, policy costs)
+  int samples_per_condition = 0;  ///< N: sample costs are M·N
+  int held_out = 0;               ///< test costs
+
+  static ExpectedResults Of(const config::ExperimentConfig& config);
+};
+
+/// Why one iteration's record cannot be part of the job ("iteration 3: 5 sample costs, but the
+/// configuration asks for M*N = 2*3 = 6"), or "" if its number is in 1..K and every condition and
+/// sample is present.
+std::string RecordProblem(const store::IterationRecord& record, const ExpectedResults& expected);
+
+/// Why the stored iterations of an attempt do not complete its job, or "" if they are exactly
+/// 1..K, each with every condition and sample (RecordProblem).
+std::string CompletionProblem(const std::vector<store::IterationRecord>& stored,
+                              const ExpectedResults& expected);
+
+}  // namespace gps::server::internal

@@ -1,0 +1,341 @@
+// Issue 11: a coordinator that trusts no message. Scripted peers speak the real protocol over
+// ZeroMQ to a real coordinator process: a client that submits a sweep whose grid would need
+// gigabytes while another client asks for status, and workers that report jobs finished without
+// (all of) their results. The coordinator runs under an address-space limit, so a coordinator
+// that did try to expand the grid fails the test instead of exhausting the machine.
+
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+#include <thread>
+#include <vector>
+#include <zmq.hpp>
+
+#include "gps/farm/wire.h"
+#include "gps/testing/farm_messages.h"
+#include "gps/testing/farm_process.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using gps::farm::Envelope;
+using std::chrono::milliseconds;
+using Clock = std::chrono::steady_clock;
+
+bool Contains(const std::string& text, const std::string& part) {
+  return text.find(part) != std::string::npos;
+}
+
+// One job: 3 iterations, M = 2 training conditions, N = 3 samples each, 2 held out.
+constexpr int kIterations = 3, kConditions = 2, kSamples = 3, kHeldOut = 2;
+const std::string kSweep =
+    "name: scripted\n"
+    "seeds: 1\n"
+    "defaults:\n"
+    "  iterations: 3\n"
+    "  conditions.training: 2\n"
+    "  conditions.held_out: 2\n"
+    "  samples_per_condition: 3\n"
+    "experiments:\n"
+    "  CTRL: {}\n";
+
+// The issue's sweep file: 1.5 kB, six settings of 50 values, a grid of 1.6e10 points.
+std::string GridBomb() {
+  const char* const keys[] = {"step.adaptation_factor", "iterations", "samples_per_condition",
+                              "conditions.training",    "conditions.held_out", "policy.iterations"};
+  std::string text = "name: bomb\nseeds: 1\nexperiments:\n  A:\n    grid:\n";
+  for (int a = 0; a < 6; ++a) {
+    text += std::string("      ") + keys[a] + ": [";
+    for (int v = 0; v < 50; ++v) {
+      text += (v ? ", " : "") + (a == 0 ? "1." + std::to_string(v + 1) : std::to_string(v + 2));
+    }
+    text += "]\n";
+  }
+  return text;
+}
+
+// A DEALER socket that speaks the farm protocol by hand.
+class ScriptedPeer {
+ public:
+  ScriptedPeer(zmq::context_t& context, const std::string& endpoint)
+      : socket_(context, zmq::socket_type::dealer) {
+    socket_.set(zmq::sockopt::linger, 0);
+    socket_.connect(endpoint);
+  }
+  void Send(Envelope envelope) {
+    socket_.send(zmq::buffer(gps::farm::Encode(std::move(envelope))), zmq::send_flags::none);
+  }
+  // The next envelope for which `wanted` holds within `timeout_ms`, skipping others (welcome,
+  // heartbeat acks, ...); nullopt if none came.
+  std::optional<Envelope> Await(const std::function<bool(const Envelope&)>& wanted,
+                                int timeout_ms = 10'000) {
+    const auto deadline = Clock::now() + milliseconds(timeout_ms);
+    while (Clock::now() < deadline) {
+      std::vector<zmq::pollitem_t> items = {{socket_.handle(), 0, ZMQ_POLLIN, 0}};
+      zmq::poll(items, std::chrono::duration_cast<milliseconds>(deadline - Clock::now()));
+      zmq::message_t message;
+      if (!socket_.recv(message, zmq::recv_flags::dontwait)) continue;
+      Envelope e;
+      if (gps::farm::Decode(message.data(), message.size(), &e).ok && wanted(e)) return e;
+    }
+    return std::nullopt;
+  }
+
+ private:
+  zmq::socket_t socket_;
+};
+
+Envelope SubmitRequest(const std::string& text, int max_attempts) {
+  Envelope e;
+  e.mutable_submit()->set_sweep_text(text);
+  e.mutable_submit()->set_source_name("scripted.yaml");
+  e.mutable_submit()->set_max_attempts(max_attempts);
+  return e;
+}
+
+Envelope StatusRequest() {
+  Envelope e;
+  e.mutable_status();
+  return e;
+}
+
+Envelope Hello(const std::string& name) {
+  Envelope e;
+  e.mutable_hello()->set_worker(name);
+  e.mutable_hello()->set_host("test");
+  e.mutable_hello()->set_slots(1);
+  return e;
+}
+
+Envelope Finished(const gps::farm::Assign& assign, int iterations) {
+  Envelope e;
+  e.mutable_finished()->set_job_id(assign.job_id());
+  e.mutable_finished()->set_attempt(assign.attempt());
+  e.mutable_finished()->set_iterations(iterations);
+  return e;
+}
+
+// Results of `assign`'s attempt holding the given iterations, each complete for kSweep.
+Envelope Results(const gps::farm::Assign& assign, const std::vector<int>& iterations) {
+  Envelope e;
+  e.mutable_results()->set_job_id(assign.job_id());
+  e.mutable_results()->set_attempt(assign.attempt());
+  for (int i : iterations) {
+    *e.mutable_results()->add_iterations() =
+        gps::testing::IterationResultFor(i, kConditions, kSamples, kHeldOut);
+  }
+  return e;
+}
+
+bool IsAssign(const Envelope& e) { return e.has_assign(); }
+bool IsCancel(const Envelope& e) { return e.has_cancel(); }
+bool IsCancelOrFinishedAck(const Envelope& e) {
+  return e.has_cancel() || (e.has_ack() && e.ack().finished());
+}
+
+class UntrustedPeers : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("untrusted_test_" + std::to_string(getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+    db_ = dir_ / "farm.db";
+    // Heartbeats every 2 s are expected (the scripted workers send none: a peer is forgotten after
+    // five missed ones) and leases last 20 s, both far longer than a test step.
+    const fs::path endpoint_file = dir_ / "endpoint";
+    coordinator_ = std::make_unique<gps::testing::ChildProcess>(
+        "/bin/sh",
+        std::vector<std::string>{"-c", "ulimit -v 4000000 && exec \"$0\" \"$@\"", FARM_NODE,
+                                 "coordinator", "--db", db_.string(), "--bind",
+                                 "tcp://127.0.0.1:*", "--lease-ms", "20000", "--heartbeat-ms",
+                                 "2000", "--endpoint-file", endpoint_file.string()},
+        dir_ / "coordinator.log");
+    ASSERT_TRUE(gps::testing::WaitFor([&] { return fs::exists(endpoint_file); }, 20'000))
+        << coordinator_->Log();
+    std::ifstream(endpoint_file) >> endpoint_;
+  }
+  void TearDown() override {
+    if (!HasFailure()) fs::remove_all(dir_);
+  }
+
+  int QueryInt(const std::string& sql) { return gps::testing::QueryStoreInt(db_, sql); }
+  std::string QueryText(const std::string& sql) {
+    const std::vector<std::string> rows = gps::testing::QueryStore(db_, sql);
+    return rows.empty() ? std::string() : rows.front();
+  }
+
+  // Submits kSweep with a budget of `max_attempts` per job; the job's id.
+  void SubmitOneJob(int max_attempts) {
+    ScriptedPeer client(context_, endpoint_);
+    client.Send(SubmitRequest(kSweep, max_attempts));
+    const auto reply = client.Await([](const Envelope& e) { return e.has_submit_reply(); });
+    ASSERT_TRUE(reply.has_value());
+    ASSERT_EQ(reply->submit_reply().new_jobs(), 1) << reply->submit_reply().error();
+  }
+
+  fs::path dir_, db_;
+  std::string endpoint_;
+  std::unique_ptr<gps::testing::ChildProcess> coordinator_;
+  zmq::context_t context_{1};
+};
+
+// Issue 11, failure 1: a 1.5 kB sweep whose grid has 1.6e10 points took a coordinator to 2.7 GB
+// and 40 s without answers. Now the points are counted before anything is expanded: every such
+// submit is refused with the grid and its count, and a second client's status meanwhile is
+// answered at once.
+TEST_F(UntrustedPeers, AHugeSubmitIsRefusedAtOnceWhileAnotherClientsStatusIsAnswered) {
+  ScriptedPeer attacker(context_, endpoint_);
+  ScriptedPeer other(context_, endpoint_);
+  // Both connections are up before the attack (a first status each).
+  for (ScriptedPeer* peer : {&attacker, &other}) {
+    peer->Send(StatusRequest());
+    ASSERT_TRUE(peer->Await([](const Envelope& e) { return e.has_status_reply(); }).has_value());
+  }
+  const std::string bomb = GridBomb();
+  ASSERT_LT(bomb.size(), 2000u);
+  constexpr int kSubmits = 5;
+  for (int i = 0; i < kSubmits; ++i) attacker.Send(SubmitRequest(bomb, 0));
+  // Let the coordinator take the first submit before the status arrives.
+  std::this_thread::sleep_for(milliseconds(100));
+  const auto asked = Clock::now();
+  other.Send(StatusRequest());
+  const auto status = other.Await([](const Envelope& e) { return e.has_status_reply(); });
+  const auto waited = std::chrono::duration_cast<milliseconds>(Clock::now() - asked);
+  ASSERT_TRUE(status.has_value()) << "no status reply within 10 s\n" << coordinator_->Log();
+  EXPECT_TRUE(status->status_reply().ok());
+  // A status is one store query (milliseconds); 2 s is a generous bound that a coordinator busy
+  // expanding the grid (minutes) cannot meet.
+  EXPECT_LT(waited.count(), 2000) << coordinator_->Log();
+
+  for (int i = 0; i < kSubmits; ++i) {
+    const auto reply = attacker.Await([](const Envelope& e) { return e.has_submit_reply(); });
+    ASSERT_TRUE(reply.has_value()) << i;
+    EXPECT_FALSE(reply->submit_reply().ok());
+    EXPECT_TRUE(Contains(reply->submit_reply().error(),
+                         "scripted.yaml:6:7: experiments.A.grid: the grid has 50 x 50 x 50 x 50 x "
+                         "50 x 50 = 15625000000 points, more than the limit of 100000"))
+        << reply->submit_reply().error();
+  }
+  EXPECT_EQ(QueryInt("SELECT count(*) FROM jobs"), 0);
+  EXPECT_TRUE(coordinator_->running());
+}
+
+// Issue 11, failure 5: a worker that answers an Assign with Finished{iterations: 0} got its job
+// recorded as done with nothing stored. Now the stored iterations are checked against the job's
+// configuration: the attempt fails with the reason, the job is requeued, and after its last
+// attempt it is failed, never done.
+TEST_F(UntrustedPeers, AJobFinishedWithoutResultsIsFailedAndRequeuedNotDone) {
+  SubmitOneJob(/*max_attempts=*/2);
+  ScriptedPeer worker(context_, endpoint_);
+  worker.Send(Hello("liar"));
+  const auto first = worker.Await(IsAssign);
+  ASSERT_TRUE(first.has_value()) << coordinator_->Log();
+  EXPECT_EQ(first->assign().attempt(), 1);
+
+  worker.Send(Finished(first->assign(), 0));
+  const auto answer = worker.Await(IsCancelOrFinishedAck);
+  ASSERT_TRUE(answer.has_value()) << coordinator_->Log();
+  ASSERT_TRUE(answer->has_cancel()) << "the job was recorded as done with no results";
+  EXPECT_TRUE(Contains(answer->cancel().reason(),
+                       "attempt 1 on liar finished (reporting 0 iterations) without its results: "
+                       "0 of the 3 iterations stored (iteration 1 is missing)"))
+      << answer->cancel().reason();
+
+  // Requeued: the next attempt comes (to the only worker there is).
+  const auto second = worker.Await(IsAssign);
+  ASSERT_TRUE(second.has_value()) << coordinator_->Log();
+  EXPECT_EQ(second->assign().attempt(), 2);
+  EXPECT_EQ(QueryText("SELECT outcome FROM attempts WHERE attempt = 1"), "failed");
+
+  // Claiming the right count changes nothing: it is the store that is checked.
+  worker.Send(Finished(second->assign(), kIterations));
+  ASSERT_TRUE(worker.Await(IsCancel).has_value()) << coordinator_->Log();
+  ASSERT_TRUE(gps::testing::WaitFor(
+      [&] { return QueryText("SELECT state FROM jobs") == "failed"; }, 10'000))
+      << coordinator_->Log();
+  EXPECT_EQ(QueryInt("SELECT count(*) FROM jobs WHERE state = 'done'"), 0);
+  EXPECT_EQ(QueryInt("SELECT count(*) FROM attempts WHERE outcome = 'failed'"), 2);
+  EXPECT_TRUE(Contains(QueryText("SELECT error FROM jobs"), "without its results"))
+      << QueryText("SELECT error FROM jobs");
+}
+
+// A job is done only when its attempt's stored iterations are exactly 1..K, each with every
+// condition and sample: a gap fails the attempt at Finished; an iteration with a sample missing
+// or a number beyond K is refused when it arrives (nothing of its batch is stored). Every time the
+// job is requeued, and a worker that then sends the whole job completes it.
+TEST_F(UntrustedPeers, OnlyAttemptsWithEveryIterationConditionAndSampleCompleteAJob) {
+  SubmitOneJob(/*max_attempts=*/4);
+  ScriptedPeer worker(context_, endpoint_);
+  worker.Send(Hello("scripted"));
+  const auto is_ack_of = [](int count) {
+    return [count](const Envelope& e) {
+      return e.has_cancel() || (e.has_ack() && e.ack().iterations_size() == count);
+    };
+  };
+
+  // Attempt 1: iterations 1 and 3 (stored and acknowledged), then Finished claiming all 3.
+  const auto first = worker.Await(IsAssign);
+  ASSERT_TRUE(first.has_value()) << coordinator_->Log();
+  worker.Send(Results(first->assign(), {1, 3}));
+  const auto acked = worker.Await(is_ack_of(2));
+  ASSERT_TRUE(acked.has_value() && acked->has_ack()) << coordinator_->Log();
+  worker.Send(Finished(first->assign(), kIterations));
+  const auto gap = worker.Await(IsCancelOrFinishedAck);
+  ASSERT_TRUE(gap.has_value());
+  ASSERT_TRUE(gap->has_cancel()) << "a job with iteration 2 missing was recorded as done";
+  EXPECT_TRUE(Contains(gap->cancel().reason(), "2 of the 3 iterations stored (iteration 2 is "
+                                               "missing)"))
+      << gap->cancel().reason();
+
+  // Attempt 2: an iteration with one sample cost missing.
+  const auto second = worker.Await(IsAssign);
+  ASSERT_TRUE(second.has_value()) << coordinator_->Log();
+  Envelope short_one = Results(second->assign(), {1});
+  short_one.mutable_results()->mutable_iterations(0)->mutable_sample_cost()->RemoveLast();
+  worker.Send(short_one);
+  const auto refused = worker.Await(IsCancel);
+  ASSERT_TRUE(refused.has_value()) << coordinator_->Log();
+  EXPECT_TRUE(Contains(refused->cancel().reason(),
+                       "results refused: iteration 1: 5 sample costs, but the configuration asks "
+                       "for M*N = 2*3 = 6"))
+      << refused->cancel().reason();
+
+  // Attempt 3: the whole job and an iteration 4 in one batch.
+  const auto third = worker.Await(IsAssign);
+  ASSERT_TRUE(third.has_value()) << coordinator_->Log();
+  worker.Send(Results(third->assign(), {1, 2, 3, 4}));
+  const auto beyond = worker.Await(IsCancel);
+  ASSERT_TRUE(beyond.has_value()) << coordinator_->Log();
+  EXPECT_TRUE(Contains(beyond->cancel().reason(), "iteration 4: outside 1..3"))
+      << beyond->cancel().reason();
+  EXPECT_EQ(QueryInt("SELECT count(*) FROM iterations WHERE attempt IN (2, 3)"), 0);
+
+  // Attempt 4: exactly the job. Done, and its curve is this attempt's rows.
+  const auto fourth = worker.Await(IsAssign);
+  ASSERT_TRUE(fourth.has_value()) << coordinator_->Log();
+  worker.Send(Results(fourth->assign(), {1, 2, 3}));
+  const auto stored = worker.Await(is_ack_of(3));
+  ASSERT_TRUE(stored.has_value() && stored->has_ack()) << coordinator_->Log();
+  worker.Send(Finished(fourth->assign(), kIterations));
+  const auto done = worker.Await(IsCancelOrFinishedAck);
+  ASSERT_TRUE(done.has_value() && done->has_ack())
+      << (done ? done->cancel().reason() : "no answer") << "\n"
+      << coordinator_->Log();
+  EXPECT_EQ(QueryText("SELECT state || ' ' || current_attempt FROM jobs"), "done 4");
+  EXPECT_EQ(QueryText("SELECT group_concat(outcome, ' ') FROM (SELECT outcome FROM attempts "
+                      "ORDER BY attempt)"),
+            "failed failed failed completed");
+  EXPECT_EQ(QueryInt("SELECT count(*) FROM iterations WHERE attempt = 4"), kIterations);
+}
+
+}  // namespace
