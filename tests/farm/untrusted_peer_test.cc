@@ -8,17 +8,20 @@
 #include <signal.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <functional>
 #include <memory>
 #include <optional>
+#include <set>
 #include <string>
 #include <thread>
 #include <vector>
 #include <zmq.hpp>
 
+#include "gps/config/sweep.h"
 #include "gps/farm/wire.h"
 #include "gps/testing/farm_messages.h"
 #include "gps/testing/farm_process.h"
@@ -336,6 +339,120 @@ TEST_F(UntrustedPeers, OnlyAttemptsWithEveryIterationConditionAndSampleCompleteA
                       "ORDER BY attempt)"),
             "failed failed failed completed");
   EXPECT_EQ(QueryInt("SELECT count(*) FROM iterations WHERE attempt = 4"), kIterations);
+}
+
+// The worker's side of the bound on un-acknowledged result batches: however long its spool (here
+// 200 iterations produced while the coordinator acknowledges nothing, as after an outage), it has
+// at most 8 Results messages of 16 iterations in flight; each acknowledgement lets the next ones
+// out, and every iteration arrives. A scripted coordinator (a ROUTER socket) drives a real worker
+// process running a real, tiny job.
+TEST(ScriptedCoordinator, AWorkerKeepsAtMostEightResultMessagesUnacknowledged) {
+  const fs::path dir = fs::temp_directory_path() / ("scripted_coordinator_" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  constexpr int kLongJob = 200, kWindow = 8 * 16;
+  const gps::config::Sweep sweep = gps::config::LoadSweepText(
+      "name: long\nseeds: 1\ndefaults:\n  iterations: 200\n  policy.iterations: 1\n"
+      "  conditions.training: 1\n  conditions.held_out: 0\n  samples_per_condition: 2\n"
+      "  plant.horizon_steps: 5\n  pretraining.global_policy.rollouts: 2\n"
+      "  pretraining.dynamics.rollouts: 2\nexperiments:\n  T: {}\n",
+      "long.yaml");
+  zmq::context_t context(1);
+  zmq::socket_t router(context, zmq::socket_type::router);
+  router.set(zmq::sockopt::linger, 0);
+  router.bind("tcp://127.0.0.1:*");
+  const std::string endpoint = router.get(zmq::sockopt::last_endpoint);
+  gps::testing::ChildProcess worker(
+      FARM_NODE,
+      {"worker", "--connect", endpoint, "--slots", "1", "--name", "w", "--heartbeat-ms", "200",
+       "--coordinator-timeout-ms", "20000"},
+      dir / "worker.log");
+
+  std::string worker_id;
+  std::set<int> received;
+  int highest = 0, progress = 0, heartbeats = 0;
+  bool finished = false;
+  const auto send = [&](Envelope e) {
+    router.send(zmq::buffer(worker_id), zmq::send_flags::sndmore);
+    router.send(zmq::buffer(gps::farm::Encode(std::move(e))), zmq::send_flags::none);
+  };
+  // Answers the worker until `until` holds or `timeout_ms` passed.
+  const auto serve = [&](int timeout_ms, const std::function<bool()>& until) {
+    const auto deadline = Clock::now() + milliseconds(timeout_ms);
+    while (!until() && Clock::now() < deadline) {
+      std::vector<zmq::pollitem_t> items = {{router.handle(), 0, ZMQ_POLLIN, 0}};
+      zmq::poll(items, milliseconds(50));
+      zmq::message_t id, body;
+      if (!router.recv(id, zmq::recv_flags::dontwait)) continue;
+      if (!id.more() || !router.recv(body, zmq::recv_flags::dontwait)) continue;
+      Envelope e;
+      if (!gps::farm::Decode(body.data(), body.size(), &e).ok) continue;
+      worker_id = id.to_string();
+      if (e.has_hello()) {
+        Envelope welcome;
+        welcome.mutable_welcome()->set_lease_ms(60'000);
+        welcome.mutable_welcome()->set_heartbeat_ms(200);
+        send(welcome);
+        Envelope assign;
+        assign.mutable_assign()->set_job_id("00112233445566778899aabbccddeeff");
+        assign.mutable_assign()->set_attempt(1);
+        assign.mutable_assign()->set_lease_ms(60'000);
+        assign.mutable_assign()->set_sweep("long");
+        assign.mutable_assign()->set_experiment("T");
+        *assign.mutable_assign()->mutable_config() = sweep.experiments.at(0).config;
+        send(assign);
+      } else if (e.has_heartbeat()) {
+        ++heartbeats;
+        for (const auto& p : e.heartbeat().progress()) progress = std::max(progress, p.iteration());
+        Envelope ack;
+        ack.mutable_heartbeat_ack();
+        send(ack);
+      } else if (e.has_results()) {
+        for (const auto& r : e.results().iterations()) {
+          received.insert(r.iteration());
+          highest = std::max(highest, r.iteration());
+        }
+      } else if (e.has_finished()) {
+        finished = true;
+      }
+    }
+  };
+
+  // Nothing acknowledged until the job has trained all its iterations, and a heartbeat more (by
+  // then everything the worker sends at once has come).
+  serve(60'000, [&] { return progress == kLongJob; });
+  ASSERT_EQ(progress, kLongJob) << worker.Log();
+  const int seen = heartbeats;
+  serve(10'000, [&] { return heartbeats > seen + 1; });
+  EXPECT_EQ(highest, kWindow) << "iterations beyond 8 messages of 16 were sent unacknowledged";
+  EXPECT_EQ(static_cast<int>(received.size()), kWindow);
+
+  // Each acknowledgement of what came lets the next messages out, until Finished.
+  std::set<int> acked;
+  while (!finished && static_cast<int>(acked.size()) < kLongJob) {
+    Envelope ack;
+    ack.mutable_ack()->set_job_id("00112233445566778899aabbccddeeff");
+    ack.mutable_ack()->set_attempt(1);
+    for (int i : received) {
+      if (acked.insert(i).second) ack.mutable_ack()->add_iterations(i);
+    }
+    send(ack);
+    const std::size_t before = received.size();
+    serve(10'000, [&] { return finished || received.size() > before; });
+    if (received.size() == before && !finished) break;
+  }
+  serve(10'000, [&] { return finished; });
+  EXPECT_EQ(static_cast<int>(received.size()), kLongJob);
+  EXPECT_TRUE(finished) << worker.Log();
+  Envelope closed;
+  closed.mutable_ack()->set_job_id("00112233445566778899aabbccddeeff");
+  closed.mutable_ack()->set_attempt(1);
+  closed.mutable_ack()->set_finished(true);
+  closed.mutable_ack()->set_closed(true);
+  send(closed);
+  serve(500, [] { return false; });
+  worker.Signal(SIGTERM);
+  EXPECT_EQ(worker.Wait(20'000), 0) << worker.Log();
+  if (!::testing::Test::HasFailure()) fs::remove_all(dir);
 }
 
 }  // namespace

@@ -48,8 +48,15 @@ std::shared_ptr<spdlog::logger> Log() {
   return logger;
 }
 
-// At most this many iterations per Results message (keeps messages well under a MiB).
+// A Results message holds at most this many iterations, and stops growing once it passes
+// kResultsMessageBytes (far below the coordinator's --max-message-bytes, 64 MiB by default).
 constexpr int kMaxIterationsPerMessage = 16;
+constexpr std::size_t kResultsMessageBytes = 1 << 20;
+// Results messages of one job in flight before their acknowledgement: the rest of a long spool
+// (after an outage) follows as the acknowledgements come, instead of all of it at every resend.
+// Below the coordinator's --max-pending-batches (64) for a worker of up to 8 slots.
+constexpr int kMaxUnackedMessages = 8;
+constexpr std::size_t kWindowIterations = kMaxUnackedMessages * kMaxIterationsPerMessage;
 
 // One assigned attempt. The training thread writes only the fields under `mutex`.
 struct Job {
@@ -67,6 +74,7 @@ struct Job {
   // Main thread only.
   std::map<int, farm::IterationResult> spool;  // sent or not, waiting for the coordinator's ack
   int last_acked = 0;
+  int sent_through = 0;         // highest iteration of the Results messages last sent
   TimeMs last_sent_ms = 0;      // last Results / Finished / Failed / HandBack send
   bool cancelled = false;       // the coordinator took it away: drop it without reporting
   bool hand_back = false;       // we give it back (second signal): report HandBack
@@ -346,7 +354,8 @@ class Worker {
       job->spool.erase(iteration);
       job->last_acked = std::max(job->last_acked, iteration);
     }
-    if (job->spool.empty()) job->last_sent_ms = 0;  // what comes next (Finished) goes out now
+    // What comes next (the spool's next window, or Finished) goes out now.
+    if (job->spool.empty() || job->spool.begin()->first > job->sent_through) job->last_sent_ms = 0;
     if (ack.closed()) {
       Log()->info("job {} attempt {}: {} acknowledged", ack.job_id(), ack.attempt(),
                   ack.finished() ? "finished" : "closed");
@@ -376,7 +385,9 @@ class Worker {
           job.produced.pop_front();
           const int iteration = r.iteration();
           job.spool.emplace(iteration, std::move(r));
-          job.last_sent_ms = 0;  // new results go out now
+          // New results go out now if they fall in the window in flight; later ones wait for the
+          // acknowledgements of the earlier ones.
+          if (job.spool.size() <= kWindowIterations) job.last_sent_ms = 0;
         }
         ended = job.ended;
         outcome = job.outcome;
@@ -428,15 +439,21 @@ class Worker {
     for (Job* job : finished_locally) Remove(job);
   }
 
+  // The first kMaxUnackedMessages messages' worth of the spool (the oldest iterations first).
   void SendResults(Job& job) {
     auto it = job.spool.begin();
-    while (it != job.spool.end()) {
+    for (int messages = 0; messages < kMaxUnackedMessages && it != job.spool.end(); ++messages) {
       farm::Envelope e;
       farm::Results* results = e.mutable_results();
       results->set_job_id(job.assign.job_id());
       results->set_attempt(job.assign.attempt());
-      for (int n = 0; n < kMaxIterationsPerMessage && it != job.spool.end(); ++n, ++it) {
+      std::size_t bytes = 0;
+      for (int n = 0; n < kMaxIterationsPerMessage && it != job.spool.end() &&
+                      bytes < kResultsMessageBytes;
+           ++n, ++it) {
+        bytes += it->second.ByteSizeLong();
         *results->add_iterations() = it->second;
+        job.sent_through = it->first;
       }
       Send(std::move(e));
     }
