@@ -122,7 +122,7 @@ TEST_F(UntrustedInput, AGridBombIsRefusedAtOnceByEveryCommandThatReadsIt) {
     const auto r = Gpsfarm(command);
     EXPECT_EQ(r.exit_code, 2) << Join(command) << "\n" << r.err;
     EXPECT_NE(r.err.find(path + ":6:7: experiments.A.grid: the grid has 50 x 50 x 50 x 50 x 50 "
-                                "x 50 = 15625000000 points, more than the limit of 100000 (raise "
+                                "x 50 = 15625000000 points, more than the limit of 10000 (raise "
                                 "it with --max-grid-points N)"),
               std::string::npos)
         << Join(command) << "\n" << r.err;

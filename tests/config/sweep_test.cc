@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <regex>
 #include <set>
@@ -654,15 +655,19 @@ TEST(SweepLimits, AGridIsCountedBeforeItIsExpandedAndTheMessageNamesFileGridAndC
   const std::string text = GridSweep(6, 50);
   EXPECT_LT(text.size(), 2000u);
   const std::string error = LoadError(text);
-  EXPECT_NE(error.find("t.yaml:6:7: experiments.A.grid: the grid has 50 x 50 x 50 x 50 x 50 x 50 "
-                       "= 15625000000 points, more than the limit of 100000 (raise it with "
-                       "--max-grid-points N)"),
-            std::string::npos)
-      << error;
-  EXPECT_NE(error.find("t.yaml:3:1: experiments: the sweep expands to 15625000000 experiments x "
-                       "1 seed = 15625000000 jobs, more than the limit of 100000"),
-            std::string::npos)
-      << error;
+  EXPECT_EQ(error, "t.yaml:6:7: experiments.A.grid: the grid has 50 x 50 x 50 x 50 x 50 x 50 = "
+                   "15625000000 points, more than the limit of 10000 (raise it with "
+                   "--max-grid-points N)");
+  // Within the grid limit, the experiments it expands to are still bounded.
+  SweepLimits wide;
+  wide.grid_points = std::numeric_limits<std::int64_t>::max();
+  EXPECT_EQ(LoadError(text, wide), "t.yaml:3:1: experiments: the sweep expands to 15625000000 "
+                                   "experiments, more than the limit of 10000 (raise it with "
+                                   "--max-experiments N)");
+  wide.experiments = wide.grid_points;
+  EXPECT_EQ(LoadError(text, wide), "t.yaml:3:1: experiments: the sweep expands to 15625000000 "
+                                   "experiments x 1 seed = 15625000000 jobs, more than the limit "
+                                   "of 100000 (raise it with --max-jobs N)");
   // A grid within its limit expands as before; one point more is refused.
   SweepLimits limits;
   limits.grid_points = 9;
@@ -684,11 +689,16 @@ TEST(SweepLimits, JobsAreExperimentsTimesSeedsCountedBeforeExpansion) {
   EXPECT_EQ(LoadError(text, limits),
             "t.yaml:3:1: experiments: the sweep expands to 3 experiments x 4 seeds = 12 jobs, "
             "more than the limit of 11 (raise it with --max-jobs N)");
+  // Experiments are counted as written, then as the grids expand them.
   limits = {};
   limits.experiments = 1;
   EXPECT_EQ(LoadError(text, limits),
             "t.yaml:3:1: experiments: 2 experiments, more than the limit of 1 (raise it with "
             "--max-experiments N)");
+  limits.experiments = 2;
+  EXPECT_EQ(LoadError(text, limits),
+            "t.yaml:3:1: experiments: the sweep expands to 3 experiments, more than the limit of 2 "
+            "(raise it with --max-experiments N)");
 }
 
 TEST(SweepLimits, AFileIsMeasuredBeforeItIsReadWhole) {
@@ -704,7 +714,7 @@ TEST(SweepLimits, AFileIsMeasuredBeforeItIsReadWhole) {
     LoadSweepFile("/dev/zero");
     FAIL() << "no error";
   } catch (const SweepError& e) {
-    EXPECT_STREQ(e.what(), "/dev/zero: the file is larger than the limit of 1048576 bytes (raise "
+    EXPECT_STREQ(e.what(), "/dev/zero: the file is larger than the limit of 262144 bytes (raise "
                            "it with --max-sweep-bytes N)");
   }
 }

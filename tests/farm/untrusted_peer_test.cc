@@ -226,7 +226,7 @@ TEST_F(UntrustedPeers, AHugeSubmitIsRefusedAtOnceWhileAnotherClientsStatusIsAnsw
     EXPECT_FALSE(reply->submit_reply().ok());
     EXPECT_TRUE(Contains(reply->submit_reply().error(),
                          "scripted.yaml:6:7: experiments.A.grid: the grid has 50 x 50 x 50 x 50 x "
-                         "50 x 50 = 15625000000 points, more than the limit of 100000"))
+                         "50 x 50 = 15625000000 points, more than the limit of 10000"))
         << reply->submit_reply().error();
   }
   EXPECT_EQ(QueryInt("SELECT count(*) FROM jobs"), 0);

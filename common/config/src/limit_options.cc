@@ -20,7 +20,8 @@ void AddSweepLimitOptions(CLI::App* command, SweepLimits* limits) {
                     "YAML nodes of a sweep file, an alias counted once per use")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
-  group->add_option("--max-experiments", limits->experiments, "Entries under `experiments:`")
+  group->add_option("--max-experiments", limits->experiments,
+                    "Experiments of one sweep, grids expanded")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   group->add_option("--max-grid-points", limits->grid_points, "Points of one grid (the product)")

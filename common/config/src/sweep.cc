@@ -412,6 +412,7 @@ void SweepReader::ReadExperiment(const YAML::Node& key, const YAML::Node& value,
 
 bool SweepReader::WithinLimits(const YAML::Node& experiments_key, const YAML::Node& experiments,
                                std::size_t seeds) {
+  // Entries first: each costs a grid count below.
   const auto entries = static_cast<std::int64_t>(experiments.size());
   if (entries > limits_.experiments) {
     Error(experiments_key.Mark(), "experiments",
@@ -432,10 +433,19 @@ bool SweepReader::WithinLimits(const YAML::Node& experiments_key, const YAML::No
     }
     points = grid.points > kUnbounded - points ? kUnbounded : points + grid.points;
   }
+  // Experiments are the costly unit (each is expanded, identified and stored with its whole
+  // configuration), so they are bounded after expansion too. (Beyond a grid's limit, that grid's
+  // message says it all.)
+  if (within && points > limits_.experiments) {
+    Error(experiments_key.Mark(), "experiments",
+          "the sweep expands to " + CountText(points) + " experiments, more than the limit of " +
+              std::to_string(limits_.experiments) + RaiseWith("--max-experiments"));
+    within = false;
+  }
   // A seed list that did not load counts as one seed (its own error is reported).
   const auto seed_count = static_cast<std::int64_t>(std::max<std::size_t>(seeds, 1));
   const std::int64_t jobs = SaturatingProduct(points, seed_count);
-  if (jobs > limits_.jobs) {
+  if (within && jobs > limits_.jobs) {
     Error(experiments_key.Mark(), "experiments",
           "the sweep expands to " + CountText(points) + " experiments x " +
               std::to_string(seed_count) + (seed_count == 1 ? " seed = " : " seeds = ") +

@@ -2,8 +2,10 @@
 // status and cancel. A job attempt's end (finished, failed, handed back) is in job_lifecycle.cc.
 
 #include <algorithm>
+#include <charconv>
 #include <cstdint>
 #include <map>
+#include <string_view>
 
 #include "coordinator_impl.h"
 #include "gps/base/hash.h"
@@ -201,14 +203,40 @@ void Coordinator::OnSubmit(const std::string& routing_id, const farm::SubmitRequ
   Send(routing_id, std::move(reply));
 }
 
+namespace {
+
+// K from a stored configuration text without parsing all of it (status asks for every
+// experiment, and a sweep may have thousands): StoredConfigText writes the top-level field as
+// the line "iterations: K  # ...". 0 if there is no such line.
+int IterationsLine(const std::string& text) {
+  constexpr std::string_view kKey = "iterations: ";
+  for (std::size_t start = 0; start < text.size();) {
+    std::size_t end = text.find('\n', start);
+    if (end == std::string::npos) end = text.size();
+    if (text.compare(start, kKey.size(), kKey) == 0) {
+      int k = 0;
+      const char* first = text.data() + start + kKey.size();
+      const auto [ptr, ec] = std::from_chars(first, text.data() + end, k);
+      return ec == std::errc() ? k : 0;
+    }
+    start = end + 1;
+  }
+  return 0;
+}
+
+}  // namespace
+
 int Coordinator::IterationsOf(const std::string& sweep, const std::string& experiment,
                             const std::string& job_id) {
   const std::string key = sweep + '\n' + experiment;
   auto it = iterations_per_job_.find(key);
   if (it != iterations_per_job_.end()) return it->second;
+  std::string text;
+  int iterations = store_->JobConfigText(job_id, &text).ok() ? IterationsLine(text) : 0;
   config::ExperimentConfig config;
-  const int iterations =
-      ConfigOfJob(job_id, &config).ok() ? config::Resolved(config).iterations() : 0;
+  if (iterations <= 0 && ConfigOfJob(job_id, &config).ok()) {
+    iterations = config::Resolved(config).iterations();
+  }
   iterations_per_job_[key] = iterations;
   return iterations;
 }

@@ -17,6 +17,10 @@ Status Coordinator::ConfigOfJob(const std::string& job_id, config::ExperimentCon
   }
   auto cached = configs_by_text_.find(text);
   if (cached == configs_by_text_.end()) {
+    // Bounded: a sweep of thousands of experiments would otherwise keep every configuration it
+    // ever granted (tens of kB each); the ones in use are few and parsed again in milliseconds.
+    constexpr std::size_t kMaxCachedConfigs = 256;
+    if (configs_by_text_.size() >= kMaxCachedConfigs) configs_by_text_.clear();
     try {
       cached = configs_by_text_.emplace(text, ParseStoredConfigText(text)).first;
     } catch (const std::exception& e) {

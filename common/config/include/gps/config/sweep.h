@@ -42,13 +42,15 @@ namespace gps::config {
 /// sweep's jobs are counted before anything is expanded. Every command that reads sweep files and
 /// the coordinator (which reads submitted ones) take them as options (AddSweepLimitOptions); the
 /// defaults are generous for real studies (the thesis sweep is 10 kB, 19 experiments, 95 jobs).
+/// The largest file costs its reader about 0.6 s and 80 MB to parse (yaml-cpp keeps ~300 bytes per
+/// byte of a list of numbers); 10,000 experiments about 3 s and 50 MB to expand and identify.
 /// docs/farm-guide.md "Limits" lists them with every other limit of the farm.
 struct SweepLimits {
-  std::int64_t file_bytes = 1 << 20;     ///< --max-sweep-bytes: size of the file
+  std::int64_t file_bytes = 256 << 10;   ///< --max-sweep-bytes: size of the file
   int yaml_depth = 32;                   ///< --max-yaml-depth: nesting of maps and lists
   std::int64_t yaml_nodes = 1'000'000;   ///< --max-yaml-nodes: nodes, an alias counted per use
-  std::int64_t experiments = 10'000;     ///< --max-experiments: entries under `experiments:`
-  std::int64_t grid_points = 100'000;    ///< --max-grid-points: points of one grid (the product)
+  std::int64_t experiments = 10'000;     ///< --max-experiments: after grids are expanded
+  std::int64_t grid_points = 10'000;     ///< --max-grid-points: points of one grid (the product)
   std::int64_t jobs = 100'000;           ///< --max-jobs: expanded experiments × seeds
   /// No bound (for texts a coordinator already accepted, e.g. the report's stored sweeps).
   static SweepLimits Unbounded();
