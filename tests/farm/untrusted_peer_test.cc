@@ -341,6 +341,41 @@ TEST_F(UntrustedPeers, OnlyAttemptsWithEveryIterationConditionAndSampleCompleteA
   EXPECT_EQ(QueryInt("SELECT count(*) FROM iterations WHERE attempt = 4"), kIterations);
 }
 
+// What a worker says about itself goes into the coordinator's log and the store: a name with
+// control characters or of 10 kB is refused at hello, and a failure reason of 100 kB is kept as a
+// short escaped excerpt.
+TEST_F(UntrustedPeers, AWorkersNamesAndReasonsAreBoundedBeforeTheyReachTheLogAndTheStore) {
+  SubmitOneJob(/*max_attempts=*/1);
+  for (const std::string& name : {std::string("evil\x1b[2J"), std::string(10'000, 'w')}) {
+    ScriptedPeer peer(context_, endpoint_);
+    peer.Send(Hello(name));
+    const auto refused = peer.Await([](const Envelope& e) { return e.has_error() || e.has_assign(); });
+    ASSERT_TRUE(refused.has_value());
+    ASSERT_TRUE(refused->has_error()) << "a worker was admitted under a bad name";
+    EXPECT_EQ(refused->error().code(), gps::farm::Error::MALFORMED);
+    EXPECT_TRUE(Contains(refused->error().message(), "printable UTF-8 of at most 200 bytes"));
+  }
+  EXPECT_EQ(QueryInt("SELECT count(*) FROM workers"), 0);
+
+  ScriptedPeer worker(context_, endpoint_);
+  worker.Send(Hello("honest-name"));
+  const auto assign = worker.Await(IsAssign);
+  ASSERT_TRUE(assign.has_value()) << coordinator_->Log();
+  Envelope failed;
+  failed.mutable_failed()->set_job_id(assign->assign().job_id());
+  failed.mutable_failed()->set_attempt(assign->assign().attempt());
+  failed.mutable_failed()->set_reason("\x1b[31m" + std::string(100'000, 'r'));
+  worker.Send(failed);
+  ASSERT_TRUE(gps::testing::WaitFor(
+      [&] { return QueryText("SELECT state FROM jobs") == "failed"; }, 10'000))
+      << coordinator_->Log();
+  const std::string error = QueryText("SELECT error FROM jobs");
+  EXPECT_LT(error.size(), 1'200u);
+  EXPECT_TRUE(Contains(error, "\\x1b[31mrrr")) << error.substr(0, 200);
+  EXPECT_FALSE(Contains(coordinator_->Log(), std::string(2'000, 'r')));
+  EXPECT_FALSE(Contains(coordinator_->Log(), "\x1b"));
+}
+
 // The worker's side of the bound on un-acknowledged result batches: however long its spool (here
 // 200 iterations produced while the coordinator acknowledges nothing, as after an outage), it has
 // at most 8 Results messages of 16 iterations in flight; each acknowledgement lets the next ones

@@ -11,6 +11,7 @@
 //   result_check.h/.cc  what stored results must hold for a job's configuration
 // One thread owns everything (see gps/server/coordinator.h).
 
+#include <cstddef>
 #include <deque>
 #include <map>
 #include <memory>
@@ -33,6 +34,11 @@
 namespace gps::server::internal {
 
 using scheduler::TimeMs;
+
+// Longest name, host or version a worker may give (they go into the log and the store).
+inline constexpr std::size_t kMaxPeerText = 200;
+// A worker's failure or hand-back reason is kept (log, store) as an excerpt of this many characters.
+inline constexpr std::size_t kMaxPeerReason = 1000;
 
 // A connected worker (keyed by the ROUTER routing id of its current connection).
 struct Peer {

@@ -49,6 +49,15 @@ void Coordinator::OnHello(const std::string& routing_id, const farm::Hello& hell
     Refuse(routing_id, farm::Error::MALFORMED, "hello needs a worker name and slots >= 1");
     return;
   }
+  // The name and host go into the log and the store: short printable text only.
+  for (const std::string* text : {&hello.worker(), &hello.host(), &hello.software_version()}) {
+    if (text->size() > kMaxPeerText || !FindTextFault(*text).ok()) {
+      Refuse(routing_id, farm::Error::MALFORMED,
+             "hello: worker name, host and software version must be printable UTF-8 of at most " +
+                 std::to_string(kMaxPeerText) + " bytes, got '" + Excerpt(*text) + "'");
+      return;
+    }
+  }
   if (auto old = by_name_.find(hello.worker()); old != by_name_.end() && old->second != routing_id) {
     ForgetPeer(old->second);  // the worker reconnected on a new socket
   }
@@ -106,7 +115,7 @@ void Coordinator::OnResults(Peer& peer, const farm::Results& results) {
   // Progress of the attempt (renews its lease) and fencing before anything is queued for the store.
   if (!scheduler_.Heartbeat(results.job_id(), results.attempt()).accepted()) {
     Log()->warn("refused results of job {} attempt {} from {}: attempt not current",
-                results.job_id(), results.attempt(), peer.name);
+                Excerpt(results.job_id(), 64), results.attempt(), peer.name);
     SendCancel(peer.routing_id, results.job_id(), results.attempt(),
                "attempt superseded or no longer leased");
     return;

@@ -7,6 +7,7 @@
 #include <string>
 
 #include "coordinator_impl.h"
+#include "gps/base/text.h"
 
 namespace gps::server::internal {
 
@@ -170,8 +171,9 @@ void Coordinator::PersistEnd(const std::string& job_id, int attempt, scheduler::
 
 void Coordinator::OnFailed(Peer& peer, const farm::Failed& failed, TimeMs now) {
   FlushResults();
+  const std::string worker_reason = Excerpt(failed.reason(), kMaxPeerReason);
   const std::string reason = "attempt " + std::to_string(failed.attempt()) + " on " + peer.name +
-                             ": " + failed.reason();
+                             ": " + worker_reason;
   const scheduler::Decision d = scheduler_.Failed(
       failed.job_id(), failed.attempt(), reason,
       failed.deterministic() ? scheduler::FailureKind::kDeterministic
@@ -181,7 +183,7 @@ void Coordinator::OnFailed(Peer& peer, const farm::Failed& failed, TimeMs now) {
     return;
   }
   Log()->warn("job {} attempt {} failed on {}: {} -> {}", failed.job_id(), failed.attempt(),
-              peer.name, failed.reason(), scheduler::ToString(d.phase));
+              peer.name, worker_reason, scheduler::ToString(d.phase));
   PersistEnd(failed.job_id(), failed.attempt(), d.phase, store::AttemptOutcome::kFailed, reason,
              now);
   AckClosed(peer.routing_id, failed.job_id(), failed.attempt(), false);
@@ -189,16 +191,16 @@ void Coordinator::OnFailed(Peer& peer, const farm::Failed& failed, TimeMs now) {
 
 void Coordinator::OnHandBack(Peer& peer, const farm::HandBack& hand_back, TimeMs now) {
   FlushResults();
-  const scheduler::Decision d =
-      scheduler_.HandBack(hand_back.job_id(), hand_back.attempt(), hand_back.reason());
+  const std::string reason = Excerpt(hand_back.reason(), kMaxPeerReason);
+  const scheduler::Decision d = scheduler_.HandBack(hand_back.job_id(), hand_back.attempt(), reason);
   if (!d.accepted()) {
     AckClosed(peer.routing_id, hand_back.job_id(), hand_back.attempt(), false);
     return;
   }
   Log()->info("job {} attempt {} handed back by {}: {}", hand_back.job_id(), hand_back.attempt(),
-              peer.name, hand_back.reason());
+              peer.name, reason);
   PersistEnd(hand_back.job_id(), hand_back.attempt(), scheduler::JobPhase::kQueued,
-             store::AttemptOutcome::kHandedBack, hand_back.reason(), now);
+             store::AttemptOutcome::kHandedBack, reason, now);
   AckClosed(peer.routing_id, hand_back.job_id(), hand_back.attempt(), false);
 }
 
