@@ -9,7 +9,7 @@ namespace gps::config {
 
 void AddSweepLimitOptions(CLI::App* command, SweepLimits* limits) {
   CLI::Option_group* group = command->add_option_group(
-      "Limits", "Bounds on sweep files, checked before the work they imply (docs/farm-guide.md)");
+      "Limits", "Bounds on inputs, checked before the work they imply (docs/farm-guide.md, Limits)");
   group->add_option("--max-sweep-bytes", limits->file_bytes, "Size of a sweep file [bytes]")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
