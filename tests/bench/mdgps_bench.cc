@@ -56,6 +56,7 @@ int main(int argc, char** argv) {
     std::printf(" %10.3f %12.4g %8d %10.3g %10.3g\n", total, r.MedianSampleCost(), r.unstable_count,
                 pi_var, sub_var / terms);
     std::fflush(stdout);
+    return gps::mdgps::IterationAction::kContinue;
   });
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   std::printf(" sum");

@@ -17,7 +17,10 @@ std::vector<IterationReport> RunAll(const MdgpsOptions& options, std::uint64_t s
                                     RunStatus* status) {
   std::vector<IterationReport> reports;
   MdgpsRun run(options, seed);
-  *status = run.Run([&](const IterationReport& r) { reports.push_back(r); });
+  *status = run.Run([&](const IterationReport& r) {
+    reports.push_back(r);
+    return IterationAction::kContinue;
+  });
   return reports;
 }
 

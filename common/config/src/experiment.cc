@@ -7,6 +7,7 @@
 
 #include "gps/base/check.h"
 #include "gps/base/hash.h"
+#include "gps/base/iteration_window.h"
 #include "gps/config/diagnostics.h"
 #include "yaml_config.h"
 
@@ -176,8 +177,7 @@ ExperimentConfig Resolved(const ExperimentConfig& config) {
 }
 
 bool InWindow(const IterationWindow& window, int iteration) {
-  if (window.first() <= 0) return false;
-  return iteration >= window.first() && (window.last() == 0 || iteration <= window.last());
+  return InIterationWindow(window.first(), window.last(), iteration);
 }
 
 std::string CanonicalText(const ExperimentConfig& config) {

@@ -7,10 +7,6 @@ namespace gps::farm_worker {
 
 namespace {
 
-// Thrown from the iteration callback to leave MdgpsRun::Run between iterations (it has no stop
-// hook); caught right around the call.
-struct StopRequested {};
-
 void AddCurve(const Eigen::Ref<const Eigen::VectorXd>& distance, farm::DistanceCurve* curve) {
   curve->mutable_distance_m()->Reserve(static_cast<int>(distance.size()));
   for (Eigen::Index t = 0; t < distance.size(); ++t) curve->add_distance_m(distance[t]);
@@ -77,15 +73,15 @@ JobOutcome MdgpsJobRunner::Run(const farm::Assign& job,
     mdgps::MdgpsRun run(options, job.seed());
     const mdgps::RunStatus status = run.Run([&](const mdgps::IterationReport& report) {
       on_iteration(ToIterationResult(report));
-      if (should_stop()) throw StopRequested{};
+      return should_stop() ? mdgps::IterationAction::kStop : mdgps::IterationAction::kContinue;
     });
-    if (!status.ok) {
+    if (status.stopped) {
+      outcome.kind = JobOutcome::Kind::kStopped;
+    } else if (!status.ok) {
       outcome.kind = JobOutcome::Kind::kFailed;
       outcome.deterministic = true;  // same (options, seed) give the same numbers
       outcome.message = "numerical failure: " + status.ToString();
     }
-  } catch (const StopRequested&) {
-    outcome.kind = JobOutcome::Kind::kStopped;
   } catch (const std::invalid_argument& e) {
     outcome.kind = JobOutcome::Kind::kFailed;
     outcome.deterministic = true;

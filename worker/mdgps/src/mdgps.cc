@@ -53,11 +53,11 @@ double Seconds(std::chrono::steady_clock::time_point since) {
 }  // namespace
 
 const char* SamplerKindName(SamplerKind kind) {
-  return kind == SamplerKind::kSubPolicy ? "sub_policy" : "global_policy";
+  return kind == SamplerKind::kSubPolicy ? "sub" : "global";
 }
 
 const char* AnchorKindName(AnchorKind kind) {
-  return kind == AnchorKind::kPreviousSubPolicy ? "previous_sub_policy" : "global_policy";
+  return kind == AnchorKind::kPreviousSubPolicy ? "sub" : "global";
 }
 
 const char* PhaseName(Phase phase) {
@@ -176,14 +176,84 @@ struct MdgpsRun::Condition {
   double step_mult;
 };
 
+// The run's state and one method per phase of an iteration (the numbered steps of mdgps.h).
+// A phase returns a failure status, or nothing when it succeeded.
 struct MdgpsRun::Impl {
-  Impl(const MdgpsOptions& o, std::uint64_t seed)
-      : plant(o.plant, o.dt_s, o.substeps),
+  using Failure = std::optional<RunStatus>;
+
+  // Members are initialised in declaration order, so `o` and `seed` are usable below.
+  Impl(const MdgpsOptions& options, std::uint64_t run_seed,
+       const std::vector<Eigen::Vector3d>& training, const std::vector<Eigen::Vector3d>& held_out)
+      : o(options),
+        seed(run_seed),
+        training_positions(training),
+        held_out_positions(held_out),
+        plant(o.plant, o.dt_s, o.substeps),
         dynamics_fitter(o.T, kDX, kDU, o.dynamics_fit),
         policy_fitter(o.T, kDX, kDU, o.policy_fit),
-        c_step(o.T, kDX, kDU, o.c_step) {
+        c_step(o.T, kDX, kDU, o.c_step),
+        target_cost(PositionCost::ToTarget(o.T, kDX, kDU, o.target)),
+        states_t(kDX, o.T),
+        means_t(kDU, o.T),
+        zero_noise(Eigen::VectorXd::Zero(kDU)) {
     for (int m = 0; m < o.conditions; ++m) conditions.emplace_back(o, seed, m);
+    rollout_spec.T = o.T;
+    rollout_spec.target = o.target;
+    rollout_spec.noise = o.noise;
+    rollout_spec.unstable_distance_m = o.unstable_distance_m;
+    evaluation_spec = rollout_spec;
+    evaluation_spec.noisy = false;
+    // μ_θ on T × dX state blocks (row = state), for the policy prior and linearisation.
+    policy_mean = [this](const Eigen::Ref<const Eigen::MatrixXd>& states,
+                         Eigen::Ref<Eigen::MatrixXd> means) {
+      states_t = states.transpose();
+      global_policy->Means(states_t, means_t, policy_ws);
+      means = means_t.transpose();
+    };
   }
+
+  static RunStatus Fail(int iteration, int condition, Phase phase, std::string message) {
+    RunStatus status;
+    status.ok = false;
+    status.iteration = iteration;
+    status.condition = condition;
+    status.phase = phase;
+    status.message = std::move(message);
+    return status;
+  }
+
+  // Before iteration 1: initial sub-policies, π_θ, optional pre-training.
+  Failure Setup();
+  // One iteration, phase by phase (mdgps.h steps 1–8, then the evaluation).
+  Failure Sample(int i, IterationReport* report);
+  void ExpandCosts(const IterationReport& report);
+  Failure FitDynamics(int i, IterationReport* report);
+  Failure CatchUpSStep(int i, bool refit_covariance);
+  Failure LinearizeGlobalPolicy(int i);
+  void AdaptStepSizes(int i, IterationReport* report);
+  Failure SolveCSteps(int i, IterationReport* report);
+  Failure SStep(int i, bool refit_covariance, IterationReport* report);
+  void ShiftToPrevious();
+  void EvaluateGlobalPolicy(int i, IterationReport* report);
+
+  GlobalPolicySampler MakeGlobalSampler(bool noisy) {
+    policy::GlobalPolicy& pi = *global_policy;
+    return GlobalPolicySampler(
+        [this, &pi](const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::Ref<Eigen::VectorXd> u) {
+          pi.Act(x, zero_noise, u, policy_ws);
+        },
+        noisy ? pi.covariance_cholesky() : Eigen::MatrixXd::Zero(kDU, kDU));
+  }
+
+  // The pooled S-step rows (all conditions, samples and steps; thesis eq. 15): target
+  // K_t x + k_t of the chosen TVLG policy at each sampled state x, weight its precision C_t⁻¹.
+  policy::PolicyTrainingSet SStepTrainingSet(
+      const std::function<const traj::LinearGaussianPolicy&(const Condition&)>& target) const;
+
+  const MdgpsOptions& o;
+  const std::uint64_t seed;
+  const std::vector<Eigen::Vector3d>& training_positions;
+  const std::vector<Eigen::Vector3d>& held_out_positions;
 
   sim::SimplifiedQuadcopter plant;
   std::vector<Condition> conditions;
@@ -193,6 +263,14 @@ struct MdgpsRun::Impl {
   std::unique_ptr<policy::GlobalPolicy> global_policy;
   policy::PolicyWorkspace policy_ws;
   bool setup_done = false;
+  double setup_seconds = 0.0;  // reported with iteration 1
+
+  const PositionCost target_cost;
+  RolloutSpec rollout_spec;
+  RolloutSpec evaluation_spec;
+  Eigen::MatrixXd states_t, means_t;  // policy_mean's buffers
+  const Eigen::VectorXd zero_noise;
+  dynamics::PolicyMeanFunction policy_mean;
 };
 
 MdgpsRun::MdgpsRun(const MdgpsOptions& options, std::uint64_t seed)
@@ -206,7 +284,7 @@ MdgpsRun::MdgpsRun(const MdgpsOptions& options, std::uint64_t seed)
       control::InitialPositions(seed, options_.held_out_conditions, "test_conditions");
   for (auto& p : training_positions_) p *= scale;
   for (auto& p : held_out_positions_) p *= scale;
-  impl_ = std::make_unique<Impl>(options_, seed);
+  impl_ = std::make_unique<Impl>(options_, seed, training_positions_, held_out_positions_);
   for (int m = 0; m < options_.conditions; ++m) {
     impl_->conditions[m].x0 = sim::StateAtRest(training_positions_[m]);
   }
@@ -224,153 +302,326 @@ const policy::GlobalPolicy& MdgpsRun::global_policy() const {
   return *impl_->global_policy;
 }
 
-RunStatus MdgpsRun::Run(const Callback& on_iteration, int max_iterations) {
-  const MdgpsOptions& o = options_;
-  Impl& s = *impl_;
+MdgpsRun::Impl::Failure MdgpsRun::Impl::Setup() {
+  const int M = o.conditions;
+  const int T = o.T;
+  for (int m = 0; m < M; ++m) {
+    Condition& c = conditions[m];
+    const DemonstrationSource& source = o.sub_policy_source;
+    if (source.spec.kind == control::DemoKind::kRandom) {
+      c.sub_policy = control::RandomSubPolicy(T, source.random_variance, seed, m);
+    } else {
+      const control::Demonstration demo =
+          control::MakeDemonstration(source.spec, plant, c.x0, T, o.target, seed, m);
+      c.sub_policy = control::LinearizeDemonstration(demo, plant, o.sub_policy, seed, m);
+      c.demonstration_states = demo.nominal.X.topRows(T);
+    }
+    if (!AllFinite(c.sub_policy)) return Fail(0, m, Phase::kSetup, "initial sub-policy is not finite");
+  }
+  RandomStream init_stream(seed, "policy_init");
+  global_policy = std::make_unique<policy::GlobalPolicy>(kDX, kDU, o.policy, init_stream);
+  policy_ws = global_policy->MakeWorkspace(T);
+
+  if (o.pretrain_dynamics) {
+    // Pre-training data fill the dynamics prior's buffer and GMM (paper III.D, thesis C.4).
+    for (int m = 0; m < M; ++m) {
+      Condition& c = conditions[m];
+      const control::PolicyFunction generating =
+          SourcePolicy(o.generating, plant, c.x0, T, o.target, seed, m);
+      const traj::TrajectorySamples data =
+          NoisyRollouts(plant, generating, c.x0, T, o.target, o.pretrain_noise_variance,
+                        o.pretrain_dynamics_rollouts, seed, "pretrain_dynamics", m);
+      if (!AllFinite(data)) return Fail(0, m, Phase::kSetup, "pre-training rollout diverged");
+      c.dynamics_prior.Update(data);
+    }
+  }
+  if (o.pretrain_policy) {
+    // π_θ imitates the imitation policy at the states the generating policy visits (thesis C.5),
+    // each row weighted by the initial sub-policy's precision at that step.
+    const int rows = M * o.pretrain_policy_rollouts * T;
+    policy::PolicyTrainingSet data(kDX, kDU, rows);
+    int row = 0;
+    for (int m = 0; m < M; ++m) {
+      Condition& c = conditions[m];
+      const control::PolicyFunction generating =
+          SourcePolicy(o.generating, plant, c.x0, T, o.target, seed, m);
+      const control::PolicyFunction imitation =
+          SourcePolicy(o.imitation, plant, c.x0, T, o.target, seed, m);
+      const traj::TrajectorySamples visited =
+          NoisyRollouts(plant, generating, c.x0, T, o.target, o.pretrain_noise_variance,
+                        o.pretrain_policy_rollouts, seed, "pretrain_policy", m);
+      if (!AllFinite(visited)) return Fail(0, m, Phase::kSetup, "pre-training rollout diverged");
+      const std::vector<Eigen::MatrixXd> precision = SubPolicyPrecisions(c.sub_policy);
+      for (int r = 0; r < visited.N(); ++r) {
+        for (int t = 0; t < T; ++t, ++row) {
+          const sim::State x = visited.X[r].row(t).transpose();
+          data.states.col(row) = x;
+          data.target_means.col(row) = imitation(x, t);
+          data.precision(row) = precision[t];
+        }
+      }
+    }
+    RandomStream shuffle(seed, "pretrain_policy/s_step");
+    const policy::SStepSummary summary = global_policy->Fit(data, shuffle);
+    if (!std::isfinite(summary.loss_after)) {
+      return Fail(0, -1, Phase::kSetup, "global-policy pre-training loss is not finite");
+    }
+  }
+  return std::nullopt;
+}
+
+policy::PolicyTrainingSet MdgpsRun::Impl::SStepTrainingSet(
+    const std::function<const traj::LinearGaussianPolicy&(const Condition&)>& target) const {
   const int M = o.conditions;
   const int N = o.samples_per_condition;
   const int T = o.T;
+  policy::PolicyTrainingSet data(kDX, kDU, M * N * T);
+  int row = 0;
+  for (int m = 0; m < M; ++m) {
+    const Condition& c = conditions[m];
+    const traj::LinearGaussianPolicy& p = target(c);
+    const std::vector<Eigen::MatrixXd> precision = SubPolicyPrecisions(p);
+    for (int n = 0; n < N; ++n) {
+      for (int t = 0; t < T; ++t, ++row) {
+        const Eigen::VectorXd x = c.samples.trajectories.X[n].row(t).transpose();
+        data.states.col(row) = x;
+        data.target_means.col(row) = p.K[t] * x + p.k[t];
+        data.precision(row) = precision[t];
+      }
+    }
+  }
+  return data;
+}
+
+// 1. Sample N trajectories per condition from the iteration's sampler.
+MdgpsRun::Impl::Failure MdgpsRun::Impl::Sample(int i, IterationReport* report) {
+  const int N = o.samples_per_condition;
+  for (int m = 0; m < o.conditions; ++m) {
+    Condition& c = conditions[m];
+    if (report->sampler == SamplerKind::kSubPolicy) {
+      const LinearGaussianSampler sampler(c.sub_policy);
+      c.samples = SampleCondition(plant, sampler, c.x0, N, rollout_spec, seed, "sample", i, m);
+    } else {
+      const GlobalPolicySampler sampler = MakeGlobalSampler(true);
+      c.samples = SampleCondition(plant, sampler, c.x0, N, rollout_spec, seed, "sample", i, m);
+    }
+    if (!AllFinite(c.samples.trajectories)) {
+      return Fail(i, m, Phase::kSample, "a sampled trajectory is not finite (diverged simulation)");
+    }
+    ConditionReport& r = report->conditions[m];
+    for (int n = 0; n < N; ++n) {
+      r.sample_costs.push_back(c.samples.MeanCost(n));
+      r.sample_unstable.push_back(c.samples.unstable[n]);
+    }
+    r.sample_distances = c.samples.distance;
+    report->unstable_count += c.samples.UnstableCount();
+  }
+  return std::nullopt;
+}
+
+// 2. Cost expansion. The demonstration-based cost needs a nominal demonstration; with random
+// initialisation there is none and the normal cost is used.
+void MdgpsRun::Impl::ExpandCosts(const IterationReport& report) {
+  for (Condition& c : conditions) {
+    if (report.demonstration_cost && c.demonstration_states.has_value()) {
+      ExpandCost(PositionCost::ToDemonstration(*c.demonstration_states, kDU),
+                 c.samples.trajectories, &c.cost);
+    } else {
+      ExpandCost(target_cost, c.samples.trajectories, &c.cost);
+    }
+  }
+}
+
+// 3. Dynamics: prior buffer and GMM first, then the per-step fit on the current samples.
+MdgpsRun::Impl::Failure MdgpsRun::Impl::FitDynamics(int i, IterationReport* report) {
+  for (int m = 0; m < o.conditions; ++m) {
+    Condition& c = conditions[m];
+    c.dynamics_prior.Update(c.samples.trajectories);
+    const dynamics::FitSummary fit =
+        dynamics_fitter.Fit(c.samples.trajectories, &c.dynamics_prior, &c.dynamics);
+    report->conditions[m].dynamics_repairs = fit.covariance_repairs;
+    if (!AllFinite(c.dynamics)) return Fail(i, m, Phase::kDynamics, "fitted dynamics are not finite");
+  }
+  return std::nullopt;
+}
+
+// 3b. Catch-up S-step (the reference's first MD-GPS iteration): π_θ imitates the initial
+// sub-policies at the samples they just produced, so its first linearisation is not that of an
+// untrained network.
+MdgpsRun::Impl::Failure MdgpsRun::Impl::CatchUpSStep(int i, bool refit_covariance) {
+  const policy::PolicyTrainingSet data = SStepTrainingSet(
+      [](const Condition& c) -> const traj::LinearGaussianPolicy& { return c.sub_policy; });
+  RandomStream shuffle(seed, "s_step/catch_up");
+  const policy::SStepSummary summary = global_policy->Fit(data, shuffle, refit_covariance);
+  if (!std::isfinite(summary.loss_after)) {
+    return Fail(i, -1, Phase::kSStep, "catch-up S-step loss is not finite");
+  }
+  return std::nullopt;
+}
+
+// 4. Linearise π_θ (the network of the previous S-step) around the current samples → π̄_i.
+MdgpsRun::Impl::Failure MdgpsRun::Impl::LinearizeGlobalPolicy(int i) {
+  for (int m = 0; m < o.conditions; ++m) {
+    Condition& c = conditions[m];
+    c.policy_prior.Update(c.samples.trajectories.X, policy_mean);
+    traj::TrajectorySamples states_and_means = c.samples.trajectories;
+    for (int n = 0; n < o.samples_per_condition; ++n) {
+      policy_mean(states_and_means.X[n], states_and_means.U[n]);
+    }
+    policy_fitter.Fit(states_and_means, global_policy->covariance(), &c.policy_prior,
+                      &c.policy_linearization);
+    if (!AllFinite(c.policy_linearization)) {
+      return Fail(i, m, Phase::kPolicyFit, "policy linearisation is not finite");
+    }
+  }
+  return std::nullopt;
+}
+
+// 5. Step size (thesis eqs. 16–17, 5.19–5.21; docs/algorithm.md), from the second iteration on.
+void MdgpsRun::Impl::AdaptStepSizes(int i, IterationReport* report) {
+  const int M = o.conditions;
+  if (i < 2) {
+    for (ConditionReport& r : report->conditions) {
+      r.predicted_improvement = kNaN;
+      r.actual_improvement = kNaN;
+    }
+    return;
+  }
+  std::vector<double> previous(M), predicted_new(M), actual_new(M);
+  for (int m = 0; m < M; ++m) {
+    Condition& c = conditions[m];
+    GPS_DEMAND(c.has_previous);
+    // c.sub_policy is the previous C-step's result p_i.
+    const traj::LinearGaussianPolicy& previous_policy =
+        o.step_rule == StepRule::kLaplace ? c.prev_policy_linearization : c.prev_anchor;
+    previous[m] = traj::EstimateCost(previous_policy, c.prev_dynamics, c.prev_cost);
+    predicted_new[m] = traj::EstimateCost(c.sub_policy, c.prev_dynamics, c.prev_cost);
+    actual_new[m] = o.step_rule == StepRule::kClassic
+                        ? traj::EstimateCost(c.sub_policy, c.dynamics, c.cost)
+                        : traj::EstimateCost(c.policy_linearization, c.dynamics, c.cost);
+  }
+  if (o.step_rule == StepRule::kLaplace) {
+    double mean_previous = 0.0, mean_predicted = 0.0, mean_actual = 0.0;
+    for (int m = 0; m < M; ++m) {
+      mean_previous += previous[m] / M;
+      mean_predicted += predicted_new[m] / M;
+      mean_actual += actual_new[m] / M;
+    }
+    for (int m = 0; m < M; ++m) {
+      previous[m] = mean_previous;
+      predicted_new[m] = mean_predicted;
+      actual_new[m] = mean_actual;
+    }
+  }
+  for (int m = 0; m < M; ++m) {
+    Condition& c = conditions[m];
+    const double predicted = previous[m] - predicted_new[m];
+    const double actual = previous[m] - actual_new[m];
+    c.step_mult = traj::UpdateStepMultiplier(c.step_mult, predicted, actual, o.step);
+    report->conditions[m].predicted_improvement = predicted;
+    report->conditions[m].actual_improvement = actual;
+  }
+}
+
+// 6. C-step per condition: KL(p ‖ anchor) ≤ ε, η carried over from the previous iteration.
+MdgpsRun::Impl::Failure MdgpsRun::Impl::SolveCSteps(int i, IterationReport* report) {
+  for (int m = 0; m < o.conditions; ++m) {
+    Condition& c = conditions[m];
+    ConditionReport& r = report->conditions[m];
+    const traj::LinearGaussianPolicy& anchor =
+        report->anchor == AnchorKind::kPreviousSubPolicy ? c.sub_policy : c.policy_linearization;
+    const double epsilon = traj::KlConstraint(c.step_mult, o.T, o.step);
+    const traj::CStepSummary summary =
+        c_step.Solve(c.dynamics, c.cost, anchor, epsilon, c.eta, &c.new_policy);
+    r.step_mult = c.step_mult;
+    r.epsilon = epsilon;
+    r.eta = summary.eta;
+    r.kl = summary.kl;
+    r.predicted_cost = summary.predicted_cost;
+    r.dual_converged = summary.converged;
+    r.c_step_status = traj::CStepStatusName(summary.status);
+    r.dual_iterations = summary.iterations;
+    r.pd_fixes = summary.pd_fixes;
+    if (!summary.IsSolutionUsable() || !AllFinite(c.new_policy)) {
+      return Fail(i, m, Phase::kCStep, summary.message.empty() ? r.c_step_status : summary.message);
+    }
+    c.eta = summary.eta;
+    c.prev_anchor = anchor;
+  }
+  return std::nullopt;
+}
+
+// 7. S-step: all conditions, samples and steps pooled; target K_t x + k_t of the new
+// sub-policy at the sampled state, weight its precision C_t⁻¹ (thesis eq. 15).
+MdgpsRun::Impl::Failure MdgpsRun::Impl::SStep(int i, bool refit_covariance,
+                                              IterationReport* report) {
+  report->s_step = o.supervised.Contains(i);
+  report->s_step_loss_before = kNaN;
+  report->s_step_loss_after = kNaN;
+  if (report->s_step) {
+    const policy::PolicyTrainingSet data = SStepTrainingSet(
+        [](const Condition& c) -> const traj::LinearGaussianPolicy& { return c.new_policy; });
+    RandomStream shuffle(seed, "s_step/" + std::to_string(i));
+    const policy::SStepSummary summary = global_policy->Fit(data, shuffle, refit_covariance);
+    report->s_step_loss_before = summary.loss_before;
+    report->s_step_loss_after = summary.loss_after;
+    if (!std::isfinite(summary.loss_after)) return Fail(i, -1, Phase::kSStep, "S-step loss is not finite");
+  }
+  report->policy_variance = global_policy->covariance().diagonal();
+  return std::nullopt;
+}
+
+// 8. Shift current → previous: the new sub-policy samples and anchors next.
+void MdgpsRun::Impl::ShiftToPrevious() {
+  for (Condition& c : conditions) {
+    std::swap(c.prev_dynamics, c.dynamics);
+    std::swap(c.prev_cost, c.cost);
+    std::swap(c.prev_policy_linearization, c.policy_linearization);
+    std::swap(c.sub_policy, c.new_policy);
+    c.has_previous = true;
+  }
+}
+
+// Noise-free rollouts of π_θ from the training and held-out conditions (not used by the algorithm).
+void MdgpsRun::Impl::EvaluateGlobalPolicy(int i, IterationReport* report) {
+  const GlobalPolicySampler noise_free = MakeGlobalSampler(false);
+  const auto evaluate = [&](const Eigen::Vector3d& position, int index, const char* purpose) {
+    const SampleBatch b = SampleCondition(plant, noise_free, sim::StateAtRest(position), 1,
+                                          evaluation_spec, seed, purpose, i, index);
+    PolicyEvaluation e;
+    e.cost = b.MeanCost(0);
+    e.unstable = b.unstable[0];
+    e.distance = b.distance.row(0).transpose();
+    return e;
+  };
+  for (int m = 0; m < o.conditions; ++m) {
+    report->conditions[m].policy = evaluate(training_positions[m], m, "eval");
+  }
+  for (int h = 0; h < o.held_out_conditions; ++h) {
+    report->test.push_back(evaluate(held_out_positions[h], h, "test"));
+  }
+}
+
+RunStatus MdgpsRun::Run(const Callback& on_iteration, int max_iterations) {
+  const MdgpsOptions& o = options_;
+  Impl& s = *impl_;
   const int last_iteration =
       max_iterations > 0 ? std::min(max_iterations, o.iterations) : o.iterations;
   using Clock = std::chrono::steady_clock;
 
-  const auto failure = [](int iteration, int condition, Phase phase, std::string message) {
-    RunStatus status;
-    status.ok = false;
-    status.iteration = iteration;
-    status.condition = condition;
-    status.phase = phase;
-    status.message = std::move(message);
-    return status;
-  };
-
-  // ---- setup: initial sub-policies, π_θ, pre-training -------------------------------------
-  double setup_seconds = 0.0;
   if (!s.setup_done) {
     const auto start = Clock::now();
-    for (int m = 0; m < M; ++m) {
-      Condition& c = s.conditions[m];
-      const DemonstrationSource& source = o.sub_policy_source;
-      if (source.spec.kind == control::DemoKind::kRandom) {
-        c.sub_policy = control::RandomSubPolicy(T, source.random_variance, seed_, m);
-      } else {
-        const control::Demonstration demo =
-            control::MakeDemonstration(source.spec, s.plant, c.x0, T, o.target, seed_, m);
-        c.sub_policy = control::LinearizeDemonstration(demo, s.plant, o.sub_policy, seed_, m);
-        c.demonstration_states = demo.nominal.X.topRows(T);
-      }
-      if (!AllFinite(c.sub_policy)) {
-        return failure(0, m, Phase::kSetup, "initial sub-policy is not finite");
-      }
-    }
-    RandomStream init_stream(seed_, "policy_init");
-    s.global_policy = std::make_unique<policy::GlobalPolicy>(kDX, kDU, o.policy, init_stream);
-    s.policy_ws = s.global_policy->MakeWorkspace(T);
-
-    if (o.pretrain_dynamics) {
-      // Pre-training data fill the dynamics prior's buffer and GMM (paper III.D, thesis C.4).
-      for (int m = 0; m < M; ++m) {
-        Condition& c = s.conditions[m];
-        const control::PolicyFunction generating =
-            SourcePolicy(o.generating, s.plant, c.x0, T, o.target, seed_, m);
-        const traj::TrajectorySamples data =
-            NoisyRollouts(s.plant, generating, c.x0, T, o.target, o.pretrain_noise_variance,
-                          o.pretrain_dynamics_rollouts, seed_, "pretrain_dynamics", m);
-        if (!AllFinite(data)) return failure(0, m, Phase::kSetup, "pre-training rollout diverged");
-        c.dynamics_prior.Update(data);
-      }
-    }
-    if (o.pretrain_policy) {
-      // π_θ imitates the imitation policy at the states the generating policy visits (thesis C.5),
-      // each row weighted by the initial sub-policy's precision at that step.
-      const int rows = M * o.pretrain_policy_rollouts * T;
-      policy::PolicyTrainingSet data(kDX, kDU, rows);
-      int row = 0;
-      for (int m = 0; m < M; ++m) {
-        Condition& c = s.conditions[m];
-        const control::PolicyFunction generating =
-            SourcePolicy(o.generating, s.plant, c.x0, T, o.target, seed_, m);
-        const control::PolicyFunction imitation =
-            SourcePolicy(o.imitation, s.plant, c.x0, T, o.target, seed_, m);
-        const traj::TrajectorySamples visited =
-            NoisyRollouts(s.plant, generating, c.x0, T, o.target, o.pretrain_noise_variance,
-                          o.pretrain_policy_rollouts, seed_, "pretrain_policy", m);
-        if (!AllFinite(visited)) return failure(0, m, Phase::kSetup, "pre-training rollout diverged");
-        const std::vector<Eigen::MatrixXd> precision = SubPolicyPrecisions(c.sub_policy);
-        for (int r = 0; r < visited.N(); ++r) {
-          for (int t = 0; t < T; ++t, ++row) {
-            const sim::State x = visited.X[r].row(t).transpose();
-            data.states.col(row) = x;
-            data.target_means.col(row) = imitation(x, t);
-            data.precision(row) = precision[t];
-          }
-        }
-      }
-      RandomStream shuffle(seed_, "pretrain_policy/s_step");
-      const policy::SStepSummary summary = s.global_policy->Fit(data, shuffle);
-      if (!std::isfinite(summary.loss_after)) {
-        return failure(0, -1, Phase::kSetup, "global-policy pre-training loss is not finite");
-      }
-    }
+    if (Impl::Failure failed = s.Setup()) return *failed;
     s.setup_done = true;
-    setup_seconds = Seconds(start);
+    s.setup_seconds = Seconds(start);
   }
 
-  policy::GlobalPolicy& pi = *s.global_policy;
-  // μ_θ on T × dX state blocks (row = state), for the policy prior and linearisation.
-  Eigen::MatrixXd states_t(kDX, T), means_t(kDU, T);
-  const dynamics::PolicyMeanFunction policy_mean =
-      [&](const Eigen::Ref<const Eigen::MatrixXd>& states, Eigen::Ref<Eigen::MatrixXd> means) {
-        states_t = states.transpose();
-        pi.Means(states_t, means_t, s.policy_ws);
-        means = means_t.transpose();
-      };
-  const Eigen::VectorXd zero_noise = Eigen::VectorXd::Zero(kDU);
-  const auto make_global_sampler = [&](bool noisy) {
-    return GlobalPolicySampler(
-        [&](const Eigen::Ref<const Eigen::VectorXd>& x, Eigen::Ref<Eigen::VectorXd> u) {
-          pi.Act(x, zero_noise, u, s.policy_ws);
-        },
-        noisy ? pi.covariance_cholesky() : Eigen::MatrixXd::Zero(kDU, kDU));
-  };
-
-  RolloutSpec rollout_spec;
-  rollout_spec.T = T;
-  rollout_spec.target = o.target;
-  rollout_spec.noise = o.noise;
-  rollout_spec.unstable_distance_m = o.unstable_distance_m;
-  RolloutSpec evaluation_spec = rollout_spec;
-  evaluation_spec.noisy = false;
-  const PositionCost target_cost = PositionCost::ToTarget(T, kDX, kDU, o.target);
-
-  // The pooled S-step rows (all conditions, samples and steps; thesis eq. 15): target
-  // K_t x + k_t of the chosen TVLG policy at each sampled state x, weight its precision C_t⁻¹.
-  const auto s_step_training_set =
-      [&](const std::function<const traj::LinearGaussianPolicy&(const Condition&)>& target) {
-        policy::PolicyTrainingSet data(kDX, kDU, M * N * T);
-        int row = 0;
-        for (int m = 0; m < M; ++m) {
-          const Condition& c = s.conditions[m];
-          const traj::LinearGaussianPolicy& p = target(c);
-          const std::vector<Eigen::MatrixXd> precision = SubPolicyPrecisions(p);
-          for (int n = 0; n < N; ++n) {
-            for (int t = 0; t < T; ++t, ++row) {
-              const Eigen::VectorXd x = c.samples.trajectories.X[n].row(t).transpose();
-              data.states.col(row) = x;
-              data.target_means.col(row) = p.K[t] * x + p.k[t];
-              data.precision(row) = precision[t];
-            }
-          }
-        }
-        return data;
-      };
-
-  int completed = 0;
+  RunStatus done;
   for (int i = 1; i <= last_iteration; ++i) {
     IterationReport report;
     report.iteration = i;
-    report.seconds[static_cast<int>(Phase::kSetup)] = i == 1 ? setup_seconds : 0.0;
-    report.conditions.resize(M);
+    report.seconds[static_cast<int>(Phase::kSetup)] = i == 1 ? s.setup_seconds : 0.0;
+    report.conditions.resize(o.conditions);
     report.sampler = o.sample_sub_policy.Contains(i) ? SamplerKind::kSubPolicy
                                                      : SamplerKind::kGlobalPolicy;
     report.anchor = o.anchor_sub_policy.Contains(i) ? AnchorKind::kPreviousSubPolicy
@@ -386,206 +637,45 @@ RunStatus MdgpsRun::Run(const Callback& on_iteration, int max_iterations) {
     const bool refit_covariance = !(o.policy.covariance == policy::CovarianceMode::kFrozen &&
                                     i >= o.policy.freeze_covariance_at);
     report.demonstration_cost = i <= o.demonstration_cost_iterations;
+
     auto tick = Clock::now();
-    const auto phase_done = [&](Phase phase) {
+    // Runs one phase and books its wall time; a failure ends the run.
+    const auto timed = [&](Phase phase, const std::function<Impl::Failure()>& body) {
+      Impl::Failure failed = body();
       report.seconds[static_cast<int>(phase)] += Seconds(tick);
       tick = Clock::now();
+      return failed;
     };
-
-    // 1. Sample.
-    for (int m = 0; m < M; ++m) {
-      Condition& c = s.conditions[m];
-      if (report.sampler == SamplerKind::kSubPolicy) {
-        const LinearGaussianSampler sampler(c.sub_policy);
-        c.samples = SampleCondition(s.plant, sampler, c.x0, N, rollout_spec, seed_, "sample", i, m);
-      } else {
-        const GlobalPolicySampler sampler = make_global_sampler(true);
-        c.samples = SampleCondition(s.plant, sampler, c.x0, N, rollout_spec, seed_, "sample", i, m);
-      }
-      if (!AllFinite(c.samples.trajectories)) {
-        return failure(i, m, Phase::kSample, "a sampled trajectory is not finite (diverged simulation)");
-      }
-      ConditionReport& r = report.conditions[m];
-      for (int n = 0; n < N; ++n) {
-        r.sample_costs.push_back(c.samples.MeanCost(n));
-        r.sample_unstable.push_back(c.samples.unstable[n]);
-      }
-      r.sample_distances = c.samples.distance;
-      report.unstable_count += c.samples.UnstableCount();
-    }
-    phase_done(Phase::kSample);
-
-    // 2. Cost expansion. The demonstration-based cost needs a nominal demonstration; with random
-    // initialisation there is none and the normal cost is used.
-    for (int m = 0; m < M; ++m) {
-      Condition& c = s.conditions[m];
-      if (report.demonstration_cost && c.demonstration_states.has_value()) {
-        ExpandCost(PositionCost::ToDemonstration(*c.demonstration_states, kDU),
-                   c.samples.trajectories, &c.cost);
-      } else {
-        ExpandCost(target_cost, c.samples.trajectories, &c.cost);
-      }
-    }
-    phase_done(Phase::kCost);
-
-    // 3. Dynamics: prior buffer and GMM first, then the per-step fit on the current samples.
-    for (int m = 0; m < M; ++m) {
-      Condition& c = s.conditions[m];
-      c.dynamics_prior.Update(c.samples.trajectories);
-      const dynamics::FitSummary fit =
-          s.dynamics_fitter.Fit(c.samples.trajectories, &c.dynamics_prior, &c.dynamics);
-      report.conditions[m].dynamics_repairs = fit.covariance_repairs;
-      if (!AllFinite(c.dynamics)) return failure(i, m, Phase::kDynamics, "fitted dynamics are not finite");
-    }
-    phase_done(Phase::kDynamics);
-
-    // 3b. Catch-up S-step (reference AlgorithmMDGPS, first iteration): π_θ imitates the initial
-    // sub-policies at the samples they just produced, so its first linearisation is not that of
-    // an untrained network.
+    const auto always = [](const std::function<void()>& body) {
+      return [body]() -> Impl::Failure {
+        body();
+        return std::nullopt;
+      };
+    };
+    Impl::Failure failed;
+    if ((failed = timed(Phase::kSample, [&] { return s.Sample(i, &report); }))) return *failed;
+    timed(Phase::kCost, always([&] { s.ExpandCosts(report); }));
+    if ((failed = timed(Phase::kDynamics, [&] { return s.FitDynamics(i, &report); }))) return *failed;
     if (report.catch_up_s_step) {
-      const policy::PolicyTrainingSet data = s_step_training_set(
-          [](const Condition& c) -> const traj::LinearGaussianPolicy& { return c.sub_policy; });
-      RandomStream shuffle(seed_, "s_step/catch_up");
-      const policy::SStepSummary summary = pi.Fit(data, shuffle, refit_covariance);
-      if (!std::isfinite(summary.loss_after)) {
-        return failure(i, -1, Phase::kSStep, "catch-up S-step loss is not finite");
-      }
+      // Booked to the policy fit it prepares (its time was not split out before).
+      if ((failed = s.CatchUpSStep(i, refit_covariance))) return *failed;
     }
-
-    // 4. Linearise π_θ (the network of the previous S-step) around the current samples → π̄_i.
-    for (int m = 0; m < M; ++m) {
-      Condition& c = s.conditions[m];
-      c.policy_prior.Update(c.samples.trajectories.X, policy_mean);
-      traj::TrajectorySamples states_and_means = c.samples.trajectories;
-      for (int n = 0; n < N; ++n) policy_mean(states_and_means.X[n], states_and_means.U[n]);
-      s.policy_fitter.Fit(states_and_means, pi.covariance(), &c.policy_prior,
-                          &c.policy_linearization);
-      if (!AllFinite(c.policy_linearization)) {
-        return failure(i, m, Phase::kPolicyFit, "policy linearisation is not finite");
-      }
+    if ((failed = timed(Phase::kPolicyFit, [&] { return s.LinearizeGlobalPolicy(i); }))) return *failed;
+    timed(Phase::kStepSize, always([&] { s.AdaptStepSizes(i, &report); }));
+    if ((failed = timed(Phase::kCStep, [&] { return s.SolveCSteps(i, &report); }))) return *failed;
+    if ((failed = timed(Phase::kSStep, [&] { return s.SStep(i, refit_covariance, &report); }))) {
+      return *failed;
     }
-    phase_done(Phase::kPolicyFit);
+    s.ShiftToPrevious();
+    timed(Phase::kEvaluate, always([&] { s.EvaluateGlobalPolicy(i, &report); }));
 
-    // 5. Step size (thesis eqs. 16–17, 5.19–5.21; reference §6), from the second iteration on.
-    if (i >= 2) {
-      std::vector<double> previous(M), predicted_new(M), actual_new(M);
-      for (int m = 0; m < M; ++m) {
-        Condition& c = s.conditions[m];
-        GPS_DEMAND(c.has_previous);
-        // c.sub_policy is the previous C-step's result p_i.
-        const traj::LinearGaussianPolicy& previous_policy =
-            o.step_rule == StepRule::kLaplace ? c.prev_policy_linearization : c.prev_anchor;
-        previous[m] = traj::EstimateCost(previous_policy, c.prev_dynamics, c.prev_cost);
-        predicted_new[m] = traj::EstimateCost(c.sub_policy, c.prev_dynamics, c.prev_cost);
-        actual_new[m] = o.step_rule == StepRule::kClassic
-                            ? traj::EstimateCost(c.sub_policy, c.dynamics, c.cost)
-                            : traj::EstimateCost(c.policy_linearization, c.dynamics, c.cost);
-      }
-      if (o.step_rule == StepRule::kLaplace) {
-        double mean_previous = 0.0, mean_predicted = 0.0, mean_actual = 0.0;
-        for (int m = 0; m < M; ++m) {
-          mean_previous += previous[m] / M;
-          mean_predicted += predicted_new[m] / M;
-          mean_actual += actual_new[m] / M;
-        }
-        for (int m = 0; m < M; ++m) {
-          previous[m] = mean_previous;
-          predicted_new[m] = mean_predicted;
-          actual_new[m] = mean_actual;
-        }
-      }
-      for (int m = 0; m < M; ++m) {
-        Condition& c = s.conditions[m];
-        const double predicted = previous[m] - predicted_new[m];
-        const double actual = previous[m] - actual_new[m];
-        c.step_mult = traj::UpdateStepMultiplier(c.step_mult, predicted, actual, o.step);
-        report.conditions[m].predicted_improvement = predicted;
-        report.conditions[m].actual_improvement = actual;
-      }
-    } else {
-      for (ConditionReport& r : report.conditions) {
-        r.predicted_improvement = kNaN;
-        r.actual_improvement = kNaN;
-      }
+    done.iteration = i;
+    if (on_iteration && on_iteration(report) == IterationAction::kStop) {
+      done.stopped = true;
+      break;
     }
-    phase_done(Phase::kStepSize);
-
-    // 6. C-step per condition.
-    for (int m = 0; m < M; ++m) {
-      Condition& c = s.conditions[m];
-      ConditionReport& r = report.conditions[m];
-      const traj::LinearGaussianPolicy& anchor =
-          report.anchor == AnchorKind::kPreviousSubPolicy ? c.sub_policy : c.policy_linearization;
-      const double epsilon = traj::KlConstraint(c.step_mult, T, o.step);
-      const traj::CStepSummary summary =
-          s.c_step.Solve(c.dynamics, c.cost, anchor, epsilon, c.eta, &c.new_policy);
-      r.step_mult = c.step_mult;
-      r.epsilon = epsilon;
-      r.eta = summary.eta;
-      r.kl = summary.kl;
-      r.predicted_cost = summary.predicted_cost;
-      r.dual_converged = summary.converged;
-      r.c_step_status = traj::CStepStatusName(summary.status);
-      r.dual_iterations = summary.iterations;
-      r.pd_fixes = summary.pd_fixes;
-      if (!summary.IsSolutionUsable() || !AllFinite(c.new_policy)) {
-        return failure(i, m, Phase::kCStep, summary.message.empty() ? r.c_step_status : summary.message);
-      }
-      c.eta = summary.eta;  // carried over (reference §5.6)
-      c.prev_anchor = anchor;
-    }
-    phase_done(Phase::kCStep);
-
-    // 7. S-step: all conditions, samples and steps pooled; target K_t x + k_t of the new
-    // sub-policy at the sampled state, weight its precision C_t⁻¹ (thesis eq. 15).
-    report.s_step = o.supervised.Contains(i);
-    report.s_step_loss_before = kNaN;
-    report.s_step_loss_after = kNaN;
-    if (report.s_step) {
-      const policy::PolicyTrainingSet data = s_step_training_set(
-          [](const Condition& c) -> const traj::LinearGaussianPolicy& { return c.new_policy; });
-      RandomStream shuffle(seed_, "s_step/" + std::to_string(i));
-      const policy::SStepSummary summary = pi.Fit(data, shuffle, refit_covariance);
-      report.s_step_loss_before = summary.loss_before;
-      report.s_step_loss_after = summary.loss_after;
-      if (!std::isfinite(summary.loss_after)) return failure(i, -1, Phase::kSStep, "S-step loss is not finite");
-    }
-    phase_done(Phase::kSStep);
-
-    report.policy_variance = pi.covariance().diagonal();
-
-    // 8. Shift current → previous (reference §1.3): the new sub-policy samples and anchors next.
-    for (Condition& c : s.conditions) {
-      std::swap(c.prev_dynamics, c.dynamics);
-      std::swap(c.prev_cost, c.cost);
-      std::swap(c.prev_policy_linearization, c.policy_linearization);
-      std::swap(c.sub_policy, c.new_policy);
-      c.has_previous = true;
-    }
-
-    // Noise-free evaluation of π_θ (not used by the algorithm).
-    const GlobalPolicySampler noise_free = make_global_sampler(false);
-    const auto evaluate = [&](const Eigen::Vector3d& position, int index, const char* purpose) {
-      const SampleBatch b = SampleCondition(s.plant, noise_free, sim::StateAtRest(position), 1,
-                                            evaluation_spec, seed_, purpose, i, index);
-      PolicyEvaluation e;
-      e.cost = b.MeanCost(0);
-      e.unstable = b.unstable[0];
-      e.distance = b.distance.row(0).transpose();
-      return e;
-    };
-    for (int m = 0; m < M; ++m) report.conditions[m].policy = evaluate(training_positions_[m], m, "eval");
-    for (int h = 0; h < o.held_out_conditions; ++h) {
-      report.test.push_back(evaluate(held_out_positions_[h], h, "test"));
-    }
-    phase_done(Phase::kEvaluate);
-
-    completed = i;
-    if (on_iteration) on_iteration(report);
   }
-  RunStatus ok;
-  ok.iteration = completed;
-  return ok;
+  return done;
 }
 
 }  // namespace gps::mdgps

@@ -208,6 +208,7 @@ int RunTrain(const TrainOptions& options, std::ostream& out, std::ostream& err) 
   const mdgps::RunStatus status = run->Run([&](const mdgps::IterationReport& report) {
     if (!options.quiet) out << TableRow(report) << std::endl;
     if (jsonl.is_open()) jsonl << IterationJson(report) << std::endl;  // flushed: as it happens
+    return mdgps::IterationAction::kContinue;
   });
   if (!status.ok) {
     err << "gpsfarm train: numerical failure: " << status.ToString() << '\n';

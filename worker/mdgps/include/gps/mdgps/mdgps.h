@@ -29,6 +29,7 @@
 
 #include <Eigen/Core>
 
+#include "gps/base/iteration_window.h"
 #include "gps/control/demonstration.h"
 #include "gps/dynamics/dynamics_fit.h"
 #include "gps/dynamics/gmm_prior.h"
@@ -50,9 +51,7 @@ namespace gps::mdgps {
 struct IterationWindow {
   int first = 1;
   int last = 0;
-  bool Contains(int iteration) const {
-    return first > 0 && iteration >= first && (last == 0 || iteration <= last);
-  }
+  bool Contains(int iteration) const { return InIterationWindow(first, last, iteration); }
 };
 
 /// A demonstration or the random initialisation (spec quadcopter.md §5).
@@ -155,8 +154,8 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& config);
 enum class SamplerKind { kSubPolicy, kGlobalPolicy };
 /// What the C-step's KL was measured against.
 enum class AnchorKind { kPreviousSubPolicy, kGlobalPolicy };
-const char* SamplerKindName(SamplerKind kind);  ///< "sub_policy" | "global_policy"
-const char* AnchorKindName(AnchorKind kind);    ///< "previous_sub_policy" | "global_policy"
+const char* SamplerKindName(SamplerKind kind);  ///< "sub" | "global" (as reported and stored)
+const char* AnchorKindName(AnchorKind kind);    ///< "sub" | "global" (as reported and stored)
 
 /// The phases of an iteration, in order, for timings and failure reports.
 enum class Phase {
@@ -227,9 +226,14 @@ struct IterationReport {
   double MedianSampleCost() const;
 };
 
+/// What the iteration callback wants next.
+enum class IterationAction { kContinue, kStop };
+
 /// How a run ended.
 struct RunStatus {
   bool ok = true;
+  /// The callback asked to stop (ok stays true; `iteration` is the last completed one).
+  bool stopped = false;
   int iteration = 0;     ///< iteration of the failure (0 = setup), or the last completed one
   int condition = -1;    ///< condition of the failure, −1 if none / not condition-specific
   Phase phase = Phase::kSetup;
@@ -242,7 +246,9 @@ struct RunStatus {
 /// One MD-GPS run (one seed). Not thread-safe; owns all per-condition state.
 class MdgpsRun {
  public:
-  using Callback = std::function<void(const IterationReport&)>;
+  /// Called after each completed iteration; kStop ends the run there (Ceres's
+  /// IterationCallback pattern), so a caller can stop a run without an exception.
+  using Callback = std::function<IterationAction(const IterationReport&)>;
 
   /// Validates the options (@throws std::invalid_argument) and draws the conditions; the initial
   /// sub-policies and pre-training happen in Run() (their failures are statuses).
@@ -252,7 +258,8 @@ class MdgpsRun {
   MdgpsRun& operator=(const MdgpsRun&) = delete;
 
   /// Runs setup and options().iterations iterations (or `max_iterations` if > 0 and smaller),
-  /// calling `on_iteration` after each completed one. Returns the first failure or ok.
+  /// calling `on_iteration` (may be empty) after each completed one. Returns the first failure,
+  /// or ok (with `stopped` if the callback returned kStop).
   RunStatus Run(const Callback& on_iteration, int max_iterations = 0);
 
   const MdgpsOptions& options() const { return options_; }
