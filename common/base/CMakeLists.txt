@@ -11,7 +11,7 @@ add_custom_target(gps_version_source
   VERBATIM)
 
 gps_add_library(base
-  SOURCES src/random.cc src/smoothed_noise.cc src/status.cc src/hash.cc src/log.cc
+  SOURCES src/random.cc src/smoothed_noise.cc src/status.cc src/hash.cc src/log.cc src/statistics.cc
           ${GPS_VERSION_SOURCE}
   PUBLIC_DEPS Eigen3::Eigen
   PRIVATE_DEPS PkgConfig::SODIUM spdlog::spdlog)

@@ -317,32 +317,33 @@ farm::IterationResult SyntheticIteration(std::mt19937& rng) {
   farm::IterationResult r;
   r.set_sampler("sub");
   r.set_anchor("sub");
-  for (int i = 0; i < kConditions * kSamplesPerCondition; ++i) {
-    r.add_sample_cost(cost(rng));
-    *r.add_sample_distance() = SyntheticCurve(rng);
-  }
   for (int c = 0; c < kConditions; ++c) {
-    r.add_policy_cost(cost(rng));
-    *r.add_policy_distance() = SyntheticCurve(rng);
+    farm::ConditionResult* condition = r.add_conditions();
+    for (int n = 0; n < kSamplesPerCondition; ++n) {
+      condition->add_sample_cost(cost(rng));
+      condition->add_sample_unstable(false);
+      *condition->add_sample_distance() = SyntheticCurve(rng);
+    }
+    condition->set_policy_cost(cost(rng));
+    *condition->mutable_policy_distance() = SyntheticCurve(rng);
+    const double step_mult = 0.5 + unit(rng);
+    condition->set_step_mult(step_mult);
+    condition->set_epsilon(0.1 * kSteps * step_mult);
+    condition->set_eta(10.0 * unit(rng));
+    condition->set_kl(0.1 * kSteps * step_mult * (0.9 + 0.2 * unit(rng)));
+    condition->set_predicted_improvement(100.0 * unit(rng));
+    condition->set_actual_improvement(100.0 * unit(rng));
+    condition->set_predicted_cost(cost(rng));
+    condition->set_dual_converged(true);
+    condition->set_dual_iterations(static_cast<int>(5 + 10 * unit(rng)));
+    condition->set_pd_fixes(0);
+    condition->set_dynamics_repairs(0);
+    condition->set_c_step_status("converged");
   }
   for (int h = 0; h < kHeldOut; ++h) {
-    r.add_test_cost(cost(rng));
-    *r.add_test_distance() = SyntheticCurve(rng);
-  }
-  for (int c = 0; c < kConditions; ++c) {
-    const double step_mult = 0.5 + unit(rng);
-    r.add_step_mult(step_mult);
-    r.add_epsilon(0.1 * kSteps * step_mult);
-    r.add_eta(10.0 * unit(rng));
-    r.add_kl(0.1 * kSteps * step_mult * (0.9 + 0.2 * unit(rng)));
-    r.add_predicted_improvement(100.0 * unit(rng));
-    r.add_actual_improvement(100.0 * unit(rng));
-    r.add_predicted_cost(cost(rng));
-    r.add_dual_converged(true);
-    r.add_dual_iterations(static_cast<int>(5 + 10 * unit(rng)));
-    r.add_pd_fixes(0);
-    r.add_dynamics_repairs(0);
-    r.add_c_step_status("converged");
+    farm::HeldOutResult* held_out = r.add_test();
+    held_out->set_cost(cost(rng));
+    *held_out->mutable_distance() = SyntheticCurve(rng);
   }
   r.set_s_step(true);
   r.set_s_step_loss_before(50.0 * unit(rng));

@@ -4,7 +4,7 @@ find_package(cppzmq REQUIRED)
 find_package(SQLite3 REQUIRED)
 
 gps_add_test(farm_wire_test SOURCES wire_test.cc
-  LIBS gps::farm gps::server gps::config gps::farm_worker)
+  LIBS gps::farm gps::server gps::config gps::results)
 
 gps_add_test(farm_curve_test SOURCES curve_test.cc LIBS gps::farm CLI11::CLI11 cppzmq)
 

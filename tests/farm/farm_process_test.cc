@@ -437,8 +437,10 @@ TEST_F(Farm, BadMessagesAreRefusedAndLoggedAndTheCoordinatorKeepsServing) {
 
   const std::string log = coordinator->Log();
   EXPECT_NE(log.find("malformed message (") , std::string::npos) << log;
-  EXPECT_NE(log.find("protocol version 2 refused: this build speaks version 1"), std::string::npos)
-      << log;
+  const std::string version_refused =
+      "protocol version " + std::to_string(gps::farm::kProtocolVersion + 1) +
+      " refused: this build speaks version " + std::to_string(gps::farm::kProtocolVersion);
+  EXPECT_NE(log.find(version_refused), std::string::npos) << log;
   EXPECT_NE(log.find("expected 1 frame, got 2"), std::string::npos) << log;
   int refused = 0;
   for (std::size_t at = log.find("refused message"); at != std::string::npos;
@@ -488,7 +490,7 @@ TEST_F(Farm, ResultsTheStoreRefusesFailTheAttemptInsteadOfLoopingForever) {
   r->set_iteration(1);
   r->set_sampler("sub");
   r->set_anchor("sub");
-  r->add_step_mult(1.0);
+  r->add_conditions()->set_step_mult(1.0);
   for (int k = 0; k < 2; ++k) {
     gps::farm::PhaseSeconds* phase = r->add_seconds();
     phase->set_phase("sample");  // twice: the store refuses the record

@@ -2,10 +2,12 @@
 
 #include <cmath>
 
+#include <google/protobuf/descriptor.h>
+
 #include "gps/farm/wire.h"
 #include "gps/config/experiment.h"
 #include "gps/config/sweep.h"
-#include "gps/farm_worker/job_runner.h"
+#include "gps/results/iteration_result.h"
 #include "gps/server/coordinator.h"
 
 namespace gps {
@@ -81,7 +83,7 @@ TEST(StoredConfig, ResolvedTextReadsBackToTheSameConfiguration) {
   EXPECT_NE(server::ConfigHash(other), server::ConfigHash(original));
 }
 
-// The wire message carries what IterationJson carries, with the right shapes.
+// The wire message carries the whole report, per condition, and the JSON line renders it.
 TEST(IterationResult, MirrorsTheReport) {
   mdgps::IterationReport report;
   report.iteration = 2;
@@ -105,26 +107,45 @@ TEST(IterationResult, MirrorsTheReport) {
   report.test[2].unstable = true;
   report.test[2].distance = Eigen::VectorXd::Constant(4, 9.0);
   report.seconds[static_cast<int>(mdgps::Phase::kCStep)] = 0.25;
-  const farm::IterationResult r = farm_worker::ToIterationResult(report);
+  report.policy_variance = Eigen::VectorXd::Constant(4, 0.01);
+  const farm::IterationResult r = results::ToIterationResult(report);
   EXPECT_EQ(r.iteration(), 2);
   EXPECT_EQ(r.sampler(), "global");
   EXPECT_EQ(r.anchor(), "sub");
-  ASSERT_EQ(r.sample_cost_size(), 6);
-  EXPECT_EQ(r.sample_cost(3), 2.0);  // condition-major: m = 1, n = 0
-  EXPECT_EQ(r.sample_unstable(), 1);
-  ASSERT_EQ(r.sample_distance_size(), 6);
-  EXPECT_EQ(r.sample_distance(5).distance_m_size(), 4);
-  EXPECT_EQ(r.sample_distance(5).distance_m(0), 0.5);
-  EXPECT_EQ(r.policy_unstable(), 1);
-  EXPECT_EQ(r.test_cost_size(), 3);
-  EXPECT_EQ(r.test_unstable(), 1);
-  EXPECT_EQ(r.test_distance(2).distance_m(3), 9.0);
-  EXPECT_TRUE(std::isnan(r.predicted_improvement(0)));
-  EXPECT_EQ(r.epsilon(1), 0.1);
+  ASSERT_EQ(r.conditions_size(), 2);
+  ASSERT_EQ(r.conditions(1).sample_cost_size(), 3);
+  EXPECT_EQ(r.conditions(1).sample_cost(0), 2.0);  // m = 1, n = 0
+  EXPECT_TRUE(r.conditions(1).sample_unstable(1));
+  ASSERT_EQ(r.conditions(1).sample_distance_size(), 3);
+  EXPECT_EQ(r.conditions(1).sample_distance(2).distance_m_size(), 4);
+  EXPECT_EQ(r.conditions(1).sample_distance(2).distance_m(0), 0.5);
+  EXPECT_TRUE(r.conditions(0).policy_unstable());
+  EXPECT_FALSE(r.conditions(1).policy_unstable());
+  EXPECT_EQ(r.test_size(), 3);
+  EXPECT_TRUE(r.test(2).unstable());
+  EXPECT_EQ(r.test(2).distance().distance_m(3), 9.0);
+  EXPECT_TRUE(std::isnan(r.conditions(0).predicted_improvement()));
+  EXPECT_EQ(r.conditions(1).epsilon(), 0.1);
   EXPECT_FALSE(r.has_s_step_loss_before());
+  EXPECT_EQ(r.policy_variance_size(), 4);
   ASSERT_EQ(r.seconds_size(), mdgps::kNumPhases);
   EXPECT_EQ(r.seconds(static_cast<int>(mdgps::Phase::kCStep)).phase(), "c_step");
   EXPECT_EQ(r.seconds(static_cast<int>(mdgps::Phase::kCStep)).seconds(), 0.25);
+
+  // The JSON line of `train --jsonl` renders the same message: flattened trajectories, counts,
+  // and every per-condition step field of ConditionResult under its proto name.
+  const std::string json = results::IterationJson(r);
+  EXPECT_NE(json.find("\"sample_cost\":[1,2,3,2,3,4]"), std::string::npos) << json;
+  EXPECT_NE(json.find("\"sample_unstable\":1,"), std::string::npos) << json;
+  EXPECT_NE(json.find("\"policy_unstable\":1,"), std::string::npos) << json;
+  EXPECT_NE(json.find("\"test_unstable\":1,"), std::string::npos) << json;
+  EXPECT_NE(json.find("\"predicted_improvement\":[null,null]"), std::string::npos) << json;
+  EXPECT_NE(json.find("\"s_step_loss_before\":null"), std::string::npos) << json;
+  const google::protobuf::Descriptor& condition = *farm::ConditionResult::descriptor();
+  for (int f = 0; f < condition.field_count(); ++f) {
+    EXPECT_NE(json.find("\"" + condition.field(f)->name() + "\":"), std::string::npos)
+        << condition.field(f)->name();
+  }
 }
 
 }  // namespace

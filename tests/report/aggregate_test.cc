@@ -105,7 +105,7 @@ TEST(BandTest, CentralIntervalOfLargeNormalSampleIsPlusMinusOneSigma) {
 IterationData Iteration(int iteration, std::vector<double> costs, int unstable) {
   IterationData it;
   it.iteration = iteration;
-  it.sample_costs = std::move(costs);
+  it.sample_cost = std::move(costs);
   it.sample_unstable = unstable;
   return it;
 }
@@ -117,10 +117,10 @@ TEST(AggregateTest, PoolsAllSeedsTrajectoriesHandComputed) {
   data.pretraining_rollouts = 60;
   SeedRun a{0, {Iteration(2, {5, 6, 7, 8}, 0), Iteration(1, {1, 2, 3, 4}, 1)}};
   SeedRun b{1, {Iteration(1, {5, 6, 7, 8}, 3), Iteration(2, {1, 1, 1, 1}, 0)}};
-  a.iterations[1].policy_costs = {10, 20};
-  b.iterations[0].policy_costs = {30, 40};
+  a.iterations[1].policy_cost = {10, 20};
+  b.iterations[0].policy_cost = {30, 40};
   a.iterations[1].policy_unstable = 1;
-  a.iterations[1].test_costs = {1, 2, 3};
+  a.iterations[1].test_cost = {1, 2, 3};
   a.iterations[1].test_unstable = 0;  // seed b does not report it
   data.seeds = {a, b};
   const ExperimentSummary s = AggregateExperiment(data, {});
@@ -185,7 +185,7 @@ TEST(AggregateTest, PooledBandEqualsDirectComputationOnRandomRuns) {
     int unstable = 0;
     for (const SeedRun& run : data.seeds) {
       const IterationData& it = run.iterations[i - 1];
-      pooled.insert(pooled.end(), it.sample_costs.begin(), it.sample_costs.end());
+      pooled.insert(pooled.end(), it.sample_cost.begin(), it.sample_cost.end());
       unstable += it.sample_unstable;
     }
     const IterationSummary& got = s.iterations[i - 1];
@@ -202,11 +202,11 @@ TEST(AggregateTest, DistanceBandsPerTimeStepOverCurvesOfAnyLength) {
   ExperimentData data;
   data.name = "D";
   IterationData it1 = Iteration(1, {1, 2}, 0);
-  it1.sample_distances_m = {{4.0, 2.0, 1.0}, {6.0, 3.0}};
+  it1.sample_distance = {{4.0, 2.0, 1.0}, {6.0, 3.0}};
   IterationData it1b = Iteration(1, {1, 2}, 0);
-  it1b.sample_distances_m = {{5.0, 4.0, 3.0}};
+  it1b.sample_distance = {{5.0, 4.0, 3.0}};
   IterationData it2 = Iteration(2, {1, 2}, 0);
-  it2.sample_distances_m = {{9.0}};
+  it2.sample_distance = {{9.0}};
   data.seeds = {{0, {it1, it2}}, {1, {it1b}}};
   AggregateOptions options;
   options.distance_iterations = {2, 1, 1, 7};  // unsorted, repeated, and one without data

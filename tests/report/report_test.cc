@@ -111,7 +111,7 @@ ExperimentData Synthetic(const std::string& name, double scale, int iterations,
       IterationData it;
       it.iteration = i;
       for (int j = 0; j < kSamples; ++j) {
-        it.sample_costs.push_back(scale * std::exp(0.5 * stream.Normal() - 0.4 * i));
+        it.sample_cost.push_back(scale * std::exp(0.5 * stream.Normal() - 0.4 * i));
         if (stream.Uniform() < unstable_rate) ++it.sample_unstable;
       }
       for (int j = 0; j < 3; ++j) {
@@ -119,10 +119,10 @@ ExperimentData Synthetic(const std::string& name, double scale, int iterations,
         for (int t = 0; t < kSteps; ++t) {
           curve[t] = std::exp(0.3 * stream.Normal()) * (2.0 * std::exp(-0.3 * t) + 0.1 / i);
         }
-        it.sample_distances_m.push_back(curve);
+        it.sample_distance.push_back(curve);
       }
-      it.policy_costs = {scale * 0.5 * std::exp(-0.3 * i), scale * 0.7 * std::exp(-0.3 * i)};
-      it.test_costs = {scale * std::exp(-0.2 * i)};
+      it.policy_cost = {scale * 0.5 * std::exp(-0.3 * i), scale * 0.7 * std::exp(-0.3 * i)};
+      it.test_cost = {scale * std::exp(-0.2 * i)};
       it.test_unstable = 0;
       run.iterations.push_back(it);
     }

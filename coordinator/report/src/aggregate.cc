@@ -60,20 +60,6 @@ void Require(bool condition, const std::string& message) {
 
 }  // namespace
 
-double QuantileOfSorted(const std::vector<double>& sorted, double p) {
-  GPS_DEMAND(!sorted.empty());
-  GPS_DEMAND(p >= 0.0 && p <= 1.0);
-  const double h = (static_cast<double>(sorted.size()) - 1.0) * p;
-  const auto lo = static_cast<std::size_t>(std::floor(h));
-  const double frac = h - static_cast<double>(lo);
-  if (frac == 0.0 || lo + 1 >= sorted.size()) return sorted[lo];
-  const double a = sorted[lo];
-  const double b = sorted[lo + 1];
-  // Equal neighbours (also two +inf) need no interpolation; avoids inf − inf = NaN.
-  if (a == b) return a;
-  return a + frac * (b - a);
-}
-
 Band ComputeBand(const std::vector<double>& values, std::vector<double>* scratch) {
   const int dropped = SortedFinite(values, scratch);
   return BandOfSorted(*scratch, dropped);
@@ -140,12 +126,12 @@ ExperimentSummary AggregateExperiment(const ExperimentData& data, const Aggregat
       Require(!seen[it.iteration], where + ": iteration listed twice");
       seen[it.iteration] = true;
       Require(
-          it.sample_unstable >= 0 && it.sample_unstable <= static_cast<int>(it.sample_costs.size()),
+          it.sample_unstable >= 0 && it.sample_unstable <= static_cast<int>(it.sample_cost.size()),
           where + ": sample_unstable outside [0, number of sample costs]");
       Require(
-          it.policy_unstable >= 0 && it.policy_unstable <= static_cast<int>(it.policy_costs.size()),
+          it.policy_unstable >= 0 && it.policy_unstable <= static_cast<int>(it.policy_cost.size()),
           where + ": policy_unstable outside [0, number of policy costs]");
-      Require(it.test_unstable >= -1 && it.test_unstable <= static_cast<int>(it.test_costs.size()),
+      Require(it.test_unstable >= -1 && it.test_unstable <= static_cast<int>(it.test_cost.size()),
               where + ": test_unstable outside [-1, number of test costs]");
       by_iteration[it.iteration].push_back(&it);
     }
@@ -164,10 +150,10 @@ ExperimentSummary AggregateExperiment(const ExperimentData& data, const Aggregat
     pooled.clear();
     double samples_sum = 0.0;
     for (const IterationData* it : runs) {
-      pooled.insert(pooled.end(), it->sample_costs.begin(), it->sample_costs.end());
-      s.samples += static_cast<int>(it->sample_costs.size());
+      pooled.insert(pooled.end(), it->sample_cost.begin(), it->sample_cost.end());
+      s.samples += static_cast<int>(it->sample_cost.size());
       s.sample_unstable += it->sample_unstable;
-      samples_sum += static_cast<double>(it->sample_costs.size());
+      samples_sum += static_cast<double>(it->sample_cost.size());
     }
     s.sample_cost = ComputeBand(pooled, &scratch);
     s.sample_unstable_percent = s.samples > 0 ? 100.0 * s.sample_unstable / s.samples : 0.0;
@@ -177,7 +163,7 @@ ExperimentSummary AggregateExperiment(const ExperimentData& data, const Aggregat
     if (options.seed_median_bootstrap) {
       seed_medians.clear();
       for (const IterationData* it : runs) {
-        const Band seed_band = ComputeBand(it->sample_costs, &scratch);
+        const Band seed_band = ComputeBand(it->sample_cost, &scratch);
         if (seed_band.count > 0) seed_medians.push_back(seed_band.median);
       }
       if (!seed_medians.empty()) {
@@ -189,7 +175,7 @@ ExperimentSummary AggregateExperiment(const ExperimentData& data, const Aggregat
 
     pooled.clear();
     for (const IterationData* it : runs) {
-      pooled.insert(pooled.end(), it->policy_costs.begin(), it->policy_costs.end());
+      pooled.insert(pooled.end(), it->policy_cost.begin(), it->policy_cost.end());
       s.policy_unstable += it->policy_unstable;
     }
     s.policy_evaluations = static_cast<int>(pooled.size());
@@ -201,7 +187,7 @@ ExperimentSummary AggregateExperiment(const ExperimentData& data, const Aggregat
     bool test_unstable_known = true;
     int test_unstable = 0;
     for (const IterationData* it : runs) {
-      pooled.insert(pooled.end(), it->test_costs.begin(), it->test_costs.end());
+      pooled.insert(pooled.end(), it->test_cost.begin(), it->test_cost.end());
       if (it->test_unstable < 0) {
         test_unstable_known = false;
       } else {
@@ -227,7 +213,7 @@ ExperimentSummary AggregateExperiment(const ExperimentData& data, const Aggregat
     if (found == by_iteration.end()) continue;
     std::size_t longest = 0;
     for (const IterationData* it : found->second) {
-      for (const auto& curve : it->sample_distances_m) longest = std::max(longest, curve.size());
+      for (const auto& curve : it->sample_distance) longest = std::max(longest, curve.size());
     }
     if (longest == 0) continue;
     DistanceSummary d;
@@ -236,7 +222,7 @@ ExperimentSummary AggregateExperiment(const ExperimentData& data, const Aggregat
     for (std::size_t t = 0; t < longest; ++t) {
       pooled.clear();
       for (const IterationData* it : found->second) {
-        for (const auto& curve : it->sample_distances_m) {
+        for (const auto& curve : it->sample_distance) {
           if (t < curve.size()) pooled.push_back(curve[t]);
         }
       }

@@ -438,7 +438,9 @@ std::string IndexHtml(const config::Sweep& sweep, const std::vector<Experiment>&
     << "</style>\n</head>\n<body>\n<h1>gpsfarm report: sweep " << Html(name) << "</h1>\n";
   h << "<p class=note>Every curve: the median of the sample-trajectory costs (or distances) over "
        "all M&middot;N sampled trajectories of all seeds, and the central 68.27 % interval "
-       "(quantiles 0.158655 and 0.841345, Hyndman&ndash;Fan type 7, i.e. linear interpolation), "
+       "(quantiles "
+    << kBandLowerQuantile << " and " << kBandUpperQuantile
+    << ", Hyndman&ndash;Fan type 7, i.e. linear interpolation), "
        "as the thesis plots them. Data: <a href=\"iterations.csv\">iterations.csv</a>, "
        "<a href=\"distances.csv\">distances.csv</a>, <a href=\"levels.csv\">levels.csv</a>, "
        "<a href=\"snapshot.csv\">snapshot.csv</a>, <a href=\"tables.md\">tables.md</a>.";

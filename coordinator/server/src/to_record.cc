@@ -2,19 +2,19 @@
 
 #include <cmath>
 #include <cstdint>
-#include <optional>
-#include <vector>
 
 namespace gps::server::internal {
 
 namespace {
 
-// Mean of the finite values; NaN if there are none (the store keeps one value where the report has
-// one per condition; the per-condition values travel in the wire message).
-double MeanOf(const google::protobuf::RepeatedField<double>& values) {
+// Mean of the finite values of one per-condition field; NaN if there are none (the store keeps
+// the mean as a column for one-line queries, next to the per-condition rows).
+template <typename Field>
+double MeanOverConditions(const farm::IterationResult& r, Field field) {
   double sum = 0;
   int n = 0;
-  for (double v : values) {
+  for (const farm::ConditionResult& c : r.conditions()) {
+    const double v = field(c);
     if (std::isfinite(v)) {
       sum += v;
       ++n;
@@ -23,52 +23,63 @@ double MeanOf(const google::protobuf::RepeatedField<double>& values) {
   return n == 0 ? std::nan("") : sum / n;
 }
 
-std::vector<double> ToVector(const google::protobuf::RepeatedField<double>& values) {
-  return std::vector<double>(values.begin(), values.end());
-}
-
-// The wire's IterationResult as the store's row (docs/store-schema.md).
 }  // namespace
 
+// The wire's IterationResult as the store's row (docs/store-schema.md): trajectories flattened
+// condition-major (index = condition·N + sample), one ConditionRecord per condition.
 store::IterationRecord ToRecord(const farm::IterationResult& r) {
+  using C = farm::ConditionResult;
   store::IterationRecord record;
   record.iteration = r.iteration();
   record.sampler = r.sampler();
   record.anchor = r.anchor();
-  record.sample_cost = ToVector(r.sample_cost());
-  record.sample_unstable = r.sample_unstable();
-  record.policy_cost = ToVector(r.policy_cost());
-  record.policy_unstable = r.policy_unstable();
-  record.test_cost = ToVector(r.test_cost());
-  record.test_unstable = r.test_unstable();
   record.demonstration_cost = r.demonstration_cost();
-  record.step_mult = MeanOf(r.step_mult());
-  record.predicted_improvement = MeanOf(r.predicted_improvement());
-  record.actual_improvement = MeanOf(r.actual_improvement());
-  // One row per condition; a shorter optional array (an older worker) leaves the field unknown.
-  record.conditions.resize(static_cast<size_t>(r.epsilon_size()));
-  for (int c = 0; c < r.epsilon_size(); ++c) {
-    store::ConditionRecord& cr = record.conditions[static_cast<size_t>(c)];
-    auto real = [c](const google::protobuf::RepeatedField<double>& v) {
-      return c < v.size() ? v[c] : std::nan("");
-    };
-    auto count = [c](const google::protobuf::RepeatedField<std::int32_t>& v) -> std::optional<int> {
-      if (c < v.size()) return v[c];
-      return std::nullopt;
-    };
-    cr.epsilon = r.epsilon(c);
-    cr.eta = real(r.eta());
-    cr.kl = real(r.kl());
-    cr.step_mult = real(r.step_mult());
-    cr.predicted_improvement = real(r.predicted_improvement());
-    cr.actual_improvement = real(r.actual_improvement());
-    cr.predicted_cost = real(r.predicted_cost());
-    if (c < r.dual_converged_size()) cr.dual_converged = r.dual_converged(c);
-    cr.dual_iterations = count(r.dual_iterations());
-    cr.pd_fixes = count(r.pd_fixes());
-    cr.dynamics_repairs = count(r.dynamics_repairs());
-    if (c < r.c_step_status_size()) cr.c_step_status = r.c_step_status(c);
+  auto add_curve = [&record](store::TrajectoryKind kind, int index, const farm::DistanceCurve& curve) {
+    store::DistanceCurve& out = record.distances.emplace_back();
+    out.kind = kind;
+    out.index = index;
+    out.distances_m.assign(curve.distance_m().begin(), curve.distance_m().end());
+  };
+  int sample_index = 0;
+  int policy_unstable = 0;
+  for (const C& c : r.conditions()) {
+    for (int n = 0; n < c.sample_cost_size(); ++n) record.sample_cost.push_back(c.sample_cost(n));
+    for (bool unstable : c.sample_unstable()) record.sample_unstable += unstable ? 1 : 0;
+    for (const farm::DistanceCurve& curve : c.sample_distance()) {
+      add_curve(store::TrajectoryKind::kSample, sample_index++, curve);
+    }
+    record.policy_cost.push_back(c.policy_cost());
+    policy_unstable += c.policy_unstable() ? 1 : 0;
+
+    store::ConditionRecord& cr = record.conditions.emplace_back();
+    cr.epsilon = c.epsilon();
+    cr.eta = c.eta();
+    cr.kl = c.kl();
+    cr.step_mult = c.step_mult();
+    cr.predicted_improvement = c.predicted_improvement();
+    cr.actual_improvement = c.actual_improvement();
+    cr.predicted_cost = c.predicted_cost();
+    cr.dual_converged = c.dual_converged();
+    cr.dual_iterations = c.dual_iterations();
+    cr.pd_fixes = c.pd_fixes();
+    cr.dynamics_repairs = c.dynamics_repairs();
+    cr.c_step_status = c.c_step_status();
   }
+  record.policy_unstable = policy_unstable;
+  for (int m = 0; m < r.conditions_size(); ++m) {
+    add_curve(store::TrajectoryKind::kPolicy, m, r.conditions(m).policy_distance());
+  }
+  int test_unstable = 0;
+  for (int h = 0; h < r.test_size(); ++h) {
+    record.test_cost.push_back(r.test(h).cost());
+    test_unstable += r.test(h).unstable() ? 1 : 0;
+    add_curve(store::TrajectoryKind::kTest, h, r.test(h).distance());
+  }
+  record.test_unstable = test_unstable;
+  record.step_mult = MeanOverConditions(r, [](const C& c) { return c.step_mult(); });
+  record.predicted_improvement =
+      MeanOverConditions(r, [](const C& c) { return c.predicted_improvement(); });
+  record.actual_improvement = MeanOverConditions(r, [](const C& c) { return c.actual_improvement(); });
   record.s_step = r.s_step();
   if (r.has_s_step_loss_before()) record.s_step_loss_before = r.s_step_loss_before();
   if (r.has_s_step_loss_after()) record.s_step_loss_after = r.s_step_loss_after();
@@ -78,19 +89,6 @@ store::IterationRecord ToRecord(const farm::IterationResult& r) {
     total += p.seconds();
   }
   record.seconds_total = total;
-  auto add_curves = [&record](store::TrajectoryKind kind,
-                              const google::protobuf::RepeatedPtrField<farm::DistanceCurve>& curves) {
-    for (int i = 0; i < curves.size(); ++i) {
-      store::DistanceCurve curve;
-      curve.kind = kind;
-      curve.index = i;
-      curve.distances_m.assign(curves[i].distance_m().begin(), curves[i].distance_m().end());
-      record.distances.push_back(std::move(curve));
-    }
-  };
-  add_curves(store::TrajectoryKind::kSample, r.sample_distance());
-  add_curves(store::TrajectoryKind::kPolicy, r.policy_distance());
-  add_curves(store::TrajectoryKind::kTest, r.test_distance());
   return record;
 }
 

@@ -7,9 +7,10 @@
 
 namespace gps::server::internal {
 
-/// The wire's IterationResult as the store's row (docs/store-schema.md): per-condition arrays
-/// zipped into one ConditionRecord per condition, the mean step multiplier and improvements, the
-/// phase times and their total, the distance curves by trajectory kind.
+/// The wire's IterationResult as the store's row (docs/store-schema.md): one ConditionRecord per
+/// ConditionResult, the trajectories' costs flattened condition-major with unstable counts, the
+/// mean step multiplier and improvements, the phase times and their total, the distance curves by
+/// trajectory kind.
 store::IterationRecord ToRecord(const farm::IterationResult& r);
 
 }  // namespace gps::server::internal

@@ -7,36 +7,13 @@
 #include <ostream>
 #include <stdexcept>
 
+#include "gps/base/statistics.h"
 #include "gps/config/experiment.h"
 #include "gps/config/sweep.h"
-#include "json_writer.h"
+#include "gps/results/iteration_result.h"
 
 namespace gps::train {
 namespace {
-
-const char* ShortSampler(mdgps::SamplerKind kind) {
-  return kind == mdgps::SamplerKind::kSubPolicy ? "sub" : "global";
-}
-const char* ShortAnchor(mdgps::AnchorKind kind) {
-  return kind == mdgps::AnchorKind::kPreviousSubPolicy ? "sub" : "global";
-}
-
-// Linear-interpolated quantile of a copy (q in [0, 1]).
-double Quantile(std::vector<double> values, double q) {
-  if (values.empty()) return std::nan("");
-  std::sort(values.begin(), values.end());
-  const double position = q * static_cast<double>(values.size() - 1);
-  const auto lo = static_cast<std::size_t>(std::floor(position));
-  const auto hi = std::min(lo + 1, values.size() - 1);
-  return values[lo] + (position - static_cast<double>(lo)) * (values[hi] - values[lo]);
-}
-
-template <typename Field>
-std::vector<double> PerCondition(const mdgps::IterationReport& report, Field field) {
-  std::vector<double> values;
-  for (const auto& c : report.conditions) values.push_back(field(c));
-  return values;
-}
 
 double Mean(const std::vector<double>& v) {
   double sum = 0;
@@ -47,85 +24,7 @@ double Mean(const std::vector<double>& v) {
 }  // namespace
 
 std::string IterationJson(const mdgps::IterationReport& report) {
-  JsonWriter json;
-  json.BeginObject();
-  json.Key("iteration").Int(report.iteration);
-  json.Key("sampler").String(ShortSampler(report.sampler));
-  json.Key("anchor").String(ShortAnchor(report.anchor));
-  json.Key("demonstration_cost").Bool(report.demonstration_cost);
-  json.Key("sample_cost").Numbers(report.SampleCosts());
-  json.Key("sample_unstable").Int(report.unstable_count);
-  json.Key("sample_distance").BeginArray();
-  for (const auto& c : report.conditions)
-    for (Eigen::Index n = 0; n < c.sample_distances.rows(); ++n)
-      json.Numbers(Eigen::VectorXd(c.sample_distances.row(n).transpose()));
-  json.EndArray();
-
-  int policy_unstable = 0;
-  json.Key("policy_cost").BeginArray();
-  for (const auto& c : report.conditions) {
-    json.Number(c.policy.cost);
-    policy_unstable += c.policy.unstable ? 1 : 0;
-  }
-  json.EndArray();
-  json.Key("policy_unstable").Int(policy_unstable);
-  json.Key("policy_distance").BeginArray();
-  for (const auto& c : report.conditions) json.Numbers(c.policy.distance);
-  json.EndArray();
-
-  int test_unstable = 0;
-  json.Key("test_cost").BeginArray();
-  for (const auto& e : report.test) {
-    json.Number(e.cost);
-    test_unstable += e.unstable ? 1 : 0;
-  }
-  json.EndArray();
-  json.Key("test_unstable").Int(test_unstable);
-  json.Key("test_distance").BeginArray();
-  for (const auto& e : report.test) json.Numbers(e.distance);
-  json.EndArray();
-
-  using C = mdgps::ConditionReport;
-  json.Key("step_mult").Numbers(PerCondition(report, [](const C& c) { return c.step_mult; }));
-  json.Key("epsilon").Numbers(PerCondition(report, [](const C& c) { return c.epsilon; }));
-  json.Key("eta").Numbers(PerCondition(report, [](const C& c) { return c.eta; }));
-  json.Key("kl").Numbers(PerCondition(report, [](const C& c) { return c.kl; }));
-  json.Key("predicted_improvement")
-      .Numbers(PerCondition(report, [](const C& c) { return c.predicted_improvement; }));
-  json.Key("actual_improvement")
-      .Numbers(PerCondition(report, [](const C& c) { return c.actual_improvement; }));
-  json.Key("predicted_cost")
-      .Numbers(PerCondition(report, [](const C& c) { return c.predicted_cost; }));
-  json.Key("dual_converged").BeginArray();
-  for (const auto& c : report.conditions) json.Bool(c.dual_converged);
-  json.EndArray();
-  json.Key("dual_iterations").BeginArray();
-  for (const auto& c : report.conditions) json.Int(c.dual_iterations);
-  json.EndArray();
-  json.Key("pd_fixes").BeginArray();
-  for (const auto& c : report.conditions) json.Int(c.pd_fixes);
-  json.EndArray();
-  json.Key("dynamics_repairs").BeginArray();
-  for (const auto& c : report.conditions) json.Int(c.dynamics_repairs);
-  json.EndArray();
-  json.Key("c_step_status").BeginArray();
-  for (const auto& c : report.conditions) json.String(c.c_step_status);
-  json.EndArray();
-
-  json.Key("s_step").Bool(report.s_step);
-  json.Key("catch_up_s_step").Bool(report.catch_up_s_step);
-  json.Key("policy_variance").BeginArray();
-  for (Eigen::Index j = 0; j < report.policy_variance.size(); ++j) json.Number(report.policy_variance(j));
-  json.EndArray();
-  json.Key("s_step_loss_before").Number(report.s_step ? report.s_step_loss_before : std::nan(""));
-  json.Key("s_step_loss_after").Number(report.s_step ? report.s_step_loss_after : std::nan(""));
-  json.Key("seconds").BeginObject();
-  for (int p = 0; p < mdgps::kNumPhases; ++p) {
-    json.Key(mdgps::PhaseName(static_cast<mdgps::Phase>(p))).Number(report.seconds[p]);
-  }
-  json.EndObject();
-  json.EndObject();
-  return json.str();
+  return results::IterationJson(results::ToIterationResult(report));
 }
 
 std::string TableHeader() {
@@ -148,11 +47,11 @@ std::string TableRow(const mdgps::IterationReport& report) {
   double seconds = 0;
   for (double s : report.seconds) seconds += s;
   char range[64];
-  std::snprintf(range, sizeof range, "[%.3e,%.3e]", Quantile(costs, 0.158655),
-                Quantile(costs, 0.841345));
+  std::snprintf(range, sizeof range, "[%.3e,%.3e]", Quantile(costs, kBandLowerQuantile),
+                Quantile(costs, kBandUpperQuantile));
   char line[256];
   std::snprintf(line, sizeof line, "%4d %-6s %-6s %10.4e %21s %4d %10.4e %7.3f %9.3e %6.3f %7.2f",
-                report.iteration, ShortSampler(report.sampler), ShortAnchor(report.anchor),
+                report.iteration, mdgps::SamplerKindName(report.sampler), mdgps::AnchorKindName(report.anchor),
                 Quantile(costs, 0.5), range, report.unstable_count, Quantile(policy_costs, 0.5),
                 Mean(mults), Mean(etas), Mean(kl_ratio), seconds);
   return line;

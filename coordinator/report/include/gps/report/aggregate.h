@@ -5,11 +5,8 @@
 // percentile-bootstrap interval, distance-against-time bands, and "first iteration at which the
 // median reaches a cost level" with the environment samples spent until then.
 //
-// Quantile definition (used everywhere here): Hyndman & Fan (1996) type 7, the default of R and
-// NumPy. For n sorted values x_0 <= ... <= x_{n-1} and probability p in [0, 1]:
-//   h = (n - 1) p,  Q(p) = x_floor(h) + (h - floor(h)) (x_floor(h)+1 - x_floor(h)).
-// The band is [Q(kBandLowerQuantile), Q(kBandUpperQuantile)], the central 68.27 % interval
-// (Φ(−1), Φ(1) of a standard normal: ±1 σ), the median Q(0.5).
+// Quantiles: Hyndman & Fan type 7 (gps/base/statistics.h, the one definition); the band is the
+// central 68.27 % interval [Q(kBandLowerQuantile), Q(kBandUpperQuantile)], the median Q(0.5).
 //
 // NaN values are dropped before any statistic (and counted); +inf sorts last and is kept.
 
@@ -18,16 +15,13 @@
 #include <string>
 #include <vector>
 
+#include "gps/base/statistics.h"
+
 namespace gps::report {
 
-/// Lower end of the central 68.27 % interval: Φ(−1).
-inline constexpr double kBandLowerQuantile = 0.158655;
-/// Upper end of the central 68.27 % interval: Φ(1).
-inline constexpr double kBandUpperQuantile = 0.841345;
-
-/// Hyndman–Fan type-7 quantile of `sorted` (ascending, no NaN) at p in [0, 1].
-/// REQUIRES: !sorted.empty(), 0 <= p <= 1.
-double QuantileOfSorted(const std::vector<double>& sorted, double p);
+using ::gps::kBandLowerQuantile;
+using ::gps::kBandUpperQuantile;
+using ::gps::QuantileOfSorted;
 
 /// Median and central 68.27 % band of a set of values.
 struct Band {
@@ -73,18 +67,19 @@ SeedMedianInterval BootstrapSeedMedian(const std::vector<double>& seed_medians,
 
 // ---- Per-experiment input ----------------------------------------------------------------------
 
-/// One MD-GPS iteration of one seed (what the store keeps for the completing attempt).
+/// One MD-GPS iteration of one seed (what the store keeps for the completing attempt), under the
+/// names of store::IterationRecord and farm.IterationResult.
 struct IterationData {
   int iteration = 0;                 ///< 1-based
-  std::vector<double> sample_costs;  ///< M·N trajectory costs of the samples, condition-major
+  std::vector<double> sample_cost;  ///< M·N trajectory costs of the samples, condition-major
   int sample_unstable = 0;           ///< how many of those trajectories were unstable
   /// Target distance [m] of sampled trajectories against time step t = 0..T−1 (any subset of the
   /// M·N samples; curves may differ in length).
-  std::vector<std::vector<double>> sample_distances_m;
-  std::vector<double> policy_costs;  ///< global policy (noise-free), one per training condition
-  int policy_unstable = 0;           ///< unstable ones among policy_costs
-  std::vector<double> test_costs;    ///< global policy on the held-out conditions
-  int test_unstable = -1;            ///< unstable ones among test_costs; −1 = not reported
+  std::vector<std::vector<double>> sample_distance;
+  std::vector<double> policy_cost;  ///< global policy (noise-free), one per training condition
+  int policy_unstable = 0;           ///< unstable ones among policy_cost
+  std::vector<double> test_cost;    ///< global policy on the held-out conditions
+  int test_unstable = -1;            ///< unstable ones among test_cost; −1 = not reported
 };
 
 /// One seed's run (one completed job).

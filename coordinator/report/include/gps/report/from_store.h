@@ -20,14 +20,14 @@ namespace gps::report {
 inline IterationData FromStoreRecord(const store::IterationRecord& record) {
   IterationData data;
   data.iteration = record.iteration;
-  data.sample_costs = record.sample_cost;
+  data.sample_cost = record.sample_cost;
   data.sample_unstable = record.sample_unstable;
-  data.policy_costs = record.policy_cost;
+  data.policy_cost = record.policy_cost;
   data.policy_unstable = record.policy_unstable;
-  data.test_costs = record.test_cost;
+  data.test_cost = record.test_cost;
   data.test_unstable = record.test_unstable.value_or(-1);
   for (const auto& curve : record.distances) {
-    if (curve.kind == store::TrajectoryKind::kSample) data.sample_distances_m.push_back(curve.distances_m);
+    if (curve.kind == store::TrajectoryKind::kSample) data.sample_distance.push_back(curve.distances_m);
   }
   return data;
 }

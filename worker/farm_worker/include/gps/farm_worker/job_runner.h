@@ -43,8 +43,4 @@ class MdgpsJobRunner final : public JobRunner {
                  const std::function<bool()>& should_stop) override;
 };
 
-/// One iteration's report as the wire message: the keys and values of gps::train::IterationJson
-/// (distances of every sampled, policy and held-out trajectory included).
-farm::IterationResult ToIterationResult(const mdgps::IterationReport& report);
-
 }  // namespace gps::farm_worker

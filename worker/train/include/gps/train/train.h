@@ -27,14 +27,8 @@ struct TrainOptions {
   bool quiet = false;                ///< no table
 };
 
-/// One iteration as a single-line JSON object with the keys: iteration (1-based), sampler and
-/// anchor ("sub" | "global"), demonstration_cost (bool), sample_cost (M·N, condition-major),
-/// sample_unstable (count), sample_distance (M·N arrays of T distances), policy_cost (M),
-/// policy_unstable (count), policy_distance (M × T), test_cost (held-out conditions), test_unstable,
-/// test_distance, step_mult, epsilon, eta, kl, predicted_improvement, actual_improvement,
-/// predicted_cost, dual_converged, dual_iterations, pd_fixes (all arrays, one per condition),
-/// s_step_loss_before/after (null when no S-step ran), seconds (object: phase → wall seconds).
-/// Non-finite numbers are written as null.
+/// One iteration as the single-line JSON object of --jsonl: gps::results::IterationJson of the
+/// report's wire message (the keys are listed there).
 std::string IterationJson(const mdgps::IterationReport& report);
 
 /// The table header and one row (iteration, sampler, anchor, median and central 68 % range of the

@@ -1,6 +1,6 @@
 #pragma once
 
-// A minimal streaming JSON writer for the per-iteration lines of `train --jsonl`: objects, arrays,
+// A minimal streaming JSON writer for the per-iteration lines of `gpsfarm train --jsonl`: objects, arrays,
 // strings, integers, booleans and doubles (%.17g, so values round-trip; non-finite → null, which
 // JSON has no number for). Commas are placed automatically.
 
@@ -11,7 +11,7 @@
 
 #include <Eigen/Core>
 
-namespace gps::train {
+namespace gps::results {
 
 class JsonWriter {
  public:
@@ -40,6 +40,11 @@ class JsonWriter {
   JsonWriter& Bool(bool value) {
     Separate();
     text_ += value ? "true" : "false";
+    return *this;
+  }
+  JsonWriter& Null() {
+    Separate();
+    text_ += "null";
     return *this;
   }
   JsonWriter& Number(double value) {
@@ -115,4 +120,4 @@ class JsonWriter {
   bool after_key_ = false;
 };
 
-}  // namespace gps::train
+}  // namespace gps::results
