@@ -5,5 +5,5 @@
 find_package(cppzmq REQUIRED)
 gps_add_library(farm
   SOURCES src/wire.cc src/curve.cc src/keys_command.cc
-  PUBLIC_DEPS gps::proto
-  PRIVATE_DEPS gps::base cppzmq CLI11::CLI11)
+  PUBLIC_DEPS gps::proto gps::base
+  PRIVATE_DEPS cppzmq CLI11::CLI11)

@@ -20,6 +20,12 @@
 namespace gps::farm {
 namespace {
 
+// The status as the pair (ok, message) the assertions below read.
+bool Check(const Status& status, std::string* why) {
+  *why = status.message();
+  return status.ok();
+}
+
 namespace fs = std::filesystem;
 
 std::string ReadAll(const fs::path& path) {
@@ -94,7 +100,7 @@ TEST_F(CurveKeys, KeysCommandWritesASecretOnlyTheOwnerCanReadAndItsPublicKey) {
   // The .pub is the public key of the .key.
   CurveKeyPair loaded;
   std::string why;
-  ASSERT_TRUE(LoadSecretKeyFile(secret.string(), &loaded, &why)) << why;
+  ASSERT_TRUE(Check(LoadSecretKeyFile(secret.string(), &loaded), &why)) << why;
   EXPECT_EQ(loaded.secret_key, secret_text.substr(0, 40));
   EXPECT_EQ(loaded.public_key, public_text.substr(0, 40));
 
@@ -104,7 +110,7 @@ TEST_F(CurveKeys, KeysCommandWritesASecretOnlyTheOwnerCanReadAndItsPublicKey) {
   ASSERT_EQ(RunKeysCommand({"--out", out.string(), "--name", "worker-1", "--force"}), 0);
   EXPECT_NE(ReadAll(secret), secret_text);
   EXPECT_EQ(ModeOf(secret), 0600u);
-  ASSERT_TRUE(LoadSecretKeyFile(secret.string(), &loaded, &why)) << why;
+  ASSERT_TRUE(Check(LoadSecretKeyFile(secret.string(), &loaded), &why)) << why;
   EXPECT_EQ(loaded.public_key + "\n", ReadAll(pub));
   EXPECT_FALSE(fs::exists(out / "worker-1.key.tmp"));
 }
@@ -112,30 +118,30 @@ TEST_F(CurveKeys, KeysCommandWritesASecretOnlyTheOwnerCanReadAndItsPublicKey) {
 TEST_F(CurveKeys, SecretKeyLoadingRefusesOpenModesMismatchedPublicKeysAndGarbage) {
   const CurveKeyPair keys = GenerateCurveKeyPair();
   std::string why;
-  ASSERT_TRUE(WriteKeyPair(dir_.string(), "c", keys, false, &why)) << why;
+  ASSERT_TRUE(Check(WriteKeyPair(dir_.string(), "c", keys, false), &why)) << why;
   const fs::path secret = dir_ / "c.key";
   CurveKeyPair loaded;
 
   ASSERT_EQ(::chmod(secret.c_str(), 0644), 0);
-  EXPECT_FALSE(LoadSecretKeyFile(secret.string(), &loaded, &why));
+  EXPECT_FALSE(Check(LoadSecretKeyFile(secret.string(), &loaded), &why));
   EXPECT_NE(why.find("chmod 600"), std::string::npos) << why;
   EXPECT_NE(why.find("0644"), std::string::npos) << why;
   ASSERT_EQ(::chmod(secret.c_str(), 0600), 0);
-  ASSERT_TRUE(LoadSecretKeyFile(secret.string(), &loaded, &why)) << why;
+  ASSERT_TRUE(Check(LoadSecretKeyFile(secret.string(), &loaded), &why)) << why;
 
   std::ofstream(dir_ / "c.pub") << GenerateCurveKeyPair().public_key << "\n";
-  EXPECT_FALSE(LoadSecretKeyFile(secret.string(), &loaded, &why));
+  EXPECT_FALSE(Check(LoadSecretKeyFile(secret.string(), &loaded), &why));
   EXPECT_NE(why.find("is not the public key of"), std::string::npos) << why;
   fs::remove(dir_ / "c.pub");  // without a .pub the public key is derived
-  ASSERT_TRUE(LoadSecretKeyFile(secret.string(), &loaded, &why)) << why;
+  ASSERT_TRUE(Check(LoadSecretKeyFile(secret.string(), &loaded), &why)) << why;
   EXPECT_EQ(loaded.public_key, keys.public_key);
 
   const fs::path garbage = dir_ / "g.key";
   std::ofstream(garbage) << "# comment\n\nnot-a-key\n";
   ASSERT_EQ(::chmod(garbage.c_str(), 0600), 0);
-  EXPECT_FALSE(LoadSecretKeyFile(garbage.string(), &loaded, &why));
+  EXPECT_FALSE(Check(LoadSecretKeyFile(garbage.string(), &loaded), &why));
   EXPECT_NE(why.find("line 3"), std::string::npos) << why;
-  EXPECT_FALSE(LoadSecretKeyFile((dir_ / "missing.key").string(), &loaded, &why));
+  EXPECT_FALSE(Check(LoadSecretKeyFile((dir_ / "missing.key").string(), &loaded), &why));
 }
 
 TEST_F(CurveKeys, AllowListsFromADirectoryOrAListFile) {
@@ -148,7 +154,7 @@ TEST_F(CurveKeys, AllowListsFromADirectoryOrAListFile) {
   std::ofstream(allow / "notes.txt") << c.public_key << "\n";  // not a .pub: ignored
   std::vector<AllowedKey> keys;
   std::string why;
-  ASSERT_TRUE(LoadAllowList(allow.string(), &keys, &why)) << why;
+  ASSERT_TRUE(Check(LoadAllowList(allow.string(), &keys), &why)) << why;
   ASSERT_EQ(keys.size(), 2u);
   EXPECT_EQ(keys[0].public_key, a.public_key);
   EXPECT_EQ(keys[0].name, "alpha");
@@ -159,37 +165,37 @@ TEST_F(CurveKeys, AllowListsFromADirectoryOrAListFile) {
   std::ofstream(list) << "# admitted workers\n"
                       << a.public_key << " gpu-box\n\n"
                       << c.public_key << "\n";
-  ASSERT_TRUE(LoadAllowList(list.string(), &keys, &why)) << why;
+  ASSERT_TRUE(Check(LoadAllowList(list.string(), &keys), &why)) << why;
   ASSERT_EQ(keys.size(), 2u);
   EXPECT_EQ(keys[0].name, "gpu-box");
   EXPECT_EQ(keys[1].public_key, c.public_key);
   EXPECT_EQ(keys[1].name, c.public_key);
 
   std::ofstream(list, std::ios::app) << "tooshort\n";
-  EXPECT_FALSE(LoadAllowList(list.string(), &keys, &why));
+  EXPECT_FALSE(Check(LoadAllowList(list.string(), &keys), &why));
   EXPECT_NE(why.find("line 5"), std::string::npos) << why;
 
   const fs::path empty = dir_ / "empty";
   fs::create_directories(empty);
-  EXPECT_FALSE(LoadAllowList(empty.string(), &keys, &why));
+  EXPECT_FALSE(Check(LoadAllowList(empty.string(), &keys), &why));
   EXPECT_NE(why.find("admit nobody"), std::string::npos) << why;
-  EXPECT_FALSE(LoadAllowList((dir_ / "missing.txt").string(), &keys, &why));
+  EXPECT_FALSE(Check(LoadAllowList((dir_ / "missing.txt").string(), &keys), &why));
 }
 
 TEST_F(CurveKeys, ClientKeysNeedBothFilesOrNeither) {
   CurveClientKeys keys;
   std::string why;
-  ASSERT_TRUE(LoadCurveClientKeys("", "", &keys, &why));
+  ASSERT_TRUE(Check(LoadCurveClientKeys("", "", &keys), &why));
   EXPECT_FALSE(keys.enabled());
   const CurveKeyPair own = GenerateCurveKeyPair(), server = GenerateCurveKeyPair();
-  ASSERT_TRUE(WriteKeyPair(dir_.string(), "own", own, false, &why)) << why;
-  ASSERT_TRUE(WriteKeyPair(dir_.string(), "server", server, false, &why)) << why;
+  ASSERT_TRUE(Check(WriteKeyPair(dir_.string(), "own", own, false), &why)) << why;
+  ASSERT_TRUE(Check(WriteKeyPair(dir_.string(), "server", server, false), &why)) << why;
   const std::string own_key = (dir_ / "own.key").string();
   const std::string server_pub = (dir_ / "server.pub").string();
-  EXPECT_FALSE(LoadCurveClientKeys(own_key, "", &keys, &why));
+  EXPECT_FALSE(Check(LoadCurveClientKeys(own_key, "", &keys), &why));
   EXPECT_NE(why.find("--server-key"), std::string::npos) << why;
-  EXPECT_FALSE(LoadCurveClientKeys("", server_pub, &keys, &why));
-  ASSERT_TRUE(LoadCurveClientKeys(own_key, server_pub, &keys, &why)) << why;
+  EXPECT_FALSE(Check(LoadCurveClientKeys("", server_pub, &keys), &why));
+  ASSERT_TRUE(Check(LoadCurveClientKeys(own_key, server_pub, &keys), &why)) << why;
   EXPECT_TRUE(keys.enabled());
   EXPECT_EQ(keys.public_key, own.public_key);
   EXPECT_EQ(keys.secret_key, own.secret_key);

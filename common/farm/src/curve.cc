@@ -45,46 +45,41 @@ std::vector<KeyLine> KeyLines(const std::string& text) {
   return out;
 }
 
-bool ReadText(const std::string& path, std::string* text, std::string* why) {
+Status ReadText(const std::string& path, std::string* text) {
   std::ifstream file(path, std::ios::binary);
   if (!file) {
-    *why = "cannot read '" + path + "'";
-    return false;
+    return Status::IoError("cannot read '" + path + "'");
   }
   std::ostringstream s;
   s << file.rdbuf();
   *text = s.str();
-  return true;
+  return Status::Ok();
 }
 
 // The first key of a key file, validated.
-bool ReadFirstKey(const std::string& path, std::string* key, std::string* why) {
+Status ReadFirstKey(const std::string& path, std::string* key) {
   std::string text;
-  if (!ReadText(path, &text, why)) return false;
+  if (Status s = ReadText(path, &text); !s.ok()) return s;
   const std::vector<KeyLine> lines = KeyLines(text);
   if (lines.empty()) {
-    *why = "'" + path + "' holds no key";
-    return false;
+    return Status::InvalidArgument("'" + path + "' holds no key");
   }
   if (!IsZ85Key(lines.front().words.front())) {
-    *why = "'" + path + "' line " + std::to_string(lines.front().line) + ": not a " +
-           std::to_string(kZ85KeyLength) + "-character Z85 CURVE key";
-    return false;
+    return Status::InvalidArgument("'" + path + "' line " + std::to_string(lines.front().line) + ": not a " +
+           std::to_string(kZ85KeyLength) + "-character Z85 CURVE key");
   }
   *key = lines.front().words.front();
-  return true;
+  return Status::Ok();
 }
 
 // Writes `text` to `path` through a temporary file created with `mode` (so the secret is never
 // readable by others, whatever the umask), then renames it into place.
-bool WriteFileWithMode(const fs::path& path, const std::string& text, mode_t mode,
-                       std::string* why) {
+Status WriteFileWithMode(const fs::path& path, const std::string& text, mode_t mode) {
   const fs::path tmp = path.string() + ".tmp";
   ::unlink(tmp.c_str());
   const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, mode);
   if (fd < 0) {
-    *why = "cannot create '" + tmp.string() + "': " + std::strerror(errno);
-    return false;
+    return Status::IoError("cannot create '" + tmp.string() + "': " + std::strerror(errno));
   }
   bool ok = ::fchmod(fd, mode) == 0;
   std::size_t written = 0;
@@ -98,31 +93,29 @@ bool WriteFileWithMode(const fs::path& path, const std::string& text, mode_t mod
   const int saved_errno = errno;
   ok = ::close(fd) == 0 && ok;
   if (!ok || ::rename(tmp.c_str(), path.c_str()) != 0) {
-    *why = "cannot write '" + path.string() + "': " + std::strerror(ok ? errno : saved_errno);
+    const std::string reason = std::strerror(ok ? errno : saved_errno);
     ::unlink(tmp.c_str());
-    return false;
+    return Status::IoError("cannot write '" + path.string() + "': " + reason);
   }
-  return true;
+  return Status::Ok();
 }
 
 // The name a `*.pub` file gives its keys: the file name without ".pub".
 std::string StemOf(const fs::path& path) { return path.stem().string(); }
 
-bool AddListFile(const fs::path& path, bool named_by_file, std::vector<AllowedKey>* out,
-                 std::string* why) {
+Status AddListFile(const fs::path& path, bool named_by_file, std::vector<AllowedKey>* out) {
   std::string text;
-  if (!ReadText(path.string(), &text, why)) return false;
+  if (Status s = ReadText(path.string(), &text); !s.ok()) return s;
   for (const KeyLine& line : KeyLines(text)) {
     const std::string& key = line.words.front();
     if (!IsZ85Key(key)) {
-      *why = "allow-list '" + path.string() + "' line " + std::to_string(line.line) + ": '" + key +
-             "' is not a " + std::to_string(kZ85KeyLength) + "-character Z85 CURVE key";
-      return false;
+      return Status::InvalidArgument("allow-list '" + path.string() + "' line " + std::to_string(line.line) + ": '" + key +
+             "' is not a " + std::to_string(kZ85KeyLength) + "-character Z85 CURVE key");
     }
     std::string name = line.words.size() > 1 ? line.words[1] : named_by_file ? StemOf(path) : key;
     out->push_back({key, std::move(name)});
   }
-  return true;
+  return Status::Ok();
 }
 
 }  // namespace
@@ -143,58 +136,51 @@ bool IsZ85Key(const std::string& key) {
   return zmq_z85_decode(decoded, key.c_str()) != nullptr;
 }
 
-bool WriteKeyPair(const std::string& dir, const std::string& name, const CurveKeyPair& keys,
-                  bool overwrite, std::string* why) {
+Status WriteKeyPair(const std::string& dir, const std::string& name, const CurveKeyPair& keys,
+                  bool overwrite) {
   if (name.empty() || name.front() == '.' || name.find('/') != std::string::npos) {
-    *why = "key name '" + name + "': must be non-empty, without '/', not starting with '.'";
-    return false;
+    return Status::InvalidArgument("key name '" + name + "': must be non-empty, without '/', not starting with '.'");
   }
   if (!IsZ85Key(keys.public_key) || !IsZ85Key(keys.secret_key)) {
-    *why = "not a Z85 key pair";
-    return false;
+    return Status::InvalidArgument("not a Z85 key pair");
   }
   std::error_code error;
   fs::create_directories(dir, error);
   if (error) {
-    *why = "cannot create directory '" + dir + "': " + error.message();
-    return false;
+    return Status::IoError("cannot create directory '" + dir + "': " + error.message());
   }
   const fs::path secret_path = fs::path(dir) / (name + ".key");
   const fs::path public_path = fs::path(dir) / (name + ".pub");
   if (!overwrite) {
     for (const fs::path& p : {secret_path, public_path}) {
       if (fs::exists(p)) {
-        *why = "'" + p.string() +
+        return Status::InvalidArgument("'" + p.string() +
                "' exists; pass --force to replace it (peers holding the old "
-               "public key will be refused)";
-        return false;
+               "public key will be refused)");
       }
     }
   }
-  return WriteFileWithMode(secret_path, keys.secret_key + "\n", 0600, why) &&
-         WriteFileWithMode(public_path, keys.public_key + "\n", 0644, why);
+  if (Status s = WriteFileWithMode(secret_path, keys.secret_key + "\n", 0600); !s.ok()) return s;
+  return WriteFileWithMode(public_path, keys.public_key + "\n", 0644);
 }
 
-bool LoadSecretKeyFile(const std::string& path, CurveKeyPair* out, std::string* why) {
+Status LoadSecretKeyFile(const std::string& path, CurveKeyPair* out) {
   struct stat st {};
   if (::stat(path.c_str(), &st) != 0) {
-    *why = "cannot read secret key file '" + path + "': " + std::strerror(errno);
-    return false;
+    return Status::IoError("cannot read secret key file '" + path + "': " + std::strerror(errno));
   }
   if ((st.st_mode & 077) != 0) {
     char mode[8];
     std::snprintf(mode, sizeof mode, "%04o", static_cast<unsigned>(st.st_mode & 07777));
-    *why = "secret key file '" + path + "' is accessible by group or others (mode " + mode +
-           "): run chmod 600 '" + path + "'";
-    return false;
+    return Status::InvalidArgument("secret key file '" + path + "' is accessible by group or others (mode " + mode +
+           "): run chmod 600 '" + path + "'");
   }
   CurveKeyPair keys;
-  if (!ReadFirstKey(path, &keys.secret_key, why)) return false;
+  if (Status s = ReadFirstKey(path, &keys.secret_key); !s.ok()) return s;
   char public_key[kZ85KeyLength + 1] = {};
   if (zmq_curve_public(public_key, keys.secret_key.c_str()) != 0) {
-    *why = std::string("zmq_curve_public failed (libzmq without CURVE?): ") +
-           zmq_strerror(zmq_errno());
-    return false;
+    return Status::IoError(std::string("zmq_curve_public failed (libzmq without CURVE?): ") +
+           zmq_strerror(zmq_errno()));
   }
   keys.public_key = public_key;
   fs::path beside(path);
@@ -202,22 +188,21 @@ bool LoadSecretKeyFile(const std::string& path, CurveKeyPair* out, std::string* 
     beside.replace_extension(".pub");
     std::string stored;
     if (fs::exists(beside)) {
-      if (!ReadFirstKey(beside.string(), &stored, why)) return false;
+      if (Status s = ReadFirstKey(beside.string(), &stored); !s.ok()) return s;
       if (stored != keys.public_key) {
-        *why = "'" + beside.string() + "' is not the public key of '" + path + "'";
-        return false;
+        return Status::InvalidArgument("'" + beside.string() + "' is not the public key of '" + path + "'");
       }
     }
   }
   *out = std::move(keys);
-  return true;
+  return Status::Ok();
 }
 
-bool LoadPublicKeyFile(const std::string& path, std::string* key, std::string* why) {
-  return ReadFirstKey(path, key, why);
+Status LoadPublicKeyFile(const std::string& path, std::string* key) {
+  return ReadFirstKey(path, key);
 }
 
-bool LoadAllowList(const std::string& path, std::vector<AllowedKey>* out, std::string* why) {
+Status LoadAllowList(const std::string& path, std::vector<AllowedKey>* out) {
   std::vector<AllowedKey> keys;
   std::error_code error;
   if (fs::is_directory(path, error)) {
@@ -227,42 +212,38 @@ bool LoadAllowList(const std::string& path, std::vector<AllowedKey>* out, std::s
         files.push_back(entry.path());
     }
     if (error) {
-      *why = "cannot list allow-list directory '" + path + "': " + error.message();
-      return false;
+      return Status::IoError("cannot list allow-list directory '" + path + "': " + error.message());
     }
     std::sort(files.begin(), files.end());  // a stable order for the log
     for (const fs::path& file : files) {
-      if (!AddListFile(file, /*named_by_file=*/true, &keys, why)) return false;
+      if (Status s = AddListFile(file, /*named_by_file=*/true, &keys); !s.ok()) return s;
     }
-  } else if (!AddListFile(path, /*named_by_file=*/false, &keys, why)) {
-    return false;
+  } else if (Status s = AddListFile(path, /*named_by_file=*/false, &keys); !s.ok()) {
+    return s;
   }
   if (keys.empty()) {
-    *why = "allow-list '" + path + "' holds no public key: it would admit nobody";
-    return false;
+    return Status::InvalidArgument("allow-list '" + path + "' holds no public key: it would admit nobody");
   }
   *out = std::move(keys);
-  return true;
+  return Status::Ok();
 }
 
-bool LoadCurveClientKeys(const std::string& secret_file, const std::string& server_key_file,
-                         CurveClientKeys* out, std::string* why) {
+Status LoadCurveClientKeys(const std::string& secret_file, const std::string& server_key_file,
+                         CurveClientKeys* out) {
   *out = CurveClientKeys{};
-  if (secret_file.empty() && server_key_file.empty()) return true;
+  if (secret_file.empty() && server_key_file.empty()) return Status::Ok();
   if (secret_file.empty() || server_key_file.empty()) {
-    *why =
-        "CURVE needs both --curve-secret (own key pair) and --server-key (the coordinator's "
-        "public key)";
-    return false;
+    return Status::InvalidArgument("CURVE needs both --curve-secret (own key pair) and --server-key (the coordinator's "
+        "public key)");
   }
   CurveKeyPair own;
-  if (!LoadSecretKeyFile(secret_file, &own, why)) return false;
+  if (Status s = LoadSecretKeyFile(secret_file, &own); !s.ok()) return s;
   std::string server;
-  if (!LoadPublicKeyFile(server_key_file, &server, why)) return false;
+  if (Status s = LoadPublicKeyFile(server_key_file, &server); !s.ok()) return s;
   out->public_key = own.public_key;
   out->secret_key = own.secret_key;
   out->server_key = server;
-  return true;
+  return Status::Ok();
 }
 
 void ApplyCurveClient(void* socket, const CurveClientKeys& keys) {

@@ -37,7 +37,6 @@ void AddKeysCommand(CLI::App& app, int* exit_code) {
   command->add_flag("--force", force, "Replace existing key files");
   command->callback([exit_code] {
     const std::string stem = name.empty() ? HostName() : name;
-    std::string why;
     CurveKeyPair keys;
     try {
       keys = GenerateCurveKeyPair();
@@ -46,8 +45,8 @@ void AddKeysCommand(CLI::App& app, int* exit_code) {
       *exit_code = kExitUsage;
       return;
     }
-    if (!WriteKeyPair(out_dir, stem, keys, force, &why)) {
-      std::cerr << "gpsfarm keys: " << why << '\n';
+    if (const Status s = WriteKeyPair(out_dir, stem, keys, force); !s.ok()) {
+      std::cerr << "gpsfarm keys: " << s.message() << '\n';
       *exit_code = kExitUsage;
       return;
     }

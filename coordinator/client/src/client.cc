@@ -79,12 +79,10 @@ namespace {
 // The CURVE keys of a client command's options; false (with one line on `err`) if unusable.
 bool LoadKeys(const ClientOptions& options, const char* command, farm::CurveClientKeys* keys,
               std::ostream& err) {
-  std::string why;
-  if (farm::LoadCurveClientKeys(options.curve_secret_file, options.server_key_file, keys, &why)) {
-    return true;
-  }
-  err << "gpsfarm " << command << ": " << why << '\n';
-  return false;
+  const Status loaded =
+      farm::LoadCurveClientKeys(options.curve_secret_file, options.server_key_file, keys);
+  if (!loaded.ok()) err << "gpsfarm " << command << ": " << loaded.message() << '\n';
+  return loaded.ok();
 }
 
 }  // namespace

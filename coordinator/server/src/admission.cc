@@ -13,12 +13,9 @@ namespace gps::server::internal {
 
 Status LoadAdmission(const CoordinatorOptions& options, CurveServerKeys* out) {
   *out = CurveServerKeys{};
-  std::string why;
   if (!options.curve_secret_file.empty()) {
-    if (!farm::LoadSecretKeyFile(options.curve_secret_file, &out->own, &why) ||
-        !farm::LoadAllowList(options.allow_path, &out->allowed, &why)) {
-      return Status::InvalidArgument(why);
-    }
+    if (Status s = farm::LoadSecretKeyFile(options.curve_secret_file, &out->own); !s.ok()) return s;
+    if (Status s = farm::LoadAllowList(options.allow_path, &out->allowed); !s.ok()) return s;
     if (options.insecure) Log()->info("--insecure has no effect: CURVE keys are configured");
   } else if (!farm::IsLoopbackEndpoint(options.bind)) {
     if (!options.insecure) {
@@ -138,10 +135,9 @@ void Coordinator::ReloadAllowList() {
     return;
   }
   std::vector<farm::AllowedKey> allowed;
-  std::string why;
-  if (!farm::LoadAllowList(options_.allow_path, &allowed, &why)) {
+  if (const Status s = farm::LoadAllowList(options_.allow_path, &allowed); !s.ok()) {
     Log()->error("SIGHUP: allow-list {} not reloaded, keeping the {} admitted keys: {}",
-                 options_.allow_path, zap_->admitted_count(), why);
+                 options_.allow_path, zap_->admitted_count(), s.message());
     return;
   }
   const std::size_t before = zap_->admitted_count();

@@ -526,9 +526,10 @@ int RunWorker(const WorkerOptions& options, JobRunner& runner) {
     return kExitUsage;
   }
   farm::CurveClientKeys curve;
-  if (!farm::LoadCurveClientKeys(options.curve_secret_file, options.server_key_file, &curve,
-                                   &why)) {
-    Log()->error("{}", why);
+  if (const Status s =
+          farm::LoadCurveClientKeys(options.curve_secret_file, options.server_key_file, &curve);
+      !s.ok()) {
+    Log()->error("{}", s.message());
     return kExitUsage;
   }
   g_signals.store(0);

@@ -14,6 +14,8 @@
 #include <string>
 #include <vector>
 
+#include "gps/base/status.h"
+
 namespace CLI {
 class App;
 }  // namespace CLI
@@ -38,17 +40,17 @@ bool IsZ85Key(const std::string& key);
 
 /// Writes `dir`/`name`.key (the secret, mode 0600) and `dir`/`name`.pub (the public key, 0644),
 /// creating `dir` if needed. Refuses to replace existing files unless `overwrite`.
-/// Returns false with the reason in `*why`.
-bool WriteKeyPair(const std::string& dir, const std::string& name, const CurveKeyPair& keys,
-                  bool overwrite, std::string* why);
+/// A failure names the file and the reason.
+Status WriteKeyPair(const std::string& dir, const std::string& name, const CurveKeyPair& keys,
+                  bool overwrite);
 
 /// Reads a secret key file and derives its public key (zmq_curve_public). If a `.pub` file with
 /// the same stem lies beside it, it must hold that public key. Refuses files readable by group or
-/// others. Returns false with the reason in `*why`.
-bool LoadSecretKeyFile(const std::string& path, CurveKeyPair* out, std::string* why);
+/// others. A failure names the file and the reason.
+Status LoadSecretKeyFile(const std::string& path, CurveKeyPair* out);
 
-/// Reads a public key file (the first key line). Returns false with the reason in `*why`.
-bool LoadPublicKeyFile(const std::string& path, std::string* key, std::string* why);
+/// Reads a public key file (the first key line). A failure names the file and the reason.
+Status LoadPublicKeyFile(const std::string& path, std::string* key);
 
 /// One admitted peer: its public key and the name it is known by (the ZAP User-Id).
 struct AllowedKey {
@@ -58,8 +60,8 @@ struct AllowedKey {
 
 /// Reads an allow-list: every `*.pub` in directory `path`, or the keys of list file `path`. A
 /// list line without a name is named by its key. Refuses invalid keys and an empty list (a CURVE
-/// server that admits nobody is a configuration error). Returns false with the reason in `*why`.
-bool LoadAllowList(const std::string& path, std::vector<AllowedKey>* out, std::string* why);
+/// server that admits nobody is a configuration error). A failure names the file and the reason.
+Status LoadAllowList(const std::string& path, std::vector<AllowedKey>* out);
 
 /// CURVE keys of a connecting peer (worker or client), Z85 text; all empty means plain TCP.
 struct CurveClientKeys {
@@ -70,9 +72,9 @@ struct CurveClientKeys {
 };
 
 /// Loads `--curve-secret` and `--server-key`: both or neither (neither gives disabled keys).
-/// Returns false with the reason in `*why`.
-bool LoadCurveClientKeys(const std::string& secret_file, const std::string& server_key_file,
-                         CurveClientKeys* out, std::string* why);
+/// A failure names the file and the reason.
+Status LoadCurveClientKeys(const std::string& secret_file, const std::string& server_key_file,
+                         CurveClientKeys* out);
 
 /// Makes `socket` (a zmq socket handle, before connect) a CURVE client with `keys`; nothing if
 /// they are disabled. @throws std::runtime_error if libzmq refuses an option.
