@@ -75,7 +75,8 @@ Rollout RunRollout(const sim::SimplifiedQuadcopter& plant, const PolicyFunction&
 }
 
 double StepCost(const sim::State& x, const Vector3d& target) {
-  // Spec §4: mean over the three axes of the squared position error.
+  // Paper III.A: mean over the three axes of the squared position error (docs/quadcopter.md
+  // "Conditions and cost").
   return (x.segment<3>(sim::StateIndex::kPosition) - target).squaredNorm() / 3.0;
 }
 

@@ -43,7 +43,8 @@ ControllerGains GainsNamed(std::string_view name) {
 Quaterniond FindQuaternion(const Vector3d& u, const Vector3d& v) {
   const double norms = u.norm() * v.norm();
   if (norms == 0.0) return Quaterniond::Identity();
-  // Spec §3 step 3: normalise (‖u‖‖v‖ + u·v, u × v).
+  // Function 1 corrected (docs/quadcopter.md "Demonstrator" step 3): normalise
+  // (‖u‖‖v‖ + u·v, u × v).
   const double w = norms + u.dot(v);
   const Vector3d axis = u.cross(v);
   const double length = std::sqrt(w * w + axis.squaredNorm());
@@ -62,8 +63,8 @@ AxisAngle AxisAngleOf(const Quaterniond& q) {
   const double s = q.vec().norm();
   if (s == 0.0) return result;
   result.axis = q.vec() / s;
-  // = 2 acos(w) for unit q; atan2 keeps full precision at small angles, where the regression of
-  // spec §5 probes the controller.
+  // = 2 acos(w) for unit q; atan2 keeps full precision at small angles, where the gain regression
+  // (docs/quadcopter.md "Sub-policies from demonstrations") probes the controller.
   result.angle_rad = 2.0 * std::atan2(s, q.w());
   return result;
 }
@@ -94,11 +95,13 @@ sim::Action TiltPrioritizedController::Compute(const sim::State& x,
   const Vector3d e_proj(e_b.x(), e_b.y(), 0.0);
   const AxisAngle z_angle = AxisAngleOf(FindQuaternion(Vector3d::UnitX(), e_proj));
   const Vector3d z_error = (z_angle.angle_rad / kPi) * e_proj.norm() * z_angle.axis;
-  // 6. Reference angular acceleration (eq. D.29 with the attitude terms added, spec §3 step 6).
+  // 6. Reference angular acceleration (eq. D.29 with the attitude terms added;
+  // docs/quadcopter.md "Corrections to the thesis").
   const Vector3d omega_dot_ref = -gains_.K_omega.cwiseProduct(omega) +
                                  gains_.K_xy.cwiseProduct(tilt_error) +
                                  gains_.K_z.cwiseProduct(z_error);
-  // 7. Inverse rigid-body dynamics (eq. D.30 with one I, spec §3 step 7).
+  // 7. Inverse rigid-body dynamics (eq. D.30 with one I; docs/quadcopter.md
+  // "Corrections to the thesis").
   const Vector3d& inertia = params_.inertia_kgm2;
   const Vector3d M_ref =
       inertia.cwiseProduct(omega_dot_ref) + omega.cross(inertia.cwiseProduct(omega));

@@ -170,7 +170,8 @@ State SimplifiedQuadcopter::Step(const State& x, const Action& u) const {
     // Stability guard: explicit RK4 on the rotational dynamics diverges once |ω|·h is a few units
     // (an unstable trajectory can spin up to hundreds of rad/s against dt = 0.03). Such a step is
     // split so that |ω|·h ≤ kMaxRateStep; below that (|ω| < 33 rad/s at the defaults, i.e. every
-    // flight that is not tumbling) the integration is exactly the spec's.
+    // flight that is not tumbling) the integration is plain RK4 (docs/quadcopter.md
+    // "Integration").
     const double rate = next.segment<3>(StateIndex::kRate).norm();
     int pieces = 1;
     if (rate * h > kMaxRateStep) {

@@ -1,10 +1,10 @@
 #pragma once
 
-// Demonstrations and demonstration-based sub-policies (spec quadcopter.md §4–§5, thesis paper
-// III.C/III.D, eqs. 18–20): closed-loop rollouts of any policy on the simplified plant, the four
-// kinds of initial sub-policy (high quality, target offset, squiggly, random), the ridge-regression
-// linearisation of a demonstration into a TVLG policy, the seeded initial conditions, and the
-// trajectory cost as reported.
+// Demonstrations and demonstration-based sub-policies (docs/quadcopter.md "Demonstrations" and
+// after; thesis paper III.C/III.D, eqs. 18–20): closed-loop rollouts of any policy on the
+// simplified plant, the four kinds of initial sub-policy (high quality, target offset, squiggly,
+// random), the ridge-regression linearisation of a demonstration into a TVLG policy, the seeded
+// initial conditions, and the trajectory cost as reported.
 //
 // Randomness: every draw comes from a gps::RandomStream(seed, DemoStreamName(purpose, condition,
 // rollout)), so a result depends only on (settings, seed, condition): same seed → same bits.
@@ -24,7 +24,7 @@
 
 namespace gps::control {
 
-/// Horizon of the experiments: T = 80 steps of dt = 0.03 s (spec §4).
+/// Horizon of the experiments: T = 80 steps of dt = 0.03 s (thesis C.1).
 inline constexpr int kDefaultHorizon = 80;
 
 /// A policy: the action u = [F, Mx, My, Mz] it commands at state x and step t (0-based). The plant
@@ -36,7 +36,7 @@ struct Rollout {
   /// (T+1) × 13: row t is x_t, t = 0..T.
   Eigen::MatrixXd X;
   /// T × 4: row t is the commanded action = policy output + injected input noise, i.e. what the
-  /// plant received before its clamp (spec §1: trajectories record the unclamped action).
+  /// plant received before its clamp (docs/quadcopter.md "Input limits": the unclamped action).
   Eigen::MatrixXd U;
   /// T × 4: row t is the policy's unmodified output π(x_t, t) (equal to U without input noise).
   Eigen::MatrixXd U_policy;
@@ -46,7 +46,8 @@ struct Rollout {
   Eigen::Vector3d target = Eigen::Vector3d::Zero();
 
   int T() const { return static_cast<int>(U.rows()); }
-  /// Reported cost: mean over the T steps t = 0..T−1 of ℓ(x_t) (spec §4).
+  /// Reported cost: mean over the T steps t = 0..T−1 of ℓ(x_t) (docs/quadcopter.md
+  /// "Conditions and cost").
   double Cost() const;
   /// Thesis fig. 3: ‖p_t − p*‖ > 6 m at any step t = 0..T−1.
   bool Unstable() const;
@@ -64,7 +65,7 @@ Rollout RunRollout(const sim::SimplifiedQuadcopter& plant, const PolicyFunction&
                    const sim::State& x0, int T, const Eigen::Vector3d& target,
                    const Eigen::Ref<const Eigen::MatrixXd>& input_noise = Eigen::MatrixXd());
 
-/// Per-step cost ℓ(x) = (1/3)‖p − p*‖² (spec §4).
+/// Per-step cost ℓ(x) = (1/3)‖p − p*‖² (paper III.A; docs/quadcopter.md "Conditions and cost").
 double StepCost(const sim::State& x, const Eigen::Vector3d& target);
 /// Mean of ℓ over the rows of `states` (N × 13, one state per row), e.g. TrajectorySamples::X[n].
 double TrajectoryCost(const Eigen::Ref<const Eigen::MatrixXd>& states,
@@ -89,7 +90,7 @@ PolicyFunction ZeroPolicy();
 /// REQUIRES (at call): 0 ≤ t < policy.T().
 PolicyFunction LinearGaussianMeanPolicy(const traj::LinearGaussianPolicy& policy);
 
-// ---- initial conditions (spec §4) -----------------------------------------------------------
+// ---- initial conditions (docs/quadcopter.md "Conditions and cost") --------------------------
 
 /// `count` positions uniform in [−2, 2]³ from RandomStream(seed, stream), x, y, z per position in
 /// order. Streams: "conditions" for the 4 training conditions, "test_conditions" for the 8 held-out
@@ -103,7 +104,7 @@ std::vector<Eigen::Vector3d> InitialPositions(std::uint64_t seed, int count,
 /// random sub-policy).
 std::string DemoStreamName(std::string_view purpose, int condition, int rollout = -1);
 
-// ---- demonstrations (spec §5) ---------------------------------------------------------------
+// ---- demonstrations (docs/quadcopter.md "Demonstrations") -----------------------------------
 
 enum class DemoKind {
   kHighQuality,   ///< the controller in closed loop with the plant
@@ -172,7 +173,8 @@ enum class VarianceScheduleDirection {
   kReversed,  ///< σ_t² = σ² / exp(t δ): shrinks by e^{d_σ} (the text's stated purpose)
 };
 
-/// Settings of the demonstration-based and random sub-policies (spec §5, thesis C.2).
+/// Settings of the demonstration-based and random sub-policies (docs/quadcopter.md "Sub-policies
+/// from demonstrations", thesis C.2).
 struct SubPolicyOptions {
   int regression_rollouts = 40;             ///< noisy rollouts per condition for the regression
   double regression_noise_variance = 1e-2;  ///< input-noise variance of those rollouts

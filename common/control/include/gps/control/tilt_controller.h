@@ -1,7 +1,7 @@
 #pragma once
 
-// The tilt-prioritised nonlinear quaternion controller that generates the demonstrations (spec
-// quadcopter.md §3, thesis appendix D.2, after Mueller's proportional tilt-prioritised control). It
+// The tilt-prioritised nonlinear quaternion controller that generates the demonstrations (docs/quadcopter.md
+// "Demonstrator", thesis appendix D.2, after Mueller's proportional tilt-prioritised control). It
 // maps (state, target position) to [‖F_ref‖, M_ref] for the simplified body model; the plant, not
 // the controller, clamps the input. Everything here is fixed-size Eigen and does not allocate.
 
@@ -23,7 +23,7 @@ struct ControllerGains {
   Eigen::Vector3d K_z;      ///< z-angle gain, rad/s² per unit of normalised angle ρ/π
 
   /// Thesis table D.2. Its K_ω,z·dt ≈ 147 at dt = 0.03, so the yaw-rate loop is unstable in
-  /// discrete time and chatters at the |Mz| clamp (spec §3, last paragraph); this is the default.
+  /// discrete time and chatters at the |Mz| clamp (docs/quadcopter.md "Gain sets").
   static ControllerGains Thesis();
   /// Table D.2 with the yaw loop retuned to be stable at dt = 0.03 with about the same slow yaw
   /// time constant (≈ 2.2 s); see the derivation next to its definition.
@@ -35,13 +35,13 @@ struct ControllerGains {
 ControllerGains GainsNamed(std::string_view name);
 
 /// The shortest-arc unit quaternion q with R(q) u ∥ v, same direction: the normalised
-/// (‖u‖‖v‖ + u·v, u × v) (spec §3 step 3; the thesis's Function 1 lost the vector part). For
+/// (‖u‖‖v‖ + u·v, u × v) (docs/quadcopter.md "Demonstrator" step 3; the thesis's Function 1 lost the vector part). For
 /// opposite vectors it is a half turn about an axis normal to u (u × e_k, e_k the basis vector
 /// least aligned with u, lowest index on ties, so u = e_x gives the z axis). Identity if u or v is
 /// 0.
 Eigen::Quaterniond FindQuaternion(const Eigen::Vector3d& u, const Eigen::Vector3d& v);
 
-/// Axis–angle form of a unit quaternion (spec §3 step 4): angle = 2 acos(w) in [0, 2π] (computed
+/// Axis–angle form of a unit quaternion (docs/quadcopter.md "Demonstrator" step 4): angle = 2 acos(w) in [0, 2π] (computed
 /// as 2 atan2(‖(x,y,z)‖, w), equal for unit q and exact at small angles), axis = (x,y,z)/‖(x,y,z)‖;
 /// both zero when the vector part is zero.
 struct AxisAngle {
@@ -50,7 +50,7 @@ struct AxisAngle {
 };
 AxisAngle AxisAngleOf(const Eigen::Quaterniond& q);
 
-/// The demonstrator (spec §3 steps 1–8). Immutable; one instance serves many threads.
+/// The demonstrator (docs/quadcopter.md "Demonstrator", steps 1–8). Immutable; one instance serves many threads.
 class TiltPrioritizedController {
  public:
   TiltPrioritizedController(const ControllerGains& gains, const sim::QuadcopterParams& params);

@@ -1,6 +1,6 @@
 #pragma once
 
-// The simplified quadcopter body model every experiment uses (spec quadcopter.md §1, thesis
+// The simplified quadcopter body model every experiment uses (docs/quadcopter.md, thesis
 // appendix D.2.1): 13 states, input [F, Mx, My, Mz] clamped by magnitude, RK4 with the input held
 // over the control period. Everything here is a pure function of (state, input); no allocation.
 

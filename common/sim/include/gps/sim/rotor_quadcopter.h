@@ -1,6 +1,6 @@
 #pragma once
 
-// The full rotor quadcopter (spec quadcopter.md §2, thesis appendix D.1, eqs. D.1–D.16) and the
+// The full rotor quadcopter (docs/quadcopter.md "Rotor model", thesis app. D.1, eqs. D.1–D.16) and the
 // motor-level controller of eqs. D.31–D.34 that lets it be driven by the simplified model's input
 // [F, Mx, My, Mz]. It exists to check the simplification of thesis D.2.1: driven this way, the rotor
 // plant must follow the simplified one. Fixed-size types throughout; no allocation.
