@@ -23,7 +23,8 @@ EmSummary DynamicsPriorGmm::Update(const traj::TrajectorySamples& samples) {
     X_.push_back(samples.X[n]);
     U_.push_back(samples.U[n]);
   }
-  // Keep exactly the newest max_trajectories (the reference keeps max_samples − 1, §2.1).
+  // Keep exactly the newest max_trajectories (the reference keeps max_samples − 1,
+  // `DynamicsPriorGMM.update`).
   const int excess = num_trajectories() - options_.max_trajectories;
   if (excess > 0) {
     X_.erase(X_.begin(), X_.begin() + excess);
@@ -107,7 +108,8 @@ FitSummary DynamicsFitter::Fit(const traj::TrajectorySamples& samples,
       points_.col(n).segment(dX_, dU_) = samples.U[n].row(t).transpose();
       points_.col(n).tail(dX_) = samples.X[n].row(t + 1).transpose();
     }
-    // The prior is time-varying: re-evaluated from this step's points (reference §2.2).
+    // The prior is time-varying: re-evaluated from this step's points (reference
+    // `DynamicsPriorGMM.eval`).
     if (use_prior) prior->Evaluate(points_, &gmm_ws_, &niw_);
     FitJointGaussian(points_, use_prior ? &niw_ : nullptr, &fit_ws_, mean_, cov_);
     // regularization·I on the xu block. The reference (since 5277c6a) assigns the scalar to every
@@ -127,7 +129,8 @@ FitSummary DynamicsFitter::Fit(const traj::TrajectorySamples& samples,
 void DynamicsFitter::FitInitialState(const traj::TrajectorySamples& samples,
                                      const DynamicsPriorGmm* prior,
                                      traj::LinearGaussianDynamics* out) {
-  // Reference §2.4: mean and diagonal (biased) variance of the current samples' x_0.
+  // Reference `Algorithm._update_dynamics`: mean and diagonal (biased) variance of the current
+  // samples' x_0.
   const int N = samples.N();
   const double Nd = static_cast<double>(N);
   out->x0_mean.setZero();

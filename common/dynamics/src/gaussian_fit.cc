@@ -43,7 +43,8 @@ void FitJointGaussian(const Eigen::Ref<const Eigen::MatrixXd>& points, const Niw
   cov.selfadjointView<Eigen::Lower>().rankUpdate(ws->centered);  // N·S (biased scatter)
   if (prior != nullptr) {
     GPS_DEMAND(prior->mu0.size() == D && prior->Phi.rows() == D && N + prior->n0 > 0.0);
-    // thesis eq. 5.2 / reference §2.3: [N S + Φ + N m/(N + m) (ȳ − μ0)(ȳ − μ0)ᵀ] / (N + n0).
+    // thesis eq. 5.2 / reference `gauss_fit_joint_prior`:
+    // [N S + Φ + N m/(N + m) (ȳ − μ0)(ȳ − μ0)ᵀ] / (N + n0).
     cov += prior->Phi;
     ws->diff = mean - prior->mu0;
     if (prior->m > 0.0) {
@@ -70,7 +71,7 @@ int ConditionGaussian(const Eigen::Ref<const Eigen::VectorXd>& mean,
              g.size() == dB && cond_cov->rows() == dB && cond_cov->cols() == dB);
   ws->cov_aa = cov.topLeftCorner(dA, dA);
   int retries = MakePositiveDefinite(&ws->cov_aa, &ws->llt_a);
-  // Σ_aa⁻¹ Σ_ab by one Cholesky solve; G is its transpose (reference §2.3).
+  // Σ_aa⁻¹ Σ_ab by one Cholesky solve; G is its transpose (reference `gauss_fit_joint_prior`).
   ws->gain_t = cov.topRightCorner(dA, dB);
   ws->llt_a.solveInPlace(ws->gain_t);
   G = ws->gain_t.transpose();

@@ -58,7 +58,7 @@ void RowSumExp(const Eigen::MatrixXd& A, Eigen::VectorXd* row_max, Eigen::Matrix
   *row_sum = shifted->rowwise().sum();
 }
 
-// lse(m) = log Σ_k exp(A(m, k)) from RowSumExp's output; −∞ for an all −∞ row (reference §3.4).
+// lse(m) = log Σ_k exp(A(m, k)) from RowSumExp's output; −∞ for an all −∞ row (reference `logsum`).
 void RowLse(const Eigen::MatrixXd& A, const Eigen::VectorXd& row_max,
             const Eigen::VectorXd& row_sum, Eigen::Ref<Eigen::VectorXd> lse) {
   for (Eigen::Index m = 0; m < A.rows(); ++m) {
@@ -188,8 +188,8 @@ double Gmm::FitCluster(const Eigen::Ref<const Eigen::MatrixXd>& points, int k) {
 }
 
 void Gmm::InitialiseByRandomAssignment(const Eigen::Ref<const Eigen::MatrixXd>& points) {
-  // Reference §3.1: each point to a uniformly drawn cluster (no k-means). An empty cluster gets
-  // (m₀, Ψ/a) from the prior instead of the reference's NaN mean.
+  // Reference `GMM.update` initialisation: each point to a uniformly drawn cluster (no k-means). An
+  // empty cluster gets (m₀, Ψ/a) from the prior instead of the reference's NaN mean.
   resp_.setZero();
   for (int n = 0; n < N_; ++n) {
     assignment_[n] = static_cast<int>(rng_.UniformInt(static_cast<std::uint64_t>(K_)));
@@ -223,7 +223,7 @@ void Gmm::ComponentLogDensities(const Eigen::Ref<const Eigen::MatrixXd>& points,
   const double log_norm = 0.5 * D_ * std::log(2.0 * std::numbers::pi);
   const Eigen::Index M = points.cols();
   for (int k = 0; k < K_; ++k) {
-    // ℓ_nk = −(D/2) log 2π − Σ_i log L_ii − ½ ‖L⁻¹ (y_n − μ_k)‖²   (reference §3.2)
+    // ℓ_nk = −(D/2) log 2π − Σ_i log L_ii − ½ ‖L⁻¹ (y_n − μ_k)‖²   (reference `GMM.estep`)
     centered->leftCols(M).noalias() = points.colwise() - mu_.col(k);
     SolveLowerInPlace(chol_[k].matrixLLT(), centered->leftCols(M));
     out->col(k).noalias() = -0.5 * centered->leftCols(M).colwise().squaredNorm().transpose();
@@ -428,7 +428,7 @@ void Gmm::Inference(const Eigen::Ref<const Eigen::MatrixXd>& points, GmmInferenc
   ws->weights.resize(K_);
   ws->diff.resize(D_);
   // Responsibilities of each query point (log π included), averaged over the points:
-  // w_k = (1/M) Σ_m exp(ℓ_mk + log π_k − lse_m) (reference §2.2 step 1).
+  // w_k = (1/M) Σ_m exp(ℓ_mk + log π_k − lse_m) (reference `GMM.clusterwts`).
   ComponentLogDensities(points, &ws->centered, &ws->log_resp);
   ws->log_resp.rowwise() += log_pi_.transpose();
   RowSumExp(ws->log_resp, &ws->row_max, &ws->shifted, &ws->row_sum);
@@ -437,7 +437,7 @@ void Gmm::Inference(const Eigen::Ref<const Eigen::MatrixXd>& points, GmmInferenc
   ws->weights.noalias() = ws->shifted.transpose() * ws->row_sum;
   ws->weights /= ws->weights.sum();
 
-  // Moments of the weighted mixture (reference §2.2 step 2, the symmetric form of PR #73).
+  // Moments of the weighted mixture (reference `GMM.moments`, the symmetric form of its PR #73).
   // Clusters of negligible weight (see ComputeDataMoments) are skipped: below round-off.
   prior->mu0.resize(D_);
   prior->Phi.resize(D_, D_);

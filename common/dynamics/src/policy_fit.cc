@@ -94,8 +94,9 @@ FitSummary PolicyFitter::Fit(const traj::TrajectorySamples& states_and_means,
     summary.covariance_repairs += ConditionGaussian(mean_, cov_, dX_, &fit_ws_, out->K[t],
                                                     out->k[t], &residual_,
                                                     /*make_cond_cov_spd=*/false);
-    // S̄_t = fit residual + network covariance (reference §4 step 3). The residual is PSD up to
-    // round-off and network_cov SPD, so the sum is SPD; jitter only if round-off says otherwise.
+    // S̄_t = fit residual + network covariance (reference `PolicyPriorGMM.fit`). The residual is
+    // PSD up to round-off and network_cov SPD, so the sum is SPD; jitter only if round-off says
+    // otherwise.
     out->cov[t] = residual_;
     out->cov[t] += 0.5 * (network_cov + network_cov.transpose());
     summary.covariance_repairs += MakePositiveDefinite(&out->cov[t], &fit_ws_.llt_b);

@@ -1,9 +1,10 @@
 #pragma once
 
-// Time-varying linear-Gaussian dynamics from a few sampled trajectories (MD-GPS step 3; thesis
-// section 5.2 step 2, eqs. 5.1–5.2; reference notes §2): a per-condition GMM prior over the
-// transitions of recent trajectories, and per time step a MAP Gaussian fit of [x_t; u_t; x_{t+1}]
-// conditioned to x_{t+1} ~ N(F_t [x_t; u_t] + f_t, Σ_t).
+// Time-varying linear-Gaussian dynamics from a few sampled trajectories (docs/algorithm.md
+// "Dynamics"; thesis sec. 5.3 step 2, eqs. 5.1–5.2; reference `DynamicsLRPrior`,
+// `DynamicsPriorGMM`): a per-condition GMM prior over the transitions of recent trajectories, and
+// per time step a MAP Gaussian fit of [x_t; u_t; x_{t+1}] conditioned to
+// x_{t+1} ~ N(F_t [x_t; u_t] + f_t, Σ_t).
 
 #include <string>
 #include <vector>
@@ -18,8 +19,8 @@
 
 namespace gps::dynamics {
 
-/// The dynamics prior of one condition (reference `DynamicsPriorGMM`, §2.1–2.2): a buffer of the
-/// last max_trajectories trajectories and a GMM over all their transitions [x_t; u_t; x_{t+1}]
+/// The dynamics prior of one condition (reference `DynamicsPriorGMM.update`, `.eval`): a buffer of
+/// the last max_trajectories trajectories and a GMM over all their transitions [x_t; u_t; x_{t+1}]
 /// (dimension D = 2 dX + dU).
 class DynamicsPriorGmm {
  public:
@@ -32,11 +33,12 @@ class DynamicsPriorGmm {
   EmSummary Update(const traj::TrajectorySamples& samples);
 
   /// NIW prior (strength applied) for the transitions `points` (D × M, one per column) of one
-  /// time step (reference §2.2). REQUIRES: has_model().
+  /// time step (reference `DynamicsPriorGMM.eval`). REQUIRES: has_model().
   void Evaluate(const Eigen::Ref<const Eigen::MatrixXd>& points, GmmInferenceWorkspace* ws,
                 NiwPrior* prior) const;
 
-  /// Mean and per-dimension (biased) variance of x_0 over the buffered trajectories (§2.4).
+  /// Mean and per-dimension (biased) variance of x_0 over the buffered trajectories (reference
+  /// `DynamicsPriorGMM.initial_state`).
   /// REQUIRES: num_trajectories() ≥ 1.
   void InitialStateMoments(Eigen::Ref<Eigen::VectorXd> mean, Eigen::Ref<Eigen::VectorXd> var) const;
 
@@ -57,7 +59,8 @@ class DynamicsPriorGmm {
   Eigen::MatrixXd points_;              // D × N_buf·(T−1), rebuilt by Update()
 };
 
-/// How the initial-state prior enters x0_cov (reference §2.4 and its precedence issue).
+/// How the initial-state prior enters x0_cov (reference `Algorithm._update_dynamics` and its
+/// operator-precedence issue).
 enum class InitialStatePriorForm {
   /// x0_cov = [N·S0 + Φ0 + N m0/(N + m0) (x̄0 − μ0)(x̄0 − μ0)ᵀ] / (N + n0) + floor·I — the same
   /// NIW form as every time step (thesis eq. 5.2). Default.
@@ -69,7 +72,8 @@ enum class InitialStatePriorForm {
 
 /// Settings of the per-time-step fit.
 struct DynamicsFitOptions {
-  /// Added as regularization·I to the [x; u] block of each joint covariance (spec step 3).
+  /// Added as regularization·I to the [x; u] block of each joint covariance (docs/algorithm.md
+  /// "Dynamics").
   double regularization = 1e-6;
   /// Floor on the initial-state variances (reference `initial_state_var`).
   double initial_state_var = 1e-6;

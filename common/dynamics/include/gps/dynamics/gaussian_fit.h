@@ -1,8 +1,9 @@
 #pragma once
 
 // The per-time-step Gaussian fit shared by the dynamics fit and the policy linearisation
-// (thesis eq. 5.2 covariance; reference notes §2.3 and §4): a MAP joint Gaussian of a few points
-// under a normal-inverse-Wishart prior, then conditioning on the leading block.
+// (thesis eq. 5.2 covariance; reference `gauss_fit_joint_prior`, `PolicyPriorGMM.fit`): a MAP joint
+// Gaussian of a few points under a normal-inverse-Wishart prior, then conditioning on the leading
+// block.
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
@@ -30,7 +31,8 @@ struct GaussianFitWorkspace {
 };
 
 /// MAP joint Gaussian of the columns of `points` (D × N, N ≥ 1), sample weights 1/N:
-///   mean = ȳ (the empirical mean; the prior mean enters only the covariance, reference §2.3),
+///   mean = ȳ (the empirical mean; the prior mean enters only the covariance, reference
+///   `gauss_fit_joint_prior`),
 ///   cov  = [N·S + Φ + (N m/(N + m)) (ȳ − μ0)(ȳ − μ0)ᵀ] / (N + n0)   (thesis eq. 5.2),
 /// S the biased empirical covariance. With prior == nullptr: cov = S (plain maximum likelihood).
 /// [out] mean (D), cov (D × D, exactly symmetric). REQUIRES: N + n0 > 0.

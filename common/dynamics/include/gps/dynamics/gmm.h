@@ -1,7 +1,7 @@
 #pragma once
 
 // Gaussian mixture model fitted by expectation-maximisation, the global prior behind the dynamics
-// and policy-linearisation fits (thesis section 5.2 step 2, fig. 5.2; reference notes §3).
+// and policy-linearisation fits (thesis sec. 5.3 step 2, fig. 5.2; reference `utility/gmm.py`).
 //
 // Objective. EM maximises the penalised log-likelihood
 //   J(θ) = Σ_n log Σ_k π_k N(y_n | μ_k, Σ_k) + Σ_k log p₀(μ_k, Σ_k),
@@ -45,7 +45,7 @@
 
 namespace gps::dynamics {
 
-/// Settings of the EM fit. Defaults: reference `utility/gmm.py` (§3, table §10).
+/// Settings of the EM fit. Defaults: reference `utility/gmm.py` (`GMM.update`).
 struct GmmOptions {
   /// Maximum number of EM iterations (M-steps) per Update().
   int max_iterations = 100;
@@ -88,8 +88,9 @@ struct EmSummary {
   double evaluated_fraction = 1.0;
 };
 
-/// Normal-inverse-Wishart hyper-parameters of a D-dimensional Gaussian (reference §2.2):
-/// prior mean mu0, scatter Phi (D×D, SPD), mean strength m and degrees-of-freedom offset n0.
+/// Normal-inverse-Wishart hyper-parameters of a D-dimensional Gaussian (reference
+/// `DynamicsPriorGMM.eval`): prior mean mu0, scatter Phi (D×D, SPD), mean strength m and
+/// degrees-of-freedom offset n0.
 struct NiwPrior {
   Eigen::VectorXd mu0;
   Eigen::MatrixXd Phi;
@@ -109,7 +110,7 @@ struct GmmInferenceWorkspace {
   Eigen::VectorXd diff;       // D
 };
 
-/// log Σ_i exp(v_i), stable; −∞ for an empty or all −∞ vector (reference §3.4).
+/// log Σ_i exp(v_i), stable; −∞ for an empty or all −∞ vector (reference `logsum`).
 double LogSumExp(const Eigen::Ref<const Eigen::VectorXd>& v);
 
 /// A K-component Gaussian mixture in R^D fitted by EM. Points are passed as D × N matrices, one
@@ -128,7 +129,7 @@ class Gmm {
   /// Prior for a set of M query points (D × M, M ≥ 1): per-point responsibilities (with log π)
   /// averaged over the points, w_k; μ0 = Σ w_k μ_k; Φ = Σ w_k (Σ_k + (μ_k − μ0)(μ_k − μ0)ᵀ);
   /// m = 1; n0 = max(0, (N_g − 2 − D)/N_g), N_g = the point count of the last Update (reference
-  /// §3.3; the reference keeps N_g from the last re-initialisation, stale under warm start).
+  /// `GMM.inference`, which keeps N_g from the last re-initialisation, stale under warm start).
   /// Strength scaling is the caller's. REQUIRES: fitted().
   void Inference(const Eigen::Ref<const Eigen::MatrixXd>& points, GmmInferenceWorkspace* ws,
                  NiwPrior* prior) const;

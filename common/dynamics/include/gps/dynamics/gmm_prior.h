@@ -1,7 +1,8 @@
 #pragma once
 
-// Settings shared by the two GMM priors (dynamics, reference §2.1; policy linearisation, §4):
-// a buffer of recent trajectories, a cluster-count rule and a prior strength.
+// Settings shared by the two GMM priors (dynamics, reference `DynamicsPriorGMM`; policy
+// linearisation, `PolicyPriorGMM`): a buffer of recent trajectories, a cluster-count rule and a
+// prior strength.
 
 #include <string>
 
@@ -18,18 +19,18 @@ struct GmmPriorOptions {
   int max_clusters = 1000;
   /// K = max(2, min(max_clusters, ⌊points / min_samples_per_cluster⌋)).
   int min_samples_per_cluster = 20;
-  /// Prior strength s: m ← s·m, n0 ← s·n0, Φ ← s·Φ̂ (reference §2.2 step 4).
+  /// Prior strength s: m ← s·m, n0 ← s·n0, Φ ← s·Φ̂ (reference `DynamicsPriorGMM.eval`).
   double strength = 1.0;
   GmmOptions gmm;
 
   bool IsValid(std::string* why) const;
 };
 
-/// The reference's cluster-count rule (§2.1): max(2, min(max_clusters, ⌊points/min_samples⌋)),
-/// but never more clusters than points. REQUIRES: num_points ≥ 1.
+/// The reference's cluster-count rule (`DynamicsPriorGMM.update`): max(2, min(max_clusters,
+/// ⌊points/min_samples⌋)), but never more clusters than points. REQUIRES: num_points ≥ 1.
 int ClusterCount(int num_points, const GmmPriorOptions& options);
 
-/// Scales a GMM inference result by the prior strength (reference §2.2 step 4).
+/// Scales a GMM inference result by the prior strength (reference `DynamicsPriorGMM.eval`).
 void ApplyStrength(double strength, NiwPrior* prior);
 
 }  // namespace gps::dynamics

@@ -1,9 +1,10 @@
 #pragma once
 
-// Linearisation of the global policy around the current samples (MD-GPS step 4; thesis section
-// 5.2 step 3, "in exactly the same way as for the dynamics"; reference notes §4): per time step a
-// MAP Gaussian of [x_t; μ_θ(x_t)] under a GMM prior, conditioned on x_t, giving the KL anchor
-// π̄(u | x, t) = N(K̄_t x + k̄_t, S̄_t) with S̄_t = fit residual + network covariance.
+// Linearisation of the global policy around the current samples (docs/algorithm.md "Policy
+// linearisation"; thesis sec. 5.3 step 3, "in exactly the same way as for the dynamics"; reference
+// `PolicyPriorGMM.fit`): per time step a MAP Gaussian of [x_t; μ_θ(x_t)] under a GMM prior,
+// conditioned on x_t, giving the KL anchor π̄(u | x, t) = N(K̄_t x + k̄_t, S̄_t) with
+// S̄_t = fit residual + network covariance.
 // The network itself is not a dependency: its mean actions come in as data or through a callback.
 
 #include <functional>
@@ -25,7 +26,8 @@ namespace gps::dynamics {
 using PolicyMeanFunction = std::function<void(const Eigen::Ref<const Eigen::MatrixXd>& states,
                                               Eigen::Ref<Eigen::MatrixXd> mean_actions)>;
 
-/// How new states enter the policy-prior buffer (reference §1.4, `policy_sample_mode`).
+/// How new states enter the policy-prior buffer (reference `PolicyPriorGMM.update`,
+/// `policy_sample_mode`).
 enum class PolicySampleMode {
   kAdd,      ///< append, keep the newest max_trajectories (reference default)
   kReplace,  ///< the buffer becomes exactly the new states (all reference MD-GPS examples)
@@ -88,7 +90,7 @@ class PolicyFitter {
   /// μ_θ(x_t) at those states. `network_cov` (dU × dU, SPD): the network's action covariance
   /// (state independent). For t = 0..T−1: joint Gaussian of [x_t; μ_θ(x_t)] (with the prior's
   /// NIW hyper-parameters if `prior` is non-null and fitted), conditioned on x_t:
-  /// K̄_t, k̄_t, S̄_t = sym(Σ_uu − K̄_t Σ_xu) + network_cov (reference §4 step 3), SPD.
+  /// K̄_t, k̄_t, S̄_t = sym(Σ_uu − K̄_t Σ_xu) + network_cov (reference `PolicyPriorGMM.fit`), SPD.
   /// REQUIRES: N ≥ 2, sizes match, `out` has the fitter's (T, dX, dU).
   FitSummary Fit(const traj::TrajectorySamples& states_and_means,
                  const Eigen::Ref<const Eigen::MatrixXd>& network_cov, const PolicyPriorGmm* prior,
