@@ -1,9 +1,10 @@
 #pragma once
 
-// The tilt-prioritised nonlinear quaternion controller that generates the demonstrations (docs/quadcopter.md
-// "Demonstrator", thesis appendix D.2, after Mueller's proportional tilt-prioritised control). It
-// maps (state, target position) to [‖F_ref‖, M_ref] for the simplified body model; the plant, not
-// the controller, clamps the input. Everything here is fixed-size Eigen and does not allocate.
+// The tilt-prioritised nonlinear quaternion controller that generates the demonstrations
+// (docs/quadcopter.md "Demonstrator", thesis appendix D.2, after Mueller's proportional
+// tilt-prioritised control). It maps (state, target position) to [‖F_ref‖, M_ref] for the
+// simplified body model; the plant, not the controller, clamps the input. Everything here is
+// fixed-size Eigen and does not allocate.
 
 #include <string_view>
 
@@ -35,22 +36,23 @@ struct ControllerGains {
 ControllerGains GainsNamed(std::string_view name);
 
 /// The shortest-arc unit quaternion q with R(q) u ∥ v, same direction: the normalised
-/// (‖u‖‖v‖ + u·v, u × v) (docs/quadcopter.md "Demonstrator" step 3; the thesis's Function 1 lost the vector part). For
-/// opposite vectors it is a half turn about an axis normal to u (u × e_k, e_k the basis vector
-/// least aligned with u, lowest index on ties, so u = e_x gives the z axis). Identity if u or v is
-/// 0.
+/// (‖u‖‖v‖ + u·v, u × v) (docs/quadcopter.md "Demonstrator" step 3; the thesis's Function 1 lost
+/// the vector part). For opposite vectors it is a half turn about an axis normal to u (u × e_k, e_k
+/// the basis vector least aligned with u, lowest index on ties, so u = e_x gives the z axis).
+/// Identity if u or v is 0.
 Eigen::Quaterniond FindQuaternion(const Eigen::Vector3d& u, const Eigen::Vector3d& v);
 
-/// Axis–angle form of a unit quaternion (docs/quadcopter.md "Demonstrator" step 4): angle = 2 acos(w) in [0, 2π] (computed
-/// as 2 atan2(‖(x,y,z)‖, w), equal for unit q and exact at small angles), axis = (x,y,z)/‖(x,y,z)‖;
-/// both zero when the vector part is zero.
+/// Axis–angle form of a unit quaternion (docs/quadcopter.md "Demonstrator" step 4):
+/// angle = 2 acos(w) in [0, 2π] (computed as 2 atan2(‖(x,y,z)‖, w), equal for unit q and exact at
+/// small angles), axis = (x,y,z)/‖(x,y,z)‖; both zero when the vector part is zero.
 struct AxisAngle {
   Eigen::Vector3d axis = Eigen::Vector3d::Zero();
   double angle_rad = 0.0;
 };
 AxisAngle AxisAngleOf(const Eigen::Quaterniond& q);
 
-/// The demonstrator (docs/quadcopter.md "Demonstrator", steps 1–8). Immutable; one instance serves many threads.
+/// The demonstrator (docs/quadcopter.md "Demonstrator", steps 1–8). Immutable; one instance serves
+/// many threads.
 class TiltPrioritizedController {
  public:
   TiltPrioritizedController(const ControllerGains& gains, const sim::QuadcopterParams& params);

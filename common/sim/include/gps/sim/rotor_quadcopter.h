@@ -1,9 +1,9 @@
 #pragma once
 
-// The full rotor quadcopter (docs/quadcopter.md "Rotor model", thesis app. D.1, eqs. D.1–D.16) and the
-// motor-level controller of eqs. D.31–D.34 that lets it be driven by the simplified model's input
-// [F, Mx, My, Mz]. It exists to check the simplification of thesis D.2.1: driven this way, the rotor
-// plant must follow the simplified one. Fixed-size types throughout; no allocation.
+// The full rotor quadcopter (docs/quadcopter.md "Rotor model", thesis app. D.1, eqs. D.1–D.16) and
+// the motor-level controller of eqs. D.31–D.34 that lets it be driven by the simplified model's
+// input [F, Mx, My, Mz]. It exists to check the simplification of thesis D.2.1: driven this way,
+// the rotor plant must follow the simplified one. Fixed-size types throughout; no allocation.
 //
 // Motor numbering and geometry (body frame, z up, viewed from above; counter-clockwise order):
 //
