@@ -26,7 +26,8 @@ bool Fail(std::string* why, const std::string& reason) {
 }
 
 // Thesis eq. 5.25 without allocating when `mean_precision`, `llt` and `covariance` already have
-// the right size: Σ_π = [(1/R) Σ_i P_i]⁻¹, or its diagonal-only variant (reference §7.5).
+// the right size: Σ_π = [(1/R) Σ_i P_i]⁻¹, or its diagonal-only variant (reference
+// `PolicyOptTf.update`).
 void ClosedFormCovarianceInto(const Eigen::Ref<const Eigen::MatrixXd>& precisions,
                               CovarianceMode mode, Eigen::MatrixXd& mean_precision,
                               Eigen::LLT<Eigen::MatrixXd>& llt, Eigen::MatrixXd& covariance) {
@@ -171,7 +172,7 @@ double PrecisionWeightedLoss(const Mlp& mlp, const Eigen::Ref<const Eigen::Matri
   }
   output_gradient *= -1.0 / normalizer;
   mlp.Backward(output_gradient, ws.mlp, gradient);
-  // Weight decay over all parameters, biases included (reference §7.3).
+  // Weight decay over all parameters, biases included (reference `TfSolver`).
   const Eigen::VectorXd& theta = mlp.parameters();
   gradient += weight_decay * theta;
   return weighted_sum / (2.0 * normalizer) + 0.5 * weight_decay * theta.squaredNorm();
@@ -272,8 +273,9 @@ double GlobalPolicy::WeightDecayLoss() const {
 }
 
 void GlobalPolicy::ComputeNormalization(const Eigen::MatrixXd& states) {
-  // Population statistics over all pooled rows (reference §7.4): scale = 1 / max(std, floor),
-  // bias = −mean · scale, so x̃ = scale ⊙ x + bias has zero mean and (≤) unit variance.
+  // Population statistics over all pooled rows (reference `PolicyOptTf.update`): scale = 1 /
+  // max(std, floor), bias = −mean · scale, so x̃ = scale ⊙ x + bias has zero mean and (≤) unit
+  // variance.
   const double rows = static_cast<double>(states.cols());
   const Eigen::VectorXd mean = states.rowwise().sum() / rows;
   const Eigen::VectorXd variance =

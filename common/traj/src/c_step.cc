@@ -40,7 +40,8 @@ bool KlTooLarge(double kl, double epsilon) { return !(kl <= epsilon); }  // NaN 
 // η at the lower bracket end, up to the rounding of the geometric steps that led there.
 bool AtLowerEtaBound(double eta, double min_eta) { return eta <= min_eta * (1.0 + 1e-9); }
 
-// Reference HEAD (notes §5.6): geometric bisection of [η_lo, η_hi], each step capped at ×factor.
+// Reference HEAD (`TrajOptLQRPython.update`): geometric bisection of [η_lo, η_hi], each step
+// capped at ×factor.
 class LogBisection {
  public:
   explicit LogBisection(const CStepOptions& o)
@@ -59,13 +60,13 @@ class LogBisection {
   double lo_, hi_, factor_;
 };
 
-// Thesis algorithm 2 line 10, a bracketed quadratic-fit search (notes §5.7), rebuilt robustly. The
-// dual g(η) is convex with g'(η) = ε − KL(η); a quadratic model of g in s = log η fitted to two
-// derivative values has its stationary point at the secant root of the residual, and with three
-// points we use inverse quadratic interpolation. The residual is r(s) = log(KL/ε): smooth,
-// decreasing and far closer to linear in s than KL itself (KL ∝ η⁻² asymptotically). Safeguards:
-// stay strictly inside the bracket, bisect when the bracket did not halve in two steps, and cap
-// extrapolation at ×factor until a bracket exists.
+// Thesis algorithm 2 line 10, a bracketed quadratic-fit search (the reference's old `LineSearch`),
+// rebuilt robustly. The dual g(η) is convex with g'(η) = ε − KL(η); a quadratic model of g in s =
+// log η fitted to two derivative values has its stationary point at the secant root of the
+// residual, and with three points we use inverse quadratic interpolation. The residual is r(s) =
+// log(KL/ε): smooth, decreasing and far closer to linear in s than KL itself (KL ∝ η⁻²
+// asymptotically). Safeguards: stay strictly inside the bracket, bisect when the bracket did not
+// halve in two steps, and cap extrapolation at ×factor until a bracket exists.
 class LogQuadraticFit {
  public:
   explicit LogQuadraticFit(const CStepOptions& o)
@@ -243,8 +244,8 @@ CStepSolver::CStepSolver(int T, int dX, int dU, const CStepOptions& options)
       surrogate_gradient_(T, Eigen::VectorXd::Zero(dX + dU)) {}
 
 void CStepSolver::PrepareAnchor(const LinearGaussianPolicy& anchor) {
-  // −log π̄(u|x) = ½ (u − K̄x − k̄)ᵀ P (u − K̄x − k̄) + const, P = C̄⁻¹ (reference §5.2):
-  // M = [[K̄ᵀPK̄, −K̄ᵀP], [−PK̄, P]], m = [K̄ᵀPk̄; −Pk̄].
+  // −log π̄(u|x) = ½ (u − K̄x − k̄)ᵀ P (u − K̄x − k̄) + const, P = C̄⁻¹ (reference
+  // `compute_costs`): M = [[K̄ᵀPK̄, −K̄ᵀP], [−PK̄, P]], m = [K̄ᵀPk̄; −Pk̄].
   for (int t = 0; t < T_; ++t) {
     const Eigen::MatrixXd& P = anchor_precision_.precision[t];
     Eigen::MatrixXd& PK = scratch_.u_by_x_a;
@@ -276,7 +277,8 @@ CStepSolver::Evaluation CStepSolver::Evaluate(const LinearGaussianDynamics& dyna
                                               const QuadraticCost& cost,
                                               const LinearGaussianPolicy& anchor, double eta,
                                               LinearGaussianPolicy* new_policy, int* pd_fixes) {
-  // Non-PD repair (reference §5.3): η ← η₀ + δ, δ doubling from pd_initial_increment.
+  // Non-PD repair (reference `TrajOptLQRPython.backward`): η ← η₀ + δ, δ doubling from
+  // pd_initial_increment.
   const double eta0 = eta;
   double increment = options_.pd_initial_increment;
   for (;;) {

@@ -38,7 +38,8 @@ void ComputeQTerms(const LinearGaussianDynamics& dynamics, const Eigen::MatrixXd
 }
 
 // K_t, k_t, C_t from the factored Q_uu (thesis eqs. 8 and 11; eq. 11 prints C = −Q_uu⁻¹, a sign
-// typo: the maximum-entropy controller has covariance +Q_uu⁻¹, reference §5.3).
+// typo: the maximum-entropy controller has covariance +Q_uu⁻¹, reference
+// `TrajOptLQRPython.backward`).
 void ComputeGains(int t, int dX, int dU, double relative_cov_jitter, LqrWorkspace* ws,
                   LinearGaussianPolicy* policy) {
   const Eigen::LLT<Eigen::MatrixXd>& llt = ws->Q_uu_llt[t];

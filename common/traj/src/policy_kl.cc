@@ -76,7 +76,7 @@ double PolicyKlDivergence(const LinearGaussianPolicy& new_policy,
   GPS_DEMAND(per_step == nullptr || per_step->size() == T);
   double total = 0.0;
   for (int t = 0; t < T; ++t) {
-    // KL_t = E[−log p_prev] − E[−log p_new] under the given marginals (reference §5.5).
+    // KL_t = E[−log p_prev] − E[−log p_new] under the given marginals (reference `traj_distr_kl`).
     const double neg_log_prev = ExpectedNegLogDensity(
         prev_policy.K[t], prev_policy.k[t], prev_precision.precision[t],
         prev_precision.log_det_cov[t], marginals.mean[t], marginals.cov[t], scratch);

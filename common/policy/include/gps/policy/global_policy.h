@@ -1,16 +1,17 @@
 #pragma once
 
-// The MD-GPS global policy π_θ(u|x) = N(μ_θ(x), Σ_π) and its S-step (spec mdgps.md step 7, paper
-// III.E, thesis eqs. 15 / 5.22–5.25, reference notes §7).
+// The MD-GPS global policy π_θ(u|x) = N(μ_θ(x), Σ_π) and its S-step (docs/algorithm.md "S-step",
+// paper III.E, thesis eqs. 15 / 5.22–5.25, reference `PolicyOptTf.update`).
 //
 // μ_θ is an Mlp applied to normalised states x̃ = scale ⊙ x + bias; the normalisation is computed
-// from the data of the first Fit() and frozen afterwards (reference §7.4). Σ_π is state-independent
-// and set in closed form from the sub-policies' precisions after every Fit() (thesis eq. 5.25).
+// from the data of the first Fit() and frozen afterwards (reference `PolicyOptTf.update`). Σ_π is
+// state-independent and set in closed form from the sub-policies' precisions after every Fit()
+// (thesis eq. 5.25).
 //
 // Fit() minimises, by Adam on minibatches, the mean term of thesis eq. 15 plus weight decay:
 //   L(θ) = (1/(2B)) Σ_{i∈batch} (μ*_i − μ_θ(x̃_i))ᵀ P_i (μ*_i − μ_θ(x̃_i)) + weight_decay · ½‖θ‖²,
 // with μ*_i = K_t x_i + k_t the new sub-policy's mean at a sampled state and P_i = C_t⁻¹ its
-// precision; the weight decay covers all parameters, biases included (reference §7.3).
+// precision; the weight decay covers all parameters, biases included (reference `TfSolver`).
 // The network and the Adam moments are warm-started across Fit() calls, never re-initialised
 // (as in the reference, whose TF solver keeps its Adam slots across S-steps).
 
@@ -45,9 +46,9 @@ enum class CovarianceMode {
 
 /// How minibatches are drawn from the R pooled rows.
 enum class ShuffleMode {
-  /// Reference behaviour (§7.2): one permutation per Fit(); minibatches of B consecutive rows taken
-  /// cyclically from its first ⌊R/B⌋·B entries (the remainder is unused in that Fit(); if R < B,
-  /// all R rows are cycled and a minibatch repeats rows).
+  /// Reference behaviour (`PolicyOptTf.update`): one permutation per Fit(); minibatches of B
+  /// consecutive rows taken cyclically from its first ⌊R/B⌋·B entries (the remainder is unused in
+  /// that Fit(); if R < B, all R rows are cycled and a minibatch repeats rows).
   kOncePerFit,
   /// A fresh permutation whenever the previous one is used up; minibatches run on across the
   /// boundary, so every row is used exactly once per epoch, no remainder is dropped, and the
@@ -55,7 +56,8 @@ enum class ShuffleMode {
   kEveryEpoch,
 };
 
-/// Options of the global policy and its S-step. Defaults: spec mdgps.md step 7 / reference §7.
+/// Options of the global policy and its S-step. Defaults: docs/algorithm.md "S-step" / reference
+/// `policy_opt/config.py`.
 struct GlobalPolicyOptions {
   std::vector<int> hidden_sizes = {200, 100};  ///< hidden layer widths (paper III.E), may be empty
   /// Weight initialisation. The reference's N(0, 0.01²) is the default because it trained better

@@ -21,7 +21,7 @@ namespace gps::policy {
 
 /// How the weights are drawn at initialisation (biases are always zero).
 enum class MlpInit {
-  /// W ~ N(0, 0.01²) for every layer: the reference code's scheme (reference notes §7.6), and the
+  /// W ~ N(0, 0.01²) for every layer: the reference code's scheme (reference `tf_network`), and the
   /// GlobalPolicyOptions default (see there for the measurement behind that choice).
   kReferenceNormal,
   /// W ~ N(0, 2/fan_in) for layers whose output goes through an ELU (He et al. 2015), and

@@ -1,10 +1,10 @@
 #pragma once
 
-// The MD-GPS C-step (spec mdgps.md step 6; thesis paper II.B eqs. 9–12, algorithm 2; reference
-// notes §5): for one condition, find the TVLG policy p minimising E_p[Σ_t ℓ_t] subject to KL(p ‖
-// anchor) ≤ ε, by dual search on the Lagrange multiplier η. For a fixed η the Lagrangian is
-// minimised exactly by a maximum-entropy LQR on the surrogate cost ℓ/η − log anchor(u|x)
-// (thesis eq. 10); the dual search adjusts η until the KL of that policy is within
+// The MD-GPS C-step (docs/algorithm.md "C-step"; thesis paper II.B eqs. 9–12, algorithm 2;
+// reference `TrajOptLQRPython`): for one condition, find the TVLG policy p minimising E_p[Σ_t ℓ_t]
+// subject to KL(p ‖ anchor) ≤ ε, by dual search on the Lagrange multiplier η. For a fixed η the
+// Lagrangian is minimised exactly by a maximum-entropy LQR on the surrogate cost ℓ/η − log
+// anchor(u|x) (thesis eq. 10); the dual search adjusts η until the KL of that policy is within
 // `kl_tolerance`·ε of ε.
 //
 // Usage:
@@ -25,16 +25,18 @@ namespace gps::traj {
 
 /// How η is searched (both in log η, inside [min_eta, max_eta]).
 enum class DualSearchMethod {
-  /// Reference HEAD (notes §5.6): geometric bisection, each step capped at ×max_step_factor.
+  /// Reference HEAD (`TrajOptLQRPython.update`): geometric bisection, each step capped at
+  /// ×max_step_factor.
   kLogBisection,
-  /// Thesis algorithm 2 "bracketed quadratic-fit line search" (notes §5.7), done robustly: root of
-  /// r(log η) = log(KL/ε) by secant / inverse-quadratic interpolation (the stationary point of a
-  /// quadratic model of the dual), safeguarded by a bracket and bisection; before a bracket exists,
-  /// secant extrapolation capped at ×max_step_factor.
+  /// Thesis algorithm 2 "bracketed quadratic-fit line search" (the reference's old `LineSearch`),
+  /// done robustly: root of r(log η) = log(KL/ε) by secant / inverse-quadratic interpolation (the
+  /// stationary point of a quadratic model of the dual), safeguarded by a bracket and bisection;
+  /// before a bracket exists, secant extrapolation capped at ×max_step_factor.
   kQuadraticFit,
 };
 
-/// Which KL the constraint measures (notes §5.5; see policy_kl.h).
+/// Which KL the constraint measures (reference `traj_distr_kl`, `traj_distr_kl_alt`; see
+/// policy_kl.h).
 enum class CStepKlForm {
   /// Default: E_{new marginals}[log p_new − log p_anchor] (reference traj_distr_kl).
   kNewMarginals,
@@ -42,7 +44,8 @@ enum class CStepKlForm {
   kAnchorMarginals,
 };
 
-/// Every knob of the C-step with its default from the spec / reference.
+/// Every knob of the C-step with its default (docs/algorithm.md "C-step"; reference
+/// `traj_opt/config.py`).
 struct CStepOptions {
   DualSearchMethod dual_search = DualSearchMethod::kLogBisection;
   CStepKlForm kl_form = CStepKlForm::kNewMarginals;
@@ -52,7 +55,7 @@ struct CStepOptions {
   double kl_tolerance = 0.1;  ///< converged when |KL − ε| < kl_tolerance·ε
   double max_step_factor = 10.0;       ///< cap on one η step before the root is bracketed
   double pd_initial_increment = 1e-4;  ///< first η increase on a non-PD Q_uu, doubled each retry
-  double max_entropy_weight = 0.0;  ///< ν of reference §5.2: surrogate (ℓ + η·(−log π̄))/(η + ν)
+  double max_entropy_weight = 0.0;  ///< ν of `compute_costs`: surrogate (ℓ + η·(−log π̄))/(η + ν)
   double relative_cov_jitter = 1e-10;  ///< added to C_t as a fraction of tr(C_t)/dU, see lqr.h
   /// When Q_uu stays indefinite up to max_eta, return the η → ∞ limit of the C-step — the anchor
   /// itself, KL 0, always feasible — with status kAnchorFallback, instead of kNonPositiveDefinite
@@ -139,7 +142,7 @@ class CStepSolver {
   StateActionMarginals anchor_marginals_;  // for CStepKlForm::kAnchorMarginals
   PolicyPrecision anchor_precision_;
   PolicyPrecision new_precision_;
-  // −log anchor(u|x) = ½ yᵀ M_t y + yᵀ m_t + const (reference §5.2), per t.
+  // −log anchor(u|x) = ½ yᵀ M_t y + yᵀ m_t + const (reference `compute_costs`), per t.
   std::vector<Eigen::MatrixXd> anchor_hessian_;
   std::vector<Eigen::VectorXd> anchor_gradient_;
   // Surrogate cost of thesis eq. 10 for the current η, per t.

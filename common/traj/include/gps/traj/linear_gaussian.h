@@ -1,8 +1,9 @@
 #pragma once
 
 // The time-varying linear-Gaussian (TVLG) objects MD-GPS passes between its steps (thesis paper
-// II.B, chapter 5; reference notes §1 notation). Sizes: T steps, dX state, dU action. Containers are
-// sized once at construction; the numerical steps write into them without allocating.
+// II.B, chapter 5; notation of the reference's `lin_gauss_policy.py`). Sizes: T steps, dX state, dU
+// action. Containers are sized once at construction; the numerical steps write into them without
+// allocating.
 
 #include <vector>
 
@@ -43,7 +44,8 @@ struct LinearGaussianDynamics {
 };
 
 /// A quadratic cost in y = [x; u] per step: ℓ_t(y) ≈ cc_t + cv_tᵀ y + ½ yᵀ Cm_t y
-/// (reference notes §8.2: the sample-averaged expansion re-expressed around the origin).
+/// (reference `Algorithm._eval_cost`: the sample-averaged expansion re-expressed around the
+/// origin).
 struct QuadraticCost {
   QuadraticCost() = default;
   QuadraticCost(int T, int dX, int dU);

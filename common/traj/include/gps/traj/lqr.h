@@ -1,7 +1,7 @@
 #pragma once
 
 // Maximum-entropy LQR backward pass for a quadratic cost in y = [x; u] under TVLG dynamics
-// (thesis paper eqs. 7–8 and 11, eqs. 5.12–5.15; reference notes §5.3). With
+// (thesis paper eqs. 7–8 and 11, eqs. 5.12–5.15; reference `TrajOptLQRPython.backward`). With
 //   Q_t = H_t + F_tᵀ V_{t+1} F_t,   q_t = h_t + F_tᵀ (V_{t+1} f_t + v_{t+1})   (V_T = 0, v_T = 0),
 // the controller is K_t = −Q_uu⁻¹ Q_ux, k_t = −Q_uu⁻¹ q_u, C_t = Q_uu⁻¹, and the value function is
 // V_t = Q_xx + Q_xu K_t, v_t = q_x + Q_xu k_t. With H_t = ∇²ℓ_t, h_t the cost gradient at y = 0

@@ -1,7 +1,7 @@
 #pragma once
 
 // Gaussian state–action marginals of a TVLG policy under TVLG dynamics, and expected quadratic cost
-// (thesis paper eq. 16 / eq. 5.19; reference notes §5.4 forward pass, §5.8 estimate_cost).
+// (thesis paper eq. 16 / eq. 5.19; reference `TrajOptLQRPython.forward`, `.estimate_cost`).
 //
 // Everything here is exact for linear-Gaussian models: p(x_0) = N(x0_mean, x0_cov),
 // p(u_t|x_t) = N(K_t x_t + k_t, C_t), p(x_{t+1}|x_t,u_t) = N(F_t [x_t; u_t] + f_t, Σ_t), so the
@@ -43,7 +43,8 @@ struct StateActionMarginals {
 };
 
 /// Forward propagation of the state–action marginals of `policy` through `dynamics` (reference
-/// §5.4; Levine & Abbeel 2014 app. B.3, cited by thesis §5 for eq. 5.19):
+/// `TrajOptLQRPython.forward`; Levine & Abbeel 2014 app. B.3, cited by thesis sec. 5.3 for
+/// eq. 5.19):
 ///   Σ_t = [[Σ_xx, Σ_xx K_tᵀ], [K_t Σ_xx, K_t Σ_xx K_tᵀ + C_t]],  μ_t = [μ_x; K_t μ_x + k_t],
 ///   Σ_{t+1,xx} = F_t Σ_t F_tᵀ + Σ^dyn_t,  μ_{t+1,x} = F_t μ_t + f_t.
 /// Every covariance block is re-symmetrised. REQUIRES: matching T, dX, dU of all arguments;
@@ -57,7 +58,7 @@ StateActionMarginals PropagateMarginals(const LinearGaussianPolicy& policy,
                                         const LinearGaussianDynamics& dynamics);
 
 /// E[ℓ_t(y_t)] for y_t ~ N(mean_t, cov_t) with the quadratic cost of step t:
-///   cc_t + ½ tr(Σ_t Cm_t) + ½ μ_tᵀ Cm_t μ_t + μ_tᵀ cv_t   (reference §5.8).
+///   cc_t + ½ tr(Σ_t Cm_t) + ½ μ_tᵀ Cm_t μ_t + μ_tᵀ cv_t   (reference `estimate_cost`).
 double ExpectedStepCost(const StateActionMarginals& marginals, const QuadraticCost& cost, int t);
 
 /// Σ_t E[ℓ_t] under the given marginals (thesis eq. 16, one of ℓ_m^k / ℓ_m^{k,π}).

@@ -1,8 +1,8 @@
 #pragma once
 
 // KL divergence between two TVLG policies p_new(u|x) and p_prev(u|x) under given state–action
-// marginals, in the two forms of the reference (notes §5.5). Both are sums over t of per-step
-// values clipped at 0 (the reference does the same), in nats.
+// marginals, in the two forms of the reference (`traj_distr_kl`, `traj_distr_kl_alt`). Both are
+// sums over t of per-step values clipped at 0 (the reference does the same), in nats.
 //
 // Default form (reference traj_distr_kl), evaluated under the NEW policy's marginals N(μ_t, Σ_t):
 //   KL_t = E_{(x,u)~N(μ_t,Σ_t)}[log p_new(u|x) − log p_prev(u|x)].

@@ -1,7 +1,7 @@
 #pragma once
 
-// Step-size multiplier update of MD-GPS (spec "Step-size adaptation"; thesis eqs. 17, 5.20, 5.21;
-// reference notes §6.2 _set_new_mult). Which expected costs make up `predicted` and `actual`
+// Step-size multiplier update of MD-GPS (docs/algorithm.md "Step size"; thesis eqs. 17, 5.20,
+// 5.21; reference `Algorithm._set_new_mult`). Which expected costs make up `predicted` and `actual`
 // improvement (the global / classic / laplace rules) is decided by the caller; this file only holds
 // the arithmetic, so every rule shares it.
 //
@@ -16,7 +16,7 @@
 
 namespace gps::traj {
 
-/// Knobs of the multiplier update (spec defaults).
+/// Knobs of the multiplier update (defaults: docs/algorithm.md "Step size").
 struct StepSizeOptions {
   /// f: the per-iteration multiplier r is clipped to [1/f, f] (thesis "KL-divergence adaptation
   /// factor"; RQ7 sweeps 1.15, 1.5, 2.0, 4.0). Must be ≥ 1.
@@ -42,7 +42,8 @@ double StepMultiplierFactor(double predicted_improvement, double actual_improvem
 double UpdateStepMultiplier(double step_mult, double predicted_improvement,
                             double actual_improvement, const StepSizeOptions& options);
 
-/// ε = kl_step · step_mult · T, the C-step's total KL bound (spec step 6; reference §5.1), in nats.
+/// ε = kl_step · step_mult · T, the C-step's total KL bound (docs/algorithm.md "C-step"; reference
+/// `TrajOptLQRPython.update`), in nats.
 double KlConstraint(double step_mult, int T, const StepSizeOptions& options);
 
 }  // namespace gps::traj
