@@ -16,7 +16,8 @@ namespace gps::config {
 inline constexpr const char* kJobIdFormatVersion = "gpsfarm-job-v1";
 
 /// The configuration with every field set to its .proto default (`[default = ...]` or
-/// `(default_text)`). The spec's defaults: thesis table 4 and appendix C.
+/// `(default_text)`). The project's defaults: thesis table 4 and appendix C
+/// where the thesis gives a value (docs/experiments.md "Defaults"), docs/algorithm.md otherwise.
 const ExperimentConfig& DefaultExperimentConfig();
 
 /// `config` with every unset field filled in from the defaults (a set repeated field is kept whole).
@@ -43,7 +44,7 @@ std::string ResolvedConfigText(const ExperimentConfig& config);
 /// Environment rollouts one run of `config` flies before its first iteration, per kind, summed over
 /// the M training conditions: the sample-efficiency figure counts these too (issue 5).
 struct RolloutsBeforeIteration1 {
-  std::int64_t demonstration = 0;  ///< the nominal demonstration + its regression rollouts (quadcopter.md §5)
+  std::int64_t demonstration = 0;  ///< the nominal demonstration + its regression rollouts (paper III.C)
   std::int64_t dynamics = 0;       ///< dynamics pre-training (paper III.D, thesis C.4)
   std::int64_t policy = 0;         ///< global-policy pre-training (thesis C.5)
   std::int64_t total() const { return demonstration + dynamics + policy; }
