@@ -5,7 +5,7 @@
 namespace gps::mdgps {
 
 namespace {
-constexpr double kAxisWeight = 1.0 / 3.0;  // spec quadcopter.md §4: mean over the three axes
+constexpr double kAxisWeight = 1.0 / 3.0;  // paper III.A: mean over the three axes
 }  // namespace
 
 PositionCost::PositionCost(const Eigen::MatrixXd& reference_positions, int dX, int dU)
@@ -92,7 +92,8 @@ void ExpandCost(const PositionCost& cost, const traj::TrajectorySamples& samples
       H.bottomLeftCorner(dU, dX) = d.lux;
       H.bottomRightCorner(dU, dU) = d.luu;
       Hy.noalias() = H * y;
-      // reference notes §8.2: the Taylor polynomial around ŷ, written as a polynomial in y.
+      // reference `Algorithm._eval_cost`: the Taylor polynomial around ŷ, written as a polynomial
+      // in y.
       cc += d.l - y.dot(g) + 0.5 * y.dot(Hy);
       cv += g - Hy;
       Cm += H;

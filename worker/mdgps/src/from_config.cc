@@ -183,7 +183,7 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& config) {
   o.policy.initial_variance = policy.initial_variance();
 
   const config::StructureConfig& structure = config.structure();
-  // Unset windows of an unresolved configuration keep the spec defaults of MdgpsOptions.
+  // Unset windows of an unresolved configuration keep the defaults of MdgpsOptions.
   if (structure.has_supervised()) o.supervised = ToWindow(structure.supervised());
   if (structure.has_anchor_sub_policy()) o.anchor_sub_policy = ToWindow(structure.anchor_sub_policy());
   if (structure.has_sample_sub_policy()) o.sample_sub_policy = ToWindow(structure.sample_sub_policy());

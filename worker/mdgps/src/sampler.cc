@@ -87,7 +87,7 @@ void ScoreBatch(const Eigen::Vector3d& target, double unstable_distance_m, Sampl
       const Eigen::Vector3d error =
           batch->trajectories.X[n].row(t).head<3>().transpose() - target;
       const double squared = error.squaredNorm();
-      batch->cost(n, t) = squared / 3.0;  // spec quadcopter.md §4
+      batch->cost(n, t) = squared / 3.0;  // docs/quadcopter.md "Conditions and cost"
       batch->distance(n, t) = std::sqrt(squared);
       // NaN distances count as unstable too (a diverged simulation).
       if (!(batch->distance(n, t) <= unstable_distance_m)) batch->unstable[n] = true;

@@ -1,10 +1,10 @@
 #pragma once
 
-// The MD-GPS position cost (spec quadcopter.md §4) and its sample-averaged quadratic expansion
-// (reference notes §8.2). The per-step cost is ℓ_t(x, u) = (1/3) ‖p − r_t‖², p = x[0:3], where the
-// reference r_t is the target p* for the normal cost and the demonstration's nominal position at
-// step t for the demonstration-based cost (spec mdgps.md "Demonstration-based cost"). The optimiser
-// works with Σ_t ℓ_t; reports use the mean over the T steps.
+// The MD-GPS position cost (docs/quadcopter.md "Conditions and cost") and its sample-averaged
+// quadratic expansion (reference `Algorithm._eval_cost`). The per-step cost is
+// ℓ_t(x, u) = (1/3) ‖p − r_t‖², p = x[0:3], where the reference r_t is the target p* for the normal
+// cost and the demonstration's nominal position at step t for the demonstration-based cost (thesis
+// sec. 7.2, RQ6). The optimiser works with Σ_t ℓ_t; reports use the mean over the T steps.
 
 #include <Eigen/Core>
 
@@ -56,10 +56,10 @@ class PositionCost {
 };
 
 /// The quadratic expansion of ℓ around each sample, re-expressed around the origin and averaged over
-/// the N samples (reference notes §8.2): with y = [x; u], ŷ the sample point, g = [lx; lu] and
-/// H = [[lxx, luxᵀ], [lux, luu]], cc_t = mean(ℓ − ŷᵀg + ½ŷᵀHŷ), cv_t = mean(g − Hŷ), Cm_t = mean(H).
-/// `per_step_cost` (optional, N × T) receives ℓ_t of every sample. REQUIRES samples sized (N ≥ 1, T,
-/// dX, dU) as the cost; `out` is resized if needed.
+/// the N samples (reference `Algorithm._eval_cost`): with y = [x; u], ŷ the sample point,
+/// g = [lx; lu] and H = [[lxx, luxᵀ], [lux, luu]], cc_t = mean(ℓ − ŷᵀg + ½ŷᵀHŷ), cv_t = mean(g − Hŷ),
+/// Cm_t = mean(H). `per_step_cost` (optional, N × T) receives ℓ_t of every sample. REQUIRES samples
+/// sized (N ≥ 1, T, dX, dU) as the cost; `out` is resized if needed.
 void ExpandCost(const PositionCost& cost, const traj::TrajectorySamples& samples,
                 traj::QuadraticCost* out, Eigen::MatrixXd* per_step_cost = nullptr);
 

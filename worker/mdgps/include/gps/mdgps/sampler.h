@@ -1,11 +1,12 @@
 #pragma once
 
-// Rollouts of the quadcopter under a sampling policy (spec mdgps.md "One iteration" step 1;
-// reference notes §1.1). Exploration noise is standard normal per step and action dimension, drawn
-// from a gps::RandomStream named after (purpose, iteration, condition, sample), optionally smoothed
-// in time with a Gaussian filter and renormalised; a sampling policy maps (t, x, ξ_t) to the commanded
-// action. Every rollout records the states, the commanded (unclamped) actions, the per-step cost to
-// the target, the target distance and whether it became unstable.
+// Rollouts of the quadcopter under a sampling policy (docs/algorithm.md "Sample"; reference
+// `GPSMain._take_sample`, `generate_noise`). Exploration noise is standard normal per step and
+// action dimension, drawn from a gps::RandomStream named after (purpose, iteration, condition,
+// sample), optionally smoothed in time with a Gaussian filter and renormalised; a sampling policy
+// maps (t, x, ξ_t) to the commanded action. Every rollout records the states, the commanded
+// (unclamped) actions, the per-step cost to the target, the target distance and whether it became
+// unstable.
 
 #include <cstdint>
 #include <functional>
@@ -82,7 +83,8 @@ struct SampleBatch {
   std::vector<bool> unstable;            // N, any distance > the unstable distance (or not finite)
 
   int N() const { return trajectories.N(); }
-  /// Reported trajectory cost of sample n: the mean of ℓ over the T steps (spec quadcopter.md §4).
+  /// Reported trajectory cost of sample n: the mean of ℓ over the T steps (docs/quadcopter.md
+  /// "Conditions and cost").
   double MeanCost(int n) const { return cost.row(n).mean(); }
   /// Number of unstable samples.
   int UnstableCount() const;
