@@ -44,7 +44,7 @@ std::string ResolvedConfigText(const ExperimentConfig& config);
 /// Environment rollouts one run of `config` flies before its first iteration, per kind, summed over
 /// the M training conditions: the sample-efficiency figure counts these too (issue 5).
 struct RolloutsBeforeIteration1 {
-  std::int64_t demonstration = 0;  ///< nominal demonstration + its regression rollouts (paper III.C)
+  std::int64_t demonstration = 0;  ///< nominal demonstration + regression rollouts (paper III.C)
   std::int64_t dynamics = 0;       ///< dynamics pre-training (paper III.D, thesis C.4)
   std::int64_t policy = 0;         ///< global-policy pre-training (thesis C.5)
   std::int64_t total() const { return demonstration + dynamics + policy; }

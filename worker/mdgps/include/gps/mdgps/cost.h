@@ -57,9 +57,9 @@ class PositionCost {
 
 /// The quadratic expansion of ℓ around each sample, re-expressed around the origin and averaged over
 /// the N samples (reference `Algorithm._eval_cost`): with y = [x; u], ŷ the sample point,
-/// g = [lx; lu] and H = [[lxx, luxᵀ], [lux, luu]], cc_t = mean(ℓ − ŷᵀg + ½ŷᵀHŷ), cv_t = mean(g − Hŷ),
-/// Cm_t = mean(H). `per_step_cost` (optional, N × T) receives ℓ_t of every sample. REQUIRES samples
-/// sized (N ≥ 1, T, dX, dU) as the cost; `out` is resized if needed.
+/// g = [lx; lu] and H = [[lxx, luxᵀ], [lux, luu]], cc_t = mean(ℓ − ŷᵀg + ½ŷᵀHŷ),
+/// cv_t = mean(g − Hŷ), Cm_t = mean(H). `per_step_cost` (optional, N × T) receives ℓ_t of every
+/// sample. REQUIRES samples sized (N ≥ 1, T, dX, dU) as the cost; `out` is resized if needed.
 void ExpandCost(const PositionCost& cost, const traj::TrajectorySamples& samples,
                 traj::QuadraticCost* out, Eigen::MatrixXd* per_step_cost = nullptr);
 
