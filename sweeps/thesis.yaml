@@ -1,4 +1,4 @@
-# Every experiment of the thesis (/work/shared/spec/experiments.md), 5 seeds, 50 iterations.
+# Every experiment of the thesis (docs/experiments.md), 5 seeds, 50 iterations.
 # Each experiment is the defaults of proto/experiment.proto (thesis table 4, appendix C) plus the
 # overrides of its row. Format: sweeps/README.md. Inspect with `gpsfarm sweep show sweeps/thesis.yaml`.
 name: thesis
@@ -164,7 +164,7 @@ experiments:
     label: "adaptation factor 4.0"
     set: {step: {adaptation_factor: 4.0}}
 
-# The thesis's figures (experiments.md "Figures"; captions of paper figs. 2-11 and report
+# The thesis's figures (docs/experiments.md "Figures"; captions of paper figs. 2-11 and report
 # figs. 7.1-7.8). Distance plots at the thesis's iterations 0, 15 and 49, counted from 1 here.
 figures:
   fig2:

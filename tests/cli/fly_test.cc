@@ -65,7 +65,8 @@ TEST(FlyCommand, WritesHeaderStepsAndFinalRow) {
 }
 
 TEST(FlyCommand, RecordsTheCommandBeforeTheClamp) {
-  // With the thesis gains the body-z rate loop is unstable in discrete time (spec §3) and asks for
+  // With the thesis gains the body-z rate loop is unstable in discrete time
+  // (docs/quadcopter.md "Gain sets") and asks for
   // far more yaw moment than the plant's |Mz| <= 3.2 clamp lets through; the CSV shows the request.
   const ProcessResult r = Fly({"--x0", "1.5,-1,0.5", "--gains", "thesis"});
   ASSERT_EQ(r.exit_code, 0) << r.err;

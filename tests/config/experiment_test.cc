@@ -57,27 +57,27 @@ TEST(DefaultExperimentConfig, SetsEveryField) {
 
 TEST(DefaultExperimentConfig, HoldsTheSpecDefaults) {
   const ExperimentConfig& c = DefaultExperimentConfig();
-  // mdgps.md "Sizes", thesis C.1.
+  // Sizes: thesis C.1.
   EXPECT_EQ(c.plant().horizon_steps(), 80);
   EXPECT_EQ(c.plant().dt_s(), 0.03);
   EXPECT_EQ(c.conditions().training(), 4);
   EXPECT_EQ(c.conditions().held_out(), 8);
   EXPECT_EQ(c.samples_per_condition(), 5);
   EXPECT_EQ(c.iterations(), 50);
-  // quadcopter.md §1 and table D.1 (fields with a (default_text)).
+  // docs/quadcopter.md and table D.1 (fields with a (default_text)).
   EXPECT_EQ(c.plant().inertia_kgm2().x(), 4.856e-3);
   EXPECT_EQ(c.plant().inertia_kgm2().z(), 8.801e-3);
   EXPECT_EQ(c.plant().drag().y(), 4.33e-3);
   EXPECT_EQ(c.plant().limits().moment_z_nm(), 3.2);
   EXPECT_EQ(c.demonstrator().reference_x_axis().x(), 1.0);
   EXPECT_EQ(c.demonstrator().reference_x_axis().y(), 0.0);
-  // quadcopter.md §5.
+  // docs/quadcopter.md "Sub-policies from demonstrations".
   EXPECT_EQ(c.demonstrations().regression_rollouts(), 40);
   EXPECT_EQ(c.demonstrations().ridge_lambda(), 1e-6);
   EXPECT_EQ(c.demonstrations().sub_policy_variance(), 1e-2);
   EXPECT_EQ(c.demonstrations().variance_discount(), 1.0);
   EXPECT_EQ(c.demonstrations().sub_policy().kind(), DemonstrationSource::HIGH_QUALITY);
-  // mdgps.md steps 3, 6, 7 and step-size adaptation.
+  // docs/algorithm.md "Dynamics", "C-step", "S-step" and "Step size".
   EXPECT_EQ(c.noise().smooth_sigma_steps(), 2.0);
   EXPECT_EQ(c.dynamics().prior().max_trajectories(), 10);
   EXPECT_EQ(c.dynamics().prior().max_clusters(), 1000);

@@ -110,7 +110,8 @@ TEST(ThesisSweep, PaperCodesFollowTheThesis) {
   }
 }
 
-// Each row of experiments.md differs from the control in exactly its overrides.
+// Each row of docs/experiments.md "The experiments" differs from the control in exactly its
+// overrides.
 TEST(ThesisSweep, EachExperimentChangesExactlyItsRow) {
   const Sweep sweep = LoadSweepFile(kThesis);
   const ExperimentConfig& control = sweep.FindExperiment("RQ-CTRL")->config;

@@ -247,7 +247,8 @@ TEST(RandomSubPolicyTest, ZeroGainsGaussianFeedForwardFixedCovariance) {
 // ---- demonstrations ---------------------------------------------------------------------------
 
 TEST(DemonstrationTest, DemonstratorCostFromSeededConditionsIsAboutOneThird) {
-  // Spec §4: about 0.34. Measured over seeds 1..20 × 4 conditions (thesis gains): 0.317.
+  // docs/quadcopter.md "Conditions and cost": about 0.3. Measured over seeds 1..20 × 4 conditions
+  // (thesis gains): 0.317.
   const sim::SimplifiedQuadcopter plant;
   for (const ControllerGains& gains : {ControllerGains::Thesis(), ControllerGains::Smooth()}) {
     double total = 0.0;

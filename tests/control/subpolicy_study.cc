@@ -37,7 +37,7 @@ enum class Variant {
   kSubPolicy,          // LinearizeDemonstration with the row's options (what MD-GPS does)
   kFeedForwardOnly,    // diagnostic: K_t = 0, mean ū_t
   kMzFeedForward,      // diagnostic: row Mz of K_t = 0 (Mz replays the nominal)
-  kClampedRegression,  // diagnostic: regress the clamped controller outputs (not the spec)
+  kClampedRegression,  // diagnostic: regress the clamped outputs (paper III.C: the unclamped)
   kControllerInLoop,   // diagnostic: the controller itself plus the same exploration noise
 };
 

@@ -240,7 +240,7 @@ TEST(TiltControllerTest, ComputeDoesNotAllocate) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Closed-loop behaviour (spec §3, thesis figs. D.2 and D.3).
+// Closed-loop behaviour (docs/quadcopter.md "Demonstrator", thesis figs. D.2 and D.3).
 
 TEST(TiltControllerTest, PositionConvergesFromOffsetWithBothGainSets) {
   for (const NamedGains& set : BothGainSets()) {
@@ -278,8 +278,8 @@ TEST(TiltControllerTest, TiltConvergesFromRandomAttitudes) {
   }
 }
 
-// Spec §3, last paragraph: with the thesis's gains the discrete yaw-rate loop is unstable and
-// chatters between the |Mz| limits while position and tilt converge; the smooth set does not.
+// docs/quadcopter.md "Gain sets": with the thesis's gains the discrete yaw-rate loop is unstable
+// and chatters between the |Mz| limits while position and tilt converge; the smooth set does not.
 TEST(TiltControllerTest, ThesisGainsChatterInYawSmoothGainsDoNot) {
   const sim::QuadcopterParams params;
   const State x0 = WithAttitude(sim::StateAtRest(Vector3d(1.5, -1, 0.5)),

@@ -89,9 +89,10 @@ TEST(RotorTrackingTest, SmoothGainsRotorPlantFollowsSimplifiedModel) {
 
 TEST(RotorTrackingTest, ThesisGainsAgreeInPositionAndTiltNotYaw) {
   // Thesis gains: K_ω,z·dt ≈ 147, the yaw-rate loop is unstable in discrete time and chatters with
-  // Mz at the ±3.2 N·m clamp (spec §3). Mz = ±3.2 is the whole motor-torque budget (4 τ_max), so
-  // the motors clip and the rotor plant's yaw follows its own chatter: its yaw is unrelated to the
-  // simplified plant's (measured attitude gaps up to π), which makes a yaw comparison meaningless.
+  // Mz at the ±3.2 N·m clamp (docs/quadcopter.md "Gain sets"). Mz = ±3.2 is the whole motor-torque
+  // budget (4 τ_max), so the motors clip and the rotor plant's yaw follows its own chatter: its yaw
+  // is unrelated to the simplified plant's (measured attitude gaps up to π), which makes a yaw
+  // comparison meaningless.
   // Position and tilt are what the experiments' cost and the tilt-prioritised design care about,
   // and they still agree (measured ≤ 0.038 m, ≤ 0.076 rad): tolerances 0.06 m and 0.12 rad, looser
   // than above by the clipping's share of the thrust budget.

@@ -51,7 +51,7 @@ class CStepSearchTest : public ::testing::TestWithParam<DualSearchMethod> {
   }
 };
 
-// Thesis sizes (dX 13, dU 4, T 80), ε = kl_step·step_mult·T with the spec's kl_step 0.1.
+// Thesis sizes (dX 13, dU 4, T 80), ε = kl_step·step_mult·T with kl_step 0.1 (thesis C.3).
 TEST_P(CStepSearchTest, SatisfiesTheConstraintWhenItBinds) {
   constexpr int kT = 80, kDx = 13, kDu = 4;
   const Problem p = MakeProblem(1, kT, kDx, kDu);

@@ -10,7 +10,7 @@
 namespace gps::mdgps {
 namespace {
 
-// The spec defaults: an ExperimentConfig with nothing set (proto2 defaults) through FromConfig.
+// The defaults: an ExperimentConfig with nothing set (proto2 defaults) through FromConfig.
 MdgpsOptions Defaults() { return FromConfig(config::ExperimentConfig()); }
 
 std::vector<IterationReport> RunAll(const MdgpsOptions& options, std::uint64_t seed,
@@ -145,7 +145,7 @@ void ExpectReportShape(const IterationReport& r, const MdgpsOptions& o) {
     EXPECT_EQ(c.sample_distances.rows(), o.samples_per_condition);
     EXPECT_EQ(c.sample_distances.cols(), o.T);
     EXPECT_EQ(c.policy.distance.size(), o.T);
-    // ε = kl_step · step_mult · T (spec step 6).
+    // ε = kl_step · step_mult · T (docs/algorithm.md "C-step").
     EXPECT_DOUBLE_EQ(c.epsilon, o.step.kl_step * c.step_mult * o.T);
     EXPECT_GT(c.eta, 0.0);
   }
