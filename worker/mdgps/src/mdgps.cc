@@ -140,7 +140,7 @@ bool MdgpsOptions::IsValid(std::string* why) const {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Per-condition state: the `cur` / `prev` IterationData of reference §1.3.
+// Per-condition state: the reference's `cur` / `prev` IterationData (docs/algorithm.md "Shift").
 
 struct MdgpsRun::Condition {
   Condition(const MdgpsOptions& o, std::uint64_t seed, int m)
@@ -277,7 +277,8 @@ MdgpsRun::MdgpsRun(const MdgpsOptions& options, std::uint64_t seed)
     : options_(options), seed_(seed) {
   std::string why;
   if (!options_.IsValid(&why)) throw std::invalid_argument("MdgpsOptions: " + why);
-  // InitialPositions draws from [−2, 2]³ (spec §4); other ranges scale the same draws.
+  // InitialPositions draws from [−2, 2]³ (docs/quadcopter.md "Conditions and cost"); other ranges
+  // scale the same draws.
   const double scale = options_.position_half_range_m / 2.0;
   training_positions_ = control::InitialPositions(seed, options_.conditions, "conditions");
   held_out_positions_ =

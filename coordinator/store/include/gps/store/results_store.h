@@ -11,7 +11,7 @@
 // Errors are values: every operation returns a `Status`; nothing throws. Times are milliseconds since
 // the Unix epoch (UTC) supplied by the caller; the store never reads a clock, so tests are exact.
 //
-// Not thread-safe: the coordinator uses it from its single store thread (farm-anchors.md §4.3).
+// Not thread-safe: the coordinator's one thread uses it (docs/farm-guide.md "How the farm works").
 
 #include <cmath>
 #include <cstdint>
@@ -111,8 +111,8 @@ struct DistanceCurve {
   std::vector<double> distances_m;   ///< distance to the target [m] at t = 0, 1, ..., size-1
 };
 
-/// One training condition's KL step in one iteration (spec mdgps.md "What every iteration
-/// reports"). NaN doubles and absent optionals are stored as NULL and read back the same way.
+/// One training condition's KL step in one iteration (docs/store-schema.md, table condition_stats).
+/// NaN doubles and absent optionals are stored as NULL and read back the same way.
 struct ConditionRecord {
   double epsilon = 0.0;                 ///< KL bound ε (nats)
   double eta = 0.0;                     ///< final dual variable η

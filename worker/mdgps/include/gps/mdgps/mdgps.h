@@ -1,8 +1,8 @@
 #pragma once
 
-// One MD-GPS training run of one seed (spec mdgps.md, experiments.md, quadcopter.md §4–§5; thesis
-// algorithm 1; reference notes §1). Iterations are counted from 1. Each iteration runs, in the
-// reference's order (reference §1.2, §12 item 1):
+// One MD-GPS training run of one seed (docs/algorithm.md, docs/quadcopter.md, docs/experiments.md;
+// thesis algorithm 1; reference `AlgorithmMDGPS.iteration`). Iterations are counted from 1. Each
+// iteration runs, in the reference's order (docs/algorithm.md "One iteration"):
 //   1. sample N trajectories per condition (sub-policies p_i or π_θ, "Training structure"),
 //   2. evaluate their cost and the averaged quadratic expansion (normal or demonstration-based cost),
 //   3. fit the dynamics (prior buffer + GMM refit, then the per-step NIW fit and x0),
@@ -54,13 +54,13 @@ struct IterationWindow {
   bool Contains(int iteration) const { return InIterationWindow(first, last, iteration); }
 };
 
-/// A demonstration or the random initialisation (spec quadcopter.md §5).
+/// A demonstration or the random initialisation (docs/quadcopter.md "Demonstrations").
 struct DemonstrationSource {
   control::DemoSpec spec;         ///< kind, target offset d, squiggly variance s, controller gains
   double random_variance = 1e-2;  ///< σ²_init of the random sub-policy (kind == kRandom)
 };
 
-/// The step-size rule (spec mdgps.md "Step-size adaptation").
+/// The step-size rule (docs/algorithm.md "Step size").
 enum class StepRule {
   kGlobal,   ///< paper eq. 17, per condition; actual from the new global-policy linearisation
   kClassic,  ///< eq. 5.20, per condition; actual from the previous sub-policy
@@ -79,10 +79,10 @@ enum class FirstIteration {
   kAsConfigured,
 };
 
-/// Everything one run needs besides the seed. Defaults = the spec's defaults (thesis table 4,
+/// Everything one run needs besides the seed. Defaults = the project's defaults (thesis table 4,
 /// appendix C); FromConfig() maps an ExperimentConfig onto it.
 struct MdgpsOptions {
-  // Plant, horizon, conditions (quadcopter.md §1, §4).
+  // Plant, horizon, conditions (docs/quadcopter.md).
   sim::QuadcopterParams plant;
   double dt_s = 0.03;
   int substeps = 1;
@@ -95,11 +95,11 @@ struct MdgpsOptions {
   Eigen::Vector3d target = Eigen::Vector3d::Zero();  ///< p* (m)
   double unstable_distance_m = sim::kUnstableDistance_m;
 
-  // Initial sub-policies (quadcopter.md §5).
+  // Initial sub-policies (docs/quadcopter.md "Sub-policies from demonstrations").
   DemonstrationSource sub_policy_source;
   control::SubPolicyOptions sub_policy;
 
-  // Cost: the demonstration-based cost in iterations 1..n (0 = off; mdgps.md RQ6). With random
+  // Cost: the demonstration-based cost in iterations 1..n (0 = off; thesis RQ6). With random
   // initialisation there is no demonstration and the normal cost is used throughout. Reported
   // sample costs always measure the normal cost (to the target).
   int demonstration_cost_iterations = 0;
@@ -123,7 +123,7 @@ struct MdgpsOptions {
   // S-step (step 7).
   policy::GlobalPolicyOptions policy;
 
-  // Training structure (mdgps.md; appendix C.1).
+  // Training structure (docs/algorithm.md "Training structure"; appendix C.1).
   IterationWindow supervised{1, 0};
   IterationWindow anchor_sub_policy{1, 4};
   IterationWindow sample_sub_policy{1, 9};
