@@ -73,8 +73,8 @@ TEST(StoredConfig, ResolvedTextReadsBackToTheSameConfiguration) {
       "      step.adaptation_factor: 1.2345678901234567\n",
       "test");
   const config::ExperimentConfig& original = sweep.experiments[0].config;
-  const config::ExperimentConfig back =
-      server::ParseStoredConfigText(server::StoredConfigText(original));
+  config::ExperimentConfig back;
+  ASSERT_TRUE(server::ParseStoredConfigText(server::StoredConfigText(original), &back).ok());
   EXPECT_EQ(config::CanonicalText(back), config::CanonicalText(original));
   EXPECT_EQ(config::JobId(back, 4), config::JobId(original, 4));
   EXPECT_EQ(server::ConfigHash(back), server::ConfigHash(original));

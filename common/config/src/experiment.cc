@@ -287,4 +287,39 @@ void ApplyOverride(ExperimentConfig* config, const std::string& assignment,
   ApplyOverrides(config, {assignment}, source);
 }
 
+Status ParseResolvedConfigText(const std::string& text, const std::string& source_name,
+                               ExperimentConfig* out) {
+  internal::DiagnosticSink sink;
+  internal::SourceMap map{source_name, 1, 0};
+  YAML::Node root;
+  try {
+    root = YAML::Load(text);
+  } catch (const YAML::ParserException& e) {
+    int line = 0;
+    int column = 0;
+    map.Position(e.mark, &line, &column);
+    return Status::InvalidArgument(source_name + ":" + std::to_string(line) + ":" +
+                                   std::to_string(column) + ": invalid YAML: " + e.msg);
+  }
+  if (!root.IsMap()) {
+    return Status::InvalidArgument(source_name + ": not a configuration (expected a map of keys)");
+  }
+  // The same writer and cross-field checks as a sweep file's `defaults:` block.
+  ExperimentConfig config = DefaultExperimentConfig();
+  internal::Origins origins;
+  internal::ConfigWriter writer(&map, &sink, &origins);
+  writer.ApplyMap(root, &config, "", "");
+  if (sink.empty()) {
+    internal::Origin fallback{source_name, 1, 1, "", 0};
+    internal::CheckConsistency(config, origins, fallback, &sink);
+  }
+  try {
+    sink.ThrowIfAny();
+  } catch (const SweepError& e) {
+    return Status::InvalidArgument(e.what());
+  }
+  *out = std::move(config);
+  return Status::Ok();
+}
+
 }  // namespace gps::config

@@ -12,7 +12,6 @@
 #include <csignal>
 #include <cstdio>
 #include <fstream>
-#include <sstream>
 
 #include "coordinator_impl.h"
 #include "gps/base/exit_codes.h"
@@ -269,15 +268,8 @@ std::string StoredConfigText(const config::ExperimentConfig& config) {
   return config::ResolvedConfigText(config);
 }
 
-config::ExperimentConfig ParseStoredConfigText(const std::string& text) {
-  // ResolvedConfigText is valid as a sweep file's `defaults:` block (its documented contract), so
-  // it is read back with the sweep loader: every check of a submitted file applies again.
-  std::string sweep = "name: stored\nseeds: 1\ndefaults:\n";
-  std::istringstream lines(text);
-  for (std::string line; std::getline(lines, line);) sweep += "  " + line + "\n";
-  sweep += "experiments:\n  stored: {}\n";
-  const config::Sweep parsed = config::LoadSweepText(sweep, "stored configuration");
-  return parsed.experiments.at(0).config;
+Status ParseStoredConfigText(const std::string& text, config::ExperimentConfig* out) {
+  return config::ParseResolvedConfigText(text, "stored configuration", out);
 }
 
 std::string ConfigHash(const config::ExperimentConfig& config) {

@@ -17,12 +17,11 @@ Status Coordinator::ConfigOfJob(const std::string& job_id, config::ExperimentCon
   }
   auto cached = configs_by_text_.find(text);
   if (cached == configs_by_text_.end()) {
-    try {
-      cached = configs_by_text_.emplace(text, ParseStoredConfigText(text)).first;
-    } catch (const std::exception& e) {
-      return Status::InvalidArgument(std::string("stored configuration does not parse: ") +
-                                     e.what());
+    config::ExperimentConfig parsed;
+    if (const Status s = ParseStoredConfigText(text, &parsed); !s.ok()) {
+      return Status::InvalidArgument("stored configuration does not parse: " + s.message());
     }
+    cached = configs_by_text_.emplace(text, std::move(parsed)).first;
   }
   *out = cached->second;
   return Status::Ok();

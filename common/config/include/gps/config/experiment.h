@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "gps/base/status.h"
 #include "proto/experiment.pb.h"
 
 namespace gps::config {
@@ -62,6 +63,12 @@ std::vector<std::string> CheckConfig(const ExperimentConfig& config);
 /// is unchanged on error.
 void ApplyOverride(ExperimentConfig* config, const std::string& assignment,
                    const std::string& source = "--set");
+
+/// Reads ResolvedConfigText (or any such YAML map of configuration keys) back, with the checks of
+/// a sweep file's `defaults:` block; unset keys keep their defaults. An invalid text gives
+/// kInvalidArgument with "<source_name>:line:column: key.path: message" diagnostics.
+Status ParseResolvedConfigText(const std::string& text, const std::string& source_name,
+                               ExperimentConfig* out);
 
 /// Applies several assignments in order, collecting the errors of all before throwing.
 void ApplyOverrides(ExperimentConfig* config, const std::vector<std::string>& assignments,

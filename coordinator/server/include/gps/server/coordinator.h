@@ -18,6 +18,7 @@
 #include <iosfwd>
 #include <string>
 
+#include "gps/base/status.h"
 #include "proto/experiment.pb.h"
 
 namespace CLI {
@@ -57,8 +58,9 @@ int RunCoordinator(const CoordinatorOptions& options);
 /// The text stored as experiments.config_text: config::ResolvedConfigText (YAML, readable in the
 /// sqlite3 shell, and exact when read back).
 std::string StoredConfigText(const config::ExperimentConfig& config);
-/// Reads StoredConfigText back. @throws config::SweepError if the text is not such a text.
-config::ExperimentConfig ParseStoredConfigText(const std::string& text);
+/// Reads StoredConfigText back (config::ParseResolvedConfigText); kInvalidArgument if it is not
+/// such a text.
+Status ParseStoredConfigText(const std::string& text, config::ExperimentConfig* out);
 /// BLAKE2b-128 of config::CanonicalText(config), 32 lower-case hex digits (experiments.config_hash).
 std::string ConfigHash(const config::ExperimentConfig& config);
 
