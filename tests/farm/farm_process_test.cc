@@ -787,4 +787,43 @@ TEST_F(Farm, KeysCommandWritesAnOwnerOnlySecretAndItsPublicKey) {
   EXPECT_EQ(FirstLine(out / "node7.key"), secret);
 }
 
+
+// Issue 11 (found by the soak test): cancelling a worker's running job frees its slot in the
+// coordinator at once, but the job's thread stops only at the end of its current iteration. The
+// worker used to hand back every job granted to that slot meanwhile ("no free slot") and the
+// coordinator to grant it again at once: hundreds of attempts of the next job in a second. Now the
+// next job starts on the slot the coordinator freed, in its first attempt.
+TEST_F(Farm, CancellingARunningJobDoesNotMakeTheWorkerHandBackTheNextOne) {
+  const fs::path db = dir_ / "farm.db";
+  std::string endpoint;
+  auto coordinator = StartCoordinator(db, "*", &endpoint, "main");
+  // Two jobs with iterations of about two seconds (a long S-step), one worker slot.
+  const fs::path sweep = dir_ / "slow.yaml";
+  std::ofstream(sweep) << "name: slow\nseeds: 2\ndefaults:\n  iterations: 2\n"
+                          "  policy.iterations: 2000\n  conditions.training: 2\n"
+                          "  conditions.held_out: 1\n  samples_per_condition: 4\n"
+                          "  plant.horizon_steps: 60\nexperiments:\n  CTRL: {}\n";
+  Submit(endpoint, sweep, "submit");
+  auto worker = StartWorker(endpoint, "w1", 1);
+  // Cancel the first job once its first iteration is stored: the worker is inside the second.
+  std::string first;
+  ASSERT_TRUE(WaitFor(
+      [&] {
+        first = QueryText(db, "SELECT j.job_hex FROM jobs j JOIN iterations i ON i.job_id = "
+                              "j.job_id WHERE j.state = 'running' LIMIT 1");
+        return !first.empty();
+      },
+      60'000))
+      << coordinator->Log();
+  int status = -1;
+  const std::string out =
+      Client({"cancel", "--job", first, "--coordinator", endpoint}, &status, "cancel");
+  ASSERT_EQ(status, 0) << out;
+  ASSERT_TRUE(WaitFor([&] { return DoneJobs(db) == 1; }, 60'000)) << coordinator->Log();
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts WHERE outcome = 'handed_back'"), 0)
+      << coordinator->Log();
+  EXPECT_EQ(QueryInt(db, "SELECT current_attempt FROM jobs WHERE state = 'done'"), 1);
+  EXPECT_EQ(QueryText(db, "SELECT state FROM jobs WHERE job_hex = '" + first + "'"), "cancelled");
+}
+
 }  // namespace

@@ -4,6 +4,7 @@
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <chrono>
@@ -220,7 +221,7 @@ class Worker {
     farm::Envelope e;
     farm::Heartbeat* hb = e.mutable_heartbeat();
     hb->set_draining(draining_);
-    hb->set_free_slots(draining_ ? 0 : options_.slots - static_cast<int>(jobs_.size()));
+    hb->set_free_slots(draining_ ? 0 : options_.slots - LeasedJobs());
     const TimeMs now = NowMs();
     for (auto& [key, job] : jobs_) {
       if (job->cancelled) continue;
@@ -306,8 +307,17 @@ class Worker {
     if (envelope.body_case() == farm::Envelope::kWelcome) hello_pending_ = false;
   }
 
+  // Jobs that hold a slot in the coordinator's view: a cancelled attempt whose thread is still
+  // stopping does not. Counting it made the worker hand back every job the coordinator granted to
+  // the freed slot, and the coordinator grant it again at once, a new attempt each time, until the
+  // thread ended (hundreds of attempts, found by the soak test).
+  int LeasedJobs() const {
+    return static_cast<int>(std::count_if(jobs_.begin(), jobs_.end(),
+                                          [](const auto& entry) { return !entry.second->cancelled; }));
+  }
+
   void OnAssign(const farm::Assign& assign) {
-    const bool full = static_cast<int>(jobs_.size()) >= options_.slots;
+    const bool full = LeasedJobs() >= options_.slots;
     if (draining_ || full || FindJob(assign.job_id(), assign.attempt()) != nullptr) {
       farm::Envelope e;
       e.mutable_hand_back()->set_job_id(assign.job_id());
