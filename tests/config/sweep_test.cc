@@ -328,6 +328,21 @@ experiments:
                                       "must be at least 1, got 0.5"}));
 }
 
+// Found by tests/fuzz/sweep_fuzz (issue 11): the second point of a grid over an unknown key
+// crashed the loader (`sweep show`, and a coordinator receiving such a submit): the key's error,
+// the same at every point, was recorded once, so the point after it looked valid.
+TEST(Grid, UnknownKeyIsRefusedAtEveryPointWithoutCrashing) {
+  EXPECT_EQ(ErrorsOf(R"(name: g
+seeds: 1
+experiments:
+  rq7:
+    grid:
+      policy.covqriance: [diagonal, frozen]
+)"),
+            (std::vector<std::string>{"t.yaml:6:14: experiments.rq7.grid.policy.covqriance: unknown "
+                                      "key 'covqriance'; did you mean 'covariance'?"}));
+}
+
 TEST(Overrides, ApplyAfterEverySetAndGridValue) {
   const Sweep sweep = LoadSweepText(R"(name: o
 seeds: 1

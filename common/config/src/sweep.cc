@@ -264,9 +264,10 @@ void SweepReader::ReadExperiment(const YAML::Node& key, const YAML::Node& value,
       const YAML::Node& axis_key = axes[a].first;
       const YAML::Node element = axes[a].second[index[a]];
       // Errors point at the element; the key path names the setting and the element's index.
-      const std::size_t before = sink_->size();
-      writer.ApplyKey(axis_key.Scalar(), axis_key.Mark(), element, &point_config, grid_path, "");
-      if (sink_->size() != before) {
+      // ApplyKey's answer, not the sink's size: the sink keeps one copy of an error, and a bad
+      // key's error is the same at every point.
+      if (!writer.ApplyKey(axis_key.Scalar(), axis_key.Mark(), element, &point_config, grid_path,
+                           "")) {
         ok = false;
         continue;
       }
