@@ -107,15 +107,19 @@ int Coordinator::Run() {
     const TimeMs now = clock_.NowMs();
     if (zap_ && (items[1].revents & ZMQ_POLLIN)) zap_->Serve(now);
     if (zap_ && (items[2].revents & ZMQ_POLLIN)) LogFailedHandshakes(now);
-    ExpireLeases(now);
-    DropSilentPeers(now);
-    if (items[0].revents & ZMQ_POLLIN) DrainSocket();
-    FlushResults();
-    GrantAll();
+    Pass(now, (items[0].revents & ZMQ_POLLIN) != 0);
   }
   FlushResults();
   Log()->info("stopping on signal {}; the store is consistent", g_stop_signal.load());
   return kExitOk;
+}
+
+void Coordinator::Pass(TimeMs now, bool readable) {
+  ExpireLeases(now);
+  DropSilentPeers(now);
+  if (readable) DrainSocket();
+  FlushResults();
+  GrantAll();
 }
 
 scheduler::SchedulerOptions Coordinator::SchedulerOptionsFrom(const CoordinatorOptions& o) {
@@ -134,6 +138,10 @@ int Coordinator::PollTimeoutMs() const {
 }
 
 bool Coordinator::SendRaw(const std::string& routing_id, const std::string& bytes) {
+  if (outbox_ != nullptr) {
+    outbox_->emplace_back(routing_id, bytes);
+    return true;
+  }
   try {
     socket_.send(zmq::buffer(routing_id), zmq::send_flags::sndmore | zmq::send_flags::dontwait);
     if (!socket_.send(zmq::buffer(bytes), zmq::send_flags::dontwait)) {
@@ -212,36 +220,42 @@ void Coordinator::DrainSocket() {
   for (int handled = 0; handled < 10'000; ++handled) {
     std::vector<zmq::message_t> frames;
     if (!farm::ReceiveMultipart(socket_, frames)) return;
-    const std::string routing_id = frames[0].to_string();
-    if (frames.size() != 2) {
-      Refuse(routing_id, farm::Error::MALFORMED,
-             "malformed message: expected 1 frame, got " + std::to_string(frames.size() - 1));
-      continue;
-    }
-    farm::Envelope envelope;
-    const farm::DecodeResult decoded =
-        farm::Decode(frames[1].data(), frames[1].size(), &envelope);
-    if (!decoded.ok) {
-      Refuse(routing_id, decoded.code, decoded.message);
-      continue;
-    }
     // With CURVE every message carries the name its key was admitted under (ZAP User-Id).
-    user_id_.clear();
-    if (curve_.enabled()) {
+    std::string user_id;
+    if (curve_.enabled() && frames.size() == 2) {
       try {
-        user_id_ = frames[1].gets("User-Id");
+        user_id = frames[1].gets("User-Id");
       } catch (const zmq::error_t&) {
         // libzmq sets no property for an empty user id; our ZAP handler never gives one.
       }
     }
-    try {
-      Handle(routing_id, envelope);
-    } catch (const std::exception& e) {
-      // Library code never catches; the loop's top does, so one bad message cannot stop the farm.
-      Log()->error("internal error handling {} from peer {}: {}", farm::BodyName(envelope),
-                   Hex(routing_id), e.what());
-      SendRaw(routing_id, farm::EncodeError(farm::Error::INTERNAL, e.what()));
-    }
+    HandleMessage(frames[0].to_string(), frames.size() - 1,
+                  frames.size() >= 2 ? frames[1].data() : nullptr,
+                  frames.size() >= 2 ? frames[1].size() : 0, user_id);
+  }
+}
+
+void Coordinator::HandleMessage(const std::string& routing_id, std::size_t frame_count,
+                                const void* frame, std::size_t size, const std::string& user_id) {
+  if (frame_count != 1) {
+    Refuse(routing_id, farm::Error::MALFORMED,
+           "malformed message: expected 1 frame, got " + std::to_string(frame_count));
+    return;
+  }
+  farm::Envelope envelope;
+  const farm::DecodeResult decoded = farm::Decode(frame, size, &envelope);
+  if (!decoded.ok) {
+    Refuse(routing_id, decoded.code, decoded.message);
+    return;
+  }
+  user_id_ = user_id;
+  try {
+    Handle(routing_id, envelope);
+  } catch (const std::exception& e) {
+    // Library code never catches; the loop's top does, so one bad message cannot stop the farm.
+    Log()->error("internal error handling {} from peer {}: {}", farm::BodyName(envelope),
+                 Hex(routing_id), e.what());
+    SendRaw(routing_id, farm::EncodeError(farm::Error::INTERNAL, e.what()));
   }
 }
 

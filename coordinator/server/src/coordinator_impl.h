@@ -56,6 +56,20 @@ class Coordinator {
   // Restores the scheduler from the store, binds, and serves until a stop signal.
   int Run();
 
+  // ---- one pass of the loop, also driven without a socket -------------------------------------
+  // tests/fuzz/coordinator_fuzz.cc runs the handlers in-process through these: HandleMessage for
+  // each message of its simulated peers, Pass after them, the replies collected in an outbox.
+
+  // One received message: `frame_count` frames followed the routing id, `frame` is the first.
+  void HandleMessage(const std::string& routing_id, std::size_t frame_count, const void* frame,
+                     std::size_t size, const std::string& user_id);
+  // After the poll: leases, silent peers, the waiting messages (if `readable`), the group commit,
+  // the grants.
+  void Pass(TimeMs now, bool readable);
+  using Outbox = std::vector<std::pair<std::string, std::string>>;  // (routing id, frame)
+  // While set, messages go to `outbox` instead of the socket.
+  void SetOutboxForTesting(Outbox* outbox) { outbox_ = outbox; }
+
  private:
   // ---- the loop (coordinator.cc) ------------------------------------------------------------
 
@@ -153,6 +167,7 @@ class Coordinator {
   std::deque<std::pair<TimeMs, int>> ingested_;    // (commit time, iterations stored)
   std::map<std::string, int> iterations_per_job_;
   TimeMs started_ms_ = scheduler::SystemClock().NowMs();
+  Outbox* outbox_ = nullptr;
 };
 
 }  // namespace gps::server::internal
