@@ -7,6 +7,9 @@ project(gpsfarm VERSION 0.1.0 LANGUAGES CXX)
 option(GPS_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(GPS_BUILD_BENCHMARKS "Build the benchmark programs" ON)
 option(GPS_WERROR "Treat compiler warnings as errors" OFF)
+# libFuzzer targets in tests/fuzz (clang only): every target of the build is compiled with coverage
+# instrumentation, AddressSanitizer and UBSan. scripts/fuzz.sh configures such a build in build-fuzz/.
+option(GPS_FUZZ "Build the libFuzzer targets (clang, ASan, UBSan)" OFF)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -34,6 +37,16 @@ if(GPS_WERROR)
 endif()
 add_library(gps::warnings ALIAS gps_warnings)
 
+if(GPS_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "GPS_FUZZ needs clang (CMAKE_CXX_COMPILER=clang++): libFuzzer is part of it")
+  endif()
+  # UB aborts instead of printing and going on, so that the fuzzer records it as a crash.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=all
+                      -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 # gps_add_library(NAME SOURCES ... DEPS ...): one library per folder, public headers in include/.
 function(gps_add_library name)
   cmake_parse_arguments(ARG "" "" "SOURCES;PUBLIC_DEPS;PRIVATE_DEPS" ${ARGN})
@@ -58,4 +71,7 @@ add_subdirectory(app)
 
 if(GPS_BUILD_TESTS)
   add_subdirectory(tests)
+endif()
+if(GPS_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()

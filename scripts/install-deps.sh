@@ -17,6 +17,7 @@ PACKAGES=(
   libcli11-dev                       # command line
   gnuplot-nox                        # report figures (SVG, PNG)
   libsodium-dev                      # BLAKE2b job ids (libzmq already depends on it for CURVE)
+  clang libclang-rt-14-dev           # fuzz targets: libFuzzer, ASan and UBSan runtimes (scripts/fuzz.sh)
 )
 
 missing=()

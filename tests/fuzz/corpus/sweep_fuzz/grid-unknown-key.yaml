@@ -1,0 +1,5 @@
+name: x
+seeds: 1
+experiments:
+  A:
+    grid: {policy.covqriance: [diagonal, frozen]}

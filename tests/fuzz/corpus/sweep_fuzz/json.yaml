@@ -1,0 +1,1 @@
+{"name": "json", "seeds": 1, "experiments": {"A": null}}
