@@ -26,6 +26,7 @@
 #include <cstring>
 #include <deque>
 #include <filesystem>
+#include <functional>
 #include <fstream>
 #include <map>
 #include <memory>
@@ -54,6 +55,26 @@ std::vector<std::string> Split(const std::string& row) {
   }
   fields.push_back(row.substr(from));
   return fields;
+}
+
+// Polls `done` every 50 ms until it holds, for as long as `progress` keeps changing: fails only after
+// `stall_ms` without a change. (The machine may be shared: a fixed deadline would fail a slow but
+// healthy farm.)
+bool WaitWhileProgressing(const std::function<bool()>& done, const std::function<long()>& progress,
+                          long stall_ms) {
+  long last = progress();
+  auto changed_at = Clock::now();
+  while (!done()) {
+    const long now = progress();
+    if (now != last) {
+      last = now;
+      changed_at = Clock::now();
+    } else if (Clock::now() - changed_at > std::chrono::milliseconds(stall_ms)) {
+      return false;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return true;
 }
 
 long EnvLong(const char* name, long fallback) {
@@ -481,12 +502,12 @@ class Soak : public ::testing::Test {
                           "client-reference-" + kVariants[v].first + ".log");
       EXPECT_EQ(client->Wait(30'000), 0) << client->Log();
     }
-    EXPECT_TRUE(gps::testing::WaitFor(
-        [&] {
-          return gps::testing::QueryStoreInt(db, "SELECT count(*) FROM jobs WHERE state = 'done'") ==
-                 expected_jobs;
-        },
-        60'000 + 2'000 * expected_jobs))
+    const auto done_jobs = [&db] {
+      return gps::testing::QueryStoreInt(db, "SELECT count(*) FROM jobs WHERE state = 'done'");
+    };
+    EXPECT_TRUE(WaitWhileProgressing([&] { return done_jobs() == expected_jobs; }, done_jobs,
+                                     120'000))
+        << "the reference run completed no job for 2 minutes\n"
         << coordinator_->Log();
     coordinator_->Signal(SIGTERM);
     coordinator_->Wait(10'000);
@@ -554,15 +575,18 @@ TEST_F(Soak, KillsRestartsCancelsAndAFullDiskLeaveTheStoreEqualToAnUndisturbedRu
   // Settle: room on the disk, everyone running, every client request answered, every job ended.
   ReleaseBallast();
   RestartDue(true);
-  const bool settled = gps::testing::WaitFor(
+  const auto open_work = [&] {
+    return static_cast<long>(ActiveJobs(db_) + queued_ops_.size() + clients_.size());
+  };
+  const bool settled = WaitWhileProgressing(
       [&] {
         CheckUnexpectedExits();
         RestartDue(true);
         ServeClients(NowMs());
-        return queued_ops_.empty() && clients_.empty() && ActiveJobs(db_) == 0;
+        return open_work() == 0;
       },
-      300'000);
-  ASSERT_TRUE(settled) << "the farm did not finish its jobs within 5 minutes after the soak; "
+      open_work, 120'000);
+  ASSERT_TRUE(settled) << "the farm made no progress for 2 minutes after the soak; "
                        << ActiveJobs(db_) << " jobs active, " << queued_ops_.size() + clients_.size()
                        << " client requests open";
   coordinator_->Signal(SIGTERM);
