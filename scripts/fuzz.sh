@@ -57,7 +57,7 @@ for target in "${targets[@]}"; do
     echo "fuzz.sh: $target FAILED (build-fuzz/$target.log):"
     grep -A40 -m1 "ERROR: \|==ERROR\|runtime error\|deadly signal" "build-fuzz/$target.log" || tail -40 "build-fuzz/$target.log"
   fi
-  grep -E "^#[0-9]+ +(INITED|DONE)|stat::number_of_executed_units|stat::peak_rss_mb" \
+  grep -aE "^#[0-9]+[[:space:]]+(INITED|DONE)|stat::peak_rss_mb" \
     "build-fuzz/$target.log" | sed "s/^/  $target: /"
 done
 exit $status
