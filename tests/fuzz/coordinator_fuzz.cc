@@ -141,23 +141,28 @@ gps::farm::IterationResult Iteration(FuzzedDataProvider& in) {
   r.set_iteration(in.ConsumeIntegralInRange(0, 3));
   r.set_sampler(in.ConsumeBool() ? "sub" : "global");
   r.set_anchor(in.ConsumeBool() ? "sub" : Utf8(in, 8));
-  for (int i = in.ConsumeIntegralInRange(0, 4); i > 0; --i) r.add_sample_cost(Real(in));
-  r.set_sample_unstable(in.ConsumeIntegralInRange(-1, 2));
   for (int c = in.ConsumeIntegralInRange(0, 2); c > 0; --c) {
-    r.add_epsilon(Real(in));
-    r.add_step_mult(in.ConsumeBool() ? 1.0 : Real(in));
-    if (in.ConsumeBool()) r.add_eta(Real(in));
-    if (in.ConsumeBool()) r.add_dual_iterations(in.ConsumeIntegralInRange(-1, 5));
-    if (in.ConsumeBool()) r.add_c_step_status(Utf8(in, 12));
+    gps::farm::ConditionResult* condition = r.add_conditions();
+    for (int i = in.ConsumeIntegralInRange(0, 4); i > 0; --i) {
+      condition->add_sample_cost(Real(in));
+      condition->add_sample_unstable(in.ConsumeBool());
+    }
+    condition->set_policy_cost(Real(in));
+    condition->set_epsilon(Real(in));
+    condition->set_step_mult(in.ConsumeBool() ? 1.0 : Real(in));
+    if (in.ConsumeBool()) condition->set_eta(Real(in));
+    if (in.ConsumeBool()) condition->set_dual_iterations(in.ConsumeIntegralInRange(-1, 5));
+    if (in.ConsumeBool()) condition->set_c_step_status(Utf8(in, 12));
+    for (int d = in.ConsumeIntegralInRange(0, 2); d > 0; --d) {
+      gps::farm::DistanceCurve* curve = condition->add_sample_distance();
+      for (int t = in.ConsumeIntegralInRange(0, 4); t > 0; --t) curve->add_distance_m(Real(in));
+    }
   }
+  for (int h = in.ConsumeIntegralInRange(0, 1); h > 0; --h) r.add_test()->set_cost(Real(in));
   for (int p = in.ConsumeIntegralInRange(0, 2); p > 0; --p) {
     gps::farm::PhaseSeconds* s = r.add_seconds();
     s->set_phase(in.ConsumeBool() ? "c_step" : Utf8(in, 6));
     s->set_seconds(Real(in));
-  }
-  for (int d = in.ConsumeIntegralInRange(0, 2); d > 0; --d) {
-    gps::farm::DistanceCurve* curve = r.add_sample_distance();
-    for (int t = in.ConsumeIntegralInRange(0, 4); t > 0; --t) curve->add_distance_m(Real(in));
   }
   return r;
 }
