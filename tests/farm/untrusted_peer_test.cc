@@ -304,7 +304,7 @@ TEST_F(UntrustedPeers, OnlyAttemptsWithEveryIterationConditionAndSampleCompleteA
   const auto second = worker.Await(IsAssign);
   ASSERT_TRUE(second.has_value()) << coordinator_->Log();
   Envelope short_one = Results(second->assign(), {1});
-  short_one.mutable_results()->mutable_iterations(0)->mutable_sample_cost()->RemoveLast();
+  short_one.mutable_results()->mutable_iterations(0)->mutable_conditions(0)->mutable_sample_cost()->RemoveLast();
   worker.Send(short_one);
   const auto refused = worker.Await(IsCancel);
   ASSERT_TRUE(refused.has_value()) << coordinator_->Log();

@@ -7,6 +7,7 @@
 
 #include "gps/base/check.h"
 #include "gps/base/hash.h"
+#include "gps/base/iteration_window.h"
 #include "gps/base/text.h"
 #include "gps/config/diagnostics.h"
 #include "yaml_config.h"
@@ -182,8 +183,7 @@ ExperimentConfig Resolved(const ExperimentConfig& config) {
 }
 
 bool InWindow(const IterationWindow& window, int iteration) {
-  if (window.first() <= 0) return false;
-  return iteration >= window.first() && (window.last() == 0 || iteration <= window.last());
+  return InIterationWindow(window.first(), window.last(), iteration);
 }
 
 std::string CanonicalText(const ExperimentConfig& config) {
@@ -294,6 +294,41 @@ void ApplyOverrides(ExperimentConfig* config, const std::vector<std::string>& as
 void ApplyOverride(ExperimentConfig* config, const std::string& assignment,
                    const std::string& source) {
   ApplyOverrides(config, {assignment}, source);
+}
+
+Status ParseResolvedConfigText(const std::string& text, const std::string& source_name,
+                               ExperimentConfig* out) {
+  internal::DiagnosticSink sink;
+  internal::SourceMap map{source_name, 1, 0};
+  YAML::Node root;
+  try {
+    root = YAML::Load(text);
+  } catch (const YAML::ParserException& e) {
+    int line = 0;
+    int column = 0;
+    map.Position(e.mark, &line, &column);
+    return Status::InvalidArgument(source_name + ":" + std::to_string(line) + ":" +
+                                   std::to_string(column) + ": invalid YAML: " + e.msg);
+  }
+  if (!root.IsMap()) {
+    return Status::InvalidArgument(source_name + ": not a configuration (expected a map of keys)");
+  }
+  // The same writer and cross-field checks as a sweep file's `defaults:` block.
+  ExperimentConfig config = DefaultExperimentConfig();
+  internal::Origins origins;
+  internal::ConfigWriter writer(&map, &sink, &origins);
+  writer.ApplyMap(root, &config, "", "");
+  if (sink.empty()) {
+    internal::Origin fallback{source_name, 1, 1, "", 0};
+    internal::CheckConsistency(config, origins, fallback, &sink);
+  }
+  try {
+    sink.ThrowIfAny();
+  } catch (const SweepError& e) {
+    return Status::InvalidArgument(e.what());
+  }
+  *out = std::move(config);
+  return Status::Ok();
 }
 
 }  // namespace gps::config

@@ -22,12 +22,11 @@ Status Coordinator::ConfigOfJob(const std::string& job_id, config::ExperimentCon
     // ever granted (tens of kB each); the ones in use are few and parsed again in milliseconds.
     constexpr std::size_t kMaxCachedConfigs = 256;
     if (configs_by_text_.size() >= kMaxCachedConfigs) configs_by_text_.clear();
-    try {
-      cached = configs_by_text_.emplace(text, ParseStoredConfigText(text)).first;
-    } catch (const std::exception& e) {
-      return Status::InvalidArgument(std::string("stored configuration does not parse: ") +
-                                     e.what());
+    config::ExperimentConfig parsed;
+    if (const Status s = ParseStoredConfigText(text, &parsed); !s.ok()) {
+      return Status::InvalidArgument("stored configuration does not parse: " + s.message());
     }
+    cached = configs_by_text_.emplace(text, std::move(parsed)).first;
   }
   *out = cached->second;
   return Status::Ok();

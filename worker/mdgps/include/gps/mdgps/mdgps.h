@@ -1,8 +1,8 @@
 #pragma once
 
-// One MD-GPS training run of one seed (spec mdgps.md, experiments.md, quadcopter.md §4–§5; thesis
-// algorithm 1; reference notes §1). Iterations are counted from 1. Each iteration runs, in the
-// reference's order (reference §1.2, §12 item 1):
+// One MD-GPS training run of one seed (docs/algorithm.md, docs/quadcopter.md, docs/experiments.md;
+// thesis algorithm 1; reference `AlgorithmMDGPS.iteration`). Iterations are counted from 1. Each
+// iteration runs, in the reference's order (docs/algorithm.md "One iteration"):
 //   1. sample N trajectories per condition (sub-policies p_i or π_θ, "Training structure"),
 //   2. evaluate their cost and the averaged quadratic expansion (normal or demonstration-based cost),
 //   3. fit the dynamics (prior buffer + GMM refit, then the per-step NIW fit and x0),
@@ -29,6 +29,7 @@
 
 #include <Eigen/Core>
 
+#include "gps/base/iteration_window.h"
 #include "gps/control/demonstration.h"
 #include "gps/dynamics/dynamics_fit.h"
 #include "gps/dynamics/gmm_prior.h"
@@ -50,18 +51,16 @@ namespace gps::mdgps {
 struct IterationWindow {
   int first = 1;
   int last = 0;
-  bool Contains(int iteration) const {
-    return first > 0 && iteration >= first && (last == 0 || iteration <= last);
-  }
+  bool Contains(int iteration) const { return InIterationWindow(first, last, iteration); }
 };
 
-/// A demonstration or the random initialisation (spec quadcopter.md §5).
+/// A demonstration or the random initialisation (docs/quadcopter.md "Demonstrations").
 struct DemonstrationSource {
   control::DemoSpec spec;         ///< kind, target offset d, squiggly variance s, controller gains
   double random_variance = 1e-2;  ///< σ²_init of the random sub-policy (kind == kRandom)
 };
 
-/// The step-size rule (spec mdgps.md "Step-size adaptation").
+/// The step-size rule (docs/algorithm.md "Step size").
 enum class StepRule {
   kGlobal,   ///< paper eq. 17, per condition; actual from the new global-policy linearisation
   kClassic,  ///< eq. 5.20, per condition; actual from the previous sub-policy
@@ -80,10 +79,10 @@ enum class FirstIteration {
   kAsConfigured,
 };
 
-/// Everything one run needs besides the seed. Defaults = the spec's defaults (thesis table 4,
+/// Everything one run needs besides the seed. Defaults = the project's defaults (thesis table 4,
 /// appendix C); FromConfig() maps an ExperimentConfig onto it.
 struct MdgpsOptions {
-  // Plant, horizon, conditions (quadcopter.md §1, §4).
+  // Plant, horizon, conditions (docs/quadcopter.md).
   sim::QuadcopterParams plant;
   double dt_s = 0.03;
   int substeps = 1;
@@ -96,11 +95,11 @@ struct MdgpsOptions {
   Eigen::Vector3d target = Eigen::Vector3d::Zero();  ///< p* (m)
   double unstable_distance_m = sim::kUnstableDistance_m;
 
-  // Initial sub-policies (quadcopter.md §5).
+  // Initial sub-policies (docs/quadcopter.md "Sub-policies from demonstrations").
   DemonstrationSource sub_policy_source;
   control::SubPolicyOptions sub_policy;
 
-  // Cost: the demonstration-based cost in iterations 1..n (0 = off; mdgps.md RQ6). With random
+  // Cost: the demonstration-based cost in iterations 1..n (0 = off; thesis RQ6). With random
   // initialisation there is no demonstration and the normal cost is used throughout. Reported
   // sample costs always measure the normal cost (to the target).
   int demonstration_cost_iterations = 0;
@@ -124,7 +123,7 @@ struct MdgpsOptions {
   // S-step (step 7).
   policy::GlobalPolicyOptions policy;
 
-  // Training structure (mdgps.md; appendix C.1).
+  // Training structure (docs/algorithm.md "Training structure"; appendix C.1).
   IterationWindow supervised{1, 0};
   IterationWindow anchor_sub_policy{1, 4};
   IterationWindow sample_sub_policy{1, 9};
@@ -155,8 +154,8 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& config);
 enum class SamplerKind { kSubPolicy, kGlobalPolicy };
 /// What the C-step's KL was measured against.
 enum class AnchorKind { kPreviousSubPolicy, kGlobalPolicy };
-const char* SamplerKindName(SamplerKind kind);  ///< "sub_policy" | "global_policy"
-const char* AnchorKindName(AnchorKind kind);    ///< "previous_sub_policy" | "global_policy"
+const char* SamplerKindName(SamplerKind kind);  ///< "sub" | "global" (as reported and stored)
+const char* AnchorKindName(AnchorKind kind);    ///< "sub" | "global" (as reported and stored)
 
 /// The phases of an iteration, in order, for timings and failure reports.
 enum class Phase {
@@ -227,9 +226,14 @@ struct IterationReport {
   double MedianSampleCost() const;
 };
 
+/// What the iteration callback wants next.
+enum class IterationAction { kContinue, kStop };
+
 /// How a run ended.
 struct RunStatus {
   bool ok = true;
+  /// The callback asked to stop (ok stays true; `iteration` is the last completed one).
+  bool stopped = false;
   int iteration = 0;     ///< iteration of the failure (0 = setup), or the last completed one
   int condition = -1;    ///< condition of the failure, −1 if none / not condition-specific
   Phase phase = Phase::kSetup;
@@ -242,7 +246,9 @@ struct RunStatus {
 /// One MD-GPS run (one seed). Not thread-safe; owns all per-condition state.
 class MdgpsRun {
  public:
-  using Callback = std::function<void(const IterationReport&)>;
+  /// Called after each completed iteration; kStop ends the run there (Ceres's
+  /// IterationCallback pattern), so a caller can stop a run without an exception.
+  using Callback = std::function<IterationAction(const IterationReport&)>;
 
   /// Validates the options (@throws std::invalid_argument) and draws the conditions; the initial
   /// sub-policies and pre-training happen in Run() (their failures are statuses).
@@ -252,7 +258,8 @@ class MdgpsRun {
   MdgpsRun& operator=(const MdgpsRun&) = delete;
 
   /// Runs setup and options().iterations iterations (or `max_iterations` if > 0 and smaller),
-  /// calling `on_iteration` after each completed one. Returns the first failure or ok.
+  /// calling `on_iteration` (may be empty) after each completed one. Returns the first failure,
+  /// or ok (with `stopped` if the callback returned kStop).
   RunStatus Run(const Callback& on_iteration, int max_iterations = 0);
 
   const MdgpsOptions& options() const { return options_; }
