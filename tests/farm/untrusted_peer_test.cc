@@ -273,11 +273,12 @@ TEST_F(UntrustedPeers, AJobFinishedWithoutResultsIsFailedAndRequeuedNotDone) {
 }
 
 // A job is done only when its attempt's stored iterations are exactly 1..K, each with every
-// condition and sample: a gap fails the attempt at Finished; an iteration with a sample missing
-// or a number beyond K is refused when it arrives (nothing of its batch is stored). Every time the
-// job is requeued, and a worker that then sends the whole job completes it.
+// condition and sample: a gap fails the attempt at Finished; an iteration without N samples per
+// condition, with a number beyond K or without a held-out result is refused when it arrives
+// (nothing of its batch is stored).
+// Every time the job is requeued, and a worker that then sends the whole job completes it.
 TEST_F(UntrustedPeers, OnlyAttemptsWithEveryIterationConditionAndSampleCompleteAJob) {
-  SubmitOneJob(/*max_attempts=*/4);
+  SubmitOneJob(/*max_attempts=*/5);
   ScriptedPeer worker(context_, endpoint_);
   worker.Send(Hello("scripted"));
   const auto is_ack_of = [](int count) {
@@ -300,17 +301,20 @@ TEST_F(UntrustedPeers, OnlyAttemptsWithEveryIterationConditionAndSampleCompleteA
                                                "missing)"))
       << gap->cancel().reason();
 
-  // Attempt 2: an iteration with one sample cost missing.
+  // Attempt 2: an iteration whose first condition has a sample of the second (M*N costs in all,
+  // but not N per condition).
   const auto second = worker.Await(IsAssign);
   ASSERT_TRUE(second.has_value()) << coordinator_->Log();
-  Envelope short_one = Results(second->assign(), {1});
-  short_one.mutable_results()->mutable_iterations(0)->mutable_conditions(0)->mutable_sample_cost()->RemoveLast();
-  worker.Send(short_one);
+  Envelope uneven = Results(second->assign(), {1});
+  gps::farm::IterationResult* one = uneven.mutable_results()->mutable_iterations(0);
+  one->mutable_conditions(0)->add_sample_cost(0.5);
+  one->mutable_conditions(1)->mutable_sample_cost()->RemoveLast();
+  worker.Send(uneven);
   const auto refused = worker.Await(IsCancel);
   ASSERT_TRUE(refused.has_value()) << coordinator_->Log();
   EXPECT_TRUE(Contains(refused->cancel().reason(),
-                       "results refused: iteration 1: 5 sample costs, but the configuration asks "
-                       "for M*N = 2*3 = 6"))
+                       "results refused: iteration 1: condition 1 of 2 has 4 sample costs, but "
+                       "the configuration asks for N = 3"))
       << refused->cancel().reason();
 
   // Attempt 3: the whole job and an iteration 4 in one batch.
@@ -321,24 +325,37 @@ TEST_F(UntrustedPeers, OnlyAttemptsWithEveryIterationConditionAndSampleCompleteA
   ASSERT_TRUE(beyond.has_value()) << coordinator_->Log();
   EXPECT_TRUE(Contains(beyond->cancel().reason(), "iteration 4: outside 1..3"))
       << beyond->cancel().reason();
-  EXPECT_EQ(QueryInt("SELECT count(*) FROM iterations WHERE attempt IN (2, 3)"), 0);
 
-  // Attempt 4: exactly the job. Done, and its curve is this attempt's rows.
+  // Attempt 4: a held-out condition's result missing.
   const auto fourth = worker.Await(IsAssign);
   ASSERT_TRUE(fourth.has_value()) << coordinator_->Log();
-  worker.Send(Results(fourth->assign(), {1, 2, 3}));
+  Envelope untested = Results(fourth->assign(), {1});
+  untested.mutable_results()->mutable_iterations(0)->mutable_test()->RemoveLast();
+  worker.Send(untested);
+  const auto no_test = worker.Await(IsCancel);
+  ASSERT_TRUE(no_test.has_value()) << coordinator_->Log();
+  EXPECT_TRUE(Contains(no_test->cancel().reason(),
+                       "iteration 1: 1 test costs, but the configuration has 2 held-out "
+                       "conditions"))
+      << no_test->cancel().reason();
+  EXPECT_EQ(QueryInt("SELECT count(*) FROM iterations WHERE attempt IN (2, 3, 4)"), 0);
+
+  // Attempt 5: exactly the job. Done, and its curve is this attempt's rows.
+  const auto fifth = worker.Await(IsAssign);
+  ASSERT_TRUE(fifth.has_value()) << coordinator_->Log();
+  worker.Send(Results(fifth->assign(), {1, 2, 3}));
   const auto stored = worker.Await(is_ack_of(3));
   ASSERT_TRUE(stored.has_value() && stored->has_ack()) << coordinator_->Log();
-  worker.Send(Finished(fourth->assign(), kIterations));
+  worker.Send(Finished(fifth->assign(), kIterations));
   const auto done = worker.Await(IsCancelOrFinishedAck);
   ASSERT_TRUE(done.has_value() && done->has_ack())
       << (done ? done->cancel().reason() : "no answer") << "\n"
       << coordinator_->Log();
-  EXPECT_EQ(QueryText("SELECT state || ' ' || current_attempt FROM jobs"), "done 4");
+  EXPECT_EQ(QueryText("SELECT state || ' ' || current_attempt FROM jobs"), "done 5");
   EXPECT_EQ(QueryText("SELECT group_concat(outcome, ' ') FROM (SELECT outcome FROM attempts "
                       "ORDER BY attempt)"),
-            "failed failed failed completed");
-  EXPECT_EQ(QueryInt("SELECT count(*) FROM iterations WHERE attempt = 4"), kIterations);
+            "failed failed failed failed completed");
+  EXPECT_EQ(QueryInt("SELECT count(*) FROM iterations WHERE attempt = 5"), kIterations);
 }
 
 // What a worker says about itself goes into the coordinator's log and the store: a name with

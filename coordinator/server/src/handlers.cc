@@ -134,8 +134,9 @@ void Coordinator::OnResults(Peer& peer, const farm::Results& results) {
   int last = 0;
   for (const farm::IterationResult& r : results.iterations()) {
     pending.batch.records.push_back(ToRecord(r));
-    if (const std::string problem = RecordProblem(pending.batch.records.back(), expected);
-        !problem.empty()) {
+    std::string problem = SamplesPerConditionProblem(r, expected);
+    if (problem.empty()) problem = RecordProblem(pending.batch.records.back(), expected);
+    if (!problem.empty()) {
       FailUnbelievedAttempt(peer.routing_id, results.job_id(), results.attempt(),
                             "attempt " + std::to_string(results.attempt()) + " on " + peer.name +
                                 ": results refused: " + problem,

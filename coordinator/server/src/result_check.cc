@@ -22,6 +22,21 @@ ExpectedResults ExpectedResults::Of(const config::ExperimentConfig& config) {
   return e;
 }
 
+std::string SamplesPerConditionProblem(const farm::IterationResult& result,
+                                       const ExpectedResults& expected) {
+  for (int m = 0; m < result.conditions_size(); ++m) {
+    const int samples = result.conditions(m).sample_cost_size();
+    if (samples != expected.samples_per_condition) {
+      return "iteration " + std::to_string(result.iteration()) + ": condition " +
+             std::to_string(m + 1) + " of " + std::to_string(result.conditions_size()) + " has " +
+             Count(static_cast<std::size_t>(samples), "sample costs") +
+             ", but the configuration asks for N = " +
+             std::to_string(expected.samples_per_condition);
+    }
+  }
+  return "";
+}
+
 std::string RecordProblem(const store::IterationRecord& record, const ExpectedResults& expected) {
   const std::string at = "iteration " + std::to_string(record.iteration) + ": ";
   if (record.iteration < 1 || record.iteration > expected.iterations) {

@@ -9,6 +9,7 @@
 
 #include "gps/config/experiment.h"
 #include "gps/store/results_store.h"
+#include "proto/farm.pb.h"
 
 namespace gps::server::internal {
 
@@ -21,6 +22,12 @@ struct ExpectedResults {
 
   static ExpectedResults Of(const config::ExperimentConfig& config);
 };
+
+/// Why an iteration as it arrives cannot be part of the job: a condition without exactly N samples
+/// (the record flattens them, condition-major, so only the message shows which condition is
+/// short). "" if every condition has N.
+std::string SamplesPerConditionProblem(const farm::IterationResult& result,
+                                       const ExpectedResults& expected);
 
 /// Why one iteration's record cannot be part of the job ("iteration 3: 5 sample costs, but the
 /// configuration asks for M*N = 2*3 = 6"), or "" if its number is in 1..K and every condition and
