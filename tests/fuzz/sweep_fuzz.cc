@@ -30,11 +30,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   for (const gps::config::SweepExperiment& experiment : sweep.experiments) {
     const std::string stored = gps::server::StoredConfigText(experiment.config);
     gps::config::ExperimentConfig back;
-    try {
-      back = gps::server::ParseStoredConfigText(stored);
-    } catch (const gps::config::SweepError& e) {
+    if (const gps::Status s = gps::server::ParseStoredConfigText(stored, &back); !s.ok()) {
       std::fprintf(stderr, "stored text of %s does not read back: %s\n%s\n",
-                   experiment.name.c_str(), e.what(), stored.c_str());
+                   experiment.name.c_str(), s.message().c_str(), stored.c_str());
       std::abort();
     }
     if (gps::config::CanonicalText(back) != gps::config::CanonicalText(experiment.config) ||

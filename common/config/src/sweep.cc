@@ -67,7 +67,9 @@ bool CheckTreeSize(const YAML::Node& root, const SweepLimits& limits, const Sour
   std::vector<std::pair<YAML::Node, int>> pending = {{root, root.IsMap() || root.IsSequence()}};
   std::int64_t nodes = 0;
   while (!pending.empty()) {
-    const auto [node, depth] = pending.back();
+    // Not a structured binding: clang 14 (the fuzz build) cannot capture one in a lambda.
+    const YAML::Node node = pending.back().first;
+    const int depth = pending.back().second;
     pending.pop_back();
     auto refuse = [&](const std::string& message) {
       int line = 0;
