@@ -1,6 +1,7 @@
 #include "gps/store/results_store.h"
 
 #include <sqlite3.h>
+#include <sys/stat.h>
 
 #include <algorithm>
 #include <bit>
@@ -58,6 +59,15 @@ std::optional<JobState> ParseJobState(std::string_view text) {
   for (JobState s : {JobState::kQueued, JobState::kRunning, JobState::kDone, JobState::kFailed,
                      JobState::kCancelled}) {
     if (text == ToString(s)) return s;
+  }
+  return std::nullopt;
+}
+
+std::optional<AttemptOutcome> ParseOutcome(std::string_view text) {
+  for (AttemptOutcome o : {AttemptOutcome::kRunning, AttemptOutcome::kCompleted, AttemptOutcome::kLost,
+                           AttemptOutcome::kFailed, AttemptOutcome::kHandedBack,
+                           AttemptOutcome::kCancelled}) {
+    if (text == ToString(o)) return o;
   }
   return std::nullopt;
 }
@@ -279,6 +289,22 @@ constexpr const char* kReadConditionsSql =
 constexpr const char* kReadPhasesSql =
     "SELECT iteration, phase, seconds FROM phase_seconds WHERE job_id = ?1 AND attempt = ?2 "
     "ORDER BY iteration, position";
+constexpr const char* kAttemptsSql =
+    "SELECT a.attempt, a.worker, a.host, a.started_ms, a.ended_ms, a.outcome, a.error, "
+    "a.software_version, (SELECT count(*) FROM iterations i WHERE i.job_id = a.job_id AND "
+    "i.attempt = a.attempt) FROM attempts a WHERE a.job_id = ?1 ORDER BY a.attempt";
+constexpr const char* kDistancesAtSql =
+    "SELECT kind, idx, distances FROM trajectory_distances WHERE job_id = ?1 AND attempt = ?2 "
+    "AND iteration = ?3 ORDER BY kind, idx";
+constexpr const char* kWorkersSql =
+    "SELECT name, host, slots, first_seen_ms, last_seen_ms, software_version FROM workers "
+    "ORDER BY name";
+// The sweep's jobs as a set: two experiments of one sweep may share a job (equal configurations).
+constexpr const char* kActivitySql =
+    "SELECT count(*) FILTER (WHERE received_ms >= ?2), min(received_ms) FILTER (WHERE "
+    "received_ms >= ?2), max(received_ms) FROM iterations WHERE job_id IN (SELECT ej.job_id "
+    "FROM experiment_jobs ej JOIN experiments e ON e.experiment_id = ej.experiment_id "
+    "JOIN sweeps s ON s.sweep_id = e.sweep_id WHERE s.name = ?1)";
 constexpr const char* kReadDistancesSql =
     "SELECT iteration, kind, idx, distances FROM trajectory_distances "
     "WHERE job_id = ?1 AND attempt = ?2 ORDER BY iteration, kind, idx";
@@ -361,7 +387,7 @@ struct ResultsStore::Impl {
       insert_attempt, end_attempt, finish_job, requeue_job, attempt_history, insert_iteration,
       insert_cost, insert_condition, insert_phase, insert_distance, active_jobs, job_details, job_details_by_hex,
       cancel_candidates, read_iterations, read_costs, read_conditions, read_phases, read_distances,
-      job_config_text;
+      job_config_text, attempts, distances_at, workers, activity, data_version;
 
   ~Impl() {
     // Statements must be finalized before the connection closes; the members' destructors run after
@@ -426,6 +452,11 @@ struct ResultsStore::Impl {
         {&read_conditions, kReadConditionsSql},
         {&read_phases, kReadPhasesSql},
         {&read_distances, kReadDistancesSql},
+        {&attempts, kAttemptsSql},
+        {&distances_at, kDistancesAtSql},
+        {&workers, kWorkersSql},
+        {&activity, kActivitySql},
+        {&data_version, "PRAGMA data_version"},
     };
     for (const auto& [stmt, sql] : all) {
       if (stmt->Prepare(db, sql) != SQLITE_OK) return SqliteError(std::string("preparing ") + sql);
@@ -469,6 +500,10 @@ struct ResultsStore::Impl {
   // Runs `body` inside BEGIN IMMEDIATE ... COMMIT; rolls back if the body or the commit fails.
   template <typename Body>
   Status Transaction(Body&& body, bool with_test_hook = false) {
+    // Every mutating call comes through here: one check keeps a read-only store read-only.
+    if (options.read_only) {
+      return Status::Error(Code::kWrongState, path + ": the store is open read-only");
+    }
     Status s = Exec("BEGIN IMMEDIATE");
     if (!s.ok()) return s;
     s = body();
@@ -615,8 +650,9 @@ struct ResultsStore::Impl {
   }
 
   // Reads all iterations of one attempt (with their arrays) in iteration order.
+  // `with_details` false skips the per-condition and per-phase rows (curves need neither).
   Status ReadAttempt(std::int64_t job_rowid, int attempt, bool with_distances,
-                     std::vector<IterationRecord>* out) {
+                     std::vector<IterationRecord>* out, bool with_details = true) {
     out->clear();
     {
       ScopedReset reset(read_iterations);
@@ -670,7 +706,7 @@ struct ResultsStore::Impl {
       }
       if (rc != SQLITE_DONE) return SqliteError("reading trajectory costs");
     }
-    {
+    if (with_details) {
       ScopedReset reset(read_conditions);
       read_conditions.Bind(1, job_rowid);
       read_conditions.Bind(2, attempt);
@@ -701,7 +737,7 @@ struct ResultsStore::Impl {
       }
       if (rc != SQLITE_DONE) return SqliteError("reading condition stats");
     }
-    {
+    if (with_details) {
       ScopedReset reset(read_phases);
       read_phases.Bind(1, job_rowid);
       read_phases.Bind(2, attempt);
@@ -801,8 +837,15 @@ Status ResultsStore::Open(const std::string& path, const StoreOptions& options,
   auto impl = std::make_unique<Impl>();
   impl->path = path;
   impl->options = options;
+  const bool read_only = options.read_only;
+  if (struct stat info {}; read_only && ::stat(path.c_str(), &info) != 0) {
+    return Status::Error(Code::kNotFound, path + ": no store at this path");
+  }
   int rc = sqlite3_open_v2(path.c_str(), &impl->db,
-                           SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX, nullptr);
+                           (read_only ? SQLITE_OPEN_READONLY
+                                      : SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE) |
+                               SQLITE_OPEN_NOMUTEX,
+                           nullptr);
   if (rc != SQLITE_OK) {
     return Status::Error(Code::kIoError, path + ": cannot open: " +
                                              (impl->db ? sqlite3_errmsg(impl->db) : "out of memory"));
@@ -824,6 +867,10 @@ Status ResultsStore::Open(const std::string& path, const StoreOptions& options,
     *value = probe.Int(0);
   }
   const bool fresh = application_id == 0 && table_count == 0;
+  if (fresh && read_only) {
+    return Status::Error(Code::kNotAStore, path + ": an empty file, not a gpsfarm results store "
+                                                  "(a read-only open creates nothing)");
+  }
   if (!fresh && application_id != internal::kApplicationId) {
     char id[16];
     std::snprintf(id, sizeof id, "0x%08llx", static_cast<unsigned long long>(application_id));
@@ -842,6 +889,11 @@ Status ResultsStore::Open(const std::string& path, const StoreOptions& options,
     }
     const std::string text = version.Text(0);
     version.Reset();
+    if (text == "1" && read_only) {
+      return Status::Error(Code::kSchemaMismatch,
+                           path + ": a version-1 store; a read-only open does not upgrade it to "
+                                  "version 2 (opening it once with the coordinator does)");
+    }
     if (text == "1") {
       // Version 2 only adds nullable columns: upgrade in one transaction (all or nothing).
       Status up = impl->Exec((std::string("BEGIN IMMEDIATE;") + internal::kUpgradeV1ToV2Sql +
@@ -862,9 +914,17 @@ Status ResultsStore::Open(const std::string& path, const StoreOptions& options,
     }
   }
 
-  Status s = impl->Exec("PRAGMA journal_mode = WAL");
-  if (s.ok()) s = impl->Exec("PRAGMA synchronous = FULL");
-  if (s.ok()) s = impl->Exec("PRAGMA foreign_keys = ON");
+  Status s;
+  if (read_only) {
+    // Journal mode and durability are the writer's settings; a reader only refuses to write. It
+    // maps the file (reads without a copy per page: the dashboard reads whole curves).
+    s = impl->Exec("PRAGMA query_only = ON");
+    if (s.ok()) s = impl->Exec("PRAGMA mmap_size = 1073741824");
+  } else {
+    s = impl->Exec("PRAGMA journal_mode = WAL");
+    if (s.ok()) s = impl->Exec("PRAGMA synchronous = FULL");
+    if (s.ok()) s = impl->Exec("PRAGMA foreign_keys = ON");
+  }
   if (s.ok()) s = impl->Exec("PRAGMA cache_size = -16000");
   if (!s.ok()) return s;
   if (fresh) {
@@ -1300,6 +1360,15 @@ Status ResultsStore::AttemptIterations(const std::string& job_id, int attempt, b
   return impl_->ReadAttempt(row.rowid, attempt, with_distances, out);
 }
 
+Status ResultsStore::AttemptCosts(const std::string& job_id, int attempt,
+                                  std::vector<IterationRecord>* out) {
+  JobRow row;
+  Status s = impl_->LoadJob(job_id, &row);
+  if (!s.ok()) return s;
+  return impl_->ReadAttempt(row.rowid, attempt, /*with_distances=*/false, out,
+                            /*with_details=*/false);
+}
+
 Status ResultsStore::SweepTexts(const std::string& sweep,
                                 std::vector<std::pair<std::string, std::string>>* out) {
   out->clear();
@@ -1353,6 +1422,88 @@ Status ResultsStore::Settings(ConnectionSettings* out) {
   out->busy_timeout_ms = std::atoi(timeout.c_str());
   out->foreign_keys = foreign_keys == "1";
   out->schema_version = std::atoi(version.c_str());
+  return Status::Ok();
+}
+
+Status ResultsStore::Attempts(const std::string& job_id, std::vector<AttemptRecord>* out) {
+  out->clear();
+  JobRow row;
+  if (Status s = impl_->LoadJob(job_id, &row); !s.ok()) return s;
+  Statement& q = impl_->attempts;
+  ScopedReset reset(q);
+  q.Bind(1, row.rowid);
+  int rc;
+  while ((rc = q.Step()) == SQLITE_ROW) {
+    AttemptRecord a;
+    a.attempt = static_cast<int>(q.Int(0));
+    a.worker = q.Text(1);
+    a.host = q.Text(2);
+    a.started_ms = q.Int(3);
+    a.ended_ms = q.OptInt(4);
+    a.outcome = ParseOutcome(q.Text(5)).value_or(AttemptOutcome::kFailed);
+    a.error = q.Text(6);
+    a.software_version = q.Text(7);
+    a.iterations = static_cast<int>(q.Int(8));
+    out->push_back(std::move(a));
+  }
+  if (rc != SQLITE_DONE) return impl_->SqliteError("reading attempts");
+  return Status::Ok();
+}
+
+Status ResultsStore::DistanceCurves(const std::string& job_id, int attempt, int iteration,
+                                    std::vector<DistanceCurve>* out) {
+  out->clear();
+  JobRow row;
+  if (Status s = impl_->LoadJob(job_id, &row); !s.ok()) return s;
+  Statement& q = impl_->distances_at;
+  ScopedReset reset(q);
+  q.Bind(1, row.rowid);
+  q.Bind(2, attempt);
+  q.Bind(3, iteration);
+  int rc;
+  while ((rc = q.Step()) == SQLITE_ROW) {
+    std::optional<TrajectoryKind> kind = ParseKind(q.Text(0));
+    if (!kind) continue;  // impossible under the CHECK constraint
+    DistanceCurve c;
+    c.kind = *kind;
+    c.index = static_cast<int>(q.Int(1));
+    c.distances_m = DecodeDistances(q.BlobData(2), q.BlobBytes(2));
+    out->push_back(std::move(c));
+  }
+  if (rc != SQLITE_DONE) return impl_->SqliteError("reading distance curves");
+  return Status::Ok();
+}
+
+Status ResultsStore::Workers(std::vector<WorkerRecord>* out) {
+  out->clear();
+  Statement& q = impl_->workers;
+  ScopedReset reset(q);
+  int rc;
+  while ((rc = q.Step()) == SQLITE_ROW) {
+    out->push_back({q.Text(0), q.Text(1), static_cast<int>(q.Int(2)), q.Int(3), q.Int(4), q.Text(5)});
+  }
+  if (rc != SQLITE_DONE) return impl_->SqliteError("reading workers");
+  return Status::Ok();
+}
+
+Status ResultsStore::Activity(const std::string& sweep, TimeMs since_ms, SweepActivity* out) {
+  *out = SweepActivity();
+  Statement& q = impl_->activity;
+  ScopedReset reset(q);
+  q.Bind(1, sweep);
+  q.Bind(2, since_ms);
+  if (q.Step() != SQLITE_ROW) return impl_->SqliteError("reading the activity of sweep " + sweep);
+  out->iterations_since = q.Int(0);
+  out->first_since_ms = q.OptInt(1);
+  out->last_ms = q.OptInt(2);
+  return Status::Ok();
+}
+
+Status ResultsStore::DataVersion(std::int64_t* out) {
+  Statement& q = impl_->data_version;
+  ScopedReset reset(q);
+  if (q.Step() != SQLITE_ROW) return impl_->SqliteError("reading PRAGMA data_version");
+  *out = q.Int(0);
   return Status::Ok();
 }
 

@@ -11,7 +11,9 @@
 // Errors are values: every operation returns a `Status`; nothing throws. Times are milliseconds since
 // the Unix epoch (UTC) supplied by the caller; the store never reads a clock, so tests are exact.
 //
-// Not thread-safe: the coordinator uses it from its single store thread (farm-anchors.md §4.3).
+// Not thread-safe: the coordinator uses it from its single store thread. Readers (the report, the
+// dashboard) open the file read-only (StoreOptions::read_only): a second connection that cannot
+// write, which WAL lets read while the coordinator writes.
 
 #include <cmath>
 #include <cstdint>
@@ -50,6 +52,11 @@ const char* ToString(TrajectoryKind kind);
 struct StoreOptions {
   /// How long a statement waits for a lock held by an external reader (sqlite3 shell, backup).
   int busy_timeout_ms = 5000;
+  /// Open for reading only (SQLITE_OPEN_READONLY, `PRAGMA query_only`): nothing is created or
+  /// upgraded, and every mutating call returns kWrongState. The file must be an existing store of
+  /// this schema version. SQLite may create the empty `-wal` and `-shm` files beside it when no
+  /// writer has it open (WAL readers need them); the store file itself is never written.
+  bool read_only = false;
   /// Test seam for crash-safety tests: called inside every write transaction of AppendBatches just
   /// before COMMIT. Production code leaves it empty.
   std::function<void()> before_commit_for_testing;
@@ -239,6 +246,36 @@ struct ConnectionSettings {
   int schema_version = 0;
 };
 
+/// One attempt of a job (table `attempts`), for the dashboard's job page.
+struct AttemptRecord {
+  int attempt = 0;
+  std::string worker;
+  std::string host;              ///< empty if unknown
+  TimeMs started_ms = 0;
+  std::optional<TimeMs> ended_ms;  ///< absent while running
+  AttemptOutcome outcome = AttemptOutcome::kRunning;
+  std::string error;             ///< why it did not complete; empty otherwise
+  std::string software_version;  ///< the build that ran it; empty if unknown
+  int iterations = 0;            ///< iterations it streamed into the store
+};
+
+/// A worker as last recorded (table `workers`).
+struct WorkerRecord {
+  std::string name;
+  std::string host;
+  int slots = 0;
+  TimeMs first_seen_ms = 0;
+  TimeMs last_seen_ms = 0;
+  std::string software_version;  ///< empty if unknown
+};
+
+/// Recent ingestion of one sweep: iterations its jobs stored (any attempt) since a time.
+struct SweepActivity {
+  std::int64_t iterations_since = 0;  ///< stored at or after the `since_ms` asked for
+  std::optional<TimeMs> first_since_ms;  ///< the earliest of those
+  std::optional<TimeMs> last_ms;         ///< the latest iteration of the sweep ever stored
+};
+
 /// The SQLite results store (pimpl over one write connection with reused prepared statements).
 class ResultsStore {
  public:
@@ -322,6 +359,25 @@ class ResultsStore {
 
   /// PRAGMA values in force on the write connection.
   Status Settings(ConnectionSettings* out);
+
+  // ---- Reads for the dashboard -----------------------------------------------------------------
+
+  /// Every attempt of `job_id` in attempt order, with the iterations each streamed.
+  Status Attempts(const std::string& job_id, std::vector<AttemptRecord>* out);
+  /// AttemptIterations without distance curves, per-condition statistics and phase times: the
+  /// iteration scalars and the cost arrays, what curves are computed from (a third fewer rows).
+  Status AttemptCosts(const std::string& job_id, int attempt, std::vector<IterationRecord>* out);
+  /// The distance curves stored for one iteration of one attempt, by (kind, index): the few a
+  /// figure at a chosen iteration needs, without reading the attempt's other iterations.
+  Status DistanceCurves(const std::string& job_id, int attempt, int iteration,
+                        std::vector<DistanceCurve>* out);
+  /// Every worker that ever connected, by name.
+  Status Workers(std::vector<WorkerRecord>* out);
+  /// Iterations of `sweep`'s jobs stored at or after `since_ms`, and the latest one ever stored.
+  Status Activity(const std::string& sweep, TimeMs since_ms, SweepActivity* out);
+  /// SQLite's `PRAGMA data_version`: changes whenever another connection (the coordinator) has
+  /// committed since this connection last looked, so a reader can tell cheaply that nothing changed.
+  Status DataVersion(std::int64_t* out);
 
  private:
   struct Impl;
