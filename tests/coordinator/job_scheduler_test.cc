@@ -92,6 +92,12 @@ TEST_F(JobSchedulerTest, HeartbeatRenewsTheLeaseAndExpiryRequeuesWithTheNextAtte
   EXPECT_EQ(scheduler_.Finished("b", 2).verdict, Verdict::kStale);  // finished once
   EXPECT_EQ(scheduler_.RunningOn("w1").size(), 1u);
   EXPECT_TRUE(scheduler_.RunningOn("w2").empty());
+  // Every lease at once, earliest deadline first (the dashboard's leases table).
+  const std::vector<Grant> running = scheduler_.Running();
+  ASSERT_EQ(running.size(), 1u);
+  EXPECT_EQ(running[0].worker, "w1");
+  EXPECT_EQ(running[0].attempt, scheduler_.Find(running[0].job_id)->current_attempt);
+  EXPECT_EQ(running[0].lease_deadline_ms, scheduler_.next_deadline_ms());
 }
 
 TEST_F(JobSchedulerTest, ExpiryAfterMaxAttemptsFailsWithAllReasons) {

@@ -214,6 +214,16 @@ std::vector<Grant> JobScheduler::RunningOn(const std::string& worker) const {
   return out;
 }
 
+std::vector<Grant> JobScheduler::Running() const {
+  std::vector<Grant> out;
+  out.reserve(deadlines_.size());
+  for (const auto& [deadline, job_id] : deadlines_) {
+    const Entry& e = jobs_.at(job_id);
+    out.push_back(Grant{job_id, e.current_attempt, e.worker, deadline});
+  }
+  return out;
+}
+
 std::optional<TimeMs> JobScheduler::next_deadline_ms() const {
   if (deadlines_.empty()) return std::nullopt;
   return deadlines_.begin()->first;

@@ -166,6 +166,8 @@ class JobScheduler {
   std::optional<JobView> Find(const std::string& job_id) const;
   /// Running attempts held by `worker` (e.g. to re-adopt after it reconnects), by job id.
   std::vector<Grant> RunningOn(const std::string& worker) const;
+  /// Every running attempt (its lease), earliest deadline first: what the dashboard shows.
+  std::vector<Grant> Running() const;
   int queued_count() const { return static_cast<int>(queue_.size()); }
   int running_count() const { return static_cast<int>(deadlines_.size()); }
   /// Earliest lease deadline, if any job runs (for the coordinator's poll timeout).
