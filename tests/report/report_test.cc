@@ -14,6 +14,7 @@
 
 #include "gnuplot.h"  // private header of gps::report (FindProgram)
 #include "gps/base/random.h"
+#include "gps/report/figures.h"
 #include "gps/config/sweep.h"
 
 namespace gps::report {
@@ -285,6 +286,8 @@ TEST_F(ReportTest, CsvColumnsRowCountsAndValues) {
 
   const std::string html = ReadFile(dir / "index.html");
   EXPECT_EQ(html.find("<img"), std::string::npos);
+  // Without gnuplot the page still draws its figures (inline SVG, gps/report/figures.h).
+  EXPECT_NE(html.find("<svg class=\"gps-figure\" data-kind=\"cost\""), std::string::npos);
   EXPECT_NE(html.find("No completed runs yet for: EMPTY"), std::string::npos);
   EXPECT_NE(html.find("&lt;b&gt;escaped&lt;/b&gt;"), std::string::npos);
 }
@@ -316,9 +319,39 @@ TEST_F(ReportTest, FiguresAndIndexReferenceEveryFigure) {
     ASSERT_GT(png.size(), 1000u) << stem;
     EXPECT_EQ(png.substr(0, 4), "\x89PNG") << stem;
     EXPECT_FALSE(fs::exists(dir / "figures" / (stem + ".gp.log"))) << stem;
-    EXPECT_NE(html.find("src=\"figures/" + stem + ".svg\""), std::string::npos) << stem;
+    EXPECT_NE(html.find("href=\"figures/" + stem + ".svg\""), std::string::npos) << stem;
     EXPECT_NE(html.find("href=\"figures/" + stem + ".png\""), std::string::npos) << stem;
+    EXPECT_NE(html.find("<div class=figure id=\"" + stem + "\">"), std::string::npos) << stem;
   }
+  // Every figure is drawn in the page itself at full width (issue 12, item 6), by the code the
+  // dashboard draws it with: here the first group's cost figure, byte for byte.
+  std::size_t inline_figures = 0;
+  for (std::size_t at = html.find("<svg class=\"gps-figure\""); at != std::string::npos;
+       at = html.find("<svg class=\"gps-figure\"", at + 1)) {
+    ++inline_figures;
+  }
+  EXPECT_EQ(inline_figures, stems.size());
+  std::vector<ExperimentSummary> summaries;
+  for (const ExperimentData& data : input.experiments) {
+    summaries.push_back(AggregateExperiment(data, {}));
+  }
+  std::vector<FigureSeries> f1_series;
+  for (const std::string& name : input.sweep.figures[0].experiments) {
+    for (std::size_t i = 0; i < input.experiments.size(); ++i) {
+      if (input.experiments[i].name != name || summaries[i].iterations.empty()) continue;
+      const config::SweepExperiment* e = input.sweep.FindExperiment(name);
+      std::string paper;
+      for (const std::string& code : e->paper_codes) paper += (paper.empty() ? "" : "/") + code;
+      f1_series.push_back({paper.empty() ? name : name + " (" + paper + ")", &summaries[i],
+                           e->config.plant().dt_s()});
+    }
+  }
+  // The levels of MakeInput: 0.5, and CTRL's last median.
+  std::string f1_cost = GroupFigureSvg(
+      config::FigureKind::kCost, false, input.sweep.figures[0].title, f1_series, {},
+      {{"level", 0.5}, {"final:CTRL", summaries[1].iterations.back().sample_cost.median}});
+  f1_cost.erase(f1_cost.find(" xmlns="), std::string(" xmlns=\"http://www.w3.org/2000/svg\"").size());
+  EXPECT_NE(html.find(f1_cost), std::string::npos);
   // The legend names the experiments with their paper codes.
   EXPECT_NE(ReadFile(dir / "figures" / "f1-cost.svg").find("CTRL (E1/E8)"), std::string::npos);
   EXPECT_NE(ReadFile(dir / "figures" / "f1-policy-cost.svg").find("CTRL (E1/E8) held-out"),
@@ -361,7 +394,7 @@ TEST_F(ReportTest, QuickstartSweepFileGivesItsTwoFigures) {
   const std::string html = ReadFile(dir / "index.html");
   for (const std::string stem : {"cost-cost", "unstable-unstable"}) {
     EXPECT_GT(fs::file_size(dir / "figures" / (stem + ".png")), 1000u) << stem;
-    EXPECT_NE(html.find("src=\"figures/" + stem + ".svg\""), std::string::npos) << stem;
+    EXPECT_NE(html.find("href=\"figures/" + stem + ".svg\""), std::string::npos) << stem;
   }
   EXPECT_EQ(ReadCsv(dir / "iterations.csv").size(), 1u + 2 * 10);
   EXPECT_EQ(html.find("No completed runs"), std::string::npos);

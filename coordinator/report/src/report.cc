@@ -12,6 +12,7 @@
 #include <stdexcept>
 
 #include "gnuplot.h"
+#include "gps/report/figures.h"
 
 namespace gps::report {
 namespace {
@@ -419,8 +420,9 @@ std::string FigureTable(const Figure& figure) {
 }
 
 std::string IndexHtml(const config::Sweep& sweep, const std::vector<Experiment>& experiments,
-                      const std::vector<Figure>& figures, const std::vector<Level>& levels,
-                      const ReportOptions& options, const std::vector<std::string>& failed_stems) {
+                      const std::vector<Figure>& figures, const std::vector<std::string>& inline_svgs,
+                      const std::vector<Level>& levels, const ReportOptions& options,
+                      const std::vector<std::string>& failed_stems) {
   std::ostringstream h;
   const std::string name = sweep.name.empty() ? "(unnamed sweep)" : sweep.name;
   h << "<!DOCTYPE html>\n<html lang=en>\n<head>\n<meta charset=utf-8>\n<title>gpsfarm report: "
@@ -429,8 +431,11 @@ std::string IndexHtml(const config::Sweep& sweep, const std::vector<Experiment>&
        "max-width:1700px;padding:0 1em;color:#222}\n"
     << "h1{font-size:1.5em}h2{font-size:1.2em;border-bottom:1px solid #ccc;padding-bottom:.2em;"
        "margin-top:2em}\n"
-    << ".figure{display:flex;flex-wrap:wrap;gap:1.5em;align-items:flex-start;margin:1em 0}\n"
-    << ".figure img{max-width:1000px;width:100%;border:1px solid #eee}\n"
+    // Figures at the page's full width (up to their natural 1.5x), their table below: readable
+    // at 1400 px (issue 12, item 6), not thumbnails beside a table.
+    << ".figure{margin:1em 0 2em}\n"
+    << ".figure svg{display:block;width:100%;max-width:1440px;height:auto;border:1px solid #eee}\n"
+    << ".gps-figure circle:hover{r:5}.gps-figure rect[fill-opacity]:hover{fill-opacity:1}\n"
     << "table{border-collapse:collapse;font-size:.9em}\n"
     << "th,td{border:1px solid #ccc;padding:.25em .6em;text-align:left;white-space:nowrap}\n"
     << "th{background:#f3f3f3}.band{color:#666}.note{color:#555;font-size:.85em;max-width:40em}\n"
@@ -475,13 +480,17 @@ std::string IndexHtml(const config::Sweep& sweep, const std::vector<Experiment>&
   }
 
   std::string group;
-  for (const Figure& f : figures) {
+  for (std::size_t i = 0; i < figures.size(); ++i) {
+    const Figure& f = figures[i];
     if (f.group != group) {
       group = f.group;
       h << "<h2 id=\"" << Html(FileStem(f.group)) << "\">" << Html(f.group)
         << (f.title.empty() ? "" : ": " + Html(f.title)) << "</h2>\n";
     }
-    h << "<div class=figure>\n";
+    // The figure itself is drawn inline (gps/report/figures.h, the dashboard's figure); the
+    // gnuplot files beside it are the print versions.
+    h << "<div class=figure id=\"" << Html(f.stem) << "\">\n<h3>" << KindName(f) << "</h3>\n"
+      << inline_svgs[i];
     if (options.figures) {
       const bool failed =
           std::find(failed_stems.begin(), failed_stems.end(), f.stem) != failed_stems.end();
@@ -489,19 +498,14 @@ std::string IndexHtml(const config::Sweep& sweep, const std::vector<Experiment>&
         h << "<p class=error>" << Html(f.stem) << ": gnuplot failed (see figures/" << Html(f.stem)
           << ".gp)</p>\n";
       } else {
-        h << "<a href=\"figures/" << Html(f.stem) << ".png\"><img src=\"figures/" << Html(f.stem)
-          << ".svg\" alt=\"" << Html(f.group + " " + KindName(f)) << "\"></a>\n";
+        h << "<p class=note>Print versions (gnuplot): <a href=\"figures/" << Html(f.stem)
+          << ".svg\">SVG</a> &middot; <a href=\"figures/" << Html(f.stem)
+          << ".png\">PNG</a> &middot; <a href=\"figures/" << Html(f.stem)
+          << ".gp\">gnuplot script</a> &middot; <a href=\"figures/data/" << Html(f.stem)
+          << ".dat\">data</a></p>\n";
       }
     }
-    h << "<div><h3>" << KindName(f) << "</h3>\n" << FigureTable(f);
-    if (options.figures) {
-      h << "<p class=note><a href=\"figures/" << Html(f.stem)
-        << ".svg\">SVG</a> &middot; <a href=\"figures/" << Html(f.stem)
-        << ".png\">PNG</a> &middot; <a href=\"figures/" << Html(f.stem)
-        << ".gp\">gnuplot script</a> &middot; <a href=\"figures/data/" << Html(f.stem)
-        << ".dat\">data</a></p>\n";
-    }
-    h << "</div>\n</div>\n";
+    h << FigureTable(f) << "</div>\n";
   }
 
   if (!levels.empty()) {
@@ -752,8 +756,23 @@ int WriteReport(const ReportInput& input, const std::string& out_dir, std::ostre
       }
     }
   }
+  std::vector<std::string> inline_svgs;
+  std::vector<FigureLevel> figure_levels;
+  for (const Level& level : levels) figure_levels.push_back({level.name, level.value});
+  for (const Figure& f : figures) {
+    std::vector<FigureSeries> series;
+    for (const Experiment* e : f.experiments) {
+      if (e->has_data()) series.push_back({Legend(*e), &e->summary, e->dt_s});
+    }
+    std::string svg = GroupFigureSvg(f.kind, f.policy, f.title, series, f.iterations, figure_levels);
+    // Inside HTML an <svg> is in the SVG namespace without saying so; the page keeps no URL.
+    const std::string xmlns = " xmlns=\"http://www.w3.org/2000/svg\"";
+    if (const std::size_t at = svg.find(xmlns); at != std::string::npos) svg.erase(at, xmlns.size());
+    inline_svgs.push_back(std::move(svg));
+  }
   if (!WriteFile(out / "index.html",
-                 IndexHtml(input.sweep, experiments, figures, levels, options, failed), err)) {
+                 IndexHtml(input.sweep, experiments, figures, inline_svgs, levels, options, failed),
+                 err)) {
     return 1;
   }
   if (!failed.empty()) {

@@ -5,7 +5,8 @@
 // numbers. The statistics are gps/report/aggregate.h; this header is the file-writing front end.
 //
 // Output directory layout (paths relative, so the directory can be moved or served as is):
-//   index.html       every figure with a table of its numbers; links to everything below
+//   index.html       every figure (inline SVG, gps/report/figures.h: the dashboard's figures) with
+//                    a table of its numbers; links to everything below
 //   iterations.csv   one row per (experiment, iteration)
 //   distances.csv    one row per (experiment, iteration, time step), chosen iterations only
 //   levels.csv       one row per (cost level, experiment): first iteration at the level
@@ -89,7 +90,8 @@ struct ReportOptions {
   bool policy_figures = false;
   /// Iterations (1-based) of snapshot.csv and tables.md; empty: the first, middle and last.
   std::vector<int> snapshot_iterations;
-  /// Draw the figures (needs gnuplot); without, the CSV files and index.html (tables) only.
+  /// Draw the gnuplot figure files (needs gnuplot); without, the CSV files and index.html only
+  /// (whose inline figures need no gnuplot).
   bool figures = true;
   /// The gnuplot program: a name looked up on PATH, or a path.
   std::string gnuplot = "gnuplot";

@@ -1,0 +1,170 @@
+// The SVG figures and their CSV (gps/report/figures.h): what index.html and the dashboard show.
+
+#include "gps/report/figures.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <sstream>
+#include <string>
+#include <vector>
+
+namespace gps::report {
+namespace {
+
+// Counts non-overlapping occurrences of `needle`.
+int Count(const std::string& text, const std::string& needle) {
+  int n = 0;
+  for (std::size_t at = text.find(needle); at != std::string::npos; at = text.find(needle, at + 1)) ++n;
+  return n;
+}
+
+// The value of attribute `name` on the root element.
+std::string RootAttribute(const std::string& svg, const std::string& name) {
+  const std::size_t end = svg.find('>');
+  const std::size_t at = svg.find(" " + name + "=\"");
+  if (at == std::string::npos || at > end) return "";
+  const std::size_t start = at + name.size() + 3;
+  return svg.substr(start, svg.find('"', start) - start);
+}
+
+// Iterations 1..n of `seeds` seeds, `samples` sample costs each, decaying; iteration `gap` absent.
+ExperimentSummary Summary(const std::string& name, int n, double scale, int gap = 0) {
+  ExperimentData data;
+  data.name = name;
+  for (int seed = 0; seed < 2; ++seed) {
+    SeedRun run;
+    run.seed = static_cast<std::uint64_t>(seed);
+    for (int i = 1; i <= n; ++i) {
+      if (i == gap) continue;
+      IterationData it;
+      it.iteration = i;
+      for (int j = 0; j < 5; ++j) it.sample_costs.push_back(scale * (1.0 + j + seed) / i);
+      it.sample_unstable = i % 3 == 0 ? 1 : 0;
+      it.policy_costs = {scale / i, 2 * scale / i};
+      it.test_costs = {3 * scale / i};
+      it.test_unstable = 0;
+      for (int c = 0; c < 2; ++c) {
+        std::vector<double> curve;
+        for (int t = 0; t < 8; ++t) curve.push_back((2.0 + c + seed) * std::exp(-0.3 * t) / i);
+        it.sample_distances_m.push_back(curve);
+      }
+      run.iterations.push_back(it);
+    }
+    data.seeds.push_back(run);
+  }
+  AggregateOptions options;
+  options.distance_iterations = {1, n};
+  return AggregateExperiment(data, options);
+}
+
+TEST(FiguresTest, CostFigureDrawsOneMarkerPerMedianWithItsNumbersInTheTooltip) {
+  const ExperimentSummary a = Summary("A", 6, 1.0);
+  const ExperimentSummary b = Summary("B & <C>", 6, 10.0, /*gap=*/3);
+  const std::string svg =
+      CostFigureSvg("Cost \"quoted\" <b>", "cost", {{"A (E1)", &a, 0.03}, {"B & <C>", &b, 0.03}});
+  EXPECT_EQ(svg.rfind("<svg xmlns=\"http://www.w3.org/2000/svg\" class=\"gps-figure\"", 0), 0u);
+  EXPECT_EQ(svg.substr(svg.size() - 7), "</svg>\n");
+  EXPECT_EQ(RootAttribute(svg, "data-kind"), "cost");
+  EXPECT_EQ(RootAttribute(svg, "data-points"), "11");  // 6 + 5 (B has no iteration 3)
+  EXPECT_EQ(Count(svg, "<circle "), 11);
+  // B's gap splits its line and band in two; A has one of each.
+  EXPECT_EQ(Count(svg, "<polyline "), 3);
+  EXPECT_EQ(Count(svg, "<polygon "), 3);
+  // Text is escaped; nothing of it can open an element.
+  EXPECT_NE(svg.find("Cost &quot;quoted&quot; &lt;b&gt;"), std::string::npos);
+  EXPECT_NE(svg.find("B &amp; &lt;C&gt;"), std::string::npos);
+  EXPECT_EQ(svg.find("<b>"), std::string::npos);
+  EXPECT_EQ(svg.find("<C>"), std::string::npos);
+  // The tooltip of A's first point holds its median and band, three significant digits.
+  const Band& first = a.iterations.front().sample_cost;
+  char text[160];
+  std::snprintf(text, sizeof text, "A (E1), iteration 1 (2 seeds): median %.3g, 68.27 %% band [%.3g, %.3g]",
+                first.median, first.lower, first.upper);
+  EXPECT_NE(svg.find(text), std::string::npos) << text;
+  // Same numbers, same bytes (the dashboard compares figures by their text).
+  EXPECT_EQ(svg, CostFigureSvg("Cost \"quoted\" <b>", "cost", {{"A (E1)", &a, 0.03}, {"B & <C>", &b, 0.03}}));
+}
+
+TEST(FiguresTest, LogAxisLabelsAtLeastThreeTicksAndIgnoresInfinities) {
+  ExperimentSummary narrow;
+  narrow.name = "narrow";
+  for (int i = 1; i <= 3; ++i) {
+    IterationSummary s;
+    s.iteration = i;
+    s.seeds = 1;
+    s.sample_cost = {0.3 + 0.05 * i, 0.25, i == 2 ? std::numeric_limits<double>::infinity() : 0.5, 4, 0};
+    narrow.iterations.push_back(s);
+  }
+  const std::string svg = CostFigureSvg("t", "cost", {{"narrow", &narrow, 0.0}});
+  // Within 0.22..0.58 no decade falls: 0.3, 0.4, 0.5 are labelled instead.
+  for (const char* label : {">0.3<", ">0.4<", ">0.5<"}) EXPECT_NE(svg.find(label), std::string::npos) << label;
+  EXPECT_EQ(svg.find("nan"), std::string::npos);
+  EXPECT_EQ(svg.find("inf\""), std::string::npos);  // no infinite coordinate
+  EXPECT_EQ(RootAttribute(svg, "data-points"), "3");
+}
+
+TEST(FiguresTest, UnstableBarsAndDistancePanels) {
+  const ExperimentSummary a = Summary("A", 6, 1.0);
+  const std::string bars = UnstableFigureSvg("u", "unstable [%]", {{"A", &a, 0.0}});
+  EXPECT_EQ(RootAttribute(bars, "data-kind"), "unstable");
+  EXPECT_EQ(RootAttribute(bars, "data-points"), "6");
+  // Iteration 3: one of 5 samples in each of 2 seeds.
+  EXPECT_NE(bars.find("A, iteration 3: 20 % unstable (2 of 10)"), std::string::npos);
+
+  const std::string distance = DistanceFigureSvg("d", {{"A", &a, 0.5}}, {1, 6, 9});
+  EXPECT_EQ(RootAttribute(distance, "data-kind"), "distance");
+  EXPECT_EQ(RootAttribute(distance, "data-points"), "16");  // 8 steps at 1 and at 6; none at 9
+  for (const char* panel : {">iteration 1<", ">iteration 6<", ">iteration 9<"}) {
+    EXPECT_NE(distance.find(panel), std::string::npos) << panel;
+  }
+  EXPECT_EQ(Count(distance, ">no data<"), 1);
+  EXPECT_NE(distance.find(">time [s]<"), std::string::npos);
+  EXPECT_NE(DistanceFigureSvg("d", {{"A", &a, 0.0}}, {1}).find(">time step<"), std::string::npos);
+
+  const std::string empty = CostFigureSvg("e", "cost", {});
+  EXPECT_NE(empty.find(">no data<"), std::string::npos);
+  EXPECT_EQ(RootAttribute(empty, "data-points"), "0");
+}
+
+TEST(FiguresTest, CsvHoldsExactlyWhatTheFigureDraws) {
+  const ExperimentSummary a = Summary("A", 4, 1.0);
+  const std::vector<FigureSeries> series = {{"A, \"x\"", &a, 0.5}};
+  std::istringstream cost(GroupFigureCsv(config::FigureKind::kCost, false, series, {}));
+  std::string line;
+  std::getline(cost, line);
+  EXPECT_EQ(line, "experiment,curve,iteration,seeds,values,median,lower,upper");
+  std::getline(cost, line);
+  const Band& b = a.iterations.front().sample_cost;
+  char expected[200];
+  std::snprintf(expected, sizeof expected, "\"A, \"\"x\"\"\",sample,1,2,10,%.10g,%.10g,%.10g", b.median,
+                b.lower, b.upper);
+  EXPECT_EQ(line, expected);
+  int rows = 0;
+  while (std::getline(cost, line)) ++rows;
+  EXPECT_EQ(rows, 3);
+
+  const std::string policy = GroupFigureCsv(config::FigureKind::kCost, true, series, {});
+  EXPECT_EQ(Count(policy, ",training,"), 4);
+  EXPECT_EQ(Count(policy, ",held-out,"), 4);
+
+  std::istringstream unstable(GroupFigureCsv(config::FigureKind::kUnstable, false, series, {}));
+  std::getline(unstable, line);
+  EXPECT_EQ(line, "experiment,iteration,trajectories,unstable,unstable_percent");
+  for (int i = 0; i < 3; ++i) std::getline(unstable, line);
+  EXPECT_EQ(line, "\"A, \"\"x\"\"\",3,10,2,20");
+
+  std::istringstream distance(GroupFigureCsv(config::FigureKind::kDistance, false, series, {4}));
+  std::getline(distance, line);
+  EXPECT_EQ(line, "experiment,iteration,time_step,time_s,trajectories,median,lower,upper");
+  std::getline(distance, line);
+  EXPECT_EQ(line.rfind("\"A, \"\"x\"\"\",4,0,0,4,", 0), 0u) << line;
+  rows = 1;
+  while (std::getline(distance, line)) ++rows;
+  EXPECT_EQ(rows, 8);
+}
+
+}  // namespace
+}  // namespace gps::report
