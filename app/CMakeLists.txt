@@ -7,7 +7,7 @@ gps_add_library(app
           src/train_command.cc src/report_command.cc
   PUBLIC_DEPS gps::base
   PRIVATE_DEPS gps::fly gps::train gps::config gps::report gps::store gps::server
-               gps::farm_worker gps::client gps::farm gps::embedded CLI11::CLI11)
+               gps::farm_worker gps::client gps::farm gps::embedded gps::dashboard CLI11::CLI11)
 
 add_executable(gpsfarm gpsfarm_main.cc)
 target_link_libraries(gpsfarm PRIVATE gps::app CLI11::CLI11 gps::base gps::warnings)

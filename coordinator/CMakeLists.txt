@@ -1,7 +1,8 @@
 # The farm's coordinator side, one library each: the results store (store/), the job state machine
-# (scheduler/), the report (report/), the submit / status / cancel clients (client/), the
-# coordinator process (server/) and the embedded `run` (embedded/). The transport they share with
-# the workers is common/farm; nothing here includes a header of worker/ (scripts/check-includes.sh).
-foreach(lib IN ITEMS store scheduler report client server embedded)
+# (scheduler/), the report (report/), the live web dashboard (dashboard/), the submit / status /
+# cancel clients (client/), the coordinator process (server/) and the embedded `run` (embedded/).
+# The transport they share with the workers is common/farm; nothing here includes a header of
+# worker/ (scripts/check-includes.sh).
+foreach(lib IN ITEMS store scheduler report dashboard client server embedded)
   add_subdirectory(${lib})
 endforeach()

@@ -11,12 +11,14 @@ PACKAGES=(
   libsqlite3-dev sqlite3             # results store (+ the shell users query it with)
   libspdlog-dev libfmt-dev           # logging
   libgtest-dev libgmock-dev          # tests
-  nlohmann-json3-dev                 # reference test data (JSON)
+  nlohmann-json3-dev                 # the dashboard's JSON API, reference test data
   libbenchmark-dev                   # benchmarks
   libyaml-cpp-dev                    # sweep files (line/column-aware YAML parser)
   libcli11-dev                       # command line
   gnuplot-nox                        # report figures (SVG, PNG)
   libsodium-dev                      # BLAKE2b job ids (libzmq already depends on it for CURVE)
+  libcpp-httplib-dev                 # the web dashboard's HTTP server
+  chromium chromium-driver python3-selenium  # the dashboard's real-browser test
 )
 
 missing=()

@@ -1,6 +1,7 @@
 #include "gps/app/commands.h"
 
 #include "gps/client/client.h"
+#include "gps/dashboard/dashboard.h"
 #include "gps/embedded/run.h"
 #include "gps/farm/curve.h"
 #include "gps/farm_worker/worker.h"
@@ -18,6 +19,7 @@ void AddAllCommands(CLI::App& app, int* exit_code) {
   client::AddClientCommands(app, exit_code);
   farm::AddKeysCommand(app, exit_code);
   embedded::AddRunCommand(app, exit_code);
+  dashboard::AddDashboardCommand(app, exit_code);
 }
 
 }  // namespace gps::app

@@ -2,8 +2,8 @@
 
 // The subcommands of `gpsfarm`. Each is registered by one Add…Command function, either here (the
 // commands whose work is a library call: fly, sweep show, train, report) or in the library that
-// implements it (coordinator, worker, submit/status/cancel, keys, run). AddAllCommands registers
-// every one of them, in the order `gpsfarm --help` lists them. Exit statuses:
+// implements it (coordinator, worker, submit/status/cancel, keys, run, dashboard). AddAllCommands
+// registers every one of them, in the order `gpsfarm --help` lists them. Exit statuses:
 // gps/base/exit_codes.h.
 
 #include <iosfwd>

@@ -1,0 +1,29 @@
+# gps::dashboard: the live web dashboard of a results store (docs/dashboard.md): the read-only
+# model over gps::store and the report's aggregation and figures (src/model.cc), the HTTP server
+# (src/dashboard.cc, cpp-httplib), the page's files compiled in (assets/ via embed_assets.cmake),
+# and the `dashboard` command. The coordinator links it for `--http` (gps/dashboard/live_farm.h).
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+find_package(nlohmann_json REQUIRED)
+
+set(dashboard_assets index.html dashboard.css dashboard.js favicon.svg)
+set(asset_paths "")
+foreach(asset IN LISTS dashboard_assets)
+  list(APPEND asset_paths ${CMAKE_CURRENT_SOURCE_DIR}/assets/${asset})
+endforeach()
+set(generated_assets ${CMAKE_CURRENT_BINARY_DIR}/assets.cc)
+# Commas, not semicolons: a list in a custom command's argument would split into arguments.
+string(REPLACE ";" "," asset_names "${dashboard_assets}")
+add_custom_command(
+  OUTPUT ${generated_assets}
+  COMMAND ${CMAKE_COMMAND} -DOUTPUT=${generated_assets}
+          -DASSET_DIR=${CMAKE_CURRENT_SOURCE_DIR}/assets -DASSETS=${asset_names}
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/embed_assets.cmake
+  DEPENDS ${asset_paths} ${CMAKE_CURRENT_SOURCE_DIR}/embed_assets.cmake
+  COMMENT "Embedding the dashboard's page into the binary")
+
+gps_add_library(dashboard
+  SOURCES src/dashboard.cc src/model.cc src/dashboard_command.cc ${generated_assets}
+  PUBLIC_DEPS gps::base
+  PRIVATE_DEPS gps::store gps::report gps::config PkgConfig::HTTPLIB nlohmann_json::nlohmann_json
+               spdlog::spdlog CLI11::CLI11)
+target_include_directories(gps_dashboard PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
