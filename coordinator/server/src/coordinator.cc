@@ -95,6 +95,7 @@ int Coordinator::Run() {
     }
     std::rename(tmp.c_str(), options_.endpoint_file.c_str());
   }
+  if (!StartDashboard(endpoint)) return kExitUsage;
 
   std::vector<zmq::pollitem_t> items = {{socket_.handle(), 0, ZMQ_POLLIN, 0}};
   if (zap_) {
@@ -112,8 +113,10 @@ int Coordinator::Run() {
     if (items[0].revents & ZMQ_POLLIN) DrainSocket();
     FlushResults();
     GrantAll();
+    PublishLiveState(now);
   }
   FlushResults();
+  if (dashboard_) dashboard_->Stop();
   Log()->info("stopping on signal {}; the store is consistent", g_stop_signal.load());
   return kExitOk;
 }
@@ -330,6 +333,16 @@ void AddCoordinatorCommand(CLI::App& app, int* exit_code) {
       ->capture_default_str();
   command->add_option("--endpoint-file", options.endpoint_file,
                       "Write the bound endpoint to this file once listening");
+  command->add_option("--http", options.http,
+                      "Serve the web dashboard, with live workers and leases, on HOST:PORT "
+                      "(port 0: a free one; not loopback: needs --http-token-file or "
+                      "--http-insecure)");
+  command->add_option("--http-token-file", options.http_token_file,
+                      "File (mode 0600) with the token every dashboard request must carry");
+  command->add_flag("--http-insecure", options.http_insecure,
+                    "Allow a non-loopback --http without a token (warns)");
+  command->add_option("--http-url-file", options.http_url_file,
+                      "Write the dashboard's URL to this file once it serves");
   command->callback([exit_code] { *exit_code = RunCoordinator(options); });
 }
 

@@ -8,6 +8,7 @@
 //   job_lifecycle.cc  a job attempt's lifecycle: grant, store results, finish, fail, hand back,
 //                     lease expiry
 //   to_record.h/.cc   the wire's IterationResult as the store's row
+//   live_state.cc     the dashboard (--http) and the snapshot of workers and leases it shows
 // One thread owns everything (see gps/server/coordinator.h).
 
 #include <deque>
@@ -22,6 +23,7 @@
 #include "log.h"
 #include "gps/base/status.h"
 #include "gps/config/experiment.h"
+#include "gps/dashboard/dashboard.h"
 #include "gps/farm/curve.h"
 #include "gps/farm/wire.h"
 #include "gps/scheduler/job_scheduler.h"
@@ -38,6 +40,7 @@ struct Peer {
   std::string name;
   std::string host;
   std::string key_name;  // the ZAP User-Id of its connection (CURVE), else empty
+  std::string software_version;  // from its Hello
   int slots = 0;
   bool draining = false;
   TimeMs last_seen_ms = 0;
@@ -103,6 +106,13 @@ class Coordinator {
   void OnStatus(const std::string& routing_id, const farm::StatusRequest& request, TimeMs now);
   void OnCancel(const std::string& routing_id, const farm::CancelRequest& request, TimeMs now);
 
+  // ---- the dashboard (live_state.cc) --------------------------------------------------------
+
+  // Starts the dashboard if --http was given; false (logged) if it cannot.
+  bool StartDashboard(const std::string& endpoint);
+  // Publishes workers and leases for the dashboard's threads, at most every kLivePeriodMs.
+  void PublishLiveState(TimeMs now);
+
   // ---- job lifecycle (job_lifecycle.cc) -----------------------------------------------------
 
   // The resolved configuration of a job, read from the store (ResultsStore::JobConfigText) and
@@ -153,6 +163,10 @@ class Coordinator {
   std::deque<std::pair<TimeMs, int>> ingested_;    // (commit time, iterations stored)
   std::map<std::string, int> iterations_per_job_;
   TimeMs started_ms_ = scheduler::SystemClock().NowMs();
+  std::shared_ptr<dashboard::LiveFarm> live_;     // --http only
+  std::unique_ptr<dashboard::Dashboard> dashboard_;
+  std::string endpoint_;
+  TimeMs live_published_ms_ = 0;
 };
 
 }  // namespace gps::server::internal

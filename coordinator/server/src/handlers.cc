@@ -57,6 +57,7 @@ void Coordinator::OnHello(const std::string& routing_id, const farm::Hello& hell
   peer.draining = hello.draining();
   peer.last_seen_ms = now;
   peer.key_name = user_id_;
+  peer.software_version = hello.software_version();
   by_name_[peer.name] = routing_id;
   if (const Status s = store_->TouchWorker(peer.name, peer.host, peer.slots, now,
                                                         hello.software_version()); !s.ok()) {

@@ -44,6 +44,14 @@ struct CoordinatorOptions {
   int max_attempts = 3;               ///< default attempt budget of submitted jobs
   /// Written (atomically) with the bound endpoint once listening, e.g. for tests using port "*".
   std::string endpoint_file;
+  /// Serve the web dashboard (gps/dashboard/dashboard.h) on this HOST:PORT, with the connected
+  /// workers and leases from this coordinator's memory; empty: no dashboard. The token rule of
+  /// the dashboard applies (non-loopback needs `http_token_file` or `http_insecure`).
+  std::string http;
+  std::string http_token_file;
+  bool http_insecure = false;
+  /// Written (atomically) with the dashboard's URL once it serves (`gpsfarm run` reads it).
+  std::string http_url_file;
 
   /// True if usable; otherwise `why` says what is wrong.
   bool IsValid(std::string* why) const;
