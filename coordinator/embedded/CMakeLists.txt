@@ -3,4 +3,4 @@
 gps_add_library(embedded
   SOURCES src/run.cc src/summary.cc
   PUBLIC_DEPS gps::config
-  PRIVATE_DEPS gps::client gps::store gps::report CLI11::CLI11)
+  PRIVATE_DEPS gps::client gps::store gps::report gps::dashboard CLI11::CLI11)

@@ -29,6 +29,7 @@
 #include "gps/client/client.h"
 #include "gps/config/diagnostics.h"
 #include "gps/config/sweep.h"
+#include "gps/dashboard/dashboard.h"
 #include "summary.h"
 
 namespace gps::embedded {
@@ -47,6 +48,10 @@ constexpr auto kTick = milliseconds(100);
 // The end of the sweep is noticed on a status poll; the poll is one cheap store query.
 constexpr auto kStatusPeriod = milliseconds(250);
 constexpr auto kPlainProgressPeriod = milliseconds(5'000);  // progress lines when not on a TTY
+// With a dashboard the coordinator outlives the sweep by two of the page's poll periods (1 s), so
+// that an open page fetches the final state.
+constexpr auto kDashboardLinger = milliseconds(2'000);
+constexpr const char* kDefaultDashboard = "127.0.0.1:8080";
 
 std::atomic<int> g_stop_signal{0};
 void OnRunStopSignal(int signal) { g_stop_signal.store(signal); }
@@ -230,6 +235,21 @@ class EmbeddedRun {
       return kExitUsage;
     }
     if (options_.workers < 0) return Usage("--workers: must be >= 1 (or 0 for the number of cores)");
+    if (!options_.dashboard.empty()) {
+      // The coordinator child applies the same rules; checked here too for a usage error (2)
+      // before anything starts.
+      dashboard::HttpAddress address;
+      if (const Status s = dashboard::ParseHttpAddress(options_.dashboard, &address); !s.ok()) {
+        return Usage("--dashboard: " + s.message());
+      }
+      if (!address.loopback() && options_.dashboard_token_file.empty() &&
+          !options_.dashboard_insecure) {
+        return Usage("--dashboard " + options_.dashboard +
+                     " is not a loopback address: give --dashboard-token-file FILE or "
+                     "--dashboard-insecure, or keep it on 127.0.0.1 and use an SSH tunnel "
+                     "(docs/dashboard.md)");
+      }
+    }
     workers_ = options_.workers > 0 ? options_.workers
                                     : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
     db_path_ = options_.db_path.empty() ? sweep_.name + ".db" : options_.db_path;
@@ -306,23 +326,35 @@ class EmbeddedRun {
       return false;
     }
     const fs::path endpoint_file = fs::path(dir_template) / "endpoint";
-    coordinator_ = std::make_unique<Child>(
-        "coordinator", options_.self_exe,
-        std::vector<std::string>{"coordinator", "--db", db_path_, "--bind", "tcp://127.0.0.1:*",
-                                 "--lease-ms", kLeaseMs, "--endpoint-file", endpoint_file.string()},
-        log_fd_, SIGTERM);
+    const fs::path url_file = fs::path(dir_template) / "dashboard";
+    std::vector<std::string> args = {"coordinator", "--db", db_path_, "--bind", "tcp://127.0.0.1:*",
+                                     "--lease-ms", kLeaseMs, "--endpoint-file",
+                                     endpoint_file.string()};
+    const bool dashboard = !options_.dashboard.empty();
+    if (dashboard) {
+      args.insert(args.end(), {"--http", options_.dashboard, "--http-url-file", url_file.string()});
+      if (!options_.dashboard_token_file.empty()) {
+        args.insert(args.end(), {"--http-token-file", options_.dashboard_token_file});
+      }
+      if (options_.dashboard_insecure) args.push_back("--http-insecure");
+    }
+    coordinator_ = std::make_unique<Child>("coordinator", options_.self_exe, args, log_fd_, SIGTERM);
     const auto deadline = Clock::now() + milliseconds(kStartTimeoutMs);
     bool listening = false;
+    std::string url;
     while (!Stopping() && coordinator_->running() && Clock::now() < deadline) {
-      if (fs::exists(endpoint_file)) {
+      // The dashboard starts right after the endpoint is written: wait for both.
+      if (fs::exists(endpoint_file) && (!dashboard || fs::exists(url_file))) {
         std::ifstream(endpoint_file) >> endpoint_;
-        listening = !endpoint_.empty();
+        if (dashboard) std::ifstream(url_file) >> url;
+        listening = !endpoint_.empty() && (!dashboard || !url.empty());
         break;
       }
       std::this_thread::sleep_for(kTick);
     }
     std::error_code ignored;
     fs::remove_all(dir_template, ignored);
+    if (listening && dashboard) err_ << "gpsfarm run: dashboard at " << url << "\n" << std::flush;
     if (listening || Stopping()) return true;
     err_ << "gpsfarm run: the coordinator did not start (" << log_path_ << "):\n"
          << Tail(log_path_, 10);
@@ -456,6 +488,7 @@ class EmbeddedRun {
     if (options_.workers > 0) command += " --workers " + std::to_string(options_.workers);
     if (!options_.db_path.empty()) command += " --db " + options_.db_path;
     if (!options_.out_dir.empty()) command += " --out " + options_.out_dir;
+    if (!options_.dashboard.empty()) command += " --dashboard " + options_.dashboard;
     return command;
   }
 
@@ -477,6 +510,10 @@ class EmbeddedRun {
 
   int Finish(int farm_status) {
     StopWorkers(/*hand_back=*/farm_status != kExitOk);
+    if (!options_.dashboard.empty() && farm_status == kExitOk) {
+      const auto until = Clock::now() + kDashboardLinger;
+      while (!Stopping() && Clock::now() < until) std::this_thread::sleep_for(kTick);
+    }
     const bool coordinator_ok = StopCoordinator();
     if (farm_status != kExitOk) {
       err_ << "gpsfarm run: stopped; the store " << db_path_ << " keeps what was done. Run again "
@@ -551,7 +588,18 @@ void AddRunCommand(CLI::App& app, int* exit_code) {
   command->add_option("--db", options.db_path, "Results store (default: <sweep name>.db)");
   command->add_option("--out", options.out_dir, "Report directory (default: <sweep name>-report)");
   client::AddDerivationOptions(command, &options.derivation);
-  command->callback([exit_code] {
+  command->add_option("--dashboard", options.dashboard,
+                      std::string("Serve the live web dashboard on HOST:PORT (alone: ") +
+                          kDefaultDashboard + "; port 0 picks a free one); the URL is printed")
+      ->expected(0, 1);
+  command->add_option("--dashboard-token-file", options.dashboard_token_file,
+                      "File (mode 0600) with the token a non-loopback dashboard requires");
+  command->add_flag("--dashboard-insecure", options.dashboard_insecure,
+                    "Allow a non-loopback dashboard without a token (warns)");
+  command->callback([command, exit_code] {
+    if (command->count("--dashboard") > 0 && options.dashboard.empty()) {
+      options.dashboard = kDefaultDashboard;
+    }
     int count = 0;
     try {
       std::size_t used = 0;

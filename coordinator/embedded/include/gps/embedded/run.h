@@ -17,6 +17,10 @@
 //
 // Files (beside the store): `<db stem>-run.log` collects the children's log lines (appended; also
 // the lock that keeps two `gpsfarm run` off the same store).
+//
+// With `--dashboard [ADDR]` the coordinator child serves the web dashboard (its `--http`); the
+// URL is printed when the farm starts, and the coordinator stays up two poll periods after the
+// last job so that the page shows the final state before the server goes.
 
 #include <iosfwd>
 #include <string>
@@ -45,6 +49,11 @@ struct RunOptions {
   std::string self_exe = "/proc/self/exe";
   /// Redraw one progress line with '\r' (stderr is a terminal); otherwise a line every 5 s.
   bool tty_progress = false;
+  /// Serve the web dashboard on this HOST:PORT while the sweep runs (the coordinator's, with its
+  /// workers and leases; URL printed at start); empty: none. `--dashboard` alone: 127.0.0.1:8080.
+  std::string dashboard;
+  std::string dashboard_token_file;  ///< for a non-loopback address (gps/dashboard/dashboard.h)
+  bool dashboard_insecure = false;
 };
 
 /// Runs the whole sweep as described above. Progress and messages go to `err`, the summary table
