@@ -19,6 +19,6 @@ function(gps_add_test name)
 endfunction()
 
 foreach(dir IN ITEMS base sim control config traj dynamics policy worker coordinator report cli
-                    farm embedded app bench reference)
+                    farm embedded app bench reference dashboard)
   add_subdirectory(${dir})
 endforeach()

@@ -422,6 +422,11 @@ Status Dashboard::Start(const DashboardOptions& options, std::unique_ptr<Dashboa
   }
   Impl* raw = impl.get();
   impl->thread = std::thread([raw] { raw->server.listen_after_bind(); });
+  // A stop() before the listening loop runs would be lost (the loop would then never end): return
+  // only once it runs.
+  for (int waited_ms = 0; !impl->server.is_running() && waited_ms < 10'000; ++waited_ms) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
   out->reset(new Dashboard(std::move(impl)));
   return Status::Ok();
 }
