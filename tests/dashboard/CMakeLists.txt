@@ -5,3 +5,16 @@ pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 gps_add_test(dashboard_test SOURCES dashboard_test.cc
   LIBS gps::dashboard gps::store gps::report gps::config PkgConfig::HTTPLIB
        nlohmann_json::nlohmann_json)
+
+# Debian's own interpreter first: python3-selenium is installed for it (a pyenv or venv python3
+# earlier on PATH would not have it).
+find_program(GPS_BROWSER_TEST_PYTHON python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(NOT GPS_BROWSER_TEST_PYTHON)
+  find_program(GPS_BROWSER_TEST_PYTHON python3 REQUIRED)
+endif()
+add_test(NAME dashboard_browser_test
+         COMMAND ${GPS_BROWSER_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/browser_test.py
+                 $<TARGET_FILE:gpsfarm> ${CMAKE_SOURCE_DIR}/tests/data/dashboard-tiny.yaml
+                 ${CMAKE_CURRENT_BINARY_DIR}/browser_test_output)
+# Exit 77: Chromium is not installed (the only reason to skip; install-deps.sh installs it).
+set_tests_properties(dashboard_browser_test PROPERTIES LABELS farm SKIP_RETURN_CODE 77 TIMEOUT 600)
