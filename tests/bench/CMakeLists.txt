@@ -15,7 +15,14 @@ find_package(SQLite3 REQUIRED)
 # One line per benchmark program: gps_add_bench(<file stem> LIBS <targets>)
 gps_add_bench(sim_bench LIBS gps::sim gps::control)
 gps_add_bench(mdgps_bench LIBS gps::mdgps gps::proto)
-gps_add_bench(farm_bench LIBS gps::client gps::proto cppzmq SQLite::SQLite3 CLI11::CLI11)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+gps_add_bench(farm_bench LIBS gps::client gps::proto cppzmq SQLite::SQLite3 CLI11::CLI11
+              PkgConfig::HTTPLIB)
+
+gps_add_bench(dashboard_bench LIBS gps::dashboard gps::store gps::config PkgConfig::HTTPLIB
+              CLI11::CLI11)
+# dashboard_bench builds its store from sweeps/thesis.yaml in the source tree.
+target_compile_definitions(dashboard_bench PRIVATE GPS_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 
 # farm_bench runs the real `gpsfarm` binary as its coordinator (default path compiled in).
 target_compile_definitions(farm_bench PRIVATE GPS_GPSFARM_BINARY="$<TARGET_FILE:gpsfarm>")

@@ -17,8 +17,13 @@
 // counted; a count that differs from what the workers sent is an error (exit status 1), so the
 // benchmark doubles as a consistency check.
 //
+// With --dashboard every measurement is made twice, without and with the coordinator serving the
+// web dashboard (--http) while a thread of this process polls it every second as an open page does
+// (live, sweeps, matrix and the three figures of the sweep's figure group, running jobs included):
+// the ingestion rate a dashboard costs (issue 12). --repeat N repeats every measurement.
+//
 // Run (Release build, GPS_BUILD_BENCHMARKS=ON):
-//   ./build/tests/bench/farm_bench [--gpsfarm PATH] [--workers 1,8,32] [--help]
+//   ./build/tests/bench/farm_bench [--gpsfarm PATH] [--workers 1,8,32] [--dashboard] [--help]
 // Extra columns: CPU seconds of the coordinator process and of this process in the timed window
 // (coordinator CPU well below wall time means it waits, e.g. on fsync: the store commits with
 // synchronous=FULL).
@@ -29,6 +34,7 @@
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
+#include <httplib.h>
 #include <zmq.hpp>
 
 #include <algorithm>
@@ -49,6 +55,7 @@
 #include <stdexcept>
 #include <string>
 #include <thread>
+#include <tuple>
 #include <vector>
 
 #include "gps/farm/poll.h"
@@ -203,19 +210,32 @@ class TempDir {
 
 // ---- the coordinator ----------------------------------------------------------------------------
 
+// The coordinator's command line; with `dashboard` it also serves the web dashboard on a free
+// loopback port and writes its URL to `dir`/dashboard.
+std::vector<std::string> CoordinatorArgs(const std::string& gpsfarm, const fs::path& dir,
+                                         bool dashboard) {
+  std::vector<std::string> args = {gpsfarm, "coordinator", "--db", (dir / "bench.db").string(),
+                                   "--bind", "tcp://127.0.0.1:*", "--endpoint-file",
+                                   (dir / "endpoint").string()};
+  if (dashboard) {
+    args.insert(args.end(), {"--http", "127.0.0.1:0", "--http-url-file", (dir / "dashboard").string()});
+  }
+  return args;
+}
+
 // A real `gpsfarm coordinator` on the store `dir`/bench.db, bound to a free loopback port.
 class Coordinator {
  public:
-  Coordinator(const std::string& gpsfarm, const fs::path& dir)
+  Coordinator(const std::string& gpsfarm, const fs::path& dir, bool dashboard = false)
       : db_(dir / "bench.db"),
         log_(dir / "coordinator.log"),
-        process_({gpsfarm, "coordinator", "--db", db_.string(), "--bind", "tcp://127.0.0.1:*",
-                  "--endpoint-file", (dir / "endpoint").string()},
-                 log_) {
+        process_(CoordinatorArgs(gpsfarm, dir, dashboard), log_) {
     endpoint_ = WaitForEndpoint(dir / "endpoint");
+    if (dashboard) dashboard_url_ = WaitForEndpoint(dir / "dashboard");
   }
 
   const std::string& endpoint() const { return endpoint_; }
+  const std::string& dashboard_url() const { return dashboard_url_; }
   const fs::path& db() const { return db_; }
   double CpuSeconds() const { return process_.CpuSeconds(); }
   std::string LogTail() const { return LastLines(ReadFile(log_), 12); }
@@ -247,6 +267,74 @@ class Coordinator {
   fs::path log_;
   ChildProcess process_;
   std::string endpoint_;
+  std::string dashboard_url_;
+};
+
+// An open dashboard page, simulated: every `period` the requests the page makes while a sweep runs
+// (whether anything changed, then the sweep list, the matrix and the open figure group's three
+// figures with running jobs included). Counts the polls and keeps each poll's duration.
+class DashboardPoller {
+ public:
+  DashboardPoller(const std::string& url, milliseconds period) : period_(period) {
+    const std::size_t colon = url.rfind(':');
+    const int port = std::stoi(url.substr(colon + 1));
+    thread_ = std::thread([this, port] { Poll(port); });
+  }
+  ~DashboardPoller() {
+    stop_.store(true);
+    if (thread_.joinable()) thread_.join();
+  }
+  DashboardPoller(const DashboardPoller&) = delete;
+  DashboardPoller& operator=(const DashboardPoller&) = delete;
+
+  // Stops polling; the polls made and the median seconds one took.
+  std::pair<int, double> Finish() {
+    stop_.store(true);
+    if (thread_.joinable()) thread_.join();
+    if (failures_.load() > 0) {
+      throw std::runtime_error(std::to_string(failures_.load()) + " dashboard requests failed");
+    }
+    std::vector<double> sorted = seconds_;
+    std::sort(sorted.begin(), sorted.end());
+    return {static_cast<int>(sorted.size()), sorted.empty() ? 0.0 : sorted[sorted.size() / 2]};
+  }
+
+ private:
+  void Poll(int port) {
+    httplib::Client client("127.0.0.1", port);
+    client.set_read_timeout(30, 0);
+    const char* paths[] = {"/api/live", "/api/sweeps", "/api/matrix?sweep=bench",
+                           "/api/figure.svg?sweep=bench&group=g&kind=cost&runs=all",
+                           "/api/figure.svg?sweep=bench&group=g&kind=unstable&runs=all",
+                           "/api/figure.svg?sweep=bench&group=g&kind=distance&runs=all"};
+    // The page is opened once the sweep is in the store (submitted just before).
+    while (!stop_.load()) {
+      const httplib::Result r = client.Get("/api/matrix?sweep=bench");
+      if (r && r->status == 200) break;
+      std::this_thread::sleep_for(milliseconds(10));
+    }
+    Clock::time_point next = Clock::now();
+    while (!stop_.load()) {
+      const Clock::time_point start = Clock::now();
+      for (const char* path : paths) {
+        const httplib::Result r = client.Get(path);
+        if (!r || r->status != 200) {
+          failures_.fetch_add(1);
+          std::fprintf(stderr, "farm_bench: dashboard %s: %s\n", path,
+                       r ? std::to_string(r->status).c_str() : httplib::to_string(r.error()).c_str());
+        }
+      }
+      seconds_.push_back(Seconds(Clock::now() - start));
+      next += period_;
+      while (!stop_.load() && Clock::now() < next) std::this_thread::sleep_for(milliseconds(10));
+    }
+  }
+
+  milliseconds period_;
+  std::atomic<bool> stop_{false};
+  std::atomic<int> failures_{0};
+  std::vector<double> seconds_;  // written by the poll thread only, read after join
+  std::thread thread_;
 };
 
 // ---- the synthetic sweep and its results --------------------------------------------------------
@@ -286,15 +374,21 @@ int SeedsFor(int jobs) {
 
 // A sweep of exactly `jobs` jobs of `iterations` iterations (format: sweeps/README.md). Each
 // experiment differs in policy.iterations, so all resolved configurations (and job ids) differ.
+// One figure group of the first (up to) six experiments, as the thesis's largest: what an open
+// dashboard draws.
 std::string SweepText(int jobs, int iterations) {
   const int seeds = SeedsFor(jobs);
   std::string text = "name: bench\nseeds: " + std::to_string(seeds) +
                      "\ndefaults:\n  iterations: " + std::to_string(iterations) +
                      "\nexperiments:\n";
+  std::string group;
   for (int e = 0; e < jobs / seeds; ++e) {
     text += "  E" + std::to_string(e) + ":\n    set: {policy.iterations: " + std::to_string(e + 1) +
             "}\n";
+    if (e < 6) group += (e ? ", E" : "E") + std::to_string(e);
   }
+  text += "figures:\n  g:\n    kind: [cost, unstable, distance]\n    experiments: [" + group +
+          "]\n    iterations: [1, " + std::to_string(iterations) + "]\n";
   return text;
 }
 
@@ -626,6 +720,8 @@ struct Options {
   std::string tmpdir = fs::temp_directory_path().string();
   int timeout_s = 60;
   bool keep = false;
+  bool dashboard = false;  // each measurement also with a polled dashboard
+  int repeat = 1;
 };
 
 struct Scenario {
@@ -639,6 +735,8 @@ struct Measurement {
   std::int64_t rows = 0;
   double coordinator_cpu_s = 0;
   double bench_cpu_s = 0;
+  int dashboard_polls = -1;       // -1: no dashboard
+  double dashboard_poll_s = 0.0;  // median duration of one poll (six requests)
 };
 
 double ProcessCpuSeconds() {
@@ -682,10 +780,12 @@ Measurement RunFarm(const Options& options, const Scenario& scenario, Coordinato
   return m;
 }
 
-// One measurement: a fresh coordinator and store, `workers` simulated workers, one sweep.
-Measurement MeasureOnce(const Options& options, const Scenario& scenario, int workers) {
+// One measurement: a fresh coordinator and store, `workers` simulated workers, one sweep; with
+// `dashboard` the coordinator serves it and a page polls it every second.
+Measurement MeasureOnce(const Options& options, const Scenario& scenario, int workers,
+                        bool dashboard = false) {
   TempDir dir(options.tmpdir, options.keep);
-  Coordinator coordinator(options.gpsfarm, dir.path());
+  Coordinator coordinator(options.gpsfarm, dir.path(), dashboard);
   try {
     SimulatedFarm farm(coordinator.endpoint(), workers, scenario.iterations);
     farm.WaitUntilWelcomed(milliseconds(10'000));
@@ -694,7 +794,10 @@ Measurement MeasureOnce(const Options& options, const Scenario& scenario, int wo
     ChildProcess submit({options.gpsfarm, "submit", sweep.string(), "--coordinator",
                          coordinator.endpoint()},
                         dir.path() / "submit.log");
+    std::optional<DashboardPoller> poller;
+    if (dashboard) poller.emplace(coordinator.dashboard_url(), milliseconds(1'000));
     Measurement m = RunFarm(options, scenario, coordinator, farm, submit);
+    if (poller) std::tie(m.dashboard_polls, m.dashboard_poll_s) = poller->Finish();
     if (farm.iterations_sent() != std::int64_t{scenario.jobs} * scenario.iterations) {
       throw std::runtime_error("the workers ran " + std::to_string(farm.iterations_sent()) +
                                " iterations, the sweep has " +
@@ -709,16 +812,22 @@ Measurement MeasureOnce(const Options& options, const Scenario& scenario, int wo
   }
 }
 
-void PrintHeader() {
-  std::printf("%-10s %7s %6s %8s %8s %10s %10s %11s %11s %11s\n", "scenario", "workers", "jobs",
+void PrintHeader(bool dashboard) {
+  std::printf("%-10s %7s %6s %8s %8s %10s %10s %11s %11s %11s", "scenario", "workers", "jobs",
               "iter/job", "wall_s", "jobs/s", "iter/s", "rows/s", "coord_cpu_s", "bench_cpu_s");
+  if (dashboard) std::printf(" %9s %6s %7s", "dashboard", "polls", "poll_ms");
+  std::printf("\n");
 }
 
 void PrintRow(const Scenario& s, int workers, const Measurement& m) {
   const double iterations = static_cast<double>(s.jobs) * s.iterations;
-  std::printf("%-10s %7d %6d %8d %8.2f %10.1f %10.1f %11.0f %11.2f %11.2f\n", s.name, workers,
+  std::printf("%-10s %7d %6d %8d %8.2f %10.1f %10.1f %11.0f %11.2f %11.2f", s.name, workers,
               s.jobs, s.iterations, m.wall_s, s.jobs / m.wall_s, iterations / m.wall_s,
               static_cast<double>(m.rows) / m.wall_s, m.coordinator_cpu_s, m.bench_cpu_s);
+  if (m.dashboard_polls >= 0) {
+    std::printf(" %9s %6d %7.1f", "polled", m.dashboard_polls, 1000.0 * m.dashboard_poll_s);
+  }
+  std::printf("\n");
   std::fflush(stdout);
 }
 
@@ -752,6 +861,11 @@ int main(int argc, char** argv) {
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   app.add_flag("--keep", options.keep, "Keep each run's directory (store, coordinator log)");
+  app.add_flag("--dashboard", options.dashboard,
+               "Measure each scenario also with the coordinator's dashboard polled every second");
+  app.add_option("--repeat", options.repeat, "Measure each row this many times")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   if (access(options.gpsfarm.c_str(), X_OK) != 0) {
     std::fprintf(stderr, "farm_bench: %s is not an executable (give --gpsfarm PATH)\n",
@@ -767,11 +881,18 @@ int main(int argc, char** argv) {
   std::printf("farm_bench: coordinator %s, stores in %s; %lld store rows per iteration\n",
               options.gpsfarm.c_str(), options.tmpdir.c_str(),
               static_cast<long long>(RowsPerIteration()));
-  PrintHeader();
+  PrintHeader(options.dashboard);
   try {
     for (const Scenario& scenario : scenarios) {
       for (int workers : options.workers) {
-        PrintRow(scenario, workers, MeasureOnce(options, scenario, workers));
+        // Alternating without and with a dashboard, so that a drift of the machine's load
+        // affects both alike.
+        for (int r = 0; r < options.repeat; ++r) {
+          PrintRow(scenario, workers, MeasureOnce(options, scenario, workers));
+          if (options.dashboard) {
+            PrintRow(scenario, workers, MeasureOnce(options, scenario, workers, true));
+          }
+        }
       }
     }
   } catch (const std::exception& e) {

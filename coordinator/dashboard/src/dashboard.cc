@@ -289,7 +289,14 @@ struct Dashboard::Impl {
   }
 
   void ServeApi(const httplib::Request& req, httplib::Response& res) {
+    const auto start = std::chrono::steady_clock::now();
     const internal::Reply reply = model->Handle(req.path, req.params);
+    // The server's own time (browser developer tools and the benchmark read it).
+    char timing[48];
+    std::snprintf(timing, sizeof timing, "app;dur=%.2f",
+                  std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
+                      .count());
+    res.set_header("Server-Timing", timing);
     if (reply.status != 200) {
       res.status = reply.status;
       res.set_header("Cache-Control", "no-store");

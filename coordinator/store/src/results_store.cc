@@ -158,6 +158,12 @@ class Statement {
     return std::string(reinterpret_cast<const char*>(p),
                        static_cast<size_t>(sqlite3_column_bytes(stmt_, col)));
   }
+  // The text without a copy; valid until the next Step or Reset.
+  std::string_view TextView(int col) const {
+    const unsigned char* p = sqlite3_column_text(stmt_, col);
+    if (p == nullptr) return {};
+    return {reinterpret_cast<const char*>(p), static_cast<size_t>(sqlite3_column_bytes(stmt_, col))};
+  }
   const void* BlobData(int col) const { return sqlite3_column_blob(stmt_, col); }
   int BlobBytes(int col) const { return sqlite3_column_bytes(stmt_, col); }
 
@@ -697,7 +703,7 @@ struct ResultsStore::Impl {
       int rc;
       while ((rc = read_costs.Step()) == SQLITE_ROW) {
         IterationRecord* r = find(read_costs.Int(0));
-        std::optional<TrajectoryKind> kind = ParseKind(read_costs.Text(1));
+        std::optional<TrajectoryKind> kind = ParseKind(read_costs.TextView(1));
         if (r == nullptr || !kind) continue;  // impossible under the foreign keys and CHECKs
         std::vector<double>* v = *kind == TrajectoryKind::kSample   ? &r->sample_cost
                                  : *kind == TrajectoryKind::kPolicy ? &r->policy_cost
@@ -755,7 +761,7 @@ struct ResultsStore::Impl {
       int rc;
       while ((rc = read_distances.Step()) == SQLITE_ROW) {
         IterationRecord* r = find(read_distances.Int(0));
-        std::optional<TrajectoryKind> kind = ParseKind(read_distances.Text(1));
+        std::optional<TrajectoryKind> kind = ParseKind(read_distances.TextView(1));
         if (r == nullptr || !kind) continue;
         DistanceCurve c;
         c.kind = *kind;
@@ -1462,7 +1468,7 @@ Status ResultsStore::DistanceCurves(const std::string& job_id, int attempt, int 
   q.Bind(3, iteration);
   int rc;
   while ((rc = q.Step()) == SQLITE_ROW) {
-    std::optional<TrajectoryKind> kind = ParseKind(q.Text(0));
+    std::optional<TrajectoryKind> kind = ParseKind(q.TextView(0));
     if (!kind) continue;  // impossible under the CHECK constraint
     DistanceCurve c;
     c.kind = *kind;
