@@ -15,8 +15,9 @@
 FROM debian:bookworm
 
 # The dependency script first, alone, so that the package layer is reused while only sources change.
+# Without the browser-test packages (Chromium): the image builds no tests.
 COPY scripts/install-deps.sh /src/scripts/install-deps.sh
-RUN bash /src/scripts/install-deps.sh && rm -rf /var/lib/apt/lists/*
+RUN GPS_NO_BROWSER=1 bash /src/scripts/install-deps.sh && rm -rf /var/lib/apt/lists/*
 
 COPY . /src
 ARG GPS_VERSION=unknown

@@ -18,8 +18,12 @@ PACKAGES=(
   gnuplot-nox                        # report figures (SVG, PNG)
   libsodium-dev                      # BLAKE2b job ids (libzmq already depends on it for CURVE)
   libcpp-httplib-dev                 # the web dashboard's HTTP server
-  chromium chromium-driver python3-selenium  # the dashboard's real-browser test
 )
+# The dashboard's real-browser test (tests/dashboard/browser_test.py). GPS_NO_BROWSER=1 leaves them
+# out where no test is built (docker/Dockerfile): Chromium is a few hundred MB.
+if [ "${GPS_NO_BROWSER:-0}" != 1 ]; then
+  PACKAGES+=(chromium chromium-driver python3-selenium)
+fi
 
 missing=()
 for p in "${PACKAGES[@]}"; do

@@ -263,9 +263,16 @@ struct BandPoint {
   std::string tooltip;  // empty: no marker
 };
 
+// Bands of several series overlap: the more there are, the lighter each, so that stacked bands
+// stay readable (six at 0.18 would merge into one dark area).
+double BandOpacity(std::size_t bands) {
+  return std::clamp(0.4 / static_cast<double>(std::max<std::size_t>(1, bands)), 0.06, 0.18);
+}
+
 long DrawBandLine(std::string& svg, const std::vector<std::vector<BandPoint>>& segments,
-                  const Scale& x, const Scale& y, const char* colour, bool dashed, bool shaded,
+                  const Scale& x, const Scale& y, const char* colour, bool dashed, double band_opacity,
                   bool markers, const std::string& line_tooltip, std::string* lines) {
+  const bool shaded = band_opacity > 0;
   long points = 0;
   for (const std::vector<BandPoint>& seg : segments) {
     if (seg.empty()) continue;
@@ -276,8 +283,10 @@ long DrawBandLine(std::string& svg, const std::vector<std::vector<BandPoint>>& s
         polygon += Px(x(it->x)) + "," + Px(y(it->band.lower)) + " ";
       }
       polygon.pop_back();
-      svg += std::string("<polygon fill=\"") + colour + "\" fill-opacity=\"0.18\" points=\"" +
-             polygon + "\"/>\n";
+      char opacity[16];
+      std::snprintf(opacity, sizeof opacity, "%.3g", band_opacity);
+      svg += std::string("<polygon fill=\"") + colour + "\" fill-opacity=\"" + opacity +
+             "\" points=\"" + polygon + "\"/>\n";
     }
     std::string line;
     for (const BandPoint& p : seg) line += Px(x(p.x)) + "," + Px(y(p.band.median)) + " ";
@@ -320,6 +329,7 @@ std::string CostFigureSvg(const std::string& title, const std::string& ylabel,
                           const std::vector<FigureLevel>& levels) {
   std::string svg = Open("cost", kWidth, kHeight, title);
   std::vector<LegendEntry> legend;
+  std::size_t bands = 0;
   Range xr, yr;
   for (std::size_t e = 0; e < series.size(); ++e) {
     for (const CostFigureCurve& curve : curves) {
@@ -335,7 +345,10 @@ std::string CostFigureSvg(const std::string& title, const std::string& ylabel,
           yr.AddPositive(band.upper);
         }
       }
-      if (any) legend.push_back({series[e].title + curve.suffix, e, curve.dashed, false});
+      if (any) {
+        legend.push_back({series[e].title + curve.suffix, e, curve.dashed, false});
+        if (curve.shaded) ++bands;
+      }
     }
   }
   for (const FigureLevel& level : levels) {
@@ -355,6 +368,7 @@ std::string CostFigureSvg(const std::string& title, const std::string& ylabel,
   Axes(svg, frame, x, IterationTicks(xr.lo, xr.hi), y, LogTicks(y_range.lo, y_range.hi),
        "iteration", ylabel, true);
   // Every band under every median line, so no band veils another experiment's line.
+  const double opacity = BandOpacity(bands);
   std::string lines;
   long points = 0;
   for (std::size_t e = 0; e < series.size(); ++e) {
@@ -373,8 +387,8 @@ std::string CostFigureSvg(const std::string& title, const std::string& ylabel,
                              std::to_string(s.seeds) + " seeds)",
                          band)});
       }
-      points += DrawBandLine(svg, segments, x, y, Colour(e), curve.dashed, curve.shaded, true, "",
-                             &lines);
+      points += DrawBandLine(svg, segments, x, y, Colour(e), curve.dashed,
+                             curve.shaded ? opacity : 0.0, true, "", &lines);
     }
   }
   svg += lines;
@@ -524,7 +538,7 @@ std::string DistanceFigureSvg(const std::string& title, const std::vector<Figure
       panel_has_data = true;
       const Band& last = found->per_step.back();
       points += DrawBandLine(
-          svg, segments, x, y, Colour(e), false, true, false,
+          svg, segments, x, y, Colour(e), false, BandOpacity(legend.size()), false,
           BandTooltip(series[e].title, "iteration " + std::to_string(iteration) + ", last step",
                       last) + " m",
           &lines);
