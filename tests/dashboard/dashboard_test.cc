@@ -8,6 +8,7 @@
 #include <arpa/inet.h>
 #include <httplib.h>
 #include <netinet/in.h>
+#include <poll.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -618,6 +619,46 @@ TEST_F(DashboardTest, ASlowClientNeitherStallsOthersNorStaysForever) {
     EXPECT_EQ(std::string(buffer).rfind("HTTP/1.1 400", 0), 0u) << buffer;
   }
   close(slow);
+}
+
+// Connects to the dashboard and waits at most `wait_ms` for the handshake; the socket, or -1.
+int ConnectWithin(int port, int wait_ms) {
+  const int fd = socket(AF_INET, SOCK_STREAM | SOCK_NONBLOCK, 0);
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_port = htons(static_cast<std::uint16_t>(port));
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (connect(fd, reinterpret_cast<sockaddr*>(&address), sizeof address) == 0) return fd;
+  pollfd p{fd, POLLOUT, 0};
+  int error = 0;
+  socklen_t length = sizeof error;
+  if (poll(&p, 1, wait_ms) == 1 && getsockopt(fd, SOL_SOCKET, SO_ERROR, &error, &length) == 0 &&
+      error == 0) {
+    return fd;
+  }
+  close(fd);
+  return -1;
+}
+
+// Idle connections, one after another: the server takes its 8 threads' and 32 waiting ones (and
+// the kernel's listen backlog holds a few more), then accepts no more until some are done. A
+// coordinator hosting the dashboard thus keeps its file descriptors for the farm.
+TEST_F(DashboardTest, AFloodOfIdleConnectionsIsNotAllAcceptedAndPassesOver) {
+  Start();
+  ASSERT_EQ(GetJson("/api/info")["store"], "mini.db");
+  constexpr int kFlood = 80;
+  std::vector<int> established;
+  for (int i = 0; i < kFlood; ++i) {
+    if (const int fd = ConnectWithin(port_, 100); fd >= 0) established.push_back(fd);
+  }
+  // 8 + 32 + the backlog, and perhaps 8 more whose idle timeout (3 s) passed meanwhile.
+  EXPECT_LE(established.size(), 64u) << "every idle connection was taken";
+  EXPECT_GE(established.size(), 40u);
+  for (int fd : established) close(fd);
+  // Once the flood has gone the server answers again, within a bounded wait.
+  client_->set_read_timeout(60, 0);
+  client_->set_connection_timeout(60, 0);
+  EXPECT_EQ(GetJson("/api/info")["store"], "mini.db");
 }
 
 TEST_F(DashboardTest, NonLoopbackNeedsATokenOrInsecure) {

@@ -11,11 +11,16 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
 #include <cstdio>
+#include <deque>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <functional>
+#include <mutex>
 #include <thread>
+#include <vector>
 
 #include "assets.h"
 #include "gps/base/log.h"
@@ -28,6 +33,7 @@ namespace {
 constexpr std::size_t kMaxTargetLength = 2048;  // path + query string; longer gets 414
 constexpr std::size_t kMaxBodyLength = 1024;    // GET has no body; anything larger gets 413
 constexpr int kThreads = 8;                     // connections served at once
+constexpr std::size_t kMaxWaiting = 32;         // accepted connections waiting for a thread
 constexpr int kReadTimeoutS = 5;                // a request not sent within this gets 400 / closed
 constexpr int kWriteTimeoutS = 5;               // a client not reading its reply is dropped
 constexpr int kKeepAliveS = 3;                  // an idle connection is closed after this
@@ -126,6 +132,64 @@ std::string SafeFileName(const std::string& name) {
   for (char c : name) out += TokenCharacter(c) && c != '/' && c != '+' && c != '=' ? c : '_';
   return out;
 }
+
+// httplib's thread pool with a bounded queue. The accept loop hands every accepted connection to
+// enqueue(); with an unbounded queue a flood of idle connections would use up the process's file
+// descriptors, which inside a coordinator are also the farm's. When kMaxWaiting connections wait,
+// enqueue() waits too: the accept loop pauses, further connections wait in (then overflow) the
+// kernel's listen backlog, and what is open stays bounded.
+class BoundedThreadPool final : public httplib::TaskQueue {
+ public:
+  explicit BoundedThreadPool(int threads) {
+    for (int i = 0; i < threads; ++i) workers_.emplace_back([this] { Work(); });
+  }
+  ~BoundedThreadPool() override = default;
+
+  void enqueue(std::function<void()> fn) override {
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      space_.wait(lock, [this] { return jobs_.size() < kMaxWaiting || shutdown_; });
+      if (!shutdown_) {
+        jobs_.push_back(std::move(fn));
+        ready_.notify_one();
+        return;
+      }
+    }
+    fn();  // stopping: serve (and close) it here rather than leak the connection
+  }
+
+  void shutdown() override {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      shutdown_ = true;
+    }
+    ready_.notify_all();
+    space_.notify_all();
+    for (std::thread& t : workers_) t.join();
+  }
+
+ private:
+  void Work() {
+    for (;;) {
+      std::function<void()> fn;
+      {
+        std::unique_lock<std::mutex> lock(mutex_);
+        ready_.wait(lock, [this] { return !jobs_.empty() || shutdown_; });
+        if (jobs_.empty()) return;  // shut down and drained
+        fn = std::move(jobs_.front());
+        jobs_.pop_front();
+      }
+      space_.notify_one();
+      fn();
+    }
+  }
+
+  std::mutex mutex_;
+  std::condition_variable ready_, space_;
+  std::deque<std::function<void()>> jobs_;
+  bool shutdown_ = false;
+  std::vector<std::thread> workers_;
+};
 
 constexpr const char* kUnauthorizedPage =
     "<!DOCTYPE html><html lang=en><meta charset=utf-8><title>gpsfarm dashboard: token needed"
@@ -311,7 +375,7 @@ struct Dashboard::Impl {
   }
 
   void Routes() {
-    server.new_task_queue = [] { return new httplib::ThreadPool(kThreads); };
+    server.new_task_queue = [] { return new BoundedThreadPool(kThreads); };
     server.set_read_timeout(kReadTimeoutS, 0);
     server.set_write_timeout(kWriteTimeoutS, 0);
     server.set_keep_alive_timeout(kKeepAliveS);
