@@ -1,10 +1,17 @@
 # The web dashboard (issue 12): HTTP tests against a real server on loopback in the test process
-# (LABEL unit: one process, seconds), and the real-browser test (browser_test.py, LABEL farm): a
-# headless Chromium driven by Selenium watches a live `gpsfarm run` of tests/data/dashboard-tiny.yaml.
+# (LABEL unit: one process, seconds), its command lines with the real binary, and the real-browser
+# test (browser_test.py, LABEL farm): a headless Chromium driven by Selenium watches a live
+# `gpsfarm run` of tests/data/dashboard-tiny.yaml.
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 gps_add_test(dashboard_test SOURCES dashboard_test.cc
   LIBS gps::dashboard gps::store gps::report gps::config PkgConfig::HTTPLIB
        nlohmann_json::nlohmann_json)
+
+# The command lines with the real binary (LABEL farm: child processes).
+gps_add_test(dashboard_command_test SOURCES dashboard_command_test.cc
+  LIBS gps::store PkgConfig::HTTPLIB nlohmann_json::nlohmann_json LABEL farm)
+target_compile_definitions(dashboard_command_test PRIVATE GPSFARM_BINARY="$<TARGET_FILE:gpsfarm>")
+add_dependencies(dashboard_command_test gpsfarm)
 
 # Debian's own interpreter first: python3-selenium is installed for it (a pyenv or venv python3
 # earlier on PATH would not have it).

@@ -1,0 +1,125 @@
+// The dashboard's command lines as a user runs them (the real gpsfarm binary as a child process):
+// `gpsfarm dashboard`, `gpsfarm coordinator --http` and the refusals of bad addresses by those and
+// by `gpsfarm run --dashboard`. Every wait is bounded.
+
+#include <httplib.h>
+#include <signal.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "gps/store/results_store.h"
+#include "gps/testing/farm_process.h"
+#include "gps/testing/subprocess.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using gps::testing::ChildProcess;
+using gps::testing::RunProcess;
+using gps::testing::WaitFor;
+
+class DashboardCommand : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("gps_dashboard_command_" + std::to_string(getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+    db_ = (dir_ / "s.db").string();
+    std::unique_ptr<gps::store::ResultsStore> store;
+    ASSERT_TRUE(gps::store::ResultsStore::Open(db_, {}, &store).ok());
+    ASSERT_TRUE(store->TouchWorker("w1", "h", 1, 1'700'000'000'000, "v").ok());
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  // The first line of `file` once it is complete (the URL a command prints or writes).
+  static std::string FirstLine(const fs::path& file) {
+    std::string line;
+    WaitFor([&] {
+      std::ifstream in(file);
+      return std::getline(in, line) && line.rfind("http://", 0) == 0 && line.back() == '/';
+    }, 20'000);
+    return line;
+  }
+  static nlohmann::json Get(const std::string& url, const std::string& path) {
+    const std::size_t colon = url.rfind(':');
+    httplib::Client client("127.0.0.1", std::stoi(url.substr(colon + 1)));
+    client.set_read_timeout(20, 0);
+    const httplib::Result r = client.Get(path.c_str());
+    EXPECT_TRUE(r && r->status == 200) << path;
+    return r ? nlohmann::json::parse(r->body, nullptr, false) : nlohmann::json();
+  }
+
+  fs::path dir_;
+  std::string db_;
+};
+
+TEST_F(DashboardCommand, ServesAStoreUntilTerminatedAndPrintsItsUrl) {
+  const fs::path log = dir_ / "dashboard.log";
+  ChildProcess dashboard(GPSFARM_BINARY, {"dashboard", "--db", db_, "--http", "127.0.0.1:0"}, log);
+  const std::string url = FirstLine(log);
+  ASSERT_FALSE(url.empty()) << dashboard.Log();
+  EXPECT_EQ(Get(url, "/api/info")["source"], "store");
+  EXPECT_EQ(Get(url, "/api/workers")["workers"][0]["name"], "w1");
+  dashboard.Signal(SIGTERM);
+  EXPECT_EQ(dashboard.Wait(20'000), 0) << dashboard.Log();
+  EXPECT_NE(dashboard.Log().find("serving " + db_ + " read-only at " + url), std::string::npos)
+      << dashboard.Log();
+}
+
+TEST_F(DashboardCommand, RefusesWhatItCannotServe) {
+  auto expect_usage = [&](const std::vector<std::string>& args, const std::string& message) {
+    std::vector<std::string> argv = {GPSFARM_BINARY};
+    argv.insert(argv.end(), args.begin(), args.end());
+    const gps::testing::ProcessResult r = RunProcess(argv);
+    EXPECT_EQ(r.exit_code, 2) << args[0] << ": " << r.err;
+    EXPECT_NE(r.err.find(message), std::string::npos) << r.err;
+  };
+  expect_usage({"dashboard", "--db", (dir_ / "absent.db").string()}, "no store at this path");
+  expect_usage({"dashboard", "--db", db_, "--http", "0.0.0.0:0"}, "not a loopback address");
+  expect_usage({"dashboard", "--db", db_, "--http", "localhost"}, "is not an address HOST:PORT");
+  expect_usage({"dashboard", "--db", db_, "--http", "127.0.0.1:0", "--token-file",
+                (dir_ / "absent.token").string()},
+               "no such file");
+  // `run` checks its --dashboard before it starts anything.
+  const fs::path sweep = dir_ / "tiny.yaml";
+  std::ofstream(sweep) << "name: tiny\nseeds: 1\ndefaults:\n  iterations: 1\nexperiments:\n  A: {}\n";
+  expect_usage({"run", sweep.string(), "--db", (dir_ / "tiny.db").string(), "--dashboard",
+                "0.0.0.0:0"},
+               "--dashboard 0.0.0.0:0 is not a loopback address");
+  expect_usage({"run", sweep.string(), "--db", (dir_ / "tiny.db").string(), "--dashboard", "x"},
+               "--dashboard: 'x' is not an address");
+  EXPECT_FALSE(fs::exists(dir_ / "tiny.db"));
+  // The coordinator refuses it too (and exits before it serves the farm).
+  expect_usage({"coordinator", "--db", (dir_ / "c.db").string(), "--bind", "tcp://127.0.0.1:*",
+                "--http", "0.0.0.0:0"},
+               "not a loopback address");
+}
+
+TEST_F(DashboardCommand, TheCoordinatorServesItWithItsLiveState) {
+  const fs::path log = dir_ / "coordinator.log";
+  ChildProcess coordinator(GPSFARM_BINARY,
+                           {"coordinator", "--db", db_, "--bind", "tcp://127.0.0.1:*", "--http",
+                            "127.0.0.1:0", "--http-url-file", (dir_ / "url").string()},
+                           log);
+  const std::string url = FirstLine(dir_ / "url");
+  ASSERT_FALSE(url.empty()) << coordinator.Log();
+  EXPECT_EQ(Get(url, "/api/info")["source"], "coordinator");
+  const nlohmann::json workers = Get(url, "/api/workers");
+  EXPECT_EQ(workers["source"], "coordinator");
+  EXPECT_EQ(workers["endpoint"].get<std::string>().rfind("tcp://127.0.0.1:", 0), 0u);
+  EXPECT_TRUE(workers["workers"].empty());  // none connected (w1 is only in the store)
+  EXPECT_NE(coordinator.Log().find("dashboard at " + url), std::string::npos);
+  coordinator.Signal(SIGTERM);
+  EXPECT_EQ(coordinator.Wait(20'000), 0) << coordinator.Log();
+}
+
+}  // namespace
