@@ -320,7 +320,8 @@ const std::vector<std::vector<double>>& Model::SampleDistances(const std::string
 }
 
 const Model::SummaryEntry& Model::Summary(const SweepModel& sweep, const std::string& experiment,
-                                          bool all, const std::vector<int>& distance_iterations) {
+                                          bool all, const std::vector<int>& distance_iterations,
+                                          bool distances_only) {
   std::vector<const store::JobDetail*> included;
   std::string fingerprint;
   for (const store::JobDetail& job : JobsOf(sweep.name)) {
@@ -332,7 +333,8 @@ const Model::SummaryEntry& Model::Summary(const SweepModel& sweep, const std::st
     fingerprint += job.job_id + ':' + std::to_string(job.current_attempt) + ':' +
                    std::to_string(job.last_iteration) + ':' + StateName(job.state) + ';';
   }
-  std::string key = sweep.name + '\n' + experiment + '\n' + (all ? "all" : "done") + '\n';
+  std::string key = sweep.name + '\n' + experiment + '\n' + (all ? "all" : "done") +
+                    (distances_only ? "\ndistances\n" : "\n");
   for (int k : distance_iterations) key += std::to_string(k) + ',';
   if (auto it = summaries_.find(key); it != summaries_.end() && it->second.fingerprint == fingerprint) {
     return it->second;
@@ -343,9 +345,22 @@ const Model::SummaryEntry& Model::Summary(const SweepModel& sweep, const std::st
   if (const auto e = sweep.experiments.find(experiment); e != sweep.experiments.end()) {
     data.pretraining_rollouts = e->second.pretraining_rollouts;
   }
+  bool has_data = false;
   for (const store::JobDetail* job : included) {
     report::SeedRun& run = data.seeds.emplace_back();
     run.seed = static_cast<std::uint64_t>(job->seed);
+    has_data = has_data || job->last_iteration > 0;
+    if (distances_only) {
+      // A distance figure needs the curves of its iterations only, not the costs of all of them:
+      // the same distance statistics from a fraction of the rows.
+      for (int k : distance_iterations) {
+        if (k > job->last_iteration) continue;
+        report::IterationData& it = run.iterations.emplace_back();
+        it.iteration = k;
+        it.sample_distances_m = SampleDistances(job->job_id, job->current_attempt, k);
+      }
+      continue;
+    }
     run.iterations = IterationsOf(*job);
     for (report::IterationData& it : run.iterations) {
       if (std::find(distance_iterations.begin(), distance_iterations.end(), it.iteration) !=
@@ -360,6 +375,7 @@ const Model::SummaryEntry& Model::Summary(const SweepModel& sweep, const std::st
   entry.fingerprint = fingerprint;
   entry.summary = report::AggregateExperiment(data, options);
   entry.seeds = static_cast<int>(included.size());
+  entry.has_data = has_data;
   return entry;
 }
 
@@ -531,7 +547,8 @@ Reply Model::Curves(const Params& params) {
   if (metric == "distance" && !iteration) throw HttpError(400, "metric distance needs 'iteration'");
   if (metric != "distance" && iteration) throw HttpError(400, "'iteration' is for metric distance");
   const SummaryEntry& entry =
-      Summary(sweep, experiment, all, iteration ? std::vector<int>{*iteration} : std::vector<int>{});
+      Summary(sweep, experiment, all, iteration ? std::vector<int>{*iteration} : std::vector<int>{},
+              /*distances_only=*/metric == "distance");
   Json j;
   j["sweep"] = sweep.name;
   j["experiment"] = experiment;
@@ -621,8 +638,9 @@ Reply Model::Figure(const Params& params, bool csv) {
   std::vector<std::pair<const report::ExperimentSummary*, std::string>> summaries;
   std::vector<report::FigureSeries> series;
   for (const std::string& name : group->experiments) {
-    const SummaryEntry& entry = Summary(sweep, name, all, iterations);
-    if (entry.summary.iterations.empty()) continue;  // as the report: no data, no series
+    const SummaryEntry& entry =
+        Summary(sweep, name, all, iterations, /*distances_only=*/kind == FigureKind::kDistance);
+    if (!entry.has_data) continue;  // as the report: no data, no series (and no colour)
     const auto e = sweep.experiments.find(name);
     const std::string paper = e != sweep.experiments.end() ? e->second.paper : "";
     series.push_back({paper.empty() ? name : name + " (" + paper + ")", &entry.summary,

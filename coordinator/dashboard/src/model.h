@@ -76,6 +76,7 @@ class Model {
     std::string fingerprint;
     report::ExperimentSummary summary;
     int seeds = 0;
+    bool has_data = false;  // some included job stored an iteration (the report draws a series)
   };
   struct CachedReply {
     std::int64_t store_revision = 0;
@@ -102,9 +103,10 @@ class Model {
   const std::vector<report::IterationData>& IterationsOf(const store::JobDetail& job);
   const std::vector<std::vector<double>>& SampleDistances(const std::string& job_id, int attempt,
                                                           int iteration);
-  // The report's statistics of one experiment over its done jobs (and running ones if `all`).
+  // The report's statistics of one experiment over its done jobs (and running ones if `all`);
+  // with `distances_only` only the distance statistics of `distance_iterations` are right.
   const SummaryEntry& Summary(const SweepModel& sweep, const std::string& experiment, bool all,
-                              const std::vector<int>& distance_iterations);
+                              const std::vector<int>& distance_iterations, bool distances_only);
 
   std::mutex mutex_;
   std::unique_ptr<store::ResultsStore> store_;
