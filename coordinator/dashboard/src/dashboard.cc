@@ -193,7 +193,7 @@ class BoundedThreadPool final : public httplib::TaskQueue {
 
 constexpr const char* kUnauthorizedPage =
     "<!DOCTYPE html><html lang=en><meta charset=utf-8><title>gpsfarm dashboard: token needed"
-    "</title><body style=\"font-family:sans-serif\"><h1>This dashboard needs its access token</h1>"
+    "</title><body><h1>This dashboard needs its access token</h1>"
     "<p>Open the address with <code>?token=</code> and the token from the file given to "
     "<code>--token-file</code>, e.g. <code>http://HOST:PORT/?token=…</code>; the page then keeps "
     "it in a cookie. API clients send <code>Authorization: Bearer TOKEN</code>.</p></body></html>";
