@@ -41,15 +41,15 @@ ExperimentSummary Summary(const std::string& name, int n, double scale, int gap 
       if (i == gap) continue;
       IterationData it;
       it.iteration = i;
-      for (int j = 0; j < 5; ++j) it.sample_costs.push_back(scale * (1.0 + j + seed) / i);
+      for (int j = 0; j < 5; ++j) it.sample_cost.push_back(scale * (1.0 + j + seed) / i);
       it.sample_unstable = i % 3 == 0 ? 1 : 0;
-      it.policy_costs = {scale / i, 2 * scale / i};
-      it.test_costs = {3 * scale / i};
+      it.policy_cost = {scale / i, 2 * scale / i};
+      it.test_cost = {3 * scale / i};
       it.test_unstable = 0;
       for (int c = 0; c < 2; ++c) {
         std::vector<double> curve;
         for (int t = 0; t < 8; ++t) curve.push_back((2.0 + c + seed) * std::exp(-0.3 * t) / i);
-        it.sample_distances_m.push_back(curve);
+        it.sample_distance.push_back(curve);
       }
       run.iterations.push_back(it);
     }

@@ -357,7 +357,7 @@ const Model::SummaryEntry& Model::Summary(const SweepModel& sweep, const std::st
         if (k > job->last_iteration) continue;
         report::IterationData& it = run.iterations.emplace_back();
         it.iteration = k;
-        it.sample_distances_m = SampleDistances(job->job_id, job->current_attempt, k);
+        it.sample_distance = SampleDistances(job->job_id, job->current_attempt, k);
       }
       continue;
     }
@@ -365,7 +365,7 @@ const Model::SummaryEntry& Model::Summary(const SweepModel& sweep, const std::st
     for (report::IterationData& it : run.iterations) {
       if (std::find(distance_iterations.begin(), distance_iterations.end(), it.iteration) !=
           distance_iterations.end()) {
-        it.sample_distances_m = SampleDistances(job->job_id, job->current_attempt, it.iteration);
+        it.sample_distance = SampleDistances(job->job_id, job->current_attempt, it.iteration);
       }
     }
   }
