@@ -12,6 +12,7 @@ add_custom_target(gps_version_source
 
 gps_add_library(base
   SOURCES src/random.cc src/smoothed_noise.cc src/status.cc src/hash.cc src/log.cc src/statistics.cc
+          src/text.cc
           ${GPS_VERSION_SOURCE}
   PUBLIC_DEPS Eigen3::Eigen
   PRIVATE_DEPS PkgConfig::SODIUM spdlog::spdlog)

@@ -24,6 +24,7 @@
 #include <sstream>
 #include <string>
 #include <thread>
+#include <tuple>
 #include <vector>
 
 #include "gps/client/client.h"
@@ -228,7 +229,8 @@ class EmbeddedRun {
       : options_(options), out_(out), err_(err) {}
 
   int Run() {
-    if (const Status s = config::LoadSweep(options_.sweep_path, options_.derivation, &sweep_);
+    if (const Status s =
+            config::LoadSweep(options_.sweep_path, options_.derivation, &sweep_, options_.limits);
         !s.ok()) {
       err_ << s.message();
       if (!s.message().empty() && s.message().back() != '\n') err_ << "\n";
@@ -327,9 +329,17 @@ class EmbeddedRun {
     }
     const fs::path endpoint_file = fs::path(dir_template) / "endpoint";
     const fs::path url_file = fs::path(dir_template) / "dashboard";
+    const config::SweepLimits& limits = options_.limits;
     std::vector<std::string> args = {"coordinator", "--db", db_path_, "--bind", "tcp://127.0.0.1:*",
                                      "--lease-ms", kLeaseMs, "--endpoint-file",
-                                     endpoint_file.string()};
+                                     endpoint_file.string(),
+                                     // The same limits as the file was loaded with here.
+                                     "--max-sweep-bytes", std::to_string(limits.file_bytes),
+                                     "--max-yaml-depth", std::to_string(limits.yaml_depth),
+                                     "--max-yaml-nodes", std::to_string(limits.yaml_nodes),
+                                     "--max-experiments", std::to_string(limits.experiments),
+                                     "--max-grid-points", std::to_string(limits.grid_points),
+                                     "--max-jobs", std::to_string(limits.jobs)};
     const bool dashboard = !options_.dashboard.empty();
     if (dashboard) {
       args.insert(args.end(), {"--http", options_.dashboard, "--http-url-file", url_file.string()});
@@ -489,6 +499,18 @@ class EmbeddedRun {
     if (!options_.db_path.empty()) command += " --db " + options_.db_path;
     if (!options_.out_dir.empty()) command += " --out " + options_.out_dir;
     if (!options_.dashboard.empty()) command += " --dashboard " + options_.dashboard;
+    const config::SweepLimits defaults;
+    const config::SweepLimits& limits = options_.limits;
+    for (const auto& [option, value, default_value] :
+         {std::tuple{"--max-sweep-bytes", limits.file_bytes, defaults.file_bytes},
+          std::tuple{"--max-yaml-depth", std::int64_t{limits.yaml_depth},
+                     std::int64_t{defaults.yaml_depth}},
+          std::tuple{"--max-yaml-nodes", limits.yaml_nodes, defaults.yaml_nodes},
+          std::tuple{"--max-experiments", limits.experiments, defaults.experiments},
+          std::tuple{"--max-grid-points", limits.grid_points, defaults.grid_points},
+          std::tuple{"--max-jobs", limits.jobs, defaults.jobs}}) {
+      if (value != default_value) command += std::string(" ") + option + " " + std::to_string(value);
+    }
     return command;
   }
 
@@ -596,6 +618,7 @@ void AddRunCommand(CLI::App& app, int* exit_code) {
                       "File (mode 0600) with the token a non-loopback dashboard requires");
   command->add_flag("--dashboard-insecure", options.dashboard_insecure,
                     "Allow a non-loopback dashboard without a token (warns)");
+  config::AddSweepLimitOptions(command, &options.limits);
   command->callback([command, exit_code] {
     if (command->count("--dashboard") > 0 && options.dashboard.empty()) {
       options.dashboard = kDefaultDashboard;

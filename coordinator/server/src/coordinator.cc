@@ -65,7 +65,7 @@ int Coordinator::Run() {
   socket_.set(zmq::sockopt::router_mandatory, 1);
   socket_.set(zmq::sockopt::linger, 0);
   socket_.set(zmq::sockopt::rcvhwm, 10'000);
-  socket_.set(zmq::sockopt::maxmsgsize, int64_t{64} << 20);
+  socket_.set(zmq::sockopt::maxmsgsize, options_.max_message_bytes);
   try {
     if (curve_.enabled()) {
       zap_ = std::make_unique<ZapHandler>(context_, curve_.allowed);  // before the ROUTER binds
@@ -221,7 +221,9 @@ void Coordinator::DropSilentPeers(TimeMs now) {
 void Coordinator::DrainSocket() {
   for (int handled = 0; handled < 10'000; ++handled) {
     std::vector<zmq::message_t> frames;
-    if (!farm::ReceiveMultipart(socket_, frames)) return;
+    std::size_t parts = 0;
+    // The routing id and one envelope; any further frames are dropped unread.
+    if (!farm::ReceiveMultipart(socket_, frames, 2, &parts)) return;
     // With CURVE every message carries the name its key was admitted under (ZAP User-Id).
     std::string user_id;
     if (curve_.enabled() && frames.size() == 2) {
@@ -231,7 +233,7 @@ void Coordinator::DrainSocket() {
         // libzmq sets no property for an empty user id; our ZAP handler never gives one.
       }
     }
-    HandleMessage(frames[0].to_string(), frames.size() - 1,
+    HandleMessage(frames[0].to_string(), parts - 1,
                   frames.size() >= 2 ? frames[1].data() : nullptr,
                   frames.size() >= 2 ? frames[1].size() : 0, user_id);
   }
@@ -274,6 +276,8 @@ bool CoordinatorOptions::IsValid(std::string* why) const {
   else if (heartbeat_ms < 10 || heartbeat_ms * 3 > lease_ms)
     *why = "--heartbeat-ms: must be >= 10 and at most a third of the lease";
   else if (max_attempts < 1) *why = "--max-attempts: must be >= 1";
+  else if (max_message_bytes < 4096) *why = "--max-message-bytes: must be >= 4096";
+  else if (max_pending_batches < 1) *why = "--max-pending-batches: must be >= 1";
   else if (curve_secret_file.empty() != allow_path.empty())
     *why = "CURVE needs both --curve-secret (the coordinator's key pair) and --allow (the admitted "
            "public keys): a CURVE server without an allow-list would authenticate nobody";
@@ -349,6 +353,14 @@ void AddCoordinatorCommand(CLI::App& app, int* exit_code) {
                     "Allow a non-loopback --http without a token (warns)");
   command->add_option("--http-url-file", options.http_url_file,
                       "Write the dashboard's URL to this file once it serves");
+  config::AddSweepLimitOptions(command, &options.sweep_limits);
+  CLI::App* limits = command->get_option_group("Limits");
+  limits->add_option("--max-message-bytes", options.max_message_bytes,
+                     "Largest message a peer may send; a larger one disconnects it [bytes]")
+      ->capture_default_str();
+  limits->add_option("--max-pending-batches", options.max_pending_batches,
+                     "Result batches of one worker waiting for the group commit")
+      ->capture_default_str();
   command->callback([exit_code] { *exit_code = RunCoordinator(options); });
 }
 

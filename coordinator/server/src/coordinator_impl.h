@@ -8,9 +8,11 @@
 //   job_lifecycle.cc  a job attempt's lifecycle: grant, store results, finish, fail, hand back,
 //                     lease expiry
 //   to_record.h/.cc   the wire's IterationResult as the store's row
+//   result_check.h/.cc  what stored results must hold for a job's configuration
 //   live_state.cc     the dashboard (--http) and the snapshot of workers and leases it shows
 // One thread owns everything (see gps/server/coordinator.h).
 
+#include <cstddef>
 #include <deque>
 #include <map>
 #include <memory>
@@ -21,6 +23,7 @@
 
 #include "admission.h"
 #include "log.h"
+#include "result_check.h"
 #include "gps/base/status.h"
 #include "gps/config/experiment.h"
 #include "gps/dashboard/dashboard.h"
@@ -33,6 +36,11 @@
 namespace gps::server::internal {
 
 using scheduler::TimeMs;
+
+// Longest name, host or version a worker may give (they go into the log and the store).
+inline constexpr std::size_t kMaxPeerText = 200;
+// A worker's failure or hand-back reason is kept (log, store) as an excerpt of this many characters.
+inline constexpr std::size_t kMaxPeerReason = 1000;
 
 // A connected worker (keyed by the ROUTER routing id of its current connection).
 struct Peer {
@@ -132,8 +140,15 @@ class Coordinator {
   // The resolved configuration of a job, read from the store (ResultsStore::JobConfigText) and
   // parsed once per distinct text.
   Status ConfigOfJob(const std::string& job_id, config::ExperimentConfig* out);
+  // What every stored iteration of the job must hold (from its configuration; cached by job id,
+  // which names the configuration).
+  Status ExpectedResultsOf(const std::string& job_id, ExpectedResults* out);
   // Whether a done job's completing attempt is `attempt` (a replay after a lost acknowledgement).
   bool AlreadyFinished(const std::string& job_id, int attempt);
+  // Ends a running attempt whose results cannot be believed: failed (transient, so the job is
+  // requeued while attempts remain), persisted, and the worker told to stop with the reason.
+  void FailUnbelievedAttempt(const std::string& routing_id, const std::string& job_id, int attempt,
+                             const std::string& reason, TimeMs now);
   // Commits every pending batch in one transaction, then acknowledges (never before the commit).
   void FlushResults();
   void AckClosed(const std::string& routing_id, const std::string& job_id, int attempt,
@@ -173,6 +188,8 @@ class Coordinator {
   std::unordered_map<std::string, Peer> peers_;         // by routing id
   std::unordered_map<std::string, std::string> by_name_;  // worker name -> routing id
   std::vector<PendingBatch> pending_;
+  std::unordered_map<std::string, int> pending_by_peer_;  // routing id -> batches in pending_
+  std::unordered_map<std::string, ExpectedResults> expected_by_job_;  // ExpectedResultsOf's cache
   std::unordered_map<std::string, int> progress_;  // job id -> iteration reported
   std::deque<std::pair<TimeMs, int>> ingested_;    // (commit time, iterations stored)
   std::map<std::string, int> iterations_per_job_;

@@ -2,11 +2,14 @@
 // status and cancel. A job attempt's end (finished, failed, handed back) is in job_lifecycle.cc.
 
 #include <algorithm>
+#include <charconv>
 #include <cstdint>
 #include <map>
+#include <string_view>
 
 #include "coordinator_impl.h"
 #include "gps/base/hash.h"
+#include "gps/base/text.h"
 #include "gps/config/sweep.h"
 #include "to_record.h"
 
@@ -45,6 +48,15 @@ void Coordinator::OnHello(const std::string& routing_id, const farm::Hello& hell
   if (hello.worker().empty() || hello.slots() < 1) {
     Refuse(routing_id, farm::Error::MALFORMED, "hello needs a worker name and slots >= 1");
     return;
+  }
+  // The name and host go into the log and the store: short printable text only.
+  for (const std::string* text : {&hello.worker(), &hello.host(), &hello.software_version()}) {
+    if (text->size() > kMaxPeerText || !FindTextFault(*text).ok()) {
+      Refuse(routing_id, farm::Error::MALFORMED,
+             "hello: worker name, host and software version must be printable UTF-8 of at most " +
+                 std::to_string(kMaxPeerText) + " bytes, got '" + Excerpt(*text) + "'");
+      return;
+    }
   }
   if (auto old = by_name_.find(hello.worker()); old != by_name_.end() && old->second != routing_id) {
     ForgetPeer(old->second);  // the worker reconnected on a new socket
@@ -104,10 +116,17 @@ void Coordinator::OnResults(Peer& peer, const farm::Results& results) {
   // Progress of the attempt (renews its lease) and fencing before anything is queued for the store.
   if (!scheduler_.Heartbeat(results.job_id(), results.attempt()).accepted()) {
     Log()->warn("refused results of job {} attempt {} from {}: attempt not current",
-                results.job_id(), results.attempt(), peer.name);
+                Excerpt(results.job_id(), 64), results.attempt(), peer.name);
     SendCancel(peer.routing_id, results.job_id(), results.attempt(),
                "attempt superseded or no longer leased");
     return;
+  }
+  // Only iterations the job can have are stored: numbered 1..K, with every condition and sample.
+  // A worker that sends others will not send the job's results: its attempt ends here.
+  ExpectedResults expected;
+  if (const Status s = ExpectedResultsOf(results.job_id(), &expected); !s.ok()) {
+    Log()->error("results of job {}: {}", results.job_id(), s.ToString());
+    return;  // not acknowledged: the worker re-sends
   }
   PendingBatch pending;
   pending.routing_id = peer.routing_id;
@@ -116,10 +135,22 @@ void Coordinator::OnResults(Peer& peer, const farm::Results& results) {
   int last = 0;
   for (const farm::IterationResult& r : results.iterations()) {
     pending.batch.records.push_back(ToRecord(r));
+    std::string problem = SamplesPerConditionProblem(r, expected);
+    if (problem.empty()) problem = RecordProblem(pending.batch.records.back(), expected);
+    if (!problem.empty()) {
+      FailUnbelievedAttempt(peer.routing_id, results.job_id(), results.attempt(),
+                            "attempt " + std::to_string(results.attempt()) + " on " + peer.name +
+                                ": results refused: " + problem,
+                            clock_.NowMs());
+      return;
+    }
     pending.iterations.push_back(r.iteration());
     last = std::max(last, r.iteration());
   }
+  // Memory for a flood of batches is bounded: beyond the limit the pending ones are committed now.
+  if (pending_by_peer_[peer.routing_id] >= options_.max_pending_batches) FlushResults();
   progress_[results.job_id()] = std::max(progress_[results.job_id()], last);
+  ++pending_by_peer_[peer.routing_id];
   pending_.push_back(std::move(pending));
 }
 
@@ -128,9 +159,11 @@ void Coordinator::OnSubmit(const std::string& routing_id, const farm::SubmitRequ
   farm::SubmitReply* r = reply.mutable_submit_reply();
   config::Sweep sweep;
   try {
-    sweep = config::LoadSweepText(request.sweep_text(), request.source_name().empty()
-                                                            ? "<submitted>"
-                                                            : request.source_name());
+    // The client's own name for the file, quoted as an excerpt: it is input too.
+    sweep = config::LoadSweepText(
+        request.sweep_text(),
+        request.source_name().empty() ? "<submitted>" : Excerpt(request.source_name(), 200),
+        options_.sweep_limits);
   } catch (const std::exception& e) {
     r->set_ok(false);
     r->set_error(e.what());
@@ -181,14 +214,40 @@ void Coordinator::OnSubmit(const std::string& routing_id, const farm::SubmitRequ
   Send(routing_id, std::move(reply));
 }
 
+namespace {
+
+// K from a stored configuration text without parsing all of it (status asks for every
+// experiment, and a sweep may have thousands): StoredConfigText writes the top-level field as
+// the line "iterations: K  # ...". 0 if there is no such line.
+int IterationsLine(const std::string& text) {
+  constexpr std::string_view kKey = "iterations: ";
+  for (std::size_t start = 0; start < text.size();) {
+    std::size_t end = text.find('\n', start);
+    if (end == std::string::npos) end = text.size();
+    if (text.compare(start, kKey.size(), kKey) == 0) {
+      int k = 0;
+      const char* first = text.data() + start + kKey.size();
+      const auto [ptr, ec] = std::from_chars(first, text.data() + end, k);
+      return ec == std::errc() ? k : 0;
+    }
+    start = end + 1;
+  }
+  return 0;
+}
+
+}  // namespace
+
 int Coordinator::IterationsOf(const std::string& sweep, const std::string& experiment,
                             const std::string& job_id) {
   const std::string key = sweep + '\n' + experiment;
   auto it = iterations_per_job_.find(key);
   if (it != iterations_per_job_.end()) return it->second;
+  std::string text;
+  int iterations = store_->JobConfigText(job_id, &text).ok() ? IterationsLine(text) : 0;
   config::ExperimentConfig config;
-  const int iterations =
-      ConfigOfJob(job_id, &config).ok() ? config::Resolved(config).iterations() : 0;
+  if (iterations <= 0 && ConfigOfJob(job_id, &config).ok()) {
+    iterations = config::Resolved(config).iterations();
+  }
   iterations_per_job_[key] = iterations;
   return iterations;
 }

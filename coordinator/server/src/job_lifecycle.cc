@@ -7,6 +7,7 @@
 #include <string>
 
 #include "coordinator_impl.h"
+#include "gps/base/text.h"
 
 namespace gps::server::internal {
 
@@ -17,6 +18,10 @@ Status Coordinator::ConfigOfJob(const std::string& job_id, config::ExperimentCon
   }
   auto cached = configs_by_text_.find(text);
   if (cached == configs_by_text_.end()) {
+    // Bounded: a sweep of thousands of experiments would otherwise keep every configuration it
+    // ever granted (tens of kB each); the ones in use are few and parsed again in milliseconds.
+    constexpr std::size_t kMaxCachedConfigs = 256;
+    if (configs_by_text_.size() >= kMaxCachedConfigs) configs_by_text_.clear();
     config::ExperimentConfig parsed;
     if (const Status s = ParseStoredConfigText(text, &parsed); !s.ok()) {
       return Status::InvalidArgument("stored configuration does not parse: " + s.message());
@@ -25,6 +30,29 @@ Status Coordinator::ConfigOfJob(const std::string& job_id, config::ExperimentCon
   }
   *out = cached->second;
   return Status::Ok();
+}
+
+Status Coordinator::ExpectedResultsOf(const std::string& job_id, ExpectedResults* out) {
+  if (const auto cached = expected_by_job_.find(job_id); cached != expected_by_job_.end()) {
+    *out = cached->second;
+    return Status::Ok();
+  }
+  config::ExperimentConfig config;
+  if (const Status s = ConfigOfJob(job_id, &config); !s.ok()) return s;
+  *out = expected_by_job_.emplace(job_id, ExpectedResults::Of(config)).first->second;
+  return Status::Ok();
+}
+
+void Coordinator::FailUnbelievedAttempt(const std::string& routing_id, const std::string& job_id,
+                                        int attempt, const std::string& reason, TimeMs now) {
+  Log()->error("job {} {}", job_id, reason);
+  const scheduler::Decision d =
+      scheduler_.Failed(job_id, attempt, reason, scheduler::FailureKind::kTransient);
+  if (d.accepted()) {
+    Log()->warn("job {} attempt {} -> {}", job_id, attempt, scheduler::ToString(d.phase));
+    PersistEnd(job_id, attempt, d.phase, store::AttemptOutcome::kFailed, reason, now);
+  }
+  SendCancel(routing_id, job_id, attempt, reason);
 }
 
 bool Coordinator::AlreadyFinished(const std::string& job_id, int attempt) {
@@ -37,6 +65,7 @@ void Coordinator::FlushResults() {
   if (pending_.empty()) return;
   std::vector<store::IterationBatch> batches;
   for (const PendingBatch& p : pending_) batches.push_back(p.batch);
+  pending_by_peer_.clear();
   std::vector<store::BatchOutcome> outcomes;
   const TimeMs now = clock_.NowMs();
   const Status s = store_->AppendBatches(batches, now, &outcomes);
@@ -63,16 +92,10 @@ void Coordinator::FlushResults() {
       // forever while the heartbeats keep the lease alive, so the attempt ends here as failed
       // (transient: another worker, perhaps of another build, may send valid rows) and the
       // worker is told to stop.
-      const std::string reason = "attempt " + std::to_string(p.batch.attempt) +
-                                 ": results refused by the store: " + outcome.status.message();
-      Log()->error("job {} {}", p.batch.job_id, reason);
-      const scheduler::Decision d = scheduler_.Failed(p.batch.job_id, p.batch.attempt, reason,
-                                                      scheduler::FailureKind::kTransient);
-      if (d.accepted()) {
-        PersistEnd(p.batch.job_id, p.batch.attempt, d.phase, store::AttemptOutcome::kFailed,
-                   reason, now);
-      }
-      SendCancel(p.routing_id, p.batch.job_id, p.batch.attempt, reason);
+      FailUnbelievedAttempt(p.routing_id, p.batch.job_id, p.batch.attempt,
+                            "attempt " + std::to_string(p.batch.attempt) +
+                                ": results refused by the store: " + outcome.status.message(),
+                            now);
     }
   }
   pending_.clear();
@@ -93,13 +116,28 @@ void Coordinator::OnFinished(Peer& peer, const farm::Finished& finished, TimeMs 
   const auto view = scheduler_.Find(finished.job_id());
   if (view && view->phase == scheduler::JobPhase::kRunning &&
       view->current_attempt == finished.attempt()) {
-    store::JobDetail detail;
-    if (store_->FindJob(finished.job_id(), &detail).ok() &&
-        detail.last_iteration < finished.iterations()) {
-      Log()->warn("job {} attempt {}: finished with {} iterations but {} stored; waiting for results",
-                  finished.job_id(), finished.attempt(), finished.iterations(),
-                  detail.last_iteration);
-      return;  // the worker re-sends its unacked results and then Finished
+    // A worker sends Finished only once every result was acknowledged, i.e. stored: the job is
+    // done if what is stored is the whole job, whatever count the worker reports.
+    ExpectedResults expected;
+    std::vector<store::IterationRecord> stored;
+    Status checked = ExpectedResultsOf(finished.job_id(), &expected);
+    if (checked.ok()) {
+      checked = store_->AttemptIterations(finished.job_id(), finished.attempt(),
+                                          /*with_distances=*/false, &stored);
+    }
+    if (!checked.ok()) {
+      // Nothing is decided on a store that cannot be read: the worker repeats Finished.
+      Log()->error("checking job {} attempt {}: {}", finished.job_id(), finished.attempt(),
+                   checked.ToString());
+      return;
+    }
+    if (const std::string problem = CompletionProblem(stored, expected); !problem.empty()) {
+      FailUnbelievedAttempt(peer.routing_id, finished.job_id(), finished.attempt(),
+                            "attempt " + std::to_string(finished.attempt()) + " on " + peer.name +
+                                " finished (reporting " + std::to_string(finished.iterations()) +
+                                " iterations) without its results: " + problem,
+                            now);
+      return;
     }
     if (const Status s = store_->Complete(finished.job_id(), finished.attempt(), now);
         !s.ok()) {
@@ -132,8 +170,9 @@ void Coordinator::PersistEnd(const std::string& job_id, int attempt, scheduler::
 
 void Coordinator::OnFailed(Peer& peer, const farm::Failed& failed, TimeMs now) {
   FlushResults();
+  const std::string worker_reason = Excerpt(failed.reason(), kMaxPeerReason);
   const std::string reason = "attempt " + std::to_string(failed.attempt()) + " on " + peer.name +
-                             ": " + failed.reason();
+                             ": " + worker_reason;
   const scheduler::Decision d = scheduler_.Failed(
       failed.job_id(), failed.attempt(), reason,
       failed.deterministic() ? scheduler::FailureKind::kDeterministic
@@ -143,7 +182,7 @@ void Coordinator::OnFailed(Peer& peer, const farm::Failed& failed, TimeMs now) {
     return;
   }
   Log()->warn("job {} attempt {} failed on {}: {} -> {}", failed.job_id(), failed.attempt(),
-              peer.name, failed.reason(), scheduler::ToString(d.phase));
+              peer.name, worker_reason, scheduler::ToString(d.phase));
   PersistEnd(failed.job_id(), failed.attempt(), d.phase, store::AttemptOutcome::kFailed, reason,
              now);
   AckClosed(peer.routing_id, failed.job_id(), failed.attempt(), false);
@@ -151,16 +190,16 @@ void Coordinator::OnFailed(Peer& peer, const farm::Failed& failed, TimeMs now) {
 
 void Coordinator::OnHandBack(Peer& peer, const farm::HandBack& hand_back, TimeMs now) {
   FlushResults();
-  const scheduler::Decision d =
-      scheduler_.HandBack(hand_back.job_id(), hand_back.attempt(), hand_back.reason());
+  const std::string reason = Excerpt(hand_back.reason(), kMaxPeerReason);
+  const scheduler::Decision d = scheduler_.HandBack(hand_back.job_id(), hand_back.attempt(), reason);
   if (!d.accepted()) {
     AckClosed(peer.routing_id, hand_back.job_id(), hand_back.attempt(), false);
     return;
   }
   Log()->info("job {} attempt {} handed back by {}: {}", hand_back.job_id(), hand_back.attempt(),
-              peer.name, hand_back.reason());
+              peer.name, reason);
   PersistEnd(hand_back.job_id(), hand_back.attempt(), scheduler::JobPhase::kQueued,
-             store::AttemptOutcome::kHandedBack, hand_back.reason(), now);
+             store::AttemptOutcome::kHandedBack, reason, now);
   AckClosed(peer.routing_id, hand_back.job_id(), hand_back.attempt(), false);
 }
 
