@@ -11,14 +11,21 @@ PACKAGES=(
   libsqlite3-dev sqlite3             # results store (+ the shell users query it with)
   libspdlog-dev libfmt-dev           # logging
   libgtest-dev libgmock-dev          # tests
-  nlohmann-json3-dev                 # reference test data (JSON)
+  nlohmann-json3-dev                 # the dashboard's JSON API, reference test data
   libbenchmark-dev                   # benchmarks
   libyaml-cpp-dev                    # sweep files (line/column-aware YAML parser)
   libcli11-dev                       # command line
   gnuplot-nox                        # report figures (SVG, PNG)
   libsodium-dev                      # BLAKE2b job ids (libzmq already depends on it for CURVE)
   clang libclang-rt-14-dev           # fuzz targets: libFuzzer, ASan and UBSan runtimes (scripts/fuzz.sh)
+  clang-format-14                    # scripts/check-format.sh (the version .clang-format is checked with)
+  libcpp-httplib-dev                 # the web dashboard's HTTP server
 )
+# The dashboard's real-browser test (tests/dashboard/browser_test.py). GPS_NO_BROWSER=1 leaves them
+# out where no test is built (docker/Dockerfile): Chromium is a few hundred MB.
+if [ "${GPS_NO_BROWSER:-0}" != 1 ]; then
+  PACKAGES+=(chromium chromium-driver python3-selenium)
+fi
 
 missing=()
 for p in "${PACKAGES[@]}"; do
