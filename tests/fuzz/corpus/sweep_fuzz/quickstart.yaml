@@ -7,11 +7,11 @@ defaults:
   iterations: 10
 
 experiments:
-  # experiments.md | RQ-CTRL | E1 = E8 | none |
+  # docs/experiments.md | RQ-CTRL | E1 = E8 | none |
   RQ-CTRL:
     paper: [E1, E8]
     label: "control: high-quality demonstrations"
-  # experiments.md | RQ2-A | E2 | sub-policies initialised randomly |
+  # docs/experiments.md | RQ2-A | E2 | sub-policies initialised randomly |
   RQ2-A:
     paper: E2
     label: "random sub-policy initialisation"
