@@ -35,9 +35,10 @@ sim::State ParseInitialState(const std::string& text) {
   const std::vector<std::string> parts = SplitCommas(text);
   const auto n = parts.size();
   if (n != 3 && n != 6 && n != 10 && n != 13) {
-    throw UsageError("--x0: expected 3, 6, 10 or 13 comma-separated numbers "
-                     "(position[, velocity[, quaternion w,x,y,z[, body rates]]]), got " +
-                     std::to_string(n));
+    throw UsageError(
+        "--x0: expected 3, 6, 10 or 13 comma-separated numbers "
+        "(position[, velocity[, quaternion w,x,y,z[, body rates]]]), got " +
+        std::to_string(n));
   }
   sim::State x = sim::StateAtRest(Eigen::Vector3d::Zero());
   for (std::size_t i = 0; i < n; ++i) {
@@ -50,14 +51,13 @@ sim::State ParseInitialState(const std::string& text) {
     if (std::abs(norm - 1.0) > 1e-3) {
       char buffer[64];
       std::snprintf(buffer, sizeof buffer, "%.6g", norm);
-      throw UsageError(std::string("--x0: the quaternion (elements 7-10) must be unit, its norm is ") +
-                       buffer);
+      throw UsageError(
+          std::string("--x0: the quaternion (elements 7-10) must be unit, its norm is ") + buffer);
     }
     q /= norm;
   }
   return x;
 }
-
 
 // All option values are taken as strings and converted by our own parsers (args.h).
 struct FlyArgs {
@@ -95,17 +95,24 @@ void AddFlyCommand(CLI::App& app, int* exit_code) {
     options.steps = static_cast<int>(ParseCount(args.steps, "--steps", /*allow_zero=*/true));
     options.dt_s = ParseNumber(args.dt, "--dt");
     options.substeps = static_cast<int>(ParseCount(args.substeps, "--substeps", false));
-    if (args.policy == "controller") options.policy = FlyPolicy::kController;
-    else if (args.policy == "hover") options.policy = FlyPolicy::kHover;
-    else if (args.policy == "zero") options.policy = FlyPolicy::kZero;
-    else throw UsageError("--policy: expected controller, hover or zero, got '" + args.policy + "'");
+    if (args.policy == "controller")
+      options.policy = FlyPolicy::kController;
+    else if (args.policy == "hover")
+      options.policy = FlyPolicy::kHover;
+    else if (args.policy == "zero")
+      options.policy = FlyPolicy::kZero;
+    else
+      throw UsageError("--policy: expected controller, hover or zero, got '" + args.policy + "'");
     options.gains = args.gains;
     options.target_offset_m = ParseNumber(args.target_offset, "--target-offset");
     options.noise_variance = ParseNumber(args.noise_var, "--noise-var");
     options.seed = static_cast<std::uint64_t>(ParseCount(args.seed, "--seed", true));
-    if (args.plant == "simple") options.plant = PlantKind::kSimple;
-    else if (args.plant == "rotor") options.plant = PlantKind::kRotor;
-    else throw UsageError("--plant: expected simple or rotor, got '" + args.plant + "'");
+    if (args.plant == "simple")
+      options.plant = PlantKind::kSimple;
+    else if (args.plant == "rotor")
+      options.plant = PlantKind::kRotor;
+    else
+      throw UsageError("--plant: expected simple or rotor, got '" + args.plant + "'");
     ThrowIfUsageError(ValidateFlyOptions(options));
     // Buffer the whole CSV so that a failure part-way prints nothing on stdout.
     std::ostringstream csv;

@@ -24,10 +24,11 @@ int WriteOneSweep(store::ResultsStore& results, const std::string& name, const s
   report::ReportInput input;
   try {
     // The coordinator accepted this text under its own limits, which may be higher than ours.
-    input.sweep = config::LoadSweepText(text, name + " (as submitted)",
-                                        config::SweepLimits::Unbounded());
+    input.sweep =
+        config::LoadSweepText(text, name + " (as submitted)", config::SweepLimits::Unbounded());
   } catch (const config::SweepError& e) {
-    err << "gpsfarm report: the stored text of sweep '" << name << "' no longer loads:\n" << e.what();
+    err << "gpsfarm report: the stored text of sweep '" << name << "' no longer loads:\n"
+        << e.what();
     return kExitUsage;
   }
   std::vector<store::CompletedRun> runs;
@@ -84,17 +85,20 @@ void AddReportCommand(CLI::App& app, int* exit_code) {
   levels.clear();
   CLI::App* report = app.add_subcommand("report", "Write CSV, figures and index.html from a store");
   report->add_option("--db", options.db_path, "Results store (SQLite)")->required();
-  report->add_option("--sweep", options.sweep, "Only this sweep (default: every sweep in the store)");
+  report->add_option("--sweep", options.sweep,
+                     "Only this sweep (default: every sweep in the store)");
   report->add_option("--out", options.out_dir, "Output directory")->required();
   report->add_flag("--bootstrap", options.bootstrap,
                    "Also the median over seeds with a bootstrap confidence interval");
   report->add_option("--level", levels, "Mark the first iteration reaching this cost (repeatable)");
   report->add_option("--level-of", options.level_experiments,
                      "Use this experiment's final median cost as a level (repeatable)");
-  report->add_flag("--policy-figures", options.policy_figures, "Also draw the global policy's cost");
-  report->add_option("--at", options.snapshot_iterations,
-                     "Iteration of snapshot.csv and tables.md (repeatable; default first, middle, "
-                     "last)")
+  report->add_flag("--policy-figures", options.policy_figures,
+                   "Also draw the global policy's cost");
+  report
+      ->add_option("--at", options.snapshot_iterations,
+                   "Iteration of snapshot.csv and tables.md (repeatable; default first, middle, "
+                   "last)")
       ->check(CLI::PositiveNumber);
   report->add_flag("--no-figures{false}", options.figures, "CSV and index.html only (no gnuplot)");
   report->callback([exit_code] {

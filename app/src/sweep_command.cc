@@ -64,7 +64,8 @@ void AddSweepCommand(CLI::App& app, int* exit_code) {
   limits = {};
   CLI::App* sweep = app.add_subcommand("sweep", "Inspect sweep files");
   sweep->require_subcommand(1);
-  CLI::App* show = sweep->add_subcommand("show", "List a sweep's jobs, or one experiment's configuration");
+  CLI::App* show =
+      sweep->add_subcommand("show", "List a sweep's jobs, or one experiment's configuration");
   show->add_option("file", file, "Sweep file (YAML)")->required();
   show->add_option("--experiment", experiment, "Only this experiment");
   show->add_flag("--resolved", resolved, "Print the experiment's full resolved configuration");

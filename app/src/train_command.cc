@@ -22,7 +22,8 @@ void AddTrainCommand(CLI::App& app, int* exit_code) {
   };
   static TrainArgs args;
   args = TrainArgs{};
-  CLI::App* train = app.add_subcommand("train", "Run one (experiment, seed) MD-GPS job in the foreground");
+  CLI::App* train =
+      app.add_subcommand("train", "Run one (experiment, seed) MD-GPS job in the foreground");
   train->add_option("file", args.file, "Sweep file (YAML)")->required();
   train->add_option("--experiment", args.experiment, "Experiment of the sweep")->required();
   train->add_option("--seed", args.seed, "Seed")->capture_default_str();

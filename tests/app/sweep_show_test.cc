@@ -76,13 +76,15 @@ TEST(RunSweepShow, ExitCodeTwoOnErrors) {
   EXPECT_EQ(out.str(), "");
   EXPECT_NE(err.str().find("unknown experiment 'RQ4C'; did you mean 'RQ4-C'?"), std::string::npos);
 
-  const std::string bad = WriteTemp("bad.yaml", "name: t\nseeds: 1\nexperiments:\n  A: {set: {x: 1}}\n");
+  const std::string bad =
+      WriteTemp("bad.yaml", "name: t\nseeds: 1\nexperiments:\n  A: {set: {x: 1}}\n");
   err.str("");
   EXPECT_EQ(RunSweepShow(bad, "", false, out, err), 2);
-  EXPECT_EQ(err.str(), bad + ":4:13: experiments.A.set.x: unknown key 'x'; valid: plant, "
-                             "demonstrator, demonstrations, conditions, cost, noise, dynamics, "
-                             "policy_linearization, c_step, step, policy, structure, pretraining, "
-                             "samples_per_condition, iterations\n");
+  EXPECT_EQ(err.str(), bad +
+                           ":4:13: experiments.A.set.x: unknown key 'x'; valid: plant, "
+                           "demonstrator, demonstrations, conditions, cost, noise, dynamics, "
+                           "policy_linearization, c_step, step, policy, structure, pretraining, "
+                           "samples_per_condition, iterations\n");
   EXPECT_EQ(out.str(), "");
 }
 

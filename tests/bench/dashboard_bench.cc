@@ -55,8 +55,8 @@ constexpr int kIterations = 50;
 constexpr int kConditions = 4;  // M
 constexpr int kSamples = 5;     // N per condition
 constexpr int kHeldOut = 8;
-constexpr int kSteps = 80;      // T
-constexpr const char* kPhases[] = {"setup", "sample", "cost", "dynamics", "policy_fit",
+constexpr int kSteps = 80;  // T
+constexpr const char* kPhases[] = {"setup",     "sample", "cost",   "dynamics", "policy_fit",
                                    "step_size", "c_step", "s_step", "evaluate"};
 
 void Check(const gps::Status& s, const std::string& what) {
@@ -68,7 +68,8 @@ std::vector<double> Curve(std::mt19937& rng, double settle) {
   std::normal_distribution<double> noise(0.0, 0.01);
   const double d0 = start(rng);
   std::vector<double> curve(kSteps);
-  for (int t = 0; t < kSteps; ++t) curve[t] = std::abs(d0 * std::exp(-t / settle) + noise(rng)) + 0.01;
+  for (int t = 0; t < kSteps; ++t)
+    curve[t] = std::abs(d0 * std::exp(-t / settle) + noise(rng)) + 0.01;
   return curve;
 }
 
@@ -218,7 +219,8 @@ int main(int argc, char** argv) {
   CLI::App app{"Dashboard server time on the thesis sweep (prints a table)"};
   app.add_option("--db", db, "An existing store (read-only); default: build the synthetic one");
   app.add_option("--sweep", sweep_name, "Sweep to measure")->capture_default_str();
-  app.add_option("--cost-group", cost_group, "Figure group with a cost figure")->capture_default_str();
+  app.add_option("--cost-group", cost_group, "Figure group with a cost figure")
+      ->capture_default_str();
   app.add_option("--unstable-group", unstable_group, "Figure group with an unstable figure")
       ->capture_default_str();
   app.add_option("--distance-group", distance_group, "Figure group with a distance figure")
@@ -255,9 +257,12 @@ int main(int argc, char** argv) {
     const std::string s = Enc(sweep_name);
     std::vector<Request> requests = {
         {"matrix", "/api/matrix?sweep=" + s},
-        {cost_group + " cost figure (SVG)", "/api/figure.svg?sweep=" + s + "&group=" + Enc(cost_group) + "&kind=cost"},
-        {unstable_group + " unstable figure (SVG)", "/api/figure.svg?sweep=" + s + "&group=" + Enc(unstable_group) + "&kind=unstable"},
-        {distance_group + " distance figure (SVG)", "/api/figure.svg?sweep=" + s + "&group=" + Enc(distance_group) + "&kind=distance"},
+        {cost_group + " cost figure (SVG)",
+         "/api/figure.svg?sweep=" + s + "&group=" + Enc(cost_group) + "&kind=cost"},
+        {unstable_group + " unstable figure (SVG)",
+         "/api/figure.svg?sweep=" + s + "&group=" + Enc(unstable_group) + "&kind=unstable"},
+        {distance_group + " distance figure (SVG)",
+         "/api/figure.svg?sweep=" + s + "&group=" + Enc(distance_group) + "&kind=distance"},
     };
     // "One figure group's curves": each experiment's cost curve as JSON, timed together.
     std::vector<std::string> curve_paths;
@@ -309,7 +314,8 @@ int main(int argc, char** argv) {
     auto row = [&](const std::string& label, std::size_t i) {
       char after[32] = "-";
       if (!committed[i].empty()) std::snprintf(after, sizeof after, "%.2f", Median(committed[i]));
-      std::printf("%-44s %9.2f %9.2f %13s\n", label.c_str(), Median(cold[i]), Median(warm[i]), after);
+      std::printf("%-44s %9.2f %9.2f %13s\n", label.c_str(), Median(cold[i]), Median(warm[i]),
+                  after);
     };
     for (std::size_t i = 0; i < requests.size(); ++i) row(requests[i].label, i);
     row(cost_group + " curves, " + std::to_string(experiments.size()) + " experiments (JSON)",

@@ -33,8 +33,8 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include <CLI/CLI.hpp>
 #include <httplib.h>
+#include <CLI/CLI.hpp>
 #include <zmq.hpp>
 
 #include <algorithm>
@@ -214,11 +214,17 @@ class TempDir {
 // loopback port and writes its URL to `dir`/dashboard.
 std::vector<std::string> CoordinatorArgs(const std::string& gpsfarm, const fs::path& dir,
                                          bool dashboard) {
-  std::vector<std::string> args = {gpsfarm, "coordinator", "--db", (dir / "bench.db").string(),
-                                   "--bind", "tcp://127.0.0.1:*", "--endpoint-file",
+  std::vector<std::string> args = {gpsfarm,
+                                   "coordinator",
+                                   "--db",
+                                   (dir / "bench.db").string(),
+                                   "--bind",
+                                   "tcp://127.0.0.1:*",
+                                   "--endpoint-file",
                                    (dir / "endpoint").string()};
   if (dashboard) {
-    args.insert(args.end(), {"--http", "127.0.0.1:0", "--http-url-file", (dir / "dashboard").string()});
+    args.insert(args.end(),
+                {"--http", "127.0.0.1:0", "--http-url-file", (dir / "dashboard").string()});
   }
   return args;
 }
@@ -303,7 +309,9 @@ class DashboardPoller {
   void Poll(int port) {
     httplib::Client client("127.0.0.1", port);
     client.set_read_timeout(30, 0);
-    const char* paths[] = {"/api/live", "/api/sweeps", "/api/matrix?sweep=bench",
+    const char* paths[] = {"/api/live",
+                           "/api/sweeps",
+                           "/api/matrix?sweep=bench",
                            "/api/figure.svg?sweep=bench&group=g&kind=cost&runs=all",
                            "/api/figure.svg?sweep=bench&group=g&kind=unstable&runs=all",
                            "/api/figure.svg?sweep=bench&group=g&kind=distance&runs=all"};
@@ -320,8 +328,9 @@ class DashboardPoller {
         const httplib::Result r = client.Get(path);
         if (!r || r->status != 200) {
           failures_.fetch_add(1);
-          std::fprintf(stderr, "farm_bench: dashboard %s: %s\n", path,
-                       r ? std::to_string(r->status).c_str() : httplib::to_string(r.error()).c_str());
+          std::fprintf(
+              stderr, "farm_bench: dashboard %s: %s\n", path,
+              r ? std::to_string(r->status).c_str() : httplib::to_string(r.error()).c_str());
         }
       }
       seconds_.push_back(Seconds(Clock::now() - start));
@@ -340,13 +349,13 @@ class DashboardPoller {
 // ---- the synthetic sweep and its results --------------------------------------------------------
 
 // The shape of one iteration: the defaults of proto/experiment.proto.
-constexpr int kConditions = 4;            // M
-constexpr int kSamplesPerCondition = 5;   // N
-constexpr int kHeldOut = 8;               // held-out test conditions
-constexpr int kSteps = 80;                // T, values per distance curve
-constexpr std::array<const char*, 9> kPhases = {"setup",     "sample",    "cost",
-                                                "dynamics",  "policy_fit", "step_size",
-                                                "c_step",    "s_step",    "evaluate"};
+constexpr int kConditions = 4;           // M
+constexpr int kSamplesPerCondition = 5;  // N
+constexpr int kHeldOut = 8;              // held-out test conditions
+constexpr int kSteps = 80;               // T, values per distance curve
+constexpr std::array<const char*, 9> kPhases = {"setup",    "sample",     "cost",
+                                                "dynamics", "policy_fit", "step_size",
+                                                "c_step",   "s_step",     "evaluate"};
 constexpr int kTrajectories = kConditions * kSamplesPerCondition + kConditions + kHeldOut;
 // Iterations per Results message, as the real worker sends them (worker.cc).
 constexpr int kIterationsPerMessage = 16;
@@ -560,8 +569,8 @@ class SimulatedFarm {
         throw std::runtime_error(worker.name + ": job " + envelope.cancel().job_id() +
                                  " cancelled: " + envelope.cancel().reason());
       case farm::Envelope::kError:
-        throw std::runtime_error(worker.name + ": coordinator error: " +
-                                 envelope.error().message());
+        throw std::runtime_error(worker.name +
+                                 ": coordinator error: " + envelope.error().message());
       default:
         throw std::runtime_error(worker.name + ": unexpected message " +
                                  gps::farm::BodyName(envelope));
@@ -767,9 +776,9 @@ Measurement RunFarm(const Options& options, const Scenario& scenario, Coordinato
       finished = farm.finished_jobs();
       stall_deadline = Clock::now() + std::chrono::seconds(options.timeout_s);
     } else if (Clock::now() > stall_deadline) {
-      throw std::runtime_error("no job finished for " + std::to_string(options.timeout_s) +
-                               " s (" + std::to_string(finished) + " of " +
-                               std::to_string(scenario.jobs) + " done)");
+      throw std::runtime_error("no job finished for " + std::to_string(options.timeout_s) + " s (" +
+                               std::to_string(finished) + " of " + std::to_string(scenario.jobs) +
+                               " done)");
     }
   }
   m.coordinator_cpu_s = coordinator.CpuSeconds() - coordinator_cpu_start.value_or(0.0);
@@ -792,9 +801,9 @@ Measurement MeasureOnce(const Options& options, const Scenario& scenario, int wo
     farm.WaitUntilWelcomed(milliseconds(10'000));
     const fs::path sweep = dir.path() / "bench.yaml";
     std::ofstream(sweep) << SweepText(scenario.jobs, scenario.iterations);
-    ChildProcess submit({options.gpsfarm, "submit", sweep.string(), "--coordinator",
-                         coordinator.endpoint()},
-                        dir.path() / "submit.log");
+    ChildProcess submit(
+        {options.gpsfarm, "submit", sweep.string(), "--coordinator", coordinator.endpoint()},
+        dir.path() / "submit.log");
     std::optional<DashboardPoller> poller;
     if (dashboard) poller.emplace(coordinator.dashboard_url(), milliseconds(1'000));
     Measurement m = RunFarm(options, scenario, coordinator, farm, submit);
@@ -822,8 +831,8 @@ void PrintHeader(bool dashboard) {
 
 void PrintRow(const Scenario& s, int workers, const Measurement& m) {
   const double iterations = static_cast<double>(s.jobs) * s.iterations;
-  std::printf("%-10s %7d %6d %8d %8.2f %10.1f %10.1f %11.0f %11.2f %11.2f", s.name, workers,
-              s.jobs, s.iterations, m.wall_s, s.jobs / m.wall_s, iterations / m.wall_s,
+  std::printf("%-10s %7d %6d %8d %8.2f %10.1f %10.1f %11.0f %11.2f %11.2f", s.name, workers, s.jobs,
+              s.iterations, m.wall_s, s.jobs / m.wall_s, iterations / m.wall_s,
               static_cast<double>(m.rows) / m.wall_s, m.coordinator_cpu_s, m.bench_cpu_s);
   if (m.dashboard_polls >= 0) {
     std::printf(" %9s %6d %7.1f", "polled", m.dashboard_polls, 1000.0 * m.dashboard_poll_s);
@@ -876,9 +885,8 @@ int main(int argc, char** argv) {
 
   std::signal(SIGINT, FarmBenchOnSignal);
   std::signal(SIGTERM, FarmBenchOnSignal);
-  const Scenario scenarios[] = {
-      {"dispatch", options.dispatch_jobs, options.dispatch_iterations},
-      {"ingestion", options.ingest_jobs, options.ingest_iterations}};
+  const Scenario scenarios[] = {{"dispatch", options.dispatch_jobs, options.dispatch_iterations},
+                                {"ingestion", options.ingest_jobs, options.ingest_iterations}};
   std::printf("farm_bench: coordinator %s, stores in %s; %lld store rows per iteration\n",
               options.gpsfarm.c_str(), options.tmpdir.c_str(),
               static_cast<long long>(RowsPerIteration()));

@@ -18,7 +18,8 @@ int main(int argc, char** argv) {
   const std::uint64_t seed = argc > 3 ? std::strtoull(argv[3], nullptr, 10) : 1;
   gps::config::ExperimentConfig config;
   config.set_iterations(iterations);
-  if (gains == "thesis") config.mutable_demonstrator()->set_gains(gps::config::DemonstratorConfig::THESIS);
+  if (gains == "thesis")
+    config.mutable_demonstrator()->set_gains(gps::config::DemonstratorConfig::THESIS);
   const gps::mdgps::MdgpsOptions options = gps::mdgps::FromConfig(config);
 
   std::printf("MD-GPS RQ-CTRL, %s gains, seed %llu, %d iterations (M=%d, N=%d, T=%d, S-step %d)\n",
@@ -31,7 +32,8 @@ int main(int argc, char** argv) {
   // pi_var: mean variance of π_θ's closed-form covariance (trace / dU, eq. 5.25), which scales the
   // exploration noise of its samples; sub_var: the same for the sub-policies' C_t, averaged over
   // conditions and steps. Printed to watch the exploration noise, not for the timing.
-  std::printf(" %10s %12s %8s %10s %10s\n", "total_s", "median_cost", "unstable", "pi_var", "sub_var");
+  std::printf(" %10s %12s %8s %10s %10s\n", "total_s", "median_cost", "unstable", "pi_var",
+              "sub_var");
   double phase_total[gps::mdgps::kNumPhases] = {};
   const auto start = std::chrono::steady_clock::now();
   gps::mdgps::MdgpsRun run(options, seed);
@@ -58,7 +60,8 @@ int main(int argc, char** argv) {
     std::fflush(stdout);
     return gps::mdgps::IterationAction::kContinue;
   });
-  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double wall =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   std::printf(" sum");
   for (int p = 0; p < gps::mdgps::kNumPhases; ++p) std::printf(" %10.3f", phase_total[p]);
   std::printf("\nwhole run: %.2f s wall, %s\n", wall, status.ToString().c_str());

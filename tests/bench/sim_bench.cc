@@ -43,7 +43,7 @@ Rate PerSecond(long count, F&& body) {
 int main() {
   using namespace gps;
   const sim::SimplifiedQuadcopter simplified;
-  const sim::RotorQuadcopter rotor_period;                 // dt 0.03, 3000 internal steps
+  const sim::RotorQuadcopter rotor_period;                  // dt 0.03, 3000 internal steps
   const sim::RotorQuadcopter rotor_single({}, 1e-5, 1e-5);  // one internal step per Step()
   const control::TiltPrioritizedController controller(control::ControllerGains::Smooth(),
                                                       sim::QuadcopterParams{});

@@ -97,8 +97,8 @@ TEST(FlyCommand, NoiseIsSeededAndTargetOffsetSettles) {
   ASSERT_EQ(a.exit_code, 0) << a.err;
   EXPECT_EQ(a.out, b.out);
   EXPECT_NE(a.out, c.out);
-  const auto offset = ParseCsv(Fly({"--x0", "0,0,0", "--target-offset", "0.25", "--steps", "200",
-                                    "--gains", "smooth"}).out);
+  const auto offset = ParseCsv(
+      Fly({"--x0", "0,0,0", "--target-offset", "0.25", "--steps", "200", "--gains", "smooth"}).out);
   EXPECT_NEAR(std::stod(offset.back()[18]), 0.25 * std::sqrt(3.0), 0.02 * 0.25 * std::sqrt(3.0));
 }
 
@@ -138,8 +138,7 @@ INSTANTIATE_TEST_SUITE_P(
                       BadCase{{"--gains", "fast"}, "--gains"},
                       BadCase{{"--plant", "heli"}, "--plant"},
                       BadCase{{"--noise-var", "-1"}, "--noise-var: must be non-negative"},
-                      BadCase{{"--seed", "-1"}, "--seed"},
-                      BadCase{{"--bogus"}, "bogus"}));
+                      BadCase{{"--seed", "-1"}, "--seed"}, BadCase{{"--bogus"}, "bogus"}));
 
 }  // namespace
 }  // namespace gps

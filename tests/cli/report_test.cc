@@ -49,7 +49,8 @@ std::string MakeStore(const std::string& dir) {
     es.name = e.name;
     es.config_text = config::CanonicalText(e.config);
     es.config_hash = config::JobId(e.config, 0);
-    for (auto seed : sweep.seeds) es.jobs.push_back({config::JobId(e.config, seed), static_cast<std::int64_t>(seed)});
+    for (auto seed : sweep.seeds)
+      es.jobs.push_back({config::JobId(e.config, seed), static_cast<std::int64_t>(seed)});
     submission.experiments.push_back(es);
   }
   store::AddSweepResult added;
@@ -99,7 +100,8 @@ TEST(ReportCommand, WritesCsvWithTheDirectMedians) {
   };
   const auto names = columns(header);
   const auto column = [&](const std::string& name) {
-    for (std::size_t i = 0; i < names.size(); ++i) if (names[i] == name) return i;
+    for (std::size_t i = 0; i < names.size(); ++i)
+      if (names[i] == name) return i;
     ADD_FAILURE() << "no column " << name << " in " << header;
     return std::size_t{0};
   };
@@ -115,11 +117,14 @@ TEST(ReportCommand, WritesCsvWithTheDirectMedians) {
 }
 
 TEST(ReportCommand, MissingStoreOrSweepExitsTwo) {
-  EXPECT_EQ(RunProcess({GPSFARM_BINARY, "report", "--db", "/nonexistent.db", "--out", "/tmp/x"}).exit_code, 2);
+  EXPECT_EQ(RunProcess({GPSFARM_BINARY, "report", "--db", "/nonexistent.db", "--out", "/tmp/x"})
+                .exit_code,
+            2);
   const std::string dir = ::testing::TempDir() + "/report_cli2";
   std::filesystem::create_directories(dir);
   const std::string db = MakeStore(dir);
-  const auto r = RunProcess({GPSFARM_BINARY, "report", "--db", db, "--sweep", "nope", "--out", dir + "/o"});
+  const auto r =
+      RunProcess({GPSFARM_BINARY, "report", "--db", db, "--sweep", "nope", "--out", dir + "/o"});
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("nope"), std::string::npos) << r.err;
 }

@@ -51,8 +51,8 @@ TEST(SweepShowCommand, InvalidFileExitsTwoWithLocatedErrors) {
 
 TEST(SweepShowCommand, UsageErrorsExitTwo) {
   EXPECT_EQ(RunProcess({GPSFARM_BINARY, "sweep", "show", kThesis, "--resolved"}).exit_code, 2);
-  EXPECT_EQ(RunProcess({GPSFARM_BINARY, "sweep", "show", kThesis, "--experiment", "NOPE"}).exit_code,
-            2);
+  EXPECT_EQ(
+      RunProcess({GPSFARM_BINARY, "sweep", "show", kThesis, "--experiment", "NOPE"}).exit_code, 2);
   EXPECT_EQ(RunProcess({GPSFARM_BINARY, "sweep", "show", "/nonexistent.yaml"}).exit_code, 2);
 }
 

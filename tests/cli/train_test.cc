@@ -28,12 +28,15 @@ std::vector<std::string> Lines(const std::string& text) {
 
 // A short job: 2 iterations, a shortened S-step (the numbers, not the contract, depend on it).
 testing::ProcessResult ShortTrain(const std::string& jsonl, const std::string& seed) {
-  return RunProcess({GPSFARM_BINARY, "train", kQuickstart, "--experiment", "RQ-CTRL", "--seed", seed,
-                     "--iterations", "2", "--set", "policy.iterations=100", "--jsonl", jsonl});
+  return RunProcess({GPSFARM_BINARY, "train", kQuickstart, "--experiment", "RQ-CTRL", "--seed",
+                     seed, "--iterations", "2", "--set", "policy.iterations=100", "--jsonl",
+                     jsonl});
 }
 
 // Everything but wall time: "seconds" is the last key of every line.
-std::string WithoutTimes(const std::string& line) { return line.substr(0, line.find(",\"seconds\":")); }
+std::string WithoutTimes(const std::string& line) {
+  return line.substr(0, line.find(",\"seconds\":"));
+}
 
 TEST(TrainCommand, WritesOneJsonObjectPerIterationWithTheDocumentedKeys) {
   const std::string path = ::testing::TempDir() + "/train_a.jsonl";
@@ -84,8 +87,8 @@ TEST(TrainCommand, BadArgumentsExitTwoWithAMessage) {
   EXPECT_EQ(bad_key.exit_code, 2);
   EXPECT_NE(bad_key.err.find("adaptation_factor"), std::string::npos) << bad_key.err;  // suggestion
 
-  const auto bad_value = RunProcess({GPSFARM_BINARY, "train", kQuickstart, "--experiment", "RQ-CTRL",
-                                     "--set", "samples_per_condition=1"});
+  const auto bad_value = RunProcess({GPSFARM_BINARY, "train", kQuickstart, "--experiment",
+                                     "RQ-CTRL", "--set", "samples_per_condition=1"});
   EXPECT_EQ(bad_value.exit_code, 2);
   EXPECT_NE(bad_value.err.find("samples_per_condition"), std::string::npos) << bad_value.err;
 
@@ -93,11 +96,12 @@ TEST(TrainCommand, BadArgumentsExitTwoWithAMessage) {
       RunProcess({GPSFARM_BINARY, "train", kQuickstart, "--experiment", "RQ-CTRL", "--seed", "-4"});
   EXPECT_EQ(bad_seed.exit_code, 2);
 
-  const auto no_file = RunProcess({GPSFARM_BINARY, "train", "/nonexistent.yaml", "--experiment", "A"});
+  const auto no_file =
+      RunProcess({GPSFARM_BINARY, "train", "/nonexistent.yaml", "--experiment", "A"});
   EXPECT_EQ(no_file.exit_code, 2);
 
-  const auto bad_jsonl = RunProcess({GPSFARM_BINARY, "train", kQuickstart, "--experiment", "RQ-CTRL",
-                                     "--jsonl", "/nonexistent-dir/x.jsonl"});
+  const auto bad_jsonl = RunProcess({GPSFARM_BINARY, "train", kQuickstart, "--experiment",
+                                     "RQ-CTRL", "--jsonl", "/nonexistent-dir/x.jsonl"});
   EXPECT_EQ(bad_jsonl.exit_code, 2);
   EXPECT_NE(bad_jsonl.err.find("--jsonl"), std::string::npos) << bad_jsonl.err;
 }
@@ -111,10 +115,26 @@ TEST(TrainCommand, NumericalFailureExitsThreeNamingWhereAfterWritingCompletedIte
   // A deterministic indefinite Q_uu: RQ2-A seed 3 under the settings that were the defaults before
   // the reproduction settled them (printed demonstrator gains, per-condition global step rule, full
   // π_θ covariance), with the reference's failure instead of the anchor fallback.
-  const auto r = RunProcess({GPSFARM_BINARY, "train", kThesis, "--experiment", "RQ2-A", "--seed", "3",
-                             "--set", "c_step.anchor_fallback=false", "--set", "demonstrator.gains=thesis",
-                             "--set", "step.rule=global", "--set", "policy.covariance=full",
-                             "--iterations", "8", "--quiet", "--jsonl", jsonl});
+  const auto r = RunProcess({GPSFARM_BINARY,
+                             "train",
+                             kThesis,
+                             "--experiment",
+                             "RQ2-A",
+                             "--seed",
+                             "3",
+                             "--set",
+                             "c_step.anchor_fallback=false",
+                             "--set",
+                             "demonstrator.gains=thesis",
+                             "--set",
+                             "step.rule=global",
+                             "--set",
+                             "policy.covariance=full",
+                             "--iterations",
+                             "8",
+                             "--quiet",
+                             "--jsonl",
+                             jsonl});
   EXPECT_EQ(r.exit_code, 3) << r.err;
   EXPECT_NE(r.err.find("iteration 5, condition 3, phase c_step: failed to find a PD solution"),
             std::string::npos)

@@ -43,9 +43,8 @@ class UntrustedInput : public ::testing::Test {
 
   // `gpsfarm args...` with at most 2 GB of address space and 60 s of CPU.
   testing::ProcessResult Gpsfarm(const std::vector<std::string>& args) {
-    std::vector<std::string> argv = {"/bin/sh", "-c",
-                                     "ulimit -v 2000000 && ulimit -t 60 && exec \"$0\" \"$@\"",
-                                     GPSFARM_BINARY};
+    std::vector<std::string> argv = {
+        "/bin/sh", "-c", "ulimit -v 2000000 && ulimit -t 60 && exec \"$0\" \"$@\"", GPSFARM_BINARY};
     argv.insert(argv.end(), args.begin(), args.end());
     return testing::RunProcess(argv);
   }
@@ -86,9 +85,13 @@ bool IsShortPrintableText(const std::string& text, std::size_t max, std::string*
       return false;
     }
     if (b >= 0x80) {  // a well-formed multi-byte sequence (lead, continuation bytes)
-      const int length = (b & 0xE0) == 0xC0 ? 2 : (b & 0xF0) == 0xE0 ? 3 : (b & 0xF8) == 0xF0 ? 4 : 0;
+      const int length = (b & 0xE0) == 0xC0   ? 2
+                         : (b & 0xF0) == 0xE0 ? 3
+                         : (b & 0xF8) == 0xF0 ? 4
+                                              : 0;
       bool ok = length > 0 && i + length <= text.size();
-      for (int k = 1; ok && k < length; ++k) ok = (static_cast<unsigned char>(text[i + k]) & 0xC0) == 0x80;
+      for (int k = 1; ok && k < length; ++k)
+        ok = (static_cast<unsigned char>(text[i + k]) & 0xC0) == 0x80;
       if (!ok) {
         *why = "byte " + std::to_string(b) + " at " + std::to_string(i) + " is not UTF-8";
         return false;
@@ -101,8 +104,9 @@ bool IsShortPrintableText(const std::string& text, std::size_t max, std::string*
 
 // The file: 1.5 kB, six settings of 50 values, a grid of 1.6e10 points.
 std::string GridBomb() {
-  const char* const keys[] = {"step.adaptation_factor", "iterations", "samples_per_condition",
-                              "conditions.training",    "conditions.held_out", "policy.iterations"};
+  const char* const keys[] = {"step.adaptation_factor", "iterations",
+                              "samples_per_condition",  "conditions.training",
+                              "conditions.held_out",    "policy.iterations"};
   std::string text = "name: bomb\nseeds: 1\nexperiments:\n  A:\n    grid:\n";
   for (int a = 0; a < 6; ++a) {
     text += std::string("      ") + keys[a] + ": [";
@@ -125,15 +129,15 @@ TEST_F(UntrustedInput, AGridBombIsRefusedAtOnceByEveryCommandThatReadsIt) {
                                 "x 50 = 15625000000 points, more than the limit of 10000 (raise "
                                 "it with --max-grid-points N)"),
               std::string::npos)
-        << Join(command) << "\n" << r.err;
+        << Join(command) << "\n"
+        << r.err;
   }
 }
 
 // The limits are settings: the same file passes or fails by the option alone.
 TEST_F(UntrustedInput, LimitsAreCommandLineSettings) {
   const std::string path = Write(
-      "grid.yaml",
-      "name: g\nseeds: 2\nexperiments:\n  A:\n    grid: {iterations: [2, 3, 4]}\n");
+      "grid.yaml", "name: g\nseeds: 2\nexperiments:\n  A:\n    grid: {iterations: [2, 3, 4]}\n");
   EXPECT_EQ(Gpsfarm({"sweep", "show", path}).exit_code, 0);
   auto r = Gpsfarm({"sweep", "show", path, "--max-grid-points", "2"});
   EXPECT_EQ(r.exit_code, 2);
@@ -204,8 +208,8 @@ TEST_F(UntrustedInput, BinaryGarbageIsRefusedWithShortPrintableMessages) {
       const auto r = Gpsfarm(command);
       EXPECT_EQ(r.exit_code, 2) << Join(command);
       std::string why;
-      EXPECT_TRUE(IsShortPrintableText(r.err, 300, &why))
-          << Join(command) << ": " << why << "\n" << r.err.substr(0, 400);
+      EXPECT_TRUE(IsShortPrintableText(r.err, 300, &why)) << Join(command) << ": " << why << "\n"
+                                                          << r.err.substr(0, 400);
       EXPECT_LT(r.err.size(), 2000u) << Join(command);
     }
   }
@@ -216,8 +220,8 @@ TEST_F(UntrustedInput, BinaryGarbageIsRefusedWithShortPrintableMessages) {
 TEST_F(UntrustedInput, ATopLevelDescriptionOfTheWrongTypeIsRefusedLikeAnExperimentsOne) {
   const std::string top =
       Write("top.yaml", "name: d\nseeds: 1\ndescription: {a: [1, 2]}\nexperiments:\n  A: {}\n");
-  const std::string inner = Write(
-      "inner.yaml", "name: d\nseeds: 1\nexperiments:\n  A:\n    description: {a: [1, 2]}\n");
+  const std::string inner =
+      Write("inner.yaml", "name: d\nseeds: 1\nexperiments:\n  A:\n    description: {a: [1, 2]}\n");
   for (const auto& [path, message] : std::vector<std::pair<std::string, std::string>>{
            {top, ":3:14: description: expected a string, got a map"},
            {inner, ":5:18: experiments.A.description: expected a string, got a map"}}) {

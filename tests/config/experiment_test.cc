@@ -51,9 +51,7 @@ std::vector<Diagnostic> OverrideErrors(ExperimentConfig* config,
   return {};
 }
 
-TEST(DefaultExperimentConfig, SetsEveryField) {
-  ExpectAllSet(DefaultExperimentConfig(), "");
-}
+TEST(DefaultExperimentConfig, SetsEveryField) { ExpectAllSet(DefaultExperimentConfig(), ""); }
 
 TEST(DefaultExperimentConfig, HoldsTheSpecDefaults) {
   const ExperimentConfig& c = DefaultExperimentConfig();
@@ -165,9 +163,7 @@ TEST(CanonicalText, ListsEveryLeafInDeclarationOrderWithExactValues) {
   EXPECT_TRUE(has("noise.smooth=true"));
   EXPECT_TRUE(has("demonstrations.schedule_direction=printed"));
   // Order: plant before iterations, windows in declaration order.
-  const auto pos = [&](const std::string& prefix) {
-    return text.find("\n" + prefix);
-  };
+  const auto pos = [&](const std::string& prefix) { return text.find("\n" + prefix); };
   EXPECT_LT(pos("structure.supervised.first"), pos("structure.anchor_sub_policy.first"));
   EXPECT_LT(pos("structure.anchor_sub_policy.first"), pos("structure.sample_sub_policy.first"));
 }
@@ -184,8 +180,8 @@ TEST(JobId, IsBlake2bOfVersionCanonicalTextAndSeed) {
   ASSERT_GE(sodium_init(), 0);
   const ExperimentConfig& c = DefaultExperimentConfig();
   const std::string text = CanonicalText(c);
-  const std::string message = std::string("gpsfarm-job-v1") + "\n" + std::to_string(text.size()) +
-                              "\n" + text + "seed=3\n";
+  const std::string message =
+      std::string("gpsfarm-job-v1") + "\n" + std::to_string(text.size()) + "\n" + text + "seed=3\n";
   unsigned char hash[16];
   crypto_generichash(hash, sizeof hash, reinterpret_cast<const unsigned char*>(message.data()),
                      message.size(), nullptr, 0);
@@ -214,7 +210,8 @@ TEST(ResolvedConfigText, ReadsBackToTheSameConfiguration) {
   c.mutable_c_step()->set_eta_min(1.0 / 3.0);
   const std::string resolved = ResolvedConfigText(c);
   EXPECT_NE(resolved.find("  adaptation_factor: 1.15  # "), std::string::npos);
-  EXPECT_NE(resolved.find("    hidden_sizes: [64, 32]  # hidden layer widths\n"), std::string::npos);
+  EXPECT_NE(resolved.find("    hidden_sizes: [64, 32]  # hidden layer widths\n"),
+            std::string::npos);
   // Indent the text under `defaults:` of a one-experiment sweep and load it back.
   std::string sweep = "name: roundtrip\nseeds: 1\ndefaults:\n";
   std::istringstream in(resolved);
@@ -254,8 +251,7 @@ TEST(ApplyOverride, RejectsBadKeysAndValuesWithColumns) {
   EXPECT_EQ(errors[0].ToString(), "--set:1:12: iterations: expected an integer, got 'lots'");
   EXPECT_EQ(errors[1].ToString(),
             "--set:2:11: step.rule: unknown value 'clasic'; did you mean 'classic'?");
-  EXPECT_EQ(errors[2].ToString(),
-            "--set:3:21: conditions.training: must be at least 1, got 0");
+  EXPECT_EQ(errors[2].ToString(), "--set:3:21: conditions.training: must be at least 1, got 0");
 
   errors = OverrideErrors(&c, {"structure.anchor_sub_policy.first=5"});
   ASSERT_EQ(errors.size(), 1u);
@@ -277,14 +273,16 @@ TEST(ApplyOverride, RejectsBadKeysAndValuesWithColumns) {
 
 TEST(CountRolloutsBeforeIteration1, FollowsTheDemonstrationAndPretrainingSettings) {
   // Defaults (RQ-CTRL): 4 conditions x (1 nominal + 40 regression + 30 dynamics + 30 policy).
-  const RolloutsBeforeIteration1 defaults = CountRolloutsBeforeIteration1(DefaultExperimentConfig());
+  const RolloutsBeforeIteration1 defaults =
+      CountRolloutsBeforeIteration1(DefaultExperimentConfig());
   EXPECT_EQ(defaults.demonstration, 4 * 41);
   EXPECT_EQ(defaults.dynamics, 4 * 30);
   EXPECT_EQ(defaults.policy, 4 * 30);
   EXPECT_EQ(defaults.total(), 404);
   ExperimentConfig random = DefaultExperimentConfig();  // RQ2-A: nothing to regress
-  ApplyOverrides(&random, {"demonstrations.sub_policy.kind=random", "conditions.training=2",
-                           "pretraining.dynamics.rollouts=5", "pretraining.global_policy.enabled=false"});
+  ApplyOverrides(&random,
+                 {"demonstrations.sub_policy.kind=random", "conditions.training=2",
+                  "pretraining.dynamics.rollouts=5", "pretraining.global_policy.enabled=false"});
   const RolloutsBeforeIteration1 n = CountRolloutsBeforeIteration1(random);
   EXPECT_EQ(n.demonstration, 0);
   EXPECT_EQ(n.dynamics, 10);
@@ -297,12 +295,15 @@ TEST(CheckConfig, ReportsCrossFieldProblems) {
   c.mutable_demonstrations()->mutable_sub_policy()->set_kind(DemonstrationSource::SQUIGGLY);
   const std::vector<std::string> problems = CheckConfig(c);
   ASSERT_EQ(problems.size(), 3u);
-  EXPECT_EQ(problems[0], "step.min_step_mult: step.min_step_mult (20) must be at most "
-                         "step.max_step_mult (3)");
-  EXPECT_EQ(problems[1], "step.min_step_mult: step.min_step_mult (20) must be at most "
-                         "step.initial_step_mult (1)");
-  EXPECT_EQ(problems[2], "demonstrations.sub_policy.squiggly_variance: kind squiggly needs a "
-                         "positive demonstrations.sub_policy.squiggly_variance");
+  EXPECT_EQ(problems[0],
+            "step.min_step_mult: step.min_step_mult (20) must be at most "
+            "step.max_step_mult (3)");
+  EXPECT_EQ(problems[1],
+            "step.min_step_mult: step.min_step_mult (20) must be at most "
+            "step.initial_step_mult (1)");
+  EXPECT_EQ(problems[2],
+            "demonstrations.sub_policy.squiggly_variance: kind squiggly needs a "
+            "positive demonstrations.sub_policy.squiggly_variance");
 }
 
 }  // namespace

@@ -102,8 +102,8 @@ TEST(ThesisSweep, HasEveryExperimentAndDistinctJobs) {
 TEST(ThesisSweep, PaperCodesFollowTheThesis) {
   const Sweep sweep = LoadSweepFile(kThesis);
   const std::map<std::string, std::vector<std::string>> expected = {
-      {"RQ-CTRL", {"E1", "E8"}}, {"RQ2-A", {"E2"}},  {"RQ3-B", {"E3"}},  {"RQ3-C", {"E4"}},
-      {"RQ3-D", {"E5"}},         {"RQ3-E", {"E6"}},  {"RQ4-B", {"E7"}},  {"RQ4-C", {"E9"}},
+      {"RQ-CTRL", {"E1", "E8"}}, {"RQ2-A", {"E2"}},  {"RQ3-B", {"E3"}}, {"RQ3-C", {"E4"}},
+      {"RQ3-D", {"E5"}},         {"RQ3-E", {"E6"}},  {"RQ4-B", {"E7"}}, {"RQ4-C", {"E9"}},
       {"RQ4-F", {"E10"}},        {"RQ4-A", {"E11"}}, {"RQ4-D", {"E12"}}};
   for (const SweepExperiment& e : sweep.experiments) {
     const auto it = expected.find(e.name);
@@ -135,14 +135,16 @@ TEST(ThesisSweep, EachExperimentChangesExactlyItsRow) {
         "demonstrations.sub_policy.target_offset_m=1", "pretraining.imitation.kind=target_offset",
         "pretraining.imitation.target_offset_m=1"}},
       {"RQ3-D",
-       {"demonstrations.sub_policy.kind=squiggly", "demonstrations.sub_policy.squiggly_variance=7.5",
-        "pretraining.imitation.kind=squiggly", "pretraining.imitation.squiggly_variance=7.5"}},
+       {"demonstrations.sub_policy.kind=squiggly",
+        "demonstrations.sub_policy.squiggly_variance=7.5", "pretraining.imitation.kind=squiggly",
+        "pretraining.imitation.squiggly_variance=7.5"}},
       {"RQ3-E",
        {"demonstrations.sub_policy.kind=squiggly", "demonstrations.sub_policy.squiggly_variance=15",
         "pretraining.imitation.kind=squiggly", "pretraining.imitation.squiggly_variance=15"}},
       {"RQ3-E-table",
-       {"demonstrations.sub_policy.kind=squiggly", "demonstrations.sub_policy.squiggly_variance=7.5",
-        "pretraining.imitation.kind=squiggly", "pretraining.imitation.squiggly_variance=15"}},
+       {"demonstrations.sub_policy.kind=squiggly",
+        "demonstrations.sub_policy.squiggly_variance=7.5", "pretraining.imitation.kind=squiggly",
+        "pretraining.imitation.squiggly_variance=15"}},
       {"RQ4-B", {"pretraining.global_policy.enabled=false"}},
       {"RQ4-C",
        {"pretraining.global_policy.enabled=false", "structure.anchor_sub_policy.last=9",
@@ -262,8 +264,9 @@ TEST(JobIdentity, SurvivesReorderingCommentsAndEquivalentSpellings) {
 }
 
 TEST(JobIdentity, OneChangedSettingChangesOnlyThatExperiment) {
-  const std::string text = ReplaceOnce(ReadFile(kThesis), "set: {step: {adaptation_factor: 4.0}}",
-                                       "set: {step: {adaptation_factor: 4.0, min_step_mult: 0.02}}");
+  const std::string text =
+      ReplaceOnce(ReadFile(kThesis), "set: {step: {adaptation_factor: 4.0}}",
+                  "set: {step: {adaptation_factor: 4.0, min_step_mult: 0.02}}");
   const auto before = IdsOf(LoadSweepFile(kThesis));
   const auto after = IdsOf(LoadSweepFile(WriteTemp("changed.yaml", text)));
   ASSERT_EQ(before.size(), after.size());
@@ -297,8 +300,7 @@ figures:
   std::vector<std::string> names;
   for (const SweepExperiment& e : sweep.experiments) names.push_back(e.name);
   EXPECT_EQ(names, (std::vector<std::string>{
-                       "base",
-                       "rq7@step.adaptation_factor=1.15,policy.network.hidden_sizes=[64]",
+                       "base", "rq7@step.adaptation_factor=1.15,policy.network.hidden_sizes=[64]",
                        "rq7@step.adaptation_factor=1.15,policy.network.hidden_sizes=[64,32]",
                        "rq7@step.adaptation_factor=1.15,policy.network.hidden_sizes=[8]",
                        "rq7@step.adaptation_factor=1.5,policy.network.hidden_sizes=[64]",
@@ -309,9 +311,9 @@ figures:
   EXPECT_EQ(p.config.step().adaptation_factor(), 1.5);
   EXPECT_EQ(p.config.step().rule(), StepConfig::CLASSIC);  // `set` applies to every point
   EXPECT_EQ(p.config.policy().network().hidden_sizes_size(), 2);
-  EXPECT_EQ(p.grid_point, (std::vector<std::pair<std::string, std::string>>{
-                              {"step.adaptation_factor", "1.5"},
-                              {"policy.network.hidden_sizes", "[64,32]"}}));
+  EXPECT_EQ(p.grid_point,
+            (std::vector<std::pair<std::string, std::string>>{
+                {"step.adaptation_factor", "1.5"}, {"policy.network.hidden_sizes", "[64,32]"}}));
   EXPECT_EQ(sweep.Jobs().size(), 14u);
   EXPECT_EQ(sweep.Jobs()[1].seed, 3u);
   ASSERT_EQ(sweep.figures.size(), 1u);
@@ -335,15 +337,16 @@ experiments:
 // crashed the loader (`sweep show`, and a coordinator receiving such a submit): the key's error,
 // the same at every point, was recorded once, so the point after it looked valid.
 TEST(Grid, UnknownKeyIsRefusedAtEveryPointWithoutCrashing) {
-  EXPECT_EQ(ErrorsOf(R"(name: g
+  EXPECT_EQ(
+      ErrorsOf(R"(name: g
 seeds: 1
 experiments:
   rq7:
     grid:
       policy.covqriance: [diagonal, frozen]
 )"),
-            (std::vector<std::string>{"t.yaml:6:14: experiments.rq7.grid.policy.covqriance: unknown "
-                                      "key 'covqriance'; did you mean 'covariance'?"}));
+      (std::vector<std::string>{"t.yaml:6:14: experiments.rq7.grid.policy.covqriance: unknown "
+                                "key 'covqriance'; did you mean 'covariance'?"}));
 }
 
 TEST(Overrides, ApplyAfterEverySetAndGridValue) {
@@ -396,8 +399,8 @@ experiments:
 
 TEST(DeriveSweepText, RenamesAndAppendsOverridesKeepingTheFileByteForByte) {
   const std::string text = ReadFile(kThesis);
-  const std::string derived =
-      DeriveSweepText(text, kThesis, SweepDerivation{"thesis-gains", {"demonstrator.gains=thesis"}});
+  const std::string derived = DeriveSweepText(
+      text, kThesis, SweepDerivation{"thesis-gains", {"demonstrator.gains=thesis"}});
   // Everything but the name line is the file itself (comments included), then the block.
   const std::size_t name_line = text.find("name: thesis\n");
   ASSERT_NE(name_line, std::string::npos);
@@ -418,10 +421,12 @@ TEST(DeriveSweepText, RenamesAndAppendsOverridesKeepingTheFileByteForByte) {
   }
   EXPECT_EQ(variant.figures.size(), original.figures.size());
   // Deriving is deterministic, and a rename alone changes no job id.
-  EXPECT_EQ(derived, DeriveSweepText(text, kThesis,
-                                     SweepDerivation{"thesis-gains", {"demonstrator.gains=thesis"}}));
-  EXPECT_EQ(IdsOf(LoadSweepText(DeriveSweepText(text, kThesis, SweepDerivation{"renamed", {}}), "r")),
-            IdsOf(original));
+  EXPECT_EQ(derived,
+            DeriveSweepText(text, kThesis,
+                            SweepDerivation{"thesis-gains", {"demonstrator.gains=thesis"}}));
+  EXPECT_EQ(
+      IdsOf(LoadSweepText(DeriveSweepText(text, kThesis, SweepDerivation{"renamed", {}}), "r")),
+      IdsOf(original));
 }
 
 TEST(DeriveSweepText, RefusesBadOverridesNamesAndAnExistingBlock) {
@@ -434,7 +439,8 @@ TEST(DeriveSweepText, RefusesBadOverridesNamesAndAnExistingBlock) {
     }
     return "no error";
   };
-  EXPECT_NE(error_of(text, {"", {"step.adaptation_factor=0.5"}}).find("--set:1:"), std::string::npos);
+  EXPECT_NE(error_of(text, {"", {"step.adaptation_factor=0.5"}}).find("--set:1:"),
+            std::string::npos);
   EXPECT_NE(error_of(text, {"", {"no_such_key=1"}}).find("unknown key"), std::string::npos);
   EXPECT_NE(error_of(text, {"bad name!", {}}).find("--name 'bad name!'"), std::string::npos);
   EXPECT_NE(error_of(text + "overrides: {iterations: 3}\n", {"", {"iterations=4"}})
@@ -444,11 +450,12 @@ TEST(DeriveSweepText, RefusesBadOverridesNamesAndAnExistingBlock) {
             std::string::npos);
   EXPECT_EQ(DeriveSweepText(text, "s.yaml", {}), text);  // nothing asked, nothing changed
   // A rename alone is fine with an existing block.
-  EXPECT_EQ(LoadSweepText(DeriveSweepText(text + "overrides: {iterations: 3}\n", "s.yaml", {"t", {}}),
-                          "t.yaml")
-                .experiments[0]
-                .config.iterations(),
-            3);
+  EXPECT_EQ(
+      LoadSweepText(DeriveSweepText(text + "overrides: {iterations: 3}\n", "s.yaml", {"t", {}}),
+                    "t.yaml")
+          .experiments[0]
+          .config.iterations(),
+      3);
 }
 
 TEST(SweepErrors, UnknownKeyWithSuggestion) {
@@ -653,7 +660,7 @@ std::string LoadError(const std::string& text, const SweepLimits& limits = {}) {
 
 std::string GridSweep(int axes, int values) {
   static const char* const kKeys[] = {"step.adaptation_factor", "iterations",
-                                      "samples_per_condition", "conditions.training",
+                                      "samples_per_condition",  "conditions.training",
                                       "conditions.held_out",    "policy.iterations"};
   std::string text = "name: t\nseeds: 1\nexperiments:\n  A:\n    grid:\n";
   for (int a = 0; a < axes; ++a) {
@@ -671,27 +678,31 @@ TEST(SweepLimits, AGridIsCountedBeforeItIsExpandedAndTheMessageNamesFileGridAndC
   const std::string text = GridSweep(6, 50);
   EXPECT_LT(text.size(), 2000u);
   const std::string error = LoadError(text);
-  EXPECT_EQ(error, "t.yaml:6:7: experiments.A.grid: the grid has 50 x 50 x 50 x 50 x 50 x 50 = "
-                   "15625000000 points, more than the limit of 10000 (raise it with "
-                   "--max-grid-points N)");
+  EXPECT_EQ(error,
+            "t.yaml:6:7: experiments.A.grid: the grid has 50 x 50 x 50 x 50 x 50 x 50 = "
+            "15625000000 points, more than the limit of 10000 (raise it with "
+            "--max-grid-points N)");
   // Within the grid limit, the experiments it expands to are still bounded.
   SweepLimits wide;
   wide.grid_points = std::numeric_limits<std::int64_t>::max();
-  EXPECT_EQ(LoadError(text, wide), "t.yaml:3:1: experiments: the sweep expands to 15625000000 "
-                                   "experiments, more than the limit of 10000 (raise it with "
-                                   "--max-experiments N)");
+  EXPECT_EQ(LoadError(text, wide),
+            "t.yaml:3:1: experiments: the sweep expands to 15625000000 "
+            "experiments, more than the limit of 10000 (raise it with "
+            "--max-experiments N)");
   wide.experiments = wide.grid_points;
-  EXPECT_EQ(LoadError(text, wide), "t.yaml:3:1: experiments: the sweep expands to 15625000000 "
-                                   "experiments x 1 seed = 15625000000 jobs, more than the limit "
-                                   "of 100000 (raise it with --max-jobs N)");
+  EXPECT_EQ(LoadError(text, wide),
+            "t.yaml:3:1: experiments: the sweep expands to 15625000000 "
+            "experiments x 1 seed = 15625000000 jobs, more than the limit "
+            "of 100000 (raise it with --max-jobs N)");
   // A grid within its limit expands as before; one point more is refused.
   SweepLimits limits;
   limits.grid_points = 9;
   EXPECT_EQ(LoadError(GridSweep(2, 3), limits), "");
   EXPECT_EQ(LoadSweepText(GridSweep(2, 3), "t.yaml", limits).experiments.size(), 9u);
   limits.grid_points = 8;
-  EXPECT_NE(LoadError(GridSweep(2, 3), limits).find("the grid has 3 x 3 = 9 points, more than the "
-                                                     "limit of 8"),
+  EXPECT_NE(LoadError(GridSweep(2, 3), limits)
+                .find("the grid has 3 x 3 = 9 points, more than the "
+                      "limit of 8"),
             std::string::npos);
 }
 
@@ -723,15 +734,17 @@ TEST(SweepLimits, AFileIsMeasuredBeforeItIsReadWhole) {
   limits.file_bytes = static_cast<std::int64_t>(text.size());
   EXPECT_EQ(LoadError(text, limits), "");
   limits.file_bytes -= 1;
-  EXPECT_EQ(LoadError(text, limits), "t.yaml: the file has 38 bytes, more than the limit of 37 "
-                                     "(raise it with --max-sweep-bytes N)");
+  EXPECT_EQ(LoadError(text, limits),
+            "t.yaml: the file has 38 bytes, more than the limit of 37 "
+            "(raise it with --max-sweep-bytes N)");
   // An endless file costs one read of the limit.
   try {
     LoadSweepFile("/dev/zero");
     FAIL() << "no error";
   } catch (const SweepError& e) {
-    EXPECT_STREQ(e.what(), "/dev/zero: the file is larger than the limit of 262144 bytes (raise "
-                           "it with --max-sweep-bytes N)");
+    EXPECT_STREQ(e.what(),
+                 "/dev/zero: the file is larger than the limit of 262144 bytes (raise "
+                 "it with --max-sweep-bytes N)");
   }
 }
 
@@ -742,8 +755,9 @@ TEST(SweepLimits, DeepNestingAndAliasBombsAreRefusedBeforeTheReaderWalksThem) {
   };
   // The root map is level 1, `figures` adds the lists.
   EXPECT_EQ(LoadError(nested(31)).find("nested"), std::string::npos);
-  EXPECT_EQ(LoadError(nested(32)), "t.yaml:5:41: maps and lists nested more than 32 deep (raise it "
-                                   "with --max-yaml-depth N)");
+  EXPECT_EQ(LoadError(nested(32)),
+            "t.yaml:5:41: maps and lists nested more than 32 deep (raise it "
+            "with --max-yaml-depth N)");
   SweepLimits limits;
   limits.yaml_depth = 40;
   EXPECT_EQ(LoadError(nested(32), limits).find("nested"), std::string::npos);
@@ -773,18 +787,20 @@ TEST(SweepText, TextThatIsNotUtf8IsRefusedFirstWithItsByteAndLine) {
             "sequence");
   std::string utf16;
   for (char c : std::string("name: t\nseeds: 1\n")) utf16 += std::string{c, '\0'};
-  EXPECT_EQ(LoadError(utf16), "t.yaml: not UTF-8 at byte 2 (line 1): a NUL byte (UTF-16 text? "
-                              "save the file as UTF-8)");
+  EXPECT_EQ(LoadError(utf16),
+            "t.yaml: not UTF-8 at byte 2 (line 1): a NUL byte (UTF-16 text? "
+            "save the file as UTF-8)");
 }
 
 TEST(SweepText, MessagesQuoteInputOnlyAsShortEscapedExcerpts) {
   // Printable garbage that parses as one long YAML scalar, and a key of 10,000 characters.
   std::string garbage;
   for (int i = 0; i < 4200; ++i) garbage += static_cast<char>('!' + (i * 7919) % 90);
-  garbage.erase(std::remove_if(garbage.begin(), garbage.end(),
-                               [](char c) { return std::string("#:,[]{}&*!|>'\"%@`-?").find(c) !=
-                                                   std::string::npos; }),
-                garbage.end());
+  garbage.erase(
+      std::remove_if(
+          garbage.begin(), garbage.end(),
+          [](char c) { return std::string("#:,[]{}&*!|>'\"%@`-?").find(c) != std::string::npos; }),
+      garbage.end());
   const std::string long_key = "name: t\nseeds: 1\nexperiments:\n  A: {set: {" +
                                std::string(10'000, 'k') + ": 1}}\n" + std::string(1, '\x01');
   for (const std::string& text :

@@ -557,7 +557,8 @@ TEST(DemonstrationTest, SmoothedSquigglyNoiseIsTheReferenceGeneratorScaledAndMos
     RecordProperty("smoothed_squiggly_cost_ratio_s" + std::to_string(static_cast<int>(s)),
                    std::to_string(cost / high_quality_cost));
     RecordProperty("smoothed_squiggly_unstable_s" + std::to_string(static_cast<int>(s)), unstable);
-    RecordProperty("white_squiggly_unstable_s" + std::to_string(static_cast<int>(s)), white_unstable);
+    RecordProperty("white_squiggly_unstable_s" + std::to_string(static_cast<int>(s)),
+                   white_unstable);
   }
   spec.noise_variance = 0.0;
   EXPECT_FALSE(spec.IsValid());  // a filter needs σ > 0

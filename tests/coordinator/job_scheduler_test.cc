@@ -111,8 +111,10 @@ TEST_F(JobSchedulerTest, ExpiryAfterMaxAttemptsFailsWithAllReasons) {
   ASSERT_EQ(lost.size(), 1u);
   EXPECT_EQ(lost[0].attempt, 2);
   EXPECT_EQ(lost[0].phase, JobPhase::kFailed);
-  EXPECT_NE(lost[0].reasons.find("attempt 1 on w1: lease expired"), std::string::npos) << lost[0].reasons;
-  EXPECT_NE(lost[0].reasons.find("attempt 2 on w2: lease expired"), std::string::npos) << lost[0].reasons;
+  EXPECT_NE(lost[0].reasons.find("attempt 1 on w1: lease expired"), std::string::npos)
+      << lost[0].reasons;
+  EXPECT_NE(lost[0].reasons.find("attempt 2 on w2: lease expired"), std::string::npos)
+      << lost[0].reasons;
   EXPECT_TRUE(scheduler_.Lease("w3", 1).empty());  // a failed job is never leased again
   EXPECT_EQ(scheduler_.Find("a")->phase, JobPhase::kFailed);
   EXPECT_EQ(scheduler_.Find("a")->attempts_used, 2);
@@ -126,7 +128,8 @@ TEST_F(JobSchedulerTest, FailuresAndHandBacksUseTheBudgetAsDocumented) {
   Decision det = scheduler_.Failed("det", 1, "NaN in C-step", FailureKind::kDeterministic);
   EXPECT_EQ(det.phase, JobPhase::kFailed);  // with budget left: same seed, same failure
   EXPECT_EQ(det.reasons, "attempt 1 on w1: NaN in C-step");
-  EXPECT_EQ(scheduler_.Failed("tra", 1, "bad_alloc", FailureKind::kTransient).phase, JobPhase::kQueued);
+  EXPECT_EQ(scheduler_.Failed("tra", 1, "bad_alloc", FailureKind::kTransient).phase,
+            JobPhase::kQueued);
   // A hand-back with a budget of one: the job comes back and can still run.
   Decision hb = scheduler_.HandBack("hb", 1, "draining");
   EXPECT_EQ(hb.phase, JobPhase::kQueued);
@@ -137,7 +140,8 @@ TEST_F(JobSchedulerTest, FailuresAndHandBacksUseTheBudgetAsDocumented) {
   EXPECT_EQ(grants[0].attempt, 2);
   EXPECT_EQ(grants[1].job_id, "hb");
   EXPECT_EQ(grants[1].attempt, 2);  // a new fencing token even though the budget was refunded
-  EXPECT_EQ(scheduler_.Failed("tra", 2, "bad_alloc", FailureKind::kTransient).phase, JobPhase::kFailed);
+  EXPECT_EQ(scheduler_.Failed("tra", 2, "bad_alloc", FailureKind::kTransient).phase,
+            JobPhase::kFailed);
 }
 
 TEST_F(JobSchedulerTest, CancelRemovesQueuedAndStopsRunningJobs) {
@@ -160,7 +164,7 @@ TEST_F(JobSchedulerTest, CancelRemovesQueuedAndStopsRunningJobs) {
 
 TEST_F(JobSchedulerTest, RestartGivesRunningJobsAGraceLeaseForTheirHolder) {
   std::vector<RestoredJob> persisted = {
-      {Spec("q", 1, 1, 1), JobPhase::kQueued, 1, 0, ""},   // handed back earlier
+      {Spec("q", 1, 1, 1), JobPhase::kQueued, 1, 0, ""},  // handed back earlier
       {Spec("r1", 1, 1, 0), JobPhase::kRunning, 2, 2, "w1"},
       {Spec("r2", 1, 2, 0), JobPhase::kRunning, 1, 1, "w2"},
   };

@@ -84,16 +84,19 @@ TEST_F(ResultsStoreTest, WalFullDurabilityAndForeignKeysAreInForce) {
 }
 
 TEST_F(ResultsStoreTest, SchemaCreatedAndReopenedResumesEverything) {
-  for (const char* table : {"schema_info", "sweeps", "submissions", "experiments", "jobs",
-                            "experiment_jobs", "workers", "attempts", "iterations", "trajectory_costs",
-                            "condition_stats", "phase_seconds", "trajectory_distances"}) {
+  for (const char* table :
+       {"schema_info", "sweeps", "submissions", "experiments", "jobs", "experiment_jobs", "workers",
+        "attempts", "iterations", "trajectory_costs", "condition_stats", "phase_seconds",
+        "trajectory_distances"}) {
     EXPECT_EQ(QueryInt(path_, std::string("SELECT count(*) FROM sqlite_schema WHERE type = 'table' "
-                                          "AND name = '") + table + "'"),
+                                          "AND name = '") +
+                                  table + "'"),
               1)
         << table;
   }
-  EXPECT_EQ(QueryInt(path_, "SELECT count(*) FROM sqlite_schema WHERE type = 'table' AND "
-                            "name != 'schema_info' AND sql NOT LIKE '%STRICT%'"),
+  EXPECT_EQ(QueryInt(path_,
+                     "SELECT count(*) FROM sqlite_schema WHERE type = 'table' AND "
+                     "name != 'schema_info' AND sql NOT LIKE '%STRICT%'"),
             0);
   Submit(MakeSweep("s", 1, 2), 2, 0);
   ASSERT_TRUE(store_->TouchWorker("w1", "hostA", 2, kT0, "v1.2-3-gabc").ok());
@@ -201,7 +204,8 @@ TEST_F(ResultsStoreTest, RowsOfASupersededAttemptAreRefused) {
   ASSERT_TRUE(store_->Requeue(job, 1, AttemptOutcome::kLost, "lease expired", kT0).ok());
   // Attempt 1 is no longer running: its late rows are refused even before the re-grant.
   EXPECT_EQ(store_->AppendIterations({job, 1, MakeRecords(3, 3)}, kT0).code(), Code::kFenced);
-  EXPECT_EQ(store_->Grant(job, 1, "w2", kT0, kT0).code(), Code::kFenced);  // attempt numbers only grow
+  EXPECT_EQ(store_->Grant(job, 1, "w2", kT0, kT0).code(),
+            Code::kFenced);  // attempt numbers only grow
   GrantOk(job, 2, "w2");
   Status late = store_->AppendIterations({job, 1, MakeRecords(3, 4)}, kT0);
   EXPECT_EQ(late.code(), Code::kFenced) << late.ToString();
@@ -263,7 +267,8 @@ TEST_F(ResultsStoreTest, AnInvalidBatchLeavesNoRowsAndDoesNotBlockOthers) {
   std::vector<IterationRecord> bad = MakeRecords(1, 2);
   bad[1].conditions[0].pd_fixes = -1;  // a count cannot be negative
   std::vector<BatchOutcome> outcomes;
-  ASSERT_TRUE(store_->AppendBatches({{job, 1, bad}, {job, 1, MakeRecords(3, 3)}}, kT0, &outcomes).ok());
+  ASSERT_TRUE(
+      store_->AppendBatches({{job, 1, bad}, {job, 1, MakeRecords(3, 3)}}, kT0, &outcomes).ok());
   EXPECT_EQ(outcomes[0].status.code(), Code::kInvalidArgument);
   EXPECT_TRUE(outcomes[1].status.ok());
   EXPECT_EQ(QueryInt(path_, "SELECT group_concat(iteration) FROM iterations"), 3);
@@ -279,18 +284,21 @@ TEST_F(ResultsStoreTest, VersionOneStoreIsUpgradedKeepingItsRows) {
   store_.reset();
   // Turn the file back into version 1: drop exactly the columns version 2 added.
   std::string downgrade;
-  downgrade += "ALTER TABLE workers DROP COLUMN software_version;"
-               "ALTER TABLE attempts DROP COLUMN software_version;";
-  for (const char* column : {"demonstration_cost", "s_step", "s_step_loss_before", "s_step_loss_after"}) {
+  downgrade +=
+      "ALTER TABLE workers DROP COLUMN software_version;"
+      "ALTER TABLE attempts DROP COLUMN software_version;";
+  for (const char* column :
+       {"demonstration_cost", "s_step", "s_step_loss_before", "s_step_loss_after"}) {
     downgrade += std::string("ALTER TABLE iterations DROP COLUMN ") + column + ";";
   }
-  for (const char* column : {"step_mult", "predicted_improvement", "actual_improvement",
-                             "predicted_cost", "dual_converged", "dual_iterations", "pd_fixes",
-                             "dynamics_repairs", "c_step_status"}) {
+  for (const char* column :
+       {"step_mult", "predicted_improvement", "actual_improvement", "predicted_cost",
+        "dual_converged", "dual_iterations", "pd_fixes", "dynamics_repairs", "c_step_status"}) {
     downgrade += std::string("ALTER TABLE condition_stats DROP COLUMN ") + column + ";";
   }
-  ExecRaw(path_, downgrade + "UPDATE schema_info SET value = '1' WHERE key = 'schema_version';"
-                             "PRAGMA user_version = 1;");
+  ExecRaw(path_, downgrade +
+                     "UPDATE schema_info SET value = '1' WHERE key = 'schema_version';"
+                     "PRAGMA user_version = 1;");
   ASSERT_EQ(QueryInt(path_, "SELECT count(*) FROM pragma_table_info('condition_stats')"), 7);
 
   store_ = OpenOrDie(path_);
@@ -389,19 +397,26 @@ TEST_F(ResultsStoreTest, ValuesRoundTripIncludingNanInfinityAndDistanceBlobs) {
   EXPECT_EQ(back.distances[1].distances_m, r.distances[1].distances_m);
 
   // The documented encoding, as the sqlite3 shell sees it: 1.0 = 0x3FF0000000000000, little-endian.
-  EXPECT_EQ(QueryText(path_, "SELECT hex(substr(distances, 1, 8)) FROM trajectory_distances "
-                             "WHERE kind = 'sample'"),
+  EXPECT_EQ(QueryText(path_,
+                      "SELECT hex(substr(distances, 1, 8)) FROM trajectory_distances "
+                      "WHERE kind = 'sample'"),
             "000000000000F03F");
   EXPECT_EQ(QueryInt(path_, "SELECT steps FROM trajectory_distances WHERE kind = 'sample'"), 3);
-  EXPECT_EQ(QueryText(path_, "SELECT final_distance_m || ' ' || max_distance_m FROM "
-                             "trajectory_distances WHERE kind = 'sample'"),
+  EXPECT_EQ(QueryText(path_,
+                      "SELECT final_distance_m || ' ' || max_distance_m FROM "
+                      "trajectory_distances WHERE kind = 'sample'"),
             "0.75 2.5");
-  EXPECT_EQ(QueryInt(path_, "SELECT cost IS NULL FROM trajectory_costs WHERE kind = 'sample' AND idx = 4"), 1);
-  EXPECT_EQ(QueryInt(path_, "SELECT cost > 1e308 FROM trajectory_costs WHERE kind = 'sample' AND idx = 3"), 1);
+  EXPECT_EQ(QueryInt(path_,
+                     "SELECT cost IS NULL FROM trajectory_costs WHERE kind = 'sample' AND idx = 4"),
+            1);
+  EXPECT_EQ(QueryInt(path_,
+                     "SELECT cost > 1e308 FROM trajectory_costs WHERE kind = 'sample' AND idx = 3"),
+            1);
 }
 
 TEST(DistanceEncodingTest, EncodeDecodeRoundTripsBitsAndIsLittleEndian) {
-  const std::vector<double> v = {0.0, -0.0, 1.0, -2.5e-300, std::numeric_limits<double>::infinity()};
+  const std::vector<double> v = {0.0, -0.0, 1.0, -2.5e-300,
+                                 std::numeric_limits<double>::infinity()};
   const std::string bytes = EncodeDistances(v);
   ASSERT_EQ(bytes.size(), v.size() * 8);
   EXPECT_EQ(static_cast<unsigned char>(bytes[16 + 7]), 0x3F);  // most significant byte of 1.0 last
@@ -424,7 +439,8 @@ TEST_F(ResultsStoreTest, StatusCountsStatesAndRunningIterations) {
   GrantOk(JobHex(1, 0), 2, "w2");
   EXPECT_EQ(store_->Requeue(JobHex(1, 0), 2, AttemptOutcome::kCompleted, "", kT0).code(),
             Code::kInvalidArgument);
-  ASSERT_TRUE(store_->Fail(JobHex(1, 0), 2, AttemptOutcome::kLost, "lease expired again", kT0).ok());
+  ASSERT_TRUE(
+      store_->Fail(JobHex(1, 0), 2, AttemptOutcome::kLost, "lease expired again", kT0).ok());
   // E1 seed 1: handed back (drain) does not use up the budget.
   GrantOk(JobHex(1, 1), 1);
   ASSERT_TRUE(store_->Requeue(JobHex(1, 1), 1, AttemptOutcome::kHandedBack, "draining", kT0).ok());
@@ -455,7 +471,8 @@ TEST_F(ResultsStoreTest, StatusCountsStatesAndRunningIterations) {
   ASSERT_TRUE(store_->Requeue(JobHex(1, 1), 2, AttemptOutcome::kLost, "lost", kT0).ok());
   GrantOk(JobHex(1, 1), 3);
   EXPECT_EQ(store_->Requeue(JobHex(1, 1), 3, AttemptOutcome::kLost, "lost", kT0).code(), Code::kOk);
-  EXPECT_EQ(store_->Grant(JobHex(1, 1), 4, "w1", kT0, kT0).code(), Code::kWrongState);  // budget spent
+  EXPECT_EQ(store_->Grant(JobHex(1, 1), 4, "w1", kT0, kT0).code(),
+            Code::kWrongState);  // budget spent
 
   std::vector<JobDetail> details;
   ASSERT_TRUE(store_->JobDetails("s", "E0", &details).ok());
@@ -481,10 +498,13 @@ TEST_F(ResultsStoreTest, CancelSweepStopsQueuedAndRunningJobs) {
   EXPECT_EQ(cancelled[0].worker, "w9");
   EXPECT_EQ(cancelled[1].job_id, JobHex(0, 2));
   EXPECT_FALSE(cancelled[1].was_running());
-  EXPECT_EQ(QueryText(path_, "SELECT outcome FROM attempts WHERE attempt = 1 AND job_id = "
-                             "(SELECT job_id FROM jobs WHERE job_hex = '" + JobHex(0, 0) + "')"),
+  EXPECT_EQ(QueryText(path_,
+                      "SELECT outcome FROM attempts WHERE attempt = 1 AND job_id = "
+                      "(SELECT job_id FROM jobs WHERE job_hex = '" +
+                          JobHex(0, 0) + "')"),
             "cancelled");
-  EXPECT_EQ(store_->AppendIterations({JobHex(0, 0), 1, MakeRecords(2, 2)}, kT0).code(), Code::kFenced);
+  EXPECT_EQ(store_->AppendIterations({JobHex(0, 0), 1, MakeRecords(2, 2)}, kT0).code(),
+            Code::kFenced);
   std::vector<ActiveJob> active;
   ASSERT_TRUE(store_->ActiveJobs(&active).ok());
   EXPECT_TRUE(active.empty());
@@ -514,8 +534,9 @@ TEST(ResultsStoreRefusalTest, NonSqliteFileIsRefusedUntouched) {
 TEST(ResultsStoreRefusalTest, ForeignSqliteDatabaseIsRefusedUntouched) {
   TempDir dir;
   const std::string path = dir.File("other.db");
-  ExecRaw(path, "CREATE TABLE accounts(id INTEGER PRIMARY KEY, owner TEXT); "
-                "INSERT INTO accounts VALUES(1, 'alice');");
+  ExecRaw(path,
+          "CREATE TABLE accounts(id INTEGER PRIMARY KEY, owner TEXT); "
+          "INSERT INTO accounts VALUES(1, 'alice');");
   const std::string before = ReadBytes(path);
   std::unique_ptr<ResultsStore> store;
   Status s = ResultsStore::Open(path, StoreOptions(), &store);

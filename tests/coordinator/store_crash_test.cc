@@ -105,7 +105,8 @@ void ExpectConsistent(const std::string& path, int min_iterations) {
   EXPECT_GE(iterations, min_iterations);
   EXPECT_EQ(iterations % kRecordsPerBatch, 0) << "a partial batch survived";
   EXPECT_EQ(QueryInt(path, "SELECT max(iteration) FROM iterations"), iterations);
-  EXPECT_EQ(QueryInt(path, "SELECT count(*) FROM trajectory_costs"), iterations * kCostsPerIteration);
+  EXPECT_EQ(QueryInt(path, "SELECT count(*) FROM trajectory_costs"),
+            iterations * kCostsPerIteration);
   EXPECT_EQ(QueryInt(path, "SELECT count(*) FROM condition_stats"), iterations * 4);
   EXPECT_EQ(QueryInt(path, "SELECT count(*) FROM phase_seconds"), iterations * 3);
   EXPECT_EQ(QueryInt(path, "SELECT count(*) FROM trajectory_distances"),
@@ -125,8 +126,7 @@ TEST(StoreCrashTest, KilledInsideATransactionLeavesNoPartialBatch) {
   const std::string path = dir.File("farm.db");
   PrepareStore(path);
   const int stop_in_batch = 3;
-  const int commits =
-      RunAndKill(path, stop_in_batch, [](char byte, int) { return byte == 'h'; });
+  const int commits = RunAndKill(path, stop_in_batch, [](char byte, int) { return byte == 'h'; });
   ASSERT_EQ(commits, stop_in_batch);
   ExpectConsistent(path, stop_in_batch * kRecordsPerBatch);
   // Exactly the committed batches, none of the 200 iterations of the killed one.
@@ -139,8 +139,8 @@ TEST(StoreCrashTest, KilledAtAnArbitraryMomentKeepsEveryAcknowledgedBatch) {
   const std::string path = dir.File("farm.db");
   PrepareStore(path);
   const int acknowledged = 5;
-  const int commits =
-      RunAndKill(path, -1, [&](char, int commits_so_far) { return commits_so_far >= acknowledged; });
+  const int commits = RunAndKill(
+      path, -1, [&](char, int commits_so_far) { return commits_so_far >= acknowledged; });
   ASSERT_EQ(commits, acknowledged);
   // Everything acknowledged before the kill is there; a batch in flight is all or nothing.
   ExpectConsistent(path, acknowledged * kRecordsPerBatch);

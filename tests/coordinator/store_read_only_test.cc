@@ -42,7 +42,9 @@ class ReadOnlyStoreTest : public ::testing::Test {
     ASSERT_TRUE(writer_->TouchWorker("w1", "host-a", 2, kT0, "v1-abc").ok());
     ASSERT_TRUE(writer_->Grant(JobHex(0, 0), 1, "w1", kT0 + 60'000, kT0 + 1'000).ok());
     BatchOutcome outcome;
-    ASSERT_TRUE(writer_->AppendIterations({JobHex(0, 0), 1, MakeRecords(1, 3)}, kT0 + 2'000, &outcome).ok());
+    ASSERT_TRUE(
+        writer_->AppendIterations({JobHex(0, 0), 1, MakeRecords(1, 3)}, kT0 + 2'000, &outcome)
+            .ok());
   }
   std::unique_ptr<ResultsStore> OpenReader() {
     std::unique_ptr<ResultsStore> reader;
@@ -69,7 +71,8 @@ TEST_F(ReadOnlyStoreTest, ReadsWhileTheWriterWritesAndSeesItsCommits) {
   ASSERT_TRUE(reader->DataVersion(&unchanged).ok());
   EXPECT_EQ(before, unchanged);  // nobody committed in between
   BatchOutcome outcome;
-  ASSERT_TRUE(writer_->AppendIterations({JobHex(0, 0), 1, MakeRecords(4, 4)}, kT0 + 3'000, &outcome).ok());
+  ASSERT_TRUE(
+      writer_->AppendIterations({JobHex(0, 0), 1, MakeRecords(4, 4)}, kT0 + 3'000, &outcome).ok());
   ASSERT_TRUE(reader->DataVersion(&after).ok());
   EXPECT_NE(after, before);
   ASSERT_TRUE(reader->FindJob(JobHex(0, 0), &detail).ok());
@@ -103,7 +106,8 @@ TEST_F(ReadOnlyStoreTest, EveryWriteIsRefusedAndTheFileKeepsItsBytes) {
 
 TEST_F(ReadOnlyStoreTest, RefusesWhatItCannotReadWithoutWriting) {
   std::unique_ptr<ResultsStore> reader;
-  EXPECT_EQ(ResultsStore::Open(dir_.File("absent.db"), ReadOnly(), &reader).code(), Code::kNotFound);
+  EXPECT_EQ(ResultsStore::Open(dir_.File("absent.db"), ReadOnly(), &reader).code(),
+            Code::kNotFound);
   EXPECT_FALSE(std::filesystem::exists(dir_.File("absent.db")));
 
   const std::string empty = dir_.File("empty.db");
@@ -121,11 +125,13 @@ TEST_F(ReadOnlyStoreTest, RefusesWhatItCannotReadWithoutWriting) {
 }
 
 TEST_F(ReadOnlyStoreTest, AttemptsWorkersAndActivity) {
-  ASSERT_TRUE(writer_->Requeue(JobHex(0, 0), 1, AttemptOutcome::kLost, "lease expired", kT0 + 4'000).ok());
+  ASSERT_TRUE(
+      writer_->Requeue(JobHex(0, 0), 1, AttemptOutcome::kLost, "lease expired", kT0 + 4'000).ok());
   ASSERT_TRUE(writer_->TouchWorker("w2", "host-b", 1, kT0 + 4'500, "v2-def").ok());
   ASSERT_TRUE(writer_->Grant(JobHex(0, 0), 2, "w2", kT0 + 70'000, kT0 + 5'000).ok());
   BatchOutcome outcome;
-  ASSERT_TRUE(writer_->AppendIterations({JobHex(0, 0), 2, MakeRecords(1, 2)}, kT0 + 6'000, &outcome).ok());
+  ASSERT_TRUE(
+      writer_->AppendIterations({JobHex(0, 0), 2, MakeRecords(1, 2)}, kT0 + 6'000, &outcome).ok());
   std::unique_ptr<ResultsStore> reader = OpenReader();
   ASSERT_NE(reader, nullptr);
 

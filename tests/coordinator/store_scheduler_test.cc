@@ -38,7 +38,8 @@ constexpr scheduler::TimeMs kLease = 30'000;
 std::vector<scheduler::RestoredJob> ToRestored(const std::vector<store::ActiveJob>& active) {
   std::vector<scheduler::RestoredJob> out;
   for (const store::ActiveJob& j : active) {
-    out.push_back({{j.job_id, {j.position.sweep_seq, j.position.experiment_seq, j.position.seed},
+    out.push_back({{j.job_id,
+                    {j.position.sweep_seq, j.position.experiment_seq, j.position.seed},
                     j.max_attempts},
                    j.state == store::JobState::kRunning ? JobPhase::kRunning : JobPhase::kQueued,
                    j.current_attempt,
@@ -61,14 +62,16 @@ class Farm {
     store::AddSweepResult added;
     ASSERT_TRUE(store_->AddSweep(sweep, clock_.NowMs(), &added).ok());
     for (const store::AddedJob& j : added.added) {
-      scheduler_.Enqueue({j.job_id, {j.position.sweep_seq, j.position.experiment_seq, j.position.seed},
+      scheduler_.Enqueue({j.job_id,
+                          {j.position.sweep_seq, j.position.experiment_seq, j.position.seed},
                           j.max_attempts});
     }
   }
   std::vector<scheduler::Grant> Lease(const std::string& worker, int slots) {
     std::vector<scheduler::Grant> grants = scheduler_.Lease(worker, slots);
     for (const scheduler::Grant& g : grants) {
-      store::Status s = store_->Grant(g.job_id, g.attempt, g.worker, g.lease_deadline_ms, clock_.NowMs());
+      store::Status s =
+          store_->Grant(g.job_id, g.attempt, g.worker, g.lease_deadline_ms, clock_.NowMs());
       EXPECT_TRUE(s.ok()) << s.ToString();
     }
     return grants;
@@ -89,8 +92,8 @@ class Farm {
   void Tick() {
     for (const scheduler::LostLease& l : scheduler_.Expire(clock_.NowMs())) {
       store::Status s = l.phase == JobPhase::kFailed
-                            ? store_->Fail(l.job_id, l.attempt, store::AttemptOutcome::kLost, l.reason,
-                                           clock_.NowMs())
+                            ? store_->Fail(l.job_id, l.attempt, store::AttemptOutcome::kLost,
+                                           l.reason, clock_.NowMs())
                             : store_->Requeue(l.job_id, l.attempt, store::AttemptOutcome::kLost,
                                               l.reason, clock_.NowMs());
       EXPECT_TRUE(s.ok()) << s.ToString();

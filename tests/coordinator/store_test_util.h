@@ -44,13 +44,14 @@ inline std::string ReadBytes(const std::string& path) {
 
 /// A deterministic record: values are simple functions of (iteration, salt) so a reader can check
 /// every field. `trajectories` sample costs, 4 policy, 8 test, 4 conditions, `curves` distance curves.
-inline IterationRecord MakeRecord(int iteration, int salt = 0, int trajectories = 20, int curves = 2,
-                                  int steps = 81) {
+inline IterationRecord MakeRecord(int iteration, int salt = 0, int trajectories = 20,
+                                  int curves = 2, int steps = 81) {
   IterationRecord r;
   r.iteration = iteration;
   r.sampler = iteration % 2 == 0 ? "global" : "sub";
   r.anchor = "sub";
-  for (int i = 0; i < trajectories; ++i) r.sample_cost.push_back(100.0 * iteration + i + 0.25 * salt);
+  for (int i = 0; i < trajectories; ++i)
+    r.sample_cost.push_back(100.0 * iteration + i + 0.25 * salt);
   r.sample_unstable = std::min(iteration % 3, trajectories);
   for (int i = 0; i < 4; ++i) r.policy_cost.push_back(10.0 * iteration + i);
   r.policy_unstable = 1;
@@ -120,7 +121,8 @@ inline SweepSubmission MakeSweep(const std::string& name, int experiments, int s
     x.paper_code = e == 0 ? "E1" : "";
     x.config_text = "experiment: " + x.name;
     x.config_hash = "cfg-" + x.name;
-    for (int seed = 0; seed < seeds; ++seed) x.jobs.push_back({JobHex(e + experiment_offset, seed), seed});
+    for (int seed = 0; seed < seeds; ++seed)
+      x.jobs.push_back({JobHex(e + experiment_offset, seed), seed});
     s.experiments.push_back(std::move(x));
   }
   return s;

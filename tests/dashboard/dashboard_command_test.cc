@@ -43,10 +43,12 @@ class DashboardCommand : public ::testing::Test {
   // The first line of `file` once it is complete (the URL a command prints or writes).
   static std::string FirstLine(const fs::path& file) {
     std::string line;
-    WaitFor([&] {
-      std::ifstream in(file);
-      return std::getline(in, line) && line.rfind("http://", 0) == 0 && line.back() == '/';
-    }, 20'000);
+    WaitFor(
+        [&] {
+          std::ifstream in(file);
+          return std::getline(in, line) && line.rfind("http://", 0) == 0 && line.back() == '/';
+        },
+        20'000);
     return line;
   }
   static nlohmann::json Get(const std::string& url, const std::string& path) {
@@ -91,10 +93,11 @@ TEST_F(DashboardCommand, RefusesWhatItCannotServe) {
                "no such file");
   // `run` checks its --dashboard before it starts anything.
   const fs::path sweep = dir_ / "tiny.yaml";
-  std::ofstream(sweep) << "name: tiny\nseeds: 1\ndefaults:\n  iterations: 1\nexperiments:\n  A: {}\n";
-  expect_usage({"run", sweep.string(), "--db", (dir_ / "tiny.db").string(), "--dashboard",
-                "0.0.0.0:0"},
-               "--dashboard 0.0.0.0:0 is not a loopback address");
+  std::ofstream(sweep)
+      << "name: tiny\nseeds: 1\ndefaults:\n  iterations: 1\nexperiments:\n  A: {}\n";
+  expect_usage(
+      {"run", sweep.string(), "--db", (dir_ / "tiny.db").string(), "--dashboard", "0.0.0.0:0"},
+      "--dashboard 0.0.0.0:0 is not a loopback address");
   expect_usage({"run", sweep.string(), "--db", (dir_ / "tiny.db").string(), "--dashboard", "x"},
                "--dashboard: 'x' is not an address");
   EXPECT_FALSE(fs::exists(dir_ / "tiny.db"));

@@ -71,7 +71,8 @@ figures:
 
 std::string Hex(int experiment, int seed) {
   char buffer[17];
-  std::snprintf(buffer, sizeof buffer, "%08x%08x", 0xd0000000u + experiment, static_cast<unsigned>(seed));
+  std::snprintf(buffer, sizeof buffer, "%08x%08x", 0xd0000000u + experiment,
+                static_cast<unsigned>(seed));
   return buffer;
 }
 
@@ -113,7 +114,8 @@ store::IterationRecord Record(int experiment, int seed, int iteration) {
     curve.kind = store::TrajectoryKind::kSample;
     curve.index = j;
     for (int t = 0; t < 10; ++t) {
-      curve.distances_m.push_back((1.0 + 0.2 * j + 0.1 * seed) * std::exp(-0.2 * t * iteration / 3.0));
+      curve.distances_m.push_back((1.0 + 0.2 * j + 0.1 * seed) *
+                                  std::exp(-0.2 * t * iteration / 3.0));
     }
     r.distances.push_back(std::move(curve));
   }
@@ -202,8 +204,10 @@ class DashboardTest : public ::testing::Test {
     Append(1, 1, 1, 3);
     Grant(1, 2);
     Append(1, 2, 1, 1);
-    ASSERT_TRUE(writer_->Fail(Hex(1, 2), 1, store::AttemptOutcome::kFailed, "NaN in the C-step",
-                              kT0 + 9'000).ok());
+    ASSERT_TRUE(
+        writer_
+            ->Fail(Hex(1, 2), 1, store::AttemptOutcome::kFailed, "NaN in the C-step", kT0 + 9'000)
+            .ok());
   }
   void TearDown() override {
     dashboard_.reset();
@@ -272,7 +276,8 @@ TEST_F(DashboardTest, EveryEndpointAnswers) {
   EXPECT_EQ(page->get_header_value("Content-Type"), "text/html; charset=utf-8");
   EXPECT_NE(page->body.find("<script src=\"/assets/dashboard.js\""), std::string::npos);
   // Served from the binary, with the headers that keep the page to itself.
-  EXPECT_NE(page->get_header_value("Content-Security-Policy").find("default-src 'self'"), std::string::npos);
+  EXPECT_NE(page->get_header_value("Content-Security-Policy").find("default-src 'self'"),
+            std::string::npos);
   EXPECT_EQ(page->get_header_value("X-Content-Type-Options"), "nosniff");
   EXPECT_EQ(page->get_header_value("X-Frame-Options"), "DENY");
   for (const auto& [path, type] : std::vector<std::pair<std::string, std::string>>{
@@ -335,26 +340,32 @@ TEST_F(DashboardTest, EveryEndpointAnswers) {
   EXPECT_EQ(cells["RAND/1"]["iterations"], 6);
   EXPECT_EQ(cells["RAND/1"]["worker"], "w1");
   EXPECT_EQ(cells["RAND/2"]["state"], "failed");
-  EXPECT_NE(cells["RAND/2"]["error"].get<std::string>().find("NaN in the C-step"), std::string::npos);
+  EXPECT_NE(cells["RAND/2"]["error"].get<std::string>().find("NaN in the C-step"),
+            std::string::npos);
   EXPECT_EQ(cells["IDLE/0"]["state"], "queued");
   EXPECT_EQ(cells["CTRL/0"]["job_id"], Hex(0, 0));
 
-  for (const char* metric : {"cost", "policy_cost", "test_cost", "unstable", "policy_unstable",
-                             "test_unstable"}) {
-    const Json curves = GetJson(std::string("/api/curves?sweep=mini&experiment=CTRL&metric=") + metric);
+  for (const char* metric :
+       {"cost", "policy_cost", "test_cost", "unstable", "policy_unstable", "test_unstable"}) {
+    const Json curves =
+        GetJson(std::string("/api/curves?sweep=mini&experiment=CTRL&metric=") + metric);
     EXPECT_EQ(curves["points"].size(), 6u) << metric;
     EXPECT_EQ(curves["jobs"], 3) << metric;
   }
-  const Json distance = GetJson("/api/curves?sweep=mini&experiment=CTRL&metric=distance&iteration=6");
+  const Json distance =
+      GetJson("/api/curves?sweep=mini&experiment=CTRL&metric=distance&iteration=6");
   EXPECT_EQ(distance["points"].size(), 10u);
-  EXPECT_EQ(distance["points"][0]["count"], 18);  // 6 sample curves × 3 seeds; the policy curve is not pooled
+  EXPECT_EQ(distance["points"][0]["count"],
+            18);  // 6 sample curves × 3 seeds; the policy curve is not pooled
 
-  for (const char* kind : {"kind=cost&group=f1", "kind=unstable&group=f2", "kind=distance&group=f2"}) {
+  for (const char* kind :
+       {"kind=cost&group=f1", "kind=unstable&group=f2", "kind=distance&group=f2"}) {
     httplib::Result svg = Get(std::string("/api/figure.svg?sweep=mini&") + kind);
     ASSERT_TRUE(svg);
     EXPECT_EQ(svg->status, 200) << kind << svg->body;
     EXPECT_EQ(svg->get_header_value("Content-Type"), "image/svg+xml");
-    EXPECT_EQ(svg->body.rfind("<svg xmlns=\"http://www.w3.org/2000/svg\" class=\"gps-figure\"", 0), 0u);
+    EXPECT_EQ(svg->body.rfind("<svg xmlns=\"http://www.w3.org/2000/svg\" class=\"gps-figure\"", 0),
+              0u);
     httplib::Result csv = Get(std::string("/api/figure.csv?sweep=mini&") + kind);
     ASSERT_TRUE(csv);
     EXPECT_EQ(csv->status, 200);
@@ -363,7 +374,8 @@ TEST_F(DashboardTest, EveryEndpointAnswers) {
               std::string::npos);
   }
   // The group title is escaped in the figure.
-  EXPECT_NE(Get("/api/figure.svg?sweep=mini&group=f1&kind=cost")->body.find("Cost &lt;&amp;&gt; &quot;quoted&quot;"),
+  EXPECT_NE(Get("/api/figure.svg?sweep=mini&group=f1&kind=cost")
+                ->body.find("Cost &lt;&amp;&gt; &quot;quoted&quot;"),
             std::string::npos);
   // Running jobs included on request: RAND's iteration 1 then pools two seeds, else one.
   const Json done = GetJson("/api/curves?sweep=mini&experiment=RAND&metric=cost");
@@ -391,7 +403,9 @@ TEST_F(DashboardTest, EveryEndpointAnswers) {
   EXPECT_EQ(it2["conditions"][0]["eta"], 4.0);
   EXPECT_EQ(it2["phase_seconds"][0], Json({"sampling", 0.5}));
   EXPECT_TRUE(job["iterations"][0]["actual_improvement"].is_null());  // NaN → null
-  EXPECT_EQ(GetJson("/api/job?id=" + Hex(1, 2))["error"].get<std::string>().find("attempt 1 on w1: failed: NaN"), 0u);
+  EXPECT_EQ(GetJson("/api/job?id=" + Hex(1, 2))["error"].get<std::string>().find(
+                "attempt 1 on w1: failed: NaN"),
+            0u);
 
   const Json workers = GetJson("/api/workers");
   EXPECT_EQ(workers["source"], "store");
@@ -433,7 +447,8 @@ TEST_F(DashboardTest, DashboardNumbersEqualTheReportsForTheSameStore) {
   const auto iterations = ReadCsv(ReadBytes(out / "iterations.csv"));
   ASSERT_GT(iterations.size(), 1u);
   std::map<std::string, int> column;
-  for (std::size_t c = 0; c < iterations[0].size(); ++c) column[iterations[0][c]] = static_cast<int>(c);
+  for (std::size_t c = 0; c < iterations[0].size(); ++c)
+    column[iterations[0][c]] = static_cast<int>(c);
   std::map<std::string, Json> curves;  // by experiment/metric
   int compared = 0;
   for (std::size_t r = 1; r < iterations.size(); ++r) {
@@ -443,7 +458,8 @@ TEST_F(DashboardTest, DashboardNumbersEqualTheReportsForTheSameStore) {
     for (const char* metric : {"cost", "policy_cost", "test_cost", "unstable"}) {
       const std::string key = experiment + "/" + metric;
       if (!curves.count(key)) {
-        curves[key] = GetJson("/api/curves?sweep=mini&experiment=" + experiment + "&metric=" + metric);
+        curves[key] =
+            GetJson("/api/curves?sweep=mini&experiment=" + experiment + "&metric=" + metric);
       }
       const Json* point = nullptr;
       for (const Json& p : curves[key]["points"]) {
@@ -456,13 +472,17 @@ TEST_F(DashboardTest, DashboardNumbersEqualTheReportsForTheSameStore) {
         ExpectSameNumber(row[column["cost_median"]], (*point)["median"], where + " median");
         ExpectSameNumber(row[column["cost_lower"]], (*point)["lower"], where + " lower");
         ExpectSameNumber(row[column["cost_upper"]], (*point)["upper"], where + " upper");
-        ExpectSameNumber(row[column["env_samples_per_run"]], (*point)["env_samples_per_run"], where);
+        ExpectSameNumber(row[column["env_samples_per_run"]], (*point)["env_samples_per_run"],
+                         where);
       } else if (std::string(metric) == "unstable") {
-        EXPECT_EQ(std::to_string((*point)["trajectories"].get<int>()), row[column["samples"]]) << where;
-        EXPECT_EQ(std::to_string((*point)["unstable"].get<int>()), row[column["unstable"]]) << where;
+        EXPECT_EQ(std::to_string((*point)["trajectories"].get<int>()), row[column["samples"]])
+            << where;
+        EXPECT_EQ(std::to_string((*point)["unstable"].get<int>()), row[column["unstable"]])
+            << where;
         ExpectSameNumber(row[column["unstable_percent"]], (*point)["percent"], where);
       } else {
-        const std::string prefix = std::string(metric) == "policy_cost" ? "policy_cost_" : "test_cost_";
+        const std::string prefix =
+            std::string(metric) == "policy_cost" ? "policy_cost_" : "test_cost_";
         for (const char* stat : {"median", "lower", "upper"}) {
           ExpectSameNumber(row[column[prefix + stat]], (*point)[stat], where + " " + stat);
         }
@@ -476,7 +496,8 @@ TEST_F(DashboardTest, DashboardNumbersEqualTheReportsForTheSameStore) {
   const auto distances = ReadCsv(ReadBytes(out / "distances.csv"));
   ASSERT_EQ(distances.size(), 1u + 2 * 2 * 10);
   for (std::size_t r = 1; r < distances.size(); ++r) {
-    const auto& row = distances[r];  // experiment,paper,iteration,time_step,time_s,trajectories,median,lower,upper
+    const auto& row = distances
+        [r];  // experiment,paper,iteration,time_step,time_s,trajectories,median,lower,upper
     const std::string key = row[0] + "/distance/" + row[2];
     if (!curves.count(key)) {
       curves[key] = GetJson("/api/curves?sweep=mini&experiment=" + row[0] +
@@ -496,10 +517,11 @@ TEST_F(DashboardTest, TheStoreFileKeepsItsBytesThroughADashboardSession) {
   const std::string before = ReadBytes(db_);
   Start();
   for (const char* path :
-       {"/", "/api/info", "/api/live", "/api/sweeps", "/api/sweep?name=mini", "/api/matrix?sweep=mini",
-        "/api/curves?sweep=mini&experiment=RAND&metric=cost&runs=all",
-        "/api/figure.svg?sweep=mini&group=f2&kind=distance", "/api/figure.csv?sweep=mini&group=f1&kind=cost",
-        "/api/job?id=d000000100000001", "/api/workers", "/api/nothing", "/api/matrix?sweep=absent"}) {
+       {"/", "/api/info", "/api/live", "/api/sweeps", "/api/sweep?name=mini",
+        "/api/matrix?sweep=mini", "/api/curves?sweep=mini&experiment=RAND&metric=cost&runs=all",
+        "/api/figure.svg?sweep=mini&group=f2&kind=distance",
+        "/api/figure.csv?sweep=mini&group=f1&kind=cost", "/api/job?id=d000000100000001",
+        "/api/workers", "/api/nothing", "/api/matrix?sweep=absent"}) {
     ASSERT_TRUE(Get(path)) << path;
   }
   dashboard_.reset();
@@ -524,7 +546,9 @@ TEST_F(DashboardTest, AnIterationStoredMeanwhileChangesTheRevisionAndTheMatrix) 
   EXPECT_EQ(again->status, 304);
 
   // Iteration 4 of RAND: the done seed only, until the running one reaches it.
-  EXPECT_EQ(GetJson("/api/curves?sweep=mini&experiment=RAND&metric=cost&runs=all")["points"][3]["seeds"], 1);
+  EXPECT_EQ(
+      GetJson("/api/curves?sweep=mini&experiment=RAND&metric=cost&runs=all")["points"][3]["seeds"],
+      1);
   Append(1, 1, 4, 4);  // the coordinator stores RAND seed 1's iteration 4
   EXPECT_NE(GetJson("/api/live")["store_revision"], before["store_revision"]);
   httplib::Result changed = Get("/api/matrix?sweep=mini", {{"If-None-Match", etag}});
@@ -535,7 +559,9 @@ TEST_F(DashboardTest, AnIterationStoredMeanwhileChangesTheRevisionAndTheMatrix) 
       EXPECT_EQ(c["iteration"], 4);
     }
   }
-  EXPECT_EQ(GetJson("/api/curves?sweep=mini&experiment=RAND&metric=cost&runs=all")["points"][3]["seeds"], 2);
+  EXPECT_EQ(
+      GetJson("/api/curves?sweep=mini&experiment=RAND&metric=cost&runs=all")["points"][3]["seeds"],
+      2);
   EXPECT_EQ(GetJson("/api/curves?sweep=mini&experiment=RAND&metric=cost")["points"][3]["seeds"], 1);
 }
 
@@ -558,12 +584,15 @@ TEST_F(DashboardTest, BadRequestsGetClearErrors) {
   expect("/api/curves?sweep=mini&experiment=CTRL&metric=speed", 400, "expected one of");
   expect("/api/curves?sweep=mini&experiment=NOPE&metric=cost", 404, "no experiment 'NOPE'");
   expect("/api/curves?sweep=mini&experiment=CTRL&metric=distance", 400, "needs 'iteration'");
-  expect("/api/curves?sweep=mini&experiment=CTRL&metric=distance&iteration=0", 400, "integer in [1,");
+  expect("/api/curves?sweep=mini&experiment=CTRL&metric=distance&iteration=0", 400,
+         "integer in [1,");
   expect("/api/curves?sweep=mini&experiment=CTRL&metric=distance&iteration=1x", 400, "integer");
   expect("/api/figure.svg?sweep=mini&group=f1&kind=distance", 400, "has no distance figure");
   expect("/api/figure.svg?sweep=mini&group=f9&kind=cost", 404, "no figure group 'f9'");
-  expect("/api/figure.svg?sweep=mini&group=f2&kind=distance&iterations=1,2,3,4,5,6,7", 400, "at most 6");
-  expect("/api/figure.svg?sweep=mini&group=f2&kind=distance&policy=1", 400, "for cost and unstable");
+  expect("/api/figure.svg?sweep=mini&group=f2&kind=distance&iterations=1,2,3,4,5,6,7", 400,
+         "at most 6");
+  expect("/api/figure.svg?sweep=mini&group=f2&kind=distance&policy=1", 400,
+         "for cost and unstable");
   expect("/api/job?id=xyz", 400, "hexadecimal job id");
   expect("/api/job?id=ffffffffffffffff", 404, "no job");
   expect("/api/job?id=" + Hex(0, 0) + "&attempt=7", 404, "no attempt 7");
@@ -716,7 +745,9 @@ TEST_F(DashboardTest, WithATokenEveryRequestMustCarryIt) {
             "gpsfarm_token=" + token + "; Path=/; HttpOnly; SameSite=Strict");
   EXPECT_EQ(Get("/?token=wrong")->status, 401);
   // A token dashboard answers any Host (the token, not the name, is the guard).
-  EXPECT_EQ(Get("/api/info", {{"Host", "farm.example:8080"}, {"Authorization", "Bearer " + token}})->status, 200);
+  EXPECT_EQ(Get("/api/info", {{"Host", "farm.example:8080"}, {"Authorization", "Bearer " + token}})
+                ->status,
+            200);
 }
 
 TEST_F(DashboardTest, InsideACoordinatorTheWorkersAreLive) {
@@ -767,7 +798,8 @@ TEST(HttpAddressTest, ParsesHostAndPortAndKnowsLoopback) {
   EXPECT_FALSE(a.loopback());
   ASSERT_TRUE(ParseHttpAddress("192.168.1.5:8080", &a).ok());
   EXPECT_FALSE(a.loopback());
-  EXPECT_NE(ParseHttpAddress("host:80", &a).message().find("IPv4 address or localhost"), std::string::npos);
+  EXPECT_NE(ParseHttpAddress("host:80", &a).message().find("IPv4 address or localhost"),
+            std::string::npos);
 }
 
 }  // namespace

@@ -8,8 +8,8 @@
 #include <cstdint>
 #include <vector>
 
-#include <Eigen/Core>
 #include <gtest/gtest.h>
+#include <Eigen/Core>
 
 #include "gps/base/random.h"
 #include "gps/dynamics/dynamics_fit.h"

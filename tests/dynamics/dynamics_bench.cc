@@ -3,8 +3,8 @@
 // Prints a table of CPU time (this process, so other load on the machine inflates it less than
 // wall time); not run by ctest.
 
-#include <ctime>
 #include <cstdio>
+#include <ctime>
 #include <vector>
 
 #include "gps/dynamics/dynamics_fit.h"
@@ -80,11 +80,12 @@ int main() {
     }
   }
   const double per = 1.0 / (iterations * M);
-  std::printf("sizes: dX %d dU %d T %d N %d, buffer 10, dynamics GMM K %d (D %d, %d points),\n"
-              "       policy GMM K %d (D %d, %d points)\n",
-              dX, dU, T, N, dyn_priors[0].gmm().num_clusters(), 2 * dX + dU,
-              dyn_priors[0].gmm().num_points(), pol_priors[0].gmm().num_clusters(), dX + dU,
-              pol_priors[0].gmm().num_points());
+  std::printf(
+      "sizes: dX %d dU %d T %d N %d, buffer 10, dynamics GMM K %d (D %d, %d points),\n"
+      "       policy GMM K %d (D %d, %d points)\n",
+      dX, dU, T, N, dyn_priors[0].gmm().num_clusters(), 2 * dX + dU,
+      dyn_priors[0].gmm().num_points(), pol_priors[0].gmm().num_clusters(), dX + dU,
+      pol_priors[0].gmm().num_points());
   std::printf("%-36s %12s\n", "step (per condition)", "CPU [ms]");
   std::printf("%-36s %12.2f  (EM iterations %.1f, pairs evaluated %.3f)\n",
               "dynamics prior GMM refit", dyn_gmm * per, dyn_em_iterations * per,

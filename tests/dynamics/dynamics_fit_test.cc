@@ -3,9 +3,9 @@
 #include <cmath>
 #include <vector>
 
+#include <gtest/gtest.h>
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
-#include <gtest/gtest.h>
 
 #include "gps/base/random.h"
 #include "gps/testing/numdiff.h"
@@ -68,8 +68,8 @@ TEST(DynamicsFitTest, RecoversKnownSystemWithErrorShrinkingLikeOneOverSqrtN) {
       for (int i = 0; i < dX; ++i) {
         for (int j = 0; j < dX + dU; ++j) {
           const double se = std::sqrt(sys.Sigma(i, i) * S_aa_inv(j, j) / N);
-          EXPECT_LE(std::abs(F_err(i, j)), 5.0 * se) << "N " << N << " t " << t << " F(" << i
-                                                     << "," << j << ")";
+          EXPECT_LE(std::abs(F_err(i, j)), 5.0 * se)
+              << "N " << N << " t " << t << " F(" << i << "," << j << ")";
         }
         const double se_f = std::sqrt(sys.Sigma(i, i) * (1.0 + a_mean.dot(S_aa_inv * a_mean)) / N);
         EXPECT_LE(std::abs(f_err(i)), 5.0 * se_f) << "N " << N << " f(" << i << ")";
@@ -77,8 +77,8 @@ TEST(DynamicsFitTest, RecoversKnownSystemWithErrorShrinkingLikeOneOverSqrtN) {
           const double se_S = std::sqrt(
               (sys.Sigma(i, i) * sys.Sigma(j, j) + sys.Sigma(i, j) * sys.Sigma(i, j)) / N);
           const double bias = (dX + dU + 1.0) / N * std::abs(sys.Sigma(i, j));
-          EXPECT_LE(std::abs(Sigma_err(i, j)), 5.0 * se_S + bias) << "N " << N << " Σ(" << i
-                                                                  << "," << j << ")";
+          EXPECT_LE(std::abs(Sigma_err(i, j)), 5.0 * se_S + bias)
+              << "N " << N << " Σ(" << i << "," << j << ")";
         }
       }
       worst_F = std::max(worst_F, F_err.cwiseAbs().maxCoeff());
@@ -227,11 +227,13 @@ TEST(GaussianFitTest, ConditioningMatchesDenseFormula) {
   Eigen::MatrixXd G(D - dA, dA), cond(D - dA, D - dA);
   Eigen::VectorXd g(D - dA);
   EXPECT_EQ(ConditionGaussian(mean, cov, dA, &ws, G, g, &cond), 0);
-  const Eigen::MatrixXd G_dense = cov.bottomLeftCorner(D - dA, dA) * cov.topLeftCorner(dA, dA).inverse();
+  const Eigen::MatrixXd G_dense =
+      cov.bottomLeftCorner(D - dA, dA) * cov.topLeftCorner(dA, dA).inverse();
   EXPECT_TRUE(MatricesNear(G, G_dense, 1e-10));
   EXPECT_TRUE(MatricesNear(g, mean.tail(D - dA) - G_dense * mean.head(dA), 1e-10));
-  EXPECT_TRUE(MatricesNear(cond, cov.bottomRightCorner(D - dA, D - dA) -
-                                     G_dense * cov.topRightCorner(dA, D - dA), 1e-10));
+  EXPECT_TRUE(MatricesNear(
+      cond, cov.bottomRightCorner(D - dA, D - dA) - G_dense * cov.topRightCorner(dA, D - dA),
+      1e-10));
   EXPECT_TRUE(IsSpd(cond));
 }
 

@@ -5,8 +5,8 @@
 #include <numbers>
 #include <vector>
 
-#include <Eigen/Cholesky>
 #include <gtest/gtest.h>
+#include <Eigen/Cholesky>
 
 #include "gps/base/random.h"
 #include "gps/testing/numdiff.h"
@@ -94,9 +94,7 @@ TEST(GmmTest, OptionsValidation) {
 // a 5σ bound; the weights are 300/900 up to the soft assignment of a few boundary points.
 TEST(GmmTest, RecoversKnownThreeComponentMixture) {
   Eigen::MatrixXd true_means(3, 3);
-  true_means << 0.0, 6.0, 0.0,
-                0.0, 0.0, 6.0,
-                0.0, 0.0, 6.0;
+  true_means << 0.0, 6.0, 0.0, 0.0, 0.0, 6.0, 0.0, 0.0, 6.0;
   for (std::uint64_t seed : {1u, 2u, 3u}) {
     RandomStream data_rng(seed, "mixture data");
     const Eigen::MatrixXd points = SampleMixture(true_means, {300, 300, 300}, 1.0, &data_rng);
@@ -136,8 +134,8 @@ TEST(GmmTest, EmObjectiveNeverDecreases) {
       // A few anisotropic blobs so that EM has real work to do.
       Eigen::MatrixXd means = 3.0 * testing::NormalMatrix(&rng, c.D, 5);
       const Eigen::MatrixXd base = SampleMixture(means, std::vector<int>(5, c.N / 5), 1.0, &rng);
-      const Eigen::MatrixXd stretch = Eigen::MatrixXd::Identity(c.D, c.D) +
-                                      0.5 * testing::NormalMatrix(&rng, c.D, c.D);
+      const Eigen::MatrixXd stretch =
+          Eigen::MatrixXd::Identity(c.D, c.D) + 0.5 * testing::NormalMatrix(&rng, c.D, c.D);
       const Eigen::MatrixXd points = stretch * base;
       GmmOptions options;
       options.tolerance = 0.0;  // run all iterations to expose any decrease
@@ -281,8 +279,7 @@ TEST(GmmTest, InferenceMatchesIndependentMixtureMoments) {
 
   // Query set: three points near component 0 and one near component 1 → weights ≈ (3/4, 1/4).
   Eigen::MatrixXd query(2, 4);
-  query << 0.1, -0.2, 0.3, 8.1,
-           0.0, 0.2, -0.1, 0.0;
+  query << 0.1, -0.2, 0.3, 8.1, 0.0, 0.2, -0.1, 0.0;
   gmm.Inference(query, &ws, &prior);
   Eigen::VectorXd w = Eigen::VectorXd::Zero(2);
   for (int m = 0; m < 4; ++m) {
@@ -333,9 +330,9 @@ ReferenceGmm DenseReferenceEm(const Eigen::MatrixXd& Y, ReferenceGmm g, int iter
   const double a = options.reboot_fraction * mean_size;
   const Eigen::VectorXd m0 = Y.rowwise().mean();
   const Eigen::MatrixXd centered = Y.colwise() - m0;
-  const Eigen::MatrixXd Psi = a * centered * centered.transpose() / N +
-                              options.covariance_jitter * mean_size *
-                                  Eigen::MatrixXd::Identity(D, D);
+  const Eigen::MatrixXd Psi =
+      a * centered * centered.transpose() / N +
+      options.covariance_jitter * mean_size * Eigen::MatrixXd::Identity(D, D);
   Eigen::MatrixXd R(N, K);
   auto e_step = [&] {  // fills R, returns J
     Eigen::MatrixXd logp(N, K);
@@ -345,8 +342,8 @@ ReferenceGmm DenseReferenceEm(const Eigen::MatrixXd& Y, ReferenceGmm g, int iter
       const double log_det = std::log(g.sigma[k].determinant());
       for (int n = 0; n < N; ++n) {
         const Eigen::VectorXd d = Y.col(n) - g.mu.col(k);
-        logp(n, k) = std::log(g.pi(k)) - 0.5 * (D * std::log(2.0 * std::numbers::pi) + log_det +
-                                                d.dot(inv * d));
+        logp(n, k) = std::log(g.pi(k)) -
+                     0.5 * (D * std::log(2.0 * std::numbers::pi) + log_det + d.dot(inv * d));
       }
       const Eigen::VectorXd dm = g.mu.col(k) - m0;
       penalty += -0.5 * a * log_det - 0.5 * (Psi * inv).trace() - 0.5 * a * dm.dot(inv * dm);
@@ -402,10 +399,9 @@ TEST(GmmTest, MatchesDenseReferenceEm) {
     Eigen::MatrixXd first, second;
     int K;
   };
-  const std::vector<Case> cases = {
-      {transitions(8, 40), transitions(8, 40), 15},
-      {SampleMixture(blob_means, {50, 50, 50, 50}, 1.0, &rng),
-       SampleMixture(blob_means, {50, 50, 50, 50}, 1.0, &rng), 4}};
+  const std::vector<Case> cases = {{transitions(8, 40), transitions(8, 40), 15},
+                                   {SampleMixture(blob_means, {50, 50, 50, 50}, 1.0, &rng),
+                                    SampleMixture(blob_means, {50, 50, 50, 50}, 1.0, &rng), 4}};
   for (const Case& c : cases) {
     const int D = static_cast<int>(c.first.rows());
     SCOPED_TRACE(::testing::Message() << "D " << D);

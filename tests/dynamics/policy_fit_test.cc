@@ -2,8 +2,8 @@
 
 #include <vector>
 
-#include <Eigen/QR>
 #include <gtest/gtest.h>
+#include <Eigen/QR>
 
 #include "gps/base/random.h"
 #include "gps/testing/numdiff.h"
@@ -132,8 +132,8 @@ TEST(PolicyFitTest, CovarianceIsResidualPlusNetworkCovariance) {
     EXPECT_TRUE(MatricesNear(fit1.k[t], beta.row(dX).transpose(), 1e-6));
     const Eigen::MatrixXd K_ls = beta.topRows(dX).transpose();
     const double epsilon = PolicyFitOptions{}.state_regularization;
-    EXPECT_TRUE(MatricesNear(fit1.cov[t], residual_cov + C1 + epsilon * K_ls * K_ls.transpose(),
-                             1e-12));
+    EXPECT_TRUE(
+        MatricesNear(fit1.cov[t], residual_cov + C1 + epsilon * K_ls * K_ls.transpose(), 1e-12));
     EXPECT_TRUE(MatricesNear(fit2.cov[t] - fit1.cov[t], C2 - C1, 1e-12));
     EXPECT_TRUE(IsSpd(fit1.cov[t]));
     EXPECT_TRUE(IsSpd(fit2.cov[t]));

@@ -5,10 +5,10 @@
 
 #include <cmath>
 
+#include <gtest/gtest.h>
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
 #include <Eigen/Eigenvalues>
-#include <gtest/gtest.h>
 
 #include "gps/base/random.h"
 #include "gps/traj/linear_gaussian.h"

@@ -55,7 +55,9 @@ std::string SweepText(int iterations) {
   return "name: tiny\n"
          "seeds: 2\n"
          "defaults:\n"
-         "  iterations: " + std::to_string(iterations) + "\n"
+         "  iterations: " +
+         std::to_string(iterations) +
+         "\n"
          "  policy.iterations: 50\n"
          "  conditions.training: 2\n"
          "  conditions.held_out: 2\n"
@@ -140,8 +142,10 @@ TEST_F(Run, CompletesATinySweepAndWritesTheStoreAndTheReport) {
 
   // The summary: one row per experiment with both jobs done at the final iteration; the progress
   // line (not a TTY: plain lines) reached the end.
-  EXPECT_NE(log.find("CTRL                     -              2/2     2 "), std::string::npos) << log;
-  EXPECT_NE(log.find("RANDOM                   -              2/2     2 "), std::string::npos) << log;
+  EXPECT_NE(log.find("CTRL                     -              2/2     2 "), std::string::npos)
+      << log;
+  EXPECT_NE(log.find("RANDOM                   -              2/2     2 "), std::string::npos)
+      << log;
   EXPECT_NE(log.find("jobs 4/4 done (0 running) | iterations 8/8"), std::string::npos) << log;
   EXPECT_NE(log.find("report written to tiny-report/index.html"), std::string::npos) << log;
   EXPECT_TRUE(fs::exists(work / "tiny-run.log"));
@@ -149,7 +153,8 @@ TEST_F(Run, CompletesATinySweepAndWritesTheStoreAndTheReport) {
   // Running it again: nothing new, nothing rerun, the same rows, exit 0.
   const std::vector<std::string> before = FinalRows(db);
   ASSERT_EQ(Gpsfarm({"run", "tiny.yaml", "--workers", "2"}, work, "again", &log), 0) << log;
-  EXPECT_NE(log.find("4 jobs (0 new, 4 already done, 0 to run); 0 local workers"), std::string::npos)
+  EXPECT_NE(log.find("4 jobs (0 new, 4 already done, 0 to run); 0 local workers"),
+            std::string::npos)
       << log;
   EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts"), kJobs);
   EXPECT_EQ(FinalRows(db), before);
@@ -170,12 +175,12 @@ TEST_F(Run, InterruptedRunContinuesAndEndsWithTheSameRowsAsAnUndisturbedRun) {
 
   const fs::path work = Workspace("work", kIterations);
   const fs::path db = work / "store.db";
-  const std::vector<std::string> args = {"run", "tiny.yaml", "--workers", "2", "--db", "store.db",
-                                         "--out", "out"};
+  const std::vector<std::string> args = {"run",  "tiny.yaml", "--workers", "2",
+                                         "--db", "store.db",  "--out",     "out"};
   {
     Process run(args, work, dir_ / "interrupted.log");
-    ASSERT_TRUE(WaitFor([&] { return QueryInt(db, "SELECT count(*) FROM iterations") >= 1; },
-                        kTimeoutMs))
+    ASSERT_TRUE(
+        WaitFor([&] { return QueryInt(db, "SELECT count(*) FROM iterations") >= 1; }, kTimeoutMs))
         << run.Log();
     run.Signal(SIGINT);
     EXPECT_EQ(run.Wait(kTimeoutMs), 130) << run.Log();
@@ -188,14 +193,16 @@ TEST_F(Run, InterruptedRunContinuesAndEndsWithTheSameRowsAsAnUndisturbedRun) {
   ASSERT_LT(done_at_interrupt, kJobs) << "the sweep ended before the signal; make the jobs longer";
   // Consistent: every attempt ended as completed or handed back (none left running or lost: the
   // workers gave theirs back before the coordinator stopped), and no job failed.
-  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts WHERE outcome NOT IN ('completed', "
-                         "'handed_back')"),
+  EXPECT_EQ(QueryInt(db,
+                     "SELECT count(*) FROM attempts WHERE outcome NOT IN ('completed', "
+                     "'handed_back')"),
             0);
   EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs WHERE state NOT IN ('done', 'queued')"), 0);
   EXPECT_FALSE(fs::exists(work / "out")) << "no report for an interrupted run";
-  const std::vector<std::string> done_jobs = Query(
-      db, "SELECT j.job_hex, count(a.attempt) FROM jobs j JOIN attempts a ON a.job_id = j.job_id "
-          "WHERE j.state = 'done' GROUP BY j.job_hex ORDER BY 1");
+  const std::vector<std::string> done_jobs =
+      Query(db,
+            "SELECT j.job_hex, count(a.attempt) FROM jobs j JOIN attempts a ON a.job_id = j.job_id "
+            "WHERE j.state = 'done' GROUP BY j.job_hex ORDER BY 1");
   EXPECT_EQ(static_cast<int>(done_jobs.size()), done_at_interrupt);
 
   ASSERT_EQ(Gpsfarm(args, work, "continued", &log), 0) << log;
@@ -205,9 +212,10 @@ TEST_F(Run, InterruptedRunContinuesAndEndsWithTheSameRowsAsAnUndisturbedRun) {
   EXPECT_EQ(DoneJobs(db), kJobs);
   EXPECT_EQ(FinalRows(db), reference);
   // Jobs done before the interruption kept their attempts: none was rerun.
-  const std::vector<std::string> after = Query(
-      db, "SELECT j.job_hex, count(a.attempt) FROM jobs j JOIN attempts a ON a.job_id = j.job_id "
-          "GROUP BY j.job_hex ORDER BY 1");
+  const std::vector<std::string> after =
+      Query(db,
+            "SELECT j.job_hex, count(a.attempt) FROM jobs j JOIN attempts a ON a.job_id = j.job_id "
+            "GROUP BY j.job_hex ORDER BY 1");
   for (const std::string& row : done_jobs) {
     EXPECT_NE(std::find(after.begin(), after.end(), row), after.end()) << row;
   }
@@ -253,9 +261,10 @@ TEST_F(Run, FailedJobsAreListedWithTheirReasonAndTheExitStatusIsNotZero) {
   const fs::path work = dir_ / "work";
   fs::create_directories(work);
   std::string text = SweepText(2);
-  text += "  BROKEN:\n"
-          "    set:\n"
-          "      policy.network.activation: tanh\n";
+  text +=
+      "  BROKEN:\n"
+      "    set:\n"
+      "      policy.network.activation: tanh\n";
   std::ofstream(work / "tiny.yaml") << text;
   std::string log;
   ASSERT_EQ(Gpsfarm({"run", "tiny.yaml", "--workers", "2"}, work, "run", &log), 1) << log;
@@ -264,13 +273,15 @@ TEST_F(Run, FailedJobsAreListedWithTheirReasonAndTheExitStatusIsNotZero) {
   EXPECT_EQ(DoneJobs(db), kJobs);
   EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs WHERE state = 'failed'"), 2);
   EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts WHERE outcome = 'failed'"), 2);
-  EXPECT_NE(log.find("BROKEN                   -              0/2     - "), std::string::npos) << log;
+  EXPECT_NE(log.find("BROKEN                   -              0/2     - "), std::string::npos)
+      << log;
   EXPECT_NE(log.find("FAILED    BROKEN seed 0 (job "), std::string::npos) << log;
   EXPECT_NE(log.find("FAILED    BROKEN seed 1 (job "), std::string::npos) << log;
   EXPECT_NE(log.find("invalid configuration: policy.network.activation"), std::string::npos) << log;
   EXPECT_NE(log.find("2 of 6 jobs did not complete"), std::string::npos) << log;
   // The completed experiments are still summarised and reported.
-  EXPECT_NE(log.find("CTRL                     -              2/2     2 "), std::string::npos) << log;
+  EXPECT_NE(log.find("CTRL                     -              2/2     2 "), std::string::npos)
+      << log;
   EXPECT_TRUE(fs::exists(work / "tiny-report" / "index.html")) << log;
 }
 

@@ -72,7 +72,9 @@ std::vector<std::string> FinalRows(const fs::path& db) { return gps::testing::Fi
 // seconds each.
 std::string SweepText(int seeds, bool both_experiments = true) {
   return "name: farmtest\n"
-         "seeds: " + std::to_string(seeds) + "\n"
+         "seeds: " +
+         std::to_string(seeds) +
+         "\n"
          "defaults:\n"
          "  iterations: 3\n"
          "  policy.iterations: 50\n"
@@ -149,10 +151,10 @@ class Farm : public ::testing::Test {
     const fs::path endpoint_file = dir_ / ("endpoint-" + tag);
     fs::remove(endpoint_file);
     auto p = std::make_unique<Process>(
-        Concat({"coordinator", "--db", db.string(), "--bind", "tcp://127.0.0.1:" + port,
-                "--lease-ms", lease_ms, "--heartbeat-ms", "200", "--endpoint-file",
-                endpoint_file.string()},
-               extra),
+        Concat(
+            {"coordinator", "--db", db.string(), "--bind", "tcp://127.0.0.1:" + port, "--lease-ms",
+             lease_ms, "--heartbeat-ms", "200", "--endpoint-file", endpoint_file.string()},
+            extra),
         dir_ / ("coordinator-" + tag + ".log"));
     EXPECT_TRUE(WaitFor([&] { return fs::exists(endpoint_file); }, 20'000)) << p->Log();
     std::ifstream(endpoint_file) >> *endpoint;
@@ -239,8 +241,9 @@ TEST_F(Farm, TwoWorkersCompleteASweepWithExactlyTheExpectedRows) {
   const fs::path db = dir_ / "farm.db";
   std::string endpoint;
   auto coordinator = StartCoordinator(db, "*", &endpoint, "main");
-  EXPECT_NE(Submit(endpoint, WriteSweep("sweep.yaml", 2), "submit").find("4 new jobs, 0 already exist"),
-            std::string::npos);
+  EXPECT_NE(
+      Submit(endpoint, WriteSweep("sweep.yaml", 2), "submit").find("4 new jobs, 0 already exist"),
+      std::string::npos);
   auto w1 = StartWorker(endpoint, "w1", 1);
   auto w2 = StartWorker(endpoint, "w2", 1);
   ASSERT_TRUE(WaitFor([&] { return DoneJobs(db) == 4; }, 120'000)) << coordinator->Log();
@@ -250,9 +253,10 @@ TEST_F(Farm, TwoWorkersCompleteASweepWithExactlyTheExpectedRows) {
   EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts WHERE outcome = 'completed'"), 4);
   EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts"), 4);
   EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM iterations"), 4 * kIterations);
-  EXPECT_EQ(Query(db, "SELECT job_id, group_concat(iteration) FROM (SELECT job_id, iteration FROM "
-                      "iterations ORDER BY 1, 2) GROUP BY job_id HAVING group_concat(iteration) "
-                      "<> '1,2,3'")
+  EXPECT_EQ(Query(db,
+                  "SELECT job_id, group_concat(iteration) FROM (SELECT job_id, iteration FROM "
+                  "iterations ORDER BY 1, 2) GROUP BY job_id HAVING group_concat(iteration) "
+                  "<> '1,2,3'")
                 .size(),
             0u);
   // Per iteration: M*N = 6 sample, M = 2 policy and 2 test costs; 2 condition rows; one distance
@@ -267,7 +271,8 @@ TEST_F(Farm, TwoWorkersCompleteASweepWithExactlyTheExpectedRows) {
 
   // status reports the finished sweep.
   int status = -1;
-  const std::string text = Client({"status", "--seeds", "--coordinator", endpoint}, &status, "status");
+  const std::string text =
+      Client({"status", "--seeds", "--coordinator", endpoint}, &status, "status");
   EXPECT_EQ(status, 0) << text;
   EXPECT_NE(text.find("CTRL"), std::string::npos) << text;
   EXPECT_NE(text.find("remaining iterations: 0"), std::string::npos) << text;
@@ -304,16 +309,19 @@ TEST_F(Farm, KilledWorkersJobIsReleasedAndCompletesWithTheSameRows) {
 
   EXPECT_GE(running_at_kill, 1);
   // Every attempt the victim held at its death was lost and re-leased to the rescuer.
-  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts WHERE worker = 'victim' AND outcome = 'lost'"),
-            running_at_kill);
+  EXPECT_EQ(
+      QueryInt(db, "SELECT count(*) FROM attempts WHERE worker = 'victim' AND outcome = 'lost'"),
+      running_at_kill);
   EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts WHERE outcome = 'running'"), 0);
-  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs j JOIN attempts a ON a.job_id = j.job_id AND "
-                         "a.attempt = j.current_attempt WHERE a.outcome <> 'completed'"),
+  EXPECT_EQ(QueryInt(db,
+                     "SELECT count(*) FROM jobs j JOIN attempts a ON a.job_id = j.job_id AND "
+                     "a.attempt = j.current_attempt WHERE a.outcome <> 'completed'"),
             0);
   // Completed attempts: exactly 3 iterations per job; the dead attempts' partial rows stay
   // separate (kept for debugging) and are not what the job's curve is made of.
-  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs j JOIN iterations i ON i.job_id = j.job_id AND "
-                         "i.attempt = j.current_attempt"),
+  EXPECT_EQ(QueryInt(db,
+                     "SELECT count(*) FROM jobs j JOIN iterations i ON i.job_id = j.job_id AND "
+                     "i.attempt = j.current_attempt"),
             4 * kIterations);
   EXPECT_EQ(FinalRows(db), reference);
 }
@@ -342,8 +350,9 @@ TEST_F(Farm, CoordinatorKilledAndRestartedCompletesWithTheSameRows) {
   auto restarted = StartCoordinator(db, port, &again, "second");
   EXPECT_EQ(again, endpoint);
   ASSERT_TRUE(WaitFor([&] { return DoneJobs(db) == 4; }, 120'000)) << restarted->Log();
-  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs j JOIN iterations i ON i.job_id = j.job_id AND "
-                         "i.attempt = j.current_attempt"),
+  EXPECT_EQ(QueryInt(db,
+                     "SELECT count(*) FROM jobs j JOIN iterations i ON i.job_id = j.job_id AND "
+                     "i.attempt = j.current_attempt"),
             4 * kIterations);
   EXPECT_EQ(FinalRows(db), reference);
   EXPECT_NE(restarted->Log().find("restored"), std::string::npos);
@@ -355,8 +364,10 @@ TEST_F(Farm, ResubmittingAddsNothingAndANewSeedAddsExactlyItsJobs) {
   std::string endpoint;
   auto coordinator = StartCoordinator(db, "*", &endpoint, "main");
   const fs::path two = WriteSweep("two.yaml", 2);
-  EXPECT_NE(Submit(endpoint, two, "1").find("farmtest: 4 new jobs, 0 already exist"), std::string::npos);
-  EXPECT_NE(Submit(endpoint, two, "2").find("farmtest: 0 new jobs, 4 already exist"), std::string::npos);
+  EXPECT_NE(Submit(endpoint, two, "1").find("farmtest: 4 new jobs, 0 already exist"),
+            std::string::npos);
+  EXPECT_NE(Submit(endpoint, two, "2").find("farmtest: 0 new jobs, 4 already exist"),
+            std::string::npos);
   EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs"), 4);
   const std::string three = Submit(endpoint, WriteSweep("three.yaml", 3), "3");
   EXPECT_NE(three.find("farmtest: 2 new jobs, 4 already exist"), std::string::npos) << three;
@@ -364,9 +375,11 @@ TEST_F(Farm, ResubmittingAddsNothingAndANewSeedAddsExactlyItsJobs) {
   EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs WHERE seed = 2"), 2);
   // A file with an error is refused with the loader's diagnostics and adds nothing.
   const fs::path bad = dir_ / "bad.yaml";
-  std::ofstream(bad) << "name: farmtest\nseeds: 2\nexperiments:\n  X:\n    set:\n      itrations: 3\n";
+  std::ofstream(bad)
+      << "name: farmtest\nseeds: 2\nexperiments:\n  X:\n    set:\n      itrations: 3\n";
   int status = -1;
-  const std::string out = Client({"submit", bad.string(), "--coordinator", endpoint}, &status, "bad");
+  const std::string out =
+      Client({"submit", bad.string(), "--coordinator", endpoint}, &status, "bad");
   EXPECT_EQ(status, 2) << out;
   EXPECT_NE(out.find("itrations"), std::string::npos) << out;
   EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs"), 6);
@@ -437,7 +450,7 @@ TEST_F(Farm, BadMessagesAreRefusedAndLoggedAndTheCoordinatorKeepsServing) {
   EXPECT_TRUE(coordinator->running());
 
   const std::string log = coordinator->Log();
-  EXPECT_NE(log.find("malformed message (") , std::string::npos) << log;
+  EXPECT_NE(log.find("malformed message ("), std::string::npos) << log;
   const std::string version_refused =
       "protocol version " + std::to_string(gps::farm::kProtocolVersion + 1) +
       " refused: this build speaks version " + std::to_string(gps::farm::kProtocolVersion);
@@ -570,9 +583,9 @@ TEST_F(Farm, AllowListIsReloadedOnSighup) {
   fs::copy_file(keys / "client.pub", allow / "client.pub");
   const fs::path db = dir_ / "farm.db";
   std::string endpoint;
-  auto coordinator = StartCoordinator(db, "*", &endpoint, "curve", "3000",
-                                      {"--curve-secret", (keys / "coordinator.key").string(),
-                                       "--allow", allow.string()});
+  auto coordinator = StartCoordinator(
+      db, "*", &endpoint, "curve", "3000",
+      {"--curve-secret", (keys / "coordinator.key").string(), "--allow", allow.string()});
   const fs::path sweep = dir_ / "sweep.yaml";
   std::ofstream(sweep) << SweepText(1, /*both_experiments=*/false);
   int status = -1;
@@ -582,23 +595,23 @@ TEST_F(Farm, AllowListIsReloadedOnSighup) {
   ASSERT_EQ(status, 0) << submitted;
 
   auto worker = StartWorker(endpoint, "late", 1, CurveArgs(keys, "late-worker"));
-  ASSERT_TRUE(WaitFor(
-      [&] { return Contains(coordinator->Log(), "refused CURVE key " + late_key); }, 20'000))
+  ASSERT_TRUE(WaitFor([&] { return Contains(coordinator->Log(), "refused CURVE key " + late_key); },
+                      20'000))
       << coordinator->Log();
   fs::copy_file(keys / "late-worker.pub", allow / "late-worker.pub");
   coordinator->Signal(SIGHUP);
-  EXPECT_TRUE(WaitFor([&] { return Contains(coordinator->Log(), "2 admitted client keys (were 1)"); },
-                      10'000))
+  EXPECT_TRUE(WaitFor(
+      [&] { return Contains(coordinator->Log(), "2 admitted client keys (were 1)"); }, 10'000))
       << coordinator->Log();
-  EXPECT_TRUE(WaitFor([&] { return QueryInt(db, "SELECT count(*) FROM jobs WHERE state = 'done'") == 1; },
-                      120'000))
+  EXPECT_TRUE(WaitFor(
+      [&] { return QueryInt(db, "SELECT count(*) FROM jobs WHERE state = 'done'") == 1; }, 120'000))
       << coordinator->Log() << worker->Log();
 
   // A broken list is not applied: the admitted keys stay.
   std::ofstream(allow / "broken.pub") << "not a key\n";
   coordinator->Signal(SIGHUP);
-  EXPECT_TRUE(WaitFor([&] { return Contains(coordinator->Log(), "not reloaded, keeping the 2"); },
-                      10'000))
+  EXPECT_TRUE(
+      WaitFor([&] { return Contains(coordinator->Log(), "not reloaded, keeping the 2"); }, 10'000))
       << coordinator->Log();
   worker->Signal(SIGTERM);
   EXPECT_EQ(worker->Wait(20'000), 0) << worker->Log();
@@ -624,18 +637,16 @@ TEST_F(Farm, CurveCoordinatorAdmitsOnlyListedWorkersAndClients) {
 
   const fs::path db = dir_ / "farm.db";
   std::string endpoint;
-  auto coordinator =
-      StartCoordinator(db, "*", &endpoint, "curve", "3000",
-                       {"--curve-secret", (keys / "coordinator.key").string(), "--allow",
-                        allow.string()});
+  auto coordinator = StartCoordinator(
+      db, "*", &endpoint, "curve", "3000",
+      {"--curve-secret", (keys / "coordinator.key").string(), "--allow", allow.string()});
   EXPECT_TRUE(Contains(coordinator->Log(), "2 admitted client keys")) << coordinator->Log();
   int status = -1;
   const fs::path sweep = dir_ / "sweep.yaml";
   std::ofstream(sweep) << SweepText(1, /*both_experiments=*/false);
-  const std::string submitted =
-      Client(Concat({"submit", sweep.string(), "--coordinator", endpoint},
-                    CurveArgs(keys, "good-client")),
-             &status, "submit");
+  const std::string submitted = Client(
+      Concat({"submit", sweep.string(), "--coordinator", endpoint}, CurveArgs(keys, "good-client")),
+      &status, "submit");
   ASSERT_EQ(status, 0) << submitted;
   EXPECT_TRUE(Contains(submitted, "1 new jobs")) << submitted;
 
@@ -666,8 +677,7 @@ TEST_F(Farm, CurveCoordinatorAdmitsOnlyListedWorkersAndClients) {
   // the handshake: no reply; they report the failed handshake (libzmq names it as a mechanism
   // mismatch or a broken pipe, whichever it sees first) or, had no event come, the timeout, with
   // what to check either way. The coordinator logs both failures.
-  for (const auto& [tag, args] :
-       std::vector<std::pair<std::string, std::vector<std::string>>>{
+  for (const auto& [tag, args] : std::vector<std::pair<std::string, std::vector<std::string>>>{
            {"no-keys", {}},
            {"wrong-server-key",
             {"--curve-secret", (keys / "good-client.key").string(), "--server-key",
@@ -728,10 +738,10 @@ TEST_F(Farm, CurveWorkerReconnectsToARestartedCoordinator) {
   auto coordinator = StartCoordinator(db, "*", &endpoint, "first", "3000", curve);
   const std::string port = endpoint.substr(endpoint.rfind(':') + 1);
   int status = -1;
-  const std::string submitted = Client(
-      Concat({"submit", WriteSweep("sweep.yaml", 2).string(), "--coordinator", endpoint},
-             CurveArgs(keys, "good-client")),
-      &status, "submit");
+  const std::string submitted =
+      Client(Concat({"submit", WriteSweep("sweep.yaml", 2).string(), "--coordinator", endpoint},
+                    CurveArgs(keys, "good-client")),
+             &status, "submit");
   ASSERT_EQ(status, 0) << submitted;
   auto worker = StartWorker(endpoint, "w", 1, CurveArgs(keys, "good-worker"));
   ASSERT_TRUE(WaitFor([&] { return QueryInt(db, "SELECT count(*) FROM iterations") >= 1; }, 60'000))
@@ -750,8 +760,9 @@ TEST_F(Farm, CurveWorkerReconnectsToARestartedCoordinator) {
   EXPECT_TRUE(Contains(restarted->Log(), "worker w (")) << restarted->Log();
   EXPECT_TRUE(Contains(restarted->Log(), "CURVE key 'worker-key'")) << restarted->Log();
   EXPECT_FALSE(Contains(restarted->Log(), "failed the CURVE handshake")) << restarted->Log();
-  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs j JOIN iterations i ON i.job_id = j.job_id AND "
-                         "i.attempt = j.current_attempt"),
+  EXPECT_EQ(QueryInt(db,
+                     "SELECT count(*) FROM jobs j JOIN iterations i ON i.job_id = j.job_id AND "
+                     "i.attempt = j.current_attempt"),
             4 * kIterations);
   worker->Signal(SIGTERM);
   EXPECT_EQ(worker->Wait(20'000), 0) << worker->Log();
@@ -786,7 +797,6 @@ TEST_F(Farm, KeysCommandWritesAnOwnerOnlySecretAndItsPublicKey) {
   EXPECT_EQ(FirstLine(out / "node7.key"), secret);
 }
 
-
 // Issue 11 (found by the soak test): cancelling a worker's running job frees its slot in the
 // coordinator at once, but the job's thread stops only at the end of its current iteration. The
 // worker used to hand back every job granted to that slot meanwhile ("no free slot") and the
@@ -808,8 +818,9 @@ TEST_F(Farm, CancellingARunningJobDoesNotMakeTheWorkerHandBackTheNextOne) {
   std::string first;
   ASSERT_TRUE(WaitFor(
       [&] {
-        first = QueryText(db, "SELECT j.job_hex FROM jobs j JOIN iterations i ON i.job_id = "
-                              "j.job_id WHERE j.state = 'running' LIMIT 1");
+        first = QueryText(db,
+                          "SELECT j.job_hex FROM jobs j JOIN iterations i ON i.job_id = "
+                          "j.job_id WHERE j.state = 'running' LIMIT 1");
         return !first.empty();
       },
       60'000))

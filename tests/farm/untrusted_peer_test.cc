@@ -52,8 +52,9 @@ const std::string kSweep =
 
 // The sweep file: 1.5 kB, six settings of 50 values, a grid of 1.6e10 points.
 std::string GridBomb() {
-  const char* const keys[] = {"step.adaptation_factor", "iterations", "samples_per_condition",
-                              "conditions.training",    "conditions.held_out", "policy.iterations"};
+  const char* const keys[] = {"step.adaptation_factor", "iterations",
+                              "samples_per_condition",  "conditions.training",
+                              "conditions.held_out",    "policy.iterations"};
   std::string text = "name: bomb\nseeds: 1\nexperiments:\n  A:\n    grid:\n";
   for (int a = 0; a < 6; ++a) {
     text += std::string("      ") + keys[a] + ": [";
@@ -159,9 +160,9 @@ class UntrustedPeers : public ::testing::Test {
     coordinator_ = std::make_unique<gps::testing::ChildProcess>(
         "/bin/sh",
         std::vector<std::string>{"-c", "ulimit -v 4000000 && exec \"$0\" \"$@\"", FARM_NODE,
-                                 "coordinator", "--db", db_.string(), "--bind",
-                                 "tcp://127.0.0.1:*", "--lease-ms", "20000", "--heartbeat-ms",
-                                 "2000", "--endpoint-file", endpoint_file.string()},
+                                 "coordinator", "--db", db_.string(), "--bind", "tcp://127.0.0.1:*",
+                                 "--lease-ms", "20000", "--heartbeat-ms", "2000", "--endpoint-file",
+                                 endpoint_file.string()},
         dir_ / "coordinator.log");
     ASSERT_TRUE(gps::testing::WaitFor([&] { return fs::exists(endpoint_file); }, 20'000))
         << coordinator_->Log();
@@ -263,8 +264,8 @@ TEST_F(UntrustedPeers, AJobFinishedWithoutResultsIsFailedAndRequeuedNotDone) {
   // Claiming the right count changes nothing: it is the store that is checked.
   worker.Send(Finished(second->assign(), kIterations));
   ASSERT_TRUE(worker.Await(IsCancel).has_value()) << coordinator_->Log();
-  ASSERT_TRUE(gps::testing::WaitFor(
-      [&] { return QueryText("SELECT state FROM jobs") == "failed"; }, 10'000))
+  ASSERT_TRUE(gps::testing::WaitFor([&] { return QueryText("SELECT state FROM jobs") == "failed"; },
+                                    10'000))
       << coordinator_->Log();
   EXPECT_EQ(QueryInt("SELECT count(*) FROM jobs WHERE state = 'done'"), 0);
   EXPECT_EQ(QueryInt("SELECT count(*) FROM attempts WHERE outcome = 'failed'"), 2);
@@ -297,8 +298,9 @@ TEST_F(UntrustedPeers, OnlyAttemptsWithEveryIterationConditionAndSampleCompleteA
   const auto gap = worker.Await(IsCancelOrFinishedAck);
   ASSERT_TRUE(gap.has_value());
   ASSERT_TRUE(gap->has_cancel()) << "a job with iteration 2 missing was recorded as done";
-  EXPECT_TRUE(Contains(gap->cancel().reason(), "2 of the 3 iterations stored (iteration 2 is "
-                                               "missing)"))
+  EXPECT_TRUE(Contains(gap->cancel().reason(),
+                       "2 of the 3 iterations stored (iteration 2 is "
+                       "missing)"))
       << gap->cancel().reason();
 
   // Attempt 2: an iteration whose first condition has a sample of the second (M*N costs in all,
@@ -366,7 +368,8 @@ TEST_F(UntrustedPeers, AWorkersNamesAndReasonsAreBoundedBeforeTheyReachTheLogAnd
   for (const std::string& name : {std::string("evil\x1b[2J"), std::string(10'000, 'w')}) {
     ScriptedPeer peer(context_, endpoint_);
     peer.Send(Hello(name));
-    const auto refused = peer.Await([](const Envelope& e) { return e.has_error() || e.has_assign(); });
+    const auto refused =
+        peer.Await([](const Envelope& e) { return e.has_error() || e.has_assign(); });
     ASSERT_TRUE(refused.has_value());
     ASSERT_TRUE(refused->has_error()) << "a worker was admitted under a bad name";
     EXPECT_EQ(refused->error().code(), gps::farm::Error::MALFORMED);
@@ -383,8 +386,8 @@ TEST_F(UntrustedPeers, AWorkersNamesAndReasonsAreBoundedBeforeTheyReachTheLogAnd
   failed.mutable_failed()->set_attempt(assign->assign().attempt());
   failed.mutable_failed()->set_reason("\x1b[31m" + std::string(100'000, 'r'));
   worker.Send(failed);
-  ASSERT_TRUE(gps::testing::WaitFor(
-      [&] { return QueryText("SELECT state FROM jobs") == "failed"; }, 10'000))
+  ASSERT_TRUE(gps::testing::WaitFor([&] { return QueryText("SELECT state FROM jobs") == "failed"; },
+                                    10'000))
       << coordinator_->Log();
   const std::string error = QueryText("SELECT error FROM jobs");
   EXPECT_LT(error.size(), 1'200u);
@@ -399,7 +402,8 @@ TEST_F(UntrustedPeers, AWorkersNamesAndReasonsAreBoundedBeforeTheyReachTheLogAnd
 // out, and every iteration arrives. A scripted coordinator (a ROUTER socket) drives a real worker
 // process running a real, tiny job.
 TEST(ScriptedCoordinator, AWorkerKeepsAtMostEightResultMessagesUnacknowledged) {
-  const fs::path dir = fs::temp_directory_path() / ("scripted_coordinator_" + std::to_string(getpid()));
+  const fs::path dir =
+      fs::temp_directory_path() / ("scripted_coordinator_" + std::to_string(getpid()));
   fs::create_directories(dir);
   constexpr int kLongJob = 200, kWindow = 8 * 16;
   const gps::config::Sweep sweep = gps::config::LoadSweepText(
@@ -413,11 +417,10 @@ TEST(ScriptedCoordinator, AWorkerKeepsAtMostEightResultMessagesUnacknowledged) {
   router.set(zmq::sockopt::linger, 0);
   router.bind("tcp://127.0.0.1:*");
   const std::string endpoint = router.get(zmq::sockopt::last_endpoint);
-  gps::testing::ChildProcess worker(
-      FARM_NODE,
-      {"worker", "--connect", endpoint, "--slots", "1", "--name", "w", "--heartbeat-ms", "200",
-       "--coordinator-timeout-ms", "20000"},
-      dir / "worker.log");
+  gps::testing::ChildProcess worker(FARM_NODE,
+                                    {"worker", "--connect", endpoint, "--slots", "1", "--name", "w",
+                                     "--heartbeat-ms", "200", "--coordinator-timeout-ms", "20000"},
+                                    dir / "worker.log");
 
   std::string worker_id;
   std::set<int> received;

@@ -4,9 +4,9 @@
 
 #include <google/protobuf/descriptor.h>
 
-#include "gps/farm/wire.h"
 #include "gps/config/experiment.h"
 #include "gps/config/sweep.h"
+#include "gps/farm/wire.h"
 #include "gps/results/iteration_result.h"
 #include "gps/server/coordinator.h"
 

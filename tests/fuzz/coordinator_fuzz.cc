@@ -67,7 +67,8 @@ class Harness {
 
   static std::string Peer(int p) { return std::string("peer-") + static_cast<char>('0' + p); }
 
-  void DeliverFrame(const std::string& routing_id, std::size_t frame_count, const std::string& frame) {
+  void DeliverFrame(const std::string& routing_id, std::size_t frame_count,
+                    const std::string& frame) {
     coordinator_->HandleMessage(routing_id, frame_count, frame.data(), frame.size(), "");
     Collect();
   }
@@ -86,7 +87,6 @@ class Harness {
     return it->second[in.ConsumeIntegralInRange<std::size_t>(0, it->second.size() - 1)];
   }
 
-
  private:
   // Every reply must decode; an INTERNAL error means a handler threw.
   void Collect() {
@@ -102,7 +102,8 @@ class Harness {
         std::fprintf(stderr, "a handler threw: %s\n", e.error().message().c_str());
         std::abort();
       }
-      if (e.has_assign()) assigned_[routing_id].push_back({e.assign().job_id(), e.assign().attempt()});
+      if (e.has_assign())
+        assigned_[routing_id].push_back({e.assign().job_id(), e.assign().attempt()});
     }
     outbox_.clear();
   }
@@ -203,10 +204,14 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         std::string job_id;
         int attempt = 0;
         Aim(h, p, in, &job_id, &attempt);
-        if (e.has_results()) e.mutable_results()->set_job_id(job_id), e.mutable_results()->set_attempt(attempt);
-        if (e.has_finished()) e.mutable_finished()->set_job_id(job_id), e.mutable_finished()->set_attempt(attempt);
-        if (e.has_failed()) e.mutable_failed()->set_job_id(job_id), e.mutable_failed()->set_attempt(attempt);
-        if (e.has_hand_back()) e.mutable_hand_back()->set_job_id(job_id), e.mutable_hand_back()->set_attempt(attempt);
+        if (e.has_results())
+          e.mutable_results()->set_job_id(job_id), e.mutable_results()->set_attempt(attempt);
+        if (e.has_finished())
+          e.mutable_finished()->set_job_id(job_id), e.mutable_finished()->set_attempt(attempt);
+        if (e.has_failed())
+          e.mutable_failed()->set_job_id(job_id), e.mutable_failed()->set_attempt(attempt);
+        if (e.has_hand_back())
+          e.mutable_hand_back()->set_job_id(job_id), e.mutable_hand_back()->set_attempt(attempt);
         h.Deliver(peer, e);
         break;
       }
@@ -250,7 +255,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         Aim(h, p, in, &job_id, &attempt);
         results->set_job_id(job_id);
         results->set_attempt(attempt);
-        for (int r = in.ConsumeIntegralInRange(1, 3); r > 0; --r) *results->add_iterations() = Iteration(in);
+        for (int r = in.ConsumeIntegralInRange(1, 3); r > 0; --r)
+          *results->add_iterations() = Iteration(in);
         h.Deliver(peer, e);
         break;
       }
@@ -299,8 +305,10 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         std::string job_id;
         int attempt = 0;
         Aim(h, p, in, &job_id, &attempt);
-        if (in.ConsumeBool()) e.mutable_cancel_request()->set_job_id(job_id);
-        else e.mutable_cancel_request()->set_sweep(in.ConsumeBool() ? "fuzz" : Utf8(in, 8));
+        if (in.ConsumeBool())
+          e.mutable_cancel_request()->set_job_id(job_id);
+        else
+          e.mutable_cancel_request()->set_sweep(in.ConsumeBool() ? "fuzz" : Utf8(in, 8));
         h.Deliver(peer, e);
         break;
       }

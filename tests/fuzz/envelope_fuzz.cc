@@ -19,7 +19,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     }
     const std::string error = gps::farm::EncodeError(decoded.code, decoded.message);
     gps::farm::Envelope reply;
-    if (!gps::farm::Decode(error.data(), error.size(), &reply).ok || !reply.has_error()) std::abort();
+    if (!gps::farm::Decode(error.data(), error.size(), &reply).ok || !reply.has_error())
+      std::abort();
     return 0;
   }
   if (gps::farm::BodyName(envelope).empty()) std::abort();

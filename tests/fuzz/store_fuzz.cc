@@ -118,8 +118,10 @@ bool Same(const std::vector<double>& a, const std::vector<double>& b) {
 const char* Difference(const IterationRecord& a, const IterationRecord& b) {
   if (a.iteration != b.iteration) return "iteration";
   if (a.sampler != b.sampler || a.anchor != b.anchor) return "sampler/anchor";
-  if (!Same(a.sample_cost, b.sample_cost) || a.sample_unstable != b.sample_unstable) return "samples";
-  if (!Same(a.policy_cost, b.policy_cost) || a.policy_unstable != b.policy_unstable) return "policy";
+  if (!Same(a.sample_cost, b.sample_cost) || a.sample_unstable != b.sample_unstable)
+    return "samples";
+  if (!Same(a.policy_cost, b.policy_cost) || a.policy_unstable != b.policy_unstable)
+    return "policy";
   if (!Same(a.test_cost, b.test_cost) || a.test_unstable != b.test_unstable) return "test";
   if (a.demonstration_cost != b.demonstration_cost) return "demonstration_cost";
   if (!Same(a.step_mult, b.step_mult)) return "step_mult";
@@ -132,7 +134,8 @@ const char* Difference(const IterationRecord& a, const IterationRecord& b) {
     const ConditionRecord& x = a.conditions[i];
     const ConditionRecord& y = b.conditions[i];
     if (!Same(x.epsilon, y.epsilon) || !Same(x.eta, y.eta) || !Same(x.kl, y.kl) ||
-        !Same(x.step_mult, y.step_mult) || !Same(x.predicted_improvement, y.predicted_improvement) ||
+        !Same(x.step_mult, y.step_mult) ||
+        !Same(x.predicted_improvement, y.predicted_improvement) ||
         !Same(x.actual_improvement, y.actual_improvement) ||
         !Same(x.predicted_cost, y.predicted_cost)) {
       return "condition values";
@@ -235,7 +238,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     if (!seen) expected.push_back(&r);
   }
   std::sort(expected.begin(), expected.end(),
-            [](const IterationRecord* a, const IterationRecord* b) { return a->iteration < b->iteration; });
+            [](const IterationRecord* a, const IterationRecord* b) {
+              return a->iteration < b->iteration;
+            });
   if (stored.size() != expected.size() || outcome.inserted != static_cast<int>(expected.size())) {
     std::fprintf(stderr, "%zu records accepted, %zu stored, %d inserted\n", expected.size(),
                  stored.size(), outcome.inserted);

@@ -6,8 +6,8 @@
 #include <cstddef>
 #include <cstdint>
 
-#include <Eigen/Core>
 #include <gtest/gtest.h>
+#include <Eigen/Core>
 
 #include "gps/base/random.h"
 #include "gps/policy/global_policy.h"
@@ -40,11 +40,13 @@ TEST(Allocation, CounterSeesEigenAndNewAllocations) {
               EXPECT_EQ(m(0, 0), 0.0);
             }),
             1);
-  EXPECT_GE(AllocationsDuring([] {
-              g_sink = new std::int64_t[static_cast<std::size_t>(gps::testing::internal::g_allocations) + 4];
-              delete[] g_sink;
-            }),
-            1);
+  EXPECT_GE(
+      AllocationsDuring([] {
+        g_sink =
+            new std::int64_t[static_cast<std::size_t>(gps::testing::internal::g_allocations) + 4];
+        delete[] g_sink;
+      }),
+      1);
 }
 
 TEST(Allocation, MinibatchStepAllocatesNothing) {

@@ -4,10 +4,10 @@
 #include <stdexcept>
 #include <string>
 
+#include <gtest/gtest.h>
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
 #include <Eigen/LU>
-#include <gtest/gtest.h>
 
 #include "coordinates.h"
 #include "gps/base/random.h"
@@ -216,12 +216,14 @@ TEST(GlobalPolicy, ConstantCovarianceIsNeverRefittedAndFrozenHoldsWhenAsked) {
   options.covariance = CovarianceMode::kFrozen;
   GlobalPolicy frozen = MakePolicy(options);
   frozen.Fit(p.data, shuffle);
-  const Eigen::MatrixXd diagonal_p = ClosedFormCovariance(p.data.precisions, CovarianceMode::kDiagonal);
+  const Eigen::MatrixXd diagonal_p =
+      ClosedFormCovariance(p.data.precisions, CovarianceMode::kDiagonal);
   EXPECT_TRUE(MatricesNear(frozen.covariance(), diagonal_p, 0.0));
   frozen.Fit(q.data, shuffle, /*refit_covariance=*/false);
   EXPECT_TRUE(MatricesNear(frozen.covariance(), diagonal_p, 0.0));
   frozen.Fit(q.data, shuffle, /*refit_covariance=*/true);
-  const Eigen::MatrixXd diagonal_q = ClosedFormCovariance(q.data.precisions, CovarianceMode::kDiagonal);
+  const Eigen::MatrixXd diagonal_q =
+      ClosedFormCovariance(q.data.precisions, CovarianceMode::kDiagonal);
   EXPECT_FALSE(MatricesNear(diagonal_p, diagonal_q, 1e-9));  // the hold above was observable
   EXPECT_TRUE(MatricesNear(frozen.covariance(), diagonal_q, 0.0));
 }

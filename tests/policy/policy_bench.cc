@@ -2,9 +2,9 @@
 // batch 25, 4 conditions · 5 samples · 80 steps = 1600 rows), and a comparison of the two weight
 // initialisations on a linear target. Prints a table; not run by ctest.
 
+#include <time.h>
 #include <cmath>
 #include <cstdio>
-#include <time.h>
 
 #include <Eigen/Core>
 

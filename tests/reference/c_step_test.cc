@@ -75,7 +75,8 @@ TEST(ReferenceCStepTest, BackwardForwardKlAndCostForGivenEta) {
     options.max_iterations = 1;
     CStepSolver solver(p.T, p.dX, p.dU, options);
     traj::LinearGaussianPolicy policy(p.T, p.dX, p.dU);
-    const traj::CStepSummary summary = solver.Solve(p.dynamics, p.cost, p.anchor, 1e-3, eta, &policy);
+    const traj::CStepSummary summary =
+        solver.Solve(p.dynamics, p.cost, p.anchor, 1e-3, eta, &policy);
     ASSERT_TRUE(summary.IsSolutionUsable());
     EXPECT_EQ(summary.pd_fixes, 0);
     EXPECT_DOUBLE_EQ(summary.eta, ref["eta_out"].get<double>());
@@ -128,7 +129,8 @@ TEST(ReferenceCStepTest, DualSearchMatchesReference) {
     const double epsilon = ref["epsilon"], eta0 = ref["eta0"];
     SCOPED_TRACE(epsilon);
     traj::LinearGaussianPolicy policy(p.T, p.dX, p.dU);
-    const traj::CStepSummary summary = solver.Solve(p.dynamics, p.cost, p.anchor, epsilon, eta0, &policy);
+    const traj::CStepSummary summary =
+        solver.Solve(p.dynamics, p.cost, p.anchor, epsilon, eta0, &policy);
     EXPECT_EQ(summary.status, CStepStatus::kConverged);
     const double eta = ref["eta"], kl = ref["kl"];
     EXPECT_NEAR(summary.eta, eta, kSameArithmetic * eta);
@@ -138,8 +140,9 @@ TEST(ReferenceCStepTest, DualSearchMatchesReference) {
       EXPECT_TRUE(MatricesNear(policy.K[t], expected.K[t], kSameArithmetic));
       EXPECT_TRUE(MatricesNear(policy.cov[t], expected.cov[t], kSameArithmetic));
     }
-    std::printf("[ measured ] dual eps %-6g eta %.6g (ref %.6g)  KL %.6g (ref %.6g), %d iterations\n",
-                epsilon, summary.eta, eta, summary.kl, kl, summary.iterations);
+    std::printf(
+        "[ measured ] dual eps %-6g eta %.6g (ref %.6g)  KL %.6g (ref %.6g), %d iterations\n",
+        epsilon, summary.eta, eta, summary.kl, kl, summary.iterations);
     ReportSteps("dual K_t (eps " + std::to_string(epsilon) + ")", policy.K, expected.K);
   }
 }

@@ -41,7 +41,9 @@ struct Data {
     }
     return s;
   }
-  traj::TrajectorySamples Buffer() const { return Trajectories(0, static_cast<int>(j["buffer_X"].size())); }
+  traj::TrajectorySamples Buffer() const {
+    return Trajectories(0, static_cast<int>(j["buffer_X"].size()));
+  }
   traj::TrajectorySamples Current() const { return Trajectories(j["current_first"], N); }
 
   GmmPriorOptions PriorOptions() const {
@@ -116,7 +118,8 @@ struct FitResult {
 };
 
 FitResult FitWithReferencePrior(const Data& d, double regularization) {
-  DynamicsPriorGmm prior(d.dX, d.dU, d.PriorOptions(), RandomStream(d.j["gmm_seed"].get<std::uint64_t>()));
+  DynamicsPriorGmm prior(d.dX, d.dU, d.PriorOptions(),
+                         RandomStream(d.j["gmm_seed"].get<std::uint64_t>()));
   prior.Update(d.Buffer());  // fills the buffer (x_0 moments) and runs gpsfarm's own EM
   FitResult r;
   r.em_fit = prior.gmm();
@@ -170,7 +173,8 @@ TEST(ReferenceDynamicsTest, RegularisationDiffersOnlyByTheKnownTerm) {
   // rounding at regularization 0 (PerStepFitMatchesReference).
   const Data d;
   const FitResult r = FitWithReferencePrior(d, 1e-6);
-  const std::vector<Eigen::MatrixXd> F = Mats(d.j["reg1e6_Fm"]), cov = Mats(d.j["reg1e6_dyn_covar"]);
+  const std::vector<Eigen::MatrixXd> F = Mats(d.j["reg1e6_Fm"]),
+                                     cov = Mats(d.j["reg1e6_dyn_covar"]);
   for (int t = 0; t + 1 < d.T; ++t) {
     SCOPED_TRACE(t);
     EXPECT_TRUE(MatricesNear(r.dynamics.F[t], F[t], 1e-1));
@@ -249,7 +253,8 @@ TEST(ReferenceDynamicsTest, EmFromTheSameAssignment) {
     const Eigen::MatrixXd identity = Eigen::MatrixXd::Identity(D, D);
     const Eigen::MatrixXd sigma =
         (Nk * (covariances[k] - 1e-6 * identity) + a * (mu - m0) * (mu - m0).transpose() + a * C +
-         options.covariance_jitter * (N / K) * identity) / (Nk + a);
+         options.covariance_jitter * (N / K) * identity) /
+        (Nk + a);
     EXPECT_TRUE(MatricesNear(gmm.means().col(j), mu, kStoppingTolerance));
     EXPECT_TRUE(MatricesNear(gmm.covariances()[j], sigma, kStoppingTolerance));
     EXPECT_NEAR(std::exp(gmm.log_weights()(j)), weights(k), kStoppingTolerance);
@@ -258,10 +263,13 @@ TEST(ReferenceDynamicsTest, EmFromTheSameAssignment) {
     raw_cov_diff = std::max(raw_cov_diff, RelativeDifference(gmm.covariances()[j], covariances[k]));
     weight_diff = std::max(weight_diff, std::abs(std::exp(gmm.log_weights()(j)) - weights(k)));
   }
-  std::printf("[ measured ] EM covariances vs reference fixed point: rel %.3e raw, %.3e after "
-              "the penalty terms\n", raw_cov_diff, cov_diff);
-  std::printf("[ measured ] EM fixed point: means rel %.3e, covariances rel %.3e, masses abs %.3e\n",
-              mean_diff, cov_diff, weight_diff);
+  std::printf(
+      "[ measured ] EM covariances vs reference fixed point: rel %.3e raw, %.3e after "
+      "the penalty terms\n",
+      raw_cov_diff, cov_diff);
+  std::printf(
+      "[ measured ] EM fixed point: means rel %.3e, covariances rel %.3e, masses abs %.3e\n",
+      mean_diff, cov_diff, weight_diff);
 }
 
 }  // namespace

@@ -19,10 +19,10 @@
 
 #include <cstdint>
 #include <cstdio>
-#include <stdexcept>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -58,7 +58,8 @@ void WriteNpy(const std::filesystem::path& path, const std::vector<int>& shape,
     count *= static_cast<std::size_t>(shape[i]);
   }
   if (shape.size() == 1) dims += ",";
-  if (count != data.size()) throw std::runtime_error("WriteNpy: size mismatch for " + path.string());
+  if (count != data.size())
+    throw std::runtime_error("WriteNpy: size mismatch for " + path.string());
   std::string header = "{'descr': '<f8', 'fortran_order': False, 'shape': (" + dims + "), }";
   const std::size_t total = 10 + header.size() + 1;
   header.append((64 - total % 64) % 64, ' ');
@@ -162,8 +163,8 @@ int main(int argc, char** argv) {
       const control::PolicyFunction generating =
           mdgps::SourcePolicy(o.generating, plant, x0[m], T, o.target, seed, m);
       const gps::traj::TrajectorySamples data =
-          mdgps::NoisyRollouts(plant, generating, x0[m], T, o.target, o.pretrain_noise_variance,
-                               R, seed, "pretrain_dynamics", m);
+          mdgps::NoisyRollouts(plant, generating, x0[m], T, o.target, o.pretrain_noise_variance, R,
+                               seed, "pretrain_dynamics", m);
       for (int r = 0; r < R; ++r) {
         AppendRowMajor(data.X[r], &Xd);
         AppendRowMajor(data.U[r], &Ud);
@@ -216,7 +217,7 @@ int main(int argc, char** argv) {
     AppendRowMajor(pi.covariance(), &cov);
     WriteNpy(dir / "cov_pretrained.npy", {kDU, kDU}, cov);
     std::ofstream(dir / "pretrain_loss.txt") << summary.loss_before << " " << summary.loss_after
-                                               << " " << summary.data_loss_after << "\n";
+                                             << " " << summary.data_loss_after << "\n";
   }
 
   // Exploration noise of every sample (SampleCondition's streams).

@@ -76,9 +76,12 @@ TEST(ReferencePolicyFitTest, LinearisationMatchesReference) {
   }
   Report("pol_K t=0 (ref 1e-8 11^T)", run.fit.K[0], K[0]);
   Report("pol_S t=0 (ref 1e-8 11^T)", run.fit.cov[0], S[0]);
-  std::vector<Eigen::MatrixXd> fK(run.fit.K.begin() + 1, run.fit.K.end()), rK(K.begin() + 1, K.end());
-  std::vector<Eigen::MatrixXd> fS(run.fit.cov.begin() + 1, run.fit.cov.end()), rS(S.begin() + 1, S.end());
-  std::vector<Eigen::MatrixXd> fk(run.fit.k.begin() + 1, run.fit.k.end()), rk(k.begin() + 1, k.end());
+  std::vector<Eigen::MatrixXd> fK(run.fit.K.begin() + 1, run.fit.K.end()),
+      rK(K.begin() + 1, K.end());
+  std::vector<Eigen::MatrixXd> fS(run.fit.cov.begin() + 1, run.fit.cov.end()),
+      rS(S.begin() + 1, S.end());
+  std::vector<Eigen::MatrixXd> fk(run.fit.k.begin() + 1, run.fit.k.end()),
+      rk(k.begin() + 1, k.end());
   ReportSteps("pol_K t>=1", fK, rK);
   ReportSteps("pol_k t>=1", fk, rk);
   ReportSteps("pol_S t>=1", fS, rS);

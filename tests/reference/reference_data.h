@@ -6,8 +6,8 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <cstdio>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <string>
 #include <vector>
@@ -40,7 +40,8 @@ inline Eigen::MatrixXd Mat(const Json& j) {
   const auto rows = static_cast<Eigen::Index>(j.size());
   const auto cols = rows == 0 ? 0 : static_cast<Eigen::Index>(j[0].size());
   Eigen::MatrixXd m(rows, cols);
-  for (Eigen::Index r = 0; r < rows; ++r) m.row(r) = Vec(j[static_cast<std::size_t>(r)]).transpose();
+  for (Eigen::Index r = 0; r < rows; ++r)
+    m.row(r) = Vec(j[static_cast<std::size_t>(r)]).transpose();
   return m;
 }
 

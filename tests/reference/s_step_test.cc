@@ -108,7 +108,8 @@ TEST(ReferenceSStepTest, PrecisionWeightedLossForGivenOutputs) {
   policy::Mlp mlp({d.dX, d.dU});
   const Eigen::MatrixXd W = Mat(d.j["linear_W"]);
   const Eigen::VectorXd b = Vec(d.j["linear_b"]);
-  Eigen::Map<Eigen::MatrixXd>(mlp.mutable_parameters().data() + mlp.weight_offset(0), d.dU, d.dX) = W;
+  Eigen::Map<Eigen::MatrixXd>(mlp.mutable_parameters().data() + mlp.weight_offset(0), d.dU, d.dX) =
+      W;
   mlp.mutable_parameters().segment(mlp.bias_offset(0), d.dU) = b;
   const Eigen::MatrixXd inputs = Mat(d.j["normalized_obs"]).transpose();
   policy::LossWorkspace ws = policy::MakeLossWorkspace(mlp, d.rows);
@@ -130,9 +131,10 @@ TEST(ReferenceSStepTest, PrecisionWeightedLossForGivenOutputs) {
   policy::PolicyWorkspace pws = pi.MakeWorkspace(d.rows);
   const double pi_data_loss = pi.DataLoss(data, pws);
   EXPECT_NEAR(pi_data_loss, data_loss, kInverseRoundTrip * data_loss);
-  std::printf("[ measured ] loss %.15g (ref %.15g) rel %.3e; data term %.15g (ref %.15g) rel %.3e\n",
-              loss, total_loss, std::abs(loss / total_loss - 1.0), pi_data_loss, data_loss,
-              std::abs(pi_data_loss / data_loss - 1.0));
+  std::printf(
+      "[ measured ] loss %.15g (ref %.15g) rel %.3e; data term %.15g (ref %.15g) rel %.3e\n", loss,
+      total_loss, std::abs(loss / total_loss - 1.0), pi_data_loss, data_loss,
+      std::abs(pi_data_loss / data_loss - 1.0));
 }
 
 }  // namespace

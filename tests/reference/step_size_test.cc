@@ -71,7 +71,8 @@ TEST(ReferenceStepSizeTest, LaplaceRuleMatchesReference) {
     const double prev_predicted = traj::EstimateCost(Policy(c["sub_policy"]), prev_dynamics, cost);
     const double cur_laplace = traj::EstimateCost(linearization, dynamics, cost);
     EXPECT_NEAR(prev_laplace, c["prev_laplace"].get<double>(), kSameArithmetic * prev_laplace);
-    EXPECT_NEAR(prev_predicted, c["prev_predicted"].get<double>(), kSameArithmetic * prev_predicted);
+    EXPECT_NEAR(prev_predicted, c["prev_predicted"].get<double>(),
+                kSameArithmetic * prev_predicted);
     EXPECT_NEAR(cur_laplace, c["cur_laplace"].get<double>(), kSameArithmetic * cur_laplace);
     std::printf("[ measured ] laplace costs rel diff %.3e %.3e %.3e\n",
                 std::abs(prev_laplace / c["prev_laplace"].get<double>() - 1.0),
@@ -87,7 +88,8 @@ TEST(ReferenceStepSizeTest, LaplaceRuleMatchesReference) {
   ASSERT_GT(factor, 1.0 / options.adaptation_factor);
   for (const Json& c : j["conditions"]) {
     const double expected = c["step_mult_after"];
-    const double got = traj::UpdateStepMultiplier(c["step_mult_before"], predicted, actual, options);
+    const double got =
+        traj::UpdateStepMultiplier(c["step_mult_before"], predicted, actual, options);
     // The factor is a quotient of differences of ~20-unit costs: rounding 1e-14 relative in each
     // cost becomes ~1e-13 in the factor.
     EXPECT_NEAR(got, expected, kSameArithmetic * expected);

@@ -17,7 +17,8 @@ namespace {
 // Counts non-overlapping occurrences of `needle`.
 int Count(const std::string& text, const std::string& needle) {
   int n = 0;
-  for (std::size_t at = text.find(needle); at != std::string::npos; at = text.find(needle, at + 1)) ++n;
+  for (std::size_t at = text.find(needle); at != std::string::npos; at = text.find(needle, at + 1))
+    ++n;
   return n;
 }
 
@@ -81,11 +82,13 @@ TEST(FiguresTest, CostFigureDrawsOneMarkerPerMedianWithItsNumbersInTheTooltip) {
   // The tooltip of A's first point holds its median and band, three significant digits.
   const Band& first = a.iterations.front().sample_cost;
   char text[160];
-  std::snprintf(text, sizeof text, "A (E1), iteration 1 (2 seeds): median %.3g, 68.27 %% band [%.3g, %.3g]",
+  std::snprintf(text, sizeof text,
+                "A (E1), iteration 1 (2 seeds): median %.3g, 68.27 %% band [%.3g, %.3g]",
                 first.median, first.lower, first.upper);
   EXPECT_NE(svg.find(text), std::string::npos) << text;
   // Same numbers, same bytes (the dashboard compares figures by their text).
-  EXPECT_EQ(svg, CostFigureSvg("Cost \"quoted\" <b>", "cost", {{"A (E1)", &a, 0.03}, {"B & <C>", &b, 0.03}}));
+  EXPECT_EQ(svg, CostFigureSvg("Cost \"quoted\" <b>", "cost",
+                               {{"A (E1)", &a, 0.03}, {"B & <C>", &b, 0.03}}));
 }
 
 TEST(FiguresTest, LogAxisLabelsAtLeastThreeTicksAndIgnoresInfinities) {
@@ -95,12 +98,14 @@ TEST(FiguresTest, LogAxisLabelsAtLeastThreeTicksAndIgnoresInfinities) {
     IterationSummary s;
     s.iteration = i;
     s.seeds = 1;
-    s.sample_cost = {0.3 + 0.05 * i, 0.25, i == 2 ? std::numeric_limits<double>::infinity() : 0.5, 4, 0};
+    s.sample_cost = {0.3 + 0.05 * i, 0.25, i == 2 ? std::numeric_limits<double>::infinity() : 0.5,
+                     4, 0};
     narrow.iterations.push_back(s);
   }
   const std::string svg = CostFigureSvg("t", "cost", {{"narrow", &narrow, 0.0}});
   // Within 0.22..0.58 no decade falls: 0.3, 0.4, 0.5 are labelled instead.
-  for (const char* label : {">0.3<", ">0.4<", ">0.5<"}) EXPECT_NE(svg.find(label), std::string::npos) << label;
+  for (const char* label : {">0.3<", ">0.4<", ">0.5<"})
+    EXPECT_NE(svg.find(label), std::string::npos) << label;
   EXPECT_EQ(svg.find("nan"), std::string::npos);
   EXPECT_EQ(svg.find("inf\""), std::string::npos);  // no infinite coordinate
   EXPECT_EQ(RootAttribute(svg, "data-points"), "3");
@@ -139,8 +144,8 @@ TEST(FiguresTest, CsvHoldsExactlyWhatTheFigureDraws) {
   std::getline(cost, line);
   const Band& b = a.iterations.front().sample_cost;
   char expected[200];
-  std::snprintf(expected, sizeof expected, "\"A, \"\"x\"\"\",sample,1,2,10,%.10g,%.10g,%.10g", b.median,
-                b.lower, b.upper);
+  std::snprintf(expected, sizeof expected, "\"A, \"\"x\"\"\",sample,1,2,10,%.10g,%.10g,%.10g",
+                b.median, b.lower, b.upper);
   EXPECT_EQ(line, expected);
   int rows = 0;
   while (std::getline(cost, line)) ++rows;

@@ -14,8 +14,8 @@
 
 #include "gnuplot.h"  // private header of gps::report (FindProgram)
 #include "gps/base/random.h"
-#include "gps/report/figures.h"
 #include "gps/config/sweep.h"
+#include "gps/report/figures.h"
 
 namespace gps::report {
 namespace {
@@ -350,7 +350,8 @@ TEST_F(ReportTest, FiguresAndIndexReferenceEveryFigure) {
   std::string f1_cost = GroupFigureSvg(
       config::FigureKind::kCost, false, input.sweep.figures[0].title, f1_series, {},
       {{"level", 0.5}, {"final:CTRL", summaries[1].iterations.back().sample_cost.median}});
-  f1_cost.erase(f1_cost.find(" xmlns="), std::string(" xmlns=\"http://www.w3.org/2000/svg\"").size());
+  f1_cost.erase(f1_cost.find(" xmlns="),
+                std::string(" xmlns=\"http://www.w3.org/2000/svg\"").size());
   EXPECT_NE(html.find(f1_cost), std::string::npos);
   // The legend names the experiments with their paper codes.
   EXPECT_NE(ReadFile(dir / "figures" / "f1-cost.svg").find("CTRL (E1/E8)"), std::string::npos);
@@ -362,7 +363,8 @@ TEST_F(ReportTest, FiguresAndIndexReferenceEveryFigure) {
   EXPECT_NE(ReadFile(dir / "figures" / "data" / "f1-cost.dat")
                 .find("\n3 " + Number(ctrl.iterations[2].sample_cost.median) + " "),
             std::string::npos);
-  for (const char* csv : {"iterations.csv", "distances.csv", "levels.csv", "snapshot.csv", "tables.md"}) {
+  for (const char* csv :
+       {"iterations.csv", "distances.csv", "levels.csv", "snapshot.csv", "tables.md"}) {
     EXPECT_NE(html.find(std::string("href=\"") + csv + "\""), std::string::npos) << csv;
   }
   // Self-contained: no absolute or remote references.

@@ -4,9 +4,9 @@
 #include <numbers>
 #include <stdexcept>
 
+#include <gtest/gtest.h>
 #include <Eigen/Core>
 #include <Eigen/Geometry>
-#include <gtest/gtest.h>
 
 #include "gps/base/random.h"
 #include "gps/testing/numdiff.h"
@@ -196,8 +196,8 @@ TEST(SimplifiedQuadcopterTest, QuaternionStaysUnitUnderRandomInputs) {
 
 // Torque-free rotation of a rigid body: the inertial angular momentum R I ω is constant, hence so
 // is |I ω| (R is orthogonal), and so is the rotational energy ½ ωᵀ I ω.
-void ExpectTorqueFreeInvariants(const QuadcopterParams& params, const Vector3d& rate0,
-                                int substeps, double tolerance, double inertial_tolerance) {
+void ExpectTorqueFreeInvariants(const QuadcopterParams& params, const Vector3d& rate0, int substeps,
+                                double tolerance, double inertial_tolerance) {
   const SimplifiedQuadcopter plant(params, kDt, substeps);
   const Vector3d& inertia = params.inertia_kgm2;
   State x = StateAtRest(Vector3d::Zero());

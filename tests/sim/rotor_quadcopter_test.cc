@@ -5,9 +5,9 @@
 #include <new>
 #include <stdexcept>
 
+#include <gtest/gtest.h>
 #include <Eigen/Core>
 #include <Eigen/Geometry>
-#include <gtest/gtest.h>
 
 #include "gps/base/random.h"
 #include "gps/sim/quadcopter.h"
@@ -73,7 +73,7 @@ TEST(RotorQuadcopterTest, GeometryIsCrossProductOfArmsAndThrust) {
       const Vector3d r(signs(i, 0) * kParams.arm_x, signs(i, 1) * kParams.arm_y, 0);
       const double alpha = x(kPropRateIndex + i);
       const Vector3d f(0, 0, kParams.k_lift * alpha * std::abs(alpha));
-      moment += r.cross(f);                                                           // eq. D.14
+      moment += r.cross(f);                                                        // eq. D.14
       moment -= torque(i) * Vector3d(0, 0, RotorQuadcopter::SpinDirections()(i));  // eq. D.15
       thrust += f.z();
     }
@@ -232,8 +232,8 @@ TEST(RotorQuadcopterTest, LargeRateStepIsTorqueLimited) {
   // A 300 rad/s step saturates the motor torque: α̇ = (τ_max − k_pd α²)/I_p ≈ 2.25e4 rad/s², so the
   // first 1e-4 s gain ≈ 2.25 rad/s (the drag grows by < 0.5% over it: tolerance 1%).
   const std::vector<double> r = RateStepResponse(300.0, 10);
-  const double rate = (kParams.max_motor_torque -
-                       kParams.k_prop_drag * HoverRate() * HoverRate()) / kParams.prop_inertia;
+  const double rate = (kParams.max_motor_torque - kParams.k_prop_drag * HoverRate() * HoverRate()) /
+                      kParams.prop_inertia;
   EXPECT_NEAR(r.back(), rate * 1e-4, 0.01 * rate * 1e-4);
   const RotorQuadcopter plant;
   const RotorState x = plant.HoverAt(Vector3d::Zero());

@@ -6,9 +6,9 @@
 #include <cmath>
 #include <vector>
 
+#include <gtest/gtest.h>
 #include <Eigen/Core>
 #include <Eigen/Geometry>
-#include <gtest/gtest.h>
 
 #include "gps/control/tilt_controller.h"
 #include "gps/sim/quadcopter.h"
@@ -22,9 +22,9 @@ using Eigen::Vector3d;
 constexpr int kHorizon = 80;  // control periods of 0.03 s: 2.4 s
 
 struct Comparison {
-  double max_position_gap_m = 0;   // max_t ‖p_rotor − p_simplified‖
-  double max_tilt_gap_rad = 0;     // max_t angle between the two body z axes
-  double max_attitude_gap_rad = 0; // max_t full attitude distance (includes yaw)
+  double max_position_gap_m = 0;    // max_t ‖p_rotor − p_simplified‖
+  double max_tilt_gap_rad = 0;      // max_t angle between the two body z axes
+  double max_attitude_gap_rad = 0;  // max_t full attitude distance (includes yaw)
   double final_position_gap_m = 0;
   double final_distance_simplified_m = 0;
   double final_distance_rotor_m = 0;

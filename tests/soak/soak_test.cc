@@ -26,8 +26,8 @@
 #include <cstring>
 #include <deque>
 #include <filesystem>
-#include <functional>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <memory>
 #include <random>
@@ -151,8 +151,10 @@ class Soak : public ::testing::Test {
       if (HasFailure()) fs::copy(store_dir_, dir_ / "store-copy", fs::copy_options::recursive);
       umount2(store_dir_.c_str(), MNT_DETACH);
     }
-    if (!HasFailure() && std::getenv("GPS_SOAK_KEEP") == nullptr) fs::remove_all(dir_);
-    else std::printf("soak: working directory kept: %s\n", dir_.c_str());
+    if (!HasFailure() && std::getenv("GPS_SOAK_KEEP") == nullptr)
+      fs::remove_all(dir_);
+    else
+      std::printf("soak: working directory kept: %s\n", dir_.c_str());
   }
 
   long NowMs() const {
@@ -162,7 +164,8 @@ class Soak : public ::testing::Test {
 
   // ---- processes ------------------------------------------------------------------------------
 
-  std::unique_ptr<ChildProcess> Spawn(const std::vector<std::string>& args, const std::string& log) {
+  std::unique_ptr<ChildProcess> Spawn(const std::vector<std::string>& args,
+                                      const std::string& log) {
     return std::make_unique<ChildProcess>(GPSFARM_BINARY, args, dir_ / "logs" / log);
   }
 
@@ -267,8 +270,8 @@ class Soak : public ::testing::Test {
 
   struct ClientOp {
     std::vector<std::string> args;
-    std::string what;     // for messages
-    int round = -1;       // the round a submit adds
+    std::string what;  // for messages
+    int round = -1;    // the round a submit adds
     int tries = 0;
     long not_before_ms = 0;
     bool cancel = false;
@@ -367,7 +370,8 @@ class Soak : public ::testing::Test {
     op.cancel = true;
     if (Uniform(0, 2) == 0) {
       const auto& jobs = rounds_[r].jobs;
-      const std::string job = jobs[static_cast<std::size_t>(Uniform(0, static_cast<long>(jobs.size()) - 1))].job_id;
+      const std::string job =
+          jobs[static_cast<std::size_t>(Uniform(0, static_cast<long>(jobs.size()) - 1))].job_id;
       cancelled_jobs_.insert(job);
       op.args = {"cancel", "--job", job};
       op.what = "cancel job " + job;
@@ -381,7 +385,8 @@ class Soak : public ::testing::Test {
 
   int ActiveJobs(const fs::path& db) {
     return gps::testing::QueryStoreInt(
-        db, "SELECT count(*) FROM jobs WHERE state IN ('queued', 'running')", MissingStore::kNoRows);
+        db, "SELECT count(*) FROM jobs WHERE state IN ('queued', 'running')",
+        MissingStore::kNoRows);
   }
 
   // ---- one disturbance ------------------------------------------------------------------------
@@ -425,7 +430,8 @@ class Soak : public ::testing::Test {
   // iterations 1..K stored once.
   void CheckFinalStore(std::map<std::string, std::set<std::uint64_t>>* done_seeds_by_variant) {
     std::map<std::string, std::string> state_by_job;
-    for (const std::string& row : gps::testing::QueryStore(db_, "SELECT job_hex, state FROM jobs")) {
+    for (const std::string& row :
+         gps::testing::QueryStore(db_, "SELECT job_hex, state FROM jobs")) {
       const auto bar = row.find('|');
       state_by_job[row.substr(0, bar)] = row.substr(bar + 1);
     }
@@ -440,9 +446,11 @@ class Soak : public ::testing::Test {
     std::set<std::string> cancellable = cancelled_jobs_;
     for (const std::string& sweep : cancelled_sweeps_) {
       for (const std::string& job : gps::testing::QueryStore(
-               db_, "SELECT j.job_hex FROM sweeps s JOIN experiments e ON e.sweep_id = s.sweep_id "
-                    "JOIN experiment_jobs x ON x.experiment_id = e.experiment_id JOIN jobs j ON "
-                    "j.job_id = x.job_id WHERE s.name = '" + sweep + "'")) {
+               db_,
+               "SELECT j.job_hex FROM sweeps s JOIN experiments e ON e.sweep_id = s.sweep_id "
+               "JOIN experiment_jobs x ON x.experiment_id = e.experiment_id JOIN jobs j ON "
+               "j.job_id = x.job_id WHERE s.name = '" +
+                   sweep + "'")) {
         cancellable.insert(job);
       }
     }
@@ -455,12 +463,13 @@ class Soak : public ::testing::Test {
       }
     }
     for (const std::string& row : gps::testing::QueryStore(
-             db_, "SELECT j.job_hex, j.current_attempt, (SELECT group_concat(a.attempt) FROM "
-                  "attempts a WHERE a.job_id = j.job_id AND a.outcome = 'completed'), (SELECT "
-                  "group_concat(iteration) FROM (SELECT iteration FROM iterations i WHERE "
-                  "i.job_id = j.job_id AND i.attempt = j.current_attempt ORDER BY 1)), (SELECT "
-                  "count(*) FROM attempts a WHERE a.job_id = j.job_id) FROM jobs j WHERE j.state "
-                  "= 'done'")) {
+             db_,
+             "SELECT j.job_hex, j.current_attempt, (SELECT group_concat(a.attempt) FROM "
+             "attempts a WHERE a.job_id = j.job_id AND a.outcome = 'completed'), (SELECT "
+             "group_concat(iteration) FROM (SELECT iteration FROM iterations i WHERE "
+             "i.job_id = j.job_id AND i.attempt = j.current_attempt ORDER BY 1)), (SELECT "
+             "count(*) FROM attempts a WHERE a.job_id = j.job_id) FROM jobs j WHERE j.state "
+             "= 'done'")) {
       // job | current attempt | completed attempts | stored iterations | attempts in all
       const std::vector<std::string> f = Split(row);
       ASSERT_EQ(f.size(), 5u) << row;
@@ -497,7 +506,8 @@ class Soak : public ::testing::Test {
       const std::vector<int> seeds(it->second.begin(), it->second.end());
       expected_jobs += static_cast<int>(seeds.size());
       const fs::path file = dir_ / "sweeps" / ("reference-" + kVariants[v].first + ".yaml");
-      std::ofstream(file) << SweepText("reference-" + kVariants[v].first, {static_cast<int>(v)}, seeds);
+      std::ofstream(file) << SweepText("reference-" + kVariants[v].first, {static_cast<int>(v)},
+                                       seeds);
       auto client = Spawn({"submit", file.string(), "--coordinator", endpoint_},
                           "client-reference-" + kVariants[v].first + ".log");
       EXPECT_EQ(client->Wait(30'000), 0) << client->Log();
@@ -505,8 +515,8 @@ class Soak : public ::testing::Test {
     const auto done_jobs = [&db] {
       return gps::testing::QueryStoreInt(db, "SELECT count(*) FROM jobs WHERE state = 'done'");
     };
-    EXPECT_TRUE(WaitWhileProgressing([&] { return done_jobs() == expected_jobs; }, done_jobs,
-                                     120'000))
+    EXPECT_TRUE(
+        WaitWhileProgressing([&] { return done_jobs() == expected_jobs; }, done_jobs, 120'000))
         << "the reference run completed no job for 2 minutes\n"
         << coordinator_->Log();
     coordinator_->Signal(SIGTERM);
@@ -587,8 +597,8 @@ TEST_F(Soak, KillsRestartsCancelsAndAFullDiskLeaveTheStoreEqualToAnUndisturbedRu
       },
       open_work, 120'000);
   ASSERT_TRUE(settled) << "the farm made no progress for 2 minutes after the soak; "
-                       << ActiveJobs(db_) << " jobs active, " << queued_ops_.size() + clients_.size()
-                       << " client requests open";
+                       << ActiveJobs(db_) << " jobs active, "
+                       << queued_ops_.size() + clients_.size() << " client requests open";
   coordinator_->Signal(SIGTERM);
   EXPECT_EQ(coordinator_->Wait(10'000), 0) << coordinator_->Log();
   coordinator_.reset();
@@ -622,8 +632,9 @@ TEST_F(Soak, KillsRestartsCancelsAndAFullDiskLeaveTheStoreEqualToAnUndisturbedRu
       "%d client retries:%s); %d jobs checked done (%ld attempts) and %d cancelled; %zu stored "
       "rows equal the undisturbed run's\n",
       seconds_, worker_kills_, coordinator_kills_, coordinator_refused_full_disk_,
-      full_disk_phases_, full_disk_lines, rounds_.size(), submits_ok_, resubmits_, cancels_ok_, client_retries_,
-      failures.str().c_str(), jobs_done_, attempts_, jobs_cancelled_, soak_rows.size());
+      full_disk_phases_, full_disk_lines, rounds_.size(), submits_ok_, resubmits_, cancels_ok_,
+      client_retries_, failures.str().c_str(), jobs_done_, attempts_, jobs_cancelled_,
+      soak_rows.size());
 }
 
 }  // namespace

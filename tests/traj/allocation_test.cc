@@ -11,8 +11,10 @@
 #include "gps/traj/lqr.h"
 #include "gps/traj/marginals.h"
 #include "gps/traj/policy_kl.h"
-#include "gps/testing/allocation_counter.h"
 #include "traj_test_problems.h"
+
+// After Eigen: it replaces the allocation functions Eigen's headers declare.
+#include "gps/testing/allocation_counter.h"
 
 namespace gps::traj {
 namespace {

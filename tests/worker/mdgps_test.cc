@@ -62,7 +62,8 @@ TEST(FromConfigTest, DefaultConfigGivesSpecDefaults) {
   // The settled readings (docs/reproduction.md): smooth demonstrator gains, smoothed squiggly
   // noise, pi_theta's covariance held from iteration 10, the reference's step rule and its start
   // of a vanilla run.
-  EXPECT_EQ(o.sub_policy_source.spec.gains.K_omega.z(), control::ControllerGains::Smooth().K_omega.z());
+  EXPECT_EQ(o.sub_policy_source.spec.gains.K_omega.z(),
+            control::ControllerGains::Smooth().K_omega.z());
   EXPECT_EQ(o.sub_policy_source.spec.squiggly, control::SquigglyNoise::kSmoothed);
   EXPECT_DOUBLE_EQ(o.sub_policy_source.spec.squiggly_std, 0.1);
   EXPECT_EQ(o.policy.covariance, policy::CovarianceMode::kFrozen);
@@ -117,7 +118,8 @@ void ExpectIdentical(const IterationReport& a, const IterationReport& b) {
     const ConditionReport& x = a.conditions[m];
     const ConditionReport& y = b.conditions[m];
     ASSERT_EQ(x.sample_costs.size(), y.sample_costs.size());
-    for (size_t n = 0; n < x.sample_costs.size(); ++n) EXPECT_TRUE(Same(x.sample_costs[n], y.sample_costs[n]));
+    for (size_t n = 0; n < x.sample_costs.size(); ++n)
+      EXPECT_TRUE(Same(x.sample_costs[n], y.sample_costs[n]));
     EXPECT_EQ(x.sample_unstable, y.sample_unstable);
     EXPECT_TRUE(Same(x.sample_distances, y.sample_distances));
     EXPECT_TRUE(Same(x.step_mult, y.step_mult));
@@ -171,7 +173,8 @@ TEST(MdgpsRunTest, RqCtrlFiveIterationsStaysStableAndLowersMedianCost) {
     ExpectReportShape(r, o);
     EXPECT_EQ(r.unstable_count, 0) << "iteration " << r.iteration;
     EXPECT_EQ(r.sampler, SamplerKind::kSubPolicy);
-    EXPECT_EQ(r.anchor, r.iteration <= 4 ? AnchorKind::kPreviousSubPolicy : AnchorKind::kGlobalPolicy);
+    EXPECT_EQ(r.anchor,
+              r.iteration <= 4 ? AnchorKind::kPreviousSubPolicy : AnchorKind::kGlobalPolicy);
     EXPECT_TRUE(r.s_step);
     EXPECT_TRUE(std::isfinite(r.s_step_loss_before) && std::isfinite(r.s_step_loss_after));
     for (const ConditionReport& c : r.conditions) {
@@ -226,7 +229,8 @@ TEST(MdgpsRunTest, SameSeedGivesBitIdenticalReports) {
   one.iterations = 1;
   const std::vector<IterationReport> other = RunAll(one, 8, &other_status);
   ASSERT_EQ(other.size(), 1u);
-  EXPECT_FALSE(Same(other[0].conditions[0].sample_distances, first[0].conditions[0].sample_distances));
+  EXPECT_FALSE(
+      Same(other[0].conditions[0].sample_distances, first[0].conditions[0].sample_distances));
 }
 
 // A short, cheap run: 2 conditions, 20 S-step iterations.

@@ -123,8 +123,8 @@ TEST(SampleConditionTest, NoiseFreeHoverStaysAtTarget) {
   LinearGaussianSampler sampler(policy);
   RolloutSpec spec;
   spec.noisy = false;
-  const SampleBatch batch =
-      SampleCondition(plant, sampler, sim::StateAtRest(Eigen::Vector3d::Zero()), 2, spec, 1, "s", 1, 0);
+  const SampleBatch batch = SampleCondition(
+      plant, sampler, sim::StateAtRest(Eigen::Vector3d::Zero()), 2, spec, 1, "s", 1, 0);
   EXPECT_LT(batch.cost.maxCoeff(), 1e-20);
   EXPECT_EQ(batch.UnstableCount(), 0);
   EXPECT_TRUE(BitwiseEqual(batch.trajectories.X[0], batch.trajectories.X[1]));
@@ -138,14 +138,14 @@ TEST(SampleConditionTest, RecordsDistancesCostsAndUnstableFlag) {
   spec.T = 10;
   spec.noisy = false;
   spec.target = Eigen::Vector3d(1.0, 0.0, 0.0);
-  const SampleBatch near =
-      SampleCondition(plant, sampler, sim::StateAtRest(Eigen::Vector3d(1.0, 2.0, 0.0)), 1, spec, 1, "s", 1, 0);
+  const SampleBatch near = SampleCondition(
+      plant, sampler, sim::StateAtRest(Eigen::Vector3d(1.0, 2.0, 0.0)), 1, spec, 1, "s", 1, 0);
   EXPECT_NEAR(near.distance(0, 0), 2.0, 1e-15);
   EXPECT_NEAR(near.cost(0, 0), 4.0 / 3.0, 1e-15);
   EXPECT_NEAR(near.MeanCost(0), 4.0 / 3.0, 1e-9);
   EXPECT_FALSE(near.unstable[0]);
-  const SampleBatch far =
-      SampleCondition(plant, sampler, sim::StateAtRest(Eigen::Vector3d(7.5, 0.0, 0.0)), 1, spec, 1, "s", 1, 0);
+  const SampleBatch far = SampleCondition(
+      plant, sampler, sim::StateAtRest(Eigen::Vector3d(7.5, 0.0, 0.0)), 1, spec, 1, "s", 1, 0);
   EXPECT_TRUE(far.unstable[0]);
   EXPECT_EQ(far.UnstableCount(), 1);
 }
@@ -163,8 +163,10 @@ TEST(SampleConditionTest, EachSampleDependsOnlyOnItsStreamName) {
     EXPECT_TRUE(BitwiseEqual(a.trajectories.X[n], b.trajectories.X[n]));
   }
   EXPECT_FALSE(BitwiseEqual(a.trajectories.U[0], a.trajectories.U[1]));
-  const SampleBatch other_iteration = SampleCondition(plant, sampler, x0, 1, spec, 42, "sample", 3, 1);
-  const SampleBatch other_condition = SampleCondition(plant, sampler, x0, 1, spec, 42, "sample", 2, 0);
+  const SampleBatch other_iteration =
+      SampleCondition(plant, sampler, x0, 1, spec, 42, "sample", 3, 1);
+  const SampleBatch other_condition =
+      SampleCondition(plant, sampler, x0, 1, spec, 42, "sample", 2, 0);
   const SampleBatch other_seed = SampleCondition(plant, sampler, x0, 1, spec, 43, "sample", 2, 1);
   EXPECT_FALSE(BitwiseEqual(a.trajectories.U[0], other_iteration.trajectories.U[0]));
   EXPECT_FALSE(BitwiseEqual(a.trajectories.U[0], other_condition.trajectories.U[0]));
@@ -184,13 +186,13 @@ TEST(SampleConditionTest, WhiteNoiseActionsHavePolicyCovariance) {
   LinearGaussianSampler sampler(policy);
   RolloutSpec spec;
   spec.noise.smooth = false;
-  const SampleBatch batch =
-      SampleCondition(plant, sampler, sim::StateAtRest(Eigen::Vector3d::Zero()), 400, spec, 9, "mc", 1, 0);
+  const SampleBatch batch = SampleCondition(
+      plant, sampler, sim::StateAtRest(Eigen::Vector3d::Zero()), 400, spec, 9, "mc", 1, 0);
   Eigen::Matrix4d scatter = Eigen::Matrix4d::Zero();
   for (int n = 0; n < 400; ++n) {
     for (int t = 0; t < 80; ++t) {
-      const Eigen::Vector4d e = (batch.trajectories.U[n].row(t).transpose() - policy.k[t])
-                                    .cwiseQuotient(scale);
+      const Eigen::Vector4d e =
+          (batch.trajectories.U[n].row(t).transpose() - policy.k[t]).cwiseQuotient(scale);
       scatter += e * e.transpose();
     }
   }

@@ -101,11 +101,16 @@ std::string Excerpt(std::string_view text, std::size_t max_chars) {
     }
     const std::uint32_t c = d.code_point;
     if (c < 0x20 || c == 0x7F || (c >= 0x80 && c < 0xA0)) {  // a control character
-      if (c == '\n') out += "\\n";
-      else if (c == '\t') out += "\\t";
-      else if (c == '\r') out += "\\r";
-      else if (c < 0x80) out += "\\x" + Hex(c, 2);
-      else out += "\\u" + Hex(c, 4);
+      if (c == '\n')
+        out += "\\n";
+      else if (c == '\t')
+        out += "\\t";
+      else if (c == '\r')
+        out += "\\r";
+      else if (c < 0x80)
+        out += "\\x" + Hex(c, 2);
+      else
+        out += "\\u" + Hex(c, 4);
       i += d.length;
       continue;
     }

@@ -68,7 +68,8 @@ void FillDefaults(pb::Message* message, const pb::Message* hint) {
     const pb::FieldDescriptor* f = d->field(i);
     std::unique_ptr<pb::Message> parsed;
     const pb::Message* field_hint = nullptr;
-    if (hint != nullptr && (f->is_repeated() ? r->FieldSize(*hint, f) > 0 : r->HasField(*hint, f))) {
+    if (hint != nullptr &&
+        (f->is_repeated() ? r->FieldSize(*hint, f) > 0 : r->HasField(*hint, f))) {
       field_hint = hint;
     } else if ((parsed = ParseFieldDefault(*message, f))) {
       field_hint = parsed.get();
@@ -83,8 +84,7 @@ void FillDefaults(pb::Message* message, const pb::Message* hint) {
             case pb::FieldDescriptor::CPPTYPE_DOUBLE:
               r->AddDouble(message, f, r->GetRepeatedDouble(*field_hint, f, k));
               break;
-            default:
-              GPS_DEMAND(false && "repeated field type without default support");
+            default: GPS_DEMAND(false && "repeated field type without default support");
           }
         }
       }
@@ -116,17 +116,12 @@ void FillDefaults(pb::Message* message, const pb::Message* hint) {
       case pb::FieldDescriptor::CPPTYPE_FLOAT:
         r->SetFloat(message, f, r->GetFloat(source, f));
         break;
-      case pb::FieldDescriptor::CPPTYPE_BOOL:
-        r->SetBool(message, f, r->GetBool(source, f));
-        break;
-      case pb::FieldDescriptor::CPPTYPE_ENUM:
-        r->SetEnum(message, f, r->GetEnum(source, f));
-        break;
+      case pb::FieldDescriptor::CPPTYPE_BOOL: r->SetBool(message, f, r->GetBool(source, f)); break;
+      case pb::FieldDescriptor::CPPTYPE_ENUM: r->SetEnum(message, f, r->GetEnum(source, f)); break;
       case pb::FieldDescriptor::CPPTYPE_STRING:
         r->SetString(message, f, r->GetString(source, f));
         break;
-      case pb::FieldDescriptor::CPPTYPE_MESSAGE:
-        break;
+      case pb::FieldDescriptor::CPPTYPE_MESSAGE: break;
     }
   }
 }
@@ -149,8 +144,9 @@ void AppendResolved(const pb::Message& message, int indent, std::string* out) {
   const std::string pad(static_cast<std::size_t>(indent), ' ');
   for (int i = 0; i < d->field_count(); ++i) {
     const pb::FieldDescriptor* f = d->field(i);
-    const std::string help =
-        f->options().HasExtension(gps::config::help) ? f->options().GetExtension(gps::config::help) : "";
+    const std::string help = f->options().HasExtension(gps::config::help)
+                                 ? f->options().GetExtension(gps::config::help)
+                                 : "";
     if (f->cpp_type() == pb::FieldDescriptor::CPPTYPE_MESSAGE && !f->is_repeated()) {
       *out += pad + f->name() + ":" + (help.empty() ? "" : "  # " + help) + "\n";
       AppendResolved(message.GetReflection()->GetMessage(message, f), indent + 2, out);
@@ -199,8 +195,8 @@ std::string JobId(const ExperimentConfig& config, std::uint64_t seed) {
 std::string JobIdOfCanonicalText(const std::string& text, std::uint64_t seed) {
   // Length-prefixed parts, so no (text, seed) pair can be confused with another.
   const std::string message = std::string(kJobIdFormatVersion) + "\n" +
-                              std::to_string(text.size()) + "\n" + text + "seed=" +
-                              std::to_string(seed) + "\n";
+                              std::to_string(text.size()) + "\n" + text +
+                              "seed=" + std::to_string(seed) + "\n";
   return Blake2b128Hex(message);
 }
 

@@ -126,8 +126,9 @@ GridSize CountGrid(const YAML::Node& experiment) {
   size.mark = grid.Mark();
   std::size_t axes = 0;
   for (auto it = grid.begin(); it != grid.end(); ++it, ++axes) {
-    const std::int64_t values =
-        it->second.IsSequence() && it->second.size() > 0 ? static_cast<std::int64_t>(it->second.size()) : 1;
+    const std::int64_t values = it->second.IsSequence() && it->second.size() > 0
+                                    ? static_cast<std::int64_t>(it->second.size())
+                                    : 1;
     size.points = SaturatingProduct(size.points, values);
     if (axes < 8) size.factors += (axes ? " x " : "") + std::to_string(values);
   }
@@ -187,8 +188,8 @@ class SweepReader {
   // For the figures: experiment indices by name, and a grid's points by its base name, in order.
   std::unordered_map<std::string, std::vector<std::size_t>> experiments_by_name_;
   std::vector<std::string> base_names_;
-  YAML::Node overrides_;           // the top-level `overrides` map, if any
-  bool overrides_valid_ = false;   // it applied without errors to the defaults (checked once)
+  YAML::Node overrides_;          // the top-level `overrides` map, if any
+  bool overrides_valid_ = false;  // it applied without errors to the defaults (checked once)
 };
 
 std::vector<std::pair<YAML::Node, YAML::Node>> SweepReader::Entries(
@@ -237,7 +238,8 @@ void SweepReader::ReadSeeds(const YAML::Node& node, Sweep* sweep) {
   long long v = 0;
   if (node.IsScalar()) {
     if (!parse(node, &v)) {
-      Error(node.Mark(), "seeds", "expected a seed count or a list of seeds, got " + Describe(node));
+      Error(node.Mark(), "seeds",
+            "expected a seed count or a list of seeds, got " + Describe(node));
     } else if (v < 1 || v > 1000000) {
       Error(node.Mark(), "seeds",
             "seed count must be between 1 and 1000000, got " + Excerpt(node.Scalar()));
@@ -281,8 +283,8 @@ void SweepReader::ReadExperiment(const YAML::Node& key, const YAML::Node& value,
     return;
   }
   if (!value.IsMap() && !value.IsNull()) {
-    Error(value.Mark(), path, "expected a map (paper, label, description, set, grid), got " +
-                                  Describe(value));
+    Error(value.Mark(), path,
+          "expected a map (paper, label, description, set, grid), got " + Describe(value));
     return;
   }
   SweepExperiment experiment;
@@ -312,8 +314,8 @@ void SweepReader::ReadExperiment(const YAML::Node& key, const YAML::Node& value,
           const auto [owner, inserted] = paper_owner_.emplace(c.Scalar(), name);
           if (!inserted) {
             Error(c.Mark(), field_path,
-                  "paper code " + Excerpt(c.Scalar()) + " already belongs to experiment '" + owner->second +
-                      "'");
+                  "paper code " + Excerpt(c.Scalar()) + " already belongs to experiment '" +
+                      owner->second + "'");
             continue;
           }
           experiment.paper_codes.push_back(c.Scalar());
@@ -452,8 +454,7 @@ bool SweepReader::WithinLimits(const YAML::Node& experiments_key, const YAML::No
     Error(experiments_key.Mark(), "experiments",
           "the sweep expands to " + CountText(points) + " experiments x " +
               std::to_string(seed_count) + (seed_count == 1 ? " seed = " : " seeds = ") +
-              CountText(jobs) +
-              " jobs, more than the limit of " + std::to_string(limits_.jobs) +
+              CountText(jobs) + " jobs, more than the limit of " + std::to_string(limits_.jobs) +
               RaiseWith("--max-jobs"));
     within = false;
   }
@@ -576,13 +577,13 @@ void SweepReader::ReadFigure(const YAML::Node& key, const YAML::Node& value, con
 }
 
 Sweep SweepReader::Read(const YAML::Node& root) {
-  static const std::vector<std::string> kAllowed = {"name",    "seeds",       "defaults",
-                                                    "overrides", "experiments", "figures",
-                                                    "description"};
+  static const std::vector<std::string> kAllowed = {
+      "name", "seeds", "defaults", "overrides", "experiments", "figures", "description"};
   Sweep sweep;
   if (!root.IsMap()) {
-    Error(root.Mark(), "", "a sweep file is a map (name, seeds, defaults, experiments, figures), got " +
-                               Describe(root));
+    Error(root.Mark(), "",
+          "a sweep file is a map (name, seeds, defaults, experiments, figures), got " +
+              Describe(root));
     return sweep;
   }
   std::map<std::string, std::pair<YAML::Node, YAML::Node>> top;
@@ -648,7 +649,8 @@ Sweep SweepReader::Read(const YAML::Node& root) {
     }
     indices.push_back(i);
     if (e.name != e.base_name) experiments_by_name_[e.base_name].push_back(i);
-    if (base_names_.empty() || base_names_.back() != e.base_name) base_names_.push_back(e.base_name);
+    if (base_names_.empty() || base_names_.back() != e.base_name)
+      base_names_.push_back(e.base_name);
     const auto [other, inserted] = by_hash.emplace(Blake2b128Hex(CanonicalText(e.config)), e.name);
     if (!inserted) {
       Error(marks[i], path,
@@ -677,12 +679,9 @@ Sweep SweepReader::Read(const YAML::Node& root) {
 
 const char* FigureKindName(FigureKind kind) {
   switch (kind) {
-    case FigureKind::kCost:
-      return "cost";
-    case FigureKind::kDistance:
-      return "distance";
-    case FigureKind::kUnstable:
-      return "unstable";
+    case FigureKind::kCost: return "cost";
+    case FigureKind::kDistance: return "distance";
+    case FigureKind::kUnstable: return "unstable";
   }
   return "?";
 }
@@ -776,10 +775,10 @@ std::string ReadSweepFile(const std::string& path, const SweepLimits& limits) {
   }
   if (in.bad()) throw SweepError({Diagnostic{path, 0, 0, "", "cannot read the sweep file"}});
   if (static_cast<std::int64_t>(text.size()) > limits.file_bytes) {
-    throw SweepError({Diagnostic{path, 0, 0, "",
-                                 "the file is larger than the limit of " +
-                                     std::to_string(limits.file_bytes) + " bytes" +
-                                     RaiseWith("--max-sweep-bytes")}});
+    throw SweepError(
+        {Diagnostic{path, 0, 0, "",
+                    "the file is larger than the limit of " + std::to_string(limits.file_bytes) +
+                        " bytes" + RaiseWith("--max-sweep-bytes")}});
   }
   return text;
 }
@@ -836,8 +835,9 @@ std::string DeriveSweepText(const std::string& text, const std::string& source_n
 
   const YAML::Node root = YAML::Load(text);
   if (!derivation.overrides.empty() && root["overrides"]) {
-    refuse("overrides", "the file already has an 'overrides' block; add the settings there "
-                        "instead of using --set");
+    refuse("overrides",
+           "the file already has an 'overrides' block; add the settings there "
+           "instead of using --set");
   }
   std::vector<std::string> lines;
   for (std::size_t start = 0; start <= text.size();) {
@@ -867,8 +867,9 @@ std::string DeriveSweepText(const std::string& text, const std::string& source_n
   std::string derived;
   for (const std::string& line : lines) derived += line + "\n";
   if (!derivation.overrides.empty()) {
-    derived += "\n# Added on the command line (--set): applied after every experiment's own "
-               "settings.\noverrides:\n";
+    derived +=
+        "\n# Added on the command line (--set): applied after every experiment's own "
+        "settings.\noverrides:\n";
     for (const std::string& assignment : derivation.overrides) {
       const std::size_t eq = assignment.find('=');  // ApplyOverrides checked the form
       derived += "  " + assignment.substr(0, eq) + ": " + assignment.substr(eq + 1) + "\n";

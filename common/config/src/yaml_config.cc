@@ -207,8 +207,7 @@ std::string ScalarText(const pb::Message& message, const pb::FieldDescriptor* fi
     case pb::FieldDescriptor::CPPTYPE_STRING:
       return Quoted(rep ? r->GetRepeatedString(message, field, index)
                         : r->GetString(message, field));
-    case pb::FieldDescriptor::CPPTYPE_MESSAGE:
-      break;
+    case pb::FieldDescriptor::CPPTYPE_MESSAGE: break;
   }
   return "?";
 }
@@ -274,7 +273,8 @@ bool ParseReal(const std::string& text, double* out) {
 
 ConfigWriter::ConfigWriter(const SourceMap* source_map, DiagnosticSink* sink, Origins* origins)
     : source_map_(source_map), sink_(sink), origins_(origins) {
-  for (const auto& [path, origin] : *origins_) next_order_ = std::max(next_order_, origin.order + 1);
+  for (const auto& [path, origin] : *origins_)
+    next_order_ = std::max(next_order_, origin.order + 1);
 }
 
 void ConfigWriter::Error(const YAML::Mark& mark, const std::string& key_path,
@@ -299,14 +299,14 @@ void ConfigWriter::ApplyMap(const YAML::Node& node, pb::Message* message,
                             const std::string& yaml_prefix, const std::string& config_prefix) {
   if (!node.IsDefined() || node.IsNull()) return;  // `set:` with nothing under it
   if (!node.IsMap()) {
-    Error(node.Mark(), yaml_prefix,
-          "expected a map of settings (keys: " + [&] {
-            std::string keys;
-            for (const std::string& k : FieldNames(message->GetDescriptor())) {
-              keys += (keys.empty() ? "" : ", ") + k;
-            }
-            return keys;
-          }() + "), got " + Describe(node));
+    Error(
+        node.Mark(), yaml_prefix, "expected a map of settings (keys: " + [&] {
+          std::string keys;
+          for (const std::string& k : FieldNames(message->GetDescriptor())) {
+            keys += (keys.empty() ? "" : ", ") + k;
+          }
+          return keys;
+        }() + "), got " + Describe(node));
     return;
   }
   std::map<std::string, YAML::Mark> seen;
@@ -320,8 +320,8 @@ void ConfigWriter::ApplyMap(const YAML::Node& node, pb::Message* message,
     const auto [where, inserted] = seen.emplace(name, key.Mark());
     if (!inserted) {
       Error(key.Mark(), Join(yaml_prefix, name),
-            "duplicate key (first at line " + std::to_string(where->second.line + source_map_->line) +
-                ")");
+            "duplicate key (first at line " +
+                std::to_string(where->second.line + source_map_->line) + ")");
       continue;
     }
     ApplyKey(name, key.Mark(), it->second, message, yaml_prefix, config_prefix);
@@ -335,7 +335,8 @@ bool ConfigWriter::ApplyKey(const std::string& key, const YAML::Mark& key_mark,
   std::size_t start = 0;
   while (true) {
     const std::size_t dot = key.find('.', start);
-    segments.push_back(key.substr(start, dot == std::string::npos ? std::string::npos : dot - start));
+    segments.push_back(
+        key.substr(start, dot == std::string::npos ? std::string::npos : dot - start));
     if (dot == std::string::npos) break;
     start = dot + 1;
   }
@@ -355,11 +356,12 @@ bool ConfigWriter::ApplyKey(const std::string& key, const YAML::Mark& key_mark,
       Error(mark, here, UnknownKeyMessage("key", segment, FieldNames(target->GetDescriptor())));
       return false;
     }
-    const bool is_group = field->cpp_type() == pb::FieldDescriptor::CPPTYPE_MESSAGE &&
-                          !field->is_repeated();
+    const bool is_group =
+        field->cpp_type() == pb::FieldDescriptor::CPPTYPE_MESSAGE && !field->is_repeated();
     if (i + 1 < segments.size()) {
       if (!is_group) {
-        Error(mark, here, "'" + Excerpt(segment) + "' is a single setting, not a group of settings");
+        Error(mark, here,
+              "'" + Excerpt(segment) + "' is a single setting, not a group of settings");
         return false;
       }
       target = target->GetReflection()->MutableMessage(target, field);
@@ -381,14 +383,14 @@ bool ConfigWriter::ApplyField(const YAML::Node& value, const pb::FieldDescriptor
       (value.IsDefined() && !value.Mark().is_null()) ? value.Mark() : fallback_mark;
   if (field->cpp_type() == pb::FieldDescriptor::CPPTYPE_MESSAGE && !field->is_repeated()) {
     if (!value.IsDefined() || value.IsNull() || !value.IsMap()) {
-      Error(value_mark, yaml_path,
-            "expected a map of settings (keys: " + [&] {
-              std::string keys;
-              for (const std::string& k : FieldNames(field->message_type())) {
-                keys += (keys.empty() ? "" : ", ") + k;
-              }
-              return keys;
-            }() + "), got " + Describe(value));
+      Error(
+          value_mark, yaml_path, "expected a map of settings (keys: " + [&] {
+            std::string keys;
+            for (const std::string& k : FieldNames(field->message_type())) {
+              keys += (keys.empty() ? "" : ", ") + k;
+            }
+            return keys;
+          }() + "), got " + Describe(value));
       return false;
     }
     const std::size_t before = sink_->size();
@@ -427,8 +429,9 @@ bool ConfigWriter::ApplyField(const YAML::Node& value, const pb::FieldDescriptor
                               ? options.GetExtension(gps::config::min_count)
                               : 0;
     if (ok && static_cast<int>(value.size()) < min_count) {
-      Error(value_mark, yaml_path,
-            "needs at least " + std::to_string(min_count) + " element" + (min_count == 1 ? "" : "s"));
+      Error(
+          value_mark, yaml_path,
+          "needs at least " + std::to_string(min_count) + " element" + (min_count == 1 ? "" : "s"));
       ok = false;
     }
     if (ok) Record(config_path, fallback_mark, yaml_path);
@@ -462,8 +465,8 @@ bool ConfigWriter::SetScalar(const YAML::Node& value, const pb::FieldDescriptor*
     }
     if (options.HasExtension(gps::config::max) && v > options.GetExtension(gps::config::max)) {
       Error(mark, yaml_path,
-            "must be at most " + ShortestDouble(options.GetExtension(gps::config::max)) +
-                ", got " + text);
+            "must be at most " + ShortestDouble(options.GetExtension(gps::config::max)) + ", got " +
+                text);
       return false;
     }
     return true;
@@ -565,8 +568,7 @@ bool ConfigWriter::SetScalar(const YAML::Node& value, const pb::FieldDescriptor*
                : r->SetString(message, field, value.Scalar());
       return true;
     }
-    case pb::FieldDescriptor::CPPTYPE_MESSAGE:
-      break;
+    case pb::FieldDescriptor::CPPTYPE_MESSAGE: break;
   }
   Error(mark, yaml_path, "lists of settings groups are not supported");
   return false;
@@ -595,8 +597,8 @@ void CheckOrdered(double low, double high, const std::string& low_path,
   if (strict ? !(low < high) : !(low <= high)) {
     out->push_back({{low_path, high_path},
                     low_path + " (" + ShortestDouble(low) + ") must be " +
-                        (strict ? "below " : "at most ") + high_path + " (" +
-                        ShortestDouble(high) + ")"});
+                        (strict ? "below " : "at most ") + high_path + " (" + ShortestDouble(high) +
+                        ")"});
   }
 }
 

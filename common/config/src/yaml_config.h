@@ -46,8 +46,8 @@ class DiagnosticSink {
 /// the first line (a `--set` value parsed on its own starts mid-string).
 struct SourceMap {
   std::string source;
-  int line = 1;           // the line of mark.line == 0
-  int column_offset = 0;  // added to columns on mark.line == 0
+  int line = 1;                // the line of mark.line == 0
+  int column_offset = 0;       // added to columns on mark.line == 0
   int shift_from_column = -1;  // on mark.line == 0, 0-based columns ≥ this get shift_by added
   int shift_by = 0;
   void Position(const YAML::Mark& mark, int* line_out, int* column_out) const;
@@ -113,7 +113,8 @@ class ConfigWriter {
   const SourceMap* source_map_;
   DiagnosticSink* sink_;
   Origins* origins_;
-  std::map<std::string, std::pair<int, int>> assigned_;  // config path → (line, column) in this block
+  std::map<std::string, std::pair<int, int>>
+      assigned_;  // config path → (line, column) in this block
   int next_order_ = 1;
 };
 

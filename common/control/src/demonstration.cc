@@ -3,8 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <memory>
-#include <utility>
 #include <stdexcept>
+#include <utility>
 
 #include <Eigen/Cholesky>
 
@@ -174,7 +174,8 @@ bool DemoSpec::IsValid(std::string* why) const {
     return fail("demonstration noise variance must be finite and >= 0");
   if (!std::isfinite(squiggly_std) || squiggly_std < 0.0)
     return fail("squiggly noise std must be finite and >= 0");
-  if (kind == DemoKind::kSquiggly && squiggly == SquigglyNoise::kSmoothed && !(noise_variance > 0.0))
+  if (kind == DemoKind::kSquiggly && squiggly == SquigglyNoise::kSmoothed &&
+      !(noise_variance > 0.0))
     return fail("smoothed squiggly noise needs a smoothing parameter s > 0");
   return true;
 }

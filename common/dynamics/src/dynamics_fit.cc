@@ -6,8 +6,7 @@
 
 namespace gps::dynamics {
 
-DynamicsPriorGmm::DynamicsPriorGmm(int dX, int dU, const GmmPriorOptions& options,
-                                   RandomStream rng)
+DynamicsPriorGmm::DynamicsPriorGmm(int dX, int dU, const GmmPriorOptions& options, RandomStream rng)
     : dX_(dX), dU_(dU), options_(options), gmm_(options.gmm, rng) {
   GPS_DEMAND(dX > 0 && dU > 0);
   std::string why;

@@ -21,7 +21,8 @@ constexpr double kEpsilon = std::numeric_limits<double>::epsilon();
 constexpr Eigen::Index kColumnBlock = 256;
 
 // B ← L⁻¹ B for the lower triangle of `lower` (e.g. LLT::matrixLLT()), in column blocks.
-void SolveLowerInPlace(const Eigen::Ref<const Eigen::MatrixXd>& lower, Eigen::Ref<Eigen::MatrixXd> B) {
+void SolveLowerInPlace(const Eigen::Ref<const Eigen::MatrixXd>& lower,
+                       Eigen::Ref<Eigen::MatrixXd> B) {
   for (Eigen::Index c = 0; c < B.cols(); c += kColumnBlock) {
     auto block = B.middleCols(c, std::min(kColumnBlock, B.cols() - c));
     lower.triangularView<Eigen::Lower>().solveInPlace(block);

@@ -91,9 +91,9 @@ FitSummary PolicyFitter::Fit(const traj::TrajectorySamples& states_and_means,
     if (use_prior) prior->Evaluate(points_, &gmm_ws_, &niw_);
     FitJointGaussian(points_, use_prior ? &niw_ : nullptr, &fit_ws_, mean_, cov_);
     cov_.diagonal().head(dX_).array() += options_.state_regularization;
-    summary.covariance_repairs += ConditionGaussian(mean_, cov_, dX_, &fit_ws_, out->K[t],
-                                                    out->k[t], &residual_,
-                                                    /*make_cond_cov_spd=*/false);
+    summary.covariance_repairs +=
+        ConditionGaussian(mean_, cov_, dX_, &fit_ws_, out->K[t], out->k[t], &residual_,
+                          /*make_cond_cov_spd=*/false);
     // S̄_t = fit residual + network covariance (reference `PolicyPriorGMM.fit`). The residual is
     // PSD up to round-off and network_cov SPD, so the sum is SPD; jitter only if round-off says
     // otherwise.

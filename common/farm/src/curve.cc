@@ -65,8 +65,9 @@ Status ReadFirstKey(const std::string& path, std::string* key) {
     return Status::InvalidArgument("'" + path + "' holds no key");
   }
   if (!IsZ85Key(lines.front().words.front())) {
-    return Status::InvalidArgument("'" + path + "' line " + std::to_string(lines.front().line) + ": not a " +
-           std::to_string(kZ85KeyLength) + "-character Z85 CURVE key");
+    return Status::InvalidArgument("'" + path + "' line " + std::to_string(lines.front().line) +
+                                   ": not a " + std::to_string(kZ85KeyLength) +
+                                   "-character Z85 CURVE key");
   }
   *key = lines.front().words.front();
   return Status::Ok();
@@ -109,8 +110,9 @@ Status AddListFile(const fs::path& path, bool named_by_file, std::vector<Allowed
   for (const KeyLine& line : KeyLines(text)) {
     const std::string& key = line.words.front();
     if (!IsZ85Key(key)) {
-      return Status::InvalidArgument("allow-list '" + path.string() + "' line " + std::to_string(line.line) + ": '" + key +
-             "' is not a " + std::to_string(kZ85KeyLength) + "-character Z85 CURVE key");
+      return Status::InvalidArgument("allow-list '" + path.string() + "' line " +
+                                     std::to_string(line.line) + ": '" + key + "' is not a " +
+                                     std::to_string(kZ85KeyLength) + "-character Z85 CURVE key");
     }
     std::string name = line.words.size() > 1 ? line.words[1] : named_by_file ? StemOf(path) : key;
     out->push_back({key, std::move(name)});
@@ -137,9 +139,10 @@ bool IsZ85Key(const std::string& key) {
 }
 
 Status WriteKeyPair(const std::string& dir, const std::string& name, const CurveKeyPair& keys,
-                  bool overwrite) {
+                    bool overwrite) {
   if (name.empty() || name.front() == '.' || name.find('/') != std::string::npos) {
-    return Status::InvalidArgument("key name '" + name + "': must be non-empty, without '/', not starting with '.'");
+    return Status::InvalidArgument("key name '" + name +
+                                   "': must be non-empty, without '/', not starting with '.'");
   }
   if (!IsZ85Key(keys.public_key) || !IsZ85Key(keys.secret_key)) {
     return Status::InvalidArgument("not a Z85 key pair");
@@ -154,9 +157,10 @@ Status WriteKeyPair(const std::string& dir, const std::string& name, const Curve
   if (!overwrite) {
     for (const fs::path& p : {secret_path, public_path}) {
       if (fs::exists(p)) {
-        return Status::InvalidArgument("'" + p.string() +
-               "' exists; pass --force to replace it (peers holding the old "
-               "public key will be refused)");
+        return Status::InvalidArgument(
+            "'" + p.string() +
+            "' exists; pass --force to replace it (peers holding the old "
+            "public key will be refused)");
       }
     }
   }
@@ -172,15 +176,16 @@ Status LoadSecretKeyFile(const std::string& path, CurveKeyPair* out) {
   if ((st.st_mode & 077) != 0) {
     char mode[8];
     std::snprintf(mode, sizeof mode, "%04o", static_cast<unsigned>(st.st_mode & 07777));
-    return Status::InvalidArgument("secret key file '" + path + "' is accessible by group or others (mode " + mode +
-           "): run chmod 600 '" + path + "'");
+    return Status::InvalidArgument("secret key file '" + path +
+                                   "' is accessible by group or others (mode " + mode +
+                                   "): run chmod 600 '" + path + "'");
   }
   CurveKeyPair keys;
   if (Status s = ReadFirstKey(path, &keys.secret_key); !s.ok()) return s;
   char public_key[kZ85KeyLength + 1] = {};
   if (zmq_curve_public(public_key, keys.secret_key.c_str()) != 0) {
     return Status::IoError(std::string("zmq_curve_public failed (libzmq without CURVE?): ") +
-           zmq_strerror(zmq_errno()));
+                           zmq_strerror(zmq_errno()));
   }
   keys.public_key = public_key;
   fs::path beside(path);
@@ -190,7 +195,8 @@ Status LoadSecretKeyFile(const std::string& path, CurveKeyPair* out) {
     if (fs::exists(beside)) {
       if (Status s = ReadFirstKey(beside.string(), &stored); !s.ok()) return s;
       if (stored != keys.public_key) {
-        return Status::InvalidArgument("'" + beside.string() + "' is not the public key of '" + path + "'");
+        return Status::InvalidArgument("'" + beside.string() + "' is not the public key of '" +
+                                       path + "'");
       }
     }
   }
@@ -222,18 +228,20 @@ Status LoadAllowList(const std::string& path, std::vector<AllowedKey>* out) {
     return s;
   }
   if (keys.empty()) {
-    return Status::InvalidArgument("allow-list '" + path + "' holds no public key: it would admit nobody");
+    return Status::InvalidArgument("allow-list '" + path +
+                                   "' holds no public key: it would admit nobody");
   }
   *out = std::move(keys);
   return Status::Ok();
 }
 
 Status LoadCurveClientKeys(const std::string& secret_file, const std::string& server_key_file,
-                         CurveClientKeys* out) {
+                           CurveClientKeys* out) {
   *out = CurveClientKeys{};
   if (secret_file.empty() && server_key_file.empty()) return Status::Ok();
   if (secret_file.empty() || server_key_file.empty()) {
-    return Status::InvalidArgument("CURVE needs both --curve-secret (own key pair) and --server-key (the coordinator's "
+    return Status::InvalidArgument(
+        "CURVE needs both --curve-secret (own key pair) and --server-key (the coordinator's "
         "public key)");
   }
   CurveKeyPair own;
@@ -288,14 +296,12 @@ std::string HandshakeWatch::Failure::Detail() const {
   char hex[16];
   std::snprintf(hex, sizeof hex, "0x%08x", static_cast<unsigned>(value));
   switch (event) {
-    case ZMQ_EVENT_HANDSHAKE_FAILED_AUTH:
-      return "ZAP status " + std::to_string(value);
+    case ZMQ_EVENT_HANDSHAKE_FAILED_AUTH: return "ZAP status " + std::to_string(value);
     case ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL:
       if (value == ZMQ_PROTOCOL_ERROR_ZMTP_MECHANISM_MISMATCH) return "security mechanism mismatch";
       if (value == ZMQ_PROTOCOL_ERROR_ZMTP_CRYPTOGRAPHIC) return "cryptographic error";
       return std::string("ZMTP protocol error ") + hex;
-    default:
-      return zmq_strerror(value);
+    default: return zmq_strerror(value);
   }
 }
 

@@ -373,8 +373,8 @@ SStepSummary GlobalPolicy::Fit(const PolicyTrainingSet& data, RandomStream& shuf
 
   // Thesis eq. 5.25 from the sub-policies' precisions at the training rows.
   if (refit_covariance && options_.covariance != CovarianceMode::kConstant) {
-    ClosedFormCovarianceInto(data.precisions, options_.covariance, mean_precision_,
-                             covariance_llt_, new_covariance_);
+    ClosedFormCovarianceInto(data.precisions, options_.covariance, mean_precision_, covariance_llt_,
+                             new_covariance_);
     SetCovariance(new_covariance_);
   }
 

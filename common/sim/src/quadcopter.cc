@@ -60,7 +60,8 @@ Eigen::Quaterniond AttitudeOf(const State& x) {
 SimplifiedQuadcopter::SimplifiedQuadcopter(const QuadcopterParams& params, double dt_s,
                                            int substeps)
     : params_(params), dt_(dt_s), substeps_(substeps) {
-  if (!(dt_s > 0.0)) throw std::invalid_argument("plant: dt must be > 0, got " + std::to_string(dt_s));
+  if (!(dt_s > 0.0))
+    throw std::invalid_argument("plant: dt must be > 0, got " + std::to_string(dt_s));
   if (substeps < 1)
     throw std::invalid_argument("plant: substeps must be >= 1, got " + std::to_string(substeps));
   if (!(params.mass_kg > 0.0) || !(params.inertia_kgm2.minCoeff() > 0.0))
@@ -144,8 +145,8 @@ void SimplifiedQuadcopter::DerivativeJacobians(const State& x, const Action& u,
   A->block<3, 3>(Q + 1, W) = 0.5 * (q(0) * Matrix3d::Identity() + Skew(q.tail<3>()));
   // ∂/∂ω of −I⁻¹ (ω × Iω) = I⁻¹ ([Iω]× − [ω]× I).
   const Vector3d Iw = inertia.cwiseProduct(w);
-  A->block<3, 3>(W, W) =
-      inertia.cwiseInverse().asDiagonal() * (Skew(Iw) - Skew(w) * inertia.asDiagonal().toDenseMatrix());
+  A->block<3, 3>(W, W) = inertia.cwiseInverse().asDiagonal() *
+                         (Skew(Iw) - Skew(w) * inertia.asDiagonal().toDenseMatrix());
 
   B->setZero();
   B->block<3, 1>(V, 0) = R.col(2) / m;

@@ -115,14 +115,18 @@ MotorVector RotorQuadcopter::ReferenceRates(const RotorState& x, const Action& u
     const MotorVector f = base + c * s;
     const double value = s.dot(RatesOf(f)) - target;
     if (std::abs(value) <= tolerance) break;
-    if (value > 0) hi = c; else lo = c;
+    if (value > 0)
+      hi = c;
+    else
+      lo = c;
     const double slope = inv_two_sqrt_k * f.cwiseAbs().cwiseSqrt().cwiseInverse().sum();
     double next = c - value / slope;
     if (!(next > lo && next < hi)) {
       if (std::isfinite(lo) && std::isfinite(hi)) {
         next = 0.5 * (lo + hi);
       } else {
-        next = value > 0 ? c - 2 * std::max(std::abs(c), scale) : c + 2 * std::max(std::abs(c), scale);
+        next =
+            value > 0 ? c - 2 * std::max(std::abs(c), scale) : c + 2 * std::max(std::abs(c), scale);
       }
     }
     if (std::isfinite(lo) && std::isfinite(hi) && hi - lo <= 1e-15 * scale) break;
@@ -156,10 +160,10 @@ Action RotorQuadcopter::BodyWrench(const RotorState& x, const MotorVector& torqu
   const MotorVector thrust = params_.k_lift * SignedSquare(alpha);  // eq. D.10
   const Eigen::Matrix<double, kMotorCount, 2> signs = MotorSigns();
   Action wrench;
-  wrench(0) = thrust.sum();                                 // eq. D.9
-  wrench(1) = params_.arm_y * signs.col(1).dot(thrust);     // Σ y_i f_i     (eq. D.14)
-  wrench(2) = -params_.arm_x * signs.col(0).dot(thrust);    // −Σ x_i f_i    (eq. D.14)
-  wrench(3) = -SpinDirections().dot(tau);                   // −Σ τ_i u_m,i  (eq. D.15)
+  wrench(0) = thrust.sum();                               // eq. D.9
+  wrench(1) = params_.arm_y * signs.col(1).dot(thrust);   // Σ y_i f_i     (eq. D.14)
+  wrench(2) = -params_.arm_x * signs.col(0).dot(thrust);  // −Σ x_i f_i    (eq. D.14)
+  wrench(3) = -SpinDirections().dot(tau);                 // −Σ τ_i u_m,i  (eq. D.15)
   return wrench;
 }
 
@@ -170,7 +174,8 @@ RotorState RotorQuadcopter::Derivative(const RotorState& x, const MotorVector& t
   RotorState xdot;
   xdot.head<kStateDim>() = body_.Derivative(Body(x), BodyWrench(x, tau));
   // Eq. D.6 with the drag torque of eq. D.16.
-  xdot.tail<kMotorCount>() = (tau - params_.k_prop_drag * SignedSquare(alpha)) / params_.prop_inertia;
+  xdot.tail<kMotorCount>() =
+      (tau - params_.k_prop_drag * SignedSquare(alpha)) / params_.prop_inertia;
   return xdot;
 }
 

@@ -184,20 +184,13 @@ bool CStepOptions::IsValid(std::string* why) const {
 
 const char* CStepStatusName(CStepStatus status) {
   switch (status) {
-    case CStepStatus::kConverged:
-      return "converged";
-    case CStepStatus::kConstraintInactive:
-      return "constraint_inactive";
-    case CStepStatus::kMaxIterations:
-      return "max_iterations";
-    case CStepStatus::kNonPositiveDefinite:
-      return "non_positive_definite";
-    case CStepStatus::kAnchorFallback:
-      return "anchor_fallback";
-    case CStepStatus::kNanDynamics:
-      return "nan_dynamics";
-    case CStepStatus::kInvalidInput:
-      return "invalid_input";
+    case CStepStatus::kConverged: return "converged";
+    case CStepStatus::kConstraintInactive: return "constraint_inactive";
+    case CStepStatus::kMaxIterations: return "max_iterations";
+    case CStepStatus::kNonPositiveDefinite: return "non_positive_definite";
+    case CStepStatus::kAnchorFallback: return "anchor_fallback";
+    case CStepStatus::kNanDynamics: return "nan_dynamics";
+    case CStepStatus::kInvalidInput: return "invalid_input";
   }
   return "unknown";
 }
@@ -366,8 +359,9 @@ CStepSummary CStepSolver::Solve(const LinearGaussianDynamics& dynamics, const Qu
       summary.kl = 0.0;
       summary.converged = false;
       summary.predicted_cost = ExpectedCost(marginals_, cost);
-      summary.message = Format("Q_uu indefinite up to eta %.3g: returned the anchor (KL %.1g <= eps %.4g)",
-                               options_.max_eta, 0.0, epsilon);
+      summary.message =
+          Format("Q_uu indefinite up to eta %.3g: returned the anchor (KL %.1g <= eps %.4g)",
+                 options_.max_eta, 0.0, epsilon);
       return summary;
     }
     summary.kl = evaluation.kl;

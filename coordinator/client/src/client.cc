@@ -17,7 +17,6 @@
 
 namespace gps::client {
 
-
 Status Request(const std::string& endpoint, const farm::Envelope& request, int timeout_ms,
                farm::Envelope* reply, const farm::CurveClientKeys& curve) {
   zmq::context_t context(1);
@@ -46,8 +45,8 @@ Status Request(const std::string& endpoint, const farm::Envelope& request, int t
         deadline - std::chrono::steady_clock::now());
     if (left.count() <= 0) {
       return Status::Unavailable(
-          "no reply from the coordinator at " + endpoint + " within " +
-          std::to_string(timeout_ms) + " ms" +
+          "no reply from the coordinator at " + endpoint + " within " + std::to_string(timeout_ms) +
+          " ms" +
           (curve.enabled()
                ? " (CURVE: is --server-key the coordinator's public key?)"
                : " (is it running? a coordinator with CURVE keys answers only clients given "
@@ -139,9 +138,12 @@ std::string FormatDuration(double seconds, const char* unknown) {
   if (!(seconds >= 0) || !std::isfinite(seconds)) return unknown;
   const long s = std::lround(seconds);
   char text[64];
-  if (s >= 3600) std::snprintf(text, sizeof text, "%ldh%02ldm", s / 3600, (s % 3600) / 60);
-  else if (s >= 60) std::snprintf(text, sizeof text, "%ldm%02lds", s / 60, s % 60);
-  else std::snprintf(text, sizeof text, "%lds", s);
+  if (s >= 3600)
+    std::snprintf(text, sizeof text, "%ldh%02ldm", s / 3600, (s % 3600) / 60);
+  else if (s >= 60)
+    std::snprintf(text, sizeof text, "%ldm%02lds", s / 60, s % 60);
+  else
+    std::snprintf(text, sizeof text, "%lds", s);
   return text;
 }
 

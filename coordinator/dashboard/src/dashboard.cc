@@ -16,9 +16,9 @@
 #include <deque>
 #include <filesystem>
 #include <fstream>
-#include <sstream>
 #include <functional>
 #include <mutex>
+#include <sstream>
 #include <thread>
 #include <vector>
 
@@ -229,8 +229,9 @@ Status ParseHttpAddress(const std::string& text, HttpAddress* out) {
     port = text.substr(colon + 1);
     in_addr v4{};
     if (host != "localhost" && inet_pton(AF_INET, host.c_str(), &v4) != 1) {
-      return bad(host.find(':') != std::string::npos ? "write an IPv6 address in brackets"
-                                                     : "the host must be an IPv4 address or localhost");
+      return bad(host.find(':') != std::string::npos
+                     ? "write an IPv6 address in brackets"
+                     : "the host must be an IPv4 address or localhost");
     }
   }
   if (port.empty() || port.size() > 5 ||
@@ -319,7 +320,8 @@ struct Dashboard::Impl {
         res.status = 401;
         res.set_header("WWW-Authenticate", "Bearer realm=\"gpsfarm dashboard\"");
         if (req.path.compare(0, 5, "/api/") == 0) {
-          res.set_content(internal::ErrorReply(401, "missing or wrong token").body, "application/json");
+          res.set_content(internal::ErrorReply(401, "missing or wrong token").body,
+                          "application/json");
         } else {
           res.set_content(kUnauthorizedPage, "text/html; charset=utf-8");
         }
@@ -357,9 +359,10 @@ struct Dashboard::Impl {
     const internal::Reply reply = model->Handle(req.path, req.params);
     // The server's own time (browser developer tools and the benchmark read it).
     char timing[48];
-    std::snprintf(timing, sizeof timing, "app;dur=%.2f",
-                  std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
-                      .count());
+    std::snprintf(
+        timing, sizeof timing, "app;dur=%.2f",
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
+            .count());
     res.set_header("Server-Timing", timing);
     if (reply.status != 200) {
       res.status = reply.status;
@@ -406,13 +409,13 @@ struct Dashboard::Impl {
                [this](const httplib::Request& req, httplib::Response& res) {
                  ServeAsset(req, res, req.matches[1]);
                });
-    server.Get(R"(/api/.*)", [this](const httplib::Request& req, httplib::Response& res) {
-      ServeApi(req, res);
-    });
+    server.Get(R"(/api/.*)",
+               [this](const httplib::Request& req, httplib::Response& res) { ServeApi(req, res); });
     // Unknown paths and other failures: a JSON (API) or plain message, never an empty reply.
-    server.set_error_handler(httplib::Server::HandlerWithResponse(
-        [](const httplib::Request& req, httplib::Response& res) {
-      if (!res.body.empty() || res.status == 304) return httplib::Server::HandlerResponse::Unhandled;
+    server.set_error_handler(httplib::Server::HandlerWithResponse([](const httplib::Request& req,
+                                                                     httplib::Response& res) {
+      if (!res.body.empty() || res.status == 304)
+        return httplib::Server::HandlerResponse::Unhandled;
       const std::string message = res.status == 404 ? "no such page: " + req.path.substr(0, 100)
                                                     : "HTTP status " + std::to_string(res.status);
       res.set_content(internal::ErrorReply(res.status, message).body, "application/json");
@@ -487,9 +490,10 @@ Status Dashboard::Start(const DashboardOptions& options, std::unique_ptr<Dashboa
   impl->address.port = port;
   impl->url = "http://" + impl->address.ToString() + "/";
   if (!impl->address.loopback() && impl->token.empty()) {
-    Log()->warn("dashboard on {} without a token (--insecure): anyone who reaches the port can "
-                "read the store",
-                impl->address.ToString());
+    Log()->warn(
+        "dashboard on {} without a token (--insecure): anyone who reaches the port can "
+        "read the store",
+        impl->address.ToString());
   }
   Impl* raw = impl.get();
   impl->thread = std::thread([raw] { raw->server.listen_after_bind(); });

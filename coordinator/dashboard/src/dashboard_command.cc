@@ -43,9 +43,10 @@ void AddDashboardCommand(CLI::App& app, int* exit_code) {
       "dashboard", "Serve a read-only web dashboard of a store (live while a farm writes it)");
   command->add_option("--db", options.db_path, "Results store (SQLite file, opened read-only)")
       ->required();
-  command->add_option("--http", options.http,
-                      "Address to serve, HOST:PORT; port 0 picks a free one. Not loopback: needs "
-                      "--token-file or --insecure")
+  command
+      ->add_option("--http", options.http,
+                   "Address to serve, HOST:PORT; port 0 picks a free one. Not loopback: needs "
+                   "--token-file or --insecure")
       ->capture_default_str();
   command->add_option("--token-file", options.token_file,
                       "File (mode 0600) with the token every request must carry");

@@ -177,7 +177,9 @@ Reply ErrorReply(int status, const std::string& message) {
 
 Model::Model(std::unique_ptr<store::ResultsStore> store, std::string store_name,
              std::shared_ptr<const LiveFarm> live, int poll_ms)
-    : store_(std::move(store)), store_name_(std::move(store_name)), live_(std::move(live)),
+    : store_(std::move(store)),
+      store_name_(std::move(store_name)),
+      live_(std::move(live)),
       poll_ms_(poll_ms) {}
 
 Reply Model::Handle(const std::string& path, const Params& params) {
@@ -201,8 +203,8 @@ Reply Model::Dispatch(const std::string& path, const Params& params) {
   if (path == "/api/sweep") return Sweep(params);
   if (path == "/api/workers") return no_params(), Workers();
   // The expensive endpoints: the same question while the store did not change gets the same reply.
-  const bool cached = path == "/api/matrix" || path == "/api/curves" ||
-                      path == "/api/figure.svg" || path == "/api/figure.csv" || path == "/api/job";
+  const bool cached = path == "/api/matrix" || path == "/api/curves" || path == "/api/figure.svg" ||
+                      path == "/api/figure.csv" || path == "/api/job";
   if (!cached) throw HttpError(404, "no such endpoint: " + path.substr(0, 80));
   std::string key = path;
   for (const auto& [k, v] : params) key += '\n' + k + '=' + v;
@@ -215,18 +217,24 @@ Reply Model::Dispatch(const std::string& path, const Params& params) {
   if (summaries_.size() >= kMaxSummaries) summaries_.clear();
   if (distances_.size() >= kMaxDistanceEntries) distances_.clear();
   Reply reply;
-  if (path == "/api/matrix") reply = Matrix(params);
-  else if (path == "/api/curves") reply = Curves(params);
-  else if (path == "/api/figure.svg") reply = Figure(params, false);
-  else if (path == "/api/figure.csv") reply = Figure(params, true);
-  else reply = Job(params);
+  if (path == "/api/matrix")
+    reply = Matrix(params);
+  else if (path == "/api/curves")
+    reply = Curves(params);
+  else if (path == "/api/figure.svg")
+    reply = Figure(params, false);
+  else if (path == "/api/figure.csv")
+    reply = Figure(params, true);
+  else
+    reply = Job(params);
   replies_[key] = {store_revision_, 0, reply};
   return reply;
 }
 
 void Model::RefreshRevision() {
   std::int64_t version = 0;
-  if (const Status s = store_->DataVersion(&version); !s.ok()) throw std::runtime_error(s.ToString());
+  if (const Status s = store_->DataVersion(&version); !s.ok())
+    throw std::runtime_error(s.ToString());
   if (version != data_version_) {
     data_version_ = version;
     ++store_revision_;
@@ -299,7 +307,8 @@ const std::vector<report::IterationData>& Model::IterationsOf(const store::JobDe
   curve.attempt = job.current_attempt;
   curve.last_iteration = job.last_iteration;
   curve.iterations.clear();
-  for (const store::IterationRecord& r : records) curve.iterations.push_back(report::FromStoreRecord(r));
+  for (const store::IterationRecord& r : records)
+    curve.iterations.push_back(report::FromStoreRecord(r));
   return curve.iterations;
 }
 
@@ -336,7 +345,8 @@ const Model::SummaryEntry& Model::Summary(const SweepModel& sweep, const std::st
   std::string key = sweep.name + '\n' + experiment + '\n' + (all ? "all" : "done") +
                     (distances_only ? "\ndistances\n" : "\n");
   for (int k : distance_iterations) key += std::to_string(k) + ',';
-  if (auto it = summaries_.find(key); it != summaries_.end() && it->second.fingerprint == fingerprint) {
+  if (auto it = summaries_.find(key);
+      it != summaries_.end() && it->second.fingerprint == fingerprint) {
     return it->second;
   }
   // The report's input for this experiment (report::FromStoreRuns does the same from whole runs).
@@ -401,7 +411,8 @@ Reply Model::Live() {
 
 Reply Model::Sweeps() {
   std::vector<std::pair<std::string, std::string>> texts;
-  if (const Status s = store_->SweepTexts("", &texts); !s.ok()) throw std::runtime_error(s.ToString());
+  if (const Status s = store_->SweepTexts("", &texts); !s.ok())
+    throw std::runtime_error(s.ToString());
   const store::TimeMs now = NowMs();
   Json list = Json::array();
   for (const auto& [name, text] : texts) {
@@ -471,8 +482,11 @@ Reply Model::Sweep(const Params& params) {
   for (const config::SweepExperiment& e : sweep.sweep.experiments) {
     const SweepModel::Experiment& x = sweep.experiments.at(e.name);
     max_iterations = std::max(max_iterations, x.iterations);
-    experiments.push_back({{"name", e.name}, {"paper", x.paper}, {"label", x.label},
-                           {"iterations", x.iterations}, {"dt_s", x.dt_s}});
+    experiments.push_back({{"name", e.name},
+                           {"paper", x.paper},
+                           {"label", x.label},
+                           {"iterations", x.iterations},
+                           {"dt_s", x.dt_s}});
   }
   j["experiments"] = std::move(experiments);
   j["seeds"] = sweep.sweep.seeds;
@@ -481,8 +495,10 @@ Reply Model::Sweep(const Params& params) {
   for (const config::SweepFigure& f : sweep.sweep.figures) {
     Json kinds = Json::array();
     for (FigureKind kind : f.kinds) kinds.push_back(config::FigureKindName(kind));
-    figures.push_back({{"name", f.name}, {"title", f.title.empty() ? f.name : f.title},
-                       {"kinds", kinds}, {"experiments", f.experiments},
+    figures.push_back({{"name", f.name},
+                       {"title", f.title.empty() ? f.name : f.title},
+                       {"kinds", kinds},
+                       {"experiments", f.experiments},
                        {"iterations", f.iterations}});
   }
   j["figures"] = std::move(figures);
@@ -540,9 +556,11 @@ Reply Model::Curves(const Params& params) {
   const bool all = q.Choice("runs", {"done", "all"}) == "all";
   const std::optional<int> iteration = q.Int("iteration", 1, kMaxIteration);
   bool known = false;
-  for (const store::JobDetail& job : JobsOf(sweep.name)) known = known || job.experiment == experiment;
+  for (const store::JobDetail& job : JobsOf(sweep.name))
+    known = known || job.experiment == experiment;
   if (!known) {
-    throw HttpError(404, "sweep '" + sweep.name + "' has no experiment '" + experiment.substr(0, 80) + "'");
+    throw HttpError(
+        404, "sweep '" + sweep.name + "' has no experiment '" + experiment.substr(0, 80) + "'");
   }
   if (metric == "distance" && !iteration) throw HttpError(400, "metric distance needs 'iteration'");
   if (metric != "distance" && iteration) throw HttpError(400, "'iteration' is for metric distance");
@@ -610,16 +628,17 @@ Reply Model::Figure(const Params& params, bool csv) {
   const bool policy = q.Choice("policy", {"0", "1"}) == "1";
   const bool all = q.Choice("runs", {"done", "all"}) == "all";
   if (!sweep.loaded) {
-    throw HttpError(409, "the stored file of sweep '" + sweep.name +
-                             "' does not load in this build, so its figures are unknown: " +
-                             sweep.load_error);
+    throw HttpError(
+        409, "the stored file of sweep '" + sweep.name +
+                 "' does not load in this build, so its figures are unknown: " + sweep.load_error);
   }
   const config::SweepFigure* group = nullptr;
   for (const config::SweepFigure& f : sweep.sweep.figures) {
     if (f.name == group_name) group = &f;
   }
   if (group == nullptr) {
-    throw HttpError(404, "sweep '" + sweep.name + "' has no figure group '" + group_name.substr(0, 80) + "'");
+    throw HttpError(
+        404, "sweep '" + sweep.name + "' has no figure group '" + group_name.substr(0, 80) + "'");
   }
   if (std::find(group->kinds.begin(), group->kinds.end(), kind) == group->kinds.end()) {
     throw HttpError(400, "figure group '" + group->name + "' has no " +
@@ -670,7 +689,8 @@ Reply Model::Job(const Params& params) {
     throw std::runtime_error(s.ToString());
   }
   std::vector<store::AttemptRecord> attempts;
-  if (const Status s = store_->Attempts(id, &attempts); !s.ok()) throw std::runtime_error(s.ToString());
+  if (const Status s = store_->Attempts(id, &attempts); !s.ok())
+    throw std::runtime_error(s.ToString());
   const int shown = q.Int("attempt", 1, 1'000'000).value_or(job.current_attempt);
   if (shown != job.current_attempt &&
       std::none_of(attempts.begin(), attempts.end(),
@@ -707,10 +727,15 @@ Reply Model::Job(const Params& params) {
   j["error"] = job.error;
   Json list = Json::array();
   for (const store::AttemptRecord& a : attempts) {
-    list.push_back({{"attempt", a.attempt}, {"worker", a.worker}, {"host", a.host},
-                    {"software_version", a.software_version}, {"started_ms", a.started_ms},
-                    {"ended_ms", Optional(a.ended_ms)}, {"outcome", store::ToString(a.outcome)},
-                    {"error", a.error}, {"iterations", a.iterations}});
+    list.push_back({{"attempt", a.attempt},
+                    {"worker", a.worker},
+                    {"host", a.host},
+                    {"software_version", a.software_version},
+                    {"started_ms", a.started_ms},
+                    {"ended_ms", Optional(a.ended_ms)},
+                    {"outcome", store::ToString(a.outcome)},
+                    {"error", a.error},
+                    {"iterations", a.iterations}});
   }
   j["attempts"] = std::move(list);
   j["shown_attempt"] = shown;
@@ -742,18 +767,19 @@ Reply Model::Job(const Params& params) {
     row["phase_seconds"] = std::move(phases);
     Json conditions = Json::array();
     for (const store::ConditionRecord& c : r.conditions) {
-      conditions.push_back({{"epsilon", c.epsilon},
-                            {"eta", c.eta},
-                            {"kl", c.kl},
-                            {"step_mult", c.step_mult},
-                            {"predicted_improvement", c.predicted_improvement},
-                            {"actual_improvement", c.actual_improvement},
-                            {"predicted_cost", c.predicted_cost},
-                            {"dual_converged", c.dual_converged ? Json(*c.dual_converged) : Json(nullptr)},
-                            {"dual_iterations", c.dual_iterations ? Json(*c.dual_iterations) : Json(nullptr)},
-                            {"pd_fixes", c.pd_fixes ? Json(*c.pd_fixes) : Json(nullptr)},
-                            {"dynamics_repairs", c.dynamics_repairs ? Json(*c.dynamics_repairs) : Json(nullptr)},
-                            {"c_step_status", c.c_step_status}});
+      conditions.push_back(
+          {{"epsilon", c.epsilon},
+           {"eta", c.eta},
+           {"kl", c.kl},
+           {"step_mult", c.step_mult},
+           {"predicted_improvement", c.predicted_improvement},
+           {"actual_improvement", c.actual_improvement},
+           {"predicted_cost", c.predicted_cost},
+           {"dual_converged", c.dual_converged ? Json(*c.dual_converged) : Json(nullptr)},
+           {"dual_iterations", c.dual_iterations ? Json(*c.dual_iterations) : Json(nullptr)},
+           {"pd_fixes", c.pd_fixes ? Json(*c.pd_fixes) : Json(nullptr)},
+           {"dynamics_repairs", c.dynamics_repairs ? Json(*c.dynamics_repairs) : Json(nullptr)},
+           {"c_step_status", c.c_step_status}});
     }
     row["conditions"] = std::move(conditions);
     rows.push_back(std::move(row));
@@ -767,7 +793,8 @@ Reply Model::Workers() {
   // Experiment and seed of every running job, from the store (the coordinator knows job ids only).
   std::map<std::string, const store::JobDetail*> running;
   std::vector<store::JobDetail> details;
-  if (const Status s = store_->JobDetails("", "", &details); !s.ok()) throw std::runtime_error(s.ToString());
+  if (const Status s = store_->JobDetails("", "", &details); !s.ok())
+    throw std::runtime_error(s.ToString());
   for (const store::JobDetail& d : details) {
     if (d.state == store::JobState::kRunning) running.emplace(d.job_id, &d);
   }
@@ -792,14 +819,22 @@ Reply Model::Workers() {
     j["running"] = snapshot->running;
     j["iterations_per_second"] = snapshot->iterations_per_second;
     for (const LiveWorker& w : snapshot->workers) {
-      workers.push_back({{"name", w.name}, {"host", w.host}, {"slots", w.slots},
-                         {"software_version", w.software_version}, {"key_name", w.key_name},
-                         {"draining", w.draining}, {"last_seen_ms", w.last_seen_ms},
-                         {"connected", true}, {"jobs", w.jobs}});
+      workers.push_back({{"name", w.name},
+                         {"host", w.host},
+                         {"slots", w.slots},
+                         {"software_version", w.software_version},
+                         {"key_name", w.key_name},
+                         {"draining", w.draining},
+                         {"last_seen_ms", w.last_seen_ms},
+                         {"connected", true},
+                         {"jobs", w.jobs}});
     }
     for (const LiveLease& l : snapshot->leases) {
-      Json lease = {{"job_id", l.job_id}, {"attempt", l.attempt}, {"worker", l.worker},
-                    {"iteration", l.iteration}, {"lease_deadline_ms", l.lease_deadline_ms}};
+      Json lease = {{"job_id", l.job_id},
+                    {"attempt", l.attempt},
+                    {"worker", l.worker},
+                    {"iteration", l.iteration},
+                    {"lease_deadline_ms", l.lease_deadline_ms}};
       describe(lease, l.job_id);
       leases.push_back(std::move(lease));
     }
@@ -814,13 +849,18 @@ Reply Model::Workers() {
       for (const auto& [id, d] : running) {
         if (d->worker == w.name) jobs.push_back(id);
       }
-      workers.push_back({{"name", w.name}, {"host", w.host}, {"slots", w.slots},
+      workers.push_back({{"name", w.name},
+                         {"host", w.host},
+                         {"slots", w.slots},
                          {"software_version", w.software_version},
-                         {"first_seen_ms", w.first_seen_ms}, {"last_seen_ms", w.last_seen_ms},
+                         {"first_seen_ms", w.first_seen_ms},
+                         {"last_seen_ms", w.last_seen_ms},
                          {"jobs", std::move(jobs)}});
     }
     for (const auto& [id, d] : running) {
-      Json lease = {{"job_id", id}, {"attempt", d->current_attempt}, {"worker", d->worker},
+      Json lease = {{"job_id", id},
+                    {"attempt", d->current_attempt},
+                    {"worker", d->worker},
                     {"iteration", d->last_iteration},
                     {"lease_deadline_ms", Optional(d->lease_expiry_ms)}};
       describe(lease, id);

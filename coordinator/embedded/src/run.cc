@@ -179,10 +179,11 @@ Progress ProgressOf(const farm::StatusReply& reply) {
 // "jobs 1/4 done (2 running) | iterations 7/40 | 0.42 it/s | ETA 1m05s | 12s". The rate is the
 // iterations this run completed over the time since its first status (resumed work excluded).
 std::string ProgressLine(const Progress& now, const Progress& first, double elapsed_s) {
-  const double rate = elapsed_s > 0.5 ? static_cast<double>(now.iterations_done -
-                                                            first.iterations_done) / elapsed_s
-                                       : 0.0;
-  const std::int64_t remaining = std::max<std::int64_t>(0, now.iterations_total - now.iterations_done);
+  const double rate =
+      elapsed_s > 0.5 ? static_cast<double>(now.iterations_done - first.iterations_done) / elapsed_s
+                      : 0.0;
+  const std::int64_t remaining =
+      std::max<std::int64_t>(0, now.iterations_total - now.iterations_done);
   const double eta = remaining == 0 ? 0.0 : rate > 0 ? static_cast<double>(remaining) / rate : -1.0;
   std::ostringstream line;
   char text[64];
@@ -192,7 +193,8 @@ std::string ProgressLine(const Progress& now, const Progress& first, double elap
   if (now.jobs_cancelled > 0) line << ", " << now.jobs_cancelled << " cancelled";
   std::snprintf(text, sizeof text, "%.2f", rate);
   line << ") | iterations " << now.iterations_done << "/" << now.iterations_total << " | " << text
-       << " it/s | ETA " << client::FormatDuration(eta, "--") << " | " << client::FormatDuration(elapsed_s, "--");
+       << " it/s | ETA " << client::FormatDuration(eta, "--") << " | "
+       << client::FormatDuration(elapsed_s, "--");
   return line.str();
 }
 
@@ -209,8 +211,7 @@ std::string Tail(const fs::path& path, int count) {
   return tail;
 }
 
-Status QueryStatus(const std::string& endpoint, const std::string& sweep,
-                   farm::StatusReply* out) {
+Status QueryStatus(const std::string& endpoint, const std::string& sweep, farm::StatusReply* out) {
   farm::Envelope request;
   request.mutable_status()->set_sweep(sweep);
   farm::Envelope reply;
@@ -236,7 +237,8 @@ class EmbeddedRun {
       if (!s.message().empty() && s.message().back() != '\n') err_ << "\n";
       return kExitUsage;
     }
-    if (options_.workers < 0) return Usage("--workers: must be >= 1 (or 0 for the number of cores)");
+    if (options_.workers < 0)
+      return Usage("--workers: must be >= 1 (or 0 for the number of cores)");
     if (!options_.dashboard.empty()) {
       // The coordinator child applies the same rules; checked here too for a usage error (2)
       // before anything starts.
@@ -252,8 +254,9 @@ class EmbeddedRun {
                      "(docs/dashboard.md)");
       }
     }
-    workers_ = options_.workers > 0 ? options_.workers
-                                    : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+    workers_ = options_.workers > 0
+                   ? options_.workers
+                   : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
     db_path_ = options_.db_path.empty() ? sweep_.name + ".db" : options_.db_path;
     out_dir_ = options_.out_dir.empty() ? sweep_.name + "-report" : options_.out_dir;
     fs::path log = fs::path(db_path_);
@@ -262,7 +265,8 @@ class EmbeddedRun {
 
     // The log file is also the lock: one `gpsfarm run` per store.
     log_fd_ = open(log_path_.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
-    if (log_fd_ < 0) return Usage("cannot open the log '" + log_path_ + "': " + std::strerror(errno));
+    if (log_fd_ < 0)
+      return Usage("cannot open the log '" + log_path_ + "': " + std::strerror(errno));
     if (flock(log_fd_, LOCK_EX | LOCK_NB) != 0) {
       close(log_fd_);
       return Usage("another `gpsfarm run` is using the store " + db_path_ + " (it holds " +
@@ -312,8 +316,8 @@ class EmbeddedRun {
     const int workers = std::min(workers_, unfinished);
     err_ << "gpsfarm run: sweep " << sweep_.name << ": " << start.jobs_total << " jobs ("
          << submitted.new_jobs() << " new, " << start.jobs_done << " already done, " << unfinished
-         << " to run); " << workers << " local workers; store " << db_path_ << "; log "
-         << log_path_ << "\n";
+         << " to run); " << workers << " local workers; store " << db_path_ << "; log " << log_path_
+         << "\n";
 
     for (int i = 0; i < workers; ++i) StartWorker(i);
     const int farm_status = Watch(start);
@@ -330,16 +334,14 @@ class EmbeddedRun {
     const fs::path endpoint_file = fs::path(dir_template) / "endpoint";
     const fs::path url_file = fs::path(dir_template) / "dashboard";
     const config::SweepLimits& limits = options_.limits;
-    std::vector<std::string> args = {"coordinator", "--db", db_path_, "--bind", "tcp://127.0.0.1:*",
-                                     "--lease-ms", kLeaseMs, "--endpoint-file",
-                                     endpoint_file.string(),
-                                     // The same limits as the file was loaded with here.
-                                     "--max-sweep-bytes", std::to_string(limits.file_bytes),
-                                     "--max-yaml-depth", std::to_string(limits.yaml_depth),
-                                     "--max-yaml-nodes", std::to_string(limits.yaml_nodes),
-                                     "--max-experiments", std::to_string(limits.experiments),
-                                     "--max-grid-points", std::to_string(limits.grid_points),
-                                     "--max-jobs", std::to_string(limits.jobs)};
+    std::vector<std::string> args = {
+        "coordinator", "--db", db_path_, "--bind", "tcp://127.0.0.1:*", "--lease-ms", kLeaseMs,
+        "--endpoint-file", endpoint_file.string(),
+        // The same limits as the file was loaded with here.
+        "--max-sweep-bytes", std::to_string(limits.file_bytes), "--max-yaml-depth",
+        std::to_string(limits.yaml_depth), "--max-yaml-nodes", std::to_string(limits.yaml_nodes),
+        "--max-experiments", std::to_string(limits.experiments), "--max-grid-points",
+        std::to_string(limits.grid_points), "--max-jobs", std::to_string(limits.jobs)};
     const bool dashboard = !options_.dashboard.empty();
     if (dashboard) {
       args.insert(args.end(), {"--http", options_.dashboard, "--http-url-file", url_file.string()});
@@ -348,7 +350,8 @@ class EmbeddedRun {
       }
       if (options_.dashboard_insecure) args.push_back("--http-insecure");
     }
-    coordinator_ = std::make_unique<Child>("coordinator", options_.self_exe, args, log_fd_, SIGTERM);
+    coordinator_ =
+        std::make_unique<Child>("coordinator", options_.self_exe, args, log_fd_, SIGTERM);
     const auto deadline = Clock::now() + milliseconds(kStartTimeoutMs);
     bool listening = false;
     std::string url;
@@ -411,8 +414,8 @@ class EmbeddedRun {
       }
       if (!coordinator_->running()) {
         end_line();
-        err_ << "gpsfarm run: the coordinator exited with status " << *coordinator_->Poll()
-             << " (" << log_path_ << "):\n"
+        err_ << "gpsfarm run: the coordinator exited with status " << *coordinator_->Poll() << " ("
+             << log_path_ << "):\n"
              << Tail(log_path_, 10);
         return kExitIncomplete;
       }
@@ -509,7 +512,8 @@ class EmbeddedRun {
           std::tuple{"--max-experiments", limits.experiments, defaults.experiments},
           std::tuple{"--max-grid-points", limits.grid_points, defaults.grid_points},
           std::tuple{"--max-jobs", limits.jobs, defaults.jobs}}) {
-      if (value != default_value) command += std::string(" ") + option + " " + std::to_string(value);
+      if (value != default_value)
+        command += std::string(" ") + option + " " + std::to_string(value);
     }
     return command;
   }
@@ -522,8 +526,8 @@ class EmbeddedRun {
     SummaryCounts counts;
     std::ostringstream ignored;
     if (fs::exists(db_path_) && WriteSummary(db_path_, sweep_, ignored, &counts).ok()) {
-      err_ << "gpsfarm run: " << counts.done << " of " << counts.total << " jobs done and stored in "
-           << db_path_ << ".\n";
+      err_ << "gpsfarm run: " << counts.done << " of " << counts.total
+           << " jobs done and stored in " << db_path_ << ".\n";
     }
     err_ << "gpsfarm run: to continue where it stopped (done jobs are not rerun), run again:\n  "
          << RerunCommand() << "\n";
@@ -610,9 +614,10 @@ void AddRunCommand(CLI::App& app, int* exit_code) {
   command->add_option("--db", options.db_path, "Results store (default: <sweep name>.db)");
   command->add_option("--out", options.out_dir, "Report directory (default: <sweep name>-report)");
   client::AddDerivationOptions(command, &options.derivation);
-  command->add_option("--dashboard", options.dashboard,
-                      std::string("Serve the live web dashboard on HOST:PORT (alone: ") +
-                          kDefaultDashboard + "; port 0 picks a free one); the URL is printed")
+  command
+      ->add_option("--dashboard", options.dashboard,
+                   std::string("Serve the live web dashboard on HOST:PORT (alone: ") +
+                       kDefaultDashboard + "; port 0 picks a free one); the URL is printed")
       ->expected(0, 1);
   command->add_option("--dashboard-token-file", options.dashboard_token_file,
                       "File (mode 0600) with the token a non-loopback dashboard requires");

@@ -90,11 +90,10 @@ Status WriteSummary(const std::string& db_path, const config::Sweep& sweep, std:
     const std::string policy = final_iteration->policy_evaluations > 0
                                    ? Number(final_iteration->policy_cost.median)
                                    : std::string("-");
-    std::snprintf(line, sizeof line, header_format, experiment.name.c_str(),
-                  PaperCodes(experiment).c_str(), jobs_done.c_str(),
-                  std::to_string(final_iteration->iteration).c_str(),
-                  cost.count > 0 ? Number(cost.median).c_str() : "nan", band, unstable,
-                  policy.c_str());
+    std::snprintf(
+        line, sizeof line, header_format, experiment.name.c_str(), PaperCodes(experiment).c_str(),
+        jobs_done.c_str(), std::to_string(final_iteration->iteration).c_str(),
+        cost.count > 0 ? Number(cost.median).c_str() : "nan", band, unstable, policy.c_str());
     out << line;
   }
   out << "(cost: pooled sample costs of all seeds at the final iteration; policy cost: median of "

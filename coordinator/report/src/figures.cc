@@ -19,9 +19,9 @@ const char* Colour(std::size_t index) { return kColours[index % kNumColours]; }
 
 constexpr double kWidth = 960;
 constexpr double kHeight = 440;
-constexpr double kLeft = 72;    // room for the y tick labels and the y label
+constexpr double kLeft = 72;  // room for the y tick labels and the y label
 constexpr double kRight = 24;
-constexpr double kBottom = 48;  // x tick labels and the x label
+constexpr double kBottom = 48;      // x tick labels and the x label
 constexpr double kCharWidth = 6.9;  // mean advance of 12 px DejaVu Sans, for the legend layout
 
 std::string Xml(const std::string& text) {
@@ -76,8 +76,11 @@ struct Range {
 class Scale {
  public:
   Scale(double lo, double hi, double px_lo, double px_hi, bool log)
-      : log_(log), lo_(log ? std::log10(lo) : lo), hi_(log ? std::log10(hi) : hi),
-        px_lo_(px_lo), px_hi_(px_hi) {}
+      : log_(log),
+        lo_(log ? std::log10(lo) : lo),
+        hi_(log ? std::log10(hi) : hi),
+        px_lo_(px_lo),
+        px_hi_(px_hi) {}
   double operator()(double v) const {
     double t;
     if (log_) {
@@ -138,7 +141,8 @@ std::vector<Tick> LogTicks(double lo, double hi) {
                                            std::vector<int>{1, 2, 3, 4, 5, 6, 7, 8, 9}}) {
     int count = 0;
     for (std::size_t i = 0; i < ticks.size(); ++i) {
-      ticks[i].labelled = std::find(labelled.begin(), labelled.end(), mantissas[i]) != labelled.end();
+      ticks[i].labelled =
+          std::find(labelled.begin(), labelled.end(), mantissas[i]) != labelled.end();
       count += ticks[i].labelled ? 1 : 0;
     }
     if (count >= 3) break;
@@ -180,8 +184,8 @@ double Legend(std::string& svg, const std::vector<LegendEntry>& entries, double 
     }
     const char* colour = Colour(e.colour);
     if (e.bar) {
-      svg += "<rect x=\"" + Px(x) + "\" y=\"" + Px(y - 9) + "\" width=\"20\" height=\"10\" fill=\"" +
-             colour + "\" fill-opacity=\"0.85\"/>";
+      svg += "<rect x=\"" + Px(x) + "\" y=\"" + Px(y - 9) +
+             "\" width=\"20\" height=\"10\" fill=\"" + colour + "\" fill-opacity=\"0.85\"/>";
     } else {
       svg += "<rect x=\"" + Px(x) + "\" y=\"" + Px(y - 10) +
              "\" width=\"22\" height=\"12\" fill-opacity=\"0.18\" fill=\"" + colour + "\"/>";
@@ -204,8 +208,10 @@ std::string Open(const char* kind, double width, double height, const std::strin
          "\" font-family=\"DejaVu Sans, Helvetica, Arial, sans-serif\" font-size=\"12\" "
          "fill=\"#222\">\n";
   svg += "<rect width=\"100%\" height=\"100%\" fill=\"#fff\"/>\n";
-  svg += "<text x=\"" + Px(width / 2) + "\" y=\"22\" text-anchor=\"middle\" font-size=\"15\" "
-         "font-weight=\"bold\">" + Xml(title) + "</text>\n";
+  svg += "<text x=\"" + Px(width / 2) +
+         "\" y=\"22\" text-anchor=\"middle\" font-size=\"15\" "
+         "font-weight=\"bold\">" +
+         Xml(title) + "</text>\n";
   return svg;
 }
 
@@ -226,8 +232,8 @@ void Axes(std::string& svg, const Frame& f, const Scale& x, const std::vector<Ti
           const std::string& y_label, bool y_tick_labels) {
   for (const Tick& t : y_ticks) {
     const std::string py = Px(y(t.value));
-    svg += "<line x1=\"" + Px(f.left) + "\" y1=\"" + py + "\" x2=\"" + Px(f.right) + "\" y2=\"" + py +
-           "\" stroke=\"" + (t.labelled ? "#d8d8d8" : "#eeeeee") + "\"/>";
+    svg += "<line x1=\"" + Px(f.left) + "\" y1=\"" + py + "\" x2=\"" + Px(f.right) + "\" y2=\"" +
+           py + "\" stroke=\"" + (t.labelled ? "#d8d8d8" : "#eeeeee") + "\"/>";
     if (t.labelled && y_tick_labels) {
       svg += "<text x=\"" + Px(f.left - 6) + "\" y=\"" + Px(y(t.value) + 4) +
              "\" text-anchor=\"end\">" + Value(t.value) + "</text>";
@@ -240,8 +246,9 @@ void Axes(std::string& svg, const Frame& f, const Scale& x, const std::vector<Ti
     svg += "<text x=\"" + px + "\" y=\"" + Px(f.bottom + 16) + "\" text-anchor=\"middle\">" +
            Value(t.value) + "</text>";
   }
-  svg += "\n<rect x=\"" + Px(f.left) + "\" y=\"" + Px(f.top) + "\" width=\"" + Px(f.right - f.left) +
-         "\" height=\"" + Px(f.bottom - f.top) + "\" fill=\"none\" stroke=\"#888\"/>\n";
+  svg += "\n<rect x=\"" + Px(f.left) + "\" y=\"" + Px(f.top) + "\" width=\"" +
+         Px(f.right - f.left) + "\" height=\"" + Px(f.bottom - f.top) +
+         "\" fill=\"none\" stroke=\"#888\"/>\n";
   svg += "<text x=\"" + Px((f.left + f.right) / 2) + "\" y=\"" + Px(f.bottom + 36) +
          "\" text-anchor=\"middle\">" + Xml(x_label) + "</text>\n";
   if (!y_label.empty()) {
@@ -270,8 +277,9 @@ double BandOpacity(std::size_t bands) {
 }
 
 long DrawBandLine(std::string& svg, const std::vector<std::vector<BandPoint>>& segments,
-                  const Scale& x, const Scale& y, const char* colour, bool dashed, double band_opacity,
-                  bool markers, const std::string& line_tooltip, std::string* lines) {
+                  const Scale& x, const Scale& y, const char* colour, bool dashed,
+                  double band_opacity, bool markers, const std::string& line_tooltip,
+                  std::string* lines) {
   const bool shaded = band_opacity > 0;
   long points = 0;
   for (const std::vector<BandPoint>& seg : segments) {
@@ -380,12 +388,11 @@ std::string CostFigureSvg(const std::string& title, const std::string& ylabel,
         if (band.count == 0) continue;
         if (!segments.back().empty() && s.iteration != previous + 1) segments.emplace_back();
         previous = s.iteration;
-        segments.back().push_back(
-            {static_cast<double>(s.iteration), band,
-             BandTooltip(series[e].title + curve.suffix,
-                         "iteration " + std::to_string(s.iteration) + " (" +
-                             std::to_string(s.seeds) + " seeds)",
-                         band)});
+        segments.back().push_back({static_cast<double>(s.iteration), band,
+                                   BandTooltip(series[e].title + curve.suffix,
+                                               "iteration " + std::to_string(s.iteration) + " (" +
+                                                   std::to_string(s.seeds) + " seeds)",
+                                               band)});
       }
       points += DrawBandLine(svg, segments, x, y, Colour(e), curve.dashed,
                              curve.shaded ? opacity : 0.0, true, "", &lines);
@@ -396,7 +403,8 @@ std::string CostFigureSvg(const std::string& title, const std::string& ylabel,
     if (!(level.value > 0)) continue;
     const std::string py = Px(y(level.value));
     svg += "<line x1=\"" + Px(frame.left) + "\" y1=\"" + py + "\" x2=\"" + Px(frame.right) +
-           "\" y2=\"" + py + "\" stroke=\"#555\" stroke-width=\"1.5\" stroke-dasharray=\"6 4\"><title>" +
+           "\" y2=\"" + py +
+           "\" stroke=\"#555\" stroke-width=\"1.5\" stroke-dasharray=\"6 4\"><title>" +
            Xml(level.name + " = " + Value(level.value)) + "</title></line>";
     svg += "<text x=\"" + Px(frame.right - 4) + "\" y=\"" + Px(y(level.value) - 4) +
            "\" text-anchor=\"end\" fill=\"#555\">" + Xml(level.name + " = " + Value(level.value)) +
@@ -474,7 +482,8 @@ std::string DistanceFigureSvg(const std::string& title, const std::vector<Figure
   for (std::size_t e = 0; e < series.size(); ++e) {
     bool any = false;
     for (const DistanceSummary& d : series[e].summary->distances) {
-      if (std::find(iterations.begin(), iterations.end(), d.iteration) == iterations.end()) continue;
+      if (std::find(iterations.begin(), iterations.end(), d.iteration) == iterations.end())
+        continue;
       const double dt = series[e].dt_s;
       if (!(dt > 0)) all_seconds = false;
       for (std::size_t t = 0; t < d.per_step.size(); ++t) {
@@ -500,10 +509,11 @@ std::string DistanceFigureSvg(const std::string& title, const std::vector<Figure
     const double left = kLeft + static_cast<double>(p) * (panel_width + gap);
     const Frame frame{left, top, left + panel_width, kHeight - kBottom};
     const int iteration = p < iterations.size() ? iterations[p] : 0;
-    svg += "<text x=\"" + Px((frame.left + frame.right) / 2) + "\" y=\"" + Px(top - 6) +
-           "\" text-anchor=\"middle\" font-weight=\"bold\">" +
-           (iteration > 0 ? "iteration " + std::to_string(iteration) : std::string("no iteration")) +
-           "</text>\n";
+    svg +=
+        "<text x=\"" + Px((frame.left + frame.right) / 2) + "\" y=\"" + Px(top - 6) +
+        "\" text-anchor=\"middle\" font-weight=\"bold\">" +
+        (iteration > 0 ? "iteration " + std::to_string(iteration) : std::string("no iteration")) +
+        "</text>\n";
     const std::string y_label = p == 0 ? "distance to target [m] (median, 68.27 % band)" : "";
     if (xr.empty()) {
       NoData(svg, frame);
@@ -537,11 +547,12 @@ std::string DistanceFigureSvg(const std::string& title, const std::vector<Figure
       if (found->per_step.empty()) continue;
       panel_has_data = true;
       const Band& last = found->per_step.back();
-      points += DrawBandLine(
-          svg, segments, x, y, Colour(e), false, BandOpacity(legend.size()), false,
-          BandTooltip(series[e].title, "iteration " + std::to_string(iteration) + ", last step",
-                      last) + " m",
-          &lines);
+      points +=
+          DrawBandLine(svg, segments, x, y, Colour(e), false, BandOpacity(legend.size()), false,
+                       BandTooltip(series[e].title,
+                                   "iteration " + std::to_string(iteration) + ", last step", last) +
+                           " m",
+                       &lines);
     }
     svg += lines;
     if (!panel_has_data) NoData(svg, frame);
@@ -550,7 +561,8 @@ std::string DistanceFigureSvg(const std::string& title, const std::vector<Figure
 }
 
 std::string GroupFigureSvg(config::FigureKind kind, bool policy, const std::string& title,
-                           const std::vector<FigureSeries>& series, const std::vector<int>& iterations,
+                           const std::vector<FigureSeries>& series,
+                           const std::vector<int>& iterations,
                            const std::vector<FigureLevel>& levels) {
   switch (kind) {
     case config::FigureKind::kCost:
@@ -562,8 +574,7 @@ std::string GroupFigureSvg(config::FigureKind kind, bool policy, const std::stri
       }
       return CostFigureSvg(title, "sample cost (median, 68.27 % band)", series, {CostFigureCurve()},
                            levels);
-    case config::FigureKind::kDistance:
-      return DistanceFigureSvg(title, series, iterations);
+    case config::FigureKind::kDistance: return DistanceFigureSvg(title, series, iterations);
     case config::FigureKind::kUnstable:
       if (policy) {
         return UnstableFigureSvg(title, "unstable global-policy rollouts [%]", series,
@@ -603,15 +614,17 @@ void CsvRow(std::ostringstream& out, const std::vector<std::string>& fields) {
 }  // namespace
 
 std::string GroupFigureCsv(config::FigureKind kind, bool policy,
-                           const std::vector<FigureSeries>& series, const std::vector<int>& iterations) {
+                           const std::vector<FigureSeries>& series,
+                           const std::vector<int>& iterations) {
   std::ostringstream out;
   switch (kind) {
     case config::FigureKind::kCost: {
-      CsvRow(out, {"experiment", "curve", "iteration", "seeds", "values", "median", "lower", "upper"});
+      CsvRow(out,
+             {"experiment", "curve", "iteration", "seeds", "values", "median", "lower", "upper"});
       const std::vector<std::pair<Band IterationSummary::*, const char*>> curves =
-          policy ? std::vector<std::pair<Band IterationSummary::*, const char*>>{
-                       {&IterationSummary::policy_cost, "training"},
-                       {&IterationSummary::test_cost, "held-out"}}
+          policy ? std::vector<std::pair<Band IterationSummary::*,
+                                         const char*>>{{&IterationSummary::policy_cost, "training"},
+                                                       {&IterationSummary::test_cost, "held-out"}}
                  : std::vector<std::pair<Band IterationSummary::*, const char*>>{
                        {&IterationSummary::sample_cost, "sample"}};
       for (const FigureSeries& s : series) {

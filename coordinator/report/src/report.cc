@@ -57,20 +57,11 @@ std::string Html(const std::string& text) {
   std::string out;
   for (char c : text) {
     switch (c) {
-      case '&':
-        out += "&amp;";
-        break;
-      case '<':
-        out += "&lt;";
-        break;
-      case '>':
-        out += "&gt;";
-        break;
-      case '"':
-        out += "&quot;";
-        break;
-      default:
-        out += c;
+      case '&': out += "&amp;"; break;
+      case '<': out += "&lt;"; break;
+      case '>': out += "&gt;"; break;
+      case '"': out += "&quot;"; break;
+      default: out += c;
     }
   }
   return out;
@@ -242,7 +233,8 @@ std::string LevelsCsv(const std::vector<Experiment>& experiments,
 
 // The summaries of `e` at the requested iterations (an iteration past the last → the last; without
 // requests the first, middle and last), in request order, without repeats.
-std::vector<const IterationSummary*> SnapshotRows(const Experiment& e, const std::vector<int>& wanted) {
+std::vector<const IterationSummary*> SnapshotRows(const Experiment& e,
+                                                  const std::vector<int>& wanted) {
   if (wanted.empty()) {
     std::vector<const IterationSummary*> rows = Milestones(e.summary);
     rows.erase(std::unique(rows.begin(), rows.end()), rows.end());
@@ -260,7 +252,8 @@ std::vector<const IterationSummary*> SnapshotRows(const Experiment& e, const std
   return rows;
 }
 
-std::string SnapshotCsv(const std::vector<Experiment>& experiments, const std::vector<int>& wanted) {
+std::string SnapshotCsv(const std::vector<Experiment>& experiments,
+                        const std::vector<int>& wanted) {
   std::ostringstream out;
   CsvRow(out, {"experiment", "paper", "iteration", "seeds", "cost_median", "cost_lower",
                "cost_upper", "unstable_percent", "policy_cost_median", "policy_unstable_percent",
@@ -420,9 +413,9 @@ std::string FigureTable(const Figure& figure) {
 }
 
 std::string IndexHtml(const config::Sweep& sweep, const std::vector<Experiment>& experiments,
-                      const std::vector<Figure>& figures, const std::vector<std::string>& inline_svgs,
-                      const std::vector<Level>& levels, const ReportOptions& options,
-                      const std::vector<std::string>& failed_stems) {
+                      const std::vector<Figure>& figures,
+                      const std::vector<std::string>& inline_svgs, const std::vector<Level>& levels,
+                      const ReportOptions& options, const std::vector<std::string>& failed_stems) {
   std::ostringstream h;
   const std::string name = sweep.name.empty() ? "(unnamed sweep)" : sweep.name;
   h << "<!DOCTYPE html>\n<html lang=en>\n<head>\n<meta charset=utf-8>\n<title>gpsfarm report: "
@@ -704,7 +697,8 @@ int WriteReport(const ReportInput& input, const std::string& out_dir, std::ostre
   if (!WriteFile(out / "iterations.csv", IterationsCsv(experiments), err) ||
       !WriteFile(out / "distances.csv", DistancesCsv(experiments), err) ||
       !WriteFile(out / "levels.csv", LevelsCsv(experiments, levels), err) ||
-      !WriteFile(out / "snapshot.csv", SnapshotCsv(experiments, options.snapshot_iterations), err) ||
+      !WriteFile(out / "snapshot.csv", SnapshotCsv(experiments, options.snapshot_iterations),
+                 err) ||
       !WriteFile(out / "tables.md",
                  TablesMarkdown(input.sweep, experiments, options.snapshot_iterations, levels),
                  err)) {
@@ -766,10 +760,12 @@ int WriteReport(const ReportInput& input, const std::string& out_dir, std::ostre
     for (const Experiment* e : f.experiments) {
       if (e->has_data()) series.push_back({Legend(*e), &e->summary, e->dt_s});
     }
-    std::string svg = GroupFigureSvg(f.kind, f.policy, f.title, series, f.iterations, figure_levels);
+    std::string svg =
+        GroupFigureSvg(f.kind, f.policy, f.title, series, f.iterations, figure_levels);
     // Inside HTML an <svg> is in the SVG namespace without saying so; the page keeps no URL.
     const std::string xmlns = " xmlns=\"http://www.w3.org/2000/svg\"";
-    if (const std::size_t at = svg.find(xmlns); at != std::string::npos) svg.erase(at, xmlns.size());
+    if (const std::size_t at = svg.find(xmlns); at != std::string::npos)
+      svg.erase(at, xmlns.size());
     inline_svgs.push_back(std::move(svg));
   }
   if (!WriteFile(out / "index.html",

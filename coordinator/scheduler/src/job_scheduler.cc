@@ -200,7 +200,8 @@ std::optional<JobView> JobScheduler::Find(const std::string& job_id) const {
   auto it = jobs_.find(job_id);
   if (it == jobs_.end()) return std::nullopt;
   const Entry& e = it->second;
-  return JobView{e.spec, e.phase, e.current_attempt, e.attempts_used, e.worker, e.deadline, e.reasons};
+  return JobView{e.spec,   e.phase,    e.current_attempt, e.attempts_used,
+                 e.worker, e.deadline, e.reasons};
 }
 
 std::vector<Grant> JobScheduler::RunningOn(const std::string& worker) const {

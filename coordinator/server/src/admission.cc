@@ -25,9 +25,10 @@ Status LoadAdmission(const CoordinatorOptions& options, CurveServerKeys* out) {
           "--curve-secret and --allow (`gpsfarm keys` makes key pairs), bind a loopback address, "
           "or pass --insecure");
     }
-    Log()->warn("--insecure: {} is reachable from other hosts WITHOUT authentication or encryption; "
-                "anyone who can reach it can submit jobs and write results",
-                options.bind);
+    Log()->warn(
+        "--insecure: {} is reachable from other hosts WITHOUT authentication or encryption; "
+        "anyone who can reach it can submit jobs and write results",
+        options.bind);
   }
   return Status::Ok();
 }
@@ -83,10 +84,9 @@ void ZapHandler::Answer(const std::vector<zmq::message_t>& frames, TimeMs now) {
   zmq_z85_encode(z85, reinterpret_cast<const std::uint8_t*>(key.data()), key.size());
   Refusals& r = refusals_[z85];
   if (r.logged_ms == 0 || now - r.logged_ms >= kRefusalLogPeriodMs) {
-    const std::string since =
-        r.unlogged == 0
-            ? std::string()
-            : " (" + std::to_string(r.unlogged) + " more attempts since the last log line)";
+    const std::string since = r.unlogged == 0 ? std::string()
+                                              : " (" + std::to_string(r.unlogged) +
+                                                    " more attempts since the last log line)";
     Log()->warn("refused CURVE key {} from {}: not on the --allow list{}", z85, address, since);
     r.logged_ms = now;
     r.unlogged = 0;
@@ -117,13 +117,13 @@ void Coordinator::LogFailedHandshakes(TimeMs now) {
       ++limit.unlogged;
       continue;
     }
-    const std::string since =
-        limit.unlogged == 0
-            ? std::string()
-            : " (" + std::to_string(limit.unlogged) + " more since the last log line)";
-    Log()->warn("a peer failed the CURVE handshake on {} ({}): it does not use CURVE, or its "
-                "--server-key is not this coordinator's public key {}{}",
-                f.endpoint, detail, curve_.own.public_key, since);
+    const std::string since = limit.unlogged == 0 ? std::string()
+                                                  : " (" + std::to_string(limit.unlogged) +
+                                                        " more since the last log line)";
+    Log()->warn(
+        "a peer failed the CURVE handshake on {} ({}): it does not use CURVE, or its "
+        "--server-key is not this coordinator's public key {}{}",
+        f.endpoint, detail, curve_.own.public_key, since);
     limit.logged_ms = now;
     limit.unlogged = 0;
   }
@@ -142,9 +142,10 @@ void Coordinator::ReloadAllowList() {
   }
   const std::size_t before = zap_->admitted_count();
   zap_->Admit(allowed);
-  Log()->info("SIGHUP: allow-list {} reloaded: {} admitted client keys (were {}); connected "
-              "peers keep their connections",
-              options_.allow_path, zap_->admitted_count(), before);
+  Log()->info(
+      "SIGHUP: allow-list {} reloaded: {} admitted client keys (were {}); connected "
+      "peers keep their connections",
+      options_.allow_path, zap_->admitted_count(), before);
 }
 
 }  // namespace gps::server::internal

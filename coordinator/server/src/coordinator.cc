@@ -164,7 +164,7 @@ bool Coordinator::Send(const std::string& routing_id, farm::Envelope envelope) {
 }
 
 void Coordinator::SendCancel(const std::string& routing_id, const std::string& job_id, int attempt,
-                           const std::string& reason) {
+                             const std::string& reason) {
   farm::Envelope e;
   e.mutable_cancel()->set_job_id(job_id);
   e.mutable_cancel()->set_attempt(attempt);
@@ -172,13 +172,14 @@ void Coordinator::SendCancel(const std::string& routing_id, const std::string& j
   Send(routing_id, std::move(e));
 }
 
-void Coordinator::SendCancelToWorker(const std::string& worker, const std::string& job_id, int attempt,
-                                   const std::string& reason) {
+void Coordinator::SendCancelToWorker(const std::string& worker, const std::string& job_id,
+                                     int attempt, const std::string& reason) {
   auto it = by_name_.find(worker);
   if (it != by_name_.end()) SendCancel(it->second, job_id, attempt, reason);
 }
 
-void Coordinator::Refuse(const std::string& routing_id, farm::Error::Code code, const std::string& message) {
+void Coordinator::Refuse(const std::string& routing_id, farm::Error::Code code,
+                         const std::string& message) {
   Log()->warn("refused message from peer {}: {}", Hex(routing_id), message);
   SendRaw(routing_id, farm::EncodeError(code, message));
 }
@@ -213,7 +214,8 @@ void Coordinator::DropSilentPeers(TimeMs now) {
   }
   for (const std::string& id : silent) {
     // Its jobs keep their leases; they are re-leased only when those expire.
-    Log()->info("worker {} silent for {} ms: forgotten", peers_[id].name, 5 * options_.heartbeat_ms);
+    Log()->info("worker {} silent for {} ms: forgotten", peers_[id].name,
+                5 * options_.heartbeat_ms);
     ForgetPeer(id);
   }
 }
@@ -233,8 +235,7 @@ void Coordinator::DrainSocket() {
         // libzmq sets no property for an empty user id; our ZAP handler never gives one.
       }
     }
-    HandleMessage(frames[0].to_string(), parts - 1,
-                  frames.size() >= 2 ? frames[1].data() : nullptr,
+    HandleMessage(frames[0].to_string(), parts - 1, frames.size() >= 2 ? frames[1].data() : nullptr,
                   frames.size() >= 2 ? frames[1].size() : 0, user_id);
   }
 }
@@ -271,17 +272,24 @@ using internal::LoadAdmission;
 using internal::Log;
 
 bool CoordinatorOptions::IsValid(std::string* why) const {
-  if (db_path.empty()) *why = "--db: a store path is required";
-  else if (lease_ms < 100) *why = "--lease-ms: must be >= 100";
+  if (db_path.empty())
+    *why = "--db: a store path is required";
+  else if (lease_ms < 100)
+    *why = "--lease-ms: must be >= 100";
   else if (heartbeat_ms < 10 || heartbeat_ms * 3 > lease_ms)
     *why = "--heartbeat-ms: must be >= 10 and at most a third of the lease";
-  else if (max_attempts < 1) *why = "--max-attempts: must be >= 1";
-  else if (max_message_bytes < 4096) *why = "--max-message-bytes: must be >= 4096";
-  else if (max_pending_batches < 1) *why = "--max-pending-batches: must be >= 1";
+  else if (max_attempts < 1)
+    *why = "--max-attempts: must be >= 1";
+  else if (max_message_bytes < 4096)
+    *why = "--max-message-bytes: must be >= 4096";
+  else if (max_pending_batches < 1)
+    *why = "--max-pending-batches: must be >= 1";
   else if (curve_secret_file.empty() != allow_path.empty())
-    *why = "CURVE needs both --curve-secret (the coordinator's key pair) and --allow (the admitted "
-           "public keys): a CURVE server without an allow-list would authenticate nobody";
-  else return true;
+    *why =
+        "CURVE needs both --curve-secret (the coordinator's key pair) and --allow (the admitted "
+        "public keys): a CURVE server without an allow-list would authenticate nobody";
+  else
+    return true;
   return false;
 }
 
@@ -324,9 +332,13 @@ int RunCoordinator(const CoordinatorOptions& options) {
 
 void AddCoordinatorCommand(CLI::App& app, int* exit_code) {
   static CoordinatorOptions options;
-  CLI::App* command = app.add_subcommand("coordinator", "Run the farm's coordinator (the store's only writer)");
-  command->add_option("--db", options.db_path, "Results store (SQLite file, created if new)")->required();
-  command->add_option("--bind", options.bind, "ZeroMQ endpoint to bind; tcp://127.0.0.1:* picks a port")
+  CLI::App* command =
+      app.add_subcommand("coordinator", "Run the farm's coordinator (the store's only writer)");
+  command->add_option("--db", options.db_path, "Results store (SQLite file, created if new)")
+      ->required();
+  command
+      ->add_option("--bind", options.bind,
+                   "ZeroMQ endpoint to bind; tcp://127.0.0.1:* picks a port")
       ->capture_default_str();
   command->add_option("--curve-secret", options.curve_secret_file,
                       "CURVE secret key file of the coordinator (gpsfarm keys); needs --allow");
@@ -355,11 +367,13 @@ void AddCoordinatorCommand(CLI::App& app, int* exit_code) {
                       "Write the dashboard's URL to this file once it serves");
   config::AddSweepLimitOptions(command, &options.sweep_limits);
   CLI::App* limits = command->get_option_group("Limits");
-  limits->add_option("--max-message-bytes", options.max_message_bytes,
-                     "Largest message a peer may send; a larger one disconnects it [bytes]")
+  limits
+      ->add_option("--max-message-bytes", options.max_message_bytes,
+                   "Largest message a peer may send; a larger one disconnects it [bytes]")
       ->capture_default_str();
-  limits->add_option("--max-pending-batches", options.max_pending_batches,
-                     "Result batches of one worker waiting for the group commit")
+  limits
+      ->add_option("--max-pending-batches", options.max_pending_batches,
+                   "Result batches of one worker waiting for the group commit")
       ->capture_default_str();
   command->callback([exit_code] { *exit_code = RunCoordinator(options); });
 }

@@ -22,8 +22,6 @@
 #include <zmq.hpp>
 
 #include "admission.h"
-#include "log.h"
-#include "result_check.h"
 #include "gps/base/status.h"
 #include "gps/config/experiment.h"
 #include "gps/dashboard/dashboard.h"
@@ -32,6 +30,8 @@
 #include "gps/scheduler/job_scheduler.h"
 #include "gps/server/coordinator.h"
 #include "gps/store/results_store.h"
+#include "log.h"
+#include "result_check.h"
 
 namespace gps::server::internal {
 
@@ -47,7 +47,7 @@ struct Peer {
   std::string routing_id;
   std::string name;
   std::string host;
-  std::string key_name;  // the ZAP User-Id of its connection (CURVE), else empty
+  std::string key_name;          // the ZAP User-Id of its connection (CURVE), else empty
   std::string software_version;  // from its Hello
   int slots = 0;
   bool draining = false;
@@ -181,11 +181,11 @@ class Coordinator {
   std::map<std::string, config::ExperimentConfig> configs_by_text_;  // ConfigOfJob's cache
   zmq::context_t context_{1};
   zmq::socket_t socket_;
-  std::unique_ptr<ZapHandler> zap_;  // CURVE only; closed before the context
-  std::unique_ptr<farm::HandshakeWatch> handshakes_;  // CURVE only: the ROUTER's failures
+  std::unique_ptr<ZapHandler> zap_;                      // CURVE only; closed before the context
+  std::unique_ptr<farm::HandshakeWatch> handshakes_;     // CURVE only: the ROUTER's failures
   std::map<std::string, RateLimit> handshake_failures_;  // by Failure::Detail()
-  std::string user_id_;              // ZAP User-Id of the message being handled
-  std::unordered_map<std::string, Peer> peers_;         // by routing id
+  std::string user_id_;                                  // ZAP User-Id of the message being handled
+  std::unordered_map<std::string, Peer> peers_;          // by routing id
   std::unordered_map<std::string, std::string> by_name_;  // worker name -> routing id
   std::vector<PendingBatch> pending_;
   std::unordered_map<std::string, int> pending_by_peer_;  // routing id -> batches in pending_
@@ -195,7 +195,7 @@ class Coordinator {
   std::map<std::string, int> iterations_per_job_;
   TimeMs started_ms_ = scheduler::SystemClock().NowMs();
   Outbox* outbox_ = nullptr;
-  std::shared_ptr<dashboard::LiveFarm> live_;     // --http only
+  std::shared_ptr<dashboard::LiveFarm> live_;  // --http only
   std::unique_ptr<dashboard::Dashboard> dashboard_;
   std::string endpoint_;
   TimeMs live_published_ms_ = 0;

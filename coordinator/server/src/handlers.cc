@@ -22,7 +22,8 @@ void Coordinator::Handle(const std::string& routing_id, const farm::Envelope& en
     case farm::Envelope::kHello: return OnHello(routing_id, envelope.hello(), now);
     case farm::Envelope::kSubmit: return OnSubmit(routing_id, envelope.submit(), now);
     case farm::Envelope::kStatus: return OnStatus(routing_id, envelope.status(), now);
-    case farm::Envelope::kCancelRequest: return OnCancel(routing_id, envelope.cancel_request(), now);
+    case farm::Envelope::kCancelRequest:
+      return OnCancel(routing_id, envelope.cancel_request(), now);
     default: break;
   }
   Peer* peer = FindPeer(routing_id);
@@ -58,7 +59,8 @@ void Coordinator::OnHello(const std::string& routing_id, const farm::Hello& hell
       return;
     }
   }
-  if (auto old = by_name_.find(hello.worker()); old != by_name_.end() && old->second != routing_id) {
+  if (auto old = by_name_.find(hello.worker());
+      old != by_name_.end() && old->second != routing_id) {
     ForgetPeer(old->second);  // the worker reconnected on a new socket
   }
   Peer& peer = peers_[routing_id];
@@ -71,8 +73,9 @@ void Coordinator::OnHello(const std::string& routing_id, const farm::Hello& hell
   peer.key_name = user_id_;
   peer.software_version = hello.software_version();
   by_name_[peer.name] = routing_id;
-  if (const Status s = store_->TouchWorker(peer.name, peer.host, peer.slots, now,
-                                                        hello.software_version()); !s.ok()) {
+  if (const Status s =
+          store_->TouchWorker(peer.name, peer.host, peer.slots, now, hello.software_version());
+      !s.ok()) {
     Log()->warn("worker {}: {}", peer.name, s.ToString());
   }
   Log()->info("worker {} ({}) connected: {} slots, {} running jobs{}{}", peer.name, peer.host,
@@ -104,7 +107,8 @@ void Coordinator::OnHeartbeat(Peer& peer, const farm::Heartbeat& heartbeat) {
     if (d.accepted()) {
       progress_[p.job_id()] = p.iteration();
     } else if (!AlreadyFinished(p.job_id(), p.attempt())) {
-      SendCancel(peer.routing_id, p.job_id(), p.attempt(), "attempt superseded or no longer leased");
+      SendCancel(peer.routing_id, p.job_id(), p.attempt(),
+                 "attempt superseded or no longer leased");
     }
   }
   farm::Envelope ack;
@@ -154,7 +158,8 @@ void Coordinator::OnResults(Peer& peer, const farm::Results& results) {
   pending_.push_back(std::move(pending));
 }
 
-void Coordinator::OnSubmit(const std::string& routing_id, const farm::SubmitRequest& request, TimeMs now) {
+void Coordinator::OnSubmit(const std::string& routing_id, const farm::SubmitRequest& request,
+                           TimeMs now) {
   farm::Envelope reply;
   farm::SubmitReply* r = reply.mutable_submit_reply();
   config::Sweep sweep;
@@ -238,7 +243,7 @@ int IterationsLine(const std::string& text) {
 }  // namespace
 
 int Coordinator::IterationsOf(const std::string& sweep, const std::string& experiment,
-                            const std::string& job_id) {
+                              const std::string& job_id) {
   const std::string key = sweep + '\n' + experiment;
   auto it = iterations_per_job_.find(key);
   if (it != iterations_per_job_.end()) return it->second;
@@ -252,7 +257,8 @@ int Coordinator::IterationsOf(const std::string& sweep, const std::string& exper
   return iterations;
 }
 
-void Coordinator::OnStatus(const std::string& routing_id, const farm::StatusRequest& request, TimeMs now) {
+void Coordinator::OnStatus(const std::string& routing_id, const farm::StatusRequest& request,
+                           TimeMs now) {
   farm::Envelope reply;
   farm::StatusReply* r = reply.mutable_status_reply();
   std::vector<store::ExperimentStatus> experiments;
@@ -316,11 +322,14 @@ void Coordinator::OnStatus(const std::string& routing_id, const farm::StatusRequ
   r->set_workers(static_cast<int>(peers_.size()));
   r->set_iterations_per_second(rate);
   r->set_remaining_iterations(remaining);
-  r->set_eta_seconds(remaining == 0 ? 0.0 : rate > 0 ? static_cast<double>(remaining) / rate : -1.0);
+  r->set_eta_seconds(remaining == 0 ? 0.0
+                     : rate > 0     ? static_cast<double>(remaining) / rate
+                                    : -1.0);
   Send(routing_id, std::move(reply));
 }
 
-void Coordinator::OnCancel(const std::string& routing_id, const farm::CancelRequest& request, TimeMs now) {
+void Coordinator::OnCancel(const std::string& routing_id, const farm::CancelRequest& request,
+                           TimeMs now) {
   FlushResults();
   farm::Envelope reply;
   farm::CancelReply* r = reply.mutable_cancel_reply();
@@ -342,7 +351,8 @@ void Coordinator::OnCancel(const std::string& routing_id, const farm::CancelRequ
   for (const store::CancelledJob& job : cancelled) {
     const scheduler::Decision d = scheduler_.Cancel(job.job_id);
     progress_.erase(job.job_id);
-    if (job.was_running()) SendCancelToWorker(job.worker, job.job_id, job.attempt, "cancelled");
+    if (job.was_running())
+      SendCancelToWorker(job.worker, job.job_id, job.attempt, "cancelled");
     else if (d.accepted() && !d.worker.empty())
       SendCancelToWorker(d.worker, job.job_id, d.attempt, "cancelled");
   }

@@ -102,7 +102,7 @@ void Coordinator::FlushResults() {
 }
 
 void Coordinator::AckClosed(const std::string& routing_id, const std::string& job_id, int attempt,
-                          bool finished) {
+                            bool finished) {
   farm::Envelope ack;
   ack.mutable_ack()->set_job_id(job_id);
   ack.mutable_ack()->set_attempt(attempt);
@@ -139,8 +139,7 @@ void Coordinator::OnFinished(Peer& peer, const farm::Finished& finished, TimeMs 
                             now);
       return;
     }
-    if (const Status s = store_->Complete(finished.job_id(), finished.attempt(), now);
-        !s.ok()) {
+    if (const Status s = store_->Complete(finished.job_id(), finished.attempt(), now); !s.ok()) {
       Log()->error("completing job {} attempt {}: {}", finished.job_id(), finished.attempt(),
                    s.ToString());
       return;
@@ -158,10 +157,10 @@ void Coordinator::OnFinished(Peer& peer, const farm::Finished& finished, TimeMs 
 }
 
 void Coordinator::PersistEnd(const std::string& job_id, int attempt, scheduler::JobPhase phase,
-                           store::AttemptOutcome outcome, const std::string& reason, TimeMs now) {
+                             store::AttemptOutcome outcome, const std::string& reason, TimeMs now) {
   const Status s = phase == scheduler::JobPhase::kFailed
-                              ? store_->Fail(job_id, attempt, outcome, reason, now)
-                              : store_->Requeue(job_id, attempt, outcome, reason, now);
+                       ? store_->Fail(job_id, attempt, outcome, reason, now)
+                       : store_->Requeue(job_id, attempt, outcome, reason, now);
   if (!s.ok()) {
     Log()->error("persisting the end of job {} attempt {}: {}", job_id, attempt, s.ToString());
   }
@@ -171,12 +170,12 @@ void Coordinator::PersistEnd(const std::string& job_id, int attempt, scheduler::
 void Coordinator::OnFailed(Peer& peer, const farm::Failed& failed, TimeMs now) {
   FlushResults();
   const std::string worker_reason = Excerpt(failed.reason(), kMaxPeerReason);
-  const std::string reason = "attempt " + std::to_string(failed.attempt()) + " on " + peer.name +
-                             ": " + worker_reason;
-  const scheduler::Decision d = scheduler_.Failed(
-      failed.job_id(), failed.attempt(), reason,
-      failed.deterministic() ? scheduler::FailureKind::kDeterministic
-                             : scheduler::FailureKind::kTransient);
+  const std::string reason =
+      "attempt " + std::to_string(failed.attempt()) + " on " + peer.name + ": " + worker_reason;
+  const scheduler::Decision d =
+      scheduler_.Failed(failed.job_id(), failed.attempt(), reason,
+                        failed.deterministic() ? scheduler::FailureKind::kDeterministic
+                                               : scheduler::FailureKind::kTransient);
   if (!d.accepted()) {
     SendCancel(peer.routing_id, failed.job_id(), failed.attempt(), "attempt not current");
     return;
@@ -191,7 +190,8 @@ void Coordinator::OnFailed(Peer& peer, const farm::Failed& failed, TimeMs now) {
 void Coordinator::OnHandBack(Peer& peer, const farm::HandBack& hand_back, TimeMs now) {
   FlushResults();
   const std::string reason = Excerpt(hand_back.reason(), kMaxPeerReason);
-  const scheduler::Decision d = scheduler_.HandBack(hand_back.job_id(), hand_back.attempt(), reason);
+  const scheduler::Decision d =
+      scheduler_.HandBack(hand_back.job_id(), hand_back.attempt(), reason);
   if (!d.accepted()) {
     AckClosed(peer.routing_id, hand_back.job_id(), hand_back.attempt(), false);
     return;
@@ -229,8 +229,8 @@ void Coordinator::Grant(Peer& peer) {
   if (free <= 0) return;
   const TimeMs now = clock_.NowMs();
   for (const scheduler::Grant& grant : scheduler_.Lease(peer.name, free)) {
-    if (const Status s = store_->Grant(grant.job_id, grant.attempt, grant.worker,
-                                       grant.lease_deadline_ms, now);
+    if (const Status s =
+            store_->Grant(grant.job_id, grant.attempt, grant.worker, grant.lease_deadline_ms, now);
         !s.ok()) {
       Log()->error("granting job {} attempt {}: {}", grant.job_id, grant.attempt, s.ToString());
       scheduler_.HandBack(grant.job_id, grant.attempt, "store refused the grant");

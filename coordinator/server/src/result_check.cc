@@ -6,9 +6,7 @@ namespace gps::server::internal {
 
 namespace {
 
-std::string Count(std::size_t n, const char* what) {
-  return std::to_string(n) + " " + what;
-}
+std::string Count(std::size_t n, const char* what) { return std::to_string(n) + " " + what; }
 
 }  // namespace
 

@@ -34,7 +34,8 @@ store::IterationRecord ToRecord(const farm::IterationResult& r) {
   record.sampler = r.sampler();
   record.anchor = r.anchor();
   record.demonstration_cost = r.demonstration_cost();
-  auto add_curve = [&record](store::TrajectoryKind kind, int index, const farm::DistanceCurve& curve) {
+  auto add_curve = [&record](store::TrajectoryKind kind, int index,
+                             const farm::DistanceCurve& curve) {
     store::DistanceCurve& out = record.distances.emplace_back();
     out.kind = kind;
     out.index = index;
@@ -79,7 +80,8 @@ store::IterationRecord ToRecord(const farm::IterationResult& r) {
   record.step_mult = MeanOverConditions(r, [](const C& c) { return c.step_mult(); });
   record.predicted_improvement =
       MeanOverConditions(r, [](const C& c) { return c.predicted_improvement(); });
-  record.actual_improvement = MeanOverConditions(r, [](const C& c) { return c.actual_improvement(); });
+  record.actual_improvement =
+      MeanOverConditions(r, [](const C& c) { return c.actual_improvement(); });
   record.s_step = r.s_step();
   if (r.has_s_step_loss_before()) record.s_step_loss_before = r.s_step_loss_before();
   if (r.has_s_step_loss_after()) record.s_step_loss_after = r.s_step_loss_after();

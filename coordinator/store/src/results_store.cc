@@ -64,16 +64,17 @@ std::optional<JobState> ParseJobState(std::string_view text) {
 }
 
 std::optional<AttemptOutcome> ParseOutcome(std::string_view text) {
-  for (AttemptOutcome o : {AttemptOutcome::kRunning, AttemptOutcome::kCompleted, AttemptOutcome::kLost,
-                           AttemptOutcome::kFailed, AttemptOutcome::kHandedBack,
-                           AttemptOutcome::kCancelled}) {
+  for (AttemptOutcome o :
+       {AttemptOutcome::kRunning, AttemptOutcome::kCompleted, AttemptOutcome::kLost,
+        AttemptOutcome::kFailed, AttemptOutcome::kHandedBack, AttemptOutcome::kCancelled}) {
     if (text == ToString(o)) return o;
   }
   return std::nullopt;
 }
 
 std::optional<TrajectoryKind> ParseKind(std::string_view text) {
-  for (TrajectoryKind k : {TrajectoryKind::kSample, TrajectoryKind::kPolicy, TrajectoryKind::kTest}) {
+  for (TrajectoryKind k :
+       {TrajectoryKind::kSample, TrajectoryKind::kPolicy, TrajectoryKind::kTest}) {
     if (text == ToString(k)) return k;
   }
   return std::nullopt;
@@ -146,7 +147,8 @@ class Statement {
   std::int64_t Int(int col) const { return sqlite3_column_int64(stmt_, col); }
   bool IsNull(int col) const { return sqlite3_column_type(stmt_, col) == SQLITE_NULL; }
   double Real(int col) const {
-    return IsNull(col) ? std::numeric_limits<double>::quiet_NaN() : sqlite3_column_double(stmt_, col);
+    return IsNull(col) ? std::numeric_limits<double>::quiet_NaN()
+                       : sqlite3_column_double(stmt_, col);
   }
   std::optional<std::int64_t> OptInt(int col) const {
     if (IsNull(col)) return std::nullopt;
@@ -162,7 +164,8 @@ class Statement {
   std::string_view TextView(int col) const {
     const unsigned char* p = sqlite3_column_text(stmt_, col);
     if (p == nullptr) return {};
-    return {reinterpret_cast<const char*>(p), static_cast<size_t>(sqlite3_column_bytes(stmt_, col))};
+    return {reinterpret_cast<const char*>(p),
+            static_cast<size_t>(sqlite3_column_bytes(stmt_, col))};
   }
   const void* BlobData(int col) const { return sqlite3_column_blob(stmt_, col); }
   int BlobBytes(int col) const { return sqlite3_column_bytes(stmt_, col); }
@@ -253,17 +256,16 @@ constexpr const char* kActiveJobsSql =
     "SELECT j.job_hex, e.sweep_id, j.experiment_id, j.seed, j.state, j.current_attempt, "
     "j.attempts_used, j.max_attempts, j.worker FROM jobs j JOIN experiments e USING(experiment_id) "
     "WHERE j.state IN ('queued', 'running') ORDER BY e.sweep_id, j.experiment_id, j.seed";
-#define GPS_JOB_DETAILS_SELECT                                                              \
-  "SELECT s.name, e.name, e.paper_code, ej.seed, j.job_hex, j.state, j.current_attempt, "   \
-  "j.attempts_used, j.max_attempts, j.worker, "                                             \
-  "COALESCE((SELECT max(i.iteration) FROM iterations i "                                    \
-  "          WHERE i.job_id = j.job_id AND i.attempt = j.current_attempt), 0), "            \
-  "j.lease_expiry_ms, j.started_ms, j.finished_ms, j.error, j.job_id "                      \
-  "FROM experiment_jobs ej JOIN experiments e ON e.experiment_id = ej.experiment_id "       \
+#define GPS_JOB_DETAILS_SELECT                                                            \
+  "SELECT s.name, e.name, e.paper_code, ej.seed, j.job_hex, j.state, j.current_attempt, " \
+  "j.attempts_used, j.max_attempts, j.worker, "                                           \
+  "COALESCE((SELECT max(i.iteration) FROM iterations i "                                  \
+  "          WHERE i.job_id = j.job_id AND i.attempt = j.current_attempt), 0), "          \
+  "j.lease_expiry_ms, j.started_ms, j.finished_ms, j.error, j.job_id "                    \
+  "FROM experiment_jobs ej JOIN experiments e ON e.experiment_id = ej.experiment_id "     \
   "JOIN sweeps s ON s.sweep_id = e.sweep_id JOIN jobs j ON j.job_id = ej.job_id "
 // Filters: ?1 sweep name, ?2 experiment name; '' means any.
-constexpr const char* kJobDetailsSql =
-    GPS_JOB_DETAILS_SELECT
+constexpr const char* kJobDetailsSql = GPS_JOB_DETAILS_SELECT
     "WHERE (?1 = '' OR s.name = ?1) AND (?2 = '' OR e.name = ?2) "
     "ORDER BY s.sweep_id, e.experiment_id, ej.seed";
 // One job by ?1 = job hex. A separate statement so that SQLite can use the job_hex index (an
@@ -272,8 +274,7 @@ constexpr const char* kJobConfigTextSql =
     "SELECT e.config_text FROM jobs j JOIN experiments e ON e.experiment_id = j.experiment_id "
     "WHERE j.job_hex = ?1";
 constexpr const char* kJobDetailsByHexSql =
-    GPS_JOB_DETAILS_SELECT
-    "WHERE j.job_hex = ?1 ORDER BY s.sweep_id, e.experiment_id, ej.seed";
+    GPS_JOB_DETAILS_SELECT "WHERE j.job_hex = ?1 ORDER BY s.sweep_id, e.experiment_id, ej.seed";
 #undef GPS_JOB_DETAILS_SELECT
 constexpr const char* kCancelCandidatesSql =
     "SELECT DISTINCT j.job_id, j.job_hex, j.state, j.current_attempt, j.worker "
@@ -330,7 +331,8 @@ Status ValidateRecord(const IterationRecord& r) {
   };
   if (r.iteration < 1) return bad("iteration numbers start at 1");
   for (const std::string* s : {&r.sampler, &r.anchor}) {
-    if (*s != "sub" && *s != "global") return bad("sampler and anchor must be \"sub\" or \"global\"");
+    if (*s != "sub" && *s != "global")
+      return bad("sampler and anchor must be \"sub\" or \"global\"");
   }
   if (r.sample_unstable < 0 || r.sample_unstable > static_cast<int>(r.sample_cost.size())) {
     return bad("sample_unstable outside [0, number of samples]");
@@ -338,18 +340,22 @@ Status ValidateRecord(const IterationRecord& r) {
   if (r.policy_unstable < 0 || r.policy_unstable > static_cast<int>(r.policy_cost.size())) {
     return bad("policy_unstable outside [0, number of policy costs]");
   }
-  if (r.test_unstable && (*r.test_unstable < 0 || *r.test_unstable > static_cast<int>(r.test_cost.size()))) {
+  if (r.test_unstable &&
+      (*r.test_unstable < 0 || *r.test_unstable > static_cast<int>(r.test_cost.size()))) {
     return bad("test_unstable outside [0, number of test costs]");
   }
   for (const ConditionRecord& c : r.conditions) {
     for (const std::optional<int>* count : {&c.dual_iterations, &c.pd_fixes, &c.dynamics_repairs}) {
-      if (*count && **count < 0) return bad("dual_iterations, pd_fixes and dynamics_repairs must be >= 0");
+      if (*count && **count < 0)
+        return bad("dual_iterations, pd_fixes and dynamics_repairs must be >= 0");
     }
   }
-  if (std::isnan(r.step_mult) || std::isnan(r.seconds_total)) return bad("step_mult or seconds is NaN");
+  if (std::isnan(r.step_mult) || std::isnan(r.seconds_total))
+    return bad("step_mult or seconds is NaN");
   std::set<std::string> phases;
   for (const auto& [phase, seconds] : r.phase_seconds) {
-    if (phase.empty() || !phases.insert(phase).second) return bad("phase names must be unique and non-empty");
+    if (phase.empty() || !phases.insert(phase).second)
+      return bad("phase names must be unique and non-empty");
     if (std::isnan(seconds)) return bad("phase '" + phase + "' has NaN seconds");
   }
   std::set<std::pair<int, int>> curves;
@@ -391,9 +397,10 @@ struct ResultsStore::Impl {
   Statement find_job, find_sweep, insert_sweep, update_sweep, insert_submission, find_experiment,
       insert_experiment, insert_job, find_membership, insert_membership, upsert_worker, grant_job,
       insert_attempt, end_attempt, finish_job, requeue_job, attempt_history, insert_iteration,
-      insert_cost, insert_condition, insert_phase, insert_distance, active_jobs, job_details, job_details_by_hex,
-      cancel_candidates, read_iterations, read_costs, read_conditions, read_phases, read_distances,
-      job_config_text, attempts, distances_at, workers, activity, data_version;
+      insert_cost, insert_condition, insert_phase, insert_distance, active_jobs, job_details,
+      job_details_by_hex, cancel_candidates, read_iterations, read_costs, read_conditions,
+      read_phases, read_distances, job_config_text, attempts, distances_at, workers, activity,
+      data_version;
 
   ~Impl() {
     // Statements must be finalized before the connection closes; the members' destructors run after
@@ -494,11 +501,10 @@ struct ResultsStore::Impl {
     Status s = LoadJob(job_hex, row);
     if (!s.ok()) return s;
     if (row->state != JobState::kRunning || row->current_attempt != attempt) {
-      return Status::Error(Code::kFenced,
-                           "job " + job_hex + " attempt " + std::to_string(attempt) +
-                               " is not its running attempt (current attempt " +
-                               std::to_string(row->current_attempt) + ", state " +
-                               ToString(row->state) + ")");
+      return Status::Error(Code::kFenced, "job " + job_hex + " attempt " + std::to_string(attempt) +
+                                              " is not its running attempt (current attempt " +
+                                              std::to_string(row->current_attempt) + ", state " +
+                                              ToString(row->state) + ")");
     }
     return Status::Ok();
   }
@@ -531,7 +537,8 @@ struct ResultsStore::Impl {
     return Run(end_attempt, "ending attempt");
   }
 
-  Status FinishJob(std::int64_t job_rowid, JobState state, TimeMs now_ms, const std::string& error) {
+  Status FinishJob(std::int64_t job_rowid, JobState state, TimeMs now_ms,
+                   const std::string& error) {
     finish_job.Bind(1, job_rowid);
     finish_job.Bind(2, ToString(state));
     finish_job.Bind(3, now_ms);
@@ -616,8 +623,8 @@ struct ResultsStore::Impl {
       st.Bind(9, cr.predicted_improvement);
       st.Bind(10, cr.actual_improvement);
       st.Bind(11, cr.predicted_cost);
-      st.BindOptional(12, cr.dual_converged ? std::optional<int>(*cr.dual_converged ? 1 : 0)
-                                            : std::nullopt);
+      st.BindOptional(
+          12, cr.dual_converged ? std::optional<int>(*cr.dual_converged ? 1 : 0) : std::nullopt);
       st.BindOptional(13, cr.dual_iterations);
       st.BindOptional(14, cr.pd_fixes);
       st.BindOptional(15, cr.dynamics_repairs);
@@ -686,8 +693,9 @@ struct ResultsStore::Impl {
       if (rc != SQLITE_DONE) return SqliteError("reading iterations");
     }
     auto find = [&](std::int64_t iteration) -> IterationRecord* {
-      auto it = std::lower_bound(out->begin(), out->end(), iteration,
-                                 [](const IterationRecord& r, std::int64_t i) { return r.iteration < i; });
+      auto it = std::lower_bound(
+          out->begin(), out->end(), iteration,
+          [](const IterationRecord& r, std::int64_t i) { return r.iteration < i; });
       return (it != out->end() && it->iteration == iteration) ? &*it : nullptr;
     };
     auto put = [](std::vector<double>* v, std::int64_t idx, double value) {
@@ -775,9 +783,9 @@ struct ResultsStore::Impl {
   }
 
   // Rows of the detail query; the last column (the job's rowid) goes to `rowids` if given.
-  Status Details(const std::string& sweep, const std::string& experiment, const std::string& job_hex,
-                 std::vector<JobDetail>* out, std::vector<std::int64_t>* rowids,
-                 std::vector<std::string>* paper_codes) {
+  Status Details(const std::string& sweep, const std::string& experiment,
+                 const std::string& job_hex, std::vector<JobDetail>* out,
+                 std::vector<std::int64_t>* rowids, std::vector<std::string>* paper_codes) {
     out->clear();
     // A job id, when given, is the whole filter (a job id names one job in every sweep).
     Statement& q = job_hex.empty() ? job_details : job_details_by_hex;
@@ -817,8 +825,9 @@ struct ResultsStore::Impl {
     return Status::Ok();
   }
 
-  Status CancelRows(const std::vector<std::tuple<std::int64_t, std::string, JobState, int, std::string>>& rows,
-                    TimeMs now_ms, std::vector<CancelledJob>* cancelled) {
+  Status CancelRows(
+      const std::vector<std::tuple<std::int64_t, std::string, JobState, int, std::string>>& rows,
+      TimeMs now_ms, std::vector<CancelledJob>* cancelled) {
     for (const auto& [rowid, hex, state, attempt, worker] : rows) {
       Status s;
       if (state == JobState::kRunning) {
@@ -844,17 +853,18 @@ Status ResultsStore::Open(const std::string& path, const StoreOptions& options,
   impl->path = path;
   impl->options = options;
   const bool read_only = options.read_only;
-  if (struct stat info {}; read_only && ::stat(path.c_str(), &info) != 0) {
+  if (struct stat info{}; read_only && ::stat(path.c_str(), &info) != 0) {
     return Status::Error(Code::kNotFound, path + ": no store at this path");
   }
-  int rc = sqlite3_open_v2(path.c_str(), &impl->db,
-                           (read_only ? SQLITE_OPEN_READONLY
-                                      : SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE) |
-                               SQLITE_OPEN_NOMUTEX,
-                           nullptr);
+  int rc = sqlite3_open_v2(
+      path.c_str(), &impl->db,
+      (read_only ? SQLITE_OPEN_READONLY : SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE) |
+          SQLITE_OPEN_NOMUTEX,
+      nullptr);
   if (rc != SQLITE_OK) {
-    return Status::Error(Code::kIoError, path + ": cannot open: " +
-                                             (impl->db ? sqlite3_errmsg(impl->db) : "out of memory"));
+    return Status::Error(
+        Code::kIoError,
+        path + ": cannot open: " + (impl->db ? sqlite3_errmsg(impl->db) : "out of memory"));
   }
   sqlite3_extended_result_codes(impl->db, 1);
   sqlite3_busy_timeout(impl->db, options.busy_timeout_ms);
@@ -862,9 +872,9 @@ Status ResultsStore::Open(const std::string& path, const StoreOptions& options,
   // Identify the file by reading only: nothing is written until we know it is ours (or empty).
   std::int64_t application_id = 0;
   std::int64_t table_count = 0;
-  for (const auto& [query, value] : {std::pair<const char*, std::int64_t*>{"PRAGMA application_id",
-                                                                           &application_id},
-                                     {"SELECT count(*) FROM sqlite_schema", &table_count}}) {
+  for (const auto& [query, value] :
+       {std::pair<const char*, std::int64_t*>{"PRAGMA application_id", &application_id},
+        {"SELECT count(*) FROM sqlite_schema", &table_count}}) {
     Statement probe;
     if (probe.Prepare(impl->db, query) != SQLITE_OK || probe.Step() != SQLITE_ROW) {
       return Status::Error(Code::kNotAStore, path + ": not a gpsfarm results store (SQLite: " +
@@ -874,41 +884,47 @@ Status ResultsStore::Open(const std::string& path, const StoreOptions& options,
   }
   const bool fresh = application_id == 0 && table_count == 0;
   if (fresh && read_only) {
-    return Status::Error(Code::kNotAStore, path + ": an empty file, not a gpsfarm results store "
-                                                  "(a read-only open creates nothing)");
+    return Status::Error(Code::kNotAStore, path +
+                                               ": an empty file, not a gpsfarm results store "
+                                               "(a read-only open creates nothing)");
   }
   if (!fresh && application_id != internal::kApplicationId) {
     char id[16];
     std::snprintf(id, sizeof id, "0x%08llx", static_cast<unsigned long long>(application_id));
     return Status::Error(Code::kNotAStore,
-                         path + ": not a gpsfarm results store (an SQLite database of another "
-                                "application: application_id " + id + ", " +
-                             std::to_string(table_count) + " schema objects); refusing to touch it");
+                         path +
+                             ": not a gpsfarm results store (an SQLite database of another "
+                             "application: application_id " +
+                             id + ", " + std::to_string(table_count) +
+                             " schema objects); refusing to touch it");
   }
   if (!fresh) {
     Statement version;
     if (version.Prepare(impl->db, "SELECT value FROM schema_info WHERE key = 'schema_version'") !=
             SQLITE_OK ||
         version.Step() != SQLITE_ROW) {
-      return Status::Error(Code::kNotAStore, path + ": gpsfarm store without a readable schema "
-                                                    "version (damaged?): " + sqlite3_errmsg(impl->db));
+      return Status::Error(Code::kNotAStore, path +
+                                                 ": gpsfarm store without a readable schema "
+                                                 "version (damaged?): " +
+                                                 sqlite3_errmsg(impl->db));
     }
     const std::string text = version.Text(0);
     version.Reset();
     if (text == "1" && read_only) {
       return Status::Error(Code::kSchemaMismatch,
-                           path + ": a version-1 store; a read-only open does not upgrade it to "
-                                  "version 2 (opening it once with the coordinator does)");
+                           path +
+                               ": a version-1 store; a read-only open does not upgrade it to "
+                               "version 2 (opening it once with the coordinator does)");
     }
     if (text == "1") {
       // Version 2 only adds nullable columns: upgrade in one transaction (all or nothing).
-      Status up = impl->Exec((std::string("BEGIN IMMEDIATE;") + internal::kUpgradeV1ToV2Sql +
-                              "COMMIT;").c_str());
+      Status up = impl->Exec(
+          (std::string("BEGIN IMMEDIATE;") + internal::kUpgradeV1ToV2Sql + "COMMIT;").c_str());
       if (!up.ok()) {
         impl->Exec("ROLLBACK");
-        return Status::Error(Code::kSchemaMismatch,
-                             path + ": upgrading store schema 1 to 2 failed (file unchanged): " +
-                                 up.message());
+        return Status::Error(
+            Code::kSchemaMismatch,
+            path + ": upgrading store schema 1 to 2 failed (file unchanged): " + up.message());
       }
     } else if (text != std::to_string(kSchemaVersion)) {
       return Status::Error(Code::kSchemaMismatch,
@@ -916,7 +932,8 @@ Status ResultsStore::Open(const std::string& path, const StoreOptions& options,
                                std::to_string(kSchemaVersion) + " this gpsfarm understands" +
                                (std::atoi(text.c_str()) > kSchemaVersion
                                     ? " (written by a newer gpsfarm; upgrade to read it)"
-                                    : "") + "; the file was not modified");
+                                    : "") +
+                               "; the file was not modified");
     }
   }
 
@@ -937,9 +954,15 @@ Status ResultsStore::Open(const std::string& path, const StoreOptions& options,
     const std::string create =
         std::string("BEGIN IMMEDIATE;") + internal::kSchemaSql +
         "INSERT INTO schema_info VALUES('application', 'gpsfarm results store');"
-        "INSERT INTO schema_info VALUES('schema_version', '" + std::to_string(kSchemaVersion) + "');"
-        "PRAGMA application_id = " + std::to_string(internal::kApplicationId) + ";"
-        "PRAGMA user_version = " + std::to_string(kSchemaVersion) + ";"
+        "INSERT INTO schema_info VALUES('schema_version', '" +
+        std::to_string(kSchemaVersion) +
+        "');"
+        "PRAGMA application_id = " +
+        std::to_string(internal::kApplicationId) +
+        ";"
+        "PRAGMA user_version = " +
+        std::to_string(kSchemaVersion) +
+        ";"
         "COMMIT;";
     s = impl->Exec(create.c_str());
     if (!s.ok()) {
@@ -956,7 +979,8 @@ Status ResultsStore::Open(const std::string& path, const StoreOptions& options,
 Status ResultsStore::AddSweep(const SweepSubmission& sweep, TimeMs now_ms, AddSweepResult* result) {
   *result = AddSweepResult();
   if (sweep.name.empty()) return Status::Error(Code::kInvalidArgument, "sweep without a name");
-  if (sweep.max_attempts < 1) return Status::Error(Code::kInvalidArgument, "max_attempts must be >= 1");
+  if (sweep.max_attempts < 1)
+    return Status::Error(Code::kInvalidArgument, "max_attempts must be >= 1");
   Impl& im = *impl_;
   return im.Transaction([&]() -> Status {
     Status s;
@@ -987,8 +1011,9 @@ Status ResultsStore::AddSweep(const SweepSubmission& sweep, TimeMs now_ms, AddSw
     std::set<std::string> names;
     for (const ExperimentSubmission& e : sweep.experiments) {
       if (e.name.empty() || !names.insert(e.name).second) {
-        return Status::Error(Code::kInvalidArgument,
-                             "sweep " + sweep.name + ": experiment names must be unique and non-empty");
+        return Status::Error(
+            Code::kInvalidArgument,
+            "sweep " + sweep.name + ": experiment names must be unique and non-empty");
       }
       std::int64_t experiment_id = 0;
       {
@@ -1022,9 +1047,9 @@ Status ResultsStore::AddSweep(const SweepSubmission& sweep, TimeMs now_ms, AddSw
       for (const JobSubmission& j : e.jobs) {
         std::string hex;
         if (!NormalizeJobHex(j.job_id, &hex)) {
-          return Status::Error(Code::kInvalidArgument, "experiment " + e.name + ", seed " +
-                                                           std::to_string(j.seed) + ": '" + j.job_id +
-                                                           "' is not a hexadecimal job id (>= 12 digits)");
+          return Status::Error(Code::kInvalidArgument,
+                               "experiment " + e.name + ", seed " + std::to_string(j.seed) + ": '" +
+                                   j.job_id + "' is not a hexadecimal job id (>= 12 digits)");
         }
         JobRow existing;
         s = im.LoadJob(hex, &existing);
@@ -1041,7 +1066,8 @@ Status ResultsStore::AddSweep(const SweepSubmission& sweep, TimeMs now_ms, AddSw
           if (s = im.Run(im.insert_job, "inserting job"); !s.ok()) return s;
           job_rowid = sqlite3_last_insert_rowid(im.db);
           ++result->new_jobs;
-          result->added.push_back({hex, {result->sweep_id, experiment_id, j.seed}, sweep.max_attempts});
+          result->added.push_back(
+              {hex, {result->sweep_id, experiment_id, j.seed}, sweep.max_attempts});
         } else {
           return s;
         }
@@ -1065,7 +1091,8 @@ Status ResultsStore::AddSweep(const SweepSubmission& sweep, TimeMs now_ms, AddSw
           if (s = im.Run(im.insert_membership, "inserting experiment job"); !s.ok()) return s;
         } else if (member != job_rowid) {
           return Status::Error(Code::kConflict, "experiment " + e.name + ", seed " +
-                                                    std::to_string(j.seed) + " already has another job id");
+                                                    std::to_string(j.seed) +
+                                                    " already has another job id");
         }
       }
     }
@@ -1169,7 +1196,8 @@ Status ResultsStore::AppendBatches(const std::vector<IterationBatch>& batches, T
   return s;
 }
 
-Status ResultsStore::AppendIterations(const IterationBatch& batch, TimeMs now_ms, BatchOutcome* outcome) {
+Status ResultsStore::AppendIterations(const IterationBatch& batch, TimeMs now_ms,
+                                      BatchOutcome* outcome) {
   std::vector<BatchOutcome> outcomes;
   Status s = AppendBatches({batch}, now_ms, &outcomes);
   if (outcome != nullptr) *outcome = outcomes.front();
@@ -1184,7 +1212,8 @@ Status ResultsStore::Complete(const std::string& job_id, int attempt, TimeMs now
     if (!s.ok()) return s;
     if (row.state == JobState::kDone && row.current_attempt == attempt) return Status::Ok();
     if (s = im.CheckRunningAttempt(job_id, attempt, &row); !s.ok()) return s;
-    if (s = im.EndAttempt(row.rowid, attempt, AttemptOutcome::kCompleted, "", now_ms); !s.ok()) return s;
+    if (s = im.EndAttempt(row.rowid, attempt, AttemptOutcome::kCompleted, "", now_ms); !s.ok())
+      return s;
     return im.FinishJob(row.rowid, JobState::kDone, now_ms, "");
   });
 }
@@ -1193,7 +1222,8 @@ Status ResultsStore::Requeue(const std::string& job_id, int attempt, AttemptOutc
                              const std::string& reason, TimeMs now_ms) {
   if (outcome != AttemptOutcome::kLost && outcome != AttemptOutcome::kFailed &&
       outcome != AttemptOutcome::kHandedBack) {
-    return Status::Error(Code::kInvalidArgument, "Requeue takes outcome lost, failed or handed_back");
+    return Status::Error(Code::kInvalidArgument,
+                         "Requeue takes outcome lost, failed or handed_back");
   }
   Impl& im = *impl_;
   return im.Transaction([&]() -> Status {
@@ -1233,7 +1263,8 @@ Status ResultsStore::CancelSweep(const std::string& sweep, TimeMs now_ms,
     {
       ScopedReset reset(im.find_sweep);
       im.find_sweep.Bind(1, sweep);
-      if (im.find_sweep.Step() != SQLITE_ROW) return Status::Error(Code::kNotFound, "no sweep " + sweep);
+      if (im.find_sweep.Step() != SQLITE_ROW)
+        return Status::Error(Code::kNotFound, "no sweep " + sweep);
     }
     std::vector<std::tuple<std::int64_t, std::string, JobState, int, std::string>> rows;
     {
@@ -1243,7 +1274,8 @@ Status ResultsStore::CancelSweep(const std::string& sweep, TimeMs now_ms,
       while ((rc = im.cancel_candidates.Step()) == SQLITE_ROW) {
         rows.emplace_back(im.cancel_candidates.Int(0), im.cancel_candidates.Text(1),
                           ParseJobState(im.cancel_candidates.Text(2)).value_or(JobState::kQueued),
-                          static_cast<int>(im.cancel_candidates.Int(3)), im.cancel_candidates.Text(4));
+                          static_cast<int>(im.cancel_candidates.Int(3)),
+                          im.cancel_candidates.Text(4));
       }
       if (rc != SQLITE_DONE) return im.SqliteError("reading jobs to cancel");
     }
@@ -1259,7 +1291,8 @@ Status ResultsStore::CancelJob(const std::string& job_id, TimeMs now_ms, Cancell
     Status s = im.LoadJob(job_id, &row);
     if (!s.ok()) return s;
     if (row.state != JobState::kQueued && row.state != JobState::kRunning) {
-      return Status::Error(Code::kWrongState, "job " + job_id + " is already " + ToString(row.state));
+      return Status::Error(Code::kWrongState,
+                           "job " + job_id + " is already " + ToString(row.state));
     }
     std::vector<JobDetail> details;
     std::string hex;
@@ -1293,7 +1326,8 @@ Status ResultsStore::ActiveJobs(std::vector<ActiveJob>* jobs) {
   return Status::Ok();
 }
 
-Status ResultsStore::ExperimentStatuses(const std::string& sweep, std::vector<ExperimentStatus>* out) {
+Status ResultsStore::ExperimentStatuses(const std::string& sweep,
+                                        std::vector<ExperimentStatus>* out) {
   out->clear();
   std::vector<JobDetail> details;
   std::vector<std::string> paper_codes;
@@ -1350,7 +1384,8 @@ Status ResultsStore::CompletedRuns(const std::string& sweep, const std::string& 
     if (d.state != JobState::kDone) continue;
     // A done job's current attempt is the one that completed it (Complete requires it), so this is
     // the "curve of the COMPLETED attempt"; rows of lost attempts stay in the file but not here.
-    CompletedRun run{d.sweep, d.experiment, paper_codes[i], d.seed, d.job_id, d.current_attempt, {}};
+    CompletedRun run{d.sweep, d.experiment, paper_codes[i], d.seed, d.job_id, d.current_attempt,
+                     {}};
     s = impl_->ReadAttempt(rowids[i], d.current_attempt, with_distances, &run.iterations);
     if (!s.ok()) return s;
     out->push_back(std::move(run));
@@ -1379,8 +1414,9 @@ Status ResultsStore::SweepTexts(const std::string& sweep,
                                 std::vector<std::pair<std::string, std::string>>* out) {
   out->clear();
   Statement q;
-  if (q.Prepare(impl_->db,
-                "SELECT name, file_text FROM sweeps WHERE ?1 = '' OR name = ?1 ORDER BY sweep_id") !=
+  if (q.Prepare(
+          impl_->db,
+          "SELECT name, file_text FROM sweeps WHERE ?1 = '' OR name = ?1 ORDER BY sweep_id") !=
       SQLITE_OK) {
     return impl_->SqliteError("reading sweeps");
   }
@@ -1388,7 +1424,8 @@ Status ResultsStore::SweepTexts(const std::string& sweep,
   int rc;
   while ((rc = q.Step()) == SQLITE_ROW) out->emplace_back(q.Text(0), q.Text(1));
   if (rc != SQLITE_DONE) return impl_->SqliteError("reading sweeps");
-  if (!sweep.empty() && out->empty()) return Status::Error(Status::Code::kNotFound, "no sweep named '" + sweep + "'");
+  if (!sweep.empty() && out->empty())
+    return Status::Error(Status::Code::kNotFound, "no sweep named '" + sweep + "'");
   return Status::Ok();
 }
 
@@ -1486,7 +1523,8 @@ Status ResultsStore::Workers(std::vector<WorkerRecord>* out) {
   ScopedReset reset(q);
   int rc;
   while ((rc = q.Step()) == SQLITE_ROW) {
-    out->push_back({q.Text(0), q.Text(1), static_cast<int>(q.Int(2)), q.Int(3), q.Int(4), q.Text(5)});
+    out->push_back(
+        {q.Text(0), q.Text(1), static_cast<int>(q.Int(2)), q.Int(3), q.Int(4), q.Text(5)});
   }
   if (rc != SQLITE_DONE) return impl_->SqliteError("reading workers");
   return Status::Ok();

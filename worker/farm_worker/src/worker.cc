@@ -1,8 +1,8 @@
 #include "gps/farm_worker/worker.h"
 
-#include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
 #include <unistd.h>
+#include <CLI/CLI.hpp>
 
 #include <algorithm>
 #include <atomic>
@@ -75,11 +75,11 @@ struct Job {
   // Main thread only.
   std::map<int, farm::IterationResult> spool;  // sent or not, waiting for the coordinator's ack
   int last_acked = 0;
-  int sent_through = 0;         // highest iteration of the Results messages last sent
-  TimeMs last_sent_ms = 0;      // last Results / Finished / Failed / HandBack send
-  bool cancelled = false;       // the coordinator took it away: drop it without reporting
-  bool hand_back = false;       // we give it back (second signal): report HandBack
-  bool closing_sent = false;    // Finished / Failed / HandBack sent at least once
+  int sent_through = 0;       // highest iteration of the Results messages last sent
+  TimeMs last_sent_ms = 0;    // last Results / Finished / Failed / HandBack send
+  bool cancelled = false;     // the coordinator took it away: drop it without reporting
+  bool hand_back = false;     // we give it back (second signal): report HandBack
+  bool closing_sent = false;  // Finished / Failed / HandBack sent at least once
   std::string key() const { return assign.job_id() + "#" + std::to_string(assign.attempt()); }
 };
 
@@ -106,9 +106,10 @@ class Worker {
     Log()->info("worker {} with {} slots, coordinator {}{}", options_.name, options_.slots,
                 options_.connect, security);
     if (!curve_.enabled() && !farm::IsLoopbackEndpoint(options_.connect)) {
-      Log()->warn("connecting to {} without CURVE keys: traffic is neither encrypted nor "
-                  "authenticated (give --curve-secret and --server-key)",
-                  options_.connect);
+      Log()->warn(
+          "connecting to {} without CURVE keys: traffic is neither encrypted nor "
+          "authenticated (give --curve-secret and --server-key)",
+          options_.connect);
     }
     Connect();
     int handled_signals = 0;
@@ -118,8 +119,10 @@ class Worker {
         handled_signals = signals;
         if (signals == 1) {
           draining_ = true;
-          Log()->info("signal: draining (no new jobs; {} running finish; a second signal hands "
-                      "them back)", jobs_.size());
+          Log()->info(
+              "signal: draining (no new jobs; {} running finish; a second signal hands "
+              "them back)",
+              jobs_.size());
           SendHeartbeat();
         } else {
           return HandBackAllAndExit();
@@ -310,7 +313,8 @@ class Worker {
         break;
       }
       default:
-        Log()->warn("unexpected message '{}' from the coordinator ignored", farm::BodyName(envelope));
+        Log()->warn("unexpected message '{}' from the coordinator ignored",
+                    farm::BodyName(envelope));
     }
     if (envelope.body_case() == farm::Envelope::kWelcome) hello_pending_ = false;
   }
@@ -320,8 +324,8 @@ class Worker {
   // the freed slot, and the coordinator grant it again at once, a new attempt each time, until the
   // thread ended (hundreds of attempts, found by the soak test).
   int LeasedJobs() const {
-    return static_cast<int>(std::count_if(jobs_.begin(), jobs_.end(),
-                                          [](const auto& entry) { return !entry.second->cancelled; }));
+    return static_cast<int>(std::count_if(
+        jobs_.begin(), jobs_.end(), [](const auto& entry) { return !entry.second->cancelled; }));
   }
 
   void OnAssign(const farm::Assign& assign) {
@@ -458,8 +462,8 @@ class Worker {
       results->set_job_id(job.assign.job_id());
       results->set_attempt(job.assign.attempt());
       std::size_t bytes = 0;
-      for (int n = 0; n < kMaxIterationsPerMessage && it != job.spool.end() &&
-                      bytes < kResultsMessageBytes;
+      for (int n = 0;
+           n < kMaxIterationsPerMessage && it != job.spool.end() && bytes < kResultsMessageBytes;
            ++n, ++it) {
         bytes += it->second.ByteSizeLong();
         *results->add_iterations() = it->second;
@@ -537,12 +541,16 @@ class Worker {
 }  // namespace
 
 bool WorkerOptions::IsValid(std::string* why) const {
-  if (connect.empty()) *why = "--connect: an endpoint is required";
-  else if (slots < 0) *why = "--slots: must be >= 1 (or 0 for the number of cores)";
-  else if (heartbeat_ms < 10) *why = "--heartbeat-ms: must be >= 10";
+  if (connect.empty())
+    *why = "--connect: an endpoint is required";
+  else if (slots < 0)
+    *why = "--slots: must be >= 1 (or 0 for the number of cores)";
+  else if (heartbeat_ms < 10)
+    *why = "--heartbeat-ms: must be >= 10";
   else if (coordinator_timeout_ms < 2 * heartbeat_ms)
     *why = "--coordinator-timeout-ms: must be at least two heartbeats";
-  else return true;
+  else
+    return true;
   return false;
 }
 
@@ -574,8 +582,9 @@ void AddWorkerCommand(CLI::App& app, int* exit_code) {
   command->add_option("--name", options.name, "Worker name (default: host:pid)");
   command->add_option("--heartbeat-ms", options.heartbeat_ms, "Heartbeat period [ms]")
       ->capture_default_str();
-  command->add_option("--coordinator-timeout-ms", options.coordinator_timeout_ms,
-                      "Reconnect after this long without a reply [ms]")
+  command
+      ->add_option("--coordinator-timeout-ms", options.coordinator_timeout_ms,
+                   "Reconnect after this long without a reply [ms]")
       ->capture_default_str();
   command->add_option("--curve-secret", options.curve_secret_file,
                       "Own CURVE secret key file (gpsfarm keys), for a CURVE coordinator");

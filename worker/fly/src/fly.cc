@@ -43,8 +43,8 @@ Status ValidateFlyOptions(const FlyOptions& options) {
     return Status::InvalidArgument("--noise-var: must be non-negative");
   }
   if (options.gains != "thesis" && options.gains != "smooth") {
-    return Status::InvalidArgument("--gains: expected 'thesis' or 'smooth', got '" +
-                                   options.gains + "'");
+    return Status::InvalidArgument("--gains: expected 'thesis' or 'smooth', got '" + options.gains +
+                                   "'");
   }
   return Status::Ok();
 }

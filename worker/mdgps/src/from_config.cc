@@ -27,12 +27,8 @@ DemonstrationSource ToSource(const config::DemonstrationSource& source,
     case config::DemonstrationSource::TARGET_OFFSET:
       out.spec.kind = control::DemoKind::kTargetOffset;
       break;
-    case config::DemonstrationSource::SQUIGGLY:
-      out.spec.kind = control::DemoKind::kSquiggly;
-      break;
-    case config::DemonstrationSource::RANDOM:
-      out.spec.kind = control::DemoKind::kRandom;
-      break;
+    case config::DemonstrationSource::SQUIGGLY: out.spec.kind = control::DemoKind::kSquiggly; break;
+    case config::DemonstrationSource::RANDOM: out.spec.kind = control::DemoKind::kRandom; break;
   }
   out.spec.target_offset_m = source.target_offset_m();
   out.spec.noise_variance = source.squiggly_variance();
@@ -50,7 +46,8 @@ dynamics::GmmPriorOptions ToPrior(const config::GmmPriorConfig& c, int samples_p
   out.max_trajectories = c.max_trajectories();
   // The dynamics prior buffer has no replace mode; replacing the buffer by the N new samples is
   // keeping exactly the newest N trajectories, since every iteration adds N.
-  if (c.buffer_mode() == config::GmmPriorConfig::REPLACE) out.max_trajectories = samples_per_condition;
+  if (c.buffer_mode() == config::GmmPriorConfig::REPLACE)
+    out.max_trajectories = samples_per_condition;
   out.max_clusters = c.max_clusters();
   out.min_samples_per_cluster = c.min_samples_per_cluster();
   out.strength = c.strength();
@@ -74,8 +71,8 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& config) {
   }
   o.plant.mass_kg = plant.mass_kg();
   o.plant.gravity_mps2 = plant.gravity_mps2();
-  o.plant.inertia_kgm2 = plant.has_inertia_kgm2() ? ToVector(plant.inertia_kgm2())
-                                                  : o.plant.inertia_kgm2;
+  o.plant.inertia_kgm2 =
+      plant.has_inertia_kgm2() ? ToVector(plant.inertia_kgm2()) : o.plant.inertia_kgm2;
   o.plant.drag_Ns2pm2 = plant.has_drag() ? ToVector(plant.drag()) : o.plant.drag_Ns2pm2;
   o.plant.action_limit << plant.limits().thrust_n(), plant.limits().moment_x_nm(),
       plant.limits().moment_y_nm(), plant.limits().moment_z_nm();
@@ -172,9 +169,13 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& config) {
   o.policy.batch_size = policy.batch_size();
   o.policy.iterations = policy.iterations();
   switch (policy.covariance()) {
-    case config::PolicyConfig::DIAGONAL: o.policy.covariance = policy::CovarianceMode::kDiagonal; break;
+    case config::PolicyConfig::DIAGONAL:
+      o.policy.covariance = policy::CovarianceMode::kDiagonal;
+      break;
     case config::PolicyConfig::FULL: o.policy.covariance = policy::CovarianceMode::kFull; break;
-    case config::PolicyConfig::CONSTANT: o.policy.covariance = policy::CovarianceMode::kConstant; break;
+    case config::PolicyConfig::CONSTANT:
+      o.policy.covariance = policy::CovarianceMode::kConstant;
+      break;
     case config::PolicyConfig::FROZEN: o.policy.covariance = policy::CovarianceMode::kFrozen; break;
   }
   o.policy.constant_variance = policy.constant_variance();
@@ -185,8 +186,10 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& config) {
   const config::StructureConfig& structure = config.structure();
   // Unset windows of an unresolved configuration keep the defaults of MdgpsOptions.
   if (structure.has_supervised()) o.supervised = ToWindow(structure.supervised());
-  if (structure.has_anchor_sub_policy()) o.anchor_sub_policy = ToWindow(structure.anchor_sub_policy());
-  if (structure.has_sample_sub_policy()) o.sample_sub_policy = ToWindow(structure.sample_sub_policy());
+  if (structure.has_anchor_sub_policy())
+    o.anchor_sub_policy = ToWindow(structure.anchor_sub_policy());
+  if (structure.has_sample_sub_policy())
+    o.sample_sub_policy = ToWindow(structure.sample_sub_policy());
   o.first_iteration = structure.first_iteration() == config::StructureConfig::AS_CONFIGURED
                           ? FirstIteration::kAsConfigured
                           : FirstIteration::kSubPoliciesThenCatchUp;

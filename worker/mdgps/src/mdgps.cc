@@ -161,7 +161,8 @@ struct MdgpsRun::Condition {
   sim::State x0;
   std::optional<Eigen::MatrixXd> demonstration_states;  // T × dX nominal, none for random init
 
-  traj::LinearGaussianPolicy sub_policy;  // p_i: samples (if so scheduled) and anchors this iteration
+  traj::LinearGaussianPolicy
+      sub_policy;  // p_i: samples (if so scheduled) and anchors this iteration
   traj::LinearGaussianPolicy prev_anchor;  // the anchor of the previous C-step
   bool has_previous = false;
 
@@ -171,7 +172,7 @@ struct MdgpsRun::Condition {
   traj::LinearGaussianDynamics dynamics, prev_dynamics;
   traj::QuadraticCost cost, prev_cost;
   traj::LinearGaussianPolicy policy_linearization, prev_policy_linearization;  // π̄_i, π̄_{i−1}
-  traj::LinearGaussianPolicy new_policy;  // C-step result
+  traj::LinearGaussianPolicy new_policy;                                       // C-step result
   double eta;
   double step_mult;
 };
@@ -317,7 +318,8 @@ MdgpsRun::Impl::Failure MdgpsRun::Impl::Setup() {
       c.sub_policy = control::LinearizeDemonstration(demo, plant, o.sub_policy, seed, m);
       c.demonstration_states = demo.nominal.X.topRows(T);
     }
-    if (!AllFinite(c.sub_policy)) return Fail(0, m, Phase::kSetup, "initial sub-policy is not finite");
+    if (!AllFinite(c.sub_policy))
+      return Fail(0, m, Phase::kSetup, "initial sub-policy is not finite");
   }
   RandomStream init_stream(seed, "policy_init");
   global_policy = std::make_unique<policy::GlobalPolicy>(kDX, kDU, o.policy, init_stream);
@@ -441,7 +443,8 @@ MdgpsRun::Impl::Failure MdgpsRun::Impl::FitDynamics(int i, IterationReport* repo
     const dynamics::FitSummary fit =
         dynamics_fitter.Fit(c.samples.trajectories, &c.dynamics_prior, &c.dynamics);
     report->conditions[m].dynamics_repairs = fit.covariance_repairs;
-    if (!AllFinite(c.dynamics)) return Fail(i, m, Phase::kDynamics, "fitted dynamics are not finite");
+    if (!AllFinite(c.dynamics))
+      return Fail(i, m, Phase::kDynamics, "fitted dynamics are not finite");
   }
   return std::nullopt;
 }
@@ -566,7 +569,8 @@ MdgpsRun::Impl::Failure MdgpsRun::Impl::SStep(int i, bool refit_covariance,
     const policy::SStepSummary summary = global_policy->Fit(data, shuffle, refit_covariance);
     report->s_step_loss_before = summary.loss_before;
     report->s_step_loss_after = summary.loss_after;
-    if (!std::isfinite(summary.loss_after)) return Fail(i, -1, Phase::kSStep, "S-step loss is not finite");
+    if (!std::isfinite(summary.loss_after))
+      return Fail(i, -1, Phase::kSStep, "S-step loss is not finite");
   }
   report->policy_variance = global_policy->covariance().diagonal();
   return std::nullopt;
@@ -623,8 +627,8 @@ RunStatus MdgpsRun::Run(const Callback& on_iteration, int max_iterations) {
     report.iteration = i;
     report.seconds[static_cast<int>(Phase::kSetup)] = i == 1 ? s.setup_seconds : 0.0;
     report.conditions.resize(o.conditions);
-    report.sampler = o.sample_sub_policy.Contains(i) ? SamplerKind::kSubPolicy
-                                                     : SamplerKind::kGlobalPolicy;
+    report.sampler =
+        o.sample_sub_policy.Contains(i) ? SamplerKind::kSubPolicy : SamplerKind::kGlobalPolicy;
     report.anchor = o.anchor_sub_policy.Contains(i) ? AnchorKind::kPreviousSubPolicy
                                                     : AnchorKind::kGlobalPolicy;
     // The reference's start of a vanilla run: sample the initial sub-policies and catch π_θ up
@@ -656,12 +660,14 @@ RunStatus MdgpsRun::Run(const Callback& on_iteration, int max_iterations) {
     Impl::Failure failed;
     if ((failed = timed(Phase::kSample, [&] { return s.Sample(i, &report); }))) return *failed;
     timed(Phase::kCost, always([&] { s.ExpandCosts(report); }));
-    if ((failed = timed(Phase::kDynamics, [&] { return s.FitDynamics(i, &report); }))) return *failed;
+    if ((failed = timed(Phase::kDynamics, [&] { return s.FitDynamics(i, &report); })))
+      return *failed;
     if (report.catch_up_s_step) {
       // Booked to the policy fit it prepares (its time was not split out before).
       if ((failed = s.CatchUpSStep(i, refit_covariance))) return *failed;
     }
-    if ((failed = timed(Phase::kPolicyFit, [&] { return s.LinearizeGlobalPolicy(i); }))) return *failed;
+    if ((failed = timed(Phase::kPolicyFit, [&] { return s.LinearizeGlobalPolicy(i); })))
+      return *failed;
     timed(Phase::kStepSize, always([&] { s.AdaptStepSizes(i, &report); }));
     if ((failed = timed(Phase::kCStep, [&] { return s.SolveCSteps(i, &report); }))) return *failed;
     if ((failed = timed(Phase::kSStep, [&] { return s.SStep(i, refit_covariance, &report); }))) {

@@ -24,8 +24,8 @@ LinearGaussianSampler::LinearGaussianSampler(const traj::LinearGaussianPolicy& p
   for (int t = 0; t < policy.T(); ++t) {
     Eigen::LLT<Eigen::MatrixXd> llt(0.5 * (policy.cov[t] + policy.cov[t].transpose()));
     if (llt.info() != Eigen::Success) {
-      throw std::invalid_argument("LinearGaussianSampler: covariance at step " +
-                                  std::to_string(t) + " is not positive definite");
+      throw std::invalid_argument("LinearGaussianSampler: covariance at step " + std::to_string(t) +
+                                  " is not positive definite");
     }
     chol_.push_back(llt.matrixL());
   }
@@ -84,8 +84,7 @@ void ScoreBatch(const Eigen::Vector3d& target, double unstable_distance_m, Sampl
   batch->unstable.assign(N, false);
   for (int n = 0; n < N; ++n) {
     for (int t = 0; t < T; ++t) {
-      const Eigen::Vector3d error =
-          batch->trajectories.X[n].row(t).head<3>().transpose() - target;
+      const Eigen::Vector3d error = batch->trajectories.X[n].row(t).head<3>().transpose() - target;
       const double squared = error.squaredNorm();
       batch->cost(n, t) = squared / 3.0;  // docs/quadcopter.md "Conditions and cost"
       batch->distance(n, t) = std::sqrt(squared);

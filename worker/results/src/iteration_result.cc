@@ -21,15 +21,19 @@ void WriteCurve(const farm::DistanceCurve& curve, JsonWriter* json) {
 }
 
 // One value of a singular scalar field of `message`, by its type.
-void WriteField(const google::protobuf::Message& message, const google::protobuf::FieldDescriptor& field,
-                JsonWriter* json) {
+void WriteField(const google::protobuf::Message& message,
+                const google::protobuf::FieldDescriptor& field, JsonWriter* json) {
   using google::protobuf::FieldDescriptor;
   const google::protobuf::Reflection& reflection = *message.GetReflection();
   switch (field.cpp_type()) {
-    case FieldDescriptor::CPPTYPE_DOUBLE: json->Number(reflection.GetDouble(message, &field)); break;
+    case FieldDescriptor::CPPTYPE_DOUBLE:
+      json->Number(reflection.GetDouble(message, &field));
+      break;
     case FieldDescriptor::CPPTYPE_INT32: json->Int(reflection.GetInt32(message, &field)); break;
     case FieldDescriptor::CPPTYPE_BOOL: json->Bool(reflection.GetBool(message, &field)); break;
-    case FieldDescriptor::CPPTYPE_STRING: json->String(reflection.GetString(message, &field)); break;
+    case FieldDescriptor::CPPTYPE_STRING:
+      json->String(reflection.GetString(message, &field));
+      break;
     default: GPS_DEMAND(false && "ConditionResult step fields are double, int32, bool or string");
   }
 }
@@ -151,11 +155,18 @@ std::string IterationJson(const farm::IterationResult& r) {
   for (double v : r.policy_variance()) json.Number(v);
   json.EndArray();
   json.Key("s_step_loss_before");
-  if (r.has_s_step_loss_before()) json.Number(r.s_step_loss_before()); else json.Null();
+  if (r.has_s_step_loss_before())
+    json.Number(r.s_step_loss_before());
+  else
+    json.Null();
   json.Key("s_step_loss_after");
-  if (r.has_s_step_loss_after()) json.Number(r.s_step_loss_after()); else json.Null();
+  if (r.has_s_step_loss_after())
+    json.Number(r.s_step_loss_after());
+  else
+    json.Null();
   json.Key("seconds").BeginObject();
-  for (const farm::PhaseSeconds& phase : r.seconds()) json.Key(phase.phase()).Number(phase.seconds());
+  for (const farm::PhaseSeconds& phase : r.seconds())
+    json.Key(phase.phase()).Number(phase.seconds());
   json.EndObject();
   json.EndObject();
   return json.str();

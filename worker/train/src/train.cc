@@ -51,9 +51,10 @@ std::string TableRow(const mdgps::IterationReport& report) {
                 Quantile(costs, kBandUpperQuantile));
   char line[256];
   std::snprintf(line, sizeof line, "%4d %-6s %-6s %10.4e %21s %4d %10.4e %7.3f %9.3e %6.3f %7.2f",
-                report.iteration, mdgps::SamplerKindName(report.sampler), mdgps::AnchorKindName(report.anchor),
-                Quantile(costs, 0.5), range, report.unstable_count, Quantile(policy_costs, 0.5),
-                Mean(mults), Mean(etas), Mean(kl_ratio), seconds);
+                report.iteration, mdgps::SamplerKindName(report.sampler),
+                mdgps::AnchorKindName(report.anchor), Quantile(costs, 0.5), range,
+                report.unstable_count, Quantile(policy_costs, 0.5), Mean(mults), Mean(etas),
+                Mean(kl_ratio), seconds);
   return line;
 }
 

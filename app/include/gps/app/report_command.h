@@ -11,7 +11,7 @@ namespace gps::app {
 
 struct ReportCommandOptions {
   std::string db_path;
-  std::string sweep;    ///< empty: every sweep of the store (one report subfolder each if several)
+  std::string sweep;  ///< empty: every sweep of the store (one report subfolder each if several)
   std::string out_dir;
   std::vector<int> snapshot_iterations;  ///< --at: iterations of snapshot.csv and tables.md
   bool bootstrap = false;

@@ -6,10 +6,10 @@
 #include <cstdio>
 #include <cstdlib>
 
-#define GPS_DEMAND(condition)                                                               \
-  do {                                                                                      \
-    if (!(condition)) {                                                                     \
+#define GPS_DEMAND(condition)                                                                 \
+  do {                                                                                        \
+    if (!(condition)) {                                                                       \
       std::fprintf(stderr, "%s:%d: GPS_DEMAND failed: %s\n", __FILE__, __LINE__, #condition); \
-      std::abort();                                                                         \
-    }                                                                                       \
+      std::abort();                                                                           \
+    }                                                                                         \
   } while (false)

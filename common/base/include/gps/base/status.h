@@ -19,13 +19,13 @@ class Status {
     kInvalidArgument,  ///< the caller passed something malformed (bad job id, NaN where none allowed)
     kNotFound,         ///< no such sweep, job or attempt
     kFenced,           ///< the attempt named is not the job's current attempt (a superseded writer)
-    kWrongState,       ///< the job is not in a state that allows the operation (e.g. grant a done job)
-    kConflict,         ///< the submission contradicts what is stored (changed experiment configuration)
-    kNotAStore,        ///< the file is not a gpsfarm results store (foreign or corrupt); left untouched
-    kSchemaMismatch,   ///< the store's schema version is not the one this build understands
-    kIoError,          ///< SQLite reported an error (disk full, I/O, locked beyond busy_timeout), or
-                       ///< a file could not be read or written
-    kUnavailable,      ///< a peer (the coordinator) did not answer, or refused the connection
+    kWrongState,  ///< the job is not in a state that allows the operation (e.g. grant a done job)
+    kConflict,    ///< the submission contradicts what is stored (changed experiment configuration)
+    kNotAStore,   ///< the file is not a gpsfarm results store (foreign or corrupt); left untouched
+    kSchemaMismatch,  ///< the store's schema version is not the one this build understands
+    kIoError,         ///< SQLite reported an error (disk full, I/O, locked beyond busy_timeout), or
+                      ///< a file could not be read or written
+    kUnavailable,     ///< a peer (the coordinator) did not answer, or refused the connection
   };
 
   Status() = default;
@@ -34,7 +34,9 @@ class Status {
   static Status InvalidArgument(std::string message) {
     return Status(Code::kInvalidArgument, std::move(message));
   }
-  static Status NotFound(std::string message) { return Status(Code::kNotFound, std::move(message)); }
+  static Status NotFound(std::string message) {
+    return Status(Code::kNotFound, std::move(message));
+  }
   static Status IoError(std::string message) { return Status(Code::kIoError, std::move(message)); }
   static Status Unavailable(std::string message) {
     return Status(Code::kUnavailable, std::move(message));

@@ -17,10 +17,11 @@ inline constexpr std::size_t kMaxDiagnostics = 100;
 
 /// One problem in a configuration source.
 struct Diagnostic {
-  std::string source;    ///< file path, or "--set" for a command-line override
-  int line = 0;          ///< 1-based; 0 when the problem has no position (unreadable file)
-  int column = 0;        ///< 1-based
-  std::string key_path;  ///< dotted path of the offending key, e.g. "experiments.E2.set.step.rule"; may be empty
+  std::string source;  ///< file path, or "--set" for a command-line override
+  int line = 0;        ///< 1-based; 0 when the problem has no position (unreadable file)
+  int column = 0;      ///< 1-based
+  std::string
+      key_path;  ///< dotted path of the offending key, e.g. "experiments.E2.set.step.rule"; may be empty
   std::string message;
 
   /// "source:line:column: key.path: message" (the key path part is left out when empty).

@@ -46,12 +46,12 @@ namespace gps::config {
 /// byte of a list of numbers); 10,000 experiments about 3 s and 50 MB to expand and identify.
 /// docs/farm-guide.md "Limits" lists them with every other limit of the farm.
 struct SweepLimits {
-  std::int64_t file_bytes = 256 << 10;   ///< --max-sweep-bytes: size of the file
-  int yaml_depth = 32;                   ///< --max-yaml-depth: nesting of maps and lists
-  std::int64_t yaml_nodes = 1'000'000;   ///< --max-yaml-nodes: nodes, an alias counted per use
-  std::int64_t experiments = 10'000;     ///< --max-experiments: after grids are expanded
-  std::int64_t grid_points = 10'000;     ///< --max-grid-points: points of one grid (the product)
-  std::int64_t jobs = 100'000;           ///< --max-jobs: expanded experiments × seeds
+  std::int64_t file_bytes = 256 << 10;  ///< --max-sweep-bytes: size of the file
+  int yaml_depth = 32;                  ///< --max-yaml-depth: nesting of maps and lists
+  std::int64_t yaml_nodes = 1'000'000;  ///< --max-yaml-nodes: nodes, an alias counted per use
+  std::int64_t experiments = 10'000;    ///< --max-experiments: after grids are expanded
+  std::int64_t grid_points = 10'000;    ///< --max-grid-points: points of one grid (the product)
+  std::int64_t jobs = 100'000;          ///< --max-jobs: expanded experiments × seeds
   /// No bound (for texts a coordinator already accepted, e.g. the report's stored sweeps).
   static SweepLimits Unbounded();
 };

@@ -114,9 +114,9 @@ class DynamicsFitter {
   GaussianFitWorkspace fit_ws_;
   GmmInferenceWorkspace gmm_ws_;
   NiwPrior niw_;
-  Eigen::MatrixXd points_;  // D × N
-  Eigen::VectorXd mean_;    // D
-  Eigen::MatrixXd cov_;     // D × D
+  Eigen::MatrixXd points_;                                           // D × N
+  Eigen::VectorXd mean_;                                             // D
+  Eigen::MatrixXd cov_;                                              // D × D
   Eigen::VectorXd x0_var_, prior_x0_mean_, prior_x0_var_, x0_diff_;  // dX
 };
 

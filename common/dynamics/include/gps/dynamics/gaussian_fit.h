@@ -22,12 +22,12 @@ struct GaussianFitWorkspace {
   GaussianFitWorkspace() = default;
   GaussianFitWorkspace(int D, int dA);
 
-  Eigen::MatrixXd centered;             // D × N (resized when N changes)
-  Eigen::VectorXd diff;                 // D
-  Eigen::MatrixXd cov_aa;               // dA × dA, Σ_aa (repaired copy)
-  Eigen::MatrixXd gain_t;               // dA × dB, Σ_aa⁻¹ Σ_ab
-  Eigen::LLT<Eigen::MatrixXd> llt_a;    // dA
-  Eigen::LLT<Eigen::MatrixXd> llt_b;    // dB
+  Eigen::MatrixXd centered;           // D × N (resized when N changes)
+  Eigen::VectorXd diff;               // D
+  Eigen::MatrixXd cov_aa;             // dA × dA, Σ_aa (repaired copy)
+  Eigen::MatrixXd gain_t;             // dA × dB, Σ_aa⁻¹ Σ_ab
+  Eigen::LLT<Eigen::MatrixXd> llt_a;  // dA
+  Eigen::LLT<Eigen::MatrixXd> llt_b;  // dB
 };
 
 /// MAP joint Gaussian of the columns of `points` (D × N, N ≥ 1), sample weights 1/N:

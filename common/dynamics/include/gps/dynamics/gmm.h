@@ -101,13 +101,13 @@ struct NiwPrior {
 /// Scratch space for Gmm::Inference() and Gmm::LogDensity(); resized only when the point count,
 /// K or D changes, so repeated calls with the same sizes do not allocate.
 struct GmmInferenceWorkspace {
-  Eigen::MatrixXd centered;   // D × M
-  Eigen::MatrixXd log_resp;   // M × K
-  Eigen::MatrixXd shifted;    // M × K, exp(log_resp − row max)
-  Eigen::VectorXd row_max;    // M
-  Eigen::VectorXd row_sum;    // M
-  Eigen::VectorXd weights;    // K
-  Eigen::VectorXd diff;       // D
+  Eigen::MatrixXd centered;  // D × M
+  Eigen::MatrixXd log_resp;  // M × K
+  Eigen::MatrixXd shifted;   // M × K, exp(log_resp − row max)
+  Eigen::VectorXd row_max;   // M
+  Eigen::VectorXd row_sum;   // M
+  Eigen::VectorXd weights;   // K
+  Eigen::VectorXd diff;      // D
 };
 
 /// log Σ_i exp(v_i), stable; −∞ for an empty or all −∞ vector (reference `logsum`).
@@ -152,8 +152,8 @@ class Gmm {
   int num_clusters() const { return K_; }
   int dim() const { return D_; }
   int num_points() const { return N_; }
-  const Eigen::VectorXd& log_weights() const { return log_pi_; }  ///< K, log π_k
-  const Eigen::MatrixXd& means() const { return mu_; }            ///< D × K
+  const Eigen::VectorXd& log_weights() const { return log_pi_; }              ///< K, log π_k
+  const Eigen::MatrixXd& means() const { return mu_; }                        ///< D × K
   const std::vector<Eigen::MatrixXd>& covariances() const { return sigma_; }  ///< K × (D × D)
   const GmmOptions& options() const { return options_; }
 
@@ -180,34 +180,34 @@ class Gmm {
   int D_ = 0, N_ = 0, K_ = 0;
 
   // Parameters.
-  Eigen::VectorXd log_pi_;              // K
-  Eigen::MatrixXd mu_;                  // D × K
-  std::vector<Eigen::MatrixXd> sigma_;  // K × (D × D)
+  Eigen::VectorXd log_pi_;                         // K
+  Eigen::MatrixXd mu_;                             // D × K
+  std::vector<Eigen::MatrixXd> sigma_;             // K × (D × D)
   std::vector<Eigen::LLT<Eigen::MatrixXd>> chol_;  // factors of sigma_ (kept for Inference)
-  Eigen::VectorXd half_log_det_;        // K, Σ_i log L_ii
+  Eigen::VectorXd half_log_det_;                   // K, Σ_i log L_ii
 
   // Penalty of the current Update: pseudo-points a, centre m₀, Ψ and its Cholesky factor.
   double prior_mass_ = 0.0;
-  Eigen::VectorXd prior_mean_;          // D
-  Eigen::MatrixXd prior_scatter_;       // D × D, Ψ
+  Eigen::VectorXd prior_mean_;                     // D
+  Eigen::MatrixXd prior_scatter_;                  // D × D, Ψ
   Eigen::LLT<Eigen::MatrixXd> prior_scatter_llt_;  // D, factorises Ψ
-  Eigen::MatrixXd prior_scatter_chol_;  // D × D, lower L_Ψ (upper part zero)
+  Eigen::MatrixXd prior_scatter_chol_;             // D × D, lower L_Ψ (upper part zero)
   // Responsibilities / inference weights below these are exactly 0 (see gmm.cc); set per Update.
   double negligible_responsibility_ = 0.0;
   double negligible_weight_ = 0.0;
 
   // EM workspace, sized by Resize(): nothing in the EM loop allocates once these are sized.
-  Eigen::MatrixXd centered_;   // D × (N + D + 1): points − μ_k, then L_Ψ, then μ_k − m₀
-  Eigen::MatrixXd resp_;       // N × K: log densities, then responsibilities
-  Eigen::MatrixXd bound_;      // N × K: upper bounds on ℓ_nk + log π_k (pruning)
-  Eigen::VectorXd offset_;     // K: log π_k − (D/2) log 2π − Σ_i log L_ii
+  Eigen::MatrixXd centered_;  // D × (N + D + 1): points − μ_k, then L_Ψ, then μ_k − m₀
+  Eigen::MatrixXd resp_;      // N × K: log densities, then responsibilities
+  Eigen::MatrixXd bound_;     // N × K: upper bounds on ℓ_nk + log π_k (pruning)
+  Eigen::VectorXd offset_;    // K: log π_k − (D/2) log 2π − Σ_i log L_ii
   std::vector<Eigen::Index> best_;  // N: cluster of the largest bound
-  int prefix_dim_ = 0;         // leading coordinates used by the bound
+  int prefix_dim_ = 0;              // leading coordinates used by the bound
   double evaluated_fraction_ = 1.0;
-  Eigen::VectorXd row_max_;    // N
-  Eigen::VectorXd row_sum_;    // N
-  Eigen::VectorXd diff_;       // D
-  std::vector<int> owned_;     // N: indices of the points with r_nk > 0
+  Eigen::VectorXd row_max_;      // N
+  Eigen::VectorXd row_sum_;      // N
+  Eigen::VectorXd diff_;         // D
+  std::vector<int> owned_;       // N: indices of the points with r_nk > 0
   std::vector<int> assignment_;  // N
 };
 

@@ -42,7 +42,7 @@ bool IsZ85Key(const std::string& key);
 /// creating `dir` if needed. Refuses to replace existing files unless `overwrite`.
 /// A failure names the file and the reason.
 Status WriteKeyPair(const std::string& dir, const std::string& name, const CurveKeyPair& keys,
-                  bool overwrite);
+                    bool overwrite);
 
 /// Reads a secret key file and derives its public key (zmq_curve_public). If a `.pub` file with
 /// the same stem lies beside it, it must hold that public key. Refuses files readable by group or
@@ -74,7 +74,7 @@ struct CurveClientKeys {
 /// Loads `--curve-secret` and `--server-key`: both or neither (neither gives disabled keys).
 /// A failure names the file and the reason.
 Status LoadCurveClientKeys(const std::string& secret_file, const std::string& server_key_file,
-                         CurveClientKeys* out);
+                           CurveClientKeys* out);
 
 /// Makes `socket` (a zmq socket handle, before connect) a CURVE client with `keys`; nothing if
 /// they are disabled. @throws std::runtime_error if libzmq refuses an option.

@@ -25,7 +25,7 @@ std::string Encode(Envelope envelope);
 struct DecodeResult {
   bool ok = true;
   Error::Code code = Error::UNSPECIFIED;  ///< MALFORMED or VERSION_MISMATCH when !ok
-  std::string message;                                 ///< one line for the log and the Error reply
+  std::string message;                    ///< one line for the log and the Error reply
 };
 
 /// Parses one frame. Refuses bytes that are not an Envelope, an Envelope without a body, and an

@@ -79,9 +79,10 @@ struct GlobalPolicyOptions {
   double constant_variance = 1e-2;  ///< σ² of kConstant (the thesis's initial sub-policy variance)
   int freeze_covariance_at = 10;    ///< kFrozen: the first iteration whose S-step holds Σ_π
   ShuffleMode shuffle = ShuffleMode::kEveryEpoch;
-  double std_floor = 1e-3;        ///< normalisation scale = 1 / max(std, std_floor)
-  double initial_variance = 0.1;  ///< Σ_π = initial_variance · I before the first Fit() (not kConstant)
-  int evaluation_chunk = 400;     ///< columns per forward pass when evaluating many states
+  double std_floor = 1e-3;  ///< normalisation scale = 1 / max(std, std_floor)
+  double initial_variance =
+      0.1;  ///< Σ_π = initial_variance · I before the first Fit() (not kConstant)
+  int evaluation_chunk = 400;  ///< columns per forward pass when evaluating many states
 
   /// True if every field is in range; otherwise false and, if `why` is non-null, a reason.
   bool IsValid(std::string* why) const;

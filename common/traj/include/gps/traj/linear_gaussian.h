@@ -52,9 +52,9 @@ struct QuadraticCost {
 
   int T() const { return static_cast<int>(cc.size()); }
 
-  std::vector<double> cc;            // T
-  std::vector<Eigen::VectorXd> cv;   // T × (dX + dU)
-  std::vector<Eigen::MatrixXd> Cm;   // T × ((dX + dU) × (dX + dU)), symmetric
+  std::vector<double> cc;           // T
+  std::vector<Eigen::VectorXd> cv;  // T × (dX + dU)
+  std::vector<Eigen::MatrixXd> Cm;  // T × ((dX + dU) × (dX + dU)), symmetric
 };
 
 /// N sampled trajectories of T steps. X[n] is T × dX (row t = x_t), U[n] is T × dU (row t = u_t,

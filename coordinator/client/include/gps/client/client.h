@@ -49,8 +49,7 @@ void AddDerivationOptions(CLI::App* command, config::SweepDerivation* derivation
 /// nothing sent if it does not load), sends it, prints "<sweep>: N new jobs, M already exist".
 /// A non-empty `derivation` (--name/--set) sends the derived text (config::DeriveSweepText).
 int RunSubmit(const ClientOptions& options, const std::string& sweep_path, int max_attempts,
-              std::ostream& out, std::ostream& err,
-              const config::SweepDerivation& derivation = {},
+              std::ostream& out, std::ostream& err, const config::SweepDerivation& derivation = {},
               const config::SweepLimits& limits = {});
 /// `gpsfarm status`: per experiment done / running (with iterations) / queued / failed, optional
 /// per-seed lines, throughput and ETA.

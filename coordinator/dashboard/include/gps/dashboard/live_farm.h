@@ -34,7 +34,7 @@ struct LiveWorker {
   std::string key_name;          ///< the CURVE key it was admitted with; empty without CURVE
   int slots = 0;
   bool draining = false;
-  TimeMs last_seen_ms = 0;       ///< its last message (heartbeats come every heartbeat period)
+  TimeMs last_seen_ms = 0;        ///< its last message (heartbeats come every heartbeat period)
   std::vector<std::string> jobs;  ///< job ids of the attempts it holds
 };
 

@@ -44,9 +44,9 @@ struct RunOptions {
   config::SweepDerivation derivation;  ///< --name / --set: a variant of the file (see sweep.h)
   /// Bounds on the sweep file (--max-...), for this process and the coordinator it starts.
   config::SweepLimits limits;
-  int workers = 0;       ///< local worker processes; 0 = the number of hardware threads
-  std::string db_path;   ///< empty: "<sweep name>.db" in the current directory
-  std::string out_dir;   ///< empty: "<sweep name>-report" in the current directory
+  int workers = 0;      ///< local worker processes; 0 = the number of hardware threads
+  std::string db_path;  ///< empty: "<sweep name>.db" in the current directory
+  std::string out_dir;  ///< empty: "<sweep name>-report" in the current directory
   /// Path of the gpsfarm binary that provides `coordinator`, `worker` and `report`.
   std::string self_exe = "/proc/self/exe";
   /// Redraw one progress line with '\r' (stderr is a terminal); otherwise a line every 5 s.

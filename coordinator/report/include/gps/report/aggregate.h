@@ -70,16 +70,16 @@ SeedMedianInterval BootstrapSeedMedian(const std::vector<double>& seed_medians,
 /// One MD-GPS iteration of one seed (what the store keeps for the completing attempt), under the
 /// names of store::IterationRecord and farm.IterationResult.
 struct IterationData {
-  int iteration = 0;                 ///< 1-based
+  int iteration = 0;                ///< 1-based
   std::vector<double> sample_cost;  ///< M·N trajectory costs of the samples, condition-major
-  int sample_unstable = 0;           ///< how many of those trajectories were unstable
+  int sample_unstable = 0;          ///< how many of those trajectories were unstable
   /// Target distance [m] of sampled trajectories against time step t = 0..T−1 (any subset of the
   /// M·N samples; curves may differ in length).
   std::vector<std::vector<double>> sample_distance;
   std::vector<double> policy_cost;  ///< global policy (noise-free), one per training condition
-  int policy_unstable = 0;           ///< unstable ones among policy_cost
+  int policy_unstable = 0;          ///< unstable ones among policy_cost
   std::vector<double> test_cost;    ///< global policy on the held-out conditions
-  int test_unstable = -1;            ///< unstable ones among test_cost; −1 = not reported
+  int test_unstable = -1;           ///< unstable ones among test_cost; −1 = not reported
 };
 
 /// One seed's run (one completed job).

@@ -63,7 +63,8 @@ std::string DistanceFigureSvg(const std::string& title, const std::vector<Figure
 /// or with `policy` the global policy's cost (training conditions with band, held-out dashed) or
 /// unstable share. `iterations` are the distance panels; `levels` are drawn on cost figures.
 std::string GroupFigureSvg(config::FigureKind kind, bool policy, const std::string& title,
-                           const std::vector<FigureSeries>& series, const std::vector<int>& iterations,
+                           const std::vector<FigureSeries>& series,
+                           const std::vector<int>& iterations,
                            const std::vector<FigureLevel>& levels = {});
 
 /// The numbers GroupFigureSvg draws, as tidy CSV (RFC 4180, a header row, numbers %.10g, empty
@@ -74,6 +75,7 @@ std::string GroupFigureSvg(config::FigureKind kind, bool policy, const std::stri
 ///   distance: experiment, iteration, time_step, time_s, trajectories, median, lower, upper
 /// `experiment` is the series title.
 std::string GroupFigureCsv(config::FigureKind kind, bool policy,
-                           const std::vector<FigureSeries>& series, const std::vector<int>& iterations);
+                           const std::vector<FigureSeries>& series,
+                           const std::vector<int>& iterations);
 
 }  // namespace gps::report

@@ -27,7 +27,8 @@ inline IterationData FromStoreRecord(const store::IterationRecord& record) {
   data.test_cost = record.test_cost;
   data.test_unstable = record.test_unstable.value_or(-1);
   for (const auto& curve : record.distances) {
-    if (curve.kind == store::TrajectoryKind::kSample) data.sample_distance.push_back(curve.distances_m);
+    if (curve.kind == store::TrajectoryKind::kSample)
+      data.sample_distance.push_back(curve.distances_m);
   }
   return data;
 }
@@ -50,7 +51,8 @@ inline std::vector<ExperimentData> FromStoreRuns(const config::Sweep& sweep,
     if (added) out.emplace_back().name = run.experiment;
     SeedRun& seed_run = out[it->second].seeds.emplace_back();
     seed_run.seed = static_cast<std::uint64_t>(run.seed);
-    for (const auto& record : run.iterations) seed_run.iterations.push_back(FromStoreRecord(record));
+    for (const auto& record : run.iterations)
+      seed_run.iterations.push_back(FromStoreRecord(record));
   }
   return out;
 }

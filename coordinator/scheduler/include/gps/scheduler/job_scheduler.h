@@ -110,15 +110,16 @@ struct LostLease {
   std::string job_id;
   int attempt = 0;
   std::string worker;
-  JobPhase phase = JobPhase::kQueued;  ///< kQueued (will get the next attempt) or kFailed (budget spent)
-  std::string reason;                  ///< this attempt's reason
-  std::string reasons;                 ///< all attempts' reasons, when failed
+  JobPhase phase =
+      JobPhase::kQueued;  ///< kQueued (will get the next attempt) or kFailed (budget spent)
+  std::string reason;     ///< this attempt's reason
+  std::string reasons;    ///< all attempts' reasons, when failed
 };
 
 /// Whether a reported failure is worth another attempt.
 enum class FailureKind {
   kDeterministic,  ///< same configuration and seed give the same failure (NaN, no PD solution): fail now
-  kTransient,      ///< environment (out of memory, a worker bug): retry while the budget lasts
+  kTransient,  ///< environment (out of memory, a worker bug): retry while the budget lasts
 };
 
 /// One job's state, for queries.
@@ -156,7 +157,8 @@ class JobScheduler {
   Decision Finished(const std::string& job_id, int attempt);
   /// The running attempt failed. kDeterministic fails the job; kTransient requeues it while the
   /// budget lasts.
-  Decision Failed(const std::string& job_id, int attempt, const std::string& reason, FailureKind kind);
+  Decision Failed(const std::string& job_id, int attempt, const std::string& reason,
+                  FailureKind kind);
   /// The worker returns the job unfinished (draining): requeued, and the attempt is refunded.
   Decision HandBack(const std::string& job_id, int attempt, const std::string& reason);
   /// Cancels a queued or running job (kStale if it already ended). `worker`/`attempt` of the
@@ -194,7 +196,7 @@ class JobScheduler {
   const Clock& clock_;
   SchedulerOptions options_;
   std::unordered_map<std::string, Entry> jobs_;
-  std::set<std::pair<QueueKey, std::string>> queue_;      // queued jobs in queue order
+  std::set<std::pair<QueueKey, std::string>> queue_;    // queued jobs in queue order
   std::set<std::pair<TimeMs, std::string>> deadlines_;  // running jobs by lease deadline
 };
 

@@ -104,8 +104,9 @@ struct AddedJob {
 
 struct AddSweepResult {
   std::int64_t sweep_id = 0;
-  int new_jobs = 0;       ///< jobs that did not exist anywhere in the store
-  int existing_jobs = 0;  ///< jobs already present (from an earlier submission of this or another sweep)
+  int new_jobs = 0;  ///< jobs that did not exist anywhere in the store
+  int existing_jobs =
+      0;  ///< jobs already present (from an earlier submission of this or another sweep)
   std::vector<AddedJob> added;  ///< the new jobs, in queue order
 };
 
@@ -114,49 +115,50 @@ struct AddSweepResult {
 /// One trajectory's distance to the target at each stored time step.
 struct DistanceCurve {
   TrajectoryKind kind = TrajectoryKind::kSample;
-  int index = 0;                     ///< same index as in the matching cost array
-  std::vector<double> distances_m;   ///< distance to the target [m] at t = 0, 1, ..., size-1
+  int index = 0;                    ///< same index as in the matching cost array
+  std::vector<double> distances_m;  ///< distance to the target [m] at t = 0, 1, ..., size-1
 };
 
 /// One training condition's KL step in one iteration (docs/store-schema.md, table condition_stats).
 /// NaN doubles and absent optionals are stored as NULL and read back the same way.
 struct ConditionRecord {
-  double epsilon = 0.0;                 ///< KL bound ε (nats)
-  double eta = 0.0;                     ///< final dual variable η
-  double kl = 0.0;                      ///< achieved KL (nats)
-  double step_mult = std::nan("");      ///< the multiplier this condition's C-step used
-  double predicted_improvement = std::nan("");  ///< step rule, summed cost units; NaN at iteration 1
+  double epsilon = 0.0;             ///< KL bound ε (nats)
+  double eta = 0.0;                 ///< final dual variable η
+  double kl = 0.0;                  ///< achieved KL (nats)
+  double step_mult = std::nan("");  ///< the multiplier this condition's C-step used
+  double predicted_improvement =
+      std::nan("");  ///< step rule, summed cost units; NaN at iteration 1
   double actual_improvement = std::nan("");
   double predicted_cost = std::nan("");  ///< the C-step's E[Σ ℓ] of the new sub-policy
   std::optional<bool> dual_converged;
   std::optional<int> dual_iterations;
-  std::optional<int> pd_fixes;           ///< η increases forced by a non-PD Q_uu
-  std::optional<int> dynamics_repairs;   ///< jitter retries of the dynamics fit
-  std::string c_step_status;             ///< e.g. "converged", "anchor_fallback"; empty = unknown
+  std::optional<int> pd_fixes;          ///< η increases forced by a non-PD Q_uu
+  std::optional<int> dynamics_repairs;  ///< jitter retries of the dynamics fit
+  std::string c_step_status;            ///< e.g. "converged", "anchor_fallback"; empty = unknown
 };
 
 /// Everything one MD-GPS iteration reports (the keys of `gpsfarm train --jsonl`), plus distance
 /// curves. NaN costs and improvements are stored as NULL (SQLite has no NaN) and read back as NaN.
 struct IterationRecord {
-  int iteration = 0;         ///< 1-based
-  std::string sampler;       ///< "sub" or "global": which policy drew the samples
-  std::string anchor;        ///< "sub" or "global": which policy anchored the KL constraint
-  std::vector<double> sample_cost;   ///< M*N trajectory costs, index = condition*N + sample
-  int sample_unstable = 0;           ///< how many sampled trajectories left kUnstableDistance_m
-  std::vector<double> policy_cost;   ///< global policy, one per training condition
+  int iteration = 0;                ///< 1-based
+  std::string sampler;              ///< "sub" or "global": which policy drew the samples
+  std::string anchor;               ///< "sub" or "global": which policy anchored the KL constraint
+  std::vector<double> sample_cost;  ///< M*N trajectory costs, index = condition*N + sample
+  int sample_unstable = 0;          ///< how many sampled trajectories left kUnstableDistance_m
+  std::vector<double> policy_cost;  ///< global policy, one per training condition
   int policy_unstable = 0;
   std::vector<double> test_cost;     ///< global policy, one per held-out condition
   std::optional<int> test_unstable;  ///< absent if the worker does not report it
-  bool demonstration_cost = false;  ///< the optimiser used the demonstration-based cost
+  bool demonstration_cost = false;   ///< the optimiser used the demonstration-based cost
   /// Means over conditions of the per-condition values (kept as columns for one-line queries).
   double step_mult = 0.0;
-  double predicted_improvement = 0.0;  ///< NaN allowed (stored NULL)
-  double actual_improvement = 0.0;     ///< NaN allowed (stored NULL)
-  std::vector<ConditionRecord> conditions;  ///< one per training condition
-  bool s_step = false;                     ///< an S-step ran
+  double predicted_improvement = 0.0;        ///< NaN allowed (stored NULL)
+  double actual_improvement = 0.0;           ///< NaN allowed (stored NULL)
+  std::vector<ConditionRecord> conditions;   ///< one per training condition
+  bool s_step = false;                       ///< an S-step ran
   double s_step_loss_before = std::nan("");  ///< NaN when no S-step ran
   double s_step_loss_after = std::nan("");
-  double seconds_total = 0.0;          ///< wall time of the iteration [s]
+  double seconds_total = 0.0;  ///< wall time of the iteration [s]
   /// Per phase [s], in reporting order (kept); names unique.
   std::vector<std::pair<std::string, double>> phase_seconds;
   std::vector<DistanceCurve> distances;  ///< any subset of the trajectories; (kind, index) unique
@@ -171,9 +173,9 @@ struct IterationBatch {
 
 /// What happened to one batch of AppendBatches.
 struct BatchOutcome {
-  Status status;             ///< kFenced if the attempt is superseded or the job not running
-  int inserted = 0;          ///< iterations newly stored
-  int duplicates = 0;        ///< iterations already stored for that attempt (replays), ignored
+  Status status;       ///< kFenced if the attempt is superseded or the job not running
+  int inserted = 0;    ///< iterations newly stored
+  int duplicates = 0;  ///< iterations already stored for that attempt (replays), ignored
 };
 
 // ---- Queries -----------------------------------------------------------------------------------
@@ -186,7 +188,7 @@ struct ActiveJob {
   int current_attempt = 0;             ///< last granted attempt (0 if never granted)
   int attempts_used = 0;               ///< attempts charged against max_attempts
   int max_attempts = 0;
-  std::string worker;                  ///< holder of the running attempt, empty if queued
+  std::string worker;  ///< holder of the running attempt, empty if queued
 };
 
 /// One job as `gpsfarm status --seeds` shows it.
@@ -199,12 +201,12 @@ struct JobDetail {
   int current_attempt = 0;
   int attempts_used = 0;
   int max_attempts = 0;
-  std::string worker;                   ///< empty unless running
-  int last_iteration = 0;               ///< highest iteration stored for the current attempt
+  std::string worker;                     ///< empty unless running
+  int last_iteration = 0;                 ///< highest iteration stored for the current attempt
   std::optional<TimeMs> lease_expiry_ms;  ///< as last persisted (at grant)
   std::optional<TimeMs> started_ms;
   std::optional<TimeMs> finished_ms;
-  std::string error;                    ///< reasons, for failed and cancelled jobs
+  std::string error;  ///< reasons, for failed and cancelled jobs
 };
 
 /// Per-experiment counts (`gpsfarm status`).
@@ -250,7 +252,7 @@ struct ConnectionSettings {
 struct AttemptRecord {
   int attempt = 0;
   std::string worker;
-  std::string host;              ///< empty if unknown
+  std::string host;  ///< empty if unknown
   TimeMs started_ms = 0;
   std::optional<TimeMs> ended_ms;  ///< absent while running
   AttemptOutcome outcome = AttemptOutcome::kRunning;
@@ -271,7 +273,7 @@ struct WorkerRecord {
 
 /// Recent ingestion of one sweep: iterations its jobs stored (any attempt) since a time.
 struct SweepActivity {
-  std::int64_t iterations_since = 0;  ///< stored at or after the `since_ms` asked for
+  std::int64_t iterations_since = 0;     ///< stored at or after the `since_ms` asked for
   std::optional<TimeMs> first_since_ms;  ///< the earliest of those
   std::optional<TimeMs> last_ms;         ///< the latest iteration of the sweep ever stored
 };
@@ -312,7 +314,8 @@ class ResultsStore {
   Status AppendBatches(const std::vector<IterationBatch>& batches, TimeMs now_ms,
                        std::vector<BatchOutcome>* outcomes);
   /// One batch; a fenced batch is reported through the returned Status.
-  Status AppendIterations(const IterationBatch& batch, TimeMs now_ms, BatchOutcome* outcome = nullptr);
+  Status AppendIterations(const IterationBatch& batch, TimeMs now_ms,
+                          BatchOutcome* outcome = nullptr);
 
   /// The running attempt finished: the job is done and its curve is this attempt's rows. Repeating
   /// the call for the same attempt of a done job is ok (a replayed completion).

@@ -164,25 +164,26 @@ inline int QueryStoreInt(const std::filesystem::path& db, const std::string& sql
 inline std::vector<std::string> FinalStoreRows(const std::filesystem::path& db,
                                                MissingStore missing = MissingStore::kFails) {
   std::vector<std::string> all;
-  for (const std::string& sql : {
-           std::string("SELECT j.job_hex, i.iteration, i.sampler, i.anchor, i.sample_count, "
-                       "i.sample_unstable, i.policy_unstable, i.test_unstable, i.step_mult, "
-                       "i.predicted_improvement, i.actual_improvement, i.demonstration_cost, i.s_step, "
-                       "i.s_step_loss_before, i.s_step_loss_after FROM jobs j JOIN iterations i "
-                       "ON i.job_id = j.job_id AND i.attempt = j.current_attempt WHERE j.state = "
-                       "'done' ORDER BY 1, 2"),
-           std::string("SELECT j.job_hex, c.iteration, c.kind, c.idx, c.cost FROM jobs j JOIN "
-                       "trajectory_costs c ON c.job_id = j.job_id AND c.attempt = "
-                       "j.current_attempt WHERE j.state = 'done' ORDER BY 1, 2, 3, 4"),
-           std::string("SELECT j.job_hex, s.iteration, s.condition_index, s.epsilon, s.eta, s.kl, "
-                       "s.step_mult, s.predicted_improvement, s.actual_improvement, "
-                       "s.predicted_cost, s.dual_converged, s.dual_iterations, s.pd_fixes, "
-                       "s.dynamics_repairs, s.c_step_status "
-                       "FROM jobs j JOIN condition_stats s ON s.job_id = j.job_id AND s.attempt = "
-                       "j.current_attempt WHERE j.state = 'done' ORDER BY 1, 2, 3"),
-           std::string("SELECT j.job_hex, d.iteration, d.kind, d.idx, d.distances FROM jobs j "
-                       "JOIN trajectory_distances d ON d.job_id = j.job_id AND d.attempt = "
-                       "j.current_attempt WHERE j.state = 'done' ORDER BY 1, 2, 3, 4")}) {
+  for (const std::string& sql :
+       {std::string(
+            "SELECT j.job_hex, i.iteration, i.sampler, i.anchor, i.sample_count, "
+            "i.sample_unstable, i.policy_unstable, i.test_unstable, i.step_mult, "
+            "i.predicted_improvement, i.actual_improvement, i.demonstration_cost, i.s_step, "
+            "i.s_step_loss_before, i.s_step_loss_after FROM jobs j JOIN iterations i "
+            "ON i.job_id = j.job_id AND i.attempt = j.current_attempt WHERE j.state = "
+            "'done' ORDER BY 1, 2"),
+        std::string("SELECT j.job_hex, c.iteration, c.kind, c.idx, c.cost FROM jobs j JOIN "
+                    "trajectory_costs c ON c.job_id = j.job_id AND c.attempt = "
+                    "j.current_attempt WHERE j.state = 'done' ORDER BY 1, 2, 3, 4"),
+        std::string("SELECT j.job_hex, s.iteration, s.condition_index, s.epsilon, s.eta, s.kl, "
+                    "s.step_mult, s.predicted_improvement, s.actual_improvement, "
+                    "s.predicted_cost, s.dual_converged, s.dual_iterations, s.pd_fixes, "
+                    "s.dynamics_repairs, s.c_step_status "
+                    "FROM jobs j JOIN condition_stats s ON s.job_id = j.job_id AND s.attempt = "
+                    "j.current_attempt WHERE j.state = 'done' ORDER BY 1, 2, 3"),
+        std::string("SELECT j.job_hex, d.iteration, d.kind, d.idx, d.distances FROM jobs j "
+                    "JOIN trajectory_distances d ON d.job_id = j.job_id AND d.attempt = "
+                    "j.current_attempt WHERE j.state = 'done' ORDER BY 1, 2, 3, 4")}) {
     for (std::string& row : QueryStore(db, sql, missing)) all.push_back(std::move(row));
   }
   return all;

@@ -7,8 +7,8 @@
 #include <functional>
 #include <limits>
 
-#include <Eigen/Core>
 #include <gtest/gtest.h>
+#include <Eigen/Core>
 
 namespace gps::testing {
 

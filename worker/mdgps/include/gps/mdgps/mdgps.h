@@ -87,11 +87,11 @@ struct MdgpsOptions {
   double dt_s = 0.03;
   int substeps = 1;
   int T = 80;
-  int conditions = 4;                   ///< M, training conditions
-  int held_out_conditions = 8;          ///< for the noise-free evaluation of π_θ
-  double position_half_range_m = 2.0;   ///< initial positions uniform in [−r, r]³
-  int samples_per_condition = 5;        ///< N ≥ 2
-  int iterations = 50;                  ///< K
+  int conditions = 4;                                ///< M, training conditions
+  int held_out_conditions = 8;                       ///< for the noise-free evaluation of π_θ
+  double position_half_range_m = 2.0;                ///< initial positions uniform in [−r, r]³
+  int samples_per_condition = 5;                     ///< N ≥ 2
+  int iterations = 50;                               ///< K
   Eigen::Vector3d target = Eigen::Vector3d::Zero();  ///< p* (m)
   double unstable_distance_m = sim::kUnstableDistance_m;
 
@@ -117,7 +117,7 @@ struct MdgpsOptions {
   traj::CStepOptions c_step;
   double initial_eta = 1.0;
   StepRule step_rule = StepRule::kLaplace;
-  traj::StepSizeOptions step;       ///< adaptation factor, step_mult bounds, floor, kl_step
+  traj::StepSizeOptions step;  ///< adaptation factor, step_mult bounds, floor, kl_step
   double initial_step_mult = 1.0;
 
   // S-step (step 7).
@@ -159,7 +159,7 @@ const char* AnchorKindName(AnchorKind kind);    ///< "sub" | "global" (as report
 
 /// The phases of an iteration, in order, for timings and failure reports.
 enum class Phase {
-  kSetup,      ///< initial sub-policies and pre-training (before iteration 1)
+  kSetup,  ///< initial sub-policies and pre-training (before iteration 1)
   kSample,
   kCost,
   kDynamics,
@@ -167,21 +167,21 @@ enum class Phase {
   kStepSize,
   kCStep,
   kSStep,
-  kEvaluate,   ///< noise-free rollouts of π_θ
+  kEvaluate,  ///< noise-free rollouts of π_θ
 };
 inline constexpr int kNumPhases = 9;
 const char* PhaseName(Phase phase);  ///< "setup", "sample", "cost", ...
 
 /// A noise-free rollout of π_θ.
 struct PolicyEvaluation {
-  double cost = 0.0;         ///< mean of ℓ over the T steps (to the target)
+  double cost = 0.0;  ///< mean of ℓ over the T steps (to the target)
   bool unstable = false;
   Eigen::VectorXd distance;  ///< T, ‖p_t − p*‖ (m)
 };
 
 /// Per condition of one iteration.
 struct ConditionReport {
-  std::vector<double> sample_costs;  ///< N, reported trajectory cost (mean ℓ to the target)
+  std::vector<double> sample_costs;   ///< N, reported trajectory cost (mean ℓ to the target)
   std::vector<bool> sample_unstable;  ///< N
   Eigen::MatrixXd sample_distances;   ///< N × T, ‖p_t − p*‖ of every sample (m)
   double step_mult = 1.0;             ///< the multiplier this iteration's C-step used
@@ -191,29 +191,29 @@ struct ConditionReport {
   /// Step-rule quantities used to set step_mult (cost units, summed over T); NaN in iteration 1.
   double predicted_improvement = 0.0;
   double actual_improvement = 0.0;
-  double predicted_cost = 0.0;        ///< C-step's E[Σ ℓ] of the new sub-policy (active cost)
-  bool dual_converged = false;        ///< |KL − ε| within tolerance, or constraint inactive
-  std::string c_step_status;          ///< traj::CStepStatusName of the result
+  double predicted_cost = 0.0;  ///< C-step's E[Σ ℓ] of the new sub-policy (active cost)
+  bool dual_converged = false;  ///< |KL − ε| within tolerance, or constraint inactive
+  std::string c_step_status;    ///< traj::CStepStatusName of the result
   int dual_iterations = 0;
-  int pd_fixes = 0;                   ///< η increases caused by a non-PD Q_uu
-  int dynamics_repairs = 0;           ///< jitter retries of the dynamics fit (expected 0)
-  PolicyEvaluation policy;            ///< noise-free π_θ (after this iteration's S-step)
+  int pd_fixes = 0;          ///< η increases caused by a non-PD Q_uu
+  int dynamics_repairs = 0;  ///< jitter retries of the dynamics fit (expected 0)
+  PolicyEvaluation policy;   ///< noise-free π_θ (after this iteration's S-step)
 };
 
 /// Everything one iteration produced. Units: costs as reported (mean ℓ per step, m²) unless
 /// stated; seconds of wall time per phase (the only field that differs between identical runs).
 struct IterationReport {
-  int iteration = 0;                 ///< 1-based
+  int iteration = 0;  ///< 1-based
   SamplerKind sampler = SamplerKind::kSubPolicy;
   AnchorKind anchor = AnchorKind::kPreviousSubPolicy;
-  bool demonstration_cost = false;   ///< the optimiser used the demonstration-based cost
+  bool demonstration_cost = false;          ///< the optimiser used the demonstration-based cost
   std::vector<ConditionReport> conditions;  ///< M
-  int unstable_count = 0;            ///< unstable samples over all M·N
-  bool s_step = false;               ///< an S-step ran this iteration
+  int unstable_count = 0;                   ///< unstable samples over all M·N
+  bool s_step = false;                      ///< an S-step ran this iteration
   /// A catch-up S-step on the initial sub-policies ran before the linearisation
   /// (FirstIteration::kSubPoliciesThenCatchUp); the S-step losses are those of the main S-step.
   bool catch_up_s_step = false;
-  double s_step_loss_before = 0.0;   ///< total S-step loss (data + weight decay), NaN if no S-step
+  double s_step_loss_before = 0.0;  ///< total S-step loss (data + weight decay), NaN if no S-step
   double s_step_loss_after = 0.0;
   std::vector<PolicyEvaluation> test;  ///< held-out conditions, noise-free π_θ
   /// diag Σ_π after this iteration's S-step: π_θ's exploration variance per action (dU).
@@ -234,10 +234,10 @@ struct RunStatus {
   bool ok = true;
   /// The callback asked to stop (ok stays true; `iteration` is the last completed one).
   bool stopped = false;
-  int iteration = 0;     ///< iteration of the failure (0 = setup), or the last completed one
-  int condition = -1;    ///< condition of the failure, −1 if none / not condition-specific
+  int iteration = 0;   ///< iteration of the failure (0 = setup), or the last completed one
+  int condition = -1;  ///< condition of the failure, −1 if none / not condition-specific
   Phase phase = Phase::kSetup;
-  std::string message;   ///< "" when ok
+  std::string message;  ///< "" when ok
 
   /// "ok after N iterations" or "iteration i, condition m, phase p: message".
   std::string ToString() const;

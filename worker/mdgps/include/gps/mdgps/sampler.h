@@ -95,7 +95,7 @@ struct RolloutSpec {
   int T = 80;
   Eigen::Vector3d target = Eigen::Vector3d::Zero();  // p* (m)
   NoiseOptions noise;
-  bool noisy = true;  // false: ξ = 0 (noise-free evaluation)
+  bool noisy = true;                                      // false: ξ = 0 (noise-free evaluation)
   double unstable_distance_m = sim::kUnstableDistance_m;  // thesis fig. 3
 };
 

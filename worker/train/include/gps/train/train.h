@@ -22,11 +22,11 @@ struct TrainOptions {
   std::string sweep_path;
   std::string experiment;
   std::uint64_t seed = 0;
-  int iterations = 0;                ///< > 0: override the configuration's iteration count
-  std::vector<std::string> sets;     ///< `key.path=value` overrides, applied in order
-  std::string jsonl_path;            ///< empty: no JSON lines
-  bool quiet = false;                ///< no table
-  config::SweepLimits limits;        ///< bounds on the sweep file (--max-...)
+  int iterations = 0;             ///< > 0: override the configuration's iteration count
+  std::vector<std::string> sets;  ///< `key.path=value` overrides, applied in order
+  std::string jsonl_path;         ///< empty: no JSON lines
+  bool quiet = false;             ///< no table
+  config::SweepLimits limits;     ///< bounds on the sweep file (--max-...)
 };
 
 /// One iteration as the single-line JSON object of --jsonl: gps::results::IterationJson of the
