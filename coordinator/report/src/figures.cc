@@ -7,8 +7,13 @@
 #include <limits>
 #include <sstream>
 
+#include "text_helpers.h"
+
 namespace gps::report {
 namespace {
+
+using internal::CsvRow;
+using internal::Range;
 
 // Okabe–Ito colours (distinguishable with the common colour-vision deficiencies), then grey: the
 // gnuplot figures' palette, so a series has one colour in every rendering.
@@ -55,21 +60,6 @@ std::string Value(double v) {
   std::snprintf(buffer, sizeof buffer, "%.3g", v);
   return buffer;
 }
-
-struct Range {
-  double lo = std::numeric_limits<double>::infinity();
-  double hi = -std::numeric_limits<double>::infinity();
-  void Add(double v) {
-    if (std::isfinite(v)) {
-      lo = std::min(lo, v);
-      hi = std::max(hi, v);
-    }
-  }
-  void AddPositive(double v) {
-    if (v > 0) Add(v);
-  }
-  bool empty() const { return lo > hi; }
-};
 
 // A value → pixel map along one axis, linear or logarithmic; values outside the range are
 // clamped just past the plot edge (an infinite band end is drawn to the edge, not to infinity).
@@ -594,21 +584,6 @@ std::string CsvNumber(double value) {
   char buffer[32];
   std::snprintf(buffer, sizeof buffer, "%.10g", value);
   return buffer;
-}
-
-std::string CsvField(const std::string& text) {
-  if (text.find_first_of(",\"\n\r") == std::string::npos) return text;
-  std::string out = "\"";
-  for (char c : text) {
-    if (c == '"') out += '"';
-    out += c;
-  }
-  return out + "\"";
-}
-
-void CsvRow(std::ostringstream& out, const std::vector<std::string>& fields) {
-  for (std::size_t i = 0; i < fields.size(); ++i) out << (i ? "," : "") << CsvField(fields[i]);
-  out << "\n";
 }
 
 }  // namespace

@@ -18,6 +18,8 @@
 
 extern char** environ;
 
+#include "text_helpers.h"
+
 namespace gps::report::internal {
 namespace {
 
@@ -69,21 +71,6 @@ std::string NoDataPlot() {
   return "set label 1 'no data' at graph 0.5, 0.5 center\n"
          "unset logscale y\nset yrange [0:1]\nplot NaN notitle\nunset label 1\n";
 }
-
-struct Range {
-  double lo = std::numeric_limits<double>::infinity();
-  double hi = -std::numeric_limits<double>::infinity();
-  void Add(double v) {
-    if (std::isfinite(v)) {
-      lo = std::min(lo, v);
-      hi = std::max(hi, v);
-    }
-  }
-  void AddPositive(double v) {
-    if (v > 0) Add(v);
-  }
-  bool empty() const { return lo > hi; }
-};
 
 std::string XRange(const Range& x) {
   double lo = x.lo - 0.5, hi = x.hi + 0.5;

@@ -13,9 +13,12 @@
 
 #include "gnuplot.h"
 #include "gps/report/figures.h"
+#include "text_helpers.h"
 
 namespace gps::report {
 namespace {
+
+using internal::CsvRow;
 
 namespace fs = std::filesystem;
 using config::FigureKind;
@@ -36,21 +39,6 @@ std::string Short(double value) {
   char buffer[32];
   std::snprintf(buffer, sizeof(buffer), "%.3g", value);
   return buffer;
-}
-
-std::string CsvField(const std::string& text) {
-  if (text.find_first_of(",\"\n\r") == std::string::npos) return text;
-  std::string out = "\"";
-  for (char c : text) {
-    if (c == '"') out += '"';
-    out += c;
-  }
-  return out + "\"";
-}
-
-void CsvRow(std::ostream& out, const std::vector<std::string>& fields) {
-  for (std::size_t i = 0; i < fields.size(); ++i) out << (i ? "," : "") << CsvField(fields[i]);
-  out << "\n";
 }
 
 std::string Html(const std::string& text) {
