@@ -50,8 +50,9 @@ class Query {
   Query(const Params& params, std::initializer_list<const char*> allowed) : params_(params) {
     if (params.size() > kMaxParams) throw HttpError(400, "too many query parameters");
     for (const auto& [key, value] : params) {
+      const std::string& given = key;  // a structured binding cannot be captured (C++17, clang 14)
       if (std::find_if(allowed.begin(), allowed.end(),
-                       [&](const char* name) { return key == name; }) == allowed.end()) {
+                       [&given](const char* name) { return given == name; }) == allowed.end()) {
         std::string names;
         for (const char* name : allowed) names += (names.empty() ? "" : ", ") + std::string(name);
         throw HttpError(400, "unknown parameter '" + key.substr(0, 40) + "'" +
