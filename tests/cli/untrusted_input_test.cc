@@ -15,6 +15,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include "gps/testing/hostile_inputs.h"
 #include "gps/testing/subprocess.h"
 
 namespace gps {
@@ -102,26 +103,10 @@ bool IsShortPrintableText(const std::string& text, std::size_t max, std::string*
   return true;
 }
 
-// The file: 1.5 kB, six settings of 50 values, a grid of 1.6e10 points.
-std::string GridBomb() {
-  const char* const keys[] = {"step.adaptation_factor", "iterations",
-                              "samples_per_condition",  "conditions.training",
-                              "conditions.held_out",    "policy.iterations"};
-  std::string text = "name: bomb\nseeds: 1\nexperiments:\n  A:\n    grid:\n";
-  for (int a = 0; a < 6; ++a) {
-    text += std::string("      ") + keys[a] + ": [";
-    for (int v = 0; v < 50; ++v) {
-      text += (v ? ", " : "") + (a == 0 ? "1." + std::to_string(v + 1) : std::to_string(v + 2));
-    }
-    text += "]\n";
-  }
-  return text;
-}
-
 // Failure 1: `sweep show` of this file grew past 2 GB and died of std::bad_alloc; `submit` and
 // `run` would have expanded it too. Now the points are counted first.
 TEST_F(UntrustedInput, AGridBombIsRefusedAtOnceByEveryCommandThatReadsIt) {
-  const std::string path = Write("bomb.yaml", GridBomb());
+  const std::string path = Write("bomb.yaml", gps::testing::GridBombSweepText());
   for (const std::vector<std::string>& command : CommandsReading(path)) {
     const auto r = Gpsfarm(command);
     EXPECT_EQ(r.exit_code, 2) << Join(command) << "\n" << r.err;

@@ -25,6 +25,7 @@
 #include "gps/farm/wire.h"
 #include "gps/testing/farm_messages.h"
 #include "gps/testing/farm_process.h"
+#include "gps/testing/hostile_inputs.h"
 
 namespace {
 
@@ -49,22 +50,6 @@ const std::string kSweep =
     "  samples_per_condition: 3\n"
     "experiments:\n"
     "  CTRL: {}\n";
-
-// The sweep file: 1.5 kB, six settings of 50 values, a grid of 1.6e10 points.
-std::string GridBomb() {
-  const char* const keys[] = {"step.adaptation_factor", "iterations",
-                              "samples_per_condition",  "conditions.training",
-                              "conditions.held_out",    "policy.iterations"};
-  std::string text = "name: bomb\nseeds: 1\nexperiments:\n  A:\n    grid:\n";
-  for (int a = 0; a < 6; ++a) {
-    text += std::string("      ") + keys[a] + ": [";
-    for (int v = 0; v < 50; ++v) {
-      text += (v ? ", " : "") + (a == 0 ? "1." + std::to_string(v + 1) : std::to_string(v + 2));
-    }
-    text += "]\n";
-  }
-  return text;
-}
 
 // A DEALER socket that speaks the farm protocol by hand.
 class ScriptedPeer {
@@ -205,7 +190,7 @@ TEST_F(UntrustedPeers, AHugeSubmitIsRefusedAtOnceWhileAnotherClientsStatusIsAnsw
     peer->Send(StatusRequest());
     ASSERT_TRUE(peer->Await([](const Envelope& e) { return e.has_status_reply(); }).has_value());
   }
-  const std::string bomb = GridBomb();
+  const std::string bomb = gps::testing::GridBombSweepText();
   ASSERT_LT(bomb.size(), 2000u);
   constexpr int kSubmits = 5;
   for (int i = 0; i < kSubmits; ++i) attacker.Send(SubmitRequest(bomb, 0));
