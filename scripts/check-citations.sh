@@ -8,7 +8,7 @@
 #     found so far pointed into a document outside the repository;
 #   - the design notes and specification pages the project was written from, by name
 #     (mdgps.md, quadcopter.md or experiments.md without docs/, farm-anchors, reference-mdgps,
-#     style.md) or by path (/work/shared, ../shared, shared/spec, shared/notes, ../notes, ../thesis);
+#     style.md) or by a path into the folders outside the repository they live in;
 #   - "the spec" as a source ("spec §", "(spec ", "the spec", "spec's", "spec defaults",
 #     "spec step", "reference notes", "notes §"): say what the project decided and where it is
 #     documented instead.
@@ -31,7 +31,7 @@ checks=(
   '\bmdgps\.md|names a specification page that is not in the repository (docs/algorithm.md is)'
   '(^|[^/[:alnum:]_-])(quadcopter|experiments)\.md|names a specification page; cite docs/quadcopter.md or docs/experiments.md'
   'farm-anchors|reference-mdgps|(^|[^[:alnum:]_-])style\.md|names a design note that is not in the repository'
-  '/work/shared|\.\./shared|shared/(spec|notes)|\.\./(notes|thesis)/|points outside the repository'
+  '/work/share[d]|\.\./share[d]|share[d]/(spec|notes)|\.\./(notes|thesis)/|points outside the repository'
   '\b[Ss]pec §|\(spec |\bthe spec\b|\bspec'"'"'s\b|\bspec (defaults|step)|cites "the spec"; say what the project decided and where it is documented'
   '\breference notes\b|\bnotes §|cites the reference notes; name the reference function (docs/algorithm.md "Reference implementation")'
 )
