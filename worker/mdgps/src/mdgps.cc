@@ -12,8 +12,8 @@
 
 #include "gps/base/check.h"
 #include "gps/mdgps/cost.h"
+#include "gps/mdgps/iteration_steps.h"
 #include "gps/mdgps/pretraining.h"
-#include "gps/traj/marginals.h"
 
 namespace gps::mdgps {
 
@@ -375,25 +375,13 @@ MdgpsRun::Impl::Failure MdgpsRun::Impl::Setup() {
 
 policy::PolicyTrainingSet MdgpsRun::Impl::SStepTrainingSet(
     const std::function<const traj::LinearGaussianPolicy&(const Condition&)>& target) const {
-  const int M = o.conditions;
-  const int N = o.samples_per_condition;
-  const int T = o.T;
-  policy::PolicyTrainingSet data(kDX, kDU, M * N * T);
-  int row = 0;
-  for (int m = 0; m < M; ++m) {
-    const Condition& c = conditions[m];
-    const traj::LinearGaussianPolicy& p = target(c);
-    const std::vector<Eigen::MatrixXd> precision = SubPolicyPrecisions(p);
-    for (int n = 0; n < N; ++n) {
-      for (int t = 0; t < T; ++t, ++row) {
-        const Eigen::VectorXd x = c.samples.trajectories.X[n].row(t).transpose();
-        data.states.col(row) = x;
-        data.target_means.col(row) = p.K[t] * x + p.k[t];
-        data.precision(row) = precision[t];
-      }
-    }
+  std::vector<const traj::LinearGaussianPolicy*> targets;
+  std::vector<const traj::TrajectorySamples*> samples;
+  for (const Condition& c : conditions) {
+    targets.push_back(&target(c));
+    samples.push_back(&c.samples.trajectories);
   }
-  return data;
+  return mdgps::SStepTrainingSet(targets, samples);
 }
 
 // 1. Sample N trajectories per condition from the iteration's sampler.
@@ -491,39 +479,20 @@ void MdgpsRun::Impl::AdaptStepSizes(int i, IterationReport* report) {
     }
     return;
   }
-  std::vector<double> previous(M), predicted_new(M), actual_new(M);
+  std::vector<StepSizeCondition> inputs(M);
   for (int m = 0; m < M; ++m) {
-    Condition& c = conditions[m];
+    const Condition& c = conditions[m];
     GPS_DEMAND(c.has_previous);
     // c.sub_policy is the previous C-step's result p_i.
-    const traj::LinearGaussianPolicy& previous_policy =
-        o.step_rule == StepRule::kLaplace ? c.prev_policy_linearization : c.prev_anchor;
-    previous[m] = traj::EstimateCost(previous_policy, c.prev_dynamics, c.prev_cost);
-    predicted_new[m] = traj::EstimateCost(c.sub_policy, c.prev_dynamics, c.prev_cost);
-    actual_new[m] = o.step_rule == StepRule::kClassic
-                        ? traj::EstimateCost(c.sub_policy, c.dynamics, c.cost)
-                        : traj::EstimateCost(c.policy_linearization, c.dynamics, c.cost);
+    inputs[m] = {
+        &c.prev_policy_linearization, &c.prev_anchor, &c.sub_policy, &c.prev_dynamics, &c.prev_cost,
+        &c.policy_linearization,      &c.dynamics,    &c.cost,       c.step_mult};
   }
-  if (o.step_rule == StepRule::kLaplace) {
-    double mean_previous = 0.0, mean_predicted = 0.0, mean_actual = 0.0;
-    for (int m = 0; m < M; ++m) {
-      mean_previous += previous[m] / M;
-      mean_predicted += predicted_new[m] / M;
-      mean_actual += actual_new[m] / M;
-    }
-    for (int m = 0; m < M; ++m) {
-      previous[m] = mean_previous;
-      predicted_new[m] = mean_predicted;
-      actual_new[m] = mean_actual;
-    }
-  }
+  const std::vector<StepSizeUpdate> updates = AdaptStepMultipliers(o.step_rule, inputs, o.step);
   for (int m = 0; m < M; ++m) {
-    Condition& c = conditions[m];
-    const double predicted = previous[m] - predicted_new[m];
-    const double actual = previous[m] - actual_new[m];
-    c.step_mult = traj::UpdateStepMultiplier(c.step_mult, predicted, actual, o.step);
-    report->conditions[m].predicted_improvement = predicted;
-    report->conditions[m].actual_improvement = actual;
+    conditions[m].step_mult = updates[m].step_mult;
+    report->conditions[m].predicted_improvement = updates[m].predicted_improvement;
+    report->conditions[m].actual_improvement = updates[m].actual_improvement;
   }
 }
 
