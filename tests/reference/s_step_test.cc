@@ -9,10 +9,9 @@
 #include <vector>
 
 #include "gps/base/random.h"
+#include "gps/mdgps/iteration_steps.h"
 #include "gps/policy/global_policy.h"
 #include "gps/policy/mlp.h"
-#include "gps/traj/marginals.h"
-#include "gps/traj/policy_kl.h"
 #include "reference_data.h"
 
 namespace gps::reference {
@@ -30,25 +29,26 @@ struct SStepData {
   // Rows in the reference's order: condition, sample, time.
   int Row(int m, int n, int t) const { return (m * N + n) * T + t; }
 
-  // The training set as gpsfarm's step 7 builds it: target K_t x + k_t, precision C_t⁻¹ from the
-  // Cholesky factor of C_t.
+  // The training set as gpsfarm's step 7 builds it (mdgps::SStepTrainingSet, which the run
+  // calls): target K_t x + k_t, precision C_t⁻¹ from the Cholesky factor of C_t.
   PolicyTrainingSet TrainingSet() const {
-    PolicyTrainingSet data(dX, dU, rows);
+    std::vector<traj::LinearGaussianPolicy> policies;
+    std::vector<traj::TrajectorySamples> samples(static_cast<std::size_t>(M));
     for (int m = 0; m < M; ++m) {
-      const traj::LinearGaussianPolicy p = Policy(j["policies"][m]);
-      traj::GaussianScratch scratch(dX, dU);
-      traj::PolicyPrecision precision(T, dU);
-      EXPECT_EQ(traj::ComputePolicyPrecision(p, &precision, &scratch), -1);
+      policies.push_back(Policy(j["policies"][m]));
       for (int n = 0; n < N; ++n) {
-        const Eigen::MatrixXd X = Mat(j["X"][m][n]);
-        for (int t = 0; t < T; ++t) {
-          const int row = Row(m, n, t);
-          data.states.col(row) = X.row(t).transpose();
-          data.target_means.col(row) = p.K[t] * X.row(t).transpose() + p.k[t];
-          data.precision(row) = precision.precision[t];
-        }
+        samples[m].X.push_back(Mat(j["X"][m][n]));
+        samples[m].U.push_back(Eigen::MatrixXd::Zero(T, dU));  // not read by the S-step
       }
     }
+    std::vector<const traj::LinearGaussianPolicy*> targets;
+    std::vector<const traj::TrajectorySamples*> states;
+    for (int m = 0; m < M; ++m) {
+      targets.push_back(&policies[m]);
+      states.push_back(&samples[m]);
+    }
+    const PolicyTrainingSet data = mdgps::SStepTrainingSet(targets, states);
+    EXPECT_EQ(data.rows(), rows);
     return data;
   }
 };
