@@ -122,7 +122,7 @@ TEST(ReferenceCStepTest, EstimateCostOfTheAnchor) {
 
 TEST(ReferenceCStepTest, DualSearchMatchesReference) {
   // The whole dual search: the same bisection visits the same η sequence, so the final η, KL and
-  // controller agree to rounding (measured ≤ 3e-13).
+  // controller (K, k, C) agree to rounding (measured ≤ 3e-13).
   const Problem p;
   CStepSolver solver(p.T, p.dX, p.dU, ReferenceOptions());
   for (const Json& ref : p.j["dual"]) {
@@ -137,13 +137,18 @@ TEST(ReferenceCStepTest, DualSearchMatchesReference) {
     EXPECT_NEAR(summary.kl, kl, kSameArithmetic * kl);
     const traj::LinearGaussianPolicy expected = Policy(ref["policy"]);
     for (int t = 0; t < p.T; ++t) {
+      SCOPED_TRACE(t);
       EXPECT_TRUE(MatricesNear(policy.K[t], expected.K[t], kSameArithmetic));
+      EXPECT_TRUE(MatricesNear(policy.k[t], expected.k[t], kSameArithmetic));
       EXPECT_TRUE(MatricesNear(policy.cov[t], expected.cov[t], kSameArithmetic));
     }
     std::printf(
         "[ measured ] dual eps %-6g eta %.6g (ref %.6g)  KL %.6g (ref %.6g), %d iterations\n",
         epsilon, summary.eta, eta, summary.kl, kl, summary.iterations);
     ReportSteps("dual K_t (eps " + std::to_string(epsilon) + ")", policy.K, expected.K);
+    const std::vector<Eigen::MatrixXd> k(policy.k.begin(), policy.k.end()),
+        expected_k(expected.k.begin(), expected.k.end());
+    ReportSteps("dual k_t (eps " + std::to_string(epsilon) + ")", k, expected_k);
   }
 }
 
