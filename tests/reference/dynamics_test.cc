@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <string>
 #include <vector>
 
 #include "gps/base/random.h"
@@ -137,22 +138,32 @@ FitResult FitWithReferencePrior(const Data& d, double regularization) {
 }
 
 TEST(ReferenceDynamicsTest, PerStepFitMatchesReference) {
-  // Reference gauss_fit_joint_prior and its conditioning. Regularisation 0 on both sides:
-  // gpsfarm adds reg·I to the xu block, the reference reg·11ᵀ (a deliberate difference, next test).
+  // Reference gauss_fit_joint_prior and its conditioning, at regularization 0 (the reference as
+  // it is) and at gpsfarm's default 1e-6. There gpsfarm adds 1e-6·I to the xu block and the
+  // reference 1e-6·11ᵀ (a deliberate difference: with N = 5 the block's smallest eigenvalues come
+  // from the prior and are not far above 1e-6, so the two forms differ by 2 % in F_t and Σ_t), so
+  // the 1e-6 record is the reference run with reg·I (tests/data/reference/README.md).
   const Data d;
-  const FitResult r = FitWithReferencePrior(d, 0.0);
-  const std::vector<Eigen::MatrixXd> F = Mats(d.j["Fm"]), cov = Mats(d.j["dyn_covar"]);
-  const std::vector<Eigen::VectorXd> f = Vecs(d.j["fv"]);
-  for (int t = 0; t + 1 < d.T; ++t) {
-    SCOPED_TRACE(t);
-    EXPECT_TRUE(MatricesNear(r.dynamics.F[t], F[t], kSameArithmetic));
-    EXPECT_TRUE(MatricesNear(r.dynamics.f[t], f[t], kSameArithmetic));
-    EXPECT_TRUE(MatricesNear(r.dynamics.cov[t], cov[t], kSameArithmetic));
+  for (const double regularization : {0.0, 1e-6}) {
+    SCOPED_TRACE(regularization);
+    const std::string prefix = regularization == 0.0 ? "" : "reg1e6_eye_";
+    const FitResult r = FitWithReferencePrior(d, regularization);
+    const std::vector<Eigen::MatrixXd> F = Mats(d.j[prefix + "Fm"]),
+                                       cov = Mats(d.j[prefix + "dyn_covar"]);
+    const std::vector<Eigen::VectorXd> f = Vecs(d.j[prefix + "fv"]);
+    for (int t = 0; t + 1 < d.T; ++t) {
+      SCOPED_TRACE(t);
+      EXPECT_TRUE(MatricesNear(r.dynamics.F[t], F[t], kSameArithmetic));
+      EXPECT_TRUE(MatricesNear(r.dynamics.f[t], f[t], kSameArithmetic));
+      EXPECT_TRUE(MatricesNear(r.dynamics.cov[t], cov[t], kSameArithmetic));
+    }
+    const std::string at = regularization == 0.0 ? " (reg 0)" : " (reg 1e-6 I)";
+    ReportSteps("F_t" + at, r.dynamics.F, F);
+    ReportSteps("dyn cov_t" + at, r.dynamics.cov, cov);
+    std::vector<Eigen::MatrixXd> fa(r.dynamics.f.begin(), r.dynamics.f.end()),
+        fe(f.begin(), f.end());
+    ReportSteps("f_t" + at, fa, fe);
   }
-  ReportSteps("F_t", r.dynamics.F, F);
-  ReportSteps("dyn cov_t", r.dynamics.cov, cov);
-  std::vector<Eigen::MatrixXd> fa(r.dynamics.f.begin(), r.dynamics.f.end()), fe(f.begin(), f.end());
-  ReportSteps("f_t", fa, fe);
 }
 
 TEST(ReferenceDynamicsTest, InitialStateMatchesReference) {
@@ -163,25 +174,6 @@ TEST(ReferenceDynamicsTest, InitialStateMatchesReference) {
   EXPECT_TRUE(MatricesNear(r.dynamics.x0_cov, Mat(d.j["x0sigma"]), kSameArithmetic));
   Report("x0 mean", r.dynamics.x0_mean, Vec(d.j["x0mu"]));
   Report("x0 cov", r.dynamics.x0_cov, Mat(d.j["x0sigma"]));
-}
-
-TEST(ReferenceDynamicsTest, RegularisationDiffersOnlyByTheKnownTerm) {
-  // Deliberate difference: with regularization 1e-6, gpsfarm adds 1e-6·I to the xu block, the
-  // reference 1e-6·11ᵀ. With N = 5 the block's smallest eigenvalues come from the prior and are
-  // not far above 1e-6, so the fits differ visibly: measured 2.2e-2 relative in F_t, 3.4e-2 in
-  // Σ_t (bound 1e-1). That this term is the whole difference is shown by the agreement to
-  // rounding at regularization 0 (PerStepFitMatchesReference).
-  const Data d;
-  const FitResult r = FitWithReferencePrior(d, 1e-6);
-  const std::vector<Eigen::MatrixXd> F = Mats(d.j["reg1e6_Fm"]),
-                                     cov = Mats(d.j["reg1e6_dyn_covar"]);
-  for (int t = 0; t + 1 < d.T; ++t) {
-    SCOPED_TRACE(t);
-    EXPECT_TRUE(MatricesNear(r.dynamics.F[t], F[t], 1e-1));
-    EXPECT_TRUE(MatricesNear(r.dynamics.cov[t], cov[t], 1e-1));
-  }
-  ReportSteps("F_t, reg 1e-6 I vs 1e-6 11^T", r.dynamics.F, F);
-  ReportSteps("dyn cov_t, reg 1e-6 I vs 11^T", r.dynamics.cov, cov);
 }
 
 // Clusters of the two fits matched by nearest mean (EM may permute them).

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <string>
 #include <vector>
 
 #include "gps/base/random.h"
@@ -20,6 +21,7 @@ using dynamics::PolicyPriorGmm;
 struct PolicyFitRun {
   Json j = LoadReference("policy_fit.json");
   int dX = j["dX"], dU = j["dU"], T = j["T"], N = j["N"];
+  PolicyFitOptions fit_options;
   traj::LinearGaussianPolicy fit;
 
   explicit PolicyFitRun(double state_regularization) {
@@ -44,7 +46,6 @@ struct PolicyFitRun {
     const Json& g = j["gmm"];
     prior.mutable_gmm().SetParameters(Vec(g["log_weights"]), Mat(g["means"]).transpose(),
                                       Mats(g["covariances"]), g["num_points"]);
-    PolicyFitOptions fit_options;
     fit_options.state_regularization = state_regularization;
     PolicyFitter fitter(T, dX, dU, fit_options);
     fit = traj::LinearGaussianPolicy(T, dX, dU);
@@ -57,34 +58,41 @@ struct PolicyFitRun {
 // prior, which amplifies rounding a little. Measured ≤ 5e-13 at t ≥ 1.
 constexpr double kSameArithmetic = 1e-9;
 
-TEST(ReferencePolicyFitTest, LinearisationMatchesReference) {
-  // gpsfarm's state_regularization·I at every t is set to 0; the reference adds 1e-8 to every
-  // entry of Σ_xx (1e-8·11ᵀ) at t = 0 only, which no gpsfarm option reproduces, so t = 0 gets
-  // its own bound below.
-  const PolicyFitRun run(0.0);
-  const std::vector<Eigen::MatrixXd> K = Mats(run.j["pol_K"]), S = Mats(run.j["pol_S"]);
-  const std::vector<Eigen::VectorXd> k = Vecs(run.j["pol_k"]);
-  // t = 0: a rank-one 1e-8 term on a Σ_xx whose smallest eigenvalue is ~1e-5 here (x_0 spread
-  // 0.05 plus the prior): measured 6e-4 relative in K̄_0, 4e-6 in S̄_0; bound 1e-2.
-  constexpr double kRankOneRegularisation = 1e-2;
-  for (int t = 0; t < run.T; ++t) {
+// The fit's K̄_t, k̄_t, S̄_t against the reference record `prefix`pol_{K,k,S} at the steps in
+// [first, last).
+void ExpectFitMatches(const PolicyFitRun& run, const std::string& prefix, int first, int last,
+                      const std::string& label) {
+  const std::vector<Eigen::MatrixXd> K = Mats(run.j[prefix + "pol_K"]),
+                                     S = Mats(run.j[prefix + "pol_S"]);
+  const std::vector<Eigen::VectorXd> k = Vecs(run.j[prefix + "pol_k"]);
+  for (int t = first; t < last; ++t) {
     SCOPED_TRACE(t);
-    const double tolerance = t == 0 ? kRankOneRegularisation : kSameArithmetic;
-    EXPECT_TRUE(MatricesNear(run.fit.K[t], K[t], tolerance));
-    EXPECT_TRUE(MatricesNear(run.fit.k[t], k[t], tolerance));
-    EXPECT_TRUE(MatricesNear(run.fit.cov[t], S[t], tolerance));
+    EXPECT_TRUE(MatricesNear(run.fit.K[t], K[t], kSameArithmetic));
+    EXPECT_TRUE(MatricesNear(run.fit.k[t], k[t], kSameArithmetic));
+    EXPECT_TRUE(MatricesNear(run.fit.cov[t], S[t], kSameArithmetic));
   }
-  Report("pol_K t=0 (ref 1e-8 11^T)", run.fit.K[0], K[0]);
-  Report("pol_S t=0 (ref 1e-8 11^T)", run.fit.cov[0], S[0]);
-  std::vector<Eigen::MatrixXd> fK(run.fit.K.begin() + 1, run.fit.K.end()),
-      rK(K.begin() + 1, K.end());
-  std::vector<Eigen::MatrixXd> fS(run.fit.cov.begin() + 1, run.fit.cov.end()),
-      rS(S.begin() + 1, S.end());
-  std::vector<Eigen::MatrixXd> fk(run.fit.k.begin() + 1, run.fit.k.end()),
-      rk(k.begin() + 1, k.end());
-  ReportSteps("pol_K t>=1", fK, rK);
-  ReportSteps("pol_k t>=1", fk, rk);
-  ReportSteps("pol_S t>=1", fS, rS);
+  std::vector<Eigen::MatrixXd> fK(run.fit.K.begin() + first, run.fit.K.begin() + last),
+      rK(K.begin() + first, K.begin() + last);
+  std::vector<Eigen::MatrixXd> fS(run.fit.cov.begin() + first, run.fit.cov.begin() + last),
+      rS(S.begin() + first, S.begin() + last);
+  std::vector<Eigen::MatrixXd> fk(run.fit.k.begin() + first, run.fit.k.begin() + last),
+      rk(k.begin() + first, k.begin() + last);
+  ReportSteps("pol_K " + label, fK, rK);
+  ReportSteps("pol_k " + label, fk, rk);
+  ReportSteps("pol_S " + label, fS, rS);
+}
+
+TEST(ReferencePolicyFitTest, LinearisationMatchesReference) {
+  // The reference adds 1e-8 to every entry of Σ_xx (1e-8·11ᵀ) at t = 0 only; gpsfarm adds
+  // state_regularization·I at every t. So t ≥ 1 is compared with state_regularization 0 against
+  // the reference as it is, and t = 0 with gpsfarm's default 1e-8 against the reference run with
+  // 1e-8·I at t = 0 (tests/data/reference/README.md). The two t = 0 forms differ by 6e-4
+  // relative in K̄_0 (Σ_xx's smallest eigenvalue is ~1e-5 here).
+  const PolicyFitRun plain(0.0);
+  ExpectFitMatches(plain, "", 1, plain.T, "t>=1 (no regularisation)");
+  const PolicyFitRun regularised(dynamics::PolicyFitOptions{}.state_regularization);
+  EXPECT_EQ(regularised.fit_options.state_regularization, 1e-8);
+  ExpectFitMatches(regularised, "eye_", 0, 1, "t=0 (1e-8 I)");
 }
 
 }  // namespace
