@@ -31,6 +31,8 @@
 #include "gps/config/diagnostics.h"
 #include "gps/config/sweep.h"
 #include "gps/dashboard/dashboard.h"
+#include "gps/farm/curve.h"
+#include "slurm.h"
 #include "summary.h"
 
 namespace gps::embedded {
@@ -53,6 +55,13 @@ constexpr auto kPlainProgressPeriod = milliseconds(5'000);  // progress lines wh
 // that an open page fetches the final state.
 constexpr auto kDashboardLinger = milliseconds(2'000);
 constexpr const char* kDefaultDashboard = "127.0.0.1:8080";
+// The Slurm array's tasks are checked this often while the sweep runs (squeue is a controller RPC).
+constexpr auto kArrayCheckPeriod = milliseconds(5'000);
+// After scancel: how long the coordinator waits for the tasks to hand their jobs back and end
+// (Slurm's KillWait is 30 s by default; the worker itself needs about a second).
+constexpr auto kArrayStopTimeout = milliseconds(120'000);
+// The workers' CURVE key pair in a --keys directory (docs/farm-guide.md, "Under Slurm").
+constexpr const char* kWorkersKeyName = "slurm-workers";
 
 std::atomic<int> g_stop_signal{0};
 void OnRunStopSignal(int signal) { g_stop_signal.store(signal); }
@@ -199,6 +208,19 @@ std::string ProgressLine(const Progress& now, const Progress& first, double elap
 }
 
 // The last `count` lines of a file (the children's log), for error messages.
+std::string Hostname() {
+  char host[256] = {};
+  gethostname(host, sizeof host - 1);
+  return host;
+}
+
+// `tcp://0.0.0.0:P` (a bind on every interface) as an address others can connect to.
+std::string ConnectableEndpoint(const std::string& endpoint) {
+  const std::string any = "tcp://0.0.0.0:";
+  if (endpoint.rfind(any, 0) == 0) return "tcp://" + Hostname() + ":" + endpoint.substr(any.size());
+  return endpoint;
+}
+
 std::string Tail(const fs::path& path, int count) {
   std::ifstream file(path);
   std::vector<std::string> lines;
@@ -211,11 +233,14 @@ std::string Tail(const fs::path& path, int count) {
   return tail;
 }
 
-Status QueryStatus(const std::string& endpoint, const std::string& sweep, farm::StatusReply* out) {
+Status QueryStatus(const std::string& endpoint, const std::string& sweep,
+                   const farm::CurveClientKeys& curve, farm::StatusReply* out) {
   farm::Envelope request;
   request.mutable_status()->set_sweep(sweep);
   farm::Envelope reply;
-  if (Status s = client::Request(endpoint, request, kStatusTimeoutMs, &reply); !s.ok()) return s;
+  if (Status s = client::Request(endpoint, request, kStatusTimeoutMs, &reply, curve); !s.ok()) {
+    return s;
+  }
   if (!reply.has_status_reply()) {
     return Status::InvalidArgument("unexpected reply '" + farm::BodyName(reply) + "'");
   }
@@ -239,6 +264,33 @@ class EmbeddedRun {
     }
     if (options_.workers < 0)
       return Usage("--workers: must be >= 1 (or 0 for the number of cores)");
+    if (options_.launcher != "local" && options_.launcher != "slurm") {
+      return Usage("--launcher: expected local or slurm, got '" + options_.launcher + "'");
+    }
+    slurm_ = options_.launcher == "slurm";
+    if (slurm_ && options_.workers == 0) {
+      return Usage("--launcher slurm needs --workers N: the number of array tasks to submit");
+    }
+    if (slurm_ && options_.slurm.cpus_per_task < 1) return Usage("--cpus-per-task: must be >= 1");
+    bind_ = !options_.bind.empty() ? options_.bind
+            : slurm_               ? "tcp://" + Hostname() + ":*"
+                                   : "tcp://127.0.0.1:*";
+    if (!options_.keys_dir.empty()) {
+      const fs::path keys = options_.keys_dir;
+      if (const Status s = farm::LoadCurveClientKeys(
+              (keys / (std::string(kWorkersKeyName) + ".key")).string(),
+              (keys / "coordinator.pub").string(), &curve_);
+          !s.ok()) {
+        return Usage("--keys " + options_.keys_dir + ": " + s.message() +
+                     " (docs/farm-guide.md, \"Under Slurm\": coordinator.key/.pub, "
+                     "slurm-workers.key/.pub and allowed/ with slurm-workers.pub)");
+      }
+    } else if (!farm::IsLoopbackEndpoint(bind_) && !options_.insecure) {
+      return Usage("the coordinator would listen on " + bind_ +
+                   ", which is not loopback: give --keys DIR (CURVE keys, docs/farm-guide.md "
+                   "\"Under Slurm\") or --insecure, or --bind tcp://127.0.0.1:* if the "
+                   "workers run on this machine");
+    }
     if (!options_.dashboard.empty()) {
       // The coordinator child applies the same rules; checked here too for a usage error (2)
       // before anything starts.
@@ -292,7 +344,7 @@ class EmbeddedRun {
     submit.mutable_submit()->set_sweep_text(sweep_.source_text);
     submit.mutable_submit()->set_source_name(options_.sweep_path);
     farm::Envelope reply;
-    const Status sent = client::Request(endpoint_, submit, 30'000, &reply);
+    const Status sent = client::Request(endpoint_, submit, 30'000, &reply, curve_);
     if (!sent.ok() || !reply.has_submit_reply()) {
       err_ << "gpsfarm run: submitting the sweep failed: "
            << (sent.ok() ? "unexpected reply '" + farm::BodyName(reply) + "'" : sent.message())
@@ -307,19 +359,25 @@ class EmbeddedRun {
       return kExitUsage;
     }
     farm::StatusReply first;
-    if (const Status s = QueryStatus(endpoint_, sweep_.name, &first); !s.ok()) {
+    if (const Status s = QueryStatus(endpoint_, sweep_.name, curve_, &first); !s.ok()) {
       err_ << "gpsfarm run: status: " << s.message() << "\n";
       return Shutdown(kExitIncomplete);
     }
     const Progress start = ProgressOf(first);
     const int unfinished = start.jobs_running + start.jobs_queued;
-    const int workers = std::min(workers_, unfinished);
+    const int workers = slurm_ ? (unfinished > 0 ? workers_ : 0) : std::min(workers_, unfinished);
     err_ << "gpsfarm run: sweep " << sweep_.name << ": " << start.jobs_total << " jobs ("
          << submitted.new_jobs() << " new, " << start.jobs_done << " already done, " << unfinished
-         << " to run); " << workers << " local workers; store " << db_path_ << "; log " << log_path_
-         << "\n";
+         << " to run); " << workers << (slurm_ ? " Slurm" : " local") << " workers; store "
+         << db_path_ << "; log " << log_path_ << "\n";
 
-    for (int i = 0; i < workers; ++i) StartWorker(i);
+    if (slurm_) {
+      if (workers > 0) {
+        if (const int status = SubmitArray(workers); status != kExitOk) return Shutdown(status);
+      }
+    } else {
+      for (int i = 0; i < workers; ++i) StartWorker(i);
+    }
     const int farm_status = Watch(start);
     if (farm_status == kExitInterrupted) return Interrupted();
     return Finish(farm_status);
@@ -335,13 +393,22 @@ class EmbeddedRun {
     const fs::path url_file = fs::path(dir_template) / "dashboard";
     const config::SweepLimits& limits = options_.limits;
     std::vector<std::string> args = {
-        "coordinator", "--db", db_path_, "--bind", "tcp://127.0.0.1:*", "--lease-ms", kLeaseMs,
-        "--endpoint-file", endpoint_file.string(),
+        "coordinator", "--db", db_path_, "--bind", bind_, "--endpoint-file", endpoint_file.string(),
         // The same limits as the file was loaded with here.
         "--max-sweep-bytes", std::to_string(limits.file_bytes), "--max-yaml-depth",
         std::to_string(limits.yaml_depth), "--max-yaml-nodes", std::to_string(limits.yaml_nodes),
         "--max-experiments", std::to_string(limits.experiments), "--max-grid-points",
         std::to_string(limits.grid_points), "--max-jobs", std::to_string(limits.jobs)};
+    // Local workers are on loopback, where a silent worker is a dead one: a short lease. Slurm's
+    // workers keep the coordinator's default (60 s): they may be across a busy network.
+    if (!slurm_) args.insert(args.end(), {"--lease-ms", kLeaseMs});
+    if (!options_.keys_dir.empty()) {
+      const fs::path keys = options_.keys_dir;
+      args.insert(args.end(), {"--curve-secret", (keys / "coordinator.key").string(), "--allow",
+                               (keys / "allowed").string()});
+    } else if (options_.insecure) {
+      args.push_back("--insecure");
+    }
     const bool dashboard = !options_.dashboard.empty();
     if (dashboard) {
       args.insert(args.end(), {"--http", options_.dashboard, "--http-url-file", url_file.string()});
@@ -359,6 +426,7 @@ class EmbeddedRun {
       // The dashboard starts right after the endpoint is written: wait for both.
       if (fs::exists(endpoint_file) && (!dashboard || fs::exists(url_file))) {
         std::ifstream(endpoint_file) >> endpoint_;
+        endpoint_ = ConnectableEndpoint(endpoint_);
         if (dashboard) std::ifstream(url_file) >> url;
         listening = !endpoint_.empty() && (!dashboard || !url.empty());
         break;
@@ -372,6 +440,58 @@ class EmbeddedRun {
     err_ << "gpsfarm run: the coordinator did not start (" << log_path_ << "):\n"
          << Tail(log_path_, 10);
     return false;
+  }
+
+  // Submits the workers as one job array of the compiled-in batch script. Returns kExitOk, or the
+  // exit status after a message: kExitUsage when sbatch is missing or refuses (the store keeps the
+  // submitted sweep: the same command continues), kExitIncomplete when it could not be run.
+  int SubmitArray(int tasks) {
+    fs::path stem = fs::path(db_path_);
+    stem.replace_extension();
+    const fs::path logs = fs::absolute(stem.string() + "-slurm");
+    std::error_code error;
+    fs::create_directories(logs, error);
+    if (error) {
+      err_ << "gpsfarm run: cannot create " << logs.string() << ": " << error.message() << "\n";
+      return kExitIncomplete;
+    }
+    SlurmArraySpec spec;
+    spec.job_name = "gpsfarm-" + sweep_.name;
+    spec.tasks = tasks;
+    spec.cpus_per_task = options_.slurm.cpus_per_task;
+    spec.partition = options_.slurm.partition;
+    spec.account = options_.slurm.account;
+    spec.time = options_.slurm.time;
+    spec.extra_options = options_.slurm.sbatch_options;
+    spec.output = (logs / "worker-%A_%a.log").string();
+    std::error_code ignored;
+    const fs::path self = fs::canonical(options_.self_exe, ignored);
+    spec.environment = {"GPSFARM_COORDINATOR=" + endpoint_,
+                        "GPSFARM=" + (self.empty() ? options_.self_exe : self.string())};
+    if (!options_.keys_dir.empty()) {
+      const fs::path keys = fs::absolute(options_.keys_dir);
+      spec.environment.push_back("GPSFARM_CURVE_SECRET=" +
+                                 (keys / (std::string(kWorkersKeyName) + ".key")).string());
+      spec.environment.push_back("GPSFARM_SERVER_KEY=" + (keys / "coordinator.pub").string());
+    }
+    const Status s = SubmitWorkerArray(spec, &array_job_);
+    if (!s.ok()) {
+      err_ << "gpsfarm run: --launcher slurm: " << s.message()
+           << (s.code() == Status::Code::kNotFound
+                   ? " (run it where Slurm's commands are: a login node of the cluster)"
+                   : "")
+           << "\ngpsfarm run: nothing was lost: the store " << db_path_
+           << " keeps the submitted sweep; run again to continue:\n  " << RerunCommand() << "\n";
+      const bool usage =
+          s.code() == Status::Code::kNotFound || s.code() == Status::Code::kInvalidArgument;
+      return usage ? kExitUsage : kExitIncomplete;
+    }
+    err_ << "gpsfarm run: Slurm job array " << array_job_ << ": " << tasks << " tasks of "
+         << spec.cpus_per_task << " CPU" << (spec.cpus_per_task == 1 ? "" : "s")
+         << " (one job slot per CPU) connecting to " << endpoint_ << "; their logs "
+         << (logs / "worker-<array>_<task>.log").string() << "\n"
+         << std::flush;
+    return kExitOk;
   }
 
   void StartWorker(int index) {
@@ -391,6 +511,7 @@ class EmbeddedRun {
     auto last_plain_line = Clock::now();
     Progress now = start;
     int restarts_left = 3 * static_cast<int>(workers_running_.size());
+    auto last_array_check = Clock::now();
     std::size_t drawn = 0;
     const auto draw = [&](bool force_plain) {
       const std::string line =
@@ -436,10 +557,28 @@ class EmbeddedRun {
         std::swap(workers_running_[i], workers_running_.back());
         workers_running_.pop_back();
       }
+      if (!array_job_.empty() && Clock::now() - last_array_check >= kArrayCheckPeriod) {
+        last_array_check = Clock::now();
+        int tasks = -1;
+        // squeue failing (a busy controller) is not the array ending: checked again next period.
+        if (ArrayTasksLeft(array_job_, &tasks).ok() && tasks == 0) {
+          farm::StatusReply reply;
+          if (QueryStatus(endpoint_, sweep_.name, curve_, &reply).ok()) now = ProgressOf(reply);
+          if (!now.finished()) {
+            end_line();
+            err_ << "gpsfarm run: the Slurm job array " << array_job_
+                 << " has no tasks left (cancelled, failed or at their time limit) with "
+                 << now.jobs_running + now.jobs_queued
+                 << " jobs unfinished; the tasks' logs say why\n";
+            array_job_.clear();
+            return kExitIncomplete;
+          }
+        }
+      }
       if (Clock::now() - last_status >= kStatusPeriod) {
         last_status = Clock::now();
         farm::StatusReply reply;
-        if (const Status s = QueryStatus(endpoint_, sweep_.name, &reply); s.ok()) {
+        if (const Status s = QueryStatus(endpoint_, sweep_.name, curve_, &reply); s.ok()) {
           now = ProgressOf(reply);
           if (now.finished()) {
             draw(/*force_plain=*/true);
@@ -457,15 +596,11 @@ class EmbeddedRun {
     }
   }
 
-  // Workers first (running jobs are handed back at once: two signals), then the coordinator, so the
+  // Workers first (SIGTERM: running jobs are handed back at once), then the coordinator, so the
   // hand-backs are committed before the store closes.
-  void StopWorkers(bool hand_back) {
+  void StopWorkers() {
+    if (!array_job_.empty()) StopArray();
     for (auto& worker : workers_running_) worker->Signal(SIGTERM);
-    if (hand_back) {
-      // Apart, so that the kernel does not merge them into one pending signal.
-      std::this_thread::sleep_for(milliseconds(100));
-      for (auto& worker : workers_running_) worker->Signal(SIGTERM);
-    }
     for (auto& worker : workers_running_) {
       if (!worker->Wait(milliseconds(15'000))) {
         err_ << "gpsfarm run: worker " << worker->name() << " did not stop; killing it\n";
@@ -474,6 +609,32 @@ class EmbeddedRun {
       }
     }
     workers_running_.clear();
+  }
+
+  // scancel, then wait (bounded) until Slurm lists no task of the array: the coordinator is still up
+  // to take the hand-backs.
+  void StopArray() {
+    if (const Status s = CancelArray(array_job_); !s.ok()) {
+      err_ << "gpsfarm run: " << s.message() << "; cancel it yourself: scancel " << array_job_
+           << "\n";
+      array_job_.clear();
+      return;
+    }
+    err_ << "gpsfarm run: cancelled the Slurm job array " << array_job_
+         << "; waiting for its tasks to end (running jobs are handed back)\n"
+         << std::flush;
+    const auto deadline = Clock::now() + kArrayStopTimeout;
+    int tasks = -1;
+    while (Clock::now() < deadline) {
+      if (ArrayTasksLeft(array_job_, &tasks).ok() && tasks == 0) break;
+      std::this_thread::sleep_for(milliseconds(500));
+    }
+    if (tasks != 0) {
+      err_ << "gpsfarm run: Slurm still lists tasks of " << array_job_ << " after "
+           << kArrayStopTimeout.count() / 1000
+           << " s; their jobs return to the queue when their leases expire\n";
+    }
+    array_job_.clear();
   }
 
   bool StopCoordinator() {
@@ -491,7 +652,7 @@ class EmbeddedRun {
   }
 
   int Shutdown(int status) {
-    StopWorkers(/*hand_back=*/true);
+    StopWorkers();
     StopCoordinator();
     return status;
   }
@@ -502,6 +663,22 @@ class EmbeddedRun {
     if (!options_.db_path.empty()) command += " --db " + options_.db_path;
     if (!options_.out_dir.empty()) command += " --out " + options_.out_dir;
     if (!options_.dashboard.empty()) command += " --dashboard " + options_.dashboard;
+    if (slurm_) {
+      const SlurmLaunchOptions& slurm = options_.slurm;
+      command += " --launcher slurm";
+      if (slurm.cpus_per_task != 1) {
+        command += " --cpus-per-task " + std::to_string(slurm.cpus_per_task);
+      }
+      if (!slurm.partition.empty()) command += " --partition " + slurm.partition;
+      if (!slurm.account.empty()) command += " --account " + slurm.account;
+      if (!slurm.time.empty()) command += " --time " + slurm.time;
+      for (const std::string& option : slurm.sbatch_options) {
+        command += " --sbatch-option=" + option;
+      }
+    }
+    if (!options_.bind.empty()) command += " --bind '" + options_.bind + "'";
+    if (!options_.keys_dir.empty()) command += " --keys " + options_.keys_dir;
+    if (options_.insecure) command += " --insecure";
     const config::SweepLimits defaults;
     const config::SweepLimits& limits = options_.limits;
     for (const auto& [option, value, default_value] :
@@ -520,8 +697,9 @@ class EmbeddedRun {
 
   int Interrupted() {
     const int signal = g_stop_signal.load();
-    err_ << "gpsfarm run: " << (signal == SIGTERM ? "SIGTERM" : "interrupted")
-         << ": stopping the workers (running jobs are handed back) and the coordinator\n";
+    err_ << "gpsfarm run: " << (signal == SIGTERM ? "SIGTERM" : "interrupted") << ": stopping the "
+         << (array_job_.empty() ? "workers" : "Slurm job array " + array_job_)
+         << " (running jobs are handed back) and the coordinator\n";
     Shutdown(kExitInterrupted);
     SummaryCounts counts;
     std::ostringstream ignored;
@@ -535,7 +713,7 @@ class EmbeddedRun {
   }
 
   int Finish(int farm_status) {
-    StopWorkers(/*hand_back=*/farm_status != kExitOk);
+    StopWorkers();
     if (!options_.dashboard.empty() && farm_status == kExitOk) {
       const auto until = Clock::now() + kDashboardLinger;
       while (!Stopping() && Clock::now() < until) std::this_thread::sleep_for(kTick);
@@ -595,6 +773,10 @@ class EmbeddedRun {
   int log_fd_ = -1;
   std::unique_ptr<Child> coordinator_;
   std::vector<std::unique_ptr<Child>> workers_running_;
+  bool slurm_ = false;
+  std::string bind_;              ///< the coordinator's --bind
+  farm::CurveClientKeys curve_;   ///< this process as a client (--keys); disabled without
+  std::string array_job_;         ///< the submitted Slurm job array, until it is cancelled
 };
 
 }  // namespace
@@ -623,6 +805,30 @@ void AddRunCommand(CLI::App& app, int* exit_code) {
                       "File (mode 0600) with the token a non-loopback dashboard requires");
   command->add_flag("--dashboard-insecure", options.dashboard_insecure,
                     "Allow a non-loopback dashboard without a token (warns)");
+  command
+      ->add_option("--launcher", options.launcher,
+                   "Where the workers run: local (child processes) or slurm (one Slurm job array "
+                   "of --workers tasks, scripts/slurm/gpsfarm-worker.sbatch)")
+      ->capture_default_str();
+  command->add_option(
+      "--bind", options.bind,
+      "The coordinator's address (default: a free loopback port; with --launcher slurm a free "
+      "port on this host's name, which needs --keys or --insecure)");
+  command->add_option("--keys", options.keys_dir,
+                      "CURVE keys: DIR/coordinator.key/.pub, DIR/allowed/, DIR/slurm-workers.key "
+                      "(docs/farm-guide.md, \"Under Slurm\")");
+  command->add_flag("--insecure", options.insecure,
+                    "Allow a non-loopback --bind without CURVE keys (warns)");
+  command->add_option("--cpus-per-task", options.slurm.cpus_per_task,
+                      "Slurm: CPUs of each array task = job slots of its worker")
+      ->capture_default_str();
+  command->add_option("--partition", options.slurm.partition, "Slurm: sbatch --partition");
+  command->add_option("--account", options.slurm.account, "Slurm: sbatch --account");
+  command->add_option("--time", options.slurm.time,
+                      "Slurm: sbatch --time of each task (e.g. 04:00:00; the script's default)");
+  command->add_option("--sbatch-option", options.slurm.sbatch_options,
+                      "Slurm: one more sbatch option, repeatable (--sbatch-option=--qos=long)")
+      ->allow_extra_args(false);
   config::AddSweepLimitOptions(command, &options.limits);
   command->callback([command, exit_code] {
     if (command->count("--dashboard") > 0 && options.dashboard.empty()) {

@@ -34,9 +34,22 @@ using farm::PollIgnoringSignals;
 
 using TimeMs = std::int64_t;
 
-std::atomic<int> g_signals{0};
+// Signals received, by kind (docs/farm-guide.md, "Stopping a worker"): SIGTERM hands the running
+// jobs back at once (a batch scheduler's "you have seconds"), SIGINT drains and a second SIGINT
+// hands back (Ctrl-C at a terminal), SIGUSR1 drains (Slurm's --signal warning before a time limit).
+std::atomic<int> g_terms{0};
+std::atomic<int> g_interrupts{0};
+std::atomic<int> g_drain_requests{0};
 // C linkage puts the name in the global symbol table despite the unnamed namespace: keep it unique.
-extern "C" void GpsFarmWorkerOnSignal(int) { g_signals.fetch_add(1); }
+extern "C" void GpsFarmWorkerOnSignal(int signal) {
+  if (signal == SIGTERM) {
+    g_terms.fetch_add(1);
+  } else if (signal == SIGINT) {
+    g_interrupts.fetch_add(1);
+  } else {
+    g_drain_requests.fetch_add(1);
+  }
+}
 
 TimeMs NowMs() {
   return std::chrono::duration_cast<std::chrono::milliseconds>(
@@ -78,7 +91,7 @@ struct Job {
   int sent_through = 0;       // highest iteration of the Results messages last sent
   TimeMs last_sent_ms = 0;    // last Results / Finished / Failed / HandBack send
   bool cancelled = false;     // the coordinator took it away: drop it without reporting
-  bool hand_back = false;     // we give it back (second signal): report HandBack
+  bool hand_back = false;     // we give it back (SIGTERM, a second SIGINT): report HandBack
   bool closing_sent = false;  // Finished / Failed / HandBack sent at least once
   std::string key() const { return assign.job_id() + "#" + std::to_string(assign.attempt()); }
 };
@@ -112,21 +125,17 @@ class Worker {
           options_.connect);
     }
     Connect();
-    int handled_signals = 0;
     while (true) {
-      const int signals = g_signals.load();
-      if (signals > handled_signals) {
-        handled_signals = signals;
-        if (signals == 1) {
-          draining_ = true;
-          Log()->info(
-              "signal: draining (no new jobs; {} running finish; a second signal hands "
-              "them back)",
-              jobs_.size());
-          SendHeartbeat();
-        } else {
-          return HandBackAllAndExit();
-        }
+      if (g_terms.load() > 0) return HandBackAllAndExit("SIGTERM");
+      const int interrupts = g_interrupts.load();
+      if (interrupts >= 2) return HandBackAllAndExit("second SIGINT");
+      if (!draining_ && (interrupts == 1 || g_drain_requests.load() > 0)) {
+        draining_ = true;
+        Log()->info(
+            "{}: draining (no new jobs; {} running finish; SIGTERM or a second SIGINT hands "
+            "them back)",
+            interrupts == 1 ? "SIGINT" : "SIGUSR1", jobs_.size());
+        SendHeartbeat();
       }
       if (draining_ && jobs_.empty()) {
         Log()->info("drained: exiting");
@@ -473,8 +482,9 @@ class Worker {
     }
   }
 
-  int HandBackAllAndExit() {
-    Log()->warn("second signal: handing back {} running jobs now", jobs_.size());
+  int HandBackAllAndExit(const char* why) {
+    Log()->warn("{}: handing back {} running jobs now", why, jobs_.size());
+    hand_back_reason_ = std::string("worker stopped by ") + why;
     for (auto& [key, job] : jobs_) {
       job->stop = true;
       job->hand_back = true;
@@ -504,7 +514,7 @@ class Worker {
       farm::Envelope e;
       e.mutable_hand_back()->set_job_id(job->assign.job_id());
       e.mutable_hand_back()->set_attempt(job->assign.attempt());
-      e.mutable_hand_back()->set_reason("worker stopped by a second signal");
+      e.mutable_hand_back()->set_reason(hand_back_reason_);
       Send(std::move(e));
       job->last_sent_ms = now;
     }
@@ -530,6 +540,7 @@ class Worker {
   bool welcomed_ = false;
   bool hello_pending_ = false;
   bool draining_ = false;
+  std::string hand_back_reason_;
   int exit_code_ = kExitOk;
   TimeMs last_heard_ms_ = 0;
   TimeMs last_heartbeat_ms_ = 0;
@@ -567,9 +578,10 @@ int RunWorker(const WorkerOptions& options, JobRunner& runner) {
     Log()->error("{}", s.message());
     return kExitUsage;
   }
-  g_signals.store(0);
-  std::signal(SIGTERM, GpsFarmWorkerOnSignal);
-  std::signal(SIGINT, GpsFarmWorkerOnSignal);
+  g_terms.store(0);
+  g_interrupts.store(0);
+  g_drain_requests.store(0);
+  for (const int signal : {SIGTERM, SIGINT, SIGUSR1}) std::signal(signal, GpsFarmWorkerOnSignal);
   Worker worker(options, std::move(curve), runner);
   return worker.Run();
 }
@@ -577,6 +589,16 @@ int RunWorker(const WorkerOptions& options, JobRunner& runner) {
 void AddWorkerCommand(CLI::App& app, int* exit_code) {
   static WorkerOptions options;
   CLI::App* command = app.add_subcommand("worker", "Run jobs for a coordinator");
+  command->footer(
+      "Signals (docs/farm-guide.md, \"Stopping a worker\"):\n"
+      "  SIGTERM  hand every running job back at once (the coordinator requeues it without\n"
+      "           spending an attempt) and exit within seconds: scancel, preemption, a Slurm\n"
+      "           time limit, docker stop, systemctl stop\n"
+      "  SIGINT   (Ctrl-C) drain: take no new jobs, exit when the running ones have finished;\n"
+      "           a second SIGINT hands them back at once\n"
+      "  SIGUSR1  drain, as the first SIGINT (Slurm: #SBATCH --signal=B:USR1@SECONDS before the\n"
+      "           time limit)\n"
+      "  SIGKILL, a lost machine: the jobs are re-leased when their lease expires");
   command->add_option("--connect", options.connect, "Coordinator endpoint")->capture_default_str();
   command->add_option("--slots", options.slots, "Jobs at once (default: number of cores)");
   command->add_option("--name", options.name, "Worker name (default: host:pid)");

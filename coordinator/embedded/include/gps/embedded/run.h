@@ -18,12 +18,18 @@
 // Files (beside the store): `<db stem>-run.log` collects the children's log lines (appended; also
 // the lock that keeps two `gpsfarm run` off the same store).
 //
+// With `--launcher slurm --workers N` the workers are the N tasks of one Slurm job array of the
+// shipped batch script (src/slurm.h), which connect to the coordinator at `--bind`; the array is
+// cancelled (scancel: SIGTERM, the workers hand their jobs back) when the sweep ends or the run is
+// interrupted, and the coordinator stays up until its tasks are gone.
+//
 // With `--dashboard [ADDR]` the coordinator child serves the web dashboard (its `--http`); the
 // URL is printed when the farm starts, and the coordinator stays up two poll periods after the
 // last job so that the page shows the final state before the server goes.
 
 #include <iosfwd>
 #include <string>
+#include <vector>
 
 #include "gps/base/exit_codes.h"
 #include "gps/config/sweep.h"
@@ -35,9 +41,18 @@ class App;
 namespace gps::embedded {
 
 // Exit statuses (gps/base/exit_codes.h): kExitOk (every job of the sweep completed, report
-// written), kExitIncomplete (some job failed or was cancelled, or the farm broke), kExitUsage (bad
-// options, a sweep that does not load, store busy), kExitInterrupted (SIGINT or SIGTERM; the run
-// can be continued).
+// written), kExitIncomplete (some job failed or was cancelled, or the farm broke; with Slurm also:
+// the job array ended with jobs unfinished), kExitUsage (bad options, a sweep that does not load,
+// store busy; with Slurm also: sbatch missing or refusing the array), kExitInterrupted (SIGINT or
+// SIGTERM; the run can be continued).
+
+/// `--launcher slurm`: the workers as one Slurm job array of scripts/slurm/gpsfarm-worker.sbatch
+/// (compiled in) instead of local child processes (docs/farm-guide.md, "Under Slurm").
+struct SlurmLaunchOptions {
+  int cpus_per_task = 1;  ///< --cpus-per-task: CPUs of each array task = the worker's job slots
+  std::string partition, account, time;    ///< --partition, --account, --time (sbatch's format)
+  std::vector<std::string> sbatch_options;  ///< --sbatch-option, repeatable: passed to sbatch last
+};
 
 struct RunOptions {
   std::string sweep_path;
@@ -56,6 +71,17 @@ struct RunOptions {
   std::string dashboard;
   std::string dashboard_token_file;  ///< for a non-loopback address (gps/dashboard/dashboard.h)
   bool dashboard_insecure = false;
+  /// Where the workers come from: "local" (child processes) or "slurm" (a job array).
+  std::string launcher = "local";
+  SlurmLaunchOptions slurm;
+  /// The coordinator's bind address; empty: a free loopback port (local), or a free port on this
+  /// host's name (slurm: the compute nodes must reach it).
+  std::string bind;
+  /// CURVE keys for a non-loopback bind, laid out as the guide's `~/.gpsfarm`: DIR/coordinator.key,
+  /// DIR/coordinator.pub, the admitted keys DIR/allowed/, and the workers' pair
+  /// DIR/slurm-workers.key (this process is a client with it too). Empty: none.
+  std::string keys_dir;
+  bool insecure = false;  ///< a non-loopback bind without keys (the coordinator's --insecure)
 };
 
 /// Runs the whole sweep as described above. Progress and messages go to `err`, the summary table

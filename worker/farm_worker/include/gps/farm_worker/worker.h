@@ -9,8 +9,10 @@
 // training thread is alive and has made progress within stall_ms; if no reply arrives for
 // coordinator_timeout_ms the worker reconnects on a new socket with exponential back-off, says
 // Hello with the jobs it still runs, and replays the unacknowledged spool if the coordinator lets it
-// keep them. SIGTERM/SIGINT: drain (no new jobs; running ones finish); a second signal hands every
-// running job back at once and exits. CURVE (issue 4, item 8): with --curve-secret and --server-key
+// keep them. Signals (docs/farm-guide.md, "Stopping a worker"): SIGTERM hands every running job back
+// at once and exits within seconds (a batch scheduler's cancel, preemption or time limit gives a
+// few seconds before SIGKILL); SIGINT drains (no new jobs; running ones finish) and a second SIGINT
+// hands back; SIGUSR1 drains (Slurm's --signal warning before a time limit). CURVE (issue 4, item 8): with --curve-secret and --server-key
 // every socket, including each reconnect's new one, is a CURVE client; a failed handshake (key
 // refused, CURVE on one side only) is logged as such. The worker keeps retrying, so it joins once
 // its key is listed (the coordinator re-reads its allow-list on SIGHUP, or at a restart).
