@@ -277,7 +277,7 @@ TEST_F(Farm, TwoWorkersCompleteASweepWithExactlyTheExpectedRows) {
   EXPECT_NE(text.find("CTRL"), std::string::npos) << text;
   EXPECT_NE(text.find("remaining iterations: 0"), std::string::npos) << text;
 
-  // Workers drain on SIGTERM and exit cleanly; the coordinator stops on SIGTERM.
+  // Idle workers exit cleanly on SIGTERM (nothing to hand back); the coordinator stops on SIGTERM.
   w1->Signal(SIGTERM);
   w2->Signal(SIGTERM);
   EXPECT_EQ(w1->Wait(20'000), 0) << w1->Log();
@@ -834,6 +834,129 @@ TEST_F(Farm, CancellingARunningJobDoesNotMakeTheWorkerHandBackTheNextOne) {
       << coordinator->Log();
   EXPECT_EQ(QueryInt(db, "SELECT current_attempt FROM jobs WHERE state = 'done'"), 1);
   EXPECT_EQ(QueryText(db, "SELECT state FROM jobs WHERE job_hex = '" + first + "'"), "cancelled");
+}
+
+// The worker's signals (docs/farm-guide.md, "Stopping a worker"), each sent to a real worker process
+// in the middle of a job. Jobs of 8 iterations: a few seconds, so a job is still running when the
+// signal arrives after its first stored iteration.
+class WorkerSignals : public Farm {
+ protected:
+  fs::path WriteLongerSweep(int seeds) {
+    const fs::path path = dir_ / "longer.yaml";
+    std::string text = SweepText(seeds, /*both_experiments=*/false);
+    const std::string three = "iterations: 3\n";
+    text.replace(text.find(three), three.size(), "iterations: 8\n");
+    std::ofstream(path) << text;
+    return path;
+  }
+  // Waits until `worker` runs an attempt with at least one stored iteration; returns its job id.
+  std::string WaitMidJob(const fs::path& db, const std::string& worker) {
+    std::string job;
+    WaitFor(
+        [&] {
+          job = QueryText(db,
+                          "SELECT a.job_id FROM attempts a JOIN iterations i ON i.job_id = "
+                          "a.job_id AND i.attempt = a.attempt WHERE a.outcome = 'running' AND "
+                          "a.worker = '" +
+                              worker + "' LIMIT 1");
+          return !job.empty();
+        },
+        60'000);
+    return job;
+  }
+  std::string Outcome(const fs::path& db, const std::string& job, const std::string& worker) {
+    return QueryText(db, "SELECT group_concat(outcome) FROM attempts WHERE job_id = '" + job +
+                             "' AND worker = '" + worker + "'");
+  }
+};
+
+// SIGTERM (a batch scheduler's cancel, preemption or time limit; docker stop): the worker hands
+// every running job back at once and exits; the coordinator requeues them at once (its lease, 60 s
+// here, is not waited for) without spending an attempt, and another worker completes them.
+TEST_F(WorkerSignals, SigtermHandsTheRunningJobsBackAtOnceWithoutSpendingAnAttempt) {
+  const fs::path db = dir_ / "farm.db";
+  std::string endpoint;
+  auto coordinator = StartCoordinator(db, "*", &endpoint, "main", "60000");
+  Submit(endpoint, WriteLongerSweep(2), "submit");
+  auto victim = StartWorker(endpoint, "victim", 2);
+  const std::string job = WaitMidJob(db, "victim");
+  ASSERT_FALSE(job.empty()) << coordinator->Log() << victim->Log();
+  victim->Signal(SIGTERM);
+  // Exits by itself, well before any lease would expire.
+  EXPECT_EQ(victim->Wait(20'000), 0) << victim->Log();
+  EXPECT_TRUE(Contains(victim->Log(), "SIGTERM: handing back")) << victim->Log();
+  EXPECT_EQ(Outcome(db, job, "victim"), "handed_back") << coordinator->Log();
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts WHERE outcome = 'running'"), 0);
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs WHERE state = 'queued'"), 2);
+
+  auto rescuer = StartWorker(endpoint, "rescuer", 2);
+  ASSERT_TRUE(WaitFor([&] { return DoneJobs(db) == 2; }, 120'000)) << coordinator->Log();
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts WHERE outcome = 'lost'"), 0);
+  // The hand-back refunded its attempt: each job has charged exactly the one that completed it.
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs WHERE attempts_used <> 1"), 0);
+  EXPECT_EQ(QueryInt(db,
+                     "SELECT count(*) FROM jobs j JOIN iterations i ON i.job_id = j.job_id AND "
+                     "i.attempt = j.current_attempt"),
+            2 * 8);
+}
+
+// SIGINT (Ctrl-C at a terminal) drains: the running job finishes, no new one is taken, the worker
+// exits 0. SIGUSR1 (Slurm's --signal warning) drains the same way.
+TEST_F(WorkerSignals, SigintAndSigusr1DrainTheRunningJobAndTakeNoOther) {
+  const fs::path db = dir_ / "farm.db";
+  std::string endpoint;
+  auto coordinator = StartCoordinator(db, "*", &endpoint, "main", "60000");
+  Submit(endpoint, WriteLongerSweep(4), "submit");
+  auto interrupted = StartWorker(endpoint, "interrupted", 1);
+  auto warned = StartWorker(endpoint, "warned", 1);
+  const std::string interrupted_job = WaitMidJob(db, "interrupted");
+  const std::string warned_job = WaitMidJob(db, "warned");
+  ASSERT_FALSE(interrupted_job.empty() || warned_job.empty()) << coordinator->Log();
+  interrupted->Signal(SIGINT);
+  warned->Signal(SIGUSR1);
+  // Each holds its one slot: from now on neither is granted anything.
+  const int attempts_at_signal = QueryInt(db, "SELECT count(*) FROM attempts");
+  EXPECT_EQ(interrupted->Wait(60'000), 0) << interrupted->Log();
+  EXPECT_EQ(warned->Wait(60'000), 0) << warned->Log();
+  EXPECT_TRUE(Contains(interrupted->Log(), "SIGINT: draining")) << interrupted->Log();
+  EXPECT_TRUE(Contains(warned->Log(), "SIGUSR1: draining")) << warned->Log();
+  // Each finished the job it was running and took no other.
+  EXPECT_EQ(Outcome(db, interrupted_job, "interrupted"), "completed") << coordinator->Log();
+  EXPECT_EQ(Outcome(db, warned_job, "warned"), "completed") << coordinator->Log();
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts"), attempts_at_signal)
+      << coordinator->Log();
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts WHERE outcome <> 'completed'"), 0)
+      << coordinator->Log();
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs WHERE state = 'queued'"),
+            4 - attempts_at_signal);
+}
+
+// A second SIGINT while draining (Ctrl-C pressed twice) hands the running job back at once; so does
+// SIGTERM after SIGUSR1 (Slurm's warning, then the time limit).
+TEST_F(WorkerSignals, ASecondSigintOrASigtermAfterTheWarningHandsTheDrainingJobBack) {
+  const fs::path db = dir_ / "farm.db";
+  std::string endpoint;
+  auto coordinator = StartCoordinator(db, "*", &endpoint, "main", "60000");
+  Submit(endpoint, WriteLongerSweep(2), "submit");
+  auto twice = StartWorker(endpoint, "twice", 1);
+  auto warned = StartWorker(endpoint, "warned", 1);
+  const std::string twice_job = WaitMidJob(db, "twice");
+  const std::string warned_job = WaitMidJob(db, "warned");
+  ASSERT_FALSE(twice_job.empty() || warned_job.empty()) << coordinator->Log();
+  twice->Signal(SIGINT);
+  warned->Signal(SIGUSR1);
+  ASSERT_TRUE(WaitFor([&] { return Contains(twice->Log(), "SIGINT: draining"); }, 10'000));
+  ASSERT_TRUE(WaitFor([&] { return Contains(warned->Log(), "SIGUSR1: draining"); }, 10'000));
+  twice->Signal(SIGINT);
+  warned->Signal(SIGTERM);
+  EXPECT_EQ(twice->Wait(20'000), 0) << twice->Log();
+  EXPECT_EQ(warned->Wait(20'000), 0) << warned->Log();
+  EXPECT_TRUE(Contains(twice->Log(), "second SIGINT: handing back 1")) << twice->Log();
+  EXPECT_TRUE(Contains(warned->Log(), "SIGTERM: handing back 1")) << warned->Log();
+  EXPECT_EQ(Outcome(db, twice_job, "twice"), "handed_back") << coordinator->Log();
+  EXPECT_EQ(Outcome(db, warned_job, "warned"), "handed_back") << coordinator->Log();
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs WHERE state = 'queued' AND attempts_used = 0"),
+            2);
 }
 
 }  // namespace

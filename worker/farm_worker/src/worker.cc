@@ -11,6 +11,7 @@
 #include <csignal>
 #include <cstdlib>
 #include <deque>
+#include <iterator>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -388,8 +389,21 @@ class Worker {
 
   void Remove(Job* job) {
     job->stop = true;
+    auto it = jobs_.find(job->key());
+    if (exiting_) {
+      Abandon(it);
+      return;
+    }
     if (job->thread.joinable()) job->thread.join();
-    jobs_.erase(job->key());
+    jobs_.erase(it);
+  }
+
+  // While handing back to exit: the training thread may be inside an iteration for seconds, so it
+  // is not waited for; its Job stays alive (it writes to it) until the process ends.
+  void Abandon(std::map<std::string, std::unique_ptr<Job>>::iterator it) {
+    if (it->second->thread.joinable()) it->second->thread.detach();
+    abandoned_.push_back(std::move(it->second));
+    jobs_.erase(it);
   }
 
   // ---- jobs ---------------------------------------------------------------------------------
@@ -485,6 +499,12 @@ class Worker {
   int HandBackAllAndExit(const char* why) {
     Log()->warn("{}: handing back {} running jobs now", why, jobs_.size());
     hand_back_reason_ = std::string("worker stopped by ") + why;
+    // Draining first, in the same stream before the hand-backs: the coordinator grants nothing more
+    // to this worker (it would otherwise give the requeued jobs straight back to their free slots),
+    // and an Assign already on its way is handed back as "worker draining".
+    draining_ = true;
+    exiting_ = true;
+    SendHeartbeat();
     for (auto& [key, job] : jobs_) {
       job->stop = true;
       job->hand_back = true;
@@ -497,8 +517,16 @@ class Worker {
       PollIgnoringSignals(items, std::chrono::milliseconds(50));
       if (items[0].revents & ZMQ_POLLIN) DrainSocket();
       ServiceJobsForHandBack();
+      if (socket_ != nullptr && NowMs() - last_heartbeat_ms_ >= options_.heartbeat_ms) {
+        SendHeartbeat();
+      }
     }
-    Log()->info("exiting with {} jobs not acknowledged (their leases expire)", jobs_.size());
+    if (jobs_.empty()) {
+      Log()->info("every job handed back: exiting");
+    } else {
+      Log()->warn("exiting with {} hand-backs not acknowledged (those jobs' leases expire)",
+                  jobs_.size());
+    }
     spdlog::shutdown();
     // Training threads may be inside an iteration; they hold no external resources, so the
     // process ends without waiting for them.
@@ -519,12 +547,9 @@ class Worker {
       job->last_sent_ms = now;
     }
     for (auto it = jobs_.begin(); it != jobs_.end();) {
-      if (it->second->cancelled) {
-        it->second->thread.detach();
-        it = jobs_.erase(it);
-      } else {
-        ++it;
-      }
+      auto next = std::next(it);
+      if (it->second->cancelled) Abandon(it);
+      it = next;
     }
   }
 
@@ -537,6 +562,8 @@ class Worker {
   std::unique_ptr<farm::HandshakeWatch> watch_;  // the current socket's failed handshakes
   bool handshake_failure_logged_ = false;
   std::map<std::string, std::unique_ptr<Job>> jobs_;  // by "job#attempt"
+  std::vector<std::unique_ptr<Job>> abandoned_;        // detached while exiting (Abandon)
+  bool exiting_ = false;                               // handing back to exit
   bool welcomed_ = false;
   bool hello_pending_ = false;
   bool draining_ = false;
