@@ -57,9 +57,10 @@ services:
     deploy:
       replicas: ${GPSFARM_WORKERS:-2}
     restart: unless-stopped
-    # `docker compose stop` sends one SIGTERM: the worker drains (finishes its running jobs) for up
-    # to this long, then Docker kills it and the coordinator re-queues its jobs after one lease.
-    stop_grace_period: 10m
+    # `docker compose stop` sends one SIGTERM: the worker hands its running jobs back (they are
+    # requeued at once) and exits within seconds. `docker compose kill -s USR1 worker` drains it
+    # instead: it finishes its running jobs, takes no new ones, and exits.
+    stop_grace_period: 30s
 
   # Command-line clients (submit, status, cancel, report) on the same network and volume:
   # `docker compose run --rm cli ...`. Not started by `up` (profile).

@@ -19,6 +19,6 @@ function(gps_add_test name)
 endfunction()
 
 foreach(dir IN ITEMS base sim control config traj dynamics policy worker coordinator report cli
-                    farm embedded app bench reference soak dashboard)
+                    farm embedded app bench reference soak dashboard slurm)
   add_subdirectory(${dir})
 endforeach()

@@ -15,13 +15,13 @@
 #
 # Signals: Slurm stops a task with SIGTERM (scancel, preemption, requeue, the time limit) and
 # SIGKILL KillWait seconds later; the worker hands its running jobs back at once on SIGTERM, so the
-# coordinator requeues them without waiting for a lease. --signal=B:USR1@600 asks it to drain
-# (finish its running jobs, take no new ones) 10 minutes before the time limit: set it to about the
-# length of one job. Options given to sbatch override the ones below.
+# coordinator requeues them without waiting for a lease (they restart from their first iteration).
+# To have workers finish their jobs instead near the time limit, add `--signal=B:USR1@SECONDS`
+# with about the length of one job: SIGUSR1 makes a worker drain (no new jobs; it exits when its
+# running ones are done). Options given to sbatch override the ones below.
 #SBATCH --job-name=gpsfarm-worker
 #SBATCH --cpus-per-task=1
 #SBATCH --time=04:00:00
-#SBATCH --signal=B:USR1@600
 #SBATCH --output=gpsfarm-worker-%A_%a.log
 
 if [ -z "${GPSFARM_COORDINATOR:-}" ]; then
