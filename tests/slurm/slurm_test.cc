@@ -385,9 +385,9 @@ TEST_F(Slurm, AnArrayOfWorkersLosesNothingToScancelRequeueAndTheTimeLimit) {
   fs::create_directories(logs);
   setenv("GPSFARM_COORDINATOR", endpoint.c_str(), 1);
   setenv("GPSFARM", GPSFARM_BINARY, 1);
-  const auto submitted = cluster_->Run({"sbatch", "--parsable", "--array=0-3", "--cpus-per-task=1",
-                                        "--output=" + (logs / "worker-%A_%a.log").string(),
-                                        WORKER_SCRIPT});
+  const auto submitted =
+      cluster_->Run({"sbatch", "--parsable", "--array=0-3", "--cpus-per-task=1",
+                     "--output=" + (logs / "worker-%A_%a.log").string(), WORKER_SCRIPT});
   unsetenv("GPSFARM_COORDINATOR");
   unsetenv("GPSFARM");
   ASSERT_EQ(submitted.exit_code, 0) << submitted.err;
@@ -419,8 +419,8 @@ TEST_F(Slurm, AnArrayOfWorkersLosesNothingToScancelRequeueAndTheTimeLimit) {
   const std::string reference_array = ArrayIdIn(run_log);
   ASSERT_FALSE(reference_array.empty()) << run_log;
   EXPECT_TRUE(Contains(run_log, "2 tasks of 1 CPU")) << run_log;
-  EXPECT_TRUE(Contains(run_log, "jobs " + std::to_string(jobs) + "/" + std::to_string(jobs) +
-                                    " done (0 running)"))
+  EXPECT_TRUE(Contains(
+      run_log, "jobs " + std::to_string(jobs) + "/" + std::to_string(jobs) + " done (0 running)"))
       << run_log;
   EXPECT_TRUE(Contains(run_log, "CTRL                     -              6/6     4 ")) << run_log;
   EXPECT_TRUE(Contains(run_log, "report written to reference-report/index.html")) << run_log;
@@ -435,13 +435,13 @@ TEST_F(Slurm, AnArrayOfWorkersLosesNothingToScancelRequeueAndTheTimeLimit) {
   ASSERT_EQ(QueryInt(reference_db, "SELECT count(*) FROM jobs WHERE state = 'done'"), jobs);
 
   // 3. The disturbed run; the padding sweep's jobs go out after all of the sweep's.
-  ASSERT_EQ(gps::testing::RunProcess({GPSFARM_BINARY, "submit", sweep.string(), "--coordinator",
-                                      endpoint})
+  ASSERT_EQ(gps::testing::RunProcess(
+                {GPSFARM_BINARY, "submit", sweep.string(), "--coordinator", endpoint})
                 .exit_code,
             0);
   const fs::path padding = WriteSweep("padding.yaml", "padding", 100, /*held_out=*/1);
-  ASSERT_EQ(gps::testing::RunProcess({GPSFARM_BINARY, "submit", padding.string(),
-                                      "--coordinator", endpoint})
+  ASSERT_EQ(gps::testing::RunProcess(
+                {GPSFARM_BINARY, "submit", padding.string(), "--coordinator", endpoint})
                 .exit_code,
             0);
   // The job `worker` runs with at least one stored iteration (mid-job); empty if none in time.
@@ -492,8 +492,8 @@ TEST_F(Slurm, AnArrayOfWorkersLosesNothingToScancelRequeueAndTheTimeLimit) {
   EXPECT_EQ(outcome(requeued_job, worker1), "handed_back") << task_log(1);
   const std::int64_t requeue_requeue_ms = ended_ms(requeued_job, worker1) - requeue_ms;
   ASSERT_TRUE(WaitFor([&] { return cluster_->State(task(1)) == "PENDING"; }, 30'000));
-  ASSERT_EQ(
-      cluster_->Run({"scontrol", "update", "JobId=" + task(1), "StartTime=now"}).exit_code, 0);
+  ASSERT_EQ(cluster_->Run({"scontrol", "update", "JobId=" + task(1), "StartTime=now"}).exit_code,
+            0);
   const std::string rejoined = worker1 + "-r1";
   EXPECT_TRUE(WaitFor(
       [&] { return QueryInt(db, "SELECT count(*) FROM workers WHERE name = '" + rejoined + "'"); },
@@ -534,7 +534,8 @@ TEST_F(Slurm, AnArrayOfWorkersLosesNothingToScancelRequeueAndTheTimeLimit) {
   // Slurm's drain warning (what --signal=B:USR1@SECONDS sends before a time limit), here by hand to
   // task 3: it finishes the job it runs, takes no other, and ends with status 0.
   const std::string worker3 = "slurm-" + array + "_3";
-  const int attempts3 = QueryInt(db, "SELECT count(*) FROM attempts WHERE worker = '" + worker3 + "'");
+  const int attempts3 =
+      QueryInt(db, "SELECT count(*) FROM attempts WHERE worker = '" + worker3 + "'");
   ASSERT_EQ(cluster_->Run({"scancel", "--signal=USR1", "--batch", task(3)}).exit_code, 0);
   ASSERT_TRUE(WaitFor([&] { return cluster_->State(task(3)).empty(); }, 60'000)) << task_log(3);
   EXPECT_TRUE(Contains(task_log(3), "SIGUSR1: draining")) << task_log(3);
@@ -547,8 +548,8 @@ TEST_F(Slurm, AnArrayOfWorkersLosesNothingToScancelRequeueAndTheTimeLimit) {
             attempts3 + 1);
   const std::string shown = cluster_->Run({"scontrol", "show", "job", task(3)}).out;
   EXPECT_TRUE(Contains(shown, "JobState=COMPLETED") && Contains(shown, "ExitCode=0:0")) << shown;
-  ASSERT_EQ(gps::testing::RunProcess({GPSFARM_BINARY, "cancel", "--sweep", "padding",
-                                      "--coordinator", endpoint})
+  ASSERT_EQ(gps::testing::RunProcess(
+                {GPSFARM_BINARY, "cancel", "--sweep", "padding", "--coordinator", endpoint})
                 .exit_code,
             0);
   ASSERT_EQ(cluster_->Run({"scancel", array}).exit_code, 0);
@@ -568,9 +569,11 @@ TEST_F(Slurm, AnArrayOfWorkersLosesNothingToScancelRequeueAndTheTimeLimit) {
             0);
   // Each handed-back job was re-run by another worker and completed there (a padding job only if
   // it was done before the padding sweep was cancelled).
-  for (const auto& [job, worker] : {std::pair{cancelled_job, worker0}, std::pair{requeued_job, worker1},
-                                    std::pair{limited_job, worker2}}) {
-    const bool done = QueryText(db, "SELECT state FROM jobs WHERE job_id = '" + job + "'") == "done";
+  for (const auto& [job, worker] :
+       {std::pair{cancelled_job, worker0}, std::pair{requeued_job, worker1},
+        std::pair{limited_job, worker2}}) {
+    const bool done =
+        QueryText(db, "SELECT state FROM jobs WHERE job_id = '" + job + "'") == "done";
     EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts WHERE job_id = '" + job +
                                "' AND outcome = 'completed' AND worker <> '" + worker + "'"),
               done ? 1 : 0)
@@ -661,6 +664,39 @@ TEST_F(Slurm, SbatchRefusingOrMissingIsAUsageErrorThatLosesNothing) {
   EXPECT_EQ(status, 2) << missing->Log();
   EXPECT_TRUE(Contains(missing->Log(), "sbatch not found on PATH")) << missing->Log();
   EXPECT_EQ(QueryInt(dir_ / "store.db", "SELECT count(*) FROM jobs WHERE state = 'queued'"), 2);
+}
+
+// With --keys the coordinator, the workers and the run itself speak CURVE (the guide's layout of
+// ~/.gpsfarm); without keys the default bind (this host's name, not loopback) is refused before
+// anything starts, as is a Slurm run without --workers.
+TEST_F(Slurm, LauncherWithCurveKeysAndItsUsageErrors) {
+  const fs::path sweep = WriteSweep("sweep.yaml", "curve", 1, /*held_out=*/1);
+  const fs::path keys = dir_ / "keys";
+  for (const char* name : {"coordinator", "slurm-workers"}) {
+    const auto made =
+        gps::testing::RunProcess({GPSFARM_BINARY, "keys", "--out", keys.string(), "--name", name});
+    ASSERT_EQ(made.exit_code, 0) << made.err;
+  }
+  fs::create_directories(keys / "allowed");
+  fs::copy_file(keys / "slurm-workers.pub", keys / "allowed" / "slurm-workers.pub");
+  auto run = Gpsfarm({"run", sweep.string(), "--launcher", "slurm", "--workers", "1", "--bind",
+                      "tcp://127.0.0.1:*", "--db", "curve.db", "--keys", keys.string()},
+                     "curve");
+  ASSERT_EQ(run->Wait(kTimeoutMs), 0) << run->Log();
+  const fs::path db = dir_ / "curve.db";
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs WHERE state = 'done'"), 2);
+  const std::string array = ArrayIdIn(run->Log());
+  const std::string worker_log = ReadFile(dir_ / "curve-slurm" / ("worker-" + array + "_0.log"));
+  EXPECT_TRUE(Contains(worker_log, "(CURVE, public key ")) << worker_log;
+
+  auto open = Gpsfarm(
+      {"run", sweep.string(), "--launcher", "slurm", "--workers", "1", "--db", "open.db"}, "open");
+  EXPECT_EQ(open->Wait(kTimeoutMs), 2) << open->Log();
+  EXPECT_TRUE(Contains(open->Log(), "which is not loopback: give --keys DIR")) << open->Log();
+  auto count = Gpsfarm({"run", sweep.string(), "--launcher", "slurm", "--db", "open.db"}, "count");
+  EXPECT_EQ(count->Wait(kTimeoutMs), 2) << count->Log();
+  EXPECT_TRUE(Contains(count->Log(), "--launcher slurm needs --workers N")) << count->Log();
+  EXPECT_FALSE(fs::exists(dir_ / "open.db"));
 }
 
 }  // namespace

@@ -277,9 +277,9 @@ class EmbeddedRun {
                                    : "tcp://127.0.0.1:*";
     if (!options_.keys_dir.empty()) {
       const fs::path keys = options_.keys_dir;
-      if (const Status s = farm::LoadCurveClientKeys(
-              (keys / (std::string(kWorkersKeyName) + ".key")).string(),
-              (keys / "coordinator.pub").string(), &curve_);
+      if (const Status s =
+              farm::LoadCurveClientKeys((keys / (std::string(kWorkersKeyName) + ".key")).string(),
+                                        (keys / "coordinator.pub").string(), &curve_);
           !s.ok()) {
         return Usage("--keys " + options_.keys_dir + ": " + s.message() +
                      " (docs/farm-guide.md, \"Under Slurm\": coordinator.key/.pub, "
@@ -774,9 +774,9 @@ class EmbeddedRun {
   std::unique_ptr<Child> coordinator_;
   std::vector<std::unique_ptr<Child>> workers_running_;
   bool slurm_ = false;
-  std::string bind_;              ///< the coordinator's --bind
-  farm::CurveClientKeys curve_;   ///< this process as a client (--keys); disabled without
-  std::string array_job_;         ///< the submitted Slurm job array, until it is cancelled
+  std::string bind_;             ///< the coordinator's --bind
+  farm::CurveClientKeys curve_;  ///< this process as a client (--keys); disabled without
+  std::string array_job_;        ///< the submitted Slurm job array, until it is cancelled
 };
 
 }  // namespace
@@ -819,15 +819,17 @@ void AddRunCommand(CLI::App& app, int* exit_code) {
                       "(docs/farm-guide.md, \"Under Slurm\")");
   command->add_flag("--insecure", options.insecure,
                     "Allow a non-loopback --bind without CURVE keys (warns)");
-  command->add_option("--cpus-per-task", options.slurm.cpus_per_task,
-                      "Slurm: CPUs of each array task = job slots of its worker")
+  command
+      ->add_option("--cpus-per-task", options.slurm.cpus_per_task,
+                   "Slurm: CPUs of each array task = job slots of its worker")
       ->capture_default_str();
   command->add_option("--partition", options.slurm.partition, "Slurm: sbatch --partition");
   command->add_option("--account", options.slurm.account, "Slurm: sbatch --account");
   command->add_option("--time", options.slurm.time,
                       "Slurm: sbatch --time of each task (e.g. 04:00:00; the script's default)");
-  command->add_option("--sbatch-option", options.slurm.sbatch_options,
-                      "Slurm: one more sbatch option, repeatable (--sbatch-option=--qos=long)")
+  command
+      ->add_option("--sbatch-option", options.slurm.sbatch_options,
+                   "Slurm: one more sbatch option, repeatable (--sbatch-option=--qos=long)")
       ->allow_extra_args(false);
   config::AddSweepLimitOptions(command, &options.limits);
   command->callback([command, exit_code] {

@@ -10,7 +10,6 @@
 #include <chrono>
 #include <cstdlib>
 #include <cstring>
-#include <fstream>
 #include <sstream>
 #include <thread>
 
@@ -84,8 +83,8 @@ Status RunProgram(const std::string& program, const std::vector<std::string>& ar
   if (in_fd < 0 || out_fd < 0 || err_fd < 0 ||
       write(in_fd, input.data(), input.size()) != static_cast<ssize_t>(input.size())) {
     close_all();
-    return Status::IoError(std::string("cannot run ") + program + ": temporary files: " +
-                           std::strerror(errno));
+    return Status::IoError(std::string("cannot run ") + program +
+                           ": temporary files: " + std::strerror(errno));
   }
   lseek(in_fd, 0, SEEK_SET);
   // Everything the child needs is prepared before fork: after it, only async-signal-safe calls.
@@ -183,9 +182,9 @@ Status SubmitWorkerArray(const SlurmArraySpec& spec, std::string* job_id) {
 
 Status ArrayTasksLeft(const std::string& job_id, int* tasks) {
   ProgramResult result;
-  if (const Status s = RunProgram("squeue", {"--noheader", "--array", "--jobs=" + job_id,
-                                             "--format=%i %T"},
-                                  "", {}, kQueryTimeoutMs, &result);
+  if (const Status s =
+          RunProgram("squeue", {"--noheader", "--array", "--jobs=" + job_id, "--format=%i %T"}, "",
+                     {}, kQueryTimeoutMs, &result);
       !s.ok()) {
     return s;
   }
@@ -211,7 +210,8 @@ Status CancelArray(const std::string& job_id) {
   if (const Status s = RunProgram("scancel", {job_id}, "", {}, kQueryTimeoutMs, &result); !s.ok()) {
     return s;
   }
-  if (result.status != 0) return Status::Unavailable("scancel " + job_id + ": " + Trimmed(result.err));
+  if (result.status != 0)
+    return Status::Unavailable("scancel " + job_id + ": " + Trimmed(result.err));
   return Status::Ok();
 }
 

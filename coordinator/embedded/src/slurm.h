@@ -21,7 +21,7 @@ struct SlurmArraySpec {
   std::string job_name;  ///< --job-name
   int tasks = 1;         ///< --array=0-(tasks-1)
   int cpus_per_task = 1;
-  std::string partition, account, time;  ///< empty: the cluster's (or the script's) default
+  std::string partition, account, time;    ///< empty: the cluster's (or the script's) default
   std::vector<std::string> extra_options;  ///< --sbatch-option values, after the named ones
   std::string output;                      ///< --output pattern (absolute)
   /// NAME=VALUE settings of the script (GPSFARM_COORDINATOR, ...), passed in sbatch's environment.

@@ -562,8 +562,8 @@ class Worker {
   std::unique_ptr<farm::HandshakeWatch> watch_;  // the current socket's failed handshakes
   bool handshake_failure_logged_ = false;
   std::map<std::string, std::unique_ptr<Job>> jobs_;  // by "job#attempt"
-  std::vector<std::unique_ptr<Job>> abandoned_;        // detached while exiting (Abandon)
-  bool exiting_ = false;                               // handing back to exit
+  std::vector<std::unique_ptr<Job>> abandoned_;       // detached while exiting (Abandon)
+  bool exiting_ = false;                              // handing back to exit
   bool welcomed_ = false;
   bool hello_pending_ = false;
   bool draining_ = false;

@@ -50,7 +50,7 @@ namespace gps::embedded {
 /// (compiled in) instead of local child processes (docs/farm-guide.md, "Under Slurm").
 struct SlurmLaunchOptions {
   int cpus_per_task = 1;  ///< --cpus-per-task: CPUs of each array task = the worker's job slots
-  std::string partition, account, time;    ///< --partition, --account, --time (sbatch's format)
+  std::string partition, account, time;     ///< --partition, --account, --time (sbatch's format)
   std::vector<std::string> sbatch_options;  ///< --sbatch-option, repeatable: passed to sbatch last
 };
 
