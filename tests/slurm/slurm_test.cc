@@ -241,6 +241,20 @@ class Cluster {
     const auto r = Run({"squeue", "--noheader", "--jobs=" + job, "--format=%T"});
     return r.exit_code == 0 ? r.out.substr(0, r.out.find('\n')) : std::string();
   }
+  // How long a job has been running (scontrol's RunTime=[D-]HH:MM:SS); -1 if unknown.
+  int RunSeconds(const std::string& job) const {
+    const std::string shown = Run({"scontrol", "show", "job", job}).out;
+    const std::size_t at = shown.find("RunTime=");
+    if (at == std::string::npos) return -1;
+    int days = 0, h = 0, m = 0, sec = 0;
+    const std::string value = shown.substr(at + 8, shown.find(' ', at) - at - 8);
+    if (value.find('-') != std::string::npos) {
+      if (std::sscanf(value.c_str(), "%d-%d:%d:%d", &days, &h, &m, &sec) != 4) return -1;
+    } else if (std::sscanf(value.c_str(), "%d:%d:%d", &h, &m, &sec) != 3) {
+      return -1;
+    }
+    return ((days * 24 + h) * 60 + m) * 60 + sec;
+  }
   // Tasks Slurm still lists of an array.
   int TasksLeft(const std::string& array) const {
     const auto r = Run({"squeue", "--noheader", "--array", "--jobs=" + array, "--format=%i"});
@@ -359,12 +373,13 @@ TEST(SlurmGuide, ShowsTheShippedBatchScriptVerbatim) {
 
 // The undisturbed reference and the disturbed array, on one cluster:
 // 1. an array of four workers of the shipped script is submitted by hand (as the guide says),
-//    task 2 with a time limit of one minute (Slurm's shortest); the workers wait for work;
+//    the workers wait for work;
 // 2. meanwhile `gpsfarm run --launcher slurm --workers 2` runs the sweep undisturbed end to end
 //    (its own coordinator and job array): progress line, summary, report, array cancelled;
 // 3. the same sweep goes to the first array's coordinator: task 0 is cancelled mid-job (scancel),
 //    task 1 requeued mid-job (scontrol requeue, then released at once), task 2 reaches its time
-//    limit; a second sweep keeps the workers busy until the limit has struck.
+//    limit (set when the sweep starts: whole minutes of run time, so one to two minutes of the
+//    task's life; Slurm's shortest); a second sweep keeps the workers busy until it has struck.
 // At the end every job is done exactly once, no attempt was lost to a lease, and the rows equal the
 // undisturbed run's.
 TEST_F(Slurm, AnArrayOfWorkersLosesNothingToScancelRequeueAndTheTimeLimit) {
@@ -396,7 +411,6 @@ TEST_F(Slurm, AnArrayOfWorkersLosesNothingToScancelRequeueAndTheTimeLimit) {
   const auto task_log = [&](int t) {
     return ReadFile(logs / ("worker-" + array + "_" + std::to_string(t) + ".log"));
   };
-  ASSERT_EQ(cluster_->Run({"scontrol", "update", "JobId=" + task(2), "TimeLimit=1"}).exit_code, 0);
   ASSERT_TRUE(WaitFor(
       [&] {
         return QueryInt(db, "SELECT count(*) FROM workers WHERE name LIKE 'slurm-" + array +
@@ -439,9 +453,19 @@ TEST_F(Slurm, AnArrayOfWorkersLosesNothingToScancelRequeueAndTheTimeLimit) {
                 {GPSFARM_BINARY, "submit", sweep.string(), "--coordinator", endpoint})
                 .exit_code,
             0);
-  const fs::path padding = WriteSweep("padding.yaml", "padding", 100, /*held_out=*/1);
+  const fs::path padding = WriteSweep("padding.yaml", "padding", 150, /*held_out=*/1);
   ASSERT_EQ(gps::testing::RunProcess(
                 {GPSFARM_BINARY, "submit", padding.string(), "--coordinator", endpoint})
+                .exit_code,
+            0);
+  // Task 2's time limit: the next whole minute of its run time at least 10 s away, so that it
+  // strikes while the task works on the sweeps.
+  const int run_s = cluster_->RunSeconds(task(2));
+  ASSERT_GE(run_s, 0);
+  const int limit_min = (run_s + 10) / 60 + 1;
+  ASSERT_EQ(cluster_
+                ->Run({"scontrol", "update", "JobId=" + task(2),
+                       "TimeLimit=" + std::to_string(limit_min)})
                 .exit_code,
             0);
   // The job `worker` runs with at least one stored iteration (mid-job); empty if none in time.
@@ -500,8 +524,8 @@ TEST_F(Slurm, AnArrayOfWorkersLosesNothingToScancelRequeueAndTheTimeLimit) {
       60'000))
       << task_log(1);
 
-  // Task 2's time limit: Slurm checks limits about every 30 s, so the SIGTERM comes 60-90 s after
-  // the task started; the padding sweep keeps it busy until then.
+  // Task 2's time limit: Slurm checks limits about every 30 s, so the SIGTERM comes up to 30 s
+  // after the limit; the padding sweep keeps the task busy until then.
   ASSERT_TRUE(WaitFor([&] { return Contains(task_log(2), "DUE TO TIME LIMIT"); }, kTimeoutMs))
       << task_log(2);
   ASSERT_TRUE(WaitFor([&] { return Contains(task_log(2), "SIGTERM: handing back"); }, 20'000))
@@ -596,10 +620,10 @@ TEST_F(Slurm, AnArrayOfWorkersLosesNothingToScancelRequeueAndTheTimeLimit) {
                              "'handed_back'");
   std::printf(
       "[ figures  ] scancel -> job requeued: %lld ms; scontrol requeue -> job requeued: %lld ms; "
-      "time limit: SIGTERM %.1f s after task start, job requeued %lld ms after it; jobs handed "
-      "back and re-run: %d; attempts lost to a lease: %d; requeued task rejoined as %s\n",
+      "time limit %d min: SIGTERM %.1f s after task start, job requeued %lld ms after it; jobs "
+      "handed back and re-run: %d; attempts lost to a lease: %d; requeued task rejoined as %s\n",
       static_cast<long long>(scancel_requeue_ms), static_cast<long long>(requeue_requeue_ms),
-      (limit_signal_ms - LogLineMs(limit_log, "worker " + worker2 + " with")) / 1000.0,
+      limit_min, (limit_signal_ms - LogLineMs(limit_log, "worker " + worker2 + " with")) / 1000.0,
       static_cast<long long>(limit_requeue_ms), rerun,
       QueryInt(db, "SELECT count(*) FROM attempts WHERE outcome = 'lost'"), rejoined.c_str());
 }

@@ -207,7 +207,6 @@ std::string ProgressLine(const Progress& now, const Progress& first, double elap
   return line.str();
 }
 
-// The last `count` lines of a file (the children's log), for error messages.
 std::string Hostname() {
   char host[256] = {};
   gethostname(host, sizeof host - 1);
@@ -221,6 +220,7 @@ std::string ConnectableEndpoint(const std::string& endpoint) {
   return endpoint;
 }
 
+// The last `count` lines of a file (the children's log), for error messages.
 std::string Tail(const fs::path& path, int count) {
   std::ifstream file(path);
   std::vector<std::string> lines;
