@@ -11,4 +11,6 @@ target_compile_definitions(slurm_test PRIVATE GPSFARM_BINARY="$<TARGET_FILE:gpsf
   FARM_GUIDE="${PROJECT_SOURCE_DIR}/docs/farm-guide.md")
 add_dependencies(slurm_test gpsfarm)
 add_test(NAME slurm_test COMMAND slurm_test)
-set_tests_properties(slurm_test PROPERTIES LABELS slurm TIMEOUT 600)
+# Where the cluster cannot run (not root, packages missing) ctest says "Skipped", not "Passed".
+set_tests_properties(slurm_test PROPERTIES LABELS slurm TIMEOUT 600
+                                           SKIP_REGULAR_EXPRESSION "Slurm cluster unavailable: ")

@@ -145,24 +145,26 @@ std::string SweepText(const std::string& name, int seeds, int held_out = 2) {
 // SLURM_CONF set in this process for every client command (and the gpsfarm processes it starts).
 class Cluster {
  public:
-  // Starts it; false with `*why` if it cannot run here.
-  bool Start(std::string* why) {
+  enum class Outcome { kStarted, kUnavailable, kFailed };
+  // Starts it. kUnavailable (not root, a package missing) or kFailed (a daemon did not come up),
+  // with `*why`.
+  Outcome Start(std::string* why) {
     if (geteuid() != 0) {
       *why = "the Slurm test needs root (slurmd runs every job as its user; CI runs as root)";
-      return false;
+      return Outcome::kUnavailable;
     }
     for (const char* tool : {"munged", "mungekey", "slurmctld", "slurmd", "sbatch", "squeue",
                              "scancel", "scontrol", "sinfo"}) {
       if (Which(tool).empty()) {
         *why = std::string(tool) +
                " not found: install Debian's slurm-wlm and munge (scripts/install-deps.sh)";
-        return false;
+        return Outcome::kUnavailable;
       }
     }
     char dir_template[] = "/tmp/gpsfarm-slurm-test-XXXXXX";
     if (mkdtemp(dir_template) == nullptr) {
       *why = "cannot create a temporary directory";
-      return false;
+      return Outcome::kFailed;
     }
     dir_ = dir_template;
     // munged wants its socket's directory searchable by everyone, its key private.
@@ -174,7 +176,7 @@ class Cluster {
     if (gps::testing::RunProcess({Which("mungekey"), "--create", "--keyfile=" + key.string()})
             .exit_code != 0) {
       *why = "mungekey could not create a key";
-      return false;
+      return Outcome::kFailed;
     }
     chmod(key.c_str(), 0600);
     munged_ = std::make_unique<ChildProcess>(
@@ -187,7 +189,7 @@ class Cluster {
         dir_ / "munged.out");
     if (!WaitFor([&] { return fs::exists(socket_); }, 20'000)) {
       *why = "munged did not start: " + munged_->Log();
-      return false;
+      return Outcome::kFailed;
     }
     WriteConfig();
     setenv("SLURM_CONF", (dir_ / "slurm.conf").c_str(), 1);
@@ -195,7 +197,7 @@ class Cluster {
                                                 dir_ / "slurmctld.out");
     if (!WaitFor([&] { return Run({"scontrol", "ping"}).exit_code == 0; }, 30'000)) {
       *why = "slurmctld did not start: " + slurmctld_->Log();
-      return false;
+      return Outcome::kFailed;
     }
     slurmd_ = std::make_unique<ChildProcess>(Which("slurmd"), std::vector<std::string>{"-D"},
                                              dir_ / "slurmd.out");
@@ -206,9 +208,9 @@ class Cluster {
             },
             60'000)) {
       *why = "the node did not become idle: " + slurmd_->Log() + slurmctld_->Log();
-      return false;
+      return Outcome::kFailed;
     }
-    return true;
+    return Outcome::kStarted;
   }
 
   // Cancels every job, waits for them to end, stops the daemons (by pid) and removes the directory.
@@ -313,8 +315,12 @@ class Slurm : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     cluster_ = new Cluster;
-    if (!cluster_->Start(&skip_reason_)) {
-      if (skip_reason_.empty()) skip_reason_ = "the cluster did not start";
+    std::string why;
+    const Cluster::Outcome started = cluster_->Start(&why);
+    if (started == Cluster::Outcome::kUnavailable) skip_reason_ = why;
+    if (started == Cluster::Outcome::kFailed) failure_ = "the Slurm cluster did not start: " + why;
+    if (started != Cluster::Outcome::kStarted) {
+      cluster_->Keep();
       cluster_->Stop();
     }
   }
@@ -324,7 +330,10 @@ class Slurm : public ::testing::Test {
     cluster_ = nullptr;
   }
   void SetUp() override {
-    if (!skip_reason_.empty()) GTEST_SKIP() << skip_reason_;
+    // The prefix makes ctest report the entry as skipped (tests/slurm/CMakeLists.txt).
+    if (!skip_reason_.empty()) GTEST_SKIP() << "Slurm cluster unavailable: " << skip_reason_;
+    // Root and the packages are there, so a cluster that does not start is a failure.
+    if (!failure_.empty()) FAIL() << failure_;
     dir_ = cluster_->dir() / ::testing::UnitTest::GetInstance()->current_test_info()->name();
     fs::create_directories(dir_);
   }
@@ -354,12 +363,13 @@ class Slurm : public ::testing::Test {
   }
 
   static Cluster* cluster_;
-  static std::string skip_reason_;
+  static std::string skip_reason_, failure_;
   fs::path dir_;
 };
 
 Cluster* Slurm::cluster_ = nullptr;
 std::string Slurm::skip_reason_;
+std::string Slurm::failure_;
 
 // The guide shows the shipped batch script verbatim (no cluster needed).
 TEST(SlurmGuide, ShowsTheShippedBatchScriptVerbatim) {
