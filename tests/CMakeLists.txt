@@ -1,5 +1,6 @@
 # Test suites mirror the library layout: tests/<lib>/<file>_test.cc.
-# Labels: "unit" (fast, in-process) and "farm" (several real processes on loopback), so that
+# Labels: "unit" (fast, in-process), "farm" (several real processes on loopback), "soak" and
+# "hosts" (the farm across network namespaces, tests/hosts/), so that
 # `ctest -L unit` runs the quick ones alone; the README's test command runs everything.
 
 add_library(gps_testing INTERFACE)
@@ -19,6 +20,6 @@ function(gps_add_test name)
 endfunction()
 
 foreach(dir IN ITEMS base sim control config traj dynamics policy worker coordinator report cli
-                    farm embedded app bench reference soak dashboard)
+                    farm embedded app bench reference soak dashboard hosts)
   add_subdirectory(${dir})
 endforeach()
