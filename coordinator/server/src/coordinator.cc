@@ -12,6 +12,7 @@
 #include <csignal>
 #include <cstdio>
 #include <fstream>
+#include <limits>
 
 #include "coordinator_impl.h"
 #include "gps/base/exit_codes.h"
@@ -66,6 +67,17 @@ int Coordinator::Run() {
   socket_.set(zmq::sockopt::linger, 0);
   socket_.set(zmq::sockopt::rcvhwm, 10'000);
   socket_.set(zmq::sockopt::maxmsgsize, options_.max_message_bytes);
+  // Dead connections are closed (docs/farm-guide.md "Across hosts: timeouts and what a network
+  // fault costs"): a peer whose host crashed or lost its power never sends a FIN, and a connection
+  // the coordinator sends nothing on never fails in TCP either, so without this it stayed open for
+  // as long as the coordinator ran (a descriptor and a libzmq pipe per crashed host). libzmq pings
+  // every heartbeat (ZMTP PING, answered by the peer's libzmq thread itself, however busy its
+  // application) and closes a connection from which nothing has come for one lease.
+  const auto as_int = [](std::int64_t ms) {
+    return static_cast<int>(std::min<std::int64_t>(ms, std::numeric_limits<int>::max()));
+  };
+  socket_.set(zmq::sockopt::heartbeat_ivl, as_int(options_.heartbeat_ms));
+  socket_.set(zmq::sockopt::heartbeat_timeout, as_int(options_.lease_ms));
   try {
     if (curve_.enabled()) {
       zap_ = std::make_unique<ZapHandler>(context_, curve_.allowed);  // before the ROUTER binds

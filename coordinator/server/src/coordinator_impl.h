@@ -52,6 +52,11 @@ struct Peer {
   int slots = 0;
   bool draining = false;
   TimeMs last_seen_ms = 0;
+  // A lease of this worker expired and nothing has come from it since: it is silent (cut off,
+  // powered down) or its job stalled. It gets no grant until it is heard from again; otherwise a
+  // worker that is still counted as connected (5 heartbeats) would be handed the very job just
+  // requeued, into a dead connection, and cost it another lease and attempt.
+  bool silent_since_lease_loss = false;
 };
 
 class Coordinator {

@@ -17,7 +17,10 @@ namespace gps::server::internal {
 
 void Coordinator::Handle(const std::string& routing_id, const farm::Envelope& envelope) {
   const TimeMs now = clock_.NowMs();
-  if (Peer* peer = FindPeer(routing_id)) peer->last_seen_ms = now;
+  if (Peer* peer = FindPeer(routing_id)) {
+    peer->last_seen_ms = now;
+    peer->silent_since_lease_loss = false;
+  }
   switch (envelope.body_case()) {
     case farm::Envelope::kHello: return OnHello(routing_id, envelope.hello(), now);
     case farm::Envelope::kSubmit: return OnSubmit(routing_id, envelope.submit(), now);

@@ -210,6 +210,9 @@ void Coordinator::ExpireLeases(TimeMs now) {
     PersistEnd(lost.job_id, lost.attempt, lost.phase, store::AttemptOutcome::kLost, lost.reason,
                now);
     SendCancelToWorker(lost.worker, lost.job_id, lost.attempt, "lease expired");
+    if (auto it = by_name_.find(lost.worker); it != by_name_.end()) {
+      if (Peer* peer = FindPeer(it->second)) peer->silent_since_lease_loss = true;
+    }
   }
 }
 
@@ -224,7 +227,7 @@ void Coordinator::GrantAll() {
 }
 
 void Coordinator::Grant(Peer& peer) {
-  if (peer.draining) return;
+  if (peer.draining || peer.silent_since_lease_loss) return;
   const int free = peer.slots - static_cast<int>(scheduler_.RunningOn(peer.name).size());
   if (free <= 0) return;
   const TimeMs now = clock_.NowMs();

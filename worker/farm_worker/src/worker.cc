@@ -549,6 +549,8 @@ bool WorkerOptions::IsValid(std::string* why) const {
     *why = "--heartbeat-ms: must be >= 10";
   else if (coordinator_timeout_ms < 2 * heartbeat_ms)
     *why = "--coordinator-timeout-ms: must be at least two heartbeats";
+  else if (max_backoff_ms < 250)
+    *why = "--max-backoff-ms: must be >= 250 (the first back-off)";
   else
     return true;
   return false;
@@ -585,6 +587,11 @@ void AddWorkerCommand(CLI::App& app, int* exit_code) {
   command
       ->add_option("--coordinator-timeout-ms", options.coordinator_timeout_ms,
                    "Reconnect after this long without a reply [ms]")
+      ->capture_default_str();
+  command
+      ->add_option("--max-backoff-ms", options.max_backoff_ms,
+                   "Longest wait between two reconnects (the back-off doubles from 250 ms up to "
+                   "this, plus up to a quarter of jitter) [ms]")
       ->capture_default_str();
   command->add_option("--curve-secret", options.curve_secret_file,
                       "Own CURVE secret key file (gpsfarm keys), for a CURVE coordinator");
