@@ -20,6 +20,7 @@ PACKAGES=(
   clang libclang-rt-14-dev           # fuzz targets: libFuzzer, ASan and UBSan runtimes (scripts/fuzz.sh)
   clang-format-14                    # scripts/check-format.sh (the version .clang-format is checked with)
   libcpp-httplib-dev                 # the web dashboard's HTTP server
+  iproute2 nftables                  # tests/hosts: hosts as network namespaces, faults as drop rules
 )
 # The dashboard's real-browser test (tests/dashboard/browser_test.py). GPS_NO_BROWSER=1 leaves them
 # out where no test is built (docker/Dockerfile): Chromium is a few hundred MB.

@@ -1,6 +1,6 @@
 // The farm across hosts, for real, on one machine (LABEL hosts): a coordinator host, three worker
 // hosts and a client host, each a network namespace on a bridge (gps/testing/hosts.h), CURVE keys
-// made and exchanged as docs/farm-guide.md "Directly over the network, with CURVE keys" tells a
+// made and exchanged as the CURVE setup of docs/farm-guide.md "Spare machines, by hand" tells a
 // user to, the coordinator bound to 0.0.0.0, and faults as nftables drop rules on the bridge:
 //   - a worker host loses its power for longer than its lease (the worker process keeps running),
 //   - a worker host loses only what it sends, or only what is sent to it,
@@ -20,6 +20,7 @@
 // iproute2 or nftables) every test is skipped with the reason.
 //
 //   GPS_HOSTS_CUT_SECONDS  how long the coordinator host is cut off (default 60)
+//   GPS_HOSTS_SEED         seed of the random extra time before a worker host's heal (default 1)
 //   GPS_HOSTS_KEEP         keep the working directory (it is always kept on failure)
 
 #include <gtest/gtest.h>
@@ -37,6 +38,7 @@
 #include <map>
 #include <memory>
 #include <optional>
+#include <random>
 #include <set>
 #include <sstream>
 #include <string>
@@ -157,7 +159,8 @@ bool WaitWhileProgressing(const std::function<bool()>& done, const std::function
     if (now != last) {
       last = now;
       changed_at = std::chrono::steady_clock::now();
-    } else if (std::chrono::steady_clock::now() - changed_at > std::chrono::milliseconds(stall_ms)) {
+    } else if (std::chrono::steady_clock::now() - changed_at >
+               std::chrono::milliseconds(stall_ms)) {
       return false;
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
@@ -180,7 +183,7 @@ struct CoordinatorSettings {
   int heartbeat_ms = 200;
 };
 struct WorkerSettings {
-  std::vector<std::string> options = {"--heartbeat-ms", "200", "--coordinator-timeout-ms", "1500",
+  std::vector<std::string> options = {"--heartbeat-ms",   "200", "--coordinator-timeout-ms", "1500",
                                       "--max-backoff-ms", "2000"};
 };
 
@@ -230,8 +233,8 @@ class AcrossHosts : public ::testing::Test {
   fs::path KeyDir(const std::string& host) const { return dir_ / host / ".gpsfarm"; }
 
   void MakeKeyPair(const std::string& host, const std::string& name) {
-    const ProcessResult r = hosts_->Run(
-        host, GPSFARM_BINARY, {"keys", "--out", KeyDir(host).string(), "--name", name});
+    const ProcessResult r =
+        hosts_->Run(host, GPSFARM_BINARY, {"keys", "--out", KeyDir(host).string(), "--name", name});
     ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
   }
 
@@ -321,9 +324,7 @@ class AcrossHosts : public ::testing::Test {
 
   int Int(const std::string& sql) const { return gps::testing::QueryStoreInt(db_, sql); }
   int DoneJobs() const { return Int("SELECT count(*) FROM jobs WHERE state = 'done'"); }
-  long StoredIterations() const {
-    return Int("SELECT count(*) FROM iterations");
-  }
+  long StoredIterations() const { return Int("SELECT count(*) FROM iterations"); }
   int RowsOf(const Attempt& a) const {
     return Int("SELECT count(*) FROM iterations WHERE job_id = " + std::to_string(a.job_id) +
                " AND attempt = " + std::to_string(a.attempt));
@@ -400,7 +401,8 @@ class AcrossHosts : public ::testing::Test {
       std::getline(fields, current, '|');
       std::getline(fields, completed, '|');
       std::getline(fields, iterations, '|');
-      EXPECT_EQ(completed, current) << "job " << job << ": completed attempts other than its current";
+      EXPECT_EQ(completed, current)
+          << "job " << job << ": completed attempts other than its current";
       EXPECT_EQ(iterations, all.str()) << "job " << job << ": iterations of its completed attempt";
     }
   }
@@ -409,9 +411,9 @@ class AcrossHosts : public ::testing::Test {
   // attempt, and no row of it was stored after its lease was lost.
   void CheckLostAttempt(const Attempt& lost, const std::string& worker, int rows_at_loss) {
     EXPECT_EQ(OutcomeOf(lost), "lost") << lost.where();
-    EXPECT_EQ(gps::testing::QueryStore(db_, "SELECT worker FROM attempts WHERE job_id = " +
-                                                std::to_string(lost.job_id) +
-                                                " AND attempt = " + std::to_string(lost.attempt)),
+    EXPECT_EQ(gps::testing::QueryStore(
+                  db_, "SELECT worker FROM attempts WHERE job_id = " + std::to_string(lost.job_id) +
+                           " AND attempt = " + std::to_string(lost.attempt)),
               std::vector<std::string>{worker});
     EXPECT_GT(Int("SELECT current_attempt FROM jobs WHERE job_id = " + std::to_string(lost.job_id)),
               lost.attempt)
@@ -423,10 +425,10 @@ class AcrossHosts : public ::testing::Test {
   // No attempt was granted to `worker` between its lease loss and the heal: nothing was sent to a
   // host known to be silent.
   void CheckNoGrantWhileSilent(const std::string& worker, long long lost_ms, long long heal_ms) {
-    EXPECT_EQ(Int("SELECT count(*) FROM attempts WHERE worker = '" + worker +
-                  "' AND started_ms > " + std::to_string(lost_ms) + " AND started_ms < " +
-                  std::to_string(heal_ms)),
-              0)
+    EXPECT_EQ(
+        Int("SELECT count(*) FROM attempts WHERE worker = '" + worker + "' AND started_ms > " +
+            std::to_string(lost_ms) + " AND started_ms < " + std::to_string(heal_ms)),
+        0)
         << "jobs were granted to " << worker << " after its lease expired (" << lost_ms
         << ") and before the heal (" << heal_ms << "); attempts:\n"
         << Lines(gps::testing::QueryStore(
@@ -549,6 +551,9 @@ class AcrossHosts : public ::testing::Test {
           },
           60'000))
           << Tail(workers_[victim_host]->Log());
+      // Then a seeded random while longer, so that over runs the heal falls anywhere in the
+      // worker's cycle of connection attempts and pauses (what the resume time depends on).
+      std::this_thread::sleep_for(std::chrono::milliseconds(HealDelayMs()));
     }
     const long long heal_ms = WallMs();
     if (!hosts_->Heal()) {
@@ -580,7 +585,18 @@ class AcrossHosts : public ::testing::Test {
     return result;
   }
 
+  // 0..2500 ms, from GPS_HOSTS_SEED (default 1) and the test's name.
+  long HealDelayMs() {
+    const std::string name = ::testing::UnitTest::GetInstance()->current_test_info()->name();
+    std::seed_seq seed(name.begin(), name.end());
+    std::mt19937 rng(seed);
+    rng.discard(static_cast<unsigned long long>(EnvLong("GPS_HOSTS_SEED", 1)) +
+                static_cast<unsigned long long>(++heal_draws_));
+    return std::uniform_int_distribution<long>(0, 2500)(rng);
+  }
+
   fs::path dir_, db_, sweep_;
+  int heal_draws_ = 0;
   std::unique_ptr<Hosts> hosts_;
   std::unique_ptr<ChildProcess> coordinator_;
   std::map<std::string, std::unique_ptr<ChildProcess>> workers_;
@@ -663,7 +679,7 @@ TEST_F(AcrossHosts, WorkerHostLosesWhatIsSentToIt) {
 TEST_F(AcrossHosts, LateMessagesOfAnExpiredLeaseAreRefused) {
   db_ = dir_ / kCoordinator / "farm.db";
   WorkerSettings patient;
-  patient.options = {"--heartbeat-ms", "200", "--coordinator-timeout-ms", "10000",
+  patient.options = {"--heartbeat-ms",   "200", "--coordinator-timeout-ms", "10000",
                      "--max-backoff-ms", "2000"};
   const long long before = WallMs();
   const WorkerCutResult cut = CutAWorker(Cut::kBoth, {}, patient, /*until_worker_gave_up=*/false);
@@ -727,8 +743,9 @@ TEST_F(AcrossHosts, CoordinatorHostCutOffFromAllWorkersForAMinute) {
         60'000))
         << w << " did not come back\n"
         << Tail(workers_[w]->Log());
-    resumes += " " + std::to_string(
-                         FirstLineAfter(coordinator_->Log(), "worker " + w + " (", heal_ms) - heal_ms);
+    resumes +=
+        " " + std::to_string(FirstLineAfter(coordinator_->Log(), "worker " + w + " (", heal_ms) -
+                             heal_ms);
   }
   WaitUntilAllDone();
   CheckExactlyOnce();

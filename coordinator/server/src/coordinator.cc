@@ -67,9 +67,10 @@ int Coordinator::Run() {
   socket_.set(zmq::sockopt::linger, 0);
   socket_.set(zmq::sockopt::rcvhwm, 10'000);
   socket_.set(zmq::sockopt::maxmsgsize, options_.max_message_bytes);
-  // Dead connections are closed (docs/farm-guide.md "Across hosts: timeouts and what a network
-  // fault costs"): a peer whose host crashed or lost its power never sends a FIN, and a connection
-  // the coordinator sends nothing on never fails in TCP either, so without this it stayed open for
+  // Dead connections are closed, see
+  // docs/farm-guide.md "Across hosts: timeouts and what a network fault costs".
+  // A peer whose host crashed or lost its power never sends a FIN, and a connection the
+  // coordinator sends nothing on never fails in TCP either, so without this it stayed open for
   // as long as the coordinator ran (a descriptor and a libzmq pipe per crashed host). libzmq pings
   // every heartbeat (ZMTP PING, answered by the peer's libzmq thread itself, however busy its
   // application) and closes a connection from which nothing has come for one lease.

@@ -1,11 +1,11 @@
 #pragma once
 
-// Several hosts on one machine, for tests of the farm across a network (docs/farm-guide.md
-// "Across hosts: timeouts and what a network fault costs"): every host is a Linux network
-// namespace with one interface, eth0, whose other end is a port of a bridge; the bridge lives in a
-// namespace of its own, so the machine's root namespace gets no interface, address or rule. The
-// addresses come from 192.0.2.0/24 (TEST-NET-1, RFC 5737) and exist only inside these namespaces.
-// Programs run in a host with `ip netns exec`.
+// Several hosts on one machine, for tests of the farm across a network, see
+// docs/farm-guide.md "Across hosts: timeouts and what a network fault costs".
+// Every host is a Linux network namespace with one interface, eth0, whose other end is a port of a
+// bridge; the bridge lives in a namespace of its own, so the machine's root namespace gets no
+// interface, address or rule. The addresses come from 192.0.2.0/24 (TEST-NET-1, RFC 5737) and
+// exist only inside these namespaces. Programs run in a host with `ip netns exec`.
 //
 // Faults are nftables drop rules on the bridge's forward hook: a switch that loses frames, so that
 // the hosts themselves see nothing but silence (a drop in a host's own output hook would instead
@@ -175,8 +175,8 @@ class Hosts {
                                       const std::filesystem::path& log) const {
     std::vector<std::string> argv = In(host, {binary});
     argv.insert(argv.end(), args.begin(), args.end());
-    return std::make_unique<ChildProcess>(argv[0], std::vector<std::string>(argv.begin() + 1, argv.end()),
-                                          log);
+    return std::make_unique<ChildProcess>(
+        argv[0], std::vector<std::string>(argv.begin() + 1, argv.end()), log);
   }
   /// Runs `binary args...` on the host to its end.
   ProcessResult Run(const std::string& host, const std::string& binary,
@@ -235,9 +235,8 @@ class Hosts {
     std::map<std::string, int> by_peer;
     const std::string ss = FindSystemProgram("ss");
     std::string out;
-    if (ss.empty() || RunCommand(In(host, {ss, "-Htn", "state", "established", "( sport = :" +
-                                                                                std::to_string(port) +
-                                                                                " )"}),
+    if (ss.empty() || RunCommand(In(host, {ss, "-Htn", "state", "established",
+                                           "( sport = :" + std::to_string(port) + " )"}),
                                  &out) != 0) {
       by_peer["<ss failed: " + out + ">"] = -1;
       return by_peer;
@@ -291,8 +290,8 @@ class Hosts {
       error_ = "mkstemp failed";
       return false;
     }
-    const bool written = write(fd, script.data(), script.size()) ==
-                         static_cast<ssize_t>(script.size());
+    const bool written =
+        write(fd, script.data(), script.size()) == static_cast<ssize_t>(script.size());
     close(fd);
     std::string out;
     const bool ok = written && RunCommand(In("bridge", {nft_, "-f", path}), &out) == 0;
