@@ -62,9 +62,9 @@ constexpr char kClient[] = "client";
 const std::vector<std::string> kWorkers = {"w1", "w2", "w3"};
 constexpr int kPort = 5555;
 
-// Four small real MD-GPS jobs (two experiments x two seeds) of eight iterations, each iteration well
-// below a lease, so that a cut falls in the middle of a job and its worker goes on producing
-// iterations while it is cut off.
+// Four small real MD-GPS jobs (two experiments x two seeds) of eight iterations, each well below a
+// lease, so that a cut falls in the middle of a job and its worker goes on producing iterations
+// while it is cut off.
 constexpr int kIterations = 8;
 constexpr int kJobs = 4;
 const char kSweep[] =
@@ -814,6 +814,8 @@ TEST_F(AcrossHosts, CoordinatorRestartsWhileAWorkerHostIsCutOff) {
 // Not a farm test: removes the namespaces (and what runs in them) that test processes which died
 // without their own clean-up left behind. ctest runs it after the others (FIXTURES_CLEANUP).
 TEST(HostsCleanup, RemovesTheNamespacesOfDeadTestProcesses) {
+  const std::string why = Hosts::UnavailableReason();
+  if (!why.empty()) GTEST_SKIP() << "hosts: no network namespaces here, none to remove: " << why;
   const int removed = Hosts::RemoveStale();
   std::printf("hosts: %d stale namespaces removed\n", removed);
   std::error_code error;

@@ -46,7 +46,7 @@ inline std::string FindSystemProgram(const std::string& name) {
   return {};
 }
 
-/// Runs `argv` (argv[0] an absolute path); the exit status, and stdout and stderr together in `*out`.
+/// Runs `argv` (argv[0] an absolute path); its exit status, its stdout and stderr in `*out`.
 inline int RunCommand(const std::vector<std::string>& argv, std::string* out = nullptr) {
   const ProcessResult r = RunProcess(argv);
   if (out != nullptr) *out = r.out + r.err;
