@@ -326,6 +326,41 @@ TEST_F(Farm, KilledWorkersJobIsReleasedAndCompletesWithTheSameRows) {
   EXPECT_EQ(FinalRows(db), reference);
 }
 
+// A worker that falls silent with its connection open (SIGSTOP: a hung host, or a network cut the
+// coordinator's TCP does not see yet) loses its lease; while the coordinator still counts it as
+// connected (a worker is forgotten after five expected heartbeats, here 5 s, longer than the 3 s
+// lease) it used to be granted the job just requeued, in the same pass, and the job lost another
+// lease and attempt. Now a worker whose lease expired gets nothing until it is heard from again:
+// the job waits for the rescuer and completes in its second attempt.
+TEST_F(Farm, AWorkerWhoseLeaseExpiredGetsNoJobUntilItIsHeardFromAgain) {
+  const fs::path db = dir_ / "farm.db";
+  const fs::path endpoint_file = dir_ / "endpoint-silent";
+  Process coordinator(
+      {"coordinator", "--db", db.string(), "--bind", "tcp://127.0.0.1:*", "--lease-ms", "3000",
+       "--heartbeat-ms", "1000", "--endpoint-file", endpoint_file.string()},
+      dir_ / "coordinator-silent.log");
+  ASSERT_TRUE(WaitFor([&] { return fs::exists(endpoint_file); }, 20'000)) << coordinator.Log();
+  std::string endpoint;
+  std::ifstream(endpoint_file) >> endpoint;
+  const fs::path sweep = dir_ / "sweep.yaml";
+  std::ofstream(sweep) << SweepText(1, /*both_experiments=*/false);
+  Submit(endpoint, sweep, "submit");
+  auto sleeper = StartWorker(endpoint, "sleeper", 1);
+  ASSERT_TRUE(WaitFor([&] { return QueryInt(db, "SELECT count(*) FROM iterations") >= 1; }, 60'000))
+      << coordinator.Log();
+  sleeper->Signal(SIGSTOP);
+  ASSERT_TRUE(WaitFor(
+      [&] { return QueryInt(db, "SELECT count(*) FROM attempts WHERE outcome = 'lost'") == 1; },
+      30'000))
+      << coordinator.Log();
+  auto rescuer = StartWorker(endpoint, "rescuer", 1);
+  ASSERT_TRUE(WaitFor([&] { return DoneJobs(db) == 1; }, 120'000)) << coordinator.Log();
+  EXPECT_EQ(Query(db, "SELECT attempt, worker, outcome FROM attempts ORDER BY attempt"),
+            (std::vector<std::string>{"1|sleeper|lost", "2|rescuer|completed"}))
+      << coordinator.Log();
+  sleeper->Signal(SIGCONT);
+}
+
 // Issue 4: the coordinator SIGKILLed mid-sweep and restarted on the same store: the sweep completes
 // with the same final rows as an undisturbed run.
 TEST_F(Farm, CoordinatorKilledAndRestartedCompletesWithTheSameRows) {
