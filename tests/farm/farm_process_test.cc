@@ -7,12 +7,15 @@
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sqlite3.h>
+#include <sys/mount.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -358,6 +361,69 @@ TEST_F(Farm, AWorkerWhoseLeaseExpiredGetsNoJobUntilItIsHeardFromAgain) {
   EXPECT_EQ(Query(db, "SELECT attempt, worker, outcome FROM attempts ORDER BY attempt"),
             (std::vector<std::string>{"1|sleeper|lost", "2|rescuer|completed"}))
       << coordinator.Log();
+  sleeper->Signal(SIGCONT);
+}
+
+// A lease that expires while the store's disk is full: the store refuses to record its end, so
+// it still calls the attempt running while the scheduler has requeued the job. The coordinator
+// must keep that end and write it once the disk has room; before, every later grant of the job
+// was refused ("running, not queued") at every tick and the farm stalled for good. Needs a tmpfs
+// of its own (root); skipped otherwise.
+TEST_F(Farm, ALeaseLostWhileTheDiskIsFullIsStoredOnceThereIsRoomAndTheJobCompletes) {
+  const fs::path disk = dir_ / "small-disk";
+  fs::create_directories(disk);
+  if (geteuid() != 0 || mount("tmpfs", disk.c_str(), "tmpfs", 0, "size=64m,mode=0755") != 0) {
+    GTEST_SKIP() << "needs root to mount a small tmpfs for the full disk (" << std::strerror(errno)
+                 << ")";
+  }
+  struct Unmount {
+    fs::path path;
+    ~Unmount() { umount2(path.c_str(), MNT_DETACH); }
+  } unmount{disk};
+  const fs::path db = disk / "farm.db";
+  const fs::path endpoint_file = dir_ / "endpoint-full";
+  const fs::path log = dir_ / "coordinator-full.log";
+  Process coordinator(
+      {"coordinator", "--db", db.string(), "--bind", "tcp://127.0.0.1:*", "--lease-ms", "3000",
+       "--heartbeat-ms", "500", "--endpoint-file", endpoint_file.string()},
+      log);
+  ASSERT_TRUE(WaitFor([&] { return fs::exists(endpoint_file); }, 20'000)) << coordinator.Log();
+  std::string endpoint;
+  std::ifstream(endpoint_file) >> endpoint;
+  const fs::path sweep = dir_ / "sweep.yaml";
+  std::ofstream(sweep) << SweepText(1, /*both_experiments=*/false);
+  Submit(endpoint, sweep, "submit");
+  auto sleeper = StartWorker(endpoint, "sleeper", 1);
+  ASSERT_TRUE(WaitFor([&] { return QueryInt(db, "SELECT count(*) FROM iterations") >= 1; }, 60'000))
+      << coordinator.Log();
+  sleeper->Signal(SIGSTOP);
+  // Fill the disk to the last byte, then wait for the lease to expire against it.
+  const fs::path filler = disk / "filler";
+  {
+    std::FILE* f = std::fopen(filler.c_str(), "wb");
+    ASSERT_NE(f, nullptr);
+    const std::vector<char> block(1 << 16, 'x');
+    while (std::fwrite(block.data(), 1, block.size(), f) == block.size()) {
+    }
+    while (std::fwrite(block.data(), 1, 1, f) == 1) {
+    }
+    std::fclose(f);
+  }
+  ASSERT_TRUE(WaitFor(
+      [&] { return coordinator.Log().find("persisting the end of job") != std::string::npos; },
+      30'000))
+      << coordinator.Log();
+  auto rescuer = StartWorker(endpoint, "rescuer", 1);
+  std::this_thread::sleep_for(milliseconds(2000));  // grants tried against the full disk
+  fs::remove(filler);
+  ASSERT_TRUE(WaitFor([&] { return DoneJobs(db) == 1; }, 120'000)) << coordinator.Log();
+  const std::vector<std::string> attempts =
+      Query(db, "SELECT worker, outcome FROM attempts ORDER BY attempt");
+  ASSERT_GE(attempts.size(), 2u);
+  EXPECT_EQ(attempts.front(), "sleeper|lost") << coordinator.Log();
+  EXPECT_EQ(attempts.back(), "rescuer|completed") << coordinator.Log();
+  // A refused grant spends an attempt number, but not one per tick while the disk was full.
+  EXPECT_LE(QueryInt(db, "SELECT max(attempt) FROM attempts"), 30) << coordinator.Log();
   sleeper->Signal(SIGCONT);
 }
 

@@ -159,19 +159,31 @@ class Coordinator {
   void AckClosed(const std::string& routing_id, const std::string& job_id, int attempt,
                  bool finished);
   void OnFinished(Peer& peer, const farm::Finished& finished, TimeMs now);
-  // A lease lost, failure or hand-back the scheduler decided: persist it.
+  // A lease lost, failure or hand-back the scheduler decided: persist it. One the store refuses
+  // for a passing reason (a full disk) is kept in unpersisted_ends_ and written again later.
   void PersistEnd(const std::string& job_id, int attempt, scheduler::JobPhase phase,
                   store::AttemptOutcome outcome, const std::string& reason, TimeMs now);
+  // Writes the kept ends again; true when none is left. Until then nothing is granted: the store
+  // still calls those jobs running, so a grant would be refused and retried at every tick.
+  bool PersistUnpersistedEnds();
   void OnFailed(Peer& peer, const farm::Failed& failed, TimeMs now);
   void OnHandBack(Peer& peer, const farm::HandBack& hand_back, TimeMs now);
   void ExpireLeases(TimeMs now);
   void GrantAll();
-  void Grant(Peer& peer);
+  // False when the store refused a grant (the job went back to the queue): stop granting for now.
+  bool Grant(Peer& peer);
 
   struct PendingBatch {
     std::string routing_id;
     store::IterationBatch batch;
     std::vector<int> iterations;
+  };
+  struct UnpersistedEnd {
+    int attempt = 0;
+    scheduler::JobPhase phase = scheduler::JobPhase::kQueued;
+    store::AttemptOutcome outcome = store::AttemptOutcome::kLost;
+    std::string reason;
+    TimeMs at_ms = 0;
   };
   struct RateLimit {
     TimeMs logged_ms = 0;
@@ -195,8 +207,9 @@ class Coordinator {
   std::vector<PendingBatch> pending_;
   std::unordered_map<std::string, int> pending_by_peer_;  // routing id -> batches in pending_
   std::unordered_map<std::string, ExpectedResults> expected_by_job_;  // ExpectedResultsOf's cache
-  std::unordered_map<std::string, int> progress_;  // job id -> iteration reported
-  std::deque<std::pair<TimeMs, int>> ingested_;    // (commit time, iterations stored)
+  std::unordered_map<std::string, int> progress_;           // job id -> iteration reported
+  std::map<std::string, UnpersistedEnd> unpersisted_ends_;  // by job id
+  std::deque<std::pair<TimeMs, int>> ingested_;             // (commit time, iterations stored)
   std::map<std::string, int> iterations_per_job_;
   TimeMs started_ms_ = scheduler::SystemClock().NowMs();
   Outbox* outbox_ = nullptr;

@@ -161,10 +161,34 @@ void Coordinator::PersistEnd(const std::string& job_id, int attempt, scheduler::
   const Status s = phase == scheduler::JobPhase::kFailed
                        ? store_->Fail(job_id, attempt, outcome, reason, now)
                        : store_->Requeue(job_id, attempt, outcome, reason, now);
-  if (!s.ok()) {
-    Log()->error("persisting the end of job {} attempt {}: {}", job_id, attempt, s.ToString());
-  }
   progress_.erase(job_id);
+  if (s.ok()) return;
+  Log()->error("persisting the end of job {} attempt {}: {}", job_id, attempt, s.ToString());
+  // The scheduler has moved on (the job is queued or failed in memory) while the store still says
+  // the attempt runs. Only an I/O error passes (a full disk); a fenced or wrong-state answer
+  // means the store holds a later truth already.
+  if (s.code() == Status::Code::kIoError) {
+    unpersisted_ends_[job_id] = UnpersistedEnd{attempt, phase, outcome, reason, now};
+  }
+}
+
+bool Coordinator::PersistUnpersistedEnds() {
+  for (auto it = unpersisted_ends_.begin(); it != unpersisted_ends_.end();) {
+    const UnpersistedEnd& end = it->second;
+    const Status s =
+        end.phase == scheduler::JobPhase::kFailed
+            ? store_->Fail(it->first, end.attempt, end.outcome, end.reason, end.at_ms)
+            : store_->Requeue(it->first, end.attempt, end.outcome, end.reason, end.at_ms);
+    if (!s.ok() && s.code() == Status::Code::kIoError) return false;  // still full: later
+    if (s.ok()) {
+      Log()->info("job {} attempt {}: its end is stored now", it->first, end.attempt);
+    } else {
+      Log()->warn("job {} attempt {}: its end is not stored ({})", it->first, end.attempt,
+                  s.ToString());
+    }
+    it = unpersisted_ends_.erase(it);
+  }
+  return true;
 }
 
 void Coordinator::OnFailed(Peer& peer, const farm::Failed& failed, TimeMs now) {
@@ -218,24 +242,32 @@ void Coordinator::ExpireLeases(TimeMs now) {
 
 void Coordinator::GrantAll() {
   if (scheduler_.queued_count() == 0) return;
+  if (!unpersisted_ends_.empty() && !PersistUnpersistedEnds()) return;
   std::vector<std::string> ids;
   for (const auto& [id, peer] : peers_) ids.push_back(id);
   for (const std::string& id : ids) {
-    if (Peer* peer = FindPeer(id)) Grant(*peer);
+    if (Peer* peer = FindPeer(id); peer != nullptr && !Grant(*peer)) return;
     if (scheduler_.queued_count() == 0) return;
   }
 }
 
-void Coordinator::Grant(Peer& peer) {
-  if (peer.draining || peer.silent_since_lease_loss) return;
+bool Coordinator::Grant(Peer& peer) {
+  if (peer.draining || peer.silent_since_lease_loss) return true;
   const int free = peer.slots - static_cast<int>(scheduler_.RunningOn(peer.name).size());
-  if (free <= 0) return;
+  if (free <= 0) return true;
   const TimeMs now = clock_.NowMs();
+  bool refused = false;
   for (const scheduler::Grant& grant : scheduler_.Lease(peer.name, free)) {
-    if (const Status s =
-            store_->Grant(grant.job_id, grant.attempt, grant.worker, grant.lease_deadline_ms, now);
-        !s.ok()) {
-      Log()->error("granting job {} attempt {}: {}", grant.job_id, grant.attempt, s.ToString());
+    // After one refusal the rest of this batch goes back unasked: the next tick tries again,
+    // instead of every tick spending an attempt number per queued job against a full disk.
+    const Status s = refused ? Status::Error(Status::Code::kIoError, "an earlier grant was refused")
+                             : store_->Grant(grant.job_id, grant.attempt, grant.worker,
+                                             grant.lease_deadline_ms, now);
+    if (!s.ok()) {
+      if (!refused) {
+        Log()->error("granting job {} attempt {}: {}", grant.job_id, grant.attempt, s.ToString());
+      }
+      refused = true;
       scheduler_.HandBack(grant.job_id, grant.attempt, "store refused the grant");
       continue;
     }
@@ -263,8 +295,9 @@ void Coordinator::Grant(Peer& peer) {
     Log()->info("job {} ({} seed {}) attempt {} -> {}", grant.job_id, detail.experiment,
                 detail.seed, grant.attempt, peer.name);
     progress_[grant.job_id] = 0;
-    if (!Send(peer.routing_id, std::move(e))) return;  // the lease will expire and requeue it
+    if (!Send(peer.routing_id, std::move(e))) return true;  // the lease expires and requeues it
   }
+  return !refused;
 }
 
 }  // namespace gps::server::internal
