@@ -8,3 +8,19 @@ if(GPS_BUILD_BENCHMARKS)
   add_executable(policy_bench policy_bench.cc)
   target_link_libraries(policy_bench PRIVATE gps::policy gps::warnings)
 endif()
+
+# Compute levels: the levels' kernels against the baseline, determinism per level, the refusal of
+# a level the CPU lacks; and the symbol check of the per-level objects (check_level_symbols.sh)
+# with a control object it must reject.
+gps_add_test(policy_compute_level_test SOURCES compute_level_test.cc LIBS gps::policy)
+add_library(gps_policy_odr_control OBJECT odr_control.cc)
+target_link_libraries(gps_policy_odr_control PRIVATE Eigen3::Eigen)
+get_property(GPS_POLICY_LEVELS GLOBAL PROPERTY GPS_POLICY_LEVELS)
+set(level_args)
+foreach(level IN LISTS GPS_POLICY_LEVELS)
+  list(APPEND level_args "${level}=$<TARGET_OBJECTS:gps_policy_kernels_${level}>")
+endforeach()
+add_test(NAME policy_level_symbols
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_level_symbols.sh ${CMAKE_NM} ${level_args}
+                 --expect-violation "baseline=$<TARGET_OBJECTS:gps_policy_odr_control>")
+set_tests_properties(policy_level_symbols PROPERTIES LABELS unit)

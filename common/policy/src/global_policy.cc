@@ -139,6 +139,9 @@ bool GlobalPolicyOptions::IsValid(std::string* why) const {
   if (!(constant_variance > 0.0)) return Fail(why, "constant_variance must be > 0");
   if (freeze_covariance_at < 1) return Fail(why, "freeze_covariance_at must be >= 1");
   if (evaluation_chunk < 1) return Fail(why, "evaluation_chunk must be >= 1");
+  if (Status level = CheckComputeLevel(compute_level); !level.ok()) {
+    return Fail(why, level.message());
+  }
   return true;
 }
 
@@ -194,6 +197,9 @@ GlobalPolicy::GlobalPolicy(int dX, int dU, const GlobalPolicyOptions& options,
   if (!options_.IsValid(&why)) throw std::invalid_argument("GlobalPolicyOptions: " + why);
   network_ = Mlp(LayerSizes(dX, dU, options_.hidden_sizes));
   network_.Initialize(options_.init, init_stream);
+  if (Status level = network_.SetComputeLevel(options_.compute_level); !level.ok()) {
+    throw std::invalid_argument("GlobalPolicyOptions: " + level.message());
+  }
   scale_ = Eigen::VectorXd::Ones(dX);
   bias_ = Eigen::VectorXd::Zero(dX);
   covariance_ = Eigen::MatrixXd::Zero(dU, dU);
@@ -321,22 +327,7 @@ void GlobalPolicy::AdamStep() {
   const double t = static_cast<double>(adam_steps_);
   const double step =
       options_.learning_rate * std::sqrt(1.0 - std::pow(b2, t)) / (1.0 - std::pow(b1, t));
-  // In L1-sized chunks: Eigen's array ops vectorise sqrt and the division (a plain loop calling
-  // std::sqrt does not, because of errno), and the chunking keeps m, v, g and θ in cache between
-  // the three statements instead of streaming the 23k-element vectors three times.
-  constexpr Eigen::Index kChunk = 512;
-  const double epsilon = options_.adam_epsilon;
-  Eigen::VectorXd& theta = network_.mutable_parameters();
-  const Eigen::Index n = theta.size();
-  for (Eigen::Index start = 0; start < n; start += kChunk) {
-    const Eigen::Index len = std::min(kChunk, n - start);
-    auto m = adam_m_.segment(start, len).array();
-    auto v = adam_v_.segment(start, len).array();
-    const auto g = gradient_.segment(start, len).array();
-    m = b1 * m + (1.0 - b1) * g;
-    v = b2 * v + (1.0 - b2) * g.square();
-    theta.segment(start, len).array() -= step * m / (v.sqrt() + epsilon);
-  }
+  network_.AdamUpdate(gradient_, b1, b2, step, options_.adam_epsilon, adam_m_, adam_v_);
 }
 
 SStepSummary GlobalPolicy::Fit(const PolicyTrainingSet& data, RandomStream& shuffle_stream,

@@ -2,38 +2,97 @@
 
 #include <algorithm>
 #include <cmath>
+#include <new>
 #include <utility>
 
 #include "gps/base/check.h"
+#include "mlp_kernels.h"
 
 namespace gps::policy {
 namespace {
 
-using ConstMatrixMap = Eigen::Map<const Eigen::MatrixXd>;
 using MatrixMap = Eigen::Map<Eigen::MatrixXd>;
-using ConstVectorMap = Eigen::Map<const Eigen::VectorXd>;
 using VectorMap = Eigen::Map<Eigen::VectorXd>;
 
-// dst = lhs · rhs (noalias) without heap allocation. Eigen's blocked GEMM packs an (mc × kc) panel
-// of lhs and a (kc × nc) panel of rhs, with mc ≤ m, kc ≤ k, nc ≤ n; panels above
-// EIGEN_STACK_ALLOCATION_LIMIT bytes go to the heap (e.g. 100 × 200 doubles = 160 KB). Tiling the
-// product so that m_tile·k and k·n_tile stay at or below half that limit keeps both panels on the
-// stack on every machine, whatever cache sizes Eigen's blocking heuristic sees.
-template <typename Dst, typename Lhs, typename Rhs>
-void ProductWithoutHeap(Dst&& dst, const Lhs& lhs, const Rhs& rhs) {
-  constexpr Eigen::Index kMaxPanel = EIGEN_STACK_ALLOCATION_LIMIT / sizeof(double) / 2;
-  const Eigen::Index m = lhs.rows(), k = lhs.cols(), n = rhs.cols();
-  const Eigen::Index tile = std::max<Eigen::Index>(1, kMaxPanel / std::max<Eigen::Index>(k, 1));
-  for (Eigen::Index j = 0; j < n; j += tile) {
-    const Eigen::Index cols = std::min(tile, n - j);
-    for (Eigen::Index i = 0; i < m; i += tile) {
-      const Eigen::Index rows = std::min(tile, m - i);
-      dst.block(i, j, rows, cols).noalias() = lhs.middleRows(i, rows) * rhs.middleCols(j, cols);
-    }
+// One level's kernels (mlp_kernels.h).
+struct LevelKernels {
+  void (*prepare)();
+  void (*forward)(const kernels::Network&, const double*, long, const kernels::Batch&);
+  void (*backward)(const kernels::Network&, const double*, long, const kernels::Batch&, double*);
+  void (*input_gradient)(const kernels::Network&, const kernels::Batch&, double*, long);
+  void (*adam_update)(long, double, double, double, double, const double*, double*, double*,
+                      double*);
+};
+
+#define GPS_LEVEL_KERNELS(level)                                                      \
+  LevelKernels {                                                                      \
+    &kernels::level::Prepare, &kernels::level::Forward, &kernels::level::Backward,    \
+        &kernels::level::InputGradient, &kernels::level::AdamUpdate                    \
+  }
+
+const LevelKernels& KernelsFor(ComputeLevel level) {
+  static const LevelKernels baseline = GPS_LEVEL_KERNELS(baseline);
+#if defined(GPS_POLICY_X86_LEVELS)
+  static const LevelKernels v3 = GPS_LEVEL_KERNELS(x86_64_v3);
+  static const LevelKernels v4 = GPS_LEVEL_KERNELS(x86_64_v4);
+  if (level == ComputeLevel::kX86_64_v3) return v3;
+  if (level == ComputeLevel::kX86_64_v4) return v4;
+#endif
+  // SetComputeLevel admits no other level on this build.
+  GPS_DEMAND(level == ComputeLevel::kBaseline);
+  return baseline;
+}
+#undef GPS_LEVEL_KERNELS
+
+constexpr std::size_t kAlignment = 64;
+constexpr std::size_t kAlignedDoubles = kAlignment / sizeof(double);
+
+std::size_t RoundUp(std::size_t n) { return (n + kAlignedDoubles - 1) / kAlignedDoubles * kAlignedDoubles; }
+
+}  // namespace
+
+void MlpWorkspace::AlignedFree::operator()(double* p) const {
+  ::operator delete[](p, std::align_val_t{kAlignment});
+}
+
+void MlpWorkspace::Allocate() {
+  const int L = static_cast<int>(rows_.size()) - 1;
+  storage_size_ = 0;
+  for (int l = 0; l <= L; ++l) storage_size_ += RoundUp(std::size_t(rows_[l]) * max_batch_);
+  for (int l = 1; l <= L; ++l) storage_size_ += RoundUp(std::size_t(rows_[l]) * max_batch_);
+  storage_.reset(static_cast<double*>(
+      ::operator new[](storage_size_ * sizeof(double), std::align_val_t{kAlignment})));
+  std::fill(storage_.get(), storage_.get() + storage_size_, 0.0);
+  activations_.clear();
+  deltas_.clear();
+  double* next = storage_.get();
+  for (int l = 0; l <= L; ++l) {
+    activations_.push_back(next);
+    next += RoundUp(std::size_t(rows_[l]) * max_batch_);
+  }
+  for (int l = 1; l <= L; ++l) {
+    deltas_.push_back(next);
+    next += RoundUp(std::size_t(rows_[l]) * max_batch_);
   }
 }
 
-}  // namespace
+MlpWorkspace::MlpWorkspace(const MlpWorkspace& other) { *this = other; }
+
+MlpWorkspace& MlpWorkspace::operator=(const MlpWorkspace& other) {
+  if (this == &other) return *this;
+  max_batch_ = other.max_batch_;
+  batch_ = other.batch_;
+  rows_ = other.rows_;
+  storage_.reset();
+  storage_size_ = 0;
+  activations_.clear();
+  deltas_.clear();
+  if (other.storage_ != nullptr) {
+    Allocate();
+    std::copy(other.storage_.get(), other.storage_.get() + storage_size_, storage_.get());
+  }
+  return *this;
+}
 
 Mlp::Mlp(std::vector<int> layer_sizes) : layer_sizes_(std::move(layer_sizes)) {
   GPS_DEMAND(layer_sizes_.size() >= 2);
@@ -63,34 +122,37 @@ MlpWorkspace Mlp::MakeWorkspace(int max_batch) const {
   GPS_DEMAND(max_batch >= 1);
   MlpWorkspace ws;
   ws.max_batch_ = max_batch;
-  for (int size : layer_sizes_) ws.activations_.push_back(Eigen::MatrixXd::Zero(size, max_batch));
-  for (int l = 0; l < num_layers(); ++l) {
-    ws.deltas_.push_back(Eigen::MatrixXd::Zero(layer_sizes_[l + 1], max_batch));
-  }
+  ws.rows_ = layer_sizes_;
+  ws.Allocate();
   return ws;
 }
+
+Status Mlp::SetComputeLevel(ComputeLevel level) {
+  if (Status status = CheckComputeLevel(level); !status.ok()) return status;
+  KernelsFor(level).prepare();
+  level_ = level;
+  return Status::Ok();
+}
+
+namespace {
+
+kernels::Network NetworkView(const std::vector<int>& sizes, const std::vector<int>& offsets,
+                             const Eigen::VectorXd& theta) {
+  return kernels::Network{sizes.data(), offsets.data(), static_cast<int>(sizes.size()) - 1,
+                          theta.data()};
+}
+
+}  // namespace
 
 void Mlp::Forward(const Eigen::Ref<const Eigen::MatrixXd>& inputs, MlpWorkspace& ws) const {
   const int batch = static_cast<int>(inputs.cols());
   GPS_DEMAND(inputs.rows() == input_size());
   GPS_DEMAND(batch >= 1 && batch <= ws.max_batch_);
-  GPS_DEMAND(static_cast<int>(ws.activations_.size()) == num_layers() + 1);
+  GPS_DEMAND(ws.rows_ == layer_sizes_);
   ws.batch_ = batch;
-  ws.activations_[0].leftCols(batch) = inputs;
-  for (int l = 0; l < num_layers(); ++l) {
-    const int rows = layer_sizes_[l + 1], cols = layer_sizes_[l];
-    const ConstMatrixMap W(parameters_.data() + weight_offset(l), rows, cols);
-    const ConstVectorMap b(parameters_.data() + bias_offset(l), rows);
-    auto Z = ws.activations_[l + 1].leftCols(batch);
-    ProductWithoutHeap(Z, W, ws.activations_[l].leftCols(batch));
-    Z.colwise() += b;
-    if (l + 1 < num_layers()) {
-      // ELU(z) = z for z > 0, e^z − 1 otherwise, branch-free. exp (vectorised by Eigen) rather
-      // than expm1 (scalar libm, ~40% of a training step): the absolute error of e^z − 1 near
-      // z = 0 is ~1 ulp of 1, which is all that matters in a sum with other O(1) terms.
-      Z.array() = Z.array().max(0.0) + (Z.array().min(0.0).exp() - 1.0);
-    }
-  }
+  const kernels::Batch view{ws.activations_.data(), ws.deltas_.data(), batch};
+  KernelsFor(level_).forward(NetworkView(layer_sizes_, offsets_, parameters_), inputs.data(),
+                             static_cast<long>(inputs.outerStride()), view);
 }
 
 void Mlp::BackwardImpl(const Eigen::Ref<const Eigen::MatrixXd>& output_gradient, MlpWorkspace& ws,
@@ -98,23 +160,21 @@ void Mlp::BackwardImpl(const Eigen::Ref<const Eigen::MatrixXd>& output_gradient,
   const int batch = ws.batch_;
   GPS_DEMAND(output_gradient.rows() == output_size() && output_gradient.cols() == batch);
   GPS_DEMAND(gradient.size() == num_parameters());
-  ws.deltas_.back().leftCols(batch) = output_gradient;
-  for (int l = num_layers() - 1; l >= 0; --l) {
-    const int rows = layer_sizes_[l + 1], cols = layer_sizes_[l];
-    const auto delta = ws.deltas_[l].leftCols(batch);
-    const auto input = ws.activations_[l].leftCols(batch);
-    MatrixMap dW(gradient.data() + weight_offset(l), rows, cols);
-    VectorMap db(gradient.data() + bias_offset(l), rows);
-    ProductWithoutHeap(dW, delta, input.transpose());
-    db.noalias() = delta.rowwise().sum();
-    if (l > 0) {
-      const ConstMatrixMap W(parameters_.data() + weight_offset(l), rows, cols);
-      auto previous = ws.deltas_[l - 1].leftCols(batch);
-      ProductWithoutHeap(previous, W.transpose(), delta);
-      // ELU'(z) = 1 for z > 0 and e^z = ELU(z) + 1 otherwise, i.e. 1 + min(ELU(z), 0).
-      previous.array() *= input.array().min(0.0) + 1.0;
-    }
-  }
+  GPS_DEMAND(ws.rows_ == layer_sizes_);
+  const kernels::Batch view{ws.activations_.data(), ws.deltas_.data(), batch};
+  KernelsFor(level_).backward(NetworkView(layer_sizes_, offsets_, parameters_),
+                              output_gradient.data(),
+                              static_cast<long>(output_gradient.outerStride()), view,
+                              gradient.data());
+}
+
+void Mlp::AdamUpdate(const Eigen::Ref<const Eigen::VectorXd>& gradient, double beta1, double beta2,
+                     double step, double epsilon, Eigen::Ref<Eigen::VectorXd> m,
+                     Eigen::Ref<Eigen::VectorXd> v) {
+  GPS_DEMAND(gradient.size() == num_parameters() && m.size() == num_parameters() &&
+             v.size() == num_parameters());
+  KernelsFor(level_).adam_update(num_parameters(), beta1, beta2, step, epsilon, gradient.data(),
+                                 m.data(), v.data(), parameters_.data());
 }
 
 void Mlp::Backward(const Eigen::Ref<const Eigen::MatrixXd>& output_gradient, MlpWorkspace& ws,
@@ -127,8 +187,10 @@ void Mlp::Backward(const Eigen::Ref<const Eigen::MatrixXd>& output_gradient, Mlp
                    Eigen::Ref<Eigen::MatrixXd> input_gradient) const {
   BackwardImpl(output_gradient, ws, gradient);
   GPS_DEMAND(input_gradient.rows() == input_size() && input_gradient.cols() == ws.batch_);
-  const ConstMatrixMap W0(parameters_.data(), layer_sizes_[1], layer_sizes_[0]);
-  ProductWithoutHeap(input_gradient, W0.transpose(), ws.deltas_[0].leftCols(ws.batch_));
+  const kernels::Batch view{ws.activations_.data(), ws.deltas_.data(), ws.batch_};
+  KernelsFor(level_).input_gradient(NetworkView(layer_sizes_, offsets_, parameters_), view,
+                                    input_gradient.data(),
+                                    static_cast<long>(input_gradient.outerStride()));
 }
 
 }  // namespace gps::policy

@@ -24,6 +24,7 @@
 #include <Eigen/Core>
 
 #include "gps/base/random.h"
+#include "gps/policy/compute_level.h"
 #include "gps/policy/mlp.h"
 
 namespace gps::policy {
@@ -83,8 +84,12 @@ struct GlobalPolicyOptions {
   double initial_variance =
       0.1;  ///< Σ_π = initial_variance · I before the first Fit() (not kConstant)
   int evaluation_chunk = 400;  ///< columns per forward pass when evaluating many states
+  /// Instruction-set level of the network's kernels (gps/policy/compute_level.h). The results
+  /// depend on it; kBaseline gives the bits of the code before levels existed.
+  ComputeLevel compute_level = ComputeLevel::kBaseline;
 
-  /// True if every field is in range; otherwise false and, if `why` is non-null, a reason.
+  /// True if every field is in range and this CPU can run compute_level; otherwise false and, if
+  /// `why` is non-null, a reason.
   bool IsValid(std::string* why) const;
 };
 

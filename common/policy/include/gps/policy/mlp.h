@@ -11,11 +11,15 @@
 // Parameter layout in θ, layer by layer (l = 0 .. num_layers−1):
 //   W_l  (size_l+1 × size_l, column-major)  then  b_l  (size_l+1).
 
+#include <cstddef>
+#include <memory>
 #include <vector>
 
 #include <Eigen/Core>
 
 #include "gps/base/random.h"
+#include "gps/base/status.h"
+#include "gps/policy/compute_level.h"
 
 namespace gps::policy {
 
@@ -66,6 +70,12 @@ class Mlp {
   /// Scratch memory for batches of up to `max_batch` columns.
   MlpWorkspace MakeWorkspace(int max_batch) const;
 
+  /// The instruction-set level Forward, Backward and AdamUpdate run at (kBaseline until set).
+  ComputeLevel compute_level() const { return level_; }
+  /// Selects the level; an error (level unchanged) if CheckComputeLevel(level) fails, so a CPU
+  /// lacking the level never runs its code.
+  Status SetComputeLevel(ComputeLevel level);
+
   /// Forward pass for a batch of inputs (input_size × B, B ≤ workspace max_batch). The result is
   /// `ws.output()` (output_size × B); the activations stay in `ws` for Backward(). No allocation.
   void Forward(const Eigen::Ref<const Eigen::MatrixXd>& inputs, MlpWorkspace& ws) const;
@@ -81,34 +91,59 @@ class Mlp {
                 Eigen::Ref<Eigen::VectorXd> gradient,
                 Eigen::Ref<Eigen::MatrixXd> input_gradient) const;
 
+  /// One Adam step on θ at this network's level (Kingma & Ba 2015, TF's form):
+  ///   m ← β₁m + (1−β₁)g,  v ← β₂v + (1−β₂)g²,  θ ← θ − step · m / (√v + ε),
+  /// with `step` the bias-corrected rate α_t. gradient, m, v: size num_parameters(). No allocation.
+  void AdamUpdate(const Eigen::Ref<const Eigen::VectorXd>& gradient, double beta1, double beta2,
+                  double step, double epsilon, Eigen::Ref<Eigen::VectorXd> m,
+                  Eigen::Ref<Eigen::VectorXd> v);
+
  private:
   void BackwardImpl(const Eigen::Ref<const Eigen::MatrixXd>& output_gradient, MlpWorkspace& ws,
                     Eigen::Ref<Eigen::VectorXd> gradient) const;
 
+  ComputeLevel level_ = ComputeLevel::kBaseline;
   std::vector<int> layer_sizes_;
   std::vector<int> offsets_;  // offset of W_l in θ
   Eigen::VectorXd parameters_;
 };
 
-/// Per-batch buffers for Mlp::Forward/Backward, sized once for `max_batch` columns.
+/// Per-batch buffers for Mlp::Forward/Backward, sized once for `max_batch` columns. Every buffer
+/// starts on a 64-byte boundary, so that vectorised loops over them split into the same scalar and
+/// vector parts wherever the workspace lies (src/mlp_kernels_impl.h).
 class MlpWorkspace {
  public:
+  MlpWorkspace() = default;
+  MlpWorkspace(const MlpWorkspace& other);
+  MlpWorkspace& operator=(const MlpWorkspace& other);
+  MlpWorkspace(MlpWorkspace&&) noexcept = default;
+  MlpWorkspace& operator=(MlpWorkspace&&) noexcept = default;
+
   int max_batch() const { return max_batch_; }
   /// Columns of the last Forward().
   int batch() const { return batch_; }
   /// Network output of the last Forward() (output_size × batch()).
-  Eigen::Block<const Eigen::MatrixXd, Eigen::Dynamic, Eigen::Dynamic, true> output() const {
-    return activations_.back().leftCols(batch_);
+  Eigen::Map<const Eigen::MatrixXd> output() const {
+    return Eigen::Map<const Eigen::MatrixXd>(activations_.back(), rows_.back(), batch_);
   }
 
  private:
   friend class Mlp;
+  struct AlignedFree {
+    void operator()(double* p) const;
+  };
+  // Allocates storage for buffers of rows_[i] × max_batch_ and points activations_ / deltas_ at it.
+  void Allocate();
+
   int max_batch_ = 0;
   int batch_ = 0;
-  // activations_[0] = a copy of the inputs, activations_[l+1] = ELU(Z_l) for hidden layers and
-  // Z_{L−1} for the output; deltas_[l] = dLoss/dZ_l. Each is (rows × max_batch).
-  std::vector<Eigen::MatrixXd> activations_;
-  std::vector<Eigen::MatrixXd> deltas_;
+  // activations_[l] (rows_[l] × max_batch) = a copy of the inputs for l = 0, ELU(Z_{l−1}) for
+  // hidden layers and Z_{L−1} for the output; deltas_[l] (rows_[l + 1] × max_batch) = dLoss/dZ_l.
+  std::vector<int> rows_;  // layer sizes
+  std::unique_ptr<double[], AlignedFree> storage_;
+  std::size_t storage_size_ = 0;
+  std::vector<double*> activations_;
+  std::vector<double*> deltas_;
 };
 
 }  // namespace gps::policy
