@@ -27,3 +27,20 @@ target_compile_definitions(dashboard_bench PRIVATE GPS_SOURCE_DIR="${CMAKE_SOURC
 # farm_bench runs the real `gpsfarm` binary as its coordinator (default path compiled in).
 target_compile_definitions(farm_bench PRIVATE GPS_GPSFARM_BINARY="$<TARGET_FILE:gpsfarm>")
 add_dependencies(farm_bench gpsfarm)
+
+# roofline_bench: the hot kernels against one core's peak per x86-64 level. The peak loop
+# (roofline_peak.cc) is compiled once per level, each object with its own -march and namespace;
+# on other architectures the bench runs without peaks.
+gps_add_bench(roofline_bench LIBS gps::policy gps::dynamics gps::traj)
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$")
+  foreach(level IN ITEMS sse2 x86_64_v3 x86_64_v4)
+    add_library(roofline_peak_${level} OBJECT roofline_peak.cc)
+    target_compile_definitions(roofline_peak_${level} PRIVATE GPS_PEAK_LEVEL=${level})
+    if(NOT level STREQUAL "sse2")
+      string(REPLACE "_" "-" march "${level}")
+      target_compile_options(roofline_peak_${level} PRIVATE -march=${march})
+    endif()
+    target_sources(roofline_bench PRIVATE $<TARGET_OBJECTS:roofline_peak_${level}>)
+  endforeach()
+  target_compile_definitions(roofline_bench PRIVATE GPS_BENCH_X86_PEAKS=1)
+endif()

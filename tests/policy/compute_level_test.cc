@@ -19,7 +19,8 @@ namespace {
 constexpr ComputeLevel kLevels[] = {ComputeLevel::kBaseline, ComputeLevel::kX86_64_v3,
                                     ComputeLevel::kX86_64_v4};
 
-bool SameBits(const Eigen::Ref<const Eigen::MatrixXd>& a, const Eigen::Ref<const Eigen::MatrixXd>& b) {
+bool SameBits(const Eigen::Ref<const Eigen::MatrixXd>& a,
+              const Eigen::Ref<const Eigen::MatrixXd>& b) {
   if (a.rows() != b.rows() || a.cols() != b.cols()) return false;
   for (Eigen::Index j = 0; j < a.cols(); ++j) {
     for (Eigen::Index i = 0; i < a.rows(); ++i) {

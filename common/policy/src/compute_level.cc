@@ -6,12 +6,9 @@ namespace gps::policy {
 
 const char* ComputeLevelName(ComputeLevel level) {
   switch (level) {
-    case ComputeLevel::kBaseline:
-      return "baseline";
-    case ComputeLevel::kX86_64_v3:
-      return "x86-64-v3";
-    case ComputeLevel::kX86_64_v4:
-      return "x86-64-v4";
+    case ComputeLevel::kBaseline: return "baseline";
+    case ComputeLevel::kX86_64_v3: return "x86-64-v3";
+    case ComputeLevel::kX86_64_v4: return "x86-64-v4";
   }
   return "unknown";
 }

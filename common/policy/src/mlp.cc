@@ -24,10 +24,10 @@ struct LevelKernels {
                       double*);
 };
 
-#define GPS_LEVEL_KERNELS(level)                                                      \
-  LevelKernels {                                                                      \
-    &kernels::level::Prepare, &kernels::level::Forward, &kernels::level::Backward,    \
-        &kernels::level::InputGradient, &kernels::level::AdamUpdate                    \
+#define GPS_LEVEL_KERNELS(level)                                                   \
+  LevelKernels {                                                                   \
+    &kernels::level::Prepare, &kernels::level::Forward, &kernels::level::Backward, \
+        &kernels::level::InputGradient, &kernels::level::AdamUpdate                \
   }
 
 const LevelKernels& KernelsFor(ComputeLevel level) {
@@ -47,7 +47,9 @@ const LevelKernels& KernelsFor(ComputeLevel level) {
 constexpr std::size_t kAlignment = 64;
 constexpr std::size_t kAlignedDoubles = kAlignment / sizeof(double);
 
-std::size_t RoundUp(std::size_t n) { return (n + kAlignedDoubles - 1) / kAlignedDoubles * kAlignedDoubles; }
+std::size_t RoundUp(std::size_t n) {
+  return (n + kAlignedDoubles - 1) / kAlignedDoubles * kAlignedDoubles;
+}
 
 }  // namespace
 
@@ -162,10 +164,9 @@ void Mlp::BackwardImpl(const Eigen::Ref<const Eigen::MatrixXd>& output_gradient,
   GPS_DEMAND(gradient.size() == num_parameters());
   GPS_DEMAND(ws.rows_ == layer_sizes_);
   const kernels::Batch view{ws.activations_.data(), ws.deltas_.data(), batch};
-  KernelsFor(level_).backward(NetworkView(layer_sizes_, offsets_, parameters_),
-                              output_gradient.data(),
-                              static_cast<long>(output_gradient.outerStride()), view,
-                              gradient.data());
+  KernelsFor(level_).backward(
+      NetworkView(layer_sizes_, offsets_, parameters_), output_gradient.data(),
+      static_cast<long>(output_gradient.outerStride()), view, gradient.data());
 }
 
 void Mlp::AdamUpdate(const Eigen::Ref<const Eigen::VectorXd>& gradient, double beta1, double beta2,

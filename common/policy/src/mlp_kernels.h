@@ -39,12 +39,12 @@ struct Batch {
 //   Backward         deltas[L−1] = output_gradient, then dL/dθ into gradient (every entry written)
 //   InputGradient    dL/dinputs = W_0ᵀ deltas[0] into out (stride)
 //   AdamUpdate       m ← β₁m + (1−β₁)g, v ← β₂v + (1−β₂)g², θ ← θ − step·m/(√v + ε), n entries
-#define GPS_POLICY_DECLARE_LEVEL_KERNELS(level)                                                   \
+#define GPS_POLICY_DECLARE_LEVEL_KERNELS(level)                                                  \
   namespace gps::policy::kernels::level {                                                        \
-  void Prepare();                                                                                 \
+  void Prepare();                                                                                \
   void Forward(const Network& net, const double* inputs, long input_stride, const Batch& batch); \
   void Backward(const Network& net, const double* output_gradient, long gradient_stride,         \
-                const Batch& batch, double* gradient);                                            \
+                const Batch& batch, double* gradient);                                           \
   void InputGradient(const Network& net, const Batch& batch, double* out, long out_stride);      \
   void AdamUpdate(long n, double beta1, double beta2, double step, double epsilon,               \
                   const double* gradient, double* m, double* v, double* theta);                  \

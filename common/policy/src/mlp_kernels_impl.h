@@ -104,8 +104,8 @@ void Forward(const Network& net, const double* inputs, long input_stride, const 
 void Backward(const Network& net, const double* output_gradient, long gradient_stride,
               const Batch& batch, double* gradient) {
   const int b = batch.batch, L = net.num_layers;
-  MatrixMap(batch.deltas[L - 1], Rows(net, L - 1), b) = StridedConstMap(
-      output_gradient, Rows(net, L - 1), b, Eigen::OuterStride<>(gradient_stride));
+  MatrixMap(batch.deltas[L - 1], Rows(net, L - 1), b) =
+      StridedConstMap(output_gradient, Rows(net, L - 1), b, Eigen::OuterStride<>(gradient_stride));
   for (int l = L - 1; l >= 0; --l) {
     const int rows = Rows(net, l), cols = Cols(net, l);
     const MatrixMap delta(batch.deltas[l], rows, b);
@@ -133,7 +133,8 @@ void Backward(const Network& net, const double* output_gradient, long gradient_s
 void InputGradient(const Network& net, const Batch& batch, double* out, long out_stride) {
   const ConstMatrixMap W0(net.theta, Rows(net, 0), Cols(net, 0));
   StridedMap result(out, Cols(net, 0), batch.batch, Eigen::OuterStride<>(out_stride));
-  ProductWithoutHeap(result, W0.transpose(), ConstMatrixMap(batch.deltas[0], Rows(net, 0), batch.batch));
+  ProductWithoutHeap(result, W0.transpose(),
+                     ConstMatrixMap(batch.deltas[0], Rows(net, 0), batch.batch));
 }
 
 void AdamUpdate(long n, double beta1, double beta2, double step, double epsilon,
