@@ -14,6 +14,7 @@
 // usage: roofline_bench [--repeats R] (default 7)
 
 #include <algorithm>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -343,6 +344,34 @@ void BaselineRows(int repeats, std::vector<Row>* rows) {
        })});
 }
 
+// Determinism across processes and machines: θ after one S-step of a fresh policy, per level, as a
+// 64-bit FNV-1a hash of its bytes. Two runs (or two machines) must print the same hashes.
+void PrintChecksums() {
+  std::printf("\nθ after one S-step from a fresh policy (FNV-1a of the bytes):\n");
+  for (ComputeLevel level :
+       {ComputeLevel::kBaseline, ComputeLevel::kX86_64_v3, ComputeLevel::kX86_64_v4}) {
+    if (!gps::policy::CheckComputeLevel(level).ok()) continue;
+    RandomStream fill(6, "roofline/checksum-data");
+    gps::policy::PolicyTrainingSet data(13, 4, 1600);
+    fill.FillNormal(data.states);
+    fill.FillNormal(data.target_means);
+    for (int i = 0; i < data.rows(); ++i) data.precision(i) = Eigen::MatrixXd::Identity(4, 4);
+    gps::policy::GlobalPolicyOptions options;
+    options.compute_level = level;
+    RandomStream init(6, "roofline/checksum-init"), shuffle(6, "roofline/checksum-shuffle");
+    gps::policy::GlobalPolicy policy(13, 4, options, init);
+    policy.Fit(data, shuffle);
+    const Eigen::VectorXd& theta = policy.network().parameters();
+    std::uint64_t hash = 1469598103934665603ull;
+    const auto* bytes = reinterpret_cast<const unsigned char*>(theta.data());
+    for (std::size_t i = 0; i < sizeof(double) * static_cast<std::size_t>(theta.size()); ++i) {
+      hash = (hash ^ bytes[i]) * 1099511628211ull;
+    }
+    std::printf("  %-10s %016llx\n", gps::policy::ComputeLevelName(level),
+                static_cast<unsigned long long>(hash));
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -380,6 +409,7 @@ int main(int argc, char** argv) {
   }
   BaselineRows(repeats, &rows);
   Print(rows, peaks);
+  PrintChecksums();
   std::printf("\nload average after: %s\n", LoadAverage().c_str());
   return 0;
 }

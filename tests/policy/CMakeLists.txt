@@ -20,7 +20,14 @@ set(level_args)
 foreach(level IN LISTS GPS_POLICY_LEVELS)
   list(APPEND level_args "${level}=$<TARGET_OBJECTS:gps_policy_kernels_${level}>")
 endforeach()
+set(linked_args)
+if("x86_64_v3" IN_LIST GPS_POLICY_LEVELS)
+  # The linked test binary: only the levels' code may use AVX registers.
+  set(linked_args --linked ${CMAKE_OBJDUMP} $<TARGET_FILE:policy_compute_level_test> x86_64_v3
+                  x86_64_v4)
+endif()
 add_test(NAME policy_level_symbols
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_level_symbols.sh ${CMAKE_NM} ${level_args}
-                 --expect-violation "baseline=$<TARGET_OBJECTS:gps_policy_odr_control>")
+                 --expect-violation "baseline=$<TARGET_OBJECTS:gps_policy_odr_control>"
+                 ${linked_args})
 set_tests_properties(policy_level_symbols PROPERTIES LABELS unit)

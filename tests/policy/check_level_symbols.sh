@@ -6,9 +6,15 @@
 # rest of the program's. The one exception is DW.ref.__gxx_personality_v0, a data word (the address
 # of the C++ runtime's exception personality routine), the same in every object and never code.
 #
+# With --linked OBJDUMP BINARY TAG... (x86-64 only) it also checks the result of the link: every
+# function of BINARY whose code uses a 256- or 512-bit register (%ymm, %zmm: AVX and later) must
+# carry one of the TAGs, i.e. belong to a level above the baseline.
+#
 # usage: check_level_symbols.sh NM TAG=OBJECT... [--expect-violation TAG=OBJECT]
-# Exit 0 if every TAG=OBJECT passes and every --expect-violation object fails (the control object,
-# which proves that the check can fail); 1 otherwise, listing the offending symbols.
+#                               [--linked OBJDUMP BINARY TAG...]
+# Exit 0 if every TAG=OBJECT passes, every --expect-violation object fails (the control object,
+# which proves that the check can fail) and the linked binary passes; 1 otherwise, listing the
+# offending symbols.
 set -euo pipefail
 nm_tool="$1"
 shift
@@ -19,8 +25,20 @@ violations() {  # TAG OBJECT → the offending symbols, one per line
     grep -v -e "$1" -e '^DW\.ref\.__gxx_personality_v0$' || true
 }
 
+linked=()
+args=()
+while [[ $# -gt 0 ]]; do
+  if [[ "$1" == "--linked" ]]; then
+    shift
+    linked=("$@")
+    break
+  fi
+  args+=("$1")
+  shift
+done
+
 expect_violation=0
-for arg in "$@"; do
+for arg in "${args[@]}"; do
   if [[ "$arg" == "--expect-violation" ]]; then
     expect_violation=1
     continue
@@ -45,7 +63,27 @@ for arg in "$@"; do
       -e 'DW\.ref\.__gxx_personality_v0' | head -20 >&2
     status=1
   else
-    echo "ok: $object: all $defined external symbols carry '$tag'"
+    echo "ok: $object: all $defined external symbols carry '$tag' (or are the personality pointer)"
   fi
 done
+if [[ ${#linked[@]} -ge 3 ]]; then
+  objdump_tool="${linked[0]}"
+  binary="${linked[1]}"
+  tags=("${linked[@]:2}")
+  pattern="$(IFS='|'; echo "${tags[*]}")"
+  wide="$("$objdump_tool" -d --no-show-raw-insn "$binary" |
+    awk '/^[0-9a-f]+ <.*>:$/ {fn = $2} /%[yz]mm/ {print fn}' | sort -u)"
+  total="$(grep -c . <<<"$wide" || true)"
+  stray="$(grep -v -E "$pattern" <<<"$wide" || true)"
+  if [[ -n "$stray" ]]; then
+    echo "FAIL: $binary: functions outside the levels $pattern use AVX registers:" >&2
+    head -20 <<<"$stray" >&2
+    status=1
+  elif [[ $total -eq 0 ]]; then
+    echo "FAIL: $binary: no function uses AVX registers: the levels' code is missing" >&2
+    status=1
+  else
+    echo "ok: $binary: all $total functions that use %ymm/%zmm belong to $pattern"
+  fi
+fi
 exit $status
