@@ -18,9 +18,10 @@ foreach(level IN LISTS GPS_POLICY_LEVELS)
     # x86_64_v3 → -march=x86-64-v3. No fused multiply-adds but Eigen's own (see the header).
     string(REPLACE "_" "-" march "${level}")
     # GCC 12 warns of maybe-uninitialised variables inside its own AVX-512 intrinsics headers
-    # when Eigen's packet code is inlined (a false positive of the headers, not of this code).
+    # when Eigen's packet code is inlined (a false positive of the headers, not of this code);
+    # clang has no such warning (and rejects the option).
     target_compile_options(${target} PRIVATE -march=${march} -ffp-contract=off
-                                             -Wno-maybe-uninitialized)
+                                             $<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>)
   endif()
   list(APPEND level_objects $<TARGET_OBJECTS:${target}>)
 endforeach()
