@@ -19,7 +19,8 @@ PACKAGES=(
   libsodium-dev                      # BLAKE2b job ids (libzmq already depends on it for CURVE)
   clang libclang-rt-14-dev           # fuzz targets: libFuzzer, ASan and UBSan runtimes (scripts/fuzz.sh)
   clang-format-14                    # scripts/check-format.sh (the version .clang-format is checked with)
-  libcpp-httplib-dev                 # the web dashboard's HTTP server
+  libmicrohttpd-dev                  # the web dashboard's HTTP server
+  libcpp-httplib-dev                 # the dashboard tests' and benchmark's HTTP client
 )
 # The dashboard's real-browser test (tests/dashboard/browser_test.py). GPS_NO_BROWSER=1 leaves them
 # out where no test is built (docker/Dockerfile): Chromium is a few hundred MB.

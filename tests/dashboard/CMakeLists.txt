@@ -25,3 +25,10 @@ add_test(NAME dashboard_browser_test
                  ${CMAKE_CURRENT_BINARY_DIR}/browser_test_output)
 # Exit 77: Chromium is not installed (the only reason to skip; install-deps.sh installs it).
 set_tests_properties(dashboard_browser_test PROPERTIES LABELS farm SKIP_RETURN_CODE 77 TIMEOUT 600)
+
+# Thousands of hostile requests against the real `gpsfarm dashboard` and `gpsfarm coordinator
+# --http` processes (LABEL farm: child processes), with a normal client served meanwhile.
+gps_add_test(hostile_http_test SOURCES hostile_http_test.cc
+  LIBS gps::store gps::base nlohmann_json::nlohmann_json LABEL farm)
+target_compile_definitions(hostile_http_test PRIVATE GPSFARM_BINARY="$<TARGET_FILE:gpsfarm>")
+add_dependencies(hostile_http_test gpsfarm)

@@ -1,9 +1,14 @@
 // The dashboard's command lines as a user runs them (the real gpsfarm binary as a child process):
 // `gpsfarm dashboard`, `gpsfarm coordinator --http` and the refusals of bad addresses by those and
-// by `gpsfarm run --dashboard`. Every wait is bounded.
+// by `gpsfarm run --dashboard`; both processes answer `GET /%00%ff` with 400 and go on (a request
+// that once ended them). Every wait is bounded.
 
+#include <arpa/inet.h>
 #include <httplib.h>
+#include <netinet/in.h>
+#include <poll.h>
 #include <signal.h>
+#include <sys/socket.h>
 #include <unistd.h>
 
 #include <filesystem>
@@ -60,6 +65,45 @@ class DashboardCommand : public ::testing::Test {
     return r ? nlohmann::json::parse(r->body, nullptr, false) : nlohmann::json();
   }
 
+  // Sends `request` as raw bytes (no client library re-encodes it) and returns what comes back
+  // until the server closes (at most 20 s).
+  static std::string Raw(const std::string& url, const std::string& request) {
+    const int fd = socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in address{};
+    address.sin_family = AF_INET;
+    address.sin_port = htons(static_cast<std::uint16_t>(std::stoi(url.substr(url.rfind(':') + 1))));
+    address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    if (connect(fd, reinterpret_cast<sockaddr*>(&address), sizeof address) != 0) {
+      close(fd);
+      return "";
+    }
+    EXPECT_EQ(send(fd, request.data(), request.size(), MSG_NOSIGNAL),
+              static_cast<ssize_t>(request.size()));
+    std::string reply;
+    char buffer[4096];
+    for (pollfd p{fd, POLLIN, 0}; poll(&p, 1, 20'000) == 1;) {
+      const ssize_t n = recv(fd, buffer, sizeof buffer, 0);
+      if (n <= 0) break;
+      reply.append(buffer, static_cast<std::size_t>(n));
+    }
+    close(fd);
+    return reply;
+  }
+
+  // The request that once ended both processes (an invalid UTF-8 path turned into JSON): a 400,
+  // then the process still serves.
+  static void ExpectTheBadPathRefused(const std::string& url, ChildProcess& process) {
+    const std::string reply =
+        Raw(url, "GET /%00%ff HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n");
+    EXPECT_EQ(reply.rfind("HTTP/1.1 400 ", 0), 0u) << reply;
+    const std::size_t body = reply.find("\r\n\r\n");
+    ASSERT_NE(body, std::string::npos) << reply;
+    const nlohmann::json error = nlohmann::json::parse(reply.substr(body + 4), nullptr, false);
+    EXPECT_TRUE(error.contains("error")) << reply;
+    EXPECT_EQ(process.Wait(200), -1) << "the process ended: " << process.Log();
+    EXPECT_EQ(Get(url, "/api/info").value("read_only", false), true);
+  }
+
   fs::path dir_;
   std::string db_;
 };
@@ -71,6 +115,7 @@ TEST_F(DashboardCommand, ServesAStoreUntilTerminatedAndPrintsItsUrl) {
   ASSERT_FALSE(url.empty()) << dashboard.Log();
   EXPECT_EQ(Get(url, "/api/info")["source"], "store");
   EXPECT_EQ(Get(url, "/api/workers")["workers"][0]["name"], "w1");
+  ExpectTheBadPathRefused(url, dashboard);
   dashboard.Signal(SIGTERM);
   EXPECT_EQ(dashboard.Wait(20'000), 0) << dashboard.Log();
   EXPECT_NE(dashboard.Log().find("serving " + db_ + " read-only at " + url), std::string::npos)
@@ -121,6 +166,7 @@ TEST_F(DashboardCommand, TheCoordinatorServesItWithItsLiveState) {
   EXPECT_EQ(workers["endpoint"].get<std::string>().rfind("tcp://127.0.0.1:", 0), 0u);
   EXPECT_TRUE(workers["workers"].empty());  // none connected (w1 is only in the store)
   EXPECT_NE(coordinator.Log().find("dashboard at " + url), std::string::npos);
+  ExpectTheBadPathRefused(url, coordinator);
   coordinator.Signal(SIGTERM);
   EXPECT_EQ(coordinator.Wait(20'000), 0) << coordinator.Log();
 }

@@ -13,6 +13,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -669,22 +670,50 @@ int ConnectWithin(int port, int wait_ms) {
   return -1;
 }
 
-// Idle connections, one after another: the server takes its 8 threads' and 32 waiting ones (and
-// the kernel's listen backlog holds a few more), then accepts no more until some are done. A
-// coordinator hosting the dashboard thus keeps its file descriptors for the farm.
-TEST_F(DashboardTest, AFloodOfIdleConnectionsIsNotAllAcceptedAndPassesOver) {
+// File descriptors open in this process (the in-process server's sockets among them).
+int OpenDescriptors() {
+  int n = 0;
+  for (const auto& entry : fs::directory_iterator("/proc/self/fd")) n += entry.is_symlink() ? 1 : 0;
+  return n;
+}
+
+// Idle connections, more than the server's limit of 256: the server holds at most 256 of them
+// (the rest are closed at once or wait in the kernel's listen backlog), so a coordinator hosting
+// the dashboard keeps its file descriptors for the farm; each idle one is closed once its request
+// is 5 s overdue, and then the server answers again.
+TEST_F(DashboardTest, AFloodOfIdleConnectionsIsBoundedAndPassesOver) {
   Start();
   ASSERT_EQ(GetJson("/api/info")["store"], "mini.db");
-  constexpr int kFlood = 80;
+  constexpr int kFlood = 300;
+  const int before = OpenDescriptors();
   std::vector<int> established;
   for (int i = 0; i < kFlood; ++i) {
     if (const int fd = ConnectWithin(port_, 100); fd >= 0) established.push_back(fd);
   }
-  // 8 + 32 + the backlog, and perhaps 8 more whose idle timeout (3 s) passed meanwhile.
-  EXPECT_LE(established.size(), 64u) << "every idle connection was taken";
-  EXPECT_GE(established.size(), 40u);
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));  // let the server accept them
+  const int held_by_server = OpenDescriptors() - before - static_cast<int>(established.size());
+  EXPECT_LE(held_by_server, 256 + 4) << "the server took every idle connection";
+  // Every idle connection is closed by the server within a bounded wait (5 s overdue, or at once
+  // beyond the limit).
+  std::vector<bool> closed(established.size(), false);
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  std::size_t still_open = established.size();
+  while (still_open > 0 && std::chrono::steady_clock::now() < deadline) {
+    still_open = 0;
+    for (std::size_t i = 0; i < established.size(); ++i) {
+      if (closed[i]) continue;
+      char byte = 0;
+      const ssize_t n = recv(established[i], &byte, 1, MSG_DONTWAIT);
+      if (n == 0 || (n < 0 && errno != EAGAIN && errno != EWOULDBLOCK)) {
+        closed[i] = true;
+      } else {
+        ++still_open;
+      }
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  EXPECT_EQ(still_open, 0u) << "idle connections still open after 30 s";
   for (int fd : established) close(fd);
-  // Once the flood has gone the server answers again, within a bounded wait.
   client_->set_read_timeout(60, 0);
   client_->set_connection_timeout(60, 0);
   EXPECT_EQ(GetJson("/api/info")["store"], "mini.db");

@@ -18,3 +18,8 @@ gps_add_fuzzer(coordinator_fuzz
        spdlog::spdlog PkgConfig::YAMLCPP)
 # The handlers are internal to gps::server: the target drives them through coordinator_impl.h.
 target_include_directories(coordinator_fuzz PRIVATE ${PROJECT_SOURCE_DIR}/coordinator/server/src)
+gps_add_fuzzer(http_fuzz
+  LIBS gps::dashboard gps::store gps::base nlohmann_json::nlohmann_json)
+# The request handling is internal to gps::dashboard (site.h); the store comes from the tests' helper.
+target_include_directories(http_fuzz PRIVATE ${PROJECT_SOURCE_DIR}/coordinator/dashboard/src
+                                             ${PROJECT_SOURCE_DIR}/tests/testing/include)

@@ -87,6 +87,26 @@ bool IsUtf8(std::string_view text) {
   return true;
 }
 
+std::string ToUtf8(std::string_view text, bool printable) {
+  std::string out;
+  out.reserve(text.size());
+  for (std::size_t i = 0; i < text.size();) {
+    const Decoded d = DecodeOne(text.substr(i));
+    const std::uint32_t c = d.code_point;
+    const bool control = c < 0x20 ? c != '\t' && c != '\n' && c != '\r'
+                                  : c == 0x7F || (c >= 0x80 && c < 0xA0) || c == 0xFFFE ||
+                                        c == 0xFFFF;
+    if (d.length == 0 || (printable && control)) {
+      out += "\xef\xbf\xbd";  // U+FFFD REPLACEMENT CHARACTER
+      i += d.length == 0 ? 1 : d.length;
+      continue;
+    }
+    out.append(text.substr(i, d.length));
+    i += d.length;
+  }
+  return out;
+}
+
 std::string Excerpt(std::string_view text, std::size_t max_chars) {
   std::string out;
   std::size_t chars = 0;

@@ -1,11 +1,15 @@
-// The dashboard's HTTP side: address and token rules, the request limits, the security headers,
-// the page and its assets from memory, and the API handed to the model (model.h).
+// The dashboard's HTTP server: libmicrohttpd (docs/dashboard.md "Security"), with its own threads
+// polling with epoll, so that a slow or silent client holds a connection slot and a few kilobytes,
+// never a thread. Every request is handed to the site (site.h) as received; nothing the server is
+// sent reaches the model unchecked, and no exception crosses back into libmicrohttpd's C callbacks.
 
 #include "gps/dashboard/dashboard.h"
 
 #include <arpa/inet.h>
-#include <httplib.h>
+#include <microhttpd.h>
+#include <netinet/in.h>
 #include <spdlog/spdlog.h>
+#include <sys/socket.h>
 #include <sys/stat.h>
 
 #include <algorithm>
@@ -13,67 +17,38 @@
 #include <chrono>
 #include <condition_variable>
 #include <cstdio>
-#include <deque>
+#include <cstring>
+#include <strings.h>
 #include <filesystem>
 #include <fstream>
-#include <functional>
 #include <mutex>
+#include <set>
 #include <sstream>
 #include <thread>
 #include <vector>
 
-#include "assets.h"
 #include "gps/base/log.h"
 #include "model.h"
+#include "site.h"
 
 namespace gps::dashboard {
 namespace {
 
-// Limits every request meets before it reaches a handler (docs/dashboard.md "Security").
-constexpr std::size_t kMaxTargetLength = 2048;  // path + query string; longer gets 414
-constexpr std::size_t kMaxBodyLength = 1024;    // GET has no body; anything larger gets 413
-constexpr int kThreads = 8;                     // connections served at once
-constexpr std::size_t kMaxWaiting = 32;         // accepted connections waiting for a thread
-constexpr int kReadTimeoutS = 5;                // a request not sent within this gets 400 / closed
-constexpr int kWriteTimeoutS = 5;               // a client not reading its reply is dropped
-constexpr int kKeepAliveS = 3;                  // an idle connection is closed after this
+using Clock = std::chrono::steady_clock;
+
+// The server's limits (docs/dashboard.md "Security"); the request's own are in site.h.
+constexpr unsigned kThreads = 2;             // polling threads; the model answers one at a time
+constexpr unsigned kMaxConnections = 256;    // open at once; beyond, new ones wait or are refused
+constexpr std::size_t kConnectionMemory = 32 * 1024;  // per connection: request head and buffers
+constexpr unsigned kIdleTimeoutS = 5;        // a connection silent this long is closed
+constexpr auto kRequestDeadline = std::chrono::seconds(5);   // to send a request's head
+constexpr auto kReplyDeadline = std::chrono::seconds(30);    // to send the body and read the reply
+constexpr auto kWatchPeriod = std::chrono::milliseconds(200);
 constexpr std::size_t kMinTokenLength = 16;
-constexpr const char* kTokenCookie = "gpsfarm_token";
 
 std::shared_ptr<spdlog::logger> Log() {
   static const std::shared_ptr<spdlog::logger> logger = ProcessLogger("dash");
   return logger;
-}
-
-bool IsLoopbackHost(const std::string& host) {
-  if (host == "localhost" || host == "::1") return true;
-  in_addr v4{};
-  if (inet_pton(AF_INET, host.c_str(), &v4) == 1) return (ntohl(v4.s_addr) >> 24) == 127;
-  return false;
-}
-
-// The host part of a Host header ("127.0.0.1:8080", "[::1]:8080", "localhost").
-std::string HostOfHeader(const std::string& header) {
-  if (!header.empty() && header.front() == '[') {
-    const std::size_t close = header.find(']');
-    return close == std::string::npos ? header : header.substr(1, close - 1);
-  }
-  const std::size_t colon = header.find(':');
-  return colon == std::string::npos ? header : header.substr(0, colon);
-}
-
-bool TokenCharacter(char c) {
-  return (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '.' ||
-         c == '_' || c == '~' || c == '+' || c == '/' || c == '=' || c == '-';
-}
-
-// Compares in time independent of where the strings differ (the token is a secret).
-bool SameSecret(const std::string& a, const std::string& b) {
-  unsigned char diff = a.size() == b.size() ? 0 : 1;
-  for (std::size_t i = 0; i < a.size(); ++i) {
-    diff |= static_cast<unsigned char>(a[i] ^ (i < b.size() ? b[i] : 0));
-  }
-  return diff == 0;
 }
 
 Status ReadToken(const std::string& path, std::string* token) {
@@ -92,7 +67,7 @@ Status ReadToken(const std::string& path, std::string* token) {
   text << in.rdbuf();
   std::string t = text.str();
   while (!t.empty() && (t.back() == '\n' || t.back() == '\r' || t.back() == ' ')) t.pop_back();
-  if (t.size() < kMinTokenLength || !std::all_of(t.begin(), t.end(), TokenCharacter)) {
+  if (t.size() < kMinTokenLength || !std::all_of(t.begin(), t.end(), internal::TokenCharacter)) {
     return Status::InvalidArgument(
         "--token-file " + path + ": the token must be one line of at least " +
         std::to_string(kMinTokenLength) +
@@ -102,105 +77,68 @@ Status ReadToken(const std::string& path, std::string* token) {
   return Status::Ok();
 }
 
-std::string CookieValue(const std::string& header, const std::string& name) {
-  std::size_t start = 0;
-  while (start < header.size()) {
-    std::size_t end = header.find(';', start);
-    if (end == std::string::npos) end = header.size();
-    std::string part = header.substr(start, end - start);
-    while (!part.empty() && part.front() == ' ') part.erase(part.begin());
-    if (part.compare(0, name.size() + 1, name + "=") == 0) return part.substr(name.size() + 1);
-    start = end + 1;
+// One connection as the deadline watch sees it.
+struct Connection {
+  int fd = -1;
+  Clock::time_point since;    // when the current phase began
+  bool awaiting_head = true;  // reading a request's head (else: its body, or our reply)
+  bool cut = false;
+};
+
+// One request: its target as sent (from the URI callback, before any decoding), its body so far.
+struct PendingRequest {
+  std::string target;
+  bool started = false;  // the handler has seen the head
+  std::size_t body_bytes = 0;
+};
+
+MHD_Result Send(MHD_Connection* connection, const internal::HttpAnswer& answer) noexcept {
+  MHD_Response* response = MHD_create_response_from_buffer(
+      answer.body.size(), const_cast<char*>(answer.body.data()), MHD_RESPMEM_MUST_COPY);
+  if (response == nullptr) return MHD_NO;  // out of memory: libmicrohttpd closes the connection
+  for (const auto& [name, value] : internal::SecurityHeaders()) {
+    MHD_add_response_header(response, name.c_str(), value.c_str());
   }
-  return "";
+  for (const auto& [name, value] : answer.headers) {
+    MHD_add_response_header(response, name.c_str(), value.c_str());
+  }
+  if (answer.close) MHD_add_response_header(response, MHD_HTTP_HEADER_CONNECTION, "close");
+  const MHD_Result queued =
+      MHD_queue_response(connection, static_cast<unsigned>(answer.status), response);
+  MHD_destroy_response(response);
+  return queued;
 }
 
-// FNV-1a: an ETag needs to change with the bytes, not to resist attack.
-std::string Etag(const std::string& body) {
-  std::uint64_t hash = 1469598103934665603ull;
-  for (unsigned char c : body) {
-    hash ^= c;
-    hash *= 1099511628211ull;
+MHD_Result CollectHeader(void* cls, MHD_ValueKind, const char* key, size_t key_size,
+                         const char* value, size_t value_size) noexcept {
+  auto* request = static_cast<internal::HttpRequest*>(cls);
+  try {
+    request->headers.emplace_back(std::string(key != nullptr ? key : "", key_size),
+                                  std::string(value != nullptr ? value : "", value_size));
+  } catch (...) {
+    return MHD_NO;
   }
-  char text[24];
-  std::snprintf(text, sizeof text, "\"%016llx\"", static_cast<unsigned long long>(hash));
+  return MHD_YES;
+}
+
+std::string Remote(MHD_Connection* connection) {
+  const MHD_ConnectionInfo* info =
+      MHD_get_connection_info(connection, MHD_CONNECTION_INFO_CLIENT_ADDRESS);
+  if (info == nullptr || info->client_addr == nullptr) return "?";
+  char text[INET6_ADDRSTRLEN] = "?";
+  if (info->client_addr->sa_family == AF_INET) {
+    inet_ntop(AF_INET, &reinterpret_cast<const sockaddr_in*>(info->client_addr)->sin_addr, text,
+              sizeof text);
+  } else if (info->client_addr->sa_family == AF_INET6) {
+    inet_ntop(AF_INET6, &reinterpret_cast<const sockaddr_in6*>(info->client_addr)->sin6_addr, text,
+              sizeof text);
+  }
   return text;
 }
 
-std::string SafeFileName(const std::string& name) {
-  std::string out;
-  for (char c : name) out += TokenCharacter(c) && c != '/' && c != '+' && c != '=' ? c : '_';
-  return out;
-}
-
-// httplib's thread pool with a bounded queue. The accept loop hands every accepted connection to
-// enqueue(); with an unbounded queue a flood of idle connections would use up the process's file
-// descriptors, which inside a coordinator are also the farm's. When kMaxWaiting connections wait,
-// enqueue() waits too: the accept loop pauses, further connections wait in (then overflow) the
-// kernel's listen backlog, and what is open stays bounded.
-class BoundedThreadPool final : public httplib::TaskQueue {
- public:
-  explicit BoundedThreadPool(int threads) {
-    for (int i = 0; i < threads; ++i) workers_.emplace_back([this] { Work(); });
-  }
-  ~BoundedThreadPool() override = default;
-
-  void enqueue(std::function<void()> fn) override {
-    {
-      std::unique_lock<std::mutex> lock(mutex_);
-      space_.wait(lock, [this] { return jobs_.size() < kMaxWaiting || shutdown_; });
-      if (!shutdown_) {
-        jobs_.push_back(std::move(fn));
-        ready_.notify_one();
-        return;
-      }
-    }
-    fn();  // stopping: serve (and close) it here rather than leak the connection
-  }
-
-  void shutdown() override {
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      shutdown_ = true;
-    }
-    ready_.notify_all();
-    space_.notify_all();
-    for (std::thread& t : workers_) t.join();
-  }
-
- private:
-  void Work() {
-    for (;;) {
-      std::function<void()> fn;
-      {
-        std::unique_lock<std::mutex> lock(mutex_);
-        ready_.wait(lock, [this] { return !jobs_.empty() || shutdown_; });
-        if (jobs_.empty()) return;  // shut down and drained
-        fn = std::move(jobs_.front());
-        jobs_.pop_front();
-      }
-      space_.notify_one();
-      fn();
-    }
-  }
-
-  std::mutex mutex_;
-  std::condition_variable ready_, space_;
-  std::deque<std::function<void()>> jobs_;
-  bool shutdown_ = false;
-  std::vector<std::thread> workers_;
-};
-
-constexpr const char* kUnauthorizedPage =
-    "<!DOCTYPE html><html lang=en><meta charset=utf-8><title>gpsfarm dashboard: token needed"
-    "</title><body><h1>This dashboard needs its access token</h1>"
-    "<p>Open the address with <code>?token=</code> and the token from the file given to "
-    "<code>--token-file</code>, e.g. <code>http://HOST:PORT/?token=…</code>; the page then keeps "
-    "it in a cookie. API clients send <code>Authorization: Bearer TOKEN</code>.</p></body></html>";
-
 }  // namespace
 
-bool HttpAddress::loopback() const { return IsLoopbackHost(host); }
+bool HttpAddress::loopback() const { return internal::IsLoopbackHost(host); }
 
 std::string HttpAddress::ToString() const {
   const bool v6 = host.find(':') != std::string::npos;
@@ -248,190 +186,178 @@ struct Dashboard::Impl {
   DashboardOptions options;
   HttpAddress address;
   std::string token;  // empty: no token required
-  std::unique_ptr<internal::Model> model;
-  httplib::Server server;
-  std::thread thread;
+  std::unique_ptr<internal::Site> site;
+  MHD_Daemon* daemon = nullptr;
   std::string url;
   std::atomic<bool> stopped{false};
-  std::atomic<std::int64_t> last_refusal_log_ms{0};
 
-  // Logs a refused request, at most one line every 10 s (a scanner must not flood the log).
-  void LogRefusal(const httplib::Request& req, const std::string& why) {
-    const std::int64_t now = std::chrono::duration_cast<std::chrono::milliseconds>(
-                                 std::chrono::steady_clock::now().time_since_epoch())
-                                 .count();
-    std::int64_t last = last_refusal_log_ms.load();
-    if (now - last < 10'000 || !last_refusal_log_ms.compare_exchange_strong(last, now)) return;
-    Log()->warn("refused {} {} from {}: {} (further refusals for 10 s are not logged)", req.method,
-                req.path.substr(0, 100), req.remote_addr, why);
-  }
+  // The deadline watch. libmicrohttpd closes a connection only after kIdleTimeoutS of silence, so
+  // a client trickling a byte a second would keep its connection for ever; the watch shuts down
+  // the socket of any connection past its deadline, and libmicrohttpd then closes it as it would
+  // any broken one. A connection is in `connections` from its start notification to its close
+  // notification, which libmicrohttpd sends before it closes the socket: the descriptor the
+  // watch shuts down is always still the connection's.
+  std::mutex mutex;
+  std::condition_variable wake;
+  std::set<Connection*> connections;
+  bool watching = true;
+  std::thread watch;
 
-  static void Refuse(httplib::Response& res, int status, const std::string& message,
-                     bool close = false) {
-    res.status = status;
-    res.set_content(internal::ErrorReply(status, message).body, "application/json");
-    if (close) res.set_header("Connection", "close");
-  }
-
-  // Everything a request must pass before any handler: size, method, Host, token.
-  httplib::Server::HandlerResponse Admit(const httplib::Request& req, httplib::Response& res) {
-    using Handled = httplib::Server::HandlerResponse;
-    if (req.target.size() > kMaxTargetLength) {
-      LogRefusal(req, "request target too long");
-      Refuse(res, 414, "request target longer than " + std::to_string(kMaxTargetLength) + " bytes",
-             true);
-      return Handled::Handled;
-    }
-    if (req.method != "GET" && req.method != "HEAD") {
-      Refuse(res, 405, "the dashboard is read-only: GET and HEAD only", true);
-      res.set_header("Allow", "GET, HEAD");
-      return Handled::Handled;
-    }
-    // DNS rebinding: a web page elsewhere could point a name at 127.0.0.1 and read the dashboard
-    // through the browser; without a token only loopback names are accepted as Host.
-    if (token.empty() && !options.insecure && req.has_header("Host")) {
-      const std::string host = HostOfHeader(req.get_header_value("Host"));
-      if (!IsLoopbackHost(host) && host != address.host) {
-        LogRefusal(req, "Host '" + host + "' is not a loopback name");
-        Refuse(res, 403, "Host '" + host.substr(0, 100) + "' is not this loopback dashboard");
-        return Handled::Handled;
-      }
-    }
-    if (!token.empty()) {
-      if (req.path == "/" && req.has_param("token")) {
-        if (!SameSecret(req.get_param_value("token"), token)) {
-          LogRefusal(req, "wrong token in the query");
-          res.status = 401;
-          res.set_content(kUnauthorizedPage, "text/html; charset=utf-8");
-          return Handled::Handled;
+  void Watch() {
+    std::unique_lock<std::mutex> lock(mutex);
+    while (watching) {
+      wake.wait_for(lock, kWatchPeriod);
+      const Clock::time_point now = Clock::now();
+      for (Connection* c : connections) {
+        if (c->cut || c->fd < 0) continue;
+        if (now - c->since > (c->awaiting_head ? kRequestDeadline : kReplyDeadline)) {
+          ::shutdown(c->fd, SHUT_RDWR);
+          c->cut = true;
         }
-        // Keep the token in a cookie the page's requests carry, and drop it from the address bar.
-        res.set_header("Set-Cookie", std::string(kTokenCookie) + "=" + token +
-                                         "; Path=/; HttpOnly; SameSite=Strict");
-        res.set_redirect("/", 303);
-        return Handled::Handled;
       }
-      std::string given;
-      const std::string authorization = req.get_header_value("Authorization");
-      if (authorization.compare(0, 7, "Bearer ") == 0) given = authorization.substr(7);
-      if (given.empty()) given = CookieValue(req.get_header_value("Cookie"), kTokenCookie);
-      if (given.empty() || !SameSecret(given, token)) {
-        LogRefusal(req, given.empty() ? "no token" : "wrong token");
-        res.status = 401;
-        res.set_header("WWW-Authenticate", "Bearer realm=\"gpsfarm dashboard\"");
-        if (req.path.compare(0, 5, "/api/") == 0) {
-          res.set_content(internal::ErrorReply(401, "missing or wrong token").body,
-                          "application/json");
-        } else {
-          res.set_content(kUnauthorizedPage, "text/html; charset=utf-8");
+    }
+  }
+
+  static void OnConnection(void* cls, MHD_Connection* connection, void** socket_context,
+                           MHD_ConnectionNotificationCode code) noexcept {
+    Impl* self = static_cast<Impl*>(cls);
+    if (code == MHD_CONNECTION_NOTIFY_STARTED) {
+      auto* c = new (std::nothrow) Connection();
+      if (c == nullptr) return;  // no memory: only libmicrohttpd's idle timeout holds for it
+      const MHD_ConnectionInfo* info =
+          MHD_get_connection_info(connection, MHD_CONNECTION_INFO_CONNECTION_FD);
+      c->fd = info != nullptr ? info->connect_fd : -1;
+      c->since = Clock::now();
+      try {
+        std::lock_guard<std::mutex> lock(self->mutex);
+        self->connections.insert(c);
+        *socket_context = c;
+      } catch (...) {
+        delete c;
+      }
+    } else if (code == MHD_CONNECTION_NOTIFY_CLOSED && *socket_context != nullptr) {
+      auto* c = static_cast<Connection*>(*socket_context);
+      {
+        std::lock_guard<std::mutex> lock(self->mutex);
+        self->connections.erase(c);
+      }
+      delete c;
+      *socket_context = nullptr;
+    }
+  }
+
+  // The connection's phase begins: reading a request's head (after a reply), or answering one.
+  void Phase(MHD_Connection* connection, bool awaiting_head) {
+    const MHD_ConnectionInfo* info =
+        MHD_get_connection_info(connection, MHD_CONNECTION_INFO_SOCKET_CONTEXT);
+    if (info == nullptr || info->socket_context == nullptr) return;
+    auto* c = static_cast<Connection*>(info->socket_context);
+    std::lock_guard<std::mutex> lock(mutex);
+    c->awaiting_head = awaiting_head;
+    c->since = Clock::now();
+  }
+
+  // The request target exactly as sent (called once the request line is in); the request's state.
+  static void* OnUri(void*, const char* uri, MHD_Connection*) noexcept {
+    auto* request = new (std::nothrow) PendingRequest();
+    if (request == nullptr) return nullptr;
+    try {
+      request->target = uri != nullptr ? uri : "";
+    } catch (...) {
+      delete request;
+      return nullptr;
+    }
+    return request;
+  }
+
+  static void OnCompleted(void* cls, MHD_Connection* connection, void** request_context,
+                          MHD_RequestTerminationCode) noexcept {
+    delete static_cast<PendingRequest*>(*request_context);
+    *request_context = nullptr;
+    try {
+      static_cast<Impl*>(cls)->Phase(connection, true);
+    } catch (...) {
+    }
+  }
+
+  MHD_Result Answer(MHD_Connection* connection, const char* method, PendingRequest* pending) {
+    internal::HttpRequest request;
+    request.method = method != nullptr ? method : "";
+    request.target = pending->target;
+    request.remote = Remote(connection);
+    if (MHD_get_connection_values_n(connection, MHD_HEADER_KIND, &CollectHeader, &request) < 0) {
+      return MHD_NO;
+    }
+    return Send(connection, site->Respond(request));
+  }
+
+  // libmicrohttpd's request callback: first with the head, then with pieces of the body, then once
+  // more with none. A GET has no use for a body: one of at most kMaxBodyLength bytes is read and
+  // dropped (so that the next request on the connection starts where it should), a longer one
+  // gets 413 and the connection is closed.
+  static MHD_Result OnRequest(void* cls, MHD_Connection* connection, const char*,
+                              const char* method, const char*, const char*,
+                              size_t* upload_data_size, void** request_context) noexcept {
+    Impl* self = static_cast<Impl*>(cls);
+    try {
+      auto* pending = static_cast<PendingRequest*>(*request_context);
+      if (pending == nullptr) {
+        return Send(connection, internal::ErrorAnswer(400, "request not understood", true));
+      }
+      const std::string too_long = "a request body longer than " +
+                                   std::to_string(internal::kMaxBodyLength) +
+                                   " bytes (the dashboard answers GET and HEAD only)";
+      if (!pending->started) {
+        pending->started = true;
+        self->Phase(connection, false);
+        const char* length = MHD_lookup_connection_value(connection, MHD_HEADER_KIND,
+                                                         MHD_HTTP_HEADER_CONTENT_LENGTH);
+        // A body announced too long is refused before any of it is read (an answer queued now,
+        // before the request is complete, makes libmicrohttpd close the connection after it).
+        if (length != nullptr && (std::strlen(length) > 6 ||
+                                  std::strtoul(length, nullptr, 10) > internal::kMaxBodyLength)) {
+          return Send(connection, internal::ErrorAnswer(413, too_long, true));
         }
-        return Handled::Handled;
+        // A body framed other than by one length or plain chunks is refused (libmicrohttpd would
+        // wait for a body it cannot delimit; both at once is how requests are smuggled).
+        const char* encoding = MHD_lookup_connection_value(connection, MHD_HEADER_KIND,
+                                                           MHD_HTTP_HEADER_TRANSFER_ENCODING);
+        if (encoding != nullptr && (length != nullptr || strcasecmp(encoding, "chunked") != 0)) {
+          return Send(connection,
+                      internal::ErrorAnswer(400,
+                                            "a body framed by Transfer-Encoding other than "
+                                            "'chunked' alone, or with Content-Length too",
+                                            true));
+        }
+        // Otherwise the answer waits for the end of the request (body or none), as libmicrohttpd
+        // wants for the connection to stay open for the next one.
+        return MHD_YES;
       }
-    }
-    return Handled::Unhandled;
-  }
-
-  void ServeAsset(const httplib::Request& req, httplib::Response& res, const std::string& name) {
-    const internal::Asset* asset = internal::FindAsset(name);
-    if (asset == nullptr) {
-      Refuse(res, 404, "no such file: " + name.substr(0, 80));
-      return;
-    }
-    const std::string body(reinterpret_cast<const char*>(asset->data), asset->size);
-    SendWithEtag(req, res, body, asset->content_type, "no-cache");
-  }
-
-  // A 304 when the client holds these bytes already (the page polls; most answers repeat).
-  static void SendWithEtag(const httplib::Request& req, httplib::Response& res,
-                           const std::string& body, const std::string& type, const char* cache) {
-    const std::string etag = Etag(body);
-    res.set_header("ETag", etag);
-    res.set_header("Cache-Control", cache);
-    if (req.get_header_value("If-None-Match") == etag) {
-      res.status = 304;
-      return;
-    }
-    res.set_content(body, type);
-  }
-
-  void ServeApi(const httplib::Request& req, httplib::Response& res) {
-    const auto start = std::chrono::steady_clock::now();
-    const internal::Reply reply = model->Handle(req.path, req.params);
-    // The server's own time (browser developer tools and the benchmark read it).
-    char timing[48];
-    std::snprintf(
-        timing, sizeof timing, "app;dur=%.2f",
-        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
-            .count());
-    res.set_header("Server-Timing", timing);
-    if (reply.status != 200) {
-      res.status = reply.status;
-      res.set_header("Cache-Control", "no-store");
-      res.set_content(reply.body, reply.content_type);
-      return;
-    }
-    if (!reply.download_name.empty()) {
-      res.set_header("Content-Disposition",
-                     "attachment; filename=\"" + SafeFileName(reply.download_name) + "\"");
-    }
-    SendWithEtag(req, res, reply.body, reply.content_type, "no-cache");
-  }
-
-  void Routes() {
-    server.new_task_queue = [] { return new BoundedThreadPool(kThreads); };
-    server.set_read_timeout(kReadTimeoutS, 0);
-    server.set_write_timeout(kWriteTimeoutS, 0);
-    server.set_keep_alive_timeout(kKeepAliveS);
-    server.set_keep_alive_max_count(100);
-    server.set_payload_max_length(kMaxBodyLength);
-    server.set_default_headers({
-        {"X-Content-Type-Options", "nosniff"},
-        {"X-Frame-Options", "DENY"},
-        {"Referrer-Policy", "no-referrer"},
-        // Everything comes from this server; no inline script, no frames, no forms.
-        {"Content-Security-Policy",
-         "default-src 'self'; img-src 'self' data:; style-src 'self'; script-src 'self'; "
-         "connect-src 'self'; frame-ancestors 'none'; base-uri 'none'; form-action 'none'"},
-    });
-    server.set_pre_routing_handler(
-        [this](const httplib::Request& req, httplib::Response& res) { return Admit(req, res); });
-    server.Get("/", [this](const httplib::Request& req, httplib::Response& res) {
-      if (!req.params.empty()) {
-        Refuse(res, 400, "the page takes no query parameters (its views are after #)");
-        return;
+      if (*upload_data_size > 0) {
+        pending->body_bytes += *upload_data_size;
+        *upload_data_size = 0;
+        if (pending->body_bytes > internal::kMaxBodyLength) {
+          return Send(connection, internal::ErrorAnswer(413, too_long, true));
+        }
+        return MHD_YES;
       }
-      ServeAsset(req, res, "index.html");
-    });
-    server.Get("/favicon.ico", [this](const httplib::Request& req, httplib::Response& res) {
-      ServeAsset(req, res, "favicon.svg");
-    });
-    server.Get(R"(/assets/([A-Za-z0-9_.-]+))",
-               [this](const httplib::Request& req, httplib::Response& res) {
-                 ServeAsset(req, res, req.matches[1]);
-               });
-    server.Get(R"(/api/.*)",
-               [this](const httplib::Request& req, httplib::Response& res) { ServeApi(req, res); });
-    // Unknown paths and other failures: a JSON (API) or plain message, never an empty reply.
-    server.set_error_handler(httplib::Server::HandlerWithResponse([](const httplib::Request& req,
-                                                                     httplib::Response& res) {
-      if (!res.body.empty() || res.status == 304)
-        return httplib::Server::HandlerResponse::Unhandled;
-      const std::string message = res.status == 404 ? "no such page: " + req.path.substr(0, 100)
-                                                    : "HTTP status " + std::to_string(res.status);
-      res.set_content(internal::ErrorReply(res.status, message).body, "application/json");
-      return httplib::Server::HandlerResponse::Handled;
-    }));
-    server.set_exception_handler(
-        [](const httplib::Request&, httplib::Response& res, std::exception_ptr error) {
-          std::string what = "unknown error";
-          try {
-            std::rethrow_exception(error);
-          } catch (const std::exception& e) {
-            what = e.what();
-          } catch (...) {
-          }
-          Refuse(res, 500, "internal error: " + what);
-        });
+      return self->Answer(connection, method, pending);
+    } catch (...) {
+      return MHD_NO;  // libmicrohttpd closes the connection
+    }
+  }
+
+  void StopServing() {
+    if (daemon != nullptr) {
+      MHD_stop_daemon(daemon);
+      daemon = nullptr;
+    }
+    {
+      std::lock_guard<std::mutex> lock(mutex);
+      watching = false;
+    }
+    wake.notify_all();
+    if (watch.joinable()) watch.join();
   }
 };
 
@@ -443,8 +369,7 @@ const std::string& Dashboard::url() const { return impl_->url; }
 
 void Dashboard::Stop() {
   if (impl_ == nullptr || impl_->stopped.exchange(true)) return;
-  impl_->server.stop();
-  if (impl_->thread.joinable()) impl_->thread.join();
+  impl_->StopServing();
 }
 
 Status Dashboard::Start(const DashboardOptions& options, std::unique_ptr<Dashboard>* out) {
@@ -472,35 +397,51 @@ Status Dashboard::Start(const DashboardOptions& options, std::unique_ptr<Dashboa
   if (Status s = store::ResultsStore::Open(options.db_path, store_options, &results); !s.ok()) {
     return s;
   }
-  impl->model = std::make_unique<internal::Model>(
-      std::move(results), std::filesystem::path(options.db_path).filename().string(), options.live,
-      options.poll_ms);
-  impl->Routes();
-  int port = impl->address.port;
-  if (port == 0) {
-    port = impl->server.bind_to_any_port(impl->address.host);
-    if (port < 0) port = 0;
-  } else if (!impl->server.bind_to_port(impl->address.host, port)) {
-    port = 0;
+  impl->site = std::make_unique<internal::Site>(
+      std::make_unique<internal::Model>(std::move(results),
+                                        std::filesystem::path(options.db_path).filename().string(),
+                                        options.live, options.poll_ms),
+      impl->token, impl->address.host, options.insecure);
+
+  // The address to bind: IPv4, IPv6 or localhost (as 127.0.0.1).
+  sockaddr_storage bind_address{};
+  const bool v6 = impl->address.host.find(':') != std::string::npos;
+  if (v6) {
+    auto* a = reinterpret_cast<sockaddr_in6*>(&bind_address);
+    a->sin6_family = AF_INET6;
+    a->sin6_port = htons(static_cast<std::uint16_t>(impl->address.port));
+    inet_pton(AF_INET6, impl->address.host.c_str(), &a->sin6_addr);
+  } else {
+    auto* a = reinterpret_cast<sockaddr_in*>(&bind_address);
+    a->sin_family = AF_INET;
+    a->sin_port = htons(static_cast<std::uint16_t>(impl->address.port));
+    const std::string host = impl->address.host == "localhost" ? "127.0.0.1" : impl->address.host;
+    inet_pton(AF_INET, host.c_str(), &a->sin_addr);
   }
-  if (port == 0) {
+  Impl* raw = impl.get();
+  const unsigned flags =
+      MHD_USE_INTERNAL_POLLING_THREAD | MHD_USE_EPOLL | (v6 ? MHD_USE_IPv6 : 0);
+  raw->daemon = MHD_start_daemon(
+      flags, static_cast<std::uint16_t>(impl->address.port), nullptr, nullptr, &Impl::OnRequest,
+      raw, MHD_OPTION_SOCK_ADDR, reinterpret_cast<const sockaddr*>(&bind_address),
+      MHD_OPTION_THREAD_POOL_SIZE, kThreads, MHD_OPTION_CONNECTION_LIMIT, kMaxConnections,
+      MHD_OPTION_CONNECTION_MEMORY_LIMIT, kConnectionMemory, MHD_OPTION_CONNECTION_TIMEOUT,
+      kIdleTimeoutS, MHD_OPTION_STRICT_FOR_CLIENT, 0, MHD_OPTION_URI_LOG_CALLBACK, &Impl::OnUri,
+      raw, MHD_OPTION_NOTIFY_COMPLETED, &Impl::OnCompleted, raw, MHD_OPTION_NOTIFY_CONNECTION,
+      &Impl::OnConnection, raw, MHD_OPTION_END);
+  if (raw->daemon == nullptr) {
     return Status::InvalidArgument("--http " + options.http +
                                    ": cannot listen there (address in use or not this machine's)");
   }
-  impl->address.port = port;
+  const MHD_DaemonInfo* bound = MHD_get_daemon_info(raw->daemon, MHD_DAEMON_INFO_BIND_PORT);
+  if (bound != nullptr && bound->port != 0) impl->address.port = bound->port;
   impl->url = "http://" + impl->address.ToString() + "/";
+  impl->watch = std::thread([raw] { raw->Watch(); });
   if (!impl->address.loopback() && impl->token.empty()) {
     Log()->warn(
         "dashboard on {} without a token (--insecure): anyone who reaches the port can "
         "read the store",
         impl->address.ToString());
-  }
-  Impl* raw = impl.get();
-  impl->thread = std::thread([raw] { raw->server.listen_after_bind(); });
-  // A stop() before the listening loop runs would be lost (the loop would then never end): return
-  // only once it runs.
-  for (int waited_ms = 0; !impl->server.is_running() && waited_ms < 10'000; ++waited_ms) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(1));
   }
   out->reset(new Dashboard(std::move(impl)));
   return Status::Ok();

@@ -73,15 +73,15 @@ class Query {
     if (!value || value->empty()) throw HttpError(400, "missing parameter '" + name + "'");
     return *value;
   }
+  // Decimal digits with an optional '-' only (no spaces, '+', hex or exponent), in [lo, hi].
   static int ParseInt(const std::string& name, const std::string& text, int lo, int hi) {
-    std::size_t used = 0;
-    long value = 0;
-    try {
-      value = std::stol(text, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (used == 0 || used != text.size() || value < lo || value > hi) {
+    const std::size_t digits_from = !text.empty() && text[0] == '-' ? 1 : 0;
+    bool ok = text.size() > digits_from && text.size() <= 12 &&
+              std::all_of(text.begin() + static_cast<std::ptrdiff_t>(digits_from), text.end(),
+                          [](char c) { return c >= '0' && c <= '9'; });
+    long long value = 0;
+    if (ok) value = std::stoll(text);  // at most 12 characters: no overflow
+    if (!ok || value < lo || value > hi) {
       throw HttpError(400, "parameter '" + name + "': expected an integer in [" +
                                std::to_string(lo) + ", " + std::to_string(hi) + "], got '" +
                                text.substr(0, 40) + "'");
@@ -117,6 +117,9 @@ std::vector<int> ParseIterations(const std::string& text) {
   while (start <= text.size()) {
     const std::size_t end = std::min(text.find(',', start), text.size());
     out.push_back(Query::ParseInt("iterations", text.substr(start, end - start), 1, kMaxIteration));
+    if (std::count(out.begin(), out.end(), out.back()) > 1) {
+      throw HttpError(400, "parameter 'iterations': " + std::to_string(out.back()) + " given twice");
+    }
     if (static_cast<int>(out.size()) > kMaxPanels) {
       throw HttpError(400, "parameter 'iterations': at most " + std::to_string(kMaxPanels));
     }
@@ -138,9 +141,16 @@ Json Optional(const std::optional<store::TimeMs>& value) {
   return value ? Json(*value) : Json(nullptr);
 }
 
+// Every JSON text the dashboard sends. Strings come from sweep files, peers (worker names, failure
+// reasons) and requests; bytes that are not UTF-8 become U+FFFD instead of an exception (the HTTP
+// edge validates requests, but stored text is whatever a peer sent).
+std::string Dump(const Json& json) {
+  return json.dump(-1, ' ', false, Json::error_handler_t::replace);
+}
+
 Reply JsonReply(const Json& json) {
   Reply r;
-  r.body = json.dump();
+  r.body = Dump(json);
   return r;
 }
 
@@ -172,7 +182,7 @@ std::string StateName(store::JobState state) { return store::ToString(state); }
 Reply ErrorReply(int status, const std::string& message) {
   Reply r;
   r.status = status;
-  r.body = Json{{"error", message}}.dump();
+  r.body = Dump(Json{{"error", message}});
   return r;
 }
 
@@ -193,6 +203,8 @@ Reply Model::Handle(const std::string& path, const Params& params) {
   } catch (const std::exception& e) {
     // A bug or an unreadable store: the request fails, the server (and the coordinator) go on.
     return ErrorReply(500, std::string("internal error: ") + e.what());
+  } catch (...) {
+    return ErrorReply(500, "internal error");
   }
 }
 

@@ -29,7 +29,10 @@ constexpr double kRight = 24;
 constexpr double kBottom = 48;      // x tick labels and the x label
 constexpr double kCharWidth = 6.9;  // mean advance of 12 px DejaVu Sans, for the legend layout
 
-std::string Xml(const std::string& text) {
+// Text for an SVG element or attribute: escaped, and valid UTF-8 without the control characters XML
+// forbids (names come from sweep files and stored rows, which a figure must not trust).
+std::string Xml(const std::string& raw) {
+  const std::string text = gps::ToUtf8(raw, /*printable=*/true);
   std::string out;
   out.reserve(text.size());
   for (char c : text) {

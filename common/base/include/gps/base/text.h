@@ -29,6 +29,11 @@ TextFault FindTextFault(std::string_view text);
 /// `string` fields require.
 bool IsUtf8(std::string_view text);
 
+/// `text` with every byte that is not part of a well-formed UTF-8 sequence replaced by U+FFFD, and,
+/// if `printable`, every control character but tab, line feed and carriage return too (what XML
+/// 1.0 allows): for writers of text from outside (JSON, SVG, CSV) that must emit valid UTF-8.
+std::string ToUtf8(std::string_view text, bool printable = false);
+
 /// `text` for an error message: at most `max_chars` characters (then "..."), with backslash,
 /// control characters and bytes that are not UTF-8 escaped (`\n`, `\x01`, `\u0085`, `\xe9`), so the
 /// result is printable UTF-8 whatever `text` holds.

@@ -57,6 +57,7 @@ class ChildProcess {
 
   void Signal(int signal) const { kill(pid_, signal); }
   bool running() const { return pid_ > 0 && !exited_; }
+  pid_t pid() const { return pid_; }
   /// Exit status (128 + signal if killed), or −1 if still running after `timeout_ms`.
   int Wait(int timeout_ms) {
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
