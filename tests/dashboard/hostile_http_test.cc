@@ -208,8 +208,9 @@ std::string CheckReply(const Response& r, bool head = false, bool allow_5xx = fa
     return "status " + std::to_string(r.status) + ": " + gps::Excerpt(r.body, 120);
   }
   const std::string type = r.Header("content-type");
-  const bool text = type.find("json") != std::string::npos || type.find("text") != std::string::npos ||
-                    type.find("svg") != std::string::npos || type.find("javascript") != std::string::npos;
+  const bool text =
+      type.find("json") != std::string::npos || type.find("text") != std::string::npos ||
+      type.find("svg") != std::string::npos || type.find("javascript") != std::string::npos;
   if (head) return "";  // no body to check
   if (text && !gps::IsUtf8(r.body)) return "a " + type + " body that is not UTF-8";
   if (type.find("application/json") != std::string::npos &&
@@ -236,8 +237,9 @@ class Server {
                    std::to_string(++starts_) + ".log");
     std::vector<std::string> args;
     if (coordinator_) {
-      args = {"coordinator", "--db",     db_, "--bind", "tcp://127.0.0.1:*", "--http",
-              "127.0.0.1:0", "--http-url-file", url_file.string()};
+      args = {"coordinator",       "--db",   db_,           "--bind",
+              "tcp://127.0.0.1:*", "--http", "127.0.0.1:0", "--http-url-file",
+              url_file.string()};
     } else {
       args = {"dashboard", "--db", db_, "--http", "127.0.0.1:0"};
     }
@@ -245,7 +247,8 @@ class Server {
     const fs::path source = coordinator_ ? url_file : log_;
     // GPS_HOSTILE_HTTP_BINARY: another build's gpsfarm (to measure another server the same way).
     const char* binary = std::getenv("GPS_HOSTILE_HTTP_BINARY");
-    process_ = std::make_unique<ChildProcess>(binary != nullptr ? binary : GPSFARM_BINARY, args, log_);
+    process_ =
+        std::make_unique<ChildProcess>(binary != nullptr ? binary : GPSFARM_BINARY, args, log_);
     std::string line;
     WaitFor(
         [&] {
@@ -346,12 +349,12 @@ class Tally {
 struct Case {
   std::string klass;
   std::string bytes;
-  int expected = 1;           // replies that must come back (in order)
-  std::vector<bool> head;     // per reply: the request was HEAD
+  int expected = 1;                       // replies that must come back (in order)
+  std::vector<bool> head;                 // per reply: the request was HEAD
   std::vector<std::string> must_contain;  // per reply: a text its body holds ("" none)
-  int status = 0;             // if not 0: the status every reply must have
-  std::size_t split = 0;      // send in pieces of this many bytes (0: at once)
-  std::size_t max_body = 0;   // if not 0: at most this many body bytes in all (no amplification)
+  int status = 0;                         // if not 0: the status every reply must have
+  std::size_t split = 0;                  // send in pieces of this many bytes (0: at once)
+  std::size_t max_body = 0;  // if not 0: at most this many body bytes in all (no amplification)
   // Not empty: a known limit of libmicrohttpd 0.9.75's parser (docs/dashboard.md "Security"); a
   // failure is reported, not counted.
   std::string tolerated;
@@ -387,8 +390,8 @@ class HostileHttp : public ::testing::Test {
       Tally& ignored;
       ~Report() {
         if (ignored.total() > 0) {
-          std::printf("  tolerated (%s): %s\n", c.tolerated.c_str(),
-                      gps::Excerpt(ignored.Summary("case"), 300).c_str());
+          std::printf("  tolerated, as documented (%s): %s\n", c.tolerated.c_str(),
+                      gps::Excerpt(c.bytes, 60).c_str());
         }
       }
     } report{c, ignored};
@@ -443,9 +446,9 @@ class HostileHttp : public ::testing::Test {
       tally.Fail(c.klass, "not HTTP (" + failure + ") for " + gps::Excerpt(c.bytes, 120));
       return;
     }
-    const bool dropped_after_close =
-        !replies.empty() && Lower(replies.back().Header("connection")) == "close" &&
-        replies.back().status >= 400;
+    const bool dropped_after_close = !replies.empty() &&
+                                     Lower(replies.back().Header("connection")) == "close" &&
+                                     replies.back().status >= 400;
     if (static_cast<int>(replies.size()) < c.expected && !dropped_after_close) {
       tally.Fail(c.klass, std::to_string(replies.size()) + " of " + std::to_string(c.expected) +
                               " replies (" + (sent ? "" : "send failed, ") +
@@ -492,12 +495,13 @@ class HostileHttp : public ::testing::Test {
     for (const Case& c : cases) {
       Run(server, c, tally);
       if (server.DiedAndRestarted()) {
-        tally.Fail("crash", c.klass + ": " + gps::Excerpt(c.bytes, 80) + " -> " +
-                                gps::Excerpt(server.last_death().substr(
-                                                 server.last_death().size() > 300
-                                                     ? server.last_death().size() - 300
-                                                     : 0),
-                                             300));
+        tally.Fail(
+            "crash",
+            c.klass + ": " + gps::Excerpt(c.bytes, 80) + " -> " +
+                gps::Excerpt(server.last_death().substr(server.last_death().size() > 300
+                                                            ? server.last_death().size() - 300
+                                                            : 0),
+                             300));
       }
     }
   }
@@ -533,12 +537,21 @@ std::vector<std::string> ValidTargets() {
 
 // Bytes that must not break anything wherever they stand.
 const std::vector<std::string>& BadPieces() {
-  static const std::vector<std::string> pieces = {
-      "%00",      "%ff",         "%00%ff",     "%c0%af",     "%c0%80",    "%e0%80%af",
-      "%ed%a0%80", "%ed%bf%bf",  "%f4%90%80%80", "%f8%88%80%80%80", "%fe%ff", "%ef%bf%bf",
-      "%c2%85",   "%7f",         "%0d%0a",     "%0aX-Injected:%201", "%22%3c%3e%26", "%",
-      "%g0",      "%2",          "%25",        "\xff",       "\xc3\xa9",  "%2e%2e%2f",
-      "%2F",      "..",          "%5c",        "%3f%23",     "%e2%80%ae", "%u0000"};
+  static const std::vector<std::string> pieces = {"%00",          "%ff",
+                                                  "%00%ff",       "%c0%af",
+                                                  "%c0%80",       "%e0%80%af",
+                                                  "%ed%a0%80",    "%ed%bf%bf",
+                                                  "%f4%90%80%80", "%f8%88%80%80%80",
+                                                  "%fe%ff",       "%ef%bf%bf",
+                                                  "%c2%85",       "%7f",
+                                                  "%0d%0a",       "%0aX-Injected:%201",
+                                                  "%22%3c%3e%26", "%",
+                                                  "%g0",          "%2",
+                                                  "%25",          "\xff",
+                                                  "\xc3\xa9",     "%2e%2e%2f",
+                                                  "%2F",          "..",
+                                                  "%5c",          "%3f%23",
+                                                  "%e2%80%ae",    "%u0000"};
   return pieces;
 }
 
@@ -568,8 +581,8 @@ std::vector<Case> HostileCases_() {
       for (std::size_t s : slashes) {
         const std::size_t next = path.find('/', s + 1);
         const std::string before = path.substr(0, s + 1);
-        const std::string segment = path.substr(s + 1, next == std::string::npos ? std::string::npos
-                                                                                  : next - s - 1);
+        const std::string segment =
+            path.substr(s + 1, next == std::string::npos ? std::string::npos : next - s - 1);
         const std::string after = next == std::string::npos ? "" : path.substr(next);
         add("bytes in path", Request(before + bad + after + query));
         add("bytes in path", Request(before + segment + bad + after + query));
@@ -586,9 +599,8 @@ std::vector<Case> HostileCases_() {
       for (std::size_t p = 0; p < parts.size(); ++p) {
         const std::size_t eq = parts[p].find('=');
         const std::string key = parts[p].substr(0, eq), value = parts[p].substr(eq + 1);
-        for (const std::string& variant :
-             {bad + key + "=" + value, key + bad + "=" + value, key + "=" + value + bad,
-              key + "=" + bad}) {
+        for (const std::string& variant : {bad + key + "=" + value, key + bad + "=" + value,
+                                           key + "=" + value + bad, key + "=" + bad}) {
           std::string rebuilt;
           for (std::size_t o = 0; o < parts.size(); ++o) {
             rebuilt += (o ? "&" : "") + (o == p ? variant : parts[o]);
@@ -605,9 +617,7 @@ std::vector<Case> HostileCases_() {
                              "Accept", "Range", "X-Forwarded-For", "Content-Type"}) {
       const std::string value = std::string(name) == "Host" ? "127.0.0.1" + bad : "x" + bad + "y";
       const std::string headers =
-          std::string(name) == "Host"
-              ? ""
-              : std::string(name) + ": " + value + "\r\n";
+          std::string(name) == "Host" ? "" : std::string(name) + ": " + value + "\r\n";
       if (std::string(name) == "Host") {
         add("bytes in headers",
             "GET /api/info HTTP/1.1\r\nHost: " + value + "\r\nConnection: close\r\n\r\n");
@@ -626,21 +636,54 @@ std::vector<Case> HostileCases_() {
   add("bytes in headers", Request("/api/info", "X-Cr: a\rb\r\n"));
   add("bytes in headers", Request("/api/info", "Bad Name: 1\r\n"));
   add("bytes in headers", Request("/api/info", ": empty name\r\n"));
-  cases.back().tolerated = "the head ends at a line beginning with ':', the rest is refused as a request";
+  cases.back().tolerated =
+      "the head ends at a line beginning with ':', the rest is refused as a request";
   add("bytes in headers", Request("/api/info", "NoColon\r\n"));
   add("bytes in headers", "GET /api/info HTTP/1.1\r\nConnection: close\r\n\r\n");  // no Host
-  add("bytes in headers", Request("/api/info", "Host: 127.0.0.2\r\n"));           // two Hosts
-  add("bytes in headers", Request("/api/info", "If-None-Match: \"" + std::string(200, 'f') + "\"\r\n"));
+  add("bytes in headers", Request("/api/info", "Host: 127.0.0.2\r\n"));            // two Hosts
+  add("bytes in headers",
+      Request("/api/info", "If-None-Match: \"" + std::string(200, 'f') + "\"\r\n"));
   // Every API number out of range or not a number.
-  const std::vector<std::string> numbers = {
-      "-1", "0", "-0", "1e308", "1e309", "-1e308", "9223372036854775807", "9223372036854775808",
-      "-9223372036854775809", "18446744073709551616", "2147483648", "-2147483649", "4294967297",
-      "NaN", "nan", "inf", "-inf", "Infinity", "0x10", "1.5", "1,", ",1", "1,,3", "%201", "1%20", "%091",
-      "%2B1", "+1", "00000000000000000000001", std::string(200, '9'), "", "1%00", "1e-308",
-      "0.0000001", "١", "%ef%bc%91"};
+  const std::vector<std::string> numbers = {"-1",
+                                            "0",
+                                            "-0",
+                                            "1e308",
+                                            "1e309",
+                                            "-1e308",
+                                            "9223372036854775807",
+                                            "9223372036854775808",
+                                            "-9223372036854775809",
+                                            "18446744073709551616",
+                                            "2147483648",
+                                            "-2147483649",
+                                            "4294967297",
+                                            "NaN",
+                                            "nan",
+                                            "inf",
+                                            "-inf",
+                                            "Infinity",
+                                            "0x10",
+                                            "1.5",
+                                            "1,",
+                                            ",1",
+                                            "1,,3",
+                                            "%201",
+                                            "1%20",
+                                            "%091",
+                                            "%2B1",
+                                            "+1",
+                                            "00000000000000000000001",
+                                            std::string(200, '9'),
+                                            "",
+                                            "1%00",
+                                            "1e-308",
+                                            "0.0000001",
+                                            "١",
+                                            "%ef%bc%91"};
   const std::string job = DashboardJobId(0, 0);
   for (const std::string& n : numbers) {
-    add("numbers", Request("/api/curves?sweep=mini&experiment=CTRL&metric=distance&iteration=" + n));
+    add("numbers",
+        Request("/api/curves?sweep=mini&experiment=CTRL&metric=distance&iteration=" + n));
     add("numbers", Request("/api/job?id=" + job + "&attempt=" + n));
     add("numbers", Request("/api/figure.svg?sweep=mini&group=f2&kind=distance&iterations=" + n));
     add("numbers", Request("/api/figure.svg?sweep=mini&group=f2&kind=distance&iterations=1," + n));
@@ -649,15 +692,33 @@ std::vector<Case> HostileCases_() {
     add("numbers", Request("/api/sweep?name=" + n));
   }
   // Traversal: nothing outside the page's files, whatever the spelling.
-  for (const std::string& t : std::vector<std::string>{
-           "/assets/../../../../etc/passwd", "/assets/..%2f..%2f..%2fetc%2fpasswd",
-        "/assets/%2e%2e/%2e%2e/etc/passwd", "/%2e%2e/%2e%2e/%2e%2e/etc/passwd", "//etc/passwd",
-        "/assets//etc/passwd", "/assets/..\\..\\etc\\passwd", "/assets/%c0%ae%c0%ae/etc/passwd",
-        "/assets/....//....//etc/passwd", "/api/../assets/dashboard.js", "/./api/info",
-        "/api/./info", "/assets/./dashboard.js", "/assets/dashboard.js/..", "/assets/.",
-        "/assets/", "/assets", "/api/", "/api", "/../../etc/passwd", "/assets/%252e%252e/x",
-        "/assets/dashboard.js%00.png", "/assets/.dashboard.js", "/assets/dashboard.js;x",
-        "/assets/DASHBOARD.JS", "/proc/self/environ", "/api/info/../../etc/passwd"}) {
+  for (const std::string& t : std::vector<std::string>{"/assets/../../../../etc/passwd",
+                                                       "/assets/..%2f..%2f..%2fetc%2fpasswd",
+                                                       "/assets/%2e%2e/%2e%2e/etc/passwd",
+                                                       "/%2e%2e/%2e%2e/%2e%2e/etc/passwd",
+                                                       "//etc/passwd",
+                                                       "/assets//etc/passwd",
+                                                       "/assets/..\\..\\etc\\passwd",
+                                                       "/assets/%c0%ae%c0%ae/etc/passwd",
+                                                       "/assets/....//....//etc/passwd",
+                                                       "/api/../assets/dashboard.js",
+                                                       "/./api/info",
+                                                       "/api/./info",
+                                                       "/assets/./dashboard.js",
+                                                       "/assets/dashboard.js/..",
+                                                       "/assets/.",
+                                                       "/assets/",
+                                                       "/assets",
+                                                       "/api/",
+                                                       "/api",
+                                                       "/../../etc/passwd",
+                                                       "/assets/%252e%252e/x",
+                                                       "/assets/dashboard.js%00.png",
+                                                       "/assets/.dashboard.js",
+                                                       "/assets/dashboard.js;x",
+                                                       "/assets/DASHBOARD.JS",
+                                                       "/proc/self/environ",
+                                                       "/api/info/../../etc/passwd"}) {
     add("traversal", Request(t));
   }
   // Huge and many headers, a huge target, odd request lines.
@@ -681,27 +742,32 @@ std::vector<Case> HostileCases_() {
     add("size", Request("/api/matrix?" + params + "sweep=mini"));
     cases.back().tolerated = "more query parameters than 32 KB hold: closed after 5 s, unanswered";
   }
-  for (const std::string& line : std::vector<std::string>{
-           "GET /\r\n\r\n", "GET / HTTP/1.1\r\n\r\n", "GET / HTTP/2.0\r\nHost: 127.0.0.1\r\n\r\n",
-        "GET / HTTP/9.9\r\nHost: 127.0.0.1\r\n\r\n", "GET / HTTP/1.10\r\nHost: 127.0.0.1\r\n\r\n",
-        "get /api/info HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
-        "GET  /api/info  HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
-        "GET /api/info HTTP/1.1\nHost: 127.0.0.1\nConnection: close\n\n",
-        "GET http://127.0.0.1/api/info HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
-        "GET http://evil.example/api/info HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
-        "GET * HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
-        "OPTIONS * HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
-        "CONNECT 127.0.0.1:22 HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
-        "TRACE / HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
-        "BREW /api/info HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
-        "G\xffT /api/info HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
-        "GET api/info HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
-        "GET /api/info HTTP/1.1 extra\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
-        "GET /api/info#frag HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
-        "GET /api/in\tfo HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
-        "\r\n\r\nGET /api/info HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
-        "GET /api/info HTTP/1.0\r\n\r\n", std::string("GET /api/info\0 HTTP/1.1\r\n\r\n", 26),
-        std::string(5000, 'G') + " / HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n"}) {
+  for (
+      const std::string& line : std::vector<std::string>{
+          "GET /\r\n\r\n",
+          "GET / HTTP/1.1\r\n\r\n",
+          "GET / HTTP/2.0\r\nHost: 127.0.0.1\r\n\r\n",
+          "GET / HTTP/9.9\r\nHost: 127.0.0.1\r\n\r\n",
+          "GET / HTTP/1.10\r\nHost: 127.0.0.1\r\n\r\n",
+          "get /api/info HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
+          "GET  /api/info  HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
+          "GET /api/info HTTP/1.1\nHost: 127.0.0.1\nConnection: close\n\n",
+          "GET http://127.0.0.1/api/info HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
+          "GET http://evil.example/api/info HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
+          "GET * HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
+          "OPTIONS * HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
+          "CONNECT 127.0.0.1:22 HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
+          "TRACE / HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
+          "BREW /api/info HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
+          "G\xffT /api/info HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
+          "GET api/info HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
+          "GET /api/info HTTP/1.1 extra\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
+          "GET /api/info#frag HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
+          "GET /api/in\tfo HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
+          "\r\n\r\nGET /api/info HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n",
+          "GET /api/info HTTP/1.0\r\n\r\n",
+          std::string("GET /api/info\0 HTTP/1.1\r\n\r\n", 26),
+          std::string(5000, 'G') + " / HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n"}) {
     add("request line", line);
     if (line.find('\0') != std::string::npos) {
       cases.back().tolerated = "a NUL in the request line: closed unanswered";
@@ -711,13 +777,14 @@ std::vector<Case> HostileCases_() {
   {
     const std::string inner = "GET /api/live HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n";
     const std::string last = Request("/api/sweeps");
-    for (const std::string& framing : std::vector<std::string>{
-             "Content-Length: " + std::to_string(inner.size()) + "\r\n",
-          "Transfer-Encoding: chunked\r\n"}) {
+    for (const std::string& framing :
+         std::vector<std::string>{"Content-Length: " + std::to_string(inner.size()) + "\r\n",
+                                  "Transfer-Encoding: chunked\r\n"}) {
       const bool chunked = framing.find("chunked") != std::string::npos;
       char size[16];
       std::snprintf(size, sizeof size, "%zx", inner.size());
-      const std::string body = chunked ? std::string(size) + "\r\n" + inner + "\r\n0\r\n\r\n" : inner;
+      const std::string body =
+          chunked ? std::string(size) + "\r\n" + inner + "\r\n0\r\n\r\n" : inner;
       for (const char* method : {"GET", "HEAD"}) {
         Case c;
         c.klass = "body on GET";
@@ -730,15 +797,16 @@ std::vector<Case> HostileCases_() {
     }
     add("body on GET", Request("/api/info", "Content-Length: 1000000000000\r\n") + "abc");
     add("body on GET", Request("/api/info", "Content-Length: -5\r\n") + "abc");
-    add("body on GET", Request("/api/info", "Content-Length: 5\r\nContent-Length: 7\r\n") + "abcdefg");
-    add("body on GET", Request("/api/info", "Content-Length: 3\r\nTransfer-Encoding: chunked\r\n") +
-                           "0\r\n\r\n");
+    add("body on GET",
+        Request("/api/info", "Content-Length: 5\r\nContent-Length: 7\r\n") + "abcdefg");
+    add("body on GET",
+        Request("/api/info", "Content-Length: 3\r\nTransfer-Encoding: chunked\r\n") + "0\r\n\r\n");
     add("body on GET", Request("/api/info", "Transfer-Encoding: gzip, chunked\r\n") + "0\r\n\r\n");
-    add("body on GET", Request("/api/info", "Transfer-Encoding: chunked\r\n") +
-                           "ffffffffffffffffff\r\nabc\r\n");
+    add("body on GET",
+        Request("/api/info", "Transfer-Encoding: chunked\r\n") + "ffffffffffffffffff\r\nabc\r\n");
     add("body on GET", Request("/api/info", "Content-Length: 2000\r\n") + std::string(2000, 'b'));
-    add("body on GET", Request("/api/info", "Expect: 100-continue\r\nContent-Length: 10\r\n") +
-                           "0123456789");
+    add("body on GET",
+        Request("/api/info", "Expect: 100-continue\r\nContent-Length: 10\r\n") + "0123456789");
     for (const char* method : {"POST", "PUT", "DELETE", "PATCH", "OPTIONS"}) {
       add("body on GET", Request("/api/sweeps", "Content-Length: 1\r\n", true, method) + "x");
     }
@@ -746,11 +814,16 @@ std::vector<Case> HostileCases_() {
   // Pipelined requests: all answered, in order.
   {
     const std::vector<std::pair<std::string, std::string>> sequence = {
-        {"/api/info", "\"source\""},     {"/api/live", "\"store_revision\""},
-        {"/api/sweeps", "\"sweeps\""},   {"/assets/dashboard.css", ""},
-        {"/api/matrix?sweep=mini", "\"cells\""}, {"/api/workers", "\"workers\""},
-        {"/api/nothing", "no such endpoint"},    {"/api/info", "\"source\""},
-        {"/api/job?id=" + job, "\"job_id\""},    {"/api/live", "\"store_revision\""}};
+        {"/api/info", "\"source\""},
+        {"/api/live", "\"store_revision\""},
+        {"/api/sweeps", "\"sweeps\""},
+        {"/assets/dashboard.css", ""},
+        {"/api/matrix?sweep=mini", "\"cells\""},
+        {"/api/workers", "\"workers\""},
+        {"/api/nothing", "no such endpoint"},
+        {"/api/info", "\"source\""},
+        {"/api/job?id=" + job, "\"job_id\""},
+        {"/api/live", "\"store_revision\""}};
     for (int repeat = 0; repeat < 20; ++repeat) {
       Case c;
       c.klass = "pipelined";
@@ -777,14 +850,16 @@ std::vector<Case> HostileCases_() {
     cases.push_back(c);
   }
   // Range: ignored or one range, never an amplification.
-  for (const std::string& range : std::vector<std::string>{
-           "bytes=0-0" + std::string(",0-") + std::string(4000, '0'), "bytes=0-,0-,0-,0-,0-,0-,0-,0-",
-        "bytes=-1", "bytes=1-0", "bytes=99999999999-", "bytes=0-18446744073709551616",
-        "items=0-5", "bytes=" + std::string(3000, ','), "bytes=0-1,2-3,4-5"}) {
+  for (const std::string& range :
+       std::vector<std::string>{"bytes=0-0" + std::string(",0-") + std::string(4000, '0'),
+                                "bytes=0-,0-,0-,0-,0-,0-,0-,0-", "bytes=-1", "bytes=1-0",
+                                "bytes=99999999999-", "bytes=0-18446744073709551616", "items=0-5",
+                                "bytes=" + std::string(3000, ','), "bytes=0-1,2-3,4-5"}) {
     std::string amplified = "bytes=0-";
     for (int i = 0; i < 600; ++i) amplified += ",0-";
     for (const std::string& r : std::vector<std::string>{range, amplified}) {
-      for (const char* target : {"/assets/dashboard.js", "/api/figure.svg?sweep=mini&group=f1&kind=cost"}) {
+      for (const char* target :
+           {"/assets/dashboard.js", "/api/figure.svg?sweep=mini&group=f1&kind=cost"}) {
         add("range", Request(target, "Range: " + r + "\r\n"));
         cases.back().max_body = 1 << 20;  // the whole file is far less
       }
@@ -845,6 +920,17 @@ class NormalClient {
     worst_s_ = 0;
     requests_ = failures_ = late_ = 0;
   }
+  // Waits (at most 60 s) until the client has been answered at least once since Reset, so that
+  // each phase's report covers at least one request.
+  void AwaitOneRequest() {
+    for (int waited = 0; waited < 600; ++waited) {
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        if (requests_ > 0) return;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+  }
   double worst_s() {
     std::lock_guard<std::mutex> lock(mutex_);
     return worst_s_;
@@ -881,7 +967,8 @@ void HostileHttp::Attack(bool coordinator) {
   const std::vector<Case> cases = HostileCases();
   const auto start = Clock::now();
   RunAll(server, cases, tally);
-  std::printf("%s: %zu single cases in %.1f s\n", server.name().c_str(), cases.size(), Since(start));
+  std::printf("%s: %zu single cases in %.1f s\n", server.name().c_str(), cases.size(),
+              Since(start));
   normal.Report(tally, "the hostile requests");
 
   // 2. Unterminated requests: an endless header and an endless body, four connections each, 16 MB
@@ -905,6 +992,7 @@ void HostileHttp::Attack(bool coordinator) {
         long long sent = 0;
         while (sent < 16ll * 1024 * 1024 && SendAll(fd, chunk, 2000)) sent += chunk.size();
         accepted += sent;
+        normal.AwaitOneRequest();  // the normal client is answered while the floods are open
         close(fd);
       });
     }
@@ -940,8 +1028,8 @@ void HostileHttp::Attack(bool coordinator) {
                       Request("/assets/dashboard.js", "", false));
       readers.push_back(fd);
     }
-    const std::string trickle = "GET /api/info HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Slow: " +
-                                std::string(200, 's');
+    const std::string trickle =
+        "GET /api/info HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Slow: " + std::string(200, 's');
     std::vector<bool> cut(slow.size(), false);
     const auto begin = Clock::now();
     for (std::size_t b = 0; Since(begin) < 9.0; ++b) {

@@ -2,6 +2,7 @@
 # instrumented for coverage, AddressSanitizer and UBSan). scripts/fuzz.sh builds them in build-fuzz/
 # and runs each over its corpus in tests/fuzz/corpus/<target>/.
 find_package(cppzmq REQUIRED)
+find_package(nlohmann_json REQUIRED)
 
 function(gps_add_fuzzer name)
   cmake_parse_arguments(ARG "" "" "LIBS" ${ARGN})
@@ -19,7 +20,7 @@ gps_add_fuzzer(coordinator_fuzz
 # The handlers are internal to gps::server: the target drives them through coordinator_impl.h.
 target_include_directories(coordinator_fuzz PRIVATE ${PROJECT_SOURCE_DIR}/coordinator/server/src)
 gps_add_fuzzer(http_fuzz
-  LIBS gps::dashboard gps::store gps::base nlohmann_json::nlohmann_json)
+  LIBS gps::dashboard gps::report gps::config gps::store gps::base nlohmann_json::nlohmann_json)
 # The request handling is internal to gps::dashboard (site.h); the store comes from the tests' helper.
 target_include_directories(http_fuzz PRIVATE ${PROJECT_SOURCE_DIR}/coordinator/dashboard/src
                                              ${PROJECT_SOURCE_DIR}/tests/testing/include)

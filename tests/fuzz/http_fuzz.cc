@@ -149,7 +149,8 @@ class Harness {
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(8);
     for (;;) {
       pollfd p{fd, POLLIN, 0};
-      if (std::chrono::steady_clock::now() > deadline) Fail("the server neither answered nor closed", std::string(bytes));
+      if (std::chrono::steady_clock::now() > deadline)
+        Fail("the server neither answered nor closed", std::string(bytes));
       if (poll(&p, 1, 1000) != 1) continue;
       const ssize_t n = recv(fd, buffer, sizeof buffer, 0);
       if (n <= 0) break;
@@ -164,7 +165,8 @@ class Harness {
     std::size_t at = 0;
     while (at < reply.size()) {
       const std::size_t head_end = reply.find("\r\n\r\n", at);
-      if (head_end == std::string::npos) Fail("a reply without the end of its head", reply.substr(at));
+      if (head_end == std::string::npos)
+        Fail("a reply without the end of its head", reply.substr(at));
       const std::string head = reply.substr(at, head_end - at);
       if (head.compare(0, 9, "HTTP/1.1 ") != 0 && head.compare(0, 9, "HTTP/1.0 ") != 0) {
         Fail("a reply that is not HTTP", head);
@@ -176,7 +178,8 @@ class Harness {
       std::size_t line = head.find("\r\n");
       while (line != std::string::npos) {
         const std::size_t next = head.find("\r\n", line + 2);
-        const std::string header = head.substr(line + 2, next == std::string::npos ? std::string::npos : next - line - 2);
+        const std::string header =
+            head.substr(line + 2, next == std::string::npos ? std::string::npos : next - line - 2);
         const std::size_t colon = header.find(':');
         std::string name = header.substr(0, colon);
         for (char& c : name) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
@@ -191,7 +194,8 @@ class Harness {
       at = head_end + 4;
       if (status / 100 == 1) continue;
       // A reply to HEAD has a length but no body; the request's method tells.
-      const bool head_request = request.substr(0, 5) == "HEAD " || request.find("\nHEAD ") != std::string_view::npos;
+      const bool head_request =
+          request.substr(0, 5) == "HEAD " || request.find("\nHEAD ") != std::string_view::npos;
       if (status == 304 || status == 204 || head_request) {
         if (status < 200 || status >= 600) Fail("status " + std::to_string(status), head);
         if (head_request && status != 304) break;  // bodies of HEAD replies cannot be told apart

@@ -93,9 +93,9 @@ std::string ToUtf8(std::string_view text, bool printable) {
   for (std::size_t i = 0; i < text.size();) {
     const Decoded d = DecodeOne(text.substr(i));
     const std::uint32_t c = d.code_point;
-    const bool control = c < 0x20 ? c != '\t' && c != '\n' && c != '\r'
-                                  : c == 0x7F || (c >= 0x80 && c < 0xA0) || c == 0xFFFE ||
-                                        c == 0xFFFF;
+    const bool control = c < 0x20
+                             ? c != '\t' && c != '\n' && c != '\r'
+                             : c == 0x7F || (c >= 0x80 && c < 0xA0) || c == 0xFFFE || c == 0xFFFF;
     if (d.length == 0 || (printable && control)) {
       out += "\xef\xbf\xbd";  // U+FFFD REPLACEMENT CHARACTER
       i += d.length == 0 ? 1 : d.length;

@@ -12,13 +12,13 @@
 #include <sys/socket.h>
 #include <sys/stat.h>
 
+#include <strings.h>
 #include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <cstdio>
 #include <cstring>
-#include <strings.h>
 #include <filesystem>
 #include <fstream>
 #include <mutex>
@@ -37,12 +37,12 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 // The server's limits (docs/dashboard.md "Security"); the request's own are in site.h.
-constexpr unsigned kThreads = 2;             // polling threads; the model answers one at a time
-constexpr unsigned kMaxConnections = 256;    // open at once; beyond, new ones wait or are refused
+constexpr unsigned kThreads = 2;           // polling threads; the model answers one at a time
+constexpr unsigned kMaxConnections = 256;  // open at once; beyond, new ones wait or are refused
 constexpr std::size_t kConnectionMemory = 32 * 1024;  // per connection: request head and buffers
-constexpr unsigned kIdleTimeoutS = 5;        // a connection silent this long is closed
-constexpr auto kRequestDeadline = std::chrono::seconds(5);   // to send a request's head
-constexpr auto kReplyDeadline = std::chrono::seconds(30);    // to send the body and read the reply
+constexpr unsigned kIdleTimeoutS = 5;                 // a connection silent this long is closed
+constexpr auto kRequestDeadline = std::chrono::seconds(5);  // to send a request's head
+constexpr auto kReplyDeadline = std::chrono::seconds(30);   // to send the body and read the reply
 constexpr auto kWatchPeriod = std::chrono::milliseconds(200);
 constexpr std::size_t kMinTokenLength = 16;
 
@@ -419,8 +419,7 @@ Status Dashboard::Start(const DashboardOptions& options, std::unique_ptr<Dashboa
     inet_pton(AF_INET, host.c_str(), &a->sin_addr);
   }
   Impl* raw = impl.get();
-  const unsigned flags =
-      MHD_USE_INTERNAL_POLLING_THREAD | MHD_USE_EPOLL | (v6 ? MHD_USE_IPv6 : 0);
+  const unsigned flags = MHD_USE_INTERNAL_POLLING_THREAD | MHD_USE_EPOLL | (v6 ? MHD_USE_IPv6 : 0);
   raw->daemon = MHD_start_daemon(
       flags, static_cast<std::uint16_t>(impl->address.port), nullptr, nullptr, &Impl::OnRequest,
       raw, MHD_OPTION_SOCK_ADDR, reinterpret_cast<const sockaddr*>(&bind_address),

@@ -118,7 +118,8 @@ std::vector<int> ParseIterations(const std::string& text) {
     const std::size_t end = std::min(text.find(',', start), text.size());
     out.push_back(Query::ParseInt("iterations", text.substr(start, end - start), 1, kMaxIteration));
     if (std::count(out.begin(), out.end(), out.back()) > 1) {
-      throw HttpError(400, "parameter 'iterations': " + std::to_string(out.back()) + " given twice");
+      throw HttpError(400,
+                      "parameter 'iterations': " + std::to_string(out.back()) + " given twice");
     }
     if (static_cast<int>(out.size()) > kMaxPanels) {
       throw HttpError(400, "parameter 'iterations': at most " + std::to_string(kMaxPanels));

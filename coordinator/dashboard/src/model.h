@@ -3,7 +3,7 @@
 // Private: the dashboard's data side. Answers one API request (path and query parameters) with a
 // reply (status, content type, body) from the read-only store and, in a coordinator, its live
 // state. No HTTP here, so the numbers can be checked without a socket; the HTTP layer is
-// http_server.cc.
+// site.cc (what a request must pass) and dashboard.cc (the server).
 //
 // Caching, because the page asks every second: a job's iterations are read again only when its
 // attempt or last stored iteration changed, the distance curves of one (job, attempt, iteration)

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <stdexcept>
 
 #include "assets.h"
@@ -42,14 +43,7 @@ struct Refusal : std::runtime_error {
 // "#", "\", quotes, "<", ">", "[", "]", "{", "}", "|", "^", "`" — is refused before decoding.
 bool TargetCharacter(unsigned char c) {
   if ((c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9')) return true;
-  switch (c) {
-    case '-': case '.': case '_': case '~': case '!': case '$': case '&': case '\'': case '(':
-    case ')': case '*': case '+': case ',': case ';': case '=': case ':': case '@': case '/':
-    case '?': case '%':
-      return true;
-    default:
-      return false;
-  }
+  return c != 0 && std::strchr("-._~!$&'()*+,;=:@/?%", c) != nullptr;
 }
 
 int HexValue(char c) {
@@ -192,8 +186,8 @@ std::string SafeFileName(const std::string& name) {
 
 bool AssetName(const std::string& name) {
   return !name.empty() && std::all_of(name.begin(), name.end(), [](char c) {
-    return (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') ||
-           c == '_' || c == '.' || c == '-';
+    return (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_' ||
+           c == '.' || c == '-';
   });
 }
 
@@ -297,8 +291,8 @@ HttpAnswer Site::RespondOrThrow(const HttpRequest& request) {
     }
     if (name.empty() || !std::all_of(name.begin(), name.end(), [](char c) {
           return TargetCharacter(static_cast<unsigned char>(c)) && c != '/' && c != '?' &&
-                 c != '%' && c != '(' && c != ')' && c != ',' && c != ';' && c != '=' &&
-                 c != ':' && c != '@';
+                 c != '%' && c != '(' && c != ')' && c != ',' && c != ';' && c != '=' && c != ':' &&
+                 c != '@';
         })) {
       throw Refusal(400, "a header name that is not a token: " + Excerpt(name), true);
     }
@@ -339,11 +333,10 @@ HttpAnswer Site::RespondOrThrow(const HttpRequest& request) {
       // Keep the token in a cookie the page's requests carry, and drop it from the address bar.
       HttpAnswer a;
       a.status = 303;
-      a.headers = {
-          {"Set-Cookie",
-           std::string(kTokenCookie) + "=" + token_ + "; Path=/; HttpOnly; SameSite=Strict"},
-          {"Location", "/"},
-          {"Content-Type", "text/plain; charset=utf-8"}};
+      a.headers = {{"Set-Cookie", std::string(kTokenCookie) + "=" + token_ +
+                                      "; Path=/; HttpOnly; SameSite=Strict"},
+                   {"Location", "/"},
+                   {"Content-Type", "text/plain; charset=utf-8"}};
       a.body = "See /";
       return a;
     }

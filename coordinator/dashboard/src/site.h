@@ -29,7 +29,7 @@ struct HttpRequest {
   std::string method;
   std::string target;  ///< as sent: path and query, still percent-encoded
   std::vector<std::pair<std::string, std::string>> headers;  ///< as sent (names any case)
-  std::string remote;  ///< the peer's address, for the log
+  std::string remote;                                        ///< the peer's address, for the log
 };
 
 struct HttpAnswer {

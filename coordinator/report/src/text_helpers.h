@@ -15,9 +15,10 @@
 
 namespace gps::report::internal {
 
-/// `text` as one CSV field: quoted (with doubled quotes) only if it holds a comma, quote or newline.
+/// `raw` as one CSV field: made UTF-8 (a CSV file of the report is, whatever the rows hold), and
+/// quoted (with doubled quotes) only if it holds a comma, quote or newline.
 inline std::string CsvField(const std::string& raw) {
-  const std::string text = gps::ToUtf8(raw);  // a CSV file of the report is UTF-8, whatever the rows hold
+  const std::string text = gps::ToUtf8(raw);
   if (text.find_first_of(",\"\n\r") == std::string::npos) return text;
   std::string out = "\"";
   for (char c : text) {

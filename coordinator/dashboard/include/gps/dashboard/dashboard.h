@@ -10,10 +10,13 @@
 // (a WAL reader that never blocks the coordinator's writes), and the server answers GET and HEAD
 // only. The figures and their numbers are the report's (gps/report/aggregate.h, figures.h).
 //
-// Threads: the HTTP server runs on its own thread pool. Requests that read the store are served
-// one at a time (one read connection, its caches and one core at most), so a dashboard cannot take
-// more than one core from a coordinator it shares a machine with; the page and its assets are
-// served from memory beside them.
+// Threads: the HTTP server (libmicrohttpd) runs on two threads of its own that poll every
+// connection with epoll, so a slow client holds a connection slot, never a thread. Requests that
+// read the store are served one at a time (one read connection, its caches and one core at most),
+// so a dashboard cannot take more than one core from a coordinator it shares a machine with; the
+// page and its assets are served from memory beside them. Every request is checked before it
+// reaches the model, and nothing a request does can end the process (docs/dashboard.md
+// "Security").
 
 #include <memory>
 #include <string>
