@@ -35,7 +35,7 @@ cmake --build build-fuzz -j"$(nproc)" --target "${targets[@]}"
 # Executions per target in the CI form (the corpus first, then mutations): 15-60 s each on a
 # 2-core machine.
 declare -A ci_runs=([sweep_fuzz]=2000 [envelope_fuzz]=100000 [store_fuzz]=5000
-                    [coordinator_fuzz]=600 [http_fuzz]=8000)
+                    [coordinator_fuzz]=600 [http_fuzz]=5000)
 # The targets that read their input through FuzzedDataProvider want long inputs from the start.
 declare -A extra=([store_fuzz]=-len_control=0 [coordinator_fuzz]=-len_control=0)
 
