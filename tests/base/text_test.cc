@@ -73,5 +73,19 @@ TEST(Excerpt, EscapesControlsAndInvalidBytesAndStopsAtTheLimit) {
   EXPECT_LE(out.size(), 40u * 4 + 3);
 }
 
+TEST(ToUtf8, ReplacesWhatIsNotUtf8AndOnRequestTheControls) {
+  EXPECT_EQ(ToUtf8("café <π>"), "café <π>");  // UTF-8 is kept as it is
+  EXPECT_EQ(ToUtf8("w\xff\xfe"), "w\uFFFD\uFFFD");
+  EXPECT_EQ(ToUtf8("\xc0\xaf|\xed\xa0\x80|\xf4\x90\x80\x80"),  // overlong, surrogate, > U+10FFFF
+            "\uFFFD\uFFFD|\uFFFD\uFFFD\uFFFD|\uFFFD\uFFFD\uFFFD\uFFFD");
+  EXPECT_EQ(ToUtf8(std::string("a\0b\x01\tc\n", 7)), std::string("a\0b\x01\tc\n", 7));
+  EXPECT_EQ(ToUtf8(std::string("a\0b\x01\tc\n\xc2\x85", 9), /*printable=*/true),
+            "a\uFFFDb\uFFFD\tc\n\uFFFD");
+  std::string garbage;
+  for (int i = 0; i < 4096; ++i) garbage += static_cast<char>((i * 37 + 11) % 256);
+  EXPECT_TRUE(IsUtf8(ToUtf8(garbage)));
+  EXPECT_TRUE(FindTextFault(ToUtf8(garbage, true)).ok());
+}
+
 }  // namespace
 }  // namespace gps
