@@ -52,24 +52,7 @@ std::vector<std::string> FinalRows(const fs::path& db) {
 
 // Tiny real MD-GPS jobs: 2 experiments x 2 seeds x `iterations` iterations, well under a second each.
 std::string SweepText(int iterations) {
-  return "name: tiny\n"
-         "seeds: 2\n"
-         "defaults:\n"
-         "  iterations: " +
-         std::to_string(iterations) +
-         "\n"
-         "  policy.iterations: 50\n"
-         "  conditions.training: 2\n"
-         "  conditions.held_out: 2\n"
-         "  samples_per_condition: 3\n"
-         "  plant.horizon_steps: 40\n"
-         "  pretraining.global_policy.rollouts: 5\n"
-         "  pretraining.dynamics.rollouts: 5\n"
-         "experiments:\n"
-         "  CTRL: {}\n"
-         "  RANDOM:\n"
-         "    set:\n"
-         "      demonstrations.sub_policy.kind: random\n";
+  return gps::testing::TinySweepText({.iterations = iterations});
 }
 
 constexpr int kJobs = 4;

@@ -74,25 +74,8 @@ std::vector<std::string> FinalRows(const fs::path& db) { return gps::testing::Fi
 // Small real MD-GPS jobs: 2 experiments (or only CTRL) x `seeds` seeds x 3 iterations, a few
 // seconds each.
 std::string SweepText(int seeds, bool both_experiments = true) {
-  return "name: farmtest\n"
-         "seeds: " +
-         std::to_string(seeds) +
-         "\n"
-         "defaults:\n"
-         "  iterations: 3\n"
-         "  policy.iterations: 50\n"
-         "  conditions.training: 2\n"
-         "  conditions.held_out: 2\n"
-         "  samples_per_condition: 3\n"
-         "  plant.horizon_steps: 40\n"
-         "  pretraining.global_policy.rollouts: 5\n"
-         "  pretraining.dynamics.rollouts: 5\n"
-         "experiments:\n"
-         "  CTRL: {}\n" +
-         std::string(both_experiments ? "  RANDOM:\n"
-                                        "    set:\n"
-                                        "      demonstrations.sub_policy.kind: random\n"
-                                      : "");
+  return gps::testing::TinySweepText(
+      {.name = "farmtest", .seeds = seeds, .iterations = 3, .only_control = !both_experiments});
 }
 
 // The options that make a worker or client a CURVE client of the coordinator whose public key is
@@ -952,18 +935,7 @@ class WorkerSignals : public Farm {
   }
   // Waits until `worker` runs an attempt with at least one stored iteration; returns its job id.
   std::string WaitMidJob(const fs::path& db, const std::string& worker) {
-    std::string job;
-    WaitFor(
-        [&] {
-          job = QueryText(db,
-                          "SELECT a.job_id FROM attempts a JOIN iterations i ON i.job_id = "
-                          "a.job_id AND i.attempt = a.attempt WHERE a.outcome = 'running' AND "
-                          "a.worker = '" +
-                              worker + "' LIMIT 1");
-          return !job.empty();
-        },
-        60'000);
-    return job;
+    return gps::testing::WaitForJobMidRun(db, worker);
   }
   std::string Outcome(const fs::path& db, const std::string& job, const std::string& worker) {
     return QueryText(db, "SELECT group_concat(outcome) FROM attempts WHERE job_id = '" + job +

@@ -67,23 +67,11 @@ constexpr int kPort = 5555;
 // while it is cut off.
 constexpr int kIterations = 8;
 constexpr int kJobs = 4;
-const char kSweep[] =
-    "name: hosts\n"
-    "seeds: 2\n"
-    "defaults:\n"
-    "  iterations: 8\n"
-    "  policy.iterations: 60\n"
-    "  conditions.training: 2\n"
-    "  conditions.held_out: 1\n"
-    "  samples_per_condition: 3\n"
-    "  plant.horizon_steps: 40\n"
-    "  pretraining.global_policy.rollouts: 5\n"
-    "  pretraining.dynamics.rollouts: 5\n"
-    "experiments:\n"
-    "  CTRL: {}\n"
-    "  RANDOM:\n"
-    "    set:\n"
-    "      demonstrations.sub_policy.kind: random\n";
+const std::string kSweep = gps::testing::TinySweepText({.name = "hosts",
+                                                        .seeds = 2,
+                                                        .iterations = kIterations,
+                                                        .policy_iterations = 60,
+                                                        .held_out = 1});
 
 // Wall-clock milliseconds: what the coordinator's log lines and the store's *_ms columns hold.
 long long WallMs() {

@@ -122,23 +122,7 @@ std::int64_t LogLineMs(const std::string& log, const std::string& part) {
 // Small real MD-GPS jobs (about 2 s each): 2 experiments x `seeds` seeds x 4 iterations.
 // `held_out` conditions change the configuration, so sweeps with different values share no job.
 std::string SweepText(const std::string& name, int seeds, int held_out = 2) {
-  return "name: " + name + "\nseeds: " + std::to_string(seeds) +
-         "\ndefaults:\n"
-         "  iterations: 4\n"
-         "  policy.iterations: 50\n"
-         "  conditions.training: 2\n"
-         "  conditions.held_out: " +
-         std::to_string(held_out) +
-         "\n"
-         "  samples_per_condition: 3\n"
-         "  plant.horizon_steps: 40\n"
-         "  pretraining.global_policy.rollouts: 5\n"
-         "  pretraining.dynamics.rollouts: 5\n"
-         "experiments:\n"
-         "  CTRL: {}\n"
-         "  RANDOM:\n"
-         "    set:\n"
-         "      demonstrations.sub_policy.kind: random\n";
+  return gps::testing::TinySweepText({.name = name, .seeds = seeds, .held_out = held_out});
 }
 
 // A one-node Slurm cluster of this machine: munged, slurmctld and slurmd as child processes, with
@@ -480,18 +464,7 @@ TEST_F(Slurm, AnArrayOfWorkersLosesNothingToScancelRequeueAndTheTimeLimit) {
             0);
   // The job `worker` runs with at least one stored iteration (mid-job); empty if none in time.
   const auto mid_job = [&](const std::string& worker) {
-    std::string job;
-    WaitFor(
-        [&] {
-          job = QueryText(db,
-                          "SELECT a.job_id FROM attempts a JOIN iterations i ON i.job_id = "
-                          "a.job_id AND i.attempt = a.attempt WHERE a.outcome = 'running' AND "
-                          "a.worker = '" +
-                              worker + "' LIMIT 1");
-          return !job.empty();
-        },
-        60'000);
-    return job;
+    return gps::testing::WaitForJobMidRun(db, worker);
   };
   const auto outcome = [&](const std::string& job, const std::string& worker) {
     return QueryText(db, "SELECT group_concat(outcome) FROM attempts WHERE job_id = '" + job +

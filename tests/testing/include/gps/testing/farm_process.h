@@ -190,4 +190,51 @@ inline std::vector<std::string> FinalStoreRows(const std::filesystem::path& db,
   return all;
 }
 
+/// A sweep file of small real MD-GPS jobs (a short horizon, 3 samples on 2 training conditions,
+/// 5 pre-training rollouts): CTRL and, unless `only_control`, RANDOM (random sub-policies), each
+/// for `seeds` seeds. A job takes about a second per few iterations on these machines.
+struct TinySweep {
+  std::string name = "tiny";
+  int seeds = 2;
+  int iterations = 4;
+  int policy_iterations = 50;
+  int held_out = 2;  ///< held-out conditions; changing it changes every job id
+  bool only_control = false;
+};
+
+inline std::string TinySweepText(const TinySweep& sweep) {
+  std::string text =
+      "name: " + sweep.name + "\nseeds: " + std::to_string(sweep.seeds) +
+      "\ndefaults:\n  iterations: " + std::to_string(sweep.iterations) +
+      "\n  policy.iterations: " + std::to_string(sweep.policy_iterations) +
+      "\n  conditions.training: 2\n  conditions.held_out: " + std::to_string(sweep.held_out) +
+      "\n  samples_per_condition: 3\n  plant.horizon_steps: 40\n"
+      "  pretraining.global_policy.rollouts: 5\n"
+      "  pretraining.dynamics.rollouts: 5\nexperiments:\n  CTRL: {}\n";
+  if (!sweep.only_control) {
+    text += "  RANDOM:\n    set:\n      demonstrations.sub_policy.kind: random\n";
+  }
+  return text;
+}
+
+/// Waits until `worker` runs an attempt with at least one stored iteration (mid-job); its job id,
+/// or empty if none within `timeout_ms`.
+inline std::string WaitForJobMidRun(const std::filesystem::path& db, const std::string& worker,
+                                    int timeout_ms = 60'000) {
+  std::string job;
+  WaitFor(
+      [&] {
+        const std::vector<std::string> rows = QueryStore(
+            db,
+            "SELECT a.job_id FROM attempts a JOIN iterations i ON i.job_id = a.job_id AND "
+            "i.attempt = a.attempt WHERE a.outcome = 'running' AND a.worker = '" +
+                worker + "' LIMIT 1",
+            MissingStore::kNoRows);
+        job = rows.empty() ? std::string() : rows.front();
+        return !job.empty();
+      },
+      timeout_ms);
+  return job;
+}
+
 }  // namespace gps::testing
