@@ -19,6 +19,8 @@ pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 gps_add_bench(farm_bench LIBS gps::client gps::proto cppzmq SQLite::SQLite3 CLI11::CLI11
               PkgConfig::HTTPLIB)
 
+gps_add_bench(scale_bench LIBS gps::client gps::proto cppzmq SQLite::SQLite3 CLI11::CLI11)
+
 gps_add_bench(dashboard_bench LIBS gps::dashboard gps::store gps::config PkgConfig::HTTPLIB
               CLI11::CLI11)
 # dashboard_bench builds its store from sweeps/thesis.yaml in the source tree.
@@ -27,3 +29,5 @@ target_compile_definitions(dashboard_bench PRIVATE GPS_SOURCE_DIR="${CMAKE_SOURC
 # farm_bench runs the real `gpsfarm` binary as its coordinator (default path compiled in).
 target_compile_definitions(farm_bench PRIVATE GPS_GPSFARM_BINARY="$<TARGET_FILE:gpsfarm>")
 add_dependencies(farm_bench gpsfarm)
+target_compile_definitions(scale_bench PRIVATE GPS_GPSFARM_BINARY="$<TARGET_FILE:gpsfarm>")
+add_dependencies(scale_bench gpsfarm)

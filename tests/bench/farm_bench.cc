@@ -28,9 +28,6 @@
 // (coordinator CPU well below wall time means it waits, e.g. on fsync: the store commits with
 // synchronous=FULL).
 
-#include <fcntl.h>
-#include <sqlite3.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <httplib.h>
@@ -38,15 +35,11 @@
 #include <zmq.hpp>
 
 #include <algorithm>
-#include <array>
 #include <atomic>
 #include <chrono>
 #include <cmath>
-#include <csignal>
 #include <cstdint>
 #include <cstdio>
-#include <ctime>
-#include <filesystem>
 #include <fstream>
 #include <optional>
 #include <random>
@@ -58,6 +51,7 @@
 #include <tuple>
 #include <vector>
 
+#include "farm_bench_support.h"
 #include "gps/farm/poll.h"
 #include "gps/farm/wire.h"
 #include "proto/farm.pb.h"
@@ -68,213 +62,8 @@
 
 namespace {
 
-namespace fs = std::filesystem;
 namespace farm = gps::farm;
-using Clock = std::chrono::steady_clock;
-using std::chrono::milliseconds;
-
-// ---- interruption ------------------------------------------------------------------------------
-
-// The only global mutable state: set by SIGINT / SIGTERM so that every wait loop ends, and the
-// destructors stop the coordinator and remove the temporary directory.
-std::atomic<bool> g_interrupted{false};
-extern "C" void FarmBenchOnSignal(int) { g_interrupted.store(true); }
-
-void ThrowIfInterrupted() {
-  if (g_interrupted.load()) throw std::runtime_error("interrupted");
-}
-
-double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
-
-std::string ReadFile(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-std::string LastLines(const std::string& text, std::size_t count) {
-  std::vector<std::string> lines;
-  std::istringstream in(text);
-  for (std::string line; std::getline(in, line);) lines.push_back(line);
-  std::string out;
-  for (std::size_t i = lines.size() > count ? lines.size() - count : 0; i < lines.size(); ++i) {
-    out += lines[i] + '\n';
-  }
-  return out;
-}
-
-// ---- child processes and the temporary directory -----------------------------------------------
-
-// `argv[0] argv[1..]` as a child process, stdin from /dev/null, stdout and stderr appended to
-// `log`. A child still running when the object dies is stopped (SIGTERM, then SIGKILL).
-class ChildProcess {
- public:
-  ChildProcess(std::vector<std::string> argv, const fs::path& log) : argv_(std::move(argv)) {
-    std::vector<char*> args;
-    for (std::string& a : argv_) args.push_back(a.data());
-    args.push_back(nullptr);
-    const std::string log_path = log.string();  // nothing but async-signal-safe calls after fork
-    pid_ = fork();
-    if (pid_ < 0) throw std::runtime_error("fork failed");
-    if (pid_ == 0) {
-      const int in = open("/dev/null", O_RDONLY);
-      const int out = open(log_path.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
-      if (in >= 0) dup2(in, 0);
-      if (out >= 0) {
-        dup2(out, 1);
-        dup2(out, 2);
-      }
-      execv(args[0], args.data());
-      _exit(127);
-    }
-  }
-  ~ChildProcess() { Stop(milliseconds(5'000)); }
-  ChildProcess(const ChildProcess&) = delete;
-  ChildProcess& operator=(const ChildProcess&) = delete;
-
-  pid_t pid() const { return pid_; }
-
-  // The exit status (128 + signal if killed) once the child has ended.
-  std::optional<int> Poll() {
-    int status = 0;
-    if (!exit_status_ && waitpid(pid_, &status, WNOHANG) == pid_) {
-      exit_status_ = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-    }
-    return exit_status_;
-  }
-
-  // Waits at most `timeout` for the child to end.
-  std::optional<int> Wait(milliseconds timeout) {
-    const Clock::time_point deadline = Clock::now() + timeout;
-    while (!Poll() && Clock::now() < deadline) std::this_thread::sleep_for(milliseconds(5));
-    return Poll();
-  }
-
-  // SIGTERM, then SIGKILL if the child has not ended after `grace`. Returns the exit status.
-  int Stop(milliseconds grace) {
-    if (const auto status = Poll()) return *status;
-    kill(pid_, SIGTERM);
-    if (const auto status = Wait(grace)) return *status;
-    kill(pid_, SIGKILL);
-    return Wait(milliseconds(60'000)).value_or(-1);
-  }
-
-  // User plus system CPU seconds so far (Linux /proc/PID/stat, fields 14 and 15).
-  double CpuSeconds() const {
-    const std::string stat = ReadFile("/proc/" + std::to_string(pid_) + "/stat");
-    const std::size_t name_end = stat.rfind(')');
-    if (name_end == std::string::npos) return std::nan("");
-    std::istringstream fields(stat.substr(name_end + 2));  // from field 3, the state
-    std::string skipped;
-    for (int field = 3; field <= 13; ++field) fields >> skipped;
-    long long user_ticks = 0, system_ticks = 0;
-    fields >> user_ticks >> system_ticks;
-    const double ticks_per_second = static_cast<double>(sysconf(_SC_CLK_TCK));
-    return static_cast<double>(user_ticks + system_ticks) / ticks_per_second;
-  }
-
- private:
-  std::vector<std::string> argv_;
-  pid_t pid_ = -1;
-  std::optional<int> exit_status_;
-};
-
-// A fresh directory under `parent`, removed with everything in it unless `keep`.
-class TempDir {
- public:
-  TempDir(const fs::path& parent, bool keep) : keep_(keep) {
-    std::string pattern = (parent / "farm_bench.XXXXXX").string();
-    if (mkdtemp(pattern.data()) == nullptr) {
-      throw std::runtime_error("cannot create a temporary directory in " + parent.string());
-    }
-    path_ = pattern;
-  }
-  ~TempDir() {
-    if (keep_) {
-      std::fprintf(stderr, "farm_bench: kept %s\n", path_.c_str());
-      return;
-    }
-    std::error_code ignored;
-    fs::remove_all(path_, ignored);
-  }
-  TempDir(const TempDir&) = delete;
-  TempDir& operator=(const TempDir&) = delete;
-
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-  bool keep_;
-};
-
-// ---- the coordinator ----------------------------------------------------------------------------
-
-// The coordinator's command line; with `dashboard` it also serves the web dashboard on a free
-// loopback port and writes its URL to `dir`/dashboard.
-std::vector<std::string> CoordinatorArgs(const std::string& gpsfarm, const fs::path& dir,
-                                         bool dashboard) {
-  std::vector<std::string> args = {gpsfarm,
-                                   "coordinator",
-                                   "--db",
-                                   (dir / "bench.db").string(),
-                                   "--bind",
-                                   "tcp://127.0.0.1:*",
-                                   "--endpoint-file",
-                                   (dir / "endpoint").string()};
-  if (dashboard) {
-    args.insert(args.end(),
-                {"--http", "127.0.0.1:0", "--http-url-file", (dir / "dashboard").string()});
-  }
-  return args;
-}
-
-// A real `gpsfarm coordinator` on the store `dir`/bench.db, bound to a free loopback port.
-class Coordinator {
- public:
-  Coordinator(const std::string& gpsfarm, const fs::path& dir, bool dashboard = false)
-      : db_(dir / "bench.db"),
-        log_(dir / "coordinator.log"),
-        process_(CoordinatorArgs(gpsfarm, dir, dashboard), log_) {
-    endpoint_ = WaitForEndpoint(dir / "endpoint");
-    if (dashboard) dashboard_url_ = WaitForEndpoint(dir / "dashboard");
-  }
-
-  const std::string& endpoint() const { return endpoint_; }
-  const std::string& dashboard_url() const { return dashboard_url_; }
-  const fs::path& db() const { return db_; }
-  double CpuSeconds() const { return process_.CpuSeconds(); }
-  std::string LogTail() const { return LastLines(ReadFile(log_), 12); }
-
-  // SIGTERM and wait; an exit status other than 0 is an error.
-  void Stop() {
-    if (const int status = process_.Stop(milliseconds(10'000)); status != 0) {
-      throw std::runtime_error("the coordinator exited with status " + std::to_string(status));
-    }
-  }
-
- private:
-  std::string WaitForEndpoint(const fs::path& file) {
-    const Clock::time_point deadline = Clock::now() + std::chrono::seconds(20);
-    while (Clock::now() < deadline) {
-      ThrowIfInterrupted();
-      std::string line;
-      if (std::ifstream in(file); in && std::getline(in, line) && !line.empty()) return line;
-      if (const auto status = process_.Poll()) {
-        throw std::runtime_error("the coordinator exited with status " + std::to_string(*status) +
-                                 " before listening:\n" + LogTail());
-      }
-      std::this_thread::sleep_for(milliseconds(10));
-    }
-    throw std::runtime_error("the coordinator wrote no endpoint file within 20 s:\n" + LogTail());
-  }
-
-  fs::path db_;
-  fs::path log_;
-  ChildProcess process_;
-  std::string endpoint_;
-  std::string dashboard_url_;
-};
+using namespace gps::bench;  // NOLINT: the benchmarks' shared helpers
 
 // An open dashboard page, simulated: every `period` the requests the page makes while a sweep runs
 // (whether anything changed, then the sweep list, the matrix and the open figure group's three
@@ -349,27 +138,13 @@ class DashboardPoller {
 // ---- the synthetic sweep and its results --------------------------------------------------------
 
 // The shape of one iteration: the defaults of proto/experiment.proto.
-constexpr int kConditions = 4;           // M
-constexpr int kSamplesPerCondition = 5;  // N
-constexpr int kHeldOut = 8;              // held-out test conditions
-constexpr int kSteps = 80;               // T, values per distance curve
-constexpr std::array<const char*, 9> kPhases = {"setup",    "sample",     "cost",
-                                                "dynamics", "policy_fit", "step_size",
-                                                "c_step",   "s_step",     "evaluate"};
-constexpr int kTrajectories = kConditions * kSamplesPerCondition + kConditions + kHeldOut;
+const IterationShape kShape;
 // Iterations per Results message, as the real worker sends them (worker.cc).
 constexpr int kIterationsPerMessage = 16;
 
-// The store's per-iteration tables and how many rows one iteration adds to each
-// (docs/store-schema.md).
-constexpr std::array<const char*, 5> kResultTables = {
-    "iterations", "trajectory_costs", "condition_stats", "phase_seconds", "trajectory_distances"};
-constexpr std::array<std::int64_t, 5> kRowsPerIteration = {
-    1, kTrajectories, kConditions, static_cast<std::int64_t>(kPhases.size()), kTrajectories};
-
-std::int64_t RowsPerIteration() {
+std::int64_t RowsPerIterationTotal() {
   std::int64_t rows = 0;
-  for (std::int64_t n : kRowsPerIteration) rows += n;
+  for (std::int64_t n : RowsPerIteration(kShape)) rows += n;
   return rows;
 }
 
@@ -399,64 +174,6 @@ std::string SweepText(int jobs, int iterations) {
   text += "figures:\n  g:\n    kind: [cost, unstable, distance]\n    experiments: [" + group +
           "]\n    iterations: [1, " + std::to_string(iterations) + "]\n";
   return text;
-}
-
-farm::DistanceCurve SyntheticCurve(std::mt19937& rng) {
-  std::uniform_real_distribution<double> start(0.5, 3.5);
-  std::normal_distribution<double> noise(0.0, 0.01);
-  const double d0 = start(rng);
-  farm::DistanceCurve curve;
-  curve.mutable_distance_m()->Reserve(kSteps);
-  for (int t = 0; t < kSteps; ++t) {
-    curve.add_distance_m(std::abs(d0 * std::exp(-t / 15.0) + noise(rng)));
-  }
-  return curve;
-}
-
-// One iteration as a worker reports it, with plausible values; `iteration` is set per use.
-farm::IterationResult SyntheticIteration(std::mt19937& rng) {
-  std::lognormal_distribution<double> cost(6.0, 0.5);
-  std::uniform_real_distribution<double> unit(0.0, 1.0);
-  farm::IterationResult r;
-  r.set_sampler("sub");
-  r.set_anchor("sub");
-  for (int c = 0; c < kConditions; ++c) {
-    farm::ConditionResult* condition = r.add_conditions();
-    for (int n = 0; n < kSamplesPerCondition; ++n) {
-      condition->add_sample_cost(cost(rng));
-      condition->add_sample_unstable(false);
-      *condition->add_sample_distance() = SyntheticCurve(rng);
-    }
-    condition->set_policy_cost(cost(rng));
-    *condition->mutable_policy_distance() = SyntheticCurve(rng);
-    const double step_mult = 0.5 + unit(rng);
-    condition->set_step_mult(step_mult);
-    condition->set_epsilon(0.1 * kSteps * step_mult);
-    condition->set_eta(10.0 * unit(rng));
-    condition->set_kl(0.1 * kSteps * step_mult * (0.9 + 0.2 * unit(rng)));
-    condition->set_predicted_improvement(100.0 * unit(rng));
-    condition->set_actual_improvement(100.0 * unit(rng));
-    condition->set_predicted_cost(cost(rng));
-    condition->set_dual_converged(true);
-    condition->set_dual_iterations(static_cast<int>(5 + 10 * unit(rng)));
-    condition->set_pd_fixes(0);
-    condition->set_dynamics_repairs(0);
-    condition->set_c_step_status("converged");
-  }
-  for (int h = 0; h < kHeldOut; ++h) {
-    farm::HeldOutResult* held_out = r.add_test();
-    held_out->set_cost(cost(rng));
-    *held_out->mutable_distance() = SyntheticCurve(rng);
-  }
-  r.set_s_step(true);
-  r.set_s_step_loss_before(50.0 * unit(rng));
-  r.set_s_step_loss_after(r.s_step_loss_before() * 0.8);
-  for (const char* phase : kPhases) {
-    farm::PhaseSeconds* seconds = r.add_seconds();
-    seconds->set_phase(phase);
-    seconds->set_seconds(unit(rng));
-  }
-  return r;
 }
 
 // ---- the simulated workers ----------------------------------------------------------------------
@@ -489,7 +206,7 @@ class SimulatedFarm {
   SimulatedFarm(const std::string& endpoint, int workers, int iterations_per_job)
       : iterations_per_job_(iterations_per_job) {
     std::mt19937 rng(20240601);
-    template_ = SyntheticIteration(rng);
+    template_ = SyntheticIteration(rng, kShape);
     char host[256] = {};
     gethostname(host, sizeof host - 1);
     workers_.reserve(static_cast<std::size_t>(workers));
@@ -659,55 +376,21 @@ class SimulatedFarm {
   std::optional<Clock::time_point> last_finished_;
 };
 
-// ---- the store, read-only -----------------------------------------------------------------------
-
-// Row counts of a results store, read through a read-only connection.
-class StoreCounter {
- public:
-  explicit StoreCounter(const fs::path& db) {
-    const std::string uri = "file:" + db.string() + "?mode=ro";
-    if (sqlite3_open_v2(uri.c_str(), &db_, SQLITE_OPEN_READONLY | SQLITE_OPEN_URI, nullptr) !=
-        SQLITE_OK) {
-      const std::string why = db_ != nullptr ? sqlite3_errmsg(db_) : "out of memory";
-      sqlite3_close(db_);
-      throw std::runtime_error("cannot open " + uri + ": " + why);
-    }
-    sqlite3_busy_timeout(db_, 5'000);
-  }
-  ~StoreCounter() { sqlite3_close(db_); }
-  StoreCounter(const StoreCounter&) = delete;
-  StoreCounter& operator=(const StoreCounter&) = delete;
-
-  std::int64_t Count(const std::string& table, const std::string& where = "") {
-    const std::string sql =
-        "SELECT count(*) FROM " + table + (where.empty() ? "" : " WHERE " + where);
-    sqlite3_stmt* statement = nullptr;
-    std::int64_t count = -1;
-    if (sqlite3_prepare_v2(db_, sql.c_str(), -1, &statement, nullptr) == SQLITE_OK &&
-        sqlite3_step(statement) == SQLITE_ROW) {
-      count = sqlite3_column_int64(statement, 0);
-    }
-    sqlite3_finalize(statement);
-    if (count < 0) throw std::runtime_error(sql + ": " + sqlite3_errmsg(db_));
-    return count;
-  }
-
- private:
-  sqlite3* db_ = nullptr;
-};
+// ---- the store ---------------------------------------------------------------------------------
 
 // Checks that the store holds exactly what the workers sent; returns the result rows it holds.
 std::int64_t CheckStore(const fs::path& db, int jobs, std::int64_t iterations) {
-  StoreCounter store(db);
+  StoreReader store(db);
   std::string errors;
   const std::int64_t done = store.Count("jobs", "state = 'done'");
   if (done != jobs) {
     errors += "\n  jobs done: " + std::to_string(done) + ", expected " + std::to_string(jobs);
   }
   std::int64_t rows = 0;
-  for (std::size_t t = 0; t < kResultTables.size(); ++t) {
+  const std::vector<std::int64_t> per_iteration = RowsPerIteration(kShape);
+  for (std::size_t t = 0; t < per_iteration.size(); ++t) {
     const std::int64_t count = store.Count(kResultTables[t]);
-    const std::int64_t expected = iterations * kRowsPerIteration[t];
+    const std::int64_t expected = iterations * per_iteration[t];
     if (count != expected) {
       errors += "\n  " + std::string(kResultTables[t]) + ": " + std::to_string(count) +
                 " rows, expected " + std::to_string(expected);
@@ -748,12 +431,6 @@ struct Measurement {
   int dashboard_polls = -1;       // -1: no dashboard
   double dashboard_poll_s = 0.0;  // median duration of one poll (six requests)
 };
-
-double ProcessCpuSeconds() {
-  timespec t{};
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
-  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
-}
 
 // Runs the farm until every job of the sweep is finished; `submit` is the `gpsfarm submit` child.
 Measurement RunFarm(const Options& options, const Scenario& scenario, Coordinator& coordinator,
@@ -883,13 +560,12 @@ int main(int argc, char** argv) {
     return 1;
   }
 
-  std::signal(SIGINT, FarmBenchOnSignal);
-  std::signal(SIGTERM, FarmBenchOnSignal);
+  InstallInterruptHandlers();
   const Scenario scenarios[] = {{"dispatch", options.dispatch_jobs, options.dispatch_iterations},
                                 {"ingestion", options.ingest_jobs, options.ingest_iterations}};
   std::printf("farm_bench: coordinator %s, stores in %s; %lld store rows per iteration\n",
               options.gpsfarm.c_str(), options.tmpdir.c_str(),
-              static_cast<long long>(RowsPerIteration()));
+              static_cast<long long>(RowsPerIterationTotal()));
   PrintHeader(options.dashboard);
   try {
     for (const Scenario& scenario : scenarios) {
