@@ -92,6 +92,9 @@ TEST_F(JobSchedulerTest, HeartbeatRenewsTheLeaseAndExpiryRequeuesWithTheNextAtte
   EXPECT_EQ(scheduler_.Finished("b", 2).verdict, Verdict::kStale);  // finished once
   EXPECT_EQ(scheduler_.RunningOn("w1").size(), 1u);
   EXPECT_TRUE(scheduler_.RunningOn("w2").empty());
+  EXPECT_EQ(scheduler_.RunningCountOn("w1"), 1);
+  EXPECT_EQ(scheduler_.RunningCountOn("w2"), 0);
+  EXPECT_EQ(scheduler_.RunningCountOn("nobody"), 0);
   // Every lease at once, earliest deadline first (the dashboard's leases table).
   const std::vector<Grant> running = scheduler_.Running();
   ASSERT_EQ(running.size(), 1u);
@@ -178,6 +181,7 @@ TEST_F(JobSchedulerTest, RestartGivesRunningJobsAGraceLeaseForTheirHolder) {
   std::vector<Grant> adopted = scheduler_.RunningOn("w1");
   ASSERT_EQ(adopted.size(), 1u);
   EXPECT_EQ(adopted[0].attempt, 2);
+  EXPECT_EQ(scheduler_.RunningCountOn("w1"), 1);
   // The queued job resumes its attempt numbering.
   std::vector<Grant> grants = scheduler_.Lease("w3", 1);
   ASSERT_EQ(grants.size(), 1u);
@@ -188,10 +192,14 @@ TEST_F(JobSchedulerTest, RestartGivesRunningJobsAGraceLeaseForTheirHolder) {
   std::vector<LostLease> lost = scheduler_.Expire(clock_.NowMs());
   ASSERT_EQ(lost.size(), 1u);
   EXPECT_EQ(lost[0].job_id, "r2");
+  EXPECT_EQ(scheduler_.RunningCountOn("w2"), 0);
+  EXPECT_TRUE(scheduler_.RunningOn("w2").empty());
   grants = scheduler_.Lease("w3", 1);
   ASSERT_EQ(grants.size(), 1u);
   EXPECT_EQ(grants[0].job_id, "r2");
   EXPECT_EQ(grants[0].attempt, 2);
+  EXPECT_EQ(scheduler_.RunningCountOn("w3"), 2);
+  EXPECT_EQ(scheduler_.RunningOn("w3").size(), 2u);
 }
 
 TEST(JobSchedulerRestartTest, CustomGraceAndOptionValidation) {

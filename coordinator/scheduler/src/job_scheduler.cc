@@ -67,6 +67,7 @@ int JobScheduler::Restore(const std::vector<RestoredJob>& jobs) {
       e.worker = r.worker;
       e.deadline = deadline;
       deadlines_.insert({e.deadline, e.spec.job_id});
+      running_by_worker_[e.worker].insert(e.spec.job_id);
     } else {
       ToQueue(e);
     }
@@ -89,6 +90,7 @@ std::vector<Grant> JobScheduler::Lease(const std::string& worker, int free_slots
     e.worker = worker;
     e.deadline = now + options_.lease_ms;
     deadlines_.insert({e.deadline, job_id});
+    running_by_worker_[worker].insert(job_id);
     grants.push_back({job_id, e.current_attempt, worker, e.deadline});
   }
   return grants;
@@ -205,14 +207,19 @@ std::optional<JobView> JobScheduler::Find(const std::string& job_id) const {
 }
 
 std::vector<Grant> JobScheduler::RunningOn(const std::string& worker) const {
-  std::map<std::string, Grant> by_id;
-  for (const auto& [deadline, job_id] : deadlines_) {
-    const Entry& e = jobs_.at(job_id);
-    if (e.worker == worker) by_id[job_id] = Grant{job_id, e.current_attempt, worker, deadline};
-  }
   std::vector<Grant> out;
-  for (auto& [id, g] : by_id) out.push_back(std::move(g));
+  const auto held = running_by_worker_.find(worker);
+  if (held == running_by_worker_.end()) return out;
+  for (const std::string& job_id : held->second) {  // in job id order
+    const Entry& e = jobs_.at(job_id);
+    out.push_back(Grant{job_id, e.current_attempt, worker, e.deadline});
+  }
   return out;
+}
+
+int JobScheduler::RunningCountOn(const std::string& worker) const {
+  const auto held = running_by_worker_.find(worker);
+  return held == running_by_worker_.end() ? 0 : static_cast<int>(held->second.size());
 }
 
 std::vector<Grant> JobScheduler::Running() const {
@@ -253,6 +260,10 @@ void JobScheduler::ToQueue(Entry& e) {
 
 void JobScheduler::StopRunning(Entry& e) {
   deadlines_.erase({e.deadline, e.spec.job_id});
+  if (auto held = running_by_worker_.find(e.worker); held != running_by_worker_.end()) {
+    held->second.erase(e.spec.job_id);
+    if (held->second.empty()) running_by_worker_.erase(held);
+  }
   e.worker.clear();
   e.deadline = 0;
 }

@@ -225,7 +225,7 @@ void Coordinator::GrantAll() {
 
 void Coordinator::Grant(Peer& peer) {
   if (peer.draining) return;
-  const int free = peer.slots - static_cast<int>(scheduler_.RunningOn(peer.name).size());
+  const int free = peer.slots - scheduler_.RunningCountOn(peer.name);
   if (free <= 0) return;
   const TimeMs now = clock_.NowMs();
   for (const scheduler::Grant& grant : scheduler_.Lease(peer.name, free)) {

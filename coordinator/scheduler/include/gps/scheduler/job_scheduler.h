@@ -168,6 +168,9 @@ class JobScheduler {
   std::optional<JobView> Find(const std::string& job_id) const;
   /// Running attempts held by `worker` (e.g. to re-adopt after it reconnects), by job id.
   std::vector<Grant> RunningOn(const std::string& worker) const;
+  /// How many attempts `worker` holds: RunningOn(worker).size() without building the list (the
+  /// coordinator asks for every connected worker at every pass).
+  int RunningCountOn(const std::string& worker) const;
   /// Every running attempt (its lease), earliest deadline first: what the dashboard shows.
   std::vector<Grant> Running() const;
   int queued_count() const { return static_cast<int>(queue_.size()); }
@@ -198,6 +201,8 @@ class JobScheduler {
   std::unordered_map<std::string, Entry> jobs_;
   std::set<std::pair<QueueKey, std::string>> queue_;    // queued jobs in queue order
   std::set<std::pair<TimeMs, std::string>> deadlines_;  // running jobs by lease deadline
+  // Running jobs by worker: RunningOn and RunningCountOn need not scan every running job.
+  std::unordered_map<std::string, std::set<std::string>> running_by_worker_;
 };
 
 }  // namespace gps::scheduler
