@@ -108,7 +108,8 @@ struct Options {
   IterationShape shape;
   int iterations = 50;
   int threads = 2;
-  double warmup_s = 10;
+  double stagger_s = -1;  // workers join over this long; < 0: one job's duration
+  double warmup_s = -1;   // < 0: the stagger and 5 s more
   double window_s = 60;
   std::int64_t lease_ms = 20'000;
   std::int64_t heartbeat_ms = 1'000;
@@ -146,6 +147,9 @@ struct SimWorker {
   std::string name;
   zmq::socket_t socket;
   std::mt19937 rng;
+  Clock::time_point hello_at;  // when it joins
+  bool hello_sent = false;
+  bool hello_pending = false;  // a Hello after an "unknown worker" error, until its Welcome
   bool welcomed = false;
   bool dead = false;
   Clock::time_point last_heartbeat;
@@ -240,13 +244,14 @@ class WorkerGroup {
         w.socket.set(zmq::sockopt::linger, 0);
         w.socket.connect(endpoint_);
         items_.push_back({w.socket.handle(), 0, ZMQ_POLLIN, 0});
-        farm::Envelope e;
-        farm::Hello* hello = e.mutable_hello();
-        hello->set_worker(w.name);
-        hello->set_host("scale-bench");
-        hello->set_slots(1);
-        hello->set_software_version("scale_bench");
-        Send(w, e);
+      }
+      // The workers join at random times over the stagger (a farm's workers do not start in
+      // step, and their jobs should not end in step either).
+      const Clock::time_point start = Clock::now();
+      std::uniform_real_distribution<double> join(0.0, options_.stagger_s);
+      for (SimWorker& w : workers_) {
+        w.hello_at = start + std::chrono::duration_cast<Clock::duration>(
+                                 std::chrono::duration<double>(join(w.rng)));
       }
       Clock::time_point next = Clock::now();
       while (!stop_.load()) {
@@ -275,6 +280,22 @@ class WorkerGroup {
   }
 
   void Send(SimWorker& w, const farm::Envelope& e) { SendBytes(w, farm::Encode(e)); }
+  void SendHello(SimWorker& w) {
+    farm::Envelope e;
+    farm::Hello* hello = e.mutable_hello();
+    hello->set_worker(w.name);
+    hello->set_host("scale-bench");
+    hello->set_slots(1);
+    hello->set_software_version("scale_bench");
+    if (w.job) {  // after a reconnect, as the real worker: the job it still runs
+      farm::RunningJob* running = hello->add_running();
+      running->set_job_id(w.job->id);
+      running->set_attempt(w.job->attempt);
+      running->set_iterations_done(w.job->done);
+    }
+    Send(w, e);
+    w.hello_sent = true;
+  }
   void SendBytes(SimWorker& w, const std::string& bytes) {
     if (!w.socket.send(zmq::buffer(bytes), zmq::send_flags::dontwait)) {
       throw std::runtime_error(w.name + ": send would block");
@@ -297,6 +318,7 @@ class WorkerGroup {
       case farm::Envelope::kWelcome:
         if (!w.welcomed) counters_.welcomed.fetch_add(1);
         w.welcomed = true;
+        w.hello_pending = false;
         w.last_heartbeat = now - milliseconds(w.rng() % 1000);  // spread the heartbeats
         heartbeat_ = milliseconds(e.welcome().heartbeat_ms());
         return;
@@ -312,8 +334,15 @@ class WorkerGroup {
         return;
       case farm::Envelope::kError:
         counters_.errors.fetch_add(1);
-        std::fprintf(stderr, "scale_bench: %s: coordinator error: %s\n", w.name.c_str(),
-                     e.error().message().c_str());
+        // As the real worker: a coordinator that does not know us (it forgot a silent worker)
+        // gets a Hello again; its lease decides whether the job stays ours.
+        if (e.error().code() == farm::Error::UNEXPECTED && !w.hello_pending) {
+          SendHello(w);
+          w.hello_pending = true;
+        } else if (e.error().code() != farm::Error::UNEXPECTED) {
+          std::fprintf(stderr, "scale_bench: %s: coordinator error: %s\n", w.name.c_str(),
+                       e.error().message().c_str());
+        }
         return;
       default: throw std::runtime_error(w.name + ": unexpected message " + farm::BodyName(e));
     }
@@ -365,6 +394,7 @@ class WorkerGroup {
   }
 
   void Service(SimWorker& w, Clock::time_point now) {
+    if (!w.hello_sent && now >= w.hello_at) SendHello(w);
     if (!w.welcomed) return;
     if (w.job) {
       SimJob& job = *w.job;
@@ -714,30 +744,32 @@ Row MeasureOnce(const Options& options, int workers) {
 }
 
 void PrintHeader() {
-  std::printf("%7s %9s %11s %9s %9s %9s %9s %17s %13s %15s %8s %9s %13s %9s %9s\n", "workers",
-              "load1", "coord_cpu%", "%ofwork", "s/w-hour", "prod_it/s", "ack_it/s",
+  std::printf("%7s %9s %10s %8s %8s %9s %9s %9s %19s %13s %16s %8s %9s %17s %9s %17s\n", "workers",
+              "load1", "coord_cpu%", "%ofwork", "s/w-hour", "cpu_ms/it", "prod_it/s", "ack_it/s",
               "backlog(start>end,max)", "ack_p50/p99ms", "status_p50/p99ms", "stat_max",
-              "cli_p50ms", "lease_silence_s", "bench_cpu%", "cancel/err");
+              "cli_p50ms", "lease_silence_s", "bench_cpu%", "resent/cancel/err");
 }
 
 void PrintRow(const Options& o, const Row& r) {
   const double worker_s = r.workers * r.window_s * o.compression;
   const double share = r.coordinator_cpu_s / worker_s;
-  char backlog[64], ack[32], status[32], silence[48], problems[32];
+  const double stored = r.acked_per_s * r.window_s;
+  char backlog[64], ack[32], status[32], silence[48], problems[48];
   std::snprintf(backlog, sizeof backlog, "%lld>%lld,%lld", static_cast<long long>(r.backlog_start),
                 static_cast<long long>(r.backlog_end), static_cast<long long>(r.backlog_max));
   std::snprintf(ack, sizeof ack, "%.0f/%.0f", 1e3 * r.ack_p50_s, 1e3 * r.ack_p99_s);
   std::snprintf(status, sizeof status, "%.1f/%.1f", 1e3 * r.status_p50_s, 1e3 * r.status_p99_s);
   std::snprintf(silence, sizeof silence, "%.2f/%.2f %d/%d", r.silence_median_s, r.silence_max_s,
                 r.requeued, r.silenced);
-  std::snprintf(problems, sizeof problems, "%lld/%lld", static_cast<long long>(r.cancels),
-                static_cast<long long>(r.errors));
+  std::snprintf(problems, sizeof problems, "%lld/%lld/%lld", static_cast<long long>(r.resent),
+                static_cast<long long>(r.cancels), static_cast<long long>(r.errors));
   std::printf(
-      "%7d %4.2f>%4.2f %11.1f %9.3f %9.1f %9.0f %9.0f %17s %13s %15s %8.1f %9.1f %13s %9.1f "
-      "%9s\n",
+      "%7d %4.2f>%4.2f %10.1f %8.3f %8.1f %9.3f %9.0f %9.0f %19s %13s %16s %8.1f %9.1f "
+      "%17s %9.1f %17s\n",
       r.workers, r.load_start, r.load_end, 100.0 * r.coordinator_cpu_s / r.window_s, 100.0 * share,
-      3600.0 * share, r.produced_per_s, r.acked_per_s, backlog, ack, status, 1e3 * r.status_max_s,
-      1e3 * r.cli_status_p50_s, silence, 100.0 * r.bench_cpu_s / r.window_s, problems);
+      3600.0 * share, stored > 0 ? 1e3 * r.coordinator_cpu_s / stored : 0.0, r.produced_per_s,
+      r.acked_per_s, backlog, ack, status, 1e3 * r.status_max_s, 1e3 * r.cli_status_p50_s, silence,
+      100.0 * r.bench_cpu_s / r.window_s, problems);
   std::fflush(stdout);
 }
 
@@ -790,9 +822,11 @@ int main(int argc, char** argv) {
   app.add_option("--threads", o.threads, "Threads that drive the simulated workers")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
-  app.add_option("--warmup-s", o.warmup_s, "Seconds before the window")
-      ->check(CLI::NonNegativeNumber)
-      ->capture_default_str();
+  app.add_option("--stagger-s", o.stagger_s,
+                 "The workers join at random times over this many seconds (default: one job's "
+                 "duration, so that jobs do not end in step)");
+  app.add_option("--warmup-s", o.warmup_s,
+                 "Seconds from the start to the window (default: the stagger and 5 s)");
   app.add_option("--window-s", o.window_s, "Seconds of the measurement window")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
@@ -827,14 +861,23 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "scale_bench: --heartbeat-ms must be at most a third of --lease-ms\n");
     return 1;
   }
+  const double job_s = o.iterations * o.iteration_s / o.compression;
+  if (o.stagger_s < 0) o.stagger_s = job_s;
+  if (o.warmup_s < 0) o.warmup_s = o.stagger_s + 5.0;
+  if (o.warmup_s < o.stagger_s) {
+    std::fprintf(stderr, "scale_bench: --warmup-s must not be shorter than --stagger-s\n");
+    return 1;
+  }
   RaiseFileLimit();
   InstallInterruptHandlers();
   std::printf(
       "scale_bench: coordinator %s; K=%d iterations of M=%d x N=%d samples, %d held-out, T=%d; "
-      "%.3f s per iteration, compression %.1f; lease %lld ms, heartbeat %lld ms; %d threads\n",
+      "%.3f s per iteration, compression %.1f; lease %lld ms, heartbeat %lld ms; workers join over "
+      "%.0f s, window from %.0f s for %.0f s; %d threads\n",
       o.gpsfarm.c_str(), o.iterations, o.shape.conditions, o.shape.samples_per_condition,
       o.shape.held_out, o.shape.steps, o.iteration_s, o.compression,
-      static_cast<long long>(o.lease_ms), static_cast<long long>(o.heartbeat_ms), o.threads);
+      static_cast<long long>(o.lease_ms), static_cast<long long>(o.heartbeat_ms), o.stagger_s,
+      o.warmup_s, o.window_s, o.threads);
   PrintHeader();
   try {
     for (int workers : o.workers) {
