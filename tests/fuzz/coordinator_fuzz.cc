@@ -57,6 +57,7 @@ class Harness {
     options.db_path = db_.string();
     options.lease_ms = 60'000;  // no lease expires during one input: runs are reproducible
     options.max_attempts = 2;
+    options.group_commit_ms = 0;  // every Pass commits, whatever the time: runs are reproducible
     coordinator_ = std::make_unique<Coordinator>(options, std::move(store),
                                                  gps::server::internal::CurveServerKeys{});
     coordinator_->SetOutboxForTesting(&outbox_);

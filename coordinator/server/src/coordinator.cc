@@ -120,7 +120,7 @@ void Coordinator::Pass(TimeMs now, bool readable) {
   ExpireLeases(now);
   DropSilentPeers(now);
   if (readable) DrainSocket();
-  FlushResults();
+  if (CommitDue(clock_.NowMs())) FlushResults();
   GrantAll();
 }
 
@@ -133,8 +133,12 @@ scheduler::SchedulerOptions Coordinator::SchedulerOptionsFrom(const CoordinatorO
 int Coordinator::PollTimeoutMs() const {
   // Never infinite (zguide): the next lease deadline or a short tick for peer bookkeeping.
   TimeMs timeout = 200;
+  const TimeMs now = clock_.NowMs();
   if (const auto deadline = scheduler_.next_deadline_ms()) {
-    timeout = std::clamp<TimeMs>(*deadline - clock_.NowMs() + 1, 0, timeout);
+    timeout = std::clamp<TimeMs>(*deadline - now + 1, 0, timeout);
+  }
+  if (!pending_.empty()) {
+    timeout = std::clamp<TimeMs>(pending_since_ms_ + options_.group_commit_ms - now, 0, timeout);
   }
   return static_cast<int>(timeout);
 }
@@ -222,6 +226,10 @@ void Coordinator::DropSilentPeers(TimeMs now) {
 
 void Coordinator::DrainSocket() {
   for (int handled = 0; handled < 10'000; ++handled) {
+    // A backlog is drained in slices of one group commit: results are stored and acknowledged
+    // while the rest waits. Draining all of it first would let the acknowledgements fall behind
+    // the workers' resend timer, and their resends would grow the backlog further.
+    if (options_.group_commit_ms > 0 && CommitDue(clock_.NowMs())) return;
     std::vector<zmq::message_t> frames;
     std::size_t parts = 0;
     // The routing id and one envelope; any further frames are dropped unread.
@@ -284,6 +292,8 @@ bool CoordinatorOptions::IsValid(std::string* why) const {
     *why = "--max-message-bytes: must be >= 4096";
   else if (max_pending_batches < 1)
     *why = "--max-pending-batches: must be >= 1";
+  else if (group_commit_ms < 0 || group_commit_ms * 3 > lease_ms)
+    *why = "--group-commit-ms: must be >= 0 and at most a third of the lease";
   else if (curve_secret_file.empty() != allow_path.empty())
     *why =
         "CURVE needs both --curve-secret (the coordinator's key pair) and --allow (the admitted "
@@ -374,6 +384,11 @@ void AddCoordinatorCommand(CLI::App& app, int* exit_code) {
   limits
       ->add_option("--max-pending-batches", options.max_pending_batches,
                    "Result batches of one worker waiting for the group commit")
+      ->capture_default_str();
+  limits
+      ->add_option("--group-commit-ms", options.group_commit_ms,
+                   "Longest a received result waits for more before the commit that stores "
+                   "them together (0: commit at once) [ms]")
       ->capture_default_str();
   command->callback([exit_code] { *exit_code = RunCoordinator(options); });
 }

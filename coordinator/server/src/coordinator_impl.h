@@ -41,6 +41,9 @@ using scheduler::TimeMs;
 inline constexpr std::size_t kMaxPeerText = 200;
 // A worker's failure or hand-back reason is kept (log, store) as an excerpt of this many characters.
 inline constexpr std::size_t kMaxPeerReason = 1000;
+// Iterations waiting for the group commit that make it due at once (about 20 kB each at the
+// thesis's shape): bounds the memory and the transaction a burst of results makes.
+inline constexpr int kMaxPendingIterations = 512;
 
 // A connected worker (keyed by the ROUTER routing id of its current connection).
 struct Peer {
@@ -151,6 +154,9 @@ class Coordinator {
                              const std::string& reason, TimeMs now);
   // Commits every pending batch in one transaction, then acknowledges (never before the commit).
   void FlushResults();
+  // Whether the pending batches are due for their group commit: the oldest has waited
+  // group_commit_ms, or they hold kMaxPendingIterations.
+  bool CommitDue(TimeMs now) const;
   void AckClosed(const std::string& routing_id, const std::string& job_id, int attempt,
                  bool finished);
   void OnFinished(Peer& peer, const farm::Finished& finished, TimeMs now);
@@ -188,6 +194,8 @@ class Coordinator {
   std::unordered_map<std::string, Peer> peers_;          // by routing id
   std::unordered_map<std::string, std::string> by_name_;  // worker name -> routing id
   std::vector<PendingBatch> pending_;
+  TimeMs pending_since_ms_ = 0;                           // when the oldest of pending_ arrived
+  int pending_iterations_ = 0;                            // iterations in pending_
   std::unordered_map<std::string, int> pending_by_peer_;  // routing id -> batches in pending_
   std::unordered_map<std::string, ExpectedResults> expected_by_job_;  // ExpectedResultsOf's cache
   std::unordered_map<std::string, int> progress_;  // job id -> iteration reported

@@ -155,6 +155,8 @@ void Coordinator::OnResults(Peer& peer, const farm::Results& results) {
   if (pending_by_peer_[peer.routing_id] >= options_.max_pending_batches) FlushResults();
   progress_[results.job_id()] = std::max(progress_[results.job_id()], last);
   ++pending_by_peer_[peer.routing_id];
+  if (pending_.empty()) pending_since_ms_ = clock_.NowMs();
+  pending_iterations_ += static_cast<int>(pending.iterations.size());
   pending_.push_back(std::move(pending));
 }
 

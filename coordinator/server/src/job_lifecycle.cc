@@ -61,11 +61,17 @@ bool Coordinator::AlreadyFinished(const std::string& job_id, int attempt) {
          detail.current_attempt == attempt;
 }
 
+bool Coordinator::CommitDue(TimeMs now) const {
+  return !pending_.empty() && (now - pending_since_ms_ >= options_.group_commit_ms ||
+                               pending_iterations_ >= kMaxPendingIterations);
+}
+
 void Coordinator::FlushResults() {
   if (pending_.empty()) return;
   std::vector<store::IterationBatch> batches;
   for (const PendingBatch& p : pending_) batches.push_back(p.batch);
   pending_by_peer_.clear();
+  pending_iterations_ = 0;
   std::vector<store::BatchOutcome> outcomes;
   const TimeMs now = clock_.NowMs();
   const Status s = store_->AppendBatches(batches, now, &outcomes);

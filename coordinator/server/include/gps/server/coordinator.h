@@ -53,6 +53,11 @@ struct CoordinatorOptions {
   /// Result batches of one worker that may wait for the next group commit; one more makes the
   /// coordinator commit (and acknowledge) at once, so a flood costs a bounded amount of memory.
   int max_pending_batches = 64;
+  /// Group commit: received results wait at most this long for more before they are committed
+  /// (and acknowledged) in one transaction. 0 commits at every wake-up of the loop, which under a
+  /// steady trickle of results from many workers is one transaction, with its WAL writes and
+  /// fsync, per message (docs/farm-guide.md "How far one coordinator goes").
+  std::int64_t group_commit_ms = 50;
   /// Written (atomically) with the bound endpoint once listening, e.g. for tests using port "*".
   std::string endpoint_file;
   /// Serve the web dashboard (gps/dashboard/dashboard.h) on this HOST:PORT, with the connected
