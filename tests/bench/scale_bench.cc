@@ -42,6 +42,9 @@
 
 #include <sys/resource.h>
 
+#include <cerrno>
+#include <cstring>
+
 #include <CLI/CLI.hpp>
 #include <zmq.hpp>
 
@@ -118,6 +121,7 @@ struct Options {
   int cli_status = 5;
   std::string tmpdir = fs::temp_directory_path().string();
   bool keep = false;
+  int nice = 0;
   std::vector<std::string> coordinator_args;
 };
 
@@ -849,6 +853,11 @@ int main(int argc, char** argv) {
   app.add_option("--tmpdir", o.tmpdir, "Where the stores and logs go (local disk)")
       ->capture_default_str();
   app.add_flag("--keep", o.keep, "Keep each run's directory (store, coordinator log)");
+  app.add_option("--nice", o.nice,
+                 "Scheduling priority of this process, its threads and the coordinator (negative: "
+                 "ahead of the machine's other work, as if each had its own cores; needs root)")
+      ->check(CLI::Range(-20, 19))
+      ->capture_default_str();
   app.add_option("--coordinator-arg", o.coordinator_args,
                  "An extra argument of the coordinator (repeatable)");
   CLI11_PARSE(app, argc, argv);
@@ -869,15 +878,20 @@ int main(int argc, char** argv) {
     return 1;
   }
   RaiseFileLimit();
+  // Before any thread or child exists: they inherit it.
+  if (o.nice != 0 && setpriority(PRIO_PROCESS, 0, o.nice) != 0) {
+    std::fprintf(stderr, "scale_bench: --nice %d: %s\n", o.nice, std::strerror(errno));
+    return 1;
+  }
   InstallInterruptHandlers();
   std::printf(
       "scale_bench: coordinator %s; K=%d iterations of M=%d x N=%d samples, %d held-out, T=%d; "
       "%.3f s per iteration, compression %.1f; lease %lld ms, heartbeat %lld ms; workers join over "
-      "%.0f s, window from %.0f s for %.0f s; %d threads\n",
+      "%.0f s, window from %.0f s for %.0f s; %d threads, nice %d\n",
       o.gpsfarm.c_str(), o.iterations, o.shape.conditions, o.shape.samples_per_condition,
       o.shape.held_out, o.shape.steps, o.iteration_s, o.compression,
       static_cast<long long>(o.lease_ms), static_cast<long long>(o.heartbeat_ms), o.stagger_s,
-      o.warmup_s, o.window_s, o.threads);
+      o.warmup_s, o.window_s, o.threads, o.nice);
   PrintHeader();
   try {
     for (int workers : o.workers) {
