@@ -602,8 +602,10 @@ Row MeasureOnce(const Options& options, int workers) {
       std::this_thread::sleep_for(milliseconds(50));
     }
     if (counters.welcomed.load() != workers) {
-      throw std::runtime_error(std::to_string(counters.welcomed.load()) + " of " +
-                               std::to_string(workers) + " workers welcomed after the warm-up");
+      // A coordinator that cannot keep up welcomes late too (a Hello is a commit of its own):
+      // measured anyway, and said.
+      std::fprintf(stderr, "scale_bench: only %lld of %d workers welcomed after the warm-up\n",
+                   static_cast<long long>(counters.welcomed.load()), workers);
     }
 
     // ---- the window ----
