@@ -10,10 +10,12 @@
 // heartbeat_ms with the job's progress; one iteration every --iteration-s (jittered +-20 %, seeded)
 // divided by --compression, each put in the spool and sent at once with everything unacknowledged
 // in it (at most 8 messages of 16 iterations), resent after 3 s without an Ack; Finished once
-// everything is acknowledged, then the next job. They do no training, so the coordinator is the
-// only thing measured.
+// everything is acknowledged, then the next job; a worker the coordinator forgot says Hello again.
+// They do no training, so the coordinator is the only thing measured. The workers join at random
+// times over --stagger-s (default: one job's duration), so that their jobs do not end in step.
 //
-// After --warmup-s, a window of --window-s measures, per worker count:
+// After --warmup-s (default: the stagger and 5 s), a window of --window-s measures, per worker
+// count:
 //   coordinator CPU        its user + system seconds (/proc/PID/stat) over the window, as a share
 //                          of the simulated work it coordinates: CPU / (W x wall x compression),
 //                          and as CPU seconds per hour of worker time (goal: <= 1 %, 36 s/h)
@@ -34,11 +36,13 @@
 // acknowledged; a mismatch is an error (exit status 1).
 //
 // The machine's load average is printed with every row: on a shared machine, numbers taken under
-// load are not the machine's. A benchmark, never run by ctest.
+// load are not the machine's (--nice -10, as root, puts the benchmark and its coordinator ahead of
+// the other work). A benchmark, never run by ctest.
 //
 // Run (Release build, GPS_BUILD_BENCHMARKS=ON):
 //   ./build/tests/bench/scale_bench [--workers 10,100,300,1000] [--repeat 3] [--iteration-s 0.5]
-//       [--compression 1] [--lease-ms 20000] [--window-s 60] [--help]
+//       [--compression 1] [--lease-ms 20000] [--window-s 60] [--nice -10] [--help]
+// (the numbers and what they show: docs/farm-guide.md, "How far one coordinator goes")
 
 #include <sys/resource.h>
 
