@@ -32,3 +32,8 @@ gps_add_test(hostile_http_test SOURCES hostile_http_test.cc
   LIBS gps::store gps::base nlohmann_json::nlohmann_json LABEL farm)
 target_compile_definitions(hostile_http_test PRIVATE GPSFARM_BINARY="$<TARGET_FILE:gpsfarm>")
 add_dependencies(hostile_http_test gpsfarm)
+# GCC 12 warns -Wrestrict inside libstdc++'s std::string concatenation at -O3 here, a known false
+# positive of that compiler (nothing in the test's code overlaps); -DGPS_WERROR=ON would fail on it.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  target_compile_options(hostile_http_test PRIVATE -Wno-restrict)
+endif()
