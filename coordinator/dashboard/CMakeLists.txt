@@ -20,6 +20,7 @@ add_custom_command(
           -DASSET_DIR=${CMAKE_CURRENT_SOURCE_DIR}/assets -DASSETS=${asset_names}
           -P ${CMAKE_CURRENT_SOURCE_DIR}/embed_assets.cmake
   DEPENDS ${asset_paths} ${CMAKE_CURRENT_SOURCE_DIR}/embed_assets.cmake
+          ${PROJECT_SOURCE_DIR}/cmake/embed_bytes.cmake
   COMMENT "Embedding the dashboard's page into the binary")
 
 gps_add_library(dashboard

@@ -9,6 +9,7 @@ add_custom_command(
   COMMAND ${CMAKE_COMMAND} -DOUTPUT=${generated_script} -DSCRIPT=${worker_script}
           -P ${CMAKE_CURRENT_SOURCE_DIR}/embed_script.cmake
   DEPENDS ${worker_script} ${CMAKE_CURRENT_SOURCE_DIR}/embed_script.cmake
+          ${PROJECT_SOURCE_DIR}/cmake/embed_bytes.cmake
   COMMENT "Embedding the Slurm worker batch script into the binary")
 
 gps_add_library(embedded
