@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Checks that the repository cites only what a reader of it has (issue 10, item 6): the thesis, by
+# Checks that the repository cites only what a reader of it has: the thesis, by
 # its own numbering ("thesis eq. 5.25", "thesis sec. III.C", "table D.2", "fig. 7.1"), the
 # project's documents (docs/*.md, by path and heading: docs/quadcopter.md "Rotor model"), and the
 # public reference implementation by file or function name (docs/algorithm.md "Reference
@@ -11,7 +11,8 @@
 #     style.md) or by a path into the folders outside the repository they live in;
 #   - "the spec" as a source ("spec §", "(spec ", "the spec", "spec's", "spec defaults",
 #     "spec step", "reference notes", "notes §"): say what the project decided and where it is
-#     documented instead.
+#     documented instead;
+#   - "issue N": the repository has no issue tracker; say what the code does and why instead.
 # A citation of a heading, docs/NAME.md "Heading" on one line, must name a tracked file with a
 # heading that starts with that text (case aside).
 # Prints every offending file:line and exits 1 if there is one; exit 0 otherwise.
@@ -33,6 +34,7 @@ checks=(
   'farm-anchors|reference-mdgps|(^|[^[:alnum:]_-])style\.md|names a design note that is not in the repository'
   '/work/share[d]|\.\./share[d]|share[d]/(spec|notes)|\.\./(notes|thesis)/|points outside the repository'
   '\b[Ss]pec §|\(spec |\bthe spec\b|\bspec'"'"'s\b|\bspec (defaults|step)|cites "the spec"; say what the project decided and where it is documented'
+  '\b[Ii]ssues? [0-9]+|cites an issue of a tracker the repository does not have'
   '\breference notes\b|\bnotes §|cites the reference notes; name the reference function (docs/algorithm.md "Reference implementation")'
 )
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Checks the include graph of the project's folders (issue 10): worker/ and coordinator/ are
+# Checks the include graph of the project's folders: worker/ and coordinator/ are
 # siblings that do not include each other, and common/ includes nothing above it (worker/,
 # coordinator/, app/). Greps every `#include "gps/..."` line and resolves the header to the folder
 # that provides it (<folder>/include/gps/...). Prints every offending file:line and exits 1 if there

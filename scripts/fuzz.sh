@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Builds the libFuzzer targets (tests/fuzz, issue 11 item 5) in build-fuzz/ with clang,
+# Builds the libFuzzer targets (tests/fuzz) in build-fuzz/ with clang,
 # AddressSanitizer and UBSan, and runs each over its committed corpus (tests/fuzz/corpus/<target>/)
 # and then on inputs it mutates from it.
 #

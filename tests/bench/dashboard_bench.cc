@@ -1,4 +1,4 @@
-// Dashboard benchmark (issue 12): server time of the completion matrix and of one figure group's
+// Dashboard benchmark: server time of the completion matrix and of one figure group's
 // curves on a store holding the whole thesis sweep.
 //
 // By default it builds that store first, synthetic but with the thesis's shapes: the 19 experiments

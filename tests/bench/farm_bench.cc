@@ -20,7 +20,7 @@
 // With --dashboard every measurement is made twice, without and with the coordinator serving the
 // web dashboard (--http) while a thread of this process polls it every second as an open page does
 // (live, sweeps, matrix and the three figures of the sweep's figure group, running jobs included):
-// the ingestion rate a dashboard costs (issue 12). --repeat N repeats every measurement.
+// the ingestion rate a dashboard costs. --repeat N repeats every measurement.
 //
 // Run (Release build, GPS_BUILD_BENCHMARKS=ON):
 //   ./build/tests/bench/farm_bench [--gpsfarm PATH] [--workers 1,8,32] [--dashboard] [--help]

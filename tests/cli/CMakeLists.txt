@@ -13,7 +13,7 @@ add_dependencies(cli_train_test gpsfarm)
 gps_add_test(cli_report_test SOURCES report_test.cc LIBS gps::store gps::config)
 target_compile_definitions(cli_report_test PRIVATE GPSFARM_BINARY="$<TARGET_FILE:gpsfarm>")
 add_dependencies(cli_report_test gpsfarm)
-# Issue 11: untrusted sweep files through every command that reads them.
+# Untrusted sweep files through every command that reads them.
 gps_add_test(cli_untrusted_input_test SOURCES untrusted_input_test.cc)
 target_compile_definitions(cli_untrusted_input_test PRIVATE GPSFARM_BINARY="$<TARGET_FILE:gpsfarm>")
 add_dependencies(cli_untrusted_input_test gpsfarm)

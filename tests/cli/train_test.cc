@@ -106,7 +106,7 @@ TEST(TrainCommand, BadArgumentsExitTwoWithAMessage) {
   EXPECT_NE(bad_jsonl.err.find("--jsonl"), std::string::npos) << bad_jsonl.err;
 }
 
-// Exit status 3 (issue 3 item 9). A deterministic numerical failure: with the C-step's anchor
+// Exit status 3. A deterministic numerical failure: with the C-step's anchor
 // fallback switched off (the reference's behaviour), random initialisation seed 3 meets a condition
 // for which no η gives a positive-definite solution in iteration 5. The run must stop there, name
 // iteration, condition and phase, and still have written the 4 iterations that completed.

@@ -1,4 +1,4 @@
-// Issue 11: sweep files a new user (or a hostile one) might hand to the commands that read them —
+// Sweep files a new user (or a hostile one) might hand to the commands that read them —
 // `sweep show`, `submit` and `run` — as the binary sees them. Every command runs under an
 // address-space and CPU-time limit, so a build that tried to expand a huge grid fails the test
 // instead of exhausting the machine. `submit` is pointed at a port where nothing listens: a file

@@ -333,7 +333,7 @@ experiments:
                                       "must be at least 1, got 0.5"}));
 }
 
-// Found by tests/fuzz/sweep_fuzz (issue 11): the second point of a grid over an unknown key
+// Found by tests/fuzz/sweep_fuzz: the second point of a grid over an unknown key
 // crashed the loader (`sweep show`, and a coordinator receiving such a submit): the key's error,
 // the same at every point, was recorded once, so the point after it looked valid.
 TEST(Grid, UnknownKeyIsRefusedAtEveryPointWithoutCrashing) {
@@ -646,7 +646,7 @@ TEST(SweepErrors, WhatListsEveryMessageOnItsOwnLine) {
   }
 }
 
-// ---- Issue 11: text validated at the edge, one schema, limits counted before the work ----------
+// ---- Text validated at the edge, one schema, limits counted before the work ----------
 
 // The message of the SweepError `text` throws (empty if it loads).
 std::string LoadError(const std::string& text, const SweepLimits& limits = {}) {

@@ -1,4 +1,4 @@
-# Store and scheduler suites (issue 4). The targets exist once coordinator/CMakeLists.txt adds the
+# Store and scheduler suites. The targets exist once coordinator/CMakeLists.txt adds the
 # store and scheduler folders; until then this file adds nothing.
 if(TARGET gps::store)
   find_package(SQLite3 REQUIRED)  # the tests read the file through a second, raw connection

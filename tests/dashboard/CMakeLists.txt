@@ -1,4 +1,4 @@
-# The web dashboard (issue 12): HTTP tests against a real server on loopback in the test process
+# The web dashboard: HTTP tests against a real server on loopback in the test process
 # (LABEL unit: one process, seconds), its command lines with the real binary, and the real-browser
 # test (browser_test.py, LABEL farm): a headless Chromium driven by Selenium watches a live
 # `gpsfarm run` of tests/data/dashboard-tiny.yaml.

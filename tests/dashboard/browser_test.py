@@ -1,12 +1,12 @@
 #!/usr/bin/env python3
-"""The dashboard in a real browser (issue 12): headless Chromium, driven by Selenium, watches a live
+"""The dashboard in a real browser: headless Chromium, driven by Selenium, watches a live
 `gpsfarm run` of tests/data/dashboard-tiny.yaml with --dashboard 127.0.0.1:0.
 
 Asserted, without ever reloading the page (a marker set on `window` at the start must survive):
 the completion matrix's cells go from queued to done, the cost figure gains points, a running
 job's page gains iteration rows, the workers page shows the run's live workers, and the browser
 console has no errors while the server is up. Then the static report of the same run is opened at
-1400 px and its figures must be drawn at a readable width (issue 12, item 6). Screenshots of every
+1400 px and its figures must be drawn at a readable width. Screenshots of every
 page go to OUTPUT_DIR.
 
 Usage: browser_test.py GPSFARM SWEEP_FILE OUTPUT_DIR

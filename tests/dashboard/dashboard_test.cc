@@ -1,4 +1,4 @@
-// The dashboard over HTTP (issue 12): a real server on loopback, in this process, over a store
+// The dashboard over HTTP: a real server on loopback, in this process, over a store
 // written by the store's own API; every endpoint, the dashboard's numbers against the report's
 // files for the same store, the token rule, bad requests, a slow client, live changes and the
 // store file's bytes after a session.

@@ -1,4 +1,4 @@
-// `gpsfarm run` (issue 4, item 5) as a user runs it: the real binary as a child process, on tiny real
+// `gpsfarm run` as a user runs it: the real binary as a child process, on tiny real
 // MD-GPS sweeps, the store inspected read-only with the sqlite3 C API. Every wait is bounded;
 // nothing asserts on wall-clock durations.
 
@@ -95,7 +95,7 @@ class Run : public ::testing::Test {
   fs::path dir_;
 };
 
-// Issue 4, item 5: `gpsfarm run SWEEP --workers 2` completes a tiny sweep, writes the store and the
+// `gpsfarm run SWEEP --workers 2` completes a tiny sweep, writes the store and the
 // report under the default names in the current directory, prints the summary, exits 0.
 TEST_F(Run, CompletesATinySweepAndWritesTheStoreAndTheReport) {
   const fs::path work = Workspace("work", 2);
@@ -143,7 +143,7 @@ TEST_F(Run, CompletesATinySweepAndWritesTheStoreAndTheReport) {
   EXPECT_EQ(FinalRows(db), before);
 }
 
-// Issue 4, item 5: SIGINT mid-run stops the workers (jobs handed back) and the coordinator, leaves
+// SIGINT mid-run stops the workers (jobs handed back) and the coordinator, leaves
 // the store consistent and exits non-zero saying how to continue; the same command then completes
 // the sweep without rerunning done jobs, with the same final rows as an undisturbed run.
 TEST_F(Run, InterruptedRunContinuesAndEndsWithTheSameRowsAsAnUndisturbedRun) {
@@ -205,7 +205,7 @@ TEST_F(Run, InterruptedRunContinuesAndEndsWithTheSameRowsAsAnUndisturbedRun) {
   EXPECT_TRUE(fs::exists(work / "out" / "index.html"));
 }
 
-// Issue 4, "done when": the same sweep run by `gpsfarm run` and by a coordinator plus two
+// The same sweep run by `gpsfarm run` and by a coordinator plus two
 // `gpsfarm worker` processes gives identical numbers (same seeds → same numbers).
 TEST_F(Run, RunAndACoordinatorWithTwoWorkersGiveIdenticalRows) {
   const fs::path work = Workspace("work", 2);

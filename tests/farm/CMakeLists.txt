@@ -14,7 +14,7 @@ gps_add_test(farm_process_test SOURCES farm_process_test.cc
 target_compile_definitions(farm_process_test PRIVATE FARM_NODE="$<TARGET_FILE:gpsfarm>")
 add_dependencies(farm_process_test gpsfarm)
 
-# Issue 11: scripted peers against a real coordinator (huge submits, workers that lie) and a
+# Scripted peers against a real coordinator (huge submits, workers that lie) and a
 # scripted coordinator against a real worker (bounded un-acknowledged results).
 gps_add_test(farm_untrusted_peer_test SOURCES untrusted_peer_test.cc
   LIBS gps::farm gps::proto gps::config cppzmq SQLite::SQLite3 LABEL farm)

@@ -1,4 +1,4 @@
-// CURVE key files (gps/farm/curve.h, issue 4 item 8), in-process: `gpsfarm keys` as registered
+// CURVE key files (gps/farm/curve.h), in-process: `gpsfarm keys` as registered
 // by AddKeysCommand, key loading and its refusals, allow-lists. The handshakes themselves are
 // tested with real processes in farm_process_test.cc.
 

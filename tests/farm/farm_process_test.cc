@@ -1,4 +1,4 @@
-// Farm tests with real processes (issue 4): a coordinator and workers of the farm_node binary (the
+// Farm tests with real processes: a coordinator and workers of the farm_node binary (the
 // same command functions gpsfarm registers) on loopback with ephemeral ports, running real MD-GPS
 // jobs of a tiny sweep. The store is inspected read-only with the sqlite3 C API. Every wait is
 // bounded; nothing asserts on wall-clock durations.
@@ -221,7 +221,7 @@ class Farm : public ::testing::Test {
   fs::path dir_;
 };
 
-// Issue 4: a coordinator and two workers complete a small real sweep; the store holds exactly the
+// A coordinator and two workers complete a small real sweep; the store holds exactly the
 // expected rows.
 TEST_F(Farm, TwoWorkersCompleteASweepWithExactlyTheExpectedRows) {
   const fs::path db = dir_ / "farm.db";
@@ -272,7 +272,7 @@ TEST_F(Farm, TwoWorkersCompleteASweepWithExactlyTheExpectedRows) {
   EXPECT_EQ(coordinator->Wait(20'000), 0) << coordinator->Log();
 }
 
-// Issue 4: a worker SIGKILLed mid-job: the job is re-leased and completes; no iteration of the
+// A worker SIGKILLed mid-job: the job is re-leased and completes; no iteration of the
 // dead attempt counts; no row is duplicated; the numbers equal an undisturbed run's.
 TEST_F(Farm, KilledWorkersJobIsReleasedAndCompletesWithTheSameRows) {
   const std::vector<std::string> reference = ReferenceRun(2);
@@ -410,7 +410,7 @@ TEST_F(Farm, ALeaseLostWhileTheDiskIsFullIsStoredOnceThereIsRoomAndTheJobComplet
   sleeper->Signal(SIGCONT);
 }
 
-// Issue 4: the coordinator SIGKILLed mid-sweep and restarted on the same store: the sweep completes
+// The coordinator SIGKILLed mid-sweep and restarted on the same store: the sweep completes
 // with the same final rows as an undisturbed run.
 TEST_F(Farm, CoordinatorKilledAndRestartedCompletesWithTheSameRows) {
   const std::vector<std::string> reference = ReferenceRun(2);
@@ -442,7 +442,7 @@ TEST_F(Farm, CoordinatorKilledAndRestartedCompletesWithTheSameRows) {
   EXPECT_NE(restarted->Log().find("restored"), std::string::npos);
 }
 
-// Issue 4: submitting the same sweep twice adds no job; adding a seed adds exactly its jobs.
+// Submitting the same sweep twice adds no job; adding a seed adds exactly its jobs.
 TEST_F(Farm, ResubmittingAddsNothingAndANewSeedAddsExactlyItsJobs) {
   const fs::path db = dir_ / "farm.db";
   std::string endpoint;
@@ -478,7 +478,7 @@ TEST_F(Farm, ResubmittingAddsNothingAndANewSeedAddsExactlyItsJobs) {
   EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM jobs WHERE state = 'cancelled'"), 6);
 }
 
-// Issue 4: malformed, truncated and wrong-version messages are refused and logged; the coordinator
+// Malformed, truncated and wrong-version messages are refused and logged; the coordinator
 // keeps serving.
 TEST_F(Farm, BadMessagesAreRefusedAndLoggedAndTheCoordinatorKeepsServing) {
   const fs::path db = dir_ / "farm.db";
@@ -604,7 +604,7 @@ TEST_F(Farm, ResultsTheStoreRefusesFailTheAttemptInsteadOfLoopingForever) {
   EXPECT_TRUE(coordinator->running());
 }
 
-// Security by default (issue 4 item 8): a non-loopback bind is refused without CURVE keys or
+// Security by default: a non-loopback bind is refused without CURVE keys or
 // --insecure; --insecure warns; with keys and an allow-list it listens, encrypted, without the
 // warning; keys without an allow-list are refused (that would authenticate nobody).
 TEST_F(Farm, NonLoopbackBindNeedsCurveKeysOrInsecure) {
@@ -703,7 +703,7 @@ TEST_F(Farm, AllowListIsReloadedOnSighup) {
   EXPECT_EQ(coordinator->Wait(20'000), 0) << coordinator->Log();
 }
 
-// Issue 4 item 8: a CURVE coordinator with an allow-list. A worker with an unlisted key cannot
+// A CURVE coordinator with an allow-list. A worker with an unlisted key cannot
 // connect (its job stays queued; the refusal is logged with the key on both sides); a client with
 // an unlisted key, without keys or with the wrong server key gets no reply (a clear error, and a
 // log line on the coordinator); a listed worker completes the job and a listed client is answered.
@@ -803,7 +803,7 @@ TEST_F(Farm, CurveCoordinatorAdmitsOnlyListedWorkersAndClients) {
   EXPECT_EQ(coordinator->Wait(20'000), 0) << coordinator->Log();
 }
 
-// Issue 4 item 8 with item 3: every socket a worker opens is a CURVE client, including the new
+// Every socket a worker opens is a CURVE client, including the new
 // one of each reconnect. The coordinator (CURVE) is SIGKILLed mid-sweep and restarted on the same
 // port, keys and store; the worker reconnects, is admitted again and the sweep completes with
 // exactly the expected rows.
@@ -881,7 +881,7 @@ TEST_F(Farm, KeysCommandWritesAnOwnerOnlySecretAndItsPublicKey) {
   EXPECT_EQ(FirstLine(out / "node7.key"), secret);
 }
 
-// Issue 11 (found by the soak test): cancelling a worker's running job frees its slot in the
+// Found by the soak test: cancelling a worker's running job frees its slot in the
 // coordinator at once, but the job's thread stops only at the end of its current iteration. The
 // worker used to hand back every job granted to that slot meanwhile ("no free slot") and the
 // coordinator to grant it again at once: hundreds of attempts of the next job in a second. Now the

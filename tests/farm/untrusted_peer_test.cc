@@ -1,4 +1,4 @@
-// Issue 11: a coordinator that trusts no message. Scripted peers speak the real protocol over
+// A coordinator that trusts no message. Scripted peers speak the real protocol over
 // ZeroMQ to a real coordinator process: a client that submits a sweep whose grid would need
 // gigabytes while another client asks for status, and workers that report jobs finished without
 // (all of) their results. The coordinator runs under an address-space limit, so a coordinator
@@ -178,7 +178,7 @@ class UntrustedPeers : public ::testing::Test {
   zmq::context_t context_{1};
 };
 
-// Issue 11, failure 1: a 1.5 kB sweep whose grid has 1.6e10 points took a coordinator to 2.7 GB
+// Seen before: a 1.5 kB sweep whose grid has 1.6e10 points took a coordinator to 2.7 GB
 // and 40 s without answers. Now the points are counted before anything is expanded: every such
 // submit is refused with the grid and its count, and a second client's status meanwhile is
 // answered at once.
@@ -219,7 +219,7 @@ TEST_F(UntrustedPeers, AHugeSubmitIsRefusedAtOnceWhileAnotherClientsStatusIsAnsw
   EXPECT_TRUE(coordinator_->running());
 }
 
-// Issue 11, failure 5: a worker that answers an Assign with Finished{iterations: 0} got its job
+// Seen before: a worker that answers an Assign with Finished{iterations: 0} got its job
 // recorded as done with nothing stored. Now the stored iterations are checked against the job's
 // configuration: the attempt fails with the reason, the job is requeued, and after its last
 // attempt it is failed, never done.

@@ -1,4 +1,4 @@
-# libFuzzer targets (issue 11, item 5), built with -DGPS_FUZZ=ON (clang; the whole build is then
+# libFuzzer targets, built with -DGPS_FUZZ=ON (clang; the whole build is then
 # instrumented for coverage, AddressSanitizer and UBSan). scripts/fuzz.sh builds them in build-fuzz/
 # and runs each over its corpus in tests/fuzz/corpus/<target>/.
 find_package(cppzmq REQUIRED)

@@ -7,7 +7,7 @@
 // passes in between (group commit, grants). Properties beyond "no crash, leak or undefined
 // behaviour": every reply decodes as a farm envelope, and no handler throws (the loop would answer
 // INTERNAL). Not checked here: that a job is done only with all its iterations stored (the
-// coordinator trusts the worker's count, issue 11 item 4, branch hardening-limits).
+// coordinator trusts the worker's count, branch hardening-limits).
 
 #include <fuzzer/FuzzedDataProvider.h>
 #include <unistd.h>

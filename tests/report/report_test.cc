@@ -323,7 +323,7 @@ TEST_F(ReportTest, FiguresAndIndexReferenceEveryFigure) {
     EXPECT_NE(html.find("href=\"figures/" + stem + ".png\""), std::string::npos) << stem;
     EXPECT_NE(html.find("<div class=figure id=\"" + stem + "\">"), std::string::npos) << stem;
   }
-  // Every figure is drawn in the page itself at full width (issue 12, item 6), by the code the
+  // Every figure is drawn in the page itself at full width, by the code the
   // dashboard draws it with: here the first group's cost figure, byte for byte.
   std::size_t inline_figures = 0;
   for (std::size_t at = html.find("<svg class=\"gps-figure\""); at != std::string::npos;

@@ -1,4 +1,4 @@
-# The soak test (issue 11, item 6): the real `gpsfarm` binary as a coordinator, four workers and
+# The soak test: the real `gpsfarm` binary as a coordinator, four workers and
 # clients under seeded random SIGKILLs, cancels and a nearly full disk (LABEL soak). The CI form
 # runs for 75 s; `GPS_SOAK_SECONDS=1200 build/tests/soak/farm_soak_test` is the 20-minute run.
 find_package(SQLite3 REQUIRED)

@@ -1,4 +1,4 @@
-// Soak test of the farm (issue 11, item 6): a coordinator, four workers and clients of the real
+// Soak test of the farm: a coordinator, four workers and clients of the real
 // `gpsfarm` binary for a configurable time, with workers and the coordinator SIGKILLed and restarted
 // at seeded random moments, clients submitting overlapping sweeps and cancelling some, and the
 // store's filesystem nearly full part of the time. At the end every job that was not cancelled is

@@ -413,7 +413,7 @@ std::string IndexHtml(const config::Sweep& sweep, const std::vector<Experiment>&
     << "h1{font-size:1.5em}h2{font-size:1.2em;border-bottom:1px solid #ccc;padding-bottom:.2em;"
        "margin-top:2em}\n"
     // Figures at the page's full width (up to their natural 1.5x), their table below: readable
-    // at 1400 px (issue 12, item 6), not thumbnails beside a table.
+    // at 1400 px, not thumbnails beside a table.
     << ".figure{margin:1em 0 2em}\n"
     << ".figure svg{display:block;width:100%;max-width:1440px;height:auto;border:1px solid #eee}\n"
     << ".gps-figure circle:hover{r:5}.gps-figure rect[fill-opacity]:hover{fill-opacity:1}\n"
@@ -660,7 +660,7 @@ int WriteReport(const ReportInput& input, const std::string& out_dir, std::ostre
           if (e.name == name) f.experiments.push_back(&e);
         }
       }
-      // The global policy beside the samples (issue 5: the thesis plots only training samples).
+      // The global policy beside the samples (the thesis plots only training samples).
       if (options.policy_figures && kind != FigureKind::kDistance) {
         Figure policy = f;
         policy.policy = true;

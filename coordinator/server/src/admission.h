@@ -1,6 +1,6 @@
 #pragma once
 
-// Who may talk to the coordinator (issue 4, item 8): loopback binds need no keys; any other bind
+// Who may talk to the coordinator: loopback binds need no keys; any other bind
 // needs the coordinator's CURVE key pair and an allow-list of client keys, enforced by a ZAP
 // handler (ZeroMQ RFC 27), or an explicit --insecure.
 

@@ -1,6 +1,6 @@
 #pragma once
 
-// What the coordinator checks of a job's results before it believes them (issue 11): the counts a
+// What the coordinator checks of a job's results before it believes them: the counts a
 // worker reports are not evidence. Checked on the store's records, which are what the job's curve
 // is made of, against the job's own resolved configuration.
 

@@ -46,7 +46,7 @@ std::string JobIdOfCanonicalText(const std::string& canonical_text, std::uint64_
 std::string ResolvedConfigText(const ExperimentConfig& config);
 
 /// Environment rollouts one run of `config` flies before its first iteration, per kind, summed over
-/// the M training conditions: the sample-efficiency figure counts these too (issue 5).
+/// the M training conditions: the sample-efficiency figure counts these too.
 struct RolloutsBeforeIteration1 {
   std::int64_t demonstration = 0;  ///< nominal demonstration + regression rollouts (paper III.C)
   std::int64_t dynamics = 0;       ///< dynamics pre-training (paper III.D, thesis C.4)

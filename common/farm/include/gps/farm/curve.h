@@ -1,6 +1,6 @@
 #pragma once
 
-// CURVE keys of the farm (issue 4, item 8: security by default), shared by the coordinator, the
+// CURVE keys of the farm (security by default), shared by the coordinator, the
 // workers and the command-line clients. ZeroMQ stays in the .cc file: sockets are passed as the raw
 // handles of zmq::socket_t::handle() / zmq::context_t::handle().
 //

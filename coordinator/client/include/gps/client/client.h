@@ -1,6 +1,6 @@
 #pragma once
 
-// The command-line clients of a running coordinator (issue 4, item 4):
+// The command-line clients of a running coordinator:
 //   gpsfarm submit SWEEP [--coordinator ADDR] [--max-attempts N]
 //   gpsfarm status [--sweep NAME] [--seeds] [--coordinator ADDR]
 //   gpsfarm cancel (--sweep NAME | --job ID) [--coordinator ADDR]

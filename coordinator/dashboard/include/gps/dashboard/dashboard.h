@@ -1,6 +1,6 @@
 #pragma once
 
-// The live web dashboard of a results store (issue 12; docs/dashboard.md): one page with
+// The live web dashboard of a results store (docs/dashboard.md): one page with
 // client-side navigation (sweeps, a sweep's completion matrix and figure groups, a job's iterations
 // and attempts, workers) and the JSON/SVG/CSV API under /api/ that the page itself uses. Served by
 // `gpsfarm dashboard --db PATH`, by `gpsfarm run … --dashboard` and by `gpsfarm coordinator …

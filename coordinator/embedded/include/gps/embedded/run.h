@@ -1,7 +1,7 @@
 #pragma once
 
-// `gpsfarm run SWEEP [--workers N] [--db PATH] [--out DIR]`: the farm on one machine (issue 4,
-// item 5). Starts a coordinator child process on loopback (tcp://127.0.0.1:*), submits the sweep,
+// `gpsfarm run SWEEP [--workers N] [--db PATH] [--out DIR]`: the farm on one machine.
+// Starts a coordinator child process on loopback (tcp://127.0.0.1:*), submits the sweep,
 // starts N worker child processes of the same binary (one slot each), shows a progress line on
 // stderr until every job of the sweep has ended, stops the children, prints a summary table on
 // stdout and writes the report (`gpsfarm report`, also a child process).

@@ -81,7 +81,7 @@ struct ReportOptions {
   /// Cost levels whose first-reaching iteration goes into levels.csv (drawn as dashed lines on the
   /// cost figures).
   std::vector<double> cost_levels;
-  /// Experiments whose final-iteration median cost becomes a level too (issue 5: "the number of
+  /// Experiments whose final-iteration median cost becomes a level too ("the number of
   /// environment samples each experiment used to reach the control's final cost").
   std::vector<std::string> level_experiments;
   /// Also draw the global policy's cost (training conditions, band; held-out conditions, dashed)

@@ -1,6 +1,6 @@
 #pragma once
 
-// `gpsfarm coordinator --db PATH --bind ADDR`: the farm's coordinator process (issue 4, item 2).
+// `gpsfarm coordinator --db PATH --bind ADDR`: the farm's coordinator process.
 //
 // One thread owns everything: a ROUTER socket polled with zmq::poll (Debian's libzmq has no draft
 // poller), the job state machine (gps::scheduler) and the results store (gps::store, the only

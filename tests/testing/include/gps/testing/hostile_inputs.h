@@ -1,7 +1,7 @@
 #pragma once
 
-// Inputs a hostile or careless user sends, shared by the command-line and the farm tests of
-// issue 11 (docs/farm-guide.md "Limits").
+// Inputs a hostile or careless user sends, shared by the command-line and the farm tests
+// (docs/farm-guide.md "Limits").
 
 #include <string>
 

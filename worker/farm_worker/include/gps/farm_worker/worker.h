@@ -1,6 +1,6 @@
 #pragma once
 
-// `gpsfarm worker --connect ADDR [--slots N]`: a farm worker process (issue 4, item 3).
+// `gpsfarm worker --connect ADDR [--slots N]`: a farm worker process.
 //
 // The main thread owns the DEALER socket (ZeroMQ sockets are not thread-safe); each job runs on its
 // own thread and hands iteration results to the main thread through a mutex-guarded queue. Results
@@ -12,8 +12,8 @@
 // keep them. Signals (docs/farm-guide.md, "Stopping a worker"): SIGTERM hands every running job back
 // at once and exits within seconds (a batch scheduler's cancel, preemption or time limit gives a
 // few seconds before SIGKILL); SIGINT drains (no new jobs; running ones finish) and a second SIGINT
-// hands back; SIGUSR1 drains (Slurm's --signal warning before a time limit). CURVE (issue 4, item
-// 8): with --curve-secret and --server-key every socket, including each reconnect's new one, is a
+// hands back; SIGUSR1 drains (Slurm's --signal warning before a time limit). CURVE:
+// with --curve-secret and --server-key every socket, including each reconnect's new one, is a
 // CURVE client; a failed handshake (key refused, CURVE on one side only) is logged as such. The worker keeps retrying, so it joins once
 // its key is listed (the coordinator re-reads its allow-list on SIGHUP, or at a restart).
 

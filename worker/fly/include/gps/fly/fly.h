@@ -1,6 +1,6 @@
 #pragma once
 
-// `gpsfarm fly`: fly one trajectory of the quadcopter and write it as CSV (issue 2, item 5).
+// `gpsfarm fly`: fly one trajectory of the quadcopter and write it as CSV.
 // The command line (app/fly_command.cc) parses its strings into FlyOptions; RunFly checks the
 // combination and writes the CSV.
 

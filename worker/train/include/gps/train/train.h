@@ -1,7 +1,7 @@
 #pragma once
 
-// `gpsfarm train SWEEP --experiment NAME --seed S`: one MD-GPS job in the foreground (issue 3,
-// item 9). Prints one table row per iteration as it finishes and, with --jsonl, writes one JSON
+// `gpsfarm train SWEEP --experiment NAME --seed S`: one MD-GPS job in the foreground.
+// Prints one table row per iteration as it finishes and, with --jsonl, writes one JSON
 // object per iteration (schema: IterationJson below).
 
 #include <cstdint>
