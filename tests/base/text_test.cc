@@ -57,6 +57,13 @@ TEST(IsUtf8, IsWellFormednessOnly) {
   EXPECT_FALSE(IsUtf8("\xED\xA0\x80"));
 }
 
+TEST(EscapeMarkup, EscapesTheFiveMarkupCharactersAndReplacesWhatXmlForbids) {
+  EXPECT_EQ(EscapeMarkup("a<b>&\"c'd"), "a&lt;b&gt;&amp;&quot;c&#39;d");
+  EXPECT_EQ(EscapeMarkup("plain text"), "plain text");
+  // A byte that is not UTF-8 and a control character XML 1.0 forbids become U+FFFD.
+  EXPECT_EQ(EscapeMarkup(std::string("x\xFFy\x01", 4)), "x\xEF\xBF\xBDy\xEF\xBF\xBD");
+}
+
 TEST(Excerpt, EscapesControlsAndInvalidBytesAndStopsAtTheLimit) {
   EXPECT_EQ(Excerpt("plain"), "plain");
   EXPECT_EQ(Excerpt("a\nb\tc\\d"), "a\\nb\\tc\\\\d");

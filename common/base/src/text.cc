@@ -107,6 +107,23 @@ std::string ToUtf8(std::string_view text, bool printable) {
   return out;
 }
 
+std::string EscapeMarkup(std::string_view text) {
+  const std::string valid = ToUtf8(text, /*printable=*/true);
+  std::string out;
+  out.reserve(valid.size());
+  for (char c : valid) {
+    switch (c) {
+      case '&': out += "&amp;"; break;
+      case '<': out += "&lt;"; break;
+      case '>': out += "&gt;"; break;
+      case '"': out += "&quot;"; break;
+      case '\'': out += "&#39;"; break;
+      default: out += c;
+    }
+  }
+  return out;
+}
+
 std::string Excerpt(std::string_view text, std::size_t max_chars) {
   std::string out;
   std::size_t chars = 0;

@@ -31,22 +31,7 @@ constexpr double kCharWidth = 6.9;  // mean advance of 12 px DejaVu Sans, for th
 
 // Text for an SVG element or attribute: escaped, and valid UTF-8 without the control characters XML
 // forbids (names come from sweep files and stored rows, which a figure must not trust).
-std::string Xml(const std::string& raw) {
-  const std::string text = gps::ToUtf8(raw, /*printable=*/true);
-  std::string out;
-  out.reserve(text.size());
-  for (char c : text) {
-    switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      case '\'': out += "&#39;"; break;
-      default: out += c;
-    }
-  }
-  return out;
-}
+std::string Xml(const std::string& raw) { return gps::EscapeMarkup(raw); }
 
 // Pixel coordinates with one decimal: exact enough on screen, short in the file.
 std::string Px(double v) {

@@ -12,6 +12,7 @@
 #include <stdexcept>
 
 #include "gnuplot.h"
+#include "gps/base/text.h"
 #include "gps/report/figures.h"
 #include "text_helpers.h"
 
@@ -41,19 +42,7 @@ std::string Short(double value) {
   return buffer;
 }
 
-std::string Html(const std::string& text) {
-  std::string out;
-  for (char c : text) {
-    switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      default: out += c;
-    }
-  }
-  return out;
-}
+std::string Html(const std::string& text) { return gps::EscapeMarkup(text); }
 
 // File names from figure names: keep [A-Za-z0-9_.-], replace the rest.
 std::string FileStem(const std::string& name) {

@@ -34,6 +34,10 @@ bool IsUtf8(std::string_view text);
 /// 1.0 allows): for writers of text from outside (JSON, SVG, CSV) that must emit valid UTF-8.
 std::string ToUtf8(std::string_view text, bool printable = false);
 
+/// `text` for HTML or XML (element text and quoted attributes alike): ToUtf8(text, printable) with
+/// `&`, `<`, `>`, `"` and `'` escaped, the one escaper of the report's pages and figures.
+std::string EscapeMarkup(std::string_view text);
+
 /// `text` for an error message: at most `max_chars` characters (then "..."), with backslash,
 /// control characters and bytes that are not UTF-8 escaped (`\n`, `\x01`, `\u0085`, `\xe9`), so the
 /// result is printable UTF-8 whatever `text` holds.
