@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <set>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -109,6 +110,62 @@ TEST(FiguresTest, LogAxisLabelsAtLeastThreeTicksAndIgnoresInfinities) {
   EXPECT_EQ(svg.find("nan"), std::string::npos);
   EXPECT_EQ(svg.find("inf\""), std::string::npos);  // no infinite coordinate
   EXPECT_EQ(RootAttribute(svg, "data-points"), "3");
+}
+
+TEST(FiguresTest, NarrowLogAxisLabelsHundredthsSoNearbyMediansCanBeReadOff) {
+  // Final costs such as 0.209 and 0.223 (two experiments' medians): labels 0.2 and 0.3 alone
+  // cannot tell them apart.
+  ExperimentSummary narrow;
+  narrow.name = "narrow";
+  for (int i = 1; i <= 2; ++i) {
+    IterationSummary s;
+    s.iteration = i;
+    s.seeds = 1;
+    s.sample_cost = {i == 1 ? 0.209 : 0.223, 0.205, 0.228, 4, 0};
+    narrow.iterations.push_back(s);
+  }
+  const std::string svg = CostFigureSvg("t", "cost", {{"narrow", &narrow, 0.0}});
+  for (const char* label : {">0.21<", ">0.22<"})
+    EXPECT_NE(svg.find(label), std::string::npos) << label;
+  // At most ten labels on the axis.
+  int labels = 0;
+  for (std::size_t at = svg.find("text-anchor=\"end\">0."); at != std::string::npos;
+       at = svg.find("text-anchor=\"end\">0.", at + 1))
+    ++labels;
+  EXPECT_GE(labels, 3);
+  EXPECT_LE(labels, 10);
+}
+
+TEST(FiguresTest, WideLogAxisLabelsOneTwoFive) {
+  ExperimentSummary wide;
+  wide.name = "wide";
+  for (int i = 1; i <= 2; ++i) {
+    IterationSummary s;
+    s.iteration = i;
+    s.seeds = 1;
+    s.sample_cost = {i == 1 ? 50.0 : 0.2, 0.2, 50.0, 4, 0};
+    wide.iterations.push_back(s);
+  }
+  const std::string svg = CostFigureSvg("t", "cost", {{"wide", &wide, 0.0}});
+  for (const char* label : {">0.2<", ">0.5<", ">1<", ">2<", ">5<", ">10<", ">20<", ">50<"})
+    EXPECT_NE(svg.find(label), std::string::npos) << label;
+  EXPECT_EQ(svg.find(">0.3<"), std::string::npos);
+}
+
+TEST(FiguresTest, ReferenceLinesHaveOneDashPatternEach) {
+  const ExperimentSummary a = Summary("A", 4, 1.0);
+  const std::string svg = CostFigureSvg("t", "cost", {{"A", &a, 0.0}}, {CostFigureCurve()},
+                                        {{"control", 0.3}, {"vanilla", 0.4}, {"thesis", 0.5}});
+  std::set<std::string> dashes;
+  for (const char* name : {"control = 0.3", "vanilla = 0.4", "thesis = 0.5"}) {
+    const std::size_t title = svg.find(std::string("<title>") + name);
+    ASSERT_NE(title, std::string::npos) << name;
+    const std::size_t line = svg.rfind("<line", title);
+    const std::size_t dash = svg.find("stroke-dasharray=\"", line);
+    ASSERT_LT(dash, title) << name;
+    dashes.insert(svg.substr(dash, svg.find('"', dash + 18) - dash));
+  }
+  EXPECT_EQ(dashes.size(), 3u);
 }
 
 TEST(FiguresTest, UnstableBarsAndDistancePanels) {

@@ -99,31 +99,47 @@ std::vector<Tick> LinearTicks(double lo, double hi, int wanted) {
   return ticks;
 }
 
-// m × 10^k for m = 1..9 within [lo, hi]; labelled: the decades, or, when fewer than three of
-// them fall in the range, also 2 and 5 × 10^k, or, if still fewer, every one.
+// Ticks of a logarithmic axis at m × 10^k, m in steps of 0.1 from 1 to 9.9. Labelled: the densest
+// of the mantissa sets {1..9.9 by 0.1}, {1..9.5 by 0.5}, {1..9}, {1, 2, 5}, {1} with at most
+// kMaxLogLabels labels in [lo, hi]; unlabelled grid lines: the next denser set (if it has at most
+// kMaxLogGrid lines), so values such as 0.209 and 0.223 can be told apart on a narrow axis.
 std::vector<Tick> LogTicks(double lo, double hi) {
-  std::vector<Tick> ticks;
+  constexpr int kMaxLogLabels = 10;
+  constexpr int kMaxLogGrid = 60;
+  // Mantissas as tenths (10..99); each set keeps those its predicate accepts.
+  const std::vector<bool (*)(int)> sets = {
+      [](int) { return true; },          [](int m) { return m % 5 == 0; },
+      [](int m) { return m % 10 == 0; }, [](int m) { return m == 10 || m == 20 || m == 50; },
+      [](int m) { return m == 10; },
+  };
+  std::vector<std::pair<double, int>> candidates;  // value, mantissa in tenths
   const int first = static_cast<int>(std::floor(std::log10(lo)));
   const int last = static_cast<int>(std::ceil(std::log10(hi)));
-  std::vector<int> mantissas;
   for (int k = first; k <= last; ++k) {
-    const double decade = std::pow(10.0, k);
-    for (int m = 1; m <= 9; ++m) {
-      const double v = m * decade;
+    for (int m = 10; m <= 99; ++m) {
+      const double v = m * std::pow(10.0, k - 1);
       if (v < lo * (1 - 1e-9) || v > hi * (1 + 1e-9)) continue;
-      ticks.push_back({v, false});
-      mantissas.push_back(m);
+      candidates.push_back({v, m});
     }
   }
-  for (const std::vector<int>& labelled : {std::vector<int>{1}, std::vector<int>{1, 2, 5},
-                                           std::vector<int>{1, 2, 3, 4, 5, 6, 7, 8, 9}}) {
-    int count = 0;
-    for (std::size_t i = 0; i < ticks.size(); ++i) {
-      ticks[i].labelled =
-          std::find(labelled.begin(), labelled.end(), mantissas[i]) != labelled.end();
-      count += ticks[i].labelled ? 1 : 0;
+  auto count = [&](std::size_t set) {
+    int n = 0;
+    for (const auto& c : candidates) n += sets[set](c.second) ? 1 : 0;
+    return n;
+  };
+  std::size_t labelled = sets.size() - 1;
+  for (std::size_t set = 0; set < sets.size(); ++set) {
+    if (count(set) <= kMaxLogLabels) {
+      labelled = set;
+      break;
     }
-    if (count >= 3) break;
+  }
+  std::size_t grid = labelled;
+  if (labelled > 0 && count(labelled - 1) <= kMaxLogGrid) grid = labelled - 1;
+  std::vector<Tick> ticks;
+  for (const auto& c : candidates) {
+    if (sets[grid](c.second) || sets[labelled](c.second))
+      ticks.push_back({c.first, sets[labelled](c.second)});
   }
   return ticks;
 }
@@ -377,12 +393,15 @@ std::string CostFigureSvg(const std::string& title, const std::string& ylabel,
     }
   }
   svg += lines;
+  // Reference lines: one dash pattern each (the gnuplot figures' dt 2..5), so they stay apart.
+  const char* const kLevelDashes[] = {"6 4", "2 3", "10 3 2 3", "1 5"};
+  std::size_t drawn_levels = 0;
   for (const FigureLevel& level : levels) {
     if (!(level.value > 0)) continue;
     const std::string py = Px(y(level.value));
     svg += "<line x1=\"" + Px(frame.left) + "\" y1=\"" + py + "\" x2=\"" + Px(frame.right) +
-           "\" y2=\"" + py +
-           "\" stroke=\"#555\" stroke-width=\"1.5\" stroke-dasharray=\"6 4\"><title>" +
+           "\" y2=\"" + py + "\" stroke=\"#555\" stroke-width=\"1.5\" stroke-dasharray=\"" +
+           kLevelDashes[drawn_levels++ % 4] + "\"><title>" +
            Xml(level.name + " = " + Value(level.value)) + "</title></line>";
     svg += "<text x=\"" + Px(frame.right - 4) + "\" y=\"" + Px(y(level.value) - 4) +
            "\" text-anchor=\"end\" fill=\"#555\">" + Xml(level.name + " = " + Value(level.value)) +

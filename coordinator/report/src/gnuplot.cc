@@ -119,11 +119,15 @@ PlotFiles CostPlot(const std::string& stem, const std::string& title, const std:
   }
   // Every band under every median line, so no band veils another experiment's line.
   clauses.insert(clauses.begin(), bands.begin(), bands.end());
+  // Reference lines: one dash pattern each (as the SVG figures), so three levels stay apart.
+  const char* const kLevelDashTypes[] = {"2", "3", "4", "5"};
+  std::size_t drawn_levels = 0;
   for (const PlotLevel& level : levels) {
     if (!(level.value > 0)) continue;  // not drawable on a log axis
     char text[64];
     std::snprintf(text, sizeof(text), " = %.3g", level.value);
-    clauses.push_back(Number(level.value) + " with lines dt 2 lw 1.5 lc rgb '#555555' title " +
+    clauses.push_back(Number(level.value) + " with lines dt " +
+                      kLevelDashTypes[drawn_levels++ % 4] + " lw 1.5 lc rgb '#555555' title " +
                       Quote(level.name + text));
   }
   plot << "set title " << Quote(title) << "\n"
