@@ -439,7 +439,8 @@ std::string UnstableFigureSvg(const std::string& title, const std::string& ylabe
          "iteration", ylabel, true);
     return Close(std::move(svg), 0);
   }
-  const Scale x(xr.lo - 0.5, xr.hi + 0.5, frame.left, frame.right, false);
+  // The bars of one iteration span 0.8 of it: 0.75 either side keeps the last clear of the frame.
+  const Scale x(xr.lo - 0.75, xr.hi + 0.75, frame.left, frame.right, false);
   Axes(svg, frame, x, IterationTicks(xr.lo, xr.hi), y, LinearTicks(0, y_top, 5), "iteration",
        ylabel, true);
   const double num_series = static_cast<double>(std::max<std::size_t>(1, series.size()));

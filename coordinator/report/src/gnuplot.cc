@@ -72,8 +72,10 @@ std::string NoDataPlot() {
          "unset logscale y\nset yrange [0:1]\nplot NaN notitle\nunset label 1\n";
 }
 
-std::string XRange(const Range& x) {
-  double lo = x.lo - 0.5, hi = x.hi + 0.5;
+// `margin` iterations of room either side: 0.5 for lines, more for bars, whose last one must
+// stand clear of the frame.
+std::string XRange(const Range& x, double margin = 0.5) {
+  double lo = x.lo - margin, hi = x.hi + margin;
   if (x.empty()) lo = 0, hi = 1;
   // Up to 20 iterations: a tic on every one.
   const std::string tics = !x.empty() && x.hi - x.lo <= 20 ? "set xtics 1\n" : "";
@@ -233,6 +235,9 @@ PlotFiles DistancePlot(const std::string& stem, const std::string& title,
   return files;
 }
 
+// Room beside the first and last bars, in iterations (bars of one iteration span 0.8).
+constexpr double kBarMargin = 0.75;
+
 PlotFiles UnstablePlot(const std::string& stem, const std::string& title, const std::string& ylabel,
                        const std::vector<PlotSeries>& series, double IterationSummary::*percent,
                        int IterationSummary::*denominator) {
@@ -273,7 +278,7 @@ PlotFiles UnstablePlot(const std::string& stem, const std::string& title, const 
        << "set grid ytics lc rgb '#dddddd'\n"
        << "set key outside right top\n"
        << "set boxwidth " << Number(width) << " absolute\n"
-       << XRange(x) << "set yrange [0:" << Number(top) << "]\n";
+       << XRange(x, kBarMargin) << "set yrange [0:" << Number(top) << "]\n";
   if (block == 0) {
     plot << NoDataPlot();
   } else {
