@@ -12,6 +12,8 @@
 #include <string>
 #include <vector>
 
+#include "gps/config/experiment.h"
+
 namespace gps::report {
 namespace {
 
@@ -166,6 +168,30 @@ TEST(FiguresTest, ReferenceLinesHaveOneDashPatternEach) {
     dashes.insert(svg.substr(dash, svg.find('"', dash + 18) - dash));
   }
   EXPECT_EQ(dashes.size(), 3u);
+}
+
+TEST(FiguresTest, LegendTitlesNameTheVariedSetting) {
+  config::ExperimentConfig a, b, c;
+  a.mutable_step()->set_adaptation_factor(1.15);
+  b.mutable_step()->set_adaptation_factor(4.0);
+  // c: the default factor.
+  const std::vector<std::string> titles =
+      LegendTitles({"RQ7-A", "RQ7-E", "CTRL"}, {"", "", "E1/E8"}, {&a, &b, &c});
+  EXPECT_EQ(titles[0], "RQ7-A: adaptation_factor 1.15");
+  EXPECT_EQ(titles[1], "RQ7-E: adaptation_factor 4");
+  // The default factor (thesis C.3), in the fewest digits that read back exactly.
+  EXPECT_EQ(titles[2], "CTRL (E1/E8): adaptation_factor 1.33");
+  // Two settings varied: both named.
+  b.mutable_plant()->set_dt_s(0.02);
+  EXPECT_EQ(LegendTitles({"A", "B"}, {"", ""}, {&a, &b})[1], "B: dt_s 0.02, adaptation_factor 4");
+  // Three varied: the experiments' labels say what they are, the legend only names them.
+  b.mutable_plant()->set_horizon_steps(60);
+  EXPECT_EQ(LegendTitles({"A", "B"}, {"", "E2"}, {&a, &b}),
+            (std::vector<std::string>{"A", "B (E2)"}));
+  // One experiment, or one the sweep does not know: nothing to compare.
+  EXPECT_EQ(LegendTitles({"A"}, {""}, {&a}), std::vector<std::string>{"A"});
+  EXPECT_EQ(LegendTitles({"A", "X"}, {"", ""}, {&a, nullptr}),
+            (std::vector<std::string>{"A", "X"}));
 }
 
 TEST(FiguresTest, UnstableBarsAndDistancePanels) {

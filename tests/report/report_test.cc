@@ -336,16 +336,22 @@ TEST_F(ReportTest, FiguresAndIndexReferenceEveryFigure) {
     summaries.push_back(AggregateExperiment(data, {}));
   }
   std::vector<FigureSeries> f1_series;
+  std::vector<std::string> names, papers;
+  std::vector<const config::ExperimentConfig*> configs;
   for (const std::string& name : input.sweep.figures[0].experiments) {
     for (std::size_t i = 0; i < input.experiments.size(); ++i) {
       if (input.experiments[i].name != name || summaries[i].iterations.empty()) continue;
       const config::SweepExperiment* e = input.sweep.FindExperiment(name);
       std::string paper;
       for (const std::string& code : e->paper_codes) paper += (paper.empty() ? "" : "/") + code;
-      f1_series.push_back({paper.empty() ? name : name + " (" + paper + ")", &summaries[i],
-                           e->config.plant().dt_s()});
+      names.push_back(name);
+      papers.push_back(paper);
+      configs.push_back(&e->config);
+      f1_series.push_back({"", &summaries[i], e->config.plant().dt_s()});
     }
   }
+  const std::vector<std::string> legends = LegendTitles(names, papers, configs);
+  for (std::size_t i = 0; i < f1_series.size(); ++i) f1_series[i].title = legends[i];
   // The levels of MakeInput: 0.5, and CTRL's last median.
   std::string f1_cost = GroupFigureSvg(
       config::FigureKind::kCost, false, input.sweep.figures[0].title, f1_series, {},
@@ -355,7 +361,9 @@ TEST_F(ReportTest, FiguresAndIndexReferenceEveryFigure) {
   EXPECT_NE(html.find(f1_cost), std::string::npos);
   // The legend names the experiments with their paper codes.
   EXPECT_NE(ReadFile(dir / "figures" / "f1-cost.svg").find("CTRL (E1/E8)"), std::string::npos);
-  EXPECT_NE(ReadFile(dir / "figures" / "f1-policy-cost.svg").find("CTRL (E1/E8) held-out"),
+  const std::string ctrl_legend = legends[names[0] == "CTRL" ? 0 : 1];
+  ASSERT_EQ(ctrl_legend.rfind("CTRL (E1/E8)", 0), 0u) << ctrl_legend;
+  EXPECT_NE(ReadFile(dir / "figures" / "f1-policy-cost.svg").find(ctrl_legend + " held-out"),
             std::string::npos);
   // The cost figures draw the levels; the data file holds the plotted medians.
   EXPECT_NE(ReadFile(dir / "figures" / "f1-cost.svg").find("final:CTRL"), std::string::npos);

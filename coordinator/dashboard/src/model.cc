@@ -668,17 +668,26 @@ Reply Model::Figure(const Params& params, bool csv) {
   } else if (q.Get("iterations")) {
     throw HttpError(400, "'iterations' is for distance figures");
   }
-  std::vector<std::pair<const report::ExperimentSummary*, std::string>> summaries;
   std::vector<report::FigureSeries> series;
+  std::vector<std::string> names, papers;
+  std::vector<const config::ExperimentConfig*> configs;
   for (const std::string& name : group->experiments) {
     const SummaryEntry& entry =
         Summary(sweep, name, all, iterations, /*distances_only=*/kind == FigureKind::kDistance);
     if (!entry.has_data) continue;  // as the report: no data, no series (and no colour)
     const auto e = sweep.experiments.find(name);
-    const std::string paper = e != sweep.experiments.end() ? e->second.paper : "";
-    series.push_back({paper.empty() ? name : name + " (" + paper + ")", &entry.summary,
-                      e != sweep.experiments.end() ? e->second.dt_s : 0.0});
+    names.push_back(name);
+    papers.push_back(e != sweep.experiments.end() ? e->second.paper : "");
+    const config::ExperimentConfig* config = nullptr;
+    for (const config::SweepExperiment& se : sweep.sweep.experiments) {
+      if (se.name == name) config = &se.config;
+    }
+    configs.push_back(config);
+    series.push_back({"", &entry.summary, e != sweep.experiments.end() ? e->second.dt_s : 0.0});
   }
+  // The report's legends: the varied setting named (gps::report::LegendTitles).
+  const std::vector<std::string> legends = report::LegendTitles(names, papers, configs);
+  for (std::size_t i = 0; i < series.size(); ++i) series[i].title = legends[i];
   const std::string title = group->title.empty() ? group->name : group->title;
   Reply r;
   if (csv) {

@@ -4,9 +4,12 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstdlib>
 #include <limits>
+#include <map>
 #include <sstream>
 
+#include "gps/config/experiment.h"
 #include "text_helpers.h"
 
 namespace gps::report {
@@ -556,6 +559,74 @@ std::string DistanceFigureSvg(const std::string& title, const std::vector<Figure
     if (!panel_has_data) NoData(svg, frame);
   }
   return Close(std::move(svg), points);
+}
+
+namespace {
+
+// A canonical value for a legend: a number in the fewest digits that read back exactly (the
+// canonical text holds 17), anything else as it is.
+std::string LegendValue(const std::string& text) {
+  char* end = nullptr;
+  const double v = std::strtod(text.c_str(), &end);
+  if (text.empty() || end != text.c_str() + text.size() || !std::isfinite(v)) return text;
+  char buffer[32];
+  for (int digits = 1; digits <= 17; ++digits) {
+    std::snprintf(buffer, sizeof buffer, "%.*g", digits, v);
+    if (std::strtod(buffer, nullptr) == v) break;
+  }
+  return buffer;
+}
+
+}  // namespace
+
+std::vector<std::string> LegendTitles(const std::vector<std::string>& names,
+                                      const std::vector<std::string>& papers,
+                                      const std::vector<const config::ExperimentConfig*>& configs) {
+  constexpr std::size_t kMaxVaried = 2;
+  std::vector<std::string> titles;
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    const std::string& paper = i < papers.size() ? papers[i] : "";
+    titles.push_back(paper.empty() ? names[i] : names[i] + " (" + paper + ")");
+  }
+  // Each configuration as (dotted key, value) lines: its canonical text, one `key=value` a line.
+  std::vector<std::map<std::string, std::string>> settings;
+  for (const config::ExperimentConfig* c : configs) {
+    if (c == nullptr) continue;
+    std::map<std::string, std::string> lines;
+    std::istringstream text(config::CanonicalText(*c));
+    for (std::string line; std::getline(text, line);) {
+      const std::size_t eq = line.find('=');
+      if (eq != std::string::npos) lines[line.substr(0, eq)] = line.substr(eq + 1);
+    }
+    settings.push_back(std::move(lines));
+  }
+  if (settings.size() < 2) return titles;
+  std::vector<std::string> varied;
+  for (const auto& [key, value] : settings.front()) {
+    for (std::size_t k = 1; k < settings.size(); ++k) {
+      const auto other = settings[k].find(key);
+      if (other == settings[k].end() || other->second != value) {
+        varied.push_back(key);
+        break;
+      }
+    }
+  }
+  if (varied.empty() || varied.size() > kMaxVaried) return titles;
+  auto leaf = [](const std::string& key) { return key.substr(key.rfind('.') + 1); };
+  const bool clash = varied.size() == 2 && leaf(varied[0]) == leaf(varied[1]);
+  std::size_t next = 0;
+  for (std::size_t i = 0; i < names.size() && i < configs.size(); ++i) {
+    if (configs[i] == nullptr) continue;
+    const std::map<std::string, std::string>& own = settings[next++];
+    std::string suffix;
+    for (const std::string& key : varied) {
+      const auto value = own.find(key);
+      suffix += (suffix.empty() ? ": " : ", ") + (clash ? key : leaf(key)) + " " +
+                (value == own.end() ? "–" : LegendValue(value->second));
+    }
+    titles[i] += suffix;
+  }
+  return titles;
 }
 
 std::string GroupFigureSvg(config::FigureKind kind, bool policy, const std::string& title,

@@ -62,8 +62,9 @@ struct Experiment {
   std::string name;
   std::string paper;  // codes joined by "/"
   std::string label;
-  double dt_s = 0.0;                     // 0 if the sweep does not know the experiment
-  const ExperimentData* data = nullptr;  // null: no data
+  const config::ExperimentConfig* config = nullptr;  // null if the sweep does not know it
+  double dt_s = 0.0;                                 // 0 if the sweep does not know the experiment
+  const ExperimentData* data = nullptr;              // null: no data
   ExperimentSummary summary;
   bool has_data() const { return !summary.iterations.empty(); }
 };
@@ -90,6 +91,20 @@ std::string KindName(const Figure& f) {
 
 std::string Legend(const Experiment& e) {
   return e.paper.empty() ? e.name : e.name + " (" + e.paper + ")";
+}
+
+// The legend titles of a figure's experiments with data (gps::report::LegendTitles: the varied
+// setting named), in order.
+std::vector<std::string> FigureLegends(const std::vector<const Experiment*>& experiments) {
+  std::vector<std::string> names, papers;
+  std::vector<const config::ExperimentConfig*> configs;
+  for (const Experiment* e : experiments) {
+    if (!e->has_data()) continue;
+    names.push_back(e->name);
+    papers.push_back(e->paper);
+    configs.push_back(e->config);
+  }
+  return LegendTitles(names, papers, configs);
 }
 
 // First, middle and last iteration of a summary that have sample costs.
@@ -574,6 +589,7 @@ int WriteReport(const ReportInput& input, const std::string& out_dir, std::ostre
       e.paper += (i ? "/" : "") + se.paper_codes[i];
     }
     e.label = se.label;
+    e.config = &se.config;
     e.dt_s = se.config.plant().dt_s();
     const auto found = data_by_name.find(se.name);
     if (found != data_by_name.end()) e.data = found->second;
@@ -688,8 +704,9 @@ int WriteReport(const ReportInput& input, const std::string& out_dir, std::ostre
     for (const Level& level : levels) plot_levels.push_back({level.name, level.value});
     for (const Figure& f : figures) {
       std::vector<internal::PlotSeries> series;
+      const std::vector<std::string> legends = FigureLegends(f.experiments);
       for (const Experiment* e : f.experiments) {
-        if (e->has_data()) series.push_back({Legend(*e), &e->summary, e->dt_s});
+        if (e->has_data()) series.push_back({legends[series.size()], &e->summary, e->dt_s});
       }
       internal::PlotFiles files;
       switch (f.kind) {
@@ -734,8 +751,9 @@ int WriteReport(const ReportInput& input, const std::string& out_dir, std::ostre
   for (const Level& level : levels) figure_levels.push_back({level.name, level.value});
   for (const Figure& f : figures) {
     std::vector<FigureSeries> series;
+    const std::vector<std::string> legends = FigureLegends(f.experiments);
     for (const Experiment* e : f.experiments) {
-      if (e->has_data()) series.push_back({Legend(*e), &e->summary, e->dt_s});
+      if (e->has_data()) series.push_back({legends[series.size()], &e->summary, e->dt_s});
     }
     std::string svg =
         GroupFigureSvg(f.kind, f.policy, f.title, series, f.iterations, figure_levels);

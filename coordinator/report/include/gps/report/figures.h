@@ -59,6 +59,16 @@ std::string UnstableFigureSvg(
 std::string DistanceFigureSvg(const std::string& title, const std::vector<FigureSeries>& series,
                               const std::vector<int>& iterations);
 
+/// Legend titles of the experiments one figure compares, in their order: "NAME (PAPER)" and, when
+/// the experiments' resolved configurations differ in one or two settings, what this one sets them
+/// to ("RQ7-A: adaptation_factor 1.15"), so a legend names the varied value. The setting is named
+/// by its last key (its full dotted key if two such names clash); no suffix when more settings
+/// differ (the experiments' labels then say what they are) or for a single experiment.
+/// `configs[i]` may be null (an experiment the sweep does not know): it gets no suffix.
+std::vector<std::string> LegendTitles(const std::vector<std::string>& names,
+                                      const std::vector<std::string>& papers,
+                                      const std::vector<const config::ExperimentConfig*>& configs);
+
 /// The figure of one kind of a sweep's figure group: the samples' cost, unstable share or distance,
 /// or with `policy` the global policy's cost (training conditions with band, held-out dashed) or
 /// unstable share. `iterations` are the distance panels; `levels` are drawn on cost figures.
