@@ -194,6 +194,29 @@ TEST(FiguresTest, LegendTitlesNameTheVariedSetting) {
             (std::vector<std::string>{"A", "X"}));
 }
 
+TEST(FiguresTest, FourOrMoreCostSeriesAddOnePanelPerExperiment) {
+  std::vector<ExperimentSummary> summaries;
+  for (int i = 0; i < 5; ++i) summaries.push_back(Summary("E" + std::to_string(i), 6, 1.0 + i));
+  std::vector<FigureSeries> series;
+  for (const ExperimentSummary& s : summaries) series.push_back({s.name, &s, 0.0});
+  const std::string five = CostFigureSvg("t", "cost", series);
+  EXPECT_EQ(RootAttribute(five, "data-panels"), "5");
+  std::size_t panels = 0;
+  for (std::size_t at = five.find("<g class=\"panel\">"); at != std::string::npos;
+       at = five.find("<g class=\"panel\">", at + 1))
+    ++panels;
+  EXPECT_EQ(panels, 5u);
+  // The point count is the overlay's: one marker per median of each series.
+  EXPECT_EQ(RootAttribute(five, "data-points"), "30");
+  // Each panel names its experiment in the experiment's colour.
+  EXPECT_NE(five.find(">E3</text>"), std::string::npos);
+  // Three series: the overlay alone.
+  series.resize(3);
+  const std::string three = CostFigureSvg("t", "cost", series);
+  EXPECT_EQ(three.find("class=\"panel\""), std::string::npos);
+  EXPECT_EQ(three.find("data-panels"), std::string::npos);
+}
+
 TEST(FiguresTest, UnstableBarsAndDistancePanels) {
   const ExperimentSummary a = Summary("A", 6, 1.0);
   const std::string bars = UnstableFigureSvg("u", "unstable [%]", {{"A", &a, 0.0}});

@@ -328,15 +328,85 @@ Range LogRange(Range r) {
 
 }  // namespace
 
+namespace {
+
+// From this many series with data on, a cost figure adds small multiples under the overlay: bands
+// of five or six experiments merge into one block.
+constexpr std::size_t kPanelsFrom = 4;
+constexpr int kPanelColumns = 3;
+constexpr double kPanelHeight = 230;
+constexpr double kPanelLeft = 56;  // a panel's room for its y tick labels
+
+// The median lines (and bands) of `curves` for the series `which` (indices into `series`, which
+// also pick the colours), drawn in `frame`'s scales: bands into `svg`, lines into `lines`. With
+// `context` the lines are thin grey without markers or bands (the other experiments of a panel).
+long DrawCostCurves(std::string& svg, std::string* lines, const std::vector<FigureSeries>& series,
+                    const std::vector<std::size_t>& which,
+                    const std::vector<CostFigureCurve>& curves, const Scale& x, const Scale& y,
+                    double opacity, bool context) {
+  long points = 0;
+  for (std::size_t e : which) {
+    for (const CostFigureCurve& curve : curves) {
+      std::vector<std::vector<BandPoint>> segments(1);
+      int previous = 0;
+      for (const IterationSummary& s : series[e].summary->iterations) {
+        const Band& band = s.*curve.band;
+        if (band.count == 0) continue;
+        if (!segments.back().empty() && s.iteration != previous + 1) segments.emplace_back();
+        previous = s.iteration;
+        segments.back().push_back({static_cast<double>(s.iteration), band,
+                                   BandTooltip(series[e].title + curve.suffix,
+                                               "iteration " + std::to_string(s.iteration) + " (" +
+                                                   std::to_string(s.seeds) + " seeds)",
+                                               band)});
+      }
+      if (context) {
+        std::string grey;
+        DrawBandLine(grey, segments, x, y, "#c8c8c8", curve.dashed, 0.0, false,
+                     series[e].title + curve.suffix, lines);
+      } else {
+        points += DrawBandLine(svg, segments, x, y, Colour(e), curve.dashed,
+                               curve.shaded ? opacity : 0.0, true, "", lines);
+      }
+    }
+  }
+  return points;
+}
+
+// Reference lines: one dash pattern each (the gnuplot figures' dt 2..5), so they stay apart;
+// with `labels` each is named at its right end.
+void DrawLevels(std::string& svg, const Frame& frame, const Scale& y,
+                const std::vector<FigureLevel>& levels, bool labels) {
+  const char* const kLevelDashes[] = {"6 4", "2 3", "10 3 2 3", "1 5"};
+  std::size_t drawn_levels = 0;
+  for (const FigureLevel& level : levels) {
+    if (!(level.value > 0)) continue;
+    const std::string py = Px(y(level.value));
+    svg += "<line x1=\"" + Px(frame.left) + "\" y1=\"" + py + "\" x2=\"" + Px(frame.right) +
+           "\" y2=\"" + py + "\" stroke=\"#555\" stroke-width=\"1.5\" stroke-dasharray=\"" +
+           kLevelDashes[drawn_levels++ % 4] + "\"><title>" +
+           Xml(level.name + " = " + Value(level.value)) + "</title></line>";
+    if (labels) {
+      svg += "<text x=\"" + Px(frame.right - 4) + "\" y=\"" + Px(y(level.value) - 4) +
+             "\" text-anchor=\"end\" fill=\"#555\">" +
+             Xml(level.name + " = " + Value(level.value)) + "</text>";
+    }
+    svg += "\n";
+  }
+}
+
+}  // namespace
+
 std::string CostFigureSvg(const std::string& title, const std::string& ylabel,
                           const std::vector<FigureSeries>& series,
                           const std::vector<CostFigureCurve>& curves,
                           const std::vector<FigureLevel>& levels) {
-  std::string svg = Open("cost", kWidth, kHeight, title);
   std::vector<LegendEntry> legend;
+  std::vector<std::size_t> with_data;
   std::size_t bands = 0;
   Range xr, yr;
   for (std::size_t e = 0; e < series.size(); ++e) {
+    bool series_has_data = false;
     for (const CostFigureCurve& curve : curves) {
       bool any = false;
       for (const IterationSummary& s : series[e].summary->iterations) {
@@ -353,11 +423,23 @@ std::string CostFigureSvg(const std::string& title, const std::string& ylabel,
       if (any) {
         legend.push_back({series[e].title + curve.suffix, e, curve.dashed, false});
         if (curve.shaded) ++bands;
+        series_has_data = true;
       }
     }
+    if (series_has_data) with_data.push_back(e);
   }
   for (const FigureLevel& level : levels) {
     if (level.value > 0) yr.Add(level.value);
+  }
+  // Small multiples: one panel per experiment, the others in grey behind it, shared axes.
+  const bool panels = with_data.size() >= kPanelsFrom;
+  const int panel_rows =
+      panels ? static_cast<int>((with_data.size() + kPanelColumns - 1) / kPanelColumns) : 0;
+  const double height = kHeight + panel_rows * kPanelHeight;
+  std::string svg = Open("cost", kWidth, height, title);
+  if (panels) {
+    const std::string count = std::to_string(with_data.size());
+    svg.insert(svg.find(" viewBox="), " data-panels=\"" + count + "\"");
   }
   const double top = Legend(svg, legend, kLeft, 46, kWidth - kRight) + 6;
   const Frame frame{kLeft, top, kWidth - kRight, kHeight - kBottom};
@@ -373,42 +455,38 @@ std::string CostFigureSvg(const std::string& title, const std::string& ylabel,
   Axes(svg, frame, x, IterationTicks(xr.lo, xr.hi), y, LogTicks(y_range.lo, y_range.hi),
        "iteration", ylabel, true);
   // Every band under every median line, so no band veils another experiment's line.
-  const double opacity = BandOpacity(bands);
   std::string lines;
-  long points = 0;
-  for (std::size_t e = 0; e < series.size(); ++e) {
-    for (const CostFigureCurve& curve : curves) {
-      std::vector<std::vector<BandPoint>> segments(1);
-      int previous = 0;
-      for (const IterationSummary& s : series[e].summary->iterations) {
-        const Band& band = s.*curve.band;
-        if (band.count == 0) continue;
-        if (!segments.back().empty() && s.iteration != previous + 1) segments.emplace_back();
-        previous = s.iteration;
-        segments.back().push_back({static_cast<double>(s.iteration), band,
-                                   BandTooltip(series[e].title + curve.suffix,
-                                               "iteration " + std::to_string(s.iteration) + " (" +
-                                                   std::to_string(s.seeds) + " seeds)",
-                                               band)});
-      }
-      points += DrawBandLine(svg, segments, x, y, Colour(e), curve.dashed,
-                             curve.shaded ? opacity : 0.0, true, "", &lines);
-    }
-  }
+  const long points =
+      DrawCostCurves(svg, &lines, series, with_data, curves, x, y, BandOpacity(bands), false);
   svg += lines;
-  // Reference lines: one dash pattern each (the gnuplot figures' dt 2..5), so they stay apart.
-  const char* const kLevelDashes[] = {"6 4", "2 3", "10 3 2 3", "1 5"};
-  std::size_t drawn_levels = 0;
-  for (const FigureLevel& level : levels) {
-    if (!(level.value > 0)) continue;
-    const std::string py = Px(y(level.value));
-    svg += "<line x1=\"" + Px(frame.left) + "\" y1=\"" + py + "\" x2=\"" + Px(frame.right) +
-           "\" y2=\"" + py + "\" stroke=\"#555\" stroke-width=\"1.5\" stroke-dasharray=\"" +
-           kLevelDashes[drawn_levels++ % 4] + "\"><title>" +
-           Xml(level.name + " = " + Value(level.value)) + "</title></line>";
-    svg += "<text x=\"" + Px(frame.right - 4) + "\" y=\"" + Px(y(level.value) - 4) +
-           "\" text-anchor=\"end\" fill=\"#555\">" + Xml(level.name + " = " + Value(level.value)) +
-           "</text>\n";
+  DrawLevels(svg, frame, y, levels, true);
+
+  if (panels) {
+    const double column_width = (kWidth - kRight) / kPanelColumns;
+    for (std::size_t p = 0; p < with_data.size(); ++p) {
+      const double left = static_cast<double>(p % kPanelColumns) * column_width;
+      const double panel_top = kHeight + static_cast<double>(p / kPanelColumns) * kPanelHeight;
+      const Frame f{left + kPanelLeft, panel_top + 26, left + column_width - 8,
+                    panel_top + kPanelHeight - 40};
+      const std::size_t e = with_data[p];
+      svg += "<g class=\"panel\"><text x=\"" + Px((f.left + f.right) / 2) + "\" y=\"" +
+             Px(panel_top + 16) + "\" text-anchor=\"middle\" font-weight=\"bold\" fill=\"" +
+             Colour(e) + "\">" + Xml(series[e].title) + "</text>\n";
+      const Scale px(xr.lo - 0.5, xr.hi + 0.5, f.left, f.right, false);
+      const Scale py(y_range.lo, y_range.hi, f.bottom, f.top, true);
+      std::vector<Tick> x_ticks = LinearTicks(xr.lo, xr.hi, 4);
+      Axes(svg, f, px, x_ticks, py, LogTicks(y_range.lo, y_range.hi), "iteration", "", true);
+      std::vector<std::size_t> others;
+      for (std::size_t o : with_data) {
+        if (o != e) others.push_back(o);
+      }
+      std::string panel_lines;
+      DrawCostCurves(svg, &panel_lines, series, others, curves, px, py, 0.0, true);
+      DrawCostCurves(svg, &panel_lines, series, {e}, curves, px, py, 0.18, false);
+      svg += panel_lines;
+      DrawLevels(svg, f, py, levels, false);
+      svg += "</g>\n";
+    }
   }
   return Close(std::move(svg), points);
 }
