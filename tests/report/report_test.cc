@@ -158,6 +158,58 @@ class ReportTest : public ::testing::Test {
   static bool HaveGnuplot() { return !internal::FindProgram("gnuplot").empty(); }
 };
 
+TEST_F(ReportTest, SeedsCsvHoldsEverySeedsOwnNumbers) {
+  ReportInput input = MakeInput();
+  input.options.figures = false;
+  const fs::path dir = Dir("seeds");
+  std::ostringstream err;
+  ASSERT_EQ(WriteReport(input, dir.string(), err), 0) << err.str();
+  const auto rows = ReadCsv(dir / "seeds.csv");
+  ASSERT_FALSE(rows.empty());
+  const std::vector<std::string> header = {"experiment",
+                                           "paper",
+                                           "seed",
+                                           "iteration",
+                                           "samples",
+                                           "cost_median",
+                                           "cost_min",
+                                           "cost_max",
+                                           "unstable",
+                                           "policy_evaluations",
+                                           "policy_cost_median",
+                                           "policy_unstable",
+                                           "test_evaluations",
+                                           "test_cost_median",
+                                           "test_unstable"};
+  EXPECT_EQ(rows[0], header);
+  // One row per (experiment, seed, iteration): RAND and CTRL 6 iterations, X 4, 3 seeds each.
+  EXPECT_EQ(rows.size(), 1u + kSeeds * (kIterations + kIterations + 4));
+  // Each row's numbers (printed %.10g) are that seed's alone: CTRL seed 1, iteration 2.
+  const ExperimentData& ctrl = input.experiments[1];
+  const IterationData& d = ctrl.seeds[1].iterations[1];
+  ASSERT_EQ(d.iteration, 2);
+  std::vector<double> sorted = d.sample_cost;
+  std::sort(sorted.begin(), sorted.end());
+  bool found = false;
+  for (const auto& row : rows) {
+    if (row[0] != "CTRL" || row[2] != "1" || row[3] != "2") continue;
+    found = true;
+    EXPECT_EQ(row[1], "E1/E8");
+    EXPECT_EQ(row[4], std::to_string(kSamples));
+    EXPECT_NEAR(std::stod(row[5]), ComputeBand(d.sample_cost).median,
+                1e-9 * std::abs(ComputeBand(d.sample_cost).median));
+    EXPECT_NEAR(std::stod(row[6]), sorted.front(), 1e-9 * std::abs(sorted.front()));
+    EXPECT_NEAR(std::stod(row[7]), sorted.back(), 1e-9 * std::abs(sorted.back()));
+    EXPECT_EQ(row[8], std::to_string(d.sample_unstable));
+    EXPECT_EQ(row[9], "2");
+    EXPECT_NEAR(std::stod(row[10]), ComputeBand(d.policy_cost).median,
+                1e-9 * std::abs(ComputeBand(d.policy_cost).median));
+    EXPECT_EQ(row[12], "1");
+    EXPECT_EQ(row[14], "0");
+  }
+  EXPECT_TRUE(found);
+}
+
 TEST_F(ReportTest, CsvColumnsRowCountsAndValues) {
   ReportInput input = MakeInput();
   input.options.figures = false;

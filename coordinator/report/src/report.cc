@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <ostream>
 #include <set>
@@ -126,6 +127,53 @@ double FinalMedian(const ExperimentSummary& summary) {
 
 // ---- CSV
 // ------------------------------------------------------------------------------------------
+
+// The median of `values` without NaN ("" if none is left), for the per-seed table.
+std::string MedianText(const std::vector<double>& values) {
+  const Band band = ComputeBand(values);
+  return band.count > 0 ? Number(band.median) : "";
+}
+
+// seeds.csv: every seed's own numbers per iteration, so a statement about one seed can be checked
+// (iterations.csv pools the seeds).
+std::string SeedsCsv(const std::vector<Experiment>& experiments) {
+  std::ostringstream out;
+  CsvRow(out, {"experiment", "paper", "seed", "iteration", "samples", "cost_median", "cost_min",
+               "cost_max", "unstable", "policy_evaluations", "policy_cost_median",
+               "policy_unstable", "test_evaluations", "test_cost_median", "test_unstable"});
+  for (const Experiment& e : experiments) {
+    if (e.data == nullptr) continue;
+    std::vector<const SeedRun*> seeds;
+    for (const SeedRun& run : e.data->seeds) seeds.push_back(&run);
+    std::sort(seeds.begin(), seeds.end(),
+              [](const SeedRun* a, const SeedRun* b) { return a->seed < b->seed; });
+    for (const SeedRun* run : seeds) {
+      std::vector<const IterationData*> iterations;
+      for (const IterationData& d : run->iterations) iterations.push_back(&d);
+      std::sort(iterations.begin(), iterations.end(),
+                [](const IterationData* a, const IterationData* b) {
+                  return a->iteration < b->iteration;
+                });
+      for (const IterationData* d : iterations) {
+        double lo = std::numeric_limits<double>::quiet_NaN(), hi = lo;
+        for (double c : d->sample_cost) {
+          if (std::isnan(c)) continue;
+          lo = std::isnan(lo) ? c : std::min(lo, c);
+          hi = std::isnan(hi) ? c : std::max(hi, c);
+        }
+        CsvRow(out, {e.name, e.paper, std::to_string(run->seed), std::to_string(d->iteration),
+                     std::to_string(d->sample_cost.size()), MedianText(d->sample_cost),
+                     std::isnan(lo) ? "" : Number(lo), std::isnan(hi) ? "" : Number(hi),
+                     std::to_string(d->sample_unstable), std::to_string(d->policy_cost.size()),
+                     MedianText(d->policy_cost),
+                     d->policy_cost.empty() ? "" : std::to_string(d->policy_unstable),
+                     std::to_string(d->test_cost.size()), MedianText(d->test_cost),
+                     d->test_unstable >= 0 ? std::to_string(d->test_unstable) : ""});
+      }
+    }
+  }
+  return out.str();
+}
 
 std::string IterationsCsv(const std::vector<Experiment>& experiments) {
   std::ostringstream out;
@@ -432,6 +480,7 @@ std::string IndexHtml(const config::Sweep& sweep, const std::vector<Experiment>&
     << kBandLowerQuantile << " and " << kBandUpperQuantile
     << ", Hyndman&ndash;Fan type 7, i.e. linear interpolation), "
        "as the thesis plots them. Data: <a href=\"iterations.csv\">iterations.csv</a>, "
+       "<a href=\"seeds.csv\">seeds.csv</a> (each seed's own numbers), "
        "<a href=\"distances.csv\">distances.csv</a>, <a href=\"levels.csv\">levels.csv</a>, "
        "<a href=\"snapshot.csv\">snapshot.csv</a>, <a href=\"tables.md\">tables.md</a>.";
   if (options.seed_median_bootstrap) {
@@ -688,6 +737,7 @@ int WriteReport(const ReportInput& input, const std::string& out_dir, std::ostre
     return 1;
   }
   if (!WriteFile(out / "iterations.csv", IterationsCsv(experiments), err) ||
+      !WriteFile(out / "seeds.csv", SeedsCsv(experiments), err) ||
       !WriteFile(out / "distances.csv", DistancesCsv(experiments), err) ||
       !WriteFile(out / "levels.csv", LevelsCsv(experiments, levels), err) ||
       !WriteFile(out / "snapshot.csv", SnapshotCsv(experiments, options.snapshot_iterations),
