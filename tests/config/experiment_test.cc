@@ -99,7 +99,7 @@ TEST(DefaultExperimentConfig, HoldsTheSpecDefaults) {
   EXPECT_EQ(c.policy().freeze_covariance_at(), 10);
   EXPECT_EQ(c.demonstrator().gains(), DemonstratorConfig::SMOOTH);
   EXPECT_EQ(c.demonstrator().squiggly().noise(), SquigglyConfig::SMOOTHED);
-  EXPECT_EQ(c.structure().first_iteration(), StructureConfig::SUB_POLICIES_THEN_CATCH_UP);
+  EXPECT_EQ(c.structure().first_iteration(), StructureConfig::AS_CONFIGURED);
   // Training structure, thesis C.1.
   EXPECT_EQ(c.structure().supervised().first(), 1);
   EXPECT_EQ(c.structure().supervised().last(), 0);

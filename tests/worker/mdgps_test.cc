@@ -68,7 +68,7 @@ TEST(FromConfigTest, DefaultConfigGivesSpecDefaults) {
   EXPECT_DOUBLE_EQ(o.sub_policy_source.spec.squiggly_std, 0.1);
   EXPECT_EQ(o.policy.covariance, policy::CovarianceMode::kFrozen);
   EXPECT_EQ(o.policy.freeze_covariance_at, 10);
-  EXPECT_EQ(o.first_iteration, FirstIteration::kSubPoliciesThenCatchUp);
+  EXPECT_EQ(o.first_iteration, FirstIteration::kAsConfigured);
 }
 
 TEST(FromConfigTest, MapsExperimentOverrides) {
@@ -249,6 +249,7 @@ TEST(MdgpsRunTest, VanillaRunStartsWithTheSubPoliciesAndACatchUpSStep) {
   o.pretrain_policy = false;
   o.anchor_sub_policy = {0, 0};
   o.sample_sub_policy = {0, 0};
+  o.first_iteration = FirstIteration::kSubPoliciesThenCatchUp;  // the reference's start
   RunStatus status;
   const std::vector<IterationReport> catch_up = RunAll(o, 3, &status);
   ASSERT_TRUE(status.ok) << status.ToString();

@@ -127,7 +127,7 @@ struct MdgpsOptions {
   IterationWindow supervised{1, 0};
   IterationWindow anchor_sub_policy{1, 4};
   IterationWindow sample_sub_policy{1, 9};
-  FirstIteration first_iteration = FirstIteration::kSubPoliciesThenCatchUp;
+  FirstIteration first_iteration = FirstIteration::kAsConfigured;
 
   // Pre-training (paper III.D; appendix C.4, C.5).
   bool pretrain_policy = true;
