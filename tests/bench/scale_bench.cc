@@ -8,8 +8,9 @@
 // The workers are spread over a few threads of this process, one DEALER socket and one slot each,
 // and speak proto/farm.proto as worker/farm_worker does: Hello -> Welcome; a Heartbeat every
 // heartbeat_ms with the job's progress; one iteration every --iteration-s (jittered +-20 %, seeded)
-// divided by --compression, each put in the spool and sent at once with everything unacknowledged
-// in it (at most 8 messages of 16 iterations), resent after 3 s without an Ack; Finished once
+// divided by --compression, each put in the spool and sent at once (if among the spool's first 8
+// messages of 16 iterations), everything unacknowledged sent again after 3 s without an Ack,
+// doubling per re-send up to 24 s plus jitter (farm::ResendDelayMs); Finished once
 // everything is acknowledged, then the next job; a worker the coordinator forgot says Hello again.
 // They do no training, so the coordinator is the only thing measured. The workers join at random
 // times over --stagger-s (default: one job's duration), so that their jobs do not end in step.
@@ -136,6 +137,7 @@ constexpr int kMaxIterationsPerMessage = 16;
 constexpr int kMaxUnackedMessages = 8;
 constexpr std::size_t kWindowIterations = kMaxUnackedMessages * kMaxIterationsPerMessage;
 constexpr milliseconds kResend{3'000};
+constexpr int kMaxResendFactor = 8;
 constexpr milliseconds kTick{5};  // the simulation's time step
 
 struct SimJob {
@@ -147,6 +149,9 @@ struct SimJob {
   std::map<int, Clock::time_point> spool;             // unacknowledged: iteration -> produced at
   int sent_through = 0;                               // highest iteration sent
   Clock::time_point last_sent = Clock::time_point{};  // epoch: send now
+  milliseconds resend_wait{0};  // farm::ResendDelayMs after the last send
+  int resends = 0;              // re-sends without an acknowledgement since the last one
+  bool new_results = false;     // produced in the window, not sent yet
 };
 
 struct SimWorker {
@@ -384,6 +389,7 @@ class WorkerGroup {
     for (int iteration : ack.iterations()) {
       auto it = job.spool.find(iteration);
       if (it == job.spool.end()) continue;
+      job.resends = 0;
       if (recording_.load()) {
         std::lock_guard lock(mutex_);
         ack_latency_s_.push_back(Seconds(now - it->second));
@@ -411,20 +417,22 @@ class WorkerGroup {
         job.spool.emplace(job.done, job.next_at);
         counters_.produced.fetch_add(1);
         counters_.unacked.fetch_add(1);
-        if (job.spool.size() <= kWindowIterations) job.last_sent = Clock::time_point{};
+        if (job.spool.size() <= kWindowIterations) job.new_results = true;
         job.next_at += NextIterationDelay(w);
       }
-      const bool due = now - job.last_sent >= kResend;
-      if (!job.spool.empty() && due) {
-        SendResults(w, job);
-        job.last_sent = now;
+      const bool due = now - job.last_sent >= job.resend_wait;
+      if (!job.spool.empty() && (due || job.new_results)) {
+        const bool again = due && job.spool.begin()->first <= job.sent_through;
+        SendResults(w, job, again ? 0 : job.sent_through);
+        if (again) ++job.resends;
+        Sent(w, job, now);
       } else if (job.spool.empty() && job.done == job.iterations && due) {
         farm::Envelope e;
         e.mutable_finished()->set_job_id(job.id);
         e.mutable_finished()->set_attempt(job.attempt);
         e.mutable_finished()->set_iterations(job.done);
         Send(w, e);
-        job.last_sent = now;
+        Sent(w, job, now);
       }
     }
     if (now - w.last_heartbeat >= heartbeat_) {
@@ -445,16 +453,31 @@ class WorkerGroup {
 
   // The spool from its oldest iteration, as the real worker sends it. The message's iterations are
   // kept between sends (copies of the template): only their numbers change.
-  void SendResults(SimWorker& w, SimJob& job) {
-    auto it = job.spool.begin();
-    for (int m = 0; m < kMaxUnackedMessages && it != job.spool.end(); ++m) {
+  void Sent(SimWorker& w, SimJob& job, Clock::time_point now) {
+    job.last_sent = now;
+    job.new_results = false;
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    job.resend_wait = milliseconds(farm::ResendDelayMs(
+        kResend.count(), job.resends, kMaxResendFactor * kResend.count(), u(w.rng)));
+  }
+
+  void SendResults(SimWorker& w, SimJob& job, int after) {
+    const int last = std::prev(std::next(job.spool.begin(),
+                                         static_cast<std::ptrdiff_t>(
+                                             std::min(job.spool.size(), kWindowIterations))))
+                         ->first;
+    auto it = job.spool.upper_bound(after);
+    for (int m = 0; m < kMaxUnackedMessages && it != job.spool.end() && it->first <= last; ++m) {
       farm::Envelope& e = results_;
       e.set_protocol_version(farm::kProtocolVersion);
       farm::Results* results = e.mutable_results();
       results->set_job_id(job.id);
       results->set_attempt(job.attempt);
-      const int n = static_cast<int>(std::min<std::size_t>(
-          kMaxIterationsPerMessage, static_cast<std::size_t>(std::distance(it, job.spool.end()))));
+      int n = 0;
+      for (auto end = it; n < kMaxIterationsPerMessage && end != job.spool.end() && end->first <= last;
+           ++end) {
+        ++n;
+      }
       auto* iterations = results->mutable_iterations();
       while (iterations->size() > n) iterations->RemoveLast();
       while (iterations->size() < n) *results->add_iterations() = template_;

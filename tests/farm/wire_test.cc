@@ -1,6 +1,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdint>
+#include <string>
+#include <vector>
 
 #include <google/protobuf/descriptor.h>
 
@@ -22,6 +25,61 @@ TEST(Wire, RoundTripCarriesTheVersion) {
   EXPECT_EQ(back.protocol_version(), farm::kProtocolVersion);
   EXPECT_EQ(back.status().sweep(), "s");
   EXPECT_EQ(farm::BodyName(back), "status");
+}
+
+TEST(Wire, PeekBodyNamesTheBodyWithoutParsingIt) {
+  std::vector<farm::Envelope> bodies(6);
+  bodies[0].mutable_status()->set_sweep("s");
+  bodies[1].mutable_heartbeat()->add_progress()->set_job_id("j");
+  bodies[2].mutable_hello()->set_worker("w");
+  farm::Results* results = bodies[3].mutable_results();
+  results->set_job_id("j");
+  for (int i = 1; i <= 50; ++i) results->add_iterations()->set_iteration(i);
+  bodies[4].mutable_finished()->set_job_id("j");
+  bodies[5].mutable_cancel_request()->set_sweep("s");
+  for (const farm::Envelope& e : bodies) {
+    const std::string bytes = farm::Encode(e);
+    EXPECT_EQ(farm::PeekBody(bytes.data(), bytes.size()), e.body_case()) << farm::BodyName(e);
+    // Cut short inside the body: the frame does not split into whole top-level fields.
+    EXPECT_EQ(farm::PeekBody(bytes.data(), bytes.size() - 1), farm::Envelope::BODY_NOT_SET)
+        << farm::BodyName(e);
+  }
+  // Of two bodies, the last one (as protobuf's parser decides); none, or bytes that are no
+  // message: no body.
+  const std::string two = farm::Encode(bodies[3]) + farm::Encode(bodies[0]);
+  farm::Envelope parsed;
+  ASSERT_TRUE(parsed.ParseFromString(two));
+  EXPECT_EQ(farm::PeekBody(two.data(), two.size()), parsed.body_case());
+  EXPECT_EQ(parsed.body_case(), farm::Envelope::kStatus);
+  const std::string version_only = farm::Encode(farm::Envelope());
+  EXPECT_EQ(farm::PeekBody(version_only.data(), version_only.size()),
+            farm::Envelope::BODY_NOT_SET);
+  const std::string garbage = "\xff\xff\xff\xff";
+  EXPECT_EQ(farm::PeekBody(garbage.data(), garbage.size()), farm::Envelope::BODY_NOT_SET);
+  EXPECT_EQ(farm::PeekBody(nullptr, 0), farm::Envelope::BODY_NOT_SET);
+}
+
+TEST(Wire, ResendDelayDoublesPerResendUpToItsCapWithAQuarterOfJitter) {
+  // Without jitter: 3 s, 6 s, 12 s, 24 s, then the cap.
+  const std::vector<std::int64_t> schedule = {3'000, 6'000, 12'000, 24'000, 24'000, 24'000};
+  for (int resends = 0; resends < static_cast<int>(schedule.size()); ++resends) {
+    EXPECT_EQ(farm::ResendDelayMs(3'000, resends, 24'000, 0.0),
+              schedule[static_cast<std::size_t>(resends)])
+        << resends;
+  }
+  EXPECT_EQ(farm::ResendDelayMs(3'000, 1'000'000, 24'000, 0.0), 24'000);  // no overflow
+  EXPECT_EQ(farm::ResendDelayMs(3'000, 0, 24'000, 0.5), 3'375);
+  EXPECT_EQ(farm::ResendDelayMs(3'000, 3, 24'000, 0.5), 27'000);
+  EXPECT_EQ(farm::ResendDelayMs(3'000, 9, 20'000, 0.999999), 24'999);  // below 1.25 x the cap
+  EXPECT_EQ(farm::ResendDelayMs(3'000, 0, 3'000, 0.0), 3'000);        // a cap of the base itself
+  // Bounded for any draw, and never shorter than the base.
+  for (double u : {-1.0, 0.0, 0.25, 0.75, 2.0}) {
+    for (int resends = 0; resends < 8; ++resends) {
+      const std::int64_t d = farm::ResendDelayMs(1'000, resends, 8'000, u);
+      EXPECT_GE(d, 1'000);
+      EXPECT_LE(d, 10'000);
+    }
+  }
 }
 
 TEST(Wire, RefusesOtherVersionsGarbageTruncationAndEmptyBodies) {

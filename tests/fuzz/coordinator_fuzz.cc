@@ -70,7 +70,7 @@ class Harness {
 
   void DeliverFrame(const std::string& routing_id, std::size_t frame_count,
                     const std::string& frame) {
-    coordinator_->HandleMessage(routing_id, frame_count, frame.data(), frame.size(), "");
+    coordinator_->Receive(routing_id, frame_count, frame, "");
     Collect();
   }
   void Deliver(const std::string& routing_id, gps::farm::Envelope envelope) {

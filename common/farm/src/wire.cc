@@ -1,6 +1,11 @@
 #include "gps/farm/wire.h"
 
 #include <google/protobuf/descriptor.h>
+#include <google/protobuf/io/coded_stream.h>
+#include <google/protobuf/wire_format_lite.h>
+
+#include <algorithm>
+#include <cmath>
 
 namespace gps::farm {
 
@@ -33,6 +38,33 @@ DecodeResult Decode(const void* data, std::size_t size, Envelope* out) {
     result.message = "malformed message: envelope without a body";
   }
   return result;
+}
+
+Envelope::BodyCase PeekBody(const void* data, std::size_t size) {
+  using google::protobuf::internal::WireFormatLite;
+  if (size > static_cast<std::size_t>(INT32_MAX)) return Envelope::BODY_NOT_SET;
+  google::protobuf::io::CodedInputStream in(static_cast<const std::uint8_t*>(data),
+                                            static_cast<int>(size));
+  Envelope::BodyCase body = Envelope::BODY_NOT_SET;
+  while (true) {
+    const std::uint32_t tag = in.ReadTag();
+    if (tag == 0) return in.ConsumedEntireMessage() ? body : Envelope::BODY_NOT_SET;
+    const int field = WireFormatLite::GetTagFieldNumber(tag);
+    // Of a oneof's fields the last one parsed wins, as in ParseFromArray.
+    if (field != Envelope::kProtocolVersionFieldNumber &&
+        Envelope::descriptor()->FindFieldByNumber(field) != nullptr) {
+      body = static_cast<Envelope::BodyCase>(field);
+    }
+    if (!WireFormatLite::SkipField(&in, tag)) return Envelope::BODY_NOT_SET;
+  }
+}
+
+std::int64_t ResendDelayMs(std::int64_t base_ms, int resends, std::int64_t max_ms, double u) {
+  std::int64_t delay = base_ms;
+  for (int i = 0; i < resends && delay < max_ms; ++i) delay *= 2;
+  delay = std::min(delay, max_ms);
+  const double jitter = std::clamp(u, 0.0, 1.0) * 0.25 * static_cast<double>(delay);
+  return delay + static_cast<std::int64_t>(std::floor(jitter));
 }
 
 std::string EncodeError(Error::Code code, const std::string& message) {

@@ -4,6 +4,8 @@
 
 #include "gps/server/coordinator.h"
 
+#include <sys/resource.h>
+
 #include <CLI/CLI.hpp>
 
 #include <algorithm>
@@ -133,6 +135,7 @@ void Coordinator::Pass(TimeMs now, bool readable) {
   ExpireLeases(now);
   DropSilentPeers(now);
   if (readable) DrainSocket();
+  ProcessInbox();
   if (CommitDue(clock_.NowMs())) FlushResults();
   GrantAll();
 }
@@ -145,6 +148,7 @@ scheduler::SchedulerOptions Coordinator::SchedulerOptionsFrom(const CoordinatorO
 
 int Coordinator::PollTimeoutMs() const {
   // Never infinite (zguide): the next lease deadline or a short tick for peer bookkeeping.
+  if (!inbox_.empty()) return 0;  // a look at the socket between slices, then the next slice
   TimeMs timeout = 200;
   const TimeMs now = clock_.NowMs();
   if (const auto deadline = scheduler_.next_deadline_ms()) {
@@ -238,11 +242,10 @@ void Coordinator::DropSilentPeers(TimeMs now) {
 }
 
 void Coordinator::DrainSocket() {
-  for (int handled = 0; handled < 10'000; ++handled) {
-    // A backlog is drained in slices of one group commit: results are stored and acknowledged
-    // while the rest waits. Draining all of it first would let the acknowledgements fall behind
-    // the workers' resend timer, and their resends would grow the backlog further.
-    if (options_.group_commit_ms > 0 && CommitDue(clock_.NowMs())) return;
+  // Everything waiting is read at once (reading costs microseconds; handling results costs a
+  // millisecond each): a client's request then waits for at most one slice of the inbox and one
+  // commit, not behind a message of every busy worker as libzmq's fair queue would have it.
+  for (std::size_t read = 0; read < kMaxInboxMessages; ++read) {
     std::vector<zmq::message_t> frames;
     std::size_t parts = 0;
     // The routing id and one envelope; any further frames are dropped unread.
@@ -256,8 +259,60 @@ void Coordinator::DrainSocket() {
         // libzmq sets no property for an empty user id; our ZAP handler never gives one.
       }
     }
-    HandleMessage(frames[0].to_string(), parts - 1, frames.size() >= 2 ? frames[1].data() : nullptr,
-                  frames.size() >= 2 ? frames[1].size() : 0, user_id);
+    Receive(frames[0].to_string(), parts - 1, frames.size() >= 2 ? frames[1].to_string() : "",
+            user_id);
+  }
+}
+
+void Coordinator::Receive(const std::string& routing_id, std::size_t frame_count,
+                          std::string frame, const std::string& user_id) {
+  const farm::Envelope::BodyCase body =
+      frame_count == 1 ? farm::PeekBody(frame.data(), frame.size()) : farm::Envelope::BODY_NOT_SET;
+  switch (body) {
+    case farm::Envelope::kResults:
+    case farm::Envelope::kFinished:
+    case farm::Envelope::kFailed:
+    case farm::Envelope::kHandBack: break;
+    default:
+      // Clients' requests, hellos (so that the peer's later messages find it known) and
+      // heartbeats (they renew leases: a live worker's lease must not expire while its messages
+      // wait), and whatever is refused.
+      HandleMessage(routing_id, frame_count, frame.data(), frame.size(), user_id);
+      return;
+  }
+  if ((body == farm::Envelope::kResults && inbox_bytes_ + frame.size() > kMaxInboxBytes) ||
+      inbox_.size() >= kMaxInboxMessages) {
+    // Overload: not read, not acknowledged; the worker sends it again (its resend timer backs
+    // off), and the store stays the only judge of what was received.
+    ++dropped_results_;
+    ++dropped_log_.unlogged;
+    const TimeMs now = clock_.NowMs();
+    if (now - dropped_log_.logged_ms >= 10'000) {
+      Log()->warn("ingestion behind: {} worker messages dropped unread ({} waiting, {} MiB; the "
+                  "workers send them again)",
+                  dropped_log_.unlogged, inbox_.size(), inbox_bytes_ >> 20);
+      dropped_log_.logged_ms = now;
+      dropped_log_.unlogged = 0;
+    }
+    return;
+  }
+  inbox_bytes_ += frame.size();
+  inbox_.push_back({routing_id, std::move(frame), user_id});
+}
+
+void Coordinator::ProcessInbox() {
+  const TimeMs start = clock_.NowMs();
+  while (!inbox_.empty()) {
+    const TimeMs now = clock_.NowMs();
+    if (now - start >= kSliceMs) return;
+    // A backlog is worked off in slices of one group commit: results are stored and acknowledged
+    // while the rest waits. Handling all of it first would let the acknowledgements fall behind
+    // the workers' resend timer, and their resends would grow the backlog further.
+    if (options_.group_commit_ms > 0 && CommitDue(now)) return;
+    Inbound next = std::move(inbox_.front());
+    inbox_.pop_front();
+    inbox_bytes_ -= next.frame.size();
+    HandleMessage(next.routing_id, 1, next.frame.data(), next.frame.size(), next.user_id);
   }
 }
 
@@ -328,12 +383,39 @@ std::string ConfigHash(const config::ExperimentConfig& config) {
   return Blake2b128Hex(config::CanonicalText(config));
 }
 
+namespace {
+
+// Every worker and client connection is a descriptor: the usual soft limit of 1,024 ends a farm
+// of about a thousand workers (libzmq then refuses connections), so the soft limit is raised to
+// the hard one (docs/farm-guide.md, "How far one coordinator goes").
+void RaiseDescriptorLimit() {
+  constexpr rlim_t kWanted = 4'096;  // a thousand workers, their clients, the store, headroom
+  rlimit limit{};
+  if (getrlimit(RLIMIT_NOFILE, &limit) != 0) return;
+  const rlim_t before = limit.rlim_cur;
+  if (limit.rlim_cur < limit.rlim_max) {
+    limit.rlim_cur = limit.rlim_max;
+    if (setrlimit(RLIMIT_NOFILE, &limit) != 0) limit.rlim_cur = before;
+  }
+  if (limit.rlim_cur < kWanted) {
+    Log()->warn("open files limit {} (hard limit {}): about that many workers and clients can "
+                "connect at once; raise the hard limit (ulimit -Hn, LimitNOFILE=) for a larger "
+                "farm",
+                limit.rlim_cur, limit.rlim_max);
+  } else if (limit.rlim_cur != before) {
+    Log()->info("open files limit raised from {} to {}", before, limit.rlim_cur);
+  }
+}
+
+}  // namespace
+
 int RunCoordinator(const CoordinatorOptions& options) {
   std::string why;
   if (!options.IsValid(&why)) {
     Log()->error("{}", why);
     return kExitUsage;
   }
+  RaiseDescriptorLimit();
   CurveServerKeys curve;
   if (const Status s = LoadAdmission(options, &curve); !s.ok()) {
     Log()->error("{}", s.message());

@@ -16,6 +16,7 @@
 #include <deque>
 #include <map>
 #include <memory>
+#include <set>
 #include <string>
 #include <unordered_map>
 #include <vector>
@@ -44,6 +45,21 @@ inline constexpr std::size_t kMaxPeerReason = 1000;
 // Iterations waiting for the group commit that make it due at once (about 20 kB each at the
 // thesis's shape): bounds the memory and the transaction a burst of results makes.
 inline constexpr int kMaxPendingIterations = 512;
+// The loop's time slices (docs/farm-guide.md "How far one coordinator goes"): the inbox is worked
+// off for at most kSliceMs before the loop reads the socket again (and answers clients), and a
+// group commit is made due once its measured cost would pass kCommitBudgetMs (from the cost per
+// iteration of the commits before it; at least kMinCommitIterations).
+inline constexpr TimeMs kSliceMs = 20;
+inline constexpr double kCommitBudgetMs = 25.0;
+inline constexpr int kMinCommitIterations = 16;
+// Received worker messages waiting in the inbox, at most: results beyond kMaxInboxBytes are
+// dropped unread (their worker sends them again, they are not acknowledged), and any worker
+// message beyond kMaxInboxMessages. Client requests, hellos and heartbeats never wait there.
+inline constexpr std::size_t kMaxInboxBytes = std::size_t{256} << 20;
+inline constexpr std::size_t kMaxInboxMessages = 100'000;
+// Jobs whose committed iterations are remembered (for acknowledging re-sent ones at once); the
+// memory is forgotten, and re-sent results stored again idempotently, past this.
+inline constexpr std::size_t kMaxRememberedJobs = 100'000;
 
 // A connected worker (keyed by the ROUTER routing id of its current connection).
 struct Peer {
@@ -76,14 +92,24 @@ class Coordinator {
   int Run();
 
   // ---- one pass of the loop, also driven without a socket -------------------------------------
-  // tests/fuzz/coordinator_fuzz.cc runs the handlers in-process through these: HandleMessage for
-  // each message of its simulated peers, Pass after them, the replies collected in an outbox.
+  // tests/fuzz/coordinator_fuzz.cc and tests/farm/coordinator_inbox_test.cc run the handlers
+  // in-process through these: Receive for each message of their simulated peers, Pass after them,
+  // the replies collected in an outbox.
 
+  // One message from the socket, sorted by its body before anything is decoded: client requests
+  // (submit, status, cancel), hellos, heartbeats and anything malformed are handled at once;
+  // results, finished, failed and hand-backs wait in the inbox, in the order they came, for Pass
+  // to work them off in slices (or are dropped unread when the inbox is full).
+  void Receive(const std::string& routing_id, std::size_t frame_count, std::string frame,
+               const std::string& user_id);
+  // Messages waiting in the inbox, and result messages dropped unread so far.
+  std::size_t inbox_size() const { return inbox_.size(); }
+  std::int64_t dropped_results() const { return dropped_results_; }
   // One received message: `frame_count` frames followed the routing id, `frame` is the first.
   void HandleMessage(const std::string& routing_id, std::size_t frame_count, const void* frame,
                      std::size_t size, const std::string& user_id);
-  // After the poll: leases, silent peers, the waiting messages (if `readable`), the group commit,
-  // the grants.
+  // After the poll: leases, silent peers, the waiting messages (if `readable`: read into the
+  // inbox, see Receive), one slice of the inbox, the group commit, the grants.
   void Pass(TimeMs now, bool readable);
   using Outbox = std::vector<std::pair<std::string, std::string>>;  // (routing id, frame)
   // While set, messages go to `outbox` instead of the socket.
@@ -95,6 +121,8 @@ class Coordinator {
   static scheduler::SchedulerOptions SchedulerOptionsFrom(const CoordinatorOptions& o);
   int PollTimeoutMs() const;
   void DrainSocket();
+  // Handles inbox messages until kSliceMs passed or the group commit is due.
+  void ProcessInbox();
 
   // ---- sending (coordinator.cc) -------------------------------------------------------------
 
@@ -191,6 +219,17 @@ class Coordinator {
     std::string reason;
     TimeMs at_ms = 0;
   };
+  struct Inbound {
+    std::string routing_id;
+    std::string frame;
+    std::string user_id;
+  };
+  // The iterations of a job's attempt already committed (an acknowledged one re-sent is
+  // acknowledged again without being parsed into rows, checked or stored).
+  struct CommittedIterations {
+    int attempt = 0;
+    std::set<int> iterations;
+  };
   struct RateLimit {
     TimeMs logged_ms = 0;
     long unlogged = 0;
@@ -225,6 +264,13 @@ class Coordinator {
   std::unique_ptr<dashboard::Dashboard> dashboard_;
   std::string endpoint_;
   TimeMs live_published_ms_ = 0;
+  std::deque<Inbound> inbox_;
+  std::size_t inbox_bytes_ = 0;
+  std::int64_t dropped_results_ = 0;
+  RateLimit dropped_log_;
+  std::unordered_map<std::string, CommittedIterations> committed_;  // by job id
+  double commit_ms_per_iteration_ = 0;  // measured, smoothed; 0 before the first commit
+  int commit_cap_ = kMaxPendingIterations;
 };
 
 }  // namespace gps::server::internal

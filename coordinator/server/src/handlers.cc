@@ -5,6 +5,7 @@
 #include <charconv>
 #include <cstdint>
 #include <map>
+#include <set>
 #include <string_view>
 
 #include "coordinator_impl.h"
@@ -139,8 +140,21 @@ void Coordinator::OnResults(Peer& peer, const farm::Results& results) {
   pending.routing_id = peer.routing_id;
   pending.batch.job_id = results.job_id();
   pending.batch.attempt = results.attempt();
+  // Iterations of this attempt committed already (re-sent because their acknowledgement was late
+  // or lost) are acknowledged again at once, without being converted, checked or stored: the
+  // acknowledgement says only what the store holds. The others go the whole way.
+  const auto committed = committed_.find(results.job_id());
+  const std::set<int>* stored = committed != committed_.end() &&
+                                        committed->second.attempt == results.attempt()
+                                    ? &committed->second.iterations
+                                    : nullptr;
+  farm::Envelope again;
   int last = 0;
   for (const farm::IterationResult& r : results.iterations()) {
+    if (stored != nullptr && stored->count(r.iteration()) > 0) {
+      again.mutable_ack()->add_iterations(r.iteration());
+      continue;
+    }
     pending.batch.records.push_back(ToRecord(r));
     std::string problem = SamplesPerConditionProblem(r, expected);
     if (problem.empty()) problem = RecordProblem(pending.batch.records.back(), expected);
@@ -154,6 +168,12 @@ void Coordinator::OnResults(Peer& peer, const farm::Results& results) {
     pending.iterations.push_back(r.iteration());
     last = std::max(last, r.iteration());
   }
+  if (again.has_ack()) {
+    again.mutable_ack()->set_job_id(results.job_id());
+    again.mutable_ack()->set_attempt(results.attempt());
+    Send(peer.routing_id, std::move(again));
+  }
+  if (pending.batch.records.empty()) return;
   // Memory for a flood of batches is bounded: beyond the limit the pending ones are committed now.
   if (pending_by_peer_[peer.routing_id] >= options_.max_pending_batches) FlushResults();
   progress_[results.job_id()] = std::max(progress_[results.job_id()], last);
@@ -356,6 +376,7 @@ void Coordinator::OnCancel(const std::string& routing_id, const farm::CancelRequ
   for (const store::CancelledJob& job : cancelled) {
     const scheduler::Decision d = scheduler_.Cancel(job.job_id);
     progress_.erase(job.job_id);
+    committed_.erase(job.job_id);
     if (job.was_running())
       SendCancelToWorker(job.worker, job.job_id, job.attempt, "cancelled");
     else if (d.accepted() && !d.worker.empty())

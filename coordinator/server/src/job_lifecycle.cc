@@ -3,6 +3,7 @@
 // failed, handed back or its lease expired. Every step is persisted before it is acknowledged.
 
 #include <algorithm>
+#include <chrono>
 #include <exception>
 #include <string>
 
@@ -63,7 +64,7 @@ bool Coordinator::AlreadyFinished(const std::string& job_id, int attempt) {
 
 bool Coordinator::CommitDue(TimeMs now) const {
   return !pending_.empty() && (now - pending_since_ms_ >= options_.group_commit_ms ||
-                               pending_iterations_ >= kMaxPendingIterations);
+                               pending_iterations_ >= commit_cap_);
 }
 
 void Coordinator::FlushResults() {
@@ -71,10 +72,27 @@ void Coordinator::FlushResults() {
   std::vector<store::IterationBatch> batches;
   for (const PendingBatch& p : pending_) batches.push_back(p.batch);
   pending_by_peer_.clear();
+  const int iterations = pending_iterations_;
   pending_iterations_ = 0;
   std::vector<store::BatchOutcome> outcomes;
   const TimeMs now = clock_.NowMs();
+  const auto started = std::chrono::steady_clock::now();
   const Status s = store_->AppendBatches(batches, now, &outcomes);
+  if (iterations > 0) {
+    // The commit's cost per iteration, smoothed, decides how many the next one may hold.
+    const double ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - started)
+            .count();
+    const double per_iteration = ms / iterations;
+    commit_ms_per_iteration_ = commit_ms_per_iteration_ == 0
+                                   ? per_iteration
+                                   : 0.8 * commit_ms_per_iteration_ + 0.2 * per_iteration;
+    commit_cap_ = commit_ms_per_iteration_ <= 0
+                      ? kMaxPendingIterations
+                      : static_cast<int>(std::clamp(kCommitBudgetMs / commit_ms_per_iteration_,
+                                                    double{kMinCommitIterations},
+                                                    double{kMaxPendingIterations}));
+  }
   if (!s.ok()) {
     // Nothing was stored: no ack, the workers re-send after their ack timeout.
     Log()->error("storing {} result batches failed: {}", batches.size(), s.ToString());
@@ -90,6 +108,13 @@ void Coordinator::FlushResults() {
       ack.mutable_ack()->set_attempt(p.batch.attempt);
       for (int it : p.iterations) ack.mutable_ack()->add_iterations(it);
       Send(p.routing_id, std::move(ack));
+      if (committed_.size() >= kMaxRememberedJobs) committed_.clear();
+      CommittedIterations& committed = committed_[p.batch.job_id];
+      if (committed.attempt != p.batch.attempt) {
+        committed.attempt = p.batch.attempt;
+        committed.iterations.clear();
+      }
+      committed.iterations.insert(p.iterations.begin(), p.iterations.end());
       ingested_.push_back({now, outcome.inserted});
     } else if (outcome.status.code() == Status::Code::kFenced) {
       SendCancel(p.routing_id, p.batch.job_id, p.batch.attempt, outcome.status.message());
@@ -152,6 +177,7 @@ void Coordinator::OnFinished(Peer& peer, const farm::Finished& finished, TimeMs 
     }
     scheduler_.Finished(finished.job_id(), finished.attempt());
     progress_.erase(finished.job_id());
+    committed_.erase(finished.job_id());
     Log()->info("job {} done (attempt {} on {})", finished.job_id(), finished.attempt(), peer.name);
     AckClosed(peer.routing_id, finished.job_id(), finished.attempt(), true);
   } else if (AlreadyFinished(finished.job_id(), finished.attempt())) {
@@ -164,6 +190,7 @@ void Coordinator::OnFinished(Peer& peer, const farm::Finished& finished, TimeMs 
 
 void Coordinator::PersistEnd(const std::string& job_id, int attempt, scheduler::JobPhase phase,
                              store::AttemptOutcome outcome, const std::string& reason, TimeMs now) {
+  committed_.erase(job_id);
   const Status s = phase == scheduler::JobPhase::kFailed
                        ? store_->Fail(job_id, attempt, outcome, reason, now)
                        : store_->Requeue(job_id, attempt, outcome, reason, now);

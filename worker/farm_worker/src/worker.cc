@@ -72,6 +72,8 @@ constexpr std::size_t kResultsMessageBytes = 1 << 20;
 // Below the coordinator's --max-pending-batches (64) for a worker of up to 8 slots.
 constexpr int kMaxUnackedMessages = 8;
 constexpr std::size_t kWindowIterations = kMaxUnackedMessages * kMaxIterationsPerMessage;
+// The resend timer backs off up to this many times --resend-ms while nothing is acknowledged.
+constexpr TimeMs kMaxResendFactor = 8;
 
 // One assigned attempt. The training thread writes only the fields under `mutex`.
 struct Job {
@@ -89,8 +91,14 @@ struct Job {
   // Main thread only.
   std::map<int, farm::IterationResult> spool;  // sent or not, waiting for the coordinator's ack
   int last_acked = 0;
-  int sent_through = 0;       // highest iteration of the Results messages last sent
+  int sent_through = 0;       // highest iteration sent on this connection
   TimeMs last_sent_ms = 0;    // last Results / Finished / Failed / HandBack send
+  // Unacknowledged results (or the end) go out again resend_wait_ms after the last send: the
+  // worker's --resend-ms, doubled per re-send that brought no acknowledgement, at most eight
+  // times that, with jitter (farm::ResendDelayMs); an acknowledgement starts it over.
+  TimeMs resend_wait_ms = 0;
+  int resends = 0;
+  bool new_results = false;  // produced and in the window, not sent yet
   bool cancelled = false;     // the coordinator took it away: drop it without reporting
   bool hand_back = false;     // we give it back (SIGTERM, a second SIGINT): report HandBack
   bool closing_sent = false;  // Finished / Failed / HandBack sent at least once
@@ -293,7 +301,11 @@ class Worker {
         welcomed_ = true;
         backoff_ms_ = 250;
         // Replay everything unacknowledged on the new connection.
-        for (auto& [key, job] : jobs_) job->last_sent_ms = 0;
+        for (auto& [key, job] : jobs_) {
+          job->last_sent_ms = 0;
+          job->sent_through = 0;  // nothing has been sent on this connection
+          job->resends = 0;
+        }
         break;
       case farm::Envelope::kHeartbeatAck: break;
       case farm::Envelope::kAssign: OnAssign(envelope.assign()); break;
@@ -375,7 +387,7 @@ class Worker {
     Job* job = FindJob(ack.job_id(), ack.attempt());
     if (job == nullptr) return;
     for (int iteration : ack.iterations()) {
-      job->spool.erase(iteration);
+      if (job->spool.erase(iteration) > 0) job->resends = 0;
       job->last_acked = std::max(job->last_acked, iteration);
     }
     // What comes next (the spool's next window, or Finished) goes out now.
@@ -424,7 +436,7 @@ class Worker {
           job.spool.emplace(iteration, std::move(r));
           // New results go out now if they fall in the window in flight; later ones wait for the
           // acknowledgements of the earlier ones.
-          if (job.spool.size() <= kWindowIterations) job.last_sent_ms = 0;
+          if (job.spool.size() <= kWindowIterations) job.new_results = true;
         }
         ended = job.ended;
         outcome = job.outcome;
@@ -434,10 +446,16 @@ class Worker {
         continue;
       }
       if (!welcomed_) continue;  // the spool waits for a connection
-      const bool due = now - job.last_sent_ms >= options_.resend_ms;
-      if (!job.spool.empty() && due) {
-        SendResults(job);
-        job.last_sent_ms = now;
+      const bool due = now - job.last_sent_ms >= job.resend_wait_ms;
+      if (!job.spool.empty() && (due || job.new_results)) {
+        // New results go out alone; the timer sends everything unacknowledged again (the
+        // coordinator may be behind: sending all of it at every new iteration multiplied what
+        // an overloaded coordinator had to read, docs/farm-guide.md "How far one coordinator
+        // goes").
+        const bool again = due && job.spool.begin()->first <= job.sent_through;
+        SendResults(job, again ? 0 : job.sent_through);
+        if (again) ++job.resends;
+        Sent(job, now);
         continue;
       }
       if (!job.spool.empty()) continue;
@@ -449,7 +467,9 @@ class Worker {
           e.mutable_hand_back()->set_attempt(job.assign.attempt());
           e.mutable_hand_back()->set_reason("worker shutting down");
           Send(std::move(e));
-          job.last_sent_ms = now;
+          if (job.closing_sent) ++job.resends;
+          job.closing_sent = true;
+          Sent(job, now);
         }
       } else if (ended && due) {
         farm::Envelope e;
@@ -468,29 +488,45 @@ class Worker {
                         outcome.message);
           }
         }
+        if (job.closing_sent) ++job.resends;
         job.closing_sent = true;
         Send(std::move(e));
-        job.last_sent_ms = now;
+        Sent(job, now);
       }
     }
     for (Job* job : finished_locally) Remove(job);
   }
 
-  // The first kMaxUnackedMessages messages' worth of the spool (the oldest iterations first).
-  void SendResults(Job& job) {
-    auto it = job.spool.begin();
-    for (int messages = 0; messages < kMaxUnackedMessages && it != job.spool.end(); ++messages) {
+  void Sent(Job& job, TimeMs now) {
+    job.last_sent_ms = now;
+    job.new_results = false;
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    job.resend_wait_ms = farm::ResendDelayMs(options_.resend_ms, job.resends,
+                                             kMaxResendFactor * options_.resend_ms, u(jitter_rng_));
+  }
+
+  // The iterations after `after` among the first kWindowIterations of the spool (the oldest
+  // first), in at most kMaxUnackedMessages messages.
+  void SendResults(Job& job, int after) {
+    if (job.spool.empty()) return;
+    const int last = std::prev(std::next(job.spool.begin(),
+                                         static_cast<std::ptrdiff_t>(
+                                             std::min(job.spool.size(), kWindowIterations))))
+                         ->first;
+    auto it = job.spool.upper_bound(after);
+    for (int messages = 0;
+         messages < kMaxUnackedMessages && it != job.spool.end() && it->first <= last; ++messages) {
       farm::Envelope e;
       farm::Results* results = e.mutable_results();
       results->set_job_id(job.assign.job_id());
       results->set_attempt(job.assign.attempt());
       std::size_t bytes = 0;
-      for (int n = 0;
-           n < kMaxIterationsPerMessage && it != job.spool.end() && bytes < kResultsMessageBytes;
+      for (int n = 0; n < kMaxIterationsPerMessage && it != job.spool.end() && it->first <= last &&
+                      bytes < kResultsMessageBytes;
            ++n, ++it) {
         bytes += it->second.ByteSizeLong();
         *results->add_iterations() = it->second;
-        job.sent_through = it->first;
+        job.sent_through = std::max(job.sent_through, it->first);
       }
       Send(std::move(e));
     }

@@ -6,6 +6,7 @@
 // package gps.farm).
 
 #include <cstddef>
+#include <cstdint>
 #include <string>
 
 #include "proto/farm.pb.h"
@@ -31,6 +32,21 @@ struct DecodeResult {
 /// Parses one frame. Refuses bytes that are not an Envelope, an Envelope without a body, and an
 /// Envelope of another protocol version (the message names both versions).
 DecodeResult Decode(const void* data, std::size_t size, Envelope* out);
+
+/// The body an encoded Envelope carries, read from its top-level field tags without parsing the
+/// body (a Results message of a thousand iterations costs as much to peek at as a Heartbeat):
+/// the coordinator sorts what it receives by this before it decodes anything. BODY_NOT_SET if
+/// the bytes do not split into top-level fields or hold no body; a frame that peeks as some body
+/// may still fail Decode, which alone decides whether a message is accepted.
+Envelope::BodyCase PeekBody(const void* data, std::size_t size);
+
+/// The pause before a worker sends its unacknowledged results again after `resends` re-sends
+/// without an acknowledgement (0 before the first): base_ms doubled per re-send, capped at
+/// max_ms, plus a jitter of up to a quarter of that (u in [0, 1), drawn by the caller from a
+/// seeded generator) so that workers whose acknowledgements were late together do not all send
+/// again together (docs/farm-guide.md, "How far one coordinator goes"). base_ms >= 1 and
+/// max_ms >= base_ms are assumed; the result is in [base_ms, 1.25 * max_ms].
+std::int64_t ResendDelayMs(std::int64_t base_ms, int resends, std::int64_t max_ms, double u);
 
 /// An Error envelope (already encoded) for a refused message.
 std::string EncodeError(Error::Code code, const std::string& message);
