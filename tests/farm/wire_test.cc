@@ -59,6 +59,42 @@ TEST(Wire, PeekBodyNamesTheBodyWithoutParsingIt) {
   EXPECT_EQ(farm::PeekBody(nullptr, 0), farm::Envelope::BODY_NOT_SET);
 }
 
+TEST(Wire, PeekResultsReadsTheHeaderAsTheParserWould) {
+  farm::Envelope e;
+  farm::Results* results = e.mutable_results();
+  results->set_job_id("00112233445566778899aabbccddeeff");
+  results->set_attempt(3);
+  for (int i : {4, 5, -2, 0, 7}) {
+    farm::IterationResult* r = results->add_iterations();
+    r->set_iteration(i);
+    r->set_sampler("sub");
+    r->add_conditions()->add_sample_cost(1.5);
+  }
+  results->add_iterations();  // no number: 0
+  std::string bytes = farm::Encode(e);
+  farm::ResultsHeader header;
+  ASSERT_TRUE(farm::PeekResults(bytes.data(), bytes.size(), &header));
+  EXPECT_EQ(header.job_id, results->job_id());
+  EXPECT_EQ(header.attempt, 3);
+  EXPECT_EQ(header.iterations, (std::vector<int>{4, 5, -2, 0, 7, 0}));
+
+  // Anything else is for Decode: another version, a truncated frame, a second body or a second
+  // Results (the parser would merge them), other bodies.
+  farm::Envelope other = e;
+  other.set_protocol_version(farm::kProtocolVersion + 1);
+  std::string other_bytes = other.SerializeAsString();
+  EXPECT_FALSE(farm::PeekResults(other_bytes.data(), other_bytes.size(), &header));
+  EXPECT_FALSE(farm::PeekResults(bytes.data(), bytes.size() - 1, &header));
+  farm::Envelope status;
+  status.mutable_status();
+  const std::string two_bodies = bytes + farm::Encode(status);
+  EXPECT_FALSE(farm::PeekResults(two_bodies.data(), two_bodies.size(), &header));
+  const std::string two_results = bytes + bytes;
+  EXPECT_FALSE(farm::PeekResults(two_results.data(), two_results.size(), &header));
+  const std::string status_bytes = farm::Encode(status);
+  EXPECT_FALSE(farm::PeekResults(status_bytes.data(), status_bytes.size(), &header));
+}
+
 TEST(Wire, ResendDelayDoublesPerResendUpToItsCapWithAQuarterOfJitter) {
   // Without jitter: 3 s, 6 s, 12 s, 24 s, then the cap.
   const std::vector<std::int64_t> schedule = {3'000, 6'000, 12'000, 24'000, 24'000, 24'000};

@@ -59,6 +59,87 @@ Envelope::BodyCase PeekBody(const void* data, std::size_t size) {
   }
 }
 
+namespace {
+
+// One length-delimited field's bytes as a stream of their own (the caller's stream moves past).
+bool ReadLengthDelimited(google::protobuf::io::CodedInputStream& in, std::string* bytes) {
+  std::uint32_t length = 0;
+  return in.ReadVarint32(&length) && in.ReadString(bytes, static_cast<int>(length));
+}
+
+}  // namespace
+
+bool PeekResults(const void* data, std::size_t size, ResultsHeader* out) {
+  using google::protobuf::internal::WireFormatLite;
+  constexpr auto kLengthDelimited = WireFormatLite::WIRETYPE_LENGTH_DELIMITED;
+  constexpr auto kVarint = WireFormatLite::WIRETYPE_VARINT;
+  *out = ResultsHeader();
+  if (size > static_cast<std::size_t>(INT32_MAX)) return false;
+  google::protobuf::io::CodedInputStream in(static_cast<const std::uint8_t*>(data),
+                                            static_cast<int>(size));
+  std::uint32_t version = 0;
+  int results_fields = 0;
+  std::string results;
+  while (true) {
+    const std::uint32_t tag = in.ReadTag();
+    if (tag == 0) break;
+    const int field = WireFormatLite::GetTagFieldNumber(tag);
+    if (field == Envelope::kProtocolVersionFieldNumber &&
+        WireFormatLite::GetTagWireType(tag) == kVarint) {
+      if (!in.ReadVarint32(&version)) return false;
+    } else if (field == Envelope::kResultsFieldNumber &&
+               WireFormatLite::GetTagWireType(tag) == kLengthDelimited) {
+      if (++results_fields > 1 || !ReadLengthDelimited(in, &results)) return false;
+    } else if (Envelope::descriptor()->FindFieldByNumber(field) != nullptr) {
+      return false;  // another body, or a field of another wire type: Decode decides
+    } else if (!WireFormatLite::SkipField(&in, tag)) {
+      return false;
+    }
+  }
+  if (!in.ConsumedEntireMessage() || version != kProtocolVersion || results_fields != 1) {
+    return false;
+  }
+  google::protobuf::io::CodedInputStream body(reinterpret_cast<const std::uint8_t*>(results.data()),
+                                              static_cast<int>(results.size()));
+  while (true) {
+    const std::uint32_t tag = body.ReadTag();
+    if (tag == 0) break;
+    const int field = WireFormatLite::GetTagFieldNumber(tag);
+    const auto type = WireFormatLite::GetTagWireType(tag);
+    if (field == Results::kJobIdFieldNumber && type == kLengthDelimited) {
+      if (!ReadLengthDelimited(body, &out->job_id)) return false;
+    } else if (field == Results::kAttemptFieldNumber && type == kVarint) {
+      std::uint32_t attempt = 0;
+      if (!body.ReadVarint32(&attempt)) return false;
+      out->attempt = static_cast<int>(attempt);
+    } else if (field == Results::kIterationsFieldNumber && type == kLengthDelimited) {
+      std::string iteration_bytes;
+      if (!ReadLengthDelimited(body, &iteration_bytes)) return false;
+      google::protobuf::io::CodedInputStream iteration(
+          reinterpret_cast<const std::uint8_t*>(iteration_bytes.data()),
+          static_cast<int>(iteration_bytes.size()));
+      int number = 0;  // an absent field is 0
+      while (true) {
+        const std::uint32_t t = iteration.ReadTag();
+        if (t == 0) break;
+        if (WireFormatLite::GetTagFieldNumber(t) == IterationResult::kIterationFieldNumber &&
+            WireFormatLite::GetTagWireType(t) == kVarint) {
+          std::uint32_t n = 0;
+          if (!iteration.ReadVarint32(&n)) return false;
+          number = static_cast<int>(n);
+        } else if (!WireFormatLite::SkipField(&iteration, t)) {
+          return false;
+        }
+      }
+      if (!iteration.ConsumedEntireMessage()) return false;
+      out->iterations.push_back(number);
+    } else if (!WireFormatLite::SkipField(&body, tag)) {
+      return false;
+    }
+  }
+  return body.ConsumedEntireMessage();
+}
+
 std::int64_t ResendDelayMs(std::int64_t base_ms, int resends, std::int64_t max_ms, double u) {
   std::int64_t delay = base_ms;
   for (int i = 0; i < resends && delay < max_ms; ++i) delay *= 2;

@@ -312,6 +312,7 @@ void Coordinator::ProcessInbox() {
     Inbound next = std::move(inbox_.front());
     inbox_.pop_front();
     inbox_bytes_ -= next.frame.size();
+    if (AcknowledgeResent(next.routing_id, next.frame)) continue;
     HandleMessage(next.routing_id, 1, next.frame.data(), next.frame.size(), next.user_id);
   }
 }

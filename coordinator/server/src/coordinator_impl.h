@@ -123,6 +123,12 @@ class Coordinator {
   void DrainSocket();
   // Handles inbox messages until kSliceMs passed or the group commit is due.
   void ProcessInbox();
+  // A Results message of a known worker's current attempt whose iterations are all committed or
+  // waiting for the commit (re-sent): acknowledged (those waiting after their commit) from the
+  // message's header alone (farm::PeekResults), without decoding it. False: handle it in full.
+  bool AcknowledgeResent(const std::string& routing_id, const std::string& frame);
+  // Whether `iteration` of the attempt is committed (`*committed`) or waiting in pending_.
+  bool Accepted(const std::string& job_id, int attempt, int iteration, bool* committed) const;
 
   // ---- sending (coordinator.cc) -------------------------------------------------------------
 
@@ -269,6 +275,14 @@ class Coordinator {
   std::int64_t dropped_results_ = 0;
   RateLimit dropped_log_;
   std::unordered_map<std::string, CommittedIterations> committed_;  // by job id
+  std::unordered_map<std::string, CommittedIterations> pending_by_job_;  // iterations in pending_
+  struct DeferredAck {  // re-sent iterations waiting in pending_: acknowledged after the commit
+    std::string routing_id;
+    std::string job_id;
+    int attempt = 0;
+    std::vector<int> iterations;
+  };
+  std::vector<DeferredAck> deferred_acks_;
   double commit_ms_per_iteration_ = 0;  // measured, smoothed; 0 before the first commit
   int commit_cap_ = kMaxPendingIterations;
 };

@@ -141,18 +141,19 @@ void Coordinator::OnResults(Peer& peer, const farm::Results& results) {
   pending.batch.job_id = results.job_id();
   pending.batch.attempt = results.attempt();
   // Iterations of this attempt committed already (re-sent because their acknowledgement was late
-  // or lost) are acknowledged again at once, without being converted, checked or stored: the
-  // acknowledgement says only what the store holds. The others go the whole way.
-  const auto committed = committed_.find(results.job_id());
-  const std::set<int>* stored = committed != committed_.end() &&
-                                        committed->second.attempt == results.attempt()
-                                    ? &committed->second.iterations
-                                    : nullptr;
+  // or lost) are acknowledged again at once, and those waiting for the commit after it, without
+  // being converted, checked or stored again: an acknowledgement says only what the store holds.
+  // The others go the whole way.
   farm::Envelope again;
+  DeferredAck deferred{peer.routing_id, results.job_id(), results.attempt(), {}};
   int last = 0;
   for (const farm::IterationResult& r : results.iterations()) {
-    if (stored != nullptr && stored->count(r.iteration()) > 0) {
-      again.mutable_ack()->add_iterations(r.iteration());
+    bool committed = false;
+    if (Accepted(results.job_id(), results.attempt(), r.iteration(), &committed)) {
+      if (committed)
+        again.mutable_ack()->add_iterations(r.iteration());
+      else
+        deferred.iterations.push_back(r.iteration());
       continue;
     }
     pending.batch.records.push_back(ToRecord(r));
@@ -173,14 +174,66 @@ void Coordinator::OnResults(Peer& peer, const farm::Results& results) {
     again.mutable_ack()->set_attempt(results.attempt());
     Send(peer.routing_id, std::move(again));
   }
+  if (!deferred.iterations.empty()) deferred_acks_.push_back(std::move(deferred));
   if (pending.batch.records.empty()) return;
   // Memory for a flood of batches is bounded: beyond the limit the pending ones are committed now.
   if (pending_by_peer_[peer.routing_id] >= options_.max_pending_batches) FlushResults();
   progress_[results.job_id()] = std::max(progress_[results.job_id()], last);
   ++pending_by_peer_[peer.routing_id];
+  CommittedIterations& waiting = pending_by_job_[results.job_id()];
+  if (waiting.attempt != results.attempt()) {
+    waiting.attempt = results.attempt();
+    waiting.iterations.clear();
+  }
+  waiting.iterations.insert(pending.iterations.begin(), pending.iterations.end());
   if (pending_.empty()) pending_since_ms_ = clock_.NowMs();
   pending_iterations_ += static_cast<int>(pending.iterations.size());
   pending_.push_back(std::move(pending));
+}
+
+bool Coordinator::Accepted(const std::string& job_id, int attempt, int iteration,
+                           bool* committed) const {
+  const auto in = [&](const std::unordered_map<std::string, CommittedIterations>& map) {
+    const auto it = map.find(job_id);
+    return it != map.end() && it->second.attempt == attempt &&
+           it->second.iterations.count(iteration) > 0;
+  };
+  *committed = in(committed_);
+  return *committed || in(pending_by_job_);
+}
+
+bool Coordinator::AcknowledgeResent(const std::string& routing_id, const std::string& frame) {
+  farm::ResultsHeader header;
+  Peer* peer = FindPeer(routing_id);
+  if (peer == nullptr || !farm::PeekResults(frame.data(), frame.size(), &header) ||
+      header.iterations.empty()) {
+    return false;
+  }
+  bool committed = false;
+  for (int iteration : header.iterations) {
+    if (!Accepted(header.job_id, header.attempt, iteration, &committed)) return false;
+  }
+  // Only a current attempt's message renews its lease (and a superseded one goes the whole way,
+  // to be refused with a Cancel).
+  if (!scheduler_.Heartbeat(header.job_id, header.attempt).accepted()) return false;
+  peer->last_seen_ms = clock_.NowMs();
+  peer->silent_since_lease_loss = false;
+  farm::Envelope ack;
+  DeferredAck deferred{routing_id, header.job_id, header.attempt, {}};
+  for (int iteration : header.iterations) {
+    Accepted(header.job_id, header.attempt, iteration, &committed);
+    if (committed)
+      ack.mutable_ack()->add_iterations(iteration);
+    else
+      deferred.iterations.push_back(iteration);
+  }
+  if (ack.has_ack()) {
+    ack.mutable_ack()->set_job_id(header.job_id);
+    ack.mutable_ack()->set_attempt(header.attempt);
+    Send(routing_id, std::move(ack));
+  }
+  if (!deferred.iterations.empty()) deferred_acks_.push_back(std::move(deferred));
+  return true;
 }
 
 void Coordinator::OnSubmit(const std::string& routing_id, const farm::SubmitRequest& request,

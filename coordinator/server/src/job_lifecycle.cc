@@ -93,10 +93,12 @@ void Coordinator::FlushResults() {
                                                     double{kMinCommitIterations},
                                                     double{kMaxPendingIterations}));
   }
+  pending_by_job_.clear();
   if (!s.ok()) {
     // Nothing was stored: no ack, the workers re-send after their ack timeout.
     Log()->error("storing {} result batches failed: {}", batches.size(), s.ToString());
     pending_.clear();
+    deferred_acks_.clear();
     return;
   }
   for (std::size_t i = 0; i < pending_.size(); ++i) {
@@ -130,6 +132,21 @@ void Coordinator::FlushResults() {
     }
   }
   pending_.clear();
+  // Re-sent iterations that waited for this commit: acknowledged if it stored them.
+  for (DeferredAck& d : deferred_acks_) {
+    farm::Envelope ack;
+    bool committed = false;
+    for (int iteration : d.iterations) {
+      if (Accepted(d.job_id, d.attempt, iteration, &committed) && committed) {
+        ack.mutable_ack()->add_iterations(iteration);
+      }
+    }
+    if (!ack.has_ack()) continue;
+    ack.mutable_ack()->set_job_id(d.job_id);
+    ack.mutable_ack()->set_attempt(d.attempt);
+    Send(d.routing_id, std::move(ack));
+  }
+  deferred_acks_.clear();
 }
 
 void Coordinator::AckClosed(const std::string& routing_id, const std::string& job_id, int attempt,

@@ -8,6 +8,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "proto/farm.pb.h"
 
@@ -39,6 +40,17 @@ DecodeResult Decode(const void* data, std::size_t size, Envelope* out);
 /// the bytes do not split into top-level fields or hold no body; a frame that peeks as some body
 /// may still fail Decode, which alone decides whether a message is accepted.
 Envelope::BodyCase PeekBody(const void* data, std::size_t size);
+
+/// What a Results envelope is about, read without parsing its iterations' contents.
+struct ResultsHeader {
+  std::string job_id;
+  int attempt = 0;
+  std::vector<int> iterations;  ///< the iterations' numbers, in the message's order
+};
+/// True if the bytes are an envelope of this protocol version whose only body is one Results
+/// message, with `out` filled from it as ParseFromArray would; false otherwise (Decode decides).
+/// Nothing else of the message is checked: only for acknowledging what is stored already.
+bool PeekResults(const void* data, std::size_t size, ResultsHeader* out);
 
 /// The pause before a worker sends its unacknowledged results again after `resends` re-sends
 /// without an acknowledgement (0 before the first): base_ms doubled per re-send, capped at
