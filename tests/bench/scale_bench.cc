@@ -149,9 +149,9 @@ struct SimJob {
   std::map<int, Clock::time_point> spool;             // unacknowledged: iteration -> produced at
   int sent_through = 0;                               // highest iteration sent
   Clock::time_point last_sent = Clock::time_point{};  // epoch: send now
-  milliseconds resend_wait{0};  // farm::ResendDelayMs after the last send
-  int resends = 0;              // re-sends without an acknowledgement since the last one
-  bool new_results = false;     // produced in the window, not sent yet
+  milliseconds resend_wait{0};                        // farm::ResendDelayMs after the last send
+  int resends = 0;           // re-sends without an acknowledgement since the last one
+  bool new_results = false;  // produced in the window, not sent yet
 };
 
 struct SimWorker {
@@ -462,10 +462,10 @@ class WorkerGroup {
   }
 
   void SendResults(SimWorker& w, SimJob& job, int after) {
-    const int last = std::prev(std::next(job.spool.begin(),
-                                         static_cast<std::ptrdiff_t>(
-                                             std::min(job.spool.size(), kWindowIterations))))
-                         ->first;
+    const int last =
+        std::prev(std::next(job.spool.begin(), static_cast<std::ptrdiff_t>(
+                                                   std::min(job.spool.size(), kWindowIterations))))
+            ->first;
     auto it = job.spool.upper_bound(after);
     for (int m = 0; m < kMaxUnackedMessages && it != job.spool.end() && it->first <= last; ++m) {
       farm::Envelope& e = results_;
@@ -474,8 +474,8 @@ class WorkerGroup {
       results->set_job_id(job.id);
       results->set_attempt(job.attempt);
       int n = 0;
-      for (auto end = it; n < kMaxIterationsPerMessage && end != job.spool.end() && end->first <= last;
-           ++end) {
+      for (auto end = it;
+           n < kMaxIterationsPerMessage && end != job.spool.end() && end->first <= last; ++end) {
         ++n;
       }
       auto* iterations = results->mutable_iterations();

@@ -191,8 +191,11 @@ TEST_F(InboxTest, ResentCommittedIterationsAreAcknowledgedWithoutBeingStoredAgai
   // message is acknowledged at once and the stored row is not touched; iteration 3 with the same
   // fault is new, and is checked: the attempt is refused.
   gps::farm::Envelope again = Results({1});
-  again.mutable_results()->mutable_iterations(0)->mutable_conditions(0)->mutable_sample_cost()->
-      RemoveLast();
+  again.mutable_results()
+      ->mutable_iterations(0)
+      ->mutable_conditions(0)
+      ->mutable_sample_cost()
+      ->RemoveLast();
   Send("w", again);
   auto replies = Settle();
   ASSERT_EQ(replies.size(), 1u);
@@ -204,8 +207,11 @@ TEST_F(InboxTest, ResentCommittedIterationsAreAcknowledgedWithoutBeingStoredAgai
   EXPECT_EQ(after[0].sample_cost, before[0].sample_cost);
 
   gps::farm::Envelope fresh = Results({3});
-  fresh.mutable_results()->mutable_iterations(0)->mutable_conditions(0)->mutable_sample_cost()->
-      RemoveLast();
+  fresh.mutable_results()
+      ->mutable_iterations(0)
+      ->mutable_conditions(0)
+      ->mutable_sample_cost()
+      ->RemoveLast();
   Send("w", fresh);
   bool cancelled = false;
   for (const auto& [peer, e] : Settle()) {

@@ -52,8 +52,7 @@ TEST(Wire, PeekBodyNamesTheBodyWithoutParsingIt) {
   EXPECT_EQ(farm::PeekBody(two.data(), two.size()), parsed.body_case());
   EXPECT_EQ(parsed.body_case(), farm::Envelope::kStatus);
   const std::string version_only = farm::Encode(farm::Envelope());
-  EXPECT_EQ(farm::PeekBody(version_only.data(), version_only.size()),
-            farm::Envelope::BODY_NOT_SET);
+  EXPECT_EQ(farm::PeekBody(version_only.data(), version_only.size()), farm::Envelope::BODY_NOT_SET);
   const std::string garbage = "\xff\xff\xff\xff";
   EXPECT_EQ(farm::PeekBody(garbage.data(), garbage.size()), farm::Envelope::BODY_NOT_SET);
   EXPECT_EQ(farm::PeekBody(nullptr, 0), farm::Envelope::BODY_NOT_SET);
@@ -107,7 +106,7 @@ TEST(Wire, ResendDelayDoublesPerResendUpToItsCapWithAQuarterOfJitter) {
   EXPECT_EQ(farm::ResendDelayMs(3'000, 0, 24'000, 0.5), 3'375);
   EXPECT_EQ(farm::ResendDelayMs(3'000, 3, 24'000, 0.5), 27'000);
   EXPECT_EQ(farm::ResendDelayMs(3'000, 9, 20'000, 0.999999), 24'999);  // below 1.25 x the cap
-  EXPECT_EQ(farm::ResendDelayMs(3'000, 0, 3'000, 0.0), 3'000);        // a cap of the base itself
+  EXPECT_EQ(farm::ResendDelayMs(3'000, 0, 3'000, 0.0), 3'000);         // a cap of the base itself
   // Bounded for any draw, and never shorter than the base.
   for (double u : {-1.0, 0.0, 0.25, 0.75, 2.0}) {
     for (int resends = 0; resends < 8; ++resends) {

@@ -264,8 +264,8 @@ void Coordinator::DrainSocket() {
   }
 }
 
-void Coordinator::Receive(const std::string& routing_id, std::size_t frame_count,
-                          std::string frame, const std::string& user_id) {
+void Coordinator::Receive(const std::string& routing_id, std::size_t frame_count, std::string frame,
+                          const std::string& user_id) {
   const farm::Envelope::BodyCase body =
       frame_count == 1 ? farm::PeekBody(frame.data(), frame.size()) : farm::Envelope::BODY_NOT_SET;
   switch (body) {
@@ -288,9 +288,10 @@ void Coordinator::Receive(const std::string& routing_id, std::size_t frame_count
     ++dropped_log_.unlogged;
     const TimeMs now = clock_.NowMs();
     if (now - dropped_log_.logged_ms >= 10'000) {
-      Log()->warn("ingestion behind: {} worker messages dropped unread ({} waiting, {} MiB; the "
-                  "workers send them again)",
-                  dropped_log_.unlogged, inbox_.size(), inbox_bytes_ >> 20);
+      Log()->warn(
+          "ingestion behind: {} worker messages dropped unread ({} waiting, {} MiB; the "
+          "workers send them again)",
+          dropped_log_.unlogged, inbox_.size(), inbox_bytes_ >> 20);
       dropped_log_.logged_ms = now;
       dropped_log_.unlogged = 0;
     }
@@ -399,10 +400,11 @@ void RaiseDescriptorLimit() {
     if (setrlimit(RLIMIT_NOFILE, &limit) != 0) limit.rlim_cur = before;
   }
   if (limit.rlim_cur < kWanted) {
-    Log()->warn("open files limit {} (hard limit {}): about that many workers and clients can "
-                "connect at once; raise the hard limit (ulimit -Hn, LimitNOFILE=) for a larger "
-                "farm",
-                limit.rlim_cur, limit.rlim_max);
+    Log()->warn(
+        "open files limit {} (hard limit {}): about that many workers and clients can "
+        "connect at once; raise the hard limit (ulimit -Hn, LimitNOFILE=) for a larger "
+        "farm",
+        limit.rlim_cur, limit.rlim_max);
   } else if (limit.rlim_cur != before) {
     Log()->info("open files limit raised from {} to {}", before, limit.rlim_cur);
   }

@@ -274,7 +274,7 @@ class Coordinator {
   std::size_t inbox_bytes_ = 0;
   std::int64_t dropped_results_ = 0;
   RateLimit dropped_log_;
-  std::unordered_map<std::string, CommittedIterations> committed_;  // by job id
+  std::unordered_map<std::string, CommittedIterations> committed_;       // by job id
   std::unordered_map<std::string, CommittedIterations> pending_by_job_;  // iterations in pending_
   struct DeferredAck {  // re-sent iterations waiting in pending_: acknowledged after the commit
     std::string routing_id;

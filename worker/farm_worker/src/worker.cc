@@ -91,14 +91,14 @@ struct Job {
   // Main thread only.
   std::map<int, farm::IterationResult> spool;  // sent or not, waiting for the coordinator's ack
   int last_acked = 0;
-  int sent_through = 0;       // highest iteration sent on this connection
-  TimeMs last_sent_ms = 0;    // last Results / Finished / Failed / HandBack send
+  int sent_through = 0;     // highest iteration sent on this connection
+  TimeMs last_sent_ms = 0;  // last Results / Finished / Failed / HandBack send
   // Unacknowledged results (or the end) go out again resend_wait_ms after the last send: the
   // worker's --resend-ms, doubled per re-send that brought no acknowledgement, at most eight
   // times that, with jitter (farm::ResendDelayMs); an acknowledgement starts it over.
   TimeMs resend_wait_ms = 0;
   int resends = 0;
-  bool new_results = false;  // produced and in the window, not sent yet
+  bool new_results = false;   // produced and in the window, not sent yet
   bool cancelled = false;     // the coordinator took it away: drop it without reporting
   bool hand_back = false;     // we give it back (SIGTERM, a second SIGINT): report HandBack
   bool closing_sent = false;  // Finished / Failed / HandBack sent at least once
@@ -509,10 +509,10 @@ class Worker {
   // first), in at most kMaxUnackedMessages messages.
   void SendResults(Job& job, int after) {
     if (job.spool.empty()) return;
-    const int last = std::prev(std::next(job.spool.begin(),
-                                         static_cast<std::ptrdiff_t>(
-                                             std::min(job.spool.size(), kWindowIterations))))
-                         ->first;
+    const int last =
+        std::prev(std::next(job.spool.begin(), static_cast<std::ptrdiff_t>(
+                                                   std::min(job.spool.size(), kWindowIterations))))
+            ->first;
     auto it = job.spool.upper_bound(after);
     for (int messages = 0;
          messages < kMaxUnackedMessages && it != job.spool.end() && it->first <= last; ++messages) {
