@@ -72,7 +72,8 @@ class InboxTest : public ::testing::Test {
   }
 
   void Send(const std::string& peer, gps::farm::Envelope e) {
-    coordinator_->Receive(peer, 1, gps::farm::Encode(std::move(e)), "");
+    const std::string frame = gps::farm::Encode(std::move(e));
+    coordinator_->Receive(peer, 1, zmq::message_t(frame.data(), frame.size()), "");
   }
   void Pass() { coordinator_->Pass(gps::scheduler::SystemClock().NowMs(), false); }
   // The replies so far, decoded, in the order they were sent; the outbox is emptied.

@@ -70,7 +70,7 @@ class Harness {
 
   void DeliverFrame(const std::string& routing_id, std::size_t frame_count,
                     const std::string& frame) {
-    coordinator_->Receive(routing_id, frame_count, frame, "");
+    coordinator_->Receive(routing_id, frame_count, zmq::message_t(frame.data(), frame.size()), "");
     Collect();
   }
   void Deliver(const std::string& routing_id, gps::farm::Envelope envelope) {

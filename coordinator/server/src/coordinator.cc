@@ -132,9 +132,16 @@ int Coordinator::Run() {
 }
 
 void Coordinator::Pass(TimeMs now, bool readable) {
-  ExpireLeases(now);
-  DropSilentPeers(now);
-  if (readable) DrainSocket();
+  // The socket first, so that leases and peers are judged on what has arrived. While messages
+  // are left unread (overload), a lease or a peer could look silent only because its messages
+  // wait there: leases and peers are then checked once a quarter lease only (docs/farm-guide.md,
+  // "How far one coordinator goes").
+  const bool drained = !readable || DrainSocket();
+  if (drained || now - timers_checked_ms_ >= options_.lease_ms / 4) {
+    timers_checked_ms_ = now;
+    ExpireLeases(now);
+    DropSilentPeers(now);
+  }
   ProcessInbox();
   if (CommitDue(clock_.NowMs())) FlushResults();
   GrantAll();
@@ -241,15 +248,18 @@ void Coordinator::DropSilentPeers(TimeMs now) {
   }
 }
 
-void Coordinator::DrainSocket() {
-  // Everything waiting is read at once (reading costs microseconds; handling results costs a
-  // millisecond each): a client's request then waits for at most one slice of the inbox and one
-  // commit, not behind a message of every busy worker as libzmq's fair queue would have it.
-  for (std::size_t read = 0; read < kMaxInboxMessages; ++read) {
+bool Coordinator::DrainSocket() {
+  // What waits is read first (reading costs microseconds; handling results costs a millisecond
+  // each): a client's request then waits for at most one slice of the inbox and one commit, not
+  // behind a message of every busy worker as libzmq's fair queue would have it. Bounded in time,
+  // so that a flood cannot hold the loop in here.
+  const TimeMs start = clock_.NowMs();
+  for (std::size_t read = 0;; ++read) {
+    if (read % 64 == 63 && clock_.NowMs() - start >= kSliceMs) return false;
     std::vector<zmq::message_t> frames;
     std::size_t parts = 0;
     // The routing id and one envelope; any further frames are dropped unread.
-    if (!farm::ReceiveMultipart(socket_, frames, 2, &parts)) return;
+    if (!farm::ReceiveMultipart(socket_, frames, 2, &parts)) return true;
     // With CURVE every message carries the name its key was admitted under (ZAP User-Id).
     std::string user_id;
     if (curve_.enabled() && frames.size() == 2) {
@@ -259,13 +269,13 @@ void Coordinator::DrainSocket() {
         // libzmq sets no property for an empty user id; our ZAP handler never gives one.
       }
     }
-    Receive(frames[0].to_string(), parts - 1, frames.size() >= 2 ? frames[1].to_string() : "",
-            user_id);
+    Receive(frames[0].to_string(), parts - 1,
+            frames.size() >= 2 ? std::move(frames[1]) : zmq::message_t(), user_id);
   }
 }
 
-void Coordinator::Receive(const std::string& routing_id, std::size_t frame_count, std::string frame,
-                          const std::string& user_id) {
+void Coordinator::Receive(const std::string& routing_id, std::size_t frame_count,
+                          zmq::message_t frame, const std::string& user_id) {
   const farm::Envelope::BodyCase body =
       frame_count == 1 ? farm::PeekBody(frame.data(), frame.size()) : farm::Envelope::BODY_NOT_SET;
   switch (body) {
@@ -313,7 +323,7 @@ void Coordinator::ProcessInbox() {
     Inbound next = std::move(inbox_.front());
     inbox_.pop_front();
     inbox_bytes_ -= next.frame.size();
-    if (AcknowledgeResent(next.routing_id, next.frame)) continue;
+    if (AcknowledgeResent(next.routing_id, next.frame.data(), next.frame.size())) continue;
     HandleMessage(next.routing_id, 1, next.frame.data(), next.frame.size(), next.user_id);
   }
 }

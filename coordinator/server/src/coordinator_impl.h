@@ -55,7 +55,7 @@ inline constexpr int kMinCommitIterations = 16;
 // Received worker messages waiting in the inbox, at most: results beyond kMaxInboxBytes are
 // dropped unread (their worker sends them again, they are not acknowledged), and any worker
 // message beyond kMaxInboxMessages. Client requests, hellos and heartbeats never wait there.
-inline constexpr std::size_t kMaxInboxBytes = std::size_t{256} << 20;
+inline constexpr std::size_t kMaxInboxBytes = std::size_t{64} << 20;
 inline constexpr std::size_t kMaxInboxMessages = 100'000;
 // Jobs whose committed iterations are remembered (for acknowledging re-sent ones at once); the
 // memory is forgotten, and re-sent results stored again idempotently, past this.
@@ -100,7 +100,7 @@ class Coordinator {
   // (submit, status, cancel), hellos, heartbeats and anything malformed are handled at once;
   // results, finished, failed and hand-backs wait in the inbox, in the order they came, for Pass
   // to work them off in slices (or are dropped unread when the inbox is full).
-  void Receive(const std::string& routing_id, std::size_t frame_count, std::string frame,
+  void Receive(const std::string& routing_id, std::size_t frame_count, zmq::message_t frame,
                const std::string& user_id);
   // Messages waiting in the inbox, and result messages dropped unread so far.
   std::size_t inbox_size() const { return inbox_.size(); }
@@ -120,13 +120,14 @@ class Coordinator {
 
   static scheduler::SchedulerOptions SchedulerOptionsFrom(const CoordinatorOptions& o);
   int PollTimeoutMs() const;
-  void DrainSocket();
+  // Reads what waits in the socket for at most kSliceMs; true if it read all of it.
+  bool DrainSocket();
   // Handles inbox messages until kSliceMs passed or the group commit is due.
   void ProcessInbox();
   // A Results message of a known worker's current attempt whose iterations are all committed or
   // waiting for the commit (re-sent): acknowledged (those waiting after their commit) from the
   // message's header alone (farm::PeekResults), without decoding it. False: handle it in full.
-  bool AcknowledgeResent(const std::string& routing_id, const std::string& frame);
+  bool AcknowledgeResent(const std::string& routing_id, const void* frame, std::size_t size);
   // Whether `iteration` of the attempt is committed (`*committed`) or waiting in pending_.
   bool Accepted(const std::string& job_id, int attempt, int iteration, bool* committed) const;
 
@@ -227,7 +228,7 @@ class Coordinator {
   };
   struct Inbound {
     std::string routing_id;
-    std::string frame;
+    zmq::message_t frame;  // as libzmq received it (not copied)
     std::string user_id;
   };
   // The iterations of a job's attempt already committed (an acknowledged one re-sent is
@@ -283,6 +284,7 @@ class Coordinator {
     std::vector<int> iterations;
   };
   std::vector<DeferredAck> deferred_acks_;
+  TimeMs timers_checked_ms_ = 0;        // leases and silent peers, see Pass
   double commit_ms_per_iteration_ = 0;  // measured, smoothed; 0 before the first commit
   int commit_cap_ = kMaxPendingIterations;
 };

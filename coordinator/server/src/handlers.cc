@@ -202,10 +202,11 @@ bool Coordinator::Accepted(const std::string& job_id, int attempt, int iteration
   return *committed || in(pending_by_job_);
 }
 
-bool Coordinator::AcknowledgeResent(const std::string& routing_id, const std::string& frame) {
+bool Coordinator::AcknowledgeResent(const std::string& routing_id, const void* frame,
+                                    std::size_t size) {
   farm::ResultsHeader header;
   Peer* peer = FindPeer(routing_id);
-  if (peer == nullptr || !farm::PeekResults(frame.data(), frame.size(), &header) ||
+  if (peer == nullptr || !farm::PeekResults(frame, size, &header) ||
       header.iterations.empty()) {
     return false;
   }
