@@ -255,7 +255,7 @@ bool Coordinator::DrainSocket() {
   // so that a flood cannot hold the loop in here.
   const TimeMs start = clock_.NowMs();
   for (std::size_t read = 0;; ++read) {
-    if (read % 64 == 63 && clock_.NowMs() - start >= kSliceMs) return false;
+    if (read % 64 == 63 && clock_.NowMs() - start >= kDrainMs) return false;
     std::vector<zmq::message_t> frames;
     std::size_t parts = 0;
     // The routing id and one envelope; any further frames are dropped unread.

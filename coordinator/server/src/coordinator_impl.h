@@ -50,6 +50,10 @@ inline constexpr int kMaxPendingIterations = 512;
 // group commit is made due once its measured cost would pass kCommitBudgetMs (from the cost per
 // iteration of the commits before it; at least kMinCommitIterations).
 inline constexpr TimeMs kSliceMs = 20;
+// The socket is read for at most this long at a time (reading is cheap: frames are kept as
+// received; a drain bounded by one slice left a client's request behind the fair queue's rounds
+// of a thousand busy workers for several passes).
+inline constexpr TimeMs kDrainMs = 250;
 inline constexpr double kCommitBudgetMs = 25.0;
 inline constexpr int kMinCommitIterations = 16;
 // Received worker messages waiting in the inbox, at most: results beyond kMaxInboxBytes are
@@ -120,7 +124,7 @@ class Coordinator {
 
   static scheduler::SchedulerOptions SchedulerOptionsFrom(const CoordinatorOptions& o);
   int PollTimeoutMs() const;
-  // Reads what waits in the socket for at most kSliceMs; true if it read all of it.
+  // Reads what waits in the socket for at most kDrainMs; true if it read all of it.
   bool DrainSocket();
   // Handles inbox messages until kSliceMs passed or the group commit is due.
   void ProcessInbox();

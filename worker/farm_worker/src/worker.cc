@@ -72,7 +72,8 @@ constexpr std::size_t kResultsMessageBytes = 1 << 20;
 // Below the coordinator's --max-pending-batches (64) for a worker of up to 8 slots.
 constexpr int kMaxUnackedMessages = 8;
 constexpr std::size_t kWindowIterations = kMaxUnackedMessages * kMaxIterationsPerMessage;
-// The resend timer backs off up to this many times --resend-ms while nothing is acknowledged.
+// The resend timer backs off up to this many times WorkerOptions::resend_ms while nothing is
+// acknowledged.
 constexpr TimeMs kMaxResendFactor = 8;
 
 // One assigned attempt. The training thread writes only the fields under `mutex`.
@@ -94,7 +95,7 @@ struct Job {
   int sent_through = 0;     // highest iteration sent on this connection
   TimeMs last_sent_ms = 0;  // last Results / Finished / Failed / HandBack send
   // Unacknowledged results (or the end) go out again resend_wait_ms after the last send: the
-  // worker's --resend-ms, doubled per re-send that brought no acknowledgement, at most eight
+  // worker's resend_ms, doubled per re-send that brought no acknowledgement, at most eight
   // times that, with jitter (farm::ResendDelayMs); an acknowledgement starts it over.
   TimeMs resend_wait_ms = 0;
   int resends = 0;
