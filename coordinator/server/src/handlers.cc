@@ -206,8 +206,7 @@ bool Coordinator::AcknowledgeResent(const std::string& routing_id, const void* f
                                     std::size_t size) {
   farm::ResultsHeader header;
   Peer* peer = FindPeer(routing_id);
-  if (peer == nullptr || !farm::PeekResults(frame, size, &header) ||
-      header.iterations.empty()) {
+  if (peer == nullptr || !farm::PeekResults(frame, size, &header) || header.iterations.empty()) {
     return false;
   }
   bool committed = false;
