@@ -3,6 +3,7 @@
 #include <google/protobuf/text_format.h>
 #include <yaml-cpp/yaml.h>
 
+#include <cctype>
 #include <memory>
 
 #include "gps/base/check.h"
@@ -325,6 +326,20 @@ Status ParseResolvedConfigText(const std::string& text, const std::string& sourc
   }
   *out = std::move(config);
   return Status::Ok();
+}
+
+std::string ComputeLevelText(ComputeConfig::Level level) {
+  std::string name = ComputeConfig::Level_Name(level);
+  for (char& c : name) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return name;
+}
+
+std::vector<ComputeConfig::Level> AllComputeLevels() {
+  std::vector<ComputeConfig::Level> levels;
+  for (int i = 0; i < ComputeConfig::Level_descriptor()->value_count(); ++i) {
+    levels.push_back(static_cast<ComputeConfig::Level>(ComputeConfig::Level_descriptor()->value(i)->number()));
+  }
+  return levels;
 }
 
 }  // namespace gps::config

@@ -61,7 +61,20 @@ dynamics::GmmPriorOptions ToPrior(const config::GmmPriorConfig& c, int samples_p
   return out;
 }
 
+policy::ComputeLevel ToComputeLevel(config::ComputeConfig::Level level) {
+  switch (level) {
+    case config::ComputeConfig::X86_64_V3: return policy::ComputeLevel::kX86_64_v3;
+    case config::ComputeConfig::X86_64_V4: return policy::ComputeLevel::kX86_64_v4;
+    case config::ComputeConfig::BASELINE: break;
+  }
+  return policy::ComputeLevel::kBaseline;
+}
+
 }  // namespace
+
+Status CheckComputeLevelOf(const config::ExperimentConfig& config) {
+  return policy::CheckComputeLevel(ToComputeLevel(config.compute().level()));
+}
 
 MdgpsOptions FromConfig(const config::ExperimentConfig& config) {
   MdgpsOptions o;
@@ -182,6 +195,8 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& config) {
   o.policy.freeze_covariance_at = policy.freeze_covariance_at();
   o.policy.std_floor = policy.observation_std_floor();
   o.policy.initial_variance = policy.initial_variance();
+  // Every kernel that exists per level runs at the job's level (gps/policy/compute_level.h).
+  o.policy.compute_level = ToComputeLevel(config.compute().level());
 
   const config::StructureConfig& structure = config.structure();
   // Unset windows of an unresolved configuration keep the defaults of MdgpsOptions.

@@ -45,6 +45,12 @@ std::string JobIdOfCanonicalText(const std::string& canonical_text, std::uint64_
 /// `defaults:`/`set:` block of a sweep file and reproduces `config` when read back.
 std::string ResolvedConfigText(const ExperimentConfig& config);
 
+/// The name of a compute level as sweep files write it ("baseline", "x86_64_v3", "x86_64_v4"):
+/// what a worker advertises (farm.proto Hello.compute_levels) and the store keeps per attempt.
+std::string ComputeLevelText(ComputeConfig::Level level);
+/// Every compute level this build's configuration knows, in order.
+std::vector<ComputeConfig::Level> AllComputeLevels();
+
 /// Environment rollouts one run of `config` flies before its first iteration, per kind, summed over
 /// the M training conditions: the sample-efficiency figure counts these too (issue 5).
 struct RolloutsBeforeIteration1 {

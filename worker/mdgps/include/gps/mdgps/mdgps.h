@@ -30,6 +30,7 @@
 #include <Eigen/Core>
 
 #include "gps/base/iteration_window.h"
+#include "gps/base/status.h"
 #include "gps/control/demonstration.h"
 #include "gps/dynamics/dynamics_fit.h"
 #include "gps/dynamics/gmm_prior.h"
@@ -149,6 +150,9 @@ struct MdgpsOptions {
 /// Maps a (resolved) ExperimentConfig onto MdgpsOptions. @throws std::invalid_argument for a
 /// setting this library cannot run (the rotor plant) or an invalid result.
 MdgpsOptions FromConfig(const config::ExperimentConfig& config);
+/// Ok if this binary and CPU run every kernel of the configuration's compute.level
+/// (gps::policy::CheckComputeLevel); otherwise an error naming the level and what is missing.
+Status CheckComputeLevelOf(const config::ExperimentConfig& config);
 
 /// Which policy generated an iteration's samples.
 enum class SamplerKind { kSubPolicy, kGlobalPolicy };
