@@ -1,5 +1,6 @@
 #include "gps/scheduler/job_scheduler.h"
 
+#include <set>
 #include <string>
 #include <vector>
 
@@ -200,6 +201,45 @@ TEST_F(JobSchedulerTest, RestartGivesRunningJobsAGraceLeaseForTheirHolder) {
   EXPECT_EQ(grants[0].attempt, 2);
   EXPECT_EQ(scheduler_.RunningCountOn("w3"), 2);
   EXPECT_EQ(scheduler_.RunningOn("w3").size(), 2u);
+}
+
+TEST_F(JobSchedulerTest, GrantsOnlyJobsOfTheComputeLevelsTheWorkerRuns) {
+  JobSpec v3 = Spec("a-v3", 1, 1, 0);
+  v3.compute_level = "x86_64_v3";
+  JobSpec v4 = Spec("b-v4", 1, 1, 1);
+  v4.compute_level = "x86_64_v4";
+  JobSpec base = Spec("c-base", 1, 1, 2);
+  base.compute_level = "baseline";
+  JobSpec any = Spec("d-any", 1, 1, 3);  // no level: any worker
+  for (const JobSpec& spec : {v3, v4, base, any}) ASSERT_TRUE(scheduler_.Enqueue(spec));
+
+  // A baseline-only worker skips the v3 and v4 jobs at the head of the queue, in order.
+  const std::set<std::string> baseline_only = {"baseline"};
+  std::vector<Grant> grants = scheduler_.Lease("old-cpu", 4, &baseline_only);
+  ASSERT_EQ(grants.size(), 2u);
+  EXPECT_EQ(grants[0].job_id, "c-base");
+  EXPECT_EQ(grants[1].job_id, "d-any");
+  EXPECT_EQ(scheduler_.queued_count(), 2);
+  EXPECT_TRUE(scheduler_.Lease("old-cpu", 4, &baseline_only).empty());
+
+  // A v3 worker takes the v3 job only; the v4 job waits for a v4 worker.
+  const std::set<std::string> up_to_v3 = {"baseline", "x86_64_v3"};
+  grants = scheduler_.Lease("avx2-cpu", 4, &up_to_v3);
+  ASSERT_EQ(grants.size(), 1u);
+  EXPECT_EQ(grants[0].job_id, "a-v3");
+  EXPECT_EQ(scheduler_.Find("b-v4")->phase, JobPhase::kQueued);
+
+  // A refusal (hand-back) is not a spent attempt: the job keeps its whole budget.
+  const Decision d = scheduler_.HandBack("a-v3", 1, "worker lacks compute level x86_64_v3");
+  EXPECT_TRUE(d.accepted());
+  EXPECT_EQ(scheduler_.Find("a-v3")->attempts_used, 0);
+
+  // Without a level set (nullptr) every job is eligible, as before levels existed.
+  grants = scheduler_.Lease("any-cpu", 4);
+  ASSERT_EQ(grants.size(), 2u);
+  EXPECT_EQ(grants[0].job_id, "a-v3");
+  EXPECT_EQ(grants[0].attempt, 2);
+  EXPECT_EQ(grants[1].job_id, "b-v4");
 }
 
 TEST(JobSchedulerRestartTest, CustomGraceAndOptionValidation) {

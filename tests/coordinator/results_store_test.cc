@@ -274,6 +274,27 @@ TEST_F(ResultsStoreTest, AnInvalidBatchLeavesNoRowsAndDoesNotBlockOthers) {
   EXPECT_EQ(QueryInt(path_, "SELECT group_concat(iteration) FROM iterations"), 3);
 }
 
+// The compute level each attempt ran at is kept per attempt; a version-2 store (without the
+// column) is upgraded on open, its attempts reading back without a level.
+TEST_F(ResultsStoreTest, AttemptsKeepTheirComputeLevelAndAVersionTwoStoreIsUpgraded) {
+  Submit(MakeSweep("s", 1, 2), 2, 0);
+  ASSERT_TRUE(store_->Grant(JobHex(0, 0), 1, "w1", kT0 + 1000, kT0, "x86_64_v3").ok());
+  store_.reset();
+  ExecRaw(path_,
+          "ALTER TABLE attempts DROP COLUMN compute_level;"
+          "UPDATE schema_info SET value = '2' WHERE key = 'schema_version';"
+          "PRAGMA user_version = 2;");
+  store_ = OpenOrDie(path_);
+  ASSERT_NE(store_, nullptr);
+  EXPECT_EQ(QueryText(path_, "SELECT value FROM schema_info WHERE key = 'schema_version'"), "3");
+  EXPECT_EQ(QueryText(path_, "SELECT coalesce(compute_level, 'null') FROM attempts"), "null");
+  ASSERT_TRUE(store_->Grant(JobHex(0, 1), 1, "w1", kT0 + 1000, kT0, "baseline").ok());
+  EXPECT_EQ(QueryText(path_,
+                      "SELECT group_concat(coalesce(compute_level, 'null')) FROM "
+                      "(SELECT compute_level FROM attempts ORDER BY job_id)"),
+            "null,baseline");
+}
+
 // A store written by schema version 1 (no per-condition step statistics, no S-step columns) is
 // upgraded in place on open: its rows stay, the new fields read back unknown, new rows carry them.
 TEST_F(ResultsStoreTest, VersionOneStoreIsUpgradedKeepingItsRows) {
@@ -286,7 +307,8 @@ TEST_F(ResultsStoreTest, VersionOneStoreIsUpgradedKeepingItsRows) {
   std::string downgrade;
   downgrade +=
       "ALTER TABLE workers DROP COLUMN software_version;"
-      "ALTER TABLE attempts DROP COLUMN software_version;";
+      "ALTER TABLE attempts DROP COLUMN software_version;"
+      "ALTER TABLE attempts DROP COLUMN compute_level;";
   for (const char* column :
        {"demonstration_cost", "s_step", "s_step_loss_before", "s_step_loss_after"}) {
     downgrade += std::string("ALTER TABLE iterations DROP COLUMN ") + column + ";";
@@ -303,8 +325,8 @@ TEST_F(ResultsStoreTest, VersionOneStoreIsUpgradedKeepingItsRows) {
 
   store_ = OpenOrDie(path_);
   ASSERT_NE(store_, nullptr);
-  EXPECT_EQ(QueryText(path_, "SELECT value FROM schema_info WHERE key = 'schema_version'"), "2");
-  EXPECT_EQ(QueryInt(path_, "PRAGMA user_version"), 2);
+  EXPECT_EQ(QueryText(path_, "SELECT value FROM schema_info WHERE key = 'schema_version'"), "3");
+  EXPECT_EQ(QueryInt(path_, "PRAGMA user_version"), 3);
   EXPECT_EQ(Count("iterations"), 2);
   AppendOk(job, 1, MakeRecords(3, 3), 1);
   ASSERT_TRUE(store_->Complete(job, 1, kT0).ok());

@@ -9,7 +9,7 @@ gps_add_test(farm_wire_test SOURCES wire_test.cc
 gps_add_test(farm_curve_test SOURCES curve_test.cc LIBS gps::farm CLI11::CLI11 cppzmq)
 
 gps_add_test(farm_process_test SOURCES farm_process_test.cc
-  LIBS gps::farm gps::proto cppzmq SQLite::SQLite3 LABEL farm)
+  LIBS gps::farm gps::proto gps::policy cppzmq SQLite::SQLite3 LABEL farm)
 # The tests drive the real `gpsfarm` binary.
 target_compile_definitions(farm_process_test PRIVATE FARM_NODE="$<TARGET_FILE:gpsfarm>")
 add_dependencies(farm_process_test gpsfarm)

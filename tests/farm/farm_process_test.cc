@@ -28,6 +28,7 @@
 #include <zmq.hpp>
 
 #include "gps/farm/wire.h"
+#include "gps/policy/compute_level.h"
 #include "gps/testing/farm_messages.h"
 #include "gps/testing/farm_process.h"
 
@@ -268,6 +269,60 @@ TEST_F(Farm, TwoWorkersCompleteASweepWithExactlyTheExpectedRows) {
   w2->Signal(SIGTERM);
   EXPECT_EQ(w1->Wait(20'000), 0) << w1->Log();
   EXPECT_EQ(w2->Wait(20'000), 0) << w2->Log();
+  coordinator->Signal(SIGTERM);
+  EXPECT_EQ(coordinator->Wait(20'000), 0) << coordinator->Log();
+}
+
+// A job's compute level (compute.level) is part of its configuration; a worker whose CPU lacks it
+// never runs it (docs/farm-guide.md "Compute levels"). Three workers and two x86_64_v3 jobs:
+//  * "liar" runs only the baseline (--pretend-levels) but lists x86_64_v3 in its Hello
+//    (--advertise-levels), as an outdated coordinator would ignore: it is granted a job, refuses
+//    it with the reason, and is granted no other of that level; the refusal spends no attempt;
+//  * "old" runs and lists only the baseline: it is granted nothing;
+//  * "avx2" (this CPU) runs both jobs, and the store says they ran at x86_64_v3.
+TEST_F(Farm, AJobGoesOnlyToAWorkerWhoseCpuRunsItsComputeLevel) {
+  if (!gps::policy::CheckComputeLevel(gps::policy::ComputeLevel::kX86_64_v3).ok()) {
+    GTEST_SKIP() << "this CPU lacks x86-64-v3: no worker here could run the job";
+  }
+  const fs::path db = dir_ / "farm.db";
+  std::string endpoint;
+  auto coordinator = StartCoordinator(db, "*", &endpoint, "main");
+  const fs::path sweep = dir_ / "sweep.yaml";
+  std::ofstream(sweep) << gps::testing::TinySweepText(
+      {.name = "levels", .seeds = 2, .iterations = 2, .only_control = true});
+  int status = -1;
+  const std::string submitted =
+      Client({"submit", sweep.string(), "--coordinator", endpoint, "--name", "levels-v3", "--set",
+              "compute.level=x86_64_v3"},
+             &status, "submit");
+  ASSERT_EQ(status, 0) << submitted;
+  auto liar = StartWorker(endpoint, "liar", 1,
+                          {"--pretend-levels", "baseline", "--advertise-levels",
+                           "baseline,x86_64_v3"});
+  auto old = StartWorker(endpoint, "old", 1, {"--pretend-levels", "baseline"});
+  ASSERT_TRUE(WaitFor(
+      [&] {
+        return QueryInt(db, "SELECT count(*) FROM attempts WHERE worker = 'liar'") >= 1 &&
+               QueryInt(db, "SELECT count(*) FROM workers WHERE name = 'old'") == 1;
+      },
+      60'000))
+      << coordinator->Log() << liar->Log();
+  auto avx2 = StartWorker(endpoint, "avx2", 1);
+  ASSERT_TRUE(WaitFor([&] { return DoneJobs(db) == 2; }, 120'000)) << coordinator->Log();
+
+  EXPECT_EQ(Query(db, "SELECT outcome FROM attempts WHERE worker = 'liar'"),
+            std::vector<std::string>{"handed_back"});
+  const std::string reason = QueryText(db, "SELECT error FROM attempts WHERE worker = 'liar'");
+  EXPECT_TRUE(Contains(reason, "x86_64_v3") && Contains(reason, "--pretend-levels")) << reason;
+  EXPECT_TRUE(Contains(liar->Log(), "refused")) << liar->Log();
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts WHERE worker = 'old'"), 0);
+  EXPECT_EQ(Query(db, "SELECT DISTINCT outcome || ' ' || compute_level FROM attempts WHERE "
+                      "worker = 'avx2'"),
+            std::vector<std::string>{"completed x86_64_v3"});
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts WHERE worker = 'avx2'"), 2);
+  EXPECT_EQ(QueryInt(db, "SELECT sum(attempts_used) FROM jobs"), 2);  // the refusal cost none
+  for (auto* worker : {&liar, &old, &avx2}) (*worker)->Signal(SIGTERM);
+  for (auto* worker : {&liar, &old, &avx2}) EXPECT_EQ((*worker)->Wait(20'000), 0);
   coordinator->Signal(SIGTERM);
   EXPECT_EQ(coordinator->Wait(20'000), 0) << coordinator->Log();
 }

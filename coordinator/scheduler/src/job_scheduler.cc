@@ -75,13 +75,21 @@ int JobScheduler::Restore(const std::vector<RestoredJob>& jobs) {
   return restored;
 }
 
-std::vector<Grant> JobScheduler::Lease(const std::string& worker, int free_slots) {
+std::vector<Grant> JobScheduler::Lease(const std::string& worker, int free_slots,
+                                       const std::set<std::string>* compute_levels) {
   std::vector<Grant> grants;
   const TimeMs now = clock_.NowMs();
-  while (free_slots-- > 0 && !queue_.empty()) {
-    const std::string job_id = queue_.begin()->second;
-    queue_.erase(queue_.begin());
+  auto next = queue_.begin();
+  while (free_slots > 0 && next != queue_.end()) {
+    const std::string job_id = next->second;
     Entry& e = jobs_.at(job_id);
+    if (compute_levels != nullptr && !e.spec.compute_level.empty() &&
+        compute_levels->count(e.spec.compute_level) == 0) {
+      ++next;  // stays queued for a worker that runs its level
+      continue;
+    }
+    next = queue_.erase(next);
+    --free_slots;
     // Invariant of the queue: only jobs with budget left wait in it.
     GPS_DEMAND(e.attempts_used < e.spec.max_attempts);
     e.phase = JobPhase::kRunning;

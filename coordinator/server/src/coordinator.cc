@@ -49,9 +49,7 @@ int Coordinator::Run() {
   std::vector<scheduler::RestoredJob> restored;
   for (const store::ActiveJob& job : active) {
     scheduler::RestoredJob r;
-    r.spec.job_id = job.job_id;
-    r.spec.key = {job.position.sweep_seq, job.position.experiment_seq, job.position.seed};
-    r.spec.max_attempts = job.max_attempts;
+    r.spec = SpecOf(job.job_id, job.position, job.max_attempts);
     r.phase = job.state == store::JobState::kRunning ? scheduler::JobPhase::kRunning
                                                      : scheduler::JobPhase::kQueued;
     r.current_attempt = job.current_attempt;

@@ -16,6 +16,7 @@
 #include <deque>
 #include <map>
 #include <memory>
+#include <set>
 #include <string>
 #include <unordered_map>
 #include <vector>
@@ -52,6 +53,9 @@ struct Peer {
   std::string host;
   std::string key_name;          // the ZAP User-Id of its connection (CURVE), else empty
   std::string software_version;  // from its Hello
+  // The compute levels it runs (Hello.compute_levels; "baseline" if it lists none), less any it
+  // refused a job of: it is granted only jobs of these.
+  std::set<std::string> compute_levels;
   int slots = 0;
   bool draining = false;
   TimeMs last_seen_ms = 0;
@@ -148,6 +152,9 @@ class Coordinator {
   // The resolved configuration of a job, read from the store (ResultsStore::JobConfigText) and
   // parsed once per distinct text.
   Status ConfigOfJob(const std::string& job_id, config::ExperimentConfig* out);
+  // The scheduler's JobSpec of a stored job, with its compute level (from its configuration).
+  scheduler::JobSpec SpecOf(const std::string& job_id, const store::QueuePosition& position,
+                            int max_attempts);
   // What every stored iteration of the job must hold (from its configuration; cached by job id,
   // which names the configuration).
   Status ExpectedResultsOf(const std::string& job_id, ExpectedResults* out);

@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <map>
 #include <string_view>
+#include <vector>
 
 #include "coordinator_impl.h"
 #include "gps/base/hash.h"
@@ -54,10 +55,17 @@ void Coordinator::OnHello(const std::string& routing_id, const farm::Hello& hell
     return;
   }
   // The name and host go into the log and the store: short printable text only.
-  for (const std::string* text : {&hello.worker(), &hello.host(), &hello.software_version()}) {
+  if (hello.compute_levels_size() > 16) {
+    Refuse(routing_id, farm::Error::MALFORMED, "hello: more than 16 compute levels");
+    return;
+  }
+  std::vector<const std::string*> texts = {&hello.worker(), &hello.host(),
+                                           &hello.software_version()};
+  for (const std::string& level : hello.compute_levels()) texts.push_back(&level);
+  for (const std::string* text : texts) {
     if (text->size() > kMaxPeerText || !FindTextFault(*text).ok()) {
       Refuse(routing_id, farm::Error::MALFORMED,
-             "hello: worker name, host and software version must be printable UTF-8 of at most " +
+             "hello: worker name, host, software version and compute levels must be printable UTF-8 of at most " +
                  std::to_string(kMaxPeerText) + " bytes, got '" + Excerpt(*text) + "'");
       return;
     }
@@ -75,6 +83,9 @@ void Coordinator::OnHello(const std::string& routing_id, const farm::Hello& hell
   peer.last_seen_ms = now;
   peer.key_name = user_id_;
   peer.software_version = hello.software_version();
+  peer.compute_levels.clear();
+  for (const std::string& level : hello.compute_levels()) peer.compute_levels.insert(level);
+  if (peer.compute_levels.empty()) peer.compute_levels.insert("baseline");  // an older worker
   by_name_[peer.name] = routing_id;
   if (const Status s =
           store_->TouchWorker(peer.name, peer.host, peer.slots, now, hello.software_version());
@@ -210,9 +221,7 @@ void Coordinator::OnSubmit(const std::string& routing_id, const farm::SubmitRequ
     return;
   }
   for (const store::AddedJob& job : added.added) {
-    scheduler_.Enqueue({job.job_id,
-                        {job.position.sweep_seq, job.position.experiment_seq, job.position.seed},
-                        job.max_attempts});
+    scheduler_.Enqueue(SpecOf(job.job_id, job.position, job.max_attempts));
   }
   Log()->info("sweep {} submitted: {} new jobs, {} already exist", sweep.name, added.new_jobs,
               added.existing_jobs);

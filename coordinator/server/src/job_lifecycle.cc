@@ -32,6 +32,19 @@ Status Coordinator::ConfigOfJob(const std::string& job_id, config::ExperimentCon
   return Status::Ok();
 }
 
+scheduler::JobSpec Coordinator::SpecOf(const std::string& job_id,
+                                      const store::QueuePosition& position, int max_attempts) {
+  scheduler::JobSpec spec{job_id, {position.sweep_seq, position.experiment_seq, position.seed},
+                          max_attempts};
+  // A configuration that does not load keeps no level: granted anywhere, it fails there as
+  // "no runnable configuration" (Grant), as before levels existed.
+  config::ExperimentConfig config;
+  if (ConfigOfJob(job_id, &config).ok()) {
+    spec.compute_level = config::ComputeLevelText(config.compute().level());
+  }
+  return spec;
+}
+
 Status Coordinator::ExpectedResultsOf(const std::string& job_id, ExpectedResults* out) {
   if (const auto cached = expected_by_job_.find(job_id); cached != expected_by_job_.end()) {
     *out = cached->second;
@@ -228,6 +241,10 @@ void Coordinator::OnHandBack(Peer& peer, const farm::HandBack& hand_back, TimeMs
   }
   Log()->info("job {} attempt {} handed back by {}: {}", hand_back.job_id(), hand_back.attempt(),
               peer.name, reason);
+  if (!hand_back.refused_compute_level().empty()) {
+    // Its CPU lacks the level (it listed it anyway): no more jobs of that level for it.
+    peer.compute_levels.erase(hand_back.refused_compute_level());
+  }
   PersistEnd(hand_back.job_id(), hand_back.attempt(), scheduler::JobPhase::kQueued,
              store::AttemptOutcome::kHandedBack, reason, now);
   AckClosed(peer.routing_id, hand_back.job_id(), hand_back.attempt(), false);
@@ -263,12 +280,13 @@ bool Coordinator::Grant(Peer& peer) {
   if (free <= 0) return true;
   const TimeMs now = clock_.NowMs();
   bool refused = false;
-  for (const scheduler::Grant& grant : scheduler_.Lease(peer.name, free)) {
+  for (const scheduler::Grant& grant : scheduler_.Lease(peer.name, free, &peer.compute_levels)) {
     // After one refusal the rest of this batch goes back unasked: the next tick tries again,
     // instead of every tick spending an attempt number per queued job against a full disk.
     const Status s = refused ? Status::Error(Status::Code::kIoError, "an earlier grant was refused")
                              : store_->Grant(grant.job_id, grant.attempt, grant.worker,
-                                             grant.lease_deadline_ms, now);
+                                             grant.lease_deadline_ms, now,
+                                             scheduler_.Find(grant.job_id)->spec.compute_level);
     if (!s.ok()) {
       if (!refused) {
         Log()->error("granting job {} attempt {}: {}", grant.job_id, grant.attempt, s.ToString());

@@ -218,9 +218,9 @@ constexpr const char* kGrantJobSql =
     "UPDATE jobs SET state = 'running', current_attempt = ?2, attempts_used = attempts_used + 1, "
     "worker = ?3, lease_expiry_ms = ?4, started_ms = COALESCE(started_ms, ?5) WHERE job_id = ?1";
 constexpr const char* kInsertAttemptSql =
-    "INSERT INTO attempts(job_id, attempt, worker, host, started_ms, outcome, software_version) "
-    "VALUES(?1, ?2, ?3, (SELECT host FROM workers WHERE name = ?3), ?4, 'running', "
-    "(SELECT software_version FROM workers WHERE name = ?3))";
+    "INSERT INTO attempts(job_id, attempt, worker, host, started_ms, outcome, software_version, "
+    "compute_level) VALUES(?1, ?2, ?3, (SELECT host FROM workers WHERE name = ?3), ?4, 'running', "
+    "(SELECT software_version FROM workers WHERE name = ?3), ?5)";
 constexpr const char* kEndAttemptSql =
     "UPDATE attempts SET outcome = ?3, error = ?4, ended_ms = ?5 WHERE job_id = ?1 AND attempt = ?2";
 constexpr const char* kFinishJobSql =
@@ -916,15 +916,21 @@ Status ResultsStore::Open(const std::string& path, const StoreOptions& options,
                                ": a version-1 store; a read-only open does not upgrade it to "
                                "version 2 (opening it once with the coordinator does)");
     }
-    if (text == "1") {
-      // Version 2 only adds nullable columns: upgrade in one transaction (all or nothing).
-      Status up = impl->Exec(
-          (std::string("BEGIN IMMEDIATE;") + internal::kUpgradeV1ToV2Sql + "COMMIT;").c_str());
+    if (text == "2" && read_only) {
+      // Version 3 adds only the column attempts.compute_level, which no reader selects: a
+      // version-2 store reads as it is (the coordinator's next open upgrades it).
+    } else if (text == "1" || text == "2") {
+      // Versions 2 and 3 only add nullable columns: upgrade in one transaction (all or nothing).
+      Status up = impl->Exec((std::string("BEGIN IMMEDIATE;") +
+                              (text == "1" ? internal::kUpgradeV1ToV2Sql : "") +
+                              internal::kUpgradeV2ToV3Sql + "COMMIT;")
+                                 .c_str());
       if (!up.ok()) {
         impl->Exec("ROLLBACK");
         return Status::Error(
             Code::kSchemaMismatch,
-            path + ": upgrading store schema 1 to 2 failed (file unchanged): " + up.message());
+            path + ": upgrading store schema " + text + " to " + std::to_string(kSchemaVersion) +
+                " failed (file unchanged): " + up.message());
       }
     } else if (text != std::to_string(kSchemaVersion)) {
       return Status::Error(Code::kSchemaMismatch,
@@ -1123,7 +1129,8 @@ Status ResultsStore::TouchWorker(const std::string& name, const std::string& hos
 }
 
 Status ResultsStore::Grant(const std::string& job_id, int attempt, const std::string& worker,
-                           TimeMs lease_expiry_ms, TimeMs now_ms) {
+                           TimeMs lease_expiry_ms, TimeMs now_ms,
+                           const std::string& compute_level) {
   if (worker.empty()) return Status::Error(Code::kInvalidArgument, "grant without a worker");
   Impl& im = *impl_;
   return im.Transaction([&]() -> Status {
@@ -1153,6 +1160,7 @@ Status ResultsStore::Grant(const std::string& job_id, int attempt, const std::st
     im.insert_attempt.Bind(2, attempt);
     im.insert_attempt.Bind(3, worker);
     im.insert_attempt.Bind(4, now_ms);
+    im.insert_attempt.BindOptionalText(5, compute_level);
     return im.Run(im.insert_attempt, "recording attempt");
   });
 }

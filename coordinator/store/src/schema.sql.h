@@ -91,6 +91,7 @@ CREATE TABLE attempts(
              CHECK(outcome IN ('running','completed','lost','failed','handed_back','cancelled')),
   error      TEXT,
   software_version TEXT,  -- schema version 2: the build that ran this attempt (from workers)
+  compute_level TEXT,  -- schema version 3: compute.level it ran at (experiment.proto)
   PRIMARY KEY(job_id, attempt)
 ) STRICT, WITHOUT ROWID;
 
@@ -197,6 +198,13 @@ ALTER TABLE condition_stats ADD COLUMN dynamics_repairs INTEGER;
 ALTER TABLE condition_stats ADD COLUMN c_step_status TEXT;
 UPDATE schema_info SET value = '2' WHERE key = 'schema_version';
 PRAGMA user_version = 2;
+)sql";
+
+// Upgrade of a version-2 file to version 3 (after kUpgradeV1ToV2Sql for a version-1 file).
+inline constexpr const char* kUpgradeV2ToV3Sql = R"sql(
+ALTER TABLE attempts ADD COLUMN compute_level TEXT;
+UPDATE schema_info SET value = '3' WHERE key = 'schema_version';
+PRAGMA user_version = 3;
 )sql";
 
 }  // namespace gps::store::internal

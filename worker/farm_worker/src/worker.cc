@@ -22,10 +22,13 @@
 
 #include "gps/base/exit_codes.h"
 #include "gps/base/log.h"
+#include "gps/base/status.h"
 #include "gps/base/version.h"
+#include "gps/config/experiment.h"
 #include "gps/farm/curve.h"
 #include "gps/farm/poll.h"
 #include "gps/farm/wire.h"
+#include "gps/mdgps/mdgps.h"
 
 namespace gps::farm_worker {
 
@@ -111,6 +114,24 @@ class Worker {
       char host[256] = {};
       gethostname(host, sizeof host - 1);
       host_ = host;
+    }
+    // The compute levels this CPU runs (docs/farm-guide.md "Compute levels"); for a level it
+    // lacks, the reason, which a job of that level is refused with.
+    for (const config::ComputeConfig::Level level : config::AllComputeLevels()) {
+      const std::string name = config::ComputeLevelText(level);
+      config::ExperimentConfig probe;
+      probe.mutable_compute()->set_level(level);
+      Status runs = mdgps::CheckComputeLevelOf(probe);
+      if (runs.ok() && !options_.pretend_levels.empty() &&
+          std::find(options_.pretend_levels.begin(), options_.pretend_levels.end(), name) ==
+              options_.pretend_levels.end()) {
+        runs = Status::InvalidArgument("not among this worker's --pretend-levels");
+      }
+      if (runs.ok()) {
+        levels_.push_back(name);
+      } else {
+        lacked_levels_[name] = "compute.level " + name + ": " + runs.message();
+      }
     }
   }
 
@@ -225,6 +246,10 @@ class Worker {
     hello->set_software_version(SoftwareVersion());
     hello->set_slots(options_.slots);
     hello->set_draining(draining_);
+    for (const std::string& level :
+         options_.advertise_levels.empty() ? levels_ : options_.advertise_levels) {
+      hello->add_compute_levels(level);
+    }
     for (auto& [key, job] : jobs_) {
       if (job->cancelled) continue;
       farm::RunningJob* running = hello->add_running();
@@ -345,6 +370,20 @@ class Worker {
       e.mutable_hand_back()->set_job_id(assign.job_id());
       e.mutable_hand_back()->set_attempt(assign.attempt());
       e.mutable_hand_back()->set_reason(draining_ ? "worker draining" : "no free slot");
+      Send(std::move(e));
+      return;
+    }
+    // A job at a level this CPU lacks is refused, not run (its bits would be another level's,
+    // or it would die of an illegal instruction): handed back, so the attempt is not charged.
+    const std::string level = config::ComputeLevelText(assign.config().compute().level());
+    if (const auto lacked = lacked_levels_.find(level); lacked != lacked_levels_.end()) {
+      Log()->warn("job {} attempt {}: refused: {}", assign.job_id(), assign.attempt(),
+                  lacked->second);
+      farm::Envelope e;
+      e.mutable_hand_back()->set_job_id(assign.job_id());
+      e.mutable_hand_back()->set_attempt(assign.attempt());
+      e.mutable_hand_back()->set_reason("refused: " + lacked->second);
+      e.mutable_hand_back()->set_refused_compute_level(level);
       Send(std::move(e));
       return;
     }
@@ -568,6 +607,8 @@ class Worker {
   bool hello_pending_ = false;
   bool draining_ = false;
   std::string hand_back_reason_;
+  std::vector<std::string> levels_;                     // compute levels it runs
+  std::map<std::string, std::string> lacked_levels_;    // the others, with the reason
   int exit_code_ = kExitOk;
   TimeMs last_heard_ms_ = 0;
   TimeMs last_heartbeat_ms_ = 0;
@@ -646,6 +687,9 @@ void AddWorkerCommand(CLI::App& app, int* exit_code) {
                       "Own CURVE secret key file (gpsfarm keys), for a CURVE coordinator");
   command->add_option("--server-key", options.server_key_file,
                       "The coordinator's CURVE public key file (its .pub)");
+  // For tests only (docs/farm-guide.md "Compute levels"), hidden from --help.
+  command->add_option("--pretend-levels", options.pretend_levels)->delimiter(',')->group("");
+  command->add_option("--advertise-levels", options.advertise_levels)->delimiter(',')->group("");
   command->callback([exit_code] {
     MdgpsJobRunner runner;
     *exit_code = RunWorker(options, runner);

@@ -54,6 +54,9 @@ struct JobSpec {
   std::string job_id;  ///< hex job id (the store's jobs.job_hex)
   QueueKey key;
   int max_attempts = 3;  ///< attempt budget, >= 1
+  /// The compute level the job runs at (its configuration's compute.level, e.g. "x86_64_v3"):
+  /// only a worker that lists it in Lease() is granted the job. Empty: any worker.
+  std::string compute_level;
 };
 
 enum class JobPhase { kQueued, kRunning, kDone, kFailed, kCancelled };
@@ -146,8 +149,11 @@ class JobScheduler {
   int Restore(const std::vector<RestoredJob>& jobs);
 
   /// Grants up to `free_slots` queued jobs, in queue order, to `worker`. Each grant charges one
-  /// attempt of the job's budget and gets the next attempt number.
-  std::vector<Grant> Lease(const std::string& worker, int free_slots);
+  /// attempt of the job's budget and gets the next attempt number. With `compute_levels`, only
+  /// jobs whose compute_level is empty or one of them are granted (the others stay queued, in
+  /// order, for workers that can run them).
+  std::vector<Grant> Lease(const std::string& worker, int free_slots,
+                           const std::set<std::string>* compute_levels = nullptr);
   /// Progress from the running attempt: renews its lease to now + lease_ms.
   Decision Heartbeat(const std::string& job_id, int attempt);
   /// Takes away every lease whose deadline is at or before `now`: the job is queued for its next

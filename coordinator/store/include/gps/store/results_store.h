@@ -35,7 +35,7 @@ using TimeMs = std::int64_t;
 
 /// The schema version this build writes and reads. A version-1 file is upgraded in place when
 /// opened (version 2 only adds nullable columns); any other version is refused untouched.
-inline constexpr int kSchemaVersion = 2;
+inline constexpr int kSchemaVersion = 3;
 
 /// Lifecycle of a job (column `jobs.state`).
 enum class JobState { kQueued, kRunning, kDone, kFailed, kCancelled };
@@ -303,8 +303,9 @@ class ResultsStore {
 
   /// Hands `attempt` of a queued job to `worker`. REQUIRES attempt > current attempt (attempt numbers
   /// only grow, the fencing token) and attempts_used < max_attempts. Charges one attempt.
+  /// `compute_level`: the level the attempt runs at (the attempt's compute_level; empty: unknown).
   Status Grant(const std::string& job_id, int attempt, const std::string& worker,
-               TimeMs lease_expiry_ms, TimeMs now_ms);
+               TimeMs lease_expiry_ms, TimeMs now_ms, const std::string& compute_level = "");
 
   /// Stores iteration rows, every batch of the call in ONE transaction (group commit). Each batch is
   /// checked separately: a batch whose attempt is not the job's current running attempt is refused

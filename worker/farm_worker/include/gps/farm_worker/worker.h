@@ -19,6 +19,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "gps/farm_worker/job_runner.h"
 
@@ -42,6 +43,12 @@ struct WorkerOptions {
   std::int64_t stall_ms = 600'000;  ///< a job without progress this long stops renewing its lease
   std::string curve_secret_file;    ///< own CURVE secret key (gpsfarm keys NAME.key); empty: none
   std::string server_key_file;      ///< the coordinator's CURVE public key (its NAME.pub)
+  /// For tests (hidden --pretend-levels): the compute levels this worker treats its CPU as
+  /// running, in place of the CPU's own (only levels the CPU runs count). Empty: the CPU's.
+  std::vector<std::string> pretend_levels;
+  /// For tests (hidden --advertise-levels): the levels its Hello lists whatever it runs, as a
+  /// worker whose coordinator ignored them would be granted; empty: the levels it runs.
+  std::vector<std::string> advertise_levels;
 
   bool IsValid(std::string* why) const;
 };
