@@ -86,8 +86,14 @@ TEST(AllocationTest, CounterSeesEigenAllocations) {
 // Thesis sizes (D = 30, N = 790, K = 39): large enough that an unblocked Eigen triangular solve
 // or rank update would put its packing buffers on the heap. After one Update with these sizes,
 // a warm Update on new data allocates only the EmSummary's objective vector (once, however many
-// EM iterations run), and Inference / LogDensity with a sized workspace allocate nothing.
-TEST(AllocationTest, WarmGmmUpdateAndInferenceDoNotAllocateInTheLoop) {
+// EM iterations run), and Inference / LogDensity with a sized workspace allocate nothing. At
+// every compute level this CPU runs (the levels' kernels block as the baseline's do).
+class GmmAllocationTest : public ::testing::TestWithParam<policy::ComputeLevel> {};
+
+TEST_P(GmmAllocationTest, WarmGmmUpdateAndInferenceDoNotAllocateInTheLoop) {
+  if (const Status runs = policy::CheckComputeLevel(GetParam()); !runs.ok()) {
+    GTEST_SKIP() << runs.message();
+  }
   const int D = 30, N = 790, K = 39;
   RandomStream rng(3, "allocation data");
   const Eigen::MatrixXd blob_means = 4.0 * testing::NormalMatrix(&rng, D, 8);
@@ -104,6 +110,7 @@ TEST(AllocationTest, WarmGmmUpdateAndInferenceDoNotAllocateInTheLoop) {
   sample(&second);
   GmmOptions options;
   options.max_iterations = 30;
+  options.compute_level = GetParam();
   Gmm gmm(options, RandomStream(3, "gmm"));
   gmm.Update(first, K);  // warm-up: sizes every buffer
 
@@ -130,6 +137,11 @@ TEST(AllocationTest, WarmGmmUpdateAndInferenceDoNotAllocateInTheLoop) {
   gmm.LogDensity(second, &ws, all_density);
   EXPECT_EQ(AllocationsDuring([&] { gmm.LogDensity(second, &ws, all_density); }), 0);
 }
+
+INSTANTIATE_TEST_SUITE_P(EveryLevel, GmmAllocationTest,
+                         ::testing::Values(policy::ComputeLevel::kBaseline,
+                                           policy::ComputeLevel::kX86_64_v3,
+                                           policy::ComputeLevel::kX86_64_v4));
 
 // The per-step fits with a GMM prior allocate nothing after their first call.
 TEST(AllocationTest, DynamicsAndPolicyFitsDoNotAllocateAfterWarmUp) {

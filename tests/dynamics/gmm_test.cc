@@ -1,7 +1,9 @@
 #include "gps/dynamics/gmm.h"
 
 #include <cmath>
+#include <iostream>
 #include <limits>
+#include <memory>
 #include <numbers>
 #include <vector>
 
@@ -264,6 +266,45 @@ TEST(GmmTest, SameSeedSameBits) {
   Gmm c(GmmOptions{}, RandomStream(100, "gmm"));
   c.Update(points, 5);
   EXPECT_FALSE((a.means().array() == c.means().array()).all());
+}
+
+// Every compute level this CPU runs: the same bits twice, the baseline's fit up to round-off,
+// and not the baseline's bits (the level reaches the kernels). D = 30 exercises the E-step's
+// pruning (prefix solves) as well as the full solves.
+TEST(GmmTest, EachComputeLevelRepeatsItsBitsAndAgreesWithTheBaseline) {
+  RandomStream rng(23, "levels");
+  const int D = 30, N = 600, K = 6;
+  const Eigen::MatrixXd means = 3.0 * testing::NormalMatrix(&rng, D, K);
+  const Eigen::MatrixXd points = SampleMixture(means, std::vector<int>(K, N / K), 1.0, &rng);
+  auto fit = [&](policy::ComputeLevel level) {
+    GmmOptions options;
+    options.compute_level = level;
+    auto gmm = std::make_unique<Gmm>(options, RandomStream(7, "gmm"));
+    gmm->Update(points, K);
+    return gmm;
+  };
+  const auto baseline = fit(policy::ComputeLevel::kBaseline);
+  for (const policy::ComputeLevel level :
+       {policy::ComputeLevel::kX86_64_v3, policy::ComputeLevel::kX86_64_v4}) {
+    if (const Status runs = policy::CheckComputeLevel(level); !runs.ok()) {
+      std::cout << "[ SKIPPED  ] " << policy::ComputeLevelName(level) << ": " << runs.message()
+                << "\n";
+      continue;
+    }
+    SCOPED_TRACE(policy::ComputeLevelName(level));
+    const auto a = fit(level), b = fit(level);
+    bool same_as_baseline = (a->means().array() == baseline->means().array()).all();
+    EXPECT_TRUE((a->means().array() == b->means().array()).all());
+    for (int k = 0; k < K; ++k) {
+      EXPECT_TRUE((a->covariances()[k].array() == b->covariances()[k].array()).all());
+      same_as_baseline = same_as_baseline &&
+                         (a->covariances()[k].array() == baseline->covariances()[k].array()).all();
+      EXPECT_LT((a->covariances()[k] - baseline->covariances()[k]).norm(),
+                1e-9 * baseline->covariances()[k].norm());
+    }
+    EXPECT_LT((a->means() - baseline->means()).norm(), 1e-9 * baseline->means().norm());
+    EXPECT_FALSE(same_as_baseline);
+  }
 }
 
 // Inference: cluster weights averaged over the query points, then the mixture moments.

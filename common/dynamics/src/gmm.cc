@@ -6,6 +6,7 @@
 #include <numbers>
 #include <stdexcept>
 
+#include "gmm_kernels.h"
 #include "gps/base/check.h"
 
 namespace gps::dynamics {
@@ -20,17 +21,38 @@ constexpr double kEpsilon = std::numeric_limits<double>::epsilon();
 // (the kernels block internally anyway).
 constexpr Eigen::Index kColumnBlock = 256;
 
-// B ← L⁻¹ B for the lower triangle of `lower` (e.g. LLT::matrixLLT()), in column blocks.
-void SolveLowerInPlace(const Eigen::Ref<const Eigen::MatrixXd>& lower,
+// B ← L⁻¹ B for the lower triangle of `lower` (e.g. LLT::matrixLLT()), in column blocks, by the
+// kernels of `level` (gmm_kernels.h; the baseline is this code).
+void SolveLowerInPlace(policy::ComputeLevel level, const Eigen::Ref<const Eigen::MatrixXd>& lower,
                        Eigen::Ref<Eigen::MatrixXd> B) {
+#if defined(GPS_DYNAMICS_X86_LEVELS)
+  if (level == policy::ComputeLevel::kX86_64_v3 || level == policy::ComputeLevel::kX86_64_v4) {
+    (level == policy::ComputeLevel::kX86_64_v3 ? kernels::x86_64_v3::SolveLowerInPlace
+                                               : kernels::x86_64_v4::SolveLowerInPlace)(
+        lower.data(), lower.outerStride(), lower.rows(), B.data(), B.outerStride(), B.cols());
+    return;
+  }
+#endif
+  (void)level;
   for (Eigen::Index c = 0; c < B.cols(); c += kColumnBlock) {
     auto block = B.middleCols(c, std::min(kColumnBlock, B.cols() - c));
     lower.triangularView<Eigen::Lower>().solveInPlace(block);
   }
 }
 
-// Lower triangle of S += alpha·X Xᵀ, in column blocks of X (a reassociation of the sum).
-void RankUpdateLower(const Eigen::Ref<const Eigen::MatrixXd>& X, double alpha, Eigen::MatrixXd* S) {
+// Lower triangle of S += alpha·X Xᵀ, in column blocks of X (a reassociation of the sum), by the
+// kernels of `level`.
+void RankUpdateLower(policy::ComputeLevel level, const Eigen::Ref<const Eigen::MatrixXd>& X,
+                     double alpha, Eigen::MatrixXd* S) {
+#if defined(GPS_DYNAMICS_X86_LEVELS)
+  if (level == policy::ComputeLevel::kX86_64_v3 || level == policy::ComputeLevel::kX86_64_v4) {
+    (level == policy::ComputeLevel::kX86_64_v3 ? kernels::x86_64_v3::RankUpdateLower
+                                               : kernels::x86_64_v4::RankUpdateLower)(
+        X.data(), X.outerStride(), X.rows(), X.cols(), alpha, S->data(), S->outerStride());
+    return;
+  }
+#endif
+  (void)level;
   for (Eigen::Index c = 0; c < X.cols(); c += kColumnBlock) {
     S->selfadjointView<Eigen::Lower>().rankUpdate(
         X.middleCols(c, std::min(kColumnBlock, X.cols() - c)), alpha);
@@ -79,6 +101,10 @@ bool GmmOptions::IsValid(std::string* why) const {
   if (!(covariance_jitter > 0.0)) return fail("covariance_jitter must be > 0 (keeps Σ_k SPD)");
   // f > 0 keeps the M-step defined for a cluster with no responsibility (N_k = 0).
   if (!(reboot_fraction > 0.0)) return fail("reboot_fraction must be > 0");
+  if (const Status level = policy::CheckComputeLevel(compute_level); !level.ok()) {
+    if (why != nullptr) *why = level.message();
+    return false;
+  }
   return true;
 }
 
@@ -134,7 +160,7 @@ void Gmm::ComputeDataMoments(const Eigen::Ref<const Eigen::MatrixXd>& points) {
   centered_.leftCols(N_).noalias() = points.colwise() - prior_mean_;
   // Ψ = a·C + ε·N̄·I with C the (biased) data covariance.
   prior_scatter_.setZero();
-  RankUpdateLower(centered_.leftCols(N_), prior_mass_ / N, &prior_scatter_);
+  RankUpdateLower(options_.compute_level, centered_.leftCols(N_), prior_mass_ / N, &prior_scatter_);
   prior_scatter_.diagonal().array() += options_.covariance_jitter * mean_cluster_size;
   CopyLowerToUpper(prior_scatter_);
   prior_scatter_llt_.compute(prior_scatter_);
@@ -180,7 +206,7 @@ double Gmm::FitCluster(const Eigen::Ref<const Eigen::MatrixXd>& points, int k) {
   }
   Eigen::MatrixXd& sigma = sigma_[k];
   sigma = prior_scatter_;
-  RankUpdateLower(centered_.leftCols(owned), 1.0, &sigma);
+  RankUpdateLower(options_.compute_level, centered_.leftCols(owned), 1.0, &sigma);
   diff_ = mean - prior_mean_;
   sigma.selfadjointView<Eigen::Lower>().rankUpdate(diff_, a);
   sigma /= (Nk + a);
@@ -226,7 +252,7 @@ void Gmm::ComponentLogDensities(const Eigen::Ref<const Eigen::MatrixXd>& points,
   for (int k = 0; k < K_; ++k) {
     // ℓ_nk = −(D/2) log 2π − Σ_i log L_ii − ½ ‖L⁻¹ (y_n − μ_k)‖²   (reference `GMM.estep`)
     centered->leftCols(M).noalias() = points.colwise() - mu_.col(k);
-    SolveLowerInPlace(chol_[k].matrixLLT(), centered->leftCols(M));
+    SolveLowerInPlace(options_.compute_level, chol_[k].matrixLLT(), centered->leftCols(M));
     out->col(k).noalias() = -0.5 * centered->leftCols(M).colwise().squaredNorm().transpose();
     out->col(k).array() -= half_log_det_(k) + log_norm;
   }
@@ -244,7 +270,7 @@ double Gmm::EStep(const Eigen::Ref<const Eigen::MatrixXd>& points, double* log_l
     auto block = centered_.leftCols(D + 1);
     block.leftCols(D) = prior_scatter_chol_;
     block.col(D) = mu_.col(k) - prior_mean_;
-    SolveLowerInPlace(chol_[k].matrixLLT(), block);
+    SolveLowerInPlace(options_.compute_level, chol_[k].matrixLLT(), block);
     penalty -= a * half_log_det_(k) + 0.5 * block.leftCols(D).squaredNorm() +
                0.5 * a * block.col(D).squaredNorm();
   }
@@ -254,7 +280,7 @@ double Gmm::EStep(const Eigen::Ref<const Eigen::MatrixXd>& points, double* log_l
   // triangular solve of their centred columns.
   auto evaluate = [&](int k, int count) {
     for (int i = 0; i < count; ++i) centered_.col(i) = points.col(owned_[i]) - mu_.col(k);
-    SolveLowerInPlace(chol_[k].matrixLLT(), centered_.leftCols(count));
+    SolveLowerInPlace(options_.compute_level, chol_[k].matrixLLT(), centered_.leftCols(count));
     for (int i = 0; i < count; ++i) {
       resp_(owned_[i], k) = offset_(k) - 0.5 * centered_.col(i).squaredNorm();
     }
@@ -263,7 +289,7 @@ double Gmm::EStep(const Eigen::Ref<const Eigen::MatrixXd>& points, double* log_l
   if (j >= D) {
     for (int k = 0; k < K_; ++k) {
       centered_.leftCols(N).noalias() = points.colwise() - mu_.col(k);
-      SolveLowerInPlace(chol_[k].matrixLLT(), centered_.leftCols(N));
+      SolveLowerInPlace(options_.compute_level, chol_[k].matrixLLT(), centered_.leftCols(N));
       resp_.col(k).noalias() = -0.5 * centered_.leftCols(N).colwise().squaredNorm().transpose();
       resp_.col(k).array() += offset_(k);
     }
@@ -278,7 +304,7 @@ double Gmm::EStep(const Eigen::Ref<const Eigen::MatrixXd>& points, double* log_l
     for (int k = 0; k < K_; ++k) {
       auto head = centered_.topLeftCorner(j, N);
       head.noalias() = points.topRows(j).colwise() - mu_.col(k).head(j);
-      SolveLowerInPlace(chol_[k].matrixLLT().topLeftCorner(j, j), head);
+      SolveLowerInPlace(options_.compute_level, chol_[k].matrixLLT().topLeftCorner(j, j), head);
       bound_.col(k).noalias() = -0.5 * head.colwise().squaredNorm().transpose();
       bound_.col(k).array() += offset_(k);
     }

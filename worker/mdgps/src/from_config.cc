@@ -41,7 +41,10 @@ DemonstrationSource ToSource(const config::DemonstrationSource& source,
   return out;
 }
 
-dynamics::GmmPriorOptions ToPrior(const config::GmmPriorConfig& c, int samples_per_condition) {
+policy::ComputeLevel ToComputeLevel(config::ComputeConfig::Level level);
+
+dynamics::GmmPriorOptions ToPrior(const config::GmmPriorConfig& c, int samples_per_condition,
+                                  policy::ComputeLevel level) {
   dynamics::GmmPriorOptions out;
   out.max_trajectories = c.max_trajectories();
   // The dynamics prior buffer has no replace mode; replacing the buffer by the N new samples is
@@ -58,6 +61,7 @@ dynamics::GmmPriorOptions ToPrior(const config::GmmPriorConfig& c, int samples_p
   out.gmm.covariance_jitter = c.em_jitter();
   out.gmm.reboot_fraction = c.em_reboot_mass();
   out.gmm.warm_start = c.warm_start();
+  out.gmm.compute_level = level;
   return out;
 }
 
@@ -123,11 +127,13 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& config) {
   o.noise.renormalize = config.noise().renormalise();
   o.noise.truncate_sigmas = config.noise().truncate_sigmas();
 
-  o.dynamics_prior = ToPrior(config.dynamics().prior(), o.samples_per_condition);
+  o.dynamics_prior = ToPrior(config.dynamics().prior(), o.samples_per_condition,
+                             ToComputeLevel(config.compute().level()));
   o.dynamics_fit.regularization = config.dynamics().regularization();
   o.dynamics_fit.initial_state_var = config.dynamics().initial_state_variance();
   const config::GmmPriorConfig& policy_prior = config.policy_linearization().prior();
-  o.policy_prior = ToPrior(policy_prior, o.samples_per_condition);
+  o.policy_prior =
+      ToPrior(policy_prior, o.samples_per_condition, ToComputeLevel(config.compute().level()));
   o.policy_prior.max_trajectories = policy_prior.max_trajectories();  // the buffer has its own mode
   o.policy_sample_mode = policy_prior.buffer_mode() == config::GmmPriorConfig::REPLACE
                              ? dynamics::PolicySampleMode::kReplace
@@ -195,7 +201,8 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& config) {
   o.policy.freeze_covariance_at = policy.freeze_covariance_at();
   o.policy.std_floor = policy.observation_std_floor();
   o.policy.initial_variance = policy.initial_variance();
-  // Every kernel that exists per level runs at the job's level (gps/policy/compute_level.h).
+  // Every kernel that exists per level runs at the job's level (gps/policy/compute_level.h): the
+  // network's here, the two GMM priors' in ToPrior.
   o.policy.compute_level = ToComputeLevel(config.compute().level());
 
   const config::StructureConfig& structure = config.structure();

@@ -1,0 +1,5 @@
+// The GMM's dense kernels at x86-64-v3 (-march=x86-64-v3) (gmm_kernels.h): Eigen renamed to a namespace
+// of this level's own, so none of its template instantiations can be shared with another level.
+#define Eigen gps_eigen_gmm_x86_64_v3
+#define GPS_GMM_LEVEL x86_64_v3
+#include "gmm_kernels_impl.h"
