@@ -291,14 +291,13 @@ TEST_F(Farm, AJobGoesOnlyToAWorkerWhoseCpuRunsItsComputeLevel) {
   std::ofstream(sweep) << gps::testing::TinySweepText(
       {.name = "levels", .seeds = 2, .iterations = 2, .only_control = true});
   int status = -1;
-  const std::string submitted =
-      Client({"submit", sweep.string(), "--coordinator", endpoint, "--name", "levels-v3", "--set",
-              "compute.level=x86_64_v3"},
-             &status, "submit");
+  const std::string submitted = Client({"submit", sweep.string(), "--coordinator", endpoint,
+                                        "--name", "levels-v3", "--set", "compute.level=x86_64_v3"},
+                                       &status, "submit");
   ASSERT_EQ(status, 0) << submitted;
-  auto liar = StartWorker(endpoint, "liar", 1,
-                          {"--pretend-levels", "baseline", "--advertise-levels",
-                           "baseline,x86_64_v3"});
+  auto liar =
+      StartWorker(endpoint, "liar", 1,
+                  {"--pretend-levels", "baseline", "--advertise-levels", "baseline,x86_64_v3"});
   auto old = StartWorker(endpoint, "old", 1, {"--pretend-levels", "baseline"});
   ASSERT_TRUE(WaitFor(
       [&] {
@@ -316,8 +315,9 @@ TEST_F(Farm, AJobGoesOnlyToAWorkerWhoseCpuRunsItsComputeLevel) {
   EXPECT_TRUE(Contains(reason, "x86_64_v3") && Contains(reason, "--pretend-levels")) << reason;
   EXPECT_TRUE(Contains(liar->Log(), "refused")) << liar->Log();
   EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts WHERE worker = 'old'"), 0);
-  EXPECT_EQ(Query(db, "SELECT DISTINCT outcome || ' ' || compute_level FROM attempts WHERE "
-                      "worker = 'avx2'"),
+  EXPECT_EQ(Query(db,
+                  "SELECT DISTINCT outcome || ' ' || compute_level FROM attempts WHERE "
+                  "worker = 'avx2'"),
             std::vector<std::string>{"completed x86_64_v3"});
   EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM attempts WHERE worker = 'avx2'"), 2);
   EXPECT_EQ(QueryInt(db, "SELECT sum(attempts_used) FROM jobs"), 2);  // the refusal cost none

@@ -52,8 +52,11 @@ class LevelDeterminism : public ::testing::TestWithParam<config::ComputeConfig::
     fs::create_directories(dir_);
     sweep_ = dir_ / "tiny.yaml";
     // Two iterations of the farm tests' tiny job, its S-step shortened.
-    std::ofstream(sweep_) << testing::TinySweepText({.name = "levels", .seeds = 1, .iterations = 2,
-                                                     .policy_iterations = 30, .held_out = 1,
+    std::ofstream(sweep_) << testing::TinySweepText({.name = "levels",
+                                                     .seeds = 1,
+                                                     .iterations = 2,
+                                                     .policy_iterations = 30,
+                                                     .held_out = 1,
                                                      .only_control = true});
   }
   void TearDown() override {
@@ -114,7 +117,9 @@ TEST_P(LevelDeterminism, TwoRunsAndTheWorkerPathGiveTheSameBits) {
 
 INSTANTIATE_TEST_SUITE_P(EveryLevel, LevelDeterminism,
                          ::testing::ValuesIn(config::AllComputeLevels()),
-                         [](const auto& param_info) { return config::ComputeLevelText(param_info.param); });
+                         [](const auto& param_info) {
+                           return config::ComputeLevelText(param_info.param);
+                         });
 
 }  // namespace
 }  // namespace gps

@@ -337,7 +337,8 @@ std::string ComputeLevelText(ComputeConfig::Level level) {
 std::vector<ComputeConfig::Level> AllComputeLevels() {
   std::vector<ComputeConfig::Level> levels;
   for (int i = 0; i < ComputeConfig::Level_descriptor()->value_count(); ++i) {
-    levels.push_back(static_cast<ComputeConfig::Level>(ComputeConfig::Level_descriptor()->value(i)->number()));
+    levels.push_back(
+        static_cast<ComputeConfig::Level>(ComputeConfig::Level_descriptor()->value(i)->number()));
   }
   return levels;
 }

@@ -14,12 +14,12 @@
 //                      ld_lower), B n × cols (leading dimension ld_b), in blocks of 256 columns
 //   RankUpdateLower    lower triangle of S += alpha·X Xᵀ, X rows × cols (leading dimension ld_x),
 //                      S rows × rows (leading dimension ld_s), in blocks of 256 columns of X
-#define GPS_GMM_DECLARE_LEVEL_KERNELS(level)                                                    \
-  namespace gps::dynamics::kernels::level {                                                     \
-  void SolveLowerInPlace(const double* lower, long ld_lower, long n, double* b, long ld_b,      \
-                         long cols);                                                            \
+#define GPS_GMM_DECLARE_LEVEL_KERNELS(level)                                                      \
+  namespace gps::dynamics::kernels::level {                                                       \
+  void SolveLowerInPlace(const double* lower, long ld_lower, long n, double* b, long ld_b,        \
+                         long cols);                                                              \
   void RankUpdateLower(const double* x, long ld_x, long rows, long cols, double alpha, double* s, \
-                       long ld_s);                                                              \
+                       long ld_s);                                                                \
   }
 
 #if defined(GPS_DYNAMICS_X86_LEVELS)

@@ -64,9 +64,10 @@ void Coordinator::OnHello(const std::string& routing_id, const farm::Hello& hell
   for (const std::string& level : hello.compute_levels()) texts.push_back(&level);
   for (const std::string* text : texts) {
     if (text->size() > kMaxPeerText || !FindTextFault(*text).ok()) {
-      Refuse(routing_id, farm::Error::MALFORMED,
-             "hello: worker name, host, software version and compute levels must be printable UTF-8 of at most " +
-                 std::to_string(kMaxPeerText) + " bytes, got '" + Excerpt(*text) + "'");
+      Refuse(
+          routing_id, farm::Error::MALFORMED,
+          "hello: worker name, host, software version and compute levels must be printable UTF-8 of at most " +
+              std::to_string(kMaxPeerText) + " bytes, got '" + Excerpt(*text) + "'");
       return;
     }
   }

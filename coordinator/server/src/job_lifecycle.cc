@@ -33,9 +33,9 @@ Status Coordinator::ConfigOfJob(const std::string& job_id, config::ExperimentCon
 }
 
 scheduler::JobSpec Coordinator::SpecOf(const std::string& job_id,
-                                      const store::QueuePosition& position, int max_attempts) {
-  scheduler::JobSpec spec{job_id, {position.sweep_seq, position.experiment_seq, position.seed},
-                          max_attempts};
+                                       const store::QueuePosition& position, int max_attempts) {
+  scheduler::JobSpec spec{
+      job_id, {position.sweep_seq, position.experiment_seq, position.seed}, max_attempts};
   // A configuration that does not load keeps no level: granted anywhere, it fails there as
   // "no runnable configuration" (Grant), as before levels existed.
   config::ExperimentConfig config;
@@ -283,10 +283,10 @@ bool Coordinator::Grant(Peer& peer) {
   for (const scheduler::Grant& grant : scheduler_.Lease(peer.name, free, &peer.compute_levels)) {
     // After one refusal the rest of this batch goes back unasked: the next tick tries again,
     // instead of every tick spending an attempt number per queued job against a full disk.
-    const Status s = refused ? Status::Error(Status::Code::kIoError, "an earlier grant was refused")
-                             : store_->Grant(grant.job_id, grant.attempt, grant.worker,
-                                             grant.lease_deadline_ms, now,
-                                             scheduler_.Find(grant.job_id)->spec.compute_level);
+    const Status s =
+        refused ? Status::Error(Status::Code::kIoError, "an earlier grant was refused")
+                : store_->Grant(grant.job_id, grant.attempt, grant.worker, grant.lease_deadline_ms,
+                                now, scheduler_.Find(grant.job_id)->spec.compute_level);
     if (!s.ok()) {
       if (!refused) {
         Log()->error("granting job {} attempt {}: {}", grant.job_id, grant.attempt, s.ToString());

@@ -927,10 +927,10 @@ Status ResultsStore::Open(const std::string& path, const StoreOptions& options,
                                  .c_str());
       if (!up.ok()) {
         impl->Exec("ROLLBACK");
-        return Status::Error(
-            Code::kSchemaMismatch,
-            path + ": upgrading store schema " + text + " to " + std::to_string(kSchemaVersion) +
-                " failed (file unchanged): " + up.message());
+        return Status::Error(Code::kSchemaMismatch,
+                             path + ": upgrading store schema " + text + " to " +
+                                 std::to_string(kSchemaVersion) +
+                                 " failed (file unchanged): " + up.message());
       }
     } else if (text != std::to_string(kSchemaVersion)) {
       return Status::Error(Code::kSchemaMismatch,

@@ -607,8 +607,8 @@ class Worker {
   bool hello_pending_ = false;
   bool draining_ = false;
   std::string hand_back_reason_;
-  std::vector<std::string> levels_;                     // compute levels it runs
-  std::map<std::string, std::string> lacked_levels_;    // the others, with the reason
+  std::vector<std::string> levels_;                   // compute levels it runs
+  std::map<std::string, std::string> lacked_levels_;  // the others, with the reason
   int exit_code_ = kExitOk;
   TimeMs last_heard_ms_ = 0;
   TimeMs last_heartbeat_ms_ = 0;
