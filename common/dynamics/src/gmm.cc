@@ -23,17 +23,25 @@ constexpr Eigen::Index kColumnBlock = 256;
 
 // B ← L⁻¹ B for the lower triangle of `lower` (e.g. LLT::matrixLLT()), in column blocks, by the
 // kernels of `level` (gmm_kernels.h; the baseline is this code).
+// Above the baseline, with `inverse` = the factor's L⁻¹ (whose leading block inverts the leading
+// block of `lower`), as the product B ← L⁻¹ B.
 void SolveLowerInPlace(policy::ComputeLevel level, const Eigen::Ref<const Eigen::MatrixXd>& lower,
-                       Eigen::Ref<Eigen::MatrixXd> B) {
+                       const Eigen::MatrixXd& inverse, Eigen::Ref<Eigen::MatrixXd> B) {
 #if defined(GPS_DYNAMICS_X86_LEVELS)
   if (level == policy::ComputeLevel::kX86_64_v3 || level == policy::ComputeLevel::kX86_64_v4) {
-    (level == policy::ComputeLevel::kX86_64_v3 ? kernels::x86_64_v3::SolveLowerInPlace
-                                               : kernels::x86_64_v4::SolveLowerInPlace)(
-        lower.data(), lower.outerStride(), lower.rows(), B.data(), B.outerStride(), B.cols());
+    const bool v3 = level == policy::ComputeLevel::kX86_64_v3;
+    if (lower.rows() <= kernels::kMaxProductDim && inverse.rows() >= lower.rows()) {
+      (v3 ? kernels::x86_64_v3::MultiplyLowerInPlace : kernels::x86_64_v4::MultiplyLowerInPlace)(
+          inverse.data(), inverse.outerStride(), lower.rows(), B.data(), B.outerStride(), B.cols());
+    } else {
+      (v3 ? kernels::x86_64_v3::SolveLowerInPlace : kernels::x86_64_v4::SolveLowerInPlace)(
+          lower.data(), lower.outerStride(), lower.rows(), B.data(), B.outerStride(), B.cols());
+    }
     return;
   }
 #endif
   (void)level;
+  (void)inverse;
   for (Eigen::Index c = 0; c < B.cols(); c += kColumnBlock) {
     auto block = B.middleCols(c, std::min(kColumnBlock, B.cols() - c));
     lower.triangularView<Eigen::Lower>().solveInPlace(block);
@@ -126,6 +134,10 @@ void Gmm::Resize(int D, int N, int K) {
     mu_.resize(D, K);
     sigma_.assign(K, Eigen::MatrixXd::Zero(D, D));
     chol_.assign(K, Eigen::LLT<Eigen::MatrixXd>(D));
+    // Only the levels above the baseline use L_k⁻¹ (SolveLowerInPlace).
+    chol_inverse_.assign(K, options_.compute_level == policy::ComputeLevel::kBaseline
+                                ? Eigen::MatrixXd()
+                                : Eigen::MatrixXd::Zero(D, D));
     half_log_det_.resize(K);
     prior_mean_.resize(D);
     prior_scatter_.resize(D, D);
@@ -226,6 +238,21 @@ void Gmm::InitialiseByRandomAssignment(const Eigen::Ref<const Eigen::MatrixXd>& 
   log_pi_.setConstant(-std::log(static_cast<double>(K_)));
 }
 
+void Gmm::InvertFactor(int k) {
+#if defined(GPS_DYNAMICS_X86_LEVELS)
+  const policy::ComputeLevel level = options_.compute_level;
+  if ((level == policy::ComputeLevel::kX86_64_v3 || level == policy::ComputeLevel::kX86_64_v4) &&
+      D_ <= kernels::kMaxProductDim) {
+    Eigen::MatrixXd& inverse = chol_inverse_[k];
+    (level == policy::ComputeLevel::kX86_64_v3 ? kernels::x86_64_v3::InvertLower
+                                               : kernels::x86_64_v4::InvertLower)(
+        chol_[k].matrixLLT().data(), chol_[k].matrixLLT().outerStride(), D_, inverse.data(),
+        inverse.outerStride());
+  }
+#endif
+  (void)k;
+}
+
 int Gmm::FactoriseCovariances() {
   int repairs = 0;
   for (int k = 0; k < K_; ++k) {
@@ -241,6 +268,7 @@ int Gmm::FactoriseCovariances() {
       ++repairs;
     }
     half_log_det_(k) = chol_[k].matrixLLT().diagonal().array().log().sum();
+    InvertFactor(k);
   }
   return repairs;
 }
@@ -252,7 +280,8 @@ void Gmm::ComponentLogDensities(const Eigen::Ref<const Eigen::MatrixXd>& points,
   for (int k = 0; k < K_; ++k) {
     // ℓ_nk = −(D/2) log 2π − Σ_i log L_ii − ½ ‖L⁻¹ (y_n − μ_k)‖²   (reference `GMM.estep`)
     centered->leftCols(M).noalias() = points.colwise() - mu_.col(k);
-    SolveLowerInPlace(options_.compute_level, chol_[k].matrixLLT(), centered->leftCols(M));
+    SolveLowerInPlace(options_.compute_level, chol_[k].matrixLLT(), chol_inverse_[k],
+                      centered->leftCols(M));
     out->col(k).noalias() = -0.5 * centered->leftCols(M).colwise().squaredNorm().transpose();
     out->col(k).array() -= half_log_det_(k) + log_norm;
   }
@@ -270,7 +299,7 @@ double Gmm::EStep(const Eigen::Ref<const Eigen::MatrixXd>& points, double* log_l
     auto block = centered_.leftCols(D + 1);
     block.leftCols(D) = prior_scatter_chol_;
     block.col(D) = mu_.col(k) - prior_mean_;
-    SolveLowerInPlace(options_.compute_level, chol_[k].matrixLLT(), block);
+    SolveLowerInPlace(options_.compute_level, chol_[k].matrixLLT(), chol_inverse_[k], block);
     penalty -= a * half_log_det_(k) + 0.5 * block.leftCols(D).squaredNorm() +
                0.5 * a * block.col(D).squaredNorm();
   }
@@ -280,7 +309,8 @@ double Gmm::EStep(const Eigen::Ref<const Eigen::MatrixXd>& points, double* log_l
   // triangular solve of their centred columns.
   auto evaluate = [&](int k, int count) {
     for (int i = 0; i < count; ++i) centered_.col(i) = points.col(owned_[i]) - mu_.col(k);
-    SolveLowerInPlace(options_.compute_level, chol_[k].matrixLLT(), centered_.leftCols(count));
+    SolveLowerInPlace(options_.compute_level, chol_[k].matrixLLT(), chol_inverse_[k],
+                      centered_.leftCols(count));
     for (int i = 0; i < count; ++i) {
       resp_(owned_[i], k) = offset_(k) - 0.5 * centered_.col(i).squaredNorm();
     }
@@ -289,7 +319,8 @@ double Gmm::EStep(const Eigen::Ref<const Eigen::MatrixXd>& points, double* log_l
   if (j >= D) {
     for (int k = 0; k < K_; ++k) {
       centered_.leftCols(N).noalias() = points.colwise() - mu_.col(k);
-      SolveLowerInPlace(options_.compute_level, chol_[k].matrixLLT(), centered_.leftCols(N));
+      SolveLowerInPlace(options_.compute_level, chol_[k].matrixLLT(), chol_inverse_[k],
+                        centered_.leftCols(N));
       resp_.col(k).noalias() = -0.5 * centered_.leftCols(N).colwise().squaredNorm().transpose();
       resp_.col(k).array() += offset_(k);
     }
@@ -304,7 +335,8 @@ double Gmm::EStep(const Eigen::Ref<const Eigen::MatrixXd>& points, double* log_l
     for (int k = 0; k < K_; ++k) {
       auto head = centered_.topLeftCorner(j, N);
       head.noalias() = points.topRows(j).colwise() - mu_.col(k).head(j);
-      SolveLowerInPlace(options_.compute_level, chol_[k].matrixLLT().topLeftCorner(j, j), head);
+      SolveLowerInPlace(options_.compute_level, chol_[k].matrixLLT().topLeftCorner(j, j),
+                        chol_inverse_[k], head);
       bound_.col(k).noalias() = -0.5 * head.colwise().squaredNorm().transpose();
       bound_.col(k).array() += offset_(k);
     }
@@ -420,6 +452,7 @@ void Gmm::SetParameters(const Eigen::Ref<const Eigen::VectorXd>& log_weights,
                                   " is not positive definite");
     }
     half_log_det_(k) = chol_[k].matrixLLT().diagonal().array().log().sum();
+    InvertFactor(k);
   }
   // The thresholds Update() would use for this N and K (ComputeDataMoments).
   const double N = static_cast<double>(num_points);

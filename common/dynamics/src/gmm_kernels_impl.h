@@ -26,6 +26,10 @@ using StridedMap = Eigen::Map<Eigen::MatrixXd, 0, Eigen::OuterStride<>>;
 // Columns per call into Eigen: its packed panels stay on the stack for n ≤ 60 (as gmm.cc's own
 // kColumnBlock), so the EM loop never allocates.
 constexpr long kColumnBlock = 256;
+// MultiplyLowerInPlace's product block: at most kMaxProductDim × 64 on the stack.
+constexpr long kProductBlock = 64;
+using SmallMatrix =
+    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxProductDim, kProductBlock>;
 
 void Prepare() {
   // Fixed blocking on every CPU (only this level's renamed Eigen sees it). Thread-safe, once.
@@ -45,6 +49,30 @@ void SolveLowerInPlace(const double* lower, long ld_lower, long n, double* b, lo
   for (long c = 0; c < cols; c += kColumnBlock) {
     StridedMap block(b + c * ld_b, n, std::min(kColumnBlock, cols - c), Eigen::OuterStride<>(ld_b));
     L.triangularView<Eigen::Lower>().solveInPlace(block);
+  }
+}
+
+void InvertLower(const double* lower, long ld_lower, long n, double* out, long ld_out) {
+  Prepare();
+  const StridedConstMap L(lower, n, n, Eigen::OuterStride<>(ld_lower));
+  StridedMap inverse(out, n, n, Eigen::OuterStride<>(ld_out));
+  inverse.setIdentity();
+  L.triangularView<Eigen::Lower>().solveInPlace(inverse);
+}
+
+// Forward substitution is a chain of dependent scalar steps (Eigen's triangular solve spends most
+// of its time there at the GMM's sizes); with L⁻¹ computed once per factorisation, B ← L⁻¹ B is a
+// triangular matrix product, which runs at the vector units' rate.
+void MultiplyLowerInPlace(const double* lower, long ld_lower, long n, double* b, long ld_b,
+                          long cols) {
+  Prepare();
+  const StridedConstMap T(lower, n, n, Eigen::OuterStride<>(ld_lower));
+  SmallMatrix product(n, kProductBlock);
+  for (long c = 0; c < cols; c += kProductBlock) {
+    const long width = std::min(kProductBlock, cols - c);
+    StridedMap block(b + c * ld_b, n, width, Eigen::OuterStride<>(ld_b));
+    product.leftCols(width).noalias() = T.triangularView<Eigen::Lower>() * block;
+    block = product.leftCols(width);
   }
 }
 

@@ -166,6 +166,8 @@ class Gmm {
   void Resize(int D, int N, int K);
   void ComputeDataMoments(const Eigen::Ref<const Eigen::MatrixXd>& points);
   void InitialiseByRandomAssignment(const Eigen::Ref<const Eigen::MatrixXd>& points);
+  // L_k⁻¹ into chol_inverse_[k] at the levels above the baseline (gmm.cc SolveLowerInPlace).
+  void InvertFactor(int k);
   // Factorises every Σ_k into chol_[k] (repairing with jitter if needed), returns repairs.
   int FactoriseCovariances();
   // E-step at the current parameters: fills resp_ with the responsibilities (negligible ones
@@ -189,6 +191,7 @@ class Gmm {
   Eigen::MatrixXd mu_;                             // D × K
   std::vector<Eigen::MatrixXd> sigma_;             // K × (D × D)
   std::vector<Eigen::LLT<Eigen::MatrixXd>> chol_;  // factors of sigma_ (kept for Inference)
+  std::vector<Eigen::MatrixXd> chol_inverse_;      // L_k⁻¹, above the baseline level only
   Eigen::VectorXd half_log_det_;                   // K, Σ_i log L_ii
 
   // Penalty of the current Update: pseudo-points a, centre m₀, Ψ and its Cholesky factor.
