@@ -23,7 +23,7 @@ constexpr TimeMs kLease = 10'000;
 
 JobSpec Spec(const std::string& id, std::int64_t sweep, std::int64_t experiment, std::int64_t seed,
              int max_attempts = 3) {
-  return JobSpec{id, QueueKey{sweep, experiment, seed}, max_attempts};
+  return JobSpec{id, QueueKey{sweep, experiment, seed}, max_attempts, ""};
 }
 
 class JobSchedulerTest : public ::testing::Test {

@@ -40,7 +40,8 @@ std::vector<scheduler::RestoredJob> ToRestored(const std::vector<store::ActiveJo
   for (const store::ActiveJob& j : active) {
     out.push_back({{j.job_id,
                     {j.position.sweep_seq, j.position.experiment_seq, j.position.seed},
-                    j.max_attempts},
+                    j.max_attempts,
+                    ""},
                    j.state == store::JobState::kRunning ? JobPhase::kRunning : JobPhase::kQueued,
                    j.current_attempt,
                    j.attempts_used,
@@ -64,7 +65,8 @@ class Farm {
     for (const store::AddedJob& j : added.added) {
       scheduler_.Enqueue({j.job_id,
                           {j.position.sweep_seq, j.position.experiment_seq, j.position.seed},
-                          j.max_attempts});
+                          j.max_attempts,
+                          ""});
     }
   }
   std::vector<scheduler::Grant> Lease(const std::string& worker, int slots) {

@@ -35,7 +35,7 @@ Status Coordinator::ConfigOfJob(const std::string& job_id, config::ExperimentCon
 scheduler::JobSpec Coordinator::SpecOf(const std::string& job_id,
                                        const store::QueuePosition& position, int max_attempts) {
   scheduler::JobSpec spec{
-      job_id, {position.sweep_seq, position.experiment_seq, position.seed}, max_attempts};
+      job_id, {position.sweep_seq, position.experiment_seq, position.seed}, max_attempts, ""};
   // A configuration that does not load keeps no level: granted anywhere, it fails there as
   // "no runnable configuration" (Grant), as before levels existed.
   config::ExperimentConfig config;
