@@ -6,6 +6,7 @@
 #include <numbers>
 #include <stdexcept>
 
+#include "gmm_kernels.h"
 #include "gps/base/check.h"
 
 namespace gps::dynamics {
@@ -20,17 +21,46 @@ constexpr double kEpsilon = std::numeric_limits<double>::epsilon();
 // (the kernels block internally anyway).
 constexpr Eigen::Index kColumnBlock = 256;
 
-// B ← L⁻¹ B for the lower triangle of `lower` (e.g. LLT::matrixLLT()), in column blocks.
-void SolveLowerInPlace(const Eigen::Ref<const Eigen::MatrixXd>& lower,
-                       Eigen::Ref<Eigen::MatrixXd> B) {
+// B ← L⁻¹ B for the lower triangle of `lower` (e.g. LLT::matrixLLT()), in column blocks, by the
+// kernels of `level` (gmm_kernels.h; the baseline is this code).
+// Above the baseline, with `inverse` = the factor's L⁻¹ (whose leading block inverts the leading
+// block of `lower`), as the product B ← L⁻¹ B.
+void SolveLowerInPlace(policy::ComputeLevel level, const Eigen::Ref<const Eigen::MatrixXd>& lower,
+                       const Eigen::MatrixXd& inverse, Eigen::Ref<Eigen::MatrixXd> B) {
+#if defined(GPS_DYNAMICS_X86_LEVELS)
+  if (level == policy::ComputeLevel::kX86_64_v3 || level == policy::ComputeLevel::kX86_64_v4) {
+    const bool v3 = level == policy::ComputeLevel::kX86_64_v3;
+    if (lower.rows() <= kernels::kMaxProductDim && inverse.rows() >= lower.rows()) {
+      (v3 ? kernels::x86_64_v3::MultiplyLowerInPlace : kernels::x86_64_v4::MultiplyLowerInPlace)(
+          inverse.data(), inverse.outerStride(), lower.rows(), B.data(), B.outerStride(), B.cols());
+    } else {
+      (v3 ? kernels::x86_64_v3::SolveLowerInPlace : kernels::x86_64_v4::SolveLowerInPlace)(
+          lower.data(), lower.outerStride(), lower.rows(), B.data(), B.outerStride(), B.cols());
+    }
+    return;
+  }
+#endif
+  (void)level;
+  (void)inverse;
   for (Eigen::Index c = 0; c < B.cols(); c += kColumnBlock) {
     auto block = B.middleCols(c, std::min(kColumnBlock, B.cols() - c));
     lower.triangularView<Eigen::Lower>().solveInPlace(block);
   }
 }
 
-// Lower triangle of S += alpha·X Xᵀ, in column blocks of X (a reassociation of the sum).
-void RankUpdateLower(const Eigen::Ref<const Eigen::MatrixXd>& X, double alpha, Eigen::MatrixXd* S) {
+// Lower triangle of S += alpha·X Xᵀ, in column blocks of X (a reassociation of the sum), by the
+// kernels of `level`.
+void RankUpdateLower(policy::ComputeLevel level, const Eigen::Ref<const Eigen::MatrixXd>& X,
+                     double alpha, Eigen::MatrixXd* S) {
+#if defined(GPS_DYNAMICS_X86_LEVELS)
+  if (level == policy::ComputeLevel::kX86_64_v3 || level == policy::ComputeLevel::kX86_64_v4) {
+    (level == policy::ComputeLevel::kX86_64_v3 ? kernels::x86_64_v3::RankUpdateLower
+                                               : kernels::x86_64_v4::RankUpdateLower)(
+        X.data(), X.outerStride(), X.rows(), X.cols(), alpha, S->data(), S->outerStride());
+    return;
+  }
+#endif
+  (void)level;
   for (Eigen::Index c = 0; c < X.cols(); c += kColumnBlock) {
     S->selfadjointView<Eigen::Lower>().rankUpdate(
         X.middleCols(c, std::min(kColumnBlock, X.cols() - c)), alpha);
@@ -79,6 +109,10 @@ bool GmmOptions::IsValid(std::string* why) const {
   if (!(covariance_jitter > 0.0)) return fail("covariance_jitter must be > 0 (keeps Σ_k SPD)");
   // f > 0 keeps the M-step defined for a cluster with no responsibility (N_k = 0).
   if (!(reboot_fraction > 0.0)) return fail("reboot_fraction must be > 0");
+  if (const Status level = policy::CheckComputeLevel(compute_level); !level.ok()) {
+    if (why != nullptr) *why = level.message();
+    return false;
+  }
   return true;
 }
 
@@ -100,6 +134,10 @@ void Gmm::Resize(int D, int N, int K) {
     mu_.resize(D, K);
     sigma_.assign(K, Eigen::MatrixXd::Zero(D, D));
     chol_.assign(K, Eigen::LLT<Eigen::MatrixXd>(D));
+    // Only the levels above the baseline use L_k⁻¹ (SolveLowerInPlace).
+    chol_inverse_.assign(K, options_.compute_level == policy::ComputeLevel::kBaseline
+                                ? Eigen::MatrixXd()
+                                : Eigen::MatrixXd::Zero(D, D));
     half_log_det_.resize(K);
     prior_mean_.resize(D);
     prior_scatter_.resize(D, D);
@@ -134,7 +172,7 @@ void Gmm::ComputeDataMoments(const Eigen::Ref<const Eigen::MatrixXd>& points) {
   centered_.leftCols(N_).noalias() = points.colwise() - prior_mean_;
   // Ψ = a·C + ε·N̄·I with C the (biased) data covariance.
   prior_scatter_.setZero();
-  RankUpdateLower(centered_.leftCols(N_), prior_mass_ / N, &prior_scatter_);
+  RankUpdateLower(options_.compute_level, centered_.leftCols(N_), prior_mass_ / N, &prior_scatter_);
   prior_scatter_.diagonal().array() += options_.covariance_jitter * mean_cluster_size;
   CopyLowerToUpper(prior_scatter_);
   prior_scatter_llt_.compute(prior_scatter_);
@@ -180,7 +218,7 @@ double Gmm::FitCluster(const Eigen::Ref<const Eigen::MatrixXd>& points, int k) {
   }
   Eigen::MatrixXd& sigma = sigma_[k];
   sigma = prior_scatter_;
-  RankUpdateLower(centered_.leftCols(owned), 1.0, &sigma);
+  RankUpdateLower(options_.compute_level, centered_.leftCols(owned), 1.0, &sigma);
   diff_ = mean - prior_mean_;
   sigma.selfadjointView<Eigen::Lower>().rankUpdate(diff_, a);
   sigma /= (Nk + a);
@@ -200,6 +238,21 @@ void Gmm::InitialiseByRandomAssignment(const Eigen::Ref<const Eigen::MatrixXd>& 
   log_pi_.setConstant(-std::log(static_cast<double>(K_)));
 }
 
+void Gmm::InvertFactor(int k) {
+#if defined(GPS_DYNAMICS_X86_LEVELS)
+  const policy::ComputeLevel level = options_.compute_level;
+  if ((level == policy::ComputeLevel::kX86_64_v3 || level == policy::ComputeLevel::kX86_64_v4) &&
+      D_ <= kernels::kMaxProductDim) {
+    Eigen::MatrixXd& inverse = chol_inverse_[k];
+    (level == policy::ComputeLevel::kX86_64_v3 ? kernels::x86_64_v3::InvertLower
+                                               : kernels::x86_64_v4::InvertLower)(
+        chol_[k].matrixLLT().data(), chol_[k].matrixLLT().outerStride(), D_, inverse.data(),
+        inverse.outerStride());
+  }
+#endif
+  (void)k;
+}
+
 int Gmm::FactoriseCovariances() {
   int repairs = 0;
   for (int k = 0; k < K_; ++k) {
@@ -215,6 +268,7 @@ int Gmm::FactoriseCovariances() {
       ++repairs;
     }
     half_log_det_(k) = chol_[k].matrixLLT().diagonal().array().log().sum();
+    InvertFactor(k);
   }
   return repairs;
 }
@@ -226,7 +280,8 @@ void Gmm::ComponentLogDensities(const Eigen::Ref<const Eigen::MatrixXd>& points,
   for (int k = 0; k < K_; ++k) {
     // ℓ_nk = −(D/2) log 2π − Σ_i log L_ii − ½ ‖L⁻¹ (y_n − μ_k)‖²   (reference `GMM.estep`)
     centered->leftCols(M).noalias() = points.colwise() - mu_.col(k);
-    SolveLowerInPlace(chol_[k].matrixLLT(), centered->leftCols(M));
+    SolveLowerInPlace(options_.compute_level, chol_[k].matrixLLT(), chol_inverse_[k],
+                      centered->leftCols(M));
     out->col(k).noalias() = -0.5 * centered->leftCols(M).colwise().squaredNorm().transpose();
     out->col(k).array() -= half_log_det_(k) + log_norm;
   }
@@ -244,7 +299,7 @@ double Gmm::EStep(const Eigen::Ref<const Eigen::MatrixXd>& points, double* log_l
     auto block = centered_.leftCols(D + 1);
     block.leftCols(D) = prior_scatter_chol_;
     block.col(D) = mu_.col(k) - prior_mean_;
-    SolveLowerInPlace(chol_[k].matrixLLT(), block);
+    SolveLowerInPlace(options_.compute_level, chol_[k].matrixLLT(), chol_inverse_[k], block);
     penalty -= a * half_log_det_(k) + 0.5 * block.leftCols(D).squaredNorm() +
                0.5 * a * block.col(D).squaredNorm();
   }
@@ -254,7 +309,8 @@ double Gmm::EStep(const Eigen::Ref<const Eigen::MatrixXd>& points, double* log_l
   // triangular solve of their centred columns.
   auto evaluate = [&](int k, int count) {
     for (int i = 0; i < count; ++i) centered_.col(i) = points.col(owned_[i]) - mu_.col(k);
-    SolveLowerInPlace(chol_[k].matrixLLT(), centered_.leftCols(count));
+    SolveLowerInPlace(options_.compute_level, chol_[k].matrixLLT(), chol_inverse_[k],
+                      centered_.leftCols(count));
     for (int i = 0; i < count; ++i) {
       resp_(owned_[i], k) = offset_(k) - 0.5 * centered_.col(i).squaredNorm();
     }
@@ -263,7 +319,8 @@ double Gmm::EStep(const Eigen::Ref<const Eigen::MatrixXd>& points, double* log_l
   if (j >= D) {
     for (int k = 0; k < K_; ++k) {
       centered_.leftCols(N).noalias() = points.colwise() - mu_.col(k);
-      SolveLowerInPlace(chol_[k].matrixLLT(), centered_.leftCols(N));
+      SolveLowerInPlace(options_.compute_level, chol_[k].matrixLLT(), chol_inverse_[k],
+                        centered_.leftCols(N));
       resp_.col(k).noalias() = -0.5 * centered_.leftCols(N).colwise().squaredNorm().transpose();
       resp_.col(k).array() += offset_(k);
     }
@@ -278,7 +335,8 @@ double Gmm::EStep(const Eigen::Ref<const Eigen::MatrixXd>& points, double* log_l
     for (int k = 0; k < K_; ++k) {
       auto head = centered_.topLeftCorner(j, N);
       head.noalias() = points.topRows(j).colwise() - mu_.col(k).head(j);
-      SolveLowerInPlace(chol_[k].matrixLLT().topLeftCorner(j, j), head);
+      SolveLowerInPlace(options_.compute_level, chol_[k].matrixLLT().topLeftCorner(j, j),
+                        chol_inverse_[k], head);
       bound_.col(k).noalias() = -0.5 * head.colwise().squaredNorm().transpose();
       bound_.col(k).array() += offset_(k);
     }
@@ -394,6 +452,7 @@ void Gmm::SetParameters(const Eigen::Ref<const Eigen::VectorXd>& log_weights,
                                   " is not positive definite");
     }
     half_log_det_(k) = chol_[k].matrixLLT().diagonal().array().log().sum();
+    InvertFactor(k);
   }
   // The thresholds Update() would use for this N and K (ComputeDataMoments).
   const double N = static_cast<double>(num_points);

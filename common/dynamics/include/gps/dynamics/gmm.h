@@ -42,6 +42,7 @@
 #include <Eigen/Core>
 
 #include "gps/base/random.h"
+#include "gps/policy/compute_level.h"
 
 namespace gps::dynamics {
 
@@ -67,6 +68,10 @@ struct GmmOptions {
   double reboot_fraction = 1e-4;
   /// Start EM from the previous parameters when K and the dimension are unchanged.
   bool warm_start = true;
+  /// Instruction-set level of the dense kernels (triangular solves, rank updates;
+  /// gps/policy/compute_level.h). The baseline is bit-identical to the code before levels; every
+  /// level gives the same bits on every CPU that runs it.
+  policy::ComputeLevel compute_level = policy::ComputeLevel::kBaseline;
 
   /// True if every field is in range; otherwise false and the reason in *why (if non-null).
   bool IsValid(std::string* why) const;
@@ -161,6 +166,8 @@ class Gmm {
   void Resize(int D, int N, int K);
   void ComputeDataMoments(const Eigen::Ref<const Eigen::MatrixXd>& points);
   void InitialiseByRandomAssignment(const Eigen::Ref<const Eigen::MatrixXd>& points);
+  // L_k⁻¹ into chol_inverse_[k] at the levels above the baseline (gmm.cc SolveLowerInPlace).
+  void InvertFactor(int k);
   // Factorises every Σ_k into chol_[k] (repairing with jitter if needed), returns repairs.
   int FactoriseCovariances();
   // E-step at the current parameters: fills resp_ with the responsibilities (negligible ones
@@ -184,6 +191,7 @@ class Gmm {
   Eigen::MatrixXd mu_;                             // D × K
   std::vector<Eigen::MatrixXd> sigma_;             // K × (D × D)
   std::vector<Eigen::LLT<Eigen::MatrixXd>> chol_;  // factors of sigma_ (kept for Inference)
+  std::vector<Eigen::MatrixXd> chol_inverse_;      // L_k⁻¹, above the baseline level only
   Eigen::VectorXd half_log_det_;                   // K, Σ_i log L_ii
 
   // Penalty of the current Update: pseudo-points a, centre m₀, Ψ and its Cholesky factor.
