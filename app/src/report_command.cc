@@ -13,12 +13,12 @@
 #include "gps/config/sweep.h"
 #include "gps/report/from_store.h"
 #include "gps/report/report.h"
-#include "gps/store/results_store.h"
+#include "gps/store/reader.h"
 
 namespace gps::app {
 namespace {
 
-int WriteOneSweep(store::ResultsStore& results, const std::string& name, const std::string& text,
+int WriteOneSweep(store::StoreReader& results, const std::string& name, const std::string& text,
                   const ReportCommandOptions& options, const std::string& out_dir,
                   std::ostream& err) {
   report::ReportInput input;
@@ -54,8 +54,8 @@ int RunReportCommand(const ReportCommandOptions& options, std::ostream& err) {
     err << "gpsfarm report: --db: no store at '" << options.db_path << "'\n";
     return kExitUsage;
   }
-  std::unique_ptr<store::ResultsStore> results;
-  Status status = store::ResultsStore::Open(options.db_path, {}, &results);
+  std::unique_ptr<store::StoreReader> results;
+  Status status = store::StoreReader::Open(options.db_path, &results);
   if (!status.ok()) {
     err << "gpsfarm report: " << options.db_path << ": " << status.ToString() << "\n";
     return kExitUsage;

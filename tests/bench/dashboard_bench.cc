@@ -39,7 +39,8 @@
 
 #include "gps/config/sweep.h"
 #include "gps/dashboard/dashboard.h"
-#include "gps/store/results_store.h"
+#include "gps/store/reader.h"
+#include "gps/store/writer.h"
 
 #ifndef GPS_SOURCE_DIR
 #define GPS_SOURCE_DIR "."
@@ -74,53 +75,56 @@ std::vector<double> Curve(std::mt19937& rng, double settle) {
 }
 
 // An iteration of experiment `e` with the thesis's shapes; costs fall with the iteration.
-gps::store::IterationRecord Iteration(std::mt19937& rng, int e, int iteration) {
+gps::farm::IterationResult Iteration(std::mt19937& rng, int e, int iteration) {
   std::lognormal_distribution<double> spread(0.0, 0.4);
   std::uniform_real_distribution<double> unit(0.0, 1.0);
   const double level = (1.0 + 0.3 * e) * (0.2 + 0.8 * std::exp(-iteration / 12.0));
-  gps::store::IterationRecord r;
-  r.iteration = iteration;
-  r.sampler = "sub";
-  r.anchor = iteration > 10 ? "global" : "sub";
-  for (int i = 0; i < kConditions * kSamples; ++i) r.sample_cost.push_back(level * spread(rng));
-  r.sample_unstable = unit(rng) < 0.1 ? 1 : 0;
-  for (int c = 0; c < kConditions; ++c) r.policy_cost.push_back(level * spread(rng));
-  for (int h = 0; h < kHeldOut; ++h) r.test_cost.push_back(1.2 * level * spread(rng));
-  r.test_unstable = 0;
-  r.step_mult = 1.0;
-  r.predicted_improvement = 10 * unit(rng);
-  r.actual_improvement = 10 * unit(rng);
-  for (int c = 0; c < kConditions; ++c) {
-    gps::store::ConditionRecord cr;
-    cr.epsilon = 8.0;
-    cr.eta = 10 * unit(rng);
-    cr.kl = 7.5 + unit(rng);
-    cr.step_mult = 1.0;
-    cr.predicted_improvement = 10 * unit(rng);
-    cr.actual_improvement = 10 * unit(rng);
-    cr.predicted_cost = level * 80;
-    cr.dual_converged = true;
-    cr.dual_iterations = 7;
-    cr.pd_fixes = 0;
-    cr.dynamics_repairs = 0;
-    cr.c_step_status = "converged";
-    r.conditions.push_back(cr);
-  }
-  r.s_step = true;
-  r.s_step_loss_before = 2.0;
-  r.s_step_loss_after = 1.5;
-  r.seconds_total = 20;
-  for (const char* phase : kPhases) r.phase_seconds.emplace_back(phase, unit(rng));
   const double settle = 10.0 + 20.0 * std::exp(-iteration / 10.0);
-  int index = 0;
-  for (int i = 0; i < kConditions * kSamples; ++i) {
-    r.distances.push_back({gps::store::TrajectoryKind::kSample, index++, Curve(rng, settle)});
-  }
+  gps::farm::IterationResult r;
+  r.set_iteration(iteration);
+  r.set_sampler("sub");
+  r.set_anchor(iteration > 10 ? "global" : "sub");
   for (int c = 0; c < kConditions; ++c) {
-    r.distances.push_back({gps::store::TrajectoryKind::kPolicy, c, Curve(rng, settle)});
+    gps::farm::ConditionResult* cr = r.add_conditions();
+    for (int i = 0; i < kSamples; ++i) {
+      cr->add_sample_cost(level * spread(rng));
+      cr->add_sample_unstable(unit(rng) < 0.02);
+      const std::vector<double> curve = Curve(rng, settle);
+      cr->add_sample_distance()->mutable_distance_m()->Add(curve.begin(), curve.end());
+    }
+    cr->set_policy_cost(level * spread(rng));
+    cr->set_policy_unstable(false);
+    const std::vector<double> policy = Curve(rng, settle);
+    cr->mutable_policy_distance()->mutable_distance_m()->Add(policy.begin(), policy.end());
+    cr->set_epsilon(8.0);
+    cr->set_eta(10 * unit(rng));
+    cr->set_kl(7.5 + unit(rng));
+    cr->set_step_mult(1.0);
+    cr->set_predicted_improvement(10 * unit(rng));
+    cr->set_actual_improvement(10 * unit(rng));
+    cr->set_predicted_cost(level * 80);
+    cr->set_dual_converged(true);
+    cr->set_dual_iterations(7);
+    cr->set_pd_fixes(0);
+    cr->set_dynamics_repairs(0);
+    cr->set_c_step_status("converged");
   }
   for (int h = 0; h < kHeldOut; ++h) {
-    r.distances.push_back({gps::store::TrajectoryKind::kTest, h, Curve(rng, settle)});
+    gps::farm::HeldOutResult* t = r.add_test();
+    t->set_cost(1.2 * level * spread(rng));
+    t->set_unstable(false);
+    const std::vector<double> curve = Curve(rng, settle);
+    t->mutable_distance()->mutable_distance_m()->Add(curve.begin(), curve.end());
+  }
+  r.set_s_step(true);
+  r.set_catch_up_s_step(false);
+  r.set_s_step_loss_before(2.0);
+  r.set_s_step_loss_after(1.5);
+  for (int u = 0; u < 4; ++u) r.add_policy_variance(0.1 * unit(rng));
+  for (const char* phase : kPhases) {
+    gps::farm::PhaseSeconds* p = r.add_seconds();
+    p->set_phase(phase);
+    p->set_seconds(unit(rng));
   }
   return r;
 }
@@ -131,8 +135,8 @@ void BuildThesisStore(const std::string& db, const std::string& sweep_path) {
   std::ostringstream text;
   text << in.rdbuf();
   const gps::config::Sweep sweep = gps::config::LoadSweepText(text.str(), sweep_path);
-  std::unique_ptr<gps::store::ResultsStore> store;
-  Check(gps::store::ResultsStore::Open(db, {}, &store), "opening " + db);
+  std::unique_ptr<gps::store::StoreWriter> store;
+  Check(gps::store::StoreWriter::Open(db, {}, &store), "opening " + db);
   gps::store::SweepSubmission submission;
   submission.name = sweep.name;
   submission.file_text = text.str();
@@ -159,7 +163,7 @@ void BuildThesisStore(const std::string& db, const std::string& sweep_path) {
       for (int first = 1; first <= kIterations; first += 10) {
         gps::store::IterationBatch batch{job.job_id, 1, {}};
         for (int i = first; i < first + 10; ++i) {
-          batch.records.push_back(Iteration(rng, static_cast<int>(e), i));
+          batch.iterations.push_back(Iteration(rng, static_cast<int>(e), i));
         }
         gps::store::BatchOutcome outcome;
         Check(store->AppendIterations(batch, t0 + first, &outcome), "append");
@@ -242,10 +246,8 @@ int main(int argc, char** argv) {
     // The group's experiments, for the per-experiment curves.
     std::vector<std::string> experiments;
     {
-      gps::store::StoreOptions ro;
-      ro.read_only = true;
-      std::unique_ptr<gps::store::ResultsStore> store;
-      Check(gps::store::ResultsStore::Open(db, ro, &store), "opening " + db);
+      std::unique_ptr<gps::store::StoreReader> store;
+      Check(gps::store::StoreReader::Open(db, &store), "opening " + db);
       std::vector<std::pair<std::string, std::string>> texts;
       Check(store->SweepTexts(sweep_name, &texts), "sweep " + sweep_name);
       const gps::config::Sweep sweep = gps::config::LoadSweepText(texts.front().second, sweep_name);
@@ -278,8 +280,8 @@ int main(int argc, char** argv) {
     options.http = "127.0.0.1:0";
     // Another connection that commits between requests, as a coordinator does during a sweep
     // (a worker's last-seen time: it touches no job of the sweep). Only on the synthetic store.
-    std::unique_ptr<gps::store::ResultsStore> writer;
-    if (!built.empty()) Check(gps::store::ResultsStore::Open(db, {}, &writer), "writer");
+    std::unique_ptr<gps::store::StoreWriter> writer;
+    if (!built.empty()) Check(gps::store::StoreWriter::Open(db, {}, &writer), "writer");
     TimeMs tick = 1'800'000'000'000;
     auto time_one = [&](httplib::Client& client, std::size_t i) {
       if (i < requests.size()) return ServerMs(client.Get(requests[i].path), requests[i].path);

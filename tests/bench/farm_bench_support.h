@@ -330,12 +330,11 @@ inline constexpr const char* kPhases[] = {"setup",     "sample", "cost",   "dyna
 inline constexpr int kPhaseCount = static_cast<int>(sizeof kPhases / sizeof kPhases[0]);
 
 // The store's per-iteration tables and how many rows one iteration adds to each
-// (docs/store-schema.md).
+// (docs/store-schema.md): one row holding the message; the per-trajectory tables hold only the
+// iterations of stores written by schema 1 and 2 (78 rows per iteration of this shape).
 inline constexpr const char* kResultTables[] = {"iterations", "trajectory_costs", "condition_stats",
                                                 "phase_seconds", "trajectory_distances"};
-inline std::vector<std::int64_t> RowsPerIteration(const IterationShape& shape) {
-  return {1, shape.trajectories(), shape.conditions, kPhaseCount, shape.trajectories()};
-}
+inline std::vector<std::int64_t> RowsPerIteration(const IterationShape&) { return {1, 0, 0, 0, 0}; }
 
 inline farm::DistanceCurve SyntheticCurve(std::mt19937& rng, int steps) {
   std::uniform_real_distribution<double> start(0.5, 3.5);

@@ -12,7 +12,7 @@
 
 #include "gps/config/experiment.h"
 #include "gps/config/sweep.h"
-#include "gps/store/results_store.h"
+#include "gps/store/writer.h"
 #include "gps/testing/subprocess.h"
 
 namespace gps {
@@ -38,8 +38,8 @@ std::string MakeStore(const std::string& dir) {
   const std::string db = dir + "/tiny.db";
   std::filesystem::remove(db);
   const config::Sweep sweep = config::LoadSweepText(kSweepText, "tiny.yaml");
-  std::unique_ptr<store::ResultsStore> results;
-  EXPECT_TRUE(store::ResultsStore::Open(db, {}, &results).ok());
+  std::unique_ptr<store::StoreWriter> results;
+  EXPECT_TRUE(store::StoreWriter::Open(db, {}, &results).ok());
   store::SweepSubmission submission;
   submission.name = sweep.name;
   submission.file_text = kSweepText;
@@ -59,17 +59,19 @@ std::string MakeStore(const std::string& dir) {
     EXPECT_TRUE(results->Grant(job.job_id, 1, "w", 1000, 2).ok());
     store::IterationBatch batch{job.job_id, 1, {}};
     for (int it = 1; it <= 2; ++it) {
-      store::IterationRecord r;
-      r.iteration = it;
-      r.sampler = "sub";
-      r.anchor = "sub";
-      for (int k = 1; k <= 4; ++k) r.sample_cost.push_back((job.seed + 1.0) * it * k);
-      r.policy_cost = {1.0};
-      r.test_cost = {1.0};
-      store::ConditionRecord condition;
-      condition.epsilon = condition.eta = condition.kl = 1.0;
-      r.conditions = {condition};
-      batch.records.push_back(r);
+      // One training condition of four samples, one held-out condition.
+      farm::IterationResult& r = batch.iterations.emplace_back();
+      r.set_iteration(it);
+      r.set_sampler("sub");
+      r.set_anchor("sub");
+      farm::ConditionResult* condition = r.add_conditions();
+      for (int k = 1; k <= 4; ++k) condition->add_sample_cost((job.seed + 1.0) * it * k);
+      condition->set_policy_cost(1.0);
+      condition->set_step_mult(0.0);
+      condition->set_epsilon(1.0);
+      condition->set_eta(1.0);
+      condition->set_kl(1.0);
+      r.add_test()->set_cost(1.0);
     }
     EXPECT_TRUE(results->AppendIterations(batch, 3).ok());
     EXPECT_TRUE(results->Complete(job.job_id, 1, 4).ok());

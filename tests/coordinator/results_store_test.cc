@@ -1,7 +1,8 @@
-#include "gps/store/results_store.h"
+#include "gps/store/writer.h"
 
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 #include <limits>
 #include <memory>
 #include <string>
@@ -27,9 +28,9 @@ using Code = Status::Code;
 
 constexpr TimeMs kT0 = 1'700'000'000'000;
 
-std::unique_ptr<ResultsStore> OpenOrDie(const std::string& path) {
-  std::unique_ptr<ResultsStore> store;
-  Status s = ResultsStore::Open(path, StoreOptions(), &store);
+std::unique_ptr<StoreWriter> OpenOrDie(const std::string& path) {
+  std::unique_ptr<StoreWriter> store;
+  Status s = StoreWriter::Open(path, StoreOptions(), &store);
   EXPECT_TRUE(s.ok()) << s.ToString();
   return store;
 }
@@ -53,7 +54,7 @@ class ResultsStoreTest : public ::testing::Test {
     Status s = store_->Grant(job, attempt, worker, kT0 + 30'000, kT0);
     ASSERT_TRUE(s.ok()) << s.ToString();
   }
-  void AppendOk(const std::string& job, int attempt, std::vector<IterationRecord> records,
+  void AppendOk(const std::string& job, int attempt, std::vector<farm::IterationResult> records,
                 int expect_inserted, int expect_duplicates = 0) {
     BatchOutcome out;
     Status s = store_->AppendIterations({job, attempt, std::move(records)}, kT0, &out);
@@ -67,12 +68,12 @@ class ResultsStoreTest : public ::testing::Test {
 
   TempDir dir_;
   std::string path_;
-  std::unique_ptr<ResultsStore> store_;
+  std::unique_ptr<StoreWriter> store_;
 };
 
 TEST_F(ResultsStoreTest, WalFullDurabilityAndForeignKeysAreInForce) {
   ConnectionSettings settings;
-  ASSERT_TRUE(store_->Settings(&settings).ok());
+  ASSERT_TRUE(store_->reader().Settings(&settings).ok());
   EXPECT_EQ(settings.journal_mode, "wal");
   EXPECT_EQ(settings.synchronous, 2);  // FULL
   EXPECT_EQ(settings.busy_timeout_ms, 5000);
@@ -112,7 +113,7 @@ TEST_F(ResultsStoreTest, SchemaCreatedAndReopenedResumesEverything) {
   store_ = OpenOrDie(path_);
   ASSERT_NE(store_, nullptr);
   std::vector<ActiveJob> active;
-  ASSERT_TRUE(store_->ActiveJobs(&active).ok());
+  ASSERT_TRUE(store_->reader().ActiveJobs(&active).ok());
   ASSERT_EQ(active.size(), 1u);
   EXPECT_EQ(active[0].job_id, JobHex(0, 1));
   EXPECT_EQ(active[0].state, JobState::kRunning);
@@ -121,7 +122,7 @@ TEST_F(ResultsStoreTest, SchemaCreatedAndReopenedResumesEverything) {
   // The running attempt keeps streaming after the reopen.
   AppendOk(JobHex(0, 1), 1, MakeRecords(2, 4), 2, 1);
   std::vector<CompletedRun> runs;
-  ASSERT_TRUE(store_->CompletedRuns("s", "", true, &runs).ok());
+  ASSERT_TRUE(store_->reader().CompletedRuns("s", "", true, &runs).ok());
   ASSERT_EQ(runs.size(), 1u);
   EXPECT_EQ(runs[0].iterations.size(), 3u);
   EXPECT_EQ(runs[0].paper_code, "E1");
@@ -156,7 +157,7 @@ TEST_F(ResultsStoreTest, AddSweepIsIdempotentAndIncremental) {
 
   // Queue order: experiment (file order), then seed.
   std::vector<ActiveJob> active;
-  ASSERT_TRUE(store_->ActiveJobs(&active).ok());
+  ASSERT_TRUE(store_->reader().ActiveJobs(&active).ok());
   std::vector<std::string> order;
   for (const ActiveJob& j : active) order.push_back(j.job_id);
   EXPECT_EQ(order, (std::vector<std::string>{JobHex(0, 0), JobHex(0, 1), JobHex(0, 2), JobHex(1, 0),
@@ -189,7 +190,7 @@ TEST_F(ResultsStoreTest, JobSharedBetweenSweepsIsStoredOnceAndCountsInBoth) {
   ASSERT_TRUE(store_->Complete(JobHex(0, 0), 1, kT0).ok());
   for (const char* sweep : {"a", "b"}) {
     std::vector<CompletedRun> runs;
-    ASSERT_TRUE(store_->CompletedRuns(sweep, "E0", false, &runs).ok());
+    ASSERT_TRUE(store_->reader().CompletedRuns(sweep, "E0", false, &runs).ok());
     ASSERT_EQ(runs.size(), 1u) << sweep;
     EXPECT_EQ(runs[0].sweep, sweep);
     EXPECT_EQ(runs[0].iterations.size(), 2u);
@@ -217,15 +218,16 @@ TEST_F(ResultsStoreTest, RowsOfASupersededAttemptAreRefused) {
   EXPECT_TRUE(store_->Complete(job, 2, kT0).ok());  // a replayed completion is harmless
 
   // The lost attempt's partial curve is kept for debugging but the report sees attempt 2 only.
-  std::vector<IterationRecord> lost;
-  ASSERT_TRUE(store_->AttemptIterations(job, 1, false, &lost).ok());
+  std::vector<StoredIteration> lost;
+  ASSERT_TRUE(store_->reader().AttemptIterations(job, 1, false, &lost).ok());
   EXPECT_EQ(lost.size(), 2u);
   std::vector<CompletedRun> runs;
-  ASSERT_TRUE(store_->CompletedRuns("s", "", false, &runs).ok());
+  ASSERT_TRUE(store_->reader().CompletedRuns("s", "", false, &runs).ok());
   ASSERT_EQ(runs.size(), 1u);
   EXPECT_EQ(runs[0].attempt, 2);
   ASSERT_EQ(runs[0].iterations.size(), 3u);
-  EXPECT_DOUBLE_EQ(runs[0].iterations[0].sample_cost[0], MakeRecord(1, 7).sample_cost[0]);
+  EXPECT_DOUBLE_EQ(runs[0].iterations[0].result.conditions(0).sample_cost(0),
+                   MakeRecord(1, 7).conditions(0).sample_cost(0));
   EXPECT_EQ(QueryInt(path_, "SELECT count(*) FROM iterations WHERE attempt = 1"), 2);
 }
 
@@ -236,11 +238,18 @@ TEST_F(ResultsStoreTest, ReplayedBatchesStoreEveryRowExactlyOnce) {
   AppendOk(job, 1, MakeRecords(1, 3), 3);
   AppendOk(job, 1, MakeRecords(1, 3), 0, 3);  // a full replay (the ack was lost)
   AppendOk(job, 1, MakeRecords(2, 5), 2, 2);  // overlapping replay
+  // One row per iteration, each with its message; every cost exactly once in the SQL columns.
   EXPECT_EQ(Count("iterations"), 5);
-  EXPECT_EQ(Count("trajectory_costs"), 5 * (20 + 4 + 8));
-  EXPECT_EQ(Count("condition_stats"), 5 * 4);
-  EXPECT_EQ(Count("phase_seconds"), 5 * 3);
-  EXPECT_EQ(Count("trajectory_distances"), 5 * 2);
+  EXPECT_EQ(Count("iterations WHERE result IS NOT NULL"), 5);
+  EXPECT_EQ(QueryInt(path_,
+                     "SELECT sum(json_array_length(sample_costs) + "
+                     "json_array_length(policy_costs) + json_array_length(test_costs)) "
+                     "FROM iterations"),
+            5 * (20 + 4 + 8));
+  for (const char* table :
+       {"trajectory_costs", "condition_stats", "phase_seconds", "trajectory_distances"}) {
+    EXPECT_EQ(Count(table), 0) << table;  // the tables of schema 1 and 2 only
+  }
 
   // Group commit: several batches in one call, each fenced on its own.
   GrantOk(JobHex(0, 1), 1);
@@ -264,8 +273,8 @@ TEST_F(ResultsStoreTest, AnInvalidBatchLeavesNoRowsAndDoesNotBlockOthers) {
   Submit(MakeSweep("s", 1, 1), 1, 0);
   const std::string job = JobHex(0, 0);
   GrantOk(job, 1);
-  std::vector<IterationRecord> bad = MakeRecords(1, 2);
-  bad[1].conditions[0].pd_fixes = -1;  // a count cannot be negative
+  std::vector<farm::IterationResult> bad = MakeRecords(1, 2);
+  bad[1].mutable_conditions(0)->set_pd_fixes(-1);  // a count cannot be negative
   std::vector<BatchOutcome> outcomes;
   ASSERT_TRUE(
       store_->AppendBatches({{job, 1, bad}, {job, 1, MakeRecords(3, 3)}}, kT0, &outcomes).ok());
@@ -274,14 +283,19 @@ TEST_F(ResultsStoreTest, AnInvalidBatchLeavesNoRowsAndDoesNotBlockOthers) {
   EXPECT_EQ(QueryInt(path_, "SELECT group_concat(iteration) FROM iterations"), 3);
 }
 
+// The store written by the landed schema-2 gpsfarm (tests/data/store-v2-tiny.db, tests/data/README.md),
+// copied to `path` so that nothing touches the checked-in file.
+void CopyFixture(const std::string& path) {
+  std::filesystem::copy_file(std::string(GPS_SOURCE_DIR) + "/tests/data/store-v2-tiny.db", path,
+                             std::filesystem::copy_options::overwrite_existing);
+}
+
 // A store written by schema version 1 (no per-condition step statistics, no S-step columns) is
 // upgraded in place on open: its rows stay, the new fields read back unknown, new rows carry them.
-TEST_F(ResultsStoreTest, VersionOneStoreIsUpgradedKeepingItsRows) {
-  Submit(MakeSweep("s", 1, 1), 1, 0);
-  const std::string job = JobHex(0, 0);
-  GrantOk(job, 1);
-  AppendOk(job, 1, MakeRecords(1, 2), 2);
-  store_.reset();
+TEST(StoreUpgradeTest, VersionOneStoreIsUpgradedKeepingItsRows) {
+  TempDir dir;
+  const std::string path = dir.File("v1.db");
+  CopyFixture(path);
   // Turn the file back into version 1: drop exactly the columns version 2 added.
   std::string downgrade;
   downgrade +=
@@ -296,122 +310,202 @@ TEST_F(ResultsStoreTest, VersionOneStoreIsUpgradedKeepingItsRows) {
         "dual_converged", "dual_iterations", "pd_fixes", "dynamics_repairs", "c_step_status"}) {
     downgrade += std::string("ALTER TABLE condition_stats DROP COLUMN ") + column + ";";
   }
-  ExecRaw(path_, downgrade +
-                     "UPDATE schema_info SET value = '1' WHERE key = 'schema_version';"
-                     "PRAGMA user_version = 1;");
-  ASSERT_EQ(QueryInt(path_, "SELECT count(*) FROM pragma_table_info('condition_stats')"), 7);
+  ExecRaw(path, downgrade +
+                    "UPDATE schema_info SET value = '1' WHERE key = 'schema_version';"
+                    "PRAGMA user_version = 1;");
+  ASSERT_EQ(QueryInt(path, "SELECT count(*) FROM pragma_table_info('condition_stats')"), 7);
+  const std::string job = QueryText(path, "SELECT job_hex FROM jobs ORDER BY job_id LIMIT 1");
+  const double epsilon = std::stod(
+      QueryText(path,
+                "SELECT printf('%.17g', epsilon) FROM condition_stats WHERE condition_index = 1 "
+                "AND iteration = 1 AND job_id = (SELECT job_id FROM jobs WHERE job_hex = '" +
+                    job + "')"));
+  // The reader does not upgrade: a version-1 file needs the coordinator once.
+  std::unique_ptr<StoreReader> reader;
+  EXPECT_EQ(StoreReader::Open(path, &reader).code(), Code::kSchemaMismatch);
 
-  store_ = OpenOrDie(path_);
-  ASSERT_NE(store_, nullptr);
-  EXPECT_EQ(QueryText(path_, "SELECT value FROM schema_info WHERE key = 'schema_version'"), "2");
-  EXPECT_EQ(QueryInt(path_, "PRAGMA user_version"), 2);
-  EXPECT_EQ(Count("iterations"), 2);
-  AppendOk(job, 1, MakeRecords(3, 3), 1);
-  ASSERT_TRUE(store_->Complete(job, 1, kT0).ok());
-  std::vector<CompletedRun> runs;
-  ASSERT_TRUE(store_->CompletedRuns("s", "E0", false, &runs).ok());
-  ASSERT_EQ(runs.size(), 1u);
-  ASSERT_EQ(runs[0].iterations.size(), 3u);
-  const ConditionRecord& old_row = runs[0].iterations[0].conditions[1];
-  EXPECT_EQ(old_row.epsilon, 0.2);  // version-1 fields intact
-  EXPECT_TRUE(std::isnan(old_row.step_mult));
-  EXPECT_FALSE(old_row.pd_fixes.has_value());
-  EXPECT_TRUE(old_row.c_step_status.empty());
-  EXPECT_TRUE(std::isnan(runs[0].iterations[0].s_step_loss_after));
-  const ConditionRecord& new_row = runs[0].iterations[2].conditions[1];
-  EXPECT_EQ(new_row.pd_fixes, 2);
-  EXPECT_EQ(new_row.c_step_status, "converged");
-  EXPECT_EQ(runs[0].iterations[2].s_step_loss_after, 1.0 / 3);
+  // Reopen the job so that the upgraded store can continue its attempt.
+  ExecRaw(path,
+          "UPDATE jobs SET state = 'running', worker = 'w1' WHERE job_hex = '" + job +
+              "';"
+              "UPDATE attempts SET outcome = 'running', ended_ms = NULL WHERE job_id = "
+              "(SELECT job_id FROM jobs WHERE job_hex = '" +
+              job +
+              "');"
+              "DELETE FROM iterations WHERE iteration = 3 AND job_id = (SELECT job_id FROM jobs "
+              "WHERE job_hex = '" +
+              job + "');");
+  std::unique_ptr<StoreWriter> store = OpenOrDie(path);
+  ASSERT_NE(store, nullptr);
+  EXPECT_EQ(QueryText(path, "SELECT value FROM schema_info WHERE key = 'schema_version'"), "3");
+  EXPECT_EQ(QueryInt(path, "PRAGMA user_version"), 3);
+  const int attempt = static_cast<int>(
+      QueryInt(path, "SELECT current_attempt FROM jobs WHERE job_hex = '" + job + "'"));
+  BatchOutcome out;
+  farm::IterationResult third = MakeRecord(3);
+  ASSERT_TRUE(store->AppendIterations({job, attempt, {third}}, kT0, &out).ok());
+  EXPECT_EQ(out.inserted, 1);
+  ASSERT_TRUE(store->Complete(job, attempt, kT0).ok());
+  std::vector<StoredIteration> its;
+  ASSERT_TRUE(store->reader().AttemptIterations(job, attempt, false, &its).ok());
+  ASSERT_EQ(its.size(), 3u);
+  EXPECT_TRUE(its[0].from_legacy_rows);
+  const farm::ConditionResult& old_row = its[0].result.conditions(1);
+  EXPECT_EQ(old_row.epsilon(), epsilon);  // version-1 fields intact
+  EXPECT_FALSE(old_row.has_step_mult());  // version-2 fields of a version-1 row: unknown
+  EXPECT_FALSE(old_row.has_pd_fixes());
+  EXPECT_FALSE(old_row.has_c_step_status());
+  EXPECT_FALSE(its[0].result.has_s_step_loss_after());
+  EXPECT_FALSE(its[2].from_legacy_rows);
+  const farm::ConditionResult& new_row = its[2].result.conditions(1);
+  EXPECT_EQ(new_row.pd_fixes(), 2);
+  EXPECT_EQ(new_row.c_step_status(), "converged");
+  EXPECT_EQ(its[2].result.s_step_loss_after(), 1.0 / 3);
 }
 
-TEST_F(ResultsStoreTest, ValuesRoundTripIncludingNanInfinityAndDistanceBlobs) {
+// The landed main's file (schema 2) reads as it is, read-only and unchanged, with every value its
+// rows hold; the writer upgrades it and continues it.
+TEST(StoreUpgradeTest, TheLandedSchemaTwoStoreIsReadAndContinued) {
+  TempDir dir;
+  const std::string path = dir.File("v2.db");
+  CopyFixture(path);
+  const std::string before = ReadBytes(path);
+  {
+    std::unique_ptr<StoreReader> reader;
+    Status s = StoreReader::Open(path, &reader);
+    ASSERT_TRUE(s.ok()) << s.ToString();
+    EXPECT_EQ(reader->schema_version(), 2);
+    std::vector<CompletedRun> runs;
+    ASSERT_TRUE(reader->CompletedRuns("store-v2-tiny", "", true, &runs).ok());
+    ASSERT_EQ(runs.size(), 2u);  // CTRL and RANDOM, one seed each
+    for (const CompletedRun& run : runs) {
+      ASSERT_EQ(run.iterations.size(), 3u) << run.experiment;
+      for (const StoredIteration& it : run.iterations) {
+        const farm::IterationResult& r = it.result;
+        EXPECT_TRUE(it.from_legacy_rows);
+        // 2 training conditions x 2 samples, 1 held-out condition: every cost and curve.
+        ASSERT_EQ(r.conditions_size(), 2);
+        for (const farm::ConditionResult& c : r.conditions()) {
+          EXPECT_EQ(c.sample_cost_size(), 2);
+          EXPECT_EQ(c.sample_distance_size(), 2);
+          EXPECT_EQ(c.policy_distance().distance_m_size(), 20);
+          EXPECT_TRUE(c.has_policy_cost());
+          EXPECT_TRUE(c.has_dual_iterations());
+          EXPECT_FALSE(c.c_step_status().empty());
+        }
+        ASSERT_EQ(r.test_size(), 1);
+        EXPECT_EQ(r.test(0).distance().distance_m_size(), 20);
+        EXPECT_GT(r.seconds_size(), 3);
+        EXPECT_EQ(r.policy_variance_size(), 0);  // never stored by schema 2
+        EXPECT_FALSE(r.has_catch_up_s_step());
+      }
+    }
+    // Each value equals its row: the first sample's cost, the second condition's η, a curve's
+    // last distance against the row's final_distance_m.
+    const CompletedRun& ctrl = runs[0];
+    const std::string key = "(SELECT job_id FROM jobs WHERE job_hex = '" + ctrl.job_id + "')";
+    auto real = [&](const std::string& sql) {
+      return std::stod(QueryText(path, "SELECT printf('%.17g', " + sql));
+    };
+    EXPECT_EQ(
+        ctrl.iterations[1].result.conditions(1).sample_cost(1),
+        real(
+            "cost) FROM trajectory_costs WHERE iteration = 2 AND kind = 'sample' AND idx = 3 AND job_id = " +
+            key));
+    EXPECT_EQ(
+        ctrl.iterations[1].result.conditions(1).eta(),
+        real("eta) FROM condition_stats WHERE iteration = 2 AND condition_index = 1 AND job_id = " +
+             key));
+    const auto& curve = ctrl.iterations[2].result.conditions(1).sample_distance(0).distance_m();
+    EXPECT_EQ(
+        curve[curve.size() - 1],
+        real(
+            "final_distance_m) FROM trajectory_distances WHERE iteration = 3 AND kind = 'sample' AND idx = 2 AND job_id = " +
+            key));
+    EXPECT_EQ(
+        ctrl.iterations[2].columns.sample_unstable,
+        QueryInt(path,
+                 "SELECT sample_unstable FROM iterations WHERE iteration = 3 AND job_id = " + key));
+  }
+  EXPECT_EQ(ReadBytes(path), before);  // the reader wrote nothing
+
+  std::unique_ptr<StoreWriter> store = OpenOrDie(path);
+  ASSERT_NE(store, nullptr);
+  EXPECT_EQ(QueryInt(path, "PRAGMA user_version"), 3);
+  // A new sweep in the upgraded file, with the old rows still beside it.
+  AddSweepResult added;
+  ASSERT_TRUE(store->AddSweep(MakeSweep("more", 1, 1), kT0, &added).ok());
+  ASSERT_TRUE(store->Grant(JobHex(0, 0), 1, "w9", kT0 + 1, kT0).ok());
+  BatchOutcome out;
+  ASSERT_TRUE(store->AppendIterations({JobHex(0, 0), 1, MakeRecords(1, 2)}, kT0, &out).ok());
+  ASSERT_TRUE(store->Complete(JobHex(0, 0), 1, kT0).ok());
+  std::vector<CompletedRun> runs;
+  ASSERT_TRUE(store->reader().CompletedRuns("", "", false, &runs).ok());
+  ASSERT_EQ(runs.size(), 3u);
+  EXPECT_EQ(testing::Bytes(runs[2].iterations[1].result), [] {
+    farm::IterationResult r = MakeRecord(2);
+    for (farm::ConditionResult& c : *r.mutable_conditions()) c.clear_sample_distance();
+    for (farm::HeldOutResult& h : *r.mutable_test()) h.clear_distance();
+    return testing::Bytes(r);
+  }());
+  EXPECT_TRUE(runs[0].iterations[0].from_legacy_rows);
+}
+
+TEST_F(ResultsStoreTest, ValuesRoundTripIncludingNanInfinityAndDistanceCurves) {
   Submit(MakeSweep("s", 1, 1), 1, 0);
   const std::string job = JobHex(0, 0);
   GrantOk(job, 1);
-  IterationRecord r = MakeRecord(1);
-  r.sample_cost[3] = std::numeric_limits<double>::infinity();
-  r.sample_cost[4] = std::numeric_limits<double>::quiet_NaN();
-  r.actual_improvement = std::numeric_limits<double>::quiet_NaN();
-  r.conditions[1].actual_improvement = std::numeric_limits<double>::quiet_NaN();
-  r.conditions[3].dual_iterations.reset();
-  r.conditions[3].c_step_status.clear();
-  r.test_unstable.reset();
-  r.distances[0].distances_m = {1.0, 2.5, 0.75};
+  farm::IterationResult r = MakeRecord(1);
+  r.mutable_conditions(0)->set_sample_cost(3, std::numeric_limits<double>::infinity());
+  r.mutable_conditions(0)->set_sample_cost(4, std::numeric_limits<double>::quiet_NaN());
+  for (farm::ConditionResult& c : *r.mutable_conditions()) {
+    c.set_actual_improvement(std::numeric_limits<double>::quiet_NaN());
+  }
+  r.mutable_conditions(3)->clear_dual_iterations();
+  r.mutable_conditions(3)->clear_c_step_status();
+  r.mutable_test(5)->clear_unstable();  // not reported: the count is unknown
+  r.mutable_conditions(0)->mutable_sample_distance(0)->clear_distance_m();
+  for (double d : {1.0, 2.5, 0.75})
+    r.mutable_conditions(0)->mutable_sample_distance(0)->add_distance_m(d);
   AppendOk(job, 1, {r}, 1);
   ASSERT_TRUE(store_->Complete(job, 1, kT0).ok());
 
   std::vector<CompletedRun> runs;
-  ASSERT_TRUE(store_->CompletedRuns("s", "E0", true, &runs).ok());
+  ASSERT_TRUE(store_->reader().CompletedRuns("s", "E0", true, &runs).ok());
   ASSERT_EQ(runs.size(), 1u);
   ASSERT_EQ(runs[0].iterations.size(), 1u);
-  const IterationRecord& back = runs[0].iterations[0];
-  EXPECT_EQ(back.sampler, r.sampler);
-  EXPECT_EQ(back.anchor, r.anchor);
-  ASSERT_EQ(back.sample_cost.size(), r.sample_cost.size());
-  for (size_t i = 0; i < r.sample_cost.size(); ++i) {
-    if (std::isnan(r.sample_cost[i])) {
-      EXPECT_TRUE(std::isnan(back.sample_cost[i]));
-    } else {
-      EXPECT_EQ(back.sample_cost[i], r.sample_cost[i]) << i;
-    }
-  }
-  EXPECT_EQ(back.policy_cost, r.policy_cost);
-  EXPECT_EQ(back.test_cost, r.test_cost);
-  EXPECT_EQ(back.sample_unstable, r.sample_unstable);
-  EXPECT_EQ(back.policy_unstable, r.policy_unstable);
-  EXPECT_FALSE(back.test_unstable.has_value());
-  EXPECT_EQ(back.step_mult, r.step_mult);
-  ASSERT_EQ(back.conditions.size(), r.conditions.size());
-  for (size_t c = 0; c < r.conditions.size(); ++c) {
-    const ConditionRecord& want = r.conditions[c];
-    const ConditionRecord& got = back.conditions[c];
-    EXPECT_EQ(got.epsilon, want.epsilon) << c;
-    EXPECT_EQ(got.eta, want.eta) << c;
-    EXPECT_EQ(got.kl, want.kl) << c;
-    EXPECT_EQ(got.step_mult, want.step_mult) << c;
-    EXPECT_EQ(got.predicted_improvement, want.predicted_improvement) << c;
-    if (std::isnan(want.actual_improvement)) {
-      EXPECT_TRUE(std::isnan(got.actual_improvement)) << c;
-    } else {
-      EXPECT_EQ(got.actual_improvement, want.actual_improvement) << c;
-    }
-    EXPECT_EQ(got.predicted_cost, want.predicted_cost) << c;
-    EXPECT_EQ(got.dual_converged, want.dual_converged) << c;
-    EXPECT_EQ(got.dual_iterations, want.dual_iterations) << c;
-    EXPECT_EQ(got.pd_fixes, want.pd_fixes) << c;
-    EXPECT_EQ(got.dynamics_repairs, want.dynamics_repairs) << c;
-    EXPECT_EQ(got.c_step_status, want.c_step_status) << c;
-  }
-  EXPECT_EQ(back.demonstration_cost, r.demonstration_cost);
-  EXPECT_EQ(back.s_step, r.s_step);
-  EXPECT_EQ(back.s_step_loss_before, r.s_step_loss_before);
-  EXPECT_EQ(back.s_step_loss_after, r.s_step_loss_after);
-  EXPECT_EQ(back.predicted_improvement, r.predicted_improvement);
-  EXPECT_TRUE(std::isnan(back.actual_improvement));
-  EXPECT_EQ(back.seconds_total, r.seconds_total);
-  EXPECT_EQ(back.phase_seconds, r.phase_seconds);  // in reporting order, not by name
-  ASSERT_EQ(back.distances.size(), 2u);
-  EXPECT_EQ(back.distances[0].kind, TrajectoryKind::kSample);
-  EXPECT_EQ(back.distances[0].distances_m, r.distances[0].distances_m);
-  EXPECT_EQ(back.distances[1].kind, TrajectoryKind::kTest);
-  EXPECT_EQ(back.distances[1].distances_m, r.distances[1].distances_m);
+  const StoredIteration& back = runs[0].iterations[0];
+  // The message comes back as it was sent, bit for bit (NaN, inf, absent fields, curves, the
+  // per-sample flags, the policy variance, the catch-up S-step, the phases in reporting order).
+  EXPECT_FALSE(back.from_legacy_rows);
+  EXPECT_EQ(testing::Bytes(back.result), testing::Bytes(r));
+  EXPECT_FALSE(back.result.conditions(3).has_dual_iterations());
+  EXPECT_TRUE(back.result.catch_up_s_step());
+  EXPECT_EQ(back.result.policy_variance_size(), 4);
+  // The columns derived from it.
+  EXPECT_EQ(back.columns.sample_unstable, 1);
+  EXPECT_EQ(back.columns.policy_unstable, 1);
+  EXPECT_FALSE(back.columns.test_unstable.has_value());
+  EXPECT_EQ(back.columns.step_mult, 1.0 + 0.5 + 0.125 * 1.5);  // mean over the 4 conditions
+  EXPECT_EQ(back.columns.predicted_improvement, 3.5 + 1.5);
+  EXPECT_TRUE(std::isnan(back.columns.actual_improvement));
+  EXPECT_EQ(back.columns.seconds, 0.25 + 0.125 + 1.5);
+  // Without distances the curves are left out, everything else is the same.
+  std::vector<StoredIteration> light;
+  ASSERT_TRUE(store_->reader().AttemptIterations(job, 1, false, &light).ok());
+  ASSERT_EQ(light.size(), 1u);
+  EXPECT_EQ(light[0].result.conditions(0).sample_distance_size(), 0);
+  EXPECT_EQ(light[0].result.conditions(0).sample_cost_size(), 5);
 
-  // The documented encoding, as the sqlite3 shell sees it: 1.0 = 0x3FF0000000000000, little-endian.
-  EXPECT_EQ(QueryText(path_,
-                      "SELECT hex(substr(distances, 1, 8)) FROM trajectory_distances "
-                      "WHERE kind = 'sample'"),
-            "000000000000F03F");
-  EXPECT_EQ(QueryInt(path_, "SELECT steps FROM trajectory_distances WHERE kind = 'sample'"), 3);
-  EXPECT_EQ(QueryText(path_,
-                      "SELECT final_distance_m || ' ' || max_distance_m FROM "
-                      "trajectory_distances WHERE kind = 'sample'"),
-            "0.75 2.5");
-  EXPECT_EQ(QueryInt(path_,
-                     "SELECT cost IS NULL FROM trajectory_costs WHERE kind = 'sample' AND idx = 4"),
+  // What the sqlite3 shell sees: NaN as null, inf as inf, the policy variance's mean.
+  EXPECT_EQ(QueryInt(path_, "SELECT json_extract(sample_costs, '$[4]') IS NULL FROM iterations"),
             1);
-  EXPECT_EQ(QueryInt(path_,
-                     "SELECT cost > 1e308 FROM trajectory_costs WHERE kind = 'sample' AND idx = 3"),
+  EXPECT_EQ(QueryInt(path_, "SELECT json_extract(sample_costs, '$[3]') > 1e308 FROM iterations"),
             1);
+  EXPECT_EQ(QueryText(path_, "SELECT json_extract(sample_costs, '$[5]') FROM iterations"), "105.0");
+  EXPECT_EQ(QueryInt(path_, "SELECT test_unstable IS NULL FROM iterations"), 1);
+  EXPECT_EQ(QueryInt(path_, "SELECT catch_up_s_step FROM iterations"), 1);
+  EXPECT_EQ(QueryText(path_, "SELECT policy_variance_mean FROM iterations"), "0.515");
 }
 
 TEST(DistanceEncodingTest, EncodeDecodeRoundTripsBitsAndIsLittleEndian) {
@@ -446,7 +540,7 @@ TEST_F(ResultsStoreTest, StatusCountsStatesAndRunningIterations) {
   ASSERT_TRUE(store_->Requeue(JobHex(1, 1), 1, AttemptOutcome::kHandedBack, "draining", kT0).ok());
 
   std::vector<ExperimentStatus> status;
-  ASSERT_TRUE(store_->ExperimentStatuses("s", &status).ok());
+  ASSERT_TRUE(store_->reader().ExperimentStatuses("s", &status).ok());
   ASSERT_EQ(status.size(), 2u);
   EXPECT_EQ(status[0].experiment, "E0");
   EXPECT_EQ(status[0].done, 1);
@@ -458,13 +552,13 @@ TEST_F(ResultsStoreTest, StatusCountsStatesAndRunningIterations) {
   EXPECT_EQ(status[1].queued, 2);
 
   JobDetail failed;
-  ASSERT_TRUE(store_->FindJob(JobHex(1, 0), &failed).ok());
+  ASSERT_TRUE(store_->reader().FindJob(JobHex(1, 0), &failed).ok());
   EXPECT_EQ(failed.state, JobState::kFailed);
   EXPECT_EQ(failed.attempts_used, 2);
   EXPECT_EQ(failed.error,
             "attempt 1 on w1: lost: lease expired; attempt 2 on w2: lost: lease expired again");
   JobDetail handed;
-  ASSERT_TRUE(store_->FindJob(JobHex(1, 1), &handed).ok());
+  ASSERT_TRUE(store_->reader().FindJob(JobHex(1, 1), &handed).ok());
   EXPECT_EQ(handed.attempts_used, 0);
   EXPECT_EQ(handed.current_attempt, 1);
   GrantOk(JobHex(1, 1), 2);  // the next attempt number, with the budget intact
@@ -475,7 +569,7 @@ TEST_F(ResultsStoreTest, StatusCountsStatesAndRunningIterations) {
             Code::kWrongState);  // budget spent
 
   std::vector<JobDetail> details;
-  ASSERT_TRUE(store_->JobDetails("s", "E0", &details).ok());
+  ASSERT_TRUE(store_->reader().JobDetails("s", "E0", &details).ok());
   ASSERT_EQ(details.size(), 3u);
   EXPECT_EQ(details[1].seed, 1);
   EXPECT_EQ(details[1].worker, "w1");
@@ -506,7 +600,7 @@ TEST_F(ResultsStoreTest, CancelSweepStopsQueuedAndRunningJobs) {
   EXPECT_EQ(store_->AppendIterations({JobHex(0, 0), 1, MakeRecords(2, 2)}, kT0).code(),
             Code::kFenced);
   std::vector<ActiveJob> active;
-  ASSERT_TRUE(store_->ActiveJobs(&active).ok());
+  ASSERT_TRUE(store_->reader().ActiveJobs(&active).ok());
   EXPECT_TRUE(active.empty());
   CancelledJob one;
   EXPECT_EQ(store_->CancelJob(JobHex(0, 1), kT0, &one).code(), Code::kWrongState);
@@ -523,8 +617,8 @@ TEST(ResultsStoreRefusalTest, NonSqliteFileIsRefusedUntouched) {
     for (int i = 0; i < 300; ++i) out << "this is not a database, line " << i << "\n";
   }
   const std::string before = ReadBytes(path);
-  std::unique_ptr<ResultsStore> store;
-  Status s = ResultsStore::Open(path, StoreOptions(), &store);
+  std::unique_ptr<StoreWriter> store;
+  Status s = StoreWriter::Open(path, StoreOptions(), &store);
   EXPECT_EQ(s.code(), Code::kNotAStore) << s.ToString();
   EXPECT_NE(s.message().find("not a gpsfarm results store"), std::string::npos) << s.message();
   EXPECT_EQ(store, nullptr);
@@ -538,8 +632,8 @@ TEST(ResultsStoreRefusalTest, ForeignSqliteDatabaseIsRefusedUntouched) {
           "CREATE TABLE accounts(id INTEGER PRIMARY KEY, owner TEXT); "
           "INSERT INTO accounts VALUES(1, 'alice');");
   const std::string before = ReadBytes(path);
-  std::unique_ptr<ResultsStore> store;
-  Status s = ResultsStore::Open(path, StoreOptions(), &store);
+  std::unique_ptr<StoreWriter> store;
+  Status s = StoreWriter::Open(path, StoreOptions(), &store);
   EXPECT_EQ(s.code(), Code::kNotAStore) << s.ToString();
   EXPECT_NE(s.message().find("another application"), std::string::npos) << s.message();
   EXPECT_EQ(ReadBytes(path), before);
@@ -553,8 +647,8 @@ TEST(ResultsStoreRefusalTest, NewerSchemaVersionIsRefusedUntouched) {
   ExecRaw(path, "UPDATE schema_info SET value = '" + std::to_string(kSchemaVersion + 1) +
                     "' WHERE key = 'schema_version'");
   const std::string before = ReadBytes(path);
-  std::unique_ptr<ResultsStore> store;
-  Status s = ResultsStore::Open(path, StoreOptions(), &store);
+  std::unique_ptr<StoreWriter> store;
+  Status s = StoreWriter::Open(path, StoreOptions(), &store);
   EXPECT_EQ(s.code(), Code::kSchemaMismatch) << s.ToString();
   EXPECT_NE(s.message().find("newer gpsfarm"), std::string::npos) << s.message();
   EXPECT_EQ(ReadBytes(path), before);
@@ -564,7 +658,7 @@ TEST(ResultsStoreRefusalTest, EmptyFileBecomesAStore) {
   TempDir dir;
   const std::string path = dir.File("empty.db");
   std::ofstream(path).close();
-  std::unique_ptr<ResultsStore> store = OpenOrDie(path);
+  std::unique_ptr<StoreWriter> store = OpenOrDie(path);
   EXPECT_NE(store, nullptr);
 }
 

@@ -13,7 +13,7 @@
 
 #include <gtest/gtest.h>
 
-#include "gps/store/results_store.h"
+#include "gps/store/writer.h"
 #include "store_test_util.h"
 
 namespace gps::store {
@@ -35,8 +35,8 @@ constexpr int kCurvesPerIteration = 32;
 
 // Parent side: a store with one running job (attempt 1), then closed so the child is the only writer.
 void PrepareStore(const std::string& path) {
-  std::unique_ptr<ResultsStore> store;
-  ASSERT_TRUE(ResultsStore::Open(path, StoreOptions(), &store).ok());
+  std::unique_ptr<StoreWriter> store;
+  ASSERT_TRUE(StoreWriter::Open(path, StoreOptions(), &store).ok());
   AddSweepResult added;
   ASSERT_TRUE(store->AddSweep(MakeSweep("s", 1, 1), kT0, &added).ok());
   ASSERT_TRUE(store->Grant(JobHex(0, 0), 1, "child", kT0 + 60'000, kT0).ok());
@@ -54,14 +54,14 @@ void PrepareStore(const std::string& path) {
       for (;;) pause();
     }
   };
-  std::unique_ptr<ResultsStore> store;
-  if (!ResultsStore::Open(path, options, &store).ok()) _exit(3);
+  std::unique_ptr<StoreWriter> store;
+  if (!StoreWriter::Open(path, options, &store).ok()) _exit(3);
   int next_iteration = 1;
   for (;; ++batch_index) {
     const int records = batch_index == stop_in_batch ? 10 * kRecordsPerBatch : kRecordsPerBatch;
     IterationBatch batch{JobHex(0, 0), 1, {}};
     for (int i = 0; i < records; ++i) {
-      batch.records.push_back(MakeRecord(next_iteration++, 0, 20, kCurvesPerIteration, 81));
+      batch.iterations.push_back(MakeRecord(next_iteration++, 0, 20, kCurvesPerIteration, 81));
     }
     if (!store->AppendIterations(batch, kT0).ok()) _exit(4);
     (void)!write(fd, "c", 1);
@@ -96,8 +96,8 @@ int RunAndKill(const std::string& path, int stop_in_batch, Until until) {
 
 // After the crash: integrity ok, only whole batches, every child table complete for every iteration.
 void ExpectConsistent(const std::string& path, int min_iterations) {
-  std::unique_ptr<ResultsStore> store;
-  Status s = ResultsStore::Open(path, StoreOptions(), &store);  // recovers the WAL
+  std::unique_ptr<StoreWriter> store;
+  Status s = StoreWriter::Open(path, StoreOptions(), &store);  // recovers the WAL
   ASSERT_TRUE(s.ok()) << s.ToString();
   EXPECT_EQ(QueryText(path, "PRAGMA integrity_check"), "ok");
   EXPECT_EQ(QueryInt(path, "SELECT count(*) FROM pragma_foreign_key_check"), 0);
@@ -105,14 +105,29 @@ void ExpectConsistent(const std::string& path, int min_iterations) {
   EXPECT_GE(iterations, min_iterations);
   EXPECT_EQ(iterations % kRecordsPerBatch, 0) << "a partial batch survived";
   EXPECT_EQ(QueryInt(path, "SELECT max(iteration) FROM iterations"), iterations);
-  EXPECT_EQ(QueryInt(path, "SELECT count(*) FROM trajectory_costs"),
+  // Every stored iteration is whole: its message, every cost in the SQL columns, every
+  // condition, phase and curve in the message.
+  EXPECT_EQ(QueryInt(path, "SELECT count(*) FROM iterations WHERE result IS NULL"), 0);
+  EXPECT_EQ(QueryInt(path,
+                     "SELECT sum(json_array_length(sample_costs) + "
+                     "json_array_length(policy_costs) + json_array_length(test_costs)) "
+                     "FROM iterations"),
             iterations * kCostsPerIteration);
-  EXPECT_EQ(QueryInt(path, "SELECT count(*) FROM condition_stats"), iterations * 4);
-  EXPECT_EQ(QueryInt(path, "SELECT count(*) FROM phase_seconds"), iterations * 3);
-  EXPECT_EQ(QueryInt(path, "SELECT count(*) FROM trajectory_distances"),
-            iterations * kCurvesPerIteration);
+  std::vector<StoredIteration> stored;
+  ASSERT_TRUE(store->reader().AttemptIterations(JobHex(0, 0), 1, true, &stored).ok());
+  ASSERT_EQ(static_cast<std::int64_t>(stored.size()), iterations);
+  for (const StoredIteration& it : stored) {
+    EXPECT_EQ(it.result.conditions_size(), 4);
+    EXPECT_EQ(it.result.seconds_size(), 3);
+    int curves = 0;
+    for (const farm::ConditionResult& c : it.result.conditions())
+      curves += c.sample_distance_size();
+    for (const farm::HeldOutResult& h : it.result.test())
+      curves += h.distance().distance_m_size() > 0;
+    EXPECT_EQ(curves, kCurvesPerIteration);
+  }
   // The job is still running attempt 1 and a restarted writer continues where the child stopped.
-  std::vector<IterationRecord> next;
+  std::vector<farm::IterationResult> next;
   for (int i = 1; i <= kRecordsPerBatch; ++i) {
     next.push_back(MakeRecord(static_cast<int>(iterations) + i, 0, 20, kCurvesPerIteration, 81));
   }

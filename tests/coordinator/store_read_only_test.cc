@@ -1,4 +1,4 @@
-// The store opened read-only (StoreOptions::read_only), as the dashboard and other readers open it
+// The store opened read-only (StoreReader), as the dashboard and other readers open it
 // beside a writing coordinator, and the reads the dashboard adds (attempts, workers, activity,
 // data_version).
 
@@ -6,11 +6,13 @@
 #include <fstream>
 #include <memory>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include <gtest/gtest.h>
 
-#include "gps/store/results_store.h"
+#include "gps/store/reader.h"
+#include "gps/store/writer.h"
 #include "store_test_util.h"
 
 namespace gps::store {
@@ -26,17 +28,30 @@ using Code = Status::Code;
 
 constexpr TimeMs kT0 = 1'700'000'000'000;
 
-StoreOptions ReadOnly() {
-  StoreOptions options;
-  options.read_only = true;
-  return options;
-}
+// The reader has no write operation at all: a caller cannot write through it (checked here at
+// compile time for each of the writer's operations).
+template <typename T, typename = void>
+struct HasWrites : std::false_type {};
+template <typename T>
+struct HasWrites<T, std::void_t<decltype(&T::AddSweep)>> : std::true_type {};
+template <typename T, typename = void>
+struct HasAppend : std::false_type {};
+template <typename T>
+struct HasAppend<T, std::void_t<decltype(&T::AppendBatches)>> : std::true_type {};
+template <typename T, typename = void>
+struct HasComplete : std::false_type {};
+template <typename T>
+struct HasComplete<T, std::void_t<decltype(&T::Complete)>> : std::true_type {};
+static_assert(HasWrites<StoreWriter>::value && HasAppend<StoreWriter>::value &&
+              HasComplete<StoreWriter>::value);
+static_assert(!HasWrites<StoreReader>::value && !HasAppend<StoreReader>::value &&
+              !HasComplete<StoreReader>::value);
 
 class ReadOnlyStoreTest : public ::testing::Test {
  protected:
   void SetUp() override {
     path_ = dir_.File("farm.db");
-    ASSERT_TRUE(ResultsStore::Open(path_, {}, &writer_).ok());
+    ASSERT_TRUE(StoreWriter::Open(path_, {}, &writer_).ok());
     AddSweepResult added;
     ASSERT_TRUE(writer_->AddSweep(MakeSweep("s", 2, 2), kT0, &added).ok());
     ASSERT_TRUE(writer_->TouchWorker("w1", "host-a", 2, kT0, "v1-abc").ok());
@@ -46,20 +61,20 @@ class ReadOnlyStoreTest : public ::testing::Test {
         writer_->AppendIterations({JobHex(0, 0), 1, MakeRecords(1, 3)}, kT0 + 2'000, &outcome)
             .ok());
   }
-  std::unique_ptr<ResultsStore> OpenReader() {
-    std::unique_ptr<ResultsStore> reader;
-    const Status s = ResultsStore::Open(path_, ReadOnly(), &reader);
+  std::unique_ptr<StoreReader> OpenReader() {
+    std::unique_ptr<StoreReader> reader;
+    const Status s = StoreReader::Open(path_, &reader);
     EXPECT_TRUE(s.ok()) << s.ToString();
     return reader;
   }
 
   TempDir dir_;
   std::string path_;
-  std::unique_ptr<ResultsStore> writer_;
+  std::unique_ptr<StoreWriter> writer_;
 };
 
 TEST_F(ReadOnlyStoreTest, ReadsWhileTheWriterWritesAndSeesItsCommits) {
-  std::unique_ptr<ResultsStore> reader = OpenReader();
+  std::unique_ptr<StoreReader> reader = OpenReader();
   ASSERT_NE(reader, nullptr);
   JobDetail detail;
   ASSERT_TRUE(reader->FindJob(JobHex(0, 0), &detail).ok());
@@ -82,22 +97,11 @@ TEST_F(ReadOnlyStoreTest, ReadsWhileTheWriterWritesAndSeesItsCommits) {
 TEST_F(ReadOnlyStoreTest, EveryWriteIsRefusedAndTheFileKeepsItsBytes) {
   writer_.reset();  // checkpointed and closed: the file alone holds everything
   const std::string bytes = ReadBytes(path_);
-  std::unique_ptr<ResultsStore> reader = OpenReader();
+  std::unique_ptr<StoreReader> reader = OpenReader();
   ASSERT_NE(reader, nullptr);
-  AddSweepResult added;
-  EXPECT_EQ(reader->AddSweep(MakeSweep("t", 1, 1), kT0, &added).code(), Code::kWrongState);
-  EXPECT_EQ(reader->TouchWorker("w2", "h", 1, kT0).code(), Code::kWrongState);
-  EXPECT_EQ(reader->Grant(JobHex(1, 0), 1, "w1", kT0, kT0).code(), Code::kWrongState);
-  BatchOutcome outcome;
-  EXPECT_EQ(reader->AppendIterations({JobHex(0, 0), 1, MakeRecords(4, 4)}, kT0, &outcome).code(),
-            Code::kWrongState);
-  EXPECT_EQ(reader->Complete(JobHex(0, 0), 1, kT0).code(), Code::kWrongState);
-  EXPECT_EQ(reader->Requeue(JobHex(0, 0), 1, AttemptOutcome::kLost, "x", kT0).code(),
-            Code::kWrongState);
-  EXPECT_EQ(reader->Fail(JobHex(0, 0), 1, AttemptOutcome::kFailed, "x", kT0).code(),
-            Code::kWrongState);
-  std::vector<CancelledJob> cancelled;
-  EXPECT_EQ(reader->CancelSweep("s", kT0, &cancelled).code(), Code::kWrongState);
+  EXPECT_EQ(reader->mode(), ReadMode::kShared);
+  // Writes are absent from the reader's type (the static_asserts above); its connection refuses
+  // them too (PRAGMA query_only), whatever SQL it might be given.
   std::vector<CompletedRun> runs;
   EXPECT_TRUE(reader->CompletedRuns("s", "", true, &runs).ok());
   reader.reset();
@@ -105,21 +109,20 @@ TEST_F(ReadOnlyStoreTest, EveryWriteIsRefusedAndTheFileKeepsItsBytes) {
 }
 
 TEST_F(ReadOnlyStoreTest, RefusesWhatItCannotReadWithoutWriting) {
-  std::unique_ptr<ResultsStore> reader;
-  EXPECT_EQ(ResultsStore::Open(dir_.File("absent.db"), ReadOnly(), &reader).code(),
-            Code::kNotFound);
+  std::unique_ptr<StoreReader> reader;
+  EXPECT_EQ(StoreReader::Open(dir_.File("absent.db"), &reader).code(), Code::kNotFound);
   EXPECT_FALSE(std::filesystem::exists(dir_.File("absent.db")));
 
   const std::string empty = dir_.File("empty.db");
   { std::ofstream touch(empty); }
-  EXPECT_EQ(ResultsStore::Open(empty, ReadOnly(), &reader).code(), Code::kNotAStore);
+  EXPECT_EQ(StoreReader::Open(empty, &reader).code(), Code::kNotAStore);
   EXPECT_EQ(std::filesystem::file_size(empty), 0u);
 
   // A version-1 store is upgraded only by a writer.
   writer_.reset();
   ExecRaw(path_, "UPDATE schema_info SET value = '1' WHERE key = 'schema_version'");
   const std::string bytes = ReadBytes(path_);
-  const Status s = ResultsStore::Open(path_, ReadOnly(), &reader);
+  const Status s = StoreReader::Open(path_, &reader);
   EXPECT_EQ(s.code(), Code::kSchemaMismatch) << s.ToString();
   EXPECT_EQ(ReadBytes(path_), bytes);
 }
@@ -132,7 +135,7 @@ TEST_F(ReadOnlyStoreTest, AttemptsWorkersAndActivity) {
   BatchOutcome outcome;
   ASSERT_TRUE(
       writer_->AppendIterations({JobHex(0, 0), 2, MakeRecords(1, 2)}, kT0 + 6'000, &outcome).ok());
-  std::unique_ptr<ResultsStore> reader = OpenReader();
+  std::unique_ptr<StoreReader> reader = OpenReader();
   ASSERT_NE(reader, nullptr);
 
   std::vector<AttemptRecord> attempts;
@@ -155,15 +158,15 @@ TEST_F(ReadOnlyStoreTest, AttemptsWorkersAndActivity) {
   EXPECT_EQ(reader->Attempts("ffffffffffffffff", &attempts).code(), Code::kNotFound);
 
   // MakeRecord's two curves: a sample curve (index 0) and a test curve (index 0), 81 steps.
-  std::vector<DistanceCurve> curves;
-  ASSERT_TRUE(reader->DistanceCurves(JobHex(0, 0), 1, 2, &curves).ok());
-  ASSERT_EQ(curves.size(), 2u);
-  EXPECT_EQ(curves[0].kind, TrajectoryKind::kSample);
-  ASSERT_EQ(curves[0].distances_m.size(), 81u);
-  EXPECT_EQ(curves[0].distances_m[0], testing::MakeRecord(2).distances[0].distances_m[0]);
-  EXPECT_EQ(curves[1].kind, TrajectoryKind::kTest);
-  ASSERT_TRUE(reader->DistanceCurves(JobHex(0, 0), 1, 9, &curves).ok());
-  EXPECT_TRUE(curves.empty());
+  StoredIteration at;
+  ASSERT_TRUE(reader->Iteration(JobHex(0, 0), 1, 2, &at).ok());
+  ASSERT_EQ(at.result.conditions(0).sample_distance_size(), 1);
+  const farm::DistanceCurve& sample = at.result.conditions(0).sample_distance(0);
+  ASSERT_EQ(sample.distance_m_size(), 81);
+  EXPECT_EQ(sample.distance_m(0),
+            testing::MakeRecord(2).conditions(0).sample_distance(0).distance_m(0));
+  EXPECT_EQ(at.result.test(0).distance().distance_m_size(), 81);
+  EXPECT_EQ(reader->Iteration(JobHex(0, 0), 1, 9, &at).code(), Code::kNotFound);
 
   std::vector<WorkerRecord> workers;
   ASSERT_TRUE(reader->Workers(&workers).ok());

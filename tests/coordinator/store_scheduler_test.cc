@@ -9,7 +9,7 @@
 #include <gtest/gtest.h>
 
 #include "gps/scheduler/job_scheduler.h"
-#include "gps/store/results_store.h"
+#include "gps/store/writer.h"
 #include "store_test_util.h"
 
 namespace gps {
@@ -52,10 +52,10 @@ std::vector<scheduler::RestoredJob> ToRestored(const std::vector<store::ActiveJo
 class Farm {
  public:
   Farm(const std::string& path, FakeClock& clock) : clock_(clock), scheduler_(clock, {kLease, {}}) {
-    store::Status s = store::ResultsStore::Open(path, {}, &store_);
+    store::Status s = store::StoreWriter::Open(path, {}, &store_);
     EXPECT_TRUE(s.ok()) << s.ToString();
     std::vector<store::ActiveJob> active;
-    EXPECT_TRUE(store_->ActiveJobs(&active).ok());
+    EXPECT_TRUE(store_->reader().ActiveJobs(&active).ok());
     scheduler_.Restore(ToRestored(active));
   }
   void Submit(const store::SweepSubmission& sweep) {
@@ -99,13 +99,13 @@ class Farm {
       EXPECT_TRUE(s.ok()) << s.ToString();
     }
   }
-  store::ResultsStore& store() { return *store_; }
+  store::StoreWriter& store() { return *store_; }
   JobScheduler& scheduler() { return scheduler_; }
 
  private:
   FakeClock& clock_;
   JobScheduler scheduler_;
-  std::unique_ptr<store::ResultsStore> store_;
+  std::unique_ptr<store::StoreWriter> store_;
 };
 
 TEST(StoreSchedulerTest, CoordinatorRestartAndLostWorkerStillCompleteEveryJobOnce) {
@@ -157,10 +157,10 @@ TEST(StoreSchedulerTest, CoordinatorRestartAndLostWorkerStillCompleteEveryJobOnc
     }
   }
 
-  std::unique_ptr<store::ResultsStore> store;
-  ASSERT_TRUE(store::ResultsStore::Open(path, {}, &store).ok());
+  std::unique_ptr<store::StoreWriter> store;
+  ASSERT_TRUE(store::StoreWriter::Open(path, {}, &store).ok());
   std::vector<store::CompletedRun> runs;
-  ASSERT_TRUE(store->CompletedRuns("s", "", false, &runs).ok());
+  ASSERT_TRUE(store->reader().CompletedRuns("s", "", false, &runs).ok());
   ASSERT_EQ(runs.size(), 4u);
   EXPECT_EQ(runs[0].iterations.size(), 3u);  // a
   EXPECT_EQ(runs[1].iterations.size(), 5u);  // b, across the coordinator restart
@@ -168,7 +168,7 @@ TEST(StoreSchedulerTest, CoordinatorRestartAndLostWorkerStillCompleteEveryJobOnc
   EXPECT_EQ(runs[2].iterations.size(), 3u);
   EXPECT_EQ(store::testing::QueryInt(path, "SELECT count(*) FROM iterations"), 3 + 5 + 1 + 3 + 3);
   std::vector<store::ExperimentStatus> status;
-  ASSERT_TRUE(store->ExperimentStatuses("s", &status).ok());
+  ASSERT_TRUE(store->reader().ExperimentStatuses("s", &status).ok());
   ASSERT_EQ(status.size(), 2u);
   EXPECT_EQ(status[0].done, 2);
   EXPECT_EQ(status[1].done, 2);

@@ -1,21 +1,25 @@
 #pragma once
 
-// Helpers shared by the store tests: a temporary directory per test, deterministic iteration
-// records, a small sweep, and raw read-only SQL against the file (what a user's sqlite3 shell sees).
+// Helpers shared by the store tests: a temporary directory per test, deterministic iterations
+// (the wire's message), a small sweep, and raw read-only SQL against the file (what a user's sqlite3 shell sees).
 
 #include <sqlite3.h>
 #include <stdlib.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <gtest/gtest.h>
 
-#include "gps/store/results_store.h"
+#include "gps/farm/iteration.h"
+#include "gps/store/reader.h"
+#include "gps/store/writer.h"
 
 namespace gps::store::testing {
 
@@ -42,61 +46,85 @@ inline std::string ReadBytes(const std::string& path) {
   return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
 }
 
-/// A deterministic record: values are simple functions of (iteration, salt) so a reader can check
-/// every field. `trajectories` sample costs, 4 policy, 8 test, 4 conditions, `curves` distance curves.
-inline IterationRecord MakeRecord(int iteration, int salt = 0, int trajectories = 20,
-                                  int curves = 2, int steps = 81) {
-  IterationRecord r;
-  r.iteration = iteration;
-  r.sampler = iteration % 2 == 0 ? "global" : "sub";
-  r.anchor = "sub";
-  for (int i = 0; i < trajectories; ++i)
-    r.sample_cost.push_back(100.0 * iteration + i + 0.25 * salt);
-  r.sample_unstable = std::min(iteration % 3, trajectories);
-  for (int i = 0; i < 4; ++i) r.policy_cost.push_back(10.0 * iteration + i);
-  r.policy_unstable = 1;
-  for (int i = 0; i < 8; ++i) r.test_cost.push_back(20.0 * iteration + i);
-  r.test_unstable = 0;
-  r.step_mult = 1.0 + 0.5 * iteration;
-  for (int c = 0; c < 4; ++c) {
-    ConditionRecord cr;
-    cr.epsilon = 0.1 * (c + 1);
-    cr.eta = iteration + c;
-    cr.kl = 0.09 * (c + 1);
-    cr.step_mult = 1.0 + 0.5 * iteration + 0.125 * c;
-    cr.predicted_improvement = 3.5 * iteration + c;
-    cr.actual_improvement = 3.0 * iteration - c;
-    cr.predicted_cost = 7.0 * iteration + c;
-    cr.dual_converged = c != 2;
-    cr.dual_iterations = 3 + c;
-    cr.pd_fixes = c == 1 ? 2 : 0;
-    cr.dynamics_repairs = 0;
-    cr.c_step_status = c == 2 ? "anchor_fallback" : "converged";
-    r.conditions.push_back(cr);
+/// A deterministic iteration: values are simple functions of (iteration, salt) so a reader can
+/// check every field. `trajectories` sample costs over 4 conditions (condition-major), 4 policy,
+/// 8 test, `curves` distance curves (even k: sample k/2, odd k: held-out k/2), the policy variance
+/// and per-sample unstable flags (the first iteration % 3 samples).
+inline farm::IterationResult MakeRecord(int iteration, int salt = 0, int trajectories = 20,
+                                        int curves = 2, int steps = 81) {
+  constexpr int kConditions = 4;
+  const int per_condition = (trajectories + kConditions - 1) / kConditions;
+  farm::IterationResult r;
+  r.set_iteration(iteration);
+  r.set_sampler(iteration % 2 == 0 ? "global" : "sub");
+  r.set_anchor("sub");
+  const int unstable = std::min(iteration % 3, trajectories);
+  for (int c = 0; c < kConditions; ++c) {
+    farm::ConditionResult* cr = r.add_conditions();
+    for (int i = c * per_condition; i < std::min(trajectories, (c + 1) * per_condition); ++i) {
+      cr->add_sample_cost(100.0 * iteration + i + 0.25 * salt);
+      cr->add_sample_unstable(i < unstable);
+    }
+    cr->set_policy_cost(10.0 * iteration + c);
+    cr->set_policy_unstable(c == 0);
+    cr->set_epsilon(0.1 * (c + 1));
+    cr->set_eta(iteration + c);
+    cr->set_kl(0.09 * (c + 1));
+    cr->set_step_mult(1.0 + 0.5 * iteration + 0.125 * c);
+    cr->set_predicted_improvement(3.5 * iteration + c);
+    cr->set_actual_improvement(3.0 * iteration - c);
+    cr->set_predicted_cost(7.0 * iteration + c);
+    cr->set_dual_converged(c != 2);
+    cr->set_dual_iterations(3 + c);
+    cr->set_pd_fixes(c == 1 ? 2 : 0);
+    cr->set_dynamics_repairs(0);
+    cr->set_c_step_status(c == 2 ? "anchor_fallback" : "converged");
   }
-  r.demonstration_cost = iteration <= 2;
-  r.s_step = true;
-  r.s_step_loss_before = 2.0 / iteration;
-  r.s_step_loss_after = 1.0 / iteration;
-  r.predicted_improvement = 3.5 * iteration;
-  r.actual_improvement = 3.0 * iteration;
-  r.seconds_total = 0.5 + iteration;
-  r.phase_seconds = {{"c_step", 0.25}, {"sampling", 0.125}, {"s_step", 0.5}};
+  for (int i = 0; i < 8; ++i) {
+    farm::HeldOutResult* h = r.add_test();
+    h->set_cost(20.0 * iteration + i);
+    h->set_unstable(false);
+  }
+  r.set_demonstration_cost(iteration <= 2);
+  r.set_s_step(true);
+  r.set_catch_up_s_step(iteration == 1);
+  r.set_s_step_loss_before(2.0 / iteration);
+  r.set_s_step_loss_after(1.0 / iteration);
+  for (int u = 0; u < 4; ++u) r.add_policy_variance(0.5 / iteration + 0.01 * u);
+  for (const auto& [phase, seconds] :
+       {std::pair{"c_step", 0.25}, {"sampling", 0.125}, {"s_step", 0.5 + iteration}}) {
+    farm::PhaseSeconds* p = r.add_seconds();
+    p->set_phase(phase);
+    p->set_seconds(seconds);
+  }
   for (int k = 0; k < curves; ++k) {
-    DistanceCurve c;
-    c.kind = k % 2 == 0 ? TrajectoryKind::kSample : TrajectoryKind::kTest;
-    c.index = k / 2;
-    for (int t = 0; t < steps; ++t) c.distances_m.push_back(1.0 / (1.0 + t) + iteration + salt);
-    r.distances.push_back(std::move(c));
+    farm::DistanceCurve* curve = nullptr;
+    const int index = k / 2;
+    if (k % 2 == 0) {
+      farm::ConditionResult* c =
+          r.mutable_conditions(std::min(index / per_condition, kConditions - 1));
+      while (c->sample_distance_size() <= index % per_condition) c->add_sample_distance();
+      curve = c->mutable_sample_distance(index % per_condition);
+    } else {
+      curve = r.mutable_test(index)->mutable_distance();
+    }
+    for (int t = 0; t < steps; ++t) curve->add_distance_m(1.0 / (1.0 + t) + iteration + salt);
   }
   return r;
 }
 
-/// Records first..last inclusive.
-inline std::vector<IterationRecord> MakeRecords(int first, int last, int salt = 0) {
-  std::vector<IterationRecord> v;
+/// Iterations first..last inclusive.
+inline std::vector<farm::IterationResult> MakeRecords(int first, int last, int salt = 0) {
+  std::vector<farm::IterationResult> v;
   for (int i = first; i <= last; ++i) v.push_back(MakeRecord(i, salt));
   return v;
+}
+
+/// The bytes of a message, for exact comparison (NaN included).
+inline std::string Bytes(const google::protobuf::Message& m) {
+  std::string out;
+  m.SerializeToString(&out);
+  return out;
 }
 
 /// Job ids of the test sweeps: 16 hex digits derived from (experiment, seed).

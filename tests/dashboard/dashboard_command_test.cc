@@ -1,7 +1,8 @@
 // The dashboard's command lines as a user runs them (the real gpsfarm binary as a child process):
 // `gpsfarm dashboard`, `gpsfarm coordinator --http` and the refusals of bad addresses by those and
 // by `gpsfarm run --dashboard`; both processes answer `GET /%00%ff` with 400 and go on (a request
-// that once ended them). Every wait is bounded.
+// that once ended them); `gpsfarm report` and `gpsfarm dashboard` on a read-only file system.
+// Every wait is bounded.
 
 #include <arpa/inet.h>
 #include <httplib.h>
@@ -19,7 +20,8 @@
 
 #include <gtest/gtest.h>
 
-#include "gps/store/results_store.h"
+#include "gps/store/writer.h"
+#include "gps/testing/dashboard_store.h"
 #include "gps/testing/farm_process.h"
 #include "gps/testing/subprocess.h"
 
@@ -39,8 +41,8 @@ class DashboardCommand : public ::testing::Test {
     fs::remove_all(dir_);
     fs::create_directories(dir_);
     db_ = (dir_ / "s.db").string();
-    std::unique_ptr<gps::store::ResultsStore> store;
-    ASSERT_TRUE(gps::store::ResultsStore::Open(db_, {}, &store).ok());
+    std::unique_ptr<gps::store::StoreWriter> store;
+    ASSERT_TRUE(gps::store::StoreWriter::Open(db_, {}, &store).ok());
     ASSERT_TRUE(store->TouchWorker("w1", "h", 1, 1'700'000'000'000, "v").ok());
   }
   void TearDown() override { fs::remove_all(dir_); }
@@ -172,3 +174,104 @@ TEST_F(DashboardCommand, TheCoordinatorServesItWithItsLiveState) {
 }
 
 }  // namespace
+
+// An archived store on a read-only file system (docs/store-schema.md, "Reading a store"): a tmpfs
+// this test mounts, the store written on it, then `mount -o remount,ro`; `gpsfarm report` and
+// `gpsfarm dashboard` read it (immutable, nothing can be created beside it), and a store whose
+// writer left its write-ahead log behind is read from a private copy with the log's commits. As
+// root (CI is); skipped with the reason otherwise. Unmounted in the teardown.
+class ReadOnlyFileSystem : public DashboardCommand {
+ protected:
+  void SetUp() override {
+    DashboardCommand::SetUp();
+    if (geteuid() != 0) GTEST_SKIP() << "mounting a tmpfs needs root";
+    mount_ = fs::temp_directory_path() / ("gps_ro_store_" + std::to_string(getpid()));
+    fs::create_directories(mount_);
+    const gps::testing::ProcessResult mounted =
+        RunProcess({"mount", "-t", "tmpfs", "-o", "size=16m", "tmpfs", mount_.string()});
+    if (mounted.exit_code != 0) {
+      fs::remove(mount_);
+      GTEST_SKIP() << "cannot mount a tmpfs here: " << mounted.err;
+    }
+    mounted_ = true;
+    out_ = fs::temp_directory_path() / ("gps_ro_report_" + std::to_string(getpid()));
+    fs::remove_all(out_);
+  }
+  void TearDown() override {
+    if (mounted_) EXPECT_EQ(RunProcess({"umount", mount_.string()}).exit_code, 0);
+    if (!mount_.empty()) fs::remove(mount_);
+    if (!out_.empty()) fs::remove_all(out_);
+    DashboardCommand::TearDown();
+  }
+  void RemountReadOnly() {
+    const gps::testing::ProcessResult r =
+        RunProcess({"mount", "-o", "remount,ro", mount_.string()});
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    std::ofstream probe(mount_ / "probe");
+    ASSERT_FALSE(probe.good()) << "the file system still takes writes";
+  }
+  // `gpsfarm report` of `db` succeeds and its iterations.csv has a row per (experiment, iteration).
+  void ExpectReport(const std::string& db) {
+    const gps::testing::ProcessResult r =
+        RunProcess({GPSFARM_BINARY, "report", "--db", db, "--out", out_.string()});
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    std::ifstream csv(out_ / "iterations.csv");
+    int lines = 0;
+    for (std::string line; std::getline(csv, line);) ++lines;
+    EXPECT_EQ(lines, 1 + 3) << "header and CTRL's 3 iterations (RAND has no done seed)";
+  }
+
+  fs::path mount_, out_;
+  bool mounted_ = false;
+};
+
+TEST_F(ReadOnlyFileSystem, ReportAndDashboardReadAnArchivedStore) {
+  const std::string db = (mount_ / "archived.db").string();
+  ASSERT_TRUE(gps::testing::WriteDashboardStore(db).ok());  // closed: checkpointed, no log left
+  ASSERT_FALSE(fs::exists(db + "-wal"));
+  RemountReadOnly();
+  ExpectReport(db);
+
+  const fs::path log = out_ / "dashboard.log";
+  ChildProcess dashboard(GPSFARM_BINARY, {"dashboard", "--db", db, "--http", "127.0.0.1:0"}, log);
+  const std::string url = FirstLine(log);
+  ASSERT_FALSE(url.empty()) << dashboard.Log();
+  const nlohmann::json job = Get(url, "/api/job?id=" + gps::testing::DashboardJobId(0, 0));
+  ASSERT_EQ(job["iterations"].size(), 3u) << job.dump();
+  EXPECT_EQ(job["iterations"][2]["iteration"], 3);
+  dashboard.Signal(SIGTERM);
+  EXPECT_EQ(dashboard.Wait(20'000), 0) << dashboard.Log();
+  EXPECT_FALSE(fs::exists(db + "-shm"));
+}
+
+TEST_F(ReadOnlyFileSystem, AWriteAheadLogLeftBehindIsRead) {
+  // A writer still holds the store open (as a coordinator killed mid-run would have left it): its
+  // commits are in the -wal. The store and the log are copied onto the file system that becomes
+  // read-only, without the -shm.
+  const fs::path work = out_ / "live";
+  fs::create_directories(work);
+  const std::string live = (work / "live.db").string();
+  ASSERT_TRUE(gps::testing::WriteDashboardStore(live).ok());
+  std::unique_ptr<gps::store::StoreWriter> writer;
+  ASSERT_TRUE(gps::store::StoreWriter::Open(live, {}, &writer).ok());
+  ASSERT_TRUE(writer->TouchWorker("only-in-the-log", "h", 1, 1'700'000'100'000).ok());
+  const std::string db = (mount_ / "left.db").string();
+  fs::copy_file(live, db);
+  fs::copy_file(live + "-wal", db + "-wal");
+  ASSERT_GT(fs::file_size(db + "-wal"), 0u);
+  writer.reset();
+  RemountReadOnly();
+  ExpectReport(db);
+
+  const fs::path log = out_ / "dashboard.log";
+  ChildProcess dashboard(GPSFARM_BINARY, {"dashboard", "--db", db, "--http", "127.0.0.1:0"}, log);
+  const std::string url = FirstLine(log);
+  ASSERT_FALSE(url.empty()) << dashboard.Log();
+  bool found = false;
+  for (const nlohmann::json& w : Get(url, "/api/workers")["workers"]) {
+    found = found || w["name"] == "only-in-the-log";
+  }
+  EXPECT_TRUE(found) << "the log's commit is part of the store";
+  dashboard.Signal(SIGTERM);
+  EXPECT_EQ(dashboard.Wait(20'000), 0) << dashboard.Log();
+}

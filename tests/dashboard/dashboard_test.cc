@@ -32,7 +32,8 @@
 #include "gps/config/sweep.h"
 #include "gps/report/from_store.h"
 #include "gps/report/report.h"
-#include "gps/store/results_store.h"
+#include "gps/store/reader.h"
+#include "gps/store/writer.h"
 
 namespace gps::dashboard {
 namespace {
@@ -80,51 +81,49 @@ std::string Hex(int experiment, int seed) {
 // A deterministic, irregular iteration (so that medians and bands are not trivial): 6 sample costs
 // (two conditions of three), 2 policy, 1 held-out; sample distance curves and one policy curve
 // (which no figure pools); NaN and +inf among the costs.
-store::IterationRecord Record(int experiment, int seed, int iteration) {
-  store::IterationRecord r;
-  r.iteration = iteration;
-  r.sampler = "sub";
-  r.anchor = "sub";
+farm::IterationResult Record(int experiment, int seed, int iteration) {
+  farm::IterationResult r;
+  r.set_iteration(iteration);
+  r.set_sampler("sub");
+  r.set_anchor("sub");
   const double scale = experiment == 0 ? 1.0 : 30.0;
-  for (int j = 0; j < 6; ++j) {
-    const double wobble = std::sin(1.7 * j + 0.9 * seed + 0.3 * iteration);
-    r.sample_cost.push_back(scale * std::exp(0.4 * wobble) / iteration);
-  }
-  if (experiment == 1 && iteration == 2) r.sample_cost[1] = std::nan("");
-  if (experiment == 1 && iteration == 3 && seed == 0) r.sample_cost[2] = INFINITY;
-  r.sample_unstable = (iteration + seed + experiment) % 3 == 0 ? 2 : 0;
-  r.policy_cost = {scale * 0.7 / iteration, scale * (0.8 + 0.1 * seed) / iteration};
-  r.policy_unstable = experiment == 1 && iteration < 3 ? 1 : 0;
-  r.test_cost = {scale * (1.1 + 0.05 * seed) / iteration};
-  r.test_unstable = 0;
-  r.step_mult = 1.0 + 0.1 * iteration;
-  r.predicted_improvement = 0.5 * iteration;
-  r.actual_improvement = iteration == 1 ? std::nan("") : 0.4 * iteration;
+  const int unstable = (iteration + seed + experiment) % 3 == 0 ? 2 : 0;
   for (int c = 0; c < 2; ++c) {
-    store::ConditionRecord condition;
-    condition.epsilon = 0.5 + c;
-    condition.eta = 2.0 + iteration + c;
-    condition.kl = 0.45 + 0.1 * c;
-    condition.c_step_status = c == 0 ? "converged" : "constraint_inactive";
-    r.conditions.push_back(condition);
-  }
-  r.seconds_total = 1.5;
-  r.phase_seconds = {{"sampling", 0.5}, {"c_step", 0.25}};
-  for (int j = 0; j < 6; ++j) {
-    store::DistanceCurve curve;
-    curve.kind = store::TrajectoryKind::kSample;
-    curve.index = j;
-    for (int t = 0; t < 10; ++t) {
-      curve.distances_m.push_back((1.0 + 0.2 * j + 0.1 * seed) *
-                                  std::exp(-0.2 * t * iteration / 3.0));
+    farm::ConditionResult* condition = r.add_conditions();
+    for (int j = 3 * c; j < 3 * c + 3; ++j) {
+      const double wobble = std::sin(1.7 * j + 0.9 * seed + 0.3 * iteration);
+      double cost = scale * std::exp(0.4 * wobble) / iteration;
+      if (experiment == 1 && iteration == 2 && j == 1) cost = std::nan("");
+      if (experiment == 1 && iteration == 3 && seed == 0 && j == 2) cost = INFINITY;
+      condition->add_sample_cost(cost);
+      condition->add_sample_unstable(j < unstable);
+      farm::DistanceCurve* curve = condition->add_sample_distance();
+      for (int t = 0; t < 10; ++t) {
+        curve->add_distance_m((1.0 + 0.2 * j + 0.1 * seed) * std::exp(-0.2 * t * iteration / 3.0));
+      }
     }
-    r.distances.push_back(std::move(curve));
+    condition->set_policy_cost(c == 0 ? scale * 0.7 / iteration
+                                      : scale * (0.8 + 0.1 * seed) / iteration);
+    condition->set_policy_unstable(c == 0 && experiment == 1 && iteration < 3);
+    condition->set_step_mult(1.0 + 0.1 * iteration);
+    condition->set_predicted_improvement(0.5 * iteration);
+    condition->set_actual_improvement(iteration == 1 ? std::nan("") : 0.4 * iteration);
+    condition->set_epsilon(0.5 + c);
+    condition->set_eta(2.0 + iteration + c);
+    condition->set_kl(0.45 + 0.1 * c);
+    condition->set_c_step_status(c == 0 ? "converged" : "constraint_inactive");
   }
-  store::DistanceCurve policy;
-  policy.kind = store::TrajectoryKind::kPolicy;
-  policy.index = 0;
-  policy.distances_m.assign(10, 1000.0);
-  r.distances.push_back(policy);
+  // One policy curve, which no figure pools.
+  r.mutable_conditions(0)->mutable_policy_distance()->mutable_distance_m()->Add(10, 1000.0);
+  farm::HeldOutResult* test = r.add_test();
+  test->set_cost(scale * (1.1 + 0.05 * seed) / iteration);
+  test->set_unstable(false);
+  for (int u = 0; u < 4; ++u) r.add_policy_variance(0.1 * (u + 1) / iteration);
+  for (const auto& [phase, seconds] : {std::pair{"sampling", 0.5}, {"c_step", 0.25}}) {
+    farm::PhaseSeconds* p = r.add_seconds();
+    p->set_phase(phase);
+    p->set_seconds(seconds);
+  }
   return r;
 }
 
@@ -180,7 +179,7 @@ class DashboardTest : public ::testing::Test {
     fs::remove_all(dir_);
     fs::create_directories(dir_);
     db_ = (dir_ / "mini.db").string();
-    ASSERT_TRUE(store::ResultsStore::Open(db_, {}, &writer_).ok());
+    ASSERT_TRUE(store::StoreWriter::Open(db_, {}, &writer_).ok());
     const config::Sweep sweep = config::LoadSweepText(kSweepText, "mini.yaml");
     store::SweepSubmission submission;
     submission.name = sweep.name;
@@ -221,7 +220,7 @@ class DashboardTest : public ::testing::Test {
   }
   void Append(int experiment, int seed, int first, int last) {
     store::IterationBatch batch{Hex(experiment, seed), 1, {}};
-    for (int i = first; i <= last; ++i) batch.records.push_back(Record(experiment, seed, i));
+    for (int i = first; i <= last; ++i) batch.iterations.push_back(Record(experiment, seed, i));
     store::BatchOutcome outcome;
     ASSERT_TRUE(writer_->AppendIterations(batch, kT0 + 2'000 + last, &outcome).ok());
   }
@@ -263,7 +262,7 @@ class DashboardTest : public ::testing::Test {
 
   fs::path dir_;
   std::string db_;
-  std::unique_ptr<store::ResultsStore> writer_;
+  std::unique_ptr<store::StoreWriter> writer_;
   std::unique_ptr<Dashboard> dashboard_;
   std::unique_ptr<httplib::Client> client_;
   int port_ = 0;
@@ -403,6 +402,11 @@ TEST_F(DashboardTest, EveryEndpointAnswers) {
   EXPECT_EQ(it2["conditions"][1]["c_step_status"], "constraint_inactive");
   EXPECT_EQ(it2["conditions"][0]["eta"], 4.0);
   EXPECT_EQ(it2["phase_seconds"][0], Json({"sampling", 0.5}));
+  // The global policy's variance, per action dimension and as the table's mean.
+  ASSERT_EQ(it2["policy_variance"].size(), 4u);
+  EXPECT_DOUBLE_EQ(it2["policy_variance"][3].get<double>(), 0.2);
+  EXPECT_DOUBLE_EQ(it2["policy_variance_mean"].get<double>(), 0.125);
+  EXPECT_EQ(it2["conditions"][0]["sample_unstable"].size(), 3u);
   EXPECT_TRUE(job["iterations"][0]["actual_improvement"].is_null());  // NaN → null
   EXPECT_EQ(GetJson("/api/job?id=" + Hex(1, 2))["error"].get<std::string>().find(
                 "attempt 1 on w1: failed: NaN"),
@@ -431,10 +435,8 @@ TEST_F(DashboardTest, EveryEndpointAnswers) {
 // dashboard's.
 TEST_F(DashboardTest, DashboardNumbersEqualTheReportsForTheSameStore) {
   Start();
-  store::StoreOptions read_only;
-  read_only.read_only = true;
-  std::unique_ptr<store::ResultsStore> reader;
-  ASSERT_TRUE(store::ResultsStore::Open(db_, read_only, &reader).ok());
+  std::unique_ptr<store::StoreReader> reader;
+  ASSERT_TRUE(store::StoreReader::Open(db_, &reader).ok());
   report::ReportInput input;
   input.sweep = config::LoadSweepText(kSweepText, "mini.yaml");
   std::vector<store::CompletedRun> runs;

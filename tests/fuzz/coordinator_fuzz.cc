@@ -26,7 +26,7 @@
 
 #include "coordinator_impl.h"
 #include "gps/farm/wire.h"
-#include "gps/store/results_store.h"
+#include "gps/store/writer.h"
 #include "sweep_limits.h"
 
 namespace {
@@ -51,8 +51,8 @@ class Harness {
         fs::is_directory("/dev/shm") ? fs::path("/dev/shm") : fs::temp_directory_path();
     db_ = dir / ("gps_coordinator_fuzz_" + std::to_string(getpid()) + ".db");
     for (const char* suffix : {"", "-wal", "-shm"}) fs::remove(db_.string() + suffix);
-    std::unique_ptr<gps::store::ResultsStore> store;
-    if (!gps::store::ResultsStore::Open(db_.string(), {}, &store).ok()) std::abort();
+    std::unique_ptr<gps::store::StoreWriter> store;
+    if (!gps::store::StoreWriter::Open(db_.string(), {}, &store).ok()) std::abort();
     gps::server::CoordinatorOptions options;
     options.db_path = db_.string();
     options.lease_ms = 60'000;  // no lease expires during one input: runs are reproducible

@@ -30,7 +30,7 @@
 
 #include "gps/base/text.h"
 #include "gps/dashboard/dashboard.h"
-#include "gps/store/results_store.h"
+#include "gps/store/reader.h"
 #include "gps/testing/dashboard_store.h"
 #include "model.h"
 #include "site.h"
@@ -68,10 +68,8 @@ class Harness {
     db_ = dir / ("gps_http_fuzz_" + std::to_string(getpid()) + ".db");
     for (const char* suffix : {"", "-wal", "-shm"}) fs::remove(db_.string() + suffix);
     if (!gps::testing::WriteDashboardStore(db_.string()).ok()) std::abort();
-    gps::store::StoreOptions options;
-    options.read_only = true;
-    std::unique_ptr<gps::store::ResultsStore> store;
-    if (!gps::store::ResultsStore::Open(db_.string(), options, &store).ok()) std::abort();
+    std::unique_ptr<gps::store::StoreReader> store;
+    if (!gps::store::StoreReader::Open(db_.string(), &store).ok()) std::abort();
     site_ = std::make_unique<gps::dashboard::internal::Site>(
         std::make_unique<gps::dashboard::internal::Model>(std::move(store), "fuzz.db", nullptr,
                                                           1000),

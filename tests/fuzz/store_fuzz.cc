@@ -1,8 +1,9 @@
-// Fuzz target: the results store's record validation and its write and read paths. The input
-// describes a batch of iteration records of a running attempt (any values: NaN, infinities,
-// negative counts, duplicate phases and curves, empty and long strings); the store appends it
-// (ResultsStore::AppendIterations, which validates every record first) or refuses it whole. What it
-// accepts it must read back exactly (AttemptIterations); what it refuses must leave nothing behind.
+// Fuzz target: the results store's iteration validation and its write and read paths. The input
+// describes a batch of iterations (farm.IterationResult) of a running attempt (any values: NaN,
+// infinities, negative counts, absent fields, duplicate phases, more flags or curves than samples,
+// empty and long strings); the store appends it (StoreWriter::AppendIterations, which validates
+// every iteration first) or refuses it whole. What it accepts it must read back exactly, bit for
+// bit (StoreReader::AttemptIterations); what it refuses must leave nothing behind.
 
 #include <fuzzer/FuzzedDataProvider.h>
 #include <unistd.h>
@@ -19,14 +20,14 @@
 #include <string>
 #include <vector>
 
-#include "gps/store/results_store.h"
+#include "gps/store/reader.h"
+#include "gps/store/writer.h"
 
 namespace {
 
 namespace fs = std::filesystem;
-using gps::store::ConditionRecord;
-using gps::store::DistanceCurve;
-using gps::store::IterationRecord;
+using gps::farm::IterationResult;
+using gps::store::StoredIteration;
 
 double Real(FuzzedDataProvider& in) {
   switch (in.ConsumeIntegralInRange(0, 7)) {
@@ -58,122 +59,62 @@ std::string Text(FuzzedDataProvider& in) {
   }
 }
 
-IterationRecord Record(FuzzedDataProvider& in) {
-  IterationRecord r;
-  r.iteration = in.ConsumeIntegralInRange(-1, 6);
-  r.sampler = Text(in);
-  r.anchor = Text(in);
-  r.sample_cost = Reals(in, 12);
-  r.sample_unstable = in.ConsumeIntegralInRange(-1, 13);
-  r.policy_cost = Reals(in, 4);
-  r.policy_unstable = in.ConsumeIntegralInRange(-1, 5);
-  r.test_cost = Reals(in, 4);
-  if (in.ConsumeBool()) r.test_unstable = in.ConsumeIntegralInRange(-1, 5);
-  r.demonstration_cost = in.ConsumeBool();
-  r.step_mult = Real(in);
-  r.predicted_improvement = Real(in);
-  r.actual_improvement = Real(in);
-  r.conditions.resize(in.ConsumeIntegralInRange(0, 4));
-  for (ConditionRecord& c : r.conditions) {
-    c.epsilon = Real(in);
-    c.eta = Real(in);
-    c.kl = Real(in);
-    c.step_mult = Real(in);
-    c.predicted_improvement = Real(in);
-    c.actual_improvement = Real(in);
-    c.predicted_cost = Real(in);
-    if (in.ConsumeBool()) c.dual_converged = in.ConsumeBool();
-    c.dual_iterations = Count(in);
-    c.pd_fixes = Count(in);
-    c.dynamics_repairs = Count(in);
-    c.c_step_status = in.ConsumeRandomLengthString(20);
+void Curve(FuzzedDataProvider& in, gps::farm::DistanceCurve* curve) {
+  for (double d : Reals(in, 16)) curve->add_distance_m(d);
+}
+
+IterationResult Record(FuzzedDataProvider& in) {
+  IterationResult r;
+  r.set_iteration(in.ConsumeIntegralInRange(-1, 6));
+  r.set_sampler(Text(in));
+  r.set_anchor(Text(in));
+  for (int m = in.ConsumeIntegralInRange(0, 4); m > 0; --m) {
+    gps::farm::ConditionResult* c = r.add_conditions();
+    for (double cost : Reals(in, 4)) c->add_sample_cost(cost);
+    for (int n = in.ConsumeIntegralInRange(0, 5); n > 0; --n)
+      c->add_sample_unstable(in.ConsumeBool());
+    for (int n = in.ConsumeIntegralInRange(0, 5); n > 0; --n) Curve(in, c->add_sample_distance());
+    if (in.ConsumeBool()) c->set_policy_cost(Real(in));
+    if (in.ConsumeBool()) c->set_policy_unstable(in.ConsumeBool());
+    if (in.ConsumeBool()) Curve(in, c->mutable_policy_distance());
+    if (in.ConsumeBool()) c->set_epsilon(Real(in));
+    if (in.ConsumeBool()) c->set_eta(Real(in));
+    if (in.ConsumeBool()) c->set_kl(Real(in));
+    if (in.ConsumeBool()) c->set_step_mult(Real(in));
+    if (in.ConsumeBool()) c->set_predicted_improvement(Real(in));
+    if (in.ConsumeBool()) c->set_actual_improvement(Real(in));
+    if (in.ConsumeBool()) c->set_predicted_cost(Real(in));
+    if (in.ConsumeBool()) c->set_dual_converged(in.ConsumeBool());
+    if (const auto n = Count(in)) c->set_dual_iterations(*n);
+    if (const auto n = Count(in)) c->set_pd_fixes(*n);
+    if (const auto n = Count(in)) c->set_dynamics_repairs(*n);
+    if (in.ConsumeBool()) c->set_c_step_status(in.ConsumeRandomLengthString(20));
   }
-  r.s_step = in.ConsumeBool();
-  r.s_step_loss_before = Real(in);
-  r.s_step_loss_after = Real(in);
-  r.seconds_total = Real(in);
-  for (int n = in.ConsumeIntegralInRange(0, 4); n > 0; --n) {
-    r.phase_seconds.emplace_back(in.ConsumeRandomLengthString(12), Real(in));
+  for (int h = in.ConsumeIntegralInRange(0, 4); h > 0; --h) {
+    gps::farm::HeldOutResult* t = r.add_test();
+    if (in.ConsumeBool()) t->set_cost(Real(in));
+    if (in.ConsumeBool()) t->set_unstable(in.ConsumeBool());
+    if (in.ConsumeBool()) Curve(in, t->mutable_distance());
   }
+  r.set_demonstration_cost(in.ConsumeBool());
+  r.set_s_step(in.ConsumeBool());
+  if (in.ConsumeBool()) r.set_catch_up_s_step(in.ConsumeBool());
+  if (in.ConsumeBool()) r.set_s_step_loss_before(Real(in));
+  if (in.ConsumeBool()) r.set_s_step_loss_after(Real(in));
+  for (double v : Reals(in, 4)) r.add_policy_variance(v);
   for (int n = in.ConsumeIntegralInRange(0, 4); n > 0; --n) {
-    DistanceCurve curve;
-    curve.kind = static_cast<gps::store::TrajectoryKind>(in.ConsumeIntegralInRange(0, 2));
-    curve.index = in.ConsumeIntegralInRange(-1, 5);
-    curve.distances_m = Reals(in, 16);
-    r.distances.push_back(std::move(curve));
+    gps::farm::PhaseSeconds* p = r.add_seconds();
+    p->set_phase(in.ConsumeRandomLengthString(12));
+    p->set_seconds(Real(in));
   }
   return r;
 }
 
-bool Same(double a, double b) { return a == b || (std::isnan(a) && std::isnan(b)); }
-bool Same(const std::vector<double>& a, const std::vector<double>& b) {
-  if (a.size() != b.size()) return false;
-  for (std::size_t i = 0; i < a.size(); ++i) {
-    if (!Same(a[i], b[i])) return false;
-  }
-  return true;
-}
-
-// Field by field; a mismatch names the field (the crash report then says what the store changed).
-const char* Difference(const IterationRecord& a, const IterationRecord& b) {
-  if (a.iteration != b.iteration) return "iteration";
-  if (a.sampler != b.sampler || a.anchor != b.anchor) return "sampler/anchor";
-  if (!Same(a.sample_cost, b.sample_cost) || a.sample_unstable != b.sample_unstable)
-    return "samples";
-  if (!Same(a.policy_cost, b.policy_cost) || a.policy_unstable != b.policy_unstable)
-    return "policy";
-  if (!Same(a.test_cost, b.test_cost) || a.test_unstable != b.test_unstable) return "test";
-  if (a.demonstration_cost != b.demonstration_cost) return "demonstration_cost";
-  if (!Same(a.step_mult, b.step_mult)) return "step_mult";
-  if (!Same(a.predicted_improvement, b.predicted_improvement) ||
-      !Same(a.actual_improvement, b.actual_improvement)) {
-    return "improvements";
-  }
-  if (a.conditions.size() != b.conditions.size()) return "condition count";
-  for (std::size_t i = 0; i < a.conditions.size(); ++i) {
-    const ConditionRecord& x = a.conditions[i];
-    const ConditionRecord& y = b.conditions[i];
-    if (!Same(x.epsilon, y.epsilon) || !Same(x.eta, y.eta) || !Same(x.kl, y.kl) ||
-        !Same(x.step_mult, y.step_mult) ||
-        !Same(x.predicted_improvement, y.predicted_improvement) ||
-        !Same(x.actual_improvement, y.actual_improvement) ||
-        !Same(x.predicted_cost, y.predicted_cost)) {
-      return "condition values";
-    }
-    if (x.dual_converged != y.dual_converged || x.dual_iterations != y.dual_iterations ||
-        x.pd_fixes != y.pd_fixes || x.dynamics_repairs != y.dynamics_repairs ||
-        x.c_step_status != y.c_step_status) {
-      return "condition counts";
-    }
-  }
-  if (a.s_step != b.s_step || !Same(a.s_step_loss_before, b.s_step_loss_before) ||
-      !Same(a.s_step_loss_after, b.s_step_loss_after)) {
-    return "s_step";
-  }
-  if (!Same(a.seconds_total, b.seconds_total)) return "seconds_total";
-  if (a.phase_seconds.size() != b.phase_seconds.size()) return "phase count";
-  for (std::size_t i = 0; i < a.phase_seconds.size(); ++i) {
-    if (a.phase_seconds[i].first != b.phase_seconds[i].first ||
-        !Same(a.phase_seconds[i].second, b.phase_seconds[i].second)) {
-      return "phases";
-    }
-  }
-  // The store reads curves back by (kind, index).
-  auto by_curve = [](std::vector<DistanceCurve> curves) {
-    std::sort(curves.begin(), curves.end(), [](const DistanceCurve& x, const DistanceCurve& y) {
-      return std::pair(x.kind, x.index) < std::pair(y.kind, y.index);
-    });
-    return curves;
-  };
-  const std::vector<DistanceCurve> ca = by_curve(a.distances), cb = by_curve(b.distances);
-  if (ca.size() != cb.size()) return "curve count";
-  for (std::size_t i = 0; i < ca.size(); ++i) {
-    if (ca[i].kind != cb[i].kind || ca[i].index != cb[i].index ||
-        !Same(ca[i].distances_m, cb[i].distances_m)) {
-      return "curves";
-    }
-  }
-  return nullptr;
+// The message's bytes: equal bytes are equal values, NaN payloads and absent fields included.
+std::string Bytes(const IterationResult& r) {
+  std::string out;
+  r.SerializeToString(&out);
+  return out;
 }
 
 void Check(const gps::Status& s, const char* what) {
@@ -193,12 +134,12 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   static const fs::path dir =
       fs::is_directory("/dev/shm") ? fs::path("/dev/shm") : fs::temp_directory_path();
   static const fs::path db = dir / ("gps_store_fuzz_" + std::to_string(getpid()) + ".db");
-  static std::unique_ptr<gps::store::ResultsStore> store;
+  static std::unique_ptr<gps::store::StoreWriter> store;
   static std::uint64_t inputs = 0;
   if (inputs++ % 4096 == 0) {
     store.reset();
     for (const char* suffix : {"", "-wal", "-shm"}) fs::remove(db.string() + suffix);
-    Check(gps::store::ResultsStore::Open(db.string(), {}, &store), "open");
+    Check(gps::store::StoreWriter::Open(db.string(), {}, &store), "open");
   }
   char job[33];
   std::snprintf(job, sizeof job, "%032llx", static_cast<unsigned long long>(inputs));
@@ -216,12 +157,12 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   batch.job_id = kJob;
   batch.attempt = 1;
   for (int n = in.ConsumeIntegralInRange(1, 3); n > 0 && in.remaining_bytes() > 0; --n) {
-    batch.records.push_back(Record(in));
+    batch.iterations.push_back(Record(in));
   }
   gps::store::BatchOutcome outcome;
   const gps::Status appended = store->AppendIterations(batch, 3, &outcome);
-  std::vector<IterationRecord> stored;
-  Check(store->AttemptIterations(kJob, 1, /*with_distances=*/true, &stored), "read back");
+  std::vector<StoredIteration> stored;
+  Check(store->reader().AttemptIterations(kJob, 1, /*with_distances=*/true, &stored), "read back");
   if (!appended.ok()) {
     if (!stored.empty()) {
       std::fprintf(stderr, "refused (%s) but %zu records stored\n", appended.ToString().c_str(),
@@ -231,15 +172,15 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     return 0;
   }
   // Accepted: the first record of each iteration number is stored (later ones are replays).
-  std::vector<const IterationRecord*> expected;
-  for (const IterationRecord& r : batch.records) {
+  std::vector<const IterationResult*> expected;
+  for (const IterationResult& r : batch.iterations) {
     bool seen = false;
-    for (const IterationRecord* e : expected) seen = seen || e->iteration == r.iteration;
+    for (const IterationResult* e : expected) seen = seen || e->iteration() == r.iteration();
     if (!seen) expected.push_back(&r);
   }
   std::sort(expected.begin(), expected.end(),
-            [](const IterationRecord* a, const IterationRecord* b) {
-              return a->iteration < b->iteration;
+            [](const IterationResult* a, const IterationResult* b) {
+              return a->iteration() < b->iteration();
             });
   if (stored.size() != expected.size() || outcome.inserted != static_cast<int>(expected.size())) {
     std::fprintf(stderr, "%zu records accepted, %zu stored, %d inserted\n", expected.size(),
@@ -247,8 +188,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     std::abort();
   }
   for (std::size_t i = 0; i < stored.size(); ++i) {
-    if (const char* field = Difference(*expected[i], stored[i])) {
-      std::fprintf(stderr, "iteration %d read back with another %s\n", stored[i].iteration, field);
+    if (Bytes(*expected[i]) != Bytes(stored[i].result)) {
+      std::fprintf(stderr, "iteration %d read back changed\n", stored[i].result.iteration());
       std::abort();
     }
   }

@@ -3,4 +3,4 @@
 # `gpsfarm train --jsonl`, sent to the coordinator by the farm worker.
 gps_add_library(results
   SOURCES src/iteration_result.cc
-  PUBLIC_DEPS gps::mdgps gps::proto)
+  PUBLIC_DEPS gps::mdgps gps::proto gps::farm)

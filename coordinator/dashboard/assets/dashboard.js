@@ -511,7 +511,8 @@ class JobView {
       this.rows.clear();
       const heads = ["it.", "sampler / anchor", "sample cost", "unstable (samples · π_θ · held-out)",
         "π_θ cost (training)", "π_θ cost (held-out)", "step mult.", "η", "KL", "ε",
-        "improvement predicted / actual", "C-step", "S-step loss", ...phases.map((p) => p + " [s]"),
+        "improvement predicted / actual", "C-step", "S-step loss", "π_θ variance (mean diag Σ_π)",
+        ...phases.map((p) => p + " [s]"),
         "total [s]"];
       this.body = el("tbody");
       this.table = el("table", { class: "data", id: "iterations" },
@@ -555,7 +556,10 @@ class JobView {
       el("td", { class: "num", title: perCondition("epsilon"), text: num(mean("epsilon")) }),
       el("td", { class: "num", text: `${num(it.predicted_improvement)} / ${num(it.actual_improvement)}` }),
       el("td", { text: status || "–" }),
-      el("td", { class: "num", text: it.s_step ? `${num(it.s_step_loss_before)} → ${num(it.s_step_loss_after)}` : "–" }),
+      el("td", { class: "num", text: (it.s_step ? `${num(it.s_step_loss_before)} → ${num(it.s_step_loss_after)}` : "–") +
+        (it.catch_up_s_step ? " (catch-up)" : "") }),
+      el("td", { class: "num", title: it.policy_variance.map((v, j) => `u${j}: ${num(v, 4)}`).join("\n"),
+        text: it.policy_variance_mean === null ? "–" : num(it.policy_variance_mean, 4) }),
       ...phases.map((p) => el("td", { class: "num", text: seconds.has(p) ? num(seconds.get(p)) : "–" })),
       el("td", { class: "num", text: num(it.seconds) }));
   }

@@ -391,10 +391,8 @@ Status Dashboard::Start(const DashboardOptions& options, std::unique_ptr<Dashboa
         "token) or --insecure (anyone who reaches the port reads the store), or keep the "
         "dashboard on 127.0.0.1 and reach it through an SSH tunnel (docs/dashboard.md)");
   }
-  store::StoreOptions store_options;
-  store_options.read_only = true;
-  std::unique_ptr<store::ResultsStore> results;
-  if (Status s = store::ResultsStore::Open(options.db_path, store_options, &results); !s.ok()) {
+  std::unique_ptr<store::StoreReader> results;
+  if (Status s = store::StoreReader::Open(options.db_path, &results); !s.ok()) {
     return s;
   }
   impl->site = std::make_unique<internal::Site>(

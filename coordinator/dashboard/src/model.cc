@@ -11,6 +11,7 @@
 #include "gps/base/version.h"
 #include "gps/config/experiment.h"
 #include "gps/report/figures.h"
+#include "gps/farm/iteration.h"
 #include "gps/report/from_store.h"
 
 namespace gps::dashboard::internal {
@@ -187,7 +188,7 @@ Reply ErrorReply(int status, const std::string& message) {
   return r;
 }
 
-Model::Model(std::unique_ptr<store::ResultsStore> store, std::string store_name,
+Model::Model(std::unique_ptr<store::StoreReader> store, std::string store_name,
              std::shared_ptr<const LiveFarm> live, int poll_ms)
     : store_(std::move(store)),
       store_name_(std::move(store_name)),
@@ -314,14 +315,16 @@ const std::vector<report::IterationData>& Model::IterationsOf(const store::JobDe
   if (curve.attempt == job.current_attempt && curve.last_iteration == job.last_iteration) {
     return curve.iterations;
   }
-  std::vector<store::IterationRecord> records;
-  if (const Status s = store_->AttemptCosts(job.job_id, job.current_attempt, &records); !s.ok()) {
+  std::vector<store::StoredIteration> records;
+  if (const Status s = store_->AttemptIterations(job.job_id, job.current_attempt,
+                                                 /*with_distances=*/false, &records);
+      !s.ok()) {
     throw std::runtime_error(s.ToString());
   }
   curve.attempt = job.current_attempt;
   curve.last_iteration = job.last_iteration;
   curve.iterations.clear();
-  for (const store::IterationRecord& r : records)
+  for (const store::StoredIteration& r : records)
     curve.iterations.push_back(report::FromStoreRecord(r));
   return curve.iterations;
 }
@@ -330,15 +333,12 @@ const std::vector<std::vector<double>>& Model::SampleDistances(const std::string
                                                                int attempt, int iteration) {
   const auto key = std::make_tuple(job_id, attempt, iteration);
   if (auto it = distances_.find(key); it != distances_.end()) return it->second;
-  std::vector<store::DistanceCurve> curves;
-  if (const Status s = store_->DistanceCurves(job_id, attempt, iteration, &curves); !s.ok()) {
-    throw std::runtime_error(s.ToString());
-  }
+  store::StoredIteration stored;
+  const Status s = store_->Iteration(job_id, attempt, iteration, &stored);
+  if (!s.ok() && s.code() != Status::Code::kNotFound) throw std::runtime_error(s.ToString());
   std::vector<std::vector<double>>& out = distances_[key];
   // The figures pool sampled trajectories only, as the report (report::FromStoreRecord).
-  for (store::DistanceCurve& c : curves) {
-    if (c.kind == store::TrajectoryKind::kSample) out.push_back(std::move(c.distances_m));
-  }
+  if (s.ok()) out = report::FromStoreRecord(stored).sample_distance;
   return out;
 }
 
@@ -711,7 +711,7 @@ Reply Model::Job(const Params& params) {
                    [&](const store::AttemptRecord& a) { return a.attempt == shown; })) {
     throw HttpError(404, "job " + id + " has no attempt " + std::to_string(shown));
   }
-  std::vector<store::IterationRecord> records;
+  std::vector<store::StoredIteration> records;
   if (shown > 0) {
     if (const Status s = store_->AttemptIterations(id, shown, false, &records); !s.ok()) {
       throw std::runtime_error(s.ToString());
@@ -754,46 +754,62 @@ Reply Model::Job(const Params& params) {
   j["attempts"] = std::move(list);
   j["shown_attempt"] = shown;
   Json rows = Json::array();
-  for (const store::IterationRecord& r : records) {
+  for (const store::StoredIteration& stored : records) {
+    const farm::IterationResult& r = stored.result;
+    const store::IterationColumns& columns = stored.columns;
+    const std::vector<double> sample_cost = farm::SampleCosts(r);
+    const std::vector<double> policy_cost = farm::PolicyCosts(r);
+    const std::vector<double> test_cost = farm::TestCosts(r);
+    // An absent quantity (not reported, or a store written before it was kept) is null.
+    auto present = [](bool has, auto value) { return has ? Json(value) : Json(nullptr); };
     Json row;
-    row["iteration"] = r.iteration;
-    row["sampler"] = r.sampler;
-    row["anchor"] = r.anchor;
-    row["sample_cost"] = BandJson(report::ComputeBand(r.sample_cost));
-    row["sample_count"] = r.sample_cost.size();
-    row["sample_unstable"] = r.sample_unstable;
-    row["policy_cost"] = BandJson(report::ComputeBand(r.policy_cost));
-    row["policy_count"] = r.policy_cost.size();
-    row["policy_unstable"] = r.policy_unstable;
-    row["test_cost"] = BandJson(report::ComputeBand(r.test_cost));
-    row["test_count"] = r.test_cost.size();
-    row["test_unstable"] = r.test_unstable ? Json(*r.test_unstable) : Json(nullptr);
-    row["step_mult"] = r.step_mult;
-    row["predicted_improvement"] = r.predicted_improvement;
-    row["actual_improvement"] = r.actual_improvement;
-    row["demonstration_cost"] = r.demonstration_cost;
-    row["s_step"] = r.s_step;
-    row["s_step_loss_before"] = r.s_step_loss_before;
-    row["s_step_loss_after"] = r.s_step_loss_after;
-    row["seconds"] = r.seconds_total;
+    row["iteration"] = r.iteration();
+    row["sampler"] = r.sampler();
+    row["anchor"] = r.anchor();
+    row["sample_cost"] = BandJson(report::ComputeBand(sample_cost));
+    row["sample_count"] = sample_cost.size();
+    row["sample_unstable"] = columns.sample_unstable;
+    row["policy_cost"] = BandJson(report::ComputeBand(policy_cost));
+    row["policy_count"] = policy_cost.size();
+    row["policy_unstable"] = columns.policy_unstable;
+    row["test_cost"] = BandJson(report::ComputeBand(test_cost));
+    row["test_count"] = test_cost.size();
+    row["test_unstable"] = columns.test_unstable ? Json(*columns.test_unstable) : Json(nullptr);
+    row["step_mult"] = columns.step_mult;
+    row["predicted_improvement"] = columns.predicted_improvement;
+    row["actual_improvement"] = columns.actual_improvement;
+    row["demonstration_cost"] = r.demonstration_cost();
+    row["s_step"] = r.s_step();
+    row["catch_up_s_step"] = present(r.has_catch_up_s_step(), r.catch_up_s_step());
+    row["s_step_loss_before"] = r.has_s_step_loss_before() ? r.s_step_loss_before() : std::nan("");
+    row["s_step_loss_after"] = r.has_s_step_loss_after() ? r.s_step_loss_after() : std::nan("");
+    row["policy_variance"] = Json(std::vector<double>(r.policy_variance().begin(),
+                                                      r.policy_variance().end()));
+    row["policy_variance_mean"] = farm::MeanPolicyVariance(r);
+    row["seconds"] = columns.seconds;
     Json phases = Json::array();
-    for (const auto& [phase, seconds] : r.phase_seconds) phases.push_back({phase, seconds});
+    for (const farm::PhaseSeconds& p : r.seconds()) phases.push_back({p.phase(), p.seconds()});
     row["phase_seconds"] = std::move(phases);
     Json conditions = Json::array();
-    for (const store::ConditionRecord& c : r.conditions) {
+    for (const farm::ConditionResult& c : r.conditions()) {
+      // Doubles as before: an unknown one is NaN, which the JSON writer renders as null.
+      auto real = [](bool has, double v) { return has ? v : std::nan(""); };
+      Json unstable = Json::array();
+      for (bool u : c.sample_unstable()) unstable.push_back(u);
       conditions.push_back(
-          {{"epsilon", c.epsilon},
-           {"eta", c.eta},
-           {"kl", c.kl},
-           {"step_mult", c.step_mult},
-           {"predicted_improvement", c.predicted_improvement},
-           {"actual_improvement", c.actual_improvement},
-           {"predicted_cost", c.predicted_cost},
-           {"dual_converged", c.dual_converged ? Json(*c.dual_converged) : Json(nullptr)},
-           {"dual_iterations", c.dual_iterations ? Json(*c.dual_iterations) : Json(nullptr)},
-           {"pd_fixes", c.pd_fixes ? Json(*c.pd_fixes) : Json(nullptr)},
-           {"dynamics_repairs", c.dynamics_repairs ? Json(*c.dynamics_repairs) : Json(nullptr)},
-           {"c_step_status", c.c_step_status}});
+          {{"epsilon", real(c.has_epsilon(), c.epsilon())},
+           {"eta", real(c.has_eta(), c.eta())},
+           {"kl", real(c.has_kl(), c.kl())},
+           {"step_mult", real(c.has_step_mult(), c.step_mult())},
+           {"predicted_improvement", real(c.has_predicted_improvement(), c.predicted_improvement())},
+           {"actual_improvement", real(c.has_actual_improvement(), c.actual_improvement())},
+           {"predicted_cost", real(c.has_predicted_cost(), c.predicted_cost())},
+           {"dual_converged", present(c.has_dual_converged(), c.dual_converged())},
+           {"dual_iterations", present(c.has_dual_iterations(), c.dual_iterations())},
+           {"pd_fixes", present(c.has_pd_fixes(), c.pd_fixes())},
+           {"dynamics_repairs", present(c.has_dynamics_repairs(), c.dynamics_repairs())},
+           {"c_step_status", c.c_step_status()},
+           {"sample_unstable", std::move(unstable)}});
     }
     row["conditions"] = std::move(conditions);
     rows.push_back(std::move(row));

@@ -23,7 +23,7 @@
 #include "gps/config/sweep.h"
 #include "gps/dashboard/live_farm.h"
 #include "gps/report/aggregate.h"
-#include "gps/store/results_store.h"
+#include "gps/store/reader.h"
 
 namespace gps::dashboard::internal {
 
@@ -42,7 +42,7 @@ Reply ErrorReply(int status, const std::string& message);
 
 class Model {
  public:
-  Model(std::unique_ptr<store::ResultsStore> store, std::string store_name,
+  Model(std::unique_ptr<store::StoreReader> store, std::string store_name,
         std::shared_ptr<const LiveFarm> live, int poll_ms);
 
   /// Answers `path` (beginning with /api/). Thread-safe: one request at a time.
@@ -109,7 +109,7 @@ class Model {
                               const std::vector<int>& distance_iterations, bool distances_only);
 
   std::mutex mutex_;
-  std::unique_ptr<store::ResultsStore> store_;
+  std::unique_ptr<store::StoreReader> store_;
   std::string store_name_;
   std::shared_ptr<const LiveFarm> live_;
   int poll_ms_;

@@ -9,7 +9,7 @@
 
 #include "gps/report/aggregate.h"
 #include "gps/report/from_store.h"
-#include "gps/store/results_store.h"
+#include "gps/store/reader.h"
 
 namespace gps::embedded {
 namespace {
@@ -34,8 +34,8 @@ std::string PaperCodes(const config::SweepExperiment& experiment) {
 
 Status WriteSummary(const std::string& db_path, const config::Sweep& sweep, std::ostream& out,
                     SummaryCounts* counts) {
-  std::unique_ptr<store::ResultsStore> results;
-  Status status = store::ResultsStore::Open(db_path, {}, &results);
+  std::unique_ptr<store::StoreReader> results;
+  Status status = store::StoreReader::Open(db_path, &results);
   std::vector<store::CompletedRun> runs;
   std::vector<store::JobDetail> jobs;
   if (status.ok()) status = results->CompletedRuns(sweep.name, "", /*with_distances=*/false, &runs);

@@ -201,6 +201,11 @@ ExperimentSummary AggregateExperiment(const ExperimentData& data, const Aggregat
       s.test_unstable_percent =
           s.test_evaluations > 0 ? 100.0 * test_unstable / s.test_evaluations : 0.0;
     }
+    pooled.clear();
+    for (const IterationData* it : runs) {
+      if (!std::isnan(it->policy_variance_mean)) pooled.push_back(it->policy_variance_mean);
+    }
+    s.policy_variance = ComputeBand(pooled, &scratch);
     summary.iterations.push_back(s);
   }
 

@@ -149,7 +149,10 @@ std::string IterationsCsv(const std::vector<Experiment>& experiments) {
                "test_cost_lower",
                "test_cost_upper",
                "test_unstable_percent",
-               "env_samples_per_run"});
+               "env_samples_per_run",
+               "policy_variance_median",
+               "policy_variance_lower",
+               "policy_variance_upper"});
   for (const Experiment& e : experiments) {
     for (const IterationSummary& s : e.summary.iterations) {
       const bool seed = s.seed_median.has_value();
@@ -178,7 +181,10 @@ std::string IterationsCsv(const std::vector<Experiment>& experiments) {
               Number(s.test_cost.lower),
               Number(s.test_cost.upper),
               s.test_evaluations > 0 && s.test_unstable >= 0 ? Number(s.test_unstable_percent) : "",
-              Number(s.env_samples_per_run)});
+              Number(s.env_samples_per_run),
+              s.policy_variance.count > 0 ? Number(s.policy_variance.median) : "",
+              s.policy_variance.count > 0 ? Number(s.policy_variance.lower) : "",
+              s.policy_variance.count > 0 ? Number(s.policy_variance.upper) : ""});
     }
   }
   return out.str();

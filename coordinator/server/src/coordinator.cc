@@ -42,7 +42,7 @@ std::shared_ptr<spdlog::logger> Log() {
 
 int Coordinator::Run() {
   std::vector<store::ActiveJob> active;
-  if (const Status s = store_->ActiveJobs(&active); !s.ok()) {
+  if (const Status s = store_->reader().ActiveJobs(&active); !s.ok()) {
     Log()->error("cannot read the active jobs: {}", s.ToString());
     return kExitUsage;
   }
@@ -339,8 +339,8 @@ int RunCoordinator(const CoordinatorOptions& options) {
     Log()->error("{}", s.message());
     return kExitUsage;
   }
-  std::unique_ptr<store::ResultsStore> results;
-  if (const Status s = store::ResultsStore::Open(options.db_path, {}, &results); !s.ok()) {
+  std::unique_ptr<store::StoreWriter> results;
+  if (const Status s = store::StoreWriter::Open(options.db_path, {}, &results); !s.ok()) {
     Log()->error("cannot open the store {}: {}", options.db_path, s.ToString());
     return kExitUsage;
   }

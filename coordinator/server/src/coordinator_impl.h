@@ -7,7 +7,6 @@
 //   handlers.cc       the message handlers (hello, heartbeat, results; submit, status, cancel)
 //   job_lifecycle.cc  a job attempt's lifecycle: grant, store results, finish, fail, hand back,
 //                     lease expiry
-//   to_record.h/.cc   the wire's IterationResult as the store's row
 //   result_check.h/.cc  what stored results must hold for a job's configuration
 //   live_state.cc     the dashboard (--http) and the snapshot of workers and leases it shows
 // One thread owns everything (see gps/server/coordinator.h).
@@ -29,7 +28,7 @@
 #include "gps/farm/wire.h"
 #include "gps/scheduler/job_scheduler.h"
 #include "gps/server/coordinator.h"
-#include "gps/store/results_store.h"
+#include "gps/store/writer.h"
 #include "log.h"
 #include "result_check.h"
 
@@ -64,7 +63,7 @@ struct Peer {
 
 class Coordinator {
  public:
-  Coordinator(const CoordinatorOptions& options, std::unique_ptr<store::ResultsStore> results,
+  Coordinator(const CoordinatorOptions& options, std::unique_ptr<store::StoreWriter> results,
               CurveServerKeys curve)
       : options_(options),
         curve_(std::move(curve)),
@@ -145,7 +144,7 @@ class Coordinator {
 
   // ---- job lifecycle (job_lifecycle.cc) -----------------------------------------------------
 
-  // The resolved configuration of a job, read from the store (ResultsStore::JobConfigText) and
+  // The resolved configuration of a job, read from the store (StoreReader::JobConfigText) and
   // parsed once per distinct text.
   Status ConfigOfJob(const std::string& job_id, config::ExperimentConfig* out);
   // What every stored iteration of the job must hold (from its configuration; cached by job id,
@@ -199,7 +198,7 @@ class Coordinator {
   CoordinatorOptions options_;
   CurveServerKeys curve_;
   scheduler::SystemClock clock_;
-  std::unique_ptr<store::ResultsStore> store_;
+  std::unique_ptr<store::StoreWriter> store_;
   scheduler::JobScheduler scheduler_;
   std::map<std::string, config::ExperimentConfig> configs_by_text_;  // ConfigOfJob's cache
   zmq::context_t context_{1};

@@ -11,7 +11,6 @@
 #include "gps/base/hash.h"
 #include "gps/base/text.h"
 #include "gps/config/sweep.h"
-#include "to_record.h"
 
 namespace gps::server::internal {
 
@@ -141,9 +140,8 @@ void Coordinator::OnResults(Peer& peer, const farm::Results& results) {
   pending.batch.attempt = results.attempt();
   int last = 0;
   for (const farm::IterationResult& r : results.iterations()) {
-    pending.batch.records.push_back(ToRecord(r));
     std::string problem = SamplesPerConditionProblem(r, expected);
-    if (problem.empty()) problem = RecordProblem(pending.batch.records.back(), expected);
+    if (problem.empty()) problem = RecordProblem(r, expected);
     if (!problem.empty()) {
       FailUnbelievedAttempt(peer.routing_id, results.job_id(), results.attempt(),
                             "attempt " + std::to_string(results.attempt()) + " on " + peer.name +
@@ -151,6 +149,7 @@ void Coordinator::OnResults(Peer& peer, const farm::Results& results) {
                             clock_.NowMs());
       return;
     }
+    pending.batch.iterations.push_back(r);
     pending.iterations.push_back(r.iteration());
     last = std::max(last, r.iteration());
   }
@@ -253,7 +252,7 @@ int Coordinator::IterationsOf(const std::string& sweep, const std::string& exper
   auto it = iterations_per_job_.find(key);
   if (it != iterations_per_job_.end()) return it->second;
   std::string text;
-  int iterations = store_->JobConfigText(job_id, &text).ok() ? IterationsLine(text) : 0;
+  int iterations = store_->reader().JobConfigText(job_id, &text).ok() ? IterationsLine(text) : 0;
   config::ExperimentConfig config;
   if (iterations <= 0 && ConfigOfJob(job_id, &config).ok()) {
     iterations = config::Resolved(config).iterations();
@@ -268,8 +267,8 @@ void Coordinator::OnStatus(const std::string& routing_id, const farm::StatusRequ
   farm::StatusReply* r = reply.mutable_status_reply();
   std::vector<store::ExperimentStatus> experiments;
   std::vector<store::JobDetail> jobs;
-  Status s = store_->ExperimentStatuses(request.sweep(), &experiments);
-  if (s.ok()) s = store_->JobDetails(request.sweep(), "", &jobs);
+  Status s = store_->reader().ExperimentStatuses(request.sweep(), &experiments);
+  if (s.ok()) s = store_->reader().JobDetails(request.sweep(), "", &jobs);
   if (!s.ok()) {
     r->set_ok(false);
     r->set_error(s.ToString());

@@ -13,7 +13,7 @@ namespace gps::server::internal {
 
 Status Coordinator::ConfigOfJob(const std::string& job_id, config::ExperimentConfig* out) {
   std::string text;
-  if (const Status s = store_->JobConfigText(job_id, &text); !s.ok()) {
+  if (const Status s = store_->reader().JobConfigText(job_id, &text); !s.ok()) {
     return s.code() == Status::Code::kNotFound ? Status::NotFound("job not in the store") : s;
   }
   auto cached = configs_by_text_.find(text);
@@ -57,7 +57,7 @@ void Coordinator::FailUnbelievedAttempt(const std::string& routing_id, const std
 
 bool Coordinator::AlreadyFinished(const std::string& job_id, int attempt) {
   store::JobDetail detail;
-  return store_->FindJob(job_id, &detail).ok() && detail.state == store::JobState::kDone &&
+  return store_->reader().FindJob(job_id, &detail).ok() && detail.state == store::JobState::kDone &&
          detail.current_attempt == attempt;
 }
 
@@ -125,10 +125,10 @@ void Coordinator::OnFinished(Peer& peer, const farm::Finished& finished, TimeMs 
     // A worker sends Finished only once every result was acknowledged, i.e. stored: the job is
     // done if what is stored is the whole job, whatever count the worker reports.
     ExpectedResults expected;
-    std::vector<store::IterationRecord> stored;
+    std::vector<store::StoredIteration> stored;
     Status checked = ExpectedResultsOf(finished.job_id(), &expected);
     if (checked.ok()) {
-      checked = store_->AttemptIterations(finished.job_id(), finished.attempt(),
+      checked = store_->reader().AttemptIterations(finished.job_id(), finished.attempt(),
                                           /*with_distances=*/false, &stored);
     }
     if (!checked.ok()) {
@@ -280,7 +280,7 @@ bool Coordinator::Grant(Peer& peer) {
     config::ExperimentConfig config;
     const Status configured = ConfigOfJob(grant.job_id, &config);
     store::JobDetail detail;
-    const Status found = store_->FindJob(grant.job_id, &detail);
+    const Status found = store_->reader().FindJob(grant.job_id, &detail);
     if (!configured.ok() || !found.ok()) {
       const std::string reason = "no runnable configuration: " +
                                  (configured.ok() ? found.ToString() : configured.message());

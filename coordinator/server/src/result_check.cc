@@ -2,6 +2,8 @@
 
 #include <set>
 
+#include "gps/farm/iteration.h"
+
 namespace gps::server::internal {
 
 namespace {
@@ -35,40 +37,45 @@ std::string SamplesPerConditionProblem(const farm::IterationResult& result,
   return "";
 }
 
-std::string RecordProblem(const store::IterationRecord& record, const ExpectedResults& expected) {
-  const std::string at = "iteration " + std::to_string(record.iteration) + ": ";
-  if (record.iteration < 1 || record.iteration > expected.iterations) {
+std::string RecordProblem(const farm::IterationResult& result, const ExpectedResults& expected) {
+  const std::string at = "iteration " + std::to_string(result.iteration()) + ": ";
+  if (result.iteration() < 1 || result.iteration() > expected.iterations) {
     return at + "outside 1.." + std::to_string(expected.iterations) +
            ", the iterations the configuration asks for";
   }
   const auto m = static_cast<std::size_t>(expected.conditions);
   const auto samples = m * static_cast<std::size_t>(expected.samples_per_condition);
-  if (record.sample_cost.size() != samples) {
-    return at + Count(record.sample_cost.size(), "sample costs") +
+  const std::vector<double> sample_cost = farm::SampleCosts(result);
+  if (sample_cost.size() != samples) {
+    return at + Count(sample_cost.size(), "sample costs") +
            ", but the configuration asks for M*N = " + std::to_string(expected.conditions) + "*" +
            std::to_string(expected.samples_per_condition) + " = " + std::to_string(samples);
   }
-  if (record.conditions.size() != m) {
-    return at + Count(record.conditions.size(), "condition rows") +
+  const auto conditions = static_cast<std::size_t>(result.conditions_size());
+  if (conditions != m) {
+    return at + Count(conditions, "condition rows") +
            ", but the configuration has M = " + std::to_string(m) + " training conditions";
   }
-  if (record.policy_cost.size() != m) {
-    return at + Count(record.policy_cost.size(), "policy costs") +
+  std::size_t policy_costs = 0;
+  for (const farm::ConditionResult& c : result.conditions()) policy_costs += c.has_policy_cost();
+  if (policy_costs != m) {
+    return at + Count(policy_costs, "policy costs") +
            ", but the configuration has M = " + std::to_string(m) + " training conditions";
   }
-  if (record.test_cost.size() != static_cast<std::size_t>(expected.held_out)) {
-    return at + Count(record.test_cost.size(), "test costs") + ", but the configuration has " +
+  const auto test_costs = static_cast<std::size_t>(result.test_size());
+  if (test_costs != static_cast<std::size_t>(expected.held_out)) {
+    return at + Count(test_costs, "test costs") + ", but the configuration has " +
            std::to_string(expected.held_out) + " held-out conditions";
   }
   return "";
 }
 
-std::string CompletionProblem(const std::vector<store::IterationRecord>& stored,
+std::string CompletionProblem(const std::vector<store::StoredIteration>& stored,
                               const ExpectedResults& expected) {
   std::set<int> present;
-  for (const store::IterationRecord& record : stored) {
-    if (std::string problem = RecordProblem(record, expected); !problem.empty()) return problem;
-    present.insert(record.iteration);
+  for (const store::StoredIteration& it : stored) {
+    if (std::string problem = RecordProblem(it.result, expected); !problem.empty()) return problem;
+    present.insert(it.result.iteration());
   }
   if (static_cast<int>(present.size()) == expected.iterations) return "";
   // Name the first missing iteration (and how many are missing): enough to debug a worker.

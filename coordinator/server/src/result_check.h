@@ -1,14 +1,14 @@
 #pragma once
 
 // What the coordinator checks of a job's results before it believes them (issue 11): the counts a
-// worker reports are not evidence. Checked on the store's records, which are what the job's curve
-// is made of, against the job's own resolved configuration.
+// worker reports are not evidence. Checked on the messages the store keeps, which are what the
+// job's curve is made of, against the job's own resolved configuration.
 
 #include <string>
 #include <vector>
 
 #include "gps/config/experiment.h"
-#include "gps/store/results_store.h"
+#include "gps/store/types.h"
 #include "proto/farm.pb.h"
 
 namespace gps::server::internal {
@@ -24,19 +24,18 @@ struct ExpectedResults {
 };
 
 /// Why an iteration as it arrives cannot be part of the job: a condition without exactly N samples
-/// (the record flattens them, condition-major, so only the message shows which condition is
-/// short). "" if every condition has N.
+/// (named by its position, which the flattened costs would not show). "" if every condition has N.
 std::string SamplesPerConditionProblem(const farm::IterationResult& result,
                                        const ExpectedResults& expected);
 
-/// Why one iteration's record cannot be part of the job ("iteration 3: 5 sample costs, but the
+/// Why one iteration cannot be part of the job ("iteration 3: 5 sample costs, but the
 /// configuration asks for M*N = 2*3 = 6"), or "" if its number is in 1..K and every condition and
 /// sample is present.
-std::string RecordProblem(const store::IterationRecord& record, const ExpectedResults& expected);
+std::string RecordProblem(const farm::IterationResult& result, const ExpectedResults& expected);
 
 /// Why the stored iterations of an attempt do not complete its job, or "" if they are exactly
 /// 1..K, each with every condition and sample (RecordProblem).
-std::string CompletionProblem(const std::vector<store::IterationRecord>& stored,
+std::string CompletionProblem(const std::vector<store::StoredIteration>& stored,
                               const ExpectedResults& expected);
 
 }  // namespace gps::server::internal

@@ -1,8 +1,11 @@
 #pragma once
 
-// Schema version 1 of the results store. Every table and column is documented in
+// Schema version 3 of the results store. Every table and column is documented in
 // docs/store-schema.md; keep the two in step. Integer ids are internal; the job identity users see
-// is jobs.job_hex.
+// is jobs.job_hex. Version 3 keeps each iteration as one row: the wire's message (column `result`)
+// beside the columns derived from it. The per-trajectory tables (trajectory_costs, condition_stats,
+// phase_seconds, trajectory_distances) hold the iterations of files written by versions 1 and 2;
+// version 3 writes none (they stay empty in a store it created).
 
 namespace gps::store::internal {
 
@@ -104,7 +107,7 @@ CREATE TABLE iterations(
   sample_unstable       INTEGER NOT NULL,
   policy_unstable       INTEGER NOT NULL,
   test_unstable         INTEGER,
-  step_mult             REAL NOT NULL,
+  step_mult             REAL,
   predicted_improvement REAL,
   actual_improvement    REAL,
   seconds               REAL NOT NULL,
@@ -114,6 +117,13 @@ CREATE TABLE iterations(
   s_step                INTEGER CHECK(s_step IN (0, 1)),
   s_step_loss_before    REAL,
   s_step_loss_after     REAL,
+  -- schema version 3: the message and what SQL wants of it without protobuf
+  catch_up_s_step       INTEGER CHECK(catch_up_s_step IN (0, 1)),
+  policy_variance_mean  REAL,
+  sample_costs          TEXT,
+  policy_costs          TEXT,
+  test_costs            TEXT,
+  result                BLOB,
   PRIMARY KEY(job_id, attempt, iteration),
   FOREIGN KEY(job_id, attempt) REFERENCES attempts(job_id, attempt)
 ) STRICT, WITHOUT ROWID;
@@ -197,6 +207,20 @@ ALTER TABLE condition_stats ADD COLUMN dynamics_repairs INTEGER;
 ALTER TABLE condition_stats ADD COLUMN c_step_status TEXT;
 UPDATE schema_info SET value = '2' WHERE key = 'schema_version';
 PRAGMA user_version = 2;
+)sql";
+
+// Upgrade of a version-2 file to version 3: the message column and its derived columns. The rows
+// stored by version 1 and 2 stay in the per-trajectory tables (their `result` is NULL) and are
+// read from there; iterations.step_mult keeps its NOT NULL of version 2.
+inline constexpr const char* kUpgradeV2ToV3Sql = R"sql(
+ALTER TABLE iterations ADD COLUMN catch_up_s_step INTEGER CHECK(catch_up_s_step IN (0, 1));
+ALTER TABLE iterations ADD COLUMN policy_variance_mean REAL;
+ALTER TABLE iterations ADD COLUMN sample_costs TEXT;
+ALTER TABLE iterations ADD COLUMN policy_costs TEXT;
+ALTER TABLE iterations ADD COLUMN test_costs TEXT;
+ALTER TABLE iterations ADD COLUMN result BLOB;
+UPDATE schema_info SET value = '3' WHERE key = 'schema_version';
+PRAGMA user_version = 3;
 )sql";
 
 }  // namespace gps::store::internal

@@ -3,6 +3,7 @@
 #include <google/protobuf/descriptor.h>
 
 #include "gps/base/check.h"
+#include "gps/farm/iteration.h"
 #include "json_writer.h"
 
 namespace gps::results {
@@ -25,6 +26,10 @@ void WriteField(const google::protobuf::Message& message,
                 const google::protobuf::FieldDescriptor& field, JsonWriter* json) {
   using google::protobuf::FieldDescriptor;
   const google::protobuf::Reflection& reflection = *message.GetReflection();
+  if (field.has_presence() && !reflection.HasField(message, &field)) {
+    json->Null();  // not reported (an algorithm without this quantity)
+    return;
+  }
   switch (field.cpp_type()) {
     case FieldDescriptor::CPPTYPE_DOUBLE:
       json->Number(reflection.GetDouble(message, &field));
@@ -100,40 +105,32 @@ std::string IterationJson(const farm::IterationResult& r) {
   json.Key("anchor").String(r.anchor());
   json.Key("demonstration_cost").Bool(r.demonstration_cost());
 
-  int sample_unstable = 0;
   json.Key("sample_cost").BeginArray();
-  for (const farm::ConditionResult& c : r.conditions()) {
-    for (double cost : c.sample_cost()) json.Number(cost);
-    for (bool unstable : c.sample_unstable()) sample_unstable += unstable ? 1 : 0;
-  }
+  for (double cost : farm::SampleCosts(r)) json.Number(cost);
   json.EndArray();
-  json.Key("sample_unstable").Int(sample_unstable);
+  json.Key("sample_unstable").Int(farm::SampleUnstableCount(r));
   json.Key("sample_distance").BeginArray();
   for (const farm::ConditionResult& c : r.conditions()) {
     for (const farm::DistanceCurve& curve : c.sample_distance()) WriteCurve(curve, &json);
   }
   json.EndArray();
 
-  int policy_unstable = 0;
   json.Key("policy_cost").BeginArray();
-  for (const farm::ConditionResult& c : r.conditions()) {
-    json.Number(c.policy_cost());
-    policy_unstable += c.policy_unstable() ? 1 : 0;
-  }
+  for (double cost : farm::PolicyCosts(r)) json.Number(cost);
   json.EndArray();
-  json.Key("policy_unstable").Int(policy_unstable);
+  json.Key("policy_unstable").Int(farm::PolicyUnstableCount(r));
   json.Key("policy_distance").BeginArray();
   for (const farm::ConditionResult& c : r.conditions()) WriteCurve(c.policy_distance(), &json);
   json.EndArray();
 
-  int test_unstable = 0;
   json.Key("test_cost").BeginArray();
-  for (const farm::HeldOutResult& h : r.test()) {
-    json.Number(h.cost());
-    test_unstable += h.unstable() ? 1 : 0;
-  }
+  for (double cost : farm::TestCosts(r)) json.Number(cost);
   json.EndArray();
-  json.Key("test_unstable").Int(test_unstable);
+  json.Key("test_unstable");
+  if (const std::optional<int> n = farm::TestUnstableCount(r))
+    json.Int(*n);
+  else
+    json.Null();
   json.Key("test_distance").BeginArray();
   for (const farm::HeldOutResult& h : r.test()) WriteCurve(h.distance(), &json);
   json.EndArray();

@@ -10,6 +10,7 @@
 //
 // NaN values are dropped before any statistic (and counted); +inf sorts last and is kept.
 
+#include <cmath>
 #include <cstdint>
 #include <optional>
 #include <string>
@@ -67,8 +68,8 @@ SeedMedianInterval BootstrapSeedMedian(const std::vector<double>& seed_medians,
 
 // ---- Per-experiment input ----------------------------------------------------------------------
 
-/// One MD-GPS iteration of one seed (what the store keeps for the completing attempt), under the
-/// names of store::IterationRecord and farm.IterationResult.
+/// One MD-GPS iteration of one seed (what the store keeps for the completing attempt), flattened
+/// from farm.IterationResult under its names (gps/report/from_store.h, gps/farm/iteration.h).
 struct IterationData {
   int iteration = 0;                ///< 1-based
   std::vector<double> sample_cost;  ///< M·N trajectory costs of the samples, condition-major
@@ -80,6 +81,9 @@ struct IterationData {
   int policy_unstable = 0;          ///< unstable ones among policy_cost
   std::vector<double> test_cost;    ///< global policy on the held-out conditions
   int test_unstable = -1;           ///< unstable ones among test_cost; −1 = not reported
+  /// Mean of the global policy's action variance diag Σ_π after this iteration (thesis eq. 15);
+  /// NaN = not reported (a store written before it was kept).
+  double policy_variance_mean = std::nan("");
 };
 
 /// One seed's run (one completed job).
@@ -116,6 +120,9 @@ struct IterationSummary {
   int test_evaluations = 0;
   int test_unstable = -1;  ///< −1 when any seed did not report it
   double test_unstable_percent = 0.0;
+  /// Mean diag Σ_π of the global policy: median and band over the seeds that report it (count 0:
+  /// none does).
+  Band policy_variance;
   /// Environment samples one run has used up to and including this iteration: pretraining_rollouts
   /// plus the sum over iterations <= this one of the mean (over seeds) number of sample costs.
   double env_samples_per_run = 0.0;

@@ -11,24 +11,31 @@
 #include "gps/config/experiment.h"
 #include "gps/config/sweep.h"
 #include "gps/report/aggregate.h"
-#include "gps/store/results_store.h"
+#include "gps/farm/iteration.h"
+#include "gps/store/types.h"
 
 namespace gps::report {
 
-/// One stored iteration as the aggregation's input. Sample distance curves are taken if the rows
-/// were read with them (ResultsStore::CompletedRuns with_distances).
-inline IterationData FromStoreRecord(const store::IterationRecord& record) {
+/// One stored iteration as the aggregation's input, flattened as everywhere (gps/farm/iteration.h).
+/// Sample distance curves are taken if the iterations were read with them (StoreReader::
+/// CompletedRuns with_distances); the unstable counts are the row's columns (the only record of
+/// them in a store written before the message was kept).
+inline IterationData FromStoreRecord(const store::StoredIteration& stored) {
+  const farm::IterationResult& r = stored.result;
   IterationData data;
-  data.iteration = record.iteration;
-  data.sample_cost = record.sample_cost;
-  data.sample_unstable = record.sample_unstable;
-  data.policy_cost = record.policy_cost;
-  data.policy_unstable = record.policy_unstable;
-  data.test_cost = record.test_cost;
-  data.test_unstable = record.test_unstable.value_or(-1);
-  for (const auto& curve : record.distances) {
-    if (curve.kind == store::TrajectoryKind::kSample)
-      data.sample_distance.push_back(curve.distances_m);
+  data.iteration = r.iteration();
+  data.sample_cost = farm::SampleCosts(r);
+  data.sample_unstable = stored.columns.sample_unstable;
+  data.policy_cost = farm::PolicyCosts(r);
+  data.policy_unstable = stored.columns.policy_unstable;
+  data.test_cost = farm::TestCosts(r);
+  data.test_unstable = stored.columns.test_unstable.value_or(-1);
+  data.policy_variance_mean = farm::MeanPolicyVariance(r);
+  for (const farm::ConditionResult& c : r.conditions()) {
+    for (const farm::DistanceCurve& curve : c.sample_distance()) {
+      if (curve.distance_m_size() > 0)
+        data.sample_distance.emplace_back(curve.distance_m().begin(), curve.distance_m().end());
+    }
   }
   return data;
 }

@@ -6,9 +6,9 @@
 // It performs no I/O and never sleeps. Time comes from an injected Clock (tests use a fake one) or,
 // for Expire, from the caller. The coordinator drives it: every mutating call returns what changed,
 // and the coordinator persists that in the results store (gps::store) before acknowledging. The
-// mapping is one call each: a Grant -> ResultsStore::Grant; a requeue -> Requeue; a failure -> Fail;
+// mapping is one call each: a Grant -> StoreWriter::Grant; a requeue -> Requeue; a failure -> Fail;
 // Finished -> Complete. A restarted coordinator rebuilds the scheduler with Restore() from
-// ResultsStore::ActiveJobs().
+// StoreReader::ActiveJobs().
 //
 // An attempt stays current until Expire() takes it away (the coordinator calls Expire at every tick
 // before handling messages), so a worker slightly past its deadline is not penalised between ticks.

@@ -11,7 +11,7 @@
 #include <string>
 
 #include "gps/base/status.h"
-#include "gps/store/results_store.h"
+#include "gps/store/writer.h"
 
 namespace gps::testing {
 
@@ -53,8 +53,8 @@ inline std::string HostileWorkerName() { return "w\xff\xfe<script>\",=1;\x01"; }
 inline Status WriteDashboardStore(const std::string& db_path) {
   using store::TimeMs;
   constexpr TimeMs kT0 = 1'700'000'000'000;
-  std::unique_ptr<store::ResultsStore> writer;
-  if (Status s = store::ResultsStore::Open(db_path, {}, &writer); !s.ok()) return s;
+  std::unique_ptr<store::StoreWriter> writer;
+  if (Status s = store::StoreWriter::Open(db_path, {}, &writer); !s.ok()) return s;
   store::SweepSubmission submission;
   submission.name = kDashboardSweepName;
   submission.file_text = kDashboardSweepText;
@@ -78,29 +78,32 @@ inline Status WriteDashboardStore(const std::string& db_path) {
   const auto append = [&](int e, int seed, int last) {
     store::IterationBatch batch{DashboardJobId(e, seed), 1, {}};
     for (int i = 1; i <= last; ++i) {
-      store::IterationRecord r;
-      r.iteration = i;
-      r.sampler = "sub";
-      r.anchor = "sub";
-      for (int j = 0; j < 4; ++j) r.sample_cost.push_back((1.0 + 0.1 * j + seed) / i);
-      r.sample_unstable = (i + seed) % 2;
-      r.policy_cost = {0.7 / i, 0.9 / i};
-      r.test_cost = {1.1 / i};
-      r.test_unstable = 0;
-      r.actual_improvement = i == 1 ? std::nan("") : 0.4 * i;
-      store::ConditionRecord condition;
-      condition.epsilon = 0.5;
-      condition.c_step_status = "converged";
-      r.conditions.push_back(condition);
-      r.phase_seconds = {{"sampling", 0.5}};
-      for (int j = 0; j < 4; ++j) {
-        store::DistanceCurve curve;
-        curve.kind = store::TrajectoryKind::kSample;
-        curve.index = j;
-        for (int t = 0; t < 6; ++t) curve.distances_m.push_back((1.0 + 0.2 * j) / (1.0 + t * i));
-        r.distances.push_back(std::move(curve));
+      // Two training conditions of two samples, one held-out condition.
+      farm::IterationResult& r = batch.iterations.emplace_back();
+      r.set_iteration(i);
+      r.set_sampler("sub");
+      r.set_anchor("sub");
+      for (int c = 0; c < 2; ++c) {
+        farm::ConditionResult* condition = r.add_conditions();
+        for (int j = 2 * c; j < 2 * c + 2; ++j) {
+          condition->add_sample_cost((1.0 + 0.1 * j + seed) / i);
+          condition->add_sample_unstable(j == 0 && (i + seed) % 2 == 1);
+          farm::DistanceCurve* curve = condition->add_sample_distance();
+          for (int t = 0; t < 6; ++t) curve->add_distance_m((1.0 + 0.2 * j) / (1.0 + t * i));
+        }
+        condition->set_policy_cost((c == 0 ? 0.7 : 0.9) / i);
+        condition->set_policy_unstable(false);
+        condition->set_actual_improvement(i == 1 ? std::nan("") : 0.4 * i);
+        condition->set_step_mult(0.0);
+        condition->set_epsilon(0.5);
+        condition->set_c_step_status("converged");
       }
-      batch.records.push_back(std::move(r));
+      farm::HeldOutResult* test = r.add_test();
+      test->set_cost(1.1 / i);
+      test->set_unstable(false);
+      farm::PhaseSeconds* phase = r.add_seconds();
+      phase->set_phase("sampling");
+      phase->set_seconds(0.5);
     }
     return writer->AppendIterations(batch, kT0 + 2'000 + last);
   };
