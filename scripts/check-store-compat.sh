@@ -39,7 +39,7 @@ verdict() {  # verdict NAME FILE_A FILE_B
     echo "same: $1 ($(wc -l <"$2") lines)"
   else
     echo "DIFFERENT: $1"
-    diff "$2" "$3" | head -20
+    diff "$2" "$3" | head -20 || true
     status=1
   fi
 }

@@ -315,11 +315,11 @@ TEST(StoreUpgradeTest, VersionOneStoreIsUpgradedKeepingItsRows) {
                     "PRAGMA user_version = 1;");
   ASSERT_EQ(QueryInt(path, "SELECT count(*) FROM pragma_table_info('condition_stats')"), 7);
   const std::string job = QueryText(path, "SELECT job_hex FROM jobs ORDER BY job_id LIMIT 1");
-  const double epsilon = std::stod(
-      QueryText(path,
-                "SELECT printf('%.17g', epsilon) FROM condition_stats WHERE condition_index = 1 "
-                "AND iteration = 1 AND job_id = (SELECT job_id FROM jobs WHERE job_hex = '" +
-                    job + "')"));
+  const double epsilon = testing::QueryReal(
+      path,
+      "SELECT epsilon FROM condition_stats WHERE condition_index = 1 AND iteration = 1 AND "
+      "job_id = (SELECT job_id FROM jobs WHERE job_hex = '" +
+          job + "')");
   // The reader does not upgrade: a version-1 file needs the coordinator once.
   std::unique_ptr<StoreReader> reader;
   EXPECT_EQ(StoreReader::Open(path, &reader).code(), Code::kSchemaMismatch);
@@ -404,9 +404,7 @@ TEST(StoreUpgradeTest, TheLandedSchemaTwoStoreIsReadAndContinued) {
     // last distance against the row's final_distance_m.
     const CompletedRun& ctrl = runs[0];
     const std::string key = "(SELECT job_id FROM jobs WHERE job_hex = '" + ctrl.job_id + "')";
-    auto real = [&](const std::string& sql) {
-      return std::stod(QueryText(path, "SELECT printf('%.17g', " + sql));
-    };
+    auto real = [&](const std::string& sql) { return testing::QueryReal(path, "SELECT (" + sql); };
     EXPECT_EQ(
         ctrl.iterations[1].result.conditions(1).sample_cost(1),
         real(
@@ -502,7 +500,7 @@ TEST_F(ResultsStoreTest, ValuesRoundTripIncludingNanInfinityAndDistanceCurves) {
             1);
   EXPECT_EQ(QueryInt(path_, "SELECT json_extract(sample_costs, '$[3]') > 1e308 FROM iterations"),
             1);
-  EXPECT_EQ(QueryText(path_, "SELECT json_extract(sample_costs, '$[5]') FROM iterations"), "105.0");
+  EXPECT_EQ(QueryText(path_, "SELECT json_extract(sample_costs, '$[5]') FROM iterations"), "105");
   EXPECT_EQ(QueryInt(path_, "SELECT test_unstable IS NULL FROM iterations"), 1);
   EXPECT_EQ(QueryInt(path_, "SELECT catch_up_s_step FROM iterations"), 1);
   EXPECT_EQ(QueryText(path_, "SELECT policy_variance_mean FROM iterations"), "0.515");

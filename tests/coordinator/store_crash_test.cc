@@ -120,8 +120,9 @@ void ExpectConsistent(const std::string& path, int min_iterations) {
     EXPECT_EQ(it.result.conditions_size(), 4);
     EXPECT_EQ(it.result.seconds_size(), 3);
     int curves = 0;
-    for (const farm::ConditionResult& c : it.result.conditions())
-      curves += c.sample_distance_size();
+    for (const farm::ConditionResult& c : it.result.conditions()) {
+      curves += c.sample_distance_size() + (c.policy_distance().distance_m_size() > 0);
+    }
     for (const farm::HeldOutResult& h : it.result.test())
       curves += h.distance().distance_m_size() > 0;
     EXPECT_EQ(curves, kCurvesPerIteration);

@@ -48,7 +48,7 @@ inline std::string ReadBytes(const std::string& path) {
 
 /// A deterministic iteration: values are simple functions of (iteration, salt) so a reader can
 /// check every field. `trajectories` sample costs over 4 conditions (condition-major), 4 policy,
-/// 8 test, `curves` distance curves (even k: sample k/2, odd k: held-out k/2), the policy variance
+/// 8 test, `curves` distance curves (below), the policy variance
 /// and per-sample unstable flags (the first iteration % 3 samples).
 inline farm::IterationResult MakeRecord(int iteration, int salt = 0, int trajectories = 20,
                                         int curves = 2, int steps = 81) {
@@ -97,16 +97,22 @@ inline farm::IterationResult MakeRecord(int iteration, int salt = 0, int traject
     p->set_phase(phase);
     p->set_seconds(seconds);
   }
+  // Curves alternate sample, held-out (sample 0, test 0, sample 1, test 1, ...) until the held-out
+  // conditions have theirs, then the 4 policy curves, then the remaining samples: 32 curves are
+  // every trajectory of the default shape.
+  int next_sample = 0, next_test = 0, next_policy = 0;
   for (int k = 0; k < curves; ++k) {
     farm::DistanceCurve* curve = nullptr;
-    const int index = k / 2;
-    if (k % 2 == 0) {
+    if (k % 2 == 1 && next_test < r.test_size()) {
+      curve = r.mutable_test(next_test++)->mutable_distance();
+    } else if (next_test >= r.test_size() && next_policy < kConditions) {
+      curve = r.mutable_conditions(next_policy++)->mutable_policy_distance();
+    } else {
+      const int index = next_sample++;
       farm::ConditionResult* c =
           r.mutable_conditions(std::min(index / per_condition, kConditions - 1));
       while (c->sample_distance_size() <= index % per_condition) c->add_sample_distance();
       curve = c->mutable_sample_distance(index % per_condition);
-    } else {
-      curve = r.mutable_test(index)->mutable_distance();
     }
     for (int t = 0; t < steps; ++t) curve->add_distance_m(1.0 / (1.0 + t) + iteration + salt);
   }
@@ -165,6 +171,24 @@ inline std::int64_t QueryInt(const std::string& path, const std::string& sql) {
     if (sqlite3_prepare_v2(db, sql.c_str(), -1, &st, nullptr) == SQLITE_OK &&
         sqlite3_step(st) == SQLITE_ROW) {
       value = sqlite3_column_int64(st, 0);
+    } else {
+      ADD_FAILURE() << sql << ": " << sqlite3_errmsg(db);
+    }
+    sqlite3_finalize(st);
+  }
+  sqlite3_close(db);
+  return value;
+}
+
+/// Same, for a real result (exactly the stored double).
+inline double QueryReal(const std::string& path, const std::string& sql) {
+  sqlite3* db = nullptr;
+  double value = std::nan("");
+  if (sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr) == SQLITE_OK) {
+    sqlite3_stmt* st = nullptr;
+    if (sqlite3_prepare_v2(db, sql.c_str(), -1, &st, nullptr) == SQLITE_OK &&
+        sqlite3_step(st) == SQLITE_ROW) {
+      value = sqlite3_column_double(st, 0);
     } else {
       ADD_FAILURE() << sql << ": " << sqlite3_errmsg(db);
     }

@@ -9,9 +9,12 @@
 #include <netinet/in.h>
 #include <poll.h>
 #include <signal.h>
+#include <sys/mount.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <cerrno>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <memory>
@@ -187,26 +190,24 @@ class ReadOnlyFileSystem : public DashboardCommand {
     if (geteuid() != 0) GTEST_SKIP() << "mounting a tmpfs needs root";
     mount_ = fs::temp_directory_path() / ("gps_ro_store_" + std::to_string(getpid()));
     fs::create_directories(mount_);
-    const gps::testing::ProcessResult mounted =
-        RunProcess({"mount", "-t", "tmpfs", "-o", "size=16m", "tmpfs", mount_.string()});
-    if (mounted.exit_code != 0) {
+    if (mount("tmpfs", mount_.c_str(), "tmpfs", 0, "size=16m,mode=0755") != 0) {
+      const int error = errno;
       fs::remove(mount_);
-      GTEST_SKIP() << "cannot mount a tmpfs here: " << mounted.err;
+      GTEST_SKIP() << "cannot mount a tmpfs here: " << std::strerror(error);
     }
     mounted_ = true;
     out_ = fs::temp_directory_path() / ("gps_ro_report_" + std::to_string(getpid()));
     fs::remove_all(out_);
   }
   void TearDown() override {
-    if (mounted_) EXPECT_EQ(RunProcess({"umount", mount_.string()}).exit_code, 0);
+    if (mounted_) EXPECT_EQ(umount2(mount_.c_str(), MNT_DETACH), 0) << std::strerror(errno);
     if (!mount_.empty()) fs::remove(mount_);
     if (!out_.empty()) fs::remove_all(out_);
     DashboardCommand::TearDown();
   }
   void RemountReadOnly() {
-    const gps::testing::ProcessResult r =
-        RunProcess({"mount", "-o", "remount,ro", mount_.string()});
-    ASSERT_EQ(r.exit_code, 0) << r.err;
+    ASSERT_EQ(mount(nullptr, mount_.c_str(), nullptr, MS_REMOUNT | MS_RDONLY, nullptr), 0)
+        << std::strerror(errno);
     std::ofstream probe(mount_ / "probe");
     ASSERT_FALSE(probe.good()) << "the file system still takes writes";
   }
