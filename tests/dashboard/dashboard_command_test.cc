@@ -200,7 +200,9 @@ class ReadOnlyFileSystem : public DashboardCommand {
     fs::remove_all(out_);
   }
   void TearDown() override {
-    if (mounted_) EXPECT_EQ(umount2(mount_.c_str(), MNT_DETACH), 0) << std::strerror(errno);
+    if (mounted_) {
+      EXPECT_EQ(umount2(mount_.c_str(), MNT_DETACH), 0) << std::strerror(errno);
+    }
     if (!mount_.empty()) fs::remove(mount_);
     if (!out_.empty()) fs::remove_all(out_);
     DashboardCommand::TearDown();
@@ -269,10 +271,11 @@ TEST_F(ReadOnlyFileSystem, AWriteAheadLogLeftBehindIsRead) {
   const std::string url = FirstLine(log);
   ASSERT_FALSE(url.empty()) << dashboard.Log();
   bool found = false;
-  for (const nlohmann::json& w : Get(url, "/api/workers")["workers"]) {
+  const nlohmann::json workers = Get(url, "/api/workers");
+  for (const nlohmann::json& w : workers["workers"]) {
     found = found || w["name"] == "only-in-the-log";
   }
-  EXPECT_TRUE(found) << "the log's commit is part of the store";
+  EXPECT_TRUE(found) << "the log's commit is part of the store: " << workers.dump();
   dashboard.Signal(SIGTERM);
   EXPECT_EQ(dashboard.Wait(20'000), 0) << dashboard.Log();
 }

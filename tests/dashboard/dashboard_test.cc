@@ -114,7 +114,8 @@ farm::IterationResult Record(int experiment, int seed, int iteration) {
     condition->set_c_step_status(c == 0 ? "converged" : "constraint_inactive");
   }
   // One policy curve, which no figure pools.
-  r.mutable_conditions(0)->mutable_policy_distance()->mutable_distance_m()->Add(10, 1000.0);
+  for (int t = 0; t < 10; ++t)
+    r.mutable_conditions(0)->mutable_policy_distance()->add_distance_m(1000.0);
   farm::HeldOutResult* test = r.add_test();
   test->set_cost(scale * (1.1 + 0.05 * seed) / iteration);
   test->set_unstable(false);
