@@ -10,8 +10,8 @@
 
 #include "gps/base/version.h"
 #include "gps/config/experiment.h"
-#include "gps/report/figures.h"
 #include "gps/farm/iteration.h"
+#include "gps/report/figures.h"
 #include "gps/report/from_store.h"
 
 namespace gps::dashboard::internal {
@@ -783,8 +783,8 @@ Reply Model::Job(const Params& params) {
     row["catch_up_s_step"] = present(r.has_catch_up_s_step(), r.catch_up_s_step());
     row["s_step_loss_before"] = r.has_s_step_loss_before() ? r.s_step_loss_before() : std::nan("");
     row["s_step_loss_after"] = r.has_s_step_loss_after() ? r.s_step_loss_after() : std::nan("");
-    row["policy_variance"] = Json(std::vector<double>(r.policy_variance().begin(),
-                                                      r.policy_variance().end()));
+    row["policy_variance"] =
+        Json(std::vector<double>(r.policy_variance().begin(), r.policy_variance().end()));
     row["policy_variance_mean"] = farm::MeanPolicyVariance(r);
     row["seconds"] = columns.seconds;
     Json phases = Json::array();
@@ -801,7 +801,8 @@ Reply Model::Job(const Params& params) {
            {"eta", real(c.has_eta(), c.eta())},
            {"kl", real(c.has_kl(), c.kl())},
            {"step_mult", real(c.has_step_mult(), c.step_mult())},
-           {"predicted_improvement", real(c.has_predicted_improvement(), c.predicted_improvement())},
+           {"predicted_improvement",
+            real(c.has_predicted_improvement(), c.predicted_improvement())},
            {"actual_improvement", real(c.has_actual_improvement(), c.actual_improvement())},
            {"predicted_cost", real(c.has_predicted_cost(), c.predicted_cost())},
            {"dual_converged", present(c.has_dual_converged(), c.dual_converged())},

@@ -129,7 +129,7 @@ void Coordinator::OnFinished(Peer& peer, const farm::Finished& finished, TimeMs 
     Status checked = ExpectedResultsOf(finished.job_id(), &expected);
     if (checked.ok()) {
       checked = store_->reader().AttemptIterations(finished.job_id(), finished.attempt(),
-                                          /*with_distances=*/false, &stored);
+                                                   /*with_distances=*/false, &stored);
     }
     if (!checked.ok()) {
       // Nothing is decided on a store that cannot be read: the worker repeats Finished.

@@ -210,7 +210,8 @@ Status StoreReader::Impl::LoadJob(const std::string& job_hex, JobRow* row) {
 // Rows of the detail query; the last column (the job's rowid) goes to `rowids` if given.
 Status StoreReader::Impl::Details(const std::string& sweep, const std::string& experiment,
                                   const std::string& job_hex, std::vector<JobDetail>* out,
-               std::vector<std::int64_t>* rowids, std::vector<std::string>* paper_codes) {
+                                  std::vector<std::int64_t>* rowids,
+                                  std::vector<std::string>* paper_codes) {
   out->clear();
   // A job id, when given, is the whole filter (a job id names one job in every sweep).
   Statement& q = job_hex.empty() ? job_details : job_details_by_hex;
@@ -250,7 +251,6 @@ Status StoreReader::Impl::Details(const std::string& sweep, const std::string& e
   return Status::Ok();
 }
 
-
 Status StoreReader::Impl::ReadAttempt(std::int64_t job_rowid, int attempt, int iteration,
                                       bool with_distances, std::vector<StoredIteration>* out) {
   out->clear();
@@ -275,11 +275,10 @@ Status StoreReader::Impl::ReadAttempt(std::int64_t job_rowid, int attempt, int i
       c.received_ms = q.Int(14);
       if (!q.IsNull(16)) {
         if (!it.result.ParseFromArray(q.BlobData(16), q.BlobBytes(16))) {
-          return Status::Error(Code::kIoError, conn->path + ": job row " +
-                                                   std::to_string(job_rowid) + " attempt " +
-                                                   std::to_string(attempt) + " iteration " +
-                                                   std::to_string(q.Int(0)) +
-                                                   ": the stored message does not parse");
+          return Status::Error(
+              Code::kIoError, conn->path + ": job row " + std::to_string(job_rowid) + " attempt " +
+                                  std::to_string(attempt) + " iteration " +
+                                  std::to_string(q.Int(0)) + ": the stored message does not parse");
         }
         continue;
       }
@@ -440,7 +439,7 @@ Status StoreReader::ActiveJobs(std::vector<ActiveJob>* jobs) {
 }
 
 Status StoreReader::ExperimentStatuses(const std::string& sweep,
-                                        std::vector<ExperimentStatus>* out) {
+                                       std::vector<ExperimentStatus>* out) {
   out->clear();
   std::vector<JobDetail> details;
   std::vector<std::string> paper_codes;
@@ -467,7 +466,7 @@ Status StoreReader::ExperimentStatuses(const std::string& sweep,
 }
 
 Status StoreReader::JobDetails(const std::string& sweep, const std::string& experiment,
-                                std::vector<JobDetail>* out) {
+                               std::vector<JobDetail>* out) {
   return impl_->Details(sweep, experiment, "", out, nullptr, nullptr);
 }
 
@@ -485,7 +484,7 @@ Status StoreReader::FindJob(const std::string& job_id, JobDetail* out) {
 }
 
 Status StoreReader::SweepTexts(const std::string& sweep,
-                                std::vector<std::pair<std::string, std::string>>* out) {
+                               std::vector<std::pair<std::string, std::string>>* out) {
   out->clear();
   Statement q;
   if (q.Prepare(
@@ -600,7 +599,6 @@ Status StoreReader::DataVersion(std::int64_t* out) {
   *out = q.Int(0);
   return Status::Ok();
 }
-
 
 Status StoreReader::CompletedRuns(const std::string& sweep, const std::string& experiment,
                                   bool with_distances, std::vector<CompletedRun>* out) {

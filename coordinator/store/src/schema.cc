@@ -130,8 +130,9 @@ Status Probe(Connection* conn, std::int64_t* application_id, std::int64_t* table
     if (rc == SQLITE_OK) rc = probe.Step();
     if (rc != SQLITE_ROW) {
       *sqlite_rc = sqlite3_extended_errcode(conn->db);
-      return Status::Error(Code::kNotAStore, conn->path + ": not a gpsfarm results store (SQLite: " +
-                                                 sqlite3_errmsg(conn->db) + ")");
+      return Status::Error(
+          Code::kNotAStore,
+          conn->path + ": not a gpsfarm results store (SQLite: " + sqlite3_errmsg(conn->db) + ")");
     }
     *value = probe.Int(0);
   }
@@ -165,13 +166,13 @@ Status Identify(Connection* conn, std::int64_t application_id, std::int64_t tabl
   const std::string text = version.Text(0);
   id->version = std::atoi(text.c_str());
   if (text != std::to_string(id->version) || id->version < 1 || id->version > kSchemaVersion) {
-    return Status::Error(Code::kSchemaMismatch,
-                         path + ": store schema version " + text + " is not a version (1 to " +
-                             std::to_string(kSchemaVersion) + ") this gpsfarm understands" +
-                             (id->version > kSchemaVersion
-                                  ? " (written by a newer gpsfarm; upgrade to read it)"
-                                  : "") +
-                             "; the file was not modified");
+    return Status::Error(
+        Code::kSchemaMismatch,
+        path + ": store schema version " + text + " is not a version (1 to " +
+            std::to_string(kSchemaVersion) + ") this gpsfarm understands" +
+            (id->version > kSchemaVersion ? " (written by a newer gpsfarm; upgrade to read it)"
+                                          : "") +
+            "; the file was not modified");
   }
   return Status::Ok();
 }
@@ -198,9 +199,9 @@ Status CopyToSnapshot(const std::string& path, const ReaderOptions& options, Con
   for (const char* suffix : {"", "-wal"}) {
     std::filesystem::copy_file(path + suffix, *copy + suffix, error);
     if (error) {
-      return Status::Error(Code::kIoError,
-                           path + ": copying the store and its write-ahead log to " + pattern +
-                               ": " + error.message());
+      return Status::Error(Code::kIoError, path +
+                                               ": copying the store and its write-ahead log to " +
+                                               pattern + ": " + error.message());
     }
   }
   return Status::Ok();
@@ -210,7 +211,8 @@ Status CopyToSnapshot(const std::string& path, const ReaderOptions& options, Con
 
 Status OpenForWriting(const std::string& path, const StoreOptions& options, Connection* conn) {
   conn->path = path;
-  Status s = OpenRaw(path, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, options.busy_timeout_ms, conn);
+  Status s =
+      OpenRaw(path, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE, options.busy_timeout_ms, conn);
   if (!s.ok()) return s;
   // Identify the file by reading only: nothing is written until we know it is ours (or empty).
   std::int64_t application_id = 0, table_count = 0;
@@ -242,9 +244,9 @@ Status OpenForWriting(const std::string& path, const StoreOptions& options, Conn
         std::string("BEGIN IMMEDIATE;") + kSchemaSql +
         "INSERT INTO schema_info VALUES('application', 'gpsfarm results store');"
         "INSERT INTO schema_info VALUES('schema_version', '" +
-        std::to_string(kSchemaVersion) + "');PRAGMA application_id = " +
-        std::to_string(kApplicationId) + ";PRAGMA user_version = " +
-        std::to_string(kSchemaVersion) + ";COMMIT;";
+        std::to_string(kSchemaVersion) +
+        "');PRAGMA application_id = " + std::to_string(kApplicationId) +
+        ";PRAGMA user_version = " + std::to_string(kSchemaVersion) + ";COMMIT;";
     s = conn->Exec(create.c_str());
     if (!s.ok()) {
       conn->Exec("ROLLBACK");
@@ -272,7 +274,7 @@ Status OpenForReading(const std::string& path, const ReaderOptions& options, Con
     // a directory we may not write). Without a log beside it the file alone is the store: read it
     // immutable. With one (a writer that did not close cleanly), the committed transactions in the
     // log are part of the store: read a private copy of both, which SQLite recovers.
-    struct stat wal{};
+    struct stat wal {};
     const bool has_wal = ::stat((path + "-wal").c_str(), &wal) == 0 && wal.st_size > 0;
     std::string filename;
     if (has_wal) {

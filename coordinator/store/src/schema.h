@@ -17,9 +17,10 @@ namespace gps::store::internal {
 /// (sqlite3_close_v2), so statements may be destroyed after it.
 struct Connection {
   sqlite3* db = nullptr;
-  std::string path;          ///< the store as the caller named it (for messages)
-  std::string snapshot_dir;  ///< ReadMode::kSnapshot: the private copy's directory, removed on close
-  int schema_version = 0;    ///< the file's version after opening
+  std::string path;  ///< the store as the caller named it (for messages)
+  std::string
+      snapshot_dir;        ///< ReadMode::kSnapshot: the private copy's directory, removed on close
+  int schema_version = 0;  ///< the file's version after opening
   Connection() = default;
   Connection(const Connection&) = delete;
   Connection& operator=(const Connection&) = delete;

@@ -111,7 +111,6 @@ class ScopedReset {
   Statement& s_;
 };
 
-
 inline std::optional<JobState> ParseJobState(std::string_view text) {
   for (JobState s : {JobState::kQueued, JobState::kRunning, JobState::kDone, JobState::kFailed,
                      JobState::kCancelled}) {

@@ -123,10 +123,9 @@ Status ValidateIteration(const farm::IterationResult& r) {
         c.sample_distance_size() > c.sample_cost_size()) {
       return bad("a condition has more unstable flags or distance curves than sample costs");
     }
-    for (const auto& [has, count] :
-         {std::pair{c.has_dual_iterations(), c.dual_iterations()},
-          std::pair{c.has_pd_fixes(), c.pd_fixes()},
-          std::pair{c.has_dynamics_repairs(), c.dynamics_repairs()}}) {
+    for (const auto& [has, count] : {std::pair{c.has_dual_iterations(), c.dual_iterations()},
+                                     std::pair{c.has_pd_fixes(), c.pd_fixes()},
+                                     std::pair{c.has_dynamics_repairs(), c.dynamics_repairs()}}) {
       if (has && count < 0)
         return bad("dual_iterations, pd_fixes and dynamics_repairs must be >= 0");
     }
@@ -487,7 +486,7 @@ Status StoreWriter::AddSweep(const SweepSubmission& sweep, TimeMs now_ms, AddSwe
 }
 
 Status StoreWriter::TouchWorker(const std::string& name, const std::string& host, int slots,
-                                 TimeMs now_ms, const std::string& software_version) {
+                                TimeMs now_ms, const std::string& software_version) {
   if (name.empty() || slots < 1) {
     return Status::Error(Code::kInvalidArgument, "a worker needs a name and at least one slot");
   }
@@ -503,7 +502,7 @@ Status StoreWriter::TouchWorker(const std::string& name, const std::string& host
 }
 
 Status StoreWriter::Grant(const std::string& job_id, int attempt, const std::string& worker,
-                           TimeMs lease_expiry_ms, TimeMs now_ms) {
+                          TimeMs lease_expiry_ms, TimeMs now_ms) {
   if (worker.empty()) return Status::Error(Code::kInvalidArgument, "grant without a worker");
   Impl& im = *impl_;
   return im.Transaction([&]() -> Status {
@@ -538,7 +537,7 @@ Status StoreWriter::Grant(const std::string& job_id, int attempt, const std::str
 }
 
 Status StoreWriter::AppendBatches(const std::vector<IterationBatch>& batches, TimeMs now_ms,
-                                   std::vector<BatchOutcome>* outcomes) {
+                                  std::vector<BatchOutcome>* outcomes) {
   outcomes->assign(batches.size(), BatchOutcome());
   Impl& im = *impl_;
   Status s = im.Transaction(
@@ -577,7 +576,7 @@ Status StoreWriter::AppendBatches(const std::vector<IterationBatch>& batches, Ti
 }
 
 Status StoreWriter::AppendIterations(const IterationBatch& batch, TimeMs now_ms,
-                                      BatchOutcome* outcome) {
+                                     BatchOutcome* outcome) {
   std::vector<BatchOutcome> outcomes;
   Status s = AppendBatches({batch}, now_ms, &outcomes);
   if (outcome != nullptr) *outcome = outcomes.front();
@@ -599,7 +598,7 @@ Status StoreWriter::Complete(const std::string& job_id, int attempt, TimeMs now_
 }
 
 Status StoreWriter::Requeue(const std::string& job_id, int attempt, AttemptOutcome outcome,
-                             const std::string& reason, TimeMs now_ms) {
+                            const std::string& reason, TimeMs now_ms) {
   if (outcome != AttemptOutcome::kLost && outcome != AttemptOutcome::kFailed &&
       outcome != AttemptOutcome::kHandedBack) {
     return Status::Error(Code::kInvalidArgument,
@@ -619,7 +618,7 @@ Status StoreWriter::Requeue(const std::string& job_id, int attempt, AttemptOutco
 }
 
 Status StoreWriter::Fail(const std::string& job_id, int attempt, AttemptOutcome outcome,
-                          const std::string& reason, TimeMs now_ms) {
+                         const std::string& reason, TimeMs now_ms) {
   if (outcome != AttemptOutcome::kLost && outcome != AttemptOutcome::kFailed) {
     return Status::Error(Code::kInvalidArgument, "Fail takes outcome lost or failed");
   }
@@ -636,7 +635,7 @@ Status StoreWriter::Fail(const std::string& job_id, int attempt, AttemptOutcome 
 }
 
 Status StoreWriter::CancelSweep(const std::string& sweep, TimeMs now_ms,
-                                 std::vector<CancelledJob>* cancelled) {
+                                std::vector<CancelledJob>* cancelled) {
   Impl& im = *impl_;
   cancelled->clear();
   return im.Transaction([&]() -> Status {

@@ -10,8 +10,8 @@
 
 #include "gps/config/experiment.h"
 #include "gps/config/sweep.h"
-#include "gps/report/aggregate.h"
 #include "gps/farm/iteration.h"
+#include "gps/report/aggregate.h"
 #include "gps/store/types.h"
 
 namespace gps::report {
