@@ -191,9 +191,14 @@ TEST_F(ReportTest, CsvColumnsRowCountsAndValues) {
                                            "test_cost_lower",
                                            "test_cost_upper",
                                            "test_unstable_percent",
-                                           "env_samples_per_run"};
+                                           "env_samples_per_run",
+                                           "policy_variance_median",
+                                           "policy_variance_lower",
+                                           "policy_variance_upper"};
   ASSERT_FALSE(iterations.empty());
   EXPECT_EQ(iterations[0], header);
+  // No iteration here reports the policy variance: its columns are empty, not 0.
+  EXPECT_EQ(iterations[1].back(), "");
   // CTRL and RAND with 6 iterations each (sweep order), EMPTY none, then X with 4.
   ASSERT_EQ(iterations.size(), 1u + 6 + 6 + 4);
   for (const auto& row : iterations) ASSERT_EQ(row.size(), header.size());
