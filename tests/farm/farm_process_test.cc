@@ -245,14 +245,18 @@ TEST_F(Farm, TwoWorkersCompleteASweepWithExactlyTheExpectedRows) {
                   "<> '1,2,3'")
                 .size(),
             0u);
-  // Per iteration: M*N = 6 sample, M = 2 policy and 2 test costs; 2 condition rows; one distance
-  // curve per trajectory, T = 40 steps each.
-  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM trajectory_costs"), 12 * (6 + 2 + 2));
-  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM trajectory_costs WHERE kind = 'sample'"), 12 * 6);
-  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM condition_stats"), 12 * 2);
-  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM trajectory_distances"), 12 * (6 + 2 + 2));
-  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM trajectory_distances WHERE steps <> 40"), 0);
-  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM phase_seconds"), 12 * 9);
+  // Per iteration one row with its message: M*N = 6 sample, M = 2 policy and 2 test costs (the
+  // message's conditions and curves are checked by the store's own tests).
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM iterations WHERE result IS NULL"), 0);
+  EXPECT_EQ(QueryInt(db,
+                     "SELECT sum(json_array_length(sample_costs) + "
+                     "json_array_length(policy_costs) + json_array_length(test_costs)) "
+                     "FROM iterations"),
+            12 * (6 + 2 + 2));
+  EXPECT_EQ(QueryInt(db, "SELECT sum(json_array_length(sample_costs)) FROM iterations"), 12 * 6);
+  EXPECT_EQ(QueryInt(db, "SELECT sum(json_array_length(policy_costs)) FROM iterations"), 12 * 2);
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM iterations WHERE policy_variance_mean IS NULL"), 0);
+  EXPECT_EQ(QueryInt(db, "SELECT count(*) FROM trajectory_distances"), 0);
   EXPECT_EQ(QueryInt(db, "SELECT count(DISTINCT seed) FROM jobs"), 2);
 
   // status reports the finished sweep.
