@@ -20,7 +20,8 @@
 #include "coordinator_impl.h"
 #include "farm_bench_support.h"
 #include "gps/farm/wire.h"
-#include "gps/store/results_store.h"
+#include "gps/store/reader.h"
+#include "gps/store/writer.h"
 
 namespace {
 
@@ -40,8 +41,8 @@ class InboxTest : public ::testing::Test {
     dir_ = fs::temp_directory_path() / ("gps_inbox_test_" + std::to_string(getpid()));
     fs::remove_all(dir_);
     fs::create_directories(dir_);
-    std::unique_ptr<gps::store::ResultsStore> store;
-    ASSERT_TRUE(gps::store::ResultsStore::Open((dir_ / "farm.db").string(), {}, &store).ok());
+    std::unique_ptr<gps::store::StoreWriter> store;
+    ASSERT_TRUE(gps::store::StoreWriter::Open((dir_ / "farm.db").string(), {}, &store).ok());
     gps::server::CoordinatorOptions options;
     options.db_path = (dir_ / "farm.db").string();
     options.lease_ms = 600'000;  // nothing expires during a test
@@ -116,10 +117,10 @@ class InboxTest : public ::testing::Test {
     EXPECT_EQ(coordinator_->inbox_size(), 0u);
     return out;
   }
-  std::vector<gps::store::IterationRecord> Stored() {
-    std::unique_ptr<gps::store::ResultsStore> store;
-    EXPECT_TRUE(gps::store::ResultsStore::Open((dir_ / "farm.db").string(), {}, &store).ok());
-    std::vector<gps::store::IterationRecord> stored;
+  std::vector<gps::store::StoredIteration> Stored() {
+    std::unique_ptr<gps::store::StoreReader> store;
+    EXPECT_TRUE(gps::store::StoreReader::Open((dir_ / "farm.db").string(), &store).ok());
+    std::vector<gps::store::StoredIteration> stored;
     EXPECT_TRUE(store->AttemptIterations(job_id_, attempt_, false, &stored).ok());
     return stored;
   }
@@ -171,7 +172,7 @@ TEST_F(InboxTest, ClientsAndHeartbeatsAreAnsweredBeforeABacklogOfResults) {
   for (int i = 1; i <= kIterations; ++i) EXPECT_EQ(acks[i], kCopies) << "iteration " << i;
   const auto stored = Stored();
   ASSERT_EQ(stored.size(), static_cast<std::size_t>(kIterations));
-  for (int i = 0; i < kIterations; ++i) EXPECT_EQ(stored[i].iteration, i + 1);
+  for (int i = 0; i < kIterations; ++i) EXPECT_EQ(stored[i].result.iteration(), i + 1);
 
   // A status request now still goes first, ahead of results that came before it.
   Send("w", Results({1}));
@@ -205,7 +206,7 @@ TEST_F(InboxTest, ResentCommittedIterationsAreAcknowledgedWithoutBeingStoredAgai
   EXPECT_EQ(replies[0].second.ack().iterations(0), 1);
   const auto after = Stored();
   ASSERT_EQ(after.size(), 2u);
-  EXPECT_EQ(after[0].sample_cost, before[0].sample_cost);
+  EXPECT_EQ(after[0].result.SerializeAsString(), before[0].result.SerializeAsString());
 
   gps::farm::Envelope fresh = Results({3});
   fresh.mutable_results()
