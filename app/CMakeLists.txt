@@ -6,7 +6,7 @@ gps_add_library(app
   SOURCES src/args.cc src/commands.cc src/fly_command.cc src/sweep_command.cc
           src/train_command.cc src/report_command.cc
   PUBLIC_DEPS gps::base gps::config
-  PRIVATE_DEPS gps::fly gps::train gps::report gps::store gps::server
+  PRIVATE_DEPS gps::fly gps::mdgps gps::train gps::report gps::store gps::server
                gps::farm_worker gps::client gps::farm gps::embedded gps::dashboard CLI11::CLI11)
 
 add_executable(gpsfarm gpsfarm_main.cc)

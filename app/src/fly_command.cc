@@ -12,7 +12,10 @@
 #include "gps/app/args.h"
 #include "gps/app/commands.h"
 #include "gps/base/exit_codes.h"
+#include "gps/config/experiment.h"
+#include "gps/config/sweep.h"
 #include "gps/fly/fly.h"
+#include "gps/mdgps/mdgps.h"
 
 namespace gps::app {
 namespace {
@@ -60,10 +63,40 @@ sim::State ParseInitialState(const std::string& text) {
 }
 
 // All option values are taken as strings and converted by our own parsers (args.h).
+// --steps, --dt, --substeps, --gains and --plant default to the configuration's plant.horizon_steps,
+// plant.dt_s, plant.substeps, demonstrator.gains and plant.kind (the configuration: the defaults,
+// or --sweep FILE --experiment NAME, then --set); given, they win.
 struct FlyArgs {
-  std::string x0 = "0,0,0", steps = "80", dt = "0.03", substeps = "1", policy = "controller",
-              gains = "smooth", target_offset = "0", noise_var = "0", seed = "0", plant = "simple";
+  std::string x0 = "0,0,0", steps, dt, substeps, policy = "controller", gains, target_offset = "0",
+              noise_var = "0", seed = "0", plant, sweep, experiment;
+  std::vector<std::string> sets;
 };
+
+// The configuration fly flies: DefaultExperimentConfig, or one experiment of a sweep file, then
+// the --set assignments. Throws UsageError naming the file, line and key of a bad setting.
+config::ExperimentConfig FlyConfig(const FlyArgs& args) {
+  config::ExperimentConfig config = config::DefaultExperimentConfig();
+  if (args.sweep.empty() != args.experiment.empty()) {
+    throw UsageError("--sweep and --experiment: give both or neither");
+  }
+  try {
+    if (!args.sweep.empty()) {
+      const config::Sweep sweep = config::LoadSweepFile(args.sweep);
+      const config::SweepExperiment* experiment = sweep.FindExperiment(args.experiment);
+      if (experiment == nullptr) {
+        throw UsageError("--experiment: " + args.sweep + " has no experiment '" + args.experiment +
+                         "'");
+      }
+      config = experiment->config;
+    }
+    config::ApplyOverrides(&config, args.sets);
+  } catch (const config::SweepError& e) {
+    std::string message = e.what();
+    while (!message.empty() && message.back() == '\n') message.pop_back();
+    throw UsageError(message);
+  }
+  return config;
+}
 
 }  // namespace
 
@@ -73,13 +106,12 @@ void AddFlyCommand(CLI::App& app, int* exit_code) {
   CLI::App* fly = app.add_subcommand("fly", "Fly one trajectory and write it as CSV to stdout");
   fly->add_option("--x0", args.x0, "px,py,pz[,vx,vy,vz[,qw,qx,qy,qz[,wx,wy,wz]]]")
       ->capture_default_str();
-  fly->add_option("--steps", args.steps, "Number of control steps")->capture_default_str();
-  fly->add_option("--dt", args.dt, "Control period [s]")->capture_default_str();
-  fly->add_option("--substeps", args.substeps, "RK4 steps per control period")
-      ->capture_default_str();
+  fly->add_option("--steps", args.steps, "Number of control steps (default: plant.horizon_steps)");
+  fly->add_option("--dt", args.dt, "Control period [s] (default: plant.dt_s)");
+  fly->add_option("--substeps", args.substeps, "RK4 steps per control period (plant.substeps)");
   fly->add_option("--policy", args.policy, "controller | hover | zero")->capture_default_str();
-  fly->add_option("--gains", args.gains, "Demonstrator gain set: smooth | thesis")
-      ->capture_default_str();
+  fly->add_option("--gains", args.gains,
+                  "Demonstrator gain set: smooth | thesis (demonstrator.gains)");
   fly->add_option("--target-offset", args.target_offset,
                   "Controller reference p_ref = D*(1,1,1) [m]")
       ->capture_default_str();
@@ -87,14 +119,29 @@ void AddFlyCommand(CLI::App& app, int* exit_code) {
                   "Variance of Gaussian noise added to the commanded input (squiggly)")
       ->capture_default_str();
   fly->add_option("--seed", args.seed, "Seed of the noise stream")->capture_default_str();
-  fly->add_option("--plant", args.plant, "simple | rotor")->capture_default_str();
+  fly->add_option("--plant", args.plant, "simple | rotor (default: plant.kind)");
+  fly->add_option("--sweep", args.sweep,
+                  "Sweep file whose experiment (--experiment) gives the plant and demonstrator");
+  fly->add_option("--experiment", args.experiment, "Experiment of --sweep");
+  fly->add_option("--set", args.sets,
+                  "key.path=value override (repeatable), as in sweep files: plant.*, "
+                  "plant.rotor.*, demonstrator.*");
   fly->callback([exit_code] {
     using namespace gps::fly;
+    const config::ExperimentConfig config = FlyConfig(args);
+    const mdgps::RotorPlantSettings plant = mdgps::RotorPlantFromConfig(config);
     FlyOptions options;
+    options.plant_params = plant.params;
+    options.rotor_integration_step_s = plant.integration_step_s;
+    options.reference_x_axis = mdgps::DemonstratorFromConfig(config).reference_x_axis;
     options.x0 = ParseInitialState(args.x0);
-    options.steps = static_cast<int>(ParseCount(args.steps, "--steps", /*allow_zero=*/true));
-    options.dt_s = ParseNumber(args.dt, "--dt");
-    options.substeps = static_cast<int>(ParseCount(args.substeps, "--substeps", false));
+    options.steps = args.steps.empty()
+                        ? config.plant().horizon_steps()
+                        : static_cast<int>(ParseCount(args.steps, "--steps", /*allow_zero=*/true));
+    options.dt_s = args.dt.empty() ? config.plant().dt_s() : ParseNumber(args.dt, "--dt");
+    options.substeps = args.substeps.empty()
+                           ? config.plant().substeps()
+                           : static_cast<int>(ParseCount(args.substeps, "--substeps", false));
     if (args.policy == "controller")
       options.policy = FlyPolicy::kController;
     else if (args.policy == "hover")
@@ -103,11 +150,19 @@ void AddFlyCommand(CLI::App& app, int* exit_code) {
       options.policy = FlyPolicy::kZero;
     else
       throw UsageError("--policy: expected controller, hover or zero, got '" + args.policy + "'");
-    options.gains = args.gains;
+    if (args.gains.empty()) {
+      options.gains =
+          config.demonstrator().gains() == config::DemonstratorConfig::THESIS ? "thesis" : "smooth";
+    } else {
+      options.gains = args.gains;
+    }
     options.target_offset_m = ParseNumber(args.target_offset, "--target-offset");
     options.noise_variance = ParseNumber(args.noise_var, "--noise-var");
     options.seed = static_cast<std::uint64_t>(ParseCount(args.seed, "--seed", true));
-    if (args.plant == "simple")
+    if (args.plant.empty())
+      options.plant = config.plant().kind() == config::PlantConfig::ROTOR ? PlantKind::kRotor
+                                                                          : PlantKind::kSimple;
+    else if (args.plant == "simple")
       options.plant = PlantKind::kSimple;
     else if (args.plant == "rotor")
       options.plant = PlantKind::kRotor;

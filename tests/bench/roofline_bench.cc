@@ -260,8 +260,8 @@ void GmmRows(const char* name, int D, const Eigen::MatrixXd& points, int repeats
   gps::dynamics::Gmm gmm(options, RandomStream(3, "roofline/gmm"));
   gmm.Update(points, K);  // converge first: MD-GPS refits warm
   gps::dynamics::GmmOptions one = options;
-  one.max_iterations = 1;
-  one.tolerance = 0.0;
+  one.em_max_iterations = 1;
+  one.em_tolerance = 0.0;
   gps::dynamics::Gmm warm(one, RandomStream(3, "roofline/gmm"));
   warm.SetParameters(gmm.log_weights(), gmm.means(), gmm.covariances(), N);
   double fraction = 0.0;

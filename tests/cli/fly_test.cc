@@ -108,6 +108,34 @@ TEST(FlyCommand, RotorPlantFliesTheDemonstratorToo) {
   EXPECT_LT(std::stod(ParseCsv(r.out).back()[18]), 0.15);
 }
 
+// plant.rotor.* is the rotor plant that `fly --plant rotor` flies; the simplified plant does not
+// read it. --sweep/--experiment gives an experiment's plant and demonstrator.
+TEST(FlyCommand, RotorConstantsComeFromTheConfiguration) {
+  const std::vector<std::string> rotor = {"--x0",  "1.5,-1,0.5", "--plant",
+                                          "rotor", "--steps",    "20"};
+  const ProcessResult base = Fly(rotor);
+  ASSERT_EQ(base.exit_code, 0) << base.err;
+  std::vector<std::string> args = rotor;
+  args.insert(args.end(), {"--set", "plant.rotor.lift_coefficient=3.5e-6"});
+  const ProcessResult lift = Fly(args);
+  ASSERT_EQ(lift.exit_code, 0) << lift.err;
+  EXPECT_NE(lift.out, base.out);
+  const std::vector<std::string> simple = {"--x0", "1.5,-1,0.5", "--steps", "20"};
+  args = simple;
+  args.insert(args.end(), {"--set", "plant.rotor.lift_coefficient=3.5e-6"});
+  EXPECT_EQ(Fly(args).out, Fly(simple).out);
+  // plant.kind picks the plant when --plant is not given.
+  args = {"--x0", "1.5,-1,0.5", "--steps", "20", "--set", "plant.kind=rotor"};
+  EXPECT_EQ(Fly(args).out, base.out);
+  // The demonstrator's heading: a reference x-axis along y turns the body about z.
+  args = simple;
+  args.insert(args.end(), {"--set", "demonstrator.reference_x_axis.x=0", "--set",
+                           "demonstrator.reference_x_axis.y=1"});
+  const ProcessResult heading = Fly(args);
+  ASSERT_EQ(heading.exit_code, 0) << heading.err;
+  EXPECT_NE(heading.out, Fly(simple).out);
+}
+
 struct BadCase {
   std::vector<std::string> args;
   std::string expected_fragment;
@@ -138,7 +166,11 @@ INSTANTIATE_TEST_SUITE_P(
                       BadCase{{"--gains", "fast"}, "--gains"},
                       BadCase{{"--plant", "heli"}, "--plant"},
                       BadCase{{"--noise-var", "-1"}, "--noise-var: must be non-negative"},
-                      BadCase{{"--seed", "-1"}, "--seed"}, BadCase{{"--bogus"}, "bogus"}));
+                      BadCase{{"--seed", "-1"}, "--seed"}, BadCase{{"--bogus"}, "bogus"},
+                      BadCase{{"--set", "plant.rotor.rate_gain=-1"}, "plant.rotor.rate_gain"},
+                      BadCase{{"--set", "dynamics.prior.em_init_jitter=1e-6"},
+                              "dynamics.prior.em_init_jitter: 'em_init_jitter' was removed"},
+                      BadCase{{"--sweep", "nonexistent.yaml"}, "--sweep and --experiment"}));
 
 }  // namespace
 }  // namespace gps

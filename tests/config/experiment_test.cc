@@ -271,6 +271,42 @@ TEST(ApplyOverride, RejectsBadKeysAndValuesWithColumns) {
   EXPECT_EQ(CanonicalText(c), CanonicalText(before));
 }
 
+// A removed key (reserved in the .proto: it configured nothing) is an error naming source, line,
+// column and key in what a user writes, and skipped in a stored configuration of an earlier
+// version, which names every key of its day.
+TEST(RemovedKeys, AreRefusedInSweepsAndSkippedInStoredConfigurations) {
+  ExperimentConfig c = DefaultExperimentConfig();
+  std::vector<Diagnostic> errors =
+      OverrideErrors(&c, {"policy_linearization.prior.em_init_jitter=2e-6"});
+  ASSERT_EQ(errors.size(), 1u);
+  EXPECT_EQ(errors[0].ToString(),
+            "--set:1:28: policy_linearization.prior.em_init_jitter: 'em_init_jitter' was removed: "
+            "no run ever read it, so setting it changed nothing; delete it (sweeps/README.md "
+            "\"Removed keys\")");
+  const std::string sweep =
+      "name: old\nseeds: 1\nexperiments:\n  E:\n    set:\n      dynamics:\n        prior:\n"
+      "          em_init_jitter: 2.0e-6\n";
+  try {
+    LoadSweepText(sweep, "old.yaml");
+    ADD_FAILURE() << "a sweep that sets a removed key loaded";
+  } catch (const SweepError& e) {
+    EXPECT_NE(std::string(e.what()).find("old.yaml:8:11: experiments.E.set.dynamics.prior."
+                                         "em_init_jitter: 'em_init_jitter' was removed"),
+              std::string::npos)
+        << e.what();
+  }
+  // What an earlier version stored: the resolved text with the removed key in it.
+  ExperimentConfig changed = DefaultExperimentConfig();
+  changed.mutable_step()->set_adaptation_factor(2.0);
+  std::string stored = ResolvedConfigText(changed);
+  const std::size_t at = stored.find("\n    em_jitter:");  // dynamics.prior, where it stood
+  ASSERT_NE(at, std::string::npos) << stored;
+  stored.insert(at, "\n    em_init_jitter: 2e-06  # covariance jitter at random initialisation");
+  ExperimentConfig parsed;
+  ASSERT_TRUE(ParseResolvedConfigText(stored, "stored", &parsed).ok());
+  EXPECT_EQ(CanonicalText(parsed), CanonicalText(changed));
+}
+
 TEST(CountRolloutsBeforeIteration1, FollowsTheDemonstrationAndPretrainingSettings) {
   // Defaults (RQ-CTRL): 4 conditions x (1 nominal + 40 regression + 30 dynamics + 30 policy).
   const RolloutsBeforeIteration1 defaults =

@@ -396,7 +396,7 @@ TEST(DemonstrationTest, SubPolicyCovarianceFollowsTheSchedule) {
   for (const VarianceScheduleDirection direction :
        {VarianceScheduleDirection::kAsPrinted, VarianceScheduleDirection::kReversed}) {
     SubPolicyOptions options;
-    options.direction = direction;
+    options.schedule_direction = direction;
     options.regression_rollouts = 20;
     const traj::LinearGaussianPolicy tvlg = LinearizeDemonstration(demo, plant, options, kSeed, 0);
     const std::vector<double> schedule = VarianceSchedule(T, 1e-2, 1.0, direction);
@@ -421,10 +421,10 @@ TEST(DemonstrationTest, SameSeedSameBitsOtherSeedOtherGains) {
     EXPECT_EQ(a.k[t], b.k[t]);
     EXPECT_NE(a.k[t], c.k[t]);
   }
-  // Dispatch: kRandom is the random sub-policy with σ²_init = options.initial_variance.
+  // Dispatch: kRandom is the random sub-policy with σ²_init = options.sub_policy_variance.
   spec.kind = DemoKind::kRandom;
   const traj::LinearGaussianPolicy r = MakeSubPolicy(spec, options, plant, x0, T, kTarget, 9, 2);
-  const traj::LinearGaussianPolicy expected = RandomSubPolicy(T, options.initial_variance, 9, 2);
+  const traj::LinearGaussianPolicy expected = RandomSubPolicy(T, options.sub_policy_variance, 9, 2);
   for (int t = 0; t < T; ++t) EXPECT_EQ(r.k[t], expected.k[t]);
 }
 

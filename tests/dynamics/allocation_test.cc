@@ -103,7 +103,7 @@ TEST(AllocationTest, WarmGmmUpdateAndInferenceDoNotAllocateInTheLoop) {
   sample(&first);
   sample(&second);
   GmmOptions options;
-  options.max_iterations = 30;
+  options.em_max_iterations = 30;
   Gmm gmm(options, RandomStream(3, "gmm"));
   gmm.Update(first, K);  // warm-up: sizes every buffer
 
@@ -137,7 +137,7 @@ TEST(AllocationTest, DynamicsAndPolicyFitsDoNotAllocateAfterWarmUp) {
   RandomStream rng(5, "allocation fits");
   const testing::LinearSystem sys = testing::MakeSystem(dX, dU, 0.01, &rng);
   GmmPriorOptions prior_options;
-  prior_options.gmm.max_iterations = 10;
+  prior_options.gmm.em_max_iterations = 10;
   DynamicsPriorGmm dynamics_prior(dX, dU, prior_options, RandomStream(5, "dynamics prior"));
   dynamics_prior.Update(testing::Simulate(sys, 10, T, &rng));
   const traj::TrajectorySamples samples = testing::Simulate(sys, N, T, &rng);

@@ -83,7 +83,7 @@ TEST(GmmTest, OptionsValidation) {
   GmmOptions options;
   std::string why;
   EXPECT_TRUE(options.IsValid(&why));
-  options.reboot_fraction = 0.0;
+  options.em_reboot_mass = 0.0;
   EXPECT_FALSE(options.IsValid(&why));
   EXPECT_FALSE(why.empty());
   EXPECT_THROW(Gmm(options, RandomStream(1, "gmm")), std::invalid_argument);
@@ -138,8 +138,8 @@ TEST(GmmTest, EmObjectiveNeverDecreases) {
           Eigen::MatrixXd::Identity(c.D, c.D) + 0.5 * testing::NormalMatrix(&rng, c.D, c.D);
       const Eigen::MatrixXd points = stretch * base;
       GmmOptions options;
-      options.tolerance = 0.0;  // run all iterations to expose any decrease
-      options.max_iterations = 60;
+      options.em_tolerance = 0.0;  // run all iterations to expose any decrease
+      options.em_max_iterations = 60;
       Gmm gmm(options, RandomStream(seed, "gmm"));
       const EmSummary summary = gmm.Update(points, c.K);
       SCOPED_TRACE(::testing::Message() << "D " << c.D << " K " << c.K << " seed " << seed);
@@ -184,8 +184,8 @@ TEST(GmmTest, WarmStartContinuesFromPreviousParameters) {
   means << 0.0, 5.0, 0.0, 0.0, 0.0, 5.0;
   const Eigen::MatrixXd points = SampleMixture(means, {100, 100, 100}, 1.0, &rng);
   GmmOptions options;
-  options.max_iterations = 3;  // stop early so that the second call has work left
-  options.tolerance = 0.0;
+  options.em_max_iterations = 3;  // stop early so that the second call has work left
+  options.em_tolerance = 0.0;
   Gmm gmm(options, RandomStream(7, "gmm"));
   const EmSummary first = gmm.Update(points, 3);
   const Eigen::MatrixXd means_after_first = gmm.means();
@@ -327,12 +327,11 @@ ReferenceGmm DenseReferenceEm(const Eigen::MatrixXd& Y, ReferenceGmm g, int iter
   const int D = static_cast<int>(Y.rows()), N = static_cast<int>(Y.cols());
   const int K = static_cast<int>(g.mu.cols());
   const double mean_size = static_cast<double>(N) / K;
-  const double a = options.reboot_fraction * mean_size;
+  const double a = options.em_reboot_mass * mean_size;
   const Eigen::VectorXd m0 = Y.rowwise().mean();
   const Eigen::MatrixXd centered = Y.colwise() - m0;
-  const Eigen::MatrixXd Psi =
-      a * centered * centered.transpose() / N +
-      options.covariance_jitter * mean_size * Eigen::MatrixXd::Identity(D, D);
+  const Eigen::MatrixXd Psi = a * centered * centered.transpose() / N +
+                              options.em_jitter * mean_size * Eigen::MatrixXd::Identity(D, D);
   Eigen::MatrixXd R(N, K);
   auto e_step = [&] {  // fills R, returns J
     Eigen::MatrixXd logp(N, K);

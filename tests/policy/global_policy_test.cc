@@ -495,7 +495,7 @@ TEST(GlobalPolicyOptions, ValidationAndConstructorThrows) {
   EXPECT_TRUE(invalid([](GlobalPolicyOptions& o) { o.beta2 = 1.0; }));
   EXPECT_TRUE(invalid([](GlobalPolicyOptions& o) { o.weight_decay = -1.0; }));
   EXPECT_TRUE(invalid([](GlobalPolicyOptions& o) { o.hidden_sizes = {10, 0}; }));
-  EXPECT_TRUE(invalid([](GlobalPolicyOptions& o) { o.std_floor = 0.0; }));
+  EXPECT_TRUE(invalid([](GlobalPolicyOptions& o) { o.observation_std_floor = 0.0; }));
   EXPECT_TRUE(invalid([](GlobalPolicyOptions& o) { o.iterations = -1; }));
   RandomStream init(1, "init");
   EXPECT_THROW(GlobalPolicy(0, kDU, options, init), std::invalid_argument);

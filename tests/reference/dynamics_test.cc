@@ -127,7 +127,7 @@ FitResult FitWithReferencePrior(const Data& d, double regularization) {
   SetReferenceParameters(d.j["gmm"], &prior.mutable_gmm());
   DynamicsFitOptions options;
   options.regularization = regularization;
-  options.initial_state_var = d.j["initial_state_var"];
+  options.initial_state_variance = d.j["initial_state_variance"];
   // The reference's x0 covariance (Φ0 undivided by N + n0); gpsfarm's default is the NIW form.
   options.initial_state_form = dynamics::InitialStatePriorForm::kReference;
   DynamicsFitter fitter(d.T, d.dX, d.dU, options);
@@ -230,7 +230,7 @@ TEST(ReferenceDynamicsTest, EmFromTheSameAssignment) {
   // agree to the EM stopping tolerance: measured 7e-6 relative; bound 1e-4.
   const GmmOptions options;
   const double N = static_cast<double>(points.cols());
-  const double a = options.reboot_fraction * N / K;
+  const double a = options.em_reboot_mass * N / K;
   const Eigen::VectorXd m0 = points.rowwise().mean();
   const Eigen::MatrixXd centred = points.colwise() - m0;
   const Eigen::MatrixXd C = centred * centred.transpose() / N;
@@ -245,7 +245,7 @@ TEST(ReferenceDynamicsTest, EmFromTheSameAssignment) {
     const Eigen::MatrixXd identity = Eigen::MatrixXd::Identity(D, D);
     const Eigen::MatrixXd sigma =
         (Nk * (covariances[k] - 1e-6 * identity) + a * (mu - m0) * (mu - m0).transpose() + a * C +
-         options.covariance_jitter * (N / K) * identity) /
+         options.em_jitter * (N / K) * identity) /
         (Nk + a);
     EXPECT_TRUE(MatricesNear(gmm.means().col(j), mu, kStoppingTolerance));
     EXPECT_TRUE(MatricesNear(gmm.covariances()[j], sigma, kStoppingTolerance));

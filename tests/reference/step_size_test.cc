@@ -25,7 +25,7 @@ StepSizeOptions ReferenceLikeOptions(const Json& j, double adaptation_factor) {
   o.adaptation_factor = adaptation_factor;
   o.min_step_mult = j["min_step_mult"];
   o.max_step_mult = j["max_step_mult"];
-  o.improvement_floor = 1e-4;
+  o.min_improvement_gap = 1e-4;
   return o;
 }
 

@@ -29,7 +29,8 @@ const RotorParams kParams{};
 MotorVector PropRates(const RotorState& x) { return x.tail<kMotorCount>(); }
 
 double HoverRate() {
-  return std::sqrt(kParams.body.mass_kg * kParams.body.gravity_mps2 / (4 * kParams.k_lift));
+  return std::sqrt(kParams.body.mass_kg * kParams.body.gravity_mps2 /
+                   (4 * kParams.lift_coefficient));
 }
 
 // Commands well inside the motors' range: no motor saturates at steady state or reverses.
@@ -70,9 +71,9 @@ TEST(RotorQuadcopterTest, GeometryIsCrossProductOfArmsAndThrust) {
     Vector3d moment = Vector3d::Zero();
     double thrust = 0;
     for (int i = 0; i < kMotorCount; ++i) {
-      const Vector3d r(signs(i, 0) * kParams.arm_x, signs(i, 1) * kParams.arm_y, 0);
+      const Vector3d r(signs(i, 0) * kParams.arm_x_m, signs(i, 1) * kParams.arm_y_m, 0);
       const double alpha = x(kPropRateIndex + i);
-      const Vector3d f(0, 0, kParams.k_lift * alpha * std::abs(alpha));
+      const Vector3d f(0, 0, kParams.lift_coefficient * alpha * std::abs(alpha));
       moment += r.cross(f);                                                        // eq. D.14
       moment -= torque(i) * Vector3d(0, 0, RotorQuadcopter::SpinDirections()(i));  // eq. D.15
       thrust += f.z();
@@ -204,7 +205,7 @@ TEST(RotorQuadcopterTest, HoverStaysPut) {
 std::vector<double> RateStepResponse(double step, int steps) {
   const RotorQuadcopter plant(kParams, 1e-5, 1e-5);
   const double alpha_ref = HoverRate() + step;
-  const Action u(4 * kParams.k_lift * alpha_ref * alpha_ref, 0, 0, 0);
+  const Action u(4 * kParams.lift_coefficient * alpha_ref * alpha_ref, 0, 0, 0);
   RotorState x = plant.HoverAt(Vector3d::Zero());
   std::vector<double> response;
   for (int k = 0; k < steps; ++k) {
@@ -232,13 +233,14 @@ TEST(RotorQuadcopterTest, LargeRateStepIsTorqueLimited) {
   // A 300 rad/s step saturates the motor torque: α̇ = (τ_max − k_pd α²)/I_p ≈ 2.25e4 rad/s², so the
   // first 1e-4 s gain ≈ 2.25 rad/s (the drag grows by < 0.5% over it: tolerance 1%).
   const std::vector<double> r = RateStepResponse(300.0, 10);
-  const double rate = (kParams.max_motor_torque - kParams.k_prop_drag * HoverRate() * HoverRate()) /
-                      kParams.prop_inertia;
+  const double rate =
+      (kParams.max_motor_torque_nm - kParams.drag_torque_coefficient * HoverRate() * HoverRate()) /
+      kParams.propeller_inertia_kgm2;
   EXPECT_NEAR(r.back(), rate * 1e-4, 0.01 * rate * 1e-4);
   const RotorQuadcopter plant;
   const RotorState x = plant.HoverAt(Vector3d::Zero());
   const MotorVector tau = plant.MotorTorques(x, Action(80.0, 0, 0, 0));
-  EXPECT_EQ(tau, MotorVector::Constant(kParams.max_motor_torque));
+  EXPECT_EQ(tau, MotorVector::Constant(kParams.max_motor_torque_nm));
 }
 
 TEST(RotorQuadcopterTest, OpenLoopPeriodLagsSimplifiedByRotorTimeConstant) {
@@ -251,7 +253,7 @@ TEST(RotorQuadcopterTest, OpenLoopPeriodLagsSimplifiedByRotorTimeConstant) {
   const double w_rotor = rotor.Step(rotor.HoverAt(Vector3d::Zero()), u)(I::kRate);
   const double w_simple = simplified.Step(StateAtRest(Vector3d::Zero()), u)(I::kRate);
   const double shortfall = 1 - w_rotor / w_simple;
-  const double predicted = kParams.prop_inertia / kParams.K_alpha / 0.03;
+  const double predicted = kParams.propeller_inertia_kgm2 / kParams.rate_gain / 0.03;
   EXPECT_NEAR(shortfall, predicted, 0.2 * predicted);
 }
 
@@ -266,13 +268,14 @@ TEST(RotorQuadcopterTest, ThesisYawFeedforwardRealisesAlmostNoSteadyYaw) {
   const Action u(kParams.body.mass_kg * kParams.body.gravity_mps2, 0, 0, mz);
   const RotorState x = plant.Step(plant.HoverAt(Vector3d::Zero()), u);
   const Action realised = plant.BodyWrench(x, plant.MotorTorques(x, u));
-  const double predicted = 2 * kParams.k_prop_drag * HoverRate() / kParams.K_alpha * mz;
+  const double predicted =
+      2 * kParams.drag_torque_coefficient * HoverRate() / kParams.rate_gain * mz;
   EXPECT_NEAR(realised(3), predicted, 1e-3 * predicted);
   EXPECT_LT(realised(3), 1e-3 * mz);
   // Thrust and tilt moments are still realised, except that the ∓Mz/(4 K_α) rate shift adds
   // 4 k_l (Mz/(4 K_α))² of thrust (its first-order part cancels between the spin directions).
-  const double shift = mz / (4 * kParams.K_alpha);
-  EXPECT_NEAR(realised(0) - u(0), 4 * kParams.k_lift * shift * shift, 1e-12);
+  const double shift = mz / (4 * kParams.rate_gain);
+  EXPECT_NEAR(realised(0) - u(0), 4 * kParams.lift_coefficient * shift * shift, 1e-12);
   EXPECT_NEAR(realised(1), 0, 1e-12);
   EXPECT_NEAR(realised(2), 0, 1e-12);
 }
@@ -325,10 +328,10 @@ TEST(RotorQuadcopterTest, BadConstructionThrows) {
   EXPECT_THROW(RotorQuadcopter(kParams, 0.03, 0.04), std::invalid_argument);
   EXPECT_THROW(RotorQuadcopter(kParams, 0.03, 0.7e-5), std::invalid_argument);  // not a divisor
   RotorParams bad = kParams;
-  bad.prop_inertia = 0;
+  bad.propeller_inertia_kgm2 = 0;
   EXPECT_THROW(RotorQuadcopter{bad}, std::invalid_argument);
   bad = kParams;
-  bad.K_alpha = -1;
+  bad.rate_gain = -1;
   EXPECT_THROW(RotorQuadcopter{bad}, std::invalid_argument);
   const RotorQuadcopter plant(kParams, 0.03, 1e-5);
   EXPECT_EQ(plant.internal_steps(), 3000);

@@ -63,7 +63,7 @@ TEST_P(CStepSearchTest, SatisfiesTheConstraintWhenItBinds) {
   CStepOptions one_shot = Options();
   one_shot.max_iterations = 1;
   CStepSolver probe(kT, kDx, kDu, one_shot);
-  ASSERT_GT(probe.Solve(p.dynamics, p.cost, p.anchor, epsilon, one_shot.min_eta, &policy).kl,
+  ASSERT_GT(probe.Solve(p.dynamics, p.cost, p.anchor, epsilon, one_shot.eta_min, &policy).kl,
             10.0 * epsilon);
 
   const CStepSummary s = solver.Solve(p.dynamics, p.cost, p.anchor, epsilon, 1.0, &policy);
@@ -135,7 +135,7 @@ TEST_P(CStepSearchTest, ConstraintInactiveWhenEpsilonIsHuge) {
   EXPECT_EQ(s.status, CStepStatus::kConstraintInactive) << s.message;
   EXPECT_TRUE(s.converged);
   EXPECT_LT(s.kl, 1e9);
-  EXPECT_NEAR(s.eta, solver.options().min_eta, 1e-9 * solver.options().min_eta);
+  EXPECT_NEAR(s.eta, solver.options().eta_min, 1e-9 * solver.options().eta_min);
 }
 
 INSTANTIATE_TEST_SUITE_P(BothSearches, CStepSearchTest,
@@ -219,7 +219,7 @@ TEST(CStepTest, HopelesslyIndefiniteCostFails) {
   EXPECT_EQ(s.status, CStepStatus::kNonPositiveDefinite);
   EXPECT_FALSE(s.IsSolutionUsable());
   EXPECT_FALSE(s.converged);
-  EXPECT_GE(s.eta, solver.options().max_eta);
+  EXPECT_GE(s.eta, solver.options().eta_max);
   EXPECT_FALSE(s.message.empty());
 }
 
@@ -235,7 +235,7 @@ TEST(CStepTest, HopelesslyIndefiniteCostFallsBackToTheAnchor) {
   EXPECT_TRUE(s.IsSolutionUsable());
   EXPECT_FALSE(s.converged);
   EXPECT_EQ(s.kl, 0.0);
-  EXPECT_GE(s.eta, solver.options().max_eta);
+  EXPECT_GE(s.eta, solver.options().eta_max);
   for (int t = 0; t < kT; ++t) {
     EXPECT_EQ(policy.K[t], p.anchor.K[t]);
     EXPECT_EQ(policy.k[t], p.anchor.k[t]);
@@ -284,16 +284,16 @@ TEST(CStepOptionsTest, DefaultsAreValidAndBadOptionsThrow) {
   std::string why;
   EXPECT_TRUE(CStepOptions{}.IsValid(&why));
   CStepOptions bad;
-  bad.min_eta = 10.0;
-  bad.max_eta = 1.0;
+  bad.eta_min = 10.0;
+  bad.eta_max = 1.0;
   EXPECT_FALSE(bad.IsValid(&why));
-  EXPECT_NE(why.find("min_eta"), std::string::npos);
+  EXPECT_NE(why.find("eta_min"), std::string::npos);
   EXPECT_THROW(CStepSolver(5, 2, 1, bad), std::invalid_argument);
   bad = {};
   bad.kl_tolerance = 0.0;
   EXPECT_FALSE(bad.IsValid(nullptr));
   bad = {};
-  bad.max_step_factor = 1.0;
+  bad.bisection_step_cap = 1.0;
   EXPECT_FALSE(bad.IsValid(nullptr));
   bad = {};
   bad.max_iterations = 0;

@@ -20,7 +20,7 @@ TEST(StepSizeTest, DefaultsAreValidAndBadValuesAreRejected) {
   bad.max_step_mult = 1.0;
   EXPECT_FALSE(bad.IsValid(nullptr));
   bad = {};
-  bad.improvement_floor = 0.0;
+  bad.min_improvement_gap = 0.0;
   EXPECT_FALSE(bad.IsValid(nullptr));
 }
 

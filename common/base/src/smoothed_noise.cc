@@ -65,7 +65,7 @@ void NoiseGenerator::Generate(RandomStream* stream, Eigen::Ref<Eigen::MatrixXd> 
   }
   if (!options_.smooth) return;
   GaussianFilterColumns(kernel_, noise, column_);
-  if (!options_.renormalize) return;
+  if (!options_.renormalise) return;
   // Reference (agent_utils.generate_noise): divide by np.std (population, ddof = 0); the mean is not
   // removed. The smoothed noise then has unit sample variance per dimension.
   for (int j = 0; j < dU_; ++j) {

@@ -313,6 +313,8 @@ Status ParseResolvedConfigText(const std::string& text, const std::string& sourc
   ExperimentConfig config = DefaultExperimentConfig();
   internal::Origins origins;
   internal::ConfigWriter writer(&map, &sink, &origins);
+  // Stored configurations name every key of the version that wrote them, removed ones included.
+  writer.SkipRemovedKeys();
   writer.ApplyMap(root, &config, "", "");
   if (sink.empty()) {
     internal::Origin fallback{source_name, 1, 1, "", 0};

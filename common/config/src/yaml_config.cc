@@ -352,6 +352,14 @@ bool ConfigWriter::ApplyKey(const std::string& key, const YAML::Mark& key_mark,
       return false;
     }
     const pb::FieldDescriptor* field = target->GetDescriptor()->FindFieldByName(segment);
+    if (field == nullptr && target->GetDescriptor()->IsReservedName(segment)) {
+      if (skip_removed_keys_) return true;
+      Error(mark, here,
+            "'" + segment +
+                "' was removed: no run ever read it, so setting it changed nothing; delete it "
+                "(sweeps/README.md \"Removed keys\")");
+      return false;
+    }
     if (field == nullptr) {
       Error(mark, here, UnknownKeyMessage("key", segment, FieldNames(target->GetDescriptor())));
       return false;

@@ -100,6 +100,11 @@ class ConfigWriter {
   /// Starts a new assignment block: duplicate keys are errors within one block only.
   void BeginBlock() { assigned_.clear(); }
 
+  /// Skip, instead of refusing, a key the .proto lists as `reserved` (a removed setting that
+  /// configured nothing). For text gpsfarm wrote itself (stored resolved configurations, which
+  /// name every key of their day); a user's sweep file or --set gets an error naming the key.
+  void SkipRemovedKeys() { skip_removed_keys_ = true; }
+
  private:
   bool ApplyField(const YAML::Node& value, const google::protobuf::FieldDescriptor* field,
                   google::protobuf::Message* message, const std::string& yaml_path,
@@ -113,6 +118,7 @@ class ConfigWriter {
   const SourceMap* source_map_;
   DiagnosticSink* sink_;
   Origins* origins_;
+  bool skip_removed_keys_ = false;
   std::map<std::string, std::pair<int, int>>
       assigned_;  // config path → (line, column) in this block
   int next_order_ = 1;

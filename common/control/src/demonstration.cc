@@ -234,7 +234,7 @@ bool SubPolicyOptions::IsValid(std::string* why) const {
   if (!(ridge_lambda_relative >= 0.0) || !std::isfinite(ridge_lambda_relative))
     return fail("ridge_lambda_relative must be finite and >= 0");
   if (pooling_half_width < 0) return fail("pooling_half_width must be >= 0");
-  if (!(initial_variance > 0.0)) return fail("initial_variance must be > 0");
+  if (!(sub_policy_variance > 0.0)) return fail("sub_policy_variance must be > 0");
   if (!(variance_discount >= 0.0) || !std::isfinite(variance_discount))
     return fail("variance_discount must be finite and >= 0");
   return true;
@@ -329,8 +329,8 @@ traj::LinearGaussianPolicy LinearizeDemonstration(const Demonstration& demo,
   const Rollout& nominal = demo.nominal;
   const int T = nominal.T();
   traj::LinearGaussianPolicy result(T, kStateDim, kActionDim);
-  const std::vector<double> variance =
-      VarianceSchedule(T, options.initial_variance, options.variance_discount, options.direction);
+  const std::vector<double> variance = VarianceSchedule(
+      T, options.sub_policy_variance, options.variance_discount, options.schedule_direction);
   for (int t = 0; t < T; ++t) {
     result.K[t] = std::move(K[t]);
     // Thesis eqs. 18–19: mean ū_t + K_t (x − x̄_t) = K_t x + k_t.
@@ -360,7 +360,7 @@ traj::LinearGaussianPolicy MakeSubPolicy(const DemoSpec& spec, const SubPolicyOp
                                          const sim::State& x0, int T, const Vector3d& target,
                                          std::uint64_t seed, int condition) {
   if (spec.kind == DemoKind::kRandom)
-    return RandomSubPolicy(T, options.initial_variance, seed, condition);
+    return RandomSubPolicy(T, options.sub_policy_variance, seed, condition);
   return LinearizeDemonstration(MakeDemonstration(spec, plant, x0, T, target, seed, condition),
                                 plant, options, seed, condition);
 }

@@ -71,7 +71,7 @@ AxisAngle AxisAngleOf(const Quaterniond& q) {
 
 TiltPrioritizedController::TiltPrioritizedController(const ControllerGains& gains,
                                                      const sim::QuadcopterParams& params)
-    : gains_(gains), params_(params) {}
+    : gains_(gains), params_(params), reference_x_axis_(gains.reference_x_axis.normalized()) {}
 
 sim::Action TiltPrioritizedController::Compute(const sim::State& x,
                                                const Eigen::Vector3d& p_ref) const {
@@ -91,7 +91,7 @@ sim::Action TiltPrioritizedController::Compute(const sim::State& x,
   const Vector3d tilt_error = (tilt.angle_rad / kPi) * tilt.axis;
   // 5. z-angle: reference x-axis in body coordinates projected on the body xy-plane (eqs.
   // D.22–D.24), magnitude scaled by the projection's length (eq. D.28).
-  const Vector3d e_b = R.transpose() * Vector3d::UnitX();
+  const Vector3d e_b = R.transpose() * reference_x_axis_;
   const Vector3d e_proj(e_b.x(), e_b.y(), 0.0);
   const AxisAngle z_angle = AxisAngleOf(FindQuaternion(Vector3d::UnitX(), e_proj));
   const Vector3d z_error = (z_angle.angle_rad / kPi) * e_proj.norm() * z_angle.axis;

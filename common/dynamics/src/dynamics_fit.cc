@@ -69,7 +69,8 @@ bool DynamicsFitOptions::IsValid(std::string* why) const {
     return false;
   };
   if (!(regularization >= 0.0)) return fail("regularization must be >= 0");
-  if (!(initial_state_var > 0.0)) return fail("initial_state_var must be > 0 (x0_cov SPD)");
+  if (!(initial_state_variance > 0.0))
+    return fail("initial_state_variance must be > 0 (x0_cov SPD)");
   return true;
 }
 
@@ -141,7 +142,7 @@ void DynamicsFitter::FitInitialState(const traj::TrajectorySamples& samples,
   }
   x0_var_ /= Nd;
 
-  const double floor = options_.initial_state_var;
+  const double floor = options_.initial_state_variance;
   Eigen::MatrixXd& cov = out->x0_cov;
   // Prior from the buffer: μ0 = mean x_0, Φ0 = diag(var)·m0, m0 = n0 = dX·strength.
   const bool use_prior = prior != nullptr && prior->num_trajectories() >= 1;

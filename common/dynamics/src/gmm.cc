@@ -74,11 +74,11 @@ bool GmmOptions::IsValid(std::string* why) const {
     if (why != nullptr) *why = reason;
     return false;
   };
-  if (max_iterations < 0) return fail("max_iterations must be >= 0");
-  if (!(tolerance >= 0.0)) return fail("tolerance must be >= 0");
-  if (!(covariance_jitter > 0.0)) return fail("covariance_jitter must be > 0 (keeps Σ_k SPD)");
+  if (em_max_iterations < 0) return fail("em_max_iterations must be >= 0");
+  if (!(em_tolerance >= 0.0)) return fail("em_tolerance must be >= 0");
+  if (!(em_jitter > 0.0)) return fail("em_jitter must be > 0 (keeps Σ_k SPD)");
   // f > 0 keeps the M-step defined for a cluster with no responsibility (N_k = 0).
-  if (!(reboot_fraction > 0.0)) return fail("reboot_fraction must be > 0");
+  if (!(em_reboot_mass > 0.0)) return fail("em_reboot_mass must be > 0");
   return true;
 }
 
@@ -129,13 +129,13 @@ void Gmm::Resize(int D, int N, int K) {
 void Gmm::ComputeDataMoments(const Eigen::Ref<const Eigen::MatrixXd>& points) {
   const double N = static_cast<double>(N_);
   const double mean_cluster_size = N / K_;
-  prior_mass_ = options_.reboot_fraction * mean_cluster_size;
+  prior_mass_ = options_.em_reboot_mass * mean_cluster_size;
   prior_mean_.noalias() = points.rowwise().sum() / N;
   centered_.leftCols(N_).noalias() = points.colwise() - prior_mean_;
   // Ψ = a·C + ε·N̄·I with C the (biased) data covariance.
   prior_scatter_.setZero();
   RankUpdateLower(centered_.leftCols(N_), prior_mass_ / N, &prior_scatter_);
-  prior_scatter_.diagonal().array() += options_.covariance_jitter * mean_cluster_size;
+  prior_scatter_.diagonal().array() += options_.em_jitter * mean_cluster_size;
   CopyLowerToUpper(prior_scatter_);
   prior_scatter_llt_.compute(prior_scatter_);
   GPS_DEMAND(prior_scatter_llt_.info() == Eigen::Success);  // Ψ ⪰ ε·N̄·I by construction
@@ -206,7 +206,7 @@ int Gmm::FactoriseCovariances() {
     chol_[k].compute(sigma_[k]);
     // Σ_k ⪰ ε·N̄/(N_k + a)·I by construction, so this only fires if round-off in extreme data
     // (huge offsets against ε) destroys definiteness; the repaired Σ_k becomes the parameter.
-    double jitter = options_.covariance_jitter * std::max(1.0, sigma_[k].diagonal().mean());
+    double jitter = options_.em_jitter * std::max(1.0, sigma_[k].diagonal().mean());
     while (chol_[k].info() != Eigen::Success) {
       GPS_DEMAND(std::isfinite(jitter));
       sigma_[k].diagonal().array() += jitter;
@@ -347,21 +347,21 @@ EmSummary Gmm::Update(const Eigen::Ref<const Eigen::MatrixXd>& points, int K) {
   ComputeDataMoments(points);
   if (summary.reinitialised) InitialiseByRandomAssignment(points);
 
-  summary.objective.reserve(options_.max_iterations + 1);
+  summary.objective.reserve(options_.em_max_iterations + 1);
   summary.cholesky_repairs += FactoriseCovariances();
   double objective = EStep(points, &summary.log_likelihood);
   summary.objective.push_back(objective);
   summary.evaluated_fraction = evaluated_fraction_;
-  for (int it = 1; it <= options_.max_iterations; ++it) {
+  for (int it = 1; it <= options_.em_max_iterations; ++it) {
     MStep(points);
     summary.cholesky_repairs += FactoriseCovariances();
     const double next = EStep(points, &summary.log_likelihood);
     summary.objective.push_back(next);
     summary.iterations = it;
     summary.evaluated_fraction = evaluated_fraction_;
-    // Gain per point below tolerance (see GmmOptions::tolerance). A negative change can only be
+    // Gain per point below em_tolerance (see GmmOptions::em_tolerance). A negative change can only be
     // round-off because each M-step maximises J exactly, so it also counts as converged.
-    const bool converged = next - objective <= options_.tolerance * N_;
+    const bool converged = next - objective <= options_.em_tolerance * N_;
     objective = next;
     if (converged) {
       summary.converged = true;
@@ -397,7 +397,7 @@ void Gmm::SetParameters(const Eigen::Ref<const Eigen::VectorXd>& log_weights,
   }
   // The thresholds Update() would use for this N and K (ComputeDataMoments).
   const double N = static_cast<double>(num_points);
-  prior_mass_ = options_.reboot_fraction * N / K;
+  prior_mass_ = options_.em_reboot_mass * N / K;
   negligible_responsibility_ = 1e-3 * kEpsilon * prior_mass_ / (4.0 * N * N);
   negligible_weight_ = 1e-3 * kEpsilon * prior_mass_ / (9.0 * K * N * (N + prior_mass_));
 }

@@ -130,11 +130,11 @@ bool GlobalPolicyOptions::IsValid(std::string* why) const {
   if (!(learning_rate > 0.0)) return Fail(why, "learning_rate must be > 0");
   if (!(beta1 >= 0.0 && beta1 < 1.0)) return Fail(why, "beta1 must be in [0, 1)");
   if (!(beta2 >= 0.0 && beta2 < 1.0)) return Fail(why, "beta2 must be in [0, 1)");
-  if (!(adam_epsilon > 0.0)) return Fail(why, "adam_epsilon must be > 0");
+  if (!(epsilon > 0.0)) return Fail(why, "epsilon must be > 0");
   if (!(weight_decay >= 0.0)) return Fail(why, "weight_decay must be >= 0");
   if (batch_size < 1) return Fail(why, "batch_size must be >= 1");
   if (iterations < 0) return Fail(why, "iterations must be >= 0");
-  if (!(std_floor > 0.0)) return Fail(why, "std_floor must be > 0");
+  if (!(observation_std_floor > 0.0)) return Fail(why, "observation_std_floor must be > 0");
   if (!(initial_variance > 0.0)) return Fail(why, "initial_variance must be > 0");
   if (!(constant_variance > 0.0)) return Fail(why, "constant_variance must be > 0");
   if (freeze_covariance_at < 1) return Fail(why, "freeze_covariance_at must be >= 1");
@@ -286,7 +286,7 @@ void GlobalPolicy::ComputeNormalization(const Eigen::MatrixXd& states) {
   const Eigen::VectorXd mean = states.rowwise().sum() / rows;
   const Eigen::VectorXd variance =
       (states.colwise() - mean).array().square().rowwise().sum() / rows;
-  scale_ = variance.array().sqrt().max(options_.std_floor).inverse();
+  scale_ = variance.array().sqrt().max(options_.observation_std_floor).inverse();
   bias_ = -(mean.array() * scale_.array());
   normalization_frozen_ = true;
 }
@@ -327,7 +327,7 @@ void GlobalPolicy::AdamStep() {
   const double t = static_cast<double>(adam_steps_);
   const double step =
       options_.learning_rate * std::sqrt(1.0 - std::pow(b2, t)) / (1.0 - std::pow(b1, t));
-  network_.AdamUpdate(gradient_, b1, b2, step, options_.adam_epsilon, adam_m_, adam_v_);
+  network_.AdamUpdate(gradient_, b1, b2, step, options_.epsilon, adam_m_, adam_v_);
 }
 
 SStepSummary GlobalPolicy::Fit(const PolicyTrainingSet& data, RandomStream& shuffle_stream,

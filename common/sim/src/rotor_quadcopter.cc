@@ -48,13 +48,13 @@ RotorState RotorQuadcopter::Join(const State& body, const MotorVector& prop_rate
 RotorQuadcopter::RotorQuadcopter(const RotorParams& params, double dt_s, double internal_step_s)
     : params_(params), body_(params.body, dt_s), dt_(dt_s), internal_steps_(0) {
   RequirePositive(internal_step_s, "internal step");
-  RequirePositive(params.k_lift, "k_lift");
-  RequirePositive(params.k_prop_drag, "k_prop_drag");
-  RequirePositive(params.prop_inertia, "prop_inertia");
-  RequirePositive(params.max_motor_torque, "max_motor_torque");
-  RequirePositive(params.arm_x, "arm_x");
-  RequirePositive(params.arm_y, "arm_y");
-  RequirePositive(params.K_alpha, "K_alpha");
+  RequirePositive(params.lift_coefficient, "lift_coefficient");
+  RequirePositive(params.drag_torque_coefficient, "drag_torque_coefficient");
+  RequirePositive(params.propeller_inertia_kgm2, "propeller_inertia_kgm2");
+  RequirePositive(params.max_motor_torque_nm, "max_motor_torque_nm");
+  RequirePositive(params.arm_x_m, "arm_x_m");
+  RequirePositive(params.arm_y_m, "arm_y_m");
+  RequirePositive(params.rate_gain, "rate_gain");
   if (internal_step_s > dt_s) throw std::invalid_argument("rotor plant: internal step > dt");
   const double ratio = dt_s / internal_step_s;
   const double steps = std::round(ratio);
@@ -66,10 +66,10 @@ RotorQuadcopter::RotorQuadcopter(const RotorParams& params, double dt_s, double 
 
 Action RotorQuadcopter::SimplifiedLimits() const {
   // Thesis eq. D.36 with α_max from eq. D.35.
-  const double alpha_max_sq = params_.max_motor_torque / params_.k_prop_drag;
-  const double f_max = params_.k_lift * alpha_max_sq;  // one motor
-  return Action(4 * f_max, 4 * params_.arm_y * f_max, 4 * params_.arm_x * f_max,
-                4 * params_.max_motor_torque);
+  const double alpha_max_sq = params_.max_motor_torque_nm / params_.drag_torque_coefficient;
+  const double f_max = params_.lift_coefficient * alpha_max_sq;  // one motor
+  return Action(4 * f_max, 4 * params_.arm_y_m * f_max, 4 * params_.arm_x_m * f_max,
+                4 * params_.max_motor_torque_nm);
 }
 
 MotorVector RotorQuadcopter::TiltThrust(const Action& u) const {
@@ -77,14 +77,14 @@ MotorVector RotorQuadcopter::TiltThrust(const Action& u) const {
   // M_th = Σ r_i × (0, 0, f_i) = Σ (y_i f_i, −x_i f_i, 0) (eq. D.14), so a differential thrust
   // a·sgn(y_i) gives Mx = 4 r_y a and b·sgn(x_i) gives My = −4 r_x b (eq. D.32, re-derived).
   MotorVector thrust = MotorVector::Constant(u(0) / 4.0);
-  thrust += (u(1) / (4.0 * params_.arm_y)) * signs.col(1);
-  thrust -= (u(2) / (4.0 * params_.arm_x)) * signs.col(0);
+  thrust += (u(1) / (4.0 * params_.arm_y_m)) * signs.col(1);
+  thrust -= (u(2) / (4.0 * params_.arm_x_m)) * signs.col(0);
   return thrust;
 }
 
 MotorVector RotorQuadcopter::RatesOf(const MotorVector& thrust) const {
   // Eq. D.33: β = f/k_l, α = sign(β) √|β|.
-  const MotorVector beta = thrust / params_.k_lift;
+  const MotorVector beta = thrust / params_.lift_coefficient;
   return beta.cwiseSign().cwiseProduct(beta.cwiseAbs().cwiseSqrt());
 }
 
@@ -93,7 +93,8 @@ MotorVector RotorQuadcopter::SteadyStateRates(const Action& u) const {
   // thrust pattern c·s_i gives Mz = −4 (k_pd/k_l) c; it adds no thrust, Mx or My ({1, sgn x,
   // sgn y, s} are orthogonal).
   return RatesOf(TiltThrust(u) -
-                 (params_.k_lift / params_.k_prop_drag * u(3) / 4.0) * SpinDirections());
+                 (params_.lift_coefficient / params_.drag_torque_coefficient * u(3) / 4.0) *
+                     SpinDirections());
 }
 
 MotorVector RotorQuadcopter::ReferenceRates(const RotorState& x, const Action& u) const {
@@ -107,7 +108,7 @@ MotorVector RotorQuadcopter::ReferenceRates(const RotorState& x, const Action& u
   const double target = s.dot(x.tail<kMotorCount>());
   const double tolerance = 1e-12 * (1.0 + std::abs(target));
   const double scale = std::max(base.cwiseAbs().maxCoeff(), 1e-3);
-  const double inv_two_sqrt_k = 0.5 / std::sqrt(params_.k_lift);
+  const double inv_two_sqrt_k = 0.5 / std::sqrt(params_.lift_coefficient);
   double lo = -std::numeric_limits<double>::infinity();
   double hi = std::numeric_limits<double>::infinity();
   double c = 0.0;
@@ -138,9 +139,9 @@ MotorVector RotorQuadcopter::ReferenceRates(const RotorState& x, const Action& u
 MotorVector RotorQuadcopter::MotorTorques(const RotorState& x, const Action& u) const {
   const MotorVector alpha = x.tail<kMotorCount>();
   const MotorVector s = SpinDirections();
-  const MotorVector drag = params_.k_prop_drag * SignedSquare(alpha);  // eq. D.16
+  const MotorVector drag = params_.drag_torque_coefficient * SignedSquare(alpha);  // eq. D.16
   // Eq. D.34: the τ_d term cancels the propeller drag so that α̇ = K_α (α_ref − α)/I_p.
-  MotorVector torque = params_.K_alpha * (ReferenceRates(x, u) - alpha) + drag;
+  MotorVector torque = params_.rate_gain * (ReferenceRates(x, u) - alpha) + drag;
   if (params_.yaw_allocation == YawAllocation::kDirectTorque) {
     // Set the spin mode: −Σ s_i τ_i = Mz exactly (eq. D.15). K_α (α_ref − α) has no spin mode
     // (ReferenceRates keeps Σ s_i α_i), so this replaces the drag's spin mode by −Mz.
@@ -149,33 +150,33 @@ MotorVector RotorQuadcopter::MotorTorques(const RotorState& x, const Action& u) 
     // Eq. D.31, with the sign that makes its reaction −Σ τ_z,i s_i equal +Mz under eq. D.15.
     torque -= (u(3) / 4.0) * s;
   }
-  const double limit = params_.max_motor_torque;
+  const double limit = params_.max_motor_torque_nm;
   return torque.cwiseMax(-limit).cwiseMin(limit);
 }
 
 Action RotorQuadcopter::BodyWrench(const RotorState& x, const MotorVector& torque) const {
   const MotorVector alpha = x.tail<kMotorCount>();
-  const double limit = params_.max_motor_torque;
+  const double limit = params_.max_motor_torque_nm;
   const MotorVector tau = torque.cwiseMax(-limit).cwiseMin(limit);
-  const MotorVector thrust = params_.k_lift * SignedSquare(alpha);  // eq. D.10
+  const MotorVector thrust = params_.lift_coefficient * SignedSquare(alpha);  // eq. D.10
   const Eigen::Matrix<double, kMotorCount, 2> signs = MotorSigns();
   Action wrench;
-  wrench(0) = thrust.sum();                               // eq. D.9
-  wrench(1) = params_.arm_y * signs.col(1).dot(thrust);   // Σ y_i f_i     (eq. D.14)
-  wrench(2) = -params_.arm_x * signs.col(0).dot(thrust);  // −Σ x_i f_i    (eq. D.14)
-  wrench(3) = -SpinDirections().dot(tau);                 // −Σ τ_i u_m,i  (eq. D.15)
+  wrench(0) = thrust.sum();                                 // eq. D.9
+  wrench(1) = params_.arm_y_m * signs.col(1).dot(thrust);   // Σ y_i f_i     (eq. D.14)
+  wrench(2) = -params_.arm_x_m * signs.col(0).dot(thrust);  // −Σ x_i f_i    (eq. D.14)
+  wrench(3) = -SpinDirections().dot(tau);                   // −Σ τ_i u_m,i  (eq. D.15)
   return wrench;
 }
 
 RotorState RotorQuadcopter::Derivative(const RotorState& x, const MotorVector& torque) const {
-  const double limit = params_.max_motor_torque;
+  const double limit = params_.max_motor_torque_nm;
   const MotorVector tau = torque.cwiseMax(-limit).cwiseMin(limit);
   const MotorVector alpha = x.tail<kMotorCount>();
   RotorState xdot;
   xdot.head<kStateDim>() = body_.Derivative(Body(x), BodyWrench(x, tau));
   // Eq. D.6 with the drag torque of eq. D.16.
-  xdot.tail<kMotorCount>() =
-      (tau - params_.k_prop_drag * SignedSquare(alpha)) / params_.prop_inertia;
+  xdot.tail<kMotorCount>() = (tau - params_.drag_torque_coefficient * SignedSquare(alpha)) /
+                             params_.propeller_inertia_kgm2;
   return xdot;
 }
 

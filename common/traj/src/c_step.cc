@@ -38,14 +38,14 @@ bool KlToleranceReached(double kl, double epsilon, double tolerance) {
 }
 bool KlTooLarge(double kl, double epsilon) { return !(kl <= epsilon); }  // NaN counts as too large
 // η at the lower bracket end, up to the rounding of the geometric steps that led there.
-bool AtLowerEtaBound(double eta, double min_eta) { return eta <= min_eta * (1.0 + 1e-9); }
+bool AtLowerEtaBound(double eta, double eta_min) { return eta <= eta_min * (1.0 + 1e-9); }
 
 // Reference HEAD (`TrajOptLQRPython.update`): geometric bisection of [η_lo, η_hi], each step
 // capped at ×factor.
 class LogBisection {
  public:
   explicit LogBisection(const CStepOptions& o)
-      : lo_(o.min_eta), hi_(o.max_eta), factor_(o.max_step_factor) {}
+      : lo_(o.eta_min), hi_(o.eta_max), factor_(o.bisection_step_cap) {}
 
   double Next(double eta, double kl, double epsilon) {
     if (KlTooLarge(kl, epsilon)) {  // η too small
@@ -70,9 +70,9 @@ class LogBisection {
 class LogQuadraticFit {
  public:
   explicit LogQuadraticFit(const CStepOptions& o)
-      : s_min_(std::log(o.min_eta)),
-        s_max_(std::log(o.max_eta)),
-        max_log_step_(std::log(o.max_step_factor)) {}
+      : s_min_(std::log(o.eta_min)),
+        s_max_(std::log(o.eta_max)),
+        max_log_step_(std::log(o.bisection_step_cap)) {}
 
   double Next(double eta, double kl, double epsilon) {
     const double s = std::log(eta);
@@ -162,16 +162,16 @@ bool CStepOptions::IsValid(std::string* why) const {
     if (why != nullptr) *why = reason;
     return false;
   };
-  if (!(min_eta > 0.0 && min_eta < max_eta && std::isfinite(max_eta))) {
-    return fail("need 0 < min_eta < max_eta < inf");
+  if (!(eta_min > 0.0 && eta_min < eta_max && std::isfinite(eta_max))) {
+    return fail("need 0 < eta_min < eta_max < inf");
   }
   if (max_iterations < 1) return fail("max_iterations must be >= 1");
   if (!(kl_tolerance > 0.0 && kl_tolerance < 1.0)) return fail("kl_tolerance must be in (0, 1)");
-  if (!(max_step_factor > 1.0 && std::isfinite(max_step_factor))) {
-    return fail("max_step_factor must be finite and > 1");
+  if (!(bisection_step_cap > 1.0 && std::isfinite(bisection_step_cap))) {
+    return fail("bisection_step_cap must be finite and > 1");
   }
-  if (!(pd_initial_increment > 0.0 && std::isfinite(pd_initial_increment))) {
-    return fail("pd_initial_increment must be finite and > 0");
+  if (!(pd_fix_initial > 0.0 && std::isfinite(pd_fix_initial))) {
+    return fail("pd_fix_initial must be finite and > 0");
   }
   if (!(max_entropy_weight >= 0.0 && std::isfinite(max_entropy_weight))) {
     return fail("max_entropy_weight must be finite and >= 0");
@@ -271,9 +271,9 @@ CStepSolver::Evaluation CStepSolver::Evaluate(const LinearGaussianDynamics& dyna
                                               const LinearGaussianPolicy& anchor, double eta,
                                               LinearGaussianPolicy* new_policy, int* pd_fixes) {
   // Non-PD repair (reference `TrajOptLQRPython.backward`): η ← η₀ + δ, δ doubling from
-  // pd_initial_increment.
+  // pd_fix_initial.
   const double eta0 = eta;
-  double increment = options_.pd_initial_increment;
+  double increment = options_.pd_fix_initial;
   for (;;) {
     BuildSurrogateCost(cost, eta);
     const LqrBackwardResult backward =
@@ -287,7 +287,7 @@ CStepSolver::Evaluation CStepSolver::Evaluate(const LinearGaussianDynamics& dyna
     ++*pd_fixes;
     eta = eta0 + increment;
     increment *= 2.0;
-    if (eta >= options_.max_eta) return {false, eta, 0.0};
+    if (eta >= options_.eta_max) return {false, eta, 0.0};
   }
   PropagateMarginals(*new_policy, dynamics, &marginals_, &scratch_);
   const double kl =
@@ -336,7 +336,7 @@ CStepSummary CStepSolver::Solve(const LinearGaussianDynamics& dynamics, const Qu
 
   LogBisection bisection(options_);
   LogQuadraticFit quadratic_fit(options_);
-  double eta = std::clamp(initial_eta, options_.min_eta, options_.max_eta);
+  double eta = std::clamp(initial_eta, options_.eta_min, options_.eta_max);
   summary.status = CStepStatus::kMaxIterations;
   for (int iteration = 1; iteration <= options_.max_iterations; ++iteration) {
     const Evaluation evaluation =
@@ -350,18 +350,18 @@ CStepSummary CStepSolver::Solve(const LinearGaussianDynamics& dynamics, const Qu
         return summary;
       }
       // As η → ∞ the surrogate ℓ/η − log π̄ is minimised by π̄ itself: the anchor is the limit of
-      // the C-step, feasible with KL 0. Indefiniteness that survives η = max_eta comes from rounding
+      // the C-step, feasible with KL 0. Indefiniteness that survives η = eta_max comes from rounding
       // in the anchor's own quadratic form (large gains times large precisions cancel in V_t).
       *new_policy = anchor;
       PropagateMarginals(*new_policy, dynamics, &marginals_, &scratch_);
       summary.status = CStepStatus::kAnchorFallback;
-      summary.eta = options_.max_eta;
+      summary.eta = options_.eta_max;
       summary.kl = 0.0;
       summary.converged = false;
       summary.predicted_cost = ExpectedCost(marginals_, cost);
       summary.message =
           Format("Q_uu indefinite up to eta %.3g: returned the anchor (KL %.1g <= eps %.4g)",
-                 options_.max_eta, 0.0, epsilon);
+                 options_.eta_max, 0.0, epsilon);
       return summary;
     }
     summary.kl = evaluation.kl;
@@ -369,7 +369,7 @@ CStepSummary CStepSolver::Solve(const LinearGaussianDynamics& dynamics, const Qu
       summary.status = CStepStatus::kConverged;
       break;
     }
-    if (!KlTooLarge(evaluation.kl, epsilon) && AtLowerEtaBound(evaluation.eta, options_.min_eta)) {
+    if (!KlTooLarge(evaluation.kl, epsilon) && AtLowerEtaBound(evaluation.eta, options_.eta_min)) {
       summary.status = CStepStatus::kConstraintInactive;
       break;
     }
@@ -387,7 +387,7 @@ CStepSummary CStepSolver::Solve(const LinearGaussianDynamics& dynamics, const Qu
       break;
     case CStepStatus::kConstraintInactive:
       summary.message =
-          Format("KL %.4g below eps %.4g at min_eta %.3g", summary.kl, epsilon, options_.min_eta);
+          Format("KL %.4g below eps %.4g at eta_min %.3g", summary.kl, epsilon, options_.eta_min);
       break;
     default:
       summary.message =

@@ -18,8 +18,8 @@ bool StepSizeOptions::IsValid(std::string* why) const {
   if (!(min_step_mult > 0.0 && min_step_mult <= max_step_mult && std::isfinite(max_step_mult))) {
     return fail("need 0 < min_step_mult <= max_step_mult < inf");
   }
-  if (!(improvement_floor > 0.0 && std::isfinite(improvement_floor))) {
-    return fail("improvement_floor must be finite and > 0");
+  if (!(min_improvement_gap > 0.0 && std::isfinite(min_improvement_gap))) {
+    return fail("min_improvement_gap must be finite and > 0");
   }
   if (!(kl_step > 0.0 && std::isfinite(kl_step))) return fail("kl_step must be finite and > 0");
   return true;
@@ -32,7 +32,7 @@ double StepMultiplierFactor(double predicted_improvement, double actual_improvem
   if (!std::isfinite(predicted_improvement) || !std::isfinite(actual_improvement)) return 1.0 / f;
   const double r =
       predicted_improvement /
-      (2.0 * std::max(options.improvement_floor, predicted_improvement - actual_improvement));
+      (2.0 * std::max(options.min_improvement_gap, predicted_improvement - actual_improvement));
   return std::clamp(r, 1.0 / f, f);
 }
 

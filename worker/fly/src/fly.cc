@@ -2,7 +2,10 @@
 
 #include <cmath>
 #include <cstdio>
+#include <optional>
 #include <ostream>
+#include <stdexcept>
+#include <string>
 
 #include "gps/base/random.h"
 #include "gps/control/tilt_controller.h"
@@ -51,10 +54,10 @@ Status ValidateFlyOptions(const FlyOptions& options) {
 
 Status RunFly(const FlyOptions& options, std::ostream& out) {
   if (Status s = ValidateFlyOptions(options); !s.ok()) return s;
-  const sim::QuadcopterParams params;
-  const control::ControllerGains gains = options.gains == "smooth"
-                                             ? control::ControllerGains::Smooth()
-                                             : control::ControllerGains::Thesis();
+  const sim::QuadcopterParams& params = options.plant_params.body;
+  control::ControllerGains gains = options.gains == "smooth" ? control::ControllerGains::Smooth()
+                                                             : control::ControllerGains::Thesis();
+  gains.reference_x_axis = options.reference_x_axis;
   const control::TiltPrioritizedController controller(gains, params);
   const Eigen::Vector3d p_ref = options.target_offset_m * Eigen::Vector3d::Ones();
   RandomStream noise(options.seed, "fly/noise");
@@ -84,9 +87,13 @@ Status RunFly(const FlyOptions& options, std::ostream& out) {
     }
   } else {
     // The rotor plant integrates its own fine step; --substeps does not apply to it.
-    sim::RotorParams rotor_params;
-    rotor_params.body = params;
-    const sim::RotorQuadcopter plant(rotor_params, options.dt_s);
+    std::optional<sim::RotorQuadcopter> rotor;
+    try {
+      rotor.emplace(options.plant_params, options.dt_s, options.rotor_integration_step_s);
+    } catch (const std::invalid_argument& e) {
+      return Status::InvalidArgument(std::string("--plant rotor: ") + e.what());
+    }
+    const sim::RotorQuadcopter& plant = *rotor;
     sim::RotorState xr = plant.HoverAt(x.segment<3>(sim::StateIndex::kPosition));
     xr.head<sim::kStateDim>() = x;
     for (int t = 0; t < options.steps; ++t) {

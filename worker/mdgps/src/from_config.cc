@@ -3,6 +3,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "gps/config/experiment.h"
 #include "gps/mdgps/mdgps.h"
 #include "proto/experiment.pb.h"
 
@@ -48,34 +49,69 @@ dynamics::GmmPriorOptions ToPrior(const config::GmmPriorConfig& c, int samples_p
   // keeping exactly the newest N trajectories, since every iteration adds N.
   if (c.buffer_mode() == config::GmmPriorConfig::REPLACE)
     out.max_trajectories = samples_per_condition;
+  out.min_clusters = c.min_clusters();
   out.max_clusters = c.max_clusters();
   out.min_samples_per_cluster = c.min_samples_per_cluster();
   out.strength = c.strength();
-  out.gmm.max_iterations = c.em_max_iterations();
-  // The GMM's stopping test is a gain per point (nats), not the reference's relative test the
-  // configuration's help text describes; the configured value is used as that gain.
-  out.gmm.tolerance = c.em_tolerance();
-  out.gmm.covariance_jitter = c.em_jitter();
-  out.gmm.reboot_fraction = c.em_reboot_mass();
+  out.gmm.em_max_iterations = c.em_max_iterations();
+  // The GMM's stopping test is a gain per point (nats), not the reference's relative test
+  // (GmmOptions::em_tolerance).
+  out.gmm.em_tolerance = c.em_tolerance();
+  out.gmm.em_jitter = c.em_jitter();
+  out.gmm.em_reboot_mass = c.em_reboot_mass();
   out.gmm.warm_start = c.warm_start();
   return out;
 }
 
+sim::QuadcopterParams ToPlant(const config::PlantConfig& plant) {
+  sim::QuadcopterParams out;
+  out.mass_kg = plant.mass_kg();
+  out.gravity_mps2 = plant.gravity_mps2();
+  out.inertia_kgm2 = ToVector(plant.inertia_kgm2());
+  out.drag_Ns2pm2 = ToVector(plant.drag());
+  out.action_limit << plant.limits().thrust_n(), plant.limits().moment_x_nm(),
+      plant.limits().moment_y_nm(), plant.limits().moment_z_nm();
+  return out;
+}
+
+control::ControllerGains ToGains(const config::DemonstratorConfig& demonstrator) {
+  control::ControllerGains gains = demonstrator.gains() == config::DemonstratorConfig::THESIS
+                                       ? control::ControllerGains::Thesis()
+                                       : control::ControllerGains::Smooth();
+  gains.reference_x_axis = ToVector(demonstrator.reference_x_axis());
+  return gains;
+}
+
 }  // namespace
 
-MdgpsOptions FromConfig(const config::ExperimentConfig& config) {
+RotorPlantSettings RotorPlantFromConfig(const config::ExperimentConfig& unresolved) {
+  const config::ExperimentConfig config = config::Resolved(unresolved);
+  const config::RotorConfig& rotor = config.plant().rotor();
+  RotorPlantSettings out;
+  out.params.body = ToPlant(config.plant());
+  out.params.lift_coefficient = rotor.lift_coefficient();
+  out.params.drag_torque_coefficient = rotor.drag_torque_coefficient();
+  out.params.propeller_inertia_kgm2 = rotor.propeller_inertia_kgm2();
+  out.params.max_motor_torque_nm = rotor.max_motor_torque_nm();
+  out.params.arm_x_m = rotor.arm_x_m();
+  out.params.arm_y_m = rotor.arm_y_m();
+  out.params.rate_gain = rotor.rate_gain();
+  out.integration_step_s = rotor.integration_step_s();
+  return out;
+}
+
+control::ControllerGains DemonstratorFromConfig(const config::ExperimentConfig& config) {
+  return ToGains(config::Resolved(config).demonstrator());
+}
+
+MdgpsOptions FromConfig(const config::ExperimentConfig& unresolved) {
+  const config::ExperimentConfig config = config::Resolved(unresolved);
   MdgpsOptions o;
   const config::PlantConfig& plant = config.plant();
   if (plant.kind() != config::PlantConfig::SIMPLE) {
     throw std::invalid_argument("plant.kind: MD-GPS runs on the simplified plant only");
   }
-  o.plant.mass_kg = plant.mass_kg();
-  o.plant.gravity_mps2 = plant.gravity_mps2();
-  o.plant.inertia_kgm2 =
-      plant.has_inertia_kgm2() ? ToVector(plant.inertia_kgm2()) : o.plant.inertia_kgm2;
-  o.plant.drag_Ns2pm2 = plant.has_drag() ? ToVector(plant.drag()) : o.plant.drag_Ns2pm2;
-  o.plant.action_limit << plant.limits().thrust_n(), plant.limits().moment_x_nm(),
-      plant.limits().moment_y_nm(), plant.limits().moment_z_nm();
+  o.plant = ToPlant(plant);
   o.dt_s = plant.dt_s();
   o.substeps = plant.substeps();
   o.T = plant.horizon_steps();
@@ -89,30 +125,28 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& config) {
   o.unstable_distance_m = config.cost().unstable_distance_m();
   o.demonstration_cost_iterations = config.cost().demonstration_cost_iterations();
 
-  const control::ControllerGains gains =
-      config.demonstrator().gains() == config::DemonstratorConfig::THESIS
-          ? control::ControllerGains::Thesis()
-          : control::ControllerGains::Smooth();
+  const control::ControllerGains gains = ToGains(config.demonstrator());
   const config::SquigglyConfig& squiggly = config.demonstrator().squiggly();
   const config::DemonstrationsConfig& demos = config.demonstrations();
   o.sub_policy_source = ToSource(demos.sub_policy(), gains, squiggly);
   o.sub_policy.regression_rollouts = demos.regression_rollouts();
   o.sub_policy.regression_noise_variance = demos.regression_noise_variance();
   o.sub_policy.ridge_lambda = demos.ridge_lambda();
-  o.sub_policy.initial_variance = demos.sub_policy_variance();
+  o.sub_policy.sub_policy_variance = demos.sub_policy_variance();
   o.sub_policy.variance_discount = demos.variance_discount();
-  o.sub_policy.direction = demos.schedule_direction() == config::DemonstrationsConfig::REVERSED
-                               ? control::VarianceScheduleDirection::kReversed
-                               : control::VarianceScheduleDirection::kAsPrinted;
+  o.sub_policy.schedule_direction =
+      demos.schedule_direction() == config::DemonstrationsConfig::REVERSED
+          ? control::VarianceScheduleDirection::kReversed
+          : control::VarianceScheduleDirection::kAsPrinted;
 
   o.noise.smooth = config.noise().smooth();
   o.noise.smooth_sigma_steps = config.noise().smooth_sigma_steps();
-  o.noise.renormalize = config.noise().renormalise();
+  o.noise.renormalise = config.noise().renormalise();
   o.noise.truncate_sigmas = config.noise().truncate_sigmas();
 
   o.dynamics_prior = ToPrior(config.dynamics().prior(), o.samples_per_condition);
   o.dynamics_fit.regularization = config.dynamics().regularization();
-  o.dynamics_fit.initial_state_var = config.dynamics().initial_state_variance();
+  o.dynamics_fit.initial_state_variance = config.dynamics().initial_state_variance();
   const config::GmmPriorConfig& policy_prior = config.policy_linearization().prior();
   o.policy_prior = ToPrior(policy_prior, o.samples_per_condition);
   o.policy_prior.max_trajectories = policy_prior.max_trajectories();  // the buffer has its own mode
@@ -128,12 +162,12 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& config) {
   o.c_step.kl_form = c_step.kl_form() == config::CStepConfig::PREVIOUS_MARGINALS
                          ? traj::CStepKlForm::kAnchorMarginals
                          : traj::CStepKlForm::kNewMarginals;
-  o.c_step.min_eta = c_step.eta_min();
-  o.c_step.max_eta = c_step.eta_max();
+  o.c_step.eta_min = c_step.eta_min();
+  o.c_step.eta_max = c_step.eta_max();
   o.c_step.max_iterations = c_step.max_iterations();
   o.c_step.kl_tolerance = c_step.kl_tolerance();
-  o.c_step.max_step_factor = c_step.bisection_step_cap();
-  o.c_step.pd_initial_increment = c_step.pd_fix_initial();
+  o.c_step.bisection_step_cap = c_step.bisection_step_cap();
+  o.c_step.pd_fix_initial = c_step.pd_fix_initial();
   o.c_step.max_entropy_weight = c_step.max_entropy_weight();
   o.c_step.anchor_fallback = c_step.anchor_fallback();
   o.initial_eta = c_step.eta_initial();
@@ -147,24 +181,20 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& config) {
   o.step.adaptation_factor = step.adaptation_factor();
   o.step.min_step_mult = step.min_step_mult();
   o.step.max_step_mult = step.max_step_mult();
-  o.step.improvement_floor = step.min_improvement_gap();
+  o.step.min_improvement_gap = step.min_improvement_gap();
   o.step.kl_step = c_step.kl_step();
   o.initial_step_mult = step.initial_step_mult();
 
   const config::PolicyConfig& policy = config.policy();
-  o.policy.hidden_sizes.clear();
-  if (policy.network().hidden_sizes_size() == 0) {
-    o.policy.hidden_sizes = {200, 100};  // the (default_text) of an unresolved configuration
-  } else {
-    for (int width : policy.network().hidden_sizes()) o.policy.hidden_sizes.push_back(width);
-  }
+  o.policy.hidden_sizes.assign(policy.network().hidden_sizes().begin(),
+                               policy.network().hidden_sizes().end());
   if (policy.network().activation() != config::NetworkConfig::ELU) {
     throw std::invalid_argument("policy.network.activation: only elu is implemented by the policy");
   }
   o.policy.learning_rate = policy.optimizer().learning_rate();
   o.policy.beta1 = policy.optimizer().beta1();
   o.policy.beta2 = policy.optimizer().beta2();
-  o.policy.adam_epsilon = policy.optimizer().epsilon();
+  o.policy.epsilon = policy.optimizer().epsilon();
   o.policy.weight_decay = policy.optimizer().weight_decay();
   o.policy.batch_size = policy.batch_size();
   o.policy.iterations = policy.iterations();
@@ -180,16 +210,13 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& config) {
   }
   o.policy.constant_variance = policy.constant_variance();
   o.policy.freeze_covariance_at = policy.freeze_covariance_at();
-  o.policy.std_floor = policy.observation_std_floor();
+  o.policy.observation_std_floor = policy.observation_std_floor();
   o.policy.initial_variance = policy.initial_variance();
 
   const config::StructureConfig& structure = config.structure();
-  // Unset windows of an unresolved configuration keep the defaults of MdgpsOptions.
-  if (structure.has_supervised()) o.supervised = ToWindow(structure.supervised());
-  if (structure.has_anchor_sub_policy())
-    o.anchor_sub_policy = ToWindow(structure.anchor_sub_policy());
-  if (structure.has_sample_sub_policy())
-    o.sample_sub_policy = ToWindow(structure.sample_sub_policy());
+  o.supervised = ToWindow(structure.supervised());
+  o.anchor_sub_policy = ToWindow(structure.anchor_sub_policy());
+  o.sample_sub_policy = ToWindow(structure.sample_sub_policy());
   o.first_iteration = structure.first_iteration() == config::StructureConfig::AS_CONFIGURED
                           ? FirstIteration::kAsConfigured
                           : FirstIteration::kSubPoliciesThenCatchUp;

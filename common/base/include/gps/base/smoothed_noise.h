@@ -20,7 +20,7 @@ struct NoiseOptions {
   /// Standard deviation of the filter, in time steps. REQUIRES > 0 when `smooth`.
   double smooth_sigma_steps = 2.0;
   /// After smoothing, divide each dimension by its population standard deviation over the T steps.
-  bool renormalize = true;
+  bool renormalise = true;
   /// Kernel half-width in standard deviations (scipy's `truncate`). REQUIRES > 0.
   double truncate_sigmas = 4.0;
 };

@@ -186,9 +186,9 @@ struct SubPolicyOptions {
   /// steps max(0, t−w)..min(T−1, t+w), each centred at its own step mean (one K_t, per-step
   /// intercepts). Sums over the pooled steps, so λ weighs relatively less when w > 0.
   int pooling_half_width = 0;
-  double initial_variance = 1e-2;  ///< σ² of eq. 20; also σ²_init of the random sub-policy
-  double variance_discount = 1.0;  ///< d_σ of eq. 20 ("initial variance discount")
-  VarianceScheduleDirection direction = VarianceScheduleDirection::kAsPrinted;
+  double sub_policy_variance = 1e-2;  ///< σ² of eq. 20; also σ²_init of the random sub-policy
+  double variance_discount = 1.0;     ///< d_σ of eq. 20 ("initial variance discount")
+  VarianceScheduleDirection schedule_direction = VarianceScheduleDirection::kAsPrinted;
 
   /// False (with the reason in *why) unless rollouts ≥ 2, variances > 0, λ > 0, relative λ ≥ 0,
   /// pooling width ≥ 0, d_σ ≥ 0.
@@ -236,7 +236,7 @@ traj::LinearGaussianPolicy RandomSubPolicy(int T, double initial_variance, std::
                                            int condition);
 
 /// The initial sub-policy of one condition for `spec`: RandomSubPolicy for kRandom (σ²_init =
-/// options.initial_variance), otherwise LinearizeDemonstration(MakeDemonstration(...)).
+/// options.sub_policy_variance), otherwise LinearizeDemonstration(MakeDemonstration(...)).
 traj::LinearGaussianPolicy MakeSubPolicy(const DemoSpec& spec, const SubPolicyOptions& options,
                                          const sim::SimplifiedQuadcopter& plant,
                                          const sim::State& x0, int T, const Eigen::Vector3d& target,

@@ -22,6 +22,9 @@ struct ControllerGains {
   Eigen::Vector3d K_omega;  ///< body-rate gain, 1/s
   Eigen::Vector3d K_xy;     ///< tilt gain, rad/s² per unit of normalised angle ρ/π
   Eigen::Vector3d K_z;      ///< z-angle gain, rad/s² per unit of normalised angle ρ/π
+  /// e_x,ref: the desired direction of the body x-axis (inertial; any length, needs a horizontal
+  /// component; thesis appendix D.2, eqs. D.22–D.24). Not a gain, but chosen with them.
+  Eigen::Vector3d reference_x_axis = Eigen::Vector3d::UnitX();
 
   /// Thesis table D.2. Its K_ω,z·dt ≈ 147 at dt = 0.03, so the yaw-rate loop is unstable in
   /// discrete time and chatters at the |Mz| clamp (docs/quadcopter.md "Gain sets").
@@ -61,12 +64,14 @@ class TiltPrioritizedController {
   const sim::QuadcopterParams& params() const { return params_; }
 
   /// The commanded input [‖F_ref‖ (N), M_ref (N·m, body)] at state x for target position p_ref (m,
-  /// inertial), with v_ref = ω_ref = 0 and reference body x-axis e_x. Unclamped: the plant clamps.
+  /// inertial), with v_ref = ω_ref = 0 and reference body x-axis gains().reference_x_axis.
+  /// Unclamped: the plant clamps.
   sim::Action Compute(const sim::State& x, const Eigen::Vector3d& p_ref) const;
 
  private:
   ControllerGains gains_;
   sim::QuadcopterParams params_;
+  Eigen::Vector3d reference_x_axis_;  ///< gains_.reference_x_axis, unit length
 };
 
 }  // namespace gps::control

@@ -75,8 +75,8 @@ struct DynamicsFitOptions {
   /// Added as regularization·I to the [x; u] block of each joint covariance (docs/algorithm.md
   /// "Dynamics").
   double regularization = 1e-6;
-  /// Floor on the initial-state variances (reference `initial_state_var`).
-  double initial_state_var = 1e-6;
+  /// Floor on the initial-state variances (reference `initial_state_variance`).
+  double initial_state_variance = 1e-6;
   InitialStatePriorForm initial_state_form = InitialStatePriorForm::kNiw;
 
   bool IsValid(std::string* why) const;

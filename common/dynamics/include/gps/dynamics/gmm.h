@@ -7,7 +7,7 @@
 //   J(θ) = Σ_n log Σ_k π_k N(y_n | μ_k, Σ_k) + Σ_k log p₀(μ_k, Σ_k),
 //   log p₀(μ, Σ) = −(a/2) log|Σ| − ½ tr(Ψ Σ⁻¹) − (a/2) (μ − m₀)ᵀ Σ⁻¹ (μ − m₀)   (+ const),
 // a weak normal-inverse-Wishart-type prior of a pseudo-points at the data's own mean m₀ and
-// covariance C (Ψ = a·C + ε·N̄·I, N̄ = N/K the average cluster size, ε = covariance_jitter).
+// covariance C (Ψ = a·C + ε·N̄·I, N̄ = N/K the average cluster size, ε = em_jitter).
 // Its exact M-step is
 //   μ_k = (Σ_n r_nk y_n + a m₀) / (N_k + a),
 //   Σ_k = (Σ_n r_nk (y_n − μ_k)(y_n − μ_k)ᵀ + a (μ_k − m₀)(μ_k − m₀)ᵀ + Ψ) / (N_k + a),
@@ -19,10 +19,10 @@
 //    weights, a move outside EM that can lower the likelihood. Here a cluster whose
 //    responsibilities vanish (N_k → 0) converges to (m₀, C + ε/f·I) by the M-step above — the
 //    reference's reboot target — so small clusters reboot smoothly and EM stays monotone
-//    (a = reboot_fraction·N̄, the reference's threshold mass). Empty clusters give no NaN.
+//    (a = em_reboot_mass·N̄, the reference's threshold mass). Empty clusters give no NaN.
 // For a cluster of typical size (N_k ≈ N̄ ≫ a) the means differ from the reference's ML ones by
-// a relative O(reboot_fraction) = 1e-4, but the covariances by a·(C + (μ_k − m₀)(μ_k − m₀)ᵀ)/N_k,
-// i.e. relative O(reboot_fraction · ‖C‖/‖Σ_k‖): clusters much tighter than the whole data set
+// a relative O(em_reboot_mass) = 1e-4, but the covariances by a·(C + (μ_k − m₀)(μ_k − m₀)ᵀ)/N_k,
+// i.e. relative O(em_reboot_mass · ‖C‖/‖Σ_k‖): clusters much tighter than the whole data set
 // are widened noticeably (measured 4–11 % for blobs ~200× tighter than the data,
 // tests/reference/dynamics_test.cc).
 //
@@ -45,26 +45,27 @@
 
 namespace gps::dynamics {
 
-/// Settings of the EM fit. Defaults: reference `utility/gmm.py` (`GMM.update`).
+/// Settings of the EM fit (dynamics.prior.em_* and policy_linearization.prior.em_* of
+/// proto/experiment.proto, whose defaults these are; the reference's `utility/gmm.py`, `GMM.update`).
 struct GmmOptions {
   /// Maximum number of EM iterations (M-steps) per Update().
-  int max_iterations = 100;
-  /// Converged when J_i − J_{i−1} ≤ tolerance·N: the mean gain per point, in nats, is below
-  /// `tolerance`. The reference compares with 1e-5·LL_prev, sign included, so it can only fire
+  int em_max_iterations = 100;
+  /// Converged when J_i − J_{i−1} ≤ em_tolerance·N: the mean gain per point, in nats, is below
+  /// `em_tolerance`. The reference compares with 1e-5·LL_prev, sign included, so it can only fire
   /// for a positive log-likelihood; and any test relative to |J| depends on the data's units (a
   /// change of units shifts J by a constant), while the gain per point does not. An absolute gain
   /// also does not stop on the slow plateau that follows a random hard assignment, where all
   /// clusters start as near-copies of the data's Gaussian (observed: ~70 iterations of relative
   /// gains ≈ 1e-5 before two well-separated blobs split).
   /// Measured in a 5-iteration MD-GPS run (thesis gains, 40 refits): warm refits mostly end at an
-  /// exact fixed point, so 1e-5 stopped every refit at the same iteration (identical fits) and
-  /// saved nothing; 1e-4 saved ~20 % of the dynamics EM iterations but changed the fitted F_t by
-  /// 1 % on average and up to 66 % at single steps. Hence 1e-6 stays.
-  double tolerance = 1e-6;
+  /// exact fixed point, so 1e-5 and 1e-6 stopped every refit at the same iteration (identical
+  /// fits); 1e-4 saved ~20 % of the dynamics EM iterations but changed the fitted F_t by 1 % on
+  /// average and up to 66 % at single steps. The configuration's 1e-5 is the default.
+  double em_tolerance = 1e-5;
   /// ε: variance added to every cluster of average size (reference M-step jitter 1e-6).
-  double covariance_jitter = 1e-6;
+  double em_jitter = 1e-6;
   /// f: prior mass in units of the average cluster size, a = f·N/K (reference reboot 1e-4/K).
-  double reboot_fraction = 1e-4;
+  double em_reboot_mass = 1e-4;
   /// Start EM from the previous parameters when K and the dimension are unchanged.
   bool warm_start = true;
 
@@ -76,7 +77,7 @@ struct GmmOptions {
 struct EmSummary {
   bool reinitialised = false;  ///< random hard assignment (true) or warm start (false)
   int iterations = 0;          ///< M-steps performed
-  bool converged = false;      ///< tolerance test fired before max_iterations
+  bool converged = false;      ///< em_tolerance test fired before em_max_iterations
   /// J(θ_i) for i = 0 (start) .. iterations; non-decreasing up to round-off.
   std::vector<double> objective;
   /// Σ_n log p(y_n) at the final parameters (the penalty excluded).

@@ -15,9 +15,11 @@ struct GmmPriorOptions {
   /// Trajectories kept in the buffer (newest last). Exactly this many: the reference's dynamics
   /// prior keeps one fewer (its trim `max(0, N_buf − max_samples + 1)` is off by one).
   int max_trajectories = 10;
+  /// Lower bound on K (the reference's 2).
+  int min_clusters = 2;
   /// Upper bound on K (thesis 1000, "never limiting"; reference default 50).
   int max_clusters = 1000;
-  /// K = max(2, min(max_clusters, ⌊points / min_samples_per_cluster⌋)).
+  /// K = max(min_clusters, min(max_clusters, ⌊points / min_samples_per_cluster⌋)).
   int min_samples_per_cluster = 20;
   /// Prior strength s: m ← s·m, n0 ← s·n0, Φ ← s·Φ̂ (reference `DynamicsPriorGMM.eval`).
   double strength = 1.0;
@@ -26,7 +28,7 @@ struct GmmPriorOptions {
   bool IsValid(std::string* why) const;
 };
 
-/// The reference's cluster-count rule (`DynamicsPriorGMM.update`): max(2, min(max_clusters,
+/// The reference's cluster-count rule (`DynamicsPriorGMM.update`): max(min_clusters, min(max_clusters,
 /// ⌊points/min_samples⌋)), but never more clusters than points. REQUIRES: num_points ≥ 1.
 int ClusterCount(int num_points, const GmmPriorOptions& options);
 

@@ -72,7 +72,7 @@ struct GlobalPolicyOptions {
   double learning_rate = 1e-3;  ///< Adam step size α
   double beta1 = 0.9;           ///< Adam first-moment decay
   double beta2 = 0.999;         ///< Adam second-moment decay
-  double adam_epsilon = 1e-8;   ///< Adam ε (added to √v̂, TF convention)
+  double epsilon = 1e-8;        ///< Adam ε (added to √v̂, TF convention)
   double weight_decay = 5e-3;   ///< coefficient of ½‖θ‖² in the loss
   int batch_size = 25;          ///< B, also the 1/(2B) normaliser
   int iterations = 1000;        ///< minibatch steps per Fit()
@@ -80,7 +80,8 @@ struct GlobalPolicyOptions {
   double constant_variance = 1e-2;  ///< σ² of kConstant (the thesis's initial sub-policy variance)
   int freeze_covariance_at = 10;    ///< kFrozen: the first iteration whose S-step holds Σ_π
   ShuffleMode shuffle = ShuffleMode::kEveryEpoch;
-  double std_floor = 1e-3;  ///< normalisation scale = 1 / max(std, std_floor)
+  double observation_std_floor =
+      1e-3;  ///< normalisation scale = 1 / max(std, observation_std_floor)
   double initial_variance =
       0.1;  ///< Σ_π = initial_variance · I before the first Fit() (not kConstant)
   int evaluation_chunk = 400;  ///< columns per forward pass when evaluating many states

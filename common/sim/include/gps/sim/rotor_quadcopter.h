@@ -56,14 +56,15 @@ enum class YawAllocation {
 
 /// Rotor-model parameters (thesis table D.1, table D.2 for K_α). MKS units.
 struct RotorParams {
-  QuadcopterParams body;           ///< mass, inertia, drag, and the command clamp (eq. D.36)
-  double k_lift = 2.98e-6;         ///< N·s²: thrust per motor k_l α|α| along body +z (eq. D.10)
-  double k_prop_drag = 1.140e-7;   ///< N·m·s²: propeller drag torque k_pd α|α| (eq. D.16)
-  double prop_inertia = 3.357e-5;  ///< kg·m²: I_p in α̇ = (τ − τ_d)/I_p (eq. D.6)
-  double max_motor_torque = 0.8;   ///< N·m: motor torques are clamped to ±τ_max
-  double arm_x = 0.225;            ///< m: motors at (±r_x, ±r_y, 0)
-  double arm_y = 0.225;            ///< m
-  double K_alpha = 1.0;            ///< N·m·s: motor-rate feedback gain (eq. D.34)
+  QuadcopterParams body;              ///< mass, inertia, drag, and the command clamp (eq. D.36)
+  double lift_coefficient = 2.98e-6;  ///< N·s²: thrust per motor k_l α|α| along body +z (eq. D.10)
+  double drag_torque_coefficient =
+      1.140e-7;  ///< N·m·s²: propeller drag torque k_pd α|α| (eq. D.16)
+  double propeller_inertia_kgm2 = 3.357e-5;  ///< kg·m²: I_p in α̇ = (τ − τ_d)/I_p (eq. D.6)
+  double max_motor_torque_nm = 0.8;          ///< N·m: motor torques are clamped to ±τ_max
+  double arm_x_m = 0.225;                    ///< m: motors at (±r_x, ±r_y, 0)
+  double arm_y_m = 0.225;                    ///< m
+  double rate_gain = 1.0;                    ///< N·m·s: motor-rate feedback gain (eq. D.34)
   YawAllocation yaw_allocation = YawAllocation::kDirectTorque;
 };
 

@@ -23,15 +23,15 @@
 
 namespace gps::traj {
 
-/// How η is searched (both in log η, inside [min_eta, max_eta]).
+/// How η is searched (both in log η, inside [eta_min, eta_max]).
 enum class DualSearchMethod {
   /// Reference HEAD (`TrajOptLQRPython.update`): geometric bisection, each step capped at
-  /// ×max_step_factor.
+  /// ×bisection_step_cap.
   kLogBisection,
   /// Thesis algorithm 2 "bracketed quadratic-fit line search" (the reference's old `LineSearch`),
   /// done robustly: root of r(log η) = log(KL/ε) by secant / inverse-quadratic interpolation (the
   /// stationary point of a quadratic model of the dual), safeguarded by a bracket and bisection;
-  /// before a bracket exists, secant extrapolation capped at ×max_step_factor.
+  /// before a bracket exists, secant extrapolation capped at ×bisection_step_cap.
   kQuadraticFit,
 };
 
@@ -49,15 +49,15 @@ enum class CStepKlForm {
 struct CStepOptions {
   DualSearchMethod dual_search = DualSearchMethod::kLogBisection;
   CStepKlForm kl_form = CStepKlForm::kNewMarginals;
-  double min_eta = 1e-8;      ///< lower end of the η bracket (reference traj_opt min_eta)
-  double max_eta = 1e16;      ///< upper end; the PD repair fails once η reaches it
+  double eta_min = 1e-8;      ///< lower end of the η bracket (reference traj_opt eta_min)
+  double eta_max = 1e16;      ///< upper end; the PD repair fails once η reaches it
   int max_iterations = 50;    ///< dual iterations, each one backward + forward pass (DGD_MAX_ITER)
   double kl_tolerance = 0.1;  ///< converged when |KL − ε| < kl_tolerance·ε
-  double max_step_factor = 10.0;       ///< cap on one η step before the root is bracketed
-  double pd_initial_increment = 1e-4;  ///< first η increase on a non-PD Q_uu, doubled each retry
+  double bisection_step_cap = 10.0;  ///< cap on one η step before the root is bracketed
+  double pd_fix_initial = 1e-4;      ///< first η increase on a non-PD Q_uu, doubled each retry
   double max_entropy_weight = 0.0;  ///< ν of `compute_costs`: surrogate (ℓ + η·(−log π̄))/(η + ν)
   double relative_cov_jitter = 1e-10;  ///< added to C_t as a fraction of tr(C_t)/dU, see lqr.h
-  /// When Q_uu stays indefinite up to max_eta, return the η → ∞ limit of the C-step — the anchor
+  /// When Q_uu stays indefinite up to eta_max, return the η → ∞ limit of the C-step — the anchor
   /// itself, KL 0, always feasible — with status kAnchorFallback, instead of kNonPositiveDefinite
   /// and no policy (the reference's behaviour, kept with false).
   bool anchor_fallback = true;
@@ -69,9 +69,9 @@ struct CStepOptions {
 /// How a C-step ended.
 enum class CStepStatus {
   kConverged,            ///< |KL − ε| < kl_tolerance·ε
-  kConstraintInactive,   ///< KL < ε already at η = min_eta: the constraint does not bind
+  kConstraintInactive,   ///< KL < ε already at η = eta_min: the constraint does not bind
   kMaxIterations,        ///< dual search ran out of iterations; the last policy is returned
-  kNonPositiveDefinite,  ///< Q_uu stayed indefinite up to η = max_eta; no policy
+  kNonPositiveDefinite,  ///< Q_uu stayed indefinite up to η = eta_max; no policy
   kAnchorFallback,       ///< the same, with anchor_fallback: the anchor is returned (KL 0)
   kNanDynamics,          ///< the dynamics contain NaN/inf; no policy
   kInvalidInput,         ///< non-finite cost/anchor or a non-SPD anchor covariance; no policy
@@ -108,7 +108,7 @@ class CStepSolver {
 
   /// Runs the C-step. `dynamics`, `cost` and `anchor` must have this solver's sizes; `epsilon` > 0
   /// is the KL bound in nats (ε = kl_step·step_mult·T); `initial_eta` > 0 is the carried-over η
-  /// (clamped into [min_eta, max_eta]). On a usable result `new_policy` (sized (T, dX, dU)) holds
+  /// (clamped into [eta_min, eta_max]). On a usable result `new_policy` (sized (T, dX, dU)) holds
   /// the new policy; otherwise its contents are unspecified.
   CStepSummary Solve(const LinearGaussianDynamics& dynamics, const QuadraticCost& cost,
                      const LinearGaussianPolicy& anchor, double epsilon, double initial_eta,

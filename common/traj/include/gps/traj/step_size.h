@@ -16,16 +16,19 @@
 
 namespace gps::traj {
 
-/// Knobs of the multiplier update (defaults: docs/algorithm.md "Step size").
+/// Knobs of the multiplier update: step.* and c_step.kl_step of proto/experiment.proto, whose
+/// defaults these are (docs/algorithm.md "Step size").
 struct StepSizeOptions {
   /// f: the per-iteration multiplier r is clipped to [1/f, f] (thesis "KL-divergence adaptation
   /// factor"; RQ7 sweeps 1.15, 1.5, 2.0, 4.0). Must be ≥ 1.
   double adaptation_factor = 1.33;
   /// Bounds of the accumulated step_mult. 0 < min ≤ max.
   double min_step_mult = 0.01;
-  double max_step_mult = 10.0;
+  /// The schema's 3 (what every MD-GPS example of the code base the thesis ran uses), not the
+  /// reference's generic 10 (proto/experiment.proto StepConfig says why).
+  double max_step_mult = 3.0;
   /// Floor of the denominator predicted − actual (reference 1e-4). Must be > 0.
-  double improvement_floor = 1e-4;
+  double min_improvement_gap = 1e-4;
   /// Base KL step per time step: ε = kl_step · step_mult · T (thesis "initial KL step 1e-1"). > 0.
   double kl_step = 0.1;
 

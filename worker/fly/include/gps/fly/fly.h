@@ -10,6 +10,7 @@
 
 #include "gps/base/status.h"
 #include "gps/sim/quadcopter.h"
+#include "gps/sim/rotor_quadcopter.h"
 
 namespace gps::fly {
 
@@ -27,6 +28,12 @@ struct FlyOptions {
   double noise_variance = 0.0;   // squiggly: N(0, V·I4) added to the controller output
   std::uint64_t seed = 0;
   PlantKind plant = PlantKind::kSimple;
+  /// The plant's constants: `body` for both plants, the rotor model's for kRotor (the app fills
+  /// them from the configuration's plant.* keys, gps::mdgps::RotorPlantFromConfig).
+  sim::RotorParams plant_params;
+  double rotor_integration_step_s = 1e-5;  ///< RK4 step of the rotor model (plant.rotor)
+  /// e_x,ref of the demonstrator (demonstrator.reference_x_axis).
+  Eigen::Vector3d reference_x_axis = Eigen::Vector3d::UnitX();
 };
 
 /// Checks the option combination (positive dt, non-negative variance, known gain set, ...):

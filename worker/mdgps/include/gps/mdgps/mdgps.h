@@ -37,6 +37,7 @@
 #include "gps/mdgps/sampler.h"
 #include "gps/policy/global_policy.h"
 #include "gps/sim/quadcopter.h"
+#include "gps/sim/rotor_quadcopter.h"
 #include "gps/traj/c_step.h"
 #include "gps/traj/step_size.h"
 
@@ -146,9 +147,20 @@ struct MdgpsOptions {
   bool IsValid(std::string* why) const;
 };
 
-/// Maps a (resolved) ExperimentConfig onto MdgpsOptions. @throws std::invalid_argument for a
-/// setting this library cannot run (the rotor plant) or an invalid result.
+/// Maps an ExperimentConfig (unset fields read as their defaults) onto MdgpsOptions.
+/// @throws std::invalid_argument for a setting this library cannot run (the rotor plant) or an
+/// invalid result.
 MdgpsOptions FromConfig(const config::ExperimentConfig& config);
+
+/// The plant and demonstrator builders that FromConfig and `gpsfarm fly` share. The rotor plant of plant.rotor.* (`gpsfarm fly --plant rotor`; MD-GPS runs on the simplified
+/// plant only): its constants, the body model's of plant.* (FromConfig's `plant`), its RK4 step.
+struct RotorPlantSettings {
+  sim::RotorParams params;
+  double integration_step_s = 0.0;  ///< plant.rotor.integration_step_s
+};
+RotorPlantSettings RotorPlantFromConfig(const config::ExperimentConfig& config);
+/// The demonstrator of demonstrator.gains and demonstrator.reference_x_axis.
+control::ControllerGains DemonstratorFromConfig(const config::ExperimentConfig& config);
 
 /// Which policy generated an iteration's samples.
 enum class SamplerKind { kSubPolicy, kGlobalPolicy };
