@@ -127,7 +127,7 @@ FitResult FitWithReferencePrior(const Data& d, double regularization) {
   SetReferenceParameters(d.j["gmm"], &prior.mutable_gmm());
   DynamicsFitOptions options;
   options.regularization = regularization;
-  options.initial_state_variance = d.j["initial_state_variance"];
+  options.initial_state_variance = d.j["initial_state_var"];
   // The reference's x0 covariance (Φ0 undivided by N + n0); gpsfarm's default is the NIW form.
   options.initial_state_form = dynamics::InitialStatePriorForm::kReference;
   DynamicsFitter fitter(d.T, d.dX, d.dU, options);

@@ -58,7 +58,8 @@ TEST(StepSizeTest, NonFiniteInputsShrink) {
 }
 
 TEST(StepSizeTest, AccumulatedMultiplierIsClippedToItsBounds) {
-  const StepSizeOptions options;                                            // [0.01, 10]
+  StepSizeOptions options;  // [0.01, 10]: the reference's generic upper bound
+  options.max_step_mult = 10.0;
   EXPECT_DOUBLE_EQ(UpdateStepMultiplier(9.0, 10.0, 10.0, options), 10.0);   // 9·1.33 > 10
   EXPECT_DOUBLE_EQ(UpdateStepMultiplier(0.012, -1.0, 0.0, options), 0.01);  // 0.012/1.33 < 0.01
   double step_mult = 1.0;
