@@ -6,3 +6,5 @@ gps_add_test(mdgps_test SOURCES mdgps_test.cc LIBS gps::mdgps gps::proto)
 find_package(SQLite3 REQUIRED)
 gps_add_test(level_determinism_test SOURCES level_determinism_test.cc
   LIBS gps::train gps::farm_worker gps::results gps::config gps::proto SQLite::SQLite3)
+gps_add_test(config_coverage_test SOURCES config_coverage_test.cc
+  LIBS gps::mdgps gps::config gps::proto)
