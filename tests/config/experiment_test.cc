@@ -168,6 +168,30 @@ TEST(CanonicalText, ListsEveryLeafInDeclarationOrderWithExactValues) {
   EXPECT_LT(pos("structure.anchor_sub_policy.first"), pos("structure.sample_sub_policy.first"));
 }
 
+TEST(CanonicalText, AnMdgpsExperimentLeavesOutTheBaselinesSettings) {
+  // The job ids of the sweeps from before the imitation baselines stay what they were: an MD-GPS
+  // experiment's text names neither the algorithm nor the blocks it does not read.
+  ExperimentConfig mdgps;
+  const std::string text = CanonicalText(mdgps);
+  EXPECT_EQ(text.find("algorithm="), std::string::npos);
+  EXPECT_EQ(text.find("bc."), std::string::npos);
+  EXPECT_EQ(text.find("dagger."), std::string::npos);
+  mdgps.mutable_dagger()->set_beta_decay(0.9);  // not read by MD-GPS: the same job
+  EXPECT_EQ(JobId(mdgps, 1), JobId(ExperimentConfig(), 1));
+  ExperimentConfig bc;
+  bc.set_algorithm(ExperimentConfig::BC);
+  const std::string bc_text = CanonicalText(bc);
+  EXPECT_NE(bc_text.find("algorithm=bc\n"), std::string::npos);
+  EXPECT_NE(bc_text.find("bc.noise_variance="), std::string::npos);
+  EXPECT_NE(JobId(bc, 1), JobId(ExperimentConfig(), 1));
+  ExperimentConfig dagger = bc;
+  dagger.set_algorithm(ExperimentConfig::DAGGER);
+  EXPECT_NE(JobId(dagger, 1), JobId(bc, 1));
+  dagger.mutable_dagger()->set_beta_decay(0.9);
+  EXPECT_NE(CanonicalText(dagger).find("dagger.beta_decay=0.90000000000000002\n"),
+            std::string::npos);
+}
+
 TEST(CanonicalText, IsExactToTheLastBit) {
   ExperimentConfig a = DefaultExperimentConfig();
   ExperimentConfig b = a;

@@ -3,4 +3,4 @@ find_package(cppzmq REQUIRED)
 gps_add_library(farm_worker
   SOURCES src/job_runner.cc src/worker.cc
   PUBLIC_DEPS gps::mdgps gps::proto gps::results
-  PRIVATE_DEPS gps::farm gps::base cppzmq spdlog::spdlog CLI11::CLI11 Threads::Threads)
+  PRIVATE_DEPS gps::imitation gps::farm gps::base cppzmq spdlog::spdlog CLI11::CLI11 Threads::Threads)

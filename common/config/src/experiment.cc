@@ -184,7 +184,29 @@ bool InWindow(const IterationWindow& window, int iteration) {
 
 std::string CanonicalText(const ExperimentConfig& config) {
   std::string out;
-  AppendCanonical(Resolved(config), "", &out);
+  const ExperimentConfig resolved = Resolved(config);
+  if (resolved.algorithm() != ExperimentConfig::MDGPS) {
+    AppendCanonical(resolved, "", &out);
+    return out;
+  }
+  // An MD-GPS experiment's text leaves out the algorithm choice and the baselines' blocks, which
+  // it does not read: the ids of the sweeps from before the baselines stay what they were.
+  const pb::Descriptor* d = resolved.GetDescriptor();
+  const pb::Reflection* r = resolved.GetReflection();
+  for (int i = 0; i < d->field_count(); ++i) {
+    const pb::FieldDescriptor* f = d->field(i);
+    const int number = f->number();
+    if (number == ExperimentConfig::kAlgorithmFieldNumber ||
+        number == ExperimentConfig::kBcFieldNumber ||
+        number == ExperimentConfig::kDaggerFieldNumber) {
+      continue;
+    }
+    if (f->cpp_type() == pb::FieldDescriptor::CPPTYPE_MESSAGE && !f->is_repeated()) {
+      AppendCanonical(r->GetMessage(resolved, f), f->name(), &out);
+    } else {
+      out += f->name() + "=" + internal::FieldText(resolved, f, /*exact=*/true) + "\n";
+    }
+  }
   return out;
 }
 
@@ -210,6 +232,9 @@ RolloutsBeforeIteration1 CountRolloutsBeforeIteration1(const ExperimentConfig& c
   const ExperimentConfig c = Resolved(config);
   const std::int64_t M = c.conditions().training();
   RolloutsBeforeIteration1 n;
+  // The imitation baselines fly nothing before iteration 1 (docs/algorithm.md "Imitation
+  // baselines"): their demonstrations are the rollouts of each iteration.
+  if (c.algorithm() != ExperimentConfig::MDGPS) return n;
   // A random initialisation flies nothing; a demonstration flies its nominal trajectory and the
   // noisy rollouts its feedback gains are regressed on.
   if (c.demonstrations().sub_policy().kind() != DemonstrationSource::RANDOM) {

@@ -32,7 +32,7 @@ store::IterationRecord ToRecord(const farm::IterationResult& r) {
   store::IterationRecord record;
   record.iteration = r.iteration();
   record.sampler = r.sampler();
-  record.anchor = r.anchor();
+  record.anchor = r.has_anchor() ? r.anchor() : "none";  // an imitation baseline: no C-step
   record.demonstration_cost = r.demonstration_cost();
   auto add_curve = [&record](store::TrajectoryKind kind, int index,
                              const farm::DistanceCurve& curve) {
@@ -77,11 +77,15 @@ store::IterationRecord ToRecord(const farm::IterationResult& r) {
     add_curve(store::TrajectoryKind::kTest, h, r.test(h).distance());
   }
   record.test_unstable = test_unstable;
-  record.step_mult = MeanOverConditions(r, [](const C& c) { return c.step_mult(); });
-  record.predicted_improvement =
-      MeanOverConditions(r, [](const C& c) { return c.predicted_improvement(); });
-  record.actual_improvement =
-      MeanOverConditions(r, [](const C& c) { return c.actual_improvement(); });
+  // Absent (an imitation baseline has no step rule): NaN, which the store keeps as NULL.
+  const double absent = std::nan("");
+  record.step_mult =
+      MeanOverConditions(r, [&](const C& c) { return c.has_step_mult() ? c.step_mult() : absent; });
+  record.predicted_improvement = MeanOverConditions(r, [&](const C& c) {
+    return c.has_predicted_improvement() ? c.predicted_improvement() : absent;
+  });
+  record.actual_improvement = MeanOverConditions(
+      r, [&](const C& c) { return c.has_actual_improvement() ? c.actual_improvement() : absent; });
   record.s_step = r.s_step();
   if (r.has_s_step_loss_before()) record.s_step_loss_before = r.s_step_loss_before();
   if (r.has_s_step_loss_after()) record.s_step_loss_after = r.s_step_loss_after();

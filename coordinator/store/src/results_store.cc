@@ -330,10 +330,14 @@ Status ValidateRecord(const IterationRecord& r) {
                          "iteration " + std::to_string(r.iteration) + ": " + what);
   };
   if (r.iteration < 1) return bad("iteration numbers start at 1");
-  for (const std::string* s : {&r.sampler, &r.anchor}) {
-    if (*s != "sub" && *s != "global")
-      return bad("sampler and anchor must be \"sub\" or \"global\"");
+  // The imitation baselines (worker/imitation) sample with the demonstrator or a mixture and have
+  // no anchor ("none") and so no step multiplier (NaN, stored as NULL).
+  if (r.sampler != "sub" && r.sampler != "global" && r.sampler != "demonstrator" &&
+      r.sampler != "mixture") {
+    return bad("sampler must be \"sub\", \"global\", \"demonstrator\" or \"mixture\"");
   }
+  if (r.anchor != "sub" && r.anchor != "global" && r.anchor != "none")
+    return bad("anchor must be \"sub\", \"global\" or \"none\"");
   if (r.sample_unstable < 0 || r.sample_unstable > static_cast<int>(r.sample_cost.size())) {
     return bad("sample_unstable outside [0, number of samples]");
   }
@@ -350,7 +354,7 @@ Status ValidateRecord(const IterationRecord& r) {
         return bad("dual_iterations, pd_fixes and dynamics_repairs must be >= 0");
     }
   }
-  if (std::isnan(r.step_mult) || std::isnan(r.seconds_total))
+  if ((std::isnan(r.step_mult) && r.anchor != "none") || std::isnan(r.seconds_total))
     return bad("step_mult or seconds is NaN");
   std::set<std::string> phases;
   for (const auto& [phase, seconds] : r.phase_seconds) {

@@ -98,13 +98,14 @@ CREATE TABLE iterations(
   job_id                INTEGER NOT NULL,
   attempt               INTEGER NOT NULL,
   iteration             INTEGER NOT NULL CHECK(iteration >= 1),
-  sampler               TEXT NOT NULL CHECK(sampler IN ('sub','global')),
-  anchor                TEXT NOT NULL CHECK(anchor IN ('sub','global')),
+  sampler               TEXT NOT NULL
+                        CHECK(sampler IN ('sub','global','demonstrator','mixture')),
+  anchor                TEXT NOT NULL CHECK(anchor IN ('sub','global','none')),
   sample_count          INTEGER NOT NULL,
   sample_unstable       INTEGER NOT NULL,
   policy_unstable       INTEGER NOT NULL,
   test_unstable         INTEGER,
-  step_mult             REAL NOT NULL,
+  step_mult             REAL,  -- NULL: no C-step (anchor 'none', an imitation baseline)
   predicted_improvement REAL,
   actual_improvement    REAL,
   seconds               REAL NOT NULL,

@@ -2,6 +2,7 @@
 
 #include <stdexcept>
 
+#include "gps/imitation/imitation.h"
 #include "gps/results/iteration_result.h"
 
 namespace gps::farm_worker {
@@ -11,12 +12,12 @@ JobOutcome MdgpsJobRunner::Run(const farm::Assign& job,
                                const std::function<bool()>& should_stop) {
   JobOutcome outcome;
   try {
-    const mdgps::MdgpsOptions options = mdgps::FromConfig(job.config());
-    mdgps::MdgpsRun run(options, job.seed());
-    const mdgps::RunStatus status = run.Run([&](const mdgps::IterationReport& report) {
-      on_iteration(results::ToIterationResult(report));
-      return should_stop() ? mdgps::IterationAction::kStop : mdgps::IterationAction::kContinue;
-    });
+    // MD-GPS or an imitation baseline, as the experiment's `algorithm` says.
+    const mdgps::RunStatus status = imitation::RunExperiment(
+        job.config(), job.seed(), [&](const mdgps::IterationReport& report) {
+          on_iteration(results::ToIterationResult(report));
+          return should_stop() ? mdgps::IterationAction::kStop : mdgps::IterationAction::kContinue;
+        });
     if (status.stopped) {
       outcome.kind = JobOutcome::Kind::kStopped;
     } else if (!status.ok) {

@@ -53,11 +53,22 @@ double Seconds(std::chrono::steady_clock::time_point since) {
 }  // namespace
 
 const char* SamplerKindName(SamplerKind kind) {
-  return kind == SamplerKind::kSubPolicy ? "sub" : "global";
+  switch (kind) {
+    case SamplerKind::kSubPolicy: return "sub";
+    case SamplerKind::kGlobalPolicy: return "global";
+    case SamplerKind::kDemonstrator: return "demonstrator";
+    case SamplerKind::kMixture: return "mixture";
+  }
+  return "?";
 }
 
 const char* AnchorKindName(AnchorKind kind) {
-  return kind == AnchorKind::kPreviousSubPolicy ? "sub" : "global";
+  switch (kind) {
+    case AnchorKind::kPreviousSubPolicy: return "sub";
+    case AnchorKind::kGlobalPolicy: return "global";
+    case AnchorKind::kNone: return "none";
+  }
+  return "?";
 }
 
 const char* PhaseName(Phase phase) {

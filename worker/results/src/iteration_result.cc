@@ -44,8 +44,10 @@ farm::IterationResult ToIterationResult(const mdgps::IterationReport& report) {
   farm::IterationResult r;
   r.set_iteration(report.iteration);
   r.set_sampler(mdgps::SamplerKindName(report.sampler));
-  r.set_anchor(mdgps::AnchorKindName(report.anchor));
-  r.set_demonstration_cost(report.demonstration_cost);
+  if (report.trajectory_optimisation) {
+    r.set_anchor(mdgps::AnchorKindName(report.anchor));
+    r.set_demonstration_cost(report.demonstration_cost);
+  }
   for (const mdgps::ConditionReport& c : report.conditions) {
     farm::ConditionResult* out = r.add_conditions();
     for (double cost : c.sample_costs) out->add_sample_cost(cost);
@@ -56,6 +58,7 @@ farm::IterationResult ToIterationResult(const mdgps::IterationReport& report) {
     out->set_policy_cost(c.policy.cost);
     out->set_policy_unstable(c.policy.unstable);
     SetCurve(c.policy.distance, out->mutable_policy_distance());
+    if (!report.trajectory_optimisation) continue;  // no C-step or step rule: absent
     out->set_step_mult(c.step_mult);
     out->set_epsilon(c.epsilon);
     out->set_eta(c.eta);
@@ -97,8 +100,16 @@ std::string IterationJson(const farm::IterationResult& r) {
   json.BeginObject();
   json.Key("iteration").Int(r.iteration());
   json.Key("sampler").String(r.sampler());
-  json.Key("anchor").String(r.anchor());
-  json.Key("demonstration_cost").Bool(r.demonstration_cost());
+  json.Key("anchor");
+  if (r.has_anchor())
+    json.String(r.anchor());
+  else
+    json.Null();
+  json.Key("demonstration_cost");
+  if (r.has_demonstration_cost())
+    json.Bool(r.demonstration_cost());
+  else
+    json.Null();
 
   int sample_unstable = 0;
   json.Key("sample_cost").BeginArray();
@@ -145,7 +156,12 @@ std::string IterationJson(const farm::IterationResult& r) {
     const google::protobuf::FieldDescriptor& field = *condition.field(f);
     if (field.number() < farm::ConditionResult::kStepMultFieldNumber) continue;  // trajectories
     json.Key(field.name()).BeginArray();
-    for (const farm::ConditionResult& c : r.conditions()) WriteField(c, field, &json);
+    for (const farm::ConditionResult& c : r.conditions()) {
+      if (c.GetReflection()->HasField(c, &field))
+        WriteField(c, field, &json);
+      else
+        json.Null();  // does not apply (an imitation baseline has no C-step)
+    }
     json.EndArray();
   }
 

@@ -10,6 +10,7 @@
 #include "gps/base/statistics.h"
 #include "gps/config/experiment.h"
 #include "gps/config/sweep.h"
+#include "gps/imitation/imitation.h"
 #include "gps/results/iteration_result.h"
 
 namespace gps::train {
@@ -40,6 +41,7 @@ std::string TableRow(const mdgps::IterationReport& report) {
   std::vector<double> policy_costs, kl_ratio, etas, mults;
   for (const auto& c : report.conditions) {
     policy_costs.push_back(c.policy.cost);
+    if (!report.trajectory_optimisation) continue;  // an imitation baseline: no C-step (NaN)
     kl_ratio.push_back(c.epsilon > 0 ? c.kl / c.epsilon : std::nan(""));
     etas.push_back(c.eta);
     mults.push_back(c.step_mult);
@@ -65,7 +67,7 @@ int RunTrain(const TrainOptions& options, std::ostream& out, std::ostream& err) 
     if (s.message().empty() || s.message().back() != '\n') err << '\n';
     return kExitUsage;
   }
-  mdgps::MdgpsOptions run_options;
+  config::ExperimentConfig config;
   try {
     const config::SweepExperiment* experiment = sweep.FindExperiment(options.experiment);
     if (experiment == nullptr) {
@@ -75,10 +77,15 @@ int RunTrain(const TrainOptions& options, std::ostream& out, std::ostream& err) 
       err << ")\n";
       return kExitUsage;
     }
-    config::ExperimentConfig config = experiment->config;
+    config = experiment->config;
     config::ApplyOverrides(&config, options.sets);
-    run_options = mdgps::FromConfig(config);
-    if (options.iterations > 0) run_options.iterations = options.iterations;
+    if (options.iterations > 0) config.set_iterations(options.iterations);
+    // Maps (and checks) the options of the experiment's algorithm before anything is written.
+    if (config.algorithm() == config::ExperimentConfig::MDGPS) {
+      mdgps::FromConfig(config);
+    } else {
+      imitation::FromConfig(config);
+    }
   } catch (const config::SweepError& e) {
     err << e.what();
     if (std::string(e.what()).back() != '\n') err << '\n';
@@ -97,19 +104,20 @@ int RunTrain(const TrainOptions& options, std::ostream& out, std::ostream& err) 
     }
   }
 
-  std::unique_ptr<mdgps::MdgpsRun> run;
+  if (!options.quiet) out << TableHeader() << std::endl;
+  mdgps::RunStatus status;
   try {
-    run = std::make_unique<mdgps::MdgpsRun>(run_options, options.seed);
+    status =
+        imitation::RunExperiment(config, options.seed, [&](const mdgps::IterationReport& report) {
+          if (!options.quiet) out << TableRow(report) << std::endl;
+          if (jsonl.is_open())
+            jsonl << IterationJson(report) << std::endl;  // flushed: as it happens
+          return mdgps::IterationAction::kContinue;
+        });
   } catch (const std::invalid_argument& e) {
     err << "gpsfarm train: " << e.what() << '\n';
     return kExitUsage;
   }
-  if (!options.quiet) out << TableHeader() << std::endl;
-  const mdgps::RunStatus status = run->Run([&](const mdgps::IterationReport& report) {
-    if (!options.quiet) out << TableRow(report) << std::endl;
-    if (jsonl.is_open()) jsonl << IterationJson(report) << std::endl;  // flushed: as it happens
-    return mdgps::IterationAction::kContinue;
-  });
   if (!status.ok) {
     err << "gpsfarm train: numerical failure: " << status.ToString() << '\n';
     return kExitNumerical;

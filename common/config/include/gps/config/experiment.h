@@ -31,6 +31,9 @@ bool InWindow(const IterationWindow& window, int iteration);
 /// Every field of Resolved(config), one `dotted.path=value` line each, in .proto declaration order:
 /// doubles as %.17g, enums by lower-case name, bools true/false, repeated as [a,b]. Exact: equal
 /// text ⇔ equal configuration. Adding a field to the .proto changes the text of every config.
+/// One exception keeps the ids of the sweeps from before the imitation baselines: an experiment
+/// with `algorithm: mdgps` leaves out `algorithm`, `bc.*` and `dagger.*`, which MD-GPS never reads
+/// (two MD-GPS configurations that differ only there are the same job).
 std::string CanonicalText(const ExperimentConfig& config);
 
 /// BLAKE2b-128 (gps::Blake2b128Hex, gps/base/hash.h) of kJobIdFormatVersion, CanonicalText(config)
@@ -46,7 +49,8 @@ std::string JobIdOfCanonicalText(const std::string& canonical_text, std::uint64_
 std::string ResolvedConfigText(const ExperimentConfig& config);
 
 /// Environment rollouts one run of `config` flies before its first iteration, per kind, summed over
-/// the M training conditions: the sample-efficiency figure counts these too (issue 5).
+/// the M training conditions: the sample-efficiency figure counts these too. Zero for the
+/// imitation baselines (`algorithm: bc | dagger`), whose rollouts all fall in iterations.
 struct RolloutsBeforeIteration1 {
   std::int64_t demonstration = 0;  ///< nominal demonstration + regression rollouts (paper III.C)
   std::int64_t dynamics = 0;       ///< dynamics pre-training (paper III.D, thesis C.4)

@@ -140,9 +140,11 @@ struct ConditionRecord {
 /// Everything one MD-GPS iteration reports (the keys of `gpsfarm train --jsonl`), plus distance
 /// curves. NaN costs and improvements are stored as NULL (SQLite has no NaN) and read back as NaN.
 struct IterationRecord {
-  int iteration = 0;                ///< 1-based
-  std::string sampler;              ///< "sub" or "global": which policy drew the samples
-  std::string anchor;               ///< "sub" or "global": which policy anchored the KL constraint
+  int iteration = 0;  ///< 1-based
+  /// "sub" or "global": which policy drew the samples ("demonstrator" or "mixture": the
+  /// imitation baselines)
+  std::string sampler;
+  std::string anchor;  ///< "sub" or "global": what anchored the KL constraint; "none": no C-step
   std::vector<double> sample_cost;  ///< M*N trajectory costs, index = condition*N + sample
   int sample_unstable = 0;          ///< how many sampled trajectories left kUnstableDistance_m
   std::vector<double> policy_cost;  ///< global policy, one per training condition

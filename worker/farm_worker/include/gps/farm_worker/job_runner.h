@@ -35,7 +35,8 @@ class JobRunner {
                          const std::function<bool()>& should_stop) = 0;
 };
 
-/// Runs gps::mdgps::MdgpsRun(FromConfig(job.config()), job.seed()).
+/// Runs the job's experiment with gps::imitation::RunExperiment: MdgpsRun for `algorithm: mdgps`
+/// (the default), the BC or DAgger baseline otherwise.
 class MdgpsJobRunner final : public JobRunner {
  public:
   JobOutcome Run(const farm::Assign& job,

@@ -150,12 +150,15 @@ struct MdgpsOptions {
 /// setting this library cannot run (the rotor plant) or an invalid result.
 MdgpsOptions FromConfig(const config::ExperimentConfig& config);
 
-/// Which policy generated an iteration's samples.
-enum class SamplerKind { kSubPolicy, kGlobalPolicy };
-/// What the C-step's KL was measured against.
-enum class AnchorKind { kPreviousSubPolicy, kGlobalPolicy };
-const char* SamplerKindName(SamplerKind kind);  ///< "sub" | "global" (as reported and stored)
-const char* AnchorKindName(AnchorKind kind);    ///< "sub" | "global" (as reported and stored)
+/// Which policy generated an iteration's samples (the last two: the imitation baselines,
+/// worker/imitation).
+enum class SamplerKind { kSubPolicy, kGlobalPolicy, kDemonstrator, kMixture };
+/// What the C-step's KL was measured against (kNone: no C-step, the imitation baselines).
+enum class AnchorKind { kPreviousSubPolicy, kGlobalPolicy, kNone };
+/// "sub" | "global" | "demonstrator" | "mixture" (as reported and stored)
+const char* SamplerKindName(SamplerKind kind);
+/// "sub" | "global" | "none"
+const char* AnchorKindName(AnchorKind kind);
 
 /// The phases of an iteration, in order, for timings and failure reports.
 enum class Phase {
@@ -206,7 +209,11 @@ struct IterationReport {
   int iteration = 0;  ///< 1-based
   SamplerKind sampler = SamplerKind::kSubPolicy;
   AnchorKind anchor = AnchorKind::kPreviousSubPolicy;
-  bool demonstration_cost = false;          ///< the optimiser used the demonstration-based cost
+  bool demonstration_cost = false;  ///< the optimiser used the demonstration-based cost
+  /// False for the imitation baselines (worker/imitation): no cost is optimised and no C-step or
+  /// step rule runs, so `anchor`, `demonstration_cost` and every ConditionReport field from
+  /// step_mult to dynamics_repairs do not apply and are left out of the farm's message.
+  bool trajectory_optimisation = true;
   std::vector<ConditionReport> conditions;  ///< M
   int unstable_count = 0;                   ///< unstable samples over all M·N
   bool s_step = false;                      ///< an S-step ran this iteration

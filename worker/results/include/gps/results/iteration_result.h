@@ -25,7 +25,9 @@ farm::IterationResult ToIterationResult(const mdgps::IterationReport& report);
 /// its proto name (step_mult, epsilon, eta, kl, predicted_improvement, actual_improvement,
 /// predicted_cost, dual_converged, dual_iterations, pd_fixes, dynamics_repairs, c_step_status);
 /// then s_step, catch_up_s_step, policy_variance (dU), s_step_loss_before/after (null when no
-/// S-step ran) and seconds (object: phase → wall seconds). Non-finite numbers are written as null.
+/// S-step ran) and seconds (object: phase → wall seconds). Non-finite numbers are written as null,
+/// and so are fields the message leaves out because they do not apply (anchor, demonstration_cost
+/// and the per-condition step quantities of an imitation baseline: each array then holds nulls).
 std::string IterationJson(const farm::IterationResult& result);
 
 }  // namespace gps::results
