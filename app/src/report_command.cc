@@ -11,6 +11,7 @@
 #include "gps/app/commands.h"
 #include "gps/base/exit_codes.h"
 #include "gps/config/sweep.h"
+#include "gps/report/figures.h"
 #include "gps/report/from_store.h"
 #include "gps/report/report.h"
 #include "gps/store/results_store.h"
@@ -44,12 +45,18 @@ int WriteOneSweep(store::ResultsStore& results, const std::string& name, const s
   input.options.policy_figures = options.policy_figures;
   input.options.snapshot_iterations = options.snapshot_iterations;
   input.options.figures = options.figures;
+  report::XAxisFromName(options.x_axis, &input.options.x_axis);  // checked by RunReportCommand
   return report::WriteReport(input, out_dir, err) == 0 ? kExitOk : kExitIncomplete;
 }
 
 }  // namespace
 
 int RunReportCommand(const ReportCommandOptions& options, std::ostream& err) {
+  if (report::XAxis axis; !report::XAxisFromName(options.x_axis, &axis)) {
+    err << "gpsfarm report: --x-axis: expected iteration or rollouts, got '" << options.x_axis
+        << "'\n";
+    return kExitUsage;
+  }
   if (!std::filesystem::exists(options.db_path)) {
     err << "gpsfarm report: --db: no store at '" << options.db_path << "'\n";
     return kExitUsage;
@@ -101,6 +108,9 @@ void AddReportCommand(CLI::App& app, int* exit_code) {
                    "last)")
       ->check(CLI::PositiveNumber);
   report->add_flag("--no-figures{false}", options.figures, "CSV and index.html only (no gnuplot)");
+  report->add_option("--x-axis", options.x_axis,
+                     "x-axis of cost and unstable figures: iteration (default) | rollouts "
+                     "(environment rollouts per run, pre-training included)");
   report->callback([exit_code] {
     for (const auto& level : levels) options.levels.push_back(ParseNumber(level, "--level"));
     *exit_code = RunReportCommand(options, std::cerr);

@@ -173,3 +173,52 @@ TEST(FiguresTest, CsvHoldsExactlyWhatTheFigureDraws) {
 
 }  // namespace
 }  // namespace gps::report
+
+namespace gps::report {
+namespace {
+
+// The centre x of every marker <circle> in `svg`, in document order.
+std::vector<double> CircleXs(const std::string& svg) {
+  std::vector<double> xs;
+  for (std::size_t at = svg.find("<circle "); at != std::string::npos;
+       at = svg.find("<circle ", at + 1)) {
+    const std::size_t cx = svg.find("cx=\"", at) + 4;
+    xs.push_back(std::stod(svg.substr(cx, svg.find('"', cx) - cx)));
+  }
+  return xs;
+}
+
+TEST(FiguresTest, RolloutsAxisPlacesEveryIterationAtTheRolloutsSpentByThen) {
+  // "MD" spends 404 rollouts before iteration 1, "BC" none; both 5 per iteration.
+  ExperimentSummary md = Summary("MD", 4, 1.0), bc = Summary("BC", 4, 1.0);
+  for (IterationSummary& s : md.iterations) s.env_samples_per_run = 404 + 5.0 * s.iteration;
+  for (IterationSummary& s : bc.iterations) s.env_samples_per_run = 5.0 * s.iteration;
+  const std::vector<FigureSeries> series = {{"MD", &md, 0.03}, {"BC", &bc, 0.03}};
+  const std::string by_iteration = CostFigureSvg("t", "cost", series);
+  // The default axis is the iteration, and the same bytes as before the axis was a choice.
+  EXPECT_EQ(by_iteration,
+            CostFigureSvg("t", "cost", series, {CostFigureCurve()}, {}, XAxis::kIteration));
+  const std::vector<double> xi = CircleXs(by_iteration);
+  ASSERT_EQ(xi.size(), 8u);
+  EXPECT_DOUBLE_EQ(xi[0], xi[4]);  // iteration 1 of both at one x
+  const std::string by_rollouts =
+      CostFigureSvg("t", "cost", series, {CostFigureCurve()}, {}, XAxis::kRollouts);
+  EXPECT_NE(by_rollouts.find("environment rollouts per run"), std::string::npos);
+  EXPECT_NE(by_rollouts.find("MD, iteration 1 (2 seeds, 409 rollouts)"), std::string::npos);
+  const std::vector<double> xr = CircleXs(by_rollouts);
+  ASSERT_EQ(xr.size(), 8u);
+  EXPECT_GT(xr[0], xr[7]);  // MD's first iteration lies right of BC's last
+  // Equal steps of rollouts are equal steps on the axis.
+  EXPECT_NEAR(xr[1] - xr[0], xr[5] - xr[4], 0.15);  // pixels are written to 0.1
+  const std::string unstable =
+      GroupFigureSvg(config::FigureKind::kUnstable, false, "t", series, {}, {}, XAxis::kRollouts);
+  EXPECT_EQ(RootAttribute(unstable, "data-points"), "8");
+  EXPECT_NE(unstable.find("BC, iteration 2, 10 rollouts:"), std::string::npos);
+  XAxis axis = XAxis::kIteration;
+  EXPECT_TRUE(XAxisFromName("rollouts", &axis));
+  EXPECT_EQ(axis, XAxis::kRollouts);
+  EXPECT_FALSE(XAxisFromName("seconds", &axis));
+}
+
+}  // namespace
+}  // namespace gps::report

@@ -220,7 +220,8 @@ class SweepView {
     this.cells = new Map();     // "experiment\nseed" -> {a, key}
     this.figures = new Map();   // "group\nkind" -> {frame, csv, text, group}
     if (!app.figureState.has(name)) {
-      app.figureState.set(name, { open: null, runs: "all", policy: false, iteration: null });
+      app.figureState.set(name, { open: null, runs: "all", policy: false, iteration: null,
+                                  x: "iteration" });
     }
     this.options = app.figureState.get(name);
   }
@@ -273,6 +274,14 @@ class SweepView {
       o.policy = policy.checked;
       this.refreshFigures(true);
     });
+    const xAxis = el("select", { id: "x-axis" },
+      el("option", { value: "iteration", text: "iteration" }),
+      el("option", { value: "rollouts", text: "environment rollouts per run" }));
+    xAxis.value = o.x || "iteration";
+    xAxis.addEventListener("change", () => {
+      o.x = xAxis.value;
+      this.refreshFigures(true);
+    });
     const max = Math.max(1, this.sweep.max_iterations || 1);
     const slider = el("input", { type: "range", id: "distance-iteration", min: 1, max, step: 1,
                                  value: Math.min(o.iteration, max) });
@@ -292,6 +301,7 @@ class SweepView {
       el("label", {}, running, " include running jobs (live; off = completed jobs only, exactly " +
         "the numbers of gpsfarm report)"),
       el("label", {}, policy, " global policy (cost and unstable figures of π_θ)"),
+      el("label", {}, "x-axis of cost and unstable figures ", xAxis),
       el("span", {}, el("label", { for: "distance-iteration" }, "distance figures at iteration "),
         slider, " ", shown, " ", reset));
   }
@@ -399,6 +409,7 @@ class SweepView {
     const o = this.options;
     const params = { sweep: this.name, group: f.group.name, kind: f.kind, runs: o.runs };
     if (o.policy && f.kind !== "distance") params.policy = 1;
+    if (o.x === "rollouts" && f.kind !== "distance") params.x = "rollouts";
     if (f.kind === "distance" && o.distanceChosen) params.iterations = o.iteration;
     return query(params);
   }

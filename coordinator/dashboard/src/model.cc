@@ -635,11 +635,13 @@ Reply Model::Curves(const Params& params) {
 }
 
 Reply Model::Figure(const Params& params, bool csv) {
-  const Query q(params, {"sweep", "group", "kind", "policy", "iterations", "runs"});
+  const Query q(params, {"sweep", "group", "kind", "policy", "iterations", "runs", "x"});
   const SweepModel& sweep = SweepOf(q.Required("sweep"));
   const std::string group_name = q.Required("group");
   const FigureKind kind = KindFromName(q.Required("kind"));
   const bool policy = q.Choice("policy", {"0", "1"}) == "1";
+  // x=rollouts: environment rollouts per run on the x-axis (cost and unstable figures).
+  const bool rollouts = q.Choice("x", {"iteration", "rollouts"}) == "rollouts";
   const bool all = q.Choice("runs", {"done", "all"}) == "all";
   if (!sweep.loaded) {
     throw HttpError(
@@ -660,6 +662,9 @@ Reply Model::Figure(const Params& params, bool csv) {
   }
   if (policy && kind == FigureKind::kDistance) {
     throw HttpError(400, "'policy' is for cost and unstable figures");
+  }
+  if (rollouts && kind == FigureKind::kDistance) {
+    throw HttpError(400, "'x=rollouts' is for cost and unstable figures");
   }
   std::vector<int> iterations;
   if (kind == FigureKind::kDistance) {
@@ -688,7 +693,9 @@ Reply Model::Figure(const Params& params, bool csv) {
                       config::FigureKindName(kind) + ".csv";
   } else {
     r.content_type = "image/svg+xml";
-    r.body = report::GroupFigureSvg(kind, policy, title, series, iterations);
+    r.body =
+        report::GroupFigureSvg(kind, policy, title, series, iterations, {},
+                               rollouts ? report::XAxis::kRollouts : report::XAxis::kIteration);
   }
   return r;
 }

@@ -322,13 +322,51 @@ Range LogRange(Range r) {
   return {r.lo / 1.15, r.hi * 1.15};
 }
 
+double XOf(const IterationSummary& s, XAxis axis) {
+  return axis == XAxis::kIteration ? static_cast<double>(s.iteration) : s.env_samples_per_run;
+}
+
+std::string XLabel(XAxis axis) {
+  return axis == XAxis::kIteration ? "iteration" : "environment rollouts per run";
+}
+
+double XPad(const Range& xr, XAxis axis) {
+  if (axis == XAxis::kIteration) return 0.5;
+  return xr.hi > xr.lo ? 0.02 * (xr.hi - xr.lo) : 1.0;
+}
+
+std::vector<Tick> XTicks(const Range& xr, XAxis axis) {
+  return axis == XAxis::kIteration ? IterationTicks(xr.lo, xr.hi) : LinearTicks(xr.lo, xr.hi, 6);
+}
+
+// ", N rollouts" in tooltips of the rollouts axis.
+std::string RolloutsNote(const IterationSummary& s, XAxis axis) {
+  if (axis == XAxis::kIteration) return "";
+  return ", " + std::to_string(std::llround(s.env_samples_per_run)) + " rollouts";
+}
+
 }  // namespace
+
+const char* XAxisName(XAxis axis) { return axis == XAxis::kIteration ? "iteration" : "rollouts"; }
+
+bool XAxisFromName(const std::string& name, XAxis* axis) {
+  if (name == "iteration" || name == "iterations") {
+    *axis = XAxis::kIteration;
+  } else if (name == "rollouts") {
+    *axis = XAxis::kRollouts;
+  } else {
+    return false;
+  }
+  return true;
+}
 
 std::string CostFigureSvg(const std::string& title, const std::string& ylabel,
                           const std::vector<FigureSeries>& series,
                           const std::vector<CostFigureCurve>& curves,
-                          const std::vector<FigureLevel>& levels) {
+                          const std::vector<FigureLevel>& levels, XAxis x_axis) {
   std::string svg = Open("cost", kWidth, kHeight, title);
+  const auto at = [x_axis](const IterationSummary& s) { return XOf(s, x_axis); };
+  const std::string xlabel = XLabel(x_axis);
   std::vector<LegendEntry> legend;
   std::size_t bands = 0;
   Range xr, yr;
@@ -339,7 +377,7 @@ std::string CostFigureSvg(const std::string& title, const std::string& ylabel,
         const Band& band = s.*curve.band;
         if (band.count == 0) continue;
         any = true;
-        xr.Add(s.iteration);
+        xr.Add(at(s));
         yr.AddPositive(band.median);
         if (curve.shaded) {
           yr.AddPositive(band.lower);
@@ -360,14 +398,15 @@ std::string CostFigureSvg(const std::string& title, const std::string& ylabel,
   if (xr.empty()) {
     NoData(svg, frame);
     Axes(svg, frame, Scale(0, 1, frame.left, frame.right, false), {},
-         Scale(0, 1, frame.bottom, frame.top, false), {}, "iteration", ylabel, true);
+         Scale(0, 1, frame.bottom, frame.top, false), {}, xlabel, ylabel, true);
     return Close(std::move(svg), 0);
   }
   const Range y_range = LogRange(yr);
-  const Scale x(xr.lo - 0.5, xr.hi + 0.5, frame.left, frame.right, false);
+  const double pad = XPad(xr, x_axis);
+  const Scale x(xr.lo - pad, xr.hi + pad, frame.left, frame.right, false);
   const Scale y(y_range.lo, y_range.hi, frame.bottom, frame.top, true);
-  Axes(svg, frame, x, IterationTicks(xr.lo, xr.hi), y, LogTicks(y_range.lo, y_range.hi),
-       "iteration", ylabel, true);
+  Axes(svg, frame, x, XTicks(xr, x_axis), y, LogTicks(y_range.lo, y_range.hi), xlabel, ylabel,
+       true);
   // Every band under every median line, so no band veils another experiment's line.
   const double opacity = BandOpacity(bands);
   std::string lines;
@@ -381,11 +420,12 @@ std::string CostFigureSvg(const std::string& title, const std::string& ylabel,
         if (band.count == 0) continue;
         if (!segments.back().empty() && s.iteration != previous + 1) segments.emplace_back();
         previous = s.iteration;
-        segments.back().push_back({static_cast<double>(s.iteration), band,
-                                   BandTooltip(series[e].title + curve.suffix,
-                                               "iteration " + std::to_string(s.iteration) + " (" +
-                                                   std::to_string(s.seeds) + " seeds)",
-                                               band)});
+        segments.back().push_back(
+            {at(s), band,
+             BandTooltip(series[e].title + curve.suffix,
+                         "iteration " + std::to_string(s.iteration) + " (" +
+                             std::to_string(s.seeds) + " seeds" + RolloutsNote(s, x_axis) + ")",
+                         band)});
       }
       points += DrawBandLine(svg, segments, x, y, Colour(e), curve.dashed,
                              curve.shaded ? opacity : 0.0, true, "", &lines);
@@ -408,9 +448,13 @@ std::string CostFigureSvg(const std::string& title, const std::string& ylabel,
 
 std::string UnstableFigureSvg(const std::string& title, const std::string& ylabel,
                               const std::vector<FigureSeries>& series,
-                              double IterationSummary::*percent,
-                              int IterationSummary::*denominator) {
+                              double IterationSummary::*percent, int IterationSummary::*denominator,
+                              XAxis x_axis) {
   std::string svg = Open("unstable", kWidth, kHeight, title);
+  const auto at = [x_axis](const IterationSummary& s) { return XOf(s, x_axis); };
+  const std::string xlabel = XLabel(x_axis);
+  // Bar width in x units: the iteration, or the smallest rollout step between iterations.
+  double step = x_axis == XAxis::kIteration ? 1.0 : 0.0;
   std::vector<LegendEntry> legend;
   Range xr;
   double highest = 0.0;
@@ -419,8 +463,14 @@ std::string UnstableFigureSvg(const std::string& title, const std::string& ylabe
     for (const IterationSummary& s : series[e].summary->iterations) {
       if (s.*denominator == 0) continue;
       any = true;
-      xr.Add(s.iteration);
+      xr.Add(at(s));
       highest = std::max(highest, s.*percent);
+    }
+    const std::vector<IterationSummary>& its = series[e].summary->iterations;
+    for (std::size_t k = 1; x_axis == XAxis::kRollouts && k < its.size(); ++k) {
+      const double gap = (its[k].env_samples_per_run - its[k - 1].env_samples_per_run) /
+                         std::max(1, its[k].iteration - its[k - 1].iteration);
+      if (gap > 0 && (step == 0.0 || gap < step)) step = gap;
     }
     if (any) legend.push_back({series[e].title, e, false, true});
   }
@@ -432,14 +482,16 @@ std::string UnstableFigureSvg(const std::string& title, const std::string& ylabe
   if (xr.empty()) {
     NoData(svg, frame);
     Axes(svg, frame, Scale(0, 1, frame.left, frame.right, false), {}, y, LinearTicks(0, y_top, 5),
-         "iteration", ylabel, true);
+         xlabel, ylabel, true);
     return Close(std::move(svg), 0);
   }
-  const Scale x(xr.lo - 0.5, xr.hi + 0.5, frame.left, frame.right, false);
-  Axes(svg, frame, x, IterationTicks(xr.lo, xr.hi), y, LinearTicks(0, y_top, 5), "iteration",
-       ylabel, true);
+  if (step == 0.0) step = 1.0;
+  const double pad = x_axis == XAxis::kIteration ? 0.5 : step / 2;
+  const Scale x(xr.lo - pad, xr.hi + pad, frame.left, frame.right, false);
+  Axes(svg, frame, x, XTicks(xr, x_axis), y, LinearTicks(0, y_top, 5), xlabel, ylabel, true);
   const double num_series = static_cast<double>(std::max<std::size_t>(1, series.size()));
-  const double width = 0.8 / num_series;  // in iterations: the bars of one iteration side by side
+  // The bars of one step side by side (one iteration, or the smallest rollout step).
+  const double width = 0.8 * step / num_series;
   long bars = 0;
   for (std::size_t e = 0; e < series.size(); ++e) {
     const double offset = (static_cast<double>(e) - 0.5 * (num_series - 1)) * width;
@@ -447,15 +499,16 @@ std::string UnstableFigureSvg(const std::string& title, const std::string& ylabe
       const int n = s.*denominator;
       if (n == 0) continue;
       const double p = s.*percent;
-      const double left = x(s.iteration + offset - width / 2);
-      const double right = x(s.iteration + offset + width / 2);
+      const double left = x(at(s) + offset - width / 2);
+      const double right = x(at(s) + offset + width / 2);
       const double bar_top = y(p);
       const long count = std::lround(p * n / 100.0);
       svg += "<rect x=\"" + Px(left) + "\" y=\"" + Px(bar_top) + "\" width=\"" +
              Px(std::max(0.5, right - left)) + "\" height=\"" + Px(frame.bottom - bar_top) +
              "\" fill=\"" + Colour(e) + "\" fill-opacity=\"0.85\"><title>" +
-             Xml(series[e].title + ", iteration " + std::to_string(s.iteration) + ": " + Value(p) +
-                 " % unstable (" + std::to_string(count) + " of " + std::to_string(n) + ")") +
+             Xml(series[e].title + ", iteration " + std::to_string(s.iteration) +
+                 RolloutsNote(s, x_axis) + ": " + Value(p) + " % unstable (" +
+                 std::to_string(count) + " of " + std::to_string(n) + ")") +
              "</title></rect>";
       ++bars;
     }
@@ -556,25 +609,27 @@ std::string DistanceFigureSvg(const std::string& title, const std::vector<Figure
 std::string GroupFigureSvg(config::FigureKind kind, bool policy, const std::string& title,
                            const std::vector<FigureSeries>& series,
                            const std::vector<int>& iterations,
-                           const std::vector<FigureLevel>& levels) {
+                           const std::vector<FigureLevel>& levels, XAxis x_axis) {
   switch (kind) {
     case config::FigureKind::kCost:
       if (policy) {
         return CostFigureSvg(title, "global-policy cost (median, 68.27 % band)", series,
                              {{&IterationSummary::policy_cost, " training", false, true},
                               {&IterationSummary::test_cost, " held-out", true, false}},
-                             levels);
+                             levels, x_axis);
       }
       return CostFigureSvg(title, "sample cost (median, 68.27 % band)", series, {CostFigureCurve()},
-                           levels);
+                           levels, x_axis);
     case config::FigureKind::kDistance: return DistanceFigureSvg(title, series, iterations);
     case config::FigureKind::kUnstable:
       if (policy) {
         return UnstableFigureSvg(title, "unstable global-policy rollouts [%]", series,
                                  &IterationSummary::policy_unstable_percent,
-                                 &IterationSummary::policy_evaluations);
+                                 &IterationSummary::policy_evaluations, x_axis);
       }
-      return UnstableFigureSvg(title, "unstable sampled trajectories [%]", series);
+      return UnstableFigureSvg(title, "unstable sampled trajectories [%]", series,
+                               &IterationSummary::sample_unstable_percent,
+                               &IterationSummary::samples, x_axis);
   }
   return "";
 }

@@ -80,11 +80,27 @@ std::string XRange(const Range& x) {
   return "set xrange [" + Number(lo) + ":" + Number(hi) + "]\n" + tics;
 }
 
+// The x range of a rollouts axis (padded by `pad` rollouts), tics chosen by gnuplot.
+std::string RolloutsRange(const Range& x, double pad) {
+  if (x.empty()) return "set xrange [0:1]\n";
+  return "set xrange [" + Number(x.lo - pad) + ":" + Number(x.hi + pad) + "]\n";
+}
+
+double XValue(const IterationSummary& s, XAxis axis) {
+  return axis == XAxis::kIteration ? static_cast<double>(s.iteration) : s.env_samples_per_run;
+}
+
+const char* XColumn(XAxis axis) { return axis == XAxis::kIteration ? "iteration" : "rollouts"; }
+
+const char* XLabelText(XAxis axis) {
+  return axis == XAxis::kIteration ? "'iteration'" : "'environment rollouts per run'";
+}
+
 }  // namespace
 
 PlotFiles CostPlot(const std::string& stem, const std::string& title, const std::string& ylabel,
                    const std::vector<PlotSeries>& series, const std::vector<CostCurve>& curves,
-                   const std::vector<PlotLevel>& levels) {
+                   const std::vector<PlotLevel>& levels, XAxis x_axis) {
   PlotFiles files;
   std::ostringstream data, plot;
   const std::string file = Quote("data/" + stem + ".dat");
@@ -98,14 +114,15 @@ PlotFiles CostPlot(const std::string& stem, const std::string& title, const std:
       for (const IterationSummary& s : series[e].summary->iterations) {
         const Band& band = s.*curve.band;
         if (band.count == 0) continue;
-        rows << s.iteration << ' ' << Number(band.median) << ' ' << Number(band.lower) << ' '
-             << Number(band.upper) << '\n';
-        x.Add(s.iteration);
+        rows << Number(XValue(s, x_axis)) << ' ' << Number(band.median) << ' ' << Number(band.lower)
+             << ' ' << Number(band.upper) << '\n';
+        x.Add(XValue(s, x_axis));
         ++count;
       }
       if (count == 0) continue;
       const std::string legend = series[e].title + curve.suffix;
-      data << "# " << legend << ": iteration median lower upper\n" << rows.str() << "\n\n";
+      data << "# " << legend << ": " << XColumn(x_axis) << " median lower upper\n"
+           << rows.str() << "\n\n";
       const std::string colour = Quote(Colour(static_cast<int>(e)));
       if (curve.shaded) {
         bands.push_back(file + " index " + std::to_string(block) +
@@ -127,12 +144,12 @@ PlotFiles CostPlot(const std::string& stem, const std::string& title, const std:
                       Quote(level.name + text));
   }
   plot << "set title " << Quote(title) << "\n"
-       << "set xlabel 'iteration'\n"
+       << "set xlabel " << XLabelText(x_axis) << "\n"
        << "set ylabel " << Quote(ylabel) << "\n"
        << "set grid xtics ytics mytics lc rgb '#dddddd'\n"
        << "set key outside right top\n"
        << "set style fill transparent solid 0.2 noborder\n"
-       << XRange(x);
+       << (x_axis == XAxis::kIteration ? XRange(x) : RolloutsRange(x, 0.02 * (x.hi - x.lo)));
   if (block == 0) {
     plot << NoDataPlot();
   } else {
@@ -231,12 +248,23 @@ PlotFiles DistancePlot(const std::string& stem, const std::string& title,
 
 PlotFiles UnstablePlot(const std::string& stem, const std::string& title, const std::string& ylabel,
                        const std::vector<PlotSeries>& series, double IterationSummary::*percent,
-                       int IterationSummary::*denominator) {
+                       int IterationSummary::*denominator, XAxis x_axis) {
   PlotFiles files;
   std::ostringstream data;
   const std::string file = Quote("data/" + stem + ".dat");
   const int num_series = std::max<int>(1, static_cast<int>(series.size()));
-  const double width = 0.8 / num_series;
+  // Bars of one step side by side: one iteration, or the smallest rollout step of an iteration.
+  double step = x_axis == XAxis::kIteration ? 1.0 : 0.0;
+  for (std::size_t e = 0; x_axis == XAxis::kRollouts && e < series.size(); ++e) {
+    const std::vector<IterationSummary>& its = series[e].summary->iterations;
+    for (std::size_t k = 1; k < its.size(); ++k) {
+      const double gap = (its[k].env_samples_per_run - its[k - 1].env_samples_per_run) /
+                         std::max(1, its[k].iteration - its[k - 1].iteration);
+      if (gap > 0 && (step == 0.0 || gap < step)) step = gap;
+    }
+  }
+  if (step == 0.0) step = 1.0;
+  const double width = 0.8 * step / num_series;
   std::vector<std::string> clauses;
   Range x;
   double highest = 0.0;
@@ -246,13 +274,14 @@ PlotFiles UnstablePlot(const std::string& stem, const std::string& title, const 
     int count = 0;
     for (const IterationSummary& s : series[e].summary->iterations) {
       if (s.*denominator == 0) continue;
-      rows << s.iteration << ' ' << Number(s.*percent) << '\n';
-      x.Add(s.iteration);
+      rows << Number(XValue(s, x_axis)) << ' ' << Number(s.*percent) << '\n';
+      x.Add(XValue(s, x_axis));
       highest = std::max(highest, s.*percent);
       ++count;
     }
     if (count == 0) continue;
-    data << "# " << series[e].title << ": iteration unstable_percent\n" << rows.str() << "\n\n";
+    data << "# " << series[e].title << ": " << XColumn(x_axis) << " unstable_percent\n"
+         << rows.str() << "\n\n";
     // Bars of one iteration side by side, centred on the iteration.
     const double offset = (static_cast<double>(e) - 0.5 * (num_series - 1)) * width;
     clauses.push_back(file + " index " + std::to_string(block) + " using ($1 + " + Number(offset) +
@@ -264,12 +293,13 @@ PlotFiles UnstablePlot(const std::string& stem, const std::string& title, const 
   const double top = std::min(100.0, std::max(5.0, std::ceil(highest * 1.15 / 5.0) * 5.0));
   std::ostringstream plot;
   plot << "set title " << Quote(title) << "\n"
-       << "set xlabel 'iteration'\n"
+       << "set xlabel " << XLabelText(x_axis) << "\n"
        << "set ylabel " << Quote(ylabel) << "\n"
        << "set grid ytics lc rgb '#dddddd'\n"
        << "set key outside right top\n"
        << "set boxwidth " << Number(width) << " absolute\n"
-       << XRange(x) << "set yrange [0:" << Number(top) << "]\n";
+       << (x_axis == XAxis::kIteration ? XRange(x) : RolloutsRange(x, step / 2))
+       << "set yrange [0:" << Number(top) << "]\n";
   if (block == 0) {
     plot << NoDataPlot();
   } else {
@@ -281,7 +311,7 @@ PlotFiles UnstablePlot(const std::string& stem, const std::string& title, const 
   }
   files.data = data.str();
   // Wider for many bars (e.g. 6 experiments × 50 iterations), so each stays a few pixels wide.
-  const int bars = num_series * (x.empty() ? 1 : static_cast<int>(x.hi - x.lo + 1));
+  const int bars = num_series * (x.empty() ? 1 : static_cast<int>((x.hi - x.lo) / step + 1));
   const int figure_width = std::clamp(300 + 4 * bars, 1000, 1800);
   files.script = BothTerminals(stem, plot.str(), figure_width, 520);
   return files;

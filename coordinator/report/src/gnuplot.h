@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "gps/report/aggregate.h"
+#include "gps/report/figures.h"
 
 namespace gps::report::internal {
 
@@ -37,10 +38,12 @@ struct CostCurve {
   bool shaded = true;  ///< draw the 68.27 % band
 };
 
-/// Median line (+ shaded 68.27 % band) per iteration of each curve of each series, log y.
+/// Median line (+ shaded 68.27 % band) per iteration of each curve of each series, log y. With
+/// XAxis::kRollouts the data files' first column is the environment rollouts per run instead of
+/// the iteration (cost and unstable plots).
 PlotFiles CostPlot(const std::string& stem, const std::string& title, const std::string& ylabel,
                    const std::vector<PlotSeries>& series, const std::vector<CostCurve>& curves,
-                   const std::vector<PlotLevel>& levels);
+                   const std::vector<PlotLevel>& levels, XAxis x_axis = XAxis::kIteration);
 /// One panel per iteration: median + band of the distance against time, log y, shared y range.
 PlotFiles DistancePlot(const std::string& stem, const std::string& title,
                        const std::vector<PlotSeries>& series, const std::vector<int>& iterations);
@@ -50,7 +53,8 @@ PlotFiles UnstablePlot(
     const std::string& stem, const std::string& title, const std::string& ylabel,
     const std::vector<PlotSeries>& series,
     double IterationSummary::*percent = &IterationSummary::sample_unstable_percent,
-    int IterationSummary::*denominator = &IterationSummary::samples);
+    int IterationSummary::*denominator = &IterationSummary::samples,
+    XAxis x_axis = XAxis::kIteration);
 
 /// The executable `program` resolves to (a path is checked as is, a bare name on PATH), or "".
 std::string FindProgram(const std::string& program);

@@ -710,23 +710,25 @@ int WriteReport(const ReportInput& input, const std::string& out_dir, std::ostre
                 f.stem, f.title, "global-policy cost (line: median, band: central 68.27 %)", series,
                 {{&IterationSummary::policy_cost, " training", false, true},
                  {&IterationSummary::test_cost, " held-out", true, false}},
-                plot_levels);
+                plot_levels, options.x_axis);
           } else {
             files = internal::CostPlot(
                 f.stem, f.title, "sample trajectory cost (line: median, band: central 68.27 %)",
-                series, {{}}, plot_levels);
+                series, {{}}, plot_levels, options.x_axis);
           }
           break;
         case FigureKind::kDistance:
           files = internal::DistancePlot(f.stem, f.title, series, f.iterations);
           break;
         case FigureKind::kUnstable:
-          files = f.policy ? internal::UnstablePlot(f.stem, f.title,
-                                                    "unstable global-policy rollouts [%]", series,
-                                                    &IterationSummary::policy_unstable_percent,
-                                                    &IterationSummary::policy_evaluations)
-                           : internal::UnstablePlot(f.stem, f.title,
-                                                    "unstable sampled trajectories [%]", series);
+          files =
+              f.policy
+                  ? internal::UnstablePlot(f.stem, f.title, "unstable global-policy rollouts [%]",
+                                           series, &IterationSummary::policy_unstable_percent,
+                                           &IterationSummary::policy_evaluations, options.x_axis)
+                  : internal::UnstablePlot(f.stem, f.title, "unstable sampled trajectories [%]",
+                                           series, &IterationSummary::sample_unstable_percent,
+                                           &IterationSummary::samples, options.x_axis);
           break;
       }
       if (!WriteFile(figures_dir / "data" / (f.stem + ".dat"), files.data, err) ||
@@ -748,8 +750,8 @@ int WriteReport(const ReportInput& input, const std::string& out_dir, std::ostre
     for (const Experiment* e : f.experiments) {
       if (e->has_data()) series.push_back({Legend(*e), &e->summary, e->dt_s});
     }
-    std::string svg =
-        GroupFigureSvg(f.kind, f.policy, f.title, series, f.iterations, figure_levels);
+    std::string svg = GroupFigureSvg(f.kind, f.policy, f.title, series, f.iterations, figure_levels,
+                                     options.x_axis);
     // Inside HTML an <svg> is in the SVG namespace without saying so; the page keeps no URL.
     const std::string xmlns = " xmlns=\"http://www.w3.org/2000/svg\"";
     if (const std::size_t at = svg.find(xmlns); at != std::string::npos)

@@ -19,6 +19,7 @@ struct ReportCommandOptions {
   std::vector<std::string> level_experiments;
   bool policy_figures = false;
   bool figures = true;
+  std::string x_axis = "iteration";  ///< --x-axis: iteration | rollouts (gps::report::XAxis)
 };
 
 /// Returns kExitOk, or kExitUsage (with a message on `err`) for a missing store or sweep,

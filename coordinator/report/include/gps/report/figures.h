@@ -33,6 +33,14 @@ struct FigureLevel {
   double value = 0.0;
 };
 
+/// The x-axis of cost and unstable figures: the iteration, or the environment rollouts one run has
+/// spent through it (IterationSummary::env_samples_per_run: pre-training and demonstration
+/// rollouts included), on which MD-GPS and the imitation baselines compare at equal budgets.
+enum class XAxis { kIteration, kRollouts };
+/// "iteration" | "rollouts" (the report's `--x-axis` values); FromName returns false otherwise.
+const char* XAxisName(XAxis axis);
+bool XAxisFromName(const std::string& name, XAxis* axis);
+
 /// Which statistic of IterationSummary a cost figure draws, and how.
 struct CostFigureCurve {
   Band IterationSummary::*band = &IterationSummary::sample_cost;
@@ -45,14 +53,16 @@ struct CostFigureCurve {
 std::string CostFigureSvg(const std::string& title, const std::string& ylabel,
                           const std::vector<FigureSeries>& series,
                           const std::vector<CostFigureCurve>& curves = {CostFigureCurve()},
-                          const std::vector<FigureLevel>& levels = {});
+                          const std::vector<FigureLevel>& levels = {},
+                          XAxis x_axis = XAxis::kIteration);
 
 /// Bars of an unstable percentage per iteration, one bar per series, side by side: `percent` over
 /// `denominator` trajectories (an iteration with denominator 0 has no bar).
 std::string UnstableFigureSvg(
     const std::string& title, const std::string& ylabel, const std::vector<FigureSeries>& series,
     double IterationSummary::*percent = &IterationSummary::sample_unstable_percent,
-    int IterationSummary::*denominator = &IterationSummary::samples);
+    int IterationSummary::*denominator = &IterationSummary::samples,
+    XAxis x_axis = XAxis::kIteration);
 
 /// One panel per iteration: median and band of the distance to the target against time, log y
 /// with one range for all panels. Panels of iterations without curves say so.
@@ -61,11 +71,13 @@ std::string DistanceFigureSvg(const std::string& title, const std::vector<Figure
 
 /// The figure of one kind of a sweep's figure group: the samples' cost, unstable share or distance,
 /// or with `policy` the global policy's cost (training conditions with band, held-out dashed) or
-/// unstable share. `iterations` are the distance panels; `levels` are drawn on cost figures.
+/// unstable share. `iterations` are the distance panels; `levels` are drawn on cost figures;
+/// `x_axis` applies to cost and unstable figures (distance figures are against time).
 std::string GroupFigureSvg(config::FigureKind kind, bool policy, const std::string& title,
                            const std::vector<FigureSeries>& series,
                            const std::vector<int>& iterations,
-                           const std::vector<FigureLevel>& levels = {});
+                           const std::vector<FigureLevel>& levels = {},
+                           XAxis x_axis = XAxis::kIteration);
 
 /// The numbers GroupFigureSvg draws, as tidy CSV (RFC 4180, a header row, numbers %.10g, empty
 /// cells for undefined values). Columns:

@@ -69,6 +69,7 @@
 
 #include "gps/config/sweep.h"
 #include "gps/report/aggregate.h"
+#include "gps/report/figures.h"
 
 namespace gps::report {
 
@@ -88,6 +89,10 @@ struct ReportOptions {
   /// beside every cost figure and its unstable percentage beside every unstable figure, as
   /// `<group>-policy-cost` and `<group>-policy-unstable`.
   bool policy_figures = false;
+  /// The x-axis of every cost and unstable figure (gnuplot and index.html): the iteration, or the
+  /// environment rollouts one run has spent through it (env_samples_per_run), so algorithms with
+  /// different budgets before and per iteration (MD-GPS, BC, DAgger) compare at equal rollouts.
+  XAxis x_axis = XAxis::kIteration;
   /// Iterations (1-based) of snapshot.csv and tables.md; empty: the first, middle and last.
   std::vector<int> snapshot_iterations;
   /// Draw the gnuplot figure files (needs gnuplot); without, the CSV files and index.html only
