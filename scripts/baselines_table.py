@@ -34,7 +34,8 @@ def main():
                 within = [r for r in rows.get(name, [])
                           if float(r["env_samples_per_run"]) <= budget]
                 if not within:
-                    out.append([kind, budget, algorithm, "", "", "", "", "", "", ""])
+                    status = "not started" if name in rows else "no data"
+                    out.append([kind, budget, algorithm, status, "", "", "", "", "", ""])
                     continue
                 r = max(within, key=lambda r: int(r["iteration"]))
                 out.append([kind, budget, algorithm, r["iteration"], r["env_samples_per_run"],
@@ -55,7 +56,7 @@ def main():
           "| unstable, training | π_θ cost, held-out | unstable, held-out |")
     print("|---|---:|---|---:|---:|---:|---:|---:|")
     for r in out:
-        it = f"{r[3]} ({r[4]})" if r[3] else "not started"
+        it = f"{r[3]} ({r[4]})" if r[4] else r[3]
         print(f"| {r[0]} | {r[1]} | {r[2]} | {it} | {num(r[6], '.3f')} | "
               f"{num(r[7], '.0f')} % | {num(r[8], '.3f')} | {num(r[9], '.0f')} % |"
               .replace("— %", "—"))
