@@ -326,6 +326,29 @@ Range LogRange(Range r) {
   return {r.lo / 1.15, r.hi * 1.15};
 }
 
+double XOf(const IterationSummary& s, XAxis axis) {
+  return axis == XAxis::kIteration ? static_cast<double>(s.iteration) : s.env_samples_per_run;
+}
+
+std::string XLabel(XAxis axis) {
+  return axis == XAxis::kIteration ? "iteration" : "environment rollouts per run";
+}
+
+double XPad(const Range& xr, XAxis axis) {
+  if (axis == XAxis::kIteration) return 0.5;
+  return xr.hi > xr.lo ? 0.02 * (xr.hi - xr.lo) : 1.0;
+}
+
+std::vector<Tick> XTicks(const Range& xr, XAxis axis) {
+  return axis == XAxis::kIteration ? IterationTicks(xr.lo, xr.hi) : LinearTicks(xr.lo, xr.hi, 6);
+}
+
+// ", N rollouts" in tooltips of the rollouts axis.
+std::string RolloutsNote(const IterationSummary& s, XAxis axis) {
+  if (axis == XAxis::kIteration) return "";
+  return ", " + std::to_string(std::llround(s.env_samples_per_run)) + " rollouts";
+}
+
 }  // namespace
 
 namespace {
@@ -343,7 +366,7 @@ constexpr double kPanelLeft = 56;  // a panel's room for its y tick labels
 long DrawCostCurves(std::string& svg, std::string* lines, const std::vector<FigureSeries>& series,
                     const std::vector<std::size_t>& which,
                     const std::vector<CostFigureCurve>& curves, const Scale& x, const Scale& y,
-                    double opacity, bool context) {
+                    double opacity, bool context, XAxis x_axis) {
   long points = 0;
   for (std::size_t e : which) {
     for (const CostFigureCurve& curve : curves) {
@@ -354,11 +377,12 @@ long DrawCostCurves(std::string& svg, std::string* lines, const std::vector<Figu
         if (band.count == 0) continue;
         if (!segments.back().empty() && s.iteration != previous + 1) segments.emplace_back();
         previous = s.iteration;
-        segments.back().push_back({static_cast<double>(s.iteration), band,
-                                   BandTooltip(series[e].title + curve.suffix,
-                                               "iteration " + std::to_string(s.iteration) + " (" +
-                                                   std::to_string(s.seeds) + " seeds)",
-                                               band)});
+        segments.back().push_back(
+            {XOf(s, x_axis), band,
+             BandTooltip(series[e].title + curve.suffix,
+                         "iteration " + std::to_string(s.iteration) + " (" +
+                             std::to_string(s.seeds) + " seeds" + RolloutsNote(s, x_axis) + ")",
+                         band)});
       }
       if (context) {
         std::string grey;
@@ -397,10 +421,25 @@ void DrawLevels(std::string& svg, const Frame& frame, const Scale& y,
 
 }  // namespace
 
+const char* XAxisName(XAxis axis) { return axis == XAxis::kIteration ? "iteration" : "rollouts"; }
+
+bool XAxisFromName(const std::string& name, XAxis* axis) {
+  if (name == "iteration" || name == "iterations") {
+    *axis = XAxis::kIteration;
+  } else if (name == "rollouts") {
+    *axis = XAxis::kRollouts;
+  } else {
+    return false;
+  }
+  return true;
+}
+
 std::string CostFigureSvg(const std::string& title, const std::string& ylabel,
                           const std::vector<FigureSeries>& series,
                           const std::vector<CostFigureCurve>& curves,
-                          const std::vector<FigureLevel>& levels) {
+                          const std::vector<FigureLevel>& levels, XAxis x_axis) {
+  const auto at = [x_axis](const IterationSummary& s) { return XOf(s, x_axis); };
+  const std::string xlabel = XLabel(x_axis);
   std::vector<LegendEntry> legend;
   std::vector<std::size_t> with_data;
   std::size_t bands = 0;
@@ -413,7 +452,7 @@ std::string CostFigureSvg(const std::string& title, const std::string& ylabel,
         const Band& band = s.*curve.band;
         if (band.count == 0) continue;
         any = true;
-        xr.Add(s.iteration);
+        xr.Add(at(s));
         yr.AddPositive(band.median);
         if (curve.shaded) {
           yr.AddPositive(band.lower);
@@ -446,18 +485,19 @@ std::string CostFigureSvg(const std::string& title, const std::string& ylabel,
   if (xr.empty()) {
     NoData(svg, frame);
     Axes(svg, frame, Scale(0, 1, frame.left, frame.right, false), {},
-         Scale(0, 1, frame.bottom, frame.top, false), {}, "iteration", ylabel, true);
+         Scale(0, 1, frame.bottom, frame.top, false), {}, xlabel, ylabel, true);
     return Close(std::move(svg), 0);
   }
   const Range y_range = LogRange(yr);
-  const Scale x(xr.lo - 0.5, xr.hi + 0.5, frame.left, frame.right, false);
+  const double pad = XPad(xr, x_axis);
+  const Scale x(xr.lo - pad, xr.hi + pad, frame.left, frame.right, false);
   const Scale y(y_range.lo, y_range.hi, frame.bottom, frame.top, true);
-  Axes(svg, frame, x, IterationTicks(xr.lo, xr.hi), y, LogTicks(y_range.lo, y_range.hi),
-       "iteration", ylabel, true);
+  Axes(svg, frame, x, XTicks(xr, x_axis), y, LogTicks(y_range.lo, y_range.hi), xlabel, ylabel,
+       true);
   // Every band under every median line, so no band veils another experiment's line.
   std::string lines;
-  const long points =
-      DrawCostCurves(svg, &lines, series, with_data, curves, x, y, BandOpacity(bands), false);
+  const long points = DrawCostCurves(svg, &lines, series, with_data, curves, x, y,
+                                     BandOpacity(bands), false, x_axis);
   svg += lines;
   DrawLevels(svg, frame, y, levels, true);
 
@@ -472,17 +512,17 @@ std::string CostFigureSvg(const std::string& title, const std::string& ylabel,
       svg += "<g class=\"panel\"><text x=\"" + Px((f.left + f.right) / 2) + "\" y=\"" +
              Px(panel_top + 16) + "\" text-anchor=\"middle\" font-weight=\"bold\" fill=\"" +
              Colour(e) + "\">" + Xml(series[e].title) + "</text>\n";
-      const Scale px(xr.lo - 0.5, xr.hi + 0.5, f.left, f.right, false);
+      const Scale px(xr.lo - pad, xr.hi + pad, f.left, f.right, false);
       const Scale py(y_range.lo, y_range.hi, f.bottom, f.top, true);
       std::vector<Tick> x_ticks = LinearTicks(xr.lo, xr.hi, 4);
-      Axes(svg, f, px, x_ticks, py, LogTicks(y_range.lo, y_range.hi), "iteration", "", true);
+      Axes(svg, f, px, x_ticks, py, LogTicks(y_range.lo, y_range.hi), xlabel, "", true);
       std::vector<std::size_t> others;
       for (std::size_t o : with_data) {
         if (o != e) others.push_back(o);
       }
       std::string panel_lines;
-      DrawCostCurves(svg, &panel_lines, series, others, curves, px, py, 0.0, true);
-      DrawCostCurves(svg, &panel_lines, series, {e}, curves, px, py, 0.18, false);
+      DrawCostCurves(svg, &panel_lines, series, others, curves, px, py, 0.0, true, x_axis);
+      DrawCostCurves(svg, &panel_lines, series, {e}, curves, px, py, 0.18, false, x_axis);
       svg += panel_lines;
       DrawLevels(svg, f, py, levels, false);
       svg += "</g>\n";
@@ -493,9 +533,13 @@ std::string CostFigureSvg(const std::string& title, const std::string& ylabel,
 
 std::string UnstableFigureSvg(const std::string& title, const std::string& ylabel,
                               const std::vector<FigureSeries>& series,
-                              double IterationSummary::*percent,
-                              int IterationSummary::*denominator) {
+                              double IterationSummary::*percent, int IterationSummary::*denominator,
+                              XAxis x_axis) {
   std::string svg = Open("unstable", kWidth, kHeight, title);
+  const auto at = [x_axis](const IterationSummary& s) { return XOf(s, x_axis); };
+  const std::string xlabel = XLabel(x_axis);
+  // Bar width in x units: the iteration, or the smallest rollout step between iterations.
+  double step = x_axis == XAxis::kIteration ? 1.0 : 0.0;
   std::vector<LegendEntry> legend;
   Range xr;
   double highest = 0.0;
@@ -504,8 +548,14 @@ std::string UnstableFigureSvg(const std::string& title, const std::string& ylabe
     for (const IterationSummary& s : series[e].summary->iterations) {
       if (s.*denominator == 0) continue;
       any = true;
-      xr.Add(s.iteration);
+      xr.Add(at(s));
       highest = std::max(highest, s.*percent);
+    }
+    const std::vector<IterationSummary>& its = series[e].summary->iterations;
+    for (std::size_t k = 1; x_axis == XAxis::kRollouts && k < its.size(); ++k) {
+      const double gap = (its[k].env_samples_per_run - its[k - 1].env_samples_per_run) /
+                         std::max(1, its[k].iteration - its[k - 1].iteration);
+      if (gap > 0 && (step == 0.0 || gap < step)) step = gap;
     }
     if (any) legend.push_back({series[e].title, e, false, true});
   }
@@ -517,15 +567,17 @@ std::string UnstableFigureSvg(const std::string& title, const std::string& ylabe
   if (xr.empty()) {
     NoData(svg, frame);
     Axes(svg, frame, Scale(0, 1, frame.left, frame.right, false), {}, y, LinearTicks(0, y_top, 5),
-         "iteration", ylabel, true);
+         xlabel, ylabel, true);
     return Close(std::move(svg), 0);
   }
+  if (step == 0.0) step = 1.0;
   // The bars of one iteration span 0.8 of it: 0.75 either side keeps the last clear of the frame.
-  const Scale x(xr.lo - 0.75, xr.hi + 0.75, frame.left, frame.right, false);
-  Axes(svg, frame, x, IterationTicks(xr.lo, xr.hi), y, LinearTicks(0, y_top, 5), "iteration",
-       ylabel, true);
+  const double pad = x_axis == XAxis::kIteration ? 0.75 : step / 2;
+  const Scale x(xr.lo - pad, xr.hi + pad, frame.left, frame.right, false);
+  Axes(svg, frame, x, XTicks(xr, x_axis), y, LinearTicks(0, y_top, 5), xlabel, ylabel, true);
   const double num_series = static_cast<double>(std::max<std::size_t>(1, series.size()));
-  const double width = 0.8 / num_series;  // in iterations: the bars of one iteration side by side
+  // The bars of one step side by side (one iteration, or the smallest rollout step).
+  const double width = 0.8 * step / num_series;
   long bars = 0;
   for (std::size_t e = 0; e < series.size(); ++e) {
     const double offset = (static_cast<double>(e) - 0.5 * (num_series - 1)) * width;
@@ -533,15 +585,16 @@ std::string UnstableFigureSvg(const std::string& title, const std::string& ylabe
       const int n = s.*denominator;
       if (n == 0) continue;
       const double p = s.*percent;
-      const double left = x(s.iteration + offset - width / 2);
-      const double right = x(s.iteration + offset + width / 2);
+      const double left = x(at(s) + offset - width / 2);
+      const double right = x(at(s) + offset + width / 2);
       const double bar_top = y(p);
       const long count = std::lround(p * n / 100.0);
       svg += "<rect x=\"" + Px(left) + "\" y=\"" + Px(bar_top) + "\" width=\"" +
              Px(std::max(0.5, right - left)) + "\" height=\"" + Px(frame.bottom - bar_top) +
              "\" fill=\"" + Colour(e) + "\" fill-opacity=\"0.85\"><title>" +
-             Xml(series[e].title + ", iteration " + std::to_string(s.iteration) + ": " + Value(p) +
-                 " % unstable (" + std::to_string(count) + " of " + std::to_string(n) + ")") +
+             Xml(series[e].title + ", iteration " + std::to_string(s.iteration) +
+                 RolloutsNote(s, x_axis) + ": " + Value(p) + " % unstable (" +
+                 std::to_string(count) + " of " + std::to_string(n) + ")") +
              "</title></rect>";
       ++bars;
     }
@@ -710,25 +763,27 @@ std::vector<std::string> LegendTitles(const std::vector<std::string>& names,
 std::string GroupFigureSvg(config::FigureKind kind, bool policy, const std::string& title,
                            const std::vector<FigureSeries>& series,
                            const std::vector<int>& iterations,
-                           const std::vector<FigureLevel>& levels) {
+                           const std::vector<FigureLevel>& levels, XAxis x_axis) {
   switch (kind) {
     case config::FigureKind::kCost:
       if (policy) {
         return CostFigureSvg(title, "global-policy cost (median, 68.27 % band)", series,
                              {{&IterationSummary::policy_cost, " training", false, true},
                               {&IterationSummary::test_cost, " held-out", true, false}},
-                             levels);
+                             levels, x_axis);
       }
       return CostFigureSvg(title, "sample cost (median, 68.27 % band)", series, {CostFigureCurve()},
-                           levels);
+                           levels, x_axis);
     case config::FigureKind::kDistance: return DistanceFigureSvg(title, series, iterations);
     case config::FigureKind::kUnstable:
       if (policy) {
         return UnstableFigureSvg(title, "unstable global-policy rollouts [%]", series,
                                  &IterationSummary::policy_unstable_percent,
-                                 &IterationSummary::policy_evaluations);
+                                 &IterationSummary::policy_evaluations, x_axis);
       }
-      return UnstableFigureSvg(title, "unstable sampled trajectories [%]", series);
+      return UnstableFigureSvg(title, "unstable sampled trajectories [%]", series,
+                               &IterationSummary::sample_unstable_percent,
+                               &IterationSummary::samples, x_axis);
   }
   return "";
 }

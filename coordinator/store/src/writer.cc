@@ -114,10 +114,15 @@ Status ValidateIteration(const farm::IterationResult& r) {
                          "iteration " + std::to_string(r.iteration()) + ": " + what);
   };
   if (r.iteration() < 1) return bad("iteration numbers start at 1");
-  for (const std::string* s : {&r.sampler(), &r.anchor()}) {
-    if (*s != "sub" && *s != "global")
-      return bad("sampler and anchor must be \"sub\" or \"global\"");
+  // The imitation baselines (worker/imitation) sample with the demonstrator or a mixture of it and
+  // the learner, and have no C-step: no anchor (column anchor 'none') and no step multiplier.
+  const std::string& sampler = r.sampler();
+  if (sampler != "sub" && sampler != "global" && sampler != "demonstrator" &&
+      sampler != "mixture") {
+    return bad("sampler must be \"sub\", \"global\", \"demonstrator\" or \"mixture\"");
   }
+  if (r.has_anchor() && r.anchor() != "sub" && r.anchor() != "global")
+    return bad("anchor must be \"sub\" or \"global\", or absent (no C-step)");
   for (const farm::ConditionResult& c : r.conditions()) {
     if (c.sample_unstable_size() > c.sample_cost_size() ||
         c.sample_distance_size() > c.sample_cost_size()) {
@@ -270,7 +275,7 @@ struct StoreWriter::Impl {
     it.Bind(2, attempt);
     it.Bind(3, r.iteration());
     it.Bind(4, r.sampler());
-    it.Bind(5, r.anchor());
+    it.Bind(5, r.has_anchor() ? r.anchor() : std::string("none"));
     int samples = 0;
     for (const C& c : r.conditions()) samples += c.sample_cost_size();
     it.Bind(6, samples);
