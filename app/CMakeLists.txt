@@ -1,10 +1,13 @@
 # The `gpsfarm` binary: main (gpsfarm_main.cc) and gps::app, which owns the command line: the
-# argument parsing helpers (args.h), the commands that are a library call away (fly, sweep show,
-# train, report) and the registration of every subcommand (commands.h). The exit codes are in
-# common/base (gps/base/exit_codes.h), since the libraries behind the commands return them.
+# argument parsing helpers (args.h), the command lines of fly, sweep show, train, report, submit,
+# status, cancel, keys, run and dashboard over their libraries' Status-returning entry points, the
+# registration of every subcommand (commands.h) and the one mapping from Status to exit status
+# (exit_status.h). The exit codes' values are still in common/base (gps/base/exit_codes.h) while
+# the coordinator, worker and train libraries return them.
 gps_add_library(app
-  SOURCES src/args.cc src/commands.cc src/fly_command.cc src/sweep_command.cc
-          src/train_command.cc src/report_command.cc
+  SOURCES src/args.cc src/commands.cc src/exit_status.cc src/fly_command.cc src/sweep_command.cc
+          src/train_command.cc src/report_command.cc src/client_commands.cc src/keys_command.cc
+          src/run_command.cc src/dashboard_command.cc
   PUBLIC_DEPS gps::base gps::config
   PRIVATE_DEPS gps::fly gps::train gps::report gps::store gps::server
                gps::farm_worker gps::client gps::farm gps::embedded gps::dashboard CLI11::CLI11)

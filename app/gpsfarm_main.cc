@@ -2,8 +2,9 @@
 // gps::app::AddAllCommands (gps/app/commands.h); each one's work lives in its library, so the
 // libraries stay testable without a process.
 //
-// Exit status (gps/base/exit_codes.h): 0 success, 2 bad usage or invalid input (one line on
-// stderr, nothing on stdout), 3 a numerical failure during training; the farm commands add theirs.
+// Exit status (gps/base/exit_codes.h; a library's Status maps to one by gps/app/exit_status.h):
+// 0 success, 2 bad usage or invalid input (one line on stderr, nothing on stdout), 3 a numerical
+// failure during training; the farm commands add theirs.
 
 #include <CLI/CLI.hpp>
 

@@ -1,8 +1,8 @@
 # gps::dashboard: the live web dashboard of a results store (docs/dashboard.md): the read-only
 # model over gps::store and the report's aggregation and figures (src/model.cc), the HTTP server
 # (src/dashboard.cc, libmicrohttpd), what it answers to a request (src/site.cc), the page's files
-# compiled in (assets/ via embed_assets.cmake), and the `dashboard` command. The coordinator links
-# it for `--http` (gps/dashboard/live_farm.h).
+# compiled in (assets/ via embed_assets.cmake), and the work of the `dashboard` command (its command
+# line is app/'s). The coordinator links it for `--http` (gps/dashboard/live_farm.h).
 pkg_check_modules(MICROHTTPD REQUIRED IMPORTED_TARGET libmicrohttpd)
 find_package(nlohmann_json REQUIRED)
 
@@ -27,5 +27,5 @@ gps_add_library(dashboard
   SOURCES src/dashboard.cc src/site.cc src/model.cc src/dashboard_command.cc ${generated_assets}
   PUBLIC_DEPS gps::base
   PRIVATE_DEPS gps::store gps::report gps::config PkgConfig::MICROHTTPD nlohmann_json::nlohmann_json
-               spdlog::spdlog CLI11::CLI11)
+               spdlog::spdlog)
 target_include_directories(gps_dashboard PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)

@@ -1,7 +1,8 @@
 # gps::embedded: `gpsfarm run`, the farm on one machine (a coordinator and N worker child processes
 # of the gpsfarm binary over loopback) or with its workers as a Slurm job array (src/slurm.cc, the
 # batch script scripts/slurm/gpsfarm-worker.sbatch compiled in by embed_script.cmake), with a
-# progress line, a summary table and the report.
+# progress line, a summary table and the report. Its command line is app/'s
+# (app/src/run_command.cc).
 set(worker_script ${PROJECT_SOURCE_DIR}/scripts/slurm/gpsfarm-worker.sbatch)
 set(generated_script ${CMAKE_CURRENT_BINARY_DIR}/worker_script.cc)
 add_custom_command(
@@ -15,5 +16,5 @@ add_custom_command(
 gps_add_library(embedded
   SOURCES src/run.cc src/summary.cc src/slurm.cc ${generated_script}
   PUBLIC_DEPS gps::config gps::base
-  PRIVATE_DEPS gps::client gps::store gps::report gps::dashboard gps::farm CLI11::CLI11)
+  PRIVATE_DEPS gps::client gps::store gps::report gps::dashboard gps::farm)
 target_include_directories(gps_embedded PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)

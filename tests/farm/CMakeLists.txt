@@ -6,7 +6,7 @@ find_package(SQLite3 REQUIRED)
 gps_add_test(farm_wire_test SOURCES wire_test.cc
   LIBS gps::farm gps::server gps::config gps::results)
 
-gps_add_test(farm_curve_test SOURCES curve_test.cc LIBS gps::farm CLI11::CLI11 cppzmq)
+gps_add_test(farm_curve_test SOURCES curve_test.cc LIBS gps::farm gps::app CLI11::CLI11 cppzmq)
 
 gps_add_test(farm_process_test SOURCES farm_process_test.cc
   LIBS gps::farm gps::proto cppzmq SQLite::SQLite3 LABEL farm)

@@ -1,5 +1,5 @@
-// CURVE key files (gps/farm/curve.h), in-process: `gpsfarm keys` as registered
-// by AddKeysCommand, key loading and its refusals, allow-lists. The handshakes themselves are
+// CURVE key files (gps/farm/curve.h), in-process: `gpsfarm keys` as registered by
+// gps::app::AddKeysCommand, key loading and its refusals, allow-lists. The handshakes themselves are
 // tested with real processes in farm_process_test.cc.
 
 #include "gps/farm/curve.h"
@@ -16,6 +16,8 @@
 #include <sstream>
 #include <string>
 #include <vector>
+
+#include "gps/app/commands.h"
 
 namespace gps::farm {
 namespace {
@@ -41,11 +43,12 @@ unsigned ModeOf(const fs::path& path) {
   return static_cast<unsigned>(st.st_mode & 07777);
 }
 
-// Runs `gpsfarm keys ARGS` through the command AddKeysCommand registers; returns its exit status.
+// Runs `gpsfarm keys ARGS` through the command app::AddKeysCommand registers; returns its exit
+// status.
 int RunKeysCommand(std::vector<std::string> args) {
   CLI::App app;
   int exit_code = -1;
-  AddKeysCommand(app, &exit_code);
+  app::AddKeysCommand(app, &exit_code);
   args.insert(args.begin(), "keys");
   std::reverse(args.begin(), args.end());  // CLI11 takes the arguments in reverse order
   app.parse(args);

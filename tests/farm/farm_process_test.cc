@@ -156,7 +156,7 @@ class Farm : public ::testing::Test {
         dir_ / ("worker-" + name + ".log"));
   }
 
-  // Whether this gpsfarm registers `keys` (gps::farm::AddKeysCommand, via app/src/commands.cc).
+  // Whether this gpsfarm registers `keys` (gps::app::AddKeysCommand, via app/src/commands.cc).
   bool HasKeysCommand() {
     int status = -1;
     // The help text lists the subcommands with their descriptions (`keys --help` would print the
@@ -857,7 +857,7 @@ TEST_F(Farm, CurveWorkerReconnectsToARestartedCoordinator) {
 TEST_F(Farm, KeysCommandWritesAnOwnerOnlySecretAndItsPublicKey) {
   if (!HasKeysCommand()) {
     GTEST_SKIP() << "this gpsfarm has no `keys` command: app/src/commands.cc must call "
-                    "gps::farm::AddKeysCommand(app, exit_code)";
+                    "AddKeysCommand(app, exit_code)";
   }
   const fs::path out = dir_ / "new-dir";
   int status = -1;

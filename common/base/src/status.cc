@@ -19,6 +19,10 @@ const char* CodeName(Status::Code code) {
     case Status::Code::kSchemaMismatch: return "schema mismatch";
     case Status::Code::kIoError: return "I/O error";
     case Status::Code::kUnavailable: return "unavailable";
+    case Status::Code::kVersionMismatch: return "version mismatch";
+    case Status::Code::kNumerical: return "numerical failure";
+    case Status::Code::kIncomplete: return "incomplete";
+    case Status::Code::kInterrupted: return "interrupted";
   }
   return "unknown";
 }

@@ -1,7 +1,5 @@
 #include "gps/client/client.h"
 
-#include <CLI/CLI.hpp>
-
 #include <cerrno>
 #include <chrono>
 #include <cmath>
@@ -76,34 +74,34 @@ Status Request(const std::string& endpoint, const farm::Envelope& request, int t
 
 namespace {
 
-// The CURVE keys of a client command's options; false (with one line on `err`) if unusable.
-bool LoadKeys(const ClientOptions& options, const char* command, farm::CurveClientKeys* keys,
-              std::ostream& err) {
+// Writes `line` and a newline to `err` and returns it as a Status of `code`.
+Status Failed(std::ostream& err, Status::Code code, const std::string& line) {
+  err << line << '\n';
+  return Status::Error(code, line);
+}
+
+// The CURVE keys of a client command's options; kInvalidArgument (the line also on `err`) if
+// unusable.
+Status LoadKeys(const ClientOptions& options, const char* command, farm::CurveClientKeys* keys,
+                std::ostream& err) {
   const Status loaded =
       farm::LoadCurveClientKeys(options.curve_secret_file, options.server_key_file, keys);
-  if (!loaded.ok()) err << "gpsfarm " << command << ": " << loaded.message() << '\n';
-  return loaded.ok();
+  if (loaded.ok()) return loaded;
+  return Failed(err, Status::Code::kInvalidArgument,
+                std::string("gpsfarm ") + command + ": " + loaded.message());
 }
 
 }  // namespace
 
-void AddDerivationOptions(CLI::App* command, config::SweepDerivation* derivation) {
-  command->add_option("--name", derivation->name,
-                      "Run the file's experiments as a sweep of this name (with --set: a variant)");
-  command->add_option("--set", derivation->overrides,
-                      "key.path=value applied to every experiment after its own settings "
-                      "(repeatable; the sweep keeps them as an 'overrides' block)");
-}
-
-int RunSubmit(const ClientOptions& options, const std::string& sweep_path, int max_attempts,
-              std::ostream& out, std::ostream& err, const config::SweepDerivation& derivation,
-              const config::SweepLimits& limits) {
+Status RunSubmit(const ClientOptions& options, const std::string& sweep_path, int max_attempts,
+                 std::ostream& out, std::ostream& err, const config::SweepDerivation& derivation,
+                 const config::SweepLimits& limits) {
   // The file is loaded here as the coordinator will load it, so that a file it would refuse (not
   // UTF-8, beyond a limit, any mistake) is refused before anything is sent.
   config::Sweep sweep;
   if (const Status s = config::LoadSweep(sweep_path, derivation, &sweep, limits); !s.ok()) {
     err << s.message() << (s.message().ends_with('\n') ? "" : "\n");
-    return kExitUsage;
+    return Status::InvalidArgument(s.message());
   }
   farm::Envelope request;
   request.mutable_submit()->set_sweep_text(sweep.source_text);
@@ -112,26 +110,25 @@ int RunSubmit(const ClientOptions& options, const std::string& sweep_path, int m
                                                                : Excerpt(sweep_path, 200));
   request.mutable_submit()->set_max_attempts(max_attempts);
   farm::CurveClientKeys keys;
-  if (!LoadKeys(options, "submit", &keys, err)) return kExitUsage;
+  if (Status s = LoadKeys(options, "submit", &keys, err); !s.ok()) return s;
   farm::Envelope reply;
   if (const Status s = Request(options.coordinator, request, options.timeout_ms, &reply, keys);
       !s.ok()) {
-    err << "gpsfarm submit: " << s.message() << '\n';
-    return kExitUnreachable;
+    return Failed(err, Status::Code::kUnavailable, "gpsfarm submit: " + s.message());
   }
   if (!reply.has_submit_reply()) {
-    err << "gpsfarm submit: unexpected reply '" << farm::BodyName(reply) << "'\n";
-    return kExitUnreachable;
+    return Failed(err, Status::Code::kUnavailable,
+                  "gpsfarm submit: unexpected reply '" + farm::BodyName(reply) + "'");
   }
   const farm::SubmitReply& r = reply.submit_reply();
   if (!r.ok()) {
     err << r.error();
     if (!r.error().empty() && r.error().back() != '\n') err << '\n';
-    return kExitUsage;
+    return Status::InvalidArgument(r.error());
   }
   out << r.sweep() << ": " << r.new_jobs() << " new jobs, " << r.existing_jobs()
       << " already exist (" << r.total_jobs() << " in the sweep file)\n";
-  return kExitOk;
+  return Status::Ok();
 }
 
 std::string FormatDuration(double seconds, const char* unknown) {
@@ -193,101 +190,52 @@ std::string FormatStatus(const farm::StatusReply& reply, bool seeds) {
   return out.str();
 }
 
-int RunStatus(const ClientOptions& options, const std::string& sweep, bool seeds, std::ostream& out,
-              std::ostream& err) {
+Status RunStatus(const ClientOptions& options, const std::string& sweep, bool seeds,
+                 std::ostream& out, std::ostream& err) {
   farm::Envelope request;
   request.mutable_status()->set_sweep(sweep);
   request.mutable_status()->set_seeds(seeds);
   farm::CurveClientKeys keys;
-  if (!LoadKeys(options, "status", &keys, err)) return kExitUsage;
+  if (Status s = LoadKeys(options, "status", &keys, err); !s.ok()) return s;
   farm::Envelope reply;
   const Status s = Request(options.coordinator, request, options.timeout_ms, &reply, keys);
   if (!s.ok() || !reply.has_status_reply()) {
-    err << "gpsfarm status: "
-        << (s.ok() ? "unexpected reply '" + farm::BodyName(reply) + "'" : s.message()) << '\n';
-    return kExitUnreachable;
+    return Failed(err, Status::Code::kUnavailable,
+                  "gpsfarm status: " +
+                      (s.ok() ? "unexpected reply '" + farm::BodyName(reply) + "'" : s.message()));
   }
   if (!reply.status_reply().ok()) {
-    err << "gpsfarm status: " << reply.status_reply().error() << '\n';
-    return kExitUsage;
+    return Failed(err, Status::Code::kInvalidArgument,
+                  "gpsfarm status: " + reply.status_reply().error());
   }
   out << FormatStatus(reply.status_reply(), seeds);
-  return kExitOk;
+  return Status::Ok();
 }
 
-int RunCancel(const ClientOptions& options, const std::string& sweep, const std::string& job_id,
-              std::ostream& out, std::ostream& err) {
+Status RunCancel(const ClientOptions& options, const std::string& sweep, const std::string& job_id,
+                 std::ostream& out, std::ostream& err) {
   if (sweep.empty() == job_id.empty()) {
-    err << "gpsfarm cancel: give exactly one of --sweep NAME and --job ID\n";
-    return kExitUsage;
+    return Failed(err, Status::Code::kInvalidArgument,
+                  "gpsfarm cancel: give exactly one of --sweep NAME and --job ID");
   }
   farm::Envelope request;
   request.mutable_cancel_request()->set_sweep(sweep);
   request.mutable_cancel_request()->set_job_id(job_id);
   farm::CurveClientKeys keys;
-  if (!LoadKeys(options, "cancel", &keys, err)) return kExitUsage;
+  if (Status s = LoadKeys(options, "cancel", &keys, err); !s.ok()) return s;
   farm::Envelope reply;
   const Status s = Request(options.coordinator, request, options.timeout_ms, &reply, keys);
   if (!s.ok() || !reply.has_cancel_reply()) {
-    err << "gpsfarm cancel: "
-        << (s.ok() ? "unexpected reply '" + farm::BodyName(reply) + "'" : s.message()) << '\n';
-    return kExitUnreachable;
+    return Failed(err, Status::Code::kUnavailable,
+                  "gpsfarm cancel: " +
+                      (s.ok() ? "unexpected reply '" + farm::BodyName(reply) + "'" : s.message()));
   }
   if (!reply.cancel_reply().ok()) {
-    err << "gpsfarm cancel: " << reply.cancel_reply().error() << '\n';
-    return kExitUsage;
+    return Failed(err, Status::Code::kInvalidArgument,
+                  "gpsfarm cancel: " + reply.cancel_reply().error());
   }
   out << "cancelled " << reply.cancel_reply().cancelled() << " jobs\n";
-  return kExitOk;
-}
-
-void AddClientCommands(CLI::App& app, int* exit_code) {
-  static ClientOptions submit_options, status_options, cancel_options;
-  static std::string sweep_path, status_sweep, cancel_sweep, cancel_job;
-  static int max_attempts = 0;
-  static bool seeds = false;
-  const auto add_connection_options = [](CLI::App* command, ClientOptions& options) {
-    command->add_option("--coordinator", options.coordinator, "Coordinator endpoint")
-        ->capture_default_str();
-    command->add_option("--curve-secret", options.curve_secret_file,
-                        "Own CURVE secret key file (gpsfarm keys), for a CURVE coordinator");
-    command->add_option("--server-key", options.server_key_file,
-                        "The coordinator's CURVE public key file (its .pub)");
-    command
-        ->add_option("--timeout-ms", options.timeout_ms,
-                     "Give up after this long without a reply [ms]")
-        ->capture_default_str();
-  };
-
-  CLI::App* submit = app.add_subcommand("submit", "Submit a sweep file to a running coordinator");
-  submit->add_option("sweep", sweep_path, "Sweep file (YAML)")->required();
-  add_connection_options(submit, submit_options);
-  submit->add_option("--max-attempts", max_attempts,
-                     "Attempt budget of the new jobs (0: the coordinator's default)");
-  static config::SweepDerivation derivation;
-  AddDerivationOptions(submit, &derivation);
-  static config::SweepLimits limits;
-  config::AddSweepLimitOptions(submit, &limits);
-  submit->callback([exit_code] {
-    *exit_code = RunSubmit(submit_options, sweep_path, max_attempts, std::cout, std::cerr,
-                           derivation, limits);
-  });
-
-  CLI::App* status = app.add_subcommand("status", "Progress of the sweeps a coordinator runs");
-  status->add_option("--sweep", status_sweep, "Only this sweep");
-  status->add_flag("--seeds", seeds, "One line per (experiment, seed) job");
-  add_connection_options(status, status_options);
-  status->callback([exit_code] {
-    *exit_code = RunStatus(status_options, status_sweep, seeds, std::cout, std::cerr);
-  });
-
-  CLI::App* cancel = app.add_subcommand("cancel", "Cancel a sweep's queued and running jobs");
-  cancel->add_option("--sweep", cancel_sweep, "Cancel every unfinished job of this sweep");
-  cancel->add_option("--job", cancel_job, "Cancel this one job (hex id)");
-  add_connection_options(cancel, cancel_options);
-  cancel->callback([exit_code] {
-    *exit_code = RunCancel(cancel_options, cancel_sweep, cancel_job, std::cout, std::cerr);
-  });
+  return Status::Ok();
 }
 
 }  // namespace gps::client

@@ -6,8 +6,6 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include <CLI/CLI.hpp>
-
 #include <algorithm>
 #include <atomic>
 #include <cerrno>
@@ -18,9 +16,9 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
-#include <iostream>
 #include <memory>
 #include <optional>
+#include <ostream>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -54,7 +52,6 @@ constexpr auto kPlainProgressPeriod = milliseconds(5'000);  // progress lines wh
 // With a dashboard the coordinator outlives the sweep by two of the page's poll periods (1 s), so
 // that an open page fetches the final state.
 constexpr auto kDashboardLinger = milliseconds(2'000);
-constexpr const char* kDefaultDashboard = "127.0.0.1:8080";
 // The Slurm array's tasks are checked this often while the sweep runs (squeue is a controller RPC).
 constexpr auto kArrayCheckPeriod = milliseconds(5'000);
 // After scancel: how long the coordinator waits for the tasks to hand their jobs back and end
@@ -62,6 +59,11 @@ constexpr auto kArrayCheckPeriod = milliseconds(5'000);
 constexpr auto kArrayStopTimeout = milliseconds(120'000);
 // The workers' CURVE key pair in a --keys directory (docs/farm-guide.md, "Under Slurm").
 constexpr const char* kWorkersKeyName = "slurm-workers";
+
+// A run that ended with some work undone (the message was written to the progress stream).
+Status Incomplete(std::string message) {
+  return Status::Error(Status::Code::kIncomplete, std::move(message));
+}
 
 std::atomic<int> g_stop_signal{0};
 void OnRunStopSignal(int signal) { g_stop_signal.store(signal); }
@@ -254,13 +256,13 @@ class EmbeddedRun {
   EmbeddedRun(const RunOptions& options, std::ostream& out, std::ostream& err)
       : options_(options), out_(out), err_(err) {}
 
-  int Run() {
+  Status Run() {
     if (const Status s =
             config::LoadSweep(options_.sweep_path, options_.derivation, &sweep_, options_.limits);
         !s.ok()) {
       err_ << s.message();
       if (!s.message().empty() && s.message().back() != '\n') err_ << "\n";
-      return kExitUsage;
+      return Status::InvalidArgument(s.message());
     }
     if (options_.workers < 0)
       return Usage("--workers: must be >= 1 (or 0 for the number of cores)");
@@ -325,19 +327,19 @@ class EmbeddedRun {
                    log_path_ + ")");
     }
     StopSignals signals;
-    const int status = RunFarm();
+    Status status = RunFarm();
     close(log_fd_);
     return status;
   }
 
  private:
-  int Usage(const std::string& message) {
+  Status Usage(const std::string& message) {
     err_ << "gpsfarm run: " << message << "\n";
-    return kExitUsage;
+    return Status::InvalidArgument(message);
   }
 
-  int RunFarm() {
-    if (!StartCoordinator()) return Shutdown(kExitIncomplete);
+  Status RunFarm() {
+    if (!StartCoordinator()) return Shutdown(Incomplete("the coordinator did not start"));
     if (Stopping()) return Interrupted();
 
     farm::Envelope submit;
@@ -349,19 +351,19 @@ class EmbeddedRun {
       err_ << "gpsfarm run: submitting the sweep failed: "
            << (sent.ok() ? "unexpected reply '" + farm::BodyName(reply) + "'" : sent.message())
            << "\n";
-      return Shutdown(kExitIncomplete);
+      return Shutdown(Incomplete("submitting the sweep failed"));
     }
     const farm::SubmitReply& submitted = reply.submit_reply();
     if (!submitted.ok()) {
       err_ << "gpsfarm run: the coordinator refused the sweep: " << submitted.error();
       if (submitted.error().empty() || submitted.error().back() != '\n') err_ << "\n";
-      Shutdown(kExitUsage);
-      return kExitUsage;
+      return Shutdown(
+          Status::InvalidArgument("the coordinator refused the sweep: " + submitted.error()));
     }
     farm::StatusReply first;
     if (const Status s = QueryStatus(endpoint_, sweep_.name, curve_, &first); !s.ok()) {
       err_ << "gpsfarm run: status: " << s.message() << "\n";
-      return Shutdown(kExitIncomplete);
+      return Shutdown(Incomplete("status: " + s.message()));
     }
     const Progress start = ProgressOf(first);
     const int unfinished = start.jobs_running + start.jobs_queued;
@@ -373,13 +375,13 @@ class EmbeddedRun {
 
     if (slurm_) {
       if (workers > 0) {
-        if (const int status = SubmitArray(workers); status != kExitOk) return Shutdown(status);
+        if (Status status = SubmitArray(workers); !status.ok()) return Shutdown(status);
       }
     } else {
       for (int i = 0; i < workers; ++i) StartWorker(i);
     }
-    const int farm_status = Watch(start);
-    if (farm_status == kExitInterrupted) return Interrupted();
+    Status farm_status = Watch(start);
+    if (farm_status.code() == Status::Code::kInterrupted) return Interrupted();
     return Finish(farm_status);
   }
 
@@ -442,10 +444,10 @@ class EmbeddedRun {
     return false;
   }
 
-  // Submits the workers as one job array of the compiled-in batch script. Returns kExitOk, or the
-  // exit status after a message: kExitUsage when sbatch is missing or refuses (the store keeps the
-  // submitted sweep: the same command continues), kExitIncomplete when it could not be run.
-  int SubmitArray(int tasks) {
+  // Submits the workers as one job array of the compiled-in batch script. Returns ok, or after a
+  // message: kInvalidArgument when sbatch is missing or refuses (the store keeps the submitted
+  // sweep: the same command continues), kIncomplete when it could not be run.
+  Status SubmitArray(int tasks) {
     fs::path stem = fs::path(db_path_);
     stem.replace_extension();
     const fs::path logs = fs::absolute(stem.string() + "-slurm");
@@ -453,7 +455,7 @@ class EmbeddedRun {
     fs::create_directories(logs, error);
     if (error) {
       err_ << "gpsfarm run: cannot create " << logs.string() << ": " << error.message() << "\n";
-      return kExitIncomplete;
+      return Incomplete("cannot create " + logs.string() + ": " + error.message());
     }
     SlurmArraySpec spec;
     spec.job_name = "gpsfarm-" + sweep_.name;
@@ -484,14 +486,14 @@ class EmbeddedRun {
            << " keeps the submitted sweep; run again to continue:\n  " << RerunCommand() << "\n";
       const bool usage =
           s.code() == Status::Code::kNotFound || s.code() == Status::Code::kInvalidArgument;
-      return usage ? kExitUsage : kExitIncomplete;
+      return usage ? Status::InvalidArgument(s.message()) : Incomplete(s.message());
     }
     err_ << "gpsfarm run: Slurm job array " << array_job_ << ": " << tasks << " tasks of "
          << spec.cpus_per_task << " CPU" << (spec.cpus_per_task == 1 ? "" : "s")
          << " (one job slot per CPU) connecting to " << endpoint_ << "; their logs "
          << (logs / "worker-<array>_<task>.log").string() << "\n"
          << std::flush;
-    return kExitOk;
+    return Status::Ok();
   }
 
   void StartWorker(int index) {
@@ -504,8 +506,8 @@ class EmbeddedRun {
   }
 
   // Polls the children and the coordinator's status until the sweep ended, a signal arrived or the
-  // farm broke. Returns kExitOk (ended), kExitInterrupted or kExitIncomplete.
-  int Watch(const Progress& start) {
+  // farm broke. Returns ok (ended), kInterrupted or kIncomplete.
+  Status Watch(const Progress& start) {
     const auto started = Clock::now();
     auto last_status = Clock::now() - kStatusPeriod;
     auto last_plain_line = Clock::now();
@@ -531,14 +533,14 @@ class EmbeddedRun {
     while (true) {
       if (Stopping()) {
         end_line();
-        return kExitInterrupted;
+        return Status::Error(Status::Code::kInterrupted, "interrupted");
       }
       if (!coordinator_->running()) {
         end_line();
         err_ << "gpsfarm run: the coordinator exited with status " << *coordinator_->Poll() << " ("
              << log_path_ << "):\n"
              << Tail(log_path_, 10);
-        return kExitIncomplete;
+        return Incomplete("the coordinator exited");
       }
       for (std::size_t i = 0; i < workers_running_.size(); ++i) {
         Child& worker = *workers_running_[i];
@@ -550,7 +552,7 @@ class EmbeddedRun {
         if (restarts_left-- <= 0) {
           err_ << "gpsfarm run: workers keep dying; giving up (" << log_path_ << "):\n"
                << Tail(log_path_, 10);
-          return kExitIncomplete;
+          return Incomplete("workers keep dying");
         }
         workers_running_[i].reset();
         StartWorker(static_cast<int>(i));
@@ -571,7 +573,7 @@ class EmbeddedRun {
                  << now.jobs_running + now.jobs_queued
                  << " jobs unfinished; the tasks' logs say why\n";
             array_job_.clear();
-            return kExitIncomplete;
+            return Incomplete("the Slurm job array has no tasks left");
           }
         }
       }
@@ -583,7 +585,7 @@ class EmbeddedRun {
           if (now.finished()) {
             draw(/*force_plain=*/true);
             end_line();
-            return kExitOk;
+            return Status::Ok();
           }
           draw(false);
         } else if (!Stopping()) {
@@ -651,7 +653,7 @@ class EmbeddedRun {
     return *status == 0;
   }
 
-  int Shutdown(int status) {
+  Status Shutdown(Status status) {
     StopWorkers();
     StopCoordinator();
     return status;
@@ -695,12 +697,13 @@ class EmbeddedRun {
     return command;
   }
 
-  int Interrupted() {
+  Status Interrupted() {
     const int signal = g_stop_signal.load();
     err_ << "gpsfarm run: " << (signal == SIGTERM ? "SIGTERM" : "interrupted") << ": stopping the "
          << (array_job_.empty() ? "workers" : "Slurm job array " + array_job_)
          << " (running jobs are handed back) and the coordinator\n";
-    Shutdown(kExitInterrupted);
+    StopWorkers();
+    StopCoordinator();
     SummaryCounts counts;
     std::ostringstream ignored;
     if (fs::exists(db_path_) && WriteSummary(db_path_, sweep_, ignored, &counts).ok()) {
@@ -709,17 +712,17 @@ class EmbeddedRun {
     }
     err_ << "gpsfarm run: to continue where it stopped (done jobs are not rerun), run again:\n  "
          << RerunCommand() << "\n";
-    return kExitInterrupted;
+    return Status::Error(Status::Code::kInterrupted, signal == SIGTERM ? "SIGTERM" : "interrupted");
   }
 
-  int Finish(int farm_status) {
+  Status Finish(Status farm_status) {
     StopWorkers();
-    if (!options_.dashboard.empty() && farm_status == kExitOk) {
+    if (!options_.dashboard.empty() && farm_status.ok()) {
       const auto until = Clock::now() + kDashboardLinger;
       while (!Stopping() && Clock::now() < until) std::this_thread::sleep_for(kTick);
     }
     const bool coordinator_ok = StopCoordinator();
-    if (farm_status != kExitOk) {
+    if (!farm_status.ok()) {
       err_ << "gpsfarm run: stopped; the store " << db_path_ << " keeps what was done. Run again "
            << "to continue:\n  " << RerunCommand() << "\n";
       return farm_status;
@@ -732,11 +735,11 @@ class EmbeddedRun {
     try {
       if (const Status s = WriteSummary(db_path_, sweep_, out_, &counts); !s.ok()) {
         err_ << "gpsfarm run: summary: " << s.message() << "\n";
-        return kExitIncomplete;
+        return Incomplete("summary: " + s.message());
       }
     } catch (const std::exception& e) {
       err_ << "gpsfarm run: summary: " << e.what() << "\n";
-      return kExitIncomplete;
+      return Incomplete(std::string("summary: ") + e.what());
     }
     out_ << std::flush;
 
@@ -759,9 +762,13 @@ class EmbeddedRun {
     if (counts.done != counts.total) {
       err_ << "gpsfarm run: " << counts.total - counts.done << " of " << counts.total
            << " jobs did not complete (reasons above)\n";
-      return kExitIncomplete;
+      return Incomplete(std::to_string(counts.total - counts.done) + " of " +
+                        std::to_string(counts.total) + " jobs did not complete");
     }
-    return report_status == 0 ? kExitOk : kExitIncomplete;
+    if (report_status != 0) {
+      return Incomplete("the report failed (status " + std::to_string(report_status) + ")");
+    }
+    return Status::Ok();
   }
 
   RunOptions options_;
@@ -781,75 +788,9 @@ class EmbeddedRun {
 
 }  // namespace
 
-int RunEmbedded(const RunOptions& options, std::ostream& out, std::ostream& err) {
+Status RunEmbedded(const RunOptions& options, std::ostream& out, std::ostream& err) {
   EmbeddedRun run(options, out, err);
   return run.Run();
-}
-
-void AddRunCommand(CLI::App& app, int* exit_code) {
-  static RunOptions options;
-  static std::string workers = "0";
-  CLI::App* command = app.add_subcommand(
-      "run", "Run a whole sweep on this machine: coordinator, N workers, summary and report");
-  command->add_option("sweep", options.sweep_path, "Sweep file (YAML)")->required();
-  command->add_option("--workers", workers, "Local worker processes (default: number of cores)");
-  command->add_option("--db", options.db_path, "Results store (default: <sweep name>.db)");
-  command->add_option("--out", options.out_dir, "Report directory (default: <sweep name>-report)");
-  client::AddDerivationOptions(command, &options.derivation);
-  command
-      ->add_option("--dashboard", options.dashboard,
-                   std::string("Serve the live web dashboard on HOST:PORT (alone: ") +
-                       kDefaultDashboard + "; port 0 picks a free one); the URL is printed")
-      ->expected(0, 1);
-  command->add_option("--dashboard-token-file", options.dashboard_token_file,
-                      "File (mode 0600) with the token a non-loopback dashboard requires");
-  command->add_flag("--dashboard-insecure", options.dashboard_insecure,
-                    "Allow a non-loopback dashboard without a token (warns)");
-  command
-      ->add_option("--launcher", options.launcher,
-                   "Where the workers run: local (child processes) or slurm (one Slurm job array "
-                   "of --workers tasks, scripts/slurm/gpsfarm-worker.sbatch)")
-      ->capture_default_str();
-  command->add_option(
-      "--bind", options.bind,
-      "The coordinator's address (default: a free loopback port; with --launcher slurm a free "
-      "port on this host's name, which needs --keys or --insecure)");
-  command->add_option("--keys", options.keys_dir,
-                      "CURVE keys: DIR/coordinator.key/.pub, DIR/allowed/, DIR/slurm-workers.key "
-                      "(docs/farm-guide.md, \"Under Slurm\")");
-  command->add_flag("--insecure", options.insecure,
-                    "Allow a non-loopback --bind without CURVE keys (warns)");
-  command
-      ->add_option("--cpus-per-task", options.slurm.cpus_per_task,
-                   "Slurm: CPUs of each array task = job slots of its worker")
-      ->capture_default_str();
-  command->add_option("--partition", options.slurm.partition, "Slurm: sbatch --partition");
-  command->add_option("--account", options.slurm.account, "Slurm: sbatch --account");
-  command->add_option("--time", options.slurm.time,
-                      "Slurm: sbatch --time of each task (e.g. 04:00:00; the script's default)");
-  command
-      ->add_option("--sbatch-option", options.slurm.sbatch_options,
-                   "Slurm: one more sbatch option, repeatable (--sbatch-option=--qos=long)")
-      ->allow_extra_args(false);
-  config::AddSweepLimitOptions(command, &options.limits);
-  command->callback([command, exit_code] {
-    if (command->count("--dashboard") > 0 && options.dashboard.empty()) {
-      options.dashboard = kDefaultDashboard;
-    }
-    int count = 0;
-    try {
-      std::size_t used = 0;
-      count = std::stoi(workers, &used);
-      if (used != workers.size() || count < 0) throw std::invalid_argument(workers);
-    } catch (const std::exception&) {
-      std::cerr << "gpsfarm run: --workers: expected a count >= 1, got '" << workers << "'\n";
-      *exit_code = kExitUsage;
-      return;
-    }
-    options.workers = count;
-    options.tty_progress = isatty(STDERR_FILENO) == 1;
-    *exit_code = RunEmbedded(options, std::cout, std::cerr);
-  });
 }
 
 }  // namespace gps::embedded

@@ -1,10 +1,11 @@
 #pragma once
 
-// The subcommands of `gpsfarm`. Each is registered by one Add…Command function, either here (the
-// commands whose work is a library call: fly, sweep show, train, report) or in the library that
-// implements it (coordinator, worker, submit/status/cancel, keys, run, dashboard). AddAllCommands
-// registers every one of them, in the order `gpsfarm --help` lists them. Exit statuses:
-// gps/base/exit_codes.h.
+// The subcommands of `gpsfarm`. Each is registered by one Add…Command function, either here (fly,
+// sweep show, train, report, submit/status/cancel, keys, run, dashboard: the libraries behind
+// them take plain option structs and return Status) or, for now, in the library that implements
+// it (coordinator, worker). AddAllCommands registers every one of them, in the order
+// `gpsfarm --help` lists them. Exit statuses: gps/app/exit_status.h (the mapping from Status) and
+// gps/base/exit_codes.h (their values).
 
 #include <iosfwd>
 #include <string>
@@ -25,6 +26,18 @@ void AddSweepCommand(CLI::App& app, int* exit_code);
 void AddTrainCommand(CLI::App& app, int* exit_code);
 /// `gpsfarm report` (report_command.h).
 void AddReportCommand(CLI::App& app, int* exit_code);
+/// `gpsfarm submit`, `status` and `cancel` (gps::client; src/client_commands.cc).
+void AddClientCommands(CLI::App& app, int* exit_code);
+/// `gpsfarm keys` (gps::farm::RunKeys; src/keys_command.cc).
+void AddKeysCommand(CLI::App& app, int* exit_code);
+/// `gpsfarm run` (gps::embedded::RunEmbedded; src/run_command.cc).
+void AddRunCommand(CLI::App& app, int* exit_code);
+/// `gpsfarm dashboard` (gps::dashboard::RunDashboard; src/dashboard_command.cc).
+void AddDashboardCommand(CLI::App& app, int* exit_code);
+
+/// Adds `--name NAME` and repeatable `--set key=value` (a sweep derived from the file) to a
+/// command (submit, run).
+void AddDerivationOptions(CLI::App* command, config::SweepDerivation* derivation);
 
 /// Every subcommand of the binary; the chosen one's exit status goes to `*exit_code`.
 void AddAllCommands(CLI::App& app, int* exit_code);

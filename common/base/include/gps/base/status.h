@@ -4,7 +4,8 @@
 // one-line message. Expected failures (a stale attempt, a foreign file, a sweep file that does not
 // load, a coordinator that does not answer) are values the caller inspects, never exceptions.
 // Used by the results store, the farm clients, the sweep loader's non-throwing entry points and the
-// subcommands; programmer errors stay GPS_DEMAND (gps/base/check.h).
+// subcommands; programmer errors stay GPS_DEMAND (gps/base/check.h). Only app/ turns a Status into
+// a process exit status (gps/app/exit_status.h).
 
 #include <string>
 #include <utility>
@@ -26,6 +27,10 @@ class Status {
     kIoError,         ///< SQLite reported an error (disk full, I/O, locked beyond busy_timeout), or
                       ///< a file could not be read or written
     kUnavailable,     ///< a peer (the coordinator) did not answer, or refused the connection
+    kVersionMismatch,  ///< the peer speaks another protocol version
+    kNumerical,        ///< a numerical failure (NaN, no positive-definite solution of a search)
+    kIncomplete,       ///< the work ended, but not all of it succeeded (a run with failed jobs)
+    kInterrupted,      ///< stopped by SIGINT or SIGTERM before the work ended (it can be continued)
   };
 
   Status() = default;

@@ -11,14 +11,11 @@
 // An allow-list (`--allow`) is a directory (every `*.pub` in it; the key's name is the file stem)
 // or a file with one key per line, optionally followed by a name ("KEY worker-3").
 
+#include <iosfwd>
 #include <string>
 #include <vector>
 
 #include "gps/base/status.h"
-
-namespace CLI {
-class App;
-}  // namespace CLI
 
 namespace gps::farm {
 
@@ -113,10 +110,16 @@ class HandshakeWatch {
   void* monitor_ = nullptr;
 };
 
-/// `gpsfarm keys --out DIR [--name NAME] [--force]`: writes a fresh key pair (WriteKeyPair) and
-/// prints the file names and the public key. NAME defaults to the host name. Registers the
-/// command on `app` (src/keys_command.cc); its exit status goes to `*exit_code` (kExitOk or
-/// kExitUsage).
-void AddKeysCommand(CLI::App& app, int* exit_code);
+/// The options of `gpsfarm keys --out DIR [--name NAME] [--force]` (its command line: app/).
+struct KeysOptions {
+  std::string out_dir;  ///< --out: directory of the key files (created if needed)
+  std::string name;     ///< --name: file stem; empty: the host name
+  bool force = false;   ///< --force: replace existing key files
+};
+
+/// `gpsfarm keys`: writes a fresh key pair (WriteKeyPair) and prints the file names and the public
+/// key on `out` (src/keys_command.cc). kInvalidArgument or WriteKeyPair's error (the line
+/// "gpsfarm keys: <why>" also on `err`) if no pair could be made or written.
+Status RunKeys(const KeysOptions& options, std::ostream& out, std::ostream& err);
 
 }  // namespace gps::farm

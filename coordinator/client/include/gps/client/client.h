@@ -6,25 +6,23 @@
 //   gpsfarm cancel (--sweep NAME | --job ID) [--coordinator ADDR]
 // each with [--curve-secret FILE --server-key FILE] for a CURVE coordinator (gps/farm/curve.h).
 // Each sends one request over a DEALER socket and waits (bounded) for the reply. The transport
-// (framing, keys, polling) is gps::farm's, shared with the coordinator and the workers.
+// (framing, keys, polling) is gps::farm's, shared with the coordinator and the workers. Their
+// command lines are registered by app/ (app/src/client_commands.cc).
 
 #include <iosfwd>
 #include <string>
 
-#include "gps/base/exit_codes.h"
 #include "gps/base/status.h"
 #include "gps/config/sweep.h"
 #include "gps/farm/curve.h"
 #include "gps/farm/wire.h"
 
-namespace CLI {
-class App;
-}  // namespace CLI
-
 namespace gps::client {
 
-// Exit statuses of the client commands (gps/base/exit_codes.h): kExitOk, kExitUsage (bad
-// arguments or a sweep the coordinator refused), kExitUnreachable (no reply within the timeout).
+// Outcomes of the client commands: ok, kInvalidArgument (bad arguments, keys that do not load, a
+// sweep file that does not load or that the coordinator refused), kUnavailable (no reply within
+// the timeout, or an unexpected one). Each failure's message is also written to `err`, as the
+// command prints it.
 
 /// Sends `request` to the coordinator at `endpoint` and stores its reply in `*reply`. Fails with
 /// kUnavailable when nothing valid arrived within `timeout_ms` (or the connection could not be
@@ -41,30 +39,23 @@ struct ClientOptions {
   std::string server_key_file;    ///< the coordinator's public key (NAME.pub)
 };
 
-/// Adds `--name NAME` and repeatable `--set key=value` (a sweep derived from the file) to a
-/// command (submit, run).
-void AddDerivationOptions(CLI::App* command, config::SweepDerivation* derivation);
-
-/// `gpsfarm submit`: loads the file (within `limits`; kExitUsage with the loader's messages and
-/// nothing sent if it does not load), sends it, prints "<sweep>: N new jobs, M already exist".
+/// `gpsfarm submit`: loads the file (within `limits`; kInvalidArgument with the loader's messages
+/// and nothing sent if it does not load), sends it, prints "<sweep>: N new jobs, M already exist".
 /// A non-empty `derivation` (--name/--set) sends the derived text (config::DeriveSweepText).
-int RunSubmit(const ClientOptions& options, const std::string& sweep_path, int max_attempts,
-              std::ostream& out, std::ostream& err, const config::SweepDerivation& derivation = {},
-              const config::SweepLimits& limits = {});
+Status RunSubmit(const ClientOptions& options, const std::string& sweep_path, int max_attempts,
+                 std::ostream& out, std::ostream& err,
+                 const config::SweepDerivation& derivation = {},
+                 const config::SweepLimits& limits = {});
 /// `gpsfarm status`: per experiment done / running (with iterations) / queued / failed, optional
 /// per-seed lines, throughput and ETA.
-int RunStatus(const ClientOptions& options, const std::string& sweep, bool seeds, std::ostream& out,
-              std::ostream& err);
+Status RunStatus(const ClientOptions& options, const std::string& sweep, bool seeds,
+                 std::ostream& out, std::ostream& err);
 /// `gpsfarm cancel`: cancels a whole sweep or one job; prints how many jobs were cancelled.
-int RunCancel(const ClientOptions& options, const std::string& sweep, const std::string& job_id,
-              std::ostream& out, std::ostream& err);
+Status RunCancel(const ClientOptions& options, const std::string& sweep, const std::string& job_id,
+                 std::ostream& out, std::ostream& err);
 
 /// Formats a StatusReply as `gpsfarm status` prints it.
 std::string FormatStatus(const farm::StatusReply& reply, bool seeds);
-
-/// Registers `submit`, `status` and `cancel` on `app`; the chosen command's exit status is written
-/// to `*exit_code`. The option storage lives as long as the process (static).
-void AddClientCommands(CLI::App& app, int* exit_code);
 
 /// A duration as "1h02m", "3m05s" or "42s"; `unknown` for a negative or non-finite value.
 std::string FormatDuration(double seconds, const char* unknown = "unknown");

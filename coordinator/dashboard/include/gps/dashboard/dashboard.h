@@ -18,15 +18,12 @@
 // reaches the model, and nothing a request does can end the process (docs/dashboard.md
 // "Security").
 
+#include <iosfwd>
 #include <memory>
 #include <string>
 
 #include "gps/base/status.h"
 #include "gps/dashboard/live_farm.h"
-
-namespace CLI {
-class App;
-}  // namespace CLI
 
 namespace gps::dashboard {
 
@@ -83,7 +80,10 @@ class Dashboard {
   std::unique_ptr<Impl> impl_;
 };
 
-/// Registers `dashboard` on `app`; the exit status goes to `*exit_code`.
-void AddDashboardCommand(CLI::App& app, int* exit_code);
+/// `gpsfarm dashboard` (src/dashboard_command.cc; its command line is app/'s): starts a dashboard,
+/// prints its URL alone on a line of `out` and one line on `err`, and serves until SIGINT or
+/// SIGTERM (then ok). Start's error (also written to `err` as "gpsfarm dashboard: <why>") if it
+/// cannot start.
+Status RunDashboard(const DashboardOptions& options, std::ostream& out, std::ostream& err);
 
 }  // namespace gps::dashboard

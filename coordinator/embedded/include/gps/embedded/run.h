@@ -31,20 +31,20 @@
 #include <string>
 #include <vector>
 
-#include "gps/base/exit_codes.h"
+#include "gps/base/status.h"
 #include "gps/config/sweep.h"
-
-namespace CLI {
-class App;
-}  // namespace CLI
 
 namespace gps::embedded {
 
-// Exit statuses (gps/base/exit_codes.h): kExitOk (every job of the sweep completed, report
-// written), kExitIncomplete (some job failed or was cancelled, or the farm broke; with Slurm also:
-// the job array ended with jobs unfinished), kExitUsage (bad options, a sweep that does not load,
-// store busy; with Slurm also: sbatch missing or refusing the array), kExitInterrupted (SIGINT or
-// SIGTERM; the run can be continued).
+// Outcomes (app/ maps them to exit statuses, gps/app/exit_status.h): ok (every job of the sweep
+// completed, report written), kIncomplete (some job failed or was cancelled, or the farm broke;
+// with Slurm also: the job array ended with jobs unfinished), kInvalidArgument (bad options, a
+// sweep that does not load, store busy; with Slurm also: sbatch missing or refusing the array),
+// kInterrupted (SIGINT or SIGTERM; the run can be continued). Every message is written to the
+// progress stream as it arises; the Status repeats the reason in short.
+
+/// The dashboard's address for `--dashboard` without a value.
+inline constexpr const char* kDefaultDashboard = "127.0.0.1:8080";
 
 /// `--launcher slurm`: the workers as one Slurm job array of scripts/slurm/gpsfarm-worker.sbatch
 /// (compiled in) instead of local child processes (docs/farm-guide.md, "Under Slurm").
@@ -84,11 +84,8 @@ struct RunOptions {
   bool insecure = false;  ///< a non-loopback bind without keys (the coordinator's --insecure)
 };
 
-/// Runs the whole sweep as described above. Progress and messages go to `err`, the summary table
-/// to `out`. Returns one of the exit statuses above.
-int RunEmbedded(const RunOptions& options, std::ostream& out, std::ostream& err);
-
-/// Registers `run` on `app`; the exit status goes to `*exit_code`.
-void AddRunCommand(CLI::App& app, int* exit_code);
+/// Runs the whole sweep as described above (its command line is app/'s). Progress and messages
+/// go to `err`, the summary table to `out`. Returns one of the outcomes above.
+Status RunEmbedded(const RunOptions& options, std::ostream& out, std::ostream& err);
 
 }  // namespace gps::embedded
