@@ -151,7 +151,9 @@ inline SweepSubmission MakeSweep(const std::string& name, int experiments, int s
   s.max_attempts = max_attempts;
   for (int e = 0; e < experiments; ++e) {
     ExperimentSubmission x;
-    x.name = "E" + std::to_string(e + experiment_offset);
+    // Appended, not "E" + std::to_string(...): GCC 12 warns falsely (-Wrestrict) on the latter.
+    x.name = "E";
+    x.name += std::to_string(e + experiment_offset);
     x.paper_code = e == 0 ? "E1" : "";
     x.config_text = "experiment: " + x.name;
     x.config_hash = "cfg-" + x.name;

@@ -71,8 +71,8 @@ struct ImitationRun::Impl {
     // Rows are weighted as MD-GPS's pre-training weights them: the demonstration sub-policy's
     // eq. 20 precision σ_t⁻² I (docs/quadcopter.md "Sub-policies from demonstrations").
     const std::vector<double> variance =
-        control::VarianceSchedule(b.T, b.sub_policy.initial_variance,
-                                  b.sub_policy.variance_discount, b.sub_policy.direction);
+        control::VarianceSchedule(b.T, b.sub_policy.sub_policy_variance,
+                                  b.sub_policy.variance_discount, b.sub_policy.schedule_direction);
     for (double v : variance) precision.push_back(Eigen::MatrixXd::Identity(kDU, kDU) / v);
   }
 
@@ -193,22 +193,8 @@ struct ImitationRun::Impl {
           global_policy->Act(x, zero_noise, u, policy_ws);
         },
         Eigen::MatrixXd::Zero(kDU, kDU));
-    const auto evaluate = [&](const Eigen::Vector3d& position, int index, const char* purpose) {
-      const mdgps::SampleBatch batch =
-          mdgps::SampleCondition(plant, noise_free, sim::StateAtRest(position), 1,
-                                 evaluation_spec, seed, purpose, i, index);
-      mdgps::PolicyEvaluation e;
-      e.cost = batch.MeanCost(0);
-      e.unstable = batch.unstable[0];
-      e.distance = batch.distance.row(0).transpose();
-      return e;
-    };
-    for (int m = 0; m < b.conditions; ++m) {
-      report->conditions[m].policy = evaluate(training[m], m, "eval");
-    }
-    for (int h = 0; h < b.held_out_conditions; ++h) {
-      report->test.push_back(evaluate(held_out[h], h, "test"));
-    }
+    mdgps::EvaluateNoiseFree(plant, noise_free, training, held_out, evaluation_spec, seed, i,
+                             report);
   }
 
   const ImitationOptions& o;

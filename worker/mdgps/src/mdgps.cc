@@ -569,21 +569,29 @@ void MdgpsRun::Impl::ShiftToPrevious() {
 
 // Noise-free rollouts of π_θ from the training and held-out conditions (not used by the algorithm).
 void MdgpsRun::Impl::EvaluateGlobalPolicy(int i, IterationReport* report) {
-  const GlobalPolicySampler noise_free = MakeGlobalSampler(false);
+  EvaluateNoiseFree(plant, MakeGlobalSampler(false), training_positions, held_out_positions,
+                    evaluation_spec, seed, i, report);
+}
+
+void EvaluateNoiseFree(const sim::SimplifiedQuadcopter& plant, const SamplingPolicy& policy,
+                       const std::vector<Eigen::Vector3d>& training,
+                       const std::vector<Eigen::Vector3d>& held_out,
+                       const RolloutSpec& noise_free_spec, std::uint64_t seed, int iteration,
+                       IterationReport* report) {
   const auto evaluate = [&](const Eigen::Vector3d& position, int index, const char* purpose) {
-    const SampleBatch b = SampleCondition(plant, noise_free, sim::StateAtRest(position), 1,
-                                          evaluation_spec, seed, purpose, i, index);
+    const SampleBatch b = SampleCondition(plant, policy, sim::StateAtRest(position), 1,
+                                          noise_free_spec, seed, purpose, iteration, index);
     PolicyEvaluation e;
     e.cost = b.MeanCost(0);
     e.unstable = b.unstable[0];
     e.distance = b.distance.row(0).transpose();
     return e;
   };
-  for (int m = 0; m < o.conditions; ++m) {
-    report->conditions[m].policy = evaluate(training_positions[m], m, "eval");
+  for (std::size_t m = 0; m < training.size(); ++m) {
+    report->conditions[m].policy = evaluate(training[m], static_cast<int>(m), "eval");
   }
-  for (int h = 0; h < o.held_out_conditions; ++h) {
-    report->test.push_back(evaluate(held_out_positions[h], h, "test"));
+  for (std::size_t h = 0; h < held_out.size(); ++h) {
+    report->test.push_back(evaluate(held_out[h], static_cast<int>(h), "test"));
   }
 }
 

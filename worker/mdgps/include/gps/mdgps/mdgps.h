@@ -267,6 +267,16 @@ struct RunStatus {
 };
 
 /// One MD-GPS run (one seed). Not thread-safe; owns all per-condition state.
+/// Noise-free rollouts of `policy` (π_θ without its noise) from each training and held-out position,
+/// into report->conditions[m].policy and report->test: what every algorithm reports beside its
+/// samples, with the same purposes and random streams ("eval", "test"), so MD-GPS and the imitation
+/// baselines are evaluated alike. REQUIRES report->conditions.size() >= training.size().
+void EvaluateNoiseFree(const sim::SimplifiedQuadcopter& plant, const SamplingPolicy& policy,
+                       const std::vector<Eigen::Vector3d>& training,
+                       const std::vector<Eigen::Vector3d>& held_out,
+                       const RolloutSpec& noise_free_spec, std::uint64_t seed, int iteration,
+                       IterationReport* report);
+
 class MdgpsRun {
  public:
   /// Called after each completed iteration; kStop ends the run there (Ceres's
