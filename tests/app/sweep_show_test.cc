@@ -84,7 +84,7 @@ TEST(RunSweepShow, ExitCodeTwoOnErrors) {
                            ":4:13: experiments.A.set.x: unknown key 'x'; valid: plant, "
                            "demonstrator, demonstrations, conditions, cost, noise, dynamics, "
                            "policy_linearization, c_step, step, policy, structure, pretraining, "
-                           "samples_per_condition, iterations\n");
+                           "samples_per_condition, iterations, compute, algorithm, bc, dagger\n");
   EXPECT_EQ(out.str(), "");
 }
 

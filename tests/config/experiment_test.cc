@@ -149,7 +149,9 @@ TEST(CanonicalText, ListsEveryLeafInDeclarationOrderWithExactValues) {
   std::vector<std::string> lines;
   for (std::string line; std::getline(in, line);) lines.push_back(line);
   EXPECT_EQ(lines.front(), "plant.kind=simple");
-  EXPECT_EQ(lines.back(), "iterations=50");
+  // The last field of ExperimentConfig that an MD-GPS experiment's text lists (algorithm, bc and
+  // dagger are left out of it, so the job ids of earlier sweeps stay).
+  EXPECT_EQ(lines.back(), "compute.level=baseline");
   std::set<std::string> unique(lines.begin(), lines.end());
   EXPECT_EQ(unique.size(), lines.size());
   auto has = [&](const std::string& l) {

@@ -7,7 +7,7 @@ find_package(SQLite3 REQUIRED)
 gps_add_test(level_determinism_test SOURCES level_determinism_test.cc
   LIBS gps::train gps::farm_worker gps::results gps::config gps::proto SQLite::SQLite3)
 gps_add_test(config_coverage_test SOURCES config_coverage_test.cc
-  LIBS gps::mdgps gps::config gps::proto)
+  LIBS gps::mdgps gps::imitation gps::config gps::proto)
 gps_add_test(imitation_test SOURCES imitation_test.cc
              LIBS gps::imitation gps::results gps::farm_worker gps::train gps::config gps::proto)
 target_compile_definitions(imitation_test PRIVATE GPS_SOURCE_DIR="${CMAKE_SOURCE_DIR}")

@@ -1,5 +1,5 @@
 // Every setting of proto/experiment.proto is read by something, and the option structs' default
-// state is the schema's (docs/algorithm.md "Settings"). The configuration reaches the code only
+// state is the schema's (sweeps/README.md, "Every key is read"). The configuration reaches the code only
 // through gps::mdgps::FromConfig (MD-GPS) and the plant and demonstrator builders it shares with
 // `gpsfarm fly` (RotorPlantFromConfig, DemonstratorFromConfig); every field of what they return is
 // written out as text below, so a setting that changes none of it is read by nothing.
@@ -16,6 +16,7 @@
 
 #include "gps/config/diagnostics.h"
 #include "gps/config/experiment.h"
+#include "gps/imitation/imitation.h"
 #include "gps/mdgps/mdgps.h"
 #include "proto/experiment.pb.h"
 
@@ -204,6 +205,24 @@ std::string Mapped(const config::ExperimentConfig& c) {
     out += "mdgps:\n" + Describe(FromConfig(c));
   } catch (const std::invalid_argument& e) {
     out += std::string("mdgps refused: ") + e.what() + "\n";
+  }
+  // The imitation baselines (worker/imitation): `algorithm` picks the runner; `bc.*` and
+  // `dagger.*` are read by their algorithm, so each is mapped as if chosen.
+  out +=
+      std::string("algorithm: ") + config::ExperimentConfig::Algorithm_Name(c.algorithm()) + "\n";
+  for (const auto algorithm : {config::ExperimentConfig::BC, config::ExperimentConfig::DAGGER}) {
+    config::ExperimentConfig as = c;
+    as.set_algorithm(algorithm);
+    try {
+      const imitation::ImitationOptions o = imitation::FromConfig(as);
+      char line[160];
+      std::snprintf(line, sizeof line, "%s: rollouts %d noise %.17g beta_decay %.17g\n",
+                    config::ExperimentConfig::Algorithm_Name(algorithm).c_str(),
+                    o.rollouts_per_condition, o.noise_variance, o.beta_decay);
+      out += line;
+    } catch (const std::invalid_argument& e) {
+      out += std::string("imitation refused: ") + e.what() + "\n";
+    }
   }
   out += "rotor plant:\n" + Describe(RotorPlantFromConfig(c));
   Text gains;

@@ -101,9 +101,9 @@ TEST(ImitationRun, BcRecoversALinearPolicyFromNoiselessDemonstrations) {
   RunAll(run);
   // The demonstrator's own flight from a condition the data never saw, and π_θ's actions there.
   const sim::SimplifiedQuadcopter plant(o.base.plant, o.base.dt_s, o.base.substeps);
-  const control::Rollout flown =
-      control::RunRollout(plant, o.demonstrator_override,
-                          sim::StateAtRest(Eigen::Vector3d(0.7, -1.1, 1.3)), o.base.T, o.base.target);
+  const control::Rollout flown = control::RunRollout(
+      plant, o.demonstrator_override, sim::StateAtRest(Eigen::Vector3d(0.7, -1.1, 1.3)), o.base.T,
+      o.base.target);
   policy::PolicyWorkspace ws = run.global_policy().MakeWorkspace(1);
   Eigen::VectorXd u(4);
   double worst = 0.0;

@@ -95,6 +95,8 @@ std::string NearestWord(std::string_view word, const std::vector<std::string>& c
   int best_distance = std::numeric_limits<int>::max();
   for (const std::string& c : candidates) {
     const int d = EditDistance(word, c);
+    // A candidate that shares no character position with the word ('x' and 'bc') is no typo.
+    if (d >= static_cast<int>(std::max(word.size(), c.size()))) continue;
     if (d < best_distance) {
       best_distance = d;
       best = c;

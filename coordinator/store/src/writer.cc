@@ -507,8 +507,7 @@ Status StoreWriter::TouchWorker(const std::string& name, const std::string& host
 }
 
 Status StoreWriter::Grant(const std::string& job_id, int attempt, const std::string& worker,
-                          TimeMs lease_expiry_ms, TimeMs now_ms,
-                          const std::string& compute_level) {
+                          TimeMs lease_expiry_ms, TimeMs now_ms, const std::string& compute_level) {
   if (worker.empty()) return Status::Error(Code::kInvalidArgument, "grant without a worker");
   Impl& im = *impl_;
   return im.Transaction([&]() -> Status {

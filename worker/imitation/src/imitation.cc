@@ -91,10 +91,10 @@ struct ImitationRun::Impl {
     for (int m = 0; m < b.conditions; ++m) {
       const sim::State x0 = sim::StateAtRest(training[m]);
       x0s.push_back(x0);
-      demonstrators.push_back(o.demonstrator_override
-                                  ? o.demonstrator_override
-                                  : mdgps::SourcePolicy(b.sub_policy_source, plant, x0, b.T,
-                                                        b.target, seed, m));
+      demonstrators.push_back(
+          o.demonstrator_override
+              ? o.demonstrator_override
+              : mdgps::SourcePolicy(b.sub_policy_source, plant, x0, b.T, b.target, seed, m));
     }
     RandomStream init_stream(seed, "policy_init");
     global_policy = std::make_unique<policy::GlobalPolicy>(kDX, kDU, b.policy, init_stream);
@@ -128,8 +128,7 @@ struct ImitationRun::Impl {
         RandomStream noise_stream(seed, StreamName(noise_purpose, i, m, r));
         const Eigen::MatrixXd noise = control::DrawInputNoise(T, o.noise_variance, noise_stream);
         if (beta >= 1.0) {
-          rollouts.push_back(
-              control::RunRollout(plant, demonstrator, x0s[m], T, b.target, noise));
+          rollouts.push_back(control::RunRollout(plant, demonstrator, x0s[m], T, b.target, noise));
         } else {
           // The per-step choice of π_i = β π* + (1 − β) μ_θ, drawn before the flight.
           RandomStream coins(seed, StreamName("dagger_mix", i, m, r));
@@ -172,8 +171,8 @@ struct ImitationRun::Impl {
     // kFrozen: fits from iteration freeze_covariance_at on keep Σ_π, as MD-GPS's S-steps.
     const bool refit_covariance = !(b.policy.covariance == policy::CovarianceMode::kFrozen &&
                                     i >= b.policy.freeze_covariance_at);
-    RandomStream shuffle(seed, std::string(AlgorithmName(o.algorithm)) + "/s_step/" +
-                                   std::to_string(i));
+    RandomStream shuffle(seed,
+                         std::string(AlgorithmName(o.algorithm)) + "/s_step/" + std::to_string(i));
     const policy::SStepSummary summary = global_policy->Fit(data, shuffle, refit_covariance);
     if (!std::isfinite(summary.loss_after)) {
       return Fail(i, -1, mdgps::Phase::kSStep, "S-step loss is not finite");
