@@ -128,7 +128,8 @@ CREATE TABLE iterations(
   result                BLOB,
   PRIMARY KEY(job_id, attempt, iteration),
   FOREIGN KEY(job_id, attempt) REFERENCES attempts(job_id, attempt)
-) STRICT, WITHOUT ROWID;
+) STRICT;  -- a rowid table: rows hold the message (~22 kB), and SQLite's WITHOUT ROWID tables are
+           -- for rows under about 1/20 of a page (measured: a status-like scan 100x slower)
 
 CREATE TABLE trajectory_costs(
   job_id    INTEGER NOT NULL,
