@@ -11,6 +11,7 @@
 #include <utility>
 #include <vector>
 
+#include "gps/base/text.h"
 #include "gps/farm/iteration.h"
 #include "gps/store/writer.h"
 #include "reader_impl.h"
@@ -123,7 +124,11 @@ Status ValidateIteration(const farm::IterationResult& r) {
   }
   if (r.has_anchor() && r.anchor() != "sub" && r.anchor() != "global")
     return bad("anchor must be \"sub\" or \"global\", or absent (no C-step)");
+  // The message is stored as it is and parsed on every read: a string field that is not UTF-8
+  // would make the row unreadable (protobuf refuses to parse it), so it is refused here.
+  if (!IsUtf8(r.sampler()) || !IsUtf8(r.anchor())) return bad("sampler or anchor is not UTF-8");
   for (const farm::ConditionResult& c : r.conditions()) {
+    if (!IsUtf8(c.c_step_status())) return bad("c_step_status is not UTF-8");
     if (c.sample_unstable_size() > c.sample_cost_size() ||
         c.sample_distance_size() > c.sample_cost_size()) {
       return bad("a condition has more unstable flags or distance curves than sample costs");
@@ -137,6 +142,7 @@ Status ValidateIteration(const farm::IterationResult& r) {
   }
   std::set<std::string> phases;
   for (const farm::PhaseSeconds& p : r.seconds()) {
+    if (!IsUtf8(p.phase())) return bad("a phase name is not UTF-8");
     if (p.phase().empty() || !phases.insert(p.phase()).second)
       return bad("phase names must be unique and non-empty");
     if (std::isnan(p.seconds())) return bad("phase '" + p.phase() + "' has NaN seconds");
