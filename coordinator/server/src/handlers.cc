@@ -349,9 +349,11 @@ void Coordinator::OnStatus(const std::string& routing_id, const farm::StatusRequ
   farm::Envelope reply;
   farm::StatusReply* r = reply.mutable_status_reply();
   std::vector<store::ExperimentStatus> experiments;
-  std::vector<store::JobDetail> jobs;
-  Status s = store_->reader().ExperimentStatuses(request.sweep(), &experiments);
-  if (s.ok()) s = store_->reader().JobDetails(request.sweep(), "", &jobs);
+  std::vector<store::JobDetail> active, jobs;
+  // Counts and the queued and running jobs only, unless every seed is asked for: a long sweep's
+  // finished jobs are most of it, and status is answered on the loop.
+  Status s = store_->reader().ExperimentStatuses(request.sweep(), &experiments, &active);
+  if (s.ok() && request.seeds()) s = store_->reader().JobDetails(request.sweep(), "", &jobs);
   if (!s.ok()) {
     r->set_ok(false);
     r->set_error(s.ToString());
@@ -359,27 +361,26 @@ void Coordinator::OnStatus(const std::string& routing_id, const farm::StatusRequ
     return;
   }
   std::map<std::string, int> iterations;  // per experiment key
+  for (const store::ExperimentStatus& e : experiments) {
+    iterations[e.sweep + '\n' + e.experiment] = IterationsOf(e.sweep, e.experiment, e.any_job_id);
+  }
   std::int64_t remaining = 0;
+  for (const store::JobDetail& job : active) {
+    remaining += std::max(0, iterations[job.sweep + '\n' + job.experiment] - job.last_iteration);
+  }
   for (const store::JobDetail& job : jobs) {
-    const int k = IterationsOf(job.sweep, job.experiment, job.job_id);
-    iterations[job.sweep + '\n' + job.experiment] = k;
-    if (job.state == store::JobState::kQueued || job.state == store::JobState::kRunning) {
-      remaining += std::max(0, k - job.last_iteration);
-    }
-    if (request.seeds()) {
-      farm::SeedStatus* seed = r->add_seeds();
-      seed->set_sweep(job.sweep);
-      seed->set_experiment(job.experiment);
-      seed->set_seed(static_cast<std::uint64_t>(job.seed));
-      seed->set_job_id(job.job_id);
-      seed->set_state(store::ToString(job.state));
-      seed->set_attempt(job.current_attempt);
-      seed->set_attempts_used(job.attempts_used);
-      seed->set_max_attempts(job.max_attempts);
-      seed->set_worker(job.worker);
-      seed->set_iteration(job.last_iteration);
-      seed->set_error(job.error);
-    }
+    farm::SeedStatus* seed = r->add_seeds();
+    seed->set_sweep(job.sweep);
+    seed->set_experiment(job.experiment);
+    seed->set_seed(static_cast<std::uint64_t>(job.seed));
+    seed->set_job_id(job.job_id);
+    seed->set_state(store::ToString(job.state));
+    seed->set_attempt(job.current_attempt);
+    seed->set_attempts_used(job.attempts_used);
+    seed->set_max_attempts(job.max_attempts);
+    seed->set_worker(job.worker);
+    seed->set_iteration(job.last_iteration);
+    seed->set_error(job.error);
   }
   for (const store::ExperimentStatus& e : experiments) {
     farm::ExperimentStatus* out = r->add_experiments();

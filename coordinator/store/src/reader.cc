@@ -48,6 +48,12 @@ constexpr const char* kActiveJobsSql =
 constexpr const char* kJobDetailsSql = GPS_JOB_DETAILS_SELECT
     "WHERE (?1 = '' OR s.name = ?1) AND (?2 = '' OR e.name = ?2) "
     "ORDER BY s.sweep_id, e.experiment_id, ej.seed";
+// The same for queued and running jobs only: `status` needs the detail (the iteration reached)
+// of those alone, and the finished jobs of a long sweep are most of it (the correlated maximum
+// over iterations, once per job, was most of a status request's time at 7,000 jobs).
+constexpr const char* kActiveJobDetailsSql = GPS_JOB_DETAILS_SELECT
+    "WHERE (?1 = '' OR s.name = ?1) AND (?2 = '' OR e.name = ?2) "
+    "AND j.state IN ('queued', 'running') ORDER BY s.sweep_id, e.experiment_id, ej.seed";
 // One job by ?1 = job hex. A separate statement so that SQLite can use the job_hex index (an
 // "?x = '' OR" filter defeats it and scanned every job of the store on each grant and finish).
 constexpr const char* kJobConfigTextSql =
@@ -56,6 +62,14 @@ constexpr const char* kJobConfigTextSql =
 constexpr const char* kJobDetailsByHexSql =
     GPS_JOB_DETAILS_SELECT "WHERE j.job_hex = ?1 ORDER BY s.sweep_id, e.experiment_id, ej.seed";
 #undef GPS_JOB_DETAILS_SELECT
+// Jobs per state of each experiment of ?1 (any sweep if ''), in sweep then file order, with the
+// least job id of each (a key to the experiment's configuration).
+constexpr const char* kExperimentCountsSql =
+    "SELECT s.name, e.name, e.paper_code, j.state, count(*), min(j.job_hex) "
+    "FROM experiment_jobs ej JOIN experiments e ON e.experiment_id = ej.experiment_id "
+    "JOIN sweeps s ON s.sweep_id = e.sweep_id JOIN jobs j ON j.job_id = ej.job_id "
+    "WHERE (?1 = '' OR s.name = ?1) "
+    "GROUP BY s.sweep_id, e.experiment_id, j.state ORDER BY s.sweep_id, e.experiment_id";
 
 // The iterations of one attempt (?3 > 0: only that iteration). `%s` is the message column, or NULL
 // in a version-2 file (which has none: every row is read from the per-trajectory tables).
@@ -174,6 +188,8 @@ Status StoreReader::Impl::PrepareAll() {
       {&active_jobs, kActiveJobsSql},
       {&job_details, kJobDetailsSql},
       {&job_details_by_hex, kJobDetailsByHexSql},
+      {&active_job_details, kActiveJobDetailsSql},
+      {&experiment_counts, kExperimentCountsSql},
       {&job_config_text, kJobConfigTextSql},
       {&read_iterations, iterations_sql},
       {&read_costs, kReadCostsSql},
@@ -215,10 +231,12 @@ Status StoreReader::Impl::LoadJob(const std::string& job_hex, JobRow* row) {
 Status StoreReader::Impl::Details(const std::string& sweep, const std::string& experiment,
                                   const std::string& job_hex, std::vector<JobDetail>* out,
                                   std::vector<std::int64_t>* rowids,
-                                  std::vector<std::string>* paper_codes) {
+                                  std::vector<std::string>* paper_codes, bool active_only) {
   out->clear();
   // A job id, when given, is the whole filter (a job id names one job in every sweep).
-  Statement& q = job_hex.empty() ? job_details : job_details_by_hex;
+  Statement& q = !job_hex.empty() ? job_details_by_hex
+                 : active_only    ? active_job_details
+                                  : job_details;
   ScopedReset reset(q);
   if (job_hex.empty()) {
     q.Bind(1, sweep);
@@ -442,36 +460,50 @@ Status StoreReader::ActiveJobs(std::vector<ActiveJob>* jobs) {
   return Status::Ok();
 }
 
-Status StoreReader::ExperimentStatuses(const std::string& sweep,
-                                       std::vector<ExperimentStatus>* out) {
+Status StoreReader::ExperimentStatuses(const std::string& sweep, std::vector<ExperimentStatus>* out,
+                                       std::vector<JobDetail>* active) {
   out->clear();
-  std::vector<JobDetail> details;
-  std::vector<std::string> paper_codes;
-  Status s = impl_->Details(sweep, "", "", &details, nullptr, &paper_codes);
-  if (!s.ok()) return s;
-  for (size_t i = 0; i < details.size(); ++i) {
-    const JobDetail& d = details[i];
-    if (out->empty() || out->back().sweep != d.sweep || out->back().experiment != d.experiment) {
-      out->push_back(ExperimentStatus{d.sweep, d.experiment, paper_codes[i], 0, 0, 0, 0, 0, {}});
+  std::map<std::pair<std::string, std::string>, std::size_t> index;  // (sweep, experiment)
+  {
+    Statement& q = impl_->experiment_counts;
+    ScopedReset reset(q);
+    q.Bind(1, sweep);
+    int rc;
+    while ((rc = q.Step()) == SQLITE_ROW) {
+      std::string sweep_name = q.Text(0), experiment = q.Text(1);
+      if (out->empty() || out->back().sweep != sweep_name || out->back().experiment != experiment) {
+        index[{sweep_name, experiment}] = out->size();
+        out->push_back(ExperimentStatus{
+            std::move(sweep_name), std::move(experiment), q.Text(2), 0, 0, 0, 0, 0, {}, q.Text(5)});
+      }
+      ExperimentStatus& e = out->back();
+      e.any_job_id = std::min(e.any_job_id, q.Text(5));
+      const int count = static_cast<int>(q.Int(4));
+      switch (ParseJobState(q.Text(3)).value_or(JobState::kFailed)) {
+        case JobState::kDone: e.done += count; break;
+        case JobState::kRunning: e.running += count; break;
+        case JobState::kQueued: e.queued += count; break;
+        case JobState::kFailed: e.failed += count; break;
+        case JobState::kCancelled: e.cancelled += count; break;
+      }
     }
-    ExperimentStatus& e = out->back();
-    switch (d.state) {
-      case JobState::kDone: ++e.done; break;
-      case JobState::kRunning:
-        ++e.running;
-        e.running_iterations.emplace_back(d.seed, d.last_iteration);
-        break;
-      case JobState::kQueued: ++e.queued; break;
-      case JobState::kFailed: ++e.failed; break;
-      case JobState::kCancelled: ++e.cancelled; break;
-    }
+    if (rc != SQLITE_DONE) return impl_->SqliteError("counting jobs");
+  }
+  std::vector<JobDetail> queued_or_running;
+  std::vector<JobDetail>& details = active != nullptr ? *active : queued_or_running;
+  if (Status s = impl_->Details(sweep, "", "", &details, nullptr, nullptr, true); !s.ok()) return s;
+  for (const JobDetail& d : details) {  // by seed within each experiment
+    if (d.state != JobState::kRunning) continue;
+    const auto it = index.find({d.sweep, d.experiment});
+    if (it != index.end())
+      (*out)[it->second].running_iterations.emplace_back(d.seed, d.last_iteration);
   }
   return Status::Ok();
 }
 
 Status StoreReader::JobDetails(const std::string& sweep, const std::string& experiment,
                                std::vector<JobDetail>* out) {
-  return impl_->Details(sweep, experiment, "", out, nullptr, nullptr);
+  return impl_->Details(sweep, experiment, "", out, nullptr, nullptr, false);
 }
 
 Status StoreReader::FindJob(const std::string& job_id, JobDetail* out) {

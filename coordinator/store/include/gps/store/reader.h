@@ -47,8 +47,11 @@ class StoreReader {
 
   /// Queued and running jobs in queue order (the scheduler's restart input).
   Status ActiveJobs(std::vector<ActiveJob>* jobs);
-  /// Counts per experiment of `sweep` (all sweeps if empty), in sweep then file order.
-  Status ExperimentStatuses(const std::string& sweep, std::vector<ExperimentStatus>* out);
+  /// Counts per experiment of `sweep` (all sweeps if empty), in sweep then file order; the detail
+  /// of its queued and running jobs goes to `active` if given (in the order of JobDetails).
+  /// Reads only the active jobs' iterations, so that it stays fast for a long sweep.
+  Status ExperimentStatuses(const std::string& sweep, std::vector<ExperimentStatus>* out,
+                            std::vector<JobDetail>* active = nullptr);
   /// Per-seed detail of `sweep` (all if empty), optionally one experiment.
   Status JobDetails(const std::string& sweep, const std::string& experiment,
                     std::vector<JobDetail>* out);

@@ -198,6 +198,7 @@ struct ExperimentStatus {
   int done = 0, running = 0, queued = 0, failed = 0, cancelled = 0;
   /// (seed, iteration reached by its current attempt) for each running job, by seed.
   std::vector<std::pair<std::int64_t, int>> running_iterations;
+  std::string any_job_id;  ///< the least id of its jobs: a key to the experiment's configuration
 };
 
 /// One completed job's curve: the iterations of its completing attempt only.
