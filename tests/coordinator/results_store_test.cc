@@ -559,20 +559,15 @@ TEST_F(ResultsStoreTest, StatusCountsStatesAndRunningIterations) {
   ASSERT_TRUE(store_->Requeue(JobHex(1, 1), 1, AttemptOutcome::kHandedBack, "draining", kT0).ok());
 
   std::vector<ExperimentStatus> status;
-  std::vector<JobDetail> active;
-  ASSERT_TRUE(store_->reader().ExperimentStatuses("s", &status, &active).ok());
+  std::vector<JobDetail> running;
+  ASSERT_TRUE(store_->reader().ExperimentStatuses("s", &status, &running).ok());
   ASSERT_EQ(status.size(), 2u);
   EXPECT_EQ(status[0].any_job_id, std::min({JobHex(0, 0), JobHex(0, 1), JobHex(0, 2)}));
-  // The queued and running jobs only (E0 seeds 1 and 2, E1 seeds 1 and 2), with their iteration.
-  ASSERT_EQ(active.size(), 4u);
-  EXPECT_EQ(active[0].job_id, JobHex(0, 1));
-  EXPECT_EQ(active[0].state, JobState::kRunning);
-  EXPECT_EQ(active[0].last_iteration, 4);
-  EXPECT_EQ(active[1].job_id, JobHex(0, 2));
-  EXPECT_EQ(active[2].job_id, JobHex(1, 1));
-  EXPECT_EQ(active[3].job_id, JobHex(1, 2));
-  for (const JobDetail& d : active)
-    EXPECT_EQ(d.state == JobState::kQueued, d.job_id != JobHex(0, 1));
+  // The running job only (E0 seed 1), with the iteration its attempt reached.
+  ASSERT_EQ(running.size(), 1u);
+  EXPECT_EQ(running[0].job_id, JobHex(0, 1));
+  EXPECT_EQ(running[0].state, JobState::kRunning);
+  EXPECT_EQ(running[0].last_iteration, 4);
   EXPECT_EQ(status[0].experiment, "E0");
   EXPECT_EQ(status[0].done, 1);
   EXPECT_EQ(status[0].running, 1);

@@ -183,6 +183,49 @@ TEST_F(InboxTest, ClientsAndHeartbeatsAreAnsweredBeforeABacklogOfResults) {
   EXPECT_EQ(coordinator_->dropped_results(), 0);
 }
 
+TEST_F(InboxTest, StatusCountsTheIterationsLeftOfRunningAndQueuedJobs) {
+  // A second sweep whose two jobs wait (the one worker slot is taken).
+  gps::farm::Envelope submit;
+  submit.mutable_submit()->set_sweep_text(
+      "name: waiting\nseeds: 2\ndefaults:\n  iterations: 4\n  samples_per_condition: 2\n"
+      "  conditions: {training: 1, held_out: 0}\nexperiments:\n  B: {}\n");
+  Send("client", submit);
+  ASSERT_EQ(Take().at(0).second.submit_reply().new_jobs(), 2);
+  Send("w", Results({1, 2}));
+  Settle();
+  const auto status_of = [&](const std::string& sweep, bool seeds) {
+    gps::farm::Envelope request;
+    request.mutable_status()->set_sweep(sweep);
+    request.mutable_status()->set_seeds(seeds);
+    Send("client", request);
+    auto replies = Take();
+    EXPECT_EQ(replies.size(), 1u);
+    EXPECT_TRUE(replies.at(0).second.status_reply().ok());
+    return replies.at(0).second.status_reply();
+  };
+  // The running job has reached iteration 2 of 3; each queued job has all 4 of its own left.
+  const gps::farm::StatusReply running = status_of("inbox", false);
+  ASSERT_EQ(running.experiments_size(), 1);
+  EXPECT_EQ(running.experiments(0).running(), 1);
+  EXPECT_EQ(running.experiments(0).iterations_per_job(), kIterations);
+  ASSERT_EQ(running.experiments(0).running_seeds_size(), 1);
+  EXPECT_EQ(running.experiments(0).running_seeds(0).iteration(), 2);
+  EXPECT_EQ(running.remaining_iterations(), kIterations - 2);
+  EXPECT_EQ(running.seeds_size(), 0);
+  const gps::farm::StatusReply waiting = status_of("waiting", false);
+  ASSERT_EQ(waiting.experiments_size(), 1);
+  EXPECT_EQ(waiting.experiments(0).queued(), 2);
+  EXPECT_EQ(waiting.experiments(0).iterations_per_job(), 4);
+  EXPECT_EQ(waiting.remaining_iterations(), 2 * 4);
+  const gps::farm::StatusReply all = status_of("", true);
+  EXPECT_EQ(all.experiments_size(), 2);
+  EXPECT_EQ(all.remaining_iterations(), kIterations - 2 + 2 * 4);
+  ASSERT_EQ(all.seeds_size(), 3);
+  EXPECT_EQ(all.seeds(0).state(), "running");
+  EXPECT_EQ(all.seeds(0).iteration(), 2);
+  EXPECT_EQ(all.seeds(1).state(), "queued");
+}
+
 TEST_F(InboxTest, ResentCommittedIterationsAreAcknowledgedWithoutBeingStoredAgain) {
   Send("w", Results({1, 2}));
   Settle();

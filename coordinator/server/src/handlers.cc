@@ -349,10 +349,10 @@ void Coordinator::OnStatus(const std::string& routing_id, const farm::StatusRequ
   farm::Envelope reply;
   farm::StatusReply* r = reply.mutable_status_reply();
   std::vector<store::ExperimentStatus> experiments;
-  std::vector<store::JobDetail> active, jobs;
-  // Counts and the queued and running jobs only, unless every seed is asked for: a long sweep's
-  // finished jobs are most of it, and status is answered on the loop.
-  Status s = store_->reader().ExperimentStatuses(request.sweep(), &experiments, &active);
+  std::vector<store::JobDetail> running, jobs;
+  // Counts and the running jobs' detail only, unless every seed is asked for: the other jobs of
+  // a long sweep are most of it, and status is answered on the loop.
+  Status s = store_->reader().ExperimentStatuses(request.sweep(), &experiments, &running);
   if (s.ok() && request.seeds()) s = store_->reader().JobDetails(request.sweep(), "", &jobs);
   if (!s.ok()) {
     r->set_ok(false);
@@ -361,11 +361,13 @@ void Coordinator::OnStatus(const std::string& routing_id, const farm::StatusRequ
     return;
   }
   std::map<std::string, int> iterations;  // per experiment key
+  std::int64_t remaining = 0;             // a queued job's next attempt starts at iteration 1
   for (const store::ExperimentStatus& e : experiments) {
-    iterations[e.sweep + '\n' + e.experiment] = IterationsOf(e.sweep, e.experiment, e.any_job_id);
+    const int k = IterationsOf(e.sweep, e.experiment, e.any_job_id);
+    iterations[e.sweep + '\n' + e.experiment] = k;
+    remaining += static_cast<std::int64_t>(e.queued) * k;
   }
-  std::int64_t remaining = 0;
-  for (const store::JobDetail& job : active) {
+  for (const store::JobDetail& job : running) {
     remaining += std::max(0, iterations[job.sweep + '\n' + job.experiment] - job.last_iteration);
   }
   for (const store::JobDetail& job : jobs) {

@@ -48,12 +48,12 @@ constexpr const char* kActiveJobsSql =
 constexpr const char* kJobDetailsSql = GPS_JOB_DETAILS_SELECT
     "WHERE (?1 = '' OR s.name = ?1) AND (?2 = '' OR e.name = ?2) "
     "ORDER BY s.sweep_id, e.experiment_id, ej.seed";
-// The same for queued and running jobs only: `status` needs the detail (the iteration reached)
-// of those alone, and the finished jobs of a long sweep are most of it (the correlated maximum
-// over iterations, once per job, was most of a status request's time at 7,000 jobs).
-constexpr const char* kActiveJobDetailsSql = GPS_JOB_DETAILS_SELECT
+// The same for running jobs only: `status` needs the iteration reached by those alone (a queued
+// job's next attempt starts from its first iteration), and the correlated maximum over
+// iterations, once per job, was most of a status request's time at 5,000 jobs.
+constexpr const char* kRunningJobDetailsSql = GPS_JOB_DETAILS_SELECT
     "WHERE (?1 = '' OR s.name = ?1) AND (?2 = '' OR e.name = ?2) "
-    "AND j.state IN ('queued', 'running') ORDER BY s.sweep_id, e.experiment_id, ej.seed";
+    "AND j.state = 'running' ORDER BY s.sweep_id, e.experiment_id, ej.seed";
 // One job by ?1 = job hex. A separate statement so that SQLite can use the job_hex index (an
 // "?x = '' OR" filter defeats it and scanned every job of the store on each grant and finish).
 constexpr const char* kJobConfigTextSql =
@@ -188,7 +188,7 @@ Status StoreReader::Impl::PrepareAll() {
       {&active_jobs, kActiveJobsSql},
       {&job_details, kJobDetailsSql},
       {&job_details_by_hex, kJobDetailsByHexSql},
-      {&active_job_details, kActiveJobDetailsSql},
+      {&running_job_details, kRunningJobDetailsSql},
       {&experiment_counts, kExperimentCountsSql},
       {&job_config_text, kJobConfigTextSql},
       {&read_iterations, iterations_sql},
@@ -231,11 +231,11 @@ Status StoreReader::Impl::LoadJob(const std::string& job_hex, JobRow* row) {
 Status StoreReader::Impl::Details(const std::string& sweep, const std::string& experiment,
                                   const std::string& job_hex, std::vector<JobDetail>* out,
                                   std::vector<std::int64_t>* rowids,
-                                  std::vector<std::string>* paper_codes, bool active_only) {
+                                  std::vector<std::string>* paper_codes, bool running_only) {
   out->clear();
   // A job id, when given, is the whole filter (a job id names one job in every sweep).
   Statement& q = !job_hex.empty() ? job_details_by_hex
-                 : active_only    ? active_job_details
+                 : running_only   ? running_job_details
                                   : job_details;
   ScopedReset reset(q);
   if (job_hex.empty()) {
@@ -461,7 +461,7 @@ Status StoreReader::ActiveJobs(std::vector<ActiveJob>* jobs) {
 }
 
 Status StoreReader::ExperimentStatuses(const std::string& sweep, std::vector<ExperimentStatus>* out,
-                                       std::vector<JobDetail>* active) {
+                                       std::vector<JobDetail>* running) {
   out->clear();
   std::map<std::pair<std::string, std::string>, std::size_t> index;  // (sweep, experiment)
   {
@@ -489,11 +489,10 @@ Status StoreReader::ExperimentStatuses(const std::string& sweep, std::vector<Exp
     }
     if (rc != SQLITE_DONE) return impl_->SqliteError("counting jobs");
   }
-  std::vector<JobDetail> queued_or_running;
-  std::vector<JobDetail>& details = active != nullptr ? *active : queued_or_running;
+  std::vector<JobDetail> own;
+  std::vector<JobDetail>& details = running != nullptr ? *running : own;
   if (Status s = impl_->Details(sweep, "", "", &details, nullptr, nullptr, true); !s.ok()) return s;
   for (const JobDetail& d : details) {  // by seed within each experiment
-    if (d.state != JobState::kRunning) continue;
     const auto it = index.find({d.sweep, d.experiment});
     if (it != index.end())
       (*out)[it->second].running_iterations.emplace_back(d.seed, d.last_iteration);

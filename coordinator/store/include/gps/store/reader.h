@@ -48,10 +48,10 @@ class StoreReader {
   /// Queued and running jobs in queue order (the scheduler's restart input).
   Status ActiveJobs(std::vector<ActiveJob>* jobs);
   /// Counts per experiment of `sweep` (all sweeps if empty), in sweep then file order; the detail
-  /// of its queued and running jobs goes to `active` if given (in the order of JobDetails).
-  /// Reads only the active jobs' iterations, so that it stays fast for a long sweep.
+  /// of its running jobs goes to `running` if given (in the order of JobDetails). Reads the
+  /// iterations of running jobs only, so that it stays fast for a long sweep.
   Status ExperimentStatuses(const std::string& sweep, std::vector<ExperimentStatus>* out,
-                            std::vector<JobDetail>* active = nullptr);
+                            std::vector<JobDetail>* running = nullptr);
   /// Per-seed detail of `sweep` (all if empty), optionally one experiment.
   Status JobDetails(const std::string& sweep, const std::string& experiment,
                     std::vector<JobDetail>* out);
