@@ -17,7 +17,8 @@
 #      counts, S-step losses, flags), the old binary on the old store against the new binary on
 #      the new store, the new fields (policy_variance, policy_variance_mean, catch_up_s_step,
 #      conditions' sample_unstable) removed;
-#   5. the report's CSV files of both stores, the new iterations.csv's added columns removed;
+#   5. the report's CSV files of both stores, the columns the new build adds removed (iterations.csv:
+#      policy_variance_*, rollouts; distances, levels and snapshot.csv: rollouts);
 #   6. the new build's report of the OLD store (read through its schema-2 path) against the old
 #      build's report of it.
 set -euo pipefail
@@ -110,18 +111,23 @@ for path in sys.argv[1:]:
 EOF
 verdict "dashboard iterations (every field of every condition)" "$work/old.jobs.json.cmp" "$work/new.jobs.json.cmp"
 
-cut -d, -f1-25 "$work/new-report/iterations.csv" >"$work/new-report/iterations.csv.cmp"
-verdict "report iterations.csv (the new policy_variance columns removed)" \
+# The old build's columns of each file (the tiny sweep's names hold no comma, so cut is exact).
+declare -A old_columns=([iterations]=1-25 [distances]=1-9 [levels]=1-7 [snapshot]=1-13)
+cut -d, -f${old_columns[iterations]} "$work/new-report/iterations.csv" >"$work/new-report/iterations.csv.cmp"
+verdict "report iterations.csv (the new policy_variance and rollouts columns removed)" \
   "$work/old-report/iterations.csv" "$work/new-report/iterations.csv.cmp"
 for csv in distances levels snapshot; do
   [[ -f "$work/old-report/$csv.csv" ]] || continue
-  verdict "report $csv.csv" "$work/old-report/$csv.csv" "$work/new-report/$csv.csv"
+  cut -d, -f${old_columns[$csv]} "$work/new-report/$csv.csv" >"$work/new-report/$csv.csv.cmp"
+  verdict "report $csv.csv (the new rollouts column removed)" "$work/old-report/$csv.csv" \
+    "$work/new-report/$csv.csv.cmp"
 done
 
 "$new" report --db "$work/old.db" --out "$work/old-by-new" >/dev/null
-cut -d, -f1-25 "$work/old-by-new/iterations.csv" >"$work/old-by-new/iterations.csv.cmp"
+cut -d, -f${old_columns[iterations]} "$work/old-by-new/iterations.csv" >"$work/old-by-new/iterations.csv.cmp"
 verdict "the new build's report of the old store" "$work/old-report/iterations.csv" \
   "$work/old-by-new/iterations.csv.cmp"
+cut -d, -f${old_columns[distances]} "$work/old-by-new/distances.csv" >"$work/old-by-new/distances.csv.cmp"
 verdict "the new build's distances.csv of the old store" "$work/old-report/distances.csv" \
-  "$work/old-by-new/distances.csv"
+  "$work/old-by-new/distances.csv.cmp"
 exit $status

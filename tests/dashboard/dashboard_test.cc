@@ -13,6 +13,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <chrono>
 #include <cmath>
@@ -513,6 +514,35 @@ TEST_F(DashboardTest, DashboardNumbersEqualTheReportsForTheSameStore) {
     ExpectSameNumber(row[6], point["median"], key + " median");
     ExpectSameNumber(row[7], point["lower"], key + " lower");
     ExpectSameNumber(row[8], point["upper"], key + " upper");
+  }
+
+  // The figures' CSV (the page's "CSV of this figure") carries the report's rollouts of each row's
+  // iteration: cost and unstable as iterations.csv, distance as distances.csv (whose panels'
+  // rollouts count every iteration before them, not only the panels' curves).
+  std::map<std::string, std::string> rollouts;  // "experiment/iteration" -> the report's cell
+  for (std::size_t r = 1; r < iterations.size(); ++r) {
+    rollouts[iterations[r][column["experiment"]] + "/" + iterations[r][column["iteration"]]] =
+        iterations[r][column["rollouts"]];
+  }
+  for (std::size_t r = 1; r < distances.size(); ++r)
+    EXPECT_EQ(distances[r].back(), rollouts[distances[r][0] + "/" + distances[r][2]]);
+  for (const char* kind :
+       {"group=f1&kind=cost", "group=f2&kind=unstable", "group=f2&kind=distance"}) {
+    httplib::Result csv = Get(std::string("/api/figure.csv?sweep=mini&") + kind);
+    ASSERT_TRUE(csv);
+    ASSERT_EQ(csv->status, 200) << kind << csv->body;
+    const auto rows = ReadCsv(csv->body);
+    ASSERT_GT(rows.size(), 1u) << kind;
+    ASSERT_EQ(rows[0].back(), "rollouts") << kind;
+    const std::size_t at = static_cast<std::size_t>(
+        std::find(rows[0].begin(), rows[0].end(), "iteration") - rows[0].begin());
+    for (std::size_t r = 1; r < rows.size(); ++r) {
+      // The series title is the legend: the experiment with its paper codes.
+      const std::string experiment = rows[r][0].substr(0, rows[r][0].find(' '));
+      const std::string key = experiment + "/" + rows[r][at];
+      ASSERT_TRUE(rollouts.count(key)) << kind << " " << key;
+      EXPECT_EQ(rows[r].back(), rollouts[key]) << kind << " " << key;
+    }
   }
 }
 

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <limits>
 #include <set>
@@ -35,9 +36,11 @@ std::string RootAttribute(const std::string& svg, const std::string& name) {
 }
 
 // Iterations 1..n of `seeds` seeds, `samples` sample costs each, decaying; iteration `gap` absent.
-ExperimentSummary Summary(const std::string& name, int n, double scale, int gap = 0) {
+ExperimentSummary Summary(const std::string& name, int n, double scale, int gap = 0,
+                          std::int64_t pretraining_rollouts = 0) {
   ExperimentData data;
   data.name = name;
+  data.pretraining_rollouts = pretraining_rollouts;
   for (int seed = 0; seed < 2; ++seed) {
     SeedRun run;
     run.seed = static_cast<std::uint64_t>(seed);
@@ -241,16 +244,17 @@ TEST(FiguresTest, UnstableBarsAndDistancePanels) {
 }
 
 TEST(FiguresTest, CsvHoldsExactlyWhatTheFigureDraws) {
-  const ExperimentSummary a = Summary("A", 4, 1.0);
+  // 100 rollouts before iteration 1, then 5 per seed and iteration: 100 + 5 i through iteration i.
+  const ExperimentSummary a = Summary("A", 4, 1.0, 0, 100);
   const std::vector<FigureSeries> series = {{"A, \"x\"", &a, 0.5}};
   std::istringstream cost(GroupFigureCsv(config::FigureKind::kCost, false, series, {}));
   std::string line;
   std::getline(cost, line);
-  EXPECT_EQ(line, "experiment,curve,iteration,seeds,values,median,lower,upper");
+  EXPECT_EQ(line, "experiment,curve,iteration,seeds,values,median,lower,upper,rollouts");
   std::getline(cost, line);
   const Band& b = a.iterations.front().sample_cost;
   char expected[200];
-  std::snprintf(expected, sizeof expected, "\"A, \"\"x\"\"\",sample,1,2,10,%.10g,%.10g,%.10g",
+  std::snprintf(expected, sizeof expected, "\"A, \"\"x\"\"\",sample,1,2,10,%.10g,%.10g,%.10g,105",
                 b.median, b.lower, b.upper);
   EXPECT_EQ(line, expected);
   int rows = 0;
@@ -260,20 +264,24 @@ TEST(FiguresTest, CsvHoldsExactlyWhatTheFigureDraws) {
   const std::string policy = GroupFigureCsv(config::FigureKind::kCost, true, series, {});
   EXPECT_EQ(Count(policy, ",training,"), 4);
   EXPECT_EQ(Count(policy, ",held-out,"), 4);
+  EXPECT_EQ(Count(policy, ",120\n"), 2);  // iteration 4 of both curves
 
   std::istringstream unstable(GroupFigureCsv(config::FigureKind::kUnstable, false, series, {}));
   std::getline(unstable, line);
-  EXPECT_EQ(line, "experiment,iteration,trajectories,unstable,unstable_percent");
+  EXPECT_EQ(line, "experiment,iteration,trajectories,unstable,unstable_percent,rollouts");
   for (int i = 0; i < 3; ++i) std::getline(unstable, line);
-  EXPECT_EQ(line, "\"A, \"\"x\"\"\",3,10,2,20");
+  EXPECT_EQ(line, "\"A, \"\"x\"\"\",3,10,2,20,115");
 
   std::istringstream distance(GroupFigureCsv(config::FigureKind::kDistance, false, series, {4}));
   std::getline(distance, line);
-  EXPECT_EQ(line, "experiment,iteration,time_step,time_s,trajectories,median,lower,upper");
+  EXPECT_EQ(line, "experiment,iteration,time_step,time_s,trajectories,median,lower,upper,rollouts");
   std::getline(distance, line);
   EXPECT_EQ(line.rfind("\"A, \"\"x\"\"\",4,0,0,4,", 0), 0u) << line;
   rows = 1;
-  while (std::getline(distance, line)) ++rows;
+  while (std::getline(distance, line)) {
+    ++rows;
+    EXPECT_EQ(line.substr(line.rfind(',')), ",120") << line;
+  }
   EXPECT_EQ(rows, 8);
 }
 

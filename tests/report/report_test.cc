@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -180,7 +181,8 @@ TEST_F(ReportTest, SeedsCsvHoldsEverySeedsOwnNumbers) {
                                            "policy_unstable",
                                            "test_evaluations",
                                            "test_cost_median",
-                                           "test_unstable"};
+                                           "test_unstable",
+                                           "rollouts"};
   EXPECT_EQ(rows[0], header);
   // One row per (experiment, seed, iteration): RAND and CTRL 6 iterations, X 4, 3 seeds each.
   EXPECT_EQ(rows.size(), 1u + kSeeds * (kIterations + kIterations + 4));
@@ -206,6 +208,8 @@ TEST_F(ReportTest, SeedsCsvHoldsEverySeedsOwnNumbers) {
                 1e-9 * std::abs(ComputeBand(d.policy_cost).median));
     EXPECT_EQ(row[12], "1");
     EXPECT_EQ(row[14], "0");
+    // Every seed flew 8 per iteration after 120 before iteration 1.
+    EXPECT_EQ(row[15], Number(120.0 + 2 * kSamples));
   }
   EXPECT_TRUE(found);
 }
@@ -246,11 +250,12 @@ TEST_F(ReportTest, CsvColumnsRowCountsAndValues) {
                                            "env_samples_per_run",
                                            "policy_variance_median",
                                            "policy_variance_lower",
-                                           "policy_variance_upper"};
+                                           "policy_variance_upper",
+                                           "rollouts"};
   ASSERT_FALSE(iterations.empty());
   EXPECT_EQ(iterations[0], header);
   // No iteration here reports the policy variance: its columns are empty, not 0.
-  EXPECT_EQ(iterations[1].back(), "");
+  EXPECT_EQ(iterations[1][27], "");
   // CTRL and RAND with 6 iterations each (sweep order), EMPTY none, then X with 4.
   ASSERT_EQ(iterations.size(), 1u + 6 + 6 + 4);
   for (const auto& row : iterations) ASSERT_EQ(row.size(), header.size());
@@ -278,19 +283,22 @@ TEST_F(ReportTest, CsvColumnsRowCountsAndValues) {
     EXPECT_EQ(row[12], Number(s.seed_median->lower));
     EXPECT_EQ(row[14], "6");
     EXPECT_EQ(row[24], Number(120.0 + kSamples * (i + 1)));
+    EXPECT_EQ(row[28], row[24]);  // rollouts: the one count, under the name every file shares
   }
 
   const auto distances = ReadCsv(dir / "distances.csv");
   ASSERT_FALSE(distances.empty());
-  EXPECT_EQ(distances[0], (std::vector<std::string>{"experiment", "paper", "iteration", "time_step",
-                                                    "time_s", "trajectories", "distance_median",
-                                                    "distance_lower", "distance_upper"}));
+  EXPECT_EQ(distances[0],
+            (std::vector<std::string>{"experiment", "paper", "iteration", "time_step", "time_s",
+                                      "trajectories", "distance_median", "distance_lower",
+                                      "distance_upper", "rollouts"}));
   // CTRL, RAND at {1, 3, 6} (figures f2, f3); X (in no figure) at the default {1, 2, 4}.
   ASSERT_EQ(distances.size(), 1u + 3 * 3 * kSteps);
   std::map<std::string, std::vector<std::string>> iterations_of;
   for (std::size_t r = 1; r < distances.size(); ++r) {
     if (distances[r][3] == "0") iterations_of[distances[r][0]].push_back(distances[r][2]);
     EXPECT_EQ(distances[r][5], std::to_string(kSeeds * 3));
+    EXPECT_EQ(distances[r][9], Number(120.0 + kSamples * std::stoi(distances[r][2])));
   }
   EXPECT_EQ(iterations_of["CTRL"], (std::vector<std::string>{"1", "3", "6"}));
   EXPECT_EQ(iterations_of["X@a=1,b=2"], (std::vector<std::string>{"1", "2", "4"}));
@@ -302,16 +310,19 @@ TEST_F(ReportTest, CsvColumnsRowCountsAndValues) {
   ASSERT_EQ(levels.size(), 1u + 2 * 3);  // 2 levels × 3 experiments with data
   EXPECT_EQ(levels[0], (std::vector<std::string>{"level_name", "level", "experiment", "paper",
                                                  "first_iteration", "median_at_first",
-                                                 "env_samples_per_run"}));
+                                                 "env_samples_per_run", "rollouts"}));
   const ExperimentSummary ctrl = AggregateExperiment(input.experiments[1], {});
   const double final_ctrl = ctrl.iterations.back().sample_cost.median;
   EXPECT_EQ(levels[4][0], "final:CTRL");
   EXPECT_EQ(levels[4][1], Number(final_ctrl));
   EXPECT_EQ(levels[4][2], "CTRL");
   EXPECT_EQ(levels[4][4], std::to_string(*FirstIterationAtLevel(ctrl, final_ctrl)));
+  EXPECT_EQ(levels[4][7], Number(120.0 + kSamples * std::stoi(levels[4][4])));
+  EXPECT_EQ(levels[4][7], levels[4][6]);
   // RAND is 100 times costlier: never reaches the control's final cost.
   EXPECT_EQ(levels[5][2], "RAND");
   EXPECT_EQ(levels[5][4], "");
+  EXPECT_EQ(levels[5][7], "");
 
   // Default snapshot: first, middle and last iteration of each experiment with data.
   const auto snapshot = ReadCsv(dir / "snapshot.csv");
@@ -326,6 +337,8 @@ TEST_F(ReportTest, CsvColumnsRowCountsAndValues) {
   EXPECT_EQ(ctrl_rows[1][2], "3");  // middle of 6 iterations: the (6 − 1)/2-th of 0..5
   EXPECT_EQ(ctrl_rows[2][2], "6");
   EXPECT_EQ(ctrl_rows[2][4], Number(ctrl.iterations.back().sample_cost.median));
+  EXPECT_EQ(snapshot[0].back(), "rollouts");
+  EXPECT_EQ(ctrl_rows[1].back(), Number(120.0 + kSamples * 3));
   const std::string tables = ReadFile(dir / "tables.md");
   EXPECT_NE(tables.find("| CTRL | E1/E8 | 6 | "), std::string::npos) << tables;
   EXPECT_NE(tables.find("| final:CTRL |"), std::string::npos) << tables;
@@ -347,6 +360,93 @@ TEST_F(ReportTest, CsvColumnsRowCountsAndValues) {
   EXPECT_NE(html.find("<svg class=\"gps-figure\" data-kind=\"cost\""), std::string::npos);
   EXPECT_NE(html.find("No completed runs yet for: EMPTY"), std::string::npos);
   EXPECT_NE(html.find("&lt;b&gt;escaped&lt;/b&gt;"), std::string::npos);
+}
+
+// Every CSV row that names an iteration carries the rollouts one run flew through it (MakeInput:
+// 120 before iteration 1, then M·N = 8 per iteration), as its last column, on either x-axis.
+TEST_F(ReportTest, EveryCsvRowWithAnIterationCarriesItsRollouts) {
+  ReportInput input = MakeInput();
+  input.options.figures = false;
+  const fs::path by_iteration = Dir("rollouts-iteration");
+  std::ostringstream err;
+  ASSERT_EQ(WriteReport(input, by_iteration.string(), err), 0) << err.str();
+  input.options.x_axis = XAxis::kRollouts;
+  const fs::path by_rollouts = Dir("rollouts-rollouts");
+  ASSERT_EQ(WriteReport(input, by_rollouts.string(), err), 0) << err.str();
+  std::map<std::string, int> checked;
+  for (const char* name :
+       {"iterations.csv", "seeds.csv", "distances.csv", "levels.csv", "snapshot.csv"}) {
+    // The axis is the figures' business: the files are the same bytes.
+    EXPECT_EQ(ReadFile(by_iteration / name), ReadFile(by_rollouts / name)) << name;
+    const auto rows = ReadCsv(by_iteration / name);
+    ASSERT_GT(rows.size(), 1u) << name;
+    const std::vector<std::string>& header = rows[0];
+    ASSERT_EQ(header.back(), "rollouts") << name;
+    const auto iteration = std::find_if(header.begin(), header.end(), [](const std::string& c) {
+      return c == "iteration" || c == "first_iteration";
+    });
+    ASSERT_NE(iteration, header.end()) << name;
+    const std::size_t column = static_cast<std::size_t>(iteration - header.begin());
+    for (std::size_t r = 1; r < rows.size(); ++r) {
+      ASSERT_EQ(rows[r].size(), header.size()) << name << " row " << r;
+      if (rows[r][column].empty()) {  // levels.csv: a level never reached
+        EXPECT_EQ(rows[r].back(), "") << name << " row " << r;
+        continue;
+      }
+      EXPECT_EQ(rows[r].back(), Number(120.0 + kSamples * std::stoi(rows[r][column])))
+          << name << " row " << r;
+      ++checked[name];
+    }
+  }
+  // 16 iterations (CTRL, RAND 6, X 4), of 3 seeds each, 10 distance steps at 3 iterations of each
+  // experiment, 3 snapshot rows each, and the levels reached (CTRL reaches its own final median).
+  EXPECT_EQ(checked["iterations.csv"], 16);
+  EXPECT_EQ(checked["seeds.csv"], 3 * 16);
+  EXPECT_EQ(checked["distances.csv"], 3 * 3 * kSteps);
+  EXPECT_EQ(checked["snapshot.csv"], 3 * 3);
+  EXPECT_GE(checked["levels.csv"], 1);
+}
+
+// The gnuplot data files hold the iteration and the rollouts of every row on either axis; only the
+// script's choice of x column differs.
+TEST_F(ReportTest, PlotDataHoldsTheIterationAndTheRolloutsOnEitherAxis) {
+  const ReportInput input = MakeInput();
+  AggregateOptions options;
+  options.distance_iterations = {1, 6};
+  const ExperimentSummary ctrl = AggregateExperiment(input.experiments[1], options);
+  const std::vector<internal::PlotSeries> series = {{"CTRL", &ctrl, 0.03}};
+  const internal::PlotFiles cost_i =
+      internal::CostPlot("c", "t", "cost", series, {{}}, {}, XAxis::kIteration);
+  const internal::PlotFiles cost_r =
+      internal::CostPlot("c", "t", "cost", series, {{}}, {}, XAxis::kRollouts);
+  EXPECT_EQ(cost_i.data, cost_r.data);
+  EXPECT_NE(cost_i.data.find("# CTRL: iteration rollouts median lower upper\n1 128 "),
+            std::string::npos)
+      << cost_i.data;
+  EXPECT_NE(cost_i.data.find("\n6 168 "), std::string::npos) << cost_i.data;
+  EXPECT_NE(cost_i.script.find("using 1:3 with linespoints"), std::string::npos);
+  EXPECT_NE(cost_i.script.find("using 1:4:5 with filledcurves"), std::string::npos);
+  EXPECT_NE(cost_r.script.find("using 2:3 with linespoints"), std::string::npos);
+  EXPECT_NE(cost_r.script.find("using 2:4:5 with filledcurves"), std::string::npos);
+  EXPECT_NE(cost_r.script.find("set xlabel 'environment rollouts per run'"), std::string::npos);
+
+  const internal::PlotFiles unstable_i = internal::UnstablePlot(
+      "u", "t", "unstable", series, &IterationSummary::sample_unstable_percent,
+      &IterationSummary::samples, XAxis::kIteration);
+  const internal::PlotFiles unstable_r = internal::UnstablePlot(
+      "u", "t", "unstable", series, &IterationSummary::sample_unstable_percent,
+      &IterationSummary::samples, XAxis::kRollouts);
+  EXPECT_EQ(unstable_i.data, unstable_r.data);
+  EXPECT_NE(unstable_i.data.find("iteration rollouts unstable_percent\n1 128 0\n"),
+            std::string::npos)
+      << unstable_i.data;
+  EXPECT_NE(unstable_i.script.find("using ($1 + 0):3 with boxes"), std::string::npos);
+  EXPECT_NE(unstable_r.script.find("using ($2 + 0):3 with boxes"), std::string::npos);
+
+  const internal::PlotFiles distance = internal::DistancePlot("d", "t", series, {1, 6});
+  EXPECT_NE(distance.data.find("# CTRL, iteration 6, 168 rollouts: time median lower upper\n"),
+            std::string::npos)
+      << distance.data;
 }
 
 TEST_F(ReportTest, FiguresAndIndexReferenceEveryFigure) {
@@ -426,7 +526,8 @@ TEST_F(ReportTest, FiguresAndIndexReferenceEveryFigure) {
   EXPECT_NE(ReadFile(dir / "figures" / "f1-cost.svg").find("final:CTRL"), std::string::npos);
   const ExperimentSummary ctrl = AggregateExperiment(input.experiments[1], {});
   EXPECT_NE(ReadFile(dir / "figures" / "data" / "f1-cost.dat")
-                .find("\n3 " + Number(ctrl.iterations[2].sample_cost.median) + " "),
+                .find("\n3 " + Number(120.0 + kSamples * 3) + " " +
+                      Number(ctrl.iterations[2].sample_cost.median) + " "),
             std::string::npos);
   for (const char* csv :
        {"iterations.csv", "distances.csv", "levels.csv", "snapshot.csv", "tables.md"}) {

@@ -677,8 +677,10 @@ Reply Model::Figure(const Params& params, bool csv) {
   std::vector<std::string> names, papers;
   std::vector<const config::ExperimentConfig*> configs;
   for (const std::string& name : group->experiments) {
-    const SummaryEntry& entry =
-        Summary(sweep, name, all, iterations, /*distances_only=*/kind == FigureKind::kDistance);
+    // A distance figure's SVG needs only its iterations' curves; its CSV also gives each panel's
+    // rollouts, which count every iteration before it.
+    const SummaryEntry& entry = Summary(sweep, name, all, iterations,
+                                        /*distances_only=*/kind == FigureKind::kDistance && !csv);
     if (!entry.has_data) continue;  // as the report: no data, no series (and no colour)
     const auto e = sweep.experiments.find(name);
     names.push_back(name);

@@ -806,8 +806,8 @@ std::string GroupFigureCsv(config::FigureKind kind, bool policy,
   std::ostringstream out;
   switch (kind) {
     case config::FigureKind::kCost: {
-      CsvRow(out,
-             {"experiment", "curve", "iteration", "seeds", "values", "median", "lower", "upper"});
+      CsvRow(out, {"experiment", "curve", "iteration", "seeds", "values", "median", "lower",
+                   "upper", "rollouts"});
       const std::vector<std::pair<Band IterationSummary::*, const char*>> curves =
           policy ? std::vector<std::pair<Band IterationSummary::*,
                                          const char*>>{{&IterationSummary::policy_cost, "training"},
@@ -821,39 +821,43 @@ std::string GroupFigureCsv(config::FigureKind kind, bool policy,
             if (b.count == 0) continue;
             CsvRow(out, {s.title, curve, std::to_string(it.iteration), std::to_string(it.seeds),
                          std::to_string(b.count), CsvNumber(b.median), CsvNumber(b.lower),
-                         CsvNumber(b.upper)});
+                         CsvNumber(b.upper), CsvNumber(it.env_samples_per_run)});
           }
         }
       }
       break;
     }
     case config::FigureKind::kUnstable: {
-      CsvRow(out, {"experiment", "iteration", "trajectories", "unstable", "unstable_percent"});
+      CsvRow(out, {"experiment", "iteration", "trajectories", "unstable", "unstable_percent",
+                   "rollouts"});
       for (const FigureSeries& s : series) {
         for (const IterationSummary& it : s.summary->iterations) {
           const int n = policy ? it.policy_evaluations : it.samples;
           if (n == 0) continue;
           const int unstable = policy ? it.policy_unstable : it.sample_unstable;
           const double percent = policy ? it.policy_unstable_percent : it.sample_unstable_percent;
-          CsvRow(out, {s.title, std::to_string(it.iteration), std::to_string(n),
-                       std::to_string(unstable), CsvNumber(percent)});
+          CsvRow(out,
+                 {s.title, std::to_string(it.iteration), std::to_string(n),
+                  std::to_string(unstable), CsvNumber(percent), CsvNumber(it.env_samples_per_run)});
         }
       }
       break;
     }
     case config::FigureKind::kDistance: {
       CsvRow(out, {"experiment", "iteration", "time_step", "time_s", "trajectories", "median",
-                   "lower", "upper"});
+                   "lower", "upper", "rollouts"});
       for (const FigureSeries& s : series) {
         for (int iteration : iterations) {
           for (const DistanceSummary& d : s.summary->distances) {
             if (d.iteration != iteration) continue;
+            const IterationSummary* at = FindIteration(*s.summary, iteration);
+            const std::string rollouts = at != nullptr ? CsvNumber(at->env_samples_per_run) : "";
             for (std::size_t t = 0; t < d.per_step.size(); ++t) {
               const Band& b = d.per_step[t];
               CsvRow(out, {s.title, std::to_string(iteration), std::to_string(t),
                            s.dt_s > 0 ? CsvNumber(s.dt_s * static_cast<double>(t)) : "",
                            std::to_string(b.count), CsvNumber(b.median), CsvNumber(b.lower),
-                           CsvNumber(b.upper)});
+                           CsvNumber(b.upper), rollouts});
             }
           }
         }

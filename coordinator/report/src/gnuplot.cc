@@ -92,7 +92,14 @@ double XValue(const IterationSummary& s, XAxis axis) {
   return axis == XAxis::kIteration ? static_cast<double>(s.iteration) : s.env_samples_per_run;
 }
 
-const char* XColumn(XAxis axis) { return axis == XAxis::kIteration ? "iteration" : "rollouts"; }
+// The data files hold both x values of every row, whatever the axis: column 1 the iteration,
+// column 2 the environment rollouts one run has flown through it (env_samples_per_run); the script
+// plots the chosen one.
+const char* XColumn(XAxis axis) { return axis == XAxis::kIteration ? "1" : "2"; }
+
+std::string XCells(const IterationSummary& s) {
+  return std::to_string(s.iteration) + ' ' + Number(s.env_samples_per_run);
+}
 
 const char* XLabelText(XAxis axis) {
   return axis == XAxis::kIteration ? "'iteration'" : "'environment rollouts per run'";
@@ -116,23 +123,22 @@ PlotFiles CostPlot(const std::string& stem, const std::string& title, const std:
       for (const IterationSummary& s : series[e].summary->iterations) {
         const Band& band = s.*curve.band;
         if (band.count == 0) continue;
-        rows << Number(XValue(s, x_axis)) << ' ' << Number(band.median) << ' ' << Number(band.lower)
-             << ' ' << Number(band.upper) << '\n';
+        rows << XCells(s) << ' ' << Number(band.median) << ' ' << Number(band.lower) << ' '
+             << Number(band.upper) << '\n';
         x.Add(XValue(s, x_axis));
         ++count;
       }
       if (count == 0) continue;
       const std::string legend = series[e].title + curve.suffix;
-      data << "# " << legend << ": " << XColumn(x_axis) << " median lower upper\n"
-           << rows.str() << "\n\n";
+      data << "# " << legend << ": iteration rollouts median lower upper\n" << rows.str() << "\n\n";
       const std::string colour = Quote(Colour(static_cast<int>(e)));
       if (curve.shaded) {
-        bands.push_back(file + " index " + std::to_string(block) +
-                        " using 1:3:4 with filledcurves lc rgb " + colour + " notitle");
+        bands.push_back(file + " index " + std::to_string(block) + " using " + XColumn(x_axis) +
+                        ":4:5 with filledcurves lc rgb " + colour + " notitle");
       }
-      clauses.push_back(file + " index " + std::to_string(block) + " using 1:2 with linespoints" +
-                        (curve.dashed ? " dt 2" : "") + " lw 2 pt 7 ps 0.5 lc rgb " + colour +
-                        " title " + Quote(legend));
+      clauses.push_back(file + " index " + std::to_string(block) + " using " + XColumn(x_axis) +
+                        ":3 with linespoints" + (curve.dashed ? " dt 2" : "") +
+                        " lw 2 pt 7 ps 0.5 lc rgb " + colour + " title " + Quote(legend));
       ++block;
     }
   }
@@ -205,9 +211,11 @@ PlotFiles DistancePlot(const std::string& stem, const std::string& title,
         ++count;
       }
       if (count == 0) continue;
-      data << "# " << series[e].title << ", iteration " << iterations[p]
-           << ": time median lower upper\n"
-           << rows.str() << "\n\n";
+      // The block's iteration and the rollouts one run had flown through it.
+      const IterationSummary* at = FindIteration(*series[e].summary, iterations[p]);
+      data << "# " << series[e].title << ", iteration " << iterations[p];
+      if (at != nullptr) data << ", " << Number(at->env_samples_per_run) << " rollouts";
+      data << ": time median lower upper\n" << rows.str() << "\n\n";
       const std::string colour = Quote(Colour(static_cast<int>(e)));
       // The legend is drawn once, in the first panel.
       const std::string key = p == 0 ? " title " + Quote(series[e].title) : " notitle";
@@ -283,18 +291,18 @@ PlotFiles UnstablePlot(const std::string& stem, const std::string& title, const 
     int count = 0;
     for (const IterationSummary& s : series[e].summary->iterations) {
       if (s.*denominator == 0) continue;
-      rows << Number(XValue(s, x_axis)) << ' ' << Number(s.*percent) << '\n';
+      rows << XCells(s) << ' ' << Number(s.*percent) << '\n';
       x.Add(XValue(s, x_axis));
       highest = std::max(highest, s.*percent);
       ++count;
     }
     if (count == 0) continue;
-    data << "# " << series[e].title << ": " << XColumn(x_axis) << " unstable_percent\n"
+    data << "# " << series[e].title << ": iteration rollouts unstable_percent\n"
          << rows.str() << "\n\n";
     // Bars of one iteration side by side, centred on the iteration.
     const double offset = (static_cast<double>(e) - 0.5 * (num_series - 1)) * width;
-    clauses.push_back(file + " index " + std::to_string(block) + " using ($1 + " + Number(offset) +
-                      "):2 with boxes fs solid 0.85 noborder lc rgb " +
+    clauses.push_back(file + " index " + std::to_string(block) + " using ($" + XColumn(x_axis) +
+                      " + " + Number(offset) + "):3 with boxes fs solid 0.85 noborder lc rgb " +
                       Quote(Colour(static_cast<int>(e))) + " title " + Quote(series[e].title));
     ++block;
   }

@@ -38,9 +38,9 @@ struct CostCurve {
   bool shaded = true;  ///< draw the 68.27 % band
 };
 
-/// Median line (+ shaded 68.27 % band) per iteration of each curve of each series, log y. With
-/// XAxis::kRollouts the data files' first column is the environment rollouts per run instead of
-/// the iteration (cost and unstable plots).
+/// Median line (+ shaded 68.27 % band) per iteration of each curve of each series, log y. The data
+/// file's rows are "iteration rollouts median lower upper" (rollouts: env_samples_per_run) on
+/// either axis; the script plots column 1 or 2 against the median.
 PlotFiles CostPlot(const std::string& stem, const std::string& title, const std::string& ylabel,
                    const std::vector<PlotSeries>& series, const std::vector<CostCurve>& curves,
                    const std::vector<PlotLevel>& levels, XAxis x_axis = XAxis::kIteration);
@@ -48,7 +48,8 @@ PlotFiles CostPlot(const std::string& stem, const std::string& title, const std:
 PlotFiles DistancePlot(const std::string& stem, const std::string& title,
                        const std::vector<PlotSeries>& series, const std::vector<int>& iterations);
 /// Bars of an unstable percentage per iteration, one bar per experiment: `percent` over
-/// `denominator` trajectories (iterations with denominator 0 have no bar).
+/// `denominator` trajectories (iterations with denominator 0 have no bar). Rows "iteration
+/// rollouts unstable_percent" on either axis, as CostPlot's.
 PlotFiles UnstablePlot(
     const std::string& stem, const std::string& title, const std::string& ylabel,
     const std::vector<PlotSeries>& series,

@@ -128,6 +128,16 @@ double FinalMedian(const ExperimentSummary& summary) {
 // ---- CSV
 // ------------------------------------------------------------------------------------------
 
+// The `rollouts` cell that ends every CSV row naming an iteration (gps/report/report.h), for rows
+// built from something other than the iteration's summary (a seed's iteration, a distance step):
+// the environment rollouts one run of `summary`'s experiment has flown through `iteration`,
+// pre-training and demonstrations included. It is IterationSummary::env_samples_per_run, the count
+// the rollouts x-axis plots, whatever ReportOptions::x_axis is; empty without data there.
+std::string RolloutsCell(const ExperimentSummary& summary, int iteration) {
+  const IterationSummary* s = FindIteration(summary, iteration);
+  return s != nullptr ? Number(s->env_samples_per_run) : "";
+}
+
 // The median of `values` without NaN ("" if none is left), for the per-seed table.
 std::string MedianText(const std::vector<double>& values) {
   const Band band = ComputeBand(values);
@@ -138,9 +148,10 @@ std::string MedianText(const std::vector<double>& values) {
 // (iterations.csv pools the seeds).
 std::string SeedsCsv(const std::vector<Experiment>& experiments) {
   std::ostringstream out;
-  CsvRow(out, {"experiment", "paper", "seed", "iteration", "samples", "cost_median", "cost_min",
-               "cost_max", "unstable", "policy_evaluations", "policy_cost_median",
-               "policy_unstable", "test_evaluations", "test_cost_median", "test_unstable"});
+  CsvRow(out,
+         {"experiment", "paper", "seed", "iteration", "samples", "cost_median", "cost_min",
+          "cost_max", "unstable", "policy_evaluations", "policy_cost_median", "policy_unstable",
+          "test_evaluations", "test_cost_median", "test_unstable", "rollouts"});
   for (const Experiment& e : experiments) {
     if (e.data == nullptr) continue;
     std::vector<const SeedRun*> seeds;
@@ -168,7 +179,8 @@ std::string SeedsCsv(const std::vector<Experiment>& experiments) {
                      MedianText(d->policy_cost),
                      d->policy_cost.empty() ? "" : std::to_string(d->policy_unstable),
                      std::to_string(d->test_cost.size()), MedianText(d->test_cost),
-                     d->test_unstable >= 0 ? std::to_string(d->test_unstable) : ""});
+                     d->test_unstable >= 0 ? std::to_string(d->test_unstable) : "",
+                     RolloutsCell(e.summary, d->iteration)});
       }
     }
   }
@@ -204,7 +216,8 @@ std::string IterationsCsv(const std::vector<Experiment>& experiments) {
                "env_samples_per_run",
                "policy_variance_median",
                "policy_variance_lower",
-               "policy_variance_upper"});
+               "policy_variance_upper",
+               "rollouts"});
   for (const Experiment& e : experiments) {
     for (const IterationSummary& s : e.summary.iterations) {
       const bool seed = s.seed_median.has_value();
@@ -236,7 +249,8 @@ std::string IterationsCsv(const std::vector<Experiment>& experiments) {
               Number(s.env_samples_per_run),
               s.policy_variance.count > 0 ? Number(s.policy_variance.median) : "",
               s.policy_variance.count > 0 ? Number(s.policy_variance.lower) : "",
-              s.policy_variance.count > 0 ? Number(s.policy_variance.upper) : ""});
+              s.policy_variance.count > 0 ? Number(s.policy_variance.upper) : "",
+              Number(s.env_samples_per_run)});
     }
   }
   return out.str();
@@ -245,14 +259,15 @@ std::string IterationsCsv(const std::vector<Experiment>& experiments) {
 std::string DistancesCsv(const std::vector<Experiment>& experiments) {
   std::ostringstream out;
   CsvRow(out, {"experiment", "paper", "iteration", "time_step", "time_s", "trajectories",
-               "distance_median", "distance_lower", "distance_upper"});
+               "distance_median", "distance_lower", "distance_upper", "rollouts"});
   for (const Experiment& e : experiments) {
     for (const DistanceSummary& d : e.summary.distances) {
       for (std::size_t t = 0; t < d.per_step.size(); ++t) {
         const Band& b = d.per_step[t];
         CsvRow(out, {e.name, e.paper, std::to_string(d.iteration), std::to_string(t),
                      e.dt_s > 0 ? Number(e.dt_s * static_cast<double>(t)) : "",
-                     std::to_string(b.count), Number(b.median), Number(b.lower), Number(b.upper)});
+                     std::to_string(b.count), Number(b.median), Number(b.lower), Number(b.upper),
+                     RolloutsCell(e.summary, d.iteration)});
       }
     }
   }
@@ -263,7 +278,7 @@ std::string LevelsCsv(const std::vector<Experiment>& experiments,
                       const std::vector<Level>& levels) {
   std::ostringstream out;
   CsvRow(out, {"level_name", "level", "experiment", "paper", "first_iteration", "median_at_first",
-               "env_samples_per_run"});
+               "env_samples_per_run", "rollouts"});
   for (const Level& level : levels) {
     for (const Experiment& e : experiments) {
       if (!e.has_data()) continue;
@@ -271,7 +286,8 @@ std::string LevelsCsv(const std::vector<Experiment>& experiments,
       const IterationSummary* s = first ? FindIteration(e.summary, *first) : nullptr;
       CsvRow(out,
              {level.name, Number(level.value), e.name, e.paper, first ? std::to_string(*first) : "",
-              s ? Number(s->sample_cost.median) : "", s ? Number(s->env_samples_per_run) : ""});
+              s ? Number(s->sample_cost.median) : "", s ? Number(s->env_samples_per_run) : "",
+              s ? Number(s->env_samples_per_run) : ""});
     }
   }
   return out.str();
@@ -303,7 +319,7 @@ std::string SnapshotCsv(const std::vector<Experiment>& experiments,
   std::ostringstream out;
   CsvRow(out, {"experiment", "paper", "iteration", "seeds", "cost_median", "cost_lower",
                "cost_upper", "unstable_percent", "policy_cost_median", "policy_unstable_percent",
-               "test_cost_median", "test_unstable_percent", "env_samples_per_run"});
+               "test_cost_median", "test_unstable_percent", "env_samples_per_run", "rollouts"});
   for (const Experiment& e : experiments) {
     if (!e.has_data()) continue;
     for (const IterationSummary* s : SnapshotRows(e, wanted)) {
@@ -315,7 +331,8 @@ std::string SnapshotCsv(const std::vector<Experiment>& experiments,
                    policy ? Number(s->policy_cost.median) : "",
                    policy ? Number(s->policy_unstable_percent) : "",
                    s->test_evaluations > 0 ? Number(s->test_cost.median) : "",
-                   test ? Number(s->test_unstable_percent) : "", Number(s->env_samples_per_run)});
+                   test ? Number(s->test_unstable_percent) : "", Number(s->env_samples_per_run),
+                   Number(s->env_samples_per_run)});
     }
   }
   return out.str();

@@ -92,10 +92,13 @@ std::string GroupFigureSvg(config::FigureKind kind, bool policy, const std::stri
 /// The numbers GroupFigureSvg draws, as tidy CSV (RFC 4180, a header row, numbers %.10g, empty
 /// cells for undefined values). Columns:
 ///   cost:     experiment, curve (sample | training | held-out), iteration, seeds, values, median,
-///             lower, upper
-///   unstable: experiment, iteration, trajectories, unstable, unstable_percent
-///   distance: experiment, iteration, time_step, time_s, trajectories, median, lower, upper
-/// `experiment` is the series title.
+///             lower, upper, rollouts
+///   unstable: experiment, iteration, trajectories, unstable, unstable_percent, rollouts
+///   distance: experiment, iteration, time_step, time_s, trajectories, median, lower, upper,
+///             rollouts
+/// `experiment` is the series title; `rollouts` is the iteration's env_samples_per_run (the
+/// rollouts x-axis), whichever axis the figure is drawn on (for distance it needs the summary of
+/// every iteration up to the panel's, not only the panel's curves).
 std::string GroupFigureCsv(config::FigureKind kind, bool policy,
                            const std::vector<FigureSeries>& series,
                            const std::vector<int>& iterations);

@@ -15,11 +15,22 @@
 //   figures/<group>-<kind>.svg and .png   one per figure group and kind (cost|distance|unstable;
 //                    with policy_figures also policy-cost and policy-unstable)
 //   figures/<group>-<kind>.gp   the gnuplot script that drew them (cd figures && gnuplot X.gp)
-//   figures/data/<group>-<kind>.dat   the numbers that script plots
+//   figures/data/<group>-<kind>.dat   the numbers that script plots, one block per curve
+//                    (gnuplot's `index`), space separated, a "#" line naming the columns:
+//                    cost     iteration rollouts median lower upper
+//                    unstable iteration rollouts unstable_percent
+//                    distance time median lower upper (the block's comment line names its
+//                             iteration and the rollouts through it)
+//                    both x columns whatever ReportOptions::x_axis is; the script plots one
 //
 // CSV: RFC 4180 (comma separated, fields with a comma or quote are quoted, "" inside quotes), a
 // header row, numbers as %.10g, an empty cell where a value is not available (no data, all NaN,
 // option off). Experiments in sweep order, then any experiment with data that the sweep lacks.
+// Every row that names an iteration ends with `rollouts`: the environment rollouts one run of the
+// experiment has flown through that iteration, pre-training and demonstration rollouts included
+// (IterationSummary::env_samples_per_run, the count of the rollouts x-axis), mean over the seeds
+// that reached it; present whatever ReportOptions::x_axis is. It is always the last column, so
+// readers that take columns by position keep working.
 //
 // iterations.csv columns:
 //   experiment, paper      sweep name; paper codes joined by "/" (e.g. "E1/E8"), may be empty
@@ -42,6 +53,9 @@
 //                          the global policy on the held-out conditions, seeds pooled
 //   env_samples_per_run    environment rollouts one run used through this iteration:
 //                          pre-training rollouts + Σ M·N (mean over seeds)
+//   policy_variance_median, policy_variance_lower, policy_variance_upper
+//                          mean diag Σ_π of the global policy over the seeds that report it
+//   rollouts               the same count as env_samples_per_run (the name every file shares)
 // distances.csv columns:
 //   experiment, paper, iteration
 //   time_step              t = 0 .. T−1
@@ -49,6 +63,7 @@
 //   trajectories           sampled trajectories pooled at this step (all seeds)
 //   distance_median, distance_lower, distance_upper
 //                          [m], median and 68.27 % band
+//   rollouts               environment rollouts one run used through this iteration
 // levels.csv columns:
 //   level_name             "level" for ReportOptions::cost_levels, "final:<experiment>" for
 //                          ReportOptions::level_experiments (that experiment's last median)
@@ -56,11 +71,18 @@
 //   experiment, paper
 //   first_iteration        first iteration whose pooled median cost is <= level (empty: never)
 //   median_at_first        the median there
-//   env_samples_per_run    environment rollouts one run used through that iteration
+//   env_samples_per_run, rollouts
+//                          environment rollouts one run used through that iteration (one count)
 // snapshot.csv columns (an iteration beyond an experiment's last is its last; the row says which):
 //   experiment, paper, iteration, seeds, cost_median, cost_lower, cost_upper, unstable_percent,
 //   policy_cost_median, policy_unstable_percent, test_cost_median, test_unstable_percent,
-//   env_samples_per_run    as in iterations.csv
+//   env_samples_per_run, rollouts
+//                          as in iterations.csv
+// seeds.csv columns (one row per experiment, seed and iteration: each seed's own numbers):
+//   experiment, paper, seed, iteration, samples, cost_median, cost_min, cost_max, unstable,
+//   policy_evaluations, policy_cost_median, policy_unstable, test_evaluations, test_cost_median,
+//   test_unstable
+//   rollouts               the experiment's count at this iteration, as in iterations.csv
 
 #include <cstdint>
 #include <iosfwd>
