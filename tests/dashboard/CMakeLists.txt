@@ -1,7 +1,8 @@
 # The web dashboard: HTTP tests against a real server on loopback in the test process
 # (LABEL unit: one process, seconds), its command lines with the real binary, and the real-browser
-# test (browser_test.py, LABEL farm): a headless Chromium driven by Selenium watches a live
-# `gpsfarm run` of tests/data/dashboard-tiny.yaml.
+# tests (LABEL farm): a headless Chromium driven by Selenium watches a live `gpsfarm run` of
+# tests/data/dashboard-tiny.yaml (browser_test.py) and switches the figures' x-axis
+# (browser_x_axis_test.py).
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 gps_add_test(dashboard_test SOURCES dashboard_test.cc
   LIBS gps::dashboard gps::store gps::report gps::config PkgConfig::HTTPLIB
@@ -25,6 +26,14 @@ add_test(NAME dashboard_browser_test
                  ${CMAKE_CURRENT_BINARY_DIR}/browser_test_output)
 # Exit 77: Chromium is not installed (the only reason to skip; install-deps.sh installs it).
 set_tests_properties(dashboard_browser_test PROPERTIES LABELS farm SKIP_RETURN_CODE 77 TIMEOUT 600)
+# The x-axis selector (iteration | environment rollouts per run) on the figures of a store with one
+# MD-GPS and one BC job of tests/data/dashboard-baselines-tiny.yaml, run to the end first.
+add_test(NAME dashboard_browser_x_axis_test
+         COMMAND ${GPS_BROWSER_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/browser_x_axis_test.py
+                 $<TARGET_FILE:gpsfarm> ${CMAKE_SOURCE_DIR}/tests/data/dashboard-baselines-tiny.yaml
+                 ${CMAKE_CURRENT_BINARY_DIR}/browser_x_axis_test_output)
+set_tests_properties(dashboard_browser_x_axis_test PROPERTIES LABELS farm SKIP_RETURN_CODE 77
+                     TIMEOUT 300)
 
 # Thousands of hostile requests against the real `gpsfarm dashboard` and `gpsfarm coordinator
 # --http` processes (LABEL farm: child processes), with a normal client served meanwhile.
