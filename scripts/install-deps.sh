@@ -24,8 +24,9 @@ PACKAGES=(
   slurm-wlm munge                    # tests/slurm: a one-node Slurm cluster (slurmctld, slurmd, sbatch ...)
   iproute2 nftables                  # tests/hosts: hosts as network namespaces, faults as drop rules
 )
-# The dashboard's real-browser test (tests/dashboard/browser_test.py). GPS_NO_BROWSER=1 leaves them
-# out where no test is built (docker/Dockerfile): Chromium is a few hundred MB.
+# The dashboard's real-browser tests (tests/dashboard/browser_test.py, browser_x_axis_test.py).
+# GPS_NO_BROWSER=1 leaves them out where no test is built (docker/Dockerfile): Chromium is a few
+# hundred MB.
 if [ "${GPS_NO_BROWSER:-0}" != 1 ]; then
   PACKAGES+=(chromium chromium-driver python3-selenium)
 fi
