@@ -9,7 +9,7 @@ gps_add_library(app
           src/train_command.cc src/report_command.cc src/client_commands.cc src/keys_command.cc
           src/run_command.cc src/dashboard_command.cc
   PUBLIC_DEPS gps::base gps::config
-  PRIVATE_DEPS gps::fly gps::mdgps gps::train gps::report gps::store gps::server
+  PRIVATE_DEPS gps::fly gps::mdgps gps::train gps::report gps::report_input gps::store gps::server
                gps::farm_worker gps::client gps::farm gps::embedded gps::dashboard CLI11::CLI11)
 
 add_executable(gpsfarm gpsfarm_main.cc)

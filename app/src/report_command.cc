@@ -12,8 +12,8 @@
 #include "gps/base/exit_codes.h"
 #include "gps/config/sweep.h"
 #include "gps/report/figures.h"
-#include "gps/report/from_store.h"
 #include "gps/report/report.h"
+#include "gps/report_input/from_store.h"
 #include "gps/store/reader.h"
 
 namespace gps::app {
@@ -38,7 +38,7 @@ int WriteOneSweep(store::StoreReader& results, const std::string& name, const st
     err << "gpsfarm report: " << status.ToString() << "\n";
     return kExitUsage;
   }
-  input.experiments = report::FromStoreRuns(input.sweep, runs);
+  input.experiments = report_input::FromStoreRuns(input.sweep, runs);
   input.options.seed_median_bootstrap = options.bootstrap;
   input.options.cost_levels = options.levels;
   input.options.level_experiments = options.level_experiments;

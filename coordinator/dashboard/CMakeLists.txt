@@ -26,6 +26,6 @@ add_custom_command(
 gps_add_library(dashboard
   SOURCES src/dashboard.cc src/site.cc src/model.cc src/dashboard_command.cc ${generated_assets}
   PUBLIC_DEPS gps::base
-  PRIVATE_DEPS gps::store gps::report gps::farm gps::config PkgConfig::MICROHTTPD nlohmann_json::nlohmann_json
+  PRIVATE_DEPS gps::store gps::report gps::report_input gps::farm gps::config PkgConfig::MICROHTTPD nlohmann_json::nlohmann_json
                spdlog::spdlog)
 target_include_directories(gps_dashboard PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)

@@ -16,5 +16,5 @@ add_custom_command(
 gps_add_library(embedded
   SOURCES src/run.cc src/summary.cc src/slurm.cc ${generated_script}
   PUBLIC_DEPS gps::config gps::base
-  PRIVATE_DEPS gps::client gps::store gps::report gps::dashboard gps::farm)
+  PRIVATE_DEPS gps::client gps::store gps::report gps::report_input gps::dashboard gps::farm)
 target_include_directories(gps_embedded PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)

@@ -4,7 +4,7 @@
 # `gpsfarm run` of tests/data/dashboard-tiny.yaml.
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 gps_add_test(dashboard_test SOURCES dashboard_test.cc
-  LIBS gps::dashboard gps::store gps::report gps::config PkgConfig::HTTPLIB
+  LIBS gps::dashboard gps::store gps::report gps::report_input gps::config PkgConfig::HTTPLIB
        nlohmann_json::nlohmann_json)
 
 # The command lines with the real binary (LABEL farm: child processes).

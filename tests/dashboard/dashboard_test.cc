@@ -30,8 +30,8 @@
 #include <gtest/gtest.h>
 
 #include "gps/config/sweep.h"
-#include "gps/report/from_store.h"
 #include "gps/report/report.h"
+#include "gps/report_input/from_store.h"
 #include "gps/store/reader.h"
 #include "gps/store/writer.h"
 
@@ -442,7 +442,7 @@ TEST_F(DashboardTest, DashboardNumbersEqualTheReportsForTheSameStore) {
   input.sweep = config::LoadSweepText(kSweepText, "mini.yaml");
   std::vector<store::CompletedRun> runs;
   ASSERT_TRUE(reader->CompletedRuns("mini", "", true, &runs).ok());
-  input.experiments = report::FromStoreRuns(input.sweep, runs);
+  input.experiments = report_input::FromStoreRuns(input.sweep, runs);
   input.options.figures = false;
   std::ostringstream err;
   const fs::path out = dir_ / "report";

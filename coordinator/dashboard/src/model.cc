@@ -12,7 +12,7 @@
 #include "gps/config/experiment.h"
 #include "gps/farm/iteration.h"
 #include "gps/report/figures.h"
-#include "gps/report/from_store.h"
+#include "gps/report_input/from_store.h"
 
 namespace gps::dashboard::internal {
 namespace {
@@ -325,7 +325,7 @@ const std::vector<report::IterationData>& Model::IterationsOf(const store::JobDe
   curve.last_iteration = job.last_iteration;
   curve.iterations.clear();
   for (const store::StoredIteration& r : records)
-    curve.iterations.push_back(report::FromStoreRecord(r));
+    curve.iterations.push_back(report_input::FromStoreRecord(r));
   return curve.iterations;
 }
 
@@ -337,8 +337,8 @@ const std::vector<std::vector<double>>& Model::SampleDistances(const std::string
   const Status s = store_->Iteration(job_id, attempt, iteration, &stored);
   if (!s.ok() && s.code() != Status::Code::kNotFound) throw std::runtime_error(s.ToString());
   std::vector<std::vector<double>>& out = distances_[key];
-  // The figures pool sampled trajectories only, as the report (report::FromStoreRecord).
-  if (s.ok()) out = report::FromStoreRecord(stored).sample_distance;
+  // The figures pool sampled trajectories only, as the report (report_input::FromStoreRecord).
+  if (s.ok()) out = report_input::FromStoreRecord(stored).sample_distance;
   return out;
 }
 

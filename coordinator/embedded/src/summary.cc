@@ -8,7 +8,7 @@
 #include <vector>
 
 #include "gps/report/aggregate.h"
-#include "gps/report/from_store.h"
+#include "gps/report_input/from_store.h"
 #include "gps/store/reader.h"
 
 namespace gps::embedded {
@@ -55,7 +55,7 @@ Status WriteSummary(const std::string& db_path, const config::Sweep& sweep, std:
     }
   }
   std::map<std::string, report::ExperimentData> data;
-  for (report::ExperimentData& experiment : report::FromStoreRuns(sweep, runs)) {
+  for (report::ExperimentData& experiment : report_input::FromStoreRuns(sweep, runs)) {
     if (!experiment.seeds.empty()) data.emplace(experiment.name, std::move(experiment));
   }
 

@@ -69,7 +69,7 @@ SeedMedianInterval BootstrapSeedMedian(const std::vector<double>& seed_medians,
 // ---- Per-experiment input ----------------------------------------------------------------------
 
 /// One MD-GPS iteration of one seed (what the store keeps for the completing attempt), flattened
-/// from farm.IterationResult under its names (gps/report/from_store.h, gps/farm/iteration.h).
+/// from farm.IterationResult under its names (gps/report_input/from_store.h, gps/farm/iteration.h).
 struct IterationData {
   int iteration = 0;                ///< 1-based
   std::vector<double> sample_cost;  ///< M·N trajectory costs of the samples, condition-major

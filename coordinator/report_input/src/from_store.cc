@@ -1,28 +1,18 @@
-#pragma once
+#include "gps/report_input/from_store.h"
 
-// Adapter from the results store's rows to the report's plain input. Header-only on purpose:
-// gps::report itself does not depend on the store; the programs that read a store (the `report`
-// and `run` commands) include this and link both.
-
+#include <cstddef>
+#include <cstdint>
 #include <map>
 #include <string>
-#include <vector>
 
 #include "gps/config/experiment.h"
-#include "gps/config/sweep.h"
 #include "gps/farm/iteration.h"
-#include "gps/report/aggregate.h"
-#include "gps/store/types.h"
 
-namespace gps::report {
+namespace gps::report_input {
 
-/// One stored iteration as the aggregation's input, flattened as everywhere (gps/farm/iteration.h).
-/// Sample distance curves are taken if the iterations were read with them (StoreReader::
-/// CompletedRuns with_distances); the unstable counts are the row's columns (the only record of
-/// them in a store written before the message was kept).
-inline IterationData FromStoreRecord(const store::StoredIteration& stored) {
+report::IterationData FromStoreRecord(const store::StoredIteration& stored) {
   const farm::IterationResult& r = stored.result;
-  IterationData data;
+  report::IterationData data;
   data.iteration = r.iteration();
   data.sample_cost = farm::SampleCosts(r);
   data.sample_unstable = stored.columns.sample_unstable;
@@ -40,23 +30,20 @@ inline IterationData FromStoreRecord(const store::StoredIteration& stored) {
   return data;
 }
 
-/// The report's input from a sweep and its completed runs: one entry per experiment of the sweep in
-/// its order (empty `seeds` if none completed), then experiments with runs the sweep lacks. Each
-/// entry counts the rollouts its configuration flies before iteration 1 (sample efficiency).
-inline std::vector<ExperimentData> FromStoreRuns(const config::Sweep& sweep,
-                                                 const std::vector<store::CompletedRun>& runs) {
-  std::vector<ExperimentData> out;
+std::vector<report::ExperimentData> FromStoreRuns(const config::Sweep& sweep,
+                                                  const std::vector<store::CompletedRun>& runs) {
+  std::vector<report::ExperimentData> out;
   std::map<std::string, std::size_t> index;
   for (const config::SweepExperiment& experiment : sweep.experiments) {
     index[experiment.name] = out.size();
-    ExperimentData& data = out.emplace_back();
+    report::ExperimentData& data = out.emplace_back();
     data.name = experiment.name;
     data.pretraining_rollouts = config::CountRolloutsBeforeIteration1(experiment.config).total();
   }
   for (const store::CompletedRun& run : runs) {
     auto [it, added] = index.emplace(run.experiment, out.size());
     if (added) out.emplace_back().name = run.experiment;
-    SeedRun& seed_run = out[it->second].seeds.emplace_back();
+    report::SeedRun& seed_run = out[it->second].seeds.emplace_back();
     seed_run.seed = static_cast<std::uint64_t>(run.seed);
     for (const auto& record : run.iterations)
       seed_run.iterations.push_back(FromStoreRecord(record));
@@ -64,4 +51,4 @@ inline std::vector<ExperimentData> FromStoreRuns(const config::Sweep& sweep,
   return out;
 }
 
-}  // namespace gps::report
+}  // namespace gps::report_input
