@@ -1,7 +1,6 @@
 #include "gps/app/commands.h"
 
 #include "gps/farm_worker/worker.h"
-#include "gps/server/coordinator.h"
 
 namespace gps::app {
 
@@ -10,7 +9,7 @@ void AddAllCommands(CLI::App& app, int* exit_code) {
   AddSweepCommand(app, exit_code);
   AddTrainCommand(app, exit_code);
   AddReportCommand(app, exit_code);
-  server::AddCoordinatorCommand(app, exit_code);
+  AddCoordinatorCommand(app, exit_code);
   farm_worker::AddWorkerCommand(app, exit_code);
   AddClientCommands(app, exit_code);
   AddKeysCommand(app, exit_code);

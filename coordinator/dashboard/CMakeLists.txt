@@ -2,7 +2,8 @@
 # model over gps::store and the report's aggregation and figures (src/model.cc), the HTTP server
 # (src/dashboard.cc, libmicrohttpd), what it answers to a request (src/site.cc), the page's files
 # compiled in (assets/ via embed_assets.cmake), and the work of the `dashboard` command (its command
-# line is app/'s). The coordinator links it for `--http` (gps/dashboard/live_farm.h).
+# line is app/'s). Inside a coordinator (`gpsfarm coordinator --http`) it also shows the live
+# workers and leases, which app/ hands it from the coordinator (gps/live/live_farm.h).
 pkg_check_modules(MICROHTTPD REQUIRED IMPORTED_TARGET libmicrohttpd)
 find_package(nlohmann_json REQUIRED)
 
@@ -25,7 +26,7 @@ add_custom_command(
 
 gps_add_library(dashboard
   SOURCES src/dashboard.cc src/site.cc src/model.cc src/dashboard_command.cc ${generated_assets}
-  PUBLIC_DEPS gps::base
+  PUBLIC_DEPS gps::base gps::live
   PRIVATE_DEPS gps::store gps::report gps::report_input gps::farm gps::config PkgConfig::MICROHTTPD nlohmann_json::nlohmann_json
                spdlog::spdlog)
 target_include_directories(gps_dashboard PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)

@@ -15,7 +15,7 @@ gps_add_fuzzer(sweep_fuzz LIBS gps::config gps::server PkgConfig::YAMLCPP)
 gps_add_fuzzer(envelope_fuzz LIBS gps::farm gps::proto)
 gps_add_fuzzer(store_fuzz LIBS gps::store)
 gps_add_fuzzer(coordinator_fuzz
-  LIBS gps::server gps::dashboard gps::farm gps::config gps::scheduler gps::store gps::base cppzmq
+  LIBS gps::server gps::farm gps::config gps::scheduler gps::store gps::base cppzmq
        spdlog::spdlog PkgConfig::YAMLCPP)
 # The handlers are internal to gps::server: the target drives them through coordinator_impl.h.
 target_include_directories(coordinator_fuzz PRIVATE ${PROJECT_SOURCE_DIR}/coordinator/server/src)

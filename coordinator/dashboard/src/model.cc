@@ -189,7 +189,7 @@ Reply ErrorReply(int status, const std::string& message) {
 }
 
 Model::Model(std::unique_ptr<store::StoreReader> store, std::string store_name,
-             std::shared_ptr<const LiveFarm> live, int poll_ms)
+             std::shared_ptr<const live::LiveFarm> live, int poll_ms)
     : store_(std::move(store)),
       store_name_(std::move(store_name)),
       live_(std::move(live)),
@@ -363,7 +363,7 @@ const Model::SummaryEntry& Model::Summary(const SweepModel& sweep, const std::st
       it != summaries_.end() && it->second.fingerprint == fingerprint) {
     return it->second;
   }
-  // The report's input for this experiment (report::FromStoreRuns does the same from whole runs).
+  // The report's input for this experiment (report_input::FromStoreRuns does the same from whole runs).
   report::ExperimentData data;
   data.name = experiment;
   if (const auto e = sweep.experiments.find(experiment); e != sweep.experiments.end()) {
@@ -854,7 +854,7 @@ Reply Model::Workers() {
   Json j;
   j["now_ms"] = now;
   Json workers = Json::array(), leases = Json::array();
-  const std::shared_ptr<const FarmSnapshot> snapshot = live_ ? live_->Latest() : nullptr;
+  const std::shared_ptr<const live::FarmSnapshot> snapshot = live_ ? live_->Latest() : nullptr;
   if (snapshot) {
     j["source"] = "coordinator";
     j["taken_ms"] = snapshot->taken_ms;
@@ -865,7 +865,7 @@ Reply Model::Workers() {
     j["queued"] = snapshot->queued;
     j["running"] = snapshot->running;
     j["iterations_per_second"] = snapshot->iterations_per_second;
-    for (const LiveWorker& w : snapshot->workers) {
+    for (const live::LiveWorker& w : snapshot->workers) {
       workers.push_back({{"name", w.name},
                          {"host", w.host},
                          {"slots", w.slots},
@@ -876,7 +876,7 @@ Reply Model::Workers() {
                          {"connected", true},
                          {"jobs", w.jobs}});
     }
-    for (const LiveLease& l : snapshot->leases) {
+    for (const live::LiveLease& l : snapshot->leases) {
       Json lease = {{"job_id", l.job_id},
                     {"attempt", l.attempt},
                     {"worker", l.worker},

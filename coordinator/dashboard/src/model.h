@@ -21,7 +21,7 @@
 #include <vector>
 
 #include "gps/config/sweep.h"
-#include "gps/dashboard/live_farm.h"
+#include "gps/live/live_farm.h"
 #include "gps/report/aggregate.h"
 #include "gps/store/reader.h"
 
@@ -43,7 +43,7 @@ Reply ErrorReply(int status, const std::string& message);
 class Model {
  public:
   Model(std::unique_ptr<store::StoreReader> store, std::string store_name,
-        std::shared_ptr<const LiveFarm> live, int poll_ms);
+        std::shared_ptr<const live::LiveFarm> live, int poll_ms);
 
   /// Answers `path` (beginning with /api/). Thread-safe: one request at a time.
   Reply Handle(const std::string& path, const Params& params);
@@ -111,7 +111,7 @@ class Model {
   std::mutex mutex_;
   std::unique_ptr<store::StoreReader> store_;
   std::string store_name_;
-  std::shared_ptr<const LiveFarm> live_;
+  std::shared_ptr<const live::LiveFarm> live_;
   int poll_ms_;
 
   std::int64_t data_version_ = -1;

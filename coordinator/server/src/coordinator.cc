@@ -1,12 +1,10 @@
-// The coordinator process: options, signals, the poll loop, sending and peers, and the
-// `coordinator` command. The message handlers, the job lifecycle and admission are beside it
+// The coordinator process: options, signals, the poll loop, sending and peers (its command line is
+// app/'s). The message handlers, the job lifecycle and admission are beside it
 // (coordinator_impl.h lists the files).
 
 #include "gps/server/coordinator.h"
 
 #include <sys/resource.h>
-
-#include <CLI/CLI.hpp>
 
 #include <algorithm>
 #include <atomic>
@@ -107,7 +105,7 @@ int Coordinator::Run() {
     }
     std::rename(tmp.c_str(), options_.endpoint_file.c_str());
   }
-  if (!StartDashboard(endpoint)) return kExitUsage;
+  if (!StartLiveState(endpoint)) return kExitUsage;
 
   std::vector<zmq::pollitem_t> items = {{socket_.handle(), 0, ZMQ_POLLIN, 0}};
   if (zap_) {
@@ -121,10 +119,9 @@ int Coordinator::Run() {
     if (zap_ && (items[1].revents & ZMQ_POLLIN)) zap_->Serve(now);
     if (zap_ && (items[2].revents & ZMQ_POLLIN)) LogFailedHandshakes(now);
     Pass(now, (items[0].revents & ZMQ_POLLIN) != 0);
-    PublishLiveState(now);
   }
   FlushResults();
-  if (dashboard_) dashboard_->Stop();
+  if (live_open_) live_->Close();
   Log()->info("stopping on signal {}; the store is consistent", g_stop_signal.load());
   return kExitOk;
 }
@@ -143,6 +140,7 @@ void Coordinator::Pass(TimeMs now, bool readable) {
   ProcessInbox();
   if (CommitDue(clock_.NowMs())) FlushResults();
   GrantAll();
+  PublishLiveState(now);
 }
 
 scheduler::SchedulerOptions Coordinator::SchedulerOptionsFrom(const CoordinatorOptions& o) {
@@ -420,7 +418,7 @@ void RaiseDescriptorLimit() {
 
 }  // namespace
 
-int RunCoordinator(const CoordinatorOptions& options) {
+int RunCoordinator(const CoordinatorOptions& options, LiveStateSink* live) {
   std::string why;
   if (!options.IsValid(&why)) {
     Log()->error("{}", why);
@@ -442,61 +440,8 @@ int RunCoordinator(const CoordinatorOptions& options) {
   std::signal(SIGTERM, GpsServerOnStopSignal);
   g_reload_signal.store(false);
   std::signal(SIGHUP, GpsServerOnReloadSignal);
-  Coordinator coordinator(options, std::move(results), std::move(curve));
+  Coordinator coordinator(options, std::move(results), std::move(curve), live);
   return coordinator.Run();
-}
-
-void AddCoordinatorCommand(CLI::App& app, int* exit_code) {
-  static CoordinatorOptions options;
-  CLI::App* command =
-      app.add_subcommand("coordinator", "Run the farm's coordinator (the store's only writer)");
-  command->add_option("--db", options.db_path, "Results store (SQLite file, created if new)")
-      ->required();
-  command
-      ->add_option("--bind", options.bind,
-                   "ZeroMQ endpoint to bind; tcp://127.0.0.1:* picks a port")
-      ->capture_default_str();
-  command->add_option("--curve-secret", options.curve_secret_file,
-                      "CURVE secret key file of the coordinator (gpsfarm keys); needs --allow");
-  command->add_option("--allow", options.allow_path,
-                      "Admitted public keys: a directory of *.pub files or a file with one key "
-                      "per line");
-  command->add_flag("--insecure", options.insecure,
-                    "Allow a non-loopback bind without CURVE authentication (warns)");
-  command->add_option("--lease-ms", options.lease_ms, "Job lease without progress [ms]")
-      ->capture_default_str();
-  command->add_option("--heartbeat-ms", options.heartbeat_ms, "Worker heartbeat period [ms]")
-      ->capture_default_str();
-  command->add_option("--max-attempts", options.max_attempts, "Default attempt budget per job")
-      ->capture_default_str();
-  command->add_option("--endpoint-file", options.endpoint_file,
-                      "Write the bound endpoint to this file once listening");
-  command->add_option("--http", options.http,
-                      "Serve the web dashboard, with live workers and leases, on HOST:PORT "
-                      "(port 0: a free one; not loopback: needs --http-token-file or "
-                      "--http-insecure)");
-  command->add_option("--http-token-file", options.http_token_file,
-                      "File (mode 0600) with the token every dashboard request must carry");
-  command->add_flag("--http-insecure", options.http_insecure,
-                    "Allow a non-loopback --http without a token (warns)");
-  command->add_option("--http-url-file", options.http_url_file,
-                      "Write the dashboard's URL to this file once it serves");
-  config::AddSweepLimitOptions(command, &options.sweep_limits);
-  CLI::App* limits = command->get_option_group("Limits");
-  limits
-      ->add_option("--max-message-bytes", options.max_message_bytes,
-                   "Largest message a peer may send; a larger one disconnects it [bytes]")
-      ->capture_default_str();
-  limits
-      ->add_option("--max-pending-batches", options.max_pending_batches,
-                   "Result batches of one worker waiting for the group commit")
-      ->capture_default_str();
-  limits
-      ->add_option("--group-commit-ms", options.group_commit_ms,
-                   "Longest a received result waits for more before the commit that stores "
-                   "them together (0: commit at once) [ms]")
-      ->capture_default_str();
-  command->callback([exit_code] { *exit_code = RunCoordinator(options); });
 }
 
 }  // namespace gps::server

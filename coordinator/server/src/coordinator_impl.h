@@ -8,7 +8,7 @@
 //   job_lifecycle.cc  a job attempt's lifecycle: grant, store results, finish, fail, hand back,
 //                     lease expiry
 //   result_check.h/.cc  what stored results must hold for a job's configuration
-//   live_state.cc     the dashboard (--http) and the snapshot of workers and leases it shows
+//   live_state.cc     the snapshot of workers and leases published to a LiveStateSink
 // One thread owns everything (see gps/server/coordinator.h).
 
 #include <cstddef>
@@ -24,11 +24,11 @@
 #include "admission.h"
 #include "gps/base/status.h"
 #include "gps/config/experiment.h"
-#include "gps/dashboard/dashboard.h"
 #include "gps/farm/curve.h"
 #include "gps/farm/wire.h"
 #include "gps/scheduler/job_scheduler.h"
 #include "gps/server/coordinator.h"
+#include "gps/server/live_state.h"
 #include "gps/store/writer.h"
 #include "log.h"
 #include "result_check.h"
@@ -86,10 +86,12 @@ struct Peer {
 
 class Coordinator {
  public:
+  // `live` (may be null: nothing is published) must outlive the coordinator.
   Coordinator(const CoordinatorOptions& options, std::unique_ptr<store::StoreWriter> results,
-              CurveServerKeys curve)
+              CurveServerKeys curve, LiveStateSink* live = nullptr)
       : options_(options),
         curve_(std::move(curve)),
+        live_(live),
         store_(std::move(results)),
         scheduler_(clock_, SchedulerOptionsFrom(options)),
         socket_(context_, zmq::socket_type::router) {}
@@ -120,6 +122,10 @@ class Coordinator {
   using Outbox = std::vector<std::pair<std::string, std::string>>;  // (routing id, frame)
   // While set, messages go to `outbox` instead of the socket.
   void SetOutboxForTesting(Outbox* outbox) { outbox_ = outbox; }
+  // Once listening on `endpoint` (Run calls it after the bind): publishes the first snapshot and
+  // opens the live-state sink, if there is one; false (logged) if the sink does not open. Pass
+  // then publishes at most every kLivePeriodMs (live_state.cc).
+  bool StartLiveState(const std::string& endpoint);
 
  private:
   // ---- the loop (coordinator.cc) ------------------------------------------------------------
@@ -177,11 +183,9 @@ class Coordinator {
   void OnStatus(const std::string& routing_id, const farm::StatusRequest& request, TimeMs now);
   void OnCancel(const std::string& routing_id, const farm::CancelRequest& request, TimeMs now);
 
-  // ---- the dashboard (live_state.cc) --------------------------------------------------------
+  // ---- the live state (live_state.cc) -------------------------------------------------------
 
-  // Starts the dashboard if --http was given; false (logged) if it cannot.
-  bool StartDashboard(const std::string& endpoint);
-  // Publishes workers and leases for the dashboard's threads, at most every kLivePeriodMs.
+  // Publishes workers and leases to the sink (if any), at most every kLivePeriodMs.
   void PublishLiveState(TimeMs now);
 
   // ---- job lifecycle (job_lifecycle.cc) -----------------------------------------------------
@@ -253,6 +257,8 @@ class Coordinator {
 
   CoordinatorOptions options_;
   CurveServerKeys curve_;
+  LiveStateSink* live_ = nullptr;  // not owned; null: nothing is published
+  bool live_open_ = false;         // live_->Open() succeeded: Close() at shutdown
   scheduler::SystemClock clock_;
   std::unique_ptr<store::StoreWriter> store_;
   scheduler::JobScheduler scheduler_;
@@ -276,8 +282,6 @@ class Coordinator {
   std::map<std::string, int> iterations_per_job_;
   TimeMs started_ms_ = scheduler::SystemClock().NowMs();
   Outbox* outbox_ = nullptr;
-  std::shared_ptr<dashboard::LiveFarm> live_;  // --http only
-  std::unique_ptr<dashboard::Dashboard> dashboard_;
   std::string endpoint_;
   TimeMs live_published_ms_ = 0;
   std::deque<Inbound> inbox_;

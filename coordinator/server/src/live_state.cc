@@ -1,10 +1,10 @@
-// The coordinator's dashboard (--http): started beside the loop on its own threads with its own
-// read-only store connection, and fed a snapshot of what only this process knows (connected
-// workers, leases as renewed in memory). The loop publishes; it never waits for the dashboard.
+// The coordinator's live state: a snapshot of what only this process knows (connected workers,
+// leases as renewed in memory), published to the LiveStateSink it was given
+// (gps/server/live_state.h; `gpsfarm coordinator --http` connects the dashboard to it). The loop
+// publishes; it never waits for a reader.
 
 #include <algorithm>
-#include <cstdio>
-#include <fstream>
+#include <utility>
 
 #include "coordinator_impl.h"
 
@@ -16,37 +16,23 @@ namespace {
 constexpr TimeMs kLivePeriodMs = 500;
 }  // namespace
 
-bool Coordinator::StartDashboard(const std::string& endpoint) {
+bool Coordinator::StartLiveState(const std::string& endpoint) {
   endpoint_ = endpoint;
-  if (options_.http.empty()) return true;
-  live_ = std::make_shared<dashboard::LiveFarm>();
-  PublishLiveState(clock_.NowMs());  // the first page already shows the workers table
-  dashboard::DashboardOptions dashboard_options;
-  dashboard_options.db_path = options_.db_path;
-  dashboard_options.http = options_.http;
-  dashboard_options.token_file = options_.http_token_file;
-  dashboard_options.insecure = options_.http_insecure;
-  dashboard_options.live = live_;
-  if (const Status s = dashboard::Dashboard::Start(dashboard_options, &dashboard_); !s.ok()) {
-    Log()->error("dashboard: {}", s.message());
+  if (live_ == nullptr) return true;
+  // Published before the sink opens: a dashboard's first page already shows the workers table.
+  PublishLiveState(clock_.NowMs());
+  if (const Status s = live_->Open(); !s.ok()) {
+    Log()->error("{}", s.message());
     return false;
   }
-  Log()->info("dashboard at {}", dashboard_->url());
-  if (!options_.http_url_file.empty()) {
-    const std::string tmp = options_.http_url_file + ".tmp";
-    {
-      std::ofstream f(tmp, std::ios::trunc);
-      f << dashboard_->url() << '\n';
-    }
-    std::rename(tmp.c_str(), options_.http_url_file.c_str());
-  }
+  live_open_ = true;
   return true;
 }
 
 void Coordinator::PublishLiveState(TimeMs now) {
-  if (!live_ || now - live_published_ms_ < kLivePeriodMs) return;
+  if (live_ == nullptr || now - live_published_ms_ < kLivePeriodMs) return;
   live_published_ms_ = now;
-  dashboard::FarmSnapshot snapshot;
+  live::FarmSnapshot snapshot;
   snapshot.taken_ms = now;
   snapshot.coordinator_started_ms = started_ms_;
   snapshot.endpoint = endpoint_;
@@ -69,7 +55,7 @@ void Coordinator::PublishLiveState(TimeMs now) {
                                lease.lease_deadline_ms});
   }
   for (const auto& [routing_id, peer] : peers_) {
-    dashboard::LiveWorker w;
+    live::LiveWorker w;
     w.name = peer.name;
     w.host = peer.host;
     w.software_version = peer.software_version;
@@ -77,15 +63,13 @@ void Coordinator::PublishLiveState(TimeMs now) {
     w.slots = peer.slots;
     w.draining = peer.draining;
     w.last_seen_ms = peer.last_seen_ms;
-    for (const dashboard::LiveLease& lease : snapshot.leases) {
+    for (const live::LiveLease& lease : snapshot.leases) {
       if (lease.worker == peer.name) w.jobs.push_back(lease.job_id);
     }
     snapshot.workers.push_back(std::move(w));
   }
   std::sort(snapshot.workers.begin(), snapshot.workers.end(),
-            [](const dashboard::LiveWorker& a, const dashboard::LiveWorker& b) {
-              return a.name < b.name;
-            });
+            [](const live::LiveWorker& a, const live::LiveWorker& b) { return a.name < b.name; });
   live_->Publish(std::move(snapshot));
 }
 

@@ -4,7 +4,7 @@
 // client-side navigation (sweeps, a sweep's completion matrix and figure groups, a job's iterations
 // and attempts, workers) and the JSON/SVG/CSV API under /api/ that the page itself uses. Served by
 // `gpsfarm dashboard --db PATH`, by `gpsfarm run … --dashboard` and by `gpsfarm coordinator …
-// --http ADDR` (which adds the live workers and leases, gps/dashboard/live_farm.h).
+// --http ADDR` (which adds the live workers and leases, gps/live/live_farm.h).
 //
 // Read-only by construction: the store is opened with SQLITE_OPEN_READONLY and `query_only`
 // (a WAL reader that never blocks the coordinator's writes), and the server answers GET and HEAD
@@ -23,9 +23,15 @@
 #include <string>
 
 #include "gps/base/status.h"
-#include "gps/dashboard/live_farm.h"
+#include "gps/live/live_farm.h"
 
 namespace gps::dashboard {
+
+// The coordinator's live state, under the names the dashboard has always used for it.
+using live::FarmSnapshot;
+using live::LiveFarm;
+using live::LiveLease;
+using live::LiveWorker;
 
 /// Where the HTTP server listens: "HOST:PORT" with HOST an IPv4 address, `localhost` or a
 /// bracketed IPv6 address ("[::1]:8080"); port 0 picks a free port.

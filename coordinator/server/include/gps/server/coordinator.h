@@ -1,6 +1,7 @@
 #pragma once
 
-// `gpsfarm coordinator --db PATH --bind ADDR`: the farm's coordinator process.
+// The farm's coordinator process (`gpsfarm coordinator --db PATH --bind ADDR`; its command line,
+// and the dashboard it serves with --http, are app/'s).
 //
 // One thread owns everything: a ROUTER socket polled with zmq::poll (Debian's libzmq has no draft
 // poller), the job state machine (gps::scheduler) and the results store (gps::store, the only
@@ -20,11 +21,8 @@
 
 #include "gps/base/status.h"
 #include "gps/config/sweep.h"
+#include "gps/server/live_state.h"
 #include "proto/experiment.pb.h"
-
-namespace CLI {
-class App;
-}  // namespace CLI
 
 namespace gps::server {
 
@@ -60,23 +58,15 @@ struct CoordinatorOptions {
   std::int64_t group_commit_ms = 50;
   /// Written (atomically) with the bound endpoint once listening, e.g. for tests using port "*".
   std::string endpoint_file;
-  /// Serve the web dashboard (gps/dashboard/dashboard.h) on this HOST:PORT, with the connected
-  /// workers and leases from this coordinator's memory; empty: no dashboard. The token rule of
-  /// the dashboard applies (non-loopback needs `http_token_file` or `http_insecure`).
-  std::string http;
-  std::string http_token_file;
-  bool http_insecure = false;
-  /// Written (atomically) with the dashboard's URL once it serves (`gpsfarm run` reads it).
-  std::string http_url_file;
-
   /// True if usable; otherwise `why` says what is wrong.
   bool IsValid(std::string* why) const;
 };
 
 /// Runs the coordinator until SIGINT or SIGTERM. Log lines go to stderr (gps::ProcessLogger).
-/// Returns kExitOk, or kExitUsage for bad options, a refused bind or a store that cannot be opened
-/// (gps/base/exit_codes.h).
-int RunCoordinator(const CoordinatorOptions& options);
+/// With `live`, its workers and leases are published there (gps/server/live_state.h; `live` must
+/// outlive the call). Returns kExitOk, or kExitUsage for bad options, a refused bind, a store
+/// that cannot be opened or a sink that does not open (gps/base/exit_codes.h).
+int RunCoordinator(const CoordinatorOptions& options, LiveStateSink* live = nullptr);
 
 /// The text stored as experiments.config_text: config::ResolvedConfigText (YAML, readable in the
 /// sqlite3 shell, and exact when read back).
@@ -86,8 +76,5 @@ std::string StoredConfigText(const config::ExperimentConfig& config);
 Status ParseStoredConfigText(const std::string& text, config::ExperimentConfig* out);
 /// BLAKE2b-128 of config::CanonicalText(config), 32 lower-case hex digits (experiments.config_hash).
 std::string ConfigHash(const config::ExperimentConfig& config);
-
-/// Registers `coordinator` on `app`; the exit status goes to `*exit_code`.
-void AddCoordinatorCommand(CLI::App& app, int* exit_code);
 
 }  // namespace gps::server

@@ -3,9 +3,10 @@
 // What only a running coordinator knows and the store does not hold: the workers connected now
 // (heartbeat age, slots, the jobs each holds) and the lease of every running attempt as renewed
 // in memory. The coordinator's event loop builds a FarmSnapshot every few hundred milliseconds and
-// Publish()es it; the dashboard's HTTP threads read the latest one. Publishing swaps one
-// shared_ptr under a mutex held for that swap only, so a reader can never stall the loop, and a
-// snapshot, once published, is immutable.
+// publishes it (gps/server/live_state.h); whoever started the coordinator hands it to a LiveFarm,
+// which the dashboard's HTTP threads read. Publishing swaps one shared_ptr under a mutex held for
+// that swap only, so a reader can never stall the loop, and a snapshot, once published, is
+// immutable.
 
 #include <cstdint>
 #include <memory>
@@ -13,7 +14,7 @@
 #include <string>
 #include <vector>
 
-namespace gps::dashboard {
+namespace gps::live {
 
 using TimeMs = std::int64_t;
 
@@ -40,7 +41,7 @@ struct LiveWorker {
 
 /// The coordinator's state at one moment.
 struct FarmSnapshot {
-  std::int64_t sequence = 0;  ///< set by Publish: 1, 2, ... (the page polls for a change)
+  std::int64_t sequence = 0;  ///< set by LiveFarm::Publish: 1, 2, ... (the page polls for a change)
   TimeMs taken_ms = 0;
   TimeMs coordinator_started_ms = 0;
   std::string endpoint;  ///< the ZeroMQ endpoint workers connect to
@@ -57,22 +58,9 @@ struct FarmSnapshot {
 class LiveFarm {
  public:
   /// Makes `snapshot` the latest (numbering it). Constant time: one move and one pointer swap.
-  void Publish(FarmSnapshot snapshot) {
-    auto next = std::make_shared<FarmSnapshot>(std::move(snapshot));
-    std::shared_ptr<const FarmSnapshot> previous;
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      next->sequence = ++sequence_;
-      previous = std::move(latest_);
-      latest_ = std::move(next);
-    }
-    // `previous` is freed here, outside the lock.
-  }
+  void Publish(FarmSnapshot snapshot);
   /// The latest snapshot, or null before the first Publish.
-  std::shared_ptr<const FarmSnapshot> Latest() const {
-    std::lock_guard<std::mutex> lock(mutex_);
-    return latest_;
-  }
+  std::shared_ptr<const FarmSnapshot> Latest() const;
 
  private:
   mutable std::mutex mutex_;
@@ -80,4 +68,4 @@ class LiveFarm {
   std::int64_t sequence_ = 0;
 };
 
-}  // namespace gps::dashboard
+}  // namespace gps::live
