@@ -8,7 +8,6 @@
 #      gps::proto for "proto/*.pb.h"): the dependency list is the library's list of what it may
 #      include;
 #   3. arrows the architecture forbids even when declared (the table `forbidden` below).
-# An offence listed in `pending` (being removed) is printed as a warning instead.
 # Greps every `#include "gps/..."` and `#include "proto/..."` line. Prints every offending
 # file:line and exits 1 if there is one; exit 0 otherwise. tests/ is not checked (its suites may
 # reach anywhere).
@@ -17,15 +16,11 @@ cd "$(dirname "$0")/.."
 
 # Dependencies no library may declare, with the reason ("from to|why").
 forbidden=(
-  'server dashboard|the coordinator serves live state through an interface; app/ wires the dashboard to it'
-  'report store|the report takes plain data (gps/report/aggregate.h); readers of a store convert'
+  'server dashboard|the coordinator publishes its live state through a LiveStateSink (gps/server/live_state.h); app/ connects the dashboard to it'
+  'dashboard server|the dashboard reads the store and the live snapshot (gps/live); it never links the coordinator process'
+  'report store|the report takes plain data (gps/report/aggregate.h); readers of a store convert with gps/report_input'
+  'store report|the store gives rows; its readers convert them to the report input with gps/report_input'
   'scheduler store|the scheduler decides from what it is given; the coordinator restores it'
-)
-
-# Offences known and being removed: "the message's start" (a warning, not a failure).
-pending=(
-  'library server declares gps::dashboard'
-  'coordinator/report/include/gps/report/from_store.h:'
 )
 
 # Library folder -> name, and name -> its declared dependencies (space-separated).
@@ -52,13 +47,6 @@ done < <(git ls-files 'common/*/include/gps/*' 'worker/*/include/gps/*' \
 
 status=0
 report() {
-  local known
-  for known in "${pending[@]}"; do
-    if [[ "$1" == *"$known"* ]]; then
-      echo "warning (pending): $1" >&2
-      return
-    fi
-  done
   echo "$1" >&2
   status=1
 }
