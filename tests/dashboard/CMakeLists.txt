@@ -5,7 +5,7 @@
 # (browser_x_axis_test.py).
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 gps_add_test(dashboard_test SOURCES dashboard_test.cc
-  LIBS gps::dashboard gps::store gps::report gps::config PkgConfig::HTTPLIB
+  LIBS gps::dashboard gps::store gps::report gps::report_input gps::config PkgConfig::HTTPLIB
        nlohmann_json::nlohmann_json)
 
 # The command lines with the real binary (LABEL farm: child processes).

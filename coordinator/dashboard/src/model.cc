@@ -12,7 +12,7 @@
 #include "gps/config/experiment.h"
 #include "gps/farm/iteration.h"
 #include "gps/report/figures.h"
-#include "gps/report/from_store.h"
+#include "gps/report_input/from_store.h"
 
 namespace gps::dashboard::internal {
 namespace {
@@ -189,7 +189,7 @@ Reply ErrorReply(int status, const std::string& message) {
 }
 
 Model::Model(std::unique_ptr<store::StoreReader> store, std::string store_name,
-             std::shared_ptr<const LiveFarm> live, int poll_ms)
+             std::shared_ptr<const live::LiveFarm> live, int poll_ms)
     : store_(std::move(store)),
       store_name_(std::move(store_name)),
       live_(std::move(live)),
@@ -325,7 +325,7 @@ const std::vector<report::IterationData>& Model::IterationsOf(const store::JobDe
   curve.last_iteration = job.last_iteration;
   curve.iterations.clear();
   for (const store::StoredIteration& r : records)
-    curve.iterations.push_back(report::FromStoreRecord(r));
+    curve.iterations.push_back(report_input::FromStoreRecord(r));
   return curve.iterations;
 }
 
@@ -337,8 +337,8 @@ const std::vector<std::vector<double>>& Model::SampleDistances(const std::string
   const Status s = store_->Iteration(job_id, attempt, iteration, &stored);
   if (!s.ok() && s.code() != Status::Code::kNotFound) throw std::runtime_error(s.ToString());
   std::vector<std::vector<double>>& out = distances_[key];
-  // The figures pool sampled trajectories only, as the report (report::FromStoreRecord).
-  if (s.ok()) out = report::FromStoreRecord(stored).sample_distance;
+  // The figures pool sampled trajectories only, as the report (report_input::FromStoreRecord).
+  if (s.ok()) out = report_input::FromStoreRecord(stored).sample_distance;
   return out;
 }
 
@@ -363,7 +363,7 @@ const Model::SummaryEntry& Model::Summary(const SweepModel& sweep, const std::st
       it != summaries_.end() && it->second.fingerprint == fingerprint) {
     return it->second;
   }
-  // The report's input for this experiment (report::FromStoreRuns does the same from whole runs).
+  // The report's input for this experiment (report_input::FromStoreRuns does the same from whole runs).
   report::ExperimentData data;
   data.name = experiment;
   if (const auto e = sweep.experiments.find(experiment); e != sweep.experiments.end()) {
@@ -856,7 +856,7 @@ Reply Model::Workers() {
   Json j;
   j["now_ms"] = now;
   Json workers = Json::array(), leases = Json::array();
-  const std::shared_ptr<const FarmSnapshot> snapshot = live_ ? live_->Latest() : nullptr;
+  const std::shared_ptr<const live::FarmSnapshot> snapshot = live_ ? live_->Latest() : nullptr;
   if (snapshot) {
     j["source"] = "coordinator";
     j["taken_ms"] = snapshot->taken_ms;
@@ -867,7 +867,7 @@ Reply Model::Workers() {
     j["queued"] = snapshot->queued;
     j["running"] = snapshot->running;
     j["iterations_per_second"] = snapshot->iterations_per_second;
-    for (const LiveWorker& w : snapshot->workers) {
+    for (const live::LiveWorker& w : snapshot->workers) {
       workers.push_back({{"name", w.name},
                          {"host", w.host},
                          {"slots", w.slots},
@@ -878,7 +878,7 @@ Reply Model::Workers() {
                          {"connected", true},
                          {"jobs", w.jobs}});
     }
-    for (const LiveLease& l : snapshot->leases) {
+    for (const live::LiveLease& l : snapshot->leases) {
       Json lease = {{"job_id", l.job_id},
                     {"attempt", l.attempt},
                     {"worker", l.worker},
