@@ -138,9 +138,18 @@ void Coordinator::Pass(TimeMs now, bool readable) {
     DropSilentPeers(now);
   }
   ProcessInbox();
-  if (CommitDue(clock_.NowMs())) FlushResults();
+  ReadSocketIfReadable();
+  if (CommitDue(clock_.NowMs())) {
+    FlushResults();
+    ReadSocketIfReadable();
+  }
   GrantAll();
   PublishLiveState(now);
+}
+
+void Coordinator::ReadSocketIfReadable() {
+  if (outbox_ != nullptr) return;  // in-process tests: the socket is never bound
+  if (socket_.get(zmq::sockopt::events) & ZMQ_POLLIN) DrainSocket();
 }
 
 scheduler::SchedulerOptions Coordinator::SchedulerOptionsFrom(const CoordinatorOptions& o) {

@@ -134,6 +134,9 @@ class Coordinator {
   int PollTimeoutMs() const;
   // Reads what waits in the socket for at most kDrainMs; true if it read all of it.
   bool DrainSocket();
+  // DrainSocket if anything waits: between the steps of a pass, so that a client's request that
+  // came during a slice or a commit does not also wait for the rest of the pass.
+  void ReadSocketIfReadable();
   // Handles inbox messages until kSliceMs passed or the group commit is due.
   void ProcessInbox();
   // A Results message of a known worker's current attempt whose iterations are all committed or
