@@ -414,7 +414,7 @@ TEST_F(ReportTest, PlotDataHoldsTheIterationAndTheRolloutsOnEitherAxis) {
   AggregateOptions options;
   options.distance_iterations = {1, 6};
   const ExperimentSummary ctrl = AggregateExperiment(input.experiments[1], options);
-  const std::vector<internal::PlotSeries> series = {{"CTRL", &ctrl, 0.03}};
+  const std::vector<FigureSeries> series = {{"CTRL", &ctrl, 0.03}};
   const internal::PlotFiles cost_i =
       internal::CostPlot("c", "t", "cost", series, {{}}, {}, XAxis::kIteration);
   const internal::PlotFiles cost_r =

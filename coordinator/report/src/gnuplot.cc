@@ -108,8 +108,9 @@ const char* XLabelText(XAxis axis) {
 }  // namespace
 
 PlotFiles CostPlot(const std::string& stem, const std::string& title, const std::string& ylabel,
-                   const std::vector<PlotSeries>& series, const std::vector<CostCurve>& curves,
-                   const std::vector<PlotLevel>& levels, XAxis x_axis) {
+                   const std::vector<FigureSeries>& series,
+                   const std::vector<CostFigureCurve>& curves,
+                   const std::vector<FigureLevel>& levels, XAxis x_axis) {
   PlotFiles files;
   std::ostringstream data, plot;
   const std::string file = Quote("data/" + stem + ".dat");
@@ -117,7 +118,7 @@ PlotFiles CostPlot(const std::string& stem, const std::string& title, const std:
   int block = 0;
   std::vector<std::string> bands, clauses;
   for (std::size_t e = 0; e < series.size(); ++e) {
-    for (const CostCurve& curve : curves) {
+    for (const CostFigureCurve& curve : curves) {
       std::ostringstream rows;
       int count = 0;
       for (const IterationSummary& s : series[e].summary->iterations) {
@@ -147,7 +148,7 @@ PlotFiles CostPlot(const std::string& stem, const std::string& title, const std:
   // Reference lines: one dash pattern each (as the SVG figures), so three levels stay apart.
   const char* const kLevelDashTypes[] = {"2", "3", "4", "5"};
   std::size_t drawn_levels = 0;
-  for (const PlotLevel& level : levels) {
+  for (const FigureLevel& level : levels) {
     if (!(level.value > 0)) continue;  // not drawable on a log axis
     char text[64];
     std::snprintf(text, sizeof(text), " = %.3g", level.value);
@@ -177,7 +178,8 @@ PlotFiles CostPlot(const std::string& stem, const std::string& title, const std:
 }
 
 PlotFiles DistancePlot(const std::string& stem, const std::string& title,
-                       const std::vector<PlotSeries>& series, const std::vector<int>& iterations) {
+                       const std::vector<FigureSeries>& series,
+                       const std::vector<int>& iterations) {
   PlotFiles files;
   std::ostringstream data;
   const std::string file = Quote("data/" + stem + ".dat");
@@ -264,7 +266,7 @@ PlotFiles DistancePlot(const std::string& stem, const std::string& title,
 constexpr double kBarMargin = 0.75;
 
 PlotFiles UnstablePlot(const std::string& stem, const std::string& title, const std::string& ylabel,
-                       const std::vector<PlotSeries>& series, double IterationSummary::*percent,
+                       const std::vector<FigureSeries>& series, double IterationSummary::*percent,
                        int IterationSummary::*denominator, XAxis x_axis) {
   PlotFiles files;
   std::ostringstream data;

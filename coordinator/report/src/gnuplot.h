@@ -10,18 +10,8 @@
 
 namespace gps::report::internal {
 
-/// One experiment's line set in a figure.
-struct PlotSeries {
-  std::string title;                           ///< legend text
-  const ExperimentSummary* summary = nullptr;  ///< never null
-  double dt_s = 0.0;                           ///< control period; 0 = plot time in steps
-};
-
-/// A horizontal reference line on cost figures.
-struct PlotLevel {
-  std::string name;
-  double value = 0.0;
-};
+// The series, reference lines and cost curves are those of the SVG figures (gps/report/figures.h):
+// one description of a figure for both writers.
 
 /// The text of a figure's data file and of the gnuplot script that reads it. The script writes
 /// `<stem>.svg` and `<stem>.png` into its working directory and reads `data/<stem>.dat`.
@@ -30,29 +20,22 @@ struct PlotFiles {
   std::string script;
 };
 
-/// Which statistic of IterationSummary a cost figure draws, and how.
-struct CostCurve {
-  Band IterationSummary::*band = &IterationSummary::sample_cost;
-  std::string suffix;  ///< appended to the series title in the legend ("" for one curve)
-  bool dashed = false;
-  bool shaded = true;  ///< draw the 68.27 % band
-};
-
 /// Median line (+ shaded 68.27 % band) per iteration of each curve of each series, log y. The data
 /// file's rows are "iteration rollouts median lower upper" (rollouts: env_samples_per_run) on
 /// either axis; the script plots column 1 or 2 against the median.
 PlotFiles CostPlot(const std::string& stem, const std::string& title, const std::string& ylabel,
-                   const std::vector<PlotSeries>& series, const std::vector<CostCurve>& curves,
-                   const std::vector<PlotLevel>& levels, XAxis x_axis = XAxis::kIteration);
+                   const std::vector<FigureSeries>& series,
+                   const std::vector<CostFigureCurve>& curves,
+                   const std::vector<FigureLevel>& levels, XAxis x_axis = XAxis::kIteration);
 /// One panel per iteration: median + band of the distance against time, log y, shared y range.
 PlotFiles DistancePlot(const std::string& stem, const std::string& title,
-                       const std::vector<PlotSeries>& series, const std::vector<int>& iterations);
+                       const std::vector<FigureSeries>& series, const std::vector<int>& iterations);
 /// Bars of an unstable percentage per iteration, one bar per experiment: `percent` over
 /// `denominator` trajectories (iterations with denominator 0 have no bar). Rows "iteration
 /// rollouts unstable_percent" on either axis, as CostPlot's.
 PlotFiles UnstablePlot(
     const std::string& stem, const std::string& title, const std::string& ylabel,
-    const std::vector<PlotSeries>& series,
+    const std::vector<FigureSeries>& series,
     double IterationSummary::*percent = &IterationSummary::sample_unstable_percent,
     int IterationSummary::*denominator = &IterationSummary::samples,
     XAxis x_axis = XAxis::kIteration);

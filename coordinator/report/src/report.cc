@@ -771,16 +771,23 @@ int WriteReport(const ReportInput& input, const std::string& out_dir, std::ostre
     return 1;
   }
 
+  // One description of each figure for both writers: the gnuplot print version and the SVG of
+  // index.html (and of the dashboard).
+  std::vector<FigureLevel> figure_levels;
+  for (const Level& level : levels) figure_levels.push_back({level.name, level.value});
+  std::vector<std::vector<FigureSeries>> figure_series;
+  for (const Figure& f : figures) {
+    std::vector<FigureSeries>& series = figure_series.emplace_back();
+    const std::vector<std::string> legends = FigureLegends(f.experiments);
+    for (const Experiment* e : f.experiments) {
+      if (e->has_data()) series.push_back({legends[series.size()], &e->summary, e->dt_s});
+    }
+  }
   std::vector<std::string> failed;
   if (options.figures) {
-    std::vector<internal::PlotLevel> plot_levels;
-    for (const Level& level : levels) plot_levels.push_back({level.name, level.value});
-    for (const Figure& f : figures) {
-      std::vector<internal::PlotSeries> series;
-      const std::vector<std::string> legends = FigureLegends(f.experiments);
-      for (const Experiment* e : f.experiments) {
-        if (e->has_data()) series.push_back({legends[series.size()], &e->summary, e->dt_s});
-      }
+    for (std::size_t i = 0; i < figures.size(); ++i) {
+      const Figure& f = figures[i];
+      const std::vector<FigureSeries>& series = figure_series[i];
       internal::PlotFiles files;
       switch (f.kind) {
         case FigureKind::kCost:
@@ -789,11 +796,11 @@ int WriteReport(const ReportInput& input, const std::string& out_dir, std::ostre
                 f.stem, f.title, "global-policy cost (line: median, band: central 68.27 %)", series,
                 {{&IterationSummary::policy_cost, " training", false, true},
                  {&IterationSummary::test_cost, " held-out", true, false}},
-                plot_levels, options.x_axis);
+                figure_levels, options.x_axis);
           } else {
             files = internal::CostPlot(
                 f.stem, f.title, "sample trajectory cost (line: median, band: central 68.27 %)",
-                series, {{}}, plot_levels, options.x_axis);
+                series, {{}}, figure_levels, options.x_axis);
           }
           break;
         case FigureKind::kDistance:
@@ -822,16 +829,10 @@ int WriteReport(const ReportInput& input, const std::string& out_dir, std::ostre
     }
   }
   std::vector<std::string> inline_svgs;
-  std::vector<FigureLevel> figure_levels;
-  for (const Level& level : levels) figure_levels.push_back({level.name, level.value});
-  for (const Figure& f : figures) {
-    std::vector<FigureSeries> series;
-    const std::vector<std::string> legends = FigureLegends(f.experiments);
-    for (const Experiment* e : f.experiments) {
-      if (e->has_data()) series.push_back({legends[series.size()], &e->summary, e->dt_s});
-    }
-    std::string svg = GroupFigureSvg(f.kind, f.policy, f.title, series, f.iterations, figure_levels,
-                                     options.x_axis);
+  for (std::size_t i = 0; i < figures.size(); ++i) {
+    const Figure& f = figures[i];
+    std::string svg = GroupFigureSvg(f.kind, f.policy, f.title, figure_series[i], f.iterations,
+                                     figure_levels, options.x_axis);
     // Inside HTML an <svg> is in the SVG namespace without saying so; the page keeps no URL.
     const std::string xmlns = " xmlns=\"http://www.w3.org/2000/svg\"";
     if (const std::size_t at = svg.find(xmlns); at != std::string::npos)
