@@ -1,4 +1,5 @@
-# Test suites mirror the library layout: tests/<lib>/<file>_test.cc.
+# Test suites mirror the library layout: tests/<lib>/<file>_test.cc (tests/farm: the farm end to
+# end, several real processes).
 # Labels: "unit" (fast, in-process), "farm" (several real processes on loopback), "soak" and
 # "hosts" (the farm across network namespaces, tests/hosts/), so that
 # `ctest -L unit` runs the quick ones alone; the README's test command runs everything.
@@ -19,7 +20,7 @@ function(gps_add_test name)
   gtest_discover_tests(${name} PROPERTIES LABELS ${ARG_LABEL} DISCOVERY_TIMEOUT 120)
 endfunction()
 
-foreach(dir IN ITEMS base sim control config traj dynamics policy worker coordinator report cli
-                    farm embedded app bench reference soak dashboard slurm hosts)
+foreach(dir IN ITEMS base sim control config traj dynamics policy mdgps imitation store scheduler
+                    report cli farm server embedded app bench reference soak dashboard slurm hosts)
   add_subdirectory(${dir})
 endforeach()

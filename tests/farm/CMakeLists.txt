@@ -20,20 +20,3 @@ gps_add_test(farm_untrusted_peer_test SOURCES untrusted_peer_test.cc
   LIBS gps::farm gps::proto gps::config cppzmq SQLite::SQLite3 LABEL farm)
 target_compile_definitions(farm_untrusted_peer_test PRIVATE FARM_NODE="$<TARGET_FILE:gpsfarm>")
 add_dependencies(farm_untrusted_peer_test gpsfarm)
-
-# The coordinator's inbox in-process (client requests ahead of a backlog of results, re-sent
-# results acknowledged without the store): the handlers are internal to gps::server, so the test
-# drives them through coordinator_impl.h; valid results come from the benchmarks' helper.
-gps_add_test(farm_coordinator_inbox_test SOURCES coordinator_inbox_test.cc
-  LIBS gps::server gps::farm gps::config gps::scheduler gps::store gps::base cppzmq
-       spdlog::spdlog SQLite::SQLite3)
-target_include_directories(farm_coordinator_inbox_test PRIVATE
-  ${PROJECT_SOURCE_DIR}/coordinator/server/src ${PROJECT_SOURCE_DIR}/tests/bench)
-
-# The coordinator's live state in-process: its workers and leases published through the
-# LiveStateSink it was given (a fake one). Links the coordinator without the dashboard.
-gps_add_test(farm_coordinator_live_state_test SOURCES coordinator_live_state_test.cc
-  LIBS gps::server gps::farm gps::config gps::scheduler gps::store gps::live gps::base cppzmq
-       spdlog::spdlog)
-target_include_directories(farm_coordinator_live_state_test PRIVATE
-  ${PROJECT_SOURCE_DIR}/coordinator/server/src)

@@ -100,7 +100,7 @@ class Coordinator {
   int Run();
 
   // ---- one pass of the loop, also driven without a socket -------------------------------------
-  // tests/fuzz/coordinator_fuzz.cc and tests/farm/coordinator_inbox_test.cc run the handlers
+  // tests/fuzz/coordinator_fuzz.cc and tests/server/coordinator_inbox_test.cc run the handlers
   // in-process through these: Receive for each message of their simulated peers, Pass after them,
   // the replies collected in an outbox.
 

@@ -1,3 +1,5 @@
+# MD-GPS (worker/mdgps): the cost, the sampler, the algorithm, every configuration key read, and
+# same (experiment, seed, compute level) -> same bits.
 gps_add_test(mdgps_cost_test SOURCES cost_test.cc LIBS gps::mdgps)
 gps_add_test(mdgps_sampler_test SOURCES sampler_test.cc LIBS gps::mdgps)
 gps_add_test(mdgps_test SOURCES mdgps_test.cc LIBS gps::mdgps gps::proto)
@@ -8,6 +10,3 @@ gps_add_test(level_determinism_test SOURCES level_determinism_test.cc
   LIBS gps::train gps::farm_worker gps::results gps::config gps::proto SQLite::SQLite3)
 gps_add_test(config_coverage_test SOURCES config_coverage_test.cc
   LIBS gps::mdgps gps::imitation gps::config gps::proto)
-gps_add_test(imitation_test SOURCES imitation_test.cc
-             LIBS gps::imitation gps::results gps::farm_worker gps::train gps::config gps::proto)
-target_compile_definitions(imitation_test PRIVATE GPS_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
