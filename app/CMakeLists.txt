@@ -6,7 +6,8 @@
 # (exit_status.h). The exit codes' values are still in common/base (gps/base/exit_codes.h) while
 # the coordinator, worker and train libraries return them.
 gps_add_library(app
-  SOURCES src/args.cc src/commands.cc src/exit_status.cc src/fly_command.cc src/sweep_command.cc
+  SOURCES src/args.cc src/limit_options.cc src/commands.cc src/exit_status.cc src/fly_command.cc
+          src/sweep_command.cc
           src/train_command.cc src/report_command.cc src/coordinator_command.cc
           src/client_commands.cc src/keys_command.cc src/run_command.cc src/dashboard_command.cc
   PUBLIC_DEPS gps::base gps::config

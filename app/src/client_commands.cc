@@ -6,6 +6,7 @@
 #include <iostream>
 #include <string>
 
+#include "gps/app/args.h"
 #include "gps/app/commands.h"
 #include "gps/app/exit_status.h"
 #include "gps/client/client.h"
@@ -46,7 +47,7 @@ void AddClientCommands(CLI::App& app, int* exit_code) {
   static config::SweepDerivation derivation;
   AddDerivationOptions(submit, &derivation);
   static config::SweepLimits limits;
-  config::AddSweepLimitOptions(submit, &limits);
+  AddSweepLimitOptions(submit, &limits);
   submit->callback([exit_code] {
     *exit_code = ExitStatus(client::RunSubmit(submit_options, sweep_path, max_attempts, std::cout,
                                               std::cerr, derivation, limits));

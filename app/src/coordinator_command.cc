@@ -12,6 +12,7 @@
 #include <string>
 #include <utility>
 
+#include "gps/app/args.h"
 #include "gps/app/commands.h"
 #include "gps/base/log.h"
 #include "gps/config/sweep.h"
@@ -118,7 +119,7 @@ void AddCoordinatorCommand(CLI::App& app, int* exit_code) {
                     "Allow a non-loopback --http without a token (warns)");
   command->add_option("--http-url-file", http.url_file,
                       "Write the dashboard's URL to this file once it serves");
-  config::AddSweepLimitOptions(command, &options.sweep_limits);
+  AddSweepLimitOptions(command, &options.sweep_limits);
   CLI::App* limits = command->get_option_group("Limits");
   limits
       ->add_option("--max-message-bytes", options.max_message_bytes,

@@ -8,6 +8,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "gps/app/args.h"
 #include "gps/app/commands.h"
 #include "gps/app/exit_status.h"
 #include "gps/base/exit_codes.h"
@@ -62,7 +63,7 @@ void AddRunCommand(CLI::App& app, int* exit_code) {
       ->add_option("--sbatch-option", options.slurm.sbatch_options,
                    "Slurm: one more sbatch option, repeatable (--sbatch-option=--qos=long)")
       ->allow_extra_args(false);
-  config::AddSweepLimitOptions(command, &options.limits);
+  AddSweepLimitOptions(command, &options.limits);
   command->callback([command, exit_code] {
     if (command->count("--dashboard") > 0 && options.dashboard.empty()) {
       options.dashboard = embedded::kDefaultDashboard;

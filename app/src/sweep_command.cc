@@ -69,7 +69,7 @@ void AddSweepCommand(CLI::App& app, int* exit_code) {
   show->add_option("file", file, "Sweep file (YAML)")->required();
   show->add_option("--experiment", experiment, "Only this experiment");
   show->add_flag("--resolved", resolved, "Print the experiment's full resolved configuration");
-  config::AddSweepLimitOptions(show, &limits);
+  AddSweepLimitOptions(show, &limits);
   show->callback([exit_code] {
     if (resolved && experiment.empty()) throw UsageError("--resolved needs --experiment NAME");
     *exit_code = RunSweepShow(file, experiment, resolved, std::cout, std::cerr, limits);

@@ -32,7 +32,7 @@ void AddTrainCommand(CLI::App& app, int* exit_code) {
   train->add_option("--set", args.sets, "key.path=value override (repeatable), as in sweep files");
   train->add_option("--jsonl", args.jsonl, "Write one JSON object per iteration to this file");
   train->add_flag("--quiet", args.quiet, "No table on stdout");
-  config::AddSweepLimitOptions(train, &args.limits);
+  AddSweepLimitOptions(train, &args.limits);
   train->callback([exit_code] {
     train::TrainOptions options;
     options.sweep_path = args.file;

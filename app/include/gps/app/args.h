@@ -10,6 +10,11 @@
 #include <string>
 
 #include "gps/base/status.h"
+#include "gps/config/sweep.h"
+
+namespace CLI {
+class App;
+}  // namespace CLI
 
 namespace gps::app {
 
@@ -26,5 +31,9 @@ std::int64_t ParseCount(const std::string& text, const std::string& what, bool a
 
 /// Throws UsageError with the message of a failed `status`; nothing if it is ok.
 void ThrowIfUsageError(const Status& status);
+
+/// Adds the `--max-...` options of `limits` (in a "Limits" group of the help) to a command: every
+/// command that reads sweep files and the coordinator, which reads submitted ones.
+void AddSweepLimitOptions(CLI::App* command, config::SweepLimits* limits);
 
 }  // namespace gps::app

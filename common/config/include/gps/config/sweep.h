@@ -31,16 +31,12 @@
 #include "gps/config/diagnostics.h"
 #include "gps/config/experiment.h"
 
-namespace CLI {
-class App;
-}  // namespace CLI
-
 namespace gps::config {
 
 /// Bounds on a sweep file, each checked before the work or memory it implies is spent: the file
 /// is measured before it is read, its YAML tree before it is walked, a grid's points and the
 /// sweep's jobs are counted before anything is expanded. Every command that reads sweep files and
-/// the coordinator (which reads submitted ones) take them as options (AddSweepLimitOptions); the
+/// the coordinator (which reads submitted ones) take them as options (gps::app::AddSweepLimitOptions); the
 /// defaults are generous for real studies (the thesis sweep is 10 kB, 19 experiments, 95 jobs).
 /// The largest file costs its reader about 0.6 s and 80 MB to parse (yaml-cpp keeps ~300 bytes per
 /// byte of a list of numbers); 10,000 experiments about 3 s and 50 MB to expand and identify.
@@ -55,9 +51,6 @@ struct SweepLimits {
   /// No bound (for texts a coordinator already accepted, e.g. the report's stored sweeps).
   static SweepLimits Unbounded();
 };
-
-/// Adds the `--max-...` options of `limits` (in a "Limits" group of the help) to a command.
-void AddSweepLimitOptions(CLI::App* command, SweepLimits* limits);
 
 /// One experiment of a sweep (a grid expands into several).
 struct SweepExperiment {

@@ -3,11 +3,12 @@
 
 #include <CLI/CLI.hpp>
 
+#include "gps/app/args.h"
 #include "gps/config/sweep.h"
 
-namespace gps::config {
+namespace gps::app {
 
-void AddSweepLimitOptions(CLI::App* command, SweepLimits* limits) {
+void AddSweepLimitOptions(CLI::App* command, config::SweepLimits* limits) {
   CLI::Option_group* group = command->add_option_group(
       "Limits",
       "Bounds on inputs, checked before the work they imply (docs/farm-guide.md, Limits)");
@@ -35,4 +36,4 @@ void AddSweepLimitOptions(CLI::App* command, SweepLimits* limits) {
       ->capture_default_str();
 }
 
-}  // namespace gps::config
+}  // namespace gps::app
