@@ -7,6 +7,8 @@
 #   squiggly-white    sweeps/squiggly-white.yaml: the squiggly experiments, white-noise reading
 #   thesis-gains      sweeps/thesis-gains.yaml: E1 with the demonstrator's printed gains
 #   thesis-cap10      sweeps/thesis.yaml with the step-multiplier cap of 10 (--name/--set variant)
+#   deviations        sweeps/deviations.yaml: E1, E3, E5 under `diagonal` and the `global` step
+#                     rule with the cap of 3, and E5, E6 with squiggly noise std 0.05 and 0.2
 # Sweeps share jobs with equal configurations (the stabilisation sweep's -max-step-3 points are
 # jobs of the thesis sweep, its frozen points jobs of thesis-cap10), so each job runs once. A sweep that is not finished in the store is run
 # (or continued) with `gpsfarm run` first: 220 jobs, about 1.5 h with 2 workers on 2 cores; a
@@ -55,6 +57,9 @@ regenerate thesis thesis -- --level-of RQ4-A --level-of RQ-CTRL
 regenerate covariance-modes covariance-modes
 regenerate squiggly-white squiggly-white
 regenerate thesis-gains thesis-gains
+# Each deviation from the faithful reading against the other defaults: the stabilisers under the
+# cap of 3 and the squiggly noise amplitude (its default points are jobs of the thesis sweep).
+regenerate deviations deviations
 # The thesis sweep under the step-multiplier cap of 10 that was the default before (same jobs as
 # the stabilisation sweep's points for E1, E3, E5): the "before the cap" column of the document.
 regenerate thesis-cap10 thesis --name thesis-cap10 --set step.max_step_mult=10 -- \

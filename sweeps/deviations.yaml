@@ -77,3 +77,25 @@ experiments:
       pretraining:
         imitation: {kind: squiggly, squiggly_variance: 15.0}
     grid: {demonstrator.squiggly.std: [0.05, 0.1, 0.2]}
+
+figures:
+  stabilisers-e1:
+    title: "E1 (RQ-CTRL) under the cap of 3: covariance of pi_theta and step rule"
+    kind: [cost, unstable]
+    experiments: [RQ-CTRL, RQ-CTRL-global-rule]
+  stabilisers-e3:
+    title: "E3 (RQ3-B) under the cap of 3: covariance of pi_theta and step rule"
+    kind: [cost, unstable]
+    experiments: [RQ3-B, RQ3-B-global-rule]
+  stabilisers-e5:
+    title: "E5 (RQ3-D) under the cap of 3: covariance of pi_theta and step rule"
+    kind: [cost, unstable]
+    experiments: [RQ3-D, RQ3-D-global-rule]
+  squiggly-std-e5:
+    title: "E5 (squiggly 7.5): noise std 0.05 and 0.2 (0.1: RQ3-D frozen)"
+    kind: [cost, unstable]
+    experiments: [RQ3-D-std, RQ3-D]
+  squiggly-std-e6:
+    title: "E6 (squiggly 15.0): noise std 0.05, 0.1, 0.2"
+    kind: [cost, unstable]
+    experiments: [RQ3-E-std]
