@@ -115,13 +115,16 @@ COST_POINTS = "const s = document.querySelector('.frame[data-kind=cost] svg'); r
 MARKER = "return window.__dashboardTestMarker"
 
 
-def main():
+def start(name, doc):
+    """The start every browser test shares: its arguments GPSFARM SWEEP OUTPUT, a fresh OUTPUT
+    folder and a work folder, as (gpsfarm, sweep, output, work); or the exit status to return now
+    (usage, or SKIP where Chromium is not installed)."""
     if len(sys.argv) != 4:
-        print(__doc__)
+        print(doc)
         return 2
     gpsfarm, sweep, output = sys.argv[1:]
     if not CHROMIUM or not CHROMEDRIVER:
-        print("browser_test: SKIPPED: chromium and chromium-driver are not installed "
+        print(f"{name}: SKIPPED: chromium and chromium-driver are not installed "
               "(bash scripts/install-deps.sh installs them)", flush=True)
         return SKIP
     try:
@@ -131,7 +134,14 @@ def main():
              " (bash scripts/install-deps.sh installs it)")
     shutil.rmtree(output, ignore_errors=True)
     os.makedirs(output)
-    work = tempfile.mkdtemp(prefix="gps_browser_test_")
+    return gpsfarm, sweep, output, tempfile.mkdtemp(prefix=f"gps_{name}_")
+
+
+def main():
+    started = start("browser_test", __doc__)
+    if isinstance(started, int):
+        return started
+    gpsfarm, sweep, output, work = started
     run = Run(gpsfarm, sweep, work)
     browser = None
     try:

@@ -24,11 +24,10 @@ import os
 import shutil
 import subprocess
 import sys
-import tempfile
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from browser_test import CHROMEDRIVER, CHROMIUM, SKIP, Browser  # noqa: E402
+from browser_test import Browser, start  # noqa: E402
 
 SWEEP = "baselines-tiny"
 ITERATIONS = 4            # per job (the sweep file)
@@ -111,23 +110,11 @@ def check_positions(what, values, position, tolerance=TOLERANCE):
 
 
 def main():
-    if len(sys.argv) != 4:
-        print(__doc__)
-        return 2
-    gpsfarm, sweep, output = sys.argv[1:]
-    if not CHROMIUM or not CHROMEDRIVER:
-        print("browser_x_axis_test: SKIPPED: chromium and chromium-driver are not installed "
-              "(bash scripts/install-deps.sh installs them)", flush=True)
-        return SKIP
-    try:
-        import selenium  # noqa: F401
-        from selenium.webdriver.support.ui import Select
-    except ImportError:
-        fail("python3-selenium is not installed for " + sys.executable +
-             " (bash scripts/install-deps.sh installs it)")
-    shutil.rmtree(output, ignore_errors=True)
-    os.makedirs(output)
-    work = tempfile.mkdtemp(prefix="gps_browser_x_axis_test_")
+    started = start("browser_x_axis_test", __doc__)
+    if isinstance(started, int):
+        return started
+    gpsfarm, sweep, output, work = started
+    from selenium.webdriver.support.ui import Select
     dashboard = None
     browser = None
     try:
