@@ -191,6 +191,15 @@ TEST(FiguresTest, LegendTitlesNameTheVariedSetting) {
   b.mutable_plant()->set_horizon_steps(60);
   EXPECT_EQ(LegendTitles({"A", "B"}, {"", "E2"}, {&a, &b}),
             (std::vector<std::string>{"A", "B (E2)"}));
+  // Whole numbers without an exponent; a setting the canonical text leaves out for one of them
+  // (`algorithm` for MD-GPS) is varied too, and named as the default there.
+  config::ExperimentConfig mdgps, bc;
+  mdgps.set_iterations(10);
+  bc.set_iterations(21);
+  bc.set_algorithm(config::ExperimentConfig::BC);
+  EXPECT_EQ(LegendTitles({"RQ-CTRL", "BC-CTRL"}, {"E1", ""}, {&mdgps, &bc}),
+            (std::vector<std::string>{"RQ-CTRL (E1): algorithm default, iterations 10",
+                                      "BC-CTRL: algorithm bc, iterations 21"}));
   // One experiment, or one the sweep does not know: nothing to compare.
   EXPECT_EQ(LegendTitles({"A"}, {""}, {&a}), std::vector<std::string>{"A"});
   EXPECT_EQ(LegendTitles({"A", "X"}, {"", ""}, {&a, nullptr}),

@@ -5,8 +5,10 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <limits>
 #include <map>
+#include <set>
 #include <sstream>
 
 #include "gps/config/experiment.h"
@@ -700,10 +702,13 @@ std::string LegendValue(const std::string& text) {
   char* end = nullptr;
   const double v = std::strtod(text.c_str(), &end);
   if (text.empty() || end != text.c_str() + text.size() || !std::isfinite(v)) return text;
+  // The fewest digits that read back exactly, without an exponent where plain digits are short
+  // (10, not 1e+01).
+  const bool plain = v == 0 || (std::fabs(v) >= 1e-4 && std::fabs(v) < 1e15);
   char buffer[32];
   for (int digits = 1; digits <= 17; ++digits) {
     std::snprintf(buffer, sizeof buffer, "%.*g", digits, v);
-    if (std::strtod(buffer, nullptr) == v) break;
+    if (std::strtod(buffer, nullptr) == v && (!plain || std::strchr(buffer, 'e') == nullptr)) break;
   }
   return buffer;
 }
@@ -732,11 +737,22 @@ std::vector<std::string> LegendTitles(const std::vector<std::string>& names,
     settings.push_back(std::move(lines));
   }
   if (settings.size() < 2) return titles;
+  // Every key any of them sets, varied where one differs. The canonical text leaves some
+  // top-level defaults out (`algorithm` for MD-GPS) together with the blocks only another value
+  // has (`bc.*`): a top-level key that some leave out is varied, the keys of such blocks are not
+  // (the top-level key names them).
+  std::set<std::string> keys;
+  for (const auto& lines : settings) {
+    for (const auto& [key, value] : lines) keys.insert(key);
+  }
   std::vector<std::string> varied;
-  for (const auto& [key, value] : settings.front()) {
+  for (const std::string& key : keys) {
+    const auto first = settings.front().find(key);
     for (std::size_t k = 1; k < settings.size(); ++k) {
       const auto other = settings[k].find(key);
-      if (other == settings[k].end() || other->second != value) {
+      const bool left_out = (first == settings.front().end()) != (other == settings[k].end());
+      if (left_out ? key.find('.') == std::string::npos
+                   : other != settings[k].end() && other->second != first->second) {
         varied.push_back(key);
         break;
       }
@@ -753,7 +769,7 @@ std::vector<std::string> LegendTitles(const std::vector<std::string>& names,
     for (const std::string& key : varied) {
       const auto value = own.find(key);
       suffix += (suffix.empty() ? ": " : ", ") + (clash ? key : leaf(key)) + " " +
-                (value == own.end() ? "–" : LegendValue(value->second));
+                (value == own.end() ? "default" : LegendValue(value->second));
     }
     titles[i] += suffix;
   }
