@@ -12,8 +12,13 @@ add_custom_target(gps_version_source
 
 gps_add_library(base
   SOURCES src/random.cc src/smoothed_noise.cc src/status.cc src/hash.cc src/log.cc src/statistics.cc
-          src/text.cc
+          src/text.cc src/compute_level.cc
           ${GPS_VERSION_SOURCE}
   PUBLIC_DEPS Eigen3::Eigen
   PRIVATE_DEPS PkgConfig::SODIUM spdlog::spdlog)
 add_dependencies(gps_base gps_version_source)
+# The x86-64 levels exist in x86-64 builds only (the kernels of common/policy and common/dynamics
+# are compiled per level there); CheckComputeLevel refuses them elsewhere.
+if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$")
+  target_compile_definitions(gps_base PRIVATE GPS_X86_LEVELS=1)
+endif()

@@ -19,7 +19,7 @@ endif()
 gps_add_library(dynamics
   SOURCES src/gmm.cc src/gmm_prior.cc src/gaussian_fit.cc src/dynamics_fit.cc src/policy_fit.cc
           ${level_objects}
-  PUBLIC_DEPS gps::traj gps::base gps::policy Eigen3::Eigen)
+  PUBLIC_DEPS gps::traj gps::base Eigen3::Eigen)
 if(level_objects)
   target_compile_definitions(gps_dynamics PRIVATE GPS_DYNAMICS_X86_LEVELS=1)
 endif()

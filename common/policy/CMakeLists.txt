@@ -1,4 +1,4 @@
-# The network kernels are compiled once per compute level (gps/policy/compute_level.h,
+# The network kernels are compiled once per compute level (gps/base/compute_level.h,
 # src/mlp_kernels.h): one object library per level, each with its own -march. On x86-64 that is
 # baseline, x86-64-v3 and x86-64-v4; on every other architecture (aarch64 …) only the baseline
 # object exists and CheckComputeLevel() refuses the x86 levels.
@@ -27,7 +27,7 @@ foreach(level IN LISTS GPS_POLICY_LEVELS)
 endforeach()
 
 gps_add_library(policy
-  SOURCES src/compute_level.cc src/mlp.cc src/global_policy.cc ${level_objects}
+  SOURCES src/mlp.cc src/global_policy.cc ${level_objects}
   PUBLIC_DEPS gps::base Eigen3::Eigen)
 if("x86_64_v3" IN_LIST GPS_POLICY_LEVELS)
   target_compile_definitions(gps_policy PRIVATE GPS_POLICY_X86_LEVELS=1)

@@ -6,7 +6,7 @@
 // repeats: the machine is shared, the minimum is the figure with the least interference), the
 // GFLOP/s at the minimum time, and its share of one core's peak, measured per x86-64 level by the
 // multiply-add loops of roofline_peak.cc. The network kernels are timed at every compute level
-// this CPU can run (gps/policy/compute_level.h); everything else runs at the baseline.
+// this CPU can run (gps/base/compute_level.h); everything else runs at the baseline.
 // Times are the thread's CPU time (CLOCK_THREAD_CPUTIME_ID), not wall time: on a machine shared
 // with other builds the process is descheduled for part of every repeat, which wall time would
 // count. Cache and memory interference from the other processes remain; the minimum limits them.
@@ -26,10 +26,10 @@
 
 #include <Eigen/Core>
 
+#include "gps/base/compute_level.h"
 #include "gps/base/random.h"
 #include "gps/dynamics/dynamics_fit.h"
 #include "gps/dynamics/gmm.h"
-#include "gps/policy/compute_level.h"
 #include "gps/policy/global_policy.h"
 #include "gps/policy/mlp.h"
 #include "gps/traj/linear_gaussian.h"
@@ -54,8 +54,8 @@ double MultiplyAddLoop(long iterations, double seed);
 
 namespace {
 
+using gps::ComputeLevel;
 using gps::RandomStream;
-using gps::policy::ComputeLevel;
 double ThreadSeconds() {
   timespec ts{};
   clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
@@ -105,9 +105,9 @@ std::vector<Peak> MeasurePeaks(int repeats) {
   const Loop loops[] = {
       {&gps::bench::sse2::FlopsPerIteration, &gps::bench::sse2::MultiplyAddLoop, true},
       {&gps::bench::x86_64_v3::FlopsPerIteration, &gps::bench::x86_64_v3::MultiplyAddLoop,
-       gps::policy::CheckComputeLevel(ComputeLevel::kX86_64_v3).ok()},
+       gps::CheckComputeLevel(ComputeLevel::kX86_64_v3).ok()},
       {&gps::bench::x86_64_v4::FlopsPerIteration, &gps::bench::x86_64_v4::MultiplyAddLoop,
-       gps::policy::CheckComputeLevel(ComputeLevel::kX86_64_v4).ok()},
+       gps::CheckComputeLevel(ComputeLevel::kX86_64_v4).ok()},
   };
   for (int i = 0; i < 3; ++i) {
     if (!loops[i].runnable) continue;
@@ -180,7 +180,7 @@ void NetworkRows(ComputeLevel level, int repeats, std::vector<Row>* rows) {
   gps::policy::Mlp mlp(sizes);
   mlp.Initialize(gps::policy::MlpInit::kReferenceNormal, stream);
   if (!mlp.SetComputeLevel(level).ok()) return;
-  const std::string name = gps::policy::ComputeLevelName(level);
+  const std::string name = gps::ComputeLevelName(level);
   const double P = mlp.num_parameters();
   for (int B : {25, 400}) {
     Eigen::MatrixXd inputs(13, B), G(4, B);
@@ -350,7 +350,7 @@ void PrintChecksums() {
   std::printf("\nθ after one S-step from a fresh policy (FNV-1a of the bytes):\n");
   for (ComputeLevel level :
        {ComputeLevel::kBaseline, ComputeLevel::kX86_64_v3, ComputeLevel::kX86_64_v4}) {
-    if (!gps::policy::CheckComputeLevel(level).ok()) continue;
+    if (!gps::CheckComputeLevel(level).ok()) continue;
     RandomStream fill(6, "roofline/checksum-data");
     gps::policy::PolicyTrainingSet data(13, 4, 1600);
     fill.FillNormal(data.states);
@@ -367,7 +367,7 @@ void PrintChecksums() {
     for (std::size_t i = 0; i < sizeof(double) * static_cast<std::size_t>(theta.size()); ++i) {
       hash = (hash ^ bytes[i]) * 1099511628211ull;
     }
-    std::printf("  %-10s %016llx\n", gps::policy::ComputeLevelName(level),
+    std::printf("  %-10s %016llx\n", gps::ComputeLevelName(level),
                 static_cast<unsigned long long>(hash));
   }
 }
@@ -395,9 +395,9 @@ int main(int argc, char** argv) {
       std::printf("  %-10s not runnable here (%s)\n", p.level,
                   std::strcmp(p.level, "baseline") == 0
                       ? "no x86 peak loop in this build"
-                      : gps::policy::CheckComputeLevel(std::strcmp(p.level, "x86-64-v3") == 0
-                                                           ? ComputeLevel::kX86_64_v3
-                                                           : ComputeLevel::kX86_64_v4)
+                      : gps::CheckComputeLevel(std::strcmp(p.level, "x86-64-v3") == 0
+                                                   ? ComputeLevel::kX86_64_v3
+                                                   : ComputeLevel::kX86_64_v4)
                             .message()
                             .c_str());
     }

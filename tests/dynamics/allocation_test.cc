@@ -88,10 +88,10 @@ TEST(AllocationTest, CounterSeesEigenAllocations) {
 // a warm Update on new data allocates only the EmSummary's objective vector (once, however many
 // EM iterations run), and Inference / LogDensity with a sized workspace allocate nothing. At
 // every compute level this CPU runs (the levels' kernels block as the baseline's do).
-class GmmAllocationTest : public ::testing::TestWithParam<policy::ComputeLevel> {};
+class GmmAllocationTest : public ::testing::TestWithParam<ComputeLevel> {};
 
 TEST_P(GmmAllocationTest, WarmGmmUpdateAndInferenceDoNotAllocateInTheLoop) {
-  if (const Status runs = policy::CheckComputeLevel(GetParam()); !runs.ok()) {
+  if (const Status runs = CheckComputeLevel(GetParam()); !runs.ok()) {
     GTEST_SKIP() << runs.message();
   }
   const int D = 30, N = 790, K = 39;
@@ -139,9 +139,8 @@ TEST_P(GmmAllocationTest, WarmGmmUpdateAndInferenceDoNotAllocateInTheLoop) {
 }
 
 INSTANTIATE_TEST_SUITE_P(EveryLevel, GmmAllocationTest,
-                         ::testing::Values(policy::ComputeLevel::kBaseline,
-                                           policy::ComputeLevel::kX86_64_v3,
-                                           policy::ComputeLevel::kX86_64_v4));
+                         ::testing::Values(ComputeLevel::kBaseline, ComputeLevel::kX86_64_v3,
+                                           ComputeLevel::kX86_64_v4));
 
 // The per-step fits with a GMM prior allocate nothing after their first call.
 TEST(AllocationTest, DynamicsAndPolicyFitsDoNotAllocateAfterWarmUp) {

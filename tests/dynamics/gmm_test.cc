@@ -276,22 +276,20 @@ TEST(GmmTest, EachComputeLevelRepeatsItsBitsAndAgreesWithTheBaseline) {
   const int D = 30, N = 600, K = 6;
   const Eigen::MatrixXd means = 3.0 * testing::NormalMatrix(&rng, D, K);
   const Eigen::MatrixXd points = SampleMixture(means, std::vector<int>(K, N / K), 1.0, &rng);
-  auto fit = [&](policy::ComputeLevel level) {
+  auto fit = [&](ComputeLevel level) {
     GmmOptions options;
     options.compute_level = level;
     auto gmm = std::make_unique<Gmm>(options, RandomStream(7, "gmm"));
     gmm->Update(points, K);
     return gmm;
   };
-  const auto baseline = fit(policy::ComputeLevel::kBaseline);
-  for (const policy::ComputeLevel level :
-       {policy::ComputeLevel::kX86_64_v3, policy::ComputeLevel::kX86_64_v4}) {
-    if (const Status runs = policy::CheckComputeLevel(level); !runs.ok()) {
-      std::cout << "[ SKIPPED  ] " << policy::ComputeLevelName(level) << ": " << runs.message()
-                << "\n";
+  const auto baseline = fit(ComputeLevel::kBaseline);
+  for (const ComputeLevel level : {ComputeLevel::kX86_64_v3, ComputeLevel::kX86_64_v4}) {
+    if (const Status runs = CheckComputeLevel(level); !runs.ok()) {
+      std::cout << "[ SKIPPED  ] " << ComputeLevelName(level) << ": " << runs.message() << "\n";
       continue;
     }
-    SCOPED_TRACE(policy::ComputeLevelName(level));
+    SCOPED_TRACE(ComputeLevelName(level));
     const auto a = fit(level), b = fit(level);
     bool same_as_baseline = (a->means().array() == baseline->means().array()).all();
     EXPECT_TRUE((a->means().array() == b->means().array()).all());

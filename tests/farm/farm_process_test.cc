@@ -27,8 +27,8 @@
 #include <vector>
 #include <zmq.hpp>
 
+#include "gps/base/compute_level.h"
 #include "gps/farm/wire.h"
-#include "gps/policy/compute_level.h"
 #include "gps/testing/farm_messages.h"
 #include "gps/testing/farm_process.h"
 
@@ -285,7 +285,7 @@ TEST_F(Farm, TwoWorkersCompleteASweepWithExactlyTheExpectedRows) {
 //  * "old" runs and lists only the baseline: it is granted nothing;
 //  * "avx2" (this CPU) runs both jobs, and the store says they ran at x86_64_v3.
 TEST_F(Farm, AJobGoesOnlyToAWorkerWhoseCpuRunsItsComputeLevel) {
-  if (!gps::policy::CheckComputeLevel(gps::policy::ComputeLevel::kX86_64_v3).ok()) {
+  if (!gps::CheckComputeLevel(gps::ComputeLevel::kX86_64_v3).ok()) {
     GTEST_SKIP() << "this CPU lacks x86-64-v3: no worker here could run the job";
   }
   const fs::path db = dir_ / "farm.db";

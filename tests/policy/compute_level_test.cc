@@ -1,4 +1,4 @@
-#include "gps/policy/compute_level.h"
+#include "gps/base/compute_level.h"
 
 #include <algorithm>
 #include <cstdint>

@@ -25,11 +25,11 @@ constexpr Eigen::Index kColumnBlock = 256;
 // kernels of `level` (gmm_kernels.h; the baseline is this code).
 // Above the baseline, with `inverse` = the factor's L⁻¹ (whose leading block inverts the leading
 // block of `lower`), as the product B ← L⁻¹ B.
-void SolveLowerInPlace(policy::ComputeLevel level, const Eigen::Ref<const Eigen::MatrixXd>& lower,
+void SolveLowerInPlace(ComputeLevel level, const Eigen::Ref<const Eigen::MatrixXd>& lower,
                        const Eigen::MatrixXd& inverse, Eigen::Ref<Eigen::MatrixXd> B) {
 #if defined(GPS_DYNAMICS_X86_LEVELS)
-  if (level == policy::ComputeLevel::kX86_64_v3 || level == policy::ComputeLevel::kX86_64_v4) {
-    const bool v3 = level == policy::ComputeLevel::kX86_64_v3;
+  if (level == ComputeLevel::kX86_64_v3 || level == ComputeLevel::kX86_64_v4) {
+    const bool v3 = level == ComputeLevel::kX86_64_v3;
     if (lower.rows() <= kernels::kMaxProductDim && inverse.rows() >= lower.rows()) {
       (v3 ? kernels::x86_64_v3::MultiplyLowerInPlace : kernels::x86_64_v4::MultiplyLowerInPlace)(
           inverse.data(), inverse.outerStride(), lower.rows(), B.data(), B.outerStride(), B.cols());
@@ -50,12 +50,12 @@ void SolveLowerInPlace(policy::ComputeLevel level, const Eigen::Ref<const Eigen:
 
 // Lower triangle of S += alpha·X Xᵀ, in column blocks of X (a reassociation of the sum), by the
 // kernels of `level`.
-void RankUpdateLower(policy::ComputeLevel level, const Eigen::Ref<const Eigen::MatrixXd>& X,
-                     double alpha, Eigen::MatrixXd* S) {
+void RankUpdateLower(ComputeLevel level, const Eigen::Ref<const Eigen::MatrixXd>& X, double alpha,
+                     Eigen::MatrixXd* S) {
 #if defined(GPS_DYNAMICS_X86_LEVELS)
-  if (level == policy::ComputeLevel::kX86_64_v3 || level == policy::ComputeLevel::kX86_64_v4) {
-    (level == policy::ComputeLevel::kX86_64_v3 ? kernels::x86_64_v3::RankUpdateLower
-                                               : kernels::x86_64_v4::RankUpdateLower)(
+  if (level == ComputeLevel::kX86_64_v3 || level == ComputeLevel::kX86_64_v4) {
+    (level == ComputeLevel::kX86_64_v3 ? kernels::x86_64_v3::RankUpdateLower
+                                       : kernels::x86_64_v4::RankUpdateLower)(
         X.data(), X.outerStride(), X.rows(), X.cols(), alpha, S->data(), S->outerStride());
     return;
   }
@@ -109,7 +109,7 @@ bool GmmOptions::IsValid(std::string* why) const {
   if (!(em_jitter > 0.0)) return fail("em_jitter must be > 0 (keeps Σ_k SPD)");
   // f > 0 keeps the M-step defined for a cluster with no responsibility (N_k = 0).
   if (!(em_reboot_mass > 0.0)) return fail("em_reboot_mass must be > 0");
-  if (const Status level = policy::CheckComputeLevel(compute_level); !level.ok()) {
+  if (const Status level = CheckComputeLevel(compute_level); !level.ok()) {
     if (why != nullptr) *why = level.message();
     return false;
   }
@@ -135,7 +135,7 @@ void Gmm::Resize(int D, int N, int K) {
     sigma_.assign(K, Eigen::MatrixXd::Zero(D, D));
     chol_.assign(K, Eigen::LLT<Eigen::MatrixXd>(D));
     // Only the levels above the baseline use L_k⁻¹ (SolveLowerInPlace).
-    chol_inverse_.assign(K, options_.compute_level == policy::ComputeLevel::kBaseline
+    chol_inverse_.assign(K, options_.compute_level == ComputeLevel::kBaseline
                                 ? Eigen::MatrixXd()
                                 : Eigen::MatrixXd::Zero(D, D));
     half_log_det_.resize(K);
@@ -240,12 +240,12 @@ void Gmm::InitialiseByRandomAssignment(const Eigen::Ref<const Eigen::MatrixXd>& 
 
 void Gmm::InvertFactor(int k) {
 #if defined(GPS_DYNAMICS_X86_LEVELS)
-  const policy::ComputeLevel level = options_.compute_level;
-  if ((level == policy::ComputeLevel::kX86_64_v3 || level == policy::ComputeLevel::kX86_64_v4) &&
+  const ComputeLevel level = options_.compute_level;
+  if ((level == ComputeLevel::kX86_64_v3 || level == ComputeLevel::kX86_64_v4) &&
       D_ <= kernels::kMaxProductDim) {
     Eigen::MatrixXd& inverse = chol_inverse_[k];
-    (level == policy::ComputeLevel::kX86_64_v3 ? kernels::x86_64_v3::InvertLower
-                                               : kernels::x86_64_v4::InvertLower)(
+    (level == ComputeLevel::kX86_64_v3 ? kernels::x86_64_v3::InvertLower
+                                       : kernels::x86_64_v4::InvertLower)(
         chol_[k].matrixLLT().data(), chol_[k].matrixLLT().outerStride(), D_, inverse.data(),
         inverse.outerStride());
   }

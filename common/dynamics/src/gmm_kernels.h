@@ -1,6 +1,6 @@
 #pragma once
 
-// The GMM's dense kernels (gmm.cc), one copy per compute level (gps/policy/compute_level.h), in
+// The GMM's dense kernels (gmm.cc), one copy per compute level (gps/base/compute_level.h), in
 // the way of the policy network's (common/policy/src/mlp_kernels.h): each copy is one translation
 // unit, gmm_kernels_<level>.cc, compiled for its level with Eigen renamed to
 // gps_eigen_gmm_<level>, so no template instantiation is shared between levels. Only the levels

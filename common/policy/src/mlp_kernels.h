@@ -1,6 +1,6 @@
 #pragma once
 
-// The policy network's kernels, one copy per compute level (gps/policy/compute_level.h), behind a
+// The policy network's kernels, one copy per compute level (gps/base/compute_level.h), behind a
 // plain-pointer interface. Each copy is one translation unit, mlp_kernels_<level>.cc, compiled for
 // its level; it includes mlp_kernels_impl.h with the Eigen namespace renamed to gps_eigen_<level>
 // and its functions in namespace gps::policy::kernels::<level>. So every symbol a level's object

@@ -42,10 +42,10 @@ DemonstrationSource ToSource(const config::DemonstrationSource& source,
   return out;
 }
 
-policy::ComputeLevel ToComputeLevel(config::ComputeConfig::Level level);
+ComputeLevel ToComputeLevel(config::ComputeConfig::Level level);
 
 dynamics::GmmPriorOptions ToPrior(const config::GmmPriorConfig& c, int samples_per_condition,
-                                  policy::ComputeLevel level) {
+                                  ComputeLevel level) {
   dynamics::GmmPriorOptions out;
   out.max_trajectories = c.max_trajectories();
   // The dynamics prior buffer has no replace mode; replacing the buffer by the N new samples is
@@ -67,13 +67,13 @@ dynamics::GmmPriorOptions ToPrior(const config::GmmPriorConfig& c, int samples_p
   return out;
 }
 
-policy::ComputeLevel ToComputeLevel(config::ComputeConfig::Level level) {
+ComputeLevel ToComputeLevel(config::ComputeConfig::Level level) {
   switch (level) {
-    case config::ComputeConfig::X86_64_V3: return policy::ComputeLevel::kX86_64_v3;
-    case config::ComputeConfig::X86_64_V4: return policy::ComputeLevel::kX86_64_v4;
+    case config::ComputeConfig::X86_64_V3: return ComputeLevel::kX86_64_v3;
+    case config::ComputeConfig::X86_64_V4: return ComputeLevel::kX86_64_v4;
     case config::ComputeConfig::BASELINE: break;
   }
-  return policy::ComputeLevel::kBaseline;
+  return ComputeLevel::kBaseline;
 }
 
 sim::QuadcopterParams ToPlant(const config::PlantConfig& plant) {
@@ -98,7 +98,7 @@ control::ControllerGains ToGains(const config::DemonstratorConfig& demonstrator)
 }  // namespace
 
 Status CheckComputeLevelOf(const config::ExperimentConfig& config) {
-  return policy::CheckComputeLevel(ToComputeLevel(config.compute().level()));
+  return CheckComputeLevel(ToComputeLevel(config.compute().level()));
 }
 
 RotorPlantSettings RotorPlantFromConfig(const config::ExperimentConfig& unresolved) {
@@ -231,7 +231,7 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& unresolved) {
   o.policy.freeze_covariance_at = policy.freeze_covariance_at();
   o.policy.observation_std_floor = policy.observation_std_floor();
   o.policy.initial_variance = policy.initial_variance();
-  // Every kernel that exists per level runs at the job's level (gps/policy/compute_level.h): the
+  // Every kernel that exists per level runs at the job's level (gps/base/compute_level.h): the
   // network's here, the two GMM priors' in ToPrior.
   o.policy.compute_level = ToComputeLevel(config.compute().level());
 

@@ -41,8 +41,8 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
 
+#include "gps/base/compute_level.h"
 #include "gps/base/random.h"
-#include "gps/policy/compute_level.h"
 
 namespace gps::dynamics {
 
@@ -70,9 +70,9 @@ struct GmmOptions {
   /// Start EM from the previous parameters when K and the dimension are unchanged.
   bool warm_start = true;
   /// Instruction-set level of the dense kernels (triangular solves, rank updates;
-  /// gps/policy/compute_level.h). The baseline is bit-identical to the code before levels; every
+  /// gps/base/compute_level.h). The baseline is bit-identical to the code before levels; every
   /// level gives the same bits on every CPU that runs it.
-  policy::ComputeLevel compute_level = policy::ComputeLevel::kBaseline;
+  ComputeLevel compute_level = ComputeLevel::kBaseline;
 
   /// True if every field is in range; otherwise false and the reason in *why (if non-null).
   bool IsValid(std::string* why) const;

@@ -23,8 +23,8 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
 
+#include "gps/base/compute_level.h"
 #include "gps/base/random.h"
-#include "gps/policy/compute_level.h"
 #include "gps/policy/mlp.h"
 
 namespace gps::policy {
@@ -85,7 +85,7 @@ struct GlobalPolicyOptions {
   double initial_variance =
       0.1;  ///< Σ_π = initial_variance · I before the first Fit() (not kConstant)
   int evaluation_chunk = 400;  ///< columns per forward pass when evaluating many states
-  /// Instruction-set level of the network's kernels (gps/policy/compute_level.h). The results
+  /// Instruction-set level of the network's kernels (gps/base/compute_level.h). The results
   /// depend on it; kBaseline gives the bits of the code before levels existed.
   ComputeLevel compute_level = ComputeLevel::kBaseline;
 

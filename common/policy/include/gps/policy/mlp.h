@@ -17,9 +17,9 @@
 
 #include <Eigen/Core>
 
+#include "gps/base/compute_level.h"
 #include "gps/base/random.h"
 #include "gps/base/status.h"
-#include "gps/policy/compute_level.h"
 
 namespace gps::policy {
 

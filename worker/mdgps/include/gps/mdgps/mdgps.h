@@ -153,7 +153,7 @@ struct MdgpsOptions {
 /// invalid result.
 MdgpsOptions FromConfig(const config::ExperimentConfig& config);
 /// Ok if this binary and CPU run every kernel of the configuration's compute.level
-/// (gps::policy::CheckComputeLevel); otherwise an error naming the level and what is missing.
+/// (gps::CheckComputeLevel); otherwise an error naming the level and what is missing.
 Status CheckComputeLevelOf(const config::ExperimentConfig& config);
 
 /// The plant and demonstrator builders that FromConfig and `gpsfarm fly` share. The rotor plant of plant.rotor.* (`gpsfarm fly --plant rotor`; MD-GPS runs on the simplified

@@ -1,8 +1,8 @@
-#include "gps/policy/compute_level.h"
+#include "gps/base/compute_level.h"
 
 #include <string>
 
-namespace gps::policy {
+namespace gps {
 
 const char* ComputeLevelName(ComputeLevel level) {
   switch (level) {
@@ -31,7 +31,7 @@ Status CheckComputeLevel(ComputeLevel level) {
     return Status::InvalidArgument("unknown compute level " +
                                    std::to_string(static_cast<int>(level)));
   }
-#if defined(GPS_POLICY_X86_LEVELS)
+#if defined(GPS_X86_LEVELS)
   // The features of the level (x86-64 psABI micro-architecture levels) that its kernels may use
   // and that the CPU reports; libgcc's cpuid probe also requires the operating system to save the
   // AVX / AVX-512 register state (XCR0), so a feature the kernel cannot use counts as missing.
@@ -64,4 +64,4 @@ Status CheckComputeLevel(ComputeLevel level) {
 #endif
 }
 
-}  // namespace gps::policy
+}  // namespace gps

@@ -1,8 +1,9 @@
 #pragma once
 
-// The instruction-set level the policy network's kernels (forward, backward, Adam; docs/algorithm.md
-// "S-step") run at. One binary carries the kernels of every level of its architecture, each
-// compiled for its own level (common/policy/CMakeLists.txt); the caller picks one explicitly, and
+// The instruction-set level the numerical kernels that exist per level run at: the policy
+// network's (forward, backward, Adam; docs/algorithm.md "S-step") and the GMM's (common/dynamics).
+// One binary carries the kernels of every level of its architecture, each compiled for its own
+// level (common/policy/CMakeLists.txt, common/dynamics/CMakeLists.txt); the caller picks one explicitly, and
 // the default is the baseline the rest of the program is compiled for. Results depend on the
 // level (vector width and FMA change the rounding), never on the machine: the same level gives
 // the same bits on every CPU that can run it, so a level is a part of a job's configuration, not a
@@ -12,7 +13,7 @@
 
 #include "gps/base/status.h"
 
-namespace gps::policy {
+namespace gps {
 
 enum class ComputeLevel {
   /// The compiler's baseline for the target (x86-64: SSE2; aarch64: its baseline). Bit-identical
@@ -34,4 +35,4 @@ bool ParseComputeLevel(std::string_view text, ComputeLevel* level);
 /// run them; otherwise an error naming the level and what is missing. kBaseline is always Ok.
 Status CheckComputeLevel(ComputeLevel level);
 
-}  // namespace gps::policy
+}  // namespace gps
