@@ -4,7 +4,7 @@
 # status, cancel, keys, run and dashboard over their libraries' entry points, the
 # registration of every subcommand (commands.h) and the one mapping from Status to exit status
 # (exit_status.h). The exit codes' values are still in common/base (gps/base/exit_codes.h) while
-# the coordinator, worker and train libraries return them.
+# the coordinator and worker libraries return them.
 gps_add_library(app
   SOURCES src/args.cc src/limit_options.cc src/commands.cc src/exit_status.cc src/fly_command.cc
           src/sweep_command.cc

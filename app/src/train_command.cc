@@ -9,6 +9,7 @@
 
 #include "gps/app/args.h"
 #include "gps/app/commands.h"
+#include "gps/app/exit_status.h"
 #include "gps/train/train.h"
 
 namespace gps::app {
@@ -43,7 +44,12 @@ void AddTrainCommand(CLI::App& app, int* exit_code) {
     options.jsonl_path = args.jsonl;
     options.quiet = args.quiet;
     options.limits = args.limits;
-    *exit_code = train::RunTrain(options, std::cout, std::cerr);
+    const Status status = train::RunTrain(options, std::cout);
+    if (!status.ok()) {
+      std::cerr << status.message();
+      if (status.message().empty() || status.message().back() != '\n') std::cerr << '\n';
+    }
+    *exit_code = ExitStatus(status);
   });
 }
 

@@ -224,8 +224,9 @@ TEST(RunExperiment, WorkerPathAndTrainGiveTheSameBits) {
     options.sets = sets;
     options.quiet = true;
     options.jsonl_path = ::testing::TempDir() + "/imitation_train.jsonl";
-    std::ostringstream out, err;
-    ASSERT_EQ(train::RunTrain(options, out, err), 0) << err.str();
+    std::ostringstream out;
+    const gps::Status status = train::RunTrain(options, out);
+    ASSERT_TRUE(status.ok()) << status.ToString();
     std::ifstream in(options.jsonl_path);
     std::vector<std::string> train_lines;
     for (std::string line; std::getline(in, line);) train_lines.push_back(WithoutTimes(line));

@@ -71,8 +71,9 @@ class LevelDeterminism : public ::testing::TestWithParam<config::ComputeConfig::
     options.sets = {"compute.level=" + level};
     options.jsonl_path = (dir_ / (tag + ".jsonl")).string();
     options.quiet = true;
-    std::ostringstream out, err;
-    EXPECT_EQ(train::RunTrain(options, out, err), 0) << err.str();
+    std::ostringstream out;
+    const gps::Status status = train::RunTrain(options, out);
+    EXPECT_TRUE(status.ok()) << status.ToString();
     return Lines(options.jsonl_path);
   }
 

@@ -60,22 +60,19 @@ std::string TableRow(const mdgps::IterationReport& report) {
   return line;
 }
 
-int RunTrain(const TrainOptions& options, std::ostream& out, std::ostream& err) {
+Status RunTrain(const TrainOptions& options, std::ostream& out) {
   config::Sweep sweep;
   if (const Status s = config::LoadSweep(options.sweep_path, {}, &sweep, options.limits); !s.ok()) {
-    err << s.message();
-    if (s.message().empty() || s.message().back() != '\n') err << '\n';
-    return kExitUsage;
+    return Status::InvalidArgument(s.message());
   }
   config::ExperimentConfig config;
   try {
     const config::SweepExperiment* experiment = sweep.FindExperiment(options.experiment);
     if (experiment == nullptr) {
-      err << "gpsfarm train: " << options.sweep_path << ": no experiment '" << options.experiment
-          << "' (experiments:";
-      for (const auto& e : sweep.experiments) err << ' ' << e.name;
-      err << ")\n";
-      return kExitUsage;
+      std::string message = "gpsfarm train: " + options.sweep_path + ": no experiment '" +
+                            options.experiment + "' (experiments:";
+      for (const auto& e : sweep.experiments) message += ' ' + e.name;
+      return Status::InvalidArgument(message + ")");
     }
     config = experiment->config;
     config::ApplyOverrides(&config, options.sets);
@@ -87,20 +84,17 @@ int RunTrain(const TrainOptions& options, std::ostream& out, std::ostream& err) 
       imitation::FromConfig(config);
     }
   } catch (const config::SweepError& e) {
-    err << e.what();
-    if (std::string(e.what()).back() != '\n') err << '\n';
-    return kExitUsage;
+    return Status::InvalidArgument(e.what());
   } catch (const std::invalid_argument& e) {
-    err << "gpsfarm train: " << e.what() << '\n';
-    return kExitUsage;
+    return Status::InvalidArgument(std::string("gpsfarm train: ") + e.what());
   }
 
   std::ofstream jsonl;
   if (!options.jsonl_path.empty()) {
     jsonl.open(options.jsonl_path, std::ios::out | std::ios::trunc);
     if (!jsonl) {
-      err << "gpsfarm train: --jsonl: cannot write '" << options.jsonl_path << "'\n";
-      return kExitUsage;
+      return Status::InvalidArgument("gpsfarm train: --jsonl: cannot write '" + options.jsonl_path +
+                                     "'");
     }
   }
 
@@ -115,14 +109,13 @@ int RunTrain(const TrainOptions& options, std::ostream& out, std::ostream& err) 
           return mdgps::IterationAction::kContinue;
         });
   } catch (const std::invalid_argument& e) {
-    err << "gpsfarm train: " << e.what() << '\n';
-    return kExitUsage;
+    return Status::InvalidArgument(std::string("gpsfarm train: ") + e.what());
   }
   if (!status.ok) {
-    err << "gpsfarm train: numerical failure: " << status.ToString() << '\n';
-    return kExitNumerical;
+    return Status::Error(Status::Code::kNumerical,
+                         "gpsfarm train: numerical failure: " + status.ToString());
   }
-  return kExitOk;
+  return Status::Ok();
 }
 
 }  // namespace gps::train

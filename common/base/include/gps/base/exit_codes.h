@@ -2,7 +2,7 @@
 
 // The exit statuses of every `gpsfarm` subcommand, in one place (README "Commands"). app/ turns a
 // library's gps::Status into one of them (gps/app/exit_status.h) and gpsfarm_main.cc returns
-// kExitUsage for a command line that does not parse. The coordinator, worker and train libraries
+// kExitUsage for a command line that does not parse. The coordinator and worker libraries
 // still return them directly; once they return Status this header belongs to app/.
 
 namespace gps {

@@ -9,14 +9,11 @@
 #include <string>
 #include <vector>
 
-#include "gps/base/exit_codes.h"
+#include "gps/base/status.h"
 #include "gps/config/sweep.h"
 #include "gps/mdgps/mdgps.h"
 
 namespace gps::train {
-
-// Exit statuses (gps/base/exit_codes.h): kExitOk, kExitUsage (bad arguments, invalid sweep file
-// or override), kExitNumerical (NaN, or a dual search without a PD solution).
 
 struct TrainOptions {
   std::string sweep_path;
@@ -39,7 +36,10 @@ std::string IterationJson(const mdgps::IterationReport& report);
 std::string TableHeader();
 std::string TableRow(const mdgps::IterationReport& report);
 
-/// Runs the command; messages for the user go to `err`. Returns kExitOk, kExitUsage or kExitNumerical.
-int RunTrain(const TrainOptions& options, std::ostream& out, std::ostream& err);
+/// Runs the job, its table to `out`. Returns kInvalidArgument for bad arguments (a sweep file that
+/// does not load, an unknown experiment, a bad override, an unwritable --jsonl) and kNumerical
+/// for a numerical failure (NaN, or a dual search without a positive-definite solution); the
+/// message is the line for the user.
+Status RunTrain(const TrainOptions& options, std::ostream& out);
 
 }  // namespace gps::train
