@@ -14,6 +14,7 @@
 
 #include "gps/app/args.h"
 #include "gps/app/commands.h"
+#include "gps/app/exit_status.h"
 #include "gps/base/log.h"
 #include "gps/config/sweep.h"
 #include "gps/dashboard/dashboard.h"
@@ -135,12 +136,13 @@ void AddCoordinatorCommand(CLI::App& app, int* exit_code) {
                    "them together (0: commit at once) [ms]")
       ->capture_default_str();
   command->callback([exit_code] {
+    // A failure to start is in the coordinator's log already.
     if (http.address.empty()) {
-      *exit_code = server::RunCoordinator(options);
+      *exit_code = ExitStatus(server::RunCoordinator(options));
       return;
     }
     DashboardSink dashboard(options.db_path, http);
-    *exit_code = server::RunCoordinator(options, &dashboard);
+    *exit_code = ExitStatus(server::RunCoordinator(options, &dashboard));
   });
 }
 

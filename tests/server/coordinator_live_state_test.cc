@@ -96,7 +96,7 @@ class CoordinatorLiveStateTest : public ::testing::Test {
 TEST_F(CoordinatorLiveStateTest, TheCoordinatorPublishesItsWorkersAndLeasesThroughItsSink) {
   // Listening: the first snapshot comes before the sink is opened (a page's first look already
   // has the workers table), and holds what the coordinator was started with.
-  ASSERT_TRUE(coordinator_->StartLiveState("tcp://127.0.0.1:5555"));
+  ASSERT_TRUE(coordinator_->StartLiveState("tcp://127.0.0.1:5555").ok());
   EXPECT_EQ(sink_.opened, 1);
   ASSERT_EQ(sink_.snapshots.size(), 1u);
   const gps::live::FarmSnapshot& first = sink_.snapshots[0];
@@ -165,7 +165,9 @@ TEST_F(CoordinatorLiveStateTest, TheCoordinatorPublishesItsWorkersAndLeasesThrou
 
 TEST_F(CoordinatorLiveStateTest, ASinkThatDoesNotOpenStopsTheCoordinatorBeforeItServes) {
   sink_.open_status = gps::Status::InvalidArgument("dashboard: --http: no such address");
-  EXPECT_FALSE(coordinator_->StartLiveState("tcp://127.0.0.1:5555"));
+  const gps::Status started = coordinator_->StartLiveState("tcp://127.0.0.1:5555");
+  EXPECT_FALSE(started.ok());
+  EXPECT_EQ(started.message(), "dashboard: --http: no such address");
   EXPECT_EQ(sink_.opened, 1);
   EXPECT_EQ(sink_.snapshots.size(), 1u);
   EXPECT_EQ(sink_.closed, 0);

@@ -15,7 +15,6 @@
 #include <limits>
 
 #include "coordinator_impl.h"
-#include "gps/base/exit_codes.h"
 #include "gps/base/hash.h"
 #include "gps/base/log.h"
 #include "gps/config/sweep.h"
@@ -40,11 +39,15 @@ std::shared_ptr<spdlog::logger> Log() {
   return logger;
 }
 
-int Coordinator::Run() {
+Status Logged(Status status) {
+  Log()->error("{}", status.message());
+  return status;
+}
+
+Status Coordinator::Run() {
   std::vector<store::ActiveJob> active;
   if (const Status s = store_->reader().ActiveJobs(&active); !s.ok()) {
-    Log()->error("cannot read the active jobs: {}", s.ToString());
-    return kExitUsage;
+    return Logged(Status::InvalidArgument("cannot read the active jobs: " + s.ToString()));
   }
   std::vector<scheduler::RestoredJob> restored;
   for (const store::ActiveJob& job : active) {
@@ -87,8 +90,7 @@ int Coordinator::Run() {
     }
     socket_.bind(options_.bind);
   } catch (const zmq::error_t& e) {
-    Log()->error("cannot bind {}: {}", options_.bind, e.what());
-    return kExitUsage;
+    return Logged(Status::InvalidArgument("cannot bind " + options_.bind + ": " + e.what()));
   }
   const std::string endpoint = socket_.get(zmq::sockopt::last_endpoint);
   Log()->info("coordinator listening on {} (protocol version {}, lease {} ms)", endpoint,
@@ -105,7 +107,7 @@ int Coordinator::Run() {
     }
     std::rename(tmp.c_str(), options_.endpoint_file.c_str());
   }
-  if (!StartLiveState(endpoint)) return kExitUsage;
+  if (const Status s = StartLiveState(endpoint); !s.ok()) return s;
 
   std::vector<zmq::pollitem_t> items = {{socket_.handle(), 0, ZMQ_POLLIN, 0}};
   if (zap_) {
@@ -123,7 +125,7 @@ int Coordinator::Run() {
   FlushResults();
   if (live_open_) live_->Close();
   Log()->info("stopping on signal {}; the store is consistent", g_stop_signal.load());
-  return kExitOk;
+  return Status::Ok();
 }
 
 void Coordinator::Pass(TimeMs now, bool readable) {
@@ -363,6 +365,7 @@ using internal::Coordinator;
 using internal::CurveServerKeys;
 using internal::LoadAdmission;
 using internal::Log;
+using internal::Logged;
 
 bool CoordinatorOptions::IsValid(std::string* why) const {
   if (db_path.empty())
@@ -427,22 +430,20 @@ void RaiseDescriptorLimit() {
 
 }  // namespace
 
-int RunCoordinator(const CoordinatorOptions& options, LiveStateSink* live) {
+Status RunCoordinator(const CoordinatorOptions& options, LiveStateSink* live) {
   std::string why;
   if (!options.IsValid(&why)) {
-    Log()->error("{}", why);
-    return kExitUsage;
+    return Logged(Status::InvalidArgument(why));
   }
   RaiseDescriptorLimit();
   CurveServerKeys curve;
   if (const Status s = LoadAdmission(options, &curve); !s.ok()) {
-    Log()->error("{}", s.message());
-    return kExitUsage;
+    return Logged(Status::InvalidArgument(s.message()));
   }
   std::unique_ptr<store::StoreWriter> results;
   if (const Status s = store::StoreWriter::Open(options.db_path, {}, &results); !s.ok()) {
-    Log()->error("cannot open the store {}: {}", options.db_path, s.ToString());
-    return kExitUsage;
+    return Logged(
+        Status::InvalidArgument("cannot open the store " + options.db_path + ": " + s.ToString()));
   }
   g_stop_signal.store(0);
   std::signal(SIGINT, GpsServerOnStopSignal);

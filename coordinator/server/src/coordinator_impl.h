@@ -96,8 +96,9 @@ class Coordinator {
         scheduler_(clock_, SchedulerOptionsFrom(options)),
         socket_(context_, zmq::socket_type::router) {}
 
-  // Restores the scheduler from the store, binds, and serves until a stop signal.
-  int Run();
+  // Restores the scheduler from the store, binds, and serves until a stop signal. A failure to
+  // start is logged (Logged) and returned.
+  Status Run();
 
   // ---- one pass of the loop, also driven without a socket -------------------------------------
   // tests/fuzz/coordinator_fuzz.cc and tests/server/coordinator_inbox_test.cc run the handlers
@@ -123,9 +124,9 @@ class Coordinator {
   // While set, messages go to `outbox` instead of the socket.
   void SetOutboxForTesting(Outbox* outbox) { outbox_ = outbox; }
   // Once listening on `endpoint` (Run calls it after the bind): publishes the first snapshot and
-  // opens the live-state sink, if there is one; false (logged) if the sink does not open. Pass
-  // then publishes at most every kLivePeriodMs (live_state.cc).
-  bool StartLiveState(const std::string& endpoint);
+  // opens the live-state sink, if there is one; its error (logged) if the sink does not open.
+  // Pass then publishes at most every kLivePeriodMs (live_state.cc).
+  Status StartLiveState(const std::string& endpoint);
 
  private:
   // ---- the loop (coordinator.cc) ------------------------------------------------------------

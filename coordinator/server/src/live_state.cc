@@ -16,17 +16,14 @@ namespace {
 constexpr TimeMs kLivePeriodMs = 500;
 }  // namespace
 
-bool Coordinator::StartLiveState(const std::string& endpoint) {
+Status Coordinator::StartLiveState(const std::string& endpoint) {
   endpoint_ = endpoint;
-  if (live_ == nullptr) return true;
+  if (live_ == nullptr) return Status::Ok();
   // Published before the sink opens: a dashboard's first page already shows the workers table.
   PublishLiveState(clock_.NowMs());
-  if (const Status s = live_->Open(); !s.ok()) {
-    Log()->error("{}", s.message());
-    return false;
-  }
+  if (const Status s = live_->Open(); !s.ok()) return Logged(Status::InvalidArgument(s.message()));
   live_open_ = true;
-  return true;
+  return Status::Ok();
 }
 
 void Coordinator::PublishLiveState(TimeMs now) {

@@ -64,9 +64,10 @@ struct CoordinatorOptions {
 
 /// Runs the coordinator until SIGINT or SIGTERM. Log lines go to stderr (gps::ProcessLogger).
 /// With `live`, its workers and leases are published there (gps/server/live_state.h; `live` must
-/// outlive the call). Returns kExitOk, or kExitUsage for bad options, a refused bind, a store
-/// that cannot be opened or a sink that does not open (gps/base/exit_codes.h).
-int RunCoordinator(const CoordinatorOptions& options, LiveStateSink* live = nullptr);
+/// outlive the call). Returns Ok after a stop signal, and kInvalidArgument when it cannot start
+/// (bad options, a refused bind, a store that cannot be opened, a sink that does not open). The
+/// error is already in the log: the caller does not print it.
+Status RunCoordinator(const CoordinatorOptions& options, LiveStateSink* live = nullptr);
 
 /// The text stored as experiments.config_text: config::ResolvedConfigText (YAML, readable in the
 /// sqlite3 shell, and exact when read back).
