@@ -32,8 +32,11 @@ RUN_TIMEOUT_S = 240    # the whole farm; it takes seconds, the bound is for a st
 EVENT_TIMEOUT_S = 120  # any one thing the page should show
 
 
+TEST_NAME = ["browser_test"]  # the running test's name for its messages (start sets it)
+
+
 def fail(message):
-    print("browser_test: FAILED: " + message, flush=True)
+    print(f"{TEST_NAME[0]}: FAILED: " + message, flush=True)
     sys.exit(1)
 
 
@@ -119,6 +122,7 @@ def start(name, doc):
     """The start every browser test shares: its arguments GPSFARM SWEEP OUTPUT, a fresh OUTPUT
     folder and a work folder, as (gpsfarm, sweep, output, work); or the exit status to return now
     (usage, or SKIP where Chromium is not installed)."""
+    TEST_NAME[0] = name
     if len(sys.argv) != 4:
         print(doc)
         return 2

@@ -24,34 +24,16 @@ import os
 import shutil
 import subprocess
 import sys
-import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from browser_test import Browser, start  # noqa: E402
+from browser_test import Browser, fail, start, wait_for  # noqa: E402
 
 SWEEP = "baselines-tiny"
 ITERATIONS = 4            # per job (the sweep file)
 PER_ITERATION = 2 * 3     # M x N rollouts of every iteration of both algorithms
 MD_BEFORE = 28            # MD-GPS's rollouts before iteration 1; BC flies none
 RUN_TIMEOUT_S = 240       # the run takes seconds; the bound is for a stalled machine
-EVENT_TIMEOUT_S = 60      # any one thing the page should show
 TOLERANCE = 0.5           # in axis units: pixels are written to 0.1 px, some 0.05 rollouts here
-
-
-def fail(message):
-    print("browser_x_axis_test: FAILED: " + message, flush=True)
-    sys.exit(1)
-
-
-def wait_for(what, predicate, timeout=EVENT_TIMEOUT_S, period=0.2):
-    """Polls predicate() until it returns a true value, which is returned; fails after timeout."""
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(period)
-    fail(f"timed out after {timeout} s waiting for: {what}")
 
 
 def expected(experiment, iteration):
