@@ -1,15 +1,14 @@
 # The `gpsfarm` binary: main (gpsfarm_main.cc) and gps::app, which owns the command line: the
 # argument parsing helpers (args.h), the command lines of fly, sweep show, train, report,
-# coordinator (which connects the dashboard to the coordinator's live state for --http), submit,
-# status, cancel, keys, run and dashboard over their libraries' entry points, the
+# coordinator (which connects the dashboard to the coordinator's live state for --http), worker,
+# submit, status, cancel, keys, run and dashboard over their libraries' entry points, the
 # registration of every subcommand (commands.h) and the one mapping from Status to exit status
-# (exit_status.h). The exit codes' values are still in common/base (gps/base/exit_codes.h) while
-# the coordinator and worker libraries return them.
+# (exit_status.h) with the exit codes' values (exit_codes.h).
 gps_add_library(app
   SOURCES src/args.cc src/limit_options.cc src/commands.cc src/exit_status.cc src/fly_command.cc
           src/sweep_command.cc
           src/train_command.cc src/report_command.cc src/coordinator_command.cc
-          src/client_commands.cc src/keys_command.cc src/run_command.cc src/dashboard_command.cc
+          src/worker_command.cc src/client_commands.cc src/keys_command.cc src/run_command.cc src/dashboard_command.cc
   PUBLIC_DEPS gps::base gps::config
   PRIVATE_DEPS gps::fly gps::mdgps gps::train gps::report gps::report_input gps::store gps::server
                gps::farm_worker gps::client gps::farm gps::embedded gps::dashboard gps::live

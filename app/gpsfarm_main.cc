@@ -2,7 +2,7 @@
 // gps::app::AddAllCommands (gps/app/commands.h); each one's work lives in its library, so the
 // libraries stay testable without a process.
 //
-// Exit status (gps/base/exit_codes.h; a library's Status maps to one by gps/app/exit_status.h):
+// Exit status (gps/app/exit_codes.h; a library's Status maps to one by gps/app/exit_status.h):
 // 0 success, 2 bad usage or invalid input (one line on stderr, nothing on stdout), 3 a numerical
 // failure during training; the farm commands add theirs.
 
@@ -14,7 +14,7 @@
 
 #include "gps/app/args.h"
 #include "gps/app/commands.h"
-#include "gps/base/exit_codes.h"
+#include "gps/app/exit_codes.h"
 #include "gps/base/version.h"
 
 int main(int argc, char** argv) {

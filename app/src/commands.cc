@@ -1,7 +1,5 @@
 #include "gps/app/commands.h"
 
-#include "gps/farm_worker/worker.h"
-
 namespace gps::app {
 
 void AddAllCommands(CLI::App& app, int* exit_code) {
@@ -10,7 +8,7 @@ void AddAllCommands(CLI::App& app, int* exit_code) {
   AddTrainCommand(app, exit_code);
   AddReportCommand(app, exit_code);
   AddCoordinatorCommand(app, exit_code);
-  farm_worker::AddWorkerCommand(app, exit_code);
+  AddWorkerCommand(app, exit_code);
   AddClientCommands(app, exit_code);
   AddKeysCommand(app, exit_code);
   AddRunCommand(app, exit_code);

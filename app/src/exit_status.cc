@@ -1,6 +1,6 @@
 #include "gps/app/exit_status.h"
 
-#include "gps/base/exit_codes.h"
+#include "gps/app/exit_codes.h"
 
 namespace gps::app {
 

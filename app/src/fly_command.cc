@@ -11,7 +11,7 @@
 
 #include "gps/app/args.h"
 #include "gps/app/commands.h"
-#include "gps/base/exit_codes.h"
+#include "gps/app/exit_codes.h"
 #include "gps/config/experiment.h"
 #include "gps/config/sweep.h"
 #include "gps/fly/fly.h"

@@ -9,7 +9,7 @@
 
 #include "gps/app/args.h"
 #include "gps/app/commands.h"
-#include "gps/base/exit_codes.h"
+#include "gps/app/exit_codes.h"
 #include "gps/config/sweep.h"
 #include "gps/report/figures.h"
 #include "gps/report/report.h"
@@ -46,7 +46,11 @@ int WriteOneSweep(store::StoreReader& results, const std::string& name, const st
   input.options.snapshot_iterations = options.snapshot_iterations;
   input.options.figures = options.figures;
   report::XAxisFromName(options.x_axis, &input.options.x_axis);  // checked by RunReportCommand
-  return report::WriteReport(input, out_dir, err) == 0 ? kExitOk : kExitIncomplete;
+  if (const Status s = report::WriteReport(input, out_dir, err); !s.ok()) {
+    err << "report: " << s.message() << "\n";
+    return kExitIncomplete;
+  }
+  return kExitOk;
 }
 
 }  // namespace

@@ -10,8 +10,8 @@
 
 #include "gps/app/args.h"
 #include "gps/app/commands.h"
+#include "gps/app/exit_codes.h"
 #include "gps/app/exit_status.h"
-#include "gps/base/exit_codes.h"
 #include "gps/config/sweep.h"
 #include "gps/embedded/run.h"
 

@@ -447,7 +447,7 @@ TEST_F(DashboardTest, DashboardNumbersEqualTheReportsForTheSameStore) {
   input.options.figures = false;
   std::ostringstream err;
   const fs::path out = dir_ / "report";
-  ASSERT_EQ(report::WriteReport(input, out.string(), err), 0) << err.str();
+  ASSERT_TRUE(report::WriteReport(input, out.string(), err).ok()) << err.str();
 
   const auto iterations = ReadCsv(ReadBytes(out / "iterations.csv"));
   ASSERT_GT(iterations.size(), 1u);

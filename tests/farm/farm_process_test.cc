@@ -610,6 +610,36 @@ TEST_F(Farm, BadMessagesAreRefusedAndLoggedAndTheCoordinatorKeepsServing) {
 // A worker whose results the store refuses (here: two phases of the same name) must not keep the
 // job forever by re-sending them: the attempt fails with the store's reason and the worker gets a
 // Cancel; with a budget of one attempt the job is failed, with that reason on record.
+// A coordinator that speaks another protocol version refuses the worker's hello: the worker
+// stops retrying and exits with kExitRefused (5), not 0, so a supervisor sees it cannot work.
+TEST_F(Farm, AWorkerRefusedForItsProtocolVersionExitsWithStatusFive) {
+  zmq::context_t context(1);
+  zmq::socket_t router(context, zmq::socket_type::router);
+  router.set(zmq::sockopt::linger, 0);
+  router.bind("tcp://127.0.0.1:*");
+  const std::string endpoint = router.get(zmq::sockopt::last_endpoint);
+  auto worker = StartWorker(endpoint, "old", 1);
+
+  std::vector<zmq::pollitem_t> items = {{router.handle(), 0, ZMQ_POLLIN, 0}};
+  ASSERT_EQ(zmq::poll(items, std::chrono::milliseconds(20'000)), 1) << worker->Log();
+  zmq::message_t routing_id, hello;
+  ASSERT_TRUE(router.recv(routing_id));
+  ASSERT_TRUE(router.recv(hello));
+  gps::farm::Envelope envelope;
+  ASSERT_TRUE(gps::farm::Decode(hello.data(), hello.size(), &envelope).ok);
+  ASSERT_TRUE(envelope.has_hello());
+
+  gps::farm::Envelope refusal;
+  refusal.mutable_error()->set_code(gps::farm::Error::VERSION_MISMATCH);
+  refusal.mutable_error()->set_message("this coordinator speaks another version");
+  const std::string bytes = gps::farm::Encode(refusal);
+  router.send(routing_id, zmq::send_flags::sndmore);
+  router.send(zmq::buffer(bytes), zmq::send_flags::none);
+
+  EXPECT_EQ(worker->Wait(20'000), 5) << worker->Log();
+  EXPECT_TRUE(Contains(worker->Log(), "coordinator refused us")) << worker->Log();
+}
+
 TEST_F(Farm, ResultsTheStoreRefusesFailTheAttemptInsteadOfLoopingForever) {
   const fs::path db = dir_ / "farm.db";
   std::string endpoint;

@@ -164,7 +164,7 @@ TEST_F(ReportTest, SeedsCsvHoldsEverySeedsOwnNumbers) {
   input.options.figures = false;
   const fs::path dir = Dir("seeds");
   std::ostringstream err;
-  ASSERT_EQ(WriteReport(input, dir.string(), err), 0) << err.str();
+  ASSERT_TRUE(WriteReport(input, dir.string(), err).ok()) << err.str();
   const auto rows = ReadCsv(dir / "seeds.csv");
   ASSERT_FALSE(rows.empty());
   const std::vector<std::string> header = {"experiment",
@@ -220,7 +220,7 @@ TEST_F(ReportTest, CsvColumnsRowCountsAndValues) {
   input.options.seed_median_bootstrap = true;
   const fs::path dir = Dir("csv");
   std::ostringstream err;
-  ASSERT_EQ(WriteReport(input, dir.string(), err), 0) << err.str();
+  ASSERT_TRUE(WriteReport(input, dir.string(), err).ok()) << err.str();
 
   const auto iterations = ReadCsv(dir / "iterations.csv");
   const std::vector<std::string> header = {"experiment",
@@ -346,7 +346,7 @@ TEST_F(ReportTest, CsvColumnsRowCountsAndValues) {
   // Chosen iterations; one past the end is the last, named as such, and never repeated.
   input.options.snapshot_iterations = {2, 5, 99, 6};
   const fs::path chosen = Dir("csv-at");
-  ASSERT_EQ(WriteReport(input, chosen.string(), err), 0) << err.str();
+  ASSERT_TRUE(WriteReport(input, chosen.string(), err).ok()) << err.str();
   const auto at = ReadCsv(chosen / "snapshot.csv");
   std::vector<std::string> ctrl_iterations;
   for (const auto& row : at) {
@@ -369,10 +369,10 @@ TEST_F(ReportTest, EveryCsvRowWithAnIterationCarriesItsRollouts) {
   input.options.figures = false;
   const fs::path by_iteration = Dir("rollouts-iteration");
   std::ostringstream err;
-  ASSERT_EQ(WriteReport(input, by_iteration.string(), err), 0) << err.str();
+  ASSERT_TRUE(WriteReport(input, by_iteration.string(), err).ok()) << err.str();
   input.options.x_axis = XAxis::kRollouts;
   const fs::path by_rollouts = Dir("rollouts-rollouts");
-  ASSERT_EQ(WriteReport(input, by_rollouts.string(), err), 0) << err.str();
+  ASSERT_TRUE(WriteReport(input, by_rollouts.string(), err).ok()) << err.str();
   std::map<std::string, int> checked;
   for (const char* name :
        {"iterations.csv", "seeds.csv", "distances.csv", "levels.csv", "snapshot.csv"}) {
@@ -457,7 +457,7 @@ TEST_F(ReportTest, FiguresAndIndexReferenceEveryFigure) {
   input.options.policy_figures = true;
   const fs::path dir = Dir("figures");
   std::ostringstream err;
-  ASSERT_EQ(WriteReport(input, dir.string(), err), 0) << err.str();
+  ASSERT_TRUE(WriteReport(input, dir.string(), err).ok()) << err.str();
   const std::vector<std::string> stems = {
       "f1-cost", "f1-policy-cost", "f2-distance", "f2-unstable", "f2-policy-unstable",
       "f3-cost", "f3-policy-cost", "f3-distance", "f3-unstable", "f3-policy-unstable"};
@@ -540,7 +540,7 @@ TEST_F(ReportTest, FiguresAndIndexReferenceEveryFigure) {
 
   // Same input → same bytes (CSV and figures).
   const fs::path again = Dir("figures-again");
-  ASSERT_EQ(WriteReport(input, again.string(), err), 0) << err.str();
+  ASSERT_TRUE(WriteReport(input, again.string(), err).ok()) << err.str();
   for (const std::string& file :
        {std::string("iterations.csv"), std::string("index.html"),
         std::string("figures/f1-cost.svg"), std::string("figures/f2-distance.png")}) {
@@ -558,7 +558,7 @@ TEST_F(ReportTest, QuickstartSweepFileGivesItsTwoFigures) {
   input.experiments.push_back(Synthetic("RQ2-A", 100.0, 10, 0.8, 5));
   const fs::path dir = Dir("quickstart");
   std::ostringstream err;
-  ASSERT_EQ(WriteReport(input, dir.string(), err), 0) << err.str();
+  ASSERT_TRUE(WriteReport(input, dir.string(), err).ok()) << err.str();
   const std::string html = ReadFile(dir / "index.html");
   for (const std::string stem : {"cost-cost", "unstable-unstable"}) {
     EXPECT_GT(fs::file_size(dir / "figures" / (stem + ".png")), 1000u) << stem;
@@ -573,9 +573,11 @@ TEST_F(ReportTest, MissingGnuplotFailsClearlyBeforeWriting) {
   input.options.gnuplot = "/nonexistent/bin/gnuplot";
   const fs::path dir = Dir("missing");
   std::ostringstream err;
-  EXPECT_EQ(WriteReport(input, dir.string(), err), 1);
-  EXPECT_NE(err.str().find("gnuplot not found"), std::string::npos) << err.str();
-  EXPECT_NE(err.str().find("apt-get install gnuplot-nox"), std::string::npos) << err.str();
+  const Status missing = WriteReport(input, dir.string(), err);
+  EXPECT_EQ(missing.code(), Status::Code::kInvalidArgument);
+  EXPECT_NE(missing.message().find("gnuplot not found"), std::string::npos) << missing.message();
+  EXPECT_NE(missing.message().find("apt-get install gnuplot-nox"), std::string::npos)
+      << missing.message();
   EXPECT_FALSE(fs::exists(dir));
   EXPECT_EQ(internal::FindProgram("/nonexistent/bin/gnuplot"), "");
   EXPECT_EQ(internal::FindProgram("surely-not-a-program-gpsfarm"), "");
@@ -586,23 +588,36 @@ TEST_F(ReportTest, InvalidInputIsReported) {
   input.options.figures = false;
   input.experiments.push_back(input.experiments[0]);
   std::ostringstream err;
-  EXPECT_EQ(WriteReport(input, Dir("dup").string(), err), 1);
-  EXPECT_NE(err.str().find("RAND is given twice"), std::string::npos) << err.str();
+  const Status twice = WriteReport(input, Dir("dup").string(), err);
+  EXPECT_EQ(twice.code(), Status::Code::kInvalidArgument);
+  EXPECT_NE(twice.message().find("RAND is given twice"), std::string::npos) << twice.message();
 
   ReportInput bad = MakeInput();
   bad.options.figures = false;
   bad.experiments[0].seeds[0].iterations[0].sample_unstable = 99;
-  std::ostringstream err2;
-  EXPECT_EQ(WriteReport(bad, Dir("bad").string(), err2), 1);
-  EXPECT_NE(err2.str().find("sample_unstable"), std::string::npos) << err2.str();
+  const Status unstable = WriteReport(bad, Dir("bad").string(), err);
+  EXPECT_EQ(unstable.code(), Status::Code::kInvalidArgument);
+  EXPECT_NE(unstable.message().find("sample_unstable"), std::string::npos) << unstable.message();
 
   ReportInput options = MakeInput();
   options.options.figures = false;
   options.options.seed_median_bootstrap = true;
   options.options.bootstrap.confidence = 1.5;
-  std::ostringstream err3;
-  EXPECT_EQ(WriteReport(options, Dir("opt").string(), err3), 1);
-  EXPECT_NE(err3.str().find("confidence"), std::string::npos) << err3.str();
+  const Status confidence = WriteReport(options, Dir("opt").string(), err);
+  EXPECT_EQ(confidence.code(), Status::Code::kInvalidArgument);
+  EXPECT_NE(confidence.message().find("confidence"), std::string::npos) << confidence.message();
+}
+
+TEST_F(ReportTest, UnwritableDirectoryIsAnIoError) {
+  ReportInput input = MakeInput();
+  input.options.figures = false;
+  const fs::path file = Dir("occupied");
+  fs::create_directories(file.parent_path());
+  std::ofstream(file) << "a file where the report's directory should be";
+  std::ostringstream err;
+  const Status s = WriteReport(input, file.string(), err);
+  EXPECT_EQ(s.code(), Status::Code::kIoError) << s.ToString();
+  EXPECT_NE(s.message().find(file.string()), std::string::npos) << s.message();
 }
 
 }  // namespace

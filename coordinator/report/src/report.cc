@@ -612,36 +612,32 @@ std::string IndexHtml(const config::Sweep& sweep, const std::vector<Experiment>&
   return h.str();
 }
 
-bool WriteFile(const fs::path& path, const std::string& text, std::ostream& err) {
+Status WriteFile(const fs::path& path, const std::string& text) {
   std::ofstream out(path, std::ios::binary | std::ios::trunc);
   out << text;
   out.close();
-  if (!out) {
-    err << "report: cannot write " << path.string() << "\n";
-    return false;
-  }
-  return true;
+  if (!out) return Status::IoError("cannot write " + path.string());
+  return Status::Ok();
 }
 
 }  // namespace
 
-int WriteReport(const ReportInput& input, const std::string& out_dir, std::ostream& err) {
+Status WriteReport(const ReportInput& input, const std::string& out_dir, std::ostream& err) {
   const ReportOptions& options = input.options;
   if (options.seed_median_bootstrap) {
     std::string why;
     if (!options.bootstrap.IsValid(&why)) {
-      err << "report: " << why << "\n";
-      return 1;
+      return Status::InvalidArgument(why);
     }
   }
   std::string gnuplot;
   if (options.figures) {
     gnuplot = internal::FindProgram(options.gnuplot);
     if (gnuplot.empty()) {
-      err << "report: gnuplot not found (looked for '" << options.gnuplot
-          << "'); install it (Debian/Ubuntu: apt-get install gnuplot-nox) or write the report "
-             "without figures\n";
-      return 1;
+      return Status::InvalidArgument(
+          "gnuplot not found (looked for '" + options.gnuplot +
+          "'); install it (Debian/Ubuntu: apt-get install gnuplot-nox) or write the report "
+          "without figures");
     }
   }
 
@@ -649,8 +645,7 @@ int WriteReport(const ReportInput& input, const std::string& out_dir, std::ostre
   std::map<std::string, const ExperimentData*> data_by_name;
   for (const ExperimentData& data : input.experiments) {
     if (!data_by_name.emplace(data.name, &data).second) {
-      err << "report: experiment " << data.name << " is given twice\n";
-      return 1;
+      return Status::InvalidArgument("experiment " + data.name + " is given twice");
     }
   }
   std::vector<Experiment> experiments;
@@ -707,8 +702,7 @@ int WriteReport(const ReportInput& input, const std::string& out_dir, std::ostre
       e.summary = AggregateExperiment(*e.data, aggregate);
     }
   } catch (const std::invalid_argument& error) {
-    err << "report: " << error.what() << "\n";
-    return 1;
+    return Status::InvalidArgument(error.what());
   }
 
   std::vector<Level> levels;
@@ -756,19 +750,18 @@ int WriteReport(const ReportInput& input, const std::string& out_dir, std::ostre
   std::error_code ec;
   fs::create_directories(options.figures ? figures_dir / "data" : out, ec);
   if (ec) {
-    err << "report: cannot create " << out.string() << ": " << ec.message() << "\n";
-    return 1;
+    return Status::IoError("cannot create " + out.string() + ": " + ec.message());
   }
-  if (!WriteFile(out / "iterations.csv", IterationsCsv(experiments), err) ||
-      !WriteFile(out / "seeds.csv", SeedsCsv(experiments), err) ||
-      !WriteFile(out / "distances.csv", DistancesCsv(experiments), err) ||
-      !WriteFile(out / "levels.csv", LevelsCsv(experiments, levels), err) ||
-      !WriteFile(out / "snapshot.csv", SnapshotCsv(experiments, options.snapshot_iterations),
-                 err) ||
-      !WriteFile(out / "tables.md",
-                 TablesMarkdown(input.sweep, experiments, options.snapshot_iterations, levels),
-                 err)) {
-    return 1;
+  const std::pair<const char*, std::string> tables[] = {
+      {"iterations.csv", IterationsCsv(experiments)},
+      {"seeds.csv", SeedsCsv(experiments)},
+      {"distances.csv", DistancesCsv(experiments)},
+      {"levels.csv", LevelsCsv(experiments, levels)},
+      {"snapshot.csv", SnapshotCsv(experiments, options.snapshot_iterations)},
+      {"tables.md", TablesMarkdown(input.sweep, experiments, options.snapshot_iterations, levels)},
+  };
+  for (const auto& [name, text] : tables) {
+    if (Status s = WriteFile(out / name, text); !s.ok()) return s;
   }
 
   // One description of each figure for both writers: the gnuplot print version and the SVG of
@@ -817,10 +810,10 @@ int WriteReport(const ReportInput& input, const std::string& out_dir, std::ostre
                                            &IterationSummary::samples, options.x_axis);
           break;
       }
-      if (!WriteFile(figures_dir / "data" / (f.stem + ".dat"), files.data, err) ||
-          !WriteFile(figures_dir / (f.stem + ".gp"), files.script, err)) {
-        return 1;
+      if (Status s = WriteFile(figures_dir / "data" / (f.stem + ".dat"), files.data); !s.ok()) {
+        return s;
       }
+      if (Status s = WriteFile(figures_dir / (f.stem + ".gp"), files.script); !s.ok()) return s;
       std::string error;
       if (!internal::RunGnuplot(gnuplot, figures_dir.string(), f.stem + ".gp", &error)) {
         err << "report: " << error << "\n";
@@ -839,17 +832,17 @@ int WriteReport(const ReportInput& input, const std::string& out_dir, std::ostre
       svg.erase(at, xmlns.size());
     inline_svgs.push_back(std::move(svg));
   }
-  if (!WriteFile(out / "index.html",
-                 IndexHtml(input.sweep, experiments, figures, inline_svgs, levels, options, failed),
-                 err)) {
-    return 1;
+  if (Status s = WriteFile(out / "index.html", IndexHtml(input.sweep, experiments, figures,
+                                                         inline_svgs, levels, options, failed));
+      !s.ok()) {
+    return s;
   }
   if (!failed.empty()) {
-    err << "report: " << failed.size() << " of " << figures.size()
-        << " figures failed; the CSV files and index.html are written\n";
-    return 1;
+    return Status::Error(Status::Code::kIncomplete,
+                         std::to_string(failed.size()) + " of " + std::to_string(figures.size()) +
+                             " figures failed; the CSV files and index.html are written");
   }
-  return 0;
+  return Status::Ok();
 }
 
 }  // namespace gps::report

@@ -2,7 +2,6 @@
 
 #include <spdlog/spdlog.h>
 #include <unistd.h>
-#include <CLI/CLI.hpp>
 
 #include <algorithm>
 #include <atomic>
@@ -20,7 +19,6 @@
 #include <vector>
 #include <zmq.hpp>
 
-#include "gps/base/exit_codes.h"
 #include "gps/base/log.h"
 #include "gps/base/status.h"
 #include "gps/base/version.h"
@@ -144,7 +142,10 @@ class Worker {
     }
   }
 
-  int Run() {
+  // Whether training threads may still run: jobs handed back while exiting are not joined.
+  bool LeavesThreadsRunning() const { return exiting_; }
+
+  Status Run() {
     const std::string security =
         curve_.enabled() ? " (CURVE, public key " + curve_.public_key + ")" : std::string();
     Log()->info("worker {} with {} slots, coordinator {}{}", options_.name, options_.slots,
@@ -170,9 +171,9 @@ class Worker {
       }
       if (draining_ && jobs_.empty()) {
         Log()->info("drained: exiting");
-        return exit_code_;
+        return Status::Ok();
       }
-      if (exit_code_ != kExitOk) return exit_code_;
+      if (!refused_.ok()) return refused_;
 
       const TimeMs now = NowMs();
       if (socket_ == nullptr) {
@@ -309,7 +310,9 @@ class Worker {
       const farm::DecodeResult decoded = farm::Decode(message.data(), message.size(), &envelope);
       if (!decoded.ok) {
         Log()->error("refused message from the coordinator: {}", decoded.message);
-        if (decoded.code == farm::Error::VERSION_MISMATCH) exit_code_ = kExitRefused;
+        if (decoded.code == farm::Error::VERSION_MISMATCH) {
+          refused_ = Status::Error(Status::Code::kVersionMismatch, decoded.message);
+        }
         continue;
       }
       Handle(envelope);
@@ -354,7 +357,7 @@ class Worker {
           hello_pending_ = true;
         } else if (error.code() == farm::Error::VERSION_MISMATCH) {
           Log()->error("coordinator refused us: {}", error.message());
-          exit_code_ = kExitRefused;
+          refused_ = Status::Error(Status::Code::kVersionMismatch, error.message());
         } else if (error.code() != farm::Error::UNEXPECTED) {
           Log()->error("coordinator error: {}", error.message());
         }
@@ -572,7 +575,7 @@ class Worker {
     }
   }
 
-  int HandBackAllAndExit(const char* why) {
+  Status HandBackAllAndExit(const char* why) {
     Log()->warn("{}: handing back {} running jobs now", why, jobs_.size());
     hand_back_reason_ = std::string("worker stopped by ") + why;
     // Draining first, in the same stream before the hand-backs: the coordinator grants nothing more
@@ -603,15 +606,14 @@ class Worker {
       Log()->warn("exiting with {} hand-backs not acknowledged (those jobs' leases expire)",
                   jobs_.size());
     }
-    spdlog::shutdown();
     // Training threads may be inside an iteration; they hold no external resources, so the
-    // process ends without waiting for them.
-    std::_Exit(kExitOk);
+    // process ends without waiting for them (RunWorker leaves this object to them).
+    return Status::Ok();
   }
 
   void ServiceJobsForHandBack() {
     // Same as ServiceJobs, but jobs are removed on the HandBack ack instead of being joined when
-    // their thread ends (OnAck joins; a thread mid-iteration is left to _Exit).
+    // their thread ends (OnAck joins; a thread mid-iteration is left running: RunWorker).
     const TimeMs now = NowMs();
     for (auto& [key, job] : jobs_) {
       if (!welcomed_ || now - job->last_sent_ms < options_.resend_ms) continue;
@@ -646,7 +648,8 @@ class Worker {
   std::string hand_back_reason_;
   std::vector<std::string> levels_;                   // compute levels it runs
   std::map<std::string, std::string> lacked_levels_;  // the others, with the reason
-  int exit_code_ = kExitOk;
+  // Ok, or why the coordinator will never take this worker (another protocol version): Run ends.
+  Status refused_;
   TimeMs last_heard_ms_ = 0;
   TimeMs last_heartbeat_ms_ = 0;
   TimeMs reconnect_at_ms_ = 0;
@@ -672,65 +675,29 @@ bool WorkerOptions::IsValid(std::string* why) const {
   return false;
 }
 
-int RunWorker(const WorkerOptions& options, JobRunner& runner) {
+Status RunWorker(const WorkerOptions& options, JobRunner& runner) {
   std::string why;
   if (!options.IsValid(&why)) {
     Log()->error("{}", why);
-    return kExitUsage;
+    return Status::InvalidArgument(why);
   }
   farm::CurveClientKeys curve;
   if (const Status s =
           farm::LoadCurveClientKeys(options.curve_secret_file, options.server_key_file, &curve);
       !s.ok()) {
     Log()->error("{}", s.message());
-    return kExitUsage;
+    return s;
   }
   g_terms.store(0);
   g_interrupts.store(0);
   g_drain_requests.store(0);
   for (const int signal : {SIGTERM, SIGINT, SIGUSR1}) std::signal(signal, GpsFarmWorkerOnSignal);
-  Worker worker(options, std::move(curve), runner);
-  return worker.Run();
-}
-
-void AddWorkerCommand(CLI::App& app, int* exit_code) {
-  static WorkerOptions options;
-  CLI::App* command = app.add_subcommand("worker", "Run jobs for a coordinator");
-  command->footer(
-      "Signals (docs/farm-guide.md, \"Stopping a worker\"):\n"
-      "  SIGTERM  hand every running job back at once (the coordinator requeues it without\n"
-      "           spending an attempt) and exit within seconds: scancel, preemption, a Slurm\n"
-      "           time limit, docker stop, systemctl stop\n"
-      "  SIGINT   (Ctrl-C) drain: take no new jobs, exit when the running ones have finished;\n"
-      "           a second SIGINT hands them back at once\n"
-      "  SIGUSR1  drain, as the first SIGINT (Slurm: #SBATCH --signal=B:USR1@SECONDS before the\n"
-      "           time limit)\n"
-      "  SIGKILL, a lost machine: the jobs are re-leased when their lease expires");
-  command->add_option("--connect", options.connect, "Coordinator endpoint")->capture_default_str();
-  command->add_option("--slots", options.slots, "Jobs at once (default: number of cores)");
-  command->add_option("--name", options.name, "Worker name (default: host:pid)");
-  command->add_option("--heartbeat-ms", options.heartbeat_ms, "Heartbeat period [ms]")
-      ->capture_default_str();
-  command
-      ->add_option("--coordinator-timeout-ms", options.coordinator_timeout_ms,
-                   "Reconnect after this long without a reply [ms]")
-      ->capture_default_str();
-  command
-      ->add_option("--max-backoff-ms", options.max_backoff_ms,
-                   "Longest wait between two reconnects (the back-off doubles from 250 ms up to "
-                   "this, plus up to a quarter of jitter) [ms]")
-      ->capture_default_str();
-  command->add_option("--curve-secret", options.curve_secret_file,
-                      "Own CURVE secret key file (gpsfarm keys), for a CURVE coordinator");
-  command->add_option("--server-key", options.server_key_file,
-                      "The coordinator's CURVE public key file (its .pub)");
-  // For tests only (docs/farm-guide.md "Compute levels"), hidden from --help.
-  command->add_option("--pretend-levels", options.pretend_levels)->delimiter(',')->group("");
-  command->add_option("--advertise-levels", options.advertise_levels)->delimiter(',')->group("");
-  command->callback([exit_code] {
-    MdgpsJobRunner runner;
-    *exit_code = RunWorker(options, runner);
-  });
+  auto worker = std::make_unique<Worker>(options, std::move(curve), runner);
+  const Status status = worker->Run();
+  // Deliberately not destroyed when handing back to exit: training threads still inside an
+  // iteration write to their jobs, which the worker owns, until the process ends.
+  if (worker->LeavesThreadsRunning()) static_cast<void>(worker.release());
+  return status;
 }
 
 }  // namespace gps::farm_worker

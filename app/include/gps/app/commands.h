@@ -1,11 +1,9 @@
 #pragma once
 
-// The subcommands of `gpsfarm`. Each is registered by one Add…Command function, either here (fly,
-// sweep show, train, report, coordinator, submit/status/cancel, keys, run, dashboard: the
-// libraries behind them take plain option structs and, but for the coordinator, return Status)
-// or, for now, in the library that implements it (worker). AddAllCommands registers every one of them, in the order
-// `gpsfarm --help` lists them. Exit statuses: gps/app/exit_status.h (the mapping from Status) and
-// gps/base/exit_codes.h (their values).
+// The subcommands of `gpsfarm`. Each is registered by one Add…Command function here: the
+// libraries behind them take plain option structs and return Status. AddAllCommands registers
+// every one of them, in the order `gpsfarm --help` lists them. Exit statuses:
+// gps/app/exit_status.h (the mapping from Status) and gps/app/exit_codes.h (their values).
 
 #include <iosfwd>
 #include <string>
@@ -29,6 +27,8 @@ void AddReportCommand(CLI::App& app, int* exit_code);
 /// `gpsfarm coordinator` (gps::server::RunCoordinator, with `--http` the dashboard connected to its
 /// live state; src/coordinator_command.cc).
 void AddCoordinatorCommand(CLI::App& app, int* exit_code);
+/// `gpsfarm worker` (gps::farm_worker::RunWorker; src/worker_command.cc).
+void AddWorkerCommand(CLI::App& app, int* exit_code);
 /// `gpsfarm submit`, `status` and `cancel` (gps::client; src/client_commands.cc).
 void AddClientCommands(CLI::App& app, int* exit_code);
 /// `gpsfarm keys` (gps::farm::RunKeys; src/keys_command.cc).

@@ -23,7 +23,7 @@ struct ReportCommandOptions {
 };
 
 /// Returns kExitOk, or kExitUsage (with a message on `err`) for a missing store or sweep,
-/// kExitIncomplete if writing failed (gps/base/exit_codes.h).
+/// kExitIncomplete if writing failed (gps/app/exit_codes.h).
 int RunReportCommand(const ReportCommandOptions& options, std::ostream& err);
 
 }  // namespace gps::app

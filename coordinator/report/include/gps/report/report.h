@@ -89,6 +89,7 @@
 #include <string>
 #include <vector>
 
+#include "gps/base/status.h"
 #include "gps/config/sweep.h"
 #include "gps/report/aggregate.h"
 #include "gps/report/figures.h"
@@ -135,9 +136,10 @@ struct ReportInput {
 };
 
 /// Writes the report into `out_dir` (created if needed; files of an earlier report are replaced).
-/// Returns 0 on success; 1 with a message on `err` on invalid input or options, an unwritable
-/// directory, gnuplot missing (checked before anything is written) or a gnuplot run that failed
-/// (its messages are copied to `err`; the CSV files and index.html are still written).
-int WriteReport(const ReportInput& input, const std::string& out_dir, std::ostream& err);
+/// Fails with kInvalidArgument on invalid input or options, or gnuplot missing (both checked
+/// before anything is written); kIoError for a file or directory that cannot be written;
+/// kIncomplete when a gnuplot run failed (its messages go to `err`, as do warnings such as a
+/// skipped level; the CSV files and index.html are still written).
+Status WriteReport(const ReportInput& input, const std::string& out_dir, std::ostream& err);
 
 }  // namespace gps::report

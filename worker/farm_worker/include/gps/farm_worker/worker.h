@@ -21,16 +21,10 @@
 #include <string>
 #include <vector>
 
+#include "gps/base/status.h"
 #include "gps/farm_worker/job_runner.h"
 
-namespace CLI {
-class App;
-}  // namespace CLI
-
 namespace gps::farm_worker {
-
-// Exit statuses (gps/base/exit_codes.h): kExitOk, kExitUsage (bad options), kExitRefused (the
-// coordinator speaks another protocol version).
 
 struct WorkerOptions {
   std::string connect = "tcp://127.0.0.1:5555";
@@ -53,10 +47,12 @@ struct WorkerOptions {
   bool IsValid(std::string* why) const;
 };
 
-/// Runs the worker until drained (after a signal). Logs to stderr. Returns an exit status.
-int RunWorker(const WorkerOptions& options, JobRunner& runner);
-
-/// Registers `worker` on `app` (runs MdgpsJobRunner); the exit status goes to `*exit_code`.
-void AddWorkerCommand(CLI::App& app, int* exit_code);
+/// Runs the worker until it has drained, or handed its jobs back after SIGTERM or a second SIGINT.
+/// Logs to stderr. Fails with kInvalidArgument for invalid options, the error of
+/// farm::LoadCurveClientKeys for keys that do not load, and kVersionMismatch when the coordinator
+/// speaks another protocol version. After a hand-back the training threads of the jobs handed back
+/// may still be inside an iteration, using `runner`: the caller ends the process without unwinding
+/// (std::_Exit), as `gpsfarm worker` does.
+Status RunWorker(const WorkerOptions& options, JobRunner& runner);
 
 }  // namespace gps::farm_worker

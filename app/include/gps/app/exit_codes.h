@@ -1,9 +1,8 @@
 #pragma once
 
-// The exit statuses of every `gpsfarm` subcommand, in one place (README "Commands"). app/ turns a
-// library's gps::Status into one of them (gps/app/exit_status.h) and gpsfarm_main.cc returns
-// kExitUsage for a command line that does not parse. The coordinator and worker libraries
-// still return them directly; once they return Status this header belongs to app/.
+// The exit statuses of every `gpsfarm` subcommand, in one place (README "Commands"). Libraries
+// return a gps::Status; app/ turns it into one of these (gps/app/exit_status.h), and
+// gpsfarm_main.cc returns kExitUsage for a command line that does not parse.
 
 namespace gps {
 
