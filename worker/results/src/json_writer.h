@@ -1,8 +1,14 @@
 #pragma once
 
-// A minimal streaming JSON writer for the per-iteration lines of `gpsfarm train --jsonl`: objects, arrays,
-// strings, integers, booleans and doubles (%.17g, so values round-trip; non-finite → null, which
-// JSON has no number for). Commas are placed automatically.
+// A minimal streaming JSON writer for the per-iteration lines of `gpsfarm train --jsonl`: objects,
+// arrays, strings, integers, booleans and doubles (%.17g, so values round-trip; non-finite → null,
+// which JSON has no number for). Commas are placed automatically.
+//
+// Why not nlohmann-json, which the dashboard uses: it prints a double in its shortest round-trip
+// form (0.1, where %.17g prints 0.10000000000000001). Both parse back to the same double, but the
+// bytes of every line would change, and a change of the code is checked by comparing its
+// `train --jsonl` output byte for byte with the build before (README "Reproducibility and known
+// limitations"). Streaming also writes an iteration's line without building a document first.
 
 #include <cmath>
 #include <cstdio>
