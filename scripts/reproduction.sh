@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Regenerates docs/reproduction/ from one results store, runs/reproduction.db, holding five sweeps:
+# Regenerates docs/reproduction/ from one results store, runs/reproduction.db, holding seven sweeps:
 #   thesis            sweeps/thesis.yaml: the 19 experiments x 5 seeds under the defaults
 #   covariance-modes  sweeps/covariance-modes.yaml: E1, E3, E5 under every covariance mode of
 #                     pi_theta, the per-condition global step rule and both step-multiplier caps
@@ -9,12 +9,15 @@
 #   thesis-cap10      sweeps/thesis.yaml with the step-multiplier cap of 10 (--name/--set variant)
 #   deviations        sweeps/deviations.yaml: E1, E3, E5 under `diagonal` and the `global` step
 #                     rule with the cap of 3, and E5, E6 with squiggly noise std 0.05 and 0.2
+#   first-iteration   sweeps/first-iteration.yaml: E11, E12 under both readings of the vanilla
+#                     start (structure.first_iteration)
 # Sweeps share jobs with equal configurations (the stabilisation sweep's -max-step-3 points are
 # jobs of the thesis sweep, its frozen points jobs of thesis-cap10), so each job runs once. A sweep that is not finished in the store is run
-# (or continued) with `gpsfarm run` first: 220 jobs, about 1.5 h with 2 workers on 2 cores; a
+# (or continued) with `gpsfarm run` first: 230 jobs, about 2 h with 2 workers on 2 cores; a
 # finished one adds nothing. Then `gpsfarm report --sweep` writes each report into
 # runs/<sweep>-report/ and the files the document shows (SVG figures, CSV, tables.md, index.html)
-# are copied to docs/reproduction/<sweep>/; PNGs, gnuplot scripts and plot data stay in runs/.
+# are copied to docs/reproduction/<sweep>/, among them seeds.csv, every seed's own numbers per
+# iteration beside the medians of iterations.csv; PNGs, gnuplot scripts and plot data stay in runs/.
 #
 # Usage: bash scripts/reproduction.sh        (after bash scripts/build.sh)
 set -euo pipefail
@@ -46,7 +49,7 @@ regenerate() {
   local docs="docs/reproduction/$name"
   rm -rf "$docs"
   mkdir -p "$docs/figures"
-  cp "runs/$name-report/"{index.html,tables.md,iterations.csv,distances.csv,snapshot.csv,levels.csv} "$docs/"
+  cp "runs/$name-report/"{index.html,tables.md,iterations.csv,seeds.csv,distances.csv,snapshot.csv,levels.csv} "$docs/"
   cp "runs/$name-report/figures/"*.svg "$docs/figures/"
   # Unstable sampled trajectories per experiment, over all iterations and in the last ten.
   sqlite3 -header -markdown "$store" ".param set :sweep $name" ".read scripts/stability.sql" \
@@ -60,6 +63,9 @@ regenerate thesis-gains thesis-gains
 # Each deviation from the faithful reading against the other defaults: the stabilisers under the
 # cap of 3 and the squiggly noise amplitude (its default points are jobs of the thesis sweep).
 regenerate deviations deviations
+# RQ4 under both readings of the vanilla start (its as_configured points are jobs of the thesis
+# sweep).
+regenerate first-iteration first-iteration
 # The thesis sweep under the step-multiplier cap of 10 that was the default before (same jobs as
 # the stabilisation sweep's points for E1, E3, E5): the "before the cap" column of the document.
 regenerate thesis-cap10 thesis --name thesis-cap10 --set step.max_step_mult=10 -- \

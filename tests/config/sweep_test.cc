@@ -336,6 +336,52 @@ experiments:
 // Found by tests/fuzz/sweep_fuzz: the second point of a grid over an unknown key
 // crashed the loader (`sweep show`, and a coordinator receiving such a submit): the key's error,
 // the same at every point, was recorded once, so the point after it looked valid.
+// Every committed sweep loads, and the reproduction's sweeps that say their default points are
+// jobs of the thesis sweep (their header comments; scripts/reproduction.sh relies on it, so each
+// such job runs once) share those job ids: a setting that drifted in one file would silently run
+// the "same" experiment twice with different configurations.
+TEST(CommittedSweeps, LoadAndShareTheirDefaultPointsWithTheThesisSweep) {
+  std::set<std::string> thesis_ids;
+  for (const Job& j : LoadSweepFile(kThesis).Jobs()) thesis_ids.insert(j.job_id);
+  int files = 0;
+  for (const auto& entry :
+       std::filesystem::directory_iterator(std::string(GPS_SOURCE_DIR) + "/sweeps")) {
+    if (entry.path().extension() != ".yaml") continue;
+    ++files;
+    EXPECT_NO_THROW(LoadSweepFile(entry.path().string())) << entry.path();
+  }
+  EXPECT_GE(files, 8);
+
+  // (file, experiment point, seeds expected in the thesis sweep)
+  const std::vector<std::pair<std::string, std::string>> shared = {
+      {"first-iteration", "RQ-CTRL"},
+      {"first-iteration", "RQ4-A@structure.first_iteration=as_configured"},
+      {"first-iteration", "RQ4-D@structure.first_iteration=as_configured"},
+      {"deviations", "RQ-CTRL@policy.covariance=frozen"},
+      {"deviations", "RQ3-B@policy.covariance=frozen"},
+      {"deviations", "RQ3-D@policy.covariance=frozen"},
+      {"deviations", "RQ3-E-std@demonstrator.squiggly.std=0.1"},
+  };
+  for (const auto& [file, point] : shared) {
+    const Sweep sweep = LoadSweepFile(std::string(GPS_SOURCE_DIR) + "/sweeps/" + file + ".yaml");
+    int found = 0;
+    for (const Job& j : sweep.Jobs()) {
+      if (sweep.experiments[j.experiment_index].name != point) continue;
+      ++found;
+      EXPECT_EQ(thesis_ids.count(j.job_id), 1u) << file << " " << point << " seed " << j.seed;
+    }
+    EXPECT_EQ(found, 5) << file << " " << point;
+  }
+  // The other reading of the vanilla start is not a thesis job.
+  const Sweep first = LoadSweepFile(std::string(GPS_SOURCE_DIR) + "/sweeps/first-iteration.yaml");
+  for (const Job& j : first.Jobs()) {
+    const std::string& name = first.experiments[j.experiment_index].name;
+    if (name.find("sub_policies_then_catch_up") != std::string::npos) {
+      EXPECT_EQ(thesis_ids.count(j.job_id), 0u) << name;
+    }
+  }
+}
+
 TEST(Grid, UnknownKeyIsRefusedAtEveryPointWithoutCrashing) {
   EXPECT_EQ(
       ErrorsOf(R"(name: g
