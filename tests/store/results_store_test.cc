@@ -470,6 +470,66 @@ TEST(StoreUpgradeTest, TheLandedSchemaTwoStoreIsReadAndContinued) {
   EXPECT_TRUE(runs[0].iterations[0].from_legacy_rows);
 }
 
+// An imitation baseline's rows (sampler "demonstrator" or "mixture", no anchor, no step
+// multiplier) go into a store upgraded from schema 2 as into a new one: the writer widens the
+// constraints that the old CREATE TABLE kept, without touching a row, once.
+TEST(StoreUpgradeTest, AnUpgradedSchemaTwoStoreTakesImitationBaselineRows) {
+  TempDir dir;
+  const std::string path = dir.File("v2.db");
+  CopyFixture(path);
+  const std::string rows_before = QueryText(
+      path,
+      "SELECT group_concat(job_id || ':' || iteration || ':' || sampler || ':' || step_mult) "
+      "FROM iterations");
+  {
+    std::unique_ptr<StoreWriter> store = OpenOrDie(path);
+    ASSERT_NE(store, nullptr);
+    AddSweepResult added;
+    ASSERT_TRUE(store->AddSweep(MakeSweep("bc", 1, 1), kT0, &added).ok());
+    ASSERT_TRUE(store->Grant(JobHex(0, 0), 1, "w9", kT0 + 1, kT0, "baseline").ok());
+    std::vector<farm::IterationResult> records = MakeRecords(1, 2);
+    records[0].set_sampler("demonstrator");
+    records[1].set_sampler("mixture");
+    for (farm::IterationResult& r : records) {
+      r.clear_anchor();
+      for (farm::ConditionResult& c : *r.mutable_conditions()) c.clear_step_mult();
+    }
+    BatchOutcome out;
+    const Status s = store->AppendIterations({JobHex(0, 0), 1, records}, kT0, &out);
+    ASSERT_TRUE(s.ok()) << s.ToString();
+    ASSERT_TRUE(store->Complete(JobHex(0, 0), 1, kT0).ok());
+  }
+  EXPECT_EQ(QueryText(path, "PRAGMA integrity_check"), "ok");
+  EXPECT_EQ(QueryText(path,
+                      "SELECT group_concat(sampler || ':' || anchor || ':' || "
+                      "coalesce(step_mult, 'null')) FROM iterations WHERE sampler IN "
+                      "('demonstrator', 'mixture')"),
+            "demonstrator:none:null,mixture:none:null");
+  // The old rows are as they were.
+  EXPECT_EQ(
+      QueryText(path,
+                "SELECT group_concat(job_id || ':' || iteration || ':' || sampler || ':' || "
+                "step_mult) FROM iterations WHERE sampler NOT IN ('demonstrator', 'mixture')"),
+      rows_before);
+  // The table's text now has version 3's constraints, and opening again changes nothing more.
+  const std::string table =
+      QueryText(path, "SELECT sql FROM sqlite_schema WHERE name = 'iterations'");
+  EXPECT_NE(table.find("'demonstrator','mixture'"), std::string::npos) << table;
+  EXPECT_EQ(table.find("step_mult             REAL NOT NULL"), std::string::npos) << table;
+  const std::string version = QueryText(path, "PRAGMA schema_version");
+  { ASSERT_NE(OpenOrDie(path), nullptr); }
+  EXPECT_EQ(QueryText(path, "PRAGMA schema_version"), version);
+  // Readers see the baseline's rows.
+  std::unique_ptr<StoreReader> reader;
+  ASSERT_TRUE(StoreReader::Open(path, &reader).ok());
+  std::vector<CompletedRun> runs;
+  ASSERT_TRUE(reader->CompletedRuns("bc", "", false, &runs).ok());
+  ASSERT_EQ(runs.size(), 1u);
+  ASSERT_EQ(runs[0].iterations.size(), 2u);
+  EXPECT_EQ(runs[0].iterations[0].result.sampler(), "demonstrator");
+  EXPECT_FALSE(runs[0].iterations[1].result.has_anchor());
+}
+
 TEST_F(ResultsStoreTest, ValuesRoundTripIncludingNanInfinityAndDistanceCurves) {
   Submit(MakeSweep("s", 1, 1), 1, 0);
   const std::string job = JobHex(0, 0);

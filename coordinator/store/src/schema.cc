@@ -207,6 +207,66 @@ Status CopyToSnapshot(const std::string& path, const ReaderOptions& options, Con
   return Status::Ok();
 }
 
+// Widens the iterations table's constraints of a file upgraded from version 1 or 2
+// (kLegacyIterationConstraints) in one transaction; nothing if they are version 3's already.
+Status WidenLegacyIterationConstraints(Connection* conn) {
+  std::string sql;
+  {
+    Statement table;
+    if (table.Prepare(
+            conn->db,
+            "SELECT sql FROM sqlite_schema WHERE type = 'table' AND name = 'iterations'") !=
+            SQLITE_OK ||
+        table.Step() != SQLITE_ROW) {
+      return conn->SqliteError("reading the iterations table's schema");
+    }
+    sql = table.Text(0);
+  }
+  std::string widened = sql;
+  for (const ConstraintText& c : kLegacyIterationConstraints) {
+    if (const std::size_t at = widened.find(c.legacy); at != std::string::npos)
+      widened.replace(at, std::string(c.legacy).size(), c.current);
+  }
+  if (widened == sql) return Status::Ok();
+  std::int64_t schema_version = 0;
+  {
+    Statement version;
+    if (version.Prepare(conn->db, "PRAGMA schema_version") != SQLITE_OK ||
+        version.Step() != SQLITE_ROW) {
+      return conn->SqliteError("reading the schema version");
+    }
+    schema_version = version.Int(0);
+  }
+  Status s = conn->Exec("BEGIN IMMEDIATE; PRAGMA writable_schema = ON");
+  if (s.ok()) {
+    Statement update;
+    if (update.Prepare(conn->db,
+                       "UPDATE sqlite_schema SET sql = ? WHERE type = 'table' AND "
+                       "name = 'iterations'") != SQLITE_OK) {
+      s = conn->SqliteError("widening the iterations table's constraints");
+    } else {
+      update.Bind(1, widened);
+      if (update.Step() != SQLITE_DONE)
+        s = conn->SqliteError("widening the iterations table's constraints");
+    }
+  }
+  // A new schema version makes every connection read the edited schema again.
+  if (s.ok()) {
+    s = conn->Exec(("PRAGMA schema_version = " + std::to_string(schema_version + 1) +
+                    "; PRAGMA writable_schema = OFF; COMMIT")
+                       .c_str());
+  }
+  if (!s.ok()) {
+    conn->Exec("PRAGMA writable_schema = OFF; ROLLBACK");
+    return Status::Error(Code::kSchemaMismatch,
+                         conn->path +
+                             ": widening the constraints of the iterations table of an "
+                             "upgraded store failed (file unchanged): " +
+                             s.message());
+  }
+  return Status::Ok();
+}
+
 }  // namespace
 
 Status OpenForWriting(const std::string& path, const StoreOptions& options, Connection* conn) {
@@ -233,6 +293,9 @@ Status OpenForWriting(const std::string& path, const StoreOptions& options, Conn
                                                       " failed (file unchanged): " + up.message());
     }
     id.version = from + 1;
+  }
+  if (!id.fresh) {
+    if (s = WidenLegacyIterationConstraints(conn); !s.ok()) return s;
   }
   s = conn->Exec("PRAGMA journal_mode = WAL");
   if (s.ok()) s = conn->Exec("PRAGMA synchronous = FULL");

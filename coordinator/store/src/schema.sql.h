@@ -214,8 +214,10 @@ PRAGMA user_version = 2;
 
 // Upgrade of a version-2 file to version 3: the message column and its derived columns. The rows
 // stored by version 1 and 2 stay in the per-trajectory tables (their `result` is NULL) and are
-// read from there; iterations.step_mult keeps its NOT NULL of version 2. Attempts gain the
-// compute level they ran at (NULL for those of older files: the baseline, the only level then).
+// read from there. Attempts gain the compute level they ran at (NULL for those of older files: the
+// baseline, the only level then). The constraints of version 3's iterations table that ALTER TABLE
+// cannot change (the samplers and the anchor 'none' of the imitation baselines, a NULL step_mult)
+// are widened afterwards by kLegacyIterationConstraints.
 inline constexpr const char* kUpgradeV2ToV3Sql = R"sql(
 ALTER TABLE attempts ADD COLUMN compute_level TEXT;
 ALTER TABLE iterations ADD COLUMN catch_up_s_step INTEGER CHECK(catch_up_s_step IN (0, 1));
@@ -227,5 +229,23 @@ ALTER TABLE iterations ADD COLUMN result BLOB;
 UPDATE schema_info SET value = '3' WHERE key = 'schema_version';
 PRAGMA user_version = 3;
 )sql";
+
+// The constraints of the iterations table of version 1 and 2, as written in their CREATE TABLE,
+// and version 3's (kSchemaSql), which also admit an imitation baseline's row. SQLite keeps a
+// table's constraints only in the text of its CREATE TABLE: a file upgraded to version 3 by
+// ALTER TABLE keeps the old ones (and refused baseline rows until this repair). Widening them
+// changes nothing on disk (every stored row satisfies the wider ones), so the writer edits that
+// text in place (PRAGMA writable_schema; sqlite.org/lang_altertable.html, "making other kinds of
+// table schema changes") instead of copying the whole table.
+struct ConstraintText {
+  const char* legacy;
+  const char* current;
+};
+inline constexpr ConstraintText kLegacyIterationConstraints[] = {
+    {"CHECK(sampler IN ('sub','global'))",
+     "CHECK(sampler IN ('sub','global','demonstrator','mixture'))"},
+    {"CHECK(anchor IN ('sub','global'))", "CHECK(anchor IN ('sub','global','none'))"},
+    {"step_mult             REAL NOT NULL", "step_mult             REAL"},
+};
 
 }  // namespace gps::store::internal
