@@ -236,5 +236,32 @@ TEST(RunExperiment, WorkerPathAndTrainGiveTheSameBits) {
   }
 }
 
+// `gpsfarm train`'s table keeps its columns under their headings for a baseline's sampler
+// ("demonstrator", the longest name) as for MD-GPS's.
+TEST(RunExperiment, TrainTableColumnsStayUnderTheirHeadings) {
+  for (const char* experiment : {"BC-D", "RQ-CTRL"}) {
+    SCOPED_TRACE(experiment);
+    train::TrainOptions options;
+    options.sweep_path = std::string(GPS_SOURCE_DIR) + "/sweeps/baselines.yaml";
+    options.experiment = experiment;
+    options.iterations = 1;
+    options.sets = {"policy.iterations=20", "conditions.training=2", "conditions.held_out=2",
+                    "samples_per_condition=2"};
+    std::ostringstream out;
+    const gps::Status status = train::RunTrain(options, out);
+    ASSERT_TRUE(status.ok()) << status.ToString();
+    std::istringstream lines(out.str());
+    std::string header, row;
+    while (std::getline(lines, header) && header.rfind("iter ", 0) != 0) {
+    }
+    ASSERT_TRUE(std::getline(lines, row)) << out.str();
+    const std::size_t anchor = header.find("anchor");
+    ASSERT_NE(anchor, std::string::npos) << header;
+    EXPECT_EQ(row[anchor - 1], ' ') << header << "\n" << row;
+    EXPECT_NE(row[anchor], ' ') << header << "\n" << row;
+    EXPECT_EQ(row.size(), header.size()) << header << "\n" << row;
+  }
+}
+
 }  // namespace
 }  // namespace gps::imitation

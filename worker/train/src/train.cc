@@ -28,9 +28,10 @@ std::string IterationJson(const mdgps::IterationReport& report) {
   return results::IterationJson(results::ToIterationResult(report));
 }
 
+// The sampler column is as wide as its longest value, "demonstrator" (an imitation baseline).
 std::string TableHeader() {
   char line[256];
-  std::snprintf(line, sizeof line, "%4s %-6s %-6s %10s %21s %4s %10s %7s %9s %6s %7s", "iter",
+  std::snprintf(line, sizeof line, "%4s %-12s %-6s %10s %21s %4s %10s %7s %9s %6s %7s", "iter",
                 "sample", "anchor", "cost_med", "cost_68%", "unst", "pol_cost", "mult", "eta",
                 "kl/eps", "sec");
   return line;
@@ -52,7 +53,7 @@ std::string TableRow(const mdgps::IterationReport& report) {
   std::snprintf(range, sizeof range, "[%.3e,%.3e]", Quantile(costs, kBandLowerQuantile),
                 Quantile(costs, kBandUpperQuantile));
   char line[256];
-  std::snprintf(line, sizeof line, "%4d %-6s %-6s %10.4e %21s %4d %10.4e %7.3f %9.3e %6.3f %7.2f",
+  std::snprintf(line, sizeof line, "%4d %-12s %-6s %10.4e %21s %4d %10.4e %7.3f %9.3e %6.3f %7.2f",
                 report.iteration, mdgps::SamplerKindName(report.sampler),
                 mdgps::AnchorKindName(report.anchor), Quantile(costs, 0.5), range,
                 report.unstable_count, Quantile(policy_costs, 0.5), Mean(mults), Mean(etas),
