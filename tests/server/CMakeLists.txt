@@ -19,3 +19,11 @@ gps_add_test(farm_coordinator_live_state_test SOURCES coordinator_live_state_tes
        spdlog::spdlog)
 target_include_directories(farm_coordinator_live_state_test PRIVATE
   ${PROJECT_SOURCE_DIR}/coordinator/server/src)
+
+# The coordinator's components in-process, each through its own interface (its internal header):
+# the table of connected workers (peers_test.cc), admission (admission_test.cc: the ZAP handler
+# asked in-process, on its inproc endpoint).
+gps_add_test(farm_coordinator_components_test SOURCES peers_test.cc admission_test.cc
+  LIBS gps::server gps::farm gps::scheduler gps::base cppzmq spdlog::spdlog)
+target_include_directories(farm_coordinator_components_test PRIVATE
+  ${PROJECT_SOURCE_DIR}/coordinator/server/src)

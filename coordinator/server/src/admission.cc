@@ -4,12 +4,13 @@
 
 #include <cstdint>
 
-#include "coordinator_impl.h"
 #include "gps/farm/poll.h"
 #include "gps/farm/wire.h"
 #include "log.h"
 
 namespace gps::server::internal {
+
+using scheduler::TimeMs;
 
 Status LoadAdmission(const CoordinatorOptions& options, CurveServerKeys* out) {
   *out = CurveServerKeys{};
@@ -106,9 +107,29 @@ void ZapHandler::Reply(const std::string& request_id, const char* code, const ch
   socket_.send(zmq::str_buffer(""), zmq::send_flags::none);
 }
 
-// ---- the coordinator's side of admission ------------------------------------------------------
+// ---- the coordinator's admission --------------------------------------------------------------
 
-void Coordinator::LogFailedHandshakes(TimeMs now) {
+void Admission::Secure(zmq::context_t& context, zmq::socket_t& router) {
+  if (!curve_.enabled()) return;
+  zap_ = std::make_unique<ZapHandler>(context, curve_.allowed);  // before the ROUTER binds
+  handshakes_ = std::make_unique<farm::HandshakeWatch>(context.handle(), router.handle());
+  router.set(zmq::sockopt::curve_server, 1);
+  router.set(zmq::sockopt::curve_secretkey, curve_.own.secret_key);
+  router.set(zmq::sockopt::zap_domain, "gpsfarm");
+}
+
+void Admission::AddPollItems(std::vector<zmq::pollitem_t>* items) const {
+  if (!zap_) return;
+  items->push_back({zap_->socket().handle(), 0, ZMQ_POLLIN, 0});
+  items->push_back({handshakes_->handle(), 0, ZMQ_POLLIN, 0});
+}
+
+void Admission::ServeZap(TimeMs now) {
+  if (zap_) zap_->Serve(now);
+}
+
+void Admission::LogFailedHandshakes(TimeMs now) {
+  if (!handshakes_) return;
   for (const farm::HandshakeWatch::Failure& f : handshakes_->TakeFailures()) {
     if (f.refused_by_zap()) continue;
     const std::string detail = f.Detail();
@@ -129,15 +150,15 @@ void Coordinator::LogFailedHandshakes(TimeMs now) {
   }
 }
 
-void Coordinator::ReloadAllowList() {
+void Admission::ReloadAllowList() {
   if (!zap_) {
     Log()->info("SIGHUP: no CURVE allow-list to reload (CURVE is off)");
     return;
   }
   std::vector<farm::AllowedKey> allowed;
-  if (const Status s = farm::LoadAllowList(options_.allow_path, &allowed); !s.ok()) {
+  if (const Status s = farm::LoadAllowList(allow_path_, &allowed); !s.ok()) {
     Log()->error("SIGHUP: allow-list {} not reloaded, keeping the {} admitted keys: {}",
-                 options_.allow_path, zap_->admitted_count(), s.message());
+                 allow_path_, zap_->admitted_count(), s.message());
     return;
   }
   const std::size_t before = zap_->admitted_count();
@@ -145,7 +166,7 @@ void Coordinator::ReloadAllowList() {
   Log()->info(
       "SIGHUP: allow-list {} reloaded: {} admitted client keys (were {}); connected "
       "peers keep their connections",
-      options_.allow_path, zap_->admitted_count(), before);
+      allow_path_, zap_->admitted_count(), before);
 }
 
 }  // namespace gps::server::internal

@@ -5,6 +5,8 @@
 // handler (ZeroMQ RFC 27), or an explicit --insecure.
 
 #include <cstddef>
+#include <map>
+#include <memory>
 #include <string>
 #include <unordered_map>
 #include <vector>
@@ -64,6 +66,51 @@ class ZapHandler {
   zmq::socket_t socket_;
   std::unordered_map<std::string, std::string> names_;  // 32-byte public key -> name
   std::unordered_map<std::string, Refusals> refusals_;  // by Z85 key
+};
+
+// The coordinator's admission: its CURVE keys, the ZAP handler that admits the allow-listed
+// client keys, the log of handshakes that failed before ZAP was asked, and the allow-list's
+// reload on SIGHUP. Without CURVE (a loopback bind or --insecure) it admits everyone and does
+// nothing. Polled by the coordinator's loop (no thread of its own).
+class Admission {
+ public:
+  // `curve` as LoadAdmission gave it; `allow_path` the --allow it came from (read again on SIGHUP).
+  Admission(CurveServerKeys curve, std::string allow_path)
+      : curve_(std::move(curve)), allow_path_(std::move(allow_path)) {}
+
+  bool enabled() const { return curve_.enabled(); }
+  const std::string& public_key() const { return curve_.own.public_key; }
+  std::size_t admitted_count() const { return zap_ ? zap_->admitted_count() : 0; }
+
+  // With CURVE, before `router` binds: the ZAP handler on `context`, the watch of `router`'s
+  // handshakes, and `router` made a CURVE server with the coordinator's key. Both must outlive
+  // this. @throws zmq::error_t if libzmq refuses (the ZAP endpoint is taken).
+  void Secure(zmq::context_t& context, zmq::socket_t& router);
+  // The sockets to poll beside the ROUTER once secured: the ZAP handler's and the handshake
+  // watch's, in this order (none without CURVE).
+  void AddPollItems(std::vector<zmq::pollitem_t>* items) const;
+
+  // Answers every waiting ZAP request (nothing before Secure).
+  void ServeZap(scheduler::TimeMs now);
+  // Handshakes that failed before ZAP was asked (ZAP refusals are logged by the handler): a peer
+  // without CURVE, or one holding another server key. Rate-limited per kind of failure: such a
+  // peer keeps retrying.
+  void LogFailedHandshakes(scheduler::TimeMs now);
+  // SIGHUP: the allow-list is read again, so a new worker's key can be admitted (or a key
+  // withdrawn) without restarting the coordinator. A list that does not load keeps the old one.
+  void ReloadAllowList();
+
+ private:
+  struct RateLimit {
+    scheduler::TimeMs logged_ms = 0;
+    long unlogged = 0;
+  };
+
+  CurveServerKeys curve_;
+  std::string allow_path_;
+  std::unique_ptr<ZapHandler> zap_;                      // CURVE only
+  std::unique_ptr<farm::HandshakeWatch> handshakes_;     // CURVE only: the ROUTER's failures
+  std::map<std::string, RateLimit> handshake_failures_;  // by Failure::Detail()
 };
 
 }  // namespace gps::server::internal

@@ -81,13 +81,7 @@ Status Coordinator::Run() {
   socket_.set(zmq::sockopt::heartbeat_ivl, as_int(options_.heartbeat_ms));
   socket_.set(zmq::sockopt::heartbeat_timeout, as_int(options_.lease_ms));
   try {
-    if (curve_.enabled()) {
-      zap_ = std::make_unique<ZapHandler>(context_, curve_.allowed);  // before the ROUTER binds
-      handshakes_ = std::make_unique<farm::HandshakeWatch>(context_.handle(), socket_.handle());
-      socket_.set(zmq::sockopt::curve_server, 1);
-      socket_.set(zmq::sockopt::curve_secretkey, curve_.own.secret_key);
-      socket_.set(zmq::sockopt::zap_domain, "gpsfarm");
-    }
+    admission_.Secure(context_, socket_);  // CURVE only; before the bind
     socket_.bind(options_.bind);
   } catch (const zmq::error_t& e) {
     return Logged(Status::InvalidArgument("cannot bind " + options_.bind + ": " + e.what()));
@@ -95,9 +89,9 @@ Status Coordinator::Run() {
   const std::string endpoint = socket_.get(zmq::sockopt::last_endpoint);
   Log()->info("coordinator listening on {} (protocol version {}, lease {} ms)", endpoint,
               farm::kProtocolVersion, options_.lease_ms);
-  if (curve_.enabled()) {
+  if (admission_.enabled()) {
     Log()->info("CURVE on: server public key {}; {} admitted client keys from {}",
-                curve_.own.public_key, zap_->admitted_count(), options_.allow_path);
+                admission_.public_key(), admission_.admitted_count(), options_.allow_path);
   }
   if (!options_.endpoint_file.empty()) {
     const std::string tmp = options_.endpoint_file + ".tmp";
@@ -110,16 +104,13 @@ Status Coordinator::Run() {
   if (const Status s = StartLiveState(endpoint); !s.ok()) return s;
 
   std::vector<zmq::pollitem_t> items = {{socket_.handle(), 0, ZMQ_POLLIN, 0}};
-  if (zap_) {
-    items.push_back({zap_->socket().handle(), 0, ZMQ_POLLIN, 0});
-    items.push_back({handshakes_->handle(), 0, ZMQ_POLLIN, 0});
-  }
+  admission_.AddPollItems(&items);  // CURVE: the ZAP handler's socket, the handshake watch
   while (g_stop_signal.load() == 0) {
     farm::PollIgnoringSignals(items, std::chrono::milliseconds(PollTimeoutMs()));
-    if (g_reload_signal.exchange(false)) ReloadAllowList();
+    if (g_reload_signal.exchange(false)) admission_.ReloadAllowList();
     const TimeMs now = clock_.NowMs();
-    if (zap_ && (items[1].revents & ZMQ_POLLIN)) zap_->Serve(now);
-    if (zap_ && (items[2].revents & ZMQ_POLLIN)) LogFailedHandshakes(now);
+    if (items.size() > 1 && (items[1].revents & ZMQ_POLLIN)) admission_.ServeZap(now);
+    if (items.size() > 2 && (items[2].revents & ZMQ_POLLIN)) admission_.LogFailedHandshakes(now);
     Pass(now, (items[0].revents & ZMQ_POLLIN) != 0);
   }
   FlushResults();
@@ -137,7 +128,7 @@ void Coordinator::Pass(TimeMs now, bool readable) {
   if (drained || now - timers_checked_ms_ >= options_.lease_ms / 4) {
     timers_checked_ms_ = now;
     ExpireLeases(now);
-    DropSilentPeers(now);
+    peers_.DropSilent(now);
   }
   ProcessInbox();
   ReadSocketIfReadable();
@@ -189,7 +180,7 @@ bool Coordinator::SendRaw(const std::string& routing_id, const std::string& byte
   } catch (const zmq::error_t& e) {
     // router_mandatory: the peer's connection is gone (EHOSTUNREACH).
     Log()->warn("cannot send to peer {}: {}", Hex(routing_id), e.what());
-    ForgetPeer(routing_id);
+    peers_.Forget(routing_id);
     return false;
   }
 }
@@ -209,8 +200,9 @@ void Coordinator::SendCancel(const std::string& routing_id, const std::string& j
 
 void Coordinator::SendCancelToWorker(const std::string& worker, const std::string& job_id,
                                      int attempt, const std::string& reason) {
-  auto it = by_name_.find(worker);
-  if (it != by_name_.end()) SendCancel(it->second, job_id, attempt, reason);
+  if (const std::string* routing_id = peers_.RoutingIdOf(worker)) {
+    SendCancel(*routing_id, job_id, attempt, reason);
+  }
 }
 
 void Coordinator::Refuse(const std::string& routing_id, farm::Error::Code code,
@@ -229,32 +221,6 @@ std::string Coordinator::Hex(const std::string& bytes) {
   return out;
 }
 
-Peer* Coordinator::FindPeer(const std::string& routing_id) {
-  auto it = peers_.find(routing_id);
-  return it == peers_.end() ? nullptr : &it->second;
-}
-
-void Coordinator::ForgetPeer(const std::string& routing_id) {
-  auto it = peers_.find(routing_id);
-  if (it == peers_.end()) return;
-  auto named = by_name_.find(it->second.name);
-  if (named != by_name_.end() && named->second == routing_id) by_name_.erase(named);
-  peers_.erase(it);
-}
-
-void Coordinator::DropSilentPeers(TimeMs now) {
-  std::vector<std::string> silent;
-  for (const auto& [id, peer] : peers_) {
-    if (now - peer.last_seen_ms > 5 * options_.heartbeat_ms) silent.push_back(id);
-  }
-  for (const std::string& id : silent) {
-    // Its jobs keep their leases; they are re-leased only when those expire.
-    Log()->info("worker {} silent for {} ms: forgotten", peers_[id].name,
-                5 * options_.heartbeat_ms);
-    ForgetPeer(id);
-  }
-}
-
 bool Coordinator::DrainSocket() {
   // What waits is read first (reading costs microseconds; handling results costs a millisecond
   // each): a client's request then waits for at most one slice of the inbox and one commit, not
@@ -269,7 +235,7 @@ bool Coordinator::DrainSocket() {
     if (!farm::ReceiveMultipart(socket_, frames, 2, &parts)) return true;
     // With CURVE every message carries the name its key was admitted under (ZAP User-Id).
     std::string user_id;
-    if (curve_.enabled() && frames.size() == 2) {
+    if (admission_.enabled() && frames.size() == 2) {
       try {
         user_id = frames[1].gets("User-Id");
       } catch (const zmq::error_t&) {

@@ -31,6 +31,7 @@
 #include "gps/server/live_state.h"
 #include "gps/store/writer.h"
 #include "log.h"
+#include "peers.h"
 #include "result_check.h"
 
 namespace gps::server::internal {
@@ -64,37 +65,18 @@ inline constexpr std::size_t kMaxInboxMessages = 100'000;
 // memory is forgotten, and re-sent results stored again idempotently, past this.
 inline constexpr std::size_t kMaxRememberedJobs = 100'000;
 
-// A connected worker (keyed by the ROUTER routing id of its current connection).
-struct Peer {
-  std::string routing_id;
-  std::string name;
-  std::string host;
-  std::string key_name;          // the ZAP User-Id of its connection (CURVE), else empty
-  std::string software_version;  // from its Hello
-  // The compute levels it runs (Hello.compute_levels; "baseline" if it lists none), less any it
-  // refused a job of: it is granted only jobs of these.
-  std::set<std::string> compute_levels;
-  int slots = 0;
-  bool draining = false;
-  TimeMs last_seen_ms = 0;
-  // A lease of this worker expired and nothing has come from it since: it is silent (cut off,
-  // powered down) or its job stalled. It gets no grant until it is heard from again; otherwise a
-  // worker that is still counted as connected (5 heartbeats) would be handed the very job just
-  // requeued, into a dead connection, and cost it another lease and attempt.
-  bool silent_since_lease_loss = false;
-};
-
 class Coordinator {
  public:
   // `live` (may be null: nothing is published) must outlive the coordinator.
   Coordinator(const CoordinatorOptions& options, std::unique_ptr<store::StoreWriter> results,
               CurveServerKeys curve, LiveStateSink* live = nullptr)
       : options_(options),
-        curve_(std::move(curve)),
         live_(live),
         store_(std::move(results)),
         scheduler_(clock_, SchedulerOptionsFrom(options)),
-        socket_(context_, zmq::socket_type::router) {}
+        socket_(context_, zmq::socket_type::router),
+        admission_(std::move(curve), options.allow_path),
+        peers_(options.heartbeat_ms) {}
 
   // Restores the scheduler from the store, binds, and serves until a stop signal. A failure to
   // start is logged (Logged) and returned.
@@ -157,22 +139,6 @@ class Coordinator {
                           const std::string& reason);
   void Refuse(const std::string& routing_id, farm::Error::Code code, const std::string& message);
   static std::string Hex(const std::string& bytes);
-
-  // ---- peers (coordinator.cc) ---------------------------------------------------------------
-
-  Peer* FindPeer(const std::string& routing_id);
-  void ForgetPeer(const std::string& routing_id);
-  void DropSilentPeers(TimeMs now);
-
-  // ---- admission (admission.cc) -------------------------------------------------------------
-
-  // Handshakes that failed before ZAP was asked (ZAP refusals are logged by the handler): a peer
-  // without CURVE, or one holding another server key. Rate-limited per kind of failure: such a
-  // peer keeps retrying.
-  void LogFailedHandshakes(TimeMs now);
-  // SIGHUP: the allow-list is read again, so a new worker's key can be admitted (or a key
-  // withdrawn) without restarting the coordinator. A list that does not load keeps the old one.
-  void ReloadAllowList();
 
   // ---- message handlers (handlers.cc) -------------------------------------------------------
 
@@ -260,7 +226,6 @@ class Coordinator {
   };
 
   CoordinatorOptions options_;
-  CurveServerKeys curve_;
   LiveStateSink* live_ = nullptr;  // not owned; null: nothing is published
   bool live_open_ = false;         // live_->Open() succeeded: Close() at shutdown
   scheduler::SystemClock clock_;
@@ -269,12 +234,9 @@ class Coordinator {
   std::map<std::string, config::ExperimentConfig> configs_by_text_;  // ConfigOfJob's cache
   zmq::context_t context_{1};
   zmq::socket_t socket_;
-  std::unique_ptr<ZapHandler> zap_;                      // CURVE only; closed before the context
-  std::unique_ptr<farm::HandshakeWatch> handshakes_;     // CURVE only: the ROUTER's failures
-  std::map<std::string, RateLimit> handshake_failures_;  // by Failure::Detail()
+  Admission admission_;  // after the context and the socket: closed before them
   std::string user_id_;                                  // ZAP User-Id of the message being handled
-  std::unordered_map<std::string, Peer> peers_;          // by routing id
-  std::unordered_map<std::string, std::string> by_name_;  // worker name -> routing id
+  PeerTable peers_;
   std::vector<PendingBatch> pending_;
   TimeMs pending_since_ms_ = 0;                           // when the oldest of pending_ arrived
   int pending_iterations_ = 0;                            // iterations in pending_

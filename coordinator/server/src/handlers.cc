@@ -18,10 +18,7 @@ namespace gps::server::internal {
 
 void Coordinator::Handle(const std::string& routing_id, const farm::Envelope& envelope) {
   const TimeMs now = clock_.NowMs();
-  if (Peer* peer = FindPeer(routing_id)) {
-    peer->last_seen_ms = now;
-    peer->silent_since_lease_loss = false;
-  }
+  peers_.HeardFrom(routing_id, now);
   switch (envelope.body_case()) {
     case farm::Envelope::kHello: return OnHello(routing_id, envelope.hello(), now);
     case farm::Envelope::kSubmit: return OnSubmit(routing_id, envelope.submit(), now);
@@ -30,7 +27,7 @@ void Coordinator::Handle(const std::string& routing_id, const farm::Envelope& en
       return OnCancel(routing_id, envelope.cancel_request(), now);
     default: break;
   }
-  Peer* peer = FindPeer(routing_id);
+  Peer* peer = peers_.Find(routing_id);
   if (peer == nullptr) {
     // A worker that was connected to a previous coordinator process: it re-sends Hello on this.
     Refuse(routing_id, farm::Error::UNEXPECTED,
@@ -71,13 +68,7 @@ void Coordinator::OnHello(const std::string& routing_id, const farm::Hello& hell
       return;
     }
   }
-  if (auto old = by_name_.find(hello.worker());
-      old != by_name_.end() && old->second != routing_id) {
-    ForgetPeer(old->second);  // the worker reconnected on a new socket
-  }
-  Peer& peer = peers_[routing_id];
-  peer.routing_id = routing_id;
-  peer.name = hello.worker();
+  Peer& peer = peers_.Connect(routing_id, hello.worker());
   peer.host = hello.host();
   peer.slots = hello.slots();
   peer.draining = hello.draining();
@@ -87,7 +78,6 @@ void Coordinator::OnHello(const std::string& routing_id, const farm::Hello& hell
   peer.compute_levels.clear();
   for (const std::string& level : hello.compute_levels()) peer.compute_levels.insert(level);
   if (peer.compute_levels.empty()) peer.compute_levels.insert("baseline");  // an older worker
-  by_name_[peer.name] = routing_id;
   if (const Status s =
           store_->TouchWorker(peer.name, peer.host, peer.slots, now, hello.software_version());
       !s.ok()) {
@@ -216,7 +206,7 @@ bool Coordinator::Accepted(const std::string& job_id, int attempt, int iteration
 bool Coordinator::AcknowledgeResent(const std::string& routing_id, const void* frame,
                                     std::size_t size) {
   farm::ResultsHeader header;
-  Peer* peer = FindPeer(routing_id);
+  Peer* peer = peers_.Find(routing_id);
   if (peer == nullptr || !farm::PeekResults(frame, size, &header) || header.iterations.empty()) {
     return false;
   }
@@ -227,8 +217,7 @@ bool Coordinator::AcknowledgeResent(const std::string& routing_id, const void* f
   // Only a current attempt's message renews its lease (and a superseded one goes the whole way,
   // to be refused with a Cancel).
   if (!scheduler_.Heartbeat(header.job_id, header.attempt).accepted()) return false;
-  peer->last_seen_ms = clock_.NowMs();
-  peer->silent_since_lease_loss = false;
+  peers_.HeardFrom(routing_id, clock_.NowMs());
   farm::Envelope ack;
   DeferredAck deferred{routing_id, header.job_id, header.attempt, {}};
   for (int iteration : header.iterations) {

@@ -287,7 +287,7 @@ void Coordinator::OnHandBack(Peer& peer, const farm::HandBack& hand_back, TimeMs
               peer.name, reason);
   if (!hand_back.refused_compute_level().empty()) {
     // Its CPU lacks the level (it listed it anyway): no more jobs of that level for it.
-    peer.compute_levels.erase(hand_back.refused_compute_level());
+    PeerTable::RefuseComputeLevel(peer, hand_back.refused_compute_level());
   }
   PersistEnd(hand_back.job_id(), hand_back.attempt(), scheduler::JobPhase::kQueued,
              store::AttemptOutcome::kHandedBack, reason, now);
@@ -301,25 +301,21 @@ void Coordinator::ExpireLeases(TimeMs now) {
     PersistEnd(lost.job_id, lost.attempt, lost.phase, store::AttemptOutcome::kLost, lost.reason,
                now);
     SendCancelToWorker(lost.worker, lost.job_id, lost.attempt, "lease expired");
-    if (auto it = by_name_.find(lost.worker); it != by_name_.end()) {
-      if (Peer* peer = FindPeer(it->second)) peer->silent_since_lease_loss = true;
-    }
+    peers_.LeaseLost(lost.worker);
   }
 }
 
 void Coordinator::GrantAll() {
   if (scheduler_.queued_count() == 0) return;
   if (!unpersisted_ends_.empty() && !PersistUnpersistedEnds()) return;
-  std::vector<std::string> ids;
-  for (const auto& [id, peer] : peers_) ids.push_back(id);
-  for (const std::string& id : ids) {
-    if (Peer* peer = FindPeer(id); peer != nullptr && !Grant(*peer)) return;
+  for (const std::string& id : peers_.RoutingIds()) {
+    if (Peer* peer = peers_.Find(id); peer != nullptr && !Grant(*peer)) return;
     if (scheduler_.queued_count() == 0) return;
   }
 }
 
 bool Coordinator::Grant(Peer& peer) {
-  if (peer.draining || peer.silent_since_lease_loss) return true;
+  if (!PeerTable::Grantable(peer)) return true;
   const int free = peer.slots - scheduler_.RunningCountOn(peer.name);
   if (free <= 0) return true;
   const TimeMs now = clock_.NowMs();

@@ -51,7 +51,7 @@ void Coordinator::PublishLiveState(TimeMs now) {
                                progress != progress_.end() ? progress->second : 0,
                                lease.lease_deadline_ms});
   }
-  for (const auto& [routing_id, peer] : peers_) {
+  for (const auto& [routing_id, peer] : peers_.all()) {
     live::LiveWorker w;
     w.name = peer.name;
     w.host = peer.host;
