@@ -8,6 +8,6 @@
 find_package(cppzmq REQUIRED)
 gps_add_library(server
   SOURCES src/coordinator.cc src/admission.cc src/handlers.cc src/job_lifecycle.cc
-          src/result_check.cc src/live_state.cc src/peers.cc
+          src/result_check.cc src/live_state.cc src/peers.cc src/ingestion.cc
   PUBLIC_DEPS gps::proto gps::config gps::live gps::base
   PRIVATE_DEPS gps::farm gps::scheduler gps::store cppzmq spdlog::spdlog)

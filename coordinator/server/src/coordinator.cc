@@ -113,7 +113,7 @@ Status Coordinator::Run() {
     if (items.size() > 2 && (items[2].revents & ZMQ_POLLIN)) admission_.LogFailedHandshakes(now);
     Pass(now, (items[0].revents & ZMQ_POLLIN) != 0);
   }
-  FlushResults();
+  ingestion_.FlushResults();
   if (live_open_) live_->Close();
   Log()->info("stopping on signal {}; the store is consistent", g_stop_signal.load());
   return Status::Ok();
@@ -132,8 +132,8 @@ void Coordinator::Pass(TimeMs now, bool readable) {
   }
   ProcessInbox();
   ReadSocketIfReadable();
-  if (CommitDue(clock_.NowMs())) {
-    FlushResults();
+  if (ingestion_.CommitDue(clock_.NowMs())) {
+    ingestion_.FlushResults();
     ReadSocketIfReadable();
   }
   GrantAll();
@@ -153,14 +153,14 @@ scheduler::SchedulerOptions Coordinator::SchedulerOptionsFrom(const CoordinatorO
 
 int Coordinator::PollTimeoutMs() const {
   // Never infinite (zguide): the next lease deadline or a short tick for peer bookkeeping.
-  if (!inbox_.empty()) return 0;  // a look at the socket between slices, then the next slice
+  if (ingestion_.inbox_size() > 0) return 0;  // a look at the socket between slices, then the next slice
   TimeMs timeout = 200;
   const TimeMs now = clock_.NowMs();
   if (const auto deadline = scheduler_.next_deadline_ms()) {
     timeout = std::clamp<TimeMs>(*deadline - now + 1, 0, timeout);
   }
-  if (!pending_.empty()) {
-    timeout = std::clamp<TimeMs>(pending_since_ms_ + options_.group_commit_ms - now, 0, timeout);
+  if (const auto due = ingestion_.commit_deadline_ms()) {
+    timeout = std::clamp<TimeMs>(*due - now, 0, timeout);
   }
   return static_cast<int>(timeout);
 }
@@ -187,15 +187,6 @@ bool Coordinator::SendRaw(const std::string& routing_id, const std::string& byte
 
 bool Coordinator::Send(const std::string& routing_id, farm::Envelope envelope) {
   return SendRaw(routing_id, farm::Encode(std::move(envelope)));
-}
-
-void Coordinator::SendCancel(const std::string& routing_id, const std::string& job_id, int attempt,
-                             const std::string& reason) {
-  farm::Envelope e;
-  e.mutable_cancel()->set_job_id(job_id);
-  e.mutable_cancel()->set_attempt(attempt);
-  e.mutable_cancel()->set_reason(reason);
-  Send(routing_id, std::move(e));
 }
 
 void Coordinator::SendCancelToWorker(const std::string& worker, const std::string& job_id,
@@ -263,39 +254,21 @@ void Coordinator::Receive(const std::string& routing_id, std::size_t frame_count
       HandleMessage(routing_id, frame_count, frame.data(), frame.size(), user_id);
       return;
   }
-  if ((body == farm::Envelope::kResults && inbox_bytes_ + frame.size() > kMaxInboxBytes) ||
-      inbox_.size() >= kMaxInboxMessages) {
-    // Overload: not read, not acknowledged; the worker sends it again (its resend timer backs
-    // off), and the store stays the only judge of what was received.
-    ++dropped_results_;
-    ++dropped_log_.unlogged;
-    const TimeMs now = clock_.NowMs();
-    if (now - dropped_log_.logged_ms >= 10'000) {
-      Log()->warn(
-          "ingestion behind: {} worker messages dropped unread ({} waiting, {} MiB; the "
-          "workers send them again)",
-          dropped_log_.unlogged, inbox_.size(), inbox_bytes_ >> 20);
-      dropped_log_.logged_ms = now;
-      dropped_log_.unlogged = 0;
-    }
-    return;
-  }
-  inbox_bytes_ += frame.size();
-  inbox_.push_back({routing_id, std::move(frame), user_id});
+  // Kept for ProcessInbox, or dropped unread when the inbox is full (ResultIngestion::Keep).
+  ingestion_.Keep(routing_id, std::move(frame), user_id, body == farm::Envelope::kResults);
 }
 
 void Coordinator::ProcessInbox() {
   const TimeMs start = clock_.NowMs();
-  while (!inbox_.empty()) {
+  while (ingestion_.inbox_size() > 0) {
     const TimeMs now = clock_.NowMs();
     if (now - start >= kSliceMs) return;
     // A backlog is worked off in slices of one group commit: results are stored and acknowledged
     // while the rest waits. Handling all of it first would let the acknowledgements fall behind
     // the workers' resend timer, and their resends would grow the backlog further.
-    if (options_.group_commit_ms > 0 && CommitDue(now)) return;
-    Inbound next = std::move(inbox_.front());
-    inbox_.pop_front();
-    inbox_bytes_ -= next.frame.size();
+    if (options_.group_commit_ms > 0 && ingestion_.CommitDue(now)) return;
+    ResultIngestion::Inbound next;
+    ingestion_.TakeNext(&next);
     if (AcknowledgeResent(next.routing_id, next.frame.data(), next.frame.size())) continue;
     HandleMessage(next.routing_id, 1, next.frame.data(), next.frame.size(), next.user_id);
   }

@@ -30,9 +30,11 @@
 #include "gps/server/coordinator.h"
 #include "gps/server/live_state.h"
 #include "gps/store/writer.h"
+#include "ingestion.h"
 #include "log.h"
 #include "peers.h"
 #include "result_check.h"
+#include "sender.h"
 
 namespace gps::server::internal {
 
@@ -42,30 +44,16 @@ using scheduler::TimeMs;
 inline constexpr std::size_t kMaxPeerText = 200;
 // A worker's failure or hand-back reason is kept (log, store) as an excerpt of this many characters.
 inline constexpr std::size_t kMaxPeerReason = 1000;
-// Iterations waiting for the group commit that make it due at once (about 20 kB each at the
-// thesis's shape): bounds the memory and the transaction a burst of results makes.
-inline constexpr int kMaxPendingIterations = 512;
 // The loop's time slices (docs/farm-guide.md "How far one coordinator goes"): the inbox is worked
-// off for at most kSliceMs before the loop reads the socket again (and answers clients), and a
-// group commit is made due once its measured cost would pass kCommitBudgetMs (from the cost per
-// iteration of the commits before it; at least kMinCommitIterations).
+// off for at most kSliceMs before the loop reads the socket again (and answers clients); a group
+// commit's budget is ResultIngestion's (ingestion.h).
 inline constexpr TimeMs kSliceMs = 20;
 // The socket is read for at most this long at a time (reading is cheap: frames are kept as
 // received; a drain bounded by one slice left a client's request behind the fair queue's rounds
 // of a thousand busy workers for several passes).
 inline constexpr TimeMs kDrainMs = 250;
-inline constexpr double kCommitBudgetMs = 25.0;
-inline constexpr int kMinCommitIterations = 16;
-// Received worker messages waiting in the inbox, at most: results beyond kMaxInboxBytes are
-// dropped unread (their worker sends them again, they are not acknowledged), and any worker
-// message beyond kMaxInboxMessages. Client requests, hellos and heartbeats never wait there.
-inline constexpr std::size_t kMaxInboxBytes = std::size_t{64} << 20;
-inline constexpr std::size_t kMaxInboxMessages = 100'000;
-// Jobs whose committed iterations are remembered (for acknowledging re-sent ones at once); the
-// memory is forgotten, and re-sent results stored again idempotently, past this.
-inline constexpr std::size_t kMaxRememberedJobs = 100'000;
 
-class Coordinator {
+class Coordinator final : public Sender {
  public:
   // `live` (may be null: nothing is published) must outlive the coordinator.
   Coordinator(const CoordinatorOptions& options, std::unique_ptr<store::StoreWriter> results,
@@ -76,7 +64,14 @@ class Coordinator {
         scheduler_(clock_, SchedulerOptionsFrom(options)),
         socket_(context_, zmq::socket_type::router),
         admission_(std::move(curve), options.allow_path),
-        peers_(options.heartbeat_ms) {}
+        peers_(options.heartbeat_ms),
+        ingestion_(
+            clock_, *store_, *this,
+            [this](const std::string& routing_id, const std::string& job_id, int attempt,
+                   const std::string& reason, TimeMs now) {
+              FailUnbelievedAttempt(routing_id, job_id, attempt, reason, now);
+            },
+            options.group_commit_ms, options.max_pending_batches) {}
 
   // Restores the scheduler from the store, binds, and serves until a stop signal. A failure to
   // start is logged (Logged) and returned.
@@ -94,8 +89,8 @@ class Coordinator {
   void Receive(const std::string& routing_id, std::size_t frame_count, zmq::message_t frame,
                const std::string& user_id);
   // Messages waiting in the inbox, and result messages dropped unread so far.
-  std::size_t inbox_size() const { return inbox_.size(); }
-  std::int64_t dropped_results() const { return dropped_results_; }
+  std::size_t inbox_size() const { return ingestion_.inbox_size(); }
+  std::int64_t dropped_results() const { return ingestion_.dropped_results(); }
   // One received message: `frame_count` frames followed the routing id, `frame` is the first.
   void HandleMessage(const std::string& routing_id, std::size_t frame_count, const void* frame,
                      std::size_t size, const std::string& user_id);
@@ -123,18 +118,14 @@ class Coordinator {
   // Handles inbox messages until kSliceMs passed or the group commit is due.
   void ProcessInbox();
   // A Results message of a known worker's current attempt whose iterations are all committed or
-  // waiting for the commit (re-sent): acknowledged (those waiting after their commit) from the
-  // message's header alone (farm::PeekResults), without decoding it. False: handle it in full.
+  // waiting for the commit (re-sent): acknowledged by the ingestion from its header alone (and
+  // the worker heard from). False: handle it in full.
   bool AcknowledgeResent(const std::string& routing_id, const void* frame, std::size_t size);
-  // Whether `iteration` of the attempt is committed (`*committed`) or waiting in pending_.
-  bool Accepted(const std::string& job_id, int attempt, int iteration, bool* committed) const;
 
   // ---- sending (coordinator.cc) -------------------------------------------------------------
 
   bool SendRaw(const std::string& routing_id, const std::string& bytes);
-  bool Send(const std::string& routing_id, farm::Envelope envelope);
-  void SendCancel(const std::string& routing_id, const std::string& job_id, int attempt,
-                  const std::string& reason);
+  bool Send(const std::string& routing_id, farm::Envelope envelope) override;
   void SendCancelToWorker(const std::string& worker, const std::string& job_id, int attempt,
                           const std::string& reason);
   void Refuse(const std::string& routing_id, farm::Error::Code code, const std::string& message);
@@ -175,11 +166,6 @@ class Coordinator {
   // requeued while attempts remain), persisted, and the worker told to stop with the reason.
   void FailUnbelievedAttempt(const std::string& routing_id, const std::string& job_id, int attempt,
                              const std::string& reason, TimeMs now);
-  // Commits every pending batch in one transaction, then acknowledges (never before the commit).
-  void FlushResults();
-  // Whether the pending batches are due for their group commit: the oldest has waited
-  // group_commit_ms, or they hold kMaxPendingIterations.
-  bool CommitDue(TimeMs now) const;
   void AckClosed(const std::string& routing_id, const std::string& job_id, int attempt,
                  bool finished);
   void OnFinished(Peer& peer, const farm::Finished& finished, TimeMs now);
@@ -197,11 +183,6 @@ class Coordinator {
   // False when the store refused a grant (the job went back to the queue): stop granting for now.
   bool Grant(Peer& peer);
 
-  struct PendingBatch {
-    std::string routing_id;
-    store::IterationBatch batch;
-    std::vector<int> iterations;
-  };
   struct UnpersistedEnd {
     int attempt = 0;
     scheduler::JobPhase phase = scheduler::JobPhase::kQueued;
@@ -209,22 +190,6 @@ class Coordinator {
     std::string reason;
     TimeMs at_ms = 0;
   };
-  struct Inbound {
-    std::string routing_id;
-    zmq::message_t frame;  // as libzmq received it (not copied)
-    std::string user_id;
-  };
-  // The iterations of a job's attempt already committed (an acknowledged one re-sent is
-  // acknowledged again without being parsed into rows, checked or stored).
-  struct CommittedIterations {
-    int attempt = 0;
-    std::set<int> iterations;
-  };
-  struct RateLimit {
-    TimeMs logged_ms = 0;
-    long unlogged = 0;
-  };
-
   CoordinatorOptions options_;
   LiveStateSink* live_ = nullptr;  // not owned; null: nothing is published
   bool live_open_ = false;         // live_->Open() succeeded: Close() at shutdown
@@ -237,35 +202,16 @@ class Coordinator {
   Admission admission_;  // after the context and the socket: closed before them
   std::string user_id_;                                  // ZAP User-Id of the message being handled
   PeerTable peers_;
-  std::vector<PendingBatch> pending_;
-  TimeMs pending_since_ms_ = 0;                           // when the oldest of pending_ arrived
-  int pending_iterations_ = 0;                            // iterations in pending_
-  std::unordered_map<std::string, int> pending_by_peer_;  // routing id -> batches in pending_
+  ResultIngestion ingestion_;  // acknowledges through this (Sender)
   std::unordered_map<std::string, ExpectedResults> expected_by_job_;  // ExpectedResultsOf's cache
   std::unordered_map<std::string, int> progress_;           // job id -> iteration reported
   std::map<std::string, UnpersistedEnd> unpersisted_ends_;  // by job id
-  std::deque<std::pair<TimeMs, int>> ingested_;             // (commit time, iterations stored)
   std::map<std::string, int> iterations_per_job_;
   TimeMs started_ms_ = scheduler::SystemClock().NowMs();
   Outbox* outbox_ = nullptr;
   std::string endpoint_;
   TimeMs live_published_ms_ = 0;
-  std::deque<Inbound> inbox_;
-  std::size_t inbox_bytes_ = 0;
-  std::int64_t dropped_results_ = 0;
-  RateLimit dropped_log_;
-  std::unordered_map<std::string, CommittedIterations> committed_;       // by job id
-  std::unordered_map<std::string, CommittedIterations> pending_by_job_;  // iterations in pending_
-  struct DeferredAck {  // re-sent iterations waiting in pending_: acknowledged after the commit
-    std::string routing_id;
-    std::string job_id;
-    int attempt = 0;
-    std::vector<int> iterations;
-  };
-  std::vector<DeferredAck> deferred_acks_;
   TimeMs timers_checked_ms_ = 0;        // leases and silent peers, see Pass
-  double commit_ms_per_iteration_ = 0;  // measured, smoothed; 0 before the first commit
-  int commit_cap_ = kMaxPendingIterations;
 };
 
 }  // namespace gps::server::internal

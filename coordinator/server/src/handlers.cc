@@ -137,103 +137,27 @@ void Coordinator::OnResults(Peer& peer, const farm::Results& results) {
     Log()->error("results of job {}: {}", results.job_id(), s.ToString());
     return;  // not acknowledged: the worker re-sends
   }
-  PendingBatch pending;
-  pending.routing_id = peer.routing_id;
-  pending.batch.job_id = results.job_id();
-  pending.batch.attempt = results.attempt();
-  // Iterations of this attempt committed already (re-sent because their acknowledgement was late
-  // or lost) are acknowledged again at once, and those waiting for the commit after it, without
-  // being converted, checked or stored again: an acknowledgement says only what the store holds.
-  // The others go the whole way.
-  farm::Envelope again;
-  DeferredAck deferred{peer.routing_id, results.job_id(), results.attempt(), {}};
   int last = 0;
-  for (const farm::IterationResult& r : results.iterations()) {
-    bool committed = false;
-    if (Accepted(results.job_id(), results.attempt(), r.iteration(), &committed)) {
-      if (committed)
-        again.mutable_ack()->add_iterations(r.iteration());
-      else
-        deferred.iterations.push_back(r.iteration());
-      continue;
-    }
-    std::string problem = SamplesPerConditionProblem(r, expected);
-    if (problem.empty()) problem = RecordProblem(r, expected);
-    if (!problem.empty()) {
-      FailUnbelievedAttempt(peer.routing_id, results.job_id(), results.attempt(),
-                            "attempt " + std::to_string(results.attempt()) + " on " + peer.name +
-                                ": results refused: " + problem,
-                            clock_.NowMs());
-      return;
-    }
-    pending.batch.iterations.push_back(r);
-    pending.iterations.push_back(r.iteration());
-    last = std::max(last, r.iteration());
+  if (const std::string problem = ingestion_.Add(peer.routing_id, results, expected, &last);
+      !problem.empty()) {
+    FailUnbelievedAttempt(peer.routing_id, results.job_id(), results.attempt(),
+                          "attempt " + std::to_string(results.attempt()) + " on " + peer.name +
+                              ": results refused: " + problem,
+                          clock_.NowMs());
+    return;
   }
-  if (again.has_ack()) {
-    again.mutable_ack()->set_job_id(results.job_id());
-    again.mutable_ack()->set_attempt(results.attempt());
-    Send(peer.routing_id, std::move(again));
-  }
-  if (!deferred.iterations.empty()) deferred_acks_.push_back(std::move(deferred));
-  if (pending.batch.iterations.empty()) return;
-  // Memory for a flood of batches is bounded: beyond the limit the pending ones are committed now.
-  if (pending_by_peer_[peer.routing_id] >= options_.max_pending_batches) FlushResults();
-  progress_[results.job_id()] = std::max(progress_[results.job_id()], last);
-  ++pending_by_peer_[peer.routing_id];
-  CommittedIterations& waiting = pending_by_job_[results.job_id()];
-  if (waiting.attempt != results.attempt()) {
-    waiting.attempt = results.attempt();
-    waiting.iterations.clear();
-  }
-  waiting.iterations.insert(pending.iterations.begin(), pending.iterations.end());
-  if (pending_.empty()) pending_since_ms_ = clock_.NowMs();
-  pending_iterations_ += static_cast<int>(pending.iterations.size());
-  pending_.push_back(std::move(pending));
-}
-
-bool Coordinator::Accepted(const std::string& job_id, int attempt, int iteration,
-                           bool* committed) const {
-  const auto in = [&](const std::unordered_map<std::string, CommittedIterations>& map) {
-    const auto it = map.find(job_id);
-    return it != map.end() && it->second.attempt == attempt &&
-           it->second.iterations.count(iteration) > 0;
-  };
-  *committed = in(committed_);
-  return *committed || in(pending_by_job_);
+  if (last > 0) progress_[results.job_id()] = std::max(progress_[results.job_id()], last);
 }
 
 bool Coordinator::AcknowledgeResent(const std::string& routing_id, const void* frame,
                                     std::size_t size) {
-  farm::ResultsHeader header;
-  Peer* peer = peers_.Find(routing_id);
-  if (peer == nullptr || !farm::PeekResults(frame, size, &header) || header.iterations.empty()) {
-    return false;
-  }
-  bool committed = false;
-  for (int iteration : header.iterations) {
-    if (!Accepted(header.job_id, header.attempt, iteration, &committed)) return false;
-  }
-  // Only a current attempt's message renews its lease (and a superseded one goes the whole way,
-  // to be refused with a Cancel).
-  if (!scheduler_.Heartbeat(header.job_id, header.attempt).accepted()) return false;
-  peers_.HeardFrom(routing_id, clock_.NowMs());
-  farm::Envelope ack;
-  DeferredAck deferred{routing_id, header.job_id, header.attempt, {}};
-  for (int iteration : header.iterations) {
-    Accepted(header.job_id, header.attempt, iteration, &committed);
-    if (committed)
-      ack.mutable_ack()->add_iterations(iteration);
-    else
-      deferred.iterations.push_back(iteration);
-  }
-  if (ack.has_ack()) {
-    ack.mutable_ack()->set_job_id(header.job_id);
-    ack.mutable_ack()->set_attempt(header.attempt);
-    Send(routing_id, std::move(ack));
-  }
-  if (!deferred.iterations.empty()) deferred_acks_.push_back(std::move(deferred));
-  return true;
+  if (peers_.Find(routing_id) == nullptr) return false;
+  return ingestion_.AcknowledgeResent(
+      routing_id, frame, size, [&](const std::string& job_id, int attempt) {
+        if (!scheduler_.Heartbeat(job_id, attempt).accepted()) return false;
+        peers_.HeardFrom(routing_id, clock_.NowMs());
+        return true;
+      });
 }
 
 void Coordinator::OnSubmit(const std::string& routing_id, const farm::SubmitRequest& request,
@@ -392,9 +316,7 @@ void Coordinator::OnStatus(const std::string& routing_id, const farm::StatusRequ
   }
   // Throughput over the last two minutes of ingested iterations.
   constexpr TimeMs kWindowMs = 120'000;
-  while (!ingested_.empty() && ingested_.front().first < now - kWindowMs) ingested_.pop_front();
-  std::int64_t count = 0;
-  for (const auto& [t, n] : ingested_) count += n;
+  const std::int64_t count = ingestion_.TakeStoredSince(now - kWindowMs);
   const double span_s = static_cast<double>(std::min(kWindowMs, now - started_ms_)) / 1000.0;
   const double rate = span_s > 0 ? static_cast<double>(count) / span_s : 0.0;
   r->set_ok(true);
@@ -409,7 +331,7 @@ void Coordinator::OnStatus(const std::string& routing_id, const farm::StatusRequ
 
 void Coordinator::OnCancel(const std::string& routing_id, const farm::CancelRequest& request,
                            TimeMs now) {
-  FlushResults();
+  ingestion_.FlushResults();
   farm::Envelope reply;
   farm::CancelReply* r = reply.mutable_cancel_reply();
   std::vector<store::CancelledJob> cancelled;
@@ -430,7 +352,7 @@ void Coordinator::OnCancel(const std::string& routing_id, const farm::CancelRequ
   for (const store::CancelledJob& job : cancelled) {
     const scheduler::Decision d = scheduler_.Cancel(job.job_id);
     progress_.erase(job.job_id);
-    committed_.erase(job.job_id);
+    ingestion_.Forget(job.job_id);
     if (job.was_running())
       SendCancelToWorker(job.worker, job.job_id, job.attempt, "cancelled");
     else if (d.accepted() && !d.worker.empty())

@@ -75,93 +75,6 @@ bool Coordinator::AlreadyFinished(const std::string& job_id, int attempt) {
          detail.current_attempt == attempt;
 }
 
-bool Coordinator::CommitDue(TimeMs now) const {
-  return !pending_.empty() && (now - pending_since_ms_ >= options_.group_commit_ms ||
-                               pending_iterations_ >= commit_cap_);
-}
-
-void Coordinator::FlushResults() {
-  if (pending_.empty()) return;
-  std::vector<store::IterationBatch> batches;
-  for (const PendingBatch& p : pending_) batches.push_back(p.batch);
-  pending_by_peer_.clear();
-  const int iterations = pending_iterations_;
-  pending_iterations_ = 0;
-  std::vector<store::BatchOutcome> outcomes;
-  const TimeMs now = clock_.NowMs();
-  const auto started = std::chrono::steady_clock::now();
-  const Status s = store_->AppendBatches(batches, now, &outcomes);
-  if (iterations > 0) {
-    // The commit's cost per iteration, smoothed, decides how many the next one may hold.
-    const double ms =
-        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - started)
-            .count();
-    const double per_iteration = ms / iterations;
-    commit_ms_per_iteration_ = commit_ms_per_iteration_ == 0
-                                   ? per_iteration
-                                   : 0.8 * commit_ms_per_iteration_ + 0.2 * per_iteration;
-    commit_cap_ = commit_ms_per_iteration_ <= 0
-                      ? kMaxPendingIterations
-                      : static_cast<int>(std::clamp(kCommitBudgetMs / commit_ms_per_iteration_,
-                                                    double{kMinCommitIterations},
-                                                    double{kMaxPendingIterations}));
-  }
-  pending_by_job_.clear();
-  if (!s.ok()) {
-    // Nothing was stored: no ack, the workers re-send after their ack timeout.
-    Log()->error("storing {} result batches failed: {}", batches.size(), s.ToString());
-    pending_.clear();
-    deferred_acks_.clear();
-    return;
-  }
-  for (std::size_t i = 0; i < pending_.size(); ++i) {
-    const PendingBatch& p = pending_[i];
-    const store::BatchOutcome& outcome = outcomes[i];
-    if (outcome.status.ok()) {
-      farm::Envelope ack;
-      ack.mutable_ack()->set_job_id(p.batch.job_id);
-      ack.mutable_ack()->set_attempt(p.batch.attempt);
-      for (int it : p.iterations) ack.mutable_ack()->add_iterations(it);
-      Send(p.routing_id, std::move(ack));
-      if (committed_.size() >= kMaxRememberedJobs) committed_.clear();
-      CommittedIterations& committed = committed_[p.batch.job_id];
-      if (committed.attempt != p.batch.attempt) {
-        committed.attempt = p.batch.attempt;
-        committed.iterations.clear();
-      }
-      committed.iterations.insert(p.iterations.begin(), p.iterations.end());
-      ingested_.push_back({now, outcome.inserted});
-    } else if (outcome.status.code() == Status::Code::kFenced) {
-      SendCancel(p.routing_id, p.batch.job_id, p.batch.attempt, outcome.status.message());
-    } else {
-      // Invalid rows (the store validates every record): re-sending them would be refused again
-      // forever while the heartbeats keep the lease alive, so the attempt ends here as failed
-      // (transient: another worker, perhaps of another build, may send valid rows) and the
-      // worker is told to stop.
-      FailUnbelievedAttempt(p.routing_id, p.batch.job_id, p.batch.attempt,
-                            "attempt " + std::to_string(p.batch.attempt) +
-                                ": results refused by the store: " + outcome.status.message(),
-                            now);
-    }
-  }
-  pending_.clear();
-  // Re-sent iterations that waited for this commit: acknowledged if it stored them.
-  for (DeferredAck& d : deferred_acks_) {
-    farm::Envelope ack;
-    bool committed = false;
-    for (int iteration : d.iterations) {
-      if (Accepted(d.job_id, d.attempt, iteration, &committed) && committed) {
-        ack.mutable_ack()->add_iterations(iteration);
-      }
-    }
-    if (!ack.has_ack()) continue;
-    ack.mutable_ack()->set_job_id(d.job_id);
-    ack.mutable_ack()->set_attempt(d.attempt);
-    Send(d.routing_id, std::move(ack));
-  }
-  deferred_acks_.clear();
-}
-
 void Coordinator::AckClosed(const std::string& routing_id, const std::string& job_id, int attempt,
                             bool finished) {
   farm::Envelope ack;
@@ -173,7 +86,7 @@ void Coordinator::AckClosed(const std::string& routing_id, const std::string& jo
 }
 
 void Coordinator::OnFinished(Peer& peer, const farm::Finished& finished, TimeMs now) {
-  FlushResults();  // rows before completion
+  ingestion_.FlushResults();  // rows before completion
   const auto view = scheduler_.Find(finished.job_id());
   if (view && view->phase == scheduler::JobPhase::kRunning &&
       view->current_attempt == finished.attempt()) {
@@ -207,7 +120,7 @@ void Coordinator::OnFinished(Peer& peer, const farm::Finished& finished, TimeMs 
     }
     scheduler_.Finished(finished.job_id(), finished.attempt());
     progress_.erase(finished.job_id());
-    committed_.erase(finished.job_id());
+    ingestion_.Forget(finished.job_id());
     Log()->info("job {} done (attempt {} on {})", finished.job_id(), finished.attempt(), peer.name);
     AckClosed(peer.routing_id, finished.job_id(), finished.attempt(), true);
   } else if (AlreadyFinished(finished.job_id(), finished.attempt())) {
@@ -220,7 +133,7 @@ void Coordinator::OnFinished(Peer& peer, const farm::Finished& finished, TimeMs 
 
 void Coordinator::PersistEnd(const std::string& job_id, int attempt, scheduler::JobPhase phase,
                              store::AttemptOutcome outcome, const std::string& reason, TimeMs now) {
-  committed_.erase(job_id);
+  ingestion_.Forget(job_id);
   const Status s = phase == scheduler::JobPhase::kFailed
                        ? store_->Fail(job_id, attempt, outcome, reason, now)
                        : store_->Requeue(job_id, attempt, outcome, reason, now);
@@ -255,7 +168,7 @@ bool Coordinator::PersistUnpersistedEnds() {
 }
 
 void Coordinator::OnFailed(Peer& peer, const farm::Failed& failed, TimeMs now) {
-  FlushResults();
+  ingestion_.FlushResults();
   const std::string worker_reason = Excerpt(failed.reason(), kMaxPeerReason);
   const std::string reason =
       "attempt " + std::to_string(failed.attempt()) + " on " + peer.name + ": " + worker_reason;
@@ -275,7 +188,7 @@ void Coordinator::OnFailed(Peer& peer, const farm::Failed& failed, TimeMs now) {
 }
 
 void Coordinator::OnHandBack(Peer& peer, const farm::HandBack& hand_back, TimeMs now) {
-  FlushResults();
+  ingestion_.FlushResults();
   const std::string reason = Excerpt(hand_back.reason(), kMaxPeerReason);
   const scheduler::Decision d =
       scheduler_.HandBack(hand_back.job_id(), hand_back.attempt(), reason);

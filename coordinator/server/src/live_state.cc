@@ -39,10 +39,7 @@ void Coordinator::PublishLiveState(TimeMs now) {
   snapshot.running = scheduler_.running_count();
   // The rate `gpsfarm status` reports: iterations stored over the last two minutes.
   constexpr TimeMs kWindowMs = 120'000;
-  std::int64_t stored = 0;
-  for (const auto& [t, n] : ingested_) {
-    if (t >= now - kWindowMs) stored += n;
-  }
+  const std::int64_t stored = ingestion_.StoredSince(now - kWindowMs);
   const double span_s = static_cast<double>(std::min(kWindowMs, now - started_ms_)) / 1000.0;
   snapshot.iterations_per_second = span_s > 0 ? static_cast<double>(stored) / span_s : 0.0;
   for (const scheduler::Grant& lease : scheduler_.Running()) {
