@@ -23,9 +23,10 @@ target_include_directories(farm_coordinator_live_state_test PRIVATE
 # The coordinator's components in-process, each through its own interface (its internal header):
 # the table of connected workers (peers_test.cc), admission (admission_test.cc: the ZAP handler
 # asked in-process, on its inproc endpoint), result ingestion (ingestion_test.cc: a real store in
-# a fresh directory, a fake clock and Sender; component_support.h).
+# a fresh directory, a fake clock and Sender; component_support.h) and the job lifecycle
+# (job_lifecycle_test.cc: over a real scheduler and store, with the other components).
 gps_add_test(farm_coordinator_components_test
-  SOURCES peers_test.cc admission_test.cc ingestion_test.cc
+  SOURCES peers_test.cc admission_test.cc ingestion_test.cc job_lifecycle_test.cc
   LIBS gps::server gps::farm gps::config gps::scheduler gps::store gps::base cppzmq
        spdlog::spdlog SQLite::SQLite3)
 target_include_directories(farm_coordinator_components_test PRIVATE

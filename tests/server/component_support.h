@@ -47,8 +47,7 @@ class FakeSender final : public internal::Sender {
 class StoreDir {
  public:
   explicit StoreDir(const std::string& name)
-      : dir_(std::filesystem::temp_directory_path() /
-             (name + "_" + std::to_string(getpid()))) {
+      : dir_(std::filesystem::temp_directory_path() / (name + "_" + std::to_string(getpid()))) {
     std::filesystem::remove_all(dir_);
     std::filesystem::create_directories(dir_);
     EXPECT_TRUE(store::StoreWriter::Open(path(), {}, &writer).ok());
@@ -88,7 +87,9 @@ class StoreDir {
     std::unique_ptr<store::StoreReader> reader;
     EXPECT_TRUE(store::StoreReader::Open(path(), &reader).ok());
     std::vector<store::StoredIteration> stored;
-    if (reader) EXPECT_TRUE(reader->AttemptIterations(job_id, attempt, false, &stored).ok());
+    if (reader) {
+      EXPECT_TRUE(reader->AttemptIterations(job_id, attempt, false, &stored).ok());
+    }
     return stored;
   }
 

@@ -224,7 +224,8 @@ TEST_F(IngestionTest, TheInboxKeepsMessagesInOrderAndDropsResultsBeyondItsBytes)
   ASSERT_TRUE(ingestion.Keep("a", zmq::message_t(std::string("first")), "key-a", true));
   ASSERT_TRUE(ingestion.Keep("b", zmq::message_t(std::string("second")), "", false));
   // One result message larger than the inbox's bytes is dropped; any other message is not.
-  EXPECT_FALSE(ingestion.Keep("c", zmq::message_t(gps::server::internal::kMaxInboxBytes), "", true));
+  EXPECT_FALSE(
+      ingestion.Keep("c", zmq::message_t(gps::server::internal::kMaxInboxBytes), "", true));
   EXPECT_EQ(ingestion.dropped_results(), 1);
   EXPECT_EQ(ingestion.inbox_size(), 2u);
   ResultIngestion::Inbound next;

@@ -45,22 +45,9 @@ Status Logged(Status status) {
 }
 
 Status Coordinator::Run() {
-  std::vector<store::ActiveJob> active;
-  if (const Status s = store_->reader().ActiveJobs(&active); !s.ok()) {
+  if (const Status s = lifecycle_.Restore(); !s.ok()) {
     return Logged(Status::InvalidArgument("cannot read the active jobs: " + s.ToString()));
   }
-  std::vector<scheduler::RestoredJob> restored;
-  for (const store::ActiveJob& job : active) {
-    scheduler::RestoredJob r;
-    r.spec = SpecOf(job.job_id, job.position, job.max_attempts);
-    r.phase = job.state == store::JobState::kRunning ? scheduler::JobPhase::kRunning
-                                                     : scheduler::JobPhase::kQueued;
-    r.current_attempt = job.current_attempt;
-    r.attempts_used = job.attempts_used;
-    r.worker = job.worker;
-    restored.push_back(std::move(r));
-  }
-  scheduler_.Restore(restored);
   Log()->info("store {}: {} queued and {} running jobs restored", options_.db_path,
               scheduler_.queued_count(), scheduler_.running_count());
 
@@ -127,7 +114,7 @@ void Coordinator::Pass(TimeMs now, bool readable) {
   const bool drained = !readable || DrainSocket();
   if (drained || now - timers_checked_ms_ >= options_.lease_ms / 4) {
     timers_checked_ms_ = now;
-    ExpireLeases(now);
+    lifecycle_.ExpireLeases(now);
     peers_.DropSilent(now);
   }
   ProcessInbox();
@@ -136,7 +123,7 @@ void Coordinator::Pass(TimeMs now, bool readable) {
     ingestion_.FlushResults();
     ReadSocketIfReadable();
   }
-  GrantAll();
+  lifecycle_.GrantAll();
   PublishLiveState(now);
 }
 
@@ -153,7 +140,8 @@ scheduler::SchedulerOptions Coordinator::SchedulerOptionsFrom(const CoordinatorO
 
 int Coordinator::PollTimeoutMs() const {
   // Never infinite (zguide): the next lease deadline or a short tick for peer bookkeeping.
-  if (ingestion_.inbox_size() > 0) return 0;  // a look at the socket between slices, then the next slice
+  if (ingestion_.inbox_size() > 0)
+    return 0;  // a look at the socket between slices, then the next slice
   TimeMs timeout = 200;
   const TimeMs now = clock_.NowMs();
   if (const auto deadline = scheduler_.next_deadline_ms()) {
@@ -187,13 +175,6 @@ bool Coordinator::SendRaw(const std::string& routing_id, const std::string& byte
 
 bool Coordinator::Send(const std::string& routing_id, farm::Envelope envelope) {
   return SendRaw(routing_id, farm::Encode(std::move(envelope)));
-}
-
-void Coordinator::SendCancelToWorker(const std::string& worker, const std::string& job_id,
-                                     int attempt, const std::string& reason) {
-  if (const std::string* routing_id = peers_.RoutingIdOf(worker)) {
-    SendCancel(*routing_id, job_id, attempt, reason);
-  }
 }
 
 void Coordinator::Refuse(const std::string& routing_id, farm::Error::Code code,

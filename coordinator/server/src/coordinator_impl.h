@@ -1,15 +1,25 @@
 #pragma once
 
-// The coordinator process's internals (private to gps::server), split by concern:
-//   coordinator.cc    the process: options, signals, the poll loop, sending, peers, the command
-//   admission.h/.cc   ZAP/CURVE admission: the server keys, the ZAP handler, failed handshakes,
-//                     the allow-list reload on SIGHUP
-//   handlers.cc       the message handlers (hello, heartbeat, results; submit, status, cancel)
-//   job_lifecycle.cc  a job attempt's lifecycle: grant, store results, finish, fail, hand back,
-//                     lease expiry
+// The coordinator process's internals (private to gps::server), split by owner: each component
+// owns its state and is reached through its own header; the Coordinator keeps the loop, the
+// socket and the message handlers, and dispatches to them.
+//   coordinator.cc      the process: options, signals, the poll loop, sending (it is the
+//                       components' Sender), the command
+//   handlers.cc         the message handlers (hello, heartbeat, results; submit, status, cancel)
+//   live_state.cc       the snapshot of workers and leases published to a LiveStateSink
+//   peers.h/.cc         PeerTable: the connected workers by routing id and name, silence, the
+//                       compute levels they may be granted
+//   admission.h/.cc     Admission: the CURVE server keys, the ZAP handler, failed handshakes,
+//                       the allow-list reload on SIGHUP
+//   ingestion.h/.cc     ResultIngestion: the inbox, the pending batches and their group commit,
+//                       the committed iterations (acknowledging re-sent results)
+//   job_lifecycle.h/.cc JobLifecycle: restore, grant, renew, finish, fail, hand back, cancel,
+//                       lease expiry, unpersisted ends, the configuration caches
+//   sender.h            Sender: how the components reach a peer
 //   result_check.h/.cc  what stored results must hold for a job's configuration
-//   live_state.cc     the snapshot of workers and leases published to a LiveStateSink
-// One thread owns everything (see gps/server/coordinator.h).
+// Dependencies go one way: JobLifecycle over PeerTable, ResultIngestion and a Sender;
+// ResultIngestion over the store and a Sender (an attempt it must end goes back through a
+// callback). One thread owns everything (see gps/server/coordinator.h).
 
 #include <cstddef>
 #include <deque>
@@ -31,6 +41,7 @@
 #include "gps/server/live_state.h"
 #include "gps/store/writer.h"
 #include "ingestion.h"
+#include "job_lifecycle.h"
 #include "log.h"
 #include "peers.h"
 #include "result_check.h"
@@ -42,8 +53,6 @@ using scheduler::TimeMs;
 
 // Longest name, host or version a worker may give (they go into the log and the store).
 inline constexpr std::size_t kMaxPeerText = 200;
-// A worker's failure or hand-back reason is kept (log, store) as an excerpt of this many characters.
-inline constexpr std::size_t kMaxPeerReason = 1000;
 // The loop's time slices (docs/farm-guide.md "How far one coordinator goes"): the inbox is worked
 // off for at most kSliceMs before the loop reads the socket again (and answers clients); a group
 // commit's budget is ResultIngestion's (ingestion.h).
@@ -69,9 +78,10 @@ class Coordinator final : public Sender {
             clock_, *store_, *this,
             [this](const std::string& routing_id, const std::string& job_id, int attempt,
                    const std::string& reason, TimeMs now) {
-              FailUnbelievedAttempt(routing_id, job_id, attempt, reason, now);
+              lifecycle_.FailUnbelievedAttempt(routing_id, job_id, attempt, reason, now);
             },
-            options.group_commit_ms, options.max_pending_batches) {}
+            options.group_commit_ms, options.max_pending_batches),
+        lifecycle_(clock_, options.lease_ms, scheduler_, *store_, peers_, ingestion_, *this) {}
 
   // Restores the scheduler from the store, binds, and serves until a stop signal. A failure to
   // start is logged (Logged) and returned.
@@ -126,8 +136,6 @@ class Coordinator final : public Sender {
 
   bool SendRaw(const std::string& routing_id, const std::string& bytes);
   bool Send(const std::string& routing_id, farm::Envelope envelope) override;
-  void SendCancelToWorker(const std::string& worker, const std::string& job_id, int attempt,
-                          const std::string& reason);
   void Refuse(const std::string& routing_id, farm::Error::Code code, const std::string& message);
   static std::string Hex(const std::string& bytes);
 
@@ -138,9 +146,6 @@ class Coordinator final : public Sender {
   void OnHeartbeat(Peer& peer, const farm::Heartbeat& heartbeat);
   void OnResults(Peer& peer, const farm::Results& results);
   void OnSubmit(const std::string& routing_id, const farm::SubmitRequest& request, TimeMs now);
-  // Iterations per job of an experiment (from the stored configuration; cached by name).
-  int IterationsOf(const std::string& sweep, const std::string& experiment,
-                   const std::string& job_id);
   void OnStatus(const std::string& routing_id, const farm::StatusRequest& request, TimeMs now);
   void OnCancel(const std::string& routing_id, const farm::CancelRequest& request, TimeMs now);
 
@@ -149,69 +154,24 @@ class Coordinator final : public Sender {
   // Publishes workers and leases to the sink (if any), at most every kLivePeriodMs.
   void PublishLiveState(TimeMs now);
 
-  // ---- job lifecycle (job_lifecycle.cc) -----------------------------------------------------
-
-  // The resolved configuration of a job, read from the store (StoreReader::JobConfigText) and
-  // parsed once per distinct text.
-  Status ConfigOfJob(const std::string& job_id, config::ExperimentConfig* out);
-  // The scheduler's JobSpec of a stored job, with its compute level (from its configuration).
-  scheduler::JobSpec SpecOf(const std::string& job_id, const store::QueuePosition& position,
-                            int max_attempts);
-  // What every stored iteration of the job must hold (from its configuration; cached by job id,
-  // which names the configuration).
-  Status ExpectedResultsOf(const std::string& job_id, ExpectedResults* out);
-  // Whether a done job's completing attempt is `attempt` (a replay after a lost acknowledgement).
-  bool AlreadyFinished(const std::string& job_id, int attempt);
-  // Ends a running attempt whose results cannot be believed: failed (transient, so the job is
-  // requeued while attempts remain), persisted, and the worker told to stop with the reason.
-  void FailUnbelievedAttempt(const std::string& routing_id, const std::string& job_id, int attempt,
-                             const std::string& reason, TimeMs now);
-  void AckClosed(const std::string& routing_id, const std::string& job_id, int attempt,
-                 bool finished);
-  void OnFinished(Peer& peer, const farm::Finished& finished, TimeMs now);
-  // A lease lost, failure or hand-back the scheduler decided: persist it. One the store refuses
-  // for a passing reason (a full disk) is kept in unpersisted_ends_ and written again later.
-  void PersistEnd(const std::string& job_id, int attempt, scheduler::JobPhase phase,
-                  store::AttemptOutcome outcome, const std::string& reason, TimeMs now);
-  // Writes the kept ends again; true when none is left. Until then nothing is granted: the store
-  // still calls those jobs running, so a grant would be refused and retried at every tick.
-  bool PersistUnpersistedEnds();
-  void OnFailed(Peer& peer, const farm::Failed& failed, TimeMs now);
-  void OnHandBack(Peer& peer, const farm::HandBack& hand_back, TimeMs now);
-  void ExpireLeases(TimeMs now);
-  void GrantAll();
-  // False when the store refused a grant (the job went back to the queue): stop granting for now.
-  bool Grant(Peer& peer);
-
-  struct UnpersistedEnd {
-    int attempt = 0;
-    scheduler::JobPhase phase = scheduler::JobPhase::kQueued;
-    store::AttemptOutcome outcome = store::AttemptOutcome::kLost;
-    std::string reason;
-    TimeMs at_ms = 0;
-  };
   CoordinatorOptions options_;
   LiveStateSink* live_ = nullptr;  // not owned; null: nothing is published
   bool live_open_ = false;         // live_->Open() succeeded: Close() at shutdown
   scheduler::SystemClock clock_;
   std::unique_ptr<store::StoreWriter> store_;
   scheduler::JobScheduler scheduler_;
-  std::map<std::string, config::ExperimentConfig> configs_by_text_;  // ConfigOfJob's cache
   zmq::context_t context_{1};
   zmq::socket_t socket_;
   Admission admission_;  // after the context and the socket: closed before them
-  std::string user_id_;                                  // ZAP User-Id of the message being handled
+  std::string user_id_;  // ZAP User-Id of the message being handled
   PeerTable peers_;
   ResultIngestion ingestion_;  // acknowledges through this (Sender)
-  std::unordered_map<std::string, ExpectedResults> expected_by_job_;  // ExpectedResultsOf's cache
-  std::unordered_map<std::string, int> progress_;           // job id -> iteration reported
-  std::map<std::string, UnpersistedEnd> unpersisted_ends_;  // by job id
-  std::map<std::string, int> iterations_per_job_;
+  JobLifecycle lifecycle_;     // over the scheduler, the store, the peers and the ingestion
   TimeMs started_ms_ = scheduler::SystemClock().NowMs();
   Outbox* outbox_ = nullptr;
   std::string endpoint_;
   TimeMs live_published_ms_ = 0;
-  TimeMs timers_checked_ms_ = 0;        // leases and silent peers, see Pass
+  TimeMs timers_checked_ms_ = 0;  // leases and silent peers, see Pass
 };
 
 }  // namespace gps::server::internal

@@ -37,9 +37,9 @@ void Coordinator::Handle(const std::string& routing_id, const farm::Envelope& en
   switch (envelope.body_case()) {
     case farm::Envelope::kHeartbeat: return OnHeartbeat(*peer, envelope.heartbeat());
     case farm::Envelope::kResults: return OnResults(*peer, envelope.results());
-    case farm::Envelope::kFinished: return OnFinished(*peer, envelope.finished(), now);
-    case farm::Envelope::kFailed: return OnFailed(*peer, envelope.failed(), now);
-    case farm::Envelope::kHandBack: return OnHandBack(*peer, envelope.hand_back(), now);
+    case farm::Envelope::kFinished: return lifecycle_.OnFinished(*peer, envelope.finished(), now);
+    case farm::Envelope::kFailed: return lifecycle_.OnFailed(*peer, envelope.failed(), now);
+    case farm::Envelope::kHandBack: return lifecycle_.OnHandBack(*peer, envelope.hand_back(), now);
     default:
       Refuse(routing_id, farm::Error::UNEXPECTED,
              "unexpected message '" + farm::BodyName(envelope) + "' for a coordinator");
@@ -92,13 +92,10 @@ void Coordinator::OnHello(const std::string& routing_id, const farm::Hello& hell
   Send(routing_id, std::move(welcome));
   // Re-adopt the attempts the worker still runs if their lease stands; stop the others.
   for (const farm::RunningJob& job : hello.running()) {
-    const auto view = scheduler_.Find(job.job_id());
-    if (view && view->phase == scheduler::JobPhase::kRunning &&
-        view->current_attempt == job.attempt() && view->worker == peer.name &&
-        scheduler_.Heartbeat(job.job_id(), job.attempt()).accepted()) {
+    if (lifecycle_.Resumes(peer.name, job.job_id(), job.attempt())) {
       Log()->info("worker {} resumes job {} attempt {} at iteration {}", peer.name, job.job_id(),
                   job.attempt(), job.iterations_done());
-    } else if (!AlreadyFinished(job.job_id(), job.attempt())) {
+    } else if (!lifecycle_.AlreadyFinished(job.job_id(), job.attempt())) {
       SendCancel(routing_id, job.job_id(), job.attempt(), "lease lost: the job was re-leased");
     }
   }
@@ -108,10 +105,9 @@ void Coordinator::OnHeartbeat(Peer& peer, const farm::Heartbeat& heartbeat) {
   Log()->debug("heartbeat from {}: {} jobs", peer.name, heartbeat.progress_size());
   peer.draining = heartbeat.draining();
   for (const farm::JobProgress& p : heartbeat.progress()) {
-    const scheduler::Decision d = scheduler_.Heartbeat(p.job_id(), p.attempt());
-    if (d.accepted()) {
-      progress_[p.job_id()] = p.iteration();
-    } else if (!AlreadyFinished(p.job_id(), p.attempt())) {
+    if (lifecycle_.Renew(p.job_id(), p.attempt())) {
+      lifecycle_.Progress(p.job_id(), p.iteration());
+    } else if (!lifecycle_.AlreadyFinished(p.job_id(), p.attempt())) {
       SendCancel(peer.routing_id, p.job_id(), p.attempt(),
                  "attempt superseded or no longer leased");
     }
@@ -123,7 +119,7 @@ void Coordinator::OnHeartbeat(Peer& peer, const farm::Heartbeat& heartbeat) {
 
 void Coordinator::OnResults(Peer& peer, const farm::Results& results) {
   // Progress of the attempt (renews its lease) and fencing before anything is queued for the store.
-  if (!scheduler_.Heartbeat(results.job_id(), results.attempt()).accepted()) {
+  if (!lifecycle_.Renew(results.job_id(), results.attempt())) {
     Log()->warn("refused results of job {} attempt {} from {}: attempt not current",
                 Excerpt(results.job_id(), 64), results.attempt(), peer.name);
     SendCancel(peer.routing_id, results.job_id(), results.attempt(),
@@ -133,31 +129,31 @@ void Coordinator::OnResults(Peer& peer, const farm::Results& results) {
   // Only iterations the job can have are stored: numbered 1..K, with every condition and sample.
   // A worker that sends others will not send the job's results: its attempt ends here.
   ExpectedResults expected;
-  if (const Status s = ExpectedResultsOf(results.job_id(), &expected); !s.ok()) {
+  if (const Status s = lifecycle_.ExpectedResultsOf(results.job_id(), &expected); !s.ok()) {
     Log()->error("results of job {}: {}", results.job_id(), s.ToString());
     return;  // not acknowledged: the worker re-sends
   }
   int last = 0;
   if (const std::string problem = ingestion_.Add(peer.routing_id, results, expected, &last);
       !problem.empty()) {
-    FailUnbelievedAttempt(peer.routing_id, results.job_id(), results.attempt(),
-                          "attempt " + std::to_string(results.attempt()) + " on " + peer.name +
-                              ": results refused: " + problem,
-                          clock_.NowMs());
+    lifecycle_.FailUnbelievedAttempt(peer.routing_id, results.job_id(), results.attempt(),
+                                     "attempt " + std::to_string(results.attempt()) + " on " +
+                                         peer.name + ": results refused: " + problem,
+                                     clock_.NowMs());
     return;
   }
-  if (last > 0) progress_[results.job_id()] = std::max(progress_[results.job_id()], last);
+  if (last > 0) lifecycle_.ProgressAtLeast(results.job_id(), last);
 }
 
 bool Coordinator::AcknowledgeResent(const std::string& routing_id, const void* frame,
                                     std::size_t size) {
   if (peers_.Find(routing_id) == nullptr) return false;
-  return ingestion_.AcknowledgeResent(
-      routing_id, frame, size, [&](const std::string& job_id, int attempt) {
-        if (!scheduler_.Heartbeat(job_id, attempt).accepted()) return false;
-        peers_.HeardFrom(routing_id, clock_.NowMs());
-        return true;
-      });
+  return ingestion_.AcknowledgeResent(routing_id, frame, size,
+                                      [&](const std::string& job_id, int attempt) {
+                                        if (!lifecycle_.Renew(job_id, attempt)) return false;
+                                        peers_.HeardFrom(routing_id, clock_.NowMs());
+                                        return true;
+                                      });
 }
 
 void Coordinator::OnSubmit(const std::string& routing_id, const farm::SubmitRequest& request,
@@ -206,9 +202,7 @@ void Coordinator::OnSubmit(const std::string& routing_id, const farm::SubmitRequ
     Send(routing_id, std::move(reply));
     return;
   }
-  for (const store::AddedJob& job : added.added) {
-    scheduler_.Enqueue(SpecOf(job.job_id, job.position, job.max_attempts));
-  }
+  lifecycle_.Enqueue(added.added);
   Log()->info("sweep {} submitted: {} new jobs, {} already exist", sweep.name, added.new_jobs,
               added.existing_jobs);
   r->set_ok(true);
@@ -217,44 +211,6 @@ void Coordinator::OnSubmit(const std::string& routing_id, const farm::SubmitRequ
   r->set_existing_jobs(added.existing_jobs);
   r->set_total_jobs(static_cast<int>(jobs.size()));
   Send(routing_id, std::move(reply));
-}
-
-namespace {
-
-// K from a stored configuration text without parsing all of it (status asks for every
-// experiment, and a sweep may have thousands): StoredConfigText writes the top-level field as
-// the line "iterations: K  # ...". 0 if there is no such line.
-int IterationsLine(const std::string& text) {
-  constexpr std::string_view kKey = "iterations: ";
-  for (std::size_t start = 0; start < text.size();) {
-    std::size_t end = text.find('\n', start);
-    if (end == std::string::npos) end = text.size();
-    if (text.compare(start, kKey.size(), kKey) == 0) {
-      int k = 0;
-      const char* first = text.data() + start + kKey.size();
-      const auto [ptr, ec] = std::from_chars(first, text.data() + end, k);
-      return ec == std::errc() ? k : 0;
-    }
-    start = end + 1;
-  }
-  return 0;
-}
-
-}  // namespace
-
-int Coordinator::IterationsOf(const std::string& sweep, const std::string& experiment,
-                              const std::string& job_id) {
-  const std::string key = sweep + '\n' + experiment;
-  auto it = iterations_per_job_.find(key);
-  if (it != iterations_per_job_.end()) return it->second;
-  std::string text;
-  int iterations = store_->reader().JobConfigText(job_id, &text).ok() ? IterationsLine(text) : 0;
-  config::ExperimentConfig config;
-  if (iterations <= 0 && ConfigOfJob(job_id, &config).ok()) {
-    iterations = config::Resolved(config).iterations();
-  }
-  iterations_per_job_[key] = iterations;
-  return iterations;
 }
 
 void Coordinator::OnStatus(const std::string& routing_id, const farm::StatusRequest& request,
@@ -276,7 +232,7 @@ void Coordinator::OnStatus(const std::string& routing_id, const farm::StatusRequ
   std::map<std::string, int> iterations;  // per experiment key
   std::int64_t remaining = 0;             // a queued job's next attempt starts at iteration 1
   for (const store::ExperimentStatus& e : experiments) {
-    const int k = IterationsOf(e.sweep, e.experiment, e.any_job_id);
+    const int k = lifecycle_.IterationsOf(e.sweep, e.experiment, e.any_job_id);
     iterations[e.sweep + '\n' + e.experiment] = k;
     remaining += static_cast<std::int64_t>(e.queued) * k;
   }
@@ -350,13 +306,7 @@ void Coordinator::OnCancel(const std::string& routing_id, const farm::CancelRequ
     return;
   }
   for (const store::CancelledJob& job : cancelled) {
-    const scheduler::Decision d = scheduler_.Cancel(job.job_id);
-    progress_.erase(job.job_id);
-    ingestion_.Forget(job.job_id);
-    if (job.was_running())
-      SendCancelToWorker(job.worker, job.job_id, job.attempt, "cancelled");
-    else if (d.accepted() && !d.worker.empty())
-      SendCancelToWorker(d.worker, job.job_id, d.attempt, "cancelled");
+    lifecycle_.Cancelled(job);
   }
   Log()->info("cancelled {} jobs ({})", cancelled.size(),
               request.job_id().empty() ? "sweep " + request.sweep() : "job " + request.job_id());

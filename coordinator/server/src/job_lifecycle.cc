@@ -1,20 +1,28 @@
-// A job attempt's lifecycle in the coordinator: granted to a worker (with its stored
-// configuration), its results stored in group commits and acknowledged, and its end: finished,
-// failed, handed back or its lease expired. Every step is persisted before it is acknowledged.
+// A job attempt's lifecycle in the coordinator (job_lifecycle.h): restored, granted, renewed,
+// and its end. Its results are ResultIngestion's (ingestion.h) until the attempt ends.
 
 #include <algorithm>
 #include <chrono>
 #include <exception>
 #include <string>
 
-#include "coordinator_impl.h"
+#include "job_lifecycle.h"
+
+#include <charconv>
+#include <string_view>
+
 #include "gps/base/text.h"
+#include "gps/config/sweep.h"
+#include "gps/server/coordinator.h"
+#include "log.h"
 
 namespace gps::server::internal {
 
-Status Coordinator::ConfigOfJob(const std::string& job_id, config::ExperimentConfig* out) {
+using scheduler::TimeMs;
+
+Status JobLifecycle::ConfigOfJob(const std::string& job_id, config::ExperimentConfig* out) {
   std::string text;
-  if (const Status s = store_->reader().JobConfigText(job_id, &text); !s.ok()) {
+  if (const Status s = store_.reader().JobConfigText(job_id, &text); !s.ok()) {
     return s.code() == Status::Code::kNotFound ? Status::NotFound("job not in the store") : s;
   }
   auto cached = configs_by_text_.find(text);
@@ -33,8 +41,8 @@ Status Coordinator::ConfigOfJob(const std::string& job_id, config::ExperimentCon
   return Status::Ok();
 }
 
-scheduler::JobSpec Coordinator::SpecOf(const std::string& job_id,
-                                       const store::QueuePosition& position, int max_attempts) {
+scheduler::JobSpec JobLifecycle::SpecOf(const std::string& job_id,
+                                        const store::QueuePosition& position, int max_attempts) {
   scheduler::JobSpec spec{
       job_id, {position.sweep_seq, position.experiment_seq, position.seed}, max_attempts, ""};
   // A configuration that does not load keeps no level: granted anywhere, it fails there as
@@ -46,7 +54,7 @@ scheduler::JobSpec Coordinator::SpecOf(const std::string& job_id,
   return spec;
 }
 
-Status Coordinator::ExpectedResultsOf(const std::string& job_id, ExpectedResults* out) {
+Status JobLifecycle::ExpectedResultsOf(const std::string& job_id, ExpectedResults* out) {
   if (const auto cached = expected_by_job_.find(job_id); cached != expected_by_job_.end()) {
     *out = cached->second;
     return Status::Ok();
@@ -57,8 +65,101 @@ Status Coordinator::ExpectedResultsOf(const std::string& job_id, ExpectedResults
   return Status::Ok();
 }
 
-void Coordinator::FailUnbelievedAttempt(const std::string& routing_id, const std::string& job_id,
-                                        int attempt, const std::string& reason, TimeMs now) {
+Status JobLifecycle::Restore() {
+  std::vector<store::ActiveJob> active;
+  if (const Status s = store_.reader().ActiveJobs(&active); !s.ok()) return s;
+  std::vector<scheduler::RestoredJob> restored;
+  for (const store::ActiveJob& job : active) {
+    scheduler::RestoredJob r;
+    r.spec = SpecOf(job.job_id, job.position, job.max_attempts);
+    r.phase = job.state == store::JobState::kRunning ? scheduler::JobPhase::kRunning
+                                                     : scheduler::JobPhase::kQueued;
+    r.current_attempt = job.current_attempt;
+    r.attempts_used = job.attempts_used;
+    r.worker = job.worker;
+    restored.push_back(std::move(r));
+  }
+  scheduler_.Restore(restored);
+  return Status::Ok();
+}
+
+void JobLifecycle::Enqueue(const std::vector<store::AddedJob>& added) {
+  for (const store::AddedJob& job : added) {
+    scheduler_.Enqueue(SpecOf(job.job_id, job.position, job.max_attempts));
+  }
+}
+
+namespace {
+
+// K from a stored configuration text without parsing all of it (status asks for every
+// experiment, and a sweep may have thousands): StoredConfigText writes the top-level field as
+// the line "iterations: K  # ...". 0 if there is no such line.
+int IterationsLine(const std::string& text) {
+  constexpr std::string_view kKey = "iterations: ";
+  for (std::size_t start = 0; start < text.size();) {
+    std::size_t end = text.find('\n', start);
+    if (end == std::string::npos) end = text.size();
+    if (text.compare(start, kKey.size(), kKey) == 0) {
+      int k = 0;
+      const char* first = text.data() + start + kKey.size();
+      const auto [ptr, ec] = std::from_chars(first, text.data() + end, k);
+      return ec == std::errc() ? k : 0;
+    }
+    start = end + 1;
+  }
+  return 0;
+}
+
+}  // namespace
+
+int JobLifecycle::IterationsOf(const std::string& sweep, const std::string& experiment,
+                               const std::string& job_id) {
+  const std::string key = sweep + '\n' + experiment;
+  auto it = iterations_per_job_.find(key);
+  if (it != iterations_per_job_.end()) return it->second;
+  std::string text;
+  int iterations = store_.reader().JobConfigText(job_id, &text).ok() ? IterationsLine(text) : 0;
+  config::ExperimentConfig config;
+  if (iterations <= 0 && ConfigOfJob(job_id, &config).ok()) {
+    iterations = config::Resolved(config).iterations();
+  }
+  iterations_per_job_[key] = iterations;
+  return iterations;
+}
+
+bool JobLifecycle::Renew(const std::string& job_id, int attempt) {
+  return scheduler_.Heartbeat(job_id, attempt).accepted();
+}
+
+bool JobLifecycle::Resumes(const std::string& worker, const std::string& job_id, int attempt) {
+  const auto view = scheduler_.Find(job_id);
+  return view && view->phase == scheduler::JobPhase::kRunning && view->current_attempt == attempt &&
+         view->worker == worker && scheduler_.Heartbeat(job_id, attempt).accepted();
+}
+
+void JobLifecycle::ProgressAtLeast(const std::string& job_id, int iteration) {
+  progress_[job_id] = std::max(progress_[job_id], iteration);
+}
+
+void JobLifecycle::Cancelled(const store::CancelledJob& job) {
+  const scheduler::Decision d = scheduler_.Cancel(job.job_id);
+  progress_.erase(job.job_id);
+  ingestion_.Forget(job.job_id);
+  if (job.was_running())
+    SendCancelToWorker(job.worker, job.job_id, job.attempt, "cancelled");
+  else if (d.accepted() && !d.worker.empty())
+    SendCancelToWorker(d.worker, job.job_id, d.attempt, "cancelled");
+}
+
+void JobLifecycle::SendCancelToWorker(const std::string& worker, const std::string& job_id,
+                                      int attempt, const std::string& reason) {
+  if (const std::string* routing_id = peers_.RoutingIdOf(worker)) {
+    sender_.SendCancel(*routing_id, job_id, attempt, reason);
+  }
+}
+
+void JobLifecycle::FailUnbelievedAttempt(const std::string& routing_id, const std::string& job_id,
+                                         int attempt, const std::string& reason, TimeMs now) {
   Log()->error("job {} {}", job_id, reason);
   const scheduler::Decision d =
       scheduler_.Failed(job_id, attempt, reason, scheduler::FailureKind::kTransient);
@@ -66,26 +167,26 @@ void Coordinator::FailUnbelievedAttempt(const std::string& routing_id, const std
     Log()->warn("job {} attempt {} -> {}", job_id, attempt, scheduler::ToString(d.phase));
     PersistEnd(job_id, attempt, d.phase, store::AttemptOutcome::kFailed, reason, now);
   }
-  SendCancel(routing_id, job_id, attempt, reason);
+  sender_.SendCancel(routing_id, job_id, attempt, reason);
 }
 
-bool Coordinator::AlreadyFinished(const std::string& job_id, int attempt) {
+bool JobLifecycle::AlreadyFinished(const std::string& job_id, int attempt) {
   store::JobDetail detail;
-  return store_->reader().FindJob(job_id, &detail).ok() && detail.state == store::JobState::kDone &&
+  return store_.reader().FindJob(job_id, &detail).ok() && detail.state == store::JobState::kDone &&
          detail.current_attempt == attempt;
 }
 
-void Coordinator::AckClosed(const std::string& routing_id, const std::string& job_id, int attempt,
-                            bool finished) {
+void JobLifecycle::AckClosed(const std::string& routing_id, const std::string& job_id, int attempt,
+                             bool finished) {
   farm::Envelope ack;
   ack.mutable_ack()->set_job_id(job_id);
   ack.mutable_ack()->set_attempt(attempt);
   ack.mutable_ack()->set_finished(finished);
   ack.mutable_ack()->set_closed(true);
-  Send(routing_id, std::move(ack));
+  sender_.Send(routing_id, std::move(ack));
 }
 
-void Coordinator::OnFinished(Peer& peer, const farm::Finished& finished, TimeMs now) {
+void JobLifecycle::OnFinished(Peer& peer, const farm::Finished& finished, TimeMs now) {
   ingestion_.FlushResults();  // rows before completion
   const auto view = scheduler_.Find(finished.job_id());
   if (view && view->phase == scheduler::JobPhase::kRunning &&
@@ -96,8 +197,8 @@ void Coordinator::OnFinished(Peer& peer, const farm::Finished& finished, TimeMs 
     std::vector<store::StoredIteration> stored;
     Status checked = ExpectedResultsOf(finished.job_id(), &expected);
     if (checked.ok()) {
-      checked = store_->reader().AttemptIterations(finished.job_id(), finished.attempt(),
-                                                   /*with_distances=*/false, &stored);
+      checked = store_.reader().AttemptIterations(finished.job_id(), finished.attempt(),
+                                                  /*with_distances=*/false, &stored);
     }
     if (!checked.ok()) {
       // Nothing is decided on a store that cannot be read: the worker repeats Finished.
@@ -113,7 +214,7 @@ void Coordinator::OnFinished(Peer& peer, const farm::Finished& finished, TimeMs 
                             now);
       return;
     }
-    if (const Status s = store_->Complete(finished.job_id(), finished.attempt(), now); !s.ok()) {
+    if (const Status s = store_.Complete(finished.job_id(), finished.attempt(), now); !s.ok()) {
       Log()->error("completing job {} attempt {}: {}", finished.job_id(), finished.attempt(),
                    s.ToString());
       return;
@@ -126,17 +227,18 @@ void Coordinator::OnFinished(Peer& peer, const farm::Finished& finished, TimeMs 
   } else if (AlreadyFinished(finished.job_id(), finished.attempt())) {
     AckClosed(peer.routing_id, finished.job_id(), finished.attempt(), true);
   } else {
-    SendCancel(peer.routing_id, finished.job_id(), finished.attempt(),
-               "attempt superseded or no longer leased");
+    sender_.SendCancel(peer.routing_id, finished.job_id(), finished.attempt(),
+                       "attempt superseded or no longer leased");
   }
 }
 
-void Coordinator::PersistEnd(const std::string& job_id, int attempt, scheduler::JobPhase phase,
-                             store::AttemptOutcome outcome, const std::string& reason, TimeMs now) {
+void JobLifecycle::PersistEnd(const std::string& job_id, int attempt, scheduler::JobPhase phase,
+                              store::AttemptOutcome outcome, const std::string& reason,
+                              TimeMs now) {
   ingestion_.Forget(job_id);
   const Status s = phase == scheduler::JobPhase::kFailed
-                       ? store_->Fail(job_id, attempt, outcome, reason, now)
-                       : store_->Requeue(job_id, attempt, outcome, reason, now);
+                       ? store_.Fail(job_id, attempt, outcome, reason, now)
+                       : store_.Requeue(job_id, attempt, outcome, reason, now);
   progress_.erase(job_id);
   if (s.ok()) return;
   Log()->error("persisting the end of job {} attempt {}: {}", job_id, attempt, s.ToString());
@@ -148,13 +250,13 @@ void Coordinator::PersistEnd(const std::string& job_id, int attempt, scheduler::
   }
 }
 
-bool Coordinator::PersistUnpersistedEnds() {
+bool JobLifecycle::PersistUnpersistedEnds() {
   for (auto it = unpersisted_ends_.begin(); it != unpersisted_ends_.end();) {
     const UnpersistedEnd& end = it->second;
     const Status s =
         end.phase == scheduler::JobPhase::kFailed
-            ? store_->Fail(it->first, end.attempt, end.outcome, end.reason, end.at_ms)
-            : store_->Requeue(it->first, end.attempt, end.outcome, end.reason, end.at_ms);
+            ? store_.Fail(it->first, end.attempt, end.outcome, end.reason, end.at_ms)
+            : store_.Requeue(it->first, end.attempt, end.outcome, end.reason, end.at_ms);
     if (!s.ok() && s.code() == Status::Code::kIoError) return false;  // still full: later
     if (s.ok()) {
       Log()->info("job {} attempt {}: its end is stored now", it->first, end.attempt);
@@ -167,7 +269,7 @@ bool Coordinator::PersistUnpersistedEnds() {
   return true;
 }
 
-void Coordinator::OnFailed(Peer& peer, const farm::Failed& failed, TimeMs now) {
+void JobLifecycle::OnFailed(Peer& peer, const farm::Failed& failed, TimeMs now) {
   ingestion_.FlushResults();
   const std::string worker_reason = Excerpt(failed.reason(), kMaxPeerReason);
   const std::string reason =
@@ -177,7 +279,7 @@ void Coordinator::OnFailed(Peer& peer, const farm::Failed& failed, TimeMs now) {
                         failed.deterministic() ? scheduler::FailureKind::kDeterministic
                                                : scheduler::FailureKind::kTransient);
   if (!d.accepted()) {
-    SendCancel(peer.routing_id, failed.job_id(), failed.attempt(), "attempt not current");
+    sender_.SendCancel(peer.routing_id, failed.job_id(), failed.attempt(), "attempt not current");
     return;
   }
   Log()->warn("job {} attempt {} failed on {}: {} -> {}", failed.job_id(), failed.attempt(),
@@ -187,7 +289,7 @@ void Coordinator::OnFailed(Peer& peer, const farm::Failed& failed, TimeMs now) {
   AckClosed(peer.routing_id, failed.job_id(), failed.attempt(), false);
 }
 
-void Coordinator::OnHandBack(Peer& peer, const farm::HandBack& hand_back, TimeMs now) {
+void JobLifecycle::OnHandBack(Peer& peer, const farm::HandBack& hand_back, TimeMs now) {
   ingestion_.FlushResults();
   const std::string reason = Excerpt(hand_back.reason(), kMaxPeerReason);
   const scheduler::Decision d =
@@ -207,7 +309,7 @@ void Coordinator::OnHandBack(Peer& peer, const farm::HandBack& hand_back, TimeMs
   AckClosed(peer.routing_id, hand_back.job_id(), hand_back.attempt(), false);
 }
 
-void Coordinator::ExpireLeases(TimeMs now) {
+void JobLifecycle::ExpireLeases(TimeMs now) {
   for (const scheduler::LostLease& lost : scheduler_.Expire(now)) {
     Log()->warn("job {} attempt {} on {}: {} -> {}", lost.job_id, lost.attempt, lost.worker,
                 lost.reason, scheduler::ToString(lost.phase));
@@ -218,7 +320,7 @@ void Coordinator::ExpireLeases(TimeMs now) {
   }
 }
 
-void Coordinator::GrantAll() {
+void JobLifecycle::GrantAll() {
   if (scheduler_.queued_count() == 0) return;
   if (!unpersisted_ends_.empty() && !PersistUnpersistedEnds()) return;
   for (const std::string& id : peers_.RoutingIds()) {
@@ -227,7 +329,7 @@ void Coordinator::GrantAll() {
   }
 }
 
-bool Coordinator::Grant(Peer& peer) {
+bool JobLifecycle::Grant(Peer& peer) {
   if (!PeerTable::Grantable(peer)) return true;
   const int free = peer.slots - scheduler_.RunningCountOn(peer.name);
   if (free <= 0) return true;
@@ -238,8 +340,8 @@ bool Coordinator::Grant(Peer& peer) {
     // instead of every tick spending an attempt number per queued job against a full disk.
     const Status s =
         refused ? Status::Error(Status::Code::kIoError, "an earlier grant was refused")
-                : store_->Grant(grant.job_id, grant.attempt, grant.worker, grant.lease_deadline_ms,
-                                now, scheduler_.Find(grant.job_id)->spec.compute_level);
+                : store_.Grant(grant.job_id, grant.attempt, grant.worker, grant.lease_deadline_ms,
+                               now, scheduler_.Find(grant.job_id)->spec.compute_level);
     if (!s.ok()) {
       if (!refused) {
         Log()->error("granting job {} attempt {}: {}", grant.job_id, grant.attempt, s.ToString());
@@ -251,7 +353,7 @@ bool Coordinator::Grant(Peer& peer) {
     config::ExperimentConfig config;
     const Status configured = ConfigOfJob(grant.job_id, &config);
     store::JobDetail detail;
-    const Status found = store_->reader().FindJob(grant.job_id, &detail);
+    const Status found = store_.reader().FindJob(grant.job_id, &detail);
     if (!configured.ok() || !found.ok()) {
       const std::string reason = "no runnable configuration: " +
                                  (configured.ok() ? found.ToString() : configured.message());
@@ -264,7 +366,7 @@ bool Coordinator::Grant(Peer& peer) {
     farm::Assign* assign = e.mutable_assign();
     assign->set_job_id(grant.job_id);
     assign->set_attempt(grant.attempt);
-    assign->set_lease_ms(options_.lease_ms);
+    assign->set_lease_ms(lease_ms_);
     assign->set_sweep(detail.sweep);
     assign->set_experiment(detail.experiment);
     assign->set_seed(static_cast<std::uint64_t>(detail.seed));
@@ -272,7 +374,8 @@ bool Coordinator::Grant(Peer& peer) {
     Log()->info("job {} ({} seed {}) attempt {} -> {}", grant.job_id, detail.experiment,
                 detail.seed, grant.attempt, peer.name);
     progress_[grant.job_id] = 0;
-    if (!Send(peer.routing_id, std::move(e))) return true;  // the lease expires and requeues it
+    if (!sender_.Send(peer.routing_id, std::move(e)))
+      return true;  // the lease expires and requeues it
   }
   return !refused;
 }

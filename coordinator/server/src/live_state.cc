@@ -43,9 +43,9 @@ void Coordinator::PublishLiveState(TimeMs now) {
   const double span_s = static_cast<double>(std::min(kWindowMs, now - started_ms_)) / 1000.0;
   snapshot.iterations_per_second = span_s > 0 ? static_cast<double>(stored) / span_s : 0.0;
   for (const scheduler::Grant& lease : scheduler_.Running()) {
-    const auto progress = progress_.find(lease.job_id);
+    const auto progress = lifecycle_.progress().find(lease.job_id);
     snapshot.leases.push_back({lease.job_id, lease.attempt, lease.worker,
-                               progress != progress_.end() ? progress->second : 0,
+                               progress != lifecycle_.progress().end() ? progress->second : 0,
                                lease.lease_deadline_ms});
   }
   for (const auto& [routing_id, peer] : peers_.all()) {
