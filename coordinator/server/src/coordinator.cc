@@ -1,6 +1,6 @@
-// The coordinator process: options, signals, the poll loop, sending and peers (its command line is
-// app/'s). The message handlers, the job lifecycle and admission are beside it
-// (coordinator_impl.h lists the files).
+// The coordinator process: options, signals, the poll loop and sending (its command line is
+// app/'s). The message handlers and the components they dispatch to (peers, admission, result
+// ingestion, the job lifecycle) are beside it (coordinator_impl.h lists the files).
 
 #include "gps/server/coordinator.h"
 

@@ -22,12 +22,8 @@
 // callback). One thread owns everything (see gps/server/coordinator.h).
 
 #include <cstddef>
-#include <deque>
-#include <map>
 #include <memory>
-#include <set>
 #include <string>
-#include <unordered_map>
 #include <vector>
 #include <zmq.hpp>
 

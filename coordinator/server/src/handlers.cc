@@ -1,12 +1,12 @@
 // The coordinator's message handlers: workers' hello, heartbeat and results; clients' submit,
-// status and cancel. A job attempt's end (finished, failed, handed back) is in job_lifecycle.cc.
+// status and cancel. They dispatch to the components: a job attempt's end (finished, failed,
+// handed back) is JobLifecycle's (job_lifecycle.h), results are queued by ResultIngestion
+// (ingestion.h).
 
 #include <algorithm>
-#include <charconv>
 #include <cstdint>
 #include <map>
 #include <set>
-#include <string_view>
 #include <vector>
 
 #include "coordinator_impl.h"
