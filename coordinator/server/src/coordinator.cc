@@ -140,8 +140,8 @@ scheduler::SchedulerOptions Coordinator::SchedulerOptionsFrom(const CoordinatorO
 
 int Coordinator::PollTimeoutMs() const {
   // Never infinite (zguide): the next lease deadline or a short tick for peer bookkeeping.
-  if (ingestion_.inbox_size() > 0)
-    return 0;  // a look at the socket between slices, then the next slice
+  // Messages waiting in the inbox: a look at the socket between slices, then the next slice.
+  if (ingestion_.inbox_size() > 0) return 0;
   TimeMs timeout = 200;
   const TimeMs now = clock_.NowMs();
   if (const auto deadline = scheduler_.next_deadline_ms()) {

@@ -1,14 +1,11 @@
 // A job attempt's lifecycle in the coordinator (job_lifecycle.h): restored, granted, renewed,
 // and its end. Its results are ResultIngestion's (ingestion.h) until the attempt ends.
 
-#include <algorithm>
-#include <chrono>
-#include <exception>
-#include <string>
-
 #include "job_lifecycle.h"
 
+#include <algorithm>
 #include <charconv>
+#include <string>
 #include <string_view>
 
 #include "gps/base/text.h"
