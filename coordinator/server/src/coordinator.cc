@@ -1,6 +1,6 @@
-// The coordinator process: options, signals, the poll loop, sending and peers (its command line is
-// app/'s). The message handlers, the job lifecycle and admission are beside it
-// (coordinator_impl.h lists the files).
+// The coordinator process: options, signals, the poll loop and sending (its command line is
+// app/'s). The message handlers and the components they dispatch to (peers, admission, result
+// ingestion, the job lifecycle) are beside it (coordinator_impl.h lists the files).
 
 #include "gps/server/coordinator.h"
 
@@ -45,22 +45,9 @@ Status Logged(Status status) {
 }
 
 Status Coordinator::Run() {
-  std::vector<store::ActiveJob> active;
-  if (const Status s = store_->reader().ActiveJobs(&active); !s.ok()) {
+  if (const Status s = lifecycle_.Restore(); !s.ok()) {
     return Logged(Status::InvalidArgument("cannot read the active jobs: " + s.ToString()));
   }
-  std::vector<scheduler::RestoredJob> restored;
-  for (const store::ActiveJob& job : active) {
-    scheduler::RestoredJob r;
-    r.spec = SpecOf(job.job_id, job.position, job.max_attempts);
-    r.phase = job.state == store::JobState::kRunning ? scheduler::JobPhase::kRunning
-                                                     : scheduler::JobPhase::kQueued;
-    r.current_attempt = job.current_attempt;
-    r.attempts_used = job.attempts_used;
-    r.worker = job.worker;
-    restored.push_back(std::move(r));
-  }
-  scheduler_.Restore(restored);
   Log()->info("store {}: {} queued and {} running jobs restored", options_.db_path,
               scheduler_.queued_count(), scheduler_.running_count());
 
@@ -81,13 +68,7 @@ Status Coordinator::Run() {
   socket_.set(zmq::sockopt::heartbeat_ivl, as_int(options_.heartbeat_ms));
   socket_.set(zmq::sockopt::heartbeat_timeout, as_int(options_.lease_ms));
   try {
-    if (curve_.enabled()) {
-      zap_ = std::make_unique<ZapHandler>(context_, curve_.allowed);  // before the ROUTER binds
-      handshakes_ = std::make_unique<farm::HandshakeWatch>(context_.handle(), socket_.handle());
-      socket_.set(zmq::sockopt::curve_server, 1);
-      socket_.set(zmq::sockopt::curve_secretkey, curve_.own.secret_key);
-      socket_.set(zmq::sockopt::zap_domain, "gpsfarm");
-    }
+    admission_.Secure(context_, socket_);  // CURVE only; before the bind
     socket_.bind(options_.bind);
   } catch (const zmq::error_t& e) {
     return Logged(Status::InvalidArgument("cannot bind " + options_.bind + ": " + e.what()));
@@ -95,9 +76,9 @@ Status Coordinator::Run() {
   const std::string endpoint = socket_.get(zmq::sockopt::last_endpoint);
   Log()->info("coordinator listening on {} (protocol version {}, lease {} ms)", endpoint,
               farm::kProtocolVersion, options_.lease_ms);
-  if (curve_.enabled()) {
+  if (admission_.enabled()) {
     Log()->info("CURVE on: server public key {}; {} admitted client keys from {}",
-                curve_.own.public_key, zap_->admitted_count(), options_.allow_path);
+                admission_.public_key(), admission_.admitted_count(), options_.allow_path);
   }
   if (!options_.endpoint_file.empty()) {
     const std::string tmp = options_.endpoint_file + ".tmp";
@@ -110,19 +91,16 @@ Status Coordinator::Run() {
   if (const Status s = StartLiveState(endpoint); !s.ok()) return s;
 
   std::vector<zmq::pollitem_t> items = {{socket_.handle(), 0, ZMQ_POLLIN, 0}};
-  if (zap_) {
-    items.push_back({zap_->socket().handle(), 0, ZMQ_POLLIN, 0});
-    items.push_back({handshakes_->handle(), 0, ZMQ_POLLIN, 0});
-  }
+  admission_.AddPollItems(&items);  // CURVE: the ZAP handler's socket, the handshake watch
   while (g_stop_signal.load() == 0) {
     farm::PollIgnoringSignals(items, std::chrono::milliseconds(PollTimeoutMs()));
-    if (g_reload_signal.exchange(false)) ReloadAllowList();
+    if (g_reload_signal.exchange(false)) admission_.ReloadAllowList();
     const TimeMs now = clock_.NowMs();
-    if (zap_ && (items[1].revents & ZMQ_POLLIN)) zap_->Serve(now);
-    if (zap_ && (items[2].revents & ZMQ_POLLIN)) LogFailedHandshakes(now);
+    if (items.size() > 1 && (items[1].revents & ZMQ_POLLIN)) admission_.ServeZap(now);
+    if (items.size() > 2 && (items[2].revents & ZMQ_POLLIN)) admission_.LogFailedHandshakes(now);
     Pass(now, (items[0].revents & ZMQ_POLLIN) != 0);
   }
-  FlushResults();
+  ingestion_.FlushResults();
   if (live_open_) live_->Close();
   Log()->info("stopping on signal {}; the store is consistent", g_stop_signal.load());
   return Status::Ok();
@@ -136,16 +114,16 @@ void Coordinator::Pass(TimeMs now, bool readable) {
   const bool drained = !readable || DrainSocket();
   if (drained || now - timers_checked_ms_ >= options_.lease_ms / 4) {
     timers_checked_ms_ = now;
-    ExpireLeases(now);
-    DropSilentPeers(now);
+    lifecycle_.ExpireLeases(now);
+    peers_.DropSilent(now);
   }
   ProcessInbox();
   ReadSocketIfReadable();
-  if (CommitDue(clock_.NowMs())) {
-    FlushResults();
+  if (ingestion_.CommitDue(clock_.NowMs())) {
+    ingestion_.FlushResults();
     ReadSocketIfReadable();
   }
-  GrantAll();
+  lifecycle_.GrantAll();
   PublishLiveState(now);
 }
 
@@ -162,14 +140,15 @@ scheduler::SchedulerOptions Coordinator::SchedulerOptionsFrom(const CoordinatorO
 
 int Coordinator::PollTimeoutMs() const {
   // Never infinite (zguide): the next lease deadline or a short tick for peer bookkeeping.
-  if (!inbox_.empty()) return 0;  // a look at the socket between slices, then the next slice
+  // Messages waiting in the inbox: a look at the socket between slices, then the next slice.
+  if (ingestion_.inbox_size() > 0) return 0;
   TimeMs timeout = 200;
   const TimeMs now = clock_.NowMs();
   if (const auto deadline = scheduler_.next_deadline_ms()) {
     timeout = std::clamp<TimeMs>(*deadline - now + 1, 0, timeout);
   }
-  if (!pending_.empty()) {
-    timeout = std::clamp<TimeMs>(pending_since_ms_ + options_.group_commit_ms - now, 0, timeout);
+  if (const auto due = ingestion_.commit_deadline_ms()) {
+    timeout = std::clamp<TimeMs>(*due - now, 0, timeout);
   }
   return static_cast<int>(timeout);
 }
@@ -189,28 +168,13 @@ bool Coordinator::SendRaw(const std::string& routing_id, const std::string& byte
   } catch (const zmq::error_t& e) {
     // router_mandatory: the peer's connection is gone (EHOSTUNREACH).
     Log()->warn("cannot send to peer {}: {}", Hex(routing_id), e.what());
-    ForgetPeer(routing_id);
+    peers_.Forget(routing_id);
     return false;
   }
 }
 
 bool Coordinator::Send(const std::string& routing_id, farm::Envelope envelope) {
   return SendRaw(routing_id, farm::Encode(std::move(envelope)));
-}
-
-void Coordinator::SendCancel(const std::string& routing_id, const std::string& job_id, int attempt,
-                             const std::string& reason) {
-  farm::Envelope e;
-  e.mutable_cancel()->set_job_id(job_id);
-  e.mutable_cancel()->set_attempt(attempt);
-  e.mutable_cancel()->set_reason(reason);
-  Send(routing_id, std::move(e));
-}
-
-void Coordinator::SendCancelToWorker(const std::string& worker, const std::string& job_id,
-                                     int attempt, const std::string& reason) {
-  auto it = by_name_.find(worker);
-  if (it != by_name_.end()) SendCancel(it->second, job_id, attempt, reason);
 }
 
 void Coordinator::Refuse(const std::string& routing_id, farm::Error::Code code,
@@ -229,32 +193,6 @@ std::string Coordinator::Hex(const std::string& bytes) {
   return out;
 }
 
-Peer* Coordinator::FindPeer(const std::string& routing_id) {
-  auto it = peers_.find(routing_id);
-  return it == peers_.end() ? nullptr : &it->second;
-}
-
-void Coordinator::ForgetPeer(const std::string& routing_id) {
-  auto it = peers_.find(routing_id);
-  if (it == peers_.end()) return;
-  auto named = by_name_.find(it->second.name);
-  if (named != by_name_.end() && named->second == routing_id) by_name_.erase(named);
-  peers_.erase(it);
-}
-
-void Coordinator::DropSilentPeers(TimeMs now) {
-  std::vector<std::string> silent;
-  for (const auto& [id, peer] : peers_) {
-    if (now - peer.last_seen_ms > 5 * options_.heartbeat_ms) silent.push_back(id);
-  }
-  for (const std::string& id : silent) {
-    // Its jobs keep their leases; they are re-leased only when those expire.
-    Log()->info("worker {} silent for {} ms: forgotten", peers_[id].name,
-                5 * options_.heartbeat_ms);
-    ForgetPeer(id);
-  }
-}
-
 bool Coordinator::DrainSocket() {
   // What waits is read first (reading costs microseconds; handling results costs a millisecond
   // each): a client's request then waits for at most one slice of the inbox and one commit, not
@@ -269,7 +207,7 @@ bool Coordinator::DrainSocket() {
     if (!farm::ReceiveMultipart(socket_, frames, 2, &parts)) return true;
     // With CURVE every message carries the name its key was admitted under (ZAP User-Id).
     std::string user_id;
-    if (curve_.enabled() && frames.size() == 2) {
+    if (admission_.enabled() && frames.size() == 2) {
       try {
         user_id = frames[1].gets("User-Id");
       } catch (const zmq::error_t&) {
@@ -297,39 +235,21 @@ void Coordinator::Receive(const std::string& routing_id, std::size_t frame_count
       HandleMessage(routing_id, frame_count, frame.data(), frame.size(), user_id);
       return;
   }
-  if ((body == farm::Envelope::kResults && inbox_bytes_ + frame.size() > kMaxInboxBytes) ||
-      inbox_.size() >= kMaxInboxMessages) {
-    // Overload: not read, not acknowledged; the worker sends it again (its resend timer backs
-    // off), and the store stays the only judge of what was received.
-    ++dropped_results_;
-    ++dropped_log_.unlogged;
-    const TimeMs now = clock_.NowMs();
-    if (now - dropped_log_.logged_ms >= 10'000) {
-      Log()->warn(
-          "ingestion behind: {} worker messages dropped unread ({} waiting, {} MiB; the "
-          "workers send them again)",
-          dropped_log_.unlogged, inbox_.size(), inbox_bytes_ >> 20);
-      dropped_log_.logged_ms = now;
-      dropped_log_.unlogged = 0;
-    }
-    return;
-  }
-  inbox_bytes_ += frame.size();
-  inbox_.push_back({routing_id, std::move(frame), user_id});
+  // Kept for ProcessInbox, or dropped unread when the inbox is full (ResultIngestion::Keep).
+  ingestion_.Keep(routing_id, std::move(frame), user_id, body == farm::Envelope::kResults);
 }
 
 void Coordinator::ProcessInbox() {
   const TimeMs start = clock_.NowMs();
-  while (!inbox_.empty()) {
+  while (ingestion_.inbox_size() > 0) {
     const TimeMs now = clock_.NowMs();
     if (now - start >= kSliceMs) return;
     // A backlog is worked off in slices of one group commit: results are stored and acknowledged
     // while the rest waits. Handling all of it first would let the acknowledgements fall behind
     // the workers' resend timer, and their resends would grow the backlog further.
-    if (options_.group_commit_ms > 0 && CommitDue(now)) return;
-    Inbound next = std::move(inbox_.front());
-    inbox_.pop_front();
-    inbox_bytes_ -= next.frame.size();
+    if (options_.group_commit_ms > 0 && ingestion_.CommitDue(now)) return;
+    ResultIngestion::Inbound next;
+    ingestion_.TakeNext(&next);
     if (AcknowledgeResent(next.routing_id, next.frame.data(), next.frame.size())) continue;
     HandleMessage(next.routing_id, 1, next.frame.data(), next.frame.size(), next.user_id);
   }

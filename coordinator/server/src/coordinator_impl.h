@@ -1,23 +1,29 @@
 #pragma once
 
-// The coordinator process's internals (private to gps::server), split by concern:
-//   coordinator.cc    the process: options, signals, the poll loop, sending, peers, the command
-//   admission.h/.cc   ZAP/CURVE admission: the server keys, the ZAP handler, failed handshakes,
-//                     the allow-list reload on SIGHUP
-//   handlers.cc       the message handlers (hello, heartbeat, results; submit, status, cancel)
-//   job_lifecycle.cc  a job attempt's lifecycle: grant, store results, finish, fail, hand back,
-//                     lease expiry
+// The coordinator process's internals (private to gps::server), split by owner: each component
+// owns its state and is reached through its own header; the Coordinator keeps the loop, the
+// socket and the message handlers, and dispatches to them.
+//   coordinator.cc      the process: options, signals, the poll loop, sending (it is the
+//                       components' Sender), the command
+//   handlers.cc         the message handlers (hello, heartbeat, results; submit, status, cancel)
+//   live_state.cc       the snapshot of workers and leases published to a LiveStateSink
+//   peers.h/.cc         PeerTable: the connected workers by routing id and name, silence, the
+//                       compute levels they may be granted
+//   admission.h/.cc     Admission: the CURVE server keys, the ZAP handler, failed handshakes,
+//                       the allow-list reload on SIGHUP
+//   ingestion.h/.cc     ResultIngestion: the inbox, the pending batches and their group commit,
+//                       the committed iterations (acknowledging re-sent results)
+//   job_lifecycle.h/.cc JobLifecycle: restore, grant, renew, finish, fail, hand back, cancel,
+//                       lease expiry, unpersisted ends, the configuration caches
+//   sender.h            Sender: how the components reach a peer
 //   result_check.h/.cc  what stored results must hold for a job's configuration
-//   live_state.cc     the snapshot of workers and leases published to a LiveStateSink
-// One thread owns everything (see gps/server/coordinator.h).
+// Dependencies go one way: JobLifecycle over PeerTable, ResultIngestion and a Sender;
+// ResultIngestion over the store and a Sender (an attempt it must end goes back through a
+// callback). One thread owns everything (see gps/server/coordinator.h).
 
 #include <cstddef>
-#include <deque>
-#include <map>
 #include <memory>
-#include <set>
 #include <string>
-#include <unordered_map>
 #include <vector>
 #include <zmq.hpp>
 
@@ -30,8 +36,12 @@
 #include "gps/server/coordinator.h"
 #include "gps/server/live_state.h"
 #include "gps/store/writer.h"
+#include "ingestion.h"
+#include "job_lifecycle.h"
 #include "log.h"
+#include "peers.h"
 #include "result_check.h"
+#include "sender.h"
 
 namespace gps::server::internal {
 
@@ -39,62 +49,35 @@ using scheduler::TimeMs;
 
 // Longest name, host or version a worker may give (they go into the log and the store).
 inline constexpr std::size_t kMaxPeerText = 200;
-// A worker's failure or hand-back reason is kept (log, store) as an excerpt of this many characters.
-inline constexpr std::size_t kMaxPeerReason = 1000;
-// Iterations waiting for the group commit that make it due at once (about 20 kB each at the
-// thesis's shape): bounds the memory and the transaction a burst of results makes.
-inline constexpr int kMaxPendingIterations = 512;
 // The loop's time slices (docs/farm-guide.md "How far one coordinator goes"): the inbox is worked
-// off for at most kSliceMs before the loop reads the socket again (and answers clients), and a
-// group commit is made due once its measured cost would pass kCommitBudgetMs (from the cost per
-// iteration of the commits before it; at least kMinCommitIterations).
+// off for at most kSliceMs before the loop reads the socket again (and answers clients); a group
+// commit's budget is ResultIngestion's (ingestion.h).
 inline constexpr TimeMs kSliceMs = 20;
 // The socket is read for at most this long at a time (reading is cheap: frames are kept as
 // received; a drain bounded by one slice left a client's request behind the fair queue's rounds
 // of a thousand busy workers for several passes).
 inline constexpr TimeMs kDrainMs = 250;
-inline constexpr double kCommitBudgetMs = 25.0;
-inline constexpr int kMinCommitIterations = 16;
-// Received worker messages waiting in the inbox, at most: results beyond kMaxInboxBytes are
-// dropped unread (their worker sends them again, they are not acknowledged), and any worker
-// message beyond kMaxInboxMessages. Client requests, hellos and heartbeats never wait there.
-inline constexpr std::size_t kMaxInboxBytes = std::size_t{64} << 20;
-inline constexpr std::size_t kMaxInboxMessages = 100'000;
-// Jobs whose committed iterations are remembered (for acknowledging re-sent ones at once); the
-// memory is forgotten, and re-sent results stored again idempotently, past this.
-inline constexpr std::size_t kMaxRememberedJobs = 100'000;
 
-// A connected worker (keyed by the ROUTER routing id of its current connection).
-struct Peer {
-  std::string routing_id;
-  std::string name;
-  std::string host;
-  std::string key_name;          // the ZAP User-Id of its connection (CURVE), else empty
-  std::string software_version;  // from its Hello
-  // The compute levels it runs (Hello.compute_levels; "baseline" if it lists none), less any it
-  // refused a job of: it is granted only jobs of these.
-  std::set<std::string> compute_levels;
-  int slots = 0;
-  bool draining = false;
-  TimeMs last_seen_ms = 0;
-  // A lease of this worker expired and nothing has come from it since: it is silent (cut off,
-  // powered down) or its job stalled. It gets no grant until it is heard from again; otherwise a
-  // worker that is still counted as connected (5 heartbeats) would be handed the very job just
-  // requeued, into a dead connection, and cost it another lease and attempt.
-  bool silent_since_lease_loss = false;
-};
-
-class Coordinator {
+class Coordinator final : public Sender {
  public:
   // `live` (may be null: nothing is published) must outlive the coordinator.
   Coordinator(const CoordinatorOptions& options, std::unique_ptr<store::StoreWriter> results,
               CurveServerKeys curve, LiveStateSink* live = nullptr)
       : options_(options),
-        curve_(std::move(curve)),
         live_(live),
         store_(std::move(results)),
         scheduler_(clock_, SchedulerOptionsFrom(options)),
-        socket_(context_, zmq::socket_type::router) {}
+        socket_(context_, zmq::socket_type::router),
+        admission_(std::move(curve), options.allow_path),
+        peers_(options.heartbeat_ms),
+        ingestion_(
+            clock_, *store_, *this,
+            [this](const std::string& routing_id, const std::string& job_id, int attempt,
+                   const std::string& reason, TimeMs now) {
+              lifecycle_.FailUnbelievedAttempt(routing_id, job_id, attempt, reason, now);
+            },
+            options.group_commit_ms, options.max_pending_batches),
+        lifecycle_(clock_, options.lease_ms, scheduler_, *store_, peers_, ingestion_, *this) {}
 
   // Restores the scheduler from the store, binds, and serves until a stop signal. A failure to
   // start is logged (Logged) and returned.
@@ -112,8 +95,8 @@ class Coordinator {
   void Receive(const std::string& routing_id, std::size_t frame_count, zmq::message_t frame,
                const std::string& user_id);
   // Messages waiting in the inbox, and result messages dropped unread so far.
-  std::size_t inbox_size() const { return inbox_.size(); }
-  std::int64_t dropped_results() const { return dropped_results_; }
+  std::size_t inbox_size() const { return ingestion_.inbox_size(); }
+  std::int64_t dropped_results() const { return ingestion_.dropped_results(); }
   // One received message: `frame_count` frames followed the routing id, `frame` is the first.
   void HandleMessage(const std::string& routing_id, std::size_t frame_count, const void* frame,
                      std::size_t size, const std::string& user_id);
@@ -141,38 +124,16 @@ class Coordinator {
   // Handles inbox messages until kSliceMs passed or the group commit is due.
   void ProcessInbox();
   // A Results message of a known worker's current attempt whose iterations are all committed or
-  // waiting for the commit (re-sent): acknowledged (those waiting after their commit) from the
-  // message's header alone (farm::PeekResults), without decoding it. False: handle it in full.
+  // waiting for the commit (re-sent): acknowledged by the ingestion from its header alone (and
+  // the worker heard from). False: handle it in full.
   bool AcknowledgeResent(const std::string& routing_id, const void* frame, std::size_t size);
-  // Whether `iteration` of the attempt is committed (`*committed`) or waiting in pending_.
-  bool Accepted(const std::string& job_id, int attempt, int iteration, bool* committed) const;
 
   // ---- sending (coordinator.cc) -------------------------------------------------------------
 
   bool SendRaw(const std::string& routing_id, const std::string& bytes);
-  bool Send(const std::string& routing_id, farm::Envelope envelope);
-  void SendCancel(const std::string& routing_id, const std::string& job_id, int attempt,
-                  const std::string& reason);
-  void SendCancelToWorker(const std::string& worker, const std::string& job_id, int attempt,
-                          const std::string& reason);
+  bool Send(const std::string& routing_id, farm::Envelope envelope) override;
   void Refuse(const std::string& routing_id, farm::Error::Code code, const std::string& message);
   static std::string Hex(const std::string& bytes);
-
-  // ---- peers (coordinator.cc) ---------------------------------------------------------------
-
-  Peer* FindPeer(const std::string& routing_id);
-  void ForgetPeer(const std::string& routing_id);
-  void DropSilentPeers(TimeMs now);
-
-  // ---- admission (admission.cc) -------------------------------------------------------------
-
-  // Handshakes that failed before ZAP was asked (ZAP refusals are logged by the handler): a peer
-  // without CURVE, or one holding another server key. Rate-limited per kind of failure: such a
-  // peer keeps retrying.
-  void LogFailedHandshakes(TimeMs now);
-  // SIGHUP: the allow-list is read again, so a new worker's key can be admitted (or a key
-  // withdrawn) without restarting the coordinator. A list that does not load keeps the old one.
-  void ReloadAllowList();
 
   // ---- message handlers (handlers.cc) -------------------------------------------------------
 
@@ -181,9 +142,6 @@ class Coordinator {
   void OnHeartbeat(Peer& peer, const farm::Heartbeat& heartbeat);
   void OnResults(Peer& peer, const farm::Results& results);
   void OnSubmit(const std::string& routing_id, const farm::SubmitRequest& request, TimeMs now);
-  // Iterations per job of an experiment (from the stored configuration; cached by name).
-  int IterationsOf(const std::string& sweep, const std::string& experiment,
-                   const std::string& job_id);
   void OnStatus(const std::string& routing_id, const farm::StatusRequest& request, TimeMs now);
   void OnCancel(const std::string& routing_id, const farm::CancelRequest& request, TimeMs now);
 
@@ -192,118 +150,24 @@ class Coordinator {
   // Publishes workers and leases to the sink (if any), at most every kLivePeriodMs.
   void PublishLiveState(TimeMs now);
 
-  // ---- job lifecycle (job_lifecycle.cc) -----------------------------------------------------
-
-  // The resolved configuration of a job, read from the store (StoreReader::JobConfigText) and
-  // parsed once per distinct text.
-  Status ConfigOfJob(const std::string& job_id, config::ExperimentConfig* out);
-  // The scheduler's JobSpec of a stored job, with its compute level (from its configuration).
-  scheduler::JobSpec SpecOf(const std::string& job_id, const store::QueuePosition& position,
-                            int max_attempts);
-  // What every stored iteration of the job must hold (from its configuration; cached by job id,
-  // which names the configuration).
-  Status ExpectedResultsOf(const std::string& job_id, ExpectedResults* out);
-  // Whether a done job's completing attempt is `attempt` (a replay after a lost acknowledgement).
-  bool AlreadyFinished(const std::string& job_id, int attempt);
-  // Ends a running attempt whose results cannot be believed: failed (transient, so the job is
-  // requeued while attempts remain), persisted, and the worker told to stop with the reason.
-  void FailUnbelievedAttempt(const std::string& routing_id, const std::string& job_id, int attempt,
-                             const std::string& reason, TimeMs now);
-  // Commits every pending batch in one transaction, then acknowledges (never before the commit).
-  void FlushResults();
-  // Whether the pending batches are due for their group commit: the oldest has waited
-  // group_commit_ms, or they hold kMaxPendingIterations.
-  bool CommitDue(TimeMs now) const;
-  void AckClosed(const std::string& routing_id, const std::string& job_id, int attempt,
-                 bool finished);
-  void OnFinished(Peer& peer, const farm::Finished& finished, TimeMs now);
-  // A lease lost, failure or hand-back the scheduler decided: persist it. One the store refuses
-  // for a passing reason (a full disk) is kept in unpersisted_ends_ and written again later.
-  void PersistEnd(const std::string& job_id, int attempt, scheduler::JobPhase phase,
-                  store::AttemptOutcome outcome, const std::string& reason, TimeMs now);
-  // Writes the kept ends again; true when none is left. Until then nothing is granted: the store
-  // still calls those jobs running, so a grant would be refused and retried at every tick.
-  bool PersistUnpersistedEnds();
-  void OnFailed(Peer& peer, const farm::Failed& failed, TimeMs now);
-  void OnHandBack(Peer& peer, const farm::HandBack& hand_back, TimeMs now);
-  void ExpireLeases(TimeMs now);
-  void GrantAll();
-  // False when the store refused a grant (the job went back to the queue): stop granting for now.
-  bool Grant(Peer& peer);
-
-  struct PendingBatch {
-    std::string routing_id;
-    store::IterationBatch batch;
-    std::vector<int> iterations;
-  };
-  struct UnpersistedEnd {
-    int attempt = 0;
-    scheduler::JobPhase phase = scheduler::JobPhase::kQueued;
-    store::AttemptOutcome outcome = store::AttemptOutcome::kLost;
-    std::string reason;
-    TimeMs at_ms = 0;
-  };
-  struct Inbound {
-    std::string routing_id;
-    zmq::message_t frame;  // as libzmq received it (not copied)
-    std::string user_id;
-  };
-  // The iterations of a job's attempt already committed (an acknowledged one re-sent is
-  // acknowledged again without being parsed into rows, checked or stored).
-  struct CommittedIterations {
-    int attempt = 0;
-    std::set<int> iterations;
-  };
-  struct RateLimit {
-    TimeMs logged_ms = 0;
-    long unlogged = 0;
-  };
-
   CoordinatorOptions options_;
-  CurveServerKeys curve_;
   LiveStateSink* live_ = nullptr;  // not owned; null: nothing is published
   bool live_open_ = false;         // live_->Open() succeeded: Close() at shutdown
   scheduler::SystemClock clock_;
   std::unique_ptr<store::StoreWriter> store_;
   scheduler::JobScheduler scheduler_;
-  std::map<std::string, config::ExperimentConfig> configs_by_text_;  // ConfigOfJob's cache
   zmq::context_t context_{1};
   zmq::socket_t socket_;
-  std::unique_ptr<ZapHandler> zap_;                      // CURVE only; closed before the context
-  std::unique_ptr<farm::HandshakeWatch> handshakes_;     // CURVE only: the ROUTER's failures
-  std::map<std::string, RateLimit> handshake_failures_;  // by Failure::Detail()
-  std::string user_id_;                                  // ZAP User-Id of the message being handled
-  std::unordered_map<std::string, Peer> peers_;          // by routing id
-  std::unordered_map<std::string, std::string> by_name_;  // worker name -> routing id
-  std::vector<PendingBatch> pending_;
-  TimeMs pending_since_ms_ = 0;                           // when the oldest of pending_ arrived
-  int pending_iterations_ = 0;                            // iterations in pending_
-  std::unordered_map<std::string, int> pending_by_peer_;  // routing id -> batches in pending_
-  std::unordered_map<std::string, ExpectedResults> expected_by_job_;  // ExpectedResultsOf's cache
-  std::unordered_map<std::string, int> progress_;           // job id -> iteration reported
-  std::map<std::string, UnpersistedEnd> unpersisted_ends_;  // by job id
-  std::deque<std::pair<TimeMs, int>> ingested_;             // (commit time, iterations stored)
-  std::map<std::string, int> iterations_per_job_;
+  Admission admission_;  // after the context and the socket: closed before them
+  std::string user_id_;  // ZAP User-Id of the message being handled
+  PeerTable peers_;
+  ResultIngestion ingestion_;  // acknowledges through this (Sender)
+  JobLifecycle lifecycle_;     // over the scheduler, the store, the peers and the ingestion
   TimeMs started_ms_ = scheduler::SystemClock().NowMs();
   Outbox* outbox_ = nullptr;
   std::string endpoint_;
   TimeMs live_published_ms_ = 0;
-  std::deque<Inbound> inbox_;
-  std::size_t inbox_bytes_ = 0;
-  std::int64_t dropped_results_ = 0;
-  RateLimit dropped_log_;
-  std::unordered_map<std::string, CommittedIterations> committed_;       // by job id
-  std::unordered_map<std::string, CommittedIterations> pending_by_job_;  // iterations in pending_
-  struct DeferredAck {  // re-sent iterations waiting in pending_: acknowledged after the commit
-    std::string routing_id;
-    std::string job_id;
-    int attempt = 0;
-    std::vector<int> iterations;
-  };
-  std::vector<DeferredAck> deferred_acks_;
-  TimeMs timers_checked_ms_ = 0;        // leases and silent peers, see Pass
-  double commit_ms_per_iteration_ = 0;  // measured, smoothed; 0 before the first commit
-  int commit_cap_ = kMaxPendingIterations;
+  TimeMs timers_checked_ms_ = 0;  // leases and silent peers, see Pass
 };
 
 }  // namespace gps::server::internal

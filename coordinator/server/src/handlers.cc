@@ -1,12 +1,12 @@
 // The coordinator's message handlers: workers' hello, heartbeat and results; clients' submit,
-// status and cancel. A job attempt's end (finished, failed, handed back) is in job_lifecycle.cc.
+// status and cancel. They dispatch to the components: a job attempt's end (finished, failed,
+// handed back) is JobLifecycle's (job_lifecycle.h), results are queued by ResultIngestion
+// (ingestion.h).
 
 #include <algorithm>
-#include <charconv>
 #include <cstdint>
 #include <map>
 #include <set>
-#include <string_view>
 #include <vector>
 
 #include "coordinator_impl.h"
@@ -18,10 +18,7 @@ namespace gps::server::internal {
 
 void Coordinator::Handle(const std::string& routing_id, const farm::Envelope& envelope) {
   const TimeMs now = clock_.NowMs();
-  if (Peer* peer = FindPeer(routing_id)) {
-    peer->last_seen_ms = now;
-    peer->silent_since_lease_loss = false;
-  }
+  peers_.HeardFrom(routing_id, now);
   switch (envelope.body_case()) {
     case farm::Envelope::kHello: return OnHello(routing_id, envelope.hello(), now);
     case farm::Envelope::kSubmit: return OnSubmit(routing_id, envelope.submit(), now);
@@ -30,7 +27,7 @@ void Coordinator::Handle(const std::string& routing_id, const farm::Envelope& en
       return OnCancel(routing_id, envelope.cancel_request(), now);
     default: break;
   }
-  Peer* peer = FindPeer(routing_id);
+  Peer* peer = peers_.Find(routing_id);
   if (peer == nullptr) {
     // A worker that was connected to a previous coordinator process: it re-sends Hello on this.
     Refuse(routing_id, farm::Error::UNEXPECTED,
@@ -40,9 +37,9 @@ void Coordinator::Handle(const std::string& routing_id, const farm::Envelope& en
   switch (envelope.body_case()) {
     case farm::Envelope::kHeartbeat: return OnHeartbeat(*peer, envelope.heartbeat());
     case farm::Envelope::kResults: return OnResults(*peer, envelope.results());
-    case farm::Envelope::kFinished: return OnFinished(*peer, envelope.finished(), now);
-    case farm::Envelope::kFailed: return OnFailed(*peer, envelope.failed(), now);
-    case farm::Envelope::kHandBack: return OnHandBack(*peer, envelope.hand_back(), now);
+    case farm::Envelope::kFinished: return lifecycle_.OnFinished(*peer, envelope.finished(), now);
+    case farm::Envelope::kFailed: return lifecycle_.OnFailed(*peer, envelope.failed(), now);
+    case farm::Envelope::kHandBack: return lifecycle_.OnHandBack(*peer, envelope.hand_back(), now);
     default:
       Refuse(routing_id, farm::Error::UNEXPECTED,
              "unexpected message '" + farm::BodyName(envelope) + "' for a coordinator");
@@ -71,13 +68,7 @@ void Coordinator::OnHello(const std::string& routing_id, const farm::Hello& hell
       return;
     }
   }
-  if (auto old = by_name_.find(hello.worker());
-      old != by_name_.end() && old->second != routing_id) {
-    ForgetPeer(old->second);  // the worker reconnected on a new socket
-  }
-  Peer& peer = peers_[routing_id];
-  peer.routing_id = routing_id;
-  peer.name = hello.worker();
+  Peer& peer = peers_.Connect(routing_id, hello.worker());
   peer.host = hello.host();
   peer.slots = hello.slots();
   peer.draining = hello.draining();
@@ -87,7 +78,6 @@ void Coordinator::OnHello(const std::string& routing_id, const farm::Hello& hell
   peer.compute_levels.clear();
   for (const std::string& level : hello.compute_levels()) peer.compute_levels.insert(level);
   if (peer.compute_levels.empty()) peer.compute_levels.insert("baseline");  // an older worker
-  by_name_[peer.name] = routing_id;
   if (const Status s =
           store_->TouchWorker(peer.name, peer.host, peer.slots, now, hello.software_version());
       !s.ok()) {
@@ -102,13 +92,10 @@ void Coordinator::OnHello(const std::string& routing_id, const farm::Hello& hell
   Send(routing_id, std::move(welcome));
   // Re-adopt the attempts the worker still runs if their lease stands; stop the others.
   for (const farm::RunningJob& job : hello.running()) {
-    const auto view = scheduler_.Find(job.job_id());
-    if (view && view->phase == scheduler::JobPhase::kRunning &&
-        view->current_attempt == job.attempt() && view->worker == peer.name &&
-        scheduler_.Heartbeat(job.job_id(), job.attempt()).accepted()) {
+    if (lifecycle_.Resumes(peer.name, job.job_id(), job.attempt())) {
       Log()->info("worker {} resumes job {} attempt {} at iteration {}", peer.name, job.job_id(),
                   job.attempt(), job.iterations_done());
-    } else if (!AlreadyFinished(job.job_id(), job.attempt())) {
+    } else if (!lifecycle_.AlreadyFinished(job.job_id(), job.attempt())) {
       SendCancel(routing_id, job.job_id(), job.attempt(), "lease lost: the job was re-leased");
     }
   }
@@ -118,10 +105,9 @@ void Coordinator::OnHeartbeat(Peer& peer, const farm::Heartbeat& heartbeat) {
   Log()->debug("heartbeat from {}: {} jobs", peer.name, heartbeat.progress_size());
   peer.draining = heartbeat.draining();
   for (const farm::JobProgress& p : heartbeat.progress()) {
-    const scheduler::Decision d = scheduler_.Heartbeat(p.job_id(), p.attempt());
-    if (d.accepted()) {
-      progress_[p.job_id()] = p.iteration();
-    } else if (!AlreadyFinished(p.job_id(), p.attempt())) {
+    if (lifecycle_.Renew(p.job_id(), p.attempt())) {
+      lifecycle_.Progress(p.job_id(), p.iteration());
+    } else if (!lifecycle_.AlreadyFinished(p.job_id(), p.attempt())) {
       SendCancel(peer.routing_id, p.job_id(), p.attempt(),
                  "attempt superseded or no longer leased");
     }
@@ -133,7 +119,7 @@ void Coordinator::OnHeartbeat(Peer& peer, const farm::Heartbeat& heartbeat) {
 
 void Coordinator::OnResults(Peer& peer, const farm::Results& results) {
   // Progress of the attempt (renews its lease) and fencing before anything is queued for the store.
-  if (!scheduler_.Heartbeat(results.job_id(), results.attempt()).accepted()) {
+  if (!lifecycle_.Renew(results.job_id(), results.attempt())) {
     Log()->warn("refused results of job {} attempt {} from {}: attempt not current",
                 Excerpt(results.job_id(), 64), results.attempt(), peer.name);
     SendCancel(peer.routing_id, results.job_id(), results.attempt(),
@@ -143,108 +129,31 @@ void Coordinator::OnResults(Peer& peer, const farm::Results& results) {
   // Only iterations the job can have are stored: numbered 1..K, with every condition and sample.
   // A worker that sends others will not send the job's results: its attempt ends here.
   ExpectedResults expected;
-  if (const Status s = ExpectedResultsOf(results.job_id(), &expected); !s.ok()) {
+  if (const Status s = lifecycle_.ExpectedResultsOf(results.job_id(), &expected); !s.ok()) {
     Log()->error("results of job {}: {}", results.job_id(), s.ToString());
     return;  // not acknowledged: the worker re-sends
   }
-  PendingBatch pending;
-  pending.routing_id = peer.routing_id;
-  pending.batch.job_id = results.job_id();
-  pending.batch.attempt = results.attempt();
-  // Iterations of this attempt committed already (re-sent because their acknowledgement was late
-  // or lost) are acknowledged again at once, and those waiting for the commit after it, without
-  // being converted, checked or stored again: an acknowledgement says only what the store holds.
-  // The others go the whole way.
-  farm::Envelope again;
-  DeferredAck deferred{peer.routing_id, results.job_id(), results.attempt(), {}};
   int last = 0;
-  for (const farm::IterationResult& r : results.iterations()) {
-    bool committed = false;
-    if (Accepted(results.job_id(), results.attempt(), r.iteration(), &committed)) {
-      if (committed)
-        again.mutable_ack()->add_iterations(r.iteration());
-      else
-        deferred.iterations.push_back(r.iteration());
-      continue;
-    }
-    std::string problem = SamplesPerConditionProblem(r, expected);
-    if (problem.empty()) problem = RecordProblem(r, expected);
-    if (!problem.empty()) {
-      FailUnbelievedAttempt(peer.routing_id, results.job_id(), results.attempt(),
-                            "attempt " + std::to_string(results.attempt()) + " on " + peer.name +
-                                ": results refused: " + problem,
-                            clock_.NowMs());
-      return;
-    }
-    pending.batch.iterations.push_back(r);
-    pending.iterations.push_back(r.iteration());
-    last = std::max(last, r.iteration());
+  if (const std::string problem = ingestion_.Add(peer.routing_id, results, expected, &last);
+      !problem.empty()) {
+    lifecycle_.FailUnbelievedAttempt(peer.routing_id, results.job_id(), results.attempt(),
+                                     "attempt " + std::to_string(results.attempt()) + " on " +
+                                         peer.name + ": results refused: " + problem,
+                                     clock_.NowMs());
+    return;
   }
-  if (again.has_ack()) {
-    again.mutable_ack()->set_job_id(results.job_id());
-    again.mutable_ack()->set_attempt(results.attempt());
-    Send(peer.routing_id, std::move(again));
-  }
-  if (!deferred.iterations.empty()) deferred_acks_.push_back(std::move(deferred));
-  if (pending.batch.iterations.empty()) return;
-  // Memory for a flood of batches is bounded: beyond the limit the pending ones are committed now.
-  if (pending_by_peer_[peer.routing_id] >= options_.max_pending_batches) FlushResults();
-  progress_[results.job_id()] = std::max(progress_[results.job_id()], last);
-  ++pending_by_peer_[peer.routing_id];
-  CommittedIterations& waiting = pending_by_job_[results.job_id()];
-  if (waiting.attempt != results.attempt()) {
-    waiting.attempt = results.attempt();
-    waiting.iterations.clear();
-  }
-  waiting.iterations.insert(pending.iterations.begin(), pending.iterations.end());
-  if (pending_.empty()) pending_since_ms_ = clock_.NowMs();
-  pending_iterations_ += static_cast<int>(pending.iterations.size());
-  pending_.push_back(std::move(pending));
-}
-
-bool Coordinator::Accepted(const std::string& job_id, int attempt, int iteration,
-                           bool* committed) const {
-  const auto in = [&](const std::unordered_map<std::string, CommittedIterations>& map) {
-    const auto it = map.find(job_id);
-    return it != map.end() && it->second.attempt == attempt &&
-           it->second.iterations.count(iteration) > 0;
-  };
-  *committed = in(committed_);
-  return *committed || in(pending_by_job_);
+  if (last > 0) lifecycle_.ProgressAtLeast(results.job_id(), last);
 }
 
 bool Coordinator::AcknowledgeResent(const std::string& routing_id, const void* frame,
                                     std::size_t size) {
-  farm::ResultsHeader header;
-  Peer* peer = FindPeer(routing_id);
-  if (peer == nullptr || !farm::PeekResults(frame, size, &header) || header.iterations.empty()) {
-    return false;
-  }
-  bool committed = false;
-  for (int iteration : header.iterations) {
-    if (!Accepted(header.job_id, header.attempt, iteration, &committed)) return false;
-  }
-  // Only a current attempt's message renews its lease (and a superseded one goes the whole way,
-  // to be refused with a Cancel).
-  if (!scheduler_.Heartbeat(header.job_id, header.attempt).accepted()) return false;
-  peer->last_seen_ms = clock_.NowMs();
-  peer->silent_since_lease_loss = false;
-  farm::Envelope ack;
-  DeferredAck deferred{routing_id, header.job_id, header.attempt, {}};
-  for (int iteration : header.iterations) {
-    Accepted(header.job_id, header.attempt, iteration, &committed);
-    if (committed)
-      ack.mutable_ack()->add_iterations(iteration);
-    else
-      deferred.iterations.push_back(iteration);
-  }
-  if (ack.has_ack()) {
-    ack.mutable_ack()->set_job_id(header.job_id);
-    ack.mutable_ack()->set_attempt(header.attempt);
-    Send(routing_id, std::move(ack));
-  }
-  if (!deferred.iterations.empty()) deferred_acks_.push_back(std::move(deferred));
-  return true;
+  if (peers_.Find(routing_id) == nullptr) return false;
+  return ingestion_.AcknowledgeResent(routing_id, frame, size,
+                                      [&](const std::string& job_id, int attempt) {
+                                        if (!lifecycle_.Renew(job_id, attempt)) return false;
+                                        peers_.HeardFrom(routing_id, clock_.NowMs());
+                                        return true;
+                                      });
 }
 
 void Coordinator::OnSubmit(const std::string& routing_id, const farm::SubmitRequest& request,
@@ -293,9 +202,7 @@ void Coordinator::OnSubmit(const std::string& routing_id, const farm::SubmitRequ
     Send(routing_id, std::move(reply));
     return;
   }
-  for (const store::AddedJob& job : added.added) {
-    scheduler_.Enqueue(SpecOf(job.job_id, job.position, job.max_attempts));
-  }
+  lifecycle_.Enqueue(added.added);
   Log()->info("sweep {} submitted: {} new jobs, {} already exist", sweep.name, added.new_jobs,
               added.existing_jobs);
   r->set_ok(true);
@@ -304,44 +211,6 @@ void Coordinator::OnSubmit(const std::string& routing_id, const farm::SubmitRequ
   r->set_existing_jobs(added.existing_jobs);
   r->set_total_jobs(static_cast<int>(jobs.size()));
   Send(routing_id, std::move(reply));
-}
-
-namespace {
-
-// K from a stored configuration text without parsing all of it (status asks for every
-// experiment, and a sweep may have thousands): StoredConfigText writes the top-level field as
-// the line "iterations: K  # ...". 0 if there is no such line.
-int IterationsLine(const std::string& text) {
-  constexpr std::string_view kKey = "iterations: ";
-  for (std::size_t start = 0; start < text.size();) {
-    std::size_t end = text.find('\n', start);
-    if (end == std::string::npos) end = text.size();
-    if (text.compare(start, kKey.size(), kKey) == 0) {
-      int k = 0;
-      const char* first = text.data() + start + kKey.size();
-      const auto [ptr, ec] = std::from_chars(first, text.data() + end, k);
-      return ec == std::errc() ? k : 0;
-    }
-    start = end + 1;
-  }
-  return 0;
-}
-
-}  // namespace
-
-int Coordinator::IterationsOf(const std::string& sweep, const std::string& experiment,
-                              const std::string& job_id) {
-  const std::string key = sweep + '\n' + experiment;
-  auto it = iterations_per_job_.find(key);
-  if (it != iterations_per_job_.end()) return it->second;
-  std::string text;
-  int iterations = store_->reader().JobConfigText(job_id, &text).ok() ? IterationsLine(text) : 0;
-  config::ExperimentConfig config;
-  if (iterations <= 0 && ConfigOfJob(job_id, &config).ok()) {
-    iterations = config::Resolved(config).iterations();
-  }
-  iterations_per_job_[key] = iterations;
-  return iterations;
 }
 
 void Coordinator::OnStatus(const std::string& routing_id, const farm::StatusRequest& request,
@@ -363,7 +232,7 @@ void Coordinator::OnStatus(const std::string& routing_id, const farm::StatusRequ
   std::map<std::string, int> iterations;  // per experiment key
   std::int64_t remaining = 0;             // a queued job's next attempt starts at iteration 1
   for (const store::ExperimentStatus& e : experiments) {
-    const int k = IterationsOf(e.sweep, e.experiment, e.any_job_id);
+    const int k = lifecycle_.IterationsOf(e.sweep, e.experiment, e.any_job_id);
     iterations[e.sweep + '\n' + e.experiment] = k;
     remaining += static_cast<std::int64_t>(e.queued) * k;
   }
@@ -403,9 +272,7 @@ void Coordinator::OnStatus(const std::string& routing_id, const farm::StatusRequ
   }
   // Throughput over the last two minutes of ingested iterations.
   constexpr TimeMs kWindowMs = 120'000;
-  while (!ingested_.empty() && ingested_.front().first < now - kWindowMs) ingested_.pop_front();
-  std::int64_t count = 0;
-  for (const auto& [t, n] : ingested_) count += n;
+  const std::int64_t count = ingestion_.TakeStoredSince(now - kWindowMs);
   const double span_s = static_cast<double>(std::min(kWindowMs, now - started_ms_)) / 1000.0;
   const double rate = span_s > 0 ? static_cast<double>(count) / span_s : 0.0;
   r->set_ok(true);
@@ -420,7 +287,7 @@ void Coordinator::OnStatus(const std::string& routing_id, const farm::StatusRequ
 
 void Coordinator::OnCancel(const std::string& routing_id, const farm::CancelRequest& request,
                            TimeMs now) {
-  FlushResults();
+  ingestion_.FlushResults();
   farm::Envelope reply;
   farm::CancelReply* r = reply.mutable_cancel_reply();
   std::vector<store::CancelledJob> cancelled;
@@ -439,13 +306,7 @@ void Coordinator::OnCancel(const std::string& routing_id, const farm::CancelRequ
     return;
   }
   for (const store::CancelledJob& job : cancelled) {
-    const scheduler::Decision d = scheduler_.Cancel(job.job_id);
-    progress_.erase(job.job_id);
-    committed_.erase(job.job_id);
-    if (job.was_running())
-      SendCancelToWorker(job.worker, job.job_id, job.attempt, "cancelled");
-    else if (d.accepted() && !d.worker.empty())
-      SendCancelToWorker(d.worker, job.job_id, d.attempt, "cancelled");
+    lifecycle_.Cancelled(job);
   }
   Log()->info("cancelled {} jobs ({})", cancelled.size(),
               request.job_id().empty() ? "sweep " + request.sweep() : "job " + request.job_id());

@@ -1,20 +1,25 @@
-// A job attempt's lifecycle in the coordinator: granted to a worker (with its stored
-// configuration), its results stored in group commits and acknowledged, and its end: finished,
-// failed, handed back or its lease expired. Every step is persisted before it is acknowledged.
+// A job attempt's lifecycle in the coordinator (job_lifecycle.h): restored, granted, renewed,
+// and its end. Its results are ResultIngestion's (ingestion.h) until the attempt ends.
+
+#include "job_lifecycle.h"
 
 #include <algorithm>
-#include <chrono>
-#include <exception>
+#include <charconv>
 #include <string>
+#include <string_view>
 
-#include "coordinator_impl.h"
 #include "gps/base/text.h"
+#include "gps/config/sweep.h"
+#include "gps/server/coordinator.h"
+#include "log.h"
 
 namespace gps::server::internal {
 
-Status Coordinator::ConfigOfJob(const std::string& job_id, config::ExperimentConfig* out) {
+using scheduler::TimeMs;
+
+Status JobLifecycle::ConfigOfJob(const std::string& job_id, config::ExperimentConfig* out) {
   std::string text;
-  if (const Status s = store_->reader().JobConfigText(job_id, &text); !s.ok()) {
+  if (const Status s = store_.reader().JobConfigText(job_id, &text); !s.ok()) {
     return s.code() == Status::Code::kNotFound ? Status::NotFound("job not in the store") : s;
   }
   auto cached = configs_by_text_.find(text);
@@ -33,8 +38,8 @@ Status Coordinator::ConfigOfJob(const std::string& job_id, config::ExperimentCon
   return Status::Ok();
 }
 
-scheduler::JobSpec Coordinator::SpecOf(const std::string& job_id,
-                                       const store::QueuePosition& position, int max_attempts) {
+scheduler::JobSpec JobLifecycle::SpecOf(const std::string& job_id,
+                                        const store::QueuePosition& position, int max_attempts) {
   scheduler::JobSpec spec{
       job_id, {position.sweep_seq, position.experiment_seq, position.seed}, max_attempts, ""};
   // A configuration that does not load keeps no level: granted anywhere, it fails there as
@@ -46,7 +51,7 @@ scheduler::JobSpec Coordinator::SpecOf(const std::string& job_id,
   return spec;
 }
 
-Status Coordinator::ExpectedResultsOf(const std::string& job_id, ExpectedResults* out) {
+Status JobLifecycle::ExpectedResultsOf(const std::string& job_id, ExpectedResults* out) {
   if (const auto cached = expected_by_job_.find(job_id); cached != expected_by_job_.end()) {
     *out = cached->second;
     return Status::Ok();
@@ -57,8 +62,101 @@ Status Coordinator::ExpectedResultsOf(const std::string& job_id, ExpectedResults
   return Status::Ok();
 }
 
-void Coordinator::FailUnbelievedAttempt(const std::string& routing_id, const std::string& job_id,
-                                        int attempt, const std::string& reason, TimeMs now) {
+Status JobLifecycle::Restore() {
+  std::vector<store::ActiveJob> active;
+  if (const Status s = store_.reader().ActiveJobs(&active); !s.ok()) return s;
+  std::vector<scheduler::RestoredJob> restored;
+  for (const store::ActiveJob& job : active) {
+    scheduler::RestoredJob r;
+    r.spec = SpecOf(job.job_id, job.position, job.max_attempts);
+    r.phase = job.state == store::JobState::kRunning ? scheduler::JobPhase::kRunning
+                                                     : scheduler::JobPhase::kQueued;
+    r.current_attempt = job.current_attempt;
+    r.attempts_used = job.attempts_used;
+    r.worker = job.worker;
+    restored.push_back(std::move(r));
+  }
+  scheduler_.Restore(restored);
+  return Status::Ok();
+}
+
+void JobLifecycle::Enqueue(const std::vector<store::AddedJob>& added) {
+  for (const store::AddedJob& job : added) {
+    scheduler_.Enqueue(SpecOf(job.job_id, job.position, job.max_attempts));
+  }
+}
+
+namespace {
+
+// K from a stored configuration text without parsing all of it (status asks for every
+// experiment, and a sweep may have thousands): StoredConfigText writes the top-level field as
+// the line "iterations: K  # ...". 0 if there is no such line.
+int IterationsLine(const std::string& text) {
+  constexpr std::string_view kKey = "iterations: ";
+  for (std::size_t start = 0; start < text.size();) {
+    std::size_t end = text.find('\n', start);
+    if (end == std::string::npos) end = text.size();
+    if (text.compare(start, kKey.size(), kKey) == 0) {
+      int k = 0;
+      const char* first = text.data() + start + kKey.size();
+      const auto [ptr, ec] = std::from_chars(first, text.data() + end, k);
+      return ec == std::errc() ? k : 0;
+    }
+    start = end + 1;
+  }
+  return 0;
+}
+
+}  // namespace
+
+int JobLifecycle::IterationsOf(const std::string& sweep, const std::string& experiment,
+                               const std::string& job_id) {
+  const std::string key = sweep + '\n' + experiment;
+  auto it = iterations_per_job_.find(key);
+  if (it != iterations_per_job_.end()) return it->second;
+  std::string text;
+  int iterations = store_.reader().JobConfigText(job_id, &text).ok() ? IterationsLine(text) : 0;
+  config::ExperimentConfig config;
+  if (iterations <= 0 && ConfigOfJob(job_id, &config).ok()) {
+    iterations = config::Resolved(config).iterations();
+  }
+  iterations_per_job_[key] = iterations;
+  return iterations;
+}
+
+bool JobLifecycle::Renew(const std::string& job_id, int attempt) {
+  return scheduler_.Heartbeat(job_id, attempt).accepted();
+}
+
+bool JobLifecycle::Resumes(const std::string& worker, const std::string& job_id, int attempt) {
+  const auto view = scheduler_.Find(job_id);
+  return view && view->phase == scheduler::JobPhase::kRunning && view->current_attempt == attempt &&
+         view->worker == worker && scheduler_.Heartbeat(job_id, attempt).accepted();
+}
+
+void JobLifecycle::ProgressAtLeast(const std::string& job_id, int iteration) {
+  progress_[job_id] = std::max(progress_[job_id], iteration);
+}
+
+void JobLifecycle::Cancelled(const store::CancelledJob& job) {
+  const scheduler::Decision d = scheduler_.Cancel(job.job_id);
+  progress_.erase(job.job_id);
+  ingestion_.Forget(job.job_id);
+  if (job.was_running())
+    SendCancelToWorker(job.worker, job.job_id, job.attempt, "cancelled");
+  else if (d.accepted() && !d.worker.empty())
+    SendCancelToWorker(d.worker, job.job_id, d.attempt, "cancelled");
+}
+
+void JobLifecycle::SendCancelToWorker(const std::string& worker, const std::string& job_id,
+                                      int attempt, const std::string& reason) {
+  if (const std::string* routing_id = peers_.RoutingIdOf(worker)) {
+    sender_.SendCancel(*routing_id, job_id, attempt, reason);
+  }
+}
+
+void JobLifecycle::FailUnbelievedAttempt(const std::string& routing_id, const std::string& job_id,
+                                         int attempt, const std::string& reason, TimeMs now) {
   Log()->error("job {} {}", job_id, reason);
   const scheduler::Decision d =
       scheduler_.Failed(job_id, attempt, reason, scheduler::FailureKind::kTransient);
@@ -66,114 +164,27 @@ void Coordinator::FailUnbelievedAttempt(const std::string& routing_id, const std
     Log()->warn("job {} attempt {} -> {}", job_id, attempt, scheduler::ToString(d.phase));
     PersistEnd(job_id, attempt, d.phase, store::AttemptOutcome::kFailed, reason, now);
   }
-  SendCancel(routing_id, job_id, attempt, reason);
+  sender_.SendCancel(routing_id, job_id, attempt, reason);
 }
 
-bool Coordinator::AlreadyFinished(const std::string& job_id, int attempt) {
+bool JobLifecycle::AlreadyFinished(const std::string& job_id, int attempt) {
   store::JobDetail detail;
-  return store_->reader().FindJob(job_id, &detail).ok() && detail.state == store::JobState::kDone &&
+  return store_.reader().FindJob(job_id, &detail).ok() && detail.state == store::JobState::kDone &&
          detail.current_attempt == attempt;
 }
 
-bool Coordinator::CommitDue(TimeMs now) const {
-  return !pending_.empty() && (now - pending_since_ms_ >= options_.group_commit_ms ||
-                               pending_iterations_ >= commit_cap_);
-}
-
-void Coordinator::FlushResults() {
-  if (pending_.empty()) return;
-  std::vector<store::IterationBatch> batches;
-  for (const PendingBatch& p : pending_) batches.push_back(p.batch);
-  pending_by_peer_.clear();
-  const int iterations = pending_iterations_;
-  pending_iterations_ = 0;
-  std::vector<store::BatchOutcome> outcomes;
-  const TimeMs now = clock_.NowMs();
-  const auto started = std::chrono::steady_clock::now();
-  const Status s = store_->AppendBatches(batches, now, &outcomes);
-  if (iterations > 0) {
-    // The commit's cost per iteration, smoothed, decides how many the next one may hold.
-    const double ms =
-        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - started)
-            .count();
-    const double per_iteration = ms / iterations;
-    commit_ms_per_iteration_ = commit_ms_per_iteration_ == 0
-                                   ? per_iteration
-                                   : 0.8 * commit_ms_per_iteration_ + 0.2 * per_iteration;
-    commit_cap_ = commit_ms_per_iteration_ <= 0
-                      ? kMaxPendingIterations
-                      : static_cast<int>(std::clamp(kCommitBudgetMs / commit_ms_per_iteration_,
-                                                    double{kMinCommitIterations},
-                                                    double{kMaxPendingIterations}));
-  }
-  pending_by_job_.clear();
-  if (!s.ok()) {
-    // Nothing was stored: no ack, the workers re-send after their ack timeout.
-    Log()->error("storing {} result batches failed: {}", batches.size(), s.ToString());
-    pending_.clear();
-    deferred_acks_.clear();
-    return;
-  }
-  for (std::size_t i = 0; i < pending_.size(); ++i) {
-    const PendingBatch& p = pending_[i];
-    const store::BatchOutcome& outcome = outcomes[i];
-    if (outcome.status.ok()) {
-      farm::Envelope ack;
-      ack.mutable_ack()->set_job_id(p.batch.job_id);
-      ack.mutable_ack()->set_attempt(p.batch.attempt);
-      for (int it : p.iterations) ack.mutable_ack()->add_iterations(it);
-      Send(p.routing_id, std::move(ack));
-      if (committed_.size() >= kMaxRememberedJobs) committed_.clear();
-      CommittedIterations& committed = committed_[p.batch.job_id];
-      if (committed.attempt != p.batch.attempt) {
-        committed.attempt = p.batch.attempt;
-        committed.iterations.clear();
-      }
-      committed.iterations.insert(p.iterations.begin(), p.iterations.end());
-      ingested_.push_back({now, outcome.inserted});
-    } else if (outcome.status.code() == Status::Code::kFenced) {
-      SendCancel(p.routing_id, p.batch.job_id, p.batch.attempt, outcome.status.message());
-    } else {
-      // Invalid rows (the store validates every record): re-sending them would be refused again
-      // forever while the heartbeats keep the lease alive, so the attempt ends here as failed
-      // (transient: another worker, perhaps of another build, may send valid rows) and the
-      // worker is told to stop.
-      FailUnbelievedAttempt(p.routing_id, p.batch.job_id, p.batch.attempt,
-                            "attempt " + std::to_string(p.batch.attempt) +
-                                ": results refused by the store: " + outcome.status.message(),
-                            now);
-    }
-  }
-  pending_.clear();
-  // Re-sent iterations that waited for this commit: acknowledged if it stored them.
-  for (DeferredAck& d : deferred_acks_) {
-    farm::Envelope ack;
-    bool committed = false;
-    for (int iteration : d.iterations) {
-      if (Accepted(d.job_id, d.attempt, iteration, &committed) && committed) {
-        ack.mutable_ack()->add_iterations(iteration);
-      }
-    }
-    if (!ack.has_ack()) continue;
-    ack.mutable_ack()->set_job_id(d.job_id);
-    ack.mutable_ack()->set_attempt(d.attempt);
-    Send(d.routing_id, std::move(ack));
-  }
-  deferred_acks_.clear();
-}
-
-void Coordinator::AckClosed(const std::string& routing_id, const std::string& job_id, int attempt,
-                            bool finished) {
+void JobLifecycle::AckClosed(const std::string& routing_id, const std::string& job_id, int attempt,
+                             bool finished) {
   farm::Envelope ack;
   ack.mutable_ack()->set_job_id(job_id);
   ack.mutable_ack()->set_attempt(attempt);
   ack.mutable_ack()->set_finished(finished);
   ack.mutable_ack()->set_closed(true);
-  Send(routing_id, std::move(ack));
+  sender_.Send(routing_id, std::move(ack));
 }
 
-void Coordinator::OnFinished(Peer& peer, const farm::Finished& finished, TimeMs now) {
-  FlushResults();  // rows before completion
+void JobLifecycle::OnFinished(Peer& peer, const farm::Finished& finished, TimeMs now) {
+  ingestion_.FlushResults();  // rows before completion
   const auto view = scheduler_.Find(finished.job_id());
   if (view && view->phase == scheduler::JobPhase::kRunning &&
       view->current_attempt == finished.attempt()) {
@@ -183,8 +194,8 @@ void Coordinator::OnFinished(Peer& peer, const farm::Finished& finished, TimeMs 
     std::vector<store::StoredIteration> stored;
     Status checked = ExpectedResultsOf(finished.job_id(), &expected);
     if (checked.ok()) {
-      checked = store_->reader().AttemptIterations(finished.job_id(), finished.attempt(),
-                                                   /*with_distances=*/false, &stored);
+      checked = store_.reader().AttemptIterations(finished.job_id(), finished.attempt(),
+                                                  /*with_distances=*/false, &stored);
     }
     if (!checked.ok()) {
       // Nothing is decided on a store that cannot be read: the worker repeats Finished.
@@ -200,30 +211,31 @@ void Coordinator::OnFinished(Peer& peer, const farm::Finished& finished, TimeMs 
                             now);
       return;
     }
-    if (const Status s = store_->Complete(finished.job_id(), finished.attempt(), now); !s.ok()) {
+    if (const Status s = store_.Complete(finished.job_id(), finished.attempt(), now); !s.ok()) {
       Log()->error("completing job {} attempt {}: {}", finished.job_id(), finished.attempt(),
                    s.ToString());
       return;
     }
     scheduler_.Finished(finished.job_id(), finished.attempt());
     progress_.erase(finished.job_id());
-    committed_.erase(finished.job_id());
+    ingestion_.Forget(finished.job_id());
     Log()->info("job {} done (attempt {} on {})", finished.job_id(), finished.attempt(), peer.name);
     AckClosed(peer.routing_id, finished.job_id(), finished.attempt(), true);
   } else if (AlreadyFinished(finished.job_id(), finished.attempt())) {
     AckClosed(peer.routing_id, finished.job_id(), finished.attempt(), true);
   } else {
-    SendCancel(peer.routing_id, finished.job_id(), finished.attempt(),
-               "attempt superseded or no longer leased");
+    sender_.SendCancel(peer.routing_id, finished.job_id(), finished.attempt(),
+                       "attempt superseded or no longer leased");
   }
 }
 
-void Coordinator::PersistEnd(const std::string& job_id, int attempt, scheduler::JobPhase phase,
-                             store::AttemptOutcome outcome, const std::string& reason, TimeMs now) {
-  committed_.erase(job_id);
+void JobLifecycle::PersistEnd(const std::string& job_id, int attempt, scheduler::JobPhase phase,
+                              store::AttemptOutcome outcome, const std::string& reason,
+                              TimeMs now) {
+  ingestion_.Forget(job_id);
   const Status s = phase == scheduler::JobPhase::kFailed
-                       ? store_->Fail(job_id, attempt, outcome, reason, now)
-                       : store_->Requeue(job_id, attempt, outcome, reason, now);
+                       ? store_.Fail(job_id, attempt, outcome, reason, now)
+                       : store_.Requeue(job_id, attempt, outcome, reason, now);
   progress_.erase(job_id);
   if (s.ok()) return;
   Log()->error("persisting the end of job {} attempt {}: {}", job_id, attempt, s.ToString());
@@ -235,13 +247,13 @@ void Coordinator::PersistEnd(const std::string& job_id, int attempt, scheduler::
   }
 }
 
-bool Coordinator::PersistUnpersistedEnds() {
+bool JobLifecycle::PersistUnpersistedEnds() {
   for (auto it = unpersisted_ends_.begin(); it != unpersisted_ends_.end();) {
     const UnpersistedEnd& end = it->second;
     const Status s =
         end.phase == scheduler::JobPhase::kFailed
-            ? store_->Fail(it->first, end.attempt, end.outcome, end.reason, end.at_ms)
-            : store_->Requeue(it->first, end.attempt, end.outcome, end.reason, end.at_ms);
+            ? store_.Fail(it->first, end.attempt, end.outcome, end.reason, end.at_ms)
+            : store_.Requeue(it->first, end.attempt, end.outcome, end.reason, end.at_ms);
     if (!s.ok() && s.code() == Status::Code::kIoError) return false;  // still full: later
     if (s.ok()) {
       Log()->info("job {} attempt {}: its end is stored now", it->first, end.attempt);
@@ -254,8 +266,8 @@ bool Coordinator::PersistUnpersistedEnds() {
   return true;
 }
 
-void Coordinator::OnFailed(Peer& peer, const farm::Failed& failed, TimeMs now) {
-  FlushResults();
+void JobLifecycle::OnFailed(Peer& peer, const farm::Failed& failed, TimeMs now) {
+  ingestion_.FlushResults();
   const std::string worker_reason = Excerpt(failed.reason(), kMaxPeerReason);
   const std::string reason =
       "attempt " + std::to_string(failed.attempt()) + " on " + peer.name + ": " + worker_reason;
@@ -264,7 +276,7 @@ void Coordinator::OnFailed(Peer& peer, const farm::Failed& failed, TimeMs now) {
                         failed.deterministic() ? scheduler::FailureKind::kDeterministic
                                                : scheduler::FailureKind::kTransient);
   if (!d.accepted()) {
-    SendCancel(peer.routing_id, failed.job_id(), failed.attempt(), "attempt not current");
+    sender_.SendCancel(peer.routing_id, failed.job_id(), failed.attempt(), "attempt not current");
     return;
   }
   Log()->warn("job {} attempt {} failed on {}: {} -> {}", failed.job_id(), failed.attempt(),
@@ -274,8 +286,8 @@ void Coordinator::OnFailed(Peer& peer, const farm::Failed& failed, TimeMs now) {
   AckClosed(peer.routing_id, failed.job_id(), failed.attempt(), false);
 }
 
-void Coordinator::OnHandBack(Peer& peer, const farm::HandBack& hand_back, TimeMs now) {
-  FlushResults();
+void JobLifecycle::OnHandBack(Peer& peer, const farm::HandBack& hand_back, TimeMs now) {
+  ingestion_.FlushResults();
   const std::string reason = Excerpt(hand_back.reason(), kMaxPeerReason);
   const scheduler::Decision d =
       scheduler_.HandBack(hand_back.job_id(), hand_back.attempt(), reason);
@@ -287,39 +299,35 @@ void Coordinator::OnHandBack(Peer& peer, const farm::HandBack& hand_back, TimeMs
               peer.name, reason);
   if (!hand_back.refused_compute_level().empty()) {
     // Its CPU lacks the level (it listed it anyway): no more jobs of that level for it.
-    peer.compute_levels.erase(hand_back.refused_compute_level());
+    PeerTable::RefuseComputeLevel(peer, hand_back.refused_compute_level());
   }
   PersistEnd(hand_back.job_id(), hand_back.attempt(), scheduler::JobPhase::kQueued,
              store::AttemptOutcome::kHandedBack, reason, now);
   AckClosed(peer.routing_id, hand_back.job_id(), hand_back.attempt(), false);
 }
 
-void Coordinator::ExpireLeases(TimeMs now) {
+void JobLifecycle::ExpireLeases(TimeMs now) {
   for (const scheduler::LostLease& lost : scheduler_.Expire(now)) {
     Log()->warn("job {} attempt {} on {}: {} -> {}", lost.job_id, lost.attempt, lost.worker,
                 lost.reason, scheduler::ToString(lost.phase));
     PersistEnd(lost.job_id, lost.attempt, lost.phase, store::AttemptOutcome::kLost, lost.reason,
                now);
     SendCancelToWorker(lost.worker, lost.job_id, lost.attempt, "lease expired");
-    if (auto it = by_name_.find(lost.worker); it != by_name_.end()) {
-      if (Peer* peer = FindPeer(it->second)) peer->silent_since_lease_loss = true;
-    }
+    peers_.LeaseLost(lost.worker);
   }
 }
 
-void Coordinator::GrantAll() {
+void JobLifecycle::GrantAll() {
   if (scheduler_.queued_count() == 0) return;
   if (!unpersisted_ends_.empty() && !PersistUnpersistedEnds()) return;
-  std::vector<std::string> ids;
-  for (const auto& [id, peer] : peers_) ids.push_back(id);
-  for (const std::string& id : ids) {
-    if (Peer* peer = FindPeer(id); peer != nullptr && !Grant(*peer)) return;
+  for (const std::string& id : peers_.RoutingIds()) {
+    if (Peer* peer = peers_.Find(id); peer != nullptr && !Grant(*peer)) return;
     if (scheduler_.queued_count() == 0) return;
   }
 }
 
-bool Coordinator::Grant(Peer& peer) {
-  if (peer.draining || peer.silent_since_lease_loss) return true;
+bool JobLifecycle::Grant(Peer& peer) {
+  if (!PeerTable::Grantable(peer)) return true;
   const int free = peer.slots - scheduler_.RunningCountOn(peer.name);
   if (free <= 0) return true;
   const TimeMs now = clock_.NowMs();
@@ -329,8 +337,8 @@ bool Coordinator::Grant(Peer& peer) {
     // instead of every tick spending an attempt number per queued job against a full disk.
     const Status s =
         refused ? Status::Error(Status::Code::kIoError, "an earlier grant was refused")
-                : store_->Grant(grant.job_id, grant.attempt, grant.worker, grant.lease_deadline_ms,
-                                now, scheduler_.Find(grant.job_id)->spec.compute_level);
+                : store_.Grant(grant.job_id, grant.attempt, grant.worker, grant.lease_deadline_ms,
+                               now, scheduler_.Find(grant.job_id)->spec.compute_level);
     if (!s.ok()) {
       if (!refused) {
         Log()->error("granting job {} attempt {}: {}", grant.job_id, grant.attempt, s.ToString());
@@ -342,7 +350,7 @@ bool Coordinator::Grant(Peer& peer) {
     config::ExperimentConfig config;
     const Status configured = ConfigOfJob(grant.job_id, &config);
     store::JobDetail detail;
-    const Status found = store_->reader().FindJob(grant.job_id, &detail);
+    const Status found = store_.reader().FindJob(grant.job_id, &detail);
     if (!configured.ok() || !found.ok()) {
       const std::string reason = "no runnable configuration: " +
                                  (configured.ok() ? found.ToString() : configured.message());
@@ -355,7 +363,7 @@ bool Coordinator::Grant(Peer& peer) {
     farm::Assign* assign = e.mutable_assign();
     assign->set_job_id(grant.job_id);
     assign->set_attempt(grant.attempt);
-    assign->set_lease_ms(options_.lease_ms);
+    assign->set_lease_ms(lease_ms_);
     assign->set_sweep(detail.sweep);
     assign->set_experiment(detail.experiment);
     assign->set_seed(static_cast<std::uint64_t>(detail.seed));
@@ -363,7 +371,8 @@ bool Coordinator::Grant(Peer& peer) {
     Log()->info("job {} ({} seed {}) attempt {} -> {}", grant.job_id, detail.experiment,
                 detail.seed, grant.attempt, peer.name);
     progress_[grant.job_id] = 0;
-    if (!Send(peer.routing_id, std::move(e))) return true;  // the lease expires and requeues it
+    if (!sender_.Send(peer.routing_id, std::move(e)))
+      return true;  // the lease expires and requeues it
   }
   return !refused;
 }
