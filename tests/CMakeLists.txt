@@ -9,6 +9,11 @@ target_include_directories(gps_testing INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/tes
 target_link_libraries(gps_testing INTERFACE Eigen3::Eigen GTest::gtest)
 add_library(gps::testing ALIAS gps_testing)
 
+# gps/testing/schema_defaults.h: the schema's defaults of the option structs (they hold none).
+add_library(gps_schema_defaults INTERFACE)
+target_link_libraries(gps_schema_defaults INTERFACE gps::testing gps::mdgps)
+add_library(gps::schema_defaults ALIAS gps_schema_defaults)
+
 # gps_add_test(NAME SOURCES ... LIBS ... [LABEL unit|farm])
 function(gps_add_test name)
   cmake_parse_arguments(ARG "" "LABEL" "SOURCES;LIBS" ${ARGN})

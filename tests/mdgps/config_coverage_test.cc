@@ -1,5 +1,5 @@
-// Every setting of proto/experiment.proto is read by something, and the option structs' default
-// state is the schema's (sweeps/README.md, "Every key is read"). The configuration reaches the code only
+// Every setting of proto/experiment.proto is read by something, and the option structs take their
+// defaults from the schema (sweeps/README.md, "Every key is read"). The configuration reaches the code only
 // through gps::mdgps::FromConfig (MD-GPS) and the plant and demonstrator builders it shares with
 // `gpsfarm fly` (RotorPlantFromConfig, DemonstratorFromConfig); every field of what they return is
 // written out as text below, so a setting that changes none of it is read by nothing.
@@ -362,11 +362,21 @@ std::string DifferentLines(const std::string& a, const std::string& b) {
   return out;
 }
 
-// A default-constructed option struct is the schema's default configuration mapped: a struct
-// member that kept a default of its own, different from the .proto's, fails here.
-TEST(ConfigCoverageTest, OptionStructsDefaultToTheSchema) {
+// The option structs hold no defaults (docs/architecture.md "Settings"): the schema's, through
+// DefaultOptions(), pass IsValid; a default-constructed struct, all zeros, fails it loudly.
+TEST(ConfigCoverageTest, DefaultOptionsAreTheSchemasAndTheZeroStateIsInvalid) {
+  const MdgpsOptions defaults = DefaultOptions();
+  std::string why;
+  EXPECT_TRUE(defaults.IsValid(&why)) << why;
+  EXPECT_EQ(Describe(defaults), Describe(FromConfig(config::DefaultExperimentConfig())));
+  EXPECT_FALSE(MdgpsOptions{}.IsValid(&why));
+  EXPECT_FALSE(why.empty());
+}
+
+// The plant's and the demonstrator's own defaults (sim::RotorParams, ControllerGains::Smooth) are
+// the schema's.
+TEST(ConfigCoverageTest, PlantAndDemonstratorDefaultToTheSchema) {
   const config::ExperimentConfig defaults = config::DefaultExperimentConfig();
-  EXPECT_EQ(DifferentLines(Describe(MdgpsOptions{}), Describe(FromConfig(defaults))), "");
   const RotorPlantSettings rotor = RotorPlantFromConfig(defaults);
   EXPECT_EQ(DifferentLines(Describe(RotorPlantSettings{sim::RotorParams{}, 1e-5}), Describe(rotor)),
             "");

@@ -11,7 +11,7 @@ namespace gps::mdgps {
 namespace {
 
 // The defaults: an ExperimentConfig with nothing set (proto2 defaults) through FromConfig.
-MdgpsOptions Defaults() { return FromConfig(config::ExperimentConfig()); }
+MdgpsOptions Defaults() { return DefaultOptions(); }
 
 std::vector<IterationReport> RunAll(const MdgpsOptions& options, std::uint64_t seed,
                                     RunStatus* status) {
@@ -35,7 +35,6 @@ TEST(IterationWindowTest, CountsFromOneWithOpenEnd) {
 
 TEST(FromConfigTest, DefaultConfigGivesSpecDefaults) {
   const MdgpsOptions o = Defaults();
-  const MdgpsOptions spec;
   EXPECT_EQ(o.T, 80);
   EXPECT_EQ(o.conditions, 4);
   EXPECT_EQ(o.held_out_conditions, 8);
@@ -313,7 +312,7 @@ TEST(RunStatusTest, FailureNamesIterationConditionAndPhase) {
 }
 
 TEST(MdgpsOptionsTest, RejectsTooFewSamples) {
-  MdgpsOptions o;
+  MdgpsOptions o = Defaults();
   o.samples_per_condition = 1;
   std::string why;
   EXPECT_FALSE(o.IsValid(&why));

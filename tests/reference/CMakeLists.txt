@@ -9,11 +9,11 @@ function(gps_add_reference_test name)
   target_compile_definitions(${name} PRIVATE GPS_REFERENCE_DATA_DIR="${GPS_REFERENCE_DATA_DIR}")
 endfunction()
 
-gps_add_reference_test(reference_dynamics_test SOURCES dynamics_test.cc LIBS gps::dynamics)
-gps_add_reference_test(reference_policy_fit_test SOURCES policy_fit_test.cc LIBS gps::dynamics)
-gps_add_reference_test(reference_c_step_test SOURCES c_step_test.cc LIBS gps::traj)
-gps_add_reference_test(reference_step_size_test SOURCES step_size_test.cc LIBS gps::mdgps gps::traj)
-gps_add_reference_test(reference_s_step_test SOURCES s_step_test.cc LIBS gps::mdgps gps::policy
+gps_add_reference_test(reference_dynamics_test SOURCES dynamics_test.cc LIBS gps::schema_defaults gps::dynamics)
+gps_add_reference_test(reference_policy_fit_test SOURCES policy_fit_test.cc LIBS gps::schema_defaults gps::dynamics)
+gps_add_reference_test(reference_c_step_test SOURCES c_step_test.cc LIBS gps::schema_defaults gps::traj)
+gps_add_reference_test(reference_step_size_test SOURCES step_size_test.cc LIBS gps::schema_defaults gps::mdgps gps::traj)
+gps_add_reference_test(reference_s_step_test SOURCES s_step_test.cc LIBS gps::schema_defaults gps::mdgps gps::policy
                                                                     gps::traj)
 
 # A tool that exports a run's inputs (conditions, initial sub-policies, pre-training data, noise,

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "gps/mdgps/iteration_steps.h"
+#include "gps/testing/schema_defaults.h"
 #include "gps/traj/step_size.h"
 #include "reference_data.h"
 
@@ -21,7 +22,7 @@ using traj::StepSizeOptions;
 // The reference clips the per-iteration factor to [0.1, 5.0] (hard-coded); gpsfarm to [1/f, f]
 // (deliberate: the thesis sets the decrease factor to the inverse of the increase factor).
 StepSizeOptions ReferenceLikeOptions(const Json& j, double adaptation_factor) {
-  StepSizeOptions o;
+  StepSizeOptions o = gps::testing::DefaultStepSize();
   o.adaptation_factor = adaptation_factor;
   o.min_step_mult = j["min_step_mult"];
   o.max_step_mult = j["max_step_mult"];

@@ -9,6 +9,7 @@
 #include <stdexcept>
 
 #include "gps/testing/numdiff.h"
+#include "gps/testing/schema_defaults.h"
 #include "gps/traj/marginals.h"
 #include "gps/traj/step_size.h"
 #include "traj_test_problems.h"
@@ -55,7 +56,7 @@ class CStepSearchTest : public ::testing::TestWithParam<DualSearchMethod> {
 TEST_P(CStepSearchTest, SatisfiesTheConstraintWhenItBinds) {
   constexpr int kT = 80, kDx = 13, kDu = 4;
   const Problem p = MakeProblem(1, kT, kDx, kDu);
-  const double epsilon = KlConstraint(1.0, kT, StepSizeOptions{});
+  const double epsilon = KlConstraint(1.0, kT, gps::testing::DefaultStepSize());
   CStepSolver solver(kT, kDx, kDu, Options());
   LinearGaussianPolicy policy(kT, kDx, kDu);
 

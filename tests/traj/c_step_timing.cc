@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cstdio>
 
+#include "gps/testing/schema_defaults.h"
 #include "gps/traj/c_step.h"
 #include "gps/traj/step_size.h"
 #include "traj_test_problems.h"
@@ -24,7 +25,7 @@ int main() {
       options.dual_search = method;
       CStepSolver solver(kT, kDx, kDu, options);
       LinearGaussianPolicy policy(kT, kDx, kDu);
-      const double epsilon = KlConstraint(1.0, kT, StepSizeOptions{});
+      const double epsilon = KlConstraint(1.0, kT, gps::testing::DefaultStepSize());
       CStepSummary summary =
           solver.Solve(dynamics, cost, anchor, epsilon, 1.0, &policy);  // warm-up
       const auto start = std::chrono::steady_clock::now();

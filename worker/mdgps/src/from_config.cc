@@ -257,4 +257,6 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& unresolved) {
   return o;
 }
 
+MdgpsOptions DefaultOptions() { return FromConfig(config::ExperimentConfig()); }
+
 }  // namespace gps::mdgps

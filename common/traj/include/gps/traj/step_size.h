@@ -16,21 +16,20 @@
 
 namespace gps::traj {
 
-/// Knobs of the multiplier update: step.* and c_step.kl_step of proto/experiment.proto, whose
-/// defaults these are (docs/algorithm.md "Step size").
+/// Knobs of the multiplier update: step.* and c_step.kl_step of proto/experiment.proto, under the
+/// schema's names (docs/algorithm.md "Step size"). No defaults here: the schema holds them
+/// (mdgps::DefaultOptions().step); a default-constructed struct is all zeros and fails IsValid.
 struct StepSizeOptions {
   /// f: the per-iteration multiplier r is clipped to [1/f, f] (thesis "KL-divergence adaptation
   /// factor"; RQ7 sweeps 1.15, 1.5, 2.0, 4.0). Must be ≥ 1.
-  double adaptation_factor = 1.33;
+  double adaptation_factor{};
   /// Bounds of the accumulated step_mult. 0 < min ≤ max.
-  double min_step_mult = 0.01;
-  /// The schema's 3 (what every MD-GPS example of the code base the thesis ran uses), not the
-  /// reference's generic 10 (proto/experiment.proto StepConfig says why).
-  double max_step_mult = 3.0;
+  double min_step_mult{};
+  double max_step_mult{};
   /// Floor of the denominator predicted − actual (reference 1e-4). Must be > 0.
-  double min_improvement_gap = 1e-4;
+  double min_improvement_gap{};
   /// Base KL step per time step: ε = kl_step · step_mult · T (thesis "initial KL step 1e-1"). > 0.
-  double kl_step = 0.1;
+  double kl_step{};
 
   /// True if every field is in range; otherwise false with the reason in `why` (if non-null).
   bool IsValid(std::string* why) const;

@@ -152,6 +152,10 @@ struct MdgpsOptions {
 /// @throws std::invalid_argument for a setting this library cannot run (the rotor plant) or an
 /// invalid result.
 MdgpsOptions FromConfig(const config::ExperimentConfig& config);
+/// The schema's defaults: FromConfig of an empty ExperimentConfig. The option structs hold no
+/// defaults of their own (docs/architecture.md "Settings"); tests, benchmarks and standalone
+/// callers start from these.
+MdgpsOptions DefaultOptions();
 /// Ok if this binary and CPU run every kernel of the configuration's compute.level
 /// (gps::CheckComputeLevel); otherwise an error naming the level and what is missing.
 Status CheckComputeLevelOf(const config::ExperimentConfig& config);
