@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "gps/testing/schema_defaults.h"
 #include "gps/traj/c_step.h"
 #include "gps/traj/marginals.h"
 #include "gps/traj/policy_kl.h"
@@ -32,7 +33,7 @@ struct Problem {
 // The reference's settings: no covariance jitter (gpsfarm's default adds 1e-10·tr(C)/dU·I to C_t),
 // log-space bisection, [1e-8, 1e16], 50 iterations, 10 % tolerance, ν = 0.
 CStepOptions ReferenceOptions() {
-  CStepOptions o;
+  CStepOptions o = gps::testing::DefaultCStep();
   o.relative_cov_jitter = 0.0;
   o.dual_search = traj::DualSearchMethod::kLogBisection;
   return o;

@@ -7,6 +7,7 @@
 
 #include <cstddef>
 
+#include "gps/testing/schema_defaults.h"
 #include "gps/traj/c_step.h"
 #include "gps/traj/lqr.h"
 #include "gps/traj/marginals.h"
@@ -72,7 +73,7 @@ TEST(AllocationTest, CStepAllocationsDoNotGrowWithIterations) {
   const LinearGaussianDynamics dynamics = testing::RandomDynamics(rng, kT, kDx, kDu);
   const QuadraticCost cost = testing::RandomCost(rng, kT, kDx, kDu);
   const LinearGaussianPolicy anchor = testing::RandomPolicy(rng, kT, kDx, kDu, 0.05);
-  CStepSolver solver(kT, kDx, kDu);
+  CStepSolver solver(kT, kDx, kDu, gps::testing::DefaultCStep());
   LinearGaussianPolicy policy(kT, kDx, kDu);
   solver.Solve(dynamics, cost, anchor, 8.0, 1.0, &policy);  // warm-up
 

@@ -46,7 +46,7 @@ double KlOfReturnedPolicy(const Problem& p, const LinearGaussianPolicy& policy) 
 class CStepSearchTest : public ::testing::TestWithParam<DualSearchMethod> {
  protected:
   CStepOptions Options() const {
-    CStepOptions options;
+    CStepOptions options = gps::testing::DefaultCStep();
     options.dual_search = GetParam();
     return options;
   }
@@ -152,7 +152,7 @@ INSTANTIATE_TEST_SUITE_P(BothSearches, CStepSearchTest,
 TEST(CStepTest, AnchorMarginalsFormSatisfiesItsConstraint) {
   constexpr int kT = 20, kDx = 4, kDu = 2;
   const Problem p = MakeProblem(5, kT, kDx, kDu);
-  CStepOptions options;
+  CStepOptions options = gps::testing::DefaultCStep();
   options.kl_form = CStepKlForm::kAnchorMarginals;
   CStepSolver solver(kT, kDx, kDu, options);
   LinearGaussianPolicy policy(kT, kDx, kDu);
@@ -170,7 +170,7 @@ TEST(CStepTest, AnchorMarginalsFormSatisfiesItsConstraint) {
 TEST(CStepTest, HugeEtaReproducesTheAnchor) {
   constexpr int kT = 15, kDx = 4, kDu = 2;
   const Problem p = MakeProblem(6, kT, kDx, kDu);
-  CStepOptions options;
+  CStepOptions options = gps::testing::DefaultCStep();
   options.max_iterations = 1;
   options.relative_cov_jitter = 0.0;
   CStepSolver solver(kT, kDx, kDu, options);
@@ -194,7 +194,7 @@ TEST(CStepTest, NonPositiveDefiniteQuuTriggersEtaRepair) {
     p.cost.Cm[t].bottomLeftCorner(kDu, kDx).setZero();
     p.cost.Cm[t].topRightCorner(kDx, kDu).setZero();
   }
-  CStepSolver solver(kT, kDx, kDu);
+  CStepSolver solver(kT, kDx, kDu, gps::testing::DefaultCStep());
   LinearGaussianPolicy policy(kT, kDx, kDu);
   const CStepSummary s = solver.Solve(p.dynamics, p.cost, p.anchor, 2.0, 1e-6, &policy);
   EXPECT_GT(s.pd_fixes, 0);
@@ -212,7 +212,7 @@ TEST(CStepTest, HopelesslyIndefiniteCostFails) {
   constexpr int kT = 5, kDx = 2, kDu = 1;
   Problem p = MakeProblem(8, kT, kDx, kDu);
   p.cost.Cm[kT - 1](kDx, kDx) = -1e20;  // needs η > 1e20 to be PD
-  CStepOptions reference_behaviour;
+  CStepOptions reference_behaviour = gps::testing::DefaultCStep();
   reference_behaviour.anchor_fallback = false;
   CStepSolver solver(kT, kDx, kDu, reference_behaviour);
   LinearGaussianPolicy policy(kT, kDx, kDu);
@@ -229,7 +229,7 @@ TEST(CStepTest, HopelesslyIndefiniteCostFallsBackToTheAnchor) {
   constexpr int kT = 5, kDx = 2, kDu = 1;
   Problem p = MakeProblem(8, kT, kDx, kDu);
   p.cost.Cm[kT - 1](kDx, kDx) = -1e20;
-  CStepSolver solver(kT, kDx, kDu);
+  CStepSolver solver(kT, kDx, kDu, gps::testing::DefaultCStep());
   LinearGaussianPolicy policy(kT, kDx, kDu);
   const CStepSummary s = solver.Solve(p.dynamics, p.cost, p.anchor, 1.0, 1.0, &policy);
   EXPECT_EQ(s.status, CStepStatus::kAnchorFallback);
@@ -249,7 +249,7 @@ TEST(CStepTest, NanDynamicsHasItsOwnStatus) {
   constexpr int kT = 8, kDx = 3, kDu = 2;
   Problem p = MakeProblem(9, kT, kDx, kDu);
   p.dynamics.F[3](1, 2) = std::numeric_limits<double>::quiet_NaN();
-  CStepSolver solver(kT, kDx, kDu);
+  CStepSolver solver(kT, kDx, kDu, gps::testing::DefaultCStep());
   LinearGaussianPolicy policy(kT, kDx, kDu);
   const CStepSummary s = solver.Solve(p.dynamics, p.cost, p.anchor, 1.0, 1.0, &policy);
   EXPECT_EQ(s.status, CStepStatus::kNanDynamics);
@@ -262,7 +262,7 @@ TEST(CStepTest, InvalidAnchorIsReported) {
   constexpr int kT = 8, kDx = 3, kDu = 2;
   Problem p = MakeProblem(10, kT, kDx, kDu);
   p.anchor.cov[5] << 1.0, 2.0, 2.0, 1.0;  // indefinite
-  CStepSolver solver(kT, kDx, kDu);
+  CStepSolver solver(kT, kDx, kDu, gps::testing::DefaultCStep());
   LinearGaussianPolicy policy(kT, kDx, kDu);
   const CStepSummary s = solver.Solve(p.dynamics, p.cost, p.anchor, 1.0, 1.0, &policy);
   EXPECT_EQ(s.status, CStepStatus::kInvalidInput);
@@ -272,7 +272,8 @@ TEST(CStepTest, InvalidAnchorIsReported) {
 TEST(CStepTest, SameInputsGiveSameBits) {
   constexpr int kT = 20, kDx = 4, kDu = 2;
   const Problem p = MakeProblem(11, kT, kDx, kDu);
-  CStepSolver a(kT, kDx, kDu), b(kT, kDx, kDu);
+  CStepSolver a(kT, kDx, kDu, gps::testing::DefaultCStep()),
+      b(kT, kDx, kDu, gps::testing::DefaultCStep());
   LinearGaussianPolicy pa(kT, kDx, kDu), pb(kT, kDx, kDu);
   const CStepSummary sa = a.Solve(p.dynamics, p.cost, p.anchor, 2.0, 1.0, &pa);
   const CStepSummary sb = b.Solve(p.dynamics, p.cost, p.anchor, 2.0, 1.0, &pb);
@@ -281,22 +282,30 @@ TEST(CStepTest, SameInputsGiveSameBits) {
   for (int t = 0; t < kT; ++t) EXPECT_TRUE(pa.K[t] == pb.K[t] && pa.cov[t] == pb.cov[t]);
 }
 
+// The schema holds the defaults (mdgps::DefaultOptions); the struct's own zero state is rejected.
+TEST(CStepOptionsTest, DefaultConstructedIsInvalid) {
+  std::string why;
+  EXPECT_FALSE(CStepOptions{}.IsValid(&why));
+  EXPECT_NE(why.find("eta_min"), std::string::npos);
+  EXPECT_THROW(CStepSolver(5, 2, 1, CStepOptions{}), std::invalid_argument);
+}
+
 TEST(CStepOptionsTest, DefaultsAreValidAndBadOptionsThrow) {
   std::string why;
-  EXPECT_TRUE(CStepOptions{}.IsValid(&why));
-  CStepOptions bad;
+  EXPECT_TRUE(gps::testing::DefaultCStep().IsValid(&why));
+  CStepOptions bad = gps::testing::DefaultCStep();
   bad.eta_min = 10.0;
   bad.eta_max = 1.0;
   EXPECT_FALSE(bad.IsValid(&why));
   EXPECT_NE(why.find("eta_min"), std::string::npos);
   EXPECT_THROW(CStepSolver(5, 2, 1, bad), std::invalid_argument);
-  bad = {};
+  bad = gps::testing::DefaultCStep();
   bad.kl_tolerance = 0.0;
   EXPECT_FALSE(bad.IsValid(nullptr));
-  bad = {};
+  bad = gps::testing::DefaultCStep();
   bad.bisection_step_cap = 1.0;
   EXPECT_FALSE(bad.IsValid(nullptr));
-  bad = {};
+  bad = gps::testing::DefaultCStep();
   bad.max_iterations = 0;
   EXPECT_FALSE(bad.IsValid(nullptr));
 }

@@ -21,7 +21,7 @@ int main() {
       const LinearGaussianDynamics dynamics = testing::RandomDynamics(rng, kT, kDx, kDu);
       const QuadraticCost cost = testing::RandomCost(rng, kT, kDx, kDu);
       const LinearGaussianPolicy anchor = testing::RandomPolicy(rng, kT, kDx, kDu, 0.05);
-      CStepOptions options;
+      CStepOptions options = gps::testing::DefaultCStep();
       options.dual_search = method;
       CStepSolver solver(kT, kDx, kDu, options);
       LinearGaussianPolicy policy(kT, kDx, kDu);

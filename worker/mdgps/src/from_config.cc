@@ -189,6 +189,7 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& unresolved) {
   o.c_step.pd_fix_initial = c_step.pd_fix_initial();
   o.c_step.max_entropy_weight = c_step.max_entropy_weight();
   o.c_step.anchor_fallback = c_step.anchor_fallback();
+  o.c_step.relative_cov_jitter = traj::kRelativeCovJitter;  // not a setting (c_step.h)
   o.initial_eta = c_step.eta_initial();
 
   const config::StepConfig& step = config.step();

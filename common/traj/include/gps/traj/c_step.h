@@ -44,23 +44,29 @@ enum class CStepKlForm {
   kAnchorMarginals,
 };
 
-/// Every knob of the C-step with its default (docs/algorithm.md "C-step"; reference
-/// `traj_opt/config.py`).
+/// The jitter added to every C_t, as a fraction of tr(C_t)/dU (lqr.h): not a setting of the
+/// schema, a numerical guard that keeps the Cholesky factor of C_t well defined; FromConfig fills
+/// CStepOptions::relative_cov_jitter with it (tests of the reference's arithmetic set 0).
+inline constexpr double kRelativeCovJitter = 1e-10;
+
+/// Every knob of the C-step (docs/algorithm.md "C-step"; reference `traj_opt/config.py`): c_step.*
+/// of proto/experiment.proto under the schema's names. No defaults here: the schema holds them
+/// (mdgps::DefaultOptions().c_step); a default-constructed struct is all zeros and fails IsValid.
 struct CStepOptions {
-  DualSearchMethod dual_search = DualSearchMethod::kLogBisection;
-  CStepKlForm kl_form = CStepKlForm::kNewMarginals;
-  double eta_min = 1e-8;      ///< lower end of the η bracket (reference traj_opt eta_min)
-  double eta_max = 1e16;      ///< upper end; the PD repair fails once η reaches it
-  int max_iterations = 50;    ///< dual iterations, each one backward + forward pass (DGD_MAX_ITER)
-  double kl_tolerance = 0.1;  ///< converged when |KL − ε| < kl_tolerance·ε
-  double bisection_step_cap = 10.0;  ///< cap on one η step before the root is bracketed
-  double pd_fix_initial = 1e-4;      ///< first η increase on a non-PD Q_uu, doubled each retry
-  double max_entropy_weight = 0.0;  ///< ν of `compute_costs`: surrogate (ℓ + η·(−log π̄))/(η + ν)
-  double relative_cov_jitter = 1e-10;  ///< added to C_t as a fraction of tr(C_t)/dU, see lqr.h
+  DualSearchMethod dual_search{};
+  CStepKlForm kl_form{};
+  double eta_min{};       ///< lower end of the η bracket (reference traj_opt eta_min)
+  double eta_max{};       ///< upper end; the PD repair fails once η reaches it
+  int max_iterations{};   ///< dual iterations, each one backward + forward pass (DGD_MAX_ITER)
+  double kl_tolerance{};  ///< converged when |KL − ε| < kl_tolerance·ε
+  double bisection_step_cap{};  ///< cap on one η step before the root is bracketed
+  double pd_fix_initial{};      ///< first η increase on a non-PD Q_uu, doubled each retry
+  double max_entropy_weight{};  ///< ν of `compute_costs`: surrogate (ℓ + η·(−log π̄))/(η + ν)
+  double relative_cov_jitter{};  ///< kRelativeCovJitter unless a test sets it
   /// When Q_uu stays indefinite up to eta_max, return the η → ∞ limit of the C-step — the anchor
   /// itself, KL 0, always feasible — with status kAnchorFallback, instead of kNonPositiveDefinite
   /// and no policy (the reference's behaviour, kept with false).
-  bool anchor_fallback = true;
+  bool anchor_fallback{};
 
   /// True if every field is in range; otherwise false with the reason in `why` (if non-null).
   bool IsValid(std::string* why) const;
@@ -104,7 +110,7 @@ struct CStepSummary {
 class CStepSolver {
  public:
   /// @throws std::invalid_argument if `options` is not valid or a size is not positive.
-  CStepSolver(int T, int dX, int dU, const CStepOptions& options = {});
+  CStepSolver(int T, int dX, int dU, const CStepOptions& options);
 
   /// Runs the C-step. `dynamics`, `cost` and `anchor` must have this solver's sizes; `epsilon` > 0
   /// is the KL bound in nats (ε = kl_step·step_mult·T); `initial_eta` > 0 is the carried-over η
