@@ -35,7 +35,7 @@ add_dependencies(scale_bench gpsfarm)
 # roofline_bench: the hot kernels against one core's peak per x86-64 level. The peak loop
 # (roofline_peak.cc) is compiled once per level, each object with its own -march and namespace;
 # on other architectures the bench runs without peaks.
-gps_add_bench(roofline_bench LIBS gps::policy gps::dynamics gps::traj)
+gps_add_bench(roofline_bench LIBS gps::policy gps::dynamics gps::traj gps::schema_defaults)
 if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$")
   foreach(level IN ITEMS sse2 x86_64_v3 x86_64_v4)
     add_library(roofline_peak_${level} OBJECT roofline_peak.cc)

@@ -32,6 +32,7 @@
 #include "gps/dynamics/gmm.h"
 #include "gps/policy/global_policy.h"
 #include "gps/policy/mlp.h"
+#include "gps/testing/schema_defaults.h"
 #include "gps/traj/linear_gaussian.h"
 #include "gps/traj/lqr.h"
 
@@ -256,7 +257,7 @@ void GmmRows(const char* name, int D, const Eigen::MatrixXd& points, int repeats
              std::vector<Row>* rows) {
   const int N = static_cast<int>(points.cols());
   const int K = std::max(2, std::min(1000, N / 20));
-  gps::dynamics::GmmOptions options;
+  gps::dynamics::GmmOptions options = gps::testing::DefaultGmm();
   gps::dynamics::Gmm gmm(options, RandomStream(3, "roofline/gmm"));
   gmm.Update(points, K);  // converge first: MD-GPS refits warm
   gps::dynamics::GmmOptions one = options;
@@ -317,12 +318,12 @@ void BaselineRows(int repeats, std::vector<Row>* rows) {
   GmmRows("policy prior", 17, state_actions, repeats, rows);
 
   // NIW fit of one condition's dynamics (5 samples, 79 steps) with the GMM prior.
-  gps::dynamics::GmmPriorOptions prior_options;
+  gps::dynamics::GmmPriorOptions prior_options = gps::testing::DefaultGmmPrior();
   gps::dynamics::DynamicsPriorGmm prior(13, 4, prior_options, RandomStream(5, "roofline/prior"));
   prior.Update(Trajectories(5, T, stream));
   prior.Update(Trajectories(5, T, stream));
   const gps::traj::TrajectorySamples samples = Trajectories(5, T, stream);
-  gps::dynamics::DynamicsFitter fitter(T, 13, 4, gps::dynamics::DynamicsFitOptions{});
+  gps::dynamics::DynamicsFitter fitter(T, 13, 4, gps::testing::DefaultDynamicsFit());
   gps::traj::LinearGaussianDynamics dynamics(T, 13, 4);
   const int K = prior.gmm().num_clusters();
   rows->push_back({"NIW dynamics fit (1 condition)", "baseline",

@@ -15,6 +15,7 @@
 #include "gps/dynamics/dynamics_fit.h"
 #include "gps/dynamics/gmm.h"
 #include "gps/dynamics/policy_fit.h"
+#include "gps/testing/schema_defaults.h"
 #include "test_systems.h"
 
 extern "C" {
@@ -108,7 +109,7 @@ TEST_P(GmmAllocationTest, WarmGmmUpdateAndInferenceDoNotAllocateInTheLoop) {
   Eigen::MatrixXd first, second;
   sample(&first);
   sample(&second);
-  GmmOptions options;
+  GmmOptions options = gps::testing::DefaultGmm();
   options.em_max_iterations = 30;
   options.compute_level = GetParam();
   Gmm gmm(options, RandomStream(3, "gmm"));
@@ -147,12 +148,12 @@ TEST(AllocationTest, DynamicsAndPolicyFitsDoNotAllocateAfterWarmUp) {
   const int dX = 13, dU = 4, T = 20, N = 5;
   RandomStream rng(5, "allocation fits");
   const testing::LinearSystem sys = testing::MakeSystem(dX, dU, 0.01, &rng);
-  GmmPriorOptions prior_options;
+  GmmPriorOptions prior_options = gps::testing::DefaultGmmPrior();
   prior_options.gmm.em_max_iterations = 10;
   DynamicsPriorGmm dynamics_prior(dX, dU, prior_options, RandomStream(5, "dynamics prior"));
   dynamics_prior.Update(testing::Simulate(sys, 10, T, &rng));
   const traj::TrajectorySamples samples = testing::Simulate(sys, N, T, &rng);
-  DynamicsFitter dynamics_fitter(T, dX, dU, DynamicsFitOptions{});
+  DynamicsFitter dynamics_fitter(T, dX, dU, gps::testing::DefaultDynamicsFit());
   traj::LinearGaussianDynamics dynamics(T, dX, dU);
   dynamics_fitter.Fit(samples, &dynamics_prior, &dynamics);
   EXPECT_EQ(AllocationsDuring([&] { dynamics_fitter.Fit(samples, &dynamics_prior, &dynamics); }),
@@ -169,7 +170,7 @@ TEST(AllocationTest, DynamicsAndPolicyFitsDoNotAllocateAfterWarmUp) {
   traj::TrajectorySamples states_and_means = samples;
   for (int n = 0; n < N; ++n) policy_mean(samples.X[n], states_and_means.U[n]);
   const Eigen::MatrixXd network_cov = 0.1 * Eigen::MatrixXd::Identity(dU, dU);
-  PolicyFitter policy_fitter(T, dX, dU, PolicyFitOptions{});
+  PolicyFitter policy_fitter(T, dX, dU, gps::testing::DefaultPolicyFit());
   traj::LinearGaussianPolicy linearization(T, dX, dU);
   policy_fitter.Fit(states_and_means, network_cov, &policy_prior, &linearization);
   EXPECT_EQ(AllocationsDuring([&] {

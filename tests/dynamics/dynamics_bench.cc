@@ -9,6 +9,7 @@
 
 #include "gps/dynamics/dynamics_fit.h"
 #include "gps/dynamics/policy_fit.h"
+#include "gps/testing/schema_defaults.h"
 #include "test_systems.h"
 
 namespace {
@@ -40,14 +41,15 @@ int main() {
   std::vector<DynamicsPriorGmm> dyn_priors;
   std::vector<PolicyPriorGmm> pol_priors;
   for (int m = 0; m < M; ++m) {
-    dyn_priors.emplace_back(dX, dU, GmmPriorOptions{}, RandomStream(m, "dynamics prior"));
-    pol_priors.emplace_back(dX, dU, GmmPriorOptions{}, PolicySampleMode::kAdd,
+    dyn_priors.emplace_back(dX, dU, gps::testing::DefaultGmmPrior(),
+                            RandomStream(m, "dynamics prior"));
+    pol_priors.emplace_back(dX, dU, gps::testing::DefaultGmmPrior(), PolicySampleMode::kAdd,
                             RandomStream(m, "policy prior"));
     dyn_priors[m].Update(dtest::Simulate(sys, 10, T, &rng));  // pre-training: buffer full
     pol_priors[m].Update(dtest::Simulate(sys, 10, T, &rng).X, policy);
   }
-  DynamicsFitter dyn_fitter(T, dX, dU, DynamicsFitOptions{});
-  PolicyFitter pol_fitter(T, dX, dU, PolicyFitOptions{});
+  DynamicsFitter dyn_fitter(T, dX, dU, gps::testing::DefaultDynamicsFit());
+  PolicyFitter pol_fitter(T, dX, dU, gps::testing::DefaultPolicyFit());
   traj::LinearGaussianDynamics dyn(T, dX, dU);
   traj::LinearGaussianPolicy pol(T, dX, dU);
 

@@ -1,6 +1,8 @@
 #include "gps/dynamics/dynamics_fit.h"
 
 #include <cmath>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -8,11 +10,32 @@
 #include <Eigen/Eigenvalues>
 
 #include "gps/base/random.h"
+#include "gps/dynamics/policy_fit.h"
 #include "gps/testing/numdiff.h"
+#include "gps/testing/schema_defaults.h"
 #include "test_systems.h"
 
 namespace gps::dynamics {
 namespace {
+
+// The schema holds the defaults (mdgps::DefaultOptions); the structs' own unfilled state is
+// rejected, so a struct that was not filled from the configuration fails loudly.
+TEST(DynamicsOptionsTest, SchemaDefaultsAreValidAndTheUnfilledStateIsNot) {
+  std::string why;
+  EXPECT_TRUE(gps::testing::DefaultGmm().IsValid(&why)) << why;
+  EXPECT_TRUE(gps::testing::DefaultGmmPrior().IsValid(&why)) << why;
+  EXPECT_TRUE(gps::testing::DefaultDynamicsFit().IsValid(&why)) << why;
+  EXPECT_TRUE(gps::testing::DefaultPolicyFit().IsValid(&why)) << why;
+  EXPECT_FALSE(GmmOptions{}.IsValid(&why));
+  EXPECT_NE(why.find("em_max_iterations"), std::string::npos);
+  EXPECT_FALSE(GmmPriorOptions{}.IsValid(&why));
+  EXPECT_NE(why.find("max_trajectories"), std::string::npos);
+  EXPECT_FALSE(DynamicsFitOptions{}.IsValid(&why));
+  EXPECT_NE(why.find("initial_state_variance"), std::string::npos);
+  EXPECT_FALSE(PolicyFitOptions{}.IsValid(&why));
+  EXPECT_NE(why.find("state_regularization"), std::string::npos);
+  EXPECT_THROW(DynamicsFitter(3, 2, 1, DynamicsFitOptions{}), std::invalid_argument);
+}
 
 using gps::testing::MatricesNear;
 using testing::IsSpd;
@@ -51,7 +74,7 @@ TEST(DynamicsFitTest, RecoversKnownSystemWithErrorShrinkingLikeOneOverSqrtN) {
   for (int N : {100, 1000, 10000}) {
     RandomStream rng(N, "samples");
     const traj::TrajectorySamples samples = Simulate(sys, N, T, &rng);
-    DynamicsFitter fitter(T, dX, dU, DynamicsFitOptions{});
+    DynamicsFitter fitter(T, dX, dU, gps::testing::DefaultDynamicsFit());
     traj::LinearGaussianDynamics dyn(T, dX, dU);
     const FitSummary summary = fitter.Fit(samples, nullptr, &dyn);
     EXPECT_EQ(summary.covariance_repairs, 0);
@@ -103,12 +126,13 @@ TEST(DynamicsFitTest, PriorMakesFiveSamplesUsableWherePlainRegressionIsSingular)
   const traj::TrajectorySamples pretraining = Simulate(sys, 10, T, &rng);
   const traj::TrajectorySamples current = Simulate(sys, N, T, &rng);
 
-  DynamicsPriorGmm prior(dX, dU, GmmPriorOptions{}, RandomStream(2, "dynamics prior"));
+  DynamicsPriorGmm prior(dX, dU, gps::testing::DefaultGmmPrior(),
+                         RandomStream(2, "dynamics prior"));
   prior.Update(pretraining);
   prior.Update(current);  // as in the algorithm: the current samples join the buffer first
   EXPECT_EQ(prior.num_trajectories(), 10);
 
-  DynamicsFitter fitter(T, dX, dU, DynamicsFitOptions{});
+  DynamicsFitter fitter(T, dX, dU, gps::testing::DefaultDynamicsFit());
   traj::LinearGaussianDynamics with_prior(T, dX, dU), plain(T, dX, dU);
   fitter.Fit(current, &prior, &with_prior);
   fitter.Fit(current, nullptr, &plain);
@@ -138,7 +162,7 @@ TEST(DynamicsFitTest, BufferKeepsExactlyMaxTrajectories) {
   RandomStream system_rng(3, "system");
   const LinearSystem sys = MakeSystem(dX, dU, 0.1, &system_rng);
   RandomStream rng(3, "samples");
-  GmmPriorOptions options;
+  GmmPriorOptions options = gps::testing::DefaultGmmPrior();
   options.max_trajectories = 10;
   DynamicsPriorGmm prior(dX, dU, options, RandomStream(3, "prior"));
   for (int batch = 0; batch < 3; ++batch) prior.Update(Simulate(sys, 4, T, &rng));
@@ -147,7 +171,7 @@ TEST(DynamicsFitTest, BufferKeepsExactlyMaxTrajectories) {
 }
 
 TEST(DynamicsFitTest, ClusterCountRule) {
-  GmmPriorOptions options;  // min 20 per cluster, max 1000
+  GmmPriorOptions options = gps::testing::DefaultGmmPrior();  // min 20 per cluster, max 1000
   EXPECT_EQ(ClusterCount(10 * 79, options), 39);
   EXPECT_EQ(ClusterCount(30, options), 2);
   EXPECT_EQ(ClusterCount(1, options), 1);
@@ -169,12 +193,12 @@ TEST(DynamicsFitTest, InitialStateWithPriorBothForms) {
   current.X[1].row(1) << 2.0, 1.5;
   current.U[0](0, 0) = 0.3;
   current.U[1](0, 0) = -0.2;
-  DynamicsPriorGmm prior(dX, dU, GmmPriorOptions{}, RandomStream(4, "prior"));
+  DynamicsPriorGmm prior(dX, dU, gps::testing::DefaultGmmPrior(), RandomStream(4, "prior"));
   prior.Update(old_samples);
   prior.Update(current);
   traj::LinearGaussianDynamics dyn(T, dX, dU);
 
-  DynamicsFitOptions options;
+  DynamicsFitOptions options = gps::testing::DefaultDynamicsFit();
   DynamicsFitter niw(T, dX, dU, options);
   niw.Fit(current, &prior, &dyn);
   Eigen::Matrix2d expected;
@@ -203,10 +227,10 @@ TEST(DynamicsFitTest, TwoSamplesGiveSpdCovariances) {
   const LinearSystem sys = MakeSystem(dX, dU, 0.01, &system_rng);
   RandomStream rng(5, "samples");
   const traj::TrajectorySamples samples = Simulate(sys, 2, T, &rng);
-  DynamicsPriorGmm prior(dX, dU, GmmPriorOptions{}, RandomStream(5, "prior"));
+  DynamicsPriorGmm prior(dX, dU, gps::testing::DefaultGmmPrior(), RandomStream(5, "prior"));
   prior.Update(Simulate(sys, 8, T, &rng));
   prior.Update(samples);
-  DynamicsFitter fitter(T, dX, dU, DynamicsFitOptions{});
+  DynamicsFitter fitter(T, dX, dU, gps::testing::DefaultDynamicsFit());
   traj::LinearGaussianDynamics dyn(T, dX, dU);
   const DynamicsPriorGmm* priors[] = {nullptr, &prior};
   for (const DynamicsPriorGmm* p : priors) {

@@ -12,6 +12,7 @@
 
 #include "gps/base/random.h"
 #include "gps/testing/numdiff.h"
+#include "gps/testing/schema_defaults.h"
 #include "test_systems.h"
 
 namespace gps::dynamics {
@@ -82,7 +83,7 @@ TEST(LogSumExpTest, KnownValuesAndInfinities) {
 }
 
 TEST(GmmTest, OptionsValidation) {
-  GmmOptions options;
+  GmmOptions options = gps::testing::DefaultGmm();
   std::string why;
   EXPECT_TRUE(options.IsValid(&why));
   options.em_reboot_mass = 0.0;
@@ -100,7 +101,7 @@ TEST(GmmTest, RecoversKnownThreeComponentMixture) {
   for (std::uint64_t seed : {1u, 2u, 3u}) {
     RandomStream data_rng(seed, "mixture data");
     const Eigen::MatrixXd points = SampleMixture(true_means, {300, 300, 300}, 1.0, &data_rng);
-    Gmm gmm(GmmOptions{}, RandomStream(seed, "gmm"));
+    Gmm gmm(gps::testing::DefaultGmm(), RandomStream(seed, "gmm"));
     const EmSummary summary = gmm.Update(points, 3);
     EXPECT_TRUE(summary.reinitialised);
     ExpectNonDecreasing(summary.objective);
@@ -139,7 +140,7 @@ TEST(GmmTest, EmObjectiveNeverDecreases) {
       const Eigen::MatrixXd stretch =
           Eigen::MatrixXd::Identity(c.D, c.D) + 0.5 * testing::NormalMatrix(&rng, c.D, c.D);
       const Eigen::MatrixXd points = stretch * base;
-      GmmOptions options;
+      GmmOptions options = gps::testing::DefaultGmm();
       options.em_tolerance = 0.0;  // run all iterations to expose any decrease
       options.em_max_iterations = 60;
       Gmm gmm(options, RandomStream(seed, "gmm"));
@@ -165,7 +166,7 @@ TEST(GmmTest, LogLikelihoodMatchesIndependentDensity) {
   Eigen::MatrixXd means(2, 2);
   means << 0.0, 4.0, 0.0, 1.0;
   const Eigen::MatrixXd points = SampleMixture(means, {40, 60}, 0.7, &rng);
-  Gmm gmm(GmmOptions{}, RandomStream(5, "gmm"));
+  Gmm gmm(gps::testing::DefaultGmm(), RandomStream(5, "gmm"));
   const EmSummary summary = gmm.Update(points, 2);
   double naive = 0.0;
   for (Eigen::Index n = 0; n < points.cols(); ++n) naive += NaiveLogDensity(gmm, points.col(n));
@@ -185,7 +186,7 @@ TEST(GmmTest, WarmStartContinuesFromPreviousParameters) {
   Eigen::MatrixXd means(2, 3);
   means << 0.0, 5.0, 0.0, 0.0, 0.0, 5.0;
   const Eigen::MatrixXd points = SampleMixture(means, {100, 100, 100}, 1.0, &rng);
-  GmmOptions options;
+  GmmOptions options = gps::testing::DefaultGmm();
   options.em_max_iterations = 3;  // stop early so that the second call has work left
   options.em_tolerance = 0.0;
   Gmm gmm(options, RandomStream(7, "gmm"));
@@ -217,7 +218,7 @@ TEST(GmmTest, EmptyAndSmallClustersRebootWithoutNan) {
   Eigen::MatrixXd points = testing::NormalMatrix(&rng, 3, 12);
   points.col(11) << 100.0, -100.0, 50.0;  // lone outlier
   for (std::uint64_t seed = 1; seed <= 5; ++seed) {
-    Gmm gmm(GmmOptions{}, RandomStream(seed, "gmm"));
+    Gmm gmm(gps::testing::DefaultGmm(), RandomStream(seed, "gmm"));
     const EmSummary summary = gmm.Update(points, 10);
     ExpectNonDecreasing(summary.objective);
     ExpectFiniteSpdModel(gmm);
@@ -229,7 +230,7 @@ TEST(GmmTest, EmptyAndSmallClustersRebootWithoutNan) {
   }
   // All points identical: zero scatter, covariances are the jitter alone.
   const Eigen::MatrixXd same = Eigen::MatrixXd::Constant(4, 30, 2.5);
-  Gmm gmm(GmmOptions{}, RandomStream(3, "gmm"));
+  Gmm gmm(gps::testing::DefaultGmm(), RandomStream(3, "gmm"));
   gmm.Update(same, 3);
   ExpectFiniteSpdModel(gmm);
   for (int k = 0; k < 3; ++k) {
@@ -242,7 +243,7 @@ TEST(GmmTest, DeadClusterConvergesToDataMoments) {
   // pulled to the data moments (the reboot target); either way its mean is at the blob.
   RandomStream rng(4, "blob");
   const Eigen::MatrixXd points = 0.01 * testing::NormalMatrix(&rng, 2, 50);
-  Gmm gmm(GmmOptions{}, RandomStream(4, "gmm"));
+  Gmm gmm(gps::testing::DefaultGmm(), RandomStream(4, "gmm"));
   gmm.Update(points, 2);
   ExpectFiniteSpdModel(gmm);
   const Eigen::VectorXd data_mean = points.rowwise().mean();
@@ -255,15 +256,15 @@ TEST(GmmTest, DeadClusterConvergesToDataMoments) {
 TEST(GmmTest, SameSeedSameBits) {
   RandomStream rng(21, "bits");
   const Eigen::MatrixXd points = testing::NormalMatrix(&rng, 6, 200);
-  Gmm a(GmmOptions{}, RandomStream(99, "gmm"));
-  Gmm b(GmmOptions{}, RandomStream(99, "gmm"));
+  Gmm a(gps::testing::DefaultGmm(), RandomStream(99, "gmm"));
+  Gmm b(gps::testing::DefaultGmm(), RandomStream(99, "gmm"));
   a.Update(points, 5);
   b.Update(points, 5);
   EXPECT_TRUE((a.means().array() == b.means().array()).all());
   for (int k = 0; k < 5; ++k) {
     EXPECT_TRUE((a.covariances()[k].array() == b.covariances()[k].array()).all());
   }
-  Gmm c(GmmOptions{}, RandomStream(100, "gmm"));
+  Gmm c(gps::testing::DefaultGmm(), RandomStream(100, "gmm"));
   c.Update(points, 5);
   EXPECT_FALSE((a.means().array() == c.means().array()).all());
 }
@@ -277,7 +278,7 @@ TEST(GmmTest, EachComputeLevelRepeatsItsBitsAndAgreesWithTheBaseline) {
   const Eigen::MatrixXd means = 3.0 * testing::NormalMatrix(&rng, D, K);
   const Eigen::MatrixXd points = SampleMixture(means, std::vector<int>(K, N / K), 1.0, &rng);
   auto fit = [&](ComputeLevel level) {
-    GmmOptions options;
+    GmmOptions options = gps::testing::DefaultGmm();
     options.compute_level = level;
     auto gmm = std::make_unique<Gmm>(options, RandomStream(7, "gmm"));
     gmm->Update(points, K);
@@ -311,7 +312,7 @@ TEST(GmmTest, InferenceMatchesIndependentMixtureMoments) {
   Eigen::MatrixXd means(2, 2);
   means << 0.0, 8.0, 0.0, 0.0;
   const Eigen::MatrixXd points = SampleMixture(means, {150, 150}, 1.0, &rng);
-  Gmm gmm(GmmOptions{}, RandomStream(31, "gmm"));
+  Gmm gmm(gps::testing::DefaultGmm(), RandomStream(31, "gmm"));
   gmm.Update(points, 2);
   GmmInferenceWorkspace ws;
   NiwPrior prior;
@@ -443,7 +444,7 @@ TEST(GmmTest, MatchesDenseReferenceEm) {
   for (const Case& c : cases) {
     const int D = static_cast<int>(c.first.rows());
     SCOPED_TRACE(::testing::Message() << "D " << D);
-    GmmOptions options;
+    GmmOptions options = gps::testing::DefaultGmm();
     Gmm gmm(options, RandomStream(42, "gmm"));
     gmm.Update(c.first, c.K);
     ReferenceGmm start{gmm.means(), gmm.covariances(), gmm.log_weights().array().exp(), 0.0};

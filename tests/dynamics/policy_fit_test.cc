@@ -7,6 +7,7 @@
 
 #include "gps/base/random.h"
 #include "gps/testing/numdiff.h"
+#include "gps/testing/schema_defaults.h"
 #include "test_systems.h"
 
 namespace gps::dynamics {
@@ -67,14 +68,14 @@ TEST(PolicyFitTest, RecoversKnownLinearPolicyFromNoiselessPoints) {
   LinearPolicy policy{0.5 * NormalMatrix(&rng, dU, dX), NormalMatrix(&rng, dU, 1)};
   const Eigen::MatrixXd network_cov = NetworkCovariance(dU, 0.1);
 
-  PolicyPriorGmm prior(dX, dU, GmmPriorOptions{}, PolicySampleMode::kAdd,
+  PolicyPriorGmm prior(dX, dU, gps::testing::DefaultGmmPrior(), PolicySampleMode::kAdd,
                        RandomStream(1, "policy prior"));
   prior.Update(SampleStates(10, T, dX, &rng), policy);
   const std::vector<Eigen::MatrixXd> current_states = SampleStates(5, T, dX, &rng);
   prior.Update(current_states, policy);
   const traj::TrajectorySamples current = StatesAndMeans(current_states, policy);
 
-  PolicyFitter fitter(T, dX, dU, PolicyFitOptions{});
+  PolicyFitter fitter(T, dX, dU, gps::testing::DefaultPolicyFit());
   traj::LinearGaussianPolicy fit(T, dX, dU);
   const FitSummary summary = fitter.Fit(current, network_cov, &prior, &fit);
   EXPECT_EQ(summary.covariance_repairs, 0);
@@ -88,7 +89,7 @@ TEST(PolicyFitTest, RecoversKnownLinearPolicyFromNoiselessPoints) {
 
   const traj::TrajectorySamples many = StatesAndMeans(SampleStates(20, T, dX, &rng), policy);
   fitter.Fit(many, network_cov, nullptr, &fit);
-  const double epsilon = PolicyFitOptions{}.state_regularization;
+  const double epsilon = gps::testing::DefaultPolicyFit().state_regularization;
   for (int t = 0; t < T; ++t) {
     Eigen::MatrixXd states(dX, many.N());
     for (int n = 0; n < many.N(); ++n) states.col(n) = many.X[n].row(t).transpose();
@@ -114,7 +115,7 @@ TEST(PolicyFitTest, CovarianceIsResidualPlusNetworkCovariance) {
   traj::TrajectorySamples s = StatesAndMeans(SampleStates(N, T, dX, &rng), policy);
   for (int n = 0; n < N; ++n) s.U[n] += 0.2 * NormalMatrix(&rng, T, dU);
 
-  PolicyFitter fitter(T, dX, dU, PolicyFitOptions{});
+  PolicyFitter fitter(T, dX, dU, gps::testing::DefaultPolicyFit());
   traj::LinearGaussianPolicy fit1(T, dX, dU), fit2(T, dX, dU);
   const Eigen::MatrixXd C1 = NetworkCovariance(dU, 0.1), C2 = NetworkCovariance(dU, 0.5);
   fitter.Fit(s, C1, nullptr, &fit1);
@@ -131,7 +132,7 @@ TEST(PolicyFitTest, CovarianceIsResidualPlusNetworkCovariance) {
     EXPECT_TRUE(MatricesNear(fit1.K[t], beta.topRows(dX).transpose(), 1e-6));
     EXPECT_TRUE(MatricesNear(fit1.k[t], beta.row(dX).transpose(), 1e-6));
     const Eigen::MatrixXd K_ls = beta.topRows(dX).transpose();
-    const double epsilon = PolicyFitOptions{}.state_regularization;
+    const double epsilon = gps::testing::DefaultPolicyFit().state_regularization;
     EXPECT_TRUE(
         MatricesNear(fit1.cov[t], residual_cov + C1 + epsilon * K_ls * K_ls.transpose(), 1e-12));
     EXPECT_TRUE(MatricesNear(fit2.cov[t] - fit1.cov[t], C2 - C1, 1e-12));
@@ -152,8 +153,9 @@ TEST(PolicyFitTest, SampleModesAndRelabelling) {
     ++calls;
     policy(x, u);
   };
-  PolicyPriorGmm add(dX, dU, GmmPriorOptions{}, PolicySampleMode::kAdd, RandomStream(3, "a"));
-  PolicyPriorGmm replace(dX, dU, GmmPriorOptions{}, PolicySampleMode::kReplace,
+  PolicyPriorGmm add(dX, dU, gps::testing::DefaultGmmPrior(), PolicySampleMode::kAdd,
+                     RandomStream(3, "a"));
+  PolicyPriorGmm replace(dX, dU, gps::testing::DefaultGmmPrior(), PolicySampleMode::kReplace,
                          RandomStream(3, "r"));
   for (int batch = 0; batch < 3; ++batch) {
     const std::vector<Eigen::MatrixXd> states = SampleStates(4, T, dX, &rng);

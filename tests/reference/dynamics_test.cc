@@ -12,6 +12,7 @@
 #include "gps/dynamics/dynamics_fit.h"
 #include "gps/dynamics/gmm.h"
 #include "gps/dynamics/gmm_prior.h"
+#include "gps/testing/schema_defaults.h"
 #include "reference_data.h"
 
 namespace gps::reference {
@@ -48,7 +49,7 @@ struct Data {
   traj::TrajectorySamples Current() const { return Trajectories(j["current_first"], N); }
 
   GmmPriorOptions PriorOptions() const {
-    GmmPriorOptions o;
+    GmmPriorOptions o = gps::testing::DefaultGmmPrior();
     o.max_trajectories = static_cast<int>(j["buffer_X"].size());
     o.max_clusters = j["max_clusters"];
     o.min_samples_per_cluster = j["min_samples_per_cluster"];
@@ -88,7 +89,7 @@ TEST(ReferenceDynamicsTest, InferenceMatchesReference) {
   // Reference GMM.inference: responsibilities averaged over the step's points, mixture moments,
   // m = 1, n0 = (N_g − 2 − D)/N_g.
   const Data d;
-  Gmm gmm(GmmOptions{}, RandomStream(1));
+  Gmm gmm(gps::testing::DefaultGmm(), RandomStream(1));
   SetReferenceParameters(d.j["gmm"], &gmm);
   const traj::TrajectorySamples current = d.Current();
   dynamics::GmmInferenceWorkspace ws;
@@ -115,7 +116,7 @@ TEST(ReferenceDynamicsTest, InferenceMatchesReference) {
 // The per-step fit as DynamicsFitter::Fit runs it, with the reference's GMM parameters.
 struct FitResult {
   traj::LinearGaussianDynamics dynamics;
-  Gmm em_fit{GmmOptions{}, RandomStream(1)};
+  Gmm em_fit{gps::testing::DefaultGmm(), RandomStream(1)};
 };
 
 FitResult FitWithReferencePrior(const Data& d, double regularization) {
@@ -125,7 +126,7 @@ FitResult FitWithReferencePrior(const Data& d, double regularization) {
   FitResult r;
   r.em_fit = prior.gmm();
   SetReferenceParameters(d.j["gmm"], &prior.mutable_gmm());
-  DynamicsFitOptions options;
+  DynamicsFitOptions options = gps::testing::DefaultDynamicsFit();
   options.regularization = regularization;
   options.initial_state_variance = d.j["initial_state_var"];
   // The reference's x0 covariance (Φ0 undivided by N + n0); gpsfarm's default is the NIW form.
@@ -205,11 +206,11 @@ TEST(ReferenceDynamicsTest, EmFromTheSameAssignment) {
   const Json& em = d.j["em"];
   const Eigen::MatrixXd points = Mat(em["points"]).transpose();
   const int K = em["K"];
-  Gmm gmm(GmmOptions{}, RandomStream(em["seed"].get<std::uint64_t>()));
+  Gmm gmm(gps::testing::DefaultGmm(), RandomStream(em["seed"].get<std::uint64_t>()));
   const dynamics::EmSummary summary = gmm.Update(points, K);
   EXPECT_TRUE(summary.converged);
 
-  Gmm reference(GmmOptions{}, RandomStream(1));
+  Gmm reference(gps::testing::DefaultGmm(), RandomStream(1));
   SetReferenceParameters(em["gmm"], &reference);
   const double ll = TotalLogLikelihood(gmm, points);
   const double reference_ll = TotalLogLikelihood(reference, points);
@@ -228,7 +229,7 @@ TEST(ReferenceDynamicsTest, EmFromTheSameAssignment) {
   // The a·(C + (μ_k − m₀)(μ_k − m₀)ᵀ)/N_k term is 4–11 % of these tight blobs' Σ_k (C is
   // ~200× Σ_k), not the relative 1e-4 that gmm.h once claimed. Once it is accounted for the fits
   // agree to the EM stopping tolerance: measured 7e-6 relative; bound 1e-4.
-  const GmmOptions options;
+  const GmmOptions options = gps::testing::DefaultGmm();
   const double N = static_cast<double>(points.cols());
   const double a = options.em_reboot_mass * N / K;
   const Eigen::VectorXd m0 = points.rowwise().mean();

@@ -9,6 +9,7 @@
 
 #include "gps/base/random.h"
 #include "gps/dynamics/policy_fit.h"
+#include "gps/testing/schema_defaults.h"
 #include "reference_data.h"
 
 namespace gps::reference {
@@ -21,7 +22,7 @@ using dynamics::PolicyPriorGmm;
 struct PolicyFitRun {
   Json j = LoadReference("policy_fit.json");
   int dX = j["dX"], dU = j["dU"], T = j["T"], N = j["N"];
-  PolicyFitOptions fit_options;
+  PolicyFitOptions fit_options = gps::testing::DefaultPolicyFit();
   traj::LinearGaussianPolicy fit;
 
   explicit PolicyFitRun(double state_regularization) {
@@ -30,7 +31,7 @@ struct PolicyFitRun {
       samples.X.push_back(Mat(j["X"][n]));
       samples.U.push_back(Mat(j["pol_mu"][n]));  // the network's mean at the sampled states
     }
-    dynamics::GmmPriorOptions options;
+    dynamics::GmmPriorOptions options = gps::testing::DefaultGmmPrior();
     options.max_clusters = j["max_clusters"];
     options.min_samples_per_cluster = j["min_samples_per_cluster"];
     PolicyPriorGmm prior(dX, dU, options, dynamics::PolicySampleMode::kReplace,
@@ -90,7 +91,7 @@ TEST(ReferencePolicyFitTest, LinearisationMatchesReference) {
   // relative in K̄_0 (Σ_xx's smallest eigenvalue is ~1e-5 here).
   const PolicyFitRun plain(0.0);
   ExpectFitMatches(plain, "", 1, plain.T, "t>=1 (no regularisation)");
-  const PolicyFitRun regularised(dynamics::PolicyFitOptions{}.state_regularization);
+  const PolicyFitRun regularised(gps::testing::DefaultPolicyFit().state_regularization);
   EXPECT_EQ(regularised.fit_options.state_regularization, 1e-8);
   ExpectFitMatches(regularised, "eye_", 0, 1, "t=0 (1e-8 I)");
 }

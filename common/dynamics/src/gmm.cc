@@ -104,7 +104,7 @@ bool GmmOptions::IsValid(std::string* why) const {
     if (why != nullptr) *why = reason;
     return false;
   };
-  if (em_max_iterations < 0) return fail("em_max_iterations must be >= 0");
+  if (em_max_iterations < 1) return fail("em_max_iterations must be >= 1");
   if (!(em_tolerance >= 0.0)) return fail("em_tolerance must be >= 0");
   if (!(em_jitter > 0.0)) return fail("em_jitter must be > 0 (keeps Σ_k SPD)");
   // f > 0 keeps the M-step defined for a cluster with no responsibility (N_k = 0).

@@ -50,7 +50,7 @@ void PolicyPriorGmm::Evaluate(const Eigen::Ref<const Eigen::MatrixXd>& points,
 
 bool PolicyFitOptions::IsValid(std::string* why) const {
   if (!(state_regularization >= 0.0)) {
-    if (why != nullptr) *why = "state_regularization must be >= 0";
+    if (why != nullptr) *why = "state_regularization must be set and >= 0";
     return false;
   }
   return true;

@@ -165,6 +165,8 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& unresolved) {
                              ToComputeLevel(config.compute().level()));
   o.dynamics_fit.regularization = config.dynamics().regularization();
   o.dynamics_fit.initial_state_variance = config.dynamics().initial_state_variance();
+  // Not a setting: the thesis's NIW form (dynamics_fit.h); the reference's is for tests against it.
+  o.dynamics_fit.initial_state_form = dynamics::InitialStatePriorForm::kNiw;
   const config::GmmPriorConfig& policy_prior = config.policy_linearization().prior();
   o.policy_prior =
       ToPrior(policy_prior, o.samples_per_condition, ToComputeLevel(config.compute().level()));

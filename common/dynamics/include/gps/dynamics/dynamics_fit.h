@@ -71,13 +71,16 @@ enum class InitialStatePriorForm {
 };
 
 /// Settings of the per-time-step fit.
+/// The dynamics fit (dynamics.* of proto/experiment.proto). No defaults here: the schema holds
+/// them (mdgps::DefaultOptions()); a default-constructed struct fails IsValid.
 struct DynamicsFitOptions {
   /// Added as regularization·I to the [x; u] block of each joint covariance (docs/algorithm.md
   /// "Dynamics").
-  double regularization = 1e-6;
+  double regularization{};
   /// Floor on the initial-state variances (reference `initial_state_variance`).
-  double initial_state_variance = 1e-6;
-  InitialStatePriorForm initial_state_form = InitialStatePriorForm::kNiw;
+  double initial_state_variance{};
+  /// Not a setting: FromConfig fills kNiw; the reference's form is for tests against it.
+  InitialStatePriorForm initial_state_form{};
 
   bool IsValid(std::string* why) const;
 };

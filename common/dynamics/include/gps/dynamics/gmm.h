@@ -47,10 +47,12 @@
 namespace gps::dynamics {
 
 /// Settings of the EM fit (dynamics.prior.em_* and policy_linearization.prior.em_* of
-/// proto/experiment.proto, whose defaults these are; the reference's `utility/gmm.py`, `GMM.update`).
+/// proto/experiment.proto under the schema's names; the reference's `utility/gmm.py`,
+/// `GMM.update`). No defaults here: the schema holds them (mdgps::DefaultOptions()); a
+/// default-constructed struct is all zeros and fails IsValid.
 struct GmmOptions {
   /// Maximum number of EM iterations (M-steps) per Update().
-  int em_max_iterations = 100;
+  int em_max_iterations{};
   /// Converged when J_i − J_{i−1} ≤ em_tolerance·N: the mean gain per point, in nats, is below
   /// `em_tolerance`. The reference compares with 1e-5·LL_prev, sign included, so it can only fire
   /// for a positive log-likelihood; and any test relative to |J| depends on the data's units (a
@@ -62,17 +64,17 @@ struct GmmOptions {
   /// exact fixed point, so 1e-5 and 1e-6 stopped every refit at the same iteration (identical
   /// fits); 1e-4 saved ~20 % of the dynamics EM iterations but changed the fitted F_t by 1 % on
   /// average and up to 66 % at single steps. The configuration's 1e-5 is the default.
-  double em_tolerance = 1e-5;
+  double em_tolerance{};
   /// ε: variance added to every cluster of average size (reference M-step jitter 1e-6).
-  double em_jitter = 1e-6;
+  double em_jitter{};
   /// f: prior mass in units of the average cluster size, a = f·N/K (reference reboot 1e-4/K).
-  double em_reboot_mass = 1e-4;
+  double em_reboot_mass{};
   /// Start EM from the previous parameters when K and the dimension are unchanged.
-  bool warm_start = true;
+  bool warm_start{};
   /// Instruction-set level of the dense kernels (triangular solves, rank updates;
   /// gps/base/compute_level.h). The baseline is bit-identical to the code before levels; every
-  /// level gives the same bits on every CPU that runs it.
-  ComputeLevel compute_level = ComputeLevel::kBaseline;
+  /// level gives the same bits on every CPU that runs it. FromConfig fills it from compute.level.
+  ComputeLevel compute_level{};
 
   /// True if every field is in range; otherwise false and the reason in *why (if non-null).
   bool IsValid(std::string* why) const;

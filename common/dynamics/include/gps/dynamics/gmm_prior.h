@@ -10,19 +10,21 @@
 
 namespace gps::dynamics {
 
-/// Buffer and cluster settings of a GMM prior. Defaults: thesis table 4 / appendix C.4–C.5.
+/// Buffer and cluster settings of a GMM prior (dynamics.prior.* and policy_linearization.prior.* of
+/// proto/experiment.proto, thesis table 4 / appendix C.4–C.5). No defaults here: the schema holds
+/// them (mdgps::DefaultOptions()); a default-constructed struct fails IsValid.
 struct GmmPriorOptions {
   /// Trajectories kept in the buffer (newest last). Exactly this many: the reference's dynamics
   /// prior keeps one fewer (its trim `max(0, N_buf − max_samples + 1)` is off by one).
-  int max_trajectories = 10;
+  int max_trajectories{};
   /// Lower bound on K (the reference's 2).
-  int min_clusters = 2;
+  int min_clusters{};
   /// Upper bound on K (thesis 1000, "never limiting"; reference default 50).
-  int max_clusters = 1000;
+  int max_clusters{};
   /// K = max(min_clusters, min(max_clusters, ⌊points / min_samples_per_cluster⌋)).
-  int min_samples_per_cluster = 20;
+  int min_samples_per_cluster{};
   /// Prior strength s: m ← s·m, n0 ← s·n0, Φ ← s·Φ̂ (reference `DynamicsPriorGMM.eval`).
-  double strength = 1.0;
+  double strength{};
   GmmOptions gmm;
 
   bool IsValid(std::string* why) const;

@@ -8,6 +8,7 @@
 // The network itself is not a dependency: its mean actions come in as data or through a callback.
 
 #include <functional>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -70,12 +71,15 @@ class PolicyPriorGmm {
   Eigen::MatrixXd points_;          // D × N_buf·T
 };
 
-/// Settings of the policy linearisation.
+/// Settings of the policy linearisation (policy_linearization.regularization_t0 of
+/// proto/experiment.proto). No default here: the schema holds it (mdgps::DefaultOptions()).
 struct PolicyFitOptions {
   /// Added as state_regularization·I to the x block at every t. The reference adds 1e-8 to every
   /// entry of that block (𝟙𝟙ᵀ, not I) and only at t = 0, where identical initial states make Σ_xx
-  /// singular; the identity at every step costs nothing and covers any degenerate step.
-  double state_regularization = 1e-8;
+  /// singular; the identity at every step costs nothing and covers any degenerate step. The
+  /// schema's key says t0 for the reference's placement. 0 is a legal value, so the unfilled state
+  /// is NaN, which IsValid rejects.
+  double state_regularization = std::numeric_limits<double>::quiet_NaN();
 
   bool IsValid(std::string* why) const;
 };
