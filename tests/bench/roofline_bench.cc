@@ -209,7 +209,7 @@ void NetworkRows(ComputeLevel level, int repeats, std::vector<Row>* rows) {
   stream.FillNormal(data.states);
   stream.FillNormal(data.target_means);
   for (int i = 0; i < data.rows(); ++i) data.precision(i) = Eigen::MatrixXd::Identity(4, 4);
-  gps::policy::GlobalPolicyOptions options;
+  gps::policy::GlobalPolicyOptions options = gps::testing::DefaultGlobalPolicy();
   options.compute_level = level;
   RandomStream init(2, "roofline/policy"), shuffle(2, "roofline/shuffle");
   gps::policy::GlobalPolicy policy(13, 4, options, init);
@@ -357,7 +357,7 @@ void PrintChecksums() {
     fill.FillNormal(data.states);
     fill.FillNormal(data.target_means);
     for (int i = 0; i < data.rows(); ++i) data.precision(i) = Eigen::MatrixXd::Identity(4, 4);
-    gps::policy::GlobalPolicyOptions options;
+    gps::policy::GlobalPolicyOptions options = gps::testing::DefaultGlobalPolicy();
     options.compute_level = level;
     RandomStream init(6, "roofline/checksum-init"), shuffle(6, "roofline/checksum-shuffle");
     gps::policy::GlobalPolicy policy(13, 4, options, init);

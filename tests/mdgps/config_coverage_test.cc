@@ -167,7 +167,6 @@ std::string Describe(const MdgpsOptions& o) {
   t.AddEnum("policy.shuffle", p.shuffle);
   t.Add("policy.observation_std_floor", p.observation_std_floor);
   t.Add("policy.initial_variance", p.initial_variance);
-  t.Add("policy.evaluation_chunk", p.evaluation_chunk);
   t.AddEnum("policy.compute_level", p.compute_level);
   t.Add("supervised", o.supervised);
   t.Add("anchor_sub_policy", o.anchor_sub_policy);

@@ -1,18 +1,18 @@
 gps_add_test(policy_mlp_test SOURCES mlp_test.cc LIBS gps::policy)
-gps_add_test(policy_global_policy_test SOURCES global_policy_test.cc LIBS gps::policy)
-gps_add_test(policy_allocation_test SOURCES allocation_test.cc LIBS gps::policy)
+gps_add_test(policy_global_policy_test SOURCES global_policy_test.cc LIBS gps::policy gps::schema_defaults)
+gps_add_test(policy_allocation_test SOURCES allocation_test.cc LIBS gps::policy gps::schema_defaults)
 
 # Timing program (prints a table; built, never run by ctest). Lives here rather than in
 # tests/bench/ because that folder's CMakeLists.txt belongs to another owner.
 if(GPS_BUILD_BENCHMARKS)
   add_executable(policy_bench policy_bench.cc)
-  target_link_libraries(policy_bench PRIVATE gps::policy gps::warnings)
+  target_link_libraries(policy_bench PRIVATE gps::policy gps::schema_defaults gps::warnings)
 endif()
 
 # Compute levels: the levels' kernels against the baseline, determinism per level, the refusal of
 # a level the CPU lacks; and the symbol check of the per-level objects (check_level_symbols.sh)
 # with a control object it must reject.
-gps_add_test(policy_compute_level_test SOURCES compute_level_test.cc LIBS gps::policy)
+gps_add_test(policy_compute_level_test SOURCES compute_level_test.cc LIBS gps::policy gps::schema_defaults)
 add_library(gps_policy_odr_control OBJECT odr_control.cc)
 target_link_libraries(gps_policy_odr_control PRIVATE Eigen3::Eigen)
 get_property(GPS_POLICY_LEVELS GLOBAL PROPERTY GPS_POLICY_LEVELS)

@@ -12,6 +12,7 @@
 #include "gps/base/random.h"
 #include "gps/policy/global_policy.h"
 #include "gps/testing/allocation_counter.h"
+#include "gps/testing/schema_defaults.h"
 
 namespace {
 std::int64_t* volatile g_sink = nullptr;  // keeps the compiler from eliding new/delete
@@ -73,7 +74,7 @@ TEST(Allocation, FitAfterWarmUpAllocatesNothing) {
   RandomStream stream(2, "alloc");
   const PolicyTrainingSet data = MakeData(4 * 5 * 80, stream);
   for (CovarianceMode mode : {CovarianceMode::kFull, CovarianceMode::kDiagonal}) {
-    GlobalPolicyOptions options;
+    GlobalPolicyOptions options = gps::testing::DefaultGlobalPolicy();
     options.iterations = 100;
     options.covariance = mode;
     RandomStream init(3, "init"), shuffle(4, "shuffle");
@@ -88,7 +89,7 @@ TEST(Allocation, FitAfterWarmUpAllocatesNothing) {
 TEST(Allocation, MeansAndActAllocateNothing) {
   RandomStream stream(5, "alloc");
   const PolicyTrainingSet data = MakeData(4 * 5 * 80, stream);
-  GlobalPolicyOptions options;
+  GlobalPolicyOptions options = gps::testing::DefaultGlobalPolicy();
   options.iterations = 10;
   RandomStream init(6, "init"), shuffle(7, "shuffle");
   GlobalPolicy policy(13, 4, options, init);

@@ -12,6 +12,7 @@
 #include "gps/base/random.h"
 #include "gps/policy/global_policy.h"
 #include "gps/policy/mlp.h"
+#include "gps/testing/schema_defaults.h"
 
 namespace gps::policy {
 namespace {
@@ -123,7 +124,7 @@ TEST(ComputeLevel, CheckAgreesWithTheCpuAndRefusesWithAReason) {
     Mlp mlp({3, 2});
     EXPECT_FALSE(mlp.SetComputeLevel(level).ok());
     EXPECT_EQ(mlp.compute_level(), ComputeLevel::kBaseline);
-    GlobalPolicyOptions options;
+    GlobalPolicyOptions options = gps::testing::DefaultGlobalPolicy();
     options.compute_level = level;
     std::string why;
     EXPECT_FALSE(options.IsValid(&why));
@@ -184,7 +185,7 @@ TEST(ComputeLevel, AnSStepIsDeterministicAtEachLevel) {
     fill.FillNormal(data.states);
     fill.FillNormal(data.target_means);
     for (int i = 0; i < data.rows(); ++i) data.precision(i) = Eigen::MatrixXd::Identity(4, 4);
-    GlobalPolicyOptions options;
+    GlobalPolicyOptions options = gps::testing::DefaultGlobalPolicy();
     options.iterations = 40;
     options.compute_level = level;
     std::vector<Eigen::VectorXd> results;

@@ -12,6 +12,7 @@
 #include "coordinates.h"
 #include "gps/base/random.h"
 #include "gps/testing/numdiff.h"
+#include "gps/testing/schema_defaults.h"
 
 namespace gps::policy {
 namespace {
@@ -181,7 +182,7 @@ TEST(GlobalPolicy, FitSetsClosedFormCovarianceAndCholesky) {
   RandomStream stream(13, "problem");
   const LinearProblem p = MakeLinearProblem(2, 3, 10, false, stream);
   for (CovarianceMode mode : {CovarianceMode::kFull, CovarianceMode::kDiagonal}) {
-    GlobalPolicyOptions options;
+    GlobalPolicyOptions options = gps::testing::DefaultGlobalPolicy();
     options.iterations = 5;
     options.covariance = mode;
     GlobalPolicy policy = MakePolicy(options);
@@ -200,7 +201,7 @@ TEST(GlobalPolicy, ConstantCovarianceIsNeverRefittedAndFrozenHoldsWhenAsked) {
   RandomStream stream(13, "problem");
   const LinearProblem p = MakeLinearProblem(2, 3, 10, false, stream);
   const LinearProblem q = MakeLinearProblem(2, 3, 10, false, stream);  // other precisions
-  GlobalPolicyOptions options;
+  GlobalPolicyOptions options = gps::testing::DefaultGlobalPolicy();
   options.iterations = 5;
   options.covariance = CovarianceMode::kConstant;
   options.constant_variance = 0.02;
@@ -256,7 +257,7 @@ TEST_P(LinearTargetTest, TrainingRecoversLinearMapAndLowersLoss) {
     held_out.data.target_means.col(i) = train.K * held_out.data.states.col(i) + train.k;
   }
 
-  GlobalPolicy policy = MakePolicy(GlobalPolicyOptions{});
+  GlobalPolicy policy = MakePolicy(gps::testing::DefaultGlobalPolicy());
   const double initial_error = RelativeRmsError(policy, train.data);
   RandomStream shuffle(2, "shuffle");
   const SStepSummary first = policy.Fit(train.data, shuffle);
@@ -286,7 +287,7 @@ INSTANTIATE_TEST_SUITE_P(Precisions, LinearTargetTest, ::testing::Values(true, f
 TEST(GlobalPolicy, NormalizationComputedAtFirstFitThenFrozen) {
   RandomStream stream(16, "normalization");
   LinearProblem p = MakeLinearProblem(2, 5, 20, true, stream);
-  GlobalPolicyOptions options;
+  GlobalPolicyOptions options = gps::testing::DefaultGlobalPolicy();
   options.iterations = 10;
   GlobalPolicy policy = MakePolicy(options);
   EXPECT_FALSE(policy.normalization_frozen());
@@ -318,7 +319,7 @@ TEST(GlobalPolicy, NormalizationComputedAtFirstFitThenFrozen) {
 TEST(GlobalPolicy, SameSeedsGiveSameBitsDifferentSeedsDiffer) {
   RandomStream stream(17, "determinism");
   const LinearProblem p = MakeLinearProblem(2, 5, 20, false, stream);
-  GlobalPolicyOptions options;
+  GlobalPolicyOptions options = gps::testing::DefaultGlobalPolicy();
   options.iterations = 100;
   auto train = [&](std::uint64_t init_seed, std::uint64_t shuffle_seed) {
     GlobalPolicy policy = MakePolicy(options, init_seed);
@@ -340,7 +341,7 @@ TEST(GlobalPolicy, ShuffleModesAgreeOnFirstEpochThenDiffer) {
   RandomStream stream(18, "shuffle-modes");
   const LinearProblem p = MakeLinearProblem(1, 5, 20, false, stream);
   auto train = [&](ShuffleMode mode, int iterations) {
-    GlobalPolicyOptions options;
+    GlobalPolicyOptions options = gps::testing::DefaultGlobalPolicy();
     options.shuffle = mode;
     options.iterations = iterations;
     GlobalPolicy policy = MakePolicy(options);
@@ -356,7 +357,7 @@ TEST(GlobalPolicy, TrainsWhenFewerRowsThanBatch) {
   RandomStream stream(19, "tiny");
   const LinearProblem p = MakeLinearProblem(1, 1, 7, true, stream);  // R = 7 < B = 25
   for (ShuffleMode mode : {ShuffleMode::kOncePerFit, ShuffleMode::kEveryEpoch}) {
-    GlobalPolicyOptions options;
+    GlobalPolicyOptions options = gps::testing::DefaultGlobalPolicy();
     options.shuffle = mode;
     options.iterations = 200;
     GlobalPolicy policy = MakePolicy(options);
@@ -372,7 +373,7 @@ TEST(GlobalPolicy, TrainsWhenFewerRowsThanBatch) {
 TEST(GlobalPolicy, ChunkedMeansEqualSingleStateActions) {
   RandomStream stream(20, "means");
   const LinearProblem p = MakeLinearProblem(1, 3, 9, true, stream);  // 27 states
-  GlobalPolicyOptions options;
+  GlobalPolicyOptions options = gps::testing::DefaultGlobalPolicy();
   options.iterations = 20;
   GlobalPolicy policy = MakePolicy(options);
   RandomStream shuffle(6, "shuffle");
@@ -392,7 +393,7 @@ TEST(GlobalPolicy, ChunkedMeansEqualSingleStateActions) {
 TEST(GlobalPolicy, ActSamplesHaveTheClosedFormCovariance) {
   RandomStream stream(21, "act");
   const LinearProblem p = MakeLinearProblem(1, 2, 10, false, stream);
-  GlobalPolicyOptions options;
+  GlobalPolicyOptions options = gps::testing::DefaultGlobalPolicy();
   options.iterations = 5;
   GlobalPolicy policy = MakePolicy(options);
   RandomStream shuffle(7, "shuffle");
@@ -421,7 +422,7 @@ TEST(GlobalPolicy, ActSamplesHaveTheClosedFormCovariance) {
 TEST(GlobalPolicy, SerializeRestoreRoundTripIsBitExactAndContinuesIdentically) {
   RandomStream stream(22, "serialize");
   const LinearProblem p = MakeLinearProblem(2, 2, 10, false, stream);
-  GlobalPolicyOptions options;
+  GlobalPolicyOptions options = gps::testing::DefaultGlobalPolicy();
   options.iterations = 50;
   GlobalPolicy original = MakePolicy(options, 1);
   RandomStream shuffle(9, "shuffle");
@@ -448,7 +449,7 @@ TEST(GlobalPolicy, SerializeRestoreRoundTripIsBitExactAndContinuesIdentically) {
 }
 
 TEST(GlobalPolicy, RestoreRejectsMismatchedOrBrokenText) {
-  GlobalPolicyOptions options;
+  GlobalPolicyOptions options = gps::testing::DefaultGlobalPolicy();
   options.iterations = 1;
   GlobalPolicy policy = MakePolicy(options);
   const std::string text = policy.Serialize();
@@ -470,7 +471,7 @@ TEST(GlobalPolicy, RestoreRejectsMismatchedOrBrokenText) {
 }
 
 TEST(GlobalPolicyOptions, ValidationAndConstructorThrows) {
-  GlobalPolicyOptions options;
+  GlobalPolicyOptions options = gps::testing::DefaultGlobalPolicy();
   std::string why;
   EXPECT_TRUE(options.IsValid(&why));
   EXPECT_EQ(options.hidden_sizes, (std::vector<int>{200, 100}));
@@ -481,7 +482,7 @@ TEST(GlobalPolicyOptions, ValidationAndConstructorThrows) {
   EXPECT_EQ(options.covariance, CovarianceMode::kFrozen);
 
   auto invalid = [&](auto mutate) {
-    GlobalPolicyOptions o;
+    GlobalPolicyOptions o = gps::testing::DefaultGlobalPolicy();
     mutate(o);
     std::string reason;
     const bool valid = o.IsValid(&reason);
@@ -497,6 +498,8 @@ TEST(GlobalPolicyOptions, ValidationAndConstructorThrows) {
   EXPECT_TRUE(invalid([](GlobalPolicyOptions& o) { o.hidden_sizes = {10, 0}; }));
   EXPECT_TRUE(invalid([](GlobalPolicyOptions& o) { o.observation_std_floor = 0.0; }));
   EXPECT_TRUE(invalid([](GlobalPolicyOptions& o) { o.iterations = -1; }));
+  // The schema holds the defaults (mdgps::DefaultOptions); the struct's own zero state is rejected.
+  EXPECT_TRUE(invalid([](GlobalPolicyOptions& o) { o = GlobalPolicyOptions{}; }));
   RandomStream init(1, "init");
   EXPECT_THROW(GlobalPolicy(0, kDU, options, init), std::invalid_argument);
 }

@@ -10,6 +10,7 @@
 
 #include "gps/base/random.h"
 #include "gps/policy/global_policy.h"
+#include "gps/testing/schema_defaults.h"
 
 namespace {
 
@@ -63,7 +64,7 @@ int main() {
 
   std::printf("%-44s %12s\n", "operation (default sizes)", "CPU time");
   {
-    GlobalPolicyOptions options;
+    GlobalPolicyOptions options = gps::testing::DefaultGlobalPolicy();
     RandomStream init(2, "bench/init"), shuffle(3, "bench/shuffle");
     GlobalPolicy policy(13, 4, options, init);
     policy.Fit(data, shuffle);  // warm-up (also freezes normalisation)
@@ -76,7 +77,7 @@ int main() {
     std::printf("%-44s %9.1f us\n", "  per minibatch step", 1e6 * per_fit / options.iterations);
     std::printf("%-44s %9.2f s\n", "  x 50 MD-GPS iterations", 50 * per_fit);
 
-    PolicyWorkspace ws = policy.MakeWorkspace(options.evaluation_chunk);
+    PolicyWorkspace ws = policy.MakeWorkspace(kEvaluationChunk);
     Eigen::MatrixXd means(4, data.rows());
     const int evaluations = 200;
     const double eval_start = CpuSeconds();
@@ -103,7 +104,7 @@ int main() {
     std::printf("\n%s target\n%-22s %-10s %14s %14s %14s\n", set == &data ? "linear" : "nonlinear",
                 "init", "fit", "data loss", "rel. error", "loss after");
     for (MlpInit scheme : {MlpInit::kHeElu, MlpInit::kReferenceNormal}) {
-      GlobalPolicyOptions options;
+      GlobalPolicyOptions options = gps::testing::DefaultGlobalPolicy();
       options.init = scheme;
       RandomStream init(4, "bench/init"), shuffle(5, "bench/shuffle");
       GlobalPolicy policy(13, 4, options, init);

@@ -12,6 +12,7 @@
 #include "gps/mdgps/iteration_steps.h"
 #include "gps/policy/global_policy.h"
 #include "gps/policy/mlp.h"
+#include "gps/testing/schema_defaults.h"
 #include "reference_data.h"
 
 namespace gps::reference {
@@ -81,7 +82,7 @@ TEST(ReferenceSStepTest, NormalisationAndClosedFormDiagonalCovariance) {
   // reference scale = 1/max(std, 1e-3), bias = −mean(x·scale); var = 1/diag(mean_i P_i).
   const SStepData d;
   const PolicyTrainingSet data = d.TrainingSet();
-  GlobalPolicyOptions options;
+  GlobalPolicyOptions options = gps::testing::DefaultGlobalPolicy();
   options.covariance = CovarianceMode::kDiagonal;
   options.iterations = 0;
   options.hidden_sizes = {};
@@ -120,7 +121,7 @@ TEST(ReferenceSStepTest, PrecisionWeightedLossForGivenOutputs) {
                                                     d.rows, wd, ws, gradient);
   EXPECT_NEAR(loss, total_loss, kInverseRoundTrip * total_loss);
   // The same data term through GlobalPolicy (its own normalisation of the raw states).
-  GlobalPolicyOptions options;
+  GlobalPolicyOptions options = gps::testing::DefaultGlobalPolicy();
   options.covariance = CovarianceMode::kDiagonal;
   options.iterations = 0;
   options.hidden_sizes = {};

@@ -138,7 +138,6 @@ bool GlobalPolicyOptions::IsValid(std::string* why) const {
   if (!(initial_variance > 0.0)) return Fail(why, "initial_variance must be > 0");
   if (!(constant_variance > 0.0)) return Fail(why, "constant_variance must be > 0");
   if (freeze_covariance_at < 1) return Fail(why, "freeze_covariance_at must be >= 1");
-  if (evaluation_chunk < 1) return Fail(why, "evaluation_chunk must be >= 1");
   if (Status level = CheckComputeLevel(compute_level); !level.ok()) {
     return Fail(why, level.message());
   }
@@ -217,7 +216,7 @@ GlobalPolicy::GlobalPolicy(int dX, int dU, const GlobalPolicyOptions& options,
   adam_v_ = Eigen::VectorXd::Zero(n);
   gradient_ = Eigen::VectorXd::Zero(n);
   train_ws_ = MakeLossWorkspace(network_, B);
-  eval_ws_ = MakeWorkspace(options_.evaluation_chunk);
+  eval_ws_ = MakeWorkspace(kEvaluationChunk);
   batch_inputs_ = Eigen::MatrixXd::Zero(dX, B);
   batch_targets_ = Eigen::MatrixXd::Zero(dU, B);
   batch_precisions_ = Eigen::MatrixXd::Zero(dU, dU * B);

@@ -234,6 +234,9 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& unresolved) {
   o.policy.freeze_covariance_at = policy.freeze_covariance_at();
   o.policy.observation_std_floor = policy.observation_std_floor();
   o.policy.initial_variance = policy.initial_variance();
+  // Not settings (global_policy.h): the reference's initialisation, a permutation per epoch.
+  o.policy.init = policy::MlpInit::kReferenceNormal;
+  o.policy.shuffle = policy::ShuffleMode::kEveryEpoch;
   // Every kernel that exists per level runs at the job's level (gps/base/compute_level.h): the
   // network's here, the two GMM priors' in ToPrior.
   o.policy.compute_level = ToComputeLevel(config.compute().level());

@@ -57,10 +57,17 @@ enum class ShuffleMode {
   kEveryEpoch,
 };
 
-/// Options of the global policy and its S-step. Defaults: docs/algorithm.md "S-step" / reference
-/// `policy_opt/config.py`.
+/// Columns per forward pass when a GlobalPolicy evaluates many states: not a setting, the size of
+/// its evaluation workspace.
+inline constexpr int kEvaluationChunk = 400;
+
+/// Options of the global policy and its S-step (docs/algorithm.md "S-step"; reference
+/// `policy_opt/config.py`): policy.* of proto/experiment.proto under the schema's names. No
+/// defaults here: the schema holds them (mdgps::DefaultOptions().policy); a default-constructed
+/// struct is all zeros and fails IsValid. `init` and `shuffle` are not settings: FromConfig fills
+/// the choices below, tests and benchmarks compare the others.
 struct GlobalPolicyOptions {
-  std::vector<int> hidden_sizes = {200, 100};  ///< hidden layer widths (paper III.E), may be empty
+  std::vector<int> hidden_sizes;  ///< hidden layer widths (paper III.E), may be empty
   /// Weight initialisation. The reference's N(0, 0.01²) is the default because it trained better
   /// here (tests/policy/policy_bench.cc, 1600 rows, default sizes): after the first S-step the
   /// data loss was 0.0030 vs 0.026 with He init on a linear target, total loss lower at every one
@@ -68,26 +75,26 @@ struct GlobalPolicyOptions {
   /// makes He-scale weights cost ½·wd·‖θ‖² ≈ 1, far above the data term, so Adam first spends
   /// steps shrinking them; Adam's per-parameter step normalisation removes the vanishing-signal
   /// problem that motivates He init for SGD.
-  MlpInit init = MlpInit::kReferenceNormal;
-  double learning_rate = 1e-3;  ///< Adam step size α
-  double beta1 = 0.9;           ///< Adam first-moment decay
-  double beta2 = 0.999;         ///< Adam second-moment decay
-  double epsilon = 1e-8;        ///< Adam ε (added to √v̂, TF convention)
-  double weight_decay = 5e-3;   ///< coefficient of ½‖θ‖² in the loss
-  int batch_size = 25;          ///< B, also the 1/(2B) normaliser
-  int iterations = 1000;        ///< minibatch steps per Fit()
-  CovarianceMode covariance = CovarianceMode::kFrozen;
-  double constant_variance = 1e-2;  ///< σ² of kConstant (the thesis's initial sub-policy variance)
-  int freeze_covariance_at = 10;    ///< kFrozen: the first iteration whose S-step holds Σ_π
-  ShuffleMode shuffle = ShuffleMode::kEveryEpoch;
-  double observation_std_floor =
-      1e-3;  ///< normalisation scale = 1 / max(std, observation_std_floor)
-  double initial_variance =
-      0.1;  ///< Σ_π = initial_variance · I before the first Fit() (not kConstant)
-  int evaluation_chunk = 400;  ///< columns per forward pass when evaluating many states
-  /// Instruction-set level of the network's kernels (gps/base/compute_level.h). The results
-  /// depend on it; kBaseline gives the bits of the code before levels existed.
-  ComputeLevel compute_level = ComputeLevel::kBaseline;
+  /// FromConfig: kReferenceNormal.
+  MlpInit init{};
+  double learning_rate{};  ///< Adam step size α
+  double beta1{};          ///< Adam first-moment decay
+  double beta2{};          ///< Adam second-moment decay
+  double epsilon{};        ///< Adam ε (added to √v̂, TF convention)
+  double weight_decay{};   ///< coefficient of ½‖θ‖² in the loss
+  int batch_size{};        ///< B, also the 1/(2B) normaliser
+  int iterations{};        ///< minibatch steps per Fit()
+  CovarianceMode covariance{};
+  double constant_variance{};  ///< σ² of kConstant (the thesis's initial sub-policy variance)
+  int freeze_covariance_at{};  ///< kFrozen: the first iteration whose S-step holds Σ_π
+  /// FromConfig: kEveryEpoch.
+  ShuffleMode shuffle{};
+  double observation_std_floor{};  ///< normalisation scale = 1 / max(std, observation_std_floor)
+  double initial_variance{};  ///< Σ_π = initial_variance · I before the first Fit() (not kConstant)
+  /// Instruction-set level of the network's kernels (gps/base/compute_level.h), from
+  /// compute.level. The results depend on it; kBaseline gives the bits of the code before levels
+  /// existed.
+  ComputeLevel compute_level{};
 
   /// True if every field is in range and this CPU can run compute_level; otherwise false and, if
   /// `why` is non-null, a reason.
