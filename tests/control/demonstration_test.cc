@@ -15,6 +15,7 @@
 #include "gps/base/smoothed_noise.h"
 #include "gps/testing/allocation_counter.h"
 #include "gps/testing/numdiff.h"
+#include "gps/testing/schema_defaults.h"
 
 namespace gps::control {
 namespace {
@@ -284,7 +285,8 @@ TEST(DemonstrationTest, LinearizedHighQualityDemonstrationReproducesItsNominal) 
       const State x0 = sim::StateAtRest(positions[c]);
       const Demonstration demo =
           MakeDemonstration(HighQuality(gains), plant, x0, T, kTarget, kSeed, c);
-      const traj::LinearGaussianPolicy tvlg = LinearizeDemonstration(demo, plant, {}, kSeed, c);
+      const traj::LinearGaussianPolicy tvlg =
+          LinearizeDemonstration(demo, plant, gps::testing::DefaultSubPolicy(), kSeed, c);
       // Eq. 18–19: the mean at x̄_t is ū_t.
       for (int t = 0; t < T; ++t) {
         const VectorXd at_nominal = tvlg.K[t] * demo.nominal.X.row(t).transpose() + tvlg.k[t];
@@ -369,7 +371,7 @@ TEST(DemonstrationTest, LinearizationPredictsTheControllerOnFreshRollouts) {
   // ~30 % in thrust and ~4.5 % in the moments (measured: regression 0.34 0.056 0.058 0.003,
   // Jacobian 0.29 0.044 0.045 0.002). The regression must be about as good as the Jacobian.
   {
-    const Residuals r = MeasureResiduals(spec, SubPolicyOptions{}, 1e-2);
+    const Residuals r = MeasureResiduals(spec, gps::testing::DefaultSubPolicy(), 1e-2);
     RecordProperty("default_regression", Format(r.regression));
     RecordProperty("default_jacobian", Format(r.jacobian));
     for (int i = 0; i < 4; ++i) EXPECT_LT(r.regression(i), 1.5 * r.jacobian(i) + 1e-3) << i;
@@ -378,7 +380,7 @@ TEST(DemonstrationTest, LinearizationPredictsTheControllerOnFreshRollouts) {
   // Near-linear regime (regression and validation noise 1e-4): under 5 % pooled and per moment
   // (measured: 0.058 0.007 0.007 0.0005, pooled 0.015).
   {
-    SubPolicyOptions options;
+    SubPolicyOptions options = gps::testing::DefaultSubPolicy();
     options.regression_noise_variance = 1e-4;
     const Residuals r = MeasureResiduals(spec, options, 1e-4);
     RecordProperty("small_noise_regression", Format(r.regression));
@@ -395,7 +397,7 @@ TEST(DemonstrationTest, SubPolicyCovarianceFollowsTheSchedule) {
       MakeDemonstration(HighQuality(ControllerGains::Smooth()), plant, x0, T, kTarget, kSeed, 0);
   for (const VarianceScheduleDirection direction :
        {VarianceScheduleDirection::kAsPrinted, VarianceScheduleDirection::kReversed}) {
-    SubPolicyOptions options;
+    SubPolicyOptions options = gps::testing::DefaultSubPolicy();
     options.schedule_direction = direction;
     options.regression_rollouts = 20;
     const traj::LinearGaussianPolicy tvlg = LinearizeDemonstration(demo, plant, options, kSeed, 0);
@@ -412,7 +414,7 @@ TEST(DemonstrationTest, SameSeedSameBitsOtherSeedOtherGains) {
   DemoSpec spec;
   spec.kind = DemoKind::kSquiggly;
   spec.noise_variance = 0.3;
-  const SubPolicyOptions options;
+  const SubPolicyOptions options = gps::testing::DefaultSubPolicy();
   const traj::LinearGaussianPolicy a = MakeSubPolicy(spec, options, plant, x0, T, kTarget, 9, 2);
   const traj::LinearGaussianPolicy b = MakeSubPolicy(spec, options, plant, x0, T, kTarget, 9, 2);
   const traj::LinearGaussianPolicy c = MakeSubPolicy(spec, options, plant, x0, T, kTarget, 10, 2);
@@ -457,7 +459,8 @@ TEST(DemonstrationTest, TargetOffsetSettlesAtOffsetDistanceAndIsReproduced) {
     spec.gains = ControllerGains::Smooth();
     const Demonstration smooth =
         MakeDemonstration(spec, plant, sim::StateAtRest(positions[0]), T, kTarget, kSeed, 0);
-    const traj::LinearGaussianPolicy tvlg = LinearizeDemonstration(smooth, plant, {}, kSeed, 0);
+    const traj::LinearGaussianPolicy tvlg =
+        LinearizeDemonstration(smooth, plant, gps::testing::DefaultSubPolicy(), kSeed, 0);
     const Rollout mean = RunRollout(plant, LinearGaussianMeanPolicy(tvlg),
                                     sim::StateAtRest(positions[0]), T, kTarget);
     EXPECT_LT((mean.X.leftCols(3) - smooth.nominal.X.leftCols(3)).rowwise().norm().maxCoeff(),
@@ -520,8 +523,12 @@ TEST(DemonstrationTest, SmoothedSquigglyNoiseIsTheReferenceGeneratorScaledAndMos
     ForEachSeededCondition([&](std::uint64_t seed, int c, const State& x0) {
       const Demonstration demo = MakeDemonstration(spec, plant, x0, T, kTarget, seed, c);
       RandomStream stream(seed, DemoStreamName("squiggly", c));
+      // The reference's generate_noise shape: σ = s steps, 4σ truncation, renormalised.
       NoiseOptions shape;
+      shape.smooth = true;
       shape.smooth_sigma_steps = s;
+      shape.renormalise = true;
+      shape.truncate_sigmas = 4.0;
       NoiseGenerator generator(T, 4, shape);
       MatrixXd expected(T, 4);
       generator.Generate(&stream, expected);
@@ -578,7 +585,8 @@ TEST(DemonstrationTest, LinearizedSquigglyDemonstrationReproducesItsNominal) {
     const Demonstration clean =
         MakeDemonstration(HighQuality(spec.gains), plant, x0, T, kTarget, kSeed, 1);
     EXPECT_GT((demo.nominal.X - clean.nominal.X).norm(), 1e-3);  // it is squiggly
-    const traj::LinearGaussianPolicy tvlg = LinearizeDemonstration(demo, plant, {}, kSeed, 1);
+    const traj::LinearGaussianPolicy tvlg =
+        LinearizeDemonstration(demo, plant, gps::testing::DefaultSubPolicy(), kSeed, 1);
     const Rollout mean = RunRollout(plant, LinearGaussianMeanPolicy(tvlg), x0, T, kTarget);
     EXPECT_LT((mean.X.leftCols(3) - demo.nominal.X.leftCols(3)).rowwise().norm().maxCoeff(), 0.01);
   }
@@ -587,7 +595,7 @@ TEST(DemonstrationTest, LinearizedSquigglyDemonstrationReproducesItsNominal) {
   spec.kind = DemoKind::kSquiggly;
   spec.noise_variance = 0.3;
   spec.gains = ControllerGains::Smooth();
-  SubPolicyOptions options;
+  SubPolicyOptions options = gps::testing::DefaultSubPolicy();
   options.regression_noise_variance = 1e-4;
   const Residuals r = MeasureResiduals(spec, options, 1e-4);
   RecordProperty("squiggly_small_noise_regression", Format(r.regression));
@@ -620,7 +628,7 @@ TEST(RegressFeedbackGainsTest, RecoversExactLinearGainsWithAndWithoutPooling) {
   const std::vector<Rollout> rollouts = LinearData(20, 12, A, rng);
   for (const int w : {0, 1, 3}) {
     SCOPED_TRACE(w);
-    SubPolicyOptions options;
+    SubPolicyOptions options = gps::testing::DefaultSubPolicy();
     options.pooling_half_width = w;
     options.ridge_lambda = 1e-12;
     const std::vector<MatrixXd> K = RegressFeedbackGains(rollouts, options);
@@ -642,7 +650,7 @@ TEST(RegressFeedbackGainsTest, PoolingWindowIsClippedAndZeroWidthIsPerStep) {
   for (Rollout& r : rollouts) {
     for (int t = 3; t < 6; ++t) r.U_policy.row(t) = (A1 * r.X.row(t).transpose()).transpose();
   }
-  SubPolicyOptions options;
+  SubPolicyOptions options = gps::testing::DefaultSubPolicy();
   options.ridge_lambda = 1e-12;
   const std::vector<MatrixXd> per_step = RegressFeedbackGains(rollouts, options);
   for (int t = 0; t < 6; ++t) {
@@ -666,7 +674,7 @@ TEST(RegressFeedbackGainsTest, RelativeRidgeShrinksBy1PlusLambdaAndIsScaleInvari
       if (j != 4) r.X.col(j).setConstant(0.5);
     }
   }
-  SubPolicyOptions options;
+  SubPolicyOptions options = gps::testing::DefaultSubPolicy();
   options.ridge_lambda = 1e-300;
   options.ridge_lambda_relative = 0.25;
   const std::vector<MatrixXd> K = RegressFeedbackGains(rollouts, options);
@@ -700,7 +708,7 @@ TEST(RegressFeedbackGainsTest, LinearizeDemonstrationIsRolloutsThenRegression) {
   const State x0 = sim::StateAtRest(Vector3d(1, -0.5, 0.5));
   const Demonstration demo =
       MakeDemonstration(HighQuality(ControllerGains::Smooth()), plant, x0, T, kTarget, kSeed, 1);
-  SubPolicyOptions options;
+  SubPolicyOptions options = gps::testing::DefaultSubPolicy();
   options.regression_rollouts = 12;
   options.pooling_half_width = 1;
   options.ridge_lambda_relative = 1e-2;
@@ -735,7 +743,8 @@ TEST(DemonstrationTest, ThesisGainsYawIsNotReproducibleAcrossRegressionRollouts)
       SCOPED_TRACE(c);
       const Demonstration demo = MakeDemonstration(
           HighQuality(gains), plant, sim::StateAtRest(positions[c]), T, kTarget, 0, c);
-      const std::vector<Rollout> rollouts = RegressionRollouts(demo, plant, {}, 0, c);
+      const std::vector<Rollout> rollouts =
+          RegressionRollouts(demo, plant, gps::testing::DefaultSubPolicy(), 0, c);
       for (const int t : {20, 40, 79}) {
         std::vector<double> distance;
         const Eigen::Quaterniond q_bar = sim::AttitudeOf(demo.nominal.X.row(t).transpose());
@@ -766,20 +775,26 @@ TEST(DemonstrationTest, InvalidSettingsThrow) {
   EXPECT_FALSE(why.empty());
   EXPECT_THROW(MakeDemonstration(spec, plant, x0, T, kTarget, 1, 0), std::invalid_argument);
   const Demonstration demo = MakeDemonstration(DemoSpec{}, plant, x0, T, kTarget, 1, 0);
-  SubPolicyOptions options;
+  SubPolicyOptions options = gps::testing::DefaultSubPolicy();
   options.regression_rollouts = 1;
   EXPECT_FALSE(options.IsValid());
   EXPECT_THROW(LinearizeDemonstration(demo, plant, options, 1, 0), std::invalid_argument);
-  options = SubPolicyOptions{};
+  options = gps::testing::DefaultSubPolicy();
   options.pooling_half_width = -1;
   EXPECT_FALSE(options.IsValid());
   EXPECT_THROW(RegressionRollouts(demo, plant, options, 1, 0), std::invalid_argument);
-  options = SubPolicyOptions{};
+  options = gps::testing::DefaultSubPolicy();
   options.ridge_lambda_relative = -1e-3;
   EXPECT_FALSE(options.IsValid(&why));
   EXPECT_NE(why.find("relative"), std::string::npos);
-  EXPECT_THROW(RegressFeedbackGains(RegressionRollouts(demo, plant, {}, 1, 0), options),
-               std::invalid_argument);
+  EXPECT_THROW(
+      RegressFeedbackGains(RegressionRollouts(demo, plant, gps::testing::DefaultSubPolicy(), 1, 0),
+                           options),
+      std::invalid_argument);
+  // The schema holds the defaults (mdgps::DefaultOptions); the struct's own zero state is rejected.
+  EXPECT_FALSE(SubPolicyOptions{}.IsValid(&why));
+  EXPECT_NE(why.find("rollouts"), std::string::npos);
+  EXPECT_THROW(RegressionRollouts(demo, plant, SubPolicyOptions{}, 1, 0), std::invalid_argument);
 }
 
 }  // namespace

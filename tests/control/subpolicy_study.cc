@@ -21,6 +21,7 @@
 
 #include "gps/control/demonstration.h"
 #include "gps/mdgps/sampler.h"
+#include "gps/testing/schema_defaults.h"
 
 namespace gps::control {
 namespace {
@@ -43,7 +44,7 @@ enum class Variant {
 
 struct Row {
   std::string name;
-  SubPolicyOptions options;
+  SubPolicyOptions options = gps::testing::DefaultSubPolicy();
   Variant variant = Variant::kSubPolicy;
 };
 
@@ -108,6 +109,7 @@ Outcome Evaluate(const Row& row, const ControllerGains& gains, int seeds) {
   spec.gains = gains;
   const TiltPrioritizedController controller(gains, plant.params());
   mdgps::RolloutSpec rollout_spec;
+  rollout_spec.noise = gps::testing::DefaultNoise();
   rollout_spec.T = T;
   Outcome out;
   for (std::uint64_t seed = 0; seed < static_cast<std::uint64_t>(seeds); ++seed) {
@@ -143,7 +145,7 @@ Outcome Evaluate(const Row& row, const ControllerGains& gains, int seeds) {
 
 void PrintTable(int seeds) {
   std::vector<Row> rows;
-  const SubPolicyOptions defaults;
+  const SubPolicyOptions defaults = gps::testing::DefaultSubPolicy();
   rows.push_back({"default (v=1e-2, N=40, lambda=1e-6)", defaults});
   for (double v : {1e-4, 1e-3, 1e-1, 1.0}) {
     Row r{"regression noise v=" + std::to_string(v).substr(0, 6), defaults};
@@ -222,10 +224,11 @@ void Diagnose(const ControllerGains& gains, std::uint64_t seed) {
   const sim::SimplifiedQuadcopter plant;
   DemoSpec spec;
   spec.gains = gains;
-  const SubPolicyOptions options;
+  const SubPolicyOptions options = gps::testing::DefaultSubPolicy();
   const TiltPrioritizedController controller(gains, plant.params());
   const std::vector<Eigen::Vector3d> positions = InitialPositions(seed, kConditions, "conditions");
   mdgps::RolloutSpec rollout_spec;
+  rollout_spec.noise = gps::testing::DefaultNoise();
   rollout_spec.T = T;
   const char* block_name[4] = {"p", "v", "q", "w"};
   const int block_start[5] = {0, 3, 6, 10, 13};

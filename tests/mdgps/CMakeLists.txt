@@ -1,7 +1,7 @@
 # MD-GPS (worker/mdgps): the cost, the sampler, the algorithm, every configuration key read, and
 # same (experiment, seed, compute level) -> same bits.
 gps_add_test(mdgps_cost_test SOURCES cost_test.cc LIBS gps::mdgps)
-gps_add_test(mdgps_sampler_test SOURCES sampler_test.cc LIBS gps::mdgps)
+gps_add_test(mdgps_sampler_test SOURCES sampler_test.cc LIBS gps::mdgps gps::schema_defaults)
 gps_add_test(mdgps_test SOURCES mdgps_test.cc LIBS gps::mdgps gps::proto)
 # Same (experiment, seed, compute level) → same bits per level: train twice, and the worker's job
 # runner against train (docs/farm-guide.md "Compute levels").

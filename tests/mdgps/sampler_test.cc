@@ -2,13 +2,28 @@
 
 #include <cmath>
 #include <cstring>
+#include <stdexcept>
+#include <string>
 
 #include <gtest/gtest.h>
 
 #include "gps/testing/numdiff.h"
+#include "gps/testing/schema_defaults.h"
 
 namespace gps::mdgps {
 namespace {
+
+// The schema's exploration noise (noise.*), for rollouts and generators.
+RolloutSpec DefaultSpec() {
+  RolloutSpec spec;
+  spec.noise = gps::testing::DefaultNoise();
+  return spec;
+}
+NoiseOptions Unsmoothed() {
+  NoiseOptions noise = gps::testing::DefaultNoise();
+  noise.smooth = false;
+  return noise;
+}
 
 bool BitwiseEqual(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
   return a.rows() == b.rows() && a.cols() == b.cols() &&
@@ -50,8 +65,17 @@ TEST(GaussianFilterTest, InteriorValueAndShortSignal) {
   EXPECT_TRUE(testing::MatricesNear(constant, Eigen::MatrixXd::Constant(3, 2, 1.7), 1e-14));
 }
 
+// The schema holds the defaults (mdgps::DefaultOptions); the struct's own zero state is rejected.
+TEST(NoiseGeneratorTest, TheSchemasNoiseIsValidAndTheUnfilledOptionsAreNot) {
+  std::string why;
+  EXPECT_TRUE(gps::testing::DefaultNoise().IsValid(&why)) << why;
+  EXPECT_FALSE(NoiseOptions{}.IsValid(&why));
+  EXPECT_NE(why.find("smooth_sigma_steps"), std::string::npos);
+  EXPECT_THROW(NoiseGenerator(6, 4, NoiseOptions{}), std::invalid_argument);
+}
+
 TEST(NoiseGeneratorTest, UnsmoothedNoiseIsTheStreamInRowMajorOrder) {
-  NoiseGenerator generator(6, 4, NoiseOptions{.smooth = false});
+  NoiseGenerator generator(6, 4, Unsmoothed());
   Eigen::MatrixXd noise(6, 4);
   RandomStream stream(3, "noise");
   generator.Generate(&stream, noise);
@@ -62,7 +86,7 @@ TEST(NoiseGeneratorTest, UnsmoothedNoiseIsTheStreamInRowMajorOrder) {
 }
 
 TEST(NoiseGeneratorTest, SmoothedNoiseHasUnitSampleVariancePerDimension) {
-  NoiseGenerator generator(80, 4, NoiseOptions{});
+  NoiseGenerator generator(80, 4, gps::testing::DefaultNoise());
   Eigen::MatrixXd noise(80, 4);
   RandomStream stream(5, "noise");
   generator.Generate(&stream, noise);
@@ -121,7 +145,7 @@ TEST(SampleConditionTest, NoiseFreeHoverStaysAtTarget) {
   const sim::SimplifiedQuadcopter plant;
   const traj::LinearGaussianPolicy policy = HoverPolicy(80, 1.0);
   LinearGaussianSampler sampler(policy);
-  RolloutSpec spec;
+  RolloutSpec spec = DefaultSpec();
   spec.noisy = false;
   const SampleBatch batch = SampleCondition(
       plant, sampler, sim::StateAtRest(Eigen::Vector3d::Zero()), 2, spec, 1, "s", 1, 0);
@@ -134,7 +158,7 @@ TEST(SampleConditionTest, RecordsDistancesCostsAndUnstableFlag) {
   const sim::SimplifiedQuadcopter plant;
   const traj::LinearGaussianPolicy policy = HoverPolicy(10, 1.0);
   LinearGaussianSampler sampler(policy);
-  RolloutSpec spec;
+  RolloutSpec spec = DefaultSpec();
   spec.T = 10;
   spec.noisy = false;
   spec.target = Eigen::Vector3d(1.0, 0.0, 0.0);
@@ -154,7 +178,7 @@ TEST(SampleConditionTest, EachSampleDependsOnlyOnItsStreamName) {
   const sim::SimplifiedQuadcopter plant;
   const traj::LinearGaussianPolicy policy = HoverPolicy(80, 0.5);
   LinearGaussianSampler sampler(policy);
-  const RolloutSpec spec;
+  const RolloutSpec spec = DefaultSpec();
   const sim::State x0 = sim::StateAtRest(Eigen::Vector3d(0.5, -0.5, 1.0));
   const SampleBatch a = SampleCondition(plant, sampler, x0, 3, spec, 42, "sample", 2, 1);
   const SampleBatch b = SampleCondition(plant, sampler, x0, 2, spec, 42, "sample", 2, 1);
@@ -184,7 +208,7 @@ TEST(SampleConditionTest, WhiteNoiseActionsHavePolicyCovariance) {
   const Eigen::Vector4d scale(1.0, 0.01, 0.01, 0.01);
   for (auto& cov : policy.cov) cov = scale.asDiagonal() * C0 * scale.asDiagonal();
   LinearGaussianSampler sampler(policy);
-  RolloutSpec spec;
+  RolloutSpec spec = DefaultSpec();
   spec.noise.smooth = false;
   const SampleBatch batch = SampleCondition(
       plant, sampler, sim::StateAtRest(Eigen::Vector3d::Zero()), 400, spec, 9, "mc", 1, 0);

@@ -46,13 +46,20 @@ void GaussianFilterColumns(const Eigen::VectorXd& kernel, Eigen::Ref<Eigen::Matr
   }
 }
 
+bool NoiseOptions::IsValid(std::string* why) const {
+  if (!(smooth_sigma_steps > 0.0) || !(truncate_sigmas > 0.0)) {
+    if (why != nullptr) *why = "noise: smooth_sigma_steps and truncate_sigmas must be > 0";
+    return false;
+  }
+  return true;
+}
+
 NoiseGenerator::NoiseGenerator(int T, int dU, const NoiseOptions& options)
     : T_(T), dU_(dU), options_(options), column_(T) {
   GPS_DEMAND(T >= 1 && dU >= 1);
+  std::string why;
+  if (!options_.IsValid(&why)) throw std::invalid_argument(why);
   if (options_.smooth) {
-    if (!(options_.smooth_sigma_steps > 0.0) || !(options_.truncate_sigmas > 0.0)) {
-      throw std::invalid_argument("noise: smooth_sigma_steps and truncate_sigmas must be > 0");
-    }
     kernel_ = GaussianKernel(options_.smooth_sigma_steps, options_.truncate_sigmas);
   }
 }

@@ -190,9 +190,14 @@ MatrixXd SquigglyInputNoise(const DemoSpec& spec, int T, RandomStream& stream) {
   if (!spec.IsValid(&why)) throw std::invalid_argument(why);
   if (spec.squiggly == SquigglyNoise::kWhite) return DrawInputNoise(T, spec.noise_variance, stream);
   // The reference's generate_noise with smooth_noise_var = s: filter σ = s steps, 4σ truncation,
-  // 'reflect' boundary, unit variance per input afterwards; then the per-input scale.
+  // 'reflect' boundary, unit variance per input afterwards; then the per-input scale. A fixed
+  // shape, not the exploration noise's noise.* settings.
+  constexpr double kSquigglyTruncateSigmas = 4.0;
   NoiseOptions shape;
+  shape.smooth = true;
   shape.smooth_sigma_steps = spec.noise_variance;
+  shape.renormalise = true;
+  shape.truncate_sigmas = kSquigglyTruncateSigmas;
   NoiseGenerator generator(T, kActionDim, shape);
   MatrixXd noise(T, kActionDim);
   generator.Generate(&stream, noise);

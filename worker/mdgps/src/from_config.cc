@@ -149,6 +149,8 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& unresolved) {
   o.sub_policy.regression_rollouts = demos.regression_rollouts();
   o.sub_policy.regression_noise_variance = demos.regression_noise_variance();
   o.sub_policy.ridge_lambda = demos.ridge_lambda();
+  o.sub_policy.ridge_lambda_relative = 0.0;  // off: not settings (demonstration.h)
+  o.sub_policy.pooling_half_width = 0;
   o.sub_policy.sub_policy_variance = demos.sub_policy_variance();
   o.sub_policy.variance_discount = demos.variance_discount();
   o.sub_policy.schedule_direction =

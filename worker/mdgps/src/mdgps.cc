@@ -125,10 +125,8 @@ bool MdgpsOptions::IsValid(std::string* why) const {
   if (iterations < 1) return fail("iterations must be >= 1");
   if (demonstration_cost_iterations < 0) return fail("demonstration_cost_iterations must be >= 0");
   if (!(unstable_distance_m > 0.0)) return fail("unstable_distance_m must be > 0");
-  if (noise.smooth && (!(noise.smooth_sigma_steps > 0.0) || !(noise.truncate_sigmas > 0.0))) {
-    return fail("noise: smooth_sigma_steps and truncate_sigmas must be > 0");
-  }
   std::string reason;
+  if (!noise.IsValid(&reason)) return fail(reason);
   if (!sub_policy.IsValid(&reason)) return fail("sub_policy: " + reason);
   for (const DemonstrationSource* source : {&sub_policy_source, &generating, &imitation}) {
     if (!source->spec.IsValid(&reason)) return fail("demonstration: " + reason);

@@ -6,29 +6,37 @@
 // dimension. Used for the MD-GPS samples and for the `smoothed` reading of squiggly
 // demonstrations (docs/reproduction.md, "squiggly demonstrations").
 
+#include <string>
+
 #include <Eigen/Core>
 
 #include "gps/base/random.h"
 
 namespace gps {
 
-/// How exploration noise is shaped (the defaults of the reference implementation's agent).
+/// How exploration noise is shaped: noise.* of proto/experiment.proto under the schema's names
+/// (its defaults are the reference implementation's agent's). No defaults here: the schema holds
+/// them (mdgps::DefaultOptions().noise); a default-constructed struct fails IsValid.
 struct NoiseOptions {
   /// Smooth each action dimension in time with a Gaussian filter (scipy gaussian_filter1d: 'reflect'
   /// boundary, kernel truncated at 4 σ).
-  bool smooth = true;
-  /// Standard deviation of the filter, in time steps. REQUIRES > 0 when `smooth`.
-  double smooth_sigma_steps = 2.0;
+  bool smooth{};
+  /// Standard deviation of the filter, in time steps. > 0.
+  double smooth_sigma_steps{};
   /// After smoothing, divide each dimension by its population standard deviation over the T steps.
-  bool renormalise = true;
-  /// Kernel half-width in standard deviations (scipy's `truncate`). REQUIRES > 0.
-  double truncate_sigmas = 4.0;
+  bool renormalise{};
+  /// Kernel half-width in standard deviations (scipy's `truncate`). > 0.
+  double truncate_sigmas{};
+
+  /// True if smooth_sigma_steps > 0 and truncate_sigmas > 0 (the schema's bounds, also when
+  /// `smooth` is off); otherwise false and the reason in *why (if non-null).
+  bool IsValid(std::string* why) const;
 };
 
 /// Generates T × dU noise matrices. Sized once; Generate() does not allocate.
 class NoiseGenerator {
  public:
-  /// REQUIRES T ≥ 1, dU ≥ 1; options.smooth_sigma_steps > 0 if options.smooth.
+  /// REQUIRES T ≥ 1, dU ≥ 1. @throws std::invalid_argument unless options.IsValid().
   NoiseGenerator(int T, int dU, const NoiseOptions& options);
 
   /// Fills `noise` (T × dU) with standard normals from `stream` (row-major order: step t, then

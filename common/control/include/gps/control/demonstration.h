@@ -174,21 +174,25 @@ enum class VarianceScheduleDirection {
 };
 
 /// Settings of the demonstration-based and random sub-policies (docs/quadcopter.md "Sub-policies
-/// from demonstrations", thesis C.2).
+/// from demonstrations", thesis C.2): demonstrations.* of proto/experiment.proto under the
+/// schema's names. No defaults here: the schema holds them (mdgps::DefaultOptions().sub_policy); a
+/// default-constructed struct fails IsValid.
 struct SubPolicyOptions {
-  int regression_rollouts = 40;             ///< noisy rollouts per condition for the regression
-  double regression_noise_variance = 1e-2;  ///< input-noise variance of those rollouts
-  double ridge_lambda = 1e-6;               ///< Tikhonov λ (absolute, added to every state)
-  /// Optional scale-relative Tikhonov term (not in the thesis; 0 = off, the default): state j's
-  /// diagonal gets λ + ridge_lambda_relative·(X̃ᵀX̃)_jj, i.e. a ridge on standardised states.
-  double ridge_lambda_relative = 0.0;
-  /// Optional pooling (not in the thesis; 0 = off, the default): the gains of step t are fitted on
-  /// steps max(0, t−w)..min(T−1, t+w), each centred at its own step mean (one K_t, per-step
-  /// intercepts). Sums over the pooled steps, so λ weighs relatively less when w > 0.
-  int pooling_half_width = 0;
-  double sub_policy_variance = 1e-2;  ///< σ² of eq. 20; also σ²_init of the random sub-policy
-  double variance_discount = 1.0;     ///< d_σ of eq. 20 ("initial variance discount")
-  VarianceScheduleDirection schedule_direction = VarianceScheduleDirection::kAsPrinted;
+  int regression_rollouts{};           ///< noisy rollouts per condition for the regression
+  double regression_noise_variance{};  ///< input-noise variance of those rollouts
+  double ridge_lambda{};               ///< Tikhonov λ (absolute, added to every state)
+  /// Optional scale-relative Tikhonov term (not in the thesis, not a setting; 0 = off, what
+  /// FromConfig fills): state j's diagonal gets λ + ridge_lambda_relative·(X̃ᵀX̃)_jj, i.e. a ridge
+  /// on standardised states. For the sub-policy study (tests/control).
+  double ridge_lambda_relative{};
+  /// Optional pooling (not in the thesis, not a setting; 0 = off, what FromConfig fills): the
+  /// gains of step t are fitted on steps max(0, t−w)..min(T−1, t+w), each centred at its own step
+  /// mean (one K_t, per-step intercepts). Sums over the pooled steps, so λ weighs relatively less
+  /// when w > 0.
+  int pooling_half_width{};
+  double sub_policy_variance{};  ///< σ² of eq. 20; also σ²_init of the random sub-policy
+  double variance_discount{};    ///< d_σ of eq. 20 ("initial variance discount")
+  VarianceScheduleDirection schedule_direction{};
 
   /// False (with the reason in *why) unless rollouts ≥ 2, variances > 0, λ > 0, relative λ ≥ 0,
   /// pooling width ≥ 0, d_σ ≥ 0.
