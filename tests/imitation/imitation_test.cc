@@ -27,15 +27,23 @@ namespace {
 
 // A small run: few conditions and rollouts, a short S-step.
 ImitationOptions Small(Algorithm algorithm) {
-  ImitationOptions o;
-  o.base = mdgps::FromConfig(config::ExperimentConfig());
+  ImitationOptions o = DefaultOptions(algorithm);
   o.base.conditions = 2;
   o.base.held_out_conditions = 2;
   o.base.iterations = 3;
   o.base.policy.iterations = 60;
-  o.algorithm = algorithm;
   o.rollouts_per_condition = 2;
   return o;
+}
+
+// The schema holds the defaults (DefaultOptions); the struct's own zero state is rejected.
+TEST(ImitationOptionsTest, DefaultOptionsAreValidAndTheZeroStateIsNot) {
+  std::string why;
+  EXPECT_TRUE(DefaultOptions(Algorithm::kBc).IsValid(&why)) << why;
+  EXPECT_TRUE(DefaultOptions(Algorithm::kDagger).IsValid(&why)) << why;
+  EXPECT_EQ(DefaultOptions(Algorithm::kDagger).algorithm, Algorithm::kDagger);
+  EXPECT_FALSE(ImitationOptions{}.IsValid(&why));
+  EXPECT_FALSE(why.empty());
 }
 
 std::vector<mdgps::IterationReport> RunAll(ImitationRun& run) {

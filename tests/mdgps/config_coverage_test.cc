@@ -143,7 +143,7 @@ std::string Describe(const MdgpsOptions& o) {
   t.Add("c_step.max_entropy_weight", c.max_entropy_weight);
   t.Add("c_step.relative_cov_jitter", c.relative_cov_jitter);
   t.Add("c_step.anchor_fallback", c.anchor_fallback);
-  t.Add("initial_eta", o.initial_eta);
+  t.Add("eta_initial", o.eta_initial);
   t.AddEnum("step_rule", o.step_rule);
   t.Add("step.adaptation_factor", o.step.adaptation_factor);
   t.Add("step.min_step_mult", o.step.min_step_mult);
@@ -178,7 +178,7 @@ std::string Describe(const MdgpsOptions& o) {
   t.Add("pretrain_dynamics_rollouts", o.pretrain_dynamics_rollouts);
   t.Add("generating", o.generating);
   t.Add("imitation", o.imitation);
-  t.Add("pretrain_noise_variance", o.pretrain_noise_variance);
+  t.Add("rollout_noise_variance", o.rollout_noise_variance);
   return t.str();
 }
 
@@ -361,7 +361,7 @@ std::string DifferentLines(const std::string& a, const std::string& b) {
   return out;
 }
 
-// The option structs hold no defaults (docs/architecture.md "Settings"): the schema's, through
+// The option structs hold no defaults (sweeps/README.md "One definition per setting"): the schema's, through
 // DefaultOptions(), pass IsValid; a default-constructed struct, all zeros, fails it loudly.
 TEST(ConfigCoverageTest, DefaultOptionsAreTheSchemasAndTheZeroStateIsInvalid) {
   const MdgpsOptions defaults = DefaultOptions();

@@ -163,7 +163,7 @@ int main(int argc, char** argv) {
       const control::PolicyFunction generating =
           mdgps::SourcePolicy(o.generating, plant, x0[m], T, o.target, seed, m);
       const gps::traj::TrajectorySamples data =
-          mdgps::NoisyRollouts(plant, generating, x0[m], T, o.target, o.pretrain_noise_variance, R,
+          mdgps::NoisyRollouts(plant, generating, x0[m], T, o.target, o.rollout_noise_variance, R,
                                seed, "pretrain_dynamics", m);
       for (int r = 0; r < R; ++r) {
         AppendRowMajor(data.X[r], &Xd);
@@ -185,7 +185,7 @@ int main(int argc, char** argv) {
       const control::PolicyFunction imitation =
           mdgps::SourcePolicy(o.imitation, plant, x0[m], T, o.target, seed, m);
       const gps::traj::TrajectorySamples visited =
-          mdgps::NoisyRollouts(plant, generating, x0[m], T, o.target, o.pretrain_noise_variance,
+          mdgps::NoisyRollouts(plant, generating, x0[m], T, o.target, o.rollout_noise_variance,
                                o.pretrain_policy_rollouts, seed, "pretrain_policy", m);
       const std::vector<Eigen::MatrixXd> precision = mdgps::SubPolicyPrecisions(sub[m]);
       for (int r = 0; r < visited.N(); ++r) {

@@ -36,6 +36,13 @@ ImitationOptions FromConfig(const config::ExperimentConfig& config) {
   return o;
 }
 
+ImitationOptions DefaultOptions(Algorithm algorithm) {
+  config::ExperimentConfig config;
+  config.set_algorithm(algorithm == Algorithm::kDagger ? config::ExperimentConfig::DAGGER
+                                                       : config::ExperimentConfig::BC);
+  return FromConfig(config);
+}
+
 mdgps::RunStatus RunExperiment(const config::ExperimentConfig& config, std::uint64_t seed,
                                const mdgps::MdgpsRun::Callback& on_iteration) {
   if (config.algorithm() == config::ExperimentConfig::MDGPS) {

@@ -194,7 +194,7 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& unresolved) {
   o.c_step.max_entropy_weight = c_step.max_entropy_weight();
   o.c_step.anchor_fallback = c_step.anchor_fallback();
   o.c_step.relative_cov_jitter = traj::kRelativeCovJitter;  // not a setting (c_step.h)
-  o.initial_eta = c_step.eta_initial();
+  o.eta_initial = c_step.eta_initial();
 
   const config::StepConfig& step = config.step();
   switch (step.rule()) {
@@ -258,7 +258,7 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& unresolved) {
   o.pretrain_dynamics_rollouts = pre.dynamics().rollouts();
   o.generating = ToSource(pre.generating(), gains, squiggly);
   o.imitation = ToSource(pre.imitation(), gains, squiggly);
-  o.pretrain_noise_variance = pre.rollout_noise_variance();
+  o.rollout_noise_variance = pre.rollout_noise_variance();
 
   std::string why;
   if (!o.IsValid(&why)) throw std::invalid_argument("configuration: " + why);

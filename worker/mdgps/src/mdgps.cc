@@ -139,12 +139,12 @@ bool MdgpsOptions::IsValid(std::string* why) const {
   if (!c_step.IsValid(&reason)) return fail("c_step: " + reason);
   if (!step.IsValid(&reason)) return fail("step: " + reason);
   if (!policy.IsValid(&reason)) return fail("policy: " + reason);
-  if (!(initial_eta > 0.0)) return fail("initial_eta must be > 0");
+  if (!(eta_initial > 0.0)) return fail("eta_initial must be > 0");
   if (!(initial_step_mult > 0.0)) return fail("initial_step_mult must be > 0");
   if (pretrain_policy_rollouts < 1 || pretrain_dynamics_rollouts < 1) {
     return fail("pre-training rollouts must be >= 1");
   }
-  if (!(pretrain_noise_variance >= 0.0)) return fail("pretrain_noise_variance must be >= 0");
+  if (!(rollout_noise_variance >= 0.0)) return fail("rollout_noise_variance must be >= 0");
   return true;
 }
 
@@ -164,7 +164,7 @@ struct MdgpsRun::Condition {
         policy_linearization(o.T, kDX, kDU),
         prev_policy_linearization(o.T, kDX, kDU),
         new_policy(o.T, kDX, kDU),
-        eta(o.initial_eta),
+        eta(o.eta_initial),
         step_mult(o.initial_step_mult) {}
 
   sim::State x0;
@@ -341,7 +341,7 @@ MdgpsRun::Impl::Failure MdgpsRun::Impl::Setup() {
       const control::PolicyFunction generating =
           SourcePolicy(o.generating, plant, c.x0, T, o.target, seed, m);
       const traj::TrajectorySamples data =
-          NoisyRollouts(plant, generating, c.x0, T, o.target, o.pretrain_noise_variance,
+          NoisyRollouts(plant, generating, c.x0, T, o.target, o.rollout_noise_variance,
                         o.pretrain_dynamics_rollouts, seed, "pretrain_dynamics", m);
       if (!AllFinite(data)) return Fail(0, m, Phase::kSetup, "pre-training rollout diverged");
       c.dynamics_prior.Update(data);
@@ -360,7 +360,7 @@ MdgpsRun::Impl::Failure MdgpsRun::Impl::Setup() {
       const control::PolicyFunction imitation =
           SourcePolicy(o.imitation, plant, c.x0, T, o.target, seed, m);
       const traj::TrajectorySamples visited =
-          NoisyRollouts(plant, generating, c.x0, T, o.target, o.pretrain_noise_variance,
+          NoisyRollouts(plant, generating, c.x0, T, o.target, o.rollout_noise_variance,
                         o.pretrain_policy_rollouts, seed, "pretrain_policy", m);
       if (!AllFinite(visited)) return Fail(0, m, Phase::kSetup, "pre-training rollout diverged");
       const std::vector<Eigen::MatrixXd> precision = SubPolicyPrecisions(c.sub_policy);

@@ -44,16 +44,18 @@ namespace gps::imitation {
 enum class Algorithm { kBc, kDagger };
 const char* AlgorithmName(Algorithm algorithm);  ///< "bc" | "dagger"
 
-/// Everything one baseline run needs besides the seed.
+/// Everything one baseline run needs besides the seed: bc.* and dagger.* of
+/// proto/experiment.proto under the schema's names. No defaults here: the schema holds them
+/// (DefaultOptions); a default-constructed struct fails IsValid.
 struct ImitationOptions {
   /// Plant, horizon, conditions, target, unstable distance, iterations, the network and its
   /// optimiser (`policy`), the demonstrator (`sub_policy_source`) and the eq. 20 variance schedule
   /// (`sub_policy`) — the MD-GPS options of the same experiment; the rest is unused.
   mdgps::MdgpsOptions base;
-  Algorithm algorithm = Algorithm::kBc;
-  int rollouts_per_condition = 5;  ///< R ≥ 1
-  double noise_variance = 1e-2;    ///< input noise of the rollouts (0 = noiseless)
-  double beta_decay = 0.5;         ///< p of β_i = p^(i−1) (DAgger), in [0, 1]
+  Algorithm algorithm{};
+  int rollouts_per_condition{};  ///< R ≥ 1 (bc/dagger.rollouts_per_condition, 0 there = N)
+  double noise_variance{};       ///< input noise of the rollouts (0 = noiseless)
+  double beta_decay{};           ///< p of β_i = p^(i−1) (DAgger), in [0, 1]
   /// For tests: if set, the demonstrator of every condition instead of base.sub_policy_source.
   control::PolicyFunction demonstrator_override;
 
@@ -64,6 +66,8 @@ struct ImitationOptions {
 /// (rollouts_per_condition 0 → samples_per_condition). @throws std::invalid_argument for
 /// `algorithm: mdgps`, the rotor plant or an invalid result.
 ImitationOptions FromConfig(const config::ExperimentConfig& config);
+/// The schema's defaults for `algorithm`: FromConfig of an otherwise empty ExperimentConfig.
+ImitationOptions DefaultOptions(Algorithm algorithm);
 
 /// β_i = p^(i−1) for iteration i ≥ 1 (Ross et al. 2011, sec. 3), so β_1 = 1 for every p (also 0).
 double DaggerBeta(double p, int iteration);

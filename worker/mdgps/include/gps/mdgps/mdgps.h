@@ -50,16 +50,17 @@ namespace gps::mdgps {
 
 /// Iterations first..last (1-based, inclusive). first = 0: never; last = 0: through the end
 /// (same convention as config.IterationWindow).
+/// No default: {0, 0} (never) until filled from the schema.
 struct IterationWindow {
-  int first = 1;
-  int last = 0;
+  int first{};
+  int last{};
   bool Contains(int iteration) const { return InIterationWindow(first, last, iteration); }
 };
 
 /// A demonstration or the random initialisation (docs/quadcopter.md "Demonstrations").
 struct DemonstrationSource {
-  control::DemoSpec spec;         ///< kind, target offset d, squiggly variance s, controller gains
-  double random_variance = 1e-2;  ///< σ²_init of the random sub-policy (kind == kRandom)
+  control::DemoSpec spec;    ///< kind, target offset d, squiggly variance s, controller gains
+  double random_variance{};  ///< σ²_init of the random sub-policy (kind == kRandom)
 };
 
 /// The step-size rule (docs/algorithm.md "Step size").
@@ -81,21 +82,25 @@ enum class FirstIteration {
   kAsConfigured,
 };
 
-/// Everything one run needs besides the seed. Defaults = the project's defaults (thesis table 4,
-/// appendix C); FromConfig() maps an ExperimentConfig onto it.
+/// Everything one run needs besides the seed. FromConfig() maps an ExperimentConfig onto it; the
+/// defaults are the schema's (proto/experiment.proto; thesis table 4, appendix C), through
+/// DefaultOptions(). No defaults here: a default-constructed struct is all zeros (every member
+/// value-initialised) and fails IsValid. Fields a nested schema message holds are flattened
+/// (`T` = plant.horizon_steps, `conditions` = conditions.training, `pretrain_*` =
+/// pretraining.*).
 struct MdgpsOptions {
   // Plant, horizon, conditions (docs/quadcopter.md).
   sim::QuadcopterParams plant;
-  double dt_s = 0.03;
-  int substeps = 1;
-  int T = 80;
-  int conditions = 4;                                ///< M, training conditions
-  int held_out_conditions = 8;                       ///< for the noise-free evaluation of π_θ
-  double position_half_range_m = 2.0;                ///< initial positions uniform in [−r, r]³
-  int samples_per_condition = 5;                     ///< N ≥ 2
-  int iterations = 50;                               ///< K
-  Eigen::Vector3d target = Eigen::Vector3d::Zero();  ///< p* (m)
-  double unstable_distance_m = sim::kUnstableDistance_m;
+  double dt_s{};
+  int substeps{};
+  int T{};
+  int conditions{};                                  ///< M, training conditions
+  int held_out_conditions{};                         ///< for the noise-free evaluation of π_θ
+  double position_half_range_m{};                    ///< initial positions uniform in [−r, r]³
+  int samples_per_condition{};                       ///< N ≥ 2
+  int iterations{};                                  ///< K
+  Eigen::Vector3d target = Eigen::Vector3d::Zero();  ///< p* (m); zeroed: Eigen leaves it unset
+  double unstable_distance_m{};
 
   // Initial sub-policies (docs/quadcopter.md "Sub-policies from demonstrations").
   DemonstrationSource sub_policy_source;
@@ -104,7 +109,7 @@ struct MdgpsOptions {
   // Cost: the demonstration-based cost in iterations 1..n (0 = off; thesis RQ6). With random
   // initialisation there is no demonstration and the normal cost is used throughout. Reported
   // sample costs always measure the normal cost (to the target).
-  int demonstration_cost_iterations = 0;
+  int demonstration_cost_iterations{};
 
   NoiseOptions noise;
 
@@ -112,37 +117,37 @@ struct MdgpsOptions {
   dynamics::GmmPriorOptions dynamics_prior;
   dynamics::DynamicsFitOptions dynamics_fit;
   dynamics::GmmPriorOptions policy_prior;
-  dynamics::PolicySampleMode policy_sample_mode = dynamics::PolicySampleMode::kAdd;
+  dynamics::PolicySampleMode policy_sample_mode{};
   dynamics::PolicyFitOptions policy_fit;
 
   // C-step and step size (step 5–6).
   traj::CStepOptions c_step;
-  double initial_eta = 1.0;
-  StepRule step_rule = StepRule::kLaplace;
+  double eta_initial{};
+  StepRule step_rule{};
   traj::StepSizeOptions step;  ///< adaptation factor, step_mult bounds, floor, kl_step
-  double initial_step_mult = 1.0;
+  double initial_step_mult{};
 
   // S-step (step 7).
   policy::GlobalPolicyOptions policy;
 
   // Training structure (docs/algorithm.md "Training structure"; appendix C.1).
-  IterationWindow supervised{1, 0};
-  IterationWindow anchor_sub_policy{1, 4};
-  IterationWindow sample_sub_policy{1, 9};
-  FirstIteration first_iteration = FirstIteration::kAsConfigured;
+  IterationWindow supervised;
+  IterationWindow anchor_sub_policy;
+  IterationWindow sample_sub_policy;
+  FirstIteration first_iteration{};
 
   // Pre-training (paper III.D; appendix C.4, C.5).
-  bool pretrain_policy = true;
-  int pretrain_policy_rollouts = 30;
-  bool pretrain_dynamics = true;
-  int pretrain_dynamics_rollouts = 30;
-  /// Rolled out with N(0, pretrain_noise_variance I) input noise for the pre-training data. A
+  bool pretrain_policy{};
+  int pretrain_policy_rollouts{};
+  bool pretrain_dynamics{};
+  int pretrain_dynamics_rollouts{};
+  /// Rolled out with N(0, rollout_noise_variance I) input noise for the pre-training data. A
   /// squiggly source acts as its nominal demonstration: controller output plus the nominal's noise.
   DemonstrationSource generating;
   /// Queried at the visited states for π_θ's targets (rows weighted by the initial sub-policy's
   /// precision C_t⁻¹ at that step).
   DemonstrationSource imitation;
-  double pretrain_noise_variance = 1e-2;
+  double rollout_noise_variance{};  ///< pretraining.rollout_noise_variance
 
   /// True if the options describe a runnable experiment; otherwise false and the reason in `why`.
   bool IsValid(std::string* why) const;
@@ -153,7 +158,7 @@ struct MdgpsOptions {
 /// invalid result.
 MdgpsOptions FromConfig(const config::ExperimentConfig& config);
 /// The schema's defaults: FromConfig of an empty ExperimentConfig. The option structs hold no
-/// defaults of their own (docs/architecture.md "Settings"); tests, benchmarks and standalone
+/// defaults of their own (sweeps/README.md "One definition per setting"); tests, benchmarks and standalone
 /// callers start from these.
 MdgpsOptions DefaultOptions();
 /// Ok if this binary and CPU run every kernel of the configuration's compute.level
