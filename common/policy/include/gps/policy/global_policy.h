@@ -68,14 +68,13 @@ inline constexpr int kEvaluationChunk = 400;
 /// the choices below, tests and benchmarks compare the others.
 struct GlobalPolicyOptions {
   std::vector<int> hidden_sizes;  ///< hidden layer widths (paper III.E), may be empty
-  /// Weight initialisation. The reference's N(0, 0.01²) is the default because it trained better
+  /// Weight initialisation. FromConfig fills the reference's N(0, 0.01²) because it trained better
   /// here (tests/policy/policy_bench.cc, 1600 rows, default sizes): after the first S-step the
   /// data loss was 0.0030 vs 0.026 with He init on a linear target, total loss lower at every one
   /// of 5 S-steps on linear and nonlinear targets. Reason: weight decay 5e-3 over all ≈23k weights
   /// makes He-scale weights cost ½·wd·‖θ‖² ≈ 1, far above the data term, so Adam first spends
   /// steps shrinking them; Adam's per-parameter step normalisation removes the vanishing-signal
   /// problem that motivates He init for SGD.
-  /// FromConfig: kReferenceNormal.
   MlpInit init{};
   double learning_rate{};  ///< Adam step size α
   double beta1{};          ///< Adam first-moment decay

@@ -26,7 +26,7 @@ namespace gps::policy {
 /// How the weights are drawn at initialisation (biases are always zero).
 enum class MlpInit {
   /// W ~ N(0, 0.01²) for every layer: the reference code's scheme (reference `tf_network`), and the
-  /// GlobalPolicyOptions default (see there for the measurement behind that choice).
+  /// choice FromConfig fills into GlobalPolicyOptions::init (see there for the measurement behind it).
   kReferenceNormal,
   /// W ~ N(0, 2/fan_in) for layers whose output goes through an ELU (He et al. 2015), and
   /// N(0, 1/fan_in) for the linear output layer (LeCun): keeps the activation variance ≈ constant

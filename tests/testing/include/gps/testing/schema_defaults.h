@@ -1,7 +1,7 @@
 #pragma once
 
 // The schema's defaults (proto/experiment.proto) of every option struct, for tests and benchmarks:
-// the structs hold no defaults of their own (docs/architecture.md "Settings"), so a test that needs
+// the structs hold no defaults of their own (sweeps/README.md "One definition per setting"), so a test that needs
 // "the default C-step" takes it from here and sets only what it varies. Link gps::schema_defaults.
 
 #include "gps/base/smoothed_noise.h"
