@@ -1,5 +1,5 @@
-// Every setting of proto/experiment.proto is read by something, and the option structs' default
-// state is the schema's (sweeps/README.md, "Every key is read"). The configuration reaches the code only
+// Every setting of proto/experiment.proto is read by something, and the option structs take their
+// defaults from the schema (sweeps/README.md, "Every key is read"). The configuration reaches the code only
 // through gps::mdgps::FromConfig (MD-GPS) and the plant and demonstrator builders it shares with
 // `gpsfarm fly` (RotorPlantFromConfig, DemonstratorFromConfig); every field of what they return is
 // written out as text below, so a setting that changes none of it is read by nothing.
@@ -143,7 +143,7 @@ std::string Describe(const MdgpsOptions& o) {
   t.Add("c_step.max_entropy_weight", c.max_entropy_weight);
   t.Add("c_step.relative_cov_jitter", c.relative_cov_jitter);
   t.Add("c_step.anchor_fallback", c.anchor_fallback);
-  t.Add("initial_eta", o.initial_eta);
+  t.Add("eta_initial", o.eta_initial);
   t.AddEnum("step_rule", o.step_rule);
   t.Add("step.adaptation_factor", o.step.adaptation_factor);
   t.Add("step.min_step_mult", o.step.min_step_mult);
@@ -167,7 +167,6 @@ std::string Describe(const MdgpsOptions& o) {
   t.AddEnum("policy.shuffle", p.shuffle);
   t.Add("policy.observation_std_floor", p.observation_std_floor);
   t.Add("policy.initial_variance", p.initial_variance);
-  t.Add("policy.evaluation_chunk", p.evaluation_chunk);
   t.AddEnum("policy.compute_level", p.compute_level);
   t.Add("supervised", o.supervised);
   t.Add("anchor_sub_policy", o.anchor_sub_policy);
@@ -179,7 +178,7 @@ std::string Describe(const MdgpsOptions& o) {
   t.Add("pretrain_dynamics_rollouts", o.pretrain_dynamics_rollouts);
   t.Add("generating", o.generating);
   t.Add("imitation", o.imitation);
-  t.Add("pretrain_noise_variance", o.pretrain_noise_variance);
+  t.Add("rollout_noise_variance", o.rollout_noise_variance);
   return t.str();
 }
 
@@ -362,11 +361,21 @@ std::string DifferentLines(const std::string& a, const std::string& b) {
   return out;
 }
 
-// A default-constructed option struct is the schema's default configuration mapped: a struct
-// member that kept a default of its own, different from the .proto's, fails here.
-TEST(ConfigCoverageTest, OptionStructsDefaultToTheSchema) {
+// The option structs hold no defaults (sweeps/README.md "One definition per setting"): the schema's, through
+// DefaultOptions(), pass IsValid; a default-constructed struct, all zeros, fails it loudly.
+TEST(ConfigCoverageTest, DefaultOptionsAreTheSchemasAndTheZeroStateIsInvalid) {
+  const MdgpsOptions defaults = DefaultOptions();
+  std::string why;
+  EXPECT_TRUE(defaults.IsValid(&why)) << why;
+  EXPECT_EQ(Describe(defaults), Describe(FromConfig(config::DefaultExperimentConfig())));
+  EXPECT_FALSE(MdgpsOptions{}.IsValid(&why));
+  EXPECT_FALSE(why.empty());
+}
+
+// The plant's and the demonstrator's own defaults (sim::RotorParams, ControllerGains::Smooth) are
+// the schema's.
+TEST(ConfigCoverageTest, PlantAndDemonstratorDefaultToTheSchema) {
   const config::ExperimentConfig defaults = config::DefaultExperimentConfig();
-  EXPECT_EQ(DifferentLines(Describe(MdgpsOptions{}), Describe(FromConfig(defaults))), "");
   const RotorPlantSettings rotor = RotorPlantFromConfig(defaults);
   EXPECT_EQ(DifferentLines(Describe(RotorPlantSettings{sim::RotorParams{}, 1e-5}), Describe(rotor)),
             "");

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cstdio>
 
+#include "gps/testing/schema_defaults.h"
 #include "gps/traj/c_step.h"
 #include "gps/traj/step_size.h"
 #include "traj_test_problems.h"
@@ -20,11 +21,11 @@ int main() {
       const LinearGaussianDynamics dynamics = testing::RandomDynamics(rng, kT, kDx, kDu);
       const QuadraticCost cost = testing::RandomCost(rng, kT, kDx, kDu);
       const LinearGaussianPolicy anchor = testing::RandomPolicy(rng, kT, kDx, kDu, 0.05);
-      CStepOptions options;
+      CStepOptions options = gps::testing::DefaultCStep();
       options.dual_search = method;
       CStepSolver solver(kT, kDx, kDu, options);
       LinearGaussianPolicy policy(kT, kDx, kDu);
-      const double epsilon = KlConstraint(1.0, kT, StepSizeOptions{});
+      const double epsilon = KlConstraint(1.0, kT, gps::testing::DefaultStepSize());
       CStepSummary summary =
           solver.Solve(dynamics, cost, anchor, epsilon, 1.0, &policy);  // warm-up
       const auto start = std::chrono::steady_clock::now();

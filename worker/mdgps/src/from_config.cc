@@ -149,6 +149,8 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& unresolved) {
   o.sub_policy.regression_rollouts = demos.regression_rollouts();
   o.sub_policy.regression_noise_variance = demos.regression_noise_variance();
   o.sub_policy.ridge_lambda = demos.ridge_lambda();
+  o.sub_policy.ridge_lambda_relative = 0.0;  // off: not settings (demonstration.h)
+  o.sub_policy.pooling_half_width = 0;
   o.sub_policy.sub_policy_variance = demos.sub_policy_variance();
   o.sub_policy.variance_discount = demos.variance_discount();
   o.sub_policy.schedule_direction =
@@ -165,6 +167,8 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& unresolved) {
                              ToComputeLevel(config.compute().level()));
   o.dynamics_fit.regularization = config.dynamics().regularization();
   o.dynamics_fit.initial_state_variance = config.dynamics().initial_state_variance();
+  // Not a setting: the thesis's NIW form (dynamics_fit.h); the reference's is for tests against it.
+  o.dynamics_fit.initial_state_form = dynamics::InitialStatePriorForm::kNiw;
   const config::GmmPriorConfig& policy_prior = config.policy_linearization().prior();
   o.policy_prior =
       ToPrior(policy_prior, o.samples_per_condition, ToComputeLevel(config.compute().level()));
@@ -189,7 +193,8 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& unresolved) {
   o.c_step.pd_fix_initial = c_step.pd_fix_initial();
   o.c_step.max_entropy_weight = c_step.max_entropy_weight();
   o.c_step.anchor_fallback = c_step.anchor_fallback();
-  o.initial_eta = c_step.eta_initial();
+  o.c_step.relative_cov_jitter = traj::kRelativeCovJitter;  // not a setting (c_step.h)
+  o.eta_initial = c_step.eta_initial();
 
   const config::StepConfig& step = config.step();
   switch (step.rule()) {
@@ -231,6 +236,9 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& unresolved) {
   o.policy.freeze_covariance_at = policy.freeze_covariance_at();
   o.policy.observation_std_floor = policy.observation_std_floor();
   o.policy.initial_variance = policy.initial_variance();
+  // Not settings (global_policy.h): the reference's initialisation, a permutation per epoch.
+  o.policy.init = policy::MlpInit::kReferenceNormal;
+  o.policy.shuffle = policy::ShuffleMode::kEveryEpoch;
   // Every kernel that exists per level runs at the job's level (gps/base/compute_level.h): the
   // network's here, the two GMM priors' in ToPrior.
   o.policy.compute_level = ToComputeLevel(config.compute().level());
@@ -250,11 +258,13 @@ MdgpsOptions FromConfig(const config::ExperimentConfig& unresolved) {
   o.pretrain_dynamics_rollouts = pre.dynamics().rollouts();
   o.generating = ToSource(pre.generating(), gains, squiggly);
   o.imitation = ToSource(pre.imitation(), gains, squiggly);
-  o.pretrain_noise_variance = pre.rollout_noise_variance();
+  o.rollout_noise_variance = pre.rollout_noise_variance();
 
   std::string why;
   if (!o.IsValid(&why)) throw std::invalid_argument("configuration: " + why);
   return o;
 }
+
+MdgpsOptions DefaultOptions() { return FromConfig(config::ExperimentConfig()); }
 
 }  // namespace gps::mdgps

@@ -125,10 +125,8 @@ bool MdgpsOptions::IsValid(std::string* why) const {
   if (iterations < 1) return fail("iterations must be >= 1");
   if (demonstration_cost_iterations < 0) return fail("demonstration_cost_iterations must be >= 0");
   if (!(unstable_distance_m > 0.0)) return fail("unstable_distance_m must be > 0");
-  if (noise.smooth && (!(noise.smooth_sigma_steps > 0.0) || !(noise.truncate_sigmas > 0.0))) {
-    return fail("noise: smooth_sigma_steps and truncate_sigmas must be > 0");
-  }
   std::string reason;
+  if (!noise.IsValid(&reason)) return fail(reason);
   if (!sub_policy.IsValid(&reason)) return fail("sub_policy: " + reason);
   for (const DemonstrationSource* source : {&sub_policy_source, &generating, &imitation}) {
     if (!source->spec.IsValid(&reason)) return fail("demonstration: " + reason);
@@ -141,12 +139,12 @@ bool MdgpsOptions::IsValid(std::string* why) const {
   if (!c_step.IsValid(&reason)) return fail("c_step: " + reason);
   if (!step.IsValid(&reason)) return fail("step: " + reason);
   if (!policy.IsValid(&reason)) return fail("policy: " + reason);
-  if (!(initial_eta > 0.0)) return fail("initial_eta must be > 0");
+  if (!(eta_initial > 0.0)) return fail("eta_initial must be > 0");
   if (!(initial_step_mult > 0.0)) return fail("initial_step_mult must be > 0");
   if (pretrain_policy_rollouts < 1 || pretrain_dynamics_rollouts < 1) {
     return fail("pre-training rollouts must be >= 1");
   }
-  if (!(pretrain_noise_variance >= 0.0)) return fail("pretrain_noise_variance must be >= 0");
+  if (!(rollout_noise_variance >= 0.0)) return fail("rollout_noise_variance must be >= 0");
   return true;
 }
 
@@ -166,7 +164,7 @@ struct MdgpsRun::Condition {
         policy_linearization(o.T, kDX, kDU),
         prev_policy_linearization(o.T, kDX, kDU),
         new_policy(o.T, kDX, kDU),
-        eta(o.initial_eta),
+        eta(o.eta_initial),
         step_mult(o.initial_step_mult) {}
 
   sim::State x0;
@@ -343,7 +341,7 @@ MdgpsRun::Impl::Failure MdgpsRun::Impl::Setup() {
       const control::PolicyFunction generating =
           SourcePolicy(o.generating, plant, c.x0, T, o.target, seed, m);
       const traj::TrajectorySamples data =
-          NoisyRollouts(plant, generating, c.x0, T, o.target, o.pretrain_noise_variance,
+          NoisyRollouts(plant, generating, c.x0, T, o.target, o.rollout_noise_variance,
                         o.pretrain_dynamics_rollouts, seed, "pretrain_dynamics", m);
       if (!AllFinite(data)) return Fail(0, m, Phase::kSetup, "pre-training rollout diverged");
       c.dynamics_prior.Update(data);
@@ -362,7 +360,7 @@ MdgpsRun::Impl::Failure MdgpsRun::Impl::Setup() {
       const control::PolicyFunction imitation =
           SourcePolicy(o.imitation, plant, c.x0, T, o.target, seed, m);
       const traj::TrajectorySamples visited =
-          NoisyRollouts(plant, generating, c.x0, T, o.target, o.pretrain_noise_variance,
+          NoisyRollouts(plant, generating, c.x0, T, o.target, o.rollout_noise_variance,
                         o.pretrain_policy_rollouts, seed, "pretrain_policy", m);
       if (!AllFinite(visited)) return Fail(0, m, Phase::kSetup, "pre-training rollout diverged");
       const std::vector<Eigen::MatrixXd> precision = SubPolicyPrecisions(c.sub_policy);
