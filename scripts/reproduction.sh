@@ -17,7 +17,8 @@
 # finished one adds nothing. Then `gpsfarm report --sweep` writes each report into
 # runs/<sweep>-report/ and the files the document shows (SVG figures, CSV, tables.md, index.html)
 # are copied to docs/reproduction/<sweep>/, among them seeds.csv, every seed's own numbers per
-# iteration beside the medians of iterations.csv; PNGs, gnuplot scripts and plot data stay in runs/.
+# iteration beside the medians of iterations.csv, and the SVG figures as index.html draws them;
+# gnuplot's SVGs and PNGs, its scripts and plot data stay in runs/.
 #
 # Usage: bash scripts/reproduction.sh        (after bash scripts/build.sh)
 set -euo pipefail
@@ -50,13 +51,17 @@ regenerate() {
   rm -rf "$docs"
   mkdir -p "$docs/figures"
   cp "runs/$name-report/"{index.html,tables.md,iterations.csv,seeds.csv,distances.csv,snapshot.csv,levels.csv} "$docs/"
-  cp "runs/$name-report/figures/"*.svg "$docs/figures/"
+  # The figures as the report's page draws them (small multiples, labelled minor tics); the
+  # gnuplot print versions stay in runs/.
+  cp "runs/$name-report/figures/page/"*.svg "$docs/figures/"
   # Unstable sampled trajectories per experiment, over all iterations and in the last ten.
   sqlite3 -header -markdown "$store" ".param set :sweep $name" ".read scripts/stability.sql" \
     > "$docs/stability.md"
 }
 
-regenerate thesis thesis -- --level-of RQ4-A --level-of RQ-CTRL
+# The control's final cost as a reference line (E11's, under the default start 14.6, would only
+# stretch every axis).
+regenerate thesis thesis -- --level-of RQ-CTRL
 regenerate covariance-modes covariance-modes
 regenerate squiggly-white squiggly-white
 regenerate thesis-gains thesis-gains
@@ -69,5 +74,5 @@ regenerate first-iteration first-iteration
 # The thesis sweep under the step-multiplier cap of 10 that was the default before (same jobs as
 # the stabilisation sweep's points for E1, E3, E5): the "before the cap" column of the document.
 regenerate thesis-cap10 thesis --name thesis-cap10 --set step.max_step_mult=10 -- \
-  --level-of RQ4-A --level-of RQ-CTRL
+  --level-of RQ-CTRL
 echo "docs/reproduction/ regenerated from $store"

@@ -563,6 +563,13 @@ TEST_F(ReportTest, QuickstartSweepFileGivesItsTwoFigures) {
   for (const std::string stem : {"cost-cost", "unstable-unstable"}) {
     EXPECT_GT(fs::file_size(dir / "figures" / (stem + ".png")), 1000u) << stem;
     EXPECT_NE(html.find("href=\"figures/" + stem + ".svg\""), std::string::npos) << stem;
+    // The page's own drawing as a file: a standalone SVG (its namespace declared) whose body is
+    // the figure index.html shows inline.
+    std::string page = ReadFile(dir / "figures" / "page" / (stem + ".svg"));
+    const std::string xmlns = " xmlns=\"http://www.w3.org/2000/svg\"";
+    ASSERT_EQ(page.rfind("<svg" + xmlns, 0), 0u) << stem << ": " << page.substr(0, 80);
+    page.erase(4, xmlns.size());
+    EXPECT_NE(html.find(page), std::string::npos) << stem;
   }
   EXPECT_EQ(ReadCsv(dir / "iterations.csv").size(), 1u + 2 * 10);
   EXPECT_EQ(html.find("No completed runs"), std::string::npos);

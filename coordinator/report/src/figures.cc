@@ -414,7 +414,9 @@ void DrawLevels(std::string& svg, const Frame& frame, const Scale& y,
            Xml(level.name + " = " + Value(level.value)) + "</title></line>";
     if (labels) {
       svg += "<text x=\"" + Px(frame.right - 4) + "\" y=\"" + Px(y(level.value) - 4) +
-             "\" text-anchor=\"end\" fill=\"#555\">" +
+             // A white halo keeps the name readable where it crosses curves and bands.
+             "\" text-anchor=\"end\" fill=\"#555\" stroke=\"#fff\" stroke-width=\"3\" "
+             "stroke-linejoin=\"round\" paint-order=\"stroke\">" +
              Xml(level.name + " = " + Value(level.value)) + "</text>";
     }
     svg += "\n";

@@ -826,6 +826,17 @@ Status WriteReport(const ReportInput& input, const std::string& out_dir, std::os
     const Figure& f = figures[i];
     std::string svg = GroupFigureSvg(f.kind, f.policy, f.title, figure_series[i], f.iterations,
                                      figure_levels, options.x_axis);
+    // The page's figure as a file of its own too (small multiples, labelled minor tics), for
+    // documents that show the figures outside index.html.
+    if (options.figures) {
+      std::error_code made;
+      fs::create_directories(figures_dir / "page", made);
+      if (made) {
+        return Status::IoError("cannot create " + (figures_dir / "page").string() + ": " +
+                               made.message());
+      }
+      if (Status s = WriteFile(figures_dir / "page" / (f.stem + ".svg"), svg); !s.ok()) return s;
+    }
     // Inside HTML an <svg> is in the SVG namespace without saying so; the page keeps no URL.
     const std::string xmlns = " xmlns=\"http://www.w3.org/2000/svg\"";
     if (const std::size_t at = svg.find(xmlns); at != std::string::npos)

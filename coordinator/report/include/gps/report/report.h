@@ -15,6 +15,9 @@
 //   figures/<group>-<kind>.svg and .png   one per figure group and kind (cost|distance|unstable;
 //                    with policy_figures also policy-cost and policy-unstable)
 //   figures/<group>-<kind>.gp   the gnuplot script that drew them (cd figures && gnuplot X.gp)
+//   figures/page/<group>-<kind>.svg   the figure as index.html (and the dashboard) draws it:
+//                    small multiples under an overlay of many bands, minor tics labelled on log
+//                    axes (figures.h); for documents
 //   figures/data/<group>-<kind>.dat   the numbers that script plots, one block per curve
 //                    (gnuplot's `index`), space separated, a "#" line naming the columns:
 //                    cost     iteration rollouts median lower upper
