@@ -10,10 +10,12 @@
 #include <cstdint>
 #include <filesystem>
 #include <memory>
+#include <random>
 #include <string>
 #include <utility>
 #include <vector>
 
+#include "farm_bench_support.h"  // tests/bench: SyntheticIteration
 #include "gps/config/sweep.h"
 #include "gps/scheduler/job_scheduler.h"
 #include "gps/server/coordinator.h"
@@ -98,5 +100,24 @@ class StoreDir {
  private:
   std::filesystem::path dir_;
 };
+
+// A Results message of small synthetic iterations (1 condition, 2 samples, 5 steps) of one attempt.
+inline farm::Results SmallResults(std::mt19937& rng, const std::string& job_id, int attempt,
+                                  const std::vector<int>& iterations) {
+  bench::IterationShape shape;
+  shape.conditions = 1;
+  shape.samples_per_condition = 2;
+  shape.held_out = 0;
+  shape.steps = 5;
+  farm::Results results;
+  results.set_job_id(job_id);
+  results.set_attempt(attempt);
+  for (int i : iterations) {
+    farm::IterationResult* r = results.add_iterations();
+    *r = bench::SyntheticIteration(rng, shape);
+    r->set_iteration(i);
+  }
+  return results;
+}
 
 }  // namespace gps::server::testing

@@ -13,7 +13,6 @@
 #include <vector>
 
 #include "component_support.h"
-#include "farm_bench_support.h"
 #include "gps/farm/wire.h"
 #include "ingestion.h"
 
@@ -23,6 +22,7 @@ using gps::server::internal::ExpectedResults;
 using gps::server::internal::ResultIngestion;
 using gps::server::testing::FakeClock;
 using gps::server::testing::FakeSender;
+using gps::server::testing::SmallResults;
 using gps::server::testing::StoreDir;
 
 constexpr gps::scheduler::TimeMs kGroupCommitMs = 50;
@@ -54,20 +54,7 @@ class IngestionTest : public ::testing::Test {
         kGroupCommitMs, max_pending_batches);
   }
   gps::farm::Results Results(const std::vector<int>& iterations, int attempt = 1) {
-    gps::bench::IterationShape shape;
-    shape.conditions = 1;
-    shape.samples_per_condition = 2;
-    shape.held_out = 0;
-    shape.steps = 5;
-    gps::farm::Results results;
-    results.set_job_id(job_);
-    results.set_attempt(attempt);
-    for (int i : iterations) {
-      gps::farm::IterationResult* r = results.add_iterations();
-      *r = gps::bench::SyntheticIteration(rng_, shape);
-      r->set_iteration(i);
-    }
-    return results;
+    return SmallResults(rng_, job_, attempt, iterations);
   }
   static std::string Frame(const gps::farm::Results& results) {
     gps::farm::Envelope e;

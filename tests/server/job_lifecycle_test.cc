@@ -15,7 +15,6 @@
 #include <vector>
 
 #include "component_support.h"
-#include "farm_bench_support.h"
 #include "ingestion.h"
 #include "job_lifecycle.h"
 #include "peers.h"
@@ -30,6 +29,7 @@ using gps::server::internal::PeerTable;
 using gps::server::internal::ResultIngestion;
 using gps::server::testing::FakeClock;
 using gps::server::testing::FakeSender;
+using gps::server::testing::SmallResults;
 using gps::server::testing::StoreDir;
 using gps::store::JobState;
 
@@ -76,20 +76,7 @@ class JobLifecycleTest : public ::testing::Test {
   }
   gps::farm::Results Results(const std::string& job_id, int attempt,
                              const std::vector<int>& iterations) {
-    gps::bench::IterationShape shape;
-    shape.conditions = 1;
-    shape.samples_per_condition = 2;
-    shape.held_out = 0;
-    shape.steps = 5;
-    gps::farm::Results results;
-    results.set_job_id(job_id);
-    results.set_attempt(attempt);
-    for (int i : iterations) {
-      gps::farm::IterationResult* r = results.add_iterations();
-      *r = gps::bench::SyntheticIteration(rng_, shape);
-      r->set_iteration(i);
-    }
-    return results;
+    return SmallResults(rng_, job_id, attempt, iterations);
   }
 
   FakeClock clock_;
